@@ -1,0 +1,37 @@
+"""navtool: offline ingest, calibration, fusion and reporting for vehicle navigation logs.
+
+Conventions (read once, hold everywhere)
+----------------------------------------
+Units
+    SI inside: m, s, m/s, m/s², rad, rad/s, tesla (as ``sensor_msgs/MagneticField``), m² for
+    covariances. Other units (g, deg/s, µT, gauss, km/h, deg) are converted at the edges
+    (``navtool.io``) only. Field names carry the unit where it helps: ``speed_mps``,
+    ``accel_b_mps2``, ``field_b_T``.
+Frames (ROS REP-103 / REP-105)
+    ``b`` body/IMU: x forward, y left, z up (FLU). ``v`` vehicle: FLU at the rear-axle centre.
+    ``n`` navigation: ENU (east, north, up) local tangent plane about a stated WGS-84 origin
+    (``Origin``); it is Earth-fixed, so Earth rate and normal gravity are expressed in it.
+    Geodetic coordinates are WGS-84 latitude/longitude in degrees, ellipsoidal height in m.
+Rotations
+    ``scipy.spatial.transform.Rotation``; quaternions stored as ``xyzw`` (scipy and ROS order).
+    ``rot_nb`` maps body vectors into the navigation frame: ``v_n = rot_nb.apply(v_b)``.
+Time
+    Stored stamps are int64 nanoseconds (``t_ns``), as MCAP/ROS. Stamps may be epoch or
+    relative (a log that starts at 47 s is fine). Float seconds exist only inside the math,
+    relative to a reference stamp, via ``navtool.model.seconds``.
+Names
+    ``<quantity>_<frame>_<unit>``: ``pos_n_m``, ``vel_n_mps``, ``quat_nb_xyzw``.
+
+Layout
+------
+``navtool.model`` owns the data containers; ``navtool.io`` is the only place that touches
+files and third-party format libraries; ``navtool.calib``, ``navtool.nav`` and
+``navtool.sim`` are plain numerical functions on those containers; ``navtool.report`` turns
+results into metrics and plots (``navtool.report.plots`` is the only matplotlib user);
+``navtool.cli`` is a thin typer layer.
+"""
+
+from navtool.errors import NavtoolError
+
+__version__ = "0.1.0"
+__all__ = ["NavtoolError", "__version__"]

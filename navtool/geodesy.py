@@ -1,0 +1,133 @@
+"""WGS-84 geodesy: geodetic ↔ ECEF ↔ local ENU tangent plane, normal gravity, Earth rate.
+
+Formulas: NIMA TR8350.2 (WGS-84 constants, Somigliana normal gravity with the second-order
+height correction, eq. 4-1 and 4-3); ECEF→geodetic by Bowring's method with one refinement
+(sub-millimetre for terrestrial heights). The ENU frame is the tangent plane at ``Origin``;
+it is Earth-fixed, so it rotates with the Earth at ``OMEGA_IE``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from navtool.model import Origin
+
+A = 6378137.0  # semi-major axis, m
+F = 1 / 298.257223563
+B = A * (1 - F)
+E2 = F * (2 - F)  # first eccentricity squared
+EP2 = E2 / (1 - E2)
+OMEGA_IE = 7.292115e-5  # Earth rotation rate, rad/s
+GM = 3.986004418e14
+GAMMA_E = 9.7803253359  # normal gravity at the equator, m/s²
+K_SOM = 0.00193185265241  # Somigliana constant
+M_RATIO = OMEGA_IE**2 * A**2 * B / GM
+G0_STANDARD = 9.80665
+
+
+def geodetic_to_ecef(lat_deg, lon_deg, alt_m) -> np.ndarray:
+    """(…) degrees, m → (…, 3) ECEF m."""
+    lat = np.radians(lat_deg)
+    lon = np.radians(lon_deg)
+    s, c = np.sin(lat), np.cos(lat)
+    n = A / np.sqrt(1 - E2 * s * s)
+    h = np.asarray(alt_m, dtype=float)
+    return np.stack(
+        [(n + h) * c * np.cos(lon), (n + h) * c * np.sin(lon), (n * (1 - E2) + h) * s], axis=-1
+    )
+
+
+def ecef_to_geodetic(xyz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(…, 3) ECEF m → (lat_deg, lon_deg, alt_m)."""
+    xyz = np.asarray(xyz, dtype=float)
+    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    p = np.hypot(x, y)
+    lon = np.arctan2(y, x)
+    th = np.arctan2(z * A, p * B)
+    lat = np.arctan2(z + EP2 * B * np.sin(th) ** 3, p - E2 * A * np.cos(th) ** 3)
+    for _ in range(2):  # refinement: Bowring's start is already µm-close near the surface
+        s = np.sin(lat)
+        n = A / np.sqrt(1 - E2 * s * s)
+        h = p / np.cos(lat) - n
+        lat = np.arctan2(z, p * (1 - E2 * n / (n + h)))
+    s = np.sin(lat)
+    n = A / np.sqrt(1 - E2 * s * s)
+    h = p / np.cos(lat) - n
+    return np.degrees(lat), np.degrees(lon), h
+
+
+def rot_enu_ecef(lat_deg: float, lon_deg: float) -> np.ndarray:
+    """3×3 matrix mapping ECEF vectors into the ENU frame at (lat, lon)."""
+    la, lo = np.radians(lat_deg), np.radians(lon_deg)
+    sl, cl, so, co = np.sin(la), np.cos(la), np.sin(lo), np.cos(lo)
+    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
+
+
+def geodetic_to_enu(lat_deg, lon_deg, alt_m, origin: Origin) -> np.ndarray:
+    """Geodetic → (…, 3) ENU metres in the tangent plane at ``origin``."""
+    d = geodetic_to_ecef(lat_deg, lon_deg, alt_m) - geodetic_to_ecef(
+        origin.lat_deg, origin.lon_deg, origin.alt_m
+    )
+    return d @ rot_enu_ecef(origin.lat_deg, origin.lon_deg).T
+
+
+def enu_to_geodetic(pos_n_m: np.ndarray, origin: Origin):
+    """(…, 3) ENU metres about ``origin`` → (lat_deg, lon_deg, alt_m)."""
+    r = rot_enu_ecef(origin.lat_deg, origin.lon_deg)
+    xyz = np.asarray(pos_n_m, dtype=float) @ r + geodetic_to_ecef(
+        origin.lat_deg, origin.lon_deg, origin.alt_m
+    )
+    return ecef_to_geodetic(xyz)
+
+
+def normal_gravity(lat_deg, alt_m) -> np.ndarray:
+    """Magnitude of WGS-84 normal gravity (Somigliana + height correction), m/s²."""
+    s2 = np.sin(np.radians(lat_deg)) ** 2
+    g0 = GAMMA_E * (1 + K_SOM * s2) / np.sqrt(1 - E2 * s2)
+    h = np.asarray(alt_m, dtype=float)
+    return g0 * (1 - 2 / A * (1 + F + M_RATIO - 2 * F * s2) * h + 3 / A**2 * h * h)
+
+
+def earth_rate_n(origin: Origin) -> np.ndarray:
+    """Earth rotation vector (3,) rad/s expressed in the ENU frame at ``origin``."""
+    la = np.radians(origin.lat_deg)
+    return np.array([0.0, OMEGA_IE * np.cos(la), OMEGA_IE * np.sin(la)])
+
+
+class GravityField:
+    """Normal gravity vector in the fixed ENU frame at ``origin`` for positions near it.
+
+    The vector points along minus the ellipsoid normal at the point, so its direction tilts
+    by ~1.6 mrad per 10 km from the origin (a flat-Earth constant would not). Evaluated from
+    a first-order expansion about the origin: exact to ~1e-7 m/s² within 50 km.
+    """
+
+    def __init__(self, origin: Origin):
+        self.origin = origin
+        g = float(normal_gravity(origin.lat_deg, origin.alt_m))
+        self.g0 = g
+        # local radii of curvature (meridian M, prime vertical N)
+        s2 = np.sin(np.radians(origin.lat_deg)) ** 2
+        n = A / np.sqrt(1 - E2 * s2)
+        m = A * (1 - E2) / (1 - E2 * s2) ** 1.5
+        self._rn = n + origin.alt_m
+        self._rm = m + origin.alt_m
+        dg_dh = -2 * g / A * (1 + F + M_RATIO - 2 * F * s2)
+        self._dg_dh = dg_dh
+        d = 1e-3
+        self._dg_dn = float(
+            normal_gravity(origin.lat_deg + d, origin.alt_m)
+            - normal_gravity(origin.lat_deg - d, origin.alt_m)
+        ) / (2 * np.radians(d) * m)
+
+    def __call__(self, pos_n_m: np.ndarray) -> np.ndarray:
+        p = np.asarray(pos_n_m, dtype=float)
+        e, nn, u = p[..., 0], p[..., 1], p[..., 2]
+        # the local vertical tilts outward: up ≈ (e/RN, n/RM, 1); the tangent plane rises
+        # above the ellipsoid by d²/2R, which lowers gravity with height
+        h = u + 0.5 * (e * e / self._rn + nn * nn / self._rm)
+        g = self.g0 + self._dg_dh * h + self._dg_dn * nn
+        gx = -g * e / self._rn
+        gy = -g * nn / self._rm
+        gz = -g * np.ones_like(u)
+        return np.stack([gx, gy, gz], axis=-1)

@@ -1,0 +1,169 @@
+"""Reading ROS 1 bags, ROS 2 bags (.db3/.mcap directories or files) and plain MCAP through
+rosbags' AnyReader. Topics are found by message type; a mapping can name them and, for
+custom message types, the fields to read. rosbags/mcap errors become ``InputError`` here."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navtool.errors import ConfigError, InputError, TopicError
+from navtool.io import ros_msgs as rm
+from navtool.io.mapping import Mapping
+from navtool.io.raw import RawLog, RawStream
+from navtool.io.typestore import typestore
+
+# stream → {msgtype: extractor}, in order of preference when several topics qualify
+READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
+    "imu": {rm.IMU: rm.read_imu},
+    "mag": {rm.MAG: rm.read_mag},
+    "gnss": {rm.GPSFIX: rm.read_gpsfix, rm.NAVSATFIX: rm.read_navsatfix},
+    "wheel": {rm.ACKERMANN: rm.read_ackermann, rm.TWIST: rm.read_twist,
+              rm.TWISTCOV: rm.read_twistcov, rm.ODOM: rm.read_odom_as_wheel},
+    "reference": {rm.ODOM: rm.read_odom_as_traj},
+}
+CANONICAL = {"imu": rm.TOPIC_IMU, "mag": rm.TOPIC_MAG, "gnss": rm.TOPIC_GPSFIX,
+             "wheel": rm.TOPIC_ACKERMANN, "reference": rm.TOPIC_GT_ODOM}
+# topics that auto-detection never takes as sensor input: our own outputs, truth, raw copies
+_NOT_SENSORS = ("/navtool/", "/ground_truth/", "/raw/")
+
+
+def _norm_type(t: str) -> str:
+    """ROS 1 names (sensor_msgs/Imu) → ROS 2 (sensor_msgs/msg/Imu)."""
+    p = t.split("/")
+    return f"{p[0]}/msg/{p[1]}" if len(p) == 2 else t
+
+
+def _resolve(msg: Any, path: str) -> Any:
+    v = msg
+    for part in path.split("."):
+        if not hasattr(v, part):
+            raise ConfigError(f"field path '{path}': '{part}' not found in {type(v).__name__}")
+        v = getattr(v, part)
+    if hasattr(v, "sec") and hasattr(v, "nanosec"):
+        return rm.stamp_ns(v)
+    if hasattr(v, "w") and hasattr(v, "x"):
+        return (v.x, v.y, v.z, v.w)
+    if hasattr(v, "x") and hasattr(v, "z"):
+        return (v.x, v.y, v.z)
+    return v
+
+
+def _custom_reader(fields: dict[str, str]) -> Callable[[Any], dict]:
+    def read(msg):
+        return {k: _resolve(msg, p) for k, p in fields.items() if k != "stamp"}
+    return read
+
+
+def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) -> list[str]:
+    """Topics of ``stream`` in one input (topic → type dict of that input)."""
+    if stream in mapping.topics:
+        want = mapping.topics[stream]
+        return [want] if want in conns else []
+    types = READERS[stream]
+    if stream == "reference":
+        cands = [t for t, ty in conns.items() if ty in types and t.startswith("/ground_truth/")]
+        return cands[:1]
+    cands = [t for t, ty in conns.items() if ty in types and not t.startswith(_NOT_SENSORS)]
+    if stream == "wheel" and rm.TOPIC_ACKERMANN in cands and rm.TOPIC_TWIST in cands:
+        return [rm.TOPIC_ACKERMANN, rm.TOPIC_TWIST]  # canonical: steering + yaw rate
+    if len(cands) <= 1:
+        return cands
+    if CANONICAL[stream] in cands:
+        return [CANONICAL[stream]]
+    if stream == "gnss" and rm.TOPIC_FIX in cands:
+        return [rm.TOPIC_FIX]
+    ranked = sorted(cands, key=lambda t: list(types).index(conns[t]))
+    best = [t for t in ranked if conns[t] == conns[ranked[0]]]
+    if len(best) == 1:
+        return best
+    raise TopicError(
+        f"{path}: several {stream} topics ({', '.join(best)}); "
+        f"choose one with --topic {stream}=TOPIC"
+    )
+
+
+def read_bag(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...] = (),
+             progress: Callable[[int], None] | None = None) -> RawLog:
+    """Read one ROS 1 bag, ROS 2 bag (dir, .db3, .mcap) or plain MCAP file into raw columns."""
+    from rosbags.highlevel import AnyReader
+
+    ts = typestore(msg_dirs)
+    log = RawLog(sources=[str(path)])
+    try:
+        reader = AnyReader([path], default_typestore=ts)
+        reader.open()
+    except Exception as exc:  # rosbags raises many reader-specific errors
+        raise InputError(f"{path}: cannot open as a ROS bag or MCAP file ({exc}); "
+                         "is it truncated or of another format?") from exc
+    try:
+        conns = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
+        log.topics_seen.update(conns)
+        plan: dict[str, tuple[str, Callable]] = {}  # topic → (stream, reader)
+        for stream in READERS:
+            for topic in _choose(stream, conns, mapping, path):
+                custom = mapping.fields.get(stream)
+                if custom:
+                    plan[topic] = (stream, _custom_reader(custom))
+                elif conns[topic] in READERS[stream]:
+                    plan[topic] = (stream, READERS[stream][conns[topic]])
+                else:
+                    raise ConfigError(
+                        f"{path}: topic {topic} has type {conns[topic]}, which navtool does not "
+                        f"read as {stream}; give [fields.{stream}] in a mapping file")
+        raws = {t: RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
+                for t, (s, _) in plan.items()}
+        stamp_path = {t: mapping.fields.get(s, {}).get("stamp", "header.stamp")
+                      for t, (s, _) in plan.items()}
+        sel = [c for c in reader.connections if c.topic in plan]
+        n = 0
+        for conn, log_t, data in reader.messages(connections=sel):
+            msg = reader.deserialize(data, conn.msgtype)
+            stream, fn = plan[conn.topic]
+            raw = raws[conn.topic]
+            if mapping.time == "log":
+                t = int(log_t)
+            else:
+                try:
+                    t = _resolve(msg, stamp_path[conn.topic])
+                except ConfigError:
+                    t = int(log_t)  # message without header: log time is all there is
+            if not raw.frame_id and hasattr(msg, "header"):
+                raw.frame_id = msg.header.frame_id
+            raw.append(int(t), fn(msg))
+            n += 1
+            if progress and n % 5000 == 0:
+                progress(n)
+        log.streams = list(raws.values())
+    except (ConfigError, TopicError):
+        raise
+    except Exception as exc:
+        raise InputError(f"{path}: error while reading messages ({type(exc).__name__}: {exc}); "
+                         "the file may be truncated or corrupt") from exc
+    finally:
+        reader.close()
+    if str(path).endswith(".mcap") and Path(path).is_file():
+        log.metadata = read_mcap_metadata(path)
+    return log
+
+
+def read_mcap_metadata(path: Path) -> dict[str, dict[str, str]]:
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+    except Exception:
+        return {}  # a file without a summary section still has its messages
+
+
+def wheel_names(raw: RawStream) -> tuple[str, ...]:
+    names = raw.cols.get("names")
+    return tuple(names[0]) if names else ()
+
+
+def as_array(v: Any) -> np.ndarray:
+    return np.asarray(v, dtype=float)

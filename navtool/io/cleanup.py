@@ -1,0 +1,125 @@
+"""Time clean-up of one stream, reported and never silent.
+
+What happens to a stream's samples before they become a model container:
+
+1. Rows with NaN/inf in a required field: an error naming the topic and count, unless
+   ``drop_invalid`` is set; then they are dropped and counted.
+2. Clock jumps backwards by more than ``max(1 s, 10 periods)``: an error (the log mixes
+   clocks or was concatenated; use ``--time log`` or split the log). Smaller reorderings
+   (late messages) are sorted and counted as ``out_of_order``.
+3. Exact duplicates (same stamp, same values) are removed; same stamp with different values
+   keeps the first and counts ``duplicate_stamps``.
+4. Gaps longer than 3× the median period are listed (they are not errors: outages are real).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from navtool.errors import DataError
+
+
+@dataclass
+class CleanupReport:
+    topic: str
+    count_in: int = 0
+    count_out: int = 0
+    out_of_order: int = 0
+    duplicates_exact: int = 0
+    duplicate_stamps: int = 0
+    dropped_invalid: int = 0
+    gaps: list[tuple[float, float]] = field(default_factory=list)  # (start s from t0, length s)
+
+    @property
+    def changed(self) -> bool:
+        return bool(self.out_of_order or self.duplicates_exact or self.duplicate_stamps
+                    or self.dropped_invalid)
+
+    def summary(self) -> str:
+        parts = [f"{self.count_in} in, {self.count_out} kept"]
+        for name in ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid"):
+            v = getattr(self, name)
+            if v:
+                parts.append(f"{name.replace('_', ' ')} {v}")
+        if self.gaps:
+            parts.append(f"{len(self.gaps)} gaps (longest {max(g[1] for g in self.gaps):.2f} s)")
+        return f"{self.topic}: " + ", ".join(parts)
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("topic", "count_in", "count_out", "out_of_order",
+                                               "duplicates_exact", "duplicate_stamps",
+                                               "dropped_invalid")} | {
+            "gaps": [[round(a, 3), round(b, 3)] for a, b in self.gaps]}
+
+
+def clean(topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray], required: list[str],
+          drop_invalid: bool = False, t0_ns: int | None = None
+          ) -> tuple[np.ndarray, dict[str, np.ndarray], CleanupReport]:
+    """Clean one stream; returns (t_ns, values, report). ``values`` arrays have N rows."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    rep = CleanupReport(topic=topic, count_in=len(t))
+    vals = {k: np.asarray(v) for k, v in values.items()}
+    if len(t) == 0:
+        return t, vals, rep
+
+    bad = np.zeros(len(t), bool)
+    for k in required:
+        a = vals[k].reshape(len(t), -1).astype(float)
+        bad |= ~np.all(np.isfinite(a), axis=1)
+    if bad.any():
+        if not drop_invalid:
+            i = int(np.argmax(bad))
+            raise DataError(
+                f"{topic}: {int(bad.sum())} of {len(t)} samples have NaN/inf values "
+                f"(first at sample {i}); fix the source or pass --drop-invalid to drop them"
+            )
+        rep.dropped_invalid = int(bad.sum())
+        t = t[~bad]
+        vals = {k: v[~bad] for k, v in vals.items()}
+
+    d = np.diff(t)
+    if len(d) and (d < 0).any():
+        pos = d[d > 0]
+        period = float(np.median(pos)) if len(pos) else 1e9
+        run_max = np.maximum.accumulate(t)
+        back = run_max[:-1] - t[1:]
+        limit = max(1e9, 10 * period)
+        if back.max() > limit:
+            i = int(np.argmax(back > limit)) + 1
+            raise DataError(
+                f"{topic}: time goes backwards by {back.max() * 1e-9:.3f} s at message {i} "
+                f"(a clock jump, not late messages); use --time log to order by log time, "
+                "or split the log at that point"
+            )
+        rep.out_of_order = int((back > 0).sum())
+        order = np.argsort(t, kind="stable")
+        t = t[order]
+        vals = {k: v[order] for k, v in vals.items()}
+
+    same = np.r_[False, np.diff(t) == 0]
+    if same.any():
+        idx = np.nonzero(same)[0]
+        exact = np.ones(len(idx), bool)
+        for k, v in vals.items():
+            a = v.reshape(len(t), -1)
+            if a.dtype.kind in "fc":
+                exact &= np.all((a[idx] == a[idx - 1]) | (np.isnan(a[idx]) & np.isnan(a[idx - 1])),
+                                axis=1)
+            else:
+                exact &= np.all(a[idx] == a[idx - 1], axis=1)
+        rep.duplicates_exact = int(exact.sum())
+        rep.duplicate_stamps = int((~exact).sum())
+        keep = ~same
+        t = t[keep]
+        vals = {k: v[keep] for k, v in vals.items()}
+
+    if len(t) > 2:
+        d = np.diff(t)
+        period = float(np.median(d))
+        ref = t[0] if t0_ns is None else t0_ns
+        for i in np.nonzero(d > 3 * period)[0]:
+            rep.gaps.append((float(t[i] - ref) * 1e-9, float(d[i]) * 1e-9))
+    rep.count_out = len(t)
+    return t, vals, rep

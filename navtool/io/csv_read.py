@@ -1,0 +1,202 @@
+"""Reading CSV logs through a documented column mapping (the ``[csv]`` table of a mapping).
+
+Mapping keys (TOML)::
+
+    [csv]
+    delimiter = ","                                      # optional
+    time = { column = "Time (s)", unit = "s" }           # s | ms | us | ns, relative or epoch
+    # or: time = { sec = "stamp_sec", nanosec = "stamp_nanosec" }
+
+    [csv.imu]                                            # each sensor table is optional
+    time = { sec = "...", nanosec = "..." }              # a sensor may have its own time columns
+    accel = { columns = ["ax", "ay", "az"], unit = "g" }         # m/s^2 | g | mg
+    gyro = { columns = ["gx", "gy", "gz"], unit = "deg/s" }      # rad/s | deg/s
+    orientation = { columns = ["qx", "qy", "qz", "qw"] }         # optional
+    axes = "flu"                                         # flu (ROS) | frd (NED-style devices)
+
+    [csv.mag]
+    field = { columns = ["mx", "my", "mz"], unit = "uT" }        # T | uT | nT | gauss | mG
+    held = true       # device updates slower than the rows: keep rows where the value changes
+
+    [csv.gnss]
+    lat = "latitude"                                     # degrees
+    lon = "longitude"
+    alt = "altitude"                                     # m, optional
+    sats = "num_sats"                                    # optional satellites used
+    sigma_m = 2.5                                        # 1-σ horizontal when no covariance
+
+    [csv.wheel]
+    speed = { column = "v", unit = "km/h" }              # m/s | km/h | mph
+    steering = { column = "delta", unit = "deg" }        # rad | deg, optional
+
+A row whose columns of a sensor are all empty is not a sample of that sensor (sensors logged
+at different rates in one table). A row with some but not all of them, or a literal NaN, is
+invalid: an error, or dropped and counted with ``--drop-invalid``.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.errors import ConfigError, DataError, InputError
+from navtool.io.raw import RawLog, RawStream
+from navtool.io.units import factor
+
+_FRD_TO_FLU = np.diag([1.0, -1.0, -1.0])
+# body FLU→FRD is a rotation of π about x; world ENU→NED swaps x/y and flips z
+_Q_FRD_FLU = Rotation.from_matrix(_FRD_TO_FLU)
+_Q_ENU_NED = Rotation.from_matrix(np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]]))
+
+
+class _Table:
+    def __init__(self, path: Path, delimiter: str):
+        try:
+            with open(path, newline="", encoding="utf-8-sig") as f:
+                rows = list(csv.reader(f, delimiter=delimiter))
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: not a text CSV file") from exc
+        if not rows:
+            raise InputError(f"{path}: empty CSV file")
+        self.path = path
+        self.header = [h.strip() for h in rows[0]]
+        body = [r for r in rows[1:] if r]
+        width = len(self.header)
+        self.cells = np.full((len(body), width), "", dtype=object)
+        for i, r in enumerate(body):
+            r = r[:width]
+            self.cells[i, : len(r)] = [c.strip() for c in r]
+
+    def col(self, name: str, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """(float values, empty mask) of a column; a missing column is a clear error."""
+        if name not in self.header:
+            raise DataError(
+                f"{self.path}: column '{name}' ({what}) not found; columns are: "
+                + ", ".join(self.header[:30]))
+        raw = self.cells[:, self.header.index(name)]
+        empty = raw == ""
+        vals = np.full(len(raw), np.nan)
+        try:
+            vals[~empty] = np.array(raw[~empty], dtype=float)
+        except ValueError as exc:
+            raise DataError(f"{self.path}: column '{name}' holds non-numeric text ({exc})") from exc
+        return vals, empty
+
+
+def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.ndarray]:
+    if not spec:
+        raise ConfigError(f"{tab.path}: mapping gives no time column for {what}")
+    if "sec" in spec:
+        s, es = tab.col(spec["sec"], f"{what} time seconds")
+        ns, en = tab.col(spec.get("nanosec", spec["sec"]), f"{what} time nanoseconds") \
+            if "nanosec" in spec else (np.zeros_like(s), np.zeros_like(es))
+        empty = es | en
+        t = np.where(empty, 0, np.round(np.nan_to_num(s)).astype(np.int64) * 1_000_000_000
+                     + np.round(np.nan_to_num(ns)).astype(np.int64))
+        return t, empty
+    v, empty = tab.col(spec["column"], f"{what} time")
+    f = factor("time", spec.get("unit", "s"))
+    return np.where(empty, 0, np.round(np.nan_to_num(v) * f).astype(np.int64)), empty
+
+
+def _vec(tab: _Table, spec: Any, kind: str, what: str) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(spec, str):
+        spec = {"column": spec}
+    cols = spec.get("columns") or [spec["column"]]
+    f = factor(kind, spec.get("unit")) if kind else 1.0
+    vals, empt = zip(*(tab.col(c, what) for c in cols))
+    v = np.stack(vals, axis=1) * f
+    e = np.stack(empt, axis=1)
+    return (v[:, 0], e[:, 0]) if len(cols) == 1 else (v, e)
+
+
+def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
+    """Read one CSV file with the ``[csv]`` mapping table into raw streams."""
+    if not csv_map:
+        raise ConfigError(f"{path}: a CSV needs a column mapping: --mapping FILE.toml with a "
+                          "[csv] table (see the README, or built-ins 'xio' and 'neu_vn100')")
+    tab = _Table(path, csv_map.get("delimiter", ","))
+    log = RawLog(sources=[str(path)])
+    sensors = {"imu": ("accel", "gyro"), "mag": ("field",), "gnss": ("lat", "lon"),
+               "wheel": ("speed",)}
+    for stream, needed in sensors.items():
+        spec = csv_map.get(stream)
+        if not spec:
+            continue
+        t, t_empty = _time(tab, spec.get("time", csv_map.get("time")), stream)
+        cols: dict[str, np.ndarray] = {}
+        present = np.zeros(len(t), bool)
+        partial = np.zeros(len(t), bool)
+        kinds = {"accel": "accel", "gyro": "gyro", "field": "mag", "speed": "speed",
+                 "steering": "angle", "orientation": "", "lat": "", "lon": "", "alt": "",
+                 "sats": ""}
+        for key, kind in kinds.items():
+            if key not in spec:
+                continue
+            v, e = _vec(tab, spec[key], kind, f"{stream}.{key}")
+            e2 = e.reshape(len(t), -1)
+            cols[key] = v
+            if key in needed:
+                present |= ~e2.all(axis=1)
+                partial |= e2.any(axis=1) & ~e2.all(axis=1)
+        missing = [k for k in needed if k not in cols]
+        if missing:
+            raise ConfigError(f"{path}: mapping [csv.{stream}] lacks {', '.join(missing)}")
+        rows = present & ~t_empty
+        # a sample with some sensor columns empty is invalid: NaN marks it for clean-up
+        for key in needed:
+            a = cols[key]
+            if a.ndim == 2:
+                a[partial] = np.nan
+        if spec.get("axes", "flu").lower() == "frd":
+            for key in ("accel", "gyro", "field"):
+                if key in cols:
+                    cols[key] = cols[key] @ _FRD_TO_FLU
+            if "orientation" in cols:
+                q = cols["orientation"]
+                ok = np.all(np.isfinite(q), axis=1)
+                out = np.full_like(q, np.nan)
+                if ok.any():
+                    r = _Q_ENU_NED * Rotation.from_quat(q[ok]) * _Q_FRD_FLU
+                    out[ok] = r.as_quat()
+                cols["orientation"] = out
+        if stream == "mag" and spec.get("held"):
+            f = cols["field"]
+            changed = np.r_[True, np.any(f[1:] != f[:-1], axis=1)]
+            # held rows are copies of the previous reading, not new samples
+            rows &= changed | ~np.all(np.isfinite(f), axis=1)
+        raw = RawStream(stream=stream, topic=f"{path.name}:{stream}", msgtype="csv",
+                        source=str(path), frame_id=spec.get("frame_id", ""))
+        raw.t_ns = t[rows]
+        raw.cols = _canonical(stream, {k: v[rows] for k, v in cols.items()}, spec)
+        if len(raw.t_ns):
+            log.streams.append(raw)
+    if not log.streams:
+        raise DataError(f"{path}: the mapping selects no samples (all mapped columns empty)")
+    return log
+
+
+def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, np.ndarray]:
+    """CSV keys → the raw column names the bag reader produces."""
+    n = len(next(iter(c.values())))
+    if stream == "imu":
+        q = c.get("orientation", np.full((n, 4), np.nan))
+        return {"accel": c["accel"], "gyro": c["gyro"], "quat": q}
+    if stream == "mag":
+        return {"field": c["field"]}
+    if stream == "gnss":
+        s = float(spec.get("sigma_m", 2.5))
+        cov = np.tile(np.diag([s * s, s * s, (2 * s) ** 2]), (n, 1, 1))
+        sats = c.get("sats", np.full(n, -1.0))
+        return {"lat": c["lat"], "lon": c["lon"], "alt": c.get("alt", np.zeros(n)), "cov": cov,
+                "status": np.zeros(n), "sats": np.nan_to_num(sats, nan=-1.0)}
+    out = {"speed": c["speed"]}
+    if "steering" in c:
+        out["steering"] = c["steering"]
+    return out

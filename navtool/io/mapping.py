@@ -1,0 +1,94 @@
+"""Topic, field and CSV column mapping: which source data feed which navtool stream.
+
+A mapping file is TOML (documented in the README, examples in ``navtool/io/mappings``)::
+
+    time = "header"            # or "log": order by log (receive) time instead of header stamps
+
+    [topics]                   # stream = topic; streams: imu, mag, gnss, wheel, reference
+    imu = "/vectornav/imu"
+
+    [fields.imu]               # only for custom message types: canonical field = attribute path
+    stamp = "header.stamp"
+    accel = "imu.linear_acceleration"
+    gyro = "imu.angular_velocity"
+
+    [units]                    # when a source is not SI
+    gyro = "deg/s"
+
+    [csv]                      # CSV logs: see navtool.io.csv_read
+    ...
+
+``--topic imu=/some/topic`` on the command line overrides ``[topics]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from navtool.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+STREAMS = ("imu", "mag", "gnss", "wheel", "reference")
+_BUILTIN = Path(__file__).with_name("mappings")
+
+
+@dataclass
+class Mapping:
+    topics: dict[str, str] = field(default_factory=dict)
+    fields: dict[str, dict[str, str]] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    time: str = "header"
+    csv: dict[str, Any] | None = None
+    source: str = "default"
+
+    @classmethod
+    def load(cls, spec: str | Path | None) -> Mapping:
+        """From a TOML path, or a built-in mapping name (``xio``, ``neu_vn100``)."""
+        if spec is None:
+            return cls()
+        p = Path(spec)
+        if not p.exists() and (_BUILTIN / f"{spec}.toml").exists():
+            p = _BUILTIN / f"{spec}.toml"
+        if not p.exists():
+            names = ", ".join(sorted(f.stem for f in _BUILTIN.glob("*.toml")))
+            raise ConfigError(f"mapping {spec}: no such file or built-in mapping ({names})")
+        try:
+            d = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"mapping {p}: invalid TOML: {exc}") from exc
+        unknown = set(d) - {"topics", "fields", "units", "time", "csv"}
+        if unknown:
+            raise ConfigError(f"mapping {p}: unknown sections {sorted(unknown)}")
+        m = cls(topics=dict(d.get("topics", {})), fields=dict(d.get("fields", {})),
+                units=dict(d.get("units", {})), time=d.get("time", "header"),
+                csv=d.get("csv"), source=str(p))
+        m._check()
+        return m
+
+    def with_topics(self, overrides: list[str] | None) -> Mapping:
+        """Apply ``stream=/topic`` overrides from the command line."""
+        if not overrides:
+            return self
+        topics = dict(self.topics)
+        for o in overrides:
+            if "=" not in o:
+                raise ConfigError(f"--topic {o}: expected STREAM=/topic, e.g. imu=/imu/data")
+            k, v = o.split("=", 1)
+            topics[k.strip()] = v.strip()
+        m = Mapping(topics, self.fields, self.units, self.time, self.csv, self.source)
+        m._check()
+        return m
+
+    def _check(self) -> None:
+        for k in list(self.topics) + list(self.fields):
+            if k not in STREAMS:
+                raise ConfigError(f"unknown stream name '{k}'; use one of {', '.join(STREAMS)}")
+        if self.time not in ("header", "log"):
+            raise ConfigError(f"time = '{self.time}': use 'header' or 'log'")

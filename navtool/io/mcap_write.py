@@ -1,0 +1,102 @@
+"""Writing pure ROS 2 CDR MCAP files, atomically (temporary file in the target folder, then
+rename), so that a crash never leaves a half-written output under the final name."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+
+from navtool.errors import InputError
+from navtool.io.typestore import typestore
+
+
+class McapOut:
+    """start → write → finish, with channels registered on first use.
+
+    ``write(topic, msgtype, log_time_ns, msg)`` takes a rosbags message object;
+    ``write_raw`` takes already serialized CDR bytes (copying an input file's records).
+    """
+
+    def __init__(self, path: str | Path, msg_dirs: tuple[str, ...] = ()):
+        self.path = Path(path)
+        self.ts = typestore(msg_dirs)
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[tuple[str, str], int] = {}
+        self._seq: dict[int, int] = {}
+        self._tmp: str | None = None
+
+    def __enter__(self) -> McapOut:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
+                                         dir=self.path.parent)
+        self._fh = os.fdopen(fd, "wb")
+        self._w = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._w.start(profile="ros2", library="navtool")
+        return self
+
+    def schema(self, msgtype: str, definition: str | None = None) -> int:
+        if msgtype not in self._schemas:
+            if definition is None:
+                definition, _ = self.ts.generate_msgdef(msgtype, ros_version=2)
+            self._schemas[msgtype] = self._w.register_schema(
+                name=msgtype, encoding="ros2msg", data=definition.encode()
+            )
+        return self._schemas[msgtype]
+
+    def channel(self, topic: str, msgtype: str, definition: str | None = None) -> int:
+        key = (topic, msgtype)
+        if key not in self._channels:
+            sid = self.schema(msgtype, definition)
+            self._channels[key] = self._w.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=sid
+            )
+        return self._channels[key]
+
+    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes,
+                  publish_time_ns: int | None = None, definition: str | None = None) -> None:
+        cid = self.channel(topic, msgtype, definition)
+        seq = self._seq.get(cid, 0)
+        self._seq[cid] = seq + 1
+        self._w.add_message(channel_id=cid, log_time=int(log_time_ns), data=data,
+                            publish_time=int(publish_time_ns if publish_time_ns is not None
+                                             else log_time_ns), sequence=seq)
+
+    def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
+        self.write_raw(topic, msgtype, log_time_ns, bytes(self.ts.serialize_cdr(msg, msgtype)))
+
+    def write_many(self, topic: str, msgtype: str,
+                   items: Iterable[tuple[int, Any]]) -> None:
+        for t, msg in items:
+            self.write(topic, msgtype, t, msg)
+
+    def metadata(self, name: str, data: dict[str, Any]) -> None:
+        self._w.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
+
+    def attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int = 0) -> None:
+        self._w.add_attachment(create_time=int(log_time_ns), log_time=int(log_time_ns),
+                               name=name, media_type=media_type, data=data)
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is None:
+                self._w.finish()
+            self._fh.close()
+            if exc_type is None:
+                os.replace(self._tmp, self.path)
+        finally:
+            if self._tmp and os.path.exists(self._tmp):
+                os.unlink(self._tmp)
+
+
+def check_output_path(out: Path, inputs: Iterable[Path]) -> None:
+    """Refuse to overwrite an input: inputs are never modified."""
+    o = Path(out).resolve()
+    for i in inputs:
+        if Path(i).resolve() == o:
+            raise InputError(f"output {out} is also an input; inputs are never modified, "
+                             "choose another output name")

@@ -1,0 +1,269 @@
+"""Assemble raw columns from any number of inputs into one cleaned ``Recording``; write the
+canonical MCAP."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool import __version__
+from navtool.errors import DataError, InputError, TopicError
+from navtool.io import ros_msgs as rm
+from navtool.io.bag_read import read_bag
+from navtool.io.cleanup import CleanupReport, clean
+from navtool.io.csv_read import read_csv
+from navtool.io.mapping import Mapping
+from navtool.io.mcap_write import McapOut, check_output_path
+from navtool.io.raw import RawLog, RawStream
+from navtool.io.units import factor
+from navtool.model import (
+    GnssFixes,
+    ImuSamples,
+    MagSamples,
+    Origin,
+    Recording,
+    Trajectory,
+    WheelOdometry,
+)
+from navtool.progress import task
+
+DEFAULT_GNSS_SIGMA_M = 2.5
+_REQUIRED = {"imu": ["accel", "gyro"], "mag": ["field"], "gnss": [], "wheel": ["speed"],
+             "reference": ["pos", "quat"]}
+
+
+def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
+    if not path.exists():
+        raise InputError(f"{path}: no such file or directory")
+    if path.is_file() and path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file")
+    if path.suffix.lower() in (".csv", ".txt", ".tsv"):
+        return read_csv(path, mapping.csv)
+    with task(f"reading {path.name}") as update:
+        return read_bag(path, mapping, msg_dirs, progress=update)
+
+
+def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
+    """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
+    if raw.msgtype == "csv" or not units:
+        return
+    table = {"imu": {"accel": "accel", "gyro": "gyro"}, "mag": {"field": "mag"},
+             "wheel": {"speed": "speed", "steering": "angle"}}
+    for col, kind in table.get(raw.stream, {}).items():
+        unit = units.get(col) or units.get(kind)
+        if unit and col in raw.cols:
+            raw.cols[col] = np.asarray(raw.cols[col], float) * factor(kind, unit)
+
+
+def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    arrs = [r.arrays() for r in raws]
+    keys = [set(c) for _, c in arrs]
+    if all(k == keys[0] for k in keys):
+        t = np.concatenate([a[0] for a in arrs])
+        cols = {k: np.concatenate([a[1][k] for a in arrs]) for k in keys[0]}
+        return t, cols
+    if stream == "wheel":  # e.g. steering from AckermannDrive, yaw rate from Twist: join on stamp
+        t0, c0 = arrs[0]
+        out = dict(c0)
+        for t1, c1 in arrs[1:]:
+            idx = np.searchsorted(t1, t0)
+            idx = np.clip(idx, 0, len(t1) - 1)
+            hit = t1[idx] == t0
+            for k, v in c1.items():
+                if k not in out:
+                    col = np.full(len(t0), np.nan)
+                    col[hit] = v[idx[hit]]
+                    out[k] = col
+        return t0, out
+    raise TopicError(f"{stream}: inputs carry different fields ({[sorted(k) for k in keys]})")
+
+
+def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | None = None,
+                   msg_dirs: tuple[str, ...] = (), drop_invalid: bool = False,
+                   require: tuple[str, ...] = ()) -> Recording:
+    """Read one or more logs (ROS 1 bag, ROS 2 bag, MCAP, CSV) into one cleaned Recording.
+
+    ``require`` names streams that must be present (e.g. ``("imu",)``): a clear TopicError
+    otherwise. Clean-up (see ``navtool.io.cleanup``) is recorded in
+    ``provenance["cleanup"]``.
+    """
+    if isinstance(inputs, (str, Path)):
+        inputs = [inputs]
+    mapping = mapping or Mapping()
+    paths = [Path(p) for p in inputs]
+    logs = [_open(p, mapping, msg_dirs) for p in paths]
+    topics_seen: dict[str, str] = {}
+    for lg in logs:
+        topics_seen.update(lg.topics_seen)
+    for s, topic in mapping.topics.items():
+        if topics_seen and topic not in topics_seen:
+            raise TopicError(f"--topic {s}={topic}: no such topic in {', '.join(map(str, paths))}; "
+                             f"topics are: {', '.join(sorted(topics_seen)) or 'none'}")
+    metadata: dict[str, dict[str, str]] = {}
+    for lg in logs:
+        metadata.update(lg.metadata)
+
+    by_stream: dict[str, list[RawStream]] = {}
+    for lg in logs:
+        for r in lg.streams:
+            _unit_scale(r, mapping.units)
+            by_stream.setdefault(r.stream, []).append(r)
+    if not by_stream:
+        raise TopicError(f"{', '.join(map(str, paths))}: no IMU, magnetometer, GNSS, wheel or "
+                         f"odometry topic found (topics: {', '.join(sorted(topics_seen)) or 'none'})"
+                         "; name them with --topic STREAM=TOPIC")
+    t0 = min(int(np.min(r.t_ns)) for rs in by_stream.values() for r in rs if len(r.t_ns))
+
+    reports: list[CleanupReport] = []
+    cleaned: dict[str, tuple[np.ndarray, dict[str, np.ndarray], list[RawStream]]] = {}
+    for stream, raws in by_stream.items():
+        if stream == "reference":
+            continue
+        t, cols = _merge(stream, raws)
+        name = "+".join(r.topic for r in raws)
+        t, cols, rep = clean(name, t, cols, _REQUIRED[stream], drop_invalid, t0)
+        reports.append(rep)
+        if len(t):
+            cleaned[stream] = (t, cols, raws)
+
+    streams: dict[str, Any] = {}
+    if "imu" in cleaned:
+        t, c, raws = cleaned["imu"]
+        q = c.get("quat")
+        streams["imu"] = ImuSamples(t, c["accel"], c["gyro"],
+                                    q if q is not None and np.isfinite(q).any() else None,
+                                    frame_id=raws[0].frame_id, topic=raws[0].topic)
+    if "mag" in cleaned:
+        t, c, raws = cleaned["mag"]
+        streams["mag"] = MagSamples(t, c["field"], frame_id=raws[0].frame_id, topic=raws[0].topic)
+    if "wheel" in cleaned:
+        t, c, raws = cleaned["wheel"]
+        yr = c.get("yaw_rate")
+        yr = yr if yr is not None and np.all(np.isfinite(yr)) else None
+        streams["wheel"] = WheelOdometry(t, c["speed"], steering_rad=c.get("steering"),
+                                         yaw_rate_rps=yr, frame_id=raws[0].frame_id,
+                                         topic=raws[0].topic)
+    notes: list[str] = []
+    if "gnss" in cleaned:
+        t, c, raws = cleaned["gnss"]
+        cov = c["cov"].reshape(-1, 3, 3).copy()
+        unknown = ~np.all(np.isfinite(cov.reshape(len(t), 9)), axis=1)
+        if unknown.any():
+            s = DEFAULT_GNSS_SIGMA_M
+            cov[unknown] = np.diag([s * s, s * s, 4 * s * s])
+            notes.append(f"{raws[0].topic}: {int(unknown.sum())} fixes without covariance; "
+                         f"assumed σ = {s} m horizontal, {2 * s} m vertical")
+        status = c["status"].astype(int)
+        status[~np.isfinite(c["lat"]) | ~np.isfinite(c["lon"])] = -1
+        sats = c["sats"].astype(int)
+        streams["gnss"] = GnssFixes(t, c["lat"], c["lon"], c["alt"], cov, status,
+                                    num_sats=sats if np.any(sats >= 0) else None,
+                                    frame_id=raws[0].frame_id, topic=raws[0].topic)
+
+    origin = None
+    if "navtool.origin" in metadata:
+        o = metadata["navtool.origin"]
+        origin = Origin(float(o["lat_deg"]), float(o["lon_deg"]), float(o["alt_m"]))
+    elif "gnss" in streams:
+        g = streams["gnss"]
+        ok = np.nonzero(g.has_fix)[0]
+        if len(ok):
+            i = ok[0]
+            origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
+
+    references = {}
+    for r in by_stream.get("reference", []):
+        t, c = r.arrays()
+        t, c, rep = clean(r.topic, t, c, _REQUIRED["reference"], drop_invalid, t0)
+        reports.append(rep)
+        if len(t) < 2:
+            continue
+        vel = Rotation.from_quat(c["quat"]).apply(c["vel_b"])
+        references[r.topic] = Trajectory(t, c["pos"], vel, c["quat"], origin or Origin(0, 0, 0),
+                                         pos_cov_m2=None, name=r.topic)
+        if origin is None:
+            notes.append(f"{r.topic}: reference has no geodetic origin; lat/lon of it are unknown")
+
+    for s in require:
+        if s not in streams:
+            listed = ", ".join(f"{k} [{v}]" for k, v in sorted(topics_seen.items())) or "none"
+            raise TopicError(f"{', '.join(map(str, paths))}: no {s} stream (topics: {listed}); "
+                             f"name it with --topic {s}=TOPIC")
+    provenance = {
+        "sources": [str(p) for p in paths],
+        "topics": {s: [r.topic for r in rs] for s, rs in by_stream.items()},
+        "types": {s: [r.msgtype for r in rs] for s, rs in by_stream.items()},
+        "frames": {s: rs[0].frame_id for s, rs in by_stream.items()},
+        "mapping": mapping.source,
+        "time": mapping.time,
+        "cleanup": [r.as_dict() for r in reports],
+        "notes": notes,
+    }
+    return Recording(origin=origin, references=references, provenance=provenance,
+                     metadata=metadata, **streams)
+
+
+def cleanup_reports(rec: Recording) -> list[CleanupReport]:
+    out = []
+    for d in rec.provenance.get("cleanup", []):
+        r = CleanupReport(topic=d["topic"])
+        for k, v in d.items():
+            if k != "gaps":
+                setattr(r, k, v)
+        r.gaps = [tuple(g) for g in d["gaps"]]
+        out.append(r)
+    return out
+
+
+def write_streams(out: McapOut, rec: Recording) -> None:
+    """Write every stream and reference of ``rec`` on the canonical topics."""
+    f = rm.MsgFactory(out.ts)
+    if rec.imu is not None:
+        out.write_many(rm.TOPIC_IMU, rm.IMU, rm.imu_msgs(f, rec.imu))
+    if rec.mag is not None:
+        out.write_many(rm.TOPIC_MAG, rm.MAG, rm.mag_msgs(f, rec.mag))
+    if rec.wheel is not None:
+        for topic, ty, t, m in rm.wheel_msgs(f, rec.wheel):
+            out.write(topic, ty, t, m)
+    if rec.gnss is not None:
+        for topic, ty, t, m in rm.gnss_msgs(f, rec.gnss):
+            out.write(topic, ty, t, m)
+    for name, traj in rec.references.items():
+        odom = name if name.startswith("/") else f"/ground_truth/{name}"
+        fix = odom.rsplit("/", 1)[0] + "/fix" if odom == rm.TOPIC_GT_ODOM else None
+        for topic, ty, t, m in rm.trajectory_msgs(f, traj, odom, fix):
+            out.write(topic, ty, t, m)
+    if rec.origin is not None:
+        o = rec.origin
+        out.metadata("navtool.origin", {"lat_deg": repr(o.lat_deg), "lon_deg": repr(o.lon_deg),
+                                        "alt_m": repr(o.alt_m)})
+
+
+def write_recording(rec: Recording, path: str | Path, extra_metadata: dict | None = None) -> Path:
+    """Write ``rec`` as canonical MCAP (atomic). Metadata ``navtool.ingest`` holds provenance."""
+    path = Path(path)
+    check_output_path(path, [Path(s) for s in rec.provenance.get("sources", [])])
+    if not rec.streams():
+        raise DataError("nothing to write: the recording holds no sensor stream")
+    with McapOut(path) as out:
+        write_streams(out, rec)
+        prov = rec.provenance
+        out.metadata("navtool.ingest", {
+            "navtool_version": __version__,
+            "sources": json.dumps(prov.get("sources", [])),
+            "topics": json.dumps(prov.get("topics", {})),
+            "mapping": prov.get("mapping", ""),
+            "time": prov.get("time", "header"),
+            "cleanup": json.dumps(prov.get("cleanup", [])),
+            "notes": json.dumps(prov.get("notes", [])),
+        })
+        for name, data in rec.metadata.items():
+            if name not in ("navtool.ingest", "navtool.origin"):
+                out.metadata(name, data)
+        for name, data in (extra_metadata or {}).items():
+            out.metadata(name, data)
+    return path

@@ -1,0 +1,31 @@
+"""Unit names accepted at the edges (CSV columns, mapping files) and their SI factors."""
+
+from __future__ import annotations
+
+import math
+
+from navtool.errors import ConfigError
+
+G_STANDARD = 9.80665
+
+_FACTORS: dict[str, dict[str, float]] = {
+    "accel": {"m/s^2": 1.0, "m/s2": 1.0, "mps2": 1.0, "g": G_STANDARD, "mg": G_STANDARD * 1e-3},
+    "gyro": {"rad/s": 1.0, "rps": 1.0, "deg/s": math.pi / 180, "dps": math.pi / 180},
+    "mag": {"T": 1.0, "tesla": 1.0, "uT": 1e-6, "µT": 1e-6, "nT": 1e-9, "gauss": 1e-4,
+            "G": 1e-4, "mG": 1e-7, "mgauss": 1e-7},
+    "speed": {"m/s": 1.0, "mps": 1.0, "km/h": 1 / 3.6, "kph": 1 / 3.6, "mph": 0.44704},
+    "angle": {"rad": 1.0, "deg": math.pi / 180},
+    "time": {"s": 1e9, "ms": 1e6, "us": 1e3, "µs": 1e3, "ns": 1.0},
+    "length": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "ft": 0.3048},
+    "deg": {"deg": 1.0},
+}
+
+
+def factor(kind: str, unit: str | None) -> float:
+    """SI factor of ``unit`` for a quantity ``kind`` ('accel', 'gyro', 'mag', 'speed', …)."""
+    table = _FACTORS[kind]
+    if unit is None:
+        return 1.0
+    if unit not in table:
+        raise ConfigError(f"unknown {kind} unit '{unit}'; use one of {', '.join(table)}")
+    return table[unit]
