@@ -39,8 +39,15 @@ def seconds(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:
     return (np.asarray(t_ns, dtype=np.int64) - np.int64(t0_ns)).astype(np.float64) * 1e-9
 
 
-def _ro(a: Any, name: str, shape_tail: tuple[int, ...], n: int | None, dtype=np.float64,
-        finite: bool = True, owner: str = "") -> np.ndarray:
+def _ro(
+    a: Any,
+    name: str,
+    shape_tail: tuple[int, ...],
+    n: int | None,
+    dtype=np.float64,
+    finite: bool = True,
+    owner: str = "",
+) -> np.ndarray:
     arr = np.array(a, dtype=dtype, copy=True)
     if arr.ndim != 1 + len(shape_tail) or arr.shape[1:] != shape_tail:
         raise DataError(f"{owner}.{name}: expected shape (N, {shape_tail}), got {arr.shape}")
@@ -133,14 +140,29 @@ class ImuSamples(_Stream):
         t = _times(self.t_ns, "ImuSamples")
         n = len(t)
         object.__setattr__(self, "t_ns", t)
-        object.__setattr__(self, "accel_b_mps2",
-                           _ro(self.accel_b_mps2, "accel_b_mps2", (3,), n, owner=self.topic or "imu"))
-        object.__setattr__(self, "gyro_b_rps",
-                           _ro(self.gyro_b_rps, "gyro_b_rps", (3,), n, owner=self.topic or "imu"))
+        object.__setattr__(
+            self,
+            "accel_b_mps2",
+            _ro(self.accel_b_mps2, "accel_b_mps2", (3,), n, owner=self.topic or "imu"),
+        )
+        object.__setattr__(
+            self,
+            "gyro_b_rps",
+            _ro(self.gyro_b_rps, "gyro_b_rps", (3,), n, owner=self.topic or "imu"),
+        )
         if self.quat_nb_xyzw is not None:
-            object.__setattr__(self, "quat_nb_xyzw",
-                               _ro(self.quat_nb_xyzw, "quat_nb_xyzw", (4,), n, finite=False,
-                                   owner=self.topic or "imu"))
+            object.__setattr__(
+                self,
+                "quat_nb_xyzw",
+                _ro(
+                    self.quat_nb_xyzw,
+                    "quat_nb_xyzw",
+                    (4,),
+                    n,
+                    finite=False,
+                    owner=self.topic or "imu",
+                ),
+            )
 
 
 @dataclass(frozen=True)
@@ -155,8 +177,11 @@ class MagSamples(_Stream):
     def __post_init__(self):
         t = _times(self.t_ns, "MagSamples")
         object.__setattr__(self, "t_ns", t)
-        object.__setattr__(self, "field_b_T",
-                           _ro(self.field_b_T, "field_b_T", (3,), len(t), owner=self.topic or "mag"))
+        object.__setattr__(
+            self,
+            "field_b_T",
+            _ro(self.field_b_T, "field_b_T", (3,), len(t), owner=self.topic or "mag"),
+        )
 
 
 @dataclass(frozen=True)
@@ -181,16 +206,19 @@ class WheelOdometry(_Stream):
         object.__setattr__(self, "t_ns", t)
         object.__setattr__(self, "speed_mps", _ro(self.speed_mps, "speed_mps", (), n, owner=o))
         if self.steering_rad is not None:
-            object.__setattr__(self, "steering_rad",
-                               _ro(self.steering_rad, "steering_rad", (), n, owner=o))
+            object.__setattr__(
+                self, "steering_rad", _ro(self.steering_rad, "steering_rad", (), n, owner=o)
+            )
         if self.yaw_rate_rps is not None:
-            object.__setattr__(self, "yaw_rate_rps",
-                               _ro(self.yaw_rate_rps, "yaw_rate_rps", (), n, owner=o))
+            object.__setattr__(
+                self, "yaw_rate_rps", _ro(self.yaw_rate_rps, "yaw_rate_rps", (), n, owner=o)
+            )
         if self.wheel_speeds_mps is not None:
             w = np.asarray(self.wheel_speeds_mps, dtype=float)
             k = w.shape[1] if w.ndim == 2 else 0
-            object.__setattr__(self, "wheel_speeds_mps",
-                               _ro(w, "wheel_speeds_mps", (k,), n, owner=o))
+            object.__setattr__(
+                self, "wheel_speeds_mps", _ro(w, "wheel_speeds_mps", (k,), n, owner=o)
+            )
             if len(self.wheel_names) != k:
                 object.__setattr__(self, "wheel_names", tuple(f"wheel{i}" for i in range(k)))
 
@@ -232,11 +260,13 @@ class GnssFixes(_Stream):
         cov = _ro(self.pos_cov_m2, "pos_cov_m2", (3, 3), n, finite=False, owner=o)
         object.__setattr__(self, "pos_cov_m2", cov)
         if self.num_sats is not None:
-            object.__setattr__(self, "num_sats",
-                               _ro(self.num_sats, "num_sats", (), n, dtype=np.int16, owner=o))
+            object.__setattr__(
+                self, "num_sats", _ro(self.num_sats, "num_sats", (), n, dtype=np.int16, owner=o)
+            )
         if self.vel_n_mps is not None:
-            object.__setattr__(self, "vel_n_mps",
-                               _ro(self.vel_n_mps, "vel_n_mps", (3,), n, finite=False, owner=o))
+            object.__setattr__(
+                self, "vel_n_mps", _ro(self.vel_n_mps, "vel_n_mps", (3,), n, finite=False, owner=o)
+            )
 
     @property
     def has_fix(self) -> np.ndarray:
@@ -297,8 +327,11 @@ class Recording:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
     def streams(self) -> dict[str, _Stream]:
-        return {k: getattr(self, k) for k in ("imu", "mag", "wheel", "gnss")
-                if getattr(self, k) is not None}
+        return {
+            k: getattr(self, k)
+            for k in ("imu", "mag", "wheel", "gnss")
+            if getattr(self, k) is not None
+        }
 
     @property
     def t0_ns(self) -> int:

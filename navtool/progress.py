@@ -20,7 +20,12 @@ def task(description: str, total: int | None = None) -> Iterator[Callable[[int],
         return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}"),
-                  TimeElapsedColumn(), transient=True) as p:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}"),
+        TimeElapsedColumn(),
+        transient=True,
+    ) as p:
         tid = p.add_task(description, total=total)
         yield lambda done: p.update(tid, completed=done)

@@ -21,12 +21,21 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
     "imu": {rm.IMU: rm.read_imu},
     "mag": {rm.MAG: rm.read_mag},
     "gnss": {rm.GPSFIX: rm.read_gpsfix, rm.NAVSATFIX: rm.read_navsatfix},
-    "wheel": {rm.ACKERMANN: rm.read_ackermann, rm.TWIST: rm.read_twist,
-              rm.TWISTCOV: rm.read_twistcov, rm.ODOM: rm.read_odom_as_wheel},
+    "wheel": {
+        rm.ACKERMANN: rm.read_ackermann,
+        rm.TWIST: rm.read_twist,
+        rm.TWISTCOV: rm.read_twistcov,
+        rm.ODOM: rm.read_odom_as_wheel,
+    },
     "reference": {rm.ODOM: rm.read_odom_as_traj},
 }
-CANONICAL = {"imu": rm.TOPIC_IMU, "mag": rm.TOPIC_MAG, "gnss": rm.TOPIC_GPSFIX,
-             "wheel": rm.TOPIC_ACKERMANN, "reference": rm.TOPIC_GT_ODOM}
+CANONICAL = {
+    "imu": rm.TOPIC_IMU,
+    "mag": rm.TOPIC_MAG,
+    "gnss": rm.TOPIC_GPSFIX,
+    "wheel": rm.TOPIC_ACKERMANN,
+    "reference": rm.TOPIC_GT_ODOM,
+}
 # topics that auto-detection never takes as sensor input: our own outputs, truth, raw copies
 _NOT_SENSORS = ("/navtool/", "/ground_truth/", "/raw/")
 
@@ -55,6 +64,7 @@ def _resolve(msg: Any, path: str) -> Any:
 def _custom_reader(fields: dict[str, str]) -> Callable[[Any], dict]:
     def read(msg):
         return {k: _resolve(msg, p) for k, p in fields.items() if k != "stamp"}
+
     return read
 
 
@@ -86,8 +96,12 @@ def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) ->
     )
 
 
-def read_bag(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...] = (),
-             progress: Callable[[int], None] | None = None) -> RawLog:
+def read_bag(
+    path: Path,
+    mapping: Mapping,
+    msg_dirs: tuple[str, ...] = (),
+    progress: Callable[[int], None] | None = None,
+) -> RawLog:
     """Read one ROS 1 bag, ROS 2 bag (dir, .db3, .mcap) or plain MCAP file into raw columns."""
     from rosbags.highlevel import AnyReader
 
@@ -97,8 +111,10 @@ def read_bag(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...] = (),
         reader = AnyReader([path], default_typestore=ts)
         reader.open()
     except Exception as exc:  # rosbags raises many reader-specific errors
-        raise InputError(f"{path}: cannot open as a ROS bag or MCAP file ({exc}); "
-                         "is it truncated or of another format?") from exc
+        raise InputError(
+            f"{path}: cannot open as a ROS bag or MCAP file ({exc}); "
+            "is it truncated or of another format?"
+        ) from exc
     try:
         conns = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
         log.topics_seen.update(conns)
@@ -113,11 +129,15 @@ def read_bag(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...] = (),
                 else:
                     raise ConfigError(
                         f"{path}: topic {topic} has type {conns[topic]}, which navtool does not "
-                        f"read as {stream}; give [fields.{stream}] in a mapping file")
-        raws = {t: RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
-                for t, (s, _) in plan.items()}
-        stamp_path = {t: mapping.fields.get(s, {}).get("stamp", "header.stamp")
-                      for t, (s, _) in plan.items()}
+                        f"read as {stream}; give [fields.{stream}] in a mapping file"
+                    )
+        raws = {
+            t: RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
+            for t, (s, _) in plan.items()
+        }
+        stamp_path = {
+            t: mapping.fields.get(s, {}).get("stamp", "header.stamp") for t, (s, _) in plan.items()
+        }
         sel = [c for c in reader.connections if c.topic in plan]
         n = 0
         for conn, log_t, data in reader.messages(connections=sel):
@@ -141,8 +161,10 @@ def read_bag(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...] = (),
     except (ConfigError, TopicError):
         raise
     except Exception as exc:
-        raise InputError(f"{path}: error while reading messages ({type(exc).__name__}: {exc}); "
-                         "the file may be truncated or corrupt") from exc
+        raise InputError(
+            f"{path}: error while reading messages ({type(exc).__name__}: {exc}); "
+            "the file may be truncated or corrupt"
+        ) from exc
     finally:
         reader.close()
     if str(path).endswith(".mcap") and Path(path).is_file():

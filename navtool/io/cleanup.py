@@ -34,8 +34,12 @@ class CleanupReport:
 
     @property
     def changed(self) -> bool:
-        return bool(self.out_of_order or self.duplicates_exact or self.duplicate_stamps
-                    or self.dropped_invalid)
+        return bool(
+            self.out_of_order
+            or self.duplicates_exact
+            or self.duplicate_stamps
+            or self.dropped_invalid
+        )
 
     def summary(self) -> str:
         parts = [f"{self.count_in} in, {self.count_out} kept"]
@@ -48,15 +52,28 @@ class CleanupReport:
         return f"{self.topic}: " + ", ".join(parts)
 
     def as_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("topic", "count_in", "count_out", "out_of_order",
-                                               "duplicates_exact", "duplicate_stamps",
-                                               "dropped_invalid")} | {
-            "gaps": [[round(a, 3), round(b, 3)] for a, b in self.gaps]}
+        return {
+            k: getattr(self, k)
+            for k in (
+                "topic",
+                "count_in",
+                "count_out",
+                "out_of_order",
+                "duplicates_exact",
+                "duplicate_stamps",
+                "dropped_invalid",
+            )
+        } | {"gaps": [[round(a, 3), round(b, 3)] for a, b in self.gaps]}
 
 
-def clean(topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray], required: list[str],
-          drop_invalid: bool = False, t0_ns: int | None = None
-          ) -> tuple[np.ndarray, dict[str, np.ndarray], CleanupReport]:
+def clean(
+    topic: str,
+    t_ns: np.ndarray,
+    values: dict[str, np.ndarray],
+    required: list[str],
+    drop_invalid: bool = False,
+    t0_ns: int | None = None,
+) -> tuple[np.ndarray, dict[str, np.ndarray], CleanupReport]:
     """Clean one stream; returns (t_ns, values, report). ``values`` arrays have N rows."""
     t = np.asarray(t_ns, dtype=np.int64)
     rep = CleanupReport(topic=topic, count_in=len(t))
@@ -102,11 +119,12 @@ def clean(topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray], required:
     if same.any():
         idx = np.nonzero(same)[0]
         exact = np.ones(len(idx), bool)
-        for k, v in vals.items():
+        for v in vals.values():
             a = v.reshape(len(t), -1)
             if a.dtype.kind in "fc":
-                exact &= np.all((a[idx] == a[idx - 1]) | (np.isnan(a[idx]) & np.isnan(a[idx - 1])),
-                                axis=1)
+                exact &= np.all(
+                    (a[idx] == a[idx - 1]) | (np.isnan(a[idx]) & np.isnan(a[idx - 1])), axis=1
+                )
             else:
                 exact &= np.all(a[idx] == a[idx - 1], axis=1)
         rep.duplicates_exact = int(exact.sum())

@@ -78,7 +78,8 @@ class _Table:
         if name not in self.header:
             raise DataError(
                 f"{self.path}: column '{name}' ({what}) not found; columns are: "
-                + ", ".join(self.header[:30]))
+                + ", ".join(self.header[:30])
+            )
         raw = self.cells[:, self.header.index(name)]
         empty = raw == ""
         vals = np.full(len(raw), np.nan)
@@ -94,11 +95,18 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
         raise ConfigError(f"{tab.path}: mapping gives no time column for {what}")
     if "sec" in spec:
         s, es = tab.col(spec["sec"], f"{what} time seconds")
-        ns, en = tab.col(spec.get("nanosec", spec["sec"]), f"{what} time nanoseconds") \
-            if "nanosec" in spec else (np.zeros_like(s), np.zeros_like(es))
+        ns, en = (
+            tab.col(spec.get("nanosec", spec["sec"]), f"{what} time nanoseconds")
+            if "nanosec" in spec
+            else (np.zeros_like(s), np.zeros_like(es))
+        )
         empty = es | en
-        t = np.where(empty, 0, np.round(np.nan_to_num(s)).astype(np.int64) * 1_000_000_000
-                     + np.round(np.nan_to_num(ns)).astype(np.int64))
+        t = np.where(
+            empty,
+            0,
+            np.round(np.nan_to_num(s)).astype(np.int64) * 1_000_000_000
+            + np.round(np.nan_to_num(ns)).astype(np.int64),
+        )
         return t, empty
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
@@ -119,12 +127,18 @@ def _vec(tab: _Table, spec: Any, kind: str, what: str) -> tuple[np.ndarray, np.n
 def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
     """Read one CSV file with the ``[csv]`` mapping table into raw streams."""
     if not csv_map:
-        raise ConfigError(f"{path}: a CSV needs a column mapping: --mapping FILE.toml with a "
-                          "[csv] table (see the README, or built-ins 'xio' and 'neu_vn100')")
+        raise ConfigError(
+            f"{path}: a CSV needs a column mapping: --mapping FILE.toml with a "
+            "[csv] table (see the README, or built-ins 'xio' and 'neu_vn100')"
+        )
     tab = _Table(path, csv_map.get("delimiter", ","))
     log = RawLog(sources=[str(path)])
-    sensors = {"imu": ("accel", "gyro"), "mag": ("field",), "gnss": ("lat", "lon"),
-               "wheel": ("speed",)}
+    sensors = {
+        "imu": ("accel", "gyro"),
+        "mag": ("field",),
+        "gnss": ("lat", "lon"),
+        "wheel": ("speed",),
+    }
     for stream, needed in sensors.items():
         spec = csv_map.get(stream)
         if not spec:
@@ -133,9 +147,18 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
         cols: dict[str, np.ndarray] = {}
         present = np.zeros(len(t), bool)
         partial = np.zeros(len(t), bool)
-        kinds = {"accel": "accel", "gyro": "gyro", "field": "mag", "speed": "speed",
-                 "steering": "angle", "orientation": "", "lat": "", "lon": "", "alt": "",
-                 "sats": ""}
+        kinds = {
+            "accel": "accel",
+            "gyro": "gyro",
+            "field": "mag",
+            "speed": "speed",
+            "steering": "angle",
+            "orientation": "",
+            "lat": "",
+            "lon": "",
+            "alt": "",
+            "sats": "",
+        }
         for key, kind in kinds.items():
             if key not in spec:
                 continue
@@ -171,8 +194,13 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             changed = np.r_[True, np.any(f[1:] != f[:-1], axis=1)]
             # held rows are copies of the previous reading, not new samples
             rows &= changed | ~np.all(np.isfinite(f), axis=1)
-        raw = RawStream(stream=stream, topic=f"{path.name}:{stream}", msgtype="csv",
-                        source=str(path), frame_id=spec.get("frame_id", ""))
+        raw = RawStream(
+            stream=stream,
+            topic=f"{path.name}:{stream}",
+            msgtype="csv",
+            source=str(path),
+            frame_id=spec.get("frame_id", ""),
+        )
         raw.t_ns = t[rows]
         raw.cols = _canonical(stream, {k: v[rows] for k, v in cols.items()}, spec)
         if len(raw.t_ns):
@@ -194,8 +222,14 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
         s = float(spec.get("sigma_m", 2.5))
         cov = np.tile(np.diag([s * s, s * s, (2 * s) ** 2]), (n, 1, 1))
         sats = c.get("sats", np.full(n, -1.0))
-        return {"lat": c["lat"], "lon": c["lon"], "alt": c.get("alt", np.zeros(n)), "cov": cov,
-                "status": np.zeros(n), "sats": np.nan_to_num(sats, nan=-1.0)}
+        return {
+            "lat": c["lat"],
+            "lon": c["lon"],
+            "alt": c.get("alt", np.zeros(n)),
+            "cov": cov,
+            "status": np.zeros(n),
+            "sats": np.nan_to_num(sats, nan=-1.0),
+        }
     out = {"speed": c["speed"]}
     if "steering" in c:
         out["steering"] = c["steering"]

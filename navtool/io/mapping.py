@@ -66,9 +66,14 @@ class Mapping:
         unknown = set(d) - {"topics", "fields", "units", "time", "csv"}
         if unknown:
             raise ConfigError(f"mapping {p}: unknown sections {sorted(unknown)}")
-        m = cls(topics=dict(d.get("topics", {})), fields=dict(d.get("fields", {})),
-                units=dict(d.get("units", {})), time=d.get("time", "header"),
-                csv=d.get("csv"), source=str(p))
+        m = cls(
+            topics=dict(d.get("topics", {})),
+            fields=dict(d.get("fields", {})),
+            units=dict(d.get("units", {})),
+            time=d.get("time", "header"),
+            csv=d.get("csv"),
+            source=str(p),
+        )
         m._check()
         return m
 

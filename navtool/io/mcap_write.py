@@ -32,8 +32,9 @@ class McapOut:
 
     def __enter__(self) -> McapOut:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp",
-                                         dir=self.path.parent)
+        fd, self._tmp = tempfile.mkstemp(
+            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
+        )
         self._fh = os.fdopen(fd, "wb")
         self._w = Writer(self._fh, compression=CompressionType.ZSTD)
         self._w.start(profile="ros2", library="navtool")
@@ -57,20 +58,30 @@ class McapOut:
             )
         return self._channels[key]
 
-    def write_raw(self, topic: str, msgtype: str, log_time_ns: int, data: bytes,
-                  publish_time_ns: int | None = None, definition: str | None = None) -> None:
+    def write_raw(
+        self,
+        topic: str,
+        msgtype: str,
+        log_time_ns: int,
+        data: bytes,
+        publish_time_ns: int | None = None,
+        definition: str | None = None,
+    ) -> None:
         cid = self.channel(topic, msgtype, definition)
         seq = self._seq.get(cid, 0)
         self._seq[cid] = seq + 1
-        self._w.add_message(channel_id=cid, log_time=int(log_time_ns), data=data,
-                            publish_time=int(publish_time_ns if publish_time_ns is not None
-                                             else log_time_ns), sequence=seq)
+        self._w.add_message(
+            channel_id=cid,
+            log_time=int(log_time_ns),
+            data=data,
+            publish_time=int(publish_time_ns if publish_time_ns is not None else log_time_ns),
+            sequence=seq,
+        )
 
     def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
         self.write_raw(topic, msgtype, log_time_ns, bytes(self.ts.serialize_cdr(msg, msgtype)))
 
-    def write_many(self, topic: str, msgtype: str,
-                   items: Iterable[tuple[int, Any]]) -> None:
+    def write_many(self, topic: str, msgtype: str, items: Iterable[tuple[int, Any]]) -> None:
         for t, msg in items:
             self.write(topic, msgtype, t, msg)
 
@@ -78,8 +89,13 @@ class McapOut:
         self._w.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
 
     def attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int = 0) -> None:
-        self._w.add_attachment(create_time=int(log_time_ns), log_time=int(log_time_ns),
-                               name=name, media_type=media_type, data=data)
+        self._w.add_attachment(
+            create_time=int(log_time_ns),
+            log_time=int(log_time_ns),
+            name=name,
+            media_type=media_type,
+            data=data,
+        )
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
@@ -87,6 +103,9 @@ class McapOut:
                 self._w.finish()
             self._fh.close()
             if exc_type is None:
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(self._tmp, 0o666 & ~umask)  # mkstemp makes 0600
                 os.replace(self._tmp, self.path)
         finally:
             if self._tmp and os.path.exists(self._tmp):
@@ -98,5 +117,7 @@ def check_output_path(out: Path, inputs: Iterable[Path]) -> None:
     o = Path(out).resolve()
     for i in inputs:
         if Path(i).resolve() == o:
-            raise InputError(f"output {out} is also an input; inputs are never modified, "
-                             "choose another output name")
+            raise InputError(
+                f"output {out} is also an input; inputs are never modified, "
+                "choose another output name"
+            )

@@ -32,8 +32,13 @@ from navtool.model import (
 from navtool.progress import task
 
 DEFAULT_GNSS_SIGMA_M = 2.5
-_REQUIRED = {"imu": ["accel", "gyro"], "mag": ["field"], "gnss": [], "wheel": ["speed"],
-             "reference": ["pos", "quat"]}
+_REQUIRED = {
+    "imu": ["accel", "gyro"],
+    "mag": ["field"],
+    "gnss": [],
+    "wheel": ["speed"],
+    "reference": ["pos", "quat"],
+}
 
 
 def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
@@ -51,8 +56,11 @@ def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
     """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
     if raw.msgtype == "csv" or not units:
         return
-    table = {"imu": {"accel": "accel", "gyro": "gyro"}, "mag": {"field": "mag"},
-             "wheel": {"speed": "speed", "steering": "angle"}}
+    table = {
+        "imu": {"accel": "accel", "gyro": "gyro"},
+        "mag": {"field": "mag"},
+        "wheel": {"speed": "speed", "steering": "angle"},
+    }
     for col, kind in table.get(raw.stream, {}).items():
         unit = units.get(col) or units.get(kind)
         if unit and col in raw.cols:
@@ -82,9 +90,13 @@ def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np
     raise TopicError(f"{stream}: inputs carry different fields ({[sorted(k) for k in keys]})")
 
 
-def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | None = None,
-                   msg_dirs: tuple[str, ...] = (), drop_invalid: bool = False,
-                   require: tuple[str, ...] = ()) -> Recording:
+def read_recording(
+    inputs: list[str | Path] | str | Path,
+    mapping: Mapping | None = None,
+    msg_dirs: tuple[str, ...] = (),
+    drop_invalid: bool = False,
+    require: tuple[str, ...] = (),
+) -> Recording:
     """Read one or more logs (ROS 1 bag, ROS 2 bag, MCAP, CSV) into one cleaned Recording.
 
     ``require`` names streams that must be present (e.g. ``("imu",)``): a clear TopicError
@@ -101,8 +113,10 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
         topics_seen.update(lg.topics_seen)
     for s, topic in mapping.topics.items():
         if topics_seen and topic not in topics_seen:
-            raise TopicError(f"--topic {s}={topic}: no such topic in {', '.join(map(str, paths))}; "
-                             f"topics are: {', '.join(sorted(topics_seen)) or 'none'}")
+            raise TopicError(
+                f"--topic {s}={topic}: no such topic in {', '.join(map(str, paths))}; "
+                f"topics are: {', '.join(sorted(topics_seen)) or 'none'}"
+            )
     metadata: dict[str, dict[str, str]] = {}
     for lg in logs:
         metadata.update(lg.metadata)
@@ -113,9 +127,11 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
             _unit_scale(r, mapping.units)
             by_stream.setdefault(r.stream, []).append(r)
     if not by_stream:
-        raise TopicError(f"{', '.join(map(str, paths))}: no IMU, magnetometer, GNSS, wheel or "
-                         f"odometry topic found (topics: {', '.join(sorted(topics_seen)) or 'none'})"
-                         "; name them with --topic STREAM=TOPIC")
+        raise TopicError(
+            f"{', '.join(map(str, paths))}: no IMU, magnetometer, GNSS, wheel or "
+            f"odometry topic found (topics: {', '.join(sorted(topics_seen)) or 'none'})"
+            "; name them with --topic STREAM=TOPIC"
+        )
     t0 = min(int(np.min(r.t_ns)) for rs in by_stream.values() for r in rs if len(r.t_ns))
 
     reports: list[CleanupReport] = []
@@ -134,9 +150,14 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
     if "imu" in cleaned:
         t, c, raws = cleaned["imu"]
         q = c.get("quat")
-        streams["imu"] = ImuSamples(t, c["accel"], c["gyro"],
-                                    q if q is not None and np.isfinite(q).any() else None,
-                                    frame_id=raws[0].frame_id, topic=raws[0].topic)
+        streams["imu"] = ImuSamples(
+            t,
+            c["accel"],
+            c["gyro"],
+            q if q is not None and np.isfinite(q).any() else None,
+            frame_id=raws[0].frame_id,
+            topic=raws[0].topic,
+        )
     if "mag" in cleaned:
         t, c, raws = cleaned["mag"]
         streams["mag"] = MagSamples(t, c["field"], frame_id=raws[0].frame_id, topic=raws[0].topic)
@@ -144,9 +165,14 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
         t, c, raws = cleaned["wheel"]
         yr = c.get("yaw_rate")
         yr = yr if yr is not None and np.all(np.isfinite(yr)) else None
-        streams["wheel"] = WheelOdometry(t, c["speed"], steering_rad=c.get("steering"),
-                                         yaw_rate_rps=yr, frame_id=raws[0].frame_id,
-                                         topic=raws[0].topic)
+        streams["wheel"] = WheelOdometry(
+            t,
+            c["speed"],
+            steering_rad=c.get("steering"),
+            yaw_rate_rps=yr,
+            frame_id=raws[0].frame_id,
+            topic=raws[0].topic,
+        )
     notes: list[str] = []
     if "gnss" in cleaned:
         t, c, raws = cleaned["gnss"]
@@ -155,14 +181,24 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
         if unknown.any():
             s = DEFAULT_GNSS_SIGMA_M
             cov[unknown] = np.diag([s * s, s * s, 4 * s * s])
-            notes.append(f"{raws[0].topic}: {int(unknown.sum())} fixes without covariance; "
-                         f"assumed σ = {s} m horizontal, {2 * s} m vertical")
+            notes.append(
+                f"{raws[0].topic}: {int(unknown.sum())} fixes without covariance; "
+                f"assumed σ = {s} m horizontal, {2 * s} m vertical"
+            )
         status = c["status"].astype(int)
         status[~np.isfinite(c["lat"]) | ~np.isfinite(c["lon"])] = -1
         sats = c["sats"].astype(int)
-        streams["gnss"] = GnssFixes(t, c["lat"], c["lon"], c["alt"], cov, status,
-                                    num_sats=sats if np.any(sats >= 0) else None,
-                                    frame_id=raws[0].frame_id, topic=raws[0].topic)
+        streams["gnss"] = GnssFixes(
+            t,
+            c["lat"],
+            c["lon"],
+            c["alt"],
+            cov,
+            status,
+            num_sats=sats if np.any(sats >= 0) else None,
+            frame_id=raws[0].frame_id,
+            topic=raws[0].topic,
+        )
 
     origin = None
     if "navtool.origin" in metadata:
@@ -182,17 +218,20 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
         reports.append(rep)
         if len(t) < 2:
             continue
-        vel = Rotation.from_quat(c["quat"]).apply(c["vel_b"])
-        references[r.topic] = Trajectory(t, c["pos"], vel, c["quat"], origin or Origin(0, 0, 0),
-                                         pos_cov_m2=None, name=r.topic)
+        vel = Rotation.from_quat(np.array(c["quat"])).apply(np.array(c["vel_b"]))
+        references[r.topic] = Trajectory(
+            t, c["pos"], vel, c["quat"], origin or Origin(0, 0, 0), pos_cov_m2=None, name=r.topic
+        )
         if origin is None:
             notes.append(f"{r.topic}: reference has no geodetic origin; lat/lon of it are unknown")
 
     for s in require:
         if s not in streams:
             listed = ", ".join(f"{k} [{v}]" for k, v in sorted(topics_seen.items())) or "none"
-            raise TopicError(f"{', '.join(map(str, paths))}: no {s} stream (topics: {listed}); "
-                             f"name it with --topic {s}=TOPIC")
+            raise TopicError(
+                f"{', '.join(map(str, paths))}: no {s} stream (topics: {listed}); "
+                f"name it with --topic {s}=TOPIC"
+            )
     provenance = {
         "sources": [str(p) for p in paths],
         "topics": {s: [r.topic for r in rs] for s, rs in by_stream.items()},
@@ -203,8 +242,9 @@ def read_recording(inputs: list[str | Path] | str | Path, mapping: Mapping | Non
         "cleanup": [r.as_dict() for r in reports],
         "notes": notes,
     }
-    return Recording(origin=origin, references=references, provenance=provenance,
-                     metadata=metadata, **streams)
+    return Recording(
+        origin=origin, references=references, provenance=provenance, metadata=metadata, **streams
+    )
 
 
 def cleanup_reports(rec: Recording) -> list[CleanupReport]:
@@ -239,8 +279,10 @@ def write_streams(out: McapOut, rec: Recording) -> None:
             out.write(topic, ty, t, m)
     if rec.origin is not None:
         o = rec.origin
-        out.metadata("navtool.origin", {"lat_deg": repr(o.lat_deg), "lon_deg": repr(o.lon_deg),
-                                        "alt_m": repr(o.alt_m)})
+        out.metadata(
+            "navtool.origin",
+            {"lat_deg": repr(o.lat_deg), "lon_deg": repr(o.lon_deg), "alt_m": repr(o.alt_m)},
+        )
 
 
 def write_recording(rec: Recording, path: str | Path, extra_metadata: dict | None = None) -> Path:
@@ -252,15 +294,18 @@ def write_recording(rec: Recording, path: str | Path, extra_metadata: dict | Non
     with McapOut(path) as out:
         write_streams(out, rec)
         prov = rec.provenance
-        out.metadata("navtool.ingest", {
-            "navtool_version": __version__,
-            "sources": json.dumps(prov.get("sources", [])),
-            "topics": json.dumps(prov.get("topics", {})),
-            "mapping": prov.get("mapping", ""),
-            "time": prov.get("time", "header"),
-            "cleanup": json.dumps(prov.get("cleanup", [])),
-            "notes": json.dumps(prov.get("notes", [])),
-        })
+        out.metadata(
+            "navtool.ingest",
+            {
+                "navtool_version": __version__,
+                "sources": json.dumps(prov.get("sources", [])),
+                "topics": json.dumps(prov.get("topics", {})),
+                "mapping": prov.get("mapping", ""),
+                "time": prov.get("time", "header"),
+                "cleanup": json.dumps(prov.get("cleanup", [])),
+                "notes": json.dumps(prov.get("notes", [])),
+            },
+        )
         for name, data in rec.metadata.items():
             if name not in ("navtool.ingest", "navtool.origin"):
                 out.metadata(name, data)

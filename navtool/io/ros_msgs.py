@@ -60,8 +60,9 @@ class MsgFactory:
 
     def stamp(self, t_ns: int):
         t = int(t_ns)
-        return self.T["builtin_interfaces/msg/Time"](sec=t // 1_000_000_000,
-                                                    nanosec=t % 1_000_000_000)
+        return self.T["builtin_interfaces/msg/Time"](
+            sec=t // 1_000_000_000, nanosec=t % 1_000_000_000
+        )
 
     def header(self, t_ns: int, frame: str):
         return self.T["std_msgs/msg/Header"](stamp=self.stamp(t_ns), frame_id=frame)
@@ -70,8 +71,9 @@ class MsgFactory:
         return self.T["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
 
     def quat(self, q):
-        return self.T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]),
-                                                      z=float(q[2]), w=float(q[3]))
+        return self.T["geometry_msgs/msg/Quaternion"](
+            x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+        )
 
     def point(self, p):
         return self.T["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2]))
@@ -89,11 +91,18 @@ def imu_msgs(f: MsgFactory, imu: ImuSamples) -> Iterator[tuple[int, Any]]:
         t = int(imu.t_ns[i])
         q = imu.quat_nb_xyzw[i] if has_q else (0.0, 0.0, 0.0, 1.0)
         q_ok = has_q and np.all(np.isfinite(q))
-        yield t, Imu(header=f.header(t, frame), orientation=f.quat(q if q_ok else (0, 0, 0, 1)),
-                     orientation_covariance=_ZERO9 if q_ok else _UNKNOWN9,
-                     angular_velocity=f.vec3(imu.gyro_b_rps[i]), angular_velocity_covariance=_ZERO9,
-                     linear_acceleration=f.vec3(imu.accel_b_mps2[i]),
-                     linear_acceleration_covariance=_ZERO9)
+        yield (
+            t,
+            Imu(
+                header=f.header(t, frame),
+                orientation=f.quat(q if q_ok else (0, 0, 0, 1)),
+                orientation_covariance=_ZERO9 if q_ok else _UNKNOWN9,
+                angular_velocity=f.vec3(imu.gyro_b_rps[i]),
+                angular_velocity_covariance=_ZERO9,
+                linear_acceleration=f.vec3(imu.accel_b_mps2[i]),
+                linear_acceleration_covariance=_ZERO9,
+            ),
+        )
 
 
 def mag_msgs(f: MsgFactory, mag: MagSamples) -> Iterator[tuple[int, Any]]:
@@ -101,54 +110,111 @@ def mag_msgs(f: MsgFactory, mag: MagSamples) -> Iterator[tuple[int, Any]]:
     frame = mag.frame_id or "imu_link"
     for i in range(len(mag)):
         t = int(mag.t_ns[i])
-        yield t, M(header=f.header(t, frame), magnetic_field=f.vec3(mag.field_b_T[i]),
-                   magnetic_field_covariance=_ZERO9)
+        yield (
+            t,
+            M(
+                header=f.header(t, frame),
+                magnetic_field=f.vec3(mag.field_b_T[i]),
+                magnetic_field_covariance=_ZERO9,
+            ),
+        )
 
 
 def navsatfix(f: MsgFactory, t: int, frame: str, lat, lon, alt, cov, status: int):
     st = f.T["sensor_msgs/msg/NavSatStatus"](status=int(status), service=1)
     c = np.asarray(cov, dtype=float).reshape(9)
     known = np.all(np.isfinite(c))
-    return f.T[NAVSATFIX](header=f.header(t, frame), status=st,
-                          latitude=float(lat), longitude=float(lon), altitude=float(alt),
-                          position_covariance=c if known else _ZERO9,
-                          position_covariance_type=3 if known else 0)
+    return f.T[NAVSATFIX](
+        header=f.header(t, frame),
+        status=st,
+        latitude=float(lat),
+        longitude=float(lon),
+        altitude=float(alt),
+        position_covariance=c if known else _ZERO9,
+        position_covariance_type=3 if known else 0,
+    )
 
 
 def gnss_msgs(f: MsgFactory, g: GnssFixes) -> Iterator[tuple[str, str, int, Any]]:
     frame = g.frame_id or "gnss"
     for i in range(len(g)):
         t = int(g.t_ns[i])
-        yield TOPIC_FIX, NAVSATFIX, t, navsatfix(f, t, frame, g.lat_deg[i], g.lon_deg[i],
-                                                 g.alt_m[i], g.pos_cov_m2[i], g.status[i])
+        yield (
+            TOPIC_FIX,
+            NAVSATFIX,
+            t,
+            navsatfix(
+                f, t, frame, g.lat_deg[i], g.lon_deg[i], g.alt_m[i], g.pos_cov_m2[i], g.status[i]
+            ),
+        )
         if g.num_sats is not None:
             st = f.T["gps_msgs/msg/GPSStatus"](
-                header=f.header(t, frame), satellites_used=max(int(g.num_sats[i]), 0),
+                header=f.header(t, frame),
+                satellites_used=max(int(g.num_sats[i]), 0),
                 satellite_used_prn=np.zeros(0, np.int32),
                 satellites_visible=max(int(g.num_sats[i]), 0),
                 satellite_visible_prn=np.zeros(0, np.int32),
                 satellite_visible_z=np.zeros(0, np.int32),
                 satellite_visible_azimuth=np.zeros(0, np.int32),
                 satellite_visible_snr=np.zeros(0, np.int32),
-                status=int(g.status[i]), motion_source=0, orientation_source=0,
-                position_source=1)
+                status=int(g.status[i]),
+                motion_source=0,
+                orientation_source=0,
+                position_source=1,
+            )
             z = 0.0
             c = g.pos_cov_m2[i]
-            yield TOPIC_GPSFIX, GPSFIX, t, f.T[GPSFIX](
-                header=f.header(t, frame), status=st, latitude=float(g.lat_deg[i]),
-                longitude=float(g.lon_deg[i]), altitude=float(g.alt_m[i]),
-                track=z, speed=z, climb=z, pitch=z, roll=z, dip=z, time=t * 1e-9, gdop=z,
-                pdop=z, hdop=z, vdop=z, tdop=z, err=z, err_horz=z, err_vert=z, err_track=z,
-                err_speed=z, err_climb=z, err_time=z, err_pitch=z, err_roll=z, err_dip=z,
-                position_covariance=np.nan_to_num(c.reshape(9)),
-                position_covariance_type=3 if np.all(np.isfinite(c)) else 0)
+            yield (
+                TOPIC_GPSFIX,
+                GPSFIX,
+                t,
+                f.T[GPSFIX](
+                    header=f.header(t, frame),
+                    status=st,
+                    latitude=float(g.lat_deg[i]),
+                    longitude=float(g.lon_deg[i]),
+                    altitude=float(g.alt_m[i]),
+                    track=z,
+                    speed=z,
+                    climb=z,
+                    pitch=z,
+                    roll=z,
+                    dip=z,
+                    time=t * 1e-9,
+                    gdop=z,
+                    pdop=z,
+                    hdop=z,
+                    vdop=z,
+                    tdop=z,
+                    err=z,
+                    err_horz=z,
+                    err_vert=z,
+                    err_track=z,
+                    err_speed=z,
+                    err_climb=z,
+                    err_time=z,
+                    err_pitch=z,
+                    err_roll=z,
+                    err_dip=z,
+                    position_covariance=np.nan_to_num(c.reshape(9)),
+                    position_covariance_type=3 if np.all(np.isfinite(c)) else 0,
+                ),
+            )
         if g.vel_n_mps is not None and np.all(np.isfinite(g.vel_n_mps[i])):
-            tw = f.T["geometry_msgs/msg/Twist"](linear=f.vec3(g.vel_n_mps[i]),
-                                                angular=f.vec3((0, 0, 0)))
-            yield TOPIC_GNSS_VEL, TWISTCOV, t, f.T[TWISTCOV](
-                header=f.header(t, "enu"),
-                twist=f.T["geometry_msgs/msg/TwistWithCovariance"](twist=tw,
-                                                                   covariance=np.zeros(36)))
+            tw = f.T["geometry_msgs/msg/Twist"](
+                linear=f.vec3(g.vel_n_mps[i]), angular=f.vec3((0, 0, 0))
+            )
+            yield (
+                TOPIC_GNSS_VEL,
+                TWISTCOV,
+                t,
+                f.T[TWISTCOV](
+                    header=f.header(t, "enu"),
+                    twist=f.T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=tw, covariance=np.zeros(36)
+                    ),
+                ),
+            )
 
 
 def wheel_msgs(f: MsgFactory, w: WheelOdometry) -> Iterator[tuple[str, str, int, Any]]:
@@ -158,20 +224,32 @@ def wheel_msgs(f: MsgFactory, w: WheelOdometry) -> Iterator[tuple[str, str, int,
         t = int(w.t_ns[i])
         if w.steering_rad is not None:
             d = f.T["ackermann_msgs/msg/AckermannDrive"](
-                steering_angle=float(w.steering_rad[i]), steering_angle_velocity=0.0,
-                speed=float(w.speed_mps[i]), acceleration=0.0, jerk=0.0)
-            yield TOPIC_ACKERMANN, ACKERMANN, t, f.T[ACKERMANN](header=f.header(t, frame),
-                                                                drive=d)
+                steering_angle=float(w.steering_rad[i]),
+                steering_angle_velocity=0.0,
+                speed=float(w.speed_mps[i]),
+                acceleration=0.0,
+                jerk=0.0,
+            )
+            yield TOPIC_ACKERMANN, ACKERMANN, t, f.T[ACKERMANN](header=f.header(t, frame), drive=d)
         if twist_needed:
             yr = float(w.yaw_rate_rps[i]) if w.yaw_rate_rps is not None else float("nan")
-            tw = f.T["geometry_msgs/msg/Twist"](linear=f.vec3((w.speed_mps[i], 0, 0)),
-                                                angular=f.vec3((0, 0, yr)))
+            tw = f.T["geometry_msgs/msg/Twist"](
+                linear=f.vec3((w.speed_mps[i], 0, 0)), angular=f.vec3((0, 0, yr))
+            )
             yield TOPIC_TWIST, TWIST, t, f.T[TWIST](header=f.header(t, frame), twist=tw)
         if w.wheel_speeds_mps is not None:
-            yield TOPIC_WHEELS, JOINTSTATE, t, f.T[JOINTSTATE](
-                header=f.header(t, frame), name=list(w.wheel_names),
-                position=np.zeros(0), velocity=np.asarray(w.wheel_speeds_mps[i], float),
-                effort=np.zeros(0))
+            yield (
+                TOPIC_WHEELS,
+                JOINTSTATE,
+                t,
+                f.T[JOINTSTATE](
+                    header=f.header(t, frame),
+                    name=list(w.wheel_names),
+                    position=np.zeros(0),
+                    velocity=np.asarray(w.wheel_speeds_mps[i], float),
+                    effort=np.zeros(0),
+                ),
+            )
 
 
 def _cov6(p_cov, a_cov):
@@ -183,35 +261,51 @@ def _cov6(p_cov, a_cov):
     return c.reshape(36)
 
 
-def odometry_msg(f: MsgFactory, traj: Trajectory, i: int, child: str = "base_link",
-                 frame: str = "map"):
-    """nav_msgs/Odometry: pose in ``frame`` (ENU), twist in the child (body) frame."""
-    from scipy.spatial.transform import Rotation
-
+def odometry_msg(
+    f: MsgFactory,
+    traj: Trajectory,
+    i: int,
+    vb: np.ndarray,
+    r_bn: np.ndarray,
+    child: str = "base_link",
+    frame: str = "map",
+):
+    """nav_msgs/Odometry: pose in ``frame`` (ENU), twist ``vb`` in the child (body) frame."""
     t = int(traj.t_ns[i])
     q = traj.quat_nb_xyzw[i]
-    vb = Rotation.from_quat(q).inv().apply(traj.vel_n_mps[i])
     pose = f.T["geometry_msgs/msg/Pose"](position=f.point(traj.pos_n_m[i]), orientation=f.quat(q))
     pcov = traj.pos_cov_m2[i] if traj.pos_cov_m2 is not None else None
     acov = traj.att_cov_rad2[i] if traj.att_cov_rad2 is not None else None
     tcov = np.zeros((6, 6))
     if traj.vel_cov_m2ps2 is not None:
-        r = Rotation.from_quat(q).inv().as_matrix()
-        tcov[:3, :3] = r @ traj.vel_cov_m2ps2[i] @ r.T
+        tcov[:3, :3] = r_bn @ traj.vel_cov_m2ps2[i] @ r_bn.T
     return f.T[ODOM](
-        header=f.header(t, frame), child_frame_id=child,
+        header=f.header(t, frame),
+        child_frame_id=child,
         pose=f.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=_cov6(pcov, acov)),
         twist=f.T["geometry_msgs/msg/TwistWithCovariance"](
             twist=f.T["geometry_msgs/msg/Twist"](linear=f.vec3(vb), angular=f.vec3((0, 0, 0))),
-            covariance=tcov.reshape(36)))
+            covariance=tcov.reshape(36),
+        ),
+    )
 
 
-def trajectory_msgs(f: MsgFactory, traj: Trajectory, odom_topic: str, fix_topic: str | None,
-                    child: str = "base_link") -> Iterator[tuple[str, str, int, Any]]:
+def trajectory_msgs(
+    f: MsgFactory,
+    traj: Trajectory,
+    odom_topic: str,
+    fix_topic: str | None,
+    child: str = "base_link",
+) -> Iterator[tuple[str, str, int, Any]]:
+    from scipy.spatial.transform import Rotation
+
     lat, lon, alt = enu_to_geodetic(traj.pos_n_m, traj.origin)
+    r_bn = Rotation.from_quat(np.array(traj.quat_nb_xyzw)).inv()
+    vb = r_bn.apply(np.array(traj.vel_n_mps))
+    m_bn = r_bn.as_matrix()
     for i in range(len(traj)):
         t = int(traj.t_ns[i])
-        yield odom_topic, ODOM, t, odometry_msg(f, traj, i, child)
+        yield odom_topic, ODOM, t, odometry_msg(f, traj, i, vb[i], m_bn[i], child)
         if fix_topic:
             cov = traj.pos_cov_m2[i] if traj.pos_cov_m2 is not None else np.full((3, 3), np.nan)
             yield fix_topic, NAVSATFIX, t, navsatfix(f, t, child, lat[i], lon[i], alt[i], cov, 0)
@@ -231,8 +325,11 @@ def _v(v) -> tuple[float, float, float]:
 def read_imu(m) -> dict:
     q = m.orientation
     qc = np.asarray(m.orientation_covariance)
-    qv = (q.x, q.y, q.z, q.w) if qc.size and qc[0] >= 0 and (q.x or q.y or q.z or q.w) \
+    qv = (
+        (q.x, q.y, q.z, q.w)
+        if qc.size and qc[0] >= 0 and (q.x or q.y or q.z or q.w)
         else (np.nan,) * 4
+    )
     return {"accel": _v(m.linear_acceleration), "gyro": _v(m.angular_velocity), "quat": qv}
 
 
@@ -244,8 +341,14 @@ def read_navsatfix(m) -> dict:
     cov = np.asarray(m.position_covariance, float).reshape(3, 3)
     if m.position_covariance_type == 0:
         cov = np.full((3, 3), np.nan)
-    return {"lat": m.latitude, "lon": m.longitude, "alt": m.altitude, "cov": cov,
-            "status": int(m.status.status), "sats": -1}
+    return {
+        "lat": m.latitude,
+        "lon": m.longitude,
+        "alt": m.altitude,
+        "cov": cov,
+        "status": int(m.status.status),
+        "sats": -1,
+    }
 
 
 def read_gpsfix(m) -> dict:
@@ -253,8 +356,14 @@ def read_gpsfix(m) -> dict:
     if m.position_covariance_type == 0:
         cov = np.full((3, 3), np.nan)
     st = int(m.status.status)
-    return {"lat": m.latitude, "lon": m.longitude, "alt": m.altitude, "cov": cov,
-            "status": -1 if st < -1 else min(st, 2), "sats": int(m.status.satellites_used)}
+    return {
+        "lat": m.latitude,
+        "lon": m.longitude,
+        "alt": m.altitude,
+        "cov": cov,
+        "status": -1 if st < -1 else min(st, 2),
+        "sats": int(m.status.satellites_used),
+    }
 
 
 def read_odom_as_wheel(m) -> dict:
@@ -280,6 +389,9 @@ def read_jointstate(m) -> dict:
 def read_odom_as_traj(m) -> dict:
     p = m.pose.pose.position
     q = m.pose.pose.orientation
-    return {"pos": (p.x, p.y, p.z), "quat": (q.x, q.y, q.z, q.w),
-            "vel_b": _v(m.twist.twist.linear),
-            "cov": np.asarray(m.pose.covariance, float).reshape(6, 6)[:3, :3]}
+    return {
+        "pos": (p.x, p.y, p.z),
+        "quat": (q.x, q.y, q.z, q.w),
+        "vel_b": _v(m.twist.twist.linear),
+        "cov": np.asarray(m.pose.covariance, float).reshape(6, 6)[:3, :3],
+    }

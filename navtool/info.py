@@ -1,0 +1,138 @@
+"""Per-stream summary of a recording and unit/axis sanity checks (``navtool info``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from navtool.model import Recording
+
+G = 9.80665
+
+
+@dataclass
+class StreamInfo:
+    stream: str
+    topic: str
+    msgtype: str
+    count: int
+    rate_hz: float
+    start_s: float
+    end_s: float
+    gaps: list[tuple[float, float]]
+
+
+def _static_mask(gyro: np.ndarray, accel: np.ndarray, win: int = 50) -> np.ndarray:
+    """Samples in windows whose accelerometer norm barely varies (the device at rest)."""
+    n = np.linalg.norm(accel, axis=1)
+    if len(n) < win * 2:
+        return np.ones(len(n), bool)
+    k = len(n) // win
+    s = n[: k * win].reshape(k, win).std(axis=1)
+    thr = max(np.percentile(s, 20) * 2, 1e-9)
+    m = np.repeat(s <= thr, win)
+    return np.r_[m, np.zeros(len(n) - len(m), bool)]
+
+
+def sanity_warnings(rec: Recording) -> list[str]:
+    """Heuristics that catch the common unit and axis mistakes of a mapping."""
+    w: list[str] = []
+    if rec.imu is not None and len(rec.imu) > 10:
+        a, g = np.asarray(rec.imu.accel_b_mps2), np.asarray(rec.imu.gyro_b_rps)
+        rest = _static_mask(g, a)
+        a_rest = a[rest] if rest.any() else a
+        norm = float(np.median(np.linalg.norm(a_rest, axis=1)))
+        topic = rec.imu.topic or "imu"
+        if 0.7 < norm < 1.3:
+            w.append(
+                f"{topic}: accelerometer magnitude at rest is {norm:.3f} m/s² ≈ 1: data look "
+                "like g; map the unit as 'g' (or [units] accel = \"g\")"
+            )
+        elif 500 < norm < 1500:
+            w.append(
+                f"{topic}: accelerometer magnitude at rest is {norm:.0f} ≈ 1000: data look "
+                "like mg; map the unit as 'mg'"
+            )
+        elif not 8.0 < norm < 11.5:
+            w.append(
+                f"{topic}: accelerometer magnitude at rest is {norm:.2f} m/s², not ≈ 9.81: "
+                "check the unit and scale"
+            )
+        else:
+            mz = float(np.median(a_rest[:, 2]))
+            if mz < -0.7 * norm:
+                w.append(
+                    f"{topic}: gravity reads on -z ({mz:.2f} m/s²) at rest: FRD/NED-like "
+                    'axes; navtool expects FLU (REP-103): map with axes = "frd"'
+                )
+        p99 = float(np.percentile(np.abs(g), 99))
+        if p99 > 10.0:
+            w.append(
+                f"{topic}: gyro values reach {p99:.1f} (99th percentile) ≫ 10 rad/s: data "
+                "look like deg/s; map the unit as 'deg/s'"
+            )
+    if rec.mag is not None and len(rec.mag):
+        n = float(np.median(np.linalg.norm(np.asarray(rec.mag.field_b_T), axis=1)))
+        topic = rec.mag.topic or "mag"
+        if 10 < n < 100:
+            w.append(
+                f"{topic}: magnetic field magnitude {n:.1f} ≈ 20–70: data look like µT, not "
+                "tesla; map the unit as 'uT'"
+            )
+        elif 0.1 < n < 1.0:
+            w.append(
+                f"{topic}: magnetic field magnitude {n:.2f}: data look like gauss; map the "
+                "unit as 'gauss'"
+            )
+        elif not 1e-5 < n < 1.2e-4:
+            w.append(
+                f"{topic}: magnetic field magnitude {n:.3g} T is far from the Earth's "
+                "25–65 µT: check the unit"
+            )
+    if rec.wheel is not None and len(rec.wheel):
+        vmax = float(np.max(np.abs(rec.wheel.speed_mps)))
+        if vmax > 70:
+            w.append(
+                f"{rec.wheel.topic or 'wheel'}: speed reaches {vmax:.0f} m/s: data look "
+                "like km/h; map the unit as 'km/h'"
+            )
+    return w
+
+
+def stream_infos(rec: Recording) -> list[StreamInfo]:
+    t0 = rec.t0_ns
+    types = rec.provenance.get("types", {})
+    cleanup = {c["topic"]: c for c in rec.provenance.get("cleanup", [])}
+    out = []
+    for name, s in rec.streams().items():
+        gaps = []
+        for c in cleanup.values():
+            if c["topic"].split("+")[0] == s.topic or c["topic"] == s.topic:
+                gaps = [tuple(g) for g in c["gaps"]]
+        out.append(
+            StreamInfo(
+                name,
+                s.topic,
+                "+".join(types.get(name, [])),
+                len(s),
+                s.rate_hz,
+                float(s.t_ns[0] - t0) * 1e-9,
+                float(s.t_ns[-1] - t0) * 1e-9,
+                gaps,
+            )
+        )
+    for name, r in rec.references.items():
+        out.append(
+            StreamInfo(
+                "reference",
+                name,
+                "nav_msgs/msg/Odometry",
+                len(r),
+                r.rate_hz,
+                float(r.t_ns[0] - t0) * 1e-9,
+                float(r.t_ns[-1] - t0) * 1e-9,
+                [],
+            )
+        )
+    return out

@@ -1,0 +1,54 @@
+"""Writing a Recording as a ROS 1 bag (to show and test that format), through rosbags."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from navtool.io.recording import write_streams
+from navtool.io.typestore import typestore
+from navtool.model import Recording
+
+
+class _Bag1Out:
+    """The subset of ``McapOut``'s interface that ``write_streams`` uses, for ROS 1 bags."""
+
+    def __init__(self, writer, ts):
+        self._w = writer
+        self.ts = ts
+        self._conns: dict[str, object] = {}
+
+    def write(self, topic: str, msgtype: str, log_time_ns: int, msg) -> None:
+        if topic not in self._conns:
+            self._conns[topic] = self._w.add_connection(topic, msgtype, typestore=self.ts)
+        self._w.write(self._conns[topic], int(log_time_ns), self.ts.serialize_ros1(msg, msgtype))
+
+    def write_many(self, topic, msgtype, items) -> None:
+        for t, m in items:
+            self.write(topic, msgtype, t, m)
+
+    def metadata(self, name, data) -> None:  # ROS 1 bags have no metadata records
+        pass
+
+
+def write_ros1_bag(rec: Recording, path: str | Path) -> Path:
+    """Write ``rec`` on the canonical topics as a ROS 1 bag (atomic rename)."""
+    from rosbags.rosbag1 import Writer
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".bag", dir=path.parent)
+    os.close(fd)
+    os.unlink(tmp)  # the rosbags writer refuses to overwrite
+    try:
+        w = Writer(Path(tmp))
+        w.set_compression(Writer.CompressionFormat.LZ4)  # rosbag's own chunk compression
+        with w:
+            write_streams(_Bag1Out(w, typestore()), rec)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path

@@ -1,0 +1,218 @@
+"""Ground-truth motion: a car drive under bicycle-model kinematics (straights, turns, stops,
+hills with pitch and roll) and the calibration sessions (tumble, turntable, sphere).
+
+All motion is sampled on a uniform grid; speeds and steering follow C²-smooth
+"smootherstep" transitions so that accelerations and angular rates are continuous.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from navtool.sim.profiles import Vehicle
+
+
+@dataclass
+class Motion:
+    """Truth of the vehicle frame on a uniform grid: time s, ENU position m of the frame
+    origin, body→ENU rotation, and (for drives) speed m/s and road-wheel steering rad."""
+
+    t_s: np.ndarray
+    pos_n_m: np.ndarray
+    rot_nv: Rotation
+    speed_mps: np.ndarray | None = None
+    steering_rad: np.ndarray | None = None
+    static: np.ndarray | None = None  # bool: truly at rest (for calibration sessions)
+
+
+def _smootherstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * x * (x * (6 * x - 15) + 10)
+
+
+def _profile(t: np.ndarray, steps: list[tuple[float, float, float]], v0: float = 0.0):
+    """Sum of smooth steps (start s, duration s, change)."""
+    out = np.full_like(t, v0)
+    for ts, dur, dv in steps:
+        out += dv * _smootherstep((t - ts) / max(dur, 1e-6))
+    return out
+
+
+def drive_script(
+    rng: np.random.Generator, duration_s: float, veh: Vehicle, start_static_s: float = 15.0
+):
+    """Random but seeded manoeuvres → (speed steps, steering steps, static windows)."""
+    sp: list[tuple[float, float, float]] = []
+    st: list[tuple[float, float, float]] = []
+    t = start_static_s
+    v = 0.0
+    stops = []
+    while t < duration_s - 30:
+        kind = rng.choice(["cruise", "turn", "stop", "curve"], p=[0.35, 0.3, 0.15, 0.2])
+        if v < 1.0 or kind == "cruise":
+            target = rng.uniform(8, 25)
+            dur = abs(target - v) / rng.uniform(1.0, 2.0)
+            sp.append((t, dur, target - v))
+            v = target
+            t += dur + rng.uniform(10, 40)
+        elif kind == "turn":
+            target = rng.uniform(5, 9)
+            dur = abs(target - v) / 1.5
+            sp.append((t, dur, target - v))
+            v = target
+            t += dur + 1
+            radius = rng.uniform(12, 30)
+            delta = np.arctan(veh.wheelbase_m / radius) * rng.choice([-1, 1])
+            ramp = 2.0
+            hold = max(np.pi / 2 * radius / v - ramp, 0.5)
+            st.append((t, ramp, delta))
+            st.append((t + ramp + hold, ramp, -delta))
+            t += 2 * ramp + hold + 2
+        elif kind == "curve":
+            radius = rng.uniform(150, 600)
+            delta = np.arctan(veh.wheelbase_m / radius) * rng.choice([-1, 1])
+            hold = rng.uniform(5, 25)
+            st.append((t, 4.0, delta))
+            st.append((t + 4 + hold, 4.0, -delta))
+            t += 8 + hold + 3
+        else:  # stop
+            dur = v / rng.uniform(1.5, 3.0)
+            sp.append((t, dur, -v))
+            wait = rng.uniform(4, 15)
+            stops.append((t + dur, t + dur + wait))
+            v = 0.0
+            t += dur + wait
+    if v > 0:
+        dur = v / 2.0
+        sp.append((min(t, duration_s - dur - 5), dur, -v))
+    return sp, st, stops
+
+
+def drive(
+    rng: np.random.Generator,
+    duration_s: float,
+    veh: Vehicle,
+    rate_hz: float = 100.0,
+    start_static_s: float = 15.0,
+    hills: bool = True,
+) -> Motion:
+    """A car drive of ``duration_s``: bicycle model at the rear axle, hills, body roll."""
+    dt = 1.0 / rate_hz
+    t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
+    sp, st, _ = drive_script(rng, duration_s, veh, start_static_s)
+    v = np.maximum(_profile(t, sp), 0.0)
+    delta = np.clip(_profile(t, st), -veh.max_steer_rad, veh.max_steer_rad)
+    yaw_rate = v / veh.wheelbase_m * np.tan(delta)  # thesis eq. 4.3
+    yaw0 = rng.uniform(-np.pi, np.pi)
+    yaw = yaw0 + np.r_[0, np.cumsum(0.5 * (yaw_rate[1:] + yaw_rate[:-1]) * dt)]
+    s = np.r_[0, np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)]
+    if hills:
+        lam = rng.uniform(400, 2500, 3)
+        grade_max = rng.uniform(0.01, 0.02, 3)
+        phase = rng.uniform(0, 2 * np.pi, 3)
+        amp = grade_max * lam / (2 * np.pi)
+        z = np.sum(
+            amp[:, None] * np.sin(2 * np.pi * s[None, :] / lam[:, None] + phase[:, None]), axis=0
+        )
+        z -= z[0]
+        grade = np.sum(
+            grade_max[:, None] * np.cos(2 * np.pi * s[None, :] / lam[:, None] + phase[:, None]),
+            axis=0,
+        )
+    else:
+        z = np.zeros_like(s)
+        grade = np.zeros_like(s)
+    pitch = np.arctan(grade)
+    vh = v * np.cos(pitch)
+    e = np.r_[0, np.cumsum(0.5 * (vh[1:] * np.cos(yaw[1:]) + vh[:-1] * np.cos(yaw[:-1])) * dt)]
+    n = np.r_[0, np.cumsum(0.5 * (vh[1:] * np.sin(yaw[1:]) + vh[:-1] * np.sin(yaw[:-1])) * dt)]
+    a_lat = v * yaw_rate
+    roll = 0.008 * a_lat  # suspension roll, ~0.5° per m/s² of lateral acceleration
+    # nose up is a negative rotation about y (left) in FLU
+    rot = Rotation.from_euler("ZYX", np.c_[yaw, -pitch, roll])
+    return Motion(t, np.c_[e, n, z], rot, v, delta, static=v < 1e-6)
+
+
+def circles(
+    rng: np.random.Generator,
+    laps: float,
+    veh: Vehicle,
+    radius_m: float = 20.0,
+    speed_mps: float = 6.0,
+    rate_hz: float = 100.0,
+) -> Motion:
+    """Constant-radius circles on flat ground (the thesis's magnetometer session, 10.3)."""
+    period = 2 * np.pi * radius_m / speed_mps
+    dur = 10 + 6 + laps * period + 10
+    dt = 1 / rate_hz
+    t = np.arange(int(dur * rate_hz) + 1) * dt
+    v = _profile(t, [(10, 6, speed_mps), (dur - 10, 4, -speed_mps)])
+    delta = np.full_like(t, np.arctan(veh.wheelbase_m / radius_m))
+    yaw_rate = v / veh.wheelbase_m * np.tan(delta)
+    yaw = (
+        rng.uniform(-np.pi, np.pi) + np.r_[0, np.cumsum(0.5 * (yaw_rate[1:] + yaw_rate[:-1]) * dt)]
+    )
+    e = np.r_[0, np.cumsum(0.5 * (v[1:] * np.cos(yaw[1:]) + v[:-1] * np.cos(yaw[:-1])) * dt)]
+    n = np.r_[0, np.cumsum(0.5 * (v[1:] * np.sin(yaw[1:]) + v[:-1] * np.sin(yaw[:-1])) * dt)]
+    rot = Rotation.from_euler("ZYX", np.c_[yaw, np.zeros_like(t), 0.008 * v * yaw_rate])
+    return Motion(t, np.c_[e, n, np.zeros_like(t)], rot, v, delta, static=v < 1e-6)
+
+
+def pose_sequence(
+    rots: Rotation, hold_s: np.ndarray, move_s: np.ndarray, rate_hz: float = 100.0
+) -> Motion:
+    """Hold each orientation for ``hold_s``, moving between them in ``move_s`` (smooth slerp)."""
+    ts, rs, static = [], [], []
+    t = 0.0
+    dt = 1 / rate_hz
+    for i in range(len(rots)):
+        nh = int(hold_s[i] * rate_hz)
+        ts.append(t + np.arange(nh) * dt)
+        rs.append(np.repeat(rots[i].as_quat()[None], nh, axis=0))
+        static.append(np.ones(nh, bool))
+        t += nh * dt
+        if i + 1 < len(rots):
+            nm = int(move_s[i] * rate_hz)
+            x = _smootherstep(np.arange(nm) / nm)
+            sl = Slerp([0, 1], Rotation.from_quat([rots[i].as_quat(), rots[i + 1].as_quat()]))
+            ts.append(t + np.arange(nm) * dt)
+            rs.append(sl(x).as_quat())
+            static.append(np.zeros(nm, bool))
+            t += nm * dt
+    tt = np.concatenate(ts)
+    q = np.concatenate(rs)
+    st = np.concatenate(static)
+    st[1:-1] &= st[:-2] & st[2:]  # samples next to motion see it in the derivatives
+    return Motion(tt, np.zeros((len(tt), 3)), Rotation.from_quat(q), static=st)
+
+
+def tumble_rotations(rng: np.random.Generator, n_random: int = 12) -> Rotation:
+    """Six faces (±x, ±y, ±z up) then random orientations (imu_tk's multi-position session)."""
+    faces = Rotation.from_euler(
+        "xyz",
+        [[0, 0, 0], [180, 0, 0], [90, 0, 0], [-90, 0, 0], [0, 90, 0], [0, -90, 0]],
+        degrees=True,
+    )
+    rnd = Rotation.random(n_random, random_state=int(rng.integers(2**31)))
+    return Rotation.concatenate([faces, rnd])
+
+
+def turntable_rotations(angle_deg: float = 90.0) -> tuple[Rotation, list[str]]:
+    """Turns of a known angle about each body axis, forward and back (Analog Devices AN)."""
+    seq = []
+    labels = []
+    base = {
+        "z": Rotation.identity(),
+        "x": Rotation.from_euler("y", -90, degrees=True),
+        "y": Rotation.from_euler("x", 90, degrees=True),
+    }
+    for ax in "zxy":
+        b = base[ax]
+        # the device's ax-axis points up in b; turning about world up turns about it
+        for ang in (0.0, angle_deg, 0.0):
+            seq.append(Rotation.from_euler("z", ang, degrees=True) * b)
+            labels.append(ax)
+    return Rotation.concatenate(seq), labels

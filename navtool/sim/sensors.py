@@ -1,0 +1,198 @@
+"""Sensor models: truth motion → raw IMU, magnetometer, wheel and GNSS streams.
+
+IMU (at the lever arm, through the mounting rotation): specific force
+``f_b = R_bn (a_n − g_n(p) + 2 Ω_ie × v_n)`` and rate ``ω_ib_b = ω_nb_b + R_bn Ω_ie`` in the
+Earth-fixed ENU frame (the same mechanization ``navtool.nav`` integrates), then
+``raw = inv(M) @ true + offset + drift + noise``, saturation and quantization.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.geodesy import GravityField, earth_rate_n, enu_to_geodetic
+from navtool.model import GnssFixes, ImuSamples, MagSamples, Origin, Trajectory, WheelOdometry
+from navtool.sim.motion import Motion
+from navtool.sim.profiles import SensorProfile, TrueParams, Vehicle
+
+
+@dataclass(frozen=True)
+class EarthField:
+    """Geomagnetic field at the site: total intensity T, inclination and declination deg.
+    Default: Turin (WMM-2025 ≈ 46.9 µT, I ≈ 60.9°, D ≈ 3.3°)."""
+
+    total_T: float = 46.9e-6
+    inclination_deg: float = 60.9
+    declination_deg: float = 3.3
+
+    def vector_n(self) -> np.ndarray:
+        i, d = np.radians(self.inclination_deg), np.radians(self.declination_deg)
+        h = self.total_T * np.cos(i)
+        return np.array([h * np.sin(d), h * np.cos(d), -self.total_T * np.sin(i)])
+
+
+def _diff(x: np.ndarray, dt: float) -> np.ndarray:
+    return np.gradient(x, dt, axis=0)
+
+
+def imu_truth(m: Motion, origin: Origin, veh: Vehicle, mounting: Rotation):
+    """True specific force and angular rate in the IMU frame, and the IMU's rotation."""
+    dt = float(m.t_s[1] - m.t_s[0])
+    lever = np.asarray(veh.imu_lever_m)
+    p = m.pos_n_m + m.rot_nv.apply(lever)
+    rot_nb = m.rot_nv * mounting
+    v = _diff(p, dt)
+    a = _diff(v, dt)
+    g = GravityField(origin)(p)
+    om = earth_rate_n(origin)
+    f_n = a - g + 2 * np.cross(om, v)
+    f_b = rot_nb.inv().apply(f_n)
+    # body rate from central differences of the attitude, + Earth rate seen in the body
+    q = rot_nb
+    w = np.zeros((len(m.t_s), 3))
+    rel = (q[:-2].inv() * q[2:]).as_rotvec() / (2 * dt)
+    w[1:-1] = rel
+    w[0] = (q[0].inv() * q[1]).as_rotvec() / dt
+    w[-1] = (q[-2].inv() * q[-1]).as_rotvec() / dt
+    w_b = w + rot_nb.inv().apply(om)
+    return f_b, w_b, rot_nb, p, v
+
+
+def imu_samples(
+    rng, m: Motion, origin: Origin, veh: Vehicle, prof: SensorProfile, par: TrueParams, t0_ns: int
+) -> tuple[ImuSamples, dict]:
+    mounting = Rotation.from_quat(par.mounting_xyzw)
+    f_b, w_b, rot_nb, _, _ = imu_truth(m, origin, veh, mounting)
+    n = len(m.t_s)
+    dt = float(m.t_s[1] - m.t_s[0])
+    rate = 1 / dt
+    a_drift = np.cumsum(rng.normal(0, prof.accel_bias_rw_mps2_rts * np.sqrt(dt), (n, 3)), axis=0)
+    g_drift = np.cumsum(rng.normal(0, prof.gyro_bias_rw_rps_rts * np.sqrt(dt), (n, 3)), axis=0)
+    acc = (
+        f_b @ np.linalg.inv(par.accel_matrix).T
+        + par.accel_offset_mps2
+        + a_drift
+        + rng.normal(0, prof.accel_nd_mps2_rthz * np.sqrt(rate), (n, 3))
+    )
+    gyr = (
+        w_b @ np.linalg.inv(par.gyro_matrix).T
+        + par.gyro_bias_rps
+        + g_drift
+        + rng.normal(0, prof.gyro_nd_rps_rthz * np.sqrt(rate), (n, 3))
+    )
+    sat = {
+        "accel": int(np.sum(np.abs(acc) > prof.accel_range_mps2)),
+        "gyro": int(np.sum(np.abs(gyr) > prof.gyro_range_rps)),
+    }
+    acc = np.clip(acc, -prof.accel_range_mps2, prof.accel_range_mps2)
+    gyr = np.clip(gyr, -prof.gyro_range_rps, prof.gyro_range_rps)
+    acc = np.round(acc / prof.accel_lsb_mps2) * prof.accel_lsb_mps2
+    gyr = np.round(gyr / prof.gyro_lsb_rps) * prof.gyro_lsb_rps
+    t_ns = t0_ns + np.round(m.t_s * 1e9).astype(np.int64)
+    extra = {
+        "saturated": sat,
+        "accel_bias_drift_end": a_drift[-1].tolist(),
+        "gyro_bias_drift_end": g_drift[-1].tolist(),
+        "gyro_bias_drift_rms": float(np.sqrt(np.mean(g_drift**2))),
+    }
+    return ImuSamples(t_ns, acc, gyr, frame_id="imu_link", topic="/imu"), extra
+
+
+def mag_samples(
+    rng,
+    m: Motion,
+    veh: Vehicle,
+    prof: SensorProfile,
+    par: TrueParams,
+    t0_ns: int,
+    field: EarthField,
+) -> MagSamples:
+    mounting = Rotation.from_quat(par.mounting_xyzw)
+    step = max(int(round((1 / (m.t_s[1] - m.t_s[0])) / prof.mag_rate_hz)), 1)
+    idx = np.arange(0, len(m.t_s), step)
+    rot_nb = (m.rot_nv * mounting)[idx]
+    b = rot_nb.inv().apply(field.vector_n())
+    raw = b @ np.linalg.inv(par.mag_soft_iron).T + par.mag_hard_iron_T
+    raw += rng.normal(0, prof.mag_noise_T, raw.shape)
+    t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
+    return MagSamples(t_ns, raw, frame_id="imu_link", topic="/mag")
+
+
+def wheel_samples(
+    rng, m: Motion, prof: SensorProfile, par: TrueParams, t0_ns: int
+) -> WheelOdometry:
+    step = max(int(round((1 / (m.t_s[1] - m.t_s[0])) / prof.wheel_rate_hz)), 1)
+    idx = np.arange(0, len(m.t_s), step)
+    v = m.speed_mps[idx] * par.odo_scale + rng.normal(0, prof.wheel_noise_mps, len(idx))
+    v = np.where(m.speed_mps[idx] < 1e-6, 0.0, v)  # a stopped wheel reads exactly zero
+    v = np.round(v / prof.wheel_quant_mps) * prof.wheel_quant_mps
+    d = (
+        m.steering_rad[idx]
+        + par.steering_offset_rad
+        + rng.normal(0, prof.steering_noise_rad, len(idx))
+    )
+    t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
+    return WheelOdometry(t_ns, v, steering_rad=d, frame_id="base_link", topic="/wheel")
+
+
+def gnss_samples(
+    rng,
+    m: Motion,
+    origin: Origin,
+    veh: Vehicle,
+    prof: SensorProfile,
+    outages: list[tuple[float, float]],
+    t0_ns: int,
+) -> tuple[GnssFixes, dict]:
+    """1 Hz fixes at the antenna; outage windows give no-fix or < 4-satellite fixes; a small
+    fraction of the rest are multipath outliers (10–40 m) with an unchanged covariance."""
+    rate = 1 / (m.t_s[1] - m.t_s[0])
+    step = max(int(round(rate / prof.gnss_rate_hz)), 1)
+    idx = np.arange(0, len(m.t_s), step)
+    t = m.t_s[idx]
+    p = m.pos_n_m[idx] + m.rot_nv[idx].apply(np.asarray(veh.gnss_lever_m))
+    sh, sv = prof.gnss_sigma_h_m, prof.gnss_sigma_v_m
+    err = rng.normal(0, 1, (len(idx), 3)) * [sh, sh, sv]
+    sats = rng.integers(7, 13, len(idx)).astype(np.int16)
+    status = np.zeros(len(idx), np.int8)
+    in_out = np.zeros(len(idx), bool)
+    for a, d in outages:
+        in_out |= (t >= a) & (t < a + d)
+    degraded = in_out & (rng.random(len(idx)) < 0.4)
+    nofix = in_out & ~degraded
+    sats[in_out] = rng.integers(0, 4, int(in_out.sum()))
+    err[degraded] += rng.normal(0, 15, (int(degraded.sum()), 3))
+    status[nofix] = -1
+    outlier = ~in_out & (rng.random(len(idx)) < prof.gnss_outlier_prob)
+    ang = rng.uniform(0, 2 * np.pi, int(outlier.sum()))
+    mag = rng.uniform(10, 40, int(outlier.sum()))
+    err[outlier, 0] += mag * np.cos(ang)
+    err[outlier, 1] += mag * np.sin(ang)
+    lat, lon, alt = enu_to_geodetic(p + err, origin)
+    lat[nofix] = np.nan
+    lon[nofix] = np.nan
+    alt[nofix] = np.nan
+    cov = np.tile(np.diag([sh * sh, sh * sh, sv * sv]), (len(idx), 1, 1))
+    t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
+    g = GnssFixes(
+        t_ns, lat, lon, alt, cov, status, num_sats=sats, frame_id="gnss", topic="/gnss/fix"
+    )
+    return g, {
+        "outliers": int(outlier.sum()),
+        "degraded": int(degraded.sum()),
+        "nofix": int(nofix.sum()),
+    }
+
+
+def truth_trajectory(m: Motion, origin: Origin, t0_ns: int, decimate: int = 10) -> Trajectory:
+    """Vehicle-frame truth (base_link = rear-axle centre) as ``/ground_truth/odom``."""
+    dt = float(m.t_s[1] - m.t_s[0])
+    v = _diff(m.pos_n_m, dt)
+    idx = np.arange(0, len(m.t_s), decimate)
+    t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
+    return Trajectory(
+        t_ns, m.pos_n_m[idx], v[idx], m.rot_nv[idx].as_quat(), origin, name="/ground_truth/odom"
+    )

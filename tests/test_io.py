@@ -1,0 +1,250 @@
+"""Ingest of real logs and round trips through the canonical MCAP, read back with the mcap
+library's own reader and with rosbags; and the bad inputs a user meets."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import JACKAL, NEU, XIO
+
+from navtool.errors import DataError, TopicError
+from navtool.io import Mapping, read_recording, write_recording
+from navtool.io.bag1 import write_ros1_bag
+from navtool.model import Recording, WheelOdometry
+from navtool.sim import simulate
+
+
+def mcap_counts(path: Path) -> Counter:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        return Counter(ch.topic for _, ch, _ in r.iter_messages())
+
+
+def rosbags_counts(path: Path) -> Counter:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as r:
+        return Counter({c.topic: c.msgcount for c in r.connections})
+
+
+def test_jackal_bag_ingest_round_trip(tmp_path, cli):
+    rec = read_recording(JACKAL)
+    assert len(rec.imu) == 3061 and len(rec.wheel) == 3060
+    assert rec.imu.frame_id == "base_link"
+    assert rec.imu.t_ns[0] == 47_580_000_000  # relative (non-epoch) stamps kept as they are
+    out = tmp_path / "jackal.mcap"
+    r = cli("ingest", JACKAL, "-o", out)
+    assert r.code == 0, r.err
+    c = mcap_counts(out)
+    assert c["/imu"] == 3061 and c["/wheel/twist"] == 3060
+    assert rosbags_counts(out)["/imu"] == 3061
+    back = read_recording(out)
+    np.testing.assert_array_equal(back.imu.t_ns, rec.imu.t_ns)
+    np.testing.assert_allclose(back.imu.accel_b_mps2, rec.imu.accel_b_mps2, rtol=0, atol=0)
+    np.testing.assert_allclose(back.wheel.speed_mps, rec.wheel.speed_mps, atol=0)
+    np.testing.assert_allclose(back.wheel.yaw_rate_rps, rec.wheel.yaw_rate_rps, atol=0)
+    # first IMU sample as stored in the bag
+    np.testing.assert_allclose(
+        back.imu.accel_b_mps2[0], [-0.5942556862503618, 0.15657528786590588, 9.703827518410009]
+    )
+
+
+def test_mcap_metadata_record(tmp_path, cli):
+    from mcap.reader import make_reader
+
+    out = tmp_path / "j.mcap"
+    assert cli("ingest", JACKAL, "-o", out).code == 0
+    with open(out, "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert "navtool.ingest" in meta
+    assert "test2.bag" in meta["navtool.ingest"]["sources"]
+    assert meta["navtool.ingest"]["navtool_version"]
+
+
+def test_xio_csv(tmp_path):
+    rec = read_recording(XIO, Mapping.load("xio"))
+    assert len(rec.imu) == 13514
+    # g → m/s²: the device sits level at the start
+    assert np.linalg.norm(rec.imu.accel_b_mps2[0]) == pytest.approx(9.78, abs=0.05)
+    # deg/s → rad/s
+    assert rec.imu.gyro_b_rps[1, 1] == pytest.approx(np.radians(-0.3308571))
+    # µT → T, held values collapsed to real updates (first reading 15.3017 µT)
+    assert rec.mag.field_b_T[0, 0] == pytest.approx(15.3017e-6)
+    assert 1500 < len(rec.mag) < 4000
+    assert np.all(np.any(np.diff(rec.mag.field_b_T, axis=0) != 0, axis=1))
+    out = write_recording(rec, tmp_path / "xio.mcap")
+    c = mcap_counts(out)
+    assert c["/imu"] == 13514 and c["/mag"] == len(rec.mag)
+    back = read_recording(out)
+    np.testing.assert_allclose(back.mag.field_b_T, rec.mag.field_b_T, atol=0)
+
+
+def test_neu_csv_frd_axes_and_gnss(tmp_path):
+    rec = read_recording(NEU, Mapping.load("neu_vn100"))
+    assert len(rec.gnss) == 98 and len(rec.imu) == len(rec.mag) == 3987
+    # FRD → FLU: gravity now reads on +z
+    assert np.median(rec.imu.accel_b_mps2[:200, 2]) == pytest.approx(10.18, abs=0.05)
+    assert rec.origin.lat_deg == pytest.approx(42.33774333)
+    # the orientation quaternion turned into ENU/FLU stays a unit quaternion
+    q = rec.imu.quat_nb_xyzw
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1, atol=1e-6)
+    back = read_recording(write_recording(rec, tmp_path / "neu.mcap"))
+    assert len(back.gnss) == 98
+    np.testing.assert_allclose(back.gnss.lat_deg, rec.gnss.lat_deg, atol=0)
+
+
+def test_sim_round_trip_mcap_and_ros1_bag(tmp_path):
+    rec = simulate("drive", seed=5, duration_s=120, n_outages=1, outage_s=(20, 30))
+    for out in (write_recording(rec, tmp_path / "d.mcap"), write_ros1_bag(rec, tmp_path / "d.bag")):
+        back = read_recording(out)
+        assert len(back.imu) == len(rec.imu)
+        np.testing.assert_allclose(back.imu.gyro_b_rps, rec.imu.gyro_b_rps, atol=0)
+        np.testing.assert_allclose(back.wheel.steering_rad, rec.wheel.steering_rad, atol=1e-6)
+        np.testing.assert_array_equal(back.gnss.num_sats, rec.gnss.num_sats)
+        np.testing.assert_array_equal(back.gnss.status, rec.gnss.status)
+        gt = back.references["/ground_truth/odom"]
+        np.testing.assert_allclose(
+            gt.pos_n_m, rec.references["/ground_truth/odom"].pos_n_m, atol=1e-9
+        )
+    assert rosbags_counts(tmp_path / "d.bag")["/imu"] == len(rec.imu)
+    assert back.origin is None or back.origin.lat_deg == pytest.approx(45.07)
+
+
+def test_several_inputs_merge(tmp_path):
+    rec = simulate("drive", seed=1, duration_s=60, n_outages=0)
+    a = write_recording(Recording(imu=rec.imu, origin=rec.origin), tmp_path / "imu.mcap")
+    b = write_recording(Recording(gnss=rec.gnss, wheel=rec.wheel), tmp_path / "rest.mcap")
+    both = read_recording([a, b])
+    assert len(both.imu) == len(rec.imu) and len(both.gnss) == len(rec.gnss)
+
+
+# ------------------------------------------------------------------ bad input
+
+
+def test_missing_file(cli, tmp_path):
+    r = cli("ingest", tmp_path / "nope.bag", "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "no such file" in r.err and "Traceback" not in r.err
+
+
+def test_truncated_mcap(cli, tmp_path):
+    rec = simulate("static", seed=1, duration_s=20)
+    full = write_recording(rec, tmp_path / "full.mcap").read_bytes()
+    bad = tmp_path / "trunc.mcap"
+    bad.write_bytes(full[: len(full) // 2])
+    r = cli("info", bad)
+    assert r.code == 2 and "trunc.mcap" in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
+def test_bag_without_imu(cli, tmp_path):
+    t = np.arange(10, dtype=np.int64) * 100_000_000
+    bag = write_ros1_bag(Recording(wheel=WheelOdometry(t, np.ones(10))), tmp_path / "odom.bag")
+    r = cli("ingest", bag, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "no imu stream" in r.err and "--topic imu=" in r.err
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_unknown_topic(cli, tmp_path):
+    r = cli("ingest", JACKAL, "-o", tmp_path / "o.mcap", "--topic", "imu=/does/not/exist")
+    assert r.code == 2 and "/does/not/exist" in r.err and "/imu/data" in r.err
+    r = cli("ingest", JACKAL, "-o", tmp_path / "o.mcap", "--topic", "imux=/imu/data")
+    assert r.code == 2 and "unknown stream name" in r.err
+
+
+def _csv(tmp_path, rows, header="t,ax,ay,az,gx,gy,gz"):
+    p = tmp_path / "log.csv"
+    p.write_text(header + "\n" + "\n".join(rows) + "\n")
+    m = tmp_path / "map.toml"
+    m.write_text(
+        '[csv]\ntime = { column = "t", unit = "s" }\n[csv.imu]\n'
+        'accel = { columns = ["ax", "ay", "az"] }\n'
+        'gyro = { columns = ["gx", "gy", "gz"] }\n'
+    )
+    return p, m
+
+
+def test_csv_missing_column(cli, tmp_path):
+    p, m = _csv(tmp_path, ["0,0,0,9.8,0,0,0"], header="t,ax,ay,az,gx,gy")
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "column 'gz'" in r.err
+
+
+def test_nan_values(cli, tmp_path):
+    rows = [f"{i * 0.01},0,0,9.8,0,0,0" for i in range(20)]
+    rows[7] = "0.07,nan,0,9.8,0,0,0"
+    p, m = _csv(tmp_path, rows)
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "NaN" in r.err and "--drop-invalid" in r.err
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap", "--drop-invalid")
+    assert r.code == 0 and "dropped invalid 1" in r.out
+    assert len(read_recording(tmp_path / "o.mcap").imu) == 19
+
+
+def test_time_backwards_small_is_sorted_and_reported(tmp_path):
+    rows = [f"{i * 0.01:.2f},0,0,9.8,{i},0,0" for i in range(20)]
+    rows[5], rows[6] = rows[6], rows[5]  # one late message
+    rows.insert(11, rows[10])  # exact duplicate
+    p, m = _csv(tmp_path, rows)
+    rec = read_recording(p, Mapping.load(m))
+    c = rec.provenance["cleanup"][0]
+    assert c["out_of_order"] == 1 and c["duplicates_exact"] == 1
+    assert len(rec.imu) == 20
+    np.testing.assert_allclose(rec.imu.gyro_b_rps[:, 0], np.arange(20))
+
+
+def test_time_backwards_clock_jump_is_an_error(cli, tmp_path):
+    rows = [f"{i * 0.01:.2f},0,0,9.8,0,0,0" for i in range(300)]
+    rows += [f"{i * 0.01:.2f},0,0,9.8,0,0,0" for i in range(300, 400)]
+    rows[200:] = [f"{(i - 150) * 0.01:.2f},0,0,9.8,0,0,0" for i in range(200, 400)]
+    p, m = _csv(tmp_path, rows)
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "time goes backwards by 1.490 s" in r.err and "log.csv" in r.err
+
+
+def test_gaps_are_listed(tmp_path):
+    rows = [f"{i * 0.01:.2f},0,0,9.8,0,0,0" for i in range(100)]
+    del rows[40:60]
+    p, m = _csv(tmp_path, rows)
+    rec = read_recording(p, Mapping.load(m))
+    gaps = rec.provenance["cleanup"][0]["gaps"]
+    assert len(gaps) == 1 and gaps[0][1] == pytest.approx(0.21, abs=1e-6)
+
+
+def test_output_never_overwrites_input(cli, tmp_path):
+    rec = simulate("static", seed=1, duration_s=5)
+    p = write_recording(rec, tmp_path / "a.mcap")
+    before = p.read_bytes()
+    r = cli("ingest", p, "-o", p)
+    assert r.code == 2 and "also an input" in r.err
+    assert p.read_bytes() == before
+
+
+def test_info_warns_g_units(cli, tmp_path):
+    m = tmp_path / "xio_si.toml"
+    text = (Path(__file__).parents[1] / "navtool/io/mappings/xio.toml").read_text()
+    m.write_text(text.replace('unit = "g"', 'unit = "m/s^2"'))
+    r = cli("info", XIO, "-m", m)
+    assert r.code == 0
+    assert "look like g" in r.err
+    r = cli("info", XIO, "-m", "xio")
+    assert "look like g" not in r.err
+
+
+def test_info_warns_frd_axes(cli, tmp_path):
+    m = tmp_path / "neu_flu.toml"
+    text = (Path(__file__).parents[1] / "navtool/io/mappings/neu_vn100.toml").read_text()
+    m.write_text(text.replace('axes = "frd"', 'axes = "flu"'))
+    r = cli("info", NEU, "-m", m)
+    assert "FRD/NED-like" in r.err
+
+
+def test_api_errors_are_typed():
+    with pytest.raises(TopicError):
+        read_recording(JACKAL, Mapping().with_topics(["imu=/x"]))
+    with pytest.raises(DataError):
+        read_recording(XIO, Mapping.load("neu_vn100"))
