@@ -120,6 +120,13 @@ class GravityField:
             - normal_gravity(origin.lat_deg - d, origin.alt_m)
         ) / (2 * np.radians(d) * m)
 
+    def at(self, p) -> np.ndarray:
+        """Scalar fast path of ``__call__`` for one (3,) position."""
+        e, nn, u = float(p[0]), float(p[1]), float(p[2])
+        h = u + 0.5 * (e * e / self._rn + nn * nn / self._rm)
+        g = self.g0 + self._dg_dh * h + self._dg_dn * nn
+        return np.array([-g * e / self._rn, -g * nn / self._rm, -g])
+
     def __call__(self, pos_n_m: np.ndarray) -> np.ndarray:
         p = np.asarray(pos_n_m, dtype=float)
         e, nn, u = p[..., 0], p[..., 1], p[..., 2]

@@ -8,7 +8,8 @@ sensitivity ±3 %, cross-axis ±2 %, range ±250 °/s; FXOS8700CQ magnetometer 0
 
 ``raw`` draws every error at datasheet size: what an uncalibrated device logs (calibration
 sessions). ``calibrated`` keeps the datasheet *noise* but leaves the residual errors a good
-calibration leaves (bias ~0.5 °/s and 5 mg, scale 0.3 %), with in-run bias drift: the
+calibration leaves (bias ~0.5 °/s and 5 mg, scale 0.3 %, hard iron 0.5 µT, soft iron
+0.5 %), with in-run bias drift: the
 default for drives, which the fusion filter must handle.
 """
 
@@ -46,8 +47,8 @@ class SensorProfile:
     gyro_lsb_rps: float = DEG / 131
     mag_rate_hz: float = 50.0
     mag_noise_T: float = 0.6e-6
-    mag_hard_iron_T: float = 10e-6
-    mag_soft_iron: float = 0.05
+    mag_hard_iron_T: float = 0.5e-6
+    mag_soft_iron: float = 0.005
     wheel_rate_hz: float = 10.0
     wheel_scale_error: float = 0.02  # bound
     wheel_noise_mps: float = 0.02

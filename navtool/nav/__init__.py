@@ -1,0 +1,154 @@
+"""Batch navigation: error-state EKF + RTS smoother (default), the thesis's method, and the
+component solutions (dead reckoning, IMU-only). ``fuse(rec, cfg)`` is the entry point."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.errors import DataError
+from navtool.model import Origin, Recording, Trajectory
+from navtool.nav.config import FuseConfig
+from navtool.nav.ekf import Ekf, rts_smooth
+from navtool.nav.init import initialize, static_intervals
+from navtool.nav.inputs import prepare
+from navtool.nav.preint import preintegrate
+from navtool.nav.solutions import (
+    dead_reckoning,
+    ins_only,
+    outage_windows,
+    to_ns,
+    vehicle_trajectory,
+)
+from navtool.progress import task
+
+__all__ = ["FuseConfig", "FuseResult", "fuse"]
+
+
+@dataclass
+class FuseResult:
+    """Solutions keyed by name (``fused`` = smoothed unless ``--no-smooth``, ``filter``,
+    ``dead_reckoning``, ``ins``, ``thesis``), estimated sensor states over time, GNSS outage
+    windows (s from ``t0_ns``), measurement statistics and the initialization."""
+
+    origin: Origin
+    t0_ns: int
+    method: str
+    solutions: dict[str, Trajectory]
+    states: dict[str, np.ndarray]
+    outages: list[dict]
+    counts: dict[str, dict[str, int]]
+    nis: dict[str, np.ndarray]
+    init: dict[str, Any]
+    warnings: list[str] = field(default_factory=list)
+
+
+def fuse(
+    rec: Recording,
+    cfg: FuseConfig | None = None,
+    calib=None,
+    method: str = "ekf",
+    smooth: bool = True,
+) -> FuseResult:
+    """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
+    cfg = cfg or FuseConfig()
+    warnings: list[str] = []
+    inp = prepare(rec, cfg, calib)
+    if rec.gnss is not None and not inp.has_gnss:
+        warnings.append(
+            f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
+            "< 4 satellites): dead-reckoning only; position is relative to the start"
+        )
+    if not inp.has_wheel:
+        warnings.append(
+            "no wheel odometry: the INS is aided by GNSS/magnetometer only, so "
+            "GNSS outages are bridged by the IMU alone (drift grows fast)"
+        )
+    if not inp.has_gnss and not inp.has_wheel:
+        warnings.append(
+            "neither GNSS nor wheel speed: an IMU-only solution drifts within "
+            "seconds; the result is for inspection only"
+        )
+    zero = np.zeros(3)
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
+    static = static_intervals(inp, pre, cfg)
+    cstate = calib.filter_prior() if calib is not None else None
+    x0, P0, info = initialize(inp, pre, static, cfg, cstate)
+    if np.linalg.norm(x0.bg) > 0.005:  # relinearize: first-order bias corrections suffice
+        pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, x0.ba, x0.bg)
+        lin_a, lin_g = (
+            np.broadcast_to(x0.ba, (len(pre.T), 3)),
+            np.broadcast_to(x0.bg, (len(pre.T), 3)),
+        )
+    else:
+        lin_a = lin_g = np.zeros((len(pre.T), 3))
+    if info.moving_start:
+        warnings.append(
+            "the log starts moving: roll/pitch from the first second of "
+            "accelerometer data and gyro bias unknown at first (converges later)"
+        )
+    ekf = Ekf(cfg, inp, pre, lin_a, lin_g)
+    with task("filtering", total=len(pre.T)) as upd:
+        run = ekf.run(x0, P0, static, upd)
+    l_imu = ekf.l_imu
+    sols: dict[str, Trajectory] = {}
+    filt = vehicle_trajectory(inp, run.x_post, run.P_post, run.omega_b, l_imu, "filter")
+    sols["filter"] = filt
+    xs, Ps = run.x_post, run.P_post
+    if smooth:
+        with task("smoothing"):
+            xs, Ps = rts_smooth(run)
+        sols["smoothed"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "smoothed")
+    sols["fused"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "fused")
+    # dead reckoning with the odometer scale and steering offset this drive calibrated
+    x_dr = x0.copy()
+    x_dr.k, x_dr.s = float(xs[-1, 21]), float(xs[-1, 22])
+    dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m)
+    if dr is not None:
+        sols["dead_reckoning"] = dr
+    idx, xi = ins_only(ekf, x0)
+    sols["ins"] = vehicle_trajectory(inp, xi, None, run.omega_b[idx], l_imu, "ins", idx)
+    if method == "thesis":
+        from navtool.nav.thesis import thesis_solution
+
+        sols["thesis"] = thesis_solution(rec, inp, x0, cfg)
+    elif method != "ekf":
+        raise DataError(f"unknown method '{method}': use ekf or thesis")
+
+    g = rec.gnss
+    outages = []
+    if g is not None and len(g):
+        outages = outage_windows(
+            inp, np.asarray(g.t_ns), g.has_fix, run.rejected_gnss_t, cfg.outages_s
+        )
+    mount = Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
+    states = {
+        "t_ns": to_ns(inp, inp.t_ep),
+        "accel_bias_mps2": xs[:, 15:18],
+        "gyro_bias_rps": xs[:, 18:21],
+        "odo_scale": xs[:, 21],
+        "steering_offset_rad": xs[:, 22],
+        "mounting_rpy_rad": mount,
+        "sigma_accel_bias_mps2": np.sqrt(np.diagonal(Ps[:, 9:12, 9:12], axis1=1, axis2=2)),
+        "sigma_gyro_bias_rps": np.sqrt(np.diagonal(Ps[:, 12:15, 12:15], axis1=1, axis2=2)),
+        "sigma_odo_scale": np.sqrt(Ps[:, 15, 15]),
+        "sigma_steering_offset_rad": np.sqrt(Ps[:, 16, 16]),
+    }
+    counts = dict(run.counts)
+    counts["gnss"]["masked"] = inp.gnss_masked
+    counts["gnss"]["no_fix"] = inp.gnss_nofix
+    nis = {k: np.array(v, float).reshape(-1, 3) for k, v in run.nis.items()}
+    init = {
+        "heading_source": info.heading_source,
+        "static_s": info.static_s,
+        "roll_deg": info.roll_deg,
+        "pitch_deg": info.pitch_deg,
+        "yaw_deg": info.yaw_deg,
+        "moving_start": info.moving_start,
+    }
+    return FuseResult(
+        inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings
+    )

@@ -1,0 +1,141 @@
+"""Fusion configuration: vehicle geometry, sensor noise, measurement switches.
+
+A ``vehicle.toml`` (all keys optional; defaults in brackets)::
+
+    [vehicle]
+    wheelbase_m = 2.7
+    steering_ratio = 1.0          # steering-wheel angle / road-wheel angle (1: road-wheel)
+    imu_lever_m = [1.2, 0.0, 0.5] # IMU position in the vehicle frame (FLU, rear-axle centre)
+    gnss_lever_m = [1.0, 0.0, 1.5]
+    imu_mounting_rpy_deg = [0, 0, 0]  # IMU→vehicle rotation prior (estimated by the filter)
+
+    [noise]                       # default: MPU-6050 datasheet (thesis ch. 10)
+    accel_nd_mps2_rthz = 0.0039
+    gyro_nd_rps_rthz = 8.7e-5
+    accel_bias_rw_mps2_rts = 1e-4
+    gyro_bias_rw_rps_rts = 1e-5
+    accel_bias_sigma_mps2 = 0.1   # initial uncertainty
+    gyro_bias_sigma_rps = 0.01
+    wheel_speed_sigma_mps = 0.05
+    nhc_sigma_mps = 0.05          # lateral/vertical velocity allowed by the constraint
+    steering_sigma_rad = 0.002
+    yaw_rate_model_sigma_rps = 0.005
+    mag_heading_sigma_deg = 5.0
+    gnss_sigma_floor_m = 0.3
+
+    [filter]
+    epoch_hz = 10.0               # propagation/update epochs (IMU is integrated in between)
+    gate_chi2_prob = 0.9995       # innovation gate per measurement
+    magnetic_declination_deg = 0.0
+    use_mag = true
+    use_steering = true
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navtool.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    wheelbase_m: float = 2.7
+    steering_ratio: float = 1.0
+    imu_lever_m: tuple[float, float, float] = (1.2, 0.0, 0.5)
+    gnss_lever_m: tuple[float, float, float] = (1.0, 0.0, 1.5)
+    imu_mounting_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Default: MPU-6050 datasheet densities (thesis tables 10.3, 10.7), with bias random walks
+    typical of consumer MEMS. Units in the names."""
+
+    accel_nd_mps2_rthz: float = 400e-6 * 9.80665
+    gyro_nd_rps_rthz: float = np.radians(0.005)
+    accel_bias_rw_mps2_rts: float = 1e-4
+    gyro_bias_rw_rps_rts: float = 1e-5
+    accel_bias_sigma_mps2: float = 0.1
+    gyro_bias_sigma_rps: float = np.radians(1.0)
+    wheel_speed_sigma_mps: float = 0.05
+    nhc_sigma_mps: float = 0.05
+    steering_sigma_rad: float = 0.002
+    yaw_rate_model_sigma_rps: float = 0.005
+    odo_scale_sigma: float = 0.03
+    steering_offset_sigma_rad: float = np.radians(1.0)
+    mounting_sigma_rad: float = np.radians(2.0)
+    mag_heading_sigma_deg: float = 5.0
+    gnss_sigma_floor_m: float = 0.3
+    zupt_sigma_mps: float = 0.01
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    epoch_hz: float = 10.0
+    gate_chi2_prob: float = 0.9995
+    magnetic_declination_deg: float = 0.0
+    use_mag: bool = True
+    use_steering: bool = True
+    use_wheel_yaw_rate: bool = True
+    smooth: bool = True
+
+
+@dataclass(frozen=True)
+class FuseConfig:
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    outages_s: tuple[tuple[float, float], ...] = ()  # masked GNSS windows (start, duration)
+    source: str = "defaults"
+
+    @classmethod
+    def load(cls, path: str | Path | None) -> FuseConfig:
+        if path is None:
+            return cls()
+        p = Path(path)
+        if not p.exists():
+            raise ConfigError(f"--config {p}: no such file")
+        try:
+            d = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"--config {p}: invalid TOML: {exc}") from exc
+        parts = {"vehicle": VehicleConfig, "noise": NoiseConfig, "filter": FilterConfig}
+        unknown = set(d) - set(parts)
+        if unknown:
+            raise ConfigError(f"--config {p}: unknown sections {sorted(unknown)}")
+        kw: dict[str, Any] = {}
+        for name, klass in parts.items():
+            sect = d.get(name, {})
+            names = {f.name for f in fields(klass)}
+            bad = set(sect) - names
+            if bad:
+                raise ConfigError(
+                    f"--config {p}: unknown keys in [{name}]: {sorted(bad)}; known: {sorted(names)}"
+                )
+            conv = {k: tuple(v) if isinstance(v, list) else v for k, v in sect.items()}
+            kw[name] = klass(**conv)
+        return cls(**kw, source=str(p))
+
+    def with_vehicle(self, **kw) -> FuseConfig:
+        kw = {k: v for k, v in kw.items() if v is not None}
+        return replace(self, vehicle=replace(self.vehicle, **kw)) if kw else self
+
+    def with_filter(self, **kw) -> FuseConfig:
+        kw = {k: v for k, v in kw.items() if v is not None}
+        return replace(self, filter=replace(self.filter, **kw)) if kw else self
+
+    def as_dict(self) -> dict:
+        from dataclasses import asdict
+
+        return asdict(self)

@@ -1,0 +1,180 @@
+"""Standstill detection and filter initialization.
+
+Roll and pitch come from the mean specific force at standstill (the thesis's gravity
+compensation, §10.1: the accelerometer measures −g at rest); heading from the tilt-compensated
+magnetometer, else from the GNSS course once the car drives straight (offline: the gyro
+carries it back to the start), else 0 (the map frame is then the start frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from navtool.geodesy import earth_rate_n
+from navtool.nav.config import FuseConfig
+from navtool.nav.ekf import BA, BG, K_, M_, NX, P_, S_, TH, V_, State
+from navtool.nav.inputs import NavInputs
+from navtool.nav.preint import Preintegrated
+from navtool.nav.so3 import exp, wrap
+
+
+@dataclass
+class InitInfo:
+    static_s: float
+    heading_source: str
+    roll_deg: float
+    pitch_deg: float
+    yaw_deg: float
+    moving_start: bool
+
+
+def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.ndarray:
+    """(M,) bool: the vehicle is at rest during the interval."""
+    rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+    sa = cfg.noise.accel_nd_mps2_rthz * np.sqrt(rate)
+    sg = cfg.noise.gyro_nd_rps_rthz * np.sqrt(rate)
+    quiet = (pre.accel_std < 4 * sa + 0.02) & (pre.gyro_std < 4 * sg + 0.002)
+    if inp.has_wheel:
+        sp = inp.speed
+        zero = (np.abs(np.nan_to_num(sp[:-1], nan=1.0)) < 1e-3) & (
+            np.abs(np.nan_to_num(sp[1:], nan=1.0)) < 1e-3
+        )
+        return zero & quiet
+    return quiet
+
+
+def _tilt(f: np.ndarray) -> np.ndarray:
+    roll = np.arctan2(f[1], f[2])
+    pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return ry @ rx
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def initialize(
+    inp: NavInputs,
+    pre: Preintegrated,
+    static: np.ndarray,
+    cfg: FuseConfig,
+    calib_state: dict | None = None,
+) -> tuple[State, np.ndarray, InitInfo]:
+    n = cfg.noise
+    v = cfg.vehicle
+    Rvb = exp(np.radians(np.asarray(v.imu_mounting_rpy_deg, float)))
+    if calib_state and calib_state.get("mounting") is not None:
+        Rvb = calib_state["mounting"]
+    k0 = calib_state.get("odo_scale", 1.0) if calib_state else 1.0
+    s0 = calib_state.get("steering_offset", 0.0) if calib_state else 0.0
+    # leading standstill
+    n_static = int(np.argmin(static)) if not static.all() else len(static)
+    moving_start = n_static == 0
+    last = (
+        inp.bounds[max(n_static, 1)]
+        if not moving_start
+        else inp.bounds[min(len(inp.bounds) - 1, int(np.searchsorted(inp.t_ep, 1.0)) + 1)]
+    )
+    f = inp.accel[:last].mean(axis=0)
+    w = inp.gyro[:last].mean(axis=0)
+    R0 = _tilt(f)  # yaw 0
+    source = "none (map frame = start frame)"
+    yaw = 0.0
+    mag_ok = np.isfinite(inp.mag[:, 0])
+    if inp.has_mag and mag_ok.any():
+        j = np.nonzero(mag_ok)[0][:5]
+        mb = np.nanmedian(inp.mag[j], axis=0)
+        mn = R0 @ mb
+        alpha0 = np.arctan2(mn[0], mn[1])
+        yaw = float(wrap(alpha0 - np.radians(cfg.filter.magnetic_declination_deg)))
+        source = "magnetometer"
+    if inp.has_gnss:
+        c = _gnss_course(inp, pre, R0)
+        if c is not None and source != "magnetometer":
+            yaw, source = c, "GNSS course"
+    R = _rz(yaw) @ R0
+    Om = earth_rate_n(inp.origin)
+    bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
+    if calib_state and calib_state.get("gyro_bias") is not None and moving_start:
+        bg0 = calib_state["gyro_bias"]
+    # position: first GNSS fix (minus the lever arm), else the origin of the map frame
+    p0 = np.zeros(3)
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    p_sig = 0.01
+    if len(j):
+        # at standstill: the median of the fixes (one multipath fix must not set the start)
+        js = j[inp.t_ep[j] <= max(inp.t_ep[n_static] if not moving_start else 0.0, 0.0)]
+        z0 = np.median(inp.gnss_z[js], axis=0) if len(js) >= 3 else inp.gnss_z[j[0]]
+        p0 = z0 - R @ (Rvb.T @ (np.asarray(v.gnss_lever_m) - v.imu_lever_m))
+        p_sig = float(np.sqrt(np.trace(inp.gnss_cov[j[0]]) / 3)) * (
+            1.0 / np.sqrt(len(js)) if len(js) >= 3 else 3.0
+        )
+    vel = np.zeros(3)
+    if moving_start and np.isfinite(inp.speed[0]):
+        vel = R @ (Rvb.T @ np.array([inp.speed[0] / k0, 0, 0]))
+    x = State(p0, vel, R, np.zeros(3), bg0, k0, s0, Rvb)
+    P = np.zeros((NX, NX))
+    sd = np.zeros(NX)
+    sd[P_] = p_sig
+    sd[V_] = 0.02 if not moving_start else 1.0
+    tilt_sig = np.radians(0.5 if not moving_start else 3.0)
+    yaw_sig = {"magnetometer": np.radians(10.0), "GNSS course": np.radians(3.0)}.get(
+        source, np.radians(0.01)
+    )
+    sd[TH] = [tilt_sig, tilt_sig, yaw_sig]
+    sd[BA] = n.accel_bias_sigma_mps2
+    cnt = max(last, 1)
+    rate = 1 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+    sd[BG] = (
+        n.gyro_nd_rps_rthz * np.sqrt(rate / cnt) + 2e-4
+        if not moving_start
+        else n.gyro_bias_sigma_rps
+    )
+    sd[K_] = n.odo_scale_sigma if not (calib_state and "odo_scale" in calib_state) else 0.003
+    sd[S_] = n.steering_offset_sigma_rad
+    sd[M_] = n.mounting_sigma_rad
+    P[np.diag_indices(NX)] = sd**2
+    rp = _euler(R)
+    info = InitInfo(
+        float(inp.t_ep[n_static]) if not moving_start else 0.0,
+        source,
+        np.degrees(rp[0]),
+        np.degrees(rp[1]),
+        np.degrees(rp[2]),
+        moving_start,
+    )
+    return x, P, info
+
+
+def _euler(R: np.ndarray) -> np.ndarray:
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    pitch = -np.arcsin(np.clip(R[2, 0], -1, 1))
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def _gnss_course(inp: NavInputs, pre: Preintegrated, R0: np.ndarray) -> float | None:
+    """Heading at the start from the first straight GNSS displacement, carried back by the
+    gyro's yaw increments (offline: the whole log is known)."""
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) < 3:
+        return None
+    # yaw increments of the body about the local vertical, per interval
+    dyaw = np.r_[0.0, np.cumsum((pre.gyro_mean @ R0.T)[:, 2] * pre.T)]
+    for a, b in zip(j[:-2], j[2:]):
+        d = inp.gnss_z[b] - inp.gnss_z[a]
+        dist = np.hypot(d[0], d[1])
+        dt = inp.t_ep[b] - inp.t_ep[a]
+        if dist < 8 or dt > 4 or dist / dt < 3:
+            continue
+        if abs(dyaw[b] - dyaw[a]) > np.radians(3):
+            continue  # turning: the course is not the heading
+        course = np.arctan2(d[1], d[0])
+        return float(wrap(course - 0.5 * (dyaw[a] + dyaw[b])))
+    return None

@@ -1,0 +1,179 @@
+"""Prepare a Recording for the filter: apply the calibration, choose the epochs, and attach
+every measurement to the epoch nearest its stamp (within one IMU period)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from navtool.errors import DataError, TopicError
+from navtool.geodesy import geodetic_to_enu
+from navtool.model import Origin, Recording, seconds
+from navtool.nav.config import FuseConfig
+
+
+@dataclass
+class NavInputs:
+    """Arrays the filter consumes. Times are float s from ``t0_ns``; ``bounds`` (M+1,) are IMU
+    sample indices of the epochs; per-epoch measurement arrays have M+1 rows (NaN = none)."""
+
+    t0_ns: int
+    origin: Origin
+    t_imu: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    bounds: np.ndarray
+    t_ep: np.ndarray
+    speed: np.ndarray  # (M+1,) measured wheel speed m/s
+    steer: np.ndarray  # (M+1,) road-wheel steering rad (ratio applied)
+    yaw_rate: np.ndarray  # (M+1,) source-reported yaw rate rad/s
+    gnss_z: np.ndarray  # (M+1, 3) ENU of the antenna
+    gnss_cov: np.ndarray  # (M+1, 3, 3)
+    gnss_dt: np.ndarray  # (M+1,) measurement time − epoch time, s
+    gnss_t_ns: np.ndarray  # (M+1,) int stamp (0 = none)
+    mag: np.ndarray  # (M+1, 3) calibrated field T
+    has_wheel: bool
+    has_steering: bool
+    has_gnss: bool
+    has_mag: bool
+    gnss_masked: int  # fixes removed by --gnss-outage
+    gnss_nofix: int  # fixes without a usable fix (status, < 4 satellites)
+
+
+def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
+    i = np.clip(np.searchsorted(t_grid, t), 1, len(t_grid) - 1)
+    left = t_grid[i - 1]
+    return np.where(np.abs(t - left) <= np.abs(t_grid[i] - t), i - 1, i)
+
+
+def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
+    if rec.imu is None or len(rec.imu) < 100:
+        raise TopicError(
+            "fusion needs an IMU stream (sensor_msgs/Imu) with at least 100 "
+            "samples; name it with --topic imu=TOPIC"
+        )
+    imu = rec.imu
+    t0 = int(imu.t_ns[0])
+    t_imu = seconds(imu.t_ns, t0)
+    dt = np.diff(t_imu)
+    med = float(np.median(dt))
+    if np.any(dt > 0.5):
+        i = int(np.argmax(dt))
+        raise DataError(
+            f"{imu.topic or 'imu'}: IMU gap of {dt[i]:.2f} s at {t_imu[i]:.1f} s "
+            "from the start; the strapdown cannot bridge IMU gaps over 0.5 s: split "
+            "the log or cut it with a shorter time window"
+        )
+    accel = np.array(imu.accel_b_mps2)
+    gyro = np.array(imu.gyro_b_rps)
+    mag = np.array(rec.mag.field_b_T) if rec.mag is not None else None
+    if calib is not None:
+        accel, gyro, mag = calib.apply_imu(accel, gyro, mag)
+
+    # epochs: wheel stamps (decimated to epoch_hz), GNSS stamps, and a grid filling gaps
+    ep_hz = cfg.filter.epoch_hz
+    cand = [np.arange(0.0, t_imu[-1], 1.0 / ep_hz)]
+    w = rec.wheel
+    if w is not None and len(w) > 1:
+        tw = seconds(w.t_ns, t0)
+        step = max(int(round(w.rate_hz / ep_hz)), 1)
+        cand = [tw[::step]]  # wheel stamps replace the grid where they exist
+        gaps = np.nonzero(np.diff(tw) > 2.0 / ep_hz)[0]
+        for g in gaps:
+            cand.append(np.arange(tw[g], tw[g + 1], 1.0 / ep_hz))
+        cand.append(np.arange(0.0, max(tw[0], 0.0), 1.0 / ep_hz))
+        cand.append(np.arange(tw[-1], t_imu[-1], 1.0 / ep_hz))
+    g = rec.gnss
+    origin = rec.origin
+    gmask = np.zeros(0, bool)
+    masked = nofix = 0
+    if g is not None and len(g):
+        tg = seconds(g.t_ns, t0)
+        ok = g.has_fix.copy()
+        nofix = int((~ok).sum())
+        for a, d in cfg.outages_s:
+            m = (tg >= a) & (tg < a + d)
+            masked += int((m & ok).sum())
+            ok &= ~m
+        gmask = ok & (tg >= 0) & (tg <= t_imu[-1])
+        cand.append(tg[gmask])
+        if origin is None and gmask.any():
+            i = np.nonzero(gmask)[0][0]
+            origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
+    if origin is None:
+        origin = Origin(0.0, 0.0, 0.0)
+    tc = np.concatenate(cand + [[0.0, t_imu[-1]]])
+    tc = tc[(tc >= 0) & (tc <= t_imu[-1])]
+    b = np.unique(_nearest(t_imu, tc))
+    # cap interval length (long IMU runs without epochs would hurt the preintegration's
+    # first-order bias model); 2× the epoch period
+    cap = max(int(round(2.0 / ep_hz / med)), 2)
+    fill = [b]
+    for i in np.nonzero(np.diff(b) > cap)[0]:
+        fill.append(np.arange(b[i], b[i + 1], cap))
+    b = np.unique(np.concatenate(fill))
+    if b[0] != 0:
+        b = np.r_[0, b]
+    t_ep = t_imu[b]
+    n = len(b)
+
+    speed = np.full(n, np.nan)
+    steer = np.full(n, np.nan)
+    yaw_rate = np.full(n, np.nan)
+    if w is not None and len(w) > 1:
+        tw = seconds(w.t_ns, t0)
+        j = _nearest(tw, t_ep)
+        close = np.abs(tw[j] - t_ep) <= max(med, 1e-3) * 0.75
+        speed[close] = w.speed_mps[j[close]]
+        if w.steering_rad is not None:
+            steer[close] = w.steering_rad[j[close]] / cfg.vehicle.steering_ratio
+        if w.yaw_rate_rps is not None:
+            yaw_rate[close] = w.yaw_rate_rps[j[close]]
+
+    gz = np.full((n, 3), np.nan)
+    gc = np.full((n, 3, 3), np.nan)
+    gdt = np.zeros(n)
+    gt = np.zeros(n, np.int64)
+    if gmask.any():
+        idx = np.nonzero(gmask)[0]
+        tg = seconds(g.t_ns[idx], t0)
+        enu = geodetic_to_enu(g.lat_deg[idx], g.lon_deg[idx], g.alt_m[idx], origin)
+        j = _nearest(t_ep, tg)
+        gz[j] = enu
+        floor = cfg.noise.gnss_sigma_floor_m**2
+        gc[j] = np.array(g.pos_cov_m2[idx]) + floor * np.eye(3)
+        gdt[j] = tg - t_ep[j]
+        gt[j] = g.t_ns[idx]
+
+    mg = np.full((n, 3), np.nan)
+    if mag is not None and cfg.filter.use_mag:
+        tm = seconds(rec.mag.t_ns, t0)
+        # one magnetometer measurement per second (heading is slow; samples are correlated)
+        pick = np.unique(_nearest(t_ep, tm[(tm >= 0) & (tm <= t_imu[-1])]))
+        pick = pick[np.r_[True, np.diff(np.floor(t_ep[pick])) > 0]]
+        j = _nearest(tm, t_ep[pick])
+        mg[pick] = mag[j]
+    return NavInputs(
+        t0,
+        origin,
+        t_imu,
+        accel,
+        gyro,
+        b,
+        t_ep,
+        speed,
+        steer,
+        yaw_rate,
+        gz,
+        gc,
+        gdt,
+        gt,
+        mg,
+        bool(np.isfinite(speed).any()),
+        bool(np.isfinite(steer).any()) and cfg.filter.use_steering,
+        bool(gmask.any()),
+        bool(np.isfinite(mg).any()),
+        masked,
+        nofix,
+    )

@@ -1,0 +1,135 @@
+"""Turning filter states into vehicle trajectories, and the component solutions the thesis
+compares (its figure 6.13): vehicle-only dead reckoning and IMU-only strapdown."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.model import Trajectory
+from navtool.nav.ekf import Ekf, State
+from navtool.nav.inputs import NavInputs
+from navtool.nav.preint import preintegrate
+
+
+def to_ns(inp: NavInputs, t_s: np.ndarray) -> np.ndarray:
+    return inp.t0_ns + np.round(np.asarray(t_s) * 1e9).astype(np.int64)
+
+
+def vehicle_trajectory(
+    inp: NavInputs,
+    xs: np.ndarray,
+    Ps: np.ndarray | None,
+    omega_b: np.ndarray,
+    l_imu: np.ndarray,
+    name: str,
+    idx: np.ndarray | None = None,
+) -> Trajectory:
+    """base_link (rear-axle centre) pose from packed IMU states (M+1, 32) at epochs ``idx``
+    (all epochs by default)."""
+    t_ep = inp.t_ep if idx is None else inp.t_ep[idx]
+    p = xs[:, 0:3]
+    v = xs[:, 3:6]
+    R = xs[:, 6:15].reshape(-1, 3, 3)
+    Rvb = xs[:, 23:32].reshape(-1, 3, 3)
+    lb = np.einsum("nji,j->ni", Rvb, -l_imu)  # R_vbᵀ (−l_imu)
+    p_v = p + np.einsum("nij,nj->ni", R, lb)
+    v_v = v + np.einsum("nij,nj->ni", R, np.cross(omega_b, lb))
+    R_nv = R @ np.swapaxes(Rvb, 1, 2)
+    q = Rotation.from_matrix(R_nv).as_quat()
+    kw = {}
+    if Ps is not None:
+        kw = {
+            "pos_cov_m2": Ps[:, 0:3, 0:3],
+            "vel_cov_m2ps2": Ps[:, 3:6, 3:6],
+            "att_cov_rad2": Ps[:, 6:9, 6:9],
+        }
+    return Trajectory(to_ns(inp, t_ep), p_v, v_v, q, inp.origin, name=name, **kw)
+
+
+def ins_only(ekf: Ekf, x0: State, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    """Free strapdown from the initial state (no aiding), on every ``every``-th epoch
+    (preintegrated afresh over the longer intervals at the initial biases): returns
+    (epoch indices, packed states)."""
+    inp = ekf.inp
+    idx = np.r_[np.arange(0, len(inp.bounds) - 1, every), len(inp.bounds) - 1]
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds[idx], x0.ba, x0.bg)
+    lin = np.broadcast_to(x0.ba, (len(pre.T), 3)), np.broadcast_to(x0.bg, (len(pre.T), 3))
+    free = Ekf(ekf.cfg, inp, pre, *lin)
+    x = x0.copy()
+    out = np.zeros((len(idx), 32))
+    out[0] = x.pack()
+    for j in range(1, len(out)):
+        free.propagate(x, j - 1)
+        out[j] = x.pack()
+    return idx, out
+
+
+def dead_reckoning(
+    inp: NavInputs, x0: State, l_imu: np.ndarray, wheelbase: float
+) -> Trajectory | None:
+    """Bicycle model (thesis ch. 4, eq. 4.1–4.3) from wheel speed and steering (or the source's
+    yaw rate), 2-D, from the initial pose; odometer scale and steering offset as initialized."""
+    if not inp.has_wheel:
+        return None
+    t = inp.t_ep
+    v = np.nan_to_num(inp.speed) / x0.k
+    if inp.has_steering:
+        rate = v / wheelbase * np.tan(np.nan_to_num(inp.steer) - x0.s)
+    elif np.isfinite(inp.yaw_rate).any():
+        rate = np.nan_to_num(inp.yaw_rate)
+    else:
+        return None
+    dt = np.diff(t)
+    R_nv0 = x0.R @ x0.Rvb.T
+    yaw0 = np.arctan2(R_nv0[1, 0], R_nv0[0, 0])
+    yaw = yaw0 + np.r_[0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)]
+    vx = v * np.cos(yaw)
+    vy = v * np.sin(yaw)
+    p0 = x0.p + x0.R @ (x0.Rvb.T @ (-l_imu))
+    e = p0[0] + np.r_[0, np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)]
+    n = p0[1] + np.r_[0, np.cumsum(0.5 * (vy[1:] + vy[:-1]) * dt)]
+    pos = np.c_[e, n, np.full_like(e, p0[2])]
+    q = Rotation.from_euler("z", yaw[:, None]).as_quat()
+    return Trajectory(
+        to_ns(inp, t), pos, np.c_[vx, vy, np.zeros_like(vx)], q, inp.origin, name="dead_reckoning"
+    )
+
+
+def outage_windows(
+    inp: NavInputs,
+    t_gnss_ns: np.ndarray,
+    good: np.ndarray,
+    rejected_t: list[float],
+    masks: tuple[tuple[float, float], ...],
+) -> list[dict]:
+    """GNSS outage windows: gaps over 3 periods between usable, accepted fixes."""
+    if len(t_gnss_ns) < 2:
+        return []
+    t = (t_gnss_ns - inp.t0_ns) * 1e-9
+    ok = good.copy()
+    if rejected_t:
+        rej = np.asarray(rejected_t)
+        hit = np.abs(t[:, None] - rej[None, :]).min(axis=1) < 1e-6
+        ok &= ~hit
+    tg = t[ok]
+    tg = tg[(tg >= inp.t_ep[0]) & (tg <= inp.t_ep[-1])]
+    if len(tg) < 2:
+        return [
+            {
+                "start_s": float(inp.t_ep[0]),
+                "end_s": float(inp.t_ep[-1]),
+                "reason": "no usable GNSS fix",
+            }
+        ]
+    period = float(np.median(np.diff(t)))
+    out = []
+    for i in np.nonzero(np.diff(tg) > 3 * period)[0]:
+        a, b = float(tg[i]), float(tg[i + 1])
+        reason = "no fix / < 4 satellites"
+        if any(m0 < b and m0 + d > a for m0, d in masks):
+            reason = "masked (--gnss-outage)"
+        elif rejected_t and any(a < r < b for r in rejected_t):
+            reason = "rejected fixes"
+        out.append({"start_s": a, "end_s": b, "reason": reason})
+    return out
