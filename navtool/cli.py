@@ -155,6 +155,121 @@ def simulate(
     echo(f"wrote {output}: " + ", ".join(f"{k} {len(v)}" for k, v in rec.streams().items()))
 
 
+@app.command()
+def fuse(
+    inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
+    output: Path = typer.Option(..., "-o", "--output", help="fused MCAP to write"),
+    calib: Path = typer.Option(None, "--calib", help="calibration JSON"),
+    config: Path = typer.Option(None, "--config", help="vehicle/filter TOML"),
+    wheelbase: float = typer.Option(None, "--wheelbase", help="m"),
+    steering_ratio: float = typer.Option(None, "--steering-ratio"),
+    method: str = typer.Option("ekf", "--method", help="ekf | thesis"),
+    no_smooth: bool = typer.Option(False, "--no-smooth", help="causal filter only"),
+    gnss_outage: list[str] = typer.Option(
+        None, "--gnss-outage", help="mask GNSS START:DURATION s (repeatable)"
+    ),
+    declination: float = typer.Option(None, "--declination", help="magnetic, deg east"),
+    fail_if: list[str] = typer.Option(None, "--fail-if", help="threshold expression"),
+    mapping: str = MappingOpt,
+    topic: list[str] = TopicOpt,
+    msg_dir: list[str] = MsgDirOpt,
+    time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+) -> None:
+    """Fuse IMU, wheel/steering, GNSS and magnetometer; write solutions to MCAP."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from navtool.calib import Calibration
+    from navtool.io.fused_out import write_fused
+    from navtool.nav import FuseConfig
+    from navtool.nav import fuse as run_fuse
+
+    if method not in ("ekf", "thesis"):
+        from navtool.errors import ConfigError
+
+        raise ConfigError(f"--method {method}: use ekf or thesis")
+    cfg = FuseConfig.load(config).with_vehicle(wheelbase_m=wheelbase, steering_ratio=steering_ratio)
+    cfg = cfg.with_filter(magnetic_declination_deg=declination)
+    if gnss_outage:
+        cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
+    cal = Calibration.load(calib) if calib else None
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",))
+    if cal is not None:
+        for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
+            warn(w)
+        cfg = _noise_from_calib(cfg, cal)
+    res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
+    for w in res.warnings:
+        warn(w)
+    meta = {
+        "config": cfg.as_dict(),
+        "calibration": cal.path if cal else "",
+        "smoothed": str(not no_smooth),
+        "inputs": [str(i) for i in inputs],
+    }
+    write_fused(output, rec, res, meta, cal.to_json() if cal else None)
+    f = res.solutions["fused"]
+    dist = float(np.sum(np.linalg.norm(np.diff(f.pos_n_m[:, :2], axis=0), axis=1)))
+    echo(
+        f"fused {f.duration_s:.1f} s, {dist / 1000:.2f} km, {len(f)} epochs "
+        f"({'smoothed' if not no_smooth else 'causal filter'}); initial heading from "
+        f"{res.init['heading_source']}"
+    )
+    for k, c in res.counts.items():
+        echo(f"  {k:<9} " + ", ".join(f"{a} {b}" for a, b in c.items()))
+    for w in res.outages:
+        echo(f"  GNSS outage {w['start_s']:.1f}–{w['end_s']:.1f} s ({w['reason']})")
+    st = res.states
+    echo(
+        f"  odometer scale {st['odo_scale'][-1]:.4f} ± {st['sigma_odo_scale'][-1]:.4f}, "
+        f"steering offset {np.degrees(st['steering_offset_rad'][-1]):.3f} ± "
+        f"{np.degrees(st['sigma_steering_offset_rad'][-1]):.3f} deg"
+    )
+    echo(f"wrote {output}")
+    if fail_if:
+        from navtool.report.thresholds import check_cli
+
+        sys.exit(check_cli(fail_if, {"fuse": _fuse_figures(res)}, echo))
+
+
+def _fuse_figures(res) -> dict:
+    import numpy as np
+
+    st = res.states
+    used = {k: v.get("used", 0) for k, v in res.counts.items()}
+    rej = {k: v.get("rejected", 0) for k, v in res.counts.items()}
+    return {
+        "odo_scale": float(st["odo_scale"][-1]),
+        "steering_offset_deg": float(np.degrees(st["steering_offset_rad"][-1])),
+        "outages": len(res.outages),
+        "used": used,
+        "rejected": rej,
+    }
+
+
+def _noise_from_calib(cfg, cal):
+    from dataclasses import replace
+
+    import numpy as np
+
+    n = cal.sections.get("noise")
+    if not n:
+        return cfg
+    kw = {}
+    for src, dst in (
+        ("accel_vrw_mps2_rthz", "accel_nd_mps2_rthz"),
+        ("gyro_arw_rps_rthz", "gyro_nd_rps_rthz"),
+        ("accel_rrw_mps2_rts", "accel_bias_rw_mps2_rts"),
+        ("gyro_rrw_rps_rts", "gyro_bias_rw_rps_rts"),
+    ):
+        v = n.get(src)
+        if v is not None and np.all(np.isfinite(v)):
+            kw[dst] = float(np.max(v))
+    return replace(cfg, noise=replace(cfg.noise, **kw)) if kw else cfg
+
+
 def _window(spec: str) -> tuple[float, float]:
     from navtool.errors import ConfigError
 

@@ -1,0 +1,216 @@
+"""Writing fusion results into MCAP next to everything the input had.
+
+Topics (pure ROS 2 CDR; Foxglove's Map and 3D panels show them as they are):
+
+==================================  ==============================  ==========================
+topic                               type                            content
+==================================  ==============================  ==========================
+``/navtool/fused/odom``             nav_msgs/msg/Odometry           final solution (smoothed
+                                                                    unless --no-smooth), frame
+                                                                    ``map`` (ENU at the origin),
+                                                                    child ``base_link``
+``/navtool/fused/fix``              sensor_msgs/msg/NavSatFix       the same as WGS-84 fixes
+                                                                    with covariance, outages too
+``/navtool/filter/odom``            nav_msgs/msg/Odometry           causal filter
+``/navtool/dead_reckoning/odom``    nav_msgs/msg/Odometry           bicycle-model dead reckoning
+``/navtool/ins/odom``               nav_msgs/msg/Odometry           free IMU strapdown
+``/navtool/thesis/odom``            nav_msgs/msg/Odometry           thesis method (when run)
+``/tf``                             tf2_msgs/msg/TFMessage          map → base_link
+``/navtool/fused/path``             nav_msgs/msg/Path               whole path at 1 Hz, one
+                                                                    message at the start
+``/navtool/outages``                diagnostic_msgs/msg/            one per outage start (level
+                                    DiagnosticArray                 WARN) and end (level OK);
+                                                                    values start_s, end_s,
+                                                                    duration_s, reason
+``/navtool/states``                 std_msgs/msg/Float64MultiArray  1 Hz: accel bias xyz m/s²,
+                                                                    gyro bias xyz rad/s,
+                                                                    odometer scale, steering
+                                                                    offset rad, mounting r/p/y
+                                                                    rad (labels in the layout)
+==================================  ==============================  ==========================
+
+Metadata: ``navtool.fuse`` (origin, method, config, calibration used, measurement counts,
+navtool version), ``navtool.calibration`` when a calibration was applied.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from navtool import __version__
+from navtool.io import ros_msgs as rm
+from navtool.io.mcap_write import McapOut, check_output_path
+from navtool.io.recording import write_streams
+from navtool.model import Recording, Trajectory
+
+STATE_LABELS = [
+    "accel_bias_x_mps2",
+    "accel_bias_y_mps2",
+    "accel_bias_z_mps2",
+    "gyro_bias_x_rps",
+    "gyro_bias_y_rps",
+    "gyro_bias_z_rps",
+    "odo_scale",
+    "steering_offset_rad",
+    "mount_roll_rad",
+    "mount_pitch_rad",
+    "mount_yaw_rad",
+]
+
+
+def copy_input(out: McapOut, rec: Recording) -> None:
+    """Everything from the input: an MCAP input with ROS 2 schemas is copied record by
+    record; anything else is written on the canonical topics."""
+    srcs = [Path(s) for s in rec.provenance.get("sources", [])]
+    if len(srcs) == 1 and srcs[0].suffix == ".mcap" and srcs[0].is_file():
+        from mcap.reader import make_reader
+
+        with open(srcs[0], "rb") as f:
+            reader = make_reader(f)
+            summ = reader.get_summary()
+            schemas = summ.schemas.values() if summ else []
+            if all(s.encoding == "ros2msg" for s in schemas):
+                for schema, ch, msg in reader.iter_messages():
+                    if ch.topic.startswith("/navtool/"):
+                        continue  # results of an earlier run are replaced, not duplicated
+                    out.write_raw(
+                        ch.topic,
+                        schema.name,
+                        msg.log_time,
+                        msg.data,
+                        msg.publish_time,
+                        schema.data.decode(),
+                    )
+                for m in reader.iter_metadata():
+                    if not m.name.startswith(("navtool.fuse", "navtool.metrics")):
+                        out.metadata(m.name, dict(m.metadata))
+                for a in reader.iter_attachments():
+                    out.attachment(a.name, a.media_type, a.data, a.log_time)
+                return
+    write_streams(out, rec)
+
+
+def _path_msg(f: rm.MsgFactory, traj: Trajectory, step_s: float = 1.0):
+    t = traj.t_ns
+    keep = np.r_[True, np.diff(np.floor((t - t[0]) * 1e-9 / step_s)) > 0]
+    poses = []
+    for i in np.nonzero(keep)[0]:
+        poses.append(
+            f.T["geometry_msgs/msg/PoseStamped"](
+                header=f.header(int(t[i]), "map"),
+                pose=f.T["geometry_msgs/msg/Pose"](
+                    position=f.point(traj.pos_n_m[i]), orientation=f.quat(traj.quat_nb_xyzw[i])
+                ),
+            )
+        )
+    return f.T[rm.PATH](header=f.header(int(t[0]), "map"), poses=poses)
+
+
+def _tf(f: rm.MsgFactory, traj: Trajectory, i: int):
+    t = int(traj.t_ns[i])
+    p = traj.pos_n_m[i]
+    tr = f.T["geometry_msgs/msg/Transform"](
+        translation=f.T["geometry_msgs/msg/Vector3"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
+        rotation=f.quat(traj.quat_nb_xyzw[i]),
+    )
+    ts = f.T["geometry_msgs/msg/TransformStamped"](
+        header=f.header(t, "map"), child_frame_id="base_link", transform=tr
+    )
+    return f.T[rm.TFMSG](transforms=[ts])
+
+
+def _outage_msg(f: rm.MsgFactory, t_ns: int, w: dict, start: bool):
+    kv = f.T["diagnostic_msgs/msg/KeyValue"]
+    st = f.T["diagnostic_msgs/msg/DiagnosticStatus"](
+        level=1 if start else 0,
+        name="navtool/gnss_outage",
+        message="GNSS outage start" if start else "GNSS outage end",
+        hardware_id="gnss",
+        values=[
+            kv(key="start_s", value=f"{w['start_s']:.3f}"),
+            kv(key="end_s", value=f"{w['end_s']:.3f}"),
+            kv(key="duration_s", value=f"{w['end_s'] - w['start_s']:.3f}"),
+            kv(key="reason", value=w["reason"]),
+        ],
+    )
+    return f.T["diagnostic_msgs/msg/DiagnosticArray"](header=f.header(t_ns, "map"), status=[st])
+
+
+def _states_msgs(f: rm.MsgFactory, states: dict):
+    lay = f.T["std_msgs/msg/MultiArrayLayout"](
+        dim=[
+            f.T["std_msgs/msg/MultiArrayDimension"](
+                label=",".join(STATE_LABELS), size=len(STATE_LABELS), stride=len(STATE_LABELS)
+            )
+        ],
+        data_offset=0,
+    )
+    t = states["t_ns"]
+    keep = np.r_[True, np.diff(np.floor((t - t[0]) * 1e-9)) > 0]
+    vals = np.c_[
+        states["accel_bias_mps2"],
+        states["gyro_bias_rps"],
+        states["odo_scale"],
+        states["steering_offset_rad"],
+        states["mounting_rpy_rad"],
+    ]
+    for i in np.nonzero(keep)[0]:
+        yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())
+
+
+def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: str | None) -> Path:
+    """Write input + results (``res`` is a ``navtool.nav.FuseResult``) atomically."""
+    path = Path(path)
+    check_output_path(path, [Path(s) for s in rec.provenance.get("sources", [])])
+    with McapOut(path) as out:
+        copy_input(out, rec)
+        f = rm.MsgFactory(out.ts)
+        sols = res.solutions
+        topics = {
+            "fused": ("/navtool/fused/odom", "/navtool/fused/fix"),
+            "filter": ("/navtool/filter/odom", None),
+            "dead_reckoning": ("/navtool/dead_reckoning/odom", None),
+            "ins": ("/navtool/ins/odom", None),
+            "thesis": ("/navtool/thesis/odom", None),
+        }
+        for name, (odom, fix) in topics.items():
+            if name in sols:
+                for topic, ty, t, m in rm.trajectory_msgs(f, sols[name], odom, fix):
+                    out.write(topic, ty, t, m)
+        fused = sols["fused"]
+        for i in range(len(fused)):
+            out.write("/tf", rm.TFMSG, int(fused.t_ns[i]), _tf(f, fused, i))
+        out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
+        for w in res.outages:
+            for start in (True, False):
+                t = res.t0_ns + int(round((w["start_s"] if start else w["end_s"]) * 1e9))
+                out.write(
+                    "/navtool/outages",
+                    "diagnostic_msgs/msg/DiagnosticArray",
+                    t,
+                    _outage_msg(f, t, w, start),
+                )
+        for t, m in _states_msgs(f, res.states):
+            out.write("/navtool/states", "std_msgs/msg/Float64MultiArray", t, m)
+        o = res.origin
+        md = {
+            "navtool_version": __version__,
+            "origin_lat_deg": repr(o.lat_deg),
+            "origin_lon_deg": repr(o.lon_deg),
+            "origin_alt_m": repr(o.alt_m),
+            "method": res.method,
+            "counts": json.dumps(res.counts),
+            "outages": json.dumps(res.outages),
+            "init": json.dumps(res.init, default=float),
+            "warnings": json.dumps(res.warnings),
+        }
+        md.update(
+            {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}
+        )
+        out.metadata("navtool.fuse", md)
+        if calib_json:
+            out.metadata("navtool.calibration", {"json": calib_json})
+    return path
