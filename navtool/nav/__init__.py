@@ -3,7 +3,7 @@ component solutions (dead reckoning, IMU-only). ``fuse(rec, cfg)`` is the entry 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -13,7 +13,7 @@ from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import Ekf, rts_smooth
-from navtool.nav.init import initialize, static_intervals
+from navtool.nav.init import initialize, measured_noise, static_intervals
 from navtool.nav.inputs import prepare
 from navtool.nav.preint import preintegrate
 from navtool.nav.solutions import (
@@ -75,6 +75,25 @@ def fuse(
     zero = np.zeros(3)
     pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
     static = static_intervals(inp, pre, cfg)
+    meas = measured_noise(inp, static)
+    has_noise_cal = calib is not None and "noise" in calib.sections
+    if meas is not None and not has_noise_cal:
+        na, ng = meas
+        n0 = cfg.noise
+        if na > 2 * n0.accel_nd_mps2_rthz or ng > 2 * n0.gyro_nd_rps_rthz:
+            warnings.append(
+                f"the IMU is noisier at standstill than the noise profile (accel {na:.2e} "
+                f"m/s²/√Hz, gyro {ng:.2e} rad/s/√Hz measured): using the measured densities; "
+                "run 'navtool calibrate noise' for a full model"
+            )
+            cfg = replace(
+                cfg,
+                noise=replace(
+                    n0,
+                    accel_nd_mps2_rthz=max(na, n0.accel_nd_mps2_rthz),
+                    gyro_nd_rps_rthz=max(ng, n0.gyro_nd_rps_rthz),
+                ),
+            )
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
     if np.linalg.norm(x0.bg) > 0.005:  # relinearize: first-order bias corrections suffice

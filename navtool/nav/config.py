@@ -29,6 +29,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     magnetic_declination_deg = 0.0
     use_mag = true
     use_steering = true
+    use_wheel_yaw_rate = true     # e.g. false for skid-steer robots
+    use_imu_orientation = true    # heading from sensor_msgs/Imu orientation when no magnetometer
 """
 
 from __future__ import annotations
@@ -88,6 +90,8 @@ class FilterConfig:
     use_mag: bool = True
     use_steering: bool = True
     use_wheel_yaw_rate: bool = True
+    use_imu_orientation: bool = True  # the device's own orientation output, as yaw (ENU)
+    imu_orientation_sigma_deg: float = 2.0
     smooth: bool = True
 
 

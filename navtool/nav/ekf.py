@@ -45,7 +45,7 @@ P_, V_, TH, BA, BG, K_, S_, M_ = (
     16,
     slice(17, 20),
 )
-KINDS = ("gnss", "wheel", "yaw_rate", "mag", "zupt")
+KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt")
 
 
 @dataclass
@@ -157,6 +157,7 @@ class Ekf:
         self.mag_norm = float(np.median(np.linalg.norm(mags, axis=1))) if len(mags) else 0.0
         self.mag_incl: float | None = None
         self._q1, self._q2, self._q3 = self._q_templates()
+        self._streak = {k: 0 for k in KINDS}
         self._I = np.eye(NX)
         self._I3 = np.eye(3)
 
@@ -228,12 +229,15 @@ class Ekf:
         S = H @ PHt + R
         Si = np.linalg.inv(S)
         nis = float(r @ Si @ r)
-        ok = force or nis <= self.gate[len(r)]
+        # a long run of rejections means the filter, not the sensor, is wrong: accept again
+        ok = force or nis <= self.gate[len(r)] or self._streak[kind] >= 10
         run.nis[kind].append((t, nis / len(r), ok))
         c = run.counts[kind]
         if not ok:
             c["rejected"] += 1
+            self._streak[kind] += 1
             return P, False
+        self._streak[kind] = 0
         c["used"] += 1
         K = PHt @ Si
         x.inject(K @ r)
@@ -245,7 +249,7 @@ class Ekf:
         """IMU → rear-axle centre lever arm in the body frame."""
         return x.Rvb.T @ (-self.l_imu)
 
-    def wheel_update(self, x, P, j, omega_b, run):
+    def wheel_update(self, x, P, j, omega_b, run, force=False):
         inp, n = self.inp, self.cfg.noise
         t = inp.t_ep[j]
         lb = self.lever_b(x)
@@ -264,7 +268,7 @@ class Ekf:
         h = np.array([x.k * vv[0], vv[1], vv[2]])
         z = np.array([inp.speed[j], 0.0, 0.0])
         R = np.diag([n.wheel_speed_sigma_mps**2, n.nhc_sigma_mps**2, n.nhc_sigma_mps**2])
-        return self.update(x, P, z - h, H, R, "wheel", t, run)[0]
+        return self.update(x, P, z - h, H, R, "wheel", t, run, force)
 
     def yaw_rate_update(self, x, P, j, omega_b, run):
         inp, n = self.inp, self.cfg.noise
@@ -329,6 +333,15 @@ class Ekf:
         s2 = np.radians(self.cfg.noise.mag_heading_sigma_deg) ** 2
         return self.update(x, P, r, H, np.array([[s2]]), "mag", self.inp.t_ep[j], run)[0]
 
+    def orientation_update(self, x, P, j, run):
+        """Yaw of the IMU's own orientation output (REP-103: ENU)."""
+        yaw = float(np.arctan2(x.R[1, 0], x.R[0, 0]))
+        H = np.zeros((1, NX))
+        H[0, 8] = 1.0
+        r = np.array([wrap(self.inp.imu_yaw[j] - yaw)])
+        s2 = np.radians(self.cfg.filter.imu_orientation_sigma_deg) ** 2
+        return self.update(x, P, r, H, np.array([[s2]]), "orientation", self.inp.t_ep[j], run)[0]
+
     def zupt_update(self, x, P, j, run):
         """Standstill: rear axle at rest and no rotation (the interval's mean rate)."""
         n = self.cfg.noise
@@ -363,8 +376,8 @@ class Ekf:
         run.x_pred[0] = run.x_post[0] = x.pack()
         run.P_pred[0] = run.P_post[0] = P
         gyro = inp.gyro
-        gnss_rejects = 0
         use_yaw = self.cfg.filter.use_wheel_yaw_rate
+        use_orient = not inp.has_mag
         for j in range(1, m + 1):
             F = self.propagate(x, j - 1)
             P = F @ P @ F.T + self.process_noise(j - 1)
@@ -377,16 +390,17 @@ class Ekf:
             if static[j - 1]:
                 P = self.zupt_update(x, P, j, run)
             if np.isfinite(inp.gnss_z[j, 0]):
-                P, ok = self.gnss_update(x, P, j, omega_b, run, force=gnss_rejects >= 10)
-                gnss_rejects = 0 if ok else gnss_rejects + 1
+                P, _ = self.gnss_update(x, P, j, omega_b, run)
             if np.isfinite(inp.speed[j]) and not static[j - 1]:
-                P = self.wheel_update(x, P, j, omega_b, run)
+                P, _ = self.wheel_update(x, P, j, omega_b, run)
                 if (self.inp.has_steering and np.isfinite(inp.steer[j])) or (
                     use_yaw and np.isfinite(inp.yaw_rate[j])
                 ):
                     P = self.yaw_rate_update(x, P, j, omega_b, run)
             if np.isfinite(inp.mag[j, 0]):
                 P = self.mag_update(x, P, j, run)
+            elif use_orient and np.isfinite(inp.imu_yaw[j]):
+                P = self.orientation_update(x, P, j, run)
             run.x_post[j] = x.pack()
             run.P_post[j] = P
             if progress and j % 2000 == 0:

@@ -31,18 +31,36 @@ class InitInfo:
 
 
 def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.ndarray:
-    """(M,) bool: the vehicle is at rest during the interval."""
+    """(M,) bool: the vehicle is at rest during the interval.
+
+    A variance detector (as imu_tk's) whose thresholds scale with the log's own noise floor
+    (the 10th percentile of the per-interval spread), so a noisy IMU is not always "moving";
+    with wheel odometry, the wheels must also read (almost) zero.
+    """
     rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
     sa = cfg.noise.accel_nd_mps2_rthz * np.sqrt(rate)
     sg = cfg.noise.gyro_nd_rps_rthz * np.sqrt(rate)
-    quiet = (pre.accel_std < 4 * sa + 0.02) & (pre.gyro_std < 4 * sg + 0.002)
+    fa = max(float(np.percentile(pre.accel_std, 10)), sa)
+    fg = max(float(np.percentile(pre.gyro_std, 10)), sg)
+    quiet = (pre.accel_std < 3 * fa + 0.02) & (pre.gyro_std < 3 * fg + 0.002)
     if inp.has_wheel:
-        sp = inp.speed
-        zero = (np.abs(np.nan_to_num(sp[:-1], nan=1.0)) < 1e-3) & (
-            np.abs(np.nan_to_num(sp[1:], nan=1.0)) < 1e-3
-        )
-        return zero & quiet
+        sp = np.abs(np.nan_to_num(inp.speed, nan=1.0))
+        return (sp[:-1] < 0.02) & (sp[1:] < 0.02) & quiet
     return quiet
+
+
+def measured_noise(inp: NavInputs, static: np.ndarray):
+    """White-noise densities over the leading standstill, or None when there is none:
+    (accel m/s²/√Hz, gyro rad/s/√Hz)."""
+    n_static = int(np.argmin(static)) if not static.all() else len(static)
+    if n_static < 5:
+        return None
+    last = inp.bounds[n_static]
+    rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+    # first differences remove slow motion and bias: σ_white = std(diff)/√2
+    sa = float(np.median(np.std(np.diff(inp.accel[:last], axis=0), axis=0))) / np.sqrt(2)
+    sg = float(np.median(np.std(np.diff(inp.gyro[:last], axis=0), axis=0))) / np.sqrt(2)
+    return sa / np.sqrt(rate), sg / np.sqrt(rate)
 
 
 def _tilt(f: np.ndarray) -> np.ndarray:
@@ -94,6 +112,13 @@ def initialize(
         alpha0 = np.arctan2(mn[0], mn[1])
         yaw = float(wrap(alpha0 - np.radians(cfg.filter.magnetic_declination_deg)))
         source = "magnetometer"
+    iy = np.isfinite(inp.imu_yaw)
+    if source == "none (map frame = start frame)" and iy.any():
+        j = int(np.nonzero(iy)[0][0])
+        # the device's yaw at its first reading, carried back to the start by the gyro
+        dyaw = float(np.sum((pre.gyro_mean[:j] @ R0.T)[:, 2] * pre.T[:j]))
+        yaw = float(wrap(inp.imu_yaw[j] - dyaw))
+        source = "IMU orientation"
     if inp.has_gnss:
         c = _gnss_course(inp, pre, R0)
         if c is not None and source != "magnetometer":
@@ -124,9 +149,11 @@ def initialize(
     sd[P_] = p_sig
     sd[V_] = 0.02 if not moving_start else 1.0
     tilt_sig = np.radians(0.5 if not moving_start else 3.0)
-    yaw_sig = {"magnetometer": np.radians(10.0), "GNSS course": np.radians(3.0)}.get(
-        source, np.radians(0.01)
-    )
+    yaw_sig = {
+        "magnetometer": np.radians(10.0),
+        "GNSS course": np.radians(3.0),
+        "IMU orientation": np.radians(cfg.filter.imu_orientation_sigma_deg),
+    }.get(source, np.radians(0.01))
     sd[TH] = [tilt_sig, tilt_sig, yaw_sig]
     sd[BA] = n.accel_bias_sigma_mps2
     cnt = max(last, 1)

@@ -33,6 +33,7 @@ class NavInputs:
     gnss_dt: np.ndarray  # (M+1,) measurement time − epoch time, s
     gnss_t_ns: np.ndarray  # (M+1,) int stamp (0 = none)
     mag: np.ndarray  # (M+1, 3) calibrated field T
+    imu_yaw: np.ndarray  # (M+1,) yaw of the device's own orientation output (ENU), rad
     has_wheel: bool
     has_steering: bool
     has_gnss: bool
@@ -154,6 +155,16 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         pick = pick[np.r_[True, np.diff(np.floor(t_ep[pick])) > 0]]
         j = _nearest(tm, t_ep[pick])
         mg[pick] = mag[j]
+    iy = np.full(n, np.nan)
+    if imu.quat_nb_xyzw is not None and cfg.filter.use_imu_orientation:
+        q = np.asarray(imu.quat_nb_xyzw)
+        ok = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(q, axis=1) > 0.5)
+        if ok.any():
+            pick = np.nonzero(np.r_[True, np.diff(np.floor(t_ep)) > 0])[0]
+            qq = q[b[pick]]
+            good = ok[b[pick]]
+            x_, y_, z_, w_ = qq[good].T
+            iy[pick[good]] = np.arctan2(2 * (w_ * z_ + x_ * y_), 1 - 2 * (y_ * y_ + z_ * z_))
     return NavInputs(
         t0,
         origin,
@@ -170,6 +181,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         gdt,
         gt,
         mg,
+        iy,
         bool(np.isfinite(speed).any()),
         bool(np.isfinite(steer).any()) and cfg.filter.use_steering,
         bool(gmask.any()),

@@ -108,6 +108,8 @@ def outage_windows(
         return []
     t = (t_gnss_ns - inp.t0_ns) * 1e-9
     ok = good.copy()
+    for m0, d in masks:
+        ok &= ~((t >= m0) & (t < m0 + d))
     if rejected_t:
         rej = np.asarray(rejected_t)
         hit = np.abs(t[:, None] - rej[None, :]).min(axis=1) < 1e-6

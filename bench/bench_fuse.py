@@ -1,0 +1,45 @@
+"""Benchmark: fuse + smooth a simulated drive (100 Hz IMU, 10 Hz wheel, 1 Hz GNSS), reading
+the log included. Run: ``python bench/bench_fuse.py [--minutes 60]``.
+
+Goal (issue 4): ≤ 5 s wall and ≤ 1 GB for 1 h on a 2-core machine, cost linear in length.
+Prints wall time per stage, IMU samples per second and peak memory (ru_maxrss).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+from navtool.io import read_recording, write_recording
+from navtool.nav import fuse
+from navtool.sim import simulate
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=60.0)
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        src = Path(d) / "drive.mcap"
+        write_recording(simulate("drive", seed=1, duration_s=a.minutes * 60, n_outages=10), src)
+        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        t0 = time.perf_counter()
+        rec = read_recording(src)
+        t1 = time.perf_counter()
+        res = fuse(rec)
+        t2 = time.perf_counter()
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    n = len(rec.imu)
+    print(f"{a.minutes:.0f} min drive, {n} IMU samples, {len(res.solutions['fused'])} epochs")
+    print(
+        f"read {t1 - t0:.2f} s, fuse+smooth {t2 - t1:.2f} s, total {t2 - t0:.2f} s "
+        f"({n / (t2 - t0):.0f} IMU samples/s); peak RSS {peak:.0f} MB "
+        f"(before reading: {base:.0f} MB) — goal 5 s, 1 GB"
+    )
+
+
+if __name__ == "__main__":
+    main()
