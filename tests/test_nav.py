@@ -184,3 +184,29 @@ def test_config_errors(tmp_path):
     p.write_text("[vehicle]\nwheelbase = 2.7\n")
     with pytest.raises(ConfigError, match="unknown keys"):
         FuseConfig.load(p)
+
+
+def test_thesis_method_passes_gps_through_and_is_reported(cli, tmp_path):
+    rec = simulate("drive", seed=6, duration_s=240, n_outages=1, outage_s=(30, 40))
+    res = fuse(rec, method="thesis")
+    th = res.solutions["thesis"]
+    assert th.rate_hz == pytest.approx(20.0, rel=0.01)  # the thesis's 0.05 s grid
+    e = np.hypot(*_truth_err(rec, th)[:, :2].T)
+    ts = (th.t_ns - res.t0_ns) * 1e-9
+    a, d = sim_truth(rec)["extra"]["outages_s"][0]
+    outside = (ts > 20) & ((ts < a - 2) | (ts > a + d + 2))
+    # outside outages it outputs the GPS fixes: error at GNSS noise level (2 m σ + lever arm)
+    assert np.median(e[outside]) < 4.0
+    # inside the outage the EKF bridges far better than the thesis's staged filters
+    inside = (ts >= a) & (ts < a + d)
+    ekf = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    tf = (res.solutions["fused"].t_ns - res.t0_ns) * 1e-9
+    assert ekf[(tf >= a) & (tf < a + d)].max() < e[inside].max()
+    src = write_recording(rec, tmp_path / "d.mcap")
+    r = cli("fuse", src, "-o", tmp_path / "f.mcap", "--method", "thesis")
+    assert r.code == 0
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "f.mcap", "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert "/navtool/thesis/odom" in topics
