@@ -37,7 +37,6 @@ def cv_kalman(z: np.ndarray, q: float, r: float) -> np.ndarray:
     """Constant-velocity KF of eq. 7.1–7.10 over one signal sampled at DT (returns a)."""
     A = np.array([[1.0, DT], [0.0, 1.0]])
     Q = np.diag([0.0, q])
-    H = np.array([[1.0, 0.0]])
     x = np.array([0.001, 0.01])
     P = np.zeros((2, 2))
     out = np.empty(len(z))
