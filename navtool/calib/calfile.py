@@ -104,7 +104,9 @@ class Calibration:
             gyro = (gyro - np.asarray(g["bias_rps"])) @ np.asarray(g["matrix"]).T
         if mag is not None and "mag" in self.sections:
             m = self.sections["mag"]
-            mag = (mag - np.asarray(m["hard_iron_T"])) @ np.asarray(m["soft_iron"]).T
+            # a 2-D fit has no z offset (null): the vertical channel passes as it is
+            h = np.array([0.0 if v is None else v for v in m["hard_iron_T"]])
+            mag = (mag - h) @ np.asarray(m["soft_iron"]).T
         return accel, gyro, mag
 
     def filter_prior(self) -> dict:

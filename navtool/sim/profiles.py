@@ -63,6 +63,8 @@ class SensorProfile:
 
 RAW = SensorProfile(
     name="raw",
+    mag_hard_iron_T=10e-6,
+    mag_soft_iron=0.05,
     accel_offset_mps2=(35 * MG, 35 * MG, 60 * MG),
     gyro_bias_rps=20 * DEG,
     accel_scale=0.03,

@@ -1,0 +1,208 @@
+"""Magnetometer hard/soft-iron calibration: ``calibrated = soft_iron @ (raw − hard_iron)``.
+
+3-D: algebraic ellipsoid fit (Li & Griffiths, "Least squares ellipsoid specific fitting",
+GMAP 2004: the general quadric by its smallest generalized eigenvector, here the SVD of the
+design matrix), then nonlinear refinement of the field-norm residual with a robust loss
+(scipy ``least_squares``). The soft-iron matrix is symmetric, scaled so that the mean
+calibrated norm equals the fitted field strength.
+
+2-D (planar motion, e.g. a car turning circles: thesis §10.3): the rotation axis is found from
+the data (the direction of least spread), and a 2×2 block plus a 2-D offset are fitted in the
+plane. In yaw-only motion the vertical field leaks through the soft-iron xz/yz terms into the
+apparent x/y offset; that *effective* offset is what is observable and what heading needs.
+The vertical offset is not observable and is not returned (``null``).
+
+Outliers (manholes, passing trucks) are samples whose norm residual exceeds 5 robust σ
+(MAD) after the first fit; they are excluded and counted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import sqrtm
+from scipy.optimize import least_squares
+
+from navtool.errors import CalibrationError
+
+
+def _sym(p: np.ndarray) -> np.ndarray:
+    return np.array([[p[0], p[1], p[2]], [p[1], p[3], p[4]], [p[2], p[4], p[5]]])
+
+
+def ellipsoid_algebraic(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """General quadric xᵀAx + bᵀx + c = 0 → (centre, S) with ‖S(x − centre)‖ ≈ 1."""
+    X, Y, Z = x.T
+    D = np.c_[
+        X * X, Y * Y, Z * Z, 2 * X * Y, 2 * X * Z, 2 * Y * Z, 2 * X, 2 * Y, 2 * Z, np.ones(len(x))
+    ]
+    _, _, vt = np.linalg.svd(D, full_matrices=False)
+    v = vt[-1]
+    A = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
+    b = v[6:9]
+    c = v[9]
+    if np.trace(A) < 0:
+        A, b, c = -A, -b, -c
+    centre = -np.linalg.solve(A, b)
+    k = centre @ A @ centre - c
+    M = A / k
+    w, vec = np.linalg.eigh(M)
+    if np.any(w <= 0):
+        raise CalibrationError(
+            "magnetometer: the data do not form an ellipsoid (not enough "
+            "rotation coverage, or planar motion)"
+        )
+    S = np.real(sqrtm(M))
+    return centre, S
+
+
+def planarity(x: np.ndarray) -> tuple[float, np.ndarray]:
+    """(ratio of least to largest spread, unit normal of the least-spread direction)."""
+    c = x - x.mean(axis=0)
+    _, s, vt = np.linalg.svd(c, full_matrices=False)
+    return float(s[-1] / s[0]), vt[-1]
+
+
+def _norm_spread(v: np.ndarray) -> float:
+    n = np.linalg.norm(v, axis=1)
+    return float(np.std(n) / np.mean(n) * 100)
+
+
+def fit_mag(raw: np.ndarray, gyro: np.ndarray | None = None, planar_ratio: float = 0.2) -> dict:
+    """Fit hard/soft iron from (N, 3) raw samples in tesla. ``gyro`` (M, 3) rad/s, when
+    given, tells yaw-only motion (≥ 90 % of the rotation energy about one axis)."""
+    if len(raw) < 30:
+        raise CalibrationError(f"magnetometer calibration: {len(raw)} samples, need ≥ 30")
+    ratio, normal = planarity(raw)
+    yaw_only = False
+    if gyro is not None and len(gyro) > 10:
+        e = np.mean(gyro**2, axis=0)
+        yaw_only = bool(e.max() / e.sum() > 0.9)
+        if yaw_only:
+            normal = np.eye(3)[int(np.argmax(e))]
+    if ratio < planar_ratio or yaw_only:
+        return _fit_2d(raw, normal, ratio)
+    scale = float(np.median(np.linalg.norm(raw - raw.mean(axis=0), axis=1)))
+    out = _fit_3d(raw / scale)  # unit-scale data: a meaningful condition number
+    out["hard_iron_T"] = (np.asarray(out["hard_iron_T"]) * scale).tolist()
+    out["field_T"] *= scale
+    out["planarity"] = ratio
+    u = raw / np.linalg.norm(raw, axis=1, keepdims=True)
+    out["coverage"] = float(1 - np.linalg.norm(u.mean(axis=0)))  # 0: one direction, 1: sphere
+    plausible = (
+        10e-6 < out["field_T"] < 100e-6 and np.linalg.cond(np.asarray(out["soft_iron"])) < 2.0
+    )
+    if not plausible:
+        # a cap of the sphere cannot pin an ellipsoid down: keep the data as they are
+        out.update(
+            {
+                "hard_iron_T": [0.0, 0.0, 0.0],
+                "soft_iron": np.eye(3).tolist(),
+                "field_T": float(np.mean(np.linalg.norm(raw, axis=1))),
+                "norm_spread_after_pct": _norm_spread(raw),
+                "fit": "rejected",
+                "note": f"orientation coverage {out['coverage']:.2f} is too small for an "
+                "ellipsoid fit (the fit was implausible): identity kept; rotate "
+                "the sensor through all orientations",
+            }
+        )
+    return out
+
+
+def _fit_3d(raw: np.ndarray) -> dict:
+    try:
+        centre, S = ellipsoid_algebraic(raw)
+    except CalibrationError:
+        # the general quadric is not an ellipsoid (poor coverage, disturbances): start the
+        # refinement from the linear sphere fit |x|² = 2c·x + (r² − |c|²) instead
+        A = np.c_[2 * raw, np.ones(len(raw))]
+        sol0, *_ = np.linalg.lstsq(A, np.sum(raw**2, axis=1), rcond=None)
+        centre = sol0[:3]
+        S = np.eye(3) / np.sqrt(sol0[3] + centre @ centre)
+    keep = np.ones(len(raw), bool)
+    for _ in range(2):
+        r = np.linalg.norm((raw - centre) @ S.T, axis=1) - 1
+        mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-9
+        keep = np.abs(r - np.median(r)) < 5 * mad
+
+        def resid(p, sel=raw[keep]):
+            return np.linalg.norm((sel - p[:3]) @ _sym(p[3:]).T, axis=1) - 1.0
+
+        p0 = np.r_[centre, S[0, 0], S[0, 1], S[0, 2], S[1, 1], S[1, 2], S[2, 2]]
+        sol = least_squares(resid, p0, loss="soft_l1", f_scale=0.01)
+        centre, S = sol.x[:3], _sym(sol.x[3:])
+    cal = (raw - centre) @ S.T
+    field = float(np.mean(np.linalg.norm(cal[keep], axis=1)))
+    # express the soft iron in tesla: calibrated norm = field strength (scale is free otherwise)
+    soft = S * (1.0 / np.cbrt(np.linalg.det(S)))
+    field_T = field / np.cbrt(np.linalg.det(S))
+    calT = (raw - centre) @ soft.T
+    J = sol.jac
+    return {
+        "mode": "3d",
+        "hard_iron_T": centre.tolist(),
+        "soft_iron": soft.tolist(),
+        "field_T": field_T,
+        "outliers": int((~keep).sum()),
+        "samples": len(raw),
+        "norm_spread_before_pct": _norm_spread(raw - raw.mean(axis=0)),
+        "norm_spread_raw_pct": _norm_spread(raw),
+        "norm_spread_after_pct": _norm_spread(calT[keep]),
+        "condition": float(np.linalg.cond(J)),
+    }
+
+
+def _fit_2d(raw: np.ndarray, normal: np.ndarray, ratio: float) -> dict:
+    """Ellipse in the plane of motion (assumed ⊥ to the body z axis when the normal is close
+    to it, as for a level car; else the data's own plane)."""
+    z = np.array([0.0, 0, 1.0])
+    if abs(normal @ z) < np.cos(np.radians(30)):
+        raise CalibrationError(
+            "magnetometer: the motion is planar but not about the sensor's z axis (tilt "
+            f"{np.degrees(np.arccos(abs(normal @ z))):.0f}°); mount it level or rotate in 3-D"
+        )
+    xy = raw[:, :2]
+    X, Y = xy.T
+    D = np.c_[X * X, Y * Y, 2 * X * Y, 2 * X, 2 * Y, np.ones(len(xy))]
+    keep = np.ones(len(xy), bool)
+    for _ in range(2):
+        _, _, vt = np.linalg.svd(D[keep], full_matrices=False)
+        v = vt[-1]
+        A = np.array([[v[0], v[2]], [v[2], v[1]]])
+        b = v[3:5]
+        c = v[5]
+        if np.trace(A) < 0:
+            A, b, c = -A, -b, -c
+        centre = -np.linalg.solve(A, b)
+        k = centre @ A @ centre - c
+        M = A / k
+        if np.any(np.linalg.eigvalsh(M) <= 0):
+            raise CalibrationError(
+                "magnetometer 2-D fit: the horizontal data do not form an "
+                "ellipse; drive full circles"
+            )
+        S = np.real(sqrtm(M))
+        r = np.linalg.norm((xy - centre) @ S.T, axis=1) - 1
+        mad = np.median(np.abs(r - np.median(r))) * 1.4826 + 1e-12
+        keep = np.abs(r - np.median(r)) < 5 * mad
+    soft2 = S / np.sqrt(np.linalg.det(S))
+    h = float(np.mean(np.linalg.norm((xy[keep] - centre) @ soft2.T, axis=1)))
+    soft = np.eye(3)
+    soft[:2, :2] = soft2
+    cal = (xy - centre) @ soft2.T
+    return {
+        "mode": "2d",
+        "hard_iron_T": [float(centre[0]), float(centre[1]), None],
+        "soft_iron": soft.tolist(),
+        "field_T": None,
+        "horizontal_field_T": h,
+        "outliers": int((~keep).sum()),
+        "samples": len(raw),
+        "planarity": ratio,
+        "norm_spread_before_pct": _norm_spread(xy - xy.mean(axis=0)),
+        "norm_spread_raw_pct": _norm_spread(xy),
+        "norm_spread_after_pct": _norm_spread(cal[keep]),
+        "note": "planar (yaw-only) motion: x/y offset and 2×2 soft iron fitted in the plane; "
+        "the offset is the effective one (vertical field leaks in through xz/yz soft "
+        "iron); the z offset is not observable and is not returned",
+        "condition": float(np.linalg.cond(D[keep])),
+    }

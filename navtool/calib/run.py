@@ -1,0 +1,116 @@
+"""High-level calibration runs on a Recording: one function per ``navtool calibrate`` command,
+each returning (section name, section dict, warnings)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from navtool.calib import accel as acc_fit
+from navtool.calib import gyro as gyro_fit
+from navtool.calib.mag import fit_mag
+from navtool.calib.noise import noise_model
+from navtool.calib.static import find_static, require_static, saturated_mask
+from navtool.errors import CalibrationError, TopicError
+from navtool.model import Recording, seconds
+
+
+def _imu(rec: Recording):
+    if rec.imu is None:
+        raise TopicError("no IMU stream in the log; name it with --topic imu=TOPIC")
+    t = seconds(rec.imu.t_ns, rec.imu.t_ns[0])
+    return t, np.array(rec.imu.accel_b_mps2), np.array(rec.imu.gyro_b_rps)
+
+
+def _windows(t, segs):
+    return [[round(float(t[a]), 3), round(float(t[b - 1]), 3)] for a, b in segs]
+
+
+def calibrate_accel(rec: Recording, gravity: float, noise_sigma: float = 0.04):
+    t, a, g = _imu(rec)
+    st = find_static(t, a, g)
+    require_static(st, "accelerometer calibration", 1)
+    means = np.array([a[s:e].mean(axis=0) for s, e in st.segments])
+    counts = np.array([e - s for s, e in st.segments], float)
+    sec = acc_fit.fit_accel(means, counts, gravity, noise_sigma)
+    sec["static_detector"] = st.describe()
+    sec["saturated_excluded"] = st.saturated
+    sec["windows_s"] = _windows(t, st.segments)
+    warns = [f"accel: {st.saturated} saturated samples excluded"] if st.saturated else []
+    return "accel", sec, warns
+
+
+def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: dict | None):
+    t, a, g = _imu(rec)
+    st = find_static(t, a, g)
+    require_static(st, "gyro calibration", 1)
+    bias, sd = gyro_fit.bias_from_static(g, st.segments)
+    sec = {
+        "bias_rps": bias.tolist(),
+        "sigma_bias_rps": sd.tolist(),
+        "matrix": np.eye(3).tolist(),
+        "static_detector": st.describe(),
+        "windows_s": _windows(t, st.segments),
+    }
+    warns = []
+    if turn_angle_deg:
+        r = gyro_fit.turns(t, g, bias, st.segments, np.radians(turn_angle_deg))
+        sec.update(r)
+        sec["method"] = f"bias from static; scale from turns of {turn_angle_deg:g}° (AN recipe)"
+    elif len(st.segments) >= 4:
+        if accel_section is not None:
+            from navtool.calib.calfile import Calibration
+
+            ac = Calibration({"accel": accel_section})
+            a_cal, _, _ = ac.apply_imu(a, g, None)
+        else:
+            a_cal = a
+            warns.append(
+                "gyro tumble: no accelerometer calibration given (--calib); using raw "
+                "gravity directions"
+            )
+        sec.update(gyro_fit.tumble(t, g, a_cal, bias, st.segments))
+        sec["method"] = "bias from static; full matrix from the tumble's pose rotations"
+    else:
+        sec["method"] = "bias only (no turns or tumble poses in the log)"
+        warns.append(
+            "gyro: only the bias could be estimated: give --turn-angle for turns of "
+            "a known angle, or record a tumble with ≥ 4 static poses"
+        )
+    return "gyro", sec, warns
+
+
+def calibrate_mag(rec: Recording):
+    if rec.mag is None:
+        raise TopicError(
+            "no magnetometer stream in the log (sensor_msgs/MagneticField); name "
+            "it with --topic mag=TOPIC"
+        )
+    raw = np.array(rec.mag.field_b_T)
+    sat = saturated_mask(raw)
+    gyro = np.array(rec.imu.gyro_b_rps) if rec.imu is not None else None
+    sec = fit_mag(raw[~sat], gyro)
+    sec["saturated_excluded"] = int(sat.sum())
+    warns = []
+    if sec["mode"] == "2d":
+        warns.append(
+            "mag: planar motion detected: 2-D fit (x/y offset and 2×2 soft iron); the "
+            "z offset is not observable and is not returned"
+        )
+    if sec.get("fit") == "rejected":
+        warns.append("mag: " + sec["note"])
+    if sec["outliers"]:
+        warns.append(f"mag: {sec['outliers']} disturbed samples rejected as outliers")
+    return "mag", sec, warns
+
+
+def calibrate_noise(rec: Recording):
+    t, a, g = _imu(rec)
+    st = find_static(t, a, g, min_len_s=30.0)
+    if not st.segments:
+        raise CalibrationError(
+            f"noise: no static stretch of ≥ 30 s found; record the IMU at rest ({st.describe()})"
+        )
+    s, e = max(st.segments, key=lambda x: x[1] - x[0])
+    sec, warns = noise_model(t[s:e], a[s:e], g[s:e])
+    sec["window_s"] = _windows(t, [(s, e)])[0]
+    return "noise", sec, warns

@@ -1,0 +1,93 @@
+"""Vehicle calibrations from a drive: odometer scale, steering offset and ratio (from the
+fusion filter, which estimates them as states), and the IMU mounting rotation (roll/pitch from
+gravity at standstill — the thesis's gravity compensation, §10.1 — and yaw from the direction
+of the forward acceleration while driving straight)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.errors import CalibrationError
+from navtool.model import Recording, seconds
+
+
+def odometer(rec: Recording, cfg) -> dict:
+    from navtool.nav import fuse
+
+    if rec.wheel is None:
+        raise CalibrationError("odometer calibration needs wheel speed (and steering) data")
+    if rec.gnss is None or not rec.gnss.has_fix.any():
+        raise CalibrationError("odometer calibration needs GNSS fixes to compare against")
+    res = fuse(rec, cfg)
+    st = res.states
+    out = {
+        "scale": float(st["odo_scale"][-1]),
+        "sigma_scale": float(st["sigma_odo_scale"][-1]),
+        "steering_offset_rad": float(st["steering_offset_rad"][-1]),
+        "sigma_steering_offset_rad": float(st["sigma_steering_offset_rad"][-1]),
+        "wheelbase_m": cfg.vehicle.wheelbase_m,
+        "steering_ratio": cfg.vehicle.steering_ratio,
+        "method": "EKF state estimate (smoothed) over the drive",
+    }
+    # steering ratio / wheelbase check: regress the fused yaw rate on v·tan(δ)
+    w = rec.wheel
+    if w.steering_rad is not None:
+        f = res.solutions["fused"]
+        yaw = np.unwrap(Rotation.from_quat(np.array(f.quat_nb_xyzw)).as_euler("ZYX")[:, 0])
+        tf = seconds(f.t_ns, f.t_ns[0])
+        rate = np.gradient(yaw, tf)
+        tw = seconds(w.t_ns, f.t_ns[0])
+        v = np.interp(tf, tw, w.speed_mps) / out["scale"]
+        d = np.interp(tf, tw, w.steering_rad) - out["steering_offset_rad"]
+        sel = (v > 3) & (np.abs(d) > 0.01)
+        if sel.sum() > 50:
+            x = v[sel] * np.tan(d[sel] / cfg.vehicle.steering_ratio)
+            k = float(np.sum(x * rate[sel]) / np.sum(x * x))  # = 1/L_effective
+            out["wheelbase_implied_m"] = 1.0 / k
+            out["wheelbase_check"] = (
+                "ok"
+                if abs(1.0 / k / cfg.vehicle.wheelbase_m - 1) < 0.05
+                else f"the yaw rate implies a wheelbase of {1 / k:.2f} m (configured "
+                f"{cfg.vehicle.wheelbase_m:.2f} m): check the wheelbase or the steering ratio"
+            )
+    return out
+
+
+def mounting(rec: Recording) -> dict:
+    if rec.imu is None:
+        raise CalibrationError("mounting calibration needs an IMU stream")
+    imu = rec.imu
+    t = seconds(imu.t_ns, imu.t_ns[0])
+    a = np.array(imu.accel_b_mps2)
+    if rec.wheel is None:
+        raise CalibrationError(
+            "mounting calibration needs wheel speed to tell standstill and straight driving"
+        )
+    tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
+    v = np.interp(t, tw, rec.wheel.speed_mps)
+    still = np.abs(v) < 1e-3
+    if still.sum() < 100:
+        raise CalibrationError("mounting: no standstill of ≥ 1 s (wheel speed 0) in the log")
+    f = a[still].mean(axis=0)
+    roll = np.arctan2(f[1], f[2])
+    pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
+    r_tilt = Rotation.from_euler("xy", [roll, pitch])  # IMU axes → level frame
+    lev = r_tilt.apply(a)
+    acc = np.gradient(v, t)
+    g = np.array(imu.gyro_b_rps)
+    straight = (np.abs(acc) > 0.5) & (np.abs(g[:, 2]) < 0.02) & (v > 1)
+    if straight.sum() < 100:
+        raise CalibrationError(
+            "mounting: no straight acceleration or braking (> 0.5 m/s²) found to observe the yaw"
+        )
+    h = lev[straight, :2] * np.sign(acc[straight])[:, None]
+    yaw = float(np.arctan2(h[:, 1].mean(), h[:, 0].mean()))
+    # IMU→vehicle: undo the tilt, then the yaw
+    r_vb = Rotation.from_euler("z", -yaw) * r_tilt
+    return {
+        "rotation_xyzw": r_vb.as_quat().tolist(),
+        "rpy_deg": np.degrees(r_vb.as_euler("xyz")).tolist(),
+        "static_samples": int(still.sum()),
+        "straight_samples": int(straight.sum()),
+    }

@@ -1,0 +1,163 @@
+"""Calibration: recover the parameters the simulator drew (datasheet-size errors, several
+seeds), real-data runs, and the bad inputs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import NEU, XIO
+
+from navtool.calib import Calibration
+from navtool.calib.run import calibrate_accel, calibrate_gyro, calibrate_mag, calibrate_noise
+from navtool.errors import CalibrationError, ConfigError, TopicError
+from navtool.geodesy import G0_STANDARD
+from navtool.io import Mapping, read_recording, write_recording
+from navtool.model import replace
+from navtool.sim import sim_truth, simulate
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_accel_recovers_simulated_parameters(seed):
+    rec = simulate("tumble", seed=seed, profile="raw")
+    tr = sim_truth(rec)
+    g = float(tr["gravity_mps2"])
+    _, sec, _ = calibrate_accel(rec, g)
+    M, Mt = np.array(sec["matrix"]), tr["accel_matrix"]
+    # the matrix is defined up to a rotation: compare MᵀM
+    np.testing.assert_allclose(M.T @ M, Mt.T @ Mt, atol=0.002 * 2)
+    assert np.max(np.abs(M.T @ M - Mt.T @ Mt) / np.abs(np.diag(Mt.T @ Mt)).min()) < 0.004
+    np.testing.assert_allclose(sec["offset_mps2"], tr["accel_offset_mps2"], atol=0.01)
+    assert sec["residual_rms_mps2"] < 0.01
+    assert "six_face" in sec  # the tumble starts with the six faces
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_gyro_tumble_recovers_bias_and_matrix(seed):
+    rec = simulate("tumble", seed=seed, profile="raw")
+    tr = sim_truth(rec)
+    _, acc, _ = calibrate_accel(rec, float(tr["gravity_mps2"]))
+    _, sec, _ = calibrate_gyro(rec, None, acc)
+    # bias within 0.02 °/s (Earth rate, ≤ 0.004 °/s, is part of what a static gyro reads)
+    np.testing.assert_allclose(sec["bias_rps"], tr["gyro_bias_rps"], atol=np.radians(0.02))
+    M = np.array(sec["matrix"])
+    np.testing.assert_allclose(np.diag(M) / np.diag(tr["gyro_matrix"]), 1, atol=0.003)
+
+
+def test_gyro_known_turns_recover_scale():
+    rec = simulate("gyro-turns", seed=9, profile="raw")
+    tr = sim_truth(rec)
+    _, sec, _ = calibrate_gyro(rec, 90.0, None)
+    np.testing.assert_allclose(sec["bias_rps"], tr["gyro_bias_rps"], atol=np.radians(0.02))
+    # a diagonal-only recipe: cross-axis terms (≤ 2 %) leak into it, so compare loosely
+    np.testing.assert_allclose(np.diag(sec["matrix"]), np.diag(tr["gyro_matrix"]), atol=0.01)
+
+
+@pytest.mark.parametrize("seed", [6, 7])
+def test_mag_recovers_hard_and_soft_iron(seed):
+    rec = simulate("mag-sphere", seed=seed, profile="raw")
+    tr = sim_truth(rec)
+    _, sec, _ = calibrate_mag(rec)
+    assert sec["mode"] == "3d"
+    np.testing.assert_allclose(sec["hard_iron_T"], tr["mag_hard_iron_T"], atol=0.5e-6)
+    S, St = np.array(sec["soft_iron"]), tr["mag_soft_iron"]
+    # up to rotation and scale: compare SᵀS normalized by its determinant
+    a = S.T @ S / np.cbrt(np.linalg.det(S.T @ S))
+    b = St.T @ St / np.cbrt(np.linalg.det(St.T @ St))
+    assert np.max(np.abs(a - b)) < 0.01
+    field = tr["earth_field"]["total_T"]
+    assert sec["field_T"] * np.cbrt(np.linalg.det(St)) == pytest.approx(field, rel=0.01)
+    assert sec["norm_spread_after_pct"] < sec["norm_spread_raw_pct"] / 3
+
+
+def test_mag_planar_real_car_circles():
+    rec = read_recording(NEU, Mapping.load("neu_vn100"))
+    _, sec, warns = calibrate_mag(rec)
+    assert sec["mode"] == "2d" and sec["hard_iron_T"][2] is None
+    assert sec["norm_spread_after_pct"] < sec["norm_spread_before_pct"]
+    assert any("planar" in w for w in warns)
+
+
+def test_mag_3d_real_xio():
+    rec = read_recording(XIO, Mapping.load("xio"))
+    _, sec, warns = calibrate_mag(rec)
+    assert sec["mode"] == "3d"
+    assert 20e-6 < sec["field_T"] < 70e-6
+    assert sec["norm_spread_after_pct"] <= sec["norm_spread_raw_pct"] + 1e-9
+    # the hand-moved xio log covers a small cap of orientations: reported, never made up
+    assert sec["coverage"] < 0.2 and ("fit" not in sec or any("coverage" in w for w in warns))
+
+
+def test_noise_on_static_sim_and_real():
+    rec = simulate("static", seed=1, duration_s=300)
+    prof = sim_truth(rec)["profile"]
+    _, sec, warns = calibrate_noise(rec)
+    assert np.allclose(sec["gyro_arw_rps_rthz"], prof["gyro_nd_rps_rthz"], rtol=0.15)
+    assert np.allclose(sec["accel_vrw_mps2_rthz"], prof["accel_nd_mps2_rthz"], rtol=0.15)
+    assert any("min of data" in w for w in warns)
+    # real data: the Jackal's first seconds are too short, the xio CSV has no 30 s rest
+    with pytest.raises(CalibrationError, match="no static stretch"):
+        calibrate_noise(read_recording(XIO, Mapping.load("xio")))
+
+
+def test_too_few_poses_is_a_clear_error(cli, tmp_path):
+    rec = simulate("static", seed=2, duration_s=30)
+    p = write_recording(rec, tmp_path / "s.mcap")
+    r = cli("calibrate", "accel", p, "-o", tmp_path / "c.json")
+    assert r.code == 2 and "found 1" in r.err and "-x" in r.err
+
+
+def test_no_static_segment(tmp_path):
+    rec = simulate("mag-sphere", seed=3)  # rests of 0.5 s only
+    with pytest.raises(CalibrationError, match="static segment"):
+        calibrate_accel(rec, G0_STANDARD)
+
+
+def test_no_magnetometer(cli, tmp_path):
+    rec = simulate("static", seed=2, duration_s=10)
+    with pytest.raises(TopicError, match="no magnetometer"):
+        calibrate_mag(rec)
+
+
+def test_saturated_samples_excluded():
+    rec = simulate("tumble", seed=1, profile="raw")
+    a = np.array(rec.imu.accel_b_mps2)
+    a[100:140, 0] = a[:, 0].max() + 5  # clipped run
+    _, sec, warns = calibrate_accel(replace(rec, imu=replace(rec.imu, accel_b_mps2=a)), G0_STANDARD)
+    assert sec["saturated_excluded"] >= 40 and any("saturated" in w for w in warns)
+
+
+def test_calibration_file_versions(tmp_path):
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps({"navtool_calibration": 99}))
+    with pytest.raises(ConfigError, match="version 99"):
+        Calibration.load(p)
+    p.write_text(json.dumps({"navtool_calibration": 1, "accel": {"matrix": np.eye(3).tolist()}}))
+    with pytest.raises(ConfigError, match="lacks offset_mps2"):
+        Calibration.load(p)
+
+
+def test_cli_sections_merge_and_apply(cli, tmp_path):
+    from mcap.reader import make_reader
+
+    tum = write_recording(simulate("tumble", seed=1, profile="raw"), tmp_path / "t.mcap")
+    out = tmp_path / "calib.json"
+    assert cli("calibrate", "accel", tum, "-o", out).code == 0
+    assert cli("calibrate", "gyro", tum, "-o", out).code == 0
+    d = json.loads(out.read_text())
+    assert d["navtool_calibration"] == 1 and {"accel", "gyro"} <= set(d)
+    r = cli("calibrate", "apply", tum, "--calib", out, "-o", tmp_path / "cal.mcap")
+    assert r.code == 0, r.err
+    with open(tmp_path / "cal.mcap", "rb") as f:
+        rd = make_reader(f)
+        topics = {c.topic for c in rd.get_summary().channels.values()}
+        meta = {m.name for m in rd.iter_metadata()}
+    assert {"/imu", "/raw/imu", "/mag", "/raw/mag"} <= topics and "navtool.calibration" in meta
+    cal = read_recording(tmp_path / "cal.mcap")
+    # calibrated accelerometer: |a| = g at the first rest
+    assert np.linalg.norm(cal.imu.accel_b_mps2[:200].mean(axis=0)) == pytest.approx(
+        G0_STANDARD, abs=0.01
+    )
+    r = cli("calibrate", "accel", tum, "-o", out, "--fail-if", "accel.residual_rms_mps2 > 1e-6")
+    assert r.code == 1
