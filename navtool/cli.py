@@ -462,6 +462,84 @@ def cal_apply(
     echo(f"wrote {output} (calibrated: {', '.join(cal.sections)})")
 
 
+@app.command()
+def report(
+    fused: Path = typer.Argument(..., help="output of navtool fuse"),
+    reference: str = typer.Option(None, "--reference", help="reference topic"),
+    out_dir: Path = typer.Option(Path("report"), "-o", help="folder for all outputs"),
+    json_path: Path = typer.Option(None, "--json"),
+    junit_path: Path = typer.Option(None, "--junit"),
+    markdown_path: Path = typer.Option(None, "--markdown"),
+    html_path: Path = typer.Option(None, "--html"),
+    fail_if: list[str] = typer.Option(None, "--fail-if"),
+    baseline: Path = typer.Option(None, "--baseline", help="previous metrics JSON"),
+    max_regression: float = typer.Option(10.0, "--max-regression", help="percent"),
+    alignment: str = typer.Option("none", "--alignment", help="none | se3"),
+    write_mcap: Path = typer.Option(None, "--write-mcap"),
+) -> None:
+    """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
+    from navtool.errors import ConfigError
+    from navtool.io.results import read_fused
+    from navtool.report import writers
+    from navtool.report.metrics import all_metrics
+    from navtool.report.plots import report_plots
+    from navtool.report.thresholds import evaluate, parse
+
+    if alignment not in ("none", "se3"):
+        raise ConfigError(f"--alignment {alignment}: use none or se3")
+    for e in fail_if or []:
+        parse(e)  # a malformed expression fails before any work
+    log = read_fused(fused, reference)
+    m = all_metrics(log, alignment)
+    checks = evaluate(list(fail_if or []), m)
+    checks += _baseline_checks(m, baseline, max_regression)
+    plots = report_plots(log, m, out_dir)
+    j = writers.atomic_write(json_path or out_dir / "metrics.json", writers.metrics_json(m))
+    md = writers.markdown(m, checks)
+    writers.atomic_write(markdown_path or out_dir / "summary.md", md)
+    writers.atomic_write(junit_path or out_dir / "junit.xml", writers.junit(checks))
+    h = writers.atomic_write(
+        html_path or out_dir / "report.html", writers.html_report(m, checks, plots)
+    )
+    if write_mcap:
+        from navtool.io.report_out import write_report_mcap
+
+        write_report_mcap(fused, write_mcap, log, m, plots, h)
+        echo(f"wrote {write_mcap}")
+    echo(md)
+    echo(f"wrote {j.parent}/ (metrics.json, summary.md, junit.xml, report.html, PNGs)")
+    sys.exit(1 if any(c.failed for c in checks) else 0)
+
+
+def _baseline_checks(m: dict, baseline, pct: float):
+    import json
+
+    from navtool.errors import ConfigError
+    from navtool.report.thresholds import Check, flatten
+
+    if baseline is None:
+        return []
+    try:
+        old = flatten(json.loads(Path(baseline).read_text()))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--baseline {baseline}: cannot read metrics JSON ({exc})") from exc
+    new = flatten(m)
+    out = []
+    for k, v in new.items():
+        if (
+            not (k.endswith(("rms_m", "max_m", "drift_pct.max", "drift_pct.median")))
+            or k not in old
+        ):
+            continue
+        limit = old[k] * (1 + pct / 100) + 1e-9
+        out.append(
+            Check(
+                f"{k} regression ≤ {pct:g} % (baseline {old[k]:.4g})", k, ">", limit, v, v > limit
+            )
+        )
+    return out
+
+
 def _window(spec: str) -> tuple[float, float]:
     from navtool.errors import ConfigError
 

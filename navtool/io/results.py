@@ -1,0 +1,136 @@
+"""Reading a fused MCAP back: solutions, reference, outages and fusion metadata."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.errors import InputError, TopicError
+from navtool.io.bag_read import read_mcap_metadata
+from navtool.io.typestore import typestore
+from navtool.model import Origin, Trajectory
+
+SOLUTION_TOPICS = {
+    "fused": "/navtool/fused/odom",
+    "filter": "/navtool/filter/odom",
+    "dead_reckoning": "/navtool/dead_reckoning/odom",
+    "ins": "/navtool/ins/odom",
+    "thesis": "/navtool/thesis/odom",
+}
+
+
+@dataclass
+class FusedLog:
+    path: Path
+    origin: Origin
+    t0_ns: int
+    solutions: dict[str, Trajectory]
+    reference: Trajectory | None
+    reference_name: str
+    outages: list[dict]
+    meta: dict[str, dict[str, str]]
+    states: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _odom_to_traj(msgs: list, origin: Origin, name: str) -> Trajectory:
+    t = np.array([m[0] for m in msgs], np.int64)
+    pos = np.array(
+        [
+            [m[1].pose.pose.position.x, m[1].pose.pose.position.y, m[1].pose.pose.position.z]
+            for m in msgs
+        ]
+    )
+    q = np.array([[o.x, o.y, o.z, o.w] for o in (m[1].pose.pose.orientation for m in msgs)])
+    vb = np.array([[v.x, v.y, v.z] for v in (m[1].twist.twist.linear for m in msgs)])
+    cov = np.array([np.asarray(m[1].pose.covariance).reshape(6, 6)[:3, :3] for m in msgs])
+    order = np.argsort(t, kind="stable")
+    keep = np.r_[True, np.diff(t[order]) > 0]
+    idx = order[keep]
+    qn = q[idx] / np.linalg.norm(q[idx], axis=1, keepdims=True)
+    vel = Rotation.from_quat(qn).apply(vb[idx])
+    has_cov = np.any(cov[idx] != 0)
+    return Trajectory(
+        t[idx], pos[idx], vel, qn, origin, pos_cov_m2=cov[idx] if has_cov else None, name=name
+    )
+
+
+def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    meta = read_mcap_metadata(path)
+    if "navtool.fuse" not in meta:
+        raise InputError(f"{path}: no navtool.fuse metadata: is this the output of navtool fuse?")
+    fm = meta["navtool.fuse"]
+    origin = Origin(
+        float(fm["origin_lat_deg"]), float(fm["origin_lon_deg"]), float(fm["origin_alt_m"])
+    )
+    ts = typestore()
+    want = set(SOLUTION_TOPICS.values()) | {"/ground_truth/odom", "/gnss/fix", "/navtool/states"}
+    if reference:
+        want.add(reference)
+    msgs: dict[str, list] = {}
+    types: dict[str, str] = {}
+    try:
+        with open(path, "rb") as f:
+            for schema, ch, m in make_reader(f).iter_messages(topics=sorted(want)):
+                types[ch.topic] = schema.name
+                msgs.setdefault(ch.topic, []).append(
+                    (m.log_time, ts.deserialize_cdr(m.data, schema.name))
+                )
+    except (McapError, OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot read ({exc}); truncated?") from exc
+    sols = {n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs}
+    if "fused" not in sols:
+        raise TopicError(f"{path}: no /navtool/fused/odom topic")
+    ref, ref_name = None, "none"
+    if reference:
+        if reference not in msgs:
+            raise TopicError(f"--reference {reference}: no such topic in {path}")
+        ref, ref_name = _reference(msgs[reference], types[reference], origin, reference)
+    elif "/ground_truth/odom" in msgs:
+        ref, ref_name = (
+            _odom_to_traj(msgs["/ground_truth/odom"], origin, "truth"),
+            "/ground_truth/odom",
+        )
+    elif "/gnss/fix" in msgs:
+        ref, ref_name = _reference(
+            msgs["/gnss/fix"], "sensor_msgs/msg/NavSatFix", origin, "/gnss/fix"
+        )
+    states = {}
+    if "/navtool/states" in msgs:
+        states["t_ns"] = np.array([m[0] for m in msgs["/navtool/states"]])
+        states["values"] = np.array([np.asarray(m[1].data) for m in msgs["/navtool/states"]])
+    outages = json.loads(fm.get("outages", "[]"))
+    return FusedLog(
+        path, origin, int(sols["fused"].t_ns[0]), sols, ref, ref_name, outages, meta, states
+    )
+
+
+def _reference(ms, ty, origin, name):
+    from navtool.geodesy import geodetic_to_enu
+
+    if ty.endswith("Odometry"):
+        return _odom_to_traj(ms, origin, name), name
+    ok = [(t, m) for t, m in ms if m.status.status >= 0 and np.isfinite(m.latitude)]
+    if len(ok) < 2:
+        raise TopicError(f"reference {name}: fewer than 2 valid fixes")
+    t = np.array([x[0] for x in ok], np.int64)
+    p = geodetic_to_enu(
+        np.array([m.latitude for _, m in ok]),
+        np.array([m.longitude for _, m in ok]),
+        np.array([m.altitude for _, m in ok]),
+        origin,
+    )
+    cov = np.array([np.asarray(m.position_covariance).reshape(3, 3) for _, m in ok])
+    q = np.tile([0.0, 0, 0, 1], (len(t), 1))
+    return Trajectory(
+        t, p, np.zeros_like(p), q, origin, pos_cov_m2=cov, name=name
+    ), f"{name} (GNSS fixes: reference has antenna lever-arm and receiver noise)"

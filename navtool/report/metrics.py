@@ -1,0 +1,192 @@
+"""Metrics of navigation solutions against a reference (documented in the README, versioned
+as ``metrics_version``).
+
+Per solution: horizontal/vertical position error (RMS, mean, max, CEP50, CEP95), heading and
+speed error RMS; APE (evo's absolute pose error, translation part, alignment ``none`` or
+``se3`` by Umeyama 1991) and RPE over distance windows with KITTI-style drift in % of the
+distance (Geiger et al., CVPR 2012); per GNSS outage: duration, distance, error at the end and
+maximum, drift %; consistency: position NEES and the fraction of errors within 1/2/3 σ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.model import Trajectory
+
+METRICS_VERSION = 1
+RPE_WINDOWS_M = (100.0, 200.0, 400.0, 800.0)
+
+
+def _interp(ref: Trajectory, t_ns: np.ndarray):
+    t = (t_ns - ref.t_ns[0]) * 1e-9
+    tr = (ref.t_ns - ref.t_ns[0]) * 1e-9
+    inside = (t >= tr[0]) & (t <= tr[-1])
+    p = np.stack([np.interp(t, tr, ref.pos_n_m[:, i]) for i in range(3)], 1)
+    v = np.stack([np.interp(t, tr, ref.vel_n_mps[:, i]) for i in range(3)], 1)
+    yaw = np.unwrap(Rotation.from_quat(np.array(ref.quat_nb_xyzw)).as_euler("ZYX")[:, 0])
+    return p, v, np.interp(t, tr, yaw), inside
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid R, t minimizing ‖dst − (R src + t)‖ (Umeyama 1991, no scale)."""
+    ms, md = src.mean(axis=0), dst.mean(axis=0)
+    u, _, vt = np.linalg.svd((dst - md).T @ (src - ms))
+    d = np.sign(np.linalg.det(u @ vt))
+    R = u @ np.diag([1, 1, d]) @ vt
+    return R, md - R @ ms
+
+
+def _stats(e: np.ndarray) -> dict:
+    if len(e) == 0:
+        return {}
+    a = np.abs(e)
+    return {
+        "rms_m": float(np.sqrt(np.mean(e**2))),
+        "mean_m": float(np.mean(a)),
+        "max_m": float(np.max(a)),
+        "cep50_m": float(np.percentile(a, 50)),
+        "cep95_m": float(np.percentile(a, 95)),
+    }
+
+
+def solution_metrics(
+    sol: Trajectory,
+    ref: Trajectory,
+    outages: list[dict],
+    t0_ns: int,
+    has_attitude_ref: bool,
+    alignment: str = "none",
+) -> dict:
+    p_ref, v_ref, yaw_ref, inside = _interp(ref, sol.t_ns)
+    if inside.sum() < 2:
+        return {"samples": 0}
+    pos = np.array(sol.pos_n_m)[inside]
+    pr = p_ref[inside]
+    ts = (sol.t_ns[inside] - t0_ns) * 1e-9
+    if alignment == "se3":
+        R, t = umeyama(pos, pr)
+        pos = pos @ R.T + t
+    err = pos - pr
+    h = np.hypot(err[:, 0], err[:, 1])
+    out: dict = {"samples": int(inside.sum()), "alignment": alignment}
+    out["horizontal"] = _stats(h)
+    out["vertical"] = _stats(err[:, 2])
+    out["ape"] = {"translation_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, axis=1))))}
+    if has_attitude_ref:
+        yaw = np.unwrap(
+            Rotation.from_quat(np.array(sol.quat_nb_xyzw)[inside]).as_euler("ZYX")[:, 0]
+        )
+        dy = (yaw - yaw_ref[inside] + np.pi) % (2 * np.pi) - np.pi
+        out["heading"] = {
+            "rms_deg": float(np.degrees(np.sqrt(np.mean(dy**2)))),
+            "max_deg": float(np.degrees(np.max(np.abs(dy)))),
+        }
+        sp = np.linalg.norm(np.array(sol.vel_n_mps)[inside], axis=1)
+        out["speed"] = {
+            "rms_mps": float(np.sqrt(np.mean((sp - np.linalg.norm(v_ref[inside], axis=1)) ** 2)))
+        }
+    out["rpe"] = rpe(pos, pr)
+    # outages
+    o_list = []
+    for w in outages:
+        m = (ts >= w["start_s"]) & (ts <= w["end_s"])
+        if m.sum() < 2:
+            continue
+        dist = float(np.sum(np.linalg.norm(np.diff(pr[m][:, :2], axis=0), axis=1)))
+        o_list.append(
+            {
+                "start_s": w["start_s"],
+                "duration_s": w["end_s"] - w["start_s"],
+                "distance_m": dist,
+                "end_error_m": float(h[m][-1]),
+                "max_error_m": float(h[m].max()),
+                "drift_pct": float(100 * h[m].max() / dist) if dist > 1 else None,
+                "reason": w.get("reason", ""),
+            }
+        )
+    inside_o = np.zeros(len(ts), bool)
+    for w in outages:
+        inside_o |= (ts >= w["start_s"]) & (ts <= w["end_s"])
+    out["horizontal_outside_outages"] = _stats(h[~inside_o])
+    drifts = [o["drift_pct"] for o in o_list if o["drift_pct"] is not None]
+    out["outage"] = {"count": len(o_list), "list": o_list}
+    if drifts:
+        out["outage"]["drift_pct"] = {
+            "max": float(max(drifts)),
+            "median": float(np.median(drifts)),
+            "mean": float(np.mean(drifts)),
+        }
+        out["outage"]["max_error_m"] = {"max": float(max(o["max_error_m"] for o in o_list))}
+    if sol.pos_cov_m2 is not None:
+        C = np.array(sol.pos_cov_m2)[inside][:, :2, :2]
+        ok = np.linalg.det(C) > 0
+        if ok.any():
+            nees = np.einsum("ni,nij,nj->n", err[ok, :2], np.linalg.inv(C[ok]), err[ok, :2])
+            sd = np.sqrt(np.diagonal(C[ok], axis1=1, axis2=2))
+            z = np.abs(err[ok, :2]) / sd
+            out["consistency"] = {
+                "nees_pos_mean": float(np.mean(nees)),
+                "nees_dof": 2,
+                "within_1sigma": float(np.mean(z < 1)),
+                "within_2sigma": float(np.mean(z < 2)),
+                "within_3sigma": float(np.mean(z < 3)),
+            }
+    return out
+
+
+def rpe(pos: np.ndarray, ref: np.ndarray) -> dict:
+    """Relative translation error over distance windows (KITTI): drift in % of distance."""
+    d = np.r_[0, np.cumsum(np.linalg.norm(np.diff(ref[:, :2], axis=0), axis=1))]
+    out = {}
+    drift = []
+    for L in RPE_WINDOWS_M:
+        if d[-1] < L:
+            continue
+        i = np.arange(0, len(d), max(len(d) // 200, 1))
+        j = np.searchsorted(d, d[i] + L)
+        ok = j < len(d)
+        i, j = i[ok], j[ok]
+        if len(i) == 0:
+            continue
+        e = np.linalg.norm((pos[j] - pos[i]) - (ref[j] - ref[i]), axis=1)
+        out[f"{int(L)}m"] = {
+            "rmse_m": float(np.sqrt(np.mean(e**2))),
+            "drift_pct": float(100 * np.mean(e) / L),
+        }
+        drift.append(100 * np.mean(e) / L)
+    if drift:
+        out["drift_pct"] = float(np.mean(drift))
+    return out
+
+
+def all_metrics(log, alignment: str = "none") -> dict:
+    ref = log.reference
+    m: dict = {
+        "metrics_version": METRICS_VERSION,
+        "reference": log.reference_name,
+        "alignment": alignment,
+        "solutions": [],
+    }
+    if ref is None:
+        m["note"] = "no reference (no ground truth, no GNSS): only sensor figures"
+        return m
+    att = log.reference_name.startswith("/ground_truth") or "GNSS" not in log.reference_name
+    for name, sol in log.solutions.items():
+        key = (
+            "smoothed"
+            if name == "fused" and log.meta["navtool.fuse"].get("smoothed", "True") == "True"
+            else name
+        )
+        r = solution_metrics(sol, ref, log.outages, log.t0_ns, att, alignment)
+        m["solutions"].append(name)
+        m[name] = r
+        if key != name:
+            m[key] = r
+    fm = log.meta["navtool.fuse"]
+    import json
+
+    m["counts"] = json.loads(fm.get("counts", "{}"))
+    m["outages"] = log.outages
+    return m

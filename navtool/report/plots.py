@@ -1,0 +1,244 @@
+"""All figures (the only module importing matplotlib, with the Agg backend: no display)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+COLORS = {
+    "fused": "tab:blue",
+    "filter": "tab:cyan",
+    "dead_reckoning": "tab:red",
+    "ins": "tab:orange",
+    "thesis": "tab:purple",
+}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _shade(ax, outages):
+    for i, w in enumerate(outages):
+        ax.axvspan(
+            w["start_s"],
+            w["end_s"],
+            color="0.85",
+            zorder=0,
+            label="GNSS outage" if i == 0 else None,
+        )
+
+
+def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
+    plt = _plt()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {}
+    ref = log.reference
+    t0 = log.t0_ns
+    # 1. map
+    fig, ax = plt.subplots(figsize=(9, 7))
+    if ref is not None:
+        ax.plot(
+            ref.pos_n_m[:, 0],
+            ref.pos_n_m[:, 1],
+            color="k",
+            lw=2.5,
+            alpha=0.35,
+            label=f"reference ({log.reference_name.split(' ')[0]})",
+        )
+    for name, sol in log.solutions.items():
+        ax.plot(
+            sol.pos_n_m[:, 0],
+            sol.pos_n_m[:, 1],
+            color=COLORS.get(name),
+            lw=1,
+            label=name if name != "fused" else "fused (final)",
+        )
+    f = log.solutions["fused"]
+    ts = (f.t_ns - t0) * 1e-9
+    for i, w in enumerate(log.outages):
+        m = (ts >= w["start_s"]) & (ts <= w["end_s"])
+        ax.plot(
+            f.pos_n_m[m, 0],
+            f.pos_n_m[m, 1],
+            color="gold",
+            lw=5,
+            alpha=0.6,
+            label="GNSS outage" if i == 0 else None,
+            zorder=0,
+        )
+    lim = np.r_[f.pos_n_m[:, 0], f.pos_n_m[:, 1]]
+    span = np.ptp(f.pos_n_m[:, :2], axis=0).max() * 0.6 + 20
+    c = f.pos_n_m[:, :2].mean(axis=0)
+    ax.set_xlim(c[0] - span, c[0] + span)
+    ax.set_ylim(c[1] - span, c[1] + span)
+    del lim
+    ax.set_aspect("equal")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title("Trajectories (ENU about the origin); off-scale solutions are clipped")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    paths["trajectory_map"] = _save(fig, out_dir / "trajectory_map.png")
+    if ref is None:
+        return paths
+    # 2. horizontal error vs time with ±3σ
+    from navtool.report.metrics import _interp
+
+    fig, ax = plt.subplots(figsize=(10, 4))
+    _shade(ax, log.outages)
+    for name in ("fused", "filter", "thesis"):
+        if name not in log.solutions:
+            continue
+        s = log.solutions[name]
+        p, _, _, ok = _interp(ref, s.t_ns)
+        e = np.hypot(*(s.pos_n_m[:, :2] - p[:, :2]).T)
+        tt = (s.t_ns - t0) * 1e-9
+        ax.plot(tt[ok], e[ok], color=COLORS[name], lw=1, label=f"{name} error")
+        if name == "fused" and s.pos_cov_m2 is not None:
+            sd = np.sqrt(s.pos_cov_m2[:, 0, 0] + s.pos_cov_m2[:, 1, 1])
+            ax.fill_between(tt, 0, 3 * sd, color=COLORS[name], alpha=0.15, label="fused 3σ")
+    ax.set_xlabel("time from start [s]")
+    ax.set_ylabel("horizontal error [m]")
+    ax.set_yscale("symlog", linthresh=1)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.set_title("Horizontal position error vs reference")
+    paths["horizontal_error"] = _save(fig, out_dir / "horizontal_error.png")
+    # 3. per-outage drift bars
+    names = [n for n in log.solutions if metrics.get(n, {}).get("outage", {}).get("list")]
+    if names:
+        fig, ax = plt.subplots(figsize=(9, 4))
+        k = len(names)
+        n_out = max(len(metrics[n]["outage"]["list"]) for n in names)
+        for j, n in enumerate(names):
+            d = [o["drift_pct"] or 0 for o in metrics[n]["outage"]["list"]]
+            ax.bar(
+                np.arange(len(d)) + j / (k + 1), d, width=1 / (k + 1), color=COLORS.get(n), label=n
+            )
+        ax.axhline(2, color="g", ls="--", label="u-blox with wheel ticks: 2 %")
+        ax.axhline(10, color="r", ls="--", label="u-blox IMU-only: 10 %")
+        ax.set_yscale("log")
+        ax.set_xticks(np.arange(n_out) + 0.3)
+        ax.set_xticklabels([f"outage {i + 1}" for i in range(n_out)])
+        ax.set_ylabel("max horizontal error / distance [%]")
+        ax.set_title("Drift during GNSS outages")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+        paths["outage_drift"] = _save(fig, out_dir / "outage_drift.png")
+    # 4. heading and speed error
+    if "heading" in metrics.get("fused", {}):
+        s = log.solutions["fused"]
+        p, v, yaw_r, ok = _interp(ref, s.t_ns)
+        from scipy.spatial.transform import Rotation
+
+        yaw = np.unwrap(Rotation.from_quat(np.array(s.quat_nb_xyzw)).as_euler("ZYX")[:, 0])
+        dy = np.degrees((yaw - yaw_r + np.pi) % (2 * np.pi) - np.pi)
+        dv = np.linalg.norm(s.vel_n_mps, axis=1) - np.linalg.norm(v, axis=1)
+        tt = (s.t_ns - t0) * 1e-9
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+        for a in (a1, a2):
+            _shade(a, log.outages)
+            a.grid(alpha=0.3)
+        a1.plot(tt[ok], dy[ok], lw=0.8)
+        a1.set_ylabel("heading error [deg]")
+        a2.plot(tt[ok], dv[ok], lw=0.8)
+        a2.set_ylabel("speed error [m/s]")
+        a2.set_xlabel("time from start [s]")
+        a1.set_title("Fused heading and speed error")
+        paths["heading_speed_error"] = _save(fig, out_dir / "heading_speed_error.png")
+    # 5. states
+    if log.states:
+        v = log.states["values"]
+        tt = (log.states["t_ns"] - t0) * 1e-9
+        fig, axs = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+        axs[0].plot(tt, np.degrees(v[:, 3:6]))
+        axs[0].set_ylabel("gyro bias [deg/s]")
+        axs[0].legend(["x", "y", "z"], fontsize=8)
+        axs[1].plot(tt, v[:, 0:3])
+        axs[1].set_ylabel("accel bias [m/s²]")
+        axs[2].plot(tt, v[:, 6], label="odometer scale")
+        axs[2].set_ylabel("odometer scale [-]")
+        axs[2].set_xlabel("time from start [s]")
+        for a in axs:
+            a.grid(alpha=0.3)
+        axs[0].set_title("Estimated sensor states (smoothed)")
+        paths["states"] = _save(fig, out_dir / "states.png")
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
+def calibration_plots(name: str, sec: dict, rec, out_dir: Path) -> list[Path]:
+    plt = _plt()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    out = []
+    if name == "accel":
+        fig, ax = plt.subplots(figsize=(8, 4))
+        b = np.abs(sec["residual_before_mps2"])
+        a = np.abs(sec["residual_per_pose_mps2"])
+        x = np.arange(len(a))
+        ax.bar(x - 0.2, b, 0.4, label="raw |‖a‖ − g|")
+        ax.bar(x + 0.2, a, 0.4, label="calibrated")
+        ax.set_yscale("log")
+        ax.set_xlabel("static pose")
+        ax.set_ylabel("norm residual [m/s²]")
+        ax.legend()
+        ax.set_title("Accelerometer residual per pose")
+        out.append(_save(fig, out_dir / "accel_residuals.png"))
+    if name == "mag" and rec.mag is not None:
+        raw = np.array(rec.mag.field_b_T) * 1e6
+        from navtool.calib.calfile import Calibration
+
+        _, _, cal = Calibration({"mag": sec}).apply_imu(
+            np.zeros((1, 3)), np.zeros((1, 3)), np.array(rec.mag.field_b_T)
+        )
+        cal = cal * 1e6
+        fig, axs = plt.subplots(1, 3, figsize=(13, 4.5))
+        r = (sec.get("field_T") or sec.get("horizontal_field_T") or 0) * 1e6
+        th = np.linspace(0, 2 * np.pi, 200)
+        for ax, (i, j, lab) in zip(axs, [(0, 1, "XY"), (0, 2, "XZ"), (1, 2, "YZ")]):
+            ax.plot(raw[:, i], raw[:, j], ".", ms=1.5, label="raw")
+            ax.plot(cal[:, i], cal[:, j], ".", ms=1.5, label="calibrated")
+            ax.plot(r * np.cos(th), r * np.sin(th), "k--", lw=0.8, label="field circle")
+            ax.set_aspect("equal")
+            ax.set_title(f"{lab} [µT]")
+            ax.grid(alpha=0.3)
+        axs[0].legend(fontsize=8)
+        fig.suptitle(
+            f"Magnetometer ({sec['mode']}): norm spread {sec['norm_spread_raw_pct']:.1f}"
+            f" % → {sec['norm_spread_after_pct']:.1f} %"
+        )
+        out.append(_save(fig, out_dir / "mag_projections.png"))
+    if name == "noise":
+        fig, axs = plt.subplots(1, 2, figsize=(12, 4.5))
+        for ax, s in zip(axs, ("gyro", "accel")):
+            al = sec[f"{s}_allan"]
+            tau = np.array(al["tau_s"])
+            ad = np.array(al["adev"])
+            ax.loglog(tau, ad)
+            key = "gyro_arw_rps_rthz" if s == "gyro" else "accel_vrw_mps2_rthz"
+            for k in range(3):
+                n = sec[key][k]
+                if np.isfinite(n):
+                    ax.loglog(tau, n / np.sqrt(tau), "k:", lw=0.8)
+            ax.set_xlabel("τ [s]")
+            ax.set_ylabel(f"Allan deviation [{'rad/s' if s == 'gyro' else 'm/s²'}]")
+            ax.set_title(f"{s}: −½ slope lines = white noise")
+            ax.grid(alpha=0.3, which="both")
+        out.append(_save(fig, out_dir / "allan.png"))
+    return out

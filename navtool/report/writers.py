@@ -1,0 +1,132 @@
+"""Report outputs: JSON metrics, Markdown summary, JUnit XML, self-contained HTML."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import os
+import tempfile
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+from navtool.report.thresholds import Check
+
+ROWS = [
+    ("horizontal.rms_m", "horiz. RMS [m]"),
+    ("horizontal.cep95_m", "CEP95 [m]"),
+    ("horizontal.max_m", "horiz. max [m]"),
+    ("vertical.rms_m", "vert. RMS [m]"),
+    ("heading.rms_deg", "heading RMS [deg]"),
+    ("outage.drift_pct.median", "outage drift median [%]"),
+    ("outage.drift_pct.max", "outage drift max [%]"),
+    ("rpe.drift_pct", "RPE drift [%]"),
+    ("consistency.nees_pos_mean", "NEES (2 dof)"),
+]
+
+
+def atomic_write(path: Path, data: str | bytes) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+    return path
+
+
+def _get(d, dotted):
+    for p in dotted.split("."):
+        if not isinstance(d, dict) or p not in d:
+            return None
+        d = d[p]
+    return d
+
+
+def table(metrics: dict) -> list[list[str]]:
+    sols = metrics.get("solutions", [])
+    rows = [["metric"] + sols]
+    for key, label in ROWS:
+        vals = [_get(metrics.get(s, {}), key) for s in sols]
+        if all(v is None for v in vals):
+            continue
+        rows.append([label] + ["–" if v is None else f"{v:.3g}" for v in vals])
+    return rows
+
+
+def markdown(metrics: dict, checks: list[Check]) -> str:
+    out = ["# navtool report", "", f"Reference: **{metrics.get('reference')}**", ""]
+    rows = table(metrics)
+    out.append("| " + " | ".join(rows[0]) + " |")
+    out.append("|" + "---|" * len(rows[0]))
+    out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+    out.append("")
+    if metrics.get("outages"):
+        out.append(
+            f"GNSS outages: {len(metrics['outages'])} (reference lines: u-blox 2 % with "
+            "wheel ticks, 10 % IMU-only)"
+        )
+    if checks:
+        out += ["", "| threshold | value | result |", "|---|---|---|"]
+        out += [
+            f"| `{c.expr}` | {c.value:.4g} | {'❌ FAIL' if c.failed else '✅ ok'} |" for c in checks
+        ]
+    return "\n".join(out) + "\n"
+
+
+def junit(checks: list[Check]) -> str:
+    fails = sum(c.failed for c in checks)
+    cases = []
+    for c in checks:
+        body = ""
+        if c.failed:
+            body = (
+                f'<failure message="{escape(c.expr, {chr(34): "&quot;"})}: value {c.value:.6g},'
+                f' limit {c.limit:g}">{escape(c.metric)} = {c.value:.6g} '
+                f"(fails if {escape(c.op)} {c.limit:g})</failure>"
+            )
+        cases.append(
+            f'  <testcase classname="navtool.thresholds" '
+            f'name="{escape(c.expr, {chr(34): "&quot;"})}">{body}</testcase>'
+        )
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        f'<testsuite name="navtool" tests="{len(checks)}" failures="{fails}">\n'
+        + "\n".join(cases)
+        + "\n</testsuite>\n"
+    )
+
+
+def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> str:
+    rows = table(metrics)
+    t = "<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in rows[0]) + "</tr>"
+    for r in rows[1:]:
+        t += "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
+    t += "</table>"
+    imgs = "".join(
+        f'<h2>{html.escape(k.replace("_", " "))}</h2><img alt="{k}" src="data:image/png;base64,'
+        f'{base64.b64encode(Path(p).read_bytes()).decode()}">'
+        for k, p in plots.items()
+    )
+    ch = "".join(
+        f"<li class='{'fail' if c.failed else 'ok'}'>{html.escape(c.expr)} — value "
+        f"{c.value:.4g}: {'FAIL' if c.failed else 'ok'}</li>"
+        for c in checks
+    )
+    outages = "".join(
+        f"<li>{o['start_s']:.1f}–{o['end_s']:.1f} s: {html.escape(o.get('reason', ''))}</li>"
+        for o in metrics.get("outages", [])
+    )
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>navtool report</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}.fail{{color:#b00}}.ok{{color:#070}}
+img{{max-width:100%}}</style></head><body><h1>navtool report</h1>
+<p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>{t}
+<h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>
+<h2>Thresholds</h2><ul>{ch or "<li>none given</li>"}</ul>{imgs}
+<p><small>metrics_version {metrics.get("metrics_version")}</small></p></body></html>"""
+
+
+def metrics_json(metrics: dict) -> str:
+    return json.dumps(metrics, indent=2, default=float)
