@@ -1,0 +1,102 @@
+"""Report: metrics checked against errors computed independently from the simulator's truth,
+thresholds (pass → 0, fail → 1 with JUnit, malformed → 2), HTML and the MCAP written back."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from navtool.io import write_recording
+from navtool.sim import simulate
+
+
+@pytest.fixture(scope="module")
+def fused(tmp_path_factory):
+    from navtool.io.fused_out import write_fused
+    from navtool.nav import fuse
+
+    d = tmp_path_factory.mktemp("rep")
+    rec = simulate("drive", seed=8, duration_s=240, n_outages=1, outage_s=(30, 40))
+    src = write_recording(rec, d / "d.mcap")
+    from navtool.io import read_recording
+
+    rec2 = read_recording(src)
+    res = fuse(rec2)
+    out = write_fused(d / "f.mcap", rec2, res, {}, None)
+    return rec, res, out, d
+
+
+def test_metrics_match_independent_truth_errors(cli, fused):
+    rec, res, out, d = fused
+    r = cli("report", out, "-o", d / "r1")
+    assert r.code == 0, r.err
+    m = json.loads((d / "r1" / "metrics.json").read_text())
+    gt = rec.references["/ground_truth/odom"]
+    s = res.solutions["fused"]
+    t = s.t_ns
+    e = np.hypot(
+        *(
+            s.pos_n_m[:, :2]
+            - np.stack([np.interp(t, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+        ).T
+    )
+    assert m["fused"]["horizontal"]["rms_m"] == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-3)
+    assert m["fused"]["horizontal"]["max_m"] == pytest.approx(e.max(), rel=1e-3)
+    assert m["fused"]["horizontal"]["cep95_m"] == pytest.approx(np.percentile(e, 95), rel=1e-3)
+    assert m["fused"]["outage"]["count"] == 1
+    assert m["smoothed"]["horizontal"] == m["fused"]["horizontal"]
+    for k in ("ape", "rpe", "consistency", "heading", "speed", "vertical"):
+        assert k in m["fused"]
+    html = (d / "r1" / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 4 and "http" not in html.split("<body>")[1]
+
+
+def test_thresholds_pass_fail_and_malformed(cli, fused):
+    _, _, out, d = fused
+    r = cli("report", out, "-o", d / "r2", "--fail-if", "fused.horizontal.rms_m > 5")
+    assert r.code == 0
+    r = cli("report", out, "-o", d / "r3", "--fail-if", "fused.horizontal.rms_m > 0.001")
+    assert r.code == 1
+    case = ET.parse(d / "r3" / "junit.xml").getroot().find("testcase")
+    fail = case.find("failure")
+    assert fail is not None and "limit 0.001" in fail.get("message")
+    r = cli("report", out, "-o", d / "r4", "--fail-if", "fused.horizontal.rms_m >> 1")
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "expected METRIC" in r.err
+    r = cli("report", out, "-o", d / "r5", "--fail-if", "fused.nope > 1")
+    assert r.code == 2 and "no metric" in r.err
+
+
+def test_baseline_regression(cli, fused):
+    _, _, out, d = fused
+    assert cli("report", out, "-o", d / "b1").code == 0
+    m = json.loads((d / "b1" / "metrics.json").read_text())
+    m["fused"]["horizontal"]["rms_m"] /= 2  # pretend the old run was twice as good
+    (d / "old.json").write_text(json.dumps(m))
+    r = cli("report", out, "-o", d / "b2", "--baseline", d / "old.json", "--max-regression", "10")
+    assert r.code == 1 and "regression" in r.out
+
+
+def test_write_mcap(cli, fused):
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    _, _, out, d = fused
+    dst = d / "with_report.mcap"
+    assert cli("report", out, "-o", d / "r6", "--write-mcap", dst).code == 0
+    with open(dst, "rb") as f:
+        r = make_reader(f)
+        s = r.get_summary()
+        topics = {c.topic for c in s.channels.values()}
+        atts = [a.name for a in r.iter_attachments()]
+        meta = [m.name for m in r.iter_metadata()]
+    assert "/navtool/plots/trajectory_map" in topics and "/navtool/error/fused" in topics
+    assert "report.html" in atts and "trajectory_map.png" in atts
+    assert "navtool.metrics" in meta and "navtool.fuse" in meta
+    with AnyReader([dst]) as ar:
+        c = [c for c in ar.connections if c.topic == "/navtool/plots/trajectory_map"][0]
+        for con, _, raw in ar.messages([c]):
+            img = ar.deserialize(raw, con.msgtype)
+            assert bytes(img.data[:8]) == b"\x89PNG\r\n\x1a\n"
