@@ -26,8 +26,8 @@ def test_accel_recovers_simulated_parameters(seed):
     _, sec, _ = calibrate_accel(rec, g)
     M, Mt = np.array(sec["matrix"]), tr["accel_matrix"]
     # the matrix is defined up to a rotation: compare MᵀM
-    np.testing.assert_allclose(M.T @ M, Mt.T @ Mt, atol=0.002 * 2)
-    assert np.max(np.abs(M.T @ M - Mt.T @ Mt) / np.abs(np.diag(Mt.T @ Mt)).min()) < 0.004
+    # within 0.2 % (measured: 0.04–0.08 %)
+    assert np.max(np.abs(M.T @ M - Mt.T @ Mt)) < 0.002
     np.testing.assert_allclose(sec["offset_mps2"], tr["accel_offset_mps2"], atol=0.01)
     assert sec["residual_rms_mps2"] < 0.01
     assert "six_face" in sec  # the tumble starts with the six faces
@@ -96,9 +96,13 @@ def test_noise_on_static_sim_and_real():
     assert np.allclose(sec["gyro_arw_rps_rthz"], prof["gyro_nd_rps_rthz"], rtol=0.15)
     assert np.allclose(sec["accel_vrw_mps2_rthz"], prof["accel_nd_mps2_rthz"], rtol=0.15)
     assert any("min of data" in w for w in warns)
-    # real data: the Jackal's first seconds are too short, the xio CSV has no 30 s rest
+    # real data: the xio CSV's rest at the start (white noise only, with a warning)
+    _, real, warns = calibrate_noise(read_recording(XIO, Mapping.load("xio")))
+    assert 1e-5 < np.median(real["gyro_arw_rps_rthz"]) < 1e-2
+    assert 1e-4 < np.median(real["accel_vrw_mps2_rthz"]) < 1e-1
+    assert warns
     with pytest.raises(CalibrationError, match="no static stretch"):
-        calibrate_noise(read_recording(XIO, Mapping.load("xio")))
+        calibrate_noise(simulate("mag-sphere", seed=1))
 
 
 def test_too_few_poses_is_a_clear_error(cli, tmp_path):

@@ -41,11 +41,10 @@ def noise_model(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> tuple[d
     dur = float(t_s[-1] - t_s[0])
     rate = (len(t_s) - 1) / dur
     warn = []
-    if dur < 60:
+    if dur < 5:
         raise CalibrationError(
-            f"noise: the static log lasts {dur:.0f} s; Allan analysis needs "
-            "at least 60 s (white noise), ideally hours (bias instability, "
-            "rate random walk)"
+            f"noise: the static stretch lasts {dur:.1f} s; Allan analysis needs at least 5 s "
+            "(white noise only), ideally hours (bias instability, rate random walk)"
         )
     if dur < 3600:
         warn.append(

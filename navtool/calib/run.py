@@ -105,10 +105,10 @@ def calibrate_mag(rec: Recording):
 
 def calibrate_noise(rec: Recording):
     t, a, g = _imu(rec)
-    st = find_static(t, a, g, min_len_s=30.0)
+    st = find_static(t, a, g, min_len_s=5.0)
     if not st.segments:
         raise CalibrationError(
-            f"noise: no static stretch of ≥ 30 s found; record the IMU at rest ({st.describe()})"
+            f"noise: no static stretch of ≥ 5 s found; record the IMU at rest ({st.describe()})"
         )
     s, e = max(st.segments, key=lambda x: x[1] - x[0])
     sec, warns = noise_model(t[s:e], a[s:e], g[s:e])
