@@ -248,3 +248,67 @@ def test_api_errors_are_typed():
         read_recording(JACKAL, Mapping().with_topics(["imu=/x"]))
     with pytest.raises(DataError):
         read_recording(XIO, Mapping.load("neu_vn100"))
+
+
+def test_ros2_db3_custom_vendor_message_with_field_mapping(tmp_path):
+    """A ROS 2 sqlite bag whose IMU is a vendor message with nested fields (like the NEU
+    VN-100 driver's IMUmsg): the mapping names the fields, --msg-dir registers the type."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import get_types_from_msg
+
+    from navtool.io.typestore import typestore
+
+    msg_dir = tmp_path / "msgs" / "vn_msgs" / "msg"
+    msg_dir.mkdir(parents=True)
+    text = (Path(__file__).parent / "data/neu_car_circles_vn100_csv/msg/IMUmsg.msg").read_text()
+    (msg_dir / "IMUmsg.msg").write_text(text)
+    ts = typestore((str(tmp_path / "msgs"),))
+    ts.register(get_types_from_msg(text, "vn_msgs/msg/IMUmsg"))
+    T = ts.types
+    bag = tmp_path / "bag"
+    with Writer(bag, version=8) as w:
+        c = w.add_connection("/vectornav/imu", "vn_msgs/msg/IMUmsg", typestore=ts)
+        for i in range(50):
+            t = 1_700_000_000_000_000_000 + i * 10_000_000
+            st = T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9)
+            hd = T["std_msgs/msg/Header"](stamp=st, frame_id="imu")
+            v3 = T["geometry_msgs/msg/Vector3"]
+            imu = T["sensor_msgs/msg/Imu"](
+                header=hd,
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0, y=0, z=0, w=1),
+                orientation_covariance=np.zeros(9),
+                angular_velocity=v3(x=0.01 * i, y=0, z=0),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=v3(x=0, y=0, z=9.8),
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            mag = T["sensor_msgs/msg/MagneticField"](
+                header=hd,
+                magnetic_field=v3(x=2e-5, y=0, z=-4e-5),
+                magnetic_field_covariance=np.zeros(9),
+            )
+            m = T["vn_msgs/msg/IMUmsg"](header=hd, imu=imu, mag_field=mag, raw_data="x")
+            w.write(c, t, ts.serialize_cdr(m, "vn_msgs/msg/IMUmsg"))
+    mp = tmp_path / "vn.toml"
+    mp.write_text(
+        '[topics]\nimu = "/vectornav/imu"\nmag = "/vectornav/imu"\n'
+        '[fields.imu]\naccel = "imu.linear_acceleration"\ngyro = "imu.angular_velocity"\n'
+        '[fields.mag]\nfield = "mag_field.magnetic_field"\n'
+    )
+    db3 = next(bag.glob("*.db3"))
+    for src in (bag, db3):
+        rec = read_recording(src, Mapping.load(mp), msg_dirs=(str(tmp_path / "msgs"),))
+        assert len(rec.imu) == 50 and len(rec.mag) == 50
+        np.testing.assert_allclose(rec.imu.gyro_b_rps[:, 0], 0.01 * np.arange(50))
+        np.testing.assert_allclose(rec.mag.field_b_T[0], [2e-5, 0, -4e-5])
+
+
+def test_per_wheel_speeds_round_trip(tmp_path):
+    t = np.arange(20, dtype=np.int64) * 100_000_000
+    ws = np.c_[np.linspace(1, 2, 20), np.linspace(1.1, 2.1, 20)]
+    w = WheelOdometry(
+        t, ws.mean(axis=1), steering_rad=np.zeros(20), wheel_speeds_mps=ws, wheel_names=("rl", "rr")
+    )
+    back = read_recording(write_recording(Recording(wheel=w), tmp_path / "w.mcap"))
+    np.testing.assert_allclose(back.wheel.wheel_speeds_mps, ws)
+    assert back.wheel.wheel_names == ("rl", "rr")

@@ -28,6 +28,7 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
         rm.ODOM: rm.read_odom_as_wheel,
     },
     "reference": {rm.ODOM: rm.read_odom_as_traj},
+    "wheel_speeds": {rm.JOINTSTATE: rm.read_jointstate},
 }
 CANONICAL = {
     "imu": rm.TOPIC_IMU,
@@ -77,6 +78,8 @@ def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) ->
     if stream == "reference":
         cands = [t for t, ty in conns.items() if ty in types and t.startswith("/ground_truth/")]
         return cands[:1]
+    if stream == "wheel_speeds":  # JointState is too generic to take by type alone
+        return [rm.TOPIC_WHEELS] if conns.get(rm.TOPIC_WHEELS) == rm.JOINTSTATE else []
     cands = [t for t, ty in conns.items() if ty in types and not t.startswith(_NOT_SENSORS)]
     if stream == "wheel" and rm.TOPIC_ACKERMANN in cands and rm.TOPIC_TWIST in cands:
         return [rm.TOPIC_ACKERMANN, rm.TOPIC_TWIST]  # canonical: steering + yaw rate
@@ -118,42 +121,47 @@ def read_bag(
     try:
         conns = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
         log.topics_seen.update(conns)
-        plan: dict[str, tuple[str, Callable]] = {}  # topic → (stream, reader)
+        # topic → [(stream, reader)]: one vendor message can feed several streams
+        plan: dict[str, list[tuple[str, Callable]]] = {}
         for stream in READERS:
             for topic in _choose(stream, conns, mapping, path):
                 custom = mapping.fields.get(stream)
                 if custom:
-                    plan[topic] = (stream, _custom_reader(custom))
+                    fn = _custom_reader(custom)
                 elif conns[topic] in READERS[stream]:
-                    plan[topic] = (stream, READERS[stream][conns[topic]])
+                    fn = READERS[stream][conns[topic]]
                 else:
                     raise ConfigError(
                         f"{path}: topic {topic} has type {conns[topic]}, which navtool does not "
                         f"read as {stream}; give [fields.{stream}] in a mapping file"
                     )
+                plan.setdefault(topic, []).append((stream, fn))
         raws = {
-            t: RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
-            for t, (s, _) in plan.items()
+            (t, s): RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
+            for t, lst in plan.items()
+            for s, _ in lst
         }
         stamp_path = {
-            t: mapping.fields.get(s, {}).get("stamp", "header.stamp") for t, (s, _) in plan.items()
+            (t, s): mapping.fields.get(s, {}).get("stamp", "header.stamp")
+            for t, lst in plan.items()
+            for s, _ in lst
         }
         sel = [c for c in reader.connections if c.topic in plan]
         n = 0
         for conn, log_t, data in reader.messages(connections=sel):
             msg = reader.deserialize(data, conn.msgtype)
-            stream, fn = plan[conn.topic]
-            raw = raws[conn.topic]
-            if mapping.time == "log":
-                t = int(log_t)
-            else:
-                try:
-                    t = _resolve(msg, stamp_path[conn.topic])
-                except ConfigError:
-                    t = int(log_t)  # message without header: log time is all there is
-            if not raw.frame_id and hasattr(msg, "header"):
-                raw.frame_id = msg.header.frame_id
-            raw.append(int(t), fn(msg))
+            for stream, fn in plan[conn.topic]:
+                raw = raws[(conn.topic, stream)]
+                if mapping.time == "log":
+                    t = int(log_t)
+                else:
+                    try:
+                        t = _resolve(msg, stamp_path[(conn.topic, stream)])
+                    except ConfigError:
+                        t = int(log_t)  # message without header: log time is all there is
+                if not raw.frame_id and hasattr(msg, "header"):
+                    raw.frame_id = msg.header.frame_id
+                raw.append(int(t), fn(msg))
             n += 1
             if progress and n % 5000 == 0:
                 progress(n)

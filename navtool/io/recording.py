@@ -90,6 +90,25 @@ def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np
     raise TopicError(f"{stream}: inputs carry different fields ({[sorted(k) for k in keys]})")
 
 
+def _wheel_speeds(raws: list[RawStream], t_wheel: np.ndarray):
+    """Per-wheel speeds (sensor_msgs/JointState velocity, m/s) joined to the wheel stamps."""
+    if not raws:
+        return None, ()
+    r = raws[0]
+    tj = np.asarray(r.t_ns, np.int64)
+    v = np.asarray(r.cols["wheels"], float)
+    names = tuple(r.cols["names"][0]) if r.cols.get("names") else ()
+    order = np.argsort(tj, kind="stable")
+    tj, v = tj[order], v[order]
+    i = np.clip(np.searchsorted(tj, t_wheel), 0, len(tj) - 1)
+    out = np.full((len(t_wheel), v.shape[1]), np.nan)
+    hit = tj[i] == t_wheel
+    out[hit] = v[i[hit]]
+    if not hit.all():
+        return None, ()  # not on the same stamps: kept out rather than guessed
+    return out, names
+
+
 def read_recording(
     inputs: list[str | Path] | str | Path,
     mapping: Mapping | None = None,
@@ -137,7 +156,7 @@ def read_recording(
     reports: list[CleanupReport] = []
     cleaned: dict[str, tuple[np.ndarray, dict[str, np.ndarray], list[RawStream]]] = {}
     for stream, raws in by_stream.items():
-        if stream == "reference":
+        if stream in ("reference", "wheel_speeds"):
             continue
         t, cols = _merge(stream, raws)
         name = "+".join(r.topic for r in raws)
@@ -165,11 +184,14 @@ def read_recording(
         t, c, raws = cleaned["wheel"]
         yr = c.get("yaw_rate")
         yr = yr if yr is not None and np.all(np.isfinite(yr)) else None
+        ws, names = _wheel_speeds(by_stream.get("wheel_speeds", []), t)
         streams["wheel"] = WheelOdometry(
             t,
             c["speed"],
             steering_rad=c.get("steering"),
             yaw_rate_rps=yr,
+            wheel_speeds_mps=ws,
+            wheel_names=names,
             frame_id=raws[0].frame_id,
             topic=raws[0].topic,
         )
