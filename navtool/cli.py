@@ -491,6 +491,13 @@ def report(
         parse(e)  # a malformed expression fails before any work
     log = read_fused(fused, reference)
     m = all_metrics(log, alignment)
+    from navtool.io import read_recording
+    from navtool.report.metrics import calibration_figures, sensor_health
+
+    m["sensors"] = sensor_health(read_recording(fused))
+    cal = calibration_figures(log.meta)
+    if cal:
+        m["calibration"] = cal
     checks = evaluate(list(fail_if or []), m)
     checks += _baseline_checks(m, baseline, max_regression)
     plots = report_plots(log, m, out_dir)

@@ -161,6 +161,29 @@ def _states_msgs(f: rm.MsgFactory, states: dict):
         yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())
 
 
+NIS_BINS = np.linspace(0, 10, 41)
+
+
+def nis_summary(nis: dict[str, np.ndarray]) -> dict:
+    """Per measurement type: count, mean NIS per degree of freedom (≈ 1 when consistent),
+    fraction rejected, and a histogram (bins of 0.25 up to 10) for the report."""
+    out = {}
+    for k, a in nis.items():
+        if len(a) == 0:
+            continue
+        v = a[:, 1]
+        h, _ = np.histogram(np.clip(v, 0, 10), NIS_BINS)
+        out[k] = {
+            "n": int(len(v)),
+            "mean_per_dof": float(np.mean(v)),
+            "median_per_dof": float(np.median(v)),
+            "rejected_fraction": float(np.mean(a[:, 2] == 0)),
+            "hist": h.tolist(),
+            "bins": NIS_BINS.tolist(),
+        }
+    return out
+
+
 def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: str | None) -> Path:
     """Write input + results (``res`` is a ``navtool.nav.FuseResult``) atomically."""
     path = Path(path)
@@ -206,6 +229,7 @@ def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: s
             "outages": json.dumps(res.outages),
             "init": json.dumps(res.init, default=float),
             "warnings": json.dumps(res.warnings),
+            "nis": json.dumps(nis_summary(res.nis)),
         }
         md.update(
             {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}

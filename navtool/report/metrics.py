@@ -188,5 +188,52 @@ def all_metrics(log, alignment: str = "none") -> dict:
     import json
 
     m["counts"] = json.loads(fm.get("counts", "{}"))
+    m["nis"] = {
+        k: {kk: vv for kk, vv in v.items() if kk not in ("hist", "bins")}
+        for k, v in json.loads(fm.get("nis", "{}")).items()
+    }
     m["outages"] = log.outages
     return m
+
+
+def sensor_health(rec) -> dict:
+    """Per input stream: count, rate, gaps over 3 periods, clean-up counts (late, duplicate,
+    invalid), saturated samples (runs at the stream's extreme value)."""
+    from navtool.calib.static import saturated_mask
+
+    out = {}
+    clean = {c["topic"]: c for c in rec.provenance.get("cleanup", [])}
+    for name, s in rec.streams().items():
+        d = {"count": len(s), "rate_hz": s.rate_hz, "duration_s": s.duration_s}
+        dt = np.diff(s.t_ns) * 1e-9
+        if len(dt):
+            per = float(np.median(dt))
+            gaps = dt[dt > 3 * per]
+            d["gaps"] = int(len(gaps))
+            d["longest_gap_s"] = float(gaps.max()) if len(gaps) else 0.0
+            d["dropout_fraction"] = float(max(0.0, 1 - len(s) / (s.duration_s / per + 1)))
+        c = clean.get(s.topic, {})
+        for k in ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid"):
+            d[k] = int(c.get(k, 0))
+        if name == "imu":
+            d["saturated_accel"] = int(saturated_mask(np.array(s.accel_b_mps2)).sum())
+            d["saturated_gyro"] = int(saturated_mask(np.array(s.gyro_b_rps)).sum())
+        out[name] = d
+    return out
+
+
+def calibration_figures(meta: dict) -> dict:
+    """Quality figures of the calibration the fused MCAP carries (``navtool.calibration``)."""
+    import json
+
+    raw = meta.get("navtool.calibration", {}).get("json")
+    if not raw:
+        return {}
+    d = json.loads(raw)
+    keys = {
+        "accel": ("residual_rms_mps2", "poses"),
+        "gyro": ("residual_rms_deg",),
+        "mag": ("norm_spread_raw_pct", "norm_spread_after_pct", "outliers", "mode"),
+        "odometer": ("scale", "sigma_scale", "steering_offset_rad"),
+    }
+    return {s: {k: d[s][k] for k in ks if k in d[s]} for s, ks in keys.items() if s in d}

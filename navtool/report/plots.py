@@ -106,7 +106,9 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             ax.fill_between(tt, 0, 3 * sd, color=COLORS[name], alpha=0.15, label="fused 3σ")
     ax.set_xlabel("time from start [s]")
     ax.set_ylabel("horizontal error [m]")
-    ax.set_yscale("symlog", linthresh=1)
+    top = [ln.get_ydata() for ln in ax.get_lines() if len(ln.get_ydata())]
+    if top:
+        ax.set_ylim(0, 1.15 * max(float(np.percentile(y, 99.5)) for y in top))
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     ax.set_title("Horizontal position error vs reference")
@@ -170,6 +172,22 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             a.grid(alpha=0.3)
         axs[0].set_title("Estimated sensor states (smoothed)")
         paths["states"] = _save(fig, out_dir / "states.png")
+    # 6. innovation (NIS) histograms
+    import json
+
+    nis = json.loads(log.meta["navtool.fuse"].get("nis", "{}"))
+    if nis:
+        k = len(nis)
+        fig, axs = plt.subplots(1, k, figsize=(3.2 * k, 3.2), squeeze=False)
+        for ax, (name, d) in zip(axs[0], nis.items()):
+            b = np.array(d["bins"])
+            ax.bar(b[:-1], d["hist"], width=np.diff(b), align="edge", color="tab:blue")
+            ax.axvline(1.0, color="k", ls=":", lw=1)
+            ax.set_title(f"{name}: mean {d['mean_per_dof']:.2f}", fontsize=9)
+            ax.set_xlabel("NIS / dof")
+        axs[0][0].set_ylabel("count")
+        fig.suptitle("Innovation consistency (≈ 1 when the noise model is right)")
+        paths["innovations"] = _save(fig, out_dir / "innovations.png")
     return paths
 
 
