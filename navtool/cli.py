@@ -264,8 +264,9 @@ def _noise_from_calib(cfg, cal):
         ("accel_rrw_mps2_rts", "accel_bias_rw_mps2_rts"),
         ("gyro_rrw_rps_rts", "gyro_bias_rw_rps_rts"),
     ):
-        v = n.get(src)
-        if v is not None and np.all(np.isfinite(v)):
+        v = np.array([x for x in np.atleast_1d(n.get(src) or []) if x is not None], float)
+        v = v[np.isfinite(v)]
+        if len(v):
             kw[dst] = float(np.max(v))
     return replace(cfg, noise=replace(cfg.noise, **kw)) if kw else cfg
 

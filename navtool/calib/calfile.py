@@ -74,7 +74,7 @@ class Calibration:
         return d
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, default=_json_default)
+        return json.dumps(_no_nan(self.to_dict()), indent=2, default=_json_default)
 
     def save(self, path: str | Path) -> Path:
         p = Path(path)
@@ -134,6 +134,19 @@ class Calibration:
                 f"calibration {self.path} was made for IMU frame '{sf}', the log's is '{frame}'"
             )
         return w
+
+
+def _no_nan(o):
+    """NaN/inf (a figure that could not be estimated) → null: strict JSON for every reader."""
+    if isinstance(o, dict):
+        return {k: _no_nan(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_no_nan(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _no_nan(o.tolist())
+    if isinstance(o, (float, np.floating)) and not np.isfinite(o):
+        return None
+    return o
 
 
 def _json_default(o):

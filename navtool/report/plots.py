@@ -229,9 +229,19 @@ def calibration_plots(name: str, sec: dict, rec, out_dir: Path) -> list[Path]:
         fig, axs = plt.subplots(1, 3, figsize=(13, 4.5))
         r = (sec.get("field_T") or sec.get("horizontal_field_T") or 0) * 1e6
         th = np.linspace(0, 2 * np.pi, 200)
+        hard = np.array([0.0 if v is None else v for v in sec["hard_iron_T"]]) * 1e6
+        s_inv = np.linalg.inv(np.asarray(sec["soft_iron"]))
         for ax, (i, j, lab) in zip(axs, [(0, 1, "XY"), (0, 2, "XZ"), (1, 2, "YZ")]):
             ax.plot(raw[:, i], raw[:, j], ".", ms=1.5, label="raw")
             ax.plot(cal[:, i], cal[:, j], ".", ms=1.5, label="calibrated")
+            if sec["mode"] == "2d" and lab != "XY":
+                ax.set_title(f"{lab} [µT] (z not fitted: planar motion)")
+                ax.grid(alpha=0.3)
+                continue
+            circ = np.zeros((len(th), 3))
+            circ[:, i], circ[:, j] = r * np.cos(th), r * np.sin(th)
+            ell = circ @ s_inv.T + hard  # the fitted model mapped back into raw data
+            ax.plot(ell[:, i], ell[:, j], "r-", lw=1.2, label="fitted ellipse")
             ax.plot(r * np.cos(th), r * np.sin(th), "k--", lw=0.8, label="field circle")
             ax.set_aspect("equal")
             ax.set_title(f"{lab} [µT]")
@@ -248,12 +258,37 @@ def calibration_plots(name: str, sec: dict, rec, out_dir: Path) -> list[Path]:
             al = sec[f"{s}_allan"]
             tau = np.array(al["tau_s"])
             ad = np.array(al["adev"])
-            ax.loglog(tau, ad)
+            ax.loglog(tau, ad, label=["x", "y", "z"])
             key = "gyro_arw_rps_rthz" if s == "gyro" else "accel_vrw_mps2_rthz"
+            unit = "rps" if s == "gyro" else "mps2"
             for k in range(3):
                 n = sec[key][k]
-                if np.isfinite(n):
-                    ax.loglog(tau, n / np.sqrt(tau), "k:", lw=0.8)
+                if n is not None and np.isfinite(n):
+                    ax.loglog(
+                        tau,
+                        n / np.sqrt(tau),
+                        "k:",
+                        lw=0.8,
+                        label="white noise (−½)" if k == 0 else None,
+                    )
+                rr = sec[f"{s}_rrw_{unit}_rts"][k]
+                if rr is not None and np.isfinite(rr):
+                    ax.loglog(
+                        tau,
+                        rr * np.sqrt(tau / 3),
+                        "r:",
+                        lw=0.8,
+                        label="rate random walk (+½)" if k == 0 else None,
+                    )
+                bi = sec[f"{s}_bias_instability_{unit}"][k]
+                ax.axhline(
+                    bi * 0.664,
+                    color="0.5",
+                    lw=0.6,
+                    ls="--",
+                    label="bias instability floor" if k == 0 else None,
+                )
+            ax.legend(fontsize=7)
             ax.set_xlabel("τ [s]")
             ax.set_ylabel(f"Allan deviation [{'rad/s' if s == 'gyro' else 'm/s²'}]")
             ax.set_title(f"{s}: −½ slope lines = white noise")
