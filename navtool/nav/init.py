@@ -46,6 +46,19 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     if inp.has_wheel:
         sp = np.abs(np.nan_to_num(inp.speed, nan=1.0))
         return (sp[:-1] < 0.02) & (sp[1:] < 0.02) & quiet
+    # without wheels a smooth cruise or a steady turn is "quiet" too: also ask for the rate to
+    # sit at its rest value, and (with GNSS) for the fixes not to move
+    if quiet.any():
+        rest = np.median(pre.gyro_mean[quiet], axis=0)
+        quiet &= np.linalg.norm(pre.gyro_mean - rest, axis=1) < 0.01
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) >= 2:
+        v = np.linalg.norm(np.diff(inp.gnss_z[j, :2], axis=0), axis=1) / np.diff(inp.t_ep[j])
+        # speed between consecutive fixes, held over the intervals between them
+        seg = np.searchsorted(inp.t_ep[j], inp.t_ep[:-1], side="right") - 1
+        seg = np.clip(seg, 0, len(v) - 1)
+        # consecutive fixes of a receiver at rest move far less than its σ
+        quiet &= v[seg] < 1.0
     return quiet
 
 
