@@ -146,7 +146,8 @@ def read_bag(
             for t, lst in plan.items()
             for s, _ in lst
         }
-        sel = [c for c in reader.connections if c.topic in plan]
+        fast = _fast_streams(path, plan, conns, mapping, raws)
+        sel = [c for c in reader.connections if c.topic in plan and c.topic not in fast]
         n = 0
         for conn, log_t, data in reader.messages(connections=sel):
             msg = reader.deserialize(data, conn.msgtype)
@@ -178,6 +179,45 @@ def read_bag(
     if str(path).endswith(".mcap") and Path(path).is_file():
         log.metadata = read_mcap_metadata(path)
     return log
+
+
+def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws) -> set[str]:
+    """Decode IMU and magnetometer topics of a plain MCAP file with numpy (see
+    ``navtool.io.mcap_fast``); returns the topics done."""
+    from navtool.io import mcap_fast
+
+    if not (str(path).endswith(".mcap") and Path(path).is_file()):
+        return set()
+    cand = {
+        t: conns[t]
+        for t, lst in plan.items()
+        if conns[t] in mcap_fast.FAST_TYPES and len(lst) == 1 and not mapping.fields.get(lst[0][0])
+    }
+    if not cand:
+        return set()
+    try:
+        got = mcap_fast.read_fast(Path(path), cand)
+    except Exception:
+        return set()  # the generic reader will read (or report) it
+    done = set()
+    for topic, (log_t, rows) in got.items():
+        dec = mcap_fast.decode(rows, cand[topic])
+        if dec is None:
+            continue
+        stamp, frame, v = dec
+        stream = plan[topic][0][0]
+        raw = raws[(topic, stream)]
+        raw.t_ns = log_t if mapping.time == "log" else stamp
+        raw.frame_id = frame
+        if cand[topic] == rm.IMU:
+            q = v[:, 0:4].copy()
+            bad = (v[:, 4] < 0) | ~np.any(q != 0, axis=1)
+            q[bad] = np.nan
+            raw.cols = {"accel": v[:, 25:28], "gyro": v[:, 13:16], "quat": q}
+        else:
+            raw.cols = {"field": v[:, 0:3]}
+        done.add(topic)
+    return done
 
 
 def read_mcap_metadata(path: Path) -> dict[str, dict[str, str]]:

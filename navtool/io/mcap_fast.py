@@ -1,0 +1,110 @@
+"""Fast path for the high-rate streams of MCAP files: ``sensor_msgs/msg/Imu`` and
+``sensor_msgs/msg/MagneticField`` in ROS 2 CDR are decoded with numpy, all messages of a
+topic at once, instead of one Python object per message.
+
+The chunk records are read and decompressed here (MCAP spec: chunk = start/end time,
+uncompressed size and CRC, compression name, records); message records are scanned with
+``struct``. CDR layout (little endian, after the 4-byte encapsulation header): header stamp
+(int32 sec, uint32 nanosec), frame_id (uint32 length incl. NUL, bytes), padding to 8, then
+float64 fields. A topic whose messages do not all have the same length (frame_id changing) is
+left to the generic reader. Falls back (returns None) on anything unexpected.
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+
+FAST_TYPES = {"sensor_msgs/msg/Imu": 37, "sensor_msgs/msg/MagneticField": 12}  # float64 count
+
+
+def _chunks(f, summary):
+    import zstandard
+
+    dz = zstandard.ZstdDecompressor()
+    for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        f.seek(ci.chunk_start_offset)
+        head = f.read(9)
+        if head[0] != 0x06:
+            raise ValueError("not a chunk record")
+        (ln,) = struct.unpack_from("<Q", head, 1)
+        rec = f.read(ln)
+        pos = 8 + 8 + 8 + 4
+        (clen,) = struct.unpack_from("<I", rec, pos)
+        comp = rec[pos + 4 : pos + 4 + clen].decode()
+        pos += 4 + clen
+        (rlen,) = struct.unpack_from("<Q", rec, pos)
+        data = rec[pos + 8 : pos + 8 + rlen]
+        (usize,) = struct.unpack_from("<Q", rec, 16)
+        if comp == "zstd":
+            data = dz.decompress(data, max_output_size=usize)
+        elif comp == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.decompress(data)
+        elif comp != "":
+            raise ValueError(f"compression {comp}")
+        yield data
+
+
+def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """For ``topics`` (topic → msgtype of FAST_TYPES): {topic: (log_time ns, payload rows)}
+    where rows are (N, L) uint8 CDR payloads of equal length. Missing topics are absent."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        if summary is None or not summary.chunk_indexes:
+            return {}
+        want = {
+            cid: ch.topic
+            for cid, ch in summary.channels.items()
+            if ch.topic in topics and ch.message_encoding == "cdr"
+        }
+        if not want:
+            return {}
+        times: dict[int, list[int]] = {c: [] for c in want}
+        datas: dict[int, list[bytes]] = {c: [] for c in want}
+        unpack = struct.Struct("<BQ").unpack_from
+        head = struct.Struct("<HIQ").unpack_from
+        for buf in _chunks(f, summary):
+            pos, n = 0, len(buf)
+            mv = memoryview(buf)
+            while pos < n:
+                op, ln = unpack(buf, pos)
+                if op == 0x05:
+                    cid, _, lt = head(buf, pos + 9)
+                    if cid in want:
+                        times[cid].append(lt)
+                        datas[cid].append(mv[pos + 31 : pos + 9 + ln])
+                pos += 9 + ln
+    out = {}
+    for cid, topic in want.items():
+        d = datas[cid]
+        if not d or len({len(x) for x in d}) != 1:
+            continue
+        rows = np.frombuffer(b"".join(d), np.uint8).reshape(len(d), -1)
+        out[topic] = (np.asarray(times[cid], np.int64), rows)
+    return out
+
+
+def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray] | None:
+    """(header stamp ns, frame_id, float64 fields (N, k)) from equal-length CDR rows."""
+    if rows.shape[1] < 16 or not np.all(rows[:, 1] == rows[0, 1]):
+        return None
+    if rows[0, 1] != 1:  # 0x0001 = CDR little endian
+        return None
+    p = rows[:, 4:]
+    sec = p[:, 0:4].copy().view("<i4")[:, 0].astype(np.int64)
+    nsec = p[:, 4:8].copy().view("<u4")[:, 0].astype(np.int64)
+    slen = int(p[0, 8:12].copy().view("<u4")[0])
+    frame = bytes(p[0, 12 : 12 + slen]).rstrip(b"\0").decode(errors="replace")
+    off = 12 + slen
+    off = (off + 7) // 8 * 8
+    k = FAST_TYPES[msgtype]
+    if p.shape[1] < off + 8 * k:
+        return None
+    vals = p[:, off : off + 8 * k].copy().view("<f8")
+    return sec * 1_000_000_000 + nsec, frame, vals
