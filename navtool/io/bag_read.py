@@ -149,7 +149,8 @@ def read_bag(
         fast = _fast_streams(path, plan, conns, mapping, raws)
         sel = [c for c in reader.connections if c.topic in plan and c.topic not in fast]
         n = 0
-        for conn, log_t, data in reader.messages(connections=sel):
+        # an empty selection means "everything" to rosbags: skip the loop then
+        for conn, log_t, data in reader.messages(connections=sel) if sel else ():
             msg = reader.deserialize(data, conn.msgtype)
             for stream, fn in plan[conn.topic]:
                 raw = raws[(conn.topic, stream)]
