@@ -47,10 +47,12 @@ def load(
     time: str | None,
     drop_invalid: bool,
     require: tuple[str, ...] = (),
+    skip: tuple[str, ...] = (),
 ):
     from navtool.io import Mapping, read_recording
 
     m = Mapping.load(mapping).with_topics(topic)
+    m.skip = skip
     if time:
         m.time = time
         m._check()
@@ -195,7 +197,10 @@ def fuse(
     if gnss_outage:
         cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
     cal = Calibration.load(calib) if calib else None
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",))
+    # a single MCAP input is copied record by record into the output: its reference topics
+    # need not be decoded
+    skip = ("reference",) if len(inputs) == 1 and inputs[0].suffix == ".mcap" else ()
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip)
     if cal is not None:
         for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
             warn(w)

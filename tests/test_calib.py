@@ -165,3 +165,25 @@ def test_cli_sections_merge_and_apply(cli, tmp_path):
     )
     r = cli("calibrate", "accel", tum, "-o", out, "--fail-if", "accel.residual_rms_mps2 > 1e-6")
     assert r.code == 1
+
+
+def test_odometer_and_mounting_from_a_drive(cli, tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    from navtool.calib.vehicle import mounting, odometer
+    from navtool.nav import FuseConfig
+
+    rec = simulate("drive", seed=12, duration_s=300, n_outages=0)
+    tr = sim_truth(rec)
+    o = odometer(rec, FuseConfig())
+    assert abs(o["scale"] / tr["odo_scale"] - 1) < 0.003  # measured: 0.02 %
+    assert abs(o["steering_offset_rad"] - tr["steering_offset_rad"]) < np.radians(0.05)
+    assert o["wheelbase_check"] == "ok" and o["wheelbase_implied_m"] == pytest.approx(2.7, rel=0.02)
+    m = mounting(rec)
+    true = Rotation.from_quat(tr["mounting_xyzw"]).as_euler("xyz", degrees=True)
+    # roll/pitch at a stop include the road's own slope and the body's (≤ ~0.5° here)
+    np.testing.assert_allclose(m["rpy_deg"][:2], true[:2], atol=0.7)
+    assert m["rpy_deg"][2] == pytest.approx(true[2], abs=0.5)
+    p = write_recording(rec, tmp_path / "d.mcap")
+    r = cli("calibrate", "odometer", p, "-o", tmp_path / "c.json")
+    assert r.code == 0 and "scale" in json.loads((tmp_path / "c.json").read_text())["odometer"]

@@ -124,6 +124,8 @@ def read_bag(
         # topic → [(stream, reader)]: one vendor message can feed several streams
         plan: dict[str, list[tuple[str, Callable]]] = {}
         for stream in READERS:
+            if stream in mapping.skip:
+                continue
             for topic in _choose(stream, conns, mapping, path):
                 custom = mapping.fields.get(stream)
                 if custom:

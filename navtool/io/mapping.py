@@ -47,6 +47,7 @@ class Mapping:
     time: str = "header"
     csv: dict[str, Any] | None = None
     source: str = "default"
+    skip: tuple[str, ...] = ()  # streams not to read at all (e.g. a reference fuse ignores)
 
     @classmethod
     def load(cls, spec: str | Path | None) -> Mapping:
@@ -87,7 +88,7 @@ class Mapping:
                 raise ConfigError(f"--topic {o}: expected STREAM=/topic, e.g. imu=/imu/data")
             k, v = o.split("=", 1)
             topics[k.strip()] = v.strip()
-        m = Mapping(topics, self.fields, self.units, self.time, self.csv, self.source)
+        m = Mapping(topics, self.fields, self.units, self.time, self.csv, self.source, self.skip)
         m._check()
         return m
 

@@ -172,8 +172,40 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             a.grid(alpha=0.3)
         axs[0].set_title("Estimated sensor states (smoothed)")
         paths["states"] = _save(fig, out_dir / "states.png")
-    # 6. innovation (NIS) histograms
+    # 6. innovation (NIS) histograms, 7. the calibration the log carries
     import json
+
+    cal_raw = log.meta.get("navtool.calibration", {}).get("json")
+    if cal_raw:
+        cal = json.loads(cal_raw)
+        items = []
+        if "accel" in cal and "residual_before_mps2" in cal["accel"]:
+            items.append(
+                (
+                    "accel |‖a‖−g| per pose [m/s²]",
+                    np.abs(cal["accel"]["residual_before_mps2"]),
+                    np.abs(cal["accel"]["residual_per_pose_mps2"]),
+                )
+            )
+        if "mag" in cal:
+            items.append(
+                (
+                    "mag norm spread [%]",
+                    [cal["mag"]["norm_spread_raw_pct"]],
+                    [cal["mag"]["norm_spread_after_pct"]],
+                )
+            )
+        if items:
+            fig, axs = plt.subplots(1, len(items), figsize=(5 * len(items), 3.5), squeeze=False)
+            for ax, (title, before, after) in zip(axs[0], items):
+                x = np.arange(len(before))
+                ax.bar(x - 0.2, before, 0.4, label="raw")
+                ax.bar(x + 0.2, after, 0.4, label="calibrated")
+                ax.set_title(title, fontsize=9)
+                ax.legend(fontsize=8)
+                ax.grid(alpha=0.3, axis="y")
+            fig.suptitle("Calibration applied to this log")
+            paths["calibration"] = _save(fig, out_dir / "calibration.png")
 
     nis = json.loads(log.meta["navtool.fuse"].get("nis", "{}"))
     if nis:
