@@ -224,3 +224,21 @@ def test_calibration_for_another_imu_warns(cli, tmp_path):
         "source": {"imu_topic": "/vectornav/imu", "imu_frame": "vn_link"}}))
     r = cli("fuse", src, "-o", tmp_path / "f.mcap", "--calib", cal)
     assert r.code == 0 and "made for IMU frame 'vn_link'" in r.err
+
+
+def test_real_jackal_bag_against_robot_localization(cli, tmp_path):
+    """robot_localization's EKF ends this bag at (1.0206, 3.4292, 0.7419) ± 0.1383 m. With no
+    ground truth either answer may be off; ours (odometer scale estimated, not trusted) ends
+    within 1.5 m of it horizontally — see the issue notes for the numbers and why."""
+    from pathlib import Path
+
+    from conftest import JACKAL
+
+    cfg = Path(__file__).parents[1] / "examples" / "jackal.toml"
+    rec = read_recording(JACKAL)
+    res = fuse(rec, FuseConfig.load(cfg))
+    end = res.solutions["fused"].pos_n_m[-1]
+    assert np.hypot(end[0] - 1.0206, end[1] - 3.4292) < 1.5
+    assert res.init["heading_source"] == "IMU orientation"
+    r = cli("fuse", JACKAL, "-o", tmp_path / "j.mcap", "--config", cfg)
+    assert r.code == 0 and "no wheel" not in r.err
