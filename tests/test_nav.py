@@ -218,10 +218,15 @@ def test_calibration_for_another_imu_warns(cli, tmp_path):
     rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
     src = write_recording(rec, tmp_path / "d.mcap")
     cal = tmp_path / "c.json"
-    cal.write_text(json.dumps({
-        "navtool_calibration": 1,
-        "gyro": {"matrix": np.eye(3).tolist(), "bias_rps": [0, 0, 0]},
-        "source": {"imu_topic": "/vectornav/imu", "imu_frame": "vn_link"}}))
+    cal.write_text(
+        json.dumps(
+            {
+                "navtool_calibration": 1,
+                "gyro": {"matrix": np.eye(3).tolist(), "bias_rps": [0, 0, 0]},
+                "source": {"imu_topic": "/vectornav/imu", "imu_frame": "vn_link"},
+            }
+        )
+    )
     r = cli("fuse", src, "-o", tmp_path / "f.mcap", "--calib", cal)
     assert r.code == 0 and "made for IMU frame 'vn_link'" in r.err
 
