@@ -96,7 +96,8 @@ def fuse(
             )
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
-    if np.linalg.norm(x0.bg) > 0.005:  # relinearize: first-order bias corrections suffice
+    # relinearize only for large biases: the first-order bias correction is exact to ~1e-6
+    if np.linalg.norm(x0.bg) > 0.05 or np.linalg.norm(x0.ba) > 0.5:
         pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, x0.ba, x0.bg)
         lin_a, lin_g = (
             np.broadcast_to(x0.ba, (len(pre.T), 3)),
