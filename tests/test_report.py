@@ -100,3 +100,19 @@ def test_write_mcap(cli, fused):
         for con, _, raw in ar.messages([c]):
             img = ar.deserialize(raw, con.msgtype)
             assert bytes(img.data[:8]) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_write_mcap_onto_the_input_replaces_it_when_complete(cli, fused, tmp_path):
+    import shutil
+
+    from mcap.reader import make_reader
+
+    _, _, out, d = fused
+    copy = tmp_path / "copy.mcap"
+    shutil.copy(out, copy)
+    assert cli("report", copy, "-o", tmp_path / "r", "--write-mcap", copy).code == 0
+    with open(copy, "rb") as f:
+        r = make_reader(f)
+        topics = {c.topic for c in r.get_summary().channels.values()}
+    assert "/navtool/plots/trajectory_map" in topics and "/navtool/fused/odom" in topics
+    assert not list(tmp_path.glob(".copy.mcap*"))  # no temporary left behind
