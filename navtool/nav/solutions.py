@@ -54,15 +54,7 @@ def ins_only(ekf: Ekf, x0: State, every: int = 10) -> tuple[np.ndarray, np.ndarr
     inp = ekf.inp
     idx = np.r_[np.arange(0, len(inp.bounds) - 1, every), len(inp.bounds) - 1]
     pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds[idx], x0.ba, x0.bg)
-    lin = np.broadcast_to(x0.ba, (len(pre.T), 3)), np.broadcast_to(x0.bg, (len(pre.T), 3))
-    free = Ekf(ekf.cfg, inp, pre, *lin)
-    x = x0.copy()
-    out = np.zeros((len(idx), 32))
-    out[0] = x.pack()
-    for j in range(1, len(out)):
-        free.propagate(x, j - 1)
-        out[j] = x.pack()
-    return idx, out
+    return idx, ekf.free_run(x0, pre)
 
 
 def dead_reckoning(

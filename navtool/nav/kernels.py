@@ -1,0 +1,396 @@
+"""Compiled forward pass of the error-state EKF and the RTS backward pass (numba).
+
+The same equations as ``navtool.nav.ekf`` (its docstring has the model and the sources),
+written on flat arrays so numba can compile them: the packed state ``x`` (32) is
+p 0:3, v 3:6, R_nb 6:15 (row-major), b_a 15:18, b_g 18:21, k 21, s 22, R_vb 23:32.
+Why numba: the filter is sequential (one 20-state update per epoch, 36 000 epochs per hour);
+in plain numpy each epoch costs ~170 µs of interpreter overhead, compiled ~10 µs.
+Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as Python.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # pragma: no cover - exercised by whichever environment runs
+    if os.environ.get("NAVTOOL_NO_JIT"):
+        raise ImportError
+    from numba import njit
+except ImportError:  # pragma: no cover
+
+    def njit(*a, **k):
+        if a and callable(a[0]):
+            return a[0]
+        return lambda f: f
+
+
+NX = 20
+# measurement kinds, in FilterRun order
+# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt
+GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True)
+def skew(v):
+    s = np.zeros((3, 3))
+    s[0, 1], s[0, 2] = -v[2], v[1]
+    s[1, 0], s[1, 2] = v[2], -v[0]
+    s[2, 0], s[2, 1] = -v[1], v[0]
+    return s
+
+
+@njit(cache=True)
+def exp3(phi):
+    x, y, z = phi[0], phi[1], phi[2]
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-16:
+        a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    r = np.empty((3, 3))
+    r[0, 0] = 1.0 - b * (y * y + z * z)
+    r[0, 1] = -a * z + b * x * y
+    r[0, 2] = a * y + b * x * z
+    r[1, 0] = a * z + b * x * y
+    r[1, 1] = 1.0 - b * (x * x + z * z)
+    r[1, 2] = -a * x + b * y * z
+    r[2, 0] = -a * y + b * x * z
+    r[2, 1] = a * x + b * y * z
+    r[2, 2] = 1.0 - b * (x * x + y * y)
+    return r
+
+
+@njit(cache=True)
+def log3(r):
+    c = min(max((r[0, 0] + r[1, 1] + r[2, 2] - 1.0) / 2.0, -1.0), 1.0)
+    th = math.acos(c)
+    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if th < 1e-8:
+        return 0.5 * w
+    return th / (2.0 * math.sin(th)) * w
+
+
+@njit(cache=True)
+def cross(a, b):
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+@njit(cache=True)
+def wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True)
+def inject(x, dx):
+    x[0:3] += dx[0:3]
+    x[3:6] += dx[3:6]
+    R = exp3(dx[6:9]) @ x[6:15].reshape(3, 3)
+    x[6:15] = R.ravel()
+    x[15:18] += dx[9:12]
+    x[18:21] += dx[12:15]
+    x[21] += dx[15]
+    x[22] += dx[16]
+    Rvb = exp3(dx[17:20]) @ x[23:32].reshape(3, 3)
+    x[23:32] = Rvb.ravel()
+
+
+@njit(cache=True)
+def boxminus(a, b):
+    d = np.zeros(NX)
+    d[0:6] = a[0:6] - b[0:6]
+    d[6:9] = log3(a[6:15].reshape(3, 3) @ b[6:15].reshape(3, 3).T)
+    d[9:17] = a[15:23] - b[15:23]
+    d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
+    return d
+
+
+@njit(cache=True)
+def gravity(p, gp):
+    """Normal gravity in the origin's ENU frame; gp = (g0, dg/dh, dg/dn, R_N, R_M)."""
+    e, n, u = p[0], p[1], p[2]
+    h = u + 0.5 * (e * e / gp[3] + n * n / gp[4])
+    g = gp[0] + gp[1] * h + gp[2] * n
+    return np.array([-g * e / gp[3], -g * n / gp[4], -g])
+
+
+@njit(cache=True)
+def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
+    """Advance the packed state over interval j in place; returns F (20×20)."""
+    ba = x[15:18]
+    bg = x[18:21]
+    dba = ba - lin_a[j]
+    dbg = bg - lin_g[j]
+    dR = dR0[j] @ exp3(JR[j] @ dbg)
+    dv = dv0[j] + Jva[j] @ dba + Jvg[j] @ dbg
+    dp = dp0[j] + Jpa[j] @ dba + Jpg[j] @ dbg
+    Ri = x[6:15].reshape(3, 3).copy()
+    p = x[0:3].copy()
+    v = x[3:6].copy()
+    Tj = T[j]
+    acc = gravity(p, gp) - 2.0 * cross(Om, v)
+    Rdv = Ri @ dv
+    Rdp = Ri @ dp
+    x[0:3] = p + v * Tj + Rdp + 0.5 * acc * Tj * Tj
+    x[3:6] = v + Rdv + acc * Tj
+    Rj = exp3(-Om * Tj) @ Ri @ dR
+    x[6:15] = Rj.ravel()
+    F = np.eye(NX)
+    for i in range(3):
+        F[i, 3 + i] = Tj
+    F[0:3, 6:9] = -skew(Rdp)
+    F[0:3, 9:12] = Ri @ Jpa[j]
+    F[0:3, 12:15] = Ri @ Jpg[j]
+    F[3:6, 6:9] = -skew(Rdv)
+    F[3:6, 9:12] = Ri @ Jva[j]
+    F[3:6, 12:15] = Ri @ Jvg[j]
+    F[6:9, 12:15] = Rj @ JR[j]
+    F[3:6, 3:6] -= 2.0 * skew(Om) * Tj
+    return F
+
+
+@njit(cache=True)
+def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force):
+    """Gated Kalman update in place of x; returns (P, accepted)."""
+    PHt = P @ H.T
+    S = H @ PHt + R
+    Si = np.linalg.inv(S)
+    nis = r @ Si @ r
+    m = r.shape[0]
+    ok = force or nis <= gate[m] or streak[kind] >= 10
+    nis_out[j, kind, 0] = nis / m
+    nis_out[j, kind, 1] = 1.0 if ok else 0.0
+    if not ok:
+        counts[kind, 1] += 1
+        streak[kind] += 1
+        return P, False
+    streak[kind] = 0
+    counts[kind, 0] += 1
+    K = PHt @ Si
+    inject(x, K @ r)
+    P2 = P - K @ PHt.T
+    return 0.5 * (P2 + P2.T), True
+
+
+@njit(cache=True)
+def forward(
+    x0,
+    P0,
+    static,
+    T,
+    dR0,
+    dv0,
+    dp0,
+    JR,
+    Jva,
+    Jvg,
+    Jpa,
+    Jpg,
+    gyro_mean,
+    lin_a,
+    lin_g,
+    t_ep,
+    bounds,
+    gyro,
+    speed,
+    steer,
+    yaw_rate,
+    gz,
+    gcov,
+    gdt,
+    mag,
+    imu_yaw,
+    gp,
+    Om,
+    q1,
+    q2,
+    q3,
+    l_imu,
+    L_ant,
+    wheelbase,
+    gate,
+    gyro_sigma,
+    decl,
+    mag_norm,
+    sig,
+    flags,
+):
+    """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
+    ZUPT σ, orientation σ²); flags = (has_steering, use_wheel_yaw_rate, use_orientation)."""
+    m = len(T)
+    x_pred = np.zeros((m + 1, 32))
+    x_post = np.zeros((m + 1, 32))
+    P_pred = np.zeros((m + 1, NX, NX))
+    P_post = np.zeros((m + 1, NX, NX))
+    Fs = np.zeros((m, NX, NX))
+    omega = np.zeros((m + 1, 3))
+    nis = np.full((m + 1, 6, 2), np.nan)
+    counts = np.zeros((6, 3), np.int64)  # used, rejected, disturbed
+    streak = np.zeros(6, np.int64)
+    rej_gnss = np.zeros(m + 1, np.bool_)
+    x = x0.copy()
+    P = P0.copy()
+    x_pred[0] = x
+    x_post[0] = x
+    P_pred[0] = P
+    P_post[0] = P
+    mag_incl = np.nan
+    has_steer, use_yaw, use_orient = flags[0], flags[1], flags[2]
+    for j in range(1, m + 1):
+        F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
+        Tj = T[j - 1]
+        P = F @ P @ F.T + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        Fs[j - 1] = F
+        x_pred[j] = x
+        P_pred[j] = P
+        b = bounds[j]
+        R = x[6:15].reshape(3, 3).copy()
+        bg = x[18:21].copy()
+        om_b = 0.5 * (gyro[b] + gyro[max(b - 1, 0)]) - bg - R.T @ Om
+        omega[j] = om_b
+        if static[j - 1]:  # standstill: rear axle at rest, no rotation
+            H = np.zeros((6, NX))
+            for i in range(3):
+                H[i, 3 + i] = 1.0
+                H[3 + i, 12 + i] = -1.0
+            w = gyro_mean[j - 1] - bg - R.T @ Om
+            r = np.zeros(6)
+            r[0:3] = -x[3:6]
+            r[3:6] = -w
+            cnt = max(bounds[j] - bounds[j - 1], 1)
+            sg = max(gyro_sigma / math.sqrt(cnt), 1e-5)
+            Rm = np.zeros((6, 6))
+            for i in range(3):
+                Rm[i, i] = sig[5] ** 2
+                Rm[3 + i, 3 + i] = sg * sg
+            P, _ = update(x, P, r, H, Rm, gate, streak, ZUPT, nis, j, counts, False)
+        if not math.isnan(gz[j, 0]):
+            R = x[6:15].reshape(3, 3).copy()
+            Rvb = x[23:32].reshape(3, 3).copy()
+            Lb = Rvb.T @ L_ant
+            RL = R @ Lb
+            v_ant = x[3:6] + R @ cross(om_b, Lb)
+            h = x[0:3] + RL + v_ant * gdt[j]
+            H = np.zeros((3, NX))
+            for i in range(3):
+                H[i, i] = 1.0
+                H[i, 3 + i] = gdt[j]
+            H[:, 6:9] = -skew(RL)
+            H[:, 17:20] = R @ Rvb.T @ skew(L_ant)
+            P, ok = update(
+                x, P, gz[j] - h, H, gcov[j].copy(), gate, streak, GNSS, nis, j, counts, False
+            )
+            if not ok:
+                rej_gnss[j] = True
+        if not math.isnan(speed[j]) and not static[j - 1]:
+            R = x[6:15].reshape(3, 3).copy()
+            Rvb = x[23:32].reshape(3, 3).copy()
+            k = x[21]
+            lb = Rvb.T @ (-l_imu)
+            Rbn = R.T
+            v_rear = x[3:6] + R @ cross(om_b, lb)
+            vv = Rvb @ (Rbn @ v_rear)
+            H = np.zeros((3, NX))
+            A = Rvb @ Rbn
+            H[:, 3:6] = A
+            H[:, 6:9] = A @ skew(v_rear)
+            H[:, 12:15] = Rvb @ skew(lb)
+            H[:, 17:20] = -skew(vv)
+            H[0, :] *= k
+            H[0, 15] = vv[0]
+            r = np.array([speed[j] - k * vv[0], -vv[1], -vv[2]])
+            Rm = np.zeros((3, 3))
+            Rm[0, 0] = sig[0] ** 2
+            Rm[1, 1] = sig[1] ** 2
+            Rm[2, 2] = sig[1] ** 2
+            P, _ = update(x, P, r, H, Rm, gate, streak, WHEEL, nis, j, counts, False)
+            steer_ok = has_steer and not math.isnan(steer[j])
+            if steer_ok or (use_yaw and not math.isnan(yaw_rate[j])):
+                Rvb = x[23:32].reshape(3, 3).copy()
+                k = x[21]
+                w_v = Rvb @ om_b
+                H = np.zeros((1, NX))
+                H[0, 12:15] = -Rvb[2]
+                H[0, 17:20] = -skew(w_v)[2]
+                if steer_ok:
+                    d = steer[j] - x[22]
+                    v = speed[j] / k
+                    pred = v / wheelbase * math.tan(d)
+                    H[0, 15] = speed[j] / (k * k * wheelbase) * math.tan(d)
+                    H[0, 16] = v / wheelbase / math.cos(d) ** 2
+                    s2 = (
+                        gyro_sigma**2
+                        + (v / wheelbase / math.cos(d) ** 2 * sig[2]) ** 2
+                        + (sig[3] + 0.02 * abs(pred)) ** 2
+                    )
+                else:
+                    pred = yaw_rate[j]
+                    s2 = gyro_sigma**2 + (0.02 + 0.1 * abs(pred)) ** 2
+                Rm = np.full((1, 1), s2)
+                r = np.array([pred - w_v[2]])
+                P, _ = update(x, P, r, H, Rm, gate, streak, YAW, nis, j, counts, False)
+        if not math.isnan(mag[j, 0]):
+            R = x[6:15].reshape(3, 3).copy()
+            mb = mag[j]
+            norm = math.sqrt(mb[0] ** 2 + mb[1] ** 2 + mb[2] ** 2)
+            mn = R @ mb
+            incl = math.atan2(-mn[2], math.hypot(mn[0], mn[1]))
+            if mag_norm > 0 and abs(norm / mag_norm - 1.0) > 0.1:
+                counts[MAG, 2] += 1
+            elif not math.isnan(mag_incl) and abs(incl - mag_incl) > math.radians(5.0):
+                counts[MAG, 2] += 1
+            else:
+                mag_incl = incl if math.isnan(mag_incl) else 0.99 * mag_incl + 0.01 * incl
+                alpha = math.atan2(mn[0], mn[1])
+                H = np.zeros((1, NX))
+                H[0, 8] = -1.0
+                r = np.array([wrap(decl - alpha)])
+                P, _ = update(
+                    x, P, r, H, np.full((1, 1), sig[4]), gate, streak, MAG, nis, j, counts, False
+                )
+        elif use_orient and not math.isnan(imu_yaw[j]):
+            yaw = math.atan2(x[9], x[6])  # R[1,0], R[0,0]
+            H = np.zeros((1, NX))
+            H[0, 8] = 1.0
+            r = np.array([wrap(imu_yaw[j] - yaw)])
+            P, _ = update(
+                x, P, r, H, np.full((1, 1), sig[6]), gate, streak, ORIENT, nis, j, counts, False
+            )
+        x_post[j] = x
+        P_post[j] = P
+    return x_pred, x_post, P_pred, P_post, Fs, omega, nis, counts, rej_gnss
+
+
+@njit(cache=True)
+def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
+    """Unaided strapdown from x0 over every interval: packed states (M+1, 32)."""
+    m = len(T)
+    out = np.zeros((m + 1, 32))
+    x = x0.copy()
+    out[0] = x
+    for j in range(m):
+        propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
+        out[j + 1] = x
+    return out
+
+
+@njit(cache=True)
+def rts(x_pred, x_post, P_pred, P_post, F):
+    """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
+    Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = solve(P⁻_{j+1}, F_j P⁺_j)."""
+    m = len(F)
+    xs = x_post.copy()
+    Ps = P_post.copy()
+    for j in range(m - 1, -1, -1):
+        Cj = np.ascontiguousarray(np.linalg.solve(P_pred[j + 1], F[j] @ P_post[j]).T)
+        d = boxminus(xs[j + 1], x_pred[j + 1])
+        x = x_post[j].copy()
+        inject(x, Cj @ d)
+        xs[j] = x
+        Ps[j] = P_post[j] + Cj @ (Ps[j + 1] - P_pred[j + 1]) @ Cj.T
+    return xs, Ps
