@@ -13,7 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from navtool.io import read_recording, write_recording
+from navtool.io import Mapping, read_recording, write_recording
 from navtool.nav import fuse
 from navtool.sim import simulate
 
@@ -27,17 +27,21 @@ def main() -> None:
         write_recording(simulate("drive", seed=1, duration_s=a.minutes * 60, n_outages=10), src)
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         t0 = time.perf_counter()
-        rec = read_recording(src)
+        m = Mapping()
+        m.skip = ("reference",)  # as `navtool fuse` does: the filter never reads the truth
+        rec = read_recording(src, m)
         t1 = time.perf_counter()
         res = fuse(rec)
         t2 = time.perf_counter()
+        fuse(rec)  # warm: without loading the compiled kernels from numba's cache
+        t3 = time.perf_counter()
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     n = len(rec.imu)
     print(f"{a.minutes:.0f} min drive, {n} IMU samples, {len(res.solutions['fused'])} epochs")
     print(
         f"read {t1 - t0:.2f} s, fuse+smooth {t2 - t1:.2f} s, total {t2 - t0:.2f} s "
         f"({n / (t2 - t0):.0f} IMU samples/s); peak RSS {peak:.0f} MB "
-        f"(before reading: {base:.0f} MB) — goal 5 s, 1 GB"
+        f"(before reading: {base:.0f} MB) — goal 5 s, 1 GB; warm fuse+smooth {t3 - t2:.2f} s"
     )
 
 

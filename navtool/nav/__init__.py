@@ -160,7 +160,7 @@ def fuse(
     counts = dict(run.counts)
     counts["gnss"]["masked"] = inp.gnss_masked
     counts["gnss"]["no_fix"] = inp.gnss_nofix
-    nis = {k: np.array(v, float).reshape(-1, 3) for k, v in run.nis.items()}
+    nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
     init = {
         "heading_source": info.heading_source,
         "static_s": info.static_s,

@@ -172,13 +172,11 @@ class Ekf:
     def _pre_args(self, pre: Preintegrated):
         return (pre.T, pre.dR, pre.dv, pre.dp, pre.JR_g, pre.Jv_a, pre.Jv_g, pre.Jp_a, pre.Jp_g)
 
-    def free_run(self, x0: State, pre: Preintegrated | None = None) -> np.ndarray:
-        """Unaided strapdown from x0 (packed states at every epoch of ``pre``)."""
-        pre = pre or self.pre
-        m = len(pre.T)
-        la = np.ascontiguousarray(np.broadcast_to(x0.ba, (m, 3)))
-        lg = np.ascontiguousarray(np.broadcast_to(x0.bg, (m, 3)))
-        return kernels.free_run(x0.pack(), *self._pre_args(pre), la, lg, self.gp, self.Om)
+    def free_run(self, x0: State) -> np.ndarray:
+        """Unaided strapdown from x0: packed states at every epoch (biases held at x0's)."""
+        return kernels.free_run(
+            x0.pack(), *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om
+        )
 
     def run(self, x0: State, P0: np.ndarray, static: np.ndarray, progress=None) -> FilterRun:
         inp, n, f = self.inp, self.cfg.noise, self.cfg.filter
@@ -232,7 +230,7 @@ class Ekf:
         run = FilterRun(x_pred, x_post, P_pred, P_post, F, omega)
         for i, k in enumerate(KINDS):
             rows = np.isfinite(nis[:, i, 0])
-            run.nis[k] = list(zip(inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1] > 0))
+            run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
             run.counts[k] = {"used": int(counts[i, 0]), "rejected": int(counts[i, 1])}
         run.counts["mag"]["disturbed"] = int(counts[kernels.MAG, 2])
         run.rejected_gnss_t = list(inp.t_ep[rej] + inp.gnss_dt[rej])

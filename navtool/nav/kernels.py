@@ -394,3 +394,58 @@ def rts(x_pred, x_post, P_pred, P_post, F):
         xs[j] = x
         Ps[j] = P_post[j] + Cj @ (Ps[j + 1] - P_pred[j + 1]) @ Cj.T
     return xs, Ps
+
+
+@njit(cache=True)
+def preint(t, accel, gyro, bounds, ba, bg):
+    """Preintegrated increments and bias Jacobians per interval (see ``navtool.nav.preint``)."""
+    m = len(bounds) - 1
+    T = np.zeros(m)
+    dR = np.zeros((m, 3, 3))
+    dv = np.zeros((m, 3))
+    dp = np.zeros((m, 3))
+    JR = np.zeros((m, 3, 3))
+    Jva = np.zeros((m, 3, 3))
+    Jvg = np.zeros((m, 3, 3))
+    Jpa = np.zeros((m, 3, 3))
+    Jpg = np.zeros((m, 3, 3))
+    n = len(t)
+    for s in range(m):
+        R = np.eye(3)
+        v = np.zeros(3)
+        p = np.zeros(3)
+        jr = np.zeros((3, 3))
+        jva = np.zeros((3, 3))
+        jvg = np.zeros((3, 3))
+        jpa = np.zeros((3, 3))
+        jpg = np.zeros((3, 3))
+        tt = 0.0
+        for k in range(bounds[s], bounds[s + 1]):
+            dt = t[k + 1] - t[k] if k + 1 < n else 0.0
+            a = accel[k] - ba[s]
+            w = gyro[k] - bg[s]
+            Ra = R @ a
+            RaskJ = R @ skew(a) @ jr
+            p += v * dt + 0.5 * Ra * dt * dt
+            jpa += jva * dt - 0.5 * R * dt * dt
+            jpg += jvg * dt - 0.5 * RaskJ * dt * dt
+            v += Ra * dt
+            jva -= R * dt
+            jvg -= RaskJ * dt
+            phi = w * dt
+            E = exp3(phi)
+            K = skew(phi)
+            Jr = np.eye(3) - 0.5 * K + K @ K / 6.0
+            jr = E.T @ jr - Jr * dt
+            R = R @ E
+            tt += dt
+        T[s] = tt
+        dR[s] = R
+        dv[s] = v
+        dp[s] = p
+        JR[s] = jr
+        Jva[s] = jva
+        Jvg[s] = jvg
+        Jpa[s] = jpa
+        Jpg[s] = jpg
+    return T, dR, dv, dp, JR, Jva, Jvg, Jpa, Jpg

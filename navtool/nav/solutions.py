@@ -9,7 +9,6 @@ from scipy.spatial.transform import Rotation
 from navtool.model import Trajectory
 from navtool.nav.ekf import Ekf, State
 from navtool.nav.inputs import NavInputs
-from navtool.nav.preint import preintegrate
 
 
 def to_ns(inp: NavInputs, t_s: np.ndarray) -> np.ndarray:
@@ -48,13 +47,10 @@ def vehicle_trajectory(
 
 
 def ins_only(ekf: Ekf, x0: State, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
-    """Free strapdown from the initial state (no aiding), on every ``every``-th epoch
-    (preintegrated afresh over the longer intervals at the initial biases): returns
+    """Free strapdown from the initial state (no aiding), kept at every ``every``-th epoch:
     (epoch indices, packed states)."""
-    inp = ekf.inp
-    idx = np.r_[np.arange(0, len(inp.bounds) - 1, every), len(inp.bounds) - 1]
-    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds[idx], x0.ba, x0.bg)
-    return idx, ekf.free_run(x0, pre)
+    idx = np.r_[np.arange(0, len(ekf.inp.bounds) - 1, every), len(ekf.inp.bounds) - 1]
+    return idx, ekf.free_run(x0)[idx]
 
 
 def dead_reckoning(
