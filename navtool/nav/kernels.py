@@ -398,7 +398,8 @@ def rts(x_pred, x_post, P_pred, P_post, F):
 
 @njit(cache=True)
 def preint(t, accel, gyro, bounds, ba, bg):
-    """Preintegrated increments and bias Jacobians per interval (see ``navtool.nav.preint``)."""
+    """Preintegrated increments and bias Jacobians per interval (see ``navtool.nav.preint``).
+    Written with explicit 3×3 loops: no temporary arrays per IMU sample."""
     m = len(bounds) - 1
     T = np.zeros(m)
     dR = np.zeros((m, 3, 3))
@@ -410,42 +411,98 @@ def preint(t, accel, gyro, bounds, ba, bg):
     Jpa = np.zeros((m, 3, 3))
     Jpg = np.zeros((m, 3, 3))
     n = len(t)
+    R = np.empty((3, 3))
+    E = np.empty((3, 3))
+    tmp = np.empty((3, 3))
+    RaskJ = np.empty((3, 3))
+    Ra = np.empty(3)
+    a = np.empty(3)
+    w = np.empty(3)
     for s in range(m):
-        R = np.eye(3)
-        v = np.zeros(3)
-        p = np.zeros(3)
-        jr = np.zeros((3, 3))
-        jva = np.zeros((3, 3))
-        jvg = np.zeros((3, 3))
-        jpa = np.zeros((3, 3))
-        jpg = np.zeros((3, 3))
+        R[:] = 0.0
+        R[0, 0] = R[1, 1] = R[2, 2] = 1.0
+        v = dv[s]
+        p = dp[s]
+        jr = JR[s]
+        jva = Jva[s]
+        jvg = Jvg[s]
+        jpa = Jpa[s]
+        jpg = Jpg[s]
         tt = 0.0
         for k in range(bounds[s], bounds[s + 1]):
             dt = t[k + 1] - t[k] if k + 1 < n else 0.0
-            a = accel[k] - ba[s]
-            w = gyro[k] - bg[s]
-            Ra = R @ a
-            RaskJ = R @ skew(a) @ jr
-            p += v * dt + 0.5 * Ra * dt * dt
-            jpa += jva * dt - 0.5 * R * dt * dt
-            jpg += jvg * dt - 0.5 * RaskJ * dt * dt
-            v += Ra * dt
-            jva -= R * dt
-            jvg -= RaskJ * dt
-            phi = w * dt
-            E = exp3(phi)
-            K = skew(phi)
-            Jr = np.eye(3) - 0.5 * K + K @ K / 6.0
-            jr = E.T @ jr - Jr * dt
-            R = R @ E
+            for i in range(3):
+                a[i] = accel[k, i] - ba[s, i]
+                w[i] = gyro[k, i] - bg[s, i]
+            for i in range(3):
+                Ra[i] = R[i, 0] * a[0] + R[i, 1] * a[1] + R[i, 2] * a[2]
+            # R [a]× Jr  (row i of R times the cross-product matrix of a, times jr)
+            for i in range(3):
+                s0 = R[i, 1] * a[2] - R[i, 2] * a[1]
+                s1 = R[i, 2] * a[0] - R[i, 0] * a[2]
+                s2 = R[i, 0] * a[1] - R[i, 1] * a[0]
+                for c in range(3):
+                    RaskJ[i, c] = s0 * jr[0, c] + s1 * jr[1, c] + s2 * jr[2, c]
+            h = 0.5 * dt * dt
+            for i in range(3):
+                p[i] += v[i] * dt + Ra[i] * h
+                v[i] += Ra[i] * dt
+                for c in range(3):
+                    jpa[i, c] += jva[i, c] * dt - R[i, c] * h
+                    jpg[i, c] += jvg[i, c] * dt - RaskJ[i, c] * h
+                    jva[i, c] -= R[i, c] * dt
+                    jvg[i, c] -= RaskJ[i, c] * dt
+            # rotation increment and the right Jacobian Jr ≈ I − ½[φ]× + ⅙[φ]×²
+            x, y, z = w[0] * dt, w[1] * dt, w[2] * dt
+            th2 = x * x + y * y + z * z
+            if th2 < 1e-16:
+                ca, cb = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+            else:
+                th = math.sqrt(th2)
+                ca, cb = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+            E[0, 0] = 1.0 - cb * (y * y + z * z)
+            E[0, 1] = -ca * z + cb * x * y
+            E[0, 2] = ca * y + cb * x * z
+            E[1, 0] = ca * z + cb * x * y
+            E[1, 1] = 1.0 - cb * (x * x + z * z)
+            E[1, 2] = -ca * x + cb * y * z
+            E[2, 0] = -ca * y + cb * x * z
+            E[2, 1] = ca * x + cb * y * z
+            E[2, 2] = 1.0 - cb * (x * x + y * y)
+            # Jr: K = [φ]×, K² = φφᵀ − |φ|² I
+            ph = (x, y, z)
+            for i in range(3):
+                for c in range(3):
+                    kk = ph[i] * ph[c] - (th2 if i == c else 0.0)
+                    ksk = 0.0
+                    if i == 0 and c == 1:
+                        ksk = -z
+                    elif i == 0 and c == 2:
+                        ksk = y
+                    elif i == 1 and c == 0:
+                        ksk = z
+                    elif i == 1 and c == 2:
+                        ksk = -x
+                    elif i == 2 and c == 0:
+                        ksk = -y
+                    elif i == 2 and c == 1:
+                        ksk = x
+                    jrv = (1.0 if i == c else 0.0) - 0.5 * ksk + kk / 6.0
+                    tmp[i, c] = jrv
+            # jr ← Eᵀ jr − Jr dt
+            for i in range(3):
+                for c in range(3):
+                    RaskJ[i, c] = (
+                        E[0, i] * jr[0, c] + E[1, i] * jr[1, c] + E[2, i] * jr[2, c]
+                    ) - tmp[i, c] * dt
+            jr[:, :] = RaskJ
+            # R ← R E
+            for i in range(3):
+                r0, r1, r2 = R[i, 0], R[i, 1], R[i, 2]
+                for c in range(3):
+                    tmp[i, c] = r0 * E[0, c] + r1 * E[1, c] + r2 * E[2, c]
+            R[:, :] = tmp
             tt += dt
         T[s] = tt
         dR[s] = R
-        dv[s] = v
-        dp[s] = p
-        JR[s] = jr
-        Jva[s] = jva
-        Jvg[s] = jvg
-        Jpa[s] = jpa
-        Jpg[s] = jpg
     return T, dR, dv, dp, JR, Jva, Jvg, Jpa, Jpg
