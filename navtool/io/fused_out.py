@@ -26,7 +26,9 @@ topic                               type                            content
                                                                     gyro bias xyz rad/s,
                                                                     odometer scale, steering
                                                                     offset rad, mounting r/p/y
-                                                                    rad (labels in the layout)
+                                                                    rad, IMU and antenna lever
+                                                                    arms xyz m (labels in the
+                                                                    layout)
 ==================================  ==============================  ==========================
 
 Metadata: ``navtool.fuse`` (origin, method, config, calibration used, measurement counts,
@@ -58,6 +60,12 @@ STATE_LABELS = [
     "mount_roll_rad",
     "mount_pitch_rad",
     "mount_yaw_rad",
+    "imu_lever_x_m",
+    "imu_lever_y_m",
+    "imu_lever_z_m",
+    "gnss_lever_x_m",
+    "gnss_lever_y_m",
+    "gnss_lever_z_m",
 ]
 
 
@@ -156,6 +164,8 @@ def _states_msgs(f: rm.MsgFactory, states: dict):
         states["odo_scale"],
         states["steering_offset_rad"],
         states["mounting_rpy_rad"],
+        states["imu_lever_m"],
+        states["gnss_lever_m"],
     ]
     for i in np.nonzero(keep)[0]:
         yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())

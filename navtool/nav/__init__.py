@@ -145,6 +145,7 @@ def fuse(
             inp, np.asarray(g.t_ns), g.has_fix, run.rejected_gnss_t, cfg.outages_s
         )
     mount = Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
+    levers = {"imu_lever_m": xs[:, 32:35], "gnss_lever_m": xs[:, 35:38]}
     states = {
         "t_ns": to_ns(inp, inp.t_ep),
         "accel_bias_mps2": xs[:, 15:18],
@@ -156,6 +157,7 @@ def fuse(
         "sigma_gyro_bias_rps": np.sqrt(np.diagonal(Ps[:, 12:15, 12:15], axis1=1, axis2=2)),
         "sigma_odo_scale": np.sqrt(Ps[:, 15, 15]),
         "sigma_steering_offset_rad": np.sqrt(Ps[:, 16, 16]),
+        **levers,
     }
     counts = dict(run.counts)
     counts["gnss"]["masked"] = inp.gnss_masked

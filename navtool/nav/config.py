@@ -22,6 +22,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     yaw_rate_model_sigma_rps = 0.005
     mag_heading_sigma_deg = 5.0
     gnss_sigma_floor_m = 0.3
+    imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
+    gnss_lever_sigma_m = 0.5
 
     [filter]
     epoch_hz = 10.0               # propagation/update epochs (IMU is integrated in between)
@@ -77,6 +79,8 @@ class NoiseConfig:
     odo_scale_sigma: float = 0.03
     steering_offset_sigma_rad: float = np.radians(1.0)
     mounting_sigma_rad: float = np.radians(2.0)
+    imu_lever_sigma_m: float = 0.5  # uncertainty of the configured lever arms (estimated)
+    gnss_lever_sigma_m: float = 0.5
     mag_heading_sigma_deg: float = 5.0
     gnss_sigma_floor_m: float = 0.3
     zupt_sigma_mps: float = 0.01

@@ -7,9 +7,11 @@ IMU samples are preintegrated between epochs (``navtool.nav.preint``); the covar
 propagated once per epoch (Groves §14.2.4 for the error-state form; Solà, "Quaternion
 kinematics for the error-state Kalman filter", 2017, §7 for the reset).
 
-Error state (20): δp 0:3, δv 3:6, δθ 6:9 (global: R = Exp(δθ) R̂), δb_a 9:12, δb_g 12:15,
+Error state (26): δp 0:3, δv 3:6, δθ 6:9 (global: R = Exp(δθ) R̂), δb_a 9:12, δb_g 12:15,
 δk 15 (odometer scale, measured = k · true), δs 16 (steering offset, rad), δm 17:20 (IMU→
-vehicle mounting, R_vb = Exp(δm) R̂_vb).
+vehicle mounting, R_vb = Exp(δm) R̂_vb), δl_imu 20:23 and δl_ant 23:26 (lever arms of the IMU
+and the GNSS antenna from the rear-axle centre, vehicle frame: observable in turns, so a
+vehicle whose geometry is only roughly known still fuses well).
 
 Measurements: GNSS antenna position with lever arm; wheel speed as forward velocity of the
 rear axle with the non-holonomic constraint (no lateral/vertical velocity; Dissanayake et al.
@@ -33,9 +35,9 @@ from navtool.nav import kernels
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
-from navtool.nav.so3 import exp3
 
-NX = 20
+NX = kernels.NX
+LI, LA = slice(20, 23), slice(23, 26)  # IMU and antenna positions in the vehicle frame
 P_, V_, TH, BA, BG, K_, S_, M_ = (
     slice(0, 3),
     slice(3, 6),
@@ -51,6 +53,9 @@ KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt")
 
 @dataclass
 class State:
+    """Nominal state. l_imu / l_ant: IMU and GNSS antenna positions in the vehicle frame (FLU
+    at the rear-axle centre), m — estimated, starting from the configured lever arms."""
+
     p: np.ndarray
     v: np.ndarray
     R: np.ndarray
@@ -59,45 +64,41 @@ class State:
     k: float
     s: float
     Rvb: np.ndarray
+    l_imu: np.ndarray
+    l_ant: np.ndarray
 
     def copy(self) -> State:
-        return State(
-            self.p.copy(),
-            self.v.copy(),
-            self.R.copy(),
-            self.ba.copy(),
-            self.bg.copy(),
-            self.k,
-            self.s,
-            self.Rvb.copy(),
-        )
-
-    def inject(self, dx: np.ndarray) -> None:
-        self.p += dx[P_]
-        self.v += dx[V_]
-        self.R = exp3(dx[TH]) @ self.R
-        self.ba += dx[BA]
-        self.bg += dx[BG]
-        self.k += dx[K_]
-        self.s += dx[S_]
-        self.Rvb = exp3(dx[M_]) @ self.Rvb
+        return State.unpack(self.pack())
 
     def pack(self) -> np.ndarray:
         return np.concatenate(
-            (self.p, self.v, self.R.ravel(), self.ba, self.bg, (self.k, self.s), self.Rvb.ravel())
+            (
+                self.p,
+                self.v,
+                self.R.ravel(),
+                self.ba,
+                self.bg,
+                (self.k, self.s),
+                self.Rvb.ravel(),
+                self.l_imu,
+                self.l_ant,
+            )
         )
 
     @staticmethod
     def unpack(a: np.ndarray) -> State:
+        a = np.array(a, dtype=float)
         return State(
-            a[0:3].copy(),
-            a[3:6].copy(),
-            a[6:15].reshape(3, 3).copy(),
-            a[15:18].copy(),
-            a[18:21].copy(),
+            a[0:3],
+            a[3:6],
+            a[6:15].reshape(3, 3),
+            a[15:18],
+            a[18:21],
             float(a[21]),
             float(a[22]),
-            a[23:32].reshape(3, 3).copy(),
+            a[23:32].reshape(3, 3),
+            a[32:35],
+            a[35:38],
         )
 
 
@@ -105,11 +106,11 @@ class State:
 class FilterRun:
     """Everything the smoother and the report need from the forward pass."""
 
-    x_pred: np.ndarray  # (M+1, 32) packed nominal before the epoch's updates
-    x_post: np.ndarray  # (M+1, 32) after
-    P_pred: np.ndarray  # (M+1, 20, 20)
+    x_pred: np.ndarray  # (M+1, 38) packed nominal before the epoch's updates
+    x_post: np.ndarray  # (M+1, 38) after
+    P_pred: np.ndarray  # (M+1, 26, 26)
     P_post: np.ndarray
-    F: np.ndarray  # (M, 20, 20) transition of interval j → j+1
+    F: np.ndarray  # (M, 26, 26) transition of interval j → j+1
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -166,6 +167,7 @@ class Ekf:
         d[BG] = self.q_bg
         d[K_] = d[S_] = (1e-5) ** 2  # scale and offsets drift very slowly (tyre wear, load)
         d[M_] = (1e-5) ** 2
+        d[LI] = d[LA] = (1e-5) ** 2
         q1[np.diag_indices(NX)] += d
         return q1, q2, q3
 
@@ -216,8 +218,6 @@ class Ekf:
             self.q1,
             self.q2,
             self.q3,
-            self.l_imu,
-            self.L_ant,
             self.wheelbase,
             self.gate,
             self.gyro_sigma,
@@ -238,5 +238,5 @@ class Ekf:
 
 
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
-    """RTS smoother over the forward pass: (x_smooth (M+1, 32), P_smooth (M+1, 20, 20))."""
+    """RTS smoother over the forward pass: (x_smooth (M+1, 38), P_smooth (M+1, 26, 26))."""
     return kernels.rts(run.x_pred, run.x_post, run.P_pred, run.P_post, run.F)

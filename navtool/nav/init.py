@@ -14,7 +14,7 @@ import numpy as np
 
 from navtool.geodesy import earth_rate_n
 from navtool.nav.config import FuseConfig
-from navtool.nav.ekf import BA, BG, K_, M_, NX, P_, S_, TH, V_, State
+from navtool.nav.ekf import BA, BG, K_, LA, LI, M_, NX, P_, S_, TH, V_, State
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import exp, wrap
@@ -156,7 +156,18 @@ def initialize(
     vel = np.zeros(3)
     if moving_start and np.isfinite(inp.speed[0]):
         vel = R @ (Rvb.T @ np.array([inp.speed[0] / k0, 0, 0]))
-    x = State(p0, vel, R, np.zeros(3), bg0, k0, s0, Rvb)
+    x = State(
+        p0,
+        vel,
+        R,
+        np.zeros(3),
+        bg0,
+        k0,
+        s0,
+        Rvb,
+        np.asarray(v.imu_lever_m, float),
+        np.asarray(v.gnss_lever_m, float),
+    )
     P = np.zeros((NX, NX))
     sd = np.zeros(NX)
     sd[P_] = p_sig
@@ -179,6 +190,8 @@ def initialize(
     sd[K_] = n.odo_scale_sigma if not (calib_state and "odo_scale" in calib_state) else 0.003
     sd[S_] = n.steering_offset_sigma_rad
     sd[M_] = n.mounting_sigma_rad
+    sd[LI] = n.imu_lever_sigma_m
+    sd[LA] = n.gnss_lever_sigma_m
     P[np.diag_indices(NX)] = sd**2
     rp = _euler(R)
     info = InitInfo(

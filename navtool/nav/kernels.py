@@ -1,8 +1,9 @@
 """Compiled forward pass of the error-state EKF and the RTS backward pass (numba).
 
 The same equations as ``navtool.nav.ekf`` (its docstring has the model and the sources),
-written on flat arrays so numba can compile them: the packed state ``x`` (32) is
-p 0:3, v 3:6, R_nb 6:15 (row-major), b_a 15:18, b_g 18:21, k 21, s 22, R_vb 23:32.
+written on flat arrays so numba can compile them: the packed state ``x`` (38) is
+p 0:3, v 3:6, R_nb 6:15 (row-major), b_a 15:18, b_g 18:21, k 21, s 22, R_vb 23:32,
+l_imu 32:35 and l_ant 35:38 (IMU and antenna positions in the vehicle frame, m).
 Why numba: the filter is sequential (one 20-state update per epoch, 36 000 epochs per hour);
 in plain numpy each epoch costs ~170 µs of interpreter overhead, compiled ~10 µs.
 Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as Python.
@@ -27,7 +28,8 @@ except ImportError:  # pragma: no cover
         return lambda f: f
 
 
-NX = 20
+NX = 26
+NS = 38  # packed state length
 # measurement kinds, in FilterRun order
 # KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt
 GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT = 0, 1, 2, 3, 4, 5
@@ -98,6 +100,7 @@ def inject(x, dx):
     x[22] += dx[16]
     Rvb = exp3(dx[17:20]) @ x[23:32].reshape(3, 3)
     x[23:32] = Rvb.ravel()
+    x[32:38] += dx[20:26]
 
 
 @njit(cache=True)
@@ -107,6 +110,7 @@ def boxminus(a, b):
     d[6:9] = log3(a[6:15].reshape(3, 3) @ b[6:15].reshape(3, 3).T)
     d[9:17] = a[15:23] - b[15:23]
     d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
+    d[20:26] = a[32:38] - b[32:38]
     return d
 
 
@@ -210,8 +214,6 @@ def forward(
     q1,
     q2,
     q3,
-    l_imu,
-    L_ant,
     wheelbase,
     gate,
     gyro_sigma,
@@ -223,8 +225,8 @@ def forward(
     """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
     ZUPT σ, orientation σ²); flags = (has_steering, use_wheel_yaw_rate, use_orientation)."""
     m = len(T)
-    x_pred = np.zeros((m + 1, 32))
-    x_post = np.zeros((m + 1, 32))
+    x_pred = np.zeros((m + 1, NS))
+    x_post = np.zeros((m + 1, NS))
     P_pred = np.zeros((m + 1, NX, NX))
     P_post = np.zeros((m + 1, NX, NX))
     Fs = np.zeros((m, NX, NX))
@@ -272,6 +274,7 @@ def forward(
         if not math.isnan(gz[j, 0]):
             R = x[6:15].reshape(3, 3).copy()
             Rvb = x[23:32].reshape(3, 3).copy()
+            L_ant = x[35:38] - x[32:35]  # IMU → antenna, vehicle frame
             Lb = Rvb.T @ L_ant
             RL = R @ Lb
             v_ant = x[3:6] + R @ cross(om_b, Lb)
@@ -281,7 +284,10 @@ def forward(
                 H[i, i] = 1.0
                 H[i, 3 + i] = gdt[j]
             H[:, 6:9] = -skew(RL)
-            H[:, 17:20] = R @ Rvb.T @ skew(L_ant)
+            RRvb = R @ Rvb.T
+            H[:, 17:20] = RRvb @ skew(L_ant)
+            H[:, 20:23] = -RRvb
+            H[:, 23:26] = RRvb
             P, ok = update(
                 x, P, gz[j] - h, H, gcov[j].copy(), gate, streak, GNSS, nis, j, counts, False
             )
@@ -291,7 +297,7 @@ def forward(
             R = x[6:15].reshape(3, 3).copy()
             Rvb = x[23:32].reshape(3, 3).copy()
             k = x[21]
-            lb = Rvb.T @ (-l_imu)
+            lb = Rvb.T @ (-x[32:35])  # IMU → rear axle, body frame
             Rbn = R.T
             v_rear = x[3:6] + R @ cross(om_b, lb)
             vv = Rvb @ (Rbn @ v_rear)
@@ -301,6 +307,7 @@ def forward(
             H[:, 6:9] = A @ skew(v_rear)
             H[:, 12:15] = Rvb @ skew(lb)
             H[:, 17:20] = -skew(vv)
+            H[:, 20:23] = -Rvb @ skew(om_b) @ Rvb.T
             H[0, :] *= k
             H[0, 15] = vv[0]
             r = np.array([speed[j] - k * vv[0], -vv[1], -vv[2]])
@@ -368,9 +375,9 @@ def forward(
 
 @njit(cache=True)
 def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
-    """Unaided strapdown from x0 over every interval: packed states (M+1, 32)."""
+    """Unaided strapdown from x0 over every interval: packed states (M+1, 38)."""
     m = len(T)
-    out = np.zeros((m + 1, 32))
+    out = np.zeros((m + 1, NS))
     x = x0.copy()
     out[0] = x
     for j in range(m):

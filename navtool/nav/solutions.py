@@ -31,7 +31,7 @@ def vehicle_trajectory(
     v = xs[:, 3:6]
     R = xs[:, 6:15].reshape(-1, 3, 3)
     Rvb = xs[:, 23:32].reshape(-1, 3, 3)
-    lb = np.einsum("nji,j->ni", Rvb, -l_imu)  # R_vbᵀ (−l_imu)
+    lb = np.einsum("nji,nj->ni", Rvb, -xs[:, 32:35])  # R_vbᵀ (−l_imu), estimated lever arm
     p_v = p + np.einsum("nij,nj->ni", R, lb)
     v_v = v + np.einsum("nij,nj->ni", R, np.cross(omega_b, lb))
     R_nv = R @ np.swapaxes(Rvb, 1, 2)
@@ -74,7 +74,7 @@ def dead_reckoning(
     yaw = yaw0 + np.r_[0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)]
     vx = v * np.cos(yaw)
     vy = v * np.sin(yaw)
-    p0 = x0.p + x0.R @ (x0.Rvb.T @ (-l_imu))
+    p0 = x0.p + x0.R @ (x0.Rvb.T @ (-x0.l_imu))
     e = p0[0] + np.r_[0, np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)]
     n = p0[1] + np.r_[0, np.cumsum(0.5 * (vy[1:] + vy[:-1]) * dt)]
     pos = np.c_[e, n, np.full_like(e, p0[2])]
