@@ -122,7 +122,8 @@ def fuse(
         with task("smoothing"):
             xs, Ps = rts_smooth(run)
         sols["smoothed"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "smoothed")
-    sols["fused"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "fused")
+    final = sols["smoothed"] if smooth else filt
+    sols["fused"] = replace(final, name="fused")
     # dead reckoning with the odometer scale and steering offset this drive calibrated
     x_dr = x0.copy()
     x_dr.k, x_dr.s = float(xs[-1, 21]), float(xs[-1, 22])

@@ -182,6 +182,21 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force):
 
 
 @njit(cache=True)
+def propagate_cov(P, F):
+    """F P Fᵀ for F = I + A with A non-zero only in rows 0:9, columns 3:15 (see
+    ``propagate``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer operations than the dense product."""
+    A = np.ascontiguousarray(F[0:9, 3:15])
+    for i in range(3, 9):
+        A[i, i - 3] -= 1.0  # F's own identity on the v and θ diagonal falls in this block
+    B = A @ np.ascontiguousarray(P[3:15, :])
+    Pn = P.copy()
+    Pn[0:9, :] += B
+    Pn[:, 0:9] += B.T
+    Pn[0:9, 0:9] += np.ascontiguousarray(B[:, 3:15]) @ A.T
+    return Pn
+
+
+@njit(cache=True)
 def forward(
     x0,
     P0,
@@ -229,7 +244,7 @@ def forward(
     x_post = np.zeros((m + 1, NS))
     P_pred = np.zeros((m + 1, NX, NX))
     P_post = np.zeros((m + 1, NX, NX))
-    Fs = np.zeros((m, NX, NX))
+    Fs = np.zeros((m, NX, NX), np.float32)  # identity + small terms: float32 is plenty
     omega = np.zeros((m + 1, 3))
     nis = np.full((m + 1, 6, 2), np.nan)
     counts = np.zeros((6, 3), np.int64)  # used, rejected, disturbed
@@ -246,7 +261,7 @@ def forward(
     for j in range(1, m + 1):
         F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
         Tj = T[j - 1]
-        P = F @ P @ F.T + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        P = propagate_cov(P, F) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         Fs[j - 1] = F
         x_pred[j] = x
         P_pred[j] = P
@@ -392,9 +407,10 @@ def rts(x_pred, x_post, P_pred, P_post, F):
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = solve(P⁻_{j+1}, F_j P⁺_j)."""
     m = len(F)
     xs = x_post.copy()
-    Ps = P_post.copy()
+    Ps = P_post  # overwritten in place: P⁺_j is last needed at step j
     for j in range(m - 1, -1, -1):
-        Cj = np.ascontiguousarray(np.linalg.solve(P_pred[j + 1], F[j] @ P_post[j]).T)
+        Fj = F[j].astype(np.float64)
+        Cj = np.ascontiguousarray(np.linalg.solve(P_pred[j + 1], Fj @ P_post[j]).T)
         d = boxminus(xs[j + 1], x_pred[j + 1])
         x = x_post[j].copy()
         inject(x, Cj @ d)
