@@ -312,3 +312,11 @@ def test_per_wheel_speeds_round_trip(tmp_path):
     back = read_recording(write_recording(Recording(wheel=w), tmp_path / "w.mcap"))
     np.testing.assert_allclose(back.wheel.wheel_speeds_mps, ws)
     assert back.wheel.wheel_names == ("rl", "rr")
+
+
+def test_unfilled_yaw_rate_is_not_a_measurement(tmp_path):
+    t = np.arange(50, dtype=np.int64) * 100_000_000
+    w = WheelOdometry(t, np.full(50, 5.0), yaw_rate_rps=np.zeros(50))
+    back = read_recording(write_recording(Recording(wheel=w), tmp_path / "w.mcap"))
+    assert back.wheel.yaw_rate_rps is None
+    assert any("exactly 0" in n for n in back.provenance["notes"])

@@ -180,10 +180,15 @@ def read_recording(
     if "mag" in cleaned:
         t, c, raws = cleaned["mag"]
         streams["mag"] = MagSamples(t, c["field"], frame_id=raws[0].frame_id, topic=raws[0].topic)
+    notes: list[str] = []
     if "wheel" in cleaned:
         t, c, raws = cleaned["wheel"]
         yr = c.get("yaw_rate")
         yr = yr if yr is not None and np.all(np.isfinite(yr)) else None
+        if yr is not None and len(yr) > 10 and not np.any(yr):
+            # a Twist whose angular.z is never filled is "not measured", not "driving straight"
+            yr = None
+            notes.append(f"{raws[0].topic}: yaw rate is exactly 0 in every message: ignored")
         ws, names = _wheel_speeds(by_stream.get("wheel_speeds", []), t)
         streams["wheel"] = WheelOdometry(
             t,
@@ -195,7 +200,6 @@ def read_recording(
             frame_id=raws[0].frame_id,
             topic=raws[0].topic,
         )
-    notes: list[str] = []
     if "gnss" in cleaned:
         t, c, raws = cleaned["gnss"]
         cov = c["cov"].reshape(-1, 3, 3).copy()
