@@ -171,6 +171,9 @@ def fuse(
         None, "--gnss-outage", help="mask GNSS START:DURATION s (repeatable)"
     ),
     declination: float = typer.Option(None, "--declination", help="magnetic, deg east"),
+    gnss_time_offset: str = typer.Option(
+        None, "--gnss-time-offset", help="s added to GNSS stamps, or 'auto' (default)"
+    ),
     fail_if: list[str] = typer.Option(None, "--fail-if", help="threshold expression"),
     mapping: str = MappingOpt,
     topic: list[str] = TopicOpt,
@@ -193,7 +196,7 @@ def fuse(
 
         raise ConfigError(f"--method {method}: use ekf or thesis")
     cfg = FuseConfig.load(config).with_vehicle(wheelbase_m=wheelbase, steering_ratio=steering_ratio)
-    cfg = cfg.with_filter(magnetic_declination_deg=declination)
+    cfg = cfg.with_filter(magnetic_declination_deg=declination, gnss_time_offset=gnss_time_offset)
     if gnss_outage:
         cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
     cal = Calibration.load(calib) if calib else None

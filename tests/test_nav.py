@@ -247,3 +247,28 @@ def test_real_jackal_bag_against_robot_localization(cli, tmp_path):
     assert res.init["heading_source"] == "IMU orientation"
     r = cli("fuse", JACKAL, "-o", tmp_path / "j.mcap", "--config", cfg)
     assert r.code == 0 and "no wheel" not in r.err
+
+
+def test_gnss_clock_offset_found_on_real_data_and_not_invented():
+    from conftest import NEU
+
+    from navtool.io import Mapping
+    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
+
+    rec = read_recording(NEU, Mapping.load("neu_vn100"))
+    est = estimate_gnss_offset(rec)
+    # the NEU log's GNSS stamps trail its IMU clock by ~4.8 s (motion onset and the yaw-rate
+    # correlation agree); the filter then accepts every fix instead of rejecting a quarter
+    assert est.offset_s == pytest.approx(4.83, abs=0.3) and est.correlation > 0.95
+    res = fuse(rec)
+    assert res.init["gnss_time_offset_s"] == pytest.approx(est.offset_s)
+    assert res.counts["gnss"]["rejected"] <= 2
+    # a simulated drive has none: nothing is shifted
+    sim = simulate("drive", seed=2, duration_s=300, n_outages=0)
+    assert fuse(sim).init["gnss_time_offset_s"] == 0.0
+    # an explicit offset undoes a known shift
+    shifted = apply_offset(sim, -1.5)
+    cfg = FuseConfig().with_filter(gnss_time_offset=1.5)
+    e1 = np.hypot(*_truth_err(sim, fuse(shifted, cfg).solutions["fused"])[:, :2].T)
+    e0 = np.hypot(*_truth_err(sim, fuse(sim).solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e1**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05

@@ -37,7 +37,7 @@ class FusedLog:
 
 
 def _odom_to_traj(msgs: list, origin: Origin, name: str) -> Trajectory:
-    t = np.array([m[0] for m in msgs], np.int64)
+    t = np.array([_stamp(m) for m in msgs], np.int64)
     pos = np.array(
         [
             [m[1].pose.pose.position.x, m[1].pose.pose.position.y, m[1].pose.pose.position.z]
@@ -101,9 +101,17 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
             "/ground_truth/odom",
         )
     elif "/gnss/fix" in msgs:
+        # the fixes on the IMU clock, as the filter used them (navtool.fuse: gnss_time_offset_s)
+        off = float(json.loads(fm.get("init", "{}")).get("gnss_time_offset_s", 0.0) or 0.0)
         ref, ref_name = _reference(
-            msgs["/gnss/fix"], "sensor_msgs/msg/NavSatFix", origin, "/gnss/fix"
+            msgs["/gnss/fix"],
+            "sensor_msgs/msg/NavSatFix",
+            origin,
+            "/gnss/fix",
+            int(round(off * 1e9)),
         )
+        if off:
+            ref_name += f"; stamps shifted by {off:+.2f} s onto the IMU clock"
     states = {}
     if "/navtool/states" in msgs:
         states["t_ns"] = np.array([m[0] for m in msgs["/navtool/states"]])
@@ -114,7 +122,18 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
     )
 
 
-def _reference(ms, ty, origin, name):
+def _stamp(item) -> int:
+    """Header stamp of a (log_time, msg) pair (log time when the header stamp is empty)."""
+    t, m = item
+    h = getattr(m, "header", None)
+    if h is not None:
+        ns = int(h.stamp.sec) * 1_000_000_000 + int(h.stamp.nanosec)
+        if ns:
+            return ns
+    return int(t)
+
+
+def _reference(ms, ty, origin, name, offset_ns: int = 0):
     from navtool.geodesy import geodetic_to_enu
 
     if ty.endswith("Odometry"):
@@ -122,7 +141,9 @@ def _reference(ms, ty, origin, name):
     ok = [(t, m) for t, m in ms if m.status.status >= 0 and np.isfinite(m.latitude)]
     if len(ok) < 2:
         raise TopicError(f"reference {name}: fewer than 2 valid fixes")
-    t = np.array([x[0] for x in ok], np.int64)
+    t = np.array([_stamp(x) for x in ok], np.int64) + offset_ns
+    t, first = np.unique(t, return_index=True)
+    ok = [ok[i] for i in first]
     p = geodetic_to_enu(
         np.array([m.latitude for _, m in ok]),
         np.array([m.longitude for _, m in ok]),

@@ -56,6 +56,7 @@ def fuse(
     """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
     cfg = cfg or FuseConfig()
     warnings: list[str] = []
+    rec, offset = _gnss_clock(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
     if rec.gnss is not None and not inp.has_gnss:
         warnings.append(
@@ -165,6 +166,7 @@ def fuse(
     counts["gnss"]["no_fix"] = inp.gnss_nofix
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
     init = {
+        "gnss_time_offset_s": offset,
         "heading_source": info.heading_source,
         "static_s": info.static_s,
         "roll_deg": info.roll_deg,
@@ -175,3 +177,28 @@ def fuse(
     return FuseResult(
         inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings
     )
+
+
+def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
+    """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``)."""
+    from navtool.errors import ConfigError
+    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
+
+    want = cfg.filter.gnss_time_offset
+    if rec.gnss is None or rec.imu is None:
+        return rec, 0.0
+    if want == "auto":
+        est = estimate_gnss_offset(rec)
+        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.1:
+            return rec, 0.0
+        warnings.append(
+            f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {est.offset_s:+.2f} s off the IMU "
+            f"clock ({est.signal}, correlation {est.correlation:.3f} over {est.samples} fixes): "
+            "shifted; set [filter] gnss_time_offset (or --gnss-time-offset 0) to override"
+        )
+        return apply_offset(rec, est.offset_s), est.offset_s
+    try:
+        off = float(want)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
+    return (apply_offset(rec, off), off) if off else (rec, 0.0)

@@ -33,6 +33,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     use_steering = true
     use_wheel_yaw_rate = true     # e.g. false for skid-steer robots
     use_imu_orientation = true    # heading from sensor_msgs/Imu orientation when no magnetometer
+    gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
 """
 
 from __future__ import annotations
@@ -97,6 +98,9 @@ class FilterConfig:
     use_imu_orientation: bool = True  # the device's own orientation output, as yaw (ENU)
     imu_orientation_sigma_deg: float = 2.0
     smooth: bool = True
+    # GNSS-to-IMU clock offset, s added to the GNSS stamps: "auto" estimates it (applied
+    # only when the yaw-rate correlation is > 0.8), a number sets it
+    gnss_time_offset: str | float = "auto"
 
 
 @dataclass(frozen=True)

@@ -58,7 +58,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
         seg = np.searchsorted(inp.t_ep[j], inp.t_ep[:-1], side="right") - 1
         seg = np.clip(seg, 0, len(v) - 1)
         # consecutive fixes of a receiver at rest move far less than its σ
-        quiet &= v[seg] < 1.0
+        quiet &= v[seg] < 0.3
     return quiet
 
 
