@@ -320,3 +320,39 @@ def test_unfilled_yaw_rate_is_not_a_measurement(tmp_path):
     back = read_recording(write_recording(Recording(wheel=w), tmp_path / "w.mcap"))
     assert back.wheel.yaw_rate_rps is None
     assert any("exactly 0" in n for n in back.provenance["notes"])
+
+
+def test_fast_cdr_rows_match_rosbags_serialization():
+    from navtool.io import ros_msgs as rm
+    from navtool.io.typestore import typestore
+    from navtool.model import Trajectory
+
+    rng = np.random.default_rng(0)
+    n = 20
+    cov = np.tile(np.diag([1.0, 2.0, 3.0]), (n, 1, 1))
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    tr = Trajectory(
+        np.arange(n, dtype=np.int64) * 10**8 + 5,
+        rng.normal(size=(n, 3)) * 100,
+        rng.normal(size=(n, 3)),
+        q,
+        rec_origin(),
+        pos_cov_m2=cov,
+        vel_cov_m2ps2=cov * 0.1,
+        att_cov_rad2=cov * 0.01,
+    )
+    ts = typestore()
+    slow = list(rm.trajectory_msgs(rm.MsgFactory(ts), tr, "/o", "/f"))
+    odom, fix, tf = rm.trajectory_rows(tr)
+    for i in range(n):
+        assert bytes(ts.serialize_cdr(slow[2 * i][3], rm.ODOM)) == odom[i].tobytes()
+        assert bytes(ts.serialize_cdr(slow[2 * i + 1][3], rm.NAVSATFIX)) == fix[i].tobytes()
+        m = ts.deserialize_cdr(tf[i].tobytes(), rm.TFMSG)
+        assert m.transforms[0].transform.rotation.w == pytest.approx(q[i, 3])
+
+
+def rec_origin():
+    from navtool.model import Origin
+
+    return Origin(45.0, 7.0, 100.0)

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from navtool import __version__
+from navtool.errors import InputError
 from navtool.io import ros_msgs as rm
 from navtool.io.mcap_write import McapOut, check_output_path
 from navtool.io.recording import write_streams
@@ -76,22 +77,39 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     if len(srcs) == 1 and srcs[0].suffix == ".mcap" and srcs[0].is_file():
         from mcap.reader import make_reader
 
+        from navtool.io.mcap_fast import iter_raw
+
         with open(srcs[0], "rb") as f:
             reader = make_reader(f)
             summ = reader.get_summary()
             schemas = summ.schemas.values() if summ else []
-            if all(s.encoding == "ros2msg" for s in schemas):
-                for schema, ch, msg in reader.iter_messages():
-                    if ch.topic.startswith("/navtool/"):
-                        continue  # results of an earlier run are replaced, not duplicated
-                    out.write_raw(
-                        ch.topic,
-                        schema.name,
-                        msg.log_time,
-                        msg.data,
-                        msg.publish_time,
-                        schema.data.decode(),
-                    )
+            if summ is not None and all(s.encoding == "ros2msg" for s in schemas):
+                chans = {
+                    cid: (ch.topic, summ.schemas[ch.schema_id])
+                    for cid, ch in summ.channels.items()
+                    if not ch.topic.startswith("/navtool/")
+                }  # an earlier run's results
+                copied = 0
+                try:
+                    _, records = iter_raw(srcs[0])
+                    for cid, lt, pt, data in records:
+                        if cid in chans:
+                            topic, sch = chans[cid]
+                            out.write_raw(topic, sch.name, lt, data, pt, sch.data.decode())
+                            copied += 1
+                except ValueError as exc:  # unusual layout: the library's own (slower) reader
+                    if copied:
+                        raise InputError(f"{srcs[0]}: cannot copy its records ({exc})") from exc
+                    for schema, ch, msg in reader.iter_messages():
+                        if not ch.topic.startswith("/navtool/"):
+                            out.write_raw(
+                                ch.topic,
+                                schema.name,
+                                msg.log_time,
+                                msg.data,
+                                msg.publish_time,
+                                schema.data.decode(),
+                            )
                 for m in reader.iter_metadata():
                     if not m.name.startswith(("navtool.fuse", "navtool.metrics")):
                         out.metadata(m.name, dict(m.metadata))
@@ -115,19 +133,6 @@ def _path_msg(f: rm.MsgFactory, traj: Trajectory, step_s: float = 1.0):
             )
         )
     return f.T[rm.PATH](header=f.header(int(t[0]), "map"), poses=poses)
-
-
-def _tf(f: rm.MsgFactory, traj: Trajectory, i: int):
-    t = int(traj.t_ns[i])
-    p = traj.pos_n_m[i]
-    tr = f.T["geometry_msgs/msg/Transform"](
-        translation=f.T["geometry_msgs/msg/Vector3"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
-        rotation=f.quat(traj.quat_nb_xyzw[i]),
-    )
-    ts = f.T["geometry_msgs/msg/TransformStamped"](
-        header=f.header(t, "map"), child_frame_id="base_link", transform=tr
-    )
-    return f.T[rm.TFMSG](transforms=[ts])
 
 
 def _outage_msg(f: rm.MsgFactory, t_ns: int, w: dict, start: bool):
@@ -209,13 +214,18 @@ def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: s
             "ins": ("/navtool/ins/odom", None),
             "thesis": ("/navtool/thesis/odom", None),
         }
-        for name, (odom, fix) in topics.items():
-            if name in sols:
-                for topic, ty, t, m in rm.trajectory_msgs(f, sols[name], odom, fix):
-                    out.write(topic, ty, t, m)
+        for name, (odom_topic, fix_topic) in topics.items():
+            if name not in sols:
+                continue
+            tr = sols[name]
+            odom, fix, tf = rm.trajectory_rows(tr)
+            for i, t in enumerate(tr.t_ns.tolist()):
+                out.write_raw(odom_topic, rm.ODOM, t, odom[i].tobytes())
+                if fix_topic:
+                    out.write_raw(fix_topic, rm.NAVSATFIX, t, fix[i].tobytes())
+                if name == "fused":
+                    out.write_raw("/tf", rm.TFMSG, t, tf[i].tobytes())
         fused = sols["fused"]
-        for i in range(len(fused)):
-            out.write("/tf", rm.TFMSG, int(fused.t_ns[i]), _tf(f, fused, i))
         out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
         for w in res.outages:
             for start in (True, False):

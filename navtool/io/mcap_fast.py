@@ -108,3 +108,33 @@ def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray]
         return None
     vals = p[:, off : off + 8 * k].copy().view("<f8")
     return sec * 1_000_000_000 + nsec, frame, vals
+
+
+def iter_raw(path: Path):
+    """(summary, generator of (channel_id, log_time, publish_time, data)) over every message
+    record, chunk by chunk in file order. Raises on anything it does not understand; the
+    caller falls back to the mcap reader."""
+    from mcap.reader import make_reader
+
+    f = open(path, "rb")
+    summary = make_reader(f).get_summary()
+    if summary is None or not summary.chunk_indexes:
+        f.close()
+        raise ValueError("no chunk index")
+
+    def gen():
+        unpack = struct.Struct("<BQ").unpack_from
+        head = struct.Struct("<HIQQ").unpack_from
+        try:
+            for buf in _chunks(f, summary):
+                pos, n = 0, len(buf)
+                while pos < n:
+                    op, ln = unpack(buf, pos)
+                    if op == 0x05:
+                        cid, _, lt, pt = head(buf, pos + 9)
+                        yield cid, lt, pt, buf[pos + 31 : pos + 9 + ln]
+                    pos += 9 + ln
+        finally:
+            f.close()
+
+    return summary, gen()

@@ -395,3 +395,43 @@ def read_odom_as_traj(m) -> dict:
         "vel_b": _v(m.twist.twist.linear),
         "cov": np.asarray(m.pose.covariance, float).reshape(6, 6)[:3, :3],
     }
+
+
+def trajectory_rows(traj: Trajectory, child: str = "base_link", frame: str = "map"):
+    """CDR rows of nav_msgs/Odometry and sensor_msgs/NavSatFix for every sample of ``traj``,
+    encoded at once (``navtool.io.cdr_fast``); same content as ``trajectory_msgs``."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io import cdr_fast
+
+    n = len(traj)
+    q = np.array(traj.quat_nb_xyzw)
+    r_bn = Rotation.from_quat(q).inv()
+    vb = r_bn.apply(np.array(traj.vel_n_mps))
+    pose_cov = np.zeros((n, 6, 6))
+    if traj.pos_cov_m2 is not None:
+        pose_cov[:, :3, :3] = traj.pos_cov_m2
+    if traj.att_cov_rad2 is not None:
+        pose_cov[:, 3:, 3:] = traj.att_cov_rad2
+    twist_cov = np.zeros((n, 6, 6))
+    if traj.vel_cov_m2ps2 is not None:
+        m = r_bn.as_matrix()
+        twist_cov[:, :3, :3] = m @ np.array(traj.vel_cov_m2ps2) @ np.swapaxes(m, 1, 2)
+    odom = cdr_fast.odometry(
+        traj.t_ns,
+        frame,
+        child,
+        traj.pos_n_m,
+        q,
+        pose_cov.reshape(n, 36),
+        vb,
+        twist_cov.reshape(n, 36),
+    )
+    lat, lon, alt = enu_to_geodetic(traj.pos_n_m, traj.origin)
+    if traj.pos_cov_m2 is not None:
+        cov, ctype = np.array(traj.pos_cov_m2).reshape(n, 9), np.full(n, 3)
+    else:
+        cov, ctype = np.zeros((n, 9)), np.zeros(n)
+    fix = cdr_fast.navsatfix(traj.t_ns, child, lat, lon, alt, cov, ctype, np.zeros(n))
+    tf = cdr_fast.tf_single(traj.t_ns, frame, child, traj.pos_n_m, q)
+    return odom, fix, tf

@@ -1,0 +1,134 @@
+"""Vectorized ROS 2 CDR encoding of the high-volume output messages (nav_msgs/Odometry,
+sensor_msgs/NavSatFix, tf2_msgs/TFMessage with one transform): every message of a topic is
+laid out at once in a numpy byte array instead of building one rosbags object per message.
+
+CDR (OMG XTypes little endian, as ROS 2 writes it): a 4-byte encapsulation header
+``00 01 00 00``, then fields aligned to their size relative to the payload start; strings are
+``uint32 length (with NUL)`` + bytes + NUL. The tests check every layout against rosbags'
+own deserializer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class _Layout:
+    """Accumulates a fixed message layout: the byte offset of every field."""
+
+    def __init__(self):
+        self.parts: list[tuple[str, int, object]] = []  # (kind, offset, payload)
+        self.pos = 0
+
+    def align(self, n: int) -> None:
+        self.pos = (self.pos + n - 1) // n * n
+
+    def field(self, name: str, dtype: str, count: int = 1) -> int:
+        size = np.dtype(dtype).itemsize
+        self.align(size)
+        off = self.pos
+        self.parts.append((name, off, (dtype, count)))
+        self.pos += size * count
+        return off
+
+    def string(self, text: str) -> None:
+        self.align(4)
+        b = text.encode() + b"\0"
+        self.parts.append(
+            ("<const>", self.pos, np.frombuffer(np.uint32(len(b)).tobytes() + b, np.uint8))
+        )
+        self.pos += 4 + len(b)
+
+    def const(self, dtype: str, value) -> None:
+        size = np.dtype(dtype).itemsize
+        self.align(size)
+        self.parts.append(
+            ("<const>", self.pos, np.frombuffer(np.array(value, dtype).tobytes(), np.uint8))
+        )
+        self.pos += size
+
+    def encode(self, n: int, values: dict[str, np.ndarray]) -> np.ndarray:
+        """(n, 4 + size) uint8 rows: header + payload of every message."""
+        buf = np.zeros((n, 4 + self.pos), np.uint8)
+        buf[:, 1] = 1  # CDR little endian
+        body = buf[:, 4:]
+        for name, off, p in self.parts:
+            if name == "<const>":
+                body[:, off : off + len(p)] = p
+                continue
+            dtype, count = p
+            v = np.ascontiguousarray(np.asarray(values[name], dtype).reshape(n, count))
+            body[:, off : off + v.itemsize * count] = v.view(np.uint8).reshape(n, -1)
+        return buf
+
+
+def _header(lay: _Layout, frame: str) -> None:
+    lay.field("sec", "<i4")
+    lay.field("nanosec", "<u4")
+    lay.string(frame)
+
+
+def _stamp(t_ns: np.ndarray) -> dict[str, np.ndarray]:
+    t = np.asarray(t_ns, np.int64)
+    return {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000}
+
+
+def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov) -> np.ndarray:
+    lay = _Layout()
+    _header(lay, frame)
+    lay.string(child)
+    lay.field("pos", "<f8", 3)
+    lay.field("quat", "<f8", 4)
+    lay.field("pose_cov", "<f8", 36)
+    lay.field("lin", "<f8", 3)
+    lay.field("ang", "<f8", 3)
+    lay.field("twist_cov", "<f8", 36)
+    n = len(t_ns)
+    return lay.encode(
+        n,
+        {
+            **_stamp(t_ns),
+            "pos": pos,
+            "quat": quat,
+            "pose_cov": pose_cov,
+            "lin": vel_b,
+            "ang": np.zeros((n, 3)),
+            "twist_cov": twist_cov,
+        },
+    )
+
+
+def navsatfix(t_ns, frame, lat, lon, alt, cov, cov_type, status) -> np.ndarray:
+    lay = _Layout()
+    _header(lay, frame)
+    lay.field("status", "<i1")
+    lay.field("service", "<u2")
+    lay.field("lat", "<f8")
+    lay.field("lon", "<f8")
+    lay.field("alt", "<f8")
+    lay.field("cov", "<f8", 9)
+    lay.field("cov_type", "<u1")
+    n = len(t_ns)
+    return lay.encode(
+        n,
+        {
+            **_stamp(t_ns),
+            "status": status,
+            "service": np.ones(n),
+            "lat": lat,
+            "lon": lon,
+            "alt": alt,
+            "cov": cov,
+            "cov_type": cov_type,
+        },
+    )
+
+
+def tf_single(t_ns, frame, child, pos, quat) -> np.ndarray:
+    lay = _Layout()
+    lay.const("<u4", 1)  # sequence of one TransformStamped
+    _header(lay, frame)
+    lay.string(child)
+    lay.field("pos", "<f8", 3)
+    lay.field("quat", "<f8", 4)
+    return lay.encode(len(t_ns), {**_stamp(t_ns), "pos": pos, "quat": quat})
