@@ -208,7 +208,10 @@ def fuse(
         for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
             warn(w)
         cfg = _noise_from_calib(cfg, cal)
-    res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
+    from navtool.progress import task
+
+    with task("fusing (filter + smoother)"):
+        res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
     for w in res.warnings:
         warn(w)
     meta = {
@@ -217,7 +220,10 @@ def fuse(
         "smoothed": str(not no_smooth),
         "inputs": [str(i) for i in inputs],
     }
-    write_fused(output, rec, res, meta, cal.to_json() if cal else None)
+    from navtool.progress import task
+
+    with task(f"writing {output.name}"):
+        write_fused(output, rec, res, meta, cal.to_json() if cal else None)
     f = res.solutions["fused"]
     dist = float(np.sum(np.linalg.norm(np.diff(f.pos_n_m[:, :2], axis=0), axis=1)))
     echo(
