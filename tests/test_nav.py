@@ -272,3 +272,22 @@ def test_gnss_clock_offset_found_on_real_data_and_not_invented():
     e1 = np.hypot(*_truth_err(sim, fuse(shifted, cfg).solutions["fused"])[:, :2].T)
     e0 = np.hypot(*_truth_err(sim, fuse(sim).solutions["fused"])[:, :2].T)
     assert np.sqrt(np.mean(e1**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05
+
+
+def test_calibrate_then_fuse_an_uncalibrated_imu():
+    """Datasheet-size IMU errors (20 °/s bias, 3 % scale, 2 % cross-axis) break the fusion until
+    the tumble calibration of the same device is applied (same seed = same device)."""
+    from navtool.calib import Calibration
+    from navtool.calib.run import calibrate_accel, calibrate_gyro
+
+    tum = simulate("tumble", seed=5, profile="raw")
+    _, acc, _ = calibrate_accel(tum, float(sim_truth(tum)["gravity_mps2"]))
+    _, gyr, _ = calibrate_gyro(tum, None, acc)
+    rec = simulate("drive", seed=5, duration_s=300, n_outages=1, profile="raw")
+    raw = fuse(rec)
+    cal = fuse(rec, calib=Calibration({"accel": acc, "gyro": gyr}))
+    e_raw = np.hypot(*_truth_err(rec, raw.solutions["fused"])[:, :2].T)
+    e_cal = np.hypot(*_truth_err(rec, cal.solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e_cal[200:] ** 2)) < 0.6
+    assert np.sqrt(np.mean(e_raw[200:] ** 2)) > 3 * np.sqrt(np.mean(e_cal[200:] ** 2))
+    assert any("calibrate" in w for w in raw.warnings)

@@ -162,6 +162,13 @@ def fuse(
         **levers,
     }
     counts = dict(run.counts)
+    g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
+    if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:
+        warnings.append(
+            f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected by the innovation gate: the "
+            "IMU is probably uncalibrated or noisier than its profile (run 'navtool calibrate' "
+            "and fuse with --calib), or the GNSS is far worse than its covariance says"
+        )
     counts["gnss"]["masked"] = inp.gnss_masked
     counts["gnss"]["no_fix"] = inp.gnss_nofix
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
