@@ -138,3 +138,41 @@ class GravityField:
         gy = -g * nn / self._rm
         gz = -g * np.ones_like(u)
         return np.stack([gx, gy, gz], axis=-1)
+
+
+def magnetic_declination_deg(
+    lat_deg: float, lon_deg: float, alt_m: float, t_ns: int
+) -> float | None:
+    """Declination (deg, east positive) from the World Magnetic Model for the date of
+    ``t_ns`` (epoch ns; relative stamps use the newest model's epoch). None when the model
+    cannot be evaluated. WMM via pygeomag (NOAA NCEI coefficient files shipped with it)."""
+    try:
+        from pygeomag import GeoMag
+    except ImportError:  # pragma: no cover
+        return None
+    import datetime as _dt
+
+    models = (
+        (2015.0, "WMM_2010.COF"),
+        (2020.0, "WMM_2015v2.COF"),
+        (2025.0, "WMM_2020.COF"),
+        (1e9, "WMM_2025.COF"),
+    )
+    if t_ns > 10**18:  # after 2001: an epoch stamp
+        d = _dt.datetime.fromtimestamp(t_ns * 1e-9, tz=_dt.timezone.utc)
+        year = d.year + (d.timetuple().tm_yday - 1) / 365.25
+    else:
+        year = 2025.0
+    name = next(f for y, f in models if year < y)
+    try:
+        gm = GeoMag(coefficients_file=f"wmm/{name}")
+        r = gm.calculate(
+            glat=float(lat_deg),
+            glon=float(lon_deg),
+            alt=float(alt_m) / 1000.0,
+            time=year,
+            allow_date_outside_lifespan=True,
+        )
+        return float(r.d)
+    except Exception:  # an unusual date or coefficient file: the caller keeps its default
+        return None

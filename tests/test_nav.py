@@ -291,3 +291,29 @@ def test_calibrate_then_fuse_an_uncalibrated_imu():
     assert np.sqrt(np.mean(e_cal[200:] ** 2)) < 0.6
     assert np.sqrt(np.mean(e_raw[200:] ** 2)) > 3 * np.sqrt(np.mean(e_cal[200:] ** 2))
     assert any("calibrate" in w for w in raw.warnings)
+
+
+def test_real_neu_log_without_any_calibration():
+    """IMU + uncalibrated magnetometer + GNSS on another clock, no wheels: the magnetometer is
+    screened out (norm wanders 6 %), heading comes from the GNSS course, the clock offset is
+    found; every fix is then consistent with the solution."""
+    from conftest import NEU
+
+    from navtool.geodesy import geodetic_to_enu, magnetic_declination_deg
+    from navtool.io import Mapping
+
+    assert magnetic_declination_deg(42.3377, -71.0899, 10.0, 1_729_521_988 * 10**9) == (
+        pytest.approx(-14.06, abs=0.1)
+    )
+    rec = read_recording(NEU, Mapping.load("neu_vn100"))
+    res = fuse(rec)
+    assert any("not used for heading" in w for w in res.warnings)
+    assert res.init["heading_source"] == "GNSS course"
+    assert res.counts["gnss"]["rejected"] <= 2
+    f = res.solutions["fused"]
+    g = rec.gnss
+    t = g.t_ns + int(round(res.init["gnss_time_offset_s"] * 1e9))
+    p = geodetic_to_enu(g.lat_deg, g.lon_deg, g.alt_m, res.origin)
+    ok = (t > f.t_ns[0]) & (t < f.t_ns[-1])
+    est = np.stack([np.interp(t[ok], f.t_ns, f.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.sqrt(np.mean(np.sum((est - p[ok, :2]) ** 2, axis=1))) < 3.0  # measured 1.75 m

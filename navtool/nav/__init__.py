@@ -58,6 +58,8 @@ def fuse(
     warnings: list[str] = []
     rec, offset = _gnss_clock(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
+    _screen_magnetometer(inp, calib, warnings)
+    cfg = _declination(cfg, inp, warnings)
     if rec.gnss is not None and not inp.has_gnss:
         warnings.append(
             f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
@@ -174,6 +176,7 @@ def fuse(
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
     init = {
         "gnss_time_offset_s": offset,
+        "magnetic_declination_deg": float(cfg.filter.magnetic_declination_deg),
         "heading_source": info.heading_source,
         "static_s": info.static_s,
         "roll_deg": info.roll_deg,
@@ -209,3 +212,44 @@ def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
     return (apply_offset(rec, off), off) if off else (rec, 0.0)
+
+
+def _declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
+    """Resolve ``magnetic_declination_deg = "auto"`` with the World Magnetic Model."""
+    from navtool.errors import ConfigError
+    from navtool.geodesy import magnetic_declination_deg
+
+    d = cfg.filter.magnetic_declination_deg
+    if d == "auto":
+        o = inp.origin
+        val = None
+        if inp.has_mag and (o.lat_deg, o.lon_deg) != (0.0, 0.0):
+            val = magnetic_declination_deg(o.lat_deg, o.lon_deg, o.alt_m, inp.t0_ns)
+        if val is None and inp.has_mag:
+            warnings.append(
+                "magnetic declination unknown (no geodetic origin): 0° assumed; set --declination"
+            )
+        return cfg.with_filter(magnetic_declination_deg=float(val or 0.0))
+    try:
+        return cfg.with_filter(magnetic_declination_deg=float(d))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
+
+
+def _screen_magnetometer(inp, calib, warnings: list[str], max_spread_pct: float = 5.0) -> None:
+    """An uncalibrated magnetometer whose field norm wanders by more than a few percent over
+    the log (hard/soft iron larger than the field's own variation) gives no usable heading:
+    it is left out, with a warning, rather than pulling the filter."""
+    if not inp.has_mag:
+        return
+    m = inp.mag[np.isfinite(inp.mag[:, 0])]
+    n = np.linalg.norm(m, axis=1)
+    spread = float(np.std(n) / np.mean(n) * 100)
+    if spread > max_spread_pct and (calib is None or "mag" not in calib.sections):
+        inp.mag = np.full_like(inp.mag, np.nan)
+        inp.has_mag = False
+        warnings.append(
+            f"magnetometer field norm varies by {spread:.1f} % over the log: "
+            "uncalibrated (hard/soft iron); not used for heading — run "
+            "'navtool calibrate mag' and fuse with --calib"
+        )

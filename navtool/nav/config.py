@@ -28,7 +28,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     [filter]
     epoch_hz = 10.0               # propagation/update epochs (IMU is integrated in between)
     gate_chi2_prob = 0.9995       # innovation gate per measurement
-    magnetic_declination_deg = 0.0
+    magnetic_declination_deg = "auto"  # deg east, or "auto": World Magnetic Model at the origin
     use_mag = true
     use_steering = true
     use_wheel_yaw_rate = true     # e.g. false for skid-steer robots
@@ -91,7 +91,7 @@ class NoiseConfig:
 class FilterConfig:
     epoch_hz: float = 10.0
     gate_chi2_prob: float = 0.9995
-    magnetic_declination_deg: float = 0.0
+    magnetic_declination_deg: float | str = "auto"  # "auto": World Magnetic Model
     use_mag: bool = True
     use_steering: bool = True
     use_wheel_yaw_rate: bool = True

@@ -193,7 +193,11 @@ class Ekf:
                 np.radians(f.imu_orientation_sigma_deg) ** 2,
             ]
         )
-        flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, not inp.has_mag])
+        # the device's own orientation is the heading of last resort: without magnetometer and
+        # GNSS (its yaw is often magnetic and uncalibrated)
+        flags = np.array(
+            [inp.has_steering, f.use_wheel_yaw_rate, not inp.has_mag and not inp.has_gnss]
+        )
         out = kernels.forward(
             x0.pack(),
             P0,

@@ -176,7 +176,9 @@ def initialize(
     yaw_sig = {
         "magnetometer": np.radians(10.0),
         "GNSS course": np.radians(3.0),
-        "IMU orientation": np.radians(cfg.filter.imu_orientation_sigma_deg),
+        "IMU orientation": np.radians(
+            30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
+        ),
     }.get(source, np.radians(0.01))
     sd[TH] = [tilt_sig, tilt_sig, yaw_sig]
     sd[BA] = n.accel_bias_sigma_mps2
@@ -224,10 +226,11 @@ def _gnss_course(inp: NavInputs, pre: Preintegrated, R0: np.ndarray) -> float | 
         d = inp.gnss_z[b] - inp.gnss_z[a]
         dist = np.hypot(d[0], d[1])
         dt = inp.t_ep[b] - inp.t_ep[a]
-        if dist < 8 or dt > 4 or dist / dt < 3:
+        if dist < 3 or dt > 4 or dist / dt < 1.5:
             continue
-        if abs(dyaw[b] - dyaw[a]) > np.radians(3):
-            continue  # turning: the course is not the heading
+        if abs(dyaw[b] - dyaw[a]) > np.radians(45):
+            # in a mild turn the chord's direction is the heading at mid-time; not in a hard one
+            continue
         course = np.arctan2(d[1], d[0])
         return float(wrap(course - 0.5 * (dyaw[a] + dyaw[b])))
     return None
