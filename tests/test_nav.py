@@ -275,8 +275,9 @@ def test_gnss_clock_offset_found_on_real_data_and_not_invented():
 
 
 def test_calibrate_then_fuse_an_uncalibrated_imu():
-    """Datasheet-size IMU errors (20 °/s bias, 3 % scale, 2 % cross-axis) break the fusion until
-    the tumble calibration of the same device is applied (same seed = same device)."""
+    """Datasheet-size IMU errors (20 °/s bias, 3 % scale, 2 % cross-axis): the default noise
+    model rejects the GNSS, the loose fallback model copes (with a warning), and the tumble
+    calibration of the same device (same seed = same device) restores full accuracy."""
     from navtool.calib import Calibration
     from navtool.calib.run import calibrate_accel, calibrate_gyro
 
@@ -288,9 +289,11 @@ def test_calibrate_then_fuse_an_uncalibrated_imu():
     cal = fuse(rec, calib=Calibration({"accel": acc, "gyro": gyr}))
     e_raw = np.hypot(*_truth_err(rec, raw.solutions["fused"])[:, :2].T)
     e_cal = np.hypot(*_truth_err(rec, cal.solutions["fused"])[:, :2].T)
-    assert np.sqrt(np.mean(e_cal[200:] ** 2)) < 0.6
-    assert np.sqrt(np.mean(e_raw[200:] ** 2)) > 3 * np.sqrt(np.mean(e_cal[200:] ** 2))
-    assert any("calibrate" in w for w in raw.warnings)
+    rms_cal, rms_raw = (np.sqrt(np.mean(e[200:] ** 2)) for e in (e_cal, e_raw))
+    assert rms_cal < 0.6
+    assert rms_cal < rms_raw < 3.0
+    assert any("looser model" in w for w in raw.warnings)
+    assert not any("looser model" in w for w in cal.warnings)
 
 
 def test_real_neu_log_without_any_calibration():

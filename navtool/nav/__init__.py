@@ -116,6 +116,22 @@ def fuse(
     ekf = Ekf(cfg, inp, pre, lin_a, lin_g)
     with task("filtering", total=len(pre.T)) as upd:
         run = ekf.run(x0, P0, static, upd)
+    g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
+    if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:
+        # the gate refuses the GNSS: the IMU is worse than its noise model says (typically an
+        # uncalibrated device: scale and cross-axis errors the states do not model). Rerun with
+        # a loose model and keep it if the fixes are then consistent.
+        loose = replace(cfg, noise=_loosened(cfg.noise))
+        ekf2 = Ekf(loose, inp, pre, lin_a, lin_g)
+        run2 = ekf2.run(x0, P0, static)
+        r2 = run2.counts["gnss"]["rejected"]
+        if r2 < 0.5 * g_rej:
+            warnings.append(
+                f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected with the "
+                f"{'calibration' if has_noise_cal else 'default'} noise model: the IMU is worse "
+                f"than it says (uncalibrated?); fused with a 5–20× looser model ({r2} rejected)"
+            )
+            ekf, run = ekf2, run2
     l_imu = ekf.l_imu
     sols: dict[str, Trajectory] = {}
     filt = vehicle_trajectory(inp, run.x_post, run.P_post, run.omega_b, l_imu, "filter")
@@ -165,7 +181,7 @@ def fuse(
     }
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
-    if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:
+    if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:  # even the loose model failed
         warnings.append(
             f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected by the innovation gate: the "
             "IMU is probably uncalibrated or noisier than its profile (run 'navtool calibrate' "
@@ -253,3 +269,14 @@ def _screen_magnetometer(inp, calib, warnings: list[str], max_spread_pct: float 
             "uncalibrated (hard/soft iron); not used for heading — run "
             "'navtool calibrate mag' and fuse with --calib"
         )
+
+
+def _loosened(n):
+    """The noise model for a device worse than its profile (an uncalibrated MEMS IMU)."""
+    return replace(
+        n,
+        gyro_nd_rps_rthz=max(n.gyro_nd_rps_rthz * 6, 5e-4),
+        gyro_bias_rw_rps_rts=max(n.gyro_bias_rw_rps_rts * 20, 2e-4),
+        accel_nd_mps2_rthz=max(n.accel_nd_mps2_rthz * 5, 0.02),
+        accel_bias_rw_mps2_rts=max(n.accel_bias_rw_mps2_rts * 10, 1e-3),
+    )
