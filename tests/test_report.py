@@ -116,3 +116,43 @@ def test_write_mcap_onto_the_input_replaces_it_when_complete(cli, fused, tmp_pat
         topics = {c.topic for c in r.get_summary().channels.values()}
     assert "/navtool/plots/trajectory_map" in topics and "/navtool/fused/odom" in topics
     assert not list(tmp_path.glob(".copy.mcap*"))  # no temporary left behind
+
+
+def test_named_reference_topic_and_se3_alignment(cli, fused):
+    _, _, out, d = fused
+    r = cli("report", out, "-o", d / "ref", "--reference", "/gnss/fix", "--alignment", "se3")
+    assert r.code == 0, r.err
+    m = json.loads((d / "ref" / "metrics.json").read_text())
+    assert m["reference"].startswith("/gnss/fix") and m["alignment"] == "se3"
+    # a named topic is taken whole (degraded fixes in the outage and multipath included)
+    assert 1.0 < m["fused"]["horizontal"]["rms_m"] < 10.0
+    r = cli("report", out, "-o", d / "ref2", "--reference", "/no/such")
+    assert r.code == 2 and "/no/such" in r.err
+
+
+def test_gnss_fallback_reference_excludes_outages(cli, fused, tmp_path):
+    import shutil
+
+    from mcap.reader import make_reader
+
+    from navtool.io.mcap_write import McapOut
+
+    _, _, out, d = fused
+    # the same fused file without its ground truth: the report falls back to the GNSS fixes
+    dst = tmp_path / "no_truth.mcap"
+    with open(out, "rb") as f, McapOut(dst) as w:
+        r = make_reader(f)
+        for sch, ch, msg in r.iter_messages():
+            if not ch.topic.startswith("/ground_truth"):
+                w.write_raw(
+                    ch.topic, sch.name, msg.log_time, msg.data, msg.publish_time, sch.data.decode()
+                )
+        for md in r.iter_metadata():
+            w.metadata(md.name, dict(md.metadata))
+    shutil.rmtree(tmp_path / "r", ignore_errors=True)
+    assert cli("report", dst, "-o", tmp_path / "r").code == 0
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert "inside GNSS outages excluded" in m["reference"]
+    assert "GNSS fixes" in (tmp_path / "r" / "summary.md").read_text()
+    # 2 m-σ fixes (median radial ≈ 2.4 m) and the odd multipath outlier the filter rejected
+    assert 1.0 < m["fused"]["horizontal"]["cep50_m"] < 3.5

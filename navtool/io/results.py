@@ -112,6 +112,18 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
         )
         if off:
             ref_name += f"; stamps shifted by {off:+.2f} s onto the IMU clock"
+        # the fallback reference is the fixes *outside* the outages (inside, a receiver's
+        # degraded fixes are what the outage is about)
+        t0 = int(sols["fused"].t_ns[0])
+        ts = (ref.t_ns - t0) * 1e-9
+        keep = np.ones(len(ts), bool)
+        for w in json.loads(fm.get("outages", "[]")):
+            if w.get("reason", "").startswith("masked"):
+                continue  # --gnss-outage hid good fixes from the filter: they are the test
+            keep &= ~((ts > w["start_s"]) & (ts < w["end_s"]))
+        if keep.sum() >= 2:
+            ref = ref.select(keep)
+            ref_name += "; fixes inside GNSS outages excluded (masked windows kept)"
     states = {}
     if "/navtool/states" in msgs:
         states["t_ns"] = np.array([m[0] for m in msgs["/navtool/states"]])

@@ -29,6 +29,22 @@ def _interp(ref: Trajectory, t_ns: np.ndarray):
     return p, v, np.interp(t, tr, yaw), inside
 
 
+def _resample(sol: Trajectory, t_ns: np.ndarray) -> Trajectory:
+    """``sol`` at the stamps ``t_ns`` inside its span (positions/velocities linear, attitude and
+    covariance from the nearest sample)."""
+    t = np.asarray(t_ns)
+    t = t[(t >= sol.t_ns[0]) & (t <= sol.t_ns[-1])]
+    if len(t) < 2:
+        return sol
+    x = (t - sol.t_ns[0]) * 1e-9
+    xs = (sol.t_ns - sol.t_ns[0]) * 1e-9
+    pos = np.stack([np.interp(x, xs, sol.pos_n_m[:, i]) for i in range(3)], 1)
+    vel = np.stack([np.interp(x, xs, sol.vel_n_mps[:, i]) for i in range(3)], 1)
+    k = np.clip(np.searchsorted(sol.t_ns, t), 0, len(sol) - 1)
+    cov = None if sol.pos_cov_m2 is None else sol.pos_cov_m2[k]
+    return Trajectory(t, pos, vel, sol.quat_nb_xyzw[k], sol.origin, pos_cov_m2=cov, name=sol.name)
+
+
 def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rigid R, t minimizing ‖dst − (R src + t)‖ (Umeyama 1991, no scale)."""
     ms, md = src.mean(axis=0), dst.mean(axis=0)
@@ -59,6 +75,14 @@ def solution_metrics(
     has_attitude_ref: bool,
     alignment: str = "none",
 ) -> dict:
+    if (
+        len(ref) > 1
+        and len(sol) > 1
+        and np.median(np.diff(ref.t_ns)) > 1.5 * np.median(np.diff(sol.t_ns))
+    ):
+        # a sparse reference (GNSS fixes, with gaps): compare at its own stamps, never
+        # interpolate the reference across its gaps
+        sol = _resample(sol, ref.t_ns)
     p_ref, v_ref, yaw_ref, inside = _interp(ref, sol.t_ns)
     if inside.sum() < 2:
         return {"samples": 0}
