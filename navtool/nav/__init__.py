@@ -23,7 +23,6 @@ from navtool.nav.solutions import (
     to_ns,
     vehicle_trajectory,
 )
-from navtool.progress import task
 
 __all__ = ["FuseConfig", "FuseResult", "fuse"]
 
@@ -114,8 +113,7 @@ def fuse(
             "accelerometer data and gyro bias unknown at first (converges later)"
         )
     ekf = Ekf(cfg, inp, pre, lin_a, lin_g)
-    with task("filtering", total=len(pre.T)) as upd:
-        run = ekf.run(x0, P0, static, upd)
+    run = ekf.run(x0, P0, static)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
     if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:
         # the gate refuses the GNSS: the IMU is worse than its noise model says (typically an
@@ -138,8 +136,7 @@ def fuse(
     sols["filter"] = filt
     xs, Ps = run.x_post, run.P_post
     if smooth:
-        with task("smoothing"):
-            xs, Ps = rts_smooth(run)
+        xs, Ps = rts_smooth(run)
         sols["smoothed"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "smoothed")
     final = sols["smoothed"] if smooth else filt
     sols["fused"] = replace(final, name="fused")

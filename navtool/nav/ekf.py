@@ -180,7 +180,7 @@ class Ekf:
             x0.pack(), *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om
         )
 
-    def run(self, x0: State, P0: np.ndarray, static: np.ndarray, progress=None) -> FilterRun:
+    def run(self, x0: State, P0: np.ndarray, static: np.ndarray) -> FilterRun:
         inp, n, f = self.inp, self.cfg.noise, self.cfg.filter
         sig = np.array(
             [
