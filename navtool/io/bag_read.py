@@ -148,7 +148,7 @@ def read_bag(
             for t, lst in plan.items()
             for s, _ in lst
         }
-        fast = _fast_streams(path, plan, conns, mapping, raws)
+        fast = _fast_streams(path, plan, conns, mapping, raws, ts)
         sel = [c for c in reader.connections if c.topic in plan and c.topic not in fast]
         n = 0
         # an empty selection means "everything" to rosbags: skip the loop then
@@ -184,9 +184,11 @@ def read_bag(
     return log
 
 
-def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws) -> set[str]:
-    """Decode IMU and magnetometer topics of a plain MCAP file with numpy (see
-    ``navtool.io.mcap_fast``); returns the topics done."""
+def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[str]:
+    """Read the planned topics of a plain MCAP file in one pass over its chunks: IMU,
+    magnetometer and Ackermann topics decoded with numpy, other standard types message by
+    message with the typestore (``navtool.io.mcap_fast``). Returns the topics done; the rest
+    (custom field mappings, types we do not know) go to the generic reader."""
     from navtool.io import mcap_fast
 
     if not (str(path).endswith(".mcap") and Path(path).is_file()):
@@ -194,7 +196,8 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws) -> set[str]:
     cand = {
         t: conns[t]
         for t, lst in plan.items()
-        if conns[t] in mcap_fast.FAST_TYPES and len(lst) == 1 and not mapping.fields.get(lst[0][0])
+        if not any(mapping.fields.get(st) for st, _ in lst)
+        and (conns[t] in mcap_fast.FAST_TYPES or conns[t] in ts.types)
     }
     if not cand:
         return set()
@@ -203,22 +206,44 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws) -> set[str]:
     except Exception:
         return set()  # the generic reader will read (or report) it
     done = set()
-    for topic, (log_t, rows) in got.items():
-        dec = mcap_fast.decode(rows, cand[topic])
-        if dec is None:
+    for topic, (log_t, datas) in got.items():
+        ty = cand[topic]
+        r = mcap_fast.rows(datas) if ty in mcap_fast.FAST_TYPES and len(plan[topic]) == 1 else None
+        dec = mcap_fast.decode(r, ty) if r is not None else None
+        if dec is not None:
+            stamp, frame, v = dec
+            raw = raws[(topic, plan[topic][0][0])]
+            raw.t_ns = log_t if mapping.time == "log" else stamp
+            raw.frame_id = frame
+            if ty == rm.IMU:
+                q = v[:, 0:4].copy()
+                bad = (v[:, 4] < 0) | ~np.any(q != 0, axis=1)
+                q[bad] = np.nan
+                raw.cols = {"accel": v[:, 25:28], "gyro": v[:, 13:16], "quat": q}
+            elif ty == rm.ACKERMANN:
+                # AckermannDrive: steering_angle, steering_angle_velocity, speed, accel, jerk
+                raw.cols = {"speed": v[:, 2], "steering": v[:, 0]}
+            else:
+                raw.cols = {"field": v[:, 0:3]}
+            done.add(topic)
             continue
-        stamp, frame, v = dec
-        stream = plan[topic][0][0]
-        raw = raws[(topic, stream)]
-        raw.t_ns = log_t if mapping.time == "log" else stamp
-        raw.frame_id = frame
-        if cand[topic] == rm.IMU:
-            q = v[:, 0:4].copy()
-            bad = (v[:, 4] < 0) | ~np.any(q != 0, axis=1)
-            q[bad] = np.nan
-            raw.cols = {"accel": v[:, 25:28], "gyro": v[:, 13:16], "quat": q}
-        else:
-            raw.cols = {"field": v[:, 0:3]}
+        if ty not in ts.types:
+            continue
+        try:
+            msgs = [ts.deserialize_cdr(bytes(d), ty) for d in datas]
+        except Exception:
+            continue  # leave it to the generic reader
+        for stream, fn in plan[topic]:
+            raw = raws[(topic, stream)]
+            for lt, m in zip(log_t.tolist(), msgs):
+                t = (
+                    lt
+                    if mapping.time == "log" or not hasattr(m, "header")
+                    else (rm.stamp_ns(m.header.stamp))
+                )
+                if not raw.frame_id and hasattr(m, "header"):
+                    raw.frame_id = m.header.frame_id
+                raw.append(int(t), fn(m))
         done.add(topic)
     return done
 

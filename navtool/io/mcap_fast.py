@@ -1,6 +1,7 @@
-"""Fast path for the high-rate streams of MCAP files: ``sensor_msgs/msg/Imu`` and
-``sensor_msgs/msg/MagneticField`` in ROS 2 CDR are decoded with numpy, all messages of a
-topic at once, instead of one Python object per message.
+"""Fast path for the high-rate streams of MCAP files: ``sensor_msgs/msg/Imu``,
+``sensor_msgs/msg/MagneticField`` and ``ackermann_msgs/msg/AckermannDriveStamped`` in ROS 2
+CDR are decoded with numpy, all messages of a topic at once, instead of one Python object per
+message.
 
 The chunk records are read and decompressed here (MCAP spec: chunk = start/end time,
 uncompressed size and CRC, compression name, records); message records are scanned with
@@ -17,7 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-FAST_TYPES = {"sensor_msgs/msg/Imu": 37, "sensor_msgs/msg/MagneticField": 12}  # float64 count
+# fixed-layout types after the header: (field count, dtype)
+FAST_TYPES = {
+    "sensor_msgs/msg/Imu": (37, "<f8"),
+    "sensor_msgs/msg/MagneticField": (12, "<f8"),
+    "ackermann_msgs/msg/AckermannDriveStamped": (5, "<f4"),
+}
 
 
 def _chunks(f, summary):
@@ -49,9 +55,9 @@ def _chunks(f, summary):
         yield data
 
 
-def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """For ``topics`` (topic → msgtype of FAST_TYPES): {topic: (log_time ns, payload rows)}
-    where rows are (N, L) uint8 CDR payloads of equal length. Missing topics are absent."""
+def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, list]]:
+    """For ``topics`` (topic → msgtype): {topic: (log_time ns, CDR payloads)} in one pass over
+    the chunks. Missing topics are absent."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
@@ -80,14 +86,18 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
                         times[cid].append(lt)
                         datas[cid].append(mv[pos + 31 : pos + 9 + ln])
                 pos += 9 + ln
-    out = {}
-    for cid, topic in want.items():
-        d = datas[cid]
-        if not d or len({len(x) for x in d}) != 1:
-            continue
-        rows = np.frombuffer(b"".join(d), np.uint8).reshape(len(d), -1)
-        out[topic] = (np.asarray(times[cid], np.int64), rows)
-    return out
+    return {
+        topic: (np.asarray(times[cid], np.int64), datas[cid])
+        for cid, topic in want.items()
+        if datas[cid]
+    }
+
+
+def rows(datas: list) -> np.ndarray | None:
+    """(N, L) uint8 when every payload has the same length, else None."""
+    if not datas or len({len(x) for x in datas}) != 1:
+        return None
+    return np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), -1)
 
 
 def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray] | None:
@@ -101,12 +111,13 @@ def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray]
     nsec = p[:, 4:8].copy().view("<u4")[:, 0].astype(np.int64)
     slen = int(p[0, 8:12].copy().view("<u4")[0])
     frame = bytes(p[0, 12 : 12 + slen]).rstrip(b"\0").decode(errors="replace")
+    k, dtype = FAST_TYPES[msgtype]
+    size = np.dtype(dtype).itemsize
     off = 12 + slen
-    off = (off + 7) // 8 * 8
-    k = FAST_TYPES[msgtype]
-    if p.shape[1] < off + 8 * k:
+    off = (off + size - 1) // size * size
+    if p.shape[1] < off + size * k:
         return None
-    vals = p[:, off : off + 8 * k].copy().view("<f8")
+    vals = p[:, off : off + size * k].copy().view(dtype).astype(np.float64)
     return sec * 1_000_000_000 + nsec, frame, vals
 
 
