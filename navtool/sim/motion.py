@@ -33,6 +33,11 @@ def _smootherstep(x: np.ndarray) -> np.ndarray:
     return x * x * x * (x * (6 * x - 15) + 10)
 
 
+def _trapz(x: np.ndarray, dt: float) -> np.ndarray:
+    """Cumulative trapezoidal integral of a uniformly sampled signal, starting at 0."""
+    return np.r_[0.0, np.cumsum(0.5 * (x[1:] + x[:-1]) * dt)]
+
+
 def _profile(t: np.ndarray, steps: list[tuple[float, float, float]], v0: float = 0.0):
     """Sum of smooth steps (start s, duration s, change)."""
     out = np.full_like(t, v0)
@@ -107,8 +112,8 @@ def drive(
     delta = np.clip(_profile(t, st), -veh.max_steer_rad, veh.max_steer_rad)
     yaw_rate = v / veh.wheelbase_m * np.tan(delta)  # thesis eq. 4.3
     yaw0 = rng.uniform(-np.pi, np.pi)
-    yaw = yaw0 + np.r_[0, np.cumsum(0.5 * (yaw_rate[1:] + yaw_rate[:-1]) * dt)]
-    s = np.r_[0, np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)]
+    yaw = yaw0 + _trapz(yaw_rate, dt)
+    s = _trapz(v, dt)
     if hills:
         lam = rng.uniform(400, 2500, 3)
         grade_max = rng.uniform(0.01, 0.02, 3)
@@ -127,8 +132,7 @@ def drive(
         grade = np.zeros_like(s)
     pitch = np.arctan(grade)
     vh = v * np.cos(pitch)
-    e = np.r_[0, np.cumsum(0.5 * (vh[1:] * np.cos(yaw[1:]) + vh[:-1] * np.cos(yaw[:-1])) * dt)]
-    n = np.r_[0, np.cumsum(0.5 * (vh[1:] * np.sin(yaw[1:]) + vh[:-1] * np.sin(yaw[:-1])) * dt)]
+    e, n = _trapz(vh * np.cos(yaw), dt), _trapz(vh * np.sin(yaw), dt)
     a_lat = v * yaw_rate
     roll = 0.008 * a_lat  # suspension roll, ~0.5° per m/s² of lateral acceleration
     # nose up is a negative rotation about y (left) in FLU
@@ -152,11 +156,8 @@ def circles(
     v = _profile(t, [(10, 6, speed_mps), (dur - 10, 4, -speed_mps)])
     delta = np.full_like(t, np.arctan(veh.wheelbase_m / radius_m))
     yaw_rate = v / veh.wheelbase_m * np.tan(delta)
-    yaw = (
-        rng.uniform(-np.pi, np.pi) + np.r_[0, np.cumsum(0.5 * (yaw_rate[1:] + yaw_rate[:-1]) * dt)]
-    )
-    e = np.r_[0, np.cumsum(0.5 * (v[1:] * np.cos(yaw[1:]) + v[:-1] * np.cos(yaw[:-1])) * dt)]
-    n = np.r_[0, np.cumsum(0.5 * (v[1:] * np.sin(yaw[1:]) + v[:-1] * np.sin(yaw[:-1])) * dt)]
+    yaw = rng.uniform(-np.pi, np.pi) + _trapz(yaw_rate, dt)
+    e, n = _trapz(v * np.cos(yaw), dt), _trapz(v * np.sin(yaw), dt)
     rot = Rotation.from_euler("ZYX", np.c_[yaw, np.zeros_like(t), 0.008 * v * yaw_rate])
     return Motion(t, np.c_[e, n, np.zeros_like(t)], rot, v, delta, static=v < 1e-6)
 
