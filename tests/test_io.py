@@ -356,3 +356,15 @@ def rec_origin():
     from navtool.model import Origin
 
     return Origin(45.0, 7.0, 100.0)
+
+
+@pytest.mark.parametrize("name", ["drive.mcap", "tumble.mcap", "mag_sphere.mcap", "gyro_turns.bag"])
+def test_every_sample_log_ingests(cli, tmp_path, name):
+    src = Path(__file__).parents[1] / "sample_logs" / name
+    out = tmp_path / "o.mcap"
+    r = cli("ingest", src, "-o", out)
+    assert r.code == 0, r.err
+    a, b = read_recording(src), read_recording(out)
+    assert len(a.imu) == len(b.imu) > 1000
+    np.testing.assert_array_equal(a.imu.gyro_b_rps, b.imu.gyro_b_rps)
+    assert mcap_counts(out)["/imu"] == len(a.imu)
