@@ -29,30 +29,36 @@ def _sym(p: np.ndarray) -> np.ndarray:
     return np.array([[p[0], p[1], p[2]], [p[1], p[3], p[4]], [p[2], p[4], p[5]]])
 
 
-def ellipsoid_algebraic(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """General quadric xᵀAx + bᵀx + c = 0 → (centre, S) with ‖S(x − centre)‖ ≈ 1."""
-    X, Y, Z = x.T
-    D = np.c_[
-        X * X, Y * Y, Z * Z, 2 * X * Y, 2 * X * Z, 2 * Y * Z, 2 * X, 2 * Y, 2 * Z, np.ones(len(x))
-    ]
-    _, _, vt = np.linalg.svd(D, full_matrices=False)
+def fit_quadric(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Algebraic fit of the conic/quadric xᵀAx + 2bᵀx + c = 0 to (N, d) points, d = 2 or 3
+    (smallest right singular vector of the design matrix): (centre, M) with
+    (x − centre)ᵀ M (x − centre) ≈ 1, and the design matrix's condition number. M is positive
+    definite only for an ellipse/ellipsoid."""
+    d = x.shape[1]
+    pairs = [(i, j) for i in range(d) for j in range(i + 1, d)]
+    D = np.c_[x * x, np.stack([2 * x[:, i] * x[:, j] for i, j in pairs], 1), 2 * x, np.ones(len(x))]
+    _, sv, vt = np.linalg.svd(D, full_matrices=False)
     v = vt[-1]
-    A = np.array([[v[0], v[3], v[4]], [v[3], v[1], v[5]], [v[4], v[5], v[2]]])
-    b = v[6:9]
-    c = v[9]
+    A = np.diag(v[:d])
+    for k, (i, j) in enumerate(pairs):
+        A[i, j] = A[j, i] = v[d + k]
+    b = v[d + len(pairs) : 2 * d + len(pairs)]
+    c = v[-1]
     if np.trace(A) < 0:
         A, b, c = -A, -b, -c
     centre = -np.linalg.solve(A, b)
-    k = centre @ A @ centre - c
-    M = A / k
-    w, vec = np.linalg.eigh(M)
-    if np.any(w <= 0):
+    return centre, A / (centre @ A @ centre - c), float(sv[0] / sv[-1])
+
+
+def ellipsoid_algebraic(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """General quadric → (centre, S) with ‖S(x − centre)‖ ≈ 1."""
+    centre, M, _ = fit_quadric(x)
+    if np.any(np.linalg.eigvalsh(M) <= 0):
         raise CalibrationError(
             "magnetometer: the data do not form an ellipsoid (not enough "
             "rotation coverage, or planar motion)"
         )
-    S = np.real(sqrtm(M))
-    return centre, S
+    return centre, np.real(sqrtm(M))
 
 
 def planarity(x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -161,20 +167,9 @@ def _fit_2d(raw: np.ndarray, normal: np.ndarray, ratio: float) -> dict:
             f"{np.degrees(np.arccos(abs(normal @ z))):.0f}°); mount it level or rotate in 3-D"
         )
     xy = raw[:, :2]
-    X, Y = xy.T
-    D = np.c_[X * X, Y * Y, 2 * X * Y, 2 * X, 2 * Y, np.ones(len(xy))]
     keep = np.ones(len(xy), bool)
     for _ in range(2):
-        _, _, vt = np.linalg.svd(D[keep], full_matrices=False)
-        v = vt[-1]
-        A = np.array([[v[0], v[2]], [v[2], v[1]]])
-        b = v[3:5]
-        c = v[5]
-        if np.trace(A) < 0:
-            A, b, c = -A, -b, -c
-        centre = -np.linalg.solve(A, b)
-        k = centre @ A @ centre - c
-        M = A / k
+        centre, M, cond = fit_quadric(xy[keep])
         if np.any(np.linalg.eigvalsh(M) <= 0):
             raise CalibrationError(
                 "magnetometer 2-D fit: the horizontal data do not form an "
@@ -204,5 +199,5 @@ def _fit_2d(raw: np.ndarray, normal: np.ndarray, ratio: float) -> dict:
         "note": "planar (yaw-only) motion: x/y offset and 2×2 soft iron fitted in the plane; "
         "the offset is the effective one (vertical field leaks in through xz/yz soft "
         "iron); the z offset is not observable and is not returned",
-        "condition": float(np.linalg.cond(D[keep])),
+        "condition": cond,
     }
