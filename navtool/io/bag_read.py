@@ -206,9 +206,9 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[st
     except Exception:
         return set()  # the generic reader will read (or report) it
     done = set()
-    for topic, (log_t, datas) in got.items():
+    for topic, (log_t, payloads) in got.items():
         ty = cand[topic]
-        r = mcap_fast.rows(datas) if ty in mcap_fast.FAST_TYPES and len(plan[topic]) == 1 else None
+        r = payloads.rows if ty in mcap_fast.FAST_TYPES and len(plan[topic]) == 1 else None
         dec = mcap_fast.decode(r, ty) if r is not None else None
         if dec is not None:
             stamp, frame, v = dec
@@ -230,7 +230,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[st
         if ty not in ts.types:
             continue
         try:
-            msgs = [ts.deserialize_cdr(bytes(d), ty) for d in datas]
+            msgs = [ts.deserialize_cdr(d, ty) for d in payloads.items()]
         except Exception:
             continue  # leave it to the generic reader
         for stream, fn in plan[topic]:

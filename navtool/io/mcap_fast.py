@@ -17,6 +17,7 @@ import struct
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 # fixed-layout types after the header: (field count, dtype)
 FAST_TYPES = {
@@ -55,9 +56,70 @@ def _chunks(f, summary):
         yield data
 
 
-def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, list]]:
-    """For ``topics`` (topic → msgtype): {topic: (log_time ns, CDR payloads)} in one pass over
-    the chunks. Missing topics are absent."""
+@njit(cache=True)
+def _u64(b, i):
+    v = np.uint64(0)
+    for k in range(7, -1, -1):
+        v = (v << np.uint64(8)) | np.uint64(b[i + k])
+    return v
+
+
+@njit(cache=True)
+def _scan(buf):
+    """Message records of one decompressed chunk: (channel id, log time ns, payload offset,
+    payload length). Record = opcode u8, length u64, then for a message channel_id u16,
+    sequence u32, log_time u64, publish_time u64, data (MCAP spec)."""
+    n = len(buf)
+    cap = n // 31 + 1
+    cid = np.empty(cap, np.int64)
+    lt = np.empty(cap, np.int64)
+    off = np.empty(cap, np.int64)
+    ln = np.empty(cap, np.int64)
+    pos = 0
+    k = 0
+    while pos + 9 <= n:
+        size = np.int64(_u64(buf, pos + 1))
+        if size < 0 or pos + 9 + size > n:
+            raise ValueError("record runs past the chunk")
+        if buf[pos] == 0x05 and size >= 22:
+            cid[k] = np.int64(buf[pos + 9]) | (np.int64(buf[pos + 10]) << 8)
+            lt[k] = np.int64(_u64(buf, pos + 15))
+            off[k] = pos + 31
+            ln[k] = size - 22
+            k += 1
+        pos += 9 + size
+    return cid[:k], lt[:k], off[:k], ln[:k]
+
+
+@njit(cache=True)
+def _gather(buf, off, width, out, row0):
+    for i in range(len(off)):
+        o = off[i]
+        for c in range(width):
+            out[row0 + i, c] = buf[o + c]
+
+
+class Payloads:
+    """The CDR payloads of one topic: ``rows`` (N, L) uint8 when every message has the same
+    length (the usual case: fixed frame_id and fixed-size fields), else ``None``; ``items()``
+    gives one ``bytes`` per message either way."""
+
+    def __init__(self, rows: np.ndarray | None, items: list[bytes] | None):
+        self.rows = rows
+        self._items = items
+
+    def __len__(self) -> int:
+        return len(self.rows) if self.rows is not None else len(self._items)
+
+    def items(self) -> list[bytes]:
+        if self._items is None:
+            self._items = [r.tobytes() for r in self.rows]
+        return self._items
+
+
+def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+    """For ``topics`` (topic → msgtype): {topic: (log_time ns, payloads)} in one pass over
+    the chunks, the record scan compiled with numba. Missing topics are absent."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
@@ -71,33 +133,36 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
         }
         if not want:
             return {}
-        times: dict[int, list[int]] = {c: [] for c in want}
-        datas: dict[int, list[bytes]] = {c: [] for c in want}
-        unpack = struct.Struct("<BQ").unpack_from
-        head = struct.Struct("<HIQ").unpack_from
-        for buf in _chunks(f, summary):
-            pos, n = 0, len(buf)
-            mv = memoryview(buf)
-            while pos < n:
-                op, ln = unpack(buf, pos)
-                if op == 0x05:
-                    cid, _, lt = head(buf, pos + 9)
-                    if cid in want:
-                        times[cid].append(lt)
-                        datas[cid].append(mv[pos + 31 : pos + 9 + ln])
-                pos += 9 + ln
-    return {
-        topic: (np.asarray(times[cid], np.int64), datas[cid])
-        for cid, topic in want.items()
-        if datas[cid]
-    }
-
-
-def rows(datas: list) -> np.ndarray | None:
-    """(N, L) uint8 when every payload has the same length, else None."""
-    if not datas or len({len(x) for x in datas}) != 1:
-        return None
-    return np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), -1)
+        parts: dict[int, list] = {c: [] for c in want}  # (buffer, log times, offsets, lengths)
+        for data in _chunks(f, summary):
+            buf = np.frombuffer(data, np.uint8)
+            cid, lt, off, ln = _scan(buf)
+            for c in want:
+                sel = cid == c
+                if sel.any():
+                    parts[c].append((buf, lt[sel], off[sel], ln[sel]))
+    out = {}
+    for c, topic in want.items():
+        ps = parts[c]
+        if not ps:
+            continue
+        times = np.concatenate([p[1] for p in ps])
+        lens = np.concatenate([p[3] for p in ps])
+        if np.all(lens == lens[0]):
+            rows = np.empty((len(times), int(lens[0])), np.uint8)
+            r0 = 0
+            for buf, _, off, _ in ps:
+                _gather(buf, off, int(lens[0]), rows, r0)
+                r0 += len(off)
+            out[topic] = (times, Payloads(rows, None))
+        else:
+            items = [
+                buf[o : o + n].tobytes()
+                for buf, _, off, ln in ps
+                for o, n in zip(off.tolist(), ln.tolist())
+            ]
+            out[topic] = (times, Payloads(None, items))
+    return out
 
 
 def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray] | None:

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2
 
+from navtool.errors import NavtoolError
 from navtool.geodesy import GravityField, earth_rate_n
 from navtool.nav import kernels
 from navtool.nav.config import FuseConfig
@@ -110,7 +111,7 @@ class FilterRun:
     x_post: np.ndarray  # (M+1, 38) after
     P_pred: np.ndarray  # (M+1, 26, 26)
     P_post: np.ndarray
-    F: np.ndarray  # (M, 26, 26) transition of interval j → j+1
+    A: np.ndarray  # (M, 9, 12) transition of interval j → j+1: F - I's block (kernels.f_block)
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
@@ -230,8 +231,8 @@ class Ekf:
             sig,
             flags,
         )
-        x_pred, x_post, P_pred, P_post, F, omega, nis, counts, rej = out
-        run = FilterRun(x_pred, x_post, P_pred, P_post, F, omega)
+        x_pred, x_post, P_pred, P_post, A, omega, nis, counts, rej = out
+        run = FilterRun(x_pred, x_post, P_pred, P_post, A, omega)
         for i, k in enumerate(KINDS):
             rows = np.isfinite(nis[:, i, 0])
             run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
@@ -243,4 +244,10 @@ class Ekf:
 
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
     """RTS smoother over the forward pass: (x_smooth (M+1, 38), P_smooth (M+1, 26, 26))."""
-    return kernels.rts(run.x_pred, run.x_post, run.P_pred, run.P_post, run.F)
+    try:
+        return kernels.rts(run.x_pred, run.x_post, run.P_pred, run.P_post, run.A)
+    except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere
+        raise NavtoolError(
+            "smoother: a predicted covariance is not positive definite (process noise set to "
+            "zero in the config?); raise the [noise] values or run with --no-smooth"
+        ) from e

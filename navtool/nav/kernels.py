@@ -159,11 +159,35 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, 
 
 
 @njit(cache=True)
+def _inv_small(S):
+    """Inverse of a small symmetric positive definite matrix: closed form up to 3×3 (the
+    LAPACK call costs more than the arithmetic at this size), LAPACK beyond."""
+    m = S.shape[0]
+    if m == 1:
+        return np.full((1, 1), 1.0 / S[0, 0])
+    if m == 3:
+        a, b, c = S[0, 0], S[0, 1], S[0, 2]
+        d, e, f = S[1, 1], S[1, 2], S[2, 2]
+        A0, B0, C0 = d * f - e * e, c * e - b * f, b * e - c * d
+        det = a * A0 + b * B0 + c * C0
+        if det > 0.0:
+            out = np.empty((3, 3))
+            out[0, 0] = A0
+            out[0, 1] = out[1, 0] = B0
+            out[0, 2] = out[2, 0] = C0
+            out[1, 1] = a * f - c * c
+            out[1, 2] = out[2, 1] = b * c - a * e
+            out[2, 2] = a * d - b * b
+            return out / det
+    return np.ascontiguousarray(np.linalg.inv(S))
+
+
+@njit(cache=True)
 def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force):
     """Gated Kalman update in place of x; returns (P, accepted)."""
     PHt = P @ H.T
     S = H @ PHt + R
-    Si = np.linalg.inv(S)
+    Si = _inv_small(S)
     nis = r @ Si @ r
     m = r.shape[0]
     ok = force or nis <= gate[m] or streak[kind] >= 10
@@ -182,12 +206,19 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force):
 
 
 @njit(cache=True)
-def propagate_cov(P, F):
-    """F P Fᵀ for F = I + A with A non-zero only in rows 0:9, columns 3:15 (see
-    ``propagate``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer operations than the dense product."""
+def f_block(F):
+    """A = F - I restricted to rows 0:9, columns 3:15: the only non-zero part of F - I
+    (see ``propagate``). Stored per epoch for the smoother instead of the full F."""
     A = np.ascontiguousarray(F[0:9, 3:15])
     for i in range(3, 9):
         A[i, i - 3] -= 1.0  # F's own identity on the v and θ diagonal falls in this block
+    return A
+
+
+@njit(cache=True)
+def propagate_cov(P, A):
+    """F P Fᵀ for F = I + A (A from ``f_block``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer
+    operations than the dense product."""
     B = A @ np.ascontiguousarray(P[3:15, :])
     Pn = P.copy()
     Pn[0:9, :] += B
@@ -244,7 +275,7 @@ def forward(
     x_post = np.zeros((m + 1, NS))
     P_pred = np.zeros((m + 1, NX, NX))
     P_post = np.zeros((m + 1, NX, NX))
-    Fs = np.zeros((m, NX, NX), np.float32)  # identity + small terms: float32 is plenty
+    As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
     omega = np.zeros((m + 1, 3))
     nis = np.full((m + 1, 6, 2), np.nan)
     counts = np.zeros((6, 3), np.int64)  # used, rejected, disturbed
@@ -261,8 +292,9 @@ def forward(
     for j in range(1, m + 1):
         F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
         Tj = T[j - 1]
-        P = propagate_cov(P, F) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
-        Fs[j - 1] = F
+        A = f_block(F)
+        P = propagate_cov(P, A) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        As[j - 1] = A
         x_pred[j] = x
         P_pred[j] = P
         b = bounds[j]
@@ -385,7 +417,7 @@ def forward(
             )
         x_post[j] = x
         P_post[j] = P
-    return x_pred, x_post, P_pred, P_post, Fs, omega, nis, counts, rej_gnss
+    return x_pred, x_post, P_pred, P_post, As, omega, nis, counts, rej_gnss
 
 
 @njit(cache=True)
@@ -402,20 +434,42 @@ def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
 
 
 @njit(cache=True)
-def rts(x_pred, x_post, P_pred, P_post, F):
+def _tri_inv(L, out):
+    """Inverse of a lower-triangular matrix by forward substitution (n³/6 operations)."""
+    n = L.shape[0]
+    out[:, :] = 0.0
+    for i in range(n):
+        out[i, i] = 1.0 / L[i, i]
+        for r in range(i + 1, n):
+            s = 0.0
+            for k in range(i, r):
+                s -= L[r, k] * out[k, i]
+            out[r, i] = s / L[r, r]
+
+
+@njit(cache=True)
+def rts(x_pred, x_post, P_pred, P_post, A):
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
-    Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = solve(P⁻_{j+1}, F_j P⁺_j)."""
-    m = len(F)
+    Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
+    through the Cholesky factor of the (symmetric positive definite) prediction
+    covariance and F_j = I + A_j applied sparsely: ~35 % faster than a general solve."""
+    m = len(A)
     xs = x_post.copy()
     Ps = P_post  # overwritten in place: P⁺_j is last needed at step j
+    Li = np.empty((NX, NX))
     for j in range(m - 1, -1, -1):
-        Fj = F[j].astype(np.float64)
-        Cj = np.ascontiguousarray(np.linalg.solve(P_pred[j + 1], Fj @ P_post[j]).T)
+        Pp = P_post[j]
+        FP = Pp.copy()
+        FP[0:9, :] += A[j] @ np.ascontiguousarray(Pp[3:15, :])
+        S = P_pred[j + 1]
+        _tri_inv(np.linalg.cholesky(S), Li)
+        Ct = Li.T @ (Li @ FP)
+        C = np.ascontiguousarray(Ct.T)
         d = boxminus(xs[j + 1], x_pred[j + 1])
         x = x_post[j].copy()
-        inject(x, Cj @ d)
+        inject(x, C @ d)
         xs[j] = x
-        Ps[j] = P_post[j] + Cj @ (Ps[j + 1] - P_pred[j + 1]) @ Cj.T
+        Ps[j] = Pp + C @ (Ps[j + 1] - S) @ Ct
     return xs, Ps
 
 
