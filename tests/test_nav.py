@@ -4,6 +4,8 @@ outage bridging, and the degraded modes."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -231,20 +233,31 @@ def test_calibration_for_another_imu_warns(cli, tmp_path):
     assert r.code == 0 and "made for IMU frame 'vn_link'" in r.err
 
 
-def test_real_jackal_bag_against_robot_localization(cli, tmp_path):
-    """robot_localization's EKF ends this bag at (1.0206, 3.4292, 0.7419) ± 0.1383 m. With no
-    ground truth either answer may be off; ours (odometer scale estimated, not trusted) ends
-    within 1.5 m of it horizontally — see the issue notes for the numbers and why."""
-    from pathlib import Path
-
+def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
+    """robot_localization's EKF ends this bag at (1.0206, 3.4292, 0.7419): the odometry's
+    velocity rotated by the IMU's own orientation. That orientation turns 2.25°/s while the
+    robot stands (at both ends: the raw gyro's 0.044 and 0.039 rad/s), so fuse leaves it out,
+    as it does the skid-steer odometry's yaw rate (1.8× the gyro's); our heading change is
+    then the raw gyro integral (275.1°) minus the standstill bias × 61.2 s, not RL's 273.6°."""
     from conftest import JACKAL
+    from scipy.spatial.transform import Rotation
 
-    cfg = Path(__file__).parents[1] / "examples" / "jackal.toml"
     rec = read_recording(JACKAL)
-    res = fuse(rec, FuseConfig.load(cfg))
-    end = res.solutions["fused"].pos_n_m[-1]
-    assert np.hypot(end[0] - 1.0206, end[1] - 3.4292) < 1.5
-    assert res.init["heading_source"] == "IMU orientation"
+    res = fuse(rec)
+    text = " ".join(res.warnings)
+    assert "yaw rate is 1.7" in text or "yaw rate is 1.8" in text
+    assert "orientation turns +2.2" in text
+    assert res.counts["yaw_rate"]["used"] == 0 and res.counts["orientation"]["used"] == 0
+    bz = res.states["gyro_bias_rps"][:, 2]
+    assert 0.035 < np.median(bz) < 0.047
+    yaw = np.unwrap(Rotation.from_quat(res.solutions["fused"].quat_nb_xyzw).as_euler("ZYX")[:, 0])
+    turned = np.degrees(yaw[-1] - yaw[0])
+    expected = 275.1 - np.degrees(np.median(bz) * 61.2)
+    assert turned == pytest.approx(expected, abs=12.0)
+    # wheel speed kept (σ adapted to this skid-steer robot), not gated out half the time
+    w = res.counts["wheel"]
+    assert w["rejected"] < 0.05 * (w["used"] + w["rejected"])
+    cfg = Path(__file__).parents[1] / "examples" / "jackal.toml"
     r = cli("fuse", JACKAL, "-o", tmp_path / "j.mcap", "--config", cfg)
     assert r.code == 0 and "no wheel" not in r.err
 
@@ -320,3 +333,60 @@ def test_real_neu_log_without_any_calibration():
     ok = (t > f.t_ns[0]) & (t < f.t_ns[-1])
     est = np.stack([np.interp(t[ok], f.t_ns, f.pos_n_m[:, i]) for i in range(2)], 1)
     assert np.sqrt(np.mean(np.sum((est - p[ok, :2]) ** 2, axis=1))) < 3.0  # measured 1.75 m
+
+
+def test_steering_sign_and_wheelbase_checked_against_the_gyro():
+    """A steering angle positive to the right, or a wheelbase that is not the vehicle's, is
+    found from the gyro (warning) and corrected: the result stays as good as with the right
+    configuration."""
+    rec = simulate("drive", seed=5, duration_s=300, n_outages=1)
+    base = fuse(rec)
+    e0 = np.hypot(*_truth_err(rec, base.solutions["fused"])[:, :2].T)
+    assert not any("steering" in w for w in base.warnings)
+    flipped = replace(rec, wheel=replace(rec.wheel, steering_rad=-rec.wheel.steering_rad))
+    res = fuse(flipped)
+    assert any("sign flipped" in w for w in res.warnings)
+    e1 = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e1**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05
+    wrong = FuseConfig().with_vehicle(wheelbase_m=3.5)  # the simulated car has 2.7 m
+    res = fuse(rec, wrong)
+    msg = [w for w in res.warnings if "wheelbase" in w]
+    assert msg and "effective wheelbase of 2.7" in msg[0]
+    e2 = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e2**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05
+
+
+def test_device_orientation_fused_when_asked_and_screened_when_it_drifts():
+    """``imu_orientation = "full"`` fuses the device's roll/pitch/yaw (here: the true attitude
+    plus 0.5° noise) and holds the heading of a drive without GNSS and magnetometer; an
+    orientation that turns while the car stands is left out by "auto" (warning)."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    rec = simulate("drive", seed=8, duration_s=300, n_outages=0)
+    tr = sim_truth(rec)
+    gt = rec.references["/ground_truth/odom"]
+    R_nv = Slerp(gt.t_ns * 1e-9, Rotation.from_quat(gt.quat_nb_xyzw))
+    t_imu = np.clip(rec.imu.t_ns * 1e-9, gt.t_ns[0] * 1e-9, gt.t_ns[-1] * 1e-9)
+    R_nb = R_nv(t_imu) * Rotation.from_quat(tr["mounting_xyzw"])
+    rng = np.random.default_rng(0)
+    noisy = Rotation.from_rotvec(rng.normal(0, np.radians(0.5), (len(t_imu), 3))) * R_nb
+    bare = replace(rec, gnss=None, mag=None)
+    with_q = replace(bare, imu=replace(rec.imu, quat_nb_xyzw=noisy.as_quat()))
+
+    def heading_err(res):
+        s = res.solutions["fused"]
+        q_true = R_nv(np.clip(s.t_ns * 1e-9, gt.t_ns[0] * 1e-9, gt.t_ns[-1] * 1e-9))
+        d = q_true.inv() * Rotation.from_quat(s.quat_nb_xyzw)  # both: vehicle frame
+        return np.degrees(np.abs(d.as_rotvec()[:, 2]))
+
+    cfg = FuseConfig().with_filter(imu_orientation="full")
+    full = fuse(with_q, cfg)
+    assert full.counts["orientation"]["used"] > 250
+    assert np.percentile(heading_err(full), 95) < 1.0
+    assert np.max(heading_err(full)) < 2.0
+    # a device orientation drifting at 1°/s (an AHRS integrating a biased gyro) is refused
+    t = (rec.imu.t_ns - rec.imu.t_ns[0]) * 1e-9
+    drift = Rotation.from_euler("z", np.radians(1.0) * t[:, None]) * R_nb
+    res = fuse(replace(bare, imu=replace(rec.imu, quat_nb_xyzw=drift.as_quat())))
+    assert any("orientation turns +1.0" in w for w in res.warnings)
+    assert res.counts["orientation"]["used"] == 0

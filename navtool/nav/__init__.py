@@ -16,6 +16,13 @@ from navtool.nav.ekf import Ekf, rts_smooth
 from navtool.nav.init import initialize, measured_noise, static_intervals
 from navtool.nav.inputs import prepare
 from navtool.nav.preint import preintegrate
+from navtool.nav.screen import (
+    screen_magnetometer,
+    screen_orientation,
+    screen_steering,
+    screen_wheel_yaw_rate,
+    vertical_rate,
+)
 from navtool.nav.solutions import (
     dead_reckoning,
     ins_only,
@@ -57,7 +64,7 @@ def fuse(
     warnings: list[str] = []
     rec, offset = _gnss_clock(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
-    _screen_magnetometer(inp, calib, warnings)
+    screen_magnetometer(inp, calib, warnings)
     cfg = _declination(cfg, inp, warnings)
     if rec.gnss is not None and not inp.has_gnss:
         warnings.append(
@@ -77,6 +84,19 @@ def fuse(
     zero = np.zeros(3)
     pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
     static = static_intervals(inp, pre, cfg)
+    w_vert = vertical_rate(inp, pre, static)
+    wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
+    screen_steering(inp, cfg, w_vert, warnings, wheel_topic)
+    screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)
+    quat = rec.imu.quat_nb_xyzw
+    cfg = screen_orientation(
+        inp,
+        cfg,
+        static,
+        None if quat is None else np.asarray(quat),
+        warnings,
+        rec.imu.topic or "imu",
+    )
     meas = measured_noise(inp, static)
     has_noise_cal = calib is not None and "noise" in calib.sections
     if meas is not None and not has_noise_cal:
@@ -114,6 +134,13 @@ def fuse(
         )
     ekf = Ekf(cfg, inp, pre, lin_a, lin_g)
     run = ekf.run(x0, P0, static)
+    for _ in range(2):  # wheel noise from the data when the default σ is refused
+        loose = _adapted_wheel_noise(cfg, run, warnings)
+        if loose is None:
+            break
+        cfg = loose
+        ekf = Ekf(cfg, inp, pre, lin_a, lin_g)
+        run = ekf.run(x0, P0, static)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
     if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:
         # the gate refuses the GNSS: the IMU is worse than its noise model says (typically an
@@ -249,23 +276,33 @@ def _declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
         raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
 
 
-def _screen_magnetometer(inp, calib, warnings: list[str], max_spread_pct: float = 5.0) -> None:
-    """An uncalibrated magnetometer whose field norm wanders by more than a few percent over
-    the log (hard/soft iron larger than the field's own variation) gives no usable heading:
-    it is left out, with a warning, rather than pulling the filter."""
-    if not inp.has_mag:
-        return
-    m = inp.mag[np.isfinite(inp.mag[:, 0])]
-    n = np.linalg.norm(m, axis=1)
-    spread = float(np.std(n) / np.mean(n) * 100)
-    if spread > max_spread_pct and (calib is None or "mag" not in calib.sections):
-        inp.mag = np.full_like(inp.mag, np.nan)
-        inp.has_mag = False
+# median of χ²_m / m, the NIS normalization the filter stores
+_NIS_MEDIAN = {1: 0.455, 2: 0.693}
+
+
+def _adapted_wheel_noise(cfg: FuseConfig, run, warnings: list[str]) -> FuseConfig | None:
+    """Wheel speed and the non-holonomic constraint rejected at more than 5 % of the epochs
+    mean the vehicle breaks their noise model (skid steer, wheel slip, a soft suspension, a
+    lever arm far off): σ is raised to what the innovations say (their median NIS against
+    χ²'s), so the gate keeps refusing outliers instead of most of the drive."""
+    n = cfg.noise
+    new = {}
+    for kind, key, m in (("wheel", "wheel_speed_sigma_mps", 1), ("nhc", "nhc_sigma_mps", 2)):
+        c = run.counts.get(kind, {})
+        used, rej = c.get("used", 0), c.get("rejected", 0)
+        if rej <= 10 or rej < 0.05 * (used + rej):
+            continue
+        med = float(np.median(run.nis[kind][:, 1]))
+        f = float(np.clip(np.sqrt(med / _NIS_MEDIAN[m]), 1.5, 10.0))
+        old = getattr(n, key)
+        new[key] = old * f
+        what = "wheel speed" if kind == "wheel" else "the no-sideslip constraint"
         warnings.append(
-            f"magnetometer field norm varies by {spread:.1f} % over the log: "
-            "uncalibrated (hard/soft iron); not used for heading — run "
-            "'navtool calibrate mag' and fuse with --calib"
+            f"{what} refused at {rej} of {used + rej} epochs with σ {old:.3g} m/s (skid "
+            f"steer, wheel slip, lever arm?): σ raised to {old * f:.3g} m/s from the "
+            f"innovations; set [noise] {key} to fix it"
         )
+    return replace(cfg, noise=replace(n, **new)) if new else None
 
 
 def _loosened(n):

@@ -32,7 +32,11 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     use_mag = true
     use_steering = true
     use_wheel_yaw_rate = true     # e.g. false for skid-steer robots
-    use_imu_orientation = true    # heading from sensor_msgs/Imu orientation when no magnetometer
+    imu_orientation = "auto"      # the device's own orientation (sensor_msgs/Imu): "auto" =
+                                  # yaw when there is neither magnetometer nor GNSS and it does
+                                  # not drift at standstill; "yaw", "full" (roll, pitch, yaw:
+                                  # trust the device's AHRS), or "off"
+    imu_orientation_sigma_deg = 2.0
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
 """
 
@@ -95,7 +99,7 @@ class FilterConfig:
     use_mag: bool = True
     use_steering: bool = True
     use_wheel_yaw_rate: bool = True
-    use_imu_orientation: bool = True  # the device's own orientation output, as yaw (ENU)
+    imu_orientation: str = "auto"  # "auto" | "yaw" | "full" | "off" (see the module doc)
     imu_orientation_sigma_deg: float = 2.0
     smooth: bool = True
     # GNSS-to-IMU clock offset, s added to the GNSS stamps: "auto" estimates it (applied
@@ -137,6 +141,11 @@ class FuseConfig:
                 )
             conv = {k: tuple(v) if isinstance(v, list) else v for k, v in sect.items()}
             kw[name] = klass(**conv)
+        orient = kw["filter"].imu_orientation
+        if orient not in ("auto", "yaw", "full", "off"):
+            raise ConfigError(
+                f'--config {p}: imu_orientation = "{orient}": use "auto", "yaw", "full" or "off"'
+            )
         return cls(**kw, source=str(p))
 
     def with_vehicle(self, **kw) -> FuseConfig:

@@ -49,7 +49,7 @@ P_, V_, TH, BA, BG, K_, S_, M_ = (
     16,
     slice(17, 20),
 )
-KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt")
+KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt", "nhc")
 
 
 @dataclass
@@ -131,6 +131,10 @@ class Ekf:
         bg_lin: np.ndarray,
     ):
         self.cfg, self.inp, self.pre = cfg, inp, pre
+        mode = cfg.filter.imu_orientation
+        if mode == "auto":  # the heading of last resort (its yaw is often magnetic, uncalibrated)
+            mode = "yaw" if not inp.has_mag and not inp.has_gnss else "off"
+        self.orientation_mode = mode
         self.ba_lin = np.ascontiguousarray(ba_lin, dtype=float)
         self.bg_lin = np.ascontiguousarray(bg_lin, dtype=float)
         g = GravityField(inp.origin)
@@ -194,11 +198,8 @@ class Ekf:
                 np.radians(f.imu_orientation_sigma_deg) ** 2,
             ]
         )
-        # the device's own orientation is the heading of last resort: without magnetometer and
-        # GNSS (its yaw is often magnetic and uncalibrated)
-        flags = np.array(
-            [inp.has_steering, f.use_wheel_yaw_rate, not inp.has_mag and not inp.has_gnss]
-        )
+        mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
+        flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, mode], np.int64)
         out = kernels.forward(
             x0.pack(),
             P0,
@@ -218,6 +219,7 @@ class Ekf:
             inp.gnss_dt,
             inp.mag,
             inp.imu_yaw,
+            inp.imu_R,
             self.gp,
             self.Om,
             self.q1,

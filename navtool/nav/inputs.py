@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from navtool.errors import DataError, TopicError
 from navtool.geodesy import geodetic_to_enu
@@ -34,6 +35,7 @@ class NavInputs:
     gnss_t_ns: np.ndarray  # (M+1,) int stamp (0 = none)
     mag: np.ndarray  # (M+1, 3) calibrated field T
     imu_yaw: np.ndarray  # (M+1,) yaw of the device's own orientation output (ENU), rad
+    imu_R: np.ndarray  # (M+1, 9) that orientation as R_nb, row-major (NaN = none)
     has_wheel: bool
     has_steering: bool
     has_gnss: bool
@@ -156,15 +158,17 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         j = _nearest(tm, t_ep[pick])
         mg[pick] = mag[j]
     iy = np.full(n, np.nan)
-    if imu.quat_nb_xyzw is not None and cfg.filter.use_imu_orientation:
+    iR = np.full((n, 9), np.nan)
+    if imu.quat_nb_xyzw is not None and cfg.filter.imu_orientation != "off":
         q = np.asarray(imu.quat_nb_xyzw)
         ok = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(q, axis=1) > 0.5)
         if ok.any():
+            # one reading per second: the device's filter output is strongly time-correlated
             pick = np.nonzero(np.r_[True, np.diff(np.floor(t_ep)) > 0])[0]
-            qq = q[b[pick]]
-            good = ok[b[pick]]
-            x_, y_, z_, w_ = qq[good].T
-            iy[pick[good]] = np.arctan2(2 * (w_ * z_ + x_ * y_), 1 - 2 * (y_ * y_ + z_ * z_))
+            pick = pick[ok[b[pick]]]
+            Rm = Rotation.from_quat(q[b[pick]]).as_matrix()
+            iy[pick] = np.arctan2(Rm[:, 1, 0], Rm[:, 0, 0])
+            iR[pick] = Rm.reshape(-1, 9)
     return NavInputs(
         t0,
         origin,
@@ -182,6 +186,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         gt,
         mg,
         iy,
+        iR,
         bool(np.isfinite(speed).any()),
         bool(np.isfinite(steer).any()) and cfg.filter.use_steering,
         bool(gmask.any()),

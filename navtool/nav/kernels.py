@@ -31,8 +31,9 @@ except ImportError:  # pragma: no cover
 NX = 26
 NS = 38  # packed state length
 # measurement kinds, in FilterRun order
-# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt
-GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT = 0, 1, 2, 3, 4, 5
+# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc
+GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC = 0, 1, 2, 3, 4, 5, 6
+NK = 7
 
 
 @njit(cache=True)
@@ -165,6 +166,14 @@ def _inv_small(S):
     m = S.shape[0]
     if m == 1:
         return np.full((1, 1), 1.0 / S[0, 0])
+    if m == 2:
+        det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
+        if det > 0.0:
+            out = np.empty((2, 2))
+            out[0, 0] = S[1, 1] / det
+            out[1, 1] = S[0, 0] / det
+            out[0, 1] = out[1, 0] = -S[0, 1] / det
+            return out
     if m == 3:
         a, b, c = S[0, 0], S[0, 1], S[0, 2]
         d, e, f = S[1, 1], S[1, 2], S[2, 2]
@@ -255,6 +264,7 @@ def forward(
     gdt,
     mag,
     imu_yaw,
+    imu_R,
     gp,
     Om,
     q1,
@@ -269,7 +279,8 @@ def forward(
     flags,
 ):
     """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
-    ZUPT σ, orientation σ²); flags = (has_steering, use_wheel_yaw_rate, use_orientation)."""
+    ZUPT σ, orientation σ²); flags = (has_steering, use_wheel_yaw_rate, orientation mode:
+    0 off, 1 yaw, 2 full attitude)."""
     m = len(T)
     x_pred = np.zeros((m + 1, NS))
     x_post = np.zeros((m + 1, NS))
@@ -277,9 +288,9 @@ def forward(
     P_post = np.zeros((m + 1, NX, NX))
     As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
     omega = np.zeros((m + 1, 3))
-    nis = np.full((m + 1, 6, 2), np.nan)
-    counts = np.zeros((6, 3), np.int64)  # used, rejected, disturbed
-    streak = np.zeros(6, np.int64)
+    nis = np.full((m + 1, NK, 2), np.nan)
+    counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
+    streak = np.zeros(NK, np.int64)
     rej_gnss = np.zeros(m + 1, np.bool_)
     x = x0.copy()
     P = P0.copy()
@@ -288,7 +299,7 @@ def forward(
     P_pred[0] = P
     P_post[0] = P
     mag_incl = np.nan
-    has_steer, use_yaw, use_orient = flags[0], flags[1], flags[2]
+    has_steer, use_yaw, orient = flags[0] != 0, flags[1] != 0, flags[2]
     for j in range(1, m + 1):
         F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
         Tj = T[j - 1]
@@ -341,28 +352,36 @@ def forward(
             if not ok:
                 rej_gnss[j] = True
         if not math.isnan(speed[j]) and not static[j - 1]:
-            R = x[6:15].reshape(3, 3).copy()
-            Rvb = x[23:32].reshape(3, 3).copy()
-            k = x[21]
-            lb = Rvb.T @ (-x[32:35])  # IMU → rear axle, body frame
-            Rbn = R.T
-            v_rear = x[3:6] + R @ cross(om_b, lb)
-            vv = Rvb @ (Rbn @ v_rear)
-            H = np.zeros((3, NX))
-            A = Rvb @ Rbn
-            H[:, 3:6] = A
-            H[:, 6:9] = A @ skew(v_rear)
-            H[:, 12:15] = Rvb @ skew(lb)
-            H[:, 17:20] = -skew(vv)
-            H[:, 20:23] = -Rvb @ skew(om_b) @ Rvb.T
-            H[0, :] *= k
-            H[0, 15] = vv[0]
-            r = np.array([speed[j] - k * vv[0], -vv[1], -vv[2]])
-            Rm = np.zeros((3, 3))
-            Rm[0, 0] = sig[0] ** 2
-            Rm[1, 1] = sig[1] ** 2
-            Rm[2, 2] = sig[1] ** 2
-            P, _ = update(x, P, r, H, Rm, gate, streak, WHEEL, nis, j, counts, False)
+            # wheel speed (forward) and the non-holonomic constraint (no lateral/vertical
+            # velocity at the rear axle) are gated apart: a skid-steer turn or a wrong lever arm
+            # violates the constraint without making the speed wrong
+            for part in range(2):
+                R = x[6:15].reshape(3, 3).copy()
+                Rvb = x[23:32].reshape(3, 3).copy()
+                k = x[21]
+                lb = Rvb.T @ (-x[32:35])  # IMU → rear axle, body frame
+                Rbn = R.T
+                v_rear = x[3:6] + R @ cross(om_b, lb)
+                vv = Rvb @ (Rbn @ v_rear)
+                H3 = np.zeros((3, NX))
+                A = Rvb @ Rbn
+                H3[:, 3:6] = A
+                H3[:, 6:9] = A @ skew(v_rear)
+                H3[:, 12:15] = Rvb @ skew(lb)
+                H3[:, 17:20] = -skew(vv)
+                H3[:, 20:23] = -Rvb @ skew(om_b) @ Rvb.T
+                if part == 0:
+                    H = np.ascontiguousarray(H3[0:1, :]) * k
+                    H[0, 15] = vv[0]
+                    r = np.array([speed[j] - k * vv[0]])
+                    Rm = np.full((1, 1), sig[0] ** 2)
+                    P, _ = update(x, P, r, H, Rm, gate, streak, WHEEL, nis, j, counts, False)
+                else:
+                    H = np.ascontiguousarray(H3[1:3, :])
+                    r = np.array([-vv[1], -vv[2]])
+                    Rm = np.zeros((2, 2))
+                    Rm[0, 0] = Rm[1, 1] = sig[1] ** 2
+                    P, _ = update(x, P, r, H, Rm, gate, streak, NHC, nis, j, counts, False)
             steer_ok = has_steer and not math.isnan(steer[j])
             if steer_ok or (use_yaw and not math.isnan(yaw_rate[j])):
                 Rvb = x[23:32].reshape(3, 3).copy()
@@ -407,7 +426,7 @@ def forward(
                 P, _ = update(
                     x, P, r, H, np.full((1, 1), sig[4]), gate, streak, MAG, nis, j, counts, False
                 )
-        elif use_orient and not math.isnan(imu_yaw[j]):
+        elif orient == 1 and not math.isnan(imu_yaw[j]):
             yaw = math.atan2(x[9], x[6])  # R[1,0], R[0,0]
             H = np.zeros((1, NX))
             H[0, 8] = 1.0
@@ -415,6 +434,16 @@ def forward(
             P, _ = update(
                 x, P, r, H, np.full((1, 1), sig[6]), gate, streak, ORIENT, nis, j, counts, False
             )
+        elif orient == 2 and not math.isnan(imu_R[j, 0]):
+            # R_meas = exp(δθ) R̂ (left perturbation, as ``inject``): r = log(R_meas R̂ᵀ)
+            R = x[6:15].reshape(3, 3).copy()
+            r = log3(imu_R[j].reshape(3, 3) @ R.T)
+            H = np.zeros((3, NX))
+            Rm = np.zeros((3, 3))
+            for i in range(3):
+                H[i, 6 + i] = 1.0
+                Rm[i, i] = sig[6]
+            P, _ = update(x, P, r, H, Rm, gate, streak, ORIENT, nis, j, counts, False)
         x_post[j] = x
         P_post[j] = P
     return x_pred, x_post, P_pred, P_post, As, omega, nis, counts, rej_gnss

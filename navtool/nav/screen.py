@@ -1,0 +1,172 @@
+"""Checks of each aiding source against the gyro before the filter trusts it.
+
+A real log brings sensors that do not say what the configuration assumes: an uncalibrated
+magnetometer, the yaw rate of a skid-steer robot's wheel odometry, a steering angle with
+another sign or ratio, a device orientation that is just the integrated raw gyro. Each check
+compares the source with the gyro's rate about the vertical (bias from the standstills
+removed) and, when they disagree, leaves the source out or corrects the one parameter that
+explains the disagreement — always with a warning that says what to set instead.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from navtool.nav.config import FuseConfig
+from navtool.nav.inputs import NavInputs
+from navtool.nav.preint import Preintegrated
+
+MIN_TURN_RPS = 0.05  # epochs turning faster than this carry the yaw-rate comparisons
+MIN_EPOCHS = 20
+
+
+def vertical_rate(inp: NavInputs, pre: Preintegrated, static: np.ndarray) -> np.ndarray:
+    """(M+1,) gyro rate about the vehicle's vertical at each epoch (rad/s, the interval that
+    ends there; NaN at epoch 0), bias at standstill removed. The vertical is the mean
+    specific force's direction, so the IMU's mounting does not matter."""
+    up = inp.accel.mean(axis=0)
+    up = up / max(np.linalg.norm(up), 1e-9)
+    w = pre.gyro_mean @ up
+    if static.any():
+        w = w - float(np.mean(w[static]))
+    return np.r_[np.nan, w]
+
+
+def screen_magnetometer(
+    inp: NavInputs, calib, warnings: list[str], max_spread_pct: float = 5.0
+) -> None:
+    """An uncalibrated magnetometer whose field norm wanders by more than a few percent over
+    the log (hard/soft iron larger than the field's own variation) gives no usable heading:
+    it is left out, with a warning, rather than pulling the filter."""
+    if not inp.has_mag:
+        return
+    m = inp.mag[np.isfinite(inp.mag[:, 0])]
+    n = np.linalg.norm(m, axis=1)
+    spread = float(np.std(n) / np.mean(n) * 100)
+    if spread > max_spread_pct and (calib is None or "mag" not in calib.sections):
+        inp.mag = np.full_like(inp.mag, np.nan)
+        inp.has_mag = False
+        warnings.append(
+            f"magnetometer field norm varies by {spread:.1f} % over the log: "
+            "uncalibrated (hard/soft iron); not used for heading — run "
+            "'navtool calibrate mag' and fuse with --calib"
+        )
+
+
+def screen_wheel_yaw_rate(
+    inp: NavInputs, cfg: FuseConfig, w_vert: np.ndarray, warnings: list[str], topic: str
+) -> None:
+    """The yaw rate a wheel-odometry message reports (nav_msgs/Odometry, Twist) is left out
+    when it is not the gyro's: skid-steer robots report 1.5–3× the true rate (the wheels slip
+    sideways in every turn), and a wrong track width scales it."""
+    if not cfg.filter.use_wheel_yaw_rate or inp.has_steering:
+        return
+    yr = inp.yaw_rate
+    sel = np.isfinite(yr) & np.isfinite(w_vert) & (np.abs(w_vert) > MIN_TURN_RPS)
+    if sel.sum() < MIN_EPOCHS:
+        return
+    a, b = yr[sel], w_vert[sel]
+    slope = float(a @ b / (b @ b))
+    corr = float(np.corrcoef(a, b)[0, 1])
+    if corr >= 0.8 and 0.8 <= slope <= 1.25:
+        return
+    inp.yaw_rate = np.full_like(yr, np.nan)
+    warnings.append(
+        f"{topic}: the wheel odometry's yaw rate is {slope:.2f}× the gyro's (correlation "
+        f"{corr:.2f} over {int(sel.sum())} turning epochs): skid steer or a wrong track width; "
+        "not used (wheel speed still is)"
+    )
+
+
+def screen_steering(
+    inp: NavInputs, cfg: FuseConfig, w_vert: np.ndarray, warnings: list[str], topic: str
+) -> None:
+    """The bicycle model's yaw rate v/L·tan(δ) against the gyro: the least-squares effective
+    wheelbase L' = Σ(u²)/Σ(u·ω), u = v·tan(δ). A sign flip (steering positive to the right,
+    not REP-103's left) is corrected; L' more than 10 % off the configured wheelbase ×
+    steering ratio replaces it (a steering-wheel angle given as road-wheel angle shows as
+    L' ≈ ratio × L); no clear relation turns the model off. Each with a warning."""
+    if not inp.has_steering:
+        return
+    u = inp.speed * np.tan(inp.steer)
+    sel = (
+        np.isfinite(u)
+        & np.isfinite(w_vert)
+        & (np.abs(w_vert) > MIN_TURN_RPS)
+        & (np.abs(inp.speed) > 0.5)
+    )
+    if sel.sum() < MIN_EPOCHS:
+        return
+    a, b = u[sel], w_vert[sel]
+    corr = float(np.corrcoef(a, b)[0, 1])
+    L = cfg.vehicle.wheelbase_m
+    if abs(corr) < 0.8:
+        inp.has_steering = False
+        warnings.append(
+            f"{topic}: the steering angle does not follow the gyro's yaw rate (correlation "
+            f"{corr:.2f} over {int(sel.sum())} turning epochs): bicycle model not used; check "
+            "the steering field and its units"
+        )
+        return
+    if corr < 0:
+        inp.steer = -inp.steer
+        a = -a
+        warnings.append(
+            f"{topic}: the steering angle turns the vehicle the wrong way (positive = right; "
+            f"correlation with the gyro {corr:.2f}): sign flipped to REP-103's positive left; "
+            "give the mapping a scale of -1 to silence this"
+        )
+    L_eff = float(a @ a / (a @ b))
+    if abs(L_eff / L - 1.0) > 0.1:
+        inp.steer = np.arctan(np.tan(inp.steer) * L / L_eff)  # keeps tan(δ)/L consistent
+        warnings.append(
+            f"{topic}: steering and gyro imply an effective wheelbase of {L_eff:.2f} m (with "
+            f"steering_ratio {cfg.vehicle.steering_ratio:g}), not the configured {L:.2f} m: "
+            "steering rescaled to match; check [vehicle] wheelbase_m and steering_ratio (a "
+            "steering-wheel angle needs the ratio, ~15 on cars)"
+        )
+
+
+def screen_orientation(
+    inp: NavInputs,
+    cfg: FuseConfig,
+    static: np.ndarray,
+    quat: np.ndarray | None,
+    warnings: list[str],
+    topic: str,
+    max_drift_dps: float = 0.2,
+) -> FuseConfig:
+    """Resolve ``imu_orientation = "auto"``: the device's yaw is used only when there is
+    neither magnetometer nor GNSS, and only if it holds still at standstill. An AHRS without
+    magnetometer that integrates the raw gyro turns at the gyro's bias (degrees per second on
+    cheap devices) while the vehicle stands: that is no absolute heading."""
+    mode = cfg.filter.imu_orientation
+    if mode != "auto":
+        return cfg
+    if inp.has_mag or inp.has_gnss or not np.isfinite(inp.imu_yaw).any() or quat is None:
+        return cfg.with_filter(imu_orientation="off")
+    b = inp.bounds
+    js = np.nonzero(static)[0]
+    if len(js):
+        q0, q1 = quat[b[js]], quat[b[js + 1]]
+        ok = np.all(np.isfinite(q0), axis=1) & np.all(np.isfinite(q1), axis=1)
+        if ok.any():
+            x, y, z, w = q0[ok].T
+            y0 = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            x, y, z, w = q1[ok].T
+            y1 = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+            dyaw = np.angle(np.exp(1j * (y1 - y0)))
+            T = inp.t_ep[js + 1][ok] - inp.t_ep[js][ok]
+            if T.sum() >= 1.0:
+                rate = float(np.degrees(dyaw.sum() / T.sum()))
+                if abs(rate) > max_drift_dps:
+                    warnings.append(
+                        f"{topic}: the IMU's own orientation turns {rate:+.2f}°/s while the "
+                        f"vehicle stands ({T.sum():.1f} s): it integrates the raw gyro bias "
+                        "and is no absolute heading; not used (set [filter] "
+                        'imu_orientation = "yaw" or "full" to fuse it anyway)'
+                    )
+                    return cfg.with_filter(imu_orientation="off")
+    return replace(cfg, filter=replace(cfg.filter, imu_orientation="yaw"))
