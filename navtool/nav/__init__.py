@@ -142,19 +142,23 @@ def fuse(
         ekf = Ekf(cfg, inp, pre, lin_a, lin_g)
         run = ekf.run(x0, P0, static)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
-    if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:
-        # the gate refuses the GNSS: the IMU is worse than its noise model says (typically an
-        # uncalibrated device: scale and cross-axis errors the states do not model). Rerun with
-        # a loose model and keep it if the fixes are then consistent.
+    med = _gnss_nis_median(run)
+    if (g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10) or med > 1.6:
+        # the fixes disagree with the filter far beyond their covariance (median NIS/3 over
+        # twice χ²₃'s 0.79), or the gate refuses them: the IMU is worse than its noise model
+        # says (typically an uncalibrated device: scale and cross-axis errors the states do
+        # not model). Rerun with a loose model and keep it if the fixes are then consistent.
         loose = replace(cfg, noise=_loosened(cfg.noise))
         ekf2 = Ekf(loose, inp, pre, lin_a, lin_g)
         run2 = ekf2.run(x0, P0, static)
-        r2 = run2.counts["gnss"]["rejected"]
-        if r2 < 0.5 * g_rej:
+        r2, med2 = run2.counts["gnss"]["rejected"], _gnss_nis_median(run2)
+        if r2 < 0.5 * g_rej or (med2 < 0.7 * med and r2 <= g_rej):
             warnings.append(
-                f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected with the "
-                f"{'calibration' if has_noise_cal else 'default'} noise model: the IMU is worse "
-                f"than it says (uncalibrated?); fused with a 5–20× looser model ({r2} rejected)"
+                f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected and their median "
+                f"normalized innovation was {med:.1f} (χ² expects 0.8) with the "
+                f"{'calibration' if has_noise_cal else 'default'} noise model: the IMU is "
+                f"worse than it says (uncalibrated?); fused with a 5–20× looser model "
+                f"({r2} rejected, {med2:.1f})"
             )
             ekf, run = ekf2, run2
     l_imu = ekf.l_imu
@@ -274,6 +278,12 @@ def _declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
         return cfg.with_filter(magnetic_declination_deg=float(d))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
+
+
+def _gnss_nis_median(run) -> float:
+    """Median NIS/3 of the GNSS fixes (accepted or not); 0 with fewer than 20 fixes."""
+    n = run.nis.get("gnss")
+    return float(np.median(n[:, 1])) if n is not None and len(n) >= 20 else 0.0
 
 
 # median of χ²_m / m, the NIS normalization the filter stores

@@ -116,6 +116,7 @@ def initialize(
     w = inp.gyro[:last].mean(axis=0)
     R0 = _tilt(f)  # yaw 0
     source = "none (map frame = start frame)"
+    course_sig = np.radians(3.0)
     yaw = 0.0
     mag_ok = np.isfinite(inp.mag[:, 0])
     if inp.has_mag and mag_ok.any():
@@ -133,9 +134,9 @@ def initialize(
         yaw = float(wrap(inp.imu_yaw[j] - dyaw))
         source = "IMU orientation"
     if inp.has_gnss:
-        c = _gnss_course(inp, pre, R0)
+        c = _gnss_course(inp, pre, R0, static)
         if c is not None and source != "magnetometer":
-            yaw, source = c, "GNSS course"
+            (yaw, course_sig), source = c, "GNSS course"
     R = _rz(yaw) @ R0
     Om = earth_rate_n(inp.origin)
     bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
@@ -175,7 +176,7 @@ def initialize(
     tilt_sig = np.radians(0.5 if not moving_start else 3.0)
     yaw_sig = {
         "magnetometer": np.radians(10.0),
-        "GNSS course": np.radians(3.0),
+        "GNSS course": course_sig,
         "IMU orientation": np.radians(
             30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
         ),
@@ -214,23 +215,48 @@ def _euler(R: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
-def _gnss_course(inp: NavInputs, pre: Preintegrated, R0: np.ndarray) -> float | None:
-    """Heading at the start from the first straight GNSS displacement, carried back by the
-    gyro's yaw increments (offline: the whole log is known)."""
+def _gnss_course(
+    inp: NavInputs, pre: Preintegrated, R0: np.ndarray, static: np.ndarray
+) -> tuple[float, float] | None:
+    """Heading at the start and its σ (rad) from the GNSS track, carried back by the gyro's
+    yaw increments (offline: the whole log is known).
+
+    Every chord between consecutive fixes while moving gives the heading at its mid-time
+    (exact on a constant-rate turn). The chords of the first minute of motion are combined
+    as a circular mean weighted by length², and the σ comes from their own scatter, not from
+    the receiver's covariance: GNSS errors are correlated over seconds, so consecutive fixes
+    agree far better than their σ says (the NEU car's 2.5 m fixes give 1 m chords within
+    ±5°), while white scatter shows as spread. Chords at standstill are skipped, so a
+    standing car's scatter never passes for a course. Returned when the σ is below 10°."""
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
-    if len(j) < 3:
+    if len(j) < 4:
         return None
-    # yaw increments of the body about the local vertical, per interval
     dyaw = np.r_[0.0, np.cumsum((pre.gyro_mean @ R0.T)[:, 2] * pre.T)]
-    for a, b in zip(j[:-2], j[2:]):
-        d = inp.gnss_z[b] - inp.gnss_z[a]
-        dist = np.hypot(d[0], d[1])
-        dt = inp.t_ep[b] - inp.t_ep[a]
-        if dist < 3 or dt > 4 or dist / dt < 1.5:
-            continue
-        if abs(dyaw[b] - dyaw[a]) > np.radians(45):
-            # in a mild turn the chord's direction is the heading at mid-time; not in a hard one
-            continue
-        course = np.arctan2(d[1], d[0])
-        return float(wrap(course - 0.5 * (dyaw[a] + dyaw[b])))
-    return None
+    # intervals at standstill up to each epoch: a chord spanning one is skipped
+    st = np.r_[0, np.cumsum(static.astype(int))]
+    a, b = j[:-1], j[1:]
+    dt = inp.t_ep[b] - inp.t_ep[a]
+    d = inp.gnss_z[b] - inp.gnss_z[a]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    ok = (
+        (dist >= 0.5)
+        & (dist / np.maximum(dt, 1e-9) >= 0.5)
+        & (dt <= 5.0)
+        & (np.abs(dyaw[b] - dyaw[a]) <= np.radians(45))
+        & (st[b] == st[a])
+    )
+    if ok.sum() < 3:
+        return None
+    ok &= inp.t_ep[a] <= inp.t_ep[a[ok][0]] + 60.0
+    psi0 = np.arctan2(d[ok, 1], d[ok, 0]) - 0.5 * (dyaw[a[ok]] + dyaw[b[ok]])
+    w = dist[ok] ** 2
+    mean = np.angle(np.sum(w * np.exp(1j * psi0)))
+    resid = np.angle(np.exp(1j * (psi0 - mean)))
+    n_eff = w.sum() ** 2 / np.sum(w**2)
+    if n_eff < 3:
+        return None
+    spread = np.sqrt(np.sum(w * resid**2) / w.sum())
+    sigma = spread / np.sqrt(n_eff - 1) + np.radians(1.0)
+    if sigma > np.radians(10.0):
+        return None
+    return float(wrap(mean)), float(sigma)

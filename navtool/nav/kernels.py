@@ -306,6 +306,15 @@ def forward(
         A = f_block(F)
         P = propagate_cov(P, A) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         As[j - 1] = A
+        if streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
+            # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
+            # initial heading, a long outage). Position, velocity and heading are re-opened
+            # (as process noise of this interval, so the smoother stays consistent) and the
+            # fix re-anchors them instead of being forced on an overconfident state.
+            for i in range(3):
+                P[i, i] += gcov[j, i, i] + 25.0
+                P[3 + i, 3 + i] += 4.0
+            P[8, 8] += math.radians(30.0) ** 2
         x_pred[j] = x
         P_pred[j] = P
         b = bounds[j]
