@@ -390,3 +390,105 @@ def test_device_orientation_fused_when_asked_and_screened_when_it_drifts():
     res = fuse(replace(bare, imu=replace(rec.imu, quat_nb_xyzw=drift.as_quat())))
     assert any("orientation turns +1.0" in w for w in res.warnings)
     assert res.counts["orientation"]["used"] == 0
+
+
+def _as_other_stack_ros2_bag(rec, path, wheelbase_m):
+    """``rec`` re-recorded the way another stack would: a ROS 2 sqlite3 bag with Imu (frame
+    imu_link, orientation unknown), NavSatFix (covariance known) and nav_msgs/Odometry whose
+    twist carries speed and yaw rate (no steering angle); no magnetometer."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+
+    def hdr(t, fr):
+        return T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9), frame_id=fr
+        )
+
+    V3, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
+    q0 = Q(x=0.0, y=0.0, z=0.0, w=1.0)
+    msgs = []
+    imu = rec.imu
+    for t, a, g in zip(imu.t_ns.tolist(), imu.accel_b_mps2, imu.gyro_b_rps):
+        m = T["sensor_msgs/msg/Imu"](
+            header=hdr(t, "imu_link"),
+            orientation=q0,
+            orientation_covariance=np.r_[-1.0, np.zeros(8)],
+            angular_velocity=V3(x=g[0], y=g[1], z=g[2]),
+            angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=V3(x=a[0], y=a[1], z=a[2]),
+            linear_acceleration_covariance=np.zeros(9),
+        )
+        msgs.append((t, 0, m, "sensor_msgs/msg/Imu"))
+    g = rec.gnss
+    for i, t in enumerate(g.t_ns.tolist()):
+        st = T["sensor_msgs/msg/NavSatStatus"](status=0 if g.has_fix[i] else -1, service=1)
+        m = T["sensor_msgs/msg/NavSatFix"](
+            header=hdr(t, "gps"),
+            status=st,
+            latitude=float(g.lat_deg[i]),
+            longitude=float(g.lon_deg[i]),
+            altitude=float(g.alt_m[i]),
+            position_covariance=np.nan_to_num(np.asarray(g.pos_cov_m2[i])).reshape(9),
+            position_covariance_type=3,
+        )
+        msgs.append((t, 1, m, "sensor_msgs/msg/NavSatFix"))
+    w = rec.wheel
+    yaw_rate = w.speed_mps / wheelbase_m * np.tan(w.steering_rad)
+    G = "geometry_msgs/msg/"
+    for i, t in enumerate(w.t_ns.tolist()):
+        pose = T[G + "Pose"](position=T[G + "Point"](x=0.0, y=0.0, z=0.0), orientation=q0)
+        tw = T[G + "Twist"](
+            linear=V3(x=float(w.speed_mps[i]), y=0.0, z=0.0),
+            angular=V3(x=0.0, y=0.0, z=float(yaw_rate[i])),
+        )
+        m = T["nav_msgs/msg/Odometry"](
+            header=hdr(t, "odom"),
+            child_frame_id="base_link",
+            pose=T[G + "PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=T[G + "TwistWithCovariance"](twist=tw, covariance=np.zeros(36)),
+        )
+        msgs.append((t, 2, m, "nav_msgs/msg/Odometry"))
+    msgs.sort(key=lambda x: x[0])
+    with Writer(path, version=8) as wr:
+        conns = [
+            wr.add_connection("/sensors/imu", "sensor_msgs/msg/Imu", typestore=ts),
+            wr.add_connection("/gps/fix", "sensor_msgs/msg/NavSatFix", typestore=ts),
+            wr.add_connection("/odom", "nav_msgs/msg/Odometry", typestore=ts),
+        ]
+        for t, c, m, ty in msgs:
+            wr.write(conns[c], t, ts.serialize_cdr(m, ty))
+
+
+def test_other_vehicle_other_recorder_ros2_bag(cli, tmp_path):
+    """Another car (3.0 m wheelbase, IMU at 200 Hz, lever arms and mounting far from the
+    defaults) recorded by another stack (ROS 2 db3, NavSatFix, Odometry yaw rate, no
+    magnetometer, standing 20 s before it drives): `navtool fuse` on the bag as it is, only
+    --wheelbase given. Heading comes from the GNSS course (the standing car's scatter must not
+    pass for one), and the solution is as good as on our own recording."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.io.results import read_fused
+    from navtool.sim.profiles import Vehicle
+
+    veh = Vehicle(
+        wheelbase_m=3.0,
+        imu_lever_m=(0.8, -0.2, 0.6),
+        gnss_lever_m=(1.5, 0.3, 1.7),
+        imu_mounting_rpy_deg=(0.5, -1.0, 2.0),
+    )
+    rec = simulate("drive", seed=4, duration_s=240, n_outages=1, vehicle=veh, imu_rate_hz=200)
+    bag = tmp_path / "other_bag"
+    _as_other_stack_ros2_bag(rec, bag, 3.0)
+    out = tmp_path / "f.mcap"
+    r = cli("fuse", bag, "-o", out, "--wheelbase", "3.0")
+    assert r.code == 0, r.err
+    assert "initial heading from GNSS course" in r.out
+    assert "rejected" not in r.err and "looser" not in r.err  # no degraded-mode warnings
+    fused = read_fused(out)
+    sol = fused.solutions["fused"]
+    # the bag has no origin record: fuse took the first fix; compare in the truth's frame
+    pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, fused.origin), rec.origin)
+    e = np.hypot(*_truth_err(rec, replace(sol, pos_n_m=pos))[:, :2].T)
+    assert np.median(e) < 0.5 and np.max(e) < 3.0

@@ -251,6 +251,12 @@ def _gnss_course(
     psi0 = np.arctan2(d[ok, 1], d[ok, 0]) - 0.5 * (dyaw[a[ok]] + dyaw[b[ok]])
     w = dist[ok] ** 2
     mean = np.angle(np.sum(w * np.exp(1j * psi0)))
+    for _ in range(2):  # multipath jumps make wild chords: drop them against the median spread
+        resid = np.angle(np.exp(1j * (psi0 - mean)))
+        mad = 1.4826 * np.median(np.abs(resid))
+        keep = np.abs(resid) <= max(3.0 * mad, np.radians(5.0))
+        psi0, w = psi0[keep], w[keep]
+        mean = np.angle(np.sum(w * np.exp(1j * psi0)))
     resid = np.angle(np.exp(1j * (psi0 - mean)))
     n_eff = w.sum() ** 2 / np.sum(w**2)
     if n_eff < 3:
