@@ -492,3 +492,27 @@ def test_other_vehicle_other_recorder_ros2_bag(cli, tmp_path):
     pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, fused.origin), rec.origin)
     e = np.hypot(*_truth_err(rec, replace(sol, pos_n_m=pos))[:, :2].T)
     assert np.median(e) < 0.5 and np.max(e) < 3.0
+
+
+@pytest.mark.parametrize("rpy", [(180.0, 0.0, 0.0), (90.0, 0.0, -90.0)])
+def test_imu_mounted_upside_down_or_on_its_side(rpy):
+    """An FRD/NED driver's IMU (upside down in FLU terms) or one on its side, with the default
+    (level) mounting prior: the mounting is measured from the log (warning) and the solution is
+    as good as with a level IMU."""
+    from navtool.sim.profiles import Vehicle
+
+    level = simulate("drive", seed=3, duration_s=300, n_outages=1)
+    e0 = np.hypot(*_truth_err(level, fuse(level).solutions["fused"])[:, :2].T)
+    rec = simulate(
+        "drive", seed=3, duration_s=300, n_outages=1, vehicle=Vehicle(imu_mounting_rpy_deg=rpy)
+    )
+    res = fuse(rec)
+    assert any("the IMU is mounted" in w for w in res.warnings)
+    from scipy.spatial.transform import Rotation
+
+    est = Rotation.from_euler("xyz", res.states["mounting_rpy_rad"][-1])
+    true = Rotation.from_euler("xyz", rpy, degrees=True)
+    assert np.degrees((est * true.inv()).magnitude()) < 2.0
+    e = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    assert np.median(e) < 1.6 * np.median(e0) + 0.05
+    assert np.max(e) < 2.0 * np.max(e0) + 0.5

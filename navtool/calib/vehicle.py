@@ -66,7 +66,7 @@ def mounting(rec: Recording) -> dict:
         )
     tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
     v = np.interp(t, tw, rec.wheel.speed_mps)
-    still = np.abs(v) < 1e-3
+    still = np.abs(v) < 0.02  # wheel odometry noise at standstill is a few mm/s
     if still.sum() < 100:
         raise CalibrationError("mounting: no standstill of ≥ 1 s (wheel speed 0) in the log")
     f = a[still].mean(axis=0)
@@ -75,8 +75,9 @@ def mounting(rec: Recording) -> dict:
     r_tilt = Rotation.from_euler("xy", [roll, pitch])  # IMU axes → level frame
     lev = r_tilt.apply(a)
     acc = np.gradient(v, t)
-    g = np.array(imu.gyro_b_rps)
-    straight = (np.abs(acc) > 0.5) & (np.abs(g[:, 2]) < 0.02) & (v > 1)
+    yaw_rate = r_tilt.apply(np.array(imu.gyro_b_rps))[:, 2]  # about the vertical, any mounting
+    yaw_rate -= yaw_rate[still].mean()  # an uncalibrated gyro's bias
+    straight = (np.abs(acc) > 0.5) & (np.abs(yaw_rate) < 0.02) & (v > 1)
     if straight.sum() < 100:
         raise CalibrationError(
             "mounting: no straight acceleration or braking (> 0.5 m/s²) found to observe the yaw"

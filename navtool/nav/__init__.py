@@ -18,6 +18,7 @@ from navtool.nav.inputs import prepare
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
     screen_magnetometer,
+    screen_mounting,
     screen_orientation,
     screen_steering,
     screen_wheel_yaw_rate,
@@ -63,6 +64,8 @@ def fuse(
     cfg = cfg or FuseConfig()
     warnings: list[str] = []
     rec, offset = _gnss_clock(rec, cfg, warnings)
+    if rec.imu is not None and len(rec.imu) >= 100:
+        cfg = screen_mounting(rec, cfg, calib, warnings)
     inp = prepare(rec, cfg, calib)
     screen_magnetometer(inp, calib, warnings)
     cfg = _declination(cfg, inp, warnings)

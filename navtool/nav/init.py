@@ -11,13 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from navtool.geodesy import earth_rate_n
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import BA, BG, K_, LA, LI, M_, NX, P_, S_, TH, V_, State
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
-from navtool.nav.so3 import exp, wrap
+from navtool.nav.so3 import wrap
 
 
 @dataclass
@@ -99,7 +100,7 @@ def initialize(
 ) -> tuple[State, np.ndarray, InitInfo]:
     n = cfg.noise
     v = cfg.vehicle
-    Rvb = exp(np.radians(np.asarray(v.imu_mounting_rpy_deg, float)))
+    Rvb = Rotation.from_euler("xyz", v.imu_mounting_rpy_deg, degrees=True).as_matrix()
     if calib_state and calib_state.get("mounting") is not None:
         Rvb = calib_state["mounting"]
     k0 = calib_state.get("odo_scale", 1.0) if calib_state else 1.0

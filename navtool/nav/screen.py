@@ -170,3 +170,44 @@ def screen_orientation(
                     )
                     return cfg.with_filter(imu_orientation="off")
     return replace(cfg, filter=replace(cfg.filter, imu_orientation="yaw"))
+
+
+def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseConfig:
+    """The filter refines the IMU→vehicle rotation from its prior by a few degrees; it cannot
+    turn an IMU mounted upside down (FRD/NED drivers), on its side or facing backwards. The
+    mounting is measured from the log itself (gravity at standstill, the direction of the
+    forward acceleration while driving straight: ``navtool.calib.vehicle.mounting``); when it
+    is more than 10° from the prior, it replaces the prior, with a warning."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.calib.vehicle import mounting
+    from navtool.errors import NavtoolError
+
+    if calib is not None and "mounting" in getattr(calib, "sections", {}):
+        return cfg
+    prior = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
+    try:
+        est = Rotation.from_quat(mounting(rec)["rotation_xyzw"])
+        what = "gravity at standstill and the forward acceleration"
+    except (NavtoolError, ValueError, IndexError):
+        # no standstill or no straight acceleration: at least put the vertical right
+        a = np.asarray(rec.imu.accel_b_mps2)
+        f = a.mean(axis=0)
+        up_prior = prior.inv().apply([0.0, 0.0, 1.0])
+        if np.degrees(np.arccos(np.clip(f @ up_prior / np.linalg.norm(f), -1, 1))) < 30:
+            return cfg
+        roll = np.arctan2(f[1], f[2])
+        pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
+        est = Rotation.from_euler("xy", [roll, pitch])
+        what = "the mean specific force (forward axis assumed the IMU's x)"
+    off = float(np.degrees((est * prior.inv()).magnitude()))
+    if off <= 10.0:
+        return cfg
+    rpy = np.degrees(est.as_euler("xyz"))
+    warnings.append(
+        f"{rec.imu.topic or 'imu'}: the IMU is mounted {off:.0f}° from the configured "
+        f"mounting (from {what}): using roll/pitch/yaw ({rpy[0]:.1f}, {rpy[1]:.1f}, "
+        f"{rpy[2]:.1f})°; set [vehicle] imu_mounting_rpy_deg or run 'navtool calibrate "
+        "mounting'"
+    )
+    return cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy))
