@@ -516,3 +516,30 @@ def test_imu_mounted_upside_down_or_on_its_side(rpy):
     e = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
     assert np.median(e) < 1.6 * np.median(e0) + 0.05
     assert np.max(e) < 2.0 * np.max(e0) + 0.5
+
+
+@pytest.mark.parametrize(
+    "what, match",
+    [("accel_g", "look like g"), ("gyro_deg", "deg/s"), ("speed_mph", "mph")],
+)
+def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
+    """A stream in the wrong unit (accelerometer in g; gyro in deg/s on a drive whose yaw
+    rates stay below 10 rad/s even in deg/s; wheel speed in mph, plausible m/s on its own)
+    is an error naming the topic and the mapping fix, not a cascade of rejected
+    measurements."""
+    rec = simulate("drive", seed=3, duration_s=200, n_outages=0)
+    if what == "accel_g":
+        rec = replace(rec, imu=replace(rec.imu, accel_b_mps2=rec.imu.accel_b_mps2 / 9.80665))
+    elif what == "gyro_deg":
+        rec = replace(rec, imu=replace(rec.imu, gyro_b_rps=np.degrees(rec.imu.gyro_b_rps)))
+        assert np.percentile(np.abs(rec.imu.gyro_b_rps), 99) < 10.0  # the plain check misses it
+    else:
+        rec = replace(rec, wheel=replace(rec.wheel, speed_mps=rec.wheel.speed_mps / 0.44704))
+        assert rec.wheel.speed_mps.max() < 70  # looks like plausible m/s on its own
+    with pytest.raises(DataError, match=match):
+        fuse(rec)
+    path = tmp_path / "bad.mcap"
+    write_recording(rec, path)
+    r = cli("fuse", path, "-o", tmp_path / "f.mcap")
+    assert r.code == 2 and match in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1

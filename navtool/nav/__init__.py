@@ -17,6 +17,7 @@ from navtool.nav.init import initialize, measured_noise, static_intervals
 from navtool.nav.inputs import prepare
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
+    check_wheel_speed_scale,
     screen_magnetometer,
     screen_mounting,
     screen_orientation,
@@ -63,11 +64,14 @@ def fuse(
     """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
     cfg = cfg or FuseConfig()
     warnings: list[str] = []
+    _check_units(rec, calib, warnings)
     rec, offset = _gnss_clock(rec, cfg, warnings)
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
     inp = prepare(rec, cfg, calib)
     screen_magnetometer(inp, calib, warnings)
+    if not (calib is not None and "odometer" in calib.sections):
+        check_wheel_speed_scale(inp, (rec.wheel.topic if rec.wheel is not None else "") or "wheel")
     cfg = _declination(cfg, inp, warnings)
     if rec.gnss is not None and not inp.has_gnss:
         warnings.append(
@@ -234,6 +238,21 @@ def fuse(
     return FuseResult(
         inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings
     )
+
+
+def _check_units(rec: Recording, calib, warnings: list[str]) -> None:
+    """Units that make the fusion meaningless (accelerometer in g or mg, gyro in deg/s, wheel
+    speed in km/h) stop it with the mapping fix; the harmless ones (magnetometer scale: only
+    its direction is used; FRD axes: the mounting is measured) are warnings."""
+    from navtool.info import sanity_warnings
+
+    fatal = ("accelerometer magnitude", "gyro values", "speed reaches")
+    has_acal = calib is not None and "accel" in calib.sections
+    for w in sanity_warnings(rec):
+        if w.split(": ", 1)[-1].startswith(fatal) and not (has_acal and "accelerometer" in w):
+            raise DataError(f"{w}; fusion stopped")
+        if "gravity reads on -z" not in w:
+            warnings.append(w)
 
 
 def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):

@@ -14,6 +14,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from navtool.errors import DataError
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
@@ -70,6 +71,11 @@ def screen_wheel_yaw_rate(
     a, b = yr[sel], w_vert[sel]
     slope = float(a @ b / (b @ b))
     corr = float(np.corrcoef(a, b)[0, 1])
+    if corr > 0.8 and 45.0 < 1.0 / max(slope, 1e-9) < 70.0:
+        raise DataError(
+            f"{topic}: the gyro turns {1 / slope:.0f}× faster than the odometry's yaw rate: the "
+            "IMU's angular velocity looks like deg/s; map the unit as 'deg/s'"
+        )
     if corr >= 0.8 and 0.8 <= slope <= 1.25:
         return
     inp.yaw_rate = np.full_like(yr, np.nan)
@@ -119,6 +125,11 @@ def screen_steering(
             "give the mapping a scale of -1 to silence this"
         )
     L_eff = float(a @ a / (a @ b))
+    if 45.0 < L / L_eff < 70.0:
+        raise DataError(
+            f"{topic}: the gyro turns {L / L_eff:.0f}× faster than the steering says: the IMU's "
+            "angular velocity looks like deg/s; map the unit as 'deg/s'"
+        )
     if abs(L_eff / L - 1.0) > 0.1:
         inp.steer = np.arctan(np.tan(inp.steer) * L / L_eff)  # keeps tan(δ)/L consistent
         warnings.append(
@@ -211,3 +222,37 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
         "mounting'"
     )
     return cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy))
+
+
+def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
+    """Wheel speed against the speed between consecutive GNSS fixes: a ratio the odometer
+    scale state cannot absorb (outside 0.7–1.4: km/h is 3.6, mph 2.24, a wheel radius or
+    encoder count off) stops the fusion with the fix, instead of every wheel update being
+    refused."""
+    if not (inp.has_wheel and inp.has_gnss):
+        return
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    a, b = j[:-1], j[1:]
+    dt = inp.t_ep[b] - inp.t_ep[a]
+    v_g = np.hypot(*(inp.gnss_z[b] - inp.gnss_z[a])[:, :2].T) / np.maximum(dt, 1e-9)
+    c = np.r_[0.0, np.cumsum(np.nan_to_num(np.abs(inp.speed)))]
+    n = np.r_[0, np.cumsum(np.isfinite(inp.speed))]
+    cnt = n[b + 1] - n[a]
+    v_w = (c[b + 1] - c[a]) / np.maximum(cnt, 1)
+    ok = (v_g > 3.0) & (dt <= 2.0) & (cnt > 0)
+    if ok.sum() < 10:
+        return
+    ratio = float(np.median(v_w[ok] / v_g[ok]))
+    if 0.7 <= ratio <= 1.4:
+        return
+    hint = (
+        " (km/h? map the unit as 'km/h')"
+        if 3.3 < ratio < 3.9
+        else " (mph? map the unit as 'mph')"
+        if 2.0 < ratio < 2.5
+        else " (check the unit, wheel radius or encoder scale)"
+    )
+    raise DataError(
+        f"{topic}: wheel speed is {ratio:.2f}× the speed between GNSS fixes over "
+        f"{int(ok.sum())} intervals{hint}"
+    )
