@@ -154,5 +154,8 @@ def test_gnss_fallback_reference_excludes_outages(cli, fused, tmp_path):
     m = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert "inside GNSS outages excluded" in m["reference"]
     assert "GNSS fixes" in (tmp_path / "r" / "summary.md").read_text()
-    # 2 m-σ fixes (median radial ≈ 2.4 m) and the odd multipath outlier the filter rejected
-    assert 1.0 < m["fused"]["horizontal"]["cep50_m"] < 3.5
+    # the solutions are moved to the antenna with the estimated lever arm (true (1.0, 0, 1.5)
+    # m from base_link in the simulator), so what remains is the fixes' own noise: 2 m σ per
+    # axis, median radial 2 m·√(2 ln 2) = 2.35 m
+    assert "moved to the antenna" in m["reference"]
+    assert 2.0 < m["fused"]["horizontal"]["cep50_m"] < 2.8

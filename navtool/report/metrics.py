@@ -185,6 +185,34 @@ def rpe(pos: np.ndarray, ref: np.ndarray) -> dict:
     return out
 
 
+def _antenna_lever(log) -> np.ndarray | None:
+    """The GNSS antenna in the vehicle frame (m): the filter's final estimate from
+    ``/navtool/states``, else the configured one from the run's metadata."""
+    from navtool.io.fused_out import STATE_LABELS
+
+    st = log.states
+    if st and len(st.get("values", [])):
+        i = STATE_LABELS.index("gnss_lever_x_m")
+        v = np.asarray(st["values"])[-1]
+        if len(v) >= i + 3:
+            return v[i : i + 3].astype(float)
+    import json
+
+    try:
+        cfg = json.loads(log.meta["navtool.fuse"].get("config", "{}"))
+        return np.asarray(cfg["vehicle"]["gnss_lever_m"], float)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _at_antenna(sol: Trajectory, l_ant: np.ndarray) -> Trajectory:
+    """The solution's base_link positions moved to the antenna: p + R_nv l_ant."""
+    from dataclasses import replace
+
+    p = np.asarray(sol.pos_n_m) + Rotation.from_quat(sol.quat_nb_xyzw).apply(l_ant)
+    return replace(sol, pos_n_m=p)
+
+
 def all_metrics(log, alignment: str = "none") -> dict:
     ref = log.reference
     m: dict = {
@@ -197,7 +225,15 @@ def all_metrics(log, alignment: str = "none") -> dict:
         m["note"] = "no reference (no ground truth, no GNSS): only sensor figures"
         return m
     att = log.reference_name.startswith("/ground_truth") or "GNSS" not in log.reference_name
+    l_ant = _antenna_lever(log) if "GNSS fixes" in log.reference_name else None
+    if l_ant is not None:
+        m["reference"] += (
+            f"; solutions moved to the antenna (lever {', '.join(f'{x:.2f}' for x in l_ant)} m, "
+            "vehicle frame; not the thesis method, which passes the GPS position through)"
+        )
     for name, sol in log.solutions.items():
+        if l_ant is not None and name != "thesis":
+            sol = _at_antenna(sol, l_ant)
         key = (
             "smoothed"
             if name == "fused" and log.meta["navtool.fuse"].get("smoothed", "True") == "True"
