@@ -368,3 +368,53 @@ def test_every_sample_log_ingests(cli, tmp_path, name):
     assert len(a.imu) == len(b.imu) > 1000
     np.testing.assert_array_equal(a.imu.gyro_b_rps, b.imu.gyro_b_rps)
     assert mcap_counts(out)["/imu"] == len(a.imu)
+
+
+@pytest.mark.filterwarnings("ignore:start_time is deprecated", "ignore:end_time is deprecated")
+def test_bulk_mcap_writer_reads_back_with_the_mcap_library_and_rosbags(tmp_path):
+    """McapOut's bulk writer (numpy batches, compiled record builder): messages out of time
+    order and from several batches come back sorted, complete, byte-identical, with valid
+    CRCs, message indexes that the indexed reader uses, and summary statistics."""
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    from navtool.io.mcap_write import McapOut
+    from navtool.io.typestore import typestore
+
+    ts = typestore(())
+    T = ts.types
+    rng = np.random.default_rng(0)
+    n = 60_000  # several 1 MiB chunks
+    t_rows = np.sort(rng.integers(10**9, 2 * 10**9, n))
+    rows = rng.integers(0, 255, (n, 40), dtype=np.uint8)
+    rows[:, :4] = [0, 1, 0, 0]  # CDR little-endian encapsulation header
+    singles = []
+    path = tmp_path / "bulk.mcap"
+    with McapOut(path) as out:
+        out.write_rows("/rows", "std_msgs/msg/String", t_rows, rows)
+        for k in range(200):  # interleaved in time with the rows, written in reverse
+            t = int(2 * 10**9 - k * 5_000_000)
+            m = T["std_msgs/msg/String"](data=f"msg {k}")
+            out.write("/single", "std_msgs/msg/String", t, m)
+            singles.append((t, f"msg {k}"))
+        out.metadata("navtool.test", {"a": "1"})
+        out.attachment("x.txt", "text/plain", b"hello", 5)
+    with open(path, "rb") as f:
+        r = make_reader(f, validate_crcs=True)
+        s = r.get_summary()
+        assert s.statistics.message_count == n + 200 and len(s.chunk_indexes) >= 3
+        got = list(r.iter_messages(log_time_order=True))
+        assert [m.log_time for _, _, m in got] == sorted(m.log_time for _, _, m in got)
+        row_msgs = [m for _, ch, m in got if ch.topic == "/rows"]
+        assert len(row_msgs) == n and row_msgs[123].data == rows[123].tobytes()
+        assert [m.sequence for m in row_msgs[:3]] == [0, 1, 2]
+        # the indexed reader (message indexes) on a time window
+        lo, hi = int(t_rows[1000]), int(t_rows[2000])
+        win = list(r.iter_messages(topics=["/rows"], start_time=lo, end_time=hi))
+        assert len(win) == int(((t_rows >= lo) & (t_rows < hi)).sum())
+        assert {m.name for m in r.iter_metadata()} == {"navtool.test"}
+        assert [a.data for a in r.iter_attachments()] == [b"hello"]
+    with AnyReader([path]) as ar:
+        conn = [c for c in ar.connections if c.topic == "/single"]
+        back = [(t, ar.deserialize(raw, c.msgtype).data) for c, t, raw in ar.messages(conn)]
+    assert back == sorted(singles)

@@ -43,7 +43,6 @@ from pathlib import Path
 import numpy as np
 
 from navtool import __version__
-from navtool.errors import InputError
 from navtool.io import ros_msgs as rm
 from navtool.io.mcap_write import McapOut, check_output_path
 from navtool.io.recording import write_streams
@@ -77,29 +76,30 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     if len(srcs) == 1 and srcs[0].suffix == ".mcap" and srcs[0].is_file():
         from mcap.reader import make_reader
 
-        from navtool.io.mcap_fast import iter_raw
+        from navtool.io.mcap_fast import scan_all
 
         with open(srcs[0], "rb") as f:
             reader = make_reader(f)
             summ = reader.get_summary()
             schemas = summ.schemas.values() if summ else []
             if summ is not None and all(s.encoding == "ros2msg" for s in schemas):
-                chans = {
-                    cid: (ch.topic, summ.schemas[ch.schema_id])
+                keep = {
+                    cid: ch
                     for cid, ch in summ.channels.items()
                     if not ch.topic.startswith("/navtool/")
-                }  # an earlier run's results
-                copied = 0
+                }  # not an earlier run's results
                 try:
-                    _, records = iter_raw(srcs[0])
-                    for cid, lt, pt, data in records:
-                        if cid in chans:
-                            topic, sch = chans[cid]
-                            out.write_raw(topic, sch.name, lt, data, pt, sch.data.decode())
-                            copied += 1
-                except ValueError as exc:  # unusual layout: the library's own (slower) reader
-                    if copied:
-                        raise InputError(f"{srcs[0]}: cannot copy its records ({exc})") from exc
+                    _, chunks = scan_all(srcs[0])
+                except ValueError:  # unusual layout: the library's own (slower) reader
+                    chunks = None
+                if chunks is not None:
+                    cmap = {}
+                    for cid, ch in keep.items():
+                        sch = summ.schemas[ch.schema_id]
+                        cmap[cid] = out.channel(ch.topic, sch.name, sch.data.decode())
+                    for buf, cid, lt, pt, off, ln in chunks:
+                        out.write_batch(cmap, cid, lt, pt, buf, off, ln)
+                else:
                     for schema, ch, msg in reader.iter_messages():
                         if not ch.topic.startswith("/navtool/"):
                             out.write_raw(
@@ -219,12 +219,11 @@ def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: s
                 continue
             tr = sols[name]
             odom, fix, tf = rm.trajectory_rows(tr)
-            for i, t in enumerate(tr.t_ns.tolist()):
-                out.write_raw(odom_topic, rm.ODOM, t, odom[i].tobytes())
-                if fix_topic:
-                    out.write_raw(fix_topic, rm.NAVSATFIX, t, fix[i].tobytes())
-                if name == "fused":
-                    out.write_raw("/tf", rm.TFMSG, t, tf[i].tobytes())
+            out.write_rows(odom_topic, rm.ODOM, tr.t_ns, odom)
+            if fix_topic:
+                out.write_rows(fix_topic, rm.NAVSATFIX, tr.t_ns, fix)
+            if name == "fused":
+                out.write_rows("/tf", rm.TFMSG, tr.t_ns, tf)
         fused = sols["fused"]
         out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
         for w in res.outages:

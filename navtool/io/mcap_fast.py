@@ -66,13 +66,14 @@ def _u64(b, i):
 
 @njit(cache=True)
 def _scan(buf):
-    """Message records of one decompressed chunk: (channel id, log time ns, payload offset,
-    payload length). Record = opcode u8, length u64, then for a message channel_id u16,
-    sequence u32, log_time u64, publish_time u64, data (MCAP spec)."""
+    """Message records of one decompressed chunk: (channel id, log time ns, publish time ns,
+    payload offset, payload length). Record = opcode u8, length u64, then for a message
+    channel_id u16, sequence u32, log_time u64, publish_time u64, data (MCAP spec)."""
     n = len(buf)
     cap = n // 31 + 1
     cid = np.empty(cap, np.int64)
     lt = np.empty(cap, np.int64)
+    pt = np.empty(cap, np.int64)
     off = np.empty(cap, np.int64)
     ln = np.empty(cap, np.int64)
     pos = 0
@@ -84,11 +85,12 @@ def _scan(buf):
         if buf[pos] == 0x05 and size >= 22:
             cid[k] = np.int64(buf[pos + 9]) | (np.int64(buf[pos + 10]) << 8)
             lt[k] = np.int64(_u64(buf, pos + 15))
+            pt[k] = np.int64(_u64(buf, pos + 23))
             off[k] = pos + 31
             ln[k] = size - 22
             k += 1
         pos += 9 + size
-    return cid[:k], lt[:k], off[:k], ln[:k]
+    return cid[:k], lt[:k], pt[:k], off[:k], ln[:k]
 
 
 @njit(cache=True)
@@ -136,7 +138,7 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
         parts: dict[int, list] = {c: [] for c in want}  # (buffer, log times, offsets, lengths)
         for data in _chunks(f, summary):
             buf = np.frombuffer(data, np.uint8)
-            cid, lt, off, ln = _scan(buf)
+            cid, lt, _, off, ln = _scan(buf)
             for c in want:
                 sel = cid == c
                 if sel.any():
@@ -186,31 +188,18 @@ def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray]
     return sec * 1_000_000_000 + nsec, frame, vals
 
 
-def iter_raw(path: Path):
-    """(summary, generator of (channel_id, log_time, publish_time, data)) over every message
-    record, chunk by chunk in file order. Raises on anything it does not understand; the
-    caller falls back to the mcap reader."""
+def scan_all(path: Path):
+    """(summary, [(chunk buffer, channel ids, log times, publish times, payload offsets,
+    payload lengths)] per chunk in file order) for every message record. Raises on anything
+    it does not understand; the caller falls back to the mcap reader."""
     from mcap.reader import make_reader
 
-    f = open(path, "rb")
-    summary = make_reader(f).get_summary()
-    if summary is None or not summary.chunk_indexes:
-        f.close()
-        raise ValueError("no chunk index")
-
-    def gen():
-        unpack = struct.Struct("<BQ").unpack_from
-        head = struct.Struct("<HIQQ").unpack_from
-        try:
-            for buf in _chunks(f, summary):
-                pos, n = 0, len(buf)
-                while pos < n:
-                    op, ln = unpack(buf, pos)
-                    if op == 0x05:
-                        cid, _, lt, pt = head(buf, pos + 9)
-                        yield cid, lt, pt, buf[pos + 31 : pos + 9 + ln]
-                    pos += 9 + ln
-        finally:
-            f.close()
-
-    return summary, gen()
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        if summary is None or not summary.chunk_indexes:
+            raise ValueError("no chunk index")
+        out = []
+        for data in _chunks(f, summary):
+            buf = np.frombuffer(data, np.uint8)
+            out.append((buf, *_scan(buf)))
+    return summary, out

@@ -9,9 +9,10 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType, Writer
+import numpy as np
 
 from navtool.errors import InputError
+from navtool.io.mcap_bulk import BulkMcapWriter
 from navtool.io.typestore import typestore
 
 
@@ -27,7 +28,6 @@ class McapOut:
         self.ts = typestore(msg_dirs)
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
-        self._seq: dict[int, int] = {}
         self._tmp: str | None = None
 
     def __enter__(self) -> McapOut:
@@ -36,8 +36,7 @@ class McapOut:
             prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
         )
         self._fh = os.fdopen(fd, "wb")
-        self._w = Writer(self._fh, compression=CompressionType.ZSTD)
-        self._w.start(profile="ros2", library="navtool")
+        self._w = BulkMcapWriter(self._fh, profile="ros2", library="navtool")
         return self
 
     def schema(self, msgtype: str, definition: str | None = None) -> int:
@@ -45,7 +44,7 @@ class McapOut:
             if definition is None:
                 definition, _ = self.ts.generate_msgdef(msgtype, ros_version=2)
             self._schemas[msgtype] = self._w.register_schema(
-                name=msgtype, encoding="ros2msg", data=definition.encode()
+                msgtype, "ros2msg", definition.encode()
             )
         return self._schemas[msgtype]
 
@@ -53,9 +52,7 @@ class McapOut:
         key = (topic, msgtype)
         if key not in self._channels:
             sid = self.schema(msgtype, definition)
-            self._channels[key] = self._w.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=sid
-            )
+            self._channels[key] = self._w.register_channel(topic, "cdr", sid)
         return self._channels[key]
 
     def write_raw(
@@ -68,15 +65,23 @@ class McapOut:
         definition: str | None = None,
     ) -> None:
         cid = self.channel(topic, msgtype, definition)
-        seq = self._seq.get(cid, 0)
-        self._seq[cid] = seq + 1
-        self._w.add_message(
-            channel_id=cid,
-            log_time=int(log_time_ns),
-            data=data,
-            publish_time=int(publish_time_ns if publish_time_ns is not None else log_time_ns),
-            sequence=seq,
-        )
+        pt = publish_time_ns if publish_time_ns is not None else log_time_ns
+        self._w.add(cid, int(log_time_ns), int(pt), data)
+
+    def write_rows(self, topic: str, msgtype: str, t_ns: np.ndarray, rows: np.ndarray) -> None:
+        """Many serialized messages of equal length at once: the rows of (N, L) uint8."""
+        self._w.add_rows(self.channel(topic, msgtype), t_ns, rows)
+
+    def write_batch(self, cid_map: dict[int, int], cid, lt, pt, buf, off, ln) -> None:
+        """Records scanned from another file's chunk (``mcap_fast.scan_all``): their channel
+        ids mapped through ``cid_map`` (ids not in it are dropped)."""
+        lut = np.full(max(max(cid_map, default=0), int(cid.max(initial=0))) + 1, -1, np.int64)
+        for a, b in cid_map.items():
+            lut[a] = b
+        new = lut[cid]
+        keep = new >= 0
+        if keep.any():
+            self._w.add_batch(new[keep], lt[keep], pt[keep], buf, off[keep], ln[keep])
 
     def write(self, topic: str, msgtype: str, log_time_ns: int, msg: Any) -> None:
         self.write_raw(topic, msgtype, log_time_ns, bytes(self.ts.serialize_cdr(msg, msgtype)))
@@ -86,16 +91,10 @@ class McapOut:
             self.write(topic, msgtype, t, msg)
 
     def metadata(self, name: str, data: dict[str, Any]) -> None:
-        self._w.add_metadata(name=name, data={str(k): str(v) for k, v in data.items()})
+        self._w.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
     def attachment(self, name: str, media_type: str, data: bytes, log_time_ns: int = 0) -> None:
-        self._w.add_attachment(
-            create_time=int(log_time_ns),
-            log_time=int(log_time_ns),
-            name=name,
-            media_type=media_type,
-            data=data,
-        )
+        self._w.add_attachment(int(log_time_ns), int(log_time_ns), name, media_type, data)
 
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
