@@ -57,8 +57,11 @@ def thesis_solution(rec: Recording, inp: NavInputs, x0: State, cfg: FuseConfig) 
     # ZOH: mean of the IMU samples in each 0.05 s cell
     cell = np.minimum((inp.t_imu / DT).astype(int), len(grid) - 1)
     cnt = np.maximum(np.bincount(cell, minlength=len(grid)), 1)
-    acc = np.stack([np.bincount(cell, inp.accel[:, i], len(grid)) / cnt for i in range(3)], 1)
-    gz = np.bincount(cell, inp.gyro[:, 2], len(grid)) / cnt
+    # the thesis's IMU is aligned with the car; ours may not be: rotate into the vehicle
+    # frame with the mounting the filter starts from (configured or measured)
+    acc_v = inp.accel @ x0.Rvb.T
+    acc = np.stack([np.bincount(cell, acc_v[:, i], len(grid)) / cnt for i in range(3)], 1)
+    gz = np.bincount(cell, inp.gyro @ x0.Rvb[2], len(grid)) / cnt
     rate = 1 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
     r_acc = (cfg.noise.accel_nd_mps2_rthz**2) * rate * (cnt.mean() ** -1)
     r_gyr = (cfg.noise.gyro_nd_rps_rthz**2) * rate * (cnt.mean() ** -1)
