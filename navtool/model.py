@@ -229,7 +229,8 @@ class GnssFixes(_Stream):
 
     lat_deg, lon_deg, alt_m: (N,). pos_cov_m2: (N, 3, 3) ENU covariance, m².
     status: (N,) int8, ``sensor_msgs/NavSatStatus`` (-1 no fix, 0 fix, 1 SBAS, 2 GBAS/RTK).
-    num_sats: optional (N,) int16 satellites used (-1 unknown). vel_n_mps: optional (N, 3) ENU.
+    num_sats: optional (N,) int16 satellites used (-1 unknown). vel_n_mps: optional (N, 3) ENU
+    antenna velocity, m/s (NaN rows: none), with vel_cov_m2ps2 (N, 3, 3) (NaN: unknown).
     Rows without a fix keep NaN positions only when ``status == -1``.
     """
 
@@ -241,6 +242,7 @@ class GnssFixes(_Stream):
     status: np.ndarray
     num_sats: np.ndarray | None = None
     vel_n_mps: np.ndarray | None = None
+    vel_cov_m2ps2: np.ndarray | None = None
     frame_id: str = ""
     topic: str = ""
 
@@ -267,6 +269,9 @@ class GnssFixes(_Stream):
             object.__setattr__(
                 self, "vel_n_mps", _ro(self.vel_n_mps, "vel_n_mps", (3,), n, finite=False, owner=o)
             )
+        if self.vel_cov_m2ps2 is not None:
+            c = _ro(self.vel_cov_m2ps2, "vel_cov_m2ps2", (3, 3), n, finite=False, owner=o)
+            object.__setattr__(self, "vel_cov_m2ps2", c)
 
     @property
     def has_fix(self) -> np.ndarray:

@@ -418,3 +418,87 @@ def test_bulk_mcap_writer_reads_back_with_the_mcap_library_and_rosbags(tmp_path)
         conn = [c for c in ar.connections if c.topic == "/single"]
         back = [(t, ar.deserialize(raw, c.msgtype).data) for c, t, raw in ar.messages(conn)]
     assert back == sorted(singles)
+
+
+def test_gnss_velocity_from_a_receiver_twist_topic_and_from_gpsfix(tmp_path):
+    """A receiver's ENU velocity twist (ublox's /fix_velocity) is GNSS velocity, never wheel
+    odometry; it is attached to the fixes by stamp with its covariance. GPSFix speed/track
+    count only with a stated error."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from navtool.io import ros_msgs as rm
+    from navtool.io.ros_msgs import read_gpsfix
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    V3 = T["geometry_msgs/msg/Vector3"]
+
+    def hdr(t):
+        return T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9),
+            frame_id="gps",
+        )
+
+    bag = tmp_path / "ublox"
+    with Writer(bag, version=8) as w:
+        ci = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts)
+        cf = w.add_connection("/ublox/fix", "sensor_msgs/msg/NavSatFix", typestore=ts)
+        cv = w.add_connection("/ublox/fix_velocity", rm.TWISTCOV, typestore=ts)
+        for k in range(300):
+            t = 10**9 + k * 10_000_000
+            m = T["sensor_msgs/msg/Imu"](
+                header=hdr(t),
+                orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                orientation_covariance=np.r_[-1.0, np.zeros(8)],
+                angular_velocity=V3(x=0.0, y=0.0, z=0.0),
+                angular_velocity_covariance=np.zeros(9),
+                linear_acceleration=V3(x=0.0, y=0.0, z=9.81),
+                linear_acceleration_covariance=np.zeros(9),
+            )
+            w.write(ci, t, ts.serialize_cdr(m, "sensor_msgs/msg/Imu"))
+            if k % 100 == 0:
+                fix = T["sensor_msgs/msg/NavSatFix"](
+                    header=hdr(t),
+                    status=T["sensor_msgs/msg/NavSatStatus"](status=0, service=1),
+                    latitude=45.0 + k * 1e-7,
+                    longitude=7.0,
+                    altitude=200.0,
+                    position_covariance=np.diag([4.0, 4.0, 9.0]).reshape(9),
+                    position_covariance_type=3,
+                )
+                w.write(cf, t, ts.serialize_cdr(fix, "sensor_msgs/msg/NavSatFix"))
+                cov = np.zeros((6, 6))
+                cov[:3, :3] = np.diag([0.01, 0.01, 0.04])
+                tw = T[rm.TWISTCOV](
+                    header=hdr(t + 20_000_000),  # 20 ms after the fix
+                    twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=T["geometry_msgs/msg/Twist"](
+                            linear=V3(x=1.0, y=2.0 + k, z=0.1), angular=V3(x=0.0, y=0.0, z=0.0)
+                        ),
+                        covariance=cov.reshape(36),
+                    ),
+                )
+                w.write(cv, t + 20_000_000, ts.serialize_cdr(tw, rm.TWISTCOV))
+    rec = read_recording(bag)
+    assert rec.wheel is None  # the velocity twist is not taken for wheel odometry
+    g = rec.gnss
+    assert g.vel_n_mps is not None and len(g) == 3
+    np.testing.assert_allclose(g.vel_n_mps[1], [1.0, 102.0, 0.1])
+    np.testing.assert_allclose(np.diag(g.vel_cov_m2ps2[2]), [0.01, 0.01, 0.04])
+
+    # GPSFix: track is degrees clockwise from north; zeros without an error are "not given"
+    class St:
+        status, satellites_used = 0, 9
+
+    class Fix:
+        latitude, longitude, altitude = 45.0, 7.0, 200.0
+        position_covariance, position_covariance_type = np.eye(3).reshape(9), 3
+        status = St()
+        speed, track, climb, err_speed, err_climb = 10.0, 90.0, 0.5, 0.4, 0.0
+
+    v = read_gpsfix(Fix())
+    np.testing.assert_allclose(v["vel"], [10.0, 0.0, 0.5], atol=1e-12)
+    assert v["vcov"][0, 0] == pytest.approx(0.04)
+    Fix.err_speed = 0.0
+    assert np.isnan(read_gpsfix(Fix())["vel"]).all()

@@ -543,3 +543,20 @@ def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
     r = cli("fuse", path, "-o", tmp_path / "f.mcap")
     assert r.code == 2 and match in r.err and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+def test_gnss_velocity_is_fused_and_helps(tmp_path):
+    """The receiver's velocity (0.05 m/s Doppler noise), written to MCAP as /gnss/vel and
+    read back, is a consistent measurement (median NIS/3 near χ²'s 0.79) and tightens the
+    solution against the same drive without it."""
+    rec = simulate("drive", seed=11, duration_s=400, n_outages=1, gnss_vel_sigma_mps=0.05)
+    rec = read_recording(write_recording(rec, tmp_path / "v.mcap"))
+    assert rec.gnss.vel_n_mps is not None
+    with_vel = fuse(rec)
+    without = fuse(rec, FuseConfig().with_filter(use_gnss_velocity=False))
+    assert with_vel.counts["gnss_vel"]["used"] > 300 and without.counts["gnss_vel"]["used"] == 0
+    assert 0.4 < np.median(with_vel.nis["gnss_vel"][:, 1]) < 1.6
+    e1, e0 = (
+        np.hypot(*_truth_err(rec, r.solutions["filter"])[:, :2].T) for r in (with_vel, without)
+    )
+    assert np.sqrt(np.mean(e1**2)) < 0.9 * np.sqrt(np.mean(e0**2))

@@ -27,6 +27,7 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
         rm.TWISTCOV: rm.read_twistcov,
         rm.ODOM: rm.read_odom_as_wheel,
     },
+    "gnss_vel": {rm.TWISTCOV: rm.read_gnss_vel, rm.TWIST: rm.read_gnss_vel},
     "reference": {rm.ODOM: rm.read_odom_as_traj},
     "wheel_speeds": {rm.JOINTSTATE: rm.read_jointstate},
 }
@@ -81,6 +82,12 @@ def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) ->
     if stream == "wheel_speeds":  # JointState is too generic to take by type alone
         return [rm.TOPIC_WHEELS] if conns.get(rm.TOPIC_WHEELS) == rm.JOINTSTATE else []
     cands = [t for t, ty in conns.items() if ty in types and not t.startswith(_NOT_SENSORS)]
+    # a receiver's velocity twist is ENU, not a vehicle's body twist: never wheel odometry
+    if stream == "gnss_vel":
+        cands = [t for t in cands if rm.is_gnss_velocity_topic(t)]
+        return [rm.TOPIC_GNSS_VEL] if rm.TOPIC_GNSS_VEL in cands else cands[:1]
+    if stream == "wheel":
+        cands = [t for t in cands if not rm.is_gnss_velocity_topic(t)]
     if stream == "wheel" and rm.TOPIC_ACKERMANN in cands and rm.TOPIC_TWIST in cands:
         return [rm.TOPIC_ACKERMANN, rm.TOPIC_TWIST]  # canonical: steering + yaw rate
     if len(cands) <= 1:

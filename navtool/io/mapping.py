@@ -35,7 +35,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-STREAMS = ("imu", "mag", "gnss", "wheel", "wheel_speeds", "reference")
+STREAMS = ("imu", "mag", "gnss", "gnss_vel", "wheel", "wheel_speeds", "reference")
 _BUILTIN = Path(__file__).with_name("mappings")
 
 

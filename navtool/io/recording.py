@@ -36,9 +36,32 @@ _REQUIRED = {
     "imu": ["accel", "gyro"],
     "mag": ["field"],
     "gnss": [],
+    "gnss_vel": ["vel"],
     "wheel": ["speed"],
     "reference": ["pos", "quat"],
 }
+
+
+def _gnss_velocity(t: np.ndarray, fix_cols: dict, vel_stream):
+    """ENU antenna velocity per fix: the fix message's own (GPSFix speed/track/climb with a
+    stated error) or, from a separate velocity topic, the sample within 0.1 s of the fix."""
+    n = len(t)
+    vel = np.full((n, 3), np.nan)
+    vcov = np.full((n, 3, 3), np.nan)
+    if "vel" in fix_cols:
+        vel[:] = fix_cols["vel"]
+        vcov[:] = fix_cols["vcov"].reshape(-1, 3, 3)
+    if vel_stream is not None:
+        tv, cv, _ = vel_stream
+        i = np.clip(np.searchsorted(tv, t), 1, max(len(tv) - 1, 1))
+        i = np.where(np.abs(tv[i - 1] - t) <= np.abs(tv[np.minimum(i, len(tv) - 1)] - t), i - 1, i)
+        i = np.minimum(i, len(tv) - 1)
+        near = np.abs(tv[i] - t) <= 100_000_000
+        vel[near] = np.asarray(cv["vel"])[i[near]]
+        vcov[near] = np.asarray(cv["vcov"]).reshape(-1, 3, 3)[i[near]]
+    if not np.isfinite(vel).any():
+        return None, None
+    return vel, vcov
 
 
 def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
@@ -214,6 +237,7 @@ def read_recording(
         status = c["status"].astype(int)
         status[~np.isfinite(c["lat"]) | ~np.isfinite(c["lon"])] = -1
         sats = c["sats"].astype(int)
+        vel, vcov = _gnss_velocity(t, c, cleaned.get("gnss_vel"))
         streams["gnss"] = GnssFixes(
             t,
             c["lat"],
@@ -222,6 +246,8 @@ def read_recording(
             cov,
             status,
             num_sats=sats if np.any(sats >= 0) else None,
+            vel_n_mps=vel,
+            vel_cov_m2ps2=vcov,
             frame_id=raws[0].frame_id,
             topic=raws[0].topic,
         )

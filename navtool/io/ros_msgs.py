@@ -211,7 +211,7 @@ def gnss_msgs(f: MsgFactory, g: GnssFixes) -> Iterator[tuple[str, str, int, Any]
                 f.T[TWISTCOV](
                     header=f.header(t, "enu"),
                     twist=f.T["geometry_msgs/msg/TwistWithCovariance"](
-                        twist=tw, covariance=np.zeros(36)
+                        twist=tw, covariance=_twist_cov(g, i)
                     ),
                 ),
             )
@@ -356,6 +356,16 @@ def read_gpsfix(m) -> dict:
     if m.position_covariance_type == 0:
         cov = np.full((3, 3), np.nan)
     st = int(m.status.status)
+    # speed/track/climb count only with a stated error (gpsd: 95 % bounds); zeros = not given
+    vel = np.full(3, np.nan)
+    vcov = np.full((3, 3), np.nan)
+    if m.err_speed > 0 and np.isfinite(m.speed) and np.isfinite(m.track):
+        tr = np.radians(m.track)  # degrees clockwise from north
+        climb = m.climb if np.isfinite(m.climb) else 0.0
+        vel = np.array([m.speed * np.sin(tr), m.speed * np.cos(tr), climb])
+        s_h = m.err_speed / 2.0
+        s_v = m.err_climb / 2.0 if m.err_climb > 0 else 2 * s_h
+        vcov = np.diag([s_h * s_h, s_h * s_h, s_v * s_v])
     return {
         "lat": m.latitude,
         "lon": m.longitude,
@@ -363,6 +373,8 @@ def read_gpsfix(m) -> dict:
         "cov": cov,
         "status": -1 if st < -1 else min(st, 2),
         "sats": int(m.status.satellites_used),
+        "vel": vel,
+        "vcov": vcov,
     }
 
 
@@ -374,8 +386,36 @@ def read_twist(m) -> dict:
     return {"speed": m.twist.linear.x, "yaw_rate": m.twist.angular.z}
 
 
+def _twist_cov(g, i: int) -> np.ndarray:
+    c = np.zeros((6, 6))
+    if g.vel_cov_m2ps2 is not None and np.all(np.isfinite(g.vel_cov_m2ps2[i])):
+        c[:3, :3] = g.vel_cov_m2ps2[i]
+    return c.reshape(36)
+
+
 def read_twistcov(m) -> dict:
     return {"speed": m.twist.twist.linear.x, "yaw_rate": m.twist.twist.angular.z}
+
+
+def is_gnss_velocity_topic(topic: str) -> bool:
+    """Receiver velocity topics (ENU twist): /gnss/vel, ublox's /fix_velocity, /gps/vel…"""
+    t = topic.lower()
+    return t.endswith("fix_velocity") or (
+        any(k in t for k in ("gnss", "gps", "fix", "ublox", "septentrio", "novatel"))
+        and "vel" in t.rsplit("/", 1)[-1]
+    )
+
+
+def read_gnss_vel(m) -> dict:
+    """ENU velocity of the antenna (m/s) and its covariance (the twist's linear block; NaN
+    when not given) from a TwistWithCovarianceStamped or TwistStamped."""
+    tw = m.twist.twist if hasattr(m.twist, "twist") else m.twist
+    cov = np.full((3, 3), np.nan)
+    if hasattr(m.twist, "covariance"):
+        c = np.asarray(m.twist.covariance, float).reshape(6, 6)[:3, :3]
+        if np.all(np.isfinite(c)) and np.all(np.diag(c) > 0):
+            cov = c
+    return {"vel": (tw.linear.x, tw.linear.y, tw.linear.z), "vcov": cov}
 
 
 def read_ackermann(m) -> dict:

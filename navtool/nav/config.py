@@ -22,6 +22,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     yaw_rate_model_sigma_rps = 0.005
     mag_heading_sigma_deg = 5.0
     gnss_sigma_floor_m = 0.3
+    gnss_vel_sigma_floor_mps = 0.05
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
     gnss_lever_sigma_m = 0.5
 
@@ -30,6 +31,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gate_chi2_prob = 0.9995       # innovation gate per measurement
     magnetic_declination_deg = "auto"  # deg east, or "auto": World Magnetic Model at the origin
     use_mag = true
+    use_gnss_velocity = true      # receiver velocity: GPSFix speed/track, or a /gnss/vel twist
     use_steering = true
     use_wheel_yaw_rate = true     # e.g. false for skid-steer robots
     imu_orientation = "auto"      # the device's own orientation (sensor_msgs/Imu): "auto" =
@@ -88,6 +90,7 @@ class NoiseConfig:
     gnss_lever_sigma_m: float = 0.5
     mag_heading_sigma_deg: float = 5.0
     gnss_sigma_floor_m: float = 0.3
+    gnss_vel_sigma_floor_mps: float = 0.05
     zupt_sigma_mps: float = 0.01
 
 
@@ -97,6 +100,7 @@ class FilterConfig:
     gate_chi2_prob: float = 0.9995
     magnetic_declination_deg: float | str = "auto"  # "auto": World Magnetic Model
     use_mag: bool = True
+    use_gnss_velocity: bool = True  # the receiver's velocity (GPSFix speed/track, /gnss/vel)
     use_steering: bool = True
     use_wheel_yaw_rate: bool = True
     imu_orientation: str = "auto"  # "auto" | "yaw" | "full" | "off" (see the module doc)

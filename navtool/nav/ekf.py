@@ -49,7 +49,7 @@ P_, V_, TH, BA, BG, K_, S_, M_ = (
     16,
     slice(17, 20),
 )
-KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt", "nhc")
+KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt", "nhc", "gnss_vel")
 
 
 @dataclass
@@ -217,6 +217,8 @@ class Ekf:
             inp.gnss_z,
             inp.gnss_cov,
             inp.gnss_dt,
+            inp.gnss_v,
+            inp.gnss_vcov,
             inp.mag,
             inp.imu_yaw,
             inp.imu_R,

@@ -33,6 +33,8 @@ class NavInputs:
     gnss_cov: np.ndarray  # (M+1, 3, 3)
     gnss_dt: np.ndarray  # (M+1,) measurement time − epoch time, s
     gnss_t_ns: np.ndarray  # (M+1,) int stamp (0 = none)
+    gnss_v: np.ndarray  # (M+1, 3) ENU antenna velocity m/s (receiver Doppler; NaN = none)
+    gnss_vcov: np.ndarray  # (M+1, 3, 3)
     mag: np.ndarray  # (M+1, 3) calibrated field T
     imu_yaw: np.ndarray  # (M+1,) yaw of the device's own orientation output (ENU), rad
     imu_R: np.ndarray  # (M+1, 9) that orientation as R_nb, row-major (NaN = none)
@@ -148,6 +150,21 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         gc[j] = np.array(g.pos_cov_m2[idx]) + floor * np.eye(3)
         gdt[j] = tg - t_ep[j]
         gt[j] = g.t_ns[idx]
+    gv = np.full((n, 3), np.nan)
+    gvc = np.full((n, 3, 3), np.nan)
+    if gmask.any() and g.vel_n_mps is not None and cfg.filter.use_gnss_velocity:
+        v = np.asarray(g.vel_n_mps)[idx]
+        c = (
+            np.asarray(g.vel_cov_m2ps2)[idx].copy()
+            if g.vel_cov_m2ps2 is not None
+            else np.full((len(idx), 3, 3), np.nan)
+        )
+        unknown = ~np.all(np.isfinite(c.reshape(len(idx), 9)), axis=1)
+        c[unknown] = np.diag([0.2**2, 0.2**2, 0.4**2])  # a typical receiver's Doppler σ
+        c += cfg.noise.gnss_vel_sigma_floor_mps**2 * np.eye(3)
+        ok = np.all(np.isfinite(v), axis=1)
+        gv[j[ok]] = v[ok]
+        gvc[j[ok]] = c[ok]
 
     mg = np.full((n, 3), np.nan)
     if mag is not None and cfg.filter.use_mag:
@@ -184,6 +201,8 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         gc,
         gdt,
         gt,
+        gv,
+        gvc,
         mg,
         iy,
         iR,

@@ -31,9 +31,9 @@ except ImportError:  # pragma: no cover
 NX = 26
 NS = 38  # packed state length
 # measurement kinds, in FilterRun order
-# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc
-GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC = 0, 1, 2, 3, 4, 5, 6
-NK = 7
+# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
+GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
+NK = 8
 
 
 @njit(cache=True)
@@ -262,6 +262,8 @@ def forward(
     gz,
     gcov,
     gdt,
+    gv,
+    gvc,
     mag,
     imu_yaw,
     imu_R,
@@ -360,6 +362,24 @@ def forward(
             )
             if not ok:
                 rej_gnss[j] = True
+        if not math.isnan(gv[j, 0]):
+            # receiver (Doppler) velocity of the antenna: v + R (ω × L_b)
+            R = x[6:15].reshape(3, 3).copy()
+            Rvb = x[23:32].reshape(3, 3).copy()
+            L_ant = x[35:38] - x[32:35]
+            Lb = Rvb.T @ L_ant
+            wL = R @ cross(om_b, Lb)
+            H = np.zeros((3, NX))
+            for i in range(3):
+                H[i, 3 + i] = 1.0
+            H[:, 6:9] = -skew(wL)
+            H[:, 12:15] = R @ skew(Lb)
+            RwRvb = R @ skew(om_b) @ Rvb.T
+            H[:, 17:20] = RwRvb @ skew(L_ant)
+            H[:, 20:23] = -RwRvb
+            H[:, 23:26] = RwRvb
+            r = gv[j] - (x[3:6] + wL)
+            P, _ = update(x, P, r, H, gvc[j].copy(), gate, streak, GVEL, nis, j, counts, False)
         if not math.isnan(speed[j]) and not static[j - 1]:
             # wheel speed (forward) and the non-holonomic constraint (no lateral/vertical
             # velocity at the rear axle) are gated apart: a skid-steer turn or a wrong lever arm

@@ -67,6 +67,7 @@ def simulate(
     origin: Origin = TURIN,
     vehicle: Vehicle | None = None,
     imu_rate_hz: float | None = None,
+    gnss_vel_sigma_mps: float | None = None,
 ) -> Recording:
     """Simulate one log. Times in the result are epoch ns from 2026-01-01 (``T0_NS``)."""
     if kind not in KINDS:
@@ -93,7 +94,9 @@ def simulate(
             else (_outage_windows(rng, m, n_outages, outage_s) if kind == "drive" else [])
         )
         streams["wheel"] = wheel_samples(rng, m, prof, par, T0_NS)
-        streams["gnss"], extra["gnss"] = gnss_samples(rng, m, origin, veh, prof, wins, T0_NS)
+        streams["gnss"], extra["gnss"] = gnss_samples(
+            rng, m, origin, veh, prof, wins, T0_NS, gnss_vel_sigma_mps
+        )
         extra["outages_s"] = wins
         extra["distance_m"] = float(np.sum(np.linalg.norm(np.diff(m.pos_n_m, axis=0), axis=1)))
     else:

@@ -146,9 +146,12 @@ def gnss_samples(
     prof: SensorProfile,
     outages: list[tuple[float, float]],
     t0_ns: int,
+    vel_sigma_mps: float | None = None,
 ) -> tuple[GnssFixes, dict]:
     """1 Hz fixes at the antenna; outage windows give no-fix or < 4-satellite fixes; a small
-    fraction of the rest are multipath outliers (10–40 m) with an unchanged covariance."""
+    fraction of the rest are multipath outliers (10–40 m) with an unchanged covariance.
+    With ``vel_sigma_mps``, also the antenna's ENU velocity (Doppler) with that white noise
+    (none in outages)."""
     rate = 1 / (m.t_s[1] - m.t_s[0])
     step = max(int(round(rate / prof.gnss_rate_hz)), 1)
     idx = np.arange(0, len(m.t_s), step)
@@ -177,8 +180,25 @@ def gnss_samples(
     alt[nofix] = np.nan
     cov = np.tile(np.diag([sh * sh, sh * sh, sv * sv]), (len(idx), 1, 1))
     t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
+    vel = vcov = None
+    if vel_sigma_mps:
+        p_all = m.pos_n_m + m.rot_nv.apply(np.asarray(veh.gnss_lever_m))
+        vel = np.gradient(p_all, m.t_s, axis=0)[idx]
+        vel += rng.normal(0, vel_sigma_mps, vel.shape) * [1, 1, 2]
+        vel[in_out] = np.nan
+        vcov = np.tile(np.diag(np.array([1.0, 1.0, 4.0]) * vel_sigma_mps**2), (len(idx), 1, 1))
     g = GnssFixes(
-        t_ns, lat, lon, alt, cov, status, num_sats=sats, frame_id="gnss", topic="/gnss/fix"
+        t_ns,
+        lat,
+        lon,
+        alt,
+        cov,
+        status,
+        num_sats=sats,
+        vel_n_mps=vel,
+        vel_cov_m2ps2=vcov,
+        frame_id="gnss",
+        topic="/gnss/fix",
     )
     return g, {
         "outliers": int(outlier.sum()),
