@@ -20,6 +20,8 @@ from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import wrap
 
+MAG_HEADING_SIGMA_DEG = 10.0  # initial heading from the magnetometer
+
 
 @dataclass
 class InitInfo:
@@ -135,9 +137,14 @@ def initialize(
         yaw = float(wrap(inp.imu_yaw[j] - dyaw))
         source = "IMU orientation"
     if inp.has_gnss:
-        c = _gnss_course(inp, pre, R0, static)
-        if c is not None and source != "magnetometer":
-            (yaw, course_sig), source = c, "GNSS course"
+        c = _gnss_course(inp, pre, R0, static, w if not moving_start else np.zeros(3))
+        # the magnetometer's heading is good to ~10° (local disturbance, residual iron); a
+        # GNSS track known to better than that wins (the whole log is known: offline)
+        if c is not None and (source != "magnetometer" or c[1] < np.radians(MAG_HEADING_SIGMA_DEG)):
+            # the track is the vehicle's heading; the IMU's differs by its mounting
+            M = R0 @ Rvb.T
+            yaw = float(wrap(c[0] - np.arctan2(M[1, 0], M[0, 0])))
+            course_sig, source = c[1], "GNSS course"
     R = _rz(yaw) @ R0
     Om = earth_rate_n(inp.origin)
     bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
@@ -176,7 +183,7 @@ def initialize(
     sd[V_] = 0.02 if not moving_start else 1.0
     tilt_sig = np.radians(0.5 if not moving_start else 3.0)
     yaw_sig = {
-        "magnetometer": np.radians(10.0),
+        "magnetometer": np.radians(MAG_HEADING_SIGMA_DEG),
         "GNSS course": course_sig,
         "IMU orientation": np.radians(
             30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
@@ -217,7 +224,7 @@ def _euler(R: np.ndarray) -> np.ndarray:
 
 
 def _gnss_course(
-    inp: NavInputs, pre: Preintegrated, R0: np.ndarray, static: np.ndarray
+    inp: NavInputs, pre: Preintegrated, R0: np.ndarray, static: np.ndarray, bias: np.ndarray
 ) -> tuple[float, float] | None:
     """Heading at the start and its σ (rad) from the GNSS track, carried back by the gyro's
     yaw increments (offline: the whole log is known).
@@ -232,7 +239,9 @@ def _gnss_course(
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < 4:
         return None
-    dyaw = np.r_[0.0, np.cumsum((pre.gyro_mean @ R0.T)[:, 2] * pre.T)]
+    # yaw increments about the vertical, the standstill gyro bias removed (a consumer gyro's
+    # 0.3°/s would turn the carried-back heading by 10° in half a minute)
+    dyaw = np.r_[0.0, np.cumsum(((pre.gyro_mean - bias) @ R0.T)[:, 2] * pre.T)]
     # intervals at standstill up to each epoch: a chord spanning one is skipped
     st = np.r_[0, np.cumsum(static.astype(int))]
     a, b = j[:-1], j[1:]
@@ -250,6 +259,9 @@ def _gnss_course(
         return None
     ok &= inp.t_ep[a] <= inp.t_ep[a[ok][0]] + 60.0
     psi0 = np.arctan2(d[ok, 1], d[ok, 0]) - 0.5 * (dyaw[a[ok]] + dyaw[b[ok]])
+    if inp.has_wheel:  # a car backing out of a parking space moves against its heading
+        c = np.r_[0.0, np.cumsum(np.nan_to_num(inp.speed))]
+        psi0 = psi0 + np.pi * ((c[b[ok] + 1] - c[a[ok]]) < 0)
     w = dist[ok] ** 2
     mean = np.angle(np.sum(w * np.exp(1j * psi0)))
     for _ in range(2):  # multipath jumps make wild chords: drop them against the median spread
