@@ -34,6 +34,10 @@ NS = 38  # packed state length
 # KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
 GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
 NK = 8
+# with GNSS fixes in the last minute the heading is observable from the track, and a
+# magnetometer's error is a bias of degrees (the car's own iron, local disturbances) that its
+# 1 Hz updates, treated as white, would average into the heading: it aids only beyond that
+MAG_HOLDOFF_S = 60.0
 
 
 @njit(cache=True)
@@ -294,6 +298,7 @@ def forward(
     counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
     streak = np.zeros(NK, np.int64)
     rej_gnss = np.zeros(m + 1, np.bool_)
+    t_gnss = -1e18  # last accepted fix
     x = x0.copy()
     P = P0.copy()
     x_pred[0] = x
@@ -362,6 +367,8 @@ def forward(
             )
             if not ok:
                 rej_gnss[j] = True
+            else:
+                t_gnss = t_ep[j]
         if not math.isnan(gv[j, 0]):
             # receiver (Doppler) velocity of the antenna: v + R (ω × L_b)
             R = x[6:15].reshape(3, 3).copy()
@@ -436,7 +443,7 @@ def forward(
                 Rm = np.full((1, 1), s2)
                 r = np.array([pred - w_v[2]])
                 P, _ = update(x, P, r, H, Rm, gate, streak, YAW, nis, j, counts, False)
-        if not math.isnan(mag[j, 0]):
+        if not math.isnan(mag[j, 0]) and t_ep[j] - t_gnss > MAG_HOLDOFF_S:
             R = x[6:15].reshape(3, 3).copy()
             mb = mag[j]
             norm = math.sqrt(mb[0] ** 2 + mb[1] ** 2 + mb[2] ** 2)
