@@ -91,6 +91,13 @@ def sanity_warnings(rec: Recording) -> list[str]:
                 "25–65 µT: check the unit"
             )
     if rec.wheel is not None and len(rec.wheel):
+        st = rec.wheel.steering_rad
+        if st is not None and len(st) and float(np.max(np.abs(st))) > 1.6:
+            w.append(
+                f"{rec.wheel.topic or 'wheel'}: steering angle values reach "
+                f"{float(np.max(np.abs(st))):.1f} > π/2 rad: data look like degrees (or a "
+                "steering-wheel angle); map the unit as 'deg' or set [vehicle] steering_ratio"
+            )
         vmax = float(np.max(np.abs(rec.wheel.speed_mps)))
         if vmax > 70:
             w.append(

@@ -520,7 +520,12 @@ def test_imu_mounted_upside_down_or_on_its_side(rpy):
 
 @pytest.mark.parametrize(
     "what, match",
-    [("accel_g", "look like g"), ("gyro_deg", "deg/s"), ("speed_mph", "mph")],
+    [
+        ("accel_g", "look like g"),
+        ("gyro_deg", "deg/s"),
+        ("speed_mph", "mph"),
+        ("steer_deg", "look like degrees"),
+    ],
 )
 def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
     """A stream in the wrong unit (accelerometer in g; gyro in deg/s on a drive whose yaw
@@ -533,6 +538,9 @@ def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
     elif what == "gyro_deg":
         rec = replace(rec, imu=replace(rec.imu, gyro_b_rps=np.degrees(rec.imu.gyro_b_rps)))
         assert np.percentile(np.abs(rec.imu.gyro_b_rps), 99) < 10.0  # the plain check misses it
+    elif what == "steer_deg":
+        steer = np.degrees(rec.wheel.steering_rad)
+        rec = replace(rec, wheel=replace(rec.wheel, steering_rad=steer))
     else:
         rec = replace(rec, wheel=replace(rec.wheel, speed_mps=rec.wheel.speed_mps / 0.44704))
         assert rec.wheel.speed_mps.max() < 70  # looks like plausible m/s on its own

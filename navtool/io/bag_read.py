@@ -20,7 +20,11 @@ from navtool.io.typestore import typestore
 READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
     "imu": {rm.IMU: rm.read_imu},
     "mag": {rm.MAG: rm.read_mag},
-    "gnss": {rm.GPSFIX: rm.read_gpsfix, rm.NAVSATFIX: rm.read_navsatfix},
+    "gnss": {
+        rm.GPSFIX: rm.read_gpsfix,
+        rm.GPSFIX_ROS1: rm.read_gpsfix,
+        rm.NAVSATFIX: rm.read_navsatfix,
+    },
     "wheel": {
         rm.ACKERMANN: rm.read_ackermann,
         rm.TWIST: rm.read_twist,

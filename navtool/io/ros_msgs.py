@@ -43,6 +43,7 @@ IMU = "sensor_msgs/msg/Imu"
 MAG = "sensor_msgs/msg/MagneticField"
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
 GPSFIX = "gps_msgs/msg/GPSFix"
+GPSFIX_ROS1 = "gps_common/msg/GPSFix"  # ROS 1's gps_common: the same fields
 ODOM = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/TwistStamped"
 TWISTCOV = "geometry_msgs/msg/TwistWithCovarianceStamped"

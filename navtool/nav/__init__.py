@@ -64,7 +64,7 @@ def fuse(
     """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
     cfg = cfg or FuseConfig()
     warnings: list[str] = []
-    _check_units(rec, calib, warnings)
+    _check_units(rec, cfg, calib, warnings)
     rec, offset = _gnss_clock(rec, cfg, warnings)
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
@@ -240,13 +240,15 @@ def fuse(
     )
 
 
-def _check_units(rec: Recording, calib, warnings: list[str]) -> None:
+def _check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> None:
     """Units that make the fusion meaningless (accelerometer in g or mg, gyro in deg/s, wheel
     speed in km/h) stop it with the mapping fix; the harmless ones (magnetometer scale: only
     its direction is used; FRD axes: the mounting is measured) are warnings."""
     from navtool.info import sanity_warnings
 
     fatal = ("accelerometer magnitude", "gyro values", "speed reaches")
+    if cfg.vehicle.steering_ratio == 1.0:  # a road-wheel angle can never pass π/2
+        fatal += ("steering angle values",)
     has_acal = calib is not None and "accel" in calib.sections
     for w in sanity_warnings(rec):
         if w.split(": ", 1)[-1].startswith(fatal) and not (has_acal and "accelerometer" in w):
