@@ -187,3 +187,17 @@ def test_odometer_and_mounting_from_a_drive(cli, tmp_path):
     p = write_recording(rec, tmp_path / "d.mcap")
     r = cli("calibrate", "odometer", p, "-o", tmp_path / "c.json")
     assert r.code == 0 and "scale" in json.loads((tmp_path / "c.json").read_text())["odometer"]
+
+
+def test_noise_on_a_drive_uses_the_wheels_standstill():
+    """On a drive, a smooth cruise looks as quiet as a standstill to the IMU alone; with wheel
+    odometry in the log only stretches where the wheels stand still are analysed, and the
+    simulator's densities (400 µg/√Hz, 0.005 °/s/√Hz) come back."""
+    rec = simulate("drive", seed=4, duration_s=600, n_outages=1)
+    _, sec, _ = calibrate_noise(rec)
+    w = rec.wheel
+    t = (w.t_ns - rec.imu.t_ns[0]) * 1e-9
+    a, b = sec["window_s"]
+    assert np.all(np.abs(w.speed_mps[(t >= a) & (t <= b)]) < 0.01)
+    np.testing.assert_allclose(sec["accel_vrw_mps2_rthz"], 400e-6 * G0_STANDARD, rtol=0.15)
+    np.testing.assert_allclose(sec["gyro_arw_rps_rthz"], np.radians(0.005), rtol=0.15)

@@ -110,7 +110,25 @@ def calibrate_noise(rec: Recording):
         raise CalibrationError(
             f"noise: no static stretch of ≥ 5 s found; record the IMU at rest ({st.describe()})"
         )
-    s, e = max(st.segments, key=lambda x: x[1] - x[0])
+    segs = st.segments
+    if rec.wheel is not None and len(rec.wheel) > 1:
+        # a smooth cruise is as quiet as a standstill to the IMU alone: the wheels decide
+        tw = (rec.wheel.t_ns - rec.imu.t_ns[0]) * 1e-9
+        j = np.clip(np.searchsorted(tw, t), 0, len(tw) - 1)
+        still = np.abs(np.asarray(rec.wheel.speed_mps))[j] < 0.01
+        min_len = int(5.0 * (len(t) - 1) / max(t[-1] - t[0], 1e-9))
+        segs = []
+        for s0, e0 in st.segments:
+            edges = np.diff(np.r_[0, still[s0:e0].astype(int), 0])
+            for a0, b0 in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+                if b0 - a0 >= min_len:
+                    segs.append((s0 + int(a0), s0 + int(b0)))
+        if not segs:
+            raise CalibrationError(
+                "noise: no stretch of ≥ 5 s where the IMU is quiet and the wheels stand "
+                "still; record the vehicle parked with the engine running"
+            )
+    s, e = max(segs, key=lambda x: x[1] - x[0])
     sec, warns = noise_model(t[s:e], a[s:e], g[s:e])
     sec["window_s"] = _windows(t, [(s, e)])[0]
     return "noise", sec, warns
