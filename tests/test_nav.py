@@ -247,6 +247,7 @@ def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
     text = " ".join(res.warnings)
     assert "yaw rate is 1.7" in text or "yaw rate is 1.8" in text
     assert "orientation turns +2.2" in text
+    assert "the IMU is mounted" not in text  # its yaw is not observable from this skid steer
     assert res.counts["yaw_rate"]["used"] == 0 and res.counts["orientation"]["used"] == 0
     bz = res.states["gyro_bias_rps"][:, 2]
     assert 0.035 < np.median(bz) < 0.047
@@ -254,6 +255,11 @@ def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
     turned = np.degrees(yaw[-1] - yaw[0])
     expected = 275.1 - np.degrees(np.median(bz) * 61.2)
     assert turned == pytest.approx(expected, abs=12.0)
+    # the wheels count 84 m; the accelerometer (speed after the start and the stops) and the
+    # centripetal acceleration say they overstate the body's speed by 1.2–1.45× (slip)
+    p = res.solutions["fused"].pos_n_m
+    length = np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))
+    assert 84 / 1.6 < length < 84 / 1.1
     # wheel speed kept (σ adapted to this skid-steer robot), not gated out half the time
     w = res.counts["wheel"]
     assert w["rejected"] < 0.05 * (w["used"] + w["rejected"])

@@ -74,16 +74,34 @@ def mounting(rec: Recording) -> dict:
     pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
     r_tilt = Rotation.from_euler("xy", [roll, pitch])  # IMU axes → level frame
     lev = r_tilt.apply(a)
-    acc = np.gradient(v, t)
+    # both accelerations smoothed over 0.5 s: the wheel speed's derivative is noisy
+    dt = float(np.median(np.diff(t)))
+    k = max(int(round(0.5 / dt)), 1)
+
+    def smooth(x):
+        return np.convolve(x, np.ones(k) / k, mode="same")
+
+    acc = smooth(np.gradient(v, t))
     yaw_rate = r_tilt.apply(np.array(imu.gyro_b_rps))[:, 2]  # about the vertical, any mounting
     yaw_rate -= yaw_rate[still].mean()  # an uncalibrated gyro's bias
-    straight = (np.abs(acc) > 0.5) & (np.abs(yaw_rate) < 0.02) & (v > 1)
+    straight = (np.abs(acc) > 0.5) & (np.abs(smooth(yaw_rate)) < 0.02) & (v > 1)
     if straight.sum() < 100:
         raise CalibrationError(
             "mounting: no straight acceleration or braking (> 0.5 m/s²) found to observe the yaw"
         )
-    h = lev[straight, :2] * np.sign(acc[straight])[:, None]
-    yaw = float(np.arctan2(h[:, 1].mean(), h[:, 0].mean()))
+    hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]
+    u = acc[straight]
+    # least squares: the IMU's horizontal acceleration = the wheels' along (cos yaw, sin yaw)
+    yaw = float(np.arctan2(u @ hy, u @ hx))
+    along = hx * np.cos(yaw) + hy * np.sin(yaw)
+    gain = float(u @ along / (u @ u))
+    corr = float(np.corrcoef(u, along)[0, 1])
+    if corr < 0.7 or not 0.7 < gain < 1.4:
+        raise CalibrationError(
+            f"mounting: the IMU's acceleration does not follow the wheel speed's (correlation "
+            f"{corr:.2f}, gain {gain:.2f} over {int(straight.sum())} straight samples): slip "
+            "or a noisy wheel speed; the yaw is not observable from this log"
+        )
     # IMU→vehicle: undo the tilt, then the yaw
     r_vb = Rotation.from_euler("z", -yaw) * r_tilt
     return {
@@ -91,4 +109,6 @@ def mounting(rec: Recording) -> dict:
         "rpy_deg": np.degrees(r_vb.as_euler("xyz")).tolist(),
         "static_samples": int(still.sum()),
         "straight_samples": int(straight.sum()),
+        "accel_correlation": corr,
+        "accel_gain": gain,
     }
