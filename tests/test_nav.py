@@ -574,3 +574,31 @@ def test_gnss_velocity_is_fused_and_helps(tmp_path):
         np.hypot(*_truth_err(rec, r.solutions["filter"])[:, :2].T) for r in (with_vel, without)
     )
     assert np.sqrt(np.mean(e1**2)) < 0.9 * np.sqrt(np.mean(e0**2))
+
+
+def test_gnss_course_follows_the_direction_of_travel():
+    """The start heading from the GNSS track is the travel direction turned by 180° when the
+    wheels say the car is backing up (a parking space), and matches the truth otherwise."""
+    from dataclasses import replace as dc_replace
+
+    from scipy.spatial.transform import Rotation
+
+    from navtool.nav.init import _gnss_course, _tilt, static_intervals
+    from navtool.nav.inputs import prepare
+
+    rec = simulate("drive", seed=5, duration_s=200, n_outages=0)
+    cfg = FuseConfig()
+    inp = prepare(rec, cfg)
+    z = np.zeros(3)
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, z, z)
+    static = static_intervals(inp, pre, cfg)
+    n0 = int(np.argmin(static))
+    bias = inp.gyro[: inp.bounds[n0]].mean(axis=0)
+    R0 = _tilt(inp.accel[: inp.bounds[n0]].mean(axis=0))
+    fwd, sig = _gnss_course(inp, pre, R0, static, bias)
+    gt = rec.references["/ground_truth/odom"]
+    yaw_true = Rotation.from_quat(gt.quat_nb_xyzw[0]).as_euler("ZYX")[0]
+    # the IMU's heading differs from the car's by the mounting yaw (1.5° in the simulator)
+    assert abs(np.angle(np.exp(1j * (fwd - yaw_true)))) < np.radians(1.5) + 3 * sig
+    back, _ = _gnss_course(dc_replace(inp, speed=-inp.speed), pre, R0, static, bias)
+    assert abs(np.angle(np.exp(1j * (back - fwd - np.pi)))) < 1e-9
