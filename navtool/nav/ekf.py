@@ -109,13 +109,14 @@ class FilterRun:
 
     x_pred: np.ndarray  # (M+1, 38) packed nominal before the epoch's updates
     x_post: np.ndarray  # (M+1, 38) after
-    P_pred: np.ndarray  # (M+1, 26, 26)
-    P_post: np.ndarray
+    Qadd: np.ndarray  # (M+1, 26) diagonal process noise added when the GNSS re-anchors
+    P_post: np.ndarray  # (M+1, 26, 26)
     A: np.ndarray  # (M, 9, 12) transition of interval j → j+1: F - I's block (kernels.f_block)
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     rejected_gnss_t: list[float] = field(default_factory=list)
+    q: tuple = ()  # (interval lengths T, Q templates q1, q2, q3): the smoother rebuilds P⁻
 
 
 class Ekf:
@@ -235,8 +236,9 @@ class Ekf:
             sig,
             flags,
         )
-        x_pred, x_post, P_pred, P_post, A, omega, nis, counts, rej = out
-        run = FilterRun(x_pred, x_post, P_pred, P_post, A, omega)
+        x_pred, x_post, Qadd, P_post, A, omega, nis, counts, rej = out
+        run = FilterRun(x_pred, x_post, Qadd, P_post, A, omega)
+        run.q = (self.pre.T, self.q1, self.q2, self.q3)
         for i, k in enumerate(KINDS):
             rows = np.isfinite(nis[:, i, 0])
             run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
@@ -249,7 +251,8 @@ class Ekf:
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
     """RTS smoother over the forward pass: (x_smooth (M+1, 38), P_smooth (M+1, 26, 26))."""
     try:
-        return kernels.rts(run.x_pred, run.x_post, run.P_pred, run.P_post, run.A)
+        T, q1, q2, q3 = run.q
+        return kernels.rts(run.x_pred, run.x_post, run.P_post, run.A, T, q1, q2, q3, run.Qadd)
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere
         raise NavtoolError(
             "smoother: a predicted covariance is not positive definite (process noise set to "

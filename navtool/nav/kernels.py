@@ -290,9 +290,11 @@ def forward(
     m = len(T)
     x_pred = np.zeros((m + 1, NS))
     x_post = np.zeros((m + 1, NS))
-    P_pred = np.zeros((m + 1, NX, NX))
     P_post = np.zeros((m + 1, NX, NX))
     As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
+    # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
+    # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept
+    Qadd = np.zeros((m + 1, NX))
     omega = np.zeros((m + 1, 3))
     nis = np.full((m + 1, NK, 2), np.nan)
     counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
@@ -303,7 +305,6 @@ def forward(
     P = P0.copy()
     x_pred[0] = x
     x_post[0] = x
-    P_pred[0] = P
     P_post[0] = P
     mag_incl = np.nan
     has_steer, use_yaw, orient = flags[0] != 0, flags[1] != 0, flags[2]
@@ -319,11 +320,12 @@ def forward(
             # (as process noise of this interval, so the smoother stays consistent) and the
             # fix re-anchors them instead of being forced on an overconfident state.
             for i in range(3):
-                P[i, i] += gcov[j, i, i] + 25.0
-                P[3 + i, 3 + i] += 4.0
-            P[8, 8] += math.radians(30.0) ** 2
+                Qadd[j, i] = gcov[j, i, i] + 25.0
+                Qadd[j, 3 + i] = 4.0
+            Qadd[j, 8] = math.radians(30.0) ** 2
+            for i in range(NX):
+                P[i, i] += Qadd[j, i]
         x_pred[j] = x
-        P_pred[j] = P
         b = bounds[j]
         R = x[6:15].reshape(3, 3).copy()
         bg = x[18:21].copy()
@@ -482,7 +484,7 @@ def forward(
             P, _ = update(x, P, r, H, Rm, gate, streak, ORIENT, nis, j, counts, False)
         x_post[j] = x
         P_post[j] = P
-    return x_pred, x_post, P_pred, P_post, As, omega, nis, counts, rej_gnss
+    return x_pred, x_post, Qadd, P_post, As, omega, nis, counts, rej_gnss
 
 
 @njit(cache=True)
@@ -513,20 +515,24 @@ def _tri_inv(L, out):
 
 
 @njit(cache=True)
-def rts(x_pred, x_post, P_pred, P_post, A):
+def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd):
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
     through the Cholesky factor of the (symmetric positive definite) prediction
-    covariance and F_j = I + A_j applied sparsely: ~35 % faster than a general solve."""
+    covariance and F_j = I + A_j applied sparsely. P⁻_{j+1} is recomputed exactly as the
+    forward pass made it (same operations), so it need not be stored."""
     m = len(A)
     xs = x_post.copy()
     Ps = P_post  # overwritten in place: P⁺_j is last needed at step j
     Li = np.empty((NX, NX))
     for j in range(m - 1, -1, -1):
         Pp = P_post[j]
+        Tj = T[j]
+        S = propagate_cov(Pp, A[j]) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        for i in range(NX):
+            S[i, i] += Qadd[j + 1, i]
         FP = Pp.copy()
         FP[0:9, :] += A[j] @ np.ascontiguousarray(Pp[3:15, :])
-        S = P_pred[j + 1]
         _tri_inv(np.linalg.cholesky(S), Li)
         Ct = Li.T @ (Li @ FP)
         C = np.ascontiguousarray(Ct.T)
