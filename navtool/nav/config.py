@@ -7,7 +7,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     steering_ratio = 1.0          # steering-wheel angle / road-wheel angle (1: road-wheel)
     imu_lever_m = [1.2, 0.0, 0.5] # IMU position in the vehicle frame (FLU, rear-axle centre)
     gnss_lever_m = [1.0, 0.0, 1.5]
-    imu_mounting_rpy_deg = [0, 0, 0]  # IMU→vehicle rotation prior (estimated by the filter)
+    imu_mounting_rpy_deg = [0, 0, 0]  # IMU→vehicle rotation prior (refined by the filter;
+                                      # measured from the log instead when > 10° off)
 
     [noise]                       # default: MPU-6050 datasheet (thesis ch. 10)
     accel_nd_mps2_rthz = 0.0039
@@ -15,12 +16,12 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     accel_bias_rw_mps2_rts = 1e-4
     gyro_bias_rw_rps_rts = 1e-5
     accel_bias_sigma_mps2 = 0.1   # initial uncertainty
-    gyro_bias_sigma_rps = 0.01
+    gyro_bias_sigma_rps = 0.0175  # 1°/s
     wheel_speed_sigma_mps = 0.05
     nhc_sigma_mps = 0.05          # lateral/vertical velocity allowed by the constraint
     steering_sigma_rad = 0.002
     yaw_rate_model_sigma_rps = 0.005
-    mag_heading_sigma_deg = 5.0
+    mag_heading_sigma_deg = 5.0   # used when no GNSS fix came in the last 60 s
     gnss_sigma_floor_m = 0.3
     gnss_vel_sigma_floor_mps = 0.05
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
@@ -33,7 +34,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     use_mag = true
     use_gnss_velocity = true      # receiver velocity: GPSFix speed/track, or a /gnss/vel twist
     use_steering = true
-    use_wheel_yaw_rate = true     # e.g. false for skid-steer robots
+    use_wheel_yaw_rate = true     # left out anyway when it is not the gyro's (skid steer)
     imu_orientation = "auto"      # the device's own orientation (sensor_msgs/Imu): "auto" =
                                   # yaw when there is neither magnetometer nor GNSS and it does
                                   # not drift at standstill; "yaw", "full" (roll, pitch, yaw:
