@@ -502,3 +502,44 @@ def test_gnss_velocity_from_a_receiver_twist_topic_and_from_gpsfix(tmp_path):
     assert v["vcov"][0, 0] == pytest.approx(0.04)
     Fix.err_speed = 0.0
     assert np.isnan(read_gpsfix(Fix())["vel"]).all()
+
+
+def test_fuse_copies_every_input_channel_as_it_is(cli, tmp_path):
+    """A plain MCAP written by another tool (header profile "", not "ros2") with, besides
+    the ROS 2 sensor topics, a JSON channel and a schemaless one: it is read (types from its
+    own schemas) and `fuse` writes both extra channels back byte for byte."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    from navtool.sim import simulate
+
+    base = write_recording(
+        simulate("drive", seed=2, duration_s=120, n_outages=0), tmp_path / "a.mcap"
+    )
+    src = tmp_path / "mixed.mcap"
+    extra = [(10**9 * k + 1_767_225_600 * 10**9, f'{{"k": {k}}}'.encode()) for k in range(5)]
+    with open(base, "rb") as f, open(src, "wb") as g:
+        r = make_reader(f)
+        w = Writer(g)
+        w.start(profile="", library="test")
+        ids = {}
+        for sch, ch, msg in r.iter_messages():
+            if ch.id not in ids:
+                sid = w.register_schema(sch.name, sch.encoding, sch.data)
+                ids[ch.id] = w.register_channel(ch.topic, ch.message_encoding, sid)
+            w.add_message(ids[ch.id], msg.log_time, msg.data, msg.publish_time)
+        js = w.register_schema("Note", "jsonschema", b'{"type": "object"}')
+        cj = w.register_channel("/notes", "json", js)
+        cn = w.register_channel("/blob", "octet-stream", 0)
+        for t, d in extra:
+            w.add_message(cj, t, d, t)
+            w.add_message(cn, t, d[::-1], t)
+        w.finish()
+    out = tmp_path / "f.mcap"
+    assert cli("fuse", src, "-o", out).code == 0
+    with open(out, "rb") as f:
+        got = {}
+        for _, ch, msg in make_reader(f).iter_messages(topics=["/notes", "/blob"]):
+            got.setdefault(ch.topic, []).append((msg.log_time, msg.data, ch.message_encoding))
+    assert got["/notes"] == [(t, d, "json") for t, d in extra]
+    assert got["/blob"] == [(t, d[::-1], "octet-stream") for t, d in extra]

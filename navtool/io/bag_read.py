@@ -125,10 +125,12 @@ def read_bag(
         reader = AnyReader([path], default_typestore=ts)
         reader.open()
     except Exception as exc:  # rosbags raises many reader-specific errors
-        raise InputError(
-            f"{path}: cannot open as a ROS bag or MCAP file ({exc}); "
-            "is it truncated or of another format?"
-        ) from exc
+        reader = _PlainMcap.open_or_none(path, ts)  # an MCAP not written by ROS (profile "")
+        if reader is None:
+            raise InputError(
+                f"{path}: cannot open as a ROS bag or MCAP file ({exc}); "
+                "is it truncated or of another format?"
+            ) from exc
     try:
         conns = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
         log.topics_seen.update(conns)
@@ -193,6 +195,63 @@ def read_bag(
     if str(path).endswith(".mcap") and Path(path).is_file():
         log.metadata = read_mcap_metadata(path)
     return log
+
+
+class _PlainMcap:
+    """The part of rosbags' ``AnyReader`` that ``read_bag`` uses, for MCAP files whose
+    header profile is not "ros2" (written by other tools) but whose channels carry ROS 2 CDR
+    with ``ros2msg`` schemas: types come from the file's own schemas; other channels are not
+    sensor input and are left out (``fuse`` still copies them)."""
+
+    def __init__(self, path: Path, ts, summary):
+        from types import SimpleNamespace
+
+        from rosbags.typesys import get_types_from_msg
+
+        self.path, self.ts, self._summary = path, ts, summary
+        self.connections = []
+        self._by_id = {}
+        for cid, ch in summary.channels.items():
+            sch = summary.schemas.get(ch.schema_id)
+            if ch.message_encoding != "cdr" or sch is None or sch.encoding != "ros2msg":
+                continue
+            name = _norm_type(sch.name)
+            if name not in ts.types:
+                try:
+                    ts.register(get_types_from_msg(sch.data.decode(), name))
+                except Exception:
+                    continue  # a definition rosbags cannot parse: not a sensor topic for us
+            conn = SimpleNamespace(id=cid, topic=ch.topic, msgtype=name)
+            self.connections.append(conn)
+            self._by_id[cid] = conn
+
+    @classmethod
+    def open_or_none(cls, path: Path, ts):
+        from mcap.reader import make_reader
+
+        if not (str(path).endswith(".mcap") and Path(path).is_file()):
+            return None
+        try:
+            with open(path, "rb") as f:
+                summary = make_reader(f).get_summary()
+        except Exception:
+            return None
+        return cls(path, ts, summary) if summary is not None else None
+
+    def messages(self, connections=()):
+        from mcap.reader import make_reader
+
+        want = {c.id for c in connections}
+        with open(self.path, "rb") as f:
+            for _, ch, msg in make_reader(f).iter_messages(log_time_order=False):
+                if ch.id in want:
+                    yield self._by_id[ch.id], msg.log_time, msg.data
+
+    def deserialize(self, data, msgtype):
+        return self.ts.deserialize_cdr(data, msgtype)
+
+    def close(self):
+        pass
 
 
 def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[str]:

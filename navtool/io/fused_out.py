@@ -70,8 +70,9 @@ STATE_LABELS = [
 
 
 def copy_input(out: McapOut, rec: Recording) -> None:
-    """Everything from the input: an MCAP input with ROS 2 schemas is copied record by
-    record; anything else is written on the canonical topics."""
+    """Everything from the input: an MCAP input is copied record by record, every channel
+    as it is (ROS 2 CDR, JSON, schemaless…); anything else is written on the canonical
+    topics."""
     srcs = [Path(s) for s in rec.provenance.get("sources", [])]
     if len(srcs) == 1 and srcs[0].suffix == ".mcap" and srcs[0].is_file():
         from mcap.reader import make_reader
@@ -81,34 +82,37 @@ def copy_input(out: McapOut, rec: Recording) -> None:
         with open(srcs[0], "rb") as f:
             reader = make_reader(f)
             summ = reader.get_summary()
-            schemas = summ.schemas.values() if summ else []
-            if summ is not None and all(s.encoding == "ros2msg" for s in schemas):
+            if summ is not None:
                 keep = {
                     cid: ch
                     for cid, ch in summ.channels.items()
                     if not ch.topic.startswith("/navtool/")
                 }  # not an earlier run's results
+                # every channel as it is (any encoding, schemaless too): "the input, unchanged"
+                cmap = {
+                    cid: out.copy_channel(
+                        ch.topic, ch.message_encoding, summ.schemas.get(ch.schema_id), ch.metadata
+                    )
+                    for cid, ch in keep.items()
+                }
                 try:
                     _, chunks = scan_all(srcs[0])
                 except ValueError:  # unusual layout: the library's own (slower) reader
                     chunks = None
                 if chunks is not None:
-                    cmap = {}
-                    for cid, ch in keep.items():
-                        sch = summ.schemas[ch.schema_id]
-                        cmap[cid] = out.channel(ch.topic, sch.name, sch.data.decode())
                     for buf, cid, lt, pt, off, ln in chunks:
                         out.write_batch(cmap, cid, lt, pt, buf, off, ln)
                 else:
-                    for schema, ch, msg in reader.iter_messages():
-                        if not ch.topic.startswith("/navtool/"):
-                            out.write_raw(
-                                ch.topic,
-                                schema.name,
-                                msg.log_time,
-                                msg.data,
-                                msg.publish_time,
-                                schema.data.decode(),
+                    for _, ch, msg in reader.iter_messages():
+                        if ch.id in cmap:
+                            out.write_batch(
+                                cmap,
+                                np.array([ch.id]),
+                                np.array([msg.log_time]),
+                                np.array([msg.publish_time]),
+                                np.frombuffer(msg.data, np.uint8),
+                                np.array([0]),
+                                np.array([len(msg.data)]),
                             )
                 for m in reader.iter_metadata():
                     if not m.name.startswith(("navtool.fuse", "navtool.metrics")):

@@ -28,6 +28,7 @@ class McapOut:
         self.ts = typestore(msg_dirs)
         self._schemas: dict[str, int] = {}
         self._channels: dict[tuple[str, str], int] = {}
+        self._copied_schemas: dict[tuple, int] = {}
         self._tmp: str | None = None
 
     def __enter__(self) -> McapOut:
@@ -54,6 +55,19 @@ class McapOut:
             sid = self.schema(msgtype, definition)
             self._channels[key] = self._w.register_channel(topic, "cdr", sid)
         return self._channels[key]
+
+    def copy_channel(self, topic: str, message_encoding: str, schema, metadata: dict) -> int:
+        """A channel of another MCAP file as it is (any encoding; ``schema`` is its
+        ``mcap.records.Schema`` or None for a schemaless channel)."""
+        sid = 0
+        if schema is not None:
+            key = ("\0copy", schema.name, schema.encoding, bytes(schema.data))
+            if key not in self._copied_schemas:
+                self._copied_schemas[key] = self._w.register_schema(
+                    schema.name, schema.encoding, bytes(schema.data)
+                )
+            sid = self._copied_schemas[key]
+        return self._w.register_channel(topic, message_encoding, sid, dict(metadata))
 
     def write_raw(
         self,
