@@ -236,11 +236,14 @@ def fuse(
     for w in res.outages:
         echo(f"  GNSS outage {w['start_s']:.1f}–{w['end_s']:.1f} s ({w['reason']})")
     st = res.states
-    echo(
-        f"  odometer scale {st['odo_scale'][-1]:.4f} ± {st['sigma_odo_scale'][-1]:.4f}, "
-        f"steering offset {np.degrees(st['steering_offset_rad'][-1]):.3f} ± "
-        f"{np.degrees(st['sigma_steering_offset_rad'][-1]):.3f} deg"
-    )
+    if res.counts.get("wheel", {}).get("used", 0):  # without wheels they are only the prior
+        line = f"  odometer scale {st['odo_scale'][-1]:.4f} ± {st['sigma_odo_scale'][-1]:.4f}"
+        if res.counts.get("yaw_rate", {}).get("used", 0) and rec.wheel.steering_rad is not None:
+            line += (
+                f", steering offset {np.degrees(st['steering_offset_rad'][-1]):.3f} ± "
+                f"{np.degrees(st['sigma_steering_offset_rad'][-1]):.3f} deg"
+            )
+        echo(line)
     echo(f"wrote {output}")
     if fail_if:
         from navtool.report.thresholds import check_cli
