@@ -275,16 +275,33 @@ def test_gnss_clock_offset_found_on_real_data_and_not_invented():
     from navtool.nav.timesync import apply_offset, estimate_gnss_offset
 
     rec = read_recording(NEU, Mapping.load("neu_vn100"))
-    est = estimate_gnss_offset(rec)
-    # the NEU log's GNSS stamps trail its IMU clock by ~4.8 s (motion onset and the yaw-rate
+    ahead = FuseConfig().vehicle.gnss_lever_m[0]
+    est = estimate_gnss_offset(rec, antenna_ahead_m=ahead)
+    # the NEU log's GNSS stamps trail its IMU clock by ~4.7 s (motion onset and the yaw-rate
     # correlation agree); the filter then accepts every fix instead of rejecting a quarter
-    assert est.offset_s == pytest.approx(4.83, abs=0.3) and est.correlation > 0.95
+    assert est.offset_s == pytest.approx(4.75, abs=0.3) and est.correlation > 0.95
     res = fuse(rec)
     assert res.init["gnss_time_offset_s"] == pytest.approx(est.offset_s)
     assert res.counts["gnss"]["rejected"] <= 2
     # a simulated drive has none: nothing is shifted
     sim = simulate("drive", seed=2, duration_s=300, n_outages=0)
     assert fuse(sim).init["gnss_time_offset_s"] == 0.0
+    # smooth (cm) fixes from an antenna 1 m ahead of the rear axle: its course leads the yaw
+    # rate into every turn, which must not pass for a clock offset
+    from dataclasses import replace as dc_replace
+
+    from navtool.sim.profiles import PROFILES
+
+    prof = dc_replace(
+        PROFILES["calibrated"], gnss_sigma_h_m=0.01, gnss_sigma_v_m=0.01, gnss_outlier_prob=0
+    )
+    smooth = simulate("drive", seed=12, duration_s=600, n_outages=0, profile=prof)
+    assert estimate_gnss_offset(smooth).offset_s > 0.15  # the lead, uncompensated
+    assert abs(estimate_gnss_offset(smooth, antenna_ahead_m=1.0).offset_s) < 0.08
+    assert fuse(smooth).init["gnss_time_offset_s"] == 0.0
+    assert fuse(apply_offset(smooth, 2.0)).init["gnss_time_offset_s"] == pytest.approx(
+        -2.0, abs=0.08
+    )
     # an explicit offset undoes a known shift
     shifted = apply_offset(sim, -1.5)
     cfg = FuseConfig().with_filter(gnss_time_offset=1.5)

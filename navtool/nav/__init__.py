@@ -266,8 +266,10 @@ def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     if rec.gnss is None or rec.imu is None:
         return rec, 0.0
     if want == "auto":
-        est = estimate_gnss_offset(rec)
-        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.1:
+        est = estimate_gnss_offset(rec, antenna_ahead_m=float(cfg.vehicle.gnss_lever_m[0]))
+        # below 0.25 s the estimate is within what an antenna lever not configured exactly
+        # shifts it by: not applied
+        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.25:
             return rec, 0.0
         warnings.append(
             f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {est.offset_s:+.2f} s off the IMU "

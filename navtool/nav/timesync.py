@@ -44,9 +44,16 @@ def _best_lag(tm, sig, t_ref, ref, lags):
     return c
 
 
-def estimate_gnss_offset(rec: Recording, max_lag_s: float = 10.0) -> Offset | None:
+def estimate_gnss_offset(
+    rec: Recording, max_lag_s: float = 10.0, antenna_ahead_m: float = 0.0
+) -> Offset | None:
     """Offset of the GNSS stamps relative to the IMU clock, or None when the data cannot
-    tell (too little motion, no clear correlation peak)."""
+    tell (too little motion, no clear correlation peak).
+
+    ``antenna_ahead_m``: the antenna's distance ahead of the rear axle. Its track is not the
+    car's heading: it points atan(l·ω/v) further into every turn, so its course rate leads
+    the yaw rate (by 0.19 s for 1 m on our simulated drives, which a correlation would take
+    for a clock offset). The gyro's side is modelled with that term."""
     g, imu = rec.gnss, rec.imu
     if g is None or imu is None or len(imu) < 100:
         return None
@@ -72,6 +79,10 @@ def estimate_gnss_offset(rec: Recording, max_lag_s: float = 10.0) -> Offset | No
     up = np.median(np.asarray(imu.accel_b_mps2), axis=0)
     up = up / np.linalg.norm(up)
     yaw_rate = _smooth(ti, np.asarray(imu.gyro_b_rps) @ up, float(np.median(dt[good])))
+    if antenna_ahead_m:
+        v = np.interp(ti, tm[moving], sp[moving])
+        beta = np.arctan(antenna_ahead_m * yaw_rate / np.maximum(v, 1.0))
+        yaw_rate = yaw_rate + np.gradient(beta, ti)
     coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
     c = _best_lag(tm[moving], cr[moving], ti, yaw_rate, coarse)
     k = int(np.argmax(c))
