@@ -80,11 +80,29 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
     types: dict[str, str] = {}
     try:
         with open(path, "rb") as f:
-            for schema, ch, m in make_reader(f).iter_messages(topics=sorted(want)):
-                types[ch.topic] = schema.name
-                msgs.setdefault(ch.topic, []).append(
-                    (m.log_time, ts.deserialize_cdr(m.data, schema.name))
-                )
+            summ = make_reader(f).get_summary()
+        if summ is None:
+            raise ValueError("no summary section")
+        for ch in summ.channels.values():
+            if ch.topic in want and ch.schema_id in summ.schemas:
+                types[ch.topic] = summ.schemas[ch.schema_id].name
+        # one compiled pass over the chunks for the wanted topics (mcap_fast), then rosbags'
+        # deserializer per message; the mcap reader's record-by-record iteration was most of
+        # a 1 h report's time
+        from navtool.io.mcap_fast import read_fast
+
+        got = read_fast(path, types) if types else {}
+        for topic, (log_t, payloads) in got.items():
+            ty = types[topic]
+            order = np.argsort(log_t, kind="stable")  # file order need not be time order
+            items = payloads.items()
+            msgs[topic] = [(int(log_t[i]), ts.deserialize_cdr(items[i], ty)) for i in order]
+        if types and not got:  # an unchunked file: the library's reader
+            with open(path, "rb") as f:
+                for schema, ch, m in make_reader(f).iter_messages(topics=sorted(types)):
+                    msgs.setdefault(ch.topic, []).append(
+                        (m.log_time, ts.deserialize_cdr(m.data, schema.name))
+                    )
     except (McapError, OSError, ValueError) as exc:
         raise InputError(f"{path}: cannot read ({exc}); truncated?") from exc
     sols = {n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs}
