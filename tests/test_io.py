@@ -543,3 +543,38 @@ def test_fuse_copies_every_input_channel_as_it_is(cli, tmp_path):
             got.setdefault(ch.topic, []).append((msg.log_time, msg.data, ch.message_encoding))
     assert got["/notes"] == [(t, d, "json") for t, d in extra]
     assert got["/blob"] == [(t, d[::-1], "octet-stream") for t, d in extra]
+
+
+def test_odometry_rows_decode_like_rosbags():
+    """The numpy Odometry decoder the report reads fused files with gives rosbags' values,
+    and refuses rows of another layout."""
+    from navtool.io.cdr_fast import decode_odometry, odometry
+    from navtool.io.typestore import typestore
+
+    rng = np.random.default_rng(3)
+    n = 7
+    t = 1_767_225_600_000_000_000 + np.arange(n, dtype=np.int64) * 123_456_789
+    rows = odometry(
+        t,
+        "map",
+        "base_link",
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 4)),
+        rng.normal(size=(n, 36)),
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 36)),
+    )
+    d = decode_odometry(rows)
+    ts = typestore(())
+    for i in (0, 4):
+        m = ts.deserialize_cdr(rows[i].tobytes(), "nav_msgs/msg/Odometry")
+        assert d["t_ns"][i] == m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        p = m.pose.pose.position
+        np.testing.assert_array_equal(d["pos"][i], [p.x, p.y, p.z])
+        np.testing.assert_array_equal(d["pose_cov"][i], m.pose.covariance)
+        v = m.twist.twist.linear
+        np.testing.assert_array_equal(d["lin"][i], [v.x, v.y, v.z])
+    assert decode_odometry(rows[:, :-8]) is None  # truncated rows
+    bad = rows.copy()
+    bad[:, 1] = 0  # big-endian CDR header
+    assert decode_odometry(bad) is None

@@ -61,6 +61,66 @@ class _Layout:
             body[:, off : off + v.itemsize * count] = v.view(np.uint8).reshape(n, -1)
         return buf
 
+    def decode(self, rows: np.ndarray) -> dict[str, np.ndarray] | None:
+        """The inverse of ``encode`` on (n, 4 + size) rows; None when the rows do not have
+        this layout (length, CDR header, constant parts)."""
+        if (
+            rows.ndim != 2
+            or rows.shape[1] != 4 + self.pos
+            or not np.all(rows[:, :4] == [0, 1, 0, 0])
+        ):
+            return None
+        body = rows[:, 4:]
+        out = {}
+        for name, off, p in self.parts:
+            if name == "<const>":
+                if not np.all(body[:, off : off + len(p)] == p):
+                    return None
+                continue
+            dtype, count = p
+            size = np.dtype(dtype).itemsize * count
+            out[name] = (
+                np.ascontiguousarray(body[:, off : off + size]).view(dtype).reshape(-1, count)
+            )
+        return out
+
+
+def _cdr_string(row: np.ndarray, at: int) -> tuple[str, int] | None:
+    """(text, end offset) of the CDR string at body offset ``at`` (aligned to 4)."""
+    at = (at + 3) // 4 * 4
+    if len(row) < at + 4:
+        return None
+    n = int(row[at : at + 4].view("<u4")[0])
+    if n < 1 or len(row) < at + 4 + n:
+        return None
+    return bytes(row[at + 4 : at + 4 + n - 1]).decode(errors="replace"), at + 4 + n
+
+
+def decode_odometry(rows: np.ndarray) -> dict[str, np.ndarray] | None:
+    """nav_msgs/Odometry rows (equal length, so the same frame names) → t_ns, pos, quat,
+    pose_cov (36), lin (3, body frame); None if they are not in this exact layout."""
+    if rows.ndim != 2 or rows.shape[1] < 20:
+        return None
+    body = rows[0, 4:]
+    f = _cdr_string(body, 8)
+    c = _cdr_string(body, f[1]) if f else None
+    if c is None:
+        return None
+    lay = _Layout()
+    _header(lay, f[0])
+    lay.string(c[0])
+    lay.field("pos", "<f8", 3)
+    lay.field("quat", "<f8", 4)
+    lay.field("pose_cov", "<f8", 36)
+    lay.field("lin", "<f8", 3)
+    lay.field("ang", "<f8", 3)
+    lay.field("twist_cov", "<f8", 36)
+    d = lay.decode(rows)
+    if d is None:
+        return None
+    d["t_ns"] = d["sec"][:, 0].astype(np.int64) * 1_000_000_000 + d["nanosec"][:, 0]
+    return d
+
 
 def _header(lay: _Layout, frame: str) -> None:
     lay.field("sec", "<i4")

@@ -36,17 +36,24 @@ class FusedLog:
     states: dict[str, np.ndarray] = field(default_factory=dict)
 
 
-def _odom_to_traj(msgs: list, origin: Origin, name: str) -> Trajectory:
-    t = np.array([_stamp(m) for m in msgs], np.int64)
-    pos = np.array(
-        [
-            [m[1].pose.pose.position.x, m[1].pose.pose.position.y, m[1].pose.pose.position.z]
-            for m in msgs
-        ]
-    )
-    q = np.array([[o.x, o.y, o.z, o.w] for o in (m[1].pose.pose.orientation for m in msgs)])
-    vb = np.array([[v.x, v.y, v.z] for v in (m[1].twist.twist.linear for m in msgs)])
-    cov = np.array([np.asarray(m[1].pose.covariance).reshape(6, 6)[:3, :3] for m in msgs])
+def _odom_to_traj(msgs, origin: Origin, name: str) -> Trajectory:
+    """From (log time, message) pairs, or from the arrays of ``cdr_fast.decode_odometry``."""
+    if isinstance(msgs, dict):
+        t = np.asarray(msgs["t_ns"], np.int64)
+        t = np.where(t != 0, t, msgs["log_t"])  # an empty header stamp: the log time
+        pos, q, vb = msgs["pos"], msgs["quat"], msgs["lin"]
+        cov = msgs["pose_cov"].reshape(-1, 6, 6)[:, :3, :3]
+    else:
+        t = np.array([_stamp(m) for m in msgs], np.int64)
+        pos = np.array(
+            [
+                [m[1].pose.pose.position.x, m[1].pose.pose.position.y, m[1].pose.pose.position.z]
+                for m in msgs
+            ]
+        )
+        q = np.array([[o.x, o.y, o.z, o.w] for o in (m[1].pose.pose.orientation for m in msgs)])
+        vb = np.array([[v.x, v.y, v.z] for v in (m[1].twist.twist.linear for m in msgs)])
+        cov = np.array([np.asarray(m[1].pose.covariance).reshape(6, 6)[:3, :3] for m in msgs])
     order = np.argsort(t, kind="stable")
     keep = np.r_[True, np.diff(t[order]) > 0]
     idx = order[keep]
@@ -77,6 +84,7 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
     if reference:
         want.add(reference)
     msgs: dict[str, list] = {}
+    arrays: dict[str, dict] = {}  # topics decoded with numpy (navtool.io.cdr_fast)
     types: dict[str, str] = {}
     try:
         with open(path, "rb") as f:
@@ -89,11 +97,18 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
         # one compiled pass over the chunks for the wanted topics (mcap_fast), then rosbags'
         # deserializer per message; the mcap reader's record-by-record iteration was most of
         # a 1 h report's time
+        from navtool.io.cdr_fast import decode_odometry
         from navtool.io.mcap_fast import read_fast
 
         got = read_fast(path, types) if types else {}
         for topic, (log_t, payloads) in got.items():
             ty = types[topic]
+            if ty == "nav_msgs/msg/Odometry" and payloads.rows is not None:
+                d = decode_odometry(payloads.rows)  # all at once: ~40 000 per topic-hour
+                if d is not None:
+                    d["log_t"] = np.asarray(log_t, np.int64)
+                    arrays[topic] = d
+                    continue
             order = np.argsort(log_t, kind="stable")  # file order need not be time order
             items = payloads.items()
             msgs[topic] = [(int(log_t[i]), ts.deserialize_cdr(items[i], ty)) for i in order]
@@ -105,6 +120,8 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
                     )
     except (McapError, OSError, ValueError) as exc:
         raise InputError(f"{path}: cannot read ({exc}); truncated?") from exc
+    for topic, d in arrays.items():
+        msgs[topic] = d  # _odom_to_traj takes either form
     sols = {n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs}
     if "fused" not in sols:
         raise TopicError(f"{path}: no /navtool/fused/odom topic")
