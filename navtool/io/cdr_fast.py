@@ -106,16 +106,7 @@ def decode_odometry(rows: np.ndarray) -> dict[str, np.ndarray] | None:
     c = _cdr_string(body, f[1]) if f else None
     if c is None:
         return None
-    lay = _Layout()
-    _header(lay, f[0])
-    lay.string(c[0])
-    lay.field("pos", "<f8", 3)
-    lay.field("quat", "<f8", 4)
-    lay.field("pose_cov", "<f8", 36)
-    lay.field("lin", "<f8", 3)
-    lay.field("ang", "<f8", 3)
-    lay.field("twist_cov", "<f8", 36)
-    d = lay.decode(rows)
+    d = _odometry_layout(f[0], c[0]).decode(rows)
     if d is None:
         return None
     d["t_ns"] = d["sec"][:, 0].astype(np.int64) * 1_000_000_000 + d["nanosec"][:, 0]
@@ -133,7 +124,7 @@ def _stamp(t_ns: np.ndarray) -> dict[str, np.ndarray]:
     return {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000}
 
 
-def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov) -> np.ndarray:
+def _odometry_layout(frame: str, child: str) -> _Layout:
     lay = _Layout()
     _header(lay, frame)
     lay.string(child)
@@ -143,6 +134,11 @@ def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov) -> np.nd
     lay.field("lin", "<f8", 3)
     lay.field("ang", "<f8", 3)
     lay.field("twist_cov", "<f8", 36)
+    return lay
+
+
+def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov) -> np.ndarray:
+    lay = _odometry_layout(frame, child)
     n = len(t_ns)
     return lay.encode(
         n,
