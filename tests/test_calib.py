@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import NEU, XIO
+from conftest import JACKAL, NEU, XIO
 
 from navtool.calib import Calibration
 from navtool.calib.run import calibrate_accel, calibrate_gyro, calibrate_mag, calibrate_noise
@@ -201,3 +201,14 @@ def test_noise_on_a_drive_uses_the_wheels_standstill():
     assert np.all(np.abs(w.speed_mps[(t >= a) & (t <= b)]) < 0.01)
     np.testing.assert_allclose(sec["accel_vrw_mps2_rthz"], 400e-6 * G0_STANDARD, rtol=0.15)
     np.testing.assert_allclose(sec["gyro_arw_rps_rthz"], np.radians(0.005), rtol=0.15)
+
+
+def test_gyro_on_a_drive_gives_the_standstill_bias_not_a_tumble_fit():
+    """The Jackal's drive (real data): its standstills all see gravity the same way, so no
+    tumble matrix is fitted (it had fitted a 'scale' of -0.04 on x to noise), and only the
+    stretches where the wheels stand still give the bias: the 0.04 rad/s on z that both of
+    the robot's standstills show."""
+    _, sec, warns = calibrate_gyro(read_recording(JACKAL), None, None)
+    assert sec["matrix"] == np.eye(3).tolist()
+    assert any("differ by" in w for w in warns)
+    assert 0.035 < sec["bias_rps"][2] < 0.045

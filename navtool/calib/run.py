@@ -21,6 +21,25 @@ def _imu(rec: Recording):
     return t, np.array(rec.imu.accel_b_mps2), np.array(rec.imu.gyro_b_rps)
 
 
+def _wheels_still(rec: Recording, t: np.ndarray, segments, min_len_s: float):
+    """The parts of the IMU's quiet segments where the wheels also stand still (a smooth
+    cruise is as quiet as a standstill to the IMU alone); the segments unchanged without
+    wheel odometry."""
+    if rec.wheel is None or len(rec.wheel) < 2:
+        return list(segments)
+    tw = (rec.wheel.t_ns - rec.imu.t_ns[0]) * 1e-9
+    j = np.clip(np.searchsorted(tw, t), 0, len(tw) - 1)
+    still = np.abs(np.asarray(rec.wheel.speed_mps))[j] < 0.01
+    min_len = int(min_len_s * (len(t) - 1) / max(t[-1] - t[0], 1e-9))
+    out = []
+    for s0, e0 in segments:
+        edges = np.diff(np.r_[0, still[s0:e0].astype(int), 0])
+        for a0, b0 in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+            if b0 - a0 >= min_len:
+                out.append((s0 + int(a0), s0 + int(b0)))
+    return out
+
+
 def _windows(t, segs):
     return [[round(float(t[a]), 3), round(float(t[b - 1]), 3)] for a, b in segs]
 
@@ -42,8 +61,14 @@ def calibrate_accel(rec: Recording, gravity: float, noise_sigma: float = 0.04):
 def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: dict | None):
     t, a, g = _imu(rec)
     st = find_static(t, a, g)
+    st.segments = _wheels_still(rec, t, st.segments, 1.0)
     require_static(st, "gyro calibration", 1)
     bias, sd = gyro_fit.bias_from_static(g, st.segments)
+    # a tumble needs poses that turn gravity through large angles about different axes; the
+    # standstills of a drive all see gravity the same way and would fit noise
+    ups = np.array([a[s0:e0].mean(axis=0) for s0, e0 in st.segments])
+    ups /= np.linalg.norm(ups, axis=1, keepdims=True)
+    spread = float(np.degrees(np.arccos(np.clip(np.min(ups @ ups.T), -1, 1))))
     sec = {
         "bias_rps": bias.tolist(),
         "sigma_bias_rps": sd.tolist(),
@@ -56,7 +81,7 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
         r = gyro_fit.turns(t, g, bias, st.segments, np.radians(turn_angle_deg))
         sec.update(r)
         sec["method"] = f"bias from static; scale from turns of {turn_angle_deg:g}° (AN recipe)"
-    elif len(st.segments) >= 4:
+    elif len(st.segments) >= 4 and spread >= 60.0:
         if accel_section is not None:
             from navtool.calib.calfile import Calibration
 
@@ -74,7 +99,8 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
         sec["method"] = "bias only (no turns or tumble poses in the log)"
         warns.append(
             "gyro: only the bias could be estimated: give --turn-angle for turns of "
-            "a known angle, or record a tumble with ≥ 4 static poses"
+            "a known angle, or record a tumble with ≥ 4 static poses "
+            f"(the static poses here differ by {spread:.0f}° in gravity direction, need ≥ 60°)"
         )
     return "gyro", sec, warns
 
@@ -110,19 +136,8 @@ def calibrate_noise(rec: Recording):
         raise CalibrationError(
             f"noise: no static stretch of ≥ 5 s found; record the IMU at rest ({st.describe()})"
         )
-    segs = st.segments
+    segs = _wheels_still(rec, t, st.segments, 5.0)
     if rec.wheel is not None and len(rec.wheel) > 1:
-        # a smooth cruise is as quiet as a standstill to the IMU alone: the wheels decide
-        tw = (rec.wheel.t_ns - rec.imu.t_ns[0]) * 1e-9
-        j = np.clip(np.searchsorted(tw, t), 0, len(tw) - 1)
-        still = np.abs(np.asarray(rec.wheel.speed_mps))[j] < 0.01
-        min_len = int(5.0 * (len(t) - 1) / max(t[-1] - t[0], 1e-9))
-        segs = []
-        for s0, e0 in st.segments:
-            edges = np.diff(np.r_[0, still[s0:e0].astype(int), 0])
-            for a0, b0 in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
-                if b0 - a0 >= min_len:
-                    segs.append((s0 + int(a0), s0 + int(b0)))
         if not segs:
             raise CalibrationError(
                 "noise: no stretch of ≥ 5 s where the IMU is quiet and the wheels stand "
