@@ -89,6 +89,12 @@ def info(
     if rec.origin:
         o = rec.origin
         echo(f"origin: {o.lat_deg:.7f} N, {o.lon_deg:.7f} E, {o.alt_m:.2f} m")
+    g = rec.gnss
+    if g is not None and g.vel_n_mps is not None:
+        import numpy as np
+
+        n_v = int(np.all(np.isfinite(g.vel_n_mps), axis=1).sum())
+        echo(f"gnss velocity (receiver, ENU): on {n_v} of {len(g)} fixes")
     for c in rec.provenance.get("cleanup", []):
         keys = ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid")
         if any(c[k] for k in keys):
