@@ -600,8 +600,9 @@ def test_gnss_course_follows_the_direction_of_travel():
 
     from scipy.spatial.transform import Rotation
 
-    from navtool.nav.init import _gnss_course, _tilt, static_intervals
+    from navtool.nav.init import _gnss_course, static_intervals
     from navtool.nav.inputs import prepare
+    from navtool.nav.so3 import level_rotation
 
     rec = simulate("drive", seed=5, duration_s=200, n_outages=0)
     cfg = FuseConfig()
@@ -611,7 +612,7 @@ def test_gnss_course_follows_the_direction_of_travel():
     static = static_intervals(inp, pre, cfg)
     n0 = int(np.argmin(static))
     bias = inp.gyro[: inp.bounds[n0]].mean(axis=0)
-    R0 = _tilt(inp.accel[: inp.bounds[n0]].mean(axis=0))
+    R0 = level_rotation(inp.accel[: inp.bounds[n0]].mean(axis=0)).as_matrix()
     fwd, sig = _gnss_course(inp, pre, R0, static, bias)
     gt = rec.references["/ground_truth/odom"]
     yaw_true = Rotation.from_quat(gt.quat_nb_xyzw[0]).as_euler("ZYX")[0]

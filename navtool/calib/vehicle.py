@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.errors import CalibrationError
 from navtool.model import Recording, seconds
+from navtool.nav.so3 import level_rotation
 
 
 def odometer(rec: Recording, cfg) -> dict:
@@ -70,9 +71,7 @@ def mounting(rec: Recording) -> dict:
     if still.sum() < 100:
         raise CalibrationError("mounting: no standstill of ≥ 1 s (wheel speed 0) in the log")
     f = a[still].mean(axis=0)
-    roll = np.arctan2(f[1], f[2])
-    pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
-    r_tilt = Rotation.from_euler("xy", [roll, pitch])  # IMU axes → level frame
+    r_tilt = level_rotation(f)  # IMU axes → level frame
     lev = r_tilt.apply(a)
     # both accelerations smoothed over 0.5 s: the wheel speed's derivative is noisy
     dt = float(np.median(np.diff(t)))

@@ -186,18 +186,18 @@ class BulkMcapWriter:
         starts = np.r_[0, np.flatnonzero(np.diff(cid[by])) + 1]
         counts = np.diff(np.r_[starts, len(by)])
         seq[by] = np.arange(len(by)) - np.repeat(starts, counts)
-        fh.write(MAGIC)
-        fh.write(_record(Header(profile=self._profile, library=self._library)))
-        for s in self._schemas.values():
-            fh.write(_record(s))
-        for ch in self._channels.values():
-            fh.write(_record(ch))
-        pos = len(MAGIC) + sum(
-            len(_record(r))
-            for r in [Header(profile=self._profile, library=self._library)]
-            + list(self._schemas.values())
-            + list(self._channels.values())
-        )
+        base = fh.tell()
+
+        def put(data: bytes) -> int:
+            """Write; returns the offset it was written at, from the file's start."""
+            at = fh.tell() - base
+            fh.write(data)
+            return at
+
+        put(MAGIC)
+        put(_record(Header(profile=self._profile, library=self._library)))
+        for rec in (*self._schemas.values(), *self._channels.values()):
+            put(_record(rec))
         size = 31 + ln
         group = np.cumsum(size) // CHUNK_BYTES
         bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, len(ln)] if len(ln) else [0]
@@ -218,10 +218,9 @@ class BulkMcapWriter:
                     uncompressed_size=len(raw),
                 )
             )
-            fh.write(chunk)
-            chunk_start, pos = pos, pos + len(chunk)
+            chunk_start = put(chunk)
             index_offsets = {}
-            index_start = pos
+            index_start = fh.tell() - base
             c = cid[a:b]
             for ch in np.unique(c).tolist():
                 sel = c == ch
@@ -229,11 +228,9 @@ class BulkMcapWriter:
                 ent["t"] = lt[a:b][sel]
                 ent["o"] = at[sel]
                 body = ent.tobytes()
-                rec = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), ch, len(body))
-                fh.write(rec)
-                fh.write(body)
-                index_offsets[ch] = pos
-                pos += len(rec) + len(body)
+                head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), ch, len(body))
+                index_offsets[ch] = put(head)
+                put(body)
             chunk_indexes.append(
                 ChunkIndex(
                     message_start_time=int(lt[a:b].min()),
@@ -241,7 +238,7 @@ class BulkMcapWriter:
                     chunk_start_offset=chunk_start,
                     chunk_length=len(chunk),
                     message_index_offsets=index_offsets,
-                    message_index_length=pos - index_start,
+                    message_index_length=fh.tell() - base - index_start,
                     compression="zstd",
                     compressed_size=len(data),
                     uncompressed_size=len(raw),
@@ -252,7 +249,7 @@ class BulkMcapWriter:
             r = _record(at_)
             att_idx.append(
                 AttachmentIndex(
-                    offset=pos,
+                    offset=put(r),
                     length=len(r),
                     log_time=at_.log_time,
                     create_time=at_.create_time,
@@ -261,17 +258,11 @@ class BulkMcapWriter:
                     media_type=at_.media_type,
                 )
             )
-            fh.write(r)
-            pos += len(r)
         for md in self._metadata:
             r = _record(md)
-            md_idx.append(MetadataIndex(offset=pos, length=len(r), name=md.name))
-            fh.write(r)
-            pos += len(r)
-        r = _record(DataEnd(data_section_crc=0))
-        fh.write(r)
-        pos += len(r)
-        summary_start = pos
+            md_idx.append(MetadataIndex(offset=put(r), length=len(r), name=md.name))
+        put(_record(DataEnd(data_section_crc=0)))
+        summary_start = fh.tell() - base
         groups = [
             (Opcode.SCHEMA, list(self._schemas.values())),
             (Opcode.CHANNEL, list(self._channels.values())),

@@ -18,7 +18,7 @@ from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import BA, BG, K_, LA, LI, M_, NX, P_, S_, TH, V_, State
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
-from navtool.nav.so3 import wrap
+from navtool.nav.so3 import level_rotation, wrap
 
 MAG_HEADING_SIGMA_DEG = 10.0  # initial heading from the magnetometer
 
@@ -79,15 +79,6 @@ def measured_noise(inp: NavInputs, static: np.ndarray):
     return sa / np.sqrt(rate), sg / np.sqrt(rate)
 
 
-def _tilt(f: np.ndarray) -> np.ndarray:
-    roll = np.arctan2(f[1], f[2])
-    pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
-    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    return ry @ rx
-
-
 def _rz(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
@@ -117,10 +108,9 @@ def initialize(
     )
     f = inp.accel[:last].mean(axis=0)
     w = inp.gyro[:last].mean(axis=0)
-    R0 = _tilt(f)  # yaw 0
+    R0 = level_rotation(f).as_matrix()  # yaw 0
     source = "none (map frame = start frame)"
-    course_sig = np.radians(3.0)
-    yaw = 0.0
+    yaw, yaw_sig = 0.0, np.radians(0.01)  # the map frame is defined by the start
     mag_ok = np.isfinite(inp.mag[:, 0])
     if inp.has_mag and mag_ok.any():
         j = np.nonzero(mag_ok)[0][:5]
@@ -128,14 +118,15 @@ def initialize(
         mn = R0 @ mb
         alpha0 = np.arctan2(mn[0], mn[1])
         yaw = float(wrap(alpha0 - np.radians(cfg.filter.magnetic_declination_deg)))
-        source = "magnetometer"
+        yaw_sig, source = np.radians(MAG_HEADING_SIGMA_DEG), "magnetometer"
     iy = np.isfinite(inp.imu_yaw)
     if source == "none (map frame = start frame)" and iy.any():
         j = int(np.nonzero(iy)[0][0])
         # the device's yaw at its first reading, carried back to the start by the gyro
         dyaw = float(np.sum((pre.gyro_mean[:j] @ R0.T)[:, 2] * pre.T[:j]))
         yaw = float(wrap(inp.imu_yaw[j] - dyaw))
-        source = "IMU orientation"
+        sig_deg = 30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
+        yaw_sig, source = np.radians(sig_deg), "IMU orientation"
     if inp.has_gnss:
         c = _gnss_course(inp, pre, R0, static, w if not moving_start else np.zeros(3))
         # the magnetometer's heading is good to ~10° (local disturbance, residual iron); a
@@ -144,7 +135,7 @@ def initialize(
             # the track is the vehicle's heading; the IMU's differs by its mounting
             M = R0 @ Rvb.T
             yaw = float(wrap(c[0] - np.arctan2(M[1, 0], M[0, 0])))
-            course_sig, source = c[1], "GNSS course"
+            yaw_sig, source = c[1], "GNSS course"
     R = _rz(yaw) @ R0
     Om = earth_rate_n(inp.origin)
     bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
@@ -182,13 +173,6 @@ def initialize(
     sd[P_] = p_sig
     sd[V_] = 0.02 if not moving_start else 1.0
     tilt_sig = np.radians(0.5 if not moving_start else 3.0)
-    yaw_sig = {
-        "magnetometer": np.radians(MAG_HEADING_SIGMA_DEG),
-        "GNSS course": course_sig,
-        "IMU orientation": np.radians(
-            30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
-        ),
-    }.get(source, np.radians(0.01))
     sd[TH] = [tilt_sig, tilt_sig, yaw_sig]
     sd[BA] = n.accel_bias_sigma_mps2
     cnt = max(last, 1)

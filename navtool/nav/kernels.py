@@ -50,15 +50,15 @@ def skew(v):
 
 
 @njit(cache=True)
-def exp3(phi):
-    x, y, z = phi[0], phi[1], phi[2]
+def _rodrigues(x, y, z, r):
+    """exp([φ]×) for φ = (x, y, z) into the 3×3 ``r`` (no allocation: the preintegration
+    calls it once per IMU sample)."""
     th2 = x * x + y * y + z * z
     if th2 < 1e-16:
         a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
     else:
         th = math.sqrt(th2)
         a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    r = np.empty((3, 3))
     r[0, 0] = 1.0 - b * (y * y + z * z)
     r[0, 1] = -a * z + b * x * y
     r[0, 2] = a * y + b * x * z
@@ -68,6 +68,12 @@ def exp3(phi):
     r[2, 0] = -a * y + b * x * z
     r[2, 1] = a * x + b * y * z
     r[2, 2] = 1.0 - b * (x * x + y * y)
+
+
+@njit(cache=True)
+def exp3(phi):
+    r = np.empty((3, 3))
+    _rodrigues(phi[0], phi[1], phi[2], r)
     return r
 
 
@@ -603,20 +609,7 @@ def preint(t, accel, gyro, bounds, ba, bg):
             # rotation increment and the right Jacobian Jr ≈ I − ½[φ]× + ⅙[φ]×²
             x, y, z = w[0] * dt, w[1] * dt, w[2] * dt
             th2 = x * x + y * y + z * z
-            if th2 < 1e-16:
-                ca, cb = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-            else:
-                th = math.sqrt(th2)
-                ca, cb = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-            E[0, 0] = 1.0 - cb * (y * y + z * z)
-            E[0, 1] = -ca * z + cb * x * y
-            E[0, 2] = ca * y + cb * x * z
-            E[1, 0] = ca * z + cb * x * y
-            E[1, 1] = 1.0 - cb * (x * x + z * z)
-            E[1, 2] = -ca * x + cb * y * z
-            E[2, 0] = -ca * y + cb * x * z
-            E[2, 1] = ca * x + cb * y * z
-            E[2, 2] = 1.0 - cb * (x * x + y * y)
+            _rodrigues(x, y, z, E)
             # Jr: K = [φ]×, K² = φφᵀ − |φ|² I
             ph = (x, y, z)
             for i in range(3):

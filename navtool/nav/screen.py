@@ -10,14 +10,13 @@ explains the disagreement — always with a warning that says what to set instea
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from navtool.errors import DataError
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
+from navtool.nav.so3 import level_rotation, wrap
 
 MIN_TURN_RPS = 0.05  # epochs turning faster than this carry the yaw-rate comparisons
 MIN_EPOCHS = 20
@@ -140,6 +139,12 @@ def screen_steering(
         )
 
 
+def _yaw(q_xyzw: np.ndarray) -> np.ndarray:
+    """Yaw (rad, about z of the ENU frame) of (N, 4) quaternions."""
+    x, y, z, w = q_xyzw.T
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
 def screen_orientation(
     inp: NavInputs,
     cfg: FuseConfig,
@@ -164,11 +169,7 @@ def screen_orientation(
         q0, q1 = quat[b[js]], quat[b[js + 1]]
         ok = np.all(np.isfinite(q0), axis=1) & np.all(np.isfinite(q1), axis=1)
         if ok.any():
-            x, y, z, w = q0[ok].T
-            y0 = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-            x, y, z, w = q1[ok].T
-            y1 = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-            dyaw = np.angle(np.exp(1j * (y1 - y0)))
+            dyaw = wrap(_yaw(q1[ok]) - _yaw(q0[ok]))
             T = inp.t_ep[js + 1][ok] - inp.t_ep[js][ok]
             if T.sum() >= 1.0:
                 rate = float(np.degrees(dyaw.sum() / T.sum()))
@@ -180,7 +181,7 @@ def screen_orientation(
                         'imu_orientation = "yaw" or "full" to fuse it anyway)'
                     )
                     return cfg.with_filter(imu_orientation="off")
-    return replace(cfg, filter=replace(cfg.filter, imu_orientation="yaw"))
+    return cfg.with_filter(imu_orientation="yaw")
 
 
 def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseConfig:
@@ -202,14 +203,11 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
         what = "gravity at standstill and the forward acceleration"
     except (NavtoolError, ValueError, IndexError):
         # no standstill or no straight acceleration: at least put the vertical right
-        a = np.asarray(rec.imu.accel_b_mps2)
-        f = a.mean(axis=0)
+        f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
         up_prior = prior.inv().apply([0.0, 0.0, 1.0])
         if np.degrees(np.arccos(np.clip(f @ up_prior / np.linalg.norm(f), -1, 1))) < 30:
             return cfg
-        roll = np.arctan2(f[1], f[2])
-        pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
-        est = Rotation.from_euler("xy", [roll, pitch])
+        est = level_rotation(f)
         what = "the mean specific force (forward axis assumed the IMU's x)"
     off = float(np.degrees((est * prior.inv()).magnitude()))
     if off <= 10.0:

@@ -4,8 +4,17 @@ their own in ``navtool.nav.kernels``). Rotation matrices map body → navigation
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from navtool.nav.kernels import exp3 as _exp3_kernel
+
+
+def level_rotation(f: np.ndarray) -> Rotation:
+    """The roll-then-pitch rotation that takes body axes to a level frame (yaw 0), from the
+    mean specific force ``f`` at rest (m/s², body frame): gravity compensation, thesis §10.1."""
+    roll = np.arctan2(f[1], f[2])
+    pitch = np.arctan2(-f[0], np.hypot(f[1], f[2]))
+    return Rotation.from_euler("xy", [roll, pitch])
 
 
 def exp3(phi) -> np.ndarray:
