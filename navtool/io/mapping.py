@@ -18,13 +18,16 @@ A mapping file is TOML (documented in the README, examples in ``navtool/io/mappi
     [csv]                      # CSV logs: see navtool.io.csv_read
     ...
 
+    [can]                      # raw CAN logs (MDF4, candump, asc, blf) + DBC: navtool.io.can_read
+    ...
+
 ``--topic imu=/some/topic`` on the command line overrides ``[topics]``.
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +49,7 @@ class Mapping:
     units: dict[str, str] = field(default_factory=dict)
     time: str = "header"
     csv: dict[str, Any] | None = None
+    can: dict[str, Any] | None = None  # raw CAN logs: see navtool.io.can_read
     source: str = "default"
     skip: tuple[str, ...] = ()  # streams not to read at all (e.g. a reference fuse ignores)
 
@@ -64,7 +68,7 @@ class Mapping:
             d = tomllib.loads(p.read_text())
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"mapping {p}: invalid TOML: {exc}") from exc
-        unknown = set(d) - {"topics", "fields", "units", "time", "csv"}
+        unknown = set(d) - {"topics", "fields", "units", "time", "csv", "can"}
         if unknown:
             raise ConfigError(f"mapping {p}: unknown sections {sorted(unknown)}")
         m = cls(
@@ -73,6 +77,7 @@ class Mapping:
             units=dict(d.get("units", {})),
             time=d.get("time", "header"),
             csv=d.get("csv"),
+            can=d.get("can"),
             source=str(p),
         )
         m._check()
@@ -88,7 +93,7 @@ class Mapping:
                 raise ConfigError(f"--topic {o}: expected STREAM=/topic, e.g. imu=/imu/data")
             k, v = o.split("=", 1)
             topics[k.strip()] = v.strip()
-        m = Mapping(topics, self.fields, self.units, self.time, self.csv, self.source, self.skip)
+        m = replace(self, topics=topics)
         m._check()
         return m
 

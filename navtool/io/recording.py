@@ -14,6 +14,7 @@ from navtool import __version__
 from navtool.errors import DataError, InputError, TopicError
 from navtool.io import ros_msgs as rm
 from navtool.io.bag_read import read_bag
+from navtool.io.can_read import CAN_SUFFIXES, read_can
 from navtool.io.cleanup import CleanupReport, clean
 from navtool.io.csv_read import read_csv
 from navtool.io.mapping import Mapping
@@ -77,7 +78,7 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
 
 def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
     """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
-    if raw.msgtype == "csv" or not units:
+    if raw.msgtype in ("csv", "can") or not units:  # converted on reading
         return
     table = {
         "imu": {"accel": "accel", "gyro": "gyro"},
@@ -138,6 +139,7 @@ def read_recording(
     msg_dirs: tuple[str, ...] = (),
     drop_invalid: bool = False,
     require: tuple[str, ...] = (),
+    dbc: tuple[str, ...] = (),
 ) -> Recording:
     """Read one or more logs (ROS 1 bag, ROS 2 bag, MCAP, CSV) into one cleaned Recording.
 
@@ -149,7 +151,15 @@ def read_recording(
         inputs = [inputs]
     mapping = mapping or Mapping()
     paths = [Path(p) for p in inputs]
-    logs = [_open(p, mapping, msg_dirs) for p in paths]
+    can_paths = [p for p in paths if p.suffix.lower() in CAN_SUFFIXES]
+    for p in can_paths:
+        if not p.exists():
+            raise InputError(f"{p}: no such file or directory")
+    logs = [_open(p, mapping, msg_dirs) for p in paths if p not in can_paths]
+    if can_paths:  # a logger's split files are one log: decoded together
+        src = Path(mapping.source).parent if mapping.source != "default" else None
+        with task(f"decoding CAN {can_paths[0].name}"):
+            logs.append(read_can(can_paths, mapping.can, mapping.units, src, dbc))
     topics_seen: dict[str, str] = {}
     for lg in logs:
         topics_seen.update(lg.topics_seen)
