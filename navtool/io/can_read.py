@@ -320,9 +320,7 @@ def read_can(
         )
     bad = set(can_map) - {"dbc", "bus", "imu", "gnss", "wheel"}
     if bad:
-        raise ConfigError(
-            f"[can]: unknown keys {sorted(bad)}; known: bus, dbc, gnss, imu, wheel"
-        )
+        raise ConfigError(f"[can]: unknown keys {sorted(bad)}; known: bus, dbc, gnss, imu, wheel")
     for s in ("imu", "gnss", "wheel"):
         bad = set(can_map.get(s, {})) - _KEYS[s]
         if bad:

@@ -26,6 +26,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gnss_vel_sigma_floor_mps = 0.05
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
     gnss_lever_sigma_m = 0.5
+    gnss_time_offset_sigma_s = 0.3 # residual GNSS latency, estimated as a state
 
     [filter]
     epoch_hz = 10.0               # propagation/update epochs (IMU is integrated in between)
@@ -89,6 +90,9 @@ class NoiseConfig:
     mounting_sigma_rad: float = np.radians(2.0)
     imu_lever_sigma_m: float = 0.5  # uncertainty of the configured lever arms (estimated)
     gnss_lever_sigma_m: float = 0.5
+    # residual GNSS time offset after the clock estimate (a receiver's latency of 0.05–0.3 s),
+    # estimated as a state
+    gnss_time_offset_sigma_s: float = 0.3
     mag_heading_sigma_deg: float = 5.0
     gnss_sigma_floor_m: float = 0.3
     gnss_vel_sigma_floor_mps: float = 0.05

@@ -7,11 +7,13 @@ IMU samples are preintegrated between epochs (``navtool.nav.preint``); the covar
 propagated once per epoch (Groves §14.2.4 for the error-state form; Solà, "Quaternion
 kinematics for the error-state Kalman filter", 2017, §7 for the reset).
 
-Error state (26): δp 0:3, δv 3:6, δθ 6:9 (global: R = Exp(δθ) R̂), δb_a 9:12, δb_g 12:15,
+Error state (27): δp 0:3, δv 3:6, δθ 6:9 (global: R = Exp(δθ) R̂), δb_a 9:12, δb_g 12:15,
 δk 15 (odometer scale, measured = k · true), δs 16 (steering offset, rad), δm 17:20 (IMU→
 vehicle mounting, R_vb = Exp(δm) R̂_vb), δl_imu 20:23 and δl_ant 23:26 (lever arms of the IMU
 and the GNSS antenna from the rear-axle centre, vehicle frame: observable in turns, so a
-vehicle whose geometry is only roughly known still fuses well).
+vehicle whose geometry is only roughly known still fuses well), δτ 26 (GNSS time offset, s:
+a fix stamped τ late measures the antenna τ earlier; observable from speed changes and turns,
+as in tightly calibrated INS/GNSS, Li & Mourikis 2014's online temporal calibration).
 
 Measurements: GNSS antenna position with lever arm; wheel speed as forward velocity of the
 rear axle with the non-holonomic constraint (no lateral/vertical velocity; Dissanayake et al.
@@ -39,6 +41,7 @@ from navtool.nav.preint import Preintegrated
 
 NX = kernels.NX
 LI, LA = slice(20, 23), slice(23, 26)  # IMU and antenna positions in the vehicle frame
+TAU = kernels.TAU  # GNSS time offset
 P_, V_, TH, BA, BG, K_, S_, M_ = (
     slice(0, 3),
     slice(3, 6),
@@ -49,6 +52,10 @@ P_, V_, TH, BA, BG, K_, S_, M_ = (
     16,
     slice(17, 20),
 )
+# Huber distances (Mahalanobis) of the 1-, 2- and 3-D updates (wheel speed, no-sideslip,
+# GNSS): χ²'s 99 % points; measurements further off are down-weighted instead of refused
+# (refused only beyond 5× the gate's distance)
+HUBER_K = tuple(float(np.sqrt(chi2.ppf(0.99, m))) for m in (1, 2, 3))
 KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt", "nhc", "gnss_vel")
 
 
@@ -67,6 +74,7 @@ class State:
     Rvb: np.ndarray
     l_imu: np.ndarray
     l_ant: np.ndarray
+    tau: float = 0.0
 
     def copy(self) -> State:
         return State.unpack(self.pack())
@@ -83,6 +91,7 @@ class State:
                 self.Rvb.ravel(),
                 self.l_imu,
                 self.l_ant,
+                (self.tau,),
             )
         )
 
@@ -100,6 +109,7 @@ class State:
             a[23:32].reshape(3, 3),
             a[32:35],
             a[35:38],
+            float(a[38]),
         )
 
 
@@ -107,10 +117,10 @@ class State:
 class FilterRun:
     """Everything the smoother and the report need from the forward pass."""
 
-    x_pred: np.ndarray  # (M+1, 38) packed nominal before the epoch's updates
-    x_post: np.ndarray  # (M+1, 38) after
-    Qadd: np.ndarray  # (M+1, 26) diagonal process noise added when the GNSS re-anchors
-    P_post: np.ndarray  # (M+1, 26, 26)
+    x_pred: np.ndarray  # (M+1, 39) packed nominal before the epoch's updates
+    x_post: np.ndarray  # (M+1, 39) after
+    Qadd: np.ndarray  # (M+1, 27) diagonal process noise added when the GNSS re-anchors
+    P_post: np.ndarray  # (M+1, 27, 27)
     A: np.ndarray  # (M, 9, 12) transition of interval j → j+1: F - I's block (kernels.f_block)
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
@@ -150,8 +160,12 @@ class Ekf:
         self.l_imu = np.asarray(v.imu_lever_m, float)
         self.L_ant = np.asarray(v.gnss_lever_m, float) - self.l_imu  # IMU→antenna, vehicle
         self.wheelbase = float(v.wheelbase_m)
+        # gate[m]: the hard gate of an m-D update; gate[m + 6] (m ≤ 3): the refusal limit of
+        # the Huber-weighted updates
         self.gate = np.array(
-            [np.inf] + [chi2.ppf(cfg.filter.gate_chi2_prob, d) for d in range(1, 7)]
+            [np.inf]
+            + [chi2.ppf(cfg.filter.gate_chi2_prob, d) for d in range(1, 7)]
+            + [chi2.ppf(1 - 1e-6, d) for d in range(1, 4)]
         )
         dt = max(float(np.median(np.diff(inp.t_imu))), 1e-4)
         self.gyro_sigma = n.gyro_nd_rps_rthz * np.sqrt(1.0 / dt)
@@ -174,6 +188,7 @@ class Ekf:
         d[K_] = d[S_] = (1e-5) ** 2  # scale and offsets drift very slowly (tyre wear, load)
         d[M_] = (1e-5) ** 2
         d[LI] = d[LA] = (1e-5) ** 2
+        d[TAU] = (1e-5) ** 2  # a receiver's latency is constant; a clock may drift slowly
         q1[np.diag_indices(NX)] += d
         return q1, q2, q3
 
@@ -186,7 +201,16 @@ class Ekf:
             x0.pack(), *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om
         )
 
-    def run(self, x0: State, P0: np.ndarray, static: np.ndarray) -> FilterRun:
+    def run(
+        self,
+        x0: State,
+        P0: np.ndarray,
+        static: np.ndarray,
+        reanchor: bool = True,
+        robust: bool = False,
+    ) -> FilterRun:
+        """One forward pass. ``reanchor``: re-open position/velocity/heading after ten refused
+        fixes (first pass only); ``robust``: Huber-weighted GNSS instead of the hard gate."""
         inp, n, f = self.inp, self.cfg.noise, self.cfg.filter
         sig = np.array(
             [
@@ -197,10 +221,11 @@ class Ekf:
                 np.radians(n.mag_heading_sigma_deg) ** 2,
                 n.zupt_sigma_mps,
                 np.radians(f.imu_orientation_sigma_deg) ** 2,
+                *(HUBER_K if robust else (0.0, 0.0, 0.0)),
             ]
         )
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
-        flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, mode], np.int64)
+        flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor], np.int64)
         out = kernels.forward(
             x0.pack(),
             P0,
@@ -243,13 +268,15 @@ class Ekf:
             rows = np.isfinite(nis[:, i, 0])
             run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
             run.counts[k] = {"used": int(counts[i, 0]), "rejected": int(counts[i, 1])}
+        for k in ("gnss", "wheel", "nhc"):
+            run.counts[k]["downweighted"] = int(counts[KINDS.index(k), 2])
         run.counts["mag"]["disturbed"] = int(counts[kernels.MAG, 2])
         run.rejected_gnss_t = list(inp.t_ep[rej] + inp.gnss_dt[rej])
         return run
 
 
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
-    """RTS smoother over the forward pass: (x_smooth (M+1, 38), P_smooth (M+1, 26, 26))."""
+    """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth (M+1, 27, 27))."""
     try:
         T, q1, q2, q3 = run.q
         return kernels.rts(run.x_pred, run.x_post, run.P_post, run.A, T, q1, q2, q3, run.Qadd)

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.geodesy import earth_rate_n
 from navtool.nav.config import FuseConfig
-from navtool.nav.ekf import BA, BG, K_, LA, LI, M_, NX, P_, S_, TH, V_, State
+from navtool.nav.ekf import BA, BG, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
@@ -128,7 +128,14 @@ def initialize(
         sig_deg = 30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
         yaw_sig, source = np.radians(sig_deg), "IMU orientation"
     if inp.has_gnss:
-        c = _gnss_course(inp, pre, R0, static, w if not moving_start else np.zeros(3))
+        c = _gnss_course(
+            inp,
+            pre,
+            R0,
+            static,
+            w if not moving_start else np.zeros(3),
+            n.gyro_bias_sigma_rps if moving_start else 2e-4,
+        )
         # the magnetometer's heading is good to ~10° (local disturbance, residual iron); a
         # GNSS track known to better than that wins (the whole log is known: offline)
         if c is not None and (source != "magnetometer" or c[1] < np.radians(MAG_HEADING_SIGMA_DEG)):
@@ -187,6 +194,7 @@ def initialize(
     sd[M_] = n.mounting_sigma_rad
     sd[LI] = n.imu_lever_sigma_m
     sd[LA] = n.gnss_lever_sigma_m
+    sd[TAU] = n.gnss_time_offset_sigma_s if inp.has_gnss else 1e-3
     P[np.diag_indices(NX)] = sd**2
     rp = _euler(R)
     info = InitInfo(
@@ -208,7 +216,12 @@ def _euler(R: np.ndarray) -> np.ndarray:
 
 
 def _gnss_course(
-    inp: NavInputs, pre: Preintegrated, R0: np.ndarray, static: np.ndarray, bias: np.ndarray
+    inp: NavInputs,
+    pre: Preintegrated,
+    R0: np.ndarray,
+    static: np.ndarray,
+    bias: np.ndarray,
+    bias_sigma: float = 0.0,
 ) -> tuple[float, float] | None:
     """Heading at the start and its σ (rad) from the GNSS track, carried back by the gyro's
     yaw increments (offline: the whole log is known).
@@ -219,7 +232,9 @@ def _gnss_course(
     the receiver's covariance: GNSS errors are correlated over seconds, so consecutive fixes
     agree far better than their σ says (the NEU car's 2.5 m fixes give 1 m chords within
     ±5°), while white scatter shows as spread. Chords at standstill are skipped, so a
-    standing car's scatter never passes for a course. Returned when the σ is below 10°."""
+    standing car's scatter never passes for a course. The gyro bias (σ ``bias_sigma``: the
+    prior when the log starts moving) turns the carried-back heading by bias × time: that
+    enters the σ. Returned when the σ is below 10° (or the carry-back alone exceeds it)."""
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < 4:
         return None
@@ -262,4 +277,5 @@ def _gnss_course(
     sigma = spread / np.sqrt(n_eff - 1) + np.radians(1.0)
     if sigma > np.radians(10.0):
         return None
-    return float(wrap(mean)), float(sigma)
+    carry = bias_sigma * float(np.median(inp.t_ep[a[ok]]))
+    return float(wrap(mean)), float(np.hypot(sigma, carry))

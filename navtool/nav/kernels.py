@@ -3,7 +3,8 @@
 The same equations as ``navtool.nav.ekf`` (its docstring has the model and the sources),
 written on flat arrays so numba can compile them: the packed state ``x`` (38) is
 p 0:3, v 3:6, R_nb 6:15 (row-major), b_a 15:18, b_g 18:21, k 21, s 22, R_vb 23:32,
-l_imu 32:35 and l_ant 35:38 (IMU and antenna positions in the vehicle frame, m).
+l_imu 32:35 and l_ant 35:38 (IMU and antenna positions in the vehicle frame, m), and the
+GNSS time offset 38 (s added to the fix stamps, on top of the one applied before the filter).
 Why numba: the filter is sequential (one 20-state update per epoch, 36 000 epochs per hour);
 in plain numpy each epoch costs ~170 µs of interpreter overhead, compiled ~10 µs.
 Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as Python.
@@ -28,8 +29,9 @@ except ImportError:  # pragma: no cover
         return lambda f: f
 
 
-NX = 26
-NS = 38  # packed state length
+NX = 27
+NS = 39  # packed state length
+TAU = 26  # error-state index of the GNSS time offset (packed: 38)
 # measurement kinds, in FilterRun order
 # KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
 GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
@@ -112,6 +114,7 @@ def inject(x, dx):
     Rvb = exp3(dx[17:20]) @ x[23:32].reshape(3, 3)
     x[23:32] = Rvb.ravel()
     x[32:38] += dx[20:26]
+    x[38] += dx[26]
 
 
 @njit(cache=True)
@@ -122,6 +125,7 @@ def boxminus(a, b):
     d[9:17] = a[15:23] - b[15:23]
     d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
     d[20:26] = a[32:38] - b[32:38]
+    d[26] = a[38] - b[38]
     return d
 
 
@@ -202,14 +206,21 @@ def _inv_small(S):
 
 
 @njit(cache=True)
-def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force):
-    """Gated Kalman update in place of x; returns (P, accepted)."""
+def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber=0.0):
+    """Gated Kalman update in place of x; returns (P, accepted).
+
+    ``huber`` > 0: a robust (Huber) update instead of a hard gate up to 5× the gate's
+    Mahalanobis distance: beyond the distance ``huber`` the measurement covariance is inflated
+    by d/huber, so its influence is bounded (Karlgaard & Schaub, "Huber-based divided
+    difference filtering", JGCD 2007; the IRLS weight of Huber's M-estimator). Refused
+    beyond ``gate[m + 6]`` (χ²'s 1 − 10⁻⁶ point: a gross outlier, multipath)."""
     PHt = P @ H.T
     S = H @ PHt + R
     Si = _inv_small(S)
     nis = r @ Si @ r
     m = r.shape[0]
-    ok = force or nis <= gate[m] or streak[kind] >= 10
+    lim = gate[m + 6] if huber > 0.0 else gate[m]
+    ok = force or nis <= lim or streak[kind] >= 10
     nis_out[j, kind, 0] = nis / m
     nis_out[j, kind, 1] = 1.0 if ok else 0.0
     if not ok:
@@ -218,6 +229,11 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force):
         return P, False
     streak[kind] = 0
     counts[kind, 0] += 1
+    d = math.sqrt(nis)
+    if huber > 0.0 and d > huber and not force:
+        counts[kind, 2] += 1  # down-weighted
+        S = H @ PHt + R * (d / huber)
+        Si = _inv_small(S)
     K = PHt @ Si
     inject(x, K @ r)
     P2 = P - K @ PHt.T
@@ -291,8 +307,10 @@ def forward(
     flags,
 ):
     """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
-    ZUPT σ, orientation σ²); flags = (has_steering, use_wheel_yaw_rate, orientation mode:
-    0 off, 1 yaw, 2 full attitude)."""
+        ZUPT σ, orientation σ², Huber distances of the 1-, 2- and 3-D updates (wheel speed,
+    no-sideslip, GNSS; 0: hard gate)); flags = (has_steering,
+        use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
+        refused fixes)."""
     m = len(T)
     x_pred = np.zeros((m + 1, NS))
     x_post = np.zeros((m + 1, NS))
@@ -314,13 +332,18 @@ def forward(
     P_post[0] = P
     mag_incl = np.nan
     has_steer, use_yaw, orient = flags[0] != 0, flags[1] != 0, flags[2]
+    # the first pass may re-open the state after ten refused fixes (a bad start); the
+    # iterations, started from the smoothed initial state, never do: a re-opening is a step
+    # the smoother keeps
+    reanchor = flags[3] != 0
+    huber = sig[9]  # 3-D (GNSS); sig[7], sig[8]: 1-D and 2-D (wheel speed, no-sideslip)
     for j in range(1, m + 1):
         F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
         Tj = T[j - 1]
         A = f_block(F)
         P = propagate_cov(P, A) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         As[j - 1] = A
-        if streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
+        if reanchor and streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
             # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
             # initial heading, a long outage). Position, velocity and heading are re-opened
             # (as process noise of this interval, so the smoother stays consistent) and the
@@ -360,18 +383,20 @@ def forward(
             Lb = Rvb.T @ L_ant
             RL = R @ Lb
             v_ant = x[3:6] + R @ cross(om_b, Lb)
-            h = x[0:3] + RL + v_ant * gdt[j]
+            dt_g = gdt[j] + x[38]
+            h = x[0:3] + RL + v_ant * dt_g
             H = np.zeros((3, NX))
             for i in range(3):
                 H[i, i] = 1.0
-                H[i, 3 + i] = gdt[j]
+                H[i, 3 + i] = dt_g
+                H[i, TAU] = v_ant[i]
             H[:, 6:9] = -skew(RL)
             RRvb = R @ Rvb.T
             H[:, 17:20] = RRvb @ skew(L_ant)
             H[:, 20:23] = -RRvb
             H[:, 23:26] = RRvb
             P, ok = update(
-                x, P, gz[j] - h, H, gcov[j].copy(), gate, streak, GNSS, nis, j, counts, False
+                x, P, gz[j] - h, H, gcov[j].copy(), gate, streak, GNSS, nis, j, counts, False, huber
             )
             if not ok:
                 rej_gnss[j] = True
@@ -419,13 +444,15 @@ def forward(
                     H[0, 15] = vv[0]
                     r = np.array([speed[j] - k * vv[0]])
                     Rm = np.full((1, 1), sig[0] ** 2)
-                    P, _ = update(x, P, r, H, Rm, gate, streak, WHEEL, nis, j, counts, False)
+                    P, _ = update(
+                        x, P, r, H, Rm, gate, streak, WHEEL, nis, j, counts, False, sig[7]
+                    )
                 else:
                     H = np.ascontiguousarray(H3[1:3, :])
                     r = np.array([-vv[1], -vv[2]])
                     Rm = np.zeros((2, 2))
                     Rm[0, 0] = Rm[1, 1] = sig[1] ** 2
-                    P, _ = update(x, P, r, H, Rm, gate, streak, NHC, nis, j, counts, False)
+                    P, _ = update(x, P, r, H, Rm, gate, streak, NHC, nis, j, counts, False, sig[8])
             steer_ok = has_steer and not math.isnan(steer[j])
             if steer_ok or (use_yaw and not math.isnan(yaw_rate[j])):
                 Rvb = x[23:32].reshape(3, 3).copy()

@@ -188,12 +188,12 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
     """The filter refines the IMU→vehicle rotation from its prior by a few degrees; it cannot
     turn an IMU mounted upside down (FRD/NED drivers), on its side or facing backwards. The
     mounting is measured from the log itself (gravity at standstill, the direction of the
-    forward acceleration while driving straight: ``navtool.calib.vehicle.mounting``); when it
+    forward acceleration while driving straight: ``navtool.nav.mounting``); when it
     is more than 10° from the prior, it replaces the prior, with a warning."""
     from scipy.spatial.transform import Rotation
 
-    from navtool.calib.vehicle import mounting
     from navtool.errors import NavtoolError
+    from navtool.nav.mounting import mounting
 
     if calib is not None and "mounting" in getattr(calib, "sections", {}):
         return cfg

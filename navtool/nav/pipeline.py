@@ -1,0 +1,551 @@
+"""The fusion pipeline: checks and screens of the log, initialization, the iterated
+filter + smoother, adaptation of the noise model, and the solutions. ``fuse(rec, cfg)``.
+
+Iterated smoothing (Bell, "The iterated Kalman smoother as a Gauss–Newton method", SIAM J.
+Optim. 1994): an EKF linearizes about its own running estimate, so a bad start (a heading
+90° off, a gyro bias of several °/s, roll/pitch from an accelerating first second) leaves
+errors the RTS pass cannot undo. Each iteration restarts the filter from the smoothed
+initial state — the whole log's estimate of where the run began — with the prior's
+covariance, and smooths again, until the start no longer moves. Only the first pass may
+re-open the state after refused fixes; the later ones use a Huber-weighted GNSS update
+instead of refusals, so the final smoothed path has no steps. The noise model is adapted
+(wheel speed and no-sideslip σ, an IMU worse than its profile) from the converged run's
+innovations, not from the first pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.errors import DataError
+from navtool.model import Origin, Recording, Trajectory
+from navtool.nav.config import FuseConfig
+from navtool.nav.ekf import BA, BG, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
+from navtool.nav.init import initialize, measured_noise, static_intervals
+from navtool.nav.inputs import prepare
+from navtool.nav.preint import preintegrate
+from navtool.nav.screen import (
+    check_wheel_speed_scale,
+    screen_magnetometer,
+    screen_mounting,
+    screen_orientation,
+    screen_steering,
+    screen_wheel_yaw_rate,
+    vertical_rate,
+)
+from navtool.nav.solutions import (
+    dead_reckoning,
+    ins_only,
+    outage_windows,
+    to_ns,
+    vehicle_trajectory,
+)
+
+__all__ = ["FuseResult", "fuse"]
+
+MAX_ITERATIONS = 4
+
+
+@dataclass
+class FuseResult:
+    """Solutions keyed by name (``fused`` = smoothed unless ``--no-smooth``, ``filter``,
+    ``dead_reckoning``, ``ins``, ``thesis``), estimated sensor states over time, GNSS outage
+    windows (s from ``t0_ns``), measurement statistics and the initialization."""
+
+    origin: Origin
+    t0_ns: int
+    method: str
+    solutions: dict[str, Trajectory]
+    states: dict[str, np.ndarray]
+    outages: list[dict]
+    counts: dict[str, dict[str, int]]
+    nis: dict[str, np.ndarray]
+    init: dict[str, Any]
+    warnings: list[str] = field(default_factory=list)
+
+
+def fuse(
+    rec: Recording,
+    cfg: FuseConfig | None = None,
+    calib=None,
+    method: str = "ekf",
+    smooth: bool = True,
+) -> FuseResult:
+    """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
+    cfg = cfg or FuseConfig()
+    warnings: list[str] = []
+    _check_units(rec, cfg, calib, warnings)
+    rec, offset = _gnss_clock(rec, cfg, warnings)
+    rec, cfg = _start_at_first_fix(rec, cfg, warnings)
+    if rec.imu is not None and len(rec.imu) >= 100:
+        cfg = screen_mounting(rec, cfg, calib, warnings)
+    inp = prepare(rec, cfg, calib)
+    screen_magnetometer(inp, calib, warnings)
+    if not (calib is not None and "odometer" in calib.sections):
+        check_wheel_speed_scale(inp, (rec.wheel.topic if rec.wheel is not None else "") or "wheel")
+    cfg = _declination(cfg, inp, warnings)
+    if rec.gnss is not None and not inp.has_gnss:
+        warnings.append(
+            f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
+            "< 4 satellites): dead-reckoning only; position is relative to the start"
+        )
+    if not inp.has_wheel:
+        warnings.append(
+            "no wheel odometry: the INS is aided by GNSS/magnetometer only, so "
+            "GNSS outages are bridged by the IMU alone (drift grows fast)"
+        )
+    if not inp.has_gnss and not inp.has_wheel:
+        warnings.append(
+            "neither GNSS nor wheel speed: an IMU-only solution drifts within "
+            "seconds; the result is for inspection only"
+        )
+    zero = np.zeros(3)
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
+    static = static_intervals(inp, pre, cfg)
+    w_vert = vertical_rate(inp, pre, static)
+    wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
+    screen_steering(inp, cfg, w_vert, warnings, wheel_topic)
+    screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)
+    quat = rec.imu.quat_nb_xyzw
+    cfg = screen_orientation(
+        inp,
+        cfg,
+        static,
+        None if quat is None else np.asarray(quat),
+        warnings,
+        rec.imu.topic or "imu",
+    )
+    meas = measured_noise(inp, static)
+    has_noise_cal = calib is not None and "noise" in calib.sections
+    if meas is not None and not has_noise_cal:
+        na, ng = meas
+        n0 = cfg.noise
+        if na > 2 * n0.accel_nd_mps2_rthz or ng > 2 * n0.gyro_nd_rps_rthz:
+            warnings.append(
+                f"the IMU is noisier at standstill than the noise profile (accel {na:.2e} "
+                f"m/s²/√Hz, gyro {ng:.2e} rad/s/√Hz measured): using the measured densities; "
+                "run 'navtool calibrate noise' for a full model"
+            )
+            cfg = replace(
+                cfg,
+                noise=replace(
+                    n0,
+                    accel_nd_mps2_rthz=max(na, n0.accel_nd_mps2_rthz),
+                    gyro_nd_rps_rthz=max(ng, n0.gyro_nd_rps_rthz),
+                ),
+            )
+    cfg = _quantization(rec, cfg, warnings)
+    cstate = calib.filter_prior() if calib is not None else None
+    x0, P0, info = initialize(inp, pre, static, cfg, cstate)
+    # relinearize only for large biases: the first-order bias correction is exact to ~1e-6
+    if np.linalg.norm(x0.bg) > 0.05 or np.linalg.norm(x0.ba) > 0.5:
+        pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, x0.ba, x0.bg)
+        lin_a, lin_g = (
+            np.broadcast_to(x0.ba, (len(pre.T), 3)),
+            np.broadcast_to(x0.bg, (len(pre.T), 3)),
+        )
+    else:
+        lin_a = lin_g = np.zeros((len(pre.T), 3))
+    if info.moving_start:
+        warnings.append(
+            "the log starts moving: roll/pitch from the first second of "
+            "accelerometer data and gyro bias unknown at first (converges later)"
+        )
+
+    def make(c: FuseConfig) -> Ekf:
+        return Ekf(c, inp, pre, lin_a, lin_g)
+
+    # pass 1, causal: from the initial state, re-opening after refused fixes if it must, with
+    # a cold-start odometry model (wheel speed and no-sideslip σ ≥ 0.5 m/s: a filter still
+    # finding its heading and gyro bias sees metres per second of odometry "error", and a
+    # tight σ would refuse the wheels exactly when they are needed). The GNSS time offset is
+    # held: its measurement column is the velocity, where such a filter's errors would go.
+    base = cfg
+    P0_held = P0.copy()
+    P0_held[TAU, :] = P0_held[:, TAU] = 0.0
+    P0_held[TAU, TAU] = 1e-12
+    cfg = _with_odometry_sigma(
+        base,
+        max(base.noise.wheel_speed_sigma_mps, COLD_ODO_SIGMA),
+        max(base.noise.nhc_sigma_mps, COLD_ODO_SIGMA),
+    )
+    ekf = make(cfg)
+    run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth)
+    start, iterations = x0, 0
+    while iterations < (MAX_ITERATIONS if smooth else 1) or iterations == 0:
+        nxt = _recentered(x0, xs[0]) if smooth else x0
+        sig = _odometry_sigmas(base, cfg, run)
+        if iterations and _converged(start, nxt, P0) and sig is None:
+            break
+        if sig is not None:
+            cfg = _with_odometry_sigma(base, *sig)
+            ekf = make(cfg)
+        start = nxt
+        if smooth:
+            run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
+        else:
+            run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, False)
+        iterations += 1
+    _odometry_warnings(base, cfg, run, warnings)
+    g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
+    g_dw = run.counts["gnss"].get("downweighted", 0)
+    med = _gnss_nis_median(run)
+    n_g = max(g_used + g_rej, 1)
+    if (g_rej > 0.2 * n_g and g_rej > 10) or (g_dw > 0.2 * n_g and g_dw > 10) or med > 1.6:
+        # the fixes disagree with the filter far beyond their covariance (median NIS/3 over
+        # twice χ²₃'s 0.79), or the gate refuses them: the IMU is worse than its noise model
+        # says (typically an uncalibrated device: scale and cross-axis errors the states do
+        # not model). Rerun with a loose model and keep it if the fixes are then consistent.
+        loose = replace(cfg, noise=_loosened(cfg.noise))
+        ekf2 = make(loose)
+        out2 = _pass(ekf2, start, P0, static, not smooth, True, smooth)
+        run2 = out2[0]
+        c2 = run2.counts["gnss"]
+        r2, dw2, med2 = c2["rejected"], c2.get("downweighted", 0), _gnss_nis_median(run2)
+        if r2 + dw2 < 0.5 * (g_rej + g_dw) or (med2 < 0.7 * med and r2 <= g_rej):
+            warnings.append(
+                f"{g_rej + g_dw} of {n_g} GNSS fixes were refused or down-weighted and their "
+                f"median normalized innovation was {med:.1f} (χ² expects 0.8) with the "
+                f"{'calibration' if has_noise_cal else 'default'} noise model: the IMU is "
+                f"worse than it says (uncalibrated?); fused with a 5–20× looser model "
+                f"({r2 + dw2} refused or down-weighted, {med2:.1f})"
+            )
+            cfg, ekf = loose, ekf2
+            run, f2, xs, Ps = out2
+            filt = f2 if not smooth else filt
+    if smooth:
+        # the causal filter of the final model, from the causal initial state
+        filt = _pass(ekf, x0, P0_held, static, True, True, False)[1]
+    l_imu = ekf.l_imu
+    sols: dict[str, Trajectory] = {"filter": filt}
+    if smooth:
+        sols["smoothed"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "smoothed")
+    final = sols["smoothed"] if smooth else filt
+    sols["fused"] = replace(final, name="fused")
+    # dead reckoning with the odometer scale and steering offset this drive calibrated
+    # (from the smoothed start: the heading the whole log supports)
+    x_dr = start.copy()
+    x_dr.k, x_dr.s = float(xs[-1, 21]), float(xs[-1, 22])
+    dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m)
+    if dr is not None:
+        sols["dead_reckoning"] = dr
+    idx, xi = ins_only(ekf, start)
+    sols["ins"] = vehicle_trajectory(inp, xi, None, run.omega_b[idx], l_imu, "ins", idx)
+    if method == "thesis":
+        from navtool.nav.thesis import thesis_solution
+
+        sols["thesis"] = thesis_solution(rec, inp, x0, cfg)
+    elif method != "ekf":
+        raise DataError(f"unknown method '{method}': use ekf or thesis")
+
+    g = rec.gnss
+    outages = []
+    if g is not None and len(g):
+        outages = outage_windows(
+            inp, np.asarray(g.t_ns), g.has_fix, run.rejected_gnss_t, cfg.outages_s
+        )
+    mount = Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
+    levers = {"imu_lever_m": xs[:, 32:35], "gnss_lever_m": xs[:, 35:38]}
+    states = {
+        "t_ns": to_ns(inp, inp.t_ep),
+        "accel_bias_mps2": xs[:, 15:18],
+        "gyro_bias_rps": xs[:, 18:21],
+        "odo_scale": xs[:, 21],
+        "steering_offset_rad": xs[:, 22],
+        "mounting_rpy_rad": mount,
+        "sigma_accel_bias_mps2": np.sqrt(np.diagonal(Ps[:, 9:12, 9:12], axis1=1, axis2=2)),
+        "sigma_gyro_bias_rps": np.sqrt(np.diagonal(Ps[:, 12:15, 12:15], axis1=1, axis2=2)),
+        "sigma_odo_scale": np.sqrt(Ps[:, 15, 15]),
+        "sigma_steering_offset_rad": np.sqrt(Ps[:, 16, 16]),
+        "sigma_mounting_rad": np.sqrt(np.diagonal(Ps[:, 17:20, 17:20], axis1=1, axis2=2)),
+        "sigma_imu_lever_m": np.sqrt(np.diagonal(Ps[:, LI, LI], axis1=1, axis2=2)),
+        "sigma_gnss_lever_m": np.sqrt(np.diagonal(Ps[:, LA, LA], axis1=1, axis2=2)),
+        "gnss_time_offset_s": offset + xs[:, 38],
+        "sigma_gnss_time_offset_s": np.sqrt(Ps[:, TAU, TAU]),
+        **levers,
+    }
+    counts = dict(run.counts)
+    g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
+    if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:  # even the loose model failed
+        warnings.append(
+            f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected by the innovation gate: the "
+            "IMU is probably uncalibrated or noisier than its profile (run 'navtool calibrate' "
+            "and fuse with --calib), or the GNSS is far worse than its covariance says"
+        )
+    counts["gnss"]["masked"] = inp.gnss_masked
+    counts["gnss"]["no_fix"] = inp.gnss_nofix
+    nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
+    init = {
+        "gnss_time_offset_s": float(offset + xs[0, 38]),
+        "gnss_time_offset_prefilter_s": offset,
+        "sigma_gnss_time_offset_s": float(np.sqrt(Ps[0, TAU, TAU])),
+        "iterations": iterations,
+        "magnetic_declination_deg": float(cfg.filter.magnetic_declination_deg),
+        "heading_source": info.heading_source,
+        "static_s": info.static_s,
+        "roll_deg": info.roll_deg,
+        "pitch_deg": info.pitch_deg,
+        "yaw_deg": info.yaw_deg,
+        "moving_start": info.moving_start,
+    }
+    return FuseResult(
+        inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings
+    )
+
+
+def _resolution(x: np.ndarray) -> float:
+    """The step of a quantized signal (0 when it is not visibly quantized): the smallest
+    difference between its distinct values, when they are few for the samples."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    u = np.unique(x)
+    if len(u) < 3 or len(u) > 0.2 * len(x):
+        return 0.0
+    d = np.diff(u)
+    q = float(np.min(d[d > 1e-12]))
+    # every step a multiple of q: a quantizer, not just sparse float values
+    return q if np.allclose(d / q, np.round(d / q), atol=0.02) else 0.0
+
+
+def _quantization(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
+    """Coarsely quantized signals (CAN: accel in 0.125 m/s², rate in 0.25 °/s, speed in whole
+    km/h) carry a uniform rounding error of σ = q/√12 per sample (Widrow & Kollár,
+    *Quantization Noise*, 2008): added to the noise model in quadrature."""
+    n = cfg.noise
+    new = {}
+    rate = rec.imu.rate_hz or 100.0
+    for key, arr in (
+        ("accel_nd_mps2_rthz", rec.imu.accel_b_mps2),
+        ("gyro_nd_rps_rthz", rec.imu.gyro_b_rps),
+    ):
+        q = max(_resolution(np.asarray(arr)[:, i]) for i in range(3))
+        qd = q / np.sqrt(12.0) / np.sqrt(rate)  # white density of the rounding
+        if qd > 0.3 * getattr(n, key):  # raises it by > 5 %
+            new[key] = float(np.hypot(getattr(n, key), qd))
+    if rec.wheel is not None:
+        q = _resolution(rec.wheel.speed_mps) / np.sqrt(12)
+        if q > 0.3 * n.wheel_speed_sigma_mps:
+            new["wheel_speed_sigma_mps"] = float(np.hypot(n.wheel_speed_sigma_mps, q))
+    if not new:
+        return cfg
+    warnings.append(
+        "quantized sensor data: noise model raised for "
+        + ", ".join(f"{k} {getattr(n, k):.3g} → {v:.3g}" for k, v in new.items())
+    )
+    return replace(cfg, noise=replace(n, **new))
+
+
+def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
+    """A log that starts moving long before its first GNSS fix (a car manoeuvring out of a
+    garage, a receiver still acquiring) gives the filter no start pose: heading, gyro bias
+    and position would be guessed, and tens of seconds of dead reckoning from the guess are
+    more than an EKF's linearization survives. The estimate then starts at the first usable
+    fix, as a factor graph's prior would; the stretch before it is left out, with a warning.
+    Outage windows stay on the clock of the log's first IMU sample."""
+    g, imu, w = rec.gnss, rec.imu, rec.wheel
+    if g is None or imu is None or w is None or not g.has_fix.any():
+        return rec, cfg
+    t0 = int(imu.t_ns[0])
+    masked = np.zeros(len(g), bool)
+    tg = (np.asarray(g.t_ns) - t0) * 1e-9
+    for a, d in cfg.outages_s:
+        masked |= (tg >= a) & (tg < a + d)
+    ok = g.has_fix & ~masked & (tg >= 0)
+    if not ok.any():
+        return rec, cfg
+    t_fix = float(tg[ok][0])
+    tw = (np.asarray(w.t_ns) - t0) * 1e-9
+    moving = np.abs(np.asarray(w.speed_mps)[tw < t_fix]) > 0.5
+    if t_fix < 10.0 or moving.sum() < 5:
+        return rec, cfg
+    cut = t0 + int(round((t_fix - 0.5) * 1e9))
+    big = np.iinfo(np.int64).max
+    parts = {k: getattr(rec, k) for k in ("imu", "mag", "wheel", "gnss")}
+    rec = replace(rec, **{k: v.window(cut, big) for k, v in parts.items() if v is not None})
+    shift = (int(rec.imu.t_ns[0]) - t0) * 1e-9
+    warnings.append(
+        f"the vehicle moves for {t_fix:.0f} s before the first GNSS fix: its start pose is "
+        f"unknown, so the fused solution starts at the first fix ({t_fix:.1f} s into the log)"
+    )
+    return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
+
+
+def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smooth: bool):
+    """One forward pass (and its RTS pass): (run, filter trajectory, x, P); the filter
+    trajectory is built before the smoother overwrites P⁺ in place."""
+    run = ekf.run(start, P0, static, reanchor=reanchor, robust=robust)
+    filt = vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
+    if not smooth:
+        return run, filt, run.x_post, run.P_post
+    xs, Ps = rts_smooth(run)
+    return run, filt, xs, Ps
+
+
+def _recentered(x0: State, xs0: np.ndarray) -> State:
+    """The next iteration's initial state: the smoothed start for the states whose
+    linearization matters (position, velocity, attitude, IMU biases); the vehicle
+    parameters (odometer scale, steering offset, mounting, lever arms, GNSS time offset) stay
+    at their priors: they enter nearly linearly, and where a log observes them only weakly,
+    re-centring them every iteration would let them walk away from the prior (a Jackal's
+    odometer scale went 1.0 → 1.77 in four iterations without GNSS)."""
+    s = State.unpack(xs0)
+    s.k, s.s, s.tau = x0.k, x0.s, x0.tau
+    s.Rvb, s.l_imu, s.l_ant = x0.Rvb.copy(), x0.l_imu.copy(), x0.l_ant.copy()
+    return s
+
+
+def _converged(a: State, b: State, P0: np.ndarray) -> bool:
+    """The start moved by less than a tenth of its prior σ in every state (and < 0.2 m,
+    0.2°): the pass was linearized about the right trajectory."""
+    from navtool.nav.kernels import boxminus
+
+    d = np.abs(boxminus(b.pack(), a.pack()))
+    sd = np.sqrt(np.diag(P0))
+    keep = np.zeros(NX, bool)
+    keep[0:15] = True  # the re-centred states
+    small = d[keep] <= np.maximum(0.1 * sd[keep], 1e-9)
+    return bool(
+        small.all()
+        or (
+            np.linalg.norm(d[0:3]) < 0.2
+            and np.linalg.norm(d[TH]) < np.radians(0.2)
+            and np.linalg.norm(d[BG]) < np.radians(0.02)
+            and np.linalg.norm(d[BA]) < 0.02
+        )
+    )
+
+
+def _check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> None:
+    """Units that make the fusion meaningless (accelerometer in g or mg, gyro in deg/s, wheel
+    speed in km/h) stop it with the mapping fix; the harmless ones (magnetometer scale: only
+    its direction is used; FRD axes: the mounting is measured) are warnings."""
+    from navtool.info import sanity_warnings
+
+    fatal = ("accelerometer magnitude", "gyro values", "speed reaches")
+    if cfg.vehicle.steering_ratio == 1.0:  # a road-wheel angle can never pass π/2
+        fatal += ("steering angle values",)
+    has_acal = calib is not None and "accel" in calib.sections
+    for w in sanity_warnings(rec):
+        if w.split(": ", 1)[-1].startswith(fatal) and not (has_acal and "accelerometer" in w):
+            raise DataError(f"{w}; fusion stopped")
+        if "gravity reads on -z" not in w:
+            warnings.append(w)
+
+
+def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
+    """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``)."""
+    from navtool.errors import ConfigError
+    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
+
+    want = cfg.filter.gnss_time_offset
+    if rec.gnss is None or rec.imu is None:
+        return rec, 0.0
+    if want == "auto":
+        est = estimate_gnss_offset(rec, antenna_ahead_m=float(cfg.vehicle.gnss_lever_m[0]))
+        # below 0.25 s the estimate is within what an antenna lever not configured exactly
+        # shifts it by: not applied
+        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.25:
+            return rec, 0.0
+        warnings.append(
+            f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {est.offset_s:+.2f} s off the IMU "
+            f"clock ({est.signal}, correlation {est.correlation:.3f} over {est.samples} fixes): "
+            "shifted; set [filter] gnss_time_offset (or --gnss-time-offset 0) to override"
+        )
+        return apply_offset(rec, est.offset_s), est.offset_s
+    try:
+        off = float(want)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
+    return (apply_offset(rec, off), off) if off else (rec, 0.0)
+
+
+def _declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
+    """Resolve ``magnetic_declination_deg = "auto"`` with the World Magnetic Model."""
+    from navtool.errors import ConfigError
+    from navtool.geodesy import magnetic_declination_deg
+
+    d = cfg.filter.magnetic_declination_deg
+    if d == "auto":
+        o = inp.origin
+        val = None
+        if inp.has_mag and (o.lat_deg, o.lon_deg) != (0.0, 0.0):
+            val = magnetic_declination_deg(o.lat_deg, o.lon_deg, o.alt_m, inp.t0_ns)
+        if val is None and inp.has_mag:
+            warnings.append(
+                "magnetic declination unknown (no geodetic origin): 0° assumed; set --declination"
+            )
+        return cfg.with_filter(magnetic_declination_deg=float(val or 0.0))
+    try:
+        return cfg.with_filter(magnetic_declination_deg=float(d))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
+
+
+def _gnss_nis_median(run) -> float:
+    """Median NIS/3 of the GNSS fixes (accepted or not); 0 with fewer than 20 fixes."""
+    n = run.nis.get("gnss")
+    return float(np.median(n[:, 1])) if n is not None and len(n) >= 20 else 0.0
+
+
+# median of χ²_m / m, the NIS normalization the filter stores
+_NIS_MEDIAN = {1: 0.455, 2: 0.693}
+
+
+COLD_ODO_SIGMA = 0.5  # m/s, the first pass's wheel speed and no-sideslip σ
+
+
+def _with_odometry_sigma(cfg: FuseConfig, wheel: float, nhc: float) -> FuseConfig:
+    return replace(cfg, noise=replace(cfg.noise, wheel_speed_sigma_mps=wheel, nhc_sigma_mps=nhc))
+
+
+def _odometry_sigmas(base: FuseConfig, cur: FuseConfig, run) -> tuple[float, float] | None:
+    """Wheel speed and no-sideslip σ the last pass's innovations support: σ scaled by
+    √(median NIS / χ²'s median) (covariance matching, Mehra 1972), never below the
+    configured σ (the floor a user or the quantization set), at most 10× it. None when both
+    are within 25 % of the current ones."""
+    out, moved = [], False
+    for kind, key, m in (("wheel", "wheel_speed_sigma_mps", 1), ("nhc", "nhc_sigma_mps", 2)):
+        old = getattr(cur.noise, key)
+        floor = getattr(base.noise, key)
+        n = run.nis.get(kind)
+        if n is None or len(n) < 20:
+            out.append(old)
+            continue
+        f = float(np.sqrt(np.median(n[:, 1]) / _NIS_MEDIAN[m]))
+        new = float(np.clip(old * f, floor, 10.0 * floor))
+        moved |= abs(new / old - 1.0) > 0.25
+        out.append(new)
+    return (out[0], out[1]) if moved else None
+
+
+def _odometry_warnings(base: FuseConfig, cfg: FuseConfig, run, warnings: list[str]) -> None:
+    """Say when the data needed a looser odometry model than configured."""
+    for kind, key, what in (
+        ("wheel", "wheel_speed_sigma_mps", "wheel speed"),
+        ("nhc", "nhc_sigma_mps", "the no-sideslip constraint"),
+    ):
+        old, new = getattr(base.noise, key), getattr(cfg.noise, key)
+        if new > 1.5 * old:
+            c = run.counts.get(kind, {})
+            warnings.append(
+                f"{what} disagrees with the fused motion more than σ {old:.3g} m/s allows "
+                f"(quantized or delayed speed, slip, skid steer, a lever arm off?): σ "
+                f"{new:.3g} m/s from the innovations ({c.get('rejected', 0)} refused, "
+                f"{c.get('downweighted', 0)} down-weighted of {c.get('used', 0)}); set "
+                f"[noise] {key} to fix it"
+            )
+
+
+def _loosened(n):
+    """The noise model for a device worse than its profile (an uncalibrated MEMS IMU)."""
+    return replace(
+        n,
+        gyro_nd_rps_rthz=max(n.gyro_nd_rps_rthz * 6, 5e-4),
+        gyro_bias_rw_rps_rts=max(n.gyro_bias_rw_rps_rts * 20, 2e-4),
+        accel_nd_mps2_rthz=max(n.accel_nd_mps2_rthz * 5, 0.02),
+        accel_bias_rw_mps2_rts=max(n.accel_bias_rw_mps2_rts * 10, 1e-3),
+    )
