@@ -20,3 +20,24 @@ def test_nav_and_calib_load_no_io_or_plotting():
 
 def test_cli_help_loads_no_heavy_modules():
     assert _loaded("import navtool.cli") == set()
+
+
+def test_dependencies_point_one_way():
+    """calib may use nav (the odometer calibration runs the fusion), never the reverse; the
+    numerical packages never import the CLI or the report."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).parents[1] / "navtool"
+    rules = {"nav": ("navtool.calib", "navtool.report", "navtool.cli"), "calib": ("navtool.cli",)}
+    bad = []
+    for pkg, banned in rules.items():
+        for f in (root / pkg).rglob("*.py"):
+            for node in ast.walk(ast.parse(f.read_text())):
+                names = []
+                if isinstance(node, ast.ImportFrom) and node.module:
+                    names = [node.module]
+                elif isinstance(node, ast.Import):
+                    names = [a.name for a in node.names]
+                bad += [f"{f.name}: {n}" for n in names if n.startswith(banned)]
+    assert not bad, bad

@@ -83,6 +83,22 @@ def _extra(name: str):
     raise ConfigError(f"reading {name} needs an extra: pip install 'navtool[can]'")
 
 
+def _collect_quietly(exc: BaseException) -> None:
+    """asammdf's half-built reader of a truncated file fails again in its ``__del__``; collect
+    it now with the unraisable-exception hook muted, so the user sees one line, not that."""
+    import gc
+    import sys
+
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _u: None
+    try:
+        exc.__traceback__ = None
+        del exc
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+
+
 def _read_mdf(path: Path) -> tuple[np.ndarray, ...]:
     try:
         from asammdf import MDF
@@ -91,7 +107,9 @@ def _read_mdf(path: Path) -> tuple[np.ndarray, ...]:
     try:
         mdf = MDF(str(path))
     except Exception as exc:  # asammdf raises many kinds
-        raise InputError(f"{path}: cannot open as MDF4 ({exc}); is it truncated?") from exc
+        err = InputError(f"{path}: cannot open as MDF4 ({exc}); is it truncated?")
+        _collect_quietly(exc)
+        raise err from None
     try:
         start = mdf.header.start_time.timestamp()
         for gi, g in enumerate(mdf.groups):
