@@ -80,6 +80,7 @@ def fuse(
     warnings: list[str] = []
     _check_units(rec, cfg, calib, warnings)
     rec, offset = _gnss_clock(rec, cfg, warnings)
+    rec = _frozen_fixes(rec, warnings)
     rec, cfg = _start_at_first_fix(rec, cfg, warnings)
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
@@ -339,6 +340,48 @@ def _quantization(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> FuseC
     return replace(cfg, noise=replace(n, **new))
 
 
+def _frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
+    """Fixes that repeat the previous position exactly while the vehicle moves (wheel speed
+    > 0.5 m/s, or without wheels the IMU turning or shaken) are a stale receiver
+    output or a driver repeating its last message, not a measurement: left out, warned."""
+    g = rec.gnss
+    if g is None or len(g) < 3:
+        return rec
+    ok = g.has_fix
+    lat, lon = np.asarray(g.lat_deg), np.asarray(g.lon_deg)
+    same = np.r_[False, (lat[1:] == lat[:-1]) & (lon[1:] == lon[:-1])] & ok
+    if not same.any():
+        return rec
+    if rec.wheel is not None and len(rec.wheel) > 1:
+        tw = np.asarray(rec.wheel.t_ns)
+        i = np.clip(np.searchsorted(tw, g.t_ns), 0, len(tw) - 1)
+        moving = np.abs(np.asarray(rec.wheel.speed_mps)[i]) > 0.5
+    else:  # the IMU: turning (> 3°/s) or shaken (accelerometer spread > 0.1 m/s² over 1 s)
+        ti = np.asarray(rec.imu.t_ns)
+        gy = np.linalg.norm(np.asarray(rec.imu.gyro_b_rps), axis=1)
+        ac = np.linalg.norm(np.asarray(rec.imu.accel_b_mps2), axis=1)
+        lo = np.searchsorted(ti, np.asarray(g.t_ns) - 500_000_000)
+        hi = np.searchsorted(ti, np.asarray(g.t_ns) + 500_000_000)
+        moving = np.array(
+            [
+                hi_ > lo_ + 2 and (gy[lo_:hi_].mean() > 0.05 or ac[lo_:hi_].std() > 0.1)
+                for lo_, hi_ in zip(lo, hi)
+            ]
+        )
+    frozen = same & moving
+    if not frozen.any():
+        return rec
+    from navtool.model import replace as m_replace
+
+    status = np.asarray(g.status).copy()
+    status[frozen] = -1
+    warnings.append(
+        f"{g.topic or 'gnss'}: {int(frozen.sum())} fixes repeat the previous position exactly "
+        "while the vehicle moves (a stale receiver or driver output): left out"
+    )
+    return replace(rec, gnss=m_replace(g, status=status))
+
+
 def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     """A log that starts moving long before its first GNSS fix (a car manoeuvring out of a
     garage, a receiver still acquiring) gives the filter no start pose: heading, gyro bias
@@ -513,7 +556,8 @@ def _odometry_sigmas(base: FuseConfig, cur: FuseConfig, run) -> tuple[float, flo
         floor = getattr(base.noise, key)
         n = run.nis.get(kind)
         if n is None or len(n) < 20:
-            out.append(old)
+            out.append(floor)  # no such measurement: nothing to adapt
+            moved |= old != floor
             continue
         f = float(np.sqrt(np.median(n[:, 1]) / _NIS_MEDIAN[m]))
         new = float(np.clip(old * f, floor, 10.0 * floor))
