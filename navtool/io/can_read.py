@@ -55,12 +55,6 @@ from navtool.io.units import factor
 CAN_SUFFIXES = (".mf4", ".mdf", ".log", ".asc", ".blf", ".trc")
 _BUNDLED = Path(__file__).with_name("mappings")
 _FRD_TO_FLU = np.diag([1.0, -1.0, -1.0])
-_UNIT_KIND = {
-    "accel": "accel",
-    "gyro": "gyro",
-    "speed": "speed",
-    "steering": "angle",
-}
 _KEYS = {
     "imu": {"accel", "gyro", "valid", "scale", "axes", "frame_id"},
     "gnss": {"lat", "lon", "alt", "sigma_m", "sigma_up_m", "valid", "fix_type", "sats"},

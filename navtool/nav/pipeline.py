@@ -177,7 +177,7 @@ def fuse(
     ekf = make(cfg)
     run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth)
     start, iterations = x0, 0
-    while iterations < (MAX_ITERATIONS if smooth else 1) or iterations == 0:
+    while iterations < (MAX_ITERATIONS if smooth else 1):
         nxt = _recentered(x0, xs[0]) if smooth else x0
         sig = _odometry_sigmas(base, cfg, run)
         if iterations and _converged(start, nxt, P0) and sig is None:
@@ -371,15 +371,13 @@ def _frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
     frozen = same & moving
     if not frozen.any():
         return rec
-    from navtool.model import replace as m_replace
-
     status = np.asarray(g.status).copy()
     status[frozen] = -1
     warnings.append(
         f"{g.topic or 'gnss'}: {int(frozen.sum())} fixes repeat the previous position exactly "
         "while the vehicle moves (a stale receiver or driver output): left out"
     )
-    return replace(rec, gnss=m_replace(g, status=status))
+    return replace(rec, gnss=replace(g, status=status))
 
 
 def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
