@@ -138,7 +138,11 @@ def simulate(
     duration: float = typer.Option(600.0, help="drive/static length, s"),
     outages: int = typer.Option(2, help="number of GNSS outages in a drive"),
     outage: list[str] = typer.Option(None, help="explicit outage START:DURATION s"),
-    profile: str = typer.Option("calibrated", help="sensor errors: calibrated | raw"),
+    profile: str = typer.Option(
+        "calibrated",
+        help="sensor errors: calibrated | raw | consumer (phone-grade IMU, correlated GNSS, "
+        "moving start)",
+    ),
     imu_rate: float = typer.Option(100.0, help="IMU rate, Hz"),
 ) -> None:
     """Simulate a drive or calibration session with ground truth (seeded, deterministic)."""

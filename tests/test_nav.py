@@ -639,3 +639,102 @@ def test_gnss_course_follows_the_direction_of_travel():
     assert abs(np.angle(np.exp(1j * (fwd - yaw_true)))) < np.radians(1.5) + 3 * sig
     back, _ = _gnss_course(dc_replace(inp, speed=-inp.speed), pre, R0, static, bias)
     assert abs(np.angle(np.exp(1j * (back - fwd - np.pi)))) < 1e-9
+
+
+def _consumer(seed: int, duration_s: float, n_outages: int):
+    return simulate(
+        "drive",
+        seed=seed,
+        duration_s=duration_s,
+        profile="consumer",
+        n_outages=n_outages,
+        outage_s=(30, 60),
+    )
+
+
+# the consumer car has a steering-wheel angle sensor (ratio 15): vehicle geometry, not tuning
+CONSUMER_CFG = FuseConfig().with_vehicle(steering_ratio=15.0)
+
+
+def test_consumer_profile_drive_with_default_settings():
+    # phone-grade IMU (biases of degrees per second, 0.3 m/s² offsets, 4° mount pitch), a
+    # start at 8 m/s, 5 Hz fixes with 1.5 m correlated error, multipath and 0.15 s latency
+    rec = _consumer(1, 600, 2)
+    res = fuse(rec, CONSUMER_CFG)
+    truth = sim_truth(rec)
+    outs = truth["extra"]["outages_s"]
+    assert res.init["moving_start"]
+    t0 = res.t0_ns
+    drift = {}
+    for name in ("smoothed", "filter"):
+        sol = res.solutions[name]
+        h = np.hypot(*_truth_err(rec, sol)[:, :2].T)
+        ts = (sol.t_ns - t0) * 1e-9
+        inside = np.zeros(len(ts), bool)
+        d = []
+        for a, dur in outs:
+            m = (ts >= a) & (ts < a + dur)
+            inside |= m
+            d.append(100 * h[m].max() / _dist(rec, t0 + a * 1e9, t0 + (a + dur) * 1e9))
+        drift[name] = d
+        if name == "smoothed":
+            rms_out = float(np.sqrt(np.mean(h[~inside] ** 2)))
+    # the absolute error at an outage's start is the receiver's correlated error (1.5 m per
+    # axis): 0.3 % of a 600 m outage is all of it
+    assert np.median(drift["smoothed"]) < 0.35, drift
+    assert np.median(drift["filter"]) < 2.0, drift
+    # better than the receiver itself (its horizontal RMS here: 3.1 m)
+    g = rec.gnss
+    ok = g.has_fix
+    from navtool.geodesy import geodetic_to_enu
+
+    z = np.asarray(geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], rec.origin))
+    z = z.T if z.shape[0] == 3 else z
+    gt = rec.references["/ground_truth/odom"]
+    p_ant = np.stack([np.interp(g.t_ns[ok], gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    raw_rms = float(np.sqrt(np.mean(np.sum((z[:, :2] - p_ant) ** 2, 1))))
+    assert rms_out < raw_rms, (rms_out, raw_rms)
+    # continuous: every step agrees with the smoothed velocity × dt within 0.2 m
+    sol = res.solutions["smoothed"]
+    step = np.linalg.norm(np.diff(sol.pos_n_m, axis=0), axis=1)
+    v = np.linalg.norm(sol.vel_n_mps, axis=1)
+    assert np.max(np.abs(step - 0.5 * (v[1:] + v[:-1]) * np.diff(sol.t_ns) * 1e-9)) < 0.2
+    # the latency is found (0.15 s; sign: the fixes lag), the CAN speed's 1 % too
+    assert abs(-res.init["gnss_time_offset_s"] - 0.15) < 0.05, res.init
+    assert abs(res.states["odo_scale"][-1] - 0.99) < 0.005
+
+
+@pytest.mark.parametrize(
+    ("bias_dps", "heading_off_deg"), [(0.0, 180.0), (3.0, 90.0), (5.0, 180.0), (5.0, None)]
+)
+def test_startup_robustness_heading_and_gyro_bias(bias_dps, heading_off_deg):
+    # a drive that starts moving; the smoothed path must not depend on how wrong the start
+    # was: within 0.1 m RMS of the run told the true heading and gyro bias
+    from dataclasses import replace as dc_replace
+
+    from scipy.spatial.transform import Rotation
+
+    rec = _consumer(2, 300, 1)
+    truth = sim_truth(rec)
+    bias = np.asarray(truth["gyro_bias_rps"], float)
+    if bias_dps:
+        d = np.radians(bias_dps) * np.array([0.3, -0.5, 1.0]) / np.linalg.norm([0.3, -0.5, 1.0])
+        rec = replace(rec, imu=replace(rec.imu, gyro_b_rps=rec.imu.gyro_b_rps + d))
+        bias = bias + d
+    gt = rec.references["/ground_truth/odom"]
+    yaw0 = float(Rotation.from_quat(gt.quat_nb_xyzw[0]).as_euler("ZYX", degrees=True)[0])
+
+    def run(**kw):
+        c = CONSUMER_CFG
+        return fuse(rec, dc_replace(c, filter=dc_replace(c.filter, **kw)))
+
+    perfect = run(
+        initial_heading_deg=yaw0, initial_heading_sigma_deg=0.5, initial_gyro_bias_rps=tuple(bias)
+    )
+    if heading_off_deg is None:  # defaults: heading from the GNSS course, bias from the log
+        res = run()
+    else:  # told a heading off by 90° / 180° (and that it is unknown: σ 180°)
+        res = run(initial_heading_deg=yaw0 + heading_off_deg, initial_heading_sigma_deg=180.0)
+    a, b = perfect.solutions["smoothed"].pos_n_m, res.solutions["smoothed"].pos_n_m
+    assert np.sqrt(np.mean(np.sum((a - b)[:, :2] ** 2, 1))) < 0.1
+    np.testing.assert_allclose(res.states["gyro_bias_rps"][0], bias, atol=np.radians(0.05))

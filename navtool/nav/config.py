@@ -16,7 +16,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     accel_bias_rw_mps2_rts = 1e-4
     gyro_bias_rw_rps_rts = 1e-5
     accel_bias_sigma_mps2 = 0.1   # initial uncertainty
-    gyro_bias_sigma_rps = 0.0175  # 1°/s
+    gyro_bias_sigma_rps = 0.0175  # 1°/s (prior at a moving start; measured at a standstill)
     wheel_speed_sigma_mps = 0.05
     nhc_sigma_mps = 0.05          # lateral/vertical velocity allowed by the constraint
     steering_sigma_rad = 0.002
@@ -27,6 +27,9 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
     gnss_lever_sigma_m = 0.5
     gnss_time_offset_sigma_s = 0.3 # residual GNSS latency, estimated as a state
+    gnss_error_sigma_h_m = 0      # receiver's correlated error (Gauss–Markov states, m): "auto"
+    gnss_error_sigma_v_m = 0      # splits the reported σ by the fixes' measured scatter; 0: off
+    gnss_error_tau_s = 60.0
 
     [filter]
     epoch_hz = 10.0               # propagation/update epochs (IMU is integrated in between)
@@ -42,6 +45,9 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
                                   # trust the device's AHRS), or "off"
     imu_orientation_sigma_deg = 2.0
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
+    initial_heading_deg = "auto"  # vehicle heading at the start, ENU yaw deg (0 east, 90 north)
+    initial_heading_sigma_deg = 10.0
+    initial_gyro_bias_rps = "auto"  # [x, y, z] rad/s in IMU axes, when known at a moving start
 """
 
 from __future__ import annotations
@@ -80,6 +86,10 @@ class NoiseConfig:
     accel_bias_rw_mps2_rts: float = 1e-4
     gyro_bias_rw_rps_rts: float = 1e-5
     accel_bias_sigma_mps2: float = 0.1
+    # prior at a moving start (at a standstill the bias is measured). 1°/s, not the ±5 °/s a
+    # consumer part's datasheet allows: measured, the GNSS course and the iterations find
+    # biases of 6 °/s from this prior, while a 5 °/s prior with a heading known only to ±180°
+    # lets the first pass diverge (simulated consumer drive, tests/test_nav.py)
     gyro_bias_sigma_rps: float = np.radians(1.0)
     wheel_speed_sigma_mps: float = 0.05
     nhc_sigma_mps: float = 0.05
@@ -93,6 +103,16 @@ class NoiseConfig:
     # residual GNSS time offset after the clock estimate (a receiver's latency of 0.05–0.3 s),
     # estimated as a state
     gnss_time_offset_sigma_s: float = 0.3
+    # the receiver's time-correlated position error (first-order Gauss–Markov states, ENU):
+    # σ horizontal / vertical and correlation time. "auto": the fixes' white scatter is
+    # measured after a first pass and the rest of their reported σ goes to the states
+    # (``navtool.nav.gnss_error``). 0 (default): off, fixes white as reported. Off by default
+    # because, measured, the states cost accuracy where the IMU has unmodelled scale errors
+    # (CANedge drive: median drift 0.52 % off, 0.64 % auto, 0.62 % at 0.5 m) while they make
+    # the covariance honest (simulated consumer drive: NEES in its band 6 % → 76 % of epochs)
+    gnss_error_sigma_h_m: float | str = 0.0
+    gnss_error_sigma_v_m: float | str = 0.0
+    gnss_error_tau_s: float = 60.0
     mag_heading_sigma_deg: float = 5.0
     gnss_sigma_floor_m: float = 0.3
     gnss_vel_sigma_floor_mps: float = 0.05
@@ -114,6 +134,11 @@ class FilterConfig:
     # GNSS-to-IMU clock offset, s added to the GNSS stamps: "auto" estimates it (applied
     # only when the yaw-rate correlation is > 0.8), a number sets it
     gnss_time_offset: str | float = "auto"
+    # what is known of the start (else found from the log): the vehicle's heading, ENU yaw in
+    # degrees (0 = east, 90 = north) with its σ, and the gyro bias (rad/s, IMU axes)
+    initial_heading_deg: str | float = "auto"
+    initial_heading_sigma_deg: float = 10.0
+    initial_gyro_bias_rps: str | tuple[float, float, float] = "auto"
 
 
 @dataclass(frozen=True)
@@ -150,6 +175,20 @@ class FuseConfig:
                 )
             conv = {k: tuple(v) if isinstance(v, list) else v for k, v in sect.items()}
             kw[name] = klass(**conv)
+        for key in ("gnss_error_sigma_h_m", "gnss_error_sigma_v_m"):
+            val = getattr(kw["noise"], key)
+            if val != "auto" and (not isinstance(val, (int, float)) or val < 0):
+                raise ConfigError(f'--config {p}: [noise] {key} = {val!r}: use "auto" or m ≥ 0')
+        fc = kw["filter"]
+        for key in ("initial_heading_deg", "gnss_time_offset"):
+            val = getattr(fc, key)
+            if val != "auto" and not isinstance(val, (int, float)):
+                raise ConfigError(f'--config {p}: [filter] {key} = {val!r}: use "auto" or a number')
+        bias = fc.initial_gyro_bias_rps
+        if bias != "auto" and (not isinstance(bias, tuple) or len(bias) != 3):
+            raise ConfigError(
+                f'--config {p}: [filter] initial_gyro_bias_rps = {bias!r}: use "auto" or [x, y, z]'
+            )
         orient = kw["filter"].imu_orientation
         if orient not in ("auto", "yaw", "full", "off"):
             raise ConfigError(

@@ -42,6 +42,7 @@ from navtool.nav.preint import Preintegrated
 NX = kernels.NX
 LI, LA = slice(20, 23), slice(23, 26)  # IMU and antenna positions in the vehicle frame
 TAU = kernels.TAU  # GNSS time offset
+GM = slice(kernels.GM, kernels.GM + 3)  # GNSS receiver's correlated position error, ENU m
 P_, V_, TH, BA, BG, K_, S_, M_ = (
     slice(0, 3),
     slice(3, 6),
@@ -75,6 +76,7 @@ class State:
     l_imu: np.ndarray
     l_ant: np.ndarray
     tau: float = 0.0
+    gm: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def copy(self) -> State:
         return State.unpack(self.pack())
@@ -92,6 +94,7 @@ class State:
                 self.l_imu,
                 self.l_ant,
                 (self.tau,),
+                self.gm,
             )
         )
 
@@ -110,6 +113,7 @@ class State:
             a[32:35],
             a[35:38],
             float(a[38]),
+            a[39:42],
         )
 
 
@@ -127,6 +131,14 @@ class FilterRun:
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     rejected_gnss_t: list[float] = field(default_factory=list)
     q: tuple = ()  # (interval lengths T, Q templates q1, q2, q3): the smoother rebuilds P⁻
+
+
+def gm_sigmas(n) -> tuple[float, float]:
+    """The Gauss–Markov GNSS error σ (horizontal, vertical) m of a noise config; "auto" is 0
+    until ``navtool.nav.pipeline`` has measured it."""
+    return tuple(
+        0.0 if v == "auto" else float(v) for v in (n.gnss_error_sigma_h_m, n.gnss_error_sigma_v_m)
+    )
 
 
 class Ekf:
@@ -172,6 +184,13 @@ class Ekf:
         self.decl = np.radians(cfg.filter.magnetic_declination_deg)
         mags = inp.mag[np.isfinite(inp.mag[:, 0])]
         self.mag_norm = float(np.median(np.linalg.norm(mags, axis=1))) if len(mags) else 0.0
+        # the receiver's wandering error (multipath, atmosphere, orbit): modelled where there
+        # are fixes, so 5–10 Hz fixes are not taken as independent (Groves 2013, §9.4.2.4)
+        sh, sv = gm_sigmas(n)
+        tau = n.gnss_error_tau_s
+        on = inp.has_gnss and tau > 0 and max(sh, sv) > 0
+        self.gm_tau = float(tau) if on else 0.0
+        self.gm_sigma = np.array([sh, sh, sv], float) if on else np.zeros(3)
         self.q1, self.q2, self.q3 = self._q_templates()
 
     def _q_templates(self):
@@ -189,6 +208,8 @@ class Ekf:
         d[M_] = (1e-5) ** 2
         d[LI] = d[LA] = (1e-5) ** 2
         d[TAU] = (1e-5) ** 2  # a receiver's latency is constant; a clock may drift slowly
+        if self.gm_tau > 0:  # first-order Gauss–Markov: q = 2σ²/τ keeps the variance at σ²
+            d[GM] = 2.0 * self.gm_sigma**2 / self.gm_tau
         q1[np.diag_indices(NX)] += d
         return q1, q2, q3
 
@@ -260,10 +281,11 @@ class Ekf:
             self.mag_norm,
             sig,
             flags,
+            self.gm_tau,
         )
         x_pred, x_post, Qadd, P_post, A, omega, nis, counts, rej = out
         run = FilterRun(x_pred, x_post, Qadd, P_post, A, omega)
-        run.q = (self.pre.T, self.q1, self.q2, self.q3)
+        run.q = (self.pre.T, self.q1, self.q2, self.q3, self.gm_tau)
         for i, k in enumerate(KINDS):
             rows = np.isfinite(nis[:, i, 0])
             run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
@@ -278,8 +300,10 @@ class Ekf:
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
     """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth (M+1, 27, 27))."""
     try:
-        T, q1, q2, q3 = run.q
-        return kernels.rts(run.x_pred, run.x_post, run.P_post, run.A, T, q1, q2, q3, run.Qadd)
+        T, q1, q2, q3, gm_tau = run.q
+        return kernels.rts(
+            run.x_pred, run.x_post, run.P_post, run.A, T, q1, q2, q3, run.Qadd, gm_tau
+        )
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere
         raise NavtoolError(
             "smoother: a predicted covariance is not positive definite (process noise set to "

@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.geodesy import earth_rate_n
 from navtool.nav.config import FuseConfig
-from navtool.nav.ekf import BA, BG, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State
+from navtool.nav.ekf import BA, BG, GM, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State, gm_sigmas
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
@@ -143,11 +143,19 @@ def initialize(
             M = R0 @ Rvb.T
             yaw = float(wrap(c[0] - np.arctan2(M[1, 0], M[0, 0])))
             yaw_sig, source = c[1], "GNSS course"
+    fc = cfg.filter
+    if fc.initial_heading_deg != "auto":  # the user knows it (a vehicle parked facing north)
+        M = R0 @ Rvb.T
+        yaw = float(wrap(np.radians(float(fc.initial_heading_deg)) - np.arctan2(M[1, 0], M[0, 0])))
+        yaw_sig, source = np.radians(fc.initial_heading_sigma_deg), "configured"
     R = _rz(yaw) @ R0
     Om = earth_rate_n(inp.origin)
     bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
     if calib_state and calib_state.get("gyro_bias") is not None and moving_start:
         bg0 = calib_state["gyro_bias"]
+    bias_given = fc.initial_gyro_bias_rps != "auto"
+    if bias_given:
+        bg0 = np.asarray(fc.initial_gyro_bias_rps, float)
     # position: first GNSS fix (minus the lever arm), else the origin of the map frame
     p0 = np.zeros(3)
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
@@ -195,6 +203,8 @@ def initialize(
     sd[LI] = n.imu_lever_sigma_m
     sd[LA] = n.gnss_lever_sigma_m
     sd[TAU] = n.gnss_time_offset_sigma_s if inp.has_gnss else 1e-3
+    sh, sv = gm_sigmas(n)
+    sd[GM] = np.maximum([sh, sh, sv] if inp.has_gnss and n.gnss_error_tau_s > 0 else 0, 1e-6)
     P[np.diag_indices(NX)] = sd**2
     rp = _euler(R)
     info = InitInfo(

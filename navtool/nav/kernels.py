@@ -3,8 +3,9 @@
 The same equations as ``navtool.nav.ekf`` (its docstring has the model and the sources),
 written on flat arrays so numba can compile them: the packed state ``x`` (38) is
 p 0:3, v 3:6, R_nb 6:15 (row-major), b_a 15:18, b_g 18:21, k 21, s 22, R_vb 23:32,
-l_imu 32:35 and l_ant 35:38 (IMU and antenna positions in the vehicle frame, m), and the
-GNSS time offset 38 (s added to the fix stamps, on top of the one applied before the filter).
+l_imu 32:35 and l_ant 35:38 (IMU and antenna positions in the vehicle frame, m), the
+GNSS time offset 38 (s added to the fix stamps, on top of the one applied before the filter)
+and the receiver's time-correlated position error 39:42 (ENU, m; first-order Gauss–Markov).
 Why numba: the filter is sequential (one 20-state update per epoch, 36 000 epochs per hour);
 in plain numpy each epoch costs ~170 µs of interpreter overhead, compiled ~10 µs.
 Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as Python.
@@ -29,9 +30,10 @@ except ImportError:  # pragma: no cover
         return lambda f: f
 
 
-NX = 27
-NS = 39  # packed state length
+NX = 30
+NS = 42  # packed state length
 TAU = 26  # error-state index of the GNSS time offset (packed: 38)
+GM = 27  # error-state index of the GNSS receiver's correlated position error (packed: 39:42)
 # measurement kinds, in FilterRun order
 # KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
 GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
@@ -115,6 +117,7 @@ def inject(x, dx):
     x[23:32] = Rvb.ravel()
     x[32:38] += dx[20:26]
     x[38] += dx[26]
+    x[39:42] += dx[27:30]
 
 
 @njit(cache=True)
@@ -126,6 +129,7 @@ def boxminus(a, b):
     d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
     d[20:26] = a[32:38] - b[32:38]
     d[26] = a[38] - b[38]
+    d[27:30] = a[39:42] - b[39:42]
     return d
 
 
@@ -263,6 +267,17 @@ def propagate_cov(P, A):
 
 
 @njit(cache=True)
+def decay(P, phi):
+    """Rows and columns of the Gauss–Markov GNSS error states scaled by φ = exp(−T/τ): with
+    F = (I + D)(I + A), D = diag(φ − 1) on those states (A has no rows there), this turns
+    (I + A) P (I + A)ᵀ into F P Fᵀ."""
+    for i in range(GM, GM + 3):
+        for c in range(NX):
+            P[i, c] *= phi
+            P[c, i] *= phi
+
+
+@njit(cache=True)
 def forward(
     x0,
     P0,
@@ -305,12 +320,13 @@ def forward(
     mag_norm,
     sig,
     flags,
+    gm_tau,
 ):
     """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
         ZUPT σ, orientation σ², Huber distances of the 1-, 2- and 3-D updates (wheel speed,
     no-sideslip, GNSS; 0: hard gate)); flags = (has_steering,
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
-        refused fixes)."""
+        refused fixes); gm_tau: correlation time of the GNSS error states, s (0: none)."""
     m = len(T)
     x_pred = np.zeros((m + 1, NS))
     x_post = np.zeros((m + 1, NS))
@@ -341,7 +357,12 @@ def forward(
         F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
         Tj = T[j - 1]
         A = f_block(F)
-        P = propagate_cov(P, A) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        P = propagate_cov(P, A)
+        if gm_tau > 0.0:
+            phi = math.exp(-Tj / gm_tau)
+            decay(P, phi)
+            x[39:42] *= phi
+        P += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         As[j - 1] = A
         if reanchor and streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
             # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
@@ -384,10 +405,11 @@ def forward(
             RL = R @ Lb
             v_ant = x[3:6] + R @ cross(om_b, Lb)
             dt_g = gdt[j] + x[38]
-            h = x[0:3] + RL + v_ant * dt_g
+            h = x[0:3] + RL + v_ant * dt_g + x[39:42]
             H = np.zeros((3, NX))
             for i in range(3):
                 H[i, i] = 1.0
+                H[i, GM + i] = 1.0
                 H[i, 3 + i] = dt_g
                 H[i, TAU] = v_ant[i]
             H[:, 6:9] = -skew(RL)
@@ -548,7 +570,7 @@ def _tri_inv(L, out):
 
 
 @njit(cache=True)
-def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd):
+def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
     through the Cholesky factor of the (symmetric positive definite) prediction
@@ -561,11 +583,16 @@ def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd):
     for j in range(m - 1, -1, -1):
         Pp = P_post[j]
         Tj = T[j]
-        S = propagate_cov(Pp, A[j]) + q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
-        for i in range(NX):
-            S[i, i] += Qadd[j + 1, i]
+        S = propagate_cov(Pp, A[j])
         FP = Pp.copy()
         FP[0:9, :] += A[j] @ np.ascontiguousarray(Pp[3:15, :])
+        if gm_tau > 0.0:
+            phi = math.exp(-Tj / gm_tau)
+            decay(S, phi)
+            FP[GM : GM + 3, :] *= phi
+        S += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        for i in range(NX):
+            S[i, i] += Qadd[j + 1, i]
         _tri_inv(np.linalg.cholesky(S), Li)
         Ct = Li.T @ (Li @ FP)
         C = np.ascontiguousarray(Ct.T)

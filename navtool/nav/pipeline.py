@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav.config import FuseConfig
-from navtool.nav.ekf import BA, BG, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
+from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
 from navtool.nav.init import initialize, measured_noise, static_intervals
 from navtool.nav.inputs import prepare
 from navtool.nav.preint import preintegrate
@@ -47,7 +47,7 @@ from navtool.nav.solutions import (
 
 __all__ = ["FuseResult", "fuse"]
 
-MAX_ITERATIONS = 4
+MAX_ITERATIONS = 8
 
 
 @dataclass
@@ -158,7 +158,7 @@ def fuse(
         )
 
     def make(c: FuseConfig) -> Ekf:
-        return Ekf(c, inp, pre, lin_a, lin_g)
+        return Ekf(c, inp, pre, lin_a, lin_g)  # the current ``inp`` (its GNSS σ may change)
 
     # pass 1, causal: from the initial state, re-opening after refused fixes if it must, with
     # a cold-start odometry model (wheel speed and no-sideslip σ ≥ 0.5 m/s: a filter still
@@ -176,6 +176,18 @@ def fuse(
     )
     ekf = make(cfg)
     run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth)
+    if (
+        smooth
+        and inp.has_gnss
+        and "auto"
+        in (
+            base.noise.gnss_error_sigma_h_m,
+            base.noise.gnss_error_sigma_v_m,
+        )
+    ):
+        inp, base, P0, P0_held = _gnss_error_model(inp, base, xs, run, P0, P0_held, warnings)
+        cfg = replace(cfg, noise=replace(cfg.noise, **_gm_keys(base)))
+        ekf = make(cfg)
     start, iterations = x0, 0
     while iterations < (MAX_ITERATIONS if smooth else 1):
         nxt = _recentered(x0, xs[0]) if smooth else x0
@@ -267,6 +279,8 @@ def fuse(
         "sigma_gnss_lever_m": np.sqrt(np.diagonal(Ps[:, LA, LA], axis1=1, axis2=2)),
         "gnss_time_offset_s": offset + xs[:, 38],
         "sigma_gnss_time_offset_s": np.sqrt(Ps[:, TAU, TAU]),
+        "gnss_error_m": xs[:, 39:42],
+        "sigma_gnss_error_m": np.sqrt(np.diagonal(Ps[:, GM, GM], axis1=1, axis2=2)),
         **levers,
     }
     counts = dict(run.counts)
@@ -415,6 +429,40 @@ def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
 
 
+def _gm_keys(c: FuseConfig) -> dict:
+    n = c.noise
+    return {k: getattr(n, k) for k in ("gnss_error_sigma_h_m", "gnss_error_sigma_v_m")}
+
+
+def _gnss_error_model(inp, cfg: FuseConfig, xs, run, P0, P0_held, warnings: list[str]):
+    """Resolve ``gnss_error_sigma_*_m = "auto"`` from the first pass (see
+    ``navtool.nav.gnss_error``): the fixes' covariance scaled to their measured white scatter
+    and the rest of the reported σ given to the Gauss–Markov states, or the states off."""
+    from navtool.nav.gnss_error import split_gnss_error, with_white_covariance
+
+    sp = split_gnss_error(inp, xs, run.omega_b, cfg.noise.gnss_sigma_floor_m)
+    gm_h = sp.gm_h_m if sp is not None else 0.0
+    gm_v = sp.gm_v_m if sp is not None else 0.0
+    cfg = replace(
+        cfg, noise=replace(cfg.noise, gnss_error_sigma_h_m=gm_h, gnss_error_sigma_v_m=gm_v)
+    )
+    if sp is None or gm_h <= 0.0:
+        return inp, cfg, P0, P0_held
+    inp = with_white_covariance(inp, sp)
+    P0, P0_held = P0.copy(), P0_held.copy()
+    for P in (P0, P0_held):
+        P[GM, :] = P[:, GM] = 0.0
+        P[GM, GM] = np.diag(np.array([gm_h, gm_h, gm_v]) ** 2)
+    warnings.append(
+        f"GNSS: consecutive fixes scatter by {sp.white_h_m:.2f} m (horizontal) where they "
+        f"report {sp.reported_h_m:.2f} m: their error is mostly slow (multipath, atmosphere); "
+        f"modelled as a correlated error of {gm_h:.2f} m / {gm_v:.2f} m over "
+        f"{cfg.noise.gnss_error_tau_s:g} s on top of {sp.white_h_m:.2f} m white noise (set "
+        "[noise] gnss_error_sigma_h_m to override)"
+    )
+    return inp, cfg, P0, P0_held
+
+
 def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smooth: bool):
     """One forward pass (and its RTS pass): (run, filter trajectory, x, P); the filter
     trajectory is built before the smoother overwrites P⁺ in place."""
@@ -429,12 +477,13 @@ def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smoo
 def _recentered(x0: State, xs0: np.ndarray) -> State:
     """The next iteration's initial state: the smoothed start for the states whose
     linearization matters (position, velocity, attitude, IMU biases); the vehicle
-    parameters (odometer scale, steering offset, mounting, lever arms, GNSS time offset) stay
-    at their priors: they enter nearly linearly, and where a log observes them only weakly,
-    re-centring them every iteration would let them walk away from the prior (a Jackal's
-    odometer scale went 1.0 → 1.77 in four iterations without GNSS)."""
+    parameters (odometer scale, steering offset, mounting, lever arms, GNSS time offset) and
+    the GNSS error states stay at their priors: they enter nearly linearly, and where a log
+    observes them only weakly, re-centring them every iteration would let them walk away
+    from the prior (a Jackal's odometer scale went 1.0 → 1.77 in four iterations without GNSS)."""
     s = State.unpack(xs0)
     s.k, s.s, s.tau = x0.k, x0.s, x0.tau
+    s.gm = x0.gm.copy()  # a Gauss–Markov state's prior mean is zero, not the last estimate
     s.Rvb, s.l_imu, s.l_ant = x0.Rvb.copy(), x0.l_imu.copy(), x0.l_ant.copy()
     return s
 
@@ -467,14 +516,17 @@ def _check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) ->
     from navtool.info import sanity_warnings
 
     fatal = ("accelerometer magnitude", "gyro values", "speed reaches")
-    if cfg.vehicle.steering_ratio == 1.0:  # a road-wheel angle can never pass π/2
+    ratio = cfg.vehicle.steering_ratio != 1.0  # a steering-wheel angle, as configured
+    if not ratio:  # a road-wheel angle can never pass π/2
         fatal += ("steering angle values",)
     has_acal = calib is not None and "accel" in calib.sections
     for w in sanity_warnings(rec):
-        if w.split(": ", 1)[-1].startswith(fatal) and not (has_acal and "accelerometer" in w):
+        body = w.split(": ", 1)[-1]
+        if body.startswith(fatal) and not (has_acal and "accelerometer" in w):
             raise DataError(f"{w}; fusion stopped")
-        if "gravity reads on -z" not in w:
-            warnings.append(w)
+        if "gravity reads on -z" in w or (ratio and body.startswith("steering angle values")):
+            continue
+        warnings.append(w)
 
 
 def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):

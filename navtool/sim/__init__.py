@@ -84,7 +84,7 @@ def simulate(
     extra: dict = {}
     if kind in ("drive", "circles"):
         m = (
-            mo.drive(rng, duration_s, veh, rate)
+            mo.drive(rng, duration_s, veh, rate, v0=prof.start_speed_mps)
             if kind == "drive"
             else mo.circles(rng, 3, veh, rate_hz=rate)
         )

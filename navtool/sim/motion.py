@@ -47,13 +47,18 @@ def _profile(t: np.ndarray, steps: list[tuple[float, float, float]], v0: float =
 
 
 def drive_script(
-    rng: np.random.Generator, duration_s: float, veh: Vehicle, start_static_s: float = 15.0
+    rng: np.random.Generator,
+    duration_s: float,
+    veh: Vehicle,
+    start_static_s: float = 15.0,
+    v0: float = 0.0,
 ):
-    """Random but seeded manoeuvres → (speed steps, steering steps, static windows)."""
+    """Random but seeded manoeuvres → (speed steps, steering steps, static windows), from
+    speed ``v0`` (then without the standstill)."""
     sp: list[tuple[float, float, float]] = []
     st: list[tuple[float, float, float]] = []
-    t = start_static_s
-    v = 0.0
+    t = start_static_s if v0 <= 0 else 0.0
+    v = v0
     stops = []
     while t < duration_s - 30:
         kind = rng.choice(["cruise", "turn", "stop", "curve"], p=[0.35, 0.3, 0.15, 0.2])
@@ -103,12 +108,14 @@ def drive(
     rate_hz: float = 100.0,
     start_static_s: float = 15.0,
     hills: bool = True,
+    v0: float = 0.0,
 ) -> Motion:
-    """A car drive of ``duration_s``: bicycle model at the rear axle, hills, body roll."""
+    """A car drive of ``duration_s``: bicycle model at the rear axle, hills, body roll;
+    starting at rest or, with ``v0`` > 0, already moving at ``v0`` m/s (and accelerating)."""
     dt = 1.0 / rate_hz
     t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
-    sp, st, _ = drive_script(rng, duration_s, veh, start_static_s)
-    v = np.maximum(_profile(t, sp), 0.0)
+    sp, st, _ = drive_script(rng, duration_s, veh, start_static_s, v0)
+    v = np.maximum(_profile(t, sp, v0), 0.0)
     delta = np.clip(_profile(t, st), -veh.max_steer_rad, veh.max_steer_rad)
     yaw_rate = v / veh.wheelbase_m * np.tan(delta)  # thesis eq. 4.3
     yaw0 = rng.uniform(-np.pi, np.pi)

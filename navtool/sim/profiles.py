@@ -10,7 +10,8 @@ sensitivity ±3 %, cross-axis ±2 %, range ±250 °/s; FXOS8700CQ magnetometer 0
 sessions). ``calibrated`` keeps the datasheet *noise* but leaves the residual errors a good
 calibration leaves (bias ~0.5 °/s and 5 mg, scale 0.3 %, hard iron 0.5 µT, soft iron
 0.5 %), with in-run bias drift: the
-default for drives, which the fusion filter must handle.
+default for drives, which the fusion filter must handle. ``consumer`` is an uncalibrated phone-
+grade IMU on a car as teams record it (see ``CONSUMER``): what the defaults must survive.
 """
 
 from __future__ import annotations
@@ -59,6 +60,20 @@ class SensorProfile:
     gnss_sigma_h_m: float = 2.0
     gnss_sigma_v_m: float = 3.0
     gnss_outlier_prob: float = 0.01
+    # receiver error beyond white noise: first-order Gauss–Markov (σ, correlation time) per
+    # axis, horizontal and vertical; multipath steps (per hour, 2–6 m for 5–20 s); latency
+    gnss_gm_sigma_h_m: float = 0.0
+    gnss_gm_sigma_v_m: float = 0.0
+    gnss_gm_tau_s: float = 60.0
+    gnss_multipath_per_h: float = 0.0
+    gnss_latency_s: float = 0.0
+    gnss_reported_sigma_m: tuple[float, float] | None = None  # hAcc, vAcc (None: the true σ)
+    # the drive: speed at the first sample (0: a 15 s standstill first), IMU mount, what the
+    # steering signal is (steering-wheel angle = ratio × road-wheel angle), wheel-speed scale
+    start_speed_mps: float = 0.0
+    mounting_rpy_deg: tuple[float, float, float] | None = None  # None: the Vehicle's
+    steering_ratio: float = 1.0
+    odo_scale: float | None = None  # None: drawn within ±wheel_scale_error
 
 
 RAW = SensorProfile(
@@ -72,7 +87,40 @@ RAW = SensorProfile(
     gyro_scale=0.03,
     gyro_cross=0.02,
 )
-PROFILES = {"calibrated": SensorProfile(), "raw": RAW}
+# a phone-grade IMU in a windshield mount on a car with CAN speed and steering-wheel angle and a
+# consumer 5 Hz receiver (issue 9's real car minute): biases of degrees per second, 0.3 m/s²
+# accelerometer offsets, a 4° pitched mount, correlated GNSS error with multipath and 0.15 s
+# latency, a start at 8 m/s, CAN speed 1 % low
+CONSUMER = SensorProfile(
+    name="consumer",
+    accel_offset_mps2=(0.3, 0.3, 0.3),
+    gyro_bias_rps=3.0 * DEG,
+    gyro_nd_rps_rthz=0.01 * DEG,
+    accel_bias_rw_mps2_rts=5e-5,
+    gyro_bias_rw_rps_rts=5e-6,
+    # scale and cross-axis errors of a factory-trimmed part (not states of the filter: a
+    # 1 % gyro scale error turns the heading by 1° per right-angle turn)
+    accel_scale=0.005,
+    accel_cross=0.005,
+    gyro_scale=0.005,
+    gyro_cross=0.005,
+    wheel_quant_mps=0.01 / 3.6,
+    gnss_rate_hz=5.0,
+    gnss_sigma_h_m=0.3,
+    gnss_sigma_v_m=0.5,
+    gnss_outlier_prob=0.002,
+    gnss_gm_sigma_h_m=1.5,
+    gnss_gm_sigma_v_m=2.5,
+    gnss_gm_tau_s=60.0,
+    gnss_multipath_per_h=6.0,
+    gnss_latency_s=0.15,
+    gnss_reported_sigma_m=(2.0, 3.0),
+    start_speed_mps=8.0,
+    mounting_rpy_deg=(2.0, -4.0, 3.0),
+    steering_ratio=15.0,
+    odo_scale=0.99,
+)
+PROFILES = {"calibrated": SensorProfile(), "raw": RAW, "consumer": CONSUMER}
 
 
 @dataclass(frozen=True)
@@ -131,7 +179,13 @@ def draw_params(rng: np.random.Generator, p: SensorProfile, v: Vehicle) -> TrueP
         gyro_bias_rps=g_bias,
         mag_soft_iron=si,
         mag_hard_iron_T=rng.uniform(-1, 1, 3) * p.mag_hard_iron_T,
-        odo_scale=1.0 + rng.uniform(-1, 1) * p.wheel_scale_error,
+        odo_scale=(
+            p.odo_scale
+            if p.odo_scale is not None
+            else 1.0 + rng.uniform(-1, 1) * p.wheel_scale_error
+        ),
         steering_offset_rad=float(rng.uniform(-1, 1) * p.steering_offset_rad),
-        mounting_xyzw=Rotation.from_euler("xyz", v.imu_mounting_rpy_deg, degrees=True).as_quat(),
+        mounting_xyzw=Rotation.from_euler(
+            "xyz", p.mounting_rpy_deg or v.imu_mounting_rpy_deg, degrees=True
+        ).as_quat(),
     )

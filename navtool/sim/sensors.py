@@ -129,7 +129,7 @@ def wheel_samples(
     v = m.speed_mps[idx] * par.odo_scale + rng.normal(0, prof.wheel_noise_mps, len(idx))
     v = np.where(m.speed_mps[idx] < 1e-6, 0.0, v)  # a stopped wheel reads exactly zero
     v = np.round(v / prof.wheel_quant_mps) * prof.wheel_quant_mps
-    d = (
+    d = prof.steering_ratio * (
         m.steering_rad[idx]
         + par.steering_offset_rad
         + rng.normal(0, prof.steering_noise_rad, len(idx))
@@ -148,17 +148,36 @@ def gnss_samples(
     t0_ns: int,
     vel_sigma_mps: float | None = None,
 ) -> tuple[GnssFixes, dict]:
-    """1 Hz fixes at the antenna; outage windows give no-fix or < 4-satellite fixes; a small
-    fraction of the rest are multipath outliers (10–40 m) with an unchanged covariance.
-    With ``vel_sigma_mps``, also the antenna's ENU velocity (Doppler) with that white noise
-    (none in outages)."""
+    """Fixes at the antenna at ``gnss_rate_hz``; outage windows give no-fix or < 4-satellite
+    fixes; a small fraction of the rest are multipath outliers (10–40 m) with an unchanged
+    covariance. Profiles may add a first-order Gauss–Markov error (the receiver's wandering
+    error: σ, τ), multipath steps and a latency (the fix at stamp t is where the antenna was
+    at t − latency). With ``vel_sigma_mps``, also the antenna's ENU velocity (Doppler) with
+    that white noise (none in outages)."""
     rate = 1 / (m.t_s[1] - m.t_s[0])
     step = max(int(round(rate / prof.gnss_rate_hz)), 1)
-    idx = np.arange(0, len(m.t_s), step)
+    lag = int(round(prof.gnss_latency_s * rate))
+    idx = np.arange(lag, len(m.t_s), step)
     t = m.t_s[idx]
-    p = m.pos_n_m[idx] + m.rot_nv[idx].apply(np.asarray(veh.gnss_lever_m))
+    src = idx - lag  # where the antenna was when the receiver measured
+    p = m.pos_n_m[src] + m.rot_nv[src].apply(np.asarray(veh.gnss_lever_m))
     sh, sv = prof.gnss_sigma_h_m, prof.gnss_sigma_v_m
     err = rng.normal(0, 1, (len(idx), 3)) * [sh, sh, sv]
+    if prof.gnss_gm_sigma_h_m > 0 or prof.gnss_gm_sigma_v_m > 0:
+        phi = np.exp(-(step / rate) / prof.gnss_gm_tau_s)
+        sig = np.array([prof.gnss_gm_sigma_h_m, prof.gnss_gm_sigma_h_m, prof.gnss_gm_sigma_v_m])
+        w = rng.normal(0, 1, (len(idx), 3)) * sig * np.sqrt(1 - phi * phi)
+        gm = np.empty_like(w)
+        gm[0] = rng.normal(0, 1, 3) * sig
+        for i in range(1, len(idx)):
+            gm[i] = phi * gm[i - 1] + w[i]
+        err += gm
+    n_mp = rng.poisson(prof.gnss_multipath_per_h * t[-1] / 3600.0)
+    for _ in range(n_mp):
+        a = rng.uniform(t[0], t[-1])
+        sel = (t >= a) & (t < a + rng.uniform(5, 20))
+        ang = rng.uniform(0, 2 * np.pi)
+        err[sel, :2] += rng.uniform(2, 6) * np.array([np.cos(ang), np.sin(ang)])
     sats = rng.integers(7, 13, len(idx)).astype(np.int16)
     status = np.zeros(len(idx), np.int8)
     in_out = np.zeros(len(idx), bool)
@@ -178,12 +197,13 @@ def gnss_samples(
     lat[nofix] = np.nan
     lon[nofix] = np.nan
     alt[nofix] = np.nan
-    cov = np.tile(np.diag([sh * sh, sh * sh, sv * sv]), (len(idx), 1, 1))
+    rh, rv = prof.gnss_reported_sigma_m or (sh, sv)
+    cov = np.tile(np.diag([rh * rh, rh * rh, rv * rv]), (len(idx), 1, 1))
     t_ns = t0_ns + np.round(t * 1e9).astype(np.int64)
     vel = vcov = None
     if vel_sigma_mps:
         p_all = m.pos_n_m + m.rot_nv.apply(np.asarray(veh.gnss_lever_m))
-        vel = np.gradient(p_all, m.t_s, axis=0)[idx]
+        vel = np.gradient(p_all, m.t_s, axis=0)[src]
         vel += rng.normal(0, vel_sigma_mps, vel.shape) * [1, 1, 2]
         vel[in_out] = np.nan
         vcov = np.tile(np.diag(np.array([1.0, 1.0, 4.0]) * vel_sigma_mps**2), (len(idx), 1, 1))
@@ -204,6 +224,8 @@ def gnss_samples(
         "outliers": int(outlier.sum()),
         "degraded": int(degraded.sum()),
         "nofix": int(nofix.sum()),
+        "multipath_steps": int(n_mp),
+        "latency_s": prof.gnss_latency_s,
     }
 
 

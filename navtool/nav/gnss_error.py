@@ -1,0 +1,95 @@
+"""The receiver's error model from the log itself: white part and time-correlated part.
+
+A receiver's reported σ (NavSatFix covariance, u-blox hAcc) is its *total* error, and most of
+it is slow: multipath, atmosphere and orbit errors wander over tens of seconds, so
+consecutive 5–10 Hz fixes agree to decimetres while their σ says metres. Taken as white, such
+fixes make the filter overconfident (its NEES far above the χ² band) and every fix pulls the
+track; taken with the full σ as white *and* a correlated state, the track's own shape (its
+heading, its length) is thrown away.
+
+Here the split is measured (covariance matching on the residuals of a first smoothed pass,
+Mehra 1972): the residuals of consecutive fixes differ by the white part only (a Gauss–Markov
+error with τ ≫ the fix interval cancels in the difference), so
+σ_white² = var(r_k − r_{k−1}) / 2 (robust: from the MAD), and the rest of the reported σ is
+given to the first-order Gauss–Markov states (Groves 2013, *Principles of GNSS, Inertial, and
+Multisensor Integrated Navigation Systems*, §9.4.2.4 and §14.3.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from navtool.nav.inputs import NavInputs
+
+MAD = 1.4826  # MAD → σ of a normal distribution
+
+
+@dataclass(frozen=True)
+class GnssErrorSplit:
+    white_h_m: float  # measured white σ per horizontal axis
+    white_v_m: float
+    reported_h_m: float  # median reported σ per horizontal axis
+    reported_v_m: float
+    gm_h_m: float  # σ given to the Gauss–Markov states (0: the fixes are white as reported)
+    gm_v_m: float
+    pairs: int
+
+
+def antenna_residuals(inp: NavInputs, xs: np.ndarray, omega_b: np.ndarray):
+    """Fix epochs and z − h(x) without the correlated-error states (ENU m), for packed states
+    ``xs`` (M+1, NS): antenna = p + R R_vbᵀ (l_ant − l_imu) + v_ant · (dt + τ)."""
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    x = xs[j]
+    R = x[:, 6:15].reshape(-1, 3, 3)
+    Rvb = x[:, 23:32].reshape(-1, 3, 3)
+    Lb = np.einsum("nji,nj->ni", Rvb, x[:, 35:38] - x[:, 32:35])
+    RL = np.einsum("nij,nj->ni", R, Lb)
+    v_ant = x[:, 3:6] + np.einsum("nij,nj->ni", R, np.cross(omega_b[j], Lb))
+    h = x[:, 0:3] + RL + v_ant * (inp.gnss_dt[j] + x[:, 38])[:, None]
+    return j, inp.gnss_z[j] - h
+
+
+def split_gnss_error(
+    inp: NavInputs, xs: np.ndarray, omega_b: np.ndarray, floor_m: float
+) -> GnssErrorSplit | None:
+    """The white/correlated split of the fixes' error, or None with too few consecutive fixes
+    (< 30 pairs). ``floor_m``: the least white σ believed (quantization of the position)."""
+    j, r = antenna_residuals(inp, xs, omega_b)
+    if len(j) < 31:
+        return None
+    t = inp.t_ep[j] + inp.gnss_dt[j]
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    ok = dt <= 2.5 * step  # consecutive fixes, no gap between them
+    if ok.sum() < 30:
+        return None
+    d = np.diff(r, axis=0)[ok]
+    dev = MAD * np.median(np.abs(d - np.median(d, axis=0)), axis=0) / np.sqrt(2.0)
+    white_h = max(float(np.sqrt(0.5 * (dev[0] ** 2 + dev[1] ** 2))), floor_m)
+    white_v = max(float(dev[2]), floor_m)
+    c = inp.gnss_cov[j]
+    rep_h = float(np.median(np.sqrt(0.5 * (c[:, 0, 0] + c[:, 1, 1]))))
+    rep_v = float(np.median(np.sqrt(c[:, 2, 2])))
+    # the spread of the residuals themselves: a lower bound of the total error (the smoothed
+    # path follows part of the slow error)
+    tot = MAD * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
+    tot_h = float(np.sqrt(0.5 * (tot[0] ** 2 + tot[1] ** 2)))
+    gm_h = gm_v = 0.0
+    if white_h < 0.7 * rep_h:
+        gm_h = float(np.sqrt(max(rep_h, tot_h) ** 2 - white_h**2))
+        gm_v = float(np.sqrt(max(rep_v**2 - min(white_v, rep_v) ** 2, (0.5 * gm_h) ** 2)))
+    return GnssErrorSplit(white_h, white_v, rep_h, rep_v, gm_h, gm_v, int(ok.sum()))
+
+
+def with_white_covariance(inp: NavInputs, s: GnssErrorSplit) -> NavInputs:
+    """The fixes' covariance scaled to the measured white part (shape per fix kept)."""
+    f = np.array(
+        [
+            min(s.white_h_m / s.reported_h_m, 1.0),
+            min(s.white_h_m / s.reported_h_m, 1.0),
+            min(s.white_v_m / s.reported_v_m, 1.0),
+        ]
+    )
+    return replace(inp, gnss_cov=inp.gnss_cov * np.outer(f, f)[None])
