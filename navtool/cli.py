@@ -339,8 +339,8 @@ def report(
     plots = report_plots(log, m, out_dir)
     j = writers.atomic_write(json_path or out_dir / "metrics.json", writers.metrics_json(m))
     md = writers.markdown(m, checks)
-    writers.atomic_write(markdown_path or out_dir / "summary.md", md)
-    writers.atomic_write(junit_path or out_dir / "junit.xml", writers.junit(checks))
+    mdp = writers.atomic_write(markdown_path or out_dir / "summary.md", md)
+    ju = writers.atomic_write(junit_path or out_dir / "junit.xml", writers.junit(checks))
     h = writers.atomic_write(
         html_path or out_dir / "report.html", writers.html_report(m, checks, plots)
     )
@@ -350,7 +350,7 @@ def report(
         write_report_mcap(fused, write_mcap, log, m, plots, h)
         echo(f"wrote {write_mcap}")
     echo(md)
-    echo(f"wrote {j.parent}/ (metrics.json, summary.md, junit.xml, report.html, PNGs)")
+    echo("wrote " + ", ".join(str(p) for p in (j, mdp, ju, h)) + f" and the plots in {out_dir}/")
     sys.exit(1 if any(c.failed for c in checks) else 0)
 
 

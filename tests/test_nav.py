@@ -89,6 +89,10 @@ def test_smoother_and_filter_accuracy_on_simulated_drives(drive_results):
 def test_covariance_is_honest(drive_results):
     # pyins-style: errors normalized by the filter's own σ have an RMS near 1
     for rec, res in drive_results:
+        # and the innovations are in their χ² bands, so no consistency warning is given
+        assert res.consistency["gnss"]["verdict"] == "consistent", res.consistency["gnss"]
+        assert res.consistency["wheel"]["verdict"] == "consistent"
+        assert not [w for w in res.warnings if "overconfident" in w or "pessimistic" in w]
         sol = res.solutions["smoothed"]
         e = _truth_err(rec, sol)
         sd = np.sqrt(np.diagonal(sol.pos_cov_m2, axis1=1, axis2=2))
@@ -566,6 +570,7 @@ def test_imu_mounted_upside_down_or_on_its_side(rpy):
         ("accel_g", "look like g"),
         ("gyro_deg", "deg/s"),
         ("speed_mph", "mph"),
+        ("speed_kmh", "km/h"),
         ("steer_deg", "look like degrees"),
     ],
 )
@@ -583,6 +588,8 @@ def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
     elif what == "steer_deg":
         steer = np.degrees(rec.wheel.steering_rad)
         rec = replace(rec, wheel=replace(rec.wheel, steering_rad=steer))
+    elif what == "speed_kmh":  # a CAN speed signal decoded without its km/h factor
+        rec = replace(rec, wheel=replace(rec.wheel, speed_mps=rec.wheel.speed_mps * 3.6))
     else:
         rec = replace(rec, wheel=replace(rec.wheel, speed_mps=rec.wheel.speed_mps / 0.44704))
         assert rec.wheel.speed_mps.max() < 70  # looks like plausible m/s on its own
@@ -738,3 +745,14 @@ def test_startup_robustness_heading_and_gyro_bias(bias_dps, heading_off_deg):
     a, b = perfect.solutions["smoothed"].pos_n_m, res.solutions["smoothed"].pos_n_m
     assert np.sqrt(np.mean(np.sum((a - b)[:, :2] ** 2, 1))) < 0.1
     np.testing.assert_allclose(res.states["gyro_bias_rps"][0], bias, atol=np.radians(0.05))
+
+
+def test_overconfident_gnss_covariance_is_warned_with_the_fix():
+    # fixes whose covariance says 0.2 m while they scatter by 2 m: NIS far above its band
+    rec = simulate("drive", seed=3, duration_s=240, n_outages=0)
+    g = rec.gnss
+    rec = replace(rec, gnss=replace(g, pos_cov_m2=np.asarray(g.pos_cov_m2) * 0.01))
+    res = fuse(rec)
+    assert res.consistency["gnss"]["verdict"] == "overconfident"
+    w = [x for x in res.warnings if x.startswith("gnss: the filter is overconfident")]
+    assert len(w) == 1 and "gnss_sigma_floor_m" in w[0]

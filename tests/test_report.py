@@ -52,6 +52,27 @@ def test_metrics_match_independent_truth_errors(cli, fused):
         assert k in m["fused"]
     html = (d / "r1" / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 4 and "http" not in html.split("<body>")[1]
+    # the χ² verdicts: NEES per epoch against its 2-dof band, recomputed here from the truth
+    from scipy.stats import chi2
+
+    c = m["smoothed"]["consistency"]
+    sm = res.solutions["smoothed"]
+    err = sm.pos_n_m[:, :2] - np.stack(
+        [np.interp(sm.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1
+    )
+    C = np.asarray(sm.pos_cov_m2)[:, :2, :2]
+    nees = np.einsum("ni,nij,nj->n", err, np.linalg.inv(C), err)
+    inside = np.mean((nees >= chi2.ppf(0.025, 2)) & (nees <= chi2.ppf(0.975, 2)))
+    assert c["nees_in_band_fraction"] == pytest.approx(inside, abs=0.02)
+    assert c["nees_verdict"] in ("consistent", "overconfident", "pessimistic")
+    assert m["nis_consistency"]["gnss"]["verdict"] == "consistent"
+    md = (d / "r1" / "summary.md").read_text()
+    assert "Consistency" in md and "position NEES" in md and "gnss innovations" in md
+    # without --fail-if the JUnit still has a test case (Jenkins fails an empty suite)
+    suite = ET.parse(d / "r1" / "junit.xml").getroot()
+    assert suite.get("tests") == "1" and len(suite.findall("testcase")) == 1
+    # the console names the files it wrote
+    assert str(d / "r1" / "metrics.json") in r.out
 
 
 def test_thresholds_pass_fail_and_malformed(cli, fused):

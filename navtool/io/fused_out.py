@@ -253,6 +253,7 @@ def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: s
             "init": json.dumps(res.init, default=float),
             "warnings": json.dumps(res.warnings),
             "nis": json.dumps(nis_summary(res.nis)),
+            "consistency": json.dumps(getattr(res, "consistency", {})),
         }
         md.update(
             {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}

@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav.config import FuseConfig
+from navtool.nav.consistency import consistency_warnings, nis_consistency
 from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
 from navtool.nav.init import initialize, measured_noise, static_intervals
 from navtool.nav.inputs import prepare
@@ -66,6 +67,7 @@ class FuseResult:
     nis: dict[str, np.ndarray]
     init: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
+    consistency: dict[str, dict] = field(default_factory=dict)  # NIS χ² band per measurement
 
 
 def fuse(
@@ -294,6 +296,8 @@ def fuse(
     counts["gnss"]["masked"] = inp.gnss_masked
     counts["gnss"]["no_fix"] = inp.gnss_nofix
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
+    cons = nis_consistency(nis)
+    warnings += consistency_warnings(cons)
     init = {
         "gnss_time_offset_s": float(offset + xs[0, 38]),
         "gnss_time_offset_prefilter_s": offset,
@@ -308,7 +312,7 @@ def fuse(
         "moving_start": info.moving_start,
     }
     return FuseResult(
-        inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings
+        inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings, cons
     )
 
 

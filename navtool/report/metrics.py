@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory
+from navtool.nav.consistency import band_test
 
 METRICS_VERSION = 1
 RPE_WINDOWS_M = (100.0, 200.0, 400.0, 800.0)
@@ -150,9 +151,14 @@ def solution_metrics(
             nees = np.einsum("ni,nij,nj->n", err[ok, :2], np.linalg.inv(C[ok]), err[ok, :2])
             sd = np.sqrt(np.diagonal(C[ok], axis1=1, axis2=2))
             z = np.abs(err[ok, :2]) / sd
+            band = band_test(nees, 2)
             out["consistency"] = {
                 "nees_pos_mean": float(np.mean(nees)),
                 "nees_dof": 2,
+                "nees_expected_mean": 2.0,
+                "nees_band_95": band["band_95"],
+                "nees_in_band_fraction": band["in_band_fraction"],
+                "nees_verdict": band["verdict"],
                 "within_1sigma": float(np.mean(z < 1)),
                 "within_2sigma": float(np.mean(z < 2)),
                 "within_3sigma": float(np.mean(z < 3)),
@@ -252,6 +258,7 @@ def all_metrics(log, alignment: str = "none") -> dict:
         k: {kk: vv for kk, vv in v.items() if kk not in ("hist", "bins")}
         for k, v in json.loads(fm.get("nis", "{}")).items()
     }
+    m["nis_consistency"] = json.loads(fm.get("consistency", "{}"))
     m["outages"] = log.outages
     return m
 

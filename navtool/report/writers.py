@@ -21,8 +21,30 @@ ROWS = [
     ("outage.drift_pct.median", "outage drift median [%]"),
     ("outage.drift_pct.max", "outage drift max [%]"),
     ("rpe.drift_pct", "RPE drift [%]"),
-    ("consistency.nees_pos_mean", "NEES (2 dof)"),
+    ("consistency.nees_pos_mean", "NEES mean (2 dof: 2 expected)"),
+    ("consistency.nees_in_band_fraction", "NEES in χ² 95 % band"),
 ]
+
+
+def consistency_lines(metrics: dict) -> list[str]:
+    """Verdicts of the χ² tests: NEES against the reference per solution, NIS per measurement
+    (``navtool.nav.consistency``)."""
+    out = []
+    for s in metrics.get("solutions", []):
+        c = metrics.get(s, {}).get("consistency", {})
+        if "nees_verdict" in c:
+            out.append(
+                f"{s}: position NEES {c['nees_verdict']} (mean {c['nees_pos_mean']:.2f}, 2 "
+                f"expected; {100 * c['nees_in_band_fraction']:.0f} % of epochs in the 95 % "
+                "band, 95 % expected)"
+            )
+    for k, d in metrics.get("nis_consistency", {}).items():
+        out.append(
+            f"{k} innovations: {d['verdict']} (NIS mean {d['mean']:.2f}, {d['dof']} expected; "
+            f"{100 * d['above_fraction']:.0f} % above / {100 * d['below_fraction']:.0f} % below "
+            "the 95 % band, 2.5 % each expected)"
+        )
+    return out
 
 
 def atomic_write(path: Path, data: str | bytes) -> Path:
@@ -67,6 +89,9 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
             f"GNSS outages: {len(metrics['outages'])} (reference lines: u-blox 2 % with "
             "wheel ticks, 10 % IMU-only)"
         )
+    cons = consistency_lines(metrics)
+    if cons:
+        out += ["", "Consistency (χ² tests):", ""] + [f"- {c}" for c in cons]
     if checks:
         out += ["", "| threshold | value | result |", "|---|---|---|"]
         out += [
@@ -90,9 +115,14 @@ def junit(checks: list[Check]) -> str:
             f'  <testcase classname="navtool.thresholds" '
             f'name="{escape(c.expr, {chr(34): "&quot;"})}">{body}</testcase>'
         )
+    if not cases:  # a suite without test cases fails a Jenkins junit step: say what ran
+        cases.append(
+            '  <testcase classname="navtool.report" name="report written (no --fail-if '
+            'thresholds given)"/>'
+        )
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
-        f'<testsuite name="navtool" tests="{len(checks)}" failures="{fails}">\n'
+        f'<testsuite name="navtool" tests="{len(cases)}" failures="{fails}">\n'
         + "\n".join(cases)
         + "\n</testsuite>\n"
     )
@@ -114,6 +144,7 @@ def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> s
         f"{c.value:.4g}: {'FAIL' if c.failed else 'ok'}</li>"
         for c in checks
     )
+    cons = "".join(f"<li>{html.escape(c)}</li>" for c in consistency_lines(metrics))
     outages = "".join(
         f"<li>{o['start_s']:.1f}–{o['end_s']:.1f} s: {html.escape(o.get('reason', ''))}</li>"
         for o in metrics.get("outages", [])
@@ -123,6 +154,7 @@ def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> s
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}.fail{{color:#b00}}.ok{{color:#070}}
 img{{max-width:100%}}</style></head><body><h1>navtool report</h1>
 <p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>{t}
+<h2>Consistency (χ² tests)</h2><ul>{cons or "<li>no covariance to test</li>"}</ul>
 <h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>
 <h2>Thresholds</h2><ul>{ch or "<li>none given</li>"}</ul>{imgs}
 <p><small>metrics_version {metrics.get("metrics_version")}</small></p></body></html>"""

@@ -1,0 +1,102 @@
+"""Is the filter's covariance honest? χ² tests of the innovations (NIS) and, with a reference,
+of the errors (NEES).
+
+For a consistent filter the normalized innovation squared of an m-dimensional measurement is
+χ²(m): 95 % of the values fall inside the two-sided band [χ²_m(0.025), χ²_m(0.975)] and 2.5 %
+on either side (Bar-Shalom, Li & Kirubarajan 2001, *Estimation with Applications to Tracking
+and Navigation*, §5.4). More than ``TAIL_LIMIT`` of the values above the band: the filter is
+overconfident (the measurement or the state is worse than its σ says); more than that below
+it: pessimistic (σ too loose: information thrown away). The band is applied per epoch, not to
+the time average, whose band (χ²(Nm)/N) is so narrow over a long log that any real sensor
+fails it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+TAIL_LIMIT = 0.10  # a tail holding 4× the 2.5 % it should: not consistent
+MIN_SAMPLES = 30
+DOF = {"gnss": 3, "wheel": 1, "nhc": 2, "yaw_rate": 1, "mag": 1, "zupt": 6, "gnss_vel": 3}
+# what to change when a measurement's NIS is out of its band (the [noise] key that sets its σ)
+FIX = {
+    "gnss": (
+        "the fixes' covariance is smaller than their error (correlated over seconds, "
+        "multipath): raise [noise] gnss_sigma_floor_m, or try gnss_error_sigma_h_m = "
+        '"auto"',
+        "consecutive fixes agree better than their covariance says (their error is slow, "
+        'correlated): set [noise] gnss_error_sigma_h_m = "auto" to model it',
+    ),
+    "wheel": (
+        "raise [noise] wheel_speed_sigma_mps (slip, quantized or delayed speed)",
+        "lower [noise] wheel_speed_sigma_mps",
+    ),
+    # constraints, not sensors: their σ is loose on purpose, only overconfidence is reported
+    "nhc": ("raise [noise] nhc_sigma_mps (skid steer, sideslip, a lever arm off?)", None),
+    "zupt": (
+        "the IMU is noisier at standstill than its noise profile (or the vehicle was not at "
+        "rest): run 'navtool calibrate noise' and fuse with --calib",
+        None,
+    ),
+    "gnss_vel": (
+        "raise [noise] gnss_vel_sigma_floor_mps",
+        "lower [noise] gnss_vel_sigma_floor_mps",
+    ),
+}
+
+
+def band_test(values: np.ndarray, dof: int) -> dict:
+    """χ² two-sided 95 % band test of NIS/NEES values (not normalized by dof)."""
+    lo, hi = float(chi2.ppf(0.025, dof)), float(chi2.ppf(0.975, dof))
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    below, above = float(np.mean(v < lo)), float(np.mean(v > hi))
+    verdict = (
+        "overconfident"
+        if above > TAIL_LIMIT
+        else "pessimistic"
+        if below > TAIL_LIMIT
+        else "consistent"
+    )
+    return {
+        "n": int(len(v)),
+        "dof": dof,
+        "expected_mean": float(dof),
+        "mean": float(np.mean(v)),
+        "band_95": [lo, hi],
+        "in_band_fraction": float(1.0 - below - above),
+        "above_fraction": above,
+        "below_fraction": below,
+        "verdict": verdict,
+    }
+
+
+def nis_consistency(nis: dict[str, np.ndarray]) -> dict[str, dict]:
+    """Band test per measurement kind; ``nis[k]`` rows are (t s, NIS per dof, accepted)."""
+    out = {}
+    for k, a in nis.items():
+        m = DOF.get(k)
+        if m is None or len(a) < MIN_SAMPLES:
+            continue
+        out[k] = band_test(np.asarray(a)[:, 1] * m, m)
+    return out
+
+
+def consistency_warnings(cons: dict[str, dict]) -> list[str]:
+    """One line per measurement whose innovations are outside their χ² band, with the fix."""
+    out = []
+    for k, d in cons.items():
+        if d["verdict"] == "consistent" or k not in FIX:
+            continue
+        over = d["verdict"] == "overconfident"
+        if FIX[k][0 if over else 1] is None:
+            continue
+        side = d["above_fraction"] if over else d["below_fraction"]
+        out.append(
+            f"{k}: the filter is {d['verdict']} about it: {100 * side:.0f} % of its normalized "
+            f"innovations (NIS, {d['dof']} dof) are {'above' if over else 'below'} the χ² 95 % "
+            f"band (2.5 % expected; mean {d['mean']:.2f}, expected {d['dof']}): the solution's "
+            f"σ is {'too small' if over else 'too large'}; {FIX[k][0 if over else 1]}"
+        )
+    return out
