@@ -176,6 +176,11 @@ def fuse(
     wheelbase: float = typer.Option(None, "--wheelbase", help="m"),
     steering_ratio: float = typer.Option(None, "--steering-ratio"),
     method: str = typer.Option("ekf", "--method", help="ekf | thesis"),
+    output_point: str = typer.Option(
+        None,
+        "--output-point",
+        help="pose reported for: rear_axle (default) | imu | antenna | x,y,z (m, vehicle FLU)",
+    ),
     no_smooth: bool = typer.Option(False, "--no-smooth", help="causal filter only"),
     gnss_outage: list[str] = typer.Option(
         None, "--gnss-outage", help="mask GNSS START:DURATION s (repeatable)"
@@ -205,7 +210,13 @@ def fuse(
         from navtool.errors import ConfigError
 
         raise ConfigError(f"--method {method}: use ekf or thesis")
-    cfg = FuseConfig.load(config).with_vehicle(wheelbase_m=wheelbase, steering_ratio=steering_ratio)
+    from navtool.nav.config import parse_output_point
+
+    cfg = FuseConfig.load(config).with_vehicle(
+        wheelbase_m=wheelbase,
+        steering_ratio=steering_ratio,
+        output_point_m=None if output_point is None else parse_output_point(output_point),
+    )
     cfg = cfg.with_filter(magnetic_declination_deg=declination, gnss_time_offset=gnss_time_offset)
     if gnss_outage:
         cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))

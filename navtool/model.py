@@ -288,6 +288,8 @@ class Trajectory(_Stream):
 
     pos_n_m: (N, 3) m. vel_n_mps: (N, 3) m/s. quat_nb_xyzw: (N, 4) body→ENU.
     pos_cov_m2: optional (N, 3, 3). vel_cov_m2ps2 / att_cov_rad2: optional (N, 3, 3).
+    rate_b_rps: optional (N, 3) angular rate of the body frame in its own axes, rad/s
+    (``twist.angular`` of nav_msgs/Odometry).
     """
 
     t_ns: np.ndarray
@@ -299,6 +301,7 @@ class Trajectory(_Stream):
     vel_cov_m2ps2: np.ndarray | None = None
     att_cov_rad2: np.ndarray | None = None
     name: str = ""
+    rate_b_rps: np.ndarray | None = None
 
     def __post_init__(self):
         t = _times(self.t_ns, "Trajectory")
@@ -310,6 +313,10 @@ class Trajectory(_Stream):
         for f in ("pos_cov_m2", "vel_cov_m2ps2", "att_cov_rad2"):
             if getattr(self, f) is not None:
                 object.__setattr__(self, f, _ro(getattr(self, f), f, (3, 3), n, owner=o))
+        if self.rate_b_rps is not None:
+            object.__setattr__(
+                self, "rate_b_rps", _ro(self.rate_b_rps, "rate_b_rps", (3,), n, owner=o)
+            )
 
 
 @dataclass(frozen=True)

@@ -756,3 +756,77 @@ def test_overconfident_gnss_covariance_is_warned_with_the_fix():
     assert res.consistency["gnss"]["verdict"] == "overconfident"
     w = [x for x in res.warnings if x.startswith("gnss: the filter is overconfident")]
     assert len(w) == 1 and "gnss_sigma_floor_m" in w[0]
+
+
+def test_fused_odometry_carries_the_turn_rate_and_dead_reckoning_without_steering(tmp_path):
+    # twist.angular of /navtool/fused/odom is the bias-corrected gyro in the vehicle frame;
+    # a log with wheel speed but no steering still gets its dead reckoning (wheel + gyro)
+    from rosbags.highlevel import AnyReader
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.fused_out import write_fused
+
+    rec = simulate("drive", seed=3, duration_s=240, n_outages=0)
+    rec = replace(rec, wheel=replace(rec.wheel, steering_rad=None))
+    res = fuse(rec)
+    assert "dead_reckoning" in res.solutions
+    out = write_fused(tmp_path / "f.mcap", rec, res, {}, None)
+    t, wz = [], []
+    with AnyReader([out]) as r:
+        con = [c for c in r.connections if c.topic == "/navtool/fused/odom"]
+        for c, ts, raw in r.messages(connections=con):
+            m = r.deserialize(raw, c.msgtype)
+            t.append(ts)
+            wz.append(m.twist.twist.angular.z)
+    gt = rec.references["/ground_truth/odom"]
+    yaw = np.unwrap(Rotation.from_quat(gt.quat_nb_xyzw).as_euler("ZYX")[:, 0])
+    true_rate = np.gradient(yaw, gt.t_ns * 1e-9)
+    ref = np.interp(np.asarray(t), gt.t_ns, true_rate)
+    assert np.max(np.abs(ref)) > 0.2  # the drive turns
+    assert np.sqrt(np.mean((np.asarray(wz) - ref) ** 2)) < 0.01  # rad/s
+    # dead reckoning from wheel speed and gyro: within 3 % of the distance (the INS alone: km)
+    dr = res.solutions["dead_reckoning"]
+    e = np.hypot(*_truth_err(rec, dr)[:, :2].T)
+    assert e.max() < 0.03 * _dist(rec, dr.t_ns[0], dr.t_ns[-1])  # 2-D: hills cost ~1 %
+
+
+def test_output_point_moves_every_solution_to_that_point(cli, tmp_path):
+    from dataclasses import replace as dc_replace
+
+    from scipy.spatial.transform import Rotation
+
+    rec = simulate("drive", seed=3, duration_s=200, n_outages=0)
+    base = fuse(rec)
+    cfg = FuseConfig()
+    ant = fuse(rec, dc_replace(cfg, vehicle=dc_replace(cfg.vehicle, output_point_m="antenna")))
+    gt = rec.references["/ground_truth/odom"]
+    sol = ant.solutions["fused"]
+    q = Rotation.from_quat(gt.quat_nb_xyzw)
+    true_ant = gt.pos_n_m + q.apply([1.0, 0.0, 1.5])  # the simulator's antenna
+    e = sol.pos_n_m - np.stack([np.interp(sol.t_ns, gt.t_ns, true_ant[:, i]) for i in range(3)], 1)
+    e0 = _truth_err(rec, base.solutions["fused"])
+    assert (
+        np.sqrt(np.mean(np.sum(e[:, :2] ** 2, 1)))
+        < np.sqrt(np.mean(np.sum(e0[:, :2] ** 2, 1))) + 0.1
+    )
+    assert ant.init["output_point"] == "antenna" and len(ant.init["output_point_m"]) == 3
+    # the same solution otherwise: 1.8 m apart at every epoch (the lever arm's length)
+    d = np.linalg.norm(sol.pos_n_m - base.solutions["fused"].pos_n_m, axis=1)
+    assert np.allclose(d, np.linalg.norm(ant.init["output_point_m"]), atol=1e-6)
+    path = tmp_path / "d.mcap"
+    write_recording(rec, path)
+    r = cli("fuse", path, "-o", tmp_path / "f.mcap", "--output-point", "front")
+    assert r.code == 2 and "--output-point" in r.err and "rear_axle" in r.err
+    r = cli("fuse", path, "-o", tmp_path / "f.mcap", "--output-point", "1.5,0,1.2")
+    assert r.code == 0, r.err
+    # the report against the GNSS fixes moves the solution from that point to the antenna
+    r = cli("report", tmp_path / "f.mcap", "-o", tmp_path / "rep", "--reference", "/gnss/fix")
+    assert r.code == 0, r.err
+    import json
+
+    m = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert cli("fuse", path, "-o", tmp_path / "g.mcap").code == 0
+    r = cli("report", tmp_path / "g.mcap", "-o", tmp_path / "rep0", "--reference", "/gnss/fix")
+    m0 = json.loads((tmp_path / "rep0" / "metrics.json").read_text())
+    rms, rms0 = m["fused"]["horizontal"]["rms_m"], m0["fused"]["horizontal"]["rms_m"]
+    assert abs(rms - rms0) < 0.05 * rms0, (rms, rms0)

@@ -137,7 +137,7 @@ def _odometry_layout(frame: str, child: str) -> _Layout:
     return lay
 
 
-def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov) -> np.ndarray:
+def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov, rate_b=None) -> np.ndarray:
     lay = _odometry_layout(frame, child)
     n = len(t_ns)
     return lay.encode(
@@ -148,7 +148,7 @@ def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov) -> np.nd
             "quat": quat,
             "pose_cov": pose_cov,
             "lin": vel_b,
-            "ang": np.zeros((n, 3)),
+            "ang": np.zeros((n, 3)) if rate_b is None else rate_b,
             "twist_cov": twist_cov,
         },
     )

@@ -285,7 +285,10 @@ def odometry_msg(
         child_frame_id=child,
         pose=f.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=_cov6(pcov, acov)),
         twist=f.T["geometry_msgs/msg/TwistWithCovariance"](
-            twist=f.T["geometry_msgs/msg/Twist"](linear=f.vec3(vb), angular=f.vec3((0, 0, 0))),
+            twist=f.T["geometry_msgs/msg/Twist"](
+                linear=f.vec3(vb),
+                angular=f.vec3(traj.rate_b_rps[i] if traj.rate_b_rps is not None else (0, 0, 0)),
+            ),
             covariance=tcov.reshape(36),
         ),
     )
@@ -467,6 +470,7 @@ def trajectory_rows(traj: Trajectory, child: str = "base_link", frame: str = "ma
         pose_cov.reshape(n, 36),
         vb,
         twist_cov.reshape(n, 36),
+        None if traj.rate_b_rps is None else np.asarray(traj.rate_b_rps),
     )
     lat, lon, alt = enu_to_geodetic(traj.pos_n_m, traj.origin)
     if traj.pos_cov_m2 is not None:

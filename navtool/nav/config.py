@@ -9,6 +9,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gnss_lever_m = [1.0, 0.0, 1.5]
     imu_mounting_rpy_deg = [0, 0, 0]  # IMU→vehicle rotation prior (refined by the filter;
                                       # measured from the log instead when > 10° off)
+    output_point_m = "rear_axle"  # pose reported for: "rear_axle", "imu", "antenna" or [x,y,z]
 
     [noise]                       # default: MPU-6050 datasheet (thesis ch. 10)
     accel_nd_mps2_rthz = 0.0039
@@ -74,6 +75,9 @@ class VehicleConfig:
     imu_lever_m: tuple[float, float, float] = (1.2, 0.0, 0.5)
     gnss_lever_m: tuple[float, float, float] = (1.0, 0.0, 1.5)
     imu_mounting_rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # the point whose pose the solutions carry: "rear_axle" (base_link), "imu", "antenna"
+    # (the estimated lever arms) or [x, y, z] m in the vehicle frame (a camera, a reference INS)
+    output_point_m: str | tuple[float, float, float] = "rear_axle"
 
 
 @dataclass(frozen=True)
@@ -141,6 +145,23 @@ class FilterConfig:
     initial_gyro_bias_rps: str | tuple[float, float, float] = "auto"
 
 
+OUTPUT_POINTS = ("rear_axle", "imu", "antenna")
+
+
+def parse_output_point(v, where: str = "--output-point"):
+    """A point name, or three numbers (a list, or "x,y,z"), m in the vehicle frame."""
+    if isinstance(v, str) and v in OUTPUT_POINTS:
+        return v
+    if isinstance(v, str):
+        try:
+            v = tuple(float(x) for x in v.split(","))
+        except ValueError:
+            v = ()
+    if isinstance(v, (tuple, list)) and len(v) == 3 and all(isinstance(x, (int, float)) for x in v):
+        return tuple(float(x) for x in v)
+    raise ConfigError(f"{where} = {v!r}: use {', '.join(OUTPUT_POINTS)} or x,y,z in metres")
+
+
 @dataclass(frozen=True)
 class FuseConfig:
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
@@ -179,6 +200,7 @@ class FuseConfig:
             val = getattr(kw["noise"], key)
             if val != "auto" and (not isinstance(val, (int, float)) or val < 0):
                 raise ConfigError(f'--config {p}: [noise] {key} = {val!r}: use "auto" or m ≥ 0')
+        parse_output_point(kw["vehicle"].output_point_m, f"--config {p}: [vehicle] output_point_m")
         fc = kw["filter"]
         for key in ("initial_heading_deg", "gnss_time_offset"):
             val = getattr(fc, key)

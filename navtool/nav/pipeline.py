@@ -39,6 +39,7 @@ from navtool.nav.screen import (
     vertical_rate,
 )
 from navtool.nav.solutions import (
+    at_point,
     dead_reckoning,
     ins_only,
     outage_windows,
@@ -245,9 +246,16 @@ def fuse(
     # (from the smoothed start: the heading the whole log supports)
     x_dr = start.copy()
     x_dr.k, x_dr.s = float(xs[-1, 21]), float(xs[-1, 22])
-    dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m)
+    R_s = xs[:, 6:15].reshape(-1, 3, 3)
+    gyro_up = np.einsum("nj,nj->n", R_s[:, 2, :], run.omega_b)  # (R ω)_z: yaw rate, ENU
+    dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m, gyro_up)
     if dr is not None:
         sols["dead_reckoning"] = dr
+    else:
+        warnings.append(
+            "no dead-reckoning solution (/navtool/dead_reckoning/odom): the log has no wheel "
+            "speed; map one with --topic wheel=TOPIC"
+        )
     idx, xi = ins_only(ekf, start)
     sols["ins"] = vehicle_trajectory(inp, xi, None, run.omega_b[idx], l_imu, "ins", idx)
     if method == "thesis":
@@ -257,6 +265,8 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
+    point = _output_point(cfg.vehicle.output_point_m, xs[-1])
+    sols = {k: at_point(v, point) for k, v in sols.items()}
     g = rec.gnss
     outages = []
     if g is not None and len(g):
@@ -310,6 +320,10 @@ def fuse(
         "pitch_deg": info.pitch_deg,
         "yaw_deg": info.yaw_deg,
         "moving_start": info.moving_start,
+        "output_point_m": point.tolist(),
+        "output_point": (
+            cfg.vehicle.output_point_m if isinstance(cfg.vehicle.output_point_m, str) else "x,y,z"
+        ),
     }
     return FuseResult(
         inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings, cons
@@ -431,6 +445,20 @@ def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
         f"unknown, so the fused solution starts at the first fix ({t_fix:.1f} s into the log)"
     )
     return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
+
+
+def _output_point(v, x_end: np.ndarray) -> np.ndarray:
+    """The output point in the vehicle frame, m: a name resolves to the estimated lever arm."""
+    from navtool.nav.config import parse_output_point
+
+    v = parse_output_point(v, "[vehicle] output_point_m")
+    if v == "rear_axle":
+        return np.zeros(3)
+    if v == "imu":
+        return np.asarray(x_end[32:35], float)
+    if v == "antenna":
+        return np.asarray(x_end[35:38], float)
+    return np.asarray(v, float)
 
 
 def _gm_keys(c: FuseConfig) -> dict:

@@ -36,9 +36,11 @@ def vehicle_trajectory(
     v_v = v + np.einsum("nij,nj->ni", R, np.cross(omega_b, lb))
     R_nv = R @ np.swapaxes(Rvb, 1, 2)
     q = Rotation.from_matrix(R_nv).as_quat()
-    kw = {}
+    # the vehicle's rate in its own axes: the bias-corrected gyro (Earth rate removed) turned
+    # by the mounting
+    kw = {"rate_b_rps": np.einsum("nij,nj->ni", Rvb, omega_b)}
     if Ps is not None:
-        kw = {
+        kw |= {
             "pos_cov_m2": Ps[:, 0:3, 0:3],
             "vel_cov_m2ps2": Ps[:, 3:6, 3:6],
             "att_cov_rad2": Ps[:, 6:9, 6:9],
@@ -54,16 +56,25 @@ def ins_only(ekf: Ekf, x0: State, every: int = 10) -> tuple[np.ndarray, np.ndarr
 
 
 def dead_reckoning(
-    inp: NavInputs, x0: State, l_imu: np.ndarray, wheelbase: float
+    inp: NavInputs,
+    x0: State,
+    l_imu: np.ndarray,
+    wheelbase: float,
+    gyro_yaw_rate: np.ndarray | None = None,
 ) -> Trajectory | None:
-    """Bicycle model (thesis ch. 4, eq. 4.1–4.3) from wheel speed and steering (or the source's
-    yaw rate), 2-D, from the initial pose; odometer scale and steering offset as initialized."""
+    """Odometry without GNSS, 2-D, from the initial pose, with the odometer scale and steering
+    offset of ``x0``: the bicycle model (thesis ch. 4, eq. 4.1–4.3) from wheel speed and
+    steering; without steering, wheel speed and the bias-corrected gyro's yaw rate
+    ``gyro_yaw_rate`` (rad/s per epoch, ENU up) — what robot_localization's ``odom`` frame
+    fuses — or else the source's own yaw rate. None without wheel speed."""
     if not inp.has_wheel:
         return None
     t = inp.t_ep
     v = np.nan_to_num(inp.speed) / x0.k
     if inp.has_steering:
         rate = v / wheelbase * np.tan(np.nan_to_num(inp.steer) - x0.s)
+    elif gyro_yaw_rate is not None:
+        rate = np.asarray(gyro_yaw_rate, float)
     elif np.isfinite(inp.yaw_rate).any():
         rate = np.nan_to_num(inp.yaw_rate)
     else:
@@ -123,3 +134,19 @@ def outage_windows(
             reason = "rejected fixes"
         out.append({"start_s": a, "end_s": b, "reason": reason})
     return out
+
+
+def at_point(traj: Trajectory, offset_v_m: np.ndarray) -> Trajectory:
+    """The pose of another point of the vehicle: p + R_nv o, v + R_nv (ω × o) (o in the
+    vehicle frame, m); attitude and covariances unchanged (a rigid body)."""
+    o = np.asarray(offset_v_m, float)
+    if not o.any():
+        return traj
+    from dataclasses import replace
+
+    R = Rotation.from_quat(traj.quat_nb_xyzw)
+    p = np.asarray(traj.pos_n_m) + R.apply(o)
+    v = np.asarray(traj.vel_n_mps)
+    if traj.rate_b_rps is not None:
+        v = v + R.apply(np.cross(np.asarray(traj.rate_b_rps), o))
+    return replace(traj, pos_n_m=p, vel_n_mps=v)

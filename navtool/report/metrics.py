@@ -211,6 +211,17 @@ def _antenna_lever(log) -> np.ndarray | None:
         return None
 
 
+def _output_point(log) -> np.ndarray:
+    """The vehicle-frame point the solutions carry (``fuse --output-point``), m."""
+    import json
+
+    try:
+        init = json.loads(log.meta["navtool.fuse"].get("init", "{}"))
+        return np.asarray(init.get("output_point_m", (0.0, 0.0, 0.0)), float)
+    except (KeyError, TypeError, ValueError):
+        return np.zeros(3)
+
+
 def _at_antenna(sol: Trajectory, l_ant: np.ndarray) -> Trajectory:
     """The solution's base_link positions moved to the antenna: p + R_nv l_ant."""
     from dataclasses import replace
@@ -232,6 +243,8 @@ def all_metrics(log, alignment: str = "none") -> dict:
         return m
     att = log.reference_name.startswith("/ground_truth") or "GNSS" not in log.reference_name
     l_ant = _antenna_lever(log) if "GNSS fixes" in log.reference_name else None
+    if l_ant is not None:  # from the point the solutions carry to the antenna
+        l_ant = l_ant - _output_point(log)
     if l_ant is not None:
         m["reference"] += (
             f"; solutions moved to the antenna (lever {', '.join(f'{x:.2f}' for x in l_ant)} m, "
