@@ -20,6 +20,7 @@ from navtool.io.csv_read import read_csv
 from navtool.io.mapping import Mapping
 from navtool.io.mcap_write import McapOut, check_output_path
 from navtool.io.raw import RawLog, RawStream
+from navtool.io.sniff import SUPPORTED, sniff
 from navtool.io.units import factor
 from navtool.model import (
     GnssFixes,
@@ -70,15 +71,34 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         raise InputError(f"{path}: no such file or directory")
     if path.is_file() and path.stat().st_size == 0:
         raise InputError(f"{path}: empty file")
-    if path.suffix.lower() in (".csv", ".txt", ".tsv"):
+    kind = sniff(path)
+    if kind == "csv" or (kind.startswith("unknown") and mapping.csv is not None):
         return read_csv(path, mapping.csv)
+    if kind == "ulog":
+        from navtool.io.ulog_read import read_ulog
+
+        with task(f"reading {path.name}"):
+            return read_ulog(path)
+    if kind == "nmea":
+        from navtool.io.nmea_read import read_nmea
+
+        return read_nmea(path)
+    if kind == "dataflash":
+        from navtool.io.dataflash_read import read_dataflash
+
+        with task(f"reading {path.name}"):
+            return read_dataflash(path)
+    if kind.startswith("unknown"):
+        raise InputError(f"{path}: not a log navtool reads ({kind[9:]}); supported: {SUPPORTED}")
     with task(f"reading {path.name}") as update:
         return read_bag(path, mapping, msg_dirs, progress=update)
 
 
 def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
     """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
-    if raw.msgtype in ("csv", "can") or not units:  # converted on reading
+    if raw.msgtype in ("csv", "can") or raw.msgtype.startswith(("px4/", "nmea", "ardupilot/")):
+        return  # converted on reading (or SI by the format's definition)
+    if not units:
         return
     table = {
         "imu": {"accel": "accel", "gyro": "gyro"},
@@ -151,10 +171,12 @@ def read_recording(
         inputs = [inputs]
     mapping = mapping or Mapping()
     paths = [Path(p) for p in inputs]
-    can_paths = [p for p in paths if p.suffix.lower() in CAN_SUFFIXES]
-    for p in can_paths:
+    for p in paths:
         if not p.exists():
             raise InputError(f"{p}: no such file or directory")
+    can_paths = [
+        p for p in paths if p.suffix.lower() in CAN_SUFFIXES and p.is_file() and sniff(p) == "can"
+    ]
     logs = [_open(p, mapping, msg_dirs) for p in paths if p not in can_paths]
     if can_paths:  # a logger's split files are one log: decoded together
         src = Path(mapping.source).parent if mapping.source != "default" else None

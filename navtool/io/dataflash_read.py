@@ -1,0 +1,143 @@
+"""ArduPilot DataFlash logs (``.bin``) through pymavlink's DFReader: IMU, MAG, GPS (+ GPA).
+
+Messages (https://ardupilot.org/copter/docs/logmessages.html): ``IMU`` (TimeUS, I, GyrX–Z
+rad/s, AccX–Z m/s²), ``MAG`` (TimeUS, I, MagX–Z milligauss), ``GPS`` (TimeUS, I, Status
+0–6, GMS ms of GPS week, GWk, NSats, HDop, Lat/Lng deg, Alt m MSL, Spd m/s, GCrs deg, VZ m/s
+down), ``GPA`` (HAcc, VAcc, SAcc m, m/s). Only instance 0 of each sensor is read (the
+primary; ``I`` absent in old logs).
+
+Conversions at this edge: ArduPilot's body frame is FRD and its navigation frame NED →
+FLU / ENU (REP-103); milligauss → tesla (1e-7); GPS week + ms → UTC (GPS epoch
+1980-01-06, 18 leap seconds since 2017), which also fixes the boot clock (median offset of
+TimeUS to it). Status ≥ 3 is a 3-D fix (4 DGPS/SBAS, 5/6 RTK). σ from GPA's HAcc/VAcc, else
+HDop × 2 m.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+import numpy as np
+
+from navtool.errors import InputError
+from navtool.io.raw import RawLog, RawStream
+
+FRD_FLU = np.array([1.0, -1.0, -1.0])
+MGAUSS_T = 1e-7
+GPS_EPOCH_S = int(dt.datetime(1980, 1, 6, tzinfo=dt.timezone.utc).timestamp())
+LEAP_S = 18
+UERE_M = 2.0
+
+
+def _open(path: Path):
+    try:
+        from pymavlink.DFReader import DFReader_binary
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise InputError(
+            f"{path}: an ArduPilot DataFlash log; reading it needs pymavlink: "
+            "pip install 'navtool[ardupilot]'"
+        ) from exc
+    try:
+        return DFReader_binary(str(path), zero_time_base=False)
+    except Exception as exc:  # DFReader raises bare errors on damaged data
+        raise InputError(f"{path}: cannot read as a DataFlash log ({exc}); truncated?") from exc
+
+
+def read_dataflash(path: Path) -> RawLog:
+    r = _open(path)
+    rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": []}
+    try:
+        while True:
+            m = r.recv_match(type=list(rows))
+            if m is None:
+                break
+            d = m.to_dict()
+            if int(d.get("I", 0) or 0) != 0:
+                continue
+            rows[m.get_type()].append(d)
+    except Exception as exc:  # a record cut short at the end
+        if not any(rows.values()):
+            raise InputError(f"{path}: cannot read as a DataFlash log ({exc})") from exc
+    log = RawLog(sources=[str(path)])
+    for k, v in rows.items():
+        if v:
+            log.topics_seen[k] = "ardupilot/" + k
+    if not rows["IMU"] and not rows["GPS"]:
+        raise InputError(f"{path}: a DataFlash log without IMU or GPS messages")
+    boot_ns = 0
+    gps = rows["GPS"]
+    if gps:
+        g_t = np.array([d["TimeUS"] for d in gps], np.int64) * 1000
+        wk = np.array([d.get("GWk", 0) for d in gps], np.int64)
+        ms = np.array([d.get("GMS", 0) for d in gps], np.int64)
+        ok = wk > 0
+        utc = (GPS_EPOCH_S - LEAP_S + wk * 604800) * 1_000_000_000 + ms * 1_000_000
+        if ok.any():
+            boot_ns = int(np.median(utc[ok] - g_t[ok]))
+    if boot_ns == 0:
+        log.metadata["navtool.notes"] = {
+            "dataflash": f"{path.name}: no GPS time: stamps are relative to the autopilot's boot"
+        }
+    if rows["IMU"]:
+        v = rows["IMU"]
+        t = boot_ns + np.array([d["TimeUS"] for d in v], np.int64) * 1000
+        acc = np.array([[d["AccX"], d["AccY"], d["AccZ"]] for d in v], float) * FRD_FLU
+        gyr = np.array([[d["GyrX"], d["GyrY"], d["GyrZ"]] for d in v], float) * FRD_FLU
+        log.streams.append(
+            RawStream(
+                "imu", "IMU", "ardupilot/IMU", str(path), "imu_link", t, {"accel": acc, "gyro": gyr}
+            )
+        )
+    if rows["MAG"]:
+        v = rows["MAG"]
+        t = boot_ns + np.array([d["TimeUS"] for d in v], np.int64) * 1000
+        f = np.array([[d["MagX"], d["MagY"], d["MagZ"]] for d in v], float) * MGAUSS_T * FRD_FLU
+        log.streams.append(
+            RawStream("mag", "MAG", "ardupilot/MAG", str(path), "imu_link", t, {"field": f})
+        )
+    if gps:
+        log.streams.append(_gnss(gps, rows["GPA"], boot_ns, str(path)))
+    return log
+
+
+def _gnss(gps: list[dict], gpa: list[dict], boot_ns: int, source: str) -> RawStream:
+    n = len(gps)
+    t = boot_ns + np.array([d["TimeUS"] for d in gps], np.int64) * 1000
+    st = np.array([d.get("Status", 3) for d in gps], int)
+    status = np.select([st < 3, st == 4, st >= 5], [-1, 1, 2], 0).astype(float)
+    fix = status >= 0
+    lat = np.where(fix, [d["Lat"] for d in gps], np.nan)
+    lon = np.where(fix, [d["Lng"] for d in gps], np.nan)
+    alt = np.where(fix, [d["Alt"] for d in gps], np.nan)
+    hdop = np.array([d.get("HDop", np.nan) for d in gps], float)
+    sh = hdop * UERE_M
+    sv = 2 * sh
+    if gpa:  # accuracy of the same fix: the GPA record with the nearest TimeUS
+        ta = np.array([d["TimeUS"] for d in gpa], np.int64) * 1000 + boot_ns
+        i = np.clip(np.searchsorted(ta, t), 0, len(ta) - 1)
+        near = np.abs(ta[i] - t) < 50_000_000
+        ha = np.array([gpa[k].get("HAcc", np.nan) for k in i], float) / np.sqrt(2)
+        va = np.array([gpa[k].get("VAcc", np.nan) for k in i], float)
+        sh = np.where(near & (ha > 0), ha, sh)
+        sv = np.where(near & (va > 0), va, sv)
+    cov = np.zeros((n, 3, 3))
+    cov[:, 0, 0] = cov[:, 1, 1] = sh**2
+    cov[:, 2, 2] = sv**2
+    spd = np.array([d.get("Spd", np.nan) for d in gps], float)
+    crs = np.radians(np.array([d.get("GCrs", np.nan) for d in gps], float))
+    vz = np.array([d.get("VZ", np.nan) for d in gps], float)
+    vel = np.c_[spd * np.sin(crs), spd * np.cos(crs), -vz]
+    vel[~fix] = np.nan
+    vcov = np.tile(np.diag([0.2**2, 0.2**2, 0.4**2]), (n, 1, 1))
+    cols = {
+        "lat": lat,
+        "lon": lon,
+        "alt": alt,
+        "cov": cov.reshape(n, 9),
+        "status": status,
+        "sats": np.array([d.get("NSats", -1) for d in gps], float),
+        "vel": vel,
+        "vcov": vcov.reshape(n, 9),
+    }
+    return RawStream("gnss", "GPS", "ardupilot/GPS", source, "gps", t, cols)

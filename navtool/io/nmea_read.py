@@ -1,0 +1,137 @@
+"""NMEA 0183 GNSS logs through pynmeagps: GGA (position, fix quality, satellites, HDOP), RMC
+(date, speed, course), GST (position σ), VTG (speed, course) into one GNSS stream.
+
+NMEA 0183 v4.11 sentence definitions (as pynmeagps implements them). Per epoch (the UTC time
+of day the sentences share): position from GGA with ellipsoidal height = MSL altitude +
+geoid separation (WGS-84, as sensor_msgs/NavSatFix); σ from GST's latitude/longitude/
+altitude errors when the receiver sends it, else HDOP × ``UERE_M`` (a note says so); fix
+quality 0 = none → no fix, 2 DGPS/SBAS, 4/5 RTK fixed/float; horizontal velocity from RMC
+(knots, true course) or VTG (km/h), vertical unknown (large σ). The date comes from RMC; a
+log without any RMC has no date, and the fixes are stamped on 1970-01-01 with a note.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+import numpy as np
+
+from navtool.errors import InputError
+from navtool.io.raw import RawLog, RawStream
+
+UERE_M = 2.0  # per-axis σ per unit of HDOP without GST (a consumer receiver's range error)
+KNOT_MPS = 1852.0 / 3600.0
+SPEED_SIGMA_MPS = 0.2
+
+
+def _reader(f):
+    try:
+        from pynmeagps import NMEAReader
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise InputError("reading NMEA needs pynmeagps: pip install 'navtool[nmea]'") from exc
+    return NMEAReader(f, quitonerror=0, validate=0)
+
+
+def read_nmea(path: Path) -> RawLog:
+    """Fixes of one NMEA log as a raw GNSS stream (epoch ns, ENU velocity, SI)."""
+    epochs: dict[dt.time, dict] = {}
+    order: list[dt.time] = []
+    day: dt.date | None = None
+    bad = 0
+    with open(path, "rb") as f:
+        for _raw, m in _reader(f):
+            if m is None or not hasattr(m, "msgID"):
+                bad += 1
+                continue
+            t = getattr(m, "time", None)
+            if not isinstance(t, dt.time):
+                continue
+            e = epochs.get(t)
+            if e is None:
+                e = epochs[t] = {}
+                order.append(t)
+            if m.msgID == "GGA":
+                e["gga"] = m
+            elif m.msgID == "RMC":
+                e["rmc"] = m
+                if isinstance(getattr(m, "date", None), dt.date):
+                    day = day or m.date
+                    e["date"] = m.date
+            elif m.msgID == "GST":
+                e["gst"] = m
+            elif m.msgID == "VTG":
+                e["vtg"] = m
+    fixes = [t for t in order if "gga" in epochs[t]]
+    if not fixes:
+        raise InputError(
+            f"{path}: no NMEA GGA sentence (position) found ({bad} unreadable lines); "
+            "navtool needs GGA, optionally with RMC/GST/VTG"
+        )
+    notes = []
+    if day is None:
+        notes.append(f"{path.name}: no RMC sentence, so no date: fixes stamped on 1970-01-01")
+        day = dt.date(1970, 1, 1)
+    n = len(fixes)
+    t_ns = np.zeros(n, np.int64)
+    lat, lon, alt = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    cov = np.full((n, 3, 3), np.nan)
+    status, sats = np.full(n, -1.0), np.full(n, -1.0)
+    vel = np.full((n, 3), np.nan)
+    vcov = np.full((n, 3, 3), np.nan)
+    cur, last = day, None
+    no_gst = 0
+    for i, t in enumerate(fixes):
+        e = epochs[t]
+        if "date" in e:
+            cur = e["date"]
+        elif last is not None and t < last:  # midnight passed without an RMC
+            cur = cur + dt.timedelta(days=1)
+        last = t
+        stamp = dt.datetime.combine(cur, t, tzinfo=dt.timezone.utc)
+        t_ns[i] = int(stamp.timestamp()) * 1_000_000_000 + t.microsecond * 1000
+        g = e["gga"]
+        q = int(g.quality or 0) if str(g.quality).strip() != "" else 0
+        if q == 0 or g.lat == "" or g.lon == "":
+            continue
+        status[i] = {2: 1, 4: 2, 5: 2}.get(q, 0)
+        sats[i] = float(g.numSV) if g.numSV != "" else -1.0
+        lat[i], lon[i] = float(g.lat), float(g.lon)
+        sep = float(g.sep) if g.sep != "" else 0.0
+        alt[i] = (float(g.alt) if g.alt != "" else np.nan) + sep
+        gst = e.get("gst")
+        if gst is not None and gst.stdLat != "" and gst.stdLong != "":
+            sv = float(gst.stdAlt) if gst.stdAlt != "" else 2 * float(gst.stdLat)
+            cov[i] = np.diag([float(gst.stdLong) ** 2, float(gst.stdLat) ** 2, sv * sv])
+        elif g.HDOP != "":
+            no_gst += 1
+            s = float(g.HDOP) * UERE_M
+            cov[i] = np.diag([s * s, s * s, 4 * s * s])
+        spd = crs = None
+        r, v = e.get("rmc"), e.get("vtg")
+        if r is not None and r.spd != "" and r.status == "A":
+            spd, crs = float(r.spd) * KNOT_MPS, r.cog
+        elif v is not None and getattr(v, "sogk", "") != "":
+            spd, crs = float(v.sogk) / 3.6, getattr(v, "cogt", "")
+        if spd is not None:
+            c = np.radians(float(crs)) if crs != "" else 0.0
+            vel[i] = [spd * np.sin(c), spd * np.cos(c), 0.0] if crs != "" or spd < 0.1 else np.nan
+            vcov[i] = np.diag([SPEED_SIGMA_MPS**2, SPEED_SIGMA_MPS**2, 100.0])
+    if no_gst:
+        notes.append(f"{path.name}: {no_gst} fixes without GST: σ = HDOP × {UERE_M:g} m per axis")
+    cols = {
+        "lat": lat,
+        "lon": lon,
+        "alt": alt,
+        "cov": cov.reshape(n, 9),
+        "status": status,
+        "sats": sats,
+    }
+    if np.isfinite(vel).any():
+        cols["vel"], cols["vcov"] = vel, vcov.reshape(n, 9)
+    log = RawLog(sources=[str(path)])
+    log.topics_seen["nmea"] = "nmea/GGA"
+    log.streams.append(RawStream("gnss", "nmea", "nmea/GGA", str(path), "gps", t_ns, cols))
+    if notes:
+        log.metadata["navtool.notes"] = {"nmea": "; ".join(notes)}
+    return log

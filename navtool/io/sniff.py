@@ -1,0 +1,89 @@
+"""What a file is, from its first bytes (not its name): which reader gets it, and for a file no
+reader takes, a one-line description for the error.
+
+Signatures: ROS 1 ``#ROSBAG V2.0``; MCAP ``\\x89MCAP0\\r\\n``; SQLite (rosbag2 db3)
+``SQLite format 3``; PX4 ULog ``ULog\\x01\\x12\\x35``; ArduPilot DataFlash: records start
+``\\xa3\\x95`` and the first is a FMT (0x80); ASAM MDF ``MDF     ``; Vector BLF ``LOGG``;
+NMEA 0183 sentences ``$GPGGA,…``; candump ``(1627…) can0 123#…``; Vector ASC ``date …`` /
+``base hex``; PEAK TRC ``;$FILEVERSION``.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+SUPPORTED = (
+    "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
+    "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
+    "NMEA 0183 (.nmea)"
+)
+_NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
+_CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
+
+
+def sniff(path: Path) -> str:
+    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, or
+    ``unknown: <what it looks like>``."""
+    if path.is_dir():
+        return "bag"
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    if head.startswith((b"#ROSBAG", b"\x89MCAP", b"SQLite format 3")):
+        return "bag"
+    if head.startswith(b"ULog"):
+        return "ulog"
+    if head.startswith(b"\xa3\x95\x80"):
+        return "dataflash"
+    if head.startswith((b"MDF     ", b"UnFinMF", b"LOGG")):
+        return "can"
+    if _NMEA.search(head) and head.lstrip()[:1] in (b"$", b"!") or _nmea_lines(head):
+        return "nmea"
+    if _CANDUMP.search(head) or head.startswith((b"date ", b";$FILEVERSION", b"base hex")):
+        return "can"
+    suffix = path.suffix.lower()
+    if suffix in (".csv", ".tsv", ".txt") and _is_text(head):
+        return "csv"
+    if suffix in (".mf4", ".mdf", ".asc", ".blf", ".trc", ".log"):
+        return "can"  # the CAN reader names what is wrong with it
+    if suffix in (".bag", ".mcap", ".db3"):
+        return "bag"  # truncated or damaged: the bag reader says so
+    return "unknown: " + _describe(head, suffix)
+
+
+def _nmea_lines(head: bytes) -> bool:
+    """Text whose lines are mostly NMEA sentences (perhaps after a timestamp column)."""
+    lines = [ln for ln in head.splitlines()[:20] if ln.strip()]
+    return bool(lines) and sum(bool(_NMEA.search(ln)) for ln in lines) >= 0.6 * len(lines)
+
+
+def _is_text(head: bytes) -> bool:
+    """No NUL bytes and nearly all printable (a cut multi-byte character at the end is fine)."""
+    if not head or b"\x00" in head:
+        return not head
+    text = head.decode("utf-8", "replace")
+    ok = sum(c.isprintable() or c in "\r\n\t" for c in text)
+    return ok >= 0.95 * len(text)
+
+
+def _describe(head: bytes, suffix: str) -> str:
+    if not head:
+        return "an empty file"
+    for sig, what in (
+        (b"PK\x03\x04", "a zip archive (unpack it first)"),
+        (b"\x1f\x8b", "a gzip file (gunzip it first)"),
+        (b"BZh", "a bzip2 file (bunzip2 it first)"),
+        (b"\xfd7zXZ", "an xz file (unxz it first)"),
+        (b"%PDF", "a PDF document"),
+        (b"\x89HDF", "an HDF5 file"),
+    ):
+        if head.startswith(sig):
+            return what
+    if _is_text(head):
+        first = head.decode("utf-8", "replace").strip().splitlines()[:1]
+        if head.lstrip()[:1] in (b"{", b"["):
+            return "JSON text"
+        if first and "," in first[0]:
+            return f"CSV-like text (name it .csv to read it as CSV; first line: {first[0][:60]!r})"
+        return f"text (first line: {first[0][:60]!r})" if first else "empty text"
+    return f"binary data of an unknown format (first bytes {head[:8].hex(' ')})"

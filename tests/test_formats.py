@@ -1,0 +1,276 @@
+"""Autopilot and receiver logs: PX4 ULog (a real flight log), ArduPilot DataFlash and NMEA 0183
+(written here from a simulated drive with the formats' own encoders, read back and compared
+with what was written), and files navtool does not read (one line, exit 2)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navtool.io import read_recording
+from navtool.sim import simulate
+
+DATA = Path(__file__).parent / "data"
+ULOG = DATA / "px4_ulog_small" / "sample_log_small.ulg"
+
+
+def test_px4_ulog_info_and_ingest(cli, tmp_path):
+    r = cli("info", ULOG)
+    assert r.code == 0, r.err
+    lines = {}
+    for ln in r.out.splitlines():
+        if ln.strip():
+            lines.setdefault(ln.split()[0], ln.split())
+    assert lines["imu"][1] == "sensor_combined" and lines["imu"][3] == "1298"
+    assert lines["mag"][3] == "319" and lines["gnss"][3] == "32"
+    out = tmp_path / "u.mcap"
+    assert cli("ingest", ULOG, "-o", out).code == 0
+    rec = read_recording(out)
+    assert (len(rec.imu), len(rec.mag), len(rec.gnss)) == (1298, 319, 32)
+    # FRD → FLU: the resting accelerometer reads +g on z; SI units
+    a = np.asarray(rec.imu.accel_b_mps2)
+    assert 9.5 < np.median(a[:, 2]) < 10.0 and np.abs(np.median(a[:, :2], axis=0)).max() < 0.5
+    assert np.abs(np.asarray(rec.imu.gyro_b_rps)).max() < 1.0  # rad/s, not deg/s
+    b = np.linalg.norm(np.asarray(rec.mag.field_b_T), axis=1)
+    assert 2e-5 < np.median(b) < 8e-5  # tesla (Trondheim ≈ 52 µT; gauss × 1e-4)
+    g = rec.gnss
+    assert np.all(g.has_fix) and abs(g.lat_deg[0] - 63.4170622) < 1e-7
+    assert abs(g.alt_m[0] - 66.814) < 1e-3  # mm → m
+    # stamps on UTC from the receiver's time: 2021-04-21
+    t0 = dt.datetime.fromtimestamp(int(g.t_ns[0]) // 10**9, dt.timezone.utc)
+    assert t0.date() == dt.date(2021, 4, 21)
+    assert np.all(np.isfinite(g.vel_n_mps))
+    sig = np.sqrt(np.asarray(g.pos_cov_m2)[:, 0, 0])
+    assert 1.0 < np.median(sig) < 5.0  # eph, m
+
+
+def _sim_fixes():
+    rec = simulate("drive", seed=4, duration_s=120, n_outages=0, gnss_vel_sigma_mps=0.1)
+    return rec, rec.gnss
+
+
+def _nmea_text(g, with_gst: bool = True) -> bytes:
+    from pynmeagps import NMEAMessage
+
+    out = []
+    sep = 47.0  # geoid separation written; the reader adds it back
+    for i in range(len(g)):
+        t = dt.datetime.fromtimestamp(int(g.t_ns[i]) * 1e-9, dt.timezone.utc)
+        hms = t.time()
+        lat, lon, alt = float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i])
+        v = np.asarray(g.vel_n_mps[i])
+        spd = float(np.hypot(v[0], v[1])) / (1852 / 3600)
+        cog = float(np.degrees(np.arctan2(v[0], v[1])) % 360)
+        out.append(
+            NMEAMessage(
+                "GP",
+                "RMC",
+                0,
+                time=hms,
+                status="A",
+                lat=lat,
+                NS="N",
+                lon=lon,
+                EW="E",
+                spd=spd,
+                cog=cog,
+                date=t.date(),
+            ).serialize()
+        )
+        out.append(
+            NMEAMessage(
+                "GP",
+                "GGA",
+                0,
+                time=hms,
+                lat=lat,
+                NS="N",
+                lon=lon,
+                EW="E",
+                quality=1,
+                numSV=int(g.num_sats[i]),
+                HDOP=0.9,
+                alt=alt - sep,
+                altUnit="M",
+                sep=sep,
+                sepUnit="M",
+            ).serialize()
+        )
+        if with_gst:
+            out.append(
+                NMEAMessage(
+                    "GP",
+                    "GST",
+                    0,
+                    time=hms,
+                    rangeRms=1.0,
+                    stdMajor=2.0,
+                    stdMinor=2.0,
+                    orient=0.0,
+                    stdLat=2.0,
+                    stdLong=2.0,
+                    stdAlt=3.0,
+                ).serialize()
+            )
+    return b"".join(out)
+
+
+def test_nmea_log_read_back(tmp_path):
+    rec, g = _sim_fixes()
+    path = tmp_path / "drive.nmea"
+    path.write_bytes(_nmea_text(g))
+    r = read_recording(path)
+    n = r.gnss
+    assert len(n) == len(g)
+    np.testing.assert_array_equal(n.t_ns, g.t_ns)  # UTC date (RMC) + time of day (GGA)
+    # NMEA carries 5 decimals of arc minutes: 2 cm
+    np.testing.assert_allclose(n.lat_deg, g.lat_deg, atol=2e-7)
+    np.testing.assert_allclose(n.lon_deg, g.lon_deg, atol=3e-7)
+    np.testing.assert_allclose(n.alt_m, g.alt_m, atol=0.06)  # MSL + separation = ellipsoid
+    cov = np.asarray(n.pos_cov_m2)
+    np.testing.assert_allclose(cov[:, 0, 0], 4.0)
+    np.testing.assert_allclose(cov[:, 2, 2], 9.0)
+    v, v0 = np.asarray(n.vel_n_mps)[:, :2], np.asarray(g.vel_n_mps)[:, :2]
+    assert np.max(np.abs(v - v0)) < 0.05  # knots to 0.1 kn… to a few cm/s
+    # next to an IMU log: the NMEA fixes are the GNSS stream of the pair
+    from navtool.io import write_recording
+    from navtool.model import replace
+
+    imu_only = tmp_path / "imu.mcap"
+    write_recording(replace(rec, gnss=None), imu_only)
+    both = read_recording([imu_only, path])
+    assert both.imu is not None and len(both.gnss) == len(g)
+    # without GST: σ from HDOP, said so
+    p2 = tmp_path / "nogst.nmea"
+    p2.write_bytes(_nmea_text(g, with_gst=False))
+    n2 = read_recording(p2).gnss
+    np.testing.assert_allclose(np.sqrt(np.asarray(n2.pos_cov_m2)[:, 0, 0]), 0.9 * 2.0)
+
+
+def _dataflash(path: Path, rec) -> None:
+    """A DataFlash log as ArduPilot writes it: FMT records, then IMU, MAG, GPS, GPA
+    (formats of AP_Logger's LogStructure.h; FRD body, NED, milligauss, GPS week time)."""
+    fmts = {
+        "IMU": (129, "QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
+        "MAG": (130, "QBhhh", "TimeUS,I,MagX,MagY,MagZ"),
+        "GPS": (
+            131,
+            "QBBIHBcLLeffff",
+            "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw",
+        ),
+        "GPA": (132, "QBCCCC", "TimeUS,I,VDop,HAcc,VAcc,SAcc"),
+    }
+    code = {
+        "Q": "Q",
+        "B": "B",
+        "f": "f",
+        "h": "h",
+        "I": "I",
+        "H": "H",
+        "c": "h",
+        "L": "i",
+        "e": "i",
+        "C": "H",
+    }
+    buf = bytearray()
+    for name, (tid, fmt, cols) in fmts.items():
+        length = 3 + struct.calcsize("<" + "".join(code[c] for c in fmt))
+        buf += struct.pack(
+            "<BBBBB4s16s64s",
+            0xA3,
+            0x95,
+            0x80,
+            tid,
+            length,
+            name.encode(),
+            fmt.encode(),
+            cols.encode(),
+        )
+
+    def rec_(name, *vals):
+        tid, fmt, _ = fmts[name]
+        nonlocal buf
+        buf += struct.pack("<BBB", 0xA3, 0x95, tid)
+        buf += struct.pack("<" + "".join(code[c] for c in fmt), *vals)
+
+    boot = int(rec.imu.t_ns[0]) - 5_000_000_000  # the autopilot booted 5 s before
+    frd = np.array([1, -1, -1])
+    a, w = np.asarray(rec.imu.accel_b_mps2) * frd, np.asarray(rec.imu.gyro_b_rps) * frd
+    mg = np.asarray(rec.mag.field_b_T) * frd / 1e-7
+    gps_epoch = int(dt.datetime(1980, 1, 6, tzinfo=dt.timezone.utc).timestamp())
+    g = rec.gnss
+    events = [(int(t), "IMU", i) for i, t in enumerate(rec.imu.t_ns)]
+    events += [(int(t), "MAG", i) for i, t in enumerate(rec.mag.t_ns)]
+    events += [(int(t), "GPS", i) for i, t in enumerate(g.t_ns)]
+    for t, kind, i in sorted(events):
+        us = (t - boot) // 1000
+        if kind == "IMU":
+            rec_("IMU", us, 0, *w[i], *a[i])
+        elif kind == "MAG":
+            rec_("MAG", us, 0, *np.round(mg[i]).astype(int))
+        else:
+            gps_s = (t // 10**9) - gps_epoch + 18
+            wk, sow_ms = gps_s // 604800, (gps_s % 604800) * 1000 + (t % 10**9) // 10**6
+            v = np.asarray(g.vel_n_mps[i])
+            rec_(
+                "GPS",
+                us,
+                0,
+                3,
+                sow_ms,
+                wk,
+                10,
+                90,
+                round(g.lat_deg[i] * 1e7),
+                round(g.lon_deg[i] * 1e7),
+                round(g.alt_m[i] * 100),
+                float(np.hypot(v[0], v[1])),
+                float(np.degrees(np.arctan2(v[0], v[1])) % 360),
+                float(-v[2]),
+                0.0,
+            )
+            rec_("GPA", us, 0, 120, 283, 300, 10)
+    path.write_bytes(bytes(buf))
+
+
+def test_ardupilot_dataflash_read_back(tmp_path):
+    pytest.importorskip("pymavlink")
+    rec, g = _sim_fixes()
+    path = tmp_path / "00000042.BIN"
+    _dataflash(path, rec)
+    r = read_recording(path)
+    assert len(r.imu) == len(rec.imu) and len(r.mag) == len(rec.mag) and len(r.gnss) == len(g)
+    # the boot clock put on UTC through the GPS week time: the stamps come back to the µs
+    np.testing.assert_allclose((r.imu.t_ns - rec.imu.t_ns).astype(float), 0.0, atol=1000)
+    np.testing.assert_allclose(r.imu.accel_b_mps2, rec.imu.accel_b_mps2, atol=1e-5)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, rec.imu.gyro_b_rps, atol=1e-6)
+    np.testing.assert_allclose(r.mag.field_b_T, rec.mag.field_b_T, atol=1e-7)  # 1 mG steps
+    np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=1.1e-7)
+    np.testing.assert_allclose(r.gnss.alt_m, g.alt_m, atol=0.01)
+    np.testing.assert_allclose(
+        np.sqrt(np.asarray(r.gnss.pos_cov_m2)[:, 0, 0]), 2.83 / np.sqrt(2), atol=1e-3
+    )
+    np.testing.assert_allclose(r.gnss.vel_n_mps, g.vel_n_mps, atol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "name, data, says",
+    [
+        ("drive.zip", b"PK\x03\x04" + bytes(100), "zip archive"),
+        ("drive.dat", bytes(range(256)) * 4, "unknown format"),
+        ("drive.json", b'{"imu": []}', "JSON"),
+        ("drive.bin", b"\x00\x01garbage" * 50, "unknown format"),
+    ],
+)
+def test_unsupported_files_are_named_with_what_is_supported(cli, tmp_path, name, data, says):
+    p = tmp_path / name
+    p.write_bytes(data)
+    r = cli("info", p)
+    assert r.code == 2 and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1
+    assert str(p) in r.err and says in r.err and "supported: ROS 1 bag" in r.err
+    assert "ULog" in r.err and "NMEA" in r.err and "DataFlash" in r.err
