@@ -29,6 +29,9 @@ TopicOpt = typer.Option(
 MsgDirOpt = typer.Option(None, "--msg-dir", help=".msg definitions dir (DIR or pkg:DIR)")
 TimeOpt = typer.Option(None, "--time", help="'header' (default) or 'log' stamps")
 DropOpt = typer.Option(False, "--drop-invalid", help="drop NaN samples instead of failing")
+DbcOpt = typer.Option(
+    None, "--dbc", help="DBC file(s) decoding raw CAN inputs (or list the .dbc as an input)"
+)
 
 
 def echo(msg: str = "") -> None:
@@ -48,15 +51,22 @@ def load(
     drop_invalid: bool,
     require: tuple[str, ...] = (),
     skip: tuple[str, ...] = (),
+    dbc: list[Path] | None = None,
 ):
     from navtool.io import Mapping, read_recording
 
+    # a .dbc among the inputs is the CAN database, not a log
+    dbcs = tuple(str(p) for p in (dbc or ())) + tuple(
+        str(p) for p in inputs if Path(p).suffix.lower() == ".dbc"
+    )
+    inputs = [p for p in inputs if Path(p).suffix.lower() != ".dbc"]
+
     m = Mapping.load(mapping).with_topics(topic)
-    m.skip = skip
+    m.skip = tuple(dict.fromkeys(m.skip + skip))
     if time:
         m.time = time
         m._check()
-    rec = read_recording(inputs, m, tuple(msg_dir or ()), drop_invalid, require)
+    rec = read_recording(inputs, m, tuple(msg_dir or ()), drop_invalid, require, dbcs)
     for note in rec.provenance.get("notes", []):
         warn(note)
     return rec
@@ -70,11 +80,12 @@ def info(
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
     drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Per stream: topic, type, count, rate, time span, gaps; unit/axis sanity warnings."""
     from navtool.info import sanity_warnings, stream_infos
 
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid)
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, dbc=dbc)
     echo(
         f"{'stream':<10} {'topic':<34} {'type':<38} {'count':>7} {'rate Hz':>8} "
         f"{'span s':>15} gaps>3T"
@@ -112,6 +123,7 @@ def ingest(
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
     drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
     require: str = typer.Option(
         "imu", help="streams that must be present, comma separated ('' for none)"
     ),
@@ -121,7 +133,7 @@ def ingest(
     from navtool.io.recording import cleanup_reports
 
     req = tuple(s.strip() for s in require.split(",") if s.strip())
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, req)
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, req, dbc=dbc)
     write_recording(rec, output)
     for r in cleanup_reports(rec):
         echo(r.summary())
@@ -195,6 +207,7 @@ def fuse(
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
     drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Fuse IMU, wheel/steering, GNSS and magnetometer; write solutions to MCAP."""
     from dataclasses import replace
@@ -224,7 +237,7 @@ def fuse(
     # a single MCAP input is copied record by record into the output: its reference topics
     # need not be decoded
     skip = ("reference",) if len(inputs) == 1 and inputs[0].suffix == ".mcap" else ()
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip)
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip, dbc)
     if cal is not None:
         for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
             warn(w)

@@ -8,6 +8,8 @@ from pathlib import Path
 import typer
 
 from navtool.cli import (
+    DbcOpt,
+    DropOpt,
     MappingOpt,
     MsgDirOpt,
     TimeOpt,
@@ -72,6 +74,8 @@ def cal_accel(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Accelerometer matrix and offset from static poses (≥ 6, well spread)."""
     from navtool.calib.run import calibrate_accel
@@ -80,7 +84,7 @@ def cal_accel(
     g = gravity or (
         float(normal_gravity(latitude, altitude)) if latitude is not None else G0_STANDARD
     )
-    rec = load(inputs, mapping, topic, msg_dir, time, False, ("imu",))
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
     name, sec, warns = calibrate_accel(rec, g)
     _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
 
@@ -97,6 +101,8 @@ def cal_gyro(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Gyro bias, and scale/cross-axis from known turns or a tumble."""
     from navtool.calib import Calibration
@@ -106,7 +112,7 @@ def cal_gyro(
     src = calib or (output if output.exists() else None)
     if src is not None:
         acc = Calibration.load(src).sections.get("accel")
-    rec = load(inputs, mapping, topic, msg_dir, time, False, ("imu",))
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
     name, sec, warns = calibrate_gyro(rec, turn_angle, acc)
     _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
 
@@ -121,11 +127,13 @@ def cal_mag(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Magnetometer hard/soft iron (3-D ellipsoid, or 2-D for planar motion)."""
     from navtool.calib.run import calibrate_mag
 
-    rec = load(inputs, mapping, topic, msg_dir, time, False)
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, (), dbc=dbc)
     name, sec, warns = calibrate_mag(rec)
     _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
 
@@ -140,11 +148,13 @@ def cal_noise(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Allan deviation of a static log: random walks, bias instability."""
     from navtool.calib.run import calibrate_noise
 
-    rec = load(inputs, mapping, topic, msg_dir, time, False, ("imu",))
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
     name, sec, warns = calibrate_noise(rec)
     _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
 
@@ -162,13 +172,15 @@ def cal_odometer(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Wheel-speed scale and steering offset from a drive with GNSS."""
     from navtool.calib.vehicle import odometer
     from navtool.nav import FuseConfig
 
     cfg = FuseConfig.load(config).with_vehicle(wheelbase_m=wheelbase, steering_ratio=steering_ratio)
-    rec = load(inputs, mapping, topic, msg_dir, time, False, ("imu",))
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
     _save_section(output, "odometer", odometer(rec, cfg), rec, inputs, [], plots, fail_if)
 
 
@@ -182,11 +194,13 @@ def cal_mounting(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """IMU-to-vehicle rotation: roll/pitch at standstill, yaw from straight acceleration."""
     from navtool.calib.vehicle import mounting
 
-    rec = load(inputs, mapping, topic, msg_dir, time, False, ("imu",))
+    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
     _save_section(output, "mounting", mounting(rec), rec, inputs, [], plots, fail_if)
 
 
@@ -199,12 +213,14 @@ def cal_apply(
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
     time: str = TimeOpt,
+    drop_invalid: bool = DropOpt,
+    dbc: list[Path] = DbcOpt,
 ) -> None:
     """Write calibrated /imu and /mag (raw copies under /raw/...) and the calibration."""
     from navtool.calib import Calibration
     from navtool.io.calibrated import write_calibrated
 
     cal = Calibration.load(calib)
-    rec = load([log], mapping, topic, msg_dir, time, False)
+    rec = load([log], mapping, topic, msg_dir, time, drop_invalid, (), dbc=dbc)
     write_calibrated(rec, cal, output)
     echo(f"wrote {output} (calibrated: {', '.join(cal.sections)})")

@@ -212,3 +212,26 @@ def test_gyro_on_a_drive_gives_the_standstill_bias_not_a_tumble_fit():
     assert sec["matrix"] == np.eye(3).tolist()
     assert any("differ by" in w for w in warns)
     assert 0.035 < sec["bias_rps"][2] < 0.045
+
+
+def test_calibrate_takes_drop_invalid_like_every_command(cli, tmp_path):
+    # a magnetometer publishing every other sample as NaN (phidgets): refused without
+    # --drop-invalid with the fix named, calibrated with it
+    rec = simulate("mag-sphere", seed=2)
+    t = (rec.mag.t_ns - rec.mag.t_ns[0]) * 1e-9
+    f = np.array(rec.mag.field_b_T) * 1e6
+    rows = [f"{t[i]:.3f},{f[i, 0]:.4f},{f[i, 1]:.4f},{f[i, 2]:.4f}" for i in range(len(t))]
+    for i in range(0, len(rows), 2):
+        rows[i] = f"{t[i]:.3f},nan,nan,nan"
+    p = tmp_path / "mag.csv"
+    p.write_text("t,mx,my,mz\n" + "\n".join(rows) + "\n")
+    m = tmp_path / "m.toml"
+    m.write_text(
+        '[csv]\ntime = { column = "t", unit = "s" }\n[csv.mag]\n'
+        'field = { columns = ["mx", "my", "mz"], unit = "uT" }\n'
+    )
+    r = cli("calibrate", "mag", p, "-m", m, "-o", tmp_path / "c.json")
+    assert r.code == 2 and "--drop-invalid" in r.err and len(r.err.strip().splitlines()) == 1
+    r = cli("calibrate", "mag", p, "-m", m, "-o", tmp_path / "c.json", "--drop-invalid")
+    assert r.code == 0, r.err
+    assert "mag" in json.loads((tmp_path / "c.json").read_text())

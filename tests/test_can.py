@@ -96,3 +96,19 @@ def test_can_input_errors(cli, tmp_path):
     m.write_text('[can]\ndbc = ["canmod-gps.dbc"]\n[can.wheel]\nspeed = "gnss_speed.Sped"\n')
     r = cli("fuse", MF4[0], "--mapping", m, "-o", tmp_path / "o.mcap")
     assert r.code == 2 and "Sped" in r.err and "SpeedAccuracy" in r.err
+
+
+def test_dbc_given_on_the_command_line_or_as_an_input(cli, tmp_path):
+    # the built-in mapping without its dbc line: the DBC comes from --dbc or the input list
+    from navtool.io.mapping import _BUILTIN
+
+    text = (_BUILTIN / "canedge.toml").read_text().replace('dbc = ["canmod-gps.dbc"]\n', "")
+    m = tmp_path / "nodbc.toml"
+    m.write_text(text)
+    dbc = MF4[0].parent / "canmod-gps.dbc"
+    r = cli("info", MF4[0], "--mapping", m)
+    assert r.code == 2 and "needs a DBC" in r.err and "--dbc" in r.err
+    for args in (("--dbc", dbc), (dbc,)):
+        r = cli("info", MF4[0], *args, "--mapping", m)
+        assert r.code == 0, r.err
+        assert "\nimu " in "\n" + r.out and "\ngnss " in "\n" + r.out

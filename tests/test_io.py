@@ -578,3 +578,24 @@ def test_odometry_rows_decode_like_rosbags():
     bad = rows.copy()
     bad[:, 1] = 0  # big-endian CDR header
     assert decode_odometry(bad) is None
+
+
+def test_stream_switched_off_by_topic_none_or_empty_mapping(cli, tmp_path):
+    # a log whose wheel topic must not be used: --topic wheel=none, or [topics] wheel = ""
+    from navtool.io import Mapping
+
+    rec = simulate("drive", seed=5, duration_s=60, n_outages=0)
+    path = tmp_path / "d.mcap"
+    write_recording(rec, path)
+    assert read_recording(path).wheel is not None
+    off = read_recording(path, Mapping().with_topics(["wheel=none"]))
+    assert off.wheel is None and off.imu is not None and off.gnss is not None
+    toml = tmp_path / "m.toml"
+    toml.write_text('[topics]\nwheel = ""\ngnss = "none"\n')
+    off2 = read_recording(path, Mapping.load(toml))
+    assert off2.wheel is None and off2.gnss is None and off2.imu is not None
+    r = cli("info", path, "--topic", "wheel=none")
+    assert r.code == 0 and "\nwheel " not in r.out
+    r = cli("fuse", path, "-o", tmp_path / "f.mcap", "--topic", "wheel=none")
+    assert r.code == 0, r.err
+    assert "no wheel odometry" in r.err

@@ -6,6 +6,7 @@ A mapping file is TOML (documented in the README, examples in ``navtool/io/mappi
 
     [topics]                   # stream = topic; streams: imu, mag, gnss, wheel, reference
     imu = "/vectornav/imu"
+    wheel = ""                 # "" (or --topic wheel=none): a stream switched off
 
     [fields.imu]               # only for custom message types: canonical field = attribute path
     stamp = "header.stamp"
@@ -101,5 +102,12 @@ class Mapping:
         for k in list(self.topics) + list(self.fields):
             if k not in STREAMS:
                 raise ConfigError(f"unknown stream name '{k}'; use one of {', '.join(STREAMS)}")
+        # a stream switched off (``wheel = ""`` or ``--topic wheel=none``): never read
+        off = tuple(k for k, v in self.topics.items() if str(v).strip().lower() in ("", "none"))
+        if off:
+            self.topics = {k: v for k, v in self.topics.items() if k not in off}
+            self.skip = tuple(
+                dict.fromkeys(self.skip + off + (("gnss_vel",) if "gnss" in off else ()))
+            )
         if self.time not in ("header", "log"):
             raise ConfigError(f"time = '{self.time}': use 'header' or 'log'")

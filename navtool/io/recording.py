@@ -198,6 +198,8 @@ def read_recording(
     by_stream: dict[str, list[RawStream]] = {}
     for lg in logs:
         for r in lg.streams:
+            if r.stream in mapping.skip:  # switched off, whichever reader produced it
+                continue
             _unit_scale(r, mapping.units)
             by_stream.setdefault(r.stream, []).append(r)
     if not by_stream:
