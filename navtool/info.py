@@ -64,7 +64,8 @@ def sanity_warnings(rec: Recording) -> list[str]:
             if mz < -0.7 * norm:
                 w.append(
                     f"{topic}: gravity reads on -z ({mz:.2f} m/s²) at rest: FRD/NED-like "
-                    'axes; navtool expects FLU (REP-103): map with axes = "frd"'
+                    'axes; navtool expects FLU (REP-103): map them with [axes] imu = "frd" '
+                    '(a bag), axes = "frd" under [csv.imu] / [can.imu]'
                 )
         p99 = float(np.percentile(np.abs(g), 99))
         if p99 > 10.0:

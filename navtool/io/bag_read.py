@@ -12,6 +12,7 @@ import numpy as np
 
 from navtool.errors import ConfigError, InputError, TopicError
 from navtool.io import ros_msgs as rm
+from navtool.io.fields import custom_reader, is_per_topic
 from navtool.io.mapping import Mapping
 from navtool.io.raw import RawLog, RawStream
 from navtool.io.typestore import typestore
@@ -56,7 +57,12 @@ def _resolve(msg: Any, path: str) -> Any:
     v = msg
     for part in path.split("."):
         if not hasattr(v, part):
-            raise ConfigError(f"field path '{path}': '{part}' not found in {type(v).__name__}")
+            have = [f for f in getattr(v, "__dataclass_fields__", {}) if f != "__msgtype__"]
+            typ = getattr(v, "__msgtype__", type(v).__name__.replace("__", "/"))
+            raise ConfigError(
+                f"field path '{path}': '{part}' not found in {typ}; its fields: "
+                f"{', '.join(have) or 'none'}"
+            )
         v = getattr(v, part)
     if hasattr(v, "sec") and hasattr(v, "nanosec"):
         return rm.stamp_ns(v)
@@ -67,18 +73,19 @@ def _resolve(msg: Any, path: str) -> Any:
     return v
 
 
-def _custom_reader(fields: dict[str, str]) -> Callable[[Any], dict]:
-    def read(msg):
-        return {k: _resolve(msg, p) for k, p in fields.items() if k != "stamp"}
-
-    return read
+def _spec(mapping: Mapping, stream: str, topic: str) -> dict | None:
+    """The ``[fields.<stream>]`` table for ``topic`` (per-topic tables: that topic's)."""
+    spec = mapping.fields.get(stream)
+    if spec and is_per_topic(spec):
+        return spec.get(topic)
+    return spec or None
 
 
 def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) -> list[str]:
     """Topics of ``stream`` in one input (topic → type dict of that input)."""
     if stream in mapping.topics:
         want = mapping.topics[stream]
-        return [want] if want in conns else []
+        return [w for w in ([want] if isinstance(want, str) else want) if w in conns]
     types = READERS[stream]
     if stream == "reference":
         cands = [t for t, ty in conns.items() if ty in types and t.startswith("/ground_truth/")]
@@ -140,9 +147,9 @@ def read_bag(
             if stream in mapping.skip:
                 continue
             for topic in _choose(stream, conns, mapping, path):
-                custom = mapping.fields.get(stream)
+                custom = _spec(mapping, stream, topic)
                 if custom:
-                    fn = _custom_reader(custom)
+                    fn = custom_reader(stream, custom, _resolve)
                 elif conns[topic] in READERS[stream]:
                     fn = READERS[stream][conns[topic]]
                 else:
@@ -157,7 +164,7 @@ def read_bag(
             for s, _ in lst
         }
         stamp_path = {
-            (t, s): mapping.fields.get(s, {}).get("stamp", "header.stamp")
+            (t, s): (_spec(mapping, s, t) or {}).get("stamp", "header.stamp")
             for t, lst in plan.items()
             for s, _ in lst
         }
@@ -166,7 +173,14 @@ def read_bag(
         n = 0
         # an empty selection means "everything" to rosbags: skip the loop then
         for conn, log_t, data in reader.messages(connections=sel) if sel else ():
-            msg = reader.deserialize(data, conn.msgtype)
+            try:
+                msg = reader.deserialize(data, conn.msgtype)
+            except KeyError as exc:  # a type the typestore has no definition of
+                raise InputError(
+                    f"{path}: topic {conn.topic}: message definition missing for "
+                    f"{conn.msgtype}; give its .msg files with --msg-dir DIR (DIR/"
+                    f"{conn.msgtype.split('/')[0]}/msg/*.msg)"
+                ) from exc
             for stream, fn in plan[conn.topic]:
                 raw = raws[(conn.topic, stream)]
                 if mapping.time == "log":
@@ -183,7 +197,7 @@ def read_bag(
             if progress and n % 5000 == 0:
                 progress(n)
         log.streams = list(raws.values())
-    except (ConfigError, TopicError):
+    except (ConfigError, TopicError, InputError):
         raise
     except Exception as exc:
         raise InputError(

@@ -16,6 +16,9 @@ A mapping file is TOML (documented in the README, examples in ``navtool/io/mappi
     [units]                    # when a source is not SI
     gyro = "deg/s"
 
+    [axes]                     # a device's body axes when they are not ROS's FLU
+    imu = "frd"                # flu | frd (x forward, y right, z down: PX4, many AHRS)
+
     [csv]                      # CSV logs: see navtool.io.csv_read
     ...
 
@@ -41,14 +44,25 @@ else:  # pragma: no cover
 
 STREAMS = ("imu", "mag", "gnss", "gnss_vel", "wheel", "wheel_speeds", "reference")
 _BUILTIN = Path(__file__).with_name("mappings")
+# [units] key → kind of quantity (navtool.io.units): what a bag stream's column is scaled by
+UNIT_KEYS = {
+    "accel": "accel",
+    "gyro": "gyro",
+    "mag": "mag",
+    "field": "mag",
+    "speed": "speed",
+    "steering": "angle",
+    "angle": "angle",
+}
 
 
 @dataclass
 class Mapping:
-    topics: dict[str, str] = field(default_factory=dict)
-    fields: dict[str, dict[str, str]] = field(default_factory=dict)
+    topics: dict[str, str | list[str]] = field(default_factory=dict)  # a list: joined streams
+    fields: dict[str, dict[str, Any]] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
     time: str = "header"
+    axes: dict[str, str] = field(default_factory=dict)  # stream → "flu" | "frd" (any source)
     csv: dict[str, Any] | None = None
     can: dict[str, Any] | None = None  # raw CAN logs: see navtool.io.can_read
     source: str = "default"
@@ -69,13 +83,17 @@ class Mapping:
             d = tomllib.loads(p.read_text())
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"mapping {p}: invalid TOML: {exc}") from exc
-        unknown = set(d) - {"topics", "fields", "units", "time", "csv", "can"}
+        known = {"topics", "fields", "units", "axes", "time", "csv", "can"}
+        unknown = set(d) - known
         if unknown:
-            raise ConfigError(f"mapping {p}: unknown sections {sorted(unknown)}")
+            raise ConfigError(
+                f"mapping {p}: unknown sections {sorted(unknown)}; known: {sorted(known)}"
+            )
         m = cls(
             topics=dict(d.get("topics", {})),
             fields=dict(d.get("fields", {})),
             units=dict(d.get("units", {})),
+            axes=dict(d.get("axes", {})),
             time=d.get("time", "header"),
             csv=d.get("csv"),
             can=d.get("can"),
@@ -103,11 +121,33 @@ class Mapping:
             if k not in STREAMS:
                 raise ConfigError(f"unknown stream name '{k}'; use one of {', '.join(STREAMS)}")
         # a stream switched off (``wheel = ""`` or ``--topic wheel=none``): never read
-        off = tuple(k for k, v in self.topics.items() if str(v).strip().lower() in ("", "none"))
+        off = tuple(
+            k
+            for k, v in self.topics.items()
+            if isinstance(v, str) and v.strip().lower() in ("", "none")
+        )
         if off:
             self.topics = {k: v for k, v in self.topics.items() if k not in off}
             self.skip = tuple(
                 dict.fromkeys(self.skip + off + (("gnss_vel",) if "gnss" in off else ()))
             )
+        from navtool.io.fields import check
+
+        for k, spec in self.fields.items():
+            check(k, spec, f"mapping {self.source}")
+        for k, v in self.axes.items():
+            if k not in ("imu", "mag") or str(v).lower() not in ("flu", "frd"):
+                raise ConfigError(
+                    f'mapping {self.source}: [axes] {k} = "{v}": use imu/mag = "flu" or "frd"'
+                )
+        from navtool.io.units import factor
+
+        for k, v in self.units.items():
+            if k not in UNIT_KEYS:
+                raise ConfigError(
+                    f"mapping {self.source}: [units] {k}: unknown key; valid: "
+                    f"{', '.join(UNIT_KEYS)}"
+                )
+            factor(UNIT_KEYS[k], v)  # an unknown unit: the error lists the known ones
         if self.time not in ("header", "log"):
             raise ConfigError(f"time = '{self.time}': use 'header' or 'log'")

@@ -111,6 +111,18 @@ def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
             raw.cols[col] = np.asarray(raw.cols[col], float) * factor(kind, unit)
 
 
+def _axes(raw: RawStream, axes: dict[str, str]) -> None:
+    """``[axes] imu = "frd"``: a device's FRD body axes to FLU (x, −y, −z), for bag sources
+    (CSV and CAN have their own ``axes`` key; ULog/DataFlash are converted on reading)."""
+    if str(axes.get(raw.stream, "flu")).lower() != "frd" or raw.msgtype in ("csv", "can"):
+        return
+    if raw.msgtype.startswith(("px4/", "ardupilot/")):
+        return
+    for col in ("accel", "gyro", "field"):
+        if col in raw.cols:
+            raw.cols[col] = np.asarray(raw.cols[col], float) * np.array([1.0, -1.0, -1.0])
+
+
 def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     arrs = [r.arrays() for r in raws]
     keys = [set(c) for _, c in arrs]
@@ -131,6 +143,35 @@ def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np
                     col[hit] = v[idx[hit]]
                     out[k] = col
         return t0, out
+    if stream == "imu":  # accelerometer and gyro on separate topics: joined on the first's stamps
+        t0, c0 = max(arrs, key=lambda a: len(a[0]))  # the faster sensor sets the stamps
+        out = dict(c0)
+        for t1, c1 in arrs:
+            if t1 is t0:
+                continue
+            for k, v in c1.items():
+                if k in out or len(t1) < 2:
+                    continue
+                v = np.asarray(v, float).reshape(len(t1), -1)
+                col = np.stack(
+                    [
+                        np.interp(t0, t1, v[:, i], left=np.nan, right=np.nan)
+                        for i in range(v.shape[1])
+                    ],
+                    1,
+                )
+                # never across a gap: NaN where the other sensor has no sample within 2 periods
+                per = float(np.median(np.diff(t1)))
+                j = np.clip(np.searchsorted(t1, t0), 1, len(t1) - 1)
+                near = np.minimum(np.abs(t1[j] - t0), np.abs(t1[j - 1] - t0)) <= 2 * per
+                col[~near] = np.nan
+                out[k] = col
+        missing = set(_REQUIRED["imu"]) - set(out)
+        if not missing:
+            ok = np.all(np.isfinite(out["accel"]), axis=1) & np.all(
+                np.isfinite(out["gyro"]), axis=1
+            )
+            return t0[ok], {k: np.asarray(v)[ok] for k, v in out.items()}
     raise TopicError(f"{stream}: inputs carry different fields ({[sorted(k) for k in keys]})")
 
 
@@ -185,12 +226,13 @@ def read_recording(
     topics_seen: dict[str, str] = {}
     for lg in logs:
         topics_seen.update(lg.topics_seen)
-    for s, topic in mapping.topics.items():
-        if topics_seen and topic not in topics_seen:
-            raise TopicError(
-                f"--topic {s}={topic}: no such topic in {', '.join(map(str, paths))}; "
-                f"topics are: {', '.join(sorted(topics_seen)) or 'none'}"
-            )
+    for s, want in mapping.topics.items():
+        for topic in [want] if isinstance(want, str) else want:
+            if topics_seen and topic not in topics_seen:
+                raise TopicError(
+                    f"--topic {s}={topic}: no such topic in {', '.join(map(str, paths))}; "
+                    f"topics are: {', '.join(sorted(topics_seen)) or 'none'}"
+                )
     metadata: dict[str, dict[str, str]] = {}
     for lg in logs:
         metadata.update(lg.metadata)
@@ -201,12 +243,15 @@ def read_recording(
             if r.stream in mapping.skip:  # switched off, whichever reader produced it
                 continue
             _unit_scale(r, mapping.units)
+            _axes(r, mapping.axes)
             by_stream.setdefault(r.stream, []).append(r)
     if not by_stream:
+        listed = ", ".join(f"{k} [{v}]" for k, v in sorted(topics_seen.items())) or "none"
         raise TopicError(
             f"{', '.join(map(str, paths))}: no IMU, magnetometer, GNSS, wheel or "
-            f"odometry topic found (topics: {', '.join(sorted(topics_seen)) or 'none'})"
-            "; name them with --topic STREAM=TOPIC"
+            f"odometry topic of a type navtool knows (topics: {listed}); name them with "
+            "--topic STREAM=TOPIC, and for vendor types map their fields ([fields.STREAM] in "
+            "a --mapping file, definitions with --msg-dir)"
         )
     t0 = min(int(np.min(r.t_ns)) for rs in by_stream.values() for r in rs if len(r.t_ns))
 
