@@ -706,6 +706,17 @@ def test_consumer_profile_drive_with_default_settings():
     step = np.linalg.norm(np.diff(sol.pos_n_m, axis=0), axis=1)
     v = np.linalg.norm(sol.vel_n_mps, axis=1)
     assert np.max(np.abs(step - 0.5 * (v[1:] + v[:-1]) * np.diff(sol.t_ns) * 1e-9)) < 0.2
+    # the covariance is honest: the receiver's slow error (fixes white, as configured) is in
+    # the reported σ, so the 2-D NEES is in its χ² 95 % band at most epochs (measured 86 %;
+    # the rest below it: this receiver reports 2 m for an error of 1.5 m) and never above
+    from scipy.stats import chi2
+
+    e = _truth_err(rec, sol)[:, :2]
+    C = np.asarray(sol.pos_cov_m2)[:, :2, :2]
+    nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(C), e)
+    assert np.mean((nees >= chi2.ppf(0.025, 2)) & (nees <= chi2.ppf(0.975, 2))) >= 0.8
+    assert np.mean(nees > chi2.ppf(0.975, 2)) < 0.05
+    assert res.init["gnss_slow_error_sigma_m"][0] > 1.0  # measured: most of the 2 m reported
     # the latency is found (0.15 s; sign: the fixes lag), the CAN speed's 1 % too
     assert abs(-res.init["gnss_time_offset_s"] - 0.15) < 0.05, res.init
     assert abs(res.states["odo_scale"][-1] - 0.99) < 0.005

@@ -265,6 +265,9 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
+    slow = _unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
+    if slow is not None:
+        sols = {k: _with_slow_error(v, slow) for k, v in sols.items()}
     point = _output_point(cfg.vehicle.output_point_m, xs[-1])
     sols = {k: at_point(v, point) for k, v in sols.items()}
     g = rec.gnss
@@ -321,6 +324,7 @@ def fuse(
         "yaw_deg": info.yaw_deg,
         "moving_start": info.moving_start,
         "output_point_m": point.tolist(),
+        "gnss_slow_error_sigma_m": None if slow is None else list(slow),
         "output_point": (
             cfg.vehicle.output_point_m if isinstance(cfg.vehicle.output_point_m, str) else "x,y,z"
         ),
@@ -445,6 +449,32 @@ def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
         f"unknown, so the fused solution starts at the first fix ({t_fix:.1f} s into the log)"
     )
     return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
+
+
+def _unmodelled_gnss_error(inp, cfg: FuseConfig, xs, run) -> tuple[float, float] | None:
+    """σ (horizontal, vertical, m) of the receiver's slow error when it is not modelled as
+    states (``gnss_error_sigma_*_m = 0``): fixes taken as white let the smoother average
+    their error away, and its covariance then claims centimetres where the receiver's
+    multipath and atmosphere leave metres. Measured as in ``navtool.nav.gnss_error``
+    (consecutive fixes' white scatter against the reported σ)."""
+    from navtool.nav.ekf import gm_sigmas
+    from navtool.nav.gnss_error import split_gnss_error
+
+    if not inp.has_gnss or any(gm_sigmas(cfg.noise)):
+        return None
+    sp = split_gnss_error(inp, xs, run.omega_b, cfg.noise.gnss_sigma_floor_m)
+    if sp is None or sp.gm_h_m <= 0.0:
+        return None
+    return float(sp.gm_h_m), float(sp.gm_v_m)
+
+
+def _with_slow_error(traj: Trajectory, slow: tuple[float, float]) -> Trajectory:
+    """Position covariance + the receiver's slow error (a "consider" term: it is in every
+    fix the solution rests on, so it is in the solution; Groves 2013 §14.3.3)."""
+    if traj.pos_cov_m2 is None:
+        return traj
+    add = np.diag([slow[0] ** 2, slow[0] ** 2, slow[1] ** 2])
+    return replace(traj, pos_cov_m2=np.asarray(traj.pos_cov_m2) + add)
 
 
 def _output_point(v, x_end: np.ndarray) -> np.ndarray:
