@@ -841,3 +841,26 @@ def test_output_point_moves_every_solution_to_that_point(cli, tmp_path):
     m0 = json.loads((tmp_path / "rep0" / "metrics.json").read_text())
     rms, rms0 = m["fused"]["horizontal"]["rms_m"], m0["fused"]["horizontal"]["rms_m"]
     assert abs(rms - rms0) < 0.05 * rms0, (rms, rms0)
+
+
+def test_gnss_error_states_when_asked():
+    # [noise] gnss_error_sigma_h_m = "auto": the slow part of the receiver's error becomes
+    # Gauss–Markov states (the white part measured from consecutive fixes)
+    from dataclasses import replace as dc_replace
+
+    rec = _consumer(2, 300, 1)
+    c = CONSUMER_CFG
+    cfg = dc_replace(
+        c, noise=dc_replace(c.noise, gnss_error_sigma_h_m="auto", gnss_error_sigma_v_m="auto")
+    )
+    res = fuse(rec, cfg)
+    w = [x for x in res.warnings if x.startswith("GNSS: consecutive fixes scatter")]
+    assert len(w) == 1
+    gm = res.states["gnss_error_m"]
+    sd = res.states["sigma_gnss_error_m"]
+    assert np.all(sd[:, 0] < 2.5) and np.abs(gm[:, :2]).max() < 4 * sd[:, :2].max()
+    white = fuse(rec, CONSUMER_CFG)
+    assert "gnss_error_m" not in white.states  # off by default: the filter carries 27 states
+    e_gm = np.hypot(*_truth_err(rec, res.solutions["smoothed"])[:, :2].T)
+    e_w = np.hypot(*_truth_err(rec, white.solutions["smoothed"])[:, :2].T)
+    assert np.sqrt(np.mean(e_gm**2)) < 1.5 * np.sqrt(np.mean(e_w**2))

@@ -113,7 +113,7 @@ class State:
             a[32:35],
             a[35:38],
             float(a[38]),
-            a[39:42],
+            a[39:42] if len(a) > kernels.NS0 else np.zeros(3),
         )
 
 
@@ -191,7 +191,11 @@ class Ekf:
         on = inp.has_gnss and tau > 0 and max(sh, sv) > 0
         self.gm_tau = float(tau) if on else 0.0
         self.gm_sigma = np.array([sh, sh, sv], float) if on else np.zeros(3)
-        self.q1, self.q2, self.q3 = self._q_templates()
+        # the filter's size: the GNSS error states only when they are modelled
+        self.nx = NX if self.gm_tau > 0 else kernels.NX0
+        self.ns = kernels.NS if self.gm_tau > 0 else kernels.NS0
+        n_ = self.nx
+        self.q1, self.q2, self.q3 = (q[:n_, :n_].copy() for q in self._q_templates())
 
     def _q_templates(self):
         """Q(T) = Q1·T + Q2·T² + Q3·T³ (white accel/gyro noise, bias random walks)."""
@@ -219,7 +223,12 @@ class Ekf:
     def free_run(self, x0: State) -> np.ndarray:
         """Unaided strapdown from x0: packed states at every epoch (biases held at x0's)."""
         return kernels.free_run(
-            x0.pack(), *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om
+            x0.pack()[: self.ns],
+            *self._pre_args(self.pre),
+            self.ba_lin,
+            self.bg_lin,
+            self.gp,
+            self.Om,
         )
 
     def run(
@@ -248,8 +257,8 @@ class Ekf:
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
         flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor], np.int64)
         out = kernels.forward(
-            x0.pack(),
-            P0,
+            x0.pack()[: self.ns],
+            np.ascontiguousarray(P0[: self.nx, : self.nx]),
             static,
             *self._pre_args(self.pre),
             self.pre.gyro_mean,

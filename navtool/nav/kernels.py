@@ -30,10 +30,13 @@ except ImportError:  # pragma: no cover
         return lambda f: f
 
 
-NX = 30
-NS = 42  # packed state length
+NX = 30  # error states with the GNSS error states; without them (their default) 27
+NS = 42  # packed state length (39 without the GNSS error states)
+NX0, NS0 = 27, 39
 TAU = 26  # error-state index of the GNSS time offset (packed: 38)
 GM = 27  # error-state index of the GNSS receiver's correlated position error (packed: 39:42)
+# the kernels take their sizes from the arrays they are given: a filter without the GNSS error
+# states runs on 27 × 27 covariances (20 % less work than carrying three idle states)
 # measurement kinds, in FilterRun order
 # KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
 GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
@@ -117,19 +120,21 @@ def inject(x, dx):
     x[23:32] = Rvb.ravel()
     x[32:38] += dx[20:26]
     x[38] += dx[26]
-    x[39:42] += dx[27:30]
+    if dx.shape[0] > NX0:
+        x[39:42] += dx[27:30]
 
 
 @njit(cache=True)
 def boxminus(a, b):
-    d = np.zeros(NX)
+    d = np.zeros(NX if a.shape[0] > NS0 else NX0)
     d[0:6] = a[0:6] - b[0:6]
     d[6:9] = log3(a[6:15].reshape(3, 3) @ b[6:15].reshape(3, 3).T)
     d[9:17] = a[15:23] - b[15:23]
     d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
     d[20:26] = a[32:38] - b[32:38]
     d[26] = a[38] - b[38]
-    d[27:30] = a[39:42] - b[39:42]
+    if a.shape[0] > NS0:
+        d[27:30] = a[39:42] - b[39:42]
     return d
 
 
@@ -144,7 +149,9 @@ def gravity(p, gp):
 
 @njit(cache=True)
 def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
-    """Advance the packed state over interval j in place; returns F (20×20)."""
+    """Advance the packed state over interval j in place; returns F's first 15 rows and
+    columns (position, velocity, attitude, biases: the rest of F is the identity, apart from
+    the Gauss–Markov decay applied by the caller)."""
     ba = x[15:18]
     bg = x[18:21]
     dba = ba - lin_a[j]
@@ -163,7 +170,7 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, 
     x[3:6] = v + Rdv + acc * Tj
     Rj = exp3(-Om * Tj) @ Ri @ dR
     x[6:15] = Rj.ravel()
-    F = np.eye(NX)
+    F = np.eye(15)
     for i in range(3):
         F[i, 3 + i] = Tj
     F[0:3, 6:9] = -skew(Rdp)
@@ -272,7 +279,7 @@ def decay(P, phi):
     F = (I + D)(I + A), D = diag(φ − 1) on those states (A has no rows there), this turns
     (I + A) P (I + A)ᵀ into F P Fᵀ."""
     for i in range(GM, GM + 3):
-        for c in range(NX):
+        for c in range(P.shape[0]):
             P[i, c] *= phi
             P[c, i] *= phi
 
@@ -328,13 +335,14 @@ def forward(
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
         refused fixes); gm_tau: correlation time of the GNSS error states, s (0: none)."""
     m = len(T)
-    x_pred = np.zeros((m + 1, NS))
-    x_post = np.zeros((m + 1, NS))
-    P_post = np.zeros((m + 1, NX, NX))
+    nx, ns = P0.shape[0], x0.shape[0]
+    x_pred = np.zeros((m + 1, ns))
+    x_post = np.zeros((m + 1, ns))
+    P_post = np.zeros((m + 1, nx, nx))
     As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
     # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
     # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept
-    Qadd = np.zeros((m + 1, NX))
+    Qadd = np.zeros((m + 1, nx))
     omega = np.zeros((m + 1, 3))
     nis = np.full((m + 1, NK, 2), np.nan)
     counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
@@ -373,7 +381,7 @@ def forward(
                 Qadd[j, i] = gcov[j, i, i] + 25.0
                 Qadd[j, 3 + i] = 4.0
             Qadd[j, 8] = math.radians(30.0) ** 2
-            for i in range(NX):
+            for i in range(nx):
                 P[i, i] += Qadd[j, i]
         x_pred[j] = x
         b = bounds[j]
@@ -382,7 +390,7 @@ def forward(
         om_b = 0.5 * (gyro[b] + gyro[max(b - 1, 0)]) - bg - R.T @ Om
         omega[j] = om_b
         if static[j - 1]:  # standstill: rear axle at rest, no rotation
-            H = np.zeros((6, NX))
+            H = np.zeros((6, nx))
             for i in range(3):
                 H[i, 3 + i] = 1.0
                 H[3 + i, 12 + i] = -1.0
@@ -405,11 +413,13 @@ def forward(
             RL = R @ Lb
             v_ant = x[3:6] + R @ cross(om_b, Lb)
             dt_g = gdt[j] + x[38]
-            h = x[0:3] + RL + v_ant * dt_g + x[39:42]
-            H = np.zeros((3, NX))
+            h = x[0:3] + RL + v_ant * dt_g
+            H = np.zeros((3, nx))
             for i in range(3):
                 H[i, i] = 1.0
-                H[i, GM + i] = 1.0
+                if nx > NX0:
+                    h[i] += x[39 + i]
+                    H[i, GM + i] = 1.0
                 H[i, 3 + i] = dt_g
                 H[i, TAU] = v_ant[i]
             H[:, 6:9] = -skew(RL)
@@ -431,7 +441,7 @@ def forward(
             L_ant = x[35:38] - x[32:35]
             Lb = Rvb.T @ L_ant
             wL = R @ cross(om_b, Lb)
-            H = np.zeros((3, NX))
+            H = np.zeros((3, nx))
             for i in range(3):
                 H[i, 3 + i] = 1.0
             H[:, 6:9] = -skew(wL)
@@ -454,7 +464,7 @@ def forward(
                 Rbn = R.T
                 v_rear = x[3:6] + R @ cross(om_b, lb)
                 vv = Rvb @ (Rbn @ v_rear)
-                H3 = np.zeros((3, NX))
+                H3 = np.zeros((3, nx))
                 A = Rvb @ Rbn
                 H3[:, 3:6] = A
                 H3[:, 6:9] = A @ skew(v_rear)
@@ -480,7 +490,7 @@ def forward(
                 Rvb = x[23:32].reshape(3, 3).copy()
                 k = x[21]
                 w_v = Rvb @ om_b
-                H = np.zeros((1, NX))
+                H = np.zeros((1, nx))
                 H[0, 12:15] = -Rvb[2]
                 H[0, 17:20] = -skew(w_v)[2]
                 if steer_ok:
@@ -513,7 +523,7 @@ def forward(
             else:
                 mag_incl = incl if math.isnan(mag_incl) else 0.99 * mag_incl + 0.01 * incl
                 alpha = math.atan2(mn[0], mn[1])
-                H = np.zeros((1, NX))
+                H = np.zeros((1, nx))
                 H[0, 8] = -1.0
                 r = np.array([wrap(decl - alpha)])
                 P, _ = update(
@@ -521,7 +531,7 @@ def forward(
                 )
         elif orient == 1 and not math.isnan(imu_yaw[j]):
             yaw = math.atan2(x[9], x[6])  # R[1,0], R[0,0]
-            H = np.zeros((1, NX))
+            H = np.zeros((1, nx))
             H[0, 8] = 1.0
             r = np.array([wrap(imu_yaw[j] - yaw)])
             P, _ = update(
@@ -531,7 +541,7 @@ def forward(
             # R_meas = exp(δθ) R̂ (left perturbation, as ``inject``): r = log(R_meas R̂ᵀ)
             R = x[6:15].reshape(3, 3).copy()
             r = log3(imu_R[j].reshape(3, 3) @ R.T)
-            H = np.zeros((3, NX))
+            H = np.zeros((3, nx))
             Rm = np.zeros((3, 3))
             for i in range(3):
                 H[i, 6 + i] = 1.0
@@ -546,7 +556,7 @@ def forward(
 def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
     """Unaided strapdown from x0 over every interval: packed states (M+1, 38)."""
     m = len(T)
-    out = np.zeros((m + 1, NS))
+    out = np.zeros((m + 1, x0.shape[0]))
     x = x0.copy()
     out[0] = x
     for j in range(m):
@@ -579,7 +589,8 @@ def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
     m = len(A)
     xs = x_post.copy()
     Ps = P_post  # overwritten in place: P⁺_j is last needed at step j
-    Li = np.empty((NX, NX))
+    nx = P_post.shape[1]
+    Li = np.empty((nx, nx))
     for j in range(m - 1, -1, -1):
         Pp = P_post[j]
         Tj = T[j]
@@ -591,7 +602,7 @@ def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
             decay(S, phi)
             FP[GM : GM + 3, :] *= phi
         S += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
-        for i in range(NX):
+        for i in range(nx):
             S[i, i] += Qadd[j + 1, i]
         _tri_inv(np.linalg.cholesky(S), Li)
         Ct = Li.T @ (Li @ FP)

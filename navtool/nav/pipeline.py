@@ -294,10 +294,11 @@ def fuse(
         "sigma_gnss_lever_m": np.sqrt(np.diagonal(Ps[:, LA, LA], axis1=1, axis2=2)),
         "gnss_time_offset_s": offset + xs[:, 38],
         "sigma_gnss_time_offset_s": np.sqrt(Ps[:, TAU, TAU]),
-        "gnss_error_m": xs[:, 39:42],
-        "sigma_gnss_error_m": np.sqrt(np.diagonal(Ps[:, GM, GM], axis1=1, axis2=2)),
         **levers,
     }
+    if xs.shape[1] > 39:  # the GNSS error states were modelled
+        states["gnss_error_m"] = xs[:, 39:42]
+        states["sigma_gnss_error_m"] = np.sqrt(np.diagonal(Ps[:, GM, GM], axis1=1, axis2=2))
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
     if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:  # even the loose model failed
