@@ -44,11 +44,19 @@ def _save_section(output: Path, name: str, sec: dict, rec, inputs, warns, plots,
     )
     cal = Calibration.load(output).merged(new) if output.exists() else new
     cal.save(output)
-    skip = ("allan", "windows", "residual_per", "residual_before", "turns")
+    skip = ("allan", "windows", "residual_per", "residual_before", "turns", "poses", "stretches")
     for k, v in sec.items():
         if any(s in k for s in skip):
             continue
         echo(f"  {k:<28} {json.dumps(v, default=float)[:110]}")
+    for p in sec.get("poses", []):
+        echo(
+            f"  pose {p['up']:>2} up  at {p['start_s']:7.2f} s for {p['length_s']:5.2f} s, "
+            f"accel noise {p['accel_std_mps2']:.4f} m/s²"
+        )
+    for p in sec.get("stretches", []):
+        w = p["window_s"]
+        echo(f"  rest {w[0]:8.1f}–{w[1]:8.1f} s ({p['length_s']:6.1f} s): {p['use']}")
     if plots:
         from navtool.report.plots import calibration_plots
 

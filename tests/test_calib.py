@@ -75,7 +75,7 @@ def test_mag_planar_real_car_circles():
     rec = read_recording(NEU, Mapping.load("neu_vn100"))
     _, sec, warns = calibrate_mag(rec)
     assert sec["mode"] == "2d" and sec["hard_iron_T"][2] is None
-    assert sec["norm_spread_after_pct"] < sec["norm_spread_before_pct"]
+    assert sec["norm_spread_after_pct"] < sec["norm_spread_centred_pct"]
     assert any("planar" in w for w in warns)
 
 
@@ -235,3 +235,68 @@ def test_calibrate_takes_drop_invalid_like_every_command(cli, tmp_path):
     r = cli("calibrate", "mag", p, "-m", m, "-o", tmp_path / "c.json", "--drop-invalid")
     assert r.code == 0, r.err
     assert "mag" in json.loads((tmp_path / "c.json").read_text())
+
+
+@pytest.mark.parametrize(("factor", "says"), [(3.6, "km/h"), (1.35, "outside the plausible")])
+def test_odometer_in_a_wrong_unit_is_refused_with_the_fix(cli, tmp_path, factor, says):
+    # a CAN speed decoded without its km/h factor, and a wheel radius 35 % off: refused, not
+    # "calibrated" into a scale no tyre has
+    rec = simulate("drive", seed=12, duration_s=200, n_outages=0)
+    rec = replace(rec, wheel=replace(rec.wheel, speed_mps=rec.wheel.speed_mps * factor))
+    p = write_recording(rec, tmp_path / "d.mcap")
+    r = cli("calibrate", "odometer", p, "-o", tmp_path / "c.json")
+    assert r.code == 2 and says in r.err and len(r.err.strip().splitlines()) == 1
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_normalized_magnetometer_is_refused(cli, tmp_path):
+    # an AHRS driver publishing |B| ≡ 100 µT: the direction only, no hard/soft iron to find
+    rec = simulate("mag-sphere", seed=4)
+    f = np.array(rec.mag.field_b_T)
+    f = 100e-6 * f / np.linalg.norm(f, axis=1, keepdims=True)
+    p = write_recording(replace(rec, mag=replace(rec.mag, field_b_T=f)), tmp_path / "n.mcap")
+    r = cli("calibrate", "mag", p, "-o", tmp_path / "c.json")
+    assert r.code == 2 and "normalized" in r.err and "100.000 µT" in r.err
+    assert len(r.err.strip().splitlines()) == 1 and not (tmp_path / "c.json").exists()
+
+
+def test_a_fit_that_does_not_improve_the_data_is_refused():
+    # a field that is disturbance, not iron: the spread of its norm is not the ellipsoid's,
+    # and a fit on one half of the session does not lower it on the other half
+    from navtool.calib.mag import check_improves, fit_mag
+
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(3000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    raw = u * (45e-6 * (1 + 0.2 * rng.standard_normal((3000, 1))))
+    with pytest.raises(CalibrationError, match="does not improve"):
+        check_improves(raw, fit_mag)
+    # a real hard/soft iron on the same directions is fitted, with its held-out figures
+    good = (u * 45e-6) @ np.diag([1.1, 0.95, 1.0]).T + [5e-6, -3e-6, 2e-6]
+    sec = check_improves(good + rng.normal(0, 0.2e-6, good.shape), fit_mag)
+    assert sec["heldout_spread_after_pct"] < 0.2 * sec["heldout_spread_before_pct"]
+
+
+def test_six_face_session_starting_and_ending_in_a_pose_lists_every_pose(cli, tmp_path):
+    # the simulator's tumble starts with its first hold at sample 0 and ends in its last one
+    rec = simulate("tumble", seed=6, profile="raw")
+    _, sec, _ = calibrate_accel(rec, G0_STANDARD)
+    poses = sec["poses"]
+    assert poses[0]["start_s"] == 0.0 and len(poses) == 18  # 6 faces + 12 random poses
+    assert {p["up"] for p in poses[:6]} == {"+x", "-x", "+y", "-y", "+z", "-z"}
+    tr = sim_truth(rec)
+    np.testing.assert_allclose(sec["offset_mps2"], tr["accel_offset_mps2"], atol=0.02)
+    p = write_recording(rec, tmp_path / "t.mcap")
+    r = cli("calibrate", "accel", p, "-o", tmp_path / "c.json")
+    assert r.code == 0 and r.out.count("  pose ") == 18 and "up  at    0.00 s" in r.out
+
+
+def test_noise_says_which_stretch_it_used(cli, tmp_path):
+    rec = simulate("static", seed=2, duration_s=120)
+    _, sec, _ = calibrate_noise(rec)
+    assert sec["stretches"] and sec["stretches"][0]["use"].startswith("used")
+    a = sec["gyro_allan"]
+    assert len(a["adev_sigma"]) == len(a["adev"])
+    # the confidence widens with τ (fewer independent clusters)
+    rel = np.asarray(a["adev_sigma"])[:, 0] / np.asarray(a["adev"])[:, 0]
+    assert rel[0] < 0.05 and rel[-1] > rel[0]

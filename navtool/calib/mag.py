@@ -73,11 +73,69 @@ def _norm_spread(v: np.ndarray) -> float:
     return float(np.std(n) / np.mean(n) * 100)
 
 
+def _spread_of(sec: dict, raw: np.ndarray) -> tuple[float, float]:
+    """Norm spread (%) of ``raw`` before and after the fit ``sec`` (in the plane for 2-D)."""
+    soft = np.asarray(sec["soft_iron"], float)
+    hard = np.array([0.0 if v is None else v for v in sec["hard_iron_T"]], float)
+    if sec["mode"] == "2d":
+        xy = raw[:, :2]
+        return _norm_spread(xy), _norm_spread((xy - hard[:2]) @ soft[:2, :2].T)
+    return _norm_spread(raw), _norm_spread((raw - hard) @ soft.T)
+
+
+def check_improves(raw: np.ndarray, fit, gyro=None, blocks: int = 10) -> dict:
+    """Cross-validation: fit on half of the session (alternate blocks in time), test on the
+    other half; and the full fit on all of it. A fit that does not lower the norm spread on
+    both is refused (a disturbed session, a normalized or already calibrated sensor)."""
+    full = fit(raw, gyro)
+    if full.get("fit") == "rejected":
+        return full
+    before, after = _spread_of(full, raw)
+    idx = np.array_split(np.arange(len(raw)), blocks)
+    train = np.concatenate(idx[0::2])
+    test = np.concatenate(idx[1::2])
+    cv = {}
+    try:
+        half = fit(raw[train], gyro)
+        if half.get("fit") != "rejected" and half["mode"] == full["mode"]:
+            b, a = _spread_of(half, raw[test])
+            cv = {"heldout_spread_before_pct": b, "heldout_spread_after_pct": a}
+    except CalibrationError:
+        pass  # half the data is not enough for this fit: judged on the full fit only
+    full.update(cv)
+    worse = after >= before or (
+        cv and cv["heldout_spread_after_pct"] >= cv["heldout_spread_before_pct"]
+    )
+    if worse:
+        held = (
+            f", held-out half {cv['heldout_spread_before_pct']:.2f} % → "
+            f"{cv['heldout_spread_after_pct']:.2f} %"
+            if cv
+            else ""
+        )
+        raise CalibrationError(
+            f"magnetometer {full['mode']} fit does not improve the data (norm spread "
+            f"{before:.2f} % → {after:.2f} % on the session{held}): disturbed field, too "
+            "little rotation, or a sensor already calibrated; record circles (2-D) or turn "
+            "the sensor through all orientations away from iron"
+        )
+    return full
+
+
 def fit_mag(raw: np.ndarray, gyro: np.ndarray | None = None, planar_ratio: float = 0.2) -> dict:
     """Fit hard/soft iron from (N, 3) raw samples in tesla. ``gyro`` (M, 3) rad/s, when
     given, tells yaw-only motion (≥ 90 % of the rotation energy about one axis)."""
     if len(raw) < 30:
         raise CalibrationError(f"magnetometer calibration: {len(raw)} samples, need ≥ 30")
+    norm = np.linalg.norm(raw, axis=1)
+    u = raw / np.maximum(norm[:, None], 1e-30)
+    if np.std(norm) < 1e-4 * np.mean(norm) and 1 - np.linalg.norm(u.mean(axis=0)) > 0.05:
+        raise CalibrationError(
+            f"magnetometer: the field norm is constant ({np.mean(norm) * 1e6:.3f} µT ± "
+            f"{100 * np.std(norm) / np.mean(norm):.4f} %) while the sensor turns: the driver "
+            "publishes a normalized direction, not the raw field, and hard/soft iron cannot "
+            "be estimated from it; calibrate the raw magnetometer topic"
+        )
     ratio, normal = planarity(raw)
     yaw_only = False
     if gyro is not None and len(gyro) > 10:
@@ -150,7 +208,7 @@ def _fit_3d(raw: np.ndarray) -> dict:
         "field_T": field_T,
         "outliers": int((~keep).sum()),
         "samples": len(raw),
-        "norm_spread_before_pct": _norm_spread(raw - raw.mean(axis=0)),
+        "norm_spread_centred_pct": _norm_spread(raw - raw.mean(axis=0)),
         "norm_spread_raw_pct": _norm_spread(raw),
         "norm_spread_after_pct": _norm_spread(calT[keep]),
         "condition": float(np.linalg.cond(J)),
@@ -193,7 +251,7 @@ def _fit_2d(raw: np.ndarray, normal: np.ndarray, ratio: float) -> dict:
         "outliers": int((~keep).sum()),
         "samples": len(raw),
         "planarity": ratio,
-        "norm_spread_before_pct": _norm_spread(xy - xy.mean(axis=0)),
+        "norm_spread_centred_pct": _norm_spread(xy - xy.mean(axis=0)),
         "norm_spread_raw_pct": _norm_spread(xy),
         "norm_spread_after_pct": _norm_spread(cal[keep]),
         "note": "planar (yaw-only) motion: x/y offset and 2×2 soft iron fitted in the plane; "

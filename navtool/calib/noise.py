@@ -68,7 +68,15 @@ def noise_model(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> tuple[d
         out[f"{name}_{key_w}_{unit}_rthz"] = wn
         out[f"{name}_bias_instability_{unit}"] = bi
         out[f"{name}_rrw_{unit}_rts"] = rrw
-        out[f"{name}_allan"] = {"tau_s": tau.tolist(), "adev": ad.tolist(), "fits": fits}
+        # 1-σ confidence of each point: δσ/σ = 1/√(2 (N/m − 1)) for N samples and m per
+        # cluster (IEEE Std 952-1997 Annex C; El-Sheimy, Hou & Niu 2008, eq. 5)
+        rel = 1.0 / np.sqrt(2.0 * np.maximum(len(x) / (tau * rate) - 1.0, 1.0))
+        out[f"{name}_allan"] = {
+            "tau_s": tau.tolist(),
+            "adev": ad.tolist(),
+            "adev_sigma": (ad * rel[:, None]).tolist(),
+            "fits": fits,
+        }
         if any(np.isnan(rrw)):
             warn.append(f"noise: {name} rate random walk not estimable from {dur:.0f} s")
     return out, warn

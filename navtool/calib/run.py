@@ -7,7 +7,7 @@ import numpy as np
 
 from navtool.calib import accel as acc_fit
 from navtool.calib import gyro as gyro_fit
-from navtool.calib.mag import fit_mag
+from navtool.calib.mag import check_improves, fit_mag
 from navtool.calib.noise import noise_model
 from navtool.calib.static import find_static, require_static, saturated_mask
 from navtool.errors import CalibrationError, TopicError
@@ -54,8 +54,29 @@ def calibrate_accel(rec: Recording, gravity: float, noise_sigma: float = 0.04):
     sec["static_detector"] = st.describe()
     sec["saturated_excluded"] = st.saturated
     sec["windows_s"] = _windows(t, st.segments)
+    sec["poses"] = _poses(t, a, st.segments)
     warns = [f"accel: {st.saturated} saturated samples excluded"] if st.saturated else []
     return "accel", sec, warns
+
+
+def _poses(t: np.ndarray, a: np.ndarray, segs) -> list[dict]:
+    """Each hold found: start, length, which axis is up (gravity's direction in the sensor
+    frame, the axis nearest to it) and the accelerometer noise during it."""
+    out = []
+    for s, e in segs:
+        m = a[s:e].mean(axis=0)
+        k = int(np.argmax(np.abs(m)))
+        u = m / np.linalg.norm(m)
+        out.append(
+            {
+                "start_s": float(t[s] - t[0]),
+                "length_s": float(t[e - 1] - t[s]),
+                "up": ("+" if m[k] > 0 else "-") + "xyz"[k],
+                "gravity_dir": [round(float(v), 4) for v in u],
+                "accel_std_mps2": float(np.linalg.norm(a[s:e].std(axis=0))),
+            }
+        )
+    return out
 
 
 def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: dict | None):
@@ -114,7 +135,7 @@ def calibrate_mag(rec: Recording):
     raw = np.array(rec.mag.field_b_T)
     sat = saturated_mask(raw)
     gyro = np.array(rec.imu.gyro_b_rps) if rec.imu is not None else None
-    sec = fit_mag(raw[~sat], gyro)
+    sec = check_improves(raw[~sat], fit_mag, gyro)
     sec["saturated_excluded"] = int(sat.sum())
     warns = []
     if sec["mode"] == "2d":
@@ -146,4 +167,25 @@ def calibrate_noise(rec: Recording):
     s, e = max(segs, key=lambda x: x[1] - x[0])
     sec, warns = noise_model(t[s:e], a[s:e], g[s:e])
     sec["window_s"] = _windows(t, [(s, e)])[0]
+    # what was used and why the rest was not: Allan analysis needs one uninterrupted stretch
+    stretches = []
+    for s0, e0 in st.segments:
+        w = _windows(t, [(s0, e0)])[0]
+        if (s0, e0) == (s, e):
+            why = "used: the longest uninterrupted rest"
+        elif (s0, e0) not in segs:
+            why = "not used: the wheels turn"
+        else:
+            why = "not used: shorter than the longest (Allan needs one uninterrupted stretch)"
+        stretches.append({"window_s": w, "length_s": float(w[1] - w[0]), "use": why})
+    sec["stretches"] = stretches
+    total = float(t[-1] - t[0])
+    used = float(t[e - 1] - t[s])
+    if used < 0.8 * total:
+        warns.append(
+            f"noise: used {used:.0f} of {total:.0f} s (the longest rest, {sec['window_s'][0]:.0f}–"
+            f"{sec['window_s'][1]:.0f} s); {len(stretches) - 1} other quiet stretches and the "
+            f"moving parts were left out (see 'stretches' in the JSON; the static detector: "
+            f"{st.describe()})"
+        )
     return "noise", sec, warns

@@ -16,6 +16,9 @@ from navtool.nav.mounting import mounting
 __all__ = ["mounting", "odometer"]
 
 
+ODO_SCALE_BOUNDS = (0.8, 1.25)  # tyre wear, pressure and load move a scale by a few %
+
+
 def odometer(rec: Recording, cfg) -> dict:
     from navtool.nav.pipeline import fuse
 
@@ -23,8 +26,15 @@ def odometer(rec: Recording, cfg) -> dict:
         raise CalibrationError("odometer calibration needs wheel speed (and steering) data")
     if rec.gnss is None or not rec.gnss.has_fix.any():
         raise CalibrationError("odometer calibration needs GNSS fixes to compare against")
-    res = fuse(rec, cfg)
+    res = fuse(rec, cfg)  # stops with the unit fix when the speed is off by 2–4× (km/h, mph)
     st = res.states
+    k = float(st["odo_scale"][-1])
+    if not ODO_SCALE_BOUNDS[0] <= k <= ODO_SCALE_BOUNDS[1]:
+        raise CalibrationError(
+            f"odometer: scale {k:.3f} is outside the plausible {ODO_SCALE_BOUNDS[0]}–"
+            f"{ODO_SCALE_BOUNDS[1]} (a tyre is never that far off): the wheel speed's unit, "
+            "wheel radius or encoder scale is wrong; fix the mapping ([units] speed) first"
+        )
     out = {
         "scale": float(st["odo_scale"][-1]),
         "sigma_scale": float(st["sigma_odo_scale"][-1]),

@@ -223,24 +223,42 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
 
 
 def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
-    """Wheel speed against the speed between consecutive GNSS fixes: a ratio the odometer
-    scale state cannot absorb (outside 0.7–1.4: km/h is 3.6, mph 2.24, a wheel radius or
-    encoder count off) stops the fusion with the fix, instead of every wheel update being
-    refused."""
+    """Wheel speed against the GNSS track: a ratio the odometer scale state cannot absorb
+    (outside 0.7–1.4: km/h is 3.6, mph 2.24, a wheel radius or encoder count off) stops the
+    fusion with the fix, instead of every wheel update being refused.
+
+    Distance, not speed: over chords between fixes ≥ 5 s apart and ≥ 4 σ long (so a slow
+    robot's metre-level fix noise does not pass for motion), the wheel distance over the GNSS
+    chord; a chord is shorter than a curved path, so turns push the ratio up a little."""
     if not (inp.has_wheel and inp.has_gnss):
         return
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
-    a, b = j[:-1], j[1:]
-    dt = inp.t_ep[b] - inp.t_ep[a]
-    v_g = np.hypot(*(inp.gnss_z[b] - inp.gnss_z[a])[:, :2].T) / np.maximum(dt, 1e-9)
-    c = np.r_[0.0, np.cumsum(np.nan_to_num(np.abs(inp.speed)))]
-    n = np.r_[0, np.cumsum(np.isfinite(inp.speed))]
-    cnt = n[b + 1] - n[a]
-    v_w = (c[b + 1] - c[a]) / np.maximum(cnt, 1)
-    ok = (v_g > 3.0) & (dt <= 2.0) & (cnt > 0)
-    if ok.sum() < 10:
+    if len(j) < 10:
         return
-    ratio = float(np.median(v_w[ok] / v_g[ok]))
+    t = inp.t_ep[j]
+    b = np.searchsorted(t, t + 5.0)
+    ok = b < len(j)
+    a, b = j[ok], j[b[ok]]
+    d_g = np.hypot(*(inp.gnss_z[b] - inp.gnss_z[a])[:, :2].T)
+    sig = np.sqrt(0.5 * (inp.gnss_cov[a, 0, 0] + inp.gnss_cov[a, 1, 1]))
+    # the wheel speed on every epoch (a 2 Hz CAN speed is on one epoch in five), not across
+    # gaps of more than 2 s
+    have = np.isfinite(inp.speed)
+    if have.sum() < 2:
+        return
+    tw = inp.t_ep[have]
+    spd = np.interp(inp.t_ep, tw, np.abs(inp.speed[have]))
+    k = np.clip(np.searchsorted(tw, inp.t_ep), 1, len(tw) - 1)
+    spd[(tw[k] - tw[k - 1] > 2.0) | (inp.t_ep < tw[0]) | (inp.t_ep > tw[-1])] = 0.0
+    dt = np.r_[0.0, np.diff(inp.t_ep)]
+    c = np.cumsum(spd * dt)
+    d_w = c[b] - c[a]
+    n = np.r_[0, np.cumsum(have)]
+    good = (d_g > np.maximum(4 * sig, 2.0)) & (inp.t_ep[b] - inp.t_ep[a] <= 30.0)
+    good &= (n[b + 1] - n[a]) > 0
+    if good.sum() < 10:
+        return
+    ratio = float(np.median(d_w[good] / d_g[good]))
     if 0.7 <= ratio <= 1.4:
         return
     hint = (
@@ -251,6 +269,6 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
         else " (check the unit, wheel radius or encoder scale)"
     )
     raise DataError(
-        f"{topic}: wheel speed is {ratio:.2f}× the speed between GNSS fixes over "
-        f"{int(ok.sum())} intervals{hint}"
+        f"{topic}: wheel speed is {ratio:.2f}× the speed along the GNSS track over "
+        f"{int(good.sum())} stretches{hint}"
     )
