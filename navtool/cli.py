@@ -335,6 +335,11 @@ def report(
     baseline: Path = typer.Option(None, "--baseline", help="previous metrics JSON"),
     max_regression: float = typer.Option(10.0, "--max-regression", help="percent"),
     alignment: str = typer.Option("none", "--alignment", help="none | se3"),
+    reference_origin: str = typer.Option(
+        None,
+        "--reference-origin",
+        help="LAT,LON,ALT of an Odometry reference's map frame (deg, deg, m WGS-84)",
+    ),
     write_mcap: Path = typer.Option(None, "--write-mcap"),
 ) -> None:
     """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
@@ -349,7 +354,15 @@ def report(
         raise ConfigError(f"--alignment {alignment}: use none or se3")
     for e in fail_if or []:
         parse(e)  # a malformed expression fails before any work
-    log = read_fused(fused, reference)
+    ro = None
+    if reference_origin:
+        try:
+            ro = tuple(float(x) for x in reference_origin.split(","))
+        except ValueError:
+            ro = ()
+        if len(ro) != 3:
+            raise ConfigError(f"--reference-origin {reference_origin}: expected LAT,LON,ALT")
+    log = read_fused(fused, reference, ro, alignment)
     m = all_metrics(log, alignment)
     from navtool.io import read_recording
     from navtool.report.metrics import calibration_figures, sensor_health

@@ -180,3 +180,39 @@ def test_gnss_fallback_reference_excludes_outages(cli, fused, tmp_path):
     # axis, median radial 2 m·√(2 ln 2) = 2.35 m
     assert "moved to the antenna" in m["reference"]
     assert 2.0 < m["fused"]["horizontal"]["cep50_m"] < 2.8
+
+
+def test_odometry_reference_in_another_origin(cli, tmp_path):
+    # the same truth as nav_msgs/Odometry in another team's map frame (its origin 800 m east
+    # and 500 m north of navtool's): refused without the origin, equal metrics with it
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.io.fused_out import write_fused
+    from navtool.model import Origin, replace
+    from navtool.nav import fuse
+
+    rec = simulate("drive", seed=8, duration_s=180, n_outages=1, outage_s=(30, 40))
+    res = fuse(rec)
+    a = write_fused(tmp_path / "a.mcap", rec, res, {}, None)
+    o = rec.origin
+    lat2, lon2, alt2 = enu_to_geodetic(np.array([[800.0, 500.0, 3.0]]), o)
+    o2 = Origin(float(lat2[0]), float(lon2[0]), float(alt2[0]))
+    gt = rec.references["/ground_truth/odom"]
+    la, lo, al = enu_to_geodetic(np.asarray(gt.pos_n_m), o)
+    shifted = replace(gt, pos_n_m=geodetic_to_enu(la, lo, al, o2), origin=o2)
+    foreign = replace(
+        rec,
+        references={"/ground_truth/odom": shifted},
+        provenance={**rec.provenance, "origin_source": "first GNSS fix"},
+    )
+    b = write_fused(tmp_path / "b.mcap", foreign, res, {}, None)
+    r = cli("report", b, "-o", tmp_path / "rb")
+    assert r.code == 2 and "--reference-origin" in r.err and len(r.err.strip().splitlines()) == 1
+    origin_arg = f"{o2.lat_deg!r},{o2.lon_deg!r},{o2.alt_m!r}"
+    r = cli("report", b, "-o", tmp_path / "rb", "--reference-origin", origin_arg)
+    assert r.code == 0, r.err
+    assert cli("report", a, "-o", tmp_path / "ra").code == 0
+    ma = json.loads((tmp_path / "ra" / "metrics.json").read_text())
+    mb = json.loads((tmp_path / "rb" / "metrics.json").read_text())
+    for k in ("rms_m", "max_m"):
+        assert mb["fused"]["horizontal"][k] == pytest.approx(ma["fused"]["horizontal"][k], rel=1e-3)
+    assert "--reference-origin" in mb["reference"]

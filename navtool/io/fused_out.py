@@ -254,6 +254,9 @@ def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: s
             "warnings": json.dumps(res.warnings),
             "nis": json.dumps(nis_summary(res.nis)),
             "consistency": json.dumps(getattr(res, "consistency", {})),
+            # where the ENU origin came from: an Odometry reference shares it only when the log
+            # said so (navtool.origin metadata, the simulator)
+            "origin_source": str(rec.provenance.get("origin_source", "unknown")),
         }
         md.update(
             {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}

@@ -331,16 +331,18 @@ def read_recording(
             topic=raws[0].topic,
         )
 
-    origin = None
+    origin, origin_source = None, "none"
     if "navtool.origin" in metadata:
         o = metadata["navtool.origin"]
         origin = Origin(float(o["lat_deg"]), float(o["lon_deg"]), float(o["alt_m"]))
+        origin_source = "metadata"  # the log says where its ENU frame (and references) are
     elif "gnss" in streams:
         g = streams["gnss"]
         ok = np.nonzero(g.has_fix)[0]
         if len(ok):
             i = ok[0]
             origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
+            origin_source = "first GNSS fix"  # an Odometry reference's own origin is unknown
 
     references = {}
     for r in by_stream.get("reference", []):
@@ -370,6 +372,7 @@ def read_recording(
         "frames": {s: rs[0].frame_id for s, rs in by_stream.items()},
         "mapping": mapping.source,
         "time": mapping.time,
+        "origin_source": origin_source,
         "cleanup": [r.as_dict() for r in reports],
         "notes": notes,
     }

@@ -65,7 +65,17 @@ def _odom_to_traj(msgs, origin: Origin, name: str) -> Trajectory:
     )
 
 
-def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
+def read_fused(
+    path: str | Path,
+    reference: str | None = None,
+    reference_origin: tuple[float, float, float] | None = None,
+    alignment: str = "none",
+) -> FusedLog:
+    """The fused MCAP's solutions and the reference to score them against. An Odometry
+    reference is in its own map frame: used as navtool's ENU frame only when the log said
+    where its origin is (``navtool.origin``, the simulator) or ``reference_origin`` gives it
+    (lat, lon, alt: its positions are moved to navtool's origin through WGS-84), else only
+    with an alignment; otherwise a ConfigError with the fix."""
     from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
@@ -130,11 +140,14 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
         if reference not in msgs:
             raise TopicError(f"--reference {reference}: no such topic in {path}")
         ref, ref_name = _reference(msgs[reference], types[reference], origin, reference)
+        if types[reference].endswith("Odometry"):
+            ref, ref_name = _odom_frame(ref, ref_name, fm, origin, reference_origin, alignment)
     elif "/ground_truth/odom" in msgs:
         ref, ref_name = (
             _odom_to_traj(msgs["/ground_truth/odom"], origin, "truth"),
             "/ground_truth/odom",
         )
+        ref, ref_name = _odom_frame(ref, ref_name, fm, origin, reference_origin, alignment)
     elif "/gnss/fix" in msgs:
         # the fixes on the IMU clock, as the filter used them (navtool.fuse: gnss_time_offset_s)
         off = float(json.loads(fm.get("init", "{}")).get("gnss_time_offset_s", 0.0) or 0.0)
@@ -166,6 +179,34 @@ def read_fused(path: str | Path, reference: str | None = None) -> FusedLog:
     outages = json.loads(fm.get("outages", "[]"))
     return FusedLog(
         path, origin, int(sols["fused"].t_ns[0]), sols, ref, ref_name, outages, meta, states
+    )
+
+
+def _odom_frame(ref, name: str, fm: dict, origin, reference_origin, alignment: str):
+    """An Odometry reference in navtool's ENU frame, or the error that says how to get it."""
+    from dataclasses import replace
+
+    from navtool.errors import ConfigError
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+
+    if reference_origin is not None:
+        ro = Origin(*map(float, reference_origin))
+        lat, lon, alt = enu_to_geodetic(np.asarray(ref.pos_n_m), ro)
+        p = geodetic_to_enu(lat, lon, alt, origin)
+        return replace(ref, pos_n_m=p, origin=origin), (
+            f"{name} (its origin {ro.lat_deg:.7f}, {ro.lon_deg:.7f}, {ro.alt_m:.2f} m given by "
+            "--reference-origin)"
+        )
+    src = fm.get("origin_source", "unknown")
+    if src in ("metadata", "simulator"):
+        return ref, name
+    if alignment != "none":
+        return ref, f"{name} (origin unknown: compared after {alignment} alignment only)"
+    raise ConfigError(
+        f"reference {name}: nav_msgs/Odometry in a map frame whose origin navtool does not know "
+        f"(navtool's ENU origin here is the {src}); give it with --reference-origin LAT,LON,ALT, "
+        "compare against a NavSatFix reference (--reference /ground_truth/fix), or use "
+        "--alignment se3"
     )
 
 

@@ -137,7 +137,11 @@ def simulate(
     refs = {}
     if kind in ("drive", "circles"):
         refs["/ground_truth/odom"] = truth_trajectory(m, origin, T0_NS)
-    prov = {"sources": [f"navtool simulate {kind} --seed {seed}"], "notes": []}
+    prov = {
+        "sources": [f"navtool simulate {kind} --seed {seed}"],
+        "notes": [],
+        "origin_source": "simulator",
+    }
     return Recording(
         origin=origin,
         references=refs,
