@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from navtool.io import write_recording
-from navtool.sim import simulate
+from navtool.sim import sim_truth, simulate
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +48,18 @@ def test_metrics_match_independent_truth_errors(cli, fused):
     assert m["fused"]["horizontal"]["cep95_m"] == pytest.approx(np.percentile(e, 95), rel=1e-3)
     assert m["fused"]["outage"]["count"] == 1
     assert m["smoothed"]["horizontal"] == m["fused"]["horizontal"]
-    for k in ("ape", "rpe", "consistency", "heading", "speed", "vertical"):
+    for k in ("ape", "rpe", "consistency", "heading", "speed", "vertical", "attitude"):
         assert k in m["fused"]
+    # roll/pitch against the truth, recomputed here
+    from scipy.spatial.transform import Rotation, Slerp
+
+    qs = Slerp(gt.t_ns.astype(float), Rotation.from_quat(gt.quat_nb_xyzw))(
+        np.clip(t.astype(float), gt.t_ns[0], gt.t_ns[-1])
+    )
+    de = Rotation.from_quat(s.quat_nb_xyzw).as_euler("ZYX") - qs.as_euler("ZYX")
+    de = (de + np.pi) % (2 * np.pi) - np.pi
+    roll = np.degrees(np.sqrt(np.mean(de[:, 2] ** 2)))
+    assert m["fused"]["attitude"]["roll_rms_deg"] == pytest.approx(roll, rel=1e-3)
     html = (d / "r1" / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 4 and "http" not in html.split("<body>")[1]
     # the χ² verdicts: NEES per epoch against its 2-dof band, recomputed here from the truth
@@ -79,6 +89,20 @@ def test_thresholds_pass_fail_and_malformed(cli, fused):
     _, _, out, d = fused
     r = cli("report", out, "-o", d / "r2", "--fail-if", "fused.horizontal.rms_m > 5")
     assert r.code == 0
+    # against the GNSS fixes, heading and speed exist too (course and speed of the track)
+    r = cli(
+        "report",
+        out,
+        "-o",
+        d / "r2g",
+        "--reference",
+        "/gnss/fix",
+        "--fail-if",
+        "fused.heading.rms_deg > 20",
+        "--fail-if",
+        "fused.speed.rms_mps > 3",
+    )
+    assert r.code == 0, r.err
     r = cli("report", out, "-o", d / "r3", "--fail-if", "fused.horizontal.rms_m > 0.001")
     assert r.code == 1
     case = ET.parse(d / "r3" / "junit.xml").getroot().find("testcase")
@@ -216,3 +240,28 @@ def test_odometry_reference_in_another_origin(cli, tmp_path):
     for k in ("rms_m", "max_m"):
         assert mb["fused"]["horizontal"][k] == pytest.approx(ma["fused"]["horizontal"][k], rel=1e-3)
     assert "--reference-origin" in mb["reference"]
+
+
+def test_mcap_has_tf_static_and_plots_from_the_start(cli, fused, tmp_path):
+    from rosbags.highlevel import AnyReader
+    from scipy.spatial.transform import Rotation
+
+    rec, res, out, d = fused
+    with AnyReader([out]) as r:
+        con = [c for c in r.connections if c.topic == "/tf_static"]
+        assert con, "no /tf_static"
+        msgs = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(connections=con)]
+    tfs = {t.child_frame_id: t for t in msgs[0].transforms}
+    assert set(tfs) == {"imu_link", "gnss"} and tfs["gnss"].header.frame_id == "base_link"
+    tr = tfs["gnss"].transform.translation
+    np.testing.assert_allclose([tr.x, tr.y, tr.z], res.states["gnss_lever_m"][-1], atol=1e-9)
+    q = tfs["imu_link"].transform.rotation
+    est = Rotation.from_quat([q.x, q.y, q.z, q.w])
+    true = Rotation.from_quat(sim_truth(rec)["mounting_xyzw"])
+    assert np.degrees((est * true.inv()).magnitude()) < 1.0
+    rep = tmp_path / "rep.mcap"
+    assert cli("report", out, "-o", tmp_path / "r", "--write-mcap", rep).code == 0
+    with AnyReader([rep]) as r:
+        con = [c for c in r.connections if c.topic.startswith("/navtool/plots/")]
+        stamps = sorted(t for _, t, _ in r.messages(connections=con))
+    assert stamps[0] == int(res.solutions["fused"].t_ns[0])

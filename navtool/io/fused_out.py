@@ -203,6 +203,36 @@ def nis_summary(nis: dict[str, np.ndarray]) -> dict:
     return out
 
 
+def _tf_static(out, f, res, t0: int) -> None:
+    """``/tf_static``: base_link → imu_link (the estimated lever arm and mounting) and
+    base_link → gnss (the estimated antenna lever arm), the smoothed values at the end of the
+    log, as the filter knows them best."""
+    from scipy.spatial.transform import Rotation
+
+    st = res.states
+    if "imu_lever_m" not in st:
+        return
+    # the solutions carry the output point: the frames are given from it
+    point = np.asarray(res.init.get("output_point_m", (0.0, 0.0, 0.0)), float)
+    rot = Rotation.from_euler("xyz", np.asarray(st["mounting_rpy_rad"])[-1])
+    q_vb = rot.as_quat()  # R_vb maps IMU axes to vehicle axes: imu_link's pose in base_link
+    tfs = []
+    for child, lever, q in (
+        ("imu_link", np.asarray(st["imu_lever_m"])[-1], q_vb),
+        ("gnss", np.asarray(st["gnss_lever_m"])[-1], np.array([0.0, 0, 0, 1])),
+    ):
+        tfs.append(
+            f.T["geometry_msgs/msg/TransformStamped"](
+                header=f.header(t0, "base_link"),
+                child_frame_id=child,
+                transform=f.T["geometry_msgs/msg/Transform"](
+                    translation=f.vec3(lever - point), rotation=f.quat(q)
+                ),
+            )
+        )
+    out.write("/tf_static", rm.TFMSG, t0, f.T[rm.TFMSG](transforms=tfs))
+
+
 def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: str | None) -> Path:
     """Write input + results (``res`` is a ``navtool.nav.FuseResult``) atomically."""
     path = Path(path)
@@ -239,6 +269,7 @@ def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: s
                     t,
                     _outage_msg(f, t, w, start),
                 )
+        _tf_static(out, f, res, int(sols["fused"].t_ns[0]))
         for t, m in _states_msgs(f, res.states):
             out.write("/navtool/states", "std_msgs/msg/Float64MultiArray", t, m)
         o = res.origin

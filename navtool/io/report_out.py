@@ -43,12 +43,15 @@ def write_report_mcap(src: Path, dst: Path, log, metrics: dict, plots: dict, htm
                 out.attachment(a.name, a.media_type, a.data, a.log_time)
         f_ = rm.MsgFactory(out.ts)
         t_end = int(log.solutions["fused"].t_ns[-1])
+        t_start = int(log.solutions["fused"].t_ns[0])
         for name, p in plots.items():
             data = Path(p).read_bytes()
-            img = f_.T["sensor_msgs/msg/CompressedImage"](
-                header=f_.header(t_end, "map"), format="png", data=np.frombuffer(data, np.uint8)
-            )
-            out.write(f"/navtool/plots/{name}", "sensor_msgs/msg/CompressedImage", t_end, img)
+            # at the start (Foxglove's Image panel shows it from t0) and again at the end
+            for t in (t_start, t_end):
+                img = f_.T["sensor_msgs/msg/CompressedImage"](
+                    header=f_.header(t, "map"), format="png", data=np.frombuffer(data, np.uint8)
+                )
+                out.write(f"/navtool/plots/{name}", "sensor_msgs/msg/CompressedImage", t, img)
             out.attachment(f"{name}.png", "image/png", data, t_end)
         out.attachment("report.html", "text/html", Path(html_path).read_bytes(), t_end)
         if log.reference is not None:

@@ -68,6 +68,65 @@ def _stats(e: np.ndarray) -> dict:
     }
 
 
+def _roll_pitch_errors(sol: Trajectory, ref: Trajectory, inside: np.ndarray) -> dict:
+    """Roll and pitch error (deg) against a reference with attitude (slerp at the solution's
+    stamps; ZYX Euler angles of both)."""
+    from scipy.spatial.transform import Slerp
+
+    tr = np.asarray(ref.t_ns, float)
+    ts = np.asarray(sol.t_ns, float)[inside]
+    if len(tr) < 2:
+        return {}
+    q = Slerp(tr, Rotation.from_quat(np.asarray(ref.quat_nb_xyzw)))(np.clip(ts, tr[0], tr[-1]))
+    e_ref = q.as_euler("ZYX")
+    e_sol = Rotation.from_quat(np.asarray(sol.quat_nb_xyzw)[inside]).as_euler("ZYX")
+    d = (e_sol - e_ref + np.pi) % (2 * np.pi) - np.pi
+    return {
+        "roll_rms_deg": float(np.degrees(np.sqrt(np.mean(d[:, 2] ** 2)))),
+        "pitch_rms_deg": float(np.degrees(np.sqrt(np.mean(d[:, 1] ** 2)))),
+        "roll_max_deg": float(np.degrees(np.max(np.abs(d[:, 2])))),
+        "pitch_max_deg": float(np.degrees(np.max(np.abs(d[:, 1])))),
+    }
+
+
+def _course_and_speed(sol: Trajectory, ref: Trajectory, inside, pr, chord_m: float = 20.0) -> dict:
+    """Heading (course of travel) and speed against a position-only reference: over chords
+    5–10 s long and ≥ ``chord_m`` (so metre-level fix noise is a few degrees), the solution's
+    displacement against the reference's; reference samples more than 3× the median error
+    off the solution (multipath) are left out."""
+    t = np.asarray(sol.t_ns, float)[inside] * 1e-9
+    if len(t) < 3:
+        return {}
+    p = np.asarray(sol.pos_n_m)[inside][:, :2]
+    q = pr[:, :2]
+    k = np.searchsorted(t, t + 5.0)
+    ok = k < len(t)
+    a, b = np.nonzero(ok)[0], k[ok]
+    # a reference sample far off the solution (multipath in a GNSS reference) is no course
+    h = np.linalg.norm(p - q, axis=1)
+    good = h <= 3.0 * np.median(h) + 1.0
+    keep = (t[b] - t[a] <= 10.0) & good[a] & good[b]
+    keep &= np.linalg.norm(q[b] - q[a], axis=1) >= chord_m
+    a, b = a[keep], b[keep]
+    if len(a) < 3:
+        return {}
+    dq, dp = q[b] - q[a], p[b] - p[a]
+    dc = np.angle(np.exp(1j * (np.arctan2(dp[:, 1], dp[:, 0]) - np.arctan2(dq[:, 1], dq[:, 0]))))
+    dt = t[b] - t[a]
+    ds = (np.linalg.norm(dp, axis=1) - np.linalg.norm(dq, axis=1)) / dt
+    return {
+        "heading": {
+            "rms_deg": float(np.degrees(np.sqrt(np.mean(dc**2)))),
+            "max_deg": float(np.degrees(np.max(np.abs(dc)))),
+            "against": f"course of the reference track over 5–10 s chords ≥ {chord_m:g} m",
+        },
+        "speed": {
+            "rms_mps": float(np.sqrt(np.mean(ds**2))),
+            "against": f"speed of the reference track over 5–10 s chords ≥ {chord_m:g} m",
+        },
+    }
+
+
 def solution_metrics(
     sol: Trajectory,
     ref: Trajectory,
@@ -112,6 +171,13 @@ def solution_metrics(
         out["speed"] = {
             "rms_mps": float(np.sqrt(np.mean((sp - np.linalg.norm(v_ref[inside], axis=1)) ** 2)))
         }
+        rp = _roll_pitch_errors(sol, ref, inside)
+        if rp:
+            out["attitude"] = rp
+    else:
+        # a position-only reference (GNSS fixes): heading as the course of travel and speed
+        # from the reference track itself, where it moves (≥ 3 m/s between samples)
+        out.update(_course_and_speed(sol, ref, inside, pr))
     out["rpe"] = rpe(pos, pr)
     # outages
     o_list = []
