@@ -209,15 +209,20 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
 
     nis = json.loads(log.meta["navtool.fuse"].get("nis", "{}"))
     if nis:
+        # at most three panels per row: readable on an 800 px page
         k = len(nis)
-        fig, axs = plt.subplots(1, k, figsize=(3.2 * k, 3.2), squeeze=False)
-        for ax, (name, d) in zip(axs[0], nis.items()):
+        cols = min(k, 3)
+        rows = (k + cols - 1) // cols
+        fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+        for ax in axs.ravel()[k:]:
+            ax.set_visible(False)
+        for ax, (name, d) in zip(axs.ravel(), nis.items()):
             b = np.array(d["bins"])
             ax.bar(b[:-1], d["hist"], width=np.diff(b), align="edge", color="tab:blue")
             ax.axvline(1.0, color="k", ls=":", lw=1)
-            ax.set_title(f"{name}: mean {d['mean_per_dof']:.2f}", fontsize=9)
+            ax.set_title(f"{name}: mean NIS/dof {d['mean_per_dof']:.2f} (1 expected)", fontsize=11)
             ax.set_xlabel("NIS / dof")
-        axs[0][0].set_ylabel("count")
+            ax.set_ylabel("epochs")
         fig.suptitle("Innovation consistency (≈ 1 when the noise model is right)")
         paths["innovations"] = _save(fig, out_dir / "innovations.png")
     return paths
