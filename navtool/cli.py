@@ -188,6 +188,9 @@ def fuse(
     wheelbase: float = typer.Option(None, "--wheelbase", help="m"),
     steering_ratio: float = typer.Option(None, "--steering-ratio"),
     method: str = typer.Option("ekf", "--method", help="ekf | thesis"),
+    no_copy_input: bool = typer.Option(
+        False, "--no-copy-input", help="write only navtool's topics, not the input's"
+    ),
     output_point: str = typer.Option(
         None,
         "--output-point",
@@ -257,7 +260,7 @@ def fuse(
     from navtool.progress import task
 
     with task(f"writing {output.name}"):
-        write_fused(output, rec, res, meta, cal.to_json() if cal else None)
+        write_fused(output, rec, res, meta, cal.to_json() if cal else None, not no_copy_input)
     f = res.solutions["fused"]
     dist = float(np.sum(np.linalg.norm(np.diff(f.pos_n_m[:, :2], axis=0), axis=1)))
     echo(

@@ -864,3 +864,16 @@ def test_gnss_error_states_when_asked():
     e_gm = np.hypot(*_truth_err(rec, res.solutions["smoothed"])[:, :2].T)
     e_w = np.hypot(*_truth_err(rec, white.solutions["smoothed"])[:, :2].T)
     assert np.sqrt(np.mean(e_gm**2)) < 1.5 * np.sqrt(np.mean(e_w**2))
+
+
+def test_no_copy_input_writes_only_navtools_topics(cli, tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    rec = simulate("drive", seed=3, duration_s=60, n_outages=0)
+    path = write_recording(rec, tmp_path / "d.mcap")
+    out = tmp_path / "f.mcap"
+    assert cli("fuse", path, "-o", out, "--no-copy-input").code == 0
+    with AnyReader([out]) as r:
+        topics = {c.topic for c in r.connections}
+    assert "/navtool/fused/odom" in topics and "/tf_static" in topics
+    assert not {"/imu", "/gnss/fix", "/wheel"} & topics

@@ -233,12 +233,20 @@ def _tf_static(out, f, res, t0: int) -> None:
     out.write("/tf_static", rm.TFMSG, t0, f.T[rm.TFMSG](transforms=tfs))
 
 
-def write_fused(path: str | Path, rec: Recording, res, meta: dict, calib_json: str | None) -> Path:
+def write_fused(
+    path: str | Path,
+    rec: Recording,
+    res,
+    meta: dict,
+    calib_json: str | None,
+    copy_inputs: bool = True,
+) -> Path:
     """Write input + results (``res`` is a ``navtool.nav.FuseResult``) atomically."""
     path = Path(path)
     check_output_path(path, [Path(s) for s in rec.provenance.get("sources", [])])
     with McapOut(path) as out:
-        copy_input(out, rec)
+        if copy_inputs:  # else only navtool's topics (a smaller file; the log stays apart)
+            copy_input(out, rec)
         f = rm.MsgFactory(out.ts)
         sols = res.solutions
         topics = {
