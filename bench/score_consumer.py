@@ -5,7 +5,7 @@ Prints per outage the max horizontal error against the truth as % of the distanc
 (smoothed and causal filter), the RMS outside the outages against the receiver's own RMS,
 the largest step of the smoothed path beyond v·dt, the share of epochs whose 2-D position
 NEES lies in its χ² 95 % band, the GNSS latency found and the wall time.
-Run: ``python bench/score_consumer.py [--minutes 60] [--seed 1]``.
+Run: ``python bench/score_consumer.py [--minutes 60] [--seed 1] [--profile calibrated]``.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--profile", default="consumer", help="consumer | calibrated | raw")
     a = ap.parse_args()
     from navtool.geodesy import geodetic_to_enu
     from navtool.nav import FuseConfig, fuse
@@ -30,13 +31,14 @@ def main() -> None:
         "drive",
         seed=a.seed,
         duration_s=a.minutes * 60,
-        profile="consumer",
+        profile=a.profile,
         n_outages=10,
         outage_s=(30, 60),
     )
     outs = sim_truth(rec)["extra"]["outages_s"]
     t = time.perf_counter()
-    res = fuse(rec, FuseConfig().with_vehicle(steering_ratio=15.0))
+    ratio = 15.0 if a.profile == "consumer" else None
+    res = fuse(rec, FuseConfig().with_vehicle(steering_ratio=ratio))
     wall = time.perf_counter() - t
     gt = rec.references["/ground_truth/odom"]
 
@@ -81,7 +83,7 @@ def main() -> None:
     band = np.mean((nees >= chi2.ppf(0.025, 2)) & (nees <= chi2.ppf(0.975, 2)))
     print(
         f"largest step beyond v·dt {jump:.3f} m; NEES in 95 % band {100 * band:.0f} % of epochs; "
-        f"latency found {-res.init['gnss_time_offset_s']:.3f} s (true 0.15); "
+        f"latency found {-res.init['gnss_time_offset_s']:.3f} s; "
         f"iterations {res.init['iterations']}; fuse {wall:.1f} s"
     )
     for w in res.warnings:

@@ -184,3 +184,25 @@ def test_accel_and_gyro_in_separate_bags_are_joined(tmp_path):
     # the same recording written canonically and read back needs no mapping
     back = read_recording(write_recording(r, tmp_path / "joined.mcap"))
     assert len(back.imu) == len(imu)
+
+
+def test_axes_section_on_a_standard_ros_bag(tmp_path):
+    # a sensor_msgs/Imu from an FRD driver (gravity on −z at rest): [axes] imu = "frd"
+    from navtool.io.bag1 import write_ros1_bag
+    from navtool.model import replace
+
+    rec = simulate("static", seed=3, duration_s=5)
+    frd = np.array([1.0, -1.0, -1.0])
+    imu = replace(
+        rec.imu,
+        accel_b_mps2=np.asarray(rec.imu.accel_b_mps2) * frd,
+        gyro_b_rps=np.asarray(rec.imu.gyro_b_rps) * frd,
+    )
+    bag = tmp_path / "frd.bag"
+    write_ros1_bag(replace(rec, imu=imu, mag=None), bag)
+    m = tmp_path / "axes.toml"
+    m.write_text('[axes]\nimu = "frd"\n')
+    back = read_recording(bag, Mapping.load(m))
+    np.testing.assert_allclose(back.imu.accel_b_mps2, rec.imu.accel_b_mps2, atol=1e-6)
+    np.testing.assert_allclose(back.imu.gyro_b_rps, rec.imu.gyro_b_rps, atol=1e-9)
+    assert np.median(np.asarray(back.imu.accel_b_mps2)[:, 2]) > 9.0

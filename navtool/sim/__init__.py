@@ -50,7 +50,8 @@ def _outage_windows(rng, m: mo.Motion, n: int, dur: tuple[float, float]):
             a = rng.uniform(slots[k], max(slots[k + 1] - dur[1], slots[k] + 1))
             d = rng.uniform(*dur)
             i = np.searchsorted(m.t_s, [a, a + d])
-            if moving[i[0] : i[1]].mean() > 0.8:
+            seg = moving[i[0] : i[1]]
+            if len(seg) and seg.mean() > 0.8:
                 wins.append((float(a), float(d)))
                 break
     return wins
