@@ -265,6 +265,7 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
+    _lever_warnings(cfg, xs[-1], Ps[-1], inp.has_gnss, warnings)
     slow = _unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
     if slow is not None:
         sols = {k: _with_slow_error(v, slow) for k, v in sols.items()}
@@ -450,6 +451,35 @@ def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
         f"unknown, so the fused solution starts at the first fix ({t_fix:.1f} s into the log)"
     )
     return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
+
+
+def _lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list[str]):
+    """Lever arms the log does not observe stay at their prior (fine, but say so), and an
+    estimate far beyond its prior has absorbed another error (say that louder)."""
+    n, v = cfg.noise, cfg.vehicle
+    items = [("IMU", "imu_lever_m", v.imu_lever_m, n.imu_lever_sigma_m, x_end[32:35], LI)]
+    if has_gnss:
+        items.append(
+            ("GNSS antenna", "gnss_lever_m", v.gnss_lever_m, n.gnss_lever_sigma_m, x_end[35:38], LA)
+        )
+    for what, key, prior, sd0, est, sl in items:
+        d = np.asarray(est, float) - np.asarray(prior, float)
+        sd = np.sqrt(np.diag(P_end[sl, sl]))
+        far = np.abs(d) > 3.0 * sd0
+        if far.any():
+            warnings.append(
+                f"the {what} lever arm moved ({', '.join(f'{x:+.2f}' for x in d)}) m from the "
+                f"configured one, beyond 3× its prior σ {sd0:g} m: it absorbs another error "
+                f"(time offset, mounting, GNSS error); measure it and set [vehicle] {key}"
+            )
+            continue
+        blind = [a for a, ok in zip("xyz", sd > 0.8 * sd0) if ok]
+        if blind:
+            warnings.append(
+                f"the {what} lever arm is not observable in this log along {', '.join(blind)} "
+                f"(σ stays {max(sd):.2f} m of its {sd0:g} m prior): the configured value is used "
+                f"there; measure it ([vehicle] {key}) if it matters"
+            )
 
 
 def _unmodelled_gnss_error(inp, cfg: FuseConfig, xs, run) -> tuple[float, float] | None:
