@@ -238,6 +238,7 @@ class Ekf:
         static: np.ndarray,
         reanchor: bool = True,
         robust: bool = False,
+        full_cov: bool = True,
     ) -> FilterRun:
         """One forward pass. ``reanchor``: re-open position/velocity/heading after ten refused
         fixes (first pass only); ``robust``: Huber-weighted GNSS instead of the hard gate."""
@@ -291,6 +292,7 @@ class Ekf:
             sig,
             flags,
             self.gm_tau,
+            self.nx if full_cov else 9,
         )
         x_pred, x_post, Qadd, P_post, A, omega, nis, counts, rej = out
         run = FilterRun(x_pred, x_post, Qadd, P_post, A, omega)

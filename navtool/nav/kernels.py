@@ -284,7 +284,7 @@ def decay(P, phi):
             P[c, i] *= phi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def forward(
     x0,
     P0,
@@ -328,17 +328,21 @@ def forward(
     sig,
     flags,
     gm_tau,
+    keep_cov,
 ):
     """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
         ZUPT σ, orientation σ², Huber distances of the 1-, 2- and 3-D updates (wheel speed,
     no-sideslip, GNSS; 0: hard gate)); flags = (has_steering,
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
-        refused fixes); gm_tau: correlation time of the GNSS error states, s (0: none)."""
+        refused fixes); gm_tau: correlation time of the GNSS error states, s (0: none);
+        keep_cov: the leading block of P⁺ stored per epoch (all of it for the smoother; 9 —
+        position, velocity, attitude — for a causal pass, 30× less memory)."""
     m = len(T)
     nx, ns = P0.shape[0], x0.shape[0]
     x_pred = np.zeros((m + 1, ns))
     x_post = np.zeros((m + 1, ns))
-    P_post = np.zeros((m + 1, nx, nx))
+    kc = min(keep_cov, nx)
+    P_post = np.zeros((m + 1, kc, kc))
     As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
     # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
     # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept
@@ -353,7 +357,7 @@ def forward(
     P = P0.copy()
     x_pred[0] = x
     x_post[0] = x
-    P_post[0] = P
+    P_post[0] = P[:kc, :kc]
     mag_incl = np.nan
     has_steer, use_yaw, orient = flags[0] != 0, flags[1] != 0, flags[2]
     # the first pass may re-open the state after ten refused fixes (a bad start); the
@@ -548,7 +552,7 @@ def forward(
                 Rm[i, i] = sig[6]
             P, _ = update(x, P, r, H, Rm, gate, streak, ORIENT, nis, j, counts, False)
         x_post[j] = x
-        P_post[j] = P
+        P_post[j] = P[:kc, :kc]
     return x_pred, x_post, Qadd, P_post, As, omega, nis, counts, rej_gnss
 
 
@@ -579,7 +583,7 @@ def _tri_inv(L, out):
             out[r, i] = s / L[r, r]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse

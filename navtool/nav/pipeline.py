@@ -15,6 +15,7 @@ innovations, not from the first pass.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -192,6 +193,11 @@ def fuse(
         cfg = replace(cfg, noise=replace(cfg.noise, **_gm_keys(base)))
         ekf = make(cfg)
     start, iterations = x0, 0
+    # the causal filter of the final model runs beside the smoother's passes (a second core;
+    # the kernels release the GIL): started with each pass's model, kept if that model is
+    # the final one
+    pool = ThreadPoolExecutor(max_workers=1) if smooth else None
+    causal: tuple | None = None
     while iterations < (MAX_ITERATIONS if smooth else 1):
         nxt = _recentered(x0, xs[0]) if smooth else x0
         sig = _odometry_sigmas(base, cfg, run)
@@ -202,6 +208,8 @@ def fuse(
             ekf = make(cfg)
         start = nxt
         if smooth:
+            if causal is None or causal[0] is not ekf:
+                causal = (ekf, pool.submit(_causal, ekf, x0, P0_held, static))
             run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
         else:
             run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, False)
@@ -235,7 +243,11 @@ def fuse(
             filt = f2 if not smooth else filt
     if smooth:
         # the causal filter of the final model, from the causal initial state
-        filt = _pass(ekf, x0, P0_held, static, True, True, False)[1]
+        if causal is not None and causal[0] is ekf:
+            filt = causal[1].result()
+        else:
+            filt = _causal(ekf, x0, P0_held, static)
+        pool.shutdown(wait=True)
     l_imu = ekf.l_imu
     sols: dict[str, Trajectory] = {"filter": filt}
     if smooth:
@@ -554,6 +566,13 @@ def _gnss_error_model(inp, cfg: FuseConfig, xs, run, P0, P0_held, warnings: list
         "[noise] gnss_error_sigma_h_m to override)"
     )
     return inp, cfg, P0, P0_held
+
+
+def _causal(ekf: Ekf, x0: State, P0, static) -> Trajectory:
+    """The causal filter's trajectory (with re-anchoring, robust updates), storing only the
+    position/velocity/attitude block of P⁺."""
+    run = ekf.run(x0, P0, static, reanchor=True, robust=True, full_cov=False)
+    return vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
 
 
 def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smooth: bool):
