@@ -16,6 +16,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import chi2
 
+from navtool.nav.config import FuseConfig
+from navtool.nav.ekf import LA, LI
+
 TAIL_LIMIT = 0.10  # a tail holding 4× the 2.5 % it should: not consistent
 MIN_SAMPLES = 30
 DOF = {"gnss": 3, "wheel": 1, "nhc": 2, "yaw_rate": 1, "mag": 1, "zupt": 6, "gnss_vel": 3}
@@ -100,3 +103,32 @@ def consistency_warnings(cons: dict[str, dict]) -> list[str]:
             f"σ is {'too small' if over else 'too large'}; {FIX[k][0 if over else 1]}"
         )
     return out
+
+
+def lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list[str]):
+    """Lever arms the log does not observe stay at their prior (fine, but say so), and an
+    estimate far beyond its prior has absorbed another error (say that louder)."""
+    n, v = cfg.noise, cfg.vehicle
+    items = [("IMU", "imu_lever_m", v.imu_lever_m, n.imu_lever_sigma_m, x_end[32:35], LI)]
+    if has_gnss:
+        items.append(
+            ("GNSS antenna", "gnss_lever_m", v.gnss_lever_m, n.gnss_lever_sigma_m, x_end[35:38], LA)
+        )
+    for what, key, prior, sd0, est, sl in items:
+        d = np.asarray(est, float) - np.asarray(prior, float)
+        sd = np.sqrt(np.diag(P_end[sl, sl]))
+        far = np.abs(d) > 3.0 * sd0
+        if far.any():
+            warnings.append(
+                f"the {what} lever arm moved ({', '.join(f'{x:+.2f}' for x in d)}) m from the "
+                f"configured one, beyond 3× its prior σ {sd0:g} m: it absorbs another error "
+                f"(time offset, mounting, GNSS error); measure it and set [vehicle] {key}"
+            )
+            continue
+        blind = [a for a, ok in zip("xyz", sd > 0.8 * sd0) if ok]
+        if blind:
+            warnings.append(
+                f"the {what} lever arm is not observable in this log along {', '.join(blind)} "
+                f"(σ stays {max(sd):.2f} m of its {sd0:g} m prior): the configured value is used "
+                f"there; measure it ([vehicle] {key}) if it matters"
+            )

@@ -21,6 +21,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from navtool.model import Trajectory
+from navtool.nav.config import FuseConfig
+from navtool.nav.ekf import GM
 from navtool.nav.inputs import NavInputs
 
 MAD = 1.4826  # MAD → σ of a normal distribution
@@ -93,3 +96,63 @@ def with_white_covariance(inp: NavInputs, s: GnssErrorSplit) -> NavInputs:
         ]
     )
     return replace(inp, gnss_cov=inp.gnss_cov * np.outer(f, f)[None])
+
+
+def unmodelled_gnss_error(inp, cfg: FuseConfig, xs, run) -> tuple[float, float] | None:
+    """σ (horizontal, vertical, m) of the receiver's slow error when it is not modelled as
+    states (``gnss_error_sigma_*_m = 0``): fixes taken as white let the smoother average
+    their error away, and its covariance then claims centimetres where the receiver's
+    multipath and atmosphere leave metres. Measured as in ``navtool.nav.gnss_error``
+    (consecutive fixes' white scatter against the reported σ)."""
+    from navtool.nav.ekf import gm_sigmas
+    from navtool.nav.gnss_error import split_gnss_error
+
+    if not inp.has_gnss or any(gm_sigmas(cfg.noise)):
+        return None
+    sp = split_gnss_error(inp, xs, run.omega_b, cfg.noise.gnss_sigma_floor_m)
+    if sp is None or sp.gm_h_m <= 0.0:
+        return None
+    return float(sp.gm_h_m), float(sp.gm_v_m)
+
+
+def with_slow_error(traj: Trajectory, slow: tuple[float, float]) -> Trajectory:
+    """Position covariance + the receiver's slow error (a "consider" term: it is in every
+    fix the solution rests on, so it is in the solution; Groves 2013 §14.3.3)."""
+    if traj.pos_cov_m2 is None:
+        return traj
+    add = np.diag([slow[0] ** 2, slow[0] ** 2, slow[1] ** 2])
+    return replace(traj, pos_cov_m2=np.asarray(traj.pos_cov_m2) + add)
+
+
+def gm_keys(c: FuseConfig) -> dict:
+    n = c.noise
+    return {k: getattr(n, k) for k in ("gnss_error_sigma_h_m", "gnss_error_sigma_v_m")}
+
+
+def gnss_error_model(inp, cfg: FuseConfig, xs, run, P0, P0_held, warnings: list[str]):
+    """Resolve ``gnss_error_sigma_*_m = "auto"`` from the first pass (see
+    ``navtool.nav.gnss_error``): the fixes' covariance scaled to their measured white scatter
+    and the rest of the reported σ given to the Gauss–Markov states, or the states off."""
+    from navtool.nav.gnss_error import split_gnss_error, with_white_covariance
+
+    sp = split_gnss_error(inp, xs, run.omega_b, cfg.noise.gnss_sigma_floor_m)
+    gm_h = sp.gm_h_m if sp is not None else 0.0
+    gm_v = sp.gm_v_m if sp is not None else 0.0
+    cfg = replace(
+        cfg, noise=replace(cfg.noise, gnss_error_sigma_h_m=gm_h, gnss_error_sigma_v_m=gm_v)
+    )
+    if sp is None or gm_h <= 0.0:
+        return inp, cfg, P0, P0_held
+    inp = with_white_covariance(inp, sp)
+    P0, P0_held = P0.copy(), P0_held.copy()
+    for P in (P0, P0_held):
+        P[GM, :] = P[:, GM] = 0.0
+        P[GM, GM] = np.diag(np.array([gm_h, gm_h, gm_v]) ** 2)
+    warnings.append(
+        f"GNSS: consecutive fixes scatter by {sp.white_h_m:.2f} m (horizontal) where they "
+        f"report {sp.reported_h_m:.2f} m: their error is mostly slow (multipath, atmosphere); "
+        f"modelled as a correlated error of {gm_h:.2f} m / {gm_v:.2f} m over "
+        f"{cfg.noise.gnss_error_tau_s:g} s on top of {sp.white_h_m:.2f} m white noise (set "
+        "[noise] gnss_error_sigma_h_m to override)"
+    )
+    return inp, cfg, P0, P0_held

@@ -25,10 +25,24 @@ from scipy.spatial.transform import Rotation
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav.config import FuseConfig
-from navtool.nav.consistency import consistency_warnings, nis_consistency
+from navtool.nav.consistency import consistency_warnings, lever_warnings, nis_consistency
 from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
+from navtool.nav.gnss_error import (
+    gm_keys,
+    gnss_error_model,
+    unmodelled_gnss_error,
+    with_slow_error,
+)
 from navtool.nav.init import initialize, measured_noise, static_intervals
 from navtool.nav.inputs import prepare
+from navtool.nav.logcheck import (
+    check_units,
+    declination,
+    frozen_fixes,
+    gnss_clock,
+    quantization,
+    start_at_first_fix,
+)
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
     check_wheel_speed_scale,
@@ -44,6 +58,7 @@ from navtool.nav.solutions import (
     dead_reckoning,
     ins_only,
     outage_windows,
+    output_point_m,
     to_ns,
     vehicle_trajectory,
 )
@@ -82,17 +97,17 @@ def fuse(
     """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
     cfg = cfg or FuseConfig()
     warnings: list[str] = []
-    _check_units(rec, cfg, calib, warnings)
-    rec, offset = _gnss_clock(rec, cfg, warnings)
-    rec = _frozen_fixes(rec, warnings)
-    rec, cfg = _start_at_first_fix(rec, cfg, warnings)
+    check_units(rec, cfg, calib, warnings)
+    rec, offset = gnss_clock(rec, cfg, warnings)
+    rec = frozen_fixes(rec, warnings)
+    rec, cfg = start_at_first_fix(rec, cfg, warnings)
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
     inp = prepare(rec, cfg, calib)
     screen_magnetometer(inp, calib, warnings)
     if not (calib is not None and "odometer" in calib.sections):
         check_wheel_speed_scale(inp, (rec.wheel.topic if rec.wheel is not None else "") or "wheel")
-    cfg = _declination(cfg, inp, warnings)
+    cfg = declination(cfg, inp, warnings)
     if rec.gnss is not None and not inp.has_gnss:
         warnings.append(
             f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
@@ -143,7 +158,7 @@ def fuse(
                     gyro_nd_rps_rthz=max(ng, n0.gyro_nd_rps_rthz),
                 ),
             )
-    cfg = _quantization(rec, cfg, warnings)
+    cfg = quantization(rec, cfg, warnings)
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
     # relinearize only for large biases: the first-order bias correction is exact to ~1e-6
@@ -189,8 +204,8 @@ def fuse(
             base.noise.gnss_error_sigma_v_m,
         )
     ):
-        inp, base, P0, P0_held = _gnss_error_model(inp, base, xs, run, P0, P0_held, warnings)
-        cfg = replace(cfg, noise=replace(cfg.noise, **_gm_keys(base)))
+        inp, base, P0, P0_held = gnss_error_model(inp, base, xs, run, P0, P0_held, warnings)
+        cfg = replace(cfg, noise=replace(cfg.noise, **gm_keys(base)))
         ekf = make(cfg)
     start, iterations = x0, 0
     # the causal filter of the final model runs beside the smoother's passes (a second core;
@@ -277,11 +292,11 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
-    _lever_warnings(cfg, xs[-1], Ps[-1], inp.has_gnss, warnings)
-    slow = _unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
+    lever_warnings(cfg, xs[-1], Ps[-1], inp.has_gnss, warnings)
+    slow = unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
     if slow is not None:
-        sols = {k: _with_slow_error(v, slow) for k, v in sols.items()}
-    point = _output_point(cfg.vehicle.output_point_m, xs[-1])
+        sols = {k: with_slow_error(v, slow) for k, v in sols.items()}
+    point = output_point_m(cfg.vehicle.output_point_m, xs[-1])
     sols = {k: at_point(v, point) for k, v in sols.items()}
     g = rec.gnss
     outages = []
@@ -348,226 +363,6 @@ def fuse(
     )
 
 
-def _resolution(x: np.ndarray) -> float:
-    """The step of a quantized signal (0 when it is not visibly quantized): the smallest
-    difference between its distinct values, when they are few for the samples."""
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    u = np.unique(x)
-    if len(u) < 3 or len(u) > 0.2 * len(x):
-        return 0.0
-    d = np.diff(u)
-    q = float(np.min(d[d > 1e-12]))
-    # every step a multiple of q: a quantizer, not just sparse float values
-    return q if np.allclose(d / q, np.round(d / q), atol=0.02) else 0.0
-
-
-def _quantization(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
-    """Coarsely quantized signals (CAN: accel in 0.125 m/s², rate in 0.25 °/s, speed in whole
-    km/h) carry a uniform rounding error of σ = q/√12 per sample (Widrow & Kollár,
-    *Quantization Noise*, 2008): added to the noise model in quadrature."""
-    n = cfg.noise
-    new = {}
-    rate = rec.imu.rate_hz or 100.0
-    for key, arr in (
-        ("accel_nd_mps2_rthz", rec.imu.accel_b_mps2),
-        ("gyro_nd_rps_rthz", rec.imu.gyro_b_rps),
-    ):
-        q = max(_resolution(np.asarray(arr)[:, i]) for i in range(3))
-        qd = q / np.sqrt(12.0) / np.sqrt(rate)  # white density of the rounding
-        if qd > 0.3 * getattr(n, key):  # raises it by > 5 %
-            new[key] = float(np.hypot(getattr(n, key), qd))
-    if rec.wheel is not None:
-        q = _resolution(rec.wheel.speed_mps) / np.sqrt(12)
-        if q > 0.3 * n.wheel_speed_sigma_mps:
-            new["wheel_speed_sigma_mps"] = float(np.hypot(n.wheel_speed_sigma_mps, q))
-    if not new:
-        return cfg
-    warnings.append(
-        "quantized sensor data: noise model raised for "
-        + ", ".join(f"{k} {getattr(n, k):.3g} → {v:.3g}" for k, v in new.items())
-    )
-    return replace(cfg, noise=replace(n, **new))
-
-
-def _frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
-    """Fixes that repeat the previous position exactly while the vehicle moves (wheel speed
-    > 0.5 m/s, or without wheels the IMU turning or shaken) are a stale receiver
-    output or a driver repeating its last message, not a measurement: left out, warned."""
-    g = rec.gnss
-    if g is None or len(g) < 3:
-        return rec
-    ok = g.has_fix
-    lat, lon = np.asarray(g.lat_deg), np.asarray(g.lon_deg)
-    same = np.r_[False, (lat[1:] == lat[:-1]) & (lon[1:] == lon[:-1])] & ok
-    if not same.any():
-        return rec
-    if rec.wheel is not None and len(rec.wheel) > 1:
-        tw = np.asarray(rec.wheel.t_ns)
-        i = np.clip(np.searchsorted(tw, g.t_ns), 0, len(tw) - 1)
-        moving = np.abs(np.asarray(rec.wheel.speed_mps)[i]) > 0.5
-    else:  # the IMU: turning (> 3°/s) or shaken (accelerometer spread > 0.1 m/s² over 1 s)
-        ti = np.asarray(rec.imu.t_ns)
-        gy = np.linalg.norm(np.asarray(rec.imu.gyro_b_rps), axis=1)
-        ac = np.linalg.norm(np.asarray(rec.imu.accel_b_mps2), axis=1)
-        lo = np.searchsorted(ti, np.asarray(g.t_ns) - 500_000_000)
-        hi = np.searchsorted(ti, np.asarray(g.t_ns) + 500_000_000)
-        moving = np.array(
-            [
-                hi_ > lo_ + 2 and (gy[lo_:hi_].mean() > 0.05 or ac[lo_:hi_].std() > 0.1)
-                for lo_, hi_ in zip(lo, hi)
-            ]
-        )
-    frozen = same & moving
-    if not frozen.any():
-        return rec
-    status = np.asarray(g.status).copy()
-    status[frozen] = -1
-    warnings.append(
-        f"{g.topic or 'gnss'}: {int(frozen.sum())} fixes repeat the previous position exactly "
-        "while the vehicle moves (a stale receiver or driver output): left out"
-    )
-    return replace(rec, gnss=replace(g, status=status))
-
-
-def _start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
-    """A log that starts moving long before its first GNSS fix (a car manoeuvring out of a
-    garage, a receiver still acquiring) gives the filter no start pose: heading, gyro bias
-    and position would be guessed, and tens of seconds of dead reckoning from the guess are
-    more than an EKF's linearization survives. The estimate then starts at the first usable
-    fix, as a factor graph's prior would; the stretch before it is left out, with a warning.
-    Outage windows stay on the clock of the log's first IMU sample."""
-    g, imu, w = rec.gnss, rec.imu, rec.wheel
-    if g is None or imu is None or w is None or not g.has_fix.any():
-        return rec, cfg
-    t0 = int(imu.t_ns[0])
-    masked = np.zeros(len(g), bool)
-    tg = (np.asarray(g.t_ns) - t0) * 1e-9
-    for a, d in cfg.outages_s:
-        masked |= (tg >= a) & (tg < a + d)
-    ok = g.has_fix & ~masked & (tg >= 0)
-    if not ok.any():
-        return rec, cfg
-    t_fix = float(tg[ok][0])
-    tw = (np.asarray(w.t_ns) - t0) * 1e-9
-    moving = np.abs(np.asarray(w.speed_mps)[tw < t_fix]) > 0.5
-    if t_fix < 10.0 or moving.sum() < 5:
-        return rec, cfg
-    cut = t0 + int(round((t_fix - 0.5) * 1e9))
-    big = np.iinfo(np.int64).max
-    parts = {k: getattr(rec, k) for k in ("imu", "mag", "wheel", "gnss")}
-    rec = replace(rec, **{k: v.window(cut, big) for k, v in parts.items() if v is not None})
-    shift = (int(rec.imu.t_ns[0]) - t0) * 1e-9
-    warnings.append(
-        f"the vehicle moves for {t_fix:.0f} s before the first GNSS fix: its start pose is "
-        f"unknown, so the fused solution starts at the first fix ({t_fix:.1f} s into the log)"
-    )
-    return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
-
-
-def _lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list[str]):
-    """Lever arms the log does not observe stay at their prior (fine, but say so), and an
-    estimate far beyond its prior has absorbed another error (say that louder)."""
-    n, v = cfg.noise, cfg.vehicle
-    items = [("IMU", "imu_lever_m", v.imu_lever_m, n.imu_lever_sigma_m, x_end[32:35], LI)]
-    if has_gnss:
-        items.append(
-            ("GNSS antenna", "gnss_lever_m", v.gnss_lever_m, n.gnss_lever_sigma_m, x_end[35:38], LA)
-        )
-    for what, key, prior, sd0, est, sl in items:
-        d = np.asarray(est, float) - np.asarray(prior, float)
-        sd = np.sqrt(np.diag(P_end[sl, sl]))
-        far = np.abs(d) > 3.0 * sd0
-        if far.any():
-            warnings.append(
-                f"the {what} lever arm moved ({', '.join(f'{x:+.2f}' for x in d)}) m from the "
-                f"configured one, beyond 3× its prior σ {sd0:g} m: it absorbs another error "
-                f"(time offset, mounting, GNSS error); measure it and set [vehicle] {key}"
-            )
-            continue
-        blind = [a for a, ok in zip("xyz", sd > 0.8 * sd0) if ok]
-        if blind:
-            warnings.append(
-                f"the {what} lever arm is not observable in this log along {', '.join(blind)} "
-                f"(σ stays {max(sd):.2f} m of its {sd0:g} m prior): the configured value is used "
-                f"there; measure it ([vehicle] {key}) if it matters"
-            )
-
-
-def _unmodelled_gnss_error(inp, cfg: FuseConfig, xs, run) -> tuple[float, float] | None:
-    """σ (horizontal, vertical, m) of the receiver's slow error when it is not modelled as
-    states (``gnss_error_sigma_*_m = 0``): fixes taken as white let the smoother average
-    their error away, and its covariance then claims centimetres where the receiver's
-    multipath and atmosphere leave metres. Measured as in ``navtool.nav.gnss_error``
-    (consecutive fixes' white scatter against the reported σ)."""
-    from navtool.nav.ekf import gm_sigmas
-    from navtool.nav.gnss_error import split_gnss_error
-
-    if not inp.has_gnss or any(gm_sigmas(cfg.noise)):
-        return None
-    sp = split_gnss_error(inp, xs, run.omega_b, cfg.noise.gnss_sigma_floor_m)
-    if sp is None or sp.gm_h_m <= 0.0:
-        return None
-    return float(sp.gm_h_m), float(sp.gm_v_m)
-
-
-def _with_slow_error(traj: Trajectory, slow: tuple[float, float]) -> Trajectory:
-    """Position covariance + the receiver's slow error (a "consider" term: it is in every
-    fix the solution rests on, so it is in the solution; Groves 2013 §14.3.3)."""
-    if traj.pos_cov_m2 is None:
-        return traj
-    add = np.diag([slow[0] ** 2, slow[0] ** 2, slow[1] ** 2])
-    return replace(traj, pos_cov_m2=np.asarray(traj.pos_cov_m2) + add)
-
-
-def _output_point(v, x_end: np.ndarray) -> np.ndarray:
-    """The output point in the vehicle frame, m: a name resolves to the estimated lever arm."""
-    from navtool.nav.config import parse_output_point
-
-    v = parse_output_point(v, "[vehicle] output_point_m")
-    if v == "rear_axle":
-        return np.zeros(3)
-    if v == "imu":
-        return np.asarray(x_end[32:35], float)
-    if v == "antenna":
-        return np.asarray(x_end[35:38], float)
-    return np.asarray(v, float)
-
-
-def _gm_keys(c: FuseConfig) -> dict:
-    n = c.noise
-    return {k: getattr(n, k) for k in ("gnss_error_sigma_h_m", "gnss_error_sigma_v_m")}
-
-
-def _gnss_error_model(inp, cfg: FuseConfig, xs, run, P0, P0_held, warnings: list[str]):
-    """Resolve ``gnss_error_sigma_*_m = "auto"`` from the first pass (see
-    ``navtool.nav.gnss_error``): the fixes' covariance scaled to their measured white scatter
-    and the rest of the reported σ given to the Gauss–Markov states, or the states off."""
-    from navtool.nav.gnss_error import split_gnss_error, with_white_covariance
-
-    sp = split_gnss_error(inp, xs, run.omega_b, cfg.noise.gnss_sigma_floor_m)
-    gm_h = sp.gm_h_m if sp is not None else 0.0
-    gm_v = sp.gm_v_m if sp is not None else 0.0
-    cfg = replace(
-        cfg, noise=replace(cfg.noise, gnss_error_sigma_h_m=gm_h, gnss_error_sigma_v_m=gm_v)
-    )
-    if sp is None or gm_h <= 0.0:
-        return inp, cfg, P0, P0_held
-    inp = with_white_covariance(inp, sp)
-    P0, P0_held = P0.copy(), P0_held.copy()
-    for P in (P0, P0_held):
-        P[GM, :] = P[:, GM] = 0.0
-        P[GM, GM] = np.diag(np.array([gm_h, gm_h, gm_v]) ** 2)
-    warnings.append(
-        f"GNSS: consecutive fixes scatter by {sp.white_h_m:.2f} m (horizontal) where they "
-        f"report {sp.reported_h_m:.2f} m: their error is mostly slow (multipath, atmosphere); "
-        f"modelled as a correlated error of {gm_h:.2f} m / {gm_v:.2f} m over "
-        f"{cfg.noise.gnss_error_tau_s:g} s on top of {sp.white_h_m:.2f} m white noise (set "
-        "[noise] gnss_error_sigma_h_m to override)"
-    )
-    return inp, cfg, P0, P0_held
-
-
 def _causal(ekf: Ekf, x0: State, P0, static) -> Trajectory:
     """The causal filter's trajectory (with re-anchoring, robust updates), storing only the
     position/velocity/attitude block of P⁺."""
@@ -619,75 +414,6 @@ def _converged(a: State, b: State, P0: np.ndarray) -> bool:
             and np.linalg.norm(d[BA]) < 0.02
         )
     )
-
-
-def _check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> None:
-    """Units that make the fusion meaningless (accelerometer in g or mg, gyro in deg/s, wheel
-    speed in km/h) stop it with the mapping fix; the harmless ones (magnetometer scale: only
-    its direction is used; FRD axes: the mounting is measured) are warnings."""
-    from navtool.info import sanity_warnings
-
-    fatal = ("accelerometer magnitude", "gyro values", "speed reaches")
-    ratio = cfg.vehicle.steering_ratio != 1.0  # a steering-wheel angle, as configured
-    if not ratio:  # a road-wheel angle can never pass π/2
-        fatal += ("steering angle values",)
-    has_acal = calib is not None and "accel" in calib.sections
-    for w in sanity_warnings(rec):
-        body = w.split(": ", 1)[-1]
-        if body.startswith(fatal) and not (has_acal and "accelerometer" in w):
-            raise DataError(f"{w}; fusion stopped")
-        if "gravity reads on -z" in w or (ratio and body.startswith("steering angle values")):
-            continue
-        warnings.append(w)
-
-
-def _gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
-    """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``)."""
-    from navtool.errors import ConfigError
-    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
-
-    want = cfg.filter.gnss_time_offset
-    if rec.gnss is None or rec.imu is None:
-        return rec, 0.0
-    if want == "auto":
-        est = estimate_gnss_offset(rec, antenna_ahead_m=float(cfg.vehicle.gnss_lever_m[0]))
-        # below 0.25 s the estimate is within what an antenna lever not configured exactly
-        # shifts it by: not applied
-        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.25:
-            return rec, 0.0
-        warnings.append(
-            f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {est.offset_s:+.2f} s off the IMU "
-            f"clock ({est.signal}, correlation {est.correlation:.3f} over {est.samples} fixes): "
-            "shifted; set [filter] gnss_time_offset (or --gnss-time-offset 0) to override"
-        )
-        return apply_offset(rec, est.offset_s), est.offset_s
-    try:
-        off = float(want)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
-    return (apply_offset(rec, off), off) if off else (rec, 0.0)
-
-
-def _declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
-    """Resolve ``magnetic_declination_deg = "auto"`` with the World Magnetic Model."""
-    from navtool.errors import ConfigError
-    from navtool.geodesy import magnetic_declination_deg
-
-    d = cfg.filter.magnetic_declination_deg
-    if d == "auto":
-        o = inp.origin
-        val = None
-        if inp.has_mag and (o.lat_deg, o.lon_deg) != (0.0, 0.0):
-            val = magnetic_declination_deg(o.lat_deg, o.lon_deg, o.alt_m, inp.t0_ns)
-        if val is None and inp.has_mag:
-            warnings.append(
-                "magnetic declination unknown (no geodetic origin): 0° assumed; set --declination"
-            )
-        return cfg.with_filter(magnetic_declination_deg=float(val or 0.0))
-    try:
-        return cfg.with_filter(magnetic_declination_deg=float(d))
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
 
 
 def _gnss_nis_median(run) -> float:

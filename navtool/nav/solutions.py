@@ -150,3 +150,17 @@ def at_point(traj: Trajectory, offset_v_m: np.ndarray) -> Trajectory:
     if traj.rate_b_rps is not None:
         v = v + R.apply(np.cross(np.asarray(traj.rate_b_rps), o))
     return replace(traj, pos_n_m=p, vel_n_mps=v)
+
+
+def output_point_m(v, x_end: np.ndarray) -> np.ndarray:
+    """The output point in the vehicle frame, m: a name resolves to the estimated lever arm."""
+    from navtool.nav.config import parse_output_point
+
+    v = parse_output_point(v, "[vehicle] output_point_m")
+    if v == "rear_axle":
+        return np.zeros(3)
+    if v == "imu":
+        return np.asarray(x_end[32:35], float)
+    if v == "antenna":
+        return np.asarray(x_end[35:38], float)
+    return np.asarray(v, float)

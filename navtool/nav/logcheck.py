@@ -1,0 +1,200 @@
+"""What is done to a recording before the filter runs: units that make a fusion meaningless,
+the GNSS clock, stale (frozen) fixes, a start long before the first fix, quantized sensors
+(their noise), the magnetic declination. Each returns the corrected recording/config and
+appends its warning."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from navtool.errors import DataError
+from navtool.model import Recording
+from navtool.nav.config import FuseConfig
+
+
+def _resolution(x: np.ndarray) -> float:
+    """The step of a quantized signal (0 when it is not visibly quantized): the smallest
+    difference between its distinct values, when they are few for the samples."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    u = np.unique(x)
+    if len(u) < 3 or len(u) > 0.2 * len(x):
+        return 0.0
+    d = np.diff(u)
+    q = float(np.min(d[d > 1e-12]))
+    # every step a multiple of q: a quantizer, not just sparse float values
+    return q if np.allclose(d / q, np.round(d / q), atol=0.02) else 0.0
+
+
+def quantization(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
+    """Coarsely quantized signals (CAN: accel in 0.125 m/s², rate in 0.25 °/s, speed in whole
+    km/h) carry a uniform rounding error of σ = q/√12 per sample (Widrow & Kollár,
+    *Quantization Noise*, 2008): added to the noise model in quadrature."""
+    n = cfg.noise
+    new = {}
+    rate = rec.imu.rate_hz or 100.0
+    for key, arr in (
+        ("accel_nd_mps2_rthz", rec.imu.accel_b_mps2),
+        ("gyro_nd_rps_rthz", rec.imu.gyro_b_rps),
+    ):
+        q = max(_resolution(np.asarray(arr)[:, i]) for i in range(3))
+        qd = q / np.sqrt(12.0) / np.sqrt(rate)  # white density of the rounding
+        if qd > 0.3 * getattr(n, key):  # raises it by > 5 %
+            new[key] = float(np.hypot(getattr(n, key), qd))
+    if rec.wheel is not None:
+        q = _resolution(rec.wheel.speed_mps) / np.sqrt(12)
+        if q > 0.3 * n.wheel_speed_sigma_mps:
+            new["wheel_speed_sigma_mps"] = float(np.hypot(n.wheel_speed_sigma_mps, q))
+    if not new:
+        return cfg
+    warnings.append(
+        "quantized sensor data: noise model raised for "
+        + ", ".join(f"{k} {getattr(n, k):.3g} → {v:.3g}" for k, v in new.items())
+    )
+    return replace(cfg, noise=replace(n, **new))
+
+
+def frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
+    """Fixes that repeat the previous position exactly while the vehicle moves (wheel speed
+    > 0.5 m/s, or without wheels the IMU turning or shaken) are a stale receiver
+    output or a driver repeating its last message, not a measurement: left out, warned."""
+    g = rec.gnss
+    if g is None or len(g) < 3:
+        return rec
+    ok = g.has_fix
+    lat, lon = np.asarray(g.lat_deg), np.asarray(g.lon_deg)
+    same = np.r_[False, (lat[1:] == lat[:-1]) & (lon[1:] == lon[:-1])] & ok
+    if not same.any():
+        return rec
+    if rec.wheel is not None and len(rec.wheel) > 1:
+        tw = np.asarray(rec.wheel.t_ns)
+        i = np.clip(np.searchsorted(tw, g.t_ns), 0, len(tw) - 1)
+        moving = np.abs(np.asarray(rec.wheel.speed_mps)[i]) > 0.5
+    else:  # the IMU: turning (> 3°/s) or shaken (accelerometer spread > 0.1 m/s² over 1 s)
+        ti = np.asarray(rec.imu.t_ns)
+        gy = np.linalg.norm(np.asarray(rec.imu.gyro_b_rps), axis=1)
+        ac = np.linalg.norm(np.asarray(rec.imu.accel_b_mps2), axis=1)
+        lo = np.searchsorted(ti, np.asarray(g.t_ns) - 500_000_000)
+        hi = np.searchsorted(ti, np.asarray(g.t_ns) + 500_000_000)
+        moving = np.array(
+            [
+                hi_ > lo_ + 2 and (gy[lo_:hi_].mean() > 0.05 or ac[lo_:hi_].std() > 0.1)
+                for lo_, hi_ in zip(lo, hi)
+            ]
+        )
+    frozen = same & moving
+    if not frozen.any():
+        return rec
+    status = np.asarray(g.status).copy()
+    status[frozen] = -1
+    warnings.append(
+        f"{g.topic or 'gnss'}: {int(frozen.sum())} fixes repeat the previous position exactly "
+        "while the vehicle moves (a stale receiver or driver output): left out"
+    )
+    return replace(rec, gnss=replace(g, status=status))
+
+
+def start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
+    """A log that starts moving long before its first GNSS fix (a car manoeuvring out of a
+    garage, a receiver still acquiring) gives the filter no start pose: heading, gyro bias
+    and position would be guessed, and tens of seconds of dead reckoning from the guess are
+    more than an EKF's linearization survives. The estimate then starts at the first usable
+    fix, as a factor graph's prior would; the stretch before it is left out, with a warning.
+    Outage windows stay on the clock of the log's first IMU sample."""
+    g, imu, w = rec.gnss, rec.imu, rec.wheel
+    if g is None or imu is None or w is None or not g.has_fix.any():
+        return rec, cfg
+    t0 = int(imu.t_ns[0])
+    masked = np.zeros(len(g), bool)
+    tg = (np.asarray(g.t_ns) - t0) * 1e-9
+    for a, d in cfg.outages_s:
+        masked |= (tg >= a) & (tg < a + d)
+    ok = g.has_fix & ~masked & (tg >= 0)
+    if not ok.any():
+        return rec, cfg
+    t_fix = float(tg[ok][0])
+    tw = (np.asarray(w.t_ns) - t0) * 1e-9
+    moving = np.abs(np.asarray(w.speed_mps)[tw < t_fix]) > 0.5
+    if t_fix < 10.0 or moving.sum() < 5:
+        return rec, cfg
+    cut = t0 + int(round((t_fix - 0.5) * 1e9))
+    big = np.iinfo(np.int64).max
+    parts = {k: getattr(rec, k) for k in ("imu", "mag", "wheel", "gnss")}
+    rec = replace(rec, **{k: v.window(cut, big) for k, v in parts.items() if v is not None})
+    shift = (int(rec.imu.t_ns[0]) - t0) * 1e-9
+    warnings.append(
+        f"the vehicle moves for {t_fix:.0f} s before the first GNSS fix: its start pose is "
+        f"unknown, so the fused solution starts at the first fix ({t_fix:.1f} s into the log)"
+    )
+    return rec, replace(cfg, outages_s=tuple((a - shift, d) for a, d in cfg.outages_s))
+
+
+def check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> None:
+    """Units that make the fusion meaningless (accelerometer in g or mg, gyro in deg/s, wheel
+    speed in km/h) stop it with the mapping fix; the harmless ones (magnetometer scale: only
+    its direction is used; FRD axes: the mounting is measured) are warnings."""
+    from navtool.info import sanity_warnings
+
+    fatal = ("accelerometer magnitude", "gyro values", "speed reaches")
+    ratio = cfg.vehicle.steering_ratio != 1.0  # a steering-wheel angle, as configured
+    if not ratio:  # a road-wheel angle can never pass π/2
+        fatal += ("steering angle values",)
+    has_acal = calib is not None and "accel" in calib.sections
+    for w in sanity_warnings(rec):
+        body = w.split(": ", 1)[-1]
+        if body.startswith(fatal) and not (has_acal and "accelerometer" in w):
+            raise DataError(f"{w}; fusion stopped")
+        if "gravity reads on -z" in w or (ratio and body.startswith("steering angle values")):
+            continue
+        warnings.append(w)
+
+
+def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
+    """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``)."""
+    from navtool.errors import ConfigError
+    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
+
+    want = cfg.filter.gnss_time_offset
+    if rec.gnss is None or rec.imu is None:
+        return rec, 0.0
+    if want == "auto":
+        est = estimate_gnss_offset(rec, antenna_ahead_m=float(cfg.vehicle.gnss_lever_m[0]))
+        # below 0.25 s the estimate is within what an antenna lever not configured exactly
+        # shifts it by: not applied
+        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.25:
+            return rec, 0.0
+        warnings.append(
+            f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {est.offset_s:+.2f} s off the IMU "
+            f"clock ({est.signal}, correlation {est.correlation:.3f} over {est.samples} fixes): "
+            "shifted; set [filter] gnss_time_offset (or --gnss-time-offset 0) to override"
+        )
+        return apply_offset(rec, est.offset_s), est.offset_s
+    try:
+        off = float(want)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
+    return (apply_offset(rec, off), off) if off else (rec, 0.0)
+
+
+def declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
+    """Resolve ``magnetic_declination_deg = "auto"`` with the World Magnetic Model."""
+    from navtool.errors import ConfigError
+    from navtool.geodesy import magnetic_declination_deg
+
+    d = cfg.filter.magnetic_declination_deg
+    if d == "auto":
+        o = inp.origin
+        val = None
+        if inp.has_mag and (o.lat_deg, o.lon_deg) != (0.0, 0.0):
+            val = magnetic_declination_deg(o.lat_deg, o.lon_deg, o.alt_m, inp.t0_ns)
+        if val is None and inp.has_mag:
+            warnings.append(
+                "magnetic declination unknown (no geodetic origin): 0° assumed; set --declination"
+            )
+        return cfg.with_filter(magnetic_declination_deg=float(val or 0.0))
+    try:
+        return cfg.with_filter(magnetic_declination_deg=float(d))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
