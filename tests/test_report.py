@@ -77,6 +77,7 @@ def test_metrics_match_independent_truth_errors(cli, fused):
     assert c["nees_verdict"] in ("consistent", "overconfident", "pessimistic")
     assert m["nis_consistency"]["gnss"]["verdict"] == "consistent"
     md = (d / "r1" / "summary.md").read_text()
+    assert f"Input: `{out}` (navtool " in md and "alignment: none" in md
     assert "Consistency" in md and "position NEES" in md and "gnss innovations" in md
     # without --fail-if the JUnit still has a test case (Jenkins fails an empty suite)
     suite = ET.parse(d / "r1" / "junit.xml").getroot()

@@ -300,6 +300,8 @@ def all_metrics(log, alignment: str = "none") -> dict:
     ref = log.reference
     m: dict = {
         "metrics_version": METRICS_VERSION,
+        "input": str(log.path),
+        "fused_by": f"navtool {log.meta.get('navtool.fuse', {}).get('navtool_version', '?')}",
         "reference": log.reference_name,
         "alignment": alignment,
         "solutions": [],

@@ -78,7 +78,15 @@ def table(metrics: dict) -> list[list[str]]:
 
 
 def markdown(metrics: dict, checks: list[Check]) -> str:
-    out = ["# navtool report", "", f"Reference: **{metrics.get('reference')}**", ""]
+    out = [
+        "# navtool report",
+        "",
+        f"Input: `{metrics.get('input', '?')}` ({metrics.get('fused_by', '')}); alignment: "
+        f"{metrics.get('alignment', 'none')}",
+        "",
+        f"Reference: **{metrics.get('reference')}**",
+        "",
+    ]
     rows = table(metrics)
     out.append("| " + " | ".join(rows[0]) + " |")
     out.append("|" + "---|" * len(rows[0]))
@@ -153,6 +161,9 @@ def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> s
 <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}.fail{{color:#b00}}.ok{{color:#070}}
 img{{max-width:100%}}</style></head><body><h1>navtool report</h1>
+<p>Input: <code>{html.escape(str(metrics.get("input", "?")))}</code>
+({html.escape(str(metrics.get("fused_by", "")))}); alignment:
+{html.escape(str(metrics.get("alignment", "none")))}</p>
 <p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>{t}
 <h2>Consistency (χ² tests)</h2><ul>{cons or "<li>no covariance to test</li>"}</ul>
 <h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>
