@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.raw import RawLog, RawStream
+from navtool.io.raw import FRD_TO_FLU as FRD_FLU
+from navtool.io.raw import RawLog, RawStream, gnss_columns, status_from_fix_type
 
-FRD_FLU = np.array([1.0, -1.0, -1.0])
 MGAUSS_T = 1e-7
 GPS_EPOCH_S = int(dt.datetime(1980, 1, 6, tzinfo=dt.timezone.utc).timestamp())
 LEAP_S = 18
@@ -104,8 +104,7 @@ def read_dataflash(path: Path) -> RawLog:
 def _gnss(gps: list[dict], gpa: list[dict], boot_ns: int, source: str) -> RawStream:
     n = len(gps)
     t = boot_ns + np.array([d["TimeUS"] for d in gps], np.int64) * 1000
-    st = np.array([d.get("Status", 3) for d in gps], int)
-    status = np.select([st < 3, st == 4, st >= 5], [-1, 1, 2], 0).astype(float)
+    status = status_from_fix_type([d.get("Status", 3) for d in gps])
     fix = status >= 0
     lat = np.where(fix, [d["Lat"] for d in gps], np.nan)
     lon = np.where(fix, [d["Lng"] for d in gps], np.nan)
@@ -130,14 +129,6 @@ def _gnss(gps: list[dict], gpa: list[dict], boot_ns: int, source: str) -> RawStr
     vel = np.c_[spd * np.sin(crs), spd * np.cos(crs), -vz]
     vel[~fix] = np.nan
     vcov = np.tile(np.diag([0.2**2, 0.2**2, 0.4**2]), (n, 1, 1))
-    cols = {
-        "lat": lat,
-        "lon": lon,
-        "alt": alt,
-        "cov": cov.reshape(n, 9),
-        "status": status,
-        "sats": np.array([d.get("NSats", -1) for d in gps], float),
-        "vel": vel,
-        "vcov": vcov.reshape(n, 9),
-    }
+    sats = [d.get("NSats", -1) for d in gps]
+    cols = gnss_columns(lat, lon, alt, cov, status, sats, vel, vcov)
     return RawStream("gnss", "GPS", "ardupilot/GPS", source, "gps", t, cols)

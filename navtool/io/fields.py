@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from navtool.errors import ConfigError
+from navtool.io.raw import FRD_TO_FLU, status_from_fix_type, status_from_gga_quality
 
 KEYS = {
     "imu": {"accel", "gyro", "quat"},
@@ -51,7 +52,6 @@ KEYS = {
 }
 COMMON = {"stamp", "axes"}
 VECTOR = {"accel", "gyro", "field", "vel", "pos", "vel_b", "sigma_enu_m"}
-FRD = np.array([1.0, -1.0, -1.0])
 
 
 def is_per_topic(spec: dict) -> bool:
@@ -117,7 +117,7 @@ def custom_reader(stream: str, spec: dict, resolve: Callable[[Any, str], Any]):
         if frd:
             for k in ("accel", "gyro", "field"):
                 if k in out:
-                    out[k] = np.asarray(out[k], float) * FRD
+                    out[k] = np.asarray(out[k], float) * FRD_TO_FLU
         if stream == "gnss":
             out = _gnss(out)
         elif stream == "gnss_vel":
@@ -147,11 +147,9 @@ def _gnss(c: dict) -> dict:
     if "status" in c:
         st = int(c["status"])
     elif "fix_quality" in c:
-        q = int(c["fix_quality"])
-        st = {0: -1, 2: 1, 4: 2, 5: 2}.get(q, 0)
+        st = status_from_gga_quality(c["fix_quality"])
     elif "fix_type" in c:
-        ft = int(c["fix_type"])
-        st = -1 if ft < 3 else {4: 1, 5: 2, 6: 2}.get(ft, 0)
+        st = int(status_from_fix_type(c["fix_type"]))
     else:
         st = 0
     out["status"] = st

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.raw import RawLog, RawStream
+from navtool.io.raw import RawLog, RawStream, gnss_columns, status_from_gga_quality
 
 UERE_M = 2.0  # per-axis σ per unit of HDOP without GST (a consumer receiver's range error)
 KNOT_MPS = 1852.0 / 3600.0
@@ -94,7 +94,7 @@ def read_nmea(path: Path) -> RawLog:
         q = int(g.quality or 0) if str(g.quality).strip() != "" else 0
         if q == 0 or g.lat == "" or g.lon == "":
             continue
-        status[i] = {2: 1, 4: 2, 5: 2}.get(q, 0)
+        status[i] = status_from_gga_quality(q)
         sats[i] = float(g.numSV) if g.numSV != "" else -1.0
         lat[i], lon[i] = float(g.lat), float(g.lon)
         sep = float(g.sep) if g.sep != "" else 0.0
@@ -119,16 +119,10 @@ def read_nmea(path: Path) -> RawLog:
             vcov[i] = np.diag([SPEED_SIGMA_MPS**2, SPEED_SIGMA_MPS**2, 100.0])
     if no_gst:
         notes.append(f"{path.name}: {no_gst} fixes without GST: σ = HDOP × {UERE_M:g} m per axis")
-    cols = {
-        "lat": lat,
-        "lon": lon,
-        "alt": alt,
-        "cov": cov.reshape(n, 9),
-        "status": status,
-        "sats": sats,
-    }
-    if np.isfinite(vel).any():
-        cols["vel"], cols["vcov"] = vel, vcov.reshape(n, 9)
+    has_vel = np.isfinite(vel).any()
+    cols = gnss_columns(
+        lat, lon, alt, cov, status, sats, vel if has_vel else None, vcov if has_vel else None
+    )
     log = RawLog(sources=[str(path)])
     log.topics_seen["nmea"] = "nmea/GGA"
     log.streams.append(RawStream("gnss", "nmea", "nmea/GGA", str(path), "gps", t_ns, cols))

@@ -41,3 +41,35 @@ class RawLog:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     sources: list[str] = field(default_factory=list)
     topics_seen: dict[str, str] = field(default_factory=dict)  # topic → type, all inputs
+
+
+# body-axis signs from FRD (x forward, y right, z down: PX4, ArduPilot, many AHRS) to FLU
+FRD_TO_FLU = np.array([1.0, -1.0, -1.0])
+
+
+def status_from_fix_type(fix_type) -> np.ndarray:
+    """u-blox / PX4 / ArduPilot fix type (0–1 none, 2 2-D, 3 3-D, 4 DGPS, 5/6 RTK) →
+    sensor_msgs/NavSatStatus (−1 no fix, 0 fix, 1 SBAS/DGPS, 2 GBAS/RTK); a 2-D fix is none."""
+    ft = np.asarray(fix_type, int)
+    return np.select([ft < 3, ft == 4, ft >= 5], [-1, 1, 2], 0)
+
+
+def status_from_gga_quality(quality: int) -> int:
+    """NMEA GGA fix quality (0 none, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float) → NavSatStatus."""
+    return {0: -1, 2: 1, 4: 2, 5: 2}.get(int(quality), 0)
+
+
+def gnss_columns(lat, lon, alt, cov, status, sats, vel=None, vcov=None) -> dict:
+    """The columns of a raw GNSS stream (cov, vcov: (N, 3, 3) ENU)."""
+    n = len(lat)
+    cols = {
+        "lat": np.asarray(lat, float),
+        "lon": np.asarray(lon, float),
+        "alt": np.asarray(alt, float),
+        "cov": np.asarray(cov, float).reshape(n, 9),
+        "status": np.asarray(status, float),
+        "sats": np.asarray(sats, float),
+    }
+    if vel is not None:
+        cols["vel"], cols["vcov"] = np.asarray(vel, float), np.asarray(vcov, float).reshape(n, 9)
+    return cols

@@ -19,7 +19,7 @@ from navtool.io.cleanup import CleanupReport, clean
 from navtool.io.csv_read import read_csv
 from navtool.io.mapping import Mapping
 from navtool.io.mcap_write import McapOut, check_output_path
-from navtool.io.raw import RawLog, RawStream
+from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream
 from navtool.io.sniff import SUPPORTED, sniff
 from navtool.io.units import factor
 from navtool.model import (
@@ -120,7 +120,7 @@ def _axes(raw: RawStream, axes: dict[str, str]) -> None:
         return
     for col in ("accel", "gyro", "field"):
         if col in raw.cols:
-            raw.cols[col] = np.asarray(raw.cols[col], float) * np.array([1.0, -1.0, -1.0])
+            raw.cols[col] = np.asarray(raw.cols[col], float) * FRD_TO_FLU
 
 
 def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np.ndarray]]:

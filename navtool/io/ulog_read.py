@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.raw import RawLog, RawStream
+from navtool.io.raw import FRD_TO_FLU as FRD_FLU
+from navtool.io.raw import RawLog, RawStream, gnss_columns, status_from_fix_type
 
 GAUSS_T = 1e-4
-FRD_FLU = np.array([1.0, -1.0, -1.0])
 
 
 def _ulog(path: Path):
@@ -169,18 +169,9 @@ def _gnss(d: dict, name: str, source: str, t_ns: np.ndarray) -> RawStream:
     cov[:, 0, 0] = cov[:, 1, 1] = eph**2
     cov[:, 2, 2] = epv**2
     cov[~(np.isfinite(eph) & (eph > 0) & (eph < 1000))] = np.nan  # "unknown" (PX4 writes 999)
-    ft = np.asarray(d.get("fix_type", np.full(n, 3)), int)
-    # NavSatStatus: -1 no fix, 0 fix, 1 SBAS/DGPS, 2 GBAS/RTK; PX4 fix_type 0–1 none, 2 2-D
-    status = np.select([ft < 3, ft == 4, ft >= 5], [-1, 1, 2], 0)
-    lat = np.where(status < 0, np.nan, lat)
-    cols = {
-        "lat": lat,
-        "lon": np.where(status < 0, np.nan, lon),
-        "alt": np.where(status < 0, np.nan, alt),
-        "cov": cov.reshape(n, 9),
-        "status": status.astype(float),
-        "sats": np.asarray(d.get("satellites_used", np.full(n, -1)), float),
-    }
+    status = status_from_fix_type(d.get("fix_type", np.full(n, 3)))
+    nofix = status < 0
+    vel = vcov = None
     if all(k in d for k in ("vel_n_m_s", "vel_e_m_s", "vel_d_m_s")):
         vel = np.stack(
             [np.asarray(d[k], float) for k in ("vel_e_m_s", "vel_n_m_s", "vel_d_m_s")], 1
@@ -193,5 +184,14 @@ def _gnss(d: dict, name: str, source: str, t_ns: np.ndarray) -> RawStream:
         vcov = np.zeros((n, 3, 3))
         vcov[:, 0, 0] = vcov[:, 1, 1] = s**2
         vcov[:, 2, 2] = (2 * s) ** 2
-        cols["vel"], cols["vcov"] = vel, vcov.reshape(n, 9)
+    cols = gnss_columns(
+        np.where(nofix, np.nan, lat),
+        np.where(nofix, np.nan, lon),
+        np.where(nofix, np.nan, alt),
+        cov,
+        status,
+        d.get("satellites_used", np.full(n, -1)),
+        vel,
+        vcov,
+    )
     return RawStream("gnss", name, "px4/" + name, source, "gps", t_ns, cols)
