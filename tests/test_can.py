@@ -52,9 +52,10 @@ def test_vectorized_decoding_matches_cantools(tmp_path):
 
 def test_canedge_drive_fuses_and_bridges_the_masked_windows():
     """The real 47 min car drive, default settings. Measured (this suite's figures):
-    median drift 0.52 % (max 1.34 %) against the hidden fixes, RMS 1.7 m at the unmasked
-    fixes; a GTSAM factor graph has 0.47 % (1.02 %). The OBD speed reads 0.6 % high and the
-    fixes lag the IMU by 0.21–0.26 s (the data's README): the filter finds 1.006 and 0.32 s."""
+    median drift 0.42 % (max 1.23 %) against the hidden fixes, RMS 1.29 m at the unmasked
+    fixes; a GTSAM factor graph has 0.47 % (1.02 %). The OBD speed reads 0.6 % high, the
+    fixes lag the IMU by 0.21–0.26 s (the data's README) and the OBD speed leads it by
+    ~0.09 s (the scoring protocol): navtool finds 1.006, 0.264 s and 0.10 s."""
     rec = read_recording(MF4, Mapping.load("canedge"))
     assert len(rec.imu) == 286219 and rec.gnss.has_fix.sum() == 2671 and len(rec.wheel) == 5699
     assert np.median(rec.wheel.speed_mps[rec.wheel.speed_mps > 0]) > 5  # km/h → m/s
@@ -67,11 +68,13 @@ def test_canedge_drive_fuses_and_bridges_the_masked_windows():
     t0_log = int(rec.imu.t_ns[0])  # the protocol's clock: the log's first IMU sample
     sc = score_masked(sol, ant, rec.gnss, wins, t0_log, proto["gnss_shift_s"], span)
     assert len(sc["windows"]) == 8
-    assert sc["drift_pct"]["median"] < 0.6, sc["drift_pct"]  # the issue's bar is 0.5 %
-    assert sc["drift_pct"]["max"] < 1.6
-    assert sc["rms_outside_m"] < 2.0
+    assert sc["drift_pct"]["median"] < 0.5, sc["drift_pct"]
+    assert sc["drift_pct"]["max"] < 1.4
+    assert sc["rms_outside_m"] < 1.5
     assert res.states["odo_scale"][-1] == pytest.approx(1.006, abs=0.003)
-    assert 0.15 < -res.init["gnss_time_offset_s"] < 0.36
+    # the issue's bar: within 0.05 s of the measured 0.21–0.26 s
+    assert 0.16 < -res.init["gnss_time_offset_s"] < 0.31
+    assert 0.05 < res.init["wheel_time_offset_s"] < 0.13
     # no loosening cascade: the wheels are used at every moving epoch, σ well under 0.5 m/s
     assert res.counts["wheel"]["rejected"] == 0
     assert not any("σ raised to" in w for w in res.warnings)

@@ -274,6 +274,21 @@ def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
     assert r.code == 0 and "no wheel" not in r.err
 
 
+def test_wheel_speed_clock_offset_found_and_not_invented():
+    from navtool.nav.timesync import apply_offset, estimate_wheel_offset
+
+    sim = simulate("drive", seed=3, duration_s=300, n_outages=0)
+    assert abs(estimate_wheel_offset(sim).offset_s) < 0.03
+    assert fuse(sim, smooth=False).init["wheel_time_offset_s"] == 0.0
+    late = apply_offset(sim, 0.2, "wheel")  # CAN speed stamped 0.2 s late
+    assert estimate_wheel_offset(late).offset_s == pytest.approx(-0.2, abs=0.03)
+    res = fuse(late, smooth=False)
+    assert res.init["wheel_time_offset_s"] == pytest.approx(-0.2, abs=0.03)
+    assert any("wheel-speed stamps are -0.2" in w for w in res.warnings)
+    kept = fuse(late, FuseConfig().with_filter(wheel_time_offset=0), smooth=False)
+    assert kept.init["wheel_time_offset_s"] == 0.0
+
+
 def test_gnss_clock_offset_found_on_real_data_and_not_invented():
     from conftest import NEU
 
@@ -283,9 +298,10 @@ def test_gnss_clock_offset_found_on_real_data_and_not_invented():
     rec = read_recording(NEU, Mapping.load("neu_vn100"))
     ahead = FuseConfig().vehicle.gnss_lever_m[0]
     est = estimate_gnss_offset(rec, antenna_ahead_m=ahead)
-    # the NEU log's GNSS stamps trail its IMU clock by ~4.7 s (motion onset and the yaw-rate
-    # correlation agree); the filter then accepts every fix instead of rejecting a quarter
-    assert est.offset_s == pytest.approx(4.75, abs=0.3) and est.correlation > 0.95
+    # the NEU log's GNSS stamps trail its IMU clock by ~4.7 s (motion onset, the yaw-rate and
+    # the acceleration correlations agree); the filter then accepts every fix instead of
+    # rejecting a quarter
+    assert est.offset_s == pytest.approx(4.75, abs=0.3) and est.correlation > 0.9
     res = fuse(rec)
     # the correlation's estimate is applied, then refined by the filter's time-offset state
     assert res.init["gnss_time_offset_prefilter_s"] == pytest.approx(est.offset_s)
@@ -306,8 +322,10 @@ def test_gnss_clock_offset_found_on_real_data_and_not_invented():
         PROFILES["calibrated"], gnss_sigma_h_m=0.01, gnss_sigma_v_m=0.01, gnss_outlier_prob=0
     )
     smooth = simulate("drive", seed=12, duration_s=600, n_outages=0, profile=prof)
-    assert estimate_gnss_offset(smooth).offset_s > 0.15  # the lead, uncompensated
-    assert abs(estimate_gnss_offset(smooth, antenna_ahead_m=1.0).offset_s) < 0.08
+    # the accelerometer-vs-speed-change signal does not depend on the lever arm
+    assert abs(estimate_gnss_offset(smooth).offset_s) < 0.03
+    assert abs(estimate_gnss_offset(smooth, antenna_ahead_m=1.0).offset_s) < 0.03
+    assert "accelerometer" in estimate_gnss_offset(smooth).signal
     r_s = fuse(smooth)  # the time-offset state finds (almost) nothing either
     assert r_s.init["gnss_time_offset_prefilter_s"] == 0.0
     assert abs(r_s.init["gnss_time_offset_s"]) < 0.01

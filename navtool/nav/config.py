@@ -46,6 +46,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
                                   # trust the device's AHRS), or "off"
     imu_orientation_sigma_deg = 2.0
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
+    wheel_time_offset = "auto"    # s added to wheel-speed stamps; "auto": from the data
     initial_heading_deg = "auto"  # vehicle heading at the start, ENU yaw deg (0 east, 90 north)
     initial_heading_sigma_deg = 10.0
     initial_gyro_bias_rps = "auto"  # [x, y, z] rad/s in IMU axes, when known at a moving start
@@ -136,8 +137,11 @@ class FilterConfig:
     imu_orientation_sigma_deg: float = 2.0
     smooth: bool = True
     # GNSS-to-IMU clock offset, s added to the GNSS stamps: "auto" estimates it (applied
-    # only when the yaw-rate correlation is > 0.8), a number sets it
+    # only on a clear correlation peak, see nav/timesync.py), a number sets it
     gnss_time_offset: str | float = "auto"
+    # wheel-speed-to-IMU clock offset, s added to the wheel stamps (CAN speed is often late or
+    # filtered): "auto" estimates it from the accelerometer, a number sets it
+    wheel_time_offset: str | float = "auto"
     # what is known of the start (else found from the log): the vehicle's heading, ENU yaw in
     # degrees (0 = east, 90 = north) with its σ, and the gyro bias (rad/s, IMU axes)
     initial_heading_deg: str | float = "auto"
@@ -202,7 +206,7 @@ class FuseConfig:
                 raise ConfigError(f'--config {p}: [noise] {key} = {val!r}: use "auto" or m ≥ 0')
         parse_output_point(kw["vehicle"].output_point_m, f"--config {p}: [vehicle] output_point_m")
         fc = kw["filter"]
-        for key in ("initial_heading_deg", "gnss_time_offset"):
+        for key in ("initial_heading_deg", "gnss_time_offset", "wheel_time_offset"):
             val = getattr(fc, key)
             if val != "auto" and not isinstance(val, (int, float)):
                 raise ConfigError(f'--config {p}: [filter] {key} = {val!r}: use "auto" or a number')

@@ -178,6 +178,33 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     return (apply_offset(rec, off), off) if off else (rec, 0.0)
 
 
+def wheel_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
+    """Put the wheel-speed stamps on the IMU clock (``filter.wheel_time_offset``)."""
+    from navtool.errors import ConfigError
+    from navtool.nav.timesync import apply_offset, estimate_wheel_offset
+
+    want = cfg.filter.wheel_time_offset
+    if rec.wheel is None or rec.imu is None:
+        return rec, 0.0
+    if want == "auto":
+        est = estimate_wheel_offset(rec)
+        # the estimate scatters up to 0.05 s on simulated drives without any offset (road
+        # grade, short logs); below 0.075 s a shift is not worth its risk
+        if est is None or abs(est.offset_s) < 0.075:
+            return rec, 0.0
+        warnings.append(
+            f"{rec.wheel.topic or 'wheel'}: the wheel-speed stamps are {est.offset_s:+.2f} s off "
+            f"the IMU clock ({est.signal}, correlation {est.correlation:.3f}): shifted; set "
+            "[filter] wheel_time_offset (0 to keep the stamps) to override"
+        )
+        return apply_offset(rec, est.offset_s, "wheel"), est.offset_s
+    try:
+        off = float(want)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f'wheel_time_offset = {want!r}: use "auto" or seconds') from exc
+    return (apply_offset(rec, off, "wheel"), off) if off else (rec, 0.0)
+
+
 def declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
     """Resolve ``magnetic_declination_deg = "auto"`` with the World Magnetic Model."""
     from navtool.errors import ConfigError

@@ -42,6 +42,7 @@ from navtool.nav.logcheck import (
     gnss_clock,
     quantization,
     start_at_first_fix,
+    wheel_clock,
 )
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
@@ -99,6 +100,7 @@ def fuse(
     warnings: list[str] = []
     check_units(rec, cfg, calib, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)
+    rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
     rec, cfg = start_at_first_fix(rec, cfg, warnings)
     if rec.imu is not None and len(rec.imu) >= 100:
@@ -343,6 +345,7 @@ def fuse(
     init = {
         "gnss_time_offset_s": float(offset + xs[0, 38]),
         "gnss_time_offset_prefilter_s": offset,
+        "wheel_time_offset_s": wheel_offset,
         "sigma_gnss_time_offset_s": float(np.sqrt(Ps[0, TAU, TAU])),
         "iterations": iterations,
         "magnetic_declination_deg": float(cfg.filter.magnetic_declination_deg),

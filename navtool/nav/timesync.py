@@ -5,9 +5,22 @@ host's, a driver's latency): a few seconds of offset at 10 m/s is tens of metres
 the gyro measures and the rate of the GNSS course over ground describe the same motion; their
 cross-correlation over candidate lags gives the offset (the approach of time-offset
 calibration in Kelly & Sukhatme, "A general framework for temporal calibration of multiple
-proprioceptive and exteroceptive sensors", ISER 2010, reduced to one rate signal). Where wheel
-speed exists, GNSS speed against wheel speed is correlated too. Only a clear, strong peak is
-trusted.
+proprioceptive and exteroceptive sensors", ISER 2010, reduced to scalar signals). Two
+signals are used:
+
+- the accelerometer's horizontal specific force against the rate of change of the GNSS speed
+  (the along-track acceleration). The antenna's speed is the vehicle's to first order wherever
+  it sits, so this signal does not depend on a lever arm nobody measured; the IMU's forward
+  axis is fitted per lag (least squares on the two horizontal axes), so the mounting need not be
+  known either. First choice whenever the log has speed changes.
+- the gyro yaw rate against the rate of the GNSS course: the fallback for logs at constant
+  speed (circles). An antenna ahead of the no-sideslip point makes the course lead the yaw
+  rate by about lever/speed, which this signal cannot tell from a clock offset; it is modelled
+  with the configured lever.
+
+Measured on the CANedge car (47 min, true lag 0.21-0.26 s from other means): acceleration
+-0.25 s; yaw rate -0.29 s with no lever, -0.54 s with the default 1 m lever. Only a clear,
+strong peak is trusted.
 """
 
 from __future__ import annotations
@@ -44,16 +57,40 @@ def _best_lag(tm, sig, t_ref, ref, lags):
     return c
 
 
+def _track(tg: np.ndarray, p: np.ndarray, step_s: float = 1.0):
+    """Speed, course and along-track acceleration of the GNSS track from fixes about
+    ``step_s`` apart: differencing fixes at 5-10 Hz would give mostly their noise. Every
+    phase of the decimation is kept (stacked), so no fix is wasted."""
+    dt_fix = float(np.median(np.diff(tg))) if len(tg) > 1 else 1.0
+    n = max(1, int(round(step_s / max(dt_fix, 1e-3))))
+    out = {k: [] for k in ("tm", "sp", "cr", "acc", "moving", "inner")}
+    for ph in range(n):
+        t, q = tg[ph::n], p[ph::n, :2]
+        if len(t) < 4:
+            continue
+        d, dt = np.diff(q, axis=0), np.diff(t)
+        good = (dt > 0) & (dt < 3.0 * n * dt_fix)
+        tm = 0.5 * (t[1:] + t[:-1])
+        sp = np.where(good, np.linalg.norm(d, axis=1) / np.where(dt > 0, dt, 1), 0.0)
+        out["tm"].append(tm)
+        out["sp"].append(sp)
+        out["cr"].append(np.gradient(np.unwrap(np.arctan2(d[:, 1], d[:, 0])), tm))
+        out["acc"].append(np.gradient(sp, tm))
+        out["moving"].append(good & (sp > 2.0))
+        out["inner"].append(good & np.r_[good[1:], False] & np.r_[False, good[:-1]] & (sp > 1.0))
+    return {k: np.concatenate(v) for k, v in out.items()}, n * dt_fix
+
+
 def estimate_gnss_offset(
     rec: Recording, max_lag_s: float = 10.0, antenna_ahead_m: float = 0.0
 ) -> Offset | None:
     """Offset of the GNSS stamps relative to the IMU clock, or None when the data cannot
     tell (too little motion, no clear correlation peak).
 
-    ``antenna_ahead_m``: the antenna's distance ahead of the rear axle. Its track is not the
-    car's heading: it points atan(l·ω/v) further into every turn, so its course rate leads
-    the yaw rate (by 0.19 s for 1 m on our simulated drives, which a correlation would take
-    for a clock offset). The gyro's side is modelled with that term."""
+    ``antenna_ahead_m``: the antenna's distance ahead of the rear axle, used by the yaw-rate
+    fallback only. Its track is not the car's heading: it points atan(l·ω/v) further into
+    every turn, so its course rate leads the yaw rate (by 0.19 s for 1 m on our simulated
+    drives, which a correlation would take for a clock offset)."""
     g, imu = rec.gnss, rec.imu
     if g is None or imu is None or len(imu) < 100:
         return None
@@ -64,23 +101,24 @@ def estimate_gnss_offset(
     tg = seconds(g.t_ns[ok], t0)
     o = rec.origin or Origin(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
     p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], o)
-    d = np.diff(p[:, :2], axis=0)
-    dt = np.diff(tg)
-    good = (dt > 0) & (dt < 3.0)
-    tm = 0.5 * (tg[1:] + tg[:-1])
-    sp = np.where(good, np.linalg.norm(d, axis=1) / np.where(dt > 0, dt, 1), 0.0)
-    course = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    moving = good & (sp > 2.0)
+    tr, step = _track(tg, p, 2.0)
+    moving = tr["moving"]
     if moving.sum() < 15:
         return None
-    cr = np.gradient(course, tm)
     ti = seconds(imu.t_ns, t0)
+    acc = _accel_offset(
+        tr, ti, np.asarray(imu.accel_b_mps2), step, max_lag_s, gyro=np.asarray(imu.gyro_b_rps)
+    )
+    if acc is not None:
+        return acc
+    tm, sp, cr = tr["tm"], tr["sp"], tr["cr"]
     # the car's yaw is about the vertical; a tilted IMU still sees most of it on its z axis
     up = np.median(np.asarray(imu.accel_b_mps2), axis=0)
     up = up / np.linalg.norm(up)
-    yaw_rate = _smooth(ti, np.asarray(imu.gyro_b_rps) @ up, float(np.median(dt[good])))
+    yaw_rate = _smooth(ti, np.asarray(imu.gyro_b_rps) @ up, step)
     if antenna_ahead_m:
-        v = np.interp(ti, tm[moving], sp[moving])
+        o_ = np.argsort(tm[moving])
+        v = np.interp(ti, tm[moving][o_], sp[moving][o_])
         beta = np.arctan(antenna_ahead_m * yaw_rate / np.maximum(v, 1.0))
         yaw_rate = yaw_rate + np.gradient(beta, ti)
     coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
@@ -92,8 +130,109 @@ def estimate_gnss_offset(
     return Offset(float(fine[kf]), float(cf[kf]), int(moving.sum()), "gyro yaw rate ~ course rate")
 
 
-def apply_offset(rec: Recording, offset_s: float) -> Recording:
+MIN_R = 0.6
+
+
+def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=None) -> Offset | None:
+    """Lag of a speed signal's rate of change (``tr``: times ``tm``, acceleration ``acc``,
+    usable samples ``inner``) behind the accelerometer's horizontal specific force, or None
+    when the log has too little speed change to tell."""
+    inner = tr["inner"]
+    if inner.sum() < 60:
+        return None
+    along = tr["acc"][inner]
+    if np.std(along) < 0.1:  # m/s²: constant speed, no signal
+        return None
+    up = np.median(accel, axis=0)
+    up = up / np.linalg.norm(up)
+    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    # the centred difference of fix-to-fix speeds averages the acceleration over about two
+    # steps: the IMU side is smoothed alike (a symmetric window moves no peak)
+    win = 2.0 * step_s
+    h = [_smooth(ti, accel @ e1, win), _smooth(ti, accel @ e2, win)]
+    if gyro is not None:
+        # an IMU away from the point whose speed is measured also feels the turn: ω²·r
+        # (centripetal) and ω̇×r (tangential), which correlate with braking for a corner and
+        # would bias the lag; two regressors take them out whatever the lever arm
+        wz = _smooth(ti, gyro @ up, win)
+        h += [wz**2, np.gradient(wz, ti)]
+    h = np.stack(h, axis=1)
+    tq = tr["tm"][inner]
+
+    def fit(lags):
+        r = np.full(len(lags), -1.0)
+        for i, lag in enumerate(lags):
+            x = np.stack(
+                [np.interp(tq + lag, ti, c, left=np.nan, right=np.nan) for c in h.T], axis=1
+            )
+            ok = np.isfinite(x).all(axis=1)
+            if ok.sum() < 30:
+                continue
+            a = np.c_[x[ok], np.ones(ok.sum())]
+            y = along[ok]
+            w, *_ = np.linalg.lstsq(a, y, rcond=None)
+            r[i] = np.sqrt(max(0.0, 1.0 - np.var(y - a @ w) / np.var(y)))
+        return r
+
+    coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
+    c = fit(coarse)
+    k = int(np.argmax(c))
+    if c[k] < MIN_R:
+        return None
+    fine = np.arange(coarse[k] - 0.3, coarse[k] + 0.3 + 1e-9, 0.01)
+    cf = fit(fine)
+    kf = int(np.argmax(cf))
+    return Offset(
+        float(fine[kf]), float(cf[kf]), int(inner.sum()), f"accelerometer ~ {what} speed change"
+    )
+
+
+def estimate_wheel_offset(rec: Recording, max_lag_s: float = 2.0) -> Offset | None:
+    """Offset of the wheel-speed stamps relative to the IMU clock (add it to the wheel
+    stamps), from the wheel speed's rate of change against the accelerometer; None when the
+    log cannot tell. CAN speed is often filtered or stamped on arrival at the logger: the
+    CANedge car's is 0.06-0.10 s off its IMU (0.09 s by the scoring protocol's own analysis)."""
+    w, imu = rec.wheel, rec.imu
+    if w is None or imu is None or len(imu) < 100 or len(w) < 60:
+        return None
+    t0 = int(imu.t_ns[0])
+    tw = seconds(w.t_ns, t0)
+    v = np.asarray(w.speed_mps, float)
+    dt = float(np.median(np.diff(tw)))
+    if not dt > 0:
+        return None
+    step = max(dt, 1.0)
+    n = max(1, int(round(step / dt)))
+    tm, acc, inner = [], [], []
+    for ph in range(n):  # every phase of the decimation, stacked (as for the GNSS track)
+        t, s = tw[ph::n], v[ph::n]
+        if len(t) < 4:
+            continue
+        good = np.diff(t) > 0
+        if not good.all():
+            continue
+        tm.append(t)
+        acc.append(np.gradient(s, t))
+        inner.append(s > 1.0)
+    if not tm:
+        return None
+    tr = {"tm": np.concatenate(tm), "acc": np.concatenate(acc), "inner": np.concatenate(inner)}
+    return _accel_offset(
+        tr,
+        seconds(imu.t_ns, t0),
+        np.asarray(imu.accel_b_mps2),
+        step,
+        max_lag_s,
+        "wheel",
+        np.asarray(imu.gyro_b_rps),
+    )
+
+
+def apply_offset(rec: Recording, offset_s: float, stream: str = "gnss") -> Recording:
+    """``rec`` with ``offset_s`` added to the stamps of one stream ("gnss" or "wheel")."""
     from navtool.model import replace
 
-    g = replace(rec.gnss, t_ns=rec.gnss.t_ns + np.int64(round(offset_s * 1e9)))
-    return replace(rec, gnss=g)
+    st = getattr(rec, stream)
+    return replace(rec, **{stream: replace(st, t_ns=st.t_ns + np.int64(round(offset_s * 1e9)))})
