@@ -435,7 +435,7 @@ def _window(spec: str) -> tuple[float, float]:
         ) from exc
 
 
-from navtool import cli_calibrate  # noqa: E402,F401  (registers `navtool calibrate ...`)
+from navtool import cli_batch, cli_calibrate  # noqa: E402,F401  (registers `calibrate`, `batch`)
 
 
 def main() -> None:

@@ -29,7 +29,12 @@ def test_dependencies_point_one_way():
     from pathlib import Path
 
     root = Path(__file__).parents[1] / "navtool"
-    rules = {"nav": ("navtool.calib", "navtool.report", "navtool.cli"), "calib": ("navtool.cli",)}
+    rules = {
+        "nav": ("navtool.calib", "navtool.report", "navtool.cli", "navtool.batch"),
+        "calib": ("navtool.cli", "navtool.batch"),
+        "io": ("navtool.batch", "navtool.cli"),
+        "report": ("navtool.batch", "navtool.cli"),
+    }
     bad = []
     for pkg, banned in rules.items():
         for f in (root / pkg).rglob("*.py"):

@@ -266,3 +266,41 @@ def test_mcap_has_tf_static_and_plots_from_the_start(cli, fused, tmp_path):
         con = [c for c in r.connections if c.topic.startswith("/navtool/plots/")]
         stamps = sorted(t for _, t, _ in r.messages(connections=con))
     assert stamps[0] == int(res.solutions["fused"].t_ns[0])
+
+
+def test_ape_and_rpe_equal_evos(fused):
+    """evo (the field's trajectory evaluation) on the same fused solution and truth: APE
+    translation RMSE without and with SE(3) alignment, and RPE over 100 m (translation part,
+    consecutive pairs) agree to 1e-6 relative."""
+    evo_metrics = pytest.importorskip("evo.core.metrics")
+    from evo.core import sync
+    from evo.core.trajectory import PoseTrajectory3D
+
+    from navtool.io.results import read_fused
+    from navtool.report.metrics import all_metrics
+
+    _, _, out, _ = fused
+    log = read_fused(out, None)
+
+    def traj(t):
+        q = np.asarray(t.quat_nb_xyzw)
+        return PoseTrajectory3D(np.asarray(t.pos_n_m), q[:, [3, 0, 1, 2]], t.t_ns * 1e-9)
+
+    rel = evo_metrics.PoseRelation.translation_part
+    rmse = evo_metrics.StatisticsType.rmse
+    for alignment in ("none", "se3"):
+        m = all_metrics(log, alignment)["fused"]
+        ref, est = sync.associate_trajectories(
+            traj(log.reference), traj(log.solutions["fused"]), max_diff=1e-4
+        )
+        assert est.num_poses == m["samples"]
+        if alignment == "se3":
+            est.align(ref, correct_scale=False)
+        ape = evo_metrics.APE(rel)
+        ape.process_data((ref, est))
+        assert m["ape"]["translation_rmse_m"] == pytest.approx(ape.get_statistic(rmse), rel=1e-6)
+        rpe = evo_metrics.RPE(rel, delta=100, delta_unit=evo_metrics.Unit.meters, all_pairs=False)
+        rpe.process_data((ref, est))
+        assert m["rpe"]["100m"]["pairs"] == len(rpe.error) > 10
+        assert m["rpe"]["100m"]["rmse_m"] == pytest.approx(rpe.get_statistic(rmse), rel=1e-6)
+        assert m["rpe"]["100m"]["max_m"] == pytest.approx(float(np.max(rpe.error)), rel=1e-6)

@@ -66,6 +66,20 @@ STATE_LABELS = [
     "gnss_lever_x_m",
     "gnss_lever_y_m",
     "gnss_lever_z_m",
+    # their 1σ (smoothed when the run was), for σ bands and the report's lever note
+    "sigma_odo_scale",
+    "sigma_steering_offset_rad",
+    "sigma_mount_roll_rad",
+    "sigma_mount_pitch_rad",
+    "sigma_mount_yaw_rad",
+    "sigma_imu_lever_x_m",
+    "sigma_imu_lever_y_m",
+    "sigma_imu_lever_z_m",
+    "sigma_gnss_lever_x_m",
+    "sigma_gnss_lever_y_m",
+    "sigma_gnss_lever_z_m",
+    "gnss_time_offset_s",
+    "sigma_gnss_time_offset_s",
 ]
 
 
@@ -175,6 +189,13 @@ def _states_msgs(f: rm.MsgFactory, states: dict):
         states["mounting_rpy_rad"],
         states["imu_lever_m"],
         states["gnss_lever_m"],
+        states["sigma_odo_scale"],
+        states["sigma_steering_offset_rad"],
+        states["sigma_mounting_rad"],
+        states["sigma_imu_lever_m"],
+        states["sigma_gnss_lever_m"],
+        states["gnss_time_offset_s"],
+        states["sigma_gnss_time_offset_s"],
     ]
     for i in np.nonzero(keep)[0]:
         yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())

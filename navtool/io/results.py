@@ -34,6 +34,7 @@ class FusedLog:
     outages: list[dict]
     meta: dict[str, dict[str, str]]
     states: dict[str, np.ndarray] = field(default_factory=dict)
+    reference_has_attitude: bool | None = None  # None: from the reference's kind
 
 
 def _odom_to_traj(msgs, origin: Origin, name: str) -> Trajectory:
@@ -70,6 +71,7 @@ def read_fused(
     reference: str | None = None,
     reference_origin: tuple[float, float, float] | None = None,
     alignment: str = "none",
+    reference_file: str | Path | None = None,
 ) -> FusedLog:
     """The fused MCAP's solutions and the reference to score them against. An Odometry
     reference is in its own map frame: used as navtool's ENU frame only when the log said
@@ -135,8 +137,14 @@ def read_fused(
     sols = {n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs}
     if "fused" not in sols:
         raise TopicError(f"{path}: no /navtool/fused/odom topic")
-    ref, ref_name = None, "none"
-    if reference:
+    ref, ref_name, ref_att = None, "none", None
+    if reference_file is not None:
+        from navtool.io.trajectory_file import read_reference_file
+
+        ro = Origin(*map(float, reference_origin)) if reference_origin is not None else None
+        ref, ref_name, ref_att = read_reference_file(reference_file, origin, ro, alignment)
+        ref_name = f"file {ref_name}"
+    elif reference:
         if reference not in msgs:
             raise TopicError(f"--reference {reference}: no such topic in {path}")
         ref, ref_name = _reference(msgs[reference], types[reference], origin, reference)
@@ -178,7 +186,16 @@ def read_fused(
         states["values"] = np.array([np.asarray(m[1].data) for m in msgs["/navtool/states"]])
     outages = json.loads(fm.get("outages", "[]"))
     return FusedLog(
-        path, origin, int(sols["fused"].t_ns[0]), sols, ref, ref_name, outages, meta, states
+        path,
+        origin,
+        int(sols["fused"].t_ns[0]),
+        sols,
+        ref,
+        ref_name,
+        outages,
+        meta,
+        states,
+        ref_att,
     )
 
 

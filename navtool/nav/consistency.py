@@ -14,8 +14,8 @@ fails it.
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
 
+from navtool.nav import chi2
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import LA, LI
 

@@ -30,11 +30,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2
 
 from navtool.errors import NavtoolError
 from navtool.geodesy import GravityField, earth_rate_n
-from navtool.nav import kernels
+from navtool.nav import chi2, kernels
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated

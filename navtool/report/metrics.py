@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 from navtool.model import Trajectory
 from navtool.nav.consistency import band_test
 
-METRICS_VERSION = 1
+METRICS_VERSION = 2  # 2: rpe is evo's; the former rpe is segment_error
 RPE_WINDOWS_M = (100.0, 200.0, 400.0, 800.0)
 
 
@@ -71,14 +71,9 @@ def _stats(e: np.ndarray) -> dict:
 def _roll_pitch_errors(sol: Trajectory, ref: Trajectory, inside: np.ndarray) -> dict:
     """Roll and pitch error (deg) against a reference with attitude (slerp at the solution's
     stamps; ZYX Euler angles of both)."""
-    from scipy.spatial.transform import Slerp
-
-    tr = np.asarray(ref.t_ns, float)
-    ts = np.asarray(sol.t_ns, float)[inside]
-    if len(tr) < 2:
+    if len(ref.t_ns) < 2:
         return {}
-    q = Slerp(tr, Rotation.from_quat(np.asarray(ref.quat_nb_xyzw)))(np.clip(ts, tr[0], tr[-1]))
-    e_ref = q.as_euler("ZYX")
+    e_ref = _ref_rotation(ref, np.asarray(sol.t_ns)[inside]).as_euler("ZYX")
     e_sol = Rotation.from_quat(np.asarray(sol.quat_nb_xyzw)[inside]).as_euler("ZYX")
     d = (e_sol - e_ref + np.pi) % (2 * np.pi) - np.pi
     return {
@@ -135,6 +130,12 @@ def solution_metrics(
     has_attitude_ref: bool,
     alignment: str = "none",
 ) -> dict:
+    # the solution's own extent, whatever the reference covers (fleet summaries)
+    p_all = np.asarray(sol.pos_n_m)
+    extent = {
+        "duration_s": float((sol.t_ns[-1] - sol.t_ns[0]) * 1e-9) if len(sol) else 0.0,
+        "distance_m": float(np.sum(np.linalg.norm(np.diff(p_all[:, :2], axis=0), axis=1))),
+    }
     if (
         len(ref) > 1
         and len(sol) > 1
@@ -145,16 +146,18 @@ def solution_metrics(
         sol = _resample(sol, ref.t_ns)
     p_ref, v_ref, yaw_ref, inside = _interp(ref, sol.t_ns)
     if inside.sum() < 2:
-        return {"samples": 0}
+        return {"samples": 0, **extent}
     pos = np.array(sol.pos_n_m)[inside]
     pr = p_ref[inside]
     ts = (sol.t_ns[inside] - t0_ns) * 1e-9
+    r_align = np.eye(3)
     if alignment == "se3":
         R, t = umeyama(pos, pr)
         pos = pos @ R.T + t
+        r_align = R
     err = pos - pr
     h = np.hypot(err[:, 0], err[:, 1])
-    out: dict = {"samples": int(inside.sum()), "alignment": alignment}
+    out: dict = {"samples": int(inside.sum()), "alignment": alignment, **extent}
     out["horizontal"] = _stats(h)
     out["vertical"] = _stats(err[:, 2])
     out["ape"] = {"translation_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, axis=1))))}
@@ -178,7 +181,12 @@ def solution_metrics(
         # a position-only reference (GNSS fixes): heading as the course of travel and speed
         # from the reference track itself, where it moves (≥ 3 m/s between samples)
         out.update(_course_and_speed(sol, ref, inside, pr))
-    out["rpe"] = rpe(pos, pr)
+    out["segment_error"] = segment_error(pos, pr)
+    if has_attitude_ref and len(ref.t_ns) >= 2:
+        r_est = Rotation.from_matrix(r_align) * Rotation.from_quat(
+            np.asarray(sol.quat_nb_xyzw)[inside]
+        )
+        out["rpe"] = rpe(pos, r_est, pr, _ref_rotation(ref, np.asarray(sol.t_ns)[inside]))
     # outages
     o_list = []
     for w in outages:
@@ -232,8 +240,12 @@ def solution_metrics(
     return out
 
 
-def rpe(pos: np.ndarray, ref: np.ndarray) -> dict:
-    """Relative translation error over distance windows (KITTI): drift in % of distance."""
+def segment_error(pos: np.ndarray, ref: np.ndarray) -> dict:
+    """Segment error in the navigation frame over distance windows of the reference's 2-D
+    path (KITTI-style, Geiger et al. 2012, without rotating into the segment's start frame):
+    e = |(p_j − p_i) − (q_j − q_i)| for every start i (≤ 200 starts) and the first j at least
+    L farther along. ``drift_pct`` = 100 · mean(e) / L; ``mean_pct`` over the windows. Not
+    evo's RPE (that is :func:`rpe`)."""
     d = np.r_[0, np.cumsum(np.linalg.norm(np.diff(ref[:, :2], axis=0), axis=1))]
     out = {}
     drift = []
@@ -253,8 +265,51 @@ def rpe(pos: np.ndarray, ref: np.ndarray) -> dict:
         }
         drift.append(100 * np.mean(e) / L)
     if drift:
-        out["drift_pct"] = float(np.mean(drift))
+        out["mean_pct"] = float(np.mean(drift))
     return out
+
+
+def rpe(p_est, r_est: Rotation, p_ref, r_ref: Rotation) -> dict:
+    """Relative pose error as evo defines it (``evo_rpe --delta L --delta_unit m``,
+    translation part, consecutive pairs; evo ``core/metrics.py`` RPE and
+    ``core/filters.py`` filter_pairs_by_path): pairs (i, j) where the estimate's 3-D path
+    from i first reaches L, then j starts the next; E = (Q_i⁻¹ Q_j)⁻¹ (P_i⁻¹ P_j) and the
+    error is |translation(E)|. Per L: ``rmse_m``, ``mean_m``, ``max_m``, ``pairs``."""
+    p_est, p_ref = np.asarray(p_est, float), np.asarray(p_ref, float)
+    steps = np.linalg.norm(np.diff(p_est, axis=0), axis=1)
+    out = {}
+    for L in RPE_WINDOWS_M:
+        ids = [0]
+        acc = 0.0
+        for k, st in enumerate(steps, start=1):  # evo's running sum, reset at every pair
+            acc += float(st)
+            if acc >= L:
+                ids.append(k)
+                acc = 0.0
+        if len(ids) < 2:
+            continue
+        i, j = np.array(ids[:-1]), np.array(ids[1:])
+        rq_i = r_ref[i]
+        rq_rel = rq_i.inv() * r_ref[j]
+        t_q = rq_i.inv().apply(p_ref[j] - p_ref[i])
+        t_p = r_est[i].inv().apply(p_est[j] - p_est[i])
+        e = np.linalg.norm(rq_rel.inv().apply(t_p - t_q), axis=1)
+        out[f"{int(L)}m"] = {
+            "rmse_m": float(np.sqrt(np.mean(e**2))),
+            "mean_m": float(np.mean(e)),
+            "max_m": float(np.max(e)),
+            "pairs": len(e),
+        }
+    return out
+
+
+def _ref_rotation(ref: Trajectory, t_ns: np.ndarray) -> Rotation:
+    """The reference's attitude at ``t_ns`` (slerp; clipped to its span)."""
+    from scipy.spatial.transform import Slerp
+
+    tr = np.asarray(ref.t_ns, float)
+    q = Rotation.from_quat(np.asarray(ref.quat_nb_xyzw))
+    return Slerp(tr, q)(np.clip(np.asarray(t_ns, float), tr[0], tr[-1]))
 
 
 def _antenna_lever(log) -> np.ndarray | None:

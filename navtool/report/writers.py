@@ -20,7 +20,8 @@ ROWS = [
     ("heading.rms_deg", "heading RMS [deg]"),
     ("outage.drift_pct.median", "outage drift median [%]"),
     ("outage.drift_pct.max", "outage drift max [%]"),
-    ("rpe.drift_pct", "RPE drift [%]"),
+    ("rpe.100m.rmse_m", "RPE 100 m (evo) [m]"),
+    ("segment_error.mean_pct", "segment error [% of distance]"),
     ("consistency.nees_pos_mean", "NEES mean (2 dof: 2 expected)"),
     ("consistency.nees_in_band_fraction", "NEES in χ² 95 % band"),
 ]

@@ -1,0 +1,5 @@
+"""``python -m navtool``: the same CLI as the ``navtool`` command."""
+
+from navtool.cli import main
+
+main()
