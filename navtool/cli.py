@@ -343,6 +343,17 @@ def report(
         "--reference-origin",
         help="LAT,LON,ALT of an Odometry reference's map frame (deg, deg, m WGS-84)",
     ),
+    reference_file: Path = typer.Option(
+        None,
+        "--reference-file",
+        help="reference trajectory: TUM (t x y z qx qy qz qw) or CSV (t + lat,lon,alt or x,y,z)",
+    ),
+    reference_point: str = typer.Option(
+        None,
+        "--reference-point",
+        help="X,Y,Z: the vehicle point (m, FLU) the reference measures; default: the GNSS "
+        "antenna for GNSS fixes, else the solutions' own point",
+    ),
     write_mcap: Path = typer.Option(None, "--write-mcap"),
 ) -> None:
     """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
@@ -365,8 +376,18 @@ def report(
             ro = ()
         if len(ro) != 3:
             raise ConfigError(f"--reference-origin {reference_origin}: expected LAT,LON,ALT")
-    log = read_fused(fused, reference, ro, alignment)
-    m = all_metrics(log, alignment)
+    if reference and reference_file:
+        raise ConfigError("--reference and --reference-file: give one of them")
+    rp = None
+    if reference_point:
+        try:
+            rp = tuple(float(x) for x in reference_point.split(","))
+        except ValueError:
+            rp = ()
+        if len(rp) != 3:
+            raise ConfigError(f"--reference-point {reference_point}: expected X,Y,Z in metres")
+    log = read_fused(fused, reference, ro, alignment, reference_file)
+    m = all_metrics(log, alignment, rp)
     from navtool.io import read_recording
     from navtool.report.metrics import calibration_figures, sensor_health
 

@@ -62,6 +62,12 @@ def test_metrics_match_independent_truth_errors(cli, fused):
     assert m["fused"]["attitude"]["roll_rms_deg"] == pytest.approx(roll, rel=1e-3)
     html = (d / "r1" / "report.html").read_text()
     assert html.count("data:image/png;base64,") >= 4 and "http" not in html.split("<body>")[1]
+    for fig in ("enu_error", "error_cdf", "nees", "outage_zoom", "calibration_states"):
+        assert f'alt="{fig}"' in html and (d / "r1" / f"{fig}.png").exists()
+    # the per-outage table: the outage's distance and the fused max error, as in the JSON
+    o = m["fused"]["outage"]["list"][0]
+    assert "<th>fused max m</th>" in html and f"<td>{o['max_error_m']:.2f}</td>" in html
+    assert f"<td>{o['distance_m']:.0f}</td>" in html
     # the χ² verdicts: NEES per epoch against its 2-dof band, recomputed here from the truth
     from scipy.stats import chi2
 
@@ -203,7 +209,8 @@ def test_gnss_fallback_reference_excludes_outages(cli, fused, tmp_path):
     # the solutions are moved to the antenna with the estimated lever arm (true (1.0, 0, 1.5)
     # m from base_link in the simulator), so what remains is the fixes' own noise: 2 m σ per
     # axis, median radial 2 m·√(2 ln 2) = 2.35 m
-    assert "moved to the antenna" in m["reference"]
+    assert "moved to the GNSS antenna" in m["reference"] and "± (" in m["reference"]
+    assert m["reference_point"]["source"] == "GNSS antenna, the filter's estimate"
     assert 2.0 < m["fused"]["horizontal"]["cep50_m"] < 2.8
 
 
@@ -304,3 +311,145 @@ def test_ape_and_rpe_equal_evos(fused):
         assert m["rpe"]["100m"]["pairs"] == len(rpe.error) > 10
         assert m["rpe"]["100m"]["rmse_m"] == pytest.approx(rpe.get_statistic(rmse), rel=1e-6)
         assert m["rpe"]["100m"]["max_m"] == pytest.approx(float(np.max(rpe.error)), rel=1e-6)
+
+
+def _truth_files(rec, d, point=(0.0, 0.0, 0.0)):
+    """The simulator's truth (moved to ``point`` of the vehicle) as a TUM file (ENU about the
+    simulator's origin) and as a WGS-84 CSV."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.geodesy import enu_to_geodetic
+
+    gt = rec.references["/ground_truth/odom"]
+    pa = np.asarray(gt.pos_n_m) + Rotation.from_quat(gt.quat_nb_xyzw).apply(point)
+    p, q, t = pa.tolist(), np.asarray(gt.quat_nb_xyzw).tolist(), gt.t_ns.tolist()
+    tum = d / "truth.tum"
+    tum.write_text(
+        "# timestamp tx ty tz qx qy qz qw\n"
+        + "".join(
+            f"{t[i] // 10**9}.{t[i] % 10**9:09d} {p[i][0]!r} {p[i][1]!r} {p[i][2]!r} "
+            f"{q[i][0]!r} {q[i][1]!r} {q[i][2]!r} {q[i][3]!r}\n"
+            for i in range(len(t))
+        )
+    )
+    lat, lon, alt = (a.tolist() for a in enu_to_geodetic(pa, rec.origin))
+    csvp = d / "truth.csv"
+    csvp.write_text(
+        "timestamp_ns,lat,lon,alt,qx,qy,qz,qw\n"
+        + "".join(
+            f"{t[i]},{lat[i]!r},{lon[i]!r},{alt[i]!r},{q[i][0]!r},{q[i][1]!r},{q[i][2]!r},"
+            f"{q[i][3]!r}\n"
+            for i in range(len(t))
+        )
+    )
+    return tum, csvp
+
+
+def test_reference_file_tum_and_csv_at_another_point(cli, fused, tmp_path):
+    rec, _, out, d = fused
+    o = rec.origin
+    base = d / "r1" / "metrics.json"
+    if not base.exists():
+        assert cli("report", out, "-o", d / "r1").code == 0
+    m0 = json.loads(base.read_text())["fused"]
+    tum, csvp = _truth_files(rec, tmp_path)
+    # TUM: local positions, refused without their origin
+    r = cli("report", out, "-o", tmp_path / "t", "--reference-file", tum)
+    assert r.code == 2 and "--reference-origin" in r.err and len(r.err.strip().splitlines()) == 1
+    origin = f"{o.lat_deg!r},{o.lon_deg!r},{o.alt_m!r}"
+    r = cli(
+        "report", out, "-o", tmp_path / "t", "--reference-file", tum, "--reference-origin", origin
+    )
+    assert r.code == 0, r.err
+    mt = json.loads((tmp_path / "t" / "metrics.json").read_text())
+    # CSV in WGS-84: no origin needed
+    assert cli("report", out, "-o", tmp_path / "c", "--reference-file", csvp).code == 0
+    mc = json.loads((tmp_path / "c" / "metrics.json").read_text())
+    for m in (mt["fused"], mc["fused"]):
+        for k in ("rms_m", "max_m"):
+            assert m["horizontal"][k] == pytest.approx(m0["horizontal"][k], rel=1e-4)
+        assert m["rpe"]["100m"]["rmse_m"] == pytest.approx(m0["rpe"]["100m"]["rmse_m"], rel=1e-4)
+        assert m["attitude"]["roll_rms_deg"] == pytest.approx(
+            m0["attitude"]["roll_rms_deg"], rel=1e-3
+        )
+    # a reference that measures another point of the vehicle (2 m ahead, 0.5 left, 1 up)
+    point = (2.0, 0.5, 1.0)
+    tum2, csv2 = _truth_files(rec, tmp_path / "..", point)
+    assert cli("report", out, "-o", tmp_path / "p0", "--reference-file", csv2).code == 0
+    mp0 = json.loads((tmp_path / "p0" / "metrics.json").read_text())["fused"]
+    assert mp0["horizontal"]["rms_m"] > m0["horizontal"]["rms_m"] + 0.5  # the offset shows
+    r = cli(
+        "report",
+        out,
+        "-o",
+        tmp_path / "p",
+        "--reference-file",
+        csv2,
+        "--reference-point",
+        "2,0.5,1",
+    )
+    assert r.code == 0, r.err
+    mp = json.loads((tmp_path / "p" / "metrics.json").read_text())
+    # equal up to the solution's own attitude error × 2.3 m (roll ~0.5°: a few mm)
+    assert mp["fused"]["horizontal"]["rms_m"] == pytest.approx(m0["horizontal"]["rms_m"], rel=0.02)
+    assert mp["reference_point"] == {"point_m": [2.0, 0.5, 1.0], "source": "--reference-point"}
+    # bad files: one line naming the file and what is wrong
+    bad = tmp_path / "bad.tum"
+    bad.write_text("1.0 2 3 4 0 0 0\n")
+    r = cli(
+        "report", out, "-o", tmp_path / "b", "--reference-file", bad, "--reference-origin", origin
+    )
+    assert r.code == 2 and "bad.tum line 1" in r.err and "TUM" in r.err
+    back = tmp_path / "back.csv"
+    back.write_text("t,lat,lon,alt\n2,45.07,7.68,240\n1,45.07,7.68,240\n")
+    r = cli("report", out, "-o", tmp_path / "b", "--reference-file", back)
+    assert r.code == 2 and "backwards" in r.err
+    r = cli("report", out, "-o", tmp_path / "b", "--reference-point", "1,2")
+    assert r.code == 2 and "X,Y,Z" in r.err
+
+
+def test_gnss_reference_with_latency_is_not_flattering(cli, tmp_path):
+    """Fixes stamped 0.2 s late: the report against them must not look better than the
+    solution's true error at the antenna (a lever estimate that absorbed the latency would)."""
+    from dataclasses import replace as dc_replace
+
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.fused_out import write_fused
+    from navtool.nav import fuse
+    from navtool.sim.profiles import PROFILES
+
+    prof = dc_replace(
+        PROFILES["calibrated"], gnss_latency_s=0.2, gnss_sigma_h_m=0.3, gnss_outlier_prob=0
+    )
+    rec = simulate("drive", seed=5, duration_s=240, n_outages=0, profile=prof)
+    res = fuse(rec)
+    # a log without ground truth: the report scores against the fixes (on the IMU clock by
+    # the filter's latency estimate, at the antenna by its lever estimate)
+    from navtool.model import replace
+
+    out = write_fused(tmp_path / "f.mcap", replace(rec, references={}), res, {}, None)
+    r = cli("report", out, "-o", tmp_path / "r")
+    assert r.code == 0, r.err
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert "GNSS fixes" in m["reference"] and "shifted by -0.2" in m["reference"]
+    assert m["reference_point"]["sigma_m"] is not None  # the lever used, with its σ
+    reported = m["fused"]["horizontal"]["rms_m"]
+    # the true error at the true antenna
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    lever_true = np.array(sim_truth(rec)["vehicle"]["gnss_lever_m"])
+    lever_est = np.asarray(res.states["gnss_lever_m"][-1])
+    p_est = np.asarray(sol.pos_n_m) + Rotation.from_quat(sol.quat_nb_xyzw).apply(lever_est)
+    t = sol.t_ns
+    p_gt = np.stack([np.interp(t, gt.t_ns, gt.pos_n_m[:, i]) for i in range(3)], 1)
+    from scipy.spatial.transform import Slerp
+
+    r_gt = Slerp(gt.t_ns.astype(float), Rotation.from_quat(gt.quat_nb_xyzw))(
+        np.clip(t.astype(float), gt.t_ns[0], gt.t_ns[-1])
+    )
+    e = np.hypot(*(p_est - (p_gt + r_gt.apply(lever_true)))[:, :2].T)
+    true_rms = float(np.sqrt(np.mean(e**2)))
+    assert reported >= true_rms, (reported, true_rms)  # measured: 0.43 m vs 0.11 m
+    # and no worse than the fixes' own 0.3 m σ per axis on top of it
+    assert reported < 1.3 * np.hypot(true_rms, 0.3 * np.sqrt(2))

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from navtool.errors import InputError, TopicError
+from navtool.errors import InputError, NavtoolError, TopicError
 from navtool.io.bag_read import read_mcap_metadata
 from navtool.io.typestore import typestore
 from navtool.model import Origin, Trajectory
@@ -35,6 +35,7 @@ class FusedLog:
     meta: dict[str, dict[str, str]]
     states: dict[str, np.ndarray] = field(default_factory=dict)
     reference_has_attitude: bool | None = None  # None: from the reference's kind
+    gnss: Trajectory | None = None  # the log's fixes (maps), whatever the reference
 
 
 def _odom_to_traj(msgs, origin: Origin, name: str) -> Trajectory:
@@ -185,6 +186,12 @@ def read_fused(
         states["t_ns"] = np.array([m[0] for m in msgs["/navtool/states"]])
         states["values"] = np.array([np.asarray(m[1].data) for m in msgs["/navtool/states"]])
     outages = json.loads(fm.get("outages", "[]"))
+    gnss = None
+    if "/gnss/fix" in msgs:
+        try:
+            gnss = _reference(msgs["/gnss/fix"], "sensor_msgs/msg/NavSatFix", origin, "fixes")[0]
+        except NavtoolError:
+            gnss = None  # fewer than 2 valid fixes: no dots on the map
     return FusedLog(
         path,
         origin,
@@ -196,6 +203,7 @@ def read_fused(
         meta,
         states,
         ref_att,
+        gnss,
     )
 
 

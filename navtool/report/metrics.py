@@ -312,9 +312,9 @@ def _ref_rotation(ref: Trajectory, t_ns: np.ndarray) -> Rotation:
     return Slerp(tr, q)(np.clip(np.asarray(t_ns, float), tr[0], tr[-1]))
 
 
-def _antenna_lever(log) -> np.ndarray | None:
-    """The GNSS antenna in the vehicle frame (m): the filter's final estimate from
-    ``/navtool/states``, else the configured one from the run's metadata."""
+def _antenna_lever(log) -> tuple[np.ndarray, np.ndarray | None, str] | None:
+    """The GNSS antenna in the vehicle frame (m), its 1σ and where it comes from: the
+    filter's final estimate from ``/navtool/states``, else the configured one."""
     from navtool.io.fused_out import STATE_LABELS
 
     st = log.states
@@ -322,12 +322,16 @@ def _antenna_lever(log) -> np.ndarray | None:
         i = STATE_LABELS.index("gnss_lever_x_m")
         v = np.asarray(st["values"])[-1]
         if len(v) >= i + 3:
-            return v[i : i + 3].astype(float)
+            sig = None
+            j = STATE_LABELS.index("sigma_gnss_lever_x_m")
+            if len(v) >= j + 3:
+                sig = v[j : j + 3].astype(float)
+            return v[i : i + 3].astype(float), sig, "the filter's estimate"
     import json
 
     try:
         cfg = json.loads(log.meta["navtool.fuse"].get("config", "{}"))
-        return np.asarray(cfg["vehicle"]["gnss_lever_m"], float)
+        return np.asarray(cfg["vehicle"]["gnss_lever_m"], float), None, "configured"
     except (KeyError, TypeError, ValueError):
         return None
 
@@ -351,7 +355,11 @@ def _at_antenna(sol: Trajectory, l_ant: np.ndarray) -> Trajectory:
     return replace(sol, pos_n_m=p)
 
 
-def all_metrics(log, alignment: str = "none") -> dict:
+def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
+    """Every solution's metrics against ``log.reference``. The reference measures one point
+    of the vehicle: ``reference_point`` (vehicle frame FLU, m) when given; else the GNSS
+    antenna for GNSS fixes (the filter's lever estimate, with its σ, said in ``reference``
+    and ``reference_point``); else the point the solutions carry (``fuse --output-point``)."""
     ref = log.reference
     m: dict = {
         "metrics_version": METRICS_VERSION,
@@ -364,15 +372,33 @@ def all_metrics(log, alignment: str = "none") -> dict:
     if ref is None:
         m["note"] = "no reference (no ground truth, no GNSS): only sensor figures"
         return m
-    att = log.reference_name.startswith("/ground_truth") or "GNSS" not in log.reference_name
-    l_ant = _antenna_lever(log) if "GNSS fixes" in log.reference_name else None
-    if l_ant is not None:  # from the point the solutions carry to the antenna
-        l_ant = l_ant - _output_point(log)
-    if l_ant is not None:
+    att = log.reference_has_attitude
+    if att is None:
+        att = log.reference_name.startswith("/ground_truth") or "GNSS" not in log.reference_name
+    here = _output_point(log)
+    l_ant = None
+    fmt = lambda v: ", ".join(f"{x:.2f}" for x in v)  # noqa: E731
+    if reference_point is not None:
+        rp = np.asarray(reference_point, float)
+        l_ant = rp - here
+        m["reference_point"] = {"point_m": rp.tolist(), "source": "--reference-point"}
+        m["reference"] += f"; solutions moved to the reference point ({fmt(rp)}) m, vehicle frame"
+    elif "GNSS fixes" in log.reference_name and (ant := _antenna_lever(log)) is not None:
+        lever, sig, src = ant
+        l_ant = lever - here  # from the point the solutions carry to the antenna
+        m["reference_point"] = {
+            "point_m": lever.tolist(),
+            "sigma_m": None if sig is None else sig.tolist(),
+            "source": f"GNSS antenna, {src}",
+        }
+        sig_txt = f" ± ({fmt(sig)})" if sig is not None else ""
         m["reference"] += (
-            f"; solutions moved to the antenna (lever {', '.join(f'{x:.2f}' for x in l_ant)} m, "
-            "vehicle frame; not the thesis method, which passes the GPS position through)"
+            f"; solutions moved to the GNSS antenna at ({fmt(lever)}){sig_txt} m, vehicle "
+            f"frame, {src} (give --reference-point to use a measured one; not the thesis "
+            "method, which passes the GPS position through)"
         )
+    else:
+        m["reference_point"] = {"point_m": here.tolist(), "source": "the solutions' own point"}
     for name, sol in log.solutions.items():
         if l_ant is not None and name != "thesis":
             sol = _at_antenna(sol, l_ant)

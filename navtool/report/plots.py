@@ -73,6 +73,11 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             label="GNSS outage" if i == 0 else None,
             zorder=0,
         )
+    g = getattr(log, "gnss", None)
+    if g is not None and len(g.t_ns):
+        ax.plot(g.pos_n_m[:, 0], g.pos_n_m[:, 1], ".", color="0.45", ms=1.5, label="GNSS fixes")
+    ax.plot(*f.pos_n_m[0, :2], "g^", ms=9, label="start")
+    ax.plot(*f.pos_n_m[-1, :2], "rs", ms=8, label="end")
     lim = np.r_[f.pos_n_m[:, 0], f.pos_n_m[:, 1]]
     span = np.ptp(f.pos_n_m[:, :2], axis=0).max() * 0.6 + 20
     c = f.pos_n_m[:, :2].mean(axis=0)
@@ -107,12 +112,15 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
     ax.set_xlabel("time from start [s]")
     ax.set_ylabel("horizontal error [m]")
     top = [ln.get_ydata() for ln in ax.get_lines() if len(ln.get_ydata())]
-    if top:
-        ax.set_ylim(0, 1.15 * max(float(np.percentile(y, 99.5)) for y in top))
+    if top:  # every error up to its peak (the filter's included)
+        ax.set_ylim(0, 1.05 * max(float(np.max(y)) for y in top))
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     ax.set_title("Horizontal position error vs reference")
     paths["horizontal_error"] = _save(fig, out_dir / "horizontal_error.png")
+    from navtool.report.plots_errors import calibration_states_figure, error_figures
+
+    paths.update(error_figures(plt, _save, _shade, log, metrics, out_dir))
     # 3. per-outage drift bars
     names = [n for n in log.solutions if metrics.get(n, {}).get("outage", {}).get("list")]
     if names:
@@ -172,6 +180,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             a.grid(alpha=0.3)
         axs[0].set_title("Estimated sensor states (smoothed)")
         paths["states"] = _save(fig, out_dir / "states.png")
+        paths.update(calibration_states_figure(plt, _save, log, out_dir))
     # 6. innovation (NIS) histograms, 7. the calibration the log carries
     import json
 

@@ -158,10 +158,11 @@ def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> s
         f"<li>{o['start_s']:.1f}–{o['end_s']:.1f} s: {html.escape(o.get('reason', ''))}</li>"
         for o in metrics.get("outages", [])
     )
+    outages += outage_table(metrics)
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>navtool report</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}.fail{{color:#b00}}.ok{{color:#070}}
-img{{max-width:100%}}</style></head><body><h1>navtool report</h1>
+img{{max-width:100%}}.wide{{overflow-x:auto}}</style></head><body><h1>navtool report</h1>
 <p>Input: <code>{html.escape(str(metrics.get("input", "?")))}</code>
 ({html.escape(str(metrics.get("fused_by", "")))}); alignment:
 {html.escape(str(metrics.get("alignment", "none")))}</p>
@@ -170,6 +171,39 @@ img{{max-width:100%}}</style></head><body><h1>navtool report</h1>
 <h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>
 <h2>Thresholds</h2><ul>{ch or "<li>none given</li>"}</ul>{imgs}
 <p><small>metrics_version {metrics.get("metrics_version")}</small></p></body></html>"""
+
+
+def outage_table(metrics: dict) -> str:
+    """Per GNSS outage: duration, distance, and per solution the error at its end, the
+    largest error and the drift (largest error / distance)."""
+    sols = [n for n in ("fused", "filter", "thesis") if n in metrics]  # fits 800 px
+    lists = {n: (metrics[n].get("outage") or {}).get("list") or [] for n in sols}
+    base = lists.get("fused") or []
+    if not base:
+        return ""
+    head = "<tr><th>outage</th><th>start s</th><th>duration s</th><th>distance m</th>"
+    head += "".join(
+        f"<th>{html.escape(n)} end m</th><th>{html.escape(n)} max m</th>"
+        f"<th>{html.escape(n)} drift %</th>"
+        for n in sols
+    )
+    rows = ""
+    for i, o in enumerate(base):
+        rows += (
+            f"<tr><td>{i + 1}</td><td>{o['start_s']:.1f}</td><td>{o['duration_s']:.1f}</td>"
+            f"<td>{o['distance_m']:.0f}</td>"
+        )
+        for n in sols:
+            q = lists[n][i] if i < len(lists[n]) else {}
+
+            def f(k, spec=".2f", q=q):
+                v = q.get(k)
+                return "–" if v is None else format(v, spec)
+
+            rows += f"<td>{f('end_error_m')}</td><td>{f('max_error_m')}</td>"
+            rows += f"<td>{f('drift_pct', '.3g')}</td>"
+        rows += "</tr>"
+    return f'</ul><div class="wide"><table>{head}</tr>{rows}</table></div><ul>'
 
 
 def metrics_json(metrics: dict) -> str:

@@ -1,0 +1,176 @@
+"""Error figures a navigation engineer reads first: errors along east/north/up with the
+solution's 3σ, the cumulative distribution of the horizontal error, the position NEES over
+time against its χ² band, a zoomed map of every GNSS outage, and the calibration states
+(odometer scale, steering offset, mounting, lever arms) with their ±1σ bands. Called by
+:func:`navtool.report.plots.report_plots`; matplotlib only through its ``plt``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from navtool.report.metrics import _interp
+
+COLORS = {
+    "fused": "tab:blue",
+    "filter": "tab:cyan",
+    "dead_reckoning": "tab:red",
+    "ins": "tab:orange",
+    "thesis": "tab:purple",
+}
+
+
+def _err(sol, ref):
+    p, _, _, ok = _interp(ref, sol.t_ns)
+    return np.asarray(sol.pos_n_m) - p, ok
+
+
+def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[str, Path]:
+    paths: dict[str, Path] = {}
+    ref, t0 = log.reference, log.t0_ns
+    if ref is None:
+        return paths
+    sols = {n: s for n, s in log.solutions.items() if n in ("fused", "filter", "thesis")}
+    # errors along E / N / U with the fused 3σ
+    fig, axs = plt.subplots(3, 1, figsize=(10, 6.5), sharex=True)
+    for name, s in sols.items():
+        e, ok = _err(s, ref)
+        tt = (s.t_ns - t0) * 1e-9
+        for k, a in enumerate(axs):
+            a.plot(tt[ok], e[ok, k], color=COLORS[name], lw=0.8, label=f"{name}")
+        if name == "fused" and s.pos_cov_m2 is not None:
+            for k, a in enumerate(axs):
+                sd = 3 * np.sqrt(np.asarray(s.pos_cov_m2)[:, k, k])
+                a.fill_between(tt, -sd, sd, color=COLORS[name], alpha=0.12, label="fused ±3σ")
+    for a, lab in zip(axs, ("east", "north", "up")):
+        shade(a, log.outages)
+        a.set_ylabel(f"{lab} error [m]")
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=8, ncol=4, loc="upper right")
+    axs[-1].set_xlabel("time from start [s]")
+    axs[0].set_title("Position error along east / north / up (solution − reference)")
+    paths["enu_error"] = save(fig, out_dir / "enu_error.png")
+    # cumulative distribution of the horizontal error
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for name, s in log.solutions.items():
+        if name == "ins":
+            continue
+        e, ok = _err(s, ref)
+        h = np.sort(np.hypot(e[ok, 0], e[ok, 1]))
+        if len(h) < 2:
+            continue
+        ax.plot(h, np.arange(1, len(h) + 1) / len(h), color=COLORS.get(name), label=name)
+    for q in (0.5, 0.95):
+        ax.axhline(q, color="0.5", ls=":", lw=1)
+    ax.set_xscale("log")
+    ax.set_xlabel("horizontal error [m]")
+    ax.set_ylabel("fraction of epochs ≤")
+    ax.set_title("Horizontal error CDF (dotted: CEP50, CEP95)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    paths["error_cdf"] = save(fig, out_dir / "error_cdf.png")
+    # position NEES over time against its χ² 95 % band
+    f = log.solutions["fused"]
+    if f.pos_cov_m2 is not None:
+        from navtool.nav import chi2
+
+        e, ok = _err(f, ref)
+        c = np.asarray(f.pos_cov_m2)[:, :2, :2]
+        good = ok & np.all(np.isfinite(c.reshape(len(c), -1)), axis=1)
+        if good.sum() > 10:
+            nees = np.einsum("ni,nij,nj->n", e[good, :2], np.linalg.inv(c[good]), e[good, :2])
+            tt = (f.t_ns[good] - t0) * 1e-9
+            fig, ax = plt.subplots(figsize=(10, 3.6))
+            shade(ax, log.outages)
+            ax.semilogy(tt, np.maximum(nees, 1e-4), lw=0.6, color="tab:blue", label="NEES (2 dof)")
+            w = max(int(len(nees) / 100), 1)
+            ax.semilogy(
+                tt,
+                np.convolve(nees, np.ones(w) / w, "same"),
+                color="k",
+                lw=1.2,
+                label="running mean",
+            )
+            lo, hi = float(chi2.ppf(0.025, 2)), float(chi2.ppf(0.975, 2))
+            ax.axhspan(lo, hi, color="tab:green", alpha=0.12, label="χ² 95 % band")
+            ax.axhline(2, color="tab:green", ls="--", lw=1, label="expected 2")
+            ax.set_xlabel("time from start [s]")
+            ax.set_ylabel("NEES")
+            ax.set_title("Fused 2-D position NEES (above the band: overconfident)")
+            ax.legend(fontsize=8, ncol=4, loc="upper right")
+            ax.grid(alpha=0.3)
+            paths["nees"] = save(fig, out_dir / "nees.png")
+    # a zoomed map of every GNSS outage (at most six)
+    outs = [w for w in log.outages if w["end_s"] > w["start_s"]][:6]
+    if outs:
+        cols = min(len(outs), 3)
+        rows = (len(outs) + cols - 1) // cols
+        fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 4 * rows), squeeze=False)
+        for a in axs.ravel()[len(outs) :]:
+            a.set_visible(False)
+        tr = (ref.t_ns - t0) * 1e-9
+        for a, w in zip(axs.ravel(), outs):
+            lo, hi = w["start_s"] - 10, w["end_s"] + 10
+            m = (tr >= lo) & (tr <= hi)
+            a.plot(ref.pos_n_m[m, 0], ref.pos_n_m[m, 1], color="k", lw=2.5, alpha=0.35)
+            for name in ("fused", "filter", "dead_reckoning"):
+                s = log.solutions.get(name)
+                if s is None:
+                    continue
+                ts = (s.t_ns - t0) * 1e-9
+                k = (ts >= lo) & (ts <= hi)
+                a.plot(s.pos_n_m[k, 0], s.pos_n_m[k, 1], color=COLORS[name], lw=1, label=name)
+            ts = (f.t_ns - t0) * 1e-9
+            k = np.nonzero((ts >= w["start_s"]) & (ts <= w["end_s"]))[0]
+            if len(k):
+                a.plot(*f.pos_n_m[k[0], :2], "g^", ms=7)
+                a.plot(*f.pos_n_m[k[-1], :2], "rs", ms=6)
+            g = getattr(log, "gnss", None)
+            if g is not None:
+                tg = (g.t_ns - t0) * 1e-9
+                kg = (tg >= lo) & (tg <= hi)
+                a.plot(g.pos_n_m[kg, 0], g.pos_n_m[kg, 1], ".", color="0.4", ms=3)
+            a.set_aspect("equal", adjustable="datalim")
+            a.set_title(f"outage {w['start_s']:.0f}–{w['end_s']:.0f} s", fontsize=10)
+            a.tick_params(labelsize=7)
+            a.grid(alpha=0.3)
+        axs[0, 0].legend(fontsize=7, loc="best")
+        fig.suptitle("GNSS outages (grey: reference, dots: fixes; ▲ start, ■ end of the outage)")
+        paths["outage_zoom"] = save(fig, out_dir / "outage_zoom.png")
+    return paths
+
+
+def calibration_states_figure(plt, save, log, out_dir: Path) -> dict[str, Path]:
+    """Odometer scale, steering offset, mounting and lever arms with ±1σ (when stored)."""
+    from navtool.io.fused_out import STATE_LABELS
+
+    st = log.states
+    if not st or not len(st.get("values", [])):
+        return {}
+    v = np.asarray(st["values"])
+    if v.shape[1] < len(STATE_LABELS):
+        return {}  # an older fused file: no σ stored
+    col = {k: i for i, k in enumerate(STATE_LABELS)}
+    tt = (st["t_ns"] - log.t0_ns) * 1e-9
+    panels = [
+        ("odometer scale [-]", ["odo_scale"], 1.0),
+        ("steering offset [deg]", ["steering_offset_rad"], np.degrees(1.0)),
+        ("mounting [deg]", ["mount_roll_rad", "mount_pitch_rad", "mount_yaw_rad"], np.degrees(1.0)),
+        ("GNSS lever [m]", ["gnss_lever_x_m", "gnss_lever_y_m", "gnss_lever_z_m"], 1.0),
+        ("IMU lever [m]", ["imu_lever_x_m", "imu_lever_y_m", "imu_lever_z_m"], 1.0),
+    ]
+    fig, axs = plt.subplots(len(panels), 1, figsize=(10, 2.1 * len(panels)), sharex=True)
+    for a, (title, keys, k) in zip(axs, panels):
+        for key, c in zip(keys, ("tab:blue", "tab:orange", "tab:green")):
+            x = v[:, col[key]] * k
+            s = v[:, col["sigma_" + key]] * k
+            a.plot(tt, x, color=c, lw=1, label=key.split("_")[-2] if len(keys) > 1 else None)
+            a.fill_between(tt, x - s, x + s, color=c, alpha=0.2)
+        a.set_ylabel(title, fontsize=8)
+        a.grid(alpha=0.3)
+        if len(keys) > 1:
+            a.legend(fontsize=7, ncol=3, loc="upper right")
+    axs[-1].set_xlabel("time from start [s]")
+    axs[0].set_title("Vehicle and mounting states with ±1σ (a band that stays wide: unobservable)")
+    return {"calibration_states": save(fig, out_dir / "calibration_states.png")}
