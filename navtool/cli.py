@@ -368,24 +368,10 @@ def report(
         raise ConfigError(f"--alignment {alignment}: use none or se3")
     for e in fail_if or []:
         parse(e)  # a malformed expression fails before any work
-    ro = None
-    if reference_origin:
-        try:
-            ro = tuple(float(x) for x in reference_origin.split(","))
-        except ValueError:
-            ro = ()
-        if len(ro) != 3:
-            raise ConfigError(f"--reference-origin {reference_origin}: expected LAT,LON,ALT")
+    ro = _triple(reference_origin, "--reference-origin", "LAT,LON,ALT")
     if reference and reference_file:
         raise ConfigError("--reference and --reference-file: give one of them")
-    rp = None
-    if reference_point:
-        try:
-            rp = tuple(float(x) for x in reference_point.split(","))
-        except ValueError:
-            rp = ()
-        if len(rp) != 3:
-            raise ConfigError(f"--reference-point {reference_point}: expected X,Y,Z in metres")
+    rp = _triple(reference_point, "--reference-point", "X,Y,Z in metres")
     log = read_fused(fused, reference, ro, alignment, reference_file)
     m = all_metrics(log, alignment, rp)
     from navtool.io import read_recording
@@ -413,6 +399,21 @@ def report(
     echo(md)
     echo("wrote " + ", ".join(str(p) for p in (j, mdp, ju, h)) + f" and the plots in {out_dir}/")
     sys.exit(1 if any(c.failed for c in checks) else 0)
+
+
+def _triple(value: str | None, option: str, what: str) -> tuple[float, float, float] | None:
+    """Three comma-separated numbers, or None when not given; else a ConfigError."""
+    from navtool.errors import ConfigError
+
+    if not value:
+        return None
+    try:
+        t = tuple(float(x) for x in value.split(","))
+    except ValueError:
+        t = ()
+    if len(t) != 3:
+        raise ConfigError(f"{option} {value}: expected {what}")
+    return t  # type: ignore[return-value]
 
 
 def _baseline_checks(m: dict, baseline, pct: float):

@@ -6,13 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-COLORS = {
-    "fused": "tab:blue",
-    "filter": "tab:cyan",
-    "dead_reckoning": "tab:red",
-    "ins": "tab:orange",
-    "thesis": "tab:purple",
-}
+from navtool.report.plots_errors import COLORS
 
 
 def _plt():
