@@ -387,7 +387,7 @@ def report(
     j = writers.atomic_write(json_path or out_dir / "metrics.json", writers.metrics_json(m))
     md = writers.markdown(m, checks)
     mdp = writers.atomic_write(markdown_path or out_dir / "summary.md", md)
-    ju = writers.atomic_write(junit_path or out_dir / "junit.xml", writers.junit(checks))
+    ju = writers.atomic_write(junit_path or out_dir / "junit.xml", writers.junit(checks, m))
     h = writers.atomic_write(
         html_path or out_dir / "report.html", writers.html_report(m, checks, plots)
     )

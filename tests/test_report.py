@@ -85,9 +85,13 @@ def test_metrics_match_independent_truth_errors(cli, fused):
     md = (d / "r1" / "summary.md").read_text()
     assert f"Input: `{out}` (navtool " in md and "alignment: none" in md
     assert "Consistency" in md and "position NEES" in md and "gnss innovations" in md
-    # without --fail-if the JUnit still has a test case (Jenkins fails an empty suite)
+    # without --fail-if the JUnit still has test cases (Jenkins fails an empty suite): the
+    # report, and each χ² consistency verdict
     suite = ET.parse(d / "r1" / "junit.xml").getroot()
-    assert suite.get("tests") == "1" and len(suite.findall("testcase")) == 1
+    names = [c.get("name") for c in suite.findall("testcase")]
+    assert names[0] == "report generated" and int(suite.get("tests")) == len(names)
+    assert any(n.startswith("fused: position NEES") for n in names)
+    assert any(n.startswith("gnss innovations") for n in names)
     # the console names the files it wrote
     assert str(d / "r1" / "metrics.json") in r.out
 
@@ -112,8 +116,8 @@ def test_thresholds_pass_fail_and_malformed(cli, fused):
     assert r.code == 0, r.err
     r = cli("report", out, "-o", d / "r3", "--fail-if", "fused.horizontal.rms_m > 0.001")
     assert r.code == 1
-    case = ET.parse(d / "r3" / "junit.xml").getroot().find("testcase")
-    fail = case.find("failure")
+    cases = ET.parse(d / "r3" / "junit.xml").getroot().findall("testcase")
+    fail = [c for c in cases if c.get("classname") == "navtool.thresholds"][0].find("failure")
     assert fail is not None and "limit 0.001" in fail.get("message")
     r = cli("report", out, "-o", d / "r4", "--fail-if", "fused.horizontal.rms_m >> 1")
     assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "expected METRIC" in r.err

@@ -109,25 +109,29 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
     return "\n".join(out) + "\n"
 
 
-def junit(checks: list[Check]) -> str:
+def junit(checks: list[Check], metrics: dict | None = None) -> str:
+    """A test case "report generated", one per χ² consistency verdict (NEES per solution, NIS
+    per measurement: informative, they pass — gate on them with ``--fail-if``, e.g.
+    ``fused.consistency.nees_in_band_fraction < 0.8``), and one per threshold."""
+    q = {chr(34): "&quot;"}
+    cases = ['  <testcase classname="navtool.report" name="report generated"/>']
+    for line in consistency_lines(metrics or {}):
+        cases.append(
+            f'  <testcase classname="navtool.consistency" name="{escape(line, q)}">'
+            f"<system-out>{escape(line)}</system-out></testcase>"
+        )
     fails = sum(c.failed for c in checks)
-    cases = []
     for c in checks:
         body = ""
         if c.failed:
             body = (
-                f'<failure message="{escape(c.expr, {chr(34): "&quot;"})}: value {c.value:.6g},'
+                f'<failure message="{escape(c.expr, q)}: value {c.value:.6g},'
                 f' limit {c.limit:g}">{escape(c.metric)} = {c.value:.6g} '
                 f"(fails if {escape(c.op)} {c.limit:g})</failure>"
             )
         cases.append(
-            f'  <testcase classname="navtool.thresholds" '
-            f'name="{escape(c.expr, {chr(34): "&quot;"})}">{body}</testcase>'
-        )
-    if not cases:  # a suite without test cases fails a Jenkins junit step: say what ran
-        cases.append(
-            '  <testcase classname="navtool.report" name="report written (no --fail-if '
-            'thresholds given)"/>'
+            f'  <testcase classname="navtool.thresholds" name="{escape(c.expr, q)}">{body}'
+            "</testcase>"
         )
     return (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
