@@ -239,7 +239,11 @@ def fuse(
     cal = Calibration.load(calib) if calib else None
     # a single MCAP input is copied record by record into the output: its reference topics
     # need not be decoded
-    skip = ("reference",) if len(inputs) == 1 and inputs[0].suffix == ".mcap" else ()
+    from navtool.io.containers import kind
+
+    raw_copy = len(inputs) == 1 and kind(inputs[0]) in ("mcap", "rosbag2", "db3")
+    # references are only copied into the output, never fused: not decoded when the copy is raw
+    skip = ("reference",) if raw_copy or no_copy_input else ()
     rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip, dbc)
     if cal is not None:
         for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
@@ -374,10 +378,12 @@ def report(
     rp = _triple(reference_point, "--reference-point", "X,Y,Z in metres")
     log = read_fused(fused, reference, ro, alignment, reference_file)
     m = all_metrics(log, alignment, rp)
-    from navtool.io import read_recording
+    from navtool.io import Mapping, read_recording
     from navtool.report.metrics import calibration_figures, sensor_health
 
-    m["sensors"] = sensor_health(read_recording(fused))
+    sensors = Mapping()
+    sensors.skip = ("reference",)  # the sensors' health only: the references are not decoded
+    m["sensors"] = sensor_health(read_recording(fused, sensors))
     cal = calibration_figures(log.meta)
     if cal:
         m["calibration"] = cal

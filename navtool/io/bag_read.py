@@ -168,7 +168,7 @@ def read_bag(
             for t, lst in plan.items()
             for s, _ in lst
         }
-        fast = _fast_streams(path, plan, conns, mapping, raws, ts)
+        fast = _fast_streams(path, plan, conns, mapping, raws, ts, reader.deserialize)
         sel = [c for c in reader.connections if c.topic in plan and c.topic not in fast]
         n = 0
         # an empty selection means "everything" to rosbags: skip the loop then
@@ -206,8 +206,13 @@ def read_bag(
         ) from exc
     finally:
         reader.close()
-    if str(path).endswith(".mcap") and Path(path).is_file():
-        log.metadata = read_mcap_metadata(path)
+    from navtool.io import containers
+
+    if containers.kind(path) in ("mcap", "rosbag2"):
+        for f in containers.files(path):  # a rosbag2 directory's MCAP files carry it too
+            if f.suffix == ".mcap" and f.is_file():
+                for k, v in read_mcap_metadata(f).items():
+                    log.metadata.setdefault(k, v)
     return log
 
 
@@ -268,14 +273,15 @@ class _PlainMcap:
         pass
 
 
-def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[str]:
-    """Read the planned topics of a plain MCAP file in one pass over its chunks: IMU,
-    magnetometer and Ackermann topics decoded with numpy, other standard types message by
-    message with the typestore (``navtool.io.mcap_fast``). Returns the topics done; the rest
-    (custom field mappings, types we do not know) go to the generic reader."""
-    from navtool.io import mcap_fast
+def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deserialize) -> set[str]:
+    """Read the planned topics in bulk, whatever the container (``navtool.io.containers``:
+    MCAP, rosbag2 directory with MCAP or db3 files, db3, ROS 1 bag): IMU, magnetometer and
+    Ackermann topics decoded with numpy, other standard types message by message with the
+    reader's ``deserialize`` (which knows a ROS 1 bag's own definitions). Returns the topics
+    done; the rest (custom field mappings, types we do not know) go to the generic reader."""
+    from navtool.io import containers, mcap_fast
 
-    if not (str(path).endswith(".mcap") and Path(path).is_file()):
+    if containers.kind(path) is None:
         return set()
     cand = {
         t: conns[t]
@@ -286,14 +292,18 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[st
     if not cand:
         return set()
     try:
-        got = mcap_fast.read_fast(Path(path), cand)
+        res = containers.read_payloads(Path(path), cand)
     except Exception:
         return set()  # the generic reader will read (or report) it
+    if res is None:
+        return set()
+    encoding, got = res
+    decode = containers.decode_ros1 if encoding == "ros1" else mcap_fast.decode
     done = set()
     for topic, (log_t, payloads) in got.items():
         ty = cand[topic]
         r = payloads.rows if ty in mcap_fast.FAST_TYPES and len(plan[topic]) == 1 else None
-        dec = mcap_fast.decode(r, ty) if r is not None else None
+        dec = decode(r, ty) if r is not None else None
         if dec is not None:
             stamp, frame, v = dec
             raw = raws[(topic, plan[topic][0][0])]
@@ -311,10 +321,13 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts) -> set[st
                 raw.cols = {"field": v[:, 0:3]}
             done.add(topic)
             continue
-        if ty not in ts.types:
+        if encoding == "cdr" and ty not in ts.types:
             continue
         try:
-            msgs = [ts.deserialize_cdr(d, ty) for d in payloads.items()]
+            msgs = [
+                ts.deserialize_cdr(d, ty) if encoding == "cdr" else deserialize(d, ty)
+                for d in payloads.items()
+            ]
         except Exception:
             continue  # leave it to the generic reader
         for stream, fn in plan[topic]:

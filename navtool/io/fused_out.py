@@ -134,6 +134,20 @@ def copy_input(out: McapOut, rec: Recording) -> None:
                 for a in reader.iter_attachments():
                     out.attachment(a.name, a.media_type, a.data, a.log_time)
                 return
+    if len(srcs) == 1:
+        from navtool.io import containers
+
+        # a rosbag2 directory (MCAP or db3 storage) or a db3 file: its CDR payloads copied as
+        # they are, not decoded and serialized again
+        if containers.kind(srcs[0]) in ("rosbag2", "db3") and containers.copy_cdr(srcs[0], out):
+            from navtool.io.bag_read import read_mcap_metadata
+
+            for f in containers.files(srcs[0]):
+                if f.suffix == ".mcap":
+                    for name, md in read_mcap_metadata(f).items():
+                        if not name.startswith(("navtool.fuse", "navtool.metrics")):
+                            out.metadata(name, md)
+            return
     write_streams(out, rec)
 
 

@@ -201,7 +201,7 @@ class BulkMcapWriter:
         size = 31 + ln
         group = np.cumsum(size) // CHUNK_BYTES
         bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, len(ln)] if len(ln) else [0]
-        comp = zstandard.ZstdCompressor(level=3)
+        comp = zstandard.ZstdCompressor(level=1)  # 2× faster than 3, ~10 % larger
         chunk_indexes = []
         for a, b in zip(bounds[:-1], bounds[1:]):
             out = np.empty(int(size[a:b].sum()), np.uint8)

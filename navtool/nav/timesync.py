@@ -42,9 +42,18 @@ class Offset:
 
 
 def _smooth(t: np.ndarray, x: np.ndarray, win_s: float) -> np.ndarray:
+    """Centred moving average over ``win_s`` (np.convolve(x, ones(n)/n, "same"), by a
+    cumulative sum: O(N) whatever the window)."""
     rate = (len(t) - 1) / max(t[-1] - t[0], 1e-9)
     n = max(int(round(win_s * rate)), 1)
-    return np.convolve(x, np.ones(n) / n, "same")
+    x = np.asarray(x, float)
+    if n == 1 or len(x) < n:
+        return np.convolve(x, np.ones(n) / n, "same")
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    # np.convolve's "same" window of sample i is [i - n//2, i - n//2 + n), zeros outside
+    lo = np.arange(len(x)) - n // 2
+    hi = lo + n
+    return (c[np.clip(hi, 0, len(x))] - c[np.clip(lo, 0, len(x))]) / n
 
 
 def _best_lag(tm, sig, t_ref, ref, lags):
@@ -159,6 +168,12 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
         wz = _smooth(ti, gyro @ up, win)
         h += [wz**2, np.gradient(wz, ti)]
     h = np.stack(h, axis=1)
+    # the smoothed signals on a 50 Hz grid: every lag then interpolates into 50 Hz, not the
+    # IMU rate (a 1 h log at 100 Hz: 2 s → 0.2 s), with no loss (2-4 s windows)
+    td = np.arange(ti[0], ti[-1], 0.02)
+    if len(td) < len(ti):
+        h = np.stack([np.interp(td, ti, c) for c in h.T], axis=1)
+        ti = td
     tq = tr["tm"][inner]
 
     def fit(lags):

@@ -6,13 +6,18 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.report.plots_errors import COLORS
+from navtool.report.plots_errors import COLORS, thin
 
 
 def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
+    # an hour at 10 Hz is 36 000 points per line: merge the vertices closer than a pixel
+    # (peaks kept) instead of drawing each
+    matplotlib.rcParams["path.simplify"] = True
+    matplotlib.rcParams["path.simplify_threshold"] = 1.0
+    matplotlib.rcParams["agg.path.chunksize"] = 20000
     import matplotlib.pyplot as plt
 
     return plt
@@ -47,9 +52,10 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             label=f"reference ({log.reference_name.split(' ')[0]})",
         )
     for name, sol in log.solutions.items():
+        j = thin(len(sol.t_ns), max_points=6000)
         ax.plot(
-            sol.pos_n_m[:, 0],
-            sol.pos_n_m[:, 1],
+            sol.pos_n_m[j, 0],
+            sol.pos_n_m[j, 1],
             color=COLORS.get(name),
             lw=1,
             label=name if name != "fused" else "fused (final)",
@@ -99,10 +105,13 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         p, _, _, ok = _interp(ref, s.t_ns)
         e = np.hypot(*(s.pos_n_m[:, :2] - p[:, :2]).T)
         tt = (s.t_ns - t0) * 1e-9
-        ax.plot(tt[ok], e[ok], color=COLORS[name], lw=1, label=f"{name} error")
+        j = np.flatnonzero(ok)
+        j = j[thin(len(j), e[j])]
+        ax.plot(tt[j], e[j], color=COLORS[name], lw=1, label=f"{name} error")
         if name == "fused" and s.pos_cov_m2 is not None:
             sd = np.sqrt(s.pos_cov_m2[:, 0, 0] + s.pos_cov_m2[:, 1, 1])
-            ax.fill_between(tt, 0, 3 * sd, color=COLORS[name], alpha=0.15, label="fused 3σ")
+            j = thin(len(tt), sd)
+            ax.fill_between(tt[j], 0, 3 * sd[j], color=COLORS[name], alpha=0.15, label="fused 3σ")
     ax.set_xlabel("time from start [s]")
     ax.set_ylabel("horizontal error [m]")
     top = [ln.get_ydata() for ln in ax.get_lines() if len(ln.get_ydata())]
@@ -150,9 +159,11 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         for a in (a1, a2):
             _shade(a, log.outages)
             a.grid(alpha=0.3)
-        a1.plot(tt[ok], dy[ok], lw=0.8)
+        j = np.flatnonzero(ok)
+        j1, j2 = j[thin(len(j), dy[j])], j[thin(len(j), dv[j])]
+        a1.plot(tt[j1], dy[j1], lw=0.8)
         a1.set_ylabel("heading error [deg]")
-        a2.plot(tt[ok], dv[ok], lw=0.8)
+        a2.plot(tt[j2], dv[j2], lw=0.8)
         a2.set_ylabel("speed error [m/s]")
         a2.set_xlabel("time from start [s]")
         a1.set_title("Fused heading and speed error")

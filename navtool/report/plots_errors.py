@@ -21,6 +21,27 @@ COLORS = {
 }
 
 
+def thin(n: int, y=None, max_points: int = 3000) -> np.ndarray:
+    """Indices of at most ``max_points`` samples of ``n`` to draw: per bucket the first, and
+    where ``y`` is given its minimum and maximum, so every peak stays on the figure (an hour
+    at 10 Hz is 36 000 points a line; the page is 800-1400 px wide)."""
+    if n <= max_points:
+        return np.arange(n)
+    k = max(max_points // 3, 1)
+    edges = np.linspace(0, n, k + 1).astype(int)
+    idx = [edges[:-1]]
+    if y is not None:
+        y = np.asarray(y, float)
+        yy = np.where(np.isfinite(y), y, np.nan)
+        lo = np.minimum.reduceat(np.nan_to_num(yy, nan=np.inf), edges[:-1])
+        hi = np.maximum.reduceat(np.nan_to_num(yy, nan=-np.inf), edges[:-1])
+        seg = np.repeat(np.arange(k), np.diff(edges))
+        imin = np.flatnonzero(yy == lo[seg])
+        imax = np.flatnonzero(yy == hi[seg])
+        idx += [imin, imax]
+    return np.unique(np.concatenate(idx + [[n - 1]]))
+
+
 def _err(sol, ref):
     p, _, _, ok = _interp(ref, sol.t_ns)
     return np.asarray(sol.pos_n_m) - p, ok
@@ -38,11 +59,16 @@ def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[s
         e, ok = _err(s, ref)
         tt = (s.t_ns - t0) * 1e-9
         for k, a in enumerate(axs):
-            a.plot(tt[ok], e[ok, k], color=COLORS[name], lw=0.8, label=f"{name}")
+            j = np.flatnonzero(ok)
+            j = j[thin(len(j), e[j, k])]
+            a.plot(tt[j], e[j, k], color=COLORS[name], lw=0.8, label=f"{name}")
         if name == "fused" and s.pos_cov_m2 is not None:
             for k, a in enumerate(axs):
                 sd = 3 * np.sqrt(np.asarray(s.pos_cov_m2)[:, k, k])
-                a.fill_between(tt, -sd, sd, color=COLORS[name], alpha=0.12, label="fused ±3σ")
+                j = thin(len(tt), sd)
+                a.fill_between(
+                    tt[j], -sd[j], sd[j], color=COLORS[name], alpha=0.12, label="fused ±3σ"
+                )
     for a, lab in zip(axs, ("east", "north", "up")):
         shade(a, log.outages)
         a.set_ylabel(f"{lab} error [m]")
@@ -60,7 +86,8 @@ def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[s
         h = np.sort(np.hypot(e[ok, 0], e[ok, 1]))
         if len(h) < 2:
             continue
-        ax.plot(h, np.arange(1, len(h) + 1) / len(h), color=COLORS.get(name), label=name)
+        j = thin(len(h))
+        ax.plot(h[j], (j + 1) / len(h), color=COLORS.get(name), label=name)
     for q in (0.5, 0.95):
         ax.axhline(q, color="0.5", ls=":", lw=1)
     ax.set_xscale("log")

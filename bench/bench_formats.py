@@ -1,0 +1,109 @@
+"""Benchmark (issue 11): a simulated drive written in the containers users record, and
+``navtool fuse LOG -o OUT`` / ``navtool ingest`` / ``navtool report`` timed as whole processes
+(what a user waits for), with their peak RSS.
+
+    python bench/bench_formats.py [--minutes 60] [--only mcap-dir,db3]
+
+Containers: navtool's own MCAP; a ``ros2 bag record``-style rosbag2 directory with MCAP
+storage and one with sqlite3 (db3) storage, both written by rosbags' rosbag2 writer; a ROS 1
+bag (rosbags' rosbag1 writer); plain MCAP files with zstd and with lz4 chunks (the mcap
+library's writer). Goals: fuse ≤ 5 s, ingest ≤ 3 s, report ≤ 3 s for 1 h on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def write_rosbag2(src: Path, dst: Path, storage: str) -> Path:
+    from navtool.io.convert import to_rosbag2
+
+    return to_rosbag2(src, dst, storage)
+
+
+def write_ros1(src: Path, dst: Path) -> Path:
+    from navtool.io import read_recording
+    from navtool.io.bag1 import write_ros1_bag
+
+    return write_ros1_bag(read_recording(src), dst)
+
+
+def write_plain_mcap(src: Path, dst: Path, compression: str) -> Path:
+    from navtool.io.convert import to_plain_mcap
+
+    return to_plain_mcap(src, dst, compression)
+
+
+# the simulator's truth as a NavSatFix twin: containers other than navtool's carry no origin
+REF = ["--reference", "/ground_truth/fix"]
+
+
+def timed(args: list[str]) -> tuple[float, float, int]:
+    """(wall s, peak RSS MB of the child, exit code) of ``python -m navtool ARGS``."""
+    t = time.perf_counter()
+    p = subprocess.Popen(
+        [sys.executable, "-m", "navtool", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    err = p.stderr.read()
+    _, status, ru = os.wait4(p.pid, 0)  # this child's own peak RSS
+    wall = time.perf_counter() - t
+    code = os.waitstatus_to_exitcode(status)
+    if code not in (0, 1):
+        print("   ", err.strip().splitlines()[-1] if err.strip() else code)
+    return wall, ru.ru_maxrss / 1024, code
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--only", default="")
+    a = ap.parse_args()
+    from navtool.io import write_recording
+    from navtool.sim import simulate
+
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        src = write_recording(
+            simulate("drive", seed=1, duration_s=a.minutes * 60, n_outages=10), d / "drive.mcap"
+        )
+        logs = {
+            "navtool-mcap": lambda: src,
+            "mcap-dir": lambda: write_rosbag2(src, d / "bag_mcap", "mcap"),
+            "db3-dir": lambda: write_rosbag2(src, d / "bag_db3", "sqlite3"),
+            "ros1": lambda: write_ros1(src, d / "drive.bag"),
+            "mcap-zstd": lambda: write_plain_mcap(src, d / "zstd.mcap", "zstd"),
+            "mcap-lz4": lambda: write_plain_mcap(src, d / "lz4.mcap", "lz4"),
+        }
+        only = [x for x in a.only.split(",") if x]
+        # numba's cache is warm for every container alike
+        timed(["fuse", str(src), "-o", str(d / "warm.mcap")])
+        print(
+            f"{a.minutes:.0f} min drive; wall s (peak RSS MB); "
+            "goals fuse 5 s, ingest 3 s, report 3 s"
+        )
+        for name, make in logs.items():
+            if only and name not in only:
+                continue
+            log = make()
+            f, rf, _ = timed(["fuse", str(log), "-o", str(d / f"{name}.fused.mcap")])
+            i, ri, _ = timed(["ingest", str(log), "-o", str(d / f"{name}.ingest.mcap")])
+            r, rr, _ = timed(
+                ["report", str(d / f"{name}.fused.mcap"), "-o", str(d / f"rep_{name}"), *REF]
+            )
+            print(
+                f"  {name:13s} fuse {f:5.1f} ({rf:4.0f})  ingest {i:5.1f} ({ri:4.0f})  "
+                f"report {r:5.1f} ({rr:4.0f})"
+            )
+
+
+if __name__ == "__main__":
+    main()

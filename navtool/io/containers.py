@@ -1,0 +1,302 @@
+"""The containers logs come in, read as raw payloads in bulk: one compiled path for all.
+
+``read_payloads(path, topics)`` gives, per wanted topic, the log times and the serialized
+messages (equal-length rows when they are, which the numpy decoders of ``mcap_fast`` /
+``decode_ros1`` take whole) for
+
+- an MCAP file of any writer, chunked (zstd, lz4 or none): the chunk scan of ``mcap_fast``;
+- a rosbag2 directory (``metadata.yaml`` + files): MCAP storage through the same scan for
+  each file (split bags included), sqlite3 storage (``.db3``) with one query per file;
+- a ``.db3`` file alone;
+- a ROS 1 bag (uncompressed, bz2 or lz4 chunks): rosbags' rosbag1 reader for the raw
+  payloads, ROS 1 encoding (no per-message deserialization).
+
+``copy_cdr(path, out)`` writes every message of an MCAP file, a rosbag2 directory or a db3
+file into a navtool MCAP without decoding it (the payloads are CDR already; db3 files carry
+no schemas, so they are generated from the type store). ROS 1 payloads are not CDR: the
+caller writes the canonical streams instead.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from navtool.io.mcap_fast import FAST_TYPES, Payloads
+
+_U32 = struct.Struct("<I")
+
+
+def kind(path: Path) -> str | None:
+    """ "mcap", "rosbag2", "db3", "ros1" or None."""
+    p = Path(path)
+    if p.is_dir():
+        return "rosbag2" if (p / "metadata.yaml").exists() or _bag_files(p) else None
+    s = p.suffix.lower()
+    return {".mcap": "mcap", ".db3": "db3", ".bag": "ros1"}.get(s)
+
+
+def _bag_files(d: Path) -> list[Path]:
+    """The storage files of a rosbag2 directory, in recording order (metadata.yaml's
+    ``relative_file_paths``, else sorted names)."""
+    meta = d / "metadata.yaml"
+    if meta.exists():
+        try:
+            import yaml
+
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            files = [d / f for f in info.get("relative_file_paths") or []]
+            files = [f for f in files if f.exists()]
+            if files:
+                return files
+        except Exception:  # noqa: BLE001 - an odd metadata file: fall back to the listing
+            pass
+    return sorted(f for f in d.iterdir() if f.suffix in (".mcap", ".db3"))
+
+
+def files(path: Path) -> list[Path]:
+    k = kind(path)
+    return _bag_files(Path(path)) if k == "rosbag2" else [Path(path)]
+
+
+def _payloads(times: list[np.ndarray], chunks: list[list[bytes]]) -> tuple[np.ndarray, Payloads]:
+    t = np.concatenate(times) if times else np.zeros(0, np.int64)
+    items = [b for c in chunks for b in c]
+    order = np.argsort(t, kind="stable")
+    if len(order) and np.any(np.diff(t) < 0):
+        t = t[order]
+        items = [items[i] for i in order]
+    lens = {len(b) for b in items}
+    if len(lens) == 1:
+        width = lens.pop()
+        rows = np.frombuffer(b"".join(items), np.uint8).reshape(len(items), width)
+        return t, Payloads(rows, None)
+    return t, Payloads(None, items)
+
+
+def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        ids = {r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if r[1] in topics}
+        if not ids:
+            return {}
+        q = ",".join(str(i) for i in ids)
+        got: dict[int, tuple[list, list]] = {i: ([], []) for i in ids}
+        for tid, ts, data in con.execute(
+            f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({q})"
+        ):
+            got[tid][0].append(ts)
+            got[tid][1].append(data)
+    finally:
+        con.close()
+    out = {}
+    for tid, (ts, ds) in got.items():
+        if ts:
+            out[ids[tid]] = _payloads([np.asarray(ts, np.int64)], [ds])
+    return out
+
+
+def _fields(h: bytes) -> dict[str, bytes]:
+    """A ROS 1 bag record header: repeated (uint32 length, "name=value")."""
+    out, i = {}, 0
+    while i + 4 <= len(h):
+        (n,) = _U32.unpack_from(h, i)
+        k, _, v = h[i + 4 : i + 4 + n].partition(b"=")
+        out[k.decode()] = v
+        i += 4 + n
+    return out
+
+
+def _records(buf: bytes, start: int = 0):
+    """(header fields, data) of the records in ``buf`` (ROS bag format 2.0)."""
+    i, n = start, len(buf)
+    while i + 8 <= n:
+        (hl,) = _U32.unpack_from(buf, i)
+        h = buf[i + 4 : i + 4 + hl]
+        (dl,) = _U32.unpack_from(buf, i + 4 + hl)
+        d0 = i + 8 + hl
+        yield h, d0, dl
+        i = d0 + dl
+
+
+def _ros1(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+    """One sequential pass over a ROS 1 bag's chunks (format 2.0: bag header, chunks of
+    connection and message-data records, index records): rosbags' reader seeks per message
+    through its index, decompressing a chunk again for most messages of interleaved topics."""
+    import bz2
+
+    data = Path(path).read_bytes()
+    if not data.startswith(b"#ROSBAG V2.0\n"):
+        raise ValueError("not a ROS bag 2.0")
+    conns: dict[int, str] = {}
+    got: dict[str, tuple[list, list]] = {}
+
+    def walk(buf: bytes, start: int = 0):
+        for h, d0, dl in _records(buf, start):
+            op = _fields(h).get("op", b"\0")[0] if b"op=" in h else 0
+            if op == 0x02:  # message data
+                f = _fields(h)
+                topic = conns.get(_U32.unpack(f["conn"])[0])
+                if topic is not None:
+                    sec, nsec = _U32.unpack(f["time"][:4])[0], _U32.unpack(f["time"][4:])[0]
+                    a = got.setdefault(topic, ([], []))
+                    a[0].append(sec * 1_000_000_000 + nsec)
+                    a[1].append(buf[d0 : d0 + dl])
+            elif op == 0x07:  # connection
+                f = _fields(h)
+                topic = f["topic"].decode()
+                if topic in topics:
+                    conns[_U32.unpack(f["conn"])[0]] = topic
+            elif op == 0x05:  # chunk
+                f = _fields(h)
+                comp = f.get("compression", b"none").decode()
+                raw = buf[d0 : d0 + dl]
+                if comp == "lz4":
+                    import lz4.frame
+
+                    raw = lz4.frame.decompress(raw)
+                elif comp == "bz2":
+                    raw = bz2.decompress(raw)
+                elif comp != "none":
+                    raise ValueError(f"chunk compression {comp}")
+                walk(raw)
+
+    walk(data, 13)
+    return {k: _payloads([np.asarray(t, np.int64)], [d]) for k, (t, d) in got.items()}
+
+
+def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None:
+    """(encoding "cdr" | "ros1", {topic: (log time ns, Payloads)}) for ``topics``, or None
+    for a container this module does not read (the generic reader takes it)."""
+    from navtool.io import mcap_fast
+
+    k = kind(path)
+    if k is None:
+        return None
+    if k == "ros1":
+        return "ros1", _ros1(Path(path), topics)
+    parts: dict[str, list] = {}
+    for f in files(path):
+        if f.suffix == ".db3":
+            got = _db3(f, topics)
+        elif f.suffix == ".mcap":
+            got = mcap_fast.read_fast(f, topics)
+        else:
+            continue
+        for topic, (t, pl) in got.items():
+            parts.setdefault(topic, []).append((np.asarray(t, np.int64), pl))
+    out = {}
+    for topic, lst in parts.items():  # a split bag: its files' messages joined
+        if len(lst) == 1:
+            out[topic] = lst[0]
+        else:
+            out[topic] = _payloads([t for t, _ in lst], [pl.items() for _, pl in lst])
+    return "cdr", out
+
+
+def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray] | None:
+    """(header stamp ns, frame_id, float64 fields (N, k)) from equal-length ROS 1 rows of a
+    ``FAST_TYPES`` message: header (uint32 seq, uint32 sec, uint32 nsec, uint32 length +
+    frame_id; seq absent in bags written from ROS 2 definitions), then the fields packed
+    without alignment (ROS 1 serialization)."""
+    if msgtype not in FAST_TYPES or rows.shape[1] < 16:
+        return None
+    k, dtype = FAST_TYPES[msgtype]
+    size = np.dtype(dtype).itemsize
+    # std_msgs/Header of ROS 1 starts with uint32 seq; a bag written from ROS 2 definitions
+    # (rosbags' converter, our own writer) has none: the row width tells which
+    for s0 in (4, 0):
+        slen = int(rows[0, s0 + 8 : s0 + 12].copy().view("<u4")[0])
+        off = s0 + 12 + slen
+        if rows.shape[1] == off + size * k:
+            break
+    else:
+        return None
+    if not np.all(rows[:, s0 + 8 : s0 + 12] == rows[0, s0 + 8 : s0 + 12]):
+        return None
+    sec = rows[:, s0 : s0 + 4].copy().view("<u4")[:, 0].astype(np.int64)
+    nsec = rows[:, s0 + 4 : s0 + 8].copy().view("<u4")[:, 0].astype(np.int64)
+    frame = bytes(rows[0, s0 + 12 : off]).decode(errors="replace")
+    vals = rows[:, off:].copy().view(dtype).astype(np.float64)
+    return sec * 1_000_000_000 + nsec, frame, vals
+
+
+def copy_cdr(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
+    """Every CDR message of ``path`` (MCAP file, rosbag2 directory, db3) into ``out`` (a
+    ``McapOut``) as it is; False when the container is not one of those (nothing written)."""
+    from navtool.io.mcap_fast import scan_all
+
+    k = kind(path)
+    if k not in ("mcap", "rosbag2", "db3"):
+        return False
+    seen: dict[tuple, int] = {}  # one output channel per topic across a split bag's files
+
+    def channel(ch, schema) -> int:
+        key = (
+            ch.topic,
+            ch.message_encoding,
+            schema.name if schema else "",
+            schema.data if schema else b"",
+        )
+        if key not in seen:
+            seen[key] = out.copy_channel(ch.topic, ch.message_encoding, schema, ch.metadata)
+        return seen[key]
+
+    for f in files(path):
+        if f.suffix == ".mcap":
+            from mcap.reader import make_reader
+
+            with open(f, "rb") as fh:
+                summ = make_reader(fh).get_summary()
+            if summ is None:
+                return False
+            cmap = {
+                cid: channel(ch, summ.schemas.get(ch.schema_id))
+                for cid, ch in summ.channels.items()
+                if not ch.topic.startswith(skip_prefix)
+            }
+            _, chunks = scan_all(f)
+            for buf, cid, lt, pt, off, ln in chunks:
+                out.write_batch(cmap, cid, lt, pt, buf, off, ln)
+        elif f.suffix == ".db3":
+            _copy_db3(f, out, skip_prefix)
+    return True
+
+
+def _copy_db3(path: Path, out, skip_prefix: str) -> None:
+    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        topics = {
+            r[0]: (r[1], r[2])
+            for r in con.execute("SELECT id, name, type FROM topics")
+            if not r[1].startswith(skip_prefix)
+        }
+        for tid, (topic, ty) in topics.items():
+            rows = con.execute(
+                "SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY timestamp",
+                (tid,),
+            ).fetchall()
+            if not rows:
+                continue
+            t = np.fromiter((r[0] for r in rows), np.int64, len(rows))
+            datas = [r[1] for r in rows]
+            try:
+                out.channel(topic, ty)  # its schema generated from the type store
+            except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
+                import warnings
+
+                warnings.warn(
+                    f"{path}: topic {topic} ({ty}) not copied: no definition", stacklevel=2
+                )
+                continue
+            if len({len(d) for d in datas}) == 1:
+                rows_u8 = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), -1)
+                out.write_rows(topic, ty, t, rows_u8)
+            else:
+                for ti, d in zip(t.tolist(), datas):
+                    out.write_raw(topic, ty, ti, d)
+    finally:
+        con.close()

@@ -1,0 +1,95 @@
+"""Every container through both read paths (bulk payloads + numpy decoding, and rosbags'
+generic reader message by message): the same arrays, bit for bit; the fused output of a
+rosbag2 directory carries the input's messages unchanged."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from navtool.io import read_recording, write_recording
+from navtool.io.bag1 import write_ros1_bag
+from navtool.io.convert import to_plain_mcap, to_rosbag2
+from navtool.sim import simulate
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("containers")
+    rec = simulate("drive", seed=6, duration_s=60, n_outages=0)
+    src = write_recording(rec, d / "drive.mcap")
+    return {
+        "navtool": src,
+        "rosbag2-mcap": to_rosbag2(src, d / "bag_mcap", "mcap"),
+        "rosbag2-db3": to_rosbag2(src, d / "bag_db3", "sqlite3"),
+        "ros1": write_ros1_bag(rec, d / "drive.bag"),
+        "mcap-lz4": to_plain_mcap(src, d / "lz4.mcap", "lz4"),
+        "mcap-none": to_plain_mcap(src, d / "none.mcap", "none"),
+        "mcap-unchunked": to_plain_mcap(src, d / "flat.mcap", "none", chunked=False),
+    }
+
+
+def _arrays(rec):
+    return {
+        "imu_t": rec.imu.t_ns,
+        "accel": rec.imu.accel_b_mps2,
+        "gyro": rec.imu.gyro_b_rps,
+        "mag": rec.mag.field_b_T,
+        "wheel_t": rec.wheel.t_ns,
+        "speed": rec.wheel.speed_mps,
+        "steer": rec.wheel.steering_rad,
+        "lat": rec.gnss.lat_deg,
+        "gnss_t": rec.gnss.t_ns,
+        "truth": rec.references["/ground_truth/odom"].pos_n_m,
+    }
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["rosbag2-mcap", "rosbag2-db3", "ros1", "mcap-lz4", "mcap-none", "mcap-unchunked"],
+)
+def test_each_container_reads_the_same_through_both_paths(logs, name, monkeypatch):
+    ref = _arrays(read_recording(logs["navtool"]))
+    fast = _arrays(read_recording(logs[name]))
+    import navtool.io.bag_read as br
+
+    monkeypatch.setattr(br, "_fast_streams", lambda *a, **k: set())
+    slow = _arrays(read_recording(logs[name]))
+    for k in ref:
+        np.testing.assert_array_equal(fast[k], slow[k], err_msg=f"{name} {k}")
+        np.testing.assert_array_equal(fast[k], ref[k], err_msg=f"{name} {k}")
+
+
+def _payload_hashes(path):
+    from mcap.reader import make_reader
+
+    h: dict[str, hashlib._Hash] = {}
+    n: dict[str, int] = {}
+    with open(path, "rb") as f:
+        for _, ch, m in make_reader(f).iter_messages(log_time_order=True):
+            if ch.topic.startswith("/navtool/"):
+                continue
+            h.setdefault(ch.topic, hashlib.sha256()).update(m.data)
+            n[ch.topic] = n.get(ch.topic, 0) + 1
+    return {k: (n[k], v.hexdigest()) for k, v in h.items()}
+
+
+@pytest.mark.parametrize("name", ["rosbag2-mcap", "rosbag2-db3"])
+def test_fused_output_copies_a_rosbag2_input_unchanged(logs, name, cli, tmp_path):
+    out = tmp_path / "f.mcap"
+    r = cli("fuse", logs[name], "-o", out)
+    assert r.code == 0, r.err
+    src = _payload_hashes(logs["navtool"])
+    got = _payload_hashes(out)
+    assert {k: v for k, v in got.items() if k in src} == src  # every message, same bytes
+    # and the result reads back with rosbags (as ros2 bag / Foxglove would)
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([out]) as rd:
+        topics = {c.topic for c in rd.connections}
+        assert {"/imu", "/gnss/fix", "/navtool/fused/odom"} <= topics
+        con = [c for c in rd.connections if c.topic == "/imu"]
+        msg = next(iter(rd.messages(connections=con)))
+        assert rd.deserialize(msg[2], con[0].msgtype).linear_acceleration.z > 9
