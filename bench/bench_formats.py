@@ -22,20 +22,20 @@ from pathlib import Path
 
 
 def write_rosbag2(src: Path, dst: Path, storage: str) -> Path:
-    from navtool.io.convert import to_rosbag2
+    from navtool.io.writers.convert import to_rosbag2
 
     return to_rosbag2(src, dst, storage)
 
 
 def write_ros1(src: Path, dst: Path) -> Path:
     from navtool.io import read_recording
-    from navtool.io.bag1 import write_ros1_bag
+    from navtool.io.writers.bag1 import write_ros1_bag
 
     return write_ros1_bag(read_recording(src), dst)
 
 
 def write_plain_mcap(src: Path, dst: Path, compression: str) -> Path:
-    from navtool.io.convert import to_plain_mcap
+    from navtool.io.writers.convert import to_plain_mcap
 
     return to_plain_mcap(src, dst, compression)
 

@@ -159,7 +159,7 @@ def simulate(
 ) -> None:
     """Simulate a drive or calibration session with ground truth (seeded, deterministic)."""
     from navtool.io import write_recording
-    from navtool.io.bag1 import write_ros1_bag
+    from navtool.io.writers.bag1 import write_ros1_bag
     from navtool.sim import simulate as sim
 
     wins = [_window(o) for o in outage] if outage else None
@@ -218,7 +218,7 @@ def fuse(
     import numpy as np
 
     from navtool.calib import Calibration
-    from navtool.io.fused_out import write_fused
+    from navtool.io.writers.fused_out import write_fused
     from navtool.nav import FuseConfig
     from navtool.nav import fuse as run_fuse
 
@@ -239,7 +239,7 @@ def fuse(
     cal = Calibration.load(calib) if calib else None
     # a single MCAP input is copied record by record into the output: its reference topics
     # need not be decoded
-    from navtool.io.containers import kind
+    from navtool.io.readers.containers import kind
 
     raw_copy = len(inputs) == 1 and kind(inputs[0]) in ("mcap", "rosbag2", "db3")
     # references are only copied into the output, never fused: not decoded when the copy is raw
@@ -362,7 +362,7 @@ def report(
 ) -> None:
     """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
     from navtool.errors import ConfigError
-    from navtool.io.results import read_fused
+    from navtool.io.readers.results import read_fused
     from navtool.report import writers
     from navtool.report.metrics import all_metrics
     from navtool.report.plots import report_plots
@@ -398,7 +398,7 @@ def report(
         html_path or out_dir / "report.html", writers.html_report(m, checks, plots)
     )
     if write_mcap:
-        from navtool.io.report_out import write_report_mcap
+        from navtool.io.writers.report_out import write_report_mcap
 
         write_report_mcap(fused, write_mcap, log, m, plots, h)
         echo(f"wrote {write_mcap}")

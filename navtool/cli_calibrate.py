@@ -226,7 +226,7 @@ def cal_apply(
 ) -> None:
     """Write calibrated /imu and /mag (raw copies under /raw/...) and the calibration."""
     from navtool.calib import Calibration
-    from navtool.io.calibrated import write_calibrated
+    from navtool.io.writers.calibrated import write_calibrated
 
     cal = Calibration.load(calib)
     rec = load([log], mapping, topic, msg_dir, time, drop_invalid, (), dbc=dbc)

@@ -10,7 +10,7 @@ from dataclasses import replace
 import pytest
 
 from navtool.io import write_recording
-from navtool.io.bag1 import write_ros1_bag
+from navtool.io.writers.bag1 import write_ros1_bag
 from navtool.sim import simulate
 from navtool.sim.profiles import Vehicle
 

@@ -11,7 +11,7 @@ import pytest
 from conftest import DATA
 
 from navtool.io import Mapping
-from navtool.io.can_read import Frames, _Decoder, _signal_bits
+from navtool.io.readers.can_read import Frames, _Decoder, _signal_bits
 from navtool.io.recording import read_recording
 from navtool.nav import FuseConfig, fuse
 from navtool.report.masked import antenna_track, score_masked

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from navtool.io import read_recording, write_recording
-from navtool.io.bag1 import write_ros1_bag
-from navtool.io.convert import to_plain_mcap, to_rosbag2
+from navtool.io.writers.bag1 import write_ros1_bag
+from navtool.io.writers.convert import to_plain_mcap, to_rosbag2
 from navtool.sim import simulate
 
 
@@ -53,7 +53,7 @@ def _arrays(rec):
 def test_each_container_reads_the_same_through_both_paths(logs, name, monkeypatch):
     ref = _arrays(read_recording(logs["navtool"]))
     fast = _arrays(read_recording(logs[name]))
-    import navtool.io.bag_read as br
+    import navtool.io.readers.bag_read as br
 
     monkeypatch.setattr(br, "_fast_streams", lambda *a, **k: set())
     slow = _arrays(read_recording(logs[name]))

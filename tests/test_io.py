@@ -12,7 +12,7 @@ from conftest import JACKAL, NEU, XIO
 
 from navtool.errors import DataError, TopicError
 from navtool.io import Mapping, read_recording, write_recording
-from navtool.io.bag1 import write_ros1_bag
+from navtool.io.writers.bag1 import write_ros1_bag
 from navtool.model import Recording, WheelOdometry
 from navtool.sim import simulate
 
@@ -256,7 +256,7 @@ def test_ros2_db3_custom_vendor_message_with_field_mapping(tmp_path):
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import get_types_from_msg
 
-    from navtool.io.typestore import typestore
+    from navtool.io.codecs.typestore import typestore
 
     msg_dir = tmp_path / "msgs" / "vn_msgs" / "msg"
     msg_dir.mkdir(parents=True)
@@ -323,8 +323,8 @@ def test_unfilled_yaw_rate_is_not_a_measurement(tmp_path):
 
 
 def test_fast_cdr_rows_match_rosbags_serialization():
-    from navtool.io import ros_msgs as rm
-    from navtool.io.typestore import typestore
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.typestore import typestore
     from navtool.model import Trajectory
 
     rng = np.random.default_rng(0)
@@ -378,8 +378,8 @@ def test_bulk_mcap_writer_reads_back_with_the_mcap_library_and_rosbags(tmp_path)
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 
-    from navtool.io.mcap_write import McapOut
-    from navtool.io.typestore import typestore
+    from navtool.io.codecs.typestore import typestore
+    from navtool.io.writers.mcap_write import McapOut
 
     ts = typestore(())
     T = ts.types
@@ -427,8 +427,8 @@ def test_gnss_velocity_from_a_receiver_twist_topic_and_from_gpsfix(tmp_path):
     from rosbags.rosbag2 import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from navtool.io import ros_msgs as rm
-    from navtool.io.ros_msgs import read_gpsfix
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.ros_msgs import read_gpsfix
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     T = ts.types
@@ -548,8 +548,8 @@ def test_fuse_copies_every_input_channel_as_it_is(cli, tmp_path):
 def test_odometry_rows_decode_like_rosbags():
     """The numpy Odometry decoder the report reads fused files with gives rosbags' values,
     and refuses rows of another layout."""
-    from navtool.io.cdr_fast import decode_odometry, odometry
-    from navtool.io.typestore import typestore
+    from navtool.io.codecs.cdr_fast import decode_odometry, odometry
+    from navtool.io.codecs.typestore import typestore
 
     rng = np.random.default_rng(3)
     n = 7

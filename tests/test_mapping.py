@@ -25,7 +25,7 @@ MY_FIX = (
 def _store(tmp_path: Path, defs: dict[str, str]):
     from rosbags.typesys import get_types_from_msg
 
-    from navtool.io.typestore import typestore
+    from navtool.io.codecs.typestore import typestore
 
     root = tmp_path / "msgs"
     for name, text in defs.items():
@@ -188,7 +188,7 @@ def test_accel_and_gyro_in_separate_bags_are_joined(tmp_path):
 
 def test_axes_section_on_a_standard_ros_bag(tmp_path):
     # a sensor_msgs/Imu from an FRD driver (gravity on −z at rest): [axes] imu = "frd"
-    from navtool.io.bag1 import write_ros1_bag
+    from navtool.io.writers.bag1 import write_ros1_bag
     from navtool.model import replace
 
     rec = simulate("static", seed=3, duration_s=5)

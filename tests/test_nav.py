@@ -239,6 +239,31 @@ def test_calibration_for_another_imu_warns(cli, tmp_path):
     assert r.code == 0 and "made for IMU frame 'vn_link'" in r.err
 
 
+def test_real_husky_mounting_from_turns_and_a_continuous_path():
+    """A slow skid-steer robot never accelerates hard in a straight line (99 % of |dv/dt|
+    < 0.4 m/s²): the IMU's mounting yaw comes from the horizontal specific force against
+    (dv/dt, v·ω) over every moving sample — ≈ 90° as its URDF says (the IMU's x axis points
+    left). Measured: 94.7°; with it the smoothed path agrees with the fixes to 1.5 m RMS (3.2 m
+    with the x-forward guess) and, with the GNSS off, stays 379 m long (1361 m before)."""
+    from conftest import HUSKY
+
+    from navtool.io import Mapping
+    from navtool.nav.mounting import mounting
+
+    rec = read_recording(HUSKY)
+    m = mounting(rec)
+    assert abs(abs(m["rpy_deg"][2]) - 90) < 12 or abs(abs(m["rpy_deg"][2]) - 90) > 168
+    wheels = float(np.sum(np.abs(rec.wheel.speed_mps[1:]) * np.diff(rec.wheel.t_ns) * 1e-9))
+    for r in (fuse(rec), fuse(read_recording(HUSKY, Mapping().with_topics(["gnss=none"])))):
+        sol = r.solutions["fused"]
+        p, v = np.asarray(sol.pos_n_m), np.asarray(sol.vel_n_mps)
+        dt = np.diff(sol.t_ns) * 1e-9
+        step = np.linalg.norm(np.diff(p, axis=0) - 0.5 * (v[1:] + v[:-1]) * dt[:, None], axis=1)
+        assert step.max() < 0.2  # no jumps
+        length = np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))
+        assert 0.9 * wheels < length < 1.1 * wheels, (length, wheels)
+
+
 def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
     """robot_localization's EKF ends this bag at (1.0206, 3.4292, 0.7419): the odometry's
     velocity rotated by the IMU's own orientation. That orientation turns 2.25°/s while the
@@ -533,7 +558,7 @@ def test_other_vehicle_other_recorder_ros2_bag(cli, tmp_path):
     --wheelbase given. Heading comes from the GNSS course (the standing car's scatter must not
     pass for one), and the solution is as good as on our own recording."""
     from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
-    from navtool.io.results import read_fused
+    from navtool.io.readers.results import read_fused
     from navtool.sim.profiles import Vehicle
 
     veh = Vehicle(
@@ -793,7 +818,7 @@ def test_fused_odometry_carries_the_turn_rate_and_dead_reckoning_without_steerin
     from rosbags.highlevel import AnyReader
     from scipy.spatial.transform import Rotation
 
-    from navtool.io.fused_out import write_fused
+    from navtool.io.writers.fused_out import write_fused
 
     rec = simulate("drive", seed=3, duration_s=240, n_outages=0)
     rec = replace(rec, wheel=replace(rec.wheel, steering_rad=None))

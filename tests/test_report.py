@@ -15,7 +15,7 @@ from navtool.sim import sim_truth, simulate
 
 @pytest.fixture(scope="module")
 def fused(tmp_path_factory):
-    from navtool.io.fused_out import write_fused
+    from navtool.io.writers.fused_out import write_fused
     from navtool.nav import fuse
 
     d = tmp_path_factory.mktemp("rep")
@@ -191,7 +191,7 @@ def test_gnss_fallback_reference_excludes_outages(cli, fused, tmp_path):
 
     from mcap.reader import make_reader
 
-    from navtool.io.mcap_write import McapOut
+    from navtool.io.writers.mcap_write import McapOut
 
     _, _, out, d = fused
     # the same fused file without its ground truth: the report falls back to the GNSS fixes
@@ -222,7 +222,7 @@ def test_odometry_reference_in_another_origin(cli, tmp_path):
     # the same truth as nav_msgs/Odometry in another team's map frame (its origin 800 m east
     # and 500 m north of navtool's): refused without the origin, equal metrics with it
     from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
-    from navtool.io.fused_out import write_fused
+    from navtool.io.writers.fused_out import write_fused
     from navtool.model import Origin, replace
     from navtool.nav import fuse
 
@@ -287,7 +287,7 @@ def test_ape_and_rpe_equal_evos(fused):
     from evo.core import sync
     from evo.core.trajectory import PoseTrajectory3D
 
-    from navtool.io.results import read_fused
+    from navtool.io.readers.results import read_fused
     from navtool.report.metrics import all_metrics
 
     _, _, out, _ = fused
@@ -419,7 +419,7 @@ def test_gnss_reference_with_latency_is_not_flattering(cli, tmp_path):
 
     from scipy.spatial.transform import Rotation
 
-    from navtool.io.fused_out import write_fused
+    from navtool.io.writers.fused_out import write_fused
     from navtool.nav import fuse
     from navtool.sim.profiles import PROFILES
 

@@ -49,7 +49,7 @@ def _track(fused: Path, out: Path, max_points: int = 1500) -> None:
     import numpy as np
 
     from navtool.geodesy import enu_to_geodetic
-    from navtool.io.results import read_fused
+    from navtool.io.readers.results import read_fused
 
     log = read_fused(fused, None)
     sol = log.solutions.get("fused")

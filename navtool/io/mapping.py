@@ -19,10 +19,10 @@ A mapping file is TOML (documented in the README, examples in ``navtool/io/mappi
     [axes]                     # a device's body axes when they are not ROS's FLU
     imu = "frd"                # flu | frd (x forward, y right, z down: PX4, many AHRS)
 
-    [csv]                      # CSV logs: see navtool.io.csv_read
+    [csv]                      # CSV logs: see navtool.io.readers.csv_read
     ...
 
-    [can]                      # raw CAN logs (MDF4, candump, asc, blf) + DBC: navtool.io.can_read
+    [can]                      # raw CAN logs (MDF4, candump, asc, blf) + DBC: io/readers/can_read
     ...
 
 ``--topic imu=/some/topic`` on the command line overrides ``[topics]``.
@@ -64,7 +64,7 @@ class Mapping:
     time: str = "header"
     axes: dict[str, str] = field(default_factory=dict)  # stream → "flu" | "frd" (any source)
     csv: dict[str, Any] | None = None
-    can: dict[str, Any] | None = None  # raw CAN logs: see navtool.io.can_read
+    can: dict[str, Any] | None = None  # raw CAN logs: see navtool.io.readers.can_read
     source: str = "default"
     skip: tuple[str, ...] = ()  # streams not to read at all (e.g. a reference fuse ignores)
 

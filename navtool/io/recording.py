@@ -12,16 +12,16 @@ from scipy.spatial.transform import Rotation
 
 from navtool import __version__
 from navtool.errors import DataError, InputError, TopicError
-from navtool.io import ros_msgs as rm
-from navtool.io.bag_read import read_bag
-from navtool.io.can_read import CAN_SUFFIXES, read_can
 from navtool.io.cleanup import CleanupReport, clean
-from navtool.io.csv_read import read_csv
+from navtool.io.codecs import ros_msgs as rm
 from navtool.io.mapping import Mapping
-from navtool.io.mcap_write import McapOut, check_output_path
 from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream
+from navtool.io.readers.bag_read import read_bag
+from navtool.io.readers.can_read import CAN_SUFFIXES, read_can
+from navtool.io.readers.csv_read import read_csv
 from navtool.io.sniff import SUPPORTED, sniff
 from navtool.io.units import factor
+from navtool.io.writers.mcap_write import McapOut, check_output_path
 from navtool.model import (
     GnssFixes,
     ImuSamples,
@@ -75,16 +75,16 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
     if kind == "csv" or (kind.startswith("unknown") and mapping.csv is not None):
         return read_csv(path, mapping.csv)
     if kind == "ulog":
-        from navtool.io.ulog_read import read_ulog
+        from navtool.io.readers.ulog_read import read_ulog
 
         with task(f"reading {path.name}"):
             return read_ulog(path)
     if kind == "nmea":
-        from navtool.io.nmea_read import read_nmea
+        from navtool.io.readers.nmea_read import read_nmea
 
         return read_nmea(path)
     if kind == "dataflash":
-        from navtool.io.dataflash_read import read_dataflash
+        from navtool.io.readers.dataflash_read import read_dataflash
 
         with task(f"reading {path.name}"):
             return read_dataflash(path)

@@ -13,6 +13,28 @@ from navtool.model import Recording, seconds
 from navtool.nav.so3 import level_rotation
 
 
+def _yaw_from_turns(lev, acc, v, yaw_rate, smooth):
+    """The mounting yaw of a vehicle that never accelerates hard in a straight line (a slow
+    robot): the level horizontal specific force against the vehicle-frame acceleration
+    (dv/dt forward, v·ω to the left: the centripetal term) over every moving sample — a 2-D
+    Procrustes fit, ψ = arg Σ h·conj(g) with h = hx + i·hy, g = dv/dt + i·v·ω.
+    Returns (yaw, gain, correlation, samples)."""
+    moving = v > 0.2
+    g = acc + 1j * v * yaw_rate
+    strong = moving & (np.abs(g) > 0.05)
+    if strong.sum() < 100:
+        raise CalibrationError(
+            "mounting: no acceleration or turning while moving found to observe the yaw"
+        )
+    h = smooth(lev[:, 0])[strong] + 1j * smooth(lev[:, 1])[strong]
+    g = g[strong]
+    yaw = float(np.angle(np.sum(h * np.conj(g))))
+    r = h * np.exp(-1j * yaw)
+    gain = float(np.real(np.sum(r * np.conj(g))) / np.sum(np.abs(g) ** 2))
+    corr = float(np.corrcoef(np.r_[r.real, r.imag], np.r_[g.real, g.imag])[0, 1])
+    return yaw, gain, corr, int(strong.sum())
+
+
 def mounting(rec: Recording) -> dict:
     if rec.imu is None:
         raise CalibrationError("mounting calibration needs an IMU stream")
@@ -42,21 +64,25 @@ def mounting(rec: Recording) -> dict:
     yaw_rate = r_tilt.apply(np.array(imu.gyro_b_rps))[:, 2]  # about the vertical, any mounting
     yaw_rate -= yaw_rate[still].mean()  # an uncalibrated gyro's bias
     straight = (np.abs(acc) > 0.5) & (np.abs(smooth(yaw_rate)) < 0.02) & (v > 1)
-    if straight.sum() < 100:
-        raise CalibrationError(
-            "mounting: no straight acceleration or braking (> 0.5 m/s²) found to observe the yaw"
-        )
-    hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]
-    u = acc[straight]
-    # least squares: the IMU's horizontal acceleration = the wheels' along (cos yaw, sin yaw)
-    yaw = float(np.arctan2(u @ hy, u @ hx))
-    along = hx * np.cos(yaw) + hy * np.sin(yaw)
-    gain = float(u @ along / (u @ u))
-    corr = float(np.corrcoef(u, along)[0, 1])
-    if corr < 0.7 or not 0.7 < gain < 1.4:
+    if straight.sum() >= 100:
+        hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]
+        u = acc[straight]
+        # least squares: the IMU's horizontal acceleration = the wheels' along (cos, sin yaw)
+        yaw = float(np.arctan2(u @ hy, u @ hx))
+        along = hx * np.cos(yaw) + hy * np.sin(yaw)
+        gain = float(u @ along / (u @ u))
+        corr = float(np.corrcoef(u, along)[0, 1])
+        used = int(straight.sum())
+    else:
+        yaw, gain, corr, used = _yaw_from_turns(lev, acc, v, smooth(yaw_rate), smooth)
+    # a slow robot's accelerations are small beside its vibration: over thousands of samples
+    # a weaker correlation still fixes the direction (the Husky: 0.44 over 4705, yaw 95.7°
+    # against the 90° its URDF says)
+    min_corr = 0.7 if straight.sum() >= 100 or used < 1000 else 0.3
+    if corr < min_corr or not 0.7 < gain < 1.4:
         raise CalibrationError(
             f"mounting: the IMU's acceleration does not follow the wheel speed's (correlation "
-            f"{corr:.2f}, gain {gain:.2f} over {int(straight.sum())} straight samples): slip "
+            f"{corr:.2f}, gain {gain:.2f} over {used} samples): slip "
             "or a noisy wheel speed; the yaw is not observable from this log"
         )
     # IMU→vehicle: undo the tilt, then the yaw
@@ -65,7 +91,7 @@ def mounting(rec: Recording) -> dict:
         "rotation_xyzw": r_vb.as_quat().tolist(),
         "rpy_deg": np.degrees(r_vb.as_euler("xyz")).tolist(),
         "static_samples": int(still.sum()),
-        "straight_samples": int(straight.sum()),
+        "straight_samples": used,
         "accel_correlation": corr,
         "accel_gain": gain,
     }

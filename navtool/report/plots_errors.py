@@ -170,7 +170,7 @@ def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[s
 
 def calibration_states_figure(plt, save, log, out_dir: Path) -> dict[str, Path]:
     """Odometer scale, steering offset, mounting and lever arms with ±1σ (when stored)."""
-    from navtool.io.fused_out import STATE_LABELS
+    from navtool.io.writers.fused_out import STATE_LABELS
 
     st = log.states
     if not st or not len(st.get("values", [])):

@@ -22,7 +22,7 @@ def to_rosbag2(src: Path, dst: Path, storage: str = "mcap") -> Path:
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg
 
-    from navtool.io.typestore import typestore
+    from navtool.io.codecs.typestore import typestore
 
     ts = typestore()
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3

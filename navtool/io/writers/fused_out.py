@@ -43,9 +43,9 @@ from pathlib import Path
 import numpy as np
 
 from navtool import __version__
-from navtool.io import ros_msgs as rm
-from navtool.io.mcap_write import McapOut, check_output_path
+from navtool.io.codecs import ros_msgs as rm
 from navtool.io.recording import write_streams
+from navtool.io.writers.mcap_write import McapOut, check_output_path
 from navtool.model import Recording, Trajectory
 
 STATE_LABELS = [
@@ -91,7 +91,7 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     if len(srcs) == 1 and srcs[0].suffix == ".mcap" and srcs[0].is_file():
         from mcap.reader import make_reader
 
-        from navtool.io.mcap_fast import scan_all
+        from navtool.io.readers.mcap_fast import scan_all
 
         with open(srcs[0], "rb") as f:
             reader = make_reader(f)
@@ -135,12 +135,12 @@ def copy_input(out: McapOut, rec: Recording) -> None:
                     out.attachment(a.name, a.media_type, a.data, a.log_time)
                 return
     if len(srcs) == 1:
-        from navtool.io import containers
+        from navtool.io.readers import containers
 
         # a rosbag2 directory (MCAP or db3 storage) or a db3 file: its CDR payloads copied as
         # they are, not decoded and serialized again
         if containers.kind(srcs[0]) in ("rosbag2", "db3") and containers.copy_cdr(srcs[0], out):
-            from navtool.io.bag_read import read_mcap_metadata
+            from navtool.io.readers.bag_read import read_mcap_metadata
 
             for f in containers.files(srcs[0]):
                 if f.suffix == ".mcap":

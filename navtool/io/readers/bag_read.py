@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 
 from navtool.errors import ConfigError, InputError, TopicError
-from navtool.io import ros_msgs as rm
+from navtool.io.codecs import ros_msgs as rm
+from navtool.io.codecs.typestore import typestore
 from navtool.io.fields import custom_reader, is_per_topic
 from navtool.io.mapping import Mapping
 from navtool.io.raw import RawLog, RawStream
-from navtool.io.typestore import typestore
 
 # stream → {msgtype: extractor}, in order of preference when several topics qualify
 READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
@@ -206,7 +206,7 @@ def read_bag(
         ) from exc
     finally:
         reader.close()
-    from navtool.io import containers
+    from navtool.io.readers import containers
 
     if containers.kind(path) in ("mcap", "rosbag2"):
         for f in containers.files(path):  # a rosbag2 directory's MCAP files carry it too
@@ -274,12 +274,12 @@ class _PlainMcap:
 
 
 def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deserialize) -> set[str]:
-    """Read the planned topics in bulk, whatever the container (``navtool.io.containers``:
+    """Read the planned topics in bulk, whatever the container (``navtool.io.readers.containers``:
     MCAP, rosbag2 directory with MCAP or db3 files, db3, ROS 1 bag): IMU, magnetometer and
     Ackermann topics decoded with numpy, other standard types message by message with the
     reader's ``deserialize`` (which knows a ROS 1 bag's own definitions). Returns the topics
     done; the rest (custom field mappings, types we do not know) go to the generic reader."""
-    from navtool.io import containers, mcap_fast
+    from navtool.io.readers import containers, mcap_fast
 
     if containers.kind(path) is None:
         return set()

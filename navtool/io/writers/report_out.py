@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io import ros_msgs as rm
-from navtool.io.mcap_write import McapOut
+from navtool.io.codecs import ros_msgs as rm
+from navtool.io.writers.mcap_write import McapOut
 from navtool.report.metrics import _interp
 
 

@@ -6,8 +6,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from navtool.io.codecs.typestore import typestore
 from navtool.io.recording import write_streams
-from navtool.io.typestore import typestore
 from navtool.model import Recording
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from navtool.io import ros_msgs as rm
-from navtool.io.mcap_write import McapOut, check_output_path
+from navtool.io.codecs import ros_msgs as rm
 from navtool.io.recording import write_streams
+from navtool.io.writers.mcap_write import McapOut, check_output_path
 from navtool.model import MagSamples, Recording, replace
 
 

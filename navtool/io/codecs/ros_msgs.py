@@ -443,10 +443,10 @@ def read_odom_as_traj(m) -> dict:
 
 def trajectory_rows(traj: Trajectory, child: str = "base_link", frame: str = "map"):
     """CDR rows of nav_msgs/Odometry and sensor_msgs/NavSatFix for every sample of ``traj``,
-    encoded at once (``navtool.io.cdr_fast``); same content as ``trajectory_msgs``."""
+    encoded at once (``navtool.io.codecs.cdr_fast``); same content as ``trajectory_msgs``."""
     from scipy.spatial.transform import Rotation
 
-    from navtool.io import cdr_fast
+    from navtool.io.codecs import cdr_fast
 
     n = len(traj)
     q = np.array(traj.quat_nb_xyzw)

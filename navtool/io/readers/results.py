@@ -10,8 +10,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.errors import InputError, NavtoolError, TopicError
-from navtool.io.bag_read import read_mcap_metadata
-from navtool.io.typestore import typestore
+from navtool.io.codecs.typestore import typestore
+from navtool.io.readers.bag_read import read_mcap_metadata
 from navtool.model import Origin, Trajectory
 
 SOLUTION_TOPICS = {
@@ -97,7 +97,7 @@ def read_fused(
     if reference:
         want.add(reference)
     msgs: dict[str, list] = {}
-    arrays: dict[str, dict] = {}  # topics decoded with numpy (navtool.io.cdr_fast)
+    arrays: dict[str, dict] = {}  # topics decoded with numpy (navtool.io.codecs.cdr_fast)
     types: dict[str, str] = {}
     try:
         with open(path, "rb") as f:
@@ -110,8 +110,8 @@ def read_fused(
         # one compiled pass over the chunks for the wanted topics (mcap_fast), then rosbags'
         # deserializer per message; the mcap reader's record-by-record iteration was most of
         # a 1 h report's time
-        from navtool.io.cdr_fast import decode_odometry
-        from navtool.io.mcap_fast import read_fast
+        from navtool.io.codecs.cdr_fast import decode_odometry
+        from navtool.io.readers.mcap_fast import read_fast
 
         got = read_fast(path, types) if types else {}
         for topic, (log_t, payloads) in got.items():
@@ -140,7 +140,7 @@ def read_fused(
         raise TopicError(f"{path}: no /navtool/fused/odom topic")
     ref, ref_name, ref_att = None, "none", None
     if reference_file is not None:
-        from navtool.io.trajectory_file import read_reference_file
+        from navtool.io.readers.trajectory_file import read_reference_file
 
         ro = Origin(*map(float, reference_origin)) if reference_origin is not None else None
         ref, ref_name, ref_att = read_reference_file(reference_file, origin, ro, alignment)

@@ -53,7 +53,7 @@ from navtool.io.raw import RawLog, RawStream
 from navtool.io.units import factor
 
 CAN_SUFFIXES = (".mf4", ".mdf", ".log", ".asc", ".blf", ".trc")
-_BUNDLED = Path(__file__).with_name("mappings")
+_BUNDLED = Path(__file__).parent.parent / "mappings"
 _FRD_TO_FLU = np.diag([1.0, -1.0, -1.0])
 _KEYS = {
     "imu": {"accel", "gyro", "valid", "scale", "axes", "frame_id"},

@@ -11,7 +11,7 @@ from rosbags.typesys.store import Typestore
 
 from navtool.errors import ConfigError
 
-_BUILTIN_MSG_DIR = Path(__file__).with_name("msg")
+_BUILTIN_MSG_DIR = Path(__file__).parent.parent / "msg"
 
 
 def _msg_files(root: Path) -> dict[str, str]:

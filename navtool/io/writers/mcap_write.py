@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.mcap_bulk import BulkMcapWriter
-from navtool.io.typestore import typestore
+from navtool.io.codecs.typestore import typestore
+from navtool.io.writers.mcap_bulk import BulkMcapWriter
 
 
 class McapOut:

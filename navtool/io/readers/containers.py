@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.io.mcap_fast import FAST_TYPES, Payloads
+from navtool.io.readers.mcap_fast import FAST_TYPES, Payloads
 
 _U32 = struct.Struct("<I")
 
@@ -171,7 +171,7 @@ def _ros1(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Pay
 def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None:
     """(encoding "cdr" | "ros1", {topic: (log time ns, Payloads)}) for ``topics``, or None
     for a container this module does not read (the generic reader takes it)."""
-    from navtool.io import mcap_fast
+    from navtool.io.readers import mcap_fast
 
     k = kind(path)
     if k is None:
@@ -227,7 +227,7 @@ def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.nda
 def copy_cdr(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
     """Every CDR message of ``path`` (MCAP file, rosbag2 directory, db3) into ``out`` (a
     ``McapOut``) as it is; False when the container is not one of those (nothing written)."""
-    from navtool.io.mcap_fast import scan_all
+    from navtool.io.readers.mcap_fast import scan_all
 
     k = kind(path)
     if k not in ("mcap", "rosbag2", "db3"):

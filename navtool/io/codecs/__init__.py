@@ -1,0 +1,1 @@
+"""Message encodings: the ROS type store, ROS message construction, numpy CDR codecs."""
