@@ -172,15 +172,22 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
     if log.states:
         v = log.states["values"]
         tt = (log.states["t_ns"] - t0) * 1e-9
-        fig, axs = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+        from navtool.io.writers.fused_out import STATE_LABELS
+
+        # the odometer scale is in the calibration-states figure (with its σ) when stored
+        with_odo = v.shape[1] < len(STATE_LABELS)
+        fig, axs = plt.subplots(
+            3 if with_odo else 2, 1, figsize=(10, 7 if with_odo else 5), sharex=True
+        )
         axs[0].plot(tt, np.degrees(v[:, 3:6]))
         axs[0].set_ylabel("gyro bias [deg/s]")
         axs[0].legend(["x", "y", "z"], fontsize=8)
         axs[1].plot(tt, v[:, 0:3])
         axs[1].set_ylabel("accel bias [m/s²]")
-        axs[2].plot(tt, v[:, 6], label="odometer scale")
-        axs[2].set_ylabel("odometer scale [-]")
-        axs[2].set_xlabel("time from start [s]")
+        if with_odo:
+            axs[2].plot(tt, v[:, 6], label="odometer scale")
+            axs[2].set_ylabel("odometer scale [-]")
+        axs[-1].set_xlabel("time from start [s]")
         for a in axs:
             a.grid(alpha=0.3)
         axs[0].set_title("Estimated sensor states (smoothed)")
