@@ -164,6 +164,20 @@ def test_batch_thresholds_baseline_and_timeout(fleet, cli):
     (base / "summary.json").write_text(json.dumps(s))
     r = cli(*args, "--baseline", base)
     assert r.code == 1 and "+100.0 %" in r.out
+    # a CSV manifest: labels from the extra columns, outages ';'-separated, fuse args
+    (fleet / "m.csv").write_text(
+        "path,id,vehicle,outages,args\n"
+        "logs/a.mcap,a-masked,car,20:10;50:10,\n"
+        "logs/v.mcap,v-long,van,,--wheelbase 3.6\n"
+    )
+    r = cli("batch", fleet / "m.csv", "-o", fleet / "csv", "--jobs", "2")
+    assert r.code == 0, r.out + r.err
+    rows = {x["id"]: x for x in json.loads((fleet / "csv" / "summary.json").read_text())["logs"]}
+    assert rows["a-masked"]["labels"] == {"vehicle": "car"} and rows["a-masked"]["outages"] >= 2
+    assert "--wheelbase 3.6" in (fleet / "csv" / "v-long" / "log.txt").read_text()
+    (fleet / "bad.csv").write_text("path,id\nlogs/nope.mcap,x\n")
+    r = cli("batch", fleet / "bad.csv", "-o", fleet / "x")
+    assert r.code == 2 and "bad.csv row 2" in r.err and "no such file" in r.err
     # a log over its time budget is a row, not the end of the batch
     r = cli("batch", logs / "v.mcap", "-o", fleet / "slow", "--timeout", "0.5", "--force")
     assert r.code == 2 and "timed out after 0.5 s" in r.out
