@@ -168,13 +168,16 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
         wz = _smooth(ti, gyro @ up, win)
         h += [wz**2, np.gradient(wz, ti)]
     h = np.stack(h, axis=1)
-    # the smoothed signals on a 50 Hz grid: every lag then interpolates into 50 Hz, not the
+    # the smoothed signals on a 25 Hz grid: every lag then interpolates into 25 Hz, not the
     # IMU rate (a 1 h log at 100 Hz: 2 s → 0.2 s), with no loss (2-4 s windows)
-    td = np.arange(ti[0], ti[-1], 0.02)
+    td = np.arange(ti[0], ti[-1], 0.04)
     if len(td) < len(ti):
         h = np.stack([np.interp(td, ti, c) for c in h.T], axis=1)
         ti = td
     tq = tr["tm"][inner]
+    if len(tq) > 6000:  # an hour of 10 Hz wheel speed: a regular sixth of it is as good
+        k = int(np.ceil(len(tq) / 6000))
+        tq, along = tq[::k], along[::k]
 
     def fit(lags):
         r = np.full(len(lags), -1.0)
