@@ -184,13 +184,21 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         axs[0].legend(["x", "y", "z"], fontsize=8)
         axs[1].plot(tt, v[:, 0:3])
         axs[1].set_ylabel("accel bias [m/s²]")
+        if v.shape[1] >= len(STATE_LABELS):  # ±1σ bands where the file stores them
+            ga = STATE_LABELS.index("sigma_gyro_bias_x_rps")
+            aa = STATE_LABELS.index("sigma_accel_bias_x_mps2")
+            for k, c in enumerate(("tab:blue", "tab:orange", "tab:green")):
+                g, sg = np.degrees(v[:, 3 + k]), np.degrees(v[:, ga + k])
+                axs[0].fill_between(tt, g - sg, g + sg, color=c, alpha=0.2)
+                a, sa = v[:, k], v[:, aa + k]
+                axs[1].fill_between(tt, a - sa, a + sa, color=c, alpha=0.2)
         if with_odo:
             axs[2].plot(tt, v[:, 6], label="odometer scale")
             axs[2].set_ylabel("odometer scale [-]")
         axs[-1].set_xlabel("time from start [s]")
         for a in axs:
             a.grid(alpha=0.3)
-        axs[0].set_title("Estimated sensor states (smoothed)")
+        axs[0].set_title("Estimated sensor states (smoothed, ±1σ)")
         paths["states"] = _save(fig, out_dir / "states.png")
         paths.update(calibration_states_figure(plt, _save, log, out_dir))
     # 6. innovation (NIS) histograms, 7. the calibration the log carries

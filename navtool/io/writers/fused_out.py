@@ -80,6 +80,12 @@ STATE_LABELS = [
     "sigma_gnss_lever_z_m",
     "gnss_time_offset_s",
     "sigma_gnss_time_offset_s",
+    "sigma_accel_bias_x_mps2",
+    "sigma_accel_bias_y_mps2",
+    "sigma_accel_bias_z_mps2",
+    "sigma_gyro_bias_x_rps",
+    "sigma_gyro_bias_y_rps",
+    "sigma_gyro_bias_z_rps",
 ]
 
 
@@ -210,6 +216,8 @@ def _states_msgs(f: rm.MsgFactory, states: dict):
         states["sigma_gnss_lever_m"],
         states["gnss_time_offset_s"],
         states["sigma_gnss_time_offset_s"],
+        states["sigma_accel_bias_mps2"],
+        states["sigma_gyro_bias_rps"],
     ]
     for i in np.nonzero(keep)[0]:
         yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())
