@@ -129,7 +129,11 @@ def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[s
             ax.grid(alpha=0.3)
             paths["nees"] = save(fig, out_dir / "nees.png")
     # a zoomed map of every GNSS outage (at most six)
-    outs = [w for w in log.outages if w["end_s"] > w["start_s"]][:6]
+    outs = [w for w in log.outages if w["end_s"] > w["start_s"]]
+    # the six longest, in time order
+    outs = sorted(
+        sorted(outs, key=lambda w: w["start_s"] - w["end_s"])[:6], key=lambda w: w["start_s"]
+    )
     if outs:
         cols = min(len(outs), 3)
         rows = (len(outs) + cols - 1) // cols
@@ -158,7 +162,17 @@ def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[s
                 tg = (g.t_ns - t0) * 1e-9
                 kg = (tg >= lo) & (tg <= hi)
                 a.plot(g.pos_n_m[kg, 0], g.pos_n_m[kg, 1], ".", color="0.4", ms=3)
-            a.set_aspect("equal", adjustable="datalim")
+            # framed on the reference and the fused path: a solution that drifted far (dead
+            # reckoning) leaves the frame instead of shrinking the outage to a dot
+            ts_f = (f.t_ns - t0) * 1e-9
+            kf = (ts_f >= lo) & (ts_f <= hi)
+            pts = np.r_[ref.pos_n_m[m, :2], f.pos_n_m[kf, :2]]
+            if len(pts):
+                c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+                half = 0.55 * max(float(np.ptp(pts, axis=0).max()), 10.0)
+                a.set_xlim(c[0] - half, c[0] + half)
+                a.set_ylim(c[1] - half, c[1] + half)
+            a.set_aspect("equal", adjustable="box")
             a.set_title(f"outage {w['start_s']:.0f}–{w['end_s']:.0f} s", fontsize=10)
             a.tick_params(labelsize=7)
             a.grid(alpha=0.3)
