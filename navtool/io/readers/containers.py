@@ -127,9 +127,11 @@ def _ros1(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Pay
     connection and message-data records, index records): rosbags' reader seeks per message
     through its index, decompressing a chunk again for most messages of interleaved topics."""
     import bz2
+    import mmap
 
-    data = Path(path).read_bytes()
-    if not data.startswith(b"#ROSBAG V2.0\n"):
+    with open(path, "rb") as fh:  # mapped, not read: a bag of many GB stays on disk
+        data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    if data[:13] != b"#ROSBAG V2.0\n":
         raise ValueError("not a ROS bag 2.0")
     conns: dict[int, str] = {}
     got: dict[str, tuple[list, list]] = {}
@@ -164,7 +166,10 @@ def _ros1(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Pay
                     raise ValueError(f"chunk compression {comp}")
                 walk(raw)
 
-    walk(data, 13)
+    try:
+        walk(data, 13)
+    finally:
+        data.close()
     return {k: _payloads([np.asarray(t, np.int64)], [d]) for k, (t, d) in got.items()}
 
 
