@@ -130,16 +130,28 @@ def estimate_gnss_offset(
         v = np.interp(ti, tm[moving][o_], sp[moving][o_])
         beta = np.arctan(antenna_ahead_m * yaw_rate / np.maximum(v, 1.0))
         yaw_rate = yaw_rate + np.gradient(beta, ti)
+    lag, r = _peak(
+        lambda lags: _best_lag(tm[moving], cr[moving], ti, yaw_rate, lags), max_lag_s, 0.02
+    )
+    return Offset(lag, r, int(moving.sum()), "gyro yaw rate ~ course rate")
+
+
+def _peak(score, max_lag_s: float, fine_step: float, min_score: float = -np.inf):
+    """(lag, score) at the maximum of ``score(lags)``: 0.25 s steps over ±``max_lag_s``, then
+    ``fine_step`` over ±0.3 s about the best; (nan, score) when the coarse peak is below
+    ``min_score``."""
     coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
-    c = _best_lag(tm[moving], cr[moving], ti, yaw_rate, coarse)
+    c = score(coarse)
     k = int(np.argmax(c))
-    fine = np.arange(coarse[k] - 0.3, coarse[k] + 0.3 + 1e-9, 0.02)
-    cf = _best_lag(tm[moving], cr[moving], ti, yaw_rate, fine)
+    if c[k] < min_score:
+        return float("nan"), float(c[k])
+    fine = np.arange(coarse[k] - 0.3, coarse[k] + 0.3 + 1e-9, fine_step)
+    cf = score(fine)
     kf = int(np.argmax(cf))
-    return Offset(float(fine[kf]), float(cf[kf]), int(moving.sum()), "gyro yaw rate ~ course rate")
+    return float(fine[kf]), float(cf[kf])
 
 
-MIN_R = 0.6
+MIN_R = 0.6  # the accelerometer fit's correlation below which its lag is not trusted
 
 
 def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=None) -> Offset | None:
@@ -194,17 +206,10 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
             r[i] = np.sqrt(max(0.0, 1.0 - np.var(y - a @ w) / np.var(y)))
         return r
 
-    coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
-    c = fit(coarse)
-    k = int(np.argmax(c))
-    if c[k] < MIN_R:
+    lag, r = _peak(fit, max_lag_s, 0.01, MIN_R)
+    if np.isnan(lag):
         return None
-    fine = np.arange(coarse[k] - 0.3, coarse[k] + 0.3 + 1e-9, 0.01)
-    cf = fit(fine)
-    kf = int(np.argmax(cf))
-    return Offset(
-        float(fine[kf]), float(cf[kf]), int(inner.sum()), f"accelerometer ~ {what} speed change"
-    )
+    return Offset(lag, r, int(inner.sum()), f"accelerometer ~ {what} speed change")
 
 
 def estimate_wheel_offset(rec: Recording, max_lag_s: float = 2.0) -> Offset | None:

@@ -11,9 +11,9 @@ messages (equal-length rows when they are, which the numpy decoders of ``mcap_fa
 - a ROS 1 bag (uncompressed, bz2 or lz4 chunks): rosbags' rosbag1 reader for the raw
   payloads, ROS 1 encoding (no per-message deserialization).
 
-``copy_cdr(path, out)`` writes every message of an MCAP file, a rosbag2 directory or a db3
-file into a navtool MCAP without decoding it (the payloads are CDR already; db3 files carry
-no schemas, so they are generated from the type store). ROS 1 payloads are not CDR: the
+``copy_raw(path, out)`` writes every message of an MCAP file, a rosbag2 directory or a db3
+file into a navtool MCAP without decoding it (db3 files carry no schemas, so they are
+generated from the type store). ROS 1 payloads are not CDR: the
 caller writes the canonical streams instead.
 """
 
@@ -229,14 +229,24 @@ def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.nda
     return sec * 1_000_000_000 + nsec, frame, vals
 
 
-def copy_cdr(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
-    """Every CDR message of ``path`` (MCAP file, rosbag2 directory, db3) into ``out`` (a
-    ``McapOut``) as it is; False when the container is not one of those (nothing written)."""
-    from navtool.io.readers.mcap_fast import scan_all
+def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
+    """Every message of ``path`` (MCAP file, rosbag2 directory, db3) into ``out`` (a
+    ``McapOut``) as it is — an MCAP file's channels in any encoding, schemaless ones too, and
+    its metadata and attachments (an earlier run's ``navtool.fuse`` / ``navtool.metrics``
+    left out); topics under ``skip_prefix`` (an earlier run's results) left out. False when
+    the container is not one of those or an MCAP file has no summary (nothing written)."""
+    from mcap.reader import make_reader
 
-    k = kind(path)
-    if k not in ("mcap", "rosbag2", "db3"):
+    if kind(path) not in ("mcap", "rosbag2", "db3"):
         return False
+    fs = files(path)
+    summaries = {}
+    for f in fs:
+        if f.suffix == ".mcap":
+            with open(f, "rb") as fh:
+                summaries[f] = make_reader(fh).get_summary()
+            if summaries[f] is None:
+                return False
     seen: dict[tuple, int] = {}  # one output channel per topic across a split bag's files
 
     def channel(ch, schema) -> int:
@@ -250,25 +260,55 @@ def copy_cdr(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
             seen[key] = out.copy_channel(ch.topic, ch.message_encoding, schema, ch.metadata)
         return seen[key]
 
-    for f in files(path):
+    for f in fs:
         if f.suffix == ".mcap":
-            from mcap.reader import make_reader
-
-            with open(f, "rb") as fh:
-                summ = make_reader(fh).get_summary()
-            if summ is None:
-                return False
+            summ = summaries[f]
             cmap = {
                 cid: channel(ch, summ.schemas.get(ch.schema_id))
                 for cid, ch in summ.channels.items()
                 if not ch.topic.startswith(skip_prefix)
             }
-            _, chunks = scan_all(f)
-            for buf, cid, lt, pt, off, ln in chunks:
-                out.write_batch(cmap, cid, lt, pt, buf, off, ln)
+            _copy_mcap(f, out, cmap)
         elif f.suffix == ".db3":
             _copy_db3(f, out, skip_prefix)
     return True
+
+
+def _copy_mcap(path: Path, out, cmap: dict[int, int]) -> None:
+    """The records of the channels in ``cmap`` (input id → output id), the metadata and the
+    attachments of one MCAP file: chunks scanned in bulk, or the library's reader for a file
+    without chunk indexes."""
+    from mcap.reader import make_reader
+
+    from navtool.io.readers.mcap_fast import scan_all
+
+    try:
+        _, chunks = scan_all(path)
+    except ValueError:  # unusual layout: the library's own (slower) reader
+        chunks = None
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        if chunks is not None:
+            for buf, cid, lt, pt, off, ln in chunks:
+                out.write_batch(cmap, cid, lt, pt, buf, off, ln)
+        else:
+            for _, ch, msg in reader.iter_messages():
+                if ch.id in cmap:
+                    n = len(msg.data)
+                    out.write_batch(
+                        cmap,
+                        np.array([ch.id]),
+                        np.array([msg.log_time]),
+                        np.array([msg.publish_time]),
+                        np.frombuffer(msg.data, np.uint8),
+                        np.array([0]),
+                        np.array([n]),
+                    )
+        for m in reader.iter_metadata():
+            if not m.name.startswith(("navtool.fuse", "navtool.metrics")):
+                out.metadata(m.name, dict(m.metadata))
+        for att in reader.iter_attachments():
+            out.attachment(att.name, att.media_type, att.data, att.log_time)
 
 
 def _copy_db3(path: Path, out, skip_prefix: str) -> None:

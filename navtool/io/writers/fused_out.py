@@ -44,6 +44,7 @@ import numpy as np
 
 from navtool import __version__
 from navtool.io.codecs import ros_msgs as rm
+from navtool.io.readers import containers
 from navtool.io.recording import write_streams
 from navtool.io.writers.mcap_write import McapOut, check_output_path
 from navtool.model import Recording, Trajectory
@@ -90,70 +91,14 @@ STATE_LABELS = [
 
 
 def copy_input(out: McapOut, rec: Recording) -> None:
-    """Everything from the input: an MCAP input is copied record by record, every channel
-    as it is (ROS 2 CDR, JSON, schemaless…); anything else is written on the canonical
-    topics."""
+    """Everything from the input: an MCAP, rosbag2 or db3 input is copied record by record,
+    every channel as it is (ROS 2 CDR, JSON, schemaless…; ``containers.copy_raw``); anything
+    else (ROS 1, CSV, CAN, ...) is written on the canonical topics."""
     srcs = [Path(s) for s in rec.provenance.get("sources", [])]
-    if len(srcs) == 1 and srcs[0].suffix == ".mcap" and srcs[0].is_file():
-        from mcap.reader import make_reader
-
-        from navtool.io.readers.mcap_fast import scan_all
-
-        with open(srcs[0], "rb") as f:
-            reader = make_reader(f)
-            summ = reader.get_summary()
-            if summ is not None:
-                keep = {
-                    cid: ch
-                    for cid, ch in summ.channels.items()
-                    if not ch.topic.startswith("/navtool/")
-                }  # not an earlier run's results
-                # every channel as it is (any encoding, schemaless too): "the input, unchanged"
-                cmap = {
-                    cid: out.copy_channel(
-                        ch.topic, ch.message_encoding, summ.schemas.get(ch.schema_id), ch.metadata
-                    )
-                    for cid, ch in keep.items()
-                }
-                try:
-                    _, chunks = scan_all(srcs[0])
-                except ValueError:  # unusual layout: the library's own (slower) reader
-                    chunks = None
-                if chunks is not None:
-                    for buf, cid, lt, pt, off, ln in chunks:
-                        out.write_batch(cmap, cid, lt, pt, buf, off, ln)
-                else:
-                    for _, ch, msg in reader.iter_messages():
-                        if ch.id in cmap:
-                            out.write_batch(
-                                cmap,
-                                np.array([ch.id]),
-                                np.array([msg.log_time]),
-                                np.array([msg.publish_time]),
-                                np.frombuffer(msg.data, np.uint8),
-                                np.array([0]),
-                                np.array([len(msg.data)]),
-                            )
-                for m in reader.iter_metadata():
-                    if not m.name.startswith(("navtool.fuse", "navtool.metrics")):
-                        out.metadata(m.name, dict(m.metadata))
-                for a in reader.iter_attachments():
-                    out.attachment(a.name, a.media_type, a.data, a.log_time)
-                return
-    if len(srcs) == 1:
-        from navtool.io.readers import containers
-
-        # a rosbag2 directory (MCAP or db3 storage) or a db3 file: its CDR payloads copied as
-        # they are, not decoded and serialized again
-        if containers.kind(srcs[0]) in ("rosbag2", "db3") and containers.copy_cdr(srcs[0], out):
-            from navtool.io.readers.bag_read import read_mcap_metadata
-
-            for f in containers.files(srcs[0]):
-                if f.suffix == ".mcap":
-                    for name, md in read_mcap_metadata(f).items():
-                        if not name.startswith(("navtool.fuse", "navtool.metrics")):
-                            out.metadata(name, md)
-            return
+    # one MCAP file, rosbag2 directory (MCAP or db3 storage) or db3 file: its messages copied
+    # as they are, not decoded and serialized again
+    if len(srcs) == 1 and containers.copy_raw(srcs[0], out):
+        return
     write_streams(out, rec)
 
 
