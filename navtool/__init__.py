@@ -31,7 +31,11 @@ results into metrics and plots (``navtool.report.plots`` is the only matplotlib 
 ``navtool.cli`` is a thin typer layer.
 """
 
-from navtool.errors import NavtoolError
+from navtool._target import set_baseline_target
+
+set_baseline_target()  # before anything imports numba: see navtool.jit
+
+from navtool.errors import NavtoolError  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["NavtoolError", "__version__"]

@@ -14,21 +14,10 @@ Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-try:  # pragma: no cover - exercised by whichever environment runs
-    if os.environ.get("NAVTOOL_NO_JIT"):
-        raise ImportError
-    from numba import njit
-except ImportError:  # pragma: no cover
-
-    def njit(*a, **k):
-        if a and callable(a[0]):
-            return a[0]
-        return lambda f: f
-
+from navtool.jit import njit
 
 NX = 30  # error states with the GNSS error states; without them (their default) 27
 NS = 42  # packed state length (39 without the GNSS error states)
@@ -217,7 +206,7 @@ def _inv_small(S):
 
 
 @njit(cache=True)
-def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber=0.0):
+def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
     """Gated Kalman update in place of x; returns (P, accepted).
 
     ``huber`` > 0: a robust (Huber) update instead of a hard gate up to 5× the gate's
@@ -351,6 +340,9 @@ def forward(
     nis = np.full((m + 1, NK, 2), np.nan)
     counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
     streak = np.zeros(NK, np.int64)
+    # the measurement kinds as run-time integers: passed as literals, each would compile its
+    # own copy of ``update`` (eight copies: 20 s of the first run's compile time)
+    kid = np.arange(NK)
     rej_gnss = np.zeros(m + 1, np.bool_)
     t_gnss = -1e18  # last accepted fix
     x = x0.copy()
@@ -408,7 +400,7 @@ def forward(
             for i in range(3):
                 Rm[i, i] = sig[5] ** 2
                 Rm[3 + i, 3 + i] = sg * sg
-            P, _ = update(x, P, r, H, Rm, gate, streak, ZUPT, nis, j, counts, False)
+            P, _ = update(x, P, r, H, Rm, gate, streak, kid[ZUPT], nis, j, counts, False, 0.0)
         if not math.isnan(gz[j, 0]):
             R = x[6:15].reshape(3, 3).copy()
             Rvb = x[23:32].reshape(3, 3).copy()
@@ -432,7 +424,19 @@ def forward(
             H[:, 20:23] = -RRvb
             H[:, 23:26] = RRvb
             P, ok = update(
-                x, P, gz[j] - h, H, gcov[j].copy(), gate, streak, GNSS, nis, j, counts, False, huber
+                x,
+                P,
+                gz[j] - h,
+                H,
+                gcov[j].copy(),
+                gate,
+                streak,
+                kid[GNSS],
+                nis,
+                j,
+                counts,
+                False,
+                huber,
             )
             if not ok:
                 rej_gnss[j] = True
@@ -455,7 +459,9 @@ def forward(
             H[:, 20:23] = -RwRvb
             H[:, 23:26] = RwRvb
             r = gv[j] - (x[3:6] + wL)
-            P, _ = update(x, P, r, H, gvc[j].copy(), gate, streak, GVEL, nis, j, counts, False)
+            P, _ = update(
+                x, P, r, H, gvc[j].copy(), gate, streak, kid[GVEL], nis, j, counts, False, 0.0
+            )
         if not math.isnan(speed[j]) and not static[j - 1]:
             # wheel speed (forward) and the non-holonomic constraint (no lateral/vertical
             # velocity at the rear axle) are gated apart: a skid-steer turn or a wrong lever arm
@@ -481,14 +487,16 @@ def forward(
                     r = np.array([speed[j] - k * vv[0]])
                     Rm = np.full((1, 1), sig[0] ** 2)
                     P, _ = update(
-                        x, P, r, H, Rm, gate, streak, WHEEL, nis, j, counts, False, sig[7]
+                        x, P, r, H, Rm, gate, streak, kid[WHEEL], nis, j, counts, False, sig[7]
                     )
                 else:
                     H = np.ascontiguousarray(H3[1:3, :])
                     r = np.array([-vv[1], -vv[2]])
                     Rm = np.zeros((2, 2))
                     Rm[0, 0] = Rm[1, 1] = sig[1] ** 2
-                    P, _ = update(x, P, r, H, Rm, gate, streak, NHC, nis, j, counts, False, sig[8])
+                    P, _ = update(
+                        x, P, r, H, Rm, gate, streak, kid[NHC], nis, j, counts, False, sig[8]
+                    )
             steer_ok = has_steer and not math.isnan(steer[j])
             if steer_ok or (use_yaw and not math.isnan(yaw_rate[j])):
                 Rvb = x[23:32].reshape(3, 3).copy()
@@ -513,7 +521,7 @@ def forward(
                     s2 = gyro_sigma**2 + (0.02 + 0.1 * abs(pred)) ** 2
                 Rm = np.full((1, 1), s2)
                 r = np.array([pred - w_v[2]])
-                P, _ = update(x, P, r, H, Rm, gate, streak, YAW, nis, j, counts, False)
+                P, _ = update(x, P, r, H, Rm, gate, streak, kid[YAW], nis, j, counts, False, 0.0)
         if not math.isnan(mag[j, 0]) and t_ep[j] - t_gnss > MAG_HOLDOFF_S:
             R = x[6:15].reshape(3, 3).copy()
             mb = mag[j]
@@ -531,7 +539,19 @@ def forward(
                 H[0, 8] = -1.0
                 r = np.array([wrap(decl - alpha)])
                 P, _ = update(
-                    x, P, r, H, np.full((1, 1), sig[4]), gate, streak, MAG, nis, j, counts, False
+                    x,
+                    P,
+                    r,
+                    H,
+                    np.full((1, 1), sig[4]),
+                    gate,
+                    streak,
+                    kid[MAG],
+                    nis,
+                    j,
+                    counts,
+                    False,
+                    0.0,
                 )
         elif orient == 1 and not math.isnan(imu_yaw[j]):
             yaw = math.atan2(x[9], x[6])  # R[1,0], R[0,0]
@@ -539,7 +559,19 @@ def forward(
             H[0, 8] = 1.0
             r = np.array([wrap(imu_yaw[j] - yaw)])
             P, _ = update(
-                x, P, r, H, np.full((1, 1), sig[6]), gate, streak, ORIENT, nis, j, counts, False
+                x,
+                P,
+                r,
+                H,
+                np.full((1, 1), sig[6]),
+                gate,
+                streak,
+                kid[ORIENT],
+                nis,
+                j,
+                counts,
+                False,
+                0.0,
             )
         elif orient == 2 and not math.isnan(imu_R[j, 0]):
             # R_meas = exp(δθ) R̂ (left perturbation, as ``inject``): r = log(R_meas R̂ᵀ)
@@ -550,7 +582,7 @@ def forward(
             for i in range(3):
                 H[i, 6 + i] = 1.0
                 Rm[i, i] = sig[6]
-            P, _ = update(x, P, r, H, Rm, gate, streak, ORIENT, nis, j, counts, False)
+            P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0)
         x_post[j] = x
         P_post[j] = P[:kc, :kc]
     return x_pred, x_post, Qadd, P_post, As, omega, nis, counts, rej_gnss

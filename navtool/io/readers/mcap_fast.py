@@ -17,7 +17,8 @@ import struct
 from pathlib import Path
 
 import numpy as np
-from numba import njit
+
+from navtool.jit import njit
 
 # fixed-layout types after the header: (field count, dtype)
 FAST_TYPES = {

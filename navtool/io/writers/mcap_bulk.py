@@ -37,7 +37,8 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from numba import njit
+
+from navtool.jit import njit
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1 << 20

@@ -1,0 +1,42 @@
+"""The shipped numba kernels (``navtool.jit``): current with the sources, and loaded, not
+compiled, by a fresh install's first run."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tarfile
+from pathlib import Path
+
+import pytest
+
+from navtool import jit
+from navtool._target import use_baseline
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_shipped_kernels_match_the_sources():
+    # a kernel edited without `python -m navtool.jit build` would compile on every fresh install
+    assert jit.stale_entries() == [], "run: python -m navtool.jit build"
+
+
+@pytest.mark.skipif(not use_baseline(), reason="kernels are shipped for x86-64 only")
+def test_first_run_loads_the_shipped_kernels(tmp_path):
+    cache = tmp_path / "cache"
+    env = dict(os.environ, NAVTOOL_CACHE_DIR=str(cache))
+    for k in ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_CACHE_DIR", "NAVTOOL_NO_JIT"):
+        env.pop(k, None)
+    out = tmp_path / "fused.mcap"
+    cmd = [sys.executable, "-m", "navtool", "fuse", "sample_logs/drive.mcap", "-o", str(out)]
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    # numba writes a data file per compiled signature and rewrites the index: the cache
+    # holds the shipped files, byte for byte, and nothing else
+    with tarfile.open(jit.ARCHIVE, "r:xz") as tar:
+        shipped = {m.name: tar.extractfile(m).read() for m in tar.getmembers() if m.isfile()}
+    tree = cache / jit.cache_dir().name
+    written = {str(p.relative_to(tree)): p.read_bytes() for p in tree.rglob("*.nb?")}
+    assert sorted(written) == sorted(shipped), "compiled on the first run"
+    assert all(written[k] == shipped[k] for k in shipped), "recompiled on the first run"
