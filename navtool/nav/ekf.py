@@ -123,7 +123,7 @@ class FilterRun:
     x_pred: np.ndarray  # (M+1, 39) packed nominal before the epoch's updates
     x_post: np.ndarray  # (M+1, 39) after
     Qadd: np.ndarray  # (M+1, 27) diagonal process noise added when the GNSS re-anchors
-    P_post: np.ndarray  # (M+1, 27, 27)
+    P_post: np.ndarray  # (M+1, n (n + 1) / 2): packed lower triangles (navtool.nav.packed)
     A: np.ndarray  # (M, 9, 12) transition of interval j → j+1: F - I's block (kernels.f_block)
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
@@ -308,7 +308,8 @@ class Ekf:
 
 
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
-    """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth (M+1, 27, 27))."""
+    """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth packed (M+1, 378)
+    (``navtool.nav.packed``))."""
     try:
         T, q1, q2, q3, gm_tau = run.q
         return kernels.rts(

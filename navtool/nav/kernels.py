@@ -331,7 +331,9 @@ def forward(
     x_pred = np.zeros((m + 1, ns))
     x_post = np.zeros((m + 1, ns))
     kc = min(keep_cov, nx)
-    P_post = np.zeros((m + 1, kc, kc))
+    # P⁺ as its lower triangle (``pack_tril``): half the memory of the square matrices, the
+    # largest array of a long log (8 h: 1.1 GB instead of 2.1 GB)
+    P_post = np.zeros((m + 1, kc * (kc + 1) // 2))
     As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
     # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
     # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept
@@ -349,7 +351,7 @@ def forward(
     P = P0.copy()
     x_pred[0] = x
     x_post[0] = x
-    P_post[0] = P[:kc, :kc]
+    pack_tril(P, kc, P_post[0])
     mag_incl = np.nan
     has_steer, use_yaw, orient = flags[0] != 0, flags[1] != 0, flags[2]
     # the first pass may re-open the state after ten refused fixes (a bad start); the
@@ -584,7 +586,7 @@ def forward(
                 Rm[i, i] = sig[6]
             P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0)
         x_post[j] = x
-        P_post[j] = P[:kc, :kc]
+        pack_tril(P, kc, P_post[j])
     return x_pred, x_post, Qadd, P_post, As, omega, nis, counts, rej_gnss
 
 
@@ -615,20 +617,48 @@ def _tri_inv(L, out):
             out[r, i] = s / L[r, r]
 
 
+@njit(cache=True)
+def pack_tril(P, n, out):
+    """The lower triangle of P's leading n × n block, row by row, into ``out``
+    (n (n + 1) / 2): element (i, c), c ≤ i, at i (i + 1) / 2 + c."""
+    k = 0
+    for i in range(n):
+        for c in range(i + 1):
+            out[k] = P[i, c]
+            k += 1
+
+
+@njit(cache=True)
+def unpack_tril(v, out):
+    """The symmetric matrix ``out`` (n × n) from its packed lower triangle ``v``."""
+    n = out.shape[0]
+    k = 0
+    for i in range(n):
+        for c in range(i + 1):
+            out[i, c] = v[k]
+            out[c, i] = v[k]
+            k += 1
+
+
 @njit(cache=True, nogil=True)
 def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
     through the Cholesky factor of the (symmetric positive definite) prediction
     covariance and F_j = I + A_j applied sparsely. P⁻_{j+1} is recomputed exactly as the
-    forward pass made it (same operations), so it need not be stored."""
+    forward pass made it (same operations), so it need not be stored. Covariances in and out
+    as packed lower triangles (``pack_tril``); the smoothed ones overwrite P⁺ in place (P⁺_j
+    is last needed at step j)."""
     m = len(A)
     xs = x_post.copy()
-    Ps = P_post  # overwritten in place: P⁺_j is last needed at step j
-    nx = P_post.shape[1]
+    Ps = P_post
+    nx = int((math.sqrt(8 * P_post.shape[1] + 1) - 1) / 2 + 0.5)
     Li = np.empty((nx, nx))
+    Pp = np.empty((nx, nx))
+    Pn = np.empty((nx, nx))  # the smoothed covariance of step j + 1
+    unpack_tril(P_post[m], Pn)
     for j in range(m - 1, -1, -1):
-        Pp = P_post[j]
+        unpack_tril(P_post[j], Pp)
         Tj = T[j]
         S = propagate_cov(Pp, A[j])
         FP = Pp.copy()
@@ -647,7 +677,8 @@ def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
         x = x_post[j].copy()
         inject(x, C @ d)
         xs[j] = x
-        Ps[j] = Pp + C @ (Ps[j + 1] - S) @ Ct
+        Pn = Pp + C @ (Pn - S) @ Ct
+        pack_tril(Pn, nx, Ps[j])
     return xs, Ps
 
 

@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
+from navtool.nav import packed
 from navtool.nav.config import FuseConfig
 from navtool.nav.consistency import consistency_warnings, lever_warnings, nis_consistency
 from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
@@ -227,6 +228,9 @@ def fuse(
         if smooth:
             if causal is None or causal[0] is not ekf:
                 causal = (ekf, pool.submit(_causal, ekf, x0, P0_held, static))
+            # the last pass's covariances are not needed any more: freed before the next
+            # pass allocates its own (peak memory: one set, ~150 MB per hour of log)
+            run = xs = Ps = None
             run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
         else:
             run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, False)
@@ -294,7 +298,7 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
-    lever_warnings(cfg, xs[-1], Ps[-1], inp.has_gnss, warnings)
+    lever_warnings(cfg, xs[-1], packed.full(Ps[-1]), inp.has_gnss, warnings)
     slow = unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
     if slow is not None:
         sols = {k: with_slow_error(v, slow) for k, v in sols.items()}
@@ -315,20 +319,20 @@ def fuse(
         "odo_scale": xs[:, 21],
         "steering_offset_rad": xs[:, 22],
         "mounting_rpy_rad": mount,
-        "sigma_accel_bias_mps2": np.sqrt(np.diagonal(Ps[:, 9:12, 9:12], axis1=1, axis2=2)),
-        "sigma_gyro_bias_rps": np.sqrt(np.diagonal(Ps[:, 12:15, 12:15], axis1=1, axis2=2)),
-        "sigma_odo_scale": np.sqrt(Ps[:, 15, 15]),
-        "sigma_steering_offset_rad": np.sqrt(Ps[:, 16, 16]),
-        "sigma_mounting_rad": np.sqrt(np.diagonal(Ps[:, 17:20, 17:20], axis1=1, axis2=2)),
-        "sigma_imu_lever_m": np.sqrt(np.diagonal(Ps[:, LI, LI], axis1=1, axis2=2)),
-        "sigma_gnss_lever_m": np.sqrt(np.diagonal(Ps[:, LA, LA], axis1=1, axis2=2)),
+        "sigma_accel_bias_mps2": np.sqrt(packed.diag(Ps, slice(9, 12))),
+        "sigma_gyro_bias_rps": np.sqrt(packed.diag(Ps, slice(12, 15))),
+        "sigma_odo_scale": np.sqrt(packed.diag(Ps, 15)),
+        "sigma_steering_offset_rad": np.sqrt(packed.diag(Ps, 16)),
+        "sigma_mounting_rad": np.sqrt(packed.diag(Ps, slice(17, 20))),
+        "sigma_imu_lever_m": np.sqrt(packed.diag(Ps, LI)),
+        "sigma_gnss_lever_m": np.sqrt(packed.diag(Ps, LA)),
         "gnss_time_offset_s": offset + xs[:, 38],
-        "sigma_gnss_time_offset_s": np.sqrt(Ps[:, TAU, TAU]),
+        "sigma_gnss_time_offset_s": np.sqrt(packed.diag(Ps, TAU)),
         **levers,
     }
     if xs.shape[1] > 39:  # the GNSS error states were modelled
         states["gnss_error_m"] = xs[:, 39:42]
-        states["sigma_gnss_error_m"] = np.sqrt(np.diagonal(Ps[:, GM, GM], axis1=1, axis2=2))
+        states["sigma_gnss_error_m"] = np.sqrt(packed.diag(Ps, GM))
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
     if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:  # even the loose model failed
@@ -346,7 +350,7 @@ def fuse(
         "gnss_time_offset_s": float(offset + xs[0, 38]),
         "gnss_time_offset_prefilter_s": offset,
         "wheel_time_offset_s": wheel_offset,
-        "sigma_gnss_time_offset_s": float(np.sqrt(Ps[0, TAU, TAU])),
+        "sigma_gnss_time_offset_s": float(np.sqrt(packed.diag(Ps[0], TAU))),
         "iterations": iterations,
         "magnetic_declination_deg": float(cfg.filter.magnetic_declination_deg),
         "heading_source": info.heading_source,

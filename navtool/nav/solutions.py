@@ -7,6 +7,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory
+from navtool.nav import packed
 from navtool.nav.ekf import Ekf, State
 from navtool.nav.inputs import NavInputs
 
@@ -25,7 +26,8 @@ def vehicle_trajectory(
     idx: np.ndarray | None = None,
 ) -> Trajectory:
     """base_link (rear-axle centre) pose from packed IMU states (M+1, 32) at epochs ``idx``
-    (all epochs by default)."""
+    (all epochs by default); ``Ps``: their covariances as packed lower triangles
+    (``navtool.nav.packed``)."""
     t_ep = inp.t_ep if idx is None else inp.t_ep[idx]
     p = xs[:, 0:3]
     v = xs[:, 3:6]
@@ -41,9 +43,9 @@ def vehicle_trajectory(
     kw = {"rate_b_rps": np.einsum("nij,nj->ni", Rvb, omega_b)}
     if Ps is not None:
         kw |= {
-            "pos_cov_m2": Ps[:, 0:3, 0:3],
-            "vel_cov_m2ps2": Ps[:, 3:6, 3:6],
-            "att_cov_rad2": Ps[:, 6:9, 6:9],
+            "pos_cov_m2": packed.block(Ps, slice(0, 3)),
+            "vel_cov_m2ps2": packed.block(Ps, slice(3, 6)),
+            "att_cov_rad2": packed.block(Ps, slice(6, 9)),
         }
     return Trajectory(to_ns(inp, t_ep), p_v, v_v, q, inp.origin, name=name, **kw)
 

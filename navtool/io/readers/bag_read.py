@@ -310,15 +310,13 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
             raw.t_ns = log_t if mapping.time == "log" else stamp
             raw.frame_id = frame
             if ty == rm.IMU:
-                q = v[:, 0:4].copy()
-                bad = (v[:, 4] < 0) | ~np.any(q != 0, axis=1)
-                q[bad] = np.nan
-                raw.cols = {"accel": v[:, 25:28], "gyro": v[:, 13:16], "quat": q}
+                q = v["quat"]
+                q[(v["quat_cov0"] < 0) | ~np.any(q != 0, axis=1)] = np.nan  # no orientation
+                raw.cols = {"accel": v["accel"], "gyro": v["gyro"], "quat": q}
             elif ty == rm.ACKERMANN:
-                # AckermannDrive: steering_angle, steering_angle_velocity, speed, accel, jerk
-                raw.cols = {"speed": v[:, 2], "steering": v[:, 0]}
+                raw.cols = {"speed": v["speed"], "steering": v["steering"]}
             else:
-                raw.cols = {"field": v[:, 0:3]}
+                raw.cols = {"field": v["field"]}
             done.add(topic)
             continue
         if encoding == "cdr" and ty not in ts.types:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.io.readers.mcap_fast import FAST_TYPES, Payloads
+from navtool.io.readers.mcap_fast import FAST_TYPES, Payloads, pick
 
 _U32 = struct.Struct("<I")
 
@@ -202,11 +202,11 @@ def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None
     return "cdr", out
 
 
-def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray] | None:
-    """(header stamp ns, frame_id, float64 fields (N, k)) from equal-length ROS 1 rows of a
-    ``FAST_TYPES`` message: header (uint32 seq, uint32 sec, uint32 nsec, uint32 length +
-    frame_id; seq absent in bags written from ROS 2 definitions), then the fields packed
-    without alignment (ROS 1 serialization)."""
+def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, dict] | None:
+    """(header stamp ns, frame_id, {field: float64 array} of ``mcap_fast.USED``) from
+    equal-length ROS 1 rows of a ``FAST_TYPES`` message: header (uint32 seq, uint32 sec,
+    uint32 nsec, uint32 length + frame_id; seq absent in bags written from ROS 2
+    definitions), then the fields packed without alignment (ROS 1 serialization)."""
     if msgtype not in FAST_TYPES or rows.shape[1] < 16:
         return None
     k, dtype = FAST_TYPES[msgtype]
@@ -225,8 +225,7 @@ def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.nda
     sec = rows[:, s0 : s0 + 4].copy().view("<u4")[:, 0].astype(np.int64)
     nsec = rows[:, s0 + 4 : s0 + 8].copy().view("<u4")[:, 0].astype(np.int64)
     frame = bytes(rows[0, s0 + 12 : off]).decode(errors="replace")
-    vals = rows[:, off:].copy().view(dtype).astype(np.float64)
-    return sec * 1_000_000_000 + nsec, frame, vals
+    return sec * 1_000_000_000 + nsec, frame, pick(rows, off, msgtype)
 
 
 def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
@@ -280,10 +279,10 @@ def _copy_mcap(path: Path, out, cmap: dict[int, int]) -> None:
     without chunk indexes."""
     from mcap.reader import make_reader
 
-    from navtool.io.readers.mcap_fast import scan_all
+    from navtool.io.readers.mcap_fast import iter_chunks
 
     try:
-        _, chunks = scan_all(path)
+        chunks = iter_chunks(path)
     except ValueError:  # unusual layout: the library's own (slower) reader
         chunks = None
     with open(path, "rb") as fh:

@@ -120,6 +120,50 @@ class Payloads:
         return self._items
 
 
+class _Rows:
+    """Payloads of one channel gathered chunk by chunk into one (N, L) array, sized from the
+    summary's message count (grown if the count is missing or wrong), so the decompressed
+    chunks are not kept: reading holds one chunk plus the topics' payloads, not the whole
+    decompressed log (an 8 h drive: ~1.4 GB less). Messages of unequal length switch the
+    channel to a list of ``bytes``."""
+
+    def __init__(self, count: int):
+        self.count = max(int(count), 0)
+        self.times: list[np.ndarray] = []
+        self.rows: np.ndarray | None = None
+        self.n = 0
+        self.items: list[bytes] | None = None
+
+    def add(self, buf: np.ndarray, lt: np.ndarray, off: np.ndarray, ln: np.ndarray) -> None:
+        self.times.append(lt)
+        width = int(ln[0])
+        if (
+            self.items is None
+            and np.all(ln == width)
+            and (self.rows is None or self.rows.shape[1] == width)
+        ):
+            if self.rows is None:
+                self.rows = np.empty((max(self.count, len(off)), width), np.uint8)
+            if self.n + len(off) > len(self.rows):
+                grown = np.empty((max(2 * len(self.rows), self.n + len(off)), width), np.uint8)
+                grown[: self.n] = self.rows[: self.n]
+                self.rows = grown
+            _gather(buf, off, width, self.rows, self.n)
+            self.n += len(off)
+            return
+        if self.items is None:
+            self.items = [] if self.rows is None else [r.tobytes() for r in self.rows[: self.n]]
+            self.rows = None
+        self.items += [buf[o : o + k].tobytes() for o, k in zip(off.tolist(), ln.tolist())]
+
+    def result(self) -> tuple[np.ndarray, Payloads]:
+        times = np.concatenate(self.times)
+        if self.items is not None:
+            return times, Payloads(None, self.items)
+        rows = self.rows if self.n == len(self.rows) else self.rows[: self.n].copy()
+        return times, Payloads(rows, None)
+
+
 def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
     """For ``topics`` (topic → msgtype): {topic: (log_time ns, payloads)} in one pass over
     the chunks, the record scan compiled with numba. Missing topics are absent."""
@@ -136,40 +180,44 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
         }
         if not want:
             return {}
-        parts: dict[int, list] = {c: [] for c in want}  # (buffer, log times, offsets, lengths)
+        stats = summary.statistics
+        counts = stats.channel_message_counts if stats is not None else {}
+        acc = {c: _Rows(counts.get(c, 0)) for c in want}
         for data in _chunks(f, summary):
             buf = np.frombuffer(data, np.uint8)
             cid, lt, _, off, ln = _scan(buf)
             for c in want:
                 sel = cid == c
                 if sel.any():
-                    parts[c].append((buf, lt[sel], off[sel], ln[sel]))
+                    acc[c].add(buf, lt[sel], off[sel], ln[sel])
+    return {want[c]: a.result() for c, a in acc.items() if a.times}
+
+
+#: the fields navtool uses of each ``FAST_TYPES`` layout: name → (first field, count). Only
+#: these are copied out of the payloads (an IMU message has 37 float64, navtool uses 11)
+USED = {
+    "sensor_msgs/msg/Imu": {"quat": (0, 4), "quat_cov0": (4, 1), "gyro": (13, 3), "accel": (25, 3)},
+    "sensor_msgs/msg/MagneticField": {"field": (0, 3)},
+    "ackermann_msgs/msg/AckermannDriveStamped": {"steering": (0, 1), "speed": (2, 1)},
+}
+
+
+def pick(rows: np.ndarray, off: int, msgtype: str) -> dict[str, np.ndarray]:
+    """The ``USED`` fields of equal-length rows whose fixed fields start at byte ``off``, as
+    float64: (N,) for one field, (N, k) for several."""
+    _, dtype = FAST_TYPES[msgtype]
+    size = np.dtype(dtype).itemsize
     out = {}
-    for c, topic in want.items():
-        ps = parts[c]
-        if not ps:
-            continue
-        times = np.concatenate([p[1] for p in ps])
-        lens = np.concatenate([p[3] for p in ps])
-        if np.all(lens == lens[0]):
-            rows = np.empty((len(times), int(lens[0])), np.uint8)
-            r0 = 0
-            for buf, _, off, _ in ps:
-                _gather(buf, off, int(lens[0]), rows, r0)
-                r0 += len(off)
-            out[topic] = (times, Payloads(rows, None))
-        else:
-            items = [
-                buf[o : o + n].tobytes()
-                for buf, _, off, ln in ps
-                for o, n in zip(off.tolist(), ln.tolist())
-            ]
-            out[topic] = (times, Payloads(None, items))
+    for name, (i, n) in USED[msgtype].items():
+        a = rows[:, off + i * size : off + (i + n) * size].copy().view(dtype)
+        a = a.astype(np.float64, copy=False)
+        out[name] = a if n > 1 else a[:, 0]
     return out
 
 
-def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray] | None:
-    """(header stamp ns, frame_id, float64 fields (N, k)) from equal-length CDR rows."""
+def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, dict] | None:
+    """(header stamp ns, frame_id, {field: float64 array} of ``USED``) from equal-length CDR
+    rows."""
     if rows.shape[1] < 16 or not np.all(rows[:, 1] == rows[0, 1]):
         return None
     if rows[0, 1] != 1:  # 0x0001 = CDR little endian
@@ -185,22 +233,28 @@ def decode(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, np.ndarray]
     off = (off + size - 1) // size * size
     if p.shape[1] < off + size * k:
         return None
-    vals = p[:, off : off + size * k].copy().view(dtype).astype(np.float64)
-    return sec * 1_000_000_000 + nsec, frame, vals
+    return sec * 1_000_000_000 + nsec, frame, pick(p, off, msgtype)
 
 
-def scan_all(path: Path):
-    """(summary, [(chunk buffer, channel ids, log times, publish times, payload offsets,
-    payload lengths)] per chunk in file order) for every message record. Raises on anything
-    it does not understand; the caller falls back to the mcap reader."""
+def iter_chunks(path: Path):
+    """(chunk buffer, channel ids, log times, publish times, payload offsets, payload
+    lengths) per chunk in file order, one chunk in memory at a time. Raises ValueError before
+    the first chunk when the file has no chunk index (the caller uses the mcap reader)."""
     from mcap.reader import make_reader
 
-    with open(path, "rb") as f:
+    f = open(path, "rb")  # noqa: SIM115 - closed when the generator ends
+    try:
         summary = make_reader(f).get_summary()
         if summary is None or not summary.chunk_indexes:
             raise ValueError("no chunk index")
-        out = []
-        for data in _chunks(f, summary):
-            buf = np.frombuffer(data, np.uint8)
-            out.append((buf, *_scan(buf)))
-    return summary, out
+    except BaseException:
+        f.close()
+        raise
+
+    def gen():
+        with f:
+            for data in _chunks(f, summary):
+                buf = np.frombuffer(data, np.uint8)
+                yield (buf, *_scan(buf))
+
+    return gen()

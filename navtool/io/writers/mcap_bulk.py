@@ -1,16 +1,20 @@
-"""An MCAP writer for whole logs at once: messages are collected as numpy batches, sorted by
-log time and written in ~1 MiB zstd chunks, each message record and message index built by
-a compiled loop instead of one Python call per message.
+"""An MCAP writer for whole logs: messages come as numpy batches and are written in ~1 MiB
+zstd chunks as they come, each message record and message index built by a compiled loop
+instead of one Python call per message.
 
 Why: the mcap library's ``Writer.add_message`` costs ~10 µs of Python per message; a fused
 1-hour log has ~900 000 (the copied input plus the results), so writing took longer than
-fusing. Every other record (header, schema, channel, chunk, chunk index, statistics,
-metadata, attachments, summary offsets, footer) is encoded by the mcap library's own
-``mcap.records`` classes, in the layout its ``Writer`` uses (MCAP spec, mcap.dev/spec): data
-section = header, schemas, channels, chunks each followed by their message indexes,
-attachments, metadata, data end; summary = schemas, channels, statistics, chunk indexes,
-attachment and metadata indexes, then the summary offsets and the footer. CRCs are written
-for chunks and the summary.
+fusing. Batches are written when they arrive, not collected: memory holds one batch (one
+chunk of a copied input, one result topic), not the whole output (an 8 h log: ~4 GB less).
+Chunks of different batches may overlap in time, as the MCAP spec allows (readers order
+messages through the chunk and message indexes); within a batch messages keep their order,
+sequence numbers count per channel. Every other record (header, schema, channel, chunk,
+chunk index, statistics, metadata, attachments, summary offsets, footer) is encoded by the
+mcap library's own ``mcap.records`` classes (MCAP spec, mcap.dev/spec): data section =
+header, then schemas and channels as they are registered, chunks each followed by their
+message indexes, attachments, metadata, data end; summary = schemas, channels, statistics,
+chunk indexes, attachment and metadata indexes, then the summary offsets and the footer.
+CRCs are written for chunks and the summary.
 """
 
 from __future__ import annotations
@@ -81,22 +85,36 @@ def _record(rec) -> bytes:
 class BulkMcapWriter:
     """``register_schema``/``register_channel`` as the mcap ``Writer``; ``add_batch`` takes
     arrays (channel id, log and publish time ns, payload offsets and lengths into a uint8
-    buffer), ``add`` one message; ``add_metadata``/``add_attachment``; ``finish`` writes
-    everything (messages sorted by log time, sequence numbers per channel in that order)."""
+    buffer) and writes them, ``add`` one message (kept until ``finish``: for the few single
+    messages); ``add_metadata``/``add_attachment``; ``finish`` writes the rest and the
+    summary."""
 
     def __init__(self, fh: IO[bytes], profile: str = "ros2", library: str = "navtool"):
         self._fh = fh
-        self._profile, self._library = profile, library
+        self._base = fh.tell()
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
-        self._batches: list[tuple] = []
         self._singles: list[tuple[int, int, int, bytes]] = []
         self._metadata: list[Metadata] = []
         self._attachments: list[Attachment] = []
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._seq: dict[int, int] = {}  # next sequence number per channel
+        self._count: dict[int, int] = {}
+        self._t = [None, None]  # first and last log time
+        self._comp = None
+        self._put(MAGIC)
+        self._put(_record(Header(profile=profile, library=library)))
+
+    def _put(self, data: bytes) -> int:
+        """Write; returns the offset it was written at, from the file's start."""
+        at = self._fh.tell() - self._base
+        self._fh.write(data)
+        return at
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = len(self._schemas) + 1
         self._schemas[sid] = Schema(id=sid, name=name, encoding=encoding, data=data)
+        self._put(_record(self._schemas[sid]))
         return sid
 
     def register_channel(
@@ -110,24 +128,82 @@ class BulkMcapWriter:
             schema_id=schema_id,
             metadata=dict(metadata or {}),
         )
+        self._put(_record(self._channels[cid]))
         return cid
 
     def add(self, cid: int, log_time: int, publish_time: int, data: bytes) -> None:
         self._singles.append((cid, int(log_time), int(publish_time), bytes(data)))
 
     def add_batch(self, cid, log_time, publish_time, buf, off, ln) -> None:
+        """Write the messages (in the order given) as chunks of ~1 MiB."""
         n = len(log_time)
         if n == 0:
             return
-        c = np.full(n, cid, np.int64) if np.ndim(cid) == 0 else np.asarray(cid, np.int64)
-        self._batches.append(
-            (
-                c,
-                np.asarray(log_time, np.int64),
-                np.asarray(publish_time, np.int64),
-                np.frombuffer(buf, np.uint8) if not isinstance(buf, np.ndarray) else buf,
-                np.asarray(off, np.int64),
-                np.asarray(ln, np.int64),
+        cid = np.full(n, cid, np.int64) if np.ndim(cid) == 0 else np.asarray(cid, np.int64)
+        lt = np.asarray(log_time, np.int64)
+        pt = np.asarray(publish_time, np.int64)
+        buf = np.frombuffer(buf, np.uint8) if not isinstance(buf, np.ndarray) else buf
+        off = np.asarray(off, np.int64)
+        ln = np.asarray(ln, np.int64)
+        # per-channel sequence numbers, continuing from earlier batches
+        seq = np.empty(n, np.int64)
+        for c in np.unique(cid).tolist():
+            sel = cid == c
+            k = int(sel.sum())
+            s0 = self._seq.get(c, 0)
+            seq[sel] = np.arange(s0, s0 + k)
+            self._seq[c] = s0 + k
+            self._count[c] = self._count.get(c, 0) + k
+        lo, hi = int(lt.min()), int(lt.max())
+        self._t = [lo, hi] if self._t[0] is None else [min(self._t[0], lo), max(self._t[1], hi)]
+        size = 31 + ln
+        group = np.cumsum(size) // CHUNK_BYTES
+        bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, n]
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            self._chunk(cid[a:b], seq[a:b], lt[a:b], pt[a:b], buf, off[a:b], ln[a:b], size[a:b])
+
+    def _chunk(self, cid, seq, lt, pt, buf, off, ln, size) -> None:
+        import zstandard
+
+        if self._comp is None:
+            self._comp = zstandard.ZstdCompressor(level=1)  # 2× faster than 3, ~10 % larger
+        out = np.empty(int(size.sum()), np.uint8)
+        at = _records(buf, off, ln, cid, seq, lt, pt, out)
+        raw = out.tobytes()
+        data = self._comp.compress(raw)
+        chunk = _record(
+            Chunk(
+                compression="zstd",
+                data=data,
+                message_start_time=int(lt.min()),
+                message_end_time=int(lt.max()),
+                uncompressed_crc=zlib.crc32(raw),
+                uncompressed_size=len(raw),
+            )
+        )
+        chunk_start = self._put(chunk)
+        index_offsets = {}
+        index_start = self._fh.tell() - self._base
+        for ch in np.unique(cid).tolist():
+            sel = cid == ch
+            ent = np.empty(int(sel.sum()), dtype=[("t", "<u8"), ("o", "<u8")])
+            ent["t"] = lt[sel]
+            ent["o"] = at[sel]
+            body = ent.tobytes()
+            head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), ch, len(body))
+            index_offsets[ch] = self._put(head)
+            self._put(body)
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=int(lt.min()),
+                message_end_time=int(lt.max()),
+                chunk_start_offset=chunk_start,
+                chunk_length=len(chunk),
+                message_index_offsets=index_offsets,
+                message_index_length=self._fh.tell() - self._base - index_start,
+                compression="zstd",
+                compressed_size=len(data),
+                uncompressed_size=len(raw),
             )
         )
 
@@ -152,99 +228,19 @@ class BulkMcapWriter:
             )
         )
 
-    def _messages(self):
-        if self._singles:
-            c, lt, pt, data = zip(*self._singles)
+    def finish(self) -> None:
+        fh = self._fh
+        put = self._put
+        if self._singles:  # in time order, per channel
+            sing = sorted(self._singles, key=lambda m: m[1])
+            self._singles = []
+            c, lt, pt, data = zip(*sing)
             ln = np.array([len(d) for d in data], np.int64)
             buf = np.frombuffer(b"".join(data), np.uint8)
             off = np.r_[0, np.cumsum(ln)[:-1]].astype(np.int64)
-            self._batches.append((np.array(c, np.int64), np.array(lt), np.array(pt), buf, off, ln))
-            self._singles = []
-        if not self._batches:
-            e = np.zeros(0, np.int64)
-            return e, e, e, np.zeros(0, np.uint8), e, e
-        bufs = [b[3] for b in self._batches]
-        base = np.r_[0, np.cumsum([len(b) for b in bufs])[:-1]]
-        cid = np.concatenate([b[0] for b in self._batches])
-        lt = np.concatenate([b[1] for b in self._batches])
-        pt = np.concatenate([b[2] for b in self._batches])
-        off = np.concatenate([b[4] + o for b, o in zip(self._batches, base)])
-        ln = np.concatenate([b[5] for b in self._batches])
-        buf = np.concatenate(bufs) if len(bufs) > 1 else bufs[0]
-        self._batches = []  # the per-batch buffers are copied: let them go
-        del bufs
-        order = np.argsort(lt, kind="stable")
-        return cid[order], lt[order], pt[order], buf, off[order], ln[order]
-
-    def finish(self) -> None:
-        import zstandard
-
-        fh = self._fh
-        cid, lt, pt, buf, off, ln = self._messages()
-        # per-channel sequence numbers in time order
-        seq = np.zeros(len(cid), np.int64)
-        by = np.argsort(cid, kind="stable")
-        starts = np.r_[0, np.flatnonzero(np.diff(cid[by])) + 1]
-        counts = np.diff(np.r_[starts, len(by)])
-        seq[by] = np.arange(len(by)) - np.repeat(starts, counts)
-        base = fh.tell()
-
-        def put(data: bytes) -> int:
-            """Write; returns the offset it was written at, from the file's start."""
-            at = fh.tell() - base
-            fh.write(data)
-            return at
-
-        put(MAGIC)
-        put(_record(Header(profile=self._profile, library=self._library)))
-        for rec in (*self._schemas.values(), *self._channels.values()):
-            put(_record(rec))
-        size = 31 + ln
-        group = np.cumsum(size) // CHUNK_BYTES
-        bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, len(ln)] if len(ln) else [0]
-        comp = zstandard.ZstdCompressor(level=1)  # 2× faster than 3, ~10 % larger
-        chunk_indexes = []
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            out = np.empty(int(size[a:b].sum()), np.uint8)
-            at = _records(buf, off[a:b], ln[a:b], cid[a:b], seq[a:b], lt[a:b], pt[a:b], out)
-            raw = out.tobytes()
-            data = comp.compress(raw)
-            chunk = _record(
-                Chunk(
-                    compression="zstd",
-                    data=data,
-                    message_start_time=int(lt[a:b].min()),
-                    message_end_time=int(lt[a:b].max()),
-                    uncompressed_crc=zlib.crc32(raw),
-                    uncompressed_size=len(raw),
-                )
-            )
-            chunk_start = put(chunk)
-            index_offsets = {}
-            index_start = fh.tell() - base
-            c = cid[a:b]
-            for ch in np.unique(c).tolist():
-                sel = c == ch
-                ent = np.empty(int(sel.sum()), dtype=[("t", "<u8"), ("o", "<u8")])
-                ent["t"] = lt[a:b][sel]
-                ent["o"] = at[sel]
-                body = ent.tobytes()
-                head = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), ch, len(body))
-                index_offsets[ch] = put(head)
-                put(body)
-            chunk_indexes.append(
-                ChunkIndex(
-                    message_start_time=int(lt[a:b].min()),
-                    message_end_time=int(lt[a:b].max()),
-                    chunk_start_offset=chunk_start,
-                    chunk_length=len(chunk),
-                    message_index_offsets=index_offsets,
-                    message_index_length=fh.tell() - base - index_start,
-                    compression="zstd",
-                    compressed_size=len(data),
-                    uncompressed_size=len(raw),
-                )
-            )
+            self.add_batch(np.array(c, np.int64), np.array(lt), np.array(pt), buf, off, ln)
+        base = self._base
+        chunk_indexes = self._chunk_indexes
         att_idx, md_idx = [], []
         for at_ in self._attachments:
             r = _record(at_)
@@ -271,17 +267,15 @@ class BulkMcapWriter:
                 Opcode.STATISTICS,
                 [
                     Statistics(
-                        message_count=len(lt),
+                        message_count=sum(self._count.values()),
                         schema_count=len(self._schemas),
                         channel_count=len(self._channels),
                         attachment_count=len(self._attachments),
                         metadata_count=len(self._metadata),
                         chunk_count=len(chunk_indexes),
-                        message_start_time=int(lt.min()) if len(lt) else 0,
-                        message_end_time=int(lt.max()) if len(lt) else 0,
-                        channel_message_counts={
-                            int(k): int(v) for k, v in zip(*np.unique(cid, return_counts=True))
-                        },
+                        message_start_time=self._t[0] or 0,
+                        message_end_time=self._t[1] or 0,
+                        channel_message_counts=dict(self._count),
                     )
                 ],
             ),

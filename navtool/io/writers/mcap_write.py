@@ -87,7 +87,7 @@ class McapOut:
         self._w.add_rows(self.channel(topic, msgtype), t_ns, rows)
 
     def write_batch(self, cid_map: dict[int, int], cid, lt, pt, buf, off, ln) -> None:
-        """Records scanned from another file's chunk (``mcap_fast.scan_all``): their channel
+        """Records scanned from another file's chunk (``mcap_fast.iter_chunks``): their channel
         ids mapped through ``cid_map`` (ids not in it are dropped)."""
         lut = np.full(max(max(cid_map, default=0), int(cid.max(initial=0))) + 1, -1, np.int64)
         for a, b in cid_map.items():
