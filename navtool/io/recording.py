@@ -11,6 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool import __version__
+from navtool._memory import trim
 from navtool.errors import DataError, InputError, TopicError
 from navtool.io.cleanup import CleanupReport, clean
 from navtool.io.codecs import ros_msgs as rm
@@ -254,6 +255,8 @@ def read_recording(
             "a --mapping file, definitions with --msg-dir)"
         )
     t0 = min(int(np.min(r.t_ns)) for rs in by_stream.values() for r in rs if len(r.t_ns))
+    del logs
+    trim()  # the readers' buffers are freed: give the heap back (navtool._memory)
 
     reports: list[CleanupReport] = []
     cleaned: dict[str, tuple[np.ndarray, dict[str, np.ndarray], list[RawStream]]] = {}

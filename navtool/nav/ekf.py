@@ -120,16 +120,16 @@ class State:
 class FilterRun:
     """Everything the smoother and the report need from the forward pass."""
 
-    x_pred: np.ndarray  # (M+1, 39) packed nominal before the epoch's updates
-    x_post: np.ndarray  # (M+1, 39) after
+    x_post: np.ndarray  # (M+1, 39) packed nominal after the epoch's updates
     Qadd: np.ndarray  # (M+1, 27) diagonal process noise added when the GNSS re-anchors
-    P_post: np.ndarray  # (M+1, n (n + 1) / 2): packed lower triangles (navtool.nav.packed)
-    A: np.ndarray  # (M, 9, 12) transition of interval j → j+1: F - I's block (kernels.f_block)
+    P_post: np.ndarray | None  # (M+1, n (n + 1) / 2): packed lower triangles (nav.packed);
+    # None once the smoother has overwritten it
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     rejected_gnss_t: list[float] = field(default_factory=list)
-    q: tuple = ()  # (interval lengths T, Q templates q1, q2, q3): the smoother rebuilds P⁻
+    q: tuple = ()  # (Q templates q1, q2, q3, GNSS error τ): the smoother rebuilds P⁻
+    prop: tuple = ()  # the preintegrated intervals and linearization: it rebuilds x⁻ and F
 
 
 def gm_sigmas(n) -> tuple[float, float]:
@@ -293,9 +293,10 @@ class Ekf:
             self.gm_tau,
             self.nx if full_cov else 9,
         )
-        x_pred, x_post, Qadd, P_post, A, omega, nis, counts, rej = out
-        run = FilterRun(x_pred, x_post, Qadd, P_post, A, omega)
-        run.q = (self.pre.T, self.q1, self.q2, self.q3, self.gm_tau)
+        x_post, Qadd, P_post, omega, nis, counts, rej = out
+        run = FilterRun(x_post, Qadd, P_post, omega)
+        run.prop = (*self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om)
+        run.q = (self.q1, self.q2, self.q3, self.gm_tau)
         for i, k in enumerate(KINDS):
             rows = np.isfinite(nis[:, i, 0])
             run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
@@ -311,10 +312,9 @@ def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
     """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth packed (M+1, 378)
     (``navtool.nav.packed``))."""
     try:
-        T, q1, q2, q3, gm_tau = run.q
-        return kernels.rts(
-            run.x_pred, run.x_post, run.P_post, run.A, T, q1, q2, q3, run.Qadd, gm_tau
-        )
+        out = kernels.rts(run.x_post, run.P_post, *run.prop, *run.q[:3], run.Qadd, run.q[3])
+        run.P_post = None  # now the smoothed covariance (overwritten in place)
+        return out
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere
         raise NavtoolError(
             "smoother: a predicted covariance is not positive definite (process noise set to "

@@ -328,13 +328,12 @@ def forward(
         position, velocity, attitude — for a causal pass, 30× less memory)."""
     m = len(T)
     nx, ns = P0.shape[0], x0.shape[0]
-    x_pred = np.zeros((m + 1, ns))
     x_post = np.zeros((m + 1, ns))
     kc = min(keep_cov, nx)
     # P⁺ as its lower triangle (``pack_tril``): half the memory of the square matrices, the
-    # largest array of a long log (8 h: 1.1 GB instead of 2.1 GB)
+    # largest array of a long log (8 h: 1.1 GB instead of 2.1 GB). The predicted states and
+    # F - I are not stored: the smoother recomputes them from x⁺ (``rts``), bit for bit
     P_post = np.zeros((m + 1, kc * (kc + 1) // 2))
-    As = np.zeros((m, 9, 12))  # F - I, its non-zero block (``f_block``)
     # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
     # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept
     Qadd = np.zeros((m + 1, nx))
@@ -349,7 +348,6 @@ def forward(
     t_gnss = -1e18  # last accepted fix
     x = x0.copy()
     P = P0.copy()
-    x_pred[0] = x
     x_post[0] = x
     pack_tril(P, kc, P_post[0])
     mag_incl = np.nan
@@ -369,7 +367,6 @@ def forward(
             decay(P, phi)
             x[39:42] *= phi
         P += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
-        As[j - 1] = A
         if reanchor and streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
             # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
             # initial heading, a long outage). Position, velocity and heading are re-opened
@@ -381,7 +378,6 @@ def forward(
             Qadd[j, 8] = math.radians(30.0) ** 2
             for i in range(nx):
                 P[i, i] += Qadd[j, i]
-        x_pred[j] = x
         b = bounds[j]
         R = x[6:15].reshape(3, 3).copy()
         bg = x[18:21].copy()
@@ -587,7 +583,7 @@ def forward(
             P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0)
         x_post[j] = x
         pack_tril(P, kc, P_post[j])
-    return x_pred, x_post, Qadd, P_post, As, omega, nis, counts, rej_gnss
+    return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
 
 
 @njit(cache=True)
@@ -641,15 +637,19 @@ def unpack_tril(v, out):
 
 
 @njit(cache=True, nogil=True)
-def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
+def rts(
+    x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om,
+    q1, q2, q3, Qadd, gm_tau,
+):  # fmt: skip
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
     through the Cholesky factor of the (symmetric positive definite) prediction
-    covariance and F_j = I + A_j applied sparsely. P⁻_{j+1} is recomputed exactly as the
-    forward pass made it (same operations), so it need not be stored. Covariances in and out
-    as packed lower triangles (``pack_tril``); the smoothed ones overwrite P⁺ in place (P⁺_j
-    is last needed at step j)."""
-    m = len(A)
+    covariance and F_j = I + A_j applied sparsely. The prediction — state x⁻_{j+1}, F_j and
+    P⁻_{j+1} — is recomputed from x⁺_j, P⁺_j and the preintegrated interval exactly as the
+    forward pass made it (same functions, same operands: the same bits), so none of it is
+    stored (an 8 h log: 350 MB less). Covariances in and out as packed lower triangles
+    (``pack_tril``); the smoothed ones overwrite P⁺ in place (P⁺_j is last needed at step j)."""
+    m = len(T)
     xs = x_post.copy()
     Ps = P_post
     nx = int((math.sqrt(8 * P_post.shape[1] + 1) - 1) / 2 + 0.5)
@@ -660,20 +660,25 @@ def rts(x_pred, x_post, P_post, A, T, q1, q2, q3, Qadd, gm_tau):
     for j in range(m - 1, -1, -1):
         unpack_tril(P_post[j], Pp)
         Tj = T[j]
-        S = propagate_cov(Pp, A[j])
+        xp = x_post[j].copy()  # → x⁻_{j+1}
+        A = f_block(
+            propagate(xp, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
+        )
+        S = propagate_cov(Pp, A)
         FP = Pp.copy()
-        FP[0:9, :] += A[j] @ np.ascontiguousarray(Pp[3:15, :])
+        FP[0:9, :] += A @ np.ascontiguousarray(Pp[3:15, :])
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(S, phi)
             FP[GM : GM + 3, :] *= phi
+            xp[39:42] *= phi
         S += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         for i in range(nx):
             S[i, i] += Qadd[j + 1, i]
         _tri_inv(np.linalg.cholesky(S), Li)
         Ct = Li.T @ (Li @ FP)
         C = np.ascontiguousarray(Ct.T)
-        d = boxminus(xs[j + 1], x_pred[j + 1])
+        d = boxminus(xs[j + 1], xp)
         x = x_post[j].copy()
         inject(x, C @ d)
         xs[j] = x

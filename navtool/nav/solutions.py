@@ -50,11 +50,20 @@ def vehicle_trajectory(
     return Trajectory(to_ns(inp, t_ep), p_v, v_v, q, inp.origin, name=name, **kw)
 
 
+INS_LIMIT = 1e6  # m (and m/s): where the unaided solution stops
+
+
 def ins_only(ekf: Ekf, x0: State, every: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """Free strapdown from the initial state (no aiding), kept at every ``every``-th epoch:
-    (epoch indices, packed states)."""
+    (epoch indices, packed states). Cut where it has left the Earth (1000 km from the start,
+    or overflowed): an unaided INS's error grows with t³ and its vertical channel
+    exponentially, so after hours it is no longer a number (an 8 h log)."""
     idx = np.r_[np.arange(0, len(ekf.inp.bounds) - 1, every), len(ekf.inp.bounds) - 1]
-    return idx, ekf.free_run(x0)[idx]
+    with np.errstate(all="ignore"):
+        xi = ekf.free_run(x0)[idx]
+        ok = np.isfinite(xi).all(axis=1) & (np.linalg.norm(xi[:, 0:6], axis=1) < INS_LIMIT)
+    n = len(ok) if ok.all() else max(int(np.argmin(ok)), 1)
+    return idx[:n], xi[:n]
 
 
 def dead_reckoning(
