@@ -121,7 +121,7 @@ class FilterRun:
     """Everything the smoother and the report need from the forward pass."""
 
     x_post: np.ndarray  # (M+1, 39) packed nominal after the epoch's updates
-    Qadd: np.ndarray  # (M+1, 27) diagonal process noise added when the GNSS re-anchors
+    Qadd: np.ndarray  # (M+1, 9) diagonal process noise (p, v, θ) added when the GNSS re-anchors
     P_post: np.ndarray | None  # (M+1, n (n + 1) / 2): packed lower triangles (nav.packed);
     # None once the smoother has overwritten it
     omega_b: np.ndarray  # (M+1, 3) body rate at each epoch (bias-corrected at the time)

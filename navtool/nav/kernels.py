@@ -335,8 +335,9 @@ def forward(
     # F - I are not stored: the smoother recomputes them from x⁺ (``rts``), bit for bit
     P_post = np.zeros((m + 1, kc * (kc + 1) // 2))
     # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
-    # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept
-    Qadd = np.zeros((m + 1, nx))
+    # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept (it
+    # touches position, velocity and attitude: 9 columns)
+    Qadd = np.zeros((m + 1, 9))
     omega = np.zeros((m + 1, 3))
     nis = np.full((m + 1, NK, 2), np.nan)
     counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
@@ -376,7 +377,7 @@ def forward(
                 Qadd[j, i] = gcov[j, i, i] + 25.0
                 Qadd[j, 3 + i] = 4.0
             Qadd[j, 8] = math.radians(30.0) ** 2
-            for i in range(nx):
+            for i in range(9):
                 P[i, i] += Qadd[j, i]
         b = bounds[j]
         R = x[6:15].reshape(3, 3).copy()
@@ -673,7 +674,7 @@ def rts(
             FP[GM : GM + 3, :] *= phi
             xp[39:42] *= phi
         S += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
-        for i in range(nx):
+        for i in range(9):
             S[i, i] += Qadd[j + 1, i]
         _tri_inv(np.linalg.cholesky(S), Li)
         Ct = Li.T @ (Li @ FP)

@@ -189,6 +189,7 @@ def fuse(
     # tight σ would refuse the wheels exactly when they are needed). The GNSS time offset is
     # held: its measurement column is the velocity, where such a filter's errors would go.
     base = cfg
+    trim()  # before the passes allocate their arrays (navtool._memory)
     P0_held = P0.copy()
     P0_held[TAU, :] = P0_held[:, TAU] = 0.0
     P0_held[TAU, TAU] = 1e-12
@@ -275,6 +276,12 @@ def fuse(
     sols: dict[str, Trajectory] = {"filter": filt}
     if smooth:
         sols["smoothed"] = vehicle_trajectory(inp, xs, Ps, run.omega_b, l_imu, "smoothed")
+    # what the results need of the covariances: σ of every state, the last matrix; the packed
+    # matrices themselves (an 8 h log: 1.1 GB) go before the remaining work
+    sd = np.sqrt(packed.diag(Ps, slice(None)))
+    P_end = packed.full(Ps[-1])
+    Ps = None
+    trim()
     final = sols["smoothed"] if smooth else filt
     sols["fused"] = replace(final, name="fused")
     # dead reckoning with the odometer scale and steering offset this drive calibrated
@@ -300,7 +307,7 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
-    lever_warnings(cfg, xs[-1], packed.full(Ps[-1]), inp.has_gnss, warnings)
+    lever_warnings(cfg, xs[-1], P_end, inp.has_gnss, warnings)
     slow = unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
     if slow is not None:
         sols = {k: with_slow_error(v, slow) for k, v in sols.items()}
@@ -321,20 +328,20 @@ def fuse(
         "odo_scale": xs[:, 21],
         "steering_offset_rad": xs[:, 22],
         "mounting_rpy_rad": mount,
-        "sigma_accel_bias_mps2": np.sqrt(packed.diag(Ps, slice(9, 12))),
-        "sigma_gyro_bias_rps": np.sqrt(packed.diag(Ps, slice(12, 15))),
-        "sigma_odo_scale": np.sqrt(packed.diag(Ps, 15)),
-        "sigma_steering_offset_rad": np.sqrt(packed.diag(Ps, 16)),
-        "sigma_mounting_rad": np.sqrt(packed.diag(Ps, slice(17, 20))),
-        "sigma_imu_lever_m": np.sqrt(packed.diag(Ps, LI)),
-        "sigma_gnss_lever_m": np.sqrt(packed.diag(Ps, LA)),
+        "sigma_accel_bias_mps2": sd[:, 9:12],
+        "sigma_gyro_bias_rps": sd[:, 12:15],
+        "sigma_odo_scale": sd[:, 15],
+        "sigma_steering_offset_rad": sd[:, 16],
+        "sigma_mounting_rad": sd[:, 17:20],
+        "sigma_imu_lever_m": sd[:, LI],
+        "sigma_gnss_lever_m": sd[:, LA],
         "gnss_time_offset_s": offset + xs[:, 38],
-        "sigma_gnss_time_offset_s": np.sqrt(packed.diag(Ps, TAU)),
+        "sigma_gnss_time_offset_s": sd[:, TAU],
         **levers,
     }
     if xs.shape[1] > 39:  # the GNSS error states were modelled
         states["gnss_error_m"] = xs[:, 39:42]
-        states["sigma_gnss_error_m"] = np.sqrt(packed.diag(Ps, GM))
+        states["sigma_gnss_error_m"] = sd[:, GM]
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
     if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:  # even the loose model failed
@@ -352,7 +359,7 @@ def fuse(
         "gnss_time_offset_s": float(offset + xs[0, 38]),
         "gnss_time_offset_prefilter_s": offset,
         "wheel_time_offset_s": wheel_offset,
-        "sigma_gnss_time_offset_s": float(np.sqrt(packed.diag(Ps[0], TAU))),
+        "sigma_gnss_time_offset_s": float(sd[0, TAU]),
         "iterations": iterations,
         "magnetic_declination_deg": float(cfg.filter.magnetic_declination_deg),
         "heading_source": info.heading_source,
