@@ -93,3 +93,41 @@ def test_fused_output_copies_a_rosbag2_input_unchanged(logs, name, cli, tmp_path
         con = [c for c in rd.connections if c.topic == "/imu"]
         msg = next(iter(rd.messages(connections=con)))
         assert rd.deserialize(msg[2], con[0].msgtype).linear_acceleration.z > 9
+
+
+def test_bulk_writer_streams_batches_into_a_valid_mcap(tmp_path):
+    """Batches written as they come (not collected): chunks of different batches overlap in
+    time, and the mcap library still reads every message once, in log-time order, with the
+    summary's counts and per-channel sequence numbers continuing across batches."""
+    from mcap.reader import make_reader
+    from mcap.stream_reader import StreamReader
+
+    from navtool.io.writers import mcap_bulk
+
+    path = tmp_path / "s.mcap"
+    rng = np.random.default_rng(0)
+    with open(path, "wb") as fh:
+        w = mcap_bulk.BulkMcapWriter(fh)
+        sid = w.register_schema("x", "ros2msg", b"")
+        a, b = w.register_channel("/a", "cdr", sid), w.register_channel("/b", "cdr", sid)
+        # /a in two batches of 0.4 MB rows, /b in one batch spanning the same time
+        for t0 in (0, 5_000):
+            t = np.arange(t0, t0 + 5_000, dtype=np.int64) * 1_000_000
+            w.add_rows(a, t, rng.integers(0, 255, (5_000, 80), dtype=np.uint8))
+        tb = np.arange(0, 10_000, 3, dtype=np.int64) * 1_000_000 + 7
+        w.add_rows(b, tb, rng.integers(0, 255, (len(tb), 300), dtype=np.uint8))
+        w.add(a, 10_000 * 1_000_000, 10_000 * 1_000_000, b"single")
+        w.finish()
+    with open(path, "rb") as fh:
+        list(StreamReader(fh, validate_crcs=True).records)  # every CRC right
+    with open(path, "rb") as fh:
+        r = make_reader(fh)
+        s = r.get_summary()
+        got = [(ch.topic, m.log_time, m.sequence) for _, ch, m in r.iter_messages()]
+    assert s.statistics.message_count == len(got) == 10_001 + len(tb)
+    assert s.statistics.channel_message_counts == {a: 10_001, b: len(tb)}
+    times = [g[1] for g in got]
+    assert times == sorted(times)
+    seq_a = [g[2] for g in got if g[0] == "/a"]
+    assert seq_a == list(range(10_001))
+    assert len(s.chunk_indexes) > 3  # ~1 MiB chunks, per batch

@@ -920,3 +920,31 @@ def test_no_copy_input_writes_only_navtools_topics(cli, tmp_path):
         topics = {c.topic for c in r.connections}
     assert "/navtool/fused/odom" in topics and "/tf_static" in topics
     assert not {"/imu", "/gnss/fix", "/wheel"} & topics
+
+
+def test_packed_covariances_round_trip():
+    """P⁺ is stored as packed lower triangles (kernels.pack_tril); nav.packed gives back the
+    blocks, variances and matrices the results need, equal to the dense ones."""
+    from navtool.nav import kernels, packed
+
+    rng = np.random.default_rng(3)
+    dense = []
+    rows = np.zeros((4, 30 * 31 // 2))
+    for k in range(4):
+        a = rng.normal(size=(30, 30))
+        P = a @ a.T
+        dense.append(P)
+        kernels.pack_tril(P, 30, rows[k])
+    dense = np.array(dense)
+    out = np.empty((30, 30))
+    kernels.unpack_tril(rows[2], out)
+    assert np.array_equal(out, dense[2])
+    assert np.array_equal(packed.full(rows), dense)
+    assert np.array_equal(packed.block(rows, slice(6, 9)), dense[:, 6:9, 6:9])
+    assert np.array_equal(packed.block(rows, [20, 3]), dense[:, [20, 3]][:, :, [20, 3]])
+    assert np.array_equal(packed.diag(rows, slice(None)), np.diagonal(dense, axis1=1, axis2=2))
+    assert np.array_equal(packed.diag(rows[1], 26), dense[1, 26, 26])
+    # the leading 9 × 9 block of a larger matrix (the causal pass stores only that)
+    nine = np.zeros(45)
+    kernels.pack_tril(dense[0], 9, nine)
+    assert np.array_equal(packed.full(nine), dense[0, :9, :9])
