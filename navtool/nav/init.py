@@ -165,9 +165,12 @@ def initialize(
         js = j[inp.t_ep[j] <= max(inp.t_ep[n_static] if not moving_start else 0.0, 0.0)]
         z0 = np.median(inp.gnss_z[js], axis=0) if len(js) >= 3 else inp.gnss_z[j[0]]
         p0 = z0 - R @ (Rvb.T @ (np.asarray(v.gnss_lever_m) - v.imu_lever_m))
-        p_sig = float(np.sqrt(np.trace(inp.gnss_cov[j[0]]) / 3)) * (
-            1.0 / np.sqrt(len(js)) if len(js) >= 3 else 3.0
-        )
+        # σ of one fix, ×3: a loose prior. Not σ/√N of the static fixes: the filter applies
+        # those same fixes again as updates, and a prior that already holds them counts them
+        # twice — the start is then too sure of their mean error, and each smoother iteration
+        # (re-centring the prior) only moved it by half toward the data (0.5, 0.25, 0.12 m on
+        # the sample drive: four passes instead of two)
+        p_sig = float(np.sqrt(np.trace(inp.gnss_cov[j[0]]) / 3)) * 3.0
     vel = np.zeros(3)
     if moving_start and np.isfinite(inp.speed[0]):
         vel = R @ (Rvb.T @ np.array([inp.speed[0] / k0, 0, 0]))
