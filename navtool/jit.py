@@ -30,11 +30,11 @@ import tarfile
 import tempfile
 from pathlib import Path
 
-from navtool._target import BASELINE_CPU, BASELINE_FEATURES, set_baseline_target, use_baseline
+from navtool._target import BASELINE_CPU, BASELINE_FEATURES, use_baseline
 
 PACKAGE = Path(__file__).resolve().parent
 ARCHIVE = PACKAGE / "_kernels.tar.xz"
-set_baseline_target()  # a no-op when navtool/__init__ did it already
+# (numba's target was set to the baseline by navtool/__init__, before numba is imported)
 
 try:  # pragma: no cover - exercised by whichever environment runs
     if os.environ.get("NAVTOOL_NO_JIT"):

@@ -128,8 +128,10 @@ class FilterRun:
     nis: dict[str, list[tuple[float, float, bool]]] = field(default_factory=dict)
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     rejected_gnss_t: list[float] = field(default_factory=list)
-    q: tuple = ()  # (Q templates q1, q2, q3, GNSS error τ): the smoother rebuilds P⁻
-    prop: tuple = ()  # the preintegrated intervals and linearization: it rebuilds x⁻ and F
+    # what the smoother rebuilds x⁻, F and P⁻ from: the preintegrated intervals, the
+    # linearization, gravity, Earth rate and the Q templates (``kernels.rts``' arguments)
+    prop: tuple = ()
+    gm_tau: float = 0.0  # correlation time of the GNSS error states (0: none)
 
 
 def gm_sigmas(n) -> tuple[float, float]:
@@ -295,8 +297,11 @@ class Ekf:
         )
         x_post, Qadd, P_post, omega, nis, counts, rej = out
         run = FilterRun(x_post, Qadd, P_post, omega)
-        run.prop = (*self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om)
-        run.q = (self.q1, self.q2, self.q3, self.gm_tau)
+        run.prop = (
+            *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om,
+            self.q1, self.q2, self.q3,
+        )  # fmt: skip
+        run.gm_tau = self.gm_tau
         for i, k in enumerate(KINDS):
             rows = np.isfinite(nis[:, i, 0])
             run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
@@ -312,7 +317,7 @@ def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
     """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth packed (M+1, 378)
     (``navtool.nav.packed``))."""
     try:
-        out = kernels.rts(run.x_post, run.P_post, *run.prop, *run.q[:3], run.Qadd, run.q[3])
+        out = kernels.rts(run.x_post, run.P_post, *run.prop, run.Qadd, run.gm_tau)
         run.P_post = None  # now the smoothed covariance (overwritten in place)
         return out
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere

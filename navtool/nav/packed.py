@@ -19,18 +19,19 @@ def _index(idx: np.ndarray) -> np.ndarray:
     return hi * (hi + 1) // 2 + lo
 
 
+def _states(Pk: np.ndarray, idx) -> np.ndarray:
+    return np.arange(size(Pk))[idx] if isinstance(idx, slice) else np.asarray(idx)
+
+
 def block(Pk: np.ndarray, idx) -> np.ndarray:
     """The square blocks of the states ``idx`` (a slice or index list): (M+1, k, k), or (k, k)
     for one packed row."""
-    n = size(Pk)
-    ii = np.arange(n)[idx] if isinstance(idx, slice) else np.asarray(idx)
-    return Pk[..., _index(ii)]
+    return Pk[..., _index(_states(Pk, idx))]
 
 
 def diag(Pk: np.ndarray, idx) -> np.ndarray:
     """Variances of the states ``idx``: (M+1, k) (or (M+1,) for one integer index)."""
-    n = size(Pk)
-    ii = np.arange(n)[idx] if isinstance(idx, slice) else np.asarray(idx)
+    ii = _states(Pk, idx)
     return Pk[..., ii * (ii + 1) // 2 + ii]
 
 

@@ -199,8 +199,7 @@ def fuse(
         max(base.noise.nhc_sigma_mps, COLD_ODO_SIGMA),
     )
     ekf = make(cfg)
-    # (with the smoother, the causal trajectory comes from ``_causal``; not built here)
-    run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth, traj=not smooth)
+    run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth)
     if (
         smooth
         and inp.has_gnss
@@ -234,7 +233,7 @@ def fuse(
             # the last pass's covariances are not needed any more: freed before the next
             # pass allocates its own (peak memory: one set, ~150 MB per hour of log)
             run = xs = Ps = None
-            run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True, traj=False)
+            run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
         else:
             run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, False)
         iterations += 1
@@ -250,7 +249,7 @@ def fuse(
         # not model). Rerun with a loose model and keep it if the fixes are then consistent.
         loose = replace(cfg, noise=_loosened(cfg.noise))
         ekf2 = make(loose)
-        out2 = _pass(ekf2, start, P0, static, not smooth, True, smooth, traj=not smooth)
+        out2 = _pass(ekf2, start, P0, static, not smooth, True, smooth)
         run2 = out2[0]
         c2 = run2.counts["gnss"]
         r2, dw2, med2 = c2["rejected"], c2.get("downweighted", 0), _gnss_nis_median(run2)
@@ -386,21 +385,17 @@ def _causal(ekf: Ekf, x0: State, P0, static) -> Trajectory:
     return vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
 
 
-def _pass(
-    ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smooth: bool, traj=True
-):
-    """One forward pass (and its RTS pass): (run, filter trajectory or None without
-    ``traj``, x, P); the filter trajectory is built before the smoother overwrites P⁺ in
-    place."""
+def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smooth: bool):
+    """One forward pass and its RTS pass: (run, None, x, P); without ``smooth`` the forward
+    pass only: (run, filter trajectory, x⁺, P⁺). With the smoother the causal trajectory comes
+    from ``_causal``."""
     run = ekf.run(start, P0, static, reanchor=reanchor, robust=robust)
-    filt = None
-    if traj or not smooth:
-        filt = vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
     if not smooth:
+        filt = vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
         return run, filt, run.x_post, run.P_post
     xs, Ps = rts_smooth(run)
     trim()  # the pass's spent arrays are freed (navtool._memory)
-    return run, filt, xs, Ps
+    return run, None, xs, Ps
 
 
 def _recentered(x0: State, xs0: np.ndarray) -> State:
