@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from navtool.errors import DataError, TopicError
 from navtool.io import read_recording, write_recording
@@ -110,6 +111,18 @@ def test_drive_calibrates_odometer_and_steering(drive_results):
         # the gyro bias estimate at the start is within 0.02 °/s
         bg = res.states["gyro_bias_rps"][0]
         assert np.all(np.abs(bg - tr["gyro_bias_rps"]) < np.radians(0.02))
+        # the gyro's scale error about the vehicle's vertical (measured = (1 + s) true): the
+        # simulated part's scale/cross-axis matrix seen along the mounted vehicle-up axis
+        # (7 min: σ 0.07–0.19 %; the 1 h drive: 0.33 ± 0.03 % for a true 0.28 %)
+        u = Rotation.from_quat(tr["mounting_xyzw"]).as_matrix()[2]
+        s_true = u @ np.linalg.inv(tr["gyro_matrix"]) @ u - 1
+        s_est, s_sd = res.states["gyro_scale_error"][-1], res.states["sigma_gyro_scale_error"][-1]
+        assert abs(s_est - s_true) < 3 * s_sd and s_sd < 0.002, (s_est, s_sd, s_true)
+        # a coarse GNSS clock shift the filter then took back is reported as the final figure
+        total = res.init["gnss_time_offset_s"]
+        for w in res.warnings:
+            if "GNSS stamps are" in w:
+                assert f"{total:+.2f}" in w, (w, total)
 
 
 def test_gnss_outliers_rejected(drive_results):

@@ -111,6 +111,8 @@ class Calibration:
 
     def filter_prior(self) -> dict:
         out: dict[str, Any] = {}
+        if "gyro" in self.sections:  # its scale is calibrated: the filter's prior tightens
+            out["gyro_scaled"] = True
         if "odometer" in self.sections:
             o = self.sections["odometer"]
             out["odo_scale"] = float(o["scale"])

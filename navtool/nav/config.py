@@ -18,6 +18,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gyro_bias_rw_rps_rts = 1e-5
     accel_bias_sigma_mps2 = 0.1   # initial uncertainty
     gyro_bias_sigma_rps = 0.0175  # 1°/s (prior at a moving start; measured at a standstill)
+    gyro_scale_sigma = 0.01       # yaw-rate scale error of the gyro (relative), estimated
     wheel_speed_sigma_mps = 0.05
     nhc_sigma_mps = 0.05          # lateral/vertical velocity allowed by the constraint
     steering_sigma_rad = 0.002
@@ -96,6 +97,9 @@ class NoiseConfig:
     # biases of 6 °/s from this prior, while a 5 °/s prior with a heading known only to ±180°
     # lets the first pass diverge (simulated consumer drive, tests/test_nav.py)
     gyro_bias_sigma_rps: float = np.radians(1.0)
+    # the gyro's scale error about the vehicle's vertical axis, relative (an MPU-6050's
+    # sensitivity tolerance is ±3 %; a gyro calibration leaves ~0.3 %, the prior then used)
+    gyro_scale_sigma: float = 0.01
     wheel_speed_sigma_mps: float = 0.05
     nhc_sigma_mps: float = 0.05
     steering_sigma_rad: float = 0.002

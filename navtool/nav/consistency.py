@@ -132,3 +132,18 @@ def lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list
                 f"(σ stays {max(sd):.2f} m of its {sd0:g} m prior): the configured value is used "
                 f"there; measure it ([vehicle] {key}) if it matters"
             )
+
+
+def scale_warnings(cfg: FuseConfig, x_end, warnings: list[str], scaled: bool = False):
+    """The gyro's yaw-rate scale error (error state ``SG``) far beyond its prior: an
+    uncalibrated gyro, or a turn model the vehicle does not follow (skid steer: the
+    no-sideslip constraint fails in turns) whose error the scale has absorbed."""
+    sd0 = min(cfg.noise.gyro_scale_sigma, 0.003) if scaled else cfg.noise.gyro_scale_sigma
+    s = float(x_end[39])
+    if abs(s) > 3.0 * sd0:
+        warnings.append(
+            f"the gyro's rate about the vertical came out {100 * s:+.1f} % off its nominal scale "
+            f"(prior σ {100 * sd0:g} %): calibrate the gyro ('navtool calibrate gyro') if it is "
+            "uncalibrated; on a skid-steer or slipping vehicle the turn models are wrong and "
+            "the heading between fixes is less certain than its σ"
+        )

@@ -13,7 +13,9 @@ vehicle mounting, R_vb = Exp(δm) R̂_vb), δl_imu 20:23 and δl_ant 23:26 (leve
 and the GNSS antenna from the rear-axle centre, vehicle frame: observable in turns, so a
 vehicle whose geometry is only roughly known still fuses well), δτ 26 (GNSS time offset, s:
 a fix stamped τ late measures the antenna τ earlier; observable from speed changes and turns,
-as in tightly calibrated INS/GNSS, Li & Mourikis 2014's online temporal calibration).
+as in tightly calibrated INS/GNSS, Li & Mourikis 2014's online temporal calibration), δs_g 27
+(the gyro's scale error about the vehicle's vertical axis: ``kernels.gyro_error``) and, when
+modelled, the receiver's correlated position error 28:31.
 
 Measurements: GNSS antenna position with lever arm; wheel speed as forward velocity of the
 rear axle with the non-holonomic constraint (no lateral/vertical velocity; Dissanayake et al.
@@ -41,6 +43,7 @@ from navtool.nav.preint import Preintegrated
 NX = kernels.NX
 LI, LA = slice(20, 23), slice(23, 26)  # IMU and antenna positions in the vehicle frame
 TAU = kernels.TAU  # GNSS time offset
+SG = kernels.SG  # gyro scale error about the vehicle's vertical axis (relative)
 GM = slice(kernels.GM, kernels.GM + 3)  # GNSS receiver's correlated position error, ENU m
 P_, V_, TH, BA, BG, K_, S_, M_ = (
     slice(0, 3),
@@ -75,6 +78,7 @@ class State:
     l_imu: np.ndarray
     l_ant: np.ndarray
     tau: float = 0.0
+    sg: float = 0.0  # gyro scale error about the vehicle's vertical axis (relative)
     gm: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def copy(self) -> State:
@@ -92,7 +96,7 @@ class State:
                 self.Rvb.ravel(),
                 self.l_imu,
                 self.l_ant,
-                (self.tau,),
+                (self.tau, self.sg),
                 self.gm,
             )
         )
@@ -112,7 +116,8 @@ class State:
             a[32:35],
             a[35:38],
             float(a[38]),
-            a[39:42] if len(a) > kernels.NS0 else np.zeros(3),
+            float(a[39]),
+            a[40:43] if len(a) > kernels.NS0 else np.zeros(3),
         )
 
 
@@ -120,7 +125,7 @@ class State:
 class FilterRun:
     """Everything the smoother and the report need from the forward pass."""
 
-    x_post: np.ndarray  # (M+1, 39) packed nominal after the epoch's updates
+    x_post: np.ndarray  # (M+1, 40 or 43) packed nominal after the epoch's updates
     Qadd: np.ndarray  # (M+1, 9) diagonal process noise (p, v, θ) added when the GNSS re-anchors
     P_post: np.ndarray | None  # (M+1, n (n + 1) / 2): packed lower triangles (nav.packed);
     # None once the smoother has overwritten it
@@ -213,13 +218,17 @@ class Ekf:
         d[M_] = (1e-5) ** 2
         d[LI] = d[LA] = (1e-5) ** 2
         d[TAU] = (1e-5) ** 2  # a receiver's latency is constant; a clock may drift slowly
+        d[SG] = (1e-5) ** 2  # a scale factor drifts with temperature, slowly
         if self.gm_tau > 0:  # first-order Gauss–Markov: q = 2σ²/τ keeps the variance at σ²
             d[GM] = 2.0 * self.gm_sigma**2 / self.gm_tau
         q1[np.diag_indices(NX)] += d
         return q1, q2, q3
 
     def _pre_args(self, pre: Preintegrated):
-        return (pre.T, pre.dR, pre.dv, pre.dp, pre.JR_g, pre.Jv_a, pre.Jv_g, pre.Jp_a, pre.Jp_g)
+        return (
+            pre.T, pre.dR, pre.dv, pre.dp, pre.JR_g, pre.Jv_a, pre.Jv_g, pre.Jp_a, pre.Jp_g,
+            pre.gyro_mean,
+        )  # fmt: skip
 
     def free_run(self, x0: State) -> np.ndarray:
         """Unaided strapdown from x0: packed states at every epoch (biases held at x0's)."""
@@ -263,7 +272,6 @@ class Ekf:
             np.ascontiguousarray(P0[: self.nx, : self.nx]),
             static,
             *self._pre_args(self.pre),
-            self.pre.gyro_mean,
             self.ba_lin,
             self.bg_lin,
             inp.t_ep,
@@ -314,7 +322,7 @@ class Ekf:
 
 
 def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
-    """RTS smoother over the forward pass: (x_smooth (M+1, 39), P_smooth packed (M+1, 378)
+    """RTS smoother over the forward pass: (x_smooth (M+1, ns), P_smooth packed (M+1, 406)
     (``navtool.nav.packed``))."""
     try:
         out = kernels.rts(run.x_post, run.P_post, *run.prop, run.Qadd, run.gm_tau)

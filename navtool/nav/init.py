@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.geodesy import earth_rate_n
+from navtool.nav import ekf
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import BA, BG, GM, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State, gm_sigmas
 from navtool.nav.inputs import NavInputs
@@ -206,6 +207,13 @@ def initialize(
     sd[LI] = n.imu_lever_sigma_m
     sd[LA] = n.gnss_lever_sigma_m
     sd[TAU] = n.gnss_time_offset_sigma_s if inp.has_gnss else 1e-3
+    scaled = bool(calib_state and calib_state.get("gyro_scaled"))
+    sd[ekf.SG] = min(n.gyro_scale_sigma, 0.003) if scaled else n.gyro_scale_sigma
+    if not inp.has_gnss:
+        # held: without a heading reference the scale would be read from the centripetal
+        # acceleration against the gyro, i.e. from the odometry models' errors in turns (a
+        # skid-steer robot "found" 21 %)
+        sd[ekf.SG] = 1e-6
     sh, sv = gm_sigmas(n)
     sd[GM] = np.maximum([sh, sh, sv] if inp.has_gnss and n.gnss_error_tau_s > 0 else 0, 1e-6)
     P[np.diag_indices(NX)] = sd**2

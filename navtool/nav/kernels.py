@@ -4,8 +4,10 @@ The same equations as ``navtool.nav.ekf`` (its docstring has the model and the s
 written on flat arrays so numba can compile them: the packed state ``x`` (38) is
 p 0:3, v 3:6, R_nb 6:15 (row-major), b_a 15:18, b_g 18:21, k 21, s 22, R_vb 23:32,
 l_imu 32:35 and l_ant 35:38 (IMU and antenna positions in the vehicle frame, m), the
-GNSS time offset 38 (s added to the fix stamps, on top of the one applied before the filter)
-and the receiver's time-correlated position error 39:42 (ENU, m; first-order Gauss–Markov).
+GNSS time offset 38 (s added to the fix stamps, on top of the one applied before the filter),
+the yaw-rate scale error of the gyro 39 (relative: the rate measured about the vehicle's
+vertical axis is (1 + s_g) × the true one) and the receiver's time-correlated position error
+40:43 (ENU, m; first-order Gauss–Markov).
 Why numba: the filter is sequential (one 20-state update per epoch, 36 000 epochs per hour);
 in plain numpy each epoch costs ~170 µs of interpreter overhead, compiled ~10 µs.
 Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as Python.
@@ -19,11 +21,12 @@ import numpy as np
 
 from navtool.jit import njit
 
-NX = 30  # error states with the GNSS error states; without them (their default) 27
-NS = 42  # packed state length (39 without the GNSS error states)
-NX0, NS0 = 27, 39
+NX = 31  # error states with the GNSS error states; without them (their default) 28
+NS = 43  # packed state length (40 without the GNSS error states)
+NX0, NS0 = 28, 40
 TAU = 26  # error-state index of the GNSS time offset (packed: 38)
-GM = 27  # error-state index of the GNSS receiver's correlated position error (packed: 39:42)
+SG = 27  # error-state index of the gyro's yaw-rate scale error (packed: 39)
+GM = 28  # error-state index of the GNSS receiver's correlated position error (packed: 40:43)
 # the kernels take their sizes from the arrays they are given: a filter without the GNSS error
 # states runs on 27 × 27 covariances (20 % less work than carrying three idle states)
 # measurement kinds, in FilterRun order
@@ -109,8 +112,9 @@ def inject(x, dx):
     x[23:32] = Rvb.ravel()
     x[32:38] += dx[20:26]
     x[38] += dx[26]
+    x[39] += dx[SG]
     if dx.shape[0] > NX0:
-        x[39:42] += dx[27:30]
+        x[40:43] += dx[28:31]
 
 
 @njit(cache=True)
@@ -122,8 +126,9 @@ def boxminus(a, b):
     d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
     d[20:26] = a[32:38] - b[32:38]
     d[26] = a[38] - b[38]
+    d[SG] = a[39] - b[39]
     if a.shape[0] > NS0:
-        d[27:30] = a[39:42] - b[39:42]
+        d[28:31] = a[40:43] - b[40:43]
     return d
 
 
@@ -137,12 +142,28 @@ def gravity(p, gp):
 
 
 @njit(cache=True)
-def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
+def gyro_error(x, w):
+    """What the gyro adds to the true body rate at the measured rate ``w`` (rad/s): the bias
+    plus the yaw-rate scale error, s_g (u·w) u with u the vehicle's vertical axis in the body
+    frame (row 2 of R_vb). A scale error acts on the rate about that axis only: a ground
+    vehicle's large rates are its turns, where 0.3 % is a degree per full turn (the scale
+    factor states of GNSS/INS filters, e.g. Shin 2005, "Estimation techniques for low-cost
+    inertial navigation", §5.2, of which a car observes this one). Returns (error, u (u·w)),
+    the latter the error's derivative with respect to s_g."""
+    u = x[29:32]
+    du = (u[0] * w[0] + u[1] * w[1] + u[2] * w[2]) * u
+    return x[18:21] + x[39] * du, du
+
+
+@njit(cache=True)
+def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om):
     """Advance the packed state over interval j in place; returns F's first 15 rows and
     columns (position, velocity, attitude, biases: the rest of F is the identity, apart from
-    the Gauss–Markov decay applied by the caller)."""
+    the Gauss–Markov decay applied by the caller) and, as column 15, the column of the gyro
+    scale error (the bias columns times u (u·ω̄), ω̄ = ``Wm[j]`` the interval's mean measured
+    rate: the scale error is a bias of s_g u (u·ω̄) over the interval)."""
     ba = x[15:18]
-    bg = x[18:21]
+    bg, dsg = gyro_error(x, Wm[j])
     dba = ba - lin_a[j]
     dbg = bg - lin_g[j]
     dR = dR0[j] @ exp3(JR[j] @ dbg)
@@ -159,7 +180,9 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, 
     x[3:6] = v + Rdv + acc * Tj
     Rj = exp3(-Om * Tj) @ Ri @ dR
     x[6:15] = Rj.ravel()
-    F = np.eye(15)
+    F = np.zeros((15, 16))
+    for i in range(15):
+        F[i, i] = 1.0
     for i in range(3):
         F[i, 3 + i] = Tj
     F[0:3, 6:9] = -skew(Rdp)
@@ -170,6 +193,7 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, 
     F[3:6, 12:15] = Ri @ Jvg[j]
     F[6:9, 12:15] = Rj @ JR[j]
     F[3:6, 3:6] -= 2.0 * skew(Om) * Tj
+    F[0:9, 15] = F[0:9, 12:15] @ dsg
     return F
 
 
@@ -242,23 +266,39 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
 
 @njit(cache=True)
 def f_block(F):
-    """A = F - I restricted to rows 0:9, columns 3:15: the only non-zero part of F - I
-    (see ``propagate``). Stored per epoch for the smoother instead of the full F."""
-    A = np.ascontiguousarray(F[0:9, 3:15])
+    """A = F - I restricted to rows 0:9, columns 3:15 and the gyro scale column (A's last
+    column, error state ``SG``): the only non-zero part of F - I (see ``propagate``)."""
+    A = np.ascontiguousarray(F[0:9, 3:16])
     for i in range(3, 9):
         A[i, i - 3] -= 1.0  # F's own identity on the v and θ diagonal falls in this block
     return A
 
 
 @njit(cache=True)
+def a_times(A, P):
+    """(F - I) P, rows 0:9, for A from ``f_block``."""
+    B = np.ascontiguousarray(A[:, 0:12]) @ np.ascontiguousarray(P[3:15, :])
+    a = A[:, 12]
+    for i in range(9):
+        ai = a[i]
+        for c in range(P.shape[1]):
+            B[i, c] += ai * P[SG, c]
+    return B
+
+
+@njit(cache=True)
 def propagate_cov(P, A):
     """F P Fᵀ for F = I + A (A from ``f_block``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer
     operations than the dense product."""
-    B = A @ np.ascontiguousarray(P[3:15, :])
+    B = a_times(A, P)
     Pn = P.copy()
     Pn[0:9, :] += B
     Pn[:, 0:9] += B.T
-    Pn[0:9, 0:9] += np.ascontiguousarray(B[:, 3:15]) @ A.T
+    Pn[0:9, 0:9] += np.ascontiguousarray(B[:, 3:15]) @ np.ascontiguousarray(A[:, 0:12]).T
+    a = A[:, 12]
+    for i in range(9):
+        for c in range(9):
+            Pn[i, c] += B[i, SG] * a[c]
     return Pn
 
 
@@ -359,14 +399,16 @@ def forward(
     reanchor = flags[3] != 0
     huber = sig[9]  # 3-D (GNSS); sig[7], sig[8]: 1-D and 2-D (wheel speed, no-sideslip)
     for j in range(1, m + 1):
-        F = propagate(x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
+        F = propagate(
+            x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om
+        )
         Tj = T[j - 1]
         A = f_block(F)
         P = propagate_cov(P, A)
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(P, phi)
-            x[39:42] *= phi
+            x[40:43] *= phi
         P += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         if reanchor and streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
             # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
@@ -381,15 +423,19 @@ def forward(
                 P[i, i] += Qadd[j, i]
         b = bounds[j]
         R = x[6:15].reshape(3, 3).copy()
-        bg = x[18:21].copy()
-        om_b = 0.5 * (gyro[b] + gyro[max(b - 1, 0)]) - bg - R.T @ Om
+        w_m = 0.5 * (gyro[b] + gyro[max(b - 1, 0)])
+        bg, dsg = gyro_error(x, w_m)  # ∂ω/∂s_g = -dsg, as ∂ω/∂b_g = -I
+        om_b = w_m - bg - R.T @ Om
         omega[j] = om_b
         if static[j - 1]:  # standstill: rear axle at rest, no rotation
             H = np.zeros((6, nx))
+            # the zero rate is the bias alone (no s_g column: at a true standstill its
+            # factor, the measured rate, is noise, and a turn on the spot that passed for a
+            # standstill would otherwise be taken for a scale error)
             for i in range(3):
                 H[i, 3 + i] = 1.0
                 H[3 + i, 12 + i] = -1.0
-            w = gyro_mean[j - 1] - bg - R.T @ Om
+            w = gyro_mean[j - 1] - x[18:21] - R.T @ Om
             r = np.zeros(6)
             r[0:3] = -x[3:6]
             r[3:6] = -w
@@ -413,7 +459,7 @@ def forward(
             for i in range(3):
                 H[i, i] = 1.0
                 if nx > NX0:
-                    h[i] += x[39 + i]
+                    h[i] += x[40 + i]
                     H[i, GM + i] = 1.0
                 H[i, 3 + i] = dt_g
                 H[i, TAU] = v_ant[i]
@@ -453,6 +499,7 @@ def forward(
                 H[i, 3 + i] = 1.0
             H[:, 6:9] = -skew(wL)
             H[:, 12:15] = R @ skew(Lb)
+            H[:, SG] = H[:, 12:15] @ dsg
             RwRvb = R @ skew(om_b) @ Rvb.T
             H[:, 17:20] = RwRvb @ skew(L_ant)
             H[:, 20:23] = -RwRvb
@@ -478,6 +525,8 @@ def forward(
                 H3[:, 3:6] = A
                 H3[:, 6:9] = A @ skew(v_rear)
                 H3[:, 12:15] = Rvb @ skew(lb)
+                # (no s_g column: s_g ω × l is ~1 mm/s on a car, and on a skid-steer robot it
+                # would let the scale absorb the no-sideslip model's error in turns)
                 H3[:, 17:20] = -skew(vv)
                 H3[:, 20:23] = -Rvb @ skew(om_b) @ Rvb.T
                 if part == 0:
@@ -503,6 +552,7 @@ def forward(
                 w_v = Rvb @ om_b
                 H = np.zeros((1, nx))
                 H[0, 12:15] = -Rvb[2]
+                H[0, SG] = -(Rvb[2] @ dsg)
                 H[0, 17:20] = -skew(w_v)[2]
                 if steer_ok:
                     d = steer[j] - x[22]
@@ -588,14 +638,14 @@ def forward(
 
 
 @njit(cache=True)
-def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om):
-    """Unaided strapdown from x0 over every interval: packed states (M+1, 38)."""
+def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om):
+    """Unaided strapdown from x0 over every interval: packed states (M+1, ns)."""
     m = len(T)
     out = np.zeros((m + 1, x0.shape[0]))
     x = x0.copy()
     out[0] = x
     for j in range(m):
-        propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
+        propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om)
         out[j + 1] = x
     return out
 
@@ -639,7 +689,7 @@ def unpack_tril(v, out):
 
 @njit(cache=True, nogil=True)
 def rts(
-    x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om,
+    x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om,
     q1, q2, q3, Qadd, gm_tau,
 ):  # fmt: skip
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
@@ -663,16 +713,16 @@ def rts(
         Tj = T[j]
         xp = x_post[j].copy()  # → x⁻_{j+1}
         A = f_block(
-            propagate(xp, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, lin_a, lin_g, gp, Om)
+            propagate(xp, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om)
         )
         S = propagate_cov(Pp, A)
         FP = Pp.copy()
-        FP[0:9, :] += A @ np.ascontiguousarray(Pp[3:15, :])
+        FP[0:9, :] += a_times(A, Pp)
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(S, phi)
             FP[GM : GM + 3, :] *= phi
-            xp[39:42] *= phi
+            xp[40:43] *= phi
         S += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
         for i in range(9):
             S[i, i] += Qadd[j + 1, i]

@@ -25,10 +25,15 @@ from scipy.spatial.transform import Rotation
 from navtool._memory import trim
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
-from navtool.nav import packed
+from navtool.nav import kernels, packed
 from navtool.nav.config import FuseConfig
-from navtool.nav.consistency import consistency_warnings, lever_warnings, nis_consistency
-from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, TAU, TH, Ekf, State, rts_smooth
+from navtool.nav.consistency import (
+    consistency_warnings,
+    lever_warnings,
+    nis_consistency,
+    scale_warnings,
+)
+from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, SG, TAU, TH, Ekf, State, rts_smooth
 from navtool.nav.gnss_error import (
     gm_keys,
     gnss_error_model,
@@ -307,6 +312,7 @@ def fuse(
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
     lever_warnings(cfg, xs[-1], P_end, inp.has_gnss, warnings)
+    scale_warnings(cfg, xs[-1], warnings, bool(cstate and cstate.get("gyro_scaled")))
     slow = unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
     if slow is not None:
         sols = {k: with_slow_error(v, slow) for k, v in sols.items()}
@@ -336,10 +342,12 @@ def fuse(
         "sigma_gnss_lever_m": sd[:, LA],
         "gnss_time_offset_s": offset + xs[:, 38],
         "sigma_gnss_time_offset_s": sd[:, TAU],
+        "gyro_scale_error": xs[:, 39],
+        "sigma_gyro_scale_error": sd[:, SG],
         **levers,
     }
-    if xs.shape[1] > 39:  # the GNSS error states were modelled
-        states["gnss_error_m"] = xs[:, 39:42]
+    if xs.shape[1] > kernels.NS0:  # the GNSS error states were modelled
+        states["gnss_error_m"] = xs[:, 40:43]
         states["sigma_gnss_error_m"] = sd[:, GM]
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
@@ -354,6 +362,7 @@ def fuse(
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
     cons = nis_consistency(nis)
     warnings += consistency_warnings(cons)
+    _refined_clock_warning(warnings, offset, float(offset + xs[0, 38]), float(sd[0, TAU]))
     init = {
         "gnss_time_offset_s": float(offset + xs[0, 38]),
         "gnss_time_offset_prefilter_s": offset,
@@ -396,6 +405,23 @@ def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smoo
     xs, Ps = rts_smooth(run)
     trim()  # the pass's spent arrays are freed (navtool._memory)
     return run, None, xs, Ps
+
+
+def _refined_clock_warning(warnings: list[str], coarse: float, total: float, sd: float):
+    """The coarse GNSS clock shift (``logcheck.gnss_clock``, a correlation at the fixes' rate:
+    at 1 Hz it can be a quarter second off) was refined by the filter's time-offset state;
+    where the two disagree the warning says what was finally used, not the first guess."""
+    if not coarse or abs(total - coarse) < max(3.0 * sd, 0.05):
+        return
+    for i, w in enumerate(warnings):
+        if "the GNSS stamps are" in w and "shifted;" in w:
+            topic = w.split(": the GNSS stamps are")[0]
+            warnings[i] = (
+                f"{topic}: the GNSS stamps are {total:+.2f} ± {sd:.2f} s off the IMU clock "
+                f"(the filter's time-offset state, from a first estimate of {coarse:+.2f} s by "
+                "correlation); set [filter] gnss_time_offset (or --gnss-time-offset 0) to "
+                "override"
+            )
 
 
 def _recentered(x0: State, xs0: np.ndarray) -> State:

@@ -175,7 +175,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         from navtool.io.writers.fused_out import STATE_LABELS
 
         # the odometer scale is in the calibration-states figure (with its σ) when stored
-        with_odo = v.shape[1] < len(STATE_LABELS)
+        with_odo = v.shape[1] <= STATE_LABELS.index("sigma_odo_scale")
         fig, axs = plt.subplots(
             3 if with_odo else 2, 1, figsize=(10, 7 if with_odo else 5), sharex=True
         )
@@ -184,7 +184,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         axs[0].legend(["x", "y", "z"], fontsize=8)
         axs[1].plot(tt, v[:, 0:3])
         axs[1].set_ylabel("accel bias [m/s²]")
-        if v.shape[1] >= len(STATE_LABELS):  # ±1σ bands where the file stores them
+        if v.shape[1] > STATE_LABELS.index("sigma_gyro_bias_z_rps"):  # ±1σ bands if stored
             ga = STATE_LABELS.index("sigma_gyro_bias_x_rps")
             aa = STATE_LABELS.index("sigma_accel_bias_x_mps2")
             for k, c in enumerate(("tab:blue", "tab:orange", "tab:green")):

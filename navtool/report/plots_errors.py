@@ -183,16 +183,17 @@ def error_figures(plt, save, shade, log, metrics: dict, out_dir: Path) -> dict[s
 
 
 def calibration_states_figure(plt, save, log, out_dir: Path) -> dict[str, Path]:
-    """Odometer scale, steering offset, mounting and lever arms with ±1σ (when stored)."""
+    """Odometer scale, steering offset, mounting, lever arms and the gyro's yaw-rate scale
+    error with ±1σ (when stored)."""
     from navtool.io.writers.fused_out import STATE_LABELS
 
     st = log.states
     if not st or not len(st.get("values", [])):
         return {}
     v = np.asarray(st["values"])
-    if v.shape[1] < len(STATE_LABELS):
+    if v.shape[1] <= STATE_LABELS.index("sigma_gyro_bias_z_rps"):
         return {}  # an older fused file: no σ stored
-    col = {k: i for i, k in enumerate(STATE_LABELS)}
+    col = {k: i for i, k in enumerate(STATE_LABELS[: v.shape[1]])}
     tt = (st["t_ns"] - log.t0_ns) * 1e-9
     panels = [
         ("odometer scale [-]", ["odo_scale"], 1.0),
@@ -200,7 +201,9 @@ def calibration_states_figure(plt, save, log, out_dir: Path) -> dict[str, Path]:
         ("mounting [deg]", ["mount_roll_rad", "mount_pitch_rad", "mount_yaw_rad"], np.degrees(1.0)),
         ("GNSS lever [m]", ["gnss_lever_x_m", "gnss_lever_y_m", "gnss_lever_z_m"], 1.0),
         ("IMU lever [m]", ["imu_lever_x_m", "imu_lever_y_m", "imu_lever_z_m"], 1.0),
+        ("gyro yaw-rate scale error [%]", ["gyro_scale_error"], 100.0),
     ]
+    panels = [p for p in panels if all(k in col for k in p[1])]
     fig, axs = plt.subplots(len(panels), 1, figsize=(10, 2.1 * len(panels)), sharex=True)
     for a, (title, keys, k) in zip(axs, panels):
         for key, c in zip(keys, ("tab:blue", "tab:orange", "tab:green")):

@@ -14,6 +14,9 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from navtool.sim.profiles import Vehicle
 
+# suspension roll of the body in turns, rad per m/s² of lateral acceleration (~0.5°/m/s²)
+BODY_ROLL_RAD_PER_MPS2 = 0.008
+
 
 @dataclass
 class Motion:
@@ -141,7 +144,7 @@ def drive(
     vh = v * np.cos(pitch)
     e, n = _trapz(vh * np.cos(yaw), dt), _trapz(vh * np.sin(yaw), dt)
     a_lat = v * yaw_rate
-    roll = 0.008 * a_lat  # suspension roll, ~0.5° per m/s² of lateral acceleration
+    roll = BODY_ROLL_RAD_PER_MPS2 * a_lat  # suspension roll
     # nose up is a negative rotation about y (left) in FLU
     rot = Rotation.from_euler("ZYX", np.c_[yaw, -pitch, roll])
     return Motion(t, np.c_[e, n, z], rot, v, delta, static=v < 1e-6)
@@ -165,7 +168,9 @@ def circles(
     yaw_rate = v / veh.wheelbase_m * np.tan(delta)
     yaw = rng.uniform(-np.pi, np.pi) + _trapz(yaw_rate, dt)
     e, n = _trapz(v * np.cos(yaw), dt), _trapz(v * np.sin(yaw), dt)
-    rot = Rotation.from_euler("ZYX", np.c_[yaw, np.zeros_like(t), 0.008 * v * yaw_rate])
+    rot = Rotation.from_euler(
+        "ZYX", np.c_[yaw, np.zeros_like(t), BODY_ROLL_RAD_PER_MPS2 * v * yaw_rate]
+    )
     return Motion(t, np.c_[e, n, np.zeros_like(t)], rot, v, delta, static=v < 1e-6)
 
 

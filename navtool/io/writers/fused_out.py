@@ -27,7 +27,8 @@ topic                               type                            content
                                                                     odometer scale, steering
                                                                     offset rad, mounting r/p/y
                                                                     rad, IMU and antenna lever
-                                                                    arms xyz m (labels in the
+                                                                    arms xyz m, gyro scale error
+                                                                    (labels in the
                                                                     layout)
 ==================================  ==============================  ==========================
 
@@ -87,7 +88,10 @@ STATE_LABELS = [
     "sigma_gyro_bias_x_rps",
     "sigma_gyro_bias_y_rps",
     "sigma_gyro_bias_z_rps",
+    "gyro_scale_error",  # relative, about the vehicle's vertical axis (measured = (1 + s) true)
+    "sigma_gyro_scale_error",
 ]
+# files written before a label was added end earlier: readers index by label and check length
 
 
 def copy_input(out: McapOut, rec: Recording) -> None:
@@ -163,6 +167,8 @@ def _states_msgs(f: rm.MsgFactory, states: dict):
         states["sigma_gnss_time_offset_s"],
         states["sigma_accel_bias_mps2"],
         states["sigma_gyro_bias_rps"],
+        states["gyro_scale_error"],
+        states["sigma_gyro_scale_error"],
     ]
     for i in np.nonzero(keep)[0]:
         yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())
