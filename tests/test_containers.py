@@ -95,6 +95,52 @@ def test_fused_output_copies_a_rosbag2_input_unchanged(logs, name, cli, tmp_path
         assert rd.deserialize(msg[2], con[0].msgtype).linear_acceleration.z > 9
 
 
+def _chunks(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    return (
+        {
+            (c.compression, c.compressed_size, c.uncompressed_size, c.message_start_time)
+            for c in s.chunk_indexes
+        },
+        s.statistics.channel_message_counts,
+        {c.id: c.topic for c in s.channels.values()},
+    )
+
+
+@pytest.mark.parametrize("name", ["navtool", "rosbag2-mcap", "mcap-lz4", "mcap-none"])
+def test_fused_output_copies_mcap_chunks_as_they_are(logs, name, cli, tmp_path):
+    """An MCAP input's chunks go into the output compressed, byte for byte (no decompression,
+    no re-encoding: its channels keep their ids); a fused file given again as input has its
+    /navtool/ channels left out, so those chunks are re-chunked without them."""
+    from mcap.reader import make_reader
+
+    out = tmp_path / "f.mcap"
+    assert cli("fuse", logs[name], "-o", out).code == 0
+    src = logs[name]
+    src_file = next(src.glob("*.mcap")) if src.is_dir() else src
+    c_in, n_in, ch_in = _chunks(src_file)
+    c_out, n_out, ch_out = _chunks(out)
+    assert c_in <= c_out  # every input chunk, same compression and sizes
+    assert all(ch_out[i] == t and n_out[i] == n_in[i] for i, t in ch_in.items())
+    with open(out, "rb") as f:  # CRCs valid, every message once
+        r = make_reader(f, validate_crcs=True)
+        assert sum(1 for _ in r.iter_messages()) == r.get_summary().statistics.message_count
+    ref = _payload_hashes(src_file)
+    got = _payload_hashes(out)
+    assert {k: got[k] for k in ref} == ref
+    again = tmp_path / "g.mcap"
+    assert cli("fuse", out, "-o", again).code == 0
+    _, n2, ch2 = _chunks(again)
+    odom = [i for i, t in ch2.items() if t == "/navtool/fused/odom"]
+    first = [i for i, t in ch_out.items() if t == "/navtool/fused/odom"]
+    assert len(odom) == 1 and n2[odom[0]] == n_out[first[0]]  # results not doubled
+    got = _payload_hashes(again)
+    assert {k: got[k] for k in ref} == ref
+
+
 def test_bulk_writer_streams_batches_into_a_valid_mcap(tmp_path):
     """Batches written as they come (not collected): chunks of different batches overlap in
     time, and the mcap library still reads every message once, in log-time order, with the

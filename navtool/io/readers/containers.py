@@ -256,7 +256,9 @@ def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
             schema.data if schema else b"",
         )
         if key not in seen:
-            seen[key] = out.copy_channel(ch.topic, ch.message_encoding, schema, ch.metadata)
+            seen[key] = out.copy_channel(
+                ch.topic, ch.message_encoding, schema, ch.metadata, cid=ch.id
+            )
         return seen[key]
 
     for f in fs:
@@ -267,29 +269,37 @@ def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
                 for cid, ch in summ.channels.items()
                 if not ch.topic.startswith(skip_prefix)
             }
-            _copy_mcap(f, out, cmap)
+            _copy_mcap(f, out, cmap, summ)
         elif f.suffix == ".db3":
             _copy_db3(f, out, skip_prefix)
     return True
 
 
-def _copy_mcap(path: Path, out, cmap: dict[int, int]) -> None:
+def _copy_mcap(path: Path, out, cmap: dict[int, int], summary) -> None:
     """The records of the channels in ``cmap`` (input id → output id), the metadata and the
-    attachments of one MCAP file: chunks scanned in bulk, or the library's reader for a file
-    without chunk indexes."""
+    attachments of one MCAP file. A chunk whose channels all keep their ids (the usual case:
+    ``copy_raw`` asks for the input's ids) is copied as it is, compressed, with its message
+    indexes; any other chunk is decompressed and its records re-chunked (a channel left out,
+    a split bag's second file); a file without chunk indexes goes through the library's
+    reader."""
     from mcap.reader import make_reader
 
-    from navtool.io.readers.mcap_fast import iter_chunks
+    from navtool.io.readers.mcap_fast import chunk_data, scan
 
-    try:
-        chunks = iter_chunks(path)
-    except ValueError:  # unusual layout: the library's own (slower) reader
-        chunks = None
+    indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     with open(path, "rb") as fh:
         reader = make_reader(fh)
-        if chunks is not None:
-            for buf, cid, lt, pt, off, ln in chunks:
-                out.write_batch(cmap, cid, lt, pt, buf, off, ln)
+        if indexes:
+            import zstandard
+
+            dz = zstandard.ZstdDecompressor()
+            for ci in indexes:
+                if _copies_as_is(ci, cmap):
+                    fh.seek(ci.chunk_start_offset)
+                    out.copy_chunk(fh.read(ci.chunk_length + ci.message_index_length), ci)
+                else:
+                    buf, cid, lt, pt, off, ln = scan(chunk_data(fh, ci, dz))
+                    out.write_batch(cmap, cid, lt, pt, buf, off, ln)
         else:
             for _, ch, msg in reader.iter_messages():
                 if ch.id in cmap:
@@ -308,6 +318,17 @@ def _copy_mcap(path: Path, out, cmap: dict[int, int]) -> None:
                 out.metadata(m.name, dict(m.metadata))
         for att in reader.iter_attachments():
             out.attachment(att.name, att.media_type, att.data, att.log_time)
+
+
+def _copies_as_is(ci, cmap: dict[int, int]) -> bool:
+    """A chunk can be copied byte for byte: it has message indexes (they name its channels),
+    every channel keeps its id, and the indexes follow the chunk within the span its index
+    gives."""
+    chans = ci.message_index_offsets
+    if not chans or any(cmap.get(c) != c for c in chans):
+        return False
+    lo = ci.chunk_start_offset + ci.chunk_length
+    return all(lo <= o < lo + ci.message_index_length for o in chans.values())
 
 
 def _copy_db3(path: Path, out, skip_prefix: str) -> None:

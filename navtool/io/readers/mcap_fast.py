@@ -33,28 +33,41 @@ def _chunks(f, summary):
 
     dz = zstandard.ZstdDecompressor()
     for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-        f.seek(ci.chunk_start_offset)
-        head = f.read(9)
-        if head[0] != 0x06:
-            raise ValueError("not a chunk record")
-        (ln,) = struct.unpack_from("<Q", head, 1)
-        rec = f.read(ln)
-        pos = 8 + 8 + 8 + 4
-        (clen,) = struct.unpack_from("<I", rec, pos)
-        comp = rec[pos + 4 : pos + 4 + clen].decode()
-        pos += 4 + clen
-        (rlen,) = struct.unpack_from("<Q", rec, pos)
-        data = rec[pos + 8 : pos + 8 + rlen]
-        (usize,) = struct.unpack_from("<Q", rec, 16)
-        if comp == "zstd":
-            data = dz.decompress(data, max_output_size=usize)
-        elif comp == "lz4":
-            import lz4.frame
+        yield chunk_data(f, ci, dz)
 
-            data = lz4.frame.decompress(data)
-        elif comp != "":
-            raise ValueError(f"compression {comp}")
-        yield data
+
+def chunk_data(f, ci, dz) -> bytes:
+    """The decompressed records of the chunk ``ci`` (an ``mcap.records.ChunkIndex``) of the
+    open file ``f``; ``dz`` a ``zstandard.ZstdDecompressor``."""
+    f.seek(ci.chunk_start_offset)
+    head = f.read(9)
+    if head[0] != 0x06:
+        raise ValueError("not a chunk record")
+    (ln,) = struct.unpack_from("<Q", head, 1)
+    rec = f.read(ln)
+    pos = 8 + 8 + 8 + 4
+    (clen,) = struct.unpack_from("<I", rec, pos)
+    comp = rec[pos + 4 : pos + 4 + clen].decode()
+    pos += 4 + clen
+    (rlen,) = struct.unpack_from("<Q", rec, pos)
+    data = rec[pos + 8 : pos + 8 + rlen]
+    (usize,) = struct.unpack_from("<Q", rec, 16)
+    if comp == "zstd":
+        return dz.decompress(data, max_output_size=usize)
+    if comp == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    if comp != "":
+        raise ValueError(f"compression {comp}")
+    return data
+
+
+def scan(data: bytes):
+    """(buffer, channel ids, log times, publish times, payload offsets, lengths) of one
+    decompressed chunk (``chunk_data``)."""
+    buf = np.frombuffer(data, np.uint8)
+    return (buf, *_scan(buf))
 
 
 @njit(cache=True)
@@ -254,7 +267,6 @@ def iter_chunks(path: Path):
     def gen():
         with f:
             for data in _chunks(f, summary):
-                buf = np.frombuffer(data, np.uint8)
-                yield (buf, *_scan(buf))
+                yield scan(data)
 
     return gen()

@@ -112,15 +112,23 @@ class BulkMcapWriter:
         return at
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
-        sid = len(self._schemas) + 1
+        sid = max(self._schemas, default=0) + 1
         self._schemas[sid] = Schema(id=sid, name=name, encoding=encoding, data=data)
         self._put(_record(self._schemas[sid]))
         return sid
 
     def register_channel(
-        self, topic: str, message_encoding: str, schema_id: int, metadata: dict | None = None
+        self,
+        topic: str,
+        message_encoding: str,
+        schema_id: int,
+        metadata: dict | None = None,
+        cid: int | None = None,
     ) -> int:
-        cid = len(self._channels)
+        """A channel; ``cid``: the id wanted (a copied file's own, so its chunks can be
+        copied as they are), used when free, else the next one."""
+        if cid is None or cid in self._channels or not 0 <= cid < 65536:
+            cid = max(self._channels, default=-1) + 1
         self._channels[cid] = Channel(
             id=cid,
             topic=topic,
@@ -204,6 +212,34 @@ class BulkMcapWriter:
                 compression="zstd",
                 compressed_size=len(data),
                 uncompressed_size=len(raw),
+            )
+        )
+
+    def add_raw_chunk(self, block: bytes, ci) -> None:
+        """Another file's chunk record and its message index records (``block``: the bytes
+        from ``ci.chunk_start_offset`` over ``ci.chunk_length + ci.message_index_length``;
+        ``ci`` its ``mcap.records.ChunkIndex``) written as they are: no decompression, no
+        re-encoding. Its channel ids must be this file's (``register_channel(cid=)``)."""
+        at = self._put(block)
+        base = ci.chunk_start_offset
+        offsets = {ch: at + (o - base) for ch, o in ci.message_index_offsets.items()}
+        for ch, o in ci.message_index_offsets.items():
+            # message index record: opcode u8, length u64, channel u16, entries' bytes u32
+            (nbytes,) = struct.unpack_from("<I", block, o - base + 11)
+            self._count[ch] = self._count.get(ch, 0) + nbytes // 16
+        lo, hi = int(ci.message_start_time), int(ci.message_end_time)
+        self._t = [lo, hi] if self._t[0] is None else [min(self._t[0], lo), max(self._t[1], hi)]
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=lo,
+                message_end_time=hi,
+                chunk_start_offset=at,
+                chunk_length=ci.chunk_length,
+                message_index_offsets=offsets,
+                message_index_length=ci.message_index_length,
+                compression=ci.compression,
+                compressed_size=ci.compressed_size,
+                uncompressed_size=ci.uncompressed_size,
             )
         )
 

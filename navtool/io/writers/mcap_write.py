@@ -56,9 +56,12 @@ class McapOut:
             self._channels[key] = self._w.register_channel(topic, "cdr", sid)
         return self._channels[key]
 
-    def copy_channel(self, topic: str, message_encoding: str, schema, metadata: dict) -> int:
+    def copy_channel(
+        self, topic: str, message_encoding: str, schema, metadata: dict, cid: int | None = None
+    ) -> int:
         """A channel of another MCAP file as it is (any encoding; ``schema`` is its
-        ``mcap.records.Schema`` or None for a schemaless channel)."""
+        ``mcap.records.Schema`` or None for a schemaless channel); ``cid``: its id there, kept
+        when free (then its chunks are copied as they are: ``copy_chunk``)."""
         sid = 0
         if schema is not None:
             key = ("\0copy", schema.name, schema.encoding, bytes(schema.data))
@@ -67,7 +70,12 @@ class McapOut:
                     schema.name, schema.encoding, bytes(schema.data)
                 )
             sid = self._copied_schemas[key]
-        return self._w.register_channel(topic, message_encoding, sid, dict(metadata))
+        return self._w.register_channel(topic, message_encoding, sid, dict(metadata), cid)
+
+    def copy_chunk(self, block: bytes, chunk_index) -> None:
+        """Another file's chunk and its message indexes, as they are
+        (``BulkMcapWriter.add_raw_chunk``)."""
+        self._w.add_raw_chunk(block, chunk_index)
 
     def write_raw(
         self,
