@@ -321,12 +321,12 @@ class Ekf:
         return run
 
 
-def rts_smooth(run: FilterRun) -> tuple[np.ndarray, np.ndarray]:
+def rts_smooth(run: FilterRun, with_cov: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """RTS smoother over the forward pass: (x_smooth (M+1, ns), P_smooth packed (M+1, 406)
     (``navtool.nav.packed``))."""
     try:
-        out = kernels.rts(run.x_post, run.P_post, *run.prop, run.Qadd, run.gm_tau)
-        run.P_post = None  # now the smoothed covariance (overwritten in place)
+        out = kernels.rts(run.x_post, run.P_post, *run.prop, run.Qadd, run.gm_tau, with_cov)
+        run.P_post = None  # now the smoothed covariance (overwritten in place), or not needed
         return out
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere
         raise NavtoolError(

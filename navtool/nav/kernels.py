@@ -193,7 +193,8 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, 
     F[3:6, 12:15] = Ri @ Jvg[j]
     F[6:9, 12:15] = Rj @ JR[j]
     F[3:6, 3:6] -= 2.0 * skew(Om) * Tj
-    F[0:9, 15] = F[0:9, 12:15] @ dsg
+    for i in range(9):
+        F[i, 15] = F[i, 12] * dsg[0] + F[i, 13] * dsg[1] + F[i, 14] * dsg[2]
     return F
 
 
@@ -231,18 +232,44 @@ def _inv_small(S):
 
 @njit(cache=True)
 def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
-    """Gated Kalman update in place of x; returns (P, accepted).
+    """Gated Kalman update of x and P in place; returns (P, accepted).
 
     ``huber`` > 0: a robust (Huber) update instead of a hard gate up to 5× the gate's
     Mahalanobis distance: beyond the distance ``huber`` the measurement covariance is inflated
     by d/huber, so its influence is bounded (Karlgaard & Schaub, "Huber-based divided
     difference filtering", JGCD 2007; the IRLS weight of Huber's M-estimator). Refused
-    beyond ``gate[m + 6]`` (χ²'s 1 − 10⁻⁶ point: a gross outlier, multipath)."""
-    PHt = P @ H.T
-    S = H @ PHt + R
+    beyond ``gate[m + 6]`` (χ²'s 1 − 10⁻⁶ point: a gross outlier, multipath).
+    Written as loops over H's non-zero columns (an update touches 3–12 of the ~28 states)
+    and over P's lower triangle: no temporaries of P's size, a third of the dense
+    products' operations."""
+    n = P.shape[0]
+    m = r.shape[0]
+    nz = np.empty(n, np.int64)
+    nnz = 0
+    for c in range(n):
+        for i in range(m):
+            if H[i, c] != 0.0:
+                nz[nnz] = c
+                nnz += 1
+                break
+    PHt = np.zeros((n, m))
+    for i in range(m):
+        for q in range(nnz):
+            c = nz[q]
+            h = H[i, c]
+            for a in range(n):
+                PHt[a, i] += P[a, c] * h
+    HPHt = np.empty((m, m))
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for q in range(nnz):
+                c = nz[q]
+                acc += H[a, c] * PHt[c, b]
+            HPHt[a, b] = acc
+    S = HPHt + R
     Si = _inv_small(S)
     nis = r @ Si @ r
-    m = r.shape[0]
     lim = gate[m + 6] if huber > 0.0 else gate[m]
     ok = force or nis <= lim or streak[kind] >= 10
     nis_out[j, kind, 0] = nis / m
@@ -256,12 +283,29 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
     d = math.sqrt(nis)
     if huber > 0.0 and d > huber and not force:
         counts[kind, 2] += 1  # down-weighted
-        S = H @ PHt + R * (d / huber)
-        Si = _inv_small(S)
+        Si = _inv_small(HPHt + R * (d / huber))
     K = PHt @ Si
     inject(x, K @ r)
-    P2 = P - K @ PHt.T
-    return 0.5 * (P2 + P2.T), True
+    # P − K (PHᵀ)ᵀ, symmetrized: the lower triangle computed, mirrored
+    for a in range(n):
+        for b in range(a + 1):
+            acc = 0.0
+            for i in range(m):
+                acc += K[a, i] * PHt[b, i]
+            v = 0.5 * (P[a, b] + P[b, a]) - acc
+            P[a, b] = v
+            P[b, a] = v
+    return P, True
+
+
+@njit(cache=True)
+def add_q(P, q1, q2, q3, T):
+    """P += Q1 T + Q2 T² + Q3 T³ in place (the process noise of an interval of T s)."""
+    T2, T3 = T * T, T * T * T
+    n = P.shape[0]
+    for a in range(n):
+        for b in range(n):
+            P[a, b] += q1[a, b] * T + q2[a, b] * T2 + q3[a, b] * T3
 
 
 @njit(cache=True)
@@ -409,7 +453,7 @@ def forward(
             phi = math.exp(-Tj / gm_tau)
             decay(P, phi)
             x[40:43] *= phi
-        P += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        add_q(P, q1, q2, q3, Tj)
         if reanchor and streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
             # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
             # initial heading, a long outage). Position, velocity and heading are re-opened
@@ -499,7 +543,8 @@ def forward(
                 H[i, 3 + i] = 1.0
             H[:, 6:9] = -skew(wL)
             H[:, 12:15] = R @ skew(Lb)
-            H[:, SG] = H[:, 12:15] @ dsg
+            for i in range(3):
+                H[i, SG] = H[i, 12] * dsg[0] + H[i, 13] * dsg[1] + H[i, 14] * dsg[2]
             RwRvb = R @ skew(om_b) @ Rvb.T
             H[:, 17:20] = RwRvb @ skew(L_ant)
             H[:, 20:23] = -RwRvb
@@ -690,7 +735,7 @@ def unpack_tril(v, out):
 @njit(cache=True, nogil=True)
 def rts(
     x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om,
-    q1, q2, q3, Qadd, gm_tau,
+    q1, q2, q3, Qadd, gm_tau, with_cov,
 ):  # fmt: skip
     """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
     Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
@@ -699,7 +744,10 @@ def rts(
     P⁻_{j+1} — is recomputed from x⁺_j, P⁺_j and the preintegrated interval exactly as the
     forward pass made it (same functions, same operands: the same bits), so none of it is
     stored (an 8 h log: 350 MB less). Covariances in and out as packed lower triangles
-    (``pack_tril``); the smoothed ones overwrite P⁺ in place (P⁺_j is last needed at step j)."""
+    (``pack_tril``); the smoothed ones overwrite P⁺ in place (P⁺_j is last needed at step j).
+    Without ``with_cov`` only the states are smoothed (the gains need P⁺ and P⁻, not the
+    smoothed covariance: a pass whose covariance nobody reads costs 40 % less) and P⁺ is
+    left as it is; returns (x, None) then."""
     m = len(T)
     xs = x_post.copy()
     Ps = P_post
@@ -723,7 +771,7 @@ def rts(
             decay(S, phi)
             FP[GM : GM + 3, :] *= phi
             xp[40:43] *= phi
-        S += q1 * Tj + q2 * (Tj * Tj) + q3 * (Tj * Tj * Tj)
+        add_q(S, q1, q2, q3, Tj)
         for i in range(9):
             S[i, i] += Qadd[j + 1, i]
         _tri_inv(np.linalg.cholesky(S), Li)
@@ -733,9 +781,10 @@ def rts(
         x = x_post[j].copy()
         inject(x, C @ d)
         xs[j] = x
-        Pn = Pp + C @ (Pn - S) @ Ct
-        pack_tril(Pn, nx, Ps[j])
-    return xs, Ps
+        if with_cov:
+            Pn = Pp + C @ (Pn - S) @ Ct
+            pack_tril(Pn, nx, Ps[j])
+    return xs, Ps if with_cov else None
 
 
 @njit(cache=True)

@@ -204,7 +204,8 @@ def fuse(
         max(base.noise.nhc_sigma_mps, COLD_ODO_SIGMA),
     )
     ekf = make(cfg)
-    run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth)
+    # (when smoothing this pass is never the last: its smoothed covariance is not needed)
+    run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth, with_cov=False)
     if (
         smooth
         and inp.has_gnss
@@ -394,15 +395,24 @@ def _causal(ekf: Ekf, x0: State, P0, static) -> Trajectory:
     return vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
 
 
-def _pass(ekf: Ekf, start: State, P0, static, reanchor: bool, robust: bool, smooth: bool):
-    """One forward pass and its RTS pass: (run, None, x, P); without ``smooth`` the forward
-    pass only: (run, filter trajectory, x⁺, P⁺). With the smoother the causal trajectory comes
-    from ``_causal``."""
+def _pass(
+    ekf: Ekf,
+    start: State,
+    P0,
+    static,
+    reanchor: bool,
+    robust: bool,
+    smooth: bool,
+    with_cov: bool = True,
+):
+    """One forward pass and its RTS pass: (run, None, x, P) (P None without ``with_cov``);
+    without ``smooth`` the forward pass only: (run, filter trajectory, x⁺, P⁺). With the
+    smoother the causal trajectory comes from ``_causal``."""
     run = ekf.run(start, P0, static, reanchor=reanchor, robust=robust)
     if not smooth:
         filt = vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
         return run, filt, run.x_post, run.P_post
-    xs, Ps = rts_smooth(run)
+    xs, Ps = rts_smooth(run, with_cov)
     trim()  # the pass's spent arrays are freed (navtool._memory)
     return run, None, xs, Ps
 
