@@ -183,7 +183,8 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
     # the smoothed signals on a 25 Hz grid: every lag then interpolates into 25 Hz, not the
     # IMU rate (a 1 h log at 100 Hz: 2 s → 0.2 s), with no loss (2-4 s windows)
     td = np.arange(ti[0], ti[-1], 0.04)
-    if len(td) < len(ti):
+    grid = len(td) < len(ti)
+    if grid:
         h = np.stack([np.interp(td, ti, c) for c in h.T], axis=1)
         ti = td
     tq = tr["tm"][inner]
@@ -191,12 +192,24 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
         k = int(np.ceil(len(tq) / 6000))
         tq, along = tq[::k], along[::k]
 
+    def at(t):
+        """The regressors at times ``t`` (NaN outside the IMU's span): on the regular grid
+        an index computation and one gather for all of them, else np.interp per column."""
+        if not grid:
+            return np.stack([np.interp(t, ti, c, left=np.nan, right=np.nan) for c in h.T], 1)
+        u = (t - ti[0]) / 0.04
+        i0 = np.floor(u).astype(np.int64)
+        inside = (i0 >= 0) & (i0 < len(ti) - 1)
+        i0 = np.clip(i0, 0, len(ti) - 2)
+        f = (u - i0)[:, None]
+        x = h[i0] * (1.0 - f) + h[i0 + 1] * f
+        x[~inside] = np.nan
+        return x
+
     def fit(lags):
         r = np.full(len(lags), -1.0)
         for i, lag in enumerate(lags):
-            x = np.stack(
-                [np.interp(tq + lag, ti, c, left=np.nan, right=np.nan) for c in h.T], axis=1
-            )
+            x = at(tq + lag)
             ok = np.isfinite(x).all(axis=1)
             if ok.sum() < 30:
                 continue
