@@ -137,6 +137,8 @@ def test_fused_output_copies_mcap_chunks_as_they_are(logs, name, cli, tmp_path):
     odom = [i for i, t in ch2.items() if t == "/navtool/fused/odom"]
     first = [i for i, t in ch_out.items() if t == "/navtool/fused/odom"]
     assert len(odom) == 1 and n2[odom[0]] == n_out[first[0]]  # results not doubled
+    tf = [sum(n[i] for i, t in ch.items() if t == "/tf") for n, ch in ((n_out, ch_out), (n2, ch2))]
+    assert tf[0] == tf[1] > 0  # nor the fused pose on /tf (marked as a result, left out)
     got = _payload_hashes(again)
     assert {k: got[k] for k in ref} == ref
 

@@ -228,11 +228,17 @@ def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, dict] 
     return sec * 1_000_000_000 + nsec, frame, pick(rows, off, msgtype)
 
 
+# channel metadata of navtool's results in a fused MCAP (its /tf included): left out when that
+# file is read or copied again as an input
+RESULT_KEY, RESULT_VALUE = "navtool", "result"
+
+
 def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
     """Every message of ``path`` (MCAP file, rosbag2 directory, db3) into ``out`` (a
     ``McapOut``) as it is — an MCAP file's channels in any encoding, schemaless ones too, and
     its metadata and attachments (an earlier run's ``navtool.fuse`` / ``navtool.metrics``
-    left out); topics under ``skip_prefix`` (an earlier run's results) left out. False when
+    left out); topics under ``skip_prefix`` and channels marked as results (``RESULT_KEY``
+    metadata: an earlier run's results, its /tf included) left out. False when
     the container is not one of those or an MCAP file has no summary (nothing written)."""
     from mcap.reader import make_reader
 
@@ -268,6 +274,7 @@ def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
                 cid: channel(ch, summ.schemas.get(ch.schema_id))
                 for cid, ch in summ.channels.items()
                 if not ch.topic.startswith(skip_prefix)
+                and ch.metadata.get(RESULT_KEY) != RESULT_VALUE
             }
             _copy_mcap(f, out, cmap, summ)
         elif f.suffix == ".db3":

@@ -94,6 +94,9 @@ STATE_LABELS = [
 # files written before a label was added end earlier: readers index by label and check length
 
 
+RESULT_KEY, RESULT_VALUE = containers.RESULT_KEY, containers.RESULT_VALUE
+
+
 def copy_input(out: McapOut, rec: Recording) -> None:
     """Everything from the input: an MCAP, rosbag2 or db3 input is copied record by record,
     every channel as it is (ROS 2 CDR, JSON, schemaless…; ``containers.copy_raw``); anything
@@ -241,6 +244,7 @@ def write_fused(
     with McapOut(path) as out:
         if copy_inputs:  # else only navtool's topics (a smaller file; the log stays apart)
             copy_input(out, rec)
+        out.channel_metadata = {RESULT_KEY: RESULT_VALUE}
         f = rm.MsgFactory(out.ts)
         sols = res.solutions
         topics = {

@@ -30,6 +30,9 @@ class McapOut:
         self._channels: dict[tuple[str, str], int] = {}
         self._copied_schemas: dict[tuple, int] = {}
         self._tmp: str | None = None
+        # channel metadata of the channels registered from now on (``write_fused`` marks its
+        # results, so that a fused file given again as input has them left out, /tf too)
+        self.channel_metadata: dict[str, str] = {}
 
     def __enter__(self) -> McapOut:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -53,7 +56,9 @@ class McapOut:
         key = (topic, msgtype)
         if key not in self._channels:
             sid = self.schema(msgtype, definition)
-            self._channels[key] = self._w.register_channel(topic, "cdr", sid)
+            self._channels[key] = self._w.register_channel(
+                topic, "cdr", sid, dict(self.channel_metadata)
+            )
         return self._channels[key]
 
     def copy_channel(
