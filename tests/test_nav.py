@@ -275,6 +275,20 @@ def test_real_husky_mounting_from_turns_and_a_continuous_path():
         assert step.max() < 0.2  # no jumps
         length = np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))
         assert 0.9 * wheels < length < 1.1 * wheels, (length, wheels)
+    # with the GNSS off the robot still ends where its fixes say, 13.7 m from its start (5 s
+    # means of the fixes at both ends; their noise is metres): 13.8 m measured. The end point
+    # robot_localization's test expects, (-40.0, -77.0), is 86.8 m out: the odometry velocity
+    # integrated with the IMU's own orientation, which drifts (README, Husky)
+    from navtool.geodesy import geodetic_to_enu
+
+    g = rec.gnss
+    ok = g.has_fix
+    z = np.asarray(geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], rec.origin))
+    z = z.T if z.shape[0] == 3 else z
+    tg = np.asarray(g.t_ns)[ok] * 1e-9
+    a, b = z[tg < tg[0] + 5, :2].mean(0), z[tg > tg[-1] - 5, :2].mean(0)
+    end = np.linalg.norm(p[-1, :2] - p[0, :2])
+    assert abs(end - np.linalg.norm(b - a)) < 3.0, (end, np.linalg.norm(b - a))
 
 
 def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
