@@ -352,6 +352,50 @@ def test_fast_cdr_rows_match_rosbags_serialization():
         assert m.transforms[0].transform.rotation.w == pytest.approx(q[i, 3])
 
 
+def test_sensor_rows_are_the_bytes_rosbags_writes():
+    """IMU (with and without a device orientation, NaN rows), magnetometer, Ackermann and
+    NavSatFix (unknown covariance, no fix) rows encoded at once: the same bytes as rosbags'
+    serializer on the messages ``write_streams`` used to build one by one."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.typestore import typestore
+    from navtool.model import GnssFixes, ImuSamples, MagSamples
+
+    rng = np.random.default_rng(5)
+    n = 6
+    t = 1_767_225_600_000_000_000 + np.arange(n, dtype=np.int64) * 10_000_001
+    q = Rotation.random(n, random_state=1).as_quat()
+    q[2] = np.nan
+    v3 = rng.normal(size=(n, 3))
+    cov = np.tile(np.eye(3), (n, 1, 1)) * 4.0
+    cov[1] = np.nan
+    lat = 45 + rng.normal(size=n) * 1e-4
+    lat[3] = np.nan
+    cases = [
+        (ImuSamples(t, v3, v3[::-1].copy(), frame_id="imu_a"), rm.imu_rows, rm.imu_msgs, rm.IMU),
+        (ImuSamples(t, v3, v3 * 2, quat_nb_xyzw=q), rm.imu_rows, rm.imu_msgs, rm.IMU),
+        (MagSamples(t, v3 * 1e-5, frame_id="m"), rm.mag_rows, rm.mag_msgs, rm.MAG),
+    ]
+    ts = typestore()
+    f = rm.MsgFactory(ts)
+    for stream, rows_of, msgs_of, ty in cases:
+        rows = rows_of(stream)
+        for i, (_, m) in enumerate(msgs_of(f, stream)):
+            assert bytes(ts.serialize_cdr(m, ty)) == rows[i].tobytes(), (ty, i)
+    w = WheelOdometry(t, np.abs(v3[:, 0]), steering_rad=v3[:, 1] * 0.1)
+    slow = [m for tp, _, _, m in rm.wheel_msgs(f, w) if tp == rm.TOPIC_ACKERMANN]
+    for i, m in enumerate(slow):
+        assert bytes(ts.serialize_cdr(m, rm.ACKERMANN)) == rm.ackermann_rows(w)[i].tobytes()
+    g = GnssFixes(t, lat, lat - 38, np.full(n, 200.0), cov, np.r_[0, 0, 0, -1, 2, 0])
+    slow = [m for tp, _, _, m in rm.gnss_msgs(f, g) if tp == rm.TOPIC_FIX]
+    fast = rm.navsat_rows(g)
+    assert len(slow) == n
+    for i, m in enumerate(slow):
+        assert bytes(ts.serialize_cdr(m, rm.NAVSATFIX)) == fast[i].tobytes(), i
+    assert not [1 for tp, *_ in rm.gnss_msgs(f, g, navsat=False) if tp == rm.TOPIC_FIX]
+
+
 def rec_origin():
     from navtool.model import Origin
 

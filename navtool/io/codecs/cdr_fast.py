@@ -188,3 +188,65 @@ def tf_single(t_ns, frame, child, pos, quat) -> np.ndarray:
     lay.field("pos", "<f8", 3)
     lay.field("quat", "<f8", 4)
     return lay.encode(len(t_ns), {**_stamp(t_ns), "pos": pos, "quat": quat})
+
+
+def imu(t_ns, frame, quat, orient_cov, gyro, accel) -> np.ndarray:
+    """sensor_msgs/Imu rows; ``orient_cov`` (n, 9) (−1 first: no orientation, REP-145); the
+    rate and acceleration covariances zero (unknown), as ``ros_msgs.imu_msgs`` writes."""
+    lay = _Layout()
+    _header(lay, frame)
+    lay.field("quat", "<f8", 4)
+    lay.field("qcov", "<f8", 9)
+    lay.field("gyro", "<f8", 3)
+    lay.field("gcov", "<f8", 9)
+    lay.field("accel", "<f8", 3)
+    lay.field("acov", "<f8", 9)
+    n = len(t_ns)
+    z = np.zeros((n, 9))
+    return lay.encode(
+        n,
+        {
+            **_stamp(t_ns),
+            "quat": quat,
+            "qcov": orient_cov,
+            "gyro": gyro,
+            "gcov": z,
+            "accel": accel,
+            "acov": z,
+        },
+    )
+
+
+def magnetic_field(t_ns, frame, field) -> np.ndarray:
+    """sensor_msgs/MagneticField rows (tesla; covariance zero: unknown)."""
+    lay = _Layout()
+    _header(lay, frame)
+    lay.field("field", "<f8", 3)
+    lay.field("cov", "<f8", 9)
+    n = len(t_ns)
+    return lay.encode(n, {**_stamp(t_ns), "field": field, "cov": np.zeros((n, 9))})
+
+
+def ackermann(t_ns, frame, steering, speed) -> np.ndarray:
+    """ackermann_msgs/AckermannDriveStamped rows (float32 drive: steering angle rad, its rate,
+    speed m/s, acceleration, jerk; the last three zero)."""
+    lay = _Layout()
+    _header(lay, frame)
+    lay.field("steer", "<f4")
+    lay.field("steer_rate", "<f4")
+    lay.field("speed", "<f4")
+    lay.field("acc", "<f4")
+    lay.field("jerk", "<f4")
+    n = len(t_ns)
+    z = np.zeros(n)
+    return lay.encode(
+        n,
+        {
+            **_stamp(t_ns),
+            "steer": steering,
+            "steer_rate": z,
+            "speed": speed,
+            "acc": z,
+            "jerk": z,
+        },
+    )

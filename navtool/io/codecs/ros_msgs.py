@@ -106,6 +106,29 @@ def imu_msgs(f: MsgFactory, imu: ImuSamples) -> Iterator[tuple[int, Any]]:
         )
 
 
+def imu_rows(imu: ImuSamples) -> np.ndarray:
+    """CDR rows of ``imu_msgs``' messages, encoded at once (``cdr_fast``)."""
+    from navtool.io.codecs import cdr_fast
+
+    n = len(imu)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    cov = np.tile(_UNKNOWN9, (n, 1))
+    if imu.quat_nb_xyzw is not None:
+        ok = np.all(np.isfinite(np.asarray(imu.quat_nb_xyzw)), axis=1)
+        q[ok] = np.asarray(imu.quat_nb_xyzw)[ok]
+        cov[ok] = 0.0
+    return cdr_fast.imu(
+        imu.t_ns, imu.frame_id or "imu_link", q, cov, imu.gyro_b_rps, imu.accel_b_mps2
+    )
+
+
+def mag_rows(mag: MagSamples) -> np.ndarray:
+    """CDR rows of ``mag_msgs``' messages (``cdr_fast``)."""
+    from navtool.io.codecs import cdr_fast
+
+    return cdr_fast.magnetic_field(mag.t_ns, mag.frame_id or "imu_link", mag.field_b_T)
+
+
 def mag_msgs(f: MsgFactory, mag: MagSamples) -> Iterator[tuple[int, Any]]:
     M = f.T[MAG]
     frame = mag.frame_id or "imu_link"
@@ -136,18 +159,37 @@ def navsatfix(f: MsgFactory, t: int, frame: str, lat, lon, alt, cov, status: int
     )
 
 
-def gnss_msgs(f: MsgFactory, g: GnssFixes) -> Iterator[tuple[str, str, int, Any]]:
+def navsat_rows(g: GnssFixes) -> np.ndarray:
+    """CDR rows of the NavSatFix messages ``gnss_msgs`` writes (``cdr_fast``)."""
+    from navtool.io.codecs import cdr_fast
+
+    n = len(g)
+    c = np.asarray(g.pos_cov_m2, float).reshape(n, 9)
+    known = np.all(np.isfinite(c), axis=1)
+    cov = np.where(known[:, None], c, 0.0)
+    return cdr_fast.navsatfix(
+        g.t_ns, g.frame_id or "gnss", g.lat_deg, g.lon_deg, g.alt_m, cov,
+        np.where(known, 3, 0), np.asarray(g.status),
+    )  # fmt: skip
+
+
+def gnss_msgs(
+    f: MsgFactory, g: GnssFixes, navsat: bool = True
+) -> Iterator[tuple[str, str, int, Any]]:
+    """The fixes as messages; ``navsat=False``: all but the NavSatFix ones (``navsat_rows``)."""
     frame = g.frame_id or "gnss"
     for i in range(len(g)):
         t = int(g.t_ns[i])
-        yield (
-            TOPIC_FIX,
-            NAVSATFIX,
-            t,
-            navsatfix(
-                f, t, frame, g.lat_deg[i], g.lon_deg[i], g.alt_m[i], g.pos_cov_m2[i], g.status[i]
-            ),
-        )
+        if navsat:
+            yield (
+                TOPIC_FIX,
+                NAVSATFIX,
+                t,
+                navsatfix(
+                    f, t, frame, g.lat_deg[i], g.lon_deg[i], g.alt_m[i], g.pos_cov_m2[i],
+                    g.status[i],
+                ),
+            )  # fmt: skip
         if g.num_sats is not None:
             st = f.T["gps_msgs/msg/GPSStatus"](
                 header=f.header(t, frame),
@@ -218,12 +260,25 @@ def gnss_msgs(f: MsgFactory, g: GnssFixes) -> Iterator[tuple[str, str, int, Any]
             )
 
 
-def wheel_msgs(f: MsgFactory, w: WheelOdometry) -> Iterator[tuple[str, str, int, Any]]:
+def ackermann_rows(w: WheelOdometry) -> np.ndarray | None:
+    """CDR rows of the Ackermann messages ``wheel_msgs`` writes (None without steering)."""
+    from navtool.io.codecs import cdr_fast
+
+    if w.steering_rad is None:
+        return None
+    return cdr_fast.ackermann(w.t_ns, w.frame_id or "base_link", w.steering_rad, w.speed_mps)
+
+
+def wheel_msgs(
+    f: MsgFactory, w: WheelOdometry, ackermann: bool = True
+) -> Iterator[tuple[str, str, int, Any]]:
+    """The wheel odometry as messages; ``ackermann=False``: all but the Ackermann ones
+    (``ackermann_rows``)."""
     frame = w.frame_id or "base_link"
     twist_needed = w.yaw_rate_rps is not None or w.steering_rad is None
     for i in range(len(w)):
         t = int(w.t_ns[i])
-        if w.steering_rad is not None:
+        if w.steering_rad is not None and ackermann:
             d = f.T["ackermann_msgs/msg/AckermannDrive"](
                 steering_angle=float(w.steering_rad[i]),
                 steering_angle_velocity=0.0,
