@@ -619,6 +619,18 @@ def test_odometry_rows_decode_like_rosbags():
         v = m.twist.twist.linear
         np.testing.assert_array_equal(d["lin"][i], [v.x, v.y, v.z])
     assert decode_odometry(rows[:, :-8]) is None  # truncated rows
+    from navtool.io.codecs.cdr_fast import decode_navsatfix, navsatfix
+
+    lla = rng.normal(size=(3, n))
+    ctype, status = np.r_[0, 3, 3, 0, 3, 3, 3], np.r_[0, -1, 2, 0, 0, 1, 0]
+    fix = navsatfix(t, "gps", *lla, rng.normal(size=(n, 9)), ctype, status)
+    g = decode_navsatfix(fix)
+    for i in (0, 1, 6):
+        m = ts.deserialize_cdr(fix[i].tobytes(), "sensor_msgs/msg/NavSatFix")
+        assert g["frame"] == m.header.frame_id and g["status"][i, 0] == m.status.status
+        assert g["lat"][i, 0] == m.latitude and g["cov_type"][i, 0] == m.position_covariance_type
+        np.testing.assert_array_equal(g["cov"][i], m.position_covariance)
+    assert decode_navsatfix(rows) is None  # an Odometry is not a NavSatFix
     bad = rows.copy()
     bad[:, 1] = 0  # big-endian CDR header
     assert decode_odometry(bad) is None

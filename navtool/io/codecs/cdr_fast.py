@@ -110,6 +110,23 @@ def decode_odometry(rows: np.ndarray) -> dict[str, np.ndarray] | None:
     if d is None:
         return None
     d["t_ns"] = d["sec"][:, 0].astype(np.int64) * 1_000_000_000 + d["nanosec"][:, 0]
+    d["frame"] = f[0]
+    return d
+
+
+def decode_navsatfix(rows: np.ndarray) -> dict[str, np.ndarray] | None:
+    """sensor_msgs/NavSatFix rows (equal length) → t_ns, frame, status, lat, lon, alt, cov (9),
+    cov_type; None if they are not in this exact layout."""
+    if rows.ndim != 2 or rows.shape[1] < 16:
+        return None
+    f = _cdr_string(rows[0, 4:], 8)
+    if f is None:
+        return None
+    d = _navsatfix_layout(f[0]).decode(rows)
+    if d is None:
+        return None
+    d["t_ns"] = d["sec"][:, 0].astype(np.int64) * 1_000_000_000 + d["nanosec"][:, 0]
+    d["frame"] = f[0]
     return d
 
 
@@ -154,7 +171,7 @@ def odometry(t_ns, frame, child, pos, quat, pose_cov, vel_b, twist_cov, rate_b=N
     )
 
 
-def navsatfix(t_ns, frame, lat, lon, alt, cov, cov_type, status) -> np.ndarray:
+def _navsatfix_layout(frame: str) -> _Layout:
     lay = _Layout()
     _header(lay, frame)
     lay.field("status", "<i1")
@@ -164,6 +181,11 @@ def navsatfix(t_ns, frame, lat, lon, alt, cov, cov_type, status) -> np.ndarray:
     lay.field("alt", "<f8")
     lay.field("cov", "<f8", 9)
     lay.field("cov_type", "<u1")
+    return lay
+
+
+def navsatfix(t_ns, frame, lat, lon, alt, cov, cov_type, status) -> np.ndarray:
+    lay = _navsatfix_layout(frame)
     n = len(t_ns)
     return lay.encode(
         n,

@@ -279,6 +279,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
     Ackermann topics decoded with numpy, other standard types message by message with the
     reader's ``deserialize`` (which knows a ROS 1 bag's own definitions). Returns the topics
     done; the rest (custom field mappings, types we do not know) go to the generic reader."""
+    from navtool.io.codecs import cdr_fast
     from navtool.io.readers import containers, mcap_fast
 
     if containers.kind(path) is None:
@@ -300,6 +301,46 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
     encoding, got = res
     decode = containers.decode_ros1 if encoding == "ros1" else mcap_fast.decode
     done = set()
+
+    def _bulk(rows, ty: str, topic: str) -> bool:
+        """Odometry and NavSatFix topics decoded at once (``cdr_fast``) when every use of them
+        is one of the standard readers: the columns those would give, for all messages."""
+        fns = {fn for _, fn in plan[topic]}
+        if ty == rm.ODOM and fns <= {rm.read_odom_as_traj, rm.read_odom_as_wheel}:
+            d = cdr_fast.decode_odometry(rows)
+            if d is None:
+                return False
+            n = len(rows)
+            pc = d["pose_cov"].reshape(n, 6, 6)[:, :3, :3]
+            cols = {
+                rm.read_odom_as_traj: {
+                    "pos": d["pos"], "quat": d["quat"], "vel_b": d["lin"], "cov": pc,
+                },
+                rm.read_odom_as_wheel: {"speed": d["lin"][:, 0], "yaw_rate": d["ang"][:, 2]},
+            }  # fmt: skip
+        elif ty == rm.NAVSATFIX and fns == {rm.read_navsatfix}:
+            d = cdr_fast.decode_navsatfix(rows)
+            if d is None:
+                return False
+            n = len(rows)
+            cov = d["cov"].reshape(n, 3, 3).copy()
+            cov[d["cov_type"][:, 0] == 0] = np.nan  # unknown covariance (read_navsatfix)
+            cols = {
+                rm.read_navsatfix: {
+                    "lat": d["lat"][:, 0], "lon": d["lon"][:, 0], "alt": d["alt"][:, 0],
+                    "cov": cov, "status": d["status"][:, 0].astype(float),
+                    "sats": np.full(n, -1.0),
+                },
+            }  # fmt: skip
+        else:
+            return False
+        for stream, fn in plan[topic]:
+            raw = raws[(topic, stream)]
+            raw.t_ns = got[topic][0] if mapping.time == "log" else d["t_ns"]
+            raw.frame_id = raw.frame_id or d["frame"]
+            raw.cols = dict(cols[fn])
+        return True
+
     for topic, (log_t, payloads) in got.items():
         ty = cand[topic]
         r = payloads.rows if ty in mcap_fast.FAST_TYPES and len(plan[topic]) == 1 else None
@@ -317,6 +358,9 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 raw.cols = {"speed": v["speed"], "steering": v["steering"]}
             else:
                 raw.cols = {"field": v["field"]}
+            done.add(topic)
+            continue
+        if encoding == "cdr" and payloads.rows is not None and _bulk(payloads.rows, ty, topic):
             done.add(topic)
             continue
         if encoding == "cdr" and ty not in ts.types:
