@@ -255,11 +255,15 @@ def fuse(
         res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
     for w in res.warnings:
         warn(w)
+    from navtool.report.metrics import sensor_health
+
     meta = {
         "config": cfg.as_dict(),
         "calibration": cal.path if cal else "",
         "smoothed": str(not no_smooth),
         "inputs": [str(i) for i in inputs],
+        # the input streams' health, for `report` (which then need not decode them again)
+        "sensors": sensor_health(rec),
     }
     from navtool.progress import task
 
@@ -378,12 +382,18 @@ def report(
     rp = _triple(reference_point, "--reference-point", "X,Y,Z in metres")
     log = read_fused(fused, reference, ro, alignment, reference_file)
     m = all_metrics(log, alignment, rp)
+    import json
+
     from navtool.io import Mapping, read_recording
     from navtool.report.metrics import calibration_figures, sensor_health
 
-    sensors = Mapping()
-    sensors.skip = ("reference",)  # the sensors' health only: the references are not decoded
-    m["sensors"] = sensor_health(read_recording(fused, sensors))
+    stored = log.meta.get("navtool.fuse", {}).get("sensors")
+    if stored:  # measured by `fuse` on the streams it read
+        m["sensors"] = json.loads(stored)
+    else:  # a file of an older navtool: the copied input decoded again
+        sensors = Mapping()
+        sensors.skip = ("reference",)  # the sensors' health only: references not decoded
+        m["sensors"] = sensor_health(read_recording(fused, sensors))
     cal = calibration_figures(log.meta)
     if cal:
         m["calibration"] = cal

@@ -35,6 +35,16 @@ def _shade(ax, outages):
 
 
 def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
+    """The report's figures as PNGs in ``out_dir``: built here, drawn and encoded on both
+    cores (``_Renderer``: matplotlib's layout and rasterizing are ~90 % of the time)."""
+    r = _Renderer()
+    try:
+        return _report_plots(log, metrics, out_dir, r.save)
+    finally:
+        r.finish()
+
+
+def _report_plots(log, metrics: dict, out_dir: Path, save) -> dict[str, Path]:
     plt = _plt()
     out_dir.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
@@ -90,7 +100,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
     ax.set_title("Trajectories (ENU about the origin); off-scale solutions are clipped")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    paths["trajectory_map"] = _save(fig, out_dir / "trajectory_map.png")
+    paths["trajectory_map"] = save(fig, out_dir / "trajectory_map.png")
     if ref is None:
         return paths
     # 2. horizontal error vs time with ±3σ
@@ -120,10 +130,10 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     ax.set_title("Horizontal position error vs reference")
-    paths["horizontal_error"] = _save(fig, out_dir / "horizontal_error.png")
+    paths["horizontal_error"] = save(fig, out_dir / "horizontal_error.png")
     from navtool.report.plots_errors import calibration_states_figure, error_figures
 
-    paths.update(error_figures(plt, _save, _shade, log, metrics, out_dir))
+    paths.update(error_figures(plt, save, _shade, log, metrics, out_dir))
     # 3. per-outage drift bars
     names = [n for n in log.solutions if metrics.get(n, {}).get("outage", {}).get("list")]
     if names:
@@ -144,7 +154,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         ax.set_title("Drift during GNSS outages")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")
-        paths["outage_drift"] = _save(fig, out_dir / "outage_drift.png")
+        paths["outage_drift"] = save(fig, out_dir / "outage_drift.png")
     # 4. heading and speed error
     if "heading" in metrics.get("fused", {}):
         s = log.solutions["fused"]
@@ -167,7 +177,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         a2.set_ylabel("speed error [m/s]")
         a2.set_xlabel("time from start [s]")
         a1.set_title("Fused heading and speed error")
-        paths["heading_speed_error"] = _save(fig, out_dir / "heading_speed_error.png")
+        paths["heading_speed_error"] = save(fig, out_dir / "heading_speed_error.png")
     # 5. states
     if log.states:
         v = log.states["values"]
@@ -199,8 +209,8 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
         for a in axs:
             a.grid(alpha=0.3)
         axs[0].set_title("Estimated sensor states (smoothed, ±1σ)")
-        paths["states"] = _save(fig, out_dir / "states.png")
-        paths.update(calibration_states_figure(plt, _save, log, out_dir))
+        paths["states"] = save(fig, out_dir / "states.png")
+        paths.update(calibration_states_figure(plt, save, log, out_dir))
     # 6. innovation (NIS) histograms, 7. the calibration the log carries
     import json
 
@@ -234,7 +244,7 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
                 ax.legend(fontsize=8)
                 ax.grid(alpha=0.3, axis="y")
             fig.suptitle("Calibration applied to this log")
-            paths["calibration"] = _save(fig, out_dir / "calibration.png")
+            paths["calibration"] = save(fig, out_dir / "calibration.png")
 
     nis = json.loads(log.meta["navtool.fuse"].get("nis", "{}"))
     if nis:
@@ -253,8 +263,77 @@ def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
             ax.set_xlabel("NIS / dof")
             ax.set_ylabel("epochs")
         fig.suptitle("Innovation consistency (≈ 1 when the noise model is right)")
-        paths["innovations"] = _save(fig, out_dir / "innovations.png")
+        paths["innovations"] = save(fig, out_dir / "innovations.png")
     return paths
+
+
+class _Renderer:
+    """Collects figures (``save``) and draws them at the end (``finish``): on Linux half of
+    them in a forked child, which inherits the figures and writes its PNGs while this
+    process writes the others; a child that fails leaves its figures to this process."""
+
+    def __init__(self):
+        self.jobs: list[tuple] = []
+
+    def save(self, fig, path: Path) -> Path:
+        self.jobs.append((fig, Path(path)))
+        return Path(path)
+
+    def finish(self) -> None:
+        import os
+
+        jobs, self.jobs = self.jobs, []
+        child = 0
+        claim = None
+        if len(jobs) > 2 and (os.cpu_count() or 1) > 1 and hasattr(os, "fork"):
+            import multiprocessing
+
+            # the next figure to draw, claimed under a lock by whichever process is free
+            claim = multiprocessing.get_context("fork").Value("i", 0)
+            try:
+                child = os.fork()
+            except OSError:
+                claim = None
+        mine = []
+
+        def take():
+            if claim is None:
+                return len(mine) if len(mine) < len(jobs) else None
+            with claim.get_lock():
+                i = claim.value
+                claim.value += 1
+            return i if i < len(jobs) else None
+
+        if child == 0 and claim is not None:  # the child: figures until none is left, then out
+            code = 0
+            try:
+                while (i := take()) is not None:
+                    _draw(*jobs[i])
+            except BaseException:  # noqa: BLE001 - reported through the exit code
+                code = 1
+            os._exit(code)
+        while (i := take()) is not None:
+            mine.append(i)
+            _draw(*jobs[i])
+        if child:
+            _, status = os.waitpid(child, 0)
+            for i, (fig, path) in enumerate(jobs):  # a failed child: its figures drawn here
+                if i not in mine and (status != 0 or not path.exists()):
+                    _draw(fig, path)
+        import matplotlib.pyplot as plt
+
+        for fig, _ in jobs:
+            plt.close(fig)
+
+
+def _draw(fig, path: Path) -> None:
+    """Lay out and write one figure, atomically (a temporary file renamed)."""
+    import os
+
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    fig.savefig(tmp, dpi=90, format="png")
+    os.replace(tmp, path)
 
 
 def _save(fig, path: Path) -> Path:

@@ -28,11 +28,17 @@ FAST_TYPES = {
 }
 
 
-def _chunks(f, summary):
+def _chunks(f, summary, channels=None):
+    """Decompressed chunks in file order; with ``channels`` (ids), only those that may hold
+    one of them: a chunk whose message indexes name none is skipped undecompressed (a bag's
+    camera and lidar chunks, a fused file's copied input when only results are read)."""
     import zstandard
 
     dz = zstandard.ZstdDecompressor()
     for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if channels is not None and ci.message_index_offsets:
+            if not any(c in channels for c in ci.message_index_offsets):
+                continue
         yield chunk_data(f, ci, dz)
 
 
@@ -196,7 +202,7 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
         stats = summary.statistics
         counts = stats.channel_message_counts if stats is not None else {}
         acc = {c: _Rows(counts.get(c, 0)) for c in want}
-        for data in _chunks(f, summary):
+        for data in _chunks(f, summary, want):
             buf = np.frombuffer(data, np.uint8)
             cid, lt, _, off, ln = _scan(buf)
             for c in want:
