@@ -130,6 +130,9 @@ class NoiseConfig:
 
 @dataclass(frozen=True)
 class FilterConfig:
+    # 5 halves the fusion time (fewer covariance propagations and odometry updates); measured
+    # on the 1 h simulated calibrated drive 0.047 % / 0.28 m (10 Hz: 0.049 % / 0.27 m), the
+    # real CANedge drive 0.44 % both, the consumer profile 0.307 % (10 Hz: 0.299 %)
     epoch_hz: float = 10.0
     gate_chi2_prob: float = 0.9995
     magnetic_declination_deg: float | str = "auto"  # "auto": World Magnetic Model
