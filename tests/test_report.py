@@ -457,3 +457,36 @@ def test_gnss_reference_with_latency_is_not_flattering(cli, tmp_path):
     assert reported >= true_rms, (reported, true_rms)  # measured: 0.43 m vs 0.11 m
     # and no worse than the fixes' own 0.3 m σ per axis on top of it
     assert reported < 1.3 * np.hypot(true_rms, 0.3 * np.sqrt(2))
+
+
+def test_figures_drawn_on_both_cores_or_here(tmp_path):
+    """Every collected figure is written, by a forked child or by this process (which draws
+    all of them when other threads run: no fork beside them)."""
+    import threading
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from navtool.report.plots import _Renderer
+
+    for case, busy in (("fork", False), ("threads", True)):
+        stop = threading.Event()
+        th = threading.Thread(target=stop.wait) if busy else None
+        if th:
+            th.start()
+        try:
+            r = _Renderer()
+            paths = []
+            for k in range(5):
+                fig, ax = plt.subplots()
+                ax.plot([0, 1], [k, -k])
+                paths.append(r.save(fig, tmp_path / f"{case}{k}.png"))
+            r.finish()
+        finally:
+            stop.set()
+            if th:
+                th.join()
+        assert all(p.exists() and p.stat().st_size > 1000 for p in paths), case
+        assert not list(tmp_path.glob(".*.tmp"))  # written atomically, nothing left over

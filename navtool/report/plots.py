@@ -268,9 +268,10 @@ def _report_plots(log, metrics: dict, out_dir: Path, save) -> dict[str, Path]:
 
 
 class _Renderer:
-    """Collects figures (``save``) and draws them at the end (``finish``): on Linux half of
-    them in a forked child, which inherits the figures and writes its PNGs while this
-    process writes the others; a child that fails leaves its figures to this process."""
+    """Collects figures (``save``) and draws them at the end (``finish``): on Linux, in a
+    single-threaded process, a forked child (which inherits the figures) and this process
+    each take the next undrawn figure until none is left; a child that fails leaves its
+    figures to this process. Otherwise all are drawn here."""
 
     def __init__(self):
         self.jobs: list[tuple] = []
@@ -285,7 +286,16 @@ class _Renderer:
         jobs, self.jobs = self.jobs, []
         child = 0
         claim = None
-        if len(jobs) > 2 and (os.cpu_count() or 1) > 1 and hasattr(os, "fork"):
+        # fork only a single-threaded process: a child forked beside other threads (a rich
+        # progress refresher, a batch worker's pool) could inherit a lock one of them held
+        import threading
+
+        if (
+            len(jobs) > 2
+            and (os.cpu_count() or 1) > 1
+            and hasattr(os, "fork")
+            and threading.active_count() == 1
+        ):
             import multiprocessing
 
             # the next figure to draw, claimed under a lock by whichever process is free
