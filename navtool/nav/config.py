@@ -127,6 +127,11 @@ class NoiseConfig:
     gnss_vel_sigma_floor_mps: float = 0.05
     zupt_sigma_mps: float = 0.01
 
+    def gyro_scale_prior(self, calibrated: bool) -> float:
+        """σ of the gyro's yaw-rate scale error at the start: ``gyro_scale_sigma``, at most
+        0.3 % when a gyro calibration (its scale matrix) is applied."""
+        return min(self.gyro_scale_sigma, 0.003) if calibrated else self.gyro_scale_sigma
+
 
 @dataclass(frozen=True)
 class FilterConfig:

@@ -138,7 +138,7 @@ def scale_warnings(cfg: FuseConfig, x_end, warnings: list[str], scaled: bool = F
     """The gyro's yaw-rate scale error (error state ``SG``) far beyond its prior: an
     uncalibrated gyro, or a turn model the vehicle does not follow (skid steer: the
     no-sideslip constraint fails in turns) whose error the scale has absorbed."""
-    sd0 = min(cfg.noise.gyro_scale_sigma, 0.003) if scaled else cfg.noise.gyro_scale_sigma
+    sd0 = cfg.noise.gyro_scale_prior(scaled)
     s = float(x_end[39])
     if abs(s) > 3.0 * sd0:
         warnings.append(

@@ -207,8 +207,7 @@ def initialize(
     sd[LI] = n.imu_lever_sigma_m
     sd[LA] = n.gnss_lever_sigma_m
     sd[TAU] = n.gnss_time_offset_sigma_s if inp.has_gnss else 1e-3
-    scaled = bool(calib_state and calib_state.get("gyro_scaled"))
-    sd[ekf.SG] = min(n.gyro_scale_sigma, 0.003) if scaled else n.gyro_scale_sigma
+    sd[ekf.SG] = n.gyro_scale_prior(bool(calib_state and calib_state.get("gyro_scaled")))
     if not inp.has_gnss:
         # held: without a heading reference the scale would be read from the centripetal
         # acceleration against the gyro, i.e. from the odometry models' errors in turns (a
