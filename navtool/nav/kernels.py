@@ -40,6 +40,35 @@ MAG_HOLDOFF_S = 60.0
 
 
 @njit(cache=True)
+def _mm(a, b):
+    """a @ b by loops: for the 3×3 and n×3 products of the filter, numba's BLAS call costs
+    more than the arithmetic (170 ns against 70 ns for 3×3)."""
+    n, k = a.shape
+    m = b.shape[1]
+    o = np.empty((n, m))
+    for i in range(n):
+        for c in range(m):
+            acc = 0.0
+            for q in range(k):
+                acc += a[i, q] * b[q, c]
+            o[i, c] = acc
+    return o
+
+
+@njit(cache=True)
+def _mv(a, v):
+    """a @ v by loops (see ``_mm``)."""
+    n, k = a.shape
+    o = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for q in range(k):
+            acc += a[i, q] * v[q]
+        o[i] = acc
+    return o
+
+
+@njit(cache=True)
 def skew(v):
     s = np.zeros((3, 3))
     s[0, 1], s[0, 2] = -v[2], v[1]
@@ -102,13 +131,13 @@ def wrap(a):
 def inject(x, dx):
     x[0:3] += dx[0:3]
     x[3:6] += dx[3:6]
-    R = exp3(dx[6:9]) @ x[6:15].reshape(3, 3)
+    R = _mm(exp3(dx[6:9]), x[6:15].reshape(3, 3))
     x[6:15] = R.ravel()
     x[15:18] += dx[9:12]
     x[18:21] += dx[12:15]
     x[21] += dx[15]
     x[22] += dx[16]
-    Rvb = exp3(dx[17:20]) @ x[23:32].reshape(3, 3)
+    Rvb = _mm(exp3(dx[17:20]), x[23:32].reshape(3, 3))
     x[23:32] = Rvb.ravel()
     x[32:38] += dx[20:26]
     x[38] += dx[26]
@@ -121,9 +150,9 @@ def inject(x, dx):
 def boxminus(a, b):
     d = np.zeros(NX if a.shape[0] > NS0 else NX0)
     d[0:6] = a[0:6] - b[0:6]
-    d[6:9] = log3(a[6:15].reshape(3, 3) @ b[6:15].reshape(3, 3).T)
+    d[6:9] = log3(_mm(a[6:15].reshape(3, 3), b[6:15].reshape(3, 3).T))
     d[9:17] = a[15:23] - b[15:23]
-    d[17:20] = log3(a[23:32].reshape(3, 3) @ b[23:32].reshape(3, 3).T)
+    d[17:20] = log3(_mm(a[23:32].reshape(3, 3), b[23:32].reshape(3, 3).T))
     d[20:26] = a[32:38] - b[32:38]
     d[26] = a[38] - b[38]
     d[SG] = a[39] - b[39]
@@ -166,19 +195,19 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, 
     bg, dsg = gyro_error(x, Wm[j])
     dba = ba - lin_a[j]
     dbg = bg - lin_g[j]
-    dR = dR0[j] @ exp3(JR[j] @ dbg)
-    dv = dv0[j] + Jva[j] @ dba + Jvg[j] @ dbg
-    dp = dp0[j] + Jpa[j] @ dba + Jpg[j] @ dbg
+    dR = _mm(dR0[j], exp3(_mv(JR[j], dbg)))
+    dv = dv0[j] + _mv(Jva[j], dba) + _mv(Jvg[j], dbg)
+    dp = dp0[j] + _mv(Jpa[j], dba) + _mv(Jpg[j], dbg)
     Ri = x[6:15].reshape(3, 3).copy()
     p = x[0:3].copy()
     v = x[3:6].copy()
     Tj = T[j]
     acc = gravity(p, gp) - 2.0 * cross(Om, v)
-    Rdv = Ri @ dv
-    Rdp = Ri @ dp
+    Rdv = _mv(Ri, dv)
+    Rdp = _mv(Ri, dp)
     x[0:3] = p + v * Tj + Rdp + 0.5 * acc * Tj * Tj
     x[3:6] = v + Rdv + acc * Tj
-    Rj = exp3(-Om * Tj) @ Ri @ dR
+    Rj = _mm(_mm(exp3(-Om * Tj), Ri), dR)
     x[6:15] = Rj.ravel()
     F = np.zeros((15, 16))
     for i in range(15):
@@ -186,12 +215,12 @@ def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, 
     for i in range(3):
         F[i, 3 + i] = Tj
     F[0:3, 6:9] = -skew(Rdp)
-    F[0:3, 9:12] = Ri @ Jpa[j]
-    F[0:3, 12:15] = Ri @ Jpg[j]
+    F[0:3, 9:12] = _mm(Ri, Jpa[j])
+    F[0:3, 12:15] = _mm(Ri, Jpg[j])
     F[3:6, 6:9] = -skew(Rdv)
-    F[3:6, 9:12] = Ri @ Jva[j]
-    F[3:6, 12:15] = Ri @ Jvg[j]
-    F[6:9, 12:15] = Rj @ JR[j]
+    F[3:6, 9:12] = _mm(Ri, Jva[j])
+    F[3:6, 12:15] = _mm(Ri, Jvg[j])
+    F[6:9, 12:15] = _mm(Rj, JR[j])
     F[3:6, 3:6] -= 2.0 * skew(Om) * Tj
     for i in range(9):
         F[i, 15] = F[i, 12] * dsg[0] + F[i, 13] * dsg[1] + F[i, 14] * dsg[2]
@@ -240,8 +269,8 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
     difference filtering", JGCD 2007; the IRLS weight of Huber's M-estimator). Refused
     beyond ``gate[m + 6]`` (χ²'s 1 − 10⁻⁶ point: a gross outlier, multipath).
     Written as loops over H's non-zero columns (an update touches 3–12 of the ~28 states)
-    and over P's lower triangle: no temporaries of P's size, a third of the dense
-    products' operations."""
+    and P's rows: no temporaries of P's size, a third of the dense products' operations.
+    P stays symmetric to rounding; ``forward`` symmetrizes it once per epoch."""
     n = P.shape[0]
     m = r.shape[0]
     nz = np.empty(n, np.int64)
@@ -252,24 +281,28 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
                 nz[nnz] = c
                 nnz += 1
                 break
-    PHt = np.zeros((n, m))
+    # U = H P (m × n), from P's rows (P is symmetric): contiguous, so the loops vectorize
+    U = np.zeros((m, n))
     for i in range(m):
         for q in range(nnz):
             c = nz[q]
             h = H[i, c]
             for a in range(n):
-                PHt[a, i] += P[a, c] * h
+                U[i, a] += h * P[c, a]
     HPHt = np.empty((m, m))
     for a in range(m):
         for b in range(m):
             acc = 0.0
             for q in range(nnz):
                 c = nz[q]
-                acc += H[a, c] * PHt[c, b]
+                acc += H[a, c] * U[b, c]
             HPHt[a, b] = acc
     S = HPHt + R
     Si = _inv_small(S)
-    nis = r @ Si @ r
+    nis = 0.0
+    for a in range(m):
+        for b in range(m):
+            nis += r[a] * Si[a, b] * r[b]
     lim = gate[m + 6] if huber > 0.0 else gate[m]
     ok = force or nis <= lim or streak[kind] >= 10
     nis_out[j, kind, 0] = nis / m
@@ -284,17 +317,20 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
     if huber > 0.0 and d > huber and not force:
         counts[kind, 2] += 1  # down-weighted
         Si = _inv_small(HPHt + R * (d / huber))
-    K = PHt @ Si
-    inject(x, K @ r)
-    # P − K (PHᵀ)ᵀ, symmetrized: the lower triangle computed, mirrored
+    Kt = _mm(Si, U)  # the gain, transposed (m × n): S⁻¹ H P
+    dx = np.zeros(n)
+    for i in range(m):
+        ri = r[i]
+        for a in range(n):
+            dx[a] += Kt[i, a] * ri
+    inject(x, dx)
+    # P − Kᵀᵀ U over the whole square (contiguous rows; the caller symmetrizes once per
+    # epoch, ``symmetrize``, instead of every update reading P's columns)
     for a in range(n):
-        for b in range(a + 1):
-            acc = 0.0
-            for i in range(m):
-                acc += K[a, i] * PHt[b, i]
-            v = 0.5 * (P[a, b] + P[b, a]) - acc
-            P[a, b] = v
-            P[b, a] = v
+        for i in range(m):
+            k = Kt[i, a]
+            for b in range(n):
+                P[a, b] -= k * U[i, b]
     return P, True
 
 
@@ -320,30 +356,35 @@ def f_block(F):
 
 @njit(cache=True)
 def a_times(A, P):
-    """(F - I) P, rows 0:9, for A from ``f_block``."""
-    B = np.ascontiguousarray(A[:, 0:12]) @ np.ascontiguousarray(P[3:15, :])
-    a = A[:, 12]
+    """(F - I) P, rows 0:9, for A from ``f_block``: loops over P's rows 3:15 and ``SG``
+    (contiguous, so they vectorize; no copies of P's slices for a BLAS call)."""
+    n = P.shape[1]
+    B = np.zeros((9, n))
     for i in range(9):
-        ai = a[i]
-        for c in range(P.shape[1]):
-            B[i, c] += ai * P[SG, c]
+        for q in range(13):
+            a = A[i, q]
+            if a != 0.0:
+                row = 3 + q if q < 12 else SG
+                for c in range(n):
+                    B[i, c] += a * P[row, c]
     return B
 
 
 @njit(cache=True)
 def propagate_cov(P, A):
     """F P Fᵀ for F = I + A (A from ``f_block``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer
-    operations than the dense product."""
+    operations than the dense product. Returns (F P Fᵀ, B = AP's rows 0:9: F P = P + B
+    there, which the smoother needs too)."""
     B = a_times(A, P)
     Pn = P.copy()
     Pn[0:9, :] += B
     Pn[:, 0:9] += B.T
-    Pn[0:9, 0:9] += np.ascontiguousarray(B[:, 3:15]) @ np.ascontiguousarray(A[:, 0:12]).T
+    Pn[0:9, 0:9] += _mm(B[:, 3:15], A[:, 0:12].T)
     a = A[:, 12]
     for i in range(9):
         for c in range(9):
             Pn[i, c] += B[i, SG] * a[c]
-    return Pn
+    return Pn, B
 
 
 @njit(cache=True)
@@ -448,7 +489,7 @@ def forward(
         )
         Tj = T[j - 1]
         A = f_block(F)
-        P = propagate_cov(P, A)
+        P, _ = propagate_cov(P, A)
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(P, phi)
@@ -469,7 +510,7 @@ def forward(
         R = x[6:15].reshape(3, 3).copy()
         w_m = 0.5 * (gyro[b] + gyro[max(b - 1, 0)])
         bg, dsg = gyro_error(x, w_m)  # ∂ω/∂s_g = -dsg, as ∂ω/∂b_g = -I
-        om_b = w_m - bg - R.T @ Om
+        om_b = w_m - bg - _mv(R.T, Om)
         omega[j] = om_b
         if static[j - 1]:  # standstill: rear axle at rest, no rotation
             H = np.zeros((6, nx))
@@ -479,7 +520,7 @@ def forward(
             for i in range(3):
                 H[i, 3 + i] = 1.0
                 H[3 + i, 12 + i] = -1.0
-            w = gyro_mean[j - 1] - x[18:21] - R.T @ Om
+            w = gyro_mean[j - 1] - x[18:21] - _mv(R.T, Om)
             r = np.zeros(6)
             r[0:3] = -x[3:6]
             r[3:6] = -w
@@ -494,9 +535,9 @@ def forward(
             R = x[6:15].reshape(3, 3).copy()
             Rvb = x[23:32].reshape(3, 3).copy()
             L_ant = x[35:38] - x[32:35]  # IMU → antenna, vehicle frame
-            Lb = Rvb.T @ L_ant
-            RL = R @ Lb
-            v_ant = x[3:6] + R @ cross(om_b, Lb)
+            Lb = _mv(Rvb.T, L_ant)
+            RL = _mv(R, Lb)
+            v_ant = x[3:6] + _mv(R, cross(om_b, Lb))
             dt_g = gdt[j] + x[38]
             h = x[0:3] + RL + v_ant * dt_g
             H = np.zeros((3, nx))
@@ -508,8 +549,8 @@ def forward(
                 H[i, 3 + i] = dt_g
                 H[i, TAU] = v_ant[i]
             H[:, 6:9] = -skew(RL)
-            RRvb = R @ Rvb.T
-            H[:, 17:20] = RRvb @ skew(L_ant)
+            RRvb = _mm(R, Rvb.T)
+            H[:, 17:20] = _mm(RRvb, skew(L_ant))
             H[:, 20:23] = -RRvb
             H[:, 23:26] = RRvb
             P, ok = update(
@@ -536,17 +577,17 @@ def forward(
             R = x[6:15].reshape(3, 3).copy()
             Rvb = x[23:32].reshape(3, 3).copy()
             L_ant = x[35:38] - x[32:35]
-            Lb = Rvb.T @ L_ant
-            wL = R @ cross(om_b, Lb)
+            Lb = _mv(Rvb.T, L_ant)
+            wL = _mv(R, cross(om_b, Lb))
             H = np.zeros((3, nx))
             for i in range(3):
                 H[i, 3 + i] = 1.0
             H[:, 6:9] = -skew(wL)
-            H[:, 12:15] = R @ skew(Lb)
+            H[:, 12:15] = _mm(R, skew(Lb))
             for i in range(3):
                 H[i, SG] = H[i, 12] * dsg[0] + H[i, 13] * dsg[1] + H[i, 14] * dsg[2]
-            RwRvb = R @ skew(om_b) @ Rvb.T
-            H[:, 17:20] = RwRvb @ skew(L_ant)
+            RwRvb = _mm(_mm(R, skew(om_b)), Rvb.T)
+            H[:, 17:20] = _mm(RwRvb, skew(L_ant))
             H[:, 20:23] = -RwRvb
             H[:, 23:26] = RwRvb
             r = gv[j] - (x[3:6] + wL)
@@ -561,19 +602,19 @@ def forward(
                 R = x[6:15].reshape(3, 3).copy()
                 Rvb = x[23:32].reshape(3, 3).copy()
                 k = x[21]
-                lb = Rvb.T @ (-x[32:35])  # IMU → rear axle, body frame
+                lb = _mv(Rvb.T, -x[32:35])  # IMU → rear axle, body frame
                 Rbn = R.T
-                v_rear = x[3:6] + R @ cross(om_b, lb)
-                vv = Rvb @ (Rbn @ v_rear)
+                v_rear = x[3:6] + _mv(R, cross(om_b, lb))
+                vv = _mv(Rvb, _mv(Rbn, v_rear))
                 H3 = np.zeros((3, nx))
-                A = Rvb @ Rbn
+                A = _mm(Rvb, Rbn)
                 H3[:, 3:6] = A
-                H3[:, 6:9] = A @ skew(v_rear)
-                H3[:, 12:15] = Rvb @ skew(lb)
+                H3[:, 6:9] = _mm(A, skew(v_rear))
+                H3[:, 12:15] = _mm(Rvb, skew(lb))
                 # (no s_g column: s_g ω × l is ~1 mm/s on a car, and on a skid-steer robot it
                 # would let the scale absorb the no-sideslip model's error in turns)
                 H3[:, 17:20] = -skew(vv)
-                H3[:, 20:23] = -Rvb @ skew(om_b) @ Rvb.T
+                H3[:, 20:23] = -_mm(_mm(Rvb, skew(om_b)), Rvb.T)
                 if part == 0:
                     H = np.ascontiguousarray(H3[0:1, :]) * k
                     H[0, 15] = vv[0]
@@ -594,10 +635,10 @@ def forward(
             if steer_ok or (use_yaw and not math.isnan(yaw_rate[j])):
                 Rvb = x[23:32].reshape(3, 3).copy()
                 k = x[21]
-                w_v = Rvb @ om_b
+                w_v = _mv(Rvb, om_b)
                 H = np.zeros((1, nx))
                 H[0, 12:15] = -Rvb[2]
-                H[0, SG] = -(Rvb[2] @ dsg)
+                H[0, SG] = -(Rvb[2, 0] * dsg[0] + Rvb[2, 1] * dsg[1] + Rvb[2, 2] * dsg[2])
                 H[0, 17:20] = -skew(w_v)[2]
                 if steer_ok:
                     d = steer[j] - x[22]
@@ -620,7 +661,7 @@ def forward(
             R = x[6:15].reshape(3, 3).copy()
             mb = mag[j]
             norm = math.sqrt(mb[0] ** 2 + mb[1] ** 2 + mb[2] ** 2)
-            mn = R @ mb
+            mn = _mv(R, mb)
             incl = math.atan2(-mn[2], math.hypot(mn[0], mn[1]))
             if mag_norm > 0 and abs(norm / mag_norm - 1.0) > 0.1:
                 counts[MAG, 2] += 1
@@ -670,13 +711,14 @@ def forward(
         elif orient == 2 and not math.isnan(imu_R[j, 0]):
             # R_meas = exp(δθ) R̂ (left perturbation, as ``inject``): r = log(R_meas R̂ᵀ)
             R = x[6:15].reshape(3, 3).copy()
-            r = log3(imu_R[j].reshape(3, 3) @ R.T)
+            r = log3(_mm(imu_R[j].reshape(3, 3), R.T))
             H = np.zeros((3, nx))
             Rm = np.zeros((3, 3))
             for i in range(3):
                 H[i, 6 + i] = 1.0
                 Rm[i, i] = sig[6]
             P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0)
+        symmetrize(P)
         x_post[j] = x
         pack_tril(P, kc, P_post[j])
     return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
@@ -697,16 +739,51 @@ def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp,
 
 @njit(cache=True)
 def _tri_inv(L, out):
-    """Inverse of a lower-triangular matrix by forward substitution (n³/6 operations)."""
+    """Inverse of a lower-triangular matrix by forward substitution (n³/6 operations), row
+    by row: row r of L⁻¹ is (e_r − Σ_k<r L[r, k] (row k of L⁻¹)) / L[r, r], contiguous
+    row updates that vectorize (5× faster than walking the columns)."""
     n = L.shape[0]
     out[:, :] = 0.0
+    for r in range(n):
+        row = out[r]
+        for k in range(r):
+            lk = L[r, k]
+            src = out[k]
+            for c in range(k + 1):
+                row[c] -= lk * src[c]
+        d = 1.0 / L[r, r]
+        for c in range(r):
+            row[c] *= d
+        row[r] = d
+
+
+@njit(cache=True)
+def symmetrize(P):
+    """P ← (P + Pᵀ)/2 in place: the rounding asymmetry of an epoch's updates removed."""
+    n = P.shape[0]
+    for a in range(n):
+        for b in range(a):
+            v = 0.5 * (P[a, b] + P[b, a])
+            P[a, b] = v
+            P[b, a] = v
+
+
+@njit(cache=True)
+def _cho_solve_vec(L, b):
+    """(L Lᵀ)⁻¹ b for a lower-triangular L: forward then back substitution."""
+    n = L.shape[0]
+    z = np.empty(n)
     for i in range(n):
-        out[i, i] = 1.0 / L[i, i]
-        for r in range(i + 1, n):
-            s = 0.0
-            for k in range(i, r):
-                s -= L[r, k] * out[k, i]
-            out[r, i] = s / L[r, r]
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * z[k]
+        z[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = z[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * z[k]
+        z[i] = s / L[i, i]
+    return z
 
 
 @njit(cache=True)
@@ -763,9 +840,9 @@ def rts(
         A = f_block(
             propagate(xp, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om)
         )
-        S = propagate_cov(Pp, A)
+        S, B = propagate_cov(Pp, A)
         FP = Pp.copy()
-        FP[0:9, :] += a_times(A, Pp)
+        FP[0:9, :] += B
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(S, phi)
@@ -774,16 +851,21 @@ def rts(
         add_q(S, q1, q2, q3, Tj)
         for i in range(9):
             S[i, i] += Qadd[j + 1, i]
-        _tri_inv(np.linalg.cholesky(S), Li)
-        Ct = Li.T @ (Li @ FP)
-        C = np.ascontiguousarray(Ct.T)
+        L = np.linalg.cholesky(S)
         d = boxminus(xs[j + 1], xp)
         x = x_post[j].copy()
-        inject(x, C @ d)
-        xs[j] = x
         if with_cov:
+            _tri_inv(L, Li)
+            Ct = Li.T @ (Li @ FP)
+            C = np.ascontiguousarray(Ct.T)
+            inject(x, C @ d)
             Pn = Pp + C @ (Pn - S) @ Ct
             pack_tril(Pn, nx, Ps[j])
+        else:
+            # the states only: C d = (F P⁺)ᵀ S⁻¹ d by two triangular solves of a vector,
+            # O(n²) instead of the gain's O(n³) (pass 1 smooths ~3× faster)
+            inject(x, _mv(FP.T, _cho_solve_vec(L, d)))
+        xs[j] = x
     return xs, Ps if with_cov else None
 
 
