@@ -117,7 +117,9 @@ def info(
 @app.command()
 def ingest(
     inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
-    output: Path = typer.Option(..., "-o", "--output", help="canonical MCAP to write"),
+    output: Path = typer.Option(
+        ..., "-o", "--output", help="canonical MCAP to write (a ROS 1 bag if it ends in .bag)"
+    ),
     mapping: str = MappingOpt,
     topic: list[str] = TopicOpt,
     msg_dir: list[str] = MsgDirOpt,
@@ -134,7 +136,12 @@ def ingest(
 
     req = tuple(s.strip() for s in require.split(",") if s.strip())
     rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, req, dbc=dbc)
-    write_recording(rec, output)
+    if output.suffix == ".bag":
+        from navtool.io.writers.bag1 import write_ros1_bag
+
+        write_ros1_bag(rec, output)
+    else:
+        write_recording(rec, output)
     for r in cleanup_reports(rec):
         echo(r.summary())
     echo(f"wrote {output}")

@@ -144,6 +144,7 @@ if numba is not None:
 KERNEL_MODULES = (
     "navtool/nav/kernels.py",
     "navtool/io/readers/mcap_fast.py",
+    "navtool/io/readers/bag1_fast.py",
     "navtool/io/writers/mcap_bulk.py",
 )
 
@@ -190,6 +191,8 @@ def build(out: Path = ARCHIVE) -> None:
             [*nav, "fuse", "sample_logs/drive.mcap", "-o", f"{d}/fused.mcap"],
             [*nav, "report", f"{d}/fused.mcap", "-o", f"{d}/report"],
             [*nav, "ingest", "sample_logs/drive.mcap", "-o", f"{d}/canon.mcap"],
+            [*nav, "ingest", "sample_logs/drive.mcap", "-o", f"{d}/drive.bag"],
+            [*nav, "ingest", f"{d}/drive.bag", "-o", f"{d}/canon1.mcap"],
             [*nav, "fuse", "sample_logs/drive.mcap", "--no-smooth", "-o", f"{d}/f2.mcap"],
             [*nav, "calibrate", "accel", "sample_logs/tumble.mcap", "-o", f"{d}/calib.json"],
             [*nav, "fuse", "sample_logs/drive.mcap", "--calib", f"{d}/calib.json"]

@@ -42,6 +42,10 @@ def _arrays(rec):
         "steer": rec.wheel.steering_rad,
         "lat": rec.gnss.lat_deg,
         "gnss_t": rec.gnss.t_ns,
+        "gnss_cov": rec.gnss.pos_cov_m2,
+        "gnss_status": rec.gnss.status,
+        "gnss_sats": rec.gnss.num_sats,
+        "gnss_topic": np.array([rec.gnss.topic]),
         "truth": rec.references["/ground_truth/odom"].pos_n_m,
     }
 
@@ -179,3 +183,45 @@ def test_bulk_writer_streams_batches_into_a_valid_mcap(tmp_path):
     seq_a = [g[2] for g in got if g[0] == "/a"]
     assert seq_a == list(range(10_001))
     assert len(s.chunk_indexes) > 3  # ~1 MiB chunks, per batch
+
+
+def test_ingest_to_a_ros1_bag_reads_back_with_rosbags(logs, cli, tmp_path):
+    """``ingest -o x.bag`` writes a ROS 1 bag (not an MCAP named .bag): rosbags' own reader
+    gives every message, and navtool's chunk scan reads the same payloads."""
+    from rosbags.highlevel import AnyReader
+
+    from navtool.io.readers import bag1_fast
+
+    out = tmp_path / "canon.bag"
+    r = cli("ingest", logs["navtool"], "-o", out)
+    assert r.code == 0, r.err
+    assert out.read_bytes()[:13] == bag1_fast.MAGIC
+    with AnyReader([out]) as reader:
+        want = {c.topic: c.msgtype for c in reader.connections}
+        ref = {}
+        for conn, t, data in reader.messages():
+            ref.setdefault(conn.topic, []).append((t, bytes(data)))
+    got = bag1_fast.read_fast(out, want)
+    assert set(got) == set(ref) and {"/imu", "/gnss/gpsfix"} <= set(got)
+    for topic, msgs in ref.items():
+        t, pl = got[topic]
+        assert t.tolist() == [m[0] for m in msgs], topic
+        assert [bytes(b) for b in pl.items()] == [m[1] for m in msgs], topic
+
+
+@pytest.mark.parametrize("cut", ["half", "unindexed"])
+def test_truncated_ros1_bag_is_one_clear_line(logs, cli, tmp_path, cut):
+    """A ROS 1 bag cut in the middle of a chunk, or one whose index was never written (a
+    recorder that was killed: index_pos 0): exit 2 naming the file, no traceback."""
+    data = bytearray(logs["ros1"].read_bytes())
+    if cut == "half":
+        data = data[: len(data) // 2]
+    else:
+        at = data.index(b"index_pos=", 13) + len(b"index_pos=")
+        data[at : at + 8] = bytes(8)
+    bad = tmp_path / "cut.bag"
+    bad.write_bytes(bytes(data))
+    r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
+    assert r.code == 2, r.err
+    assert "cut.bag" in r.err and "Traceback" not in r.err
+    assert not (tmp_path / "f.mcap").exists()

@@ -16,12 +16,17 @@ import numpy as np
 class _Layout:
     """Accumulates a fixed message layout: the byte offset of every field."""
 
-    def __init__(self):
+    def __init__(self, align: bool = True):
         self.parts: list[tuple[str, int, object]] = []  # (kind, offset, payload)
         self.pos = 0
+        # False: ROS 1 serialization (no alignment, no encapsulation header)
+        self.aligned = align
+        self.scalars: set[str] = set()  # fields of one value: decoded as (n,), not (n, 1)
 
     def align(self, n: int) -> None:
-        self.pos = (self.pos + n - 1) // n * n
+        if self.aligned:
+            n = min(n, 8)
+            self.pos = (self.pos + n - 1) // n * n
 
     def field(self, name: str, dtype: str, count: int = 1) -> int:
         size = np.dtype(dtype).itemsize
@@ -30,6 +35,15 @@ class _Layout:
         self.parts.append((name, off, (dtype, count)))
         self.pos += size * count
         return off
+
+    def raw(self, data: np.ndarray) -> None:
+        """Constant bytes at the current position (no alignment)."""
+        self.parts.append(("<const>", self.pos, data))
+        self.pos += len(data)
+
+    def empty(self, name: str, dtype: str) -> None:
+        """An empty sequence's field: a (n, 0) column."""
+        self.parts.append((name, self.pos, (dtype, 0)))
 
     def string(self, text: str) -> None:
         self.align(4)
@@ -62,15 +76,16 @@ class _Layout:
         return buf
 
     def decode(self, rows: np.ndarray) -> dict[str, np.ndarray] | None:
-        """The inverse of ``encode`` on (n, 4 + size) rows; None when the rows do not have
-        this layout (length, CDR header, constant parts)."""
+        """The inverse of ``encode`` on (n, 4 + size) rows (ROS 1: (n, size)); None when the
+        rows do not have this layout (length, CDR header, constant parts)."""
+        head = 4 if self.aligned else 0
         if (
             rows.ndim != 2
-            or rows.shape[1] != 4 + self.pos
-            or not np.all(rows[:, :4] == [0, 1, 0, 0])
+            or rows.shape[1] != head + self.pos
+            or (head and not np.all(rows[:, :4] == [0, 1, 0, 0]))
         ):
             return None
-        body = rows[:, 4:]
+        body = rows[:, head:]
         out = {}
         for name, off, p in self.parts:
             if name == "<const>":
@@ -79,9 +94,11 @@ class _Layout:
                 continue
             dtype, count = p
             size = np.dtype(dtype).itemsize * count
-            out[name] = (
-                np.ascontiguousarray(body[:, off : off + size]).view(dtype).reshape(-1, count)
-            )
+            if count == 0:  # an empty sequence
+                out[name] = np.zeros((len(rows), 0), dtype)
+                continue
+            col = np.ascontiguousarray(body[:, off : off + size]).view(dtype).reshape(-1, count)
+            out[name] = col[:, 0] if name in self.scalars else col
         return out
 
 

@@ -437,6 +437,37 @@ def read_gpsfix(m) -> dict:
     }
 
 
+def gpsfix_columns(c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``read_gpsfix`` for a whole topic at once: from the columns of ``layout.decode_rows``."""
+    n = len(c["latitude"])
+    cov = c["position_covariance"].reshape(n, 3, 3).astype(float)
+    cov[c["position_covariance_type"] == 0] = np.nan
+    st = c["status.status"].astype(int)
+    speed, track, climb = c["speed"], c["track"], c["climb"]
+    ok = (c["err_speed"] > 0) & np.isfinite(speed) & np.isfinite(track)
+    tr = np.radians(track)
+    vel = np.full((n, 3), np.nan)
+    vel[ok] = np.c_[speed * np.sin(tr), speed * np.cos(tr), np.where(np.isfinite(climb), climb, 0)][
+        ok
+    ]
+    s_h = c["err_speed"] / 2.0
+    s_v = np.where(c["err_climb"] > 0, c["err_climb"] / 2.0, 2 * s_h)
+    vcov = np.full((n, 3, 3), np.nan)
+    vcov[ok] = 0.0
+    vcov[ok, 0, 0] = vcov[ok, 1, 1] = (s_h * s_h)[ok]
+    vcov[ok, 2, 2] = (s_v * s_v)[ok]
+    return {
+        "lat": c["latitude"],
+        "lon": c["longitude"],
+        "alt": c["altitude"],
+        "cov": cov,
+        "status": np.where(st < -1, -1, np.minimum(st, 2)).astype(float),
+        "sats": c["status.satellites_used"].astype(float),
+        "vel": vel,
+        "vcov": vcov,
+    }
+
+
 def read_odom_as_wheel(m) -> dict:
     return {"speed": m.twist.twist.linear.x, "yaw_rate": m.twist.twist.angular.z}
 

@@ -4,6 +4,7 @@ custom message types, the fields to read. rosbags/mcap errors become ``InputErro
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -129,8 +130,10 @@ def read_bag(
     ts = typestore(msg_dirs)
     log = RawLog(sources=[str(path)])
     try:
-        reader = AnyReader([path], default_typestore=ts)
-        reader.open()
+        reader = _LazyRos1.open_or_none(path, ts)
+        if reader is None:
+            reader = AnyReader([path], default_typestore=ts)
+            reader.open()
     except Exception as exc:  # rosbags raises many reader-specific errors
         reader = _PlainMcap.open_or_none(path, ts)  # an MCAP not written by ROS (profile "")
         if reader is None:
@@ -216,6 +219,54 @@ def read_bag(
     return log
 
 
+class _LazyRos1:
+    """A ROS 1 bag's connections from its index records (``bag1_fast.connections``), and
+    rosbags' ``AnyReader`` opened only if a topic needs the generic reader: opening it reads
+    every index entry of the bag (~1 s per hour of log) before the first message."""
+
+    def __init__(self, path: Path, ts, conns: dict):
+        from types import SimpleNamespace
+
+        self.path, self.ts = path, ts
+        self.connections = [
+            SimpleNamespace(id=cid, topic=topic, msgtype=ty)
+            for cid, (topic, ty, _) in sorted(conns.items())
+        ]
+        self._reader = None
+
+    @classmethod
+    def open_or_none(cls, path: Path, ts):
+        from navtool.io.readers import bag1_fast, containers
+
+        if containers.kind(path) != "ros1":
+            return None
+        try:
+            conns = bag1_fast.connections(Path(path))
+        except (OSError, ValueError, KeyError, StopIteration, struct.error):
+            return None  # AnyReader reads it, or says what is wrong with it
+        return cls(path, ts, conns)
+
+    def _open(self):
+        from rosbags.highlevel import AnyReader
+
+        if self._reader is None:
+            self._reader = AnyReader([self.path], default_typestore=self.ts)
+            self._reader.open()
+        return self._reader
+
+    def deserialize(self, data, msgtype):
+        return self._open().deserialize(data, msgtype)
+
+    def messages(self, connections=()):
+        r = self._open()
+        want = {c.topic for c in connections}
+        return r.messages(connections=[c for c in r.connections if c.topic in want])
+
+    def close(self):
+        if self._reader is not None:
+            self._reader.close()
+
+
 class _PlainMcap:
     """The part of rosbags' ``AnyReader`` that ``read_bag`` uses, for MCAP files whose
     header profile is not "ros2" (written by other tools) but whose channels carry ROS 2 CDR
@@ -279,7 +330,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
     Ackermann topics decoded with numpy, other standard types message by message with the
     reader's ``deserialize`` (which knows a ROS 1 bag's own definitions). Returns the topics
     done; the rest (custom field mappings, types we do not know) go to the generic reader."""
-    from navtool.io.codecs import cdr_fast
+    from navtool.io.codecs import cdr_fast, layout
     from navtool.io.readers import containers, mcap_fast
 
     if containers.kind(path) is None:
@@ -306,8 +357,9 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
         """Odometry and NavSatFix topics decoded at once (``cdr_fast``) when every use of them
         is one of the standard readers: the columns those would give, for all messages."""
         fns = {fn for _, fn in plan[topic]}
+        ros1 = encoding == "ros1"
         if ty == rm.ODOM and fns <= {rm.read_odom_as_traj, rm.read_odom_as_wheel}:
-            d = cdr_fast.decode_odometry(rows)
+            d = _ros1_odometry(rows, ts) if ros1 else cdr_fast.decode_odometry(rows)
             if d is None:
                 return False
             n = len(rows)
@@ -319,7 +371,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 rm.read_odom_as_wheel: {"speed": d["lin"][:, 0], "yaw_rate": d["ang"][:, 2]},
             }  # fmt: skip
         elif ty == rm.NAVSATFIX and fns == {rm.read_navsatfix}:
-            d = cdr_fast.decode_navsatfix(rows)
+            d = _ros1_navsatfix(rows, ts) if ros1 else cdr_fast.decode_navsatfix(rows)
             if d is None:
                 return False
             n = len(rows)
@@ -332,6 +384,13 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                     "sats": np.full(n, -1.0),
                 },
             }  # fmt: skip
+        elif ty in (rm.GPSFIX, rm.GPSFIX_ROS1) and fns == {rm.read_gpsfix}:
+            d = layout.decode_rows(rows, ty, ts.fielddefs, ros1=ros1)
+            if d is None:
+                return False
+            d["t_ns"] = layout.stamp_ns(d)
+            d.setdefault("frame", "")
+            cols = {rm.read_gpsfix: rm.gpsfix_columns(d)}
         else:
             return False
         for stream, fn in plan[topic]:
@@ -360,7 +419,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 raw.cols = {"field": v["field"]}
             done.add(topic)
             continue
-        if encoding == "cdr" and payloads.rows is not None and _bulk(payloads.rows, ty, topic):
+        if payloads.rows is not None and _bulk(payloads.rows, ty, topic):
             done.add(topic)
             continue
         if encoding == "cdr" and ty not in ts.types:
@@ -385,6 +444,44 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 raw.append(int(t), fn(m))
         done.add(topic)
     return done
+
+
+def _ros1_odometry(rows: np.ndarray, ts) -> dict[str, np.ndarray] | None:
+    """ROS 1 nav_msgs/Odometry rows → the columns of ``cdr_fast.decode_odometry``."""
+    from navtool.io.codecs import layout
+
+    c = layout.decode_rows(rows, rm.ODOM, ts.fielddefs, ros1=True)
+    if c is None:
+        return None
+    p, t = "pose.pose.", "twist.twist."
+    xyz = ("x", "y", "z")
+    return {
+        "pos": np.c_[tuple(c[f"{p}position.{a}"] for a in xyz)],
+        "quat": np.c_[tuple(c[f"{p}orientation.{a}"] for a in ("x", "y", "z", "w"))],
+        "pose_cov": c["pose.covariance"],
+        "lin": np.c_[tuple(c[f"{t}linear.{a}"] for a in xyz)],
+        "ang": np.c_[tuple(c[f"{t}angular.{a}"] for a in xyz)],
+        "t_ns": layout.stamp_ns(c),
+        "frame": c.get("frame", ""),
+    }
+
+
+def _ros1_navsatfix(rows: np.ndarray, ts) -> dict[str, np.ndarray] | None:
+    """ROS 1 sensor_msgs/NavSatFix rows → the columns of ``cdr_fast.decode_navsatfix``."""
+    from navtool.io.codecs import layout
+
+    c = layout.decode_rows(rows, rm.NAVSATFIX, ts.fielddefs, ros1=True)
+    if c is None:
+        return None
+    col = {k: c[k][:, None] for k in ("latitude", "longitude", "altitude")}
+    return {
+        "lat": col["latitude"], "lon": col["longitude"], "alt": col["altitude"],
+        "cov": c["position_covariance"],
+        "cov_type": c["position_covariance_type"][:, None],
+        "status": c["status.status"][:, None],
+        "t_ns": layout.stamp_ns(c),
+        "frame": c.get("frame", ""),
+    }  # fmt: skip
 
 
 def read_mcap_metadata(path: Path) -> dict[str, dict[str, str]]:

@@ -8,8 +8,8 @@ messages (equal-length rows when they are, which the numpy decoders of ``mcap_fa
 - a rosbag2 directory (``metadata.yaml`` + files): MCAP storage through the same scan for
   each file (split bags included), sqlite3 storage (``.db3``) with one query per file;
 - a ``.db3`` file alone;
-- a ROS 1 bag (uncompressed, bz2 or lz4 chunks): rosbags' rosbag1 reader for the raw
-  payloads, ROS 1 encoding (no per-message deserialization).
+- a ROS 1 bag (uncompressed, bz2 or lz4 chunks): the chunk scan of ``bag1_fast``, ROS 1
+  encoding (no per-message deserialization).
 
 ``copy_raw(path, out)`` writes every message of an MCAP file, a rosbag2 directory or a db3
 file into a navtool MCAP without decoding it (db3 files carry no schemas, so they are
@@ -99,80 +99,6 @@ def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payl
     return out
 
 
-def _fields(h: bytes) -> dict[str, bytes]:
-    """A ROS 1 bag record header: repeated (uint32 length, "name=value")."""
-    out, i = {}, 0
-    while i + 4 <= len(h):
-        (n,) = _U32.unpack_from(h, i)
-        k, _, v = h[i + 4 : i + 4 + n].partition(b"=")
-        out[k.decode()] = v
-        i += 4 + n
-    return out
-
-
-def _records(buf: bytes, start: int = 0):
-    """(header fields, data) of the records in ``buf`` (ROS bag format 2.0)."""
-    i, n = start, len(buf)
-    while i + 8 <= n:
-        (hl,) = _U32.unpack_from(buf, i)
-        h = buf[i + 4 : i + 4 + hl]
-        (dl,) = _U32.unpack_from(buf, i + 4 + hl)
-        d0 = i + 8 + hl
-        yield h, d0, dl
-        i = d0 + dl
-
-
-def _ros1(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
-    """One sequential pass over a ROS 1 bag's chunks (format 2.0: bag header, chunks of
-    connection and message-data records, index records): rosbags' reader seeks per message
-    through its index, decompressing a chunk again for most messages of interleaved topics."""
-    import bz2
-    import mmap
-
-    with open(path, "rb") as fh:  # mapped, not read: a bag of many GB stays on disk
-        data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-    if data[:13] != b"#ROSBAG V2.0\n":
-        raise ValueError("not a ROS bag 2.0")
-    conns: dict[int, str] = {}
-    got: dict[str, tuple[list, list]] = {}
-
-    def walk(buf: bytes, start: int = 0):
-        for h, d0, dl in _records(buf, start):
-            op = _fields(h).get("op", b"\0")[0] if b"op=" in h else 0
-            if op == 0x02:  # message data
-                f = _fields(h)
-                topic = conns.get(_U32.unpack(f["conn"])[0])
-                if topic is not None:
-                    sec, nsec = _U32.unpack(f["time"][:4])[0], _U32.unpack(f["time"][4:])[0]
-                    a = got.setdefault(topic, ([], []))
-                    a[0].append(sec * 1_000_000_000 + nsec)
-                    a[1].append(buf[d0 : d0 + dl])
-            elif op == 0x07:  # connection
-                f = _fields(h)
-                topic = f["topic"].decode()
-                if topic in topics:
-                    conns[_U32.unpack(f["conn"])[0]] = topic
-            elif op == 0x05:  # chunk
-                f = _fields(h)
-                comp = f.get("compression", b"none").decode()
-                raw = buf[d0 : d0 + dl]
-                if comp == "lz4":
-                    import lz4.frame
-
-                    raw = lz4.frame.decompress(raw)
-                elif comp == "bz2":
-                    raw = bz2.decompress(raw)
-                elif comp != "none":
-                    raise ValueError(f"chunk compression {comp}")
-                walk(raw)
-
-    try:
-        walk(data, 13)
-    finally:
-        data.close()
-    return {k: _payloads([np.asarray(t, np.int64)], [d]) for k, (t, d) in got.items()}
-
-
 def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None:
     """(encoding "cdr" | "ros1", {topic: (log time ns, Payloads)}) for ``topics``, or None
     for a container this module does not read (the generic reader takes it)."""
@@ -182,7 +108,9 @@ def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None
     if k is None:
         return None
     if k == "ros1":
-        return "ros1", _ros1(Path(path), topics)
+        from navtool.io.readers import bag1_fast
+
+        return "ros1", bag1_fast.read_fast(Path(path), topics)
     parts: dict[str, list] = {}
     for f in files(path):
         if f.suffix == ".db3":
