@@ -225,7 +225,7 @@ def fuse(
     import numpy as np
 
     from navtool.calib import Calibration
-    from navtool.io.writers.fused_out import write_fused
+    from navtool.io.writers.fused_out import FusedOutput
     from navtool.nav import FuseConfig
     from navtool.nav import fuse as run_fuse
 
@@ -257,25 +257,24 @@ def fuse(
             warn(w)
         cfg = _noise_from_calib(cfg, cal)
     from navtool.progress import task
-
-    with task("fusing (filter + smoother)"):
-        res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
-    for w in res.warnings:
-        warn(w)
     from navtool.report.metrics import sensor_health
 
-    meta = {
-        "config": cfg.as_dict(),
-        "calibration": cal.path if cal else "",
-        "smoothed": str(not no_smooth),
-        "inputs": [str(i) for i in inputs],
-        # the input streams' health, for `report` (which then need not decode them again)
-        "sensors": sensor_health(rec),
-    }
-    from navtool.progress import task
-
-    with task(f"writing {output.name}"):
-        write_fused(output, rec, res, meta, cal.to_json() if cal else None, not no_copy_input)
+    # the output opened first: the input is copied into it while the log is fused
+    with FusedOutput(output, rec, not no_copy_input) as out:
+        with task("fusing (filter + smoother)"):
+            res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
+        for w in res.warnings:
+            warn(w)
+        meta = {
+            "config": cfg.as_dict(),
+            "calibration": cal.path if cal else "",
+            "smoothed": str(not no_smooth),
+            "inputs": [str(i) for i in inputs],
+            # the input streams' health, for `report` (which then need not decode them again)
+            "sensors": sensor_health(rec),
+        }
+        with task(f"writing {output.name}"):
+            out.write(res, meta, cal.to_json() if cal else None)
     f = res.solutions["fused"]
     dist = float(np.sum(np.linalg.norm(np.diff(f.pos_n_m[:, :2], axis=0), axis=1)))
     echo(
@@ -488,6 +487,14 @@ def main() -> None:
         app()
     except NavtoolError as exc:
         typer.echo(f"navtool: error: {exc}", err=True)
+        sys.exit(2)
+    except OSError as exc:  # the machine, not the log: a full disk, a path not writable
+        where = f"{exc.filename}: " if exc.filename else ""
+        typer.echo(
+            f"navtool: error: {where}{exc.strerror or exc} (check the path, its permissions "
+            "and the free space)",
+            err=True,
+        )
         sys.exit(2)
 
 

@@ -225,3 +225,28 @@ def test_truncated_ros1_bag_is_one_clear_line(logs, cli, tmp_path, cut):
     assert r.code == 2, r.err
     assert "cut.bag" in r.err and "Traceback" not in r.err
     assert not (tmp_path / "f.mcap").exists()
+
+
+def test_fused_output_is_atomic_when_the_copy_or_the_fusion_fails(logs, cli, tmp_path, monkeypatch):
+    """The input is copied on a second thread while the log is fused: an error in either
+    leaves neither the output nor its temporary file."""
+    import navtool.io.writers.fused_out as fo
+
+    def broken_copy(out, rec):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(fo, "copy_input", broken_copy)
+    r = cli("fuse", logs["navtool"], "-o", tmp_path / "a.mcap")
+    assert r.code == 2 and "disk full" in r.err and "Traceback" not in r.err
+    monkeypatch.undo()
+    import navtool.nav as nav
+
+    def broken_fuse(*a, **k):
+        from navtool.errors import DataError
+
+        raise DataError("wheel: speed is 3.6x the GNSS speed")
+
+    monkeypatch.setattr(nav, "fuse", broken_fuse)
+    r = cli("fuse", logs["navtool"], "-o", tmp_path / "b.mcap")
+    assert r.code == 2 and "3.6x" in r.err
+    assert list(tmp_path.iterdir()) == []

@@ -724,7 +724,7 @@ def forward(
     return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om):
     """Unaided strapdown from x0 over every interval: packed states (M+1, ns)."""
     m = len(T)

@@ -224,6 +224,7 @@ def fuse(
     # the final one
     pool = ThreadPoolExecutor(max_workers=1) if smooth else None
     causal: tuple | None = None
+    ins_job: tuple | None = None  # the INS-only solution from a pass's start, alike
     while iterations < (MAX_ITERATIONS if smooth else 1):
         nxt = _recentered(x0, xs[0]) if smooth else x0
         sig = _odometry_sigmas(base, cfg, run)
@@ -236,6 +237,7 @@ def fuse(
         if smooth:
             if causal is None or causal[0] is not ekf:
                 causal = (ekf, pool.submit(_causal, ekf, x0, P0_held, static))
+            ins_job = (ekf, start, pool.submit(ins_only, ekf, start))
             # the last pass's covariances are not needed any more: freed before the next
             # pass allocates its own (peak memory: one set, ~150 MB per hour of log)
             run = xs = Ps = None
@@ -303,7 +305,10 @@ def fuse(
             "no dead-reckoning solution (/navtool/dead_reckoning/odom): the log has no wheel "
             "speed; map one with --topic wheel=TOPIC"
         )
-    idx, xi = ins_only(ekf, start)
+    if ins_job is not None and ins_job[0] is ekf and ins_job[1] is start:
+        idx, xi = ins_job[2].result()
+    else:
+        idx, xi = ins_only(ekf, start)
     sols["ins"] = vehicle_trajectory(inp, xi, None, run.omega_b[idx], l_imu, "ins", idx)
     if method == "thesis":
         from navtool.nav.thesis import thesis_solution

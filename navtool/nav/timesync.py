@@ -213,10 +213,16 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
             ok = np.isfinite(x).all(axis=1)
             if ok.sum() < 30:
                 continue
-            a = np.c_[x[ok], np.ones(ok.sum())]
-            y = along[ok]
-            w, *_ = np.linalg.lstsq(a, y, rcond=None)
-            r[i] = np.sqrt(max(0.0, 1.0 - np.var(y - a @ w) / np.var(y)))
+            # least squares by the normal equations of the centred regressors (5 × 5: a
+            # tenth of lstsq's SVD of the whole design matrix; the regressors are scaled
+            # alike, m/s² and rad/s, so the conditioning is fine)
+            xo, y = x[ok], along[ok]
+            xc, yc = xo - xo.mean(axis=0), y - y.mean()
+            try:
+                w = np.linalg.solve(xc.T @ xc, xc.T @ yc)
+            except np.linalg.LinAlgError:  # a regressor without variation (no turns)
+                w, *_ = np.linalg.lstsq(xc, yc, rcond=None)
+            r[i] = np.sqrt(max(0.0, 1.0 - np.var(yc - xc @ w) / np.var(yc)))
         return r
 
     lag, r = _peak(fit, max_lag_s, 0.01, MIN_R)

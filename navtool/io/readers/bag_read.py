@@ -4,6 +4,7 @@ custom message types, the fields to read. rosbags/mcap errors become ``InputErro
 
 from __future__ import annotations
 
+import sqlite3
 import struct
 from collections.abc import Callable
 from pathlib import Path
@@ -130,7 +131,7 @@ def read_bag(
     ts = typestore(msg_dirs)
     log = RawLog(sources=[str(path)])
     try:
-        reader = _LazyRos1.open_or_none(path, ts)
+        reader = _LazyReader.open_or_none(path, ts)
         if reader is None:
             reader = AnyReader([path], default_typestore=ts)
             reader.open()
@@ -219,18 +220,19 @@ def read_bag(
     return log
 
 
-class _LazyRos1:
-    """A ROS 1 bag's connections from its index records (``bag1_fast.connections``), and
+class _LazyReader:
+    """A ROS 1 bag's or a db3 bag's connections listed from the container itself (a ROS 1
+    bag's index records, ``bag1_fast.connections``; the db3 files' topics tables), and
     rosbags' ``AnyReader`` opened only if a topic needs the generic reader: opening it reads
-    every index entry of the bag (~1 s per hour of log) before the first message."""
+    every index entry of a ROS 1 bag, or counts a db3's messages (~1 s per hour of log each),
+    before the first message."""
 
-    def __init__(self, path: Path, ts, conns: dict):
+    def __init__(self, path: Path, ts, conns: list[tuple[str, str]]):
         from types import SimpleNamespace
 
         self.path, self.ts = path, ts
         self.connections = [
-            SimpleNamespace(id=cid, topic=topic, msgtype=ty)
-            for cid, (topic, ty, _) in sorted(conns.items())
+            SimpleNamespace(id=i, topic=topic, msgtype=ty) for i, (topic, ty) in enumerate(conns)
         ]
         self._reader = None
 
@@ -238,13 +240,20 @@ class _LazyRos1:
     def open_or_none(cls, path: Path, ts):
         from navtool.io.readers import bag1_fast, containers
 
-        if containers.kind(path) != "ros1":
-            return None
+        k = containers.kind(path)
         try:
-            conns = bag1_fast.connections(Path(path))
-        except (OSError, ValueError, KeyError, StopIteration, struct.error):
+            if k == "ros1":
+                conns = [(t, ty) for t, ty, _ in bag1_fast.connections(Path(path)).values()]
+            elif k in ("rosbag2", "db3"):
+                fs = containers.files(Path(path))
+                if not fs or any(f.suffix != ".db3" for f in fs):
+                    return None
+                conns = containers.db3_topics(fs)
+            else:
+                return None
+        except (OSError, ValueError, KeyError, StopIteration, struct.error, sqlite3.Error):
             return None  # AnyReader reads it, or says what is wrong with it
-        return cls(path, ts, conns)
+        return cls(path, ts, conns) if conns else None
 
     def _open(self):
         from rosbags.highlevel import AnyReader

@@ -77,6 +77,19 @@ def _payloads(times: list[np.ndarray], chunks: list[list[bytes]]) -> tuple[np.nd
     return t, Payloads(None, items)
 
 
+def db3_topics(paths: list[Path]) -> list[tuple[str, str]]:
+    """(topic, type) of rosbag2 sqlite3 files, from their topics tables (first seen first)."""
+    seen: dict[str, str] = {}
+    for p in paths:
+        con = sqlite3.connect(f"file:{p}?mode=ro", uri=True)
+        try:
+            for name, ty in con.execute("SELECT name, type FROM topics ORDER BY id"):
+                seen.setdefault(name, ty)
+        finally:
+            con.close()
+    return list(seen.items())
+
+
 def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:

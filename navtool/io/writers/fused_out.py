@@ -230,6 +230,56 @@ def _tf_static(out, f, res, t0: int) -> None:
     out.write("/tf_static", rm.TFMSG, t0, f.T[rm.TFMSG](transforms=tfs))
 
 
+class FusedOutput:
+    """The fused MCAP being written: opened first, the input copied into it on a second
+    thread while the log is fused (the filter and smoother kernels release the GIL, so the
+    copy — MCAP chunks as they are, db3 blobs, ROS 1 logs encoded again — runs beside
+    them), then the results (``write``), and the file renamed into place on leaving the
+    ``with`` block (atomic: after an error nothing is left)."""
+
+    def __init__(self, path: str | Path, rec: Recording, copy_inputs: bool = True):
+        self.path = Path(path)
+        check_output_path(self.path, [Path(s) for s in rec.provenance.get("sources", [])])
+        self.rec = rec
+        self.copy_inputs = copy_inputs  # else only navtool's topics (the log stays apart)
+        self._out: McapOut | None = None
+        self._copy = None
+
+    def __enter__(self) -> FusedOutput:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._out = McapOut(self.path).__enter__()
+        if self.copy_inputs:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="copy-input")
+            self._copy = self._pool.submit(copy_input, self._out, self.rec)
+        return self
+
+    def _join(self) -> None:
+        if self._copy is not None:
+            try:
+                self._copy.result()  # the copy's own error, if it had one
+            finally:
+                self._copy = None
+                self._pool.shutdown(wait=True)
+
+    def write(self, res, meta: dict, calib_json: str | None) -> Path:
+        """The results (``res``: a ``navtool.nav.FuseResult``), after the input's copy."""
+        self._join()
+        _write_results(self._out, self.rec, res, meta, calib_json)
+        return self.path
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        err = None
+        try:
+            self._join()  # a copy still running is waited for, whatever happened here
+        except BaseException as e:  # noqa: BLE001 - re-raised below unless one is on its way
+            err = e
+        if exc_type is None and err is not None:
+            self._out.__exit__(type(err), err, err.__traceback__)  # nothing left behind
+            raise err
+        self._out.__exit__(exc_type, exc, tb)
+
+
 def write_fused(
     path: str | Path,
     rec: Recording,
@@ -239,66 +289,65 @@ def write_fused(
     copy_inputs: bool = True,
 ) -> Path:
     """Write input + results (``res`` is a ``navtool.nav.FuseResult``) atomically."""
-    path = Path(path)
-    check_output_path(path, [Path(s) for s in rec.provenance.get("sources", [])])
-    with McapOut(path) as out:
-        if copy_inputs:  # else only navtool's topics (a smaller file; the log stays apart)
-            copy_input(out, rec)
-        out.channel_metadata = {RESULT_KEY: RESULT_VALUE}
-        f = rm.MsgFactory(out.ts)
-        sols = res.solutions
-        topics = {
-            "fused": ("/navtool/fused/odom", "/navtool/fused/fix"),
-            "filter": ("/navtool/filter/odom", None),
-            "dead_reckoning": ("/navtool/dead_reckoning/odom", None),
-            "ins": ("/navtool/ins/odom", None),
-            "thesis": ("/navtool/thesis/odom", None),
-        }
-        for name, (odom_topic, fix_topic) in topics.items():
-            if name not in sols:
-                continue
-            tr = sols[name]
-            odom, fix, tf = rm.trajectory_rows(tr)
-            out.write_rows(odom_topic, rm.ODOM, tr.t_ns, odom)
-            if fix_topic:
-                out.write_rows(fix_topic, rm.NAVSATFIX, tr.t_ns, fix)
-            if name == "fused":
-                out.write_rows("/tf", rm.TFMSG, tr.t_ns, tf)
-        fused = sols["fused"]
-        out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
-        for w in res.outages:
-            for start in (True, False):
-                t = res.t0_ns + int(round((w["start_s"] if start else w["end_s"]) * 1e9))
-                out.write(
-                    "/navtool/outages",
-                    "diagnostic_msgs/msg/DiagnosticArray",
-                    t,
-                    _outage_msg(f, t, w, start),
-                )
-        _tf_static(out, f, res, int(sols["fused"].t_ns[0]))
-        for t, m in _states_msgs(f, res.states):
-            out.write("/navtool/states", "std_msgs/msg/Float64MultiArray", t, m)
-        o = res.origin
-        md = {
-            "navtool_version": __version__,
-            "origin_lat_deg": repr(o.lat_deg),
-            "origin_lon_deg": repr(o.lon_deg),
-            "origin_alt_m": repr(o.alt_m),
-            "method": res.method,
-            "counts": json.dumps(res.counts),
-            "outages": json.dumps(res.outages),
-            "init": json.dumps(res.init, default=float),
-            "warnings": json.dumps(res.warnings),
-            "nis": json.dumps(nis_summary(res.nis)),
-            "consistency": json.dumps(getattr(res, "consistency", {})),
-            # where the ENU origin came from: an Odometry reference shares it only when the log
-            # said so (navtool.origin metadata, the simulator)
-            "origin_source": str(rec.provenance.get("origin_source", "unknown")),
-        }
-        md.update(
-            {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}
-        )
-        out.metadata("navtool.fuse", md)
-        if calib_json:
-            out.metadata("navtool.calibration", {"json": calib_json})
-    return path
+    with FusedOutput(path, rec, copy_inputs) as fo:
+        return fo.write(res, meta, calib_json)
+
+
+def _write_results(out: McapOut, rec: Recording, res, meta: dict, calib_json: str | None) -> None:
+    out.channel_metadata = {RESULT_KEY: RESULT_VALUE}
+    f = rm.MsgFactory(out.ts)
+    sols = res.solutions
+    topics = {
+        "fused": ("/navtool/fused/odom", "/navtool/fused/fix"),
+        "filter": ("/navtool/filter/odom", None),
+        "dead_reckoning": ("/navtool/dead_reckoning/odom", None),
+        "ins": ("/navtool/ins/odom", None),
+        "thesis": ("/navtool/thesis/odom", None),
+    }
+    for name, (odom_topic, fix_topic) in topics.items():
+        if name not in sols:
+            continue
+        tr = sols[name]
+        odom, fix, tf = rm.trajectory_rows(tr)
+        out.write_rows(odom_topic, rm.ODOM, tr.t_ns, odom)
+        if fix_topic:
+            out.write_rows(fix_topic, rm.NAVSATFIX, tr.t_ns, fix)
+        if name == "fused":
+            out.write_rows("/tf", rm.TFMSG, tr.t_ns, tf)
+    fused = sols["fused"]
+    out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
+    for w in res.outages:
+        for start in (True, False):
+            t = res.t0_ns + int(round((w["start_s"] if start else w["end_s"]) * 1e9))
+            out.write(
+                "/navtool/outages",
+                "diagnostic_msgs/msg/DiagnosticArray",
+                t,
+                _outage_msg(f, t, w, start),
+            )
+    _tf_static(out, f, res, int(sols["fused"].t_ns[0]))
+    for t, m in _states_msgs(f, res.states):
+        out.write("/navtool/states", "std_msgs/msg/Float64MultiArray", t, m)
+    o = res.origin
+    md = {
+        "navtool_version": __version__,
+        "origin_lat_deg": repr(o.lat_deg),
+        "origin_lon_deg": repr(o.lon_deg),
+        "origin_alt_m": repr(o.alt_m),
+        "method": res.method,
+        "counts": json.dumps(res.counts),
+        "outages": json.dumps(res.outages),
+        "init": json.dumps(res.init, default=float),
+        "warnings": json.dumps(res.warnings),
+        "nis": json.dumps(nis_summary(res.nis)),
+        "consistency": json.dumps(getattr(res, "consistency", {})),
+        # where the ENU origin came from: an Odometry reference shares it only when the log
+        # said so (navtool.origin metadata, the simulator)
+        "origin_source": str(rec.provenance.get("origin_source", "unknown")),
+    }
+    md.update(
+        {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}
+    )
+    out.metadata("navtool.fuse", md)
+    if calib_json:
+        out.metadata("navtool.calibration", {"json": calib_json})
