@@ -142,7 +142,8 @@ def _outage_msg(f: rm.MsgFactory, t_ns: int, w: dict, start: bool):
     return f.T["diagnostic_msgs/msg/DiagnosticArray"](header=f.header(t_ns, "map"), status=[st])
 
 
-def _states_msgs(f: rm.MsgFactory, states: dict):
+def _states_msgs(f: rm.MsgFactory, states: dict) -> tuple:
+    """(1 Hz stamps, the first message, every message's numbers (n, len(STATE_LABELS)))."""
     lay = f.T["std_msgs/msg/MultiArrayLayout"](
         dim=[
             f.T["std_msgs/msg/MultiArrayDimension"](
@@ -173,8 +174,25 @@ def _states_msgs(f: rm.MsgFactory, states: dict):
         states["gyro_scale_error"],
         states["sigma_gyro_scale_error"],
     ]
-    for i in np.nonzero(keep)[0]:
-        yield int(t[i]), f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[i].copy())
+    return (
+        t[keep],
+        f.T["std_msgs/msg/Float64MultiArray"](layout=lay, data=vals[0].copy()),
+        vals[keep],
+    )
+
+
+def _states_rows(out: McapOut, f: rm.MsgFactory, states: dict) -> None:
+    """/navtool/states at 1 Hz: one message serialized by rosbags, the others the same
+    bytes with their own numbers (Float64MultiArray ends in its float64 data, after a layout
+    that is the same in every message)."""
+    t, first, vals = _states_msgs(f, states)
+    ty = "std_msgs/msg/Float64MultiArray"
+    tmpl = np.frombuffer(bytes(out.ts.serialize_cdr(first, ty)), np.uint8)
+    rows = np.tile(tmpl, (len(t), 1))
+    rows[:, len(tmpl) - vals.size // len(t) * 8 :] = np.ascontiguousarray(vals, "<f8").view(
+        np.uint8
+    )
+    out.write_rows("/navtool/states", ty, t, rows)
 
 
 NIS_BINS = np.linspace(0, 10, 41)
@@ -326,8 +344,7 @@ def _write_results(out: McapOut, rec: Recording, res, meta: dict, calib_json: st
                 _outage_msg(f, t, w, start),
             )
     _tf_static(out, f, res, int(sols["fused"].t_ns[0]))
-    for t, m in _states_msgs(f, res.states):
-        out.write("/navtool/states", "std_msgs/msg/Float64MultiArray", t, m)
+    _states_rows(out, f, res.states)
     o = res.origin
     md = {
         "navtool_version": __version__,
