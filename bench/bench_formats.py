@@ -66,6 +66,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--only", default="")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="runs of each command; the fastest is printed (a shared machine's load varies "
+        "up to 2x within minutes), with the slowest in brackets",
+    )
     a = ap.parse_args()
     from navtool.io import write_recording
     from navtool.sim import simulate
@@ -87,22 +94,31 @@ def main() -> None:
         # numba's cache is warm for every container alike
         timed(["fuse", str(src), "-o", str(d / "warm.mcap")])
         print(
-            f"{a.minutes:.0f} min drive; wall s (peak RSS MB); "
-            "goals fuse 5 s, ingest 3 s, report 3 s"
+            f"{a.minutes:.0f} min drive; wall s, fastest of {a.repeat} [slowest] (peak RSS "
+            "MB); goals fuse 5 s, ingest 3 s, report 3 s"
         )
         for name, make in logs.items():
             if only and name not in only:
                 continue
             log = make()
-            f, rf, _ = timed(["fuse", str(log), "-o", str(d / f"{name}.fused.mcap")])
-            i, ri, _ = timed(["ingest", str(log), "-o", str(d / f"{name}.ingest.mcap")])
-            r, rr, _ = timed(
-                ["report", str(d / f"{name}.fused.mcap"), "-o", str(d / f"rep_{name}"), *REF]
-            )
-            print(
-                f"  {name:13s} fuse {f:5.1f} ({rf:4.0f})  ingest {i:5.1f} ({ri:4.0f})  "
-                f"report {r:5.1f} ({rr:4.0f})"
-            )
+            cmds = {
+                "fuse": ["fuse", str(log), "-o", str(d / f"{name}.fused.mcap")],
+                "ingest": ["ingest", str(log), "-o", str(d / f"{name}.ingest.mcap")],
+                "report": [
+                    "report", str(d / f"{name}.fused.mcap"), "-o", str(d / f"rep_{name}"), *REF
+                ],
+            }  # fmt: skip
+            runs: dict[str, list] = {k: [] for k in cmds}
+            for _ in range(max(a.repeat, 1)):  # interleaved: a slow minute hits all three
+                for k, c in cmds.items():
+                    runs[k].append(timed(c))
+            cols = []
+            for k, rs in runs.items():
+                walls = [r[0] for r in rs]
+                rss = max(r[1] for r in rs)
+                spread = f" [{max(walls):4.1f}]" if len(walls) > 1 else ""
+                cols.append(f"{k} {min(walls):5.1f}{spread} ({rss:4.0f})")
+            print(f"  {name:13s} " + "  ".join(cols))
 
 
 if __name__ == "__main__":
