@@ -342,7 +342,8 @@ def _draw(fig, path: Path) -> None:
 
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    fig.savefig(tmp, dpi=90, format="png")
+    # zlib level 1: a quarter of the encoding time of the default 6, files ~15 % larger
+    fig.savefig(tmp, dpi=90, format="png", pil_kwargs={"compress_level": 1})
     os.replace(tmp, path)
 
 
