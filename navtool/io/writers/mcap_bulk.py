@@ -20,6 +20,7 @@ CRCs are written for chunks and the summary.
 from __future__ import annotations
 
 import struct
+import threading
 import zlib
 from typing import IO
 
@@ -54,7 +55,25 @@ def _put(out, pos, value, nbytes):
         out[pos + k] = (value >> (8 * k)) & 0xFF
 
 
-@njit(cache=True)
+_local = threading.local()
+
+
+def _encode(part) -> tuple[np.ndarray, bytes, int, int]:
+    """One chunk's message records assembled and compressed: (record offsets, zstd data,
+    CRC-32 and size of the uncompressed records). zstd level 1: 2× faster than 3, ~10 %
+    larger. A compressor per thread (they are not shared across threads)."""
+    import zstandard
+
+    cid, seq, lt, pt, buf, off, ln, size = part
+    comp = getattr(_local, "comp", None)
+    if comp is None:
+        comp = _local.comp = zstandard.ZstdCompressor(level=1)
+    out = np.empty(int(size.sum()), np.uint8)
+    at = _records(buf, off, ln, cid, seq, lt, pt, out)
+    return at, comp.compress(out), zlib.crc32(out), len(out)
+
+
+@njit(cache=True, nogil=True)
 def _records(buf, off, ln, cid, seq, lt, pt, out):
     """Message records (opcode 0x05, length, channel u16, sequence u32, log and publish time
     u64, data) of messages in order into ``out``; returns each record's offset in it."""
@@ -101,7 +120,6 @@ class BulkMcapWriter:
         self._seq: dict[int, int] = {}  # next sequence number per channel
         self._count: dict[int, int] = {}
         self._t = [None, None]  # first and last log time
-        self._comp = None
         self._put(MAGIC)
         self._put(_record(Header(profile=profile, library=library)))
 
@@ -167,26 +185,37 @@ class BulkMcapWriter:
         size = 31 + ln
         group = np.cumsum(size) // CHUNK_BYTES
         bounds = np.r_[0, np.flatnonzero(np.diff(group)) + 1, n]
-        for a, b in zip(bounds[:-1], bounds[1:]):
-            self._chunk(cid[a:b], seq[a:b], lt[a:b], pt[a:b], buf, off[a:b], ln[a:b], size[a:b])
+        parts = [
+            (cid[a:b], seq[a:b], lt[a:b], pt[a:b], buf, off[a:b], ln[a:b], size[a:b])
+            for a, b in zip(bounds[:-1], bounds[1:])
+        ]
+        if len(parts) < 3:
+            for p in parts:
+                self._chunk(p, _encode(p))
+            return
+        # chunks encoded (records assembled, compressed, CRC'd: all without the GIL) on two
+        # threads, two ahead of the one being written, and written in order
+        from concurrent.futures import ThreadPoolExecutor
 
-    def _chunk(self, cid, seq, lt, pt, buf, off, ln, size) -> None:
-        import zstandard
+        with ThreadPoolExecutor(max_workers=2, thread_name_prefix="mcap-chunk") as pool:
+            ahead = [pool.submit(_encode, p) for p in parts[:2]]
+            for i, p in enumerate(parts):
+                if i + 2 < len(parts):
+                    ahead.append(pool.submit(_encode, parts[i + 2]))
+                self._chunk(p, ahead[i].result())
+                ahead[i] = None
 
-        if self._comp is None:
-            self._comp = zstandard.ZstdCompressor(level=1)  # 2× faster than 3, ~10 % larger
-        out = np.empty(int(size.sum()), np.uint8)
-        at = _records(buf, off, ln, cid, seq, lt, pt, out)
-        raw = out.tobytes()
-        data = self._comp.compress(raw)
+    def _chunk(self, part, encoded) -> None:
+        cid, _, lt, *_ = part
+        at, data, crc, usize = encoded
         chunk = _record(
             Chunk(
                 compression="zstd",
                 data=data,
                 message_start_time=int(lt.min()),
                 message_end_time=int(lt.max()),
-                uncompressed_crc=zlib.crc32(raw),
-                uncompressed_size=len(raw),
+                uncompressed_crc=crc,
+                uncompressed_size=usize,
             )
         )
         chunk_start = self._put(chunk)
@@ -211,7 +240,7 @@ class BulkMcapWriter:
                 message_index_length=self._fh.tell() - self._base - index_start,
                 compression="zstd",
                 compressed_size=len(data),
-                uncompressed_size=len(raw),
+                uncompressed_size=usize,
             )
         )
 
