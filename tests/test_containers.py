@@ -5,6 +5,7 @@ rosbag2 directory carries the input's messages unchanged."""
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -250,3 +251,28 @@ def test_fused_output_is_atomic_when_the_copy_or_the_fusion_fails(logs, cli, tmp
     r = cli("fuse", logs["navtool"], "-o", tmp_path / "b.mcap")
     assert r.code == 2 and "3.6x" in r.err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("bag", ["rl_husky_test1/test1.bag", "rl_jackal_test2/test2.bag"])
+def test_recorded_ros1_bags_read_the_same_through_both_paths(bag, monkeypatch):
+    """Bags recorded by ROS 1's own rosbag (Header with seq, the recorder's chunking):
+    the compiled chunk scan and whole-topic decoding give every stream exactly as rosbags'
+    reader message by message does."""
+    import dataclasses
+
+    import navtool.io.readers.bag_read as br
+
+    path = Path(__file__).parent / "data" / bag
+    fast = read_recording(path)
+    monkeypatch.setattr(br, "_fast_streams", lambda *a, **k: set())
+    monkeypatch.setattr(br._LazyReader, "open_or_none", classmethod(lambda cls, *a: None))
+    slow = read_recording(path)
+    assert set(fast.streams()) == set(slow.streams()) and "imu" in fast.streams()
+    for name, a in fast.streams().items():
+        b = slow.streams()[name]
+        for f in dataclasses.fields(a):
+            va, vb = getattr(a, f.name), getattr(b, f.name)
+            if isinstance(va, np.ndarray):
+                np.testing.assert_array_equal(va, vb, err_msg=f"{bag} {name}.{f.name}")
+            else:
+                assert va == vb, (bag, name, f.name)
