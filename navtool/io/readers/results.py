@@ -99,6 +99,7 @@ def read_fused(
     msgs: dict[str, list] = {}
     arrays: dict[str, dict] = {}  # topics decoded with numpy (navtool.io.codecs.cdr_fast)
     types: dict[str, str] = {}
+    state_rows = None  # /navtool/states decoded at once: (log times, numbers)
     try:
         with open(path, "rb") as f:
             summ = make_reader(f).get_summary()
@@ -111,6 +112,7 @@ def read_fused(
         # deserializer per message; the mcap reader's record-by-record iteration was most of
         # a 1 h report's time
         from navtool.io.codecs.cdr_fast import decode_odometry
+        from navtool.io.codecs.layout import decode_rows
         from navtool.io.readers.mcap_fast import read_fast
 
         got = read_fast(path, types) if types else {}
@@ -123,6 +125,12 @@ def read_fused(
                     arrays[topic] = d
                     continue
             order = np.argsort(log_t, kind="stable")  # file order need not be time order
+            if topic == "/navtool/states" and payloads.rows is not None:
+                # Float64MultiArray rows of one layout: their numbers at once
+                cols = decode_rows(payloads.rows, ty, ts.fielddefs)
+                if cols is not None and "data" in cols:
+                    state_rows = (np.asarray(log_t, np.int64)[order], cols["data"][order])
+                    continue
             items = payloads.items()
             msgs[topic] = [(int(log_t[i]), ts.deserialize_cdr(items[i], ty)) for i in order]
         if types and not got:  # an unchunked file: the library's reader
@@ -182,7 +190,9 @@ def read_fused(
             ref = ref.select(keep)
             ref_name += "; fixes inside GNSS outages excluded (masked windows kept)"
     states = {}
-    if "/navtool/states" in msgs:
+    if state_rows is not None:
+        states["t_ns"], states["values"] = state_rows
+    elif "/navtool/states" in msgs:
         states["t_ns"] = np.array([m[0] for m in msgs["/navtool/states"]])
         states["values"] = np.array([np.asarray(m[1].data) for m in msgs["/navtool/states"]])
     outages = json.loads(fm.get("outages", "[]"))
