@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.errors import InputError, NavtoolError, TopicError
+from navtool.io.codecs.ros_msgs import NAVSATFIX, ODOM
 from navtool.io.codecs.typestore import typestore
 from navtool.io.readers.bag_read import read_mcap_metadata
 from navtool.model import Origin, Trajectory
@@ -111,15 +112,16 @@ def read_fused(
         # one compiled pass over the chunks for the wanted topics (mcap_fast), then rosbags'
         # deserializer per message; the mcap reader's record-by-record iteration was most of
         # a 1 h report's time
-        from navtool.io.codecs.cdr_fast import decode_odometry
+        from navtool.io.codecs.cdr_fast import decode_navsatfix, decode_odometry
         from navtool.io.codecs.layout import decode_rows
         from navtool.io.readers.mcap_fast import read_fast
 
         got = read_fast(path, types) if types else {}
         for topic, (log_t, payloads) in got.items():
             ty = types[topic]
-            if ty == "nav_msgs/msg/Odometry" and payloads.rows is not None:
-                d = decode_odometry(payloads.rows)  # all at once: ~40 000 per topic-hour
+            if ty in (ODOM, NAVSATFIX) and payloads.rows is not None:
+                # all at once: ~40 000 odometry messages per topic-hour
+                d = (decode_odometry if ty == ODOM else decode_navsatfix)(payloads.rows)
                 if d is not None:
                     d["log_t"] = np.asarray(log_t, np.int64)
                     arrays[topic] = d
@@ -256,11 +258,34 @@ def _stamp(item) -> int:
     return int(t)
 
 
+def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0):
+    """``_reference`` for NavSatFix columns decoded at once: the same trajectory."""
+    from navtool.geodesy import geodetic_to_enu
+
+    lat, lon, alt = (d[k][:, 0] for k in ("lat", "lon", "alt"))
+    order = np.argsort(d["log_t"], kind="stable")  # the per-message path's time order
+    ok = order[(d["status"][order, 0] >= 0) & np.isfinite(lat[order])]
+    if len(ok) < 2:
+        raise TopicError(f"reference {name}: fewer than 2 valid fixes")
+    stamp = np.asarray(d["t_ns"], np.int64)[ok]
+    t = np.where(stamp != 0, stamp, np.asarray(d["log_t"], np.int64)[ok]) + offset_ns
+    t, first = np.unique(t, return_index=True)
+    ok = ok[first]
+    p = geodetic_to_enu(lat[ok], lon[ok], alt[ok], origin)
+    cov = d["cov"][ok].reshape(-1, 3, 3).astype(float)
+    q = np.tile([0.0, 0, 0, 1], (len(t), 1))
+    return Trajectory(
+        t, p, np.zeros_like(p), q, origin, pos_cov_m2=cov, name=name
+    ), f"{name} (GNSS fixes: reference has antenna lever-arm and receiver noise)"
+
+
 def _reference(ms, ty, origin, name, offset_ns: int = 0):
     from navtool.geodesy import geodetic_to_enu
 
     if ty.endswith("Odometry"):
         return _odom_to_traj(ms, origin, name), name
+    if isinstance(ms, dict):  # NavSatFix columns (cdr_fast.decode_navsatfix)
+        return _fix_columns(ms, origin, name, offset_ns)
     ok = [(t, m) for t, m in ms if m.status.status >= 0 and np.isfinite(m.latitude)]
     if len(ok) < 2:
         raise TopicError(f"reference {name}: fewer than 2 valid fixes")
