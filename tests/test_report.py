@@ -490,3 +490,31 @@ def test_figures_drawn_on_both_cores_or_here(tmp_path):
                 th.join()
         assert all(p.exists() and p.stat().st_size > 1000 for p in paths), case
         assert not list(tmp_path.glob(".*.tmp"))  # written atomically, nothing left over
+
+
+@pytest.mark.parametrize("reference", [None, "/ground_truth/fix", "/gnss/fix"])
+def test_fused_log_reads_the_same_whole_topic_and_message_by_message(fused, monkeypatch, reference):
+    """read_fused decodes NavSatFix and /navtool/states topics at once: the trajectories,
+    fixes and states equal those of rosbags' deserializer message by message."""
+    import dataclasses
+
+    import navtool.io.codecs.cdr_fast as cdr
+    import navtool.io.codecs.layout as layout
+    from navtool.io.readers.results import read_fused
+
+    out = fused[2]
+    fast = read_fused(out, reference=reference)
+    monkeypatch.setattr(cdr, "decode_navsatfix", lambda rows: None)
+    monkeypatch.setattr(layout, "decode_rows", lambda *a, **k: None)
+    slow = read_fused(out, reference=reference)
+    assert fast.reference_name == slow.reference_name
+    for name in ("gnss", "reference"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        assert a is not None and b is not None, name
+        for f in dataclasses.fields(a):
+            va, vb = getattr(a, f.name), getattr(b, f.name)
+            if isinstance(va, np.ndarray):
+                np.testing.assert_array_equal(va, vb, err_msg=f"{name}.{f.name}")
+    np.testing.assert_array_equal(fast.states["values"], slow.states["values"])
+    np.testing.assert_array_equal(fast.states["t_ns"], slow.states["t_ns"])
+    assert fast.states["values"].shape[1] >= 38
