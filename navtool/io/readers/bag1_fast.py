@@ -193,10 +193,7 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
         acc: dict[str, _Rows] = {}
         for h, d0, dl in _records(data, 13):
             f = fields(h)
-            op = f.get("op", b"\0")[:1]
-            if op == b"\x07":  # a connection outside the chunks (the index): known already
-                continue
-            if op != b"\x05":
+            if f.get("op", b"\0")[:1] != b"\x05":  # not a chunk (bag header, index records)
                 continue
             comp = f.get("compression", b"none").decode()
             chunk = _decompress(comp, data[d0 : d0 + dl])

@@ -20,14 +20,11 @@ caller writes the canonical streams instead.
 from __future__ import annotations
 
 import sqlite3
-import struct
 from pathlib import Path
 
 import numpy as np
 
 from navtool.io.readers.mcap_fast import FAST_TYPES, Payloads, pick
-
-_U32 = struct.Struct("<I")
 
 
 def kind(path: Path) -> str | None:

@@ -259,7 +259,9 @@ def _stamp(item) -> int:
 
 
 def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0):
-    """``_reference`` for NavSatFix columns decoded at once: the same trajectory."""
+    """A GNSS reference from NavSatFix columns (``cdr_fast.decode_navsatfix``'s, plus
+    ``log_t``): the valid fixes in log-time order, one per stamp (a stamp of zero: the log
+    time), ENU about ``origin``."""
     from navtool.geodesy import geodetic_to_enu
 
     lat, lon, alt = (d[k][:, 0] for k in ("lat", "lon", "alt"))
@@ -280,26 +282,16 @@ def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0):
 
 
 def _reference(ms, ty, origin, name, offset_ns: int = 0):
-    from navtool.geodesy import geodetic_to_enu
-
     if ty.endswith("Odometry"):
         return _odom_to_traj(ms, origin, name), name
-    if isinstance(ms, dict):  # NavSatFix columns (cdr_fast.decode_navsatfix)
-        return _fix_columns(ms, origin, name, offset_ns)
-    ok = [(t, m) for t, m in ms if m.status.status >= 0 and np.isfinite(m.latitude)]
-    if len(ok) < 2:
-        raise TopicError(f"reference {name}: fewer than 2 valid fixes")
-    t = np.array([_stamp(x) for x in ok], np.int64) + offset_ns
-    t, first = np.unique(t, return_index=True)
-    ok = [ok[i] for i in first]
-    p = geodetic_to_enu(
-        np.array([m.latitude for _, m in ok]),
-        np.array([m.longitude for _, m in ok]),
-        np.array([m.altitude for _, m in ok]),
-        origin,
-    )
-    cov = np.array([np.asarray(m.position_covariance).reshape(3, 3) for _, m in ok])
-    q = np.tile([0.0, 0, 0, 1], (len(t), 1))
-    return Trajectory(
-        t, p, np.zeros_like(p), q, origin, pos_cov_m2=cov, name=name
-    ), f"{name} (GNSS fixes: reference has antenna lever-arm and receiver noise)"
+    if not isinstance(ms, dict):  # (log time, NavSatFix) pairs: as columns
+        ms = {
+            "log_t": np.array([t for t, _ in ms], np.int64),
+            "t_ns": np.array([_stamp((0, m)) for _, m in ms], np.int64),
+            "lat": np.array([m.latitude for _, m in ms], float).reshape(-1, 1),
+            "lon": np.array([m.longitude for _, m in ms], float).reshape(-1, 1),
+            "alt": np.array([m.altitude for _, m in ms], float).reshape(-1, 1),
+            "status": np.array([m.status.status for _, m in ms]).reshape(-1, 1),
+            "cov": np.array([np.asarray(m.position_covariance) for _, m in ms]).reshape(-1, 9),
+        }
+    return _fix_columns(ms, origin, name, offset_ns)
