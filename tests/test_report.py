@@ -459,37 +459,56 @@ def test_gnss_reference_with_latency_is_not_flattering(cli, tmp_path):
     assert reported < 1.3 * np.hypot(true_rms, 0.3 * np.sqrt(2))
 
 
-def test_figures_drawn_on_both_cores_or_here(tmp_path):
-    """Every collected figure is written, by a forked child or by this process (which draws
-    all of them when other threads run: no fork beside them)."""
+def test_figures_built_and_drawn_on_both_cores_or_here(tmp_path):
+    """Every figure is built and written once, by a forked child or by this process (which
+    draws all of them when other threads run: no fork beside them); a builder with nothing
+    to show (None) leaves no file and no entry; a builder that fails in the child is built
+    again here and its error reaches the caller."""
+    import os
     import threading
 
-    import matplotlib
+    from navtool.report.plots import render
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def line(k):
+        def build(plt, tag):
+            fig, ax = plt.subplots()
+            ax.plot([0, 1], [k, -k])
+            ax.set_title(f"{tag} {k} pid {os.getpid()}")
+            return fig
 
-    from navtool.report.plots import _Renderer
+        return build
 
+    figs = [(f"f{k}", line(k)) for k in range(5)] + [("nothing", lambda plt, tag: None)]
     for case, busy in (("fork", False), ("threads", True)):
         stop = threading.Event()
         th = threading.Thread(target=stop.wait) if busy else None
         if th:
             th.start()
         try:
-            r = _Renderer()
-            paths = []
-            for k in range(5):
-                fig, ax = plt.subplots()
-                ax.plot([0, 1], [k, -k])
-                paths.append(r.save(fig, tmp_path / f"{case}{k}.png"))
-            r.finish()
+            out = tmp_path / case
+            out.mkdir()
+            paths = render(figs, (case,), out)
         finally:
             stop.set()
             if th:
                 th.join()
-        assert all(p.exists() and p.stat().st_size > 1000 for p in paths), case
-        assert not list(tmp_path.glob(".*.tmp"))  # written atomically, nothing left over
+        assert list(paths) == [f"f{k}" for k in range(5)], case
+        assert all(p.exists() and p.stat().st_size > 1000 for p in paths.values()), case
+        assert not (out / "nothing.png").exists()
+        assert not list(out.glob(".*.tmp"))  # written atomically, nothing left over
+    parent = os.getpid()
+
+    def fails_in_child(plt, tag):
+        if os.getpid() != parent:
+            raise RuntimeError("child")
+        return line(9)(plt, tag)
+
+    out = tmp_path / "lost"
+    out.mkdir()
+    paths = render([(f"g{k}", fails_in_child) for k in range(4)], ("x",), out)
+    assert sorted(paths) == [f"g{k}" for k in range(4)] and all(p.exists() for p in paths.values())
+    with pytest.raises(ZeroDivisionError):
+        render([("a", line(1)), ("b", line(2)), ("c", lambda plt, tag: 1 / 0)], ("x",), out)
 
 
 @pytest.mark.parametrize("reference", [None, "/ground_truth/fix", "/gnss/fix"])

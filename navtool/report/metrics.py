@@ -68,12 +68,10 @@ def _stats(e: np.ndarray) -> dict:
     }
 
 
-def _roll_pitch_errors(sol: Trajectory, ref: Trajectory, inside: np.ndarray) -> dict:
-    """Roll and pitch error (deg) against a reference with attitude (slerp at the solution's
-    stamps; ZYX Euler angles of both)."""
-    if len(ref.t_ns) < 2:
-        return {}
-    e_ref = _ref_rotation(ref, np.asarray(sol.t_ns)[inside]).as_euler("ZYX")
+def _roll_pitch_errors(sol: Trajectory, r_ref: Rotation, inside: np.ndarray) -> dict:
+    """Roll and pitch error (deg) against the reference's attitude ``r_ref`` at the solution's
+    stamps (ZYX Euler angles of both)."""
+    e_ref = r_ref.as_euler("ZYX")
     e_sol = Rotation.from_quat(np.asarray(sol.quat_nb_xyzw)[inside]).as_euler("ZYX")
     d = (e_sol - e_ref + np.pi) % (2 * np.pi) - np.pi
     return {
@@ -129,7 +127,11 @@ def solution_metrics(
     t0_ns: int,
     has_attitude_ref: bool,
     alignment: str = "none",
+    cache: dict | None = None,
 ) -> dict:
+    """Errors of one solution against the reference. ``cache`` (one dict per reference)
+    keeps the reference's interpolated attitude for solutions sharing stamps (a slerp of an
+    hour is ~0.1 s)."""
     # the solution's own extent, whatever the reference covers (fleet summaries)
     p_all = np.asarray(sol.pos_n_m)
     extent = {
@@ -161,6 +163,7 @@ def solution_metrics(
     out["horizontal"] = _stats(h)
     out["vertical"] = _stats(err[:, 2])
     out["ape"] = {"translation_rmse_m": float(np.sqrt(np.mean(np.sum(err**2, axis=1))))}
+    r_ref = None  # the reference's attitude at the solution's stamps
     if has_attitude_ref:
         yaw = np.unwrap(
             Rotation.from_quat(np.array(sol.quat_nb_xyzw)[inside]).as_euler("ZYX")[:, 0]
@@ -174,19 +177,19 @@ def solution_metrics(
         out["speed"] = {
             "rms_mps": float(np.sqrt(np.mean((sp - np.linalg.norm(v_ref[inside], axis=1)) ** 2)))
         }
-        rp = _roll_pitch_errors(sol, ref, inside)
-        if rp:
-            out["attitude"] = rp
+        if len(ref.t_ns) >= 2:
+            r_ref = _ref_rotation(ref, np.asarray(sol.t_ns)[inside], cache)
+            out["attitude"] = _roll_pitch_errors(sol, r_ref, inside)
     else:
         # a position-only reference (GNSS fixes): heading as the course of travel and speed
         # from the reference track itself, where it moves (≥ 3 m/s between samples)
         out.update(_course_and_speed(sol, ref, inside, pr))
     out["segment_error"] = segment_error(pos, pr)
-    if has_attitude_ref and len(ref.t_ns) >= 2:
+    if r_ref is not None:
         r_est = Rotation.from_matrix(r_align) * Rotation.from_quat(
             np.asarray(sol.quat_nb_xyzw)[inside]
         )
-        out["rpe"] = rpe(pos, r_est, pr, _ref_rotation(ref, np.asarray(sol.t_ns)[inside]))
+        out["rpe"] = rpe(pos, r_est, pr, r_ref)
     # outages
     o_list = []
     for w in outages:
@@ -303,13 +306,21 @@ def rpe(p_est, r_est: Rotation, p_ref, r_ref: Rotation) -> dict:
     return out
 
 
-def _ref_rotation(ref: Trajectory, t_ns: np.ndarray) -> Rotation:
-    """The reference's attitude at ``t_ns`` (slerp; clipped to its span)."""
+def _ref_rotation(ref: Trajectory, t_ns: np.ndarray, cache: dict | None = None) -> Rotation:
+    """The reference's attitude at ``t_ns`` (slerp; clipped to its span), kept in ``cache``
+    by the stamps' bytes."""
     from scipy.spatial.transform import Slerp
 
+    t_ns = np.ascontiguousarray(t_ns)
+    key = (len(t_ns), hash(t_ns.tobytes()))
+    if cache is not None and key in cache:
+        return cache[key]
     tr = np.asarray(ref.t_ns, float)
     q = Rotation.from_quat(np.asarray(ref.quat_nb_xyzw))
-    return Slerp(tr, q)(np.clip(np.asarray(t_ns, float), tr[0], tr[-1]))
+    r = Slerp(tr, q)(np.clip(np.asarray(t_ns, float), tr[0], tr[-1]))
+    if cache is not None:
+        cache[key] = r
+    return r
 
 
 def _antenna_lever(log) -> tuple[np.ndarray, np.ndarray | None, str] | None:
@@ -399,6 +410,7 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
         )
     else:
         m["reference_point"] = {"point_m": here.tolist(), "source": "the solutions' own point"}
+    cache: dict = {}
     for name, sol in log.solutions.items():
         if l_ant is not None and name != "thesis":
             sol = _at_antenna(sol, l_ant)
@@ -407,7 +419,7 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
             if name == "fused" and log.meta["navtool.fuse"].get("smoothed", "True") == "True"
             else name
         )
-        r = solution_metrics(sol, ref, log.outages, log.t0_ns, att, alignment)
+        r = solution_metrics(sol, ref, log.outages, log.t0_ns, att, alignment, cache)
         m["solutions"].append(name)
         m[name] = r
         if key != name:

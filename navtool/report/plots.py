@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.report.plots_errors import COLORS, thin
+from navtool.report.plots_errors import COLORS, fixed_layout, shade, thin
 
 
 def _plt():
@@ -23,34 +23,9 @@ def _plt():
     return plt
 
 
-def _shade(ax, outages):
-    for i, w in enumerate(outages):
-        ax.axvspan(
-            w["start_s"],
-            w["end_s"],
-            color="0.85",
-            zorder=0,
-            label="GNSS outage" if i == 0 else None,
-        )
-
-
-def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
-    """The report's figures as PNGs in ``out_dir``: built here, drawn and encoded on both
-    cores (``_Renderer``: matplotlib's layout and rasterizing are ~90 % of the time)."""
-    r = _Renderer()
-    try:
-        return _report_plots(log, metrics, out_dir, r.save)
-    finally:
-        r.finish()
-
-
-def _report_plots(log, metrics: dict, out_dir: Path, save) -> dict[str, Path]:
-    plt = _plt()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {}
+def fig_map(plt, log, metrics: dict):
+    """The trajectories in ENU, GNSS outages in gold, fixes as dots."""
     ref = log.reference
-    t0 = log.t0_ns
-    # 1. map
     fig, ax = plt.subplots(figsize=(9, 7))
     if ref is not None:
         ax.plot(
@@ -71,7 +46,7 @@ def _report_plots(log, metrics: dict, out_dir: Path, save) -> dict[str, Path]:
             label=name if name != "fused" else "fused (final)",
         )
     f = log.solutions["fused"]
-    ts = (f.t_ns - t0) * 1e-9
+    ts = (f.t_ns - log.t0_ns) * 1e-9
     for i, w in enumerate(log.outages):
         m = (ts >= w["start_s"]) & (ts <= w["end_s"])
         ax.plot(
@@ -88,26 +63,29 @@ def _report_plots(log, metrics: dict, out_dir: Path, save) -> dict[str, Path]:
         ax.plot(g.pos_n_m[:, 0], g.pos_n_m[:, 1], ".", color="0.45", ms=1.5, label="GNSS fixes")
     ax.plot(*f.pos_n_m[0, :2], "g^", ms=9, label="start")
     ax.plot(*f.pos_n_m[-1, :2], "rs", ms=8, label="end")
-    lim = np.r_[f.pos_n_m[:, 0], f.pos_n_m[:, 1]]
     span = np.ptp(f.pos_n_m[:, :2], axis=0).max() * 0.6 + 20
     c = f.pos_n_m[:, :2].mean(axis=0)
     ax.set_xlim(c[0] - span, c[0] + span)
     ax.set_ylim(c[1] - span, c[1] + span)
-    del lim
     ax.set_aspect("equal")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
     ax.set_title("Trajectories (ENU about the origin); off-scale solutions are clipped")
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    paths["trajectory_map"] = save(fig, out_dir / "trajectory_map.png")
+    fixed_layout(fig, left=1.0)
+    return fig
+
+
+def fig_horizontal_error(plt, log, metrics: dict):
+    """Horizontal error against the reference over time, with the fused 3σ."""
+    ref, t0 = log.reference, log.t0_ns
     if ref is None:
-        return paths
-    # 2. horizontal error vs time with ±3σ
+        return None
     from navtool.report.metrics import _interp
 
     fig, ax = plt.subplots(figsize=(10, 4))
-    _shade(ax, log.outages)
+    shade(ax, log.outages)
     for name in ("fused", "filter", "thesis"):
         if name not in log.solutions:
             continue
@@ -130,217 +108,276 @@ def _report_plots(log, metrics: dict, out_dir: Path, save) -> dict[str, Path]:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     ax.set_title("Horizontal position error vs reference")
-    paths["horizontal_error"] = save(fig, out_dir / "horizontal_error.png")
-    from navtool.report.plots_errors import calibration_states_figure, error_figures
+    fixed_layout(fig)
+    return fig
 
-    paths.update(error_figures(plt, save, _shade, log, metrics, out_dir))
-    # 3. per-outage drift bars
+
+def fig_outage_drift(plt, log, metrics: dict):
+    """Per GNSS outage and solution: largest error / distance, against u-blox's figures."""
+    if log.reference is None:
+        return None
     names = [n for n in log.solutions if metrics.get(n, {}).get("outage", {}).get("list")]
-    if names:
-        fig, ax = plt.subplots(figsize=(9, 4))
-        k = len(names)
-        n_out = max(len(metrics[n]["outage"]["list"]) for n in names)
-        for j, n in enumerate(names):
-            d = [o["drift_pct"] or 0 for o in metrics[n]["outage"]["list"]]
-            ax.bar(
-                np.arange(len(d)) + j / (k + 1), d, width=1 / (k + 1), color=COLORS.get(n), label=n
-            )
-        ax.axhline(2, color="g", ls="--", label="u-blox with wheel ticks: 2 %")
-        ax.axhline(10, color="r", ls="--", label="u-blox IMU-only: 10 %")
-        ax.set_yscale("log")
-        ax.set_xticks(np.arange(n_out) + 0.3)
-        ax.set_xticklabels([f"outage {i + 1}" for i in range(n_out)])
-        ax.set_ylabel("max horizontal error / distance [%]")
-        ax.set_title("Drift during GNSS outages")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3, axis="y")
-        paths["outage_drift"] = save(fig, out_dir / "outage_drift.png")
-    # 4. heading and speed error
-    if "heading" in metrics.get("fused", {}):
-        s = log.solutions["fused"]
-        p, v, yaw_r, ok = _interp(ref, s.t_ns)
-        from scipy.spatial.transform import Rotation
+    if not names:
+        return None
+    fig, ax = plt.subplots(figsize=(9, 4))
+    k = len(names)
+    n_out = max(len(metrics[n]["outage"]["list"]) for n in names)
+    for j, n in enumerate(names):
+        d = [o["drift_pct"] or 0 for o in metrics[n]["outage"]["list"]]
+        ax.bar(np.arange(len(d)) + j / (k + 1), d, width=1 / (k + 1), color=COLORS.get(n), label=n)
+    ax.axhline(2, color="g", ls="--", label="u-blox with wheel ticks: 2 %")
+    ax.axhline(10, color="r", ls="--", label="u-blox IMU-only: 10 %")
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(n_out) + 0.3)
+    ax.set_xticklabels([f"outage {i + 1}" for i in range(n_out)])
+    ax.set_ylabel("max horizontal error / distance [%]")
+    ax.set_title("Drift during GNSS outages")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fixed_layout(fig)
+    return fig
 
-        yaw = np.unwrap(Rotation.from_quat(np.array(s.quat_nb_xyzw)).as_euler("ZYX")[:, 0])
-        dy = np.degrees((yaw - yaw_r + np.pi) % (2 * np.pi) - np.pi)
-        dv = np.linalg.norm(s.vel_n_mps, axis=1) - np.linalg.norm(v, axis=1)
-        tt = (s.t_ns - t0) * 1e-9
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
-        for a in (a1, a2):
-            _shade(a, log.outages)
-            a.grid(alpha=0.3)
-        j = np.flatnonzero(ok)
-        j1, j2 = j[thin(len(j), dy[j])], j[thin(len(j), dv[j])]
-        a1.plot(tt[j1], dy[j1], lw=0.8)
-        a1.set_ylabel("heading error [deg]")
-        a2.plot(tt[j2], dv[j2], lw=0.8)
-        a2.set_ylabel("speed error [m/s]")
-        a2.set_xlabel("time from start [s]")
-        a1.set_title("Fused heading and speed error")
-        paths["heading_speed_error"] = save(fig, out_dir / "heading_speed_error.png")
-    # 5. states
-    if log.states:
-        v = log.states["values"]
-        tt = (log.states["t_ns"] - t0) * 1e-9
-        from navtool.io.writers.fused_out import STATE_LABELS
 
-        # the odometer scale is in the calibration-states figure (with its σ) when stored
-        with_odo = v.shape[1] <= STATE_LABELS.index("sigma_odo_scale")
-        fig, axs = plt.subplots(
-            3 if with_odo else 2, 1, figsize=(10, 7 if with_odo else 5), sharex=True
-        )
-        axs[0].plot(tt, np.degrees(v[:, 3:6]))
-        axs[0].set_ylabel("gyro bias [deg/s]")
-        axs[0].legend(["x", "y", "z"], fontsize=8)
-        axs[1].plot(tt, v[:, 0:3])
-        axs[1].set_ylabel("accel bias [m/s²]")
-        if v.shape[1] > STATE_LABELS.index("sigma_gyro_bias_z_rps"):  # ±1σ bands if stored
-            ga = STATE_LABELS.index("sigma_gyro_bias_x_rps")
-            aa = STATE_LABELS.index("sigma_accel_bias_x_mps2")
-            for k, c in enumerate(("tab:blue", "tab:orange", "tab:green")):
-                g, sg = np.degrees(v[:, 3 + k]), np.degrees(v[:, ga + k])
-                axs[0].fill_between(tt, g - sg, g + sg, color=c, alpha=0.2)
-                a, sa = v[:, k], v[:, aa + k]
-                axs[1].fill_between(tt, a - sa, a + sa, color=c, alpha=0.2)
-        if with_odo:
-            axs[2].plot(tt, v[:, 6], label="odometer scale")
-            axs[2].set_ylabel("odometer scale [-]")
-        axs[-1].set_xlabel("time from start [s]")
-        for a in axs:
-            a.grid(alpha=0.3)
-        axs[0].set_title("Estimated sensor states (smoothed, ±1σ)")
-        paths["states"] = save(fig, out_dir / "states.png")
-        paths.update(calibration_states_figure(plt, save, log, out_dir))
-    # 6. innovation (NIS) histograms, 7. the calibration the log carries
+def fig_heading_speed_error(plt, log, metrics: dict):
+    """The fused heading and speed error over time (a reference with attitude)."""
+    ref, t0 = log.reference, log.t0_ns
+    if ref is None or "heading" not in metrics.get("fused", {}):
+        return None
+    from scipy.spatial.transform import Rotation
+
+    from navtool.report.metrics import _interp
+
+    s = log.solutions["fused"]
+    p, v, yaw_r, ok = _interp(ref, s.t_ns)
+    yaw = np.unwrap(Rotation.from_quat(np.array(s.quat_nb_xyzw)).as_euler("ZYX")[:, 0])
+    dy = np.degrees((yaw - yaw_r + np.pi) % (2 * np.pi) - np.pi)
+    dv = np.linalg.norm(s.vel_n_mps, axis=1) - np.linalg.norm(v, axis=1)
+    tt = (s.t_ns - t0) * 1e-9
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    for a in (a1, a2):
+        shade(a, log.outages)
+        a.grid(alpha=0.3)
+    j = np.flatnonzero(ok)
+    j1, j2 = j[thin(len(j), dy[j])], j[thin(len(j), dv[j])]
+    a1.plot(tt[j1], dy[j1], lw=0.8)
+    a1.set_ylabel("heading error [deg]")
+    a2.plot(tt[j2], dv[j2], lw=0.8)
+    a2.set_ylabel("speed error [m/s]")
+    a2.set_xlabel("time from start [s]")
+    a1.set_title("Fused heading and speed error")
+    fixed_layout(fig)
+    return fig
+
+
+def fig_states(plt, log, metrics: dict):
+    """Gyro and accelerometer biases (and the odometer scale of older files) with ±1σ."""
+    if log.reference is None or not log.states:
+        return None
+    from navtool.io.writers.fused_out import STATE_LABELS
+
+    v = log.states["values"]
+    tt = (log.states["t_ns"] - log.t0_ns) * 1e-9
+    # the odometer scale is in the calibration-states figure (with its σ) when stored
+    with_odo = v.shape[1] <= STATE_LABELS.index("sigma_odo_scale")
+    rows = 3 if with_odo else 2
+    fig, axs = plt.subplots(rows, 1, figsize=(10, 7 if with_odo else 5), sharex=True)
+    axs[0].plot(tt, np.degrees(v[:, 3:6]))
+    axs[0].set_ylabel("gyro bias [deg/s]")
+    axs[0].legend(["x", "y", "z"], fontsize=8)
+    axs[1].plot(tt, v[:, 0:3])
+    axs[1].set_ylabel("accel bias [m/s²]")
+    if v.shape[1] > STATE_LABELS.index("sigma_gyro_bias_z_rps"):  # ±1σ bands if stored
+        ga = STATE_LABELS.index("sigma_gyro_bias_x_rps")
+        aa = STATE_LABELS.index("sigma_accel_bias_x_mps2")
+        for k, c in enumerate(("tab:blue", "tab:orange", "tab:green")):
+            g, sg = np.degrees(v[:, 3 + k]), np.degrees(v[:, ga + k])
+            axs[0].fill_between(tt, g - sg, g + sg, color=c, alpha=0.2)
+            a, sa = v[:, k], v[:, aa + k]
+            axs[1].fill_between(tt, a - sa, a + sa, color=c, alpha=0.2)
+    if with_odo:
+        axs[2].plot(tt, v[:, 6], label="odometer scale")
+        axs[2].set_ylabel("odometer scale [-]")
+    axs[-1].set_xlabel("time from start [s]")
+    for a in axs:
+        a.grid(alpha=0.3)
+    axs[0].set_title("Estimated sensor states (smoothed, ±1σ)")
+    fixed_layout(fig)
+    return fig
+
+
+def fig_calibration(plt, log, metrics: dict):
+    """The calibration the log carries: residuals before and after."""
     import json
 
     cal_raw = log.meta.get("navtool.calibration", {}).get("json")
-    if cal_raw:
-        cal = json.loads(cal_raw)
-        items = []
-        if "accel" in cal and "residual_before_mps2" in cal["accel"]:
-            items.append(
-                (
-                    "accel |‖a‖−g| per pose [m/s²]",
-                    np.abs(cal["accel"]["residual_before_mps2"]),
-                    np.abs(cal["accel"]["residual_per_pose_mps2"]),
-                )
+    if log.reference is None or not cal_raw:
+        return None
+    cal = json.loads(cal_raw)
+    items = []
+    if "accel" in cal and "residual_before_mps2" in cal["accel"]:
+        items.append(
+            (
+                "accel |‖a‖−g| per pose [m/s²]",
+                np.abs(cal["accel"]["residual_before_mps2"]),
+                np.abs(cal["accel"]["residual_per_pose_mps2"]),
             )
-        if "mag" in cal:
-            items.append(
-                (
-                    "mag norm spread [%]",
-                    [cal["mag"]["norm_spread_raw_pct"]],
-                    [cal["mag"]["norm_spread_after_pct"]],
-                )
+        )
+    if "mag" in cal:
+        items.append(
+            (
+                "mag norm spread [%]",
+                [cal["mag"]["norm_spread_raw_pct"]],
+                [cal["mag"]["norm_spread_after_pct"]],
             )
-        if items:
-            fig, axs = plt.subplots(1, len(items), figsize=(5 * len(items), 3.5), squeeze=False)
-            for ax, (title, before, after) in zip(axs[0], items):
-                x = np.arange(len(before))
-                ax.bar(x - 0.2, before, 0.4, label="raw")
-                ax.bar(x + 0.2, after, 0.4, label="calibrated")
-                ax.set_title(title, fontsize=9)
-                ax.legend(fontsize=8)
-                ax.grid(alpha=0.3, axis="y")
-            fig.suptitle("Calibration applied to this log")
-            paths["calibration"] = save(fig, out_dir / "calibration.png")
+        )
+    if not items:
+        return None
+    fig, axs = plt.subplots(1, len(items), figsize=(5 * len(items), 3.5), squeeze=False)
+    for ax, (title, before, after) in zip(axs[0], items):
+        x = np.arange(len(before))
+        ax.bar(x - 0.2, before, 0.4, label="raw")
+        ax.bar(x + 0.2, after, 0.4, label="calibrated")
+        ax.set_title(title, fontsize=9)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle("Calibration applied to this log")
+    fixed_layout(fig, left=0.6)
+    return fig
+
+
+def fig_innovations(plt, log, metrics: dict):
+    """NIS/dof histograms per measurement (≈ 1 when the noise model is right)."""
+    import json
 
     nis = json.loads(log.meta["navtool.fuse"].get("nis", "{}"))
-    if nis:
-        # at most three panels per row: readable on an 800 px page
-        k = len(nis)
-        cols = min(k, 3)
-        rows = (k + cols - 1) // cols
-        fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
-        for ax in axs.ravel()[k:]:
-            ax.set_visible(False)
-        for ax, (name, d) in zip(axs.ravel(), nis.items()):
-            b = np.array(d["bins"])
-            ax.bar(b[:-1], d["hist"], width=np.diff(b), align="edge", color="tab:blue")
-            ax.axvline(1.0, color="k", ls=":", lw=1)
-            ax.set_title(f"{name}: mean NIS/dof {d['mean_per_dof']:.2f} (1 expected)", fontsize=11)
-            ax.set_xlabel("NIS / dof")
-            ax.set_ylabel("epochs")
-        fig.suptitle("Innovation consistency (≈ 1 when the noise model is right)")
-        paths["innovations"] = save(fig, out_dir / "innovations.png")
-    return paths
+    if log.reference is None or not nis:
+        return None
+    # at most three panels per row: readable on an 800 px page
+    k = len(nis)
+    cols = min(k, 3)
+    rows = (k + cols - 1) // cols
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    for ax in axs.ravel()[k:]:
+        ax.set_visible(False)
+    for ax, (name, d) in zip(axs.ravel(), nis.items()):
+        b = np.array(d["bins"])
+        ax.bar(b[:-1], d["hist"], width=np.diff(b), align="edge", color="tab:blue")
+        ax.axvline(1.0, color="k", ls=":", lw=1)
+        ax.set_title(f"{name}: mean NIS/dof {d['mean_per_dof']:.2f} (1 expected)", fontsize=11)
+        ax.set_xlabel("NIS / dof")
+        ax.set_ylabel("epochs")
+    fig.suptitle("Innovation consistency (≈ 1 when the noise model is right)")
+    fixed_layout(fig, left=0.75, hgap=0.75, wgap=0.75)
+    return fig
 
 
-class _Renderer:
-    """Collects figures (``save``) and draws them at the end (``finish``): on Linux, in a
-    single-threaded process, a forked child (which inherits the figures) and this process
-    each take the next undrawn figure until none is left; a child that fails leaves its
-    figures to this process. Otherwise all are drawn here."""
+def report_figures() -> list[tuple[str, object]]:
+    """(name, builder) of the report's figures in the page's order; a builder takes
+    ``(plt, log, metrics)`` and returns a figure, or None when the log has nothing to show."""
+    from navtool.report import plots_errors as pe
 
-    def __init__(self):
-        self.jobs: list[tuple] = []
+    return [
+        ("trajectory_map", fig_map),
+        ("horizontal_error", fig_horizontal_error),
+        ("enu_error", pe.fig_enu_error),
+        ("error_cdf", pe.fig_error_cdf),
+        ("nees", pe.fig_nees),
+        ("outage_zoom", pe.fig_outage_zoom),
+        ("outage_drift", fig_outage_drift),
+        ("heading_speed_error", fig_heading_speed_error),
+        ("states", fig_states),
+        ("calibration_states", pe.fig_calibration_states),
+        ("calibration", fig_calibration),
+        ("innovations", fig_innovations),
+    ]
 
-    def save(self, fig, path: Path) -> Path:
-        self.jobs.append((fig, Path(path)))
-        return Path(path)
 
-    def finish(self) -> None:
-        import os
+def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
+    """The report's figures as PNGs in ``out_dir`` (name → path, in the page's order), built
+    and drawn on both cores (``render``)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return render(report_figures(), (log, metrics), out_dir)
 
-        jobs, self.jobs = self.jobs, []
-        child = 0
-        claim = None
-        # fork only a single-threaded process: a child forked beside other threads (a rich
-        # progress refresher, a batch worker's pool) could inherit a lock one of them held
-        import threading
 
-        if (
-            len(jobs) > 2
-            and (os.cpu_count() or 1) > 1
-            and hasattr(os, "fork")
-            and threading.active_count() == 1
-        ):
+def render(figures, args: tuple, out_dir: Path) -> dict[str, Path]:
+    """Build each figure (``builder(plt, *args)``) and write it to ``out_dir/<name>.png``,
+    atomically. On Linux, in a single-threaded process, a forked child (which inherits the
+    data) and this process each take the next figure not yet claimed until none is left —
+    matplotlib's layout, text and rasterizing are single-threaded Python, so two processes
+    halve the time; a child that fails leaves its figures to this process. Otherwise all are
+    drawn here. Returns name → path of the figures written (a builder may return None)."""
+    import os
+    import threading
+
+    plt = _plt()  # imported once, before the fork: the child inherits it
+    n = len(figures)
+    status = None  # per figure: 0 unclaimed or lost, 1 written, 2 nothing to show
+    claim = None
+    child = 0
+    # fork only a single-threaded process: a child forked beside other threads (a rich
+    # progress refresher, a batch worker's pool) could inherit a lock one of them held
+    if n > 2 and (os.cpu_count() or 1) > 1 and hasattr(os, "fork"):
+        if threading.active_count() == 1:
             import multiprocessing
 
-            # the next figure to draw, claimed under a lock by whichever process is free
-            claim = multiprocessing.get_context("fork").Value("i", 0)
+            ctx = multiprocessing.get_context("fork")
+            claim = ctx.Value("i", 0)
+            status = ctx.Array("b", n, lock=False)
             try:
                 child = os.fork()
             except OSError:
                 claim = None
-        mine = []
+    if status is None:
+        status = [0] * n
 
-        def take():
-            if claim is None:
-                return len(mine) if len(mine) < len(jobs) else None
-            with claim.get_lock():
-                i = claim.value
-                claim.value += 1
-            return i if i < len(jobs) else None
+    nxt = [0]  # this process's own count when there is no child
 
-        if child == 0 and claim is not None:  # the child: figures until none is left, then out
-            code = 0
-            try:
-                while (i := take()) is not None:
-                    _draw(*jobs[i])
-            except BaseException:  # noqa: BLE001 - reported through the exit code
-                code = 1
-            os._exit(code)
-        while (i := take()) is not None:
-            mine.append(i)
-            _draw(*jobs[i])
-        if child:
-            _, status = os.waitpid(child, 0)
-            for i, (fig, path) in enumerate(jobs):  # a failed child: its figures drawn here
-                if i not in mine and (status != 0 or not path.exists()):
-                    _draw(fig, path)
-        import matplotlib.pyplot as plt
+    def take():
+        if claim is None:
+            nxt[0] += 1
+            return nxt[0] - 1 if nxt[0] <= n else None
+        with claim.get_lock():
+            i = claim.value
+            claim.value += 1
+        return i if i < n else None
 
-        for fig, _ in jobs:
+    def one(i):
+        name, builder = figures[i]
+        fig = builder(plt, *args)
+        if fig is None:
+            status[i] = 2
+            return
+        try:
+            _draw(fig, out_dir / f"{name}.png")
+        finally:
             plt.close(fig)
+        status[i] = 1
+
+    if child == 0 and claim is not None:  # the child: figures until none is left, then out
+        code = 0
+        try:
+            while (i := take()) is not None:
+                one(i)
+        except BaseException:  # noqa: BLE001 - reported through the exit code
+            code = 1
+        os._exit(code)
+    try:
+        while (i := take()) is not None:
+            one(i)
+    finally:
+        if child:  # also on an error here: no child left behind writing into out_dir
+            os.waitpid(child, 0)
+    for i in range(n):  # a failed child: its figures drawn here
+        if status[i] == 0:
+            one(i)
+    return {name: out_dir / f"{name}.png" for i, (name, _) in enumerate(figures) if status[i] == 1}
 
 
 def _draw(fig, path: Path) -> None:
-    """Lay out and write one figure, atomically (a temporary file renamed)."""
+    """Write one laid-out figure, atomically (a temporary file renamed)."""
     import os
 
-    fig.tight_layout()
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     # zlib level 1: a quarter of the encoding time of the default 6, files ~15 % larger
     fig.savefig(tmp, dpi=90, format="png", pil_kwargs={"compress_level": 1})
