@@ -244,11 +244,11 @@ def fuse(
     if gnss_outage:
         cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
     cal = Calibration.load(calib) if calib else None
-    # a single MCAP input is copied record by record into the output: its reference topics
-    # need not be decoded
-    from navtool.io.readers.containers import kind
+    # a single MCAP, rosbag2, db3 or ROS 1 input is copied topic by topic into the output: its
+    # reference topics need not be decoded
+    from navtool.io.readers.containers import copies_whole
 
-    raw_copy = len(inputs) == 1 and kind(inputs[0]) in ("mcap", "rosbag2", "db3")
+    raw_copy = len(inputs) == 1 and copies_whole(inputs[0])
     # references are only copied into the output, never fused: not decoded when the copy is raw
     skip = ("reference",) if raw_copy or no_copy_input else ()
     rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip, dbc)

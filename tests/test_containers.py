@@ -202,6 +202,11 @@ def test_ingest_to_a_ros1_bag_reads_back_with_rosbags(logs, cli, tmp_path):
         ref = {}
         for conn, t, data in reader.messages():
             ref.setdefault(conn.topic, []).append((t, bytes(data)))
+        # standard ROS 1 messages: Header with seq, as rosbag, rqt and ROS 1 nodes expect
+        con = next(c for c in reader.connections if c.topic == "/imu")
+        assert "uint32 seq" in con.msgdef.data
+        imu = reader.deserialize(ref["/imu"][1][1], con.msgtype)
+        assert imu.header.seq == 0 and imu.header.frame_id and imu.linear_acceleration.z > 9
     got = bag1_fast.read_fast(out, want)
     assert set(got) == set(ref) and {"/imu", "/gnss/gpsfix"} <= set(got)
     for topic, msgs in ref.items():
@@ -276,3 +281,90 @@ def test_recorded_ros1_bags_read_the_same_through_both_paths(bag, monkeypatch):
                 np.testing.assert_array_equal(va, vb, err_msg=f"{bag} {name}.{f.name}")
             else:
                 assert va == vb, (bag, name, f.name)
+
+
+@pytest.mark.parametrize("bag", ["rl_husky_test1/test1.bag", "rl_jackal_test2/test2.bag"])
+def test_fused_output_of_a_recorded_ros1_bag_holds_its_topics_converted(bag, cli, tmp_path):
+    """A ROS 1 bag's fused output carries the bag's own topics and types (not navtool's
+    canonical ones), every message as rosbags' ``ros1_to_cdr`` converts it; the report finds
+    the fixes on the bag's own topic (Husky: /fix)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from navtool.io.readers.results import read_fused
+
+    path = Path(__file__).parent / "data" / bag
+    out = tmp_path / "f.mcap"
+    r = cli("fuse", path, "-o", out)
+    assert r.code == 0, r.err
+    ts = get_typestore(Stores.ROS2_HUMBLE)  # as rosbags-convert: ROS 1 payloads → ROS 2 CDR
+    with AnyReader([path]) as rd:
+        want = {
+            c.topic: (
+                c.msgtype,
+                [(t, bytes(ts.ros1_to_cdr(d, c.msgtype))) for _, t, d in rd.messages([c])],
+            )
+            for c in rd.connections
+        }
+    with AnyReader([out]) as rd:
+        got = {c.topic: c for c in rd.connections if c.topic in want}
+        assert set(got) == set(want)
+        assert not {"/imu", "/gnss/fix", "/wheel/twist"} & {c.topic for c in rd.connections}
+        for topic, (ty, msgs) in want.items():
+            assert got[topic].msgtype == ty
+            pairs = [(t, bytes(d)) for _, t, d in rd.messages([got[topic]])]
+            assert pairs == msgs, topic  # same log times, same CDR bytes, in order
+    log = read_fused(out)
+    if "husky" in bag:
+        assert log.gnss is not None and len(log.gnss.t_ns) > 900
+        assert log.reference_name.startswith("/fix")
+    else:
+        assert log.gnss is None
+
+
+def test_a_ros1_bag_without_header_seq_is_fused_on_canonical_topics(cli, tmp_path):
+    """A bag written with ROS 2 definitions (a Header without seq, as navtool < 0.9 wrote
+    them) cannot be converted as ROS 1: its streams are written on the canonical topics."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Writer
+
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.typestore import typestore
+
+    rec = simulate("drive", seed=2, duration_s=30, n_outages=0)
+    ts = typestore()
+    f = rm.MsgFactory(ts)
+    src = tmp_path / "noseq.bag"
+    fixes = [(t, m) for topic, _, t, m in rm.gnss_msgs(f, rec.gnss) if topic == rm.TOPIC_FIX]
+    with Writer(src) as w:
+        for topic, ty, items in (
+            (rm.TOPIC_IMU, rm.IMU, rm.imu_msgs(f, rec.imu)),
+            (rm.TOPIC_FIX, rm.NAVSATFIX, fixes),
+        ):
+            conn = w.add_connection(topic, ty, typestore=ts)  # ROS 2 definitions: no seq
+            for t, m in items:
+                w.write(conn, int(t), ts.serialize_ros1(m, ty))
+    out = tmp_path / "f.mcap"
+    r = cli("fuse", src, "-o", out)
+    assert r.code == 0, r.err
+    with AnyReader([out]) as rd:
+        topics = {c.topic for c in rd.connections}
+    assert {"/imu", "/gnss/fix", "/navtool/fused/odom"} <= topics
+
+
+def test_written_references_need_a_known_origin(tmp_path):
+    """An Odometry reference is in its own map frame: a NavSatFix made from it (and the
+    navtool.origin metadata) is written only when the log's origin was known (simulator,
+    metadata), not when navtool took its first GNSS fix as origin."""
+    from dataclasses import replace
+
+    from navtool.io.readers.bag_read import read_mcap_metadata
+
+    rec = simulate("drive", seed=3, duration_s=20, n_outages=0)
+    guessed = replace(rec, provenance={**rec.provenance, "origin_source": "first GNSS fix"})
+    for r, known in ((rec, True), (guessed, False)):
+        out = write_recording(r, tmp_path / f"{known}.mcap")
+        topics = set(_payload_hashes(out))
+        assert "/ground_truth/odom" in topics
+        assert ("/ground_truth/fix" in topics) is known
+        assert ("navtool.origin" in read_mcap_metadata(out)) is known

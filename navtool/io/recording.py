@@ -425,9 +425,13 @@ def write_streams(out: McapOut, rec: Recording) -> None:
             out.write_rows(rm.TOPIC_FIX, rm.NAVSATFIX, rec.gnss.t_ns, rm.navsat_rows(rec.gnss))
         for topic, ty, t, m in rm.gnss_msgs(f, rec.gnss, navsat=not bulk):
             out.write(topic, ty, t, m)
+    # the log's own geodetic origin (metadata, a simulator): only then are an Odometry
+    # reference's positions known in WGS-84; an origin navtool picked (the first GNSS fix) is
+    # not the reference's, so neither it nor a NavSatFix made from the reference is written
+    known = rec.provenance.get("origin_source", "metadata") in ("metadata", "simulator")
     for name, traj in rec.references.items():
         odom = name if name.startswith("/") else f"/ground_truth/{name}"
-        fix = odom.rsplit("/", 1)[0] + "/fix" if odom == rm.TOPIC_GT_ODOM else None
+        fix = odom.rsplit("/", 1)[0] + "/fix" if odom == rm.TOPIC_GT_ODOM and known else None
         if bulk:
             o_rows, f_rows, _ = rm.trajectory_rows(traj)
             out.write_rows(odom, rm.ODOM, traj.t_ns, o_rows)
@@ -436,7 +440,7 @@ def write_streams(out: McapOut, rec: Recording) -> None:
             continue
         for topic, ty, t, m in rm.trajectory_msgs(f, traj, odom, fix):
             out.write(topic, ty, t, m)
-    if rec.origin is not None:
+    if rec.origin is not None and known:
         o = rec.origin
         out.metadata(
             "navtool.origin",

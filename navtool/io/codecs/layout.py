@@ -147,3 +147,28 @@ def stamp_ns(cols: dict[str, np.ndarray], prefix: str = "header.stamp.") -> np.n
     sec = cols[prefix + "sec"].astype(np.int64)
     ns = cols.get(prefix + "nanosec", cols.get(prefix + "nsec"))
     return sec * 1_000_000_000 + ns.astype(np.int64)
+
+
+def ros1_to_cdr_rows(rows: np.ndarray, msgtype: str, fielddefs, first_cdr: bytes):
+    """ROS 1 payloads (n, width) of one topic as CDR payloads (n, width'), whole topic: the
+    fields decoded through the ROS 1 layout and laid out again through the CDR layout of
+    ``first_cdr`` (the first message converted by rosbags' ``ros1_to_cdr``: it fixes the
+    strings and sequence lengths every row shares). ``fielddefs``: ROS 2 definitions (a
+    Header without seq). None when the rows do not share one layout, or when the first
+    converted row differs from ``first_cdr`` (then the caller converts message by message)."""
+    cols = decode_rows(rows, msgtype, fielddefs, ros1=True)
+    first = np.frombuffer(first_cdr, np.uint8)
+    if cols is None or len(first) < 4 or first[1] != 1:  # little-endian CDR only
+        return None
+    b = _Builder(fielddefs, first[4:], False, False)
+    try:
+        b.message(msgtype)
+    except (_Unsupported, KeyError):
+        return None
+    if b.lay.pos != len(first) - 4:
+        return None
+    names = [name for name, _, _ in b.lay.parts if name != "<const>"]
+    if any(k not in cols for k in names):
+        return None
+    out = b.lay.encode(len(rows), cols)
+    return out if np.array_equal(out[0], first) else None

@@ -13,8 +13,10 @@ messages (equal-length rows when they are, which the numpy decoders of ``mcap_fa
 
 ``copy_raw(path, out)`` writes every message of an MCAP file, a rosbag2 directory or a db3
 file into a navtool MCAP without decoding it (db3 files carry no schemas, so they are
-generated from the type store). ROS 1 payloads are not CDR: the
-caller writes the canonical streams instead.
+generated from the type store). ``copy_ros1(path, out)`` writes every message of a ROS 1 bag
+converted to CDR, on its own topic with its own type (whole topics at once through
+``layout.ros1_to_cdr_rows``, else rosbags' ``ros1_to_cdr`` message by message), as
+``rosbags-convert`` does.
 """
 
 from __future__ import annotations
@@ -218,6 +220,90 @@ def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
         elif f.suffix == ".db3":
             _copy_db3(f, out, skip_prefix)
     return True
+
+
+def copies_whole(path: Path) -> bool:
+    """``copy_raw`` or ``copy_ros1`` will copy every topic of ``path`` (so a caller need not
+    decode what it only copies, such as reference topics)."""
+    k = kind(path)
+    if k in ("mcap", "rosbag2", "db3"):
+        return True
+    if k != "ros1":
+        return False
+    from navtool.io.readers import bag1_fast
+
+    try:
+        conns = bag1_fast.connections(Path(path)).values()
+    except (OSError, ValueError, KeyError, StopIteration):
+        return False
+    return not any(_header_without_seq(d) for _, _, d in conns)
+
+
+def copy_ros1(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
+    """Every message of a ROS 1 bag into ``out`` (a ``McapOut``) as ROS 2 CDR, on the bag's
+    topics with its types: what ``rosbags-convert`` gives (a Header without seq, types the
+    type store lacks taken from the bag's own definitions). False when ``path`` is not a ROS 1
+    bag. A topic whose type cannot be converted is left out with a warning."""
+    import warnings
+
+    from rosbags.typesys import get_types_from_msg
+
+    from navtool.io.codecs import layout
+    from navtool.io.readers import bag1_fast
+
+    if kind(path) != "ros1":
+        return False
+    conns = bag1_fast.connections(Path(path)).values()
+    if any(_header_without_seq(msgdef) for _, _, msgdef in conns):
+        return False  # not ROS 1's Header (a bag written from ROS 2 definitions): rosbags'
+        # conversion assumes seq, so the caller writes the canonical streams instead
+    ts = out.ts
+    topics: dict[str, str] = {}
+    for topic, ty, msgdef in conns:
+        if topic.startswith(skip_prefix) or topic in topics:
+            continue
+        if ty not in ts.fielddefs:
+            if ts is out.ts:  # the bag's own types in a copy: the shared store stays as it is
+                from rosbags.typesys import Stores, get_typestore
+
+                ts = get_typestore(Stores.EMPTY)
+                ts.register(dict(out.ts.fielddefs))
+            try:
+                typs = get_types_from_msg(msgdef, ty)
+                typs.pop("std_msgs/msg/Header", None)  # ROS 2's, without seq
+                ts.register({k: v for k, v in typs.items() if k not in ts.fielddefs})
+            except Exception as exc:  # noqa: BLE001 - rosbags raises several parser errors
+                warnings.warn(f"{path}: {topic} [{ty}] not copied: {exc}", stacklevel=2)
+                continue
+        topics[topic] = ty
+    for topic, (t, pl) in bag1_fast.read_fast(Path(path), topics).items():
+        ty = topics[topic]
+        try:
+            definition, _ = ts.generate_msgdef(ty, ros_version=2)
+            first = bytes(ts.ros1_to_cdr(pl.items()[0] if pl.rows is None else pl.rows[0], ty))
+        except Exception as exc:  # noqa: BLE001 - a definition that does not fit its bytes
+            warnings.warn(f"{path}: {topic} [{ty}] not copied: {exc}", stacklevel=2)
+            continue
+        out.channel(topic, ty, definition)
+        rows = pl.rows
+        if rows is not None:
+            rows = layout.ros1_to_cdr_rows(rows, ty, ts.fielddefs, first)
+        if rows is not None:
+            out.write_rows(topic, ty, t, rows)
+            continue
+        for ti, raw in zip(t.tolist(), pl.items()):
+            out.write_raw(topic, ty, ti, bytes(ts.ros1_to_cdr(raw, ty)))
+    return True
+
+
+def _header_without_seq(msgdef: str) -> bool:
+    """The definition's std_msgs/Header has no ``uint32 seq`` (a bag written by a tool with ROS
+    2 definitions; ROS 1's own Header always has it)."""
+    _, sep, rest = msgdef.partition("MSG: std_msgs/Header")
+    if not sep:
+        return False
+    section = rest.split("\n===", 1)[0].splitlines()
+    return not any(ln.split("#", 1)[0].split() == ["uint32", "seq"] for ln in section)
 
 
 def _copy_mcap(path: Path, out, cmap: dict[int, int], summary) -> None:

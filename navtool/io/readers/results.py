@@ -94,7 +94,10 @@ def read_fused(
         float(fm["origin_lat_deg"]), float(fm["origin_lon_deg"]), float(fm["origin_alt_m"])
     )
     ts = typestore()
-    want = set(SOLUTION_TOPICS.values()) | {"/ground_truth/odom", "/gnss/fix", "/navtool/states"}
+    # the GNSS fixes: the input's own topic when the log was copied whole (a user's /fix, ...),
+    # else the canonical one
+    fix_topics = [*_json(fm, "topics", {}).get("gnss", []), "/gnss/fix"]
+    want = set(SOLUTION_TOPICS.values()) | {"/ground_truth/odom", "/navtool/states", *fix_topics}
     if reference:
         want.add(reference)
     msgs: dict[str, list] = {}
@@ -145,6 +148,7 @@ def read_fused(
         raise InputError(f"{path}: cannot read ({exc}); truncated?") from exc
     for topic, d in arrays.items():
         msgs[topic] = d  # _odom_to_traj takes either form
+    fix_topic = next((t for t in fix_topics if t in msgs and types[t] == NAVSATFIX), None)
     sols = {n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs}
     if "fused" not in sols:
         raise TopicError(f"{path}: no /navtool/fused/odom topic")
@@ -167,15 +171,11 @@ def read_fused(
             "/ground_truth/odom",
         )
         ref, ref_name = _odom_frame(ref, ref_name, fm, origin, reference_origin, alignment)
-    elif "/gnss/fix" in msgs:
+    elif fix_topic is not None:
         # the fixes on the IMU clock, as the filter used them (navtool.fuse: gnss_time_offset_s)
-        off = float(json.loads(fm.get("init", "{}")).get("gnss_time_offset_s", 0.0) or 0.0)
+        off = float(_json(fm, "init", {}).get("gnss_time_offset_s", 0.0) or 0.0)
         ref, ref_name = _reference(
-            msgs["/gnss/fix"],
-            "sensor_msgs/msg/NavSatFix",
-            origin,
-            "/gnss/fix",
-            int(round(off * 1e9)),
+            msgs[fix_topic], NAVSATFIX, origin, fix_topic, int(round(off * 1e9))
         )
         if off:
             ref_name += f"; stamps shifted by {off:+.2f} s onto the IMU clock"
@@ -199,9 +199,9 @@ def read_fused(
         states["values"] = np.array([np.asarray(m[1].data) for m in msgs["/navtool/states"]])
     outages = json.loads(fm.get("outages", "[]"))
     gnss = None
-    if "/gnss/fix" in msgs:
+    if fix_topic is not None:
         try:
-            gnss = _reference(msgs["/gnss/fix"], "sensor_msgs/msg/NavSatFix", origin, "fixes")[0]
+            gnss = _reference(msgs[fix_topic], NAVSATFIX, origin, "fixes")[0]
         except NavtoolError:
             gnss = None  # fewer than 2 valid fixes: no dots on the map
     return FusedLog(
@@ -217,6 +217,15 @@ def read_fused(
         ref_att,
         gnss,
     )
+
+
+def _json(fm: dict, key: str, default):
+    """A JSON value of the navtool.fuse metadata (``default`` when absent or not JSON: a log
+    fused by an older navtool)."""
+    try:
+        return json.loads(fm[key])
+    except (KeyError, TypeError, ValueError):
+        return default
 
 
 def _odom_frame(ref, name: str, fm: dict, origin, reference_origin, alignment: str):

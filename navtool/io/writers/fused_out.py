@@ -99,12 +99,16 @@ RESULT_KEY, RESULT_VALUE = containers.RESULT_KEY, containers.RESULT_VALUE
 
 def copy_input(out: McapOut, rec: Recording) -> None:
     """Everything from the input: an MCAP, rosbag2 or db3 input is copied record by record,
-    every channel as it is (ROS 2 CDR, JSON, schemaless…; ``containers.copy_raw``); anything
-    else (ROS 1, CSV, CAN, ...) is written on the canonical topics."""
+    every channel as it is (ROS 2 CDR, JSON, schemaless…; ``containers.copy_raw``); a ROS 1
+    bag's topics converted to CDR (``containers.copy_ros1``); anything else (CSV, CAN, ...)
+    is written on the canonical topics."""
     srcs = [Path(s) for s in rec.provenance.get("sources", [])]
     # one MCAP file, rosbag2 directory (MCAP or db3 storage) or db3 file: its messages copied
     # as they are, not decoded and serialized again
     if len(srcs) == 1 and containers.copy_raw(srcs[0], out):
+        return
+    # a ROS 1 bag: every topic converted to CDR, as rosbags-convert does
+    if len(srcs) == 1 and containers.copy_ros1(srcs[0], out):
         return
     write_streams(out, rec)
 
@@ -361,6 +365,8 @@ def _write_results(out: McapOut, rec: Recording, res, meta: dict, calib_json: st
         # where the ENU origin came from: an Odometry reference shares it only when the log
         # said so (navtool.origin metadata, the simulator)
         "origin_source": str(rec.provenance.get("origin_source", "unknown")),
+        # the input's topics per stream: where the report finds the GNSS fixes of a copied log
+        "topics": json.dumps(rec.provenance.get("topics", {})),
     }
     md.update(
         {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}
