@@ -6,6 +6,7 @@ and keep their traceback.
 
 from __future__ import annotations
 
+import gc
 import sys
 from pathlib import Path
 
@@ -371,11 +372,14 @@ def report(
     write_mcap: Path = typer.Option(None, "--write-mcap"),
 ) -> None:
     """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
+    import json
+
     from navtool.errors import ConfigError
+    from navtool.io import Mapping, read_recording
     from navtool.io.readers.results import read_fused
     from navtool.report import writers
-    from navtool.report.metrics import all_metrics
-    from navtool.report.plots import report_plots
+    from navtool.report.metrics import all_metrics, calibration_figures, sensor_health
+    from navtool.report.plots import figure_painters, report_plots
     from navtool.report.thresholds import evaluate, parse
 
     if alignment not in ("none", "se3"):
@@ -386,26 +390,23 @@ def report(
     if reference and reference_file:
         raise ConfigError("--reference and --reference-file: give one of them")
     rp = _triple(reference_point, "--reference-point", "X,Y,Z in metres")
-    log = read_fused(fused, reference, ro, alignment, reference_file)
-    m = all_metrics(log, alignment, rp)
-    import json
-
-    from navtool.io import Mapping, read_recording
-    from navtool.report.metrics import calibration_figures, sensor_health
-
-    stored = log.meta.get("navtool.fuse", {}).get("sensors")
-    if stored:  # measured by `fuse` on the streams it read
-        m["sensors"] = json.loads(stored)
-    else:  # a file of an older navtool: the copied input decoded again
-        sensors = Mapping()
-        sensors.skip = ("reference",)  # the sensors' health only: references not decoded
-        m["sensors"] = sensor_health(read_recording(fused, sensors))
-    cal = calibration_figures(log.meta)
-    if cal:
-        m["calibration"] = cal
-    checks = evaluate(list(fail_if or []), m)
-    checks += _baseline_checks(m, baseline, max_regression)
-    plots = report_plots(log, m, out_dir)
+    # the painters are forked first: they import matplotlib while the log is read
+    with figure_painters() as painters:
+        log = read_fused(fused, reference, ro, alignment, reference_file)
+        m = all_metrics(log, alignment, rp)
+        stored = log.meta.get("navtool.fuse", {}).get("sensors")
+        if stored:  # measured by `fuse` on the streams it read
+            m["sensors"] = json.loads(stored)
+        else:  # a file of an older navtool: the copied input decoded again
+            sensors = Mapping()
+            sensors.skip = ("reference",)  # the sensors' health only: references not decoded
+            m["sensors"] = sensor_health(read_recording(fused, sensors))
+        cal = calibration_figures(log.meta)
+        if cal:
+            m["calibration"] = cal
+        checks = evaluate(list(fail_if or []), m)
+        checks += _baseline_checks(m, baseline, max_regression)
+        plots = report_plots(log, m, out_dir, painters)
     j = writers.atomic_write(json_path or out_dir / "metrics.json", writers.metrics_json(m))
     md = writers.markdown(m, checks)
     mdp = writers.atomic_write(markdown_path or out_dir / "summary.md", md)
@@ -496,6 +497,11 @@ def main() -> None:
             err=True,
         )
         sys.exit(2)
+    finally:
+        # the interpreter's last garbage collection walks every object the run made (rosbags'
+        # generated types, numba's dispatchers): 0.3 s of a 1 h fuse. The process ends now,
+        # so none of them needs collecting
+        gc.freeze()
 
 
 if __name__ == "__main__":

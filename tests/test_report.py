@@ -459,35 +459,42 @@ def test_gnss_reference_with_latency_is_not_flattering(cli, tmp_path):
     assert reported < 1.3 * np.hypot(true_rms, 0.3 * np.sqrt(2))
 
 
-def test_figures_built_and_drawn_on_both_cores_or_here(tmp_path):
-    """Every figure is built and written once, by a forked child or by this process (which
-    draws all of them when other threads run: no fork beside them); a builder with nothing
-    to show (None) leaves no file and no entry; a builder that fails in the child is built
-    again here and its error reaches the caller."""
+def test_figures_drawn_by_painters_forked_before_the_data_or_here(tmp_path):
+    """Painters forked before the data exist draw every figure once, from the data sent to
+    them afterwards; with other threads running nothing is forked and all is drawn here; a
+    builder with nothing to show (None) leaves no file and no entry; a builder that fails in
+    a painter is built again here and its error reaches the caller; painters left without
+    data end with the block."""
     import os
     import threading
 
-    from navtool.report.plots import render
+    from navtool.report.painters import Painters
+    from navtool.report.plots import _draw, _plt
+
+    parent = os.getpid()
 
     def line(k):
-        def build(plt, tag):
+        def build(plt, tag, out):
+            (out / f"who_f{k}").write_text(str(os.getpid()))
             fig, ax = plt.subplots()
             ax.plot([0, 1], [k, -k])
-            ax.set_title(f"{tag} {k} pid {os.getpid()}")
+            ax.set_title(f"{tag} {k}")
             return fig
 
         return build
 
-    figs = [(f"f{k}", line(k)) for k in range(5)] + [("nothing", lambda plt, tag: None)]
+    figs = [(f"f{k}", line(k)) for k in range(5)] + [("nothing", lambda plt, tag, out: None)]
     for case, busy in (("fork", False), ("threads", True)):
         stop = threading.Event()
         th = threading.Thread(target=stop.wait) if busy else None
         if th:
             th.start()
+        out = tmp_path / case
+        out.mkdir()
         try:
-            out = tmp_path / case
-            out.mkdir()
-            paths = render(figs, (case,), out)
+            with Painters(figs, _plt, _draw, processes=2) as p:
+                data = (case, out)  # made after the fork: it reaches the painters by pipe
+                paths = p.draw(data, out)
         finally:
             stop.set()
             if th:
@@ -496,19 +503,28 @@ def test_figures_built_and_drawn_on_both_cores_or_here(tmp_path):
         assert all(p.exists() and p.stat().st_size > 1000 for p in paths.values()), case
         assert not (out / "nothing.png").exists()
         assert not list(out.glob(".*.tmp"))  # written atomically, nothing left over
-    parent = os.getpid()
+        who = {int((out / f"who_f{k}").read_text()) for k in range(5)}
+        assert (parent in who) is busy, case  # forked: drawn by the painters only
 
-    def fails_in_child(plt, tag):
+    def fails_in_child(plt, tag, out):
         if os.getpid() != parent:
             raise RuntimeError("child")
-        return line(9)(plt, tag)
+        return line(9)(plt, tag, out)
 
     out = tmp_path / "lost"
     out.mkdir()
-    paths = render([(f"g{k}", fails_in_child) for k in range(4)], ("x",), out)
+    with Painters([(f"g{k}", fails_in_child) for k in range(4)], _plt, _draw, 2) as p:
+        paths = p.draw(("x", out), out)
     assert sorted(paths) == [f"g{k}" for k in range(4)] and all(p.exists() for p in paths.values())
-    with pytest.raises(ZeroDivisionError):
-        render([("a", line(1)), ("b", line(2)), ("c", lambda plt, tag: 1 / 0)], ("x",), out)
+    figs = [("a", line(1)), ("b", line(2)), ("c", lambda plt, tag, out: 1 / 0)]
+    with pytest.raises(ZeroDivisionError), Painters(figs, _plt, _draw, 2) as p:
+        p.draw(("x", out), out)
+    with Painters(figs, _plt, _draw, 2) as p:
+        pids = list(p._pids)
+    assert len(pids) == 2
+    for pid in pids:  # waited for: gone
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
 
 
 @pytest.mark.parametrize("reference", [None, "/ground_truth/fix", "/gnss/fix"])

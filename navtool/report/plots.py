@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from navtool.report.painters import Painters
 from navtool.report.plots_errors import COLORS, fixed_layout, shade, thin
 
 
@@ -261,7 +262,7 @@ def fig_innovations(plt, log, metrics: dict):
         ax.set_visible(False)
     for ax, (name, d) in zip(axs.ravel(), nis.items()):
         b = np.array(d["bins"])
-        ax.bar(b[:-1], d["hist"], width=np.diff(b), align="edge", color="tab:blue")
+        ax.stairs(d["hist"], b, fill=True, color="tab:blue")  # one artist, not a bar per bin
         ax.axvline(1.0, color="k", ls=":", lw=1)
         ax.set_title(f"{name}: mean NIS/dof {d['mean_per_dof']:.2f} (1 expected)", fontsize=11)
         ax.set_xlabel("NIS / dof")
@@ -292,86 +293,23 @@ def report_figures() -> list[tuple[str, object]]:
     ]
 
 
-def report_plots(log, metrics: dict, out_dir: Path) -> dict[str, Path]:
-    """The report's figures as PNGs in ``out_dir`` (name → path, in the page's order), built
-    and drawn on both cores (``render``)."""
+def figure_painters(processes: int | None = None) -> Painters:
+    """The report's painters (``navtool.report.painters``), forked now: start them before
+    reading the data, so that they import matplotlib meanwhile."""
+    return Painters(report_figures(), _plt, _draw, processes)
+
+
+def report_plots(
+    log, metrics: dict, out_dir: Path, painters: Painters | None = None
+) -> dict[str, Path]:
+    """The report's figures as PNGs in ``out_dir`` (name → path, in the page's order), drawn
+    by ``painters`` (forked here when not given)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return render(report_figures(), (log, metrics), out_dir)
-
-
-def render(figures, args: tuple, out_dir: Path) -> dict[str, Path]:
-    """Build each figure (``builder(plt, *args)``) and write it to ``out_dir/<name>.png``,
-    atomically. On Linux, in a single-threaded process, a forked child (which inherits the
-    data) and this process each take the next figure not yet claimed until none is left —
-    matplotlib's layout, text and rasterizing are single-threaded Python, so two processes
-    halve the time; a child that fails leaves its figures to this process. Otherwise all are
-    drawn here. Returns name → path of the figures written (a builder may return None)."""
-    import os
-    import threading
-
-    plt = _plt()  # imported once, before the fork: the child inherits it
-    n = len(figures)
-    status = None  # per figure: 0 unclaimed or lost, 1 written, 2 nothing to show
-    claim = None
-    child = 0
-    # fork only a single-threaded process: a child forked beside other threads (a rich
-    # progress refresher, a batch worker's pool) could inherit a lock one of them held
-    if n > 2 and (os.cpu_count() or 1) > 1 and hasattr(os, "fork"):
-        if threading.active_count() == 1:
-            import multiprocessing
-
-            ctx = multiprocessing.get_context("fork")
-            claim = ctx.Value("i", 0)
-            status = ctx.Array("b", n, lock=False)
-            try:
-                child = os.fork()
-            except OSError:
-                claim = None
-    if status is None:
-        status = [0] * n
-
-    nxt = [0]  # this process's own count when there is no child
-
-    def take():
-        if claim is None:
-            nxt[0] += 1
-            return nxt[0] - 1 if nxt[0] <= n else None
-        with claim.get_lock():
-            i = claim.value
-            claim.value += 1
-        return i if i < n else None
-
-    def one(i):
-        name, builder = figures[i]
-        fig = builder(plt, *args)
-        if fig is None:
-            status[i] = 2
-            return
-        try:
-            _draw(fig, out_dir / f"{name}.png")
-        finally:
-            plt.close(fig)
-        status[i] = 1
-
-    if child == 0 and claim is not None:  # the child: figures until none is left, then out
-        code = 0
-        try:
-            while (i := take()) is not None:
-                one(i)
-        except BaseException:  # noqa: BLE001 - reported through the exit code
-            code = 1
-        os._exit(code)
-    try:
-        while (i := take()) is not None:
-            one(i)
-    finally:
-        if child:  # also on an error here: no child left behind writing into out_dir
-            os.waitpid(child, 0)
-    for i in range(n):  # a failed child: its figures drawn here
-        if status[i] == 0:
-            one(i)
-    return {name: out_dir / f"{name}.png" for i, (name, _) in enumerate(figures) if status[i] == 1}
+    if painters is None:
+        with figure_painters() as p:
+            return p.draw((log, metrics), out_dir)
+    return painters.draw((log, metrics), out_dir)
 
 
 def _draw(fig, path: Path) -> None:

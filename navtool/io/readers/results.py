@@ -112,6 +112,9 @@ def read_fused(
         for ch in summ.channels.values():
             if ch.topic in want and ch.schema_id in summ.schemas:
                 types[ch.topic] = summ.schemas[ch.schema_id].name
+        for t in fix_topics:  # a GNSS topic of another type (gps_msgs/GPSFix) is not read
+            if t != reference and types.get(t, NAVSATFIX) != NAVSATFIX:
+                del types[t]
         # one compiled pass over the chunks for the wanted topics (mcap_fast), then rosbags'
         # deserializer per message; the mcap reader's record-by-record iteration was most of
         # a 1 h report's time

@@ -1,0 +1,165 @@
+"""Figures drawn by forked processes that were started before the figures' data existed.
+
+Why: matplotlib's import (~0.4 s), its layout, text and rasterizing are single-threaded
+Python. A report reads the fused log and computes its metrics (~1 s of an hour's log) before
+it can draw. ``Painters`` forks the drawing processes first: they import matplotlib while
+this process reads and computes, then receive the data once (pickled through a pipe) and
+take the next figure not yet claimed until none is left, on every core. This process never
+imports matplotlib unless a painter failed: the figures it left (a crash, a builder that
+raised there) are drawn here afterwards, so an error in a builder reaches the caller.
+
+Forking is done only in a single-threaded process on Linux/macOS with more than one core: a
+child forked beside other threads (a rich progress refresher, a batch worker's pool) could
+inherit a lock one of them held. Otherwise everything is drawn here, in order.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import threading
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+# a figure: (name, builder(plt, *args) → matplotlib Figure or None when there is nothing to show)
+Figure = tuple[str, Callable]
+
+_UNCLAIMED, _WRITTEN, _EMPTY = 0, 1, 2
+
+
+class Painters:
+    """``with Painters(figures, load_plt, draw) as p: ...; paths = p.draw(args, out_dir)``.
+
+    ``load_plt()`` imports and returns pyplot (called in each painter as soon as it is
+    forked); ``draw(fig, path)`` writes one figure atomically. Leaving the block without
+    ``draw`` (an error while the data were read) ends the painters."""
+
+    def __init__(
+        self,
+        figures: Sequence[Figure],
+        load_plt: Callable,
+        draw: Callable,
+        processes: int | None = None,
+    ):
+        self.figures = list(figures)
+        self._load_plt, self._draw = load_plt, draw
+        n = len(self.figures)
+        cores = os.cpu_count() or 1
+        k = min(processes or min(cores, 4), n)
+        self._pids: list[int] = []
+        self._pipes: list[int] = []  # write ends, one per painter
+        self._status = None
+        if k < 2 or cores < 2 or not hasattr(os, "fork") or threading.active_count() != 1:
+            return
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("fork")
+        self._claim = ctx.Value("i", 0)
+        self._status = ctx.Array("b", n, lock=False)
+        for _ in range(k):
+            r, w = os.pipe()
+            try:
+                pid = os.fork()
+            except OSError:
+                os.close(r)
+                os.close(w)
+                break
+            if pid == 0:  # a painter: never returns
+                os.close(w)
+                for fd in self._pipes:  # the other painters' pipes: their EOF is theirs
+                    os.close(fd)
+                self._paint(r)
+            os.close(r)
+            self._pids.append(pid)
+            self._pipes.append(w)
+        if not self._pids:
+            self._status = None
+
+    def __enter__(self) -> Painters:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._finish()
+
+    def draw(self, args: tuple, out_dir: Path) -> dict[str, Path]:
+        """Every figure built with ``args`` and written to ``out_dir/<name>.png``; returns
+        name → path of those written, in the figures' order."""
+        out_dir = Path(out_dir)
+        status = self._status if self._status is not None else [_UNCLAIMED] * len(self.figures)
+        if self._pipes:
+            data = pickle.dumps((args, str(out_dir)), protocol=pickle.HIGHEST_PROTOCOL)
+            for w in self._pipes:
+                try:
+                    _write_all(w, data)
+                except OSError:
+                    pass  # that painter is gone: its figures are drawn below
+            self._finish()
+        plt = None
+        for i, (name, builder) in enumerate(self.figures):
+            if status[i] == _UNCLAIMED:  # no painters, or one that failed
+                plt = plt or self._load_plt()
+                status[i] = _one(plt, builder, args, out_dir / f"{name}.png", self._draw)
+        return {
+            name: out_dir / f"{name}.png"
+            for i, (name, _) in enumerate(self.figures)
+            if status[i] == _WRITTEN
+        }
+
+    def _finish(self) -> None:
+        """Close the pipes (a painter still waiting sees their end and leaves) and wait for
+        every painter: none is left writing into the output directory."""
+        for w in self._pipes:
+            os.close(w)
+        self._pipes = []
+        for pid in self._pids:
+            os.waitpid(pid, 0)
+        self._pids = []
+
+    def _paint(self, r: int) -> None:
+        """A painter's life: pyplot imported, the data awaited, figures claimed until none
+        is left; then out, without the parent's exit handlers."""
+        code = 0
+        try:
+            plt = self._load_plt()
+            data = _read_all(r)
+            if data:  # nothing: the report ended before drawing
+                args, out_dir = pickle.loads(data)
+                while (i := self._take()) is not None:
+                    name, builder = self.figures[i]
+                    self._status[i] = _one(
+                        plt, builder, args, Path(out_dir) / f"{name}.png", self._draw
+                    )
+        except BaseException:  # noqa: BLE001 - its figures stay unclaimed: the parent draws them
+            code = 1
+        os._exit(code)
+
+    def _take(self) -> int | None:
+        with self._claim.get_lock():
+            i = self._claim.value
+            self._claim.value += 1
+        return i if i < len(self.figures) else None
+
+
+def _one(plt, builder: Callable, args: tuple, path: Path, draw: Callable) -> int:
+    fig = builder(plt, *args)
+    if fig is None:
+        return _EMPTY
+    try:
+        draw(fig, path)
+    finally:
+        plt.close(fig)
+    return _WRITTEN
+
+
+def _write_all(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view) :]
+
+
+def _read_all(fd: int) -> bytes:
+    parts = []
+    while chunk := os.read(fd, 1 << 20):
+        parts.append(chunk)
+    os.close(fd)
+    return b"".join(parts)
