@@ -250,6 +250,10 @@ def fuse(
     from navtool.io.readers.containers import copies_whole
 
     raw_copy = len(inputs) == 1 and copies_whole(inputs[0])
+    if raw_copy and not no_copy_input:
+        from navtool.io.readers.containers import keep_for_copy
+
+        keep_for_copy(inputs[0])  # a db3 bag read once, for the fusion and the copy
     # references are only copied into the output, never fused: not decoded when the copy is raw
     skip = ("reference",) if raw_copy or no_copy_input else ()
     rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip, dbc)

@@ -89,10 +89,29 @@ def db3_topics(paths: list[Path]) -> list[tuple[str, str]]:
     return list(seen.items())
 
 
+# db3 files whose every topic is kept when they are read, for the copy into a fused output
+# that follows (``keep_for_copy``): sqlite hands over its rows one by one (~1 µs each, with the
+# GIL held), so an hour's bag read twice cost 0.6 s more and slowed the fusion beside it
+_kept: dict[Path, dict[str, tuple[np.ndarray, Payloads]] | None] = {}
+
+
+def keep_for_copy(path: Path) -> None:
+    """The next read of ``path``'s db3 files keeps all their topics' payloads for
+    ``copy_raw`` (which takes them, once) instead of reading them again."""
+    if kind(path) in ("db3", "rosbag2"):
+        for f in files(path):
+            if f.suffix == ".db3":
+                _kept[f.resolve()] = None
+
+
 def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+    key = path.resolve()
+    keep = key in _kept
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
-        ids = {r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if r[1] in topics}
+        ids = {
+            r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if keep or r[1] in topics
+        }
         if not ids:
             return {}
         q = ",".join(str(i) for i in ids)
@@ -105,10 +124,13 @@ def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payl
     finally:
         con.close()
     out = {}
-    for tid, (ts, ds) in got.items():
+    for tid in list(got):
+        ts, ds = got.pop(tid)
         if ts:
             out[ids[tid]] = _payloads([np.asarray(ts, np.int64)], [ds])
-    return out
+    if keep:
+        _kept[key] = out
+    return {k: v for k, v in out.items() if k in topics}
 
 
 def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None:
@@ -366,33 +388,28 @@ def _copy_db3(path: Path, out, skip_prefix: str) -> None:
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
         topics = {
-            r[0]: (r[1], r[2])
-            for r in con.execute("SELECT id, name, type FROM topics")
-            if not r[1].startswith(skip_prefix)
+            r[0]: r[1]
+            for r in con.execute("SELECT name, type FROM topics")
+            if not r[0].startswith(skip_prefix)
         }
-        for tid, (topic, ty) in topics.items():
-            rows = con.execute(
-                "SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY timestamp",
-                (tid,),
-            ).fetchall()
-            if not rows:
-                continue
-            t = np.fromiter((r[0] for r in rows), np.int64, len(rows))
-            datas = [r[1] for r in rows]
-            try:
-                out.channel(topic, ty)  # its schema generated from the type store
-            except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
-                import warnings
-
-                warnings.warn(
-                    f"{path}: topic {topic} ({ty}) not copied: no definition", stacklevel=2
-                )
-                continue
-            if len({len(d) for d in datas}) == 1:
-                rows_u8 = np.frombuffer(b"".join(datas), np.uint8).reshape(len(datas), -1)
-                out.write_rows(topic, ty, t, rows_u8)
-            else:
-                for ti, d in zip(t.tolist(), datas):
-                    out.write_raw(topic, ty, ti, d)
+        got = _kept.pop(path.resolve(), None)  # read by the loader already (keep_for_copy)
+        if got is None:
+            got = _db3(path, topics)
     finally:
         con.close()
+    for topic, ty in topics.items():
+        if topic not in got:
+            continue
+        t, pl = got.pop(topic)
+        try:
+            out.channel(topic, ty)  # its schema generated from the type store
+        except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
+            import warnings
+
+            warnings.warn(f"{path}: topic {topic} ({ty}) not copied: no definition", stacklevel=2)
+            continue
+        if pl.rows is not None:
+            out.write_rows(topic, ty, t, pl.rows)
+        else:
+            for ti, d in zip(t.tolist(), pl.items()):
+                out.write_raw(topic, ty, ti, d)
