@@ -368,3 +368,76 @@ def test_written_references_need_a_known_origin(tmp_path):
         assert "/ground_truth/odom" in topics
         assert ("/ground_truth/fix" in topics) is known
         assert ("navtool.origin" in read_mcap_metadata(out)) is known
+
+
+def test_fused_tf_goes_to_the_root_of_the_logs_own_tree(cli, tmp_path):
+    """A log whose /tf has odom → base_link (wheel odometry): navtool's /tf gives map → odom
+    (REP-105), so base_link keeps one parent and map → odom → base_link is the fused pose."""
+    from rosbags.highlevel import AnyReader
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.readers.results import read_fused
+    from navtool.io.recording import write_streams
+    from navtool.io.writers.mcap_write import McapOut
+
+    rec = simulate("drive", seed=4, duration_s=40, n_outages=0)
+    truth = rec.references["/ground_truth/odom"]
+    # the odom frame: the map turned by 30° and shifted, as a robot's odometry starts
+    r_mo = Rotation.from_euler("z", 30, degrees=True)
+    p_mo = np.array([5.0, -3.0, 0.0])
+    src = tmp_path / "with_tf.mcap"
+    with McapOut(src) as out:
+        write_streams(out, rec)
+        f = rm.MsgFactory(out.ts)
+        for i in range(0, len(truth), 2):  # 5 Hz
+            t = int(truth.t_ns[i])
+            p = r_mo.inv().apply(np.asarray(truth.pos_n_m[i]) - p_mo)
+            q = (r_mo.inv() * Rotation.from_quat(truth.quat_nb_xyzw[i])).as_quat()
+            tr = f.T["geometry_msgs/msg/TransformStamped"](
+                header=f.header(t, "odom"),
+                child_frame_id="base_link",
+                transform=f.T["geometry_msgs/msg/Transform"](
+                    translation=f.vec3(p), rotation=f.quat(q)
+                ),
+            )
+            out.write("/tf", rm.TFMSG, t, f.T[rm.TFMSG](transforms=[tr]))
+    fused = tmp_path / "f.mcap"
+    r = cli("fuse", src, "-o", fused)
+    assert r.code == 0, r.err
+    log = read_fused(fused)
+    assert "map -> odom" in log.meta["navtool.fuse"]["tf"]
+    with AnyReader([fused]) as rd:
+        ours = [c for c in rd.connections if c.topic == "/tf" and "navtool" in str(c.ext)]
+        ours = ours or [c for c in rd.connections if c.topic == "/tf"][-1:]
+        got = [rd.deserialize(d, c.msgtype) for c, _, d in rd.messages(ours)]
+    frames = {(m.transforms[0].header.frame_id, m.transforms[0].child_frame_id) for m in got}
+    assert frames == {("map", "odom")}
+
+    def pose(m):
+        tf = m.transforms[0].transform
+        r, q = tf.translation, tf.rotation
+        stamp = m.transforms[0].header.stamp
+        return (
+            stamp.sec * 1_000_000_000 + stamp.nanosec,
+            np.array([r.x, r.y, r.z]),
+            Rotation.from_quat([q.x, q.y, q.z, q.w]),
+        )
+
+    ours = {t: (p, r) for t, p, r in map(pose, got)}
+    fz = log.solutions["fused"]
+    at = {int(t): i for i, t in enumerate(fz.t_ns)}
+    n = 0
+    for i in range(0, len(truth), 2):  # where the log has odom → base_link: exact composition
+        t = int(truth.t_ns[i])
+        if t not in ours or t not in at:
+            continue
+        p_ob = r_mo.inv().apply(np.asarray(truth.pos_n_m[i]) - p_mo)
+        r_ob = r_mo.inv() * Rotation.from_quat(truth.quat_nb_xyzw[i])
+        p_mo_nav, r_mo_nav = ours[t]
+        k = at[t]
+        np.testing.assert_allclose(p_mo_nav + r_mo_nav.apply(p_ob), fz.pos_n_m[k], atol=1e-6)
+        d = (r_mo_nav * r_ob) * Rotation.from_quat(fz.quat_nb_xyzw[k]).inv()
+        assert d.magnitude() < 1e-7
+        n += 1
+    assert n > 100

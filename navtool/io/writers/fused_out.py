@@ -15,7 +15,9 @@ topic                               type                            content
 ``/navtool/dead_reckoning/odom``    nav_msgs/msg/Odometry           bicycle-model dead reckoning
 ``/navtool/ins/odom``               nav_msgs/msg/Odometry           free IMU strapdown
 ``/navtool/thesis/odom``            nav_msgs/msg/Odometry           thesis method (when run)
-``/tf``                             tf2_msgs/msg/TFMessage          map → base_link
+``/tf``                             tf2_msgs/msg/TFMessage          map → base_link (map →
+                                                                    odom when the log has
+                                                                    odom → base_link)
 ``/navtool/fused/path``             nav_msgs/msg/Path               whole path at 1 Hz, one
                                                                     message at the start
 ``/navtool/outages``                diagnostic_msgs/msg/            one per outage start (level
@@ -287,7 +289,7 @@ class FusedOutput:
     def write(self, res, meta: dict, calib_json: str | None) -> Path:
         """The results (``res``: a ``navtool.nav.FuseResult``), after the input's copy."""
         self._join()
-        _write_results(self._out, self.rec, res, meta, calib_json)
+        _write_results(self._out, self.rec, res, meta, calib_json, self.copy_inputs)
         return self.path
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -315,7 +317,39 @@ def write_fused(
         return fo.write(res, meta, calib_json)
 
 
-def _write_results(out: McapOut, rec: Recording, res, meta: dict, calib_json: str | None) -> None:
+def _tf_rows(rec: Recording, tr: Trajectory, tf: np.ndarray, copied: bool):
+    """``/tf`` rows of the fused solution and their parent→child: map → base_link, or, when
+    the copied log's own /tf already places base_link under a frame (``odom``: its wheel
+    odometry), map → the root of that branch (REP-105's map → odom), so that base_link keeps
+    one parent and map → odom → base_link is the fused pose."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.codecs import cdr_fast
+    from navtool.io.readers import tf_tree
+
+    srcs = rec.provenance.get("sources", [])
+    try:
+        chain = tf_tree.chain_to(srcs[0]) if copied and len(srcs) == 1 else None
+    except Exception as exc:  # noqa: BLE001 - a /tf navtool cannot read: said, not fatal
+        import warnings
+
+        warnings.warn(
+            f"{srcs[0]}: its /tf could not be read ({exc}); navtool's /tf is map -> base_link",
+            stacklevel=2,
+        )
+        chain = None
+    if chain is None:
+        return tf, "base_link"
+    root, pose = chain
+    p_rb, r_rb = pose(tr.t_ns)
+    r_mr = Rotation.from_quat(np.asarray(tr.quat_nb_xyzw)) * r_rb.inv()
+    p_mr = np.asarray(tr.pos_n_m) - r_mr.apply(p_rb)
+    return cdr_fast.tf_single(tr.t_ns, "map", root, p_mr, r_mr.as_quat()), root
+
+
+def _write_results(
+    out: McapOut, rec: Recording, res, meta: dict, calib_json: str | None, copied: bool = True
+) -> None:
     out.channel_metadata = {RESULT_KEY: RESULT_VALUE}
     f = rm.MsgFactory(out.ts)
     sols = res.solutions
@@ -335,7 +369,10 @@ def _write_results(out: McapOut, rec: Recording, res, meta: dict, calib_json: st
         if fix_topic:
             out.write_rows(fix_topic, rm.NAVSATFIX, tr.t_ns, fix)
         if name == "fused":
+            tf, parent = _tf_rows(rec, tr, tf, copied)
             out.write_rows("/tf", rm.TFMSG, tr.t_ns, tf)
+            if parent != "base_link":
+                meta = {**meta, "tf": f"map -> {parent} (the log's /tf has {parent} -> base_link)"}
     fused = sols["fused"]
     out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
     for w in res.outages:
