@@ -197,6 +197,12 @@ def build(out: Path = ARCHIVE) -> None:
             [*nav, "calibrate", "accel", "sample_logs/tumble.mcap", "-o", f"{d}/calib.json"],
             [*nav, "fuse", "sample_logs/drive.mcap", "--calib", f"{d}/calib.json"]
             + ["-o", f"{d}/f3.mcap"],
+            # the record scan of chunks without message indexes (none in the sample logs)
+            [
+                sys.executable,
+                "-c",
+                "from navtool.io.readers import mcap_fast as m; m.scan(bytes(64))",
+            ],
         ]
         for cmd in runs:
             subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)

@@ -441,3 +441,34 @@ def test_fused_tf_goes_to_the_root_of_the_logs_own_tree(cli, tmp_path):
         assert d.magnitude() < 1e-7
         n += 1
     assert n > 100
+
+
+@pytest.mark.parametrize("name", ["navtool", "mcap-lz4", "mcap-none", "rosbag2-mcap"])
+def test_mcap_chunks_read_through_their_message_indexes_as_by_the_record_scan(
+    logs, name, monkeypatch
+):
+    """Chunks with message indexes are read through them (numpy, no compiled kernel to set up:
+    the report's reading); the payloads and log times are exactly those of the record scan."""
+    from mcap.reader import make_reader
+
+    import navtool.io.readers.mcap_fast as mf
+    from navtool.io.readers.containers import files
+
+    path = logs[name]
+    if path.is_dir():  # a rosbag2 directory: its MCAP file
+        path = next(f for f in files(path) if f.suffix == ".mcap")
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    assert all(ci.message_index_offsets for ci in s.chunk_indexes)
+    types = {c.topic: s.schemas[c.schema_id].name for c in s.channels.values()}
+    calls = []
+    real = mf._indexed
+    monkeypatch.setattr(mf, "_indexed", lambda *a: calls.append(1) or real(*a))
+    indexed = mf.read_fast(path, types)
+    monkeypatch.setattr(mf, "_indexed", lambda *a: None)
+    scanned = mf.read_fast(path, types)
+    assert calls and set(indexed) == set(scanned) and len(indexed) >= 5
+    for topic, (t, pl) in scanned.items():
+        ti, pi = indexed[topic]
+        np.testing.assert_array_equal(ti, t, err_msg=topic)
+        assert pi.items() == pl.items(), topic

@@ -4,8 +4,10 @@ CDR are decoded with numpy, all messages of a topic at once, instead of one Pyth
 message.
 
 The chunk records are read and decompressed here (MCAP spec: chunk = start/end time,
-uncompressed size and CRC, compression name, records); message records are scanned with
-``struct``. CDR layout (little endian, after the 4-byte encapsulation header): header stamp
+uncompressed size and CRC, compression name, records). A chunk's message records are found
+through its message index records (per channel, the offset of each message record), with
+numpy; a chunk without them is scanned record by record by a compiled loop (``_scan``). The
+report therefore reads a fused MCAP without setting up numba's target (~0.35 s). CDR layout (little endian, after the 4-byte encapsulation header): header stamp
 (int32 sec, uint32 nanosec), frame_id (uint32 length incl. NUL, bytes), padding to 8, then
 float64 fields. A topic whose messages do not all have the same length (frame_id changing) is
 left to the generic reader. Falls back (returns None) on anything unexpected.
@@ -39,7 +41,7 @@ def _chunks(f, summary, channels=None):
         if channels is not None and ci.message_index_offsets:
             if not any(c in channels for c in ci.message_index_offsets):
                 continue
-        yield chunk_data(f, ci, dz)
+        yield ci, chunk_data(f, ci, dz)
 
 
 def chunk_data(f, ci, dz) -> bytes:
@@ -113,14 +115,6 @@ def _scan(buf):
     return cid[:k], lt[:k], pt[:k], off[:k], ln[:k]
 
 
-@njit(cache=True)
-def _gather(buf, off, width, out, row0):
-    for i in range(len(off)):
-        o = off[i]
-        for c in range(width):
-            out[row0 + i, c] = buf[o + c]
-
-
 class Payloads:
     """The CDR payloads of one topic: ``rows`` (N, L) uint8 when every message has the same
     length (the usual case: fixed frame_id and fixed-size fields), else ``None``; ``items()``
@@ -167,7 +161,8 @@ class _Rows:
                 grown = np.empty((max(2 * len(self.rows), self.n + len(off)), width), np.uint8)
                 grown[: self.n] = self.rows[: self.n]
                 self.rows = grown
-            _gather(buf, off, width, self.rows, self.n)
+            # the rows of a sliding-window view (no copy) picked at the payload offsets
+            self.rows[self.n : self.n + len(off)] = _windows(buf, width)[off]
             self.n += len(off)
             return
         if self.items is None:
@@ -202,14 +197,63 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
         stats = summary.statistics
         counts = stats.channel_message_counts if stats is not None else {}
         acc = {c: _Rows(counts.get(c, 0)) for c in want}
-        for data in _chunks(f, summary, want):
+        for ci, data in _chunks(f, summary, want):
             buf = np.frombuffer(data, np.uint8)
-            cid, lt, _, off, ln = _scan(buf)
-            for c in want:
-                sel = cid == c
-                if sel.any():
-                    acc[c].add(buf, lt[sel], off[sel], ln[sel])
+            found = _indexed(f, ci, want, buf)
+            if found is None:  # no message indexes: the records scanned one by one
+                cid, lt, _, off, ln = _scan(buf)
+                found = {}
+                for c in want:
+                    sel = cid == c
+                    if sel.any():
+                        found[c] = (lt[sel], off[sel], ln[sel])
+            for c, (lt, off, ln) in found.items():
+                acc[c].add(buf, lt, off, ln)
     return {want[c]: a.result() for c, a in acc.items() if a.times}
+
+
+def _windows(buf: np.ndarray, width: int) -> np.ndarray:
+    """(len − width + 1, width) view of ``buf``: row i is buf[i : i + width]."""
+    return np.lib.stride_tricks.sliding_window_view(buf, width)
+
+
+def _indexed(f, ci, want: dict, buf: np.ndarray) -> dict | None:
+    """{channel id: (log times, payload offsets, payload lengths)} of the wanted channels in
+    the chunk ``ci``, from its message index records (MCAP spec: per channel, (log_time,
+    offset of the message record in the uncompressed records) pairs), in record order, as
+    ``_scan`` gives them — with numpy, no per-record loop. None when the chunk has no message
+    indexes or one does not fit the records."""
+    if not ci.message_index_offsets:
+        return None
+    out = {}
+    for c, pos in ci.message_index_offsets.items():
+        if c not in want:
+            continue
+        f.seek(pos)
+        head = f.read(15)
+        if len(head) < 15 or head[0] != 0x07:
+            return None
+        (rid,) = struct.unpack_from("<H", head, 9)
+        (nbytes,) = struct.unpack_from("<I", head, 11)
+        if rid != c or nbytes % 16:
+            return None
+        pairs = np.frombuffer(f.read(nbytes), "<u8").reshape(-1, 2).astype(np.int64)
+        if not len(pairs):
+            continue
+        rec = np.sort(pairs[:, 1])  # record order
+        if rec.min() < 0 or rec.max() + 31 > len(buf):
+            return None
+        w = _windows(buf, 9)[rec]
+        size = w[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
+        ok = (w[:, 0] == 0x05) & (size >= 22) & (rec + 9 + size <= len(buf))
+        if not ok.all():
+            return None
+        chan = _windows(buf, 2)[rec + 9].copy().view("<u2")[:, 0]
+        if np.any(chan != c):
+            return None
+        lt = _windows(buf, 8)[rec + 15].copy().view("<u8")[:, 0].astype(np.int64)
+        out[c] = (lt, rec + 31, size - 22)
+    return out
 
 
 #: the fields navtool uses of each ``FAST_TYPES`` layout: name → (first field, count). Only
@@ -272,7 +316,7 @@ def iter_chunks(path: Path):
 
     def gen():
         with f:
-            for data in _chunks(f, summary):
+            for _, data in _chunks(f, summary):
                 yield scan(data)
 
     return gen()
