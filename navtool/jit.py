@@ -143,7 +143,7 @@ if numba is not None:
 # the modules whose kernels are shipped, and the runs that compile every signature they use
 KERNEL_MODULES = (
     "navtool/nav/kernels.py",
-    "navtool/io/readers/mcap_fast.py",
+    "navtool/io/readers/mcap_scan.py",
     "navtool/io/readers/bag1_fast.py",
     "navtool/io/writers/mcap_bulk.py",
 )
@@ -201,7 +201,7 @@ def build(out: Path = ARCHIVE) -> None:
             [
                 sys.executable,
                 "-c",
-                "from navtool.io.readers import mcap_fast as m; m.scan(bytes(64))",
+                "from navtool.io.readers import mcap_scan as m; m.scan(bytes(64))",
             ],
         ]
         for cmd in runs:

@@ -22,7 +22,6 @@ from navtool.io.readers.can_read import CAN_SUFFIXES, read_can
 from navtool.io.readers.csv_read import read_csv
 from navtool.io.sniff import SUPPORTED, sniff
 from navtool.io.units import factor
-from navtool.io.writers.mcap_write import McapOut, check_output_path
 from navtool.model import (
     GnssFixes,
     ImuSamples,
@@ -396,7 +395,7 @@ def cleanup_reports(rec: Recording) -> list[CleanupReport]:
     return out
 
 
-def write_streams(out: McapOut, rec: Recording) -> None:
+def write_streams(out, rec: Recording) -> None:
     """Write every stream and reference of ``rec`` on the canonical topics. A CDR writer
     (``write_rows``) gets the high-volume topics (IMU, magnetometer, NavSatFix, Ackermann,
     references) encoded at once (``navtool.io.codecs.cdr_fast``, the same bytes rosbags
@@ -451,6 +450,9 @@ def write_streams(out: McapOut, rec: Recording) -> None:
 def write_recording(rec: Recording, path: str | Path, extra_metadata: dict | None = None) -> Path:
     """Write ``rec`` as canonical MCAP (atomic). Metadata ``navtool.ingest`` holds provenance."""
     path = Path(path)
+    # imported here: the writer brings numba, which a reader need not set up
+    from navtool.io.writers.mcap_write import McapOut, check_output_path
+
     check_output_path(path, [Path(s) for s in rec.provenance.get("sources", [])])
     if not rec.streams():
         raise DataError("nothing to write: the recording holds no sensor stream")

@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from navtool.nav import chi2
+from navtool.nav.chi2 import band_test
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import LA, LI
 
-TAIL_LIMIT = 0.10  # a tail holding 4× the 2.5 % it should: not consistent
 MIN_SAMPLES = 30
 DOF = {"gnss": 3, "wheel": 1, "nhc": 2, "yaw_rate": 1, "mag": 1, "zupt": 6, "gnss_vel": 3}
 # what to change when a measurement's NIS is out of its band (the [noise] key that sets its σ)
@@ -47,32 +46,6 @@ FIX = {
         "lower [noise] gnss_vel_sigma_floor_mps",
     ),
 }
-
-
-def band_test(values: np.ndarray, dof: int) -> dict:
-    """χ² two-sided 95 % band test of NIS/NEES values (not normalized by dof)."""
-    lo, hi = float(chi2.ppf(0.025, dof)), float(chi2.ppf(0.975, dof))
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    below, above = float(np.mean(v < lo)), float(np.mean(v > hi))
-    verdict = (
-        "overconfident"
-        if above > TAIL_LIMIT
-        else "pessimistic"
-        if below > TAIL_LIMIT
-        else "consistent"
-    )
-    return {
-        "n": int(len(v)),
-        "dof": dof,
-        "expected_mean": float(dof),
-        "mean": float(np.mean(v)),
-        "band_95": [lo, hi],
-        "in_band_fraction": float(1.0 - below - above),
-        "above_fraction": above,
-        "below_fraction": below,
-        "verdict": verdict,
-    }
 
 
 def nis_consistency(nis: dict[str, np.ndarray]) -> dict[str, dict]:

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory
-from navtool.nav.consistency import band_test
+from navtool.nav.chi2 import band_test
 
 METRICS_VERSION = 2  # 2: rpe is evo's; the former rpe is segment_error
 RPE_WINDOWS_M = (100.0, 200.0, 400.0, 800.0)

@@ -337,7 +337,8 @@ def _copy_mcap(path: Path, out, cmap: dict[int, int], summary) -> None:
     reader."""
     from mcap.reader import make_reader
 
-    from navtool.io.readers.mcap_fast import chunk_data, scan
+    from navtool.io.readers.mcap_fast import chunk_data
+    from navtool.io.readers.mcap_scan import scan
 
     indexes = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     with open(path, "rb") as fh:

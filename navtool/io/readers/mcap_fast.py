@@ -6,11 +6,12 @@ message.
 The chunk records are read and decompressed here (MCAP spec: chunk = start/end time,
 uncompressed size and CRC, compression name, records). A chunk's message records are found
 through its message index records (per channel, the offset of each message record), with
-numpy; a chunk without them is scanned record by record by a compiled loop (``_scan``). The
-report therefore reads a fused MCAP without setting up numba's target (~0.35 s). CDR layout (little endian, after the 4-byte encapsulation header): header stamp
-(int32 sec, uint32 nanosec), frame_id (uint32 length incl. NUL, bytes), padding to 8, then
-float64 fields. A topic whose messages do not all have the same length (frame_id changing) is
-left to the generic reader. Falls back (returns None) on anything unexpected.
+numpy; a chunk without them is scanned record by record by a compiled loop (``mcap_scan``,
+imported only then): a reader of navtool's files (the report) never sets up numba (~0.5 s).
+CDR layout (little endian, after the 4-byte encapsulation header): header stamp (int32 sec,
+uint32 nanosec), frame_id (uint32 length incl. NUL, bytes), padding to 8, then float64
+fields. A topic whose messages do not all have the same length (frame_id changing) is left
+to the generic reader. Falls back (returns None) on anything unexpected.
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ import struct
 from pathlib import Path
 
 import numpy as np
-
-from navtool.jit import njit
 
 # fixed-layout types after the header: (field count, dtype)
 FAST_TYPES = {
@@ -69,50 +68,6 @@ def chunk_data(f, ci, dz) -> bytes:
     if comp != "":
         raise ValueError(f"compression {comp}")
     return data
-
-
-def scan(data: bytes):
-    """(buffer, channel ids, log times, publish times, payload offsets, lengths) of one
-    decompressed chunk (``chunk_data``)."""
-    buf = np.frombuffer(data, np.uint8)
-    return (buf, *_scan(buf))
-
-
-@njit(cache=True)
-def _u64(b, i):
-    v = np.uint64(0)
-    for k in range(7, -1, -1):
-        v = (v << np.uint64(8)) | np.uint64(b[i + k])
-    return v
-
-
-@njit(cache=True)
-def _scan(buf):
-    """Message records of one decompressed chunk: (channel id, log time ns, publish time ns,
-    payload offset, payload length). Record = opcode u8, length u64, then for a message
-    channel_id u16, sequence u32, log_time u64, publish_time u64, data (MCAP spec)."""
-    n = len(buf)
-    cap = n // 31 + 1
-    cid = np.empty(cap, np.int64)
-    lt = np.empty(cap, np.int64)
-    pt = np.empty(cap, np.int64)
-    off = np.empty(cap, np.int64)
-    ln = np.empty(cap, np.int64)
-    pos = 0
-    k = 0
-    while pos + 9 <= n:
-        size = np.int64(_u64(buf, pos + 1))
-        if size < 0 or pos + 9 + size > n:
-            raise ValueError("record runs past the chunk")
-        if buf[pos] == 0x05 and size >= 22:
-            cid[k] = np.int64(buf[pos + 9]) | (np.int64(buf[pos + 10]) << 8)
-            lt[k] = np.int64(_u64(buf, pos + 15))
-            pt[k] = np.int64(_u64(buf, pos + 23))
-            off[k] = pos + 31
-            ln[k] = size - 22
-            k += 1
-        pos += 9 + size
-    return cid[:k], lt[:k], pt[:k], off[:k], ln[:k]
 
 
 class Payloads:
@@ -201,6 +156,8 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
             buf = np.frombuffer(data, np.uint8)
             found = _indexed(f, ci, want, buf)
             if found is None:  # no message indexes: the records scanned one by one
+                from navtool.io.readers.mcap_scan import _scan
+
                 cid, lt, _, off, ln = _scan(buf)
                 found = {}
                 for c in want:
@@ -313,6 +270,8 @@ def iter_chunks(path: Path):
     except BaseException:
         f.close()
         raise
+
+    from navtool.io.readers.mcap_scan import scan
 
     def gen():
         with f:
