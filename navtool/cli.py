@@ -294,6 +294,8 @@ def fuse(
     st = res.states
     if res.counts.get("wheel", {}).get("used", 0):  # without wheels they are only the prior
         line = f"  odometer scale {st['odo_scale'][-1]:.4f} ± {st['sigma_odo_scale'][-1]:.4f}"
+        if not res.counts.get("gnss", {}).get("used", 0):
+            line += " (no GNSS: from the accelerometer in turns and speed changes)"
         if res.counts.get("yaw_rate", {}).get("used", 0) and rec.wheel.steering_rad is not None:
             line += (
                 f", steering offset {np.degrees(st['steering_offset_rad'][-1]):.3f} ± "

@@ -318,6 +318,7 @@ def test_real_jackal_bag_screens_and_bias(cli, tmp_path):
     p = res.solutions["fused"].pos_n_m
     length = np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))
     assert 84 / 1.6 < length < 84 / 1.1
+    assert "odometer scale came out 1.3" in text  # found without GNSS: said, with the fix
     # wheel speed kept (σ adapted to this skid-steer robot), not gated out half the time
     w = res.counts["wheel"]
     assert w["rejected"] < 0.05 * (w["used"] + w["rejected"])

@@ -107,6 +107,21 @@ def lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list
             )
 
 
+def odometer_warnings(cfg: FuseConfig, x_end, has_gnss: bool, warnings: list[str]):
+    """An odometer scale far off 1 (beyond 3× its prior σ) found without GNSS: then only the
+    accelerometer (speed changes, the centripetal acceleration in turns against the gyro)
+    speaks to it, so it says as much about the IMU's errors and the wheels' slip as about
+    the wheels' radius."""
+    k, sd0 = float(x_end[21]), cfg.noise.odo_scale_sigma
+    if not has_gnss and abs(k - 1.0) > 3.0 * sd0:
+        warnings.append(
+            f"the odometer scale came out {k:.3f} without GNSS (from the accelerometer in turns "
+            "and speed changes): the wheels overstate the speed by that much (slip, skid "
+            "steer, worn tyres) or the IMU is uncalibrated; measure it on a drive with GNSS "
+            "('navtool calibrate odometer') and fuse with --calib"
+        )
+
+
 def scale_warnings(cfg: FuseConfig, x_end, warnings: list[str], scaled: bool = False):
     """The gyro's yaw-rate scale error (error state ``SG``) far beyond its prior: an
     uncalibrated gyro, or a turn model the vehicle does not follow (skid steer: the

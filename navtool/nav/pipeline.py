@@ -31,6 +31,7 @@ from navtool.nav.consistency import (
     consistency_warnings,
     lever_warnings,
     nis_consistency,
+    odometer_warnings,
     scale_warnings,
 )
 from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, SG, TAU, TH, Ekf, State, rts_smooth
@@ -319,6 +320,8 @@ def fuse(
 
     lever_warnings(cfg, xs[-1], P_end, inp.has_gnss, warnings)
     scale_warnings(cfg, xs[-1], warnings, bool(cstate and cstate.get("gyro_scaled")))
+    if inp.has_wheel and not (calib is not None and "odometer" in calib.sections):
+        odometer_warnings(cfg, xs[-1], inp.has_gnss, warnings)
     slow = unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
     if slow is not None:
         sols = {k: with_slow_error(v, slow) for k, v in sols.items()}
