@@ -472,3 +472,49 @@ def test_mcap_chunks_read_through_their_message_indexes_as_by_the_record_scan(
         ti, pi = indexed[topic]
         np.testing.assert_array_equal(ti, t, err_msg=topic)
         assert pi.items() == pl.items(), topic
+
+
+def test_tf_chain_of_a_ros1_bag_through_static_and_dynamic_links(tmp_path):
+    """A ROS 1 bag (Header with seq) whose base_link hangs from odom through a static
+    base_footprint: the chain composes both, interpolates the dynamic link between its
+    stamps and holds it beyond its ends."""
+    from rosbags.rosbag1 import Writer
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.codecs.typestore import typestore
+    from navtool.io.readers.tf_tree import chain_to
+    from navtool.io.writers.bag1 import _ros1_store
+
+    ts = _ros1_store(typestore())
+    T = ts.types
+
+    def tf(t, parent, child, xyz, q):
+        h = T["std_msgs/msg/Header"](
+            seq=0,
+            stamp=T["builtin_interfaces/msg/Time"](sec=t // 10**9, nanosec=t % 10**9),
+            frame_id=parent,
+        )
+        tr = T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+        )
+        m = T["tf2_msgs/msg/TFMessage"](
+            transforms=[T["geometry_msgs/msg/TransformStamped"](h, child, tr)]
+        )
+        return ts.serialize_ros1(m, "tf2_msgs/msg/TFMessage")
+
+    q_yaw = Rotation.from_euler("z", 90, degrees=True).as_quat()
+    bag = tmp_path / "tf.bag"
+    with Writer(bag) as w:
+        dyn = w.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=ts)
+        static = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+        w.write(static, 10**9, tf(10**9, "base_footprint", "base_link", (0, 0, 0.1), q_yaw))
+        for i in range(20):
+            t = 10**9 + i * 10**8
+            w.write(dyn, t, tf(t, "odom", "base_footprint", (float(i), 0, 0), (0, 0, 0, 1)))
+    root, pose = chain_to(bag)
+    assert root == "odom"
+    p, r = pose(np.array([1_050_000_000, 2_000_000_000, 9 * 10**9]))
+    np.testing.assert_allclose(p, [[0.5, 0, 0.1], [10, 0, 0.1], [19, 0, 0.1]], atol=1e-12)
+    np.testing.assert_allclose(r.as_euler("xyz", degrees=True)[:, 2], 90.0, atol=1e-9)
+    assert chain_to(bag, "odom") is None  # odom hangs from nothing

@@ -29,7 +29,13 @@ def _transforms(path: Path) -> dict[str, list]:
         return {}
     encoding, topics = got
     ts = typestore()
-    des = ts.deserialize_ros1 if encoding == "ros1" else ts.deserialize_cdr
+    if encoding == "ros1":  # ROS 1's Header has a seq the ROS 2 types lack: through CDR
+
+        def des(raw, ty):
+            return ts.deserialize_cdr(bytes(ts.ros1_to_cdr(raw, ty)), ty)
+
+    else:
+        des = ts.deserialize_cdr
     out: dict[str, list] = {}
     for topic, (t_log, pl) in topics.items():
         for t, raw in zip(np.asarray(t_log).tolist(), pl.items()):
