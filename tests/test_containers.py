@@ -476,8 +476,8 @@ def test_mcap_chunks_read_through_their_message_indexes_as_by_the_record_scan(
 
 def test_tf_chain_of_a_ros1_bag_through_static_and_dynamic_links(tmp_path):
     """A ROS 1 bag (Header with seq) whose base_link hangs from odom through a static
-    base_footprint: the chain composes both, interpolates the dynamic link between its
-    stamps and holds it beyond its ends."""
+    base_footprint, beside another publisher on /tf: the chain composes both links,
+    interpolates the dynamic one between its stamps and holds it beyond its ends."""
     from rosbags.rosbag1 import Writer
     from scipy.spatial.transform import Rotation
 
@@ -512,6 +512,8 @@ def test_tf_chain_of_a_ros1_bag_through_static_and_dynamic_links(tmp_path):
         for i in range(20):
             t = 10**9 + i * 10**8
             w.write(dyn, t, tf(t, "odom", "base_footprint", (float(i), 0, 0), (0, 0, 0, 1)))
+            # another publisher on /tf (messages of other lengths: decoded one by one)
+            w.write(dyn, t + 1, tf(t, "base_link", "camera_optical", (1, 0, 0), (0, 0, 0, 1)))
     root, pose = chain_to(bag)
     assert root == "odom"
     p, r = pose(np.array([1_050_000_000, 2_000_000_000, 9 * 10**9]))
