@@ -256,6 +256,13 @@ def fuse(
         keep_for_copy(inputs[0])  # a db3 bag read once, for the fusion and the copy
     # references are only copied into the output, never fused: not decoded when the copy is raw
     skip = ("reference",) if raw_copy or no_copy_input else ()
+    # numba sets up its target (~0.3 s, Python) when the first kernel loads: done on a
+    # second thread while the log is read (decompression and copies, which release the GIL)
+    import threading
+
+    from navtool.nav.kernels import warm_up
+
+    threading.Thread(target=warm_up, name="numba-warm-up", daemon=True).start()
     rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip, dbc)
     if cal is not None:
         for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):

@@ -797,6 +797,16 @@ def pack_tril(P, n, out):
             k += 1
 
 
+def warm_up() -> None:
+    """Load one compiled kernel: numba sets up its target when the first one loads (~0.3 s,
+    its typing and lowering registries), which a caller can have done on another thread
+    while it reads the log."""
+    try:
+        unpack_tril(np.zeros(1), np.zeros((1, 1)))
+    except Exception:  # noqa: BLE001, S110 - the first real kernel call reports any problem
+        pass
+
+
 @njit(cache=True)
 def unpack_tril(v, out):
     """The symmetric matrix ``out`` (n × n) from its packed lower triangle ``v``."""
