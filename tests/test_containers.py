@@ -283,16 +283,34 @@ def test_recorded_ros1_bags_read_the_same_through_both_paths(bag, monkeypatch):
                 assert va == vb, (bag, name, f.name)
 
 
-@pytest.mark.parametrize("bag", ["rl_husky_test1/test1.bag", "rl_jackal_test2/test2.bag"])
-def test_fused_output_of_a_recorded_ros1_bag_holds_its_topics_converted(bag, cli, tmp_path):
+@pytest.mark.parametrize(
+    "bag, batch",
+    [("rl_husky_test1/test1.bag", 1 << 16), ("rl_jackal_test2/test2.bag", 64 << 20)],
+)
+def test_fused_output_of_a_recorded_ros1_bag_holds_its_topics_converted(
+    bag, batch, cli, tmp_path, monkeypatch
+):
     """A ROS 1 bag's fused output carries the bag's own topics and types (not navtool's
-    canonical ones), every message as rosbags' ``ros1_to_cdr`` converts it; the report finds
-    the fixes on the bag's own topic (Husky: /fix)."""
+    canonical ones), every message as rosbags' ``ros1_to_cdr`` converts it, streamed in
+    batches of bounded size (Husky: 64 kB, one per chunk of the bag); the report finds the
+    fixes on the bag's own topic (Husky: /fix)."""
+    import functools
+
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
+    from navtool.io.readers import bag1_fast
     from navtool.io.readers.results import read_fused
 
+    real = bag1_fast.iter_batches
+    sizes = []
+
+    def batches(*a, **k):
+        for b in functools.partial(real, max_bytes=batch)(*a, **k):
+            sizes.append(len(b))
+            yield b
+
+    monkeypatch.setattr(bag1_fast, "iter_batches", batches)
     path = Path(__file__).parent / "data" / bag
     out = tmp_path / "f.mcap"
     r = cli("fuse", path, "-o", out)
@@ -314,6 +332,7 @@ def test_fused_output_of_a_recorded_ros1_bag_holds_its_topics_converted(bag, cli
             assert got[topic].msgtype == ty
             pairs = [(t, bytes(d)) for _, t, d in rd.messages([got[topic]])]
             assert pairs == msgs, topic  # same log times, same CDR bytes, in order
+    assert len(sizes) > 1 if batch < 1 << 20 else len(sizes) == 1  # batches end with chunks
     log = read_fused(out)
     if "husky" in bag:
         assert log.gnss is not None and len(log.gnss.t_ns) > 900

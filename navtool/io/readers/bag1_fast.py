@@ -181,16 +181,15 @@ def _connection(f: dict[str, bytes], data) -> tuple[str, str, str]:
     )
 
 
-def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
-    """For ``topics`` (topic → msgtype): {topic: (log time ns, payloads in ROS 1
-    serialization)}, in time order, from one pass over the chunks. Missing topics are absent."""
+def _chunk_messages(path: Path, topics: dict[str, str]):
+    """Per chunk, in file order: (chunk buffer, {topic: (log times, payload offsets,
+    lengths)}) of the messages of ``topics``; one decompressed chunk in memory at a time."""
     with open(path, "rb") as fh:  # mapped, not read: a bag of many GB stays on disk
         data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     try:
         if data[:13] != MAGIC:
             raise ValueError("not a ROS bag 2.0")
         conn_topic: dict[int, str] = {}
-        acc: dict[str, _Rows] = {}
         for h, d0, dl in _records(data, 13):
             f = fields(h)
             if f.get("op", b"\0")[:1] != b"\x05":  # not a chunk (bag header, index records)
@@ -204,22 +203,50 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
                 topic = cf.get("topic", b"").decode(errors="replace")
                 if topic in topics:
                     conn_topic[_U32.unpack(cf["conn"])[0]] = topic
+            got = {}
             for c, topic in conn_topic.items():
                 sel = conn == c
                 if sel.any():
-                    acc.setdefault(topic, _Rows(0)).add(buf, t[sel], off[sel], ln[sel])
+                    got[topic] = (t[sel], off[sel], ln[sel])
+            yield buf, got
     finally:
         data.close()
-    out = {}
-    for topic, rows in acc.items():
-        times, pl = rows.result()
-        if len(times) > 1 and np.any(np.diff(times) < 0):  # chunks or connections interleaved
-            order = np.argsort(times, kind="stable")
-            times = times[order]
-            pl = (
-                Payloads(pl.rows[order], None)
-                if pl.rows is not None
-                else Payloads(None, [pl.items()[i] for i in order])
-            )
-        out[topic] = (times, pl)
-    return out
+
+
+def _sorted(times: np.ndarray, pl: Payloads) -> tuple[np.ndarray, Payloads]:
+    if len(times) > 1 and np.any(np.diff(times) < 0):  # chunks or connections interleaved
+        order = np.argsort(times, kind="stable")
+        times = times[order]
+        pl = (
+            Payloads(pl.rows[order], None)
+            if pl.rows is not None
+            else Payloads(None, [pl.items()[i] for i in order])
+        )
+    return times, pl
+
+
+def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+    """For ``topics`` (topic → msgtype): {topic: (log time ns, payloads in ROS 1
+    serialization)}, in time order, from one pass over the chunks. Missing topics are absent."""
+    acc: dict[str, _Rows] = {}
+    for buf, got in _chunk_messages(path, topics):
+        for topic, (t, off, ln) in got.items():
+            acc.setdefault(topic, _Rows(0)).add(buf, t, off, ln)
+    return {topic: _sorted(*rows.result()) for topic, rows in acc.items()}
+
+
+def iter_batches(path: Path, topics: dict[str, str], max_bytes: int = 64 << 20):
+    """{topic: (log time ns, payloads)} of ``topics`` in batches of about ``max_bytes`` of
+    payloads, in file order (each topic's messages in time order within a batch): a bag of
+    many GB, cameras included, streamed with bounded memory."""
+    acc: dict[str, _Rows] = {}
+    held = 0
+    for buf, got in _chunk_messages(path, topics):
+        for topic, (t, off, ln) in got.items():
+            acc.setdefault(topic, _Rows(0)).add(buf, t, off, ln)
+            held += int(ln.sum())
+        if held >= max_bytes:
+            yield {topic: _sorted(*rows.result()) for topic, rows in acc.items()}
+            acc, held = {}, 0
+    if acc:
+        yield {topic: _sorted(*rows.result()) for topic, rows in acc.items()}

@@ -298,23 +298,31 @@ def copy_ros1(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
                 warnings.warn(f"{path}: {topic} [{ty}] not copied: {exc}", stacklevel=2)
                 continue
         topics[topic] = ty
-    for topic, (t, pl) in bag1_fast.read_fast(Path(path), topics).items():
-        ty = topics[topic]
-        try:
-            definition, _ = ts.generate_msgdef(ty, ros_version=2)
-            first = bytes(ts.ros1_to_cdr(pl.items()[0] if pl.rows is None else pl.rows[0], ty))
-        except Exception as exc:  # noqa: BLE001 - a definition that does not fit its bytes
-            warnings.warn(f"{path}: {topic} [{ty}] not copied: {exc}", stacklevel=2)
-            continue
-        out.channel(topic, ty, definition)
-        rows = pl.rows
-        if rows is not None:
-            rows = layout.ros1_to_cdr_rows(rows, ty, ts.fielddefs, first)
-        if rows is not None:
-            out.write_rows(topic, ty, t, rows)
-            continue
-        for ti, raw in zip(t.tolist(), pl.items()):
-            out.write_raw(topic, ty, ti, bytes(ts.ros1_to_cdr(raw, ty)))
+    defined: dict[str, bool] = {}  # topic → its channel written (False: left out)
+    for batch in bag1_fast.iter_batches(Path(path), topics):  # bounded memory: cameras too
+        for topic, (t, pl) in batch.items():
+            ty = topics[topic]
+            if topic not in defined:
+                try:
+                    definition, _ = ts.generate_msgdef(ty, ros_version=2)
+                    ts.ros1_to_cdr(pl.items()[0] if pl.rows is None else pl.rows[0], ty)
+                except Exception as exc:  # noqa: BLE001 - a definition that does not fit its bytes
+                    warnings.warn(f"{path}: {topic} [{ty}] not copied: {exc}", stacklevel=2)
+                    defined[topic] = False
+                    continue
+                out.channel(topic, ty, definition)
+                defined[topic] = True
+            if not defined[topic]:
+                continue
+            rows = pl.rows
+            if rows is not None:  # whole batch at once when its messages share one layout
+                first = bytes(ts.ros1_to_cdr(rows[0], ty))
+                rows = layout.ros1_to_cdr_rows(rows, ty, ts.fielddefs, first)
+            if rows is not None:
+                out.write_rows(topic, ty, t, rows)
+                continue
+            for ti, raw in zip(t.tolist(), pl.items()):
+                out.write_raw(topic, ty, ti, bytes(ts.ros1_to_cdr(raw, ty)))
     return True
 
 
