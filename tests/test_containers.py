@@ -82,7 +82,11 @@ def _payload_hashes(path):
 
 
 @pytest.mark.parametrize("name", ["rosbag2-mcap", "rosbag2-db3"])
-def test_fused_output_copies_a_rosbag2_input_unchanged(logs, name, cli, tmp_path):
+def test_fused_output_copies_a_rosbag2_input_unchanged(logs, name, cli, tmp_path, monkeypatch):
+    import navtool.io.readers.containers as containers
+
+    # a db3's topics not read for the fusion are copied in batches (here of 64 kB)
+    monkeypatch.setattr(containers, "DB3_BATCH_BYTES", 1 << 16)
     out = tmp_path / "f.mcap"
     r = cli("fuse", logs[name], "-o", out)
     assert r.code == 0, r.err

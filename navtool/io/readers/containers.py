@@ -89,48 +89,67 @@ def db3_topics(paths: list[Path]) -> list[tuple[str, str]]:
     return list(seen.items())
 
 
-# db3 files whose every topic is kept when they are read, for the copy into a fused output
-# that follows (``keep_for_copy``): sqlite hands over its rows one by one (~1 µs each, with the
-# GIL held), so an hour's bag read twice cost 0.6 s more and slowed the fusion beside it
+# db3 files whose topics read by the loader are kept for the copy into a fused output that
+# follows (``keep_for_copy``): sqlite hands over its rows one by one (~1 µs each, with the GIL
+# held), so the topics read twice cost 0.6 s an hour more and slowed the fusion beside it
 _kept: dict[Path, dict[str, tuple[np.ndarray, Payloads]] | None] = {}
+# payload bytes the copy of a db3 holds before writing them out (a bag with cameras)
+DB3_BATCH_BYTES = 64 << 20
 
 
 def keep_for_copy(path: Path) -> None:
-    """The next read of ``path``'s db3 files keeps all their topics' payloads for
-    ``copy_raw`` (which takes them, once) instead of reading them again."""
+    """The next read of ``path``'s db3 files keeps the payloads it reads for ``copy_raw``
+    (which takes them, once, and reads only the other topics)."""
     if kind(path) in ("db3", "rosbag2"):
         for f in files(path):
             if f.suffix == ".db3":
                 _kept[f.resolve()] = None
 
 
-def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
-    key = path.resolve()
-    keep = key in _kept
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
-    try:
-        ids = {
-            r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if keep or r[1] in topics
-        }
-        if not ids:
-            return {}
-        q = ",".join(str(i) for i in ids)
-        got: dict[int, tuple[list, list]] = {i: ([], []) for i in ids}
-        for tid, ts, data in con.execute(
-            f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({q})"
-        ):
-            got[tid][0].append(ts)
-            got[tid][1].append(data)
-    finally:
-        con.close()
+def _rows_of(con, ids: dict[int, str], batch_bytes: int | None = None):
+    """{topic: (log times, Payloads)} of the topics ``ids`` (id → name), one pass over the
+    messages table in storage order; with ``batch_bytes``, yielded whenever about that many
+    payload bytes are held (else once, at the end)."""
+    if not ids:
+        return
+    q = ",".join(str(i) for i in ids)
+    got: dict[int, tuple[list, list]] = {i: ([], []) for i in ids}
+    held = 0
+    for tid, ts, data in con.execute(
+        f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({q})"
+    ):
+        got[tid][0].append(ts)
+        got[tid][1].append(data)
+        if batch_bytes is not None:
+            held += len(data)
+            if held >= batch_bytes:
+                yield _grouped(got, ids)
+                got, held = {i: ([], []) for i in ids}, 0
+    yield _grouped(got, ids)
+
+
+def _grouped(got: dict[int, tuple[list, list]], ids: dict[int, str]) -> dict:
     out = {}
     for tid in list(got):
         ts, ds = got.pop(tid)
         if ts:
             out[ids[tid]] = _payloads([np.asarray(ts, np.int64)], [ds])
-    if keep:
-        _kept[key] = out
-    return {k: v for k, v in out.items() if k in topics}
+    return out
+
+
+def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        ids = {r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if r[1] in topics}
+        out = {}
+        for part in _rows_of(con, ids):
+            out.update(part)
+    finally:
+        con.close()
+    key = path.resolve()
+    if key in _kept:
+        _kept[key] = dict(out)
+    return out
 
 
 def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None:
@@ -394,31 +413,47 @@ def _copies_as_is(ci, cmap: dict[int, int]) -> bool:
 
 
 def _copy_db3(path: Path, out, skip_prefix: str) -> None:
+    """Every topic of a db3 file into ``out``: those the loader kept (``keep_for_copy``) as
+    they are, the others read in one pass and written every ``DB3_BATCH_BYTES`` (a bag with
+    cameras stays within memory)."""
+    import warnings
+
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
-        topics = {
-            r[0]: r[1]
-            for r in con.execute("SELECT name, type FROM topics")
-            if not r[0].startswith(skip_prefix)
+        types = {
+            name: ty
+            for name, ty in con.execute("SELECT name, type FROM topics")
+            if not name.startswith(skip_prefix)
         }
-        got = _kept.pop(path.resolve(), None)  # read by the loader already (keep_for_copy)
-        if got is None:
-            got = _db3(path, topics)
+        ids = {i: name for i, name in con.execute("SELECT id, name FROM topics") if name in types}
+        ok: dict[str, bool] = {}
+
+        def write(topic: str, t: np.ndarray, pl: Payloads) -> None:
+            ty = types[topic]
+            if topic not in ok:
+                try:
+                    out.channel(topic, ty)  # its schema generated from the type store
+                    ok[topic] = True
+                except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
+                    warnings.warn(
+                        f"{path}: topic {topic} ({ty}) not copied: no definition", stacklevel=3
+                    )
+                    ok[topic] = False
+            if not ok[topic]:
+                return
+            if pl.rows is not None:
+                out.write_rows(topic, ty, t, pl.rows)
+            else:
+                for ti, d in zip(t.tolist(), pl.items()):
+                    out.write_raw(topic, ty, ti, d)
+
+        kept = _kept.pop(path.resolve(), None) or {}
+        for topic, (t, pl) in kept.items():
+            if topic in types:
+                write(topic, t, pl)
+        rest = {i: name for i, name in ids.items() if name not in kept}
+        for part in _rows_of(con, rest, DB3_BATCH_BYTES):
+            for topic, (t, pl) in part.items():
+                write(topic, t, pl)
     finally:
         con.close()
-    for topic, ty in topics.items():
-        if topic not in got:
-            continue
-        t, pl = got.pop(topic)
-        try:
-            out.channel(topic, ty)  # its schema generated from the type store
-        except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
-            import warnings
-
-            warnings.warn(f"{path}: topic {topic} ({ty}) not copied: no definition", stacklevel=2)
-            continue
-        if pl.rows is not None:
-            out.write_rows(topic, ty, t, pl.rows)
-        else:
-            for ti, d in zip(t.tolist(), pl.items()):
-                out.write_raw(topic, ty, ti, d)
