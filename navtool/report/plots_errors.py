@@ -153,15 +153,12 @@ def fig_nees(plt, log, metrics: dict):
     tt = (f.t_ns[good] - t0) * 1e-9
     fig, ax = plt.subplots(figsize=(10, 3.6))
     shade(ax, log.outages)
-    ax.semilogy(tt, np.maximum(nees, 1e-4), lw=0.6, color="tab:blue", label="NEES (2 dof)")
+    i = thin(len(nees), np.log(np.maximum(nees, 1e-4)))  # every peak kept, ~3000 points
+    ax.semilogy(tt[i], np.maximum(nees[i], 1e-4), lw=0.6, color="tab:blue", label="NEES (2 dof)")
     w = max(int(len(nees) / 100), 1)
-    ax.semilogy(
-        tt,
-        np.convolve(nees, np.ones(w) / w, "same"),
-        color="k",
-        lw=1.2,
-        label="running mean",
-    )
+    mean = np.convolve(nees, np.ones(w) / w, "same")
+    i = thin(len(mean), mean)
+    ax.semilogy(tt[i], mean[i], color="k", lw=1.2, label="running mean")
     lo, hi = float(chi2.ppf(0.025, 2)), float(chi2.ppf(0.975, 2))
     ax.axhspan(lo, hi, color="tab:green", alpha=0.12, label="χ² 95 % band")
     ax.axhline(2, color="tab:green", ls="--", lw=1, label="expected 2")
@@ -261,8 +258,9 @@ def fig_calibration_states(plt, log, metrics: dict):
         for key, c in zip(keys, ("tab:blue", "tab:orange", "tab:green")):
             x = v[:, col[key]] * k
             s = v[:, col["sigma_" + key]] * k
-            a.plot(tt, x, color=c, lw=1, label=key.split("_")[-2] if len(keys) > 1 else None)
-            a.fill_between(tt, x - s, x + s, color=c, alpha=0.2)
+            i = thin(len(x), x, 1200)  # a 10 in figure is 900 px wide: peaks kept
+            a.plot(tt[i], x[i], color=c, lw=1, label=key.split("_")[-2] if len(keys) > 1 else None)
+            a.fill_between(tt[i], x[i] - s[i], x[i] + s[i], color=c, alpha=0.2)
         a.set_ylabel(title, fontsize=8)
         a.grid(alpha=0.3)
         if len(keys) > 1:
