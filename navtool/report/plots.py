@@ -176,8 +176,11 @@ def fig_states(plt, log, metrics: dict):
         return None
     from navtool.io.writers.fused_out import STATE_LABELS
 
-    v = log.states["values"]
+    v = np.asarray(log.states["values"])
     tt = (log.states["t_ns"] - log.t0_ns) * 1e-9
+    # at most ~1200 epochs a line (a 10 in figure is 900 px wide), each bucket's extremes kept
+    i = np.unique(np.concatenate([thin(len(tt), v[:, k], 1200) for k in range(6)]))
+    v, tt = v[i], tt[i]
     # the odometer scale is in the calibration-states figure (with its σ) when stored
     with_odo = v.shape[1] <= STATE_LABELS.index("sigma_odo_scale")
     rows = 3 if with_odo else 2
