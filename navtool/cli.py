@@ -247,12 +247,10 @@ def fuse(
     cal = Calibration.load(calib) if calib else None
     # a single MCAP, rosbag2, db3 or ROS 1 input is copied topic by topic into the output: its
     # reference topics need not be decoded
-    from navtool.io.readers.containers import copies_whole
+    from navtool.io.readers.containers import copies_whole, keep_for_copy
 
     raw_copy = len(inputs) == 1 and copies_whole(inputs[0])
     if raw_copy and not no_copy_input:
-        from navtool.io.readers.containers import keep_for_copy
-
         keep_for_copy(inputs[0])  # a db3 bag read once, for the fusion and the copy
     # references are only copied into the output, never fused: not decoded when the copy is raw
     skip = ("reference",) if raw_copy or no_copy_input else ()

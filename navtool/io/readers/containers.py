@@ -420,12 +420,13 @@ def _copy_db3(path: Path, out, skip_prefix: str) -> None:
 
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
-        types = {
-            name: ty
-            for name, ty in con.execute("SELECT name, type FROM topics")
+        listed = [
+            (i, name, ty)
+            for i, name, ty in con.execute("SELECT id, name, type FROM topics")
             if not name.startswith(skip_prefix)
-        }
-        ids = {i: name for i, name in con.execute("SELECT id, name FROM topics") if name in types}
+        ]
+        types = {name: ty for _, name, ty in listed}
+        ids = {i: name for i, name, _ in listed}
         ok: dict[str, bool] = {}
 
         def write(topic: str, t: np.ndarray, pl: Payloads) -> None:
