@@ -553,3 +553,24 @@ def test_fused_log_reads_the_same_whole_topic_and_message_by_message(fused, monk
     np.testing.assert_array_equal(fast.states["values"], slow.states["values"])
     np.testing.assert_array_equal(fast.states["t_ns"], slow.states["t_ns"])
     assert fast.states["values"].shape[1] >= 38
+
+
+def test_report_reads_and_scores_without_numba_or_writers(fused):
+    """The report's own path (read_fused, all_metrics, the figures' data) imports neither
+    numba (~0.3 s) nor navtool's writers: a fresh interpreter shows what it loaded."""
+    import subprocess
+    import sys
+
+    _, _, out, _ = fused
+    code = (
+        "import sys\n"
+        "from navtool.io.readers.results import read_fused\n"
+        "from navtool.report.metrics import all_metrics\n"
+        f"m = all_metrics(read_fused({str(out)!r}, '/ground_truth/fix'))\n"
+        "assert m['solutions'], m\n"
+        "bad = [k for k in sys.modules if k == 'numba' or k.startswith('navtool.io.writers')]\n"
+        "print(','.join(bad))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "", f"the report path imported {r.stdout.strip()}"

@@ -326,7 +326,7 @@ def _ref_rotation(ref: Trajectory, t_ns: np.ndarray, cache: dict | None = None) 
 def _antenna_lever(log) -> tuple[np.ndarray, np.ndarray | None, str] | None:
     """The GNSS antenna in the vehicle frame (m), its 1σ and where it comes from: the
     filter's final estimate from ``/navtool/states``, else the configured one."""
-    from navtool.io.writers.fused_out import STATE_LABELS
+    from navtool.io.codecs.ros_msgs import STATE_LABELS
 
     st = log.states
     if st and len(st.get("values", [])):

@@ -174,7 +174,7 @@ def fig_states(plt, log, metrics: dict):
     """Gyro and accelerometer biases (and the odometer scale of older files) with ±1σ."""
     if log.reference is None or not log.states:
         return None
-    from navtool.io.writers.fused_out import STATE_LABELS
+    from navtool.io.codecs.ros_msgs import STATE_LABELS
 
     v = np.asarray(log.states["values"])
     tt = (log.states["t_ns"] - log.t0_ns) * 1e-9

@@ -234,7 +234,7 @@ def fig_outage_zoom(plt, log, metrics: dict):
 def fig_calibration_states(plt, log, metrics: dict):
     """Odometer scale, steering offset, mounting, lever arms and the gyro's yaw-rate scale
     error with ±1σ (when stored)."""
-    from navtool.io.writers.fused_out import STATE_LABELS
+    from navtool.io.codecs.ros_msgs import STATE_LABELS
 
     st = log.states
     if log.reference is None or not st or not len(st.get("values", [])):

@@ -52,6 +52,50 @@ JOINTSTATE = "sensor_msgs/msg/JointState"
 TFMSG = "tf2_msgs/msg/TFMessage"
 PATH = "nav_msgs/msg/Path"
 
+# the columns of /navtool/states (std_msgs/Float64MultiArray, 1 Hz): the filter's sensor
+# states, written by fuse, read by report (here, so reading them loads no writer)
+STATE_LABELS = [
+    "accel_bias_x_mps2",
+    "accel_bias_y_mps2",
+    "accel_bias_z_mps2",
+    "gyro_bias_x_rps",
+    "gyro_bias_y_rps",
+    "gyro_bias_z_rps",
+    "odo_scale",
+    "steering_offset_rad",
+    "mount_roll_rad",
+    "mount_pitch_rad",
+    "mount_yaw_rad",
+    "imu_lever_x_m",
+    "imu_lever_y_m",
+    "imu_lever_z_m",
+    "gnss_lever_x_m",
+    "gnss_lever_y_m",
+    "gnss_lever_z_m",
+    # their 1σ (smoothed when the run was), for σ bands and the report's lever note
+    "sigma_odo_scale",
+    "sigma_steering_offset_rad",
+    "sigma_mount_roll_rad",
+    "sigma_mount_pitch_rad",
+    "sigma_mount_yaw_rad",
+    "sigma_imu_lever_x_m",
+    "sigma_imu_lever_y_m",
+    "sigma_imu_lever_z_m",
+    "sigma_gnss_lever_x_m",
+    "sigma_gnss_lever_y_m",
+    "sigma_gnss_lever_z_m",
+    "gnss_time_offset_s",
+    "sigma_gnss_time_offset_s",
+    "sigma_accel_bias_x_mps2",
+    "sigma_accel_bias_y_mps2",
+    "sigma_accel_bias_z_mps2",
+    "sigma_gyro_bias_x_rps",
+    "sigma_gyro_bias_y_rps",
+    "sigma_gyro_bias_z_rps",
+    "gyro_scale_error",  # relative, about the vehicle's vertical axis (measured = (1 + s) true)
+    "sigma_gyro_scale_error",
+]
+
 
 class MsgFactory:
     """Builds rosbags message objects of one typestore."""

@@ -47,52 +47,12 @@ import numpy as np
 
 from navtool import __version__
 from navtool.io.codecs import ros_msgs as rm
+from navtool.io.codecs.ros_msgs import STATE_LABELS
 from navtool.io.readers import containers
 from navtool.io.recording import write_streams
 from navtool.io.writers.mcap_write import McapOut, check_output_path
 from navtool.model import Recording, Trajectory
 
-STATE_LABELS = [
-    "accel_bias_x_mps2",
-    "accel_bias_y_mps2",
-    "accel_bias_z_mps2",
-    "gyro_bias_x_rps",
-    "gyro_bias_y_rps",
-    "gyro_bias_z_rps",
-    "odo_scale",
-    "steering_offset_rad",
-    "mount_roll_rad",
-    "mount_pitch_rad",
-    "mount_yaw_rad",
-    "imu_lever_x_m",
-    "imu_lever_y_m",
-    "imu_lever_z_m",
-    "gnss_lever_x_m",
-    "gnss_lever_y_m",
-    "gnss_lever_z_m",
-    # their 1σ (smoothed when the run was), for σ bands and the report's lever note
-    "sigma_odo_scale",
-    "sigma_steering_offset_rad",
-    "sigma_mount_roll_rad",
-    "sigma_mount_pitch_rad",
-    "sigma_mount_yaw_rad",
-    "sigma_imu_lever_x_m",
-    "sigma_imu_lever_y_m",
-    "sigma_imu_lever_z_m",
-    "sigma_gnss_lever_x_m",
-    "sigma_gnss_lever_y_m",
-    "sigma_gnss_lever_z_m",
-    "gnss_time_offset_s",
-    "sigma_gnss_time_offset_s",
-    "sigma_accel_bias_x_mps2",
-    "sigma_accel_bias_y_mps2",
-    "sigma_accel_bias_z_mps2",
-    "sigma_gyro_bias_x_rps",
-    "sigma_gyro_bias_y_rps",
-    "sigma_gyro_bias_z_rps",
-    "gyro_scale_error",  # relative, about the vehicle's vertical axis (measured = (1 + s) true)
-    "sigma_gyro_scale_error",
-]
 # files written before a label was added end earlier: readers index by label and check length
 
 
