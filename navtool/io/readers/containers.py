@@ -106,12 +106,21 @@ def keep_for_copy(path: Path) -> None:
                 _kept[f.resolve()] = None
 
 
-def _rows_of(con, ids: dict[int, str], batch_bytes: int | None = None):
+def _rows_of(con, ids: dict[int, str], batch_bytes: int | None = None, path: Path | None = None):
     """{topic: (log times, Payloads)} of the topics ``ids`` (id → name), one pass over the
     messages table in storage order; with ``batch_bytes``, yielded whenever about that many
-    payload bytes are held (else once, at the end)."""
+    payload bytes are held (else once, at the end). The file's pages are read by the
+    compiled ``db3_scan`` when ``path`` is given and it takes the file, else sqlite hands
+    over the rows."""
     if not ids:
         return
+    if path is not None:
+        from navtool.io.readers import db3_scan
+
+        got = db3_scan.read(path, ids)
+        if got is not None:
+            yield from _scanned(got, ids, batch_bytes)
+            return
     q = ",".join(str(i) for i in ids)
     got: dict[int, tuple[list, list]] = {i: ([], []) for i in ids}
     held = 0
@@ -128,6 +137,41 @@ def _rows_of(con, ids: dict[int, str], batch_bytes: int | None = None):
     yield _grouped(got, ids)
 
 
+def _scanned(got, ids: dict[int, str], batch_bytes: int | None):
+    """``_rows_of``'s batches from ``db3_scan.read``'s rows (the same rows, order and
+    batches as sqlite's loop gives)."""
+    from navtool.io.readers import db3_scan
+
+    tid, ts, ln = got[0], got[1], got[3]
+    if batch_bytes is None or not len(ln):
+        parts = [np.arange(len(tid))]
+    else:  # a batch ends at the row whose data reaches batch_bytes, as the loop's does
+        ends = []
+        held = 0
+        for k, n in enumerate(ln.tolist()):
+            held += n
+            if held >= batch_bytes:
+                ends.append(k + 1)
+                held = 0
+        parts = np.split(np.arange(len(tid)), ends)
+    for part in parts:
+        out = {}
+        for i, name in ids.items():
+            sel = part[tid[part] == i]
+            if not len(sel):
+                continue
+            t = ts[sel]
+            rows, items = db3_scan.payloads(got, sel)
+            if rows is None:
+                out[name] = _payloads([t], [items])
+                continue
+            if np.any(np.diff(t) < 0):
+                order = np.argsort(t, kind="stable")
+                t, rows = t[order], rows[order]
+            out[name] = (t, Payloads(rows, None))
+        yield out
+
+
 def _grouped(got: dict[int, tuple[list, list]], ids: dict[int, str]) -> dict:
     out = {}
     for tid in list(got):
@@ -142,7 +186,7 @@ def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payl
     try:
         ids = {r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if r[1] in topics}
         out = {}
-        for part in _rows_of(con, ids):
+        for part in _rows_of(con, ids, path=path):
             out.update(part)
     finally:
         con.close()
@@ -453,7 +497,7 @@ def _copy_db3(path: Path, out, skip_prefix: str) -> None:
             if topic in types:
                 write(topic, t, pl)
         rest = {i: name for i, name in ids.items() if name not in kept}
-        for part in _rows_of(con, rest, DB3_BATCH_BYTES):
+        for part in _rows_of(con, rest, DB3_BATCH_BYTES, path):
             for topic, (t, pl) in part.items():
                 write(topic, t, pl)
     finally:

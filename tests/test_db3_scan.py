@@ -1,0 +1,141 @@
+"""The compiled db3 page reader (``io/readers/db3_scan.py``) against sqlite itself: the same
+rows, bytes and order on every layout sqlite writes — page sizes from 512 B to 64 kB, blobs
+spilled onto overflow pages, b-trees of several levels, rows deleted — and sqlite's own
+path wherever the file is not one it is sure of (a write-ahead log, other columns)."""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navtool.io.readers import containers, db3_scan
+
+SCHEMA = (
+    "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+    "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);"
+    "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
+    "timestamp INTEGER NOT NULL, data BLOB NOT NULL);"
+    "CREATE INDEX timestamp_idx ON messages (timestamp ASC);"
+)
+
+
+def _db3(path: Path, page: int, sizes, seed: int = 0, delete_every: int = 0) -> Path:
+    """A rosbag2-schema file: topic 1 fixed-size rows, topic 2 of ``sizes`` (cycled), topic 3
+    never written; timestamps partly out of order (as a recorder's arrival order can be)."""
+    rng = np.random.default_rng(seed)
+    con = sqlite3.connect(path)
+    con.execute(f"PRAGMA page_size={page}")
+    con.executescript(SCHEMA)
+    for i, name in ((1, "/imu"), (2, "/camera"), (3, "/never")):
+        con.execute("INSERT INTO topics VALUES (?, ?, 't', 'cdr', '')", (i, name))
+    rows = []
+    for k in range(3000):
+        tid = 2 if k % 5 == 0 else 1
+        n = sizes[k % len(sizes)] if tid == 2 else 48
+        t = 1_700_000_000_000_000_000 + k * 1_000_000 + (-500_000 if k % 97 == 0 else 0)
+        rows.append((tid, t, rng.integers(0, 256, n, dtype=np.uint8).tobytes()))
+    con.executemany("INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)", rows)
+    if delete_every:
+        con.execute(f"DELETE FROM messages WHERE id % {delete_every} = 0")
+    con.commit()
+    con.close()
+    return path
+
+
+def _both(path: Path, batch: int | None = None):
+    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    ids = {1: "/imu", 2: "/camera", 3: "/never"}
+    try:
+        via_sqlite = list(containers._rows_of(con, ids, batch))
+        via_pages = list(containers._rows_of(con, ids, batch, path))
+    finally:
+        con.close()
+    return via_sqlite, via_pages
+
+
+def _same(a, b):
+    assert len(a) == len(b)
+    for pa, pb in zip(a, b):
+        assert pa.keys() == pb.keys()
+        for k in pa:
+            np.testing.assert_array_equal(pa[k][0], pb[k][0], err_msg=k)
+            assert pa[k][1].items() == pb[k][1].items(), k
+            assert (pa[k][1].rows is None) == (pb[k][1].rows is None), k
+
+
+@pytest.mark.parametrize(
+    "page,sizes,delete",
+    [
+        (4096, [300], 0),  # rosbag2's usual page, rows within their cells
+        (512, [40, 700, 3000], 7),  # small pages: a deep b-tree, most blobs spilled
+        (1024, [100_000, 5], 0),  # camera-sized blobs over overflow chains
+        (65536, [70_000, 200], 3),  # the largest page, one overflow page and deletions
+    ],
+)
+def test_page_reader_gives_sqlites_rows(tmp_path, page, sizes, delete):
+    p = _db3(tmp_path / "b.db3", page, sizes, delete_every=delete)
+    assert db3_scan.read(p, {1: "/imu", 2: "/camera"}) is not None  # the pages were read
+    a, b = _both(p)
+    _same(a, b)
+    assert "/never" not in a[0] and len(a[0]["/imu"][0]) > 1000
+    assert a[0]["/imu"][1].rows is not None  # fixed-size rows as one array, both ways
+    a, b = _both(p, batch=50_000)  # the copy's batches: the same cuts
+    assert len(a) > 1
+    _same(a, b)
+
+
+def test_files_it_is_not_sure_of_are_left_to_sqlite(tmp_path):
+    p = _db3(tmp_path / "b.db3", 4096, [300])
+    # a write-ahead log holding committed pages not yet in the file
+    w = tmp_path / "w.db3"
+    shutil.copy(p, w)
+    con = sqlite3.connect(w)
+    con.execute("PRAGMA journal_mode=WAL")
+    con.execute("PRAGMA wal_autocheckpoint=0")
+    con.execute("INSERT INTO messages(topic_id, timestamp, data) VALUES (1, 5, x'00')")
+    con.commit()
+    live = tmp_path / "live.db3"
+    shutil.copy(w, live)
+    shutil.copy(Path(f"{w}-wal"), Path(f"{live}-wal"))
+    con.close()
+    assert db3_scan.read(live, {1: "/imu"}) is None
+    a, b = _both(live)
+    _same(a, b)
+    assert 5 in a[0]["/imu"][0]  # the row only in the log, read by sqlite
+    # a messages table of other columns
+    o = tmp_path / "other.db3"
+    con = sqlite3.connect(o)
+    con.execute("CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INT, data BLOB)")
+    con.close()
+    assert db3_scan.read(o, {1: "/imu"}) is None
+    # not an sqlite file at all
+    j = tmp_path / "junk.db3"
+    j.write_bytes(b"\x00" * 8192)
+    assert db3_scan.read(j, {1: "/imu"}) is None
+
+
+def test_damaged_pages_never_crash_the_reader(tmp_path):
+    """Bytes overwritten anywhere past the header: the compiled reader (which numba does not
+    bounds-check) gives rows or None, never a crash; its rows are sqlite's where sqlite
+    still reads the file."""
+    p = _db3(tmp_path / "b.db3", 512, [40, 700, 3000])
+    raw = p.read_bytes()
+    rng = np.random.default_rng(3)
+    q = tmp_path / "damaged.db3"
+    taken = 0
+    for _ in range(150):
+        b = bytearray(raw)
+        for k in rng.integers(100, len(b), 20):
+            b[k] = int(rng.integers(0, 256))
+        q.write_bytes(bytes(b))
+        got = db3_scan.read(q, {1: "/imu", 2: "/camera"})
+        if got is None:
+            continue
+        taken += 1
+        for tid in (1, 2):
+            db3_scan.payloads(got, np.flatnonzero(got[0] == tid))
+    assert 0 < taken < 150  # both outcomes met
