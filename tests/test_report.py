@@ -520,11 +520,13 @@ def test_figures_drawn_by_painters_forked_before_the_data_or_here(tmp_path):
     with pytest.raises(ZeroDivisionError), Painters(figs, _plt, _draw, 2) as p:
         p.draw(("x", out), out)
     with Painters(figs, _plt, _draw, 2) as p:
-        pids = list(p._pids)
-    assert len(pids) == 2
-    for pid in pids:  # waited for: gone
-        with pytest.raises(ChildProcessError):
-            os.waitpid(pid, os.WNOHANG)
+        first = list(p._pids)
+    assert len(first) == 1  # one painter forked here; it forked the other after its import
+    kids = list(p._kids)
+    assert kids[0] == first[0] and len(set(kids)) == 2 and parent not in kids and all(kids)
+    for pid in kids:  # waited for: gone
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
 
 
 @pytest.mark.parametrize("reference", [None, "/ground_truth/fix", "/gnss/fix"])

@@ -2,9 +2,10 @@
 
 Why: matplotlib's import (~0.4 s), its layout, text and rasterizing are single-threaded
 Python. A report reads the fused log and computes its metrics (~1 s of an hour's log) before
-it can draw. ``Painters`` forks the drawing processes first: they import matplotlib while
-this process reads and computes, then receive the data once (pickled through a pipe) and
-take the next figure not yet claimed until none is left, on every core. This process never
+it can draw. ``Painters`` forks the drawing processes first: one imports matplotlib while
+this process reads and computes, and forks the others from itself (one import for all);
+they receive the data once (pickled through a pipe) and take the next figure not yet
+claimed until none is left, on every core. This process never
 imports matplotlib unless a painter failed: the figures it left (a crash, a builder that
 raised there) are drawn here afterwards, so an error in a builder reaches the caller.
 
@@ -56,23 +57,27 @@ class Painters:
         ctx = multiprocessing.get_context("fork")
         self._claim = ctx.Value("i", 0)
         self._status = ctx.Array("b", n, lock=False)
-        for _ in range(k):
-            r, w = os.pipe()
-            try:
-                pid = os.fork()
-            except OSError:
-                os.close(r)
+        # one painter is forked, imports pyplot, and forks the others from itself: the
+        # import (~0.5 s of CPU) is done once, not once per painter, on a machine whose
+        # second core is busy reading the log
+        pipes = [os.pipe() for _ in range(k)]
+        self._kids = ctx.Array("q", k, lock=False)  # the painters' pids, for the tests
+        try:
+            pid = os.fork()
+        except OSError:
+            pid = -1
+        if pid == 0:  # the first painter: never returns
+            for _, w in pipes:
                 os.close(w)
-                break
-            if pid == 0:  # a painter: never returns
-                os.close(w)
-                for fd in self._pipes:  # the other painters' pipes: their EOF is theirs
-                    os.close(fd)
-                self._paint(r)
+            self._first(pipes)
+        for r, w in pipes:
             os.close(r)
-            self._pids.append(pid)
-            self._pipes.append(w)
-        if not self._pids:
+            if pid < 0:
+                os.close(w)
+        if pid > 0:
+            self._pids = [pid]
+            self._pipes = [w for _, w in pipes]
+        else:
             self._status = None
 
     def __enter__(self) -> Painters:
@@ -115,12 +120,37 @@ class Painters:
             os.waitpid(pid, 0)
         self._pids = []
 
-    def _paint(self, r: int) -> None:
-        """A painter's life: pyplot imported, the data awaited, figures claimed until none
-        is left; then out, without the parent's exit handlers."""
-        code = 0
+    def _first(self, pipes: list[tuple[int, int]]) -> None:
+        """The first painter: pyplot imported, the other painters forked (they inherit it),
+        its own figures drawn, the others waited for; then out."""
+        kids: list[int] = []
         try:
             plt = self._load_plt()
+        except BaseException:  # noqa: BLE001 - no painter then: the parent draws everything
+            os._exit(1)
+        self._kids[0] = os.getpid()
+        for j in range(1, len(pipes)):
+            try:
+                pid = os.fork()
+            except OSError:
+                break
+            if pid == 0:
+                for i, (r, _) in enumerate(pipes):
+                    if i != j:
+                        os.close(r)
+                self._paint(pipes[j][0], plt)
+            self._kids[j] = pid
+            kids.append(pid)
+        for i, (r, _) in enumerate(pipes):
+            if i:
+                os.close(r)  # a sibling not forked: the parent's write fails, it draws them
+        self._paint(pipes[0][0], plt, kids)
+
+    def _paint(self, r: int, plt, kids: Sequence[int] = ()) -> None:
+        """A painter's life: the data awaited, figures claimed until none is left (and the
+        painters it forked waited for); then out, without the parent's exit handlers."""
+        code = 0
+        try:
             data = _read_all(r)
             if data:  # nothing: the report ended before drawing
                 args, out_dir = pickle.loads(data)
@@ -131,6 +161,11 @@ class Painters:
                     )
         except BaseException:  # noqa: BLE001 - its figures stay unclaimed: the parent draws them
             code = 1
+        for pid in kids:
+            try:
+                os.waitpid(pid, 0)
+            except ChildProcessError:
+                pass
         os._exit(code)
 
     def _take(self) -> int | None:
