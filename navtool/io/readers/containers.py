@@ -169,6 +169,7 @@ def _scanned(got, ids: dict[int, str], batch_bytes: int | None):
                 order = np.argsort(t, kind="stable")
                 t, rows = t[order], rows[order]
             out[name] = (t, Payloads(rows, None))
+        db3_scan.release(got)  # the batch's pages: copied out
         yield out
 
 

@@ -87,6 +87,7 @@ def read(path: Path, ids: dict[int, str]):
         tid, ts, off, ln, spill = _cells(buf, page, usable, leaves, want)
     except ValueError:  # a malformed page or an unexpected value: sqlite reads it
         return None
+    _drop(buf)  # every leaf page was read: only those of the rows gathered come back
     extra = None
     if spill.any():  # payloads continued on overflow pages: gathered into one buffer
         k = np.flatnonzero(spill)
@@ -96,6 +97,24 @@ def read(path: Path, ids: dict[int, str]):
         except ValueError:
             return None
     return tid, ts, off, ln, spill, buf, extra
+
+
+def release(got) -> None:
+    """Hand the file's pages read so far back (their copies are taken): they count in this
+    process's resident memory (an hour's bag: 210 MB) until dropped. ``payloads`` reads
+    them again from the page cache when asked."""
+    _drop(got[5])
+
+
+def _drop(buf) -> None:
+    import mmap
+
+    mm = getattr(buf, "_mmap", None)
+    if mm is not None and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED)
+        except (OSError, ValueError):
+            pass
 
 
 def payloads(got, sel: np.ndarray):
