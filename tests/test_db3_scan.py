@@ -139,3 +139,25 @@ def test_damaged_pages_never_crash_the_reader(tmp_path):
         for tid in (1, 2):
             db3_scan.payloads(got, np.flatnonzero(got[0] == tid))
     assert 0 < taken < 150  # both outcomes met
+
+
+def test_a_real_robot_bag_as_db3_reads_as_its_ros1_original(tmp_path):
+    """The Husky's real ROS 1 bag converted to rosbag2 sqlite3 by rosbags-convert: its
+    streams through the page reader equal the ROS 1 bag's, bit for bit."""
+    from rosbags.convert import convert
+    from rosbags.typesys import Stores, get_typestore
+
+    from navtool.io import read_recording
+
+    src = Path(__file__).parent / "data" / "rl_husky_test1" / "test1.bag"
+    dst = tmp_path / "husky"
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    convert([src], dst, "sqlite3", 8, None, "file", ts, None, [], [], [], [])
+    db3 = next(dst.glob("*.db3"))
+    assert db3_scan.read(db3, {1: "a", 2: "b", 3: "c"}) is not None
+    a, b = read_recording(src), read_recording(dst)
+    for name in ("imu", "wheel", "gnss"):
+        sa, sb = getattr(a, name), getattr(b, name)
+        for f in ("t_ns", "accel_b_mps2", "gyro_b_rps", "speed_mps", "lat_deg", "pos_cov_m2"):
+            if hasattr(sa, f) and getattr(sa, f) is not None:
+                np.testing.assert_array_equal(getattr(sa, f), getattr(sb, f), err_msg=f)
