@@ -543,3 +543,66 @@ def test_tf_chain_of_a_ros1_bag_through_static_and_dynamic_links(tmp_path):
     np.testing.assert_allclose(p, [[0.5, 0, 0.1], [10, 0, 0.1], [19, 0, 0.1]], atol=1e-12)
     np.testing.assert_allclose(r.as_euler("xyz", degrees=True)[:, 2], 90.0, atol=1e-9)
     assert chain_to(bag, "odom") is None  # odom hangs from nothing
+
+
+@pytest.fixture(scope="module")
+def compressed_bags(logs, tmp_path_factory):
+    """The drive as rosbag2 bags recorded compressed (``ros2 bag record --compression-mode
+    file|message --compression-format zstd``), written by rosbags' rosbag2 writer."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    from navtool.io.codecs.typestore import typestore
+    from navtool.io.writers.convert import _messages
+
+    d = tmp_path_factory.mktemp("compressed")
+    ts = typestore()
+    out = {}
+    for storage, plugin in (("db3", StoragePlugin.SQLITE3), ("mcap", StoragePlugin.MCAP)):
+        for mode in ("file", "message"):
+            dst = d / f"{storage}_{mode}"
+            w = Writer(dst, version=8, storage_plugin=plugin)
+            w.set_compression(getattr(CompressionMode, mode.upper()), CompressionFormat.ZSTD)
+            conns = {}
+            with w:
+                for topic, ty, _, t, data in _messages(logs["navtool"]):
+                    if topic not in conns:
+                        conns[topic] = w.add_connection(topic, ty, typestore=ts)
+                    w.write(conns[topic], t, data)
+            out[f"{storage}-{mode}"] = dst
+    return out
+
+
+@pytest.mark.parametrize("name", ["db3-file", "db3-message", "mcap-file", "mcap-message"])
+def test_compressed_rosbag2_reads_and_copies_like_the_plain_one(
+    logs, compressed_bags, name, cli, tmp_path
+):
+    """A compressed bag: the same arrays as the plain log through the bulk path, and the
+    fused output carries its messages decompressed (CDR, as ros2 bag play gives them), not
+    the zstd frames; the bag itself is left as it was."""
+    import navtool.io.readers.bag_read as br
+
+    bag = compressed_bags[name]
+    before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in bag.iterdir()}
+    ref = _arrays(read_recording(logs["navtool"]))
+    calls = []
+    fast = br._fast_streams
+
+    def spy(*a, **k):
+        done = fast(*a, **k)
+        calls.append(done)
+        return done
+
+    br._fast_streams = spy
+    try:
+        got = _arrays(read_recording(bag))
+    finally:
+        br._fast_streams = fast
+    assert calls and {"/imu", "/wheel/ackermann"} <= calls[0]  # the bulk path read them
+    for k in ref:
+        np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{name} {k}")
+    out = tmp_path / "f.mcap"
+    r = cli("fuse", bag, "-o", out)
+    assert r.code == 0, r.err
+    src = _payload_hashes(logs["navtool"])
+    assert {k: v for k, v in _payload_hashes(out).items() if k in src} == src
+    assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in bag.iterdir()} == before

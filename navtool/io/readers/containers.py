@@ -6,7 +6,9 @@ messages (equal-length rows when they are, which the numpy decoders of ``mcap_fa
 
 - an MCAP file of any writer, chunked (zstd, lz4 or none): the chunk scan of ``mcap_fast``;
 - a rosbag2 directory (``metadata.yaml`` + files): MCAP storage through the same scan for
-  each file (split bags included), sqlite3 storage (``.db3``) with one query per file;
+  each file (split bags included), sqlite3 storage (``.db3``) by the compiled page reader
+  ``db3_scan`` (sqlite's own loop for files it does not take); bags recorded compressed
+  (zstd, file or message mode) through ``compressed``;
 - a ``.db3`` file alone;
 - a ROS 1 bag (uncompressed, bz2 or lz4 chunks): the chunk scan of ``bag1_fast``, ROS 1
   encoding (no per-message deserialization).
@@ -26,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from navtool.io.readers import compressed
 from navtool.io.readers.mcap_fast import FAST_TYPES, Payloads, pick
 
 
@@ -53,12 +56,21 @@ def _bag_files(d: Path) -> list[Path]:
                 return files
         except Exception:  # noqa: BLE001 - an odd metadata file: fall back to the listing
             pass
-    return sorted(f for f in d.iterdir() if f.suffix in (".mcap", ".db3"))
+    return sorted(
+        f
+        for f in d.iterdir()
+        if f.suffix in (".mcap", ".db3")
+        or (f.suffix == ".zstd" and Path(f.stem).suffix in (".mcap", ".db3"))
+    )
 
 
 def files(path: Path) -> list[Path]:
+    """The storage files to read: ``path`` itself, or a rosbag2 directory's files (those
+    recorded file-compressed, decompressed once into a temporary directory)."""
     k = kind(path)
-    return _bag_files(Path(path)) if k == "rosbag2" else [Path(path)]
+    if k != "rosbag2":
+        return [Path(path)]
+    return [compressed.plain_file(f) for f in _bag_files(Path(path))]
 
 
 def _payloads(times: list[np.ndarray], chunks: list[list[bytes]]) -> tuple[np.ndarray, Payloads]:
@@ -100,7 +112,7 @@ DB3_BATCH_BYTES = 64 << 20
 def keep_for_copy(path: Path) -> None:
     """The next read of ``path``'s db3 files keeps the payloads it reads for ``copy_raw``
     (which takes them, once, and reads only the other topics)."""
-    if kind(path) in ("db3", "rosbag2"):
+    if kind(path) == "db3" or (kind(path) == "rosbag2" and compressed.mode(path) != "message"):
         for f in files(path):
             if f.suffix == ".db3":
                 _kept[f.resolve()] = None
@@ -220,11 +232,15 @@ def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None
         for topic, (t, pl) in got.items():
             parts.setdefault(topic, []).append((np.asarray(t, np.int64), pl))
     out = {}
+    packed = k == "rosbag2" and compressed.mode(path) == "message"
     for topic, lst in parts.items():  # a split bag: its files' messages joined
-        if len(lst) == 1:
+        if len(lst) == 1 and not packed:
             out[topic] = lst[0]
         else:
-            out[topic] = _payloads([t for t, _ in lst], [pl.items() for _, pl in lst])
+            items = [pl.items() for _, pl in lst]
+            if packed:  # each message a zstd frame
+                items = [compressed.inflate(i) for i in items]
+            out[topic] = _payloads([t for t, _ in lst], items)
     return "cdr", out
 
 
@@ -270,6 +286,9 @@ def copy_raw(path: Path, out, skip_prefix: str = "/navtool/") -> bool:
 
     if kind(path) not in ("mcap", "rosbag2", "db3"):
         return False
+    if kind(path) == "rosbag2" and compressed.mode(path) == "message":
+        compressed.copy_messages(Path(path), out, skip_prefix)  # stored bytes are not CDR
+        return True
     fs = files(path)
     summaries = {}
     for f in fs:

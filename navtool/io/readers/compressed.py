@@ -1,0 +1,95 @@
+"""rosbag2 bags recorded compressed (``ros2 bag record --compression-mode file|message
+--compression-format zstd``), for the bulk path of ``containers``.
+
+- file mode: each storage file is one zstd stream (``x.db3.zstd``, ``x.mcap.zstd``); it is
+  decompressed once into a temporary directory (removed at exit; the input is not touched)
+  and read and copied like any other file.
+- message mode: every message's serialized bytes are a zstd frame inside an ordinary
+  db3 / MCAP file; the payloads are decompressed after the bulk read, and the fused output's
+  copy of the input goes message by message through rosbags' rosbag2 reader (which
+  decompresses them), since the stored bytes are not CDR.
+
+The compression is what ``metadata.yaml`` says (rosbag2's ``compression_mode`` and
+``compression_format``); rosbag2 itself writes zstd only.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+_unpacked: dict[Path, Path] = {}
+_tmp: tempfile.TemporaryDirectory | None = None
+
+
+def mode(bag_dir: Path) -> str:
+    """ "file", "message" or "" (not compressed) for a rosbag2 directory."""
+    meta = Path(bag_dir) / "metadata.yaml"
+    if not meta.exists():
+        return ""
+    try:
+        import yaml
+
+        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+    except Exception:  # noqa: BLE001 - an odd metadata file: read as not compressed
+        return ""
+    fmt = str(info.get("compression_format") or "").strip().lower()
+    m = str(info.get("compression_mode") or "").strip().lower()
+    return m if fmt and m in ("file", "message") else ""
+
+
+def plain_file(f: Path) -> Path:
+    """``f`` itself, or for a file-compressed ``x.db3.zstd`` / ``x.mcap.zstd`` its
+    decompressed copy in navtool's temporary directory (made once per run)."""
+    global _tmp
+    if f.suffix.lower() != ".zstd":
+        return f
+    key = f.resolve()
+    if key not in _unpacked:
+        import zstandard
+
+        if _tmp is None:
+            _tmp = tempfile.TemporaryDirectory(prefix="navtool-bag-")
+        dst = Path(_tmp.name) / f"{len(_unpacked)}-{f.stem}"
+        part = dst.with_name(dst.name + ".part")
+        with open(f, "rb") as src, open(part, "wb") as out:
+            zstandard.ZstdDecompressor().copy_stream(src, out)
+        part.replace(dst)
+        _unpacked[key] = dst
+    return _unpacked[key]
+
+
+def inflate(items: list[bytes]) -> list[bytes]:
+    """The messages of a message-compressed bag as stored bytes → their serialized bytes."""
+    import zstandard
+
+    d = zstandard.ZstdDecompressor()
+    # decompressobj: a frame without its content size in the header decompresses too
+    return [d.decompressobj().decompress(b) for b in items]
+
+
+def copy_messages(bag_dir: Path, out, skip_prefix: str) -> None:
+    """Every message of a message-compressed rosbag2 bag into ``out`` (a ``McapOut``),
+    decompressed by rosbags' reader, on its own topics and types."""
+    import warnings
+
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag_dir) as r:
+        ok: dict[str, bool] = {}
+        for conn, t, data in r.messages():
+            topic, ty = conn.topic, conn.msgtype
+            if topic.startswith(skip_prefix):
+                continue
+            if topic not in ok:
+                try:
+                    out.channel(topic, ty)
+                    ok[topic] = True
+                except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
+                    warnings.warn(
+                        f"{bag_dir}: topic {topic} ({ty}) not copied: no definition",
+                        stacklevel=2,
+                    )
+                    ok[topic] = False
+            if ok[topic]:
+                out.write_raw(topic, ty, int(t), bytes(data))
