@@ -5,9 +5,8 @@
   decompressed once into a temporary directory (removed at exit; the input is not touched)
   and read and copied like any other file.
 - message mode: every message's serialized bytes are a zstd frame inside an ordinary
-  db3 / MCAP file; the payloads are decompressed after the bulk read, and the fused output's
-  copy of the input goes message by message through rosbags' rosbag2 reader (which
-  decompresses them), since the stored bytes are not CDR.
+  db3 / MCAP file; the payloads are decompressed after the bulk read, and for the fused
+  output's copy of the input (the stored bytes are not CDR).
 
 The compression is what ``metadata.yaml`` says (rosbag2's ``compression_mode`` and
 ``compression_format``); rosbag2 itself writes zstd only.
@@ -70,26 +69,31 @@ def inflate(items: list[bytes]) -> list[bytes]:
 
 def copy_messages(bag_dir: Path, out, skip_prefix: str) -> None:
     """Every message of a message-compressed rosbag2 bag into ``out`` (a ``McapOut``),
-    decompressed by rosbags' reader, on its own topics and types."""
-    import warnings
+    decompressed, on its own topics and types: a db3 file through the db3 copy (in batches),
+    an MCAP file topic by topic through the chunk scan (its schemas kept)."""
+    from navtool.io.readers import containers, mcap_fast
 
-    from rosbags.rosbag2 import Reader
+    for f in containers.files(bag_dir):
+        if f.suffix == ".db3":
+            containers._copy_db3(f, out, skip_prefix, inflate=True)
+        elif f.suffix == ".mcap":
+            from mcap.reader import make_reader
 
-    with Reader(bag_dir) as r:
-        ok: dict[str, bool] = {}
-        for conn, t, data in r.messages():
-            topic, ty = conn.topic, conn.msgtype
-            if topic.startswith(skip_prefix):
+            with open(f, "rb") as fh:
+                summ = make_reader(fh).get_summary()
+            if summ is None:
                 continue
-            if topic not in ok:
-                try:
-                    out.channel(topic, ty)
-                    ok[topic] = True
-                except Exception:  # noqa: BLE001 - a type the store lacks: left out, said
-                    warnings.warn(
-                        f"{bag_dir}: topic {topic} ({ty}) not copied: no definition",
-                        stacklevel=2,
-                    )
-                    ok[topic] = False
-            if ok[topic]:
-                out.write_raw(topic, ty, int(t), bytes(data))
+            for ch in summ.channels.values():
+                schema = summ.schemas.get(ch.schema_id)
+                if ch.topic.startswith(skip_prefix) or schema is None:
+                    continue
+                got = mcap_fast.read_fast(f, {ch.topic: schema.name}).get(ch.topic)
+                if got is None:
+                    continue
+                t, pl = containers._payloads([got[0]], [inflate(got[1].items())])
+                out.channel(ch.topic, schema.name, bytes(schema.data).decode())
+                if pl.rows is not None:
+                    out.write_rows(ch.topic, schema.name, t, pl.rows)
+                else:
+                    for ti, d in zip(t.tolist(), pl.items()):
+                        out.write_raw(ch.topic, schema.name, ti, d)

@@ -112,7 +112,7 @@ DB3_BATCH_BYTES = 64 << 20
 def keep_for_copy(path: Path) -> None:
     """The next read of ``path``'s db3 files keeps the payloads it reads for ``copy_raw``
     (which takes them, once, and reads only the other topics)."""
-    if kind(path) == "db3" or (kind(path) == "rosbag2" and compressed.mode(path) != "message"):
+    if kind(path) in ("db3", "rosbag2"):
         for f in files(path):
             if f.suffix == ".db3":
                 _kept[f.resolve()] = None
@@ -194,7 +194,11 @@ def _grouped(got: dict[int, tuple[list, list]], ids: dict[int, str]) -> dict:
     return out
 
 
-def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payloads]]:
+def _db3(
+    path: Path, topics: dict[str, str], inflate: bool = False
+) -> dict[str, tuple[np.ndarray, Payloads]]:
+    """``topics``' payloads of one db3 file (each message's zstd frame decompressed with
+    ``inflate``: a message-compressed bag), kept for the copy when asked."""
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
         ids = {r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if r[1] in topics}
@@ -203,6 +207,8 @@ def _db3(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray, Payl
             out.update(part)
     finally:
         con.close()
+    if inflate:
+        out = {k: _payloads([t], [compressed.inflate(pl.items())]) for k, (t, pl) in out.items()}
     key = path.resolve()
     if key in _kept:
         _kept[key] = dict(out)
@@ -222,25 +228,26 @@ def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None
 
         return "ros1", bag1_fast.read_fast(Path(path), topics)
     parts: dict[str, list] = {}
+    packed = k == "rosbag2" and compressed.mode(path) == "message"  # a zstd frame each
     for f in files(path):
         if f.suffix == ".db3":
-            got = _db3(f, topics)
+            got = _db3(f, topics, packed)
         elif f.suffix == ".mcap":
             got = mcap_fast.read_fast(f, topics)
+            if packed:
+                got = {
+                    k: _payloads([t], [compressed.inflate(p.items())]) for k, (t, p) in got.items()
+                }
         else:
             continue
         for topic, (t, pl) in got.items():
             parts.setdefault(topic, []).append((np.asarray(t, np.int64), pl))
     out = {}
-    packed = k == "rosbag2" and compressed.mode(path) == "message"
     for topic, lst in parts.items():  # a split bag: its files' messages joined
-        if len(lst) == 1 and not packed:
+        if len(lst) == 1:
             out[topic] = lst[0]
         else:
-            items = [pl.items() for _, pl in lst]
-            if packed:  # each message a zstd frame
-                items = [compressed.inflate(i) for i in items]
-            out[topic] = _payloads([t for t, _ in lst], items)
+            out[topic] = _payloads([t for t, _ in lst], [pl.items() for _, pl in lst])
     return "cdr", out
 
 
@@ -476,10 +483,11 @@ def _copies_as_is(ci, cmap: dict[int, int]) -> bool:
     return all(lo <= o < lo + ci.message_index_length for o in chans.values())
 
 
-def _copy_db3(path: Path, out, skip_prefix: str) -> None:
+def _copy_db3(path: Path, out, skip_prefix: str, inflate: bool = False) -> None:
     """Every topic of a db3 file into ``out``: those the loader kept (``keep_for_copy``) as
     they are, the others read in one pass and written every ``DB3_BATCH_BYTES`` (a bag with
-    cameras stays within memory)."""
+    cameras stays within memory); with ``inflate`` each message's zstd frame of the others
+    decompressed (a bag recorded with ``--compression-mode message``)."""
     import warnings
 
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
@@ -519,6 +527,8 @@ def _copy_db3(path: Path, out, skip_prefix: str) -> None:
         rest = {i: name for i, name in ids.items() if name not in kept}
         for part in _rows_of(con, rest, DB3_BATCH_BYTES, path):
             for topic, (t, pl) in part.items():
+                if inflate:  # (the kept payloads were inflated when read)
+                    t, pl = _payloads([t], [compressed.inflate(pl.items())])
                 write(topic, t, pl)
     finally:
         con.close()
