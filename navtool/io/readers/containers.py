@@ -104,7 +104,8 @@ def db3_topics(paths: list[Path]) -> list[tuple[str, str]]:
 # db3 files whose topics read by the loader are kept for the copy into a fused output that
 # follows (``keep_for_copy``): sqlite hands over its rows one by one (~1 µs each, with the GIL
 # held), so the topics read twice cost 0.6 s an hour more and slowed the fusion beside it
-_kept: dict[Path, dict[str, tuple[np.ndarray, Payloads]] | None] = {}
+# (the kept payloads, and the page reader's location of every row when it took the file)
+_kept: dict[Path, tuple[dict[str, tuple[np.ndarray, Payloads]], tuple | None] | None] = {}
 # payload bytes the copy of a db3 holds before writing them out (a bag with cameras)
 DB3_BATCH_BYTES = 64 << 20
 
@@ -155,17 +156,18 @@ def _scanned(got, ids: dict[int, str], batch_bytes: int | None):
     from navtool.io.readers import db3_scan
 
     tid, ts, ln = got[0], got[1], got[3]
-    if batch_bytes is None or not len(ln):
-        parts = [np.arange(len(tid))]
+    mine = np.flatnonzero(np.isin(tid, np.fromiter(ids, np.int64, len(ids))))  # (got: more)
+    if batch_bytes is None or not len(mine):
+        parts = [mine]
     else:  # a batch ends at the row whose data reaches batch_bytes, as the loop's does
         ends = []
         held = 0
-        for k, n in enumerate(ln.tolist()):
+        for k, n in enumerate(ln[mine].tolist()):
             held += n
             if held >= batch_bytes:
                 ends.append(k + 1)
                 held = 0
-        parts = np.split(np.arange(len(tid)), ends)
+        parts = np.split(mine, ends)
     for part in parts:
         out = {}
         for i, name in ids.items():
@@ -199,19 +201,26 @@ def _db3(
 ) -> dict[str, tuple[np.ndarray, Payloads]]:
     """``topics``' payloads of one db3 file (each message's zstd frame decompressed with
     ``inflate``: a message-compressed bag), kept for the copy when asked."""
+    key = path.resolve()
     con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
-        ids = {r[0]: r[1] for r in con.execute("SELECT id, name FROM topics") if r[1] in topics}
-        out = {}
-        for part in _rows_of(con, ids, path=path):
+        every = dict(con.execute("SELECT id, name FROM topics"))
+        ids = {i: name for i, name in every.items() if name in topics}
+        out, scan = {}, None
+        if key in _kept and ids:
+            # the rows of every topic located once: the copy then reads the others from it
+            from navtool.io.readers import db3_scan
+
+            scan = db3_scan.read(path, every)
+        parts = _scanned(scan, ids, None) if scan is not None else _rows_of(con, ids, path=path)
+        for part in parts:
             out.update(part)
     finally:
         con.close()
     if inflate:
         out = {k: _payloads([t], [compressed.inflate(pl.items())]) for k, (t, pl) in out.items()}
-    key = path.resolve()
     if key in _kept:
-        _kept[key] = dict(out)
+        _kept[key] = (dict(out), scan)
     return out
 
 
@@ -520,12 +529,17 @@ def _copy_db3(path: Path, out, skip_prefix: str, inflate: bool = False) -> None:
                 for ti, d in zip(t.tolist(), pl.items()):
                     out.write_raw(topic, ty, ti, d)
 
-        kept = _kept.pop(path.resolve(), None) or {}
+        kept, scan = _kept.pop(path.resolve(), None) or ({}, None)
         for topic, (t, pl) in kept.items():
             if topic in types:
                 write(topic, t, pl)
         rest = {i: name for i, name in ids.items() if name not in kept}
-        for part in _rows_of(con, rest, DB3_BATCH_BYTES, path):
+        parts = (
+            _scanned(scan, rest, DB3_BATCH_BYTES)
+            if scan is not None and rest
+            else _rows_of(con, rest, DB3_BATCH_BYTES, path)
+        )
+        for part in parts:
             for topic, (t, pl) in part.items():
                 if inflate:  # (the kept payloads were inflated when read)
                     t, pl = _payloads([t], [compressed.inflate(pl.items())])
