@@ -606,3 +606,35 @@ def test_compressed_rosbag2_reads_and_copies_like_the_plain_one(
     src = _payload_hashes(logs["navtool"])
     assert {k: v for k, v in _payload_hashes(out).items() if k in src} == src
     assert {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in bag.iterdir()} == before
+
+
+def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path):
+    """A file-compressed bag cut short and a message-compressed one with a broken frame:
+    exit 2 with one line naming the bag, no traceback, nothing left in the temp dir."""
+    import shutil
+    import sqlite3
+    import tempfile
+
+    cut = tmp_path / "cut"
+    shutil.copytree(compressed_bags["db3-file"], cut)
+    z = next(cut.glob("*.zstd"))
+    z.write_bytes(z.read_bytes()[: z.stat().st_size // 2])
+    broken = tmp_path / "broken"
+    shutil.copytree(compressed_bags["db3-message"], broken)
+    con = sqlite3.connect(next(broken.glob("*.db3")))
+    con.execute("UPDATE messages SET data = x'28b52ffd00112233' WHERE id % 100 = 5")
+    con.commit()
+    con.close()
+    before = set(Path(tempfile.gettempdir()).glob("navtool-bag-*"))
+    for bag in (cut, broken):
+        r = cli("fuse", bag, "-o", tmp_path / "out.mcap")
+        assert r.code == 2, (bag, r.err)
+        lines = [ln for ln in r.err.strip().splitlines() if ln.startswith("navtool: error")]
+        assert len(lines) == 1 and str(bag) in lines[0] and "Traceback" not in r.err
+        assert not (tmp_path / "out.mcap").exists()
+    from navtool.io.readers import compressed
+
+    if compressed._tmp is not None:  # the run's unpacked files go with it (here: at exit)
+        compressed._tmp.cleanup()
+        compressed._tmp, compressed._unpacked = None, {}
+    assert set(Path(tempfile.gettempdir()).glob("navtool-bag-*")) <= before

@@ -17,7 +17,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-_unpacked: dict[Path, Path] = {}
+_unpacked: dict[tuple, Path] = {}  # (file, size, mtime) → its decompressed copy
 _tmp: tempfile.TemporaryDirectory | None = None
 
 
@@ -39,20 +39,29 @@ def mode(bag_dir: Path) -> str:
 
 def plain_file(f: Path) -> Path:
     """``f`` itself, or for a file-compressed ``x.db3.zstd`` / ``x.mcap.zstd`` its
-    decompressed copy in navtool's temporary directory (made once per run)."""
+    decompressed copy in navtool's temporary directory: made once for the reading and the
+    copy of one bag; the files of the bag before are removed then (a batch worker going
+    through many bags keeps one bag's worth of disk)."""
     global _tmp
     if f.suffix.lower() != ".zstd":
         return f
-    key = f.resolve()
+    st = f.stat()
+    key = (f.resolve(), st.st_size, st.st_mtime_ns)
     if key not in _unpacked:
         import zstandard
 
+        for old in [k for k in _unpacked if k[0].parent != key[0].parent]:
+            _unpacked.pop(old).unlink(missing_ok=True)
         if _tmp is None:
             _tmp = tempfile.TemporaryDirectory(prefix="navtool-bag-")
-        dst = Path(_tmp.name) / f"{len(_unpacked)}-{f.stem}"
+        dst = Path(_tmp.name) / f"{len(list(Path(_tmp.name).iterdir()))}-{f.stem}"
         part = dst.with_name(dst.name + ".part")
-        with open(f, "rb") as src, open(part, "wb") as out:
-            zstandard.ZstdDecompressor().copy_stream(src, out)
+        try:
+            with open(f, "rb") as src, open(part, "wb") as out:
+                zstandard.ZstdDecompressor().copy_stream(src, out)
+        except BaseException:
+            part.unlink(missing_ok=True)
+            raise
         part.replace(dst)
         _unpacked[key] = dst
     return _unpacked[key]
