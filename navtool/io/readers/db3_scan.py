@@ -74,8 +74,8 @@ def read(path: Path, ids: dict[int, str]):
     if jit.numba is None:  # uncompiled, sqlite's own loop is the faster one
         return None
     lay = _layout(path)
-    if lay is None or not ids:
-        return None
+    if lay is None or not ids or min(ids) < 0 or max(ids) > 1 << 20:
+        return None  # (topic ids index a lookup table: rosbag2 numbers them 1, 2, …)
     page, usable, root = lay
     buf = np.memmap(path, np.uint8, mode="r")
     if len(buf) % page:
