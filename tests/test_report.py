@@ -576,3 +576,28 @@ def test_report_reads_and_scores_without_numba_or_writers(fused):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "", f"the report path imported {r.stdout.strip()}"
+
+
+def test_painters_whose_import_fails_leave_every_figure_to_this_process(tmp_path):
+    """The first painter's pyplot import failing (so no painter is forked from it): every
+    figure is drawn here, none lost, no error."""
+    import os
+
+    from navtool.report.painters import Painters
+    from navtool.report.plots import _draw, _plt
+
+    parent = os.getpid()
+
+    def load():
+        if os.getpid() != parent:
+            raise ImportError("no matplotlib in the painter")
+        return _plt()
+
+    def fig(plt, out, _):
+        f, ax = plt.subplots()
+        ax.plot([0, 1], [1, 0])
+        return f
+
+    with Painters([(f"f{k}", fig) for k in range(3)], load, _draw, processes=2) as p:
+        paths = p.draw((tmp_path, None), tmp_path)
+    assert sorted(paths) == ["f0", "f1", "f2"] and all(q.exists() for q in paths.values())
