@@ -15,6 +15,7 @@ The compression is what ``metadata.yaml`` says (rosbag2's ``compression_mode`` a
 from __future__ import annotations
 
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 _unpacked: dict[tuple, Path] = {}  # (file, size, mtime) → its decompressed copy
@@ -26,6 +27,12 @@ def mode(bag_dir: Path) -> str:
     meta = Path(bag_dir) / "metadata.yaml"
     if not meta.exists():
         return ""
+    return _mode(meta.resolve(), meta.stat().st_mtime_ns)
+
+
+@lru_cache(maxsize=64)
+def _mode(meta: Path, _mtime_ns: int) -> str:
+    """``mode`` of one metadata.yaml (asked several times a run: parsed once unchanged)."""
     try:
         import yaml
 
