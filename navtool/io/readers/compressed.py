@@ -106,7 +106,7 @@ def copy_messages(bag_dir: Path, out, skip_prefix: str) -> None:
                 got = mcap_fast.read_fast(f, {ch.topic: schema.name}).get(ch.topic)
                 if got is None:
                     continue
-                t, pl = containers._payloads([got[0]], [inflate(got[1].items())])
+                t, pl = containers._inflated(*got)
                 out.channel(ch.topic, schema.name, bytes(schema.data).decode())
                 if pl.rows is not None:
                     out.write_rows(ch.topic, schema.name, t, pl.rows)

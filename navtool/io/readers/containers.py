@@ -73,6 +73,11 @@ def files(path: Path) -> list[Path]:
     return [compressed.plain_file(f) for f in _bag_files(Path(path))]
 
 
+def _inflated(t: np.ndarray, pl: Payloads) -> tuple[np.ndarray, Payloads]:
+    """One topic of a message-compressed bag with each message's zstd frame decompressed."""
+    return _payloads([t], [compressed.inflate(pl.items())])
+
+
 def _payloads(times: list[np.ndarray], chunks: list[list[bytes]]) -> tuple[np.ndarray, Payloads]:
     t = np.concatenate(times) if times else np.zeros(0, np.int64)
     items = [b for c in chunks for b in c]
@@ -102,9 +107,8 @@ def db3_topics(paths: list[Path]) -> list[tuple[str, str]]:
 
 
 # db3 files whose topics read by the loader are kept for the copy into a fused output that
-# follows (``keep_for_copy``): sqlite hands over its rows one by one (~1 µs each, with the GIL
-# held), so the topics read twice cost 0.6 s an hour more and slowed the fusion beside it
-# (the kept payloads, and the page reader's location of every row when it took the file)
+# follows (``keep_for_copy``), so no row is read twice: the kept payloads, and the page
+# reader's location of every row when it took the file (the copy reads the others from it)
 _kept: dict[Path, tuple[dict[str, tuple[np.ndarray, Payloads]], tuple | None] | None] = {}
 # payload bytes the copy of a db3 holds before writing them out (a bag with cameras)
 DB3_BATCH_BYTES = 64 << 20
@@ -218,7 +222,7 @@ def _db3(
     finally:
         con.close()
     if inflate:
-        out = {k: _payloads([t], [compressed.inflate(pl.items())]) for k, (t, pl) in out.items()}
+        out = {k: _inflated(t, pl) for k, (t, pl) in out.items()}
     if key in _kept:
         _kept[key] = (dict(out), scan)
     return out
@@ -244,9 +248,7 @@ def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None
         elif f.suffix == ".mcap":
             got = mcap_fast.read_fast(f, topics)
             if packed:
-                got = {
-                    k: _payloads([t], [compressed.inflate(p.items())]) for k, (t, p) in got.items()
-                }
+                got = {k: _inflated(t, p) for k, (t, p) in got.items()}
         else:
             continue
         for topic, (t, pl) in got.items():
@@ -542,7 +544,7 @@ def _copy_db3(path: Path, out, skip_prefix: str, inflate: bool = False) -> None:
         for part in parts:
             for topic, (t, pl) in part.items():
                 if inflate:  # (the kept payloads were inflated when read)
-                    t, pl = _payloads([t], [compressed.inflate(pl.items())])
+                    t, pl = _inflated(t, pl)
                 write(topic, t, pl)
     finally:
         con.close()
