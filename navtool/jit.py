@@ -143,6 +143,7 @@ if numba is not None:
 # the modules whose kernels are shipped, and the runs that compile every signature they use
 KERNEL_MODULES = (
     "navtool/nav/kernels.py",
+    "navtool/nav/sync_kernels.py",
     "navtool/io/readers/mcap_scan.py",
     "navtool/io/readers/bag1_fast.py",
     "navtool/io/readers/db3_scan.py",

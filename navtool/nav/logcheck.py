@@ -19,6 +19,11 @@ def _resolution(x: np.ndarray) -> float:
     difference between its distinct values, when they are few for the samples."""
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
+    # a quarter of the samples holding more distinct values than a fifth of all of them
+    # settles it (the usual unquantized signal) at a quarter of the sort's cost
+    head = x[: len(x) // 4 + 1]
+    if len(x) > 1000 and len(np.unique(head)) > 0.2 * len(x):
+        return 0.0
     u = np.unique(x)
     if len(u) < 3 or len(u) > 0.2 * len(x):
         return 0.0

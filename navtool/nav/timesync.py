@@ -207,6 +207,8 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
         return x
 
     def fit(lags):
+        if grid:
+            return _grid_fit(tq, along, ti[0], h, lags)
         r = np.full(len(lags), -1.0)
         for i, lag in enumerate(lags):
             x = at(tq + lag)
@@ -229,6 +231,33 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
     if np.isnan(lag):
         return None
     return Offset(lag, r, int(inner.sum()), f"accelerometer ~ {what} speed change")
+
+
+def _grid_fit(tq, y, t0: float, h: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    """``fit`` of ``_accel_offset`` on the 25 Hz grid: the correlation of the least-squares
+    fit of ``y`` (at ``tq``) to the regressors ``h`` (grid from ``t0``) at each lag, -1 where
+    under 30 samples overlap. The moments come from ``sync_kernels.lag_moments``; the normal
+    equations are solved here, as the numpy loop did (lstsq where they are singular: the
+    residual of the minimum-norm solution is the same as of lstsq on the samples)."""
+    from navtool.nav.sync_kernels import lag_moments
+
+    cnt, cxx, cxy, cyy = lag_moments(
+        np.ascontiguousarray(tq, float),
+        np.ascontiguousarray(y, float),
+        float(t0),
+        0.04,
+        np.ascontiguousarray(h, float),
+        np.ascontiguousarray(lags, float),
+    )
+    r = np.full(len(lags), -1.0)
+    for i in np.flatnonzero(cnt >= 30).tolist():
+        try:
+            w = np.linalg.solve(cxx[i], cxy[i])
+        except np.linalg.LinAlgError:  # a regressor without variation (no turns)
+            w, *_ = np.linalg.lstsq(cxx[i], cxy[i], rcond=None)
+        res = cyy[i] - 2.0 * (w @ cxy[i]) + w @ cxx[i] @ w  # Σ (ỹ - x̃ w)²
+        r[i] = np.sqrt(max(0.0, 1.0 - res / cyy[i])) if cyy[i] > 0 else 0.0
+    return r
 
 
 def estimate_wheel_offset(rec: Recording, max_lag_s: float = 2.0) -> Offset | None:

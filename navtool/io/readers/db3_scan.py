@@ -336,10 +336,10 @@ def _spilled(buf, page, usable, off, ln, which, extra):
 @njit(cache=True)
 def _gather(buf, off, rows):
     w = rows.shape[1]
+    flat = rows.reshape(-1)
     for r in range(rows.shape[0]):
         o = off[r]
-        for c in range(w):
-            rows[r, c] = buf[o + c]
+        flat[r * w : (r + 1) * w] = buf[o : o + w]  # a slice copy: a memcpy, not a byte loop
 
 
 def warm_up() -> None:
