@@ -342,6 +342,33 @@ def test_wheel_speed_clock_offset_found_and_not_invented():
     assert kept.init["wheel_time_offset_s"] == 0.0
 
 
+def test_compiled_lag_fit_equals_least_squares_per_lag():
+    # the clock search's compiled fit against lstsq of the centred design matrix at each lag,
+    # built with np.interp on the 25 Hz grid: the same correlations, -1 where < 30 samples
+    # overlap, NaN regressor rows left out, and a regressor without variation (singular)
+    from navtool.nav.timesync import _grid_fit
+
+    rng = np.random.default_rng(4)
+    t0, n = 3.0, 4000
+    tg = t0 + 0.04 * np.arange(n)
+    h = np.stack([np.sin(tg / 3), np.cos(tg / 7), rng.normal(size=n), np.zeros(n)], axis=1)
+    h[1000:1010, 2] = np.nan
+    tq = np.sort(rng.uniform(t0 - 5, tg[-1] + 5, 1500))
+    y = 0.7 * np.interp(tq + 0.3, tg, h[:, 0]) + 0.1 * rng.normal(size=len(tq))
+    lags = np.r_[np.arange(-2.0, 2.0, 0.1), 200.0]
+    r = _grid_fit(tq, y, t0, h, lags)
+    for i, lag in enumerate(lags):
+        x = np.stack([np.interp(tq + lag, tg, c, left=np.nan, right=np.nan) for c in h.T], 1)
+        ok = np.isfinite(x).all(axis=1)
+        if ok.sum() < 30:
+            assert r[i] == -1.0
+            continue
+        xc, yc = x[ok] - x[ok].mean(axis=0), y[ok] - y[ok].mean()
+        w, *_ = np.linalg.lstsq(xc, yc, rcond=None)
+        assert r[i] == pytest.approx(np.sqrt(1 - np.var(yc - xc @ w) / np.var(yc)), abs=1e-9)
+    assert r[-1] == -1.0 and abs(lags[np.argmax(r)] - 0.3) < 0.05
+
+
 def test_gnss_clock_offset_found_on_real_data_and_not_invented():
     from conftest import NEU
 
