@@ -53,6 +53,50 @@ except ImportError:  # pragma: no cover
 else:
     njit = numba.njit
 
+if numba is not None:
+    from numba.core import cgutils, types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _memcpy(typingctx, dst, doff, src, soff, n):
+        """``dst[doff:doff+n] = src[soff:soff+n]`` for 1-D uint8 arrays with unit stride, as
+        LLVM's memcpy: numba's slice assignment allocates a temporary (the two may overlap)
+        and loops, ~0.3 µs per 300-byte row, 6x slower than this."""
+        if not (isinstance(dst, types.Array) and isinstance(src, types.Array)):
+            return None
+        sig = types.void(dst, types.intp, src, types.intp, types.intp)
+
+        def codegen(context, builder, signature, args):
+            d = context.make_array(signature.args[0])(context, builder, args[0])
+            s = context.make_array(signature.args[2])(context, builder, args[2])
+            dp = builder.gep(d.data, [args[1]])
+            sp = builder.gep(s.data, [args[3]])
+            cgutils.raw_memcpy(builder, dp, sp, args[4], 1)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    # (the kernels calling it are cached by their own source's hash: after editing this,
+    # rebuild the shipped kernels and clear the cache directory)
+    @numba.njit(inline="always")
+    def copy_bytes(dst, doff, src, soff, n):
+        """``dst[doff:doff+n] = src[soff:soff+n]`` (1-D uint8 arrays; ranges checked: a
+        damaged file's offsets raise ValueError, never read outside the arrays)."""
+        if n < 0 or doff < 0 or soff < 0 or doff + n > dst.size or soff + n > src.size:
+            raise ValueError("byte range outside the array")
+        if dst.strides[0] == 1 and src.strides[0] == 1:
+            _memcpy(dst, doff, src, soff, n)
+        else:
+            dst[doff : doff + n] = src[soff : soff + n]
+
+else:  # pragma: no cover
+
+    def copy_bytes(dst, doff, src, soff, n):
+        """``dst[doff:doff+n] = src[soff:soff+n]``, ranges checked (see the compiled one)."""
+        if n < 0 or doff < 0 or soff < 0 or doff + n > dst.size or soff + n > src.size:
+            raise ValueError("byte range outside the array")
+        dst[doff : doff + n] = src[soff : soff + n]
+
 
 def cache_dir() -> Path:
     """Where navtool's compiled kernels are cached (see the module docstring)."""

@@ -40,3 +40,26 @@ def test_first_run_loads_the_shipped_kernels(tmp_path):
     written = {str(p.relative_to(tree)): p.read_bytes() for p in tree.rglob("*.nb?")}
     assert sorted(written) == sorted(shipped), "compiled on the first run"
     assert all(written[k] == shipped[k] for k in shipped), "recompiled on the first run"
+
+
+def test_compiled_byte_copies_check_their_ranges():
+    # the kernels copy payloads with memcpy (navtool.jit.copy_bytes): an offset outside the
+    # source (a damaged file) raises, it never reads past the array
+    import numpy as np
+
+    from navtool.io.readers.db3_scan import _gather
+    from navtool.io.writers.mcap_bulk import _records
+
+    buf = np.arange(100, dtype=np.uint8)
+    rows = np.zeros((2, 10), np.uint8)
+    _gather(buf, np.array([5, 90]), rows)
+    assert rows[0].tolist() == list(range(5, 15)) and rows[1].tolist() == list(range(90, 100))
+    for bad in ([5, 91], [-1, 0]):
+        with pytest.raises(ValueError):
+            _gather(buf, np.array(bad), rows)
+    one = np.ones(1, np.int64)
+    out = np.zeros(31 + 10, np.uint8)
+    _records(buf, np.array([90]), np.array([10]), one, one, one, one, out)
+    assert out[31:].tolist() == list(range(90, 100))
+    with pytest.raises(ValueError):
+        _records(buf, np.array([95]), np.array([10]), one, one, one, one, out)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.jit import njit
+from navtool.jit import copy_bytes, njit
 
 COLUMNS = ("id", "topic_id", "timestamp", "data")  # rosbag2's messages table, every distro
 # bytes of a record value by serial type 0-9 (NULL, integers of 1-8 bytes, float, 0, 1)
@@ -319,7 +319,7 @@ def _spilled(buf, page, usable, off, ln, which, extra):
             hi = min(size, got + seg_len)
             if hi > lo:
                 a = seg_start + (lo - got)
-                extra[pos + (lo - skip) : pos + (hi - skip)] = buf[a : a + (hi - lo)]
+                copy_bytes(extra, pos + (lo - skip), buf, a, hi - lo)
             got += seg_len
             if got >= size:
                 break
@@ -338,8 +338,7 @@ def _gather(buf, off, rows):
     w = rows.shape[1]
     flat = rows.reshape(-1)
     for r in range(rows.shape[0]):
-        o = off[r]
-        flat[r * w : (r + 1) * w] = buf[o : o + w]  # a slice copy: a memcpy, not a byte loop
+        copy_bytes(flat, r * w, buf, off[r], w)
 
 
 def warm_up() -> None:

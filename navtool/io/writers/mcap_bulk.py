@@ -43,7 +43,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from navtool.jit import njit
+from navtool.jit import copy_bytes, njit
 
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1 << 20
@@ -88,9 +88,7 @@ def _records(buf, off, ln, cid, seq, lt, pt, out):
         _put(out, pos + 11, seq[i], 4)
         _put(out, pos + 15, lt[i], 8)
         _put(out, pos + 23, pt[i], 8)
-        o = off[i]
-        # a slice copy, not a byte loop: LLVM makes it a memcpy (3x faster on 700 B rows)
-        out[pos + 31 : pos + 31 + n] = buf[o : o + n]
+        copy_bytes(out, pos + 31, buf, off[i], n)
         pos += 31 + n
     return at
 
