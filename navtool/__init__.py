@@ -35,6 +35,10 @@ from navtool._target import set_baseline_target
 
 set_baseline_target()  # before anything imports numba: see navtool.jit
 
+from navtool._lean_scipy import install  # noqa: E402
+
+install()  # scipy without numpy's unused lazy submodules: see navtool._lean_scipy
+
 from navtool.errors import NavtoolError  # noqa: E402
 
 __version__ = "0.1.0"

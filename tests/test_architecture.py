@@ -46,3 +46,17 @@ def test_dependencies_point_one_way():
                     names = [a.name for a in node.names]
                 bad += [f"{f.name}: {n}" for n in names if n.startswith(banned)]
     assert not bad, bad
+
+
+def test_scipy_loads_without_numpys_unused_submodules():
+    # navtool._lean_scipy: scipy's array-API clone of numpy made without importing f2py,
+    # testing, ma… (0.13-0.2 s per command), every numpy name still reachable through it,
+    # numpy's own namespace restored
+    code = (
+        "import sys, numpy as np; n = len(np.__all__); import navtool, scipy.spatial.transform; "
+        "import scipy._lib.array_api_compat.numpy as xp; "
+        "lazy = [m for m in ('numpy.f2py', 'numpy.testing', 'numpy.ma') if m in sys.modules]; "
+        "print(lazy, len(np.__all__) == n, xp.ma is np.ma, xp.asarray is not None)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["[]", "True", "True", "True"]
