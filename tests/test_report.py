@@ -601,3 +601,27 @@ def test_painters_whose_import_fails_leave_every_figure_to_this_process(tmp_path
     with Painters([(f"f{k}", fig) for k in range(3)], load, _draw, processes=2) as p:
         paths = p.draw((tmp_path, None), tmp_path)
     assert sorted(paths) == ["f0", "f1", "f2"] and all(q.exists() for q in paths.values())
+
+
+def test_rpe_pairs_are_evos_running_sum():
+    # the windowed cumulative sums pick the same pair indices as evo's one-step-at-a-time
+    # running sum (zero steps, a NaN step, short and long windows)
+    from navtool.report.metrics import _pair_starts
+
+    def loop(steps, L):
+        ids, acc = [0], 0.0
+        for k, st in enumerate(steps, start=1):
+            acc += float(st)
+            if acc >= L:
+                ids.append(k)
+                acc = 0.0
+        return ids
+
+    rng = np.random.default_rng(1)
+    for trial in range(60):
+        steps = np.abs(rng.normal(1, 1, int(rng.integers(1, 3000)))) * rng.choice([0.01, 1, 10])
+        steps[rng.integers(0, len(steps), 3)] = 0.0
+        if trial % 5 == 0:
+            steps[rng.integers(0, len(steps))] = np.nan
+        for L in (0.5, 100.0, 800.0):
+            assert _pair_starts(steps, L) == loop(steps, L)

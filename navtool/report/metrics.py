@@ -282,13 +282,7 @@ def rpe(p_est, r_est: Rotation, p_ref, r_ref: Rotation) -> dict:
     steps = np.linalg.norm(np.diff(p_est, axis=0), axis=1)
     out = {}
     for L in RPE_WINDOWS_M:
-        ids = [0]
-        acc = 0.0
-        for k, st in enumerate(steps, start=1):  # evo's running sum, reset at every pair
-            acc += float(st)
-            if acc >= L:
-                ids.append(k)
-                acc = 0.0
+        ids = _pair_starts(steps, L)
         if len(ids) < 2:
             continue
         i, j = np.array(ids[:-1]), np.array(ids[1:])
@@ -304,6 +298,35 @@ def rpe(p_est, r_est: Rotation, p_ref, r_ref: Rotation) -> dict:
             "pairs": len(e),
         }
     return out
+
+
+def _pair_starts(steps: np.ndarray, L: float) -> list[int]:
+    """evo's pair indices for a path length ``L``: a running sum of ``steps`` from the last
+    pair's index, reset whenever it reaches ``L``. Per pair a cumulative sum over a window of
+    the steps ahead (np.cumsum adds in order, from 0.0: the same sums, bit for bit, as a
+    Python loop adding one step at a time, which took 36 000 iterations per solution and L)."""
+    ids = [0]
+    if not np.all(np.isfinite(steps)):  # a NaN step ends the pairs there, as in the loop
+        acc = 0.0
+        for k, st in enumerate(steps.tolist(), start=1):
+            acc += st
+            if acc >= L:
+                ids.append(k)
+                acc = 0.0
+        return ids
+    n, s, w = len(steps), 0, 64
+    while s < n:
+        c = np.cumsum(steps[s : s + w])
+        m = int(np.searchsorted(c, L, side="left"))  # the first sum ≥ L (sums never fall)
+        if m < len(c):
+            s += m + 1
+            ids.append(s)
+            w = max(64, 2 * (m + 1))
+        elif s + w >= n:
+            break
+        else:
+            w *= 4
+    return ids
 
 
 def _ref_rotation(ref: Trajectory, t_ns: np.ndarray, cache: dict | None = None) -> Rotation:
