@@ -62,6 +62,16 @@ def timed(args: list[str]) -> tuple[float, float, int]:
     return wall, ru.ru_maxrss / 1024, code
 
 
+def machine_speed() -> float:
+    """Seconds of a fixed pure-Python loop (10 million additions) in a fresh interpreter:
+    this shared machine's speed at the moment (~0.9 s on its quiet minutes, up to 2x that in
+    slow phases), printed beside the timings so that runs made at different times compare."""
+    code = "import time\nt = time.perf_counter()\ns = 0\nfor i in range(10_000_000): s += i\n"
+    code += "print(time.perf_counter() - t)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    return float(out.stdout)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--minutes", type=float, default=60.0)
@@ -95,7 +105,8 @@ def main() -> None:
         timed(["fuse", str(src), "-o", str(d / "warm.mcap")])
         print(
             f"{a.minutes:.0f} min drive; wall s, fastest of {a.repeat} [slowest] (peak RSS "
-            "MB); goals fuse 5 s, ingest 3 s, report 3 s"
+            "MB); goals fuse 5 s, ingest 3 s, report 3 s; [machine: a 10M-step Python loop, "
+            f"~0.9 s when quiet] {machine_speed():.2f} s"
         )
         for name, make in logs.items():
             if only and name not in only:
@@ -118,7 +129,7 @@ def main() -> None:
                 rss = max(r[1] for r in rs)
                 spread = f" [{max(walls):4.1f}]" if len(walls) > 1 else ""
                 cols.append(f"{k} {min(walls):5.1f}{spread} ({rss:4.0f})")
-            print(f"  {name:13s} " + "  ".join(cols))
+            print(f"  {name:13s} " + "  ".join(cols) + f"  [machine {machine_speed():.2f} s]")
 
 
 if __name__ == "__main__":
