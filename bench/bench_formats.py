@@ -62,14 +62,21 @@ def timed(args: list[str]) -> tuple[float, float, int]:
     return wall, ru.ru_maxrss / 1024, code
 
 
-def machine_speed() -> float:
-    """Seconds of a fixed pure-Python loop (10 million additions) in a fresh interpreter:
-    this shared machine's speed at the moment (~0.9 s on its quiet minutes, up to 2x that in
-    slow phases), printed beside the timings so that runs made at different times compare."""
-    code = "import time\nt = time.perf_counter()\ns = 0\nfor i in range(10_000_000): s += i\n"
-    code += "print(time.perf_counter() - t)"
+def machine_speed() -> str:
+    """This shared machine's speed at the moment, in a fresh interpreter: a fixed pure-Python
+    loop (10 million additions; ~0.9 s on its quiet minutes) and copying 256 MB of numpy
+    arrays into fresh memory (~0.15 s when quiet; seen at 1-2 s in slow phases, when the
+    fuse of the same log takes twice as long while the loop is only 1.2-1.6x slower).
+    Printed beside the timings so that runs made at different times compare."""
+    code = (
+        "import time, numpy as np\n"
+        "t = time.perf_counter()\ns = 0\nfor i in range(10_000_000): s += i\n"
+        "u = time.perf_counter() - t\na = np.ones(1 << 24)\nt = time.perf_counter()\n"
+        "for _ in range(2): b = a.copy(); del b\nprint(u, time.perf_counter() - t)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    return float(out.stdout)
+    loop, copy = (float(x) for x in out.stdout.split())
+    return f"loop {loop:.2f} s, copy {copy:.2f} s"
 
 
 def main() -> None:
@@ -105,8 +112,8 @@ def main() -> None:
         timed(["fuse", str(src), "-o", str(d / "warm.mcap")])
         print(
             f"{a.minutes:.0f} min drive; wall s, fastest of {a.repeat} [slowest] (peak RSS "
-            "MB); goals fuse 5 s, ingest 3 s, report 3 s; [machine: a 10M-step Python loop, "
-            f"~0.9 s when quiet] {machine_speed():.2f} s"
+            "MB); goals fuse 5 s, ingest 3 s, report 3 s; [machine: a 10M-step Python loop "
+            f"~0.9 s and a 256 MB copy ~0.15 s when quiet] now {machine_speed()}"
         )
         for name, make in logs.items():
             if only and name not in only:
@@ -129,7 +136,7 @@ def main() -> None:
                 rss = max(r[1] for r in rs)
                 spread = f" [{max(walls):4.1f}]" if len(walls) > 1 else ""
                 cols.append(f"{k} {min(walls):5.1f}{spread} ({rss:4.0f})")
-            print(f"  {name:13s} " + "  ".join(cols) + f"  [machine {machine_speed():.2f} s]")
+            print(f"  {name:13s} " + "  ".join(cols) + f"  [{machine_speed()}]")
 
 
 if __name__ == "__main__":
