@@ -976,3 +976,46 @@ def preint(t, accel, gyro, bounds, ba, bg):
         T[s] = tt
         dR[s] = R
     return T, dR, dv, dp, JR, Jva, Jvg, Jpa, Jpg
+
+
+@njit(cache=True, nogil=True)
+def interval_stats(accel, gyro, bounds):
+    """Per interval ``bounds[s] ≤ k < bounds[s+1]``: mean gyro and accel (M, 3), the std of
+    |accel| and the RMS of |gyro − its mean| (M,): the static detector's statistics. The same
+    sums, in the same order, as the numpy bincounts this replaced (bit for bit; one pass
+    over the samples instead of ten)."""
+    m = len(bounds) - 1
+    gm = np.zeros((m, 3))
+    am = np.zeros((m, 3))
+    a_std = np.zeros(m)
+    g_std = np.zeros(m)
+    for s in range(m):
+        lo, hi = bounds[s], bounds[s + 1]
+        cnt = max(hi - lo, 1)
+        sa = np.zeros(3)
+        sg = np.zeros(3)
+        s1 = 0.0
+        s2 = 0.0
+        for k in range(lo, hi):
+            for i in range(3):
+                sg[i] += gyro[k, i]
+                sa[i] += accel[k, i]
+            an = np.sqrt(
+                accel[k, 0] * accel[k, 0] + accel[k, 1] * accel[k, 1] + accel[k, 2] * accel[k, 2]
+            )
+            s1 += an
+            s2 += an**2
+        for i in range(3):
+            gm[s, i] = sg[i] / cnt
+            am[s, i] = sa[i] / cnt
+        mean = s1 / cnt
+        a_std[s] = np.sqrt(max(s2 / cnt - mean**2, 0.0))
+        sd = 0.0
+        for k in range(lo, hi):
+            d0 = gyro[k, 0] - gm[s, 0]
+            d1 = gyro[k, 1] - gm[s, 1]
+            d2 = gyro[k, 2] - gm[s, 2]
+            gd = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            sd += gd**2
+        g_std[s] = np.sqrt(sd / cnt)
+    return gm, am, a_std, g_std

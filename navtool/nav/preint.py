@@ -49,26 +49,14 @@ def preintegrate(
     ba, bg: (M,3) or (3,) bias linearization points. Sample k acts over [t_k, t_{k+1}).
     """
     m = len(bounds) - 1
-    length = np.diff(bounds)
+    accel = np.ascontiguousarray(accel, dtype=float)
+    gyro = np.ascontiguousarray(gyro, dtype=float)
+    bounds = np.asarray(bounds, np.int64)
     ba = np.ascontiguousarray(np.broadcast_to(ba, (m, 3)), dtype=float)
     bg = np.ascontiguousarray(np.broadcast_to(bg, (m, 3)), dtype=float)
     T, dR, dv, dp, JR, Jva, Jvg, Jpa, Jpg = kernels.preint(
-        np.ascontiguousarray(t_s, dtype=float),
-        np.ascontiguousarray(accel, dtype=float),
-        np.ascontiguousarray(gyro, dtype=float),
-        np.asarray(bounds, np.int64),
-        ba,
-        bg,
+        np.ascontiguousarray(t_s, dtype=float), accel, gyro, bounds, ba, bg
     )
     # statistics for static detection
-    idx = np.repeat(np.arange(m), length)
-    cnt = np.maximum(length, 1)[:, None]
-    sel = np.arange(bounds[0], bounds[-1])  # the intervals tile [bounds[0], bounds[-1])
-    gm = np.stack([np.bincount(idx, gyro[sel, i], m) for i in range(3)], 1) / cnt
-    am = np.stack([np.bincount(idx, accel[sel, i], m) for i in range(3)], 1) / cnt
-    an = np.linalg.norm(accel[sel], axis=1)
-    an_mean = np.bincount(idx, an, m) / cnt[:, 0]
-    a_std = np.sqrt(np.maximum(np.bincount(idx, an**2, m) / cnt[:, 0] - an_mean**2, 0))
-    gd = np.linalg.norm(gyro[sel] - gm[idx], axis=1)
-    g_std = np.sqrt(np.bincount(idx, gd**2, m) / cnt[:, 0])
+    gm, am, a_std, g_std = kernels.interval_stats(accel, gyro, bounds)
     return Preintegrated(T, dR, dv, dp, JR, Jva, Jvg, Jpa, Jpg, gm, am, a_std, g_std)
