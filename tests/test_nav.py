@@ -1003,3 +1003,28 @@ def test_packed_covariances_round_trip():
     nine = np.zeros(45)
     kernels.pack_tril(dense[0], 9, nine)
     assert np.array_equal(packed.full(nine), dense[0, :9, :9])
+
+
+def test_interval_statistics_equal_numpys_bincounts():
+    # the static detector's statistics (navtool.nav.kernels.interval_stats) against the numpy
+    # bincount formulation they replaced: bit for bit, an empty interval and a start past 0
+    from navtool.nav.kernels import interval_stats
+
+    rng = np.random.default_rng(5)
+    acc = rng.normal(0, 1, (3000, 3)) + [0, 0, 9.81]
+    gyr = rng.normal(0, 0.01, (3000, 3))
+    bounds = np.array([7, 7, 120, 1300, 1301, 2999], np.int64)
+    m = len(bounds) - 1
+    length = np.diff(bounds)
+    idx = np.repeat(np.arange(m), length)
+    cnt = np.maximum(length, 1)
+    sel = np.arange(bounds[0], bounds[-1])
+    gm = np.stack([np.bincount(idx, gyr[sel, i], m) for i in range(3)], 1) / cnt[:, None]
+    am = np.stack([np.bincount(idx, acc[sel, i], m) for i in range(3)], 1) / cnt[:, None]
+    an = np.linalg.norm(acc[sel], axis=1)
+    a_std = np.sqrt(
+        np.maximum(np.bincount(idx, an**2, m) / cnt - (np.bincount(idx, an, m) / cnt) ** 2, 0)
+    )
+    g_std = np.sqrt(np.bincount(idx, np.linalg.norm(gyr[sel] - gm[idx], axis=1) ** 2, m) / cnt)
+    for got, want in zip(interval_stats(acc, gyr, bounds), (gm, am, a_std, g_std)):
+        assert np.array_equal(got, want)
