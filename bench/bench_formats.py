@@ -65,8 +65,9 @@ def timed(args: list[str]) -> tuple[float, float, int]:
 def machine_speed() -> str:
     """This shared machine's speed at the moment, in a fresh interpreter: a fixed pure-Python
     loop (10 million additions; ~0.9 s on its quiet minutes) and copying 256 MB of numpy
-    arrays into fresh memory (~0.15 s when quiet; seen at 1-2 s in slow phases, when the
-    fuse of the same log takes twice as long while the loop is only 1.2-1.6x slower).
+    arrays into fresh memory (0.2-0.3 s on a quiet minute, by a fresh 117 MB array filled
+    in 0.1 s then; 0.4-1.1 s in the slow phases of session 12, when the fuse of the same log
+    took twice as long while the loop was only 1.2-1.6x slower).
     Printed beside the timings so that runs made at different times compare."""
     code = (
         "import time, numpy as np\n"
@@ -113,7 +114,7 @@ def main() -> None:
         print(
             f"{a.minutes:.0f} min drive; wall s, fastest of {a.repeat} [slowest] (peak RSS "
             "MB); goals fuse 5 s, ingest 3 s, report 3 s; [machine: a 10M-step Python loop "
-            f"~0.9 s and a 256 MB copy ~0.15 s when quiet] now {machine_speed()}"
+            f"~0.9 s and a 256 MB copy 0.2-0.3 s when quiet] now {machine_speed()}"
         )
         for name, make in logs.items():
             if only and name not in only:
