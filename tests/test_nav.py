@@ -340,6 +340,14 @@ def test_wheel_speed_clock_offset_found_and_not_invented():
     assert any("wheel-speed stamps are -0.2" in w for w in res.warnings)
     kept = fuse(late, FuseConfig().with_filter(wheel_time_offset=0), smooth=False)
     assert kept.init["wheel_time_offset_s"] == 0.0
+    # an IMU slower than the search's 25 Hz grid (20 Hz): the interpolating path finds it too
+    k = slice(None, None, 5)
+    slow = replace(
+        late.imu, t_ns=late.imu.t_ns[k], accel_b_mps2=late.imu.accel_b_mps2[k],
+        gyro_b_rps=late.imu.gyro_b_rps[k],
+        quat_nb_xyzw=None if late.imu.quat_nb_xyzw is None else late.imu.quat_nb_xyzw[k],
+    )  # fmt: skip
+    assert estimate_wheel_offset(replace(late, imu=slow)).offset_s == pytest.approx(-0.2, abs=0.03)
 
 
 def test_compiled_lag_fit_equals_least_squares_per_lag():

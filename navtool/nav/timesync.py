@@ -192,26 +192,15 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
         k = int(np.ceil(len(tq) / 6000))
         tq, along = tq[::k], along[::k]
 
-    def at(t):
-        """The regressors at times ``t`` (NaN outside the IMU's span): on the regular grid
-        an index computation and one gather for all of them, else np.interp per column."""
-        if not grid:
-            return np.stack([np.interp(t, ti, c, left=np.nan, right=np.nan) for c in h.T], 1)
-        u = (t - ti[0]) / 0.04
-        i0 = np.floor(u).astype(np.int64)
-        inside = (i0 >= 0) & (i0 < len(ti) - 1)
-        i0 = np.clip(i0, 0, len(ti) - 2)
-        f = (u - i0)[:, None]
-        x = h[i0] * (1.0 - f) + h[i0 + 1] * f
-        x[~inside] = np.nan
-        return x
-
     def fit(lags):
-        if grid:
+        if grid:  # the usual case: compiled (sync_kernels.lag_moments)
             return _grid_fit(tq, along, ti[0], h, lags)
+        # an IMU slower than 25 Hz: the regressors interpolated at the IMU's own stamps
         r = np.full(len(lags), -1.0)
         for i, lag in enumerate(lags):
-            x = at(tq + lag)
+            x = np.stack(
+                [np.interp(tq + lag, ti, c, left=np.nan, right=np.nan) for c in h.T], axis=1
+            )
             ok = np.isfinite(x).all(axis=1)
             if ok.sum() < 30:
                 continue
