@@ -53,6 +53,21 @@ except ImportError:  # pragma: no cover
 else:
     njit = numba.njit
 
+
+def _slice_copy(dst, doff, src, soff, n):
+    dst[doff : doff + n] = src[soff : soff + n]
+
+
+def copy_bytes(dst, doff, src, soff, n):
+    """``dst[doff:doff+n] = src[soff:soff+n]`` (1-D uint8 arrays; ranges checked: a damaged
+    file's offsets raise ValueError, never read outside the arrays). Compiled, a memcpy."""
+    if n < 0 or doff < 0 or soff < 0 or doff + n > dst.size or soff + n > src.size:
+        raise ValueError("byte range outside the array")
+    _raw_copy(dst, doff, src, soff, n)
+
+
+_raw_copy = _slice_copy
+
 if numba is not None:
     from numba.core import cgutils, types
     from numba.extending import intrinsic
@@ -76,26 +91,18 @@ if numba is not None:
 
         return sig, codegen
 
-    # (the kernels calling it are cached by their own source's hash: after editing this,
-    # rebuild the shipped kernels and clear the cache directory)
+    _slice_copy_jit = numba.njit(inline="always")(_slice_copy)
+
     @numba.njit(inline="always")
-    def copy_bytes(dst, doff, src, soff, n):
-        """``dst[doff:doff+n] = src[soff:soff+n]`` (1-D uint8 arrays; ranges checked: a
-        damaged file's offsets raise ValueError, never read outside the arrays)."""
-        if n < 0 or doff < 0 or soff < 0 or doff + n > dst.size or soff + n > src.size:
-            raise ValueError("byte range outside the array")
+    def _raw_copy(dst, doff, src, soff, n):
         if dst.strides[0] == 1 and src.strides[0] == 1:
             _memcpy(dst, doff, src, soff, n)
         else:
-            dst[doff : doff + n] = src[soff : soff + n]
+            _slice_copy_jit(dst, doff, src, soff, n)
 
-else:  # pragma: no cover
-
-    def copy_bytes(dst, doff, src, soff, n):
-        """``dst[doff:doff+n] = src[soff:soff+n]``, ranges checked (see the compiled one)."""
-        if n < 0 or doff < 0 or soff < 0 or doff + n > dst.size or soff + n > src.size:
-            raise ValueError("byte range outside the array")
-        dst[doff : doff + n] = src[soff : soff + n]
+    # (the kernels calling it are cached by their own source's hash: after editing this,
+    # rebuild the shipped kernels and clear the cache directory)
+    copy_bytes = numba.njit(inline="always")(copy_bytes)
 
 
 def cache_dir() -> Path:

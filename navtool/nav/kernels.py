@@ -989,11 +989,13 @@ def interval_stats(accel, gyro, bounds):
     am = np.zeros((m, 3))
     a_std = np.zeros(m)
     g_std = np.zeros(m)
+    sa = np.empty(3)
+    sg = np.empty(3)
     for s in range(m):
         lo, hi = bounds[s], bounds[s + 1]
         cnt = max(hi - lo, 1)
-        sa = np.zeros(3)
-        sg = np.zeros(3)
+        sa[:] = 0.0
+        sg[:] = 0.0
         s1 = 0.0
         s2 = 0.0
         for k in range(lo, hi):

@@ -151,6 +151,7 @@ def _peak(score, max_lag_s: float, fine_step: float, min_score: float = -np.inf)
     return float(fine[kf]), float(cf[kf])
 
 
+GRID_S = 0.04  # the regressors' grid step (25 Hz), s
 MIN_R = 0.6  # the accelerometer fit's correlation below which its lag is not trusted
 
 
@@ -182,7 +183,7 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
     h = np.stack(h, axis=1)
     # the smoothed signals on a 25 Hz grid: every lag then interpolates into 25 Hz, not the
     # IMU rate (a 1 h log at 100 Hz: 2 s → 0.2 s), with no loss (2-4 s windows)
-    td = np.arange(ti[0], ti[-1], 0.04)
+    td = np.arange(ti[0], ti[-1], GRID_S)
     grid = len(td) < len(ti)
     if grid:
         h = np.stack([np.interp(td, ti, c) for c in h.T], axis=1)
@@ -234,7 +235,7 @@ def _grid_fit(tq, y, t0: float, h: np.ndarray, lags: np.ndarray) -> np.ndarray:
         np.ascontiguousarray(tq, float),
         np.ascontiguousarray(y, float),
         float(t0),
-        0.04,
+        GRID_S,
         np.ascontiguousarray(h, float),
         np.ascontiguousarray(lags, float),
     )
