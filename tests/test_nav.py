@@ -1036,3 +1036,38 @@ def test_interval_statistics_equal_numpys_bincounts():
     g_std = np.sqrt(np.bincount(idx, np.linalg.norm(gyr[sel] - gm[idx], axis=1) ** 2, m) / cnt)
     for got, want in zip(interval_stats(acc, gyr, bounds), (gm, am, a_std, g_std)):
         assert np.array_equal(got, want)
+
+
+def test_smoother_blocks_and_threads_give_the_same_bits(monkeypatch):
+    # the backward pass prepared on worker threads block by block (navtool.nav.smoother) is
+    # the one sequential RTS loop: equal to the bit for any block size and number of workers
+    from navtool.nav import smoother
+
+    calls = []
+    orig = smoother.rts
+
+    def keep(x_post, P_post, prop, Qadd, gm_tau, with_cov, workers=None):
+        calls.append((x_post.copy(), P_post.copy(), prop, Qadd, gm_tau, with_cov))
+        return orig(x_post, P_post, prop, Qadd, gm_tau, with_cov, workers)
+
+    monkeypatch.setattr(smoother, "rts", keep)
+    fuse(simulate("drive", seed=3, duration_s=60, n_outages=0))
+    assert {c[5] for c in calls} == {False, True}  # pass 1 states only, later passes with P
+    for x_post, P_post, prop, Qadd, gm_tau, with_cov in calls:
+        m = len(prop[0])
+        monkeypatch.setattr(smoother, "BLOCK", m + 1)  # one block on this thread: the plain loop
+        xs0, Ps0 = orig(x_post, P_post.copy(), prop, Qadd, gm_tau, with_cov, workers=0)
+        for block, workers in ((7, 2), (50, 1), (64, 0)):
+            monkeypatch.setattr(smoother, "BLOCK", block)
+            xs, Ps = orig(x_post, P_post.copy(), prop, Qadd, gm_tau, with_cov, workers=workers)
+            assert np.array_equal(xs, xs0)
+            assert (Ps is None) == (Ps0 is None) == (not with_cov)
+            if with_cov:
+                assert np.array_equal(Ps, Ps0)
+        # the smoother moved the states, and never leaves a covariance above the filter's
+        assert not np.array_equal(xs0[:-1], x_post[:-1])
+        assert np.array_equal(xs0[-1], x_post[-1])
+        if with_cov:
+            from navtool.nav import packed
+
+            assert np.all(packed.diag(Ps0, slice(None)) <= packed.diag(P_post, slice(None)) + 1e-12)

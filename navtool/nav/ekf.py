@@ -35,7 +35,7 @@ import numpy as np
 
 from navtool.errors import NavtoolError
 from navtool.geodesy import GravityField, earth_rate_n
-from navtool.nav import chi2, kernels
+from navtool.nav import chi2, kernels, smoother
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
@@ -134,7 +134,7 @@ class FilterRun:
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
     rejected_gnss_t: list[float] = field(default_factory=list)
     # what the smoother rebuilds x⁻, F and P⁻ from: the preintegrated intervals, the
-    # linearization, gravity, Earth rate and the Q templates (``kernels.rts``' arguments)
+    # linearization, gravity, Earth rate and the Q templates (``smoother.rts``' arguments)
     prop: tuple = ()
     gm_tau: float = 0.0  # correlation time of the GNSS error states (0: none)
 
@@ -325,7 +325,7 @@ def rts_smooth(run: FilterRun, with_cov: bool = True) -> tuple[np.ndarray, np.nd
     """RTS smoother over the forward pass: (x_smooth (M+1, ns), P_smooth packed (M+1, 406)
     (``navtool.nav.packed``))."""
     try:
-        out = kernels.rts(run.x_post, run.P_post, *run.prop, run.Qadd, run.gm_tau, with_cov)
+        out = smoother.rts(run.x_post, run.P_post, run.prop, run.Qadd, run.gm_tau, with_cov)
         run.P_post = None  # now the smoothed covariance (overwritten in place), or not needed
         return out
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere

@@ -819,31 +819,30 @@ def unpack_tril(v, out):
             k += 1
 
 
+# The RTS backward pass (Rauch, Tung & Striebel 1965) in two halves that ``navtool.nav.smoother``
+# runs on two cores: what step j needs of the filter alone (the prediction x⁻_{j+1}, P⁻_{j+1}
+# and the gain), which every step has independently, and the recursion from step j + 1 to j.
+# Both stay in this module: the prediction must be the forward pass's own compiled code (same
+# functions, same operands: the same bits), and numba caches a kernel by its own file's source.
+
+
 @njit(cache=True, nogil=True)
-def rts(
-    x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om,
-    q1, q2, q3, Qadd, gm_tau, with_cov,
+def rts_prepare(
+    j0, j1, x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om,
+    q1, q2, q3, Qadd, gm_tau, with_cov, XP, G, SL,
 ):  # fmt: skip
-    """RTS backward pass (Rauch, Tung & Striebel 1965): smoothed packed states, covariances.
-    Gain C_j = P⁺_j F_jᵀ (P⁻_{j+1})⁻¹, i.e. C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j, with the inverse
-    through the Cholesky factor of the (symmetric positive definite) prediction
-    covariance and F_j = I + A_j applied sparsely. The prediction — state x⁻_{j+1}, F_j and
-    P⁻_{j+1} — is recomputed from x⁺_j, P⁺_j and the preintegrated interval exactly as the
-    forward pass made it (same functions, same operands: the same bits), so none of it is
-    stored (an 8 h log: 350 MB less). Covariances in and out as packed lower triangles
-    (``pack_tril``); the smoothed ones overwrite P⁺ in place (P⁺_j is last needed at step j).
-    Without ``with_cov`` only the states are smoothed (the gains need P⁺ and P⁻, not the
-    smoothed covariance: a pass whose covariance nobody reads costs 40 % less) and P⁺ is
-    left as it is; returns (x, None) then."""
-    m = len(T)
-    xs = x_post.copy()
-    Ps = P_post
-    nx = int((math.sqrt(8 * P_post.shape[1] + 1) - 1) / 2 + 0.5)
+    """The filter-only part of RTS steps j0 … j1 − 1, into row k = j − j0 of the buffers:
+    XP[k] = x⁻_{j+1}, the prediction recomputed from x⁺_j, P⁺_j and the preintegrated
+    interval exactly as the forward pass made it (so none of it is stored: an 8 h log, 350 MB
+    less). With ``with_cov``: G[k] = C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j (the gain, through the
+    Cholesky factor of the symmetric positive definite prediction covariance, F_j = I + A_j
+    applied sparsely) and SL[k] = P⁻_{j+1}; without: G[k] = F_j P⁺_j and SL[k] = the Cholesky
+    factor of P⁻_{j+1} (the states alone need only two triangular solves of a vector)."""
+    nx = G.shape[1]
     Li = np.empty((nx, nx))
     Pp = np.empty((nx, nx))
-    Pn = np.empty((nx, nx))  # the smoothed covariance of step j + 1
-    unpack_tril(P_post[m], Pn)
-    for j in range(m - 1, -1, -1):
+    for j in range(j0, j1):
+        k = j - j0
         unpack_tril(P_post[j], Pp)
         Tj = T[j]
         xp = x_post[j].copy()  # → x⁻_{j+1}
@@ -862,21 +861,40 @@ def rts(
         for i in range(9):
             S[i, i] += Qadd[j + 1, i]
         L = np.linalg.cholesky(S)
-        d = boxminus(xs[j + 1], xp)
-        x = x_post[j].copy()
+        XP[k] = xp
         if with_cov:
             _tri_inv(L, Li)
-            Ct = Li.T @ (Li @ FP)
+            G[k] = Li.T @ (Li @ FP)
+            SL[k] = S
+        else:
+            G[k] = FP
+            SL[k] = L
+
+
+@njit(cache=True, nogil=True)
+def rts_recurse(j0, j1, x_post, xs, P_post, XP, G, SL, Pn, with_cov):
+    """RTS steps j1 − 1 down to j0 from ``rts_prepare``'s buffers: x_j = x⁺_j ⊞ C_j (x_{j+1}
+    ⊟ x⁻_{j+1}) into ``xs`` (which holds x_{j1} on entry); with ``with_cov`` also
+    P_j = P⁺_j + C_j (P_{j+1} − P⁻_{j+1}) C_jᵀ, packed over P⁺_j in ``P_post`` (P⁺_j is last
+    needed here), ``Pn`` carrying P_{j+1} in and P_{j0} out."""
+    nx = Pn.shape[0]
+    Pp = np.empty((nx, nx))
+    for j in range(j1 - 1, j0 - 1, -1):
+        k = j - j0
+        d = boxminus(xs[j + 1], XP[k])
+        x = x_post[j].copy()
+        if with_cov:
+            unpack_tril(P_post[j], Pp)
+            Ct = G[k]
             C = np.ascontiguousarray(Ct.T)
             inject(x, C @ d)
-            Pn = Pp + C @ (Pn - S) @ Ct
-            pack_tril(Pn, nx, Ps[j])
+            Pn[:, :] = Pp + C @ (Pn - SL[k]) @ Ct
+            pack_tril(Pn, nx, P_post[j])
         else:
-            # the states only: C d = (F P⁺)ᵀ S⁻¹ d by two triangular solves of a vector,
-            # O(n²) instead of the gain's O(n³) (pass 1 smooths ~3× faster)
-            inject(x, _mv(FP.T, _cho_solve_vec(L, d)))
+            # C d = (F P⁺)ᵀ S⁻¹ d by two triangular solves of a vector, O(n²) instead of the
+            # gain's O(n³) (pass 1 smooths ~3× faster)
+            inject(x, _mv(G[k].T, _cho_solve_vec(SL[k], d)))
         xs[j] = x
-    return xs, Ps if with_cov else None
 
 
 @njit(cache=True)
