@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_formats import timed  # noqa: E402
+from bench_formats import installed_bytecode, timed  # noqa: E402
 
 
 def main() -> None:
@@ -25,6 +25,7 @@ def main() -> None:
     ap.add_argument("--hours", default="0.25,1,8")
     ap.add_argument("--keep", type=Path)
     a = ap.parse_args()
+    installed_bytecode()
     with tempfile.TemporaryDirectory() as tmp:
         d = a.keep or Path(tmp)
         d.mkdir(parents=True, exist_ok=True)

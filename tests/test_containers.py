@@ -638,3 +638,32 @@ def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path
         compressed._tmp.cleanup()
         compressed._tmp, compressed._unpacked = None, {}
     assert set(Path(tempfile.gettempdir()).glob("navtool-bag-*")) <= before
+
+
+def test_message_indexes_that_do_not_fit_the_records_are_not_trusted(logs):
+    """A chunk's message index pointing at something other than that channel's message
+    records (damaged, or another writer's bug) is refused (None: the records are scanned)."""
+    import zstandard
+    from mcap.reader import make_reader
+
+    import navtool.io.readers.mcap_fast as mf
+
+    with open(logs["mcap-none"], "rb") as f:
+        ci = make_reader(f).get_summary().chunk_indexes[0]
+        buf = np.frombuffer(mf.chunk_data(f, ci, zstandard.ZstdDecompressor()), np.uint8)
+        want = {c: "" for c in ci.message_index_offsets}
+        good = mf._indexed(f, ci, want, buf)
+        assert good and all(len(v[0]) for v in good.values())
+        c, (lt, off, ln) = next(iter(good.items()))
+        first = int(off[0]) - 31  # that channel's first message record
+        for damage in ("opcode", "channel", "length", "short"):
+            b = buf.copy()
+            if damage == "opcode":
+                b[first] = 0x06
+            elif damage == "channel":
+                b[first + 9] ^= 0xFF
+            elif damage == "length":
+                b[first + 1 : first + 9] = 0xFF  # a record running past the chunk
+            else:
+                b = b[: first + 20]
+            assert mf._indexed(f, ci, want, b) is None, damage

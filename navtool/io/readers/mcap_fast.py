@@ -107,7 +107,7 @@ class _Rows:
         width = int(ln[0])
         if (
             self.items is None
-            and np.all(ln == width)
+            and (ln == width).all()
             and (self.rows is None or self.rows.shape[1] == width)
         ):
             if self.rows is None:
@@ -170,8 +170,11 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
 
 
 def _windows(buf: np.ndarray, width: int) -> np.ndarray:
-    """(len − width + 1, width) view of ``buf``: row i is buf[i : i + width]."""
-    return np.lib.stride_tricks.sliding_window_view(buf, width)
+    """(len − width + 1, width) view of the contiguous bytes ``buf``: row i is
+    buf[i : i + width] (built directly: numpy's ``sliding_window_view`` validates its
+    arguments for ~70 µs a call, and a 1 h log makes ~5000 calls)."""
+    n = max(len(buf) - width + 1, 0)
+    return np.ndarray((n, width), np.uint8, buffer=buf, strides=(1, 1))
 
 
 def _indexed(f, ci, want: dict, buf: np.ndarray) -> dict | None:
@@ -183,6 +186,7 @@ def _indexed(f, ci, want: dict, buf: np.ndarray) -> dict | None:
     if not ci.message_index_offsets:
         return None
     out = {}
+    heads = None  # each message record's fixed head, by offset (a view)
     for c, pos in ci.message_index_offsets.items():
         if c not in want:
             continue
@@ -198,17 +202,18 @@ def _indexed(f, ci, want: dict, buf: np.ndarray) -> dict | None:
         if not len(pairs):
             continue
         rec = np.sort(pairs[:, 1])  # record order
-        if rec.min() < 0 or rec.max() + 31 > len(buf):
+        if rec[0] < 0 or rec[-1] + 31 > len(buf):
             return None
-        w = _windows(buf, 9)[rec]
-        size = w[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64)
-        ok = (w[:, 0] == 0x05) & (size >= 22) & (rec + 9 + size <= len(buf))
+        if heads is None:
+            heads = _windows(buf, 23)
+        # opcode (1), record length (u64), channel id (u16), sequence (u32), log time (u64)
+        w = heads[rec]
+        size = np.ascontiguousarray(w[:, 1:9]).view("<u8")[:, 0].astype(np.int64)
+        chan = np.ascontiguousarray(w[:, 9:11]).view("<u2")[:, 0]
+        ok = (w[:, 0] == 0x05) & (size >= 22) & (rec + 9 + size <= len(buf)) & (chan == c)
         if not ok.all():
             return None
-        chan = _windows(buf, 2)[rec + 9].copy().view("<u2")[:, 0]
-        if np.any(chan != c):
-            return None
-        lt = _windows(buf, 8)[rec + 15].copy().view("<u8")[:, 0].astype(np.int64)
+        lt = np.ascontiguousarray(w[:, 15:23]).view("<u8")[:, 0].astype(np.int64)
         out[c] = (lt, rec + 31, size - 22)
     return out
 
