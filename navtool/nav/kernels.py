@@ -829,15 +829,17 @@ def unpack_tril(v, out):
 @njit(cache=True, nogil=True)
 def rts_prepare(
     j0, j1, x_post, P_post, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om,
-    q1, q2, q3, Qadd, gm_tau, with_cov, XP, G, SL,
+    q1, q2, q3, Qadd, gm_tau, with_cov, XP, G, H, SL, PP,
 ):  # fmt: skip
     """The filter-only part of RTS steps j0 … j1 − 1, into row k = j − j0 of the buffers:
     XP[k] = x⁻_{j+1}, the prediction recomputed from x⁺_j, P⁺_j and the preintegrated
     interval exactly as the forward pass made it (so none of it is stored: an 8 h log, 350 MB
-    less). With ``with_cov``: G[k] = C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j (the gain, through the
+    less). With ``with_cov``: H[k] = C_jᵀ = (P⁻_{j+1})⁻¹ F_j P⁺_j (the gain, through the
     Cholesky factor of the symmetric positive definite prediction covariance, F_j = I + A_j
-    applied sparsely) and SL[k] = P⁻_{j+1}; without: G[k] = F_j P⁺_j and SL[k] = the Cholesky
-    factor of P⁻_{j+1} (the states alone need only two triangular solves of a vector)."""
+    applied sparsely), G[k] = C_j (contiguous), SL[k] = P⁻_{j+1} and PP[k] = P⁺_j unpacked:
+    everything but the recursion's two products, which set the pace; without: G[k] = F_j P⁺_j
+    and SL[k] = the Cholesky factor of P⁻_{j+1} (the states alone need only two triangular
+    solves of a vector)."""
     nx = G.shape[1]
     Li = np.empty((nx, nx))
     Pp = np.empty((nx, nx))
@@ -864,31 +866,31 @@ def rts_prepare(
         XP[k] = xp
         if with_cov:
             _tri_inv(L, Li)
-            G[k] = Li.T @ (Li @ FP)
+            Ct = Li.T @ (Li @ FP)
+            H[k] = Ct
+            G[k] = Ct.T
             SL[k] = S
+            PP[k] = Pp
         else:
             G[k] = FP
             SL[k] = L
 
 
 @njit(cache=True, nogil=True)
-def rts_recurse(j0, j1, x_post, xs, P_post, XP, G, SL, Pn, with_cov):
+def rts_recurse(j0, j1, x_post, xs, P_post, XP, G, H, SL, PP, Pn, with_cov):
     """RTS steps j1 − 1 down to j0 from ``rts_prepare``'s buffers: x_j = x⁺_j ⊞ C_j (x_{j+1}
     ⊟ x⁻_{j+1}) into ``xs`` (which holds x_{j1} on entry); with ``with_cov`` also
     P_j = P⁺_j + C_j (P_{j+1} − P⁻_{j+1}) C_jᵀ, packed over P⁺_j in ``P_post`` (P⁺_j is last
     needed here), ``Pn`` carrying P_{j+1} in and P_{j0} out."""
     nx = Pn.shape[0]
-    Pp = np.empty((nx, nx))
     for j in range(j1 - 1, j0 - 1, -1):
         k = j - j0
         d = boxminus(xs[j + 1], XP[k])
         x = x_post[j].copy()
         if with_cov:
-            unpack_tril(P_post[j], Pp)
-            Ct = G[k]
-            C = np.ascontiguousarray(Ct.T)
+            C = G[k]
             inject(x, C @ d)
-            Pn[:, :] = Pp + C @ (Pn - SL[k]) @ Ct
+            np.add(PP[k], C @ (Pn - SL[k]) @ H[k], Pn)
             pack_tril(Pn, nx, P_post[j])
         else:
             # C d = (F P⁺)ᵀ S⁻¹ d by two triangular solves of a vector, O(n²) instead of the

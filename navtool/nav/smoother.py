@@ -18,7 +18,7 @@ import numpy as np
 
 from navtool.nav import kernels
 
-BLOCK = 256  # steps per block: 2 × 256 × 31² doubles (4 MB) per buffer set, in cache
+BLOCK = 256  # steps per block: 4 × 256 × 31² doubles (8 MB) per buffer set
 AHEAD = 2  # blocks prepared ahead of the recursion (one per worker)
 
 
@@ -44,8 +44,8 @@ def rts(
     (``FilterRun.prop``: interval lengths T (M,), preintegrated increments, Jacobians,
     linearization points, gravity, Earth rate, Q templates); ``Qadd`` (M+1, 9) the extra
     diagonal process noise per step, ``gm_tau`` s the GNSS error states' correlation time
-    (0: not modelled). ``workers``: preparing threads (default: one per core beyond this one,
-    at most ``AHEAD``; 0 prepares on this thread)."""
+    (0: not modelled). ``workers``: preparing threads (default ``AHEAD`` with more than one
+    core: the recursion waits on them less; 0 prepares on this thread)."""
     m = len(prop[0])
     ns = x_post.shape[1]
     nx = int((np.sqrt(8 * P_post.shape[1] + 1) - 1) / 2 + 0.5)
@@ -56,8 +56,9 @@ def rts(
     if workers is None:
         workers = AHEAD if _cores() > 1 else 0
     # a ring of buffer sets, reused: fresh memory per block would cost its first touch
+    cov = (BLOCK, nx, nx) if with_cov else (1, 1, 1)  # C_jᵀ and P⁺_j: with covariances only
     ring = [
-        (np.empty((BLOCK, ns)), np.empty((BLOCK, nx, nx)), np.empty((BLOCK, nx, nx)))
+        tuple(np.empty(s) for s in ((BLOCK, ns), (BLOCK, nx, nx), cov, (BLOCK, nx, nx), cov))
         for _ in range(AHEAD + 1 if workers else 1)
     ]
 
