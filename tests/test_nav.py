@@ -1056,10 +1056,12 @@ def test_smoother_blocks_and_threads_give_the_same_bits(monkeypatch):
     for x_post, P_post, prop, Qadd, gm_tau, with_cov in calls:
         m = len(prop[0])
         monkeypatch.setattr(smoother, "BLOCK", m + 1)  # one block on this thread: the plain loop
-        xs0, Ps0 = orig(x_post, P_post.copy(), prop, Qadd, gm_tau, with_cov, workers=0)
+        xs0, Ps0 = orig(x_post.copy(), P_post.copy(), prop, Qadd, gm_tau, with_cov, workers=0)
         for block, workers in ((7, 2), (50, 1), (64, 0)):
             monkeypatch.setattr(smoother, "BLOCK", block)
-            xs, Ps = orig(x_post, P_post.copy(), prop, Qadd, gm_tau, with_cov, workers=workers)
+            x, P = x_post.copy(), P_post.copy()
+            xs, Ps = orig(x, P, prop, Qadd, gm_tau, with_cov, workers=workers)
+            assert xs is x and (Ps is None or Ps is P)  # in place
             assert np.array_equal(xs, xs0)
             assert (Ps is None) == (Ps0 is None) == (not with_cov)
             if with_cov:

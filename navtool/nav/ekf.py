@@ -326,7 +326,8 @@ def rts_smooth(run: FilterRun, with_cov: bool = True) -> tuple[np.ndarray, np.nd
     (``navtool.nav.packed``))."""
     try:
         out = smoother.rts(run.x_post, run.P_post, run.prop, run.Qadd, run.gm_tau, with_cov)
-        run.P_post = None  # now the smoothed covariance (overwritten in place), or not needed
+        # both now hold the smoothed estimates (overwritten in place), or are not needed
+        run.x_post = run.P_post = None
         return out
     except np.linalg.LinAlgError as e:  # a noise model with zero process noise somewhere
         raise NavtoolError(
