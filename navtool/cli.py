@@ -390,7 +390,7 @@ def report(
     from navtool.io.readers.results import read_fused
     from navtool.report import writers
     from navtool.report.metrics import all_metrics, calibration_figures, sensor_health
-    from navtool.report.plots import figure_painters, report_plots
+    from navtool.report.plots import early_plots, figure_painters, report_plots
     from navtool.report.thresholds import evaluate, parse
 
     if alignment not in ("none", "se3"):
@@ -404,6 +404,7 @@ def report(
     # the painters are forked first: they import matplotlib while the log is read
     with figure_painters() as painters:
         log = read_fused(fused, reference, ro, alignment, reference_file)
+        early_plots(log, out_dir, painters)  # drawn while the metrics are computed
         m = all_metrics(log, alignment, rp)
         stored = log.meta.get("navtool.fuse", {}).get("sensors")
         if stored:  # measured by `fuse` on the streams it read

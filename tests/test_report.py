@@ -625,3 +625,53 @@ def test_rpe_pairs_are_evos_running_sum():
             steps[rng.integers(0, len(steps))] = np.nan
         for L in (0.5, 100.0, 800.0):
             assert _pair_starts(steps, L) == loop(steps, L)
+
+
+def test_early_figures_start_from_the_log_before_the_rest_of_the_data(tmp_path):
+    """Figures named ``early`` are drawn from what ``early()`` sent, before ``draw()`` (they
+    exist while the parent still "computes the metrics"); the others from ``draw()``'s data
+    (the log, unchanged, not sent again); without painters ``draw`` builds them all."""
+    import threading
+    import time
+
+    from navtool.report.painters import Painters
+    from navtool.report.plots import _draw, _plt
+
+    def build(k):
+        def b(plt, log, metrics):
+            (log["out"] / f"got_{k}").write_text(repr(sorted(metrics)))
+            fig, ax = plt.subplots()
+            ax.plot([0, 1], [k, -k])
+            return fig
+
+        return b
+
+    figs = [(f"f{k}", build(k)) for k in range(5)]
+    for case, busy in (("fork", False), ("threads", True)):
+        out = tmp_path / case
+        out.mkdir()
+        log = {"out": out, "big": bytes(1 << 20)}  # > a pipe's buffer
+        stop = threading.Event()
+        th = threading.Thread(target=stop.wait) if busy else None
+        if th:
+            th.start()
+        try:
+            with Painters(figs, _plt, _draw, processes=2, early=("f1", "f3")) as p:
+                p.early((log, {}), out)
+                if not busy:  # the early figures appear before draw() is called
+                    t = time.monotonic()
+                    while not all((out / f"f{k}.png").exists() for k in (1, 3)):
+                        assert time.monotonic() - t < 60, "early figures not drawn"
+                        time.sleep(0.05)
+                    assert not (out / "f0.png").exists()
+                paths = p.draw((log, {"rmse": 1.0}), out)
+        finally:
+            stop.set()
+            if th:
+                th.join()
+        assert list(paths) == [f"f{k}" for k in range(5)], case
+        got = {k: (out / f"got_{k}").read_text() for k in range(5)}
+        if busy:  # nothing forked: all drawn here, from draw()'s data
+            assert set(got.values()) == {"['rmse']"}
+        else:
+            assert got[1] == got[3] == "[]" and got[0] == got[2] == got[4] == "['rmse']"

@@ -5,9 +5,12 @@ Python. A report reads the fused log and computes its metrics (~1 s of an hour's
 it can draw. ``Painters`` forks the drawing processes first: one imports matplotlib while
 this process reads and computes, and forks the others from itself (one import for all);
 they receive the data once (pickled through a pipe) and take the next figure not yet
-claimed until none is left, on every core. This process never
-imports matplotlib unless a painter failed: the figures it left (a crash, a builder that
-raised there) are drawn here afterwards, so an error in a builder reaches the caller.
+claimed until none is left, on every core. Figures named ``early`` are drawn from the data
+given to ``early()`` (the log alone) while this process still computes what the others need
+(the metrics): they are claimed first, the others once ``draw()`` has sent the rest. This
+process never imports matplotlib unless a painter failed: the figures it left (a crash, a
+builder that raised there) are drawn here afterwards, so an error in a builder reaches the
+caller.
 
 Forking is done only in a single-threaded process on Linux/macOS with more than one core: a
 child forked beside other threads (a rich progress refresher, a batch worker's pool) could
@@ -33,7 +36,9 @@ class Painters:
 
     ``load_plt()`` imports and returns pyplot (called in each painter as soon as it is
     forked); ``draw(fig, path)`` writes one figure atomically. Leaving the block without
-    ``draw`` (an error while the data were read) ends the painters."""
+    ``draw`` (an error while the data were read) ends the painters. ``early``: names of
+    figures whose builders need only the arguments ``p.early(args, out_dir)`` is given
+    before ``draw``."""
 
     def __init__(
         self,
@@ -41,10 +46,14 @@ class Painters:
         load_plt: Callable,
         draw: Callable,
         processes: int | None = None,
+        early: Sequence[str] = (),
     ):
         self.figures = list(figures)
         self._load_plt, self._draw = load_plt, draw
         n = len(self.figures)
+        self._early = frozenset(i for i, (name, _) in enumerate(self.figures) if name in early)
+        self._order = sorted(range(n), key=lambda i: i not in self._early)  # early ones first
+        self._early_args: tuple | None = None
         cores = os.cpu_count() or 1
         k = min(processes or min(cores, 4), n)
         self._pids: list[int] = []
@@ -86,18 +95,27 @@ class Painters:
     def __exit__(self, *exc) -> None:
         self._finish()
 
+    def early(self, args: tuple, out_dir: Path) -> None:
+        """The ``early`` figures may start, built with ``args`` into ``out_dir`` (the same
+        directory ``draw`` is given); without painters they are drawn by ``draw``."""
+        if self._pipes and self._early and self._early_args is None:
+            self._early_args = args
+            self._send(("early", args, str(out_dir)))
+
     def draw(self, args: tuple, out_dir: Path) -> dict[str, Path]:
-        """Every figure built with ``args`` and written to ``out_dir/<name>.png``; returns
-        name → path of those written, in the figures' order."""
+        """Every figure built with ``args`` (the ``early`` ones with what ``early`` gave, if it
+        was called) and written to ``out_dir/<name>.png``; returns name → path of those
+        written, in the figures' order."""
         out_dir = Path(out_dir)
         status = self._status if self._status is not None else [_UNCLAIMED] * len(self.figures)
         if self._pipes:
-            data = pickle.dumps((args, str(out_dir)), protocol=pickle.HIGHEST_PROTOCOL)
-            for w in self._pipes:
-                try:
-                    _write_all(w, data)
-                except OSError:
-                    pass  # that painter is gone: its figures are drawn below
+            if self._early_args is None:
+                self._send(("all", args, str(out_dir)))
+            else:  # what the painters hold already is not sent again (the log: ~20 MB an hour)
+                same = tuple(a is e for a, e in zip(args, self._early_args))
+                if len(args) != len(self._early_args):
+                    same = (False,) * len(args)
+                self._send(("rest", same, tuple(None if k else a for k, a in zip(same, args))))
             self._finish()
         plt = None
         for i, (name, builder) in enumerate(self.figures):
@@ -109,6 +127,16 @@ class Painters:
             for i, (name, _) in enumerate(self.figures)
             if status[i] == _WRITTEN
         }
+
+    def _send(self, message: tuple) -> None:
+        data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+        head = len(data).to_bytes(8, "little")
+        for w in self._pipes:
+            try:
+                _write_all(w, head)
+                _write_all(w, data)
+            except OSError:
+                pass  # that painter is gone (or done): its figures are drawn by ``draw``
 
     def _finish(self) -> None:
         """Close the pipes (a painter still waiting sees their end and leaves) and wait for
@@ -151,14 +179,23 @@ class Painters:
         painters it forked waited for); then out, without the parent's exit handlers."""
         code = 0
         try:
-            data = _read_all(r)
-            if data:  # nothing: the report ended before drawing
-                args, out_dir = pickle.loads(data)
+            data = _read_msg(r)
+            if data is not None:  # None: the report ended before drawing
+                stage, args, out_dir = pickle.loads(data)
+                first, rest = args, (None if stage == "early" else args)
                 while (i := self._take()) is not None:
+                    if i not in self._early and rest is None:
+                        more = _read_msg(r)  # the rest of the data, when the parent has it
+                        if more is None:
+                            break
+                        _, same, values = pickle.loads(more)
+                        rest = tuple(a if k else v for k, a, v in zip(same, first, values))
                     name, builder = self.figures[i]
+                    use = first if i in self._early else rest
                     self._status[i] = _one(
-                        plt, builder, args, Path(out_dir) / f"{name}.png", self._draw
+                        plt, builder, use, Path(out_dir) / f"{name}.png", self._draw
                     )
+            os.close(r)
         except BaseException:  # noqa: BLE001 - its figures stay unclaimed: the parent draws them
             code = 1
         for pid in kids:
@@ -170,9 +207,9 @@ class Painters:
 
     def _take(self) -> int | None:
         with self._claim.get_lock():
-            i = self._claim.value
+            k = self._claim.value
             self._claim.value += 1
-        return i if i < len(self.figures) else None
+        return self._order[k] if k < len(self.figures) else None
 
 
 def _one(plt, builder: Callable, args: tuple, path: Path, draw: Callable) -> int:
@@ -192,9 +229,18 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view) :]
 
 
-def _read_all(fd: int) -> bytes:
-    parts = []
-    while chunk := os.read(fd, 1 << 20):
+def _read_exactly(fd: int, n: int) -> bytes | None:
+    parts, got = [], 0
+    while got < n:
+        chunk = os.read(fd, min(n - got, 1 << 20))
+        if not chunk:
+            return None  # the parent closed the pipe first
         parts.append(chunk)
-    os.close(fd)
+        got += len(chunk)
     return b"".join(parts)
+
+
+def _read_msg(fd: int) -> bytes | None:
+    """One message the parent sent (8-byte length, then the pickle), or None at the end."""
+    head = _read_exactly(fd, 8)
+    return None if head is None else _read_exactly(fd, int.from_bytes(head, "little"))

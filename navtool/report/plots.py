@@ -296,10 +296,24 @@ def report_figures() -> list[tuple[str, object]]:
     ]
 
 
+# the figures drawn from the log alone (their builders ignore the metrics): started while the
+# metrics are computed (``Painters.early``)
+LOG_ONLY = ("trajectory_map", "states", "calibration_states", "calibration", "innovations")
+
+
 def figure_painters(processes: int | None = None) -> Painters:
     """The report's painters (``navtool.report.painters``), forked now: start them before
-    reading the data, so that they import matplotlib meanwhile."""
-    return Painters(report_figures(), _plt, _draw, processes)
+    reading the data, so that they import matplotlib meanwhile; ``early_plots`` lets those
+    of ``LOG_ONLY`` start before the metrics exist."""
+    return Painters(report_figures(), _plt, _draw, processes, early=LOG_ONLY)
+
+
+def early_plots(log, out_dir: Path, painters: Painters) -> None:
+    """Start the ``LOG_ONLY`` figures of ``log`` into ``out_dir`` (given to ``report_plots``
+    later), before the metrics are computed."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    painters.early((log, {}), out_dir)
 
 
 def report_plots(
