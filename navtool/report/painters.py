@@ -112,9 +112,8 @@ class Painters:
             if self._early_args is None:
                 self._send(("all", args, str(out_dir)))
             else:  # what the painters hold already is not sent again (the log: ~20 MB an hour)
-                same = tuple(a is e for a, e in zip(args, self._early_args))
-                if len(args) != len(self._early_args):
-                    same = (False,) * len(args)
+                early = self._early_args
+                same = tuple(k < len(early) and a is early[k] for k, a in enumerate(args))
                 self._send(("rest", same, tuple(None if k else a for k, a in zip(same, args))))
             self._finish()
         plt = None
@@ -189,7 +188,9 @@ class Painters:
                         if more is None:
                             break
                         _, same, values = pickle.loads(more)
-                        rest = tuple(a if k else v for k, a, v in zip(same, first, values))
+                        rest = tuple(
+                            first[k] if s else v for k, (s, v) in enumerate(zip(same, values))
+                        )
                     name, builder = self.figures[i]
                     use = first if i in self._early else rest
                     self._status[i] = _one(
