@@ -559,7 +559,9 @@ def test_fused_log_reads_the_same_whole_topic_and_message_by_message(fused, monk
 
 def test_report_reads_and_scores_without_numba_or_writers(fused):
     """The report's own path (read_fused, all_metrics, the figures' data) imports neither
-    numba (~0.3 s) nor navtool's writers: a fresh interpreter shows what it loaded."""
+    numba (~0.3 s) nor navtool's writers, nor builds rosbags' Humble typestore (~0.2 s: the
+    file's own schemas define its /navtool/states): a fresh interpreter shows what it
+    loaded."""
     import subprocess
     import sys
 
@@ -570,7 +572,8 @@ def test_report_reads_and_scores_without_numba_or_writers(fused):
         "from navtool.report.metrics import all_metrics\n"
         f"m = all_metrics(read_fused({str(out)!r}, '/ground_truth/fix'))\n"
         "assert m['solutions'], m\n"
-        "bad = [k for k in sys.modules if k == 'numba' or k.startswith('navtool.io.writers')]\n"
+        "bad = [k for k in sys.modules if k == 'numba' or k.startswith('navtool.io.writers')\n"
+        "       or k.startswith('rosbags.typesys.stores.ros2')]\n"
         "print(','.join(bad))\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
@@ -675,3 +678,24 @@ def test_early_figures_start_from_the_log_before_the_rest_of_the_data(tmp_path):
             assert set(got.values()) == {"['rmse']"}
         else:
             assert got[1] == got[3] == "[]" and got[0] == got[2] == got[4] == "['rmse']"
+
+
+def test_slerp_is_scipys():
+    """The report's numpy slerp equals scipy's ``Slerp`` (to 1e-12 rad) on a random walk
+    with sign-flipped quaternions, a standstill, steps near 180°, at and between the knots."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from navtool.report.metrics import slerp
+
+    rng = np.random.default_rng(3)
+    n = 2000
+    tr = np.cumsum(rng.uniform(0.05, 0.15, n))
+    t = np.sort(np.r_[rng.uniform(tr[0], tr[-1], 5000), tr[:50], tr[-1]])
+    walk = Rotation.from_rotvec(np.cumsum(rng.normal(0, 0.05, (n, 3)), axis=0)).as_quat()
+    walk[::7] *= -1  # q and -q: the same rotation, the shorter arc either way
+    still = np.repeat(walk[:1], n, axis=0)
+    flips = Rotation.from_rotvec(np.outer(np.arange(n), [0.0, 0.0, 3.1])).as_quat()
+    for q in (walk, still, flips):
+        want = Slerp(tr, Rotation.from_quat(q))(t)
+        got = Rotation.from_quat(slerp(tr, q, t))
+        assert (want.inv() * got).magnitude().max() < 1e-12

@@ -186,9 +186,9 @@ def solution_metrics(
         out.update(_course_and_speed(sol, ref, inside, pr))
     out["segment_error"] = segment_error(pos, pr)
     if r_ref is not None:
-        r_est = Rotation.from_matrix(r_align) * Rotation.from_quat(
-            np.asarray(sol.quat_nb_xyzw)[inside]
-        )
+        r_est = Rotation.from_quat(np.asarray(sol.quat_nb_xyzw)[inside])
+        if alignment == "se3":
+            r_est = Rotation.from_matrix(r_align) * r_est
         out["rpe"] = rpe(pos, r_est, pr, r_ref)
     # outages
     o_list = []
@@ -329,18 +329,53 @@ def _pair_starts(steps: np.ndarray, L: float) -> list[int]:
     return ids
 
 
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a ⊗ b of (n, 4) xyzw quaternions (the rotation a · b)."""
+    ax, ay, az, aw = a.T
+    bx, by, bz, bw = b.T
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=1,
+    )
+
+
+def slerp(t_ref: np.ndarray, q_ref: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation (Shoemake 1985) of the unit xyzw quaternions ``q_ref``
+    at increasing times ``t_ref`` to ``t`` (within [t_ref[0], t_ref[-1]]), as scipy's ``Slerp``
+    defines it: q_k ⊗ exp(α log(q_k⁻¹ q_{k+1})), the shorter arc. In numpy: scipy 1.17's
+    ``Rotation.__mul__`` takes ~1.4 µs per rotation, 0.1 s for an hour at 10 Hz."""
+    t_ref, q_ref, t = (np.asarray(a, float) for a in (t_ref, q_ref, t))
+    if len(t_ref) < 2:
+        return np.repeat(q_ref[:1], len(t), axis=0)
+    k = np.clip(np.searchsorted(t_ref, t, side="right") - 1, 0, len(t_ref) - 2)
+    dt = t_ref[k + 1] - t_ref[k]
+    alpha = np.where(dt > 0, (t - t_ref[k]) / np.where(dt > 0, dt, 1.0), 0.0)
+    q0 = q_ref[k]
+    d = _qmul(q0 * [-1.0, -1.0, -1.0, 1.0], q_ref[k + 1])  # q_k⁻¹ q_{k+1}
+    d *= np.where(d[:, 3:] < 0, -1.0, 1.0)  # the shorter arc: angle in [0, π]
+    s = np.linalg.norm(d[:, :3], axis=1)
+    half = np.arctan2(s, d[:, 3])  # half the relative angle
+    # sin(α·half)/sin(half) → α as the angle vanishes
+    ratio = np.where(s > 1e-12, np.sin(alpha * half) / np.where(s > 1e-12, s, 1.0), alpha)
+    e = np.concatenate([d[:, :3] * ratio[:, None], np.cos(alpha * half)[:, None]], axis=1)
+    return _qmul(q0, e)
+
+
 def _ref_rotation(ref: Trajectory, t_ns: np.ndarray, cache: dict | None = None) -> Rotation:
     """The reference's attitude at ``t_ns`` (slerp; clipped to its span), kept in ``cache``
     by the stamps' bytes."""
-    from scipy.spatial.transform import Slerp
-
     t_ns = np.ascontiguousarray(t_ns)
     key = (len(t_ns), hash(t_ns.tobytes()))
     if cache is not None and key in cache:
         return cache[key]
     tr = np.asarray(ref.t_ns, float)
-    q = Rotation.from_quat(np.asarray(ref.quat_nb_xyzw))
-    r = Slerp(tr, q)(np.clip(np.asarray(t_ns, float), tr[0], tr[-1]))
+    q = Rotation.from_quat(np.asarray(ref.quat_nb_xyzw)).as_quat()  # unit, xyzw
+    r = Rotation.from_quat(slerp(tr, q, np.clip(np.asarray(t_ns, float), tr[0], tr[-1])))
     if cache is not None:
         cache[key] = r
     return r

@@ -68,6 +68,19 @@ def _odom_to_traj(msgs, origin: Origin, name: str) -> Trajectory:
     )
 
 
+def _fielddefs(schema):
+    """Field definitions for ``layout.decode_rows`` from the file's own schema (ros2msg text:
+    parsed in ~5 ms), else rosbags' Humble typestore (~0.2 s to build, hence only then)."""
+    from rosbags.typesys import get_types_from_msg
+
+    if schema.encoding == "ros2msg" and schema.data:
+        try:
+            return get_types_from_msg(schema.data.decode(), schema.name)
+        except Exception:  # noqa: BLE001 - rosbags raises several parser errors: the store then
+            pass
+    return typestore().fielddefs
+
+
 def read_fused(
     path: str | Path,
     reference: str | None = None,
@@ -93,7 +106,6 @@ def read_fused(
     origin = Origin(
         float(fm["origin_lat_deg"]), float(fm["origin_lon_deg"]), float(fm["origin_alt_m"])
     )
-    ts = typestore()
     # the GNSS fixes: the input's own topic when the log was copied whole (a user's /fix, ...),
     # else the canonical one
     fix_topics = [*_json(fm, "topics", {}).get("gnss", []), "/gnss/fix"]
@@ -109,9 +121,11 @@ def read_fused(
             summ = make_reader(f).get_summary()
         if summ is None:
             raise ValueError("no summary section")
+        schemas = {}  # topic → the file's own message definition
         for ch in summ.channels.values():
             if ch.topic in want and ch.schema_id in summ.schemas:
-                types[ch.topic] = summ.schemas[ch.schema_id].name
+                schemas[ch.topic] = summ.schemas[ch.schema_id]
+                types[ch.topic] = schemas[ch.topic].name
         for t in fix_topics:  # a GNSS topic of another type (gps_msgs/GPSFix) is not read
             if t != reference and types.get(t, NAVSATFIX) != NAVSATFIX:
                 del types[t]
@@ -135,13 +149,15 @@ def read_fused(
             order = np.argsort(log_t, kind="stable")  # file order need not be time order
             if topic == "/navtool/states" and payloads.rows is not None:
                 # Float64MultiArray rows of one layout: their numbers at once
-                cols = decode_rows(payloads.rows, ty, ts.fielddefs)
+                cols = decode_rows(payloads.rows, ty, _fielddefs(schemas[topic]))
                 if cols is not None and "data" in cols:
                     state_rows = (np.asarray(log_t, np.int64)[order], cols["data"][order])
                     continue
             items = payloads.items()
+            ts = typestore()
             msgs[topic] = [(int(log_t[i]), ts.deserialize_cdr(items[i], ty)) for i in order]
         if types and not got:  # an unchunked file: the library's reader
+            ts = typestore()
             with open(path, "rb") as f:
                 for schema, ch, m in make_reader(f).iter_messages(topics=sorted(types)):
                     msgs.setdefault(ch.topic, []).append(
