@@ -329,23 +329,27 @@ def report_plots(
     return painters.draw((log, metrics), out_dir)
 
 
-def _plain_log_labels(fig) -> None:
+def _plain_log_axes(fig) -> None:
     """Log axes labelled 0.01, 1, 100 instead of matplotlib's 10⁻², 10⁰, 10²: read at a
-    glance as metres, and no mathtext to lay out (a third of such a figure's drawing)."""
-    from matplotlib.ticker import FuncFormatter
+    glance as metres, and no mathtext to lay out (a third of such a figure's drawing); minor
+    ticks (and grid lines) at 2 and 5 of each decade, the 1-2-5 steps read at a glance, not
+    at 2…9: an hour's errors span six decades, and each tick is an artist to lay out (half
+    of the error CDF's drawing)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
 
     plain = FuncFormatter(lambda v, _: f"{v:g}")
     for ax in fig.axes:
         for axis in (ax.xaxis, ax.yaxis):
             if axis.get_scale() == "log":
                 axis.set_major_formatter(plain)
+                axis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
 
 
 def _draw(fig, path: Path) -> None:
     """Write one laid-out figure, atomically (a temporary file renamed)."""
     import os
 
-    _plain_log_labels(fig)
+    _plain_log_axes(fig)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     # zlib level 1: a quarter of the encoding time of the default 6, files ~15 % larger
     fig.savefig(tmp, dpi=90, format="png", pil_kwargs={"compress_level": 1})
@@ -353,7 +357,7 @@ def _draw(fig, path: Path) -> None:
 
 
 def _save(fig, path: Path) -> Path:
-    _plain_log_labels(fig)
+    _plain_log_axes(fig)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     import matplotlib.pyplot as plt
