@@ -129,21 +129,42 @@ def wrap(a):
 
 @njit(cache=True)
 def inject(x, dx):
-    x[0:3] += dx[0:3]
-    x[3:6] += dx[3:6]
-    R = _mm(exp3(dx[6:9]), x[6:15].reshape(3, 3))
-    x[6:15] = R.ravel()
-    x[15:18] += dx[9:12]
-    x[18:21] += dx[12:15]
+    """x ⊞ dx in place: vectors added, the attitude and mounting rotated on the left by
+    exp(δθ) (``boxminus`` is its inverse). Element loops: numba's slice expressions
+    (``x[0:3] += dx[0:3]``) and small temporaries cost ~1 µs a call, as much as the rest of
+    a scalar update (the same operations, the same bits)."""
+    for i in range(6):
+        x[i] += dx[i]
+    r = np.empty((3, 3))
+    _rodrigues(dx[6], dx[7], dx[8], r)
+    _rotate_left(r, x, 6)
+    for i in range(6):
+        x[15 + i] += dx[9 + i]
     x[21] += dx[15]
     x[22] += dx[16]
-    Rvb = _mm(exp3(dx[17:20]), x[23:32].reshape(3, 3))
-    x[23:32] = Rvb.ravel()
-    x[32:38] += dx[20:26]
+    _rodrigues(dx[17], dx[18], dx[19], r)
+    _rotate_left(r, x, 23)
+    for i in range(6):
+        x[32 + i] += dx[20 + i]
     x[38] += dx[26]
     x[39] += dx[SG]
     if dx.shape[0] > NX0:
-        x[40:43] += dx[28:31]
+        for i in range(3):
+            x[40 + i] += dx[28 + i]
+
+
+@njit(cache=True)
+def _rotate_left(r, x, o):
+    """The row-major 3×3 matrix M = x[o : o + 9] ← r M (summed in ``_mm``'s order)."""
+    m = np.empty(9)
+    for i in range(3):
+        for c in range(3):
+            acc = 0.0
+            for q in range(3):
+                acc += r[i, q] * x[o + 3 * q + c]
+            m[3 * i + c] = acc
+    for k in range(9):
+        x[o + k] = m[k]
 
 
 @njit(cache=True)
@@ -290,6 +311,7 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
             for a in range(n):
                 U[i, a] += h * P[c, a]
     HPHt = np.empty((m, m))
+    S = np.empty((m, m))
     for a in range(m):
         for b in range(m):
             acc = 0.0
@@ -297,7 +319,7 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
                 c = nz[q]
                 acc += H[a, c] * U[b, c]
             HPHt[a, b] = acc
-    S = HPHt + R
+            S[a, b] = acc + R[a, b]
     Si = _inv_small(S)
     nis = 0.0
     for a in range(m):
@@ -376,10 +398,22 @@ def propagate_cov(P, A):
     operations than the dense product. Returns (F P Fᵀ, B = AP's rows 0:9: F P = P + B
     there, which the smoother needs too)."""
     B = a_times(A, P)
+    n = P.shape[0]
     Pn = P.copy()
-    Pn[0:9, :] += B
-    Pn[:, 0:9] += B.T
-    Pn[0:9, 0:9] += _mm(B[:, 3:15], A[:, 0:12].T)
+    # element loops, not numba's slice expressions (``Pn[0:9, :] += B``: temporaries, half
+    # of this function's time); the same operations in the same order, so the same bits
+    for i in range(9):
+        for c in range(n):
+            Pn[i, c] += B[i, c]
+    for r in range(n):
+        for i in range(9):
+            Pn[r, i] += B[i, r]
+    for i in range(9):  # + (AP)Aᵀ over A's columns 3:15, summed as ``_mm`` does
+        for c in range(9):
+            acc = 0.0
+            for q in range(12):
+                acc += B[i, 3 + q] * A[c, q]
+            Pn[i, c] += acc
     a = A[:, 12]
     for i in range(9):
         for c in range(9):
