@@ -347,7 +347,7 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
             dx[a] += Kt[i, a] * ri
     inject(x, dx)
     # P − Kᵀᵀ U over the whole square (contiguous rows; the caller symmetrizes once per
-    # epoch, ``symmetrize``, instead of every update reading P's columns)
+    # epoch, ``symmetrize_pack``, instead of every update reading P's columns)
     for a in range(n):
         for i in range(m):
             k = Kt[i, a]
@@ -398,10 +398,18 @@ def propagate_cov(P, A):
     operations than the dense product. Returns (F P Fᵀ, B = AP's rows 0:9: F P = P + B
     there, which the smoother needs too)."""
     B = a_times(A, P)
-    n = P.shape[0]
     Pn = P.copy()
-    # element loops, not numba's slice expressions (``Pn[0:9, :] += B``: temporaries, half
-    # of this function's time); the same operations in the same order, so the same bits
+    add_propagation(Pn, B, A)
+    return Pn, B
+
+
+@njit(cache=True)
+def add_propagation(Pn, B, A):
+    """Pn ← Pn + B + Bᵀ + B Aᵀ (rows and columns 0:9) for B = A P from ``a_times``: F P Fᵀ
+    in place when Pn is P itself (the forward pass; B is computed before P changes). Element
+    loops, not numba's slice expressions (``Pn[0:9, :] += B``: temporaries, half of the
+    propagation's time); the same operations in the same order, so the same bits."""
+    n = Pn.shape[0]
     for i in range(9):
         for c in range(n):
             Pn[i, c] += B[i, c]
@@ -414,11 +422,9 @@ def propagate_cov(P, A):
             for q in range(12):
                 acc += B[i, 3 + q] * A[c, q]
             Pn[i, c] += acc
-    a = A[:, 12]
     for i in range(9):
         for c in range(9):
-            Pn[i, c] += B[i, SG] * a[c]
-    return Pn, B
+            Pn[i, c] += B[i, SG] * A[c, 12]
 
 
 @njit(cache=True)
@@ -523,7 +529,7 @@ def forward(
         )
         Tj = T[j - 1]
         A = f_block(F)
-        P, _ = propagate_cov(P, A)
+        add_propagation(P, a_times(A, P), A)  # F P Fᵀ in place (``propagate_cov``)
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(P, phi)
@@ -752,9 +758,8 @@ def forward(
                 H[i, 6 + i] = 1.0
                 Rm[i, i] = sig[6]
             P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0)
-        symmetrize(P)
         x_post[j] = x
-        pack_tril(P, kc, P_post[j])
+        symmetrize_pack(P, kc, P_post[j])
     return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
 
 
@@ -792,14 +797,22 @@ def _tri_inv(L, out):
 
 
 @njit(cache=True)
-def symmetrize(P):
-    """P ← (P + Pᵀ)/2 in place: the rounding asymmetry of an epoch's updates removed."""
-    n = P.shape[0]
-    for a in range(n):
+def symmetrize_pack(P, n, out):
+    """P ← (P + Pᵀ)/2 in place (the rounding asymmetry of an epoch's updates removed) and
+    ``pack_tril(P, n, out)``, in one pass over P."""
+    N = P.shape[0]
+    k = 0
+    for a in range(N):
         for b in range(a):
             v = 0.5 * (P[a, b] + P[b, a])
             P[a, b] = v
             P[b, a] = v
+            if a < n:
+                out[k] = v
+                k += 1
+        if a < n:
+            out[k] = P[a, a]
+            k += 1
 
 
 @njit(cache=True)
@@ -887,7 +900,9 @@ def rts_prepare(
         )
         S, B = propagate_cov(Pp, A)
         FP = Pp.copy()
-        FP[0:9, :] += B
+        for i in range(9):  # F P⁺ = P⁺ + B (element loops: see ``add_propagation``)
+            for c in range(nx):
+                FP[i, c] += B[i, c]
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(S, phi)
