@@ -198,7 +198,6 @@ KERNEL_MODULES = (
     "navtool/io/readers/mcap_scan.py",
     "navtool/io/readers/bag1_fast.py",
     "navtool/io/readers/db3_scan.py",
-    "navtool/io/writers/mcap_bulk.py",
 )
 
 

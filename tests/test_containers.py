@@ -667,3 +667,30 @@ def test_message_indexes_that_do_not_fit_the_records_are_not_trusted(logs):
             else:
                 b = b[: first + 20]
             assert mf._indexed(f, ci, want, b) is None, damage
+
+
+@pytest.mark.parametrize("name", ["navtool", "rosbag2-mcap", "mcap-lz4"])
+def test_ingest_of_an_mcap_input_does_not_load_numba(logs, name, tmp_path):
+    """Reading an indexed MCAP (a file or a rosbag2 directory of them) and writing the
+    canonical MCAP need no compiled kernel: a fresh interpreter ingests without importing
+    numba (~0.5 s of import and target set-up), and the file reads back with mcap's reader."""
+    import subprocess
+    import sys
+
+    from mcap.reader import make_reader
+
+    out = tmp_path / "out.mcap"
+    code = (
+        "import sys\n"
+        "from navtool.io import read_recording, write_recording\n"
+        f"write_recording(read_recording({str(logs[name])!r}), {str(out)!r})\n"
+        "print('numba' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"
+    def imu_count(path):
+        with open(path, "rb") as f:
+            return sum(1 for _ in make_reader(f).iter_messages(topics=["/imu"]))
+
+    assert imu_count(out) == imu_count(logs["navtool"]) > 1000

@@ -43,8 +43,8 @@ def test_first_run_loads_the_shipped_kernels(tmp_path):
 
 
 def test_compiled_byte_copies_check_their_ranges():
-    # the kernels copy payloads with memcpy (navtool.jit.copy_bytes): an offset outside the
-    # source (a damaged file) raises, it never reads past the array
+    # the kernels copy payloads with memcpy (navtool.jit.copy_bytes), the MCAP writer with
+    # numpy: an offset outside the source (a damaged file) raises, it never reads past it
     import numpy as np
 
     from navtool.io.readers.db3_scan import _gather

@@ -238,11 +238,13 @@ class _LazyReader:
 
     @classmethod
     def open_or_none(cls, path: Path, ts):
-        from navtool.io.readers import bag1_fast, containers
+        from navtool.io.readers import containers
 
         k = containers.kind(path)
         try:
             if k == "ros1":
+                from navtool.io.readers import bag1_fast  # (compiled: numba loads with it)
+
                 conns = [(t, ty) for t, ty, _ in bag1_fast.connections(Path(path)).values()]
             elif k in ("rosbag2", "db3"):
                 fs = containers.files(Path(path))

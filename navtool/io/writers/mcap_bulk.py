@@ -1,6 +1,6 @@
 """An MCAP writer for whole logs: messages come as numpy batches and are written in ~1 MiB
-zstd chunks as they come, each message record and message index built by a compiled loop
-instead of one Python call per message.
+zstd chunks as they come, each chunk's message records and indexes built with numpy for all
+its messages at once instead of one Python call per message.
 
 Why: the mcap library's ``Writer.add_message`` costs ~10 µs of Python per message; a fused
 1-hour log has ~900 000 (the copied input plus the results), so writing took longer than
@@ -43,16 +43,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from navtool.jit import copy_bytes, njit
-
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1 << 20
-
-
-@njit(cache=True)
-def _put(out, pos, value, nbytes):
-    for k in range(nbytes):
-        out[pos + k] = (value >> (8 * k)) & 0xFF
 
 
 _local = threading.local()
@@ -73,23 +65,43 @@ def _encode(part) -> tuple[np.ndarray, bytes, int, int]:
     return at, comp.compress(out), zlib.crc32(out), len(out)
 
 
-@njit(cache=True, nogil=True)
+# a message record's fixed part: opcode 0x05, record length (u64), channel id (u16),
+# sequence (u32), log and publish time (u64); the payload follows (MCAP spec "Message")
+_HEAD = np.dtype(
+    [("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("seq", "<u4"), ("lt", "<u8"), ("pt", "<u8")]
+)
+
+
+def _rows(a: np.ndarray, width: int) -> np.ndarray:
+    """(len − width + 1, width) view of the contiguous bytes ``a``: row i is a[i : i + width]
+    (a window at every offset, to pick or fill rows at arbitrary offsets at once)."""
+    return np.ndarray((max(len(a) - width + 1, 0), width), np.uint8, buffer=a, strides=(1, 1))
+
+
 def _records(buf, off, ln, cid, seq, lt, pt, out):
-    """Message records (opcode 0x05, length, channel u16, sequence u32, log and publish time
-    u64, data) of messages in order into ``out``; returns each record's offset in it."""
-    at = np.empty(len(off), np.int64)
-    pos = 0
-    for i in range(len(off)):
-        at[i] = pos
-        n = ln[i]
-        out[pos] = 0x05
-        _put(out, pos + 1, np.int64(22 + n), 8)
-        _put(out, pos + 9, cid[i], 2)
-        _put(out, pos + 11, seq[i], 4)
-        _put(out, pos + 15, lt[i], 8)
-        _put(out, pos + 23, pt[i], 8)
-        copy_bytes(out, pos + 31, buf, off[i], n)
-        pos += 31 + n
+    """Message records of messages in order into ``out`` (uint8, sized to fit them), their
+    payloads ``buf[off : off + ln]``; returns each record's offset in ``out``. In numpy,
+    without a compiled loop, so that writing an MCAP (``navtool ingest``) does not load numba
+    (~0.5 s of import and target set-up): the fixed parts as one structured array, the
+    payloads copied a length at a time (a chunk holds a few: one per topic, mostly). A
+    payload outside ``buf`` (a damaged input's offsets) raises ValueError."""
+    off, ln = np.asarray(off, np.int64), np.asarray(ln, np.int64)
+    n = len(off)
+    if n and (off.min() < 0 or ln.min() < 0 or int((off + ln).max()) > len(buf)):
+        raise ValueError("a payload outside the buffer")
+    at = np.zeros(n, np.int64)
+    np.cumsum(31 + ln[:-1], out=at[1:])
+    if n and int(at[-1] + 31 + ln[-1]) > len(out):
+        raise ValueError("the records do not fit the output")
+    head = np.empty(n, _HEAD)
+    head["op"] = 0x05
+    head["len"] = 22 + ln
+    head["ch"], head["seq"], head["lt"], head["pt"] = cid, seq, lt, pt
+    _rows(out, 31)[at] = head.view(np.uint8).reshape(n, 31)
+    for width in np.unique(ln).tolist():
+        if width:
+            sel = np.flatnonzero(ln == width)
+            _rows(out, width)[at[sel] + 31] = _rows(buf, width)[off[sel]]
     return at
 
 
