@@ -689,6 +689,7 @@ def test_ingest_of_an_mcap_input_does_not_load_numba(logs, name, tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"
+
     def imu_count(path):
         with open(path, "rb") as f:
             return sum(1 for _ in make_reader(f).iter_messages(topics=["/imu"]))
