@@ -109,7 +109,9 @@ def read_fused(
     # the GNSS fixes: the input's own topic when the log was copied whole (a user's /fix, ...),
     # else the canonical one
     fix_topics = [*_json(fm, "topics", {}).get("gnss", []), "/gnss/fix"]
-    want = set(SOLUTION_TOPICS.values()) | {"/ground_truth/odom", "/navtool/states", *fix_topics}
+    want = set(SOLUTION_TOPICS.values()) | {"/navtool/states", *fix_topics}
+    if not reference and reference_file is None:
+        want.add("/ground_truth/odom")  # the default reference: not decoded when one is named
     if reference:
         want.add(reference)
     msgs: dict[str, list] = {}
