@@ -117,7 +117,7 @@ class _Rows:
                 grown[: self.n] = self.rows[: self.n]
                 self.rows = grown
             # the rows of a sliding-window view (no copy) picked at the payload offsets
-            self.rows[self.n : self.n + len(off)] = _windows(buf, width)[off]
+            self.rows[self.n : self.n + len(off)] = byte_windows(buf, width)[off]
             self.n += len(off)
             return
         if self.items is None:
@@ -169,10 +169,11 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
     return {want[c]: a.result() for c, a in acc.items() if a.times}
 
 
-def _windows(buf: np.ndarray, width: int) -> np.ndarray:
+def byte_windows(buf: np.ndarray, width: int) -> np.ndarray:
     """(len − width + 1, width) view of the contiguous bytes ``buf``: row i is
-    buf[i : i + width] (built directly: numpy's ``sliding_window_view`` validates its
-    arguments for ~70 µs a call, and a 1 h log makes ~5000 calls)."""
+    buf[i : i + width], to pick (or fill: the MCAP writer) rows at arbitrary offsets at once.
+    Built directly: numpy's ``sliding_window_view`` validates its arguments for ~70 µs a
+    call, and a 1 h log makes ~5000 calls."""
     n = max(len(buf) - width + 1, 0)
     return np.ndarray((n, width), np.uint8, buffer=buf, strides=(1, 1))
 
@@ -205,7 +206,7 @@ def _indexed(f, ci, want: dict, buf: np.ndarray) -> dict | None:
         if rec[0] < 0 or rec[-1] + 31 > len(buf):
             return None
         if heads is None:
-            heads = _windows(buf, 23)
+            heads = byte_windows(buf, 23)
         # opcode (1), record length (u64), channel id (u16), sequence (u32), log time (u64)
         w = heads[rec]
         size = np.ascontiguousarray(w[:, 1:9]).view("<u8")[:, 0].astype(np.int64)

@@ -43,6 +43,8 @@ from mcap.records import (
     SummaryOffset,
 )
 
+from navtool.io.readers.mcap_fast import byte_windows
+
 MAGIC = b"\x89MCAP0\r\n"
 CHUNK_BYTES = 1 << 20
 
@@ -72,12 +74,6 @@ _HEAD = np.dtype(
 )
 
 
-def _rows(a: np.ndarray, width: int) -> np.ndarray:
-    """(len − width + 1, width) view of the contiguous bytes ``a``: row i is a[i : i + width]
-    (a window at every offset, to pick or fill rows at arbitrary offsets at once)."""
-    return np.ndarray((max(len(a) - width + 1, 0), width), np.uint8, buffer=a, strides=(1, 1))
-
-
 def _records(buf, off, ln, cid, seq, lt, pt, out):
     """Message records of messages in order into ``out`` (uint8, sized to fit them), their
     payloads ``buf[off : off + ln]``; returns each record's offset in ``out``. In numpy,
@@ -97,11 +93,11 @@ def _records(buf, off, ln, cid, seq, lt, pt, out):
     head["op"] = 0x05
     head["len"] = 22 + ln
     head["ch"], head["seq"], head["lt"], head["pt"] = cid, seq, lt, pt
-    _rows(out, 31)[at] = head.view(np.uint8).reshape(n, 31)
+    byte_windows(out, 31)[at] = head.view(np.uint8).reshape(n, 31)
     for width in np.unique(ln).tolist():
         if width:
             sel = np.flatnonzero(ln == width)
-            _rows(out, width)[at[sel] + 31] = _rows(buf, width)[off[sel]]
+            byte_windows(out, width)[at[sel] + 31] = byte_windows(buf, width)[off[sel]]
     return at
 
 
