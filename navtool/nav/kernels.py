@@ -40,32 +40,70 @@ MAG_HOLDOFF_S = 60.0
 
 
 @njit(cache=True)
-def _mm(a, b):
-    """a @ b by loops: for the 3×3 and n×3 products of the filter, numba's BLAS call costs
-    more than the arithmetic (170 ns against 70 ns for 3×3)."""
+def _mm_to(a, b, o):
+    """o = a @ b by loops, into ``o`` (an array or a view of one: no allocation): for the
+    3×3 and n×3 products of the filter, numba's BLAS call costs more than the arithmetic
+    (170 ns against 70 ns for 3×3). Every product of the filter sums in this order."""
     n, k = a.shape
     m = b.shape[1]
-    o = np.empty((n, m))
     for i in range(n):
         for c in range(m):
             acc = 0.0
             for q in range(k):
                 acc += a[i, q] * b[q, c]
             o[i, c] = acc
+
+
+@njit(cache=True)
+def _mm(a, b):
+    """a @ b (``_mm_to`` into a new array)."""
+    o = np.empty((a.shape[0], b.shape[1]))
+    _mm_to(a, b, o)
     return o
 
 
 @njit(cache=True)
-def _mv(a, v):
-    """a @ v by loops (see ``_mm``)."""
+def _mv_to(a, v, o):
+    """o = a @ v by loops (see ``_mm_to``)."""
     n, k = a.shape
-    o = np.empty(n)
     for i in range(n):
         acc = 0.0
         for q in range(k):
             acc += a[i, q] * v[q]
         o[i] = acc
+
+
+@njit(cache=True)
+def _mv(a, v):
+    """a @ v (``_mv_to`` into a new array)."""
+    o = np.empty(a.shape[0])
+    _mv_to(a, v, o)
     return o
+
+
+@njit(cache=True)
+def _skew_to(v, s):
+    """[v]× into the 3×3 ``s`` (the same entries as ``skew``)."""
+    s[0, 0] = s[1, 1] = s[2, 2] = 0.0
+    s[0, 1], s[0, 2] = -v[2], v[1]
+    s[1, 0], s[1, 2] = v[2], -v[0]
+    s[2, 0], s[2, 1] = -v[1], v[0]
+
+
+@njit(cache=True)
+def _cross_to(a, b, o):
+    """o = a × b (the same operations as ``cross``)."""
+    o[0] = a[1] * b[2] - a[2] * b[1]
+    o[1] = a[2] * b[0] - a[0] * b[2]
+    o[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True)
+def _mat3_to(x, o, m):
+    """The row-major 3×3 matrix x[o : o + 9] copied into ``m``."""
+    for i in range(3):
+        for c in range(3):
+            m[i, c] = x[o + 3 * i + c]
 
 
 @njit(cache=True)
@@ -78,24 +116,35 @@ def skew(v):
 
 
 @njit(cache=True)
-def _rodrigues(x, y, z, r):
-    """exp([φ]×) for φ = (x, y, z) into the 3×3 ``r`` (no allocation: the preintegration
-    calls it once per IMU sample)."""
+def _rodrigues9(x, y, z):
+    """exp([φ]×) for φ = (x, y, z): its nine entries row by row, as a tuple (no allocation:
+    the preintegration calls it once per IMU sample, the filter's state update twice)."""
     th2 = x * x + y * y + z * z
     if th2 < 1e-16:
         a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
     else:
         th = math.sqrt(th2)
         a, b = math.sin(th) / th, (1.0 - math.cos(th)) / th2
-    r[0, 0] = 1.0 - b * (y * y + z * z)
-    r[0, 1] = -a * z + b * x * y
-    r[0, 2] = a * y + b * x * z
-    r[1, 0] = a * z + b * x * y
-    r[1, 1] = 1.0 - b * (x * x + z * z)
-    r[1, 2] = -a * x + b * y * z
-    r[2, 0] = -a * y + b * x * z
-    r[2, 1] = a * x + b * y * z
-    r[2, 2] = 1.0 - b * (x * x + y * y)
+    return (
+        1.0 - b * (y * y + z * z),
+        -a * z + b * x * y,
+        a * y + b * x * z,
+        a * z + b * x * y,
+        1.0 - b * (x * x + z * z),
+        -a * x + b * y * z,
+        -a * y + b * x * z,
+        a * x + b * y * z,
+        1.0 - b * (x * x + y * y),
+    )
+
+
+@njit(cache=True)
+def _rodrigues(x, y, z, r):
+    """exp([φ]×) into the 3×3 ``r``."""
+    e = _rodrigues9(x, y, z)
+    r[0, 0], r[0, 1], r[0, 2] = e[0], e[1], e[2]
+    r[1, 0], r[1, 1], r[1, 2] = e[3], e[4], e[5]
+    r[2, 0], r[2, 1], r[2, 2] = e[6], e[7], e[8]
 
 
 @njit(cache=True)
@@ -135,15 +184,12 @@ def inject(x, dx):
     a scalar update (the same operations, the same bits)."""
     for i in range(6):
         x[i] += dx[i]
-    r = np.empty((3, 3))
-    _rodrigues(dx[6], dx[7], dx[8], r)
-    _rotate_left(r, x, 6)
+    _rotate_left(_rodrigues9(dx[6], dx[7], dx[8]), x, 6)
     for i in range(6):
         x[15 + i] += dx[9 + i]
     x[21] += dx[15]
     x[22] += dx[16]
-    _rodrigues(dx[17], dx[18], dx[19], r)
-    _rotate_left(r, x, 23)
+    _rotate_left(_rodrigues9(dx[17], dx[18], dx[19]), x, 23)
     for i in range(6):
         x[32 + i] += dx[20 + i]
     x[38] += dx[26]
@@ -154,17 +200,17 @@ def inject(x, dx):
 
 
 @njit(cache=True)
-def _rotate_left(r, x, o):
-    """The row-major 3×3 matrix M = x[o : o + 9] ← r M (summed in ``_mm``'s order)."""
-    m = np.empty(9)
-    for i in range(3):
-        for c in range(3):
+def _rotate_left(e, x, o):
+    """The row-major 3×3 matrix M = x[o : o + 9] ← r M, r given by its nine entries ``e``
+    (``_rodrigues9``), summed in ``_mm_to``'s order; column by column, so in place."""
+    for c in range(3):
+        a0, a1, a2 = x[o + c], x[o + 3 + c], x[o + 6 + c]
+        for i in range(3):
             acc = 0.0
-            for q in range(3):
-                acc += r[i, q] * x[o + 3 * q + c]
-            m[3 * i + c] = acc
-    for k in range(9):
-        x[o + k] = m[k]
+            acc += e[3 * i] * a0
+            acc += e[3 * i + 1] * a1
+            acc += e[3 * i + 2] * a2
+            x[o + 3 * i + c] = acc
 
 
 @njit(cache=True)
@@ -183,105 +229,165 @@ def boxminus(a, b):
 
 
 @njit(cache=True)
-def gravity(p, gp):
-    """Normal gravity in the origin's ENU frame; gp = (g0, dg/dh, dg/dn, R_N, R_M)."""
+def gravity(p, gp, o):
+    """Normal gravity in the origin's ENU frame at the position ``p``, into ``o``;
+    gp = (g0, dg/dh, dg/dn, R_N, R_M)."""
     e, n, u = p[0], p[1], p[2]
     h = u + 0.5 * (e * e / gp[3] + n * n / gp[4])
     g = gp[0] + gp[1] * h + gp[2] * n
-    return np.array([-g * e / gp[3], -g * n / gp[4], -g])
+    o[0], o[1], o[2] = -g * e / gp[3], -g * n / gp[4], -g
 
 
 @njit(cache=True)
-def gyro_error(x, w):
-    """What the gyro adds to the true body rate at the measured rate ``w`` (rad/s): the bias
-    plus the yaw-rate scale error, s_g (u·w) u with u the vehicle's vertical axis in the body
-    frame (row 2 of R_vb). A scale error acts on the rate about that axis only: a ground
-    vehicle's large rates are its turns, where 0.3 % is a degree per full turn (the scale
-    factor states of GNSS/INS filters, e.g. Shin 2005, "Estimation techniques for low-cost
-    inertial navigation", §5.2, of which a car observes this one). Returns (error, u (u·w)),
-    the latter the error's derivative with respect to s_g."""
-    u = x[29:32]
-    du = (u[0] * w[0] + u[1] * w[1] + u[2] * w[2]) * u
-    return x[18:21] + x[39] * du, du
+def gyro_error(x, w, bg, du):
+    """What the gyro adds to the true body rate at the measured rate ``w`` (rad/s), into
+    ``bg``: the bias plus the yaw-rate scale error, s_g (u·w) u with u the vehicle's vertical
+    axis in the body frame (row 2 of R_vb). A scale error acts on the rate about that axis
+    only: a ground vehicle's large rates are its turns, where 0.3 % is a degree per full turn
+    (the scale factor states of GNSS/INS filters, e.g. Shin 2005, "Estimation techniques for
+    low-cost inertial navigation", §5.2, of which a car observes this one). ``du`` gets
+    u (u·w), the error's derivative with respect to s_g."""
+    s = x[29] * w[0] + x[30] * w[1] + x[31] * w[2]
+    for i in range(3):
+        du[i] = s * x[29 + i]
+        bg[i] = x[18 + i] + x[39] * du[i]
+
+
+# scratch of ``propagate``: 3×3 matrices and 3-vectors, allocated once per pass
+W3, V3 = 5, 12
 
 
 @njit(cache=True)
-def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om):
-    """Advance the packed state over interval j in place; returns F's first 15 rows and
-    columns (position, velocity, attitude, biases: the rest of F is the identity, apart from
-    the Gauss–Markov decay applied by the caller) and, as column 15, the column of the gyro
-    scale error (the bias columns times u (u·ω̄), ω̄ = ``Wm[j]`` the interval's mean measured
-    rate: the scale error is a bias of s_g u (u·ω̄) over the interval)."""
-    ba = x[15:18]
-    bg, dsg = gyro_error(x, Wm[j])
-    dba = ba - lin_a[j]
-    dbg = bg - lin_g[j]
-    dR = _mm(dR0[j], exp3(_mv(JR[j], dbg)))
-    dv = dv0[j] + _mv(Jva[j], dba) + _mv(Jvg[j], dbg)
-    dp = dp0[j] + _mv(Jpa[j], dba) + _mv(Jpg[j], dbg)
-    Ri = x[6:15].reshape(3, 3).copy()
-    p = x[0:3].copy()
-    v = x[3:6].copy()
+def propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om, F, M, V):
+    """Advance the packed state over interval j in place, and fill ``F`` (15 × 16) with F's
+    first 15 rows and columns (position, velocity, attitude, biases: the rest of F is the
+    identity, apart from the Gauss–Markov decay applied by the caller) and, as column 15, the
+    column of the gyro scale error (the bias columns times u (u·ω̄), ω̄ = ``Wm[j]`` the
+    interval's mean measured rate: the scale error is a bias of s_g u (u·ω̄) over the
+    interval). ``M`` (``W3`` × 3 × 3) and ``V`` (``V3`` × 3): scratch. Element loops into
+    scratch instead of numpy expressions (each a temporary: ~45 allocations per call, a
+    third of its time), the same operations in the same order: the same bits."""
+    bg, dsg, dba, dbg, phi, dv, dp, g, c, Rdv, Rdp, w = (
+        V[0], V[1], V[2], V[3], V[4], V[5], V[6], V[7], V[8], V[9], V[10], V[11]
+    )  # fmt: skip
+    E, dR, Ri, Rm, Rj = M[0], M[1], M[2], M[3], M[4]
+    gyro_error(x, Wm[j], bg, dsg)
+    for i in range(3):
+        dba[i] = x[15 + i] - lin_a[j, i]
+        dbg[i] = bg[i] - lin_g[j, i]
+    _mv_to(JR[j], dbg, phi)
+    _rodrigues(phi[0], phi[1], phi[2], E)
+    _mm_to(dR0[j], E, dR)
+    _mv_to(Jva[j], dba, c)
+    _mv_to(Jvg[j], dbg, w)
+    for i in range(3):
+        dv[i] = dv0[j, i] + c[i] + w[i]
+    _mv_to(Jpa[j], dba, c)
+    _mv_to(Jpg[j], dbg, w)
+    for i in range(3):
+        dp[i] = dp0[j, i] + c[i] + w[i]
+    _mat3_to(x, 6, Ri)
     Tj = T[j]
-    acc = gravity(p, gp) - 2.0 * cross(Om, v)
-    Rdv = _mv(Ri, dv)
-    Rdp = _mv(Ri, dp)
-    x[0:3] = p + v * Tj + Rdp + 0.5 * acc * Tj * Tj
-    x[3:6] = v + Rdv + acc * Tj
-    Rj = _mm(_mm(exp3(-Om * Tj), Ri), dR)
-    x[6:15] = Rj.ravel()
-    F = np.zeros((15, 16))
+    gravity(x[0:3], gp, g)
+    _cross_to(Om, x[3:6], c)
+    _mv_to(Ri, dv, Rdv)
+    _mv_to(Ri, dp, Rdp)
+    for i in range(3):
+        a = g[i] - 2.0 * c[i]
+        p, v = x[i], x[3 + i]
+        x[i] = p + v * Tj + Rdp[i] + 0.5 * a * Tj * Tj
+        x[3 + i] = v + Rdv[i] + a * Tj
+        w[i] = -Om[i] * Tj
+    _rodrigues(w[0], w[1], w[2], E)
+    _mm_to(E, Ri, Rm)
+    _mm_to(Rm, dR, Rj)
+    for i in range(3):
+        for k in range(3):
+            x[6 + 3 * i + k] = Rj[i, k]
+    F[:, :] = 0.0
     for i in range(15):
         F[i, i] = 1.0
     for i in range(3):
         F[i, 3 + i] = Tj
-    F[0:3, 6:9] = -skew(Rdp)
-    F[0:3, 9:12] = _mm(Ri, Jpa[j])
-    F[0:3, 12:15] = _mm(Ri, Jpg[j])
-    F[3:6, 6:9] = -skew(Rdv)
-    F[3:6, 9:12] = _mm(Ri, Jva[j])
-    F[3:6, 12:15] = _mm(Ri, Jvg[j])
-    F[6:9, 12:15] = _mm(Rj, JR[j])
-    F[3:6, 3:6] -= 2.0 * skew(Om) * Tj
+    _skew_to(Rdp, E)
+    for i in range(3):
+        for k in range(3):
+            F[i, 6 + k] = -E[i, k]
+    _mm_to(Ri, Jpa[j], F[0:3, 9:12])
+    _mm_to(Ri, Jpg[j], F[0:3, 12:15])
+    _skew_to(Rdv, E)
+    for i in range(3):
+        for k in range(3):
+            F[3 + i, 6 + k] = -E[i, k]
+    _mm_to(Ri, Jva[j], F[3:6, 9:12])
+    _mm_to(Ri, Jvg[j], F[3:6, 12:15])
+    _mm_to(Rj, JR[j], F[6:9, 12:15])
+    _skew_to(Om, E)
+    for i in range(3):
+        for k in range(3):
+            F[3 + i, 3 + k] -= 2.0 * E[i, k] * Tj
     for i in range(9):
         F[i, 15] = F[i, 12] * dsg[0] + F[i, 13] * dsg[1] + F[i, 14] * dsg[2]
-    return F
 
 
 @njit(cache=True)
-def _inv_small(S):
-    """Inverse of a small symmetric positive definite matrix: closed form up to 3×3 (the
-    LAPACK call costs more than the arithmetic at this size), LAPACK beyond."""
-    m = S.shape[0]
+def _inv_small(S, m, out):
+    """Inverse of the leading m × m block of a small symmetric positive definite matrix S,
+    into ``out``'s leading block: closed form up to 3×3 (the LAPACK call costs more than the
+    arithmetic at this size), LAPACK beyond."""
     if m == 1:
-        return np.full((1, 1), 1.0 / S[0, 0])
+        out[0, 0] = 1.0 / S[0, 0]
+        return
     if m == 2:
         det = S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0]
         if det > 0.0:
-            out = np.empty((2, 2))
             out[0, 0] = S[1, 1] / det
             out[1, 1] = S[0, 0] / det
             out[0, 1] = out[1, 0] = -S[0, 1] / det
-            return out
+            return
     if m == 3:
         a, b, c = S[0, 0], S[0, 1], S[0, 2]
         d, e, f = S[1, 1], S[1, 2], S[2, 2]
         A0, B0, C0 = d * f - e * e, c * e - b * f, b * e - c * d
         det = a * A0 + b * B0 + c * C0
         if det > 0.0:
-            out = np.empty((3, 3))
-            out[0, 0] = A0
-            out[0, 1] = out[1, 0] = B0
-            out[0, 2] = out[2, 0] = C0
-            out[1, 1] = a * f - c * c
-            out[1, 2] = out[2, 1] = b * c - a * e
-            out[2, 2] = a * d - b * b
-            return out / det
-    return np.ascontiguousarray(np.linalg.inv(S))
+            out[0, 0] = A0 / det
+            out[0, 1] = out[1, 0] = B0 / det
+            out[0, 2] = out[2, 0] = C0 / det
+            out[1, 1] = (a * f - c * c) / det
+            out[1, 2] = out[2, 1] = (b * c - a * e) / det
+            out[2, 2] = (a * d - b * b) / det
+            return
+    Sm = np.empty((m, m))
+    for i in range(m):
+        for c in range(m):
+            Sm[i, c] = S[i, c]
+    Si = np.linalg.inv(Sm)
+    for i in range(m):
+        for c in range(m):
+            out[i, c] = Si[i, c]
+
+
+MMAX = 6  # the largest measurement (ZUPT: velocity and rate)
 
 
 @njit(cache=True)
-def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
+def _workspace(n):
+    """``update``'s scratch for an n-state filter: (non-zero columns, H P, H P Hᵀ, S, S⁻¹,
+    the gain transposed, δx), allocated once per pass."""
+    return (
+        np.empty(n, np.int64),
+        np.empty((MMAX, n)),
+        np.empty((MMAX, MMAX)),
+        np.empty((MMAX, MMAX)),
+        np.empty((MMAX, MMAX)),
+        np.empty((MMAX, n)),
+        np.empty(n),
+    )
+
+
+@njit(cache=True)
+def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber, ws):
     """Gated Kalman update of x and P in place; returns (P, accepted).
 
     ``huber`` > 0: a robust (Huber) update instead of a hard gate up to 5× the gate's
@@ -290,11 +396,12 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
     difference filtering", JGCD 2007; the IRLS weight of Huber's M-estimator). Refused
     beyond ``gate[m + 6]`` (χ²'s 1 − 10⁻⁶ point: a gross outlier, multipath).
     Written as loops over H's non-zero columns (an update touches 3–12 of the ~28 states)
-    and P's rows: no temporaries of P's size, a third of the dense products' operations.
+    and P's rows: no temporaries of P's size, a third of the dense products' operations;
+    its small matrices in ``ws`` (``_workspace``), not allocated per call.
     P stays symmetric to rounding; ``forward`` symmetrizes it once per epoch."""
+    nz, U, HPHt, S, Si, Kt, dx = ws
     n = P.shape[0]
     m = r.shape[0]
-    nz = np.empty(n, np.int64)
     nnz = 0
     for c in range(n):
         for i in range(m):
@@ -303,15 +410,15 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
                 nnz += 1
                 break
     # U = H P (m × n), from P's rows (P is symmetric): contiguous, so the loops vectorize
-    U = np.zeros((m, n))
+    for i in range(m):
+        for a in range(n):
+            U[i, a] = 0.0
     for i in range(m):
         for q in range(nnz):
             c = nz[q]
             h = H[i, c]
             for a in range(n):
                 U[i, a] += h * P[c, a]
-    HPHt = np.empty((m, m))
-    S = np.empty((m, m))
     for a in range(m):
         for b in range(m):
             acc = 0.0
@@ -320,7 +427,7 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
                 acc += H[a, c] * U[b, c]
             HPHt[a, b] = acc
             S[a, b] = acc + R[a, b]
-    Si = _inv_small(S)
+    _inv_small(S, m, Si)
     nis = 0.0
     for a in range(m):
         for b in range(m):
@@ -338,9 +445,20 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber):
     d = math.sqrt(nis)
     if huber > 0.0 and d > huber and not force:
         counts[kind, 2] += 1  # down-weighted
-        Si = _inv_small(HPHt + R * (d / huber))
-    Kt = _mm(Si, U)  # the gain, transposed (m × n): S⁻¹ H P
-    dx = np.zeros(n)
+        w = d / huber
+        for a in range(m):
+            for b in range(m):
+                S[a, b] = HPHt[a, b] + R[a, b] * w
+        _inv_small(S, m, Si)
+    # the gain, transposed (m × n): S⁻¹ H P (summed as ``_mm_to``)
+    for i in range(m):
+        for a in range(n):
+            acc = 0.0
+            for q in range(m):
+                acc += Si[i, q] * U[q, a]
+            Kt[i, a] = acc
+    for a in range(n):
+        dx[a] = 0.0
     for i in range(m):
         ri = r[i]
         for a in range(n):
@@ -367,21 +485,22 @@ def add_q(P, q1, q2, q3, T):
 
 
 @njit(cache=True)
-def f_block(F):
-    """A = F - I restricted to rows 0:9, columns 3:15 and the gyro scale column (A's last
-    column, error state ``SG``): the only non-zero part of F - I (see ``propagate``)."""
-    A = np.ascontiguousarray(F[0:9, 3:16])
+def f_block(F, A):
+    """A (9 × 13) = F - I restricted to rows 0:9, columns 3:15 and the gyro scale column
+    (A's last column, error state ``SG``): the only non-zero part of F - I (``propagate``)."""
+    for i in range(9):
+        for c in range(13):
+            A[i, c] = F[i, 3 + c]
     for i in range(3, 9):
         A[i, i - 3] -= 1.0  # F's own identity on the v and θ diagonal falls in this block
-    return A
 
 
 @njit(cache=True)
-def a_times(A, P):
-    """(F - I) P, rows 0:9, for A from ``f_block``: loops over P's rows 3:15 and ``SG``
-    (contiguous, so they vectorize; no copies of P's slices for a BLAS call)."""
+def a_times(A, P, B):
+    """B (9 × n) = (F - I) P, rows 0:9, for A from ``f_block``: loops over P's rows 3:15
+    and ``SG`` (contiguous, so they vectorize; no copies of P's slices for a BLAS call)."""
     n = P.shape[1]
-    B = np.zeros((9, n))
+    B[:, :] = 0.0
     for i in range(9):
         for q in range(13):
             a = A[i, q]
@@ -389,18 +508,16 @@ def a_times(A, P):
                 row = 3 + q if q < 12 else SG
                 for c in range(n):
                     B[i, c] += a * P[row, c]
-    return B
 
 
 @njit(cache=True)
-def propagate_cov(P, A):
-    """F P Fᵀ for F = I + A (A from ``f_block``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer
-    operations than the dense product. Returns (F P Fᵀ, B = AP's rows 0:9: F P = P + B
-    there, which the smoother needs too)."""
-    B = a_times(A, P)
-    Pn = P.copy()
+def propagate_cov(P, A, Pn, B):
+    """Pn = F P Fᵀ for F = I + A (A from ``f_block``): P + AP + (AP)ᵀ + APAᵀ, ~10× fewer
+    operations than the dense product, and B = AP's rows 0:9 (F P = P + B there, which the
+    smoother needs too)."""
+    a_times(A, P, B)
+    Pn[:, :] = P
     add_propagation(Pn, B, A)
-    return Pn, B
 
 
 @njit(cache=True)
@@ -523,13 +640,27 @@ def forward(
     # the smoother keeps
     reanchor = flags[3] != 0
     huber = sig[9]  # 3-D (GNSS); sig[7], sig[8]: 1-D and 2-D (wheel speed, no-sideslip)
+    # scratch, allocated once (numba allocates every temporary array on the heap: ~30 ns
+    # each, and an epoch written with numpy expressions makes a few hundred)
+    F, Mw, Vw = np.empty((15, 16)), np.empty((W3, 3, 3)), np.empty((V3, 3))
+    A, B = np.empty((9, 13)), np.empty((9, nx))
+    R, Rvb, Rbn, T3 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    w_m, bg, dsg, om_b = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    lb, v_rear, vv, t3, u3 = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    H3 = np.empty((3, nx))
+    H1, H2 = np.empty((1, nx)), np.empty((2, nx))
+    r1, r2 = np.empty(1), np.empty(2)
+    R1, R2 = np.empty((1, 1)), np.empty((2, 2))
+    ws = _workspace(nx)
     for j in range(1, m + 1):
-        F = propagate(
-            x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om
-        )
+        propagate(
+            x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om,
+            F, Mw, Vw,
+        )  # fmt: skip
         Tj = T[j - 1]
-        A = f_block(F)
-        add_propagation(P, a_times(A, P), A)  # F P Fᵀ in place (``propagate_cov``)
+        f_block(F, A)
+        a_times(A, P, B)
+        add_propagation(P, B, A)  # F P Fᵀ in place (``propagate_cov``)
         if gm_tau > 0.0:
             phi = math.exp(-Tj / gm_tau)
             decay(P, phi)
@@ -547,10 +678,14 @@ def forward(
             for i in range(9):
                 P[i, i] += Qadd[j, i]
         b = bounds[j]
-        R = x[6:15].reshape(3, 3).copy()
-        w_m = 0.5 * (gyro[b] + gyro[max(b - 1, 0)])
-        bg, dsg = gyro_error(x, w_m)  # ∂ω/∂s_g = -dsg, as ∂ω/∂b_g = -I
-        om_b = w_m - bg - _mv(R.T, Om)
+        _mat3_to(x, 6, R)
+        b1 = max(b - 1, 0)
+        for i in range(3):
+            w_m[i] = 0.5 * (gyro[b, i] + gyro[b1, i])
+        gyro_error(x, w_m, bg, dsg)  # ∂ω/∂s_g = -dsg, as ∂ω/∂b_g = -I
+        _mv_to(R.T, Om, om_b)
+        for i in range(3):
+            om_b[i] = w_m[i] - bg[i] - om_b[i]
         omega[j] = om_b
         if static[j - 1]:  # standstill: rear axle at rest, no rotation
             H = np.zeros((6, nx))
@@ -570,7 +705,7 @@ def forward(
             for i in range(3):
                 Rm[i, i] = sig[5] ** 2
                 Rm[3 + i, 3 + i] = sg * sg
-            P, _ = update(x, P, r, H, Rm, gate, streak, kid[ZUPT], nis, j, counts, False, 0.0)
+            P, _ = update(x, P, r, H, Rm, gate, streak, kid[ZUPT], nis, j, counts, False, 0.0, ws)
         if not math.isnan(gz[j, 0]):
             R = x[6:15].reshape(3, 3).copy()
             Rvb = x[23:32].reshape(3, 3).copy()
@@ -607,6 +742,7 @@ def forward(
                 counts,
                 False,
                 huber,
+                ws,
             )
             if not ok:
                 rej_gnss[j] = True
@@ -632,60 +768,91 @@ def forward(
             H[:, 23:26] = RwRvb
             r = gv[j] - (x[3:6] + wL)
             P, _ = update(
-                x, P, r, H, gvc[j].copy(), gate, streak, kid[GVEL], nis, j, counts, False, 0.0
+                x, P, r, H, gvc[j].copy(), gate, streak, kid[GVEL], nis, j, counts, False, 0.0, ws
             )
         if not math.isnan(speed[j]) and not static[j - 1]:
             # wheel speed (forward) and the non-holonomic constraint (no lateral/vertical
             # velocity at the rear axle) are gated apart: a skid-steer turn or a wrong lever arm
             # violates the constraint without making the speed wrong
             for part in range(2):
-                R = x[6:15].reshape(3, 3).copy()
-                Rvb = x[23:32].reshape(3, 3).copy()
+                # (into scratch: the same operations as the numpy expressions
+                # R = x[6:15].reshape(3, 3), lb = R_vbᵀ (−l_imu), v_rear = v + R (ω × lb),
+                # vv = R_vb Rᵀ v_rear and H's blocks A = R_vb Rᵀ, A [v_rear]×, R_vb [lb]×,
+                # −[vv]×, −R_vb [ω]× R_vbᵀ, without their temporaries)
+                _mat3_to(x, 6, R)
+                _mat3_to(x, 23, Rvb)
                 k = x[21]
-                lb = _mv(Rvb.T, -x[32:35])  # IMU → rear axle, body frame
-                Rbn = R.T
-                v_rear = x[3:6] + _mv(R, cross(om_b, lb))
-                vv = _mv(Rvb, _mv(Rbn, v_rear))
-                H3 = np.zeros((3, nx))
-                A = _mm(Rvb, Rbn)
-                H3[:, 3:6] = A
-                H3[:, 6:9] = _mm(A, skew(v_rear))
-                H3[:, 12:15] = _mm(Rvb, skew(lb))
+                for i in range(3):
+                    acc = 0.0
+                    for q in range(3):
+                        acc += Rvb[q, i] * -x[32 + q]
+                    lb[i] = acc  # IMU → rear axle, body frame
+                _cross_to(om_b, lb, t3)
+                _mv_to(R, t3, u3)
+                for i in range(3):
+                    v_rear[i] = x[3 + i] + u3[i]
+                _mv_to(R.T, v_rear, t3)
+                _mv_to(Rvb, t3, vv)
+                H3[:, :] = 0.0
+                _mm_to(Rvb, R.T, Rbn)  # A = R_vb R_nbᵀ
+                for i in range(3):
+                    for c in range(3):
+                        H3[i, 3 + c] = Rbn[i, c]
+                _skew_to(v_rear, T3)
+                _mm_to(Rbn, T3, H3[:, 6:9])
+                _skew_to(lb, T3)
+                _mm_to(Rvb, T3, H3[:, 12:15])
                 # (no s_g column: s_g ω × l is ~1 mm/s on a car, and on a skid-steer robot it
                 # would let the scale absorb the no-sideslip model's error in turns)
-                H3[:, 17:20] = -skew(vv)
-                H3[:, 20:23] = -_mm(_mm(Rvb, skew(om_b)), Rvb.T)
+                _skew_to(vv, T3)
+                for i in range(3):
+                    for c in range(3):
+                        H3[i, 17 + c] = -T3[i, c]
+                _skew_to(om_b, T3)
+                _mm_to(Rvb, T3, Rbn)
+                _mm_to(Rbn, Rvb.T, T3)
+                for i in range(3):
+                    for c in range(3):
+                        H3[i, 20 + c] = -T3[i, c]
                 if part == 0:
-                    H = np.ascontiguousarray(H3[0:1, :]) * k
-                    H[0, 15] = vv[0]
-                    r = np.array([speed[j] - k * vv[0]])
-                    Rm = np.full((1, 1), sig[0] ** 2)
+                    for c in range(nx):
+                        H1[0, c] = H3[0, c] * k
+                    H1[0, 15] = vv[0]
+                    r1[0] = speed[j] - k * vv[0]
+                    R1[0, 0] = sig[0] ** 2
                     P, _ = update(
-                        x, P, r, H, Rm, gate, streak, kid[WHEEL], nis, j, counts, False, sig[7]
-                    )
+                        x, P, r1, H1, R1, gate, streak, kid[WHEEL], nis, j, counts, False, sig[7],
+                        ws,
+                    )  # fmt: skip
                 else:
-                    H = np.ascontiguousarray(H3[1:3, :])
-                    r = np.array([-vv[1], -vv[2]])
-                    Rm = np.zeros((2, 2))
-                    Rm[0, 0] = Rm[1, 1] = sig[1] ** 2
+                    for i in range(2):
+                        for c in range(nx):
+                            H2[i, c] = H3[1 + i, c]
+                    r2[0], r2[1] = -vv[1], -vv[2]
+                    R2[0, 1] = R2[1, 0] = 0.0
+                    R2[0, 0] = R2[1, 1] = sig[1] ** 2
                     P, _ = update(
-                        x, P, r, H, Rm, gate, streak, kid[NHC], nis, j, counts, False, sig[8]
-                    )
+                        x, P, r2, H2, R2, gate, streak, kid[NHC], nis, j, counts, False, sig[8],
+                        ws,
+                    )  # fmt: skip
             steer_ok = has_steer and not math.isnan(steer[j])
             if steer_ok or (use_yaw and not math.isnan(yaw_rate[j])):
-                Rvb = x[23:32].reshape(3, 3).copy()
+                _mat3_to(x, 23, Rvb)
                 k = x[21]
-                w_v = _mv(Rvb, om_b)
-                H = np.zeros((1, nx))
-                H[0, 12:15] = -Rvb[2]
-                H[0, SG] = -(Rvb[2, 0] * dsg[0] + Rvb[2, 1] * dsg[1] + Rvb[2, 2] * dsg[2])
-                H[0, 17:20] = -skew(w_v)[2]
+                w_v = t3
+                _mv_to(Rvb, om_b, w_v)
+                H1[:, :] = 0.0
+                _skew_to(w_v, T3)
+                for i in range(3):
+                    H1[0, 12 + i] = -Rvb[2, i]
+                    H1[0, 17 + i] = -T3[2, i]
+                H1[0, SG] = -(Rvb[2, 0] * dsg[0] + Rvb[2, 1] * dsg[1] + Rvb[2, 2] * dsg[2])
                 if steer_ok:
                     d = steer[j] - x[22]
                     v = speed[j] / k
                     pred = v / wheelbase * math.tan(d)
-                    H[0, 15] = speed[j] / (k * k * wheelbase) * math.tan(d)
-                    H[0, 16] = v / wheelbase / math.cos(d) ** 2
+                    H1[0, 15] = speed[j] / (k * k * wheelbase) * math.tan(d)
+                    H1[0, 16] = v / wheelbase / math.cos(d) ** 2
                     s2 = (
                         gyro_sigma**2
                         + (v / wheelbase / math.cos(d) ** 2 * sig[2]) ** 2
@@ -694,9 +861,11 @@ def forward(
                 else:
                     pred = yaw_rate[j]
                     s2 = gyro_sigma**2 + (0.02 + 0.1 * abs(pred)) ** 2
-                Rm = np.full((1, 1), s2)
-                r = np.array([pred - w_v[2]])
-                P, _ = update(x, P, r, H, Rm, gate, streak, kid[YAW], nis, j, counts, False, 0.0)
+                R1[0, 0] = s2
+                r1[0] = pred - w_v[2]
+                P, _ = update(
+                    x, P, r1, H1, R1, gate, streak, kid[YAW], nis, j, counts, False, 0.0, ws
+                )
         if not math.isnan(mag[j, 0]) and t_ep[j] - t_gnss > MAG_HOLDOFF_S:
             R = x[6:15].reshape(3, 3).copy()
             mb = mag[j]
@@ -727,6 +896,7 @@ def forward(
                     counts,
                     False,
                     0.0,
+                    ws,
                 )
         elif orient == 1 and not math.isnan(imu_yaw[j]):
             yaw = math.atan2(x[9], x[6])  # R[1,0], R[0,0]
@@ -747,6 +917,7 @@ def forward(
                 counts,
                 False,
                 0.0,
+                ws,
             )
         elif orient == 2 and not math.isnan(imu_R[j, 0]):
             # R_meas = exp(δθ) R̂ (left perturbation, as ``inject``): r = log(R_meas R̂ᵀ)
@@ -757,7 +928,7 @@ def forward(
             for i in range(3):
                 H[i, 6 + i] = 1.0
                 Rm[i, i] = sig[6]
-            P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0)
+            P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0, ws)
         x_post[j] = x
         symmetrize_pack(P, kc, P_post[j])
     return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
@@ -770,8 +941,11 @@ def free_run(x0, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp,
     out = np.zeros((m + 1, x0.shape[0]))
     x = x0.copy()
     out[0] = x
+    F, Mw, Vw = np.empty((15, 16)), np.empty((W3, 3, 3)), np.empty((V3, 3))
     for j in range(m):
-        propagate(x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om)
+        propagate(
+            x, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om, F, Mw, Vw
+        )
         out[j + 1] = x
     return out
 
@@ -890,16 +1064,21 @@ def rts_prepare(
     nx = G.shape[1]
     Li = np.empty((nx, nx))
     Pp = np.empty((nx, nx))
+    F, Mw, Vw = np.empty((15, 16)), np.empty((W3, 3, 3)), np.empty((V3, 3))
+    A, B, S = np.empty((9, 13)), np.empty((9, nx)), np.empty((nx, nx))
+    xp = np.empty(x_post.shape[1])
+    FP = np.empty((nx, nx))
     for j in range(j0, j1):
         k = j - j0
         unpack_tril(P_post[j], Pp)
         Tj = T[j]
-        xp = x_post[j].copy()  # → x⁻_{j+1}
-        A = f_block(
-            propagate(xp, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om)
+        xp[:] = x_post[j]  # → x⁻_{j+1}
+        propagate(
+            xp, j, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, Wm, lin_a, lin_g, gp, Om, F, Mw, Vw
         )
-        S, B = propagate_cov(Pp, A)
-        FP = Pp.copy()
+        f_block(F, A)
+        propagate_cov(Pp, A, S, B)
+        FP[:, :] = Pp
         for i in range(9):  # F P⁺ = P⁺ + B (element loops: see ``add_propagation``)
             for c in range(nx):
                 FP[i, c] += B[i, c]
