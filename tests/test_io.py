@@ -636,6 +636,36 @@ def test_odometry_rows_decode_like_rosbags():
     assert decode_odometry(bad) is None
 
 
+def test_path_message_is_rosbags_serialization():
+    """nav_msgs/Path in one numpy pass (the fused output's /navtool/fused/path): the bytes
+    rosbags serializes, for frame names of every alignment, 0-5 poses, negative stamps."""
+    from navtool.io.codecs import cdr_fast
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.typestore import typestore
+
+    ts = typestore(())
+    f = rm.MsgFactory(ts)
+    rng = np.random.default_rng(1)
+    for frame in ("map", "m", "odom_frame", "ab", "abcdefg", ""):
+        for n in (0, 1, 2, 5):
+            t = -3 * 10**9 + np.arange(n, dtype=np.int64) * 987_654_321 + 17
+            pos, q = rng.normal(size=(n, 3)), rng.normal(size=(n, 4))
+            poses = [
+                f.T["geometry_msgs/msg/PoseStamped"](
+                    header=f.header(int(t[i]), frame),
+                    pose=f.T["geometry_msgs/msg/Pose"](
+                        position=f.point(pos[i]), orientation=f.quat(q[i])
+                    ),
+                )
+                for i in range(n)
+            ]
+            msg = f.T[rm.PATH](header=f.header(123_456_789_012, frame), poses=poses)
+            ref = bytes(ts.serialize_cdr(msg, rm.PATH))
+            assert cdr_fast.path(123_456_789_012, frame, t, pos, q) == ref, (frame, n)
+            back = ts.deserialize_cdr(ref, rm.PATH)
+            assert len(back.poses) == n
+
+
 def test_stream_switched_off_by_topic_none_or_empty_mapping(cli, tmp_path):
     # a log whose wheel topic must not be used: --topic wheel=none, or [topics] wheel = ""
     from navtool.io import Mapping

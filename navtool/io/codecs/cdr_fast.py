@@ -289,3 +289,32 @@ def ackermann(t_ns, frame, steering, speed) -> np.ndarray:
             "jerk": z,
         },
     )
+
+
+def _pose_stamped_rows(start: int, t_ns, frame: str, pos, quat) -> np.ndarray:
+    """geometry_msgs/PoseStamped elements of a sequence, the first at body offset ``start``
+    (its alignment is what matters: mod 8), as (n, size) rows without a CDR header."""
+    lay = _Layout()
+    lay.pos = first = start % 8
+    _header(lay, frame)
+    lay.field("pos", "<f8", 3)
+    lay.field("quat", "<f8", 4)
+    return lay.encode(len(t_ns), {**_stamp(t_ns), "pos": pos, "quat": quat})[:, 4 + first :]
+
+
+def path(t0_ns: int, frame: str, t_ns, pos, quat) -> bytes:
+    """One nav_msgs/Path message (header at ``t0_ns`` in ``frame``; a PoseStamped per row of
+    stamps ``t_ns``, positions ``pos`` (n, 3) and quaternions ``quat`` (n, 4, xyzw), in the
+    same frame), byte for byte as rosbags serializes it: an element ends with its float64
+    quaternion, so every element after the first starts 8-aligned and has the same layout."""
+    n = len(t_ns)
+    head = _Layout()
+    _header(head, frame)
+    head.const("<u4", n)  # the sequence's length
+    parts = [head.encode(1, _stamp([t0_ns]))[0]]
+    if n:
+        first = _pose_stamped_rows(head.pos, t_ns[:1], frame, pos[:1], quat[:1])
+        parts.append(first[0])
+        if n > 1:
+            parts.append(_pose_stamped_rows(0, t_ns[1:], frame, pos[1:], quat[1:]).ravel())
+    return np.concatenate(parts).tobytes()

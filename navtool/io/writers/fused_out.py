@@ -75,20 +75,15 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     write_streams(out, rec)
 
 
-def _path_msg(f: rm.MsgFactory, traj: Trajectory, step_s: float = 1.0):
+def _path_bytes(traj: Trajectory, step_s: float = 1.0) -> bytes:
+    """/navtool/fused/path: the whole path at one pose per ``step_s``, serialized in one go
+    (``cdr_fast.path``: 3600 rosbags objects per hour of log were 0.1 s)."""
+    from navtool.io.codecs import cdr_fast
+
     t = traj.t_ns
     keep = np.r_[True, np.diff(np.floor((t - t[0]) * 1e-9 / step_s)) > 0]
-    poses = []
-    for i in np.nonzero(keep)[0]:
-        poses.append(
-            f.T["geometry_msgs/msg/PoseStamped"](
-                header=f.header(int(t[i]), "map"),
-                pose=f.T["geometry_msgs/msg/Pose"](
-                    position=f.point(traj.pos_n_m[i]), orientation=f.quat(traj.quat_nb_xyzw[i])
-                ),
-            )
-        )
-    return f.T[rm.PATH](header=f.header(int(t[0]), "map"), poses=poses)
+    pos, quat = np.asarray(traj.pos_n_m, float), np.asarray(traj.quat_nb_xyzw, float)
+    return cdr_fast.path(int(t[0]), "map", t[keep], pos[keep], quat[keep])
 
 
 def _outage_msg(f: rm.MsgFactory, t_ns: int, w: dict, start: bool):
@@ -334,7 +329,7 @@ def _write_results(
             if parent != "base_link":
                 meta = {**meta, "tf": f"map -> {parent} (the log's /tf has {parent} -> base_link)"}
     fused = sols["fused"]
-    out.write("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_msg(f, fused))
+    out.write_raw("/navtool/fused/path", rm.PATH, int(fused.t_ns[0]), _path_bytes(fused))
     for w in res.outages:
         for start in (True, False):
             t = res.t0_ns + int(round((w["start_s"] if start else w["end_s"]) * 1e9))
