@@ -673,7 +673,8 @@ def test_message_indexes_that_do_not_fit_the_records_are_not_trusted(logs):
 def test_ingest_of_an_mcap_input_does_not_load_numba(logs, name, tmp_path):
     """Reading an indexed MCAP (a file or a rosbag2 directory of them) and writing the
     canonical MCAP need no compiled kernel: a fresh interpreter ingests without importing
-    numba (~0.5 s of import and target set-up), and the file reads back with mcap's reader."""
+    numba (~0.5 s of import and target set-up), nor rosbags' generic reader (the topics come
+    from the files' summaries: ~0.15 s), and the file reads back with mcap's reader."""
     import subprocess
     import sys
 
@@ -684,11 +685,11 @@ def test_ingest_of_an_mcap_input_does_not_load_numba(logs, name, tmp_path):
         "import sys\n"
         "from navtool.io import read_recording, write_recording\n"
         f"write_recording(read_recording({str(logs[name])!r}), {str(out)!r})\n"
-        "print('numba' in sys.modules)\n"
+        "print('numba' in sys.modules, 'rosbags.highlevel' in sys.modules)\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "False"
+    assert r.stdout.strip() == "False False"
 
     def imu_count(path):
         with open(path, "rb") as f:

@@ -250,10 +250,12 @@ def test_api_errors_are_typed():
         read_recording(XIO, Mapping.load("neu_vn100"))
 
 
-def test_ros2_db3_custom_vendor_message_with_field_mapping(tmp_path):
-    """A ROS 2 sqlite bag whose IMU is a vendor message with nested fields (like the NEU
-    VN-100 driver's IMUmsg): the mapping names the fields, --msg-dir registers the type."""
-    from rosbags.rosbag2 import Writer
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+def test_ros2_custom_vendor_message_with_field_mapping(tmp_path, storage):
+    """A ROS 2 bag (sqlite3 or MCAP storage) whose IMU is a vendor message with nested fields
+    (like the NEU VN-100 driver's IMUmsg): the mapping names the fields, --msg-dir registers
+    the type; the topic goes to rosbags' generic reader, opened only for it."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_types_from_msg
 
     from navtool.io.codecs.typestore import typestore
@@ -266,7 +268,8 @@ def test_ros2_db3_custom_vendor_message_with_field_mapping(tmp_path):
     ts.register(get_types_from_msg(text, "vn_msgs/msg/IMUmsg"))
     T = ts.types
     bag = tmp_path / "bag"
-    with Writer(bag, version=8) as w:
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(bag, version=8, storage_plugin=plugin) as w:
         c = w.add_connection("/vectornav/imu", "vn_msgs/msg/IMUmsg", typestore=ts)
         for i in range(50):
             t = 1_700_000_000_000_000_000 + i * 10_000_000
@@ -295,8 +298,8 @@ def test_ros2_db3_custom_vendor_message_with_field_mapping(tmp_path):
         '[fields.imu]\naccel = "imu.linear_acceleration"\ngyro = "imu.angular_velocity"\n'
         '[fields.mag]\nfield = "mag_field.magnetic_field"\n'
     )
-    db3 = next(bag.glob("*.db3"))
-    for src in (bag, db3):
+    single = next(bag.glob("*.db3" if storage == "sqlite3" else "*.mcap"))
+    for src in (bag, single):
         rec = read_recording(src, Mapping.load(mp), msg_dirs=(str(tmp_path / "msgs"),))
         assert len(rec.imu) == 50 and len(rec.mag) == 50
         np.testing.assert_allclose(rec.imu.gyro_b_rps[:, 0], 0.01 * np.arange(50))

@@ -4,8 +4,6 @@ custom message types, the fields to read. rosbags/mcap errors become ``InputErro
 
 from __future__ import annotations
 
-import sqlite3
-import struct
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -126,13 +124,13 @@ def read_bag(
     progress: Callable[[int], None] | None = None,
 ) -> RawLog:
     """Read one ROS 1 bag, ROS 2 bag (dir, .db3, .mcap) or plain MCAP file into raw columns."""
-    from rosbags.highlevel import AnyReader
-
     ts = typestore(msg_dirs)
     log = RawLog(sources=[str(path)])
     try:
         reader = _LazyReader.open_or_none(path, ts)
         if reader is None:
+            from rosbags.highlevel import AnyReader
+
             reader = AnyReader([path], default_typestore=ts)
             reader.open()
     except Exception as exc:  # rosbags raises many reader-specific errors
@@ -221,11 +219,12 @@ def read_bag(
 
 
 class _LazyReader:
-    """A ROS 1 bag's or a db3 bag's connections listed from the container itself (a ROS 1
-    bag's index records, ``bag1_fast.connections``; the db3 files' topics tables), and
+    """A bag's connections listed from the container itself (a ROS 1 bag's index records,
+    ``bag1_fast.connections``; the db3 files' topics tables; a ROS 2 MCAP's summary), and
     rosbags' ``AnyReader`` opened only if a topic needs the generic reader: opening it reads
     every index entry of a ROS 1 bag, or counts a db3's messages (~1 s per hour of log each),
-    before the first message."""
+    before the first message, and for MCAP storage imports and parses what the bulk path
+    does not need (~0.15 s)."""
 
     def __init__(self, path: Path, ts, conns: list[tuple[str, str]]):
         from types import SimpleNamespace
@@ -246,14 +245,17 @@ class _LazyReader:
                 from navtool.io.readers import bag1_fast  # (compiled: numba loads with it)
 
                 conns = [(t, ty) for t, ty, _ in bag1_fast.connections(Path(path)).values()]
-            elif k in ("rosbag2", "db3"):
+            elif k in ("rosbag2", "db3", "mcap"):
                 fs = containers.files(Path(path))
-                if not fs or any(f.suffix != ".db3" for f in fs):
+                if fs and all(f.suffix == ".db3" for f in fs):
+                    conns = containers.db3_topics(fs)
+                elif fs and all(f.suffix == ".mcap" for f in fs):
+                    conns = containers.mcap_topics(fs)
+                else:
                     return None
-                conns = containers.db3_topics(fs)
             else:
                 return None
-        except (OSError, ValueError, KeyError, StopIteration, struct.error, sqlite3.Error):
+        except Exception:  # noqa: BLE001 - AnyReader reads it, or says what is wrong with it
             return None  # AnyReader reads it, or says what is wrong with it
         return cls(path, ts, conns) if conns else None
 

@@ -22,22 +22,34 @@ _unpacked: dict[tuple, Path] = {}  # (file, size, mtime) → its decompressed co
 _tmp: tempfile.TemporaryDirectory | None = None
 
 
-def mode(bag_dir: Path) -> str:
-    """ "file", "message" or "" (not compressed) for a rosbag2 directory."""
+def bag_info(bag_dir: Path) -> dict | None:
+    """A rosbag2 directory's ``metadata.yaml`` (its ``rosbag2_bagfile_information``), or None
+    when it has none or it cannot be parsed. Parsed once while the file is unchanged (a run
+    asks several times), with libyaml when PyYAML has it (~10× faster than pure Python)."""
     meta = Path(bag_dir) / "metadata.yaml"
-    if not meta.exists():
-        return ""
-    return _mode(meta.resolve(), meta.stat().st_mtime_ns)
+    try:
+        st = meta.stat()
+    except OSError:
+        return None
+    return _info(meta.resolve(), st.st_mtime_ns, st.st_size)
 
 
 @lru_cache(maxsize=64)
-def _mode(meta: Path, _mtime_ns: int) -> str:
-    """``mode`` of one metadata.yaml (asked several times a run: parsed once unchanged)."""
+def _info(meta: Path, _mtime_ns: int, _size: int) -> dict | None:
     try:
         import yaml
 
-        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
-    except Exception:  # noqa: BLE001 - an odd metadata file: read as not compressed
+        loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+        info = yaml.load(meta.read_text(), Loader=loader)["rosbag2_bagfile_information"]  # noqa: S506 - a safe loader
+    except Exception:  # noqa: BLE001 - an odd metadata file: as if there were none
+        return None
+    return info if isinstance(info, dict) else None
+
+
+def mode(bag_dir: Path) -> str:
+    """ "file", "message" or "" (not compressed) for a rosbag2 directory."""
+    info = bag_info(bag_dir)
+    if info is None:
         return ""
     fmt = str(info.get("compression_format") or "").strip().lower()
     m = str(info.get("compression_mode") or "").strip().lower()

@@ -44,17 +44,14 @@ def kind(path: Path) -> str | None:
 def _bag_files(d: Path) -> list[Path]:
     """The storage files of a rosbag2 directory, in recording order (metadata.yaml's
     ``relative_file_paths``, else sorted names)."""
-    meta = d / "metadata.yaml"
-    if meta.exists():
+    info = compressed.bag_info(d)
+    if info is not None:
         try:
-            import yaml
-
-            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
             files = [d / f for f in info.get("relative_file_paths") or []]
             files = [f for f in files if f.exists()]
             if files:
                 return files
-        except Exception:  # noqa: BLE001 - an odd metadata file: fall back to the listing
+        except (TypeError, ValueError):  # an odd metadata file: fall back to the listing
             pass
     return sorted(
         f
@@ -103,6 +100,28 @@ def db3_topics(paths: list[Path]) -> list[tuple[str, str]]:
                 seen.setdefault(name, ty)
         finally:
             con.close()
+    return list(seen.items())
+
+
+def mcap_topics(paths: list[Path]) -> list[tuple[str, str]] | None:
+    """(topic, type) of the CDR channels of ROS 2 MCAP files (header profile "ros2"), from
+    their summaries (first seen first); None when a file is of another profile or has no
+    summary (rosbags' reader reads it, or says what is wrong with it)."""
+    from mcap.reader import make_reader
+
+    seen: dict[str, str] = {}
+    for p in paths:
+        with open(p, "rb") as fh:
+            r = make_reader(fh)
+            if r.get_header().profile != "ros2":
+                return None
+            summary = r.get_summary()
+        if summary is None:
+            return None
+        for ch in summary.channels.values():
+            sch = summary.schemas.get(ch.schema_id)
+            if ch.message_encoding == "cdr" and sch is not None and sch.name:
+                seen.setdefault(ch.topic, sch.name)
     return list(seen.items())
 
 
