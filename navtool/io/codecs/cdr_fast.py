@@ -75,6 +75,18 @@ class _Layout:
             body[:, off : off + v.itemsize * count] = v.view(np.uint8).reshape(n, -1)
         return buf
 
+    def same_constants(self, rows: np.ndarray) -> bool:
+        """Whether every row has this layout's constant bytes (strings, sequence lengths; the
+        CDR header for an aligned layout) and its width."""
+        head = 4 if self.aligned else 0
+        if rows.ndim != 2 or rows.shape[1] != head + self.pos:
+            return False
+        if head and not np.all(rows[:, :4] == [0, 1, 0, 0]):
+            return False
+        body = rows[:, head:]
+        consts = [(off, p) for name, off, p in self.parts if name == "<const>"]
+        return all(np.all(body[:, off : off + len(p)] == p) for off, p in consts)
+
     def decode(self, rows: np.ndarray) -> dict[str, np.ndarray] | None:
         """The inverse of ``encode`` on (n, 4 + size) rows (ROS 1: (n, size)); None when the
         rows do not have this layout (length, CDR header, constant parts)."""

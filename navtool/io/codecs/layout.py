@@ -114,14 +114,9 @@ class _Builder:
                 raise _Unsupported
 
 
-def decode_rows(
-    rows: np.ndarray, msgtype: str, fielddefs, ros1: bool = False
-) -> dict[str, np.ndarray] | None:
-    """{field path: column} for (n, width) rows of ``msgtype`` (CDR payloads with their
-    4-byte header, or ROS 1 payloads): scalars as (n,), arrays and sequences as (n, k); the
-    paths are dotted ("status.satellites_used", "header.stamp.sec"), strings are left out
-    (they are the same in every row: ``frame`` has the first header's frame_id). None when
-    the rows do not share one layout. ``fielddefs``: a rosbags typestore's ``fielddefs``."""
+def _row_layout(rows: np.ndarray, msgtype: str, fielddefs, ros1: bool) -> _Builder | None:
+    """The layout every row of ``rows`` shares (a walked ``_Builder``: fields, strings and
+    sequence lengths of the first message, the width of all), or None."""
     if rows.ndim != 2 or len(rows) == 0:
         return None
     start = 0 if ros1 else 4
@@ -131,15 +126,28 @@ def decode_rows(
             b.message(msgtype)
         except (_Unsupported, KeyError):
             continue
-        if b.lay.pos != rows.shape[1] - start:
-            continue
-        out = b.lay.decode(rows)
-        if out is None:
-            continue
-        if "header.frame_id" in b.strings:
-            out["frame"] = b.strings["header.frame_id"]
-        return out
+        if b.lay.pos == rows.shape[1] - start and b.lay.same_constants(rows):
+            return b
     return None
+
+
+def decode_rows(
+    rows: np.ndarray, msgtype: str, fielddefs, ros1: bool = False
+) -> dict[str, np.ndarray] | None:
+    """{field path: column} for (n, width) rows of ``msgtype`` (CDR payloads with their
+    4-byte header, or ROS 1 payloads): scalars as (n,), arrays and sequences as (n, k); the
+    paths are dotted ("status.satellites_used", "header.stamp.sec"), strings are left out
+    (they are the same in every row: ``frame`` has the first header's frame_id). None when
+    the rows do not share one layout. ``fielddefs``: a rosbags typestore's ``fielddefs``."""
+    b = _row_layout(rows, msgtype, fielddefs, ros1)
+    if b is None:
+        return None
+    out = b.lay.decode(rows)
+    if out is None:
+        return None
+    if "header.frame_id" in b.strings:
+        out["frame"] = b.strings["header.frame_id"]
+    return out
 
 
 def stamp_ns(cols: dict[str, np.ndarray], prefix: str = "header.stamp.") -> np.ndarray:
@@ -151,14 +159,16 @@ def stamp_ns(cols: dict[str, np.ndarray], prefix: str = "header.stamp.") -> np.n
 
 def ros1_to_cdr_rows(rows: np.ndarray, msgtype: str, fielddefs, first_cdr: bytes):
     """ROS 1 payloads (n, width) of one topic as CDR payloads (n, width'), whole topic: the
-    fields decoded through the ROS 1 layout and laid out again through the CDR layout of
-    ``first_cdr`` (the first message converted by rosbags' ``ros1_to_cdr``: it fixes the
-    strings and sequence lengths every row shares). ``fielddefs``: ROS 2 definitions (a
-    Header without seq). None when the rows do not share one layout, or when the first
-    converted row differs from ``first_cdr`` (then the caller converts message by message)."""
-    cols = decode_rows(rows, msgtype, fielddefs, ros1=True)
+    CDR layout of ``first_cdr`` (the first message converted by rosbags' ``ros1_to_cdr``: it
+    fixes the strings and sequence lengths every row shares) filled with the ROS 1 rows'
+    field bytes, copied as runs of bytes contiguous in both layouts (an IMU message: its
+    stamp, and its 37 float64 as one run) rather than field by field. ``fielddefs``: ROS 2
+    definitions (a Header without seq). None when the rows do not share one layout, or when
+    the first converted row differs from ``first_cdr`` (then the caller converts message by
+    message)."""
+    src = _row_layout(rows, msgtype, fielddefs, ros1=True)
     first = np.frombuffer(first_cdr, np.uint8)
-    if cols is None or len(first) < 4 or first[1] != 1:  # little-endian CDR only
+    if src is None or len(first) < 4 or first[1] != 1:  # little-endian CDR only
         return None
     b = _Builder(fielddefs, first[4:], False, False)
     try:
@@ -167,8 +177,25 @@ def ros1_to_cdr_rows(rows: np.ndarray, msgtype: str, fielddefs, first_cdr: bytes
         return None
     if b.lay.pos != len(first) - 4:
         return None
-    names = [name for name, _, _ in b.lay.parts if name != "<const>"]
-    if any(k not in cols for k in names):
-        return None
-    out = b.lay.encode(len(rows), cols)
+    at = {name: off for name, off, _ in src.lay.parts if name != "<const>"}
+    runs: list[list[int]] = []  # [CDR offset, ROS 1 offset, length]
+    for name, off, p in b.lay.parts:
+        if name == "<const>":
+            continue
+        if name not in at:
+            return None
+        dtype, count = p
+        size = np.dtype(dtype).itemsize * count
+        if runs and runs[-1][0] + runs[-1][2] == off and runs[-1][1] + runs[-1][2] == at[name]:
+            runs[-1][2] += size
+        elif size:
+            runs.append([off, at[name], size])
+    out = np.zeros((len(rows), 4 + b.lay.pos), np.uint8)
+    out[:, 1] = 1  # CDR little endian (as ``_Layout.encode``)
+    body = out[:, 4:]
+    for name, off, p in b.lay.parts:
+        if name == "<const>":
+            body[:, off : off + len(p)] = p
+    for dst, s0, size in runs:
+        body[:, dst : dst + size] = rows[:, s0 : s0 + size]
     return out if np.array_equal(out[0], first) else None
