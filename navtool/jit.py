@@ -196,7 +196,7 @@ KERNEL_MODULES = (
     "navtool/nav/kernels.py",
     "navtool/nav/sync_kernels.py",
     "navtool/io/readers/mcap_scan.py",
-    "navtool/io/readers/bag1_fast.py",
+    "navtool/io/readers/bag1_scan.py",
     "navtool/io/readers/db3_scan.py",
 )
 
@@ -249,14 +249,16 @@ def build(out: Path = ARCHIVE) -> None:
             [*nav, "calibrate", "accel", "sample_logs/tumble.mcap", "-o", f"{d}/calib.json"],
             [*nav, "fuse", "sample_logs/drive.mcap", "--calib", f"{d}/calib.json"]
             + ["-o", f"{d}/f3.mcap"],
-            # the record scan of chunks without message indexes (none in the sample logs), and
-            # the db3 page reader
+            # the MCAP record scan of chunks without message indexes (none in the sample logs),
+            # and the db3 page reader
             [
                 sys.executable,
                 "-c",
                 "from navtool.io.readers import mcap_scan as m; m.scan(bytes(64))",
             ],
             [sys.executable, "-c", "from navtool.io.readers import db3_scan; db3_scan.warm_up()"],
+            # the ROS 1 record scan, for chunks without a usable index (a closed bag has one)
+            [sys.executable, "-c", "from navtool.io.readers import bag1_scan; bag1_scan.warm_up()"],
         ]
         for cmd in runs:
             subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)

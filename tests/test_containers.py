@@ -669,10 +669,11 @@ def test_message_indexes_that_do_not_fit_the_records_are_not_trusted(logs):
             assert mf._indexed(f, ci, want, b) is None, damage
 
 
-@pytest.mark.parametrize("name", ["navtool", "rosbag2-mcap", "mcap-lz4"])
-def test_ingest_of_an_mcap_input_does_not_load_numba(logs, name, tmp_path):
-    """Reading an indexed MCAP (a file or a rosbag2 directory of them) and writing the
-    canonical MCAP need no compiled kernel: a fresh interpreter ingests without importing
+@pytest.mark.parametrize("name", ["navtool", "rosbag2-mcap", "mcap-lz4", "ros1"])
+def test_ingest_of_an_indexed_input_does_not_load_numba(logs, name, tmp_path):
+    """Reading an indexed MCAP (a file or a rosbag2 directory of them) or a closed ROS 1 bag
+    and writing the canonical MCAP need no compiled kernel: a fresh interpreter ingests
+    without importing
     numba (~0.5 s of import and target set-up), nor rosbags' generic reader (the topics come
     from the files' summaries: ~0.15 s), and the file reads back with mcap's reader."""
     import subprocess
@@ -696,3 +697,82 @@ def test_ingest_of_an_mcap_input_does_not_load_numba(logs, name, tmp_path):
             return sum(1 for _ in make_reader(f).iter_messages(topics=["/imu"]))
 
     assert imu_count(out) == imu_count(logs["navtool"]) > 1000
+
+
+def _index_data_records(data: bytes):
+    """(header offset, header length, data offset, data length) of a ROS 1 bag's index-data
+    records (op 4): the header starts after its uint32 length."""
+    from navtool.io.readers import bag1_fast
+
+    out = []
+    for h, d0, dl in bag1_fast._records(data, 13):
+        if bag1_fast.fields(h).get("op") == b"\x04":
+            out.append((d0 - 4 - len(h), len(h), d0, dl))
+    return out
+
+
+@pytest.mark.parametrize("bag", ["rl_husky_test1/test1.bag", "rl_jackal_test2/test2.bag", "sim"])
+def test_ros1_chunks_read_through_their_index_as_by_the_record_scan(bag, logs, monkeypatch):
+    """A ROS 1 chunk's messages gathered through its index-data records (numpy) are the
+    record scan's (compiled), message for message, on bags recorded by ROS 1's rosbag and on
+    rosbags' writer; the scan is not even imported for a closed bag."""
+    import sys
+
+    from navtool.io.readers import bag1_fast
+
+    path = logs["ros1"] if bag == "sim" else Path(__file__).parent / "data" / bag
+    topics = {t: ty for t, ty, _ in bag1_fast.connections(path).values()}
+    indexed = bag1_fast.read_fast(path, topics)
+    monkeypatch.setattr(bag1_fast, "_indexed", lambda *a: None)
+    scanned = bag1_fast.read_fast(path, topics)
+    assert "navtool.io.readers.bag1_scan" in sys.modules
+    assert indexed.keys() == scanned.keys() and len(indexed) >= 2
+    for topic, (t, pl) in indexed.items():
+        np.testing.assert_array_equal(t, scanned[topic][0])
+        assert [bytes(x) for x in pl.items()] == [bytes(x) for x in scanned[topic][1].items()]
+
+
+@pytest.mark.parametrize("damage", ["offset", "time", "count", "conn", "past-end"])
+def test_ros1_index_data_that_do_not_fit_the_records_are_not_trusted(damage, tmp_path):
+    """A damaged index-data record (an entry's offset or time changed, its count or
+    connection not the chunk-info record's, an offset past the chunk) is refused for its chunk,
+    which is scanned instead: the same messages as from the undamaged bag, no exception."""
+    import struct
+
+    from navtool.io.readers import bag1_fast
+
+    src = Path(__file__).parent / "data" / "rl_jackal_test2" / "test2.bag"
+    topics = {t: ty for t, ty, _ in bag1_fast.connections(src).values()}
+    want = bag1_fast.read_fast(src, topics)
+    data = bytearray(src.read_bytes())
+    h0, hl, d0, dl = _index_data_records(bytes(data))[1]
+    head = bag1_fast.fields(bytes(data[h0 : h0 + hl]))
+    at = {k: bytes(data[h0 : h0 + hl]).find(k.encode() + b"=") + len(k) + 1 for k in head}
+    entry = d0 + 12 * (dl // 24)  # an entry in the middle: sec, nsec, offset (u32 each)
+    if damage == "offset":
+        data[entry + 8 : entry + 12] = struct.pack(
+            "<I", struct.unpack_from("<I", data, entry + 8)[0] + 1
+        )
+    elif damage == "time":
+        data[entry + 4] ^= 0x01
+    elif damage == "count":
+        data[h0 + at["count"]] ^= 0x01
+    elif damage == "conn":
+        data[h0 + at["conn"]] ^= 0x07
+    else:
+        data[entry + 8 : entry + 12] = struct.pack("<I", 0xFFFFFF00)
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    refused = []
+    real = bag1_fast._indexed
+    monkeypatch = pytest.MonkeyPatch()
+    monkeypatch.setattr(bag1_fast, "_indexed", lambda *a: refused.append(r := real(*a)) or r)
+    try:
+        got = bag1_fast.read_fast(bad, topics)
+    finally:
+        monkeypatch.undo()
+    assert refused.count(None) == 1, damage  # that chunk only
+    assert got.keys() == want.keys()
+    for topic, (t, pl) in want.items():
+        np.testing.assert_array_equal(got[topic][0], t)
+        assert [bytes(x) for x in got[topic][1].items()] == [bytes(x) for x in pl.items()]

@@ -1,13 +1,18 @@
-"""ROS 1 bags (format 2.0) read in one pass, the chunk scan compiled with numba.
+"""ROS 1 bags (format 2.0) read in one pass, with numpy.
 
 A bag is a sequence of records, each ``uint32 header length, header, uint32 data length,
 data``; a header is repeated ``uint32 length, "name=value"`` fields, ``op`` the record kind
 (ROS wiki, "Bags/Format/2.0"): the bag header (op 3: where the index starts), chunks (op 5:
 compressed with none, bz2 or lz4, holding connection (op 7) and message-data (op 2, fields
-``conn`` and ``time``) records), and after the chunks the index: connection records and one
-chunk-info record (op 6) per chunk. The few top-level records are walked in Python; the
-millions of records inside the chunks by ``_scan``. rosbags' reader instead seeks through the
-index message by message, decompressing a chunk again for most messages of interleaved topics.
+``conn`` and ``time``) records), each chunk followed by one index-data record (op 4) per
+connection in it (per message: time and the record's offset in the uncompressed chunk), and
+after the chunks the index: connection records and one chunk-info record (op 6) per chunk (its
+message count per connection). The few top-level records are walked in Python; a chunk's
+messages are gathered through its index data with numpy, every record's header checked
+against the index (``_indexed``). A chunk whose index is missing or does not fit is scanned
+record by record by the compiled ``bag1_scan`` (imported only then: reading a closed bag
+never sets up numba). rosbags' reader instead seeks through the index message by message,
+decompressing a chunk again for most messages of interleaved topics.
 """
 
 from __future__ import annotations
@@ -18,8 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.io.readers.mcap_fast import Payloads, _Rows
-from navtool.jit import njit
+from navtool.io.readers.mcap_fast import Payloads, _Rows, byte_windows
 
 MAGIC = b"#ROSBAG V2.0\n"
 _U32 = struct.Struct("<I")
@@ -52,80 +56,6 @@ def _records(buf, start: int = 0):
         i = d0 + dl
 
 
-@njit(cache=True)
-def _u32(b, i):
-    return (
-        np.int64(b[i])
-        | (np.int64(b[i + 1]) << 8)
-        | (np.int64(b[i + 2]) << 16)
-        | (np.int64(b[i + 3]) << 24)
-    )
-
-
-@njit(cache=True)
-def _scan(buf):
-    """The records of one decompressed chunk: message data as (conn, time ns, data offset,
-    data length), and the connection records' (header offset, header length) for Python to
-    parse (a few per chunk)."""
-    n = len(buf)
-    cap = n // 30 + 1
-    conn = np.empty(cap, np.int64)
-    t = np.empty(cap, np.int64)
-    off = np.empty(cap, np.int64)
-    ln = np.empty(cap, np.int64)
-    ccap = n // 200 + 1
-    conns = np.empty((ccap, 2), np.int64)
-    k = 0
-    kc = 0
-    pos = 0
-    while pos + 8 <= n:
-        hl = _u32(buf, pos)
-        h0 = pos + 4
-        h1 = h0 + hl
-        if h1 + 4 > n:
-            raise ValueError("record header runs past the chunk")
-        dl = _u32(buf, h1)
-        d0 = h1 + 4
-        if d0 + dl > n:
-            raise ValueError("record runs past the chunk")
-        op = -1
-        c = -1
-        tt = np.int64(0)
-        i = h0
-        while i + 4 <= h1:
-            fl = _u32(buf, i)
-            f0 = i + 4
-            f1 = min(f0 + fl, h1)
-            e = f0
-            while e < f1 and buf[e] != 61:  # '='
-                e += 1
-            nl = e - f0
-            v = e + 1
-            if nl == 2 and buf[f0] == 111 and buf[f0 + 1] == 112 and v < f1:  # op
-                op = np.int64(buf[v])
-            elif nl == 4 and v + 4 <= f1 and buf[f0] == 99 and buf[f0 + 1] == 111:  # conn
-                c = _u32(buf, v)
-            elif nl == 4 and v + 8 <= f1 and buf[f0] == 116 and buf[f0 + 1] == 105:  # time
-                tt = _u32(buf, v) * 1_000_000_000 + _u32(buf, v + 4)
-            i = f0 + fl
-        if op == 2 and k < cap:
-            conn[k] = c
-            t[k] = tt
-            off[k] = d0
-            ln[k] = dl
-            k += 1
-        elif op == 7:
-            if kc == len(conns):
-                grown = np.empty((2 * kc, 2), np.int64)
-                grown[:kc] = conns
-                conns = grown
-            conns[kc, 0] = h0
-            conns[kc, 1] = hl
-            kc += 1
-        pos = d0 + dl
-    return conn[:k], t[:k], off[:k], ln[:k], conns[:kc]
-
-
 def _decompress(comp: str, raw):
     if comp == "none":
         return raw
@@ -152,23 +82,34 @@ def connections(path: Path) -> dict[int, tuple[str, str, str]]:
     with open(path, "rb") as fh:
         data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     try:
-        if data[:13] != MAGIC:
-            raise ValueError("not a ROS bag 2.0")
-        h, d0, dl = next(_records(data, 13))
-        f = fields(h)
-        if f.get("op", b"\0")[0] != 0x03 or "index_pos" not in f:
-            raise ValueError("no bag header record")
-        (index_pos,) = struct.unpack("<Q", f["index_pos"])
-        if index_pos == 0 or index_pos >= len(data):
-            raise ValueError("no index (the bag was not closed; reindex it with rosbag)")
-        out = {}
-        for h, d0, dl in _records(data, index_pos):
-            f = fields(h)
-            if f.get("op", b"\0")[:1] == b"\x07":
-                out[_U32.unpack(f["conn"])[0]] = _connection(f, data[d0 : d0 + dl])
-        return out
+        return _index(data)[0]
     finally:
         data.close()
+
+
+def _index(data) -> tuple[dict[int, tuple[str, str, str]], dict[int, dict[int, int]]]:
+    """The bag's index: its connections, and per chunk (by the chunk record's position) the
+    message count of each connection in it (chunk-info records)."""
+    if data[:13] != MAGIC:
+        raise ValueError("not a ROS bag 2.0")
+    h, d0, dl = next(_records(data, 13))
+    f = fields(h)
+    if f.get("op", b"\0")[0] != 0x03 or "index_pos" not in f:
+        raise ValueError("no bag header record")
+    (index_pos,) = struct.unpack("<Q", f["index_pos"])
+    if index_pos == 0 or index_pos >= len(data):
+        raise ValueError("no index (the bag was not closed; reindex it with rosbag)")
+    conns, counts = {}, {}
+    for h, d0, dl in _records(data, index_pos):
+        f = fields(h)
+        op = f.get("op", b"\0")[:1]
+        if op == b"\x07":
+            conns[_U32.unpack(f["conn"])[0]] = _connection(f, data[d0 : d0 + dl])
+        elif op == b"\x06" and len(f.get("chunk_pos", b"")) == 8 and dl % 8 == 0:
+            (pos,) = struct.unpack("<Q", f["chunk_pos"])
+            pairs = np.frombuffer(data[d0 : d0 + dl], "<u4").reshape(-1, 2)
+            counts[pos] = dict(pairs.tolist())
+    return conns, counts
 
 
 def _connection(f: dict[str, bytes], data) -> tuple[str, str, str]:
@@ -187,30 +128,145 @@ def _chunk_messages(path: Path, topics: dict[str, str]):
     with open(path, "rb") as fh:  # mapped, not read: a bag of many GB stays on disk
         data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     try:
-        if data[:13] != MAGIC:
-            raise ValueError("not a ROS bag 2.0")
-        conn_topic: dict[int, str] = {}
+        conns, counts = _index(data)
+        want = {c: topic for c, (topic, _, _) in conns.items() if topic in topics}
+        chunk = None  # (position, compression, data offset, data length, index data)
         for h, d0, dl in _records(data, 13):
             f = fields(h)
-            if f.get("op", b"\0")[:1] != b"\x05":  # not a chunk (bag header, index records)
+            op = f.get("op", b"\0")[:1]
+            if op == b"\x04" and chunk is not None:  # the index data of the chunk before
+                chunk[4].append((f, d0, dl))
                 continue
-            comp = f.get("compression", b"none").decode()
-            chunk = _decompress(comp, data[d0 : d0 + dl])
-            buf = np.frombuffer(chunk, np.uint8)
-            conn, t, off, ln, crec = _scan(buf)
-            for h0, hl in crec.tolist():
-                cf = fields(bytes(buf[h0 : h0 + hl]))
-                topic = cf.get("topic", b"").decode(errors="replace")
-                if topic in topics:
-                    conn_topic[_U32.unpack(cf["conn"])[0]] = topic
-            got = {}
-            for c, topic in conn_topic.items():
-                sel = conn == c
-                if sel.any():
-                    got[topic] = (t[sel], off[sel], ln[sel])
-            yield buf, got
+            if chunk is not None:
+                yield _chunk(data, chunk, want, counts.get(chunk[0]), topics)
+                chunk = None
+            if op == b"\x05":
+                comp = f.get("compression", b"none").decode()
+                chunk = (d0 - 8 - len(h), comp, d0, dl, [])
+        if chunk is not None:
+            yield _chunk(data, chunk, want, counts.get(chunk[0]), topics)
     finally:
         data.close()
+
+
+def _chunk(data, chunk, want: dict[int, str], counts: dict[int, int] | None, topics):
+    """(chunk buffer, {topic: (times, offsets, lengths)}) of one chunk: through its index
+    data when they fit, else by the record scan."""
+    _, comp, d0, dl, index = chunk
+    buf = np.frombuffer(_decompress(comp, data[d0 : d0 + dl]), np.uint8)
+    got = _indexed(data, buf, index, want, counts)
+    if got is not None:
+        return buf, got
+    from navtool.io.readers.bag1_scan import _scan  # compiled: numba loads with it
+
+    conn, t, off, ln, crec = _scan(buf)
+    conn_topic = dict(want)  # the chunk's own connection records, for an index without them
+    for h0, hl in crec.tolist():
+        cf = fields(bytes(buf[h0 : h0 + hl]))
+        topic = cf.get("topic", b"").decode(errors="replace")
+        if topic in topics:
+            conn_topic[_U32.unpack(cf["conn"])[0]] = topic
+    got = {}
+    for c, topic in conn_topic.items():
+        sel = conn == c
+        if sel.any():
+            got.setdefault(topic, []).append((t[sel], off[sel], ln[sel]))
+    return buf, {k: _merge(v) for k, v in got.items()}
+
+
+def _merge(parts: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A topic's messages of several connections of one chunk, in record order."""
+    if len(parts) == 1:
+        return parts[0]
+    t, off, ln = (np.concatenate(x) for x in zip(*parts))
+    order = np.argsort(off, kind="stable")
+    return t[order], off[order], ln[order]
+
+
+def _indexed(data, buf, index, want: dict[int, str], counts: dict[int, int] | None):
+    """{topic: (log time ns, data offsets, data lengths)} of the wanted connections' messages
+    in the chunk ``buf`` from its index-data records (``index``: their fields and data
+    positions in ``data``), in record order, as the record scan gives them. Every listed
+    record is checked: its header must be the first one's with only the connection and time
+    values changed, naming the listed connection and time, op 2, and its data inside the
+    chunk and before the next record. None (scan the chunk) when the chunk has no index
+    data, its counts differ from the chunk-info record's, or a record does not fit."""
+    if not index or counts is None:
+        return None
+    listed = {}
+    for f, d0, dl in index:
+        if len(f.get("conn", b"")) != 4 or len(f.get("count", b"")) != 4 or dl % 12:
+            return None
+        c, n = _U32.unpack(f["conn"])[0], _U32.unpack(f["count"])[0]
+        if n * 12 != dl or c in listed:
+            return None
+        listed[c] = np.frombuffer(data[d0 : d0 + dl], "<u4").reshape(n, 3)
+    if {c: len(e) for c, e in listed.items() if len(e)} != {c: n for c, n in counts.items() if n}:
+        return None
+    parts: dict[str, list] = {}
+    size = len(buf)
+    for c, topic in want.items():
+        e = listed.get(c)
+        if e is None or not len(e):
+            continue
+        got = _check(buf, size, c, e)
+        if got is None:
+            return None
+        parts.setdefault(topic, []).append(got)
+    return {k: _merge(v) for k, v in parts.items()}
+
+
+def _check(buf, size: int, conn: int, e: np.ndarray):
+    """(times, data offsets, data lengths) of one connection's index entries ``e`` (sec,
+    nsec, record offset) once every record they point to is verified; None if one is not."""
+    off = np.sort(e[:, 2].astype(np.int64), kind="stable")
+    e = e[np.argsort(e[:, 2], kind="stable")]
+    if off[-1] + 8 > size:
+        return None
+    first = bytes(buf[off[0] : off[0] + 4])
+    (hl,) = _U32.unpack(first)
+    if off[-1] + 8 + hl > size:
+        return None
+    head = fields(bytes(buf[off[0] + 4 : off[0] + 4 + hl]))
+    if head.get("op") != b"\x02" or len(head.get("conn", b"")) != 4:
+        return None
+    if len(head.get("time", b"")) != 8:
+        return None
+    # where the conn and time values sit in the first header: the rest must repeat
+    hb = bytes(buf[off[0] : off[0] + 4 + hl])
+    vc = _value_at(hb, b"conn=")
+    vt = _value_at(hb, b"time=")
+    if vc is None or vt is None:
+        return None
+    rows = byte_windows(buf, 4 + hl)[off]
+    mask = np.ones(4 + hl, bool)
+    mask[vc : vc + 4] = False
+    mask[vt : vt + 8] = False
+    if not (rows[:, mask] == np.frombuffer(hb, np.uint8)[mask]).all():
+        return None
+    if not (rows[:, vc : vc + 4].copy().view("<u4")[:, 0] == conn).all():
+        return None
+    tv = rows[:, vt : vt + 8].copy().view("<u4")
+    if not (tv == e[:, :2]).all():
+        return None
+    d0 = off + 8 + hl
+    ln = byte_windows(buf, 4)[off + 4 + hl].copy().view("<u4")[:, 0].astype(np.int64)
+    end = d0 + ln
+    if end[-1] > size or (len(off) > 1 and (end[:-1] > off[1:]).any()):
+        return None
+    t = tv[:, 0].astype(np.int64) * 1_000_000_000 + tv[:, 1].astype(np.int64)
+    return t, d0, ln
+
+
+def _value_at(hb: bytes, name: bytes) -> int | None:
+    """Offset in the record ``hb`` (header length, header) of the value of field ``name=``."""
+    i = 4
+    while i + 4 <= len(hb):
+        (n,) = _U32.unpack_from(hb, i)
+        if hb[i + 4 : i + 4 + len(name)] == name:
+            return i + 4 + len(name)
+        i += 4 + n
+    return None
 
 
 def _sorted(times: np.ndarray, pl: Payloads) -> tuple[np.ndarray, Payloads]:

@@ -242,7 +242,7 @@ class _LazyReader:
         k = containers.kind(path)
         try:
             if k == "ros1":
-                from navtool.io.readers import bag1_fast  # (compiled: numba loads with it)
+                from navtool.io.readers import bag1_fast
 
                 conns = [(t, ty) for t, ty, _ in bag1_fast.connections(Path(path)).values()]
             elif k in ("rosbag2", "db3", "mcap"):

@@ -1,4 +1,4 @@
-"""The containers logs come in, read as raw payloads in bulk: one compiled path for all.
+"""The containers logs come in, read as raw payloads in bulk: one path for all.
 
 ``read_payloads(path, topics)`` gives, per wanted topic, the log times and the serialized
 messages (equal-length rows when they are, which the numpy decoders of ``mcap_fast`` /
@@ -10,8 +10,9 @@ messages (equal-length rows when they are, which the numpy decoders of ``mcap_fa
   ``db3_scan`` (sqlite's own loop for files it does not take); bags recorded compressed
   (zstd, file or message mode) through ``compressed``;
 - a ``.db3`` file alone;
-- a ROS 1 bag (uncompressed, bz2 or lz4 chunks): the chunk scan of ``bag1_fast``, ROS 1
-  encoding (no per-message deserialization).
+- a ROS 1 bag (uncompressed, bz2 or lz4 chunks): ``bag1_fast``, each chunk's messages
+  through its index-data records (the compiled record scan for a chunk without a usable
+  index), ROS 1 encoding (no per-message deserialization).
 
 ``copy_raw(path, out)`` writes every message of an MCAP file, a rosbag2 directory or a db3
 file into a navtool MCAP without decoding it (db3 files carry no schemas, so they are
