@@ -11,6 +11,10 @@ vertical axis is (1 + s_g) × the true one) and the receiver's time-correlated p
 Why numba: the filter is sequential (one 20-state update per epoch, 36 000 epochs per hour);
 in plain numpy each epoch costs ~170 µs of interpreter overhead, compiled ~10 µs.
 Without numba (``NAVTOOL_NO_JIT=1`` or not installed) the same functions run as Python.
+One file on purpose, although long: numba's cache keys a compiled kernel by its own file's
+source only, so a kernel calling into another file would keep stale machine code after that
+file changed (and the shipped archive's staleness check, ``navtool.jit.stale_entries``, is per
+file); the RTS pass must also run the forward pass's own prediction code to give its bits.
 """
 
 from __future__ import annotations
