@@ -776,3 +776,91 @@ def test_ros1_index_data_that_do_not_fit_the_records_are_not_trusted(damage, tmp
     for topic, (t, pl) in want.items():
         np.testing.assert_array_equal(got[topic][0], t)
         assert [bytes(x) for x in got[topic][1].items()] == [bytes(x) for x in pl.items()]
+
+
+@pytest.mark.parametrize("compression", ["none", "lz4"])
+@pytest.mark.parametrize("path", ["index", "scan"])
+def test_ros1_topic_of_several_connections_reads_every_message(
+    compression, path, tmp_path, monkeypatch
+):
+    """rosbag records a connection per publisher: a topic published by two nodes (/tf, a
+    restarted driver) has two connections in the same chunks. Every message of both is read,
+    in time order, as rosbags' reader gives them (an earlier reader kept one connection's
+    messages per chunk: half of them here)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from navtool.io.readers import bag1_fast
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    bag = tmp_path / "two.bag"
+    w = Writer(bag)
+    if compression == "lz4":
+        w.set_compression(Writer.CompressionFormat.LZ4)
+    with w:
+        conns = [
+            w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts, callerid=c)
+            for c in ("/a", "/b")
+        ]
+        for i in range(3000):
+            t = 1_000_000_000 + i * 10_000_000
+            head = T["std_msgs/msg/Header"](i, T["builtin_interfaces/msg/Time"](1, i), "imu")
+            v = T["geometry_msgs/msg/Vector3"]
+            m = T["sensor_msgs/msg/Imu"](
+                head, T["geometry_msgs/msg/Quaternion"](0, 0, 0, 1), np.zeros(9),
+                v(0, 0, 1e-3 * i), np.zeros(9), v(0, 0, 9.81), np.zeros(9),
+            )  # fmt: skip
+            w.write(conns[i % 2], t, ts.serialize_ros1(m, "sensor_msgs/msg/Imu"))
+    if path == "scan":
+        monkeypatch.setattr(bag1_fast, "_indexed", lambda *a: None)
+    t, pl = bag1_fast.read_fast(bag, {"/imu": "sensor_msgs/msg/Imu"})["/imu"]
+    with AnyReader([bag]) as r:
+        want = [(c.topic, ti, bytes(raw)) for c, ti, raw in r.messages()]
+    assert len(t) == len(want) == 3000
+    assert t.tolist() == [ti for _, ti, _ in want]
+    assert [bytes(x) for x in pl.items()] == [raw for _, _, raw in want]
+    assert len(read_recording(bag).imu) == 3000
+
+
+@pytest.mark.parametrize("indexed", [True, False])
+def test_mcap_topic_of_several_channels_reads_every_message(logs, indexed, tmp_path):
+    """An MCAP writer may give one topic several channels (one per publisher, as a ROS 1
+    bag's connections become): every message of all of them is read, in log-time order, as
+    mcap's own reader orders them — through the message indexes and the record scan."""
+    from mcap.reader import make_reader
+    from mcap.writer import IndexType, Writer
+
+    with open(logs["navtool"], "rb") as f:
+        r = make_reader(f)
+        summ = r.get_summary()
+        ch = next(c for c in summ.channels.values() if c.topic == "/imu")
+        schema = summ.schemas[ch.schema_id]
+        src = [(m.log_time, m.data) for _, _, m in r.iter_messages(topics=["/imu"])]
+    out = tmp_path / "two.mcap"
+    with open(out, "wb") as f:
+        # without message indexes (chunk indexes only) the chunks' records are scanned
+        index = IndexType.ALL if indexed else IndexType.CHUNK
+        w = Writer(f, use_chunking=True, chunk_size=64 << 10, index_types=index)
+        w.start(profile="ros2", library="test")
+        sid = w.register_schema(schema.name, schema.encoding, schema.data)
+        cids = [w.register_channel("/imu", "cdr", sid, metadata={"pub": p}) for p in "ab"]
+        for i, (t, data) in enumerate(src):
+            w.add_message(cids[i % 2], log_time=t, data=data, publish_time=t)
+        w.finish()
+    import navtool.io.readers.mcap_fast as mf
+
+    with open(out, "rb") as f:
+        summ = make_reader(f).get_summary()
+        assert bool(summ.chunk_indexes[0].message_index_offsets) == indexed
+
+    t, pl = mf.read_fast(out, {"/imu": schema.name})["/imu"]
+    with open(out, "rb") as f:
+        want = [(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(topics=["/imu"])]
+    assert len(t) == len(src) > 1000
+    assert t.tolist() == [x for x, _ in want]
+    assert [bytes(x) for x in pl.items()] == [bytes(d) for _, d in want]
+    np.testing.assert_array_equal(
+        read_recording(out).imu.accel_b_mps2, read_recording(logs["navtool"]).imu.accel_b_mps2
+    )

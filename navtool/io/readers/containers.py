@@ -180,6 +180,9 @@ def _scanned(got, ids: dict[int, str], batch_bytes: int | None):
     from navtool.io.readers import db3_scan
 
     tid, ts, ln = got[0], got[1], got[3]
+    names: dict[str, list[int]] = {}  # a name with several topic ids (types): one stream
+    for i, name in ids.items():
+        names.setdefault(name, []).append(i)
     mine = np.flatnonzero(np.isin(tid, np.fromiter(ids, np.int64, len(ids))))  # (got: more)
     if batch_bytes is None or not len(mine):
         parts = [mine]
@@ -194,8 +197,8 @@ def _scanned(got, ids: dict[int, str], batch_bytes: int | None):
         parts = np.split(mine, ends)
     for part in parts:
         out = {}
-        for i, name in ids.items():
-            sel = part[tid[part] == i]
+        for name, its in names.items():
+            sel = part[tid[part] == its[0]] if len(its) == 1 else part[np.isin(tid[part], its)]
             if not len(sel):
                 continue
             t = ts[sel]
@@ -212,12 +215,14 @@ def _scanned(got, ids: dict[int, str], batch_bytes: int | None):
 
 
 def _grouped(got: dict[int, tuple[list, list]], ids: dict[int, str]) -> dict:
-    out = {}
+    parts: dict[str, tuple[list, list]] = {}
     for tid in list(got):
         ts, ds = got.pop(tid)
         if ts:
-            out[ids[tid]] = _payloads([np.asarray(ts, np.int64)], [ds])
-    return out
+            t, d = parts.setdefault(ids[tid], ([], []))
+            t.append(np.asarray(ts, np.int64))
+            d.append(ds)
+    return {name: _payloads(t, d) for name, (t, d) in parts.items()}
 
 
 def _db3(
@@ -273,13 +278,8 @@ def read_payloads(path: Path, topics: dict[str, str]) -> tuple[str, dict] | None
             continue
         for topic, (t, pl) in got.items():
             parts.setdefault(topic, []).append((np.asarray(t, np.int64), pl))
-    out = {}
-    for topic, lst in parts.items():  # a split bag: its files' messages joined
-        if len(lst) == 1:
-            out[topic] = lst[0]
-        else:
-            out[topic] = _payloads([t for t, _ in lst], [pl.items() for _, pl in lst])
-    return "cdr", out
+    # a split bag: its files' messages joined
+    return "cdr", {topic: mcap_fast.merge(lst) for topic, lst in parts.items()}
 
 
 def decode_ros1(rows: np.ndarray, msgtype: str) -> tuple[np.ndarray, str, dict] | None:

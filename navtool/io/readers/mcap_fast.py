@@ -166,7 +166,25 @@ def read_fast(path: Path, topics: dict[str, str]) -> dict[str, tuple[np.ndarray,
                         found[c] = (lt[sel], off[sel], ln[sel])
             for c, (lt, off, ln) in found.items():
                 acc[c].add(buf, lt, off, ln)
-    return {want[c]: a.result() for c, a in acc.items() if a.times}
+    by_topic: dict[str, list] = {}  # a topic may have several channels (one per publisher)
+    for c, a in acc.items():
+        if a.times:
+            by_topic.setdefault(want[c], []).append(a.result())
+    return {topic: merge(parts) for topic, parts in by_topic.items()}
+
+
+def merge(parts: list[tuple[np.ndarray, Payloads]]) -> tuple[np.ndarray, Payloads]:
+    """One topic's (log times, payloads) from several channels or files, in log-time order
+    (stable: equal stamps keep the order they are given in)."""
+    if len(parts) == 1:
+        return parts[0]
+    t = np.concatenate([np.asarray(p[0], np.int64) for p in parts])
+    order = np.argsort(t, kind="stable")
+    rows = [p[1].rows for p in parts]
+    if all(r is not None for r in rows) and len({r.shape[1] for r in rows}) == 1:
+        return t[order], Payloads(np.concatenate(rows)[order], None)
+    items = [b for _, pl in parts for b in pl.items()]
+    return t[order], Payloads(None, [items[i] for i in order.tolist()])
 
 
 def byte_windows(buf: np.ndarray, width: int) -> np.ndarray:
