@@ -237,6 +237,31 @@ def test_truncated_ros1_bag_is_one_clear_line(logs, cli, tmp_path, cut):
     assert not (tmp_path / "f.mcap").exists()
 
 
+@pytest.mark.parametrize("conn", [0, 1])
+@pytest.mark.parametrize("cmd", ["ingest", "fuse"])
+def test_damaged_ros1_connection_record_is_one_clear_line(cmd, conn, cli, tmp_path):
+    """A connection record in a bag's index whose message-definition field claims more bytes
+    than its header holds (Jackal: 0 the IMU's, 1 the odometry's): exit 2 naming the file —
+    not a reader that loses the topic's type and goes on without the wheel odometry, nor a
+    traceback from closing a reader that never opened."""
+    import struct
+
+    data = bytearray((Path(__file__).parent / "data/rl_jackal_test2/test2.bag").read_bytes())
+    hits, i = [], data.find(b"message_definition=")
+    while i >= 0:
+        hits.append(i)
+        i = data.find(b"message_definition=", i + 1)
+    assert len(hits) == 2  # the index's connection records (the chunks are compressed)
+    data[hits[conn] - 4 : hits[conn]] = struct.pack("<I", 0xFFFFFF00)
+    bad = tmp_path / "damaged.bag"
+    bad.write_bytes(bytes(data))
+    r = cli(cmd, bad, "-o", tmp_path / "out.mcap")
+    assert r.code == 2, r.err
+    assert "damaged.bag" in r.err and "damaged" in r.err.split("damaged.bag", 1)[1]
+    assert "Traceback" not in r.err and len(r.err.strip().splitlines()) == 1
+    assert not (tmp_path / "out.mcap").exists()
+
+
 def test_fused_output_is_atomic_when_the_copy_or_the_fusion_fails(logs, cli, tmp_path, monkeypatch):
     """The input is copied on a second thread while the log is fused: an error in either
     leaves neither the output nor its temporary file."""

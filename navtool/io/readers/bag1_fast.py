@@ -29,11 +29,15 @@ MAGIC = b"#ROSBAG V2.0\n"
 _U32 = struct.Struct("<I")
 
 
-def fields(h: bytes) -> dict[str, bytes]:
-    """A record header's fields: repeated (uint32 length, "name=value")."""
+def fields(h: bytes, strict: bool = False) -> dict[str, bytes]:
+    """A record header's fields: repeated (uint32 length, "name=value"). ``strict``: a field
+    running past the header, or without "=", raises ValueError (a damaged connection record
+    would otherwise lose its type and definition without a word)."""
     out, i = {}, 0
     while i + 4 <= len(h):
         (n,) = _U32.unpack_from(h, i)
+        if strict and (i + 4 + n > len(h) or b"=" not in h[i + 4 : i + 4 + n]):
+            raise ValueError("a connection record's header is damaged")
         k, _, v = h[i + 4 : i + 4 + n].partition(b"=")
         out[k.decode(errors="replace")] = v
         i += 4 + n
@@ -104,6 +108,9 @@ def _index(data) -> tuple[dict[int, tuple[str, str, str]], dict[int, dict[int, i
         f = fields(h)
         op = f.get("op", b"\0")[:1]
         if op == b"\x07":
+            f = fields(h, strict=True)
+            if len(f.get("conn", b"")) != 4:
+                raise ValueError("a connection record without its id")
             conns[_U32.unpack(f["conn"])[0]] = _connection(f, data[d0 : d0 + dl])
         elif op == b"\x06" and len(f.get("chunk_pos", b"")) == 8 and dl % 8 == 0:
             (pos,) = struct.unpack("<Q", f["chunk_pos"])
@@ -114,7 +121,9 @@ def _index(data) -> tuple[dict[int, tuple[str, str, str]], dict[int, dict[int, i
 
 def _connection(f: dict[str, bytes], data) -> tuple[str, str, str]:
     """(topic, type, definition) of a connection record (its data: the connection header)."""
-    d = fields(bytes(data))
+    d = fields(bytes(data), strict=True)
+    if not d.get("type") or "topic" not in f:
+        raise ValueError("a connection record without its topic or type")
     return (
         f["topic"].decode(errors="replace"),
         _norm(d.get("type", b"").decode(errors="replace")),

@@ -263,8 +263,9 @@ class _LazyReader:
         from rosbags.highlevel import AnyReader
 
         if self._reader is None:
-            self._reader = AnyReader([self.path], default_typestore=self.ts)
-            self._reader.open()
+            r = AnyReader([self.path], default_typestore=self.ts)
+            r.open()  # kept only once open: close() after a failed open must not raise over it
+            self._reader = r
         return self._reader
 
     def deserialize(self, data, msgtype):
