@@ -262,6 +262,38 @@ def test_damaged_ros1_connection_record_is_one_clear_line(cmd, conn, cli, tmp_pa
     assert not (tmp_path / "out.mcap").exists()
 
 
+def test_damaged_record_of_a_copied_ros1_topic_is_one_clear_line(cli, tmp_path):
+    """A bag whose damaged record belongs to a topic the fusion does not read (here the
+    reference /ground_truth/odom): the fusion's topics come through their index, the copy
+    into the output meets the damage — exit 2 naming the file and --no-copy-input, no
+    traceback, no output; with --no-copy-input the bag fuses."""
+    import struct
+
+    from navtool.io.readers import bag1_fast
+
+    rec = simulate("drive", seed=6, duration_s=60, n_outages=0)
+    bag = write_ros1_bag(rec, tmp_path / "plain.bag", compression="none")
+    data = bytearray(bag.read_bytes())
+    conn = next(c for c, (t, _, _) in bag1_fast.connections(bag).items() if "ground" in t)
+    chunk0 = None
+    for h, d0, _ in bag1_fast._records(bytes(data), 13):
+        f = bag1_fast.fields(h)
+        if f.get("op") == b"\x05":
+            chunk0 = d0
+        elif f.get("op") == b"\x04" and struct.unpack("<I", f["conn"])[0] == conn:
+            off = struct.unpack_from("<I", data, d0 + 8)[0]  # its first record in that chunk
+            data[chunk0 + off : chunk0 + off + 4] = struct.pack("<I", 0xFFFFFF)
+            break
+    bad = tmp_path / "bad.bag"
+    bad.write_bytes(bytes(data))
+    r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
+    assert r.code == 2, r.err
+    assert "bad.bag" in r.err and "--no-copy-input" in r.err and "Traceback" not in r.err
+    assert not (tmp_path / "f.mcap").exists()
+    r = cli("fuse", bad, "--no-copy-input", "-o", tmp_path / "g.mcap")
+    assert r.code == 0, r.err
+
+
 def test_fused_output_is_atomic_when_the_copy_or_the_fusion_fails(logs, cli, tmp_path, monkeypatch):
     """The input is copied on a second thread while the log is fused: an error in either
     leaves neither the output nor its temporary file."""

@@ -48,8 +48,9 @@ def _ros1_store(ts):
     return ts1
 
 
-def write_ros1_bag(rec: Recording, path: str | Path) -> Path:
-    """Write ``rec`` on the canonical topics as a ROS 1 bag (atomic rename)."""
+def write_ros1_bag(rec: Recording, path: str | Path, compression: str = "lz4") -> Path:
+    """Write ``rec`` on the canonical topics as a ROS 1 bag (atomic rename), its chunks
+    compressed with ``compression``: "lz4", "bz2" or "none" (``rosbag record``'s default)."""
     from rosbags.rosbag1 import Writer
 
     path = Path(path)
@@ -59,7 +60,8 @@ def write_ros1_bag(rec: Recording, path: str | Path) -> Path:
     os.unlink(tmp)  # the rosbags writer refuses to overwrite
     try:
         w = Writer(Path(tmp))
-        w.set_compression(Writer.CompressionFormat.LZ4)  # rosbag's own chunk compression
+        if compression != "none":  # rosbag's own chunk compression
+            w.set_compression(Writer.CompressionFormat[compression.upper()])
         with w:
             write_streams(_Bag1Out(w, typestore()), rec)
         os.chmod(tmp, 0o644)

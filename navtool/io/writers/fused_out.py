@@ -46,6 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from navtool import __version__
+from navtool.errors import InputError, NavtoolError
 from navtool.io.codecs import ros_msgs as rm
 from navtool.io.codecs.ros_msgs import STATE_LABELS
 from navtool.io.readers import containers
@@ -65,13 +66,25 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     bag's topics converted to CDR (``containers.copy_ros1``); anything else (CSV, CAN, ...)
     is written on the canonical topics."""
     srcs = [Path(s) for s in rec.provenance.get("sources", [])]
-    # one MCAP file, rosbag2 directory (MCAP or db3 storage) or db3 file: its messages copied
-    # as they are, not decoded and serialized again
-    if len(srcs) == 1 and containers.copy_raw(srcs[0], out):
+    if len(srcs) != 1:
+        write_streams(out, rec)
         return
-    # a ROS 1 bag: every topic converted to CDR, as rosbags-convert does
-    if len(srcs) == 1 and containers.copy_ros1(srcs[0], out):
-        return
+    try:
+        # one MCAP file, rosbag2 directory (MCAP or db3 storage) or db3 file: its messages
+        # copied as they are, not decoded and serialized again
+        if containers.copy_raw(srcs[0], out):
+            return
+        # a ROS 1 bag: every topic converted to CDR, as rosbags-convert does
+        if containers.copy_ros1(srcs[0], out):
+            return
+    except NavtoolError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged part the fusion did not need to read
+        raise InputError(
+            f"{srcs[0]}: its messages could not be copied into the output ({type(exc).__name__}"
+            f": {exc}); the file may be truncated or corrupt. --no-copy-input writes only "
+            "navtool's topics"
+        ) from exc
     write_streams(out, rec)
 
 
