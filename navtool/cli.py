@@ -29,7 +29,9 @@ TopicOpt = typer.Option(
 )
 MsgDirOpt = typer.Option(None, "--msg-dir", help=".msg definitions dir (DIR or pkg:DIR)")
 TimeOpt = typer.Option(None, "--time", help="'header' (default) or 'log' stamps")
-DropOpt = typer.Option(False, "--drop-invalid", help="drop NaN samples instead of failing")
+DropOpt = typer.Option(
+    False, "--drop-invalid", help="drop NaN and out-of-range samples instead of failing"
+)
 DbcOpt = typer.Option(
     None, "--dbc", help="DBC file(s) decoding raw CAN inputs (or list the .dbc as an input)"
 )

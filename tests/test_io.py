@@ -185,6 +185,47 @@ def test_nan_values(cli, tmp_path):
     assert len(read_recording(tmp_path / "o.mcap").imu) == 19
 
 
+def test_values_beyond_any_physical_range_are_bad_input(cli, tmp_path):
+    """A float whose exponent was hit by a damaged byte (3e92 m/s²) is no measurement: like
+    NaN, one line naming the topic and --drop-invalid (it would blow up the filter)."""
+    rows = [f"{i * 0.01},0,0,9.8,0,0,0" for i in range(20)]
+    rows[7] = "0.07,3e92,0,9.8,0,0,0"
+    p, m = _csv(tmp_path, rows)
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "physical range" in r.err and "3e+92 m/s²" in r.err
+    assert "sample 7" in r.err and "--drop-invalid" in r.err
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap", "--drop-invalid")
+    assert r.code == 0 and "dropped invalid 1" in r.out
+    assert len(read_recording(tmp_path / "o.mcap").imu) == 19
+
+
+def test_isolated_imu_glitches_are_left_out_with_a_note(tmp_path):
+    """One accelerometer sample of 4000 m/s² and two gyro samples of 50 rad/s among smooth
+    data (a corrupted frame): left out, said in a note; a sustained step of the same size is
+    motion and kept."""
+    from navtool.io.cleanup import isolated_spikes
+
+    rows = []
+    for i in range(200):
+        ax = 4000.0 if i == 50 else (300.0 if 120 <= i < 140 else 0.1 * np.sin(i / 9))
+        gx = 50.0 if i in (80, 81) else 0.01 * i
+        rows.append(f"{i * 0.01:.2f},{ax},0,9.8,{gx},0,0")
+    p, m = _csv(tmp_path, rows)
+    rec = read_recording(p, Mapping.load(m))
+    assert len(rec.imu) == 197
+    kept = np.round(rec.imu.t_ns * 1e-7).astype(int)
+    assert not {50, 80, 81} & set(kept.tolist()) and {120, 139} <= set(kept.tolist())
+    note = " ".join(rec.provenance["notes"])
+    assert "1 accelerometer samples" in note and "2 gyro samples" in note
+    assert "0.50 s into the stream" in note
+    # the screen is a running median of 5: three samples in a row are a change, not a glitch
+    x = np.zeros(50)
+    x[20:23] = 500.0
+    assert not isolated_spikes(x, 150.0).any()
+    x[30] = -500.0
+    assert np.flatnonzero(isolated_spikes(x, 150.0)).tolist() == [30]
+
+
 def test_time_backwards_small_is_sorted_and_reported(tmp_path):
     rows = [f"{i * 0.01:.2f},0,0,9.8,{i},0,0" for i in range(20)]
     rows[5], rows[6] = rows[6], rows[5]  # one late message

@@ -1073,3 +1073,17 @@ def test_smoother_blocks_and_threads_give_the_same_bits(monkeypatch):
             from navtool.nav import packed
 
             assert np.all(packed.diag(Ps0, slice(None)) <= packed.diag(P_post, slice(None)) + 1e-12)
+
+
+def test_filter_blown_up_by_its_input_is_one_clear_error():
+    """Three seconds of an accelerometer reading 9e5 m/s² (under the readers' garbage limit,
+    no glitch: sustained) overflow the INS: a NavtoolError saying what to do, not numpy's
+    LinAlgError from inside the compiled filter."""
+    from navtool.errors import NavtoolError
+
+    rec = simulate("drive", seed=6, duration_s=60, n_outages=0)
+    a = rec.imu.accel_b_mps2.copy()
+    a[2000:2300, 0] = 9e5
+    bad = replace(rec, imu=replace(rec.imu, accel_b_mps2=a))
+    with pytest.raises(NavtoolError, match="non-finite.*navtool info"):
+        fuse(bad)

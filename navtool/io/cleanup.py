@@ -2,14 +2,20 @@
 
 What happens to a stream's samples before they become a model container:
 
-1. Rows with NaN/inf in a required field: an error naming the topic and count, unless
-   ``drop_invalid`` is set; then they are dropped and counted.
+1. Rows with NaN/inf in a required field, or a value beyond any physical range (``limits``:
+   far beyond any sensor's, so only a damaged file or a unit wrong by orders of magnitude
+   reaches them — one such sample would blow up the filter): an error naming the topic,
+   count and first sample, unless ``drop_invalid`` is set; then they are dropped and counted.
 2. Clock jumps backwards by more than ``max(1 s, 10 periods)``: an error (the log mixes
    clocks or was concatenated; use ``--time log`` or split the log). Smaller reorderings
    (late messages) are sorted and counted as ``out_of_order``.
 3. Exact duplicates (same stamp, same values) are removed; same stamp with different values
    keeps the first and counts ``duplicate_stamps``.
 4. Gaps longer than 3× the median period are listed (they are not errors: outages are real).
+
+``isolated_spikes`` finds an IMU's glitches (``read_recording`` drops them, with a note): one
+or two samples far off the median of the five around them — a corrupted CAN frame or bus
+error; a step or any sustained change moves the median with it and is kept.
 """
 
 from __future__ import annotations
@@ -73,8 +79,10 @@ def clean(
     required: list[str],
     drop_invalid: bool = False,
     t0_ns: int | None = None,
+    limits: dict[str, tuple[float, str]] | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], CleanupReport]:
-    """Clean one stream; returns (t_ns, values, report). ``values`` arrays have N rows."""
+    """Clean one stream; returns (t_ns, values, report). ``values`` arrays have N rows (SI
+    units); ``limits``: {field: (largest plausible |value|, unit)}."""
     t = np.asarray(t_ns, dtype=np.int64)
     rep = CleanupReport(topic=topic, count_in=len(t))
     vals = {k: np.asarray(v) for k, v in values.items()}
@@ -85,6 +93,25 @@ def clean(
     for k in required:
         a = vals[k].reshape(len(t), -1).astype(float)
         bad |= ~np.all(np.isfinite(a), axis=1)
+    over = np.zeros(len(t), bool)
+    worst = ""
+    for k, (lim, unit) in (limits or {}).items():
+        if k not in vals:
+            continue
+        a = np.abs(vals[k].reshape(len(t), -1).astype(float))
+        o = np.any(np.where(np.isfinite(a), a, 0.0) > lim, axis=1)
+        if o.any() and not worst:
+            worst = f"|{k}| up to {np.nanmax(np.where(np.isfinite(a), a, 0.0)):.3g} {unit}"
+            worst += f", limit {lim:.0e}"
+        over |= o
+    if over.any() and not drop_invalid:
+        i = int(np.argmax(over))
+        raise DataError(
+            f"{topic}: {int(over.sum())} of {len(t)} samples have values beyond any physical "
+            f"range ({worst}; first at sample {i}): a damaged file, or a unit wrong by orders "
+            "of magnitude; fix the source (or map the field's unit) or pass --drop-invalid "
+            "to drop them"
+        )
     if bad.any():
         if not drop_invalid:
             i = int(np.argmax(bad))
@@ -92,6 +119,8 @@ def clean(
                 f"{topic}: {int(bad.sum())} of {len(t)} samples have NaN/inf values "
                 f"(first at sample {i}); fix the source or pass --drop-invalid to drop them"
             )
+    bad |= over
+    if bad.any():
         rep.dropped_invalid = int(bad.sum())
         t = t[~bad]
         vals = {k: v[~bad] for k, v in vals.items()}
@@ -141,3 +170,32 @@ def clean(
             rep.gaps.append((float(t[i] - ref) * 1e-9, float(d[i]) * 1e-9))
     rep.count_out = len(t)
     return t, vals, rep
+
+
+# IMU glitch thresholds: a sample this far off the median of the 5 around it (10 ms at 100 Hz)
+# is no motion. The real logs in tests/data (car, Husky, Jackal, PX4, VN-100 car, a hand-moved
+# IMU) reach at most 11 m/s² and 1.05 rad/s off their local median.
+SPIKE_ACCEL_MPS2 = 150.0
+SPIKE_GYRO_RPS = 15.0
+
+
+def isolated_spikes(x: np.ndarray, thr: float) -> np.ndarray:
+    """Mask of the rows of ``x`` (N, ...) more than ``thr`` off the median of the five rows
+    around them in any component (a running median of 5 passes a step and removes a spike
+    of up to two samples: Tukey's smoother). Only rows that step by more than ``thr`` from a
+    neighbour are candidates, so a clean stream costs one diff."""
+    n = len(x)
+    out = np.zeros(n, bool)
+    if n < 5:
+        return out
+    a = np.asarray(x, float).reshape(n, -1)
+    step = np.abs(np.diff(a, axis=0)).max(axis=1) > thr
+    cand = np.zeros(n, bool)
+    cand[1:] |= step
+    cand[:-1] |= step
+    idx = np.flatnonzero(cand)
+    if len(idx):
+        lo = np.clip(idx - 2, 0, n - 5)
+        med = np.median(a[lo[:, None] + np.arange(5)], axis=1)
+        out[idx] = (np.abs(a[idx] - med) > thr).any(axis=1)
+    return out

@@ -42,6 +42,41 @@ _REQUIRED = {
     "wheel": ["speed"],
     "reference": ["pos", "quat"],
 }
+# |value| no sensor reaches, in SI (m/s², rad/s, T, m/s): only a damaged file or a unit off by
+# orders of magnitude does (a byte flip in a float's exponent gives 1e90); the unit checks of
+# `info` and `fuse` warn about the ordinary mistakes (g, deg/s, µT) long before these
+_LIMITS = {
+    "imu": {"accel": (1e6, "m/s²"), "gyro": (1e6, "rad/s")},
+    "mag": {"field": (1e6, "T")},
+    "gnss_vel": {"vel": (1e5, "m/s")},
+    "wheel": {"speed": (1e5, "m/s"), "steering": (1e3, "rad"), "yaw_rate": (1e6, "rad/s")},
+    "gnss": {"lat": (90.0, "deg"), "lon": (180.0, "deg"), "alt": (1e7, "m"), "cov": (1e14, "m²")},
+}
+
+
+def _drop_spikes(topic: str, t: np.ndarray, c: dict, notes: list[str]):
+    """The IMU without its isolated glitches (``cleanup.isolated_spikes``), said in a note."""
+    from navtool.io.cleanup import SPIKE_ACCEL_MPS2, SPIKE_GYRO_RPS, isolated_spikes
+
+    sa = isolated_spikes(c["accel"], SPIKE_ACCEL_MPS2)
+    sg = isolated_spikes(c["gyro"], SPIKE_GYRO_RPS)
+    bad = sa | sg
+    if not bad.any():
+        return t, c
+    i = int(np.argmax(bad))
+    what = " and ".join(
+        f"{n} {k} samples more than {thr:g} {u} off their neighbours"
+        for k, n, thr, u in (
+            ("accelerometer", int(sa.sum()), SPIKE_ACCEL_MPS2, "m/s²"),
+            ("gyro", int(sg.sum()), SPIKE_GYRO_RPS, "rad/s"),
+        )
+        if n
+    )
+    notes.append(
+        f"{topic}: {what} (glitches: a corrupted frame or bus error; first "
+        f"{(t[i] - t[0]) * 1e-9:.2f} s into the stream): left out"
+    )
+    return t[~bad], {k: np.asarray(v)[~bad] for k, v in c.items()}
 
 
 def _gnss_velocity(t: np.ndarray, fix_cols: dict, vel_stream):
@@ -264,14 +299,18 @@ def read_recording(
             continue
         t, cols = _merge(stream, raws)
         name = "+".join(r.topic for r in raws)
-        t, cols, rep = clean(name, t, cols, _REQUIRED[stream], drop_invalid, t0)
+        t, cols, rep = clean(
+            name, t, cols, _REQUIRED[stream], drop_invalid, t0, _LIMITS.get(stream)
+        )
         reports.append(rep)
         if len(t):
             cleaned[stream] = (t, cols, raws)
 
     streams: dict[str, Any] = {}
+    notes: list[str] = []
     if "imu" in cleaned:
         t, c, raws = cleaned["imu"]
+        t, c = _drop_spikes(raws[0].topic, t, c, notes)
         q = c.get("quat")
         streams["imu"] = ImuSamples(
             t,
@@ -284,7 +323,6 @@ def read_recording(
     if "mag" in cleaned:
         t, c, raws = cleaned["mag"]
         streams["mag"] = MagSamples(t, c["field"], frame_id=raws[0].frame_id, topic=raws[0].topic)
-    notes: list[str] = []
     if "wheel" in cleaned:
         t, c, raws = cleaned["wheel"]
         yr = c.get("yaw_rate")

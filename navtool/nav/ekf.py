@@ -267,7 +267,36 @@ class Ekf:
         )
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
         flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor], np.int64)
-        out = kernels.forward(
+        try:
+            out = self._forward(x0, P0, static, sig, flags, full_cov)
+        except (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as e:
+            # the state overflowed: an input the cleanup's range checks let through (a
+            # damaged sample of plausible size) or a noise model that cannot hold it
+            raise NavtoolError(
+                "filter: its state became non-finite (an input sample far off: check the "
+                "log with 'navtool info', fuse with --drop-invalid, or raise the [noise] "
+                "values if they were set to 0)"
+            ) from e
+        x_post, Qadd, P_post, omega, nis, counts, rej = out
+        run = FilterRun(x_post, Qadd, P_post, omega)
+        run.prop = (
+            *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om,
+            self.q1, self.q2, self.q3,
+        )  # fmt: skip
+        run.gm_tau = self.gm_tau
+        for i, k in enumerate(KINDS):
+            rows = np.isfinite(nis[:, i, 0])
+            run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
+            run.counts[k] = {"used": int(counts[i, 0]), "rejected": int(counts[i, 1])}
+        for k in ("gnss", "wheel", "nhc"):
+            run.counts[k]["downweighted"] = int(counts[KINDS.index(k), 2])
+        run.counts["mag"]["disturbed"] = int(counts[kernels.MAG, 2])
+        run.rejected_gnss_t = list(inp.t_ep[rej] + inp.gnss_dt[rej])
+        return run
+
+    def _forward(self, x0, P0, static, sig, flags, full_cov: bool):
+        inp = self.inp
+        return kernels.forward(
             x0.pack()[: self.ns],
             np.ascontiguousarray(P0[: self.nx, : self.nx]),
             static,
@@ -303,22 +332,6 @@ class Ekf:
             self.gm_tau,
             self.nx if full_cov else 9,
         )
-        x_post, Qadd, P_post, omega, nis, counts, rej = out
-        run = FilterRun(x_post, Qadd, P_post, omega)
-        run.prop = (
-            *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om,
-            self.q1, self.q2, self.q3,
-        )  # fmt: skip
-        run.gm_tau = self.gm_tau
-        for i, k in enumerate(KINDS):
-            rows = np.isfinite(nis[:, i, 0])
-            run.nis[k] = np.c_[inp.t_ep[rows], nis[rows, i, 0], nis[rows, i, 1]]
-            run.counts[k] = {"used": int(counts[i, 0]), "rejected": int(counts[i, 1])}
-        for k in ("gnss", "wheel", "nhc"):
-            run.counts[k]["downweighted"] = int(counts[KINDS.index(k), 2])
-        run.counts["mag"]["disturbed"] = int(counts[kernels.MAG, 2])
-        run.rejected_gnss_t = list(inp.t_ep[rej] + inp.gnss_dt[rej])
-        return run
 
 
 def rts_smooth(run: FilterRun, with_cov: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
