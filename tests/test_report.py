@@ -699,3 +699,24 @@ def test_slerp_is_scipys():
         want = Slerp(tr, Rotation.from_quat(q))(t)
         got = Rotation.from_quat(slerp(tr, q, t))
         assert (want.inv() * got).magnitude().max() < 1e-12
+
+
+def test_damaged_fused_file_is_one_clear_line(cli, fused, tmp_path):
+    """A fused MCAP whose chunks were damaged after writing (bytes changed inside each
+    chunk's compressed records): report exits 2 naming the file, no traceback from zstd or
+    rosbags' deserializer."""
+    from mcap.reader import make_reader
+
+    path = fused[2]
+    data = bytearray(path.read_bytes())
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    for ci in chunks:
+        mid = ci.chunk_start_offset + ci.chunk_length // 2
+        data[mid : mid + 16] = bytes(16)
+    bad = tmp_path / "damaged.mcap"
+    bad.write_bytes(bytes(data))
+    r = cli("report", bad, "-o", tmp_path / "rep")
+    assert r.code == 2, r.err
+    assert "damaged.mcap" in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1

@@ -167,10 +167,21 @@ def read_fused(
                     )
     except (McapError, OSError, ValueError) as exc:
         raise InputError(f"{path}: cannot read ({exc}); truncated?") from exc
+    except NavtoolError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged chunk: zstd, lz4 or rosbags' CDR errors
+        raise InputError(
+            f"{path}: cannot read ({type(exc).__name__}: {exc}); the file is damaged"
+        ) from exc
     for topic, d in arrays.items():
         msgs[topic] = d  # _odom_to_traj takes either form
     fix_topic = next((t for t in fix_topics if t in msgs and types[t] == NAVSATFIX), None)
-    sols = {n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs}
+    try:
+        sols = {
+            n: _odom_to_traj(msgs[t], origin, n) for n, t in SOLUTION_TOPICS.items() if t in msgs
+        }
+    except ValueError as exc:  # scipy on a zero or NaN quaternion: a damaged message
+        raise InputError(f"{path}: a solution topic holds invalid poses ({exc}); damaged?") from exc
     if "fused" not in sols:
         raise TopicError(f"{path}: no /navtool/fused/odom topic")
     ref, ref_name, ref_att = None, "none", None
