@@ -115,3 +115,38 @@ def test_dbc_given_on_the_command_line_or_as_an_input(cli, tmp_path):
         r = cli("info", MF4[0], *args, "--mapping", m)
         assert r.code == 0, r.err
         assert "\nimu " in "\n" + r.out and "\ngnss " in "\n" + r.out
+
+
+def test_damaged_mdf4_frames_are_an_error_not_a_crash(tmp_path):
+    """asammdf's C code reads a CAN log's variable-length DataBytes at the offsets the file
+    stores; a damaged offset (here one of 32 random bytes changed in a CANedge file, found by
+    fuzzing) crashed the interpreter. Run in a child process: exit 2, one line naming the file."""
+    import random
+    import subprocess
+    import sys
+
+    import asammdf.blocks.mdf_v4 as m4
+
+    from navtool.io.readers.can_read import _guard_vlsd_extract
+
+    _guard_vlsd_extract()
+    with pytest.raises(ValueError, match="outside the signal data"):
+        m4.extract(bytes(16), True, np.array([0, 40], np.uint64))
+    with pytest.raises(ValueError, match="runs past"):
+        m4.extract(b"\xff\x00\x00\x00" + bytes(12), True, np.array([0], np.uint64))
+    src = (CANEDGE / "00000001-60FEB68B.MF4").read_bytes()
+    rng = random.Random(12)
+    for _k in range(10):  # the fuzzer's 10th damaged copy
+        b = bytearray(src)
+        for _ in range(rng.choice([1, 4, 32])):
+            i = rng.randrange(len(b))
+            b[i] = rng.randrange(256)
+        if rng.random() < 0.2:
+            b = b[: rng.randrange(len(b))]
+    bad = tmp_path / "damaged.MF4"
+    bad.write_bytes(bytes(b))
+    cmd = [sys.executable, "-m", "navtool", "ingest", str(bad), "--mapping", "canedge"]
+    cmd += [str(CANEDGE / "canmod-gps.dbc"), "-o", str(tmp_path / "o.mcap")]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stderr[-500:])
+    assert "damaged.MF4" in r.stderr and len(r.stderr.strip().splitlines()) == 1

@@ -93,11 +93,39 @@ def _collect_quietly(exc: BaseException) -> None:
         sys.unraisablehook = hook
 
 
+def _guard_vlsd_extract() -> None:
+    """asammdf's C ``extract`` reads the variable-length samples (the CAN frames' DataBytes) at
+    the offsets stored in the file without checking them: a damaged file crashes the
+    interpreter (a segmentation fault, found by fuzzing a CANedge log). Its caller in
+    ``mdf_v4`` gets a version that checks every offset and length against the signal data
+    first and raises ValueError instead (numpy, ~10 ms per 300 000 frames)."""
+    import asammdf.blocks.mdf_v4 as m4
+
+    if getattr(m4.extract, "navtool_checked", False):
+        return
+    unchecked = m4.extract
+
+    def extract(signal_data, is_byte_array, offsets):
+        buf = np.frombuffer(signal_data, np.uint8)
+        off = np.asarray(offsets).astype(np.int64)
+        if len(off):
+            if off.min() < 0 or off.max() + 4 > len(buf):
+                raise ValueError("variable-length sample offsets outside the signal data")
+            ln = buf[off[:, None] + np.arange(4)].copy().view("<u4")[:, 0].astype(np.int64)
+            if (off + 4 + ln).max() > len(buf):
+                raise ValueError("a variable-length sample runs past the signal data")
+        return unchecked(signal_data, is_byte_array, offsets)
+
+    extract.navtool_checked = True
+    m4.extract = extract
+
+
 def _read_mdf(path: Path) -> tuple[np.ndarray, ...]:
     try:
         from asammdf import MDF
     except ImportError:  # pragma: no cover - the extra is installed in the tests
         _extra(path.name)
+    _guard_vlsd_extract()
     try:
         mdf = MDF(str(path))
     except Exception as exc:  # asammdf raises many kinds
