@@ -174,6 +174,17 @@ def test_csv_missing_column(cli, tmp_path):
     assert r.code == 2 and "column 'gz'" in r.err
 
 
+def test_csv_with_a_quote_left_open_is_one_clear_line(cli, tmp_path):
+    """A damaged CSV whose stray quote opens a field that swallows the rest of the file
+    (longer than the csv module's 128 kB field limit): exit 2 naming the file."""
+    rows = [f"{i * 0.01:.2f},0,0,9.8,0,0,0" for i in range(8000)]
+    rows[3] = '"' + rows[3]
+    p, m = _csv(tmp_path, rows)
+    r = cli("ingest", p, "-m", m, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and "log.csv: not a readable CSV file" in r.err
+    assert "Traceback" not in r.err
+
+
 def test_nan_values(cli, tmp_path):
     rows = [f"{i * 0.01},0,0,9.8,0,0,0" for i in range(20)]
     rows[7] = "0.07,nan,0,9.8,0,0,0"

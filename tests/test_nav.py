@@ -1087,3 +1087,12 @@ def test_filter_blown_up_by_its_input_is_one_clear_error():
     bad = replace(rec, imu=replace(rec.imu, accel_b_mps2=a))
     with pytest.raises(NavtoolError, match="non-finite.*navtool info"):
         fuse(bad)
+
+
+def test_gnss_track_too_short_for_the_clock_search_gives_no_offset():
+    """Fixes whose stamps leave no decimation phase of 4 fixes (a damaged or very short
+    track: here 3 fixes 0.1 ms apart) give an empty track and no clock offset, not an error."""
+    from navtool.nav.timesync import _track
+
+    tr, step = _track(np.array([0.0, 1e-4, 2e-4]), np.zeros((3, 3)), 2.0)
+    assert all(len(v) == 0 for v in tr.values()) and tr["moving"].dtype == bool

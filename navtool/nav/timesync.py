@@ -87,7 +87,9 @@ def _track(tg: np.ndarray, p: np.ndarray, step_s: float = 1.0):
         out["acc"].append(np.gradient(sp, tm))
         out["moving"].append(good & (sp > 2.0))
         out["inner"].append(good & np.r_[good[1:], False] & np.r_[False, good[:-1]] & (sp > 1.0))
-    return {k: np.concatenate(v) for k, v in out.items()}, n * dt_fix
+    # no phase with 4 fixes (a short or damaged track): empty, and the callers find no offset
+    empty = {k: np.zeros(0, bool if k in ("moving", "inner") else float) for k in out}
+    return {k: np.concatenate(v) if v else empty[k] for k, v in out.items()}, n * dt_fix
 
 
 def estimate_gnss_offset(

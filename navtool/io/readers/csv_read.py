@@ -62,6 +62,8 @@ class _Table:
             raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
         except UnicodeDecodeError as exc:
             raise InputError(f"{path}: not a text CSV file") from exc
+        except csv.Error as exc:  # a damaged file: a quote left open, a line of 128 kB ...
+            raise InputError(f"{path}: not a readable CSV file ({exc}); damaged?") from exc
         if not rows:
             raise InputError(f"{path}: empty CSV file")
         self.path = path
