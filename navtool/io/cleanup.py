@@ -98,7 +98,16 @@ def clean(
     for k, (lim, unit) in (limits or {}).items():
         if k not in vals:
             continue
-        a = np.abs(vals[k].reshape(len(t), -1).astype(float))
+        a = vals[k].reshape(len(t), -1)
+        if a.dtype.kind not in "fiu" or not a.size:
+            continue
+        # fmax/fmin skip NaN (handled above): a stream within range costs two reductions
+        if (
+            max(abs(float(np.fmax.reduce(a, axis=None))), abs(float(np.fmin.reduce(a, axis=None))))
+            <= lim
+        ):
+            continue
+        a = np.abs(a.astype(float))
         o = np.any(np.where(np.isfinite(a), a, 0.0) > lim, axis=1)
         if o.any() and not worst:
             worst = f"|{k}| up to {np.nanmax(np.where(np.isfinite(a), a, 0.0)):.3g} {unit}"
@@ -189,6 +198,8 @@ def isolated_spikes(x: np.ndarray, thr: float) -> np.ndarray:
     if n < 5:
         return out
     a = np.asarray(x, float).reshape(n, -1)
+    if float(a.max()) - float(a.min()) <= thr:  # no two values that far apart (one pass each)
+        return out
     step = np.abs(np.diff(a, axis=0)).max(axis=1) > thr
     cand = np.zeros(n, bool)
     cand[1:] |= step
