@@ -666,8 +666,9 @@ def test_compressed_rosbag2_reads_and_copies_like_the_plain_one(
 
 
 def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path):
-    """A file-compressed bag cut short and a message-compressed one with a broken frame:
-    exit 2 with one line naming the bag, no traceback, nothing left in the temp dir."""
+    """A file-compressed bag cut short or with bytes changed inside its zstd frame, and a
+    message-compressed one with a broken frame: exit 2 with one line naming the bag, no
+    traceback, nothing left in the temp dir."""
     import shutil
     import sqlite3
     import tempfile
@@ -676,6 +677,12 @@ def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path
     shutil.copytree(compressed_bags["db3-file"], cut)
     z = next(cut.glob("*.zstd"))
     z.write_bytes(z.read_bytes()[: z.stat().st_size // 2])
+    flipped = tmp_path / "flipped"
+    shutil.copytree(compressed_bags["mcap-file"], flipped)
+    z = next(flipped.glob("*.zstd"))
+    data = bytearray(z.read_bytes())
+    data[len(data) // 2 : len(data) // 2 + 8] = bytes(8)
+    z.write_bytes(bytes(data))
     broken = tmp_path / "broken"
     shutil.copytree(compressed_bags["db3-message"], broken)
     con = sqlite3.connect(next(broken.glob("*.db3")))
@@ -683,7 +690,7 @@ def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path
     con.commit()
     con.close()
     before = set(Path(tempfile.gettempdir()).glob("navtool-bag-*"))
-    for bag in (cut, broken):
+    for bag in (cut, flipped, broken):
         r = cli("fuse", bag, "-o", tmp_path / "out.mcap")
         assert r.code == 2, (bag, r.err)
         lines = [ln for ln in r.err.strip().splitlines() if ln.startswith("navtool: error")]

@@ -18,6 +18,8 @@ import tempfile
 from functools import lru_cache
 from pathlib import Path
 
+from navtool.errors import InputError
+
 _unpacked: dict[tuple, Path] = {}  # (file, size, mtime) → its decompressed copy
 _tmp: tempfile.TemporaryDirectory | None = None
 
@@ -78,6 +80,11 @@ def plain_file(f: Path) -> Path:
         try:
             with open(f, "rb") as src, open(part, "wb") as out:
                 zstandard.ZstdDecompressor().copy_stream(src, out)
+        except zstandard.ZstdError as exc:
+            part.unlink(missing_ok=True)
+            raise InputError(
+                f"{f}: cannot decompress ({exc}); the file is truncated or corrupt"
+            ) from None
         except BaseException:
             part.unlink(missing_ok=True)
             raise
