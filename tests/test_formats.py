@@ -274,3 +274,28 @@ def test_unsupported_files_are_named_with_what_is_supported(cli, tmp_path, name,
     assert len(r.err.strip().splitlines()) == 1
     assert str(p) in r.err and says in r.err and "supported: ROS 1 bag" in r.err
     assert "ULog" in r.err and "NMEA" in r.err and "DataFlash" in r.err
+
+
+def test_nmea_garbled_lines_are_left_out_and_said(tmp_path):
+    """A digit changed in a GGA position (its checksum no longer matches: the fix would move
+    silently) and a GGA cut after its longitude under a valid checksum: the first line is
+    unreadable, the second's fix left out; both said in notes, the other fixes kept."""
+    import functools
+    import operator
+
+    _, g = _sim_fixes()
+    lines = _nmea_text(g).decode().splitlines(keepends=True)
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("$GPGGA") and k > 20)
+    lines[i] = lines[i].replace(",45", ",46", 1)  # latitude 45° → 46°, checksum kept
+    j = next(k for k, ln in enumerate(lines) if ln.startswith("$GPGGA") and k > i + 20)
+    body = ",".join(lines[j][1:].split(",")[:6])  # no quality, satellites, HDOP, altitude
+    cs = functools.reduce(operator.xor, body.encode(), 0)
+    lines[j] = f"${body}*{cs:02X}\r\n"
+    path = tmp_path / "garbled.nmea"
+    path.write_text("".join(lines))
+    n = read_recording(path)
+    notes = " ".join(n.provenance["notes"])
+    assert "1 unreadable lines" in notes and "1 fixes with garbled sentences" in notes
+    fix = np.isfinite(np.asarray(n.gnss.lat_deg))
+    assert len(n.gnss) == len(g) - 1 and fix.sum() == len(g) - 2
+    assert np.abs(np.asarray(n.gnss.lat_deg)[fix] - 45.07).max() < 0.05  # no 46° fix

@@ -307,7 +307,8 @@ def read_recording(
             cleaned[stream] = (t, cols, raws)
 
     streams: dict[str, Any] = {}
-    notes: list[str] = []
+    # the readers' own notes (NMEA without RMC, a ULog on its boot clock, damaged records)
+    notes: list[str] = [v for v in metadata.get("navtool.notes", {}).values() if v]
     if "imu" in cleaned:
         t, c, raws = cleaned["imu"]
         t, c = _drop_spikes(raws[0].topic, t, c, notes)

@@ -15,7 +15,9 @@ HDop × 2 m.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
+import io
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +49,10 @@ def _open(path: Path):
 def read_dataflash(path: Path) -> RawLog:
     r = _open(path)
     rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": []}
+    # pymavlink prints a damaged record's "unknown msg type" on stdout: kept off ours
+    quiet = contextlib.redirect_stdout(io.StringIO())
     try:
+        quiet.__enter__()
         while True:
             m = r.recv_match(type=list(rows))
             if m is None:
@@ -59,6 +64,26 @@ def read_dataflash(path: Path) -> RawLog:
     except Exception as exc:  # a record cut short at the end
         if not any(rows.values()):
             raise InputError(f"{path}: cannot read as a DataFlash log ({exc})") from exc
+    finally:
+        quiet.__exit__(None, None, None)
+    # a record whose TimeUS is no time (a damaged byte: beyond 100 years of µs) is dropped
+    bad = 0
+    for k, v in rows.items():
+        ok = [d for d in v if isinstance(d.get("TimeUS"), int) and 0 <= d["TimeUS"] < 3.2e15]
+        bad += len(v) - len(ok)
+        rows[k] = ok
+    try:
+        log = _streams(path, rows)
+    except (OverflowError, ValueError, TypeError, KeyError) as exc:
+        raise InputError(f"{path}: damaged DataFlash records ({exc}); the file is corrupt") from exc
+    if bad:
+        note = f"{path.name}: {bad} records with a damaged TimeUS: left out"
+        notes = log.metadata.setdefault("navtool.notes", {})
+        notes["dataflash"] = "; ".join(filter(None, [notes.get("dataflash", ""), note]))
+    return log
+
+
+def _streams(path: Path, rows: dict[str, list]) -> RawLog:
     log = RawLog(sources=[str(path)])
     for k, v in rows.items():
         if v:

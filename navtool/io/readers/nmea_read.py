@@ -25,12 +25,17 @@ KNOT_MPS = 1852.0 / 3600.0
 SPEED_SIGMA_MPS = 0.2
 
 
-def _reader(f):
+def _reader(f, errors: list | None = None):
     try:
-        from pynmeagps import NMEAReader
+        from pynmeagps import VALCKSUM, NMEAReader
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise InputError("reading NMEA needs pynmeagps: pip install 'navtool[nmea]'") from exc
-    return NMEAReader(f, quitonerror=0, validate=0)
+    # a sentence whose checksum does not match is a line garbled on the wire or on disk (a
+    # changed digit would move the fix silently): counted as unreadable, not used
+    if errors is None:
+        return NMEAReader(f, quitonerror=0, validate=VALCKSUM)
+    # quitonerror=1 with a handler: each refused line reported to it, the reading goes on
+    return NMEAReader(f, quitonerror=1, validate=VALCKSUM, errorhandler=errors.append)
 
 
 def read_nmea(path: Path) -> RawLog:
@@ -39,8 +44,9 @@ def read_nmea(path: Path) -> RawLog:
     order: list[dt.time] = []
     day: dt.date | None = None
     bad = 0
+    refused: list = []  # lines the reader refused (a checksum that does not match, ...)
     with open(path, "rb") as f:
-        for _raw, m in _reader(f):
+        for _raw, m in _reader(f, refused):
             if m is None or not hasattr(m, "msgID"):
                 bad += 1
                 continue
@@ -62,6 +68,7 @@ def read_nmea(path: Path) -> RawLog:
                 e["gst"] = m
             elif m.msgID == "VTG":
                 e["vtg"] = m
+    bad += len(refused)
     fixes = [t for t in order if "gga" in epochs[t]]
     if not fixes:
         raise InputError(
@@ -69,6 +76,11 @@ def read_nmea(path: Path) -> RawLog:
             "navtool needs GGA, optionally with RMC/GST/VTG"
         )
     notes = []
+    if bad:
+        notes.append(
+            f"{path.name}: {bad} unreadable lines (garbled, or their checksum does not "
+            "match): left out"
+        )
     if day is None:
         notes.append(f"{path.name}: no RMC sentence, so no date: fixes stamped on 1970-01-01")
         day = dt.date(1970, 1, 1)
@@ -80,7 +92,7 @@ def read_nmea(path: Path) -> RawLog:
     vel = np.full((n, 3), np.nan)
     vcov = np.full((n, 3, 3), np.nan)
     cur, last = day, None
-    no_gst = 0
+    no_gst = damaged = 0
     for i, t in enumerate(fixes):
         e = epochs[t]
         if "date" in e:
@@ -90,33 +102,14 @@ def read_nmea(path: Path) -> RawLog:
         last = t
         stamp = dt.datetime.combine(cur, t, tzinfo=dt.timezone.utc)
         t_ns[i] = int(stamp.timestamp()) * 1_000_000_000 + t.microsecond * 1000
-        g = e["gga"]
-        q = int(g.quality or 0) if str(g.quality).strip() != "" else 0
-        if q == 0 or g.lat == "" or g.lon == "":
-            continue
-        status[i] = status_from_gga_quality(q)
-        sats[i] = float(g.numSV) if g.numSV != "" else -1.0
-        lat[i], lon[i] = float(g.lat), float(g.lon)
-        sep = float(g.sep) if g.sep != "" else 0.0
-        alt[i] = (float(g.alt) if g.alt != "" else np.nan) + sep
-        gst = e.get("gst")
-        if gst is not None and gst.stdLat != "" and gst.stdLong != "":
-            sv = float(gst.stdAlt) if gst.stdAlt != "" else 2 * float(gst.stdLat)
-            cov[i] = np.diag([float(gst.stdLong) ** 2, float(gst.stdLat) ** 2, sv * sv])
-        elif g.HDOP != "":
-            no_gst += 1
-            s = float(g.HDOP) * UERE_M
-            cov[i] = np.diag([s * s, s * s, 4 * s * s])
-        spd = crs = None
-        r, v = e.get("rmc"), e.get("vtg")
-        if r is not None and r.spd != "" and r.status == "A":
-            spd, crs = float(r.spd) * KNOT_MPS, r.cog
-        elif v is not None and getattr(v, "sogk", "") != "":
-            spd, crs = float(v.sogk) / 3.6, getattr(v, "cogt", "")
-        if spd is not None:
-            c = np.radians(float(crs)) if crs != "" else 0.0
-            vel[i] = [spd * np.sin(c), spd * np.cos(c), 0.0] if crs != "" or spd < 0.1 else np.nan
-            vcov[i] = np.diag([SPEED_SIGMA_MPS**2, SPEED_SIGMA_MPS**2, 100.0])
+        try:
+            no_gst += _fix(e, i, lat, lon, alt, cov, status, sats, vel, vcov)
+        except (AttributeError, TypeError, ValueError):  # a sentence garbled on the line
+            damaged += 1
+            lat[i] = lon[i] = alt[i] = np.nan
+            cov[i], vel[i], vcov[i], status[i], sats[i] = np.nan, np.nan, np.nan, -1.0, -1.0
+    if damaged:
+        notes.append(f"{path.name}: {damaged} fixes with garbled sentences: left out")
     if no_gst:
         notes.append(f"{path.name}: {no_gst} fixes without GST: σ = HDOP × {UERE_M:g} m per axis")
     has_vel = np.isfinite(vel).any()
@@ -129,3 +122,38 @@ def read_nmea(path: Path) -> RawLog:
     if notes:
         log.metadata["navtool.notes"] = {"nmea": "; ".join(notes)}
     return log
+
+
+def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov) -> int:
+    """Row ``i`` of the GNSS columns from one epoch's sentences (``e``: GGA, RMC, GST, VTG);
+    1 when its σ came from HDOP (no GST), else 0. A garbled sentence (a field missing or not
+    a number) raises AttributeError / ValueError."""
+    from_hdop = 0
+    g = e["gga"]
+    q = int(g.quality or 0) if str(g.quality).strip() != "" else 0
+    if q == 0 or g.lat == "" or g.lon == "":
+        return 0
+    status[i] = status_from_gga_quality(q)
+    sats[i] = float(g.numSV) if g.numSV != "" else -1.0
+    lat[i], lon[i] = float(g.lat), float(g.lon)
+    sep = float(g.sep) if g.sep != "" else 0.0
+    alt[i] = (float(g.alt) if g.alt != "" else np.nan) + sep
+    gst = e.get("gst")
+    if gst is not None and gst.stdLat != "" and gst.stdLong != "":
+        sv = float(gst.stdAlt) if gst.stdAlt != "" else 2 * float(gst.stdLat)
+        cov[i] = np.diag([float(gst.stdLong) ** 2, float(gst.stdLat) ** 2, sv * sv])
+    elif g.HDOP != "":
+        from_hdop = 1
+        s = float(g.HDOP) * UERE_M
+        cov[i] = np.diag([s * s, s * s, 4 * s * s])
+    spd = crs = None
+    r, v = e.get("rmc"), e.get("vtg")
+    if r is not None and r.spd != "" and r.status == "A":
+        spd, crs = float(r.spd) * KNOT_MPS, r.cog
+    elif v is not None and getattr(v, "sogk", "") != "":
+        spd, crs = float(v.sogk) / 3.6, getattr(v, "cogt", "")
+    if spd is not None:
+        c = np.radians(float(crs)) if crs != "" else 0.0
+        vel[i] = [spd * np.sin(c), spd * np.cos(c), 0.0] if crs != "" or spd < 0.1 else np.nan
+        vcov[i] = np.diag([SPEED_SIGMA_MPS**2, SPEED_SIGMA_MPS**2, 100.0])
+    return from_hdop
