@@ -108,10 +108,10 @@ def clean(
         ):
             continue
         a = np.abs(a.astype(float))
-        o = np.any(np.where(np.isfinite(a), a, 0.0) > lim, axis=1)
+        a[~np.isfinite(a)] = 0.0  # NaN rows: reported above
+        o = np.any(a > lim, axis=1)
         if o.any() and not worst:
-            worst = f"|{k}| up to {np.nanmax(np.where(np.isfinite(a), a, 0.0)):.3g} {unit}"
-            worst += f", limit {lim:.0e}"
+            worst = f"|{k}| up to {a.max():.3g} {unit}, limit {lim:.0e}"
         over |= o
     if over.any() and not drop_invalid:
         i = int(np.argmax(over))

@@ -228,8 +228,8 @@ def _indexed(data, buf, index, want: dict[int, str], counts: dict[int, int] | No
 def _check(buf, size: int, conn: int, e: np.ndarray):
     """(times, data offsets, data lengths) of one connection's index entries ``e`` (sec,
     nsec, record offset) once every record they point to is verified; None if one is not."""
-    off = np.sort(e[:, 2].astype(np.int64), kind="stable")
-    e = e[np.argsort(e[:, 2], kind="stable")]
+    e = e[np.argsort(e[:, 2], kind="stable")]  # record order
+    off = e[:, 2].astype(np.int64)
     if off[-1] + 8 > size:
         return None
     first = bytes(buf[off[0] : off[0] + 4])

@@ -49,23 +49,20 @@ def _open(path: Path):
 def read_dataflash(path: Path) -> RawLog:
     r = _open(path)
     rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": []}
-    # pymavlink prints a damaged record's "unknown msg type" on stdout: kept off ours
-    quiet = contextlib.redirect_stdout(io.StringIO())
     try:
-        quiet.__enter__()
-        while True:
-            m = r.recv_match(type=list(rows))
-            if m is None:
-                break
-            d = m.to_dict()
-            if int(d.get("I", 0) or 0) != 0:
-                continue
-            rows[m.get_type()].append(d)
+        # pymavlink prints a damaged record's "unknown msg type" on stdout: kept off ours
+        with contextlib.redirect_stdout(io.StringIO()):
+            while True:
+                m = r.recv_match(type=list(rows))
+                if m is None:
+                    break
+                d = m.to_dict()
+                if int(d.get("I", 0) or 0) != 0:
+                    continue
+                rows[m.get_type()].append(d)
     except Exception as exc:  # a record cut short at the end
         if not any(rows.values()):
             raise InputError(f"{path}: cannot read as a DataFlash log ({exc})") from exc
-    finally:
-        quiet.__exit__(None, None, None)
     # a record whose TimeUS is no time (a damaged byte: beyond 100 years of µs) is dropped
     bad = 0
     for k, v in rows.items():
