@@ -12,6 +12,7 @@ JACKAL = DATA / "rl_jackal_test2" / "test2.bag"
 HUSKY = DATA / "rl_husky_test1" / "test1.bag"
 XIO = DATA / "xio_fusion_sensor_data" / "sensor_data.csv"
 NEU = DATA / "neu_car_circles_vn100_csv" / "data_going_in_circles.csv"
+XSENS = DATA / "xsens_tilt_laser_bag" / "tilt_laser.bag"
 
 
 class CliResult:

@@ -83,6 +83,15 @@ def test_canedge_drive_fuses_and_bridges_the_masked_windows():
     dt = np.diff(sol.t_ns) * 1e-9
     step = np.linalg.norm(np.diff(p, axis=0) - 0.5 * (v[1:] + v[:-1]) * dt[:, None], axis=1)
     assert step.max() < 0.2
+    # dead reckoning: the 2 Hz OBD speed at every 10 Hz epoch (it was integrated as zero
+    # between samples: 7.9 km of 43 km); measured 43.31 km against 43.61 km of wheel distance
+    # (the odometer scale 1.006 taken out)
+    w = rec.wheel
+    wd = np.sum(0.5 * (w.speed_mps[1:] + w.speed_mps[:-1]) * np.diff(w.t_ns) * 1e-9)
+    dr = np.asarray(res.solutions["dead_reckoning"].pos_n_m)[:, :2]
+    assert np.sum(np.linalg.norm(np.diff(dr, axis=0), axis=1)) / wd == pytest.approx(1, abs=0.02)
+    assert res.checks["fused"]["verdict"] == "pass"
+    assert res.checks["dead_reckoning"]["verdict"] == "pass"
 
 
 def test_can_input_errors(cli, tmp_path):

@@ -66,6 +66,58 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     return quiet
 
 
+def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None:
+    """Why the whole log is a standstill, or None. Without wheels the standstill test asks
+    the GNSS whether the vehicle moves (a smooth cruise is as quiet as rest to an IMU); but a
+    receiver still converging, or wandering under a roof, moves its fixes by metres while
+    the sensor sits on a bench (a static Xsens MTi-G: 24 m in 17 s, fused as a drive with
+    roll/pitch 30° off). When the IMU is quiet over the whole log it never accelerated: the
+    vehicle stood or cruised at one constant velocity from the first sample to the last. The
+    fixes then decide only if they show such a cruise: faster than 0.5 m/s, along a straight
+    line (the fit's scatter within 3 σ of the fixes), on a slope a vehicle can drive (under
+    15°); otherwise they wander and the log is still."""
+    if inp.has_wheel:
+        return None
+    rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+    # one-second windows of the raw samples (an epoch may hold a single sample); absolute
+    # bounds: a bench-still MEMS part stays within a few mg and 1 °/s of its mean, while a
+    # moving ground vehicle's vibration alone is ~0.1 m/s² and a turn moves the mean rate
+    w = max(int(round(rate)), 1)
+    n = len(inp.t_imu) // w
+    if n < 5:
+        return None
+    acc = inp.accel[: n * w].reshape(n, w, 3)
+    gyr = inp.gyro[: n * w].reshape(n, w, 3)
+    fm, gm = acc.mean(axis=1), gyr.mean(axis=1)
+    quiet = (acc.std(axis=1).max(axis=1) < 0.08) & (gyr.std(axis=1).max(axis=1) < 0.02)
+    quiet &= np.linalg.norm(gm - np.median(gm, axis=0), axis=1) < 0.01
+    quiet &= np.linalg.norm(fm - np.median(fm, axis=0), axis=1) < 0.1
+    if quiet.mean() < 0.99:
+        return None
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    span = float(inp.t_ep[-1] - inp.t_ep[0])
+    if len(j) < 3:
+        return f"the IMU is at rest for the whole log ({span:.0f} s) and no fixes say otherwise"
+    t = inp.t_ep[j] - inp.t_ep[j[0]]
+    A = np.c_[np.ones_like(t), t]
+    coef, *_ = np.linalg.lstsq(A, inp.gnss_z[j], rcond=None)
+    v = coef[1]
+    v_h = float(np.hypot(v[0], v[1]))
+    slope = float(np.degrees(np.arctan2(abs(v[2]), v_h)))
+    resid = inp.gnss_z[j] - A @ coef
+    sig = np.sqrt(np.median(np.trace(inp.gnss_cov[j], axis1=1, axis2=2)) / 3)
+    scatter = float(np.sqrt(np.mean(np.sum(resid**2, axis=1)) / 3))
+    if v_h > 0.5 and slope < 15.0 and scatter < 3 * sig:
+        return None  # a straight, steady cruise the whole log: the fixes' word
+    moved = float(np.ptp(inp.gnss_z[j, :2], axis=0).max())
+    return (
+        f"the IMU is at rest for the whole log ({span:.0f} s: no acceleration, no rotation "
+        f"beyond its noise) while the GNSS fixes move {moved:.1f} m "
+        f"at {np.linalg.norm(v):.2f} m/s, {slope:.0f}° off level: receiver wander, not motion; "
+        "fused as a standstill (level from gravity, position from the mean of the fixes)"
+    )
+
+
 def measured_noise(inp: NavInputs, static: np.ndarray):
     """White-noise densities over the leading standstill, or None when there is none:
     (accel m/s²/√Hz, gyro rad/s/√Hz)."""

@@ -41,7 +41,7 @@ from navtool.nav.gnss_error import (
     unmodelled_gnss_error,
     with_slow_error,
 )
-from navtool.nav.init import initialize, measured_noise, static_intervals
+from navtool.nav.init import initialize, measured_noise, static_intervals, still_log
 from navtool.nav.inputs import prepare
 from navtool.nav.logcheck import (
     check_units,
@@ -62,6 +62,7 @@ from navtool.nav.screen import (
     screen_wheel_yaw_rate,
     vertical_rate,
 )
+from navtool.nav.selfcheck import check_all, evidence
 from navtool.nav.solutions import (
     at_point,
     dead_reckoning,
@@ -70,6 +71,7 @@ from navtool.nav.solutions import (
     output_point_m,
     to_ns,
     vehicle_trajectory,
+    wheel_at_epochs,
 )
 
 __all__ = ["FuseResult", "fuse"]
@@ -94,6 +96,8 @@ class FuseResult:
     init: dict[str, Any]
     warnings: list[str] = field(default_factory=list)
     consistency: dict[str, dict] = field(default_factory=dict)  # NIS χ² band per measurement
+    # per solution: {"verdict": pass|fail|n/a, "checks": [...]} (``navtool.nav.selfcheck``)
+    checks: dict[str, dict] = field(default_factory=dict)
 
 
 def fuse(
@@ -136,6 +140,18 @@ def fuse(
     zero = np.zeros(3)
     pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
     static = static_intervals(inp, pre, cfg)
+    still = still_log(inp, pre, cfg)
+    if still is not None:
+        warnings.append(still)
+        static = np.ones_like(static)
+        # nothing moves: the mounting and the lever arms are unobservable, and free they
+        # would take up the fixes' wander (a lever arm of 3.7 m, a mounting roll of 17°)
+        cfg = replace(
+            cfg,
+            noise=replace(
+                cfg.noise, mounting_sigma_rad=1e-6, imu_lever_sigma_m=1e-6, gnss_lever_sigma_m=1e-6
+            ),
+        )
     w_vert = vertical_rate(inp, pre, static)
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
     screen_steering(inp, cfg, w_vert, warnings, wheel_topic)
@@ -298,7 +314,8 @@ def fuse(
     x_dr.k, x_dr.s = float(xs[-1, 21]), float(xs[-1, 22])
     R_s = xs[:, 6:15].reshape(-1, 3, 3)
     gyro_up = np.einsum("nj,nj->n", R_s[:, 2, :], run.omega_b)  # (R ω)_z: yaw rate, ENU
-    dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m, gyro_up)
+    sp_ep, st_ep = wheel_at_epochs(inp, rec.wheel, cfg.vehicle.steering_ratio)
+    dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m, gyro_up, sp_ep, st_ep)
     if dr is not None:
         sols["dead_reckoning"] = dr
     else:
@@ -318,7 +335,8 @@ def fuse(
     elif method != "ekf":
         raise DataError(f"unknown method '{method}': use ekf or thesis")
 
-    lever_warnings(cfg, xs[-1], P_end, inp.has_gnss, warnings)
+    if still is None:  # a standstill held them at their priors: nothing to say
+        lever_warnings(cfg, xs[-1], P_end, inp.has_gnss, warnings)
     scale_warnings(cfg, xs[-1], warnings, bool(cstate and cstate.get("gyro_scaled")))
     if inp.has_wheel and not (calib is not None and "odometer" in calib.sections):
         odometer_warnings(cfg, xs[-1], inp.has_gnss, warnings)
@@ -358,6 +376,9 @@ def fuse(
     if xs.shape[1] > kernels.NS0:  # the GNSS error states were modelled
         states["gnss_error_m"] = xs[:, 40:43]
         states["sigma_gnss_error_m"] = sd[:, GM]
+    ev = evidence(inp, static, rec.wheel)
+    checks, check_warns = check_all(ev, sols, inp.t0_ns, mount[-1])
+    warnings += check_warns
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
     if g_rej > 0.2 * max(g_used + g_rej, 1) and g_rej > 10:  # even the loose model failed
@@ -392,7 +413,18 @@ def fuse(
         ),
     }
     return FuseResult(
-        inp.origin, inp.t0_ns, method, sols, states, outages, counts, nis, init, warnings, cons
+        inp.origin,
+        inp.t0_ns,
+        method,
+        sols,
+        states,
+        outages,
+        counts,
+        nis,
+        init,
+        warnings,
+        cons,
+        checks,
     )
 
 

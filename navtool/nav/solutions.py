@@ -66,24 +66,58 @@ def ins_only(ekf: Ekf, x0: State, every: int = 10) -> tuple[np.ndarray, np.ndarr
     return idx[:n], xi[:n]
 
 
+def wheel_at_epochs(inp: NavInputs, wheel, steering_ratio: float = 1.0, max_gap_s: float = 2.0):
+    """Wheel speed (m/s) and road-wheel steering (rad) at every epoch, linearly interpolated
+    between the wheel samples: ``NavInputs.speed`` holds a sample only at the epochs that one
+    falls on (the filter's updates), so a 2 Hz OBD speed leaves four of five 10 Hz epochs
+    empty — integrated as zero, the dead-reckoning path was 7.9 km of a 43 km drive. Across
+    a gap longer than ``max_gap_s`` (the logger lost the bus) the speed is NaN: unknown, not
+    zero. (None, None) without wheel speed."""
+    from navtool.model import seconds
+
+    if wheel is None or len(wheel) < 2:
+        return None, None
+    tw = seconds(wheel.t_ns, inp.t0_ns)
+    t = inp.t_ep
+    i = np.clip(np.searchsorted(tw, t), 1, len(tw) - 1)
+    gap = (tw[i] - tw[i - 1] > max_gap_s) | (t < tw[0] - max_gap_s) | (t > tw[-1] + max_gap_s)
+
+    def interp(x):
+        out = np.interp(t, tw, np.asarray(x, float))
+        out[gap] = np.nan
+        return out
+
+    speed = interp(wheel.speed_mps)
+    steer = None
+    if wheel.steering_rad is not None:
+        steer = interp(wheel.steering_rad) / steering_ratio
+    return speed, steer
+
+
 def dead_reckoning(
     inp: NavInputs,
     x0: State,
     l_imu: np.ndarray,
     wheelbase: float,
     gyro_yaw_rate: np.ndarray | None = None,
+    speed: np.ndarray | None = None,
+    steer: np.ndarray | None = None,
 ) -> Trajectory | None:
     """Odometry without GNSS, 2-D, from the initial pose, with the odometer scale and steering
     offset of ``x0``: the bicycle model (thesis ch. 4, eq. 4.1–4.3) from wheel speed and
     steering; without steering, wheel speed and the bias-corrected gyro's yaw rate
     ``gyro_yaw_rate`` (rad/s per epoch, ENU up) — what robot_localization's ``odom`` frame
-    fuses — or else the source's own yaw rate. None without wheel speed."""
+    fuses — or else the source's own yaw rate. None without wheel speed. ``speed`` /
+    ``steer``: the wheel's readings at every epoch (``wheel_at_epochs``); by default the
+    epochs' own samples (``inp.speed``), held across the epochs without one."""
     if not inp.has_wheel:
         return None
     t = inp.t_ep
-    v = np.nan_to_num(inp.speed) / x0.k
+    speed = _held(inp.speed if speed is None else speed)
+    v = speed / x0.k
     if inp.has_steering:
-        rate = v / wheelbase * np.tan(np.nan_to_num(inp.steer) - x0.s)
+        st = _held(inp.steer if steer is None else steer)
+        rate = v / wheelbase * np.tan(st - x0.s)
     elif gyro_yaw_rate is not None:
         rate = np.asarray(gyro_yaw_rate, float)
     elif np.isfinite(inp.yaw_rate).any():
@@ -104,6 +138,19 @@ def dead_reckoning(
     return Trajectory(
         to_ns(inp, t), pos, np.c_[vx, vy, np.zeros_like(vx)], q, inp.origin, name="dead_reckoning"
     )
+
+
+def _held(x: np.ndarray) -> np.ndarray:
+    """NaN entries take the last finite value before them (0 before the first)."""
+    x = np.asarray(x, float)
+    ok = np.isfinite(x)
+    if ok.all():
+        return x
+    idx = np.where(ok, np.arange(len(x)), 0)
+    np.maximum.accumulate(idx, out=idx)
+    out = x[idx]
+    out[~np.isfinite(out)] = 0.0
+    return out
 
 
 def outage_windows(

@@ -438,6 +438,10 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
         "alignment": alignment,
         "solutions": [],
     }
+    import json
+
+    # every solution's verdict against the inputs' own evidence (navtool.nav.selfcheck)
+    m["self_checks"] = json.loads(log.meta.get("navtool.fuse", {}).get("checks", "{}"))
     if ref is None:
         m["note"] = "no reference (no ground truth, no GNSS): only sensor figures"
         return m

@@ -48,6 +48,31 @@ def consistency_lines(metrics: dict) -> list[str]:
     return out
 
 
+def self_check_lines(metrics: dict) -> list[tuple[str, str, str]]:
+    """(solution, verdict, detail) per solution's self-check (``navtool.nav.selfcheck``)."""
+    out = []
+    for name, r in metrics.get("self_checks", {}).items():
+        bad = [c for c in r.get("checks", []) if not c.get("passed", True)]
+        if bad:
+            parts, last = [], None
+            for c in bad:
+                v = c.get("value")
+                part = (
+                    f"{c['check']} = {v:.3g} {c['unit']} (limit {c['limit']})"
+                    if v is not None
+                    else c["check"]
+                )
+                if c["cause"] != last:
+                    part += f": {c['cause']}"
+                    last = c["cause"]
+                parts.append(part)
+            detail = "; ".join(parts)
+        else:
+            detail = ", ".join(c["check"] for c in r.get("checks", [])) or "nothing to check"
+        out.append((name, r.get("verdict", "n/a"), detail))
+    return out
+
+
 def atomic_write(path: Path, data: str | bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,6 +126,12 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
     cons = consistency_lines(metrics)
     if cons:
         out += ["", "Consistency (χ² tests):", ""] + [f"- {c}" for c in cons]
+    sc = self_check_lines(metrics)
+    if sc:
+        out += ["", "Self-checks against the inputs (gyro, gravity, wheels, GNSS track):", ""]
+        out += ["| solution | verdict | detail |", "|---|---|---|"]
+        mark = {"pass": "✅ pass", "fail": "❌ fail", "n/a": "n/a"}
+        out += [f"| {n} | {mark.get(v, v)} | {d} |" for n, v, d in sc]
     if checks:
         out += ["", "| threshold | value | result |", "|---|---|---|"]
         out += [
@@ -112,7 +143,9 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
 def junit(checks: list[Check], metrics: dict | None = None) -> str:
     """A test case "report generated", one per χ² consistency verdict (NEES per solution, NIS
     per measurement: informative, they pass — gate on them with ``--fail-if``, e.g.
-    ``fused.consistency.nees_in_band_fraction < 0.8``), and one per threshold."""
+    ``fused.consistency.nees_in_band_fraction < 0.8``), one per solution's self-check (a
+    failure for the fused solution's failed check: the log's result is wrong or unproven;
+    the comparison solutions' verdicts as output), and one per threshold."""
     q = {chr(34): "&quot;"}
     cases = ['  <testcase classname="navtool.report" name="report generated"/>']
     for line in consistency_lines(metrics or {}):
@@ -121,6 +154,20 @@ def junit(checks: list[Check], metrics: dict | None = None) -> str:
             f"<system-out>{escape(line)}</system-out></testcase>"
         )
     fails = sum(c.failed for c in checks)
+    # one case per solution's self-check; a failed one fails only for the solution the log
+    # is judged by ("fused"): the others are for comparison (an unaided INS drifts)
+    for name, verdict, detail in self_check_lines(metrics or {}):
+        body = f"<system-out>{escape(detail)}</system-out>"
+        if verdict == "fail" and name == "fused":
+            fails += 1
+            body = f'<failure message="{escape(detail, q)}">{escape(detail)}</failure>'
+        elif verdict == "fail":
+            note = "fail (not gated: a comparison solution): " + detail
+            body = f"<system-out>{escape(note)}</system-out>"
+        cases.append(
+            f'  <testcase classname="navtool.self_check" name="{escape(name, q)}: {verdict}">'
+            f"{body}</testcase>"
+        )
     for c in checks:
         body = ""
         if c.failed:
@@ -158,6 +205,17 @@ def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> s
         for c in checks
     )
     cons = "".join(f"<li>{html.escape(c)}</li>" for c in consistency_lines(metrics))
+    sc = "".join(
+        f"<tr><td style='text-align:left'>{html.escape(n)}</td><td class="
+        f"'{'fail' if v == 'fail' else 'ok'}'>{html.escape(v)}</td><td style='text-align:left'>"
+        f"{html.escape(d)}</td></tr>"
+        for n, v, d in self_check_lines(metrics)
+    )
+    sc = (
+        f"<table><tr><th>solution</th><th>verdict</th><th>detail</th></tr>{sc}</table>"
+        if sc
+        else ""
+    )
     outages = "".join(
         f"<li>{o['start_s']:.1f}–{o['end_s']:.1f} s: {html.escape(o.get('reason', ''))}</li>"
         for o in metrics.get("outages", [])
@@ -171,6 +229,7 @@ img{{max-width:100%}}.wide{{overflow-x:auto}}</style></head><body><h1>navtool re
 ({html.escape(str(metrics.get("fused_by", "")))}); alignment:
 {html.escape(str(metrics.get("alignment", "none")))}</p>
 <p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>{t}
+<h2>Self-checks against the inputs</h2>{sc or "<p>none recorded</p>"}
 <h2>Consistency (χ² tests)</h2><ul>{cons or "<li>no covariance to test</li>"}</ul>
 <h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>
 <h2>Thresholds</h2><ul>{ch or "<li>none given</li>"}</ul>{imgs}

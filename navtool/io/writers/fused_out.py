@@ -367,6 +367,8 @@ def _write_results(
         "warnings": json.dumps(res.warnings),
         "nis": json.dumps(nis_summary(res.nis)),
         "consistency": json.dumps(getattr(res, "consistency", {})),
+        # per solution: the self-checks against the inputs' own evidence (nav/selfcheck.py)
+        "checks": json.dumps(getattr(res, "checks", {})),
         # where the ENU origin came from: an Odometry reference shares it only when the log
         # said so (navtool.origin metadata, the simulator)
         "origin_source": str(rec.provenance.get("origin_source", "unknown")),

@@ -1,0 +1,454 @@
+"""Self-checks of every solution against simple evidence of the inputs, independent of the
+estimator that made it.
+
+A filter can be confidently wrong: its covariance only says how well it believes its own
+model. These checks ask the raw sensors instead, with tolerances that a right solution of a
+real log meets (measured on the real logs in ``tests/data``) and a broken one does not:
+
+- **heading**: the solution's heading change against the gyro integrated about the vertical
+  (the accelerometer's low-passed gravity direction, the standstill bias removed): over the
+  whole log and over 60 s windows, after one constant rate offset (an unknown gyro bias)
+  that must itself be plausible. The classic dead-reckoning identity ψ(t) = ψ₀ + ∫ω·û dt
+  (Groves, *Principles of GNSS, Inertial, and Multisensor Integrated Navigation*, 2nd ed.,
+  §5.6 / §6.1); a 10 % scale tolerance covers an uncalibrated MEMS gyro.
+- **tilt at rest**: at the inputs' standstill intervals the body's up axis against the mean
+  specific force (the accelerometer measures −g at rest: thesis §10.1).
+- **ground tilt**: a ground vehicle whose IMU's gravity direction stays put keeps its
+  roll/pitch within 20° of that direction's own spread.
+- **speed / path length**: against the wheel speed and distance, and against the GNSS track
+  (chords of ≥ 1 s between fixes, away from standstills: a standing receiver's scatter is
+  not a distance). When wheels and GNSS disagree with each other the wheel evidence is not
+  used, and that disagreement is reported (wheel units, scale).
+- **smoothed vs filter**: the causal filter against the smoothed solution, in units of the
+  filter's own σ (a filter that has not converged sits metres off while claiming decimetres).
+- **vertical**: the height against the GNSS heights (3 σ of the fixes' vertical error), and
+  for a ground vehicle the climb rate against the horizontal speed (no road is steeper than
+  ~15° for long).
+
+Each check gives a value, its limit and, when it fails, the likely cause. ``verdict`` is
+"pass", "fail" or "n/a" (no evidence to check with).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.model import Trajectory, seconds
+
+__all__ = ["Evidence", "check_solution", "check_all", "evidence"]
+
+HEADING_SCALE_TOL = 0.10  # relative, of the gyro's own heading change
+HEADING_ABS_TOL_DEG = 10.0  # total, over the log
+WINDOW_ABS_TOL_DEG = 5.0  # per 60 s window
+WINDOW_S = 60.0
+REST_TILT_TOL_DEG = 2.0
+GROUND_TILT_TOL_DEG = 20.0
+SPEED_RATIO = (0.9, 1.1)
+MAX_GRADE = np.tan(np.radians(15.0))
+# what a bias left after a standstill measurement can be, and what a MEMS gyro's can be
+BIAS_MEASURED_RPS = np.radians(0.3)
+BIAS_UNKNOWN_RPS = np.radians(5.0)
+
+# likely causes, per check and solution kind
+_CAUSE = {
+    "ins": "an unaided strapdown solution drifts by design: for comparison only",
+    "dead_reckoning": "odometry alone: wheel scale, steering offset or slip",
+}
+
+
+@dataclass
+class Evidence:
+    """What the inputs say, on the IMU clock (s from the fusion's t0)."""
+
+    t_imu: np.ndarray
+    yaw_gyro: np.ndarray  # rad, cumulative ∫ (ω − b₀)·û dt at the IMU samples
+    bias_known: bool
+    up_steady: bool  # the IMU's gravity direction stays within 20° (a vehicle mount)
+    up_spread_deg: float
+    rest_t: np.ndarray  # (K, 2) standstill intervals, s
+    rest_up_b: np.ndarray  # (K, 3) mean specific force direction per interval, IMU axes
+    wheel_t: np.ndarray | None = None
+    wheel_speed: np.ndarray | None = None
+    gnss_t: np.ndarray | None = None  # fixes used for the checks, ≥ 1 s apart
+    gnss_p: np.ndarray | None = None
+    gnss_sig_v: float = np.nan
+    moving_chord: np.ndarray | None = None  # (len(gnss_t)-1,) chord away from standstill
+    wheel_ok: bool = True  # wheel distance agrees with the GNSS track
+    notes: list[str] = field(default_factory=list)
+    ground: bool = True
+
+
+def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
+    n = max(int(n), 1)
+    c = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
+    i = np.arange(len(x))
+    lo = np.clip(i - n // 2, 0, len(x))
+    hi = np.clip(i + n // 2 + 1, 0, len(x))
+    return (c[hi] - c[lo]) / (hi - lo)[:, None]
+
+
+def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Evidence:
+    """Gather the checks' evidence from the fusion's inputs (``NavInputs``), its standstill
+    intervals (inputs only: IMU variance, wheels, fixes) and the wheel stream."""
+    t = np.asarray(inp.t_imu, float)
+    acc = np.asarray(inp.accel, float)
+    gyr = np.asarray(inp.gyro, float)
+    rate = 1.0 / max(float(np.median(np.diff(t))), 1e-4) if len(t) > 1 else 1.0
+    # the vertical in IMU axes: gravity, the specific force averaged over a minute (a car's
+    # turns and braking average out; a steady roundabout's 3 m/s² does not over 5 s)
+    up = _moving_average(acc, 60.0 * rate)
+    up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-9)
+    med = np.median(up, axis=0)
+    med /= max(np.linalg.norm(med), 1e-9)
+    dev = np.degrees(np.arccos(np.clip(up @ med, -1, 1)))
+    spread = float(np.percentile(dev, 99)) if len(dev) else 0.0
+    # a vehicle mount turns about the vertical; a hand or a drone about every axis (rate
+    # across the vertical, 1 s averages: ≤ 0.05 rad/s on the real car and robot logs, 0.29
+    # on the hand-moved x-io IMU)
+    w_perp = gyr - np.einsum("ij,ij->i", gyr, up)[:, None] * up
+    tumbling = float(np.sqrt(np.mean(np.sum(_moving_average(w_perp, rate) ** 2, axis=1)))) > 0.1
+    # standstill intervals (epoch intervals) → runs, their mean force and rate
+    st = np.asarray(static, bool)
+    runs = []
+    if st.any():
+        d = np.diff(np.r_[0, st.astype(int), 0])
+        for a, b in zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]):
+            i0, i1 = inp.bounds[a], inp.bounds[b]
+            if i1 - i0 >= max(3, int(0.5 * rate)):
+                runs.append((i0, i1))
+    bias = np.zeros(3)
+    if runs:
+        n = sum(i1 - i0 for i0, i1 in runs)
+        bias = sum(gyr[i0:i1].sum(axis=0) for i0, i1 in runs) / n
+    bias_known = bool(runs) and sum(t[i1 - 1] - t[i0] for i0, i1 in runs) >= 2.0
+    if not bias_known:
+        bias = np.zeros(3)
+    w_up = np.einsum("ij,ij->i", gyr - bias, up)
+    yaw_g = np.r_[0.0, np.cumsum(0.5 * (w_up[1:] + w_up[:-1]) * np.diff(t))]
+    rest_t = np.array([[t[i0], t[i1 - 1]] for i0, i1 in runs]).reshape(-1, 2)
+    rest_up = np.array([acc[i0:i1].mean(axis=0) for i0, i1 in runs]).reshape(-1, 3)
+    rest_up /= np.maximum(np.linalg.norm(rest_up, axis=1, keepdims=True), 1e-9)
+    ev = Evidence(
+        t, yaw_g, bias_known, spread < 20.0 and not tumbling, spread, rest_t, rest_up, ground=ground
+    )
+    if wheel is not None and len(wheel) > 1:
+        ev.wheel_t = seconds(wheel.t_ns, inp.t0_ns)
+        ev.wheel_speed = np.abs(np.asarray(wheel.speed_mps, float))
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) >= 3:
+        keep = [j[0]]
+        for k in j[1:]:
+            if inp.t_ep[k] - inp.t_ep[keep[-1]] >= 1.0:
+                keep.append(k)
+        keep = np.asarray(keep)
+        ev.gnss_t = inp.t_ep[keep]
+        ev.gnss_p = inp.gnss_z[keep]
+        ev.gnss_sig_v = float(np.sqrt(np.median(inp.gnss_cov[keep, 2, 2])))
+        # a chord touching a standstill interval is receiver scatter, not distance
+        s_ep = np.r_[0, np.cumsum(st.astype(int))]
+        ek = np.searchsorted(inp.t_ep, ev.gnss_t)
+        ev.moving_chord = (s_ep[ek[1:]] == s_ep[ek[:-1]]) & (np.diff(ev.gnss_t) <= 5.0)
+        if ev.wheel_t is not None:
+            g = _chord_len(ev.gnss_p, ev.moving_chord)
+            wd = _wheel_chords(ev, ev.gnss_t)[ev.moving_chord].sum()
+            if g > 20.0 and wd > 0 and not (0.8 <= wd / g <= 1.25):
+                ev.wheel_ok = False
+                ev.notes.append(
+                    f"the wheel distance ({wd:.0f} m) disagrees with the GNSS track ({g:.0f} "
+                    f"m) by ×{wd / g:.2f}: wrong wheel speed units (km/h read as m/s: ×3.6, "
+                    "mph: ×2.24) or scale; map the unit ([units] speed) — the wheel checks "
+                    "are left out"
+                )
+    return ev
+
+
+def _chord_len(p: np.ndarray, mask: np.ndarray) -> float:
+    d = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
+    return float(d[mask].sum())
+
+
+def _wheel_chords(ev: Evidence, tk: np.ndarray) -> np.ndarray:
+    """Wheel distance between consecutive times ``tk``, m."""
+    tw, v = ev.wheel_t, ev.wheel_speed
+    c = np.r_[0.0, np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(tw))]
+    return np.diff(np.interp(tk, tw, c))
+
+
+def _result(name, value, limit, unit, ok, cause="") -> dict:
+    return {
+        "check": name,
+        "value": None if value is None or not np.isfinite(value) else float(value),
+        "limit": limit,
+        "unit": unit,
+        "passed": bool(ok),
+        "cause": "" if ok else cause,
+    }
+
+
+def _yaw(q: np.ndarray) -> np.ndarray:
+    R = Rotation.from_quat(q).as_matrix()
+    return np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+
+
+def check_solution(
+    ev: Evidence,
+    sol: Trajectory,
+    t0_ns: int,
+    mounting_rpy: np.ndarray | None = None,
+    reference: Trajectory | None = None,
+) -> dict:
+    """The checks of one solution: {"verdict", "checks": [...]}. ``mounting_rpy``: the
+    IMU→vehicle rotation (xyz Euler, rad) to compare the body with the accelerometer;
+    ``reference``: the smoothed solution, for the causal filter."""
+    name = sol.name
+    t = seconds(sol.t_ns, t0_ns)
+    out: list[dict] = []
+    if len(t) < 3:
+        return {"verdict": "n/a", "checks": []}
+    q = np.asarray(sol.quat_nb_xyzw, float)
+    p = np.asarray(sol.pos_n_m, float)
+    v = np.asarray(sol.vel_n_mps, float)
+    planar = name == "dead_reckoning"
+    Rvb = Rotation.from_euler("xyz", mounting_rpy if mounting_rpy is not None else np.zeros(3))
+    # heading
+    if ev.up_steady or planar:
+        yaw_s = _yaw(q)
+        yg = np.interp(t, ev.t_imu, ev.yaw_gyro)
+        d = (yaw_s - yaw_s[0]) - (yg - yg[0])
+        tt = t - t[0]
+        b = float(np.sum(d * tt) / max(np.sum(tt * tt), 1e-9))
+        blim = BIAS_MEASURED_RPS if ev.bias_known else BIAS_UNKNOWN_RPS
+        out.append(
+            _result(
+                "heading_rate_offset",
+                np.degrees(abs(b)),
+                round(float(np.degrees(blim)), 3),
+                "deg/s",
+                abs(b) <= blim,
+                "the heading turns at a rate the gyro does not show (a heading fixed to a "
+                "wrong magnetometer or GNSS course, or a diverged filter)",
+            )
+        )
+        dg = yg[-1] - yg[0]
+        err = abs(d[-1] - b * tt[-1])
+        lim = HEADING_SCALE_TOL * abs(dg) + np.radians(HEADING_ABS_TOL_DEG)
+        out.append(
+            _result(
+                "heading_change_vs_gyro",
+                np.degrees(err),
+                round(float(np.degrees(lim)), 1),
+                "deg",
+                err <= lim,
+                f"total heading change {np.degrees(yaw_s[-1] - yaw_s[0]):.0f}° where the gyro "
+                f"integrates {np.degrees(dg):.0f}°",
+            )
+        )
+        worst, wlim, when, margin = 0.0, 0.0, 0.0, -np.inf
+        if tt[-1] > WINDOW_S:
+            for a in np.arange(0.0, tt[-1] - WINDOW_S / 2, WINDOW_S / 2):
+                i0, i1 = np.searchsorted(tt, [a, a + WINDOW_S])
+                i1 = min(i1, len(tt) - 1)
+                if i1 <= i0:
+                    continue
+                e = abs((d[i1] - d[i0]) - b * (tt[i1] - tt[i0]))
+                lim_w = HEADING_SCALE_TOL * abs(yg[i1] - yg[i0]) + np.radians(WINDOW_ABS_TOL_DEG)
+                if e - lim_w > margin:
+                    worst, wlim, when, margin = e, lim_w, a, e - lim_w
+            out.append(
+                _result(
+                    "heading_window_vs_gyro",
+                    np.degrees(worst),
+                    round(float(np.degrees(wlim)), 1),
+                    "deg",
+                    worst <= wlim,
+                    f"in the 60 s from {when + t[0]:.0f} s the heading turns "
+                    f"{np.degrees(worst):.0f}° unlike the gyro (a correction jump, a wrong "
+                    "aiding heading)",
+                )
+            )
+    if not planar:
+        R_nb = Rotation.from_quat(q) * Rvb  # body (IMU) axes: vehicle ∘ mounting
+        if len(ev.rest_t):
+            worst = 0.0
+            for (a, b_), f in zip(ev.rest_t, ev.rest_up_b):
+                m = (t >= a) & (t <= b_)
+                if not m.any():
+                    continue
+                up_b = R_nb[np.nonzero(m)[0]].inv().apply([0.0, 0.0, 1.0])
+                ang = np.degrees(np.arccos(np.clip(up_b @ f, -1, 1)))
+                worst = max(worst, float(ang.max()))
+            out.append(
+                _result(
+                    "tilt_at_rest_vs_gravity",
+                    worst,
+                    REST_TILT_TOL_DEG,
+                    "deg",
+                    worst <= REST_TILT_TOL_DEG,
+                    "at a standstill roll/pitch disagree with the accelerometer's gravity "
+                    "direction (an accelerometer bias taken up as tilt, or motion invented "
+                    "from GNSS wander)",
+                )
+            )
+        if ev.ground and ev.up_steady:
+            Rv = Rotation.from_quat(q).as_matrix()
+            tilt = np.degrees(np.arccos(np.clip(Rv[:, 2, 2], -1, 1)))
+            val = float(np.percentile(tilt, 99))
+            lim = GROUND_TILT_TOL_DEG + ev.up_spread_deg
+            out.append(
+                _result(
+                    "ground_vehicle_tilt",
+                    val,
+                    round(lim, 1),
+                    "deg",
+                    val <= lim,
+                    "a ground vehicle whose IMU keeps its gravity direction is not tilted this "
+                    "far: the attitude has diverged",
+                )
+            )
+    vh = np.linalg.norm(v[:, :2], axis=1)
+    dist = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
+    if ev.wheel_t is not None and ev.wheel_ok:
+        ws = np.interp(t, ev.wheel_t, ev.wheel_speed)
+        inside = (t >= ev.wheel_t[0]) & (t <= ev.wheel_t[-1])
+        fast = inside & (ws > 1.0)
+        if fast.sum() > 10:
+            r = float(np.sum(vh[fast]) / np.sum(ws[fast]))
+            out.append(
+                _result(
+                    "speed_vs_wheel",
+                    r,
+                    list(SPEED_RATIO),
+                    "ratio",
+                    SPEED_RATIO[0] <= r <= SPEED_RATIO[1],
+                    _CAUSE.get(name, "the speed disagrees with the wheels"),
+                )
+            )
+        wd = float(_wheel_chords(ev, t[inside][[0, -1]])[0]) if inside.sum() > 1 else 0.0
+        if wd > 20.0:
+            pin = p[inside, :2]
+            dd = float(np.sum(np.linalg.norm(np.diff(pin, axis=0), axis=1)))
+            r = dd / wd
+            out.append(
+                _result(
+                    "path_vs_wheel_distance",
+                    r,
+                    list(SPEED_RATIO),
+                    "ratio",
+                    SPEED_RATIO[0] <= r <= SPEED_RATIO[1],
+                    f"path {dd:.0f} m, wheels {wd:.0f} m: "
+                    + _CAUSE.get(name, "the path disagrees with the wheel distance"),
+                )
+            )
+    if ev.gnss_t is not None and name != "thesis":
+        inside = (ev.gnss_t >= t[0]) & (ev.gnss_t <= t[-1])
+        gk = ev.gnss_t[inside]
+        if len(gk) >= 3:
+            ps = np.c_[[np.interp(gk, t, p[:, i]) for i in range(3)]].T
+            mc = ev.moving_chord[inside[1:] & inside[:-1]]
+            gl = _chord_len(ev.gnss_p[inside], mc)
+            if gl > 20.0:
+                sl = _chord_len(ps, mc)
+                r = sl / gl
+                out.append(
+                    _result(
+                        "path_vs_gnss_track",
+                        r,
+                        list(SPEED_RATIO),
+                        "ratio",
+                        SPEED_RATIO[0] <= r <= SPEED_RATIO[1],
+                        f"path {sl:.0f} m where the GNSS track is {gl:.0f} m: "
+                        + _CAUSE.get(name, "speed scale (wheel units?) or a diverged solution"),
+                    )
+                )
+            if name not in ("dead_reckoning",) and np.isfinite(ev.gnss_sig_v):
+                dz = ps[:, 2] - ev.gnss_p[inside, 2]
+                val = float(np.sqrt(np.mean((dz - np.median(dz)) ** 2)))
+                lim = 3.0 * ev.gnss_sig_v + 1.0
+                out.append(
+                    _result(
+                        "height_vs_gnss",
+                        val,
+                        round(lim, 2),
+                        "m",
+                        val <= lim,
+                        _CAUSE.get(name, "the height leaves the GNSS heights"),
+                    )
+                )
+    if ev.ground and ev.up_steady and not planar:
+        m = vh > 2.0
+        if m.sum() > 20:
+            g = float(np.percentile(np.abs(v[m, 2]) / vh[m], 95))
+            out.append(
+                _result(
+                    "climb_vs_speed",
+                    g,
+                    round(float(MAX_GRADE), 3),
+                    "grade",
+                    g <= MAX_GRADE,
+                    "the vertical velocity is steeper than any road for a ground vehicle: the "
+                    "height follows noisy GNSS heights (set [noise] vertical σ or --gnss-2d) "
+                    "or the vertical channel diverged",
+                )
+            )
+    if reference is not None and reference is not sol:
+        tr = seconds(reference.t_ns, t0_ns)
+        pr = np.c_[[np.interp(t, tr, np.asarray(reference.pos_n_m)[:, i]) for i in range(2)]].T
+        dh = np.linalg.norm(p[:, :2] - pr, axis=1)
+        val = float(np.percentile(dh, 95))
+        sig = 0.0
+        if sol.pos_cov_m2 is not None:
+            c = np.asarray(sol.pos_cov_m2)
+            sig = float(np.percentile(np.sqrt(c[:, 0, 0] + c[:, 1, 1]), 95))
+        lim = max(3.0, 3.0 * sig)
+        out.append(
+            _result(
+                "filter_vs_smoothed",
+                val,
+                round(lim, 2),
+                "m",
+                val <= lim,
+                "the causal filter sits far from the smoothed solution, beyond 3× its own σ: it "
+                "has not converged (moving start, uncalibrated gyro, late GNSS); use the "
+                "smoothed solution",
+            )
+        )
+    if dist > 0 and name == "ins":
+        pass
+    verdict = "n/a" if not out else ("pass" if all(c["passed"] for c in out) else "fail")
+    return {"verdict": verdict, "checks": out}
+
+
+def check_all(
+    ev: Evidence,
+    sols: dict[str, Trajectory],
+    t0_ns: int,
+    mounting_rpy: np.ndarray | None = None,
+) -> tuple[dict, list[str]]:
+    """Every solution's checks, and one warning per failed solution (not for ``ins``, whose
+    drift is expected) plus the evidence's own notes."""
+    ref = sols.get("smoothed")
+    res = {}
+    for k, s in sols.items():
+        if k == "fused" and ref is not None:
+            continue  # the same as smoothed
+        res[k] = check_solution(ev, s, t0_ns, mounting_rpy, ref if k == "filter" else None)
+    if "fused" in sols:
+        res["fused"] = res.get("smoothed") or res.get("fused")
+        if res["fused"] is None:
+            res["fused"] = check_solution(ev, sols["fused"], t0_ns, mounting_rpy)
+    warns = list(ev.notes)
+    for k, r in res.items():
+        if k in ("ins", "fused") or r["verdict"] != "fail":
+            continue
+        bad = [c for c in r["checks"] if not c["passed"]]
+        txt = "; ".join(
+            f"{c['check']} {c['value']:.3g} {c['unit']} (limit {c['limit']}): {c['cause']}"
+            if c["value"] is not None
+            else f"{c['check']}: {c['cause']}"
+            for c in bad
+        )
+        warns.append(f"self-check of the {k} solution failed: {txt}")
+    return res, warns

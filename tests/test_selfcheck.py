@@ -1,0 +1,158 @@
+"""Self-checks of the fused solutions (navtool.nav.selfcheck): each check passes on a right
+solution of a real log and fails on a deliberately broken one; a static sensor with a
+wandering receiver is fused as a standstill."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import XSENS
+from scipy.spatial.transform import Rotation
+
+from navtool.io import read_recording
+from navtool.io.mapping import Mapping
+from navtool.nav import fuse
+from navtool.nav.selfcheck import check_solution, evidence
+
+XSENS_MAPPING = """
+[topics]
+wheel = "none"
+mag = "/magnetic_vector"
+[fields.mag]
+field = "vector"
+[units]
+mag = "gauss"
+"""
+
+
+@pytest.fixture(scope="module")
+def sample():
+    """The shipped sample drive (simulated car, wheels + GNSS), fused; and its evidence."""
+    from pathlib import Path
+
+    from navtool.nav.config import FuseConfig
+    from navtool.nav.init import static_intervals
+    from navtool.nav.inputs import prepare
+    from navtool.nav.preint import preintegrate
+
+    rec = read_recording(Path(__file__).parent.parent / "sample_logs" / "drive.mcap")
+    res = fuse(rec)
+    cfg = FuseConfig()
+    inp = prepare(rec, cfg, None)
+    z = np.zeros(3)
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, z, z)
+    ev = evidence(inp, static_intervals(inp, pre, cfg), rec.wheel)
+    return rec, res, ev
+
+
+def _failed(r: dict) -> set[str]:
+    return {c["check"] for c in r["checks"] if not c["passed"]}
+
+
+def test_every_solution_carries_a_verdict_and_the_right_ones_pass(sample):
+    rec, res, ev = sample
+    assert set(res.checks) == set(res.solutions)
+    for name in ("fused", "smoothed", "filter", "dead_reckoning"):
+        assert res.checks[name]["verdict"] == "pass", (name, res.checks[name])
+        assert len(res.checks[name]["checks"]) >= 6
+    # the unaided INS drifts (2.5× the distance after 25 min): flagged, not passed
+    assert res.checks["ins"]["verdict"] == "fail"
+    assert "path_vs_gnss_track" in _failed(res.checks["ins"])
+    assert not any("self-check of the ins" in w for w in res.warnings)
+
+
+def test_each_check_fails_on_a_broken_solution(sample):
+    rec, res, ev = sample
+    good = res.solutions["smoothed"]
+    mount = res.states["mounting_rpy_rad"][-1]
+    t = (good.t_ns - res.t0_ns) * 1e-9
+    R = Rotation.from_quat(good.quat_nb_xyzw)
+    p, v = np.asarray(good.pos_n_m), np.asarray(good.vel_n_mps)
+    base = _failed(check_solution(ev, good, res.t0_ns, mount))
+    assert base == set()
+
+    def broken(**kw):
+        return _failed(check_solution(ev, replace(good, **kw), res.t0_ns, mount))
+
+    # a heading turning 1°/s more than the gyro (a diverged heading)
+    spin = Rotation.from_euler("z", np.radians(1.0) * t[:, None]) * R
+    assert "heading_rate_offset" in broken(quat_nb_xyzw=spin.as_quat())
+    # a heading that turns 1.5× as far as the gyro in every turn (a wrong aiding heading)
+    yaw = np.unwrap(R.as_euler("xyz")[:, 2])
+    scaled = Rotation.from_euler("z", 0.5 * (yaw - yaw[0])[:, None]) * R
+    assert {"heading_change_vs_gyro", "heading_window_vs_gyro"} & broken(
+        quat_nb_xyzw=scaled.as_quat()
+    )
+    # a 40° heading step half-way: only the window check and the total see it
+    step = Rotation.from_euler("z", np.radians(40.0) * (t > t[len(t) // 2])[:, None]) * R
+    assert "heading_window_vs_gyro" in broken(quat_nb_xyzw=step.as_quat())
+    # roll 10° off: at rest against gravity
+    tilted = Rotation.from_euler("x", np.radians(10.0) * np.ones((len(t), 1))) * R
+    assert "tilt_at_rest_vs_gravity" in broken(quat_nb_xyzw=tilted.as_quat())
+    tilted = Rotation.from_euler("x", np.radians(40.0) * np.ones((len(t), 1))) * R
+    assert "ground_vehicle_tilt" in broken(quat_nb_xyzw=tilted.as_quat())
+    # everything 1.3× as far and fast (a wheel unit or scale taken up)
+    far = broken(pos_n_m=p * 1.3, vel_n_mps=v * 1.3)
+    assert {"speed_vs_wheel", "path_vs_wheel_distance", "path_vs_gnss_track"} <= far
+    # a climbing height (the vertical channel diverging): 30 m over the drive
+    z = p.copy()
+    z[:, 2] += 30.0 * t / t[-1] * np.sin(t / 30.0)
+    vz = v.copy()
+    vz[:, 2] = np.gradient(z[:, 2], t)
+    assert "height_vs_gnss" in broken(pos_n_m=z)
+    steep = v.copy()
+    steep[:, 2] = 0.5 * np.linalg.norm(v[:, :2], axis=1)
+    assert "climb_vs_speed" in broken(vel_n_mps=steep)
+    # a causal filter 20 m off the smoothed solution with a σ of decimetres
+    off = p + np.array([20.0, 0.0, 0.0])
+    filt = replace(
+        res.solutions["filter"],
+        pos_n_m=np.interp(res.solutions["filter"].t_ns, good.t_ns, off[:, 0])[:, None] * [1, 0, 0]
+        + np.asarray(res.solutions["filter"].pos_n_m) * [0, 1, 1],
+    )
+    r = check_solution(ev, filt, res.t0_ns, mount, reference=good)
+    assert "filter_vs_smoothed" in _failed(r)
+    assert "filter_vs_smoothed" not in _failed(
+        check_solution(ev, res.solutions["filter"], res.t0_ns, mount, reference=good)
+    )
+
+
+def test_report_carries_the_verdicts(sample, cli, tmp_path):
+    out = tmp_path / "f.mcap"
+    from pathlib import Path
+
+    drive = Path(__file__).parent.parent / "sample_logs" / "drive.mcap"
+    assert cli("fuse", drive, "-o", out).code == 0
+    r = cli("report", out, "-o", tmp_path / "rep")
+    assert r.code == 0
+    m = json.loads((tmp_path / "rep" / "metrics.json").read_text())
+    assert m["self_checks"]["fused"]["verdict"] == "pass"
+    assert m["self_checks"]["ins"]["verdict"] == "fail"
+    md = (tmp_path / "rep" / "summary.md").read_text()
+    assert "| fused | ✅ pass |" in md and "| ins | ❌ fail |" in md
+    ju = (tmp_path / "rep" / "junit.xml").read_text()
+    assert 'name="fused: pass"' in ju and 'name="ins: fail"' in ju
+    assert "Self-checks against the inputs" in (tmp_path / "rep" / "report.html").read_text()
+
+
+def test_static_xsens_is_a_level_standstill(tmp_path):
+    """A static Xsens MTi-G whose receiver wanders 19 m in 18 s (PlotJuggler's sample bag):
+    was fused as a drive (roll/pitch 24°/21°, up to 32° off the accelerometer's level, "the
+    log starts moving"). Measured: 1.4°/0.8° at most, path extent 0.01 m."""
+    m = tmp_path / "xsens.toml"
+    m.write_text(XSENS_MAPPING)
+    rec = read_recording(XSENS, Mapping.load(m))
+    res = fuse(rec)
+    f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
+    level = np.degrees([np.arctan2(f[1], f[2]), np.arctan2(-f[0], np.hypot(f[1], f[2]))])
+    sol = res.solutions["fused"]
+    rp = Rotation.from_quat(sol.quat_nb_xyzw).as_euler("xyz", degrees=True)[:, :2]
+    assert np.max(np.hypot(*(rp - level).T)) < 2.0
+    assert np.ptp(np.asarray(sol.pos_n_m)[:, :2], axis=0).max() < 1.0
+    assert not any("starts moving" in w for w in res.warnings)
+    assert any("receiver wander" in w for w in res.warnings)
+    assert res.checks["fused"]["verdict"] == "pass"
+    assert not res.init["moving_start"]
