@@ -10,6 +10,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     imu_mounting_rpy_deg = [0, 0, 0]  # IMU→vehicle rotation prior (refined by the filter;
                                       # measured from the log instead when > 10° off)
     output_point_m = "rear_axle"  # pose reported for: "rear_axle", "imu", "antenna" or [x,y,z]
+    kind = "auto"                 # car | robot (no-sideslip constraint even without wheels) |
+                                  # drone | handheld (none); auto: ground unless it tumbles
 
     [noise]                       # default: MPU-6050 datasheet (thesis ch. 10)
     accel_nd_mps2_rthz = 0.0039
@@ -80,6 +82,18 @@ class VehicleConfig:
     # the point whose pose the solutions carry: "rear_axle" (base_link), "imu", "antenna"
     # (the estimated lever arms) or [x, y, z] m in the vehicle frame (a camera, a reference INS)
     output_point_m: str | tuple[float, float, float] = "rear_axle"
+    # what carries the IMU: "car" or "robot" (a ground vehicle: no sideslip, so the
+    # lateral/vertical velocity constraint aids it even without wheel speed), "drone" or
+    # "handheld" (none); "auto": a ground vehicle unless the IMU turns about its horizontal
+    # axes like a hand or an aircraft (``navtool.nav.screen.vehicle_kind``)
+    kind: str = "auto"
+
+    @property
+    def ground(self) -> bool:
+        return self.kind in ("car", "robot", "auto")
+
+
+VEHICLE_KINDS = ("auto", "car", "robot", "drone", "handheld")
 
 
 @dataclass(frozen=True)
@@ -226,6 +240,11 @@ class FuseConfig:
         if bias != "auto" and (not isinstance(bias, tuple) or len(bias) != 3):
             raise ConfigError(
                 f'--config {p}: [filter] initial_gyro_bias_rps = {bias!r}: use "auto" or [x, y, z]'
+            )
+        if kw["vehicle"].kind not in VEHICLE_KINDS:
+            raise ConfigError(
+                f'--config {p}: [vehicle] kind = "{kw["vehicle"].kind}": use '
+                + ", ".join(f'"{k}"' for k in VEHICLE_KINDS)
             )
         orient = kw["filter"].imu_orientation
         if orient not in ("auto", "yaw", "full", "off"):

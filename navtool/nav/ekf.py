@@ -266,7 +266,10 @@ class Ekf:
             ]
         )
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
-        flags = np.array([inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor], np.int64)
+        nhc_always = self.cfg.vehicle.ground and not inp.has_wheel
+        flags = np.array(
+            [inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor, nhc_always], np.int64
+        )
         try:
             out = self._forward(x0, P0, static, sig, flags, full_cov)
         except (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as e:

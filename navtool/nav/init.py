@@ -51,19 +51,44 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
         sp = np.abs(np.nan_to_num(inp.speed, nan=1.0))
         return (sp[:-1] < 0.02) & (sp[1:] < 0.02) & quiet
     # without wheels a smooth cruise or a steady turn is "quiet" too: also ask for the rate to
-    # sit at its rest value, and (with GNSS) for the fixes not to move
+    # sit at its rest value — a bias, so within 0.1 rad/s of zero (a car circling for most of
+    # the log made its turn rate the median "rest" value: ZUPTs all round the roundabout) —
+    # and for the specific force to be gravity's (a steady turn adds the centripetal part)
     if quiet.any():
-        rest = np.median(pre.gyro_mean[quiet], axis=0)
-        quiet &= np.linalg.norm(pre.gyro_mean - rest, axis=1) < 0.01
+        cand = quiet & (np.linalg.norm(pre.gyro_mean, axis=1) < 0.1)
+        if cand.any():
+            rest = np.median(pre.gyro_mean[cand], axis=0)
+            f_rest = float(np.median(np.linalg.norm(pre.accel_mean[cand], axis=1)))
+            quiet &= np.linalg.norm(pre.gyro_mean - rest, axis=1) < 0.01
+            quiet &= np.abs(np.linalg.norm(pre.accel_mean, axis=1) - f_rest) < 0.1
+        else:
+            quiet[:] = False
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) >= 2:
-        v = np.linalg.norm(np.diff(inp.gnss_z[j, :2], axis=0), axis=1) / np.diff(inp.t_ep[j])
-        # speed between consecutive fixes, held over the intervals between them
+        dt = np.diff(inp.t_ep[j])
+        v = np.linalg.norm(np.diff(inp.gnss_z[j, :2], axis=0), axis=1) / dt
+        # speed between consecutive fixes, over the intervals between them; only fixes a few
+        # seconds apart say anything (beyond the last fix, or across a gap where a frozen
+        # receiver's fixes were left out, the vehicle may have gone anywhere and back)
         seg = np.searchsorted(inp.t_ep[j], inp.t_ep[:-1], side="right") - 1
+        inside = (seg >= 0) & (seg < len(v))
         seg = np.clip(seg, 0, len(v) - 1)
+        near = inside & (dt[seg] <= 3.0)
         # consecutive fixes of a receiver at rest move far less than its σ
-        quiet &= v[seg] < 0.3
-    return quiet
+        quiet &= ~near | (v[seg] < 0.3)
+    # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
+    # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
+    return _drop_short_runs(quiet, inp.t_ep, 1.0)
+
+
+def _drop_short_runs(mask: np.ndarray, t_ep: np.ndarray, min_s: float) -> np.ndarray:
+    """``mask`` (M,) over the epoch intervals without its runs shorter than ``min_s``."""
+    out = mask.copy()
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    for a, b in zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]):
+        if t_ep[b] - t_ep[a] < min_s:
+            out[a:b] = False
+    return out
 
 
 def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None:
@@ -260,7 +285,10 @@ def initialize(
     sd[LA] = n.gnss_lever_sigma_m
     sd[TAU] = n.gnss_time_offset_sigma_s if inp.has_gnss else 1e-3
     sd[ekf.SG] = n.gyro_scale_prior(bool(calib_state and calib_state.get("gyro_scaled")))
-    if not inp.has_gnss:
+    jg = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    extent = float(np.ptp(inp.gnss_z[jg, :2], axis=0).max()) if len(jg) else 0.0
+    if not inp.has_gnss or extent < 5.0:
+        # (fixes only while standing — a receiver frozen for the rest — are no track either)
         # held: without a heading reference the scale would be read from the centripetal
         # acceleration against the gyro, i.e. from the odometry models' errors in turns (a
         # skid-steer robot "found" 21 %)

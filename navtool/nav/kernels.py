@@ -643,6 +643,10 @@ def forward(
     # iterations, started from the smoothed initial state, never do: a re-opening is a step
     # the smoother keeps
     reanchor = flags[3] != 0
+    # a ground vehicle without wheel speed: the no-sideslip constraint alone at every epoch
+    # (lateral and vertical velocity ~0 in the vehicle frame: the main aid of a car between
+    # fixes; Dissanayake et al., IEEE T-RA 17(5), 2001)
+    nhc_always = flags[4] != 0
     huber = sig[9]  # 3-D (GNSS); sig[7], sig[8]: 1-D and 2-D (wheel speed, no-sideslip)
     # scratch, allocated once (numba allocates every temporary array on the heap: ~30 ns
     # each, and an epoch written with numpy expressions makes a few hundred)
@@ -774,11 +778,12 @@ def forward(
             P, _ = update(
                 x, P, r, H, gvc[j].copy(), gate, streak, kid[GVEL], nis, j, counts, False, 0.0, ws
             )
-        if not math.isnan(speed[j]) and not static[j - 1]:
+        has_speed = not math.isnan(speed[j])
+        if (has_speed or nhc_always) and not static[j - 1]:
             # wheel speed (forward) and the non-holonomic constraint (no lateral/vertical
             # velocity at the rear axle) are gated apart: a skid-steer turn or a wrong lever arm
             # violates the constraint without making the speed wrong
-            for part in range(2):
+            for part in range(0 if has_speed else 1, 2):
                 # (into scratch: the same operations as the numpy expressions
                 # R = x[6:15].reshape(3, 3), lb = R_vbᵀ (−l_imu), v_rear = v + R (ω × lb),
                 # vv = R_vb Rᵀ v_rear and H's blocks A = R_vb Rᵀ, A [v_rear]×, R_vb [lb]×,

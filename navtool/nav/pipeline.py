@@ -60,6 +60,7 @@ from navtool.nav.screen import (
     screen_orientation,
     screen_steering,
     screen_wheel_yaw_rate,
+    vehicle_kind,
     vertical_rate,
 )
 from navtool.nav.selfcheck import check_all, evidence
@@ -118,6 +119,7 @@ def fuse(
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
     inp = prepare(rec, cfg, calib)
+    cfg = vehicle_kind(inp, cfg, warnings)
     screen_magnetometer(inp, calib, warnings)
     if not (calib is not None and "odometer" in calib.sections):
         check_wheel_speed_scale(inp, (rec.wheel.topic if rec.wheel is not None else "") or "wheel")
@@ -127,10 +129,16 @@ def fuse(
             f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
             "< 4 satellites): dead-reckoning only; position is relative to the start"
         )
-    if not inp.has_wheel:
+    if not inp.has_wheel and not cfg.vehicle.ground:
         warnings.append(
             "no wheel odometry: the INS is aided by GNSS/magnetometer only, so "
             "GNSS outages are bridged by the IMU alone (drift grows fast)"
+        )
+    elif not inp.has_wheel:
+        warnings.append(
+            "no wheel odometry: between fixes the INS is held by the no-sideslip constraint "
+            f"of a ground vehicle ([vehicle] kind = {cfg.vehicle.kind}) and the "
+            "magnetometer; the speed along track drifts"
         )
     if not inp.has_gnss and not inp.has_wheel:
         warnings.append(

@@ -34,6 +34,26 @@ def vertical_rate(inp: NavInputs, pre: Preintegrated, static: np.ndarray) -> np.
     return np.r_[np.nan, w]
 
 
+def vehicle_kind(inp: NavInputs, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
+    """Resolve ``[vehicle] kind = "auto"``: a ground vehicle (the no-sideslip constraint
+    applies) unless the IMU turns about its horizontal axes like a hand or an aircraft."""
+    from dataclasses import replace
+
+    from navtool.nav.selfcheck import TUMBLING_RPS, tilt_rate_rps
+
+    if cfg.vehicle.kind != "auto":
+        return cfg
+    r = tilt_rate_rps(inp.t_imu, inp.accel, inp.gyro)
+    kind = "car" if r <= TUMBLING_RPS else "handheld"
+    if kind == "handheld" and not inp.has_wheel:
+        warnings.append(
+            f"the IMU turns about its horizontal axes ({r:.2f} rad/s RMS, a ground vehicle's "
+            "stays under 0.1): fused as a handheld/aerial device, without the no-sideslip "
+            'constraint; set [vehicle] kind = "car" (or "robot", "drone") to say what it is'
+        )
+    return replace(cfg, vehicle=replace(cfg.vehicle, kind=kind))
+
+
 def screen_magnetometer(
     inp: NavInputs, calib, warnings: list[str], max_spread_pct: float = 5.0
 ) -> None:

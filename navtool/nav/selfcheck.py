@@ -90,6 +90,26 @@ def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
     return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
 
+TUMBLING_RPS = 0.1
+
+
+def tilt_rate_rps(
+    t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, up: np.ndarray | None = None
+) -> float:
+    """RMS of the rate across the vertical (1 s averages), rad/s: a vehicle mount turns about
+    the vertical, a hand or a drone about every axis (≤ 0.05 rad/s on the real car and robot
+    logs in ``tests/data``, 0.29 on the hand-moved x-io IMU). ``up``: the vertical per sample
+    in IMU axes (default: the specific force averaged over a minute)."""
+    if len(t) < 2:
+        return 0.0
+    rate = 1.0 / max(float(np.median(np.diff(t))), 1e-4)
+    if up is None:
+        up = _moving_average(np.asarray(accel, float), 60.0 * rate)
+        up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-9)
+    w_perp = gyro - np.einsum("ij,ij->i", gyro, up)[:, None] * up
+    return float(np.sqrt(np.mean(np.sum(_moving_average(w_perp, rate) ** 2, axis=1))))
+
+
 def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Evidence:
     """Gather the checks' evidence from the fusion's inputs (``NavInputs``), its standstill
     intervals (inputs only: IMU variance, wheels, fixes) and the wheel stream."""
@@ -105,11 +125,7 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
     med /= max(np.linalg.norm(med), 1e-9)
     dev = np.degrees(np.arccos(np.clip(up @ med, -1, 1)))
     spread = float(np.percentile(dev, 99)) if len(dev) else 0.0
-    # a vehicle mount turns about the vertical; a hand or a drone about every axis (rate
-    # across the vertical, 1 s averages: ≤ 0.05 rad/s on the real car and robot logs, 0.29
-    # on the hand-moved x-io IMU)
-    w_perp = gyr - np.einsum("ij,ij->i", gyr, up)[:, None] * up
-    tumbling = float(np.sqrt(np.mean(np.sum(_moving_average(w_perp, rate) ** 2, axis=1)))) > 0.1
+    tumbling = tilt_rate_rps(t, acc, gyr, up) > TUMBLING_RPS
     # standstill intervals (epoch intervals) → runs, their mean force and rate
     st = np.asarray(static, bool)
     runs = []
