@@ -102,7 +102,11 @@ def cal_gyro(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
     plots: Path = PlotsOpt,
-    turn_angle: float = typer.Option(None, help="known turn angle, deg (e.g. 90)"),
+    turn_angle: float = typer.Option(
+        None,
+        help="known turn angle, deg (e.g. 90); negative: clockwise, right-hand rule about the "
+        "axis (a Ferraris session: -360), so the gyro's sign is calibrated too",
+    ),
     calib: Path = typer.Option(None, "--calib", help="accel calibration to use"),
     fail_if: list[str] = typer.Option(None, "--fail-if"),
     mapping: str = MappingOpt,

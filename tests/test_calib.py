@@ -4,6 +4,7 @@ seeds), real-data runs, and the bad inputs."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -127,7 +128,7 @@ def test_no_magnetometer(cli, tmp_path):
 def test_saturated_samples_excluded():
     rec = simulate("tumble", seed=1, profile="raw")
     a = np.array(rec.imu.accel_b_mps2)
-    a[100:140, 0] = a[:, 0].max() + 5  # clipped run
+    a[100:140, 0] = 2 * G0_STANDARD  # a run clipped at a ±2 g part's full scale
     _, sec, warns = calibrate_accel(replace(rec, imu=replace(rec.imu, accel_b_mps2=a)), G0_STANDARD)
     assert sec["saturated_excluded"] >= 40 and any("saturated" in w for w in warns)
 
@@ -300,3 +301,92 @@ def test_noise_says_which_stretch_it_used(cli, tmp_path):
     # the confidence widens with τ (fewer independent clusters)
     rel = np.asarray(a["adev_sigma"])[:, 0] / np.asarray(a["adev"])[:, 0]
     assert rel[0] < 0.05 and rel[-1] > rel[0]
+
+
+FERRARIS = Path(__file__).parent / "data" / "imucal_ferraris_session"
+FERRARIS_COUNTS = """
+[csv]
+time = { column = "samples", rate_hz = 204.8 }   # a sample counter; rows grouped by label
+[csv.imu]
+accel = { columns = ["acc_x", "acc_y", "acc_z"], unit = "counts:2048" }
+gyro = { columns = ["gyr_x", "gyr_y", "gyr_z"], unit = "counts:16.4" }
+"""
+
+
+def _imucal_reference():
+    """imucal's result in navtool's model (calibrated = M (raw − offset)), raw in the
+    declared nominal units: imucal maps counts by (K R)⁻¹ (counts − b)."""
+    ref = json.loads((FERRARIS / "imucal_reference_calibration.json").read_text())
+    sa, sg = 2048 / G0_STANDARD, 16.4
+    Ka, Ra, Kg, Rg = (np.array(ref[k]) for k in ("K_a", "R_a", "K_g", "R_g"))
+    return (
+        np.linalg.inv(Ka @ Ra) * sa,
+        np.array(ref["b_a"]) / sa,
+        np.linalg.inv(Kg @ Rg) * sg,
+        np.array(ref["b_g"]) / sg,
+    )
+
+
+def test_ferraris_session_in_counts_matches_imucal(tmp_path):
+    """The real Ferraris session (imucal's example) in raw counts: every face is found (the
+    first hold starts at sample 0, the moves between holds are cut out), the accelerometer's
+    main result is the six-face model (the norm fit is underdetermined with 6 poses) and the
+    gyro's the Ferraris matrix from the three −360° turns. Measured against imucal: matrices
+    within 0.04 % (accel) / 0.04 % (gyro), offsets within 0.04 m/s², biases within 0.002 °/s."""
+    m = tmp_path / "ferraris.toml"
+    m.write_text(FERRARIS_COUNTS)
+    rec = read_recording(FERRARIS / "annotated_session.csv", Mapping.load(m))
+    Ma, oa, Mg, bg = _imucal_reference()
+    _, acc, _ = calibrate_accel(rec, G0_STANDARD)
+    assert sorted(p["up"] for p in acc["poses"]) == ["+x", "+y", "+z", "-x", "-y", "-z"]
+    assert acc["poses"][0]["start_s"] == 0.0
+    assert "six-face" in acc["model"] and "underdetermined" in acc["method_choice"]
+    assert acc["condition"] < 1e3
+    assert acc["residual_rms_mps2"] < 0.1 * acc["residual_rms_before_mps2"]
+    np.testing.assert_allclose(acc["matrix"], Ma, atol=0.01)
+    np.testing.assert_allclose(acc["offset_mps2"], oa, atol=0.05)
+    _, gyr, _ = calibrate_gyro(rec, -360.0, acc)
+    assert gyr["model"].startswith("full matrix") and len(gyr["turns"]) == 3
+    np.testing.assert_allclose(gyr["matrix"], Mg, atol=0.01)
+    np.testing.assert_allclose(np.degrees(gyr["bias_rps"]), bg, atol=0.1)  # °/s
+    # the tumble recipe cannot work on holds whose moves were cut out: refused, not written
+    with pytest.raises(CalibrationError, match="gyro tumble"):
+        calibrate_gyro(rec, None, acc)
+
+
+def test_ferraris_unlabelled_recording_main_result_is_the_best_fit(tmp_path):
+    """The unlabelled recording (9 holds, SI after the nominal scale): the main matrix was a
+    norm fit with offsets of −58…−139 m/s² (condition 1e10) while the six-face sub-field was
+    right. Now the main result is the determined, well-conditioned fit and says why."""
+    m = tmp_path / "si.toml"
+    m.write_text(
+        '[csv]\ntime = { column = "n_samples", rate_hz = 204.8 }\n[csv.imu]\n'
+        'accel = { columns = ["acc_x", "acc_y", "acc_z"], unit = "m/s^2" }\n'
+        'gyro = { columns = ["gyr_x", "gyr_y", "gyr_z"], unit = "deg/s" }\n'
+    )
+    rec = read_recording(FERRARIS / "example_ferraris_session.csv", Mapping.load(m))
+    _, acc, _ = calibrate_accel(rec, G0_STANDARD)
+    assert acc["condition"] < 1e3 and "method_choice" in acc
+    assert np.all(np.abs(acc["offset_mps2"]) < 1.0)
+    assert np.all(np.abs(np.diag(acc["matrix"]) - 1) < 0.05)
+    assert acc["residual_rms_mps2"] < 0.05 < acc["residual_rms_before_mps2"]
+
+
+def test_counts_unit_is_checked(tmp_path):
+    from navtool.io.units import factor
+
+    assert factor("accel", "counts:2048") == pytest.approx(G0_STANDARD / 2048)
+    assert factor("gyro", "counts:16.4") == pytest.approx(np.radians(1 / 16.4))
+    for bad in ("counts:", "counts:-3", "counts:x"):
+        with pytest.raises(ConfigError, match="counts:SCALE"):
+            factor("accel", bad)
+
+
+def test_implausible_matrices_are_refused():
+    from navtool.calib.plausible import check_matrix
+
+    check_matrix("x", np.diag([1.02, 0.98, 1.0]), "")
+    with pytest.raises(CalibrationError, match="implausible scale"):
+        check_matrix("accel", np.diag([1.0, 1.0, 1 / 2048]), "declare the counts")
+    with pytest.raises(CalibrationError, match="cross-axis"):
+        check_matrix("gyro", [[1, 0.3, 0], [0, 1, 0], [0, 0, 1]], "")

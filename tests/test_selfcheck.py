@@ -156,3 +156,37 @@ def test_static_xsens_is_a_level_standstill(tmp_path):
     assert any("receiver wander" in w for w in res.warnings)
     assert res.checks["fused"]["verdict"] == "pass"
     assert not res.init["moving_start"]
+
+
+@pytest.mark.parametrize("seconds", [40, 120])
+def test_kmh_wheels_caught_on_a_short_slow_log(seconds):
+    """A slow robot (the real Husky run, ~1 m/s) with fixes of 2.5 m σ: 5 s chords are within
+    the fixes' noise, so km/h read as m/s was accepted (a rover: ×3.4, scale 1.58, an 89 m
+    path where the GNSS says 30–39 m). Longer chords catch it; the right unit still passes."""
+    from conftest import HUSKY
+
+    from navtool.errors import DataError
+    from navtool.model import replace as mreplace
+    from navtool.nav.config import FuseConfig
+    from navtool.nav.inputs import prepare
+    from navtool.nav.screen import check_wheel_speed_scale
+
+    rec = read_recording(HUSKY)
+
+    def cut(s):
+        keep = s.t_ns < rec.imu.t_ns[0] + int(seconds * 1e9)
+        n = len(s.t_ns)
+        kw = {
+            k: (v[keep] if isinstance(v, np.ndarray) and v.shape[:1] == (n,) else v)
+            for k in s.__dataclass_fields__
+            if (v := getattr(s, k)) is not None or True
+        }
+        return type(s)(**kw)
+
+    g = rec.gnss
+    g = mreplace(g, pos_cov_m2=np.tile(np.diag([6.25, 6.25, 25.0]), (len(g), 1, 1)))
+    rec = mreplace(rec, imu=cut(rec.imu), wheel=cut(rec.wheel), gnss=cut(g))
+    check_wheel_speed_scale(prepare(rec, FuseConfig(), None), "odom")
+    kmh = mreplace(rec, wheel=mreplace(rec.wheel, speed_mps=np.asarray(rec.wheel.speed_mps) * 3.6))
+    with pytest.raises(DataError, match="km/h"):
+        check_wheel_speed_scale(prepare(kmh, FuseConfig(), None), "odom")

@@ -58,7 +58,8 @@ def fit_accel(means: np.ndarray, counts: np.ndarray, gravity: float, noise_sigma
     s2 = max(float(np.sum(sol.fun**2)) / dof, (noise_sigma**2) / counts.mean())
     try:
         cov = np.linalg.inv(J.T @ J) * s2
-        sd = np.sqrt(np.diag(cov))
+        with np.errstate(invalid="ignore"):  # an underdetermined fit: NaN, said by the choice
+            sd = np.sqrt(np.diag(cov))
     except np.linalg.LinAlgError:
         sd = np.full(9, np.nan)
     out = {
@@ -77,6 +78,69 @@ def fit_accel(means: np.ndarray, counts: np.ndarray, gravity: float, noise_sigma
     faces = six_face(means, gravity)
     if faces is not None:
         out["six_face"] = faces
+    return _choose(out, means, gravity)
+
+
+# the norm fit has 9 unknowns: with fewer than 10 poses it fits them exactly (a residual of
+# 1e-9 that proves nothing); its condition number grows without bound as poses repeat
+MIN_POSES_NORM_FIT = 10
+MAX_CONDITION = 1e3
+
+
+def _norm_residual(M: np.ndarray, off: np.ndarray, means: np.ndarray, gravity: float) -> float:
+    return float(np.sqrt(np.mean((np.linalg.norm((means - off) @ M.T, axis=1) - gravity) ** 2)))
+
+
+def _choose(out: dict, means: np.ndarray, gravity: float) -> dict:
+    """The main result is the method that fits best where both are determined: the six-face
+    model (frame fixed by the faces, as a Ferraris calibration's) when the norm fit is
+    underdetermined (< 10 poses) or ill-conditioned, or fits the poses' norms no better
+    than it (within 1.5× + 0.01 m/s²); else the norm fit. ``method_choice`` says why. No
+    determined, well-conditioned fit: a CalibrationError."""
+    p = len(means)
+    before = float(np.sqrt(np.mean((np.linalg.norm(means, axis=1) - gravity) ** 2)))
+    out["residual_rms_before_mps2"] = before
+    norm_ok = p >= MIN_POSES_NORM_FIT and out["condition"] <= MAX_CONDITION
+    faces = out.get("six_face")
+    if faces is not None:
+        Mf, of = np.asarray(faces["matrix"]), np.asarray(faces["offset_mps2"])
+        faces["norm_residual_rms_mps2"] = _norm_residual(Mf, of, means, gravity)
+    why = ""
+    if faces is not None and faces["condition"] <= MAX_CONDITION:
+        rn, rf = out["residual_rms_mps2"], faces["norm_residual_rms_mps2"]
+        if not norm_ok or rf <= 1.5 * rn + 0.01:
+            if p < MIN_POSES_NORM_FIT:
+                reason = f"the norm fit is underdetermined with {p} poses"
+            elif not norm_ok:
+                reason = f"the norm fit is ill-conditioned ({out['condition']:.3g})"
+            else:
+                reason = f"it fits the norms as well ({rf:.4f} vs {rn:.4f} m/s²)"
+            why = f"six-face model: {reason}; its frame is the faces' (as a Ferraris calibration's)"
+            norm = {k: out[k] for k in ("matrix", "offset_mps2", "residual_rms_mps2", "condition")}
+            out["norm_fit"] = norm
+            out["matrix"], out["offset_mps2"] = faces["matrix"], faces["offset_mps2"]
+            out["residual_rms_mps2"] = rf
+            out["condition"] = faces["condition"]
+            out["model"] = "full matrix + offset (six-face linear fit)"
+            out["residual_per_pose_mps2"] = (
+                np.linalg.norm((means - of) @ Mf.T, axis=1) - gravity
+            ).tolist()
+    if not why:
+        if not norm_ok:
+            raise CalibrationError(
+                f"accelerometer calibration: no determined fit — {p} poses (the norm fit "
+                f"needs ≥ {MIN_POSES_NORM_FIT} distinct ones, condition {out['condition']:.3g}) "
+                "and no usable six faces; hold the sensor still in more orientations (each "
+                "axis up and down, and some in between)"
+            )
+        why = f"norm fit over {p} poses (condition {out['condition']:.3g})"
+    out["method_choice"] = why
+    if out["residual_rms_mps2"] > before:
+        raise CalibrationError(
+            f"accelerometer calibration: the fit leaves the poses worse than the raw data "
+            f"(norm residual {out['residual_rms_mps2']:.4f} vs {before:.4f} m/s² raw): the "
+            "holds are not static or the units are wrong"
+        )
     return out
 
 
@@ -98,8 +162,11 @@ def six_face(means: np.ndarray, gravity: float, tol_deg: float = 15.0) -> dict |
     M = W[:3].T
     off = -np.linalg.solve(M, W[3])
     res = np.linalg.norm(A @ W - Y, axis=1)
+    # the design's condition with each column scaled to unit norm (units differ: m/s², 1)
+    An = A / np.linalg.norm(A, axis=0, keepdims=True)
     return {
         "matrix": M.tolist(),
         "offset_mps2": off.tolist(),
         "residual_rms_mps2": float(np.sqrt(np.mean(res**2))),
+        "condition": float(np.linalg.cond(An)),
     }

@@ -9,6 +9,7 @@ from navtool.calib import accel as acc_fit
 from navtool.calib import gyro as gyro_fit
 from navtool.calib.mag import check_improves, fit_mag
 from navtool.calib.noise import noise_model
+from navtool.calib.plausible import check_matrix
 from navtool.calib.static import find_static, require_static, saturated_mask
 from navtool.errors import CalibrationError, TopicError
 from navtool.model import Recording, seconds
@@ -51,6 +52,12 @@ def calibrate_accel(rec: Recording, gravity: float, noise_sigma: float = 0.04):
     means = np.array([a[s:e].mean(axis=0) for s, e in st.segments])
     counts = np.array([e - s for s, e in st.segments], float)
     sec = acc_fit.fit_accel(means, counts, gravity, noise_sigma)
+    check_matrix(
+        "accelerometer calibration",
+        sec["matrix"],
+        "the holds are not static, or the data are raw counts: declare them ([units] accel = "
+        '"counts:LSB_PER_G", e.g. counts:2048)',
+    )
     sec["static_detector"] = st.describe()
     sec["saturated_excluded"] = st.saturated
     sec["windows_s"] = _windows(t, st.segments)
@@ -100,6 +107,12 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
     warns = []
     if turn_angle_deg:
         r = gyro_fit.turns(t, g, bias, st.segments, np.radians(turn_angle_deg))
+        check_matrix(
+            f"gyro --turn-angle {turn_angle_deg:g}",
+            r["matrix"],
+            "check the angle of the turns and the gyro's units (raw counts: [units] gyro = "
+            '"counts:LSB_PER_DPS", e.g. counts:16.4)',
+        )
         sec.update(r)
         sec["method"] = f"bias from static; scale from turns of {turn_angle_deg:g}° (AN recipe)"
     elif len(st.segments) >= 4 and spread >= 60.0:
@@ -114,7 +127,21 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
                 "gyro tumble: no accelerometer calibration given (--calib); using raw "
                 "gravity directions"
             )
-        sec.update(gyro_fit.tumble(t, g, a_cal, bias, st.segments))
+        tum = gyro_fit.tumble(t, g, a_cal, bias, st.segments)
+        if tum["residual_rms_deg"] >= tum["residual_identity_deg"]:
+            raise CalibrationError(
+                f"gyro tumble: the fitted matrix explains the pose rotations no better than "
+                f"none ({tum['residual_rms_deg']:.1f}° vs {tum['residual_identity_deg']:.1f}°): "
+                "the moves between the poses are missing from the log or too fast for its "
+                "rate; give --turn-angle for turns of a known angle"
+            )
+        check_matrix(
+            "gyro tumble",
+            tum["matrix"],
+            "the moves between the poses are not all in the log (a recording cut to its "
+            "holds), or the units are wrong; give --turn-angle for turns of a known angle",
+        )
+        sec.update(tum)
         sec["method"] = "bias from static; full matrix from the tumble's pose rotations"
     else:
         sec["method"] = "bias only (no turns or tumble poses in the log)"

@@ -31,16 +31,25 @@ class StaticSegments:
         )
 
 
-def saturated_mask(x: np.ndarray) -> np.ndarray:
-    """(N,) bool: samples where an axis sits at the log's extreme value in a run (clipping)."""
+def saturated_mask(x: np.ndarray, min_range: float = 0.0) -> np.ndarray:
+    """(N,) bool: samples where an axis sits at the log's extreme value in a run (clipping).
+    ``min_range``: the smallest full-scale range such a sensor has (in the data's units): an
+    extreme below it is no clipping, however often a quantized signal repeats it (a static
+    face in raw counts repeats its largest count many times)."""
     bad = np.zeros(len(x), bool)
     for i in range(x.shape[1]):
         a = x[:, i]
         for ext in (a.max(), a.min()):
             at = a == ext
-            if at.sum() >= 3 and abs(ext) > 0:  # a real signal rarely repeats its extreme
+            # a real signal rarely repeats its extreme
+            if at.sum() >= 3 and abs(ext) > 0 and abs(ext) >= 0.98 * min_range:
                 bad |= at
     return bad
+
+
+# the smallest full scale of MEMS parts: ±2 g, ±125 °/s (a static pose never reaches them)
+ACCEL_MIN_RANGE_MPS2 = 2 * 9.80665
+GYRO_MIN_RANGE_RPS = np.radians(125.0)
 
 
 def find_static(
@@ -54,14 +63,17 @@ def find_static(
     n = len(t_s)
     rate = (n - 1) / max(t_s[-1] - t_s[0], 1e-9)
     w = max(int(round(window_s * rate)), 3)
-    sat = saturated_mask(accel)
+    sat = saturated_mask(accel, ACCEL_MIN_RANGE_MPS2)
     if gyro is not None:
-        sat |= saturated_mask(gyro)
-    norm = np.linalg.norm(accel, axis=1)
-    c1 = np.cumsum(np.r_[0.0, norm])
-    c2 = np.cumsum(np.r_[0.0, norm**2])
+        sat |= saturated_mask(gyro, GYRO_MIN_RANGE_RPS)
+    # the spread of each axis, not of the norm: a pose change keeps |a| = g, and where the
+    # motion between holds was cut out of a recording (a labelled session written hold by
+    # hold) only the direction jumps
+    a = np.asarray(accel, float)
+    c1 = np.cumsum(np.vstack([np.zeros((1, 3)), a]), axis=0)
+    c2 = np.cumsum(np.vstack([np.zeros((1, 3)), a**2]), axis=0)
     m = (c1[w:] - c1[:-w]) / w
-    std = np.sqrt(np.maximum((c2[w:] - c2[:-w]) / w - m**2, 0))
+    std = np.sqrt(np.maximum((c2[w:] - c2[:-w]) / w - m**2, 0).sum(axis=1))
     std = np.r_[std, np.full(n - len(std), std[-1] if len(std) else 0.0)]
     floor = float(np.percentile(std, 5))
     thr = k * floor + 0.002

@@ -30,11 +30,33 @@ _FACTORS: dict[str, dict[str, float]] = {
 }
 
 
+# what a sensor's nominal sensitivity is given per (datasheets: LSB/g, LSB/(°/s), LSB/µT,
+# LSB/gauss): "counts:2048" for accel is 2048 counts per g
+_COUNTS_PER = {"accel": "g", "gyro": "deg/s", "mag": "uT", "speed": "m/s", "angle": "deg"}
+
+
 def factor(kind: str, unit: str | None) -> float:
-    """SI factor of ``unit`` for a quantity ``kind`` ('accel', 'gyro', 'mag', 'speed', …)."""
+    """SI factor of ``unit`` for a quantity ``kind`` ('accel', 'gyro', 'mag', 'speed', …).
+
+    Raw sensor counts: ``counts:SCALE`` with SCALE the nominal sensitivity in counts per g
+    (accel), per °/s (gyro), per µT (mag), per m/s (speed), per degree (angle) — e.g. an
+    MPU-6050's ``counts:16384`` / ``counts:131`` at ±2 g / ±250 °/s. A calibration of such
+    data then finds the true sensitivity relative to the nominal one."""
     table = _FACTORS[kind]
     if unit is None:
         return 1.0
+    if isinstance(unit, str) and unit.startswith("counts:") and kind in _COUNTS_PER:
+        try:
+            scale = float(unit.split(":", 1)[1])
+        except ValueError:
+            scale = float("nan")
+        if not (math.isfinite(scale) and scale > 0):
+            raise ConfigError(
+                f"{kind} unit '{unit}': counts:SCALE needs a positive number of counts per "
+                f"{_COUNTS_PER[kind]} (the sensor's nominal sensitivity)"
+            )
+        return table[_COUNTS_PER[kind]] / scale
     if unit not in table:
-        raise ConfigError(f"unknown {kind} unit '{unit}'; use one of {', '.join(table)}")
+        extra = f", counts:SCALE (counts per {_COUNTS_PER[kind]})" if kind in _COUNTS_PER else ""
+        raise ConfigError(f"unknown {kind} unit '{unit}'; use one of {', '.join(table)}{extra}")
     return table[unit]

@@ -27,6 +27,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     yaw_rate_model_sigma_rps = 0.005
     mag_heading_sigma_deg = 5.0   # used when no GNSS fix came in the last 60 s
     gnss_sigma_floor_m = 0.3
+    gnss_vertical_sigma_m = 0     # fixes' vertical σ at least this (1000: ignore GNSS height)
     gnss_vel_sigma_floor_mps = 0.05
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
     gnss_lever_sigma_m = 0.5
@@ -138,6 +139,10 @@ class NoiseConfig:
     gnss_error_tau_s: float = 60.0
     mag_heading_sigma_deg: float = 5.0
     gnss_sigma_floor_m: float = 0.3
+    # the fixes' vertical σ at least this (m); 0: as reported. A receiver's height is often
+    # far worse than its covariance says (a robot's SBAS fixes: ±20 m): "auto"-raised from
+    # the residuals when the height alone disagrees (``pipeline``), 1e3 = 2-D fixes
+    gnss_vertical_sigma_m: float = 0.0
     gnss_vel_sigma_floor_mps: float = 0.05
     zupt_sigma_mps: float = 0.01
 

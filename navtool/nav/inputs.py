@@ -148,6 +148,9 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         gz[j] = enu
         floor = cfg.noise.gnss_sigma_floor_m**2
         gc[j] = np.array(g.pos_cov_m2[idx]) + floor * np.eye(3)
+        sv = cfg.noise.gnss_vertical_sigma_m
+        if sv > 0:
+            gc[j, 2, 2] = np.maximum(gc[j, 2, 2], sv**2)
         gdt[j] = tg - t_ep[j]
         gt[j] = g.t_ns[idx]
     gv = np.full((n, 3), np.nan)

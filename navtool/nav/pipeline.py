@@ -108,8 +108,89 @@ def fuse(
     method: str = "ekf",
     smooth: bool = True,
 ) -> FuseResult:
-    """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None)."""
+    """Fuse one recording. ``calib`` is a ``navtool.calib.Calibration`` (or None).
+
+    When the fixes disagree with the solution in height far more than horizontally (in units
+    of their own σ: a receiver whose heights wander ±20 m), the refused fixes are the
+    height's fault, not the IMU's: the log is fused again with the fixes' vertical σ raised
+    to their measured vertical scatter, and that run is kept when it refuses fewer fixes
+    (said in a warning, with the key that sets it)."""
     cfg = cfg or FuseConfig()
+    res = _fuse(rec, cfg, calib, method, smooth)
+    if cfg.noise.gnss_vertical_sigma_m > 0 or rec.gnss is None:
+        return res
+    v = vertical_disagreement(res, rec.gnss)
+    if v is None:
+        return res
+    sig_v, h_n, v_n = v
+    cfg2 = replace(cfg, noise=replace(cfg.noise, gnss_vertical_sigma_m=sig_v))
+    res2 = _fuse(rec, cfg2, calib, method, smooth)
+    c1, c2 = res.counts["gnss"], res2.counts["gnss"]
+    bad1 = c1["rejected"] + c1.get("downweighted", 0)
+    bad2 = c2["rejected"] + c2.get("downweighted", 0)
+    what = (
+        f"{rec.gnss.topic or 'gnss'}: the fixes disagree with the solution in height "
+        f"{v_n:.1f}× their vertical σ but horizontally {h_n:.1f}× theirs: the receiver's "
+        f"heights are worse than it says (not the IMU)"
+    )
+    if bad2 < 0.8 * bad1:
+        res2.warnings.insert(
+            0,
+            f"{what}; fused with their vertical σ raised to {sig_v:.1f} m ({bad1} → {bad2} "
+            "fixes refused or down-weighted); set [noise] gnss_vertical_sigma_m (1000: leave "
+            "GNSS heights out) to choose",
+        )
+        return res2
+    res.warnings.append(
+        f"{what}; raising their vertical σ to {sig_v:.1f} m did not help ({bad1} → {bad2} "
+        "fixes refused or down-weighted): kept as reported"
+    )
+    return res
+
+
+def vertical_disagreement(res: FuseResult, gnss) -> tuple[float, float, float] | None:
+    """(vertical σ the fixes need, m; horizontal and vertical residual RMS in units of the
+    fixes' own σ) when the fused solution's antenna track leaves the fixes in height far
+    more than horizontally (vertical > 3 σ and > 2× the horizontal, > 1 m), else None.
+    Constant offsets (a lever arm, the geoid) are removed first."""
+    from navtool.geodesy import geodetic_to_enu
+
+    sol = res.solutions.get("fused")
+    ok = np.asarray(gnss.has_fix) if hasattr(gnss, "has_fix") else np.ones(len(gnss), bool)
+    if sol is None or ok.sum() < 20:
+        return None
+    t = np.asarray(gnss.t_ns)[ok]
+    inside = (t >= sol.t_ns[0]) & (t <= sol.t_ns[-1])
+    if inside.sum() < 20:
+        return None
+    idx = np.nonzero(ok)[0][inside]
+    z = geodetic_to_enu(gnss.lat_deg[idx], gnss.lon_deg[idx], gnss.alt_m[idx], res.origin)
+    lever = res.states.get("gnss_lever_m")
+    lever = np.zeros(3) if lever is None else np.asarray(lever)[-1]
+    p = np.c_[[np.interp(t[inside], sol.t_ns, np.asarray(sol.pos_n_m)[:, i]) for i in range(3)]].T
+    k = np.clip(np.searchsorted(sol.t_ns, t[inside]), 0, len(sol.t_ns) - 1)
+    p = p + Rotation.from_quat(np.asarray(sol.quat_nb_xyzw)[k]).apply(lever)
+    d = z - p
+    d -= np.median(d, axis=0)
+    cov = np.asarray(gnss.pos_cov_m2)[idx]
+    sh = np.sqrt(np.median(0.5 * (cov[:, 0, 0] + cov[:, 1, 1])))
+    sv = np.sqrt(np.median(cov[:, 2, 2]))
+    rh = float(np.sqrt(np.mean(np.sum(d[:, :2] ** 2, axis=1)) / 2))
+    rv = float(1.4826 * np.median(np.abs(d[:, 2])))
+    h_n, v_n = rh / max(sh, 1e-3), rv / max(sv, 1e-3)
+    if v_n > 3.0 and v_n > 2.0 * h_n and rv > 1.0:
+        return rv, h_n, v_n
+    return None
+
+
+def _fuse(
+    rec: Recording,
+    cfg: FuseConfig,
+    calib=None,
+    method: str = "ekf",
+    smooth: bool = True,
+) -> FuseResult:
+    """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
     check_units(rec, cfg, calib, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)
@@ -321,7 +402,11 @@ def fuse(
     x_dr = start.copy()
     x_dr.k, x_dr.s = float(xs[-1, 21]), float(xs[-1, 22])
     R_s = xs[:, 6:15].reshape(-1, 3, 3)
-    gyro_up = np.einsum("nj,nj->n", R_s[:, 2, :], run.omega_b)  # (R ω)_z: yaw rate, ENU
+    # (R ω)_z, the yaw rate about the ENU vertical, with the smoothed gyro bias: the forward
+    # run's ``omega_b`` carries its own bias estimate at the time, unconverged after a moving
+    # start (the Husky's dead reckoning turned 30° off its gyro in the first minute)
+    w_b = np.r_[pre.gyro_mean, pre.gyro_mean[-1:]] - xs[:, 18:21]
+    gyro_up = np.einsum("nj,nj->n", R_s[:, 2, :], w_b)
     sp_ep, st_ep = wheel_at_epochs(inp, rec.wheel, cfg.vehicle.steering_ratio)
     dr = dead_reckoning(inp, x_dr, l_imu, cfg.vehicle.wheelbase_m, gyro_up, sp_ep, st_ep)
     if dr is not None:

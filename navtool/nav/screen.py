@@ -256,11 +256,6 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
     if len(j) < 10:
         return
     t = inp.t_ep[j]
-    b = np.searchsorted(t, t + 5.0)
-    ok = b < len(j)
-    a, b = j[ok], j[b[ok]]
-    d_g = np.hypot(*(inp.gnss_z[b] - inp.gnss_z[a])[:, :2].T)
-    sig = np.sqrt(0.5 * (inp.gnss_cov[a, 0, 0] + inp.gnss_cov[a, 1, 1]))
     # the wheel speed on every epoch (a 2 Hz CAN speed is on one epoch in five), not across
     # gaps of more than 2 s
     have = np.isfinite(inp.speed)
@@ -272,20 +267,30 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
     spd[(tw[k] - tw[k - 1] > 2.0) | (inp.t_ep < tw[0]) | (inp.t_ep > tw[-1])] = 0.0
     dt = np.r_[0.0, np.diff(inp.t_ep)]
     c = np.cumsum(spd * dt)
-    d_w = c[b] - c[a]
     n = np.r_[0, np.cumsum(have)]
-    good = (d_g > np.maximum(4 * sig, 2.0)) & (inp.t_ep[b] - inp.t_ep[a] <= 30.0)
-    good &= (n[b + 1] - n[a]) > 0
-    if good.sum() < 10:
+    # chords of 5 s; on a short or slow log (a rover at walking pace, fixes of metres) 5 s
+    # chords are within the fixes' noise: longer ones, up to 60 s, with fewer of them
+    for lag, need in ((5.0, 10), (10.0, 8), (20.0, 6), (40.0, 5), (60.0, 5)):
+        b = np.searchsorted(t, t + lag)
+        ok = b < len(j)
+        a, b = j[ok], j[b[ok]]
+        d_g = np.hypot(*(inp.gnss_z[b] - inp.gnss_z[a])[:, :2].T)
+        sig = np.sqrt(0.5 * (inp.gnss_cov[a, 0, 0] + inp.gnss_cov[a, 1, 1]))
+        d_w = c[b] - c[a]
+        good = (d_g > np.maximum(4 * sig, 2.0)) & (inp.t_ep[b] - inp.t_ep[a] <= 2 * lag)
+        good &= (n[b + 1] - n[a]) > 0
+        if good.sum() >= need:
+            break
+    else:
         return
     ratio = float(np.median(d_w[good] / d_g[good]))
     if 0.7 <= ratio <= 1.4:
         return
     hint = (
         " (km/h? map the unit as 'km/h')"
-        if 3.3 < ratio < 3.9
+        if 2.7 < ratio < 4.5  # 3.6; GNSS noise lengthens short chords, turns shorten them
         else " (mph? map the unit as 'mph')"
-        if 2.0 < ratio < 2.5
+        if 1.8 < ratio <= 2.7  # 2.24
         else " (check the unit, wheel radius or encoder scale)"
     )
     raise DataError(

@@ -502,7 +502,7 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
 def sensor_health(rec) -> dict:
     """Per input stream: count, rate, gaps over 3 periods, clean-up counts (late, duplicate,
     invalid), saturated samples (runs at the stream's extreme value)."""
-    from navtool.calib.static import saturated_mask
+    from navtool.calib.static import ACCEL_MIN_RANGE_MPS2, GYRO_MIN_RANGE_RPS, saturated_mask
 
     out = {}
     clean = {c["topic"]: c for c in rec.provenance.get("cleanup", [])}
@@ -519,8 +519,10 @@ def sensor_health(rec) -> dict:
         for k in ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid"):
             d[k] = int(c.get(k, 0))
         if name == "imu":
-            d["saturated_accel"] = int(saturated_mask(np.array(s.accel_b_mps2)).sum())
-            d["saturated_gyro"] = int(saturated_mask(np.array(s.gyro_b_rps)).sum())
+            a_sat = saturated_mask(np.array(s.accel_b_mps2), ACCEL_MIN_RANGE_MPS2)
+            d["saturated_accel"] = int(a_sat.sum())
+            g_sat = saturated_mask(np.array(s.gyro_b_rps), GYRO_MIN_RANGE_RPS)
+            d["saturated_gyro"] = int(g_sat.sum())
         out[name] = d
     return out
 

@@ -6,11 +6,13 @@ Mapping keys (TOML)::
     delimiter = ","                                      # optional
     time = { column = "Time (s)", unit = "s" }           # s | ms | us | ns, relative or epoch
     # or: time = { sec = "stamp_sec", nanosec = "stamp_nanosec" }
+    # or: time = { column = "sample", rate_hz = 204.8 }  (a sample counter at a known rate)
+    # or: time = { index = true, rate_hz = 100 }         (the row number: no time column)
 
     [csv.imu]                                            # each sensor table is optional
     time = { sec = "...", nanosec = "..." }              # a sensor may have its own time columns
-    accel = { columns = ["ax", "ay", "az"], unit = "g" }         # m/s^2 | g | mg
-    gyro = { columns = ["gx", "gy", "gz"], unit = "deg/s" }      # rad/s | deg/s
+    accel = { columns = ["ax", "ay", "az"], unit = "g" }         # m/s^2 | g | mg | counts:LSB/g
+    gyro = { columns = ["gx", "gy", "gz"], unit = "deg/s" }      # rad/s | deg/s | counts:LSB/dps
     orientation = { columns = ["qx", "qy", "qz", "qw"] }         # optional
     axes = "flu"                                         # flu (ROS) | frd (NED-style devices)
 
@@ -110,6 +112,22 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
             + np.round(np.nan_to_num(ns)).astype(np.int64),
         )
         return t, empty
+    if "rate_hz" in spec:
+        # a sample counter (or the row number) at a known rate: loggers of raw sensor data
+        # often write no clock at all
+        rate = spec["rate_hz"]
+        if not isinstance(rate, (int, float)) or not rate > 0:
+            raise ConfigError(f"{tab.path}: [csv] time rate_hz = {rate!r}: a rate in Hz > 0")
+        if spec.get("index"):
+            n = len(tab.cells)
+            return np.round(np.arange(n) * (1e9 / rate)).astype(np.int64), np.zeros(n, bool)
+        v, empty = tab.col(spec["column"], f"{what} sample counter")
+        return np.where(empty, 0, np.round(np.nan_to_num(v) * (1e9 / rate)).astype(np.int64)), empty
+    if "column" not in spec:
+        raise ConfigError(
+            f"{tab.path}: [csv] time needs column (+ unit), sec (+ nanosec), column + rate_hz "
+            "(a sample counter) or index = true + rate_hz"
+        )
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
     return np.where(empty, 0, np.round(np.nan_to_num(v) * f).astype(np.int64)), empty
@@ -134,6 +152,12 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             "[csv] table (see the README, or built-ins 'xio' and 'neu_vn100')"
         )
     tab = _Table(path, csv_map.get("delimiter", ","))
+    ts = csv_map.get("time")
+    if isinstance(ts, dict) and "rate_hz" in ts and "column" in ts and not ts.get("index"):
+        # rows keyed by a sample counter may come grouped (a labelled calibration session
+        # written part by part): the counter puts them in order
+        n, _ = tab.col(ts["column"], "sample counter")
+        tab.cells = tab.cells[np.argsort(np.nan_to_num(n, nan=np.inf), kind="stable")]
     log = RawLog(sources=[str(path)])
     sensors = {
         "imu": ("accel", "gyro"),
