@@ -190,3 +190,59 @@ def test_kmh_wheels_caught_on_a_short_slow_log(seconds):
     kmh = mreplace(rec, wheel=mreplace(rec.wheel, speed_mps=np.asarray(rec.wheel.speed_mps) * 3.6))
     with pytest.raises(DataError, match="km/h"):
         check_wheel_speed_scale(prepare(kmh, FuseConfig(), None), "odom")
+
+
+@pytest.mark.parametrize("gnss", ["frozen", "none"])
+def test_circles_with_imu_and_magnetometer_without_a_usable_gnss(gnss):
+    """A car lapping a roundabout (simulated, consumer IMU + magnetometer, no wheels) whose
+    receiver freezes after the start, or is absent: the standstill detector took the steady
+    turn for rest (ZUPTs all round) and the fused yaw turned −6.3 rad where the truth turns
+    +20.3, roll/pitch 12° off. Measured: 20.44 rad, roll/pitch within 2.4°."""
+    from navtool.model import replace as mreplace
+    from navtool.sim import simulate
+
+    rec = simulate("circles", seed=1, profile="consumer")
+    g = rec.gnss
+    n = len(g)
+    if gnss == "frozen":
+        g = mreplace(
+            g,
+            lat_deg=np.full(n, g.lat_deg[0]),
+            lon_deg=np.full(n, g.lon_deg[0]),
+            alt_m=np.full(n, g.alt_m[0]),
+        )
+    else:
+        g = None
+    rec = mreplace(rec, wheel=None, gnss=g)
+    res = fuse(rec)
+    gt = rec.references["/ground_truth/odom"]
+    e_t = Rotation.from_quat(gt.quat_nb_xyzw).as_euler("xyz")
+    yaw_t = np.unwrap(e_t[:, 2])
+    sol = res.solutions["fused"]
+    e = Rotation.from_quat(sol.quat_nb_xyzw).as_euler("xyz")
+    yaw = np.unwrap(e[:, 2])
+    assert yaw[-1] - yaw[0] == pytest.approx(yaw_t[-1] - yaw_t[0], rel=0.1)
+    i = np.clip(np.searchsorted(gt.t_ns, sol.t_ns), 0, len(gt.t_ns) - 1)
+    assert np.degrees(np.abs(e[:, :2] - e_t[i, :2])).max() < 15.0
+    assert res.checks["fused"]["verdict"] == "pass"
+
+
+def test_real_neu_car_without_its_gnss_keeps_the_gyros_heading():
+    """The real VN-100 car (three roundabout laps) with its GNSS switched off: the heading
+    change follows the gyro (15.36 rad against 15.35), roll/pitch stay small, checks pass."""
+    from conftest import NEU
+
+    rec = read_recording(NEU, Mapping.load("neu_vn100").with_topics(["gnss=none"]))
+    res = fuse(rec)
+    sol = res.solutions["fused"]
+    e = Rotation.from_quat(sol.quat_nb_xyzw).as_euler("xyz")
+    yaw = np.unwrap(e[:, 2])
+    t = (rec.imu.t_ns - rec.imu.t_ns[0]) * 1e-9
+    a = np.asarray(rec.imu.accel_b_mps2)
+    up = a.mean(axis=0) / np.linalg.norm(a.mean(axis=0))
+    w = np.asarray(rec.imu.gyro_b_rps) @ up
+    gyro_turn = float(np.sum(0.5 * (w[1:] + w[:-1]) * np.diff(t)))
+    assert yaw[-1] - yaw[0] == pytest.approx(gyro_turn, rel=0.1)
+    assert np.degrees(np.abs(e[:, :2])).max() < 10.0
+    assert res.checks["fused"]["verdict"] == "pass"
+    assert any("no-sideslip" in w for w in res.warnings)

@@ -225,9 +225,14 @@ def _fit_2d(raw: np.ndarray, normal: np.ndarray, ratio: float) -> dict:
             f"{np.degrees(np.arccos(abs(normal @ z))):.0f}°); mount it level or rotate in 3-D"
         )
     xy = raw[:, :2]
+    # unit-scale data (tesla are ~5e-5): a meaningful condition number (it was 1e11)
+    sc = float(np.median(np.linalg.norm(xy - xy.mean(axis=0), axis=1))) or 1.0
     keep = np.ones(len(xy), bool)
     for _ in range(2):
-        centre, M, cond = fit_quadric(xy[keep])
+        centre, M, _ = fit_quadric(xy[keep])
+        # (the fit itself on the data as they are: an algebraic fit is not scale-invariant,
+        # and on the NEU car the tesla-scaled one is the one that holds up)
+        cond = fit_quadric((xy[keep] - xy[keep].mean(axis=0)) / sc)[2]
         if np.any(np.linalg.eigvalsh(M) <= 0):
             raise CalibrationError(
                 "magnetometer 2-D fit: the horizontal data do not form an "

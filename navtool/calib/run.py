@@ -174,6 +174,28 @@ def calibrate_mag(rec: Recording):
         warns.append("mag: " + sec["note"])
     if sec["outliers"]:
         warns.append(f"mag: {sec['outliers']} disturbed samples rejected as outliers")
+    after, centred = sec.get("norm_spread_after_pct"), sec.get("norm_spread_centred_pct")
+    if sec.get("fit") != "rejected" and after is not None and centred is not None:
+        if after >= centred:
+            raise CalibrationError(
+                f"magnetometer {sec['mode']} fit leaves {after:.1f} % norm spread where "
+                f"removing the mean alone leaves {centred:.1f} %: the ellipse model does not "
+                "hold (a disturbed field, iron or currents that change during the session); "
+                "record again away from iron, with the engine's loads steady"
+            )
+        if after > 5.0:
+            warns.append(
+                f"mag: the fit leaves {after:.1f} % norm spread (raw {sec['norm_spread_raw_pct']:.1f} "
+                f"%, centred {centred:.1f} %): the field is disturbed beyond hard/soft iron; a "
+                f"heading from it is good to ~{np.degrees(after / 100):.0f}° at best — fuse "
+                "with it only where GNSS is missing"
+            )
+        if sec.get("condition", 0) > 1e3:
+            warns.append(
+                f"mag: the fit is ill-conditioned (condition {sec['condition']:.3g}): the "
+                "session does not cover enough directions; drive full circles / turn the "
+                "sensor through all orientations"
+            )
     return "mag", sec, warns
 
 

@@ -28,7 +28,9 @@ FIX = {
         "multipath): raise [noise] gnss_sigma_floor_m, or try gnss_error_sigma_h_m = "
         '"auto"',
         "consecutive fixes agree better than their covariance says (their error is slow, "
-        'correlated): set [noise] gnss_error_sigma_h_m = "auto" to model it',
+        'correlated); [noise] gnss_error_sigma_h_m = "auto" models that, but measured it '
+        "can cost accuracy (an uncalibrated IMU's errors go into it): compare both on your "
+        "log with masked outages (--gnss-outage) before adopting it",
     ),
     "wheel": (
         "raise [noise] wheel_speed_sigma_mps (slip, quantized or delayed speed)",
