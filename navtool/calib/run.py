@@ -184,9 +184,10 @@ def calibrate_mag(rec: Recording):
                 "record again away from iron, with the engine's loads steady"
             )
         if after > 5.0:
+            raw_pct = sec["norm_spread_raw_pct"]
             warns.append(
-                f"mag: the fit leaves {after:.1f} % norm spread (raw {sec['norm_spread_raw_pct']:.1f} "
-                f"%, centred {centred:.1f} %): the field is disturbed beyond hard/soft iron; a "
+                f"mag: the fit leaves {after:.1f} % norm spread (raw {raw_pct:.1f} %, "
+                f"centred {centred:.1f} %): the field is disturbed beyond hard/soft iron; a "
                 f"heading from it is good to ~{np.degrees(after / 100):.0f}° at best — fuse "
                 "with it only where GNSS is missing"
             )
