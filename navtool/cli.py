@@ -214,6 +214,12 @@ def fuse(
     gnss_time_offset: str = typer.Option(
         None, "--gnss-time-offset", help="s added to GNSS stamps, or 'auto' (default)"
     ),
+    time_base: str = typer.Option(
+        None,
+        "--time-base",
+        help="stamp the solutions on the imu clock (default) or the gnss receiver's (GPS "
+        "time for RTKLIB/NMEA/UBX fixes), by the estimated GNSS time offset",
+    ),
     fail_if: list[str] = typer.Option(None, "--fail-if", help="threshold expression"),
     mapping: str = MappingOpt,
     topic: list[str] = TopicOpt,
@@ -243,7 +249,15 @@ def fuse(
         steering_ratio=steering_ratio,
         output_point_m=None if output_point is None else parse_output_point(output_point),
     )
-    cfg = cfg.with_filter(magnetic_declination_deg=declination, gnss_time_offset=gnss_time_offset)
+    if time_base is not None and time_base not in ("imu", "gnss"):
+        from navtool.errors import ConfigError
+
+        raise ConfigError(f"--time-base {time_base}: use imu or gnss")
+    cfg = cfg.with_filter(
+        magnetic_declination_deg=declination,
+        gnss_time_offset=gnss_time_offset,
+        time_base=time_base,
+    )
     if gnss_outage:
         cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
     cal = Calibration.load(calib) if calib else None

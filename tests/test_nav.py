@@ -476,7 +476,7 @@ def test_real_neu_log_without_any_calibration():
     assert np.sqrt(np.mean(np.sum((est - p[ok, :2]) ** 2, axis=1))) < 3.0  # measured 1.75 m
     # the car's turning stays in the heading, not in the gyro bias: the fused heading turns
     # as the gyro does (15.39 rad about the vertical; was 10.7 rad before the iterated
-    # smoother), and the fixes that froze for 6 s while the car drove are left out
+    # smoother)
     from scipy.spatial.transform import Rotation
 
     yaw = np.unwrap(Rotation.from_quat(f.quat_nb_xyzw).as_euler("ZYX")[:, 0])
@@ -484,7 +484,9 @@ def test_real_neu_log_without_any_calibration():
     ti = (rec.imu.t_ns - rec.imu.t_ns[0]) * 1e-9
     gyro_turn = np.trapezoid(np.asarray(rec.imu.gyro_b_rps) @ (up / np.linalg.norm(up)), ti)
     assert (yaw[-1] - yaw[0]) == pytest.approx(gyro_turn, rel=0.05)
-    assert any("6 fixes repeat the previous position" in w for w in res.warnings)
+    # the receiver's 5 s of repeated fixes end 0.19 m from where they began (a position hold
+    # of a car creeping at a light, not a frozen output while it drove): kept
+    assert not any("fixes repeat the previous position" in w for w in res.warnings)
 
 
 def test_steering_sign_and_wheelbase_checked_against_the_gyro():

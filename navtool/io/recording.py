@@ -118,6 +118,10 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         from navtool.io.readers.nmea_read import read_nmea
 
         return read_nmea(path)
+    if kind == "rtklib":
+        from navtool.io.readers.rtklib_pos import read_pos
+
+        return read_pos(path)
     if kind == "dataflash":
         from navtool.io.readers.dataflash_read import read_dataflash
 

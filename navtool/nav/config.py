@@ -54,6 +54,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     initial_heading_deg = "auto"  # vehicle heading at the start, ENU yaw deg (0 east, 90 north)
     initial_heading_sigma_deg = 10.0
     initial_gyro_bias_rps = "auto"  # [x, y, z] rad/s in IMU axes, when known at a moving start
+    time_base = "imu"             # the solutions' clock: "imu" stamps, or "gnss" (the receiver's:
+                                  # the IMU stamps moved by the estimated GNSS time offset)
 """
 
 from __future__ import annotations
@@ -178,6 +180,10 @@ class FilterConfig:
     initial_heading_deg: str | float = "auto"
     initial_heading_sigma_deg: float = 10.0
     initial_gyro_bias_rps: str | tuple[float, float, float] = "auto"
+    # the clock the solutions are stamped on: "imu" (the log's IMU stamps, default) or "gnss"
+    # (the receiver's: GPS time when its stamps are, RTKLIB .pos, NMEA, UBX, a ULog's GPS):
+    # the IMU stamps moved by the GNSS time offset the fusion estimated
+    time_base: str = "imu"
 
 
 OUTPUT_POINTS = ("rear_axle", "imu", "antenna")
@@ -251,6 +257,9 @@ class FuseConfig:
                 f'--config {p}: [vehicle] kind = "{kw["vehicle"].kind}": use '
                 + ", ".join(f'"{k}"' for k in VEHICLE_KINDS)
             )
+        tb = kw["filter"].time_base
+        if tb not in ("imu", "gnss"):
+            raise ConfigError(f'--config {p}: [filter] time_base = "{tb}": use "imu" or "gnss"')
         orient = kw["filter"].imu_orientation
         if orient not in ("auto", "yaw", "full", "off"):
             raise ConfigError(

@@ -76,9 +76,32 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
         near = inside & (dt[seg] <= 3.0)
         # consecutive fixes of a receiver at rest move far less than its σ
         quiet &= ~near | (v[seg] < 0.3)
+        # a precise receiver (RTK: σ of centimetres) that stands still says so better than an
+        # IMU shaken by an idling engine (a roof IMU: 0.13 m/s², above its quiet floor): no
+        # motion between fixes (< 0.1 m/s) and no turning is a standstill
+        cov = inp.gnss_cov[j[seg]]
+        sig_h = np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
+        # (the rate over a second: the vibration's noise in one 0.1 s interval is ~0.01 rad/s)
+        w1 = _rate_1s(pre)
+        calm = np.linalg.norm(w1, axis=1) < 0.1
+        if calm.any():
+            rest_w = np.median(w1[calm], axis=0)
+            turning = np.linalg.norm(w1 - rest_w, axis=1) >= 0.01
+            quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
     return _drop_short_runs(quiet, inp.t_ep, 1.0)
+
+
+def _rate_1s(pre: Preintegrated, x: np.ndarray | None = None) -> np.ndarray:
+    """(M, 3) per-interval means (default: the gyro's) averaged over about one second."""
+    x = pre.gyro_mean if x is None else x
+    k = max(int(round(1.0 / max(float(np.median(pre.T)), 1e-3))), 1)
+    c = np.cumsum(np.vstack([np.zeros((1, 3)), x * pre.T[:, None]]), axis=0)
+    ct = np.r_[0.0, np.cumsum(pre.T)]
+    i = np.arange(len(pre.T))
+    lo, hi = np.clip(i - k // 2, 0, len(i)), np.clip(i + k // 2 + 1, 0, len(i))
+    return (c[hi] - c[lo]) / np.maximum(ct[hi] - ct[lo], 1e-9)[:, None]
 
 
 def _drop_short_runs(mask: np.ndarray, t_ep: np.ndarray, min_s: float) -> np.ndarray:

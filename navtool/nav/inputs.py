@@ -52,6 +52,9 @@ def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.where(np.abs(t - left) <= np.abs(t_grid[i] - t), i - 1, i)
 
 
+RTK_SIGMA_FLOOR_M = 0.02
+
+
 def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     if rec.imu is None or len(rec.imu) < 100:
         raise TopicError(
@@ -146,8 +149,12 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         enu = geodetic_to_enu(g.lat_deg[idx], g.lon_deg[idx], g.alt_m[idx], origin)
         j = _nearest(t_ep, tg)
         gz[j] = enu
-        floor = cfg.noise.gnss_sigma_floor_m**2
-        gc[j] = np.array(g.pos_cov_m2[idx]) + floor * np.eye(3)
+        # the floor is meant for metre-level receivers whose σ is optimistic; an RTK/GBAS fix
+        # (NavSatStatus 2) reports centimetres and means them: its floor is 2 cm
+        floor = np.full(len(idx), cfg.noise.gnss_sigma_floor_m**2)
+        rtk = np.asarray(g.status)[idx] >= 2
+        floor[rtk] = np.minimum(floor[rtk], RTK_SIGMA_FLOOR_M**2)
+        gc[j] = np.array(g.pos_cov_m2[idx]) + floor[:, None, None] * np.eye(3)
         sv = cfg.noise.gnss_vertical_sigma_m
         if sv > 0:
             gc[j, 2, 2] = np.maximum(gc[j, 2, 2], sv**2)

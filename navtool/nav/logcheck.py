@@ -10,7 +10,8 @@ from dataclasses import replace
 import numpy as np
 
 from navtool.errors import DataError
-from navtool.model import Recording
+from navtool.geodesy import geodetic_to_enu
+from navtool.model import Origin, Recording
 from navtool.nav.config import FuseConfig
 
 
@@ -77,18 +78,37 @@ def frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
         tw = np.asarray(rec.wheel.t_ns)
         i = np.clip(np.searchsorted(tw, g.t_ns), 0, len(tw) - 1)
         moving = np.abs(np.asarray(rec.wheel.speed_mps)[i]) > 0.5
-    else:  # the IMU: turning (> 3°/s) or shaken (accelerometer spread > 0.1 m/s² over 1 s)
+    else:
+        # the IMU: turning (the window's mean rate > 3°/s off the rest rate: the mean, not the
+        # samples' norms, which are the noise) or shaken beyond the log's own quiet level (a
+        # roof IMU on an idling car reads 0.13 m/s² of engine vibration)
         ti = np.asarray(rec.imu.t_ns)
-        gy = np.linalg.norm(np.asarray(rec.imu.gyro_b_rps), axis=1)
+        gyr = np.asarray(rec.imu.gyro_b_rps)
         ac = np.linalg.norm(np.asarray(rec.imu.accel_b_mps2), axis=1)
         lo = np.searchsorted(ti, np.asarray(g.t_ns) - 500_000_000)
         hi = np.searchsorted(ti, np.asarray(g.t_ns) + 500_000_000)
-        moving = np.array(
-            [
-                hi_ > lo_ + 2 and (gy[lo_:hi_].mean() > 0.05 or ac[lo_:hi_].std() > 0.1)
-                for lo_, hi_ in zip(lo, hi)
-            ]
+        have = hi > lo + 2
+        gm = np.array(
+            [gyr[a:b].mean(axis=0) if h else np.zeros(3) for a, b, h in zip(lo, hi, have)]
         )
+        sd = np.array([ac[a:b].std() if h else 0.0 for a, b, h in zip(lo, hi, have)])
+        quiet = float(np.percentile(sd[have], 10)) if have.any() else 0.0
+        # the rest rate: a bias, within 0.1 rad/s of zero (a car circling most of the log
+        # would make the median window its turn rate)
+        calm = have & (np.linalg.norm(gm, axis=1) < 0.1)
+        rest = np.median(gm[calm], axis=0) if calm.any() else np.zeros(3)
+        moving = have & ((np.linalg.norm(gm - rest, axis=1) > 0.05) | (sd > max(0.1, 3.0 * quiet)))
+    # a run of repeated fixes that ends where it began (the next fix within 1 m of the
+    # repeated one) is a vehicle standing still, whatever the IMU's vibration says: an RTK
+    # receiver repeats a standing car's position to 1e-7°
+    if ok.any():
+        o = Origin(float(lat[ok][0]), float(lon[ok][0]), 0.0)
+        pos = geodetic_to_enu(lat, lon, np.zeros_like(lat), o)
+        d = np.diff(np.r_[0, same.astype(np.int8), 0])
+        for a, b in zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]):
+            nxt = b if b < len(lat) and ok[b] else None
+            if nxt is not None and np.hypot(*(pos[nxt, :2] - pos[a - 1, :2])) < 1.0:
+                moving[a:b] = False
     frozen = same & moving
     if not frozen.any():
         return rec

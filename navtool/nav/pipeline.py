@@ -505,9 +505,21 @@ def _fuse(
             cfg.vehicle.output_point_m if isinstance(cfg.vehicle.output_point_m, str) else "x,y,z"
         ),
     }
+    t0_out = inp.t0_ns
+    init["time_base"] = "imu"
+    if cfg.filter.time_base == "gnss" and inp.has_gnss:
+        # the receiver's clock: IMU stamp − offset (the offset is what was added to the GNSS
+        # stamps to put them on the IMU clock)
+        off_ns = int(round(init["gnss_time_offset_s"] * 1e9))
+        sols = {k: replace(v, t_ns=np.asarray(v.t_ns) - off_ns) for k, v in sols.items()}
+        states = {**states, "t_ns": np.asarray(states["t_ns"]) - off_ns}
+        t0_out = inp.t0_ns - off_ns
+        init["time_base"] = f"gnss (IMU stamps {-init['gnss_time_offset_s']:+.3f} s)"
+    elif cfg.filter.time_base == "gnss":
+        warnings.append("--time-base gnss: the log has no usable GNSS: stamped on the IMU clock")
     return FuseResult(
         inp.origin,
-        inp.t0_ns,
+        t0_out,
         method,
         sols,
         states,

@@ -8,6 +8,7 @@ Mapping keys (TOML)::
     # or: time = { sec = "stamp_sec", nanosec = "stamp_nanosec" }
     # or: time = { column = "sample", rate_hz = 204.8 }  (a sample counter at a known rate)
     # or: time = { index = true, rate_hz = 100 }         (the row number: no time column)
+    # or: time = { gps_week = "week", gps_tow = "tow_s" } (GPS time: turned into UTC)
 
     [csv.imu]                                            # each sensor table is optional
     time = { sec = "...", nanosec = "..." }              # a sensor may have its own time columns
@@ -112,6 +113,18 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
             + np.round(np.nan_to_num(ns)).astype(np.int64),
         )
         return t, empty
+    if "gps_week" in spec or "gps_tow" in spec:
+        # GPS week + time of week (s), as receivers and RTKLIB's tools write them: GPST,
+        # turned into UTC (navtool/io/gpstime.py)
+        from navtool.io.gpstime import gps_week_tow_to_utc_ns
+
+        if "gps_week" not in spec or "gps_tow" not in spec:
+            raise ConfigError(f"{tab.path}: [csv] time needs both gps_week and gps_tow columns")
+        wk, ew = tab.col(spec["gps_week"], f"{what} GPS week")
+        tow, et = tab.col(spec["gps_tow"], f"{what} GPS time of week")
+        empty = ew | et
+        t = gps_week_tow_to_utc_ns(np.nan_to_num(wk), np.nan_to_num(tow))
+        return np.where(empty, 0, t), empty
     if "rate_hz" in spec:
         # a sample counter (or the row number) at a known rate: loggers of raw sensor data
         # often write no clock at all
@@ -126,7 +139,7 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
     if "column" not in spec:
         raise ConfigError(
             f"{tab.path}: [csv] time needs column (+ unit), sec (+ nanosec), column + rate_hz "
-            "(a sample counter) or index = true + rate_hz"
+            "(a sample counter), index = true + rate_hz, or gps_week + gps_tow"
         )
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))

@@ -1,0 +1,71 @@
+"""Score navtool on the real RTK car drive (``rtklib_car_rtk_half1``: roof IMU at 100 Hz in
+GPS time, RTKLIB RTK fixes at 4 Hz with cm σ, no wheel speed): 30 s windows of fixes hidden
+from the estimator (``--gnss-outage``) and then used to score it (max horizontal error over
+the distance driven in the window, at the antenna), and the horizontal RMS at the unmasked
+fixes. The solutions are stamped on the GNSS clock (``time_base = "gnss"``), the fixes'.
+
+    python bench/score_rtk.py [DATA_DIR] [--no-smooth] [--config FILE] [--time-base imu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+WINDOWS = ((45.0, 30.0), (95.0, 30.0), (145.0, 30.0), (195.0, 30.0))
+
+
+def score(data: Path, smooth: bool = True, config: str | None = None, time_base: str = "gnss"):
+    from navtool.io.mapping import Mapping
+    from navtool.io.recording import read_recording
+    from navtool.nav import FuseConfig, fuse
+    from navtool.report.masked import antenna_track, score_masked
+
+    rec = read_recording([data / "imu_gpst.csv", data / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    t0 = int(rec.gnss.t_ns[0])  # the windows' clock: the first RTK epoch
+    cfg = FuseConfig.load(config)
+    t0_fuse = rec.t0_ns
+    wins = tuple((a + (t0 - t0_fuse) * 1e-9, d) for a, d in WINDOWS)
+    cfg = replace(cfg, outages_s=wins, filter=replace(cfg.filter, time_base=time_base))
+    t = time.perf_counter()
+    res = fuse(rec, cfg, smooth=smooth)
+    took = time.perf_counter() - t
+    sol = res.solutions["fused"]
+    ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
+    sc = score_masked(sol, ant, rec.gnss, list(WINDOWS), t0, 0.0, (10.0, 265.0))
+    return sc, res, took
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    default = HERE.parent / "tests" / "data" / "rtklib_car_rtk_half1"
+    if not default.exists():
+        default = HERE.parent.parent / "shared" / "data" / "rtklib_car_rtk_half1"
+    ap.add_argument("data", nargs="?", default=str(default))
+    ap.add_argument("--no-smooth", action="store_true")
+    ap.add_argument("--config")
+    ap.add_argument("--time-base", default="gnss")
+    a = ap.parse_args()
+    sc, res, took = score(Path(a.data), not a.no_smooth, a.config, a.time_base)
+    for w in sc["windows"]:
+        print(
+            f"  {w['start_s']:7.1f} s  {w['distance_m']:6.0f} m  max {w['max_error_m']:6.2f} m"
+            f"  drift {w['drift_pct']:.2f} %"
+        )
+    print(
+        f"drift median {sc['drift_pct']['median']:.2f} % max {sc['drift_pct']['max']:.2f} %; "
+        f"RMS outside {sc['rms_outside_m']:.3f} m; GNSS offset "
+        f"{res.init['gnss_time_offset_s']:+.3f} s; fuse {took:.1f} s"
+    )
+    print("counts", {k: v for k, v in res.counts.items()})
+    for w in res.warnings:
+        print("warning:", w)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

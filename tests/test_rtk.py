@@ -1,0 +1,52 @@
+"""The real RTK car drive (rtklibexplorer/GNSS_IMU, first 270 s): RTKLIB .pos read with its
+σ and fix quality, the IMU CSV on GPS week/TOW, and the fusion scored against RTK fixes
+hidden in four 30 s windows, on the GNSS clock."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navtool.io import read_recording
+from navtool.io.mapping import Mapping
+from navtool.io.sniff import sniff
+
+RTK = Path(__file__).parent / "data" / "rtklib_car_rtk_half1"
+sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
+
+
+def test_rtklib_pos_reads_with_its_sigma_and_quality():
+    assert sniff(RTK / "gnss_rtk.pos") == "rtklib"
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    g = rec.gnss
+    assert len(g) == 1080 and np.all(np.asarray(g.status) == 2)  # RTK fix/float: GBAS
+    # first epoch 2025/07/08 19:34:18.499 GPST = 19:34:00.499 UTC (18 leap seconds)
+    import datetime as dt
+
+    first = dt.datetime.fromtimestamp(g.t_ns[0] * 1e-9, dt.timezone.utc)
+    assert first.strftime("%H:%M:%S.%f")[:12] == "19:34:00.499"
+    sig = np.sqrt(np.asarray(g.pos_cov_m2)[:, [0, 1, 2], [0, 1, 2]])
+    assert np.median(sig[:, 0]) == pytest.approx(0.0099, abs=1e-3)  # sde of a fixed epoch
+    assert g.vel_n_mps is not None and np.isfinite(g.vel_n_mps).all()
+    # the IMU on the same clock: its first sample 3.36 s before the first fix
+    assert (g.t_ns[0] - rec.imu.t_ns[0]) * 1e-9 == pytest.approx(-3.355, abs=0.01)
+
+
+def test_rtk_car_masked_windows_on_the_gnss_clock():
+    """Four 30 s windows of RTK fixes hidden (no wheel speed: the IMU and the no-sideslip
+    constraint bridge them). Measured: median drift 0.68 % (max 1.06 %), RMS at the unmasked
+    fixes 0.13 m on the GNSS clock (1.6 m on the IMU's: its ticks lag GPS time by ~0.17 s);
+    the car's 89 standing fixes (RTK repeats the position to 1e-7°) are kept."""
+    from score_rtk import score
+
+    sc, res, _ = score(RTK)
+    assert len(sc["windows"]) == 4
+    assert sc["drift_pct"]["median"] < 1.0, sc["drift_pct"]
+    assert sc["drift_pct"]["max"] < 1.5
+    assert sc["rms_outside_m"] < 0.2
+    assert res.counts["gnss"]["no_fix"] == 0
+    assert res.init["time_base"].startswith("gnss")
+    assert res.counts["nhc"]["used"] > 1000
