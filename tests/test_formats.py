@@ -299,3 +299,19 @@ def test_nmea_garbled_lines_are_left_out_and_said(tmp_path):
     fix = np.isfinite(np.asarray(n.gnss.lat_deg))
     assert len(n.gnss) == len(g) - 1 and fix.sum() == len(g) - 2
     assert np.abs(np.asarray(n.gnss.lat_deg)[fix] - 45.07).max() < 0.05  # no 46° fix
+
+
+@pytest.mark.parametrize("suffix", [".bag", ".mcap", ".db3", ".csv", ".ulg", ".pos"])
+def test_an_image_by_any_name_is_named_as_what_it_is(cli, tmp_path, suffix):
+    """A file is recognised by its content: a PNG renamed .bag gave rosbags' "'utf-8' codec
+    can't decode byte 0x89"; now every command names what it is and the formats."""
+    p = tmp_path / f"picture{suffix}"
+    p.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)) * 4)
+    for args in (("info", p), ("fuse", p, "-o", tmp_path / "o.mcap")):
+        r = cli(*args)
+        assert r.code == 2 and "a PNG image" in r.err and "supported:" in r.err, r.err
+        assert "Traceback" not in r.err
+    r = cli("info", p, "-m", "xio")  # a CSV mapping does not make it a CSV
+    assert r.code == 2 and "a PNG image" in r.err
+    r = cli("report", p, "-o", tmp_path / "rep")
+    assert r.code == 2 and "a PNG image" in r.err

@@ -20,7 +20,7 @@ from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream
 from navtool.io.readers.bag_read import read_bag
 from navtool.io.readers.can_read import CAN_SUFFIXES, read_can
 from navtool.io.readers.csv_read import read_csv
-from navtool.io.sniff import SUPPORTED, sniff
+from navtool.io.sniff import SUPPORTED, foreign, sniff
 from navtool.io.units import factor
 from navtool.model import (
     GnssFixes,
@@ -107,6 +107,8 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
     if path.is_file() and path.stat().st_size == 0:
         raise InputError(f"{path}: empty file")
     kind = sniff(path)
+    if kind.startswith("unknown") and foreign(path) is not None:
+        raise InputError(f"{path}: not a log navtool reads ({kind[9:]}); supported: {SUPPORTED}")
     if kind == "csv" or (kind.startswith("unknown") and mapping.csv is not None):
         return read_csv(path, mapping.csv)
     if kind == "ulog":

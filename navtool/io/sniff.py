@@ -47,6 +47,9 @@ def sniff(path: Path) -> str:
         if looks_like_pos(head):
             return "rtklib"
     suffix = path.suffix.lower()
+    foreign = _foreign(head)
+    if foreign is not None:  # whatever its name says (a PNG renamed .bag)
+        return "unknown: " + foreign
     if suffix in (".csv", ".tsv", ".txt") and _is_text(head):
         return "csv"
     if suffix in (".mf4", ".mdf", ".asc", ".blf", ".trc", ".log"):
@@ -71,19 +74,51 @@ def _is_text(head: bytes) -> bool:
     return ok >= 0.95 * len(text)
 
 
+# files that are certainly no log, by their magic numbers (file(1)'s magic database)
+_FOREIGN = (
+    (b"PK\x03\x04", "a zip archive (unpack it first)"),
+    (b"\x1f\x8b", "a gzip file (gunzip it first)"),
+    (b"BZh", "a bzip2 file (bunzip2 it first)"),
+    (b"\xfd7zXZ", "an xz file (unxz it first)"),
+    (b"(\xb5/\xfd", "a zstd file (unzstd it first)"),
+    (b"7z\xbc\xaf\x27\x1c", "a 7-zip archive (unpack it first)"),
+    (b"Rar!", "a RAR archive (unpack it first)"),
+    (b"%PDF", "a PDF document"),
+    (b"\x89HDF", "an HDF5 file"),
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"GIF8", "a GIF image"),
+    (b"\x7fELF", "an executable (ELF)"),
+    (b"MZ", "a Windows executable"),
+    (b"\xd0\xcf\x11\xe0", "a Microsoft Office document"),
+    (b"<!DOCTYPE html", "an HTML page"),
+    (b"<html", "an HTML page"),
+)
+
+
+def foreign(path: Path) -> str | None:
+    """What a file certainly not a log is (an image, an archive, …), or None."""
+    if path.is_dir():
+        return None
+    with open(path, "rb") as f:
+        return _foreign(f.read(64))
+
+
+def _foreign(head: bytes) -> str | None:
+    for sig, what in _FOREIGN:
+        if head.startswith(sig):
+            return what
+    if head[:4] == b"RIFF" and head[8:12] in (b"WAVE", b"AVI ", b"WEBP"):
+        return "a RIFF media file"
+    return None
+
+
 def _describe(head: bytes, suffix: str) -> str:
     if not head:
         return "an empty file"
-    for sig, what in (
-        (b"PK\x03\x04", "a zip archive (unpack it first)"),
-        (b"\x1f\x8b", "a gzip file (gunzip it first)"),
-        (b"BZh", "a bzip2 file (bunzip2 it first)"),
-        (b"\xfd7zXZ", "an xz file (unxz it first)"),
-        (b"%PDF", "a PDF document"),
-        (b"\x89HDF", "an HDF5 file"),
-    ):
-        if head.startswith(sig):
-            return what
+    foreign = _foreign(head)
+    if foreign is not None:
+        return foreign
     if _is_text(head):
         first = head.decode("utf-8", "replace").strip().splitlines()[:1]
         if head.lstrip()[:1] in (b"{", b"["):

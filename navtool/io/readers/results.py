@@ -99,6 +99,11 @@ def read_fused(
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file")
+    from navtool.io.sniff import foreign
+
+    what = foreign(path)
+    if what is not None:
+        raise InputError(f"{path}: {what}, not a fused MCAP (the output of navtool fuse)")
     meta = read_mcap_metadata(path)
     if "navtool.fuse" not in meta:
         raise InputError(f"{path}: no navtool.fuse metadata: is this the output of navtool fuse?")
