@@ -206,3 +206,21 @@ def test_axes_section_on_a_standard_ros_bag(tmp_path):
     np.testing.assert_allclose(back.imu.accel_b_mps2, rec.imu.accel_b_mps2, atol=1e-6)
     np.testing.assert_allclose(back.imu.gyro_b_rps, rec.imu.gyro_b_rps, atol=1e-9)
     assert np.median(np.asarray(back.imu.accel_b_mps2)[:, 2]) > 9.0
+
+
+def test_topics_with_or_without_the_leading_slash(tmp_path):
+    """``[topics]`` and per-topic ``[fields.STREAM."topic"]`` tables name a topic with or
+    without its "/" (a ROS 1 topic written "acc_data" failed with a misleading error)."""
+    from conftest import XSENS
+
+    from navtool.io import read_recording
+
+    for name in ("magnetic_vector", "/magnetic_vector"):
+        m = tmp_path / "m.toml"
+        m.write_text(
+            f'[topics]\nwheel = "none"\nmag = "{name}"\nimu = "{name[:-15]}imu_data"\n'
+            f'[fields.mag."{name}"]\nfield = "vector"\n[units]\nmag = "gauss"\n'
+        )
+        rec = read_recording(XSENS, Mapping.load(m))
+        assert len(rec.mag) == 356 and rec.mag.topic == "/magnetic_vector"
+        assert len(rec.imu) == 356

@@ -54,16 +54,25 @@ COMMON = {"stamp", "axes"}
 VECTOR = {"accel", "gyro", "field", "vel", "pos", "vel_b", "sigma_enu_m"}
 
 
-def is_per_topic(spec: dict) -> bool:
-    """``[fields.imu."/acc"]``: tables keyed by topic instead of field names."""
-    return bool(spec) and all(isinstance(v, dict) and k.startswith("/") for k, v in spec.items())
+def is_per_topic(spec: dict, stream: str | None = None) -> bool:
+    """``[fields.imu."/acc"]`` (or ``"acc"``: ROS 1 topics need no leading slash): tables
+    keyed by topic instead of field names — every value a table, no key a field name."""
+    if not spec or not all(isinstance(v, dict) for v in spec.values()):
+        return False
+    names = KEYS.get(stream, set()) | COMMON if stream else set()
+    return all(k.startswith("/") or k not in names for k in spec)
+
+
+def topic_key(topic: str) -> str:
+    """A topic as mappings may name it: with or without its leading slash."""
+    return "/" + topic.strip().lstrip("/")
 
 
 def check(stream: str, spec: dict, where: str) -> None:
     """Unknown streams, keys and malformed values: one error naming the key and the valid ones."""
     if stream not in KEYS:
         raise ConfigError(f"{where}: [fields.{stream}]: unknown stream; use {', '.join(KEYS)}")
-    if is_per_topic(spec):
+    if is_per_topic(spec, stream):
         for topic, sub in spec.items():
             check(stream, sub, f'{where} [fields.{stream}."{topic}"]')
         return

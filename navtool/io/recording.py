@@ -267,9 +267,12 @@ def read_recording(
     topics_seen: dict[str, str] = {}
     for lg in logs:
         topics_seen.update(lg.topics_seen)
+    from navtool.io.fields import topic_key
+
+    seen_keys = {topic_key(t) for t in topics_seen}
     for s, want in mapping.topics.items():
         for topic in [want] if isinstance(want, str) else want:
-            if topics_seen and topic not in topics_seen:
+            if topics_seen and topic not in topics_seen and topic_key(topic) not in seen_keys:
                 raise TopicError(
                     f"--topic {s}={topic}: no such topic in {', '.join(map(str, paths))}; "
                     f"topics are: {', '.join(sorted(topics_seen)) or 'none'}"

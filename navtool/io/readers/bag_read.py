@@ -13,7 +13,7 @@ import numpy as np
 from navtool.errors import ConfigError, InputError, TopicError
 from navtool.io.codecs import ros_msgs as rm
 from navtool.io.codecs.typestore import typestore
-from navtool.io.fields import custom_reader, is_per_topic
+from navtool.io.fields import custom_reader, is_per_topic, topic_key
 from navtool.io.mapping import Mapping
 from navtool.io.raw import RawLog, RawStream
 
@@ -76,8 +76,9 @@ def _resolve(msg: Any, path: str) -> Any:
 def _spec(mapping: Mapping, stream: str, topic: str) -> dict | None:
     """The ``[fields.<stream>]`` table for ``topic`` (per-topic tables: that topic's)."""
     spec = mapping.fields.get(stream)
-    if spec and is_per_topic(spec):
-        return spec.get(topic)
+    if spec and is_per_topic(spec, stream):
+        byname = {topic_key(k): v for k, v in spec.items()}
+        return byname.get(topic_key(topic))
     return spec or None
 
 
@@ -85,7 +86,14 @@ def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) ->
     """Topics of ``stream`` in one input (topic → type dict of that input)."""
     if stream in mapping.topics:
         want = mapping.topics[stream]
-        return [w for w in ([want] if isinstance(want, str) else want) if w in conns]
+        # with or without the leading slash (ROS 1 bags may name topics either way)
+        named = {topic_key(t): t for t in conns}
+        wants = [want] if isinstance(want, str) else want
+        return [
+            w if w in conns else named[topic_key(w)]
+            for w in wants
+            if w in conns or topic_key(w) in named
+        ]
     types = READERS[stream]
     if stream == "reference":
         cands = [t for t, ty in conns.items() if ty in types and t.startswith("/ground_truth/")]
