@@ -186,3 +186,33 @@ def test_batch_thresholds_baseline_and_timeout(fleet, cli):
     assert r.code == 2 and "no such file" in r.err
     r = cli("batch", logs / "a.mcap", "-o", fleet / "x", "--fail-if", "fleet.fused.rms > 1")
     assert r.code == 2 and "fleet.<metric>" in r.err
+
+
+def test_batch_skips_an_unplaceable_automatic_reference_and_keeps_fuse_figures(cli, tmp_path):
+    """Logs whose /ground_truth/odom lies in a map frame of unknown origin (a ROS 1 bag has
+    no navtool.origin): every log of the batch ended as an error row (0 processed), because
+    the report refused the *automatically picked* reference. Now it is skipped for the
+    fixes, said in the row's reference; named by the user it is an error row that still
+    carries the fusion's figures."""
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for i in (1, 2):
+        write_ros1_bag(simulate("drive", seed=i, duration_s=60, n_outages=0), logs / f"{i}.bag")
+    spec = tmp_path / "fleet.toml"
+    spec.write_text(
+        '[[log]]\npath = "logs/1.bag"\nid = "one"\n[[log]]\npath = "logs/2.bag"\nid = "two"\n'
+    )
+    r = cli("batch", spec, "-o", tmp_path / "out")
+    rows = {x["id"]: x for x in _summary(tmp_path / "out")["logs"]}
+    assert r.code == 0, r.err
+    for x in rows.values():
+        assert x["status"] == "ok", x
+        assert "GNSS fixes" in x["reference"] and "/ground_truth/odom skipped" in x["reference"]
+        assert x["rms_m"] is not None and x["distance_km"] > 0.1
+    named = tmp_path / "named.toml"
+    named.write_text('[[log]]\npath = "logs/1.bag"\nid = "one"\nreference = "/ground_truth/odom"\n')
+    r = cli("batch", named, "-o", tmp_path / "out2")
+    row = _summary(tmp_path / "out2")["logs"][0]
+    assert row["status"] == "error" and "--reference-origin" in row["error"]
+    assert "report failed (the fusion ran)" in row["error"]
+    assert row["distance_km"] > 0.1 and row["duration_s"] > 50

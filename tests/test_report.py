@@ -241,7 +241,15 @@ def test_odometry_reference_in_another_origin(cli, tmp_path):
         provenance={**rec.provenance, "origin_source": "first GNSS fix"},
     )
     b = write_fused(tmp_path / "b.mcap", foreign, res, {}, None)
+    # picked automatically, a reference that cannot be placed is skipped (the fixes instead),
+    # said in the report; named by the user it is an error with the fix
     r = cli("report", b, "-o", tmp_path / "rb")
+    assert r.code == 0, r.err
+    m_auto = json.loads((tmp_path / "rb" / "metrics.json").read_text())
+    assert (
+        "GNSS fixes" in m_auto["reference"] and "/ground_truth/odom skipped" in m_auto["reference"]
+    )
+    r = cli("report", b, "-o", tmp_path / "rb", "--reference", "/ground_truth/odom")
     assert r.code == 2 and "--reference-origin" in r.err and len(r.err.strip().splitlines()) == 1
     origin_arg = f"{o2.lat_deg!r},{o2.lon_deg!r},{o2.alt_m!r}"
     r = cli("report", b, "-o", tmp_path / "rb", "--reference-origin", origin_arg)

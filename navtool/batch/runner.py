@@ -110,7 +110,7 @@ def run_log(job: LogJob, outdir: str, force: bool = False, timeout_s: float | No
             old = {}
         if old.get("key") == key and old.get("status") not in _TRANSIENT:
             return {**old, "labels": job.labels, "fail_if": list(job.fail_if), "cached": True}
-    for stale in ("row.json", "metrics.json", "track.json", "traceback.txt"):
+    for stale in ("row.json", "metrics.json", "track.json", "traceback.txt", "fuse_figures.json"):
         (logdir / stale).unlink(missing_ok=True)
     row = {"id": job.id, "labels": job.labels, "inputs": list(job.inputs), "key": key}
     row["fail_if"] = list(job.fail_if)
@@ -136,8 +136,14 @@ def run_log(job: LogJob, outdir: str, force: bool = False, timeout_s: float | No
         m = json.loads((logdir / "report" / "metrics.json").read_text())
         _atomic_json(logdir / "metrics.json", m)
         row.update(status="ok", error="", **_figures(m))
+        sc = (m.get("self_checks") or {}).get("fused") or {}
+        row["self_check"] = sc.get("verdict")
     elif code == 2:
         row.update(status="error", error=_error_line(errs))
+        ff = logdir / "fuse_figures.json"
+        if ff.exists():  # fused, then the report failed: the fusion's figures stay
+            row.update(json.loads(ff.read_text()))
+            row["error"] = "report failed (the fusion ran): " + row["error"]
     elif code < 0:
         sig = -code
         why = " (killed: out of memory?)" if sig == 9 else ""

@@ -61,6 +61,34 @@ def _track(fused: Path, out: Path, max_points: int = 1500) -> None:
     out.write_text(json.dumps({"lat": np.round(lat, 7).tolist(), "lon": np.round(lon, 7).tolist()}))
 
 
+def _fuse_figures(fused: Path, out: Path) -> None:
+    """The fused log's own figures (duration, distance, the self-checks' verdicts), for a row
+    whose report fails: the fusion's result is not lost with it."""
+    import numpy as np
+
+    from navtool.errors import NavtoolError
+    from navtool.io.readers.results import read_fused
+
+    try:
+        log = read_fused(fused, None)
+    except NavtoolError:
+        return
+    sol = log.solutions["fused"]
+    p = np.asarray(sol.pos_n_m)
+    fm = log.meta.get("navtool.fuse", {})
+    checks = json.loads(fm.get("checks", "{}") or "{}")
+    out.write_text(
+        json.dumps(
+            {
+                "duration_s": float(sol.duration_s),
+                "distance_km": float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
+                / 1000,
+                "self_check": (checks.get("fused") or {}).get("verdict"),
+            }
+        )
+    )
+
+
 def run(job_path: Path) -> int:
     import click
 
@@ -72,6 +100,9 @@ def run(job_path: Path) -> int:
     try:
         for cmd in commands(job, logdir):
             print("$ navtool " + " ".join(cmd), flush=True)
+            if cmd[0] == "report":
+                # the fusion is done: its figures stay in the row whatever the report says
+                _fuse_figures(logdir / "fused.mcap", logdir / "fuse_figures.json")
             try:
                 app(cmd, standalone_mode=False)
             except SystemExit as exc:  # report exits 1 on its own thresholds: none given here

@@ -202,13 +202,29 @@ def read_fused(
         ref, ref_name = _reference(msgs[reference], types[reference], origin, reference)
         if types[reference].endswith("Odometry"):
             ref, ref_name = _odom_frame(ref, ref_name, fm, origin, reference_origin, alignment)
-    elif "/ground_truth/odom" in msgs:
-        ref, ref_name = (
-            _odom_to_traj(msgs["/ground_truth/odom"], origin, "truth"),
-            "/ground_truth/odom",
-        )
-        ref, ref_name = _odom_frame(ref, ref_name, fm, origin, reference_origin, alignment)
-    elif fix_topic is not None:
+    skipped = ""
+    if ref is None and not reference and reference_file is None and "/ground_truth/odom" in msgs:
+        # picked automatically: one that cannot be placed is skipped (the fixes instead),
+        # with a note; only a reference the user named is an error
+        from navtool.errors import ConfigError
+
+        try:
+            ref, ref_name = _odom_frame(
+                _odom_to_traj(msgs["/ground_truth/odom"], origin, "truth"),
+                "/ground_truth/odom",
+                fm,
+                origin,
+                reference_origin,
+                alignment,
+            )
+        except ConfigError:
+            ref, ref_name = None, "none"
+            skipped = (
+                "/ground_truth/odom skipped: a map frame whose origin navtool does not know "
+                "(name it with --reference /ground_truth/odom and --reference-origin or "
+                "--alignment se3 to compare against it)"
+            )
+    if ref is None and not reference and reference_file is None and fix_topic is not None:
         # the fixes on the IMU clock, as the filter used them (navtool.fuse: gnss_time_offset_s)
         off = float(_json(fm, "init", {}).get("gnss_time_offset_s", 0.0) or 0.0)
         ref, ref_name = _reference(
@@ -228,6 +244,8 @@ def read_fused(
         if keep.sum() >= 2:
             ref = ref.select(keep)
             ref_name += "; fixes inside GNSS outages excluded (masked windows kept)"
+    if skipped:
+        ref_name = f"{ref_name} ({skipped})" if ref is not None else f"none ({skipped})"
     states = {}
     if state_rows is not None:
         states["t_ns"], states["values"] = state_rows
