@@ -303,6 +303,27 @@ def test_noise_says_which_stretch_it_used(cli, tmp_path):
     assert rel[0] < 0.05 and rel[-1] > rel[0]
 
 
+def test_noise_pools_every_rest_of_a_static_log():
+    """A static log with two bumps (a door closed, a foot on the table) splits into three
+    rests: the longest alone was used (233 of 655 s on a real one). Every rest of ≥ 5 s is
+    pooled into one Allan curve; the densities stay right and no sample is "saturated"."""
+    rec = simulate("static", seed=5, duration_s=300)
+    tr = sim_truth(rec)
+    prof = tr["profile"]
+    a = np.array(rec.imu.accel_b_mps2)
+    for i0 in (9000, 19000):  # 100 Hz: bumps at 90 s and 190 s
+        a[i0 : i0 + 50] += np.array([3.0, -2.0, 4.0])
+    rec = replace(rec, imu=replace(rec.imu, accel_b_mps2=a))
+    _, sec, warns = calibrate_noise(rec)
+    used = [x for x in sec["stretches"] if x["use"] == "used"]
+    assert len(used) == 3 and sum(x["length_s"] for x in used) > 280
+    assert len(sec["windows_s"]) == 3
+    assert np.allclose(sec["gyro_arw_rps_rthz"], prof["gyro_nd_rps_rthz"], rtol=0.15)
+    assert np.allclose(sec["accel_vrw_mps2_rthz"], prof["accel_nd_mps2_rthz"], rtol=0.15)
+    assert sec.get("saturated_excluded", 0) == 0
+    assert not any("saturated" in w for w in warns)
+
+
 FERRARIS = Path(__file__).parent / "data" / "imucal_ferraris_session"
 FERRARIS_COUNTS = """
 [csv]

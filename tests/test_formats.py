@@ -151,19 +151,32 @@ def test_nmea_log_read_back(tmp_path):
     np.testing.assert_allclose(np.sqrt(np.asarray(n2.pos_cov_m2)[:, 0, 0]), 0.9 * 2.0)
 
 
-def _dataflash(path: Path, rec) -> None:
+def _dataflash(path: Path, rec, layout: str = "TimeUS") -> None:
     """A DataFlash log as ArduPilot writes it: FMT records, then IMU, MAG, GPS, GPA
-    (formats of AP_Logger's LogStructure.h; FRD body, NED, milligauss, GPS week time)."""
-    fmts = {
-        "IMU": (129, "QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
-        "MAG": (130, "QBhhh", "TimeUS,I,MagX,MagY,MagZ"),
-        "GPS": (
-            131,
-            "QBBIHBcLLeffff",
-            "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw",
-        ),
-        "GPA": (132, "QBCCCC", "TimeUS,I,VDop,HAcc,VAcc,SAcc"),
-    }
+    (formats of AP_Logger's LogStructure.h; FRD body, NED, milligauss, GPS week time).
+    ``layout="TimeMS"``: older firmware (ArduCopter 3.x): ms since boot, no instance field,
+    the GPS record's TimeMS the GPS time of week with Week, no GPA."""
+    if layout == "TimeMS":
+        fmts = {
+            "IMU": (129, "Iffffff", "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
+            "MAG": (130, "Ihhh", "TimeMS,MagX,MagY,MagZ"),
+            "GPS": (
+                131,
+                "BIHBcLLeeEef",
+                "Status,TimeMS,Week,NSats,HDop,Lat,Lng,RelAlt,Alt,Spd,GCrs,VZ",
+            ),
+        }
+    else:
+        fmts = {
+            "IMU": (129, "QBffffff", "TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
+            "MAG": (130, "QBhhh", "TimeUS,I,MagX,MagY,MagZ"),
+            "GPS": (
+                131,
+                "QBBIHBcLLeffff",
+                "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw",
+            ),
+            "GPA": (132, "QBCCCC", "TimeUS,I,VDop,HAcc,VAcc,SAcc"),
+        }
     code = {
         "Q": "Q",
         "B": "B",
@@ -175,6 +188,7 @@ def _dataflash(path: Path, rec) -> None:
         "L": "i",
         "e": "i",
         "C": "H",
+        "E": "I",
     }
     buf = bytearray()
     for name, (tid, fmt, cols) in fmts.items():
@@ -206,15 +220,33 @@ def _dataflash(path: Path, rec) -> None:
     events = [(int(t), "IMU", i) for i, t in enumerate(rec.imu.t_ns)]
     events += [(int(t), "MAG", i) for i, t in enumerate(rec.mag.t_ns)]
     events += [(int(t), "GPS", i) for i, t in enumerate(g.t_ns)]
+    old = layout == "TimeMS"
     for t, kind, i in sorted(events):
         us = (t - boot) // 1000
+        gps_s = (t // 10**9) - gps_epoch + 18
+        wk, sow_ms = gps_s // 604800, (gps_s % 604800) * 1000 + (t % 10**9) // 10**6
         if kind == "IMU":
-            rec_("IMU", us, 0, *w[i], *a[i])
+            rec_("IMU", *((us // 1000,) if old else (us, 0)), *w[i], *a[i])
         elif kind == "MAG":
-            rec_("MAG", us, 0, *np.round(mg[i]).astype(int))
+            rec_("MAG", *((us // 1000,) if old else (us, 0)), *np.round(mg[i]).astype(int))
+        elif old:
+            v = np.asarray(g.vel_n_mps[i])
+            rec_(
+                "GPS",
+                3,
+                sow_ms,
+                wk,
+                10,
+                90,
+                round(g.lat_deg[i] * 1e7),
+                round(g.lon_deg[i] * 1e7),
+                round((g.alt_m[i] - g.alt_m[0]) * 100),
+                round(g.alt_m[i] * 100),
+                round(float(np.hypot(v[0], v[1])) * 100),
+                round(float(np.degrees(np.arctan2(v[0], v[1])) % 360) * 100),
+                float(-v[2]),
+            )
         else:
-            gps_s = (t // 10**9) - gps_epoch + 18
-            wk, sow_ms = gps_s // 604800, (gps_s % 604800) * 1000 + (t % 10**9) // 10**6
             v = np.asarray(g.vel_n_mps[i])
             rec_(
                 "GPS",
@@ -255,6 +287,31 @@ def test_ardupilot_dataflash_read_back(tmp_path):
         np.sqrt(np.asarray(r.gnss.pos_cov_m2)[:, 0, 0]), 2.83 / np.sqrt(2), atol=1e-3
     )
     np.testing.assert_allclose(r.gnss.vel_n_mps, g.vel_n_mps, atol=1e-4)
+
+
+def test_ardupilot_dataflash_old_timems_layout(tmp_path):
+    """Older firmware's layout (a real ArduCopter log: IMU 6223, MAG 1245, GPS 675 records)
+    read nothing ("a DataFlash log without IMU or GPS messages"): every record was dropped
+    as a damaged TimeUS. Driven by the FMT records now: ms since boot, the GPS record's
+    TimeMS as the GPS time of week with Week, its boot time from the records around it."""
+    pytest.importorskip("pymavlink")
+    rec, g = _sim_fixes()
+    path = tmp_path / "old.BIN"
+    _dataflash(path, rec, layout="TimeMS")
+    r = read_recording(path)
+    assert len(r.imu) == len(rec.imu) and len(r.mag) == len(rec.mag) and len(r.gnss) == len(g)
+    # ms ticks; the boot clock onto UTC from GPS records stamped by the IMU records before
+    # them (one IMU period at most)
+    dt_imu = float(np.median(np.diff(rec.imu.t_ns)))
+    err = (r.imu.t_ns - rec.imu.t_ns).astype(float)
+    assert np.abs(err - np.median(err)).max() <= 1.0e6 and abs(np.median(err)) <= dt_imu
+    np.testing.assert_allclose(r.imu.accel_b_mps2, rec.imu.accel_b_mps2, atol=1e-5)
+    np.testing.assert_allclose(r.mag.field_b_T, rec.mag.field_b_T, atol=1e-7)
+    np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=1.1e-7)
+    np.testing.assert_allclose(r.gnss.alt_m, g.alt_m, atol=0.01)
+    np.testing.assert_allclose(r.gnss.vel_n_mps[:, :2], g.vel_n_mps[:, :2], atol=0.01)
+    gt = (r.gnss.t_ns - g.t_ns).astype(float)
+    assert np.abs(gt).max() <= dt_imu + 1e6
 
 
 @pytest.mark.parametrize(

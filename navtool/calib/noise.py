@@ -14,17 +14,31 @@ import numpy as np
 from navtool.errors import CalibrationError
 
 
-def allan(x: np.ndarray, rate: float, n_tau: int = 40) -> tuple[np.ndarray, np.ndarray]:
-    """Overlapping Allan deviation of a rate signal (N, k): (tau s, adev (T, k))."""
-    n = len(x)
-    theta = np.cumsum(np.r_[np.zeros((1, x.shape[1])), x], axis=0) / rate
+def allan(x, rate: float, n_tau: int = 40) -> tuple[np.ndarray, np.ndarray]:
+    """Overlapping Allan deviation of a rate signal (N, k), or of several stretches of it
+    (a list: each rest of a log with moves between them): (tau s, adev (T, k)). Over
+    stretches the squared second differences are pooled at each τ from every stretch long
+    enough for it (Allan variance is a mean over clusters: clusters from several
+    uninterrupted records of one sensor estimate the same quantity)."""
+    xs = [np.asarray(x)] if not isinstance(x, (list, tuple)) else [np.asarray(v) for v in x]
+    n = max(len(v) for v in xs)
     m = np.unique(np.logspace(0, np.log10(max((n - 1) // 9, 2)), n_tau).astype(int))
-    out = []
+    thetas = [np.cumsum(np.r_[np.zeros((1, v.shape[1])), v], axis=0) / rate for v in xs]
+    out, taus = [], []
     for mm in m:
-        d = theta[2 * mm :] - 2 * theta[mm:-mm] + theta[: -2 * mm]
+        tot, cnt = 0.0, 0
+        for theta in thetas:
+            if len(theta) <= 2 * mm:
+                continue
+            d = theta[2 * mm :] - 2 * theta[mm:-mm] + theta[: -2 * mm]
+            tot = tot + np.sum(d**2, axis=0)
+            cnt += len(d)
+        if cnt == 0:
+            continue
         tau = mm / rate
-        out.append(np.sqrt(np.mean(d**2, axis=0) / (2 * tau**2)))
-    return m / rate, np.array(out)
+        out.append(np.sqrt(tot / cnt / (2 * tau**2)))
+        taus.append(tau)
+    return np.array(taus), np.array(out)
 
 
 def _line(tau, ad, slope):
@@ -37,9 +51,13 @@ def _line(tau, ad, slope):
     return b, (float(tau[sel].min()), float(tau[sel].max()))
 
 
-def noise_model(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> tuple[dict, list[str]]:
-    dur = float(t_s[-1] - t_s[0])
-    rate = (len(t_s) - 1) / dur
+def noise_model(t_s, accel, gyro) -> tuple[dict, list[str]]:
+    """Noise figures of one rest (arrays) or of several (lists of arrays, one per rest)."""
+    if not isinstance(t_s, (list, tuple)):
+        t_s, accel, gyro = [t_s], [accel], [gyro]
+    dur = float(sum(t[-1] - t[0] for t in t_s))
+    rate = float(np.median([(len(t) - 1) / (t[-1] - t[0]) for t in t_s]))
+    n_all = sum(len(t) for t in t_s)
     warn = []
     if dur < 5:
         raise CalibrationError(
@@ -53,8 +71,8 @@ def noise_model(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> tuple[d
             "are lower bounds or missing"
         )
     out: dict = {"duration_s": dur, "rate_hz": rate}
-    for name, x, unit in (("gyro", gyro, "rps"), ("accel", accel, "mps2")):
-        x = x - x.mean(axis=0)
+    for name, xs, unit in (("gyro", gyro, "rps"), ("accel", accel, "mps2")):
+        x = [v - v.mean(axis=0) for v in xs]
         tau, ad = allan(x, rate)
         wn, bi, rrw, fits = [], [], [], []
         for k in range(3):
@@ -70,7 +88,7 @@ def noise_model(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> tuple[d
         out[f"{name}_rrw_{unit}_rts"] = rrw
         # 1-σ confidence of each point: δσ/σ = 1/√(2 (N/m − 1)) for N samples and m per
         # cluster (IEEE Std 952-1997 Annex C; El-Sheimy, Hou & Niu 2008, eq. 5)
-        rel = 1.0 / np.sqrt(2.0 * np.maximum(len(x) / (tau * rate) - 1.0, 1.0))
+        rel = 1.0 / np.sqrt(2.0 * np.maximum(n_all / (tau * rate) - 1.0, 1.0))
         out[f"{name}_allan"] = {
             "tau_s": tau.tolist(),
             "adev": ad.tolist(),

@@ -214,28 +214,44 @@ def calibrate_noise(rec: Recording):
                 "noise: no stretch of ≥ 5 s where the IMU is quiet and the wheels stand "
                 "still; record the vehicle parked with the engine running"
             )
+    # every rest of the log, pooled (Allan's clusters from each uninterrupted stretch): a
+    # static log split by a bump or two into several rests was judged on its longest alone
     s, e = max(segs, key=lambda x: x[1] - x[0])
-    sec, warns = noise_model(t[s:e], a[s:e], g[s:e])
+    sec, warns = noise_model(
+        [t[s0:e0] for s0, e0 in segs], [a[s0:e0] for s0, e0 in segs], [g[s0:e0] for s0, e0 in segs]
+    )
+    white = [*sec["gyro_arw_rps_rthz"], *sec["accel_vrw_mps2_rthz"]]
+    if len(segs) > 1 and not np.all(np.isfinite(white)):
+        # rests that do not pool (a hand-held device's brief holds, each with its own small
+        # motion): the longest alone, said so
+        sec, warns = noise_model(t[s:e], a[s:e], g[s:e])
+        warns.append(
+            f"noise: the {len(segs)} rests do not pool into one Allan curve with a white-noise "
+            "slope (motion within them?): the longest alone is used"
+        )
+        pooled = False
+    else:
+        pooled = True
     sec["window_s"] = _windows(t, [(s, e)])[0]
-    # what was used and why the rest was not: Allan analysis needs one uninterrupted stretch
+    sec["windows_s"] = _windows(t, segs if pooled else [(s, e)])
     stretches = []
     for s0, e0 in st.segments:
         w = _windows(t, [(s0, e0)])[0]
-        if (s0, e0) == (s, e):
-            why = "used: the longest uninterrupted rest"
-        elif (s0, e0) not in segs:
+        if (s0, e0) not in segs:
             why = "not used: the wheels turn"
+        elif pooled or (s0, e0) == (s, e):
+            why = "used"
         else:
-            why = "not used: shorter than the longest (Allan needs one uninterrupted stretch)"
+            why = "not used: does not pool with the others (motion within it?)"
         stretches.append({"window_s": w, "length_s": float(w[1] - w[0]), "use": why})
     sec["stretches"] = stretches
     total = float(t[-1] - t[0])
-    used = float(t[e - 1] - t[s])
+    used_segs = segs if pooled else [(s, e)]
+    used = float(sum(t[e0 - 1] - t[s0] for s0, e0 in used_segs))
     if used < 0.8 * total:
         warns.append(
-            f"noise: used {used:.0f} of {total:.0f} s (the longest rest, {sec['window_s'][0]:.0f}–"
-            f"{sec['window_s'][1]:.0f} s); {len(stretches) - 1} other quiet stretches and the "
-            f"moving parts were left out (see 'stretches' in the JSON; the static detector: "
-            f"{st.describe()})"
+            f"noise: used {used:.0f} of {total:.0f} s ({len(used_segs)} rest(s) of ≥ 5 s); the "
+            f"rest was moving, shorter than 5 s, or with the wheels turning (see 'stretches' in "
+            f"the JSON; the static detector: {st.describe()})"
         )
     return "noise", sec, warns

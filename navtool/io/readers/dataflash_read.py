@@ -1,5 +1,9 @@
 """ArduPilot DataFlash logs (``.bin``) through pymavlink's DFReader: IMU, MAG, GPS (+ GPA).
 
+Every FMT layout ArduPilot has used, driven by the log's own FMT records: TimeUS (µs since
+boot) or the older TimeMS (ms), and the old GPS record with TimeMS as the GPS time of week
+and ``Week`` (its boot time from ``T``, else from the records around it).
+
 Messages (https://ardupilot.org/copter/docs/logmessages.html): ``IMU`` (TimeUS, I, GyrX–Z
 rad/s, AccX–Z m/s²), ``MAG`` (TimeUS, I, MagX–Z milligauss), ``GPS`` (TimeUS, I, Status
 0–6, GMS ms of GPS week, GWk, NSats, HDop, Lat/Lng deg, Alt m MSL, Spd m/s, GCrs deg, VZ m/s
@@ -49,6 +53,7 @@ def _open(path: Path):
 def read_dataflash(path: Path) -> RawLog:
     r = _open(path)
     rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": []}
+    last_us = None  # the boot clock of the latest record that has one (old layouts)
     try:
         # pymavlink prints a damaged record's "unknown msg type" on stdout: kept off ours
         with contextlib.redirect_stdout(io.StringIO()):
@@ -59,6 +64,13 @@ def read_dataflash(path: Path) -> RawLog:
                 d = m.to_dict()
                 if int(d.get("I", 0) or 0) != 0:
                     continue
+                prev = last_us
+                last_us = _boot_time(d, m.get_type(), last_us)
+                if last_us is not None and prev is None:
+                    # old GPS records written before any boot stamp: the first one after
+                    for e in rows["GPS"]:
+                        if e.get("TimeUS") is None:
+                            e["TimeUS"] = last_us
                 rows[m.get_type()].append(d)
     except Exception as exc:  # a record cut short at the end
         if not any(rows.values()):
@@ -78,6 +90,26 @@ def read_dataflash(path: Path) -> RawLog:
         notes = log.metadata.setdefault("navtool.notes", {})
         notes["dataflash"] = "; ".join(filter(None, [notes.get("dataflash", ""), note]))
     return log
+
+
+def _boot_time(d: dict, kind: str, last_us):
+    """Give record ``d`` a ``TimeUS`` (µs since boot) in every FMT layout ArduPilot has used,
+    driven by the record's own fields: TimeUS (since 2015), TimeMS (ms since boot, older
+    firmware), and the old GPS record whose TimeMS is the GPS time of week with ``Week``
+    (its boot time from ``T`` when logged, else the latest boot stamp before it: records
+    are written in time order). Returns the boot µs seen latest."""
+    if kind == "GPS" and "TimeUS" not in d and "Week" in d:
+        d.setdefault("GWk", d["Week"])
+        d.setdefault("GMS", d.get("TimeMS", 0))
+        t = d.get("T")
+        d["TimeUS"] = int(t) * 1000 if isinstance(t, int) and t > 0 else last_us
+        return last_us
+    if "TimeUS" not in d and isinstance(d.get("TimeMS"), int):
+        d["TimeUS"] = d["TimeMS"] * 1000
+    if "Alt" not in d and "RelAlt" in d:
+        d["Alt"] = d["RelAlt"]
+    t = d.get("TimeUS")
+    return t if isinstance(t, int) else last_us
 
 
 def _streams(path: Path, rows: dict[str, list]) -> RawLog:
