@@ -372,3 +372,63 @@ def test_an_image_by_any_name_is_named_as_what_it_is(cli, tmp_path, suffix):
     assert r.code == 2 and "a PNG image" in r.err
     r = cli("report", p, "-o", tmp_path / "rep")
     assert r.code == 2 and "a PNG image" in r.err
+
+
+def _old_px4_ulog(src: Path, dst: Path, drop_sensor_mag: bool = True) -> int:
+    """The real ULog rewritten (pyulog's own writer) as older PX4 firmware logged it: the
+    magnetometer inside ``sensor_combined`` (``magnetometer_ga[3]``, held between its own
+    updates, with ``magnetometer_timestamp_relative``), no ``vehicle_magnetometer``."""
+    from pyulog import ULog
+
+    u = ULog(str(src))
+    vm = next(d for d in u.data_list if d.name == "vehicle_magnetometer")
+    sc = next(d for d in u.data_list if d.name == "sensor_combined")
+    fmt = u.message_formats["sensor_combined"]
+    fmt.fields = [f for f in fmt.fields if not f[2].startswith("_padding")] + [
+        ("float", 3, "magnetometer_ga"),
+        ("int32_t", 0, "magnetometer_timestamp_relative"),
+    ]
+    ts, tm = np.asarray(sc.data["timestamp"]), np.asarray(vm.data["timestamp"])
+    k = np.clip(np.searchsorted(tm, ts, side="right") - 1, 0, len(tm) - 1)
+    for i in range(3):
+        sc.data[f"magnetometer_ga[{i}]"] = np.asarray(vm.data[f"magnetometer_ga[{i}]"], np.float32)[
+            k
+        ]
+    rel = (tm[k].astype(np.int64) - ts.astype(np.int64)).astype(np.int32)
+    sc.data["magnetometer_timestamp_relative"] = rel
+    sc.field_data = [f for f in sc.field_data if not f.field_name.startswith("_padding")]
+    for n in ("magnetometer_ga[0]", "magnetometer_ga[1]", "magnetometer_ga[2]"):
+        sc.field_data.append(ULog._FieldData(n, "float"))
+    sc.field_data.append(ULog._FieldData("magnetometer_timestamp_relative", "int32_t"))
+    gone = {"vehicle_magnetometer"} | ({"sensor_mag"} if drop_sensor_mag else set())
+    u._data_list = [d for d in u._data_list if d.name not in gone]
+    u.write_ulog(str(dst))
+    return len(np.unique(k))  # the magnetometer updates the rows carry
+
+
+def test_px4_old_firmware_magnetometer_in_sensor_combined(tmp_path):
+    """Older PX4 logs carry the magnetometer in sensor_combined: it was not read, and the
+    suggested --topic mag=… did nothing. Read back: the magnetometer's own updates (not the
+    held rows), at their own stamps, equal to the newer log's vehicle_magnetometer."""
+    pytest.importorskip("pyulog")
+    src = Path(__file__).parent / "data" / "px4_ulog_small" / "sample_log_small.ulg"
+    new = read_recording(src)
+    old = tmp_path / "old.ulg"
+    carried = _old_px4_ulog(src, old)
+    r = read_recording(old)
+    assert r.mag is not None and r.mag.topic == "sensor_combined"
+    # every update the rows carry found (a repeated value is a held row), at its own time
+    assert abs(len(r.mag) - carried) <= 2 and len(r.mag) > 150
+    i = np.searchsorted(new.mag.t_ns, r.mag.t_ns)
+    i = np.clip(i, 0, len(new.mag) - 1)
+    assert np.median(np.abs(new.mag.t_ns[i] - r.mag.t_ns)) == 0
+    np.testing.assert_allclose(r.mag.field_b_T, np.asarray(new.mag.field_b_T)[i], atol=1e-9)
+    # named: the old layout even where a sensor_mag exists
+    both = tmp_path / "both.ulg"
+    _old_px4_ulog(src, both, drop_sensor_mag=False)
+    m = tmp_path / "m.toml"
+    m.write_text('[topics]\nmag = "sensor_combined"\n')
+    from navtool.io.mapping import Mapping
+
+    assert read_recording(both, Mapping.load(m)).mag.topic == "sensor_combined"
+    assert read_recording(both).mag.topic == "sensor_mag"

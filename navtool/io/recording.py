@@ -115,7 +115,7 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         from navtool.io.readers.ulog_read import read_ulog
 
         with task(f"reading {path.name}"):
-            return read_ulog(path)
+            return read_ulog(path, mapping.topics)
     if kind == "nmea":
         from navtool.io.readers.nmea_read import read_nmea
 

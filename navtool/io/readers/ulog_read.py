@@ -4,7 +4,9 @@ Topics (PX4 uORB, https://docs.px4.io/main/en/msg_docs/): IMU from ``sensor_comb
 (``gyro_rad``, ``accelerometer_m_s2``; the accelerometer sample is ``timestamp +
 accelerometer_timestamp_relative``), else ``vehicle_imu`` (delta angle / velocity over their
 dt); magnetometer from ``vehicle_magnetometer`` (``magnetometer_ga``, gauss) else
-``sensor_mag`` (``x, y, z`` gauss); GNSS from ``vehicle_gps_position`` or ``sensor_gps``
+``sensor_mag`` (``x, y, z`` gauss) else, in older firmware, ``sensor_combined``'s
+``magnetometer_ga`` (its updates where ``magnetometer_timestamp_relative`` moves); the
+mapping's ``[topics] mag`` names one of them; GNSS from ``vehicle_gps_position`` or ``sensor_gps``
 (``lat``/``lon`` 1e-7 deg and ``alt`` mm in older logs, ``latitude_deg``/``longitude_deg``/
 ``altitude_msl_m`` in newer ones; ``eph``/``epv`` m as σ; ``fix_type`` 3 = 3-D fix, 4 DGPS,
 5/6 RTK; NED velocity with ``s_variance_m_s``).
@@ -56,8 +58,43 @@ def _first(u, *names):
     return None
 
 
-def read_ulog(path: Path) -> RawLog:
-    """The IMU, magnetometer and GNSS of one ULog as raw streams (SI, FLU/ENU, epoch ns)."""
+def _mag(u, name: str):
+    """(field gauss FRD (N, 3), stamps µs) of ULog topic ``name``, or (None, None):
+    vehicle_magnetometer.magnetometer_ga, sensor_mag.x/y/z, or older firmware's
+    sensor_combined.magnetometer_ga (held between the magnetometer's own, slower updates:
+    only the rows where it changes are samples, stamped with its relative timestamp)."""
+    d = _first(u, name)
+    if d is None:
+        return None, None
+    d = d.data
+    if name == "sensor_mag" and all(k in d for k in "xyz"):
+        return np.stack([np.asarray(d[k], float) for k in "xyz"], 1), d.get(
+            "timestamp_sample", d["timestamp"]
+        )
+    f = _vec(d, "magnetometer_ga")
+    if f is None:
+        return None, None
+    t = np.asarray(d["timestamp"], np.int64)
+    if name == "sensor_combined":
+        rel = np.asarray(d.get("magnetometer_timestamp_relative", np.zeros(len(t))), np.int64)
+        ok = np.abs(rel) < 1_000_000  # PX4's RELATIVE_TIMESTAMP_INVALID is 0x7fffffff
+        t = t + np.where(ok, rel, 0)
+        # a new update where its own stamp moves (values may repeat: a quantized field);
+        # without valid relative stamps, where the value changes
+        if ok.any():
+            new = np.r_[True, np.diff(t) != 0] & ok
+        else:
+            new = np.r_[True, np.any(np.diff(f, axis=0) != 0, axis=1)]
+        new &= np.all(np.isfinite(f), axis=1) & (np.linalg.norm(f, axis=1) > 0)
+        f, t = f[new], t[new]
+        if not len(f):
+            return None, None
+    return f, t
+
+
+def read_ulog(path: Path, topics: dict | None = None) -> RawLog:
+    """The IMU, magnetometer and GNSS of one ULog as raw streams (SI, FLU/ENU, epoch ns).
+    ``topics``: the mapping's [topics] (``mag = "sensor_combined"`` picks that uORB topic)."""
     u = _ulog(path)
     log = RawLog(sources=[str(path)])
     for d in u.data_list:
@@ -121,16 +158,20 @@ def read_ulog(path: Path) -> RawLog:
                     },
                 )
             )
-    vm = _first(u, "vehicle_magnetometer")
-    if vm is not None and _vec(vm.data, "magnetometer_ga") is not None:
-        f = _vec(vm.data, "magnetometer_ga")
-        t, name = vm.data["timestamp"], "vehicle_magnetometer"
-    else:
-        sm = _first(u, "sensor_mag")
-        f = None
-        if sm is not None:
-            f = np.stack([np.asarray(sm.data[k], float) for k in "xyz"], 1)
-            t, name = sm.data.get("timestamp_sample", sm.data["timestamp"]), "sensor_mag"
+    want = (topics or {}).get("mag")
+    want = want.split(".")[0].lstrip("/") if isinstance(want, str) else None
+    f, t, name = None, None, None
+    for cand in [want] if want else ["vehicle_magnetometer", "sensor_mag", "sensor_combined"]:
+        f, t = _mag(u, cand)
+        if f is not None:
+            name = cand
+            break
+    if want and f is None:
+        raise InputError(
+            f"{path}: --topic mag={want}: no magnetometer in that ULog topic (vehicle_"
+            "magnetometer.magnetometer_ga, sensor_mag.x/y/z, or an old firmware's "
+            "sensor_combined.magnetometer_ga)"
+        )
     if f is not None:
         log.streams.append(
             RawStream(
