@@ -432,3 +432,98 @@ def test_px4_old_firmware_magnetometer_in_sensor_combined(tmp_path):
 
     assert read_recording(both, Mapping.load(m)).mag.topic == "sensor_combined"
     assert read_recording(both).mag.topic == "sensor_mag"
+
+
+def _ubx(path: Path, rec, cov: bool = False) -> None:
+    """A u-blox F9R log written with pyubx2's own generator: NAV-PVT per fix (RTK float and
+    fixed alternating), optionally NAV-COV, ESF-RAW per IMU sample (FRD, the F9R's scales)
+    and ESF-MEAS speed (type 11), interleaved in time order, the ESF on a 1 ms tick clock."""
+    from pyubx2 import GET, UBXMessage
+
+    g, imu, w = rec.gnss, rec.imu, rec.wheel
+    frd = np.array([1, -1, -1])
+
+    def fld(v, typ):
+        return (int(round(v)) & 0xFFFFFF) | (typ << 24)
+
+    events = [(int(t), "pvt", i) for i, t in enumerate(g.t_ns)]
+    events += [(int(t), "imu", i) for i, t in enumerate(imu.t_ns)]
+    events += [(int(t), "spd", i) for i, t in enumerate(w.t_ns)]
+    buf = bytearray()
+    for t, kind, i in sorted(events):
+        tag = (t - int(imu.t_ns[0])) // 1_000_000 + 1000
+        if kind == "pvt":
+            d = dt.datetime.fromtimestamp(t // 10**9, dt.timezone.utc)
+            v, c = np.asarray(g.vel_n_mps[i]), np.asarray(g.pos_cov_m2[i])
+            buf += UBXMessage(
+                "NAV", "NAV-PVT", GET, iTOW=i * 1000, year=d.year, month=d.month, day=d.day,
+                hour=d.hour, min=d.minute, second=d.second, nano=t % 10**9, validDate=1,
+                validTime=1, fullyResolved=1, fixType=3, gnssFixOk=1, carrSoln=2 if i % 2 else 1,
+                numSV=18, lon=float(g.lon_deg[i]), lat=float(g.lat_deg[i]),
+                height=round(g.alt_m[i] * 1000), hMSL=round(g.alt_m[i] * 1000),
+                hAcc=round(np.sqrt(c[0, 0] + c[1, 1]) * 1000), vAcc=round(np.sqrt(c[2, 2]) * 1000),
+                velN=round(v[1] * 1000), velE=round(v[0] * 1000), velD=round(-v[2] * 1000),
+                gSpeed=round(np.hypot(v[0], v[1]) * 1000), headMot=0, sAcc=100, headAcc=1.0,
+                pDOP=1.2,
+            ).serialize()  # fmt: skip
+            if cov:
+                buf += UBXMessage(
+                    "NAV", "NAV-COV", GET, iTOW=i * 1000, version=0, posCovValid=1,
+                    velCovValid=1, posCovNN=0.04, posCovNE=0.01, posCovND=0.0, posCovEE=0.09,
+                    posCovED=0.0, posCovDD=0.25, velCovNN=0.01, velCovNE=0.0, velCovND=0.0,
+                    velCovEE=0.01, velCovED=0.0, velCovDD=0.04,
+                ).serialize()  # fmt: skip
+        elif kind == "imu":
+            a = np.asarray(imu.accel_b_mps2[i]) * frd
+            gy = np.degrees(np.asarray(imu.gyro_b_rps[i])) * frd
+            pl = struct.pack("<I", 0)
+            for typ, val in ((14, gy[0]), (13, gy[1]), (5, gy[2])):
+                pl += struct.pack("<II", fld(val / 2**-12, typ), tag)
+            for typ, val in ((16, a[0]), (17, a[1]), (18, a[2])):
+                pl += struct.pack("<II", fld(val / 2**-10, typ), tag)
+            buf += UBXMessage("ESF", "ESF-RAW", GET, payload=pl).serialize()
+        else:
+            pl = struct.pack("<IHH", tag, 1 << 11, 0) + struct.pack(
+                "<I", fld(w.speed_mps[i] / 1e-3, 11)
+            )
+            buf += UBXMessage("ESF", "ESF-MEAS", GET, payload=pl).serialize()
+    path.write_bytes(bytes(buf))
+
+
+def test_ublox_ubx_nav_pvt_and_esf_read_back(tmp_path):
+    """UBX written with pyubx2 and read back: fixes (UTC from NAV-PVT's date), σ from hAcc/
+    vAcc (NAV-COV's covariance when present), RTK float/fixed as GBAS, the ESF IMU (FRD →
+    FLU, the F9R's 2⁻¹²/2⁻¹⁰ scales) and the speed on the fix clock (the tag clock fitted:
+    within 5 ms), and the fusion runs on it."""
+    pytest.importorskip("pyubx2")
+    rec = simulate("drive", seed=1, duration_s=60, n_outages=0, gnss_vel_sigma_mps=0.1)
+    path = tmp_path / "COM3_250708.ubx"
+    _ubx(path, rec)
+    r = read_recording(path)
+    g = rec.gnss
+    assert len(r.gnss) == len(g) and np.all(np.asarray(r.gnss.status) == 2)
+    assert np.abs(r.gnss.t_ns - g.t_ns).max() == 0
+    np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=1.1e-7)  # 1e-7° steps
+    np.testing.assert_allclose(r.gnss.alt_m, g.alt_m, atol=1e-3)
+    c = np.asarray(g.pos_cov_m2)
+    np.testing.assert_allclose(
+        np.sqrt(np.asarray(r.gnss.pos_cov_m2)[:, 0, 0]),
+        np.sqrt(c[:, 0, 0] + c[:, 1, 1]) / np.sqrt(2),
+        atol=1e-3,
+    )
+    np.testing.assert_allclose(r.gnss.vel_n_mps, g.vel_n_mps, atol=1e-3)
+    assert len(r.imu) == len(rec.imu) and len(r.wheel) == len(rec.wheel)
+    np.testing.assert_allclose(r.imu.accel_b_mps2, rec.imu.accel_b_mps2, atol=2**-10)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, rec.imu.gyro_b_rps, atol=np.radians(2**-12))
+    np.testing.assert_allclose(r.wheel.speed_mps, rec.wheel.speed_mps, atol=1e-3)
+    assert np.abs(r.imu.t_ns - rec.imu.t_ns).max() < 5e6
+    res = __import__("navtool.nav", fromlist=["fuse"]).fuse(r)
+    assert res.checks["fused"]["verdict"] == "pass"
+    # NAV-COV's covariance, NED → ENU
+    _ubx(tmp_path / "cov.ubx", rec, cov=True)
+    r2 = read_recording(tmp_path / "cov.ubx")
+    np.testing.assert_allclose(
+        np.asarray(r2.gnss.pos_cov_m2)[0],
+        [[0.09, 0.01, 0], [0.01, 0.04, 0], [0, 0, 0.25]],
+        atol=1e-6,
+    )

@@ -120,6 +120,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         from navtool.io.readers.nmea_read import read_nmea
 
         return read_nmea(path)
+    if kind == "ubx":
+        from navtool.io.readers.ubx_read import read_ubx
+
+        with task(f"reading {path.name}"):
+            return read_ubx(path)
     if kind == "rtklib":
         from navtool.io.readers.rtklib_pos import read_pos
 

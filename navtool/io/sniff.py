@@ -16,14 +16,14 @@ from pathlib import Path
 SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
-    "NMEA 0183 (.nmea), RTKLIB solutions (.pos)"
+    "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 
 
 def sniff(path: Path) -> str:
-    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, or
+    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx, or
     ``unknown: <what it looks like>``."""
     if path.is_dir():
         return "bag"
@@ -41,6 +41,10 @@ def sniff(path: Path) -> str:
         return "nmea"
     if _CANDUMP.search(head) or head.startswith((b"date ", b";$FILEVERSION", b"base hex")):
         return "can"
+    from navtool.io.readers.ubx_read import looks_like_ubx
+
+    if looks_like_ubx(head):
+        return "ubx"
     if head.startswith(b"%"):
         from navtool.io.readers.rtklib_pos import looks_like_pos
 

@@ -12,7 +12,8 @@ real log meets (measured on the real logs in ``tests/data``) and a broken one do
   (Groves, *Principles of GNSS, Inertial, and Multisensor Integrated Navigation*, 2nd ed.,
   §5.6 / §6.1); a 10 % scale tolerance covers an uncalibrated MEMS gyro.
 - **tilt at rest**: at the inputs' standstill intervals the body's up axis against the mean
-  specific force (the accelerometer measures −g at rest: thesis §10.1).
+  specific force (the accelerometer measures −g at rest: thesis §10.1), within 3.5° (2° and
+  what an accelerometer offset of 0.3 m/s² tilts it by).
 - **ground tilt**: a ground vehicle whose IMU's gravity direction stays put keeps its
   roll/pitch within 20° of that direction's own spread.
 - **speed / path length**: against the wheel speed and distance, and against the GNSS track
@@ -44,7 +45,10 @@ HEADING_SCALE_TOL = 0.10  # relative, of the gyro's own heading change
 HEADING_ABS_TOL_DEG = 10.0  # total, over the log
 WINDOW_ABS_TOL_DEG = 5.0  # per 60 s window
 WINDOW_S = 60.0
-REST_TILT_TOL_DEG = 2.0
+# 2° of attitude plus what an accelerometer bias can tilt the measured gravity by (3σ of the
+# default prior, 0.1 m/s²: 1.75°): a right solution of a drive whose IMU has a 0.3 m/s² offset
+# is ~2° off the raw accelerometer at rest
+REST_TILT_TOL_DEG = 3.5
 GROUND_TILT_TOL_DEG = 20.0
 SPEED_RATIO = (0.9, 1.1)
 MAX_GRADE = np.tan(np.radians(15.0))
