@@ -28,7 +28,8 @@ Layout
 files and third-party format libraries; ``navtool.calib``, ``navtool.nav`` and
 ``navtool.sim`` are plain numerical functions on those containers; ``navtool.report`` turns
 results into metrics and plots (``navtool.report.plots`` is the only matplotlib user);
-``navtool.cli`` is a thin typer layer.
+``navtool.cli`` is a thin typer layer; ``navtool.api`` (``navtool.load``, ``navtool.fuse``,
+``navtool.report``) is the same work as a library.
 """
 
 from navtool._target import set_baseline_target
@@ -42,4 +43,13 @@ install()  # scipy without numpy's unused lazy submodules: see navtool._lean_sci
 from navtool.errors import NavtoolError  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["NavtoolError", "__version__"]
+__all__ = ["NavtoolError", "NavtoolWarning", "Report", "__version__", "fuse", "load", "report"]
+
+
+def __getattr__(name: str):
+    # the library API (``navtool.api``), imported on first use: ``import navtool`` stays light
+    if name in ("load", "fuse", "report", "Report", "NavtoolWarning"):
+        from navtool import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'navtool' has no attribute {name!r}")

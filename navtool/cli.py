@@ -12,67 +12,19 @@ from pathlib import Path
 
 import typer
 
+from navtool.cli_common import (  # noqa: F401  (the shared options, re-exported)
+    DbcOpt,
+    DropOpt,
+    MappingOpt,
+    MsgDirOpt,
+    TimeOpt,
+    TopicOpt,
+    app,
+    echo,
+    load,
+    warn,
+)
 from navtool.errors import NavtoolError
-
-app = typer.Typer(
-    add_completion=False,
-    no_args_is_help=True,
-    pretty_exceptions_enable=False,
-    help="Ingest, calibrate, fuse and report vehicle navigation sensor logs.",
-)
-
-MappingOpt = typer.Option(
-    None, "--mapping", "-m", help="TOML mapping file, or built-in name (xio, neu_vn100)"
-)
-TopicOpt = typer.Option(
-    None, "--topic", "-t", help="STREAM=TOPIC override (streams: imu, mag, gnss, wheel, reference)"
-)
-MsgDirOpt = typer.Option(None, "--msg-dir", help=".msg definitions dir (DIR or pkg:DIR)")
-TimeOpt = typer.Option(None, "--time", help="'header' (default) or 'log' stamps")
-DropOpt = typer.Option(
-    False, "--drop-invalid", help="drop NaN and out-of-range samples instead of failing"
-)
-DbcOpt = typer.Option(
-    None, "--dbc", help="DBC file(s) decoding raw CAN inputs (or list the .dbc as an input)"
-)
-
-
-def echo(msg: str = "") -> None:
-    typer.echo(msg)
-
-
-def warn(msg: str) -> None:
-    typer.echo(f"warning: {msg}", err=True)
-
-
-def load(
-    inputs: list[Path],
-    mapping: str | None,
-    topic: list[str] | None,
-    msg_dir: list[str] | None,
-    time: str | None,
-    drop_invalid: bool,
-    require: tuple[str, ...] = (),
-    skip: tuple[str, ...] = (),
-    dbc: list[Path] | None = None,
-):
-    from navtool.io import Mapping, read_recording
-
-    # a .dbc among the inputs is the CAN database, not a log
-    dbcs = tuple(str(p) for p in (dbc or ())) + tuple(
-        str(p) for p in inputs if Path(p).suffix.lower() == ".dbc"
-    )
-    inputs = [p for p in inputs if Path(p).suffix.lower() != ".dbc"]
-
-    m = Mapping.load(mapping).with_topics(topic)
-    m.skip = tuple(dict.fromkeys(m.skip + skip))
-    if time:
-        m.time = time
-        m._check()
-    rec = read_recording(inputs, m, tuple(msg_dir or ()), drop_invalid, require, dbcs)
-    for note in rec.provenance.get("notes", []):
-        warn(note)
-    return rec
 
 
 @app.command()
@@ -281,9 +233,11 @@ def fuse(
     if cal is not None:
         for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
             warn(w)
-        cfg = _noise_from_calib(cfg, cal)
+        from navtool.nav.noise_cal import noise_from_calib
+
+        cfg = noise_from_calib(cfg, cal)
+    from navtool.api import fuse_metadata
     from navtool.progress import task
-    from navtool.report.metrics import sensor_health
 
     # the output opened first: the input is copied into it while the log is fused
     with FusedOutput(output, rec, not no_copy_input) as out:
@@ -291,14 +245,7 @@ def fuse(
             res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
         for w in res.warnings:
             warn(w)
-        meta = {
-            "config": cfg.as_dict(),
-            "calibration": cal.path if cal else "",
-            "smoothed": str(not no_smooth),
-            "inputs": [str(i) for i in inputs],
-            # the input streams' health, for `report` (which then need not decode them again)
-            "sensors": sensor_health(rec),
-        }
+        meta = fuse_metadata(cfg, cal, not no_smooth, rec, [str(i) for i in inputs])
         with task(f"writing {output.name}"):
             out.write(res, meta, cal.to_json() if cal else None)
     f = res.solutions["fused"]
@@ -343,28 +290,6 @@ def _fuse_figures(res) -> dict:
         "used": used,
         "rejected": rej,
     }
-
-
-def _noise_from_calib(cfg, cal):
-    from dataclasses import replace
-
-    import numpy as np
-
-    n = cal.sections.get("noise")
-    if not n:
-        return cfg
-    kw = {}
-    for src, dst in (
-        ("accel_vrw_mps2_rthz", "accel_nd_mps2_rthz"),
-        ("gyro_arw_rps_rthz", "gyro_nd_rps_rthz"),
-        ("accel_rrw_mps2_rts", "accel_bias_rw_mps2_rts"),
-        ("gyro_rrw_rps_rts", "gyro_bias_rw_rps_rts"),
-    ):
-        v = np.array([x for x in np.atleast_1d(n.get(src) or []) if x is not None], float)
-        v = v[np.isfinite(v)]
-        if len(v):
-            kw[dst] = float(np.max(v))
-    return replace(cfg, noise=replace(cfg.noise, **kw)) if kw else cfg
 
 
 @app.command()

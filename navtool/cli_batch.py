@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from navtool.cli import app, echo
+from navtool.cli_common import app, echo
 
 
 @app.command()

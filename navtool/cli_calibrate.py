@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from navtool.cli import (
+from navtool.cli_common import (
     DbcOpt,
     DropOpt,
     MappingOpt,

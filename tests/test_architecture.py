@@ -60,3 +60,72 @@ def test_scipy_loads_without_numpys_unused_submodules():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["[]", "True", "True", "True"]
+
+
+def test_no_import_cycle_at_module_level():
+    """No two navtool modules import each other (directly or around a loop) when they are
+    imported: the command modules share their options through ``cli_common``. (Imports inside
+    functions, made on first use to keep start-up light, are not import-time cycles.)"""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).parents[1] / "navtool"
+    mods = {}
+    for f in root.rglob("*.py"):
+        parts = f.relative_to(root.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        mods[name] = f
+
+    def targets(cur, node):
+        if isinstance(node, ast.ImportFrom):
+            base = cur.split(".") if mods[cur].name == "__init__.py" else cur.split(".")[:-1]
+            if node.level:
+                mod = ".".join(base[: len(base) - node.level + 1] + [node.module or ""]).strip(".")
+            else:
+                mod = node.module or ""
+            cands = [mod] + [f"{mod}.{a.name}" for a in node.names]
+        else:
+            cands = [a.name for a in node.names]
+        return {c for c in cands if c in mods and c != cur}
+
+    graph = {}
+    for m, f in mods.items():
+        body = ast.parse(f.read_text()).body
+        nodes = [
+            n
+            for top in body
+            if not isinstance(top, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))
+            for n in ast.walk(top)
+        ]
+        graph[m] = set().union(
+            *(targets(m, n) for n in nodes if isinstance(n, (ast.Import, ast.ImportFrom)))
+        )
+
+    # Tarjan's strongly connected components: any with more than one module is a cycle
+    index, low, stack, on, comps = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                comps.append(sorted(comp))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    assert not comps, comps

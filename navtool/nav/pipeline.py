@@ -99,6 +99,41 @@ class FuseResult:
     consistency: dict[str, dict] = field(default_factory=dict)  # NIS χ² band per measurement
     # per solution: {"verdict": pass|fail|n/a, "checks": [...]} (``navtool.nav.selfcheck``)
     checks: dict[str, dict] = field(default_factory=dict)
+    # what ``write`` needs beyond the result (``navtool.api.fuse`` binds them)
+    _bound: tuple | None = field(default=None, repr=False)
+
+    def bind(self, rec: Recording, meta: dict, calib=None) -> FuseResult:
+        """Attach the recording, the run's metadata and calibration ``write`` stores."""
+        self._bound = (rec, meta, calib)
+        return self
+
+    def write(self, path, copy_inputs: bool = True):
+        """The fused MCAP (as ``navtool fuse -o path``): the input's topics (unless
+        ``copy_inputs`` is False), the solutions, states and metadata. Written atomically."""
+        from navtool.errors import NavtoolError
+        from navtool.io.writers.fused_out import write_fused
+
+        if self._bound is None:
+            raise NavtoolError("FuseResult.write: made by navtool.fuse(rec) to know its recording")
+        rec, meta, cal = self._bound
+        return write_fused(path, rec, self, meta, cal.to_json() if cal else None, copy_inputs)
+
+    def frame(self, name: str = "fused"):
+        """One solution as a pandas DataFrame (pandas needed): time, ENU position/velocity
+        and roll/pitch/yaw, units in the column names."""
+        import pandas as pd
+
+        s = self.solutions[name]
+        rpy = Rotation.from_quat(s.quat_nb_xyzw).as_euler("xyz", degrees=True)
+        p, v = np.asarray(s.pos_n_m), np.asarray(s.vel_n_mps)
+        return pd.DataFrame(
+            {
+                "t_s": (np.asarray(s.t_ns) - self.t0_ns) * 1e-9,
+                "east_m": p[:, 0], "north_m": p[:, 1], "up_m": p[:, 2],
+                "vel_east_mps": v[:, 0], "vel_north_mps": v[:, 1], "vel_up_mps": v[:, 2],
+                "roll_deg": rpy[:, 0], "pitch_deg": rpy[:, 1], "yaw_deg": rpy[:, 2],
+            }
+        )  # fmt: skip
 
 
 def fuse(
