@@ -740,3 +740,70 @@ def test_stream_switched_off_by_topic_none_or_empty_mapping(cli, tmp_path):
     r = cli("fuse", path, "-o", tmp_path / "f.mcap", "--topic", "wheel=none")
     assert r.code == 0, r.err
     assert "no wheel odometry" in r.err
+
+
+def test_csv_as_people_export_it(tmp_path):
+    """Accelerometer and gyroscope in two files (one IMU joined on the faster one's stamps),
+    time from the row number at a rate, and GNSS rows with their own accuracy, NED velocity
+    and fix quality — each read back against what was written."""
+    import csv
+
+    rows = list(csv.reader(open(XIO)))[1:]
+    with open(tmp_path / "acc.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["x", "y", "z"])  # no time column: 100 Hz rows
+        w.writerows([r[4:7] for r in rows])
+    with open(tmp_path / "gyro.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["i", "x", "y", "z"])  # a sample counter at 50 Hz
+        w.writerows([[k, *r[1:4]] for k, r in enumerate(rows[::2])])
+    m = tmp_path / "two.toml"
+    m.write_text(
+        '[csv.files."acc.csv"]\ntime = { index = true, rate_hz = 100 }\n'
+        'imu = { accel = { columns = ["x", "y", "z"], unit = "g" } }\n'
+        '[csv.files."gyro.csv"]\ntime = { column = "i", rate_hz = 50 }\n'
+        'imu = { gyro = { columns = ["x", "y", "z"], unit = "deg/s" } }\n'
+    )
+    r = read_recording([tmp_path / "acc.csv", tmp_path / "gyro.csv"], Mapping.load(m))
+    x = read_recording(XIO, Mapping.load("xio"))
+    n = len(r.imu)
+    assert n >= len(x.imu) - 2
+    np.testing.assert_allclose(r.imu.accel_b_mps2, x.imu.accel_b_mps2[:n], atol=1e-9)
+    np.testing.assert_allclose(r.imu.gyro_b_rps[::2], x.imu.gyro_b_rps[:n:2], atol=1e-9)
+    assert np.all(np.diff(r.imu.t_ns) == 10_000_000)  # the row number at 100 Hz
+    # a file the tables do not name: one line naming it
+    (tmp_path / "mag.csv").write_text("a\n1\n")
+    from navtool.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="mag.csv"):
+        read_recording([tmp_path / "acc.csv", tmp_path / "mag.csv"], Mapping.load(m))
+    # GNSS with per-row accuracy, NED velocity and fix quality
+    g = tmp_path / "gnss.csv"
+    g.write_text(
+        "t,lat,lon,h,hacc,vacc,vn,ve,vd,sacc,q,imu_t,ax,ay,az,gx,gy,gz\n"
+        + "".join(
+            f"{k * 0.2:.1f},45.0{k:03d},7.6,240,{20 + k},{40 + k},1.0,2.0,0.5,50,{4 if k else 0},"
+            ",,,,,,\n"
+            for k in range(10)
+        )
+        + "".join(f",,,,,,,,,,,{k * 0.01:.2f},0,0,1,0,0,0\n" for k in range(200))
+    )
+    mg = tmp_path / "g.toml"
+    mg.write_text(
+        '[csv.gnss]\ntime = { column = "t", unit = "s" }\nlat = "lat"\nlon = "lon"\nalt = "h"\n'
+        'sigma_h = { column = "hacc", unit = "mm" }\nsigma_up = { column = "vacc", unit = "mm" }\n'
+        'vel = { columns = ["vn", "ve", "vd"], unit = "m/s" }\nvel_frame = "ned"\n'
+        'vel_sigma = { column = "sacc", unit = "mm/s" }\nfix_quality = "q"\n'
+        '[csv.imu]\ntime = { column = "imu_t", unit = "s" }\n'
+        'accel = { columns = ["ax", "ay", "az"], unit = "g" }\n'
+        'gyro = { columns = ["gx", "gy", "gz"], unit = "rad/s" }\n'
+    )
+    rg = read_recording(g, Mapping.load(mg)).gnss
+    assert np.asarray(rg.status)[0] == -1 and np.all(np.asarray(rg.status)[1:] == 2)  # q 0 / 4
+    np.testing.assert_allclose(
+        np.sqrt(np.asarray(rg.pos_cov_m2)[:, 0, 0]), 0.02 + 0.001 * np.arange(10)
+    )
+    np.testing.assert_allclose(
+        np.sqrt(np.asarray(rg.pos_cov_m2)[:, 2, 2]), 0.04 + 0.001 * np.arange(10)
+    )
+    np.testing.assert_allclose(np.asarray(rg.vel_n_mps)[1:], [[2.0, 1.0, -0.5]] * 9)

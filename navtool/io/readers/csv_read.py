@@ -27,10 +27,26 @@ Mapping keys (TOML)::
     alt = "altitude"                                     # m, optional
     sats = "num_sats"                                    # optional satellites used
     sigma_m = 2.5                                        # 1-σ horizontal when no covariance
+    sigma_h = { column = "hacc", unit = "mm" }           # per row: horizontal σ per axis
+    sigma_up = { column = "vacc", unit = "mm" }          # per row: vertical σ
+    fix_quality = "quality"                              # NMEA 0/1/2/4/5 (0: no fix)
+    vel = { columns = ["ve", "vn", "vu"], unit = "m/s" } # receiver velocity, ENU ...
+    vel_frame = "ned"                                    # ... or NED columns
+    vel_sigma = "sacc"                                   # per row speed σ (or a number)
 
     [csv.wheel]
     speed = { column = "v", unit = "km/h" }              # m/s | km/h | mph
     steering = { column = "delta", unit = "deg" }        # rad | deg, optional
+
+Several files of one log (an accelerometer and a gyroscope written apart): a table per file,
+its keys over the common ones, and one IMU joined from them on the faster one's stamps::
+
+    [csv.files."acc.csv"]
+    time = { column = "t", unit = "s" }
+    imu = { accel = { columns = ["x", "y", "z"], unit = "g" } }
+    [csv.files."gyro.csv"]
+    time = { column = "t", unit = "s" }
+    imu = { gyro = { columns = ["x", "y", "z"], unit = "deg/s" } }
 
 A row whose columns of a sensor are all empty is not a sample of that sensor (sensors logged
 at different rates in one table). A row with some but not all of them, or a literal NaN, is
@@ -157,6 +173,29 @@ def _vec(tab: _Table, spec: Any, kind: str, what: str) -> tuple[np.ndarray, np.n
     return (v[:, 0], e[:, 0]) if len(cols) == 1 else (v, e)
 
 
+def _for_file(path: Path, csv_map: dict[str, Any]) -> dict[str, Any]:
+    """The ``[csv]`` table for one file: with ``[csv.files."NAME"]`` tables (NAME a file name
+    or glob), the matching one's keys over the common ones — one stream from several files
+    (accelerometer and gyroscope logged apart), or files of different layouts."""
+    import fnmatch
+
+    files = csv_map.get("files")
+    if not files:
+        return csv_map
+    if not isinstance(files, dict):
+        raise ConfigError(f'{path}: [csv] files: a table of [csv.files."NAME"] tables')
+    base = {k: v for k, v in csv_map.items() if k != "files"}
+    for pattern, sub in files.items():
+        if fnmatch.fnmatch(path.name, pattern) or path.name == Path(pattern).name:
+            out = {**base, **sub}
+            out["files"] = True
+            return out
+    raise ConfigError(
+        f'{path}: no [csv.files."NAME"] table matches this file (tables: '
+        f"{', '.join(sorted(files))}); name it or a glob that matches it"
+    )
+
+
 def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
     """Read one CSV file with the ``[csv]`` mapping table into raw streams."""
     if not csv_map:
@@ -164,6 +203,7 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             f"{path}: a CSV needs a column mapping: --mapping FILE.toml with a "
             "[csv] table (see the README, or built-ins 'xio' and 'neu_vn100')"
         )
+    csv_map = _for_file(path, csv_map)
     tab = _Table(path, csv_map.get("delimiter", ","))
     ts = csv_map.get("time")
     if isinstance(ts, dict) and "rate_hz" in ts and "column" in ts and not ts.get("index"):
@@ -197,6 +237,12 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             "lon": "",
             "alt": "",
             "sats": "",
+            # GNSS accuracy and velocity per row (receivers' exports: hAcc/vAcc, NED speed)
+            "sigma_h": "length",
+            "sigma_up": "length",
+            "vel": "speed",
+            "vel_sigma": "speed",
+            "fix_quality": "",
         }
         for key, kind in kinds.items():
             if key not in spec:
@@ -208,7 +254,11 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
                 present |= ~e2.all(axis=1)
                 partial |= e2.any(axis=1) & ~e2.all(axis=1)
         missing = [k for k in needed if k not in cols]
-        if missing:
+        if stream == "imu" and "files" in csv_map and len(missing) == 1:
+            # accelerometer and gyroscope in two files: this one has one of them, the other
+            # file the other; joined on the faster one's stamps (as two bag topics)
+            needed = tuple(k for k in needed if k in cols)
+        elif missing:
             raise ConfigError(f"{path}: mapping [csv.{stream}] lacks {', '.join(missing)}")
         rows = present & ~t_empty
         # a sample with some sensor columns empty is invalid: NaN marks it for clean-up
@@ -252,23 +302,52 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
 def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, np.ndarray]:
     """CSV keys → the raw column names the bag reader produces."""
     n = len(next(iter(c.values())))
-    if stream == "imu":
-        q = c.get("orientation", np.full((n, 4), np.nan))
-        return {"accel": c["accel"], "gyro": c["gyro"], "quat": q}
+    if stream == "imu":  # (one of accel/gyro only: a file of a two-file IMU, joined later)
+        out = {k: c[k] for k in ("accel", "gyro") if k in c}
+        if "orientation" in c or len(out) == 2:
+            out["quat"] = c.get("orientation", np.full((n, 4), np.nan))
+        return out
     if stream == "mag":
         return {"field": c["field"]}
     if stream == "gnss":
         s = float(spec.get("sigma_m", 2.5))
-        cov = np.tile(np.diag([s * s, s * s, (2 * s) ** 2]), (n, 1, 1))
+        sh = np.full(n, s)
+        sv = np.full(n, 2 * s)
+        if "sigma_h" in c:  # a row's own horizontal accuracy (per axis), where it has one
+            v = np.asarray(c["sigma_h"], float)
+            sh = np.where(np.isfinite(v) & (v > 0), v, sh)
+        if "sigma_up" in c:
+            v = np.asarray(c["sigma_up"], float)
+            sv = np.where(np.isfinite(v) & (v > 0), v, sv)
+        cov = np.zeros((n, 3, 3))
+        cov[:, 0, 0] = cov[:, 1, 1] = sh**2
+        cov[:, 2, 2] = sv**2
         sats = c.get("sats", np.full(n, -1.0))
-        return {
+        status = np.zeros(n)
+        if "fix_quality" in c:  # NMEA GGA quality: 0 none, 1 GPS, 2 DGPS, 4/5 RTK
+            from navtool.io.raw import status_from_gga_quality
+
+            q = np.nan_to_num(np.asarray(c["fix_quality"], float), nan=0).astype(int)
+            status = np.array([status_from_gga_quality(v) for v in q], float)
+        out = {
             "lat": c["lat"],
             "lon": c["lon"],
             "alt": c.get("alt", np.zeros(n)),
-            "cov": cov,
-            "status": np.zeros(n),
+            "cov": cov.reshape(n, 9),
+            "status": status,
             "sats": np.nan_to_num(sats, nan=-1.0),
         }
+        if "vel" in c:
+            v = np.asarray(c["vel"], float).reshape(n, 3)
+            if str(spec.get("vel_frame", "enu")).lower() == "ned":
+                v = np.c_[v[:, 1], v[:, 0], -v[:, 2]]
+            sg = np.asarray(c.get("vel_sigma", np.full(n, 0.2)), float).reshape(n)
+            sg = np.where(np.isfinite(sg) & (sg > 0), sg, 0.2)
+            vc = np.zeros((n, 3, 3))
+            vc[:, 0, 0] = vc[:, 1, 1] = sg**2
+            vc[:, 2, 2] = (2 * sg) ** 2
+            out["vel"], out["vcov"] = v, vc.reshape(n, 9)
+        return out
     out = {"speed": c["speed"]}
     if "steering" in c:
         out["steering"] = c["steering"]
