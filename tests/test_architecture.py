@@ -129,3 +129,17 @@ def test_no_import_cycle_at_module_level():
         if v not in index:
             visit(v)
     assert not comps, comps
+
+
+def test_the_generated_reference_is_current():
+    """docs/reference.md is generated from the code's schema; a key added, removed or
+    re-documented without regenerating it fails here (``python -m navtool.reference_doc >
+    docs/reference.md``)."""
+    from pathlib import Path
+
+    from navtool.reference_doc import render
+
+    doc = Path(__file__).parents[1] / "docs" / "reference.md"
+    assert doc.read_text() == render() + "\n"
+    for key in ("time_base", "kind", "gnss_vertical_sigma_m", "counts:SCALE", "gps_week"):
+        assert key in doc.read_text(), key

@@ -3,10 +3,10 @@
 A ``vehicle.toml`` (all keys optional; defaults in brackets)::
 
     [vehicle]
-    wheelbase_m = 2.7
+    wheelbase_m = 2.7             # m, rear axle to front axle (the bicycle model)
     steering_ratio = 1.0          # steering-wheel angle / road-wheel angle (1: road-wheel)
     imu_lever_m = [1.2, 0.0, 0.5] # IMU position in the vehicle frame (FLU, rear-axle centre)
-    gnss_lever_m = [1.0, 0.0, 1.5]
+    gnss_lever_m = [1.0, 0.0, 1.5] # GNSS antenna position in the vehicle frame (FLU), m
     imu_mounting_rpy_deg = [0, 0, 0]  # IMU→vehicle rotation prior (refined by the filter;
                                       # measured from the log instead when > 10° off)
     output_point_m = "rear_axle"  # pose reported for: "rear_axle", "imu", "antenna" or [x,y,z]
@@ -14,45 +14,50 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
                                   # drone | handheld (none); auto: ground unless it tumbles
 
     [noise]                       # default: MPU-6050 datasheet (thesis ch. 10)
-    accel_nd_mps2_rthz = 0.0039
-    gyro_nd_rps_rthz = 8.7e-5
-    accel_bias_rw_mps2_rts = 1e-4
-    gyro_bias_rw_rps_rts = 1e-5
+    accel_nd_mps2_rthz = 0.0039   # accelerometer white noise density (VRW)
+    gyro_nd_rps_rthz = 8.7e-5     # gyro white noise density (ARW)
+    accel_bias_rw_mps2_rts = 1e-4 # accelerometer bias random walk
+    gyro_bias_rw_rps_rts = 1e-5   # gyro bias random walk
     accel_bias_sigma_mps2 = 0.1   # initial uncertainty
     gyro_bias_sigma_rps = 0.0175  # 1°/s (prior at a moving start; measured at a standstill)
     gyro_scale_sigma = 0.01       # yaw-rate scale error of the gyro (relative), estimated
-    wheel_speed_sigma_mps = 0.05
+    wheel_speed_sigma_mps = 0.05  # wheel speed measurement σ (adapted from the data, never below)
     nhc_sigma_mps = 0.05          # lateral/vertical velocity allowed by the constraint
-    steering_sigma_rad = 0.002
-    yaw_rate_model_sigma_rps = 0.005
+    steering_sigma_rad = 0.002    # steering angle measurement σ
+    yaw_rate_model_sigma_rps = 0.005  # bicycle-model yaw rate error (slip, geometry)
+    odo_scale_sigma = 0.03        # prior σ of the odometer scale (estimated)
+    steering_offset_sigma_rad = 0.0175  # prior σ of the steering offset (estimated)
+    mounting_sigma_rad = 0.035    # prior σ of the IMU→vehicle rotation, per axis (estimated)
     mag_heading_sigma_deg = 5.0   # used when no GNSS fix came in the last 60 s
-    gnss_sigma_floor_m = 0.3
+    gnss_sigma_floor_m = 0.3      # added to every fix's σ (an RTK fix's floor: 2 cm)
     gnss_vertical_sigma_m = 0     # fixes' vertical σ at least this (1000: ignore GNSS height)
-    gnss_vel_sigma_floor_mps = 0.05
+    gnss_vel_sigma_floor_mps = 0.05  # added to the receiver velocity's σ
+    zupt_sigma_mps = 0.01         # zero-velocity σ at a standstill
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
-    gnss_lever_sigma_m = 0.5
+    gnss_lever_sigma_m = 0.5      # prior σ of the antenna lever arm (estimated)
     gnss_time_offset_sigma_s = 0.3 # residual GNSS latency, estimated as a state
     gnss_error_sigma_h_m = 0      # receiver's correlated error (Gauss–Markov states, m): "auto"
     gnss_error_sigma_v_m = 0      # splits the reported σ by the fixes' measured scatter; 0: off
-    gnss_error_tau_s = 60.0
+    gnss_error_tau_s = 60.0       # correlation time of that error, s
 
     [filter]
     epoch_hz = 10.0               # propagation/update epochs (IMU is integrated in between)
     gate_chi2_prob = 0.9995       # innovation gate per measurement
     magnetic_declination_deg = "auto"  # deg east, or "auto": World Magnetic Model at the origin
-    use_mag = true
+    use_mag = true                # magnetometer heading updates (when the field is usable)
     use_gnss_velocity = true      # receiver velocity: GPSFix speed/track, or a /gnss/vel twist
-    use_steering = true
+    use_steering = true           # steering angle → yaw rate (bicycle model)
     use_wheel_yaw_rate = true     # left out anyway when it is not the gyro's (skid steer)
     imu_orientation = "auto"      # the device's own orientation (sensor_msgs/Imu): "auto" =
                                   # yaw when there is neither magnetometer nor GNSS and it does
                                   # not drift at standstill; "yaw", "full" (roll, pitch, yaw:
                                   # trust the device's AHRS), or "off"
-    imu_orientation_sigma_deg = 2.0
+    imu_orientation_sigma_deg = 2.0  # σ of the device's own orientation when fused
+    smooth = true                 # RTS smoother (false: the causal filter only, --no-smooth)
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
     wheel_time_offset = "auto"    # s added to wheel-speed stamps; "auto": from the data
     initial_heading_deg = "auto"  # vehicle heading at the start, ENU yaw deg (0 east, 90 north)
-    initial_heading_sigma_deg = 10.0
+    initial_heading_sigma_deg = 10.0  # its σ
     initial_gyro_bias_rps = "auto"  # [x, y, z] rad/s in IMU axes, when known at a moving start
     time_base = "imu"             # the solutions' clock: "imu" stamps, or "gnss" (the receiver's:
                                   # the IMU stamps moved by the estimated GNSS time offset)
