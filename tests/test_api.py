@@ -31,6 +31,7 @@ def test_api_gives_the_clis_numbers(cli, tmp_path):
     assert "navtool report" in rep._repr_markdown_()
 
 
+@pytest.mark.filterwarnings("ignore::navtool.NavtoolWarning")
 def test_api_frame_and_unbound_write(tmp_path):
     pytest.importorskip("pandas")
     from navtool.nav import fuse
