@@ -39,7 +39,8 @@ def test_rtk_car_masked_windows_on_the_gnss_clock():
     """Four 30 s windows of RTK fixes hidden (no wheel speed: the IMU and the no-sideslip
     constraint bridge them). Measured: median drift 0.68 % (max 1.06 %), RMS at the unmasked
     fixes 0.13 m on the GNSS clock (1.6 m on the IMU's: its ticks lag GPS time by ~0.17 s);
-    the car's 89 standing fixes (RTK repeats the position to 1e-7°) are kept."""
+    the car's 89 standing fixes (RTK repeats the position to 1e-7°) are kept; the IMU's 176°
+    yaw (mounted facing backwards) is measured without wheels, from the receiver's speed."""
     from score_rtk import score
 
     sc, res, _ = score(RTK)
@@ -50,3 +51,16 @@ def test_rtk_car_masked_windows_on_the_gnss_clock():
     assert res.counts["gnss"]["no_fix"] == 0
     assert res.init["time_base"].startswith("gnss")
     assert res.counts["nhc"]["used"] > 1000
+    assert any("mounted 176°" in w for w in res.warnings)
+
+
+def test_rtk_car_causal_filter_converges_with_its_mounting_and_clock():
+    """The causal filter (--no-smooth) on the same windows: 95 % median drift with the IMU
+    taken as facing forward and the GNSS clock held at a coarse 0.35 s; 10.7 % with the
+    mounting measured and the clock a free state (the issue's bar, 5 %, is not met yet),
+    and its self-check says it is not to be trusted where it is not."""
+    from score_rtk import score
+
+    sc, res, _ = score(RTK, smooth=False)
+    assert sc["drift_pct"]["median"] < 15.0, sc["drift_pct"]
+    assert 0.15 < res.states["gnss_time_offset_s"][-1] < 0.25  # the data's 0.18 s

@@ -1,6 +1,7 @@
 """IMU→vehicle mounting rotation measured from a drive: roll/pitch from gravity at standstill
 (the thesis's gravity compensation, §10.1), yaw from the direction of the forward acceleration
-while driving straight, by least squares against the wheels' acceleration. Used by the fusion's
+while driving straight, by least squares against the wheels' acceleration (without wheels,
+the receiver's speed over ground: a car drives forward). Used by the fusion's
 mounting screen and by ``navtool calibrate mounting``."""
 
 from __future__ import annotations
@@ -35,19 +36,59 @@ def _yaw_from_turns(lev, acc, v, yaw_rate, smooth):
     return yaw, gain, corr, int(strong.sum())
 
 
+def _gnss_speed(rec: Recording, t: np.ndarray):
+    """(horizontal speed m/s at the IMU samples, where a fix is within 1 s), from the
+    receiver's velocity or, without it, the chords between fixes; (None, None) without."""
+    g = rec.gnss
+    if g is None or len(g) < 10:
+        return None, None
+    ok = np.asarray(g.has_fix)
+    tg = seconds(g.t_ns, rec.imu.t_ns[0])[ok]
+    if len(tg) < 10:
+        return None, None
+    if g.vel_n_mps is not None and np.isfinite(np.asarray(g.vel_n_mps)[ok, :2]).all():
+        sp = np.hypot(*np.asarray(g.vel_n_mps)[ok, :2].T)
+    else:
+        from navtool.geodesy import geodetic_to_enu
+
+        p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], rec.origin or g_origin(g))
+        d = np.hypot(*np.diff(p[:, :2], axis=0).T) / np.maximum(np.diff(tg), 1e-3)
+        sp = np.r_[d[:1], 0.5 * (d[1:] + d[:-1]), d[-1:]]
+        # a metre-level receiver's chords at a standstill read as speed: no standstill then
+    v = np.interp(t, tg, sp)
+    j = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1)
+    near = np.minimum(np.abs(tg[j] - t), np.abs(tg[j - 1] - t)) <= 1.0
+    return v, near
+
+
+def g_origin(g):
+    from navtool.model import Origin
+
+    i = int(np.argmax(np.asarray(g.has_fix)))
+    return Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
+
+
 def mounting(rec: Recording) -> dict:
     if rec.imu is None:
         raise CalibrationError("mounting calibration needs an IMU stream")
     imu = rec.imu
     t = seconds(imu.t_ns, imu.t_ns[0])
     a = np.array(imu.accel_b_mps2)
-    if rec.wheel is None:
-        raise CalibrationError(
-            "mounting calibration needs wheel speed to tell standstill and straight driving"
-        )
-    tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
-    v = np.interp(t, tw, rec.wheel.speed_mps)
-    still = np.abs(v) < 0.02  # wheel odometry noise at standstill is a few mm/s
+    if rec.wheel is not None and len(rec.wheel) > 1:
+        tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
+        v = np.interp(t, tw, rec.wheel.speed_mps)
+        still = np.abs(v) < 0.02  # wheel odometry noise at standstill is a few mm/s
+    else:
+        # no wheels: the receiver's speed over ground (a car drives forward; its Doppler
+        # speed at a standstill is a few cm/s), where fixes are close enough to say it
+        v, near = _gnss_speed(rec, t)
+        if v is None:
+            raise CalibrationError(
+                "mounting calibration needs wheel speed or GNSS velocity to tell standstill "
+                "and straight driving"
+            )
+        still = near & (v < 0.1)
+        v = np.where(near, v, 0.0)
     if still.sum() < 100:
         raise CalibrationError("mounting: no standstill of ≥ 1 s (wheel speed 0) in the log")
     f = a[still].mean(axis=0)

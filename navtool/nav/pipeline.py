@@ -377,14 +377,14 @@ def _fuse(
         start = nxt
         if smooth:
             if causal is None or causal[0] is not ekf:
-                causal = (ekf, pool.submit(_causal, ekf, x0, P0_held, static))
+                causal = (ekf, pool.submit(_causal, ekf, x0, P0, static))
             ins_job = (ekf, start, pool.submit(ins_only, ekf, start))
             # the last pass's covariances are not needed any more: freed before the next
             # pass allocates its own (peak memory: one set, ~150 MB per hour of log)
             run = xs = Ps = None
             run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
         else:
-            run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, False)
+            run, filt, xs, Ps = _pass(ekf, x0, P0, static, True, True, False)
         iterations += 1
     _odometry_warnings(base, cfg, run, warnings)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
@@ -418,7 +418,7 @@ def _fuse(
         if causal is not None and causal[0] is ekf:
             filt = causal[1].result()
         else:
-            filt = _causal(ekf, x0, P0_held, static)
+            filt = _causal(ekf, x0, P0, static)
         pool.shutdown(wait=True)
     l_imu = ekf.l_imu
     sols: dict[str, Trajectory] = {"filter": filt}
@@ -570,7 +570,10 @@ def _fuse(
 
 def _causal(ekf: Ekf, x0: State, P0, static) -> Trajectory:
     """The causal filter's trajectory (with re-anchoring, robust updates), storing only the
-    position/velocity/attitude block of P⁺."""
+    position/velocity/attitude block of P⁺. Its GNSS time offset is a free state from the
+    coarse estimate (its prior σ), as a real-time filter would run it: held at a coarse
+    estimate 0.17 s off (the RTK car: 0.35 s where the data say 0.18), centimetre fixes
+    pulled the biases and the mounting instead (median outage drift 13.9 % → 10.7 %)."""
     run = ekf.run(x0, P0, static, reanchor=True, robust=True, full_cov=False)
     return vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
 
