@@ -22,6 +22,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--profile", default="consumer", help="consumer | calibrated | raw")
+    ap.add_argument("--no-smooth", action="store_true", help="the causal filter alone")
     a = ap.parse_args()
     from navtool.geodesy import geodetic_to_enu
     from navtool.nav import FuseConfig, fuse
@@ -38,7 +39,7 @@ def main() -> None:
     outs = sim_truth(rec)["extra"]["outages_s"]
     t = time.perf_counter()
     ratio = 15.0 if a.profile == "consumer" else None
-    res = fuse(rec, FuseConfig().with_vehicle(steering_ratio=ratio))
+    res = fuse(rec, FuseConfig().with_vehicle(steering_ratio=ratio), smooth=not a.no_smooth)
     wall = time.perf_counter() - t
     gt = rec.references["/ground_truth/odom"]
 
@@ -51,7 +52,7 @@ def main() -> None:
         return float(np.sum(np.linalg.norm(np.diff(gt.pos_n_m[m][:, :2], axis=0), axis=1)))
 
     t0 = res.t0_ns
-    for name in ("smoothed", "filter"):
+    for name in [n for n in ("smoothed", "filter") if n in res.solutions]:
         sol = res.solutions[name]
         h = np.hypot(*err(sol)[:, :2].T)
         ts = (sol.t_ns - t0) * 1e-9
@@ -73,7 +74,7 @@ def main() -> None:
     print(
         f"receiver RMS {np.sqrt(np.mean(np.sum((z[:, :2] - p) ** 2, 1))):.2f} m (antenna vs axle)"
     )
-    sol = res.solutions["smoothed"]
+    sol = res.solutions["fused"]
     step = np.linalg.norm(np.diff(sol.pos_n_m, axis=0), axis=1)
     v = np.linalg.norm(sol.vel_n_mps, axis=1)
     jump = np.max(np.abs(step - 0.5 * (v[1:] + v[:-1]) * np.diff(sol.t_ns) * 1e-9))

@@ -326,6 +326,15 @@ def _fuse(
             "accelerometer data and gyro bias unknown at first (converges later)"
         )
 
+    # the causal filter's start: what a real-time filter could know. After a moving start
+    # the gyro bias is unknown beyond a consumer part's few °/s (its datasheet's range; the
+    # smoother's 1°/s prior is re-centred by its iterations, the causal filter has none):
+    # a 4 °/s bias on a 60 s consumer minute took 14 % drift at 1°/s, 5-7 % at 4°/s
+    P0c = P0.copy()
+    if info.moving_start and not (cstate and cstate.get("gyro_bias") is not None):
+        i = np.arange(BG.start, BG.stop)
+        P0c[i, i] = np.maximum(P0c[i, i], CAUSAL_GYRO_BIAS_SIGMA_RPS**2)
+
     def make(c: FuseConfig) -> Ekf:
         return Ekf(c, inp, pre, lin_a, lin_g)  # the current ``inp`` (its GNSS σ may change)
 
@@ -377,14 +386,14 @@ def _fuse(
         start = nxt
         if smooth:
             if causal is None or causal[0] is not ekf:
-                causal = (ekf, pool.submit(_causal, ekf, x0, P0, static))
+                causal = (ekf, pool.submit(_causal, ekf, x0, P0c, static))
             ins_job = (ekf, start, pool.submit(ins_only, ekf, start))
             # the last pass's covariances are not needed any more: freed before the next
             # pass allocates its own (peak memory: one set, ~150 MB per hour of log)
             run = xs = Ps = None
             run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
         else:
-            run, filt, xs, Ps = _pass(ekf, x0, P0, static, True, True, False)
+            run, filt, xs, Ps = _pass(ekf, x0, P0c, static, True, True, False)
         iterations += 1
     _odometry_warnings(base, cfg, run, warnings)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
@@ -418,7 +427,7 @@ def _fuse(
         if causal is not None and causal[0] is ekf:
             filt = causal[1].result()
         else:
-            filt = _causal(ekf, x0, P0, static)
+            filt = _causal(ekf, x0, P0c, static)
         pool.shutdown(wait=True)
     l_imu = ekf.l_imu
     sols: dict[str, Trajectory] = {"filter": filt}
@@ -663,6 +672,7 @@ _NIS_MEDIAN = {1: 0.455, 2: 0.693}
 
 
 COLD_ODO_SIGMA = 0.5  # m/s, the first pass's wheel speed and no-sideslip σ
+CAUSAL_GYRO_BIAS_SIGMA_RPS = np.radians(4.0)  # the causal filter's prior after a moving start
 
 
 def _with_odometry_sigma(cfg: FuseConfig, wheel: float, nhc: float) -> FuseConfig:
