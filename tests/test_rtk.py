@@ -37,8 +37,9 @@ def test_rtklib_pos_reads_with_its_sigma_and_quality():
 
 def test_rtk_car_masked_windows_on_the_gnss_clock():
     """Four 30 s windows of RTK fixes hidden (no wheel speed: the IMU and the no-sideslip
-    constraint bridge them). Measured: median drift 0.68 % (max 1.06 %), RMS at the unmasked
-    fixes 0.13 m on the GNSS clock (1.6 m on the IMU's: its ticks lag GPS time by ~0.17 s);
+    constraint bridge them). Measured: median drift 0.64 % (max 0.84 %), RMS at the unmasked
+    fixes 0.057 m on the GNSS clock (1.6 m on the IMU's: its ticks lag GPS time by ~0.17 s;
+    0.14 m while the fixes after an outage were refused ten in a row);
     the car's 89 standing fixes (RTK repeats the position to 1e-7°) are kept; the IMU's 176°
     yaw (mounted facing backwards) is measured without wheels, from the receiver's speed."""
     from score_rtk import score
@@ -46,8 +47,13 @@ def test_rtk_car_masked_windows_on_the_gnss_clock():
     sc, res, _ = score(RTK)
     assert len(sc["windows"]) == 4
     assert sc["drift_pct"]["median"] < 1.0, sc["drift_pct"]
-    assert sc["drift_pct"]["max"] < 1.5
-    assert sc["rms_outside_m"] < 0.2
+    assert sc["drift_pct"]["max"] < 1.0
+    assert sc["rms_outside_m"] < 0.08
+    # no run of refusals after an outage: the first fix re-anchors (only the start of the
+    # motion, 41-44 s, still has some)
+    n = res.nis["gnss"]
+    t_rej = n[n[:, 2] == 0, 0]
+    assert np.sum(t_rej > 60) < 5  # measured: 1 (was 31: runs of 10 after the windows)
     assert res.counts["gnss"]["no_fix"] == 0
     assert res.init["time_base"].startswith("gnss")
     assert res.counts["nhc"]["used"] > 1000

@@ -41,6 +41,7 @@ NK = 8
 # magnetometer's error is a bias of degrees (the car's own iron, local disturbances) that its
 # 1 Hz updates, treated as white, would average into the heading: it aids only beyond that
 MAG_HOLDOFF_S = 60.0
+REACQUIRE_S = 3.0  # s without an accepted fix after which the next one re-anchors (no Huber)
 
 
 @njit(cache=True)
@@ -436,7 +437,9 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber, 
     for a in range(m):
         for b in range(m):
             nis += r[a] * Si[a, b] * r[b]
-    lim = gate[m + 6] if huber > 0.0 else gate[m]
+    # huber < 0: the robust gate without the down-weighting (a fix re-acquired after an
+    # outage, see ``forward``)
+    lim = gate[m + 6] if huber != 0.0 else gate[m]
     ok = force or nis <= lim or streak[kind] >= 10
     nis_out[j, kind, 0] = nis / m
     nis_out[j, kind, 1] = 1.0 if ok else 0.0
@@ -633,6 +636,8 @@ def forward(
     kid = np.arange(NK)
     rej_gnss = np.zeros(m + 1, np.bool_)
     t_gnss = -1e18  # last accepted fix
+    t_seen = -1e18  # last fix at all
+    t_reacq = -1e18  # last re-acquisition after an outage
     x = x0.copy()
     P = P0.copy()
     x_post[0] = x
@@ -736,10 +741,24 @@ def forward(
             H[:, 17:20] = _mm(RRvb, skew(L_ant))
             H[:, 20:23] = -RRvb
             H[:, 23:26] = RRvb
+            # the first fix after a GNSS outage re-anchors: its large innovation is the drift
+            # of the outage, not an outlier (a Huber weight, or refusals until ten in a row,
+            # let the error linger for seconds after every outage)
+            # an outage: no fix at all for a while (not a run of refused ones: a bad start is
+            # the re-anchoring's business above), and not the log's first fix
+            gap = t_ep[j] - t_seen
+            reacq = huber > 0.0 and REACQUIRE_S < gap < 1e17 and t_seen == t_gnss
+            if reacq:
+                t_reacq = t_ep[j]
+            # the fixes of the first seconds after it too: one forced update moves a state
+            # whose covariance is far too small only part of the way
+            reacq = reacq or (huber > 0.0 and t_ep[j] - t_reacq < REACQUIRE_S)
+            t_seen = t_ep[j]
+            r_g = gz[j] - h
             P, ok = update(
                 x,
                 P,
-                gz[j] - h,
+                r_g,
                 H,
                 gcov[j].copy(),
                 gate,
@@ -749,9 +768,29 @@ def forward(
                 j,
                 counts,
                 False,
-                huber,
+                -huber if reacq else huber,
                 ws,
             )
+            if not ok and reacq:
+                # refused against a covariance the outage left too small. A causal pass
+                # (re-anchoring) opens it by the innovation itself, as process noise of this
+                # interval, and applies the fix; a smoothing pass applies it as it is, so the
+                # smoother carries the outage's drift back into the outage (opened, the
+                # covariance would end the outage in a step instead)
+                counts[kid[GNSS], 1] -= 1
+                streak[kid[GNSS]] -= 1
+                if reanchor:
+                    dv2 = (r_g[0] ** 2 + r_g[1] ** 2 + r_g[2] ** 2) / max(gap, 1.0) ** 2
+                    for i in range(3):
+                        q = r_g[i] ** 2 + gcov[j, i, i]
+                        Qadd[j, i] += q
+                        P[i, i] += q
+                        Qadd[j, 3 + i] += dv2
+                        P[3 + i, 3 + i] += dv2
+                P, ok = update(
+                    x, P, r_g, H, gcov[j].copy(), gate, streak, kid[GNSS], nis, j, counts,
+                    not reanchor, -huber, ws,
+                )  # fmt: skip
             if not ok:
                 rej_gnss[j] = True
             else:
