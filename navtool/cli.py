@@ -38,33 +38,11 @@ def info(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """Per stream: topic, type, count, rate, time span, gaps; unit/axis sanity warnings."""
-    from navtool.info import sanity_warnings, stream_infos
+    from navtool.info import report_lines, sanity_warnings
 
     rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, dbc=dbc)
-    echo(
-        f"{'stream':<10} {'topic':<34} {'type':<38} {'count':>7} {'rate Hz':>8} "
-        f"{'span s':>15} gaps>3T"
-    )
-    for s in stream_infos(rec):
-        gaps = ", ".join(f"{a:.1f}+{d:.2f}s" for a, d in s.gaps[:4])
-        more = f" (+{len(s.gaps) - 4})" if len(s.gaps) > 4 else ""
-        echo(
-            f"{s.stream:<10} {s.topic[:34]:<34} {s.msgtype[:38]:<38} {s.count:>7} "
-            f"{s.rate_hz:>8.2f} {s.start_s:>7.2f}-{s.end_s:<7.2f} {gaps or '-'}{more}"
-        )
-    if rec.origin:
-        o = rec.origin
-        echo(f"origin: {o.lat_deg:.7f} N, {o.lon_deg:.7f} E, {o.alt_m:.2f} m")
-    g = rec.gnss
-    if g is not None and g.vel_n_mps is not None:
-        import numpy as np
-
-        n_v = int(np.all(np.isfinite(g.vel_n_mps), axis=1).sum())
-        echo(f"gnss velocity (receiver, ENU): on {n_v} of {len(g)} fixes")
-    for c in rec.provenance.get("cleanup", []):
-        keys = ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid")
-        if any(c[k] for k in keys):
-            echo("clean-up " + c["topic"] + ": " + ", ".join(f"{k} {c[k]}" for k in keys if c[k]))
+    for line in report_lines(rec):
+        echo(line)
     for w in sanity_warnings(rec):
         warn(w)
 
@@ -183,113 +161,34 @@ def fuse(
     """Fuse IMU, wheel/steering, GNSS and magnetometer; write solutions to MCAP."""
     from dataclasses import replace
 
-    import numpy as np
-
-    from navtool.calib import Calibration
-    from navtool.io.writers.fused_out import FusedOutput
+    from navtool.api import fuse_figures, fuse_files, fuse_summary
+    from navtool.errors import ConfigError
     from navtool.nav import FuseConfig
-    from navtool.nav import fuse as run_fuse
-
-    if method not in ("ekf", "thesis"):
-        from navtool.errors import ConfigError
-
-        raise ConfigError(f"--method {method}: use ekf or thesis")
     from navtool.nav.config import parse_output_point
 
+    if time_base is not None and time_base not in ("imu", "gnss"):
+        raise ConfigError(f"--time-base {time_base}: use imu or gnss")
     cfg = FuseConfig.load(config).with_vehicle(
         wheelbase_m=wheelbase,
         steering_ratio=steering_ratio,
         output_point_m=None if output_point is None else parse_output_point(output_point),
     )
-    if time_base is not None and time_base not in ("imu", "gnss"):
-        from navtool.errors import ConfigError
-
-        raise ConfigError(f"--time-base {time_base}: use imu or gnss")
     cfg = cfg.with_filter(
-        magnetic_declination_deg=declination,
-        gnss_time_offset=gnss_time_offset,
-        time_base=time_base,
+        magnetic_declination_deg=declination, gnss_time_offset=gnss_time_offset, time_base=time_base
     )
     if gnss_outage:
         cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
-    cal = Calibration.load(calib) if calib else None
-    # a single MCAP, rosbag2, db3 or ROS 1 input is copied topic by topic into the output: its
-    # reference topics need not be decoded
-    from navtool.io.readers.containers import copies_whole, keep_for_copy
-
-    raw_copy = len(inputs) == 1 and copies_whole(inputs[0])
-    if raw_copy and not no_copy_input:
-        keep_for_copy(inputs[0])  # a db3 bag read once, for the fusion and the copy
-    # references are only copied into the output, never fused: not decoded when the copy is raw
-    skip = ("reference",) if raw_copy or no_copy_input else ()
-    # numba sets up its target (~0.3 s, Python) when the first kernel loads: done on a
-    # second thread while the log is read (decompression and copies, which release the GIL)
-    import threading
-
-    from navtool.nav.kernels import warm_up
-
-    threading.Thread(target=warm_up, name="numba-warm-up", daemon=True).start()
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), skip, dbc)
-    if cal is not None:
-        for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
-            warn(w)
-        from navtool.nav.noise_cal import noise_from_calib
-
-        cfg = noise_from_calib(cfg, cal)
-    from navtool.api import fuse_metadata
-    from navtool.progress import task
-
-    # the output opened first: the input is copied into it while the log is fused
-    with FusedOutput(output, rec, not no_copy_input) as out:
-        with task("fusing (filter + smoother)"):
-            res = run_fuse(rec, cfg, cal, method=method, smooth=not no_smooth)
-        for w in res.warnings:
-            warn(w)
-        meta = fuse_metadata(cfg, cal, not no_smooth, rec, [str(i) for i in inputs])
-        with task(f"writing {output.name}"):
-            out.write(res, meta, cal.to_json() if cal else None)
-    f = res.solutions["fused"]
-    dist = float(np.sum(np.linalg.norm(np.diff(f.pos_n_m[:, :2], axis=0), axis=1)))
-    echo(
-        f"fused {f.duration_s:.1f} s, {dist / 1000:.2f} km, {len(f)} epochs "
-        f"({'smoothed' if not no_smooth else 'causal filter'}); initial heading from "
-        f"{res.init['heading_source']}"
-    )
-    for k, c in res.counts.items():
-        echo(f"  {k:<9} " + ", ".join(f"{a} {b}" for a, b in c.items()))
-    for w in res.outages:
-        echo(f"  GNSS outage {w['start_s']:.1f}–{w['end_s']:.1f} s ({w['reason']})")
-    st = res.states
-    if res.counts.get("wheel", {}).get("used", 0):  # without wheels they are only the prior
-        line = f"  odometer scale {st['odo_scale'][-1]:.4f} ± {st['sigma_odo_scale'][-1]:.4f}"
-        if not res.counts.get("gnss", {}).get("used", 0):
-            line += " (no GNSS: from the accelerometer in turns and speed changes)"
-        if res.counts.get("yaw_rate", {}).get("used", 0) and rec.wheel.steering_rad is not None:
-            line += (
-                f", steering offset {np.degrees(st['steering_offset_rad'][-1]):.3f} ± "
-                f"{np.degrees(st['sigma_steering_offset_rad'][-1]):.3f} deg"
-            )
+    res, rec = fuse_files(
+        inputs, output, cfg, calib, method, not no_smooth, not no_copy_input,
+        mapping, topic, msg_dir, time, drop_invalid, dbc, warn,
+    )  # fmt: skip
+    for line in fuse_summary(res, rec, not no_smooth):
         echo(line)
     echo(f"wrote {output}")
     if fail_if:
         from navtool.report.thresholds import check_cli
 
-        sys.exit(check_cli(fail_if, {"fuse": _fuse_figures(res)}, echo))
-
-
-def _fuse_figures(res) -> dict:
-    import numpy as np
-
-    st = res.states
-    used = {k: v.get("used", 0) for k, v in res.counts.items()}
-    rej = {k: v.get("rejected", 0) for k, v in res.counts.items()}
-    return {
-        "odo_scale": float(st["odo_scale"][-1]),
-        "steering_offset_deg": float(np.degrees(st["steering_offset_rad"][-1])),
-        "outages": len(res.outages),
-        "used": used,
-        "rejected": rej,
-    }
+        sys.exit(check_cli(fail_if, {"fuse": fuse_figures(res)}, echo))
 
 
 @app.command()
@@ -324,57 +223,27 @@ def report(
     write_mcap: Path = typer.Option(None, "--write-mcap"),
 ) -> None:
     """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
-    import json
+    from navtool.api import report_files
 
-    from navtool.errors import ConfigError
-    from navtool.io import Mapping, read_recording
-    from navtool.io.readers.results import read_fused
-    from navtool.report import writers
-    from navtool.report.metrics import all_metrics, calibration_figures, sensor_health
-    from navtool.report.plots import early_plots, figure_painters, report_plots
-    from navtool.report.thresholds import evaluate, parse
-
-    if alignment not in ("none", "se3"):
-        raise ConfigError(f"--alignment {alignment}: use none or se3")
-    for e in fail_if or []:
-        parse(e)  # a malformed expression fails before any work
-    ro = _triple(reference_origin, "--reference-origin", "LAT,LON,ALT")
-    if reference and reference_file:
-        raise ConfigError("--reference and --reference-file: give one of them")
-    rp = _triple(reference_point, "--reference-point", "X,Y,Z in metres")
-    # the painters are forked first: they import matplotlib while the log is read
-    with figure_painters() as painters:
-        log = read_fused(fused, reference, ro, alignment, reference_file)
-        early_plots(log, out_dir, painters)  # drawn while the metrics are computed
-        m = all_metrics(log, alignment, rp)
-        stored = log.meta.get("navtool.fuse", {}).get("sensors")
-        if stored:  # measured by `fuse` on the streams it read
-            m["sensors"] = json.loads(stored)
-        else:  # a file of an older navtool: the copied input decoded again
-            sensors = Mapping()
-            sensors.skip = ("reference",)  # the sensors' health only: references not decoded
-            m["sensors"] = sensor_health(read_recording(fused, sensors))
-        cal = calibration_figures(log.meta)
-        if cal:
-            m["calibration"] = cal
-        checks = evaluate(list(fail_if or []), m)
-        checks += _baseline_checks(m, baseline, max_regression)
-        plots = report_plots(log, m, out_dir, painters)
-    j = writers.atomic_write(json_path or out_dir / "metrics.json", writers.metrics_json(m))
-    md = writers.markdown(m, checks)
-    mdp = writers.atomic_write(markdown_path or out_dir / "summary.md", md)
-    ju = writers.atomic_write(junit_path or out_dir / "junit.xml", writers.junit(checks, m))
-    h = writers.atomic_write(
-        html_path or out_dir / "report.html", writers.html_report(m, checks, plots)
+    out = report_files(
+        fused,
+        out_dir,
+        reference,
+        _triple(reference_origin, "--reference-origin", "LAT,LON,ALT"),
+        alignment,
+        reference_file,
+        _triple(reference_point, "--reference-point", "X,Y,Z in metres"),
+        fail_if or [],
+        baseline,
+        max_regression,
+        {"json": json_path, "markdown": markdown_path, "junit": junit_path, "html": html_path},
+        write_mcap,
     )
     if write_mcap:
-        from navtool.io.writers.report_out import write_report_mcap
-
-        write_report_mcap(fused, write_mcap, log, m, plots, h)
         echo(f"wrote {write_mcap}")
-    echo(md)
-    echo("wrote " + ", ".join(str(p) for p in (j, mdp, ju, h)) + f" and the plots in {out_dir}/")
-    sys.exit(1 if any(c.failed for c in checks) else 0)
+    echo(out["markdown"])
+    echo("wrote " + ", ".join(str(p) for p in out["written"]) + f" and the plots in {out_dir}/")
+    sys.exit(1 if any(c.failed for c in out["checks"]) else 0)
 
 
 def _triple(value: str | None, option: str, what: str) -> tuple[float, float, float] | None:
@@ -390,35 +259,6 @@ def _triple(value: str | None, option: str, what: str) -> tuple[float, float, fl
     if len(t) != 3:
         raise ConfigError(f"{option} {value}: expected {what}")
     return t  # type: ignore[return-value]
-
-
-def _baseline_checks(m: dict, baseline, pct: float):
-    import json
-
-    from navtool.errors import ConfigError
-    from navtool.report.thresholds import Check, flatten
-
-    if baseline is None:
-        return []
-    try:
-        old = flatten(json.loads(Path(baseline).read_text()))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"--baseline {baseline}: cannot read metrics JSON ({exc})") from exc
-    new = flatten(m)
-    out = []
-    for k, v in new.items():
-        if (
-            not (k.endswith(("rms_m", "max_m", "drift_pct.max", "drift_pct.median")))
-            or k not in old
-        ):
-            continue
-        limit = old[k] * (1 + pct / 100) + 1e-9
-        out.append(
-            Check(
-                f"{k} regression ≤ {pct:g} % (baseline {old[k]:.4g})", k, ">", limit, v, v > limit
-            )
-        )
-    return out
 
 
 def _window(spec: str) -> tuple[float, float]:

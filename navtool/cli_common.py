@@ -50,20 +50,9 @@ def load(
     skip: tuple[str, ...] = (),
     dbc: list[Path] | None = None,
 ):
-    from navtool.io import Mapping, read_recording
+    """The inputs of a command as one recording, the readers' notes printed as warnings."""
+    from navtool.api import read_inputs
 
-    # a .dbc among the inputs is the CAN database, not a log
-    dbcs = tuple(str(p) for p in (dbc or ())) + tuple(
-        str(p) for p in inputs if Path(p).suffix.lower() == ".dbc"
+    return read_inputs(
+        inputs, mapping, topic, msg_dir, time, drop_invalid, require, skip, dbc, warn
     )
-    inputs = [p for p in inputs if Path(p).suffix.lower() != ".dbc"]
-
-    m = Mapping.load(mapping).with_topics(topic)
-    m.skip = tuple(dict.fromkeys(m.skip + skip))
-    if time:
-        m.time = time
-        m._check()
-    rec = read_recording(inputs, m, tuple(msg_dir or ()), drop_invalid, require, dbcs)
-    for note in rec.provenance.get("notes", []):
-        warn(note)
-    return rec

@@ -144,3 +144,35 @@ def stream_infos(rec: Recording) -> list[StreamInfo]:
             )
         )
     return out
+
+
+def report_lines(rec) -> list[str]:
+    """What ``navtool info`` prints: a line per stream (topic, type, count, rate, span,
+    gaps over 3 periods), the origin, the receiver velocity and the clean-up."""
+    import numpy as np
+
+    out = [
+        f"{'stream':<10} {'topic':<34} {'type':<38} {'count':>7} {'rate Hz':>8} "
+        f"{'span s':>15} gaps>3T"
+    ]
+    for s in stream_infos(rec):
+        gaps = ", ".join(f"{a:.1f}+{d:.2f}s" for a, d in s.gaps[:4])
+        more = f" (+{len(s.gaps) - 4})" if len(s.gaps) > 4 else ""
+        out.append(
+            f"{s.stream:<10} {s.topic[:34]:<34} {s.msgtype[:38]:<38} {s.count:>7} "
+            f"{s.rate_hz:>8.2f} {s.start_s:>7.2f}-{s.end_s:<7.2f} {gaps or '-'}{more}"
+        )
+    if rec.origin:
+        o = rec.origin
+        out.append(f"origin: {o.lat_deg:.7f} N, {o.lon_deg:.7f} E, {o.alt_m:.2f} m")
+    g = rec.gnss
+    if g is not None and g.vel_n_mps is not None:
+        n_v = int(np.all(np.isfinite(g.vel_n_mps), axis=1).sum())
+        out.append(f"gnss velocity (receiver, ENU): on {n_v} of {len(g)} fixes")
+    for c in rec.provenance.get("cleanup", []):
+        keys = ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid")
+        if any(c[k] for k in keys):
+            out.append(
+                "clean-up " + c["topic"] + ": " + ", ".join(f"{k} {c[k]}" for k in keys if c[k])
+            )
+    return out

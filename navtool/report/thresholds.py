@@ -7,6 +7,7 @@ import operator
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 from navtool.errors import ConfigError
 
@@ -85,3 +86,33 @@ def check_cli(exprs: list[str], metrics: dict, echo: Callable[[str], None]) -> i
     for c in checks:
         echo(f"{'FAIL' if c.failed else 'ok  '} {c.expr}  (value {c.value:.6g})")
     return 1 if any(c.failed for c in checks) else 0
+
+
+def baseline_checks(m: dict, baseline, pct: float) -> list[Check]:
+    """A regression check per error figure (RMS, max, outage drift) against a previous
+    metrics JSON: fails when the figure grew by more than ``pct`` percent."""
+    import json
+
+    from navtool.errors import ConfigError
+
+    if baseline is None:
+        return []
+    try:
+        old = flatten(json.loads(Path(baseline).read_text()))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--baseline {baseline}: cannot read metrics JSON ({exc})") from exc
+    new = flatten(m)
+    out = []
+    for k, v in new.items():
+        if (
+            not (k.endswith(("rms_m", "max_m", "drift_pct.max", "drift_pct.median")))
+            or k not in old
+        ):
+            continue
+        limit = old[k] * (1 + pct / 100) + 1e-9
+        out.append(
+            Check(
+                f"{k} regression ≤ {pct:g} % (baseline {old[k]:.4g})", k, ">", limit, v, v > limit
+            )
+        )
+    return out
