@@ -47,6 +47,12 @@ def main() -> int:
     ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
     span = (proto["estimator_start_s"] + 10, proto["t_end_s"] - 1)
     sc = score_masked(sol, ant, rec.gnss, wins, res.t0_ns, proto["gnss_shift_s"], span)
+    print_score(sc, res, f"read {t_read:.1f} s fuse {t_fuse:.1f} s")
+    return 0
+
+
+def print_score(sc: dict, res, timing: str, rms_digits: int = 2) -> None:
+    """Per window: distance, max error, drift; the summary, the counts and the warnings."""
     for w in sc["windows"]:
         print(
             f"  {w['start_s']:7.1f} s  {w['distance_m']:6.0f} m  max {w['max_error_m']:6.2f} m"
@@ -54,13 +60,12 @@ def main() -> int:
         )
     print(
         f"drift median {sc['drift_pct']['median']:.2f} % max {sc['drift_pct']['max']:.2f} %; "
-        f"RMS outside {sc['rms_outside_m']:.2f} m; GNSS offset "
-        f"{res.init['gnss_time_offset_s']:+.3f} s; read {t_read:.1f} s fuse {t_fuse:.1f} s"
+        f"RMS outside {sc['rms_outside_m']:.{rms_digits}f} m; GNSS offset "
+        f"{res.init['gnss_time_offset_s']:+.3f} s; {timing}"
     )
     print("counts", {k: v for k, v in res.counts.items()})
     for w in res.warnings:
         print("warning:", w)
-    return 0
 
 
 if __name__ == "__main__":

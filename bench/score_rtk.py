@@ -51,19 +51,10 @@ def main() -> int:
     ap.add_argument("--time-base", default="gnss")
     a = ap.parse_args()
     sc, res, took = score(Path(a.data), not a.no_smooth, a.config, a.time_base)
-    for w in sc["windows"]:
-        print(
-            f"  {w['start_s']:7.1f} s  {w['distance_m']:6.0f} m  max {w['max_error_m']:6.2f} m"
-            f"  drift {w['drift_pct']:.2f} %"
-        )
-    print(
-        f"drift median {sc['drift_pct']['median']:.2f} % max {sc['drift_pct']['max']:.2f} %; "
-        f"RMS outside {sc['rms_outside_m']:.3f} m; GNSS offset "
-        f"{res.init['gnss_time_offset_s']:+.3f} s; fuse {took:.1f} s"
-    )
-    print("counts", {k: v for k, v in res.counts.items()})
-    for w in res.warnings:
-        print("warning:", w)
+    sys.path.insert(0, str(HERE))
+    from score_canedge import print_score
+
+    print_score(sc, res, f"fuse {took:.1f} s", rms_digits=3)
     return 0
 
 

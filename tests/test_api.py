@@ -44,3 +44,17 @@ def test_api_frame_and_unbound_write(tmp_path):
     assert {"t_s", "east_m", "north_m", "yaw_deg"} <= set(df.columns) and len(df) == len(
         res.solutions["fused"]
     )
+
+
+def test_the_example_script_runs(tmp_path):
+    """examples/api_sample.py, the README's API section, runs on a fresh install."""
+    import subprocess
+    import sys
+
+    script = Path(__file__).parent.parent / "examples" / "api_sample.py"
+    r = subprocess.run(
+        [sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    assert "smoothed: horizontal RMS" in r.stdout and "'fused': 'pass'" in r.stdout
+    assert (tmp_path / "fused.mcap").exists() and (tmp_path / "report" / "report.html").exists()

@@ -208,6 +208,12 @@ def _result(name, value, limit, unit, ok, cause="") -> dict:
     }
 
 
+def _ratio(check: str, r: float, cause: str) -> dict:
+    """A ratio check: passed within ``SPEED_RATIO``."""
+    ok = SPEED_RATIO[0] <= r <= SPEED_RATIO[1]
+    return _result(check, r, list(SPEED_RATIO), "ratio", ok, cause)
+
+
 def _yaw(q: np.ndarray) -> np.ndarray:
     R = Rotation.from_quat(q).as_matrix()
     return np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
@@ -336,30 +342,18 @@ def check_solution(
         fast = inside & (ws > 1.0)
         if fast.sum() > 10:
             r = float(np.sum(vh[fast]) / np.sum(ws[fast]))
-            out.append(
-                _result(
-                    "speed_vs_wheel",
-                    r,
-                    list(SPEED_RATIO),
-                    "ratio",
-                    SPEED_RATIO[0] <= r <= SPEED_RATIO[1],
-                    _CAUSE.get(name, "the speed disagrees with the wheels"),
-                )
-            )
+            cause = _CAUSE.get(name, "the speed disagrees with the wheels")
+            out.append(_ratio("speed_vs_wheel", r, cause))
         wd = float(_wheel_chords(ev, t[inside][[0, -1]])[0]) if inside.sum() > 1 else 0.0
         if wd > 20.0:
             pin = p[inside, :2]
             dd = float(np.sum(np.linalg.norm(np.diff(pin, axis=0), axis=1)))
-            r = dd / wd
+            cause = _CAUSE.get(name, "the path disagrees with the wheel distance")
             out.append(
-                _result(
+                _ratio(
                     "path_vs_wheel_distance",
-                    r,
-                    list(SPEED_RATIO),
-                    "ratio",
-                    SPEED_RATIO[0] <= r <= SPEED_RATIO[1],
-                    f"path {dd:.0f} m, wheels {wd:.0f} m: "
-                    + _CAUSE.get(name, "the path disagrees with the wheel distance"),
+                    dd / wd,
+                    f"path {dd:.0f} m, wheels {wd:.0f} m: {cause}",
                 )
             )
     if ev.gnss_t is not None and name != "thesis":
@@ -371,16 +365,12 @@ def check_solution(
             gl = _chord_len(ev.gnss_p[inside], mc)
             if gl > 20.0:
                 sl = _chord_len(ps, mc)
-                r = sl / gl
+                cause = _CAUSE.get(name, "speed scale (wheel units?) or a diverged solution")
                 out.append(
-                    _result(
+                    _ratio(
                         "path_vs_gnss_track",
-                        r,
-                        list(SPEED_RATIO),
-                        "ratio",
-                        SPEED_RATIO[0] <= r <= SPEED_RATIO[1],
-                        f"path {sl:.0f} m where the GNSS track is {gl:.0f} m: "
-                        + _CAUSE.get(name, "speed scale (wheel units?) or a diverged solution"),
+                        sl / gl,
+                        f"path {sl:.0f} m where the GNSS track is {gl:.0f} m: {cause}",
                     )
                 )
             if name not in ("dead_reckoning",) and np.isfinite(ev.gnss_sig_v):
