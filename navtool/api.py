@@ -303,40 +303,43 @@ def report(
 def report_files(
     fused: str | Path,
     out_dir: str | Path,
-    reference: str | None = None,
-    reference_origin: tuple[float, float, float] | None = None,
-    alignment: str = "none",
-    reference_file: str | Path | None = None,
-    reference_point: tuple[float, float, float] | None = None,
-    fail_if: Sequence[str] = (),
     baseline: str | Path | None = None,
     max_regression: float = 10.0,
     paths: dict | None = None,
     write_mcap: str | Path | None = None,
+    **select,
 ) -> dict:
     """``navtool report``: metrics, plots and every report file of a fused MCAP; {"metrics",
     "checks" (thresholds and the baseline's regressions), "markdown", "written"}. The figure
     painters are forked first, so matplotlib loads while the log is read, and the early
     figures are drawn while the metrics are computed. ``paths``: json/markdown/junit/html
-    file names other than the defaults in ``out_dir``."""
+    file names other than the defaults in ``out_dir``; ``select``: ``report``'s reference,
+    reference_origin, alignment, reference_file, reference_point and fail_if."""
     from navtool.errors import ConfigError
     from navtool.io.readers.results import read_fused
     from navtool.report import writers
     from navtool.report.plots import early_plots, figure_painters, report_plots
     from navtool.report.thresholds import baseline_checks, evaluate, parse
 
+    alignment, fail_if = select.get("alignment", "none"), list(select.get("fail_if") or ())
     if alignment not in ("none", "se3"):
         raise ConfigError(f"--alignment {alignment}: use none or se3")
     for e in fail_if:
         parse(e)  # a malformed expression fails before any work
-    if reference and reference_file:
+    if select.get("reference") and select.get("reference_file"):
         raise ConfigError("--reference and --reference-file: give one of them")
     out_dir, paths = Path(out_dir), {k: v for k, v in (paths or {}).items() if v}
     with figure_painters() as painters:
-        log = read_fused(fused, reference, reference_origin, alignment, reference_file)
+        log = read_fused(
+            fused,
+            select.get("reference"),
+            select.get("reference_origin"),
+            alignment,
+            select.get("reference_file"),
+        )
         early_plots(log, out_dir, painters)  # drawn while the metrics are computed
-        m = _metrics(log, fused, alignment, reference_point)
-        checks = evaluate(list(fail_if), m) + baseline_checks(m, baseline, max_regression)
+        m = _metrics(log, fused, alignment, select.get("reference_point"))
+        checks = evaluate(fail_if, m) + baseline_checks(m, baseline, max_regression)
         plots = report_plots(log, m, out_dir, painters)
     md = writers.markdown(m, checks)
     written = [

@@ -12,30 +12,20 @@ from pathlib import Path
 
 import typer
 
-from navtool.cli_common import (  # noqa: F401  (the shared options, re-exported)
-    DbcOpt,
-    DropOpt,
-    MappingOpt,
-    MsgDirOpt,
-    TimeOpt,
-    TopicOpt,
-    app,
-    echo,
-    load,
-    warn,
-)
+from navtool import cli_common as c
+from navtool.cli_common import app, echo, load, warn
 from navtool.errors import NavtoolError
 
 
 @app.command()
 def info(
     inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    mapping: str = c.MappingOpt,
+    topic: list[str] = c.TopicOpt,
+    msg_dir: list[str] = c.MsgDirOpt,
+    time: str = c.TimeOpt,
+    drop_invalid: bool = c.DropOpt,
+    dbc: list[Path] = c.DbcOpt,
 ) -> None:
     """Per stream: topic, type, count, rate, time span, gaps; unit/axis sanity warnings."""
     from navtool.info import report_lines, sanity_warnings
@@ -53,12 +43,12 @@ def ingest(
     output: Path = typer.Option(
         ..., "-o", "--output", help="canonical MCAP to write (a ROS 1 bag if it ends in .bag)"
     ),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    mapping: str = c.MappingOpt,
+    topic: list[str] = c.TopicOpt,
+    msg_dir: list[str] = c.MsgDirOpt,
+    time: str = c.TimeOpt,
+    drop_invalid: bool = c.DropOpt,
+    dbc: list[Path] = c.DbcOpt,
     require: str = typer.Option(
         "imu", help="streams that must be present, comma separated ('' for none)"
     ),
@@ -151,12 +141,12 @@ def fuse(
         "time for RTKLIB/NMEA/UBX fixes), by the estimated GNSS time offset",
     ),
     fail_if: list[str] = typer.Option(None, "--fail-if", help="threshold expression"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    mapping: str = c.MappingOpt,
+    topic: list[str] = c.TopicOpt,
+    msg_dir: list[str] = c.MsgDirOpt,
+    time: str = c.TimeOpt,
+    drop_invalid: bool = c.DropOpt,
+    dbc: list[Path] = c.DbcOpt,
 ) -> None:
     """Fuse IMU, wheel/steering, GNSS and magnetometer; write solutions to MCAP."""
     from dataclasses import replace
@@ -228,16 +218,16 @@ def report(
     out = report_files(
         fused,
         out_dir,
-        reference,
-        _triple(reference_origin, "--reference-origin", "LAT,LON,ALT"),
-        alignment,
-        reference_file,
-        _triple(reference_point, "--reference-point", "X,Y,Z in metres"),
-        fail_if or [],
         baseline,
         max_regression,
         {"json": json_path, "markdown": markdown_path, "junit": junit_path, "html": html_path},
         write_mcap,
+        reference=reference,
+        reference_origin=_triple(reference_origin, "--reference-origin", "LAT,LON,ALT"),
+        alignment=alignment,
+        reference_file=reference_file,
+        reference_point=_triple(reference_point, "--reference-point", "X,Y,Z in metres"),
+        fail_if=fail_if or [],
     )
     if write_mcap:
         echo(f"wrote {write_mcap}")
