@@ -70,3 +70,21 @@ def test_rtk_car_causal_filter_converges_with_its_mounting_and_clock():
     sc, res, _ = score(RTK, smooth=False)
     assert sc["drift_pct"]["median"] < 15.0, sc["drift_pct"]
     assert 0.15 < res.states["gnss_time_offset_s"][-1] < 0.25  # the data's 0.18 s
+
+
+def test_report_scores_either_time_base_alike(cli, tmp_path):
+    """The report puts the fixes on the solutions' clock: shifted onto the IMU's by the
+    estimated offset, or as they are when `fuse --time-base gnss` stamped the solutions on
+    the receiver's (a second shift doubled the error); it says which clock it used."""
+    import json
+
+    ins = [RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos", "-m", "rtklib_car"]
+    rms = {}
+    for tb in ("imu", "gnss"):
+        assert cli("fuse", *ins, "--time-base", tb, "-o", tmp_path / f"{tb}.mcap").code == 0
+        assert cli("report", tmp_path / f"{tb}.mcap", "-o", tmp_path / tb).code == 0
+        m = json.loads((tmp_path / tb / "metrics.json").read_text())
+        rms[tb] = m["smoothed"]["horizontal"]["rms_m"]
+        assert m["time_base"].startswith(tb)
+        assert f"Time base: {tb}" in (tmp_path / tb / "summary.md").read_text()
+    assert rms["gnss"] == pytest.approx(rms["imu"], rel=0.05) and rms["gnss"] < 0.05

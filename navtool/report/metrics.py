@@ -442,6 +442,12 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
 
     # every solution's verdict against the inputs' own evidence (navtool.nav.selfcheck)
     m["self_checks"] = json.loads(log.meta.get("navtool.fuse", {}).get("checks", "{}"))
+    # the clock the solutions are stamped on (fuse --time-base): the IMU's, or the receiver's
+    try:
+        init = json.loads(log.meta.get("navtool.fuse", {}).get("init", "{}"))
+    except ValueError:
+        init = {}
+    m["time_base"] = init.get("time_base", "imu")
     if ref is None:
         m["note"] = "no reference (no ground truth, no GNSS): only sensor figures"
         return m

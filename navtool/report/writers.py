@@ -112,6 +112,8 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
         "",
         f"Reference: **{metrics.get('reference')}**",
         "",
+        f"Time base: {metrics.get('time_base', 'imu')} (the clock the solutions are stamped on)",
+        "",
     ]
     rows = table(metrics)
     out.append("| " + " | ".join(rows[0]) + " |")
@@ -228,7 +230,8 @@ img{{max-width:100%}}.wide{{overflow-x:auto}}</style></head><body><h1>navtool re
 <p>Input: <code>{html.escape(str(metrics.get("input", "?")))}</code>
 ({html.escape(str(metrics.get("fused_by", "")))}); alignment:
 {html.escape(str(metrics.get("alignment", "none")))}</p>
-<p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>{t}
+<p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>
+<p>Time base: {html.escape(str(metrics.get("time_base", "imu")))}</p>{t}
 <h2>Self-checks against the inputs</h2>{sc or "<p>none recorded</p>"}
 <h2>Consistency (χ² tests)</h2><ul>{cons or "<li>no covariance to test</li>"}</ul>
 <h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>

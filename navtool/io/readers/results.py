@@ -225,13 +225,18 @@ def read_fused(
                 "--alignment se3 to compare against it)"
             )
     if ref is None and not reference and reference_file is None and fix_topic is not None:
-        # the fixes on the IMU clock, as the filter used them (navtool.fuse: gnss_time_offset_s)
-        off = float(_json(fm, "init", {}).get("gnss_time_offset_s", 0.0) or 0.0)
+        # the fixes on the solutions' clock: the IMU's, as the filter used them (navtool.fuse:
+        # gnss_time_offset_s), unless the solutions are stamped on the receiver's (time base)
+        init = _json(fm, "init", {})
+        on_gnss = str(init.get("time_base", "imu")).startswith("gnss")
+        off = 0.0 if on_gnss else float(init.get("gnss_time_offset_s", 0.0) or 0.0)
         ref, ref_name = _reference(
             msgs[fix_topic], NAVSATFIX, origin, fix_topic, int(round(off * 1e9))
         )
         if off:
             ref_name += f"; stamps shifted by {off:+.2f} s onto the IMU clock"
+        elif on_gnss:
+            ref_name += "; solutions on the receiver's clock (--time-base gnss)"
         # the fallback reference is the fixes *outside* the outages (inside, a receiver's
         # degraded fixes are what the outage is about)
         t0 = int(sols["fused"].t_ns[0])
