@@ -159,9 +159,15 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         ev.wheel_speed = np.abs(np.asarray(wheel.speed_mps, float))
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) >= 3:
+        # chords of ≥ 1 s and long against the fixes' noise (3√2 σ, else ≥ 10 s): a slow robot's
+        # 1 s chords between white-noise fixes of a metre would be mostly noise, a GNSS
+        # "track" longer than the path driven
+        sig_h = np.sqrt(0.5 * (inp.gnss_cov[j, 0, 0] + inp.gnss_cov[j, 1, 1]))
         keep = [j[0]]
-        for k in j[1:]:
-            if inp.t_ep[k] - inp.t_ep[keep[-1]] >= 1.0:
+        for k, s_h in zip(j[1:], sig_h[1:]):
+            dt_k = inp.t_ep[k] - inp.t_ep[keep[-1]]
+            far = np.hypot(*(inp.gnss_z[k, :2] - inp.gnss_z[keep[-1], :2])) >= 3 * np.sqrt(2) * s_h
+            if dt_k >= 1.0 and (far or dt_k >= 10.0):
                 keep.append(k)
         keep = np.asarray(keep)
         ev.gnss_t = inp.t_ep[keep]
@@ -170,7 +176,7 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         # a chord touching a standstill interval is receiver scatter, not distance
         s_ep = np.r_[0, np.cumsum(st.astype(int))]
         ek = np.searchsorted(inp.t_ep, ev.gnss_t)
-        ev.moving_chord = (s_ep[ek[1:]] == s_ep[ek[:-1]]) & (np.diff(ev.gnss_t) <= 5.0)
+        ev.moving_chord = (s_ep[ek[1:]] == s_ep[ek[:-1]]) & (np.diff(ev.gnss_t) <= 15.0)
         if ev.wheel_t is not None:
             g = _chord_len(ev.gnss_p, ev.moving_chord)
             wd = _wheel_chords(ev, ev.gnss_t)[ev.moving_chord].sum()
