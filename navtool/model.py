@@ -345,6 +345,46 @@ class Recording:
             if getattr(self, k) is not None
         }
 
+    def frame(self, stream: str):
+        """One stream as a pandas DataFrame (pandas needed): ``t_s`` from the recording's
+        start and one column per component, the unit in its name (``accel_x_mps2``,
+        ``field_z_T``, ``speed_mps``, ``lat_deg``, ``sigma_e_m`` …)."""
+        import pandas as pd
+
+        s = self.streams().get(stream)
+        if s is None:
+            raise KeyError(f"no {stream} stream; streams: {', '.join(self.streams())}")
+        cols: dict[str, np.ndarray] = {"t_s": seconds(s.t_ns, self.t0_ns)}
+
+        def vec(name: str, unit: str, v) -> None:
+            if v is not None:
+                v = np.asarray(v, float)
+                for i, ax in enumerate("xyz"):
+                    cols[f"{name}_{ax}_{unit}"] = v[:, i]
+
+        if stream == "imu":
+            vec("accel", "mps2", s.accel_b_mps2)
+            vec("gyro", "rps", s.gyro_b_rps)
+        elif stream == "mag":
+            vec("field", "T", s.field_b_T)
+        elif stream == "wheel":
+            cols["speed_mps"] = np.asarray(s.speed_mps, float)
+            if s.steering_rad is not None:
+                cols["steering_rad"] = np.asarray(s.steering_rad, float)
+            if s.yaw_rate_rps is not None:
+                cols["yaw_rate_rps"] = np.asarray(s.yaw_rate_rps, float)
+        else:  # gnss
+            cols |= {"lat_deg": s.lat_deg, "lon_deg": s.lon_deg, "alt_m": s.alt_m}
+            c = np.asarray(s.pos_cov_m2, float)
+            for i, ax in enumerate("enu"):
+                cols[f"sigma_{ax}_m"] = np.sqrt(c[:, i, i])
+            cols["status"] = np.asarray(s.status)
+            if s.vel_n_mps is not None:
+                v = np.asarray(s.vel_n_mps, float)
+                for i, ax in enumerate("enu"):
+                    cols[f"vel_{ax}_mps"] = v[:, i]
+        return pd.DataFrame(cols)
+
     @property
     def t0_ns(self) -> int:
         s = self.streams()

@@ -41,6 +41,12 @@ def test_api_frame_and_unbound_write(tmp_path):
     with pytest.raises(navtool.NavtoolError, match="navtool.fuse"):
         res.write(tmp_path / "x.mcap")
     df = navtool.fuse(rec).frame("fused")
+    imu = rec.frame("imu")  # the input streams too, units in the column names
+    assert list(imu.columns[:4]) == ["t_s", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2"]
+    assert len(imu) == len(rec.imu) and imu["accel_z_mps2"].mean() > 9.0
+    assert {"lat_deg", "sigma_e_m", "status"} <= set(rec.frame("gnss").columns)
+    with pytest.raises(KeyError, match="streams"):
+        rec.frame("radar")
     assert {"t_s", "east_m", "north_m", "yaw_deg"} <= set(df.columns) and len(df) == len(
         res.solutions["fused"]
     )
