@@ -256,15 +256,23 @@ class Report:
     def verdicts(self) -> dict[str, str]:
         return {k: v.get("verdict", "n/a") for k, v in self.metrics.get("self_checks", {}).items()}
 
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """metrics.json, summary.md, junit.xml, report.html and the plots in ``out_dir``."""
-        from navtool.report import writers
+    def figures(self, out_dir: str | Path) -> dict[str, Path]:
+        """The report's figures (trajectory map, errors, states, innovations …) as PNGs in
+        ``out_dir``: {name: path}."""
         from navtool.report.plots import early_plots, figure_painters, report_plots
 
         out_dir = Path(out_dir)
         with figure_painters() as painters:
             early_plots(self._log, out_dir, painters)
-            plots = report_plots(self._log, self.metrics, out_dir, painters)
+            self._plots = report_plots(self._log, self.metrics, out_dir, painters)
+        return dict(self._plots)
+
+    def write(self, out_dir: str | Path) -> list[Path]:
+        """metrics.json, summary.md, junit.xml, report.html and the plots in ``out_dir``."""
+        from navtool.report import writers
+
+        out_dir = Path(out_dir)
+        plots = self.figures(out_dir)
         m, checks = self.metrics, self.checks
         return [
             writers.atomic_write(out_dir / "metrics.json", writers.metrics_json(m)),
@@ -273,7 +281,19 @@ class Report:
             writers.atomic_write(out_dir / "report.html", writers.html_report(m, checks, plots)),
         ]
 
-    def _repr_markdown_(self) -> str:  # a notebook shows the summary
+    def _repr_html_(self) -> str:
+        """A notebook shows the HTML report, its figures inline (drawn once, into a
+        temporary folder)."""
+        import tempfile
+
+        from navtool.report import writers
+
+        if getattr(self, "_plots", None) is None:
+            self._tmp = tempfile.TemporaryDirectory(prefix="navtool-report-")
+            self.figures(self._tmp.name)
+        return writers.html_report(self.metrics, self.checks, self._plots)
+
+    def _repr_markdown_(self) -> str:  # where HTML is not shown: the summary
         from navtool.report import writers
 
         return writers.markdown(self.metrics, self.checks)

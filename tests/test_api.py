@@ -29,6 +29,8 @@ def test_api_gives_the_clis_numbers(cli, tmp_path):
     assert {p.name for p in files} == {"metrics.json", "summary.md", "junit.xml", "report.html"}
     assert (tmp_path / "apirep" / "trajectory_map.png").exists()
     assert "navtool report" in rep._repr_markdown_()
+    html = rep._repr_html_()  # a notebook's view: the figures inline
+    assert html.count("data:image/png;base64,") >= 5 and "Self-checks against the inputs" in html
 
 
 @pytest.mark.filterwarnings("ignore::navtool.NavtoolWarning")
