@@ -115,6 +115,13 @@ def test_each_check_fails_on_a_broken_solution(sample):
     )
     r = check_solution(ev, filt, res.t0_ns, mount, reference=good)
     assert "filter_vs_smoothed" in _failed(r)
+    # a filter 0.8 s behind (a latency it has not estimated): failed, and the lag named
+    late = replace(
+        res.solutions["filter"], t_ns=np.asarray(res.solutions["filter"].t_ns) + 800_000_000
+    )
+    r = check_solution(ev, late, res.t0_ns, mount, reference=good)
+    c = next(c for c in r["checks"] if c["check"] == "filter_vs_smoothed")
+    assert not c["passed"] and "0.8 s behind" in c["cause"]
     assert "filter_vs_smoothed" not in _failed(
         check_solution(ev, res.solutions["filter"], res.t0_ns, mount, reference=good)
     )

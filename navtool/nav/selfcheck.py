@@ -214,6 +214,18 @@ def _result(name, value, limit, unit, ok, cause="") -> dict:
     }
 
 
+def _lag_s(t: np.ndarray, p: np.ndarray, tr: np.ndarray, pr: np.ndarray) -> float | None:
+    """The time shift (s, −2…2, positive: ``p`` behind) that best lays path ``p`` at times
+    ``t`` onto path ``pr`` at ``tr`` (least horizontal RMS), or None when it does not help."""
+    shifts = np.arange(-2.0, 2.01, 0.05)
+    rms = []
+    for d in shifts:
+        q = np.c_[[np.interp(t - d, tr, pr[:, i]) for i in range(2)]].T
+        rms.append(np.sqrt(np.mean(np.sum((p[:, :2] - q) ** 2, axis=1))))
+    k = int(np.argmin(rms))
+    return float(shifts[k]) if rms[k] < 0.8 * rms[len(shifts) // 2] else None
+
+
 def _ratio(check: str, r: float, cause: str) -> dict:
     """A ratio check: passed within ``SPEED_RATIO``."""
     ok = SPEED_RATIO[0] <= r <= SPEED_RATIO[1]
@@ -341,7 +353,6 @@ def check_solution(
                 )
             )
     vh = np.linalg.norm(v[:, :2], axis=1)
-    dist = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
     if ev.wheel_t is not None and ev.wheel_ok:
         ws = np.interp(t, ev.wheel_t, ev.wheel_speed)
         inside = (t >= ev.wheel_t[0]) & (t <= ev.wheel_t[-1])
@@ -419,20 +430,18 @@ def check_solution(
             c = np.asarray(sol.pos_cov_m2)
             sig = float(np.percentile(np.sqrt(c[:, 0, 0] + c[:, 1, 1]), 95))
         lim = max(3.0, 3.0 * sig)
-        out.append(
-            _result(
-                "filter_vs_smoothed",
-                val,
-                round(lim, 2),
-                "m",
-                val <= lim,
-                "the causal filter sits far from the smoothed solution, beyond 3× its own σ: it "
-                "has not converged (moving start, uncalibrated gyro, late GNSS); use the "
-                "smoothed solution",
-            )
+        cause = (
+            "the causal filter sits far from the smoothed solution, beyond 3× its own σ: it "
+            "has not converged (moving start, uncalibrated gyro, late GNSS); use the "
+            "smoothed solution"
         )
-    if dist > 0 and name == "ins":
-        pass
+        lag = _lag_s(t, p, tr, np.asarray(reference.pos_n_m))
+        if val > lim and lag is not None and abs(lag) >= 0.1:
+            cause += (
+                f"; it runs {abs(lag):.1f} s {'behind' if lag > 0 else 'ahead of'} the smoothed "
+                "path (a GNSS latency or a speed lag the filter has not estimated yet)"
+            )
+        out.append(_result("filter_vs_smoothed", val, round(lim, 2), "m", val <= lim, cause))
     verdict = "n/a" if not out else ("pass" if all(c["passed"] for c in out) else "fail")
     return {"verdict": verdict, "checks": out}
 
