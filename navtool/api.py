@@ -103,17 +103,26 @@ def fuse(rec, config=None, calib=None, method: str = "ekf", smooth: bool = True)
     from navtool.calib import Calibration
     from navtool.nav import FuseConfig
     from navtool.nav import fuse as run_fuse
-    from navtool.nav.noise_cal import noise_from_calib
 
     cfg = config if isinstance(config, FuseConfig) else FuseConfig.load(config)
     cal = Calibration.load(calib) if isinstance(calib, (str, Path)) else calib
-    if cal is not None:
-        _warn(cal.check_source(rec.imu.topic, rec.imu.frame_id))
-        cfg = noise_from_calib(cfg, cal)
+    cfg = _with_calib(cfg, cal, rec, lambda w: _warn([w]))
     res = run_fuse(rec, cfg, cal, method=method, smooth=smooth)
     res.bind(rec, fuse_metadata(cfg, cal, smooth, rec), cal)
     _warn(res.warnings)
     return res
+
+
+def _with_calib(cfg, cal, rec, say):
+    """``cfg`` with a calibration's noise model, after warning when the calibration was made
+    for another IMU (topic, frame)."""
+    from navtool.nav.noise_cal import noise_from_calib
+
+    if cal is None:
+        return cfg
+    for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
+        say(w)
+    return noise_from_calib(cfg, cal)
 
 
 def fuse_files(
@@ -146,7 +155,6 @@ def fuse_files(
     from navtool.nav import FuseConfig
     from navtool.nav import fuse as run_fuse
     from navtool.nav.kernels import warm_up
-    from navtool.nav.noise_cal import noise_from_calib
     from navtool.progress import task
 
     say = warn or (lambda m: _warn([m]))
@@ -165,10 +173,7 @@ def fuse_files(
     rec = read_inputs(
         inputs, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), skip, dbc, say
     )
-    if cal is not None:
-        for w in cal.check_source(rec.imu.topic, rec.imu.frame_id):
-            say(w)
-        cfg = noise_from_calib(cfg, cal)
+    cfg = _with_calib(cfg, cal, rec, say)
     # the output opened first: the input is copied into it while the log is fused
     with FusedOutput(output, rec, copy_inputs) as out:
         with task("fusing (filter + smoother)"):

@@ -50,22 +50,16 @@ def _gnss_speed(rec: Recording, t: np.ndarray):
         sp = np.hypot(*np.asarray(g.vel_n_mps)[ok, :2].T)
     else:
         from navtool.geodesy import geodetic_to_enu
+        from navtool.model import Origin
 
-        p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], rec.origin or g_origin(g))
+        lat, lon, alt = g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok]
+        p = geodetic_to_enu(lat, lon, alt, Origin(float(lat[0]), float(lon[0]), float(alt[0])))
         d = np.hypot(*np.diff(p[:, :2], axis=0).T) / np.maximum(np.diff(tg), 1e-3)
         sp = np.r_[d[:1], 0.5 * (d[1:] + d[:-1]), d[-1:]]
-        # a metre-level receiver's chords at a standstill read as speed: no standstill then
     v = np.interp(t, tg, sp)
     j = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1)
     near = np.minimum(np.abs(tg[j] - t), np.abs(tg[j - 1] - t)) <= 1.0
     return v, near
-
-
-def g_origin(g):
-    from navtool.model import Origin
-
-    i = int(np.argmax(np.asarray(g.has_fix)))
-    return Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
 
 
 def mounting(rec: Recording) -> dict:

@@ -191,7 +191,7 @@ def vertical_disagreement(res: FuseResult, gnss) -> tuple[float, float, float] |
     from navtool.geodesy import geodetic_to_enu
 
     sol = res.solutions.get("fused")
-    ok = np.asarray(gnss.has_fix) if hasattr(gnss, "has_fix") else np.ones(len(gnss), bool)
+    ok = np.asarray(gnss.has_fix)
     if sol is None or ok.sum() < 20:
         return None
     t = np.asarray(gnss.t_ns)[ok]
