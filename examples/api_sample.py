@@ -26,3 +26,10 @@ h = rep.metrics["smoothed"]["horizontal"]
 print(f"smoothed: horizontal RMS {h['rms_m']:.3f} m, max {h['max_m']:.3f} m")
 for p in rep.write(out / "report"):
     print("wrote", p)
+
+# a calibration from Python: the accelerometer's 12 parameters from the sample tumble
+tumble = sample.parent / "tumble.mcap"
+cal = navtool.calibrate("accel", navtool.load(tumble))
+acc = cal.sections["accel"]
+print(f"accel calibration: residual {acc['residual_rms_mps2']:.4f} m/s² ({acc['model']})")
+print("wrote", cal.save(out / "calib.json"))

@@ -43,13 +43,27 @@ install()  # scipy without numpy's unused lazy submodules: see navtool._lean_sci
 from navtool.errors import NavtoolError  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["NavtoolError", "NavtoolWarning", "Report", "__version__", "fuse", "load", "report"]
+__all__ = [
+    "NavtoolError",
+    "NavtoolWarning",
+    "Report",
+    "__version__",
+    "batch",
+    "calibrate",
+    "fuse",
+    "load",
+    "report",
+]
 
 
 def __getattr__(name: str):
     # the library API (``navtool.api``), imported on first use: ``import navtool`` stays light
-    if name in ("load", "fuse", "report", "Report", "NavtoolWarning"):
+    if name in ("load", "calibrate", "fuse", "report", "Report", "NavtoolWarning"):
         from navtool import api
 
         return getattr(api, name)
+    if name == "batch":  # the package, callable: navtool.batch(spec, out_dir, ...)
+        import navtool.batch
+
+        return navtool.batch
     raise AttributeError(f"module 'navtool' has no attribute {name!r}")

@@ -18,13 +18,17 @@ from __future__ import annotations
 import json
 import warnings as _warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+
+from navtool.report.run import Report, report, report_files  # re-exported
 
 __all__ = [
+    "CALIBRATIONS",
     "NavtoolWarning",
     "Report",
+    "calibrate",
+    "calibrate_files",
+    "calibration_summary",
     "fuse",
     "fuse_files",
     "fuse_metadata",
@@ -93,6 +97,129 @@ def load(
     if isinstance(paths, (str, Path)):
         paths = [paths]
     return read_inputs(paths, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), (), dbc)
+
+
+CALIBRATIONS = ("accel", "gyro", "mag", "noise", "odometer", "mounting")
+
+
+def calibrate(
+    kind: str,
+    rec,
+    *,
+    gravity_mps2: float | None = None,
+    latitude_deg: float | None = None,
+    altitude_m: float = 0.0,
+    turn_angle_deg: float | None = None,
+    accel: dict | None = None,
+    config=None,
+):
+    """One calibration of a recording (``navtool.calib.Calibration`` with one section, as
+    ``navtool calibrate KIND`` writes it). ``kind``: accel (static poses, gravity
+    ``gravity_mps2``, or normal gravity at ``latitude_deg``/``altitude_m``), gyro (bias; scale
+    from turns of ``turn_angle_deg``, negative = clockwise, with the ``accel`` section used),
+    mag, noise, odometer, mounting (``config``: the vehicle's FuseConfig or TOML). Warnings are
+    issued as ``NavtoolWarning``; an unusable session raises ``CalibrationError``."""
+    opts = {"gravity": gravity_mps2, "latitude": latitude_deg, "altitude": altitude_m}
+    cal, warns = _calibration(kind, rec, turn_angle=turn_angle_deg, accel=accel, config=config,
+                              **opts)  # fmt: skip
+    _warn(warns)
+    return cal
+
+
+def _calibration(
+    kind, rec, gravity=None, latitude=None, altitude=0.0, turn_angle=None, accel=None, config=None
+):
+    from navtool.calib import Calibration, vehicle
+    from navtool.calib import run as cr
+    from navtool.errors import ConfigError
+    from navtool.geodesy import G0_STANDARD, normal_gravity
+    from navtool.nav import FuseConfig
+
+    warns: list[str] = []
+    if kind == "accel":
+        if gravity is None and latitude is not None:
+            gravity = float(normal_gravity(latitude, altitude))
+        name, sec, warns = cr.calibrate_accel(rec, gravity or G0_STANDARD)
+    elif kind == "gyro":
+        name, sec, warns = cr.calibrate_gyro(rec, turn_angle, accel)
+    elif kind == "mag":
+        name, sec, warns = cr.calibrate_mag(rec)
+    elif kind == "noise":
+        name, sec, warns = cr.calibrate_noise(rec)
+    elif kind == "odometer":
+        cfg = config if isinstance(config, FuseConfig) else FuseConfig.load(config)
+        name, sec = "odometer", vehicle.odometer(rec, cfg)
+    elif kind == "mounting":
+        name, sec = "mounting", vehicle.mounting(rec)
+    else:
+        raise ConfigError(f"calibration '{kind}': use one of {', '.join(CALIBRATIONS)}")
+    source = {
+        "inputs": [str(s) for s in rec.provenance.get("sources", [])],
+        f"{name}_topics": rec.provenance.get("topics", {}),
+        "imu_topic": rec.imu.topic if rec.imu is not None else "",
+        "imu_frame": rec.imu.frame_id if rec.imu is not None else "",
+    }
+    return Calibration({name: sec}, source), list(warns)
+
+
+def calibrate_files(
+    kind: str,
+    inputs: Sequence[str | Path],
+    output: str | Path,
+    *,
+    accel_from: str | Path | None = None,
+    read: dict | None = None,
+    warn=None,
+    **opts,
+):
+    """``navtool calibrate KIND``: read the session, calibrate (:func:`calibrate`'s keywords),
+    merge the section into the calibration JSON ``output`` (written atomically); (the new
+    section's Calibration, the recording). A gyro calibration uses the accel section of
+    ``accel_from``, else of ``output`` when it exists. ``read``: :func:`read_inputs`'s
+    keywords (mapping, topics, msg_dirs, time, drop_invalid, dbc); ``opts``: :func:`calibrate`'s
+    (gravity_mps2, latitude_deg, altitude_m, turn_angle_deg, accel, config)."""
+    from navtool.calib import Calibration
+
+    say = warn or (lambda m: _warn([m]))
+    output = Path(output)
+    names = {"gravity_mps2": "gravity", "latitude_deg": "latitude", "altitude_m": "altitude",
+             "turn_angle_deg": "turn_angle", "accel": "accel", "config": "config"}  # fmt: skip
+    unknown = set(opts) - set(names)
+    if unknown:
+        raise TypeError(f"calibrate_files: unknown option(s) {', '.join(sorted(unknown))}")
+    kw = {names[k]: v for k, v in opts.items()}
+    if kind == "gyro" and kw.get("accel") is None:
+        src = accel_from or (output if output.exists() else None)
+        if src is not None:
+            kw["accel"] = Calibration.load(src).sections.get("accel")
+    require = () if kind == "mag" else ("imu",)
+    rec = read_inputs(inputs, require=require, on_warning=say, **(read or {}))
+    new, warns = _calibration(kind, rec, **kw)
+    for w in warns:
+        say(w)
+    new.source["inputs"] = [str(i) for i in inputs]
+    cal = Calibration.load(output).merged(new) if output.exists() else new
+    cal.save(output)
+    return new, rec
+
+
+def calibration_summary(sec: dict) -> list[str]:
+    """What ``navtool calibrate`` prints of a section: its figures, poses and rests."""
+    out = []
+    skip = ("allan", "windows", "residual_per", "residual_before", "turns", "poses", "stretches")
+    for k, v in sec.items():
+        if any(s in k for s in skip):
+            continue
+        out.append(f"  {k:<28} {json.dumps(v, default=float)[:110]}")
+    for p in sec.get("poses", []):
+        out.append(
+            f"  pose {p['up']:>2} up  at {p['start_s']:7.2f} s for {p['length_s']:5.2f} s, "
+            f"accel noise {p['accel_std_mps2']:.4f} m/s²"
+        )
+    for p in sec.get("stretches", []):
+        w = p["window_s"]
+        out.append(f"  rest {w[0]:8.1f}–{w[1]:8.1f} s ({p['length_s']:6.1f} s): {p['use']}")
+    return out
 
 
 def fuse(rec, config=None, calib=None, method: str = "ekf", smooth: bool = True):
@@ -244,160 +371,3 @@ def fuse_metadata(cfg, cal, smooth: bool, rec, inputs: Sequence[str] | None = No
         # the input streams' health, for `report` (which then need not decode them again)
         "sensors": sensor_health(rec),
     }
-
-
-@dataclass
-class Report:
-    """Metrics of a fused log (``metrics``: the JSON `navtool report` writes), the self-check
-    verdicts per solution (``verdicts``), and the threshold checks; ``write(dir)`` writes
-    what `navtool report` writes."""
-
-    path: Path
-    metrics: dict
-    checks: list = field(default_factory=list)
-    _log: Any = None
-
-    @property
-    def verdicts(self) -> dict[str, str]:
-        return {k: v.get("verdict", "n/a") for k, v in self.metrics.get("self_checks", {}).items()}
-
-    def figures(self, out_dir: str | Path) -> dict[str, Path]:
-        """The report's figures (trajectory map, errors, states, innovations …) as PNGs in
-        ``out_dir``: {name: path}."""
-        from navtool.report.plots import early_plots, figure_painters, report_plots
-
-        out_dir = Path(out_dir)
-        with figure_painters() as painters:
-            early_plots(self._log, out_dir, painters)
-            self._plots = report_plots(self._log, self.metrics, out_dir, painters)
-        return dict(self._plots)
-
-    def write(self, out_dir: str | Path) -> list[Path]:
-        """metrics.json, summary.md, junit.xml, report.html and the plots in ``out_dir``."""
-        from navtool.report import writers
-
-        out_dir = Path(out_dir)
-        plots = self.figures(out_dir)
-        m, checks = self.metrics, self.checks
-        return [
-            writers.atomic_write(out_dir / "metrics.json", writers.metrics_json(m)),
-            writers.atomic_write(out_dir / "summary.md", writers.markdown(m, checks)),
-            writers.atomic_write(out_dir / "junit.xml", writers.junit(checks, m)),
-            writers.atomic_write(out_dir / "report.html", writers.html_report(m, checks, plots)),
-        ]
-
-    def _repr_html_(self) -> str:
-        """A notebook shows the HTML report, its figures inline (drawn once, into a
-        temporary folder)."""
-        import tempfile
-
-        from navtool.report import writers
-
-        if getattr(self, "_plots", None) is None:
-            self._tmp = tempfile.TemporaryDirectory(prefix="navtool-report-")
-            self.figures(self._tmp.name)
-        return writers.html_report(self.metrics, self.checks, self._plots)
-
-    def _repr_markdown_(self) -> str:  # where HTML is not shown: the summary
-        from navtool.report import writers
-
-        return writers.markdown(self.metrics, self.checks)
-
-
-def report(
-    fused: str | Path,
-    reference: str | None = None,
-    reference_origin: tuple[float, float, float] | None = None,
-    alignment: str = "none",
-    reference_file: str | Path | None = None,
-    reference_point: tuple[float, float, float] | None = None,
-    fail_if: Sequence[str] = (),
-) -> Report:
-    """The metrics of a fused MCAP (the output of ``fuse(...).write`` or `navtool fuse`)."""
-    from navtool.errors import ConfigError
-    from navtool.io.readers.results import read_fused
-    from navtool.report.thresholds import evaluate
-
-    if alignment not in ("none", "se3"):
-        raise ConfigError(f"alignment {alignment}: use none or se3")
-    log = read_fused(fused, reference, reference_origin, alignment, reference_file)
-    m = _metrics(log, fused, alignment, reference_point)
-    return Report(Path(fused), m, evaluate(list(fail_if), m), log)
-
-
-def report_files(
-    fused: str | Path,
-    out_dir: str | Path,
-    baseline: str | Path | None = None,
-    max_regression: float = 10.0,
-    paths: dict | None = None,
-    write_mcap: str | Path | None = None,
-    **select,
-) -> dict:
-    """``navtool report``: metrics, plots and every report file of a fused MCAP; {"metrics",
-    "checks" (thresholds and the baseline's regressions), "markdown", "written"}. The figure
-    painters are forked first, so matplotlib loads while the log is read, and the early
-    figures are drawn while the metrics are computed. ``paths``: json/markdown/junit/html
-    file names other than the defaults in ``out_dir``; ``select``: ``report``'s reference,
-    reference_origin, alignment, reference_file, reference_point and fail_if."""
-    from navtool.errors import ConfigError
-    from navtool.io.readers.results import read_fused
-    from navtool.report import writers
-    from navtool.report.plots import early_plots, figure_painters, report_plots
-    from navtool.report.thresholds import baseline_checks, evaluate, parse
-
-    alignment, fail_if = select.get("alignment", "none"), list(select.get("fail_if") or ())
-    if alignment not in ("none", "se3"):
-        raise ConfigError(f"--alignment {alignment}: use none or se3")
-    for e in fail_if:
-        parse(e)  # a malformed expression fails before any work
-    if select.get("reference") and select.get("reference_file"):
-        raise ConfigError("--reference and --reference-file: give one of them")
-    out_dir, paths = Path(out_dir), {k: v for k, v in (paths or {}).items() if v}
-    with figure_painters() as painters:
-        log = read_fused(
-            fused,
-            select.get("reference"),
-            select.get("reference_origin"),
-            alignment,
-            select.get("reference_file"),
-        )
-        early_plots(log, out_dir, painters)  # drawn while the metrics are computed
-        m = _metrics(log, fused, alignment, select.get("reference_point"))
-        checks = evaluate(fail_if, m) + baseline_checks(m, baseline, max_regression)
-        plots = report_plots(log, m, out_dir, painters)
-    md = writers.markdown(m, checks)
-    written = [
-        writers.atomic_write(paths.get("json", out_dir / "metrics.json"), writers.metrics_json(m)),
-        writers.atomic_write(paths.get("markdown", out_dir / "summary.md"), md),
-        writers.atomic_write(paths.get("junit", out_dir / "junit.xml"), writers.junit(checks, m)),
-    ]
-    h = writers.atomic_write(
-        paths.get("html", out_dir / "report.html"), writers.html_report(m, checks, plots)
-    )
-    written.append(h)
-    if write_mcap:
-        from navtool.io.writers.report_out import write_report_mcap
-
-        write_report_mcap(fused, write_mcap, log, m, plots, h)
-    return {"metrics": m, "checks": checks, "markdown": md, "written": written}
-
-
-def _metrics(log, fused, alignment: str, reference_point) -> dict:
-    """The metrics JSON of a read fused log: every solution's against the reference, the
-    input streams' health (stored by `fuse`, else decoded again), the calibration's."""
-    from navtool.io import Mapping, read_recording
-    from navtool.report.metrics import all_metrics, calibration_figures, sensor_health
-
-    m = all_metrics(log, alignment, reference_point)
-    stored = log.meta.get("navtool.fuse", {}).get("sensors")
-    if stored:  # measured by `fuse` on the streams it read
-        m["sensors"] = json.loads(stored)
-    else:  # a file of an older navtool: the copied input decoded again
-        sensors = Mapping()
-        sensors.skip = ("reference",)  # the sensors' health only: references not decoded
-        m["sensors"] = sensor_health(read_recording(fused, sensors))
-    cal = calibration_figures(log.meta)
-    if cal:
-        m["calibration"] = cal
-    return m

@@ -92,7 +92,7 @@ def simulate(
     from navtool.io.writers.bag1 import write_ros1_bag
     from navtool.sim import simulate as sim
 
-    wins = [_window(o) for o in outage] if outage else None
+    wins = [c.window(o) for o in outage] if outage else None
     rec = sim(
         kind,
         seed=seed,
@@ -111,6 +111,7 @@ def simulate(
 
 @app.command()
 def fuse(
+    ctx: typer.Context,
     inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
     output: Path = typer.Option(..., "-o", "--output", help="fused MCAP to write"),
     calib: Path = typer.Option(None, "--calib", help="calibration JSON"),
@@ -149,29 +150,9 @@ def fuse(
     dbc: list[Path] = c.DbcOpt,
 ) -> None:
     """Fuse IMU, wheel/steering, GNSS and magnetometer; write solutions to MCAP."""
-    from dataclasses import replace
-
     from navtool.api import fuse_figures, fuse_files, fuse_summary
-    from navtool.errors import ConfigError
-    from navtool.nav import FuseConfig
-    from navtool.nav.config import parse_output_point
 
-    if time_base is not None and time_base not in ("imu", "gnss"):
-        raise ConfigError(f"--time-base {time_base}: use imu or gnss")
-    cfg = FuseConfig.load(config).with_vehicle(
-        wheelbase_m=wheelbase,
-        steering_ratio=steering_ratio,
-        output_point_m=None if output_point is None else parse_output_point(output_point),
-    )
-    cfg = cfg.with_filter(
-        magnetic_declination_deg=declination, gnss_time_offset=gnss_time_offset, time_base=time_base
-    )
-    if gnss_outage:
-        cfg = replace(cfg, outages_s=tuple(_window(o) for o in gnss_outage))
-    res, rec = fuse_files(
-        inputs, output, cfg, calib, method, not no_smooth, not no_copy_input,
-        mapping, topic, msg_dir, time, drop_invalid, dbc, warn,
-    )  # fmt: skip
+    res, rec = fuse_files(**c.fuse_call(ctx.params), warn=warn)
     for line in fuse_summary(res, rec, not no_smooth):
         echo(line)
     echo(f"wrote {output}")
@@ -183,6 +164,7 @@ def fuse(
 
 @app.command()
 def report(
+    ctx: typer.Context,
     fused: Path = typer.Argument(..., help="output of navtool fuse"),
     reference: str = typer.Option(None, "--reference", help="reference topic"),
     out_dir: Path = typer.Option(Path("report"), "-o", help="folder for all outputs"),
@@ -215,52 +197,12 @@ def report(
     """Metrics, plots, HTML/Markdown/JSON/JUnit; exit 1 when a threshold fails."""
     from navtool.api import report_files
 
-    out = report_files(
-        fused,
-        out_dir,
-        baseline,
-        max_regression,
-        {"json": json_path, "markdown": markdown_path, "junit": junit_path, "html": html_path},
-        write_mcap,
-        reference=reference,
-        reference_origin=_triple(reference_origin, "--reference-origin", "LAT,LON,ALT"),
-        alignment=alignment,
-        reference_file=reference_file,
-        reference_point=_triple(reference_point, "--reference-point", "X,Y,Z in metres"),
-        fail_if=fail_if or [],
-    )
+    out = report_files(**c.report_call(ctx.params))
     if write_mcap:
         echo(f"wrote {write_mcap}")
     echo(out["markdown"])
     echo("wrote " + ", ".join(str(p) for p in out["written"]) + f" and the plots in {out_dir}/")
     sys.exit(1 if any(c.failed for c in out["checks"]) else 0)
-
-
-def _triple(value: str | None, option: str, what: str) -> tuple[float, float, float] | None:
-    """Three comma-separated numbers, or None when not given; else a ConfigError."""
-    from navtool.errors import ConfigError
-
-    if not value:
-        return None
-    try:
-        t = tuple(float(x) for x in value.split(","))
-    except ValueError:
-        t = ()
-    if len(t) != 3:
-        raise ConfigError(f"{option} {value}: expected {what}")
-    return t  # type: ignore[return-value]
-
-
-def _window(spec: str) -> tuple[float, float]:
-    from navtool.errors import ConfigError
-
-    try:
-        a, d = spec.split(":")
-        return float(a), float(d)
-    except ValueError as exc:
-        raise ConfigError(
-            f"outage '{spec}': expected START:DURATION in seconds, e.g. 120:45"
-        ) from exc
 
 
 from navtool import cli_batch, cli_calibrate  # noqa: E402,F401  (registers `calibrate`, `batch`)

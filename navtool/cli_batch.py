@@ -40,65 +40,38 @@ def batch(
 ) -> None:
     """Run calibrate → fuse → report on every log; one summary; exit 0 all pass, 1 a
     threshold failed, 2 some log could not be processed."""
-    from navtool import __version__
-    from navtool.batch import load_spec, run_batch
-    from navtool.batch.summary import (
-        baseline_changes,
-        check_thresholds,
-        exit_code,
-        validate,
-        write_outputs,
-    )
-    from navtool.errors import ConfigError
+    from navtool.batch.fleet import batch as run
     from navtool.progress import task
 
-    for e in fail_if or []:
-        validate(e)  # a malformed expression fails before any work
-    if jobs is not None and jobs < 1:
-        raise ConfigError(f"--jobs {jobs}: use 1 or more")
-    todo = load_spec(spec)
-    for j in todo:
-        for e in j.fail_if:
-            validate(e)
-    formats = {
+    formats = [
         k for k, on in (("junit", junit_out), ("markdown", markdown_out), ("html", html_out)) if on
-    } or {"junit", "markdown", "html"}
-    formats.add("json")  # the cache, the baseline of the next run
-    done = []
-    with task(f"batch: {len(todo)} logs", total=len(todo)) as update:
+    ] or ["junit", "markdown", "html"]
+    with task("batch", total=None) as update:
+        done = []
 
-        def on_row(r):
+        def on_row(r, n):
             done.append(r)
-            update(len(done))
+            update(len(done), total=n)
             if not sys.stderr.isatty():
                 tag = "cached" if r.get("cached") else f"{r.get('wall_s', 0):.1f} s"
                 why = f" — {r['error']}" if r.get("error") else ""
                 echo(f"  {r['id']}: {r['status']} ({tag}){why}")
 
-        rows = run_batch(
-            todo, str(output), engine, jobs, force, timeout, ray_address, task_memory_gb, on_row
-        )
-    metrics = {}
-    import json
-
-    for r in rows:
-        p = output / r["id"] / "metrics.json"
-        if r["status"] == "ok" and p.exists():
-            metrics[r["id"]] = json.loads(p.read_text())
-    verdicts = check_thresholds(rows, list(fail_if or []), metrics)
-    if baseline is not None:
-        verdicts += baseline_changes(rows, baseline, max_regression)
-    meta = {"navtool": __version__, "engine": engine, "spec": list(spec), "fail_if": fail_if or []}
-    paths = write_outputs(rows, verdicts, output, meta, formats)
+        res = run(
+            spec, output, engine, jobs, force=force, timeout_s=timeout, ray_address=ray_address,
+            task_memory_gb=task_memory_gb, fail_if=fail_if or (), baseline=baseline,
+            max_regression_pct=max_regression, formats=formats, on_row=on_row,
+        )  # fmt: skip
+    rows = res.rows
     ok = sum(r["status"] == "ok" for r in rows)
     cached = sum(bool(r.get("cached")) for r in rows)
-    failed = [v for v in verdicts if v.failed]
-    echo(f"{ok}/{len(rows)} logs processed ({cached} from the cache), {len(failed)} checks failed")
-    for v in failed:
+    n_failed = len(res.failed)
+    echo(f"{ok}/{len(rows)} logs processed ({cached} from the cache), {n_failed} checks failed")
+    for v in res.failed:
         val = "none" if v.value is None else f"{v.value:.4g}"
         echo(f"  FAIL {v.log}: {v.name} (value {val}) {v.note}")
     for r in rows:
         if r["status"] != "ok":
             echo(f"  {r['status'].upper()} {r['id']}: {r['error']}")
-    echo("wrote " + ", ".join(str(p) for p in paths))
-    sys.exit(exit_code(rows, verdicts))
+    echo("wrote " + ", ".join(str(p) for p in res.paths))
+    sys.exit(res.exit_code)

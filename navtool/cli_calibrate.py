@@ -26,37 +26,14 @@ CalOut = typer.Option(..., "-o", "--output", help="calibration JSON (sections ar
 PlotsOpt = typer.Option(None, "--plots", help="folder for PNG figures")
 
 
-def _save_section(output: Path, name: str, sec: dict, rec, inputs, warns, plots, fail_if=None):
-    import json
+def _calibrate(kind: str, inputs, output: Path, plots, fail_if, load_opts: dict, **opts):
+    """One API call (``navtool.api.calibrate_files``), then what the section says."""
+    from navtool.api import calibrate_files, calibration_summary
 
-    from navtool.calib import Calibration
-
-    for w in warns:
-        warn(w)
-    new = Calibration(
-        {name: sec},
-        {
-            "inputs": [str(i) for i in inputs],
-            f"{name}_topics": rec.provenance.get("topics", {}),
-            "imu_topic": rec.imu.topic if rec.imu is not None else "",
-            "imu_frame": rec.imu.frame_id if rec.imu is not None else "",
-        },
-    )
-    cal = Calibration.load(output).merged(new) if output.exists() else new
-    cal.save(output)
-    skip = ("allan", "windows", "residual_per", "residual_before", "turns", "poses", "stretches")
-    for k, v in sec.items():
-        if any(s in k for s in skip):
-            continue
-        echo(f"  {k:<28} {json.dumps(v, default=float)[:110]}")
-    for p in sec.get("poses", []):
-        echo(
-            f"  pose {p['up']:>2} up  at {p['start_s']:7.2f} s for {p['length_s']:5.2f} s, "
-            f"accel noise {p['accel_std_mps2']:.4f} m/s²"
-        )
-    for p in sec.get("stretches", []):
-        w = p["window_s"]
-        echo(f"  rest {w[0]:8.1f}–{w[1]:8.1f} s ({p['length_s']:6.1f} s): {p['use']}")
+    new, rec = calibrate_files(kind, inputs, output, read=load_opts, warn=warn, **opts)
+    name, sec = next(iter(new.sections.items()))
+    for line in calibration_summary(sec):
+        echo(line)
     if plots:
         from navtool.report.plots import calibration_plots
 
@@ -67,6 +44,11 @@ def _save_section(output: Path, name: str, sec: dict, rec, inputs, warns, plots,
         from navtool.report.thresholds import check_cli
 
         sys.exit(check_cli(fail_if, {name: sec}, echo))
+
+
+def _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc) -> dict:
+    return {"mapping": mapping, "topics": topic, "msg_dirs": msg_dir or (), "time": time,
+            "drop_invalid": drop_invalid, "dbc": dbc or ()}  # fmt: skip
 
 
 @calibrate_app.command("accel")
@@ -86,15 +68,9 @@ def cal_accel(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """Accelerometer matrix and offset from static poses (≥ 6, well spread)."""
-    from navtool.calib.run import calibrate_accel
-    from navtool.geodesy import G0_STANDARD, normal_gravity
-
-    g = gravity or (
-        float(normal_gravity(latitude, altitude)) if latitude is not None else G0_STANDARD
-    )
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
-    name, sec, warns = calibrate_accel(rec, g)
-    _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
+    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
+    _calibrate("accel", inputs, output, plots, fail_if, lo, gravity_mps2=gravity,
+               latitude_deg=latitude, altitude_m=altitude)  # fmt: skip
 
 
 @calibrate_app.command("gyro")
@@ -117,16 +93,9 @@ def cal_gyro(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """Gyro bias, and scale/cross-axis from known turns or a tumble."""
-    from navtool.calib import Calibration
-    from navtool.calib.run import calibrate_gyro
-
-    acc = None
-    src = calib or (output if output.exists() else None)
-    if src is not None:
-        acc = Calibration.load(src).sections.get("accel")
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
-    name, sec, warns = calibrate_gyro(rec, turn_angle, acc)
-    _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
+    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
+    _calibrate("gyro", inputs, output, plots, fail_if, lo, turn_angle_deg=turn_angle,
+               accel_from=calib)  # fmt: skip
 
 
 @calibrate_app.command("mag")
@@ -143,11 +112,8 @@ def cal_mag(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """Magnetometer hard/soft iron (3-D ellipsoid, or 2-D for planar motion)."""
-    from navtool.calib.run import calibrate_mag
-
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, (), dbc=dbc)
-    name, sec, warns = calibrate_mag(rec)
-    _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
+    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
+    _calibrate("mag", inputs, output, plots, fail_if, lo)
 
 
 @calibrate_app.command("noise")
@@ -164,11 +130,8 @@ def cal_noise(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """Allan deviation of a static log: random walks, bias instability."""
-    from navtool.calib.run import calibrate_noise
-
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
-    name, sec, warns = calibrate_noise(rec)
-    _save_section(output, name, sec, rec, inputs, warns, plots, fail_if)
+    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
+    _calibrate("noise", inputs, output, plots, fail_if, lo)
 
 
 @calibrate_app.command("odometer")
@@ -188,12 +151,11 @@ def cal_odometer(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """Wheel-speed scale and steering offset from a drive with GNSS."""
-    from navtool.calib.vehicle import odometer
     from navtool.nav import FuseConfig
 
     cfg = FuseConfig.load(config).with_vehicle(wheelbase_m=wheelbase, steering_ratio=steering_ratio)
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
-    _save_section(output, "odometer", odometer(rec, cfg), rec, inputs, [], plots, fail_if)
+    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
+    _calibrate("odometer", inputs, output, plots, fail_if, lo, config=cfg)
 
 
 @calibrate_app.command("mounting")
@@ -210,10 +172,8 @@ def cal_mounting(
     dbc: list[Path] = DbcOpt,
 ) -> None:
     """IMU-to-vehicle rotation: roll/pitch at standstill, yaw from straight acceleration."""
-    from navtool.calib.vehicle import mounting
-
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, ("imu",), dbc=dbc)
-    _save_section(output, "mounting", mounting(rec), rec, inputs, [], plots, fail_if)
+    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
+    _calibrate("mounting", inputs, output, plots, fail_if, lo)
 
 
 @calibrate_app.command("apply")

@@ -56,3 +56,101 @@ def load(
     return read_inputs(
         inputs, mapping, topic, msg_dir, time, drop_invalid, require, skip, dbc, warn
     )
+
+
+def fuse_call(p: dict) -> dict:
+    """`navtool fuse`'s parameters (as parsed: ``ctx.params``) → the keywords of
+    ``navtool.api.fuse_files``: one translation for the command and a batch's logs."""
+    from dataclasses import replace
+
+    from navtool.errors import ConfigError
+    from navtool.nav import FuseConfig
+    from navtool.nav.config import parse_output_point
+
+    if p["time_base"] is not None and p["time_base"] not in ("imu", "gnss"):
+        raise ConfigError(f"--time-base {p['time_base']}: use imu or gnss")
+    point = p["output_point"]
+    cfg = FuseConfig.load(p["config"]).with_vehicle(
+        wheelbase_m=p["wheelbase"],
+        steering_ratio=p["steering_ratio"],
+        output_point_m=None if point is None else parse_output_point(point),
+    )
+    cfg = cfg.with_filter(
+        magnetic_declination_deg=p["declination"],
+        gnss_time_offset=p["gnss_time_offset"],
+        time_base=p["time_base"],
+    )
+    if p["gnss_outage"]:
+        cfg = replace(cfg, outages_s=tuple(window(o) for o in p["gnss_outage"]))
+    return {
+        "inputs": [Path(i) for i in p["inputs"]],
+        "output": Path(p["output"]),
+        "config": cfg,
+        "calib": p["calib"],
+        "method": p["method"],
+        "smooth": not p["no_smooth"],
+        "copy_inputs": not p["no_copy_input"],
+        **_read_call(p),
+    }
+
+
+def _read_call(p: dict) -> dict:
+    """The input options shared by the reading commands → ``navtool.api.read_inputs``'s."""
+    return {
+        "mapping": p["mapping"],
+        "topics": list(p["topic"] or ()),
+        "msg_dirs": list(p["msg_dir"] or ()),
+        "time": p["time"],
+        "drop_invalid": p["drop_invalid"],
+        "dbc": list(p["dbc"] or ()),
+    }
+
+
+def report_call(p: dict) -> dict:
+    """`navtool report`'s parameters → the keywords of ``navtool.api.report_files``."""
+
+    def path(k):
+        return None if p[k] is None else Path(p[k])
+
+    files = {"json": "json_path", "markdown": "markdown_path", "junit": "junit_path"}
+    return {
+        "fused": Path(p["fused"]),
+        "out_dir": Path(p["out_dir"]),
+        "baseline": path("baseline"),
+        "max_regression": p["max_regression"],
+        "paths": {k: path(v) for k, v in (files | {"html": "html_path"}).items()},
+        "write_mcap": path("write_mcap"),
+        "reference": p["reference"],
+        "reference_origin": triple(p["reference_origin"], "--reference-origin", "LAT,LON,ALT"),
+        "alignment": p["alignment"],
+        "reference_file": path("reference_file"),
+        "reference_point": triple(p["reference_point"], "--reference-point", "X,Y,Z in metres"),
+        "fail_if": list(p["fail_if"] or ()),
+    }
+
+
+def triple(value: str | None, option: str, what: str) -> tuple[float, float, float] | None:
+    """Three comma-separated numbers, or None when not given; else a ConfigError."""
+    from navtool.errors import ConfigError
+
+    if not value:
+        return None
+    try:
+        t = tuple(float(x) for x in value.split(","))
+    except ValueError:
+        t = ()
+    if len(t) != 3:
+        raise ConfigError(f"{option} {value}: expected {what}")
+    return t  # type: ignore[return-value]
+
+
+def window(spec: str) -> tuple[float, float]:
+    from navtool.errors import ConfigError
+
+    try:
+        a, d = spec.split(":")
+        return float(a), float(d)
+    except ValueError as exc:
+        raise ConfigError(
+            f"outage '{spec}': expected START:DURATION in seconds, e.g. 120:45"
+        ) from exc

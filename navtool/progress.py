@@ -14,9 +14,9 @@ def interactive() -> bool:
 
 @contextmanager
 def task(description: str, total: int | None = None) -> Iterator[Callable[[int], None]]:
-    """Yields ``update(done)``; a no-op unless the terminal is interactive."""
+    """Yields ``update(done, total=None)``; a no-op unless the terminal is interactive."""
     if not interactive():
-        yield lambda done: None
+        yield lambda done, total=None: None
         return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -28,4 +28,6 @@ def task(description: str, total: int | None = None) -> Iterator[Callable[[int],
         transient=True,
     ) as p:
         tid = p.add_task(description, total=total)
-        yield lambda done: p.update(tid, completed=done)
+        yield lambda done, total=None: p.update(
+            tid, completed=done, total=total or p.tasks[0].total
+        )

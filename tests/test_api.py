@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import navtool
@@ -66,3 +67,58 @@ def test_the_example_script_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "smoothed: horizontal RMS" in r.stdout and "'fused': 'pass'" in r.stdout
     assert (tmp_path / "fused.mcap").exists() and (tmp_path / "report" / "report.html").exists()
+
+
+def test_api_calibrate_recovers_parameters_and_writes_the_clis_file(cli, tmp_path):
+    from navtool.io import write_recording
+    from navtool.sim import sim_truth, simulate
+
+    rec = simulate("tumble", seed=2, profile="raw")
+    tr = sim_truth(rec)
+    cal = navtool.calibrate("accel", rec, gravity_mps2=float(tr["gravity_mps2"]))
+    M, Mt = np.array(cal.sections["accel"]["matrix"]), tr["accel_matrix"]
+    assert np.max(np.abs(M.T @ M - Mt.T @ Mt)) < 0.002  # up to a rotation, within 0.2 %
+    np.testing.assert_allclose(cal.sections["accel"]["offset_mps2"], tr["accel_offset_mps2"],
+                               atol=0.01)  # fmt: skip
+    # the file API = the command's file (gyro then uses the accel section already in it)
+    log = write_recording(rec, tmp_path / "tumble.mcap")
+    g = str(float(tr["gravity_mps2"]))
+    assert cli("calibrate", "accel", log, "-o", tmp_path / "cli.json", "--gravity", g).code == 0
+    assert cli("calibrate", "gyro", log, "-o", tmp_path / "cli.json").code == 0
+    from navtool.api import calibrate_files
+
+    calibrate_files("accel", [log], tmp_path / "api.json", gravity_mps2=float(g))
+    calibrate_files("gyro", [log], tmp_path / "api.json")
+    a, b = (json.loads((tmp_path / f).read_text()) for f in ("cli.json", "api.json"))
+    for d in (a, b):
+        d["source"].pop("navtool_version")
+    assert a == b and {"accel", "gyro"} <= set(a)
+    with pytest.raises(navtool.NavtoolError, match="use one of accel"):
+        navtool.calibrate("compass", rec)
+
+
+def test_api_batch_and_the_workers_calls(tmp_path):
+    from navtool.batch.worker import calls
+
+    res = navtool.batch(
+        [str(SAMPLE)], tmp_path / "b", jobs=1, fail_if=["fused.horizontal.rms_m > 0"]
+    )
+    assert [r["status"] for r in res.rows] == ["ok"] and res.exit_code == 1
+    assert [v.name for v in res.failed] == ["fused.horizontal.rms_m > 0"]
+    assert (
+        res.metrics["drive"]["fused"]["horizontal_outside_outages"]["rms_m"] == res.rows[0]["rms_m"]
+    )
+    assert {p.name for p in res.paths} >= {"summary.json", "junit.xml", "index.html"}
+    # a job as API calls: its free-form options override its fields, outages add up
+    job = {"inputs": [str(SAMPLE)], "mapping": "xio", "config": None, "calib": "c.json",
+           "outages": ["10:5"], "args": ["--calib", "mine.json", "--gnss-outage", "50:5",
+                                         "--no-smooth"],
+           "reference": "/ground_truth", "report_args": ["--alignment", "se3"]}  # fmt: skip
+    (fuse_name, fk), (report_name, rk) = calls(job, tmp_path)
+    assert (fuse_name, report_name) == ("fuse_files", "report_files")
+    assert fk["mapping"] == "xio" and fk["calib"] == "mine.json" and fk["smooth"] is False
+    assert fk["config"].outages_s == ((10.0, 5.0), (50.0, 5.0))
+    assert rk["reference"] == "/ground_truth" and rk["alignment"] == "se3"
+    job["args"] = ["--wheelbase", "two"]
+    with pytest.raises(navtool.NavtoolError, match="options '--wheelbase two'.*two"):
+        calls(job, tmp_path)

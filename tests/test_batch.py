@@ -175,6 +175,11 @@ def test_batch_thresholds_baseline_and_timeout(fleet, cli):
     rows = {x["id"]: x for x in json.loads((fleet / "csv" / "summary.json").read_text())["logs"]}
     assert rows["a-masked"]["labels"] == {"vehicle": "car"} and rows["a-masked"]["outages"] >= 2
     assert "--wheelbase 3.6" in (fleet / "csv" / "v-long" / "log.txt").read_text()
+    # the free-form option reached the fusion (its configuration in the fused MCAP)
+    from navtool.io.readers.results import read_fused
+
+    fm = read_fused(fleet / "csv" / "v-long" / "fused.mcap", None).meta["navtool.fuse"]
+    assert json.loads(fm["config"])["vehicle"]["wheelbase_m"] == 3.6
     (fleet / "bad.csv").write_text("path,id\nlogs/nope.mcap,x\n")
     r = cli("batch", fleet / "bad.csv", "-o", fleet / "x")
     assert r.code == 2 and "bad.csv row 2" in r.err and "no such file" in r.err
