@@ -122,3 +122,16 @@ def test_api_batch_and_the_workers_calls(tmp_path):
     job["args"] = ["--wheelbase", "two"]
     with pytest.raises(navtool.NavtoolError, match="options '--wheelbase two'.*two"):
         calls(job, tmp_path)
+
+
+@pytest.mark.filterwarnings("ignore::navtool.NavtoolWarning")
+def test_progress_reaches_a_listener():
+    import navtool.progress
+
+    events = []
+    with navtool.progress.listen(lambda what, done, total, state: events.append((what, state))):
+        navtool.load(SAMPLE)
+    assert ("reading drive.mcap", "start") in events and ("reading drive.mcap", "end") in events
+    n = len(events)
+    navtool.load(SAMPLE)  # outside the block: not called
+    assert len(events) == n
