@@ -28,7 +28,7 @@ def score(data: Path, smooth: bool = True, config: str | None = None, time_base:
     rec = read_recording([data / "imu_gpst.csv", data / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
     t0 = int(rec.gnss.t_ns[0])  # the windows' clock: the first RTK epoch
     cfg = FuseConfig.load(config)
-    t0_fuse = rec.t0_ns
+    t0_fuse = int(rec.imu.t_ns[0])  # --gnss-outage windows are on the clock of the first IMU sample
     wins = tuple((a + (t0 - t0_fuse) * 1e-9, d) for a, d in WINDOWS)
     cfg = replace(cfg, outages_s=wins, filter=replace(cfg.filter, time_base=time_base))
     t = time.perf_counter()

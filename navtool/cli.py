@@ -129,7 +129,10 @@ def fuse(
     ),
     no_smooth: bool = typer.Option(False, "--no-smooth", help="causal filter only"),
     gnss_outage: list[str] = typer.Option(
-        None, "--gnss-outage", help="mask GNSS START:DURATION s (repeatable)"
+        None,
+        "--gnss-outage",
+        help="mask GNSS START:DURATION s (repeatable); START in s from the first IMU sample "
+        "(the report's time axis), or a stamp of the log's clock (UNIX/GPS s, > 1e8)",
     ),
     declination: float = typer.Option(None, "--declination", help="magnetic, deg east"),
     gnss_time_offset: str = typer.Option(

@@ -44,8 +44,8 @@ def task(description: str, total: int | None = None) -> Iterator[Callable[..., N
     listeners' events always."""
     n = {"total": total, "done": 0}
 
-    def told(done: int, tot: int | None = None) -> None:
-        n["done"], n["total"] = done, tot or n["total"]
+    def told(done: int, total: int | None = None) -> None:
+        n["done"], n["total"] = done, total or n["total"]
         _tell(description, done, n["total"], "update")
 
     _tell(description, 0, total, "start")

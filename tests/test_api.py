@@ -135,3 +135,10 @@ def test_progress_reaches_a_listener():
     n = len(events)
     navtool.load(SAMPLE)  # outside the block: not called
     assert len(events) == n
+    got = []
+    with navtool.progress.listen(lambda *e: got.append(e)):
+        with navtool.progress.task("batch") as update:  # a total known only later
+            update(1, total=3)
+            update(2)
+    assert got == [("batch", 0, None, "start"), ("batch", 1, 3, "update"),
+                   ("batch", 2, 3, "update"), ("batch", 2, 3, "end")]  # fmt: skip

@@ -1098,3 +1098,33 @@ def test_gnss_track_too_short_for_the_clock_search_gives_no_offset():
 
     tr, step = _track(np.array([0.0, 1e-4, 2e-4]), np.zeros((3, 3)), 2.0)
     assert all(len(v) == 0 for v in tr.values()) and tr["moving"].dtype == bool
+
+
+def test_a_wandering_gyro_bias_raises_its_random_walk_and_says_so():
+    """A gyro whose bias wanders 30× the default model's random walk (a consumer part warming
+    up, as the RTK car's roof IMU): the bias's own wander about the roll/pitch axes, in units
+    of the model's σ, asks for a larger random walk; fused with it and warned. A calibrated
+    gyro (the default drive) is left as configured."""
+    from dataclasses import replace as dc_replace
+
+    from navtool.nav.pipeline import BIAS_WANDER_START
+    from navtool.sim.profiles import PROFILES
+
+    prof = dc_replace(PROFILES["calibrated"], gyro_bias_rw_rps_rts=3e-4)
+    rec = simulate("drive", seed=4, duration_s=400, profile=prof, n_outages=0)
+    res = fuse(rec)
+    w = [x for x in res.warnings if x.startswith("the gyro bias wanders more than")]
+    assert len(w) == 1, res.warnings
+    q = float(w[0].split("fused with ")[1].split(";")[0])
+    assert 5e-5 < q < 1e-3  # the simulated 3e-4, from a model 30× below it
+    ref = rec.references["/ground_truth/odom"]
+    est = res.states["gyro_bias_rps"]
+    # the estimate follows the wandering bias (its truth is not in the recording: the
+    # solution's attitude is the check) — heading within 2° of the truth all the way
+    yaw = Rotation.from_quat(res.solutions["fused"].quat_nb_xyzw).as_euler("ZYX")[:, 0]
+    yaw_t = np.interp(res.solutions["fused"].t_ns, ref.t_ns, np.unwrap(
+        Rotation.from_quat(ref.quat_nb_xyzw).as_euler("ZYX")[:, 0]))  # fmt: skip
+    assert np.degrees(np.max(np.abs(np.angle(np.exp(1j * (yaw - yaw_t)))))) < 2.0
+    assert est.shape[1] == 3 and BIAS_WANDER_START > 1
+    calm = fuse(simulate("drive", seed=4, duration_s=400, n_outages=0))
+    assert not any(x.startswith("the gyro bias wanders") for x in calm.warnings)

@@ -90,7 +90,17 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
             quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
-    return _drop_short_runs(quiet, inp.t_ep, 1.0)
+    static = _drop_short_runs(quiet, inp.t_ep, 1.0)
+    # a standstill found from the first second on was one from the start: its first
+    # intervals only lack the evidence (the RTK car's IMU, shaken by the idling engine, began
+    # 0.3 s before the first fix that says "at rest": the log "started moving", its 35 s
+    # at rest were not used for the noise and the gyro bias)
+    if len(static) and not static[0] and static.any():
+        i0 = int(np.argmax(static))
+        run = np.argmin(static[i0:]) if not static[i0:].all() else len(static) - i0
+        if inp.t_ep[i0] - inp.t_ep[0] <= 1.0 and inp.t_ep[i0 + run] - inp.t_ep[i0] >= 2.0:
+            static[:i0] = True
+    return static
 
 
 def _rate_1s(pre: Preintegrated, x: np.ndarray | None = None) -> np.ndarray:

@@ -26,7 +26,7 @@ from navtool._memory import trim
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav import kernels, packed
-from navtool.nav.config import FuseConfig
+from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
     lever_warnings,
@@ -150,7 +150,7 @@ def fuse(
     height's fault, not the IMU's: the log is fused again with the fixes' vertical σ raised
     to their measured vertical scatter, and that run is kept when it refuses fewer fixes
     (said in a warning, with the key that sets it)."""
-    cfg = cfg or FuseConfig()
+    cfg = outages_on_imu_clock(rec, cfg or FuseConfig())
     res = _fuse(rec, cfg, calib, method, smooth)
     if cfg.noise.gnss_vertical_sigma_m > 0 or rec.gnss is None:
         return res
@@ -181,6 +181,20 @@ def fuse(
         "fixes refused or down-weighted): kept as reported"
     )
     return res
+
+
+ABSOLUTE_OUTAGE_S = 1e8  # a START beyond this (3 years) is a stamp, not seconds into the log
+
+
+def outages_on_imu_clock(rec: Recording, cfg: FuseConfig) -> FuseConfig:
+    """``cfg`` with its GNSS outage windows in s from the first IMU sample (the solutions'
+    t = 0, the report's time axis). A window may be given as the log's own stamps (UNIX or
+    GPS seconds, as an RTK reference's epochs are): START > 1e8 s is taken as one."""
+    if rec.imu is None or not any(a > ABSOLUTE_OUTAGE_S for a, _ in cfg.outages_s):
+        return cfg
+    t0 = int(rec.imu.t_ns[0]) * 1e-9
+    wins = tuple((a - t0 if a > ABSOLUTE_OUTAGE_S else a, d) for a, d in cfg.outages_s)
+    return replace(cfg, outages_s=wins)
 
 
 def vertical_disagreement(res: FuseResult, gnss) -> tuple[float, float, float] | None:
@@ -375,13 +389,30 @@ def _fuse(
     pool = ThreadPoolExecutor(max_workers=1) if smooth else None
     causal: tuple | None = None
     ins_job: tuple | None = None  # the INS-only solution from a pass's start, alike
-    while iterations < (MAX_ITERATIONS if smooth else 1):
+    # the gyro bias may wander beyond its random walk (a consumer gyro warming up): raised
+    # from the estimated bias itself (``_bias_wander``), unless the user or a calibration set it
+    adapt_q = (
+        not has_noise_cal and base.noise.gyro_bias_rw_rps_rts == NoiseConfig.gyro_bias_rw_rps_rts
+    )
+    q_steps: list[tuple[float, float]] = []  # (ratio seen, q used after it)
+    while iterations < (MAX_ITERATIONS if smooth else 1 + len(q_steps)):
         nxt = _recentered(x0, xs[0]) if smooth else x0
         sig = _odometry_sigmas(base, cfg, run)
-        if iterations and _converged(start, nxt, P0) and sig is None:
+        # (measured once the iterations have converged, not before: a filter still finding
+        # a heading 180° off moves its bias by 60× the model's σ)
+        conv = bool(iterations) and _converged(start, nxt, P0) and sig is None
+        q_new = (
+            _bias_rw_step(cfg, inp, xs, q_steps, smooth)
+            if adapt_q and (conv or not smooth)
+            else None
+        )
+        if conv and q_new is None:
             break
-        if sig is not None:
-            cfg = _with_odometry_sigma(base, *sig)
+        if sig is not None or q_new is not None:
+            q = cfg.noise.gyro_bias_rw_rps_rts if q_new is None else q_new
+            cfg = _with_odometry_sigma(base, *(sig or (cfg.noise.wheel_speed_sigma_mps,
+                                                      cfg.noise.nhc_sigma_mps)))  # fmt: skip
+            cfg = replace(cfg, noise=replace(cfg.noise, gyro_bias_rw_rps_rts=q))
             ekf = make(cfg)
         start = nxt
         if smooth:
@@ -395,6 +426,22 @@ def _fuse(
         else:
             run, filt, xs, Ps = _pass(ekf, x0, P0c, static, True, True, False)
         iterations += 1
+    if not smooth and adapt_q:  # the last causal pass's own wander: one more if it asks
+        q_new = _bias_rw_step(cfg, inp, xs, q_steps, False)
+        if q_new is not None:
+            cfg = replace(cfg, noise=replace(cfg.noise, gyro_bias_rw_rps_rts=q_new))
+            ekf = make(cfg)
+            run, filt, xs, Ps = _pass(ekf, x0, P0c, static, True, True, False)
+    if q_steps:
+        seen = ", ".join(f"{r:.1f}" for r, _ in q_steps)
+        warnings.append(
+            f"the gyro bias wanders more than the noise model's random walk "
+            f"{base.noise.gyro_bias_rw_rps_rts:.1e} rad/s/√s allows (its estimate moved "
+            f"{seen}× the model's σ over {BIAS_WANDER_T_S:.0f} s about the vehicle's "
+            f"roll/pitch axes: a consumer MEMS gyro warming up?): fused with "
+            f"{cfg.noise.gyro_bias_rw_rps_rts:.1e}; set [noise] gyro_bias_rw_rps_rts (or run "
+            "'navtool calibrate noise' on a long rest) to fix it"
+        )
     _odometry_warnings(base, cfg, run, warnings)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
     g_dw = run.counts["gnss"].get("downweighted", 0)
@@ -677,6 +724,52 @@ CAUSAL_GYRO_BIAS_SIGMA_RPS = np.radians(4.0)  # the causal filter's prior after 
 
 def _with_odometry_sigma(cfg: FuseConfig, wheel: float, nhc: float) -> FuseConfig:
     return replace(cfg, noise=replace(cfg.noise, wheel_speed_sigma_mps=wheel, nhc_sigma_mps=nhc))
+
+
+BIAS_WANDER_T_S = 30.0  # the lag the gyro bias's wander is measured at
+BIAS_WANDER_START = 4.0  # its σ-ratio that raises the random walk (measured: RTK car 9.6)
+BIAS_WANDER_MORE = 2.5  # ... and raises it once more after a first step
+BIAS_WANDER_STEPS = 2
+
+
+def _bias_wander(inp, xs: np.ndarray, q: float, smoothed: bool = True) -> float:
+    """How far the estimated gyro bias wanders about the vehicle's roll and pitch axes over
+    ``BIAS_WANDER_T_S``, in units of what the random walk ``q`` allows (rms of the lagged
+    increments over q √T; the first T s, a converging start, left out). A consistent model
+    stays below 1 (a smoothed bias wanders less than its model); measured on the smoothed
+    states: simulated 1 h drive 0.45, CANedge car 1.3, simulated consumer car 0.9, the RTK
+    car's roof IMU 9.6 (its pitch-rate bias moved 0.1 °/s in 100 s). The roll/pitch axes
+    because they are what an outage turns into drift (a 0.06 °/s pitch-rate bias error tilts
+    the INS 1° in 15 s: 0.2 m/s² along track); the yaw axis trades its bias against the
+    gyro scale in turns. Filtered states (``smoothed`` False) leave out the first minute
+    more: a causal filter's bias converging from a moving start is not wander."""
+    t = inp.t_ep
+    T = min(BIAS_WANDER_T_S, (t[-1] - t[0]) / 4.0)
+    if T < 10.0:
+        return 0.0
+    k = int(round(T / float(np.median(np.diff(t)))))
+    keep = t[:-k] - t[0] >= T + (0.0 if smoothed else 60.0)
+    if keep.sum() < k:
+        return 0.0
+    Rvb = xs[:, 23:32].reshape(-1, 3, 3)
+    b_v = np.einsum("nij,nj->ni", Rvb, xs[:, 18:21])[:, :2]  # vehicle roll/pitch rate bias
+    d = (b_v[k:] - b_v[:-k])[keep]
+    return float(np.max(np.sqrt(np.mean(d**2, axis=0))) / (q * np.sqrt(T)))
+
+
+def _bias_rw_step(cfg: FuseConfig, inp, xs, steps: list, smoothed: bool) -> float | None:
+    """The raised gyro bias random walk the last pass's states ask for (covariance matching,
+    Mehra 1972: q times the σ-ratio of ``_bias_wander``), or None. At most
+    ``BIAS_WANDER_STEPS`` steps, 30× per step; appends to ``steps``."""
+    if not inp.has_gnss or len(steps) >= BIAS_WANDER_STEPS:
+        return None
+    q = cfg.noise.gyro_bias_rw_rps_rts
+    r = _bias_wander(inp, xs, q, smoothed)
+    if r <= (BIAS_WANDER_MORE if steps else BIAS_WANDER_START):
+        return None
+    q_new = q * min(r, 30.0)
+    steps.append((r, q_new))
+    return q_new
 
 
 def _odometry_sigmas(base: FuseConfig, cur: FuseConfig, run) -> tuple[float, float] | None:
