@@ -1128,3 +1128,26 @@ def test_a_wandering_gyro_bias_raises_its_random_walk_and_says_so():
     assert est.shape[1] == 3 and BIAS_WANDER_START > 1
     calm = fuse(simulate("drive", seed=4, duration_s=400, n_outages=0))
     assert not any(x.startswith("the gyro bias wanders") for x in calm.warnings)
+
+
+def test_a_flat_lag_correlation_is_no_gnss_time_offset():
+    """A 60 s consumer minute with one start, one stop and a 20 s outage fits any GNSS lag
+    about as well (r 0.72-0.81 over ±10 s): its 'peak' at 4.9 s was applied and the fusion
+    diverged (36 % drift, a 34° tilt). A peak that does not stand out of the curve is no
+    estimate: the time offset is left to the filter's state (truth: the fixes 0.15 s late)."""
+    from dataclasses import replace as dc_replace
+
+    from navtool.nav.timesync import estimate_gnss_offset
+    from navtool.sim.profiles import CONSUMER
+
+    prof = dc_replace(CONSUMER, gyro_bias_rps=np.radians(4.0))
+    rec = simulate("drive", seed=5, duration_s=60.0, profile=prof, outages=[(20.0, 20.0)],
+                   gnss_vel_sigma_mps=0.1)  # fmt: skip
+    est = estimate_gnss_offset(rec)
+    assert est is None or abs(est.offset_s) < 1.0, est
+    res = fuse(rec, CONSUMER_CFG)
+    assert abs(res.states["gnss_time_offset_s"][-1]) < 0.3
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.max(np.hypot(*(sol.pos_n_m[:, :2] - ref).T)) < 3.0  # measured 1.4 m (was 70 m)

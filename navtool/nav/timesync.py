@@ -135,17 +135,26 @@ def estimate_gnss_offset(
     lag, r = _peak(
         lambda lags: _best_lag(tm[moving], cr[moving], ti, yaw_rate, lags), max_lag_s, 0.02
     )
+    if np.isnan(lag):
+        return None
     return Offset(lag, r, int(moving.sum()), "gyro yaw rate ~ course rate")
+
+
+PROMINENCE = 2.0  # the peak's unexplained variance must be this many times below the typical lag's
 
 
 def _peak(score, max_lag_s: float, fine_step: float, min_score: float = -np.inf):
     """(lag, score) at the maximum of ``score(lags)``: 0.25 s steps over ±``max_lag_s``, then
     ``fine_step`` over ±0.3 s about the best; (nan, score) when the coarse peak is below
-    ``min_score``."""
+    ``min_score`` or does not stand out of the curve: (1 − median r) / (1 − peak r) below
+    ``PROMINENCE`` (a 60 s drive with one start and one stop fits any lag about as well:
+    r 0.72-0.81 over ±10 s, its "peak" at 4.9 s; measured on real logs: RTK car 3.9,
+    CANedge 4.2)."""
     coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
     c = score(coarse)
     k = int(np.argmax(c))
-    if c[k] < min_score:
+    flat = (1.0 - float(np.median(c))) < PROMINENCE * (1.0 - float(c[k]))
+    if c[k] < min_score or flat:
         return float("nan"), float(c[k])
     fine = np.arange(coarse[k] - 0.3, coarse[k] + 0.3 + 1e-9, fine_step)
     cf = score(fine)
