@@ -1151,3 +1151,8 @@ def test_a_flat_lag_correlation_is_no_gnss_time_offset():
     sol = res.solutions["fused"]
     ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
     assert np.max(np.hypot(*(sol.pos_n_m[:, :2] - ref).T)) < 3.0  # measured 1.4 m (was 70 m)
+    # a minute that moves for 25 s (then stands): a lag of -8.2 s fitted its few speed
+    # changes (the fusion 80 m off); the lag is sought within a tenth of the time in motion
+    rec = simulate("drive", seed=16, duration_s=60.0, profile=prof, outages=[(20.0, 20.0)])
+    est = estimate_gnss_offset(rec)
+    assert est is None or abs(est.offset_s) < 2.5, est

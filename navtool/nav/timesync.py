@@ -116,10 +116,16 @@ def estimate_gnss_offset(
     moving = tr["moving"]
     if moving.sum() < 15:
         return None
+    # a lag beyond a tenth of the time in motion is one a few speed changes fit by chance (a
+    # minute that moves for 25 s: -8.2 s, and the fusion diverged); receivers' latencies are
+    # under a second, a clock set apart by seconds shows in a log of some minutes
+    t_moving = float(moving.sum()) * float(np.median(np.diff(tg)))  # (phases stacked)
+    search_s = float(np.clip(t_moving / 10.0, 1.0, max_lag_s))
     ti = seconds(imu.t_ns, t0)
     acc = _accel_offset(
-        tr, ti, np.asarray(imu.accel_b_mps2), step, max_lag_s, gyro=np.asarray(imu.gyro_b_rps)
-    )
+        tr, ti, np.asarray(imu.accel_b_mps2), step, max_lag_s, gyro=np.asarray(imu.gyro_b_rps),
+        search_s=search_s,
+    )  # fmt: skip
     if acc is not None:
         return acc
     tm, sp, cr = tr["tm"], tr["sp"], tr["cr"]
@@ -133,8 +139,9 @@ def estimate_gnss_offset(
         beta = np.arctan(antenna_ahead_m * yaw_rate / np.maximum(v, 1.0))
         yaw_rate = yaw_rate + np.gradient(beta, ti)
     lag, r = _peak(
-        lambda lags: _best_lag(tm[moving], cr[moving], ti, yaw_rate, lags), max_lag_s, 0.02
-    )
+        lambda lags: _best_lag(tm[moving], cr[moving], ti, yaw_rate, lags), max_lag_s, 0.02,
+        search_s=search_s,
+    )  # fmt: skip
     if np.isnan(lag):
         return None
     return Offset(lag, r, int(moving.sum()), "gyro yaw rate ~ course rate")
@@ -143,16 +150,18 @@ def estimate_gnss_offset(
 PROMINENCE = 2.0  # the peak's unexplained variance must be this many times below the typical lag's
 
 
-def _peak(score, max_lag_s: float, fine_step: float, min_score: float = -np.inf):
+def _peak(score, max_lag_s: float, fine_step: float, min_score: float = -np.inf, search_s=None):
     """(lag, score) at the maximum of ``score(lags)``: 0.25 s steps over ±``max_lag_s``, then
     ``fine_step`` over ±0.3 s about the best; (nan, score) when the coarse peak is below
     ``min_score`` or does not stand out of the curve: (1 − median r) / (1 − peak r) below
     ``PROMINENCE`` (a 60 s drive with one start and one stop fits any lag about as well:
     r 0.72-0.81 over ±10 s, its "peak" at 4.9 s; measured on real logs: RTK car 3.9,
-    CANedge 4.2)."""
+    CANedge 4.2). The curve spans ±``max_lag_s``; the peak is sought within ±``search_s``
+    (default: all of it)."""
     coarse = np.arange(-max_lag_s, max_lag_s + 1e-9, 0.25)
     c = score(coarse)
-    k = int(np.argmax(c))
+    inside = np.abs(coarse) <= (max_lag_s if search_s is None else search_s) + 1e-9
+    k = int(np.argmax(np.where(inside, c, -np.inf)))
     flat = (1.0 - float(np.median(c))) < PROMINENCE * (1.0 - float(c[k]))
     if c[k] < min_score or flat:
         return float("nan"), float(c[k])
@@ -166,7 +175,9 @@ GRID_S = 0.04  # the regressors' grid step (25 Hz), s
 MIN_R = 0.6  # the accelerometer fit's correlation below which its lag is not trusted
 
 
-def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=None) -> Offset | None:
+def _accel_offset(
+    tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=None, search_s=None
+) -> Offset | None:
     """Lag of a speed signal's rate of change (``tr``: times ``tm``, acceleration ``acc``,
     usable samples ``inner``) behind the accelerometer's horizontal specific force, or None
     when the log has too little speed change to tell."""
@@ -228,7 +239,7 @@ def _accel_offset(tr, ti, accel, step_s, max_lag_s, what: str = "GNSS", gyro=Non
             r[i] = np.sqrt(max(0.0, 1.0 - np.var(yc - xc @ w) / np.var(yc)))
         return r
 
-    lag, r = _peak(fit, max_lag_s, 0.01, MIN_R)
+    lag, r = _peak(fit, max_lag_s, 0.01, MIN_R, search_s)
     if np.isnan(lag):
         return None
     return Offset(lag, r, int(inner.sum()), f"accelerometer ~ {what} speed change")
