@@ -1156,3 +1156,21 @@ def test_a_flat_lag_correlation_is_no_gnss_time_offset():
     rec = simulate("drive", seed=16, duration_s=60.0, profile=prof, outages=[(20.0, 20.0)])
     est = estimate_gnss_offset(rec)
     assert est is None or abs(est.offset_s) < 2.5, est
+
+
+def test_no_wheels_a_steady_cruise_in_an_outage_is_not_a_standstill():
+    """A phone in a car without CAN speed: in a GNSS outage a steady straight cruise looks to
+    the IMU like a standstill (Galilean), and the no-motion update stopped the solution in
+    every outage (drift 57-94 %, 550 m off). A vehicle that entered the gap at speed is at
+    rest only once the accelerometer shows it braked."""
+    from navtool.model import replace as mreplace
+
+    rec = simulate("drive", seed=2, duration_s=300, profile="consumer", n_outages=2,
+                   outage_s=(20.0, 40.0))  # fmt: skip
+    rec = mreplace(rec, wheel=None)
+    res = fuse(rec)
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.max(np.hypot(*(sol.pos_n_m[:, :2] - ref).T)) < 6.0  # measured 2.5 m
+    assert res.checks["fused"]["verdict"] == "pass"

@@ -88,6 +88,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
             rest_w = np.median(w1[calm], axis=0)
             turning = np.linalg.norm(w1 - rest_w, axis=1) >= 0.01
             quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
+        quiet &= ~_still_moving(inp, pre, cfg, near, v, seg)
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
     static = _drop_short_runs(quiet, inp.t_ep, 1.0)
@@ -101,6 +102,31 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
         if inp.t_ep[i0] - inp.t_ep[0] <= 1.0 and inp.t_ep[i0 + run] - inp.t_ep[i0] >= 2.0:
             static[:i0] = True
     return static
+
+
+def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, seg):
+    """(M,) bool: intervals of a GNSS gap (no fixes a few seconds apart) where a vehicle that
+    entered it at speed v0 cannot have stopped: the accelerometer along the vehicle's forward
+    axis, integrated from the gap's start, has not braked it below max(2 m/s, 0.3 v0).
+    Without wheels an IMU cannot tell a steady straight cruise from a standstill (Galilean);
+    taken for one, the no-motion update stopped the solution in every outage (a phone in a car
+    without CAN speed: drift 100 % of the distance). The margin covers a road grade or a tilt
+    error of 2° (0.3 m/s², 6 m/s over 20 s)."""
+    out = np.zeros(len(near), bool)
+    if not near.any():
+        return out
+    R_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
+    fwd_b = R_vb.inv().apply([1.0, 0.0, 0.0])
+    a_fwd = pre.accel_mean @ fwd_b
+    dt = np.diff(inp.t_ep)
+    edges = np.diff(np.r_[0, (~near).astype(np.int8), 0])
+    for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
+        if a == 0:
+            continue  # before the first fix: no speed to start from
+        v0 = float(v[seg[a - 1]])
+        v_est = v0 + np.cumsum(a_fwd[a:b] * dt[a:b])
+        out[a:b] = v_est > max(2.0, 0.3 * v0)
+    return out
 
 
 def _rate_1s(pre: Preintegrated, x: np.ndarray | None = None) -> np.ndarray:
