@@ -123,7 +123,10 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
         if a == 0:
             continue  # before the first fix: no speed to start from
-        v0 = float(v[seg[a - 1]])
+        # (the median fix-to-fix speed of the last 3 s: metre-level fixes 0.2 s apart
+        # scatter by metres per second one by one)
+        k = np.searchsorted(inp.t_ep, inp.t_ep[a] - 3.0)
+        v0 = float(np.median(v[seg[k:a]])) if a > k else float(v[seg[a - 1]])
         v_est = v0 + np.cumsum(a_fwd[a:b] * dt[a:b])
         out[a:b] = v_est > max(2.0, 0.3 * v0)
     return out
