@@ -253,3 +253,14 @@ def test_real_neu_car_without_its_gnss_keeps_the_gyros_heading():
     assert np.degrees(np.abs(e[:, :2])).max() < 10.0
     assert res.checks["fused"]["verdict"] == "pass"
     assert any("no-sideslip" in w for w in res.warnings)
+
+
+def test_static_xsens_velocity_twist_is_no_wheel_speed(cli, tmp_path):
+    """The same bag with navtool's automatic mapping: its /velocity TwistStamped (the MTi-G
+    filter's velocity, 0.4 m/s on a sensor at rest) reads as wheel speed; against the
+    receiver's wander it was "0.22x the speed along the GNSS track (check the unit)". The IMU
+    never moves: the message says what the topic is not, and how to leave it out."""
+    r = cli("fuse", XSENS, "-o", tmp_path / "x.mcap")
+    assert r.code == 2 and "Traceback" not in r.err
+    assert "/velocity" in r.err and "no motion" in r.err and "--topic wheel=none" in r.err
+    assert cli("fuse", XSENS, "--topic", "wheel=none", "-o", tmp_path / "y.mcap").code == 0

@@ -153,6 +153,25 @@ def _drop_short_runs(mask: np.ndarray, t_ep: np.ndarray, min_s: float) -> np.nda
     return out
 
 
+def imu_still(inp: NavInputs) -> bool:
+    """The IMU never moves over the whole log: one-second windows of the raw samples (an
+    epoch may hold a single sample) within absolute bounds, 99 % of them: a bench-still MEMS
+    part stays within a few mg and 1 °/s of its mean, while a moving ground vehicle's
+    vibration alone is ~0.1 m/s² and a turn moves the mean rate."""
+    rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+    w = max(int(round(rate)), 1)
+    n = len(inp.t_imu) // w
+    if n < 5:
+        return False
+    acc = inp.accel[: n * w].reshape(n, w, 3)
+    gyr = inp.gyro[: n * w].reshape(n, w, 3)
+    fm, gm = acc.mean(axis=1), gyr.mean(axis=1)
+    quiet = (acc.std(axis=1).max(axis=1) < 0.08) & (gyr.std(axis=1).max(axis=1) < 0.02)
+    quiet &= np.linalg.norm(gm - np.median(gm, axis=0), axis=1) < 0.01
+    quiet &= np.linalg.norm(fm - np.median(fm, axis=0), axis=1) < 0.1
+    return bool(quiet.mean() >= 0.99)
+
+
 def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None:
     """Why the whole log is a standstill, or None. Without wheels the standstill test asks
     the GNSS whether the vehicle moves (a smooth cruise is as quiet as rest to an IMU); but a
@@ -163,23 +182,7 @@ def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None
     fixes then decide only if they show such a cruise: faster than 0.5 m/s, along a straight
     line (the fit's scatter within 3 σ of the fixes), on a slope a vehicle can drive (under
     15°); otherwise they wander and the log is still."""
-    if inp.has_wheel:
-        return None
-    rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
-    # one-second windows of the raw samples (an epoch may hold a single sample); absolute
-    # bounds: a bench-still MEMS part stays within a few mg and 1 °/s of its mean, while a
-    # moving ground vehicle's vibration alone is ~0.1 m/s² and a turn moves the mean rate
-    w = max(int(round(rate)), 1)
-    n = len(inp.t_imu) // w
-    if n < 5:
-        return None
-    acc = inp.accel[: n * w].reshape(n, w, 3)
-    gyr = inp.gyro[: n * w].reshape(n, w, 3)
-    fm, gm = acc.mean(axis=1), gyr.mean(axis=1)
-    quiet = (acc.std(axis=1).max(axis=1) < 0.08) & (gyr.std(axis=1).max(axis=1) < 0.02)
-    quiet &= np.linalg.norm(gm - np.median(gm, axis=0), axis=1) < 0.01
-    quiet &= np.linalg.norm(fm - np.median(fm, axis=0), axis=1) < 0.1
-    if quiet.mean() < 0.99:
+    if inp.has_wheel or not imu_still(inp):
         return None
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     span = float(inp.t_ep[-1] - inp.t_ep[0])

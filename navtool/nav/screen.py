@@ -14,6 +14,7 @@ import numpy as np
 
 from navtool.errors import DataError
 from navtool.nav.config import FuseConfig
+from navtool.nav.init import imu_still
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
@@ -286,6 +287,16 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
     ratio = float(np.median(d_w[good] / d_g[good]))
     if 0.7 <= ratio <= 1.4:
         return
+    if imu_still(inp):
+        # the IMU never moved: the GNSS chords are the receiver's wander, and a "wheel
+        # speed" that is not zero is no wheel speed (a static Xsens MTi-G's filter velocity,
+        # TwistStamped /velocity: 0.6 m/s)
+        moving = np.abs(inp.speed[np.isfinite(inp.speed)])
+        raise DataError(
+            f"{topic}: read as wheel speed, it says {float(np.median(moving)):.2f} m/s "
+            "(median) while the IMU shows no motion over the whole log: it is not a wheel "
+            "speed (a filter's velocity?); leave it out with --topic wheel=none"
+        )
     hint = (
         " (km/h? map the unit as 'km/h')"
         if 2.7 < ratio < 4.5  # 3.6; GNSS noise lengthens short chords, turns shorten them
