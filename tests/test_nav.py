@@ -1107,7 +1107,7 @@ def test_a_wandering_gyro_bias_raises_its_random_walk_and_says_so():
     gyro (the default drive) is left as configured."""
     from dataclasses import replace as dc_replace
 
-    from navtool.nav.pipeline import BIAS_WANDER_START
+    from navtool.nav.noise_adapt import BIAS_WANDER_START
     from navtool.sim.profiles import PROFILES
 
     prof = dc_replace(PROFILES["calibrated"], gyro_bias_rw_rps_rts=3e-4)

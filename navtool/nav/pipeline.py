@@ -52,6 +52,15 @@ from navtool.nav.logcheck import (
     start_at_first_fix,
     wheel_clock,
 )
+from navtool.nav.noise_adapt import (
+    BIAS_WANDER_T_S,
+    bias_rw_step,
+    gnss_nis_median,
+    loosened,
+    odometry_sigmas,
+    odometry_warnings,
+    with_odometry_sigma,
+)
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
     check_wheel_speed_scale,
@@ -362,7 +371,7 @@ def _fuse(
     P0_held = P0.copy()
     P0_held[TAU, :] = P0_held[:, TAU] = 0.0
     P0_held[TAU, TAU] = 1e-12
-    cfg = _with_odometry_sigma(
+    cfg = with_odometry_sigma(
         base,
         max(base.noise.wheel_speed_sigma_mps, COLD_ODO_SIGMA),
         max(base.noise.nhc_sigma_mps, COLD_ODO_SIGMA),
@@ -397,12 +406,12 @@ def _fuse(
     q_steps: list[tuple[float, float]] = []  # (ratio seen, q used after it)
     while iterations < (MAX_ITERATIONS if smooth else 1 + len(q_steps)):
         nxt = _recentered(x0, xs[0]) if smooth else x0
-        sig = _odometry_sigmas(base, cfg, run)
+        sig = odometry_sigmas(base, cfg, run)
         # (measured once the iterations have converged, not before: a filter still finding
         # a heading 180° off moves its bias by 60× the model's σ)
         conv = bool(iterations) and _converged(start, nxt, P0) and sig is None
         q_new = (
-            _bias_rw_step(cfg, inp, xs, q_steps, smooth)
+            bias_rw_step(cfg, inp, xs, q_steps, smooth)
             if adapt_q and (conv or not smooth)
             else None
         )
@@ -410,7 +419,7 @@ def _fuse(
             break
         if sig is not None or q_new is not None:
             q = cfg.noise.gyro_bias_rw_rps_rts if q_new is None else q_new
-            cfg = _with_odometry_sigma(base, *(sig or (cfg.noise.wheel_speed_sigma_mps,
+            cfg = with_odometry_sigma(base, *(sig or (cfg.noise.wheel_speed_sigma_mps,
                                                       cfg.noise.nhc_sigma_mps)))  # fmt: skip
             cfg = replace(cfg, noise=replace(cfg.noise, gyro_bias_rw_rps_rts=q))
             ekf = make(cfg)
@@ -427,7 +436,7 @@ def _fuse(
             run, filt, xs, Ps = _pass(ekf, x0, P0c, static, True, True, False)
         iterations += 1
     if not smooth and adapt_q:  # the last causal pass's own wander: one more if it asks
-        q_new = _bias_rw_step(cfg, inp, xs, q_steps, False)
+        q_new = bias_rw_step(cfg, inp, xs, q_steps, False)
         if q_new is not None:
             cfg = replace(cfg, noise=replace(cfg.noise, gyro_bias_rw_rps_rts=q_new))
             ekf = make(cfg)
@@ -442,22 +451,22 @@ def _fuse(
             f"{cfg.noise.gyro_bias_rw_rps_rts:.1e}; set [noise] gyro_bias_rw_rps_rts (or run "
             "'navtool calibrate noise' on a long rest) to fix it"
         )
-    _odometry_warnings(base, cfg, run, warnings)
+    odometry_warnings(base, cfg, run, warnings)
     g_used, g_rej = run.counts["gnss"]["used"], run.counts["gnss"]["rejected"]
     g_dw = run.counts["gnss"].get("downweighted", 0)
-    med = _gnss_nis_median(run)
+    med = gnss_nis_median(run)
     n_g = max(g_used + g_rej, 1)
     if (g_rej > 0.2 * n_g and g_rej > 10) or (g_dw > 0.2 * n_g and g_dw > 10) or med > 1.6:
         # the fixes disagree with the filter far beyond their covariance (median NIS/3 over
         # twice χ²₃'s 0.79), or the gate refuses them: the IMU is worse than its noise model
         # says (typically an uncalibrated device: scale and cross-axis errors the states do
         # not model). Rerun with a loose model and keep it if the fixes are then consistent.
-        loose = replace(cfg, noise=_loosened(cfg.noise))
+        loose = replace(cfg, noise=loosened(cfg.noise))
         ekf2 = make(loose)
         out2 = _pass(ekf2, start, P0, static, not smooth, True, smooth)
         run2 = out2[0]
         c2 = run2.counts["gnss"]
-        r2, dw2, med2 = c2["rejected"], c2.get("downweighted", 0), _gnss_nis_median(run2)
+        r2, dw2, med2 = c2["rejected"], c2.get("downweighted", 0), gnss_nis_median(run2)
         if r2 + dw2 < 0.5 * (g_rej + g_dw) or (med2 < 0.7 * med and r2 <= g_rej):
             warnings.append(
                 f"{g_rej + g_dw} of {n_g} GNSS fixes were refused or down-weighted and their "
@@ -708,115 +717,5 @@ def _converged(a: State, b: State, P0: np.ndarray) -> bool:
     )
 
 
-def _gnss_nis_median(run) -> float:
-    """Median NIS/3 of the GNSS fixes (accepted or not); 0 with fewer than 20 fixes."""
-    n = run.nis.get("gnss")
-    return float(np.median(n[:, 1])) if n is not None and len(n) >= 20 else 0.0
-
-
-# median of χ²_m / m, the NIS normalization the filter stores
-_NIS_MEDIAN = {1: 0.455, 2: 0.693}
-
-
 COLD_ODO_SIGMA = 0.5  # m/s, the first pass's wheel speed and no-sideslip σ
 CAUSAL_GYRO_BIAS_SIGMA_RPS = np.radians(4.0)  # the causal filter's prior after a moving start
-
-
-def _with_odometry_sigma(cfg: FuseConfig, wheel: float, nhc: float) -> FuseConfig:
-    return replace(cfg, noise=replace(cfg.noise, wheel_speed_sigma_mps=wheel, nhc_sigma_mps=nhc))
-
-
-BIAS_WANDER_T_S = 30.0  # the lag the gyro bias's wander is measured at
-BIAS_WANDER_START = 4.0  # its σ-ratio that raises the random walk (measured: RTK car 9.6)
-BIAS_WANDER_MORE = 2.5  # ... and raises it once more after a first step
-BIAS_WANDER_STEPS = 2
-
-
-def _bias_wander(inp, xs: np.ndarray, q: float, smoothed: bool = True) -> float:
-    """How far the estimated gyro bias wanders about the vehicle's roll and pitch axes over
-    ``BIAS_WANDER_T_S``, in units of what the random walk ``q`` allows (rms of the lagged
-    increments over q √T; the first T s, a converging start, left out). A consistent model
-    stays below 1 (a smoothed bias wanders less than its model); measured on the smoothed
-    states: simulated 1 h drive 0.45, CANedge car 1.3, simulated consumer car 0.9, the RTK
-    car's roof IMU 9.6 (its pitch-rate bias moved 0.1 °/s in 100 s). The roll/pitch axes
-    because they are what an outage turns into drift (a 0.06 °/s pitch-rate bias error tilts
-    the INS 1° in 15 s: 0.2 m/s² along track); the yaw axis trades its bias against the
-    gyro scale in turns. Filtered states (``smoothed`` False) leave out the first minute
-    more: a causal filter's bias converging from a moving start is not wander."""
-    t = inp.t_ep
-    T = min(BIAS_WANDER_T_S, (t[-1] - t[0]) / 4.0)
-    if T < 10.0:
-        return 0.0
-    k = int(round(T / float(np.median(np.diff(t)))))
-    keep = t[:-k] - t[0] >= T + (0.0 if smoothed else 60.0)
-    if keep.sum() < k:
-        return 0.0
-    Rvb = xs[:, 23:32].reshape(-1, 3, 3)
-    b_v = np.einsum("nij,nj->ni", Rvb, xs[:, 18:21])[:, :2]  # vehicle roll/pitch rate bias
-    d = (b_v[k:] - b_v[:-k])[keep]
-    return float(np.max(np.sqrt(np.mean(d**2, axis=0))) / (q * np.sqrt(T)))
-
-
-def _bias_rw_step(cfg: FuseConfig, inp, xs, steps: list, smoothed: bool) -> float | None:
-    """The raised gyro bias random walk the last pass's states ask for (covariance matching,
-    Mehra 1972: q times the σ-ratio of ``_bias_wander``), or None. At most
-    ``BIAS_WANDER_STEPS`` steps, 30× per step; appends to ``steps``."""
-    if not inp.has_gnss or len(steps) >= BIAS_WANDER_STEPS:
-        return None
-    q = cfg.noise.gyro_bias_rw_rps_rts
-    r = _bias_wander(inp, xs, q, smoothed)
-    if r <= (BIAS_WANDER_MORE if steps else BIAS_WANDER_START):
-        return None
-    q_new = q * min(r, 30.0)
-    steps.append((r, q_new))
-    return q_new
-
-
-def _odometry_sigmas(base: FuseConfig, cur: FuseConfig, run) -> tuple[float, float] | None:
-    """Wheel speed and no-sideslip σ the last pass's innovations support: σ scaled by
-    √(median NIS / χ²'s median) (covariance matching, Mehra 1972), never below the
-    configured σ (the floor a user or the quantization set), at most 10× it. None when both
-    are within 25 % of the current ones."""
-    out, moved = [], False
-    for kind, key, m in (("wheel", "wheel_speed_sigma_mps", 1), ("nhc", "nhc_sigma_mps", 2)):
-        old = getattr(cur.noise, key)
-        floor = getattr(base.noise, key)
-        n = run.nis.get(kind)
-        if n is None or len(n) < 20:
-            out.append(floor)  # no such measurement: nothing to adapt
-            moved |= old != floor
-            continue
-        f = float(np.sqrt(np.median(n[:, 1]) / _NIS_MEDIAN[m]))
-        new = float(np.clip(old * f, floor, 10.0 * floor))
-        moved |= abs(new / old - 1.0) > 0.25
-        out.append(new)
-    return (out[0], out[1]) if moved else None
-
-
-def _odometry_warnings(base: FuseConfig, cfg: FuseConfig, run, warnings: list[str]) -> None:
-    """Say when the data needed a looser odometry model than configured."""
-    for kind, key, what in (
-        ("wheel", "wheel_speed_sigma_mps", "wheel speed"),
-        ("nhc", "nhc_sigma_mps", "the no-sideslip constraint"),
-    ):
-        old, new = getattr(base.noise, key), getattr(cfg.noise, key)
-        if new > 1.5 * old:
-            c = run.counts.get(kind, {})
-            warnings.append(
-                f"{what} disagrees with the fused motion more than σ {old:.3g} m/s allows "
-                f"(quantized or delayed speed, slip, skid steer, a lever arm off?): σ "
-                f"{new:.3g} m/s from the innovations ({c.get('rejected', 0)} refused, "
-                f"{c.get('downweighted', 0)} down-weighted of {c.get('used', 0)}); set "
-                f"[noise] {key} to fix it"
-            )
-
-
-def _loosened(n):
-    """The noise model for a device worse than its profile (an uncalibrated MEMS IMU)."""
-    return replace(
-        n,
-        gyro_nd_rps_rthz=max(n.gyro_nd_rps_rthz * 6, 5e-4),
-        gyro_bias_rw_rps_rts=max(n.gyro_bias_rw_rps_rts * 20, 2e-4),
-        accel_nd_mps2_rthz=max(n.accel_nd_mps2_rthz * 5, 0.02),
-        accel_bias_rw_mps2_rts=max(n.accel_bias_rw_mps2_rts * 10, 1e-3),
-    )
