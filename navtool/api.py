@@ -119,15 +119,21 @@ def calibrate(
     from turns of ``turn_angle_deg``, negative = clockwise, with the ``accel`` section used),
     mag, noise, odometer, mounting (``config``: the vehicle's FuseConfig or TOML). Warnings are
     issued as ``NavtoolWarning``; an unusable session raises ``CalibrationError``."""
-    opts = {"gravity": gravity_mps2, "latitude": latitude_deg, "altitude": altitude_m}
-    cal, warns = _calibration(kind, rec, turn_angle=turn_angle_deg, accel=accel, config=config,
-                              **opts)  # fmt: skip
+    cal, warns = _calibration(kind, rec, gravity_mps2, latitude_deg, altitude_m,
+                              turn_angle_deg, accel, config)  # fmt: skip
     _warn(warns)
     return cal
 
 
 def _calibration(
-    kind, rec, gravity=None, latitude=None, altitude=0.0, turn_angle=None, accel=None, config=None
+    kind,
+    rec,
+    gravity_mps2=None,
+    latitude_deg=None,
+    altitude_m=0.0,
+    turn_angle_deg=None,
+    accel=None,
+    config=None,
 ):
     from navtool.calib import Calibration, vehicle
     from navtool.calib import run as cr
@@ -137,11 +143,12 @@ def _calibration(
 
     warns: list[str] = []
     if kind == "accel":
-        if gravity is None and latitude is not None:
-            gravity = float(normal_gravity(latitude, altitude))
-        name, sec, warns = cr.calibrate_accel(rec, gravity or G0_STANDARD)
+        g = gravity_mps2
+        if g is None and latitude_deg is not None:
+            g = float(normal_gravity(latitude_deg, altitude_m))
+        name, sec, warns = cr.calibrate_accel(rec, g or G0_STANDARD)
     elif kind == "gyro":
-        name, sec, warns = cr.calibrate_gyro(rec, turn_angle, accel)
+        name, sec, warns = cr.calibrate_gyro(rec, turn_angle_deg, accel)
     elif kind == "mag":
         name, sec, warns = cr.calibrate_mag(rec)
     elif kind == "noise":
@@ -182,19 +189,13 @@ def calibrate_files(
 
     say = warn or (lambda m: _warn([m]))
     output = Path(output)
-    names = {"gravity_mps2": "gravity", "latitude_deg": "latitude", "altitude_m": "altitude",
-             "turn_angle_deg": "turn_angle", "accel": "accel", "config": "config"}  # fmt: skip
-    unknown = set(opts) - set(names)
-    if unknown:
-        raise TypeError(f"calibrate_files: unknown option(s) {', '.join(sorted(unknown))}")
-    kw = {names[k]: v for k, v in opts.items()}
-    if kind == "gyro" and kw.get("accel") is None:
+    if kind == "gyro" and opts.get("accel") is None:
         src = accel_from or (output if output.exists() else None)
         if src is not None:
-            kw["accel"] = Calibration.load(src).sections.get("accel")
+            opts["accel"] = Calibration.load(src).sections.get("accel")
     require = () if kind == "mag" else ("imu",)
     rec = read_inputs(inputs, require=require, on_warning=say, **(read or {}))
-    new, warns = _calibration(kind, rec, **kw)
+    new, warns = _calibration(kind, rec, **opts)  # an unknown keyword is a TypeError
     for w in warns:
         say(w)
     new.source["inputs"] = [str(i) for i in inputs]

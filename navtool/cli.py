@@ -18,19 +18,15 @@ from navtool.errors import NavtoolError
 
 
 @app.command()
+@c.reads_logs
 def info(
     inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
-    mapping: str = c.MappingOpt,
-    topic: list[str] = c.TopicOpt,
-    msg_dir: list[str] = c.MsgDirOpt,
-    time: str = c.TimeOpt,
-    drop_invalid: bool = c.DropOpt,
-    dbc: list[Path] = c.DbcOpt,
+    read: dict = None,
 ) -> None:
     """Per stream: topic, type, count, rate, time span, gaps; unit/axis sanity warnings."""
     from navtool.info import report_lines, sanity_warnings
 
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, dbc=dbc)
+    rec = load(inputs, read)
     for line in report_lines(rec):
         echo(line)
     for w in sanity_warnings(rec):
@@ -38,27 +34,23 @@ def info(
 
 
 @app.command()
+@c.reads_logs
 def ingest(
     inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
     output: Path = typer.Option(
         ..., "-o", "--output", help="canonical MCAP to write (a ROS 1 bag if it ends in .bag)"
     ),
-    mapping: str = c.MappingOpt,
-    topic: list[str] = c.TopicOpt,
-    msg_dir: list[str] = c.MsgDirOpt,
-    time: str = c.TimeOpt,
-    drop_invalid: bool = c.DropOpt,
-    dbc: list[Path] = c.DbcOpt,
     require: str = typer.Option(
         "imu", help="streams that must be present, comma separated ('' for none)"
     ),
+    read: dict = None,
 ) -> None:
     """Read logs of any supported format and write one canonical MCAP."""
     from navtool.io import write_recording
     from navtool.io.recording import cleanup_reports
 
     req = tuple(s.strip() for s in require.split(",") if s.strip())
-    rec = load(inputs, mapping, topic, msg_dir, time, drop_invalid, req, dbc=dbc)
+    rec = load(inputs, read, req)
     if output.suffix == ".bag":
         from navtool.io.writers.bag1 import write_ros1_bag
 
@@ -110,6 +102,7 @@ def simulate(
 
 
 @app.command()
+@c.reads_logs
 def fuse(
     ctx: typer.Context,
     inputs: list[Path] = typer.Argument(..., help="log files (bag, MCAP, CSV)"),
@@ -145,12 +138,6 @@ def fuse(
         "time for RTKLIB/NMEA/UBX fixes), by the estimated GNSS time offset",
     ),
     fail_if: list[str] = typer.Option(None, "--fail-if", help="threshold expression"),
-    mapping: str = c.MappingOpt,
-    topic: list[str] = c.TopicOpt,
-    msg_dir: list[str] = c.MsgDirOpt,
-    time: str = c.TimeOpt,
-    drop_invalid: bool = c.DropOpt,
-    dbc: list[Path] = c.DbcOpt,
 ) -> None:
     """Fuse IMU, wheel/steering, GNSS and magnetometer; write solutions to MCAP."""
     from navtool.api import fuse_figures, fuse_files, fuse_summary

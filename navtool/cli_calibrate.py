@@ -7,18 +7,7 @@ from pathlib import Path
 
 import typer
 
-from navtool.cli_common import (
-    DbcOpt,
-    DropOpt,
-    MappingOpt,
-    MsgDirOpt,
-    TimeOpt,
-    TopicOpt,
-    app,
-    echo,
-    load,
-    warn,
-)
+from navtool.cli_common import app, echo, load, reads_logs, warn
 
 calibrate_app = typer.Typer(no_args_is_help=True, help="Sensor calibration into calib.json.")
 app.add_typer(calibrate_app, name="calibrate")
@@ -26,11 +15,11 @@ CalOut = typer.Option(..., "-o", "--output", help="calibration JSON (sections ar
 PlotsOpt = typer.Option(None, "--plots", help="folder for PNG figures")
 
 
-def _calibrate(kind: str, inputs, output: Path, plots, fail_if, load_opts: dict, **opts):
+def _calibrate(kind: str, inputs, output: Path, plots, fail_if, read: dict, **opts):
     """One API call (``navtool.api.calibrate_files``), then what the section says."""
     from navtool.api import calibrate_files, calibration_summary
 
-    new, rec = calibrate_files(kind, inputs, output, read=load_opts, warn=warn, **opts)
+    new, rec = calibrate_files(kind, inputs, output, read=read, warn=warn, **opts)
     name, sec = next(iter(new.sections.items()))
     for line in calibration_summary(sec):
         echo(line)
@@ -46,12 +35,8 @@ def _calibrate(kind: str, inputs, output: Path, plots, fail_if, load_opts: dict,
         sys.exit(check_cli(fail_if, {name: sec}, echo))
 
 
-def _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc) -> dict:
-    return {"mapping": mapping, "topics": topic, "msg_dirs": msg_dir or (), "time": time,
-            "drop_invalid": drop_invalid, "dbc": dbc or ()}  # fmt: skip
-
-
 @calibrate_app.command("accel")
+@reads_logs
 def cal_accel(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
@@ -60,20 +45,15 @@ def cal_accel(
     latitude: float = typer.Option(None, help="deg: normal gravity (Somigliana)"),
     altitude: float = typer.Option(0.0, help="m, with --latitude"),
     fail_if: list[str] = typer.Option(None, "--fail-if"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """Accelerometer matrix and offset from static poses (≥ 6, well spread)."""
-    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
-    _calibrate("accel", inputs, output, plots, fail_if, lo, gravity_mps2=gravity,
+    _calibrate("accel", inputs, output, plots, fail_if, read, gravity_mps2=gravity,
                latitude_deg=latitude, altitude_m=altitude)  # fmt: skip
 
 
 @calibrate_app.command("gyro")
+@reads_logs
 def cal_gyro(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
@@ -85,56 +65,41 @@ def cal_gyro(
     ),
     calib: Path = typer.Option(None, "--calib", help="accel calibration to use"),
     fail_if: list[str] = typer.Option(None, "--fail-if"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """Gyro bias, and scale/cross-axis from known turns or a tumble."""
-    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
-    _calibrate("gyro", inputs, output, plots, fail_if, lo, turn_angle_deg=turn_angle,
+    _calibrate("gyro", inputs, output, plots, fail_if, read, turn_angle_deg=turn_angle,
                accel_from=calib)  # fmt: skip
 
 
 @calibrate_app.command("mag")
+@reads_logs
 def cal_mag(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
     plots: Path = PlotsOpt,
     fail_if: list[str] = typer.Option(None, "--fail-if"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """Magnetometer hard/soft iron (3-D ellipsoid, or 2-D for planar motion)."""
-    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
-    _calibrate("mag", inputs, output, plots, fail_if, lo)
+    _calibrate("mag", inputs, output, plots, fail_if, read)
 
 
 @calibrate_app.command("noise")
+@reads_logs
 def cal_noise(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
     plots: Path = PlotsOpt,
     fail_if: list[str] = typer.Option(None, "--fail-if"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """Allan deviation of a static log: random walks, bias instability."""
-    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
-    _calibrate("noise", inputs, output, plots, fail_if, lo)
+    _calibrate("noise", inputs, output, plots, fail_if, read)
 
 
 @calibrate_app.command("odometer")
+@reads_logs
 def cal_odometer(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
@@ -143,56 +108,41 @@ def cal_odometer(
     wheelbase: float = typer.Option(None, "--wheelbase"),
     steering_ratio: float = typer.Option(None, "--steering-ratio"),
     fail_if: list[str] = typer.Option(None, "--fail-if"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """Wheel-speed scale and steering offset from a drive with GNSS."""
     from navtool.nav import FuseConfig
 
     cfg = FuseConfig.load(config).with_vehicle(wheelbase_m=wheelbase, steering_ratio=steering_ratio)
-    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
-    _calibrate("odometer", inputs, output, plots, fail_if, lo, config=cfg)
+    _calibrate("odometer", inputs, output, plots, fail_if, read, config=cfg)
 
 
 @calibrate_app.command("mounting")
+@reads_logs
 def cal_mounting(
     inputs: list[Path] = typer.Argument(...),
     output: Path = CalOut,
     plots: Path = PlotsOpt,
     fail_if: list[str] = typer.Option(None, "--fail-if"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """IMU-to-vehicle rotation: roll/pitch at standstill, yaw from straight acceleration."""
-    lo = _load_opts(mapping, topic, msg_dir, time, drop_invalid, dbc)
-    _calibrate("mounting", inputs, output, plots, fail_if, lo)
+    _calibrate("mounting", inputs, output, plots, fail_if, read)
 
 
 @calibrate_app.command("apply")
+@reads_logs
 def cal_apply(
     log: Path = typer.Argument(...),
     calib: Path = typer.Option(..., "--calib"),
     output: Path = typer.Option(..., "-o", "--output"),
-    mapping: str = MappingOpt,
-    topic: list[str] = TopicOpt,
-    msg_dir: list[str] = MsgDirOpt,
-    time: str = TimeOpt,
-    drop_invalid: bool = DropOpt,
-    dbc: list[Path] = DbcOpt,
+    read: dict = None,
 ) -> None:
     """Write calibrated /imu and /mag (raw copies under /raw/...) and the calibration."""
     from navtool.calib import Calibration
     from navtool.io.writers.calibrated import write_calibrated
 
     cal = Calibration.load(calib)
-    rec = load([log], mapping, topic, msg_dir, time, drop_invalid, (), dbc=dbc)
+    rec = load([log], read)
     write_calibrated(rec, cal, output)
     echo(f"wrote {output} (calibrated: {', '.join(cal.sections)})")

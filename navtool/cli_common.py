@@ -4,6 +4,8 @@ the reading of the inputs. Its own module so the command modules (``cli``, ``cli
 
 from __future__ import annotations
 
+import functools
+import inspect
 from pathlib import Path
 
 import typer
@@ -39,23 +41,48 @@ def warn(msg: str) -> None:
     typer.echo(f"warning: {msg}", err=True)
 
 
-def load(
-    inputs: list[Path],
-    mapping: str | None,
-    topic: list[str] | None,
-    msg_dir: list[str] | None,
-    time: str | None,
-    drop_invalid: bool,
-    require: tuple[str, ...] = (),
-    skip: tuple[str, ...] = (),
-    dbc: list[Path] | None = None,
-):
+# the options of every command that reads logs: (parameter, type, typer option)
+INPUT_OPTIONS = (
+    ("mapping", str, MappingOpt),
+    ("topic", list[str], TopicOpt),
+    ("msg_dir", list[str], MsgDirOpt),
+    ("time", str, TimeOpt),
+    ("drop_invalid", bool, DropOpt),
+    ("dbc", list[Path], DbcOpt),
+)
+
+
+def reads_logs(fn):
+    """A command that reads logs: the input options (``INPUT_OPTIONS``) appended to its
+    parameters, once for all commands, and handed to it as ``read``, the keywords of
+    ``navtool.api.read_inputs`` (when it has a ``read`` parameter; ``navtool fuse`` takes
+    them from ``ctx.params``)."""
+    sig = inspect.signature(fn)
+    takes_read = "read" in sig.parameters
+    params = [p for p in sig.parameters.values() if p.name != "read"]
+    params += [
+        inspect.Parameter(n, inspect.Parameter.KEYWORD_ONLY, default=opt, annotation=t)
+        for n, t, opt in INPUT_OPTIONS
+    ]
+
+    @functools.wraps(fn)
+    def command(*args, **kw):
+        given = {n: kw.pop(n) for n, _, _ in INPUT_OPTIONS}
+        return fn(*args, **kw, read=_read_call(given)) if takes_read else fn(*args, **kw)
+
+    command.__signature__ = sig.replace(parameters=params)  # what typer reads
+    command.__annotations__ = {
+        **{k: v for k, v in fn.__annotations__.items() if k != "read"},
+        **{n: t for n, t, _ in INPUT_OPTIONS},
+    }
+    return command
+
+
+def load(inputs: list[Path], read: dict, require: tuple[str, ...] = ()):
     """The inputs of a command as one recording, the readers' notes printed as warnings."""
     from navtool.api import read_inputs
 
-    return read_inputs(
-        inputs, mapping, topic, msg_dir, time, drop_invalid, require, skip, dbc, warn
-    )
+    return read_inputs(inputs, require=require, on_warning=warn, **read)
 
 
 def fuse_call(p: dict) -> dict:
