@@ -32,6 +32,8 @@ FIX_NONE = -1
 FIX_SINGLE = 0
 FIX_SBAS = 1
 FIX_GBAS = 2
+# σ assumed for a fix that gives no covariance (NavSatFix COVARIANCE_TYPE_UNKNOWN, NaN), m
+DEFAULT_GNSS_SIGMA_M = 2.5
 
 
 def seconds(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:

@@ -23,6 +23,7 @@ from navtool.io.readers.csv_read import read_csv
 from navtool.io.sniff import SUPPORTED, foreign, sniff
 from navtool.io.units import factor
 from navtool.model import (
+    DEFAULT_GNSS_SIGMA_M,
     GnssFixes,
     ImuSamples,
     MagSamples,
@@ -33,7 +34,6 @@ from navtool.model import (
 )
 from navtool.progress import task
 
-DEFAULT_GNSS_SIGMA_M = 2.5
 _REQUIRED = {
     "imu": ["accel", "gyro"],
     "mag": ["field"],
@@ -129,6 +129,10 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         from navtool.io.readers.rtklib_pos import read_pos
 
         return read_pos(path)
+    if kind == "comma2k19":
+        from navtool.io.readers.comma_read import read_comma
+
+        return read_comma(path)
     if kind == "dataflash":
         from navtool.io.readers.dataflash_read import read_dataflash
 

@@ -16,17 +16,21 @@ from pathlib import Path
 SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
-    "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx)"
+    "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
+    "(directory)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 
 
 def sniff(path: Path) -> str:
-    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx, or
+    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
+    comma2k19 (a segment directory), or
     ``unknown: <what it looks like>``."""
     if path.is_dir():
-        return "bag"
+        from navtool.io.readers.comma_read import segment_dir
+
+        return "comma2k19" if segment_dir(path) is not None else "bag"
     with open(path, "rb") as f:
         head = f.read(4096)
     if head.startswith((b"#ROSBAG", b"\x89MCAP", b"SQLite format 3")):

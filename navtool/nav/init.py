@@ -222,6 +222,12 @@ def measured_noise(inp: NavInputs, static: np.ndarray):
     return sa / np.sqrt(rate), sg / np.sqrt(rate)
 
 
+COURSE_S = 60.0  # s of motion whose GNSS course, carried back by the gyro, sets the heading
+# after a moving start the gyro bias is unknown: the first seconds only (a 4 °/s bias carried
+# back over a minute's chords turned a real car's start 72° off)
+MOVING_COURSE_S = 5.0
+
+
 def _rz(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
@@ -234,6 +240,11 @@ def initialize(
     cfg: FuseConfig,
     calib_state: dict | None = None,
 ) -> tuple[State, np.ndarray, InitInfo]:
+    """The initial state, its covariance and how they were found. Roll and pitch from the
+    mean specific force of the leading standstill (after a moving start: of the first second,
+    less the vehicle's own acceleration that the wheel speed and steering show); heading from
+    the magnetometer, the device's orientation or the GNSS course (of the first seconds after
+    a moving start: what a real-time filter could know too); position from the first fix."""
     n = cfg.noise
     v = cfg.vehicle
     Rvb = Rotation.from_euler("xyz", v.imu_mounting_rpy_deg, degrees=True).as_matrix()
@@ -251,6 +262,8 @@ def initialize(
     )
     f = inp.accel[:last].mean(axis=0)
     w = inp.gyro[:last].mean(axis=0)
+    if moving_start:
+        f = f - Rvb.T @ _vehicle_accel(inp, cfg, last, k0)
     R0 = level_rotation(f).as_matrix()  # yaw 0
     source = "none (map frame = start frame)"
     yaw, yaw_sig = 0.0, np.radians(0.01)  # the map frame is defined by the start
@@ -270,6 +283,8 @@ def initialize(
         yaw = float(wrap(inp.imu_yaw[j] - dyaw))
         sig_deg = 30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
         yaw_sig, source = np.radians(sig_deg), "IMU orientation"
+    bg_vert = None
+    bias_known = bool(calib_state and calib_state.get("gyro_bias") is not None)
     if inp.has_gnss:
         c = _gnss_course(
             inp,
@@ -278,6 +293,8 @@ def initialize(
             static,
             w if not moving_start else np.zeros(3),
             n.gyro_bias_sigma_rps if moving_start else 2e-4,
+            MOVING_COURSE_S if moving_start else COURSE_S,
+            fit_bias=moving_start and not bias_known,
         )
         # the magnetometer's heading is good to ~10° (local disturbance, residual iron); a
         # GNSS track known to better than that wins (the whole log is known: offline)
@@ -286,14 +303,28 @@ def initialize(
             M = R0 @ Rvb.T
             yaw = float(wrap(c[0] - np.arctan2(M[1, 0], M[0, 0])))
             yaw_sig, source = c[1], "GNSS course"
+            if c[2] is not None:  # the vertical gyro bias the course's drift shows
+                bg_vert = c[2]
     fc = cfg.filter
     if fc.initial_heading_deg != "auto":  # the user knows it (a vehicle parked facing north)
         M = R0 @ Rvb.T
-        yaw = float(wrap(np.radians(float(fc.initial_heading_deg)) - np.arctan2(M[1, 0], M[0, 0])))
-        yaw_sig, source = np.radians(fc.initial_heading_sigma_deg), "configured"
+        y_c = float(wrap(np.radians(float(fc.initial_heading_deg)) - np.arctan2(M[1, 0], M[0, 0])))
+        s_c = np.radians(fc.initial_heading_sigma_deg)
+        if source == "GNSS course" and yaw_sig < s_c:
+            # both known: weighted by their σ (a heading configured with σ 180° says it is
+            # not known; the track's course, to a degree, then sets it: an extended Kalman
+            # filter started 180° off converges only by luck)
+            k = yaw_sig**2 / (yaw_sig**2 + s_c**2)
+            yaw = float(wrap(yaw + k * wrap(y_c - yaw)))
+            yaw_sig = float(1.0 / np.sqrt(1.0 / yaw_sig**2 + 1.0 / s_c**2))
+            source = "configured and GNSS course"
+        else:
+            yaw, yaw_sig, source = y_c, s_c, "configured"
     R = _rz(yaw) @ R0
     Om = earth_rate_n(inp.origin)
     bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
+    if moving_start and bg_vert is not None:
+        bg0 = R0.T @ np.array([0.0, 0.0, bg_vert])  # about the vertical; the rest unknown
     if calib_state and calib_state.get("gyro_bias") is not None and moving_start:
         bg0 = calib_state["gyro_bias"]
     bias_given = fc.initial_gyro_bias_rps != "auto"
@@ -373,6 +404,25 @@ def initialize(
     return x, P, info
 
 
+def _vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.ndarray:
+    """The vehicle's mean acceleration over the first ``last`` IMU samples, vehicle frame
+    (m/s²): along track from the wheel speed's change, across from speed² × curvature of the
+    bicycle model when there is steering (zero without wheels). At a moving start this is what
+    the accelerometer sees besides gravity: a car pulling away at 1.3 m/s² reads as 8° of pitch.
+    """
+    t_end = inp.t_imu[min(last, len(inp.t_imu) - 1)]
+    m = (inp.t_ep <= t_end) & np.isfinite(inp.speed)
+    if m.sum() < 3 or np.ptp(inp.t_ep[m]) < 0.3:
+        return np.zeros(3)
+    t, v = inp.t_ep[m], inp.speed[m] / k0
+    along = float(np.polyfit(t, v, 1)[0])
+    across = 0.0
+    st = inp.steer[m]
+    if inp.has_steering and np.isfinite(st).all():
+        across = float(np.mean(v**2 * np.tan(st) / cfg.vehicle.wheelbase_m))
+    return np.array([along, across, 0.0])
+
+
 def _euler(R: np.ndarray) -> np.ndarray:
     roll = np.arctan2(R[2, 1], R[2, 2])
     pitch = -np.arcsin(np.clip(R[2, 0], -1, 1))
@@ -387,7 +437,9 @@ def _gnss_course(
     static: np.ndarray,
     bias: np.ndarray,
     bias_sigma: float = 0.0,
-) -> tuple[float, float] | None:
+    horizon_s: float = 60.0,
+    fit_bias: bool = False,
+) -> tuple[float, float, float | None] | None:
     """Heading at the start and its σ (rad) from the GNSS track, carried back by the gyro's
     yaw increments (offline: the whole log is known).
 
@@ -399,7 +451,10 @@ def _gnss_course(
     ±5°), while white scatter shows as spread. Chords at standstill are skipped, so a
     standing car's scatter never passes for a course. The gyro bias (σ ``bias_sigma``: the
     prior when the log starts moving) turns the carried-back heading by bias × time: that
-    enters the σ. Returned when the σ is below 10° (or the carry-back alone exceeds it)."""
+    enters the σ. Returned when the σ is below 10° (or the carry-back alone exceeds it).
+    With ``fit_bias`` (a moving start: the bias is unknown) a line through the chords' start
+    headings over time gives the vertical gyro bias too (the third item, None when the
+    chords do not show one beyond three times its σ)."""
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < 4:
         return None
@@ -421,26 +476,51 @@ def _gnss_course(
     )
     if ok.sum() < 3:
         return None
-    ok &= inp.t_ep[a] <= inp.t_ep[a[ok][0]] + 60.0
+    # the chords of the first ``horizon_s`` of motion (and at least the first five)
+    first = inp.t_ep[a[ok]]
+    ok &= inp.t_ep[a] <= max(first[0] + horizon_s, first[min(4, len(first) - 1)])
     psi0 = np.arctan2(d[ok, 1], d[ok, 0]) - 0.5 * (dyaw[a[ok]] + dyaw[b[ok]])
     if inp.has_wheel:  # a car backing out of a parking space moves against its heading
         c = np.r_[0.0, np.cumsum(np.nan_to_num(inp.speed))]
         psi0 = psi0 + np.pi * ((c[b[ok] + 1] - c[a[ok]]) < 0)
     w = dist[ok] ** 2
+    tc = 0.5 * (inp.t_ep[a[ok]] + inp.t_ep[b[ok]])
     mean = np.angle(np.sum(w * np.exp(1j * psi0)))
     for _ in range(2):  # multipath jumps make wild chords: drop them against the median spread
         resid = np.angle(np.exp(1j * (psi0 - mean)))
+        if fit_bias and len(tc) >= 3:  # about the line (below), not a constant
+            resid = _line(tc, resid, w)[1]
         mad = 1.4826 * np.median(np.abs(resid))
         keep = np.abs(resid) <= max(3.0 * mad, np.radians(5.0))
-        psi0, w = psi0[keep], w[keep]
+        psi0, w, tc = psi0[keep], w[keep], tc[keep]
         mean = np.angle(np.sum(w * np.exp(1j * psi0)))
-    resid = np.angle(np.exp(1j * (psi0 - mean)))
     n_eff = w.sum() ** 2 / np.sum(w**2)
     if n_eff < 3:
         return None
-    spread = np.sqrt(np.sum(w * resid**2) / w.sum())
+    bias_v = None
+    r = np.angle(np.exp(1j * (psi0 - mean)))
+    if fit_bias and n_eff >= 8 and np.ptp(tc) >= 2.0:
+        # carried back by a gyro with an unknown bias b, each chord's start heading is
+        # ψ0 − b·t: a line through them gives both (the bias about the vertical is what
+        # turns a car's heading; it is seen within seconds of driving)
+        (c0, c1), resid = _line(tc, r, w)
+        spread = np.sqrt(np.sum(w * resid**2) / w.sum())
+        s_slope = spread / np.sqrt(np.sum(w * (tc - np.average(tc, weights=w)) ** 2) / w.mean())
+        if abs(c1) > 3.0 * s_slope:
+            bias_v = -c1
+            sigma = spread / np.sqrt(n_eff - 2) + np.radians(1.0)
+            if sigma <= np.radians(10.0):
+                return float(wrap(mean + c0)), float(sigma), bias_v
+    spread = np.sqrt(np.sum(w * r**2) / w.sum())
     sigma = spread / np.sqrt(n_eff - 1) + np.radians(1.0)
     if sigma > np.radians(10.0):
         return None
-    carry = bias_sigma * float(np.median(inp.t_ep[a[ok]]))
-    return float(wrap(mean)), float(np.hypot(sigma, carry))
+    carry = bias_sigma * float(np.median(tc))
+    return float(wrap(mean)), float(np.hypot(sigma, carry)), None
+
+
+def _line(t: np.ndarray, y: np.ndarray, w: np.ndarray):
+    """Weighted least-squares line y ≈ c0 + c1·t: ((c0, c1), residuals)."""
+    A = np.c_[np.ones_like(t), t] * np.sqrt(w)[:, None]
+    c, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
+    return (float(c[0]), float(c[1])), y - (c[0] + c[1] * t)

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.errors import DataError, TopicError
 from navtool.geodesy import geodetic_to_enu
-from navtool.model import Origin, Recording, seconds
+from navtool.model import DEFAULT_GNSS_SIGMA_M, Origin, Recording, seconds
 from navtool.nav.config import FuseConfig
 
 
@@ -154,7 +154,12 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         floor = np.full(len(idx), cfg.noise.gnss_sigma_floor_m**2)
         rtk = np.asarray(g.status)[idx] >= 2
         floor[rtk] = np.minimum(floor[rtk], RTK_SIGMA_FLOOR_M**2)
-        gc[j] = np.array(g.pos_cov_m2[idx]) + floor[:, None, None] * np.eye(3)
+        cov = np.array(g.pos_cov_m2[idx])
+        # a Recording made in code may say "unknown" (NaN) as a file may: the readers' σ
+        unknown = ~np.all(np.isfinite(cov.reshape(len(idx), 9)), axis=1)
+        s = DEFAULT_GNSS_SIGMA_M
+        cov[unknown] = np.diag([s * s, s * s, 4 * s * s])
+        gc[j] = cov + floor[:, None, None] * np.eye(3)
         sv = cfg.noise.gnss_vertical_sigma_m
         if sv > 0:
             gc[j, 2, 2] = np.maximum(gc[j, 2, 2], sv**2)

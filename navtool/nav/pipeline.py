@@ -87,6 +87,9 @@ from navtool.nav.solutions import (
 __all__ = ["FuseResult", "fuse"]
 
 MAX_ITERATIONS = 8
+# the start's attitude moved less than this between iterations: the linear regime, from
+# which on the accelerometer bias and the gyro's vertical scale stay at their priors
+SETTLED_RAD = np.radians(3.0)
 
 
 @dataclass
@@ -346,7 +349,9 @@ def _fuse(
     if info.moving_start:
         warnings.append(
             "the log starts moving: roll/pitch from the first second of "
-            "accelerometer data and gyro bias unknown at first (converges later)"
+            "accelerometer data"
+            + (" (less the acceleration the wheel speed shows)" if inp.has_wheel else "")
+            + " and gyro bias unknown at first (converges later)"
         )
 
     # the causal filter's start: what a real-time filter could know. After a moving start
@@ -404,8 +409,12 @@ def _fuse(
         not has_noise_cal and base.noise.gyro_bias_rw_rps_rts == NoiseConfig.gyro_bias_rw_rps_rts
     )
     q_steps: list[tuple[float, float]] = []  # (ratio seen, q used after it)
+    settled = False
     while iterations < (MAX_ITERATIONS if smooth else 1 + len(q_steps)):
-        nxt = _recentered(x0, xs[0]) if smooth else x0
+        nxt = _recentered(x0, xs[0], settled) if smooth else x0
+        if smooth and not settled and iterations and _turned(start, nxt) < SETTLED_RAD:
+            settled = True
+            nxt = _recentered(x0, xs[0], settled)
         sig = odometry_sigmas(base, cfg, run)
         # (measured once the iterations have converged, not before: a filter still finding
         # a heading 180° off moves its bias by 60× the model's σ)
@@ -463,7 +472,7 @@ def _fuse(
         # not model). Rerun with a loose model and keep it if the fixes are then consistent.
         loose = replace(cfg, noise=loosened(cfg.noise))
         ekf2 = make(loose)
-        out2 = _pass(ekf2, start, P0, static, not smooth, True, smooth)
+        out2 = _pass(ekf2, start, P0 if smooth else P0c, static, not smooth, True, smooth)
         run2 = out2[0]
         c2 = run2.counts["gnss"]
         r2, dw2, med2 = c2["rejected"], c2.get("downweighted", 0), gnss_nis_median(run2)
@@ -682,9 +691,15 @@ def _refined_clock_warning(warnings: list[str], coarse: float, total: float, sd:
             )
 
 
-def _recentered(x0: State, xs0: np.ndarray) -> State:
+def _turned(a: State, b: State) -> float:
+    """The angle between two states' attitudes, rad."""
+    c = (np.trace(a.R.T @ b.R) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def _recentered(x0: State, xs0: np.ndarray, settled: bool = True) -> State:
     """The next iteration's initial state: the smoothed start for the states whose
-    linearization matters (position, velocity, attitude, IMU biases); the vehicle
+    linearization matters (position, velocity, attitude, gyro bias); the vehicle
     parameters (odometer scale, steering offset, mounting, lever arms, GNSS time offset) and
     the GNSS error states stay at their priors: they enter nearly linearly, and where a log
     observes them only weakly, re-centring them every iteration would let them walk away
@@ -693,6 +708,14 @@ def _recentered(x0: State, xs0: np.ndarray) -> State:
     s.k, s.s, s.tau = x0.k, x0.s, x0.tau
     s.gm = x0.gm.copy()  # a Gauss–Markov state's prior mean is zero, not the last estimate
     s.Rvb, s.l_imu, s.l_ant = x0.Rvb.copy(), x0.l_imu.copy(), x0.l_ant.copy()
+    # once ``settled`` the accelerometer bias and the gyro's vertical scale error stay at
+    # their priors too: a bias is told from a tilt only by turns, and on a straight road each
+    # iteration's prior, re-centred on the last estimate, let the pair walk (a real car minute:
+    # roll 5° → 22° against a lateral bias of −3.6 m/s² in eight iterations, drift 0.68 %
+    # where held 0.08 %). Not before: a start 180° off converges only with the bias that
+    # matches its attitude (held from the first pass, the iterations wandered off)
+    if settled:
+        s.ba, s.sg = x0.ba.copy(), x0.sg
     return s
 
 

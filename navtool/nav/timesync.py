@@ -126,8 +126,16 @@ def estimate_gnss_offset(
         tr, ti, np.asarray(imu.accel_b_mps2), step, max_lag_s, gyro=np.asarray(imu.gyro_b_rps),
         search_s=search_s,
     )  # fmt: skip
+    wsp = _speed_offset(tr, rec, ti, step, max_lag_s, search_s) if rec.wheel is not None else None
+    if acc is not None and wsp is not None and abs(acc.offset_s - wsp.offset_s) > WHEEL_CLOCK_S:
+        # the wheel's clock is the IMU's to a few tenths (CAN stamped on arrival): an
+        # accelerometer lag beyond that is one a road grade's changes fit (a real car
+        # minute: -1.02 s where the fixes are 0.20 s late); the speeds themselves tell
+        return wsp
     if acc is not None:
         return acc
+    if wsp is not None:
+        return wsp
     tm, sp, cr = tr["tm"], tr["sp"], tr["cr"]
     # the car's yaw is about the vertical; a tilted IMU still sees most of it on its z axis
     up = np.median(np.asarray(imu.accel_b_mps2), axis=0)
@@ -145,6 +153,43 @@ def estimate_gnss_offset(
     if np.isnan(lag):
         return None
     return Offset(lag, r, int(moving.sum()), "gyro yaw rate ~ course rate")
+
+
+WHEEL_CLOCK_S = 0.5  # how far a wheel-speed clock may be off the IMU's, s
+
+
+def _speed_offset(tr, rec: Recording, ti, step_s, max_lag_s, search_s) -> Offset | None:
+    """Lag of the GNSS track's speed behind the wheel speed (both speeds: no gravity from a
+    pitch or a road grade in the signal, unlike the accelerometer's), fitted with a scale per
+    lag (the odometer's); None without a clear peak (constant speed)."""
+    w = rec.wheel
+    tw = seconds(w.t_ns, int(rec.imu.t_ns[0]))
+    v = np.asarray(w.speed_mps, float)
+    good = np.isfinite(v)
+    if good.sum() < 60 or not np.all(np.diff(tw) > 0):
+        return None
+    vs = _smooth(tw[good], v[good], step_s)  # averaged over a chord, as the GNSS speed
+    m = tr["moving"]
+    tm, sp = tr["tm"][m], tr["sp"][m]
+    if len(tm) < 30 or np.std(sp) < 0.5:
+        return None
+
+    def score(lags):
+        r = np.full(len(lags), -1.0)
+        for i, lag in enumerate(lags):
+            x = np.interp(tm + lag, tw[good], vs, left=np.nan, right=np.nan)
+            k = np.isfinite(x)
+            if k.sum() < 30:
+                continue
+            xc, yc = x[k] - x[k].mean(), sp[k] - sp[k].mean()
+            a = (xc @ yc) / max(xc @ xc, 1e-12)
+            r[i] = np.sqrt(max(0.0, 1.0 - np.var(yc - a * xc) / np.var(yc)))
+        return r
+
+    lag, r = _peak(score, max_lag_s, 0.01, MIN_R, search_s)
+    if np.isnan(lag):
+        return None
+    return Offset(lag, r, int(len(tm)), "wheel speed ~ GNSS speed")
 
 
 PROMINENCE = 2.0  # the peak's unexplained variance must be this many times below the typical lag's

@@ -1,0 +1,192 @@
+"""comma2k19 segments (comma.ai's driving dataset, github.com/commaai/comma2k19): a directory
+per minute of driving with ``processed_log/`` (numpy arrays: a ``t`` of seconds on the
+device's boot clock and a ``value`` per signal) and ``global_pose/`` (the dataset's
+reference: camera poses from comma's tightly coupled INS/GNSS/vision solution, ECEF).
+
+What is read, as the dataset's README defines it:
+
+- IMU: ``IMU/accelerometer`` (m/s²) and ``IMU/gyro_uncalibrated`` (rad/s; the phone's own
+  bias-corrected ``IMU/gyro`` is an online Android estimate that can jump, the raw rate
+  with its bias is what the fusion should see), axes forward-right-down → FLU;
+- magnetometer ``IMU/magnetometer`` (µT → T; the raw ``magnetometer_uncalibrated`` carries
+  the phone's own ~160 µT), same axes;
+- wheel: ``CAN/speed`` (m/s) and ``CAN/steering_angle`` (steering-wheel angle, deg, positive
+  left; the road-wheel angle is it over ``[vehicle] steering_ratio``);
+- GNSS: ``GNSS/live_gnss_ublox`` (lat, lon, speed, UTC ms, alt, bearing), else the phone's
+  ``live_gnss_qcom``; no accuracy in the arrays: the fixes' σ is "unknown" (the reader's
+  default is assumed and said);
+- reference ``/ground_truth/global_pose``: ``frame_positions`` / ``frame_orientations``
+  (ECEF → camera forward-right-down, Hamilton wxyz) at the video frames' ``frame_times``, in
+  ENU about the first fix (``navtool.origin``).
+
+All stamps stay on the boot clock the log has (the receiver's UTC is 0.2 s behind its
+arrival there: the fusion estimates that offset).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from navtool.errors import InputError
+from navtool.geodesy import ecef_to_geodetic, geodetic_to_enu, rot_enu_ecef
+from navtool.io.raw import RawLog, RawStream, gnss_columns
+from navtool.model import Origin
+
+FRD_FLU = np.array([1.0, -1.0, -1.0])
+
+
+def segment_dir(path: Path) -> Path | None:
+    """The segment directory ``path`` is (or whose ``processed_log`` it is), else None."""
+    if (path / "processed_log").is_dir():
+        return path
+    if path.name == "processed_log" and (path / "IMU").is_dir():
+        return path.parent
+    return None
+
+
+def _load(seg: Path, *parts: str, required: bool = True):
+    p = seg.joinpath(*parts)
+    if not p.exists():
+        if required:
+            raise InputError(
+                f"{seg}: a comma2k19 segment without {'/'.join(parts)}; copy the whole "
+                "segment directory (processed_log/ and global_pose/ as the dataset has them)"
+            )
+        return None
+    try:
+        return np.load(p, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputError(f"{p}: not a numpy array ({exc}); the file is damaged") from exc
+
+
+def _signal(seg: Path, group: str, name: str, required: bool = True):
+    t = _load(seg, "processed_log", group, name, "t", required=required)
+    if t is None:
+        return None, None
+    v = _load(seg, "processed_log", group, name, "value")
+    if len(t) != len(v):
+        raise InputError(
+            f"{seg}/processed_log/{group}/{name}: {len(t)} stamps for {len(v)} values; "
+            "the segment is truncated"
+        )
+    return np.round(np.asarray(t, float) * 1e9).astype(np.int64), np.asarray(v, float)
+
+
+def read_comma(path: Path) -> RawLog:
+    seg = segment_dir(path)
+    if seg is None:
+        raise InputError(f"{path}: not a comma2k19 segment (no processed_log/ inside)")
+    src = str(seg)
+    log = RawLog(sources=[src])
+    notes = []
+    t, acc = _signal(seg, "IMU", "accelerometer")
+    tg, gyr = _signal(seg, "IMU", "gyro_uncalibrated", required=False)
+    if tg is None:
+        tg, gyr = _signal(seg, "IMU", "gyro")
+        notes.append("IMU/gyro (the phone's bias-corrected rate: no gyro_uncalibrated)")
+    if not np.array_equal(t, tg):
+        raise InputError(f"{seg}: accelerometer and gyro stamps differ; the segment is damaged")
+    log.streams.append(
+        RawStream(
+            "imu", "/comma/imu", "comma2k19/IMU", src, "imu", t,
+            {"accel": acc * FRD_FLU, "gyro": gyr * FRD_FLU},
+        )
+    )  # fmt: skip
+    # Android's hard-iron-corrected field (the raw one carries the phone's ~160 µT)
+    tm, mag = _signal(seg, "IMU", "magnetometer", required=False)
+    if tm is not None and len(tm):
+        log.streams.append(
+            RawStream("mag", "/comma/mag", "comma2k19/IMU", src, "imu", tm,
+                      {"field": mag * 1e-6 * FRD_FLU})
+        )  # fmt: skip
+    tw, speed = _signal(seg, "CAN", "speed", required=False)
+    if tw is not None:
+        cols = {"speed": speed.reshape(len(tw), -1)[:, 0]}
+        ts, steer = _signal(seg, "CAN", "steering_angle", required=False)
+        if ts is not None and len(ts) > 1 and np.all(np.diff(ts) > 0):
+            # its own CAN frame: interpolated to the speed's stamps (both ~80 Hz)
+            a = np.radians(steer.reshape(len(ts), -1)[:, 0])
+            cols["steering"] = np.interp(tw, ts, a)
+            notes.append(
+                "CAN/steering_angle is the steering-wheel angle: set [vehicle] steering_ratio"
+            )
+        log.streams.append(RawStream("wheel", "/comma/can", "comma2k19/CAN", src, "base_link",
+                                     tw, cols))  # fmt: skip
+    for name in ("live_gnss_ublox", "live_gnss_qcom"):
+        tf, fix = _signal(seg, "GNSS", name, required=False)
+        if tf is not None and len(tf):
+            break
+    else:
+        tf = None
+    origin = None
+    if tf is not None:
+        if fix.ndim != 2 or fix.shape[1] < 6:
+            raise InputError(f"{seg}/processed_log/GNSS/{name}: expected 6 columns per fix")
+        n = len(tf)
+        # (speed and bearing are left out: a course without a vertical or a σ, and measured
+        # on this dataset's minute it did not help the fusion)
+        cols = gnss_columns(
+            fix[:, 0], fix[:, 1], fix[:, 4], np.full((n, 3, 3), np.nan), np.zeros(n),
+            np.full(n, -1.0),
+        )  # fmt: skip
+        log.streams.append(RawStream("gnss", f"/comma/{name}", "comma2k19/GNSS", src, "gps", tf,
+                                     cols))  # fmt: skip
+        ok = np.isfinite(fix[:, 0]) & np.isfinite(fix[:, 1])
+        if ok.any():
+            i = int(np.nonzero(ok)[0][0])
+            origin = Origin(float(fix[i, 0]), float(fix[i, 1]), float(fix[i, 4]))
+    ref = _reference(seg, origin)
+    if ref is not None:
+        log.streams.append(ref)
+    if origin is not None:
+        log.metadata["navtool.origin"] = {
+            "lat_deg": repr(origin.lat_deg),
+            "lon_deg": repr(origin.lon_deg),
+            "alt_m": repr(origin.alt_m),
+        }
+    log.topics_seen.update({s.topic: s.msgtype for s in log.streams})
+    notes.insert(0, f"{seg.name}: comma2k19 segment")
+    log.metadata["navtool.notes"] = {"comma2k19": "; ".join(notes)}
+    return log
+
+
+def _reference(seg: Path, origin: Origin | None) -> RawStream | None:
+    """The dataset's camera poses as a reference trajectory (ENU about ``origin``)."""
+    gp = seg / "global_pose"
+    if origin is None or not (gp / "frame_positions").exists():
+        return None
+    t = _load(seg, "global_pose", "frame_times")
+    pos = _load(seg, "global_pose", "frame_positions")
+    vel = _load(seg, "global_pose", "frame_velocities")
+    q = _load(seg, "global_pose", "frame_orientations")
+    if not (len(t) == len(pos) == len(vel) == len(q)):
+        raise InputError(f"{gp}: frame_times and the poses differ in length; damaged")
+    lat, lon, alt = ecef_to_geodetic(pos)
+    p = geodetic_to_enu(lat, lon, alt, origin)
+    R_ne = rot_enu_ecef(origin.lat_deg, origin.lon_deg)  # ECEF → ENU
+    # ECEF → camera (forward-right-down); the body (FLU) → ENU is R_ne · R_ec · diag(1,-1,-1)
+    r_ce = Rotation.from_quat(np.c_[q[:, 1:4], q[:, 0]])  # Hamilton wxyz → xyzw
+    R_ec = r_ce.inv().as_matrix() if _maps_ecef_to_camera(r_ce, vel) else r_ce.as_matrix()
+    R_nb = np.einsum("ij,njk,k->nik", R_ne, R_ec, FRD_FLU)
+    quat = Rotation.from_matrix(R_nb).as_quat()
+    v_n = vel @ R_ne.T
+    v_b = np.einsum("nji,nj->ni", R_nb, v_n)
+    ts = np.round(np.asarray(t, float) * 1e9).astype(np.int64)
+    return RawStream(
+        "reference", "/ground_truth/global_pose", "comma2k19/global_pose", str(seg), "camera", ts,
+        {"pos": p, "quat": quat, "vel_b": v_b, "cov": np.full((len(ts), 9), np.nan)},
+    )  # fmt: skip
+
+
+def _maps_ecef_to_camera(r: Rotation, vel_ecef: np.ndarray) -> bool:
+    """The dataset says its quaternions rotate ECEF into the camera frame; which way a
+    library applies them is a convention: the one whose camera x points along the velocity."""
+    fast = np.linalg.norm(vel_ecef, axis=1) > 3.0
+    if not fast.any():
+        return True
+    fwd_a = r.apply(vel_ecef[fast])[:, 0]  # ECEF velocity in camera axes, if r is ECEF → cam
+    fwd_b = r.inv().apply(vel_ecef[fast])[:, 0]
+    return float(np.median(fwd_a)) >= float(np.median(fwd_b))

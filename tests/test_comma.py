@@ -1,0 +1,141 @@
+"""A real car minute of comma2k19 (highway, phone IMU with a 3.9 °/s vertical gyro bias, a
+moving start at 8 m/s while accelerating, CAN speed and steering-wheel angle, 10 Hz u-blox
+fixes arriving 0.20 s late on the boot clock), read as the dataset ships it and scored
+against the dataset's own reference (a tightly coupled INS/GNSS/vision solution at the
+camera) with GNSS hidden for 20 s."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navtool.errors import InputError
+from navtool.io import read_recording
+from navtool.io.mapping import Mapping
+from navtool.io.sniff import sniff
+
+SEG = Path(__file__).parent / "data" / "comma2k19_car_minute"
+sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
+
+
+def test_comma2k19_segment_reads_as_the_dataset_defines_it():
+    assert sniff(SEG) == "comma2k19"
+    assert sniff(SEG / "processed_log") == "comma2k19"
+    rec = read_recording([SEG], Mapping.load(None))
+    imu, w, g = rec.imu, rec.wheel, rec.gnss
+    assert len(imu) == 6256 and len(w) == 4974 and len(g) == 579 and len(rec.mag) == 592
+    # forward-right-down → FLU: gravity's reaction up (+z), the raw gyro's bias about the
+    # vertical −3.9 °/s (the phone's own estimate says 3.92 about its down axis)
+    f = np.asarray(imu.accel_b_mps2).mean(axis=0)
+    assert f[2] == pytest.approx(9.66, abs=0.1) and abs(f[1]) < 0.3
+    assert np.degrees(np.asarray(imu.gyro_b_rps)[:, 2].mean()) == pytest.approx(-3.89, abs=0.05)
+    assert float(np.mean(w.speed_mps)) == pytest.approx(16.7, abs=0.3)
+    assert np.ptp(np.degrees(w.steering_rad)) == pytest.approx(7.1, abs=0.05)  # wheel angle
+    # no σ in the arrays: the reader's default, said in a note
+    assert np.sqrt(np.asarray(g.pos_cov_m2)[0, 0, 0]) == pytest.approx(2.5)
+    assert any("without covariance" in n for n in rec.provenance["notes"])
+    # the reference: camera poses in ENU about the first fix, heading north-north-east
+    ref = rec.references["/ground_truth/global_pose"]
+    assert len(ref) == 1200
+    d = np.asarray(ref.pos_n_m)[-1] - np.asarray(ref.pos_n_m)[0]
+    assert np.degrees(np.arctan2(d[1], d[0])) == pytest.approx(87.0, abs=2.0)
+    from scipy.spatial.transform import Rotation
+
+    # its orientation: the camera's forward axis along the velocity
+    fwd = Rotation.from_quat(ref.quat_nb_xyzw).apply([1.0, 0.0, 0.0])
+    v = np.asarray(ref.vel_n_mps)
+    cosang = np.sum(fwd * v, 1) / np.linalg.norm(v, axis=1)
+    assert np.median(cosang) > 0.99
+    # the reference passes within metres of the fixes
+    t = np.asarray(g.t_ns)
+    from navtool.geodesy import geodetic_to_enu
+
+    z = geodetic_to_enu(g.lat_deg, g.lon_deg, g.alt_m, rec.origin)
+    rx = np.interp(t - 200_000_000, ref.t_ns, ref.pos_n_m[:, 0])  # the fixes' 0.2 s latency
+    ry = np.interp(t - 200_000_000, ref.t_ns, ref.pos_n_m[:, 1])
+    assert np.median(np.hypot(z[:, 0] - rx, z[:, 1] - ry)) < 3.0
+
+
+def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
+    """The log starts at 8 m/s: no standstill to measure the gyro bias. The first 5 s of
+    GNSS chords, carried back by the biased gyro, drift by the bias; a line through them gives
+    the heading at the start and the vertical bias (the first minute's mean course, carried
+    back by the raw gyro, was 72° off)."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.model import replace
+    from navtool.nav import FuseConfig
+    from navtool.nav.init import MOVING_COURSE_S, _gnss_course, initialize, static_intervals
+    from navtool.nav.inputs import prepare
+    from navtool.nav.preint import preintegrate
+    from navtool.nav.so3 import level_rotation
+
+    rec = replace(read_recording([SEG], Mapping.load(None)), mag=None)
+    cfg = FuseConfig().with_vehicle(steering_ratio=15.0)
+    inp = prepare(rec, cfg)
+    z = np.zeros(3)
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, z, z)
+    static = static_intervals(inp, pre, cfg)
+    assert not static[:50].any()
+    R0 = level_rotation(inp.accel[:100].mean(axis=0)).as_matrix()
+    psi, sig, b = _gnss_course(inp, pre, R0, static, z, np.radians(1.0), MOVING_COURSE_S, True)
+    ref = rec.references["/ground_truth/global_pose"]
+    yaw_ref = Rotation.from_quat(ref.quat_nb_xyzw[0]).as_euler("ZYX", degrees=True)[0]
+    # (the camera's heading; the phone beside it is mounted within a degree or two)
+    assert np.degrees(psi) == pytest.approx(yaw_ref, abs=3.0)
+    assert np.degrees(sig) < 3.0
+    assert np.degrees(b) == pytest.approx(-3.9, abs=0.4)  # the phone's own estimate: -3.92
+    x0, _, info = initialize(inp, pre, static, cfg)
+    assert info.moving_start and info.heading_source == "GNSS course"
+    assert np.degrees((x0.R @ x0.bg)[2]) == pytest.approx(-3.9, abs=0.4)
+    # roll/pitch less the acceleration the wheels show (1.3 m/s² forward: 8° of pitch)
+    pitch = Rotation.from_matrix(x0.R).as_euler("xyz", degrees=True)[1]
+    assert pitch == pytest.approx(4.6, abs=1.5)  # the smoothed solution's: the mount's 4°
+
+
+@pytest.mark.parametrize("start_s", [20.0, 35.0])
+def test_real_car_minute_outage_smoothed_and_causal(start_s):
+    """Measured (20 s / 330 m outages at 20 and 35 s): smoothed 0.07 % / 0.07 %, RMS outside
+    0.20 / 0.16 m (a GTSAM factor graph on this minute: 0.08 %, 0.20 m); causal filter 0.64 %
+    / 0.39 %. Before: smoothed 0.52-0.68 % (the iterations' re-centred prior let a lateral
+    accelerometer bias of −3.6 m/s² and a roll of 22° take up each other), causal 17-51 %
+    (a heading 72° off from the first minute's course carried back by the biased gyro, a GNSS
+    clock "offset" of −1.02 s)."""
+    from score_comma import load_segment, score
+
+    rec, ref = load_segment(SEG)
+    s = score(rec, ref, (start_s, 20.0), smooth=True)
+    assert s["dist_m"] == pytest.approx(330, abs=10)
+    assert s["drift_pct"] < 0.2, s
+    assert s["rms_out_m"] < 0.35
+    res = s["res"]
+    # the fixes lag (0.20 s against the receiver's UTC and the reference's GPS time): found
+    # as 0.10 s; on a straight road at near-constant speed the rest is an along-track
+    # offset the antenna lever arm and the receiver's slow error state share
+    assert 0.05 < -res.init["gnss_time_offset_s"] < 0.3
+    assert np.degrees(res.states["gyro_bias_rps"][-1][2]) == pytest.approx(-3.9, abs=0.15)
+    # a level car with a plausible accelerometer bias (not a 22° roll against −3.6 m/s²)
+    from scipy.spatial.transform import Rotation
+
+    roll = Rotation.from_quat(res.solutions["smoothed"].quat_nb_xyzw).as_euler("xyz", degrees=True)
+    assert np.abs(roll[:, 0]).max() < 8.0
+    assert np.abs(res.states["accel_bias_mps2"][-1]).max() < 0.5
+    c = score(rec, ref, (start_s, 20.0), smooth=False)
+    assert c["drift_pct"] < 1.5, c
+
+
+def test_damaged_comma2k19_segment_is_one_clear_error(tmp_path):
+    seg = tmp_path / "seg"
+    shutil.copytree(SEG, seg)
+    (seg / "processed_log" / "IMU" / "accelerometer" / "value").unlink()
+    with pytest.raises(InputError, match="accelerometer/value"):
+        read_recording([seg], Mapping.load(None))
+    shutil.copytree(SEG, seg, dirs_exist_ok=True)
+    v = seg / "processed_log" / "CAN" / "speed" / "value"
+    v.write_bytes(v.read_bytes()[:200])  # truncated
+    with pytest.raises(InputError, match="speed/value"):
+        read_recording([seg], Mapping.load(None))
