@@ -346,8 +346,14 @@ def initialize(
         # the sample drive: four passes instead of two)
         p_sig = float(np.sqrt(np.trace(inp.gnss_cov[j[0]]) / 3)) * 3.0
     vel = np.zeros(3)
-    if moving_start and np.isfinite(inp.speed[0]):
-        vel = R @ (Rvb.T @ np.array([inp.speed[0] / k0, 0, 0]))
+    jw = np.nonzero(np.isfinite(inp.speed) & (inp.t_ep <= 1.0))[0]
+    if moving_start and len(jw):  # the first wheel speed (its first sample may be late)
+        vel = R @ (Rvb.T @ np.array([inp.speed[jw[0]] / k0, 0, 0]))
+    elif moving_start:  # no wheel speed at the start: the receiver's velocity (a car at
+        # 10 m/s started at rest with σ 1 m/s refused its RTK fixes for seconds)
+        v_g = _gnss_velocity_at_start(inp)
+        if v_g is not None:
+            vel = v_g
     x = State(
         p0,
         vel,
@@ -404,17 +410,41 @@ def initialize(
     return x, P, info
 
 
+def _gnss_velocity_at_start(inp: NavInputs, within_s: float = 2.0) -> np.ndarray | None:
+    """ENU velocity at the start (m/s) from the receiver: its first Doppler velocity within
+    ``within_s``, else the chord of the first fixes that far apart; None without either."""
+    v = np.nonzero(np.isfinite(inp.gnss_v[:, 0]) & (inp.t_ep <= within_s))[0]
+    if len(v):
+        out = np.array(inp.gnss_v[v[0]], float)
+        out[~np.isfinite(out)] = 0.0
+        return out
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]) & (inp.t_ep <= within_s))[0]
+    if len(j) < 2 or inp.t_ep[j[-1]] - inp.t_ep[j[0]] < 0.2:
+        return None
+    # the shortest chord of at least 0.5 s (a car accelerating: a longer one is later's speed)
+    k = j[np.searchsorted(inp.t_ep[j], inp.t_ep[j[0]] + 0.5).clip(max=len(j) - 1)]
+    d = inp.gnss_z[k] - inp.gnss_z[j[0]]
+    out = d / (inp.t_ep[k] - inp.t_ep[j[0]])
+    out[2] = 0.0
+    return out
+
+
 def _vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.ndarray:
     """The vehicle's mean acceleration over the first ``last`` IMU samples, vehicle frame
-    (m/s²): along track from the wheel speed's change, across from speed² × curvature of the
+    (m/s²): along track from the wheel speed's change (without wheels: the receiver's
+    velocity, when it has one), across from speed² × curvature of the
     bicycle model when there is steering (zero without wheels). At a moving start this is what
     the accelerometer sees besides gravity: a car pulling away at 1.3 m/s² reads as 8° of pitch.
     """
     t_end = inp.t_imu[min(last, len(inp.t_imu) - 1)]
     m = (inp.t_ep <= t_end) & np.isfinite(inp.speed)
+    v = inp.speed / k0
+    if m.sum() < 3:  # no wheels: the receiver's (Doppler) speed, when it gives one
+        m = (inp.t_ep <= t_end) & np.isfinite(inp.gnss_v[:, 0])
+        v = np.hypot(inp.gnss_v[:, 0], inp.gnss_v[:, 1])
     if m.sum() < 3 or np.ptp(inp.t_ep[m]) < 0.3:
         return np.zeros(3)
-    t, v = inp.t_ep[m], inp.speed[m] / k0
+    t, v = inp.t_ep[m], v[m]
     along = float(np.polyfit(t, v, 1)[0])
     across = 0.0
     st = inp.steer[m]

@@ -594,12 +594,17 @@ def _fuse(
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
     cons = nis_consistency(nis)
     warnings += consistency_warnings(cons)
-    _refined_clock_warning(warnings, offset, float(offset + xs[0, 38]), float(sd[0, TAU]))
+    # the offset is one constant: smoothed, every epoch has it; a causal filter knows it best
+    # at its last epoch (its first is the prior: stamping the causal path on the receiver's
+    # clock by it left the RTK car 1.6 m behind its own fixes)
+    k_tau = 0 if smooth else -1
+    tau, s_tau = float(offset + xs[k_tau, 38]), float(sd[k_tau, TAU])
+    _refined_clock_warning(warnings, offset, tau, s_tau)
     init = {
-        "gnss_time_offset_s": float(offset + xs[0, 38]),
+        "gnss_time_offset_s": tau,
         "gnss_time_offset_prefilter_s": offset,
         "wheel_time_offset_s": wheel_offset,
-        "sigma_gnss_time_offset_s": float(sd[0, TAU]),
+        "sigma_gnss_time_offset_s": s_tau,
         "iterations": iterations,
         "magnetic_declination_deg": float(cfg.filter.magnetic_declination_deg),
         "heading_source": info.heading_source,

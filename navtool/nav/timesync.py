@@ -112,7 +112,7 @@ def estimate_gnss_offset(
     tg = seconds(g.t_ns[ok], t0)
     o = rec.origin or Origin(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
     p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], o)
-    tr, step = _track(tg, p, 2.0)
+    tr, step = _track(tg, p, _chord_s(g.pos_cov_m2[ok]))
     moving = tr["moving"]
     if moving.sum() < 15:
         return None
@@ -153,6 +153,18 @@ def estimate_gnss_offset(
     if np.isnan(lag):
         return None
     return Offset(lag, r, int(moving.sum()), "gyro yaw rate ~ course rate")
+
+
+def _chord_s(cov: np.ndarray) -> float:
+    """The fix-to-fix step of the track's speed, s: long enough that differencing the fixes'
+    error (σ) twice leaves ~0.1 m/s² of acceleration noise (2σ/step²), within 0.5-2 s. A
+    metre-level receiver gets 2 s; RTK centimetres 0.5 s (at 2 s the RTK car's lag came out
+    0.36-0.63 s over four cuts of the log, at 0.5 s 0.19-0.22 s: the filter finds 0.27 s)."""
+    c = np.asarray(cov, float)
+    sig = np.sqrt(np.nanmedian(0.5 * (c[:, 0, 0] + c[:, 1, 1]))) if len(c) else np.nan
+    if not np.isfinite(sig):
+        return 2.0
+    return float(np.clip(np.sqrt(2.0 * sig / 0.1), 0.5, 2.0))
 
 
 WHEEL_CLOCK_S = 0.5  # how far a wheel-speed clock may be off the IMU's, s
