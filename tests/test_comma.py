@@ -140,3 +140,20 @@ def test_damaged_comma2k19_segment_is_one_clear_error(tmp_path):
     v.write_bytes(v.read_bytes()[:200])  # truncated
     with pytest.raises(InputError, match="speed/value"):
         read_recording([seg], Mapping.load(None))
+
+
+def test_comma2k19_route_reads_its_segments_in_order(tmp_path):
+    # a route directory holds numbered segments; the second here is the first a minute later
+    route = tmp_path / "b0c9d2329ad1606b|2018-08-02--08-34-47"
+    for n, shift in (("10", 60.0), ("9", 0.0)):  # numeric order, not the names' (9 < 10)
+        shutil.copytree(SEG, route / n)
+        if shift:
+            for f in list((route / n).rglob("t")) + [route / n / "global_pose" / "frame_times"]:
+                with open(f, "wb") as fh:
+                    np.save(fh, np.load(SEG / f.relative_to(route / n)) + shift)
+    rec = read_recording([route], Mapping.load(None))
+    assert len(rec.imu) == 2 * 6256 and len(rec.gnss) == 2 * 579
+    ref = rec.references["/ground_truth/global_pose"]
+    assert len(ref) == 2400 and np.all(np.diff(ref.t_ns) > 0)
+    one = read_recording([SEG], Mapping.load(None)).references["/ground_truth/global_pose"]
+    np.testing.assert_allclose(ref.pos_n_m[:1200], one.pos_n_m, atol=1e-6)

@@ -244,6 +244,42 @@ def _wheel_speeds(raws: list[RawStream], t_wheel: np.ndarray):
     return out, names
 
 
+def _joined(raws: list[RawStream]) -> list[RawStream]:
+    """Streams of one topic from several inputs (a route's segments) as one, in time order."""
+    by_topic: dict[str, list[RawStream]] = {}
+    for r in raws:
+        by_topic.setdefault(r.topic, []).append(r)
+    out = []
+    for rs in by_topic.values():
+        if len(rs) == 1:
+            out.append(rs[0])
+            continue
+        parts = [r.arrays() for r in rs]
+        t = np.concatenate([p[0] for p in parts])
+        o = np.argsort(t, kind="stable")
+        keys = set.intersection(*(set(p[1]) for p in parts))
+        cols = {k: np.concatenate([np.asarray(p[1][k]) for p in parts])[o] for k in keys}
+        r0 = rs[0]
+        out.append(RawStream(r0.stream, r0.topic, r0.msgtype, r0.source, r0.frame_id, t[o], cols))
+    return out
+
+
+def _ecef_reference(c: dict, origin: Origin) -> dict:
+    """Reference columns in ECEF (``ecef`` m, ``vel_ecef`` m/s, ``quat_eb`` body → ECEF) as
+    the ENU ones (``pos``, ``quat`` body → ENU, ``vel_b``) about ``origin``."""
+    from navtool.geodesy import ecef_to_geodetic, geodetic_to_enu, rot_enu_ecef
+
+    lat, lon, alt = ecef_to_geodetic(np.asarray(c["ecef"], float))
+    R_ne = rot_enu_ecef(origin.lat_deg, origin.lon_deg)
+    r_nb = Rotation.from_matrix(R_ne) * Rotation.from_quat(np.asarray(c["quat_eb"], float))
+    v_n = np.asarray(c["vel_ecef"], float) @ R_ne.T
+    return {
+        "pos": geodetic_to_enu(lat, lon, alt, origin),
+        "quat": r_nb.as_quat(),
+        "vel_b": r_nb.inv().apply(v_n),
+    }
+
+
 def read_recording(
     inputs: list[str | Path] | str | Path,
     mapping: Mapping | None = None,
@@ -265,6 +301,9 @@ def read_recording(
     for p in paths:
         if not p.exists():
             raise InputError(f"{p}: no such file or directory")
+    from navtool.io.readers.comma_read import route_segments
+
+    paths = [s for p in paths for s in (route_segments(p) or [p])]  # a comma2k19 route
     can_paths = [
         p for p in paths if p.suffix.lower() in CAN_SUFFIXES and p.is_file() and sniff(p) == "can"
     ]
@@ -404,8 +443,12 @@ def read_recording(
             origin_source = "first GNSS fix"  # an Odometry reference's own origin is unknown
 
     references = {}
-    for r in by_stream.get("reference", []):
+    for r in _joined(by_stream.get("reference", [])):
         t, c = r.arrays()
+        if "ecef" in c:  # given in ECEF: into the recording's ENU frame
+            if origin is None:
+                continue
+            c = _ecef_reference(c, origin)
         t, c, rep = clean(r.topic, t, c, _REQUIRED["reference"], drop_invalid, t0)
         reports.append(rep)
         if len(t) < 2:

@@ -16,8 +16,10 @@ What is read, as the dataset's README defines it:
   ``live_gnss_qcom``; no accuracy in the arrays: the fixes' σ is "unknown" (the reader's
   default is assumed and said);
 - reference ``/ground_truth/global_pose``: ``frame_positions`` / ``frame_orientations``
-  (ECEF → camera forward-right-down, Hamilton wxyz) at the video frames' ``frame_times``, in
-  ENU about the first fix (``navtool.origin``).
+  (ECEF → camera forward-right-down, Hamilton wxyz) at the video frames' ``frame_times``, put
+  in the recording's ENU frame (about the first fix) by ``read_recording``.
+
+A route directory (its numbered segments inside) reads as all its segments in order.
 
 All stamps stay on the boot clock the log has (the receiver's UTC is 0.2 s behind its
 arrival there: the fusion estimates that offset).
@@ -31,11 +33,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.errors import InputError
-from navtool.geodesy import ecef_to_geodetic, geodetic_to_enu, rot_enu_ecef
 from navtool.io.raw import RawLog, RawStream, gnss_columns
-from navtool.model import Origin
 
 FRD_FLU = np.array([1.0, -1.0, -1.0])
+
+
+def route_segments(path: Path) -> list[Path]:
+    """The segment directories of a comma2k19 route directory (numbered, in order), or []."""
+    if not path.is_dir() or segment_dir(path) is not None:
+        return []
+    segs = [p for p in path.iterdir() if p.is_dir() and p.name.isdigit() and segment_dir(p)]
+    return sorted(segs, key=lambda p: int(p.name))
 
 
 def segment_dir(path: Path) -> Path | None:
@@ -121,7 +129,6 @@ def read_comma(path: Path) -> RawLog:
             break
     else:
         tf = None
-    origin = None
     if tf is not None:
         if fix.ndim != 2 or fix.shape[1] < 6:
             raise InputError(f"{seg}/processed_log/GNSS/{name}: expected 6 columns per fix")
@@ -134,29 +141,20 @@ def read_comma(path: Path) -> RawLog:
         )  # fmt: skip
         log.streams.append(RawStream("gnss", f"/comma/{name}", "comma2k19/GNSS", src, "gps", tf,
                                      cols))  # fmt: skip
-        ok = np.isfinite(fix[:, 0]) & np.isfinite(fix[:, 1])
-        if ok.any():
-            i = int(np.nonzero(ok)[0][0])
-            origin = Origin(float(fix[i, 0]), float(fix[i, 1]), float(fix[i, 4]))
-    ref = _reference(seg, origin)
+    ref = _reference(seg)
     if ref is not None:
         log.streams.append(ref)
-    if origin is not None:
-        log.metadata["navtool.origin"] = {
-            "lat_deg": repr(origin.lat_deg),
-            "lon_deg": repr(origin.lon_deg),
-            "alt_m": repr(origin.alt_m),
-        }
     log.topics_seen.update({s.topic: s.msgtype for s in log.streams})
     notes.insert(0, f"{seg.name}: comma2k19 segment")
     log.metadata["navtool.notes"] = {"comma2k19": "; ".join(notes)}
     return log
 
 
-def _reference(seg: Path, origin: Origin | None) -> RawStream | None:
-    """The dataset's camera poses as a reference trajectory (ENU about ``origin``)."""
+def _reference(seg: Path) -> RawStream | None:
+    """The dataset's camera poses as a reference trajectory, in ECEF (``ecef``, ``vel_ecef``
+    and ``quat_eb``: body FLU → ECEF); the recording puts them in its ENU frame."""
     gp = seg / "global_pose"
-    if origin is None or not (gp / "frame_positions").exists():
+    if not (gp / "frame_positions").exists():
         return None
     t = _load(seg, "global_pose", "frame_times")
     pos = _load(seg, "global_pose", "frame_positions")
@@ -164,20 +162,14 @@ def _reference(seg: Path, origin: Origin | None) -> RawStream | None:
     q = _load(seg, "global_pose", "frame_orientations")
     if not (len(t) == len(pos) == len(vel) == len(q)):
         raise InputError(f"{gp}: frame_times and the poses differ in length; damaged")
-    lat, lon, alt = ecef_to_geodetic(pos)
-    p = geodetic_to_enu(lat, lon, alt, origin)
-    R_ne = rot_enu_ecef(origin.lat_deg, origin.lon_deg)  # ECEF → ENU
-    # ECEF → camera (forward-right-down); the body (FLU) → ENU is R_ne · R_ec · diag(1,-1,-1)
     r_ce = Rotation.from_quat(np.c_[q[:, 1:4], q[:, 0]])  # Hamilton wxyz → xyzw
     R_ec = r_ce.inv().as_matrix() if _maps_ecef_to_camera(r_ce, vel) else r_ce.as_matrix()
-    R_nb = np.einsum("ij,njk,k->nik", R_ne, R_ec, FRD_FLU)
-    quat = Rotation.from_matrix(R_nb).as_quat()
-    v_n = vel @ R_ne.T
-    v_b = np.einsum("nji,nj->ni", R_nb, v_n)
+    # camera forward-right-down → body FLU, then camera → ECEF
+    quat = Rotation.from_matrix(R_ec * FRD_FLU[None, None, :]).as_quat()
     ts = np.round(np.asarray(t, float) * 1e9).astype(np.int64)
     return RawStream(
         "reference", "/ground_truth/global_pose", "comma2k19/global_pose", str(seg), "camera", ts,
-        {"pos": p, "quat": quat, "vel_b": v_b, "cov": np.full((len(ts), 9), np.nan)},
+        {"ecef": np.asarray(pos, float), "vel_ecef": np.asarray(vel, float), "quat_eb": quat},
     )  # fmt: skip
 
 
