@@ -32,7 +32,7 @@ def load_segment(seg: Path):
     from navtool.io.recording import read_recording
 
     rec = read_recording([seg], Mapping.load(None))
-    ref = rec.references["/ground_truth/global_pose"]
+    ref = rec.references["/ground_truth/odom"]
     return rec, (ref.t_ns, ref.pos_n_m)
 
 

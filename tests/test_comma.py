@@ -39,7 +39,7 @@ def test_comma2k19_segment_reads_as_the_dataset_defines_it():
     assert np.sqrt(np.asarray(g.pos_cov_m2)[0, 0, 0]) == pytest.approx(2.5)
     assert any("without covariance" in n for n in rec.provenance["notes"])
     # the reference: camera poses in ENU about the first fix, heading north-north-east
-    ref = rec.references["/ground_truth/global_pose"]
+    ref = rec.references["/ground_truth/odom"]
     assert len(ref) == 1200
     d = np.asarray(ref.pos_n_m)[-1] - np.asarray(ref.pos_n_m)[0]
     assert np.degrees(np.arctan2(d[1], d[0])) == pytest.approx(87.0, abs=2.0)
@@ -83,7 +83,7 @@ def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
     assert not static[:50].any()
     R0 = level_rotation(inp.accel[:100].mean(axis=0)).as_matrix()
     psi, sig, b = _gnss_course(inp, pre, R0, static, z, np.radians(1.0), MOVING_COURSE_S, True)
-    ref = rec.references["/ground_truth/global_pose"]
+    ref = rec.references["/ground_truth/odom"]
     yaw_ref = Rotation.from_quat(ref.quat_nb_xyzw[0]).as_euler("ZYX", degrees=True)[0]
     # (the camera's heading; the phone beside it is mounted within a degree or two)
     assert np.degrees(psi) == pytest.approx(yaw_ref, abs=3.0)
@@ -153,7 +153,28 @@ def test_comma2k19_route_reads_its_segments_in_order(tmp_path):
                     np.save(fh, np.load(SEG / f.relative_to(route / n)) + shift)
     rec = read_recording([route], Mapping.load(None))
     assert len(rec.imu) == 2 * 6256 and len(rec.gnss) == 2 * 579
-    ref = rec.references["/ground_truth/global_pose"]
+    ref = rec.references["/ground_truth/odom"]
     assert len(ref) == 2400 and np.all(np.diff(ref.t_ns) > 0)
-    one = read_recording([SEG], Mapping.load(None)).references["/ground_truth/global_pose"]
+    one = read_recording([SEG], Mapping.load(None)).references["/ground_truth/odom"]
     np.testing.assert_allclose(ref.pos_n_m[:1200], one.pos_n_m, atol=1e-6)
+
+
+def test_report_scores_the_segment_against_the_datasets_reference(tmp_path):
+    # fuse → MCAP → report: the dataset's poses are the report's reference by themselves
+    # (placed in navtool's ENU frame when read), not the receiver's fixes
+    from dataclasses import replace
+
+    import navtool
+    from navtool.nav import FuseConfig
+
+    cfg = replace(FuseConfig().with_vehicle(steering_ratio=15.0), outages_s=((20.0, 20.0),))
+    r = navtool.fuse(navtool.load([SEG]), config=cfg)
+    out = tmp_path / "out.mcap"
+    r.write(out)
+    m = navtool.report(out).metrics
+    assert m["reference"].startswith("/ground_truth/odom (put in navtool's ENU frame")
+    f = m["fused"]
+    # the camera is not the solution's point: a constant ~0.8 m stays in these (measured:
+    # RMS 0.84 m, outage drift 0.31 %; with that offset fitted and removed 0.07 %)
+    assert f["horizontal"]["rms_m"] < 1.2
+    assert f["outage"]["drift_pct"]["median"] < 0.5

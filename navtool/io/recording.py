@@ -443,12 +443,14 @@ def read_recording(
             origin_source = "first GNSS fix"  # an Odometry reference's own origin is unknown
 
     references = {}
+    placed: list[str] = []  # references put in the recording's own ENU frame here
     for r in _joined(by_stream.get("reference", [])):
         t, c = r.arrays()
         if "ecef" in c:  # given in ECEF: into the recording's ENU frame
             if origin is None:
                 continue
             c = _ecef_reference(c, origin)
+            placed.append(r.topic)
         t, c, rep = clean(r.topic, t, c, _REQUIRED["reference"], drop_invalid, t0)
         reports.append(rep)
         if len(t) < 2:
@@ -475,6 +477,7 @@ def read_recording(
         "mapping": mapping.source,
         "time": mapping.time,
         "origin_source": origin_source,
+        "references_placed": placed,
         "cleanup": [r.as_dict() for r in reports],
         "notes": notes,
     }
@@ -528,9 +531,14 @@ def write_streams(out, rec: Recording) -> None:
     # reference's positions known in WGS-84; an origin navtool picked (the first GNSS fix) is
     # not the reference's, so neither it nor a NavSatFix made from the reference is written
     known = rec.provenance.get("origin_source", "metadata") in ("metadata", "simulator")
+    placed = rec.provenance.get("references_placed", [])
     for name, traj in rec.references.items():
         odom = name if name.startswith("/") else f"/ground_truth/{name}"
-        fix = odom.rsplit("/", 1)[0] + "/fix" if odom == rm.TOPIC_GT_ODOM and known else None
+        fix = (
+            odom.rsplit("/", 1)[0] + "/fix"
+            if odom == rm.TOPIC_GT_ODOM and (known or name in placed)
+            else None
+        )
         if bulk:
             o_rows, f_rows, _ = rm.trajectory_rows(traj)
             out.write_rows(odom, rm.ODOM, traj.t_ns, o_rows)
@@ -539,7 +547,7 @@ def write_streams(out, rec: Recording) -> None:
             continue
         for topic, ty, t, m in rm.trajectory_msgs(f, traj, odom, fix):
             out.write(topic, ty, t, m)
-    if rec.origin is not None and known:
+    if rec.origin is not None and (known or placed):  # the references' frame: said
         o = rec.origin
         out.metadata(
             "navtool.origin",

@@ -15,7 +15,7 @@ What is read, as the dataset's README defines it:
 - GNSS: ``GNSS/live_gnss_ublox`` (lat, lon, speed, UTC ms, alt, bearing), else the phone's
   ``live_gnss_qcom``; no accuracy in the arrays: the fixes' σ is "unknown" (the reader's
   default is assumed and said);
-- reference ``/ground_truth/global_pose``: ``frame_positions`` / ``frame_orientations``
+- reference ``/ground_truth/odom``: ``frame_positions`` / ``frame_orientations``
   (ECEF → camera forward-right-down, Hamilton wxyz) at the video frames' ``frame_times``, put
   in the recording's ENU frame (about the first fix) by ``read_recording``.
 
@@ -168,7 +168,7 @@ def _reference(seg: Path) -> RawStream | None:
     quat = Rotation.from_matrix(R_ec * FRD_FLU[None, None, :]).as_quat()
     ts = np.round(np.asarray(t, float) * 1e9).astype(np.int64)
     return RawStream(
-        "reference", "/ground_truth/global_pose", "comma2k19/global_pose", str(seg), "camera", ts,
+        "reference", "/ground_truth/odom", "comma2k19/global_pose", str(seg), "camera", ts,
         {"ecef": np.asarray(pos, float), "vel_ecef": np.asarray(vel, float), "quat_eb": quat},
     )  # fmt: skip
 

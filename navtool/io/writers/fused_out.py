@@ -372,6 +372,8 @@ def _write_results(
         # where the ENU origin came from: an Odometry reference shares it only when the log
         # said so (navtool.origin metadata, the simulator)
         "origin_source": str(rec.provenance.get("origin_source", "unknown")),
+        # references the reader put in that ENU frame itself (from geodetic or ECEF poses)
+        "references_placed": json.dumps(list(rec.provenance.get("references_placed", []))),
         # the input's topics per stream: where the report finds the GNSS fixes of a copied log
         "topics": json.dumps(rec.provenance.get("topics", {})),
     }
