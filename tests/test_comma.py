@@ -35,8 +35,8 @@ def test_comma2k19_segment_reads_as_the_dataset_defines_it():
     assert np.degrees(np.asarray(imu.gyro_b_rps)[:, 2].mean()) == pytest.approx(-3.89, abs=0.05)
     assert float(np.mean(w.speed_mps)) == pytest.approx(16.7, abs=0.3)
     assert np.ptp(np.degrees(w.steering_rad)) == pytest.approx(7.1, abs=0.05)  # wheel angle
-    # no σ in the arrays: the reader's default, said in a note
-    assert np.sqrt(np.asarray(g.pos_cov_m2)[0, 0, 0]) == pytest.approx(2.5)
+    # no σ in the arrays: kept unknown (the fusion measures it), said in a note
+    assert np.isnan(np.asarray(g.pos_cov_m2)).all()
     assert any("without covariance" in n for n in rec.provenance["notes"])
     # the reference: camera poses in ENU about the first fix, heading north-north-east
     ref = rec.references["/ground_truth/odom"]
@@ -99,9 +99,10 @@ def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
 
 @pytest.mark.parametrize("start_s", [20.0, 35.0])
 def test_real_car_minute_outage_smoothed_and_causal(start_s):
-    """Measured (20 s / 330 m outages at 20 and 35 s): smoothed 0.07 % / 0.07 %, RMS outside
-    0.20 / 0.16 m (a GTSAM factor graph on this minute: 0.08 %, 0.20 m); causal filter 1.66 %
-    / 0.27 % (along track the CAN speed's 1 % and the latency are not learnt yet). Before:
+    """Measured (20 s / 330 m outages at 20 and 35 s): smoothed 0.07 % / 0.14 %, RMS outside
+    0.27 / 0.25 m (a GTSAM factor graph on this minute: 0.08 %, 0.20 m); causal filter 0.38 %
+    / 0.24 % (1.66 % / 0.27 % while the fixes, which carry no σ, were taken at 2.5 m: their
+    scatter says ~0.2 m). Before:
     smoothed 0.52-0.68 % (the iterations' re-centred prior let a lateral
     accelerometer bias of −3.6 m/s² and a roll of 22° take up each other), causal 17-51 %
     (a heading 72° off from the first minute's course carried back by the biased gyro, a GNSS
@@ -118,6 +119,10 @@ def test_real_car_minute_outage_smoothed_and_causal(start_s):
     # as 0.10 s; on a straight road at near-constant speed the rest is an along-track
     # offset the antenna lever arm and the receiver's slow error state share
     assert 0.05 < -res.init["gnss_time_offset_s"] < 0.3
+    w = [x for x in res.warnings if "the fixes carry no covariance" in x]
+    assert len(w) == 1, res.warnings
+    sigma_h = float(w[0].split("covariance: σ ")[1].split(" m")[0])
+    assert 0.05 < sigma_h < 0.5  # a u-blox's scatter, not the 2.5 m stand-in
     assert np.degrees(res.states["gyro_bias_rps"][-1][2]) == pytest.approx(-3.9, abs=0.15)
     # a level car with a plausible accelerometer bias (not a 22° roll against −3.6 m/s²)
     from scipy.spatial.transform import Rotation
@@ -126,7 +131,7 @@ def test_real_car_minute_outage_smoothed_and_causal(start_s):
     assert np.abs(roll[:, 0]).max() < 8.0
     assert np.abs(res.states["accel_bias_mps2"][-1]).max() < 0.5
     c = score(rec, ref, (start_s, 20.0), smooth=False)
-    assert c["drift_pct"] < 2.0, c
+    assert c["drift_pct"] < 1.0, c
 
 
 def test_damaged_comma2k19_segment_is_one_clear_error(tmp_path):

@@ -404,12 +404,12 @@ def read_recording(
         t, c, raws = cleaned["gnss"]
         cov = c["cov"].reshape(-1, 3, 3).copy()
         unknown = ~np.all(np.isfinite(cov.reshape(len(t), 9)), axis=1)
-        if unknown.any():
-            s = DEFAULT_GNSS_SIGMA_M
-            cov[unknown] = np.diag([s * s, s * s, 4 * s * s])
+        if unknown.any():  # kept unknown (NaN): the fusion measures it from their scatter
+            cov[unknown] = np.nan
             notes.append(
-                f"{raws[0].topic}: {int(unknown.sum())} fixes without covariance; "
-                f"assumed σ = {s} m horizontal, {2 * s} m vertical"
+                f"{raws[0].topic}: {int(unknown.sum())} fixes without covariance; the fusion "
+                f"measures their σ from their scatter ({DEFAULT_GNSS_SIGMA_M} m horizontal "
+                "until then)"
             )
         status = c["status"].astype(int)
         status[~np.isfinite(c["lat"]) | ~np.isfinite(c["lon"])] = -1

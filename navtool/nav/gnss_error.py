@@ -21,12 +21,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from navtool.model import Trajectory
+from navtool.model import DEFAULT_GNSS_SIGMA_M, Trajectory
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import GM
 from navtool.nav.inputs import NavInputs
 
 MAD = 1.4826  # MAD → σ of a normal distribution
+UNKNOWN_MIN_M = 0.05  # the least σ measured for fixes that came without one, m
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,40 @@ def split_gnss_error(
         gm_h = float(np.sqrt(max(rep_h, tot_h) ** 2 - white_h**2))
         gm_v = float(np.sqrt(max(rep_v**2 - min(white_v, rep_v) ** 2, (0.5 * gm_h) ** 2)))
     return GnssErrorSplit(white_h, white_v, rep_h, rep_v, gm_h, gm_v, int(ok.sum()))
+
+
+def measured_unknown_sigma(
+    inp: NavInputs, xs: np.ndarray, omega_b: np.ndarray, floor_m: float, vertical_m: float = 0.0
+) -> tuple[NavInputs, float, float] | None:
+    """Fixes that came without a covariance (``inp.gnss_cov_unknown``) get the σ their
+    residuals about a first pass show (robust spread, horizontal within 0.05-20 m; the
+    vertical only raised; covariance matching, Mehra 1972): (inputs, σ_h, σ_v), or None when
+    there are too few (< 30) or the default σ is within 30 % of it. A stand-in σ far from
+    the truth misweights every fix (a u-blox at 0.3 m taken as 2.5 m: NIS 99 % below its
+    band, the causal filter slow to learn its biases)."""
+    unk = inp.gnss_cov_unknown
+    if unk is None or not unk.any():
+        return None
+    j, r = antenna_residuals(inp, xs, omega_b)
+    keep = unk[j]
+    if keep.sum() < 30:
+        return None
+    r = r[keep]
+    dev = MAD * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
+    sh = float(np.clip(np.sqrt(0.5 * (dev[0] ** 2 + dev[1] ** 2)), UNKNOWN_MIN_M, 20.0))
+    # vertical: only ever raised from the stand-in's (a receiver's heights are its worst
+    # channel, and a first pass follows their slow error: measured, a u-blox's 0.24 m pulled
+    # a car's frame to a 13° roll through the vertical no-sideslip constraint)
+    sv = float(np.clip(max(dev[2], 2.0 * sh, 2.0 * DEFAULT_GNSS_SIGMA_M), 0.05, 40.0))
+    c0 = inp.gnss_cov[j[keep]]
+    rep_h = float(np.median(np.sqrt(np.maximum(0.5 * (c0[:, 0, 0] + c0[:, 1, 1]) - floor_m**2, 0))))
+    if 0.7 < sh / max(rep_h, 1e-6) < 1.3:
+        return None
+    gc = inp.gnss_cov.copy()
+    rows = np.nonzero(unk & np.isfinite(inp.gnss_z[:, 0]))[0]
+    sv = max(sv, vertical_m)  # [noise] gnss_vertical_sigma_m still holds
+    gc[rows] = np.diag([sh**2, sh**2, sv**2]) + floor_m**2 * np.eye(3)
+    return replace(inp, gnss_cov=gc), sh, sv
 
 
 def with_white_covariance(inp: NavInputs, s: GnssErrorSplit) -> NavInputs:

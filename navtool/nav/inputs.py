@@ -44,6 +44,9 @@ class NavInputs:
     has_mag: bool
     gnss_masked: int  # fixes removed by --gnss-outage
     gnss_nofix: int  # fixes without a usable fix (status, < 4 satellites)
+    # (M+1,) the fix came without a covariance: DEFAULT_GNSS_SIGMA_M stands in until the
+    # fusion measures the fixes' scatter (``gnss_error.measured_unknown_sigma``)
+    gnss_cov_unknown: np.ndarray | None = None
 
 
 def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -143,6 +146,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     gc = np.full((n, 3, 3), np.nan)
     gdt = np.zeros(n)
     gt = np.zeros(n, np.int64)
+    g_unknown = np.zeros(n, bool)
     if gmask.any():
         idx = np.nonzero(gmask)[0]
         tg = seconds(g.t_ns[idx], t0)
@@ -160,6 +164,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         s = DEFAULT_GNSS_SIGMA_M
         cov[unknown] = np.diag([s * s, s * s, 4 * s * s])
         gc[j] = cov + floor[:, None, None] * np.eye(3)
+        g_unknown[j] = unknown
         sv = cfg.noise.gnss_vertical_sigma_m
         if sv > 0:
             gc[j, 2, 2] = np.maximum(gc[j, 2, 2], sv**2)
@@ -227,4 +232,5 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         bool(np.isfinite(mg).any()),
         masked,
         nofix,
+        g_unknown,
     )

@@ -161,9 +161,10 @@ def _chord_s(cov: np.ndarray) -> float:
     metre-level receiver gets 2 s; RTK centimetres 0.5 s (at 2 s the RTK car's lag came out
     0.36-0.63 s over four cuts of the log, at 0.5 s 0.19-0.22 s: the filter finds 0.27 s)."""
     c = np.asarray(cov, float)
-    sig = np.sqrt(np.nanmedian(0.5 * (c[:, 0, 0] + c[:, 1, 1]))) if len(c) else np.nan
-    if not np.isfinite(sig):
+    h = 0.5 * (c[:, 0, 0] + c[:, 1, 1]) if len(c) else np.zeros(0)
+    if not np.isfinite(h).any():  # no covariance: a metre-level receiver's
         return 2.0
+    sig = float(np.sqrt(np.nanmedian(h)))
     return float(np.clip(np.sqrt(2.0 * sig / 0.1), 0.5, 2.0))
 
 
