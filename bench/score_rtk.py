@@ -5,6 +5,7 @@ the distance driven in the window, at the antenna), and the horizontal RMS at th
 fixes. The solutions are stamped on the GNSS clock (``time_base = "gnss"``), the fixes'.
 
     python bench/score_rtk.py [DATA_DIR] [--no-smooth] [--config FILE] [--time-base imu]
+                              [--start 40]   (cut: the log starts moving, windows after it)
 """
 
 from __future__ import annotations
@@ -19,7 +20,34 @@ HERE = Path(__file__).resolve().parent
 WINDOWS = ((45.0, 30.0), (95.0, 30.0), (145.0, 30.0), (195.0, 30.0))
 
 
-def score(data: Path, smooth: bool = True, config: str | None = None, time_base: str = "gnss"):
+def cut(rec, start_s: float):
+    """``rec`` from ``start_s`` after its first IMU sample on (IMU and fixes): the car is then
+    moving at the first sample, as the held-out second half of this drive starts."""
+    import numpy as np
+
+    from navtool.model import replace
+
+    tc = int(rec.imu.t_ns[0] + start_s * 1e9)
+
+    def sl(s):
+        m = np.asarray(s.t_ns) >= tc
+        kw = {}
+        for f in s.__dataclass_fields__:
+            v = getattr(s, f)
+            if isinstance(v, np.ndarray) and len(v) == len(m):
+                kw[f] = v[m]
+        return replace(s, **kw)
+
+    return replace(rec, imu=sl(rec.imu), gnss=sl(rec.gnss))
+
+
+def score(
+    data: Path,
+    smooth: bool = True,
+    config: str | None = None,
+    time_base: str = "gnss",
+    start_s: float = 0.0,
+):
     from navtool.io.mapping import Mapping
     from navtool.io.recording import read_recording
     from navtool.nav import FuseConfig, fuse
@@ -27,16 +55,19 @@ def score(data: Path, smooth: bool = True, config: str | None = None, time_base:
 
     rec = read_recording([data / "imu_gpst.csv", data / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
     t0 = int(rec.gnss.t_ns[0])  # the windows' clock: the first RTK epoch
+    if start_s:
+        rec = cut(rec, start_s)
     cfg = FuseConfig.load(config)
     t0_fuse = int(rec.imu.t_ns[0])  # --gnss-outage windows are on the clock of the first IMU sample
-    wins = tuple((a + (t0 - t0_fuse) * 1e-9, d) for a, d in WINDOWS)
+    windows = [(a, d) for a, d in WINDOWS if (t0 + a * 1e9 - t0_fuse) * 1e-9 > 3.0]
+    wins = tuple((a + (t0 - t0_fuse) * 1e-9, d) for a, d in windows)
     cfg = replace(cfg, outages_s=wins, filter=replace(cfg.filter, time_base=time_base))
     t = time.perf_counter()
     res = fuse(rec, cfg, smooth=smooth)
     took = time.perf_counter() - t
     sol = res.solutions["fused"]
     ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
-    sc = score_masked(sol, ant, rec.gnss, list(WINDOWS), t0, 0.0, (10.0, 265.0))
+    sc = score_masked(sol, ant, rec.gnss, windows, t0, 0.0, (start_s + 10.0, 265.0))
     return sc, res, took
 
 
@@ -49,8 +80,9 @@ def main() -> int:
     ap.add_argument("--no-smooth", action="store_true")
     ap.add_argument("--config")
     ap.add_argument("--time-base", default="gnss")
+    ap.add_argument("--start", type=float, default=0.0, help="cut the log to start here (s)")
     a = ap.parse_args()
-    sc, res, took = score(Path(a.data), not a.no_smooth, a.config, a.time_base)
+    sc, res, took = score(Path(a.data), not a.no_smooth, a.config, a.time_base, a.start)
     sys.path.insert(0, str(HERE))
     from score_canedge import print_score
 

@@ -426,7 +426,7 @@ def _fuse(
     settled = False
     while iterations < (MAX_ITERATIONS if smooth else 1 + len(q_steps)):
         nxt = _recentered(x0, xs[0], settled) if smooth else x0
-        if smooth and not settled and iterations and _turned(start, nxt) < SETTLED_RAD:
+        if smooth and not settled and _turned(start, nxt) < SETTLED_RAD:
             settled = True
             nxt = _recentered(x0, xs[0], settled)
         sig = odometry_sigmas(base, cfg, run)
