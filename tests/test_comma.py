@@ -183,3 +183,19 @@ def test_report_scores_the_segment_against_the_datasets_reference(tmp_path):
     # RMS 0.84 m, outage drift 0.31 %; with that offset fitted and removed 0.07 %)
     assert f["horizontal"]["rms_m"] < 1.2
     assert f["outage"]["drift_pct"]["median"] < 0.5
+
+
+def test_gyro_on_its_own_stamps_is_interpolated_to_the_accelerometers(tmp_path):
+    # another phone may log its gyro apart from its accelerometer: one IMU stream all the same
+    seg = tmp_path / "seg"
+    shutil.copytree(SEG, seg)
+    g = seg / "processed_log" / "IMU" / "gyro_uncalibrated"
+    t = np.load(g / "t")
+    with open(g / "t", "wb") as fh:
+        np.save(fh, t + 0.004)  # 4 ms later, every sample
+    rec = read_recording([seg], Mapping.load(None))
+    assert len(rec.imu) == 6256 - 1  # the first accelerometer sample is before the gyro's
+    assert any("gyro interpolated" in n for n in rec.provenance["notes"])
+    ref = read_recording([SEG], Mapping.load(None))
+    d = np.asarray(rec.imu.gyro_b_rps)[:, 2] - np.asarray(ref.imu.gyro_b_rps)[1:, 2]
+    assert np.median(np.abs(d)) < 0.01  # the same rates, 4 ms apart

@@ -96,7 +96,18 @@ def read_comma(path: Path) -> RawLog:
         tg, gyr = _signal(seg, "IMU", "gyro")
         notes.append("IMU/gyro (the phone's bias-corrected rate: no gyro_uncalibrated)")
     if not np.array_equal(t, tg):
-        raise InputError(f"{seg}: accelerometer and gyro stamps differ; the segment is damaged")
+        # (the example segment's share one clock tick; another phone may log them apart):
+        # the gyro interpolated to the accelerometer's stamps, within their common span
+        o, og = np.argsort(t, kind="stable"), np.argsort(tg, kind="stable")
+        t, acc, tg, gyr = t[o], acc[o], tg[og], gyr[og]
+        keep = (t >= tg[0]) & (t <= tg[-1])
+        if keep.sum() < 2:
+            raise InputError(
+                f"{seg}: the accelerometer and gyro stamps do not overlap; the segment is damaged"
+            )
+        t, acc = t[keep], acc[keep]
+        gyr = np.stack([np.interp(t, tg, gyr[:, k]) for k in range(3)], axis=1)
+        notes.append("the gyro interpolated to the accelerometer's stamps (they differ)")
     log.streams.append(
         RawStream(
             "imu", "/comma/imu", "comma2k19/IMU", src, "imu", t,
