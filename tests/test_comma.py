@@ -119,6 +119,9 @@ def test_real_car_minute_outage_smoothed_and_causal(start_s):
     # as 0.10 s; on a straight road at near-constant speed the rest is an along-track
     # offset the antenna lever arm and the receiver's slow error state share
     assert 0.05 < -res.init["gnss_time_offset_s"] < 0.3
+    # a straight highway with a biased gyro is no evidence against the steering (it was
+    # refused as "does not follow the gyro's yaw rate": the bias made every epoch a turn)
+    assert not any("steering" in x for x in res.warnings), res.warnings
     w = [x for x in res.warnings if "the fixes carry no covariance" in x]
     assert len(w) == 1, res.warnings
     sigma_h = float(w[0].split("covariance: σ ")[1].split(" m")[0])

@@ -305,7 +305,7 @@ def _fuse(
         )
     w_vert = vertical_rate(inp, pre, static)
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
-    screen_steering(inp, cfg, w_vert, warnings, wheel_topic)
+    screen_steering(inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()))
     screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)
     quat = rec.imu.quat_nb_xyzw
     cfg = screen_orientation(

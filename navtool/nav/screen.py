@@ -107,22 +107,35 @@ def screen_wheel_yaw_rate(
 
 
 def screen_steering(
-    inp: NavInputs, cfg: FuseConfig, w_vert: np.ndarray, warnings: list[str], topic: str
+    inp: NavInputs,
+    cfg: FuseConfig,
+    w_vert: np.ndarray,
+    warnings: list[str],
+    topic: str,
+    bias_removed: bool = True,
 ) -> None:
     """The bicycle model's yaw rate v/L·tan(δ) against the gyro: the least-squares effective
     wheelbase L' = Σ(u²)/Σ(u·ω), u = v·tan(δ). A sign flip (steering positive to the right,
     not REP-103's left) is corrected; L' more than 10 % off the configured wheelbase ×
     steering ratio replaces it (a steering-wheel angle given as road-wheel angle shows as
-    L' ≈ ratio × L); no clear relation turns the model off. Each with a warning."""
+    L' ≈ ratio × L); no clear relation turns the model off. Each with a warning.
+    ``bias_removed``: ``w_vert`` is free of the gyro's bias (a standstill measured it)."""
     if not inp.has_steering:
         return
     u = inp.speed * np.tan(inp.steer)
-    sel = (
-        np.isfinite(u)
-        & np.isfinite(w_vert)
-        & (np.abs(w_vert) > MIN_TURN_RPS)
-        & (np.abs(inp.speed) > 0.5)
-    )
+    moving = np.isfinite(u) & np.isfinite(w_vert) & (np.abs(inp.speed) > 0.5)
+    if moving.sum() < MIN_EPOCHS:
+        return
+    if not bias_removed:
+        # no standstill took the gyro's bias out of its vertical rate (a log that starts
+        # moving: 3.9 °/s on a phone): a constant beside the bicycle model's v·tan(δ)/L,
+        # fitted and removed, so that a straight road does not pass for a steady turn (a real
+        # highway minute: "1055 turning epochs", correlation 0.78, the model refused). Not
+        # after a standstill: there the intercept is the model's own mismatch (1 °/s on a
+        # simulated car, whose wheelbase it would have put at 2.65 m for 2.70)
+        A = np.c_[u[moving], np.ones(int(moving.sum()))]
+        w_vert = w_vert - float(np.linalg.lstsq(A, w_vert[moving], rcond=None)[0][1])
+    sel = moving & (np.abs(w_vert) > MIN_TURN_RPS)
     if sel.sum() < MIN_EPOCHS:
         return
     a, b = u[sel], w_vert[sel]
