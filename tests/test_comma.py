@@ -202,3 +202,19 @@ def test_gyro_on_its_own_stamps_is_interpolated_to_the_accelerometers(tmp_path):
     ref = read_recording([SEG], Mapping.load(None))
     d = np.asarray(rec.imu.gyro_b_rps)[:, 2] - np.asarray(ref.imu.gyro_b_rps)[1:, 2]
     assert np.median(np.abs(d)) < 0.01  # the same rates, 4 ms apart
+
+
+def test_fixes_without_a_position_are_no_fix(tmp_path):
+    # a receiver's rows before its first fix: NaN or 0°/0°, not a position in the Atlantic
+    seg = tmp_path / "seg"
+    shutil.copytree(SEG, seg)
+    f = seg / "processed_log" / "GNSS" / "live_gnss_ublox" / "value"
+    v = np.load(f)
+    v[:5, :2] = np.nan
+    v[5:10, :2] = 0.0
+    with open(f, "wb") as fh:
+        np.save(fh, v)
+    rec = read_recording([seg], Mapping.load(None))
+    g = rec.gnss
+    assert int(np.sum(~g.has_fix)) == 10 and g.has_fix[10:].all()
+    assert abs(rec.origin.lat_deg - 37.72) < 0.01  # the origin from the first real fix

@@ -146,9 +146,12 @@ def read_comma(path: Path) -> RawLog:
         n = len(tf)
         # (speed and bearing are left out: a course without a vertical or a σ, and measured
         # on this dataset's minute it did not help the fusion)
+        # a row without a fix (NaN, or the 0°/0° a phone reports before its first): status -1
+        nofix = ~(np.isfinite(fix[:, 0]) & np.isfinite(fix[:, 1]))
+        nofix |= (fix[:, 0] == 0.0) & (fix[:, 1] == 0.0)
         cols = gnss_columns(
-            fix[:, 0], fix[:, 1], fix[:, 4], np.full((n, 3, 3), np.nan), np.zeros(n),
-            np.full(n, -1.0),
+            fix[:, 0], fix[:, 1], fix[:, 4], np.full((n, 3, 3), np.nan),
+            np.where(nofix, -1.0, 0.0), np.full(n, -1.0),
         )  # fmt: skip
         log.streams.append(RawStream("gnss", f"/comma/{name}", "comma2k19/GNSS", src, "gps", tf,
                                      cols))  # fmt: skip
