@@ -218,3 +218,16 @@ def test_fixes_without_a_position_are_no_fix(tmp_path):
     g = rec.gnss
     assert int(np.sum(~g.has_fix)) == 10 and g.has_fix[10:].all()
     assert abs(rec.origin.lat_deg - 37.72) < 0.01  # the origin from the first real fix
+
+
+def test_steering_wheel_angle_without_its_ratio_is_said_and_left_out():
+    # no steering_ratio: the steering-wheel angle read as the road wheels' implies ~20× the
+    # gyro's yaw rate; too little turning on a highway to fit a wheelbase, but not too
+    # little to see that (was fused without a word: causal RMS 3.9 m instead of 1.3 m)
+    from score_comma import load_segment, score
+
+    rec, ref = load_segment(SEG)
+    c = score(rec, ref, (20.0, 20.0), smooth=False, ratio=0)
+    w = [x for x in c["res"].warnings if "the steering implies yaw rates" in x]
+    assert len(w) == 1 and "steering_ratio" in w[0], c["res"].warnings
+    assert c["drift_pct"] < 1.0 and c["rms_out_m"] < 2.0, c

@@ -137,6 +137,7 @@ def screen_steering(
         w_vert = w_vert - float(np.linalg.lstsq(A, w_vert[moving], rcond=None)[0][1])
     sel = moving & (np.abs(w_vert) > MIN_TURN_RPS)
     if sel.sum() < MIN_EPOCHS:
+        _few_turns(inp, u[moving], w_vert[moving], cfg, warnings, topic)
         return
     a, b = u[sel], w_vert[sel]
     corr = float(np.corrcoef(a, b)[0, 1])
@@ -171,6 +172,32 @@ def screen_steering(
             "steering rescaled to match; check [vehicle] wheelbase_m and steering_ratio (a "
             "steering-wheel angle needs the ratio, ~15 on cars)"
         )
+
+
+def _few_turns(inp: NavInputs, u, w, cfg: FuseConfig, warnings: list[str], topic: str) -> None:
+    """Too little turning to fit a wheelbase, but the magnitudes still show a steering-wheel
+    angle taken for the road wheels'. The slope of the gyro on v·tan(δ) over all moving epochs
+    (an intercept for what is left of a bias) is diluted by the steering's noise: the
+    effective wheelbase lies between 1/slope·r² and 1/slope (r their correlation); a
+    configured one far outside that turns the model off (a highway minute without
+    steering_ratio: the steering said 27× the gyro's yaw rate, fused without a word)."""
+    if len(u) < MIN_EPOCHS or np.std(u) <= 0 or np.std(w) <= 0:
+        return
+    r = float(np.corrcoef(u, w)[0, 1])
+    A = np.c_[u, np.ones(len(u))]
+    k = float(np.linalg.lstsq(A, w, rcond=None)[0][0])
+    if r < 0.5 or k <= 0:
+        return
+    L, L_reg = cfg.vehicle.wheelbase_m, 1.0 / k
+    if 0.5 * L_reg * r * r <= L <= 2.0 * L_reg:
+        return
+    inp.has_steering = False
+    warnings.append(
+        f"{topic}: the steering implies yaw rates ~{L_reg * r / L:.2g}× the gyro's (little turning "
+        f"in this log, correlation {r:.2f}; with steering_ratio {cfg.vehicle.steering_ratio:g} "
+        f"and wheelbase {L:.2f} m): bicycle model not used; a steering-wheel angle needs "
+        "[vehicle] steering_ratio (~15 on cars)"
+    )
 
 
 def _yaw(q_xyzw: np.ndarray) -> np.ndarray:
