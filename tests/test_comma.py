@@ -69,7 +69,8 @@ def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
 
     from navtool.model import replace
     from navtool.nav import FuseConfig
-    from navtool.nav.init import MOVING_COURSE_S, _gnss_course, initialize, static_intervals
+    from navtool.nav.course import MOVING_COURSE_S, _gnss_course
+    from navtool.nav.init import initialize, static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.preint import preintegrate
     from navtool.nav.so3 import level_rotation

@@ -734,7 +734,8 @@ def test_gnss_course_follows_the_direction_of_travel():
 
     from scipy.spatial.transform import Rotation
 
-    from navtool.nav.init import _gnss_course, static_intervals
+    from navtool.nav.course import _gnss_course
+    from navtool.nav.init import static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.so3 import level_rotation
 

@@ -16,6 +16,13 @@ from scipy.spatial.transform import Rotation
 from navtool.geodesy import earth_rate_n
 from navtool.nav import ekf
 from navtool.nav.config import FuseConfig
+from navtool.nav.course import (
+    COURSE_S,
+    MOVING_COURSE_S,
+    _gnss_course,
+    _gnss_velocity_at_start,
+    _vehicle_accel,
+)
 from navtool.nav.ekf import BA, BG, GM, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State, gm_sigmas
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
@@ -222,12 +229,6 @@ def measured_noise(inp: NavInputs, static: np.ndarray):
     return sa / np.sqrt(rate), sg / np.sqrt(rate)
 
 
-COURSE_S = 60.0  # s of motion whose GNSS course, carried back by the gyro, sets the heading
-# after a moving start the gyro bias is unknown: the first seconds only (a 4 °/s bias carried
-# back over a minute's chords turned a real car's start 72° off)
-MOVING_COURSE_S = 5.0
-
-
 def _rz(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
@@ -410,147 +411,8 @@ def initialize(
     return x, P, info
 
 
-def _gnss_velocity_at_start(inp: NavInputs, within_s: float = 2.0) -> np.ndarray | None:
-    """ENU velocity at the start (m/s) from the receiver: its first Doppler velocity within
-    ``within_s``, else the chord of the first fixes that far apart; None without either."""
-    v = np.nonzero(np.isfinite(inp.gnss_v[:, 0]) & (inp.t_ep <= within_s))[0]
-    if len(v):
-        out = np.array(inp.gnss_v[v[0]], float)
-        out[~np.isfinite(out)] = 0.0
-        return out
-    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]) & (inp.t_ep <= within_s))[0]
-    if len(j) < 2 or inp.t_ep[j[-1]] - inp.t_ep[j[0]] < 0.2:
-        return None
-    # the shortest chord of at least 0.5 s (a car accelerating: a longer one is later's speed)
-    k = j[np.searchsorted(inp.t_ep[j], inp.t_ep[j[0]] + 0.5).clip(max=len(j) - 1)]
-    d = inp.gnss_z[k] - inp.gnss_z[j[0]]
-    out = d / (inp.t_ep[k] - inp.t_ep[j[0]])
-    out[2] = 0.0
-    return out
-
-
-def _vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.ndarray:
-    """The vehicle's mean acceleration over the first ``last`` IMU samples, vehicle frame
-    (m/s²): along track from the wheel speed's change (without wheels: the receiver's
-    velocity, when it has one), across from speed² × curvature of the
-    bicycle model when there is steering (zero without wheels). At a moving start this is what
-    the accelerometer sees besides gravity: a car pulling away at 1.3 m/s² reads as 8° of pitch.
-    """
-    t_end = inp.t_imu[min(last, len(inp.t_imu) - 1)]
-    m = (inp.t_ep <= t_end) & np.isfinite(inp.speed)
-    v = inp.speed / k0
-    if m.sum() < 3:  # no wheels: the receiver's (Doppler) speed, when it gives one
-        m = (inp.t_ep <= t_end) & np.isfinite(inp.gnss_v[:, 0])
-        v = np.hypot(inp.gnss_v[:, 0], inp.gnss_v[:, 1])
-    if m.sum() < 3 or np.ptp(inp.t_ep[m]) < 0.3:
-        return np.zeros(3)
-    t, v = inp.t_ep[m], v[m]
-    along = float(np.polyfit(t, v, 1)[0])
-    across = 0.0
-    st = inp.steer[m]
-    if inp.has_steering and np.isfinite(st).all():
-        across = float(np.mean(v**2 * np.tan(st) / cfg.vehicle.wheelbase_m))
-    return np.array([along, across, 0.0])
-
-
 def _euler(R: np.ndarray) -> np.ndarray:
     roll = np.arctan2(R[2, 1], R[2, 2])
     pitch = -np.arcsin(np.clip(R[2, 0], -1, 1))
     yaw = np.arctan2(R[1, 0], R[0, 0])
     return np.array([roll, pitch, yaw])
-
-
-def _gnss_course(
-    inp: NavInputs,
-    pre: Preintegrated,
-    R0: np.ndarray,
-    static: np.ndarray,
-    bias: np.ndarray,
-    bias_sigma: float = 0.0,
-    horizon_s: float = 60.0,
-    fit_bias: bool = False,
-) -> tuple[float, float, float | None] | None:
-    """Heading at the start and its σ (rad) from the GNSS track, carried back by the gyro's
-    yaw increments (offline: the whole log is known).
-
-    Every chord between consecutive fixes while moving gives the heading at its mid-time
-    (exact on a constant-rate turn). The chords of the first minute of motion are combined
-    as a circular mean weighted by length², and the σ comes from their own scatter, not from
-    the receiver's covariance: GNSS errors are correlated over seconds, so consecutive fixes
-    agree far better than their σ says (the NEU car's 2.5 m fixes give 1 m chords within
-    ±5°), while white scatter shows as spread. Chords at standstill are skipped, so a
-    standing car's scatter never passes for a course. The gyro bias (σ ``bias_sigma``: the
-    prior when the log starts moving) turns the carried-back heading by bias × time: that
-    enters the σ. Returned when the σ is below 10° (or the carry-back alone exceeds it).
-    With ``fit_bias`` (a moving start: the bias is unknown) a line through the chords' start
-    headings over time gives the vertical gyro bias too (the third item, None when the
-    chords do not show one beyond three times its σ)."""
-    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
-    if len(j) < 4:
-        return None
-    # yaw increments about the vertical, the standstill gyro bias removed (a consumer gyro's
-    # 0.3°/s would turn the carried-back heading by 10° in half a minute)
-    dyaw = np.r_[0.0, np.cumsum(((pre.gyro_mean - bias) @ R0.T)[:, 2] * pre.T)]
-    # intervals at standstill up to each epoch: a chord spanning one is skipped
-    st = np.r_[0, np.cumsum(static.astype(int))]
-    a, b = j[:-1], j[1:]
-    dt = inp.t_ep[b] - inp.t_ep[a]
-    d = inp.gnss_z[b] - inp.gnss_z[a]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    ok = (
-        (dist >= 0.5)
-        & (dist / np.maximum(dt, 1e-9) >= 0.5)
-        & (dt <= 5.0)
-        & (np.abs(dyaw[b] - dyaw[a]) <= np.radians(45))
-        & (st[b] == st[a])
-    )
-    if ok.sum() < 3:
-        return None
-    # the chords of the first ``horizon_s`` of motion (and at least the first five)
-    first = inp.t_ep[a[ok]]
-    ok &= inp.t_ep[a] <= max(first[0] + horizon_s, first[min(4, len(first) - 1)])
-    psi0 = np.arctan2(d[ok, 1], d[ok, 0]) - 0.5 * (dyaw[a[ok]] + dyaw[b[ok]])
-    if inp.has_wheel:  # a car backing out of a parking space moves against its heading
-        c = np.r_[0.0, np.cumsum(np.nan_to_num(inp.speed))]
-        psi0 = psi0 + np.pi * ((c[b[ok] + 1] - c[a[ok]]) < 0)
-    w = dist[ok] ** 2
-    tc = 0.5 * (inp.t_ep[a[ok]] + inp.t_ep[b[ok]])
-    mean = np.angle(np.sum(w * np.exp(1j * psi0)))
-    for _ in range(2):  # multipath jumps make wild chords: drop them against the median spread
-        resid = np.angle(np.exp(1j * (psi0 - mean)))
-        if fit_bias and len(tc) >= 3:  # about the line (below), not a constant
-            resid = _line(tc, resid, w)[1]
-        mad = 1.4826 * np.median(np.abs(resid))
-        keep = np.abs(resid) <= max(3.0 * mad, np.radians(5.0))
-        psi0, w, tc = psi0[keep], w[keep], tc[keep]
-        mean = np.angle(np.sum(w * np.exp(1j * psi0)))
-    n_eff = w.sum() ** 2 / np.sum(w**2)
-    if n_eff < 3:
-        return None
-    bias_v = None
-    r = np.angle(np.exp(1j * (psi0 - mean)))
-    if fit_bias and n_eff >= 8 and np.ptp(tc) >= 2.0:
-        # carried back by a gyro with an unknown bias b, each chord's start heading is
-        # ψ0 − b·t: a line through them gives both (the bias about the vertical is what
-        # turns a car's heading; it is seen within seconds of driving)
-        (c0, c1), resid = _line(tc, r, w)
-        spread = np.sqrt(np.sum(w * resid**2) / w.sum())
-        s_slope = spread / np.sqrt(np.sum(w * (tc - np.average(tc, weights=w)) ** 2) / w.mean())
-        if abs(c1) > 3.0 * s_slope:
-            bias_v = -c1
-            sigma = spread / np.sqrt(n_eff - 2) + np.radians(1.0)
-            if sigma <= np.radians(10.0):
-                return float(wrap(mean + c0)), float(sigma), bias_v
-    spread = np.sqrt(np.sum(w * r**2) / w.sum())
-    sigma = spread / np.sqrt(n_eff - 1) + np.radians(1.0)
-    if sigma > np.radians(10.0):
-        return None
-    carry = bias_sigma * float(np.median(tc))
-    return float(wrap(mean)), float(np.hypot(sigma, carry)), None
-
-
-def _line(t: np.ndarray, y: np.ndarray, w: np.ndarray):
-    """Weighted least-squares line y ≈ c0 + c1·t: ((c0, c1), residuals)."""
-    A = np.c_[np.ones_like(t), t] * np.sqrt(w)[:, None]
-    c, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
-    return (float(c[0]), float(c[1])), y - (c[0] + c[1] * t)
