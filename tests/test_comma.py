@@ -69,7 +69,7 @@ def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
 
     from navtool.model import replace
     from navtool.nav import FuseConfig
-    from navtool.nav.course import MOVING_COURSE_S, _gnss_course
+    from navtool.nav.course import MOVING_COURSE_S, gnss_course
     from navtool.nav.init import initialize, static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.preint import preintegrate
@@ -83,7 +83,7 @@ def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
     static = static_intervals(inp, pre, cfg)
     assert not static[:50].any()
     R0 = level_rotation(inp.accel[:100].mean(axis=0)).as_matrix()
-    psi, sig, b = _gnss_course(inp, pre, R0, static, z, np.radians(1.0), MOVING_COURSE_S, True)
+    psi, sig, b = gnss_course(inp, pre, R0, static, z, np.radians(1.0), MOVING_COURSE_S, True)
     ref = rec.references["/ground_truth/odom"]
     yaw_ref = Rotation.from_quat(ref.quat_nb_xyzw[0]).as_euler("ZYX", degrees=True)[0]
     # (the camera's heading; the phone beside it is mounted within a degree or two)

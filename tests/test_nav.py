@@ -734,7 +734,7 @@ def test_gnss_course_follows_the_direction_of_travel():
 
     from scipy.spatial.transform import Rotation
 
-    from navtool.nav.course import _gnss_course
+    from navtool.nav.course import gnss_course
     from navtool.nav.init import static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.so3 import level_rotation
@@ -748,12 +748,12 @@ def test_gnss_course_follows_the_direction_of_travel():
     n0 = int(np.argmin(static))
     bias = inp.gyro[: inp.bounds[n0]].mean(axis=0)
     R0 = level_rotation(inp.accel[: inp.bounds[n0]].mean(axis=0)).as_matrix()
-    fwd, sig, _ = _gnss_course(inp, pre, R0, static, bias)
+    fwd, sig, _ = gnss_course(inp, pre, R0, static, bias)
     gt = rec.references["/ground_truth/odom"]
     yaw_true = Rotation.from_quat(gt.quat_nb_xyzw[0]).as_euler("ZYX")[0]
     # the IMU's heading differs from the car's by the mounting yaw (1.5° in the simulator)
     assert abs(np.angle(np.exp(1j * (fwd - yaw_true)))) < np.radians(1.5) + 3 * sig
-    back, _, _ = _gnss_course(dc_replace(inp, speed=-inp.speed), pre, R0, static, bias)
+    back, _, _ = gnss_course(dc_replace(inp, speed=-inp.speed), pre, R0, static, bias)
     assert abs(np.angle(np.exp(1j * (back - fwd - np.pi)))) < 1e-9
 
 

@@ -267,14 +267,14 @@ def _joined(raws: list[RawStream]) -> list[RawStream]:
 def _ecef_reference(c: dict, origin: Origin) -> dict:
     """Reference columns in ECEF (``ecef`` m, ``vel_ecef`` m/s, ``quat_eb`` body → ECEF) as
     the ENU ones (``pos``, ``quat`` body → ENU, ``vel_b``) about ``origin``."""
-    from navtool.geodesy import ecef_to_geodetic, geodetic_to_enu, rot_enu_ecef
+    from navtool.geodesy import geodetic_to_ecef, rot_enu_ecef
 
-    lat, lon, alt = ecef_to_geodetic(np.asarray(c["ecef"], float))
     R_ne = rot_enu_ecef(origin.lat_deg, origin.lon_deg)
+    o = geodetic_to_ecef(origin.lat_deg, origin.lon_deg, origin.alt_m)
     r_nb = Rotation.from_matrix(R_ne) * Rotation.from_quat(np.asarray(c["quat_eb"], float))
     v_n = np.asarray(c["vel_ecef"], float) @ R_ne.T
     return {
-        "pos": geodetic_to_enu(lat, lon, alt, origin),
+        "pos": (np.asarray(c["ecef"], float) - o) @ R_ne.T,
         "quat": r_nb.as_quat(),
         "vel_b": r_nb.inv().apply(v_n),
     }

@@ -19,7 +19,7 @@ COURSE_S = 60.0  # s of motion whose GNSS course, carried back by the gyro, sets
 MOVING_COURSE_S = 5.0
 
 
-def _gnss_velocity_at_start(inp: NavInputs, within_s: float = 2.0) -> np.ndarray | None:
+def gnss_velocity_at_start(inp: NavInputs, within_s: float = 2.0) -> np.ndarray | None:
     """ENU velocity at the start (m/s) from the receiver: its first Doppler velocity within
     ``within_s``, else the chord of the first fixes that far apart; None without either."""
     v = np.nonzero(np.isfinite(inp.gnss_v[:, 0]) & (inp.t_ep <= within_s))[0]
@@ -38,7 +38,7 @@ def _gnss_velocity_at_start(inp: NavInputs, within_s: float = 2.0) -> np.ndarray
     return out
 
 
-def _vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.ndarray:
+def vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.ndarray:
     """The vehicle's mean acceleration over the first ``last`` IMU samples, vehicle frame
     (m/s²): along track from the wheel speed's change (without wheels: the receiver's
     velocity, when it has one), across from speed² × curvature of the
@@ -62,7 +62,7 @@ def _vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.
     return np.array([along, across, 0.0])
 
 
-def _gnss_course(
+def gnss_course(
     inp: NavInputs,
     pre: Preintegrated,
     R0: np.ndarray,
@@ -76,7 +76,7 @@ def _gnss_course(
     yaw increments (offline: the whole log is known).
 
     Every chord between consecutive fixes while moving gives the heading at its mid-time
-    (exact on a constant-rate turn). The chords of the first minute of motion are combined
+    (exact on a constant-rate turn). The chords of the first ``horizon_s`` of motion are combined
     as a circular mean weighted by length², and the σ comes from their own scatter, not from
     the receiver's covariance: GNSS errors are correlated over seconds, so consecutive fixes
     agree far better than their σ says (the NEU car's 2.5 m fixes give 1 m chords within
@@ -129,7 +129,6 @@ def _gnss_course(
     n_eff = w.sum() ** 2 / np.sum(w**2)
     if n_eff < 3:
         return None
-    bias_v = None
     r = np.angle(np.exp(1j * (psi0 - mean)))
     if fit_bias and n_eff >= 8 and np.ptp(tc) >= 2.0:
         # carried back by a gyro with an unknown bias b, each chord's start heading is
@@ -139,10 +138,9 @@ def _gnss_course(
         spread = np.sqrt(np.sum(w * resid**2) / w.sum())
         s_slope = spread / np.sqrt(np.sum(w * (tc - np.average(tc, weights=w)) ** 2) / w.mean())
         if abs(c1) > 3.0 * s_slope:
-            bias_v = -c1
             sigma = spread / np.sqrt(n_eff - 2) + np.radians(1.0)
             if sigma <= np.radians(10.0):
-                return float(wrap(mean + c0)), float(sigma), bias_v
+                return float(wrap(mean + c0)), float(sigma), -c1
     spread = np.sqrt(np.sum(w * r**2) / w.sum())
     sigma = spread / np.sqrt(n_eff - 1) + np.radians(1.0)
     if sigma > np.radians(10.0):

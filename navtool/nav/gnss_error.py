@@ -109,15 +109,12 @@ def measured_unknown_sigma(
     # vertical: only ever raised from the stand-in's (a receiver's heights are its worst
     # channel, and a first pass follows their slow error: measured, a u-blox's 0.24 m pulled
     # a car's frame to a 13° roll through the vertical no-sideslip constraint)
-    sv = float(np.clip(max(dev[2], 2.0 * sh, 2.0 * DEFAULT_GNSS_SIGMA_M), 0.05, 40.0))
-    c0 = inp.gnss_cov[j[keep]]
-    rep_h = float(np.median(np.sqrt(np.maximum(0.5 * (c0[:, 0, 0] + c0[:, 1, 1]) - floor_m**2, 0))))
-    if 0.7 < sh / max(rep_h, 1e-6) < 1.3:
+    sv = min(max(dev[2], 2.0 * sh, 2.0 * DEFAULT_GNSS_SIGMA_M), 40.0)
+    if 0.7 < sh / DEFAULT_GNSS_SIGMA_M < 1.3:  # the stand-in (``inputs.prepare``) is close
         return None
-    gc = inp.gnss_cov.copy()
-    rows = np.nonzero(unk & np.isfinite(inp.gnss_z[:, 0]))[0]
     sv = max(sv, vertical_m)  # [noise] gnss_vertical_sigma_m still holds
-    gc[rows] = np.diag([sh**2, sh**2, sv**2]) + floor_m**2 * np.eye(3)
+    gc = inp.gnss_cov.copy()
+    gc[unk] = np.diag([sh**2, sh**2, sv**2]) + floor_m**2 * np.eye(3)
     return replace(inp, gnss_cov=gc), sh, sv
 
 

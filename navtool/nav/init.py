@@ -19,9 +19,9 @@ from navtool.nav.config import FuseConfig
 from navtool.nav.course import (
     COURSE_S,
     MOVING_COURSE_S,
-    _gnss_course,
-    _gnss_velocity_at_start,
-    _vehicle_accel,
+    gnss_course,
+    gnss_velocity_at_start,
+    vehicle_accel,
 )
 from navtool.nav.ekf import BA, BG, GM, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State, gm_sigmas
 from navtool.nav.inputs import NavInputs
@@ -264,7 +264,7 @@ def initialize(
     f = inp.accel[:last].mean(axis=0)
     w = inp.gyro[:last].mean(axis=0)
     if moving_start:
-        f = f - Rvb.T @ _vehicle_accel(inp, cfg, last, k0)
+        f = f - Rvb.T @ vehicle_accel(inp, cfg, last, k0)
     R0 = level_rotation(f).as_matrix()  # yaw 0
     source = "none (map frame = start frame)"
     yaw, yaw_sig = 0.0, np.radians(0.01)  # the map frame is defined by the start
@@ -287,7 +287,7 @@ def initialize(
     bg_vert = None
     bias_known = bool(calib_state and calib_state.get("gyro_bias") is not None)
     if inp.has_gnss:
-        c = _gnss_course(
+        c = gnss_course(
             inp,
             pre,
             R0,
@@ -326,7 +326,7 @@ def initialize(
     bg0 = w - R.T @ Om if not moving_start else np.zeros(3)
     if moving_start and bg_vert is not None:
         bg0 = R0.T @ np.array([0.0, 0.0, bg_vert])  # about the vertical; the rest unknown
-    if calib_state and calib_state.get("gyro_bias") is not None and moving_start:
+    if bias_known and moving_start:
         bg0 = calib_state["gyro_bias"]
     bias_given = fc.initial_gyro_bias_rps != "auto"
     if bias_given:
@@ -352,7 +352,7 @@ def initialize(
         vel = R @ (Rvb.T @ np.array([inp.speed[jw[0]] / k0, 0, 0]))
     elif moving_start:  # no wheel speed at the start: the receiver's velocity (a car at
         # 10 m/s started at rest with σ 1 m/s refused its RTK fixes for seconds)
-        v_g = _gnss_velocity_at_start(inp)
+        v_g = gnss_velocity_at_start(inp)
         if v_g is not None:
             vel = v_g
     x = State(

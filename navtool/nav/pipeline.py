@@ -418,7 +418,8 @@ def _fuse(
     causal: tuple | None = None
     ins_job: tuple | None = None  # the INS-only solution from a pass's start, alike
     # the gyro bias may wander beyond its random walk (a consumer gyro warming up): raised
-    # from the estimated bias itself (``_bias_wander``), unless the user or a calibration set it
+    # from the estimated bias itself (``noise_adapt.bias_wander``), unless the user or a
+    # calibration set it
     adapt_q = (
         not has_noise_cal and base.noise.gyro_bias_rw_rps_rts == NoiseConfig.gyro_bias_rw_rps_rts
     )

@@ -126,7 +126,7 @@ def estimate_gnss_offset(
         tr, ti, np.asarray(imu.accel_b_mps2), step, max_lag_s, gyro=np.asarray(imu.gyro_b_rps),
         search_s=search_s,
     )  # fmt: skip
-    wsp = _speed_offset(tr, rec, ti, step, max_lag_s, search_s) if rec.wheel is not None else None
+    wsp = _speed_offset(tr, rec, step, max_lag_s, search_s) if rec.wheel is not None else None
     if acc is not None and wsp is not None and abs(acc.offset_s - wsp.offset_s) > WHEEL_CLOCK_S:
         # the wheel's clock is the IMU's to a few tenths (CAN stamped on arrival): an
         # accelerometer lag beyond that is one a road grade's changes fit (a real car
@@ -171,7 +171,7 @@ def _chord_s(cov: np.ndarray) -> float:
 WHEEL_CLOCK_S = 0.5  # how far a wheel-speed clock may be off the IMU's, s
 
 
-def _speed_offset(tr, rec: Recording, ti, step_s, max_lag_s, search_s) -> Offset | None:
+def _speed_offset(tr, rec: Recording, step_s, max_lag_s, search_s) -> Offset | None:
     """Lag of the GNSS track's speed behind the wheel speed (both speeds: no gravity from a
     pitch or a road grade in the signal, unlike the accelerometer's), fitted with a scale per
     lag (the odometer's); None without a clear peak (constant speed)."""
@@ -181,7 +181,8 @@ def _speed_offset(tr, rec: Recording, ti, step_s, max_lag_s, search_s) -> Offset
     good = np.isfinite(v)
     if good.sum() < 60 or not np.all(np.diff(tw) > 0):
         return None
-    vs = _smooth(tw[good], v[good], step_s)  # averaged over a chord, as the GNSS speed
+    tw = tw[good]
+    vs = _smooth(tw, v[good], step_s)  # averaged over a chord, as the GNSS speed
     m = tr["moving"]
     tm, sp = tr["tm"][m], tr["sp"][m]
     if len(tm) < 30 or np.std(sp) < 0.5:
@@ -190,7 +191,7 @@ def _speed_offset(tr, rec: Recording, ti, step_s, max_lag_s, search_s) -> Offset
     def score(lags):
         r = np.full(len(lags), -1.0)
         for i, lag in enumerate(lags):
-            x = np.interp(tm + lag, tw[good], vs, left=np.nan, right=np.nan)
+            x = np.interp(tm + lag, tw, vs, left=np.nan, right=np.nan)
             k = np.isfinite(x)
             if k.sum() < 30:
                 continue

@@ -308,7 +308,6 @@ def _odom_frame(ref, name: str, fm: dict, origin, reference_origin, alignment: s
         return ref, name
     if name in _json(fm, "references_placed", []):
         return ref, f"{name} (put in navtool's ENU frame from its geodetic poses when read)"
-
     if alignment != "none":
         return ref, f"{name} (origin unknown: compared after {alignment} alignment only)"
     raise ConfigError(
