@@ -76,17 +76,65 @@ def test_rtk_car_causal_filter_converges_with_its_mounting_and_clock():
     walk raised from the bias's own wander (the RTK car's pitch-rate bias moved 0.1 °/s in
     100 s: 4× its model's σ on the filter's states): warned; 4.2 % (RMS 0.039 m) once the
     causal path is stamped on the receiver's clock by the filter's last offset estimate, not
-    its prior (RMS 0.96 m). Cut to start moving (at 40 / 60 s into the log: no standstill,
-    bias unknown) 4.1 / 4.2 % (were 21 / 17 %)."""
+    its prior (RMS 0.96 m). 2.1 % (max 7.1 %, was 17.9 %) once the car creeping off a stop
+    inside an outage is no longer taken for at rest (the no-motion update held it at 0.8 m/s
+    and taught the filter an accelerometer bias); 2.5 % (max 3.7 %, was 7.1 %) once the
+    no-sideslip constraint's vertical σ grows with the pitch rate (a driveway's lip)."""
     from score_rtk import score
 
     sc, res, _ = score(RTK, smooth=False)
-    assert sc["drift_pct"]["median"] < 5.0, sc["drift_pct"]
+    assert sc["drift_pct"]["median"] < 3.5, sc["drift_pct"]
+    assert sc["drift_pct"]["max"] < 5.0, sc["drift_pct"]
     assert sc["rms_outside_m"] < 0.1
     # the data's 0.17-0.19 s (0.14 s found: traded against the antenna's lever arm along track)
     assert 0.1 < res.states["gnss_time_offset_s"][-1] < 0.3
-    assert any("the gyro bias wanders more than" in w for w in res.warnings)
     assert not any("starts moving" in w for w in res.warnings)  # 35 s at rest first
+
+
+def test_rtk_car_causal_filter_from_a_moving_start():
+    """The log cut 40 s in (moving, no standstill, the gyro bias unknown: as the held-out
+    second half starts): the causal filter 21 % → 4.1 % (session 19) → 1.4 % median (max
+    2.9 %) over its three windows; smoothed 0.31 % / 0.021 m. Its bias wanders more than
+    the model says while it converges: the random walk is raised, warned."""
+    from score_rtk import score
+
+    sc, res, _ = score(RTK, smooth=False, start_s=40.0)
+    assert len(sc["windows"]) == 3
+    assert sc["drift_pct"]["median"] < 2.5, sc["drift_pct"]
+    assert sc["drift_pct"]["max"] < 4.5, sc["drift_pct"]
+    assert any("starts moving" in w for w in res.warnings)
+    assert any("the gyro bias wanders more than" in w for w in res.warnings)
+
+
+def test_a_car_creeping_off_a_stop_without_wheels_is_not_at_rest():
+    """Without wheel speed a gentle pull-away changes |f| by a²/2g only; the RTK car at 0.6
+    m/s² passed the IMU's rest test for a second at 200–210 s (inside a masked window): the
+    specific force's direction against the stop's says it moves. Scored against the RTK
+    track's own speed: no interval taken for at rest while the car moves > 0.2 m/s."""
+    from dataclasses import replace
+
+    from navtool.geodesy import geodetic_to_enu
+    from navtool.nav import FuseConfig
+    from navtool.nav.init import static_intervals
+    from navtool.nav.inputs import prepare
+    from navtool.nav.preint import preintegrate
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    g = rec.gnss
+    cfg = FuseConfig().with_vehicle(imu_mounting_rpy_deg=(1.8, -6.5, 175.0))
+    t0 = (g.t_ns[0] - rec.imu.t_ns[0]) * 1e-9
+    cfg = replace(cfg, outages_s=((t0 + 195.0, 30.0),))
+    inp = prepare(rec, cfg)
+    z = np.zeros(3)
+    pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, z, z)
+    static = static_intervals(inp, pre, cfg)
+    enu = np.asarray(geodetic_to_enu(g.lat_deg, g.lon_deg, g.alt_m, rec.origin))
+    tg = (g.t_ns - rec.imu.t_ns[0]) * 1e-9
+    sp = np.hypot(*np.gradient(enu[:, :2], tg, axis=0).T)
+    t_ep = inp.t_ep[:-1] + (inp.t0_ns - rec.imu.t_ns[0]) * 1e-9
+    moving = np.interp(t_ep, tg, sp) > 0.2
+    assert static.sum() > 300  # the 35 s at the start and the stop inside the window
+    assert not (static & moving).any(), t_ep[static & moving]
 
 
 def test_report_scores_either_time_base_alike(cli, tmp_path):

@@ -96,6 +96,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
             turning = np.linalg.norm(w1 - rest_w, axis=1) >= 0.01
             quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
         quiet &= ~_still_moving(inp, pre, cfg, near, v, seg)
+    quiet &= _force_steady(pre, quiet)
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
     static = _drop_short_runs(quiet, inp.t_ep, 1.0)
@@ -136,6 +137,34 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
         v0 = float(np.median(v[seg[k:a]])) if a > k else float(v[seg[a - 1]])
         v_est = v0 + np.cumsum(a_fwd[a:b] * dt[a:b])
         out[a:b] = v_est > max(2.0, 0.3 * v0)
+    return out
+
+
+def _force_steady(pre: Preintegrated, quiet: np.ndarray, max_mps2: float = 0.15) -> np.ndarray:
+    """(M,) bool: within each run of ``quiet`` intervals, the specific force (averaged over
+    about a second) stays within ``max_mps2`` of the run's median vector. A car pulling away
+    gently changes |f| by a²/2g only (0.03 m/s² at 0.8 m/s²) but turns f by a/g (4.6°): the RTK
+    car creeping off a stop at 0.6 m/s² passed the magnitude test for a second, the
+    no-motion update held it at rest at 0.8 m/s, and the bias it learnt from that lost 10 m
+    in the next outage's first 6 s. (A 0.15 m/s² margin: a 0.9° tilt of the body on its
+    suspension as someone gets in.)"""
+    out = np.ones(len(quiet), bool)
+    f1 = _rate_1s(pre, pre.accel_mean)
+    d = np.diff(np.r_[0, quiet.astype(np.int8), 0])
+    runs = list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]))
+    # runs a moment apart are one stop (the jolt of pulling away breaks a stop's run for
+    # 0.2 s, and the creep after it is a run of its own: its own median would be the creep)
+    t = np.r_[0.0, np.cumsum(pre.T)]
+    groups: list[list[tuple[int, int]]] = []
+    for a, b in runs:
+        if groups and t[a] - t[groups[-1][-1][1]] < 1.0:
+            groups[-1].append((a, b))
+        else:
+            groups.append([(a, b)])
+    for grp in groups:
+        idx = np.concatenate([np.arange(a, b) for a, b in grp])
+        ref = np.median(pre.accel_mean[idx], axis=0)
+        out[idx] = np.linalg.norm(f1[idx] - ref, axis=1) < max_mps2
     return out
 
 

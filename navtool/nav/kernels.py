@@ -879,6 +879,19 @@ def forward(
                     r2[0], r2[1] = -vv[1], -vv[2]
                     R2[0, 1] = R2[1, 0] = 0.0
                     R2[0, 0] = R2[1, 1] = sig[1] ** 2
+                    # a pitching body moves the rear axle's point of it up or down: the
+                    # suspension, a driveway's lip (a car rolling off a kerb pivots about its
+                    # front axle: at 0.17 rad/s, 0.5 m/s vertically at the rear); taken as
+                    # 0.05 m/s, that drove the gyro's pitch bias 13 mdps off before an outage
+                    # (the RTK car: 14 m along track over its 30 s)
+                    # (at any rate: measured, a dead band of 0.03 rad/s lost on the RTK car.
+                    # Without wheel speed only: with it the pitch matters less to the track,
+                    # and a skid-steer robot's pitching over rough ground with a car's
+                    # default wheelbase left its vertical constraint too weak: the Husky
+                    # without GNSS ended 9 m further from its start)
+                    if nhc_always:
+                        wy = Rvb[1, 0] * om_b[0] + Rvb[1, 1] * om_b[1] + Rvb[1, 2] * om_b[2]
+                        R2[1, 1] += (wy * wheelbase) ** 2
                     P, _ = update(
                         x, P, r2, H2, R2, gate, streak, kid[NHC], nis, j, counts, False, sig[8],
                         ws,
