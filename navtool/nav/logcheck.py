@@ -121,6 +121,27 @@ def frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
     return replace(rec, gnss=replace(g, status=status))
 
 
+def hide_masked(rec: Recording, cfg: FuseConfig) -> tuple[Recording, int]:
+    """``rec`` with the fixes inside the ``--gnss-outage`` windows (s from the first IMU
+    sample) made no-fix, and how many usable fixes that hid. Hidden from every screen, not
+    only from the filter: the clock, mounting and frozen-receiver screens had used them, so a
+    masked window scored better than the same window missing from the log (the RTK car's
+    silent outages: its mounting yaw from the receiver's speed went wrong across the gaps).
+    """
+    g = rec.gnss
+    if g is None or not len(g) or not cfg.outages_s or rec.imu is None:
+        return rec, 0
+    tg = (np.asarray(g.t_ns) - int(rec.imu.t_ns[0])) * 1e-9
+    masked = np.zeros(len(g), bool)
+    for a, d in cfg.outages_s:
+        masked |= (tg >= a) & (tg < a + d)
+    n = int((masked & g.has_fix).sum())
+    if not masked.any():
+        return rec, 0
+    status = np.where(masked, -1, np.asarray(g.status)).astype(np.asarray(g.status).dtype)
+    return replace(rec, gnss=replace(g, status=status)), n
+
+
 def start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     """A log that starts moving long before its first GNSS fix (a car manoeuvring out of a
     garage, a receiver still acquiring) gives the filter no start pose: heading, gyro bias

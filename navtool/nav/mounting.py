@@ -14,13 +14,13 @@ from navtool.model import Recording, seconds
 from navtool.nav.so3 import level_rotation
 
 
-def _yaw_from_turns(lev, acc, v, yaw_rate, smooth):
+def _yaw_from_turns(lev, acc, v, yaw_rate, smooth, valid):
     """The mounting yaw of a vehicle that never accelerates hard in a straight line (a slow
     robot): the level horizontal specific force against the vehicle-frame acceleration
     (dv/dt forward, v·ω to the left: the centripetal term) over every moving sample — a 2-D
     Procrustes fit, ψ = arg Σ h·conj(g) with h = hx + i·hy, g = dv/dt + i·v·ω.
     Returns (yaw, gain, correlation, samples)."""
-    moving = v > 0.2
+    moving = (v > 0.2) & valid
     g = acc + 1j * v * yaw_rate
     strong = moving & (np.abs(g) > 0.05)
     if strong.sum() < 100:
@@ -68,6 +68,7 @@ def mounting(rec: Recording) -> dict:
     imu = rec.imu
     t = seconds(imu.t_ns, imu.t_ns[0])
     a = np.array(imu.accel_b_mps2)
+    near = None
     if rec.wheel is not None and len(rec.wheel) > 1:
         tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
         v = np.interp(t, tw, rec.wheel.speed_mps)
@@ -96,9 +97,17 @@ def mounting(rec: Recording) -> dict:
         return np.convolve(x, np.ones(k) / k, mode="same")
 
     acc = smooth(np.gradient(v, t))
+    # only where the speed is measured on both sides of the smoothing: across a GNSS gap
+    # the speed taken as 0 made a 10 m/s step, an "acceleration" that set the RTK car's
+    # mounting yaw wrong (a log with silent 30 s outages: its backward IMU taken as forward)
+    valid = np.ones(len(t), bool)
+    if near is not None:
+        from scipy.ndimage import minimum_filter1d
+
+        valid = minimum_filter1d(near.astype(np.uint8), size=4 * k + 1).astype(bool)
     yaw_rate = r_tilt.apply(np.array(imu.gyro_b_rps))[:, 2]  # about the vertical, any mounting
     yaw_rate -= yaw_rate[still].mean()  # an uncalibrated gyro's bias
-    straight = (np.abs(acc) > 0.5) & (np.abs(smooth(yaw_rate)) < 0.02) & (v > 1)
+    straight = (np.abs(acc) > 0.5) & (np.abs(smooth(yaw_rate)) < 0.02) & (v > 1) & valid
     if straight.sum() >= 100:
         hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]
         u = acc[straight]
@@ -109,7 +118,7 @@ def mounting(rec: Recording) -> dict:
         corr = float(np.corrcoef(u, along)[0, 1])
         used = int(straight.sum())
     else:
-        yaw, gain, corr, used = _yaw_from_turns(lev, acc, v, smooth(yaw_rate), smooth)
+        yaw, gain, corr, used = _yaw_from_turns(lev, acc, v, smooth(yaw_rate), smooth, valid)
     # a slow robot's accelerations are small beside its vibration: over thousands of samples
     # a weaker correlation still fixes the direction (the Husky: 0.44 over 4705, yaw 95.7°
     # against the 90° its URDF says)

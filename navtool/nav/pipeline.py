@@ -49,6 +49,7 @@ from navtool.nav.logcheck import (
     declination,
     frozen_fixes,
     gnss_clock,
+    hide_masked,
     quantization,
     start_at_first_fix,
     wheel_clock,
@@ -255,6 +256,7 @@ def _fuse(
     """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
     check_units(rec, cfg, calib, warnings)
+    rec, n_masked = hide_masked(rec, cfg)
     rec, offset = gnss_clock(rec, cfg, warnings)
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
@@ -262,6 +264,7 @@ def _fuse(
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
     inp = prepare(rec, cfg, calib)
+    inp.gnss_masked, inp.gnss_nofix = n_masked, inp.gnss_nofix - n_masked
     cfg = vehicle_kind(inp, cfg, warnings)
     screen_magnetometer(inp, calib, warnings)
     if not (calib is not None and "odometer" in calib.sections):
