@@ -5,7 +5,9 @@ the distance driven in the window, at the antenna), and the horizontal RMS at th
 fixes. The solutions are stamped on the GNSS clock (``time_base = "gnss"``), the fixes'.
 
     python bench/score_rtk.py [DATA_DIR] [--no-smooth] [--config FILE] [--time-base imu]
-                              [--start 40]   (cut: the log starts moving, windows after it)
+                              [--start 40] [--end 195]  (cut: the log starts moving, windows
+                              inside it; ended at 195 s it never stands still)
+                              [--cuts]  (nine such cuts, their windows' median / mean / max)
 """
 
 from __future__ import annotations
@@ -20,17 +22,19 @@ HERE = Path(__file__).resolve().parent
 WINDOWS = ((45.0, 30.0), (95.0, 30.0), (145.0, 30.0), (195.0, 30.0))
 
 
-def cut(rec, start_s: float):
-    """``rec`` from ``start_s`` after its first IMU sample on (IMU and fixes): the car is then
-    moving at the first sample, as the held-out second half of this drive starts."""
+def cut(rec, start_s: float, end_s: float | None = None):
+    """``rec`` from ``start_s`` after its first IMU sample on (IMU and fixes), up to ``end_s``:
+    the car is then moving at the first sample, as the held-out second half of this drive
+    starts (and, ended at 195 s, never stands still)."""
     import numpy as np
 
     from navtool.model import replace
 
     tc = int(rec.imu.t_ns[0] + start_s * 1e9)
+    te = int(rec.imu.t_ns[0] + end_s * 1e9) if end_s else np.iinfo(np.int64).max
 
     def sl(s):
-        m = np.asarray(s.t_ns) >= tc
+        m = (np.asarray(s.t_ns) >= tc) & (np.asarray(s.t_ns) < te)
         kw = {}
         for f in s.__dataclass_fields__:
             v = getattr(s, f)
@@ -47,6 +51,7 @@ def score(
     config: str | None = None,
     time_base: str = "gnss",
     start_s: float = 0.0,
+    end_s: float | None = None,
 ):
     from navtool.io.mapping import Mapping
     from navtool.io.recording import read_recording
@@ -55,11 +60,14 @@ def score(
 
     rec = read_recording([data / "imu_gpst.csv", data / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
     t0 = int(rec.gnss.t_ns[0])  # the windows' clock: the first RTK epoch
-    if start_s:
-        rec = cut(rec, start_s)
+    if start_s or end_s:
+        rec = cut(rec, start_s, end_s)
     cfg = FuseConfig.load(config)
     t0_fuse = int(rec.imu.t_ns[0])  # --gnss-outage windows are on the clock of the first IMU sample
-    windows = [(a, d) for a, d in WINDOWS if (t0 + a * 1e9 - t0_fuse) * 1e-9 > 3.0]
+    t_end = (int(rec.imu.t_ns[-1]) - t0) * 1e-9
+    windows = [
+        (a, d) for a, d in WINDOWS if (t0 + a * 1e9 - t0_fuse) * 1e-9 > 3.0 and a + d < t_end - 3
+    ]
     wins = tuple((a + (t0 - t0_fuse) * 1e-9, d) for a, d in windows)
     cfg = replace(cfg, outages_s=wins, filter=replace(cfg.filter, time_base=time_base))
     t = time.perf_counter()
@@ -67,8 +75,32 @@ def score(
     took = time.perf_counter() - t
     sol = res.solutions["fused"]
     ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
-    sc = score_masked(sol, ant, rec.gnss, windows, t0, 0.0, (start_s + 10.0, 265.0))
+    sc = score_masked(sol, ant, rec.gnss, windows, t0, 0.0, (start_s + 10.0, min(265.0, t_end)))
     return sc, res, took
+
+
+CUTS = ((30, None), (50, None), (70, None), (90, None), (110, None), (130, None), (40, 195),
+        (100, 195), (60, 140))  # fmt: skip
+
+
+def cuts(data: Path, smooth: bool, config: str | None, time_base: str) -> None:
+    """Moving starts: the windows of each cut, and over all of them."""
+    import warnings
+
+    import numpy as np
+
+    every = []
+    for a, b in CUTS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sc, _, _ = score(data, smooth, config, time_base, float(a), b)
+        d = [w["drift_pct"] for w in sc["windows"]]
+        every += d
+        print(f"cut {a}-{b or 'end'} s: " + ", ".join(f"{x:.2f} %" for x in d), flush=True)
+    print(
+        f"{len(every)} windows: median {np.median(every):.2f} %, mean {np.mean(every):.2f} %, "
+        f"max {np.max(every):.2f} %"
+    )
 
 
 def main() -> int:
@@ -81,8 +113,13 @@ def main() -> int:
     ap.add_argument("--config")
     ap.add_argument("--time-base", default="gnss")
     ap.add_argument("--start", type=float, default=0.0, help="cut the log to start here (s)")
+    ap.add_argument("--end", type=float, help="and to end here (s)")
+    ap.add_argument("--cuts", action="store_true", help="nine moving-start cuts")
     a = ap.parse_args()
-    sc, res, took = score(Path(a.data), not a.no_smooth, a.config, a.time_base, a.start)
+    if a.cuts:
+        cuts(Path(a.data), not a.no_smooth, a.config, a.time_base)
+        return 0
+    sc, res, took = score(Path(a.data), not a.no_smooth, a.config, a.time_base, a.start, a.end)
     sys.path.insert(0, str(HERE))
     from score_canedge import print_score
 

@@ -207,3 +207,23 @@ def test_silent_outages_fuse_as_masked_ones():
     sc = score_masked(sol, ant, g, list(WINDOWS), int(g.t_ns[0]), 0.0, (10.0, 265.0))
     assert sc["drift_pct"]["median"] < 1.0, sc["drift_pct"]
     assert sc["rms_outside_m"] < 0.05
+
+
+def test_mounting_of_a_drive_that_never_stops():
+    """Cut 40–195 s the RTK car never stands still: the mounting screen had no gravity
+    reference and left its backward IMU as configured (forward). Gravity from steady straight
+    driving instead: yaw 169–178° over the cuts (the whole log's standstill and turns:
+    176.5°), pitch −6…−7° (the filter's estimate −6.5°; the standstill on the hill's slope
+    −7.5°)."""
+    from navtool.model import replace
+    from navtool.nav.mounting import mounting
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    t0 = int(rec.imu.t_ns[0])
+    for a, b in ((40, 195), (100, 195), (60, 100)):
+        w = (t0 + int(a * 1e9), t0 + int(b * 1e9))
+        m = mounting(replace(rec, imu=rec.imu.window(*w), gnss=rec.gnss.window(*w)))
+        assert m["static_samples"] == 0
+        r, p, y = m["rpy_deg"]
+        assert abs(abs(y) - 176.0) < 8.0, m["rpy_deg"]
+        assert abs(p + 6.5) < 1.5 and abs(r) < 2.5, m["rpy_deg"]

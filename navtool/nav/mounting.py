@@ -84,11 +84,6 @@ def mounting(rec: Recording) -> dict:
             )
         still = near & (v < 0.1)
         v = np.where(near, v, 0.0)
-    if still.sum() < 100:
-        raise CalibrationError("mounting: no standstill of ≥ 1 s (wheel speed 0) in the log")
-    f = a[still].mean(axis=0)
-    r_tilt = level_rotation(f)  # IMU axes → level frame
-    lev = r_tilt.apply(a)
     # both accelerations smoothed over 0.5 s: the wheel speed's derivative is noisy
     dt = float(np.median(np.diff(t)))
     k = max(int(round(0.5 / dt)), 1)
@@ -105,8 +100,25 @@ def mounting(rec: Recording) -> dict:
         from scipy.ndimage import minimum_filter1d
 
         valid = minimum_filter1d(near.astype(np.uint8), size=4 * k + 1).astype(bool)
+    level = still
+    if still.sum() < 100:
+        # a log that never stops (the second half of a drive, cut while moving): gravity
+        # from steady straight driving instead — constant speed, the gyro at its median
+        # (its bias: a drive is mostly straight) — a road's grades average out over a drive
+        w = np.array(imu.gyro_b_rps)
+        ws = np.stack([smooth(w[:, i]) for i in range(3)], axis=1)
+        calm = np.linalg.norm(ws - np.median(w, axis=0), axis=1) < 0.02
+        level = valid & (v > 2.0) & (np.abs(acc) < 0.2) & calm
+        if level.sum() < max(100, int(5.0 / dt)):
+            raise CalibrationError(
+                "mounting: no standstill of ≥ 1 s (wheel speed 0) and no 5 s of steady "
+                "straight driving in the log"
+            )
+    f = a[level].mean(axis=0)
+    r_tilt = level_rotation(f)  # IMU axes → level frame
+    lev = r_tilt.apply(a)
     yaw_rate = r_tilt.apply(np.array(imu.gyro_b_rps))[:, 2]  # about the vertical, any mounting
-    yaw_rate -= yaw_rate[still].mean()  # an uncalibrated gyro's bias
+    yaw_rate -= yaw_rate[level].mean()  # an uncalibrated gyro's bias
     straight = (np.abs(acc) > 0.5) & (np.abs(smooth(yaw_rate)) < 0.02) & (v > 1) & valid
     if straight.sum() >= 100:
         hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]

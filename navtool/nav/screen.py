@@ -260,8 +260,13 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
         return cfg
     prior = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
     try:
-        est = Rotation.from_quat(mounting(rec)["rotation_xyzw"])
-        what = "gravity at standstill and the forward acceleration"
+        m = mounting(rec)
+        est = Rotation.from_quat(m["rotation_xyzw"])
+        what = (
+            "gravity at standstill and the forward acceleration"
+            if m["static_samples"] >= 100
+            else "gravity while driving steadily straight and the forward acceleration"
+        )
     except (NavtoolError, ValueError, IndexError):
         # no standstill or no straight acceleration: at least put the vertical right
         f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
