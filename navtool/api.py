@@ -158,6 +158,12 @@ def _calibration(
         name, sec = "odometer", vehicle.odometer(rec, cfg)
     elif kind == "mounting":
         name, sec = "mounting", vehicle.mounting(rec)
+        if sec["static_samples"] < 100:
+            warns.append(
+                "mounting: no standstill in the log: roll/pitch from gravity while driving "
+                "steadily straight (they carry the roads' mean grade and camber); for the "
+                "best roll/pitch calibrate on a log with a stop on level ground"
+            )
     else:
         raise ConfigError(f"calibration '{kind}': use one of {', '.join(CALIBRATIONS)}")
     source = {

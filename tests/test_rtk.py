@@ -227,3 +227,10 @@ def test_mounting_of_a_drive_that_never_stops():
         r, p, y = m["rpy_deg"]
         assert abs(abs(y) - 176.0) < 8.0, m["rpy_deg"]
         assert abs(p + 6.5) < 1.5 and abs(r) < 2.5, m["rpy_deg"]
+    # as a calibration it says where its roll/pitch came from
+    from navtool.api import _calibration
+
+    _, warns = _calibration(
+        "mounting", replace(rec, imu=rec.imu.window(*w), gnss=rec.gnss.window(*w))
+    )
+    assert any("no standstill" in m for m in warns)
