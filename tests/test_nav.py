@@ -1175,3 +1175,24 @@ def test_no_wheels_a_steady_cruise_in_an_outage_is_not_a_standstill():
     ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
     assert np.max(np.hypot(*(sol.pos_n_m[:, :2] - ref).T)) < 6.0  # measured 2.5 m
     assert res.checks["fused"]["verdict"] == "pass"
+
+
+def test_causal_covariance_carries_the_receivers_slow_error():
+    """`--no-smooth` on a consumer minute (5 Hz fixes reporting 2 m, whose error is mostly a
+    1.5 m Gauss–Markov wander): the filter averaged the fixes as white and claimed 0.6–0.9 m
+    after the outage where the truth is 1.8–2.7 m off (2-D NEES median 16–32). The slow error
+    measured from the fixes is now in the causal output's σ too, as in the smoothed one."""
+    from navtool.sim.profiles import CONSUMER
+
+    prof = replace(CONSUMER, gyro_bias_rps=np.radians(4.0))
+    for seed in (2, 3):
+        rec = simulate("drive", seed=seed, duration_s=60.0, profile=prof, outages=[(20.0, 20.0)])
+        res = fuse(rec, FuseConfig().with_vehicle(steering_ratio=15.0), smooth=False)
+        sol = res.solutions["fused"]
+        t = (sol.t_ns - res.t0_ns) * 1e-9
+        e = _truth_err(rec, sol)[:, :2]
+        C = np.asarray(sol.pos_cov_m2)[:, :2, :2]
+        nees = np.einsum("ni,nij,nj->n", e, np.linalg.inv(C), e)
+        after = (t >= 45.0) & (t < 60.0)
+        assert 0.2 < np.median(nees[after]) < 5.0, (seed, np.median(nees[after]))
+        assert res.init["gnss_slow_error_sigma_m"] is not None

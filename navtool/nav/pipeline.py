@@ -560,7 +560,7 @@ def _fuse(
     scale_warnings(cfg, xs[-1], warnings, bool(cstate and cstate.get("gyro_scaled")))
     if inp.has_wheel and not (calib is not None and "odometer" in calib.sections):
         odometer_warnings(cfg, xs[-1], inp.has_gnss, warnings)
-    slow = unmodelled_gnss_error(inp, cfg, xs, run) if smooth else None
+    slow = unmodelled_gnss_error(inp, cfg, xs, run)
     if slow is not None:
         sols = {k: with_slow_error(v, slow) for k, v in sols.items()}
     point = output_point_m(cfg.vehicle.output_point_m, xs[-1])
