@@ -234,3 +234,17 @@ def test_mounting_of_a_drive_that_never_stops():
         "mounting", replace(rec, imu=rec.imu.window(*w), gnss=rec.gnss.window(*w))
     )
     assert any("no standstill" in m for m in warns)
+
+
+def test_causal_path_on_the_receivers_clock_by_its_estimate_at_the_time():
+    """Cut 90 s in, the causal filter's clock estimate converges from 0 to 0.10 s over the
+    log: the path stamped by the last estimate sat 0.69 m RMS from the unmasked fixes (its
+    early epochs shifted by a clock they did not have); each epoch stamped by the estimate
+    of its time, as a real-time filter would: 0.21 m."""
+    from score_rtk import score
+
+    sc, res, _ = score(RTK, smooth=False, start_s=90.0)
+    assert sc["rms_outside_m"] < 0.35, sc["rms_outside_m"]
+    assert "each epoch" in res.init["time_base"]
+    t = np.asarray(res.solutions["fused"].t_ns)
+    assert np.all(np.diff(t) > 0)

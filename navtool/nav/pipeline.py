@@ -211,6 +211,27 @@ def outages_on_imu_clock(rec: Recording, cfg: FuseConfig) -> FuseConfig:
     return replace(cfg, outages_s=wins)
 
 
+def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool):
+    """IMU stamps → the receiver's clock. Smoothed: by the one offset every epoch has. A causal
+    filter: each epoch by its own estimate at that time (what a real-time filter would stamp;
+    by its last one the RTK car's path cut to a moving start sat 0.7 m from its fixes, the
+    clock still converging: 0 → 0.10 s), kept increasing."""
+    if smooth:
+        return lambda t: np.asarray(t) - off_ns
+    ts = np.asarray(t_state_ns)
+    tau = np.asarray(tau_s, float)
+
+    def shift(t):
+        t = np.asarray(t)
+        d = np.round(np.interp(t.astype(float), ts.astype(float), tau) * 1e9).astype(np.int64)
+        out = t - d
+        if len(out) > 1 and np.any(np.diff(out) <= 0):  # the estimate ran faster than time
+            return t - off_ns
+        return out
+
+    return shift
+
+
 def vertical_disagreement(res: FuseResult, gnss) -> tuple[float, float, float] | None:
     """(vertical σ the fixes need, m; horizontal and vertical residual RMS in units of the
     fixes' own σ) when the fused solution's antenna track leaves the fixes in height far
@@ -643,10 +664,13 @@ def _fuse(
         # the receiver's clock: IMU stamp − offset (the offset is what was added to the GNSS
         # stamps to put them on the IMU clock)
         off_ns = int(round(init["gnss_time_offset_s"] * 1e9))
-        sols = {k: replace(v, t_ns=np.asarray(v.t_ns) - off_ns) for k, v in sols.items()}
-        states = {**states, "t_ns": np.asarray(states["t_ns"]) - off_ns}
+        shift = _clock_shift(states["t_ns"], offset + xs[:, 38], off_ns, smooth)
+        sols = {k: replace(v, t_ns=shift(v.t_ns)) for k, v in sols.items()}
+        states = {**states, "t_ns": shift(states["t_ns"])}
         t0_out = inp.t0_ns - off_ns
-        init["time_base"] = f"gnss (IMU stamps {-init['gnss_time_offset_s']:+.3f} s)"
+        init["time_base"] = f"gnss (IMU stamps {-init['gnss_time_offset_s']:+.3f} s)" + (
+            "" if smooth else ", each epoch by the filter's estimate at the time"
+        )
     elif cfg.filter.time_base == "gnss":
         warnings.append("--time-base gnss: the log has no usable GNSS: stamped on the IMU clock")
     return FuseResult(
