@@ -12,7 +12,8 @@ or Python version, another architecture, or after a kernel is edited, numba comp
 and caches the result in the same directory.
 
 The cache directory is ``$NAVTOOL_CACHE_DIR``, else ``$NUMBA_CACHE_DIR/navtool``, else
-``~/.cache/navtool`` (``$XDG_CACHE_HOME``), with a subdirectory per numba and Python version:
+``~/.cache/navtool`` (``$XDG_CACHE_HOME``), with a subdirectory per numba and Python version
+and kernel sources (two navtool versions on one machine keep apart):
 point a CI cache there. ``NAVTOOL_NATIVE_JIT=1`` compiles for the host CPU instead (no shipped
 kernels); ``NAVTOOL_NO_JIT=1`` runs the kernels as plain Python (debugging).
 
@@ -115,7 +116,25 @@ def cache_dir() -> Path:
         xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
         base = Path(xdg) / "navtool"
     ver = numba.__version__ if numba is not None else "none"
-    return base / f"numba-{ver}-py{sys.version_info[0]}{sys.version_info[1]}"
+    return base / f"numba-{ver}-py{sys.version_info[0]}{sys.version_info[1]}-{_sources_hash()}"
+
+
+_SOURCES_HASH: str | None = None
+
+
+def _sources_hash() -> str:
+    """A short hash of the kernel sources (and of this module: its ``copy_bytes`` is inlined
+    into them): two navtool versions on one machine (two venvs, a CI runner's branches) kept
+    one cache between them, and numba, finding the other's source hash in the shared index,
+    recompiled (~45 s) on every alternate run."""
+    global _SOURCES_HASH
+    if _SOURCES_HASH is None:
+        h = hashlib.sha256()
+        for m in (*KERNEL_MODULES, "navtool/jit.py"):
+            f = PACKAGE.parent / m
+            h.update(f.read_bytes() if f.exists() else b"")
+        _SOURCES_HASH = h.hexdigest()[:10]
+    return _SOURCES_HASH
 
 
 def _subdir(py_file: str) -> str | None:

@@ -63,3 +63,28 @@ def test_compiled_byte_copies_check_their_ranges():
     assert out[31:].tolist() == list(range(90, 100))
     with pytest.raises(ValueError):
         _records(buf, np.array([95]), np.array([10]), one, one, one, one, out)
+
+
+def test_two_versions_keep_separate_caches(tmp_path, monkeypatch):
+    """Two navtool versions on one machine (two venvs, a CI runner's branches) shared one
+    cache directory: numba found the other version's source hash in the shared index and
+    recompiled (~45 s) on every alternate run. The directory names the kernel sources."""
+    import shutil
+
+    pkg = tmp_path / "navtool"
+    for m in (*jit.KERNEL_MODULES, "navtool/jit.py"):
+        dst = tmp_path / m
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(ROOT / m, dst)
+    monkeypatch.setattr(jit, "PACKAGE", pkg)
+    monkeypatch.setattr(jit, "_SOURCES_HASH", None)
+    same = jit.cache_dir().name
+    monkeypatch.setattr(jit, "_SOURCES_HASH", None)
+    (tmp_path / "navtool/nav/kernels.py").write_text(
+        (ROOT / "navtool/nav/kernels.py").read_text() + "\n# edited\n"
+    )
+    other = jit.cache_dir().name
+    monkeypatch.setattr(jit, "_SOURCES_HASH", None)
+    monkeypatch.setattr(jit, "PACKAGE", ROOT / "navtool")
+    assert same == jit.cache_dir().name  # the same sources elsewhere: the same cache
+    assert other != same
