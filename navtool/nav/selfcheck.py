@@ -435,8 +435,9 @@ def check_solution(
             "has not converged (moving start, uncalibrated gyro, late GNSS); use the "
             "smoothed solution"
         )
-        lag = _lag_s(t, p, tr, np.asarray(reference.pos_n_m))
-        if val > lim and lag is not None and abs(lag) >= 0.1:
+        # (the lag search, 81 shifts of the whole path, only for a failed check)
+        lag = _lag_s(t, p, tr, np.asarray(reference.pos_n_m)) if val > lim else None
+        if lag is not None and abs(lag) >= 0.1:
             cause += (
                 f"; it runs {abs(lag):.1f} s {'behind' if lag > 0 else 'ahead of'} the smoothed "
                 "path (a GNSS latency or a speed lag the filter has not estimated yet)"
