@@ -5,7 +5,10 @@ the distance driven (%), smoothed and causal filter, per seed. Bars: causal ≤ 
 ≤ 0.3 %. Also the error's growth from the outage's start: the receiver's Gauss–Markov error
 (σ 1.5 m, τ 60 s) is a common offset of such a minute, 0.5–1 % of a 20 s window by itself.
 
-    python bench/score_minute.py [--seeds 1-5]
+    python bench/score_minute.py [--seeds 1-5] [--no-gm]
+
+``--no-gm``: the same minutes from a receiver without the slow error (white 0.3 m, as the real
+car minute's u-blox scatters): what the outage costs when the receiver does not.
 """
 
 from __future__ import annotations
@@ -17,12 +20,15 @@ from dataclasses import replace
 import numpy as np
 
 
-def score(seed: int) -> dict[str, float]:
+def score(seed: int, gm: bool = True) -> dict[str, float]:
     from navtool.nav import FuseConfig, fuse
     from navtool.sim import simulate
     from navtool.sim.profiles import CONSUMER
 
     prof = replace(CONSUMER, gyro_bias_rps=np.radians(4.0))
+    if not gm:
+        prof = replace(prof, gnss_gm_sigma_h_m=0.0, gnss_gm_sigma_v_m=0.0, gnss_multipath_per_h=0.0)
+        prof = replace(prof, gnss_reported_sigma_m=None)
     rec = simulate("drive", seed=seed, duration_s=60.0, profile=prof, outages=[(20.0, 20.0)])
     gt = rec.references["/ground_truth/odom"]
     cfg = FuseConfig().with_vehicle(steering_ratio=15.0)
@@ -50,8 +56,10 @@ def score(seed: int) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", default="1-5")
-    a, b = (int(x) for x in ap.parse_args().seeds.split("-"))
-    rows = {s: score(s) for s in range(a, b + 1)}
+    ap.add_argument("--no-gm", action="store_true", help="a receiver without the slow error")
+    args = ap.parse_args()
+    a, b = (int(x) for x in args.seeds.split("-"))
+    rows = {s: score(s, not args.no_gm) for s in range(a, b + 1)}
     for s, r in rows.items():
         print(
             f"seed {s}: smoothed {r['smoothed']:.2f} % (growth {r['smoothed_growth']:.2f} %)  "
