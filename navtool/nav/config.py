@@ -272,6 +272,14 @@ class FuseConfig:
             )
         return cls(**kw, source=str(p))
 
+    def in_outage(self, t_s: np.ndarray) -> np.ndarray:
+        """(N,) bool: the times (s from the first IMU sample) inside a masked GNSS window."""
+        t = np.asarray(t_s, float)
+        m = np.zeros(t.shape, bool)
+        for a, d in self.outages_s:
+            m |= (t >= a) & (t < a + d)
+        return m
+
     def with_vehicle(self, **kw) -> FuseConfig:
         kw = {k: v for k, v in kw.items() if v is not None}
         return replace(self, vehicle=replace(self.vehicle, **kw)) if kw else self

@@ -96,7 +96,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
             turning = np.linalg.norm(w1 - rest_w, axis=1) >= 0.01
             quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
         quiet &= ~_still_moving(inp, pre, cfg, near, v, seg)
-    quiet &= _force_steady(pre, quiet)
+    quiet &= _force_steady(pre, quiet, inp.t_ep)
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
     static = _drop_short_runs(quiet, inp.t_ep, 1.0)
@@ -140,7 +140,9 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     return out
 
 
-def _force_steady(pre: Preintegrated, quiet: np.ndarray, max_mps2: float = 0.15) -> np.ndarray:
+def _force_steady(
+    pre: Preintegrated, quiet: np.ndarray, t_ep: np.ndarray, max_mps2: float = 0.15
+) -> np.ndarray:
     """(M,) bool: within each run of ``quiet`` intervals, the specific force (averaged over
     about a second) stays within ``max_mps2`` of the run's median vector. A car pulling away
     gently changes |f| by a²/2g only (0.03 m/s² at 0.8 m/s²) but turns f by a/g (4.6°): the RTK
@@ -154,10 +156,9 @@ def _force_steady(pre: Preintegrated, quiet: np.ndarray, max_mps2: float = 0.15)
     runs = list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]))
     # runs a moment apart are one stop (the jolt of pulling away breaks a stop's run for
     # 0.2 s, and the creep after it is a run of its own: its own median would be the creep)
-    t = np.r_[0.0, np.cumsum(pre.T)]
     groups: list[list[tuple[int, int]]] = []
     for a, b in runs:
-        if groups and t[a] - t[groups[-1][-1][1]] < 1.0:
+        if groups and t_ep[a] - t_ep[groups[-1][-1][1]] < 1.0:
             groups[-1].append((a, b))
         else:
             groups.append([(a, b)])

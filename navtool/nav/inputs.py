@@ -103,10 +103,9 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         tg = seconds(g.t_ns, t0)
         ok = g.has_fix.copy()
         nofix = int((~ok).sum())
-        for a, d in cfg.outages_s:
-            m = (tg >= a) & (tg < a + d)
-            masked += int((m & ok).sum())
-            ok &= ~m
+        m = cfg.in_outage(tg)
+        masked = int((m & ok).sum())
+        ok &= ~m
         gmask = ok & (tg >= 0) & (tg <= t_imu[-1])
         cand.append(tg[gmask])
         if origin is None and gmask.any():

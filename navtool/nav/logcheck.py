@@ -131,10 +131,7 @@ def hide_masked(rec: Recording, cfg: FuseConfig) -> tuple[Recording, int]:
     g = rec.gnss
     if g is None or not len(g) or not cfg.outages_s or rec.imu is None:
         return rec, 0
-    tg = (np.asarray(g.t_ns) - int(rec.imu.t_ns[0])) * 1e-9
-    masked = np.zeros(len(g), bool)
-    for a, d in cfg.outages_s:
-        masked |= (tg >= a) & (tg < a + d)
+    masked = cfg.in_outage((np.asarray(g.t_ns) - int(rec.imu.t_ns[0])) * 1e-9)
     n = int((masked & g.has_fix).sum())
     if not masked.any():
         return rec, 0
@@ -153,11 +150,8 @@ def start_at_first_fix(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     if g is None or imu is None or w is None or not g.has_fix.any():
         return rec, cfg
     t0 = int(imu.t_ns[0])
-    masked = np.zeros(len(g), bool)
     tg = (np.asarray(g.t_ns) - t0) * 1e-9
-    for a, d in cfg.outages_s:
-        masked |= (tg >= a) & (tg < a + d)
-    ok = g.has_fix & ~masked & (tg >= 0)
+    ok = g.has_fix & ~cfg.in_outage(tg) & (tg >= 0)
     if not ok.any():
         return rec, cfg
     t_fix = float(tg[ok][0])

@@ -218,12 +218,12 @@ def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool):
     clock still converging: 0 → 0.10 s), kept increasing."""
     if smooth:
         return lambda t: np.asarray(t) - off_ns
-    ts = np.asarray(t_state_ns)
+    ts = np.asarray(t_state_ns).astype(float)
     tau = np.asarray(tau_s, float)
 
     def shift(t):
         t = np.asarray(t)
-        d = np.round(np.interp(t.astype(float), ts.astype(float), tau) * 1e9).astype(np.int64)
+        d = np.round(np.interp(t.astype(float), ts, tau) * 1e9).astype(np.int64)
         out = t - d
         if len(out) > 1 and np.any(np.diff(out) <= 0):  # the estimate ran faster than time
             return t - off_ns

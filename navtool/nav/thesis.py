@@ -88,9 +88,7 @@ def thesis_solution(rec: Recording, inp: NavInputs, x0: State, cfg: FuseConfig) 
     g = rec.gnss
     if g is not None and len(g):
         tg = seconds(g.t_ns, inp.t0_ns)
-        ok = g.has_fix
-        for a, d in cfg.outages_s:
-            ok &= ~((tg >= a) & (tg < a + d))
+        ok = g.has_fix & ~cfg.in_outage(tg)
         k = np.clip(np.round(tg[ok] / DT).astype(int), 0, len(grid) - 1)
         gps[k, 0] = (g.lon_deg[ok] - o.lon_deg) * M_PER_DEG_LON
         gps[k, 1] = (g.lat_deg[ok] - o.lat_deg) * M_PER_DEG_LAT
