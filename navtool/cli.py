@@ -78,18 +78,30 @@ def simulate(
         "moving start)",
     ),
     imu_rate: float = typer.Option(100.0, help="IMU rate, Hz"),
+    reversing: bool = typer.Option(
+        False, help="drive: back out of the parking space, back up at half of the stops"
+    ),
+    unsigned_speed: bool = typer.Option(
+        False, help="drive: the wheel speed reads +v in reverse (as many CAN signals)"
+    ),
 ) -> None:
     """Simulate a drive or calibration session with ground truth (seeded, deterministic)."""
+    from dataclasses import replace
+
     from navtool.io import write_recording
     from navtool.io.writers.bag1 import write_ros1_bag
     from navtool.sim import simulate as sim
+    from navtool.sim.profiles import PROFILES
 
     wins = [c.window(o) for o in outage] if outage else None
+    prof = PROFILES.get(profile, profile)
+    if (reversing or unsigned_speed) and not isinstance(prof, str):
+        prof = replace(prof, reversing=reversing, wheel_speed_signed=not unsigned_speed)
     rec = sim(
         kind,
         seed=seed,
         duration_s=duration,
-        profile=profile,
+        profile=prof,
         n_outages=outages,
         outages=wins,
         imu_rate_hz=imu_rate,

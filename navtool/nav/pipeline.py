@@ -71,6 +71,7 @@ from navtool.nav.screen import (
     screen_orientation,
     screen_steering,
     screen_wheel_yaw_rate,
+    sign_wheel_speed,
     vehicle_kind,
     vertical_rate,
 )
@@ -284,6 +285,7 @@ def _fuse(
     rec, cfg = start_at_first_fix(rec, cfg, warnings)
     if rec.imu is not None and len(rec.imu) >= 100:
         cfg = screen_mounting(rec, cfg, calib, warnings)
+    rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
     inp.gnss_masked, inp.gnss_nofix = n_masked, inp.gnss_nofix - n_masked
     cfg = vehicle_kind(inp, cfg, warnings)

@@ -353,3 +353,83 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
         f"{topic}: wheel speed is {ratio:.2f}× the speed along the GNSS track over "
         f"{int(good.sum())} stretches{hint}"
     )
+
+
+REVERSE_MAX_S = 60.0  # a reversing manoeuvre is short and slow (backing out, parking)
+REVERSE_MAX_MPS = 5.0
+
+
+def sign_wheel_speed(rec, cfg: FuseConfig, warnings: list[str]):
+    """An unsigned wheel speed (many cars' CAN speed: a reversing car reads +v) signed from
+    the IMU: the recording with those stretches negative. Between standstills, the
+    vehicle's forward specific force follows the change of speed, d|v|/dt, when the car
+    drives forward and its opposite when it backs up (out of its parking space at the start
+    of a log, a parking manoeuvre): short (≤ 60 s) and slow (≤ 5 m/s) stretches whose
+    regression slope says −1 are signed negative, with a warning. Taken as forward, each is
+    a run of wheel updates against the IMU (2·v innovations), a dead-reckoning path driven
+    the wrong way and a heading 180° off for the start's GNSS course.
+
+    Only on a wheel speed that is never negative, and only when the drive's other stretches
+    show the slope +1 in the configured (screened) IMU mounting, so a mounting still wrong
+    cannot flip a log's every stop-and-go."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    from navtool.model import seconds
+
+    w, imu = rec.wheel, rec.imu
+    if w is None or imu is None or len(w) < 20 or len(imu) < 100:
+        return rec
+    sp = np.asarray(w.speed_mps, float)
+    if not np.isfinite(sp).all() or sp.min() < 0.0:
+        return rec  # signed already (or not a plain speed signal)
+    t = seconds(w.t_ns, imu.t_ns[0])
+    ti = seconds(imu.t_ns, imu.t_ns[0])
+    R_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
+    fwd = np.asarray(imu.accel_b_mps2) @ R_vb.as_matrix()[0]  # the vehicle's x
+    ki = max(int(round(0.5 / float(np.median(np.diff(ti))))), 1)
+    f = np.interp(t, ti, np.convolve(fwd, np.ones(ki) / ki, mode="same"))
+    k = max(int(round(0.5 / max(float(np.median(np.diff(t))), 1e-3))), 1)
+    u = np.convolve(np.gradient(sp, t), np.ones(k) / k, mode="same")
+    moving = sp > 0.05
+    edges = np.flatnonzero(np.diff(np.r_[0, moving.astype(np.int8), 0]))
+    runs = list(zip(edges[::2], edges[1::2]))
+
+    def slope(i: np.ndarray) -> tuple[float, float]:
+        if len(i) < 10 or np.std(u[i]) < 0.1:
+            return np.nan, np.nan
+        return float(np.polyfit(u[i], f[i], 1)[0]), float(np.corrcoef(u[i], f[i])[0, 1])
+
+    short = [
+        (a, b)
+        for a, b in runs
+        if t[b - 1] - t[a] <= REVERSE_MAX_S and sp[a:b].max() <= REVERSE_MAX_MPS
+    ]
+    if not short:
+        return rec
+    rest = moving.copy()
+    for a, b in short:
+        rest[a:b] = False
+    s_fwd, c_fwd = slope(np.flatnonzero(rest))
+    if not (s_fwd > 0.5 and c_fwd > 0.5):
+        return rec  # the drive itself does not show its forward acceleration: no reference
+    # each stretch with its standstills' edges (the speed's change starts and ends there)
+    back = []
+    for a, b in short:
+        s, c = slope(np.arange(max(a - k, 0), min(b + k, len(t))))
+        if s < -0.5 and c < -0.5:
+            back.append((a, b))
+    if not back:
+        return rec
+    signed = sp.copy()
+    for a, b in back:
+        signed[a:b] = -signed[a:b]
+    dur = sum(t[b - 1] - t[a] for a, b in back)
+    warnings.append(
+        f"{w.topic or 'wheel'}: the wheel speed is never negative, but the car backs up "
+        f"{len(back)} time(s) ({dur:.0f} s; there the IMU's acceleration runs against the "
+        "speed's change): those stretches are taken as reversing; map a signed speed or the "
+        "gear if the log has one"
+    )
+    return replace(rec, wheel=replace(w, speed_mps=signed))

@@ -73,9 +73,9 @@ def simulate(
     """Simulate one log. Times in the result are epoch ns from 2026-01-01 (``T0_NS``)."""
     if kind not in KINDS:
         raise ConfigError(f"unknown simulation kind '{kind}'; use one of {', '.join(KINDS)}")
-    prof = PROFILES[profile] if isinstance(profile, str) else profile
     if isinstance(profile, str) and profile not in PROFILES:
         raise ConfigError(f"unknown profile '{profile}'; use {', '.join(PROFILES)}")
+    prof = PROFILES[profile] if isinstance(profile, str) else profile
     veh = vehicle or Vehicle()
     rng = np.random.default_rng(seed)
     par = draw_params(rng, prof, veh)
@@ -85,7 +85,7 @@ def simulate(
     extra: dict = {}
     if kind in ("drive", "circles"):
         m = (
-            mo.drive(rng, duration_s, veh, rate, v0=prof.start_speed_mps)
+            mo.drive(rng, duration_s, veh, rate, v0=prof.start_speed_mps, reversing=prof.reversing)
             if kind == "drive"
             else mo.circles(rng, 3, veh, rate_hz=rate)
         )

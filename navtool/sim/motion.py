@@ -55,14 +55,33 @@ def drive_script(
     veh: Vehicle,
     start_static_s: float = 15.0,
     v0: float = 0.0,
+    reversing: bool = False,
 ):
     """Random but seeded manoeuvres → (speed steps, steering steps, static windows), from
-    speed ``v0`` (then without the standstill)."""
+    speed ``v0`` (then without the standstill). ``reversing``: the car backs out of its
+    parking space after the first standstill and backs up at half of its stops (a parking
+    lot's manoeuvres: a few metres at up to 2 m/s, steering on), as real drives start; drawn
+    from a separate generator, so the rest of a seed's drive is the same."""
     sp: list[tuple[float, float, float]] = []
     st: list[tuple[float, float, float]] = []
     t = start_static_s if v0 <= 0 else 0.0
     v = v0
     stops = []
+    rev = np.random.default_rng(rng.integers(2**31)) if reversing else None
+
+    def back_up(t: float) -> float:
+        """A reversing manoeuvre from rest at ``t``, back to rest; returns its end."""
+        vr = -rev.uniform(1.0, 2.0)
+        hold = rev.uniform(1.5, 4.0)
+        delta = rev.uniform(0.15, 0.4) * rev.choice([-1, 1])
+        sp.append((t, 2.0, vr))
+        sp.append((t + 2.0 + hold, 2.0, -vr))
+        st.append((t + 0.5, 1.5, delta))
+        st.append((t + 2.0 + hold, 2.0, -delta))
+        return t + 4.0 + hold + rev.uniform(1.5, 3.0)
+
+    if rev is not None and v0 <= 0:
+        t = back_up(t)
     while t < duration_s - 30:
         kind = rng.choice(["cruise", "turn", "stop", "curve"], p=[0.35, 0.3, 0.15, 0.2])
         if v < 1.0 or kind == "cruise":
@@ -98,6 +117,8 @@ def drive_script(
             stops.append((t + dur, t + dur + wait))
             v = 0.0
             t += dur + wait
+            if rev is not None and rev.uniform() < 0.5:
+                t = back_up(t)
     if v > 0:
         dur = v / 2.0
         sp.append((min(t, duration_s - dur - 5), dur, -v))
@@ -112,13 +133,17 @@ def drive(
     start_static_s: float = 15.0,
     hills: bool = True,
     v0: float = 0.0,
+    reversing: bool = False,
 ) -> Motion:
     """A car drive of ``duration_s``: bicycle model at the rear axle, hills, body roll;
-    starting at rest or, with ``v0`` > 0, already moving at ``v0`` m/s (and accelerating)."""
+    starting at rest or, with ``v0`` > 0, already moving at ``v0`` m/s (and accelerating);
+    ``reversing``: with parking manoeuvres (``drive_script``; the speed is signed)."""
     dt = 1.0 / rate_hz
     t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
-    sp, st, _ = drive_script(rng, duration_s, veh, start_static_s, v0)
-    v = np.maximum(_profile(t, sp, v0), 0.0)
+    sp, st, _ = drive_script(rng, duration_s, veh, start_static_s, v0, reversing)
+    v = _profile(t, sp, v0)
+    # forward drives never go below 0; a reversing one only in its manoeuvres
+    v = np.where(np.abs(v) < 1e-9, 0.0, v) if reversing else np.maximum(v, 0.0)
     delta = np.clip(_profile(t, st), -veh.max_steer_rad, veh.max_steer_rad)
     yaw_rate = v / veh.wheelbase_m * np.tan(delta)  # thesis eq. 4.3
     yaw0 = rng.uniform(-np.pi, np.pi)
@@ -147,7 +172,7 @@ def drive(
     roll = BODY_ROLL_RAD_PER_MPS2 * a_lat  # suspension roll
     # nose up is a negative rotation about y (left) in FLU
     rot = Rotation.from_euler("ZYX", np.c_[yaw, -pitch, roll])
-    return Motion(t, np.c_[e, n, z], rot, v, delta, static=v < 1e-6)
+    return Motion(t, np.c_[e, n, z], rot, v, delta, static=np.abs(v) < 1e-6)
 
 
 def circles(

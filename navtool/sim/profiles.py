@@ -74,6 +74,10 @@ class SensorProfile:
     mounting_rpy_deg: tuple[float, float, float] | None = None  # None: the Vehicle's
     steering_ratio: float = 1.0
     odo_scale: float | None = None  # None: drawn within ±wheel_scale_error
+    # parking manoeuvres (``motion.drive_script``), and whether the wheel speed is signed
+    # (many CAN wheel-speed signals are not: a reversing car reads +v)
+    reversing: bool = False
+    wheel_speed_signed: bool = True
 
 
 RAW = SensorProfile(

@@ -127,7 +127,9 @@ def wheel_samples(
     step = max(int(round((1 / (m.t_s[1] - m.t_s[0])) / prof.wheel_rate_hz)), 1)
     idx = np.arange(0, len(m.t_s), step)
     v = m.speed_mps[idx] * par.odo_scale + rng.normal(0, prof.wheel_noise_mps, len(idx))
-    v = np.where(m.speed_mps[idx] < 1e-6, 0.0, v)  # a stopped wheel reads exactly zero
+    v = np.where(np.abs(m.speed_mps[idx]) < 1e-6, 0.0, v)  # a stopped wheel reads exactly zero
+    if not prof.wheel_speed_signed:
+        v = np.abs(v)
     v = np.round(v / prof.wheel_quant_mps) * prof.wheel_quant_mps
     d = prof.steering_ratio * (
         m.steering_rad[idx]
