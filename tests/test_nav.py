@@ -1196,3 +1196,31 @@ def test_causal_covariance_carries_the_receivers_slow_error():
         after = (t >= 45.0) & (t < 60.0)
         assert 0.2 < np.median(nees[after]) < 5.0, (seed, np.median(nees[after]))
         assert res.init["gnss_slow_error_sigma_m"] is not None
+
+
+def test_standstill_without_wheels_behind_a_noisy_white_receiver():
+    # no wheel speed; a 1 Hz receiver with white 2 m noise: at rest its consecutive fixes are
+    # 2.8 m apart, which the 1 s GNSS veto read as motion — the 15 s standstill at the start
+    # was lost (measured: "the log starts moving", 0 ZUPTs, 24 fixes refused, causal RMS
+    # 18 m); over a baseline that grows with σ the stop is a stop again
+    from navtool.nav.init import static_intervals
+    from navtool.nav.inputs import prepare
+    from navtool.nav.preint import preintegrate
+
+    rec = simulate("drive", seed=2, duration_s=120.0, outages=[])
+    rec = replace(rec, wheel=None)
+    cfg = FuseConfig()
+    inp = prepare(rec, cfg)
+    z = np.zeros(3)
+    static = static_intervals(
+        inp, preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, z, z), cfg
+    )
+    t = inp.t_ep[1:]
+    gt = rec.references["/ground_truth/odom"]
+    speed = np.hypot(*np.asarray(gt.vel_n_mps)[:, :2].T)
+    v = np.interp(inp.t0_ns + t * 1e9, gt.t_ns, speed)
+    assert static[(t > 1.0) & (t < 14.0)].mean() > 0.9  # the start's standstill
+    assert not static[v > 0.5].any()  # never while moving
+    res = fuse(rec, cfg, smooth=False)
+    assert res.counts["zupt"]["used"] > 100
+    assert not any("starts moving" in w for w in res.warnings)

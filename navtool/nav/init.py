@@ -81,13 +81,17 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
         inside = (seg >= 0) & (seg < len(v))
         seg = np.clip(seg, 0, len(v) - 1)
         near = inside & (dt[seg] <= 3.0)
-        # consecutive fixes of a receiver at rest move far less than its σ
-        quiet &= ~near | (v[seg] < 0.3)
+        cov = inp.gnss_cov[j[seg]]
+        sig_h = np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
+        # a receiver at rest moves far less than 0.3 m/s between fixes — over a baseline that
+        # grows with its σ: a white 2 m receiver's consecutive 1 Hz fixes are 2.8 m apart at
+        # rest, and a 1 s veto lost its every standstill (a 15 s stop taken for a moving
+        # start: no ZUPT, no bias). Over W s the noise adds 3√2 σ / W to the threshold.
+        vb, wb = _baseline_speed(inp, j, seg, sig_h)
+        quiet &= ~near | (vb < 0.3 + 3.0 * np.sqrt(2.0) * sig_h / wb)
         # a precise receiver (RTK: σ of centimetres) that stands still says so better than an
         # IMU shaken by an idling engine (a roof IMU: 0.13 m/s², above its quiet floor): no
         # motion between fixes (< 0.1 m/s) and no turning is a standstill
-        cov = inp.gnss_cov[j[seg]]
-        sig_h = np.sqrt(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]))
         # (the rate over a second: the vibration's noise in one 0.1 s interval is ~0.01 rad/s)
         w1 = _rate_1s(pre)
         calm = np.linalg.norm(w1, axis=1) < 0.1
@@ -167,6 +171,22 @@ def _force_steady(
         ref = np.median(pre.accel_mean[idx], axis=0)
         out[idx] = np.linalg.norm(f1[idx] - ref, axis=1) < max_mps2
     return out
+
+
+def _baseline_speed(inp: NavInputs, j: np.ndarray, seg: np.ndarray, sig_h: np.ndarray):
+    """Speed over ground (m/s) of each interval from the fixes ``j`` about it, over a window
+    of W = 12 σ_h s (1–10 s, σ_h the fix's horizontal σ: a centimetre receiver's 1 s chord, a
+    2 m receiver's 10 s one), and the baseline actually spanned, s."""
+    tj = inp.t_ep[j]
+    mid = 0.5 * (tj[seg] + tj[np.minimum(seg + 1, len(tj) - 1)])
+    w = np.clip(12.0 * sig_h, 1.0, 10.0)
+    a = np.clip(np.searchsorted(tj, mid - 0.5 * w, side="left"), 0, len(tj) - 1)
+    b = np.clip(np.searchsorted(tj, mid + 0.5 * w, side="right") - 1, 0, len(tj) - 1)
+    a = np.minimum(a, seg)
+    b = np.maximum(b, np.minimum(seg + 1, len(tj) - 1))
+    span = np.maximum(tj[b] - tj[a], 1e-3)
+    d = np.hypot(*(inp.gnss_z[j[b], :2] - inp.gnss_z[j[a], :2]).T)
+    return d / span, np.maximum(span, 1.0)
 
 
 def _rate_1s(pre: Preintegrated, x: np.ndarray | None = None) -> np.ndarray:
