@@ -156,8 +156,7 @@ def _force_steady(
     suspension as someone gets in.)"""
     out = np.ones(len(quiet), bool)
     f1 = _rate_1s(pre, pre.accel_mean)
-    d = np.diff(np.r_[0, quiet.astype(np.int8), 0])
-    runs = list(zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]))
+    runs = true_runs(quiet)
     # runs a moment apart are one stop (the jolt of pulling away breaks a stop's run for
     # 0.2 s, and the creep after it is a run of its own: its own median would be the creep)
     groups: list[list[tuple[int, int]]] = []
@@ -200,11 +199,16 @@ def _rate_1s(pre: Preintegrated, x: np.ndarray | None = None) -> np.ndarray:
     return (c[hi] - c[lo]) / np.maximum(ct[hi] - ct[lo], 1e-9)[:, None]
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs of True in a boolean ``mask``: (start, end) index pairs, end exclusive."""
+    d = np.diff(np.r_[0, np.asarray(mask).astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
 def _drop_short_runs(mask: np.ndarray, t_ep: np.ndarray, min_s: float) -> np.ndarray:
     """``mask`` (M,) over the epoch intervals without its runs shorter than ``min_s``."""
     out = mask.copy()
-    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
-    for a, b in zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]):
+    for a, b in true_runs(mask):
         if t_ep[b] - t_ep[a] < min_s:
             out[a:b] = False
     return out

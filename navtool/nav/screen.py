@@ -13,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from navtool.errors import DataError
+from navtool.model import Recording, seconds
 from navtool.nav.config import FuseConfig
-from navtool.nav.init import imu_still
+from navtool.nav.init import imu_still, true_runs
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
@@ -359,7 +360,7 @@ REVERSE_MAX_S = 60.0  # a reversing manoeuvre is short and slow (backing out, pa
 REVERSE_MAX_MPS = 5.0
 
 
-def sign_wheel_speed(rec, cfg: FuseConfig, warnings: list[str]):
+def sign_wheel_speed(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> Recording:
     """An unsigned wheel speed (many cars' CAN speed: a reversing car reads +v) signed from
     the IMU: the recording with those stretches negative. Between standstills, the
     vehicle's forward specific force follows the change of speed, d|v|/dt, when the car
@@ -376,8 +377,6 @@ def sign_wheel_speed(rec, cfg: FuseConfig, warnings: list[str]):
 
     from scipy.spatial.transform import Rotation
 
-    from navtool.model import seconds
-
     w, imu = rec.wheel, rec.imu
     if w is None or imu is None or len(w) < 20 or len(imu) < 100:
         return rec
@@ -393,8 +392,7 @@ def sign_wheel_speed(rec, cfg: FuseConfig, warnings: list[str]):
     k = max(int(round(0.5 / max(float(np.median(np.diff(t))), 1e-3))), 1)
     u = np.convolve(np.gradient(sp, t), np.ones(k) / k, mode="same")
     moving = sp > 0.05
-    edges = np.flatnonzero(np.diff(np.r_[0, moving.astype(np.int8), 0]))
-    runs = list(zip(edges[::2], edges[1::2]))
+    runs = true_runs(moving)
 
     def slope(i: np.ndarray) -> tuple[float, float]:
         if len(i) < 10 or np.std(u[i]) < 0.1:

@@ -38,6 +38,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory, seconds
+from navtool.nav.init import true_runs
 
 __all__ = ["Evidence", "check_solution", "check_all", "evidence"]
 
@@ -134,8 +135,7 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
     st = np.asarray(static, bool)
     runs = []
     if st.any():
-        d = np.diff(np.r_[0, st.astype(int), 0])
-        for a, b in zip(np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]):
+        for a, b in true_runs(st):
             i0, i1 = inp.bounds[a], inp.bounds[b]
             if i1 - i0 >= max(3, int(0.5 * rate)):
                 runs.append((i0, i1))
