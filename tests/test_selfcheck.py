@@ -264,3 +264,34 @@ def test_static_xsens_velocity_twist_is_no_wheel_speed(cli, tmp_path):
     assert r.code == 2 and "Traceback" not in r.err
     assert "/velocity" in r.err and "no motion" in r.err and "--topic wheel=none" in r.err
     assert cli("fuse", XSENS, "--topic", "wheel=none", "-o", tmp_path / "y.mcap").code == 0
+
+
+def test_gnss_track_length_is_not_lengthened_by_the_fixes_noise():
+    """A 1 Hz receiver with white 2 m noise (the simulated calibrated car, no wheels): chords
+    chosen on the fixes themselves kept the ones their noise lengthened, and each chord's noise
+    adds σ²/d — the GNSS "track" read 3-7 % longer than the path (0.93-0.99; a slower car
+    0.87). Chosen on averaged fixes and less the noise's share, a right path reads ~1."""
+    from navtool.nav.selfcheck import _chord_len, white_sigma_m
+    from navtool.sim import simulate
+
+    # the white σ measured beside a slow error and a curved, accelerating track (a robot at
+    # 1.5 m/s); 5 s chords of ~7.5 m are 2-7 % longer with the noise, ±3 % less its share
+    rng = np.random.default_rng(1)
+    t = np.arange(0.0, 300.0, 1.0)
+    ang = 0.075 * t + 0.0001 * t**2
+    track = np.c_[20 * np.cos(ang), 20 * np.sin(ang)]
+    slow = np.cumsum(rng.normal(0, 0.2, (len(t), 2)), axis=0)
+    p = track + slow + rng.normal(0, 2.0, (len(t), 2))
+    s = white_sigma_m(t, p)
+    assert s == pytest.approx(2.0, rel=0.1)
+    k = slice(None, None, 5)
+    every = np.ones(len(t[k]) - 1, bool)
+    true_len = _chord_len(track[k], every)
+    assert _chord_len(p[k], every) > 1.06 * true_len
+    assert _chord_len(p[k], every, np.full(len(t[k]), s)) == pytest.approx(true_len, rel=0.03)
+    assert white_sigma_m(t[:20], p[:20]) is None  # too few to tell
+
+    rec = simulate("drive", seed=3, duration_s=300.0, outages=[])
+    res = fuse(replace(rec, wheel=None))
+    (c,) = [c for c in res.checks["fused"]["checks"] if c["check"] == "path_vs_gnss_track"]
+    assert c["value"] == pytest.approx(1.0, abs=0.02)  # was 0.928

@@ -38,6 +38,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory, seconds
+from navtool.nav.gnss_error import MAD
 from navtool.nav.init import true_runs
 
 __all__ = ["Evidence", "check_solution", "check_all", "evidence"]
@@ -80,6 +81,7 @@ class Evidence:
     gnss_t: np.ndarray | None = None  # fixes used for the checks, ≥ 1 s apart
     gnss_p: np.ndarray | None = None
     gnss_sig_v: float = np.nan
+    gnss_sig_h: np.ndarray | None = None  # white σ per axis of the kept fixes, m
     moving_chord: np.ndarray | None = None  # (len(gnss_t)-1,) chord away from standstill
     wheel_ok: bool = True  # wheel distance agrees with the GNSS track
     notes: list[str] = field(default_factory=list)
@@ -161,14 +163,25 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
     if len(j) >= 3:
         # chords of ≥ 1 s and long against the fixes' noise (3√2 σ, else ≥ 10 s): a slow robot's
         # 1 s chords between white-noise fixes of a metre would be mostly noise, a GNSS
-        # "track" longer than the path driven
+        # "track" longer than the path driven. σ: the fixes' white scatter where it can be
+        # measured (a receiver's reported σ is mostly its slow error, which does not lengthen a
+        # chord). Chosen on positions averaged over nine fixes: chosen on the fixes themselves,
+        # the kept chords are the ones their noise lengthened (a 1 Hz, 2 m receiver's track
+        # read 5-15 % long)
         sig_h = np.sqrt(0.5 * (inp.gnss_cov[j, 0, 0] + inp.gnss_cov[j, 1, 1]))
-        keep = [j[0]]
-        for k, s_h in zip(j[1:], sig_h[1:]):
+        sig_w = white_sigma_m(inp.t_ep[j], inp.gnss_z[j, :2])
+        if sig_w is not None:
+            sig_h = np.minimum(sig_h, sig_w)
+        sel = _moving_average(inp.gnss_z[j, :2], 9)
+        keep, kept = [j[0]], [0]
+        for q in range(1, len(j)):
+            k, s_h = j[q], sig_h[q]
             dt_k = inp.t_ep[k] - inp.t_ep[keep[-1]]
-            far = np.hypot(*(inp.gnss_z[k, :2] - inp.gnss_z[keep[-1], :2])) >= 3 * np.sqrt(2) * s_h
+            far = np.hypot(*(sel[q] - sel[kept[-1]])) >= 3 * np.sqrt(2) * s_h
             if dt_k >= 1.0 and (far or dt_k >= 10.0):
                 keep.append(k)
+                kept.append(q)
+        ev.gnss_sig_h = sig_h[kept]
         keep = np.asarray(keep)
         ev.gnss_t = inp.t_ep[keep]
         ev.gnss_p = inp.gnss_z[keep]
@@ -178,7 +191,7 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         ek = np.searchsorted(inp.t_ep, ev.gnss_t)
         ev.moving_chord = (s_ep[ek[1:]] == s_ep[ek[:-1]]) & (np.diff(ev.gnss_t) <= 15.0)
         if ev.wheel_t is not None:
-            g = _chord_len(ev.gnss_p, ev.moving_chord)
+            g = _chord_len(ev.gnss_p, ev.moving_chord, ev.gnss_sig_h)
             wd = _wheel_chords(ev, ev.gnss_t)[ev.moving_chord].sum()
             if g > 20.0 and wd > 0 and not (0.8 <= wd / g <= 1.25):
                 ev.wheel_ok = False
@@ -191,9 +204,34 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
     return ev
 
 
-def _chord_len(p: np.ndarray, mask: np.ndarray) -> float:
+def _chord_len(p: np.ndarray, mask: np.ndarray, sig: np.ndarray | None = None) -> float:
+    """Length of the chords ``mask`` of the track ``p``, m. With the points' white σ per axis
+    ``sig``: each chord less the noise's share. The noise across a chord d lengthens it by
+    v / 2d on average (v = σ_a² + σ_b², the mean of a Rice distribution for d² ≫ v; along
+    it, none), so √(d² − v)."""
     d = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
+    if sig is not None:
+        d = np.sqrt(np.maximum(d**2 - (sig[1:] ** 2 + sig[:-1] ** 2), 0.0))
     return float(d[mask].sum())
+
+
+def white_sigma_m(t: np.ndarray, p: np.ndarray) -> float | None:
+    """The white part of GNSS fixes' horizontal scatter, σ per axis (m), from the residual of
+    each fix against the quadratic through it and its four neighbours (Savitzky–Golay: the
+    residual (3, −12, 18, −12, 3)/35 · p is blind to the track's acceleration and jerk and to
+    the receiver's slow error, and has 0.514 σ² of a white noise's variance); evenly spaced
+    runs of fixes ≤ 2 s apart only. None below 20 such fixes."""
+    if len(t) < 5:
+        return None
+    dt = np.diff(t)
+    w = np.lib.stride_tricks.sliding_window_view(dt, 4)
+    med = np.median(w, axis=1)
+    even = (np.abs(w - med[:, None]) <= 0.1 * med[:, None]).all(axis=1) & (med <= 2.0)
+    c = np.array([3.0, -12.0, 18.0, -12.0, 3.0]) / 35.0
+    r = np.stack([np.convolve(p[:, i], c[::-1], "valid") for i in range(2)], 1)[even]
+    if len(r) < 20:
+        return None
+    return float(MAD * np.median(np.abs(r - np.median(r, axis=0))) / np.sqrt(0.514))
 
 
 def _wheel_chords(ev: Evidence, tk: np.ndarray) -> np.ndarray:
@@ -379,7 +417,7 @@ def check_solution(
         if len(gk) >= 3:
             ps = np.c_[[np.interp(gk, t, p[:, i]) for i in range(3)]].T
             mc = ev.moving_chord[inside[1:] & inside[:-1]]
-            gl = _chord_len(ev.gnss_p[inside], mc)
+            gl = _chord_len(ev.gnss_p[inside], mc, ev.gnss_sig_h[inside])
             if gl > 20.0:
                 sl = _chord_len(ps, mc)
                 cause = _CAUSE.get(name, "speed scale (wheel units?) or a diverged solution")
