@@ -349,8 +349,9 @@ class Recording:
 
     def frame(self, stream: str):
         """One stream as a pandas DataFrame (pandas needed): ``t_s`` from the recording's
-        start and one column per component, the unit in its name (``accel_x_mps2``,
-        ``field_z_T``, ``speed_mps``, ``lat_deg``, ``sigma_e_m`` …)."""
+        start, one column per component, the unit in its name (``accel_x_mps2``,
+        ``field_z_T``, ``speed_mps``, ``lat_deg``, ``sigma_e_m`` …), and last ``stamp_ns``,
+        the log's own stamps (int64 ns). Written to CSV, it reads back without a mapping."""
         import pandas as pd
 
         s = self.streams().get(stream)
@@ -381,10 +382,13 @@ class Recording:
             for i, ax in enumerate("enu"):
                 cols[f"sigma_{ax}_m"] = np.sqrt(c[:, i, i])
             cols["status"] = np.asarray(s.status)
+            if s.num_sats is not None:
+                cols["num_sats"] = np.asarray(s.num_sats)
             if s.vel_n_mps is not None:
                 v = np.asarray(s.vel_n_mps, float)
                 for i, ax in enumerate("enu"):
                     cols[f"vel_{ax}_mps"] = v[:, i]
+        cols["stamp_ns"] = np.asarray(s.t_ns, np.int64)
         return pd.DataFrame(cols)
 
     @property

@@ -56,6 +56,11 @@ UNIT_KEYS = {
 }
 
 
+def builtin_names() -> str:
+    """The built-in mappings' names (``navtool/io/mappings/*.toml``), comma-separated."""
+    return ", ".join(sorted(f.stem for f in _BUILTIN.glob("*.toml")))
+
+
 @dataclass
 class Mapping:
     topics: dict[str, str | list[str]] = field(default_factory=dict)  # a list: joined streams
@@ -70,15 +75,16 @@ class Mapping:
 
     @classmethod
     def load(cls, spec: str | Path | None) -> Mapping:
-        """From a TOML path, or a built-in mapping name (``xio``, ``neu_vn100``)."""
+        """From a TOML path, or a built-in mapping's name (``builtin_names``)."""
         if spec is None:
             return cls()
         p = Path(spec)
         if not p.exists() and (_BUILTIN / f"{spec}.toml").exists():
             p = _BUILTIN / f"{spec}.toml"
         if not p.exists():
-            names = ", ".join(sorted(f.stem for f in _BUILTIN.glob("*.toml")))
-            raise ConfigError(f"mapping {spec}: no such file or built-in mapping ({names})")
+            raise ConfigError(
+                f"mapping {spec}: no such file or built-in mapping ({builtin_names()})"
+            )
         try:
             d = tomllib.loads(p.read_text())
         except tomllib.TOMLDecodeError as exc:

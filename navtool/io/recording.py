@@ -327,7 +327,10 @@ def read_recording(
                 )
     metadata: dict[str, dict[str, str]] = {}
     for lg in logs:
-        metadata.update(lg.metadata)
+        for name, data in lg.metadata.items():
+            # (the readers' notes of every input, not the last one's: each reader writes its
+            # own "navtool.notes" table)
+            metadata[name] = {**metadata.get(name, {}), **data} if name == "navtool.notes" else data
 
     by_stream: dict[str, list[RawStream]] = {}
     for lg in logs:

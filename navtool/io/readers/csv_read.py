@@ -159,6 +159,12 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
         )
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
+    if f == 1.0:  # integer nanoseconds since 1970 are beyond a double's 2^53: read them exact
+        raw = tab.cells[:, tab.header.index(spec["column"])]
+        try:
+            return np.where(empty, 0, np.array(np.where(empty, "0", raw), dtype=np.int64)), empty
+        except ValueError:  # not integers (1.5e18): as floats
+            pass
     return np.where(empty, 0, np.round(np.nan_to_num(v) * f).astype(np.int64)), empty
 
 
@@ -196,15 +202,45 @@ def _for_file(path: Path, csv_map: dict[str, Any]) -> dict[str, Any]:
     )
 
 
+def _delimiter(path: Path) -> str:
+    """The delimiter of a CSV without a mapping: the first line's most frequent of , ; tab."""
+    try:
+        with open(path, encoding="utf-8-sig", errors="replace") as f:
+            first = f.readline()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
+    return max((",", ";", "\t"), key=first.count)
+
+
 def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
     """Read one CSV file with the ``[csv]`` mapping table into raw streams."""
+    inferred = None
     if not csv_map:
-        raise ConfigError(
-            f"{path}: a CSV needs a column mapping: --mapping FILE.toml with a "
-            "[csv] table (see the README, or built-ins 'xio' and 'neu_vn100')"
-        )
-    csv_map = _for_file(path, csv_map)
-    tab = _Table(path, csv_map.get("delimiter", ","))
+        # no mapping: the header's own names, when they say quantity, axis and unit
+        from navtool.io.readers.csv_infer import infer_csv_map
+
+        tab = _Table(path, _delimiter(path))
+        csv_map, said = infer_csv_map(tab.header)
+        if csv_map is None:
+            from navtool.io.mapping import builtin_names
+
+            raise ConfigError(
+                f"{path}: its columns do not say what they are ({said}): give --mapping "
+                f"FILE.toml with a [csv] table (see the README; built-ins: {builtin_names()})"
+            )
+        inferred = said
+        if "mag" in csv_map:
+            # a magnetometer slower than the rows repeats its last reading (x-io's 100 Hz
+            # rows, ~10 Hz field): copies are not samples
+            f = np.stack([tab.col(c, "mag")[0] for c in csv_map["mag"]["field"]["columns"]], 1)
+            ok = np.isfinite(f).all(axis=1)
+            fv = f[ok]
+            if len(fv) > 10 and np.mean(np.all(fv[1:] == fv[:-1], axis=1)) > 0.5:
+                csv_map["mag"]["held"] = True
+                inferred += "; the magnetometer holds its readings between updates: copies dropped"
+    else:
+        csv_map = _for_file(path, csv_map)
+        tab = _Table(path, csv_map.get("delimiter", ","))
     ts = csv_map.get("time")
     if isinstance(ts, dict) and "rate_hz" in ts and "column" in ts and not ts.get("index"):
         # rows keyed by a sample counter may come grouped (a labelled calibration session
@@ -212,6 +248,13 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
         n, _ = tab.col(ts["column"], "sample counter")
         tab.cells = tab.cells[np.argsort(np.nan_to_num(n, nan=np.inf), kind="stable")]
     log = RawLog(sources=[str(path)])
+    if inferred:
+        log.metadata["navtool.notes"] = {
+            f"csv_columns:{path.name}": (
+                f"{path.name}: no --mapping: columns taken from their names ({inferred}; body "
+                "axes as given, FLU); give --mapping FILE.toml to read them otherwise"
+            )
+        }
     sensors = {
         "imu": ("accel", "gyro"),
         "mag": ("field",),
@@ -243,6 +286,7 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             "vel": "speed",
             "vel_sigma": "speed",
             "fix_quality": "",
+            "status": "",
         }
         for key, kind in kinds.items():
             if key not in spec:
@@ -324,6 +368,8 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
         cov[:, 2, 2] = sv**2
         sats = c.get("sats", np.full(n, -1.0))
         status = np.zeros(n)
+        if "status" in c:  # sensor_msgs/NavSatStatus as navtool writes it: -1 none … 2 RTK
+            status = np.clip(np.nan_to_num(np.asarray(c["status"], float), nan=0), -1, 2)
         if "fix_quality" in c:  # NMEA GGA quality: 0 none, 1 GPS, 2 DGPS, 4/5 RTK
             from navtool.io.raw import status_from_gga_quality
 

@@ -1,0 +1,194 @@
+"""A CSV's column mapping from its own header, when the columns name their quantity, axis and
+unit — navtool's own frames written out (``rec.frame("imu").to_csv(...)``: ``t_s``,
+``accel_x_mps2``, ``gyro_x_rps``, ``field_x_T``, ``speed_mps``, ``lat_deg``, ``sigma_e_m``),
+loggers' exports (``acc_x_g``, ``gyro_z_dps``, ``gps_week`` + ``gps_tow_s``) and the
+"Name X (unit)" style (``Accelerometer X (g)``, ``Time (s)``).
+
+Only what the header says without doubt is taken: a quantity of three axes in one unit, a time
+column with its unit (or GPS week + time of week). A sensor column without a unit (``ax``,
+``accel_x``) or a time without one is never guessed: the caller asks for a mapping, naming
+what was missing. Body axes are taken as given (FLU, as ROS); the fusion finds a device's
+mounting from the log itself.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+# unit spellings in column names (lower case, spaces removed) → the unit names of ``io.units``
+_UNITS: dict[str, dict[str, str]] = {
+    "accel": {
+        **dict.fromkeys(("mps2", "m/s^2", "m/s2", "ms2", "m_s2", "m/s²", "mpss"), "m/s^2"),
+        "g": "g",
+        "mg": "mg",
+    },
+    "gyro": {
+        **dict.fromkeys(("rps", "rad/s", "rad_s", "radps", "rads"), "rad/s"),
+        **dict.fromkeys(("dps", "deg/s", "deg_s", "degps", "°/s"), "deg/s"),
+    },
+    "mag": {
+        **dict.fromkeys(("t", "tesla"), "T"),
+        **dict.fromkeys(("ut", "µt", "microtesla"), "uT"),
+        "nt": "nT",
+        **dict.fromkeys(("gauss", "ga"), "gauss"),
+        **dict.fromkeys(("mgauss", "milligauss", "mga"), "mG"),
+    },
+    "speed": {
+        **dict.fromkeys(("mps", "m/s", "m_s"), "m/s"),
+        **dict.fromkeys(("kmh", "km/h", "kph"), "km/h"),
+        "mph": "mph",
+    },
+    "angle": {"rad": "rad", "deg": "deg"},
+    "time": {**dict.fromkeys(("s", "sec"), "s"), "ms": "ms", "us": "us", "µs": "us", "ns": "ns"},
+    "length": {"m": "m", "mm": "mm", "cm": "cm"},
+    "deg": {"deg": "deg"},
+}
+# quantity names (the column name without its axis and unit) → what they are
+_QUANTITY = {
+    **dict.fromkeys(
+        ("accel", "acc", "accelerometer", "acceleration", "linear_acceleration", "lin_acc"),
+        "accel",
+    ),
+    **dict.fromkeys(("gyro", "gyr", "gyroscope", "angular_velocity", "ang_vel"), "gyro"),
+    **dict.fromkeys(("mag", "magn", "magnetometer", "magnetic_field", "field"), "mag"),
+    **dict.fromkeys(("vel", "velocity"), "vel"),
+    **dict.fromkeys(("sigma", "std"), "sigma"),
+    **dict.fromkeys(("t", "time", "timestamp", "stamp"), "time"),
+    **dict.fromkeys(("gps_tow", "tow", "time_of_week"), "tow"),
+    **dict.fromkeys(("lat", "latitude"), "lat"),
+    **dict.fromkeys(("lon", "lng", "longitude"), "lon"),
+    **dict.fromkeys(("alt", "altitude", "height"), "alt"),
+    **dict.fromkeys(("speed", "wheel_speed", "vehicle_speed"), "speed"),
+    **dict.fromkeys(("steering", "steering_angle", "steer"), "steering"),
+}
+_KIND = {
+    "accel": "accel",
+    "gyro": "gyro",
+    "mag": "mag",
+    "vel": "speed",
+    "sigma": "length",
+    "time": "time",
+    "tow": "time",
+    "lat": "deg",
+    "lon": "deg",
+    "alt": "length",
+    "speed": "speed",
+    "steering": "angle",
+}
+_WEEK = ("gps_week", "week", "gpsweek")
+_STATUS = ("status", "fix_status")  # sensor_msgs/NavSatStatus (navtool's own frames)
+_SATS = ("num_sats", "sats", "satellites", "num_satellites", "numsv", "nsat")
+
+
+def _parse(name: str) -> tuple[str, str, str | None] | None:
+    """(quantity, axis, unit) of a column name, or None."""
+    s = name.strip().lower()
+    unit = None
+    m = re.match(r"^(.*?)\s*[\(\[]([^\)\]]+)[\)\]]\s*$", s)
+    if m:
+        s, unit = m.group(1), m.group(2).replace(" ", "")
+    base = re.sub(r"[\s\-.]+", "_", s).strip("_")
+    parts = base.split("_")
+    if unit is None and len(parts) > 1:
+        # a unit suffix: the last token, or the last two (m_s2, rad_s)
+        for k in (2, 1):
+            cand = "_".join(parts[-k:])
+            if len(parts) > k and any(cand in u for u in _UNITS.values()):
+                unit, parts = cand, parts[:-k]
+                break
+    axis = ""
+    if len(parts) > 1 and parts[-1] in ("x", "y", "z", "e", "n", "u"):
+        axis, parts = parts[-1], parts[:-1]
+    q = _QUANTITY.get("_".join(parts))
+    if q is None:
+        return None
+    if unit is not None:
+        unit = _UNITS[_KIND[q]].get(unit)
+        if unit is None:
+            return None
+    return q, axis, unit
+
+
+def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
+    """The ``[csv]`` mapping a header describes, and what was taken (or, with None, what is
+    missing) in words."""
+    cols: dict[tuple[str, str], tuple[str, str | None]] = {}
+    times: list[tuple[str, str | None]] = []
+    for h in header:
+        p = _parse(h)
+        if p is not None and (p[0], p[1]) not in cols:
+            cols[(p[0], p[1])] = (h, p[2])
+        if p is not None and p[0] == "time" and p[2]:
+            times.append((h, p[2]))
+    lower = {h.strip().lower(): h for h in header}
+    m: dict[str, Any] = {}
+    said: list[str] = []
+
+    def vec(q: str, axes: str = "xyz") -> dict | None:
+        got = [cols.get((q, a)) for a in axes]
+        if not all(got) or len({u for _, u in got}) != 1 or got[0][1] is None:
+            return None
+        return {"columns": [c for c, _ in got], "unit": got[0][1]}
+
+    week = next((lower[w] for w in _WEEK if w in lower), None)
+    tow = cols.get(("tow", ""))
+    # several clocks (navtool's frames: t_s from the start and stamp_ns, the log's own): the
+    # nanosecond one keeps the absolute time
+    t = next((c for c in times if c[1] == "ns"), times[0] if times else None)
+    if week and tow:
+        m["time"] = {"gps_week": week, "gps_tow": tow[0]}
+        said.append(f"time GPS week '{week}' + time of week '{tow[0]}'")
+    elif t and t[1]:
+        m["time"] = {"column": t[0], "unit": t[1]}
+        said.append(f"time '{t[0]}' in {t[1]}")
+    else:
+        return None, "no time column with its unit (t_s, time_ns, 'Time (s)', gps_week + gps_tow_s)"
+    unitless = [c for (q, _), (c, u) in cols.items() if u is None and q not in ("lat", "lon")]
+    acc, gyr = vec("accel"), vec("gyro")
+    if acc and gyr:
+        m["imu"] = {"accel": acc, "gyro": gyr}
+        said.append(
+            f"IMU {acc['columns'][0]}… in {acc['unit']}, {gyr['columns'][0]}… in {gyr['unit']}"
+        )
+    fld = vec("mag")
+    if fld:
+        m["mag"] = {"field": fld}
+        said.append(f"magnetometer {fld['columns'][0]}… in {fld['unit']}")
+    lat, lon = cols.get(("lat", "")), cols.get(("lon", ""))
+    if lat and lon and lat[1] in (None, "deg") and lon[1] in (None, "deg"):
+        g: dict[str, Any] = {"lat": lat[0], "lon": lon[0]}
+        alt = cols.get(("alt", ""))
+        if alt and alt[1] in (None, "m"):
+            g["alt"] = alt[0]
+        sh = cols.get(("sigma", "e")) or cols.get(("sigma", "n"))
+        if sh and sh[1]:
+            g["sigma_h"] = {"column": sh[0], "unit": sh[1]}
+        su = cols.get(("sigma", "u"))
+        if su and su[1]:
+            g["sigma_up"] = {"column": su[0], "unit": su[1]}
+        v = vec("vel", "enu")
+        if v:
+            g["vel"] = v
+        ns = next((lower[s] for s in _SATS if s in lower), None)
+        if ns:
+            g["sats"] = ns
+        st = next((lower[s] for s in _STATUS if s in lower), None)
+        if st:
+            g["status"] = st
+        m["gnss"] = g
+        said.append(f"GNSS {lat[0]}, {lon[0]}")
+    sp = cols.get(("speed", ""))
+    if sp and sp[1]:
+        w: dict[str, Any] = {"speed": {"column": sp[0], "unit": sp[1]}}
+        stg = cols.get(("steering", ""))
+        if stg and stg[1]:
+            w["steering"] = {"column": stg[0], "unit": stg[1]}
+        m["wheel"] = w
+        said.append(f"wheel speed '{sp[0]}' in {sp[1]}")
+    if not any(k in m for k in ("imu", "mag", "gnss", "wheel")):
+        why = "no sensor columns with their units (accel_x_mps2 / acc_x_g, gyro_x_dps, ...)"
+        if unitless:
+            why += f"; these carry no unit: {', '.join(unitless[:6])}"
+        return None, why
+    return m, "; ".join(said)

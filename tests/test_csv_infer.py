@@ -1,0 +1,95 @@
+"""CSV logs without a mapping: the columns read from their own names when they say quantity,
+axis and unit (navtool's own frames written out, loggers' exports); refused, naming what is
+missing, when they do not."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import DATA, XIO
+
+import navtool
+from navtool.errors import ConfigError
+from navtool.io.readers.csv_infer import _parse, infer_csv_map
+
+RTK = DATA / "rtklib_car_rtk_half1"
+
+
+@pytest.mark.parametrize(
+    "name, want",
+    [
+        ("accel_x_mps2", ("accel", "x", "m/s^2")),
+        ("acc_z_g", ("accel", "z", "g")),
+        ("Accelerometer Y (g)", ("accel", "y", "g")),
+        ("gyro_x_dps", ("gyro", "x", "deg/s")),
+        ("gyro_y_rps", ("gyro", "y", "rad/s")),
+        ("angular_velocity_z [rad/s]", ("gyro", "z", "rad/s")),
+        ("field_x_T", ("mag", "x", "T")),
+        ("Magnetometer Z (uT)", ("mag", "z", "uT")),
+        ("t_s", ("time", "", "s")),
+        ("stamp_ns", ("time", "", "ns")),
+        ("Time (s)", ("time", "", "s")),
+        ("gps_tow_s", ("tow", "", "s")),
+        ("speed_kmh", ("speed", "", "km/h")),
+        ("steering_deg", ("steering", "", "deg")),
+        ("sigma_e_m", ("sigma", "e", "m")),
+        ("acc_x", ("accel", "x", None)),  # no unit: never guessed
+        ("acc_x_furlongs", None),
+        ("temperature_c", None),
+    ],
+)
+def test_column_names(name, want):
+    assert _parse(name) == want
+
+
+def test_unitless_or_clockless_headers_are_refused_naming_the_columns(cli, tmp_path):
+    m, why = infer_csv_map(["time_s", "acc_x", "acc_y", "acc_z", "gx", "gy", "gz"])
+    assert m is None and "acc_x, acc_y, acc_z" in why
+    m, why = infer_csv_map(["time", "acc_x_g", "acc_y_g", "acc_z_g"])  # a time without unit
+    assert m is None and "time column" in why
+    p = tmp_path / "imu.csv"
+    p.write_text("t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n")
+    r = cli("fuse", p, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and str(p) in r.err and "--mapping" in r.err and "rtklib_car" in r.err
+    assert "Traceback" not in r.err and len(r.err.strip().splitlines()) == 1
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_navtool_frames_written_to_csv_read_back_and_fuse_alike(tmp_path):
+    """The sample drive's streams as ``rec.frame(...).to_csv`` writes them: read back without
+    a mapping, the same samples, and the same fused path (its ENU origin aside)."""
+    rec = navtool.load(["sample_logs/drive.mcap"])
+    paths = []
+    for s in ("imu", "gnss", "wheel", "mag"):
+        paths.append(tmp_path / f"{s}.csv")
+        rec.frame(s).to_csv(paths[-1], index=False)
+    back = navtool.load(paths)
+    assert back.t0_ns == rec.t0_ns  # stamp_ns kept the log's clock, not t_s from its start
+    np.testing.assert_array_equal(back.imu.t_ns, rec.imu.t_ns)
+    np.testing.assert_allclose(back.imu.accel_b_mps2, rec.imu.accel_b_mps2, atol=1e-12)
+    np.testing.assert_allclose(back.wheel.steering_rad, rec.wheel.steering_rad, atol=1e-12)
+    fix = np.isfinite(rec.gnss.lat_deg)  # the no-fix rows are empty in the CSV
+    np.testing.assert_array_equal(back.gnss.num_sats, rec.gnss.num_sats[fix])
+    np.testing.assert_allclose(back.gnss.pos_cov_m2, rec.gnss.pos_cov_m2[fix], rtol=1e-9)
+    assert any("no --mapping" in n and "imu.csv" in n for n in back.provenance["notes"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a, b = navtool.fuse(rec), navtool.fuse(back)
+    d = a.solutions["fused"].pos_n_m - b.solutions["fused"].pos_n_m
+    assert np.abs(d - d.mean(axis=0)).max() < 0.01  # m; the origins differ by a constant
+
+
+def test_real_exports_read_as_their_mappings_do():
+    """The RTK car's IMU CSV (gps_week, gps_tow_s, acc_x_g, gyro_x_dps) and x-io's CSV
+    ('Time (s)', 'Accelerometer X (g)', a magnetometer held between its ~10 Hz updates):
+    without a mapping, what their built-in mappings read."""
+    for path, name in ((RTK / "imu_gpst.csv", "rtklib_car"), (XIO, "xio")):
+        want, got = navtool.load([path], mapping=name), navtool.load([path])
+        np.testing.assert_array_equal(got.imu.t_ns, want.imu.t_ns)
+        np.testing.assert_allclose(got.imu.accel_b_mps2, want.imu.accel_b_mps2, atol=1e-12)
+        np.testing.assert_allclose(got.imu.gyro_b_rps, want.imu.gyro_b_rps, atol=1e-12)
+    assert len(got.mag) == len(want.mag) == 2669  # copies dropped, as held = true does
+    with pytest.raises(ConfigError, match="do not say what they are"):
+        navtool.load([DATA / "neu_car_circles_vn100_csv" / "data_going_in_circles.csv"])
