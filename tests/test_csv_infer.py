@@ -4,11 +4,13 @@ missing, when they do not."""
 
 from __future__ import annotations
 
+import csv
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DATA, XIO
+from conftest import DATA, HUSKY, XIO
 
 import navtool
 from navtool.errors import ConfigError
@@ -35,6 +37,15 @@ RTK = DATA / "rtklib_car_rtk_half1"
         ("speed_kmh", ("speed", "", "km/h")),
         ("steering_deg", ("steering", "", "deg")),
         ("sigma_e_m", ("sigma", "e", "m")),
+        # ROS messages written out: the message defines the unit (REP-103)
+        ("field.linear_acceleration.x", ("accel", "x", "m/s^2")),
+        ("/imu/data/angular_velocity/z", ("gyro", "z", "rad/s")),
+        ("magnetic_field_y", ("mag", "y", "T")),
+        ("/odom/twist/twist/linear/x", ("odom_vel", "x", "m/s")),
+        ("%time", ("time", "", "ns")),  # rostopic echo -p: integer ns
+        ("field.header.stamp", ("time", "", "ns")),
+        ("__time", ("time", "", "s")),  # PlotJuggler: float s
+        ("/fix/latitude", ("lat", "", "deg")),
         ("acc_x", ("accel", "x", None)),  # no unit: never guessed
         ("acc_x_furlongs", None),
         ("temperature_c", None),
@@ -93,3 +104,64 @@ def test_real_exports_read_as_their_mappings_do():
     assert len(got.mag) == len(want.mag) == 2669  # copies dropped, as held = true does
     with pytest.raises(ConfigError, match="do not say what they are"):
         navtool.load([DATA / "neu_car_circles_vn100_csv" / "data_going_in_circles.csv"])
+
+
+def _rostopic_csv(bag: Path, topic: str, path: Path) -> None:
+    """``rostopic echo -p``'s CSV of one topic: ``%time`` (arrival, ns), the message's fields
+    flattened as ``field.a.b``, stamps as integer ns, arrays as ``name0, name1 …``."""
+    from rosbags.highlevel import AnyReader
+
+    def flat(msg, prefix="field"):
+        out = {}
+        for name in msg.__dataclass_fields__:
+            if name.startswith("__") or name.isupper():
+                continue
+            v, key = getattr(msg, name), f"{prefix}.{name}"
+            if hasattr(v, "sec") and hasattr(v, "nanosec"):
+                out[key] = v.sec * 1_000_000_000 + v.nanosec
+            elif hasattr(v, "__dataclass_fields__"):
+                out.update(flat(v, key))
+            elif hasattr(v, "__len__") and not isinstance(v, str):
+                out.update({f"{key}{i}": x for i, x in enumerate(v)})
+            else:
+                out[key] = v
+        return out
+
+    with AnyReader([bag]) as r:
+        conns = [c for c in r.connections if c.topic == topic]
+        rows = [
+            {"%time": t, **flat(r.deserialize(raw, c.msgtype))} for c, t, raw in r.messages(conns)
+        ]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_ros_topics_written_by_rostopic_read_as_the_bag(tmp_path):
+    """The real Husky bag's /imu/data, /fix and wheel odometry as rostopic echo -p writes them:
+    without a mapping, the bag's samples (header stamps, the IMU's orientation, the fixes'
+    covariance and status) and the same fused path."""
+    bag = navtool.load([HUSKY])
+    paths = []
+    for topic, name in (
+        ("/imu/data", "imu"),
+        ("/fix", "fix"),
+        ("/husky_velocity_controller/odom", "odom"),
+    ):
+        paths.append(tmp_path / f"{name}.csv")
+        _rostopic_csv(HUSKY, topic, paths[-1])
+    back = navtool.load(paths)
+    for s in ("imu", "gnss", "wheel"):
+        np.testing.assert_array_equal(back.streams()[s].t_ns, bag.streams()[s].t_ns)
+    np.testing.assert_allclose(back.imu.gyro_b_rps, bag.imu.gyro_b_rps, atol=1e-12)
+    np.testing.assert_allclose(back.imu.quat_nb_xyzw, bag.imu.quat_nb_xyzw, atol=1e-12)
+    np.testing.assert_allclose(back.gnss.pos_cov_m2, bag.gnss.pos_cov_m2, rtol=1e-9)
+    np.testing.assert_array_equal(back.gnss.status, bag.gnss.status)
+    np.testing.assert_allclose(back.wheel.speed_mps, bag.wheel.speed_mps, atol=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a, b = navtool.fuse(bag), navtool.fuse(back)
+    np.testing.assert_allclose(
+        b.solutions["fused"].pos_n_m, a.solutions["fused"].pos_n_m, atol=1e-6
+    )

@@ -1,8 +1,12 @@
 """A CSV's column mapping from its own header, when the columns name their quantity, axis and
 unit — navtool's own frames written out (``rec.frame("imu").to_csv(...)``: ``t_s``,
 ``accel_x_mps2``, ``gyro_x_rps``, ``field_x_T``, ``speed_mps``, ``lat_deg``, ``sigma_e_m``),
-loggers' exports (``acc_x_g``, ``gyro_z_dps``, ``gps_week`` + ``gps_tow_s``) and the
-"Name X (unit)" style (``Accelerometer X (g)``, ``Time (s)``).
+loggers' exports (``acc_x_g``, ``gyro_z_dps``, ``gps_week`` + ``gps_tow_s``), the
+"Name X (unit)" style (``Accelerometer X (g)``, ``Time (s)``), and ROS messages written out
+(``rostopic echo -p``: ``%time``, ``field.header.stamp``, ``field.linear_acceleration.x``;
+PlotJuggler: ``__time``, ``/imu/data/angular_velocity/x``; ROS 2 ``header.stamp.sec`` +
+``.nanosec``), whose fields carry the units their message defines (REP-103: m/s², rad/s,
+tesla, m/s; NavSatFix degrees, metres and covariance m²).
 
 Only what the header says without doubt is taken: a quantity of three axes in one unit, a time
 column with its unit (or GPS week + time of week). A sensor column without a unit (``ax``,
@@ -60,6 +64,9 @@ _QUANTITY = {
     **dict.fromkeys(("lon", "lng", "longitude"), "lon"),
     **dict.fromkeys(("alt", "altitude", "height"), "alt"),
     **dict.fromkeys(("speed", "wheel_speed", "vehicle_speed"), "speed"),
+    # ROS message fields: Odometry / TwistStamped forward velocity, NavSatFix covariance
+    **dict.fromkeys(("twist_twist_linear", "twist_linear"), "odom_vel"),
+    **dict.fromkeys(("header_stamp",), "time"),
     **dict.fromkeys(("steering", "steering_angle", "steer"), "steering"),
 }
 _KIND = {
@@ -75,6 +82,19 @@ _KIND = {
     "alt": "length",
     "speed": "speed",
     "steering": "angle",
+    "odom_vel": "speed",
+}
+# the units a ROS message defines for its fields (REP-103; rostopic / PlotJuggler write them
+# without one)
+_ROS_UNITS = {
+    "linear_acceleration": "m/s^2",
+    "angular_velocity": "rad/s",
+    "magnetic_field": "T",
+    "twist_twist_linear": "m/s",
+    "twist_linear": "m/s",
+    "latitude": "deg",
+    "longitude": "deg",
+    "altitude": "m",
 }
 _WEEK = ("gps_week", "week", "gpsweek")
 _STATUS = ("status", "fix_status")  # sensor_msgs/NavSatStatus (navtool's own frames)
@@ -88,7 +108,10 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
     m = re.match(r"^(.*?)\s*[\(\[]([^\)\]]+)[\)\]]\s*$", s)
     if m:
         s, unit = m.group(1), m.group(2).replace(" ", "")
-    base = re.sub(r"[\s\-.]+", "_", s).strip("_")
+    # a message field's path: rostopic's "field.a.b", PlotJuggler's "/topic/a/b"
+    path = s.startswith(("field.", "/", "%", "__")) or "/" in s.strip("/")
+    s = re.sub(r"^(%|field\.)", "", s)
+    base = re.sub(r"[\s\-./]+", "_", s).strip("_")
     parts = base.split("_")
     if unit is None and len(parts) > 1:
         # a unit suffix: the last token, or the last two (m_s2, rad_s)
@@ -101,8 +124,21 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
     if len(parts) > 1 and parts[-1] in ("x", "y", "z", "e", "n", "u"):
         axis, parts = parts[-1], parts[:-1]
     q = _QUANTITY.get("_".join(parts))
+    if q is None and path:  # the topic's name before the field: the longest known suffix
+        for i in range(1, len(parts)):
+            q = _QUANTITY.get("_".join(parts[i:]))
+            if q is not None:
+                parts = parts[i:]
+                break
     if q is None:
         return None
+    if unit is None and (path or "_".join(parts) in _ROS_UNITS):
+        implied = _ROS_UNITS.get("_".join(parts))
+        if implied is not None:
+            return q, axis, implied
+    if unit is None and q == "time" and path:
+        # rostopic's %time and field.header.stamp are integer ns; PlotJuggler's __time is s
+        unit = "s" if base.startswith("_time") or name.strip().startswith("__") else "ns"
     if unit is not None:
         unit = _UNITS[_KIND[q]].get(unit)
         if unit is None:
@@ -131,12 +167,25 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
             return None
         return {"columns": [c for c, _ in got], "unit": got[0][1]}
 
+    # ROS 2's stamp in two columns (header.stamp.sec + header.stamp.nanosec)
+    pair = [
+        (lower[h.replace("nanosec", "sec")], orig)
+        for h, orig in lower.items()
+        if "nanosec" in h and h.replace("nanosec", "sec") in lower
+    ]
     week = next((lower[w] for w in _WEEK if w in lower), None)
     tow = cols.get(("tow", ""))
     # several clocks (navtool's frames: t_s from the start and stamp_ns, the log's own): the
     # nanosecond one keeps the absolute time
-    t = next((c for c in times if c[1] == "ns"), times[0] if times else None)
-    if week and tow:
+    # (rostopic's %time is when the message arrived, field.header.stamp when it was measured)
+    t = next(
+        (c for c in times if "stamp" in c[0].lower()),
+        next((c for c in times if c[1] == "ns"), times[0] if times else None),
+    )
+    if len(pair) == 1:
+        m["time"] = {"sec": pair[0][0], "nanosec": pair[0][1]}
+        said.append(f"time '{pair[0][0]}' + '{pair[0][1]}'")
+    elif week and tow:
         m["time"] = {"gps_week": week, "gps_tow": tow[0]}
         said.append(f"time GPS week '{week}' + time of week '{tow[0]}'")
     elif t and t[1]:
@@ -148,6 +197,14 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
     acc, gyr = vec("accel"), vec("gyro")
     if acc and gyr:
         m["imu"] = {"accel": acc, "gyro": gyr}
+        # an AHRS's orientation (sensor_msgs/Imu orientation x, y, z, w), not a pose's
+        quat = {}
+        for h in header:
+            o = re.search(r"(^|[\W_])orientation[\W_]*([xyzw])$", h.strip().lower())
+            if o and "pose" not in h.lower():
+                quat.setdefault(o.group(2), h)
+        if len(quat) == 4:
+            m["imu"]["orientation"] = {"columns": [quat[a] for a in "xyzw"]}
         said.append(
             f"IMU {acc['columns'][0]}… in {acc['unit']}, {gyr['columns'][0]}… in {gyr['unit']}"
         )
@@ -167,18 +224,30 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
         su = cols.get(("sigma", "u"))
         if su and su[1]:
             g["sigma_up"] = {"column": su[0], "unit": su[1]}
+        # NavSatFix position_covariance (m², ENU row-major): its diagonal 0, 4, 8
+        cov = {}
+        for h in header:
+            c = re.search(r"position_covariance[\W_]*?(\d)[\W_]*$", h.strip().lower())
+            if c:
+                cov[int(c.group(1))] = h
+        if 0 in cov and "sigma_h" not in g:
+            g["var_h"] = cov[0]
+        if 8 in cov and "sigma_up" not in g:
+            g["var_up"] = cov[8]
         v = vec("vel", "enu")
         if v:
             g["vel"] = v
         ns = next((lower[s] for s in _SATS if s in lower), None)
         if ns:
             g["sats"] = ns
-        st = next((lower[s] for s in _STATUS if s in lower), None)
+        st = next((lower[s] for s in _STATUS if s in lower), None) or next(
+            (h for h in header if re.search(r"status\W+status$", h.strip().lower())), None
+        )
         if st:
             g["status"] = st
         m["gnss"] = g
         said.append(f"GNSS {lat[0]}, {lon[0]}")
-    sp = cols.get(("speed", ""))
+    sp = cols.get(("speed", "")) or cols.get(("odom_vel", "x"))
     if sp and sp[1]:
         w: dict[str, Any] = {"speed": {"column": sp[0], "unit": sp[1]}}
         stg = cols.get(("steering", ""))

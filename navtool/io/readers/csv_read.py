@@ -29,6 +29,7 @@ Mapping keys (TOML)::
     sigma_m = 2.5                                        # 1-σ horizontal when no covariance
     sigma_h = { column = "hacc", unit = "mm" }           # per row: horizontal σ per axis
     sigma_up = { column = "vacc", unit = "mm" }          # per row: vertical σ
+    var_h = "cov0"; var_up = "cov8"                      # or variances, m² (NavSatFix)
     fix_quality = "quality"                              # NMEA 0/1/2/4/5 (0: no fix)
     vel = { columns = ["ve", "vn", "vu"], unit = "m/s" } # receiver velocity, ENU ...
     vel_frame = "ned"                                    # ... or NED columns
@@ -287,6 +288,8 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             "vel_sigma": "speed",
             "fix_quality": "",
             "status": "",
+            "var_h": "",  # NavSatFix position_covariance diagonal, m²
+            "var_up": "",
         }
         for key, kind in kinds.items():
             if key not in spec:
@@ -363,6 +366,10 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
         if "sigma_up" in c:
             v = np.asarray(c["sigma_up"], float)
             sv = np.where(np.isfinite(v) & (v > 0), v, sv)
+        for key, arr in (("var_h", sh), ("var_up", sv)):
+            if key in c:  # variances (NavSatFix covariance), where they are known
+                v = np.asarray(c[key], float)
+                arr[:] = np.where(np.isfinite(v) & (v > 0), np.sqrt(np.abs(v)), arr)
         cov = np.zeros((n, 3, 3))
         cov[:, 0, 0] = cov[:, 1, 1] = sh**2
         cov[:, 2, 2] = sv**2
