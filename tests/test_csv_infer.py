@@ -60,6 +60,9 @@ def test_unitless_or_clockless_headers_are_refused_naming_the_columns(cli, tmp_p
     assert m is None and "acc_x, acc_y, acc_z" in why
     m, why = infer_csv_map(["time", "acc_x_g", "acc_y_g", "acc_z_g"])  # a time without unit
     assert m is None and "time column" in why
+    imu = ["t_s", "acc_x_g", "acc_y_g", "acc_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps"]
+    m, said = infer_csv_map([*imu, "speed"])  # a speed without unit: left out, and said
+    assert "wheel" not in m and "imu" in m and "left out for want of a unit: speed" in said
     p = tmp_path / "imu.csv"
     p.write_text("t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n")
     r = cli("fuse", p, "-o", tmp_path / "o.mcap")

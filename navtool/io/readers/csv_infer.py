@@ -193,7 +193,9 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
         said.append(f"time '{t[0]}' in {t[1]}")
     else:
         return None, "no time column with its unit (t_s, time_ns, 'Time (s)', gps_week + gps_tow_s)"
-    unitless = [c for (q, _), (c, u) in cols.items() if u is None and q not in ("lat", "lon")]
+    unitless = [
+        c for (q, _), (c, u) in cols.items() if u is None and q not in ("lat", "lon", "alt")
+    ]
     acc, gyr = vec("accel"), vec("gyro")
     if acc and gyr:
         m["imu"] = {"accel": acc, "gyro": gyr}
@@ -260,4 +262,6 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
         if unitless:
             why += f"; these carry no unit: {', '.join(unitless[:6])}"
         return None, why
+    if unitless:  # a speed column without its unit beside an IMU: left out, and said
+        said.append(f"left out for want of a unit: {', '.join(unitless[:6])}")
     return m, "; ".join(said)
