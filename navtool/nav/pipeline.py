@@ -441,6 +441,8 @@ def _fuse(
     # the kernels release the GIL): started with each pass's model, kept if that model is
     # the final one
     pool = ThreadPoolExecutor(max_workers=1) if smooth else None
+    # the self-checks' evidence needs the inputs alone (final from here on): beside the passes
+    ev_job = pool.submit(evidence, inp, static, rec.wheel) if pool is not None else None
     causal: tuple | None = None
     ins_job: tuple | None = None  # the INS-only solution from a pass's start, alike
     # the gyro bias may wander beyond its random walk (a consumer gyro warming up): raised
@@ -619,7 +621,7 @@ def _fuse(
     if xs.shape[1] > kernels.NS0:  # the GNSS error states were modelled
         states["gnss_error_m"] = xs[:, 40:43]
         states["sigma_gnss_error_m"] = sd[:, GM]
-    ev = evidence(inp, static, rec.wheel)
+    ev = ev_job.result() if ev_job is not None else evidence(inp, static, rec.wheel)
     checks, check_warns = check_all(ev, sols, inp.t0_ns, mount[-1])
     warnings += check_warns
     counts = dict(run.counts)
