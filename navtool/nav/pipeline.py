@@ -298,16 +298,17 @@ def _fuse(
             f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
             "< 4 satellites): dead-reckoning only; position is relative to the start"
         )
+    aids = " and the magnetometer" if inp.has_mag else ""
     if not inp.has_wheel and not cfg.vehicle.ground:
         warnings.append(
-            "no wheel odometry: the INS is aided by GNSS/magnetometer only, so "
-            "GNSS outages are bridged by the IMU alone (drift grows fast)"
+            f"no wheel odometry: the INS is aided by GNSS{aids} only, so GNSS outages are "
+            "bridged by the IMU alone (drift grows fast)"
         )
     elif not inp.has_wheel:
         warnings.append(
             "no wheel odometry: between fixes the INS is held by the no-sideslip constraint "
-            f"of a ground vehicle ([vehicle] kind = {cfg.vehicle.kind}) and the "
-            "magnetometer; the speed along track drifts"
+            f"of a ground vehicle ([vehicle] kind = {cfg.vehicle.kind}){aids}; the speed "
+            "along track drifts"
         )
     if not inp.has_gnss and not inp.has_wheel:
         warnings.append(
