@@ -174,6 +174,14 @@ def test_csv_missing_column(cli, tmp_path):
     assert r.code == 2 and "column 'gz'" in r.err
 
 
+def test_csv_with_a_header_and_no_rows_is_one_clear_line(cli, tmp_path):
+    # (was a traceback: an empty array reshaped)
+    p, m = _csv(tmp_path, [], header="t,ax,ay,az,gx,gy,gz")
+    for args in (("-m", m), ()):
+        r = cli("ingest", p, *args, "-o", tmp_path / "o.mcap")
+        assert r.code == 2 and "no rows of data" in r.err and "Traceback" not in r.err
+
+
 def test_csv_with_a_quote_left_open_is_one_clear_line(cli, tmp_path):
     """A damaged CSV whose stray quote opens a field that swallows the rest of the file
     (longer than the csv module's 128 kB field limit): exit 2 naming the file."""

@@ -89,6 +89,8 @@ class _Table:
         self.path = path
         self.header = [h.strip() for h in rows[0]]
         body = [r for r in rows[1:] if r]
+        if not body:
+            raise InputError(f"{path}: a header and no rows of data (truncated or empty export?)")
         width = len(self.header)
         self.cells = np.full((len(body), width), "", dtype=object)
         for i, r in enumerate(body):
