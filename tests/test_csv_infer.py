@@ -13,7 +13,6 @@ import pytest
 from conftest import DATA, HUSKY, XIO
 
 import navtool
-from navtool.errors import ConfigError
 from navtool.io.readers.csv_infer import _parse, infer_csv_map
 
 RTK = DATA / "rtklib_car_rtk_half1"
@@ -105,8 +104,27 @@ def test_real_exports_read_as_their_mappings_do():
         np.testing.assert_allclose(got.imu.accel_b_mps2, want.imu.accel_b_mps2, atol=1e-12)
         np.testing.assert_allclose(got.imu.gyro_b_rps, want.imu.gyro_b_rps, atol=1e-12)
     assert len(got.mag) == len(want.mag) == 2669  # copies dropped, as held = true does
-    with pytest.raises(ConfigError, match="do not say what they are"):
-        navtool.load([DATA / "neu_car_circles_vn100_csv" / "data_going_in_circles.csv"])
+
+
+def test_a_ros2_export_with_a_clock_per_sensor():
+    """The NEU car's CSV (a ROS 2 bag exported to one table: timestamp_sec_imu / _gps +
+    nanosec, sensor_msgs field names, a VN-100 in FRD axes): without a mapping each sensor on
+    its own clock, in its message's units; the FRD axes are left to the mounting the fusion
+    finds (180° in roll), and the fused path is the built-in mapping's to decimetres."""
+    neu = DATA / "neu_car_circles_vn100_csv" / "data_going_in_circles.csv"
+    want, got = navtool.load([neu], mapping="neu_vn100"), navtool.load([neu])
+    for s in ("imu", "mag", "gnss"):
+        np.testing.assert_array_equal(got.streams()[s].t_ns, want.streams()[s].t_ns)
+    frd = np.array([1.0, -1.0, -1.0])
+    np.testing.assert_allclose(got.imu.accel_b_mps2 * frd, want.imu.accel_b_mps2, atol=1e-12)
+    np.testing.assert_allclose(got.mag.field_b_T * frd, want.mag.field_b_T, atol=1e-15)
+    assert got.imu.quat_nb_xyzw is None  # a bare orientation_x … may be NED: not taken
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a, b = navtool.fuse(want), navtool.fuse(got)
+    d = (a.solutions["fused"].pos_n_m - b.solutions["fused"].pos_n_m)[:, :2]
+    assert np.sqrt(np.mean(d**2)) < 0.2 and np.abs(d).max() < 0.5  # m
+    assert b.checks["fused"]["verdict"] == a.checks["fused"]["verdict"] == "pass"
 
 
 def _rostopic_csv(bag: Path, topic: str, path: Path) -> None:

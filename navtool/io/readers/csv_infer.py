@@ -5,8 +5,9 @@ loggers' exports (``acc_x_g``, ``gyro_z_dps``, ``gps_week`` + ``gps_tow_s``), th
 "Name X (unit)" style (``Accelerometer X (g)``, ``Time (s)``), and ROS messages written out
 (``rostopic echo -p``: ``%time``, ``field.header.stamp``, ``field.linear_acceleration.x``;
 PlotJuggler: ``__time``, ``/imu/data/angular_velocity/x``; ROS 2 ``header.stamp.sec`` +
-``.nanosec``), whose fields carry the units their message defines (REP-103: m/s², rad/s,
-tesla, m/s; NavSatFix degrees, metres and covariance m²).
+``.nanosec``, or a pair per sensor as ``timestamp_sec_imu`` / ``timestamp_sec_gps``), whose
+fields carry the units their message defines (REP-103: m/s², rad/s, tesla, m/s; NavSatFix
+degrees, metres and covariance m²).
 
 Only what the header says without doubt is taken: a quantity of three axes in one unit, a time
 column with its unit (or GPS week + time of week). A sensor column without a unit (``ax``,
@@ -39,7 +40,7 @@ _UNITS: dict[str, dict[str, str]] = {
         **dict.fromkeys(("mgauss", "milligauss", "mga"), "mG"),
     },
     "speed": {
-        **dict.fromkeys(("mps", "m/s", "m_s"), "m/s"),
+        **dict.fromkeys(("mps", "m/s", "m_s", "ms"), "m/s"),  # (a speed's "ms": m/s)
         **dict.fromkeys(("kmh", "km/h", "kph"), "km/h"),
         "mph": "mph",
     },
@@ -99,6 +100,13 @@ _ROS_UNITS = {
 _WEEK = ("gps_week", "week", "gpsweek")
 _STATUS = ("status", "fix_status")  # sensor_msgs/NavSatStatus (navtool's own frames)
 _SATS = ("num_sats", "sats", "satellites", "num_satellites", "numsv", "nsat")
+# words naming a sensor's own stamp columns
+_STREAM_WORDS = {
+    "imu": {"imu"},
+    "gnss": {"gps", "gnss", "fix", "navsat"},
+    "mag": {"mag", "magnetometer"},
+    "wheel": {"odom", "wheel"},
+}
 
 
 def _parse(name: str) -> tuple[str, str, str | None] | None:
@@ -182,7 +190,19 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
         (c for c in times if "stamp" in c[0].lower()),
         next((c for c in times if c[1] == "ns"), times[0] if times else None),
     )
-    if len(pair) == 1:
+    # several such pairs, one per sensor (a ROS 2 bag exported to one table: timestamp_sec_imu,
+    # timestamp_sec_gps …): each sensor its own clock, named in the column
+    own: dict[str, dict[str, str]] = {}
+    for sec, nsec in pair:
+        words = set(re.split(r"[\W_]+", sec.lower()))
+        for stream, keys in _STREAM_WORDS.items():
+            if words & keys:
+                own[stream] = {"sec": sec, "nanosec": nsec}
+    if len(pair) > 1 and own:
+        first = own.get("imu") or next(iter(own.values()))
+        m["time"] = first
+        said.append("time per sensor: " + ", ".join(f"{k} '{v['sec']}'" for k, v in own.items()))
+    elif pair:
         m["time"] = {"sec": pair[0][0], "nanosec": pair[0][1]}
         said.append(f"time '{pair[0][0]}' + '{pair[0][1]}'")
     elif week and tow:
@@ -199,10 +219,12 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
     acc, gyr = vec("accel"), vec("gyro")
     if acc and gyr:
         m["imu"] = {"accel": acc, "gyro": gyr}
-        # an AHRS's orientation (sensor_msgs/Imu orientation x, y, z, w), not a pose's
+        # an AHRS's orientation as ROS writes it (sensor_msgs/Imu: ENU, REP-103), not a
+        # pose's; bare "orientation_x" columns are left out (a device's own NED quaternion
+        # read as ENU would be a mirrored heading)
         quat = {}
         for h in header:
-            o = re.search(r"(^|[\W_])orientation[\W_]*([xyzw])$", h.strip().lower())
+            o = re.search(r"(^field\.|/)orientation[./]([xyzw])$", h.strip().lower())
             if o and "pose" not in h.lower():
                 quat.setdefault(o.group(2), h)
         if len(quat) == 4:
@@ -257,6 +279,9 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
             w["steering"] = {"column": stg[0], "unit": stg[1]}
         m["wheel"] = w
         said.append(f"wheel speed '{sp[0]}' in {sp[1]}")
+    for stream in ("imu", "mag", "gnss", "wheel"):
+        if stream in m and len(own) > 1:
+            m[stream]["time"] = own.get(stream, m["time"])
     if not any(k in m for k in ("imu", "mag", "gnss", "wheel")):
         why = "no sensor columns with their units (accel_x_mps2 / acc_x_g, gyro_x_dps, ...)"
         if unitless:
