@@ -45,6 +45,11 @@ RTK = DATA / "rtklib_car_rtk_half1"
         ("field.header.stamp", ("time", "", "ns")),
         ("__time", ("time", "", "s")),  # PlotJuggler: float s
         ("/fix/latitude", ("lat", "", "deg")),
+        ("AccX (m/s^2)", ("accel", "x", "m/s^2")),  # axis run into the name
+        ("GyroZ (deg/sec)", ("gyro", "z", "deg/s")),
+        ("MagY (μT)", ("mag", "y", "uT")),  # Greek mu as well as the micro sign
+        ("tx_s", None),  # not a time "t" along x
+        ("max", None),
         ("acc_x", ("accel", "x", None)),  # no unit: never guessed
         ("acc_x_furlongs", None),
         ("temperature_c", None),

@@ -24,17 +24,22 @@ from typing import Any
 # unit spellings in column names (lower case, spaces removed) → the unit names of ``io.units``
 _UNITS: dict[str, dict[str, str]] = {
     "accel": {
-        **dict.fromkeys(("mps2", "m/s^2", "m/s2", "ms2", "m_s2", "m/s²", "mpss"), "m/s^2"),
+        **dict.fromkeys(
+            ("mps2", "m/s^2", "m/s2", "ms2", "m_s2", "m/s²", "mpss", "m/s/s", "m/sec^2", "m/sec2"),
+            "m/s^2",
+        ),
         "g": "g",
         "mg": "mg",
     },
     "gyro": {
-        **dict.fromkeys(("rps", "rad/s", "rad_s", "radps", "rads"), "rad/s"),
-        **dict.fromkeys(("dps", "deg/s", "deg_s", "degps", "°/s"), "deg/s"),
+        **dict.fromkeys(("rps", "rad/s", "rad_s", "radps", "rads", "rad/sec"), "rad/s"),
+        **dict.fromkeys(
+            ("dps", "deg/s", "deg_s", "degps", "°/s", "deg/sec", "degrees/s", "°/sec"), "deg/s"
+        ),
     },
     "mag": {
         **dict.fromkeys(("t", "tesla"), "T"),
-        **dict.fromkeys(("ut", "µt", "microtesla"), "uT"),
+        **dict.fromkeys(("ut", "µt", "μt", "microtesla"), "uT"),  # (micro sign, Greek mu)
         "nt": "nT",
         **dict.fromkeys(("gauss", "ga"), "gauss"),
         **dict.fromkeys(("mgauss", "milligauss", "mga"), "mG"),
@@ -45,7 +50,12 @@ _UNITS: dict[str, dict[str, str]] = {
         "mph": "mph",
     },
     "angle": {"rad": "rad", "deg": "deg"},
-    "time": {**dict.fromkeys(("s", "sec"), "s"), "ms": "ms", "us": "us", "µs": "us", "ns": "ns"},
+    "time": {
+        **dict.fromkeys(("s", "sec", "seconds"), "s"),
+        **dict.fromkeys(("ms", "msec"), "ms"),
+        **dict.fromkeys(("us", "µs", "μs", "usec"), "us"),
+        **dict.fromkeys(("ns", "nsec"), "ns"),
+    },
     "length": {"m": "m", "mm": "mm", "cm": "cm"},
     "deg": {"deg": "deg"},
 }
@@ -100,6 +110,7 @@ _ROS_UNITS = {
 _WEEK = ("gps_week", "week", "gpsweek")
 _STATUS = ("status", "fix_status")  # sensor_msgs/NavSatStatus (navtool's own frames)
 _SATS = ("num_sats", "sats", "satellites", "num_satellites", "numsv", "nsat")
+_VECTORS = ("accel", "gyro", "mag")
 # words naming a sensor's own stamp columns
 _STREAM_WORDS = {
     "imu": {"imu"},
@@ -131,6 +142,8 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
     axis = ""
     if len(parts) > 1 and parts[-1] in ("x", "y", "z", "e", "n", "u"):
         axis, parts = parts[-1], parts[:-1]
+    elif parts[-1][-1:] in ("x", "y", "z") and _QUANTITY.get(parts[-1][:-1]) in _VECTORS:
+        axis, parts = parts[-1][-1], [*parts[:-1], parts[-1][:-1]]  # "AccX (g)", "gyroZ"
     q = _QUANTITY.get("_".join(parts))
     if q is None and path:  # the topic's name before the field: the longest known suffix
         for i in range(1, len(parts)):
