@@ -67,6 +67,13 @@ def test_unitless_or_clockless_headers_are_refused_naming_the_columns(cli, tmp_p
     imu = ["t_s", "acc_x_g", "acc_y_g", "acc_z_g", "gyro_x_dps", "gyro_y_dps", "gyro_z_dps"]
     m, said = infer_csv_map([*imu, "speed"])  # a speed without unit: left out, and said
     assert "wheel" not in m and "imu" in m and "left out for want of a unit: speed" in said
+    ts = ["timestamp", *imu[1:]]
+    m, why = infer_csv_map(ts, ["12.5", "0", "0", "1", "0", "0", "0"])  # from the start: no
+    assert m is None and "time column" in why
+    for v, unit in (("1703376000.25", "s"), ("1703376000250", "ms"), ("1703376000250000000", "ns")):
+        m, said = infer_csv_map(ts, [v, "0", "0", "1", "0", "0", "0"])  # plainly Unix time: yes
+        assert m["time"] == {"column": "timestamp", "unit": unit} and "Unix time" in said
+        assert "left out" not in said
     p = tmp_path / "imu.csv"
     p.write_text("t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n")
     r = cli("fuse", p, "-o", tmp_path / "o.mcap")

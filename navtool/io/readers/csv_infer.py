@@ -10,8 +10,9 @@ fields carry the units their message defines (REP-103: m/s², rad/s, tesla, m/s;
 degrees, metres and covariance m²).
 
 Only what the header says without doubt is taken: a quantity of three axes in one unit, a time
-column with its unit (or GPS week + time of week). A sensor column without a unit (``ax``,
-``accel_x``) or a time without one is never guessed: the caller asks for a mapping, naming
+column with its unit (or GPS week + time of week, or values that can only be Unix time). A
+sensor column without a unit (``ax``, ``accel_x``) or a time from the log's start without one
+is never guessed: the caller asks for a mapping, naming
 what was missing. Body axes are taken as given (FLU, as ROS); the fusion finds a device's
 mounting from the log itself.
 """
@@ -167,9 +168,25 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
     return q, axis, unit
 
 
-def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
+def _epoch_unit(value: str) -> str | None:
+    """The unit of a Unix timestamp by its size alone (years 2001–2286 in s, ms, µs or ns:
+    ranges that do not overlap), else None (a time from the log's start is never guessed)."""
+    try:
+        v = float(value)
+    except ValueError:
+        return None
+    for lo, unit in ((1e9, "s"), (1e12, "ms"), (1e15, "us"), (1e18, "ns")):
+        if lo <= v < 10 * lo:
+            return unit
+    return None
+
+
+def infer_csv_map(
+    header: list[str], first_row: list[str] | None = None
+) -> tuple[dict[str, Any] | None, str]:
     """The ``[csv]`` mapping a header describes, and what was taken (or, with None, what is
-    missing) in words."""
+    missing) in words. ``first_row``: the first data row, for a time column without a unit
+    whose values are plainly Unix time (``timestamp`` = 1.7e12: milliseconds)."""
     cols: dict[tuple[str, str], tuple[str, str | None]] = {}
     times: list[tuple[str, str | None]] = []
     for h in header:
@@ -224,10 +241,26 @@ def infer_csv_map(header: list[str]) -> tuple[dict[str, Any] | None, str]:
     elif t and t[1]:
         m["time"] = {"column": t[0], "unit": t[1]}
         said.append(f"time '{t[0]}' in {t[1]}")
+    elif (
+        (c := cols.get(("time", "")))
+        and first_row
+        and (
+            u := _epoch_unit(
+                first_row[header.index(c[0])] if header.index(c[0]) < len(first_row) else ""
+            )
+        )
+    ):
+        m["time"] = {"column": c[0], "unit": u}
+        said.append(f"time '{c[0]}' in {u} (its values are Unix time)")
     else:
-        return None, "no time column with its unit (t_s, time_ns, 'Time (s)', gps_week + gps_tow_s)"
+        return None, (
+            "no time column with its unit (t_s, time_ns, 'Time (s)', gps_week + gps_tow_s) "
+            "or of Unix time"
+        )
     unitless = [
-        c for (q, _), (c, u) in cols.items() if u is None and q not in ("lat", "lon", "alt")
+        c
+        for (q, _), (c, u) in cols.items()
+        if u is None and q not in ("lat", "lon", "alt", "time", "tow")
     ]
     acc, gyr = vec("accel"), vec("gyro")
     if acc and gyr:

@@ -223,7 +223,7 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
         from navtool.io.readers.csv_infer import infer_csv_map
 
         tab = _Table(path, _delimiter(path))
-        csv_map, said = infer_csv_map(tab.header)
+        csv_map, said = infer_csv_map(tab.header, list(tab.cells[0]))
         if csv_map is None:
             from navtool.io.mapping import builtin_names
 
