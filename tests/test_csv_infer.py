@@ -185,8 +185,10 @@ def test_ros_topics_written_by_rostopic_read_as_the_bag(tmp_path):
         paths.append(tmp_path / f"{name}.csv")
         _rostopic_csv(HUSKY, topic, paths[-1])
     back = navtool.load(paths)
+    folder = navtool.load([tmp_path])  # the folder of exports: the same one log
     for s in ("imu", "gnss", "wheel"):
         np.testing.assert_array_equal(back.streams()[s].t_ns, bag.streams()[s].t_ns)
+        np.testing.assert_array_equal(folder.streams()[s].t_ns, bag.streams()[s].t_ns)
     np.testing.assert_allclose(back.imu.gyro_b_rps, bag.imu.gyro_b_rps, atol=1e-12)
     np.testing.assert_allclose(back.imu.quat_nb_xyzw, bag.imu.quat_nb_xyzw, atol=1e-12)
     np.testing.assert_allclose(back.gnss.pos_cov_m2, bag.gnss.pos_cov_m2, rtol=1e-9)

@@ -182,6 +182,12 @@ def test_csv_with_a_header_and_no_rows_is_one_clear_line(cli, tmp_path):
         assert r.code == 2 and "no rows of data" in r.err and "Traceback" not in r.err
 
 
+def test_a_directory_without_logs_is_one_clear_line(cli, tmp_path):
+    (tmp_path / "notes.txt").write_text("not a log")
+    r = cli("info", tmp_path)
+    assert r.code == 2 and "no log files" in r.err and "Traceback" not in r.err
+
+
 def test_csv_with_a_quote_left_open_is_one_clear_line(cli, tmp_path):
     """A damaged CSV whose stray quote opens a field that swallows the rest of the file
     (longer than the csv module's 128 kB field limit): exit 2 naming the file."""

@@ -20,7 +20,7 @@ from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream
 from navtool.io.readers.bag_read import read_bag
 from navtool.io.readers.can_read import CAN_SUFFIXES, read_can
 from navtool.io.readers.csv_read import read_csv
-from navtool.io.sniff import SUPPORTED, foreign, sniff
+from navtool.io.sniff import LOG_SUFFIXES, SUPPORTED, foreign, log_files, sniff
 from navtool.io.units import factor
 from navtool.model import (
     DEFAULT_GNSS_SIGMA_M,
@@ -304,6 +304,14 @@ def read_recording(
     from navtool.io.readers.comma_read import route_segments
 
     paths = [s for p in paths for s in (route_segments(p) or [p])]  # a comma2k19 route
+    # a plain directory: its log files, one log (a folder of CSV exports, a logger's splits)
+    paths = [s for p in paths for s in (log_files(p) or [p])]
+    for p in paths:
+        if p.is_dir() and not (p / "metadata.yaml").exists() and sniff(p) != "comma2k19":
+            raise InputError(
+                f"{p}: a directory with no log files ({', '.join(LOG_SUFFIXES)}) and no rosbag2 "
+                "metadata.yaml; give the log files themselves"
+            )
     can_paths = [
         p for p in paths if p.suffix.lower() in CAN_SUFFIXES and p.is_file() and sniff(p) == "can"
     ]

@@ -23,6 +23,23 @@ _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 
 
+# what a log file is named (a directory of them, as a folder of CSV exports or a logger's split
+# files, reads as one log; ``navtool batch`` takes each as a log of its own)
+LOG_SUFFIXES = (".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".pos")
+
+
+def log_files(path: Path) -> list[Path]:
+    """The log files of a plain directory (sorted): one that is neither a rosbag2 bag (its
+    ``metadata.yaml``) nor a comma2k19 segment or route. [] for anything else."""
+    from navtool.io.readers.comma_read import route_segments, segment_dir
+
+    if not path.is_dir() or (path / "metadata.yaml").exists():
+        return []
+    if segment_dir(path) is not None or route_segments(path):
+        return []
+    return sorted(f for f in path.iterdir() if f.is_file() and f.suffix.lower() in LOG_SUFFIXES)
+
+
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
     comma2k19 (a segment directory), or
