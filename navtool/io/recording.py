@@ -305,13 +305,16 @@ def read_recording(
 
     paths = [s for p in paths for s in (route_segments(p) or [p])]  # a comma2k19 route
     # a plain directory: its log files, one log (a folder of CSV exports, a logger's splits)
-    paths = [s for p in paths for s in (log_files(p) or [p])]
+    expanded: list[Path] = []
     for p in paths:
-        if p.is_dir() and not (p / "metadata.yaml").exists() and sniff(p) != "comma2k19":
+        files = log_files(p)
+        if files == []:
             raise InputError(
                 f"{p}: a directory with no log files ({', '.join(LOG_SUFFIXES)}) and no rosbag2 "
                 "metadata.yaml; give the log files themselves"
             )
+        expanded += files or [p]
+    paths = expanded
     can_paths = [
         p for p in paths if p.suffix.lower() in CAN_SUFFIXES and p.is_file() and sniff(p) == "can"
     ]

@@ -28,15 +28,16 @@ _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 LOG_SUFFIXES = (".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".pos")
 
 
-def log_files(path: Path) -> list[Path]:
-    """The log files of a plain directory (sorted): one that is neither a rosbag2 bag (its
-    ``metadata.yaml``) nor a comma2k19 segment or route. [] for anything else."""
+def log_files(path: Path) -> list[Path] | None:
+    """The log files of a plain directory (sorted; [] when it holds none): one that is neither
+    a rosbag2 bag (its ``metadata.yaml``) nor a comma2k19 segment or route. None for a file or
+    such a directory."""
     from navtool.io.readers.comma_read import route_segments, segment_dir
 
     if not path.is_dir() or (path / "metadata.yaml").exists():
-        return []
+        return None
     if segment_dir(path) is not None or route_segments(path):
-        return []
+        return None
     return sorted(f for f in path.iterdir() if f.is_file() and f.suffix.lower() in LOG_SUFFIXES)
 
 

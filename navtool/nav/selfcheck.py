@@ -173,16 +173,15 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         if sig_w is not None:
             sig_h = np.minimum(sig_h, sig_w)
         sel = _moving_average(inp.gnss_z[j, :2], 9)
-        keep, kept = [j[0]], [0]
+        tj = inp.t_ep[j]
+        kept = [0]  # indices into j
         for q in range(1, len(j)):
-            k, s_h = j[q], sig_h[q]
-            dt_k = inp.t_ep[k] - inp.t_ep[keep[-1]]
-            far = np.hypot(*(sel[q] - sel[kept[-1]])) >= 3 * np.sqrt(2) * s_h
+            dt_k = tj[q] - tj[kept[-1]]
+            far = np.hypot(*(sel[q] - sel[kept[-1]])) >= 3 * np.sqrt(2) * sig_h[q]
             if dt_k >= 1.0 and (far or dt_k >= 10.0):
-                keep.append(k)
                 kept.append(q)
         ev.gnss_sig_h = sig_h[kept]
-        keep = np.asarray(keep)
+        keep = j[kept]
         ev.gnss_t = inp.t_ep[keep]
         ev.gnss_p = inp.gnss_z[keep]
         ev.gnss_sig_v = float(np.sqrt(np.median(inp.gnss_cov[keep, 2, 2])))

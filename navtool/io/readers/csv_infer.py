@@ -185,8 +185,9 @@ def infer_csv_map(
     header: list[str], first_row: list[str] | None = None
 ) -> tuple[dict[str, Any] | None, str]:
     """The ``[csv]`` mapping a header describes, and what was taken (or, with None, what is
-    missing) in words. ``first_row``: the first data row, for a time column without a unit
-    whose values are plainly Unix time (``timestamp`` = 1.7e12: milliseconds)."""
+    missing) in words. ``first_row``: the first data row (one cell per header column), for a
+    time column without a unit whose values are plainly Unix time (``timestamp`` = 1.7e12:
+    milliseconds)."""
     cols: dict[tuple[str, str], tuple[str, str | None]] = {}
     times: list[tuple[str, str | None]] = []
     for h in header:
@@ -244,11 +245,7 @@ def infer_csv_map(
     elif (
         (c := cols.get(("time", "")))
         and first_row
-        and (
-            u := _epoch_unit(
-                first_row[header.index(c[0])] if header.index(c[0]) < len(first_row) else ""
-            )
-        )
+        and (u := _epoch_unit(first_row[header.index(c[0])]))
     ):
         m["time"] = {"column": c[0], "unit": u}
         said.append(f"time '{c[0]}' in {u} (its values are Unix time)")
