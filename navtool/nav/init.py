@@ -453,6 +453,15 @@ def initialize(
     sh, sv = gm_sigmas(n)
     sd[GM] = np.maximum([sh, sh, sv] if inp.has_gnss and n.gnss_error_tau_s > 0 else 0, 1e-6)
     P[np.diag_indices(NX)] = sd**2
+    if "GNSS course" in source:
+        # the course is the vehicle's heading; the IMU's is that less the mounting, so the
+        # IMU yaw's error is the course's plus the mounting's (vehicle attitude error
+        # δθ − R_nv δm): a mounting measured 15° off with an independent yaw prior left the
+        # filter sure of an IMU heading 15° wrong (the RTK car cut while moving)
+        r = (R @ Rvb.T)[2]  # (R_nv δm)_z = r · δm
+        pm = P[M_, M_]
+        P[TH.start + 2, M_] = P[M_, TH.start + 2] = r @ pm
+        P[TH.start + 2, TH.start + 2] += r @ pm @ r
     rp = _euler(R)
     info = InitInfo(
         float(inp.t_ep[n_static]) if not moving_start else 0.0,
