@@ -8,6 +8,7 @@ fixes. The solutions are stamped on the GNSS clock (``time_base = "gnss"``), the
                               [--start 40] [--end 195]  (cut: the log starts moving, windows
                               inside it; ended at 195 s it never stands still)
                               [--cuts]  (nine such cuts, their windows' median / mean / max)
+                              [--dense GAP]  (four cuts, 30 s windows every 30 + GAP s)
 """
 
 from __future__ import annotations
@@ -103,6 +104,37 @@ def cuts(data: Path, smooth: bool, config: str | None, time_base: str) -> None:
     )
 
 
+def dense(data: Path, smooth: bool, config: str | None, time_base: str, gap: float) -> None:
+    """Moving starts with outages close together, as the held-out half's seven may come:
+    from 30, 50, 70 and 90 s, a 30 s window every 30 + ``gap`` s, the first ``gap`` s after
+    the cut."""
+    import warnings
+
+    import numpy as np
+
+    global WINDOWS
+    every, keep = [], WINDOWS
+    try:
+        for a in (30.0, 50.0, 70.0, 90.0):
+            starts = a + gap + np.arange(8) * (30.0 + gap)
+            WINDOWS = tuple((float(w), 30.0) for w in starts if w + 30.0 < 262.0)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sc, _, _ = score(data, smooth, config, time_base, a, None)
+            d = [w["drift_pct"] for w in sc["windows"]]
+            every += d
+            print(
+                f"cut {a:.0f} s: " + ", ".join(f"{x:.2f} %" for x in d)
+                + f"; RMS outside {sc['rms_outside_m']:.3f} m", flush=True,
+            )  # fmt: skip
+    finally:
+        WINDOWS = keep
+    print(
+        f"{len(every)} windows: median {np.median(every):.2f} %, mean {np.mean(every):.2f} %, "
+        f"max {np.max(every):.2f} %"
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     default = HERE.parent / "tests" / "data" / "rtklib_car_rtk_half1"
@@ -115,7 +147,11 @@ def main() -> int:
     ap.add_argument("--start", type=float, default=0.0, help="cut the log to start here (s)")
     ap.add_argument("--end", type=float, help="and to end here (s)")
     ap.add_argument("--cuts", action="store_true", help="nine moving-start cuts")
+    ap.add_argument("--dense", type=float, metavar="GAP", help="outages GAP s apart after cuts")
     a = ap.parse_args()
+    if a.dense is not None:
+        dense(Path(a.data), not a.no_smooth, a.config, a.time_base, a.dense)
+        return 0
     if a.cuts:
         cuts(Path(a.data), not a.no_smooth, a.config, a.time_base)
         return 0

@@ -124,9 +124,16 @@ def mounting(rec: Recording) -> dict:
         hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]
         u = acc[straight]
         # least squares: the IMU's horizontal acceleration = the wheels' along (cos, sin yaw)
-        yaw = float(np.arctan2(u @ hy, u @ hx))
+        # plus a constant: the level frame's residual tilt where the car drives (a road's
+        # camber, gravity measured at a standstill elsewhere) is a lateral specific force of
+        # ~0.1 m/s² that, without the constant, turns the yaw by its ratio to the mean
+        # acceleration — when the straight stretches hold more speeding up than braking (a
+        # log with GNSS gaps, whose edges are left out: the RTK car's yaw 9-17° off over
+        # seven masked cuts, 0-7° with the constant; upstream's misalignment says 174.65°)
+        uc = u - u.mean()
+        yaw = float(np.arctan2(uc @ hy, uc @ hx))
         along = hx * np.cos(yaw) + hy * np.sin(yaw)
-        gain = float(u @ along / (u @ u))
+        gain = float(uc @ along / (uc @ u))
         corr = float(np.corrcoef(u, along)[0, 1])
         used = int(straight.sum())
     else:
