@@ -252,10 +252,11 @@ def test_mounting_yaw_across_gnss_gaps():
     beside the acceleration, 5.4° (the whole log: 1.8° either way)."""
     from dataclasses import replace as dreplace
 
+    from score_rtk import WINDOWS
+
     from navtool.nav import FuseConfig
     from navtool.nav.logcheck import hide_masked
     from navtool.nav.mounting import mounting
-    from score_rtk import WINDOWS
 
     rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
     shift = (int(rec.gnss.t_ns[0]) - int(rec.imu.t_ns[0])) * 1e-9
