@@ -53,7 +53,8 @@ def _sim_fixes():
     return rec, rec.gnss
 
 
-def _nmea_text(g, with_gst: bool = True) -> bytes:
+def _nmea_text(g, with_gst: bool = True, quality=None) -> bytes:
+    """``quality``: GGA fix quality per fix (default 1, autonomous)."""
     from pynmeagps import NMEAMessage
 
     out = []
@@ -91,7 +92,7 @@ def _nmea_text(g, with_gst: bool = True) -> bytes:
                 NS="N",
                 lon=lon,
                 EW="E",
-                quality=1,
+                quality=1 if quality is None else int(quality[i]),
                 numSV=int(g.num_sats[i]),
                 HDOP=0.9,
                 alt=alt - sep,
@@ -149,6 +150,19 @@ def test_nmea_log_read_back(tmp_path):
     p2.write_bytes(_nmea_text(g, with_gst=False))
     n2 = read_recording(p2).gnss
     np.testing.assert_allclose(np.sqrt(np.asarray(n2.pos_cov_m2)[:, 0, 0]), 0.9 * 2.0)
+    # … and from the fix quality: an RTK fixed fix (4) is centimetres, a float one (5)
+    # decimetres, a DGPS one 0.7 m per HDOP; 6 (the receiver dead-reckoning) is no GNSS fix
+    q = np.resize([4, 5, 2, 6], len(g))
+    p3 = tmp_path / "rtk.nmea"
+    p3.write_bytes(_nmea_text(g, with_gst=False, quality=q))
+    r3 = read_recording(p3)
+    n3 = r3.gnss
+    sig = np.sqrt(np.asarray(n3.pos_cov_m2)[:, 0, 0])
+    for qq, want in ((4, 0.015), (5, 0.2), (2, 0.7)):
+        np.testing.assert_allclose(sig[q == qq], 0.9 * want)
+    assert np.all(np.asarray(n3.status)[q == 4] == 2) and not n3.has_fix[q == 6].any()
+    notes = " ".join(r3.provenance["notes"])
+    assert "RTK fixed 0.015 m" in notes and "quality 6–8" in notes, notes
 
 
 def _dataflash(path: Path, rec, layout: str = "TimeUS") -> None:

@@ -55,8 +55,25 @@ def status_from_fix_type(fix_type) -> np.ndarray:
 
 
 def status_from_gga_quality(quality: int) -> int:
-    """NMEA GGA fix quality (0 none, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float) → NavSatStatus."""
-    return {0: -1, 2: 1, 4: 2, 5: 2}.get(int(quality), 0)
+    """NMEA GGA fix quality (0 none, 1 GPS, 2 DGPS, 3 PPS, 4 RTK fixed, 5 RTK float, 6 dead
+    reckoning, 7 manual input, 8 simulator) → NavSatStatus. 6–8 are no GNSS measurement (the
+    receiver's own dead reckoning through a tunnel would bridge the outage for the fusion)."""
+    return {0: -1, 2: 1, 3: 1, 4: 2, 5: 2, 6: -1, 7: -1, 8: -1}.get(int(quality), 0)
+
+
+# a fix's horizontal σ per axis per unit of HDOP when the receiver sends no σ (NMEA without
+# GST, a table with a quality column only), by GGA quality: an autonomous consumer receiver
+# ~2 m, DGPS/SBAS ~0.7 m, RTK float ~0.2 m, RTK fixed ~1.5 cm (u-blox ZED-F9P data sheet:
+# 1.5 m CEP autonomous, 0.01 m + 1 ppm RTK; float: decimetres)
+UERE_BY_QUALITY_M = {1: 2.0, 2: 0.7, 3: 0.7, 4: 0.015, 5: 0.2}
+
+
+def sigma_from_gga_quality(quality, hdop=1.0) -> np.ndarray:
+    """Per-axis horizontal σ (m) of fixes without a reported σ, from their GGA quality and
+    HDOP (``UERE_BY_QUALITY_M``; an unknown quality as an autonomous fix)."""
+    q = np.asarray(quality, int)
+    u = np.vectorize(lambda v: UERE_BY_QUALITY_M.get(int(v), 2.0), otypes=[float])(q)
+    return u * np.asarray(hdop, float)
 
 
 def gnss_columns(lat, lon, alt, cov, status, sats, vel=None, vcov=None) -> dict:

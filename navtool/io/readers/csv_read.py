@@ -27,6 +27,7 @@ Mapping keys (TOML)::
     alt = "altitude"                                     # m, optional
     sats = "num_sats"                                    # optional satellites used
     sigma_m = 2.5                                        # 1-σ horizontal when no covariance
+                                                         # (default: by fix_quality, else 2.5)
     sigma_h = { column = "hacc", unit = "mm" }           # per row: horizontal σ per axis
     sigma_up = { column = "vacc", unit = "mm" }          # per row: vertical σ
     var_h = "cov0"; var_up = "cov8"                      # or variances, m² (NavSatFix)
@@ -361,7 +362,13 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
     if stream == "gnss":
         s = float(spec.get("sigma_m", 2.5))
         sh = np.full(n, s)
-        sv = np.full(n, 2 * s)
+        if "fix_quality" in c and "sigma_m" not in spec:
+            # no σ given: the fix quality's (an RTK fixed row is centimetres, not 2.5 m)
+            from navtool.io.raw import sigma_from_gga_quality
+
+            q = np.nan_to_num(np.asarray(c["fix_quality"], float), nan=0).astype(int)
+            sh = sigma_from_gga_quality(q)
+        sv = 2 * sh
         if "sigma_h" in c:  # a row's own horizontal accuracy (per axis), where it has one
             v = np.asarray(c["sigma_h"], float)
             sh = np.where(np.isfinite(v) & (v > 0), v, sh)

@@ -28,12 +28,17 @@ import numpy as np
 
 from navtool.errors import InputError
 from navtool.io.raw import FRD_TO_FLU as FRD_FLU
-from navtool.io.raw import RawLog, RawStream, gnss_columns, status_from_fix_type
+from navtool.io.raw import (
+    RawLog,
+    RawStream,
+    gnss_columns,
+    sigma_from_gga_quality,
+    status_from_fix_type,
+)
 
 MGAUSS_T = 1e-7
 GPS_EPOCH_S = int(dt.datetime(1980, 1, 6, tzinfo=dt.timezone.utc).timestamp())
 LEAP_S = 18
-UERE_M = 2.0
 
 
 def _open(path: Path):
@@ -164,7 +169,10 @@ def _gnss(gps: list[dict], gpa: list[dict], boot_ns: int, source: str) -> RawStr
     lon = np.where(fix, [d["Lng"] for d in gps], np.nan)
     alt = np.where(fix, [d["Alt"] for d in gps], np.nan)
     hdop = np.array([d.get("HDop", np.nan) for d in gps], float)
-    sh = hdop * UERE_M
+    # without GPA: HDOP × a range error by fix type (an RTK fixed fix is centimetres, an
+    # autonomous one metres), the fix types as GGA qualities (3-D, DGPS, RTK float/fixed)
+    q = [{4: 2, 5: 5, 6: 4}.get(int(d.get("Status", 3)), 1) for d in gps]
+    sh = sigma_from_gga_quality(q, hdop)
     sv = 2 * sh
     if gpa:  # accuracy of the same fix: the GPA record with the nearest TimeUS
         ta = np.array([d["TimeUS"] for d in gpa], np.int64) * 1000 + boot_ns

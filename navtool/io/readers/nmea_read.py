@@ -4,8 +4,10 @@
 NMEA 0183 v4.11 sentence definitions (as pynmeagps implements them). Per epoch (the UTC time
 of day the sentences share): position from GGA with ellipsoidal height = MSL altitude +
 geoid separation (WGS-84, as sensor_msgs/NavSatFix); σ from GST's latitude/longitude/
-altitude errors when the receiver sends it, else HDOP × ``UERE_M`` (a note says so); fix
-quality 0 = none → no fix, 2 DGPS/SBAS, 4/5 RTK fixed/float; horizontal velocity from RMC
+altitude errors when the receiver sends it, else HDOP × a range error by fix quality
+(``navtool.io.raw.UERE_BY_QUALITY_M``: an RTK fixed fix is centimetres, an autonomous one
+metres; a note says so); fix quality 0 = none → no fix, 2 DGPS/SBAS, 4/5 RTK fixed/float,
+6–8 (dead reckoning, manual, simulator) no GNSS fix; horizontal velocity from RMC
 (knots, true course) or VTG (km/h), vertical unknown (large σ). The date comes from RMC; a
 log without any RMC has no date, and the fixes are stamped on 1970-01-01 with a note.
 """
@@ -18,10 +20,17 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.raw import RawLog, RawStream, gnss_columns, status_from_gga_quality
+from navtool.io.raw import (
+    UERE_BY_QUALITY_M,
+    RawLog,
+    RawStream,
+    gnss_columns,
+    sigma_from_gga_quality,
+    status_from_gga_quality,
+)
 
-UERE_M = 2.0  # per-axis σ per unit of HDOP without GST (a consumer receiver's range error)
 KNOT_MPS = 1852.0 / 3600.0
+QUALITY_NAME = {1: "GPS", 2: "DGPS", 3: "PPS", 4: "RTK fixed", 5: "RTK float"}
 SPEED_SIGMA_MPS = 0.2
 
 
@@ -91,6 +100,8 @@ def read_nmea(path: Path) -> RawLog:
     status, sats = np.full(n, -1.0), np.full(n, -1.0)
     vel = np.full((n, 3), np.nan)
     vcov = np.full((n, 3, 3), np.nan)
+    quality = np.zeros(n, int)
+    from_hdop = np.zeros(n, bool)
     cur, last = day, None
     no_gst = damaged = 0
     for i, t in enumerate(fixes):
@@ -103,7 +114,8 @@ def read_nmea(path: Path) -> RawLog:
         stamp = dt.datetime.combine(cur, t, tzinfo=dt.timezone.utc)
         t_ns[i] = int(stamp.timestamp()) * 1_000_000_000 + t.microsecond * 1000
         try:
-            no_gst += _fix(e, i, lat, lon, alt, cov, status, sats, vel, vcov)
+            from_hdop[i] = _fix(e, i, lat, lon, alt, cov, status, sats, vel, vcov, quality)
+            no_gst += int(from_hdop[i])
         except (AttributeError, TypeError, ValueError):  # a sentence garbled on the line
             damaged += 1
             lat[i] = lon[i] = alt[i] = np.nan
@@ -111,7 +123,17 @@ def read_nmea(path: Path) -> RawLog:
     if damaged:
         notes.append(f"{path.name}: {damaged} fixes with garbled sentences: left out")
     if no_gst:
-        notes.append(f"{path.name}: {no_gst} fixes without GST: σ = HDOP × {UERE_M:g} m per axis")
+        used = sorted({int(q) for q in quality[from_hdop]})
+        uere = ", ".join(
+            f"{QUALITY_NAME.get(q, q)} {UERE_BY_QUALITY_M.get(q, 2.0):g} m" for q in used
+        )
+        notes.append(f"{path.name}: {no_gst} fixes without GST: σ = HDOP × ({uere}) per axis")
+    dr = int(np.isin(quality, (6, 7, 8)).sum())
+    if dr:
+        notes.append(
+            f"{path.name}: {dr} fixes of GGA quality 6–8 (the receiver's dead reckoning, "
+            "manual or simulated): no GNSS measurement, left out"
+        )
     has_vel = np.isfinite(vel).any()
     cols = gnss_columns(
         lat, lon, alt, cov, status, sats, vel if has_vel else None, vcov if has_vel else None
@@ -124,13 +146,14 @@ def read_nmea(path: Path) -> RawLog:
     return log
 
 
-def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov) -> int:
+def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov, quality) -> int:
     """Row ``i`` of the GNSS columns from one epoch's sentences (``e``: GGA, RMC, GST, VTG);
-    1 when its σ came from HDOP (no GST), else 0. A garbled sentence (a field missing or not
-    a number) raises AttributeError / ValueError."""
+    1 when its σ came from HDOP and the fix quality (no GST), else 0. A garbled sentence (a
+    field missing or not a number) raises AttributeError / ValueError."""
     from_hdop = 0
     g = e["gga"]
     q = int(g.quality or 0) if str(g.quality).strip() != "" else 0
+    quality[i] = q
     if q == 0 or g.lat == "" or g.lon == "":
         return 0
     status[i] = status_from_gga_quality(q)
@@ -144,7 +167,7 @@ def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov) -> int:
         cov[i] = np.diag([float(gst.stdLong) ** 2, float(gst.stdLat) ** 2, sv * sv])
     elif g.HDOP != "":
         from_hdop = 1
-        s = float(g.HDOP) * UERE_M
+        s = float(sigma_from_gga_quality(q, float(g.HDOP)))
         cov[i] = np.diag([s * s, s * s, 4 * s * s])
     spd = crs = None
     r, v = e.get("rmc"), e.get("vtg")
