@@ -217,6 +217,39 @@ def test_silent_outages_fuse_as_masked_ones():
     assert sc["rms_outside_m"] < 0.05
 
 
+def test_rtk_fixes_without_a_covariance():
+    """RTK fixes (NavSatStatus 2) without a covariance (a ROS driver's
+    COVARIANCE_TYPE_UNKNOWN): their stand-in is centimetres, not 2.5 m, and their σ is then
+    measured from the scatter about a first pass. With the 2.5 m stand-in the first pass
+    smoothed them so that their scatter read 0.70 m: RMS outside the windows 0.131 m where
+    the same fixes with their covariance give 0.019 m."""
+    from dataclasses import replace
+
+    from score_rtk import WINDOWS
+
+    from navtool.model import replace as mreplace
+    from navtool.nav import FuseConfig, fuse
+    from navtool.report.masked import antenna_track, score_masked
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    g = rec.gnss
+    unknown = mreplace(g, pos_cov_m2=np.full_like(np.asarray(g.pos_cov_m2), np.nan))
+    shift = (int(g.t_ns[0]) - int(rec.imu.t_ns[0])) * 1e-9
+    cfg = FuseConfig()
+    cfg = replace(
+        cfg,
+        outages_s=tuple((a + shift, d) for a, d in WINDOWS),
+        filter=replace(cfg.filter, time_base="gnss"),
+    )
+    res = fuse(mreplace(rec, gnss=unknown), cfg)
+    said = [w for w in res.warnings if "carry no covariance" in w]
+    assert len(said) == 1 and re.search(r"σ 0\.0[1-3] m horizontal", said[0]), said
+    sol = res.solutions["fused"]
+    ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
+    sc = score_masked(sol, ant, g, list(WINDOWS), int(g.t_ns[0]), 0.0, (10.0, 265.0))
+    assert sc["rms_outside_m"] < 0.05 and sc["drift_pct"]["median"] < 1.0, sc
+
+
 def test_mounting_of_a_drive_that_never_stops():
     """Cut 40–195 s the RTK car never stands still: the mounting screen had no gravity
     reference and left its backward IMU as configured (forward). Gravity from steady straight

@@ -24,10 +24,11 @@ import numpy as np
 from navtool.model import DEFAULT_GNSS_SIGMA_M, Trajectory
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import GM
-from navtool.nav.inputs import NavInputs
+from navtool.nav.inputs import RTK_SIGMA_FLOOR_M, RTK_UNKNOWN_SIGMA_M, NavInputs
 
 MAD = 1.4826  # MAD → σ of a normal distribution
 UNKNOWN_MIN_M = 0.05  # the least σ measured for fixes that came without one, m
+UNKNOWN_MIN_RTK_M = 0.005  # … for RTK fixes
 
 
 @dataclass(frozen=True)
@@ -89,33 +90,47 @@ def split_gnss_error(
 
 def measured_unknown_sigma(
     inp: NavInputs, xs: np.ndarray, omega_b: np.ndarray, floor_m: float, vertical_m: float = 0.0
-) -> tuple[NavInputs, float, float] | None:
+) -> tuple[NavInputs, float, float, float] | None:
     """Fixes that came without a covariance (``inp.gnss_cov_unknown``) get the σ their
     residuals about a first pass show (robust spread, horizontal within 0.05-20 m; the
-    vertical only raised; covariance matching, Mehra 1972): (inputs, σ_h, σ_v), or None when
+    vertical only raised; covariance matching, Mehra 1972), or None when
     there are too few (< 30) or the default σ is within 30 % of it. A stand-in σ far from
     the truth misweights every fix (a u-blox at 0.3 m taken as 2.5 m: NIS 99 % below its
-    band, the causal filter slow to learn its biases)."""
+    band, the causal filter slow to learn its biases). RTK fixes (``inp.gnss_rtk``) are
+    measured apart, from their centimetre stand-in. Returns (inputs, σ_h, σ_v, the stand-in
+    σ_h) of the larger group measured."""
     unk = inp.gnss_cov_unknown
     if unk is None or not unk.any():
         return None
     j, r = antenna_residuals(inp, xs, omega_b)
-    keep = unk[j]
-    if keep.sum() < 30:
-        return None
-    r = r[keep]
-    dev = MAD * np.median(np.abs(r - np.median(r, axis=0)), axis=0)
-    sh = float(np.clip(np.sqrt(0.5 * (dev[0] ** 2 + dev[1] ** 2)), UNKNOWN_MIN_M, 20.0))
-    # vertical: only ever raised from the stand-in's (a receiver's heights are its worst
-    # channel, and a first pass follows their slow error: measured, a u-blox's 0.24 m pulled
-    # a car's frame to a 13° roll through the vertical no-sideslip constraint)
-    sv = min(max(dev[2], 2.0 * sh, 2.0 * DEFAULT_GNSS_SIGMA_M), 40.0)
-    if 0.7 < sh / DEFAULT_GNSS_SIGMA_M < 1.3:  # the stand-in (``inputs.prepare``) is close
-        return None
-    sv = max(sv, vertical_m)  # [noise] gnss_vertical_sigma_m still holds
+    rtk = inp.gnss_rtk if inp.gnss_rtk is not None else np.zeros(len(unk), bool)
     gc = inp.gnss_cov.copy()
-    gc[unk] = np.diag([sh**2, sh**2, sv**2]) + floor_m**2 * np.eye(3)
-    return replace(inp, gnss_cov=gc), sh, sv
+    found = []
+    # RTK fixes (their stand-in centimetres) apart from the others (2.5 m)
+    for group, stand_in, least, floor in (
+        (unk & ~rtk, DEFAULT_GNSS_SIGMA_M, UNKNOWN_MIN_M, floor_m),
+        (unk & rtk, RTK_UNKNOWN_SIGMA_M, UNKNOWN_MIN_RTK_M, min(floor_m, RTK_SIGMA_FLOOR_M)),
+    ):
+        keep = group[j]
+        if keep.sum() < 30:
+            continue
+        rg = r[keep]
+        dev = MAD * np.median(np.abs(rg - np.median(rg, axis=0)), axis=0)
+        sh = float(np.clip(np.sqrt(0.5 * (dev[0] ** 2 + dev[1] ** 2)), least, 20.0))
+        if 0.7 < sh / stand_in < 1.3:  # the stand-in (``inputs.prepare``) is close
+            continue
+        # vertical: only ever raised from the stand-in's (a receiver's heights are its
+        # worst channel, and a first pass follows their slow error: measured, a u-blox's
+        # 0.24 m pulled a car's frame to a 13° roll through the vertical no-sideslip
+        # constraint)
+        sv = min(max(dev[2], 2.0 * sh, 2.0 * stand_in), 40.0)
+        sv = max(sv, vertical_m)  # [noise] gnss_vertical_sigma_m still holds
+        gc[group] = np.diag([sh**2, sh**2, sv**2]) + floor**2 * np.eye(3)
+        found.append((int(keep.sum()), sh, sv, stand_in))
+    if not found:
+        return None
+    _, sh, sv, stand_in = max(found)  # the larger group's, for the warning
+    return replace(inp, gnss_cov=gc), sh, sv, stand_in
 
 
 def with_white_covariance(inp: NavInputs, s: GnssErrorSplit) -> NavInputs:

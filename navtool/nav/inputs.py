@@ -47,6 +47,7 @@ class NavInputs:
     # (M+1,) the fix came without a covariance: DEFAULT_GNSS_SIGMA_M stands in until the
     # fusion measures the fixes' scatter (``gnss_error.measured_unknown_sigma``)
     gnss_cov_unknown: np.ndarray | None = None
+    gnss_rtk: np.ndarray | None = None  # (M+1,) the fix is RTK/GBAS (NavSatStatus 2)
 
 
 def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -56,6 +57,7 @@ def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 RTK_SIGMA_FLOOR_M = 0.02
+RTK_UNKNOWN_SIGMA_M = 0.05  # stand-in σ of an RTK fix without a covariance, until measured
 
 
 def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
@@ -146,6 +148,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     gdt = np.zeros(n)
     gt = np.zeros(n, np.int64)
     g_unknown = np.zeros(n, bool)
+    g_rtk = np.zeros(n, bool)
     if gmask.any():
         idx = np.nonzero(gmask)[0]
         tg = seconds(g.t_ns[idx], t0)
@@ -160,10 +163,13 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         cov = np.array(g.pos_cov_m2[idx])
         # a Recording made in code may say "unknown" (NaN) as a file may: the readers' σ
         unknown = ~np.all(np.isfinite(cov.reshape(len(idx), 9)), axis=1)
-        s = DEFAULT_GNSS_SIGMA_M
-        cov[unknown] = np.diag([s * s, s * s, 4 * s * s])
+        # the stand-in by the fix's status: an RTK/GBAS fix is centimetres, not 2.5 m (taken
+        # as 2.5 m, the scatter about a first pass came out 0.4-0.7 m for the RTK car's 1 cm)
+        for m, s in ((unknown & ~rtk, DEFAULT_GNSS_SIGMA_M), (unknown & rtk, RTK_UNKNOWN_SIGMA_M)):
+            cov[m] = np.diag([s * s, s * s, 4 * s * s])
         gc[j] = cov + floor[:, None, None] * np.eye(3)
         g_unknown[j] = unknown
+        g_rtk[j] = rtk
         sv = cfg.noise.gnss_vertical_sigma_m
         if sv > 0:
             gc[j, 2, 2] = np.maximum(gc[j, 2, 2], sv**2)
@@ -232,4 +238,5 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         masked,
         nofix,
         g_unknown,
+        g_rtk,
     )

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool._memory import trim
 from navtool.errors import DataError
-from navtool.model import DEFAULT_GNSS_SIGMA_M, Origin, Recording, Trajectory
+from navtool.model import Origin, Recording, Trajectory
 from navtool.nav import kernels, packed
 from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
@@ -416,11 +416,11 @@ def _fuse(
         inp, xs, run.omega_b, base.noise.gnss_sigma_floor_m, base.noise.gnss_vertical_sigma_m
     )
     if unk is not None:  # fixes without a covariance: their σ measured, pass 1 again with it
-        inp, sh, sv = unk
+        inp, sh, sv, stand_in = unk
         warnings.append(
             f"{rec.gnss.topic or 'gnss'}: the fixes carry no covariance: σ {sh:.2f} m "
             f"horizontal, {sv:.2f} m vertical measured from their scatter about a first pass "
-            f"(not the {DEFAULT_GNSS_SIGMA_M} m assumed until then); a log with the receiver's "
+            f"(not the {stand_in:g} m assumed until then); a log with the receiver's "
             "covariance (NavSatFix position_covariance, NMEA GST) needs no such guess"
         )
         ekf = make(cfg)
