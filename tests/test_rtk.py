@@ -44,6 +44,47 @@ def test_rtklib_pos_reads_with_its_sigma_and_quality():
     assert (g.t_ns[0] - rec.imu.t_ns[0]) * 1e-9 == pytest.approx(-3.355, abs=0.01)
 
 
+def test_rtklib_enu_baseline_form(tmp_path):
+    """RTKLIB's third position form (out-solformat = enu): baselines east/north/up from the
+    base of its '% ref pos' header line, σ named sde sdn sdu sden sdnu sdue. The shared
+    .pos rewritten so reads back to its fixes (4 decimals: 0.05 mm) with the same σ; without
+    the '% ref pos' line it is one line naming what is missing."""
+    from navtool.errors import InputError
+    from navtool.geodesy import geodetic_to_enu
+    from navtool.model import Origin
+
+    src = RTK / "gnss_rtk.pos"
+    rows = [ln.split() for ln in src.read_text().splitlines() if ln and ln[0] != "%"]
+    base = Origin(40.09, -105.14, 1590.0)
+    out = [
+        "% program   : RTKLIB ver.demo5 b34",
+        f"% ref pos   :  {base.lat_deg:.9f}  {base.lon_deg:.9f}  {base.alt_m:.4f}",
+        "%  GPST                  e-baseline(m)  n-baseline(m)  u-baseline(m)   Q  ns"
+        "   sde(m)   sdn(m)   sdu(m)  sden(m)  sdnu(m)  sdue(m) age(s)  ratio",
+    ]
+    llh = np.array([[float(v) for v in r[2:5]] for r in rows])
+    enu = geodetic_to_enu(llh[:, 0], llh[:, 1], llh[:, 2], base)
+    for r, (e, n, u) in zip(rows, enu):
+        sdn, sde, sdu, sdne, sdeu, sdun = r[7:13]
+        out.append(
+            f"{r[0]} {r[1]} {e:.4f} {n:.4f} {u:.4f} {r[5]} {r[6]} {sde} {sdn} {sdu} "
+            f"{sdne} {sdun} {sdeu} {r[13]} {r[14]}"
+        )
+    p = tmp_path / "enu.pos"
+    p.write_text("\n".join(out) + "\n")
+    assert sniff(p) == "rtklib"
+    a, b = read_recording([src]).gnss, read_recording([p]).gnss
+    o = Origin(float(a.lat_deg[0]), float(a.lon_deg[0]), float(a.alt_m[0]))
+    pa = geodetic_to_enu(a.lat_deg, a.lon_deg, a.alt_m, o)
+    pb = geodetic_to_enu(b.lat_deg, b.lon_deg, b.alt_m, o)
+    assert np.abs(pa - pb).max() < 1e-3
+    np.testing.assert_array_equal(a.t_ns, b.t_ns)
+    np.testing.assert_allclose(np.asarray(b.pos_cov_m2), np.asarray(a.pos_cov_m2), atol=1e-12)
+    p.write_text("\n".join([out[0]] + out[2:]) + "\n")
+    with pytest.raises(InputError, match="ref pos"):
+        read_recording([p])
+
+
 def test_rtk_car_masked_windows_on_the_gnss_clock():
     """Four 30 s windows of RTK fixes hidden (no wheel speed: the IMU and the no-sideslip
     constraint bridge them). Measured: median drift 0.39 % (max 1.64 %), RMS at the unmasked

@@ -5,11 +5,14 @@ Format (RTKLIB 2.4.x manual, appendix B.2 "Solution status / output file"): head
 start with ``%``; the last header line names the columns. Time is a calendar stamp
 ``yyyy/mm/dd hh:mm:ss.sss`` or ``week tow`` in GPST, UTC or JST (the column's name says
 which); position as ``latitude(deg) longitude(deg) height(m)`` (ellipsoidal or geodetic
-height, the header says), in ``ddd mm ss.ss`` form, or ``x-ecef(m) y-ecef(m) z-ecef(m)``;
-then ``Q`` (1 fix, 2 float, 3 SBAS, 4 DGPS, 5 single, 6 PPP), ``ns`` satellites, the σ
-``sdn sde sdu sdne sdeu sdun`` (m; the cross terms are signed square roots of the covariance:
-sign(c)·√|c|) or ``sdx … sdzx`` in ECEF, age, ratio, and in newer versions the velocity
-``vn ve vu`` with its σ. GPST is turned into UTC (navtool's clock); the notes say so.
+height, the header says), in ``ddd mm ss.ss`` form, ``x-ecef(m) y-ecef(m) z-ecef(m)``, or
+``e-baseline(m) n-baseline(m) u-baseline(m)`` from the base station of the ``% ref pos``
+header line (latitude, longitude, height, or ECEF x y z); then ``Q`` (1 fix, 2 float, 3 SBAS,
+4 DGPS, 5 single, 6 PPP), ``ns`` satellites, the σ ``sdn sde sdu sdne sdeu sdun`` (m; the
+cross terms are signed square roots of the covariance: sign(c)·√|c|; the ENU form's
+``sde sdn sdu sden sdnu sdue``) or ``sdx … sdzx`` in ECEF, age, ratio, and in newer versions
+the velocity ``vn ve vu`` with its σ. GPST is turned into UTC (navtool's clock); the notes
+say so.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.geodesy import ecef_to_geodetic, rot_enu_ecef
+from navtool.geodesy import ecef_to_geodetic, enu_to_geodetic, rot_enu_ecef
 from navtool.io.gpstime import GPS_EPOCH_S, WEEK_S, gpst_to_utc_ns
 from navtool.io.raw import RawLog, RawStream, gnss_columns
 
@@ -40,8 +43,30 @@ def looks_like_pos(head: bytes) -> bool:
     return (
         "RTKLIB" in hdr
         or ("GPST" in hdr or "UTC" in hdr)
-        and ("latitude" in hdr or "x-ecef" in hdr)
+        and ("latitude" in hdr or "x-ecef" in hdr or "e-baseline" in hdr)
     )
+
+
+def _ref_pos(path: Path, header: list[str]):
+    """The base station of an ENU-baseline solution, from its ``% ref pos :`` line (RTKLIB
+    writes it as latitude/longitude/height in degrees, or as ECEF x/y/z in metres)."""
+    from navtool.model import Origin
+
+    line = next((ln for ln in header if ln.lstrip("% ").lower().startswith("ref pos")), None)
+    if line is None:
+        raise InputError(
+            f"{path}: an RTKLIB ENU-baseline solution without its '% ref pos' header line: "
+            "the base station's position is unknown; write the solution as lat/lon/height "
+            "(out-solformat = llh) or keep the header"
+        )
+    try:
+        v = [float(x) for x in line.split(":", 1)[1].split()[:3]]
+    except (IndexError, ValueError) as exc:
+        raise InputError(f"{path}: the '% ref pos' line is not three numbers: {line!r}") from exc
+    if max(abs(x) for x in v) > 1e5:  # ECEF metres
+        lat, lon, alt = ecef_to_geodetic(np.array([v], float))
+        v = [float(lat[0]), float(lon[0]), float(alt[0])]
+    return Origin(v[0], v[1], v[2])
 
 
 def _signed_sq(v: np.ndarray) -> np.ndarray:
@@ -115,6 +140,20 @@ def read_pos(path: Path) -> RawLog:
     n = len(num)
     if rest[0].startswith("x-ecef"):
         lat, lon, alt = ecef_to_geodetic(num[:, 0:3])
+    elif rest[0].startswith("e-baseline"):
+        base = _ref_pos(path, header)
+        lat, lon, alt = enu_to_geodetic(num[:, 0:3], base)
+        # its σ named as the ENU form names them (sde, sdn, sdu, sden, sdnu, sdue)
+        for a, b in (("sden(m)", "sdne(m)"), ("sdue(m)", "sdeu(m)"), ("sdnu(m)", "sdun(m)")):
+            if a in col:
+                col[b] = col[a]
+        for a, b in (("sdven", "sdvne"), ("sdvue", "sdveu"), ("sdvnu", "sdvun")):
+            if a in col:
+                col[b] = col[a]
+        notes.append(
+            f"{path.name}: ENU baselines from the base at {base.lat_deg:.7f}, "
+            f"{base.lon_deg:.7f}, {base.alt_m:.2f} m"
+        )
     else:
         lat, lon, alt = num[:, 0], num[:, 1], num[:, 2]
     cov = np.full((n, 3, 3), np.nan)
