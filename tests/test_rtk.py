@@ -158,6 +158,28 @@ def test_rtk_car_causal_filter_from_a_moving_start():
     assert any("the gyro bias wanders more than" in w for w in res.warnings)
 
 
+def test_causal_filter_refuses_no_run_of_fixes_after_close_outages():
+    """Cut 90 s in (moving), 30 s windows every 40 s: the causal filter left each outage with
+    velocity and attitude errors its covariance did not hold, and refused the RTK fixes after
+    it in runs (7–10 in a row, each ended by one forced update). Three refused in a row now
+    re-anchor it as after an outage (its covariance opened by the innovation)."""
+    import score_rtk
+
+    keep = score_rtk.WINDOWS
+    try:
+        score_rtk.WINDOWS = tuple((100.0 + 40.0 * k, 30.0) for k in range(4))
+        sc, res, _ = score_rtk.score(RTK, False, None, "gnss", 90.0, None)
+    finally:
+        score_rtk.WINDOWS = keep
+    refused = res.nis["gnss"][:, 2] == 0
+    longest = run = 0
+    for r in refused:
+        run = run + 1 if r else 0
+        longest = max(longest, run)
+    assert longest <= 2, longest
+    assert len(sc["windows"]) == 4 and sc["drift_pct"]["median"] < 5.0, sc["drift_pct"]
+
+
 def test_a_car_creeping_off_a_stop_without_wheels_is_not_at_rest():
     """Without wheel speed a gentle pull-away changes |f| by a²/2g only; the RTK car at 0.6
     m/s² passed the IMU's rest test for a second at 200–210 s (inside a masked window): the

@@ -270,17 +270,22 @@ class Ekf:
         flags = np.array(
             [inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor, nhc_always], np.int64
         )
+        blown = NavtoolError(
+            "filter: its state became non-finite (an input sample far off: check the "
+            "log with 'navtool info', fuse with --drop-invalid, or raise the [noise] "
+            "values if they were set to 0)"
+        )
         try:
             out = self._forward(x0, P0, static, sig, flags, full_cov)
         except (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as e:
             # the state overflowed: an input the cleanup's range checks let through (a
             # damaged sample of plausible size) or a noise model that cannot hold it
-            raise NavtoolError(
-                "filter: its state became non-finite (an input sample far off: check the "
-                "log with 'navtool info', fuse with --drop-invalid, or raise the [noise] "
-                "values if they were set to 0)"
-            ) from e
+            raise blown from e
         x_post, Qadd, P_post, omega, nis, counts, rej = out
+        # or it stayed finite, re-anchored by the fixes, while the INS between them left
+        # the planet (10⁹ m: the smoother then failed on its covariance, blaming the noise)
+        if not np.isfinite(x_post[:, :3]).all() or np.abs(x_post[:, :3]).max() > 1e7:
+            raise blown
         run = FilterRun(x_post, Qadd, P_post, omega)
         run.prop = (
             *self._pre_args(self.pre), self.ba_lin, self.bg_lin, self.gp, self.Om,

@@ -42,6 +42,7 @@ NK = 8
 # 1 Hz updates, treated as white, would average into the heading: it aids only beyond that
 MAG_HOLDOFF_S = 60.0
 REACQUIRE_S = 3.0  # s without an accepted fix after which the next one re-anchors (no Huber)
+REFUSED_RUN = 3  # fixes refused in a row after which a causal pass re-anchors on the next
 
 
 @njit(cache=True)
@@ -771,7 +772,12 @@ def forward(
                 -huber if reacq else huber,
                 ws,
             )
-            if not ok and reacq:
+            # a run of refusals in a causal pass: the covariance is too small for the error
+            # it carries; re-anchored as after an outage (opened by the innovation)
+            run_ = reanchor and not ok and not reacq and streak[kid[GNSS]] >= REFUSED_RUN
+            if run_:
+                gap = max(t_ep[j] - t_gnss, 1e-3)
+            if not ok and (reacq or run_):
                 # refused against a covariance the outage left too small. A causal pass
                 # (re-anchoring) opens it by the innovation itself, as process noise of this
                 # interval, and applies the fix; a smoothing pass applies it as it is, so the
