@@ -22,6 +22,9 @@ from pathlib import Path
 
 from navtool.report.run import Report, report, report_files  # re-exported
 
+# a calibrated mounting yaw this uncertain is said to be (deg; 1° costs 1.7 % of an outage)
+MOUNTING_YAW_SIGMA_WARN_DEG = 5.0
+
 __all__ = [
     "CALIBRATIONS",
     "NavtoolWarning",
@@ -158,6 +161,13 @@ def _calibration(
         name, sec = "odometer", vehicle.odometer(rec, cfg)
     elif kind == "mounting":
         name, sec = "mounting", vehicle.mounting(rec)
+        sd = sec.get("yaw_sigma_deg", float("nan"))
+        if sd > MOUNTING_YAW_SIGMA_WARN_DEG:  # (NaN, too few stretches to tell: no claim)
+            warns.append(
+                f"mounting: the yaw {sec['rpy_deg'][2]:.1f}° is uncertain: its straight "
+                f"stretches disagree by ±{sd:.1f}° (jackknife over them); calibrate on a log "
+                "with more straight speeding up and braking on level roads, or measure it"
+            )
         if sec["static_samples"] < 100:
             warns.append(
                 "mounting: no standstill in the log: roll/pitch from gravity while driving "

@@ -185,6 +185,7 @@ def test_odometer_and_mounting_from_a_drive(cli, tmp_path):
     # roll/pitch at a stop include the road's own slope and the body's (≤ ~0.5° here)
     np.testing.assert_allclose(m["rpy_deg"][:2], true[:2], atol=0.7)
     assert m["rpy_deg"][2] == pytest.approx(true[2], abs=0.5)
+    assert 0.0 < m["yaw_sigma_deg"] < 0.5  # flat simulated roads: the stretches agree
     p = write_recording(rec, tmp_path / "d.mcap")
     r = cli("calibrate", "odometer", p, "-o", tmp_path / "c.json")
     assert r.code == 0 and "scale" in json.loads((tmp_path / "c.json").read_text())["odometer"]

@@ -345,7 +345,7 @@ def test_mounting_yaw_across_gnss_gaps():
     174.65°. With the four 30 s windows hidden the straight stretches left hold more speeding
     up than braking, and the level frame's residual lateral tilt (camber, gravity measured
     at the stop on the hill) turned the least-squares yaw 9.4° off; fitted with a constant
-    beside the acceleration, 5.4° (the whole log: 1.8° either way)."""
+    beside the acceleration, 5.4° (the whole log: 1.8° either way); each within its σ."""
     from dataclasses import replace as dreplace
 
     from score_rtk import WINDOWS
@@ -357,9 +357,16 @@ def test_mounting_yaw_across_gnss_gaps():
     rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
     shift = (int(rec.gnss.t_ns[0]) - int(rec.imu.t_ns[0])) * 1e-9
     cfg = dreplace(FuseConfig(), outages_s=tuple((a + shift, d) for a, d in WINDOWS))
-    for r, tol in ((rec, 2.5), (hide_masked(rec, cfg)[0], 6.0)):
-        y = mounting(r)["rpy_deg"][2]
-        assert abs((y - 174.65 + 180) % 360 - 180) < tol, y
+    from navtool.api import _calibration
+
+    for r, tol, warned in ((rec, 2.5, False), (hide_masked(rec, cfg)[0], 6.0, True)):
+        m = mounting(r)
+        err = abs((m["rpy_deg"][2] - 174.65 + 180) % 360 - 180)
+        # its σ, the jackknife over the straight stretches (4.2° / 6.4°), covers the error
+        assert err < tol and err < 1.5 * m["yaw_sigma_deg"], m
+        # … and a calibration that uncertain (> 5°) says so
+        _, warns = _calibration("mounting", r)
+        assert any("uncertain" in w for w in warns) == warned, warns
 
 
 def test_causal_path_on_the_receivers_clock_by_its_estimate_at_the_time():

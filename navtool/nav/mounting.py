@@ -36,6 +36,26 @@ def _yaw_from_turns(lev, acc, v, yaw_rate, smooth, valid):
     return yaw, gain, corr, int(strong.sum())
 
 
+def _jackknife_yaw_deg(h: np.ndarray, g: np.ndarray, idx: np.ndarray, dt: float) -> float:
+    """σ (deg) of the yaw fitted from h ≈ e^{iψ}·g (complex: level horizontal specific force
+    against the vehicle's acceleration, each centred), by the jackknife over the stretches
+    the samples come in (runs of samples less than 0.5 s apart): a stretch's samples share
+    its road (camber, grade) and are smoothed together, so the stretches, not the samples,
+    are the independent draws (Efron & Tibshirani 1993, ch. 11). NaN below three
+    stretches."""
+    seg = np.r_[0, np.cumsum(np.diff(idx) * dt > 0.5)]
+    n = int(seg[-1]) + 1 if len(seg) else 0
+    if n < 3:
+        return float("nan")
+    ys = []
+    for k in range(n):
+        m = seg != k
+        hk, gk = h[m] - h[m].mean(), g[m] - g[m].mean()
+        ys.append(np.angle(np.sum(hk * np.conj(gk))))
+    ys = np.unwrap(np.asarray(ys))
+    return float(np.degrees(np.sqrt((n - 1) / n * np.sum((ys - ys.mean()) ** 2))))
+
+
 def _gnss_speed(rec: Recording, t: np.ndarray):
     """(horizontal speed m/s at the IMU samples, where a fix is within 1 s), from the
     receiver's velocity or, without it, the chords between fixes; (None, None) without."""
@@ -136,8 +156,10 @@ def mounting(rec: Recording) -> dict:
         gain = float(uc @ along / (uc @ u))
         corr = float(np.corrcoef(u, along)[0, 1])
         used = int(straight.sum())
+        yaw_sd = _jackknife_yaw_deg(hx + 1j * hy, u.astype(complex), np.nonzero(straight)[0], dt)
     else:
         yaw, gain, corr, used = _yaw_from_turns(lev, acc, v, smooth(yaw_rate), smooth, valid)
+        yaw_sd = float("nan")
     # a slow robot's accelerations are small beside its vibration: over thousands of samples
     # a weaker correlation still fixes the direction (the Husky: 0.44 over 4705, yaw 95.7°
     # against the 90° its URDF says)
@@ -157,4 +179,6 @@ def mounting(rec: Recording) -> dict:
         "straight_samples": used,
         "accel_correlation": corr,
         "accel_gain": gain,
+        # how far the straight stretches disagree on the yaw (jackknife; NaN: < 3 of them)
+        "yaw_sigma_deg": yaw_sd,
     }
