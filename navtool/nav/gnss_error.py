@@ -92,9 +92,9 @@ def measured_unknown_sigma(
     inp: NavInputs, xs: np.ndarray, omega_b: np.ndarray, floor_m: float, vertical_m: float = 0.0
 ) -> tuple[NavInputs, float, float, float] | None:
     """Fixes that came without a covariance (``inp.gnss_cov_unknown``) get the σ their
-    residuals about a first pass show (robust spread, horizontal within 0.05-20 m; the
-    vertical only raised; covariance matching, Mehra 1972), or None when
-    there are too few (< 30) or the default σ is within 30 % of it. A stand-in σ far from
+    residuals about a first pass show (robust spread, horizontal within 0.05-20 m, an RTK
+    fix's from 5 mm; the vertical only raised; covariance matching, Mehra 1972), or None
+    when there are too few (< 30) or the stand-in σ is within 30 % of it. A stand-in σ far from
     the truth misweights every fix (a u-blox at 0.3 m taken as 2.5 m: NIS 99 % below its
     band, the causal filter slow to learn its biases). RTK fixes (``inp.gnss_rtk``) are
     measured apart, from their centimetre stand-in. Returns (inputs, σ_h, σ_v, the stand-in

@@ -44,8 +44,9 @@ class NavInputs:
     has_mag: bool
     gnss_masked: int  # fixes removed by --gnss-outage
     gnss_nofix: int  # fixes without a usable fix (status, < 4 satellites)
-    # (M+1,) the fix came without a covariance: DEFAULT_GNSS_SIGMA_M stands in until the
-    # fusion measures the fixes' scatter (``gnss_error.measured_unknown_sigma``)
+    # (M+1,) the fix came without a covariance: DEFAULT_GNSS_SIGMA_M (an RTK fix:
+    # RTK_UNKNOWN_SIGMA_M) stands in until the fusion measures the fixes' scatter
+    # (``gnss_error.measured_unknown_sigma``)
     gnss_cov_unknown: np.ndarray | None = None
     gnss_rtk: np.ndarray | None = None  # (M+1,) the fix is RTK/GBAS (NavSatStatus 2)
 

@@ -103,7 +103,7 @@ def read_nmea(path: Path) -> RawLog:
     quality = np.zeros(n, int)
     from_hdop = np.zeros(n, bool)
     cur, last = day, None
-    no_gst = damaged = 0
+    damaged = 0
     for i, t in enumerate(fixes):
         e = epochs[t]
         if "date" in e:
@@ -115,13 +115,13 @@ def read_nmea(path: Path) -> RawLog:
         t_ns[i] = int(stamp.timestamp()) * 1_000_000_000 + t.microsecond * 1000
         try:
             from_hdop[i] = _fix(e, i, lat, lon, alt, cov, status, sats, vel, vcov, quality)
-            no_gst += int(from_hdop[i])
         except (AttributeError, TypeError, ValueError):  # a sentence garbled on the line
             damaged += 1
             lat[i] = lon[i] = alt[i] = np.nan
             cov[i], vel[i], vcov[i], status[i], sats[i] = np.nan, np.nan, np.nan, -1.0, -1.0
     if damaged:
         notes.append(f"{path.name}: {damaged} fixes with garbled sentences: left out")
+    no_gst = int(from_hdop.sum())
     if no_gst:
         used = sorted({int(q) for q in quality[from_hdop]})
         uere = ", ".join(
