@@ -65,7 +65,9 @@ def ingest(
 @app.command()
 def simulate(
     kind: str = typer.Argument(
-        "drive", help="drive | tumble | gyro-turns | mag-sphere | circles | static"
+        "drive",
+        help="drive | lot (parking lot: tight turns, flat) | tumble | gyro-turns | mag-sphere | "
+        "circles | static",
     ),
     output: Path = typer.Option(..., "-o", "--output", help="MCAP (or .bag) to write"),
     seed: int = typer.Option(0, help="random seed (deterministic output)"),

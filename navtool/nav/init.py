@@ -99,7 +99,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
             rest_w = np.median(w1[calm], axis=0)
             turning = np.linalg.norm(w1 - rest_w, axis=1) >= 0.01
             quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
-        quiet &= ~_still_moving(inp, pre, cfg, near, v, seg)
+        quiet &= ~_still_moving(inp, pre, cfg, near, v, seg, quiet, sig_h)
     quiet &= _force_steady(pre, quiet, inp.t_ep)
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
@@ -116,32 +116,88 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     return static
 
 
-def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, seg):
-    """(M,) bool: intervals of a GNSS gap (no fixes a few seconds apart) where a vehicle that
-    entered it at speed v0 cannot have stopped: the accelerometer along the vehicle's forward
-    axis, integrated from the gap's start, has not braked it below max(2 m/s, 0.3 v0).
-    Without wheels an IMU cannot tell a steady straight cruise from a standstill (Galilean);
-    taken for one, the no-motion update stopped the solution in every outage (a phone in a car
-    without CAN speed: drift 100 % of the distance). The margin covers a road grade or a tilt
-    error of 2° (0.3 m/s², 6 m/s over 20 s)."""
+def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, seg, quiet, sig_h):
+    """(M,) bool: intervals of a GNSS gap (no fixes a few seconds apart) where the vehicle
+    cannot be at rest, by its forward acceleration integrated through the gap from the speed
+    v0 it entered with (``_moving_through_gap``). Without wheels an IMU cannot tell a steady
+    straight cruise from a standstill (Galilean); taken for one, the no-motion update stopped
+    the solution in every outage (a phone in a car without CAN speed: drift 100 % of the
+    distance).
+
+    The forward acceleration is the accelerometer's along the vehicle's x plus ω²·l_x: an IMU
+    ahead of the rear axle feels the turn's centripetal pull backwards (0.3 m/s² at 27 °/s
+    and 1.3 m), which over a parking lot's turns braked the integrated speed of a car
+    cruising at 3.6 m/s below 2 m/s: a stop invented in the cruise."""
     out = np.zeros(len(near), bool)
     if not near.any():
         return out
     R_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
-    fwd_b = R_vb.inv().apply([1.0, 0.0, 0.0])
-    a_fwd = pre.accel_mean @ fwd_b
+    fwd_b, up_b = R_vb.inv().apply([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    a_fwd = pre.accel_mean @ fwd_b + (pre.gyro_mean @ up_b) ** 2 * cfg.vehicle.imu_lever_m[0]
     dt = np.diff(inp.t_ep)
     edges = np.diff(np.r_[0, (~near).astype(np.int8), 0])
     for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
         if a == 0:
             continue  # before the first fix: no speed to start from
-        # (the median fix-to-fix speed of the last 3 s: metre-level fixes 0.2 s apart
-        # scatter by metres per second one by one)
-        k = np.searchsorted(inp.t_ep, inp.t_ep[a] - 3.0)
+        # the median fix-to-fix speed of the gap's last W s: metre-level fixes 0.2 s apart
+        # scatter by metres per second one by one (W 3 s); a centimetre receiver's say the
+        # speed at the edge (W 0.5 s: a car pulling away from a stop as the gap began
+        # entered it at 3 m/s, the 3 s median said 0.1)
+        w = float(np.clip(12.0 * sig_h[a - 1], 0.5, 3.0))
+        k = np.searchsorted(inp.t_ep, inp.t_ep[a] - w)
         v0 = float(np.median(v[seg[k:a]])) if a > k else float(v[seg[a - 1]])
-        v_est = v0 + np.cumsum(a_fwd[a:b] * dt[a:b])
-        out[a:b] = v_est > max(2.0, 0.3 * v0)
+        # the median is the speed at the window's middle: the accelerometer adds what the
+        # car gained since (the same car entered the gap at 2.8 m/s, the median said 1.5)
+        c = (k + a) // 2
+        v0 += float(np.sum(a_fwd[c:a] * dt[c:a]))
+        out[a:b] = _moving_through_gap(a_fwd[a:b], dt[a:b], quiet[a:b], v0)
     return out
+
+
+def _moving_through_gap(a_fwd, dt, quiet, v0: float) -> np.ndarray:
+    """One gap's intervals: moving while the integrated speed is above a margin that grows
+    with the time integrated, 0.5 m/s + 0.15 m/s² · t, up to max(2 m/s, 0.3 v0) (a road
+    grade or a tilt error of 2°: 0.3 m/s², 6 m/s over 20 s). A second of quiet intervals
+    within it is a stop: the speed is held at zero there, the forward specific force
+    measured at it (grade, tilt, bias) is taken off from then on and the margin restarts
+    (0.5 m/s + 0.1 m/s² · t, up to 2 m/s); the pull-away past it is moving back to where the
+    stop's hold ended. (A car stopped in a parking lot's outage, pulled away and cruised on:
+    with the raw integral against a fixed 2 m/s its smooth cruise passed for a stop and the
+    solution stood while the car drove 40 m.)"""
+    n = len(a_fwd)
+    moving = np.ones(n, bool)
+    vel, a_ref, cap, slope, t = v0, 0.0, max(2.0, 0.3 * v0), 0.15, 0.0
+    # start of the current quiet slow run, of the run a_ref is from; last interval held
+    run0, ref0, held = -1, -1, -1
+    t_run = 0.0
+    for i in range(n):
+        vel += (a_fwd[i] - a_ref) * dt[i]
+        t += dt[i]
+        thr = min(cap, 0.5 + slope * t)
+        # before the first stop the integral carries the road's grade (the RTK car braking to
+        # a stop on a hill: −0.74 m/s² at rest, the integral at −11 m/s): braked below the
+        # margin, past zero, is "may have stopped"; after a stop its force is taken off and a
+        # reverse is a speed like any other
+        if quiet[i] and (vel if ref0 < 0 else abs(vel)) < thr:
+            if run0 < 0:
+                run0, t_run = i, 0.0
+            t_run += dt[i]
+        else:
+            run0 = -1
+        if run0 >= 0 and t_run >= 1.0:
+            if run0 != ref0:
+                # the stop's own forward force: the median of its first second (a running
+                # mean took in the pull-away's first, still quiet, intervals: 0.13 m/s² that
+                # braked the cruise after it to a "stop" in 15 s)
+                ref0, a_ref = run0, float(np.median(a_fwd[run0 : i + 1]))
+            if abs(a_fwd[i] - a_ref) < 0.1:  # as at the stop: held (a pull-away is not)
+                vel, held, cap, slope, t = 0.0, i, 2.0, 0.1, 0.0
+                thr = 0.5
+        if (vel if ref0 < 0 else abs(vel)) > thr:
+            moving[held + 1 : i + 1] = True  # the pull-away from its start
+        else:
+            moving[i] = False
+    return moving
 
 
 def _force_steady(

@@ -74,8 +74,20 @@ def _gnss_speed(rec: Recording, t: np.ndarray):
 
         lat, lon, alt = g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok]
         p = geodetic_to_enu(lat, lon, alt, Origin(float(lat[0]), float(lon[0]), float(alt[0])))
-        d = np.hypot(*np.diff(p[:, :2], axis=0).T) / np.maximum(np.diff(tg), 1e-3)
-        sp = np.r_[d[:1], 0.5 * (d[1:] + d[:-1]), d[-1:]]
+        dtg = np.diff(tg)
+        d = np.hypot(*np.diff(p[:, :2], axis=0).T) / np.maximum(dtg, 1e-3)
+        # a chord across a gap in the fixes (an outage) is the mean speed of the whole gap:
+        # averaged into the fixes at its ends it made a step of metres per second there, an
+        # "acceleration" of g/2 that outweighed a parking lot's real ones (the mounting
+        # yaw's gain 0.5, refused). The fix at a gap's edge takes its other chord only.
+        d[dtg > max(2.5 * float(np.median(dtg)), 0.5)] = np.nan
+        pair = np.stack([np.r_[np.nan, d], np.r_[d, np.nan]])
+        n_ok = np.isfinite(pair).sum(axis=0)
+        good = n_ok > 0
+        sp = np.where(good, np.nansum(pair, axis=0) / np.maximum(n_ok, 1), np.nan)
+        tg, sp = tg[good], sp[good]
+        if len(tg) < 10:
+            return None, None
     v = np.interp(t, tg, sp)
     j = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1)
     near = np.minimum(np.abs(tg[j] - t), np.abs(tg[j - 1] - t)) <= 1.0

@@ -32,7 +32,7 @@ from navtool.sim.sensors import (
     wheel_samples,
 )
 
-KINDS = ("drive", "tumble", "gyro-turns", "mag-sphere", "circles", "static")
+KINDS = ("drive", "lot", "tumble", "gyro-turns", "mag-sphere", "circles", "static")
 TURIN = Origin(45.07, 7.68, 240.0)
 T0_NS = 1_767_225_600 * 1_000_000_000  # 2026-01-01T00:00:00Z
 
@@ -83,16 +83,19 @@ def simulate(
     field = EarthField()
     streams: dict = {}
     extra: dict = {}
-    if kind in ("drive", "circles"):
+    if kind in ("drive", "lot", "circles"):
         m = (
-            mo.drive(rng, duration_s, veh, rate, v0=prof.start_speed_mps, reversing=prof.reversing)
-            if kind == "drive"
-            else mo.circles(rng, 3, veh, rate_hz=rate)
-        )
+            mo.circles(rng, 3, veh, rate_hz=rate)
+            if kind == "circles"
+            else mo.drive(
+                rng, duration_s, veh, rate, v0=prof.start_speed_mps, reversing=prof.reversing,
+                lot=kind == "lot",
+            )
+        )  # fmt: skip
         wins = (
             outages
             if outages is not None
-            else (_outage_windows(rng, m, n_outages, outage_s) if kind == "drive" else [])
+            else (_outage_windows(rng, m, n_outages, outage_s) if kind != "circles" else [])
         )
         streams["wheel"] = wheel_samples(rng, m, prof, par, T0_NS)
         streams["gnss"], extra["gnss"] = gnss_samples(
@@ -136,7 +139,7 @@ def simulate(
         }
     )
     refs = {}
-    if kind in ("drive", "circles"):
+    if kind in ("drive", "lot", "circles"):
         refs["/ground_truth/odom"] = truth_trajectory(m, origin, T0_NS)
     prov = {
         "sources": [f"navtool simulate {kind} --seed {seed}"],

@@ -125,6 +125,56 @@ def drive_script(
     return sp, st, stops
 
 
+def lot_script(
+    rng: np.random.Generator,
+    duration_s: float,
+    veh: Vehicle,
+    start_static_s: float = 15.0,
+    v0: float = 0.0,
+):
+    """A parking lot's driving (speed steps, steering steps, static windows): aisles at
+    3–6 m/s, right-angle turns and U-turns on 5–9 m radii at 2.5–4.5 m/s (yaw rates to
+    ~50 °/s, lateral accelerations to ~4 m/s²), short stops; flat ground."""
+    sp: list[tuple[float, float, float]] = []
+    st: list[tuple[float, float, float]] = []
+    stops = []
+    t = start_static_s if v0 <= 0 else 0.0
+    v = v0
+    while t < duration_s - 20:
+        kind = rng.choice(["aisle", "turn", "uturn", "stop"], p=[0.35, 0.35, 0.15, 0.15])
+        if v < 1.0 or kind == "aisle":
+            target = rng.uniform(3.0, 6.0)
+            dur = max(abs(target - v) / rng.uniform(0.8, 1.5), 0.5)
+            sp.append((t, dur, target - v))
+            v = target
+            t += dur + rng.uniform(3, 10)
+        elif kind in ("turn", "uturn"):
+            target = rng.uniform(2.5, 4.5)
+            dur = max(abs(target - v) / 1.2, 0.5)
+            sp.append((t, dur, target - v))
+            v = target
+            t += dur + 0.5
+            radius = rng.uniform(5.0, 9.0)
+            delta = np.arctan(veh.wheelbase_m / radius) * rng.choice([-1, 1])
+            ramp = 1.0
+            angle = np.pi / 2 if kind == "turn" else np.pi
+            hold = max(angle * radius / v - ramp, 0.3)
+            st.append((t, ramp, delta))
+            st.append((t + ramp + hold, ramp, -delta))
+            t += 2 * ramp + hold + 1
+        else:  # stop
+            dur = v / rng.uniform(1.5, 2.5)
+            sp.append((t, dur, -v))
+            wait = rng.uniform(2, 8)
+            stops.append((t + dur, t + dur + wait))
+            v = 0.0
+            t += dur + wait
+    if v > 0:
+        dur = v / 2.0
+        sp.append((min(t, duration_s - dur - 3), dur, -v))
+    return sp, st, stops
+
+
 def drive(
     rng: np.random.Generator,
     duration_s: float,
@@ -134,13 +184,20 @@ def drive(
     hills: bool = True,
     v0: float = 0.0,
     reversing: bool = False,
+    lot: bool = False,
 ) -> Motion:
     """A car drive of ``duration_s``: bicycle model at the rear axle, hills, body roll;
     starting at rest or, with ``v0`` > 0, already moving at ``v0`` m/s (and accelerating);
-    ``reversing``: with parking manoeuvres (``drive_script``; the speed is signed)."""
+    ``reversing``: with parking manoeuvres (``drive_script``; the speed is signed);
+    ``lot``: a parking lot's tight turns at walking-to-jogging speeds on flat ground
+    (``lot_script``)."""
     dt = 1.0 / rate_hz
     t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
-    sp, st, _ = drive_script(rng, duration_s, veh, start_static_s, v0, reversing)
+    if lot:
+        sp, st, _ = lot_script(rng, duration_s, veh, start_static_s, v0)
+        hills = False
+    else:
+        sp, st, _ = drive_script(rng, duration_s, veh, start_static_s, v0, reversing)
     v = _profile(t, sp, v0)
     # forward drives never go below 0; a reversing one only in its manoeuvres
     v = np.where(np.abs(v) < 1e-9, 0.0, v) if reversing else np.maximum(v, 0.0)

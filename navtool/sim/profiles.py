@@ -68,6 +68,11 @@ class SensorProfile:
     gnss_multipath_per_h: float = 0.0
     gnss_latency_s: float = 0.0
     gnss_reported_sigma_m: tuple[float, float] | None = None  # hAcc, vAcc (None: the true σ)
+    # sensor_msgs/NavSatStatus of the fixes (0 fix, 2 GBAS: an RTK rover's); the share of an
+    # outage's epochs that still report a degraded fix (15 m off, 0-3 satellites: an urban
+    # canyon), the rest none (0: a silent outage, as a tunnel or masked window)
+    gnss_status: int = 0
+    gnss_outage_degraded: float = 0.4
     # the drive: speed at the first sample (0: a 15 s standstill first), IMU mount, what the
     # steering signal is (steering-wheel angle = ratio × road-wheel angle), wheel-speed scale
     start_speed_mps: float = 0.0

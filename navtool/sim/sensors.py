@@ -181,11 +181,11 @@ def gnss_samples(
         ang = rng.uniform(0, 2 * np.pi)
         err[sel, :2] += rng.uniform(2, 6) * np.array([np.cos(ang), np.sin(ang)])
     sats = rng.integers(7, 13, len(idx)).astype(np.int16)
-    status = np.zeros(len(idx), np.int8)
+    status = np.full(len(idx), prof.gnss_status, np.int8)
     in_out = np.zeros(len(idx), bool)
     for a, d in outages:
         in_out |= (t >= a) & (t < a + d)
-    degraded = in_out & (rng.random(len(idx)) < 0.4)
+    degraded = in_out & (rng.random(len(idx)) < prof.gnss_outage_degraded)
     nofix = in_out & ~degraded
     sats[in_out] = rng.integers(0, 4, int(in_out.sum()))
     err[degraded] += rng.normal(0, 15, (int(degraded.sum()), 3))

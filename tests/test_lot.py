@@ -1,0 +1,87 @@
+"""A car in a parking lot (``navtool simulate lot``): roof IMU turned round, RTK fixes, no
+wheel speed, tight turns at 2.5-6 m/s, a moving start and seven silent 30 s outages 10 s
+apart (``bench/score_lot.py``: the held-out half of the RTK drive is "tighter turns in a
+flat parking lot"). Each seed below failed before the fix its comment names."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
+
+WINDOWS = [(10.0 + k * 40.0, 30.0) for k in range(7)]
+
+
+def _lot(seed: int):
+    from score_lot import lot_profile
+
+    from navtool.sim import simulate
+    from navtool.sim.profiles import Vehicle
+
+    veh = Vehicle(imu_lever_m=(1.3, 0.0, 1.5), gnss_lever_m=(1.3, -0.05, 1.5))
+    rec = simulate("lot", seed=seed, duration_s=295.0, profile=lot_profile(), outages=WINDOWS,
+                   vehicle=veh)  # fmt: skip
+    return replace(rec, wheel=None)
+
+
+def test_lot_motion_is_a_parking_lot():
+    rec = _lot(1)
+    gt = rec.references["/ground_truth/odom"]
+    sp = np.linalg.norm(np.asarray(gt.vel_n_mps)[:, :2], axis=1)
+    assert 2.5 < np.median(sp[sp > 0.5]) < 6.0 and sp.max() < 6.5
+    assert np.ptp(np.asarray(gt.pos_n_m)[:, 2]) < 1e-6  # flat
+    g = rec.gnss
+    t = (g.t_ns - g.t_ns[0]) * 1e-9
+    # silent outages: no fix at all in them, RTK status outside
+    inside = np.zeros(len(t), bool)
+    for a, d in WINDOWS:
+        inside |= (t >= a + 0.5) & (t < a + d - 0.5)
+    assert not np.asarray(g.has_fix)[inside].any()
+    assert np.all(np.asarray(g.status)[~inside & np.asarray(g.has_fix)] == 2)
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_mounting_of_a_backward_imu_across_silent_outages(seed):
+    """The fixes' speed across an outage's gap is the gap's mean speed: averaged into the
+    fixes at its ends it made steps of metres per second, 'accelerations' of g/2, and the
+    yaw fit's gain fell to 0.5: refused, the backward IMU taken as forward."""
+    from navtool.nav.mounting import mounting
+
+    m = mounting(_lot(seed))
+    rpy = np.asarray(m["rpy_deg"])
+    # true (180, -6.8, 185.35)° as xyz Euler: the same rotation as (±180, -6.8, -174.65)
+    assert abs(abs(rpy[0]) - 180.0) < 1.0 and abs(rpy[1] + 6.8) < 1.0
+    assert abs(rpy[2] + 174.65) < 1.0
+
+
+@pytest.mark.parametrize("seed", [4, 5, 8])
+def test_no_standstill_invented_in_an_outage(seed):
+    """Seed 5: stopped in an outage, pulled away and cruised: the smooth cruise passed for a
+    stop (40 m of drift). Seed 4: the stop's forward force took in the pull-away (its cruise
+    'braked' to a stop in 15 s). Seed 8: pulling away as the outage began, the fixes' 3 s
+    median speed said 0.1 m/s for 2.8. Smoothed drift was 4-60 % per window; now ≤ 0.3 %."""
+    from navtool.nav import FuseConfig, fuse
+    from navtool.report.masked import antenna_track
+
+    rec = _lot(seed)
+    res = fuse(rec, FuseConfig(), smooth=True)
+    sol = res.solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
+    ant_gt = antenna_track(gt, gt.t_ns, np.array([1.3, -0.05, 1.5]))
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, ant_gt[:, i]) for i in range(2)], 1)
+    e = np.hypot(*(ant[:, :2] - ref).T)
+    t = (sol.t_ns - rec.imu.t_ns[0]) * 1e-9
+    for a, d in WINDOWS:
+        m = (t >= a) & (t < a + d)
+        dist = float(np.sum(np.hypot(*np.diff(ref[m], axis=0).T)))
+        assert 100 * e[m].max() / dist < 0.3, (a, e[m].max(), dist)
+    out = np.ones(len(t), bool)
+    for a, d in WINDOWS:
+        out &= (t < a) | (t >= a + d + 1.0)
+    assert np.sqrt(np.mean(e[out & (t > 2)] ** 2)) < 0.05  # at the level of the 1 cm fixes
