@@ -17,13 +17,13 @@ sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
 WINDOWS = [(10.0 + k * 40.0, 30.0) for k in range(7)]
 
 
-def _lot(seed: int):
+def _lot(seed: int, lever_x: float = 1.3):
     from score_lot import lot_profile
 
     from navtool.sim import simulate
     from navtool.sim.profiles import Vehicle
 
-    veh = Vehicle(imu_lever_m=(1.3, 0.0, 1.5), gnss_lever_m=(1.3, -0.05, 1.5))
+    veh = Vehicle(imu_lever_m=(lever_x, 0.0, 1.5), gnss_lever_m=(lever_x, -0.05, 1.5))
     rec = simulate("lot", seed=seed, duration_s=295.0, profile=lot_profile(), outages=WINDOWS,
                    vehicle=veh)  # fmt: skip
     return replace(rec, wheel=None)
@@ -59,21 +59,24 @@ def test_mounting_of_a_backward_imu_across_silent_outages(seed):
     assert abs(rpy[2] + 174.65) < 1.0
 
 
-@pytest.mark.parametrize("seed", [4, 5, 8])
-def test_no_standstill_invented_in_an_outage(seed):
+@pytest.mark.parametrize(("seed", "lever_x"), [(4, 1.3), (5, 1.3), (8, 1.3), (1, 2.5)])
+def test_no_standstill_invented_in_an_outage(seed, lever_x):
     """Seed 5: stopped in an outage, pulled away and cruised: the smooth cruise passed for a
     stop (40 m of drift). Seed 4: the stop's forward force took in the pull-away (its cruise
     'braked' to a stop in 15 s). Seed 8: pulling away as the outage began, the fixes' 3 s
-    median speed said 0.1 m/s for 2.8. Smoothed drift was 4-60 % per window; now ≤ 0.3 %."""
+    median speed said 0.1 m/s for 2.8. Seed 1 with the IMU 2.5 m ahead of the rear axle (the
+    configured 1.2): the turns' centripetal pull ω²·Δl braked the integral to stops (a
+    steady turn's speed, lateral acceleration over yaw rate, now bounds it). Smoothed drift
+    was 2-60 % per window; now ≤ 0.3 %."""
     from navtool.nav import FuseConfig, fuse
     from navtool.report.masked import antenna_track
 
-    rec = _lot(seed)
+    rec = _lot(seed, lever_x)
     res = fuse(rec, FuseConfig(), smooth=True)
     sol = res.solutions["fused"]
     gt = rec.references["/ground_truth/odom"]
     ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
-    ant_gt = antenna_track(gt, gt.t_ns, np.array([1.3, -0.05, 1.5]))
+    ant_gt = antenna_track(gt, gt.t_ns, np.array([lever_x, -0.05, 1.5]))
     ref = np.stack([np.interp(sol.t_ns, gt.t_ns, ant_gt[:, i]) for i in range(2)], 1)
     e = np.hypot(*(ant[:, :2] - ref).T)
     t = (sol.t_ns - rec.imu.t_ns[0]) * 1e-9
@@ -84,4 +87,6 @@ def test_no_standstill_invented_in_an_outage(seed):
     out = np.ones(len(t), bool)
     for a, d in WINDOWS:
         out &= (t < a) | (t >= a + d + 1.0)
-    assert np.sqrt(np.mean(e[out & (t > 2)] ** 2)) < 0.05  # at the level of the 1 cm fixes
+    # at the level of the 1 cm fixes (0.057 m with the lever arms 1.3 m off the configured)
+    rms = np.sqrt(np.mean(e[out & (t > 2)] ** 2))
+    assert rms < (0.05 if lever_x == 1.3 else 0.08)

@@ -132,8 +132,16 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     if not near.any():
         return out
     R_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
-    fwd_b, up_b = R_vb.inv().apply([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    fwd_b, left_b, up_b = R_vb.inv().apply(np.eye(3))
     a_fwd = pre.accel_mean @ fwd_b + (pre.gyro_mean @ up_b) ** 2 * cfg.vehicle.imu_lever_m[0]
+    # in a turn the speed is the lateral (centripetal) acceleration over the yaw rate, each
+    # over a second — whatever the lever arm (an IMU 2.5 m ahead of the rear axle against
+    # the configured 1.2: ω²·Δl braked the integral to invented stops after a lot's turns)
+    # (a steady turn only: within a turn's ramps the second's averages mix; a lower bound)
+    w1 = _rate_1s(pre) @ up_b
+    steady = (np.abs(w1) > 0.25) & (np.abs(pre.gyro_mean @ up_b - w1) < 0.03)
+    a_lat = _rate_1s(pre, pre.accel_mean) @ left_b
+    v_turn = np.where(steady, a_lat / np.where(steady, w1, 1.0), -np.inf)
     dt = np.diff(inp.t_ep)
     edges = np.diff(np.r_[0, (~near).astype(np.int8), 0])
     for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
@@ -150,18 +158,20 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
         # car gained since (the same car entered the gap at 2.8 m/s, the median said 1.5)
         c = (k + a) // 2
         v0 += float(np.sum(a_fwd[c:a] * dt[c:a]))
-        out[a:b] = _moving_through_gap(a_fwd[a:b], dt[a:b], quiet[a:b], v0)
+        out[a:b] = _moving_through_gap(a_fwd[a:b], dt[a:b], quiet[a:b], v0, v_turn[a:b])
     return out
 
 
-def _moving_through_gap(a_fwd, dt, quiet, v0: float) -> np.ndarray:
+def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
     """One gap's intervals: moving while the integrated speed is above a margin that grows
     with the time integrated, 0.5 m/s + 0.15 m/s² · t, up to max(2 m/s, 0.3 v0) (a road
     grade or a tilt error of 2°: 0.3 m/s², 6 m/s over 20 s). A second of quiet intervals
     within it is a stop: the speed is held at zero there, the forward specific force
     measured at it (grade, tilt, bias) is taken off from then on and the margin restarts
     (0.5 m/s + 0.1 m/s² · t, up to 2 m/s); the pull-away past it is moving back to where the
-    stop's hold ended. (A car stopped in a parking lot's outage, pulled away and cruised on:
+    stop's hold ended. A steady turn (over 0.25 rad/s) bounds the speed from below, the
+    lateral acceleration over the yaw rate (``v_turn``), and restarts the margin's time. (A car
+    stopped in a parking lot's outage, pulled away and cruised on:
     with the raw integral against a fixed 2 m/s its smooth cruise passed for a stop and the
     solution stood while the car drove 40 m.)"""
     n = len(a_fwd)
@@ -173,6 +183,9 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float) -> np.ndarray:
     for i in range(n):
         vel += (a_fwd[i] - a_ref) * dt[i]
         t += dt[i]
+        if v_turn is not None and v_turn[i] > vel:
+            # turning proves the speed (a skid-steer turning on the spot has none: no bound)
+            vel, t = float(v_turn[i]), 0.0
         thr = min(cap, 0.5 + slope * t)
         # before the first stop the integral carries the road's grade (the RTK car braking to
         # a stop on a hill: −0.74 m/s² at rest, the integral at −11 m/s): braked below the
