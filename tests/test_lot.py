@@ -90,3 +90,28 @@ def test_no_standstill_invented_in_an_outage(seed, lever_x):
     # at the level of the 1 cm fixes (0.057 m with the lever arms 1.3 m off the configured)
     rms = np.sqrt(np.mean(e[out & (t > 2)] ** 2))
     assert rms < (0.05 if lever_x == 1.3 else 0.08)
+
+
+def test_noise_measured_at_the_stops_of_a_moving_start_log():
+    """A roof IMU shaken by the engine (the RTK car's measured idle: 8.7e-3 m/s²/√Hz,
+    1.2e-3 rad/s/√Hz) in a log that starts moving: the noise was measured over the leading
+    standstill only, so the profile's stayed and the no-motion updates were 19× too sure
+    (NIS mean 367), each stop throwing the gyro bias by 0.3 °/s (causal windows median
+    4.6 %, max 46 %; now 2.2 / 22 %). Measured over the log's stops now."""
+    import re
+
+    from score_lot import lot_profile
+
+    from navtool.nav import FuseConfig, fuse
+    from navtool.sim import simulate
+    from navtool.sim.profiles import Vehicle
+
+    prof = replace(lot_profile(), accel_nd_mps2_rthz=8.7e-3, gyro_nd_rps_rthz=1.2e-3)
+    veh = Vehicle(imu_lever_m=(1.3, 0.0, 1.5), gnss_lever_m=(1.3, -0.05, 1.5))
+    rec = simulate("lot", seed=4, duration_s=295.0, profile=prof, outages=WINDOWS, vehicle=veh)
+    res = fuse(replace(rec, wheel=None), FuseConfig(), smooth=False)
+    got = [w for w in res.warnings if "noisier at standstill" in w]
+    assert len(got) == 1
+    na, ng = (float(x) for x in re.findall(r"(\d\.\d+e-0\d)", got[0])[:2])
+    assert abs(na / 8.7e-3 - 1) < 0.1 and abs(ng / 1.2e-3 - 1) < 0.1
+    assert not any(w.startswith("zupt: the filter is overconfident") for w in res.warnings)

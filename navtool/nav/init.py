@@ -339,16 +339,33 @@ def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None
 
 
 def measured_noise(inp: NavInputs, static: np.ndarray):
-    """White-noise densities over the leading standstill, or None when there is none:
-    (accel m/s²/√Hz, gyro rad/s/√Hz)."""
+    """White-noise densities at standstill, or None without one: (accel m/s²/√Hz, gyro
+    rad/s/√Hz) over the leading standstill or, in a log without wheel odometry that starts
+    moving, over every standstill of the log (each of ≥ 5 intervals). Without wheels the
+    stops are the only aid between fixes, and a car's engine shakes a roof IMU at every one:
+    with the profile's noise the no-motion updates were 19× too sure (NIS mean 367) and each
+    stop of a parking lot's moving-start log threw the gyro bias by 0.3 °/s. (With wheels the
+    profile stays: the Husky's stops measured 4× its gyro noise, which lengthened its
+    GNSS-free path from 379 to 399 m against the wheels' 359.)"""
     n_static = int(np.argmin(static)) if not static.all() else len(static)
-    if n_static < 5:
+    if n_static >= 5:
+        runs = [(0, n_static)]
+    elif not inp.has_wheel:
+        runs = [r for r in true_runs(static) if r[1] - r[0] >= 5]
+    else:
         return None
-    last = inp.bounds[n_static]
+    if not runs:
+        return None
     rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
     # first differences remove slow motion and bias: σ_white = std(diff)/√2
-    sa = float(np.median(np.std(np.diff(inp.accel[:last], axis=0), axis=0))) / np.sqrt(2)
-    sg = float(np.median(np.std(np.diff(inp.gyro[:last], axis=0), axis=0))) / np.sqrt(2)
+    da = np.concatenate(
+        [np.diff(inp.accel[inp.bounds[a] : inp.bounds[b]], axis=0) for a, b in runs]
+    )
+    dg = np.concatenate([np.diff(inp.gyro[inp.bounds[a] : inp.bounds[b]], axis=0) for a, b in runs])
+    if len(da) < 10:
+        return None
+    sa = float(np.median(np.std(da, axis=0))) / np.sqrt(2)
+    sg = float(np.median(np.std(dg, axis=0))) / np.sqrt(2)
     return sa / np.sqrt(rate), sg / np.sqrt(rate)
 
 
