@@ -381,3 +381,19 @@ def test_causal_path_on_the_receivers_clock_by_its_estimate_at_the_time():
     assert "each epoch" in res.init["time_base"]
     t = np.asarray(res.solutions["fused"].t_ns)
     assert np.all(np.diff(t) > 0)
+
+
+def test_clock_estimate_takes_the_road_grade_out():
+    """The accelerometer's horizontal-plane force on a hill carries g·sin(grade), the fixes'
+    horizontal speed change does not, and a driver's speed changes with the slope: the lag
+    came out 0.19-0.24 s (correlation 0.89) for the 0.144 s the fusion finds (upstream's
+    IMU logging delay: 0.125 s). With the grade from the RTK heights: 0.12-0.18 s at 0.99."""
+    from score_rtk import cut
+
+    from navtool.nav.timesync import estimate_gnss_offset
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    for start in (0.0, 50.0, 90.0):
+        est = estimate_gnss_offset(cut(rec, start) if start else rec)
+        assert est.correlation > 0.98
+        assert 0.10 < est.offset_s < 0.19, (start, est.offset_s)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navtool.geodesy import G0_STANDARD as G0
 from navtool.geodesy import geodetic_to_enu
 from navtool.model import Origin, Recording, seconds
 
@@ -66,10 +67,17 @@ def _best_lag(tm, sig, t_ref, ref, lags):
     return c
 
 
-def _track(tg: np.ndarray, p: np.ndarray, step_s: float = 1.0):
+def _track(tg: np.ndarray, p: np.ndarray, step_s: float = 1.0, grade: bool = False):
     """Speed, course and along-track acceleration of the GNSS track from fixes about
     ``step_s`` apart: differencing fixes at 5-10 Hz would give mostly their noise. Every
-    phase of the decimation is kept (stacked), so no fix is wasted."""
+    phase of the decimation is kept (stacked), so no fix is wasted.
+
+    ``grade``: the acceleration is the specific force along the road an IMU measures, the
+    speed's change plus g·sin(grade) (the grade from the fixes' height change over the
+    distance): on a hill the accelerometer's horizontal-plane force carries the slope, and
+    a driver's speed changes with it. Without it the RTK car's lag came out 0.19-0.24 s
+    (correlation 0.89) for the 0.144 s its fusion finds; with it 0.12-0.18 s (0.99). Only
+    for fixes whose height is centimetres (RTK): a metre's height noise is g/2 of "grade"."""
     dt_fix = float(np.median(np.diff(tg))) if len(tg) > 1 else 1.0
     n = max(1, int(round(step_s / max(dt_fix, 1e-3))))
     out = {k: [] for k in ("tm", "sp", "cr", "acc", "moving", "inner")}
@@ -84,7 +92,11 @@ def _track(tg: np.ndarray, p: np.ndarray, step_s: float = 1.0):
         out["tm"].append(tm)
         out["sp"].append(sp)
         out["cr"].append(np.gradient(np.unwrap(np.arctan2(d[:, 1], d[:, 0])), tm))
-        out["acc"].append(np.gradient(sp, tm))
+        acc = np.gradient(sp, tm)
+        if grade:
+            vz = np.diff(p[ph::n, 2]) / np.where(dt > 0, dt, 1)
+            acc = acc + G0 * np.clip(vz / np.maximum(sp, 1.0), -0.3, 0.3)
+        out["acc"].append(acc)
         out["moving"].append(good & (sp > 2.0))
         out["inner"].append(good & np.r_[good[1:], False] & np.r_[False, good[:-1]] & (sp > 1.0))
     # no phase with 4 fixes (a short or damaged track): empty, and the callers find no offset
@@ -112,7 +124,12 @@ def estimate_gnss_offset(
     tg = seconds(g.t_ns[ok], t0)
     o = rec.origin or Origin(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
     p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], o)
-    tr, step = _track(tg, p, _chord_s(g.pos_cov_m2[ok]))
+    step = _chord_s(g.pos_cov_m2[ok])
+    # the grade term where the heights are good enough: its noise, g·√2·σ_v / (step · 5 m/s),
+    # under 0.1 m/s² (σ_v ≲ 2 cm at 1 s; unknown σ: none)
+    cz = np.asarray(g.pos_cov_m2)[ok, 2, 2]
+    sv = float(np.sqrt(np.median(cz[np.isfinite(cz)]))) if np.isfinite(cz).any() else np.inf
+    tr, step = _track(tg, p, step, grade=bool(G0 * np.sqrt(2) * sv / (5.0 * step) < 0.1))
     moving = tr["moving"]
     if moving.sum() < 15:
         return None
