@@ -5,7 +5,9 @@ and seven silent 30 s outages GAP s apart (the fixes are missing, not masked) â€
 held-out second half of the RTK drive is described upstream ("tighter turns in a flat
 parking lot"). Per outage: max horizontal error over the distance driven (%); RMS outside.
 
-    python bench/score_lot.py [--seeds 1-5] [--gap 10] [--no-smooth]
+    python bench/score_lot.py [--seeds 1-5] [--gap 10] [--no-smooth] [--reversing]
+
+``--reversing``: the car backs up at half of its stops (a few metres at 1-2 m/s).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def lot_profile():
     )
 
 
-def score(seed: int, gap: float, smooth: bool) -> dict:
+def score(seed: int, gap: float, smooth: bool, reversing: bool = False) -> dict:
     from navtool.nav import FuseConfig, fuse
     from navtool.report.masked import antenna_track
     from navtool.sim import simulate
@@ -49,7 +51,8 @@ def score(seed: int, gap: float, smooth: bool) -> dict:
     wins = [(10.0 + k * (30.0 + gap), 30.0) for k in range(7)]
     dur = wins[-1][0] + 30.0 + 15.0
     veh = Vehicle(imu_lever_m=(1.3, 0.0, 1.5), gnss_lever_m=(1.3, -0.05, 1.5))
-    rec = simulate("lot", seed=seed, duration_s=dur, profile=lot_profile(), outages=wins,
+    prof = replace(lot_profile(), reversing=reversing)
+    rec = simulate("lot", seed=seed, duration_s=dur, profile=prof, outages=wins,
                    vehicle=veh)  # fmt: skip
     rec = replace(rec, wheel=None)
     gt = rec.references["/ground_truth/odom"]
@@ -79,11 +82,12 @@ def main() -> None:
     ap.add_argument("--seeds", default="1-5")
     ap.add_argument("--gap", type=float, default=10.0)
     ap.add_argument("--no-smooth", action="store_true")
+    ap.add_argument("--reversing", action="store_true", help="backing up at half the stops")
     a = ap.parse_args()
     s0, s1 = (int(x) for x in a.seeds.split("-"))
     allw = []
     for s in range(s0, s1 + 1):
-        r = score(s, a.gap, not a.no_smooth)
+        r = score(s, a.gap, not a.no_smooth, a.reversing)
         allw += r["drift"]
         print(
             f"seed {s}: drift median {np.median(r['drift']):.2f} % max {max(r['drift']):.2f} % "

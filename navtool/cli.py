@@ -81,7 +81,9 @@ def simulate(
     ),
     imu_rate: float = typer.Option(100.0, help="IMU rate, Hz"),
     reversing: bool = typer.Option(
-        False, help="drive: back out of the parking space, back up at half of the stops"
+        False,
+        help="drive: back out of the parking space, back up at half of the stops; lot: back "
+        "up at half of the stops",
     ),
     unsigned_speed: bool = typer.Option(
         False, help="drive: the wheel speed reads +v in reverse (as many CAN signals)"

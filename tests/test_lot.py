@@ -17,15 +17,15 @@ sys.path.insert(0, str(Path(__file__).parent.parent / "bench"))
 WINDOWS = [(10.0 + k * 40.0, 30.0) for k in range(7)]
 
 
-def _lot(seed: int, lever_x: float = 1.3):
+def _lot(seed: int, lever_x: float = 1.3, reversing: bool = False):
     from score_lot import lot_profile
 
     from navtool.sim import simulate
     from navtool.sim.profiles import Vehicle
 
     veh = Vehicle(imu_lever_m=(lever_x, 0.0, 1.5), gnss_lever_m=(lever_x, -0.05, 1.5))
-    rec = simulate("lot", seed=seed, duration_s=295.0, profile=lot_profile(), outages=WINDOWS,
-                   vehicle=veh)  # fmt: skip
+    prof = replace(lot_profile(), reversing=reversing)
+    rec = simulate("lot", seed=seed, duration_s=295.0, profile=prof, outages=WINDOWS, vehicle=veh)
     return replace(rec, wheel=None)
 
 
@@ -59,19 +59,24 @@ def test_mounting_of_a_backward_imu_across_silent_outages(seed):
     assert abs(rpy[2] + 174.65) < 1.0
 
 
-@pytest.mark.parametrize(("seed", "lever_x"), [(4, 1.3), (5, 1.3), (8, 1.3), (1, 2.5)])
-def test_no_standstill_invented_in_an_outage(seed, lever_x):
+@pytest.mark.parametrize(
+    ("seed", "lever_x", "reversing"),
+    [(4, 1.3, False), (5, 1.3, False), (8, 1.3, False), (1, 2.5, False), (5, 1.3, True)],
+)
+def test_no_standstill_invented_in_an_outage(seed, lever_x, reversing):
     """Seed 5: stopped in an outage, pulled away and cruised: the smooth cruise passed for a
     stop (40 m of drift). Seed 4: the stop's forward force took in the pull-away (its cruise
     'braked' to a stop in 15 s). Seed 8: pulling away as the outage began, the fixes' 3 s
     median speed said 0.1 m/s for 2.8. Seed 1 with the IMU 2.5 m ahead of the rear axle (the
     configured 1.2): the turns' centripetal pull ω²·Δl braked the integral to stops (a
-    steady turn's speed, lateral acceleration over yaw rate, now bounds it). Smoothed drift
-    was 2-60 % per window; now ≤ 0.3 %."""
+    steady turn's speed, lateral acceleration over yaw rate, now bounds it). Seed 5 backing
+    up at its stops: the smooth braking of a reverse, quiet too, gave the stop its force
+    (0.3 m/s²), which braked the cruise after the pull-away to a "stop" (a stop now needs one
+    steady force over its second). Smoothed drift was 2-60 % per window; now ≤ 0.3 %."""
     from navtool.nav import FuseConfig, fuse
     from navtool.report.masked import antenna_track
 
-    rec = _lot(seed, lever_x)
+    rec = _lot(seed, lever_x, reversing)
     res = fuse(rec, FuseConfig(), smooth=True)
     sol = res.solutions["fused"]
     gt = rec.references["/ground_truth/odom"]

@@ -141,7 +141,7 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     w1 = _rate_1s(pre) @ up_b
     steady = (np.abs(w1) > 0.25) & (np.abs(pre.gyro_mean @ up_b - w1) < 0.03)
     a_lat = _rate_1s(pre, pre.accel_mean) @ left_b
-    v_turn = np.where(steady, a_lat / np.where(steady, w1, 1.0), -np.inf)
+    v_turn = np.where(steady, a_lat / np.where(steady, w1, 1.0), np.nan)
     dt = np.diff(inp.t_ep)
     edges = np.diff(np.r_[0, (~near).astype(np.int8), 0])
     for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
@@ -166,7 +166,8 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
     """One gap's intervals: moving while the integrated speed is above a margin that grows
     with the time integrated, 0.5 m/s + 0.15 m/s² · t, up to max(2 m/s, 0.3 v0) (a road
     grade or a tilt error of 2°: 0.3 m/s², 6 m/s over 20 s). A second of quiet intervals
-    within it is a stop: the speed is held at zero there, the forward specific force
+    within it holding one forward force (within 0.2 m/s²: a smooth braking is quiet too) is
+    a stop: the speed is held at zero there, the forward specific force
     measured at it (grade, tilt, bias) is taken off from then on and the margin restarts
     (0.5 m/s + 0.1 m/s² · t, up to 2 m/s); the pull-away past it is moving back to where the
     stop's hold ended. A steady turn (over 0.25 rad/s) bounds the speed from below, the
@@ -179,11 +180,12 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
     vel, a_ref, cap, slope, t = v0, 0.0, max(2.0, 0.3 * v0), 0.15, 0.0
     # start of the current quiet slow run, of the run a_ref is from; last interval held
     run0, ref0, held = -1, -1, -1
+    k0, t_win = 0, 0.0  # the current run's last second: from k0, t_win long
     t_run = 0.0
     for i in range(n):
         vel += (a_fwd[i] - a_ref) * dt[i]
         t += dt[i]
-        if v_turn is not None and v_turn[i] > vel:
+        if v_turn is not None and np.isfinite(v_turn[i]) and abs(v_turn[i]) > abs(vel):
             # turning proves the speed (a skid-steer turning on the spot has none: no bound)
             vel, t = float(v_turn[i]), 0.0
         thr = min(cap, 0.5 + slope * t)
@@ -193,16 +195,22 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
         # reverse is a speed like any other
         if quiet[i] and (vel if ref0 < 0 else abs(vel)) < thr:
             if run0 < 0:
-                run0, t_run = i, 0.0
+                run0, t_run, k0, t_win = i, 0.0, i, 0.0
             t_run += dt[i]
+            t_win += dt[i]
+            while k0 < i and t_win - dt[k0] >= 1.0:  # the run's last second: k0 … i
+                t_win -= dt[k0]
+                k0 += 1
         else:
             run0 = -1
-        if run0 >= 0 and t_run >= 1.0:
-            if run0 != ref0:
-                # the stop's own forward force: the median of its first second (a running
-                # mean took in the pull-away's first, still quiet, intervals: 0.13 m/s² that
-                # braked the cruise after it to a "stop" in 15 s)
-                ref0, a_ref = run0, float(np.median(a_fwd[run0 : i + 1]))
+        if run0 >= 0 and t_run >= 1.0 and ref0 != run0:
+            # a stop once the run's last second holds one forward force (a smooth braking is
+            # quiet too: its force taken for the stop's, 0.3 m/s², braked the cruise after
+            # the pull-away to a "stop"); that force, its median, is the stop's from then on
+            last = a_fwd[k0 : i + 1]
+            if np.ptp(last) < 0.2:
+                ref0, a_ref = run0, float(np.median(last))
+        if run0 >= 0 and ref0 == run0:
             if abs(a_fwd[i] - a_ref) < 0.1:  # as at the stop: held (a pull-away is not)
                 vel, held, cap, slope, t = 0.0, i, 2.0, 0.1, 0.0
                 thr = 0.5

@@ -70,15 +70,7 @@ def drive_script(
     rev = np.random.default_rng(rng.integers(2**31)) if reversing else None
 
     def back_up(t: float) -> float:
-        """A reversing manoeuvre from rest at ``t``, back to rest; returns its end."""
-        vr = -rev.uniform(1.0, 2.0)
-        hold = rev.uniform(1.5, 4.0)
-        delta = rev.uniform(0.15, 0.4) * rev.choice([-1, 1])
-        sp.append((t, 2.0, vr))
-        sp.append((t + 2.0 + hold, 2.0, -vr))
-        st.append((t + 0.5, 1.5, delta))
-        st.append((t + 2.0 + hold, 2.0, -delta))
-        return t + 4.0 + hold + rev.uniform(1.5, 3.0)
+        return _back_up(rev, sp, st, t)
 
     if rev is not None and v0 <= 0:
         t = back_up(t)
@@ -125,19 +117,35 @@ def drive_script(
     return sp, st, stops
 
 
+def _back_up(rev: np.random.Generator, sp: list, st: list, t: float) -> float:
+    """A reversing manoeuvre from rest at ``t`` (a few metres at 1-2 m/s, steering on),
+    back to rest, appended to the speed and steering steps; returns its end."""
+    vr = -rev.uniform(1.0, 2.0)
+    hold = rev.uniform(1.5, 4.0)
+    delta = rev.uniform(0.15, 0.4) * rev.choice([-1, 1])
+    sp.append((t, 2.0, vr))
+    sp.append((t + 2.0 + hold, 2.0, -vr))
+    st.append((t + 0.5, 1.5, delta))
+    st.append((t + 2.0 + hold, 2.0, -delta))
+    return t + 4.0 + hold + rev.uniform(1.5, 3.0)
+
+
 def lot_script(
     rng: np.random.Generator,
     duration_s: float,
     veh: Vehicle,
     start_static_s: float = 15.0,
     v0: float = 0.0,
+    reversing: bool = False,
 ):
     """A parking lot's driving (speed steps, steering steps, static windows): aisles at
     3–6 m/s, right-angle turns and U-turns on 5–9 m radii at 2.5–4.5 m/s (yaw rates to
-    ~50 °/s, lateral accelerations to ~4 m/s²), short stops; flat ground."""
+    ~50 °/s, lateral accelerations to ~4 m/s²), short stops; flat ground. ``reversing``:
+    backing up at half of the stops (``_back_up``, its own generator)."""
     sp: list[tuple[float, float, float]] = []
     st: list[tuple[float, float, float]] = []
     stops = []
+    rev = np.random.default_rng(rng.integers(2**31)) if reversing else None
     t = start_static_s if v0 <= 0 else 0.0
     v = v0
     while t < duration_s - 20:
@@ -169,6 +177,8 @@ def lot_script(
             stops.append((t + dur, t + dur + wait))
             v = 0.0
             t += dur + wait
+            if rev is not None and rev.uniform() < 0.5:
+                t = _back_up(rev, sp, st, t)
     if v > 0:
         dur = v / 2.0
         sp.append((min(t, duration_s - dur - 3), dur, -v))
@@ -194,7 +204,7 @@ def drive(
     dt = 1.0 / rate_hz
     t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
     if lot:
-        sp, st, _ = lot_script(rng, duration_s, veh, start_static_s, v0)
+        sp, st, _ = lot_script(rng, duration_s, veh, start_static_s, v0, reversing)
         hills = False
     else:
         sp, st, _ = drive_script(rng, duration_s, veh, start_static_s, v0, reversing)
