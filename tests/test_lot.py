@@ -120,3 +120,19 @@ def test_noise_measured_at_the_stops_of_a_moving_start_log():
     na, ng = (float(x) for x in re.findall(r"(\d\.\d+e-0\d)", got[0])[:2])
     assert abs(na / 8.7e-3 - 1) < 0.1 and abs(ng / 1.2e-3 - 1) < 0.1
     assert not any(w.startswith("zupt: the filter is overconfident") for w in res.warnings)
+
+
+def test_self_check_track_length_ignores_degraded_fixes():
+    """A lot with wheels and a 1 Hz 2 m receiver whose outages leave degraded fixes (15 m
+    off, reporting 2 m): their zigzag read the GNSS track 25 % longer than the path, and the
+    correct smoothed solution (outage drift ≤ 0.5 %) 'failed' path_vs_gnss_track (0.80).
+    Fixes far off their neighbours' running median are not track: 0.97 now."""
+    from navtool.nav import FuseConfig, fuse
+    from navtool.sim import simulate
+
+    rec = simulate("lot", seed=2, duration_s=295.0, profile="calibrated",
+                   outages=[(10.0, 30.0), (50.0, 30.0), (90.0, 30.0)])  # fmt: skip
+    res = fuse(rec, FuseConfig(), smooth=True)
+    smoothed = {c["check"]: c for c in res.checks["smoothed"]["checks"]}
+    assert 0.95 < smoothed["path_vs_gnss_track"]["value"] < 1.05
+    assert res.checks["smoothed"]["verdict"] == "pass"

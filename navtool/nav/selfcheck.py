@@ -160,6 +160,18 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         ev.wheel_t = seconds(wheel.t_ns, inp.t0_ns)
         ev.wheel_speed = np.abs(np.asarray(wheel.speed_mps, float))
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) >= 5:
+        # fixes far off their neighbours' running median are outliers, not track (a degraded
+        # receiver under an overpass reporting 2 m while 15 m off: their zigzag read a
+        # parking lot's GNSS track 25 % longer than the path, a correct solution "failed").
+        # Five fixes: on a monotonic stretch the median is the middle fix itself; at a tight
+        # turn's extremum it is off by the curvature over ±2 fixes (5 m at 1 Hz and 4 m/s²),
+        # within 5 σ + 1 m
+        from scipy.ndimage import median_filter
+
+        sig_r = np.sqrt(0.5 * (inp.gnss_cov[j, 0, 0] + inp.gnss_cov[j, 1, 1]))
+        med = median_filter(inp.gnss_z[j, :2], size=(5, 1), mode="nearest")
+        j = j[np.hypot(*(inp.gnss_z[j, :2] - med).T) <= 5.0 * sig_r + 1.0]
     if len(j) >= 3:
         # chords of ≥ 1 s and long against the fixes' noise (3√2 σ, else ≥ 10 s): a slow robot's
         # 1 s chords between white-noise fixes of a metre would be mostly noise, a GNSS
