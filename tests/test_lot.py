@@ -136,3 +136,26 @@ def test_self_check_track_length_ignores_degraded_fixes():
     smoothed = {c["check"]: c for c in res.checks["smoothed"]["checks"]}
     assert 0.95 < smoothed["path_vs_gnss_track"]["value"] < 1.05
     assert res.checks["smoothed"]["verdict"] == "pass"
+
+
+def test_causal_heading_holds_in_a_wheeled_lot_outage():
+    """A lot with wheels (1 Hz 2 m GNSS, the first outage from 10 s): the causal filter's
+    IMU lever arm and heading are a nearly unobservable pair in turns without fixes; the
+    wheel and no-sideslip updates walked the lever 0.4 m sideways while the heading turned
+    16° in 1.5 s inside a steady −27 °/s turn (windows 16 / 23 / 12 %). The lever is a
+    consider state in such gaps now (``kernels.LEVER_HOLD_GAP_S``): 2.7 / 3.3 / 0.9 %."""
+    from navtool.nav import FuseConfig, fuse
+    from navtool.sim import simulate
+
+    wins = [(10.0, 30.0), (50.0, 30.0), (90.0, 30.0)]
+    rec = simulate("lot", seed=3, duration_s=295.0, profile="calibrated", outages=wins)
+    res = fuse(rec, FuseConfig(), smooth=False)
+    sol = res.solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    t = (sol.t_ns - rec.imu.t_ns[0]) * 1e-9
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    e = np.hypot(*(np.asarray(sol.pos_n_m)[:, :2] - ref).T)
+    for a, d in wins:
+        m = (t >= a) & (t < a + d)
+        dist = float(np.sum(np.hypot(*np.diff(ref[m], axis=0).T)))
+        assert 100 * e[m].max() / dist < 5.0, (a, e[m].max(), dist)

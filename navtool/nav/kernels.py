@@ -375,12 +375,14 @@ def _inv_small(S, m, out):
 
 
 MMAX = 6  # the largest measurement (ZUPT: velocity and rate)
+LEVER_HOLD_GAP_S = 2.0  # a GNSS gap this long holds the IMU lever arm (``forward``)
 
 
 @njit(cache=True)
 def _workspace(n):
     """``update``'s scratch for an n-state filter: (non-zero columns, H P, H P Hᵀ, S, S⁻¹,
-    the gain transposed, δx), allocated once per pass."""
+    the gain transposed, δx, the states held as "consider" states), allocated once per
+    pass."""
     return (
         np.empty(n, np.int64),
         np.empty((MMAX, n)),
@@ -389,6 +391,7 @@ def _workspace(n):
         np.empty((MMAX, MMAX)),
         np.empty((MMAX, n)),
         np.empty(n),
+        np.zeros(n, np.bool_),
     )
 
 
@@ -405,7 +408,7 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber, 
     and P's rows: no temporaries of P's size, a third of the dense products' operations;
     its small matrices in ``ws`` (``_workspace``), not allocated per call.
     P stays symmetric to rounding; ``forward`` symmetrizes it once per epoch."""
-    nz, U, HPHt, S, Si, Kt, dx = ws
+    nz, U, HPHt, S, Si, Kt, dx, cons = ws
     n = P.shape[0]
     m = r.shape[0]
     nnz = 0
@@ -464,7 +467,7 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber, 
             acc = 0.0
             for q in range(m):
                 acc += Si[i, q] * U[q, a]
-            Kt[i, a] = acc
+            Kt[i, a] = 0.0 if cons[a] else acc
     for a in range(n):
         dx[a] = 0.0
     for i in range(m):
@@ -474,7 +477,18 @@ def update(x, P, r, H, R, gate, streak, kind, nis_out, j, counts, force, huber, 
     inject(x, dx)
     # P − Kᵀᵀ U over the whole square (contiguous rows; the caller symmetrizes once per
     # epoch, ``symmetrize_pack``, instead of every update reading P's columns)
+    # ``cons``: states held (Schmidt 1966, the consider filter): no gain, their own block
+    # unchanged, their cross-covariance updated as the estimated states' (Joseph-exact for
+    # this gain)
     for a in range(n):
+        if cons[a]:
+            for b in range(n):
+                if not cons[b]:
+                    acc = 0.0
+                    for i in range(m):
+                        acc += U[i, a] * Kt[i, b]
+                    P[a, b] -= acc
+            continue
         for i in range(m):
             k = Kt[i, a]
             for b in range(n):
@@ -666,6 +680,8 @@ def forward(
     r1, r2 = np.empty(1), np.empty(2)
     R1, R2 = np.empty((1, 1)), np.empty((2, 2))
     ws = _workspace(nx)
+    cons = ws[7]
+    gap_s, seen_fix = 0.0, False  # time since the last GNSS fix; one seen
     for j in range(1, m + 1):
         propagate(
             x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om,
@@ -680,6 +696,19 @@ def forward(
             decay(P, phi)
             x[40:43] *= phi
         add_q(P, q1, q2, q3, Tj)
+        # in a GNSS gap the IMU's lever arm of a car with wheel speed is held (a consider
+        # state): without fixes it and the heading form a nearly unobservable pair in turns,
+        # and the wheel and no-sideslip updates walked it 0.4 m sideways while the heading
+        # turned 16° in 1.5 s (a parking lot). Without wheels the no-sideslip constraint is
+        # all that holds the INS and needs the lever free (the RTK car: causal 2.5 → 3.1 %)
+        # (a gap after fixes only: a log without GNSS keeps it free, its lever found from
+        # the wheels and the accelerometer alone — the Husky ended 36 m from its start held,
+        # 14 m free, as its fixes say)
+        gap_s = 0.0 if not math.isnan(gz[j, 0]) else gap_s + Tj
+        seen_fix = seen_fix or not math.isnan(gz[j, 0])
+        held = seen_fix and gap_s > LEVER_HOLD_GAP_S and not nhc_always
+        for i in range(20, 23):
+            cons[i] = held
         if reanchor and streak[GNSS] >= 10 and not math.isnan(gz[j, 0]):
             # ten fixes in a row refused: the filter, not the receiver, is wrong (a bad
             # initial heading, a long outage). Position, velocity and heading are re-opened
