@@ -70,10 +70,11 @@ def test_moving_start_heading_and_vertical_gyro_bias_from_the_first_seconds():
     from navtool.model import replace
     from navtool.nav import FuseConfig
     from navtool.nav.course import MOVING_COURSE_S, gnss_course
-    from navtool.nav.init import initialize, static_intervals
+    from navtool.nav.init import initialize
     from navtool.nav.inputs import prepare
     from navtool.nav.preint import preintegrate
     from navtool.nav.so3 import level_rotation
+    from navtool.nav.standstill import static_intervals
 
     rec = replace(read_recording([SEG], Mapping.load(None)), mag=None)
     cfg = FuseConfig().with_vehicle(steering_ratio=15.0)

@@ -735,9 +735,9 @@ def test_gnss_course_follows_the_direction_of_travel():
     from scipy.spatial.transform import Rotation
 
     from navtool.nav.course import gnss_course
-    from navtool.nav.init import static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.so3 import level_rotation
+    from navtool.nav.standstill import static_intervals
 
     rec = simulate("drive", seed=5, duration_s=200, n_outages=0)
     cfg = FuseConfig()
@@ -1203,9 +1203,9 @@ def test_standstill_without_wheels_behind_a_noisy_white_receiver():
     # 2.8 m apart, which the 1 s GNSS veto read as motion — the 15 s standstill at the start
     # was lost (measured: "the log starts moving", 0 ZUPTs, 24 fixes refused, causal RMS
     # 18 m); over a baseline that grows with σ the stop is a stop again
-    from navtool.nav.init import static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.preint import preintegrate
+    from navtool.nav.standstill import static_intervals
 
     rec = simulate("drive", seed=2, duration_s=120.0, outages=[])
     rec = replace(rec, wheel=None)

@@ -189,9 +189,9 @@ def test_a_car_creeping_off_a_stop_without_wheels_is_not_at_rest():
 
     from navtool.geodesy import geodetic_to_enu
     from navtool.nav import FuseConfig
-    from navtool.nav.init import static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.preint import preintegrate
+    from navtool.nav.standstill import static_intervals
 
     rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
     g = rec.gnss

@@ -34,9 +34,9 @@ def sample():
     from pathlib import Path
 
     from navtool.nav.config import FuseConfig
-    from navtool.nav.init import static_intervals
     from navtool.nav.inputs import prepare
     from navtool.nav.preint import preintegrate
+    from navtool.nav.standstill import static_intervals
 
     rec = read_recording(Path(__file__).parent.parent / "sample_logs" / "drive.mcap")
     res = fuse(rec)

@@ -42,7 +42,7 @@ from navtool.nav.gnss_error import (
     unmodelled_gnss_error,
     with_slow_error,
 )
-from navtool.nav.init import initialize, measured_noise, static_intervals, still_log
+from navtool.nav.init import initialize
 from navtool.nav.inputs import prepare
 from navtool.nav.logcheck import (
     check_units,
@@ -86,6 +86,7 @@ from navtool.nav.solutions import (
     vehicle_trajectory,
     wheel_at_epochs,
 )
+from navtool.nav.standstill import measured_noise, static_intervals, still_log
 
 __all__ = ["FuseResult", "fuse"]
 

@@ -15,10 +15,10 @@ import numpy as np
 from navtool.errors import DataError
 from navtool.model import Recording, seconds
 from navtool.nav.config import FuseConfig
-from navtool.nav.init import imu_still, true_runs
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
+from navtool.nav.standstill import imu_still, true_runs
 
 MIN_TURN_RPS = 0.05  # epochs turning faster than this carry the yaw-rate comparisons
 MIN_EPOCHS = 20

@@ -39,7 +39,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory, seconds
 from navtool.nav.gnss_error import MAD
-from navtool.nav.init import true_runs
+from navtool.nav.standstill import true_runs
 
 __all__ = ["Evidence", "check_solution", "check_all", "evidence"]
 
