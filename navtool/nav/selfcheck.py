@@ -169,9 +169,8 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         # within 5 σ + 1 m
         from scipy.ndimage import median_filter
 
-        sig_r = np.sqrt(0.5 * (inp.gnss_cov[j, 0, 0] + inp.gnss_cov[j, 1, 1]))
         med = median_filter(inp.gnss_z[j, :2], size=(5, 1), mode="nearest")
-        j = j[np.hypot(*(inp.gnss_z[j, :2] - med).T) <= 5.0 * sig_r + 1.0]
+        j = j[np.hypot(*(inp.gnss_z[j, :2] - med).T) <= 5.0 * _sigma_h(inp, j) + 1.0]
     if len(j) >= 3:
         # chords of ≥ 1 s and long against the fixes' noise (3√2 σ, else ≥ 10 s): a slow robot's
         # 1 s chords between white-noise fixes of a metre would be mostly noise, a GNSS
@@ -180,7 +179,7 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         # chord). Chosen on positions averaged over nine fixes: chosen on the fixes themselves,
         # the kept chords are the ones their noise lengthened (a 1 Hz, 2 m receiver's track
         # read 5-15 % long)
-        sig_h = np.sqrt(0.5 * (inp.gnss_cov[j, 0, 0] + inp.gnss_cov[j, 1, 1]))
+        sig_h = _sigma_h(inp, j)
         sig_w = white_sigma_m(inp.t_ep[j], inp.gnss_z[j, :2])
         if sig_w is not None:
             sig_h = np.minimum(sig_h, sig_w)
@@ -213,6 +212,11 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
                     "are left out"
                 )
     return ev
+
+
+def _sigma_h(inp, j: np.ndarray) -> np.ndarray:
+    """The fixes ``j``'s horizontal σ per axis from their covariance, m."""
+    return np.sqrt(0.5 * (inp.gnss_cov[j, 0, 0] + inp.gnss_cov[j, 1, 1]))
 
 
 def _chord_len(p: np.ndarray, mask: np.ndarray, sig: np.ndarray | None = None) -> float:

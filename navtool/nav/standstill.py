@@ -45,6 +45,8 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
             quiet &= np.abs(np.linalg.norm(pre.accel_mean, axis=1) - f_rest) < 0.1
         else:
             quiet[:] = False
+    # gyro and specific force over about a second (each used by several tests below)
+    w1, f1 = _rate_1s(pre), _rate_1s(pre, pre.accel_mean)
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) >= 2:
         dt = np.diff(inp.t_ep[j])
@@ -68,14 +70,13 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
         # IMU shaken by an idling engine (a roof IMU: 0.13 m/s², above its quiet floor): no
         # motion between fixes (< 0.1 m/s) and no turning is a standstill
         # (the rate over a second: the vibration's noise in one 0.1 s interval is ~0.01 rad/s)
-        w1 = _rate_1s(pre)
         calm = np.linalg.norm(w1, axis=1) < 0.1
         if calm.any():
             rest_w = np.median(w1[calm], axis=0)
             turning = np.linalg.norm(w1 - rest_w, axis=1) >= 0.01
             quiet |= near & (sig_h < 0.1) & (v[seg] < 0.1) & ~turning
-        quiet &= ~_still_moving(inp, pre, cfg, near, v, seg, quiet, sig_h)
-    quiet &= _force_steady(pre, quiet, inp.t_ep)
+        quiet &= ~_still_moving(inp, pre, cfg, near, v, seg, quiet, sig_h, w1, f1)
+    quiet &= _force_steady(pre, f1, quiet, inp.t_ep)
     # a vehicle at rest stays a while; a fraction of a second of smooth cruise looks as quiet
     # to an IMU (the NEU car at 1.7 m/s for 0.6 s, taken for a stop without its GNSS)
     static = _drop_short_runs(quiet, inp.t_ep, 1.0)
@@ -91,7 +92,9 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     return static
 
 
-def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, seg, quiet, sig_h):
+def _still_moving(
+    inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, seg, quiet, sig_h, w1, f1
+):
     """(M,) bool: intervals of a GNSS gap (no fixes a few seconds apart) where the vehicle
     cannot be at rest, by its forward acceleration integrated through the gap from the speed
     v0 it entered with (``_moving_through_gap``). Without wheels an IMU cannot tell a steady
@@ -102,7 +105,8 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     The forward acceleration is the accelerometer's along the vehicle's x plus ω²·l_x: an IMU
     ahead of the rear axle feels the turn's centripetal pull backwards (0.3 m/s² at 27 °/s
     and 1.3 m), which over a parking lot's turns braked the integrated speed of a car
-    cruising at 3.6 m/s below 2 m/s: a stop invented in the cruise."""
+    cruising at 3.6 m/s below 2 m/s: a stop invented in the cruise. ``w1``, ``f1``: the
+    gyro's rate and the specific force over about a second (``_rate_1s``)."""
     out = np.zeros(len(near), bool)
     if not near.any():
         return out
@@ -113,10 +117,9 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     # over a second — whatever the lever arm (an IMU 2.5 m ahead of the rear axle against
     # the configured 1.2: ω²·Δl braked the integral to invented stops after a lot's turns)
     # (a steady turn only: within a turn's ramps the second's averages mix; a lower bound)
-    w1 = _rate_1s(pre) @ up_b
-    steady = (np.abs(w1) > 0.25) & (np.abs(pre.gyro_mean @ up_b - w1) < 0.03)
-    a_lat = _rate_1s(pre, pre.accel_mean) @ left_b
-    v_turn = np.where(steady, a_lat / np.where(steady, w1, 1.0), np.nan)
+    wz = w1 @ up_b
+    steady = (np.abs(wz) > 0.25) & (np.abs(pre.gyro_mean @ up_b - wz) < 0.03)
+    v_turn = np.where(steady, (f1 @ left_b) / np.where(steady, wz, 1.0), np.nan)
     dt = np.diff(inp.t_ep)
     edges = np.diff(np.r_[0, (~near).astype(np.int8), 0])
     for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
@@ -137,7 +140,7 @@ def _still_moving(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig, near, v, 
     return out
 
 
-def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
+def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn) -> np.ndarray:
     """One gap's intervals: moving while the integrated speed is above a margin that grows
     with the time integrated, 0.5 m/s + 0.15 m/s² · t, up to max(2 m/s, 0.3 v0) (a road
     grade or a tilt error of 2°: 0.3 m/s², 6 m/s over 20 s). A second of quiet intervals
@@ -155,12 +158,11 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
     vel, a_ref, cap, slope, t = v0, 0.0, max(2.0, 0.3 * v0), 0.15, 0.0
     # start of the current quiet slow run, of the run a_ref is from; last interval held
     run0, ref0, held = -1, -1, -1
-    k0, t_win = 0, 0.0  # the current run's last second: from k0, t_win long
-    t_run = 0.0
+    k0, t_win = 0, 0.0  # the current run's last second (or all of it, if shorter): from k0
     for i in range(n):
         vel += (a_fwd[i] - a_ref) * dt[i]
         t += dt[i]
-        if v_turn is not None and np.isfinite(v_turn[i]) and abs(v_turn[i]) > abs(vel):
+        if np.isfinite(v_turn[i]) and abs(v_turn[i]) > abs(vel):
             # turning proves the speed (a skid-steer turning on the spot has none: no bound)
             vel, t = float(v_turn[i]), 0.0
         thr = min(cap, 0.5 + slope * t)
@@ -170,15 +172,14 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
         # reverse is a speed like any other
         if quiet[i] and (vel if ref0 < 0 else abs(vel)) < thr:
             if run0 < 0:
-                run0, t_run, k0, t_win = i, 0.0, i, 0.0
-            t_run += dt[i]
+                run0, k0, t_win = i, i, 0.0
             t_win += dt[i]
             while k0 < i and t_win - dt[k0] >= 1.0:  # the run's last second: k0 … i
                 t_win -= dt[k0]
                 k0 += 1
         else:
             run0 = -1
-        if run0 >= 0 and t_run >= 1.0 and ref0 != run0:
+        if run0 >= 0 and t_win >= 1.0 and ref0 != run0:
             # a stop once the run's last second holds one forward force (a smooth braking is
             # quiet too: its force taken for the stop's, 0.3 m/s², braked the cruise after
             # the pull-away to a "stop"); that force, its median, is the stop's from then on
@@ -197,17 +198,16 @@ def _moving_through_gap(a_fwd, dt, quiet, v0: float, v_turn=None) -> np.ndarray:
 
 
 def _force_steady(
-    pre: Preintegrated, quiet: np.ndarray, t_ep: np.ndarray, max_mps2: float = 0.15
+    pre: Preintegrated, f1: np.ndarray, quiet: np.ndarray, t_ep: np.ndarray, max_mps2: float = 0.15
 ) -> np.ndarray:
-    """(M,) bool: within each run of ``quiet`` intervals, the specific force (averaged over
-    about a second) stays within ``max_mps2`` of the run's median vector. A car pulling away
-    gently changes |f| by a²/2g only (0.03 m/s² at 0.8 m/s²) but turns f by a/g (4.6°): the RTK
-    car creeping off a stop at 0.6 m/s² passed the magnitude test for a second, the
-    no-motion update held it at rest at 0.8 m/s, and the bias it learnt from that lost 10 m
-    in the next outage's first 6 s. (A 0.15 m/s² margin: a 0.9° tilt of the body on its
-    suspension as someone gets in.)"""
+    """(M,) bool: within each run of ``quiet`` intervals, the specific force averaged over
+    about a second (``f1``, ``_rate_1s``) stays within ``max_mps2`` of the run's median
+    vector. A car pulling away gently changes |f| by a²/2g only (0.03 m/s² at 0.8 m/s²)
+    but turns f by a/g (4.6°): the RTK car creeping off a stop at 0.6 m/s² passed the
+    magnitude test for a second, the no-motion update held it at rest at 0.8 m/s, and the
+    bias it learnt from that lost 10 m in the next outage's first 6 s. (A 0.15 m/s² margin:
+    a 0.9° tilt of the body on its suspension as someone gets in.)"""
     out = np.ones(len(quiet), bool)
-    f1 = _rate_1s(pre, pre.accel_mean)
     runs = true_runs(quiet)
     # runs a moment apart are one stop (the jolt of pulling away breaks a stop's run for
     # 0.2 s, and the creep after it is a run of its own: its own median would be the creep)

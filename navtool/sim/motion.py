@@ -69,11 +69,8 @@ def drive_script(
     stops = []
     rev = np.random.default_rng(rng.integers(2**31)) if reversing else None
 
-    def back_up(t: float) -> float:
-        return _back_up(rev, sp, st, t)
-
     if rev is not None and v0 <= 0:
-        t = back_up(t)
+        t = _back_up(rev, sp, st, t)
     while t < duration_s - 30:
         kind = rng.choice(["cruise", "turn", "stop", "curve"], p=[0.35, 0.3, 0.15, 0.2])
         if v < 1.0 or kind == "cruise":
@@ -92,29 +89,38 @@ def drive_script(
             delta = np.arctan(veh.wheelbase_m / radius) * rng.choice([-1, 1])
             ramp = 2.0
             hold = max(np.pi / 2 * radius / v - ramp, 0.5)
-            st.append((t, ramp, delta))
-            st.append((t + ramp + hold, ramp, -delta))
-            t += 2 * ramp + hold + 2
+            t += _steer(st, t, ramp, hold, delta) + 2
         elif kind == "curve":
             radius = rng.uniform(150, 600)
             delta = np.arctan(veh.wheelbase_m / radius) * rng.choice([-1, 1])
             hold = rng.uniform(5, 25)
-            st.append((t, 4.0, delta))
-            st.append((t + 4 + hold, 4.0, -delta))
-            t += 8 + hold + 3
+            t += _steer(st, t, 4.0, hold, delta) + 3
         else:  # stop
-            dur = v / rng.uniform(1.5, 3.0)
-            sp.append((t, dur, -v))
-            wait = rng.uniform(4, 15)
-            stops.append((t + dur, t + dur + wait))
-            v = 0.0
-            t += dur + wait
+            t, v = t + _stop(rng, sp, stops, t, v, (1.5, 3.0), (4, 15)), 0.0
             if rev is not None and rev.uniform() < 0.5:
-                t = back_up(t)
+                t = _back_up(rev, sp, st, t)
     if v > 0:
         dur = v / 2.0
         sp.append((min(t, duration_s - dur - 5), dur, -v))
     return sp, st, stops
+
+
+def _steer(st: list, t: float, ramp: float, hold: float, delta: float) -> float:
+    """Steer to ``delta`` over ``ramp`` s at ``t``, hold ``hold`` s, steer back; returns the
+    manoeuvre's length (s)."""
+    st.append((t, ramp, delta))
+    st.append((t + ramp + hold, ramp, -delta))
+    return 2 * ramp + hold
+
+
+def _stop(rng, sp: list, stops: list, t: float, v: float, decel, wait) -> float:
+    """Brake from ``v`` at a rate drawn from ``decel`` (m/s²) and stand for a time drawn from
+    ``wait`` (s), appended to the speed steps and standstills; returns its length (s)."""
+    dur = v / rng.uniform(*decel)
+    sp.append((t, dur, -v))
+    w = rng.uniform(*wait)
+    stops.append((t + dur, t + dur + w))
+    return dur + w
 
 
 def _back_up(rev: np.random.Generator, sp: list, st: list, t: float) -> float:
@@ -167,16 +173,9 @@ def lot_script(
             ramp = 1.0
             angle = np.pi / 2 if kind == "turn" else np.pi
             hold = max(angle * radius / v - ramp, 0.3)
-            st.append((t, ramp, delta))
-            st.append((t + ramp + hold, ramp, -delta))
-            t += 2 * ramp + hold + 1
+            t += _steer(st, t, ramp, hold, delta) + 1
         else:  # stop
-            dur = v / rng.uniform(1.5, 2.5)
-            sp.append((t, dur, -v))
-            wait = rng.uniform(2, 8)
-            stops.append((t + dur, t + dur + wait))
-            v = 0.0
-            t += dur + wait
+            t, v = t + _stop(rng, sp, stops, t, v, (1.5, 2.5), (2, 8)), 0.0
             if rev is not None and rev.uniform() < 0.5:
                 t = _back_up(rev, sp, st, t)
     if v > 0:
