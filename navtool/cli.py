@@ -97,7 +97,7 @@ def simulate(
     from navtool.sim import simulate as sim
     from navtool.sim.profiles import PROFILES
 
-    wins = [c.window(o) for o in outage] if outage else None
+    wins = list(c.windows(outage)) if outage else None
     prof = PROFILES.get(profile, profile)
     if (reversing or unsigned_speed) and not isinstance(prof, str):
         prof = replace(prof, reversing=reversing, wheel_speed_signed=not unsigned_speed)
@@ -140,8 +140,9 @@ def fuse(
     gnss_outage: list[str] = typer.Option(
         None,
         "--gnss-outage",
-        help="mask GNSS START:DURATION s (repeatable); START in s from the first IMU sample "
-        "(the report's time axis), or a stamp of the log's clock (UNIX/GPS s, > 1e8)",
+        help="mask GNSS START:DURATION s (repeatable, or comma-separated); START in s from "
+        "the first IMU sample (the report's time axis), or a stamp of the log's clock "
+        "(UNIX/GPS s, > 1e8)",
     ),
     declination: float = typer.Option(None, "--declination", help="magnetic, deg east"),
     gnss_time_offset: str = typer.Option(

@@ -108,7 +108,7 @@ def fuse_call(p: dict) -> dict:
         time_base=p["time_base"],
     )
     if p["gnss_outage"]:
-        cfg = replace(cfg, outages_s=tuple(window(o) for o in p["gnss_outage"]))
+        cfg = replace(cfg, outages_s=windows(p["gnss_outage"]))
     return {
         "inputs": [Path(i) for i in p["inputs"]],
         "output": Path(p["output"]),
@@ -171,6 +171,11 @@ def triple(value: str | None, option: str, what: str) -> tuple[float, float, flo
     return t  # type: ignore[return-value]
 
 
+def windows(specs: list[str]) -> tuple[tuple[float, float], ...]:
+    """``--gnss-outage`` values, each START:DURATION or several joined by commas."""
+    return tuple(window(w) for s in specs for w in s.split(",") if w.strip())
+
+
 def window(spec: str) -> tuple[float, float]:
     from navtool.errors import ConfigError
 
@@ -179,5 +184,6 @@ def window(spec: str) -> tuple[float, float]:
         return float(a), float(d)
     except ValueError as exc:
         raise ConfigError(
-            f"outage '{spec}': expected START:DURATION in seconds, e.g. 120:45"
+            f"outage '{spec}': expected START:DURATION in seconds, e.g. 120:45 (several: "
+            "120:45,300:30 or the option repeated)"
         ) from exc

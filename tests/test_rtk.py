@@ -44,6 +44,31 @@ def test_rtklib_pos_reads_with_its_sigma_and_quality():
     assert (g.t_ns[0] - rec.imu.t_ns[0]) * 1e-9 == pytest.approx(-3.355, abs=0.01)
 
 
+def test_rtk_float_epochs_are_decimetres_not_the_centimetres_they_report(cli, tmp_path):
+    """RTKLIB reports its 8 float epochs (39-41 s) at 1.4-1.9 cm, but a float solution's σ
+    leaves out the unresolved ambiguities. Taken as meant they pulled the path and the 11
+    fixed epochs after them were refused (a "GNSS outage 40.9-43.6 s (rejected fixes)" on
+    good RTK): held to 0.2 m, none is refused. The fixed epochs keep their 1 cm."""
+    from navtool.nav import fuse
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    sig = np.sqrt(np.asarray(rec.gnss.pos_cov_m2)[:, [0, 1, 2], [0, 1, 2]])
+    fl = sig[:, 0] >= 0.2 - 1e-9
+    assert fl.sum() == 8 and np.all(sig[fl, 2] >= 0.4 - 1e-9)
+    assert np.max(sig[~fl, 0]) < 0.05 and np.median(sig[~fl, 0]) == pytest.approx(0.0099, 1e-2)
+    res = fuse(rec)
+    assert res.counts["gnss"]["rejected"] == 0, res.counts["gnss"]
+    assert not [o for o in res.outages if o["reason"] == "rejected fixes"], res.outages
+    # the CLI takes several windows in one --gnss-outage, as the benches write them
+    out = tmp_path / "o.mcap"
+    r = cli("fuse", RTK, "--gnss-outage", "60:30,120:30", "--gnss-outage", "180:30", "-o", out)
+    assert r.code == 0, r.err
+    assert len(re.findall(r"GNSS outage .*masked \(--gnss-outage\)", r.out)) == 3, r.out
+    assert "rejected fixes" not in r.out
+    bad = cli("fuse", RTK, "--gnss-outage", "60:30;120:30", "-o", tmp_path / "b.mcap")
+    assert bad.code == 2 and "START:DURATION" in bad.err and "Traceback" not in bad.err
+
+
 def test_rtklib_enu_baseline_form(tmp_path):
     """RTKLIB's third position form (out-solformat = enu): baselines east/north/up from the
     base of its '% ref pos' header line, σ named sde sdn sdu sden sdnu sdue. The shared

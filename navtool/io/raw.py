@@ -68,6 +68,32 @@ def status_from_gga_quality(quality: int) -> int:
 UERE_BY_QUALITY_M = {1: 2.0, 2: 0.7, 3: 0.7, 4: 0.015, 5: 0.2}
 
 
+# an RTK float solution's σ is its own filter's, which leaves out the integer ambiguities it
+# has not resolved: RTKLIB reports 1-2 cm for floats that sit decimetres off (the shared RTK
+# car's 8 floats: their 2 cm taken as meant pulled the path and the 11 fixes after them were
+# refused). Floats are held to the float UERE at least.
+FLOAT_QUALITY = 5
+
+
+def floor_float_fixes(cov: np.ndarray, quality, reported=None) -> np.ndarray:
+    """``cov`` (N, 3, 3) ENU with the horizontal σ of RTK float rows (GGA quality 5) raised to
+    ``UERE_BY_QUALITY_M[5]`` per axis and the vertical to twice that; other rows unchanged.
+    ``reported`` (N,) bool: the rows whose σ the receiver reported (the others have the
+    quality table's own σ already)."""
+    q = np.asarray(quality)
+    fl = q == FLOAT_QUALITY
+    if reported is not None:
+        fl &= np.asarray(reported, bool)
+    if not fl.any():
+        return cov
+    out = np.array(cov, float, copy=True)
+    s = UERE_BY_QUALITY_M[FLOAT_QUALITY]
+    for i, lo in ((0, s * s), (1, s * s), (2, 4 * s * s)):
+        d = out[fl, i, i]
+        out[fl, i, i] = np.where(np.isfinite(d), np.maximum(d, lo), d)
+    return out
+
+
 def sigma_from_gga_quality(quality, hdop=1.0) -> np.ndarray:
     """Per-axis horizontal σ (m) of fixes without a reported σ, from their GGA quality and
     HDOP (``UERE_BY_QUALITY_M``; an unknown quality as an autonomous fix)."""

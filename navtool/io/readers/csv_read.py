@@ -369,8 +369,10 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
             q = np.nan_to_num(np.asarray(c["fix_quality"], float), nan=0).astype(int)
             sh = sigma_from_gga_quality(q)
         sv = 2 * sh
+        given = np.full(n, "sigma_m" in spec)  # σ the receiver/user gave, not the table's
         if "sigma_h" in c:  # a row's own horizontal accuracy (per axis), where it has one
             v = np.asarray(c["sigma_h"], float)
+            given |= np.isfinite(v) & (v > 0)
             sh = np.where(np.isfinite(v) & (v > 0), v, sh)
         if "sigma_up" in c:
             v = np.asarray(c["sigma_up"], float)
@@ -378,6 +380,8 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
         for key, arr in (("var_h", sh), ("var_up", sv)):
             if key in c:  # variances (NavSatFix covariance), where they are known
                 v = np.asarray(c[key], float)
+                if key == "var_h":
+                    given |= np.isfinite(v) & (v > 0)
                 arr[:] = np.where(np.isfinite(v) & (v > 0), np.sqrt(np.abs(v)), arr)
         cov = np.zeros((n, 3, 3))
         cov[:, 0, 0] = cov[:, 1, 1] = sh**2
@@ -387,10 +391,11 @@ def _canonical(stream: str, c: dict[str, np.ndarray], spec: dict) -> dict[str, n
         if "status" in c:  # sensor_msgs/NavSatStatus as navtool writes it: -1 none … 2 RTK
             status = np.clip(np.nan_to_num(np.asarray(c["status"], float), nan=0), -1, 2)
         if "fix_quality" in c:  # NMEA GGA quality: 0 none, 1 GPS, 2 DGPS, 4/5 RTK
-            from navtool.io.raw import status_from_gga_quality
+            from navtool.io.raw import floor_float_fixes, status_from_gga_quality
 
             q = np.nan_to_num(np.asarray(c["fix_quality"], float), nan=0).astype(int)
             status = np.array([status_from_gga_quality(v) for v in q], float)
+            cov = floor_float_fixes(cov, q, reported=given)
         out = {
             "lat": c["lat"],
             "lon": c["lon"],

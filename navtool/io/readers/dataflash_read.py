@@ -31,6 +31,7 @@ from navtool.io.raw import FRD_TO_FLU as FRD_FLU
 from navtool.io.raw import (
     RawLog,
     RawStream,
+    floor_float_fixes,
     gnss_columns,
     sigma_from_gga_quality,
     status_from_fix_type,
@@ -185,6 +186,8 @@ def _gnss(gps: list[dict], gpa: list[dict], boot_ns: int, source: str) -> RawStr
     cov = np.zeros((n, 3, 3))
     cov[:, 0, 0] = cov[:, 1, 1] = sh**2
     cov[:, 2, 2] = sv**2
+    if gpa:
+        cov = floor_float_fixes(cov, q, reported=near & (ha > 0))
     spd = np.array([d.get("Spd", np.nan) for d in gps], float)
     crs = np.radians(np.array([d.get("GCrs", np.nan) for d in gps], float))
     vz = np.array([d.get("VZ", np.nan) for d in gps], float)

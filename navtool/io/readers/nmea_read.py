@@ -24,6 +24,7 @@ from navtool.io.raw import (
     UERE_BY_QUALITY_M,
     RawLog,
     RawStream,
+    floor_float_fixes,
     gnss_columns,
     sigma_from_gga_quality,
     status_from_gga_quality,
@@ -135,6 +136,7 @@ def read_nmea(path: Path) -> RawLog:
             "manual or simulated): no GNSS measurement, left out"
         )
     has_vel = np.isfinite(vel).any()
+    cov = floor_float_fixes(cov, quality, reported=~from_hdop.astype(bool))
     cols = gnss_columns(
         lat, lon, alt, cov, status, sats, vel if has_vel else None, vcov if has_vel else None
     )

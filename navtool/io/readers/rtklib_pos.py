@@ -25,7 +25,7 @@ import numpy as np
 from navtool.errors import InputError
 from navtool.geodesy import ecef_to_geodetic, enu_to_geodetic, rot_enu_ecef
 from navtool.io.gpstime import GPS_EPOCH_S, WEEK_S, gpst_to_utc_ns
-from navtool.io.raw import RawLog, RawStream, gnss_columns
+from navtool.io.raw import RawLog, RawStream, floor_float_fixes, gnss_columns
 
 # RTKLIB's Q → sensor_msgs/NavSatStatus (−1 none, 0 fix, 1 SBAS/DGPS, 2 GBAS: RTK/PPP)
 _STATUS = {1: 2, 2: 2, 3: 1, 4: 1, 5: 0, 6: 2}
@@ -193,6 +193,7 @@ def read_pos(path: Path) -> RawLog:
     status = np.array([_STATUS.get(int(v), 0) for v in q], float)
     sats = col.get("ns", np.full(n, -1.0))
     keep = ok & np.isfinite(lat) & np.isfinite(lon)
+    cov = floor_float_fixes(cov, np.array([_QUALITY.get(int(v), 1) for v in q]))
     cols = gnss_columns(
         lat[keep], lon[keep], alt[keep], cov[keep], status[keep], sats[keep],
         None if vel is None else vel[keep], None if vcov is None else vcov[keep],

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream, gnss_columns
+from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream, floor_float_fixes, gnss_columns
 
 GYRO_LSB_DPS = 2.0**-12
 ACCEL_LSB_MPS2 = 2.0**-10
@@ -176,9 +176,11 @@ def _gnss(pvt: list, cov: dict, t: np.ndarray, source: str) -> RawStream:
             V = _ned(cv, "vel")
             vc[i] = perm @ V @ perm.T
     vel[~ok] = np.nan
-    cols = gnss_columns(lat, lon, alt, c, status, g("numSV"), vel, vc)
     # NMEA-style fix quality: 4 RTK fixed, 5 float, 2 differential, 1 autonomous
-    cols["fix_quality"] = np.where(carr == 2, 4, np.where(carr == 1, 5, np.where(diff > 0, 2, 1)))
+    quality = np.where(carr == 2, 4, np.where(carr == 1, 5, np.where(diff > 0, 2, 1)))
+    c = floor_float_fixes(c, quality)
+    cols = gnss_columns(lat, lon, alt, c, status, g("numSV"), vel, vc)
+    cols["fix_quality"] = quality
     return RawStream("gnss", "NAV-PVT", "ubx/NAV-PVT", source, "gps", t, cols)
 
 
