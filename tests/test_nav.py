@@ -1224,3 +1224,41 @@ def test_standstill_without_wheels_behind_a_noisy_white_receiver():
     res = fuse(rec, cfg, smooth=False)
     assert res.counts["zupt"]["used"] > 100
     assert not any("starts moving" in w for w in res.warnings)
+
+
+def test_vehicle_covariances_carry_the_mounting_and_the_lever_arm():
+    """The output is the vehicle's pose (rear axle, R_nv = R_nb R_vbᵀ), not the IMU's: its
+    covariance adds the mounting's and the lever arm's errors. Checked against sampling the
+    error state through the exact (nonlinear) pose: within 3 % of the sampled σ (200 000
+    draws: their own scatter ~0.3 %)."""
+    from scipy.spatial.transform import Rotation as Rot
+
+    from navtool.nav.solutions import _vehicle_covariances
+    from navtool.nav.kernels import pack_tril
+
+    rng = np.random.default_rng(3)
+    nx = 26
+    A = rng.normal(size=(nx, nx)) * 0.004
+    A[19] = 0.9 * A[8] + 0.002 * rng.normal(size=nx)  # heading and mounting yaw correlated
+    A[8] *= 1.6
+    P = A @ A.T + np.eye(nx) * 1e-6
+    Pk = np.zeros((1, nx * (nx + 1) // 2))
+    pack_tril(P, nx, Pk[0])
+    R = Rot.from_euler("ZYX", [40, 3, -2], degrees=True).as_matrix()[None]
+    Rvb = Rot.from_euler("ZYX", [3, -4, 2], degrees=True).as_matrix()[None]
+    l_imu = np.array([[1.2, 0.1, 0.5]])
+    u = -l_imu
+    R_nv = R @ np.swapaxes(Rvb, 1, 2)
+    lb = np.einsum("nji,nj->ni", Rvb, u)
+    C_p, C_a = _vehicle_covariances(Pk, R, Rvb, R_nv, lb, u)
+    idx = np.r_[0:3, 6:9, 17:20, 20:23]
+    d = rng.multivariate_normal(np.zeros(12), P[np.ix_(idx, idx)], 200_000)
+    Rs = Rot.from_rotvec(d[:, 3:6]).as_matrix() @ R[0]
+    Rvbs = Rot.from_rotvec(d[:, 6:9]).as_matrix() @ Rvb[0]
+    ls = l_imu[0] + d[:, 9:12]
+    pv = d[:, 0:3] + np.einsum("nij,njk,nk->ni", Rs, np.swapaxes(Rvbs, 1, 2), -ls)
+    att = Rot.from_matrix(Rs @ np.swapaxes(Rvbs, 1, 2) @ R_nv[0].T).as_rotvec()
+    for got, sample in ((C_p[0], np.cov(pv.T)), (C_a[0], np.cov(att.T))):
+        np.testing.assert_allclose(np.sqrt(np.diag(got)), np.sqrt(np.diag(sample)), rtol=0.03)
+    # the IMU's attitude block alone (what was reported) is off by more than that in yaw
+    assert abs(np.sqrt(P[8, 8]) / np.sqrt(C_a[0, 2, 2]) - 1) > 0.1

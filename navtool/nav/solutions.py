@@ -42,12 +42,48 @@ def vehicle_trajectory(
     # by the mounting
     kw = {"rate_b_rps": np.einsum("nij,nj->ni", Rvb, omega_b)}
     if Ps is not None:
+        pos_cov, att_cov = _vehicle_covariances(Ps, R, Rvb, R_nv, lb, -xs[:, 32:35])
         kw |= {
-            "pos_cov_m2": packed.block(Ps, slice(0, 3)),
+            "pos_cov_m2": pos_cov,
             "vel_cov_m2ps2": packed.block(Ps, slice(3, 6)),
-            "att_cov_rad2": packed.block(Ps, slice(6, 9)),
+            "att_cov_rad2": att_cov,
         }
     return Trajectory(to_ns(inp, t_ep), p_v, v_v, q, inp.origin, name=name, **kw)
+
+
+def _vehicle_covariances(Ps, R, Rvb, R_nv, lb, u):
+    """Covariances of the rear axle's position and of the vehicle's attitude (nav frame, m²
+    and rad²) from the IMU states' (packed ``Ps``). The vehicle's attitude R_nv = R_nb R_vbᵀ
+    carries the mounting's error as well as the IMU's: with R_nb = Exp(δθ) R̂_nb and R_vb =
+    Exp(δm) R̂_vb, δθ_v = δθ − R̂_nv δm (a phone mount whose yaw is known to 2° while the
+    vehicle's heading is pinned by GNSS to 1°: the IMU's 2.1° said of the vehicle was wrong).
+    The rear axle p + R_nb lb (lb = R_vbᵀ u, u = −l_imu) adds δp − [R̂ lb]× δθ + R̂ R̂_vbᵀ
+    ([u]× δm − δl_imu). A causal pass keeps only the first nine states' covariance per
+    epoch (memory): there, the IMU's position and attitude blocks."""
+    if packed.size(Ps) < 23:
+        return packed.block(Ps, slice(0, 3)), packed.block(Ps, slice(6, 9))
+    idx = np.r_[0:3, 6:9, 17:20, 20:23]  # δp, δθ, δm, δl_imu
+    B = packed.block(Ps, idx)
+    n = len(B)
+    eye = np.broadcast_to(np.eye(3), (n, 3, 3))
+    RRvbT = R @ np.swapaxes(Rvb, 1, 2)  # = R̂_nv
+    J = np.zeros((n, 6, 12))
+    J[:, 0:3, 0:3] = eye
+    J[:, 0:3, 3:6] = -_skew(np.einsum("nij,nj->ni", R, lb))
+    J[:, 0:3, 6:9] = RRvbT @ _skew(u)
+    J[:, 0:3, 9:12] = -RRvbT
+    J[:, 3:6, 3:6] = eye
+    J[:, 3:6, 6:9] = -R_nv
+    C = J @ B @ np.swapaxes(J, 1, 2)
+    C = 0.5 * (C + np.swapaxes(C, 1, 2))
+    return C[:, 0:3, 0:3], C[:, 3:6, 3:6]
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    s = np.zeros(v.shape[:-1] + (3, 3))
+    s[..., 0, 1], s[..., 0, 2], s[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    s[..., 1, 0], s[..., 2, 0], s[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return s
 
 
 INS_LIMIT = 1e6  # m (and m/s): where the unaided solution stops
@@ -196,7 +232,8 @@ def outage_windows(
 
 def at_point(traj: Trajectory, offset_v_m: np.ndarray) -> Trajectory:
     """The pose of another point of the vehicle: p + R_nv o, v + R_nv (ω × o) (o in the
-    vehicle frame, m); attitude and covariances unchanged (a rigid body)."""
+    vehicle frame, m); the attitude unchanged (a rigid body), its error added to the
+    position's as [R_nv o]× C_θ [R_nv o]×ᵀ (the correlation of the two left out)."""
     o = np.asarray(offset_v_m, float)
     if not o.any():
         return traj
@@ -207,7 +244,13 @@ def at_point(traj: Trajectory, offset_v_m: np.ndarray) -> Trajectory:
     v = np.asarray(traj.vel_n_mps)
     if traj.rate_b_rps is not None:
         v = v + R.apply(np.cross(np.asarray(traj.rate_b_rps), o))
-    return replace(traj, pos_n_m=p, vel_n_mps=v)
+    kw = {}
+    if traj.pos_cov_m2 is not None and traj.att_cov_rad2 is not None:
+        S = _skew(R.apply(o))
+        kw["pos_cov_m2"] = np.asarray(traj.pos_cov_m2) + S @ np.asarray(traj.att_cov_rad2) @ (
+            np.swapaxes(S, 1, 2)
+        )
+    return replace(traj, pos_n_m=p, vel_n_mps=v, **kw)
 
 
 def output_point_m(v, x_end: np.ndarray) -> np.ndarray:
