@@ -74,7 +74,7 @@ def _vehicle_covariances(Ps, R, Rvb, R_nv, lb, u):
     J[:, 0:3, 9:12] = -RRvbT
     J[:, 3:6, 3:6] = eye
     J[:, 3:6, 6:9] = -R_nv
-    C = J @ B @ np.swapaxes(J, 1, 2)
+    C = np.einsum("nij,njk,nlk->nil", J, B, J, optimize=True)  # J B Jᵀ
     C = 0.5 * (C + np.swapaxes(C, 1, 2))
     return C[:, 0:3, 0:3], C[:, 3:6, 3:6]
 
