@@ -13,6 +13,7 @@ HUSKY = DATA / "rl_husky_test1" / "test1.bag"
 XIO = DATA / "xio_fusion_sensor_data" / "sensor_data.csv"
 NEU = DATA / "neu_car_circles_vn100_csv" / "data_going_in_circles.csv"
 XSENS = DATA / "xsens_tilt_laser_bag" / "tilt_laser.bag"
+ULOG = DATA / "px4_ulog_small" / "sample_log_small.ulg"
 
 
 class CliResult:

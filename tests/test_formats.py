@@ -165,11 +165,14 @@ def test_nmea_log_read_back(tmp_path):
     assert "RTK fixed 0.015 m" in notes and "quality 6–8" in notes, notes
 
 
-def _dataflash(path: Path, rec, layout: str = "TimeUS") -> None:
+def _dataflash(
+    path: Path, rec, layout: str = "TimeUS", firmware: str | None = None, build: int | None = None
+) -> None:
     """A DataFlash log as ArduPilot writes it: FMT records, then IMU, MAG, GPS, GPA
     (formats of AP_Logger's LogStructure.h; FRD body, NED, milligauss, GPS week time).
     ``layout="TimeMS"``: older firmware (ArduCopter 3.x): ms since boot, no instance field,
-    the GPS record's TimeMS the GPS time of week with Week, no GPA."""
+    the GPS record's TimeMS the GPS time of week with Week, no GPA. ``firmware``: a MSG
+    record first ("ArduCopter V4.5.1 (…)"); ``build``: a VER record with that build type."""
     if layout == "TimeMS":
         fmts = {
             "IMU": (129, "Iffffff", "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ"),
@@ -191,7 +194,12 @@ def _dataflash(path: Path, rec, layout: str = "TimeUS") -> None:
             ),
             "GPA": (132, "QBCCCC", "TimeUS,I,VDop,HAcc,VAcc,SAcc"),
         }
+    if firmware is not None:
+        fmts["MSG"] = (133, "Z", "Message") if layout == "TimeMS" else (133, "QZ", "TimeUS,Message")
+    if build is not None:
+        fmts["VER"] = (134, "QBB", "TimeUS,BT,BU")
     code = {
+        "Z": "64s",
         "Q": "Q",
         "B": "B",
         "f": "f",
@@ -235,6 +243,10 @@ def _dataflash(path: Path, rec, layout: str = "TimeUS") -> None:
     events += [(int(t), "MAG", i) for i, t in enumerate(rec.mag.t_ns)]
     events += [(int(t), "GPS", i) for i, t in enumerate(g.t_ns)]
     old = layout == "TimeMS"
+    if firmware is not None:
+        rec_("MSG", *(() if old else (0,)), firmware.encode())
+    if build is not None:
+        rec_("VER", 0, 0, build)
     for t, kind, i in sorted(events):
         us = (t - boot) // 1000
         gps_s = (t // 10**9) - gps_epoch + 18
@@ -326,6 +338,45 @@ def test_ardupilot_dataflash_old_timems_layout(tmp_path):
     np.testing.assert_allclose(r.gnss.vel_n_mps[:, :2], g.vel_n_mps[:, :2], atol=0.01)
     gt = (r.gnss.t_ns - g.t_ns).astype(float)
     assert np.abs(gt).max() <= dt_imu + 1e6
+
+
+def test_autopilot_logs_say_what_vehicle_they_are(tmp_path):
+    """A multirotor or a plane in smooth flight turns about its horizontal axes no faster
+    than a car: "auto" took the shared PX4 log (a VTOL, MAV_TYPE 22) for a car, whose
+    no-sideslip constraint would have held its sideways and vertical velocity at zero through
+    an outage. The log's own word decides now: PX4 MAV_TYPE, ArduPilot's firmware (MSG) or
+    build type (VER); a rover is a ground vehicle; the user's [vehicle] kind still wins."""
+    pytest.importorskip("pymavlink")
+    from dataclasses import replace
+
+    from conftest import ULOG
+
+    from navtool.nav import FuseConfig, fuse
+
+    r = read_recording(ULOG)
+    assert r.metadata["navtool.vehicle"]["kind"] == "drone"
+    assert "MAV_TYPE 22" in r.metadata["navtool.vehicle"]["source"]
+    res = fuse(r)
+    said = [w for w in res.warnings if 'fused as [vehicle] kind = "drone"' in w]
+    assert len(said) == 1 and res.counts["nhc"]["used"] == 0
+    assert not any("mounted" in w for w in res.warnings)  # no mounting screen for a drone
+    cfg = FuseConfig()
+    car = fuse(r, replace(cfg, vehicle=replace(cfg.vehicle, kind="car")))
+    assert not any("fused as [vehicle] kind" in w for w in car.warnings)
+    rec, _ = _sim_fixes()
+    for layout, kw, kind in (
+        ("TimeUS", {"firmware": "ArduCopter V4.5.1 (2ee7f3e6)"}, "drone"),
+        ("TimeMS", {"firmware": "APM:Rover V2.50"}, "robot"),
+        ("TimeUS", {"firmware": "ArduPlane V4.4.0"}, "drone"),
+        ("TimeUS", {"build": 1}, "robot"),
+        ("TimeUS", {"build": 2}, "drone"),
+        ("TimeUS", {"firmware": "Frame: QUAD/X"}, None),
+        ("TimeUS", {}, None),
+    ):
+        path = tmp_path / f"{layout}_{len(kw)}_{kind}.BIN"
+        _dataflash(path, rec, layout=layout, **kw)
+        got = read_recording(path).metadata.get("navtool.vehicle", {}).get("kind")
+        assert got == kind, (kw, got)
 
 
 @pytest.mark.parametrize(

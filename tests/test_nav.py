@@ -1233,8 +1233,8 @@ def test_vehicle_covariances_carry_the_mounting_and_the_lever_arm():
     draws: their own scatter ~0.3 %)."""
     from scipy.spatial.transform import Rotation as Rot
 
-    from navtool.nav.solutions import _vehicle_covariances
     from navtool.nav.kernels import pack_tril
+    from navtool.nav.solutions import _vehicle_covariances
 
     rng = np.random.default_rng(3)
     nx = 26

@@ -116,3 +116,32 @@ def gnss_columns(lat, lon, alt, cov, status, sats, vel=None, vcov=None) -> dict:
     if vel is not None:
         cols["vel"], cols["vcov"] = np.asarray(vel, float), np.asarray(vcov, float).reshape(n, 9)
     return cols
+
+
+# What carries the IMU, as an autopilot log says (MAVLink MAV_TYPE, common.xml): the fusion's
+# [vehicle] kind when the user left it "auto". Ground rovers are ground vehicles (the
+# no-sideslip constraint holds); aircraft, boats and submarines move sideways and vertically
+# in their body axes freely: no constraint ("drone").
+MAV_TYPE_NAMES = {
+    1: "fixed wing", 2: "quadrotor", 3: "coaxial helicopter", 4: "helicopter", 7: "airship",
+    8: "balloon", 9: "rocket", 10: "ground rover", 11: "surface boat", 12: "submarine",
+    13: "hexarotor", 14: "octorotor", 15: "tricopter", 16: "flapping wing", 17: "kite",
+    19: "VTOL (tailsitter duo)", 20: "VTOL (tailsitter quad)", 21: "VTOL (tiltrotor)",
+    22: "VTOL (fixed rotor)", 23: "VTOL (tailsitter)", 24: "VTOL (tiltwing)", 25: "VTOL",
+    28: "parafoil", 29: "dodecarotor", 35: "decarotor", 43: "multirotor",
+}  # fmt: skip
+
+
+def kind_from_mav_type(mav_type: int) -> str | None:
+    """navtool's [vehicle] kind for a MAVLink MAV_TYPE: "robot" for a ground rover, "drone"
+    for anything that flies or floats, None when the type says nothing (generic, GCS…)."""
+    t = int(mav_type)
+    if t == 10:
+        return "robot"
+    return "drone" if t in MAV_TYPE_NAMES else None
+
+
+def vehicle_metadata(kind: str, source: str) -> dict[str, dict[str, str]]:
+    """The Recording metadata entry that carries a log's own statement of its vehicle kind
+    (``navtool.vehicle``: kind, and where it was read)."""
+    return {"navtool.vehicle": {"kind": kind, "source": source}}

@@ -66,6 +66,7 @@ from navtool.nav.noise_adapt import (
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
     check_wheel_speed_scale,
+    kind_from_log,
     screen_magnetometer,
     screen_mounting,
     screen_orientation,
@@ -284,7 +285,8 @@ def _fuse(
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
     rec, cfg = start_at_first_fix(rec, cfg, warnings)
-    if rec.imu is not None and len(rec.imu) >= 100:
+    cfg = kind_from_log(rec, cfg, warnings)
+    if rec.imu is not None and len(rec.imu) >= 100 and cfg.vehicle.kind != "drone":
         cfg = screen_mounting(rec, cfg, calib, warnings)
     rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)

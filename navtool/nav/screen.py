@@ -36,6 +36,30 @@ def vertical_rate(inp: NavInputs, pre: Preintegrated, static: np.ndarray) -> np.
     return np.r_[np.nan, w]
 
 
+def kind_from_log(rec, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
+    """``[vehicle] kind = "auto"`` and the log says what it is (an autopilot log's MAV_TYPE,
+    an ArduPilot firmware: ``navtool.vehicle`` metadata): that kind, said so. A multirotor
+    or a plane flying smoothly turns no faster about its horizontal axes than a car, and the
+    no-sideslip constraint would hold its sideways and vertical velocity at zero through a
+    GNSS outage."""
+    from dataclasses import replace
+
+    said = (rec.metadata or {}).get("navtool.vehicle") or {}
+    kind = said.get("kind")
+    if cfg.vehicle.kind != "auto" or kind not in ("car", "robot", "drone", "handheld"):
+        return cfg
+    what = {
+        "drone": ": no no-sideslip constraint, the autopilot's body axes taken as the "
+        "vehicle's (no mounting screen)",
+        "robot": ": a ground vehicle, held by the no-sideslip constraint",
+    }.get(kind, "")
+    warnings.append(
+        f'{said.get("source", "the log")}: fused as [vehicle] kind = "{kind}"{what}; '
+        "set [vehicle] kind to say otherwise"
+    )
+    return replace(cfg, vehicle=replace(cfg.vehicle, kind=kind))
+
+
 def vehicle_kind(inp: NavInputs, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
     """Resolve ``[vehicle] kind = "auto"``: a ground vehicle (the no-sideslip constraint
     applies) unless the IMU turns about its horizontal axes like a hand or an aircraft."""

@@ -35,6 +35,7 @@ from navtool.io.raw import (
     gnss_columns,
     sigma_from_gga_quality,
     status_from_fix_type,
+    vehicle_metadata,
 )
 
 MGAUSS_T = 1e-7
@@ -60,14 +61,18 @@ def read_dataflash(path: Path) -> RawLog:
     r = _open(path)
     rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": []}
     last_us = None  # the boot clock of the latest record that has one (old layouts)
+    about: list[dict] = []  # MSG / VER records: the firmware says what vehicle it flies
     try:
         # pymavlink prints a damaged record's "unknown msg type" on stdout: kept off ours
         with contextlib.redirect_stdout(io.StringIO()):
             while True:
-                m = r.recv_match(type=list(rows))
+                m = r.recv_match(type=[*rows, "MSG", "VER"])
                 if m is None:
                     break
                 d = m.to_dict()
+                if m.get_type() in ("MSG", "VER"):
+                    about.append(d)
+                    continue
                 if int(d.get("I", 0) or 0) != 0:
                     continue
                 prev = last_us
@@ -91,11 +96,40 @@ def read_dataflash(path: Path) -> RawLog:
         log = _streams(path, rows)
     except (OverflowError, ValueError, TypeError, KeyError) as exc:
         raise InputError(f"{path}: damaged DataFlash records ({exc}); the file is corrupt") from exc
+    vk = _vehicle_kind(about)
+    if vk is not None:
+        log.metadata |= vehicle_metadata(vk[0], f"{path.name}: {vk[1]}")
     if bad:
         note = f"{path.name}: {bad} records with a damaged TimeUS: left out"
         notes = log.metadata.setdefault("navtool.notes", {})
         notes["dataflash"] = "; ".join(filter(None, [notes.get("dataflash", ""), note]))
     return log
+
+
+# ArduPilot's firmware names (its MSG "ArduCopter V4.5.1 (…)"; "APM:Copter" before 3.4) and
+# VER.BU build types (AP_Vehicle/AP_Vehicle_Type.h: 1 Rover, 2 Copter, 3 Plane, 7 Sub,
+# 12 Blimp, 13 Heli) → navtool's [vehicle] kind
+_FIRMWARE_KIND = {"copter": "drone", "plane": "drone", "sub": "drone", "blimp": "drone",
+                  "heli": "drone", "rover": "robot"}  # fmt: skip
+_BUILD_KIND = {1: ("robot", "Rover"), 2: ("drone", "Copter"), 3: ("drone", "Plane"),
+               7: ("drone", "Sub"), 12: ("drone", "Blimp"), 13: ("drone", "Heli")}  # fmt: skip
+
+
+def _vehicle_kind(about: list[dict]) -> tuple[str, str] | None:
+    """(kind, what said so) from a DataFlash log's VER and MSG records, or None."""
+    for d in about:
+        if "BU" in d and int(d.get("BU") or 0) in _BUILD_KIND:
+            kind, name = _BUILD_KIND[int(d["BU"])]
+            return kind, f"ArduPilot build {int(d['BU'])} ({name}, VER)"
+    for d in about:
+        text = str(d.get("Message", ""))
+        low = text.lower()
+        for key, kind in _FIRMWARE_KIND.items():
+            if low.startswith((f"ardu{key}", f"apm:{key}", key)) or (
+                key == "rover" and low.startswith("apmrover")
+            ):
+                return kind, f"firmware '{text.split('(')[0].strip()}' (MSG)"
+    return None
 
 
 def _boot_time(d: dict, kind: str, last_us):

@@ -25,7 +25,15 @@ import numpy as np
 
 from navtool.errors import InputError
 from navtool.io.raw import FRD_TO_FLU as FRD_FLU
-from navtool.io.raw import RawLog, RawStream, gnss_columns, status_from_fix_type
+from navtool.io.raw import (
+    MAV_TYPE_NAMES,
+    RawLog,
+    RawStream,
+    gnss_columns,
+    kind_from_mav_type,
+    status_from_fix_type,
+    vehicle_metadata,
+)
 
 GAUSS_T = 1e-4
 
@@ -111,6 +119,10 @@ def read_ulog(path: Path, topics: dict | None = None) -> RawLog:
         log.metadata["navtool.notes"] = {
             "ulog": f"{path.name}: no GNSS UTC time: stamps are relative to the autopilot's boot"
         }
+    mav_type = u.initial_parameters.get("MAV_TYPE")
+    if mav_type is not None and (kind := kind_from_mav_type(int(mav_type))) is not None:
+        what = f"{path.name}: PX4 MAV_TYPE {int(mav_type)} ({MAV_TYPE_NAMES[int(mav_type)]})"
+        log.metadata |= vehicle_metadata(kind, what)
 
     def stamp(us) -> np.ndarray:
         return boot_ns + np.asarray(us, np.int64) * 1000
