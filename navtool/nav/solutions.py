@@ -62,6 +62,18 @@ def _vehicle_covariances(Ps, R, Rvb, R_nv, lb, u):
     epoch (memory): there, the IMU's position and attitude blocks."""
     if packed.size(Ps) < 23:
         return packed.block(Ps, slice(0, 3)), packed.block(Ps, slice(6, 9))
+    n = len(Ps)
+    pos, att = np.empty((n, 3, 3)), np.empty((n, 3, 3))
+    for a in range(0, n, CHUNK):  # in chunks: an 8 h log's 12 × 12 blocks are 0.3 GB
+        b = slice(a, min(a + CHUNK, n))
+        pos[b], att[b] = _vehicle_cov_chunk(Ps[b], R[b], Rvb[b], R_nv[b], lb[b], u[b])
+    return pos, att
+
+
+CHUNK = 20_000  # epochs per block of _vehicle_covariances
+
+
+def _vehicle_cov_chunk(Ps, R, Rvb, R_nv, lb, u):
     idx = np.r_[0:3, 6:9, 17:20, 20:23]  # δp, δθ, δm, δl_imu
     B = packed.block(Ps, idx)
     n = len(B)
