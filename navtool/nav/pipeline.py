@@ -286,7 +286,10 @@ def _fuse(
     rec = frozen_fixes(rec, warnings)
     rec, cfg = start_at_first_fix(rec, cfg, warnings)
     cfg = kind_from_log(rec, cfg, warnings)
-    if rec.imu is not None and len(rec.imu) >= 100 and cfg.vehicle.kind != "drone":
+    # an autopilot's IMU stream is in its airframe's body axes (PX4 and ArduPilot rotate the
+    # board into them): nothing to screen
+    autopilot = "navtool.vehicle" in (rec.metadata or {})
+    if rec.imu is not None and len(rec.imu) >= 100 and not autopilot:
         cfg = screen_mounting(rec, cfg, calib, warnings)
     rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)

@@ -49,10 +49,10 @@ def kind_from_log(rec, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
     if cfg.vehicle.kind != "auto" or kind not in ("car", "robot", "drone", "handheld"):
         return cfg
     what = {
-        "drone": ": no no-sideslip constraint, the autopilot's body axes taken as the "
-        "vehicle's (no mounting screen)",
+        "drone": ": no no-sideslip constraint",
         "robot": ": a ground vehicle, held by the no-sideslip constraint",
     }.get(kind, "")
+    what += "; the autopilot's body axes are the vehicle's (no mounting screen)"
     warnings.append(
         f'{said.get("source", "the log")}: fused as [vehicle] kind = "{kind}"{what}; '
         "set [vehicle] kind to say otherwise"
