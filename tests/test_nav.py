@@ -1262,3 +1262,13 @@ def test_vehicle_covariances_carry_the_mounting_and_the_lever_arm():
         np.testing.assert_allclose(np.sqrt(np.diag(got)), np.sqrt(np.diag(sample)), rtol=0.03)
     # the IMU's attitude block alone (what was reported) is off by more than that in yaw
     assert abs(np.sqrt(P[8, 8]) / np.sqrt(C_a[0, 2, 2]) - 1) > 0.1
+    # the causal pass stores the same, computed in the kernel from the full P at its state
+    from navtool.nav import kernels, packed
+
+    x = np.zeros(kernels.NS if hasattr(kernels, "NS") else 60)
+    x[6:15], x[23:32], x[32:35] = R[0].ravel(), Rvb[0].ravel(), l_imu[0]
+    out = np.zeros(45)
+    kernels.vehicle_pack(P, x, out, np.zeros((9, 15)), np.zeros((9, 15)), np.zeros((9, 9)))
+    np.testing.assert_allclose(packed.block(out[None], slice(0, 3))[0], C_p[0], atol=1e-12)
+    np.testing.assert_allclose(packed.block(out[None], slice(6, 9))[0], C_a[0], atol=1e-12)
+    np.testing.assert_allclose(packed.block(out[None], slice(3, 6))[0], P[3:6, 3:6], atol=1e-15)

@@ -656,7 +656,14 @@ def forward(
     x = x0.copy()
     P = P0.copy()
     x_post[0] = x
-    pack_tril(P, kc, P_post[0])
+    veh = kc < nx and nx >= 23  # a causal pass: store the vehicle's pose covariance
+    Tv = np.zeros((9, 15))
+    Uv = np.zeros((9, 15))
+    Cv = np.zeros((9, 9))
+    if veh:
+        vehicle_pack(P, x, P_post[0], Tv, Uv, Cv)
+    else:
+        pack_tril(P, kc, P_post[0])
     mag_incl = np.nan
     has_steer, use_yaw, orient = flags[0] != 0, flags[1] != 0, flags[2]
     # the first pass may re-open the state after ten refused fixes (a bad start); the
@@ -1026,8 +1033,66 @@ def forward(
                 Rm[i, i] = sig[6]
             P, _ = update(x, P, r, H, Rm, gate, streak, kid[ORIENT], nis, j, counts, False, 0.0, ws)
         x_post[j] = x
-        symmetrize_pack(P, kc, P_post[j])
+        if veh:
+            symmetrize_pack(P, 0, P_post[j])
+            vehicle_pack(P, x, P_post[j], Tv, Uv, Cv)
+        else:
+            symmetrize_pack(P, kc, P_post[j])
     return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
+
+
+@njit(cache=True, nogil=True)
+def vehicle_pack(P, x, out, T, U, C):
+    """The covariance of the vehicle's pose — rear-axle position, the IMU's velocity, the
+    vehicle's attitude — packed (9 × 9 lower triangle) from the full P at state ``x``: the
+    causal pass keeps only this per epoch. δp_v = δp − [R lb]× δθ + R R_vbᵀ ([u]× δm − δl),
+    δθ_v = δθ − R R_vbᵀ δm (u = −l_imu, lb = R_vbᵀ u; see ``solutions._vehicle_covariances``,
+    the same for the smoother's full covariances). T acts on the states 0:9 and 17:23."""
+    R = x[6:15].reshape(3, 3)
+    Rvb = x[23:32].reshape(3, 3)
+    u = np.empty(3)
+    lb = np.empty(3)
+    for i in range(3):
+        u[i] = -x[32 + i]
+    for i in range(3):
+        lb[i] = Rvb[0, i] * u[0] + Rvb[1, i] * u[1] + Rvb[2, i] * u[2]
+    a = np.empty(3)
+    for i in range(3):
+        a[i] = R[i, 0] * lb[0] + R[i, 1] * lb[1] + R[i, 2] * lb[2]
+    M = np.empty((3, 3))  # R_nv = R R_vbᵀ
+    for i in range(3):
+        for c in range(3):
+            M[i, c] = R[i, 0] * Rvb[c, 0] + R[i, 1] * Rvb[c, 1] + R[i, 2] * Rvb[c, 2]
+    Su = skew(u)
+    Sa = skew(a)
+    T[:, :] = 0.0
+    for i in range(3):
+        T[i, i] = 1.0
+        T[3 + i, 3 + i] = 1.0
+        T[6 + i, 6 + i] = 1.0
+        for c in range(3):
+            T[i, 6 + c] = -Sa[i, c]
+            T[i, 9 + c] = M[i, 0] * Su[0, c] + M[i, 1] * Su[1, c] + M[i, 2] * Su[2, c]
+            T[i, 12 + c] = -M[i, c]
+            T[6 + i, 9 + c] = -M[i, c]
+    # U = T P_s, C = U Tᵀ over the states s = 0:9, 17:23
+    for i in range(9):
+        for b in range(15):
+            sb = b if b < 9 else b + 8
+            acc = 0.0
+            for q in range(15):
+                tq = T[i, q]
+                if tq != 0.0:
+                    acc += tq * P[q if q < 9 else q + 8, sb]
+            U[i, b] = acc
+    k = 0
+    for i in range(9):
+        for c in range(i + 1):
+            acc = 0.0
+            for b in range(15):
+                acc += U[i, b] * T[c, b]
+            out[k] = acc
+            k += 1
 
 
 @njit(cache=True, nogil=True)

@@ -58,8 +58,8 @@ def _vehicle_covariances(Ps, R, Rvb, R_nv, lb, u):
     Exp(δm) R̂_vb, δθ_v = δθ − R̂_nv δm (a phone mount whose yaw is known to 2° while the
     vehicle's heading is pinned by GNSS to 1°: the IMU's 2.1° said of the vehicle was wrong).
     The rear axle p + R_nb lb (lb = R_vbᵀ u, u = −l_imu) adds δp − [R̂ lb]× δθ + R̂ R̂_vbᵀ
-    ([u]× δm − δl_imu). A causal pass keeps only the first nine states' covariance per
-    epoch (memory): there, the IMU's position and attitude blocks."""
+    ([u]× δm − δl_imu). A causal pass keeps only nine per epoch (memory): already these
+    (``kernels.vehicle_pack``)."""
     if packed.size(Ps) < 23:
         return packed.block(Ps, slice(0, 3)), packed.block(Ps, slice(6, 9))
     n = len(Ps)
