@@ -69,6 +69,30 @@ def test_rtk_float_epochs_are_decimetres_not_the_centimetres_they_report(cli, tm
     assert bad.code == 2 and "START:DURATION" in bad.err and "Traceback" not in bad.err
 
 
+def test_causal_path_does_not_jump_over_a_bump_in_an_outage():
+    """27 s into an outage at 10 m/s the RTK car pitched over a bump (0.39 rad/s for 0.1 s):
+    the body and the path stayed apart a few tenths of a second after the pitch rate was
+    gone, 0.23 m/s vertically at the rear axle, which the no-sideslip constraint (0.05 m/s)
+    took as evidence of a pitch error and moved the causal position 6.6 m back along the
+    track in one epoch. The pitch's allowance is held over a suspension's settling time now:
+    no step beyond 4 m inside the outages (2.7 m measured)."""
+    from dataclasses import replace
+
+    from navtool.nav import FuseConfig, fuse
+
+    rec = read_recording([RTK])
+    wins = ((60.0, 30.0), (120.0, 30.0), (180.0, 30.0))
+    res = fuse(rec, replace(FuseConfig(), outages_s=wins), smooth=False)
+    sol = res.solutions["fused"]
+    t = (sol.t_ns - res.t0_ns) * 1e-9
+    p, v = np.asarray(sol.pos_n_m), np.asarray(sol.vel_n_mps)
+    step = np.linalg.norm(np.diff(p, axis=0) - 0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None], axis=1)
+    inside = np.zeros(len(step), bool)
+    for a, d in wins:
+        inside |= (t[1:] > a) & (t[1:] < a + d - 0.2)  # the re-anchoring fix after it aside
+    assert step[inside].max() < 4.0, (t[1:][inside][np.argmax(step[inside])], step[inside].max())
+
+
 def test_rtklib_enu_baseline_form(tmp_path):
     """RTKLIB's third position form (out-solformat = enu): baselines east/north/up from the
     base of its '% ref pos' header line, σ named sde sdn sdu sden sdnu sdue. The shared

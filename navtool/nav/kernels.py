@@ -36,6 +36,7 @@ GM = 28  # error-state index of the GNSS receiver's correlated position error (p
 # measurement kinds, in FilterRun order
 # KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
 GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
+PITCH_HOLD_S = 0.25  # s: a suspension settles after a bump in about this
 NK = 8
 # with GNSS fixes in the last minute the heading is observable from the track, and a
 # magnetometer's error is a bias of degrees (the car's own iron, local disturbances) that its
@@ -689,6 +690,7 @@ def forward(
     ws = _workspace(nx)
     cons = ws[7]
     gap_s, seen_fix = 0.0, False  # time since the last GNSS fix; one seen
+    pitch_v = 0.0  # m/s: the rear axle's vertical speed of a pitching body, held (NHC)
     for j in range(1, m + 1):
         propagate(
             x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om,
@@ -931,9 +933,15 @@ def forward(
                     # and a skid-steer robot's pitching over rough ground with a car's
                     # default wheelbase left its vertical constraint too weak: the Husky
                     # without GNSS ended 9 m further from its start)
+                    # Held over a suspension's settling time (``PITCH_HOLD_S``): a bump's
+                    # pitch leaves the body and the path apart for a few tenths of a second
+                    # after its pitch rate is gone (the RTK car, 27 s into an outage: 0.39
+                    # rad/s for 0.1 s, then 0.23 m/s vertically at 0.05 m/s of σ moved the
+                    # causal position 6.6 m back along the track in one epoch)
                     if nhc_always:
                         wy = Rvb[1, 0] * om_b[0] + Rvb[1, 1] * om_b[1] + Rvb[1, 2] * om_b[2]
-                        R2[1, 1] += (wy * wheelbase) ** 2
+                        pitch_v = max(abs(wy) * wheelbase, pitch_v * math.exp(-Tj / PITCH_HOLD_S))
+                        R2[1, 1] += pitch_v * pitch_v
                     P, _ = update(
                         x, P, r2, H2, R2, gate, streak, kid[NHC], nis, j, counts, False, sig[8],
                         ws,
