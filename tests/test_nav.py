@@ -1250,7 +1250,7 @@ def test_vehicle_covariances_carry_the_mounting_and_the_lever_arm():
     u = -l_imu
     R_nv = R @ np.swapaxes(Rvb, 1, 2)
     lb = np.einsum("nji,nj->ni", Rvb, u)
-    C_p, C_a = _vehicle_covariances(Pk, R, Rvb, R_nv, lb, u)
+    C_p, C_a = _vehicle_covariances(Pk, R, R_nv, lb, u)
     idx = np.r_[0:3, 6:9, 17:20, 20:23]
     d = rng.multivariate_normal(np.zeros(12), P[np.ix_(idx, idx)], 200_000)
     Rs = Rot.from_rotvec(d[:, 3:6]).as_matrix() @ R[0]
@@ -1268,7 +1268,7 @@ def test_vehicle_covariances_carry_the_mounting_and_the_lever_arm():
     x = np.zeros(kernels.NS if hasattr(kernels, "NS") else 60)
     x[6:15], x[23:32], x[32:35] = R[0].ravel(), Rvb[0].ravel(), l_imu[0]
     out = np.zeros(45)
-    kernels.vehicle_pack(P, x, out, np.zeros((9, 15)), np.zeros((9, 15)), np.zeros((9, 9)))
+    kernels.vehicle_pack(P, x, out, np.zeros((9, 15)), np.zeros((9, 15)))
     np.testing.assert_allclose(packed.block(out[None], slice(0, 3))[0], C_p[0], atol=1e-12)
     np.testing.assert_allclose(packed.block(out[None], slice(6, 9))[0], C_a[0], atol=1e-12)
     np.testing.assert_allclose(packed.block(out[None], slice(3, 6))[0], P[3:6, 3:6], atol=1e-15)

@@ -660,9 +660,8 @@ def forward(
     veh = kc < nx and nx >= 23  # a causal pass: store the vehicle's pose covariance
     Tv = np.zeros((9, 15))
     Uv = np.zeros((9, 15))
-    Cv = np.zeros((9, 9))
     if veh:
-        vehicle_pack(P, x, P_post[0], Tv, Uv, Cv)
+        vehicle_pack(P, x, P_post[0], Tv, Uv)
     else:
         pack_tril(P, kc, P_post[0])
     mag_incl = np.nan
@@ -1043,19 +1042,20 @@ def forward(
         x_post[j] = x
         if veh:
             symmetrize_pack(P, 0, P_post[j])
-            vehicle_pack(P, x, P_post[j], Tv, Uv, Cv)
+            vehicle_pack(P, x, P_post[j], Tv, Uv)
         else:
             symmetrize_pack(P, kc, P_post[j])
     return x_post, Qadd, P_post, omega, nis, counts, rej_gnss
 
 
 @njit(cache=True, nogil=True)
-def vehicle_pack(P, x, out, T, U, C):
+def vehicle_pack(P, x, out, T, U):
     """The covariance of the vehicle's pose — rear-axle position, the IMU's velocity, the
     vehicle's attitude — packed (9 × 9 lower triangle) from the full P at state ``x``: the
     causal pass keeps only this per epoch. δp_v = δp − [R lb]× δθ + R R_vbᵀ ([u]× δm − δl),
     δθ_v = δθ − R R_vbᵀ δm (u = −l_imu, lb = R_vbᵀ u; see ``solutions._vehicle_covariances``,
-    the same for the smoother's full covariances). T acts on the states 0:9 and 17:23."""
+    the same for the smoother's full covariances). T acts on the states 0:9 and 17:23; T and
+    U (9 × 15) are scratch."""
     R = x[6:15].reshape(3, 3)
     Rvb = x[23:32].reshape(3, 3)
     u = np.empty(3)

@@ -42,7 +42,7 @@ def vehicle_trajectory(
     # by the mounting
     kw = {"rate_b_rps": np.einsum("nij,nj->ni", Rvb, omega_b)}
     if Ps is not None:
-        pos_cov, att_cov = _vehicle_covariances(Ps, R, Rvb, R_nv, lb, -xs[:, 32:35])
+        pos_cov, att_cov = _vehicle_covariances(Ps, R, R_nv, lb, -xs[:, 32:35])
         kw |= {
             "pos_cov_m2": pos_cov,
             "vel_cov_m2ps2": packed.block(Ps, slice(3, 6)),
@@ -51,7 +51,7 @@ def vehicle_trajectory(
     return Trajectory(to_ns(inp, t_ep), p_v, v_v, q, inp.origin, name=name, **kw)
 
 
-def _vehicle_covariances(Ps, R, Rvb, R_nv, lb, u):
+def _vehicle_covariances(Ps, R, R_nv, lb, u):
     """Covariances of the rear axle's position and of the vehicle's attitude (nav frame, m²
     and rad²) from the IMU states' (packed ``Ps``). The vehicle's attitude R_nv = R_nb R_vbᵀ
     carries the mounting's error as well as the IMU's: with R_nb = Exp(δθ) R̂_nb and R_vb =
@@ -66,24 +66,23 @@ def _vehicle_covariances(Ps, R, Rvb, R_nv, lb, u):
     pos, att = np.empty((n, 3, 3)), np.empty((n, 3, 3))
     for a in range(0, n, CHUNK):  # in chunks: an 8 h log's 12 × 12 blocks are 0.3 GB
         b = slice(a, min(a + CHUNK, n))
-        pos[b], att[b] = _vehicle_cov_chunk(Ps[b], R[b], Rvb[b], R_nv[b], lb[b], u[b])
+        pos[b], att[b] = _vehicle_cov_chunk(Ps[b], R[b], R_nv[b], lb[b], u[b])
     return pos, att
 
 
 CHUNK = 20_000  # epochs per block of _vehicle_covariances
 
 
-def _vehicle_cov_chunk(Ps, R, Rvb, R_nv, lb, u):
+def _vehicle_cov_chunk(Ps, R, R_nv, lb, u):
     idx = np.r_[0:3, 6:9, 17:20, 20:23]  # δp, δθ, δm, δl_imu
     B = packed.block(Ps, idx)
     n = len(B)
     eye = np.broadcast_to(np.eye(3), (n, 3, 3))
-    RRvbT = R @ np.swapaxes(Rvb, 1, 2)  # = R̂_nv
     J = np.zeros((n, 6, 12))
     J[:, 0:3, 0:3] = eye
     J[:, 0:3, 3:6] = -_skew(np.einsum("nij,nj->ni", R, lb))
-    J[:, 0:3, 6:9] = RRvbT @ _skew(u)
-    J[:, 0:3, 9:12] = -RRvbT
+    J[:, 0:3, 6:9] = R_nv @ _skew(u)
+    J[:, 0:3, 9:12] = -R_nv
     J[:, 3:6, 3:6] = eye
     J[:, 3:6, 6:9] = -R_nv
     C = np.einsum("nij,njk,nlk->nil", J, B, J, optimize=True)  # J B Jᵀ

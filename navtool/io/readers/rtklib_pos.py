@@ -193,12 +193,13 @@ def read_pos(path: Path) -> RawLog:
     status = np.array([_STATUS.get(int(v), 0) for v in q], float)
     sats = col.get("ns", np.full(n, -1.0))
     keep = ok & np.isfinite(lat) & np.isfinite(lon)
-    cov = floor_float_fixes(cov, np.array([_QUALITY.get(int(v), 1) for v in q]))
+    quality = np.array([_QUALITY.get(int(v), 1) for v in q], float)
+    cov = floor_float_fixes(cov, quality)
     cols = gnss_columns(
         lat[keep], lon[keep], alt[keep], cov[keep], status[keep], sats[keep],
         None if vel is None else vel[keep], None if vcov is None else vcov[keep],
     )  # fmt: skip
-    cols["fix_quality"] = np.array([_QUALITY.get(int(v), 1) for v in q[keep]], float)
+    cols["fix_quality"] = quality[keep]
     log = RawLog(sources=[str(path)])
     log.topics_seen["rtklib"] = "rtklib/pos"
     log.streams.append(
