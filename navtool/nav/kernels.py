@@ -578,6 +578,27 @@ def decay(P, phi):
             P[c, i] *= phi
 
 
+FIX_JUMP_SIGMAS = 5.0  # a re-acquired fix this many σ off the one before it is an outlier
+FIX_JUMP_FLOOR_M = 1.0  # … and at least this far (RTK σ of a centimetre: a car's jitter)
+
+
+@njit(cache=True)
+def _fix_jumps(gz, gcov, t_ep, j, k, v_ant, P) -> bool:
+    """Whether fix ``j`` moved from fix ``k`` (an earlier epoch) by more than the vehicle
+    did: their difference against the antenna's velocity × the time between them, beyond
+    ``FIX_JUMP_SIGMAS`` σ of both fixes' covariance and the velocity's (at least
+    ``FIX_JUMP_FLOOR_M``)."""
+    dt = t_ep[j] - t_ep[k]
+    e2 = 0.0
+    var = 0.0
+    for i in range(3):
+        e = gz[j, i] - gz[k, i] - v_ant[i] * dt
+        e2 += e * e
+        var += gcov[j, i, i] + gcov[k, i, i] + P[3 + i, 3 + i] * dt * dt
+    lim = max(FIX_JUMP_SIGMAS * math.sqrt(var), FIX_JUMP_FLOOR_M)
+    return e2 > lim * lim
+
+
 @njit(cache=True, nogil=True)
 def forward(
     x0,
@@ -654,6 +675,7 @@ def forward(
     t_gnss = -1e18  # last accepted fix
     t_seen = -1e18  # last fix at all
     t_reacq = -1e18  # last re-acquisition after an outage
+    j_ok = -1  # the last fix applied (accepted or forced): its epoch
     x = x0.copy()
     P = P0.copy()
     x_post[0] = x
@@ -814,6 +836,14 @@ def forward(
             run_ = reanchor and not ok and not reacq and streak[kid[GNSS]] >= REFUSED_RUN
             if run_:
                 gap = max(t_ep[j] - t_gnss, 1e-3)
+            if not ok and reacq and j_ok >= 0 and t_ep[j_ok] >= t_reacq:
+                # a fix of the re-acquisition that disagrees with the one applied before it
+                # is an outlier, not the outage's drift: consecutive fixes after an outage
+                # are offset from the prediction alike, and move apart as the vehicle does
+                # (a 33 m outlier 2.6 s after an outage was forced in: the causal path
+                # jumped 33 m and back, the smoother was pulled 11 m and then refused
+                # every later fix)
+                reacq = not _fix_jumps(gz, gcov, t_ep, j, j_ok, v_ant, P)
             if not ok and (reacq or run_):
                 # refused against a covariance the outage left too small. A causal pass
                 # (re-anchoring) opens it by the innovation itself, as process noise of this
@@ -838,6 +868,7 @@ def forward(
                 rej_gnss[j] = True
             else:
                 t_gnss = t_ep[j]
+                j_ok = j
         if not math.isnan(gv[j, 0]):
             # receiver (Doppler) velocity of the antenna: v + R (ω × L_b)
             R = x[6:15].reshape(3, 3).copy()
