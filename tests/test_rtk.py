@@ -448,13 +448,19 @@ def test_clock_estimate_takes_the_road_grade_out():
         assert 0.10 < est.offset_s < 0.19, (start, est.offset_s)
 
 
-def test_an_outlier_among_the_fixes_after_an_outage_is_not_forced_in():
+@pytest.mark.parametrize(
+    "where",
+    ["first fix after the outage", "1.5 s after the outage", "a burst of three, tracking"],
+)
+def test_an_outlier_among_the_fixes_after_an_outage_is_not_forced_in(where):
     """The fixes of the first 3 s after an outage are applied even when the gate refuses
     them (their innovation is the outage's drift). An outlier among them (25 m, as a
     receiver re-acquiring through multipath gives) was applied too: the causal path jumped
     to it and back, the smoother was pulled metres off and then refused every later fix
-    (a simulated minute: 78 of 200). One that disagrees with the fix applied before it by
-    more than the vehicle moved is refused like any outlier."""
+    (the first fix after the outage an outlier: 90 refused, 42 m off). A refused fix is now
+    forced only when it agrees with the fix before it (applied, or refused too) by the
+    vehicle's motion. Likewise the causal filter's re-anchoring after three refused fixes
+    in a row: three 10 m outliers among good fixes made it jump 10 m."""
     from dataclasses import replace
 
     from navtool.geodesy import geodetic_to_enu
@@ -465,14 +471,19 @@ def test_an_outlier_among_the_fixes_after_an_outage_is_not_forced_in():
     g = rec.gnss
     t_imu0 = rec.imu.t_ns[0]
     tg = (g.t_ns - t_imu0) * 1e-9
-    k = int(np.searchsorted(tg, 111.5))  # 1.5 s after the outage below ends (4 Hz fixes)
-    lat = np.array(g.lat_deg, float)
-    lat[k] += 25.0 / 111_320.0  # 25 m north
-    bad = replace(rec, gnss=replace(g, lat_deg=lat))
     cfg = FuseConfig()  # solutions on the GNSS clock, the fixes' (their IMU lags 0.14 s)
-    cfg = replace(cfg, outages_s=((80.0, 30.0),), filter=replace(cfg.filter, time_base="gnss"))
+    cfg = replace(cfg, filter=replace(cfg.filter, time_base="gnss"))
+    lat = np.array(g.lat_deg, float)
+    if where == "a burst of three, tracking":
+        k = int(np.searchsorted(tg, 120.0))
+        lat[k : k + 3] += 10.0 / 111_320.0  # 10 m north, 0.75 s
+    else:
+        cfg = replace(cfg, outages_s=((80.0, 30.0),))
+        k = int(np.searchsorted(tg, 110.0 if where.startswith("first") else 111.5))
+        lat[k] += 25.0 / 111_320.0
+    bad = replace(rec, gnss=replace(g, lat_deg=lat))
     enu = np.asarray(geodetic_to_enu(g.lat_deg, g.lon_deg, g.alt_m, rec.origin))
-    after = (tg > 110.0) & (tg < 130.0)
+    after = (tg > 110.5) & (tg < 140.0)  # from the second fix after the outage
     for smooth in (True, False):
         res = fuse(bad, cfg, smooth=smooth)
         sol = res.solutions["fused"]
@@ -480,5 +491,5 @@ def test_an_outlier_among_the_fixes_after_an_outage_is_not_forced_in():
         ts = (sol.t_ns - t_imu0) * 1e-9
         at = np.stack([np.interp(tg[after], ts, ant[:, i]) for i in range(2)], axis=1)
         err = np.hypot(*(at - enu[after, :2]).T)  # against the true fixes (the outlier's too)
-        assert err.max() < (0.3 if smooth else 1.5), (smooth, err.max(), tg[after][err.argmax()])
-        assert res.counts["gnss"]["rejected"] <= 2, (smooth, res.counts["gnss"])
+        assert err.max() < (0.3 if smooth else 1.0), (smooth, err.max(), tg[after][err.argmax()])
+        assert res.counts["gnss"]["rejected"] <= 3, (smooth, res.counts["gnss"])

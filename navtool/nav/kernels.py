@@ -578,6 +578,7 @@ def decay(P, phi):
             P[c, i] *= phi
 
 
+RUN_DRIFT_M, RUN_DRIFT_MPS = 1.0, 2.0  # how far a tracking filter drifts between fixes
 FIX_JUMP_SIGMAS = 5.0  # a re-acquired fix this many σ off the one before it is an outlier
 FIX_JUMP_FLOOR_M = 1.0  # … and at least this far (RTK σ of a centimetre: a car's jitter)
 
@@ -676,6 +677,7 @@ def forward(
     t_seen = -1e18  # last fix at all
     t_reacq = -1e18  # last re-acquisition after an outage
     j_ok = -1  # the last fix applied (accepted or forced): its epoch
+    j_pend = -1  # the last fix refused, for the next refused one to agree with
     x = x0.copy()
     P = P0.copy()
     x_post[0] = x
@@ -835,6 +837,14 @@ def forward(
             # it carries; re-anchored as after an outage (opened by the innovation)
             run_ = reanchor and not ok and not reacq and streak[kid[GNSS]] >= REFUSED_RUN
             if run_:
+                # ... an error the filter can have come by since its last accepted fix: a
+                # few metres per second at most, not a receiver's multipath burst (three
+                # fixes 10 m off among good ones: the causal path jumped 10 m to them)
+                e2 = r_g[0] ** 2 + r_g[1] ** 2 + r_g[2] ** 2
+                lim = RUN_DRIFT_M + 3.0 * math.sqrt(gcov[j, 0, 0] + gcov[j, 1, 1] + gcov[j, 2, 2])
+                lim += RUN_DRIFT_MPS * (t_ep[j] - t_gnss)
+                run_ = e2 <= lim * lim
+            if run_:
                 gap = max(t_ep[j] - t_gnss, 1e-3)
             if not ok and reacq and j_ok >= 0 and t_ep[j_ok] >= t_reacq:
                 # a fix of the re-acquisition that disagrees with the one applied before it
@@ -844,6 +854,20 @@ def forward(
                 # jumped 33 m and back, the smoother was pulled 11 m and then refused
                 # every later fix)
                 reacq = not _fix_jumps(gz, gcov, t_ep, j, j_ok, v_ant, P)
+            elif not ok and (reacq or run_):
+                # nothing applied since the outage (or since the refusals began): forced
+                # only when the refused fix before it agrees, so that the one forced is not
+                # an outlier (the first fix after an outage 25 m off: the smoother took it
+                # and refused the next 90; a causal pass re-anchored on it). The re-anchoring
+                # waits one fix.
+                since = t_reacq if reacq else t_gnss
+                agree = (
+                    j_pend >= 0
+                    and t_ep[j_pend] >= since
+                    and not _fix_jumps(gz, gcov, t_ep, j, j_pend, v_ant, P)
+                )
+                if not agree:
+                    reacq = run_ = False
             if not ok and (reacq or run_):
                 # refused against a covariance the outage left too small. A causal pass
                 # (re-anchoring) opens it by the innovation itself, as process noise of this
@@ -866,6 +890,7 @@ def forward(
                 )  # fmt: skip
             if not ok:
                 rej_gnss[j] = True
+                j_pend = j
             else:
                 t_gnss = t_ep[j]
                 j_ok = j
