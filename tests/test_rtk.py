@@ -493,3 +493,34 @@ def test_an_outlier_among_the_fixes_after_an_outage_is_not_forced_in(where):
         err = np.hypot(*(at - enu[after, :2]).T)  # against the true fixes (the outlier's too)
         assert err.max() < (0.3 if smooth else 1.0), (smooth, err.max(), tg[after][err.argmax()])
         assert res.counts["gnss"]["rejected"] <= 3, (smooth, res.counts["gnss"])
+
+
+def test_one_outlier_fix_does_not_split_a_standstill():
+    """The RTK car stands 35 s at the start. One fix 25 m off at 20 s read as a second of
+    motion between fixes: the stop was split, the IMU noise measured from what was left
+    (accel 8.7e-3 → 5.0e-3 m/s²/√Hz) and three good fixes 20 s later were refused. A fix
+    away from both its neighbours is left out of the standstill test."""
+    from dataclasses import replace
+
+    from navtool.nav import FuseConfig, fuse
+    from navtool.nav.inputs import prepare
+    from navtool.nav.preint import preintegrate
+    from navtool.nav.standstill import static_intervals
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    g = rec.gnss
+    k = int(np.searchsorted((g.t_ns - rec.imu.t_ns[0]) * 1e-9, 20.0))
+    lat = np.array(g.lat_deg, float)
+    lat[k] += 25.0 / 111_320.0
+    bad = replace(rec, gnss=replace(g, lat_deg=lat))
+    cfg = FuseConfig().with_vehicle(imu_mounting_rpy_deg=(1.8, -6.5, 175.0))
+    z = np.zeros(3)
+    static = {}
+    for name, r in (("good", rec), ("outlier", bad)):
+        inp = prepare(r, cfg)
+        pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, z, z)
+        t = inp.t_ep[:-1] + (inp.t0_ns - rec.imu.t_ns[0]) * 1e-9
+        static[name] = static_intervals(inp, pre, cfg)[(t > 5.0) & (t < 30.0)]
+    assert static["good"].all() and static["outlier"].all()
+    res = fuse(bad)
+    assert res.counts["gnss"]["rejected"] <= 1, res.counts["gnss"]

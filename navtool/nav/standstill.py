@@ -48,6 +48,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     # gyro and specific force over about a second (each used by several tests below)
     w1, f1 = _rate_1s(pre), _rate_1s(pre, pre.accel_mean)
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    j = j[~_spikes(inp.gnss_z[j, :2], inp.gnss_cov[j])]
     if len(j) >= 2:
         dt = np.diff(inp.t_ep[j])
         v = np.linalg.norm(np.diff(inp.gnss_z[j, :2], axis=0), axis=1) / dt
@@ -222,6 +223,23 @@ def _force_steady(
         ref = np.median(pre.accel_mean[idx], axis=0)
         out[idx] = np.linalg.norm(f1[idx] - ref, axis=1) < max_mps2
     return out
+
+
+def _spikes(z: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(N,) bool: fixes away from both their neighbours — beyond 5 σ_h and 3 m from the
+    median of the five fixes about them (ENU ``z``, m), which a track, straight or turning,
+    passes through. A single outlier in a standstill (RTK car: 25 m for one fix) read as
+    1 s of motion split the stop, and its noise measured from what was left misled the
+    whole fusion (three good fixes refused 20 s later)."""
+    n = len(z)
+    if n < 5:
+        return np.zeros(n, bool)
+    pad = np.concatenate([z[:1], z[:1], z, z[-1:], z[-1:]])
+    win = np.stack([pad[k : k + n] for k in range(5)], axis=1)  # (N, 5, 2)
+    med = np.median(win, axis=1)
+    sig_h = np.sqrt(np.maximum(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]), 0.0))
+    lim = np.maximum(5.0 * np.nan_to_num(sig_h, nan=1.0), 3.0)
+    return np.hypot(*(z - med).T) > lim
 
 
 def _baseline_speed(inp: NavInputs, j: np.ndarray, seg: np.ndarray, sig_h: np.ndarray):
