@@ -1159,6 +1159,24 @@ def test_a_flat_lag_correlation_is_no_gnss_time_offset():
     assert est is None or abs(est.offset_s) < 2.5, est
 
 
+@pytest.mark.parametrize("seed", [6, 8, 10])
+def test_gnss_clock_from_the_wheels_when_the_accelerometer_disagrees(seed):
+    """Consumer minutes with fixes 0.15 s late: the accelerometer's lag came out -0.67,
+    +0.33 and -0.67 s (braking pitch and road grade in the specific force), the wheel
+    speed's -0.15, -0.08 and -0.27 s. Where the two disagree by more than a wheel clock can
+    be off (0.2 s) the speeds tell; a shift under 0.25 s is left to the filter's state."""
+    from dataclasses import replace as dc_replace
+
+    from navtool.nav.timesync import estimate_gnss_offset
+    from navtool.sim.profiles import CONSUMER
+
+    prof = dc_replace(CONSUMER, gyro_bias_rps=np.radians(4.0))
+    rec = simulate("drive", seed=seed, duration_s=60.0, profile=prof, outages=[(20.0, 20.0)])
+    est = estimate_gnss_offset(rec, antenna_ahead_m=1.0)
+    assert est is not None and "wheel speed" in est.signal, est
+    assert abs(est.offset_s + 0.15) < 0.15, est
+
+
 def test_no_wheels_a_steady_cruise_in_an_outage_is_not_a_standstill():
     """A phone in a car without CAN speed: in a GNSS outage a steady straight cruise looks to
     the IMU like a standstill (Galilean), and the no-motion update stopped the solution in

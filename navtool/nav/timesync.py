@@ -145,9 +145,11 @@ def estimate_gnss_offset(
     )  # fmt: skip
     wsp = _speed_offset(tr, rec, step, max_lag_s, search_s) if rec.wheel is not None else None
     if acc is not None and wsp is not None and abs(acc.offset_s - wsp.offset_s) > WHEEL_CLOCK_S:
-        # the wheel's clock is the IMU's to a few tenths (CAN stamped on arrival): an
-        # accelerometer lag beyond that is one a road grade's changes fit (a real car
-        # minute: -1.02 s where the fixes are 0.20 s late); the speeds themselves tell
+        # the wheel's clock is the IMU's to a tenth or two (CAN stamped on arrival): an
+        # accelerometer lag beyond that is one a road grade's changes or the pitch of
+        # braking fit (a real car minute: -1.02 s where the fixes are 0.20 s late; simulated
+        # consumer minutes 0.15 s late: -0.67, -0.41, +0.33 s, the wheel speed -0.08 to
+        # -0.27 s); the speeds themselves tell (the CANedge car: -0.29 and -0.12 s)
         return wsp
     if acc is not None:
         return acc
@@ -185,7 +187,7 @@ def _chord_s(cov: np.ndarray) -> float:
     return float(np.clip(np.sqrt(2.0 * sig / 0.1), 0.5, 2.0))
 
 
-WHEEL_CLOCK_S = 0.5  # how far a wheel-speed clock may be off the IMU's, s
+WHEEL_CLOCK_S = 0.2  # how far a wheel-speed clock may be off the IMU's, s
 
 
 def _speed_offset(tr, rec: Recording, step_s, max_lag_s, search_s) -> Offset | None:
