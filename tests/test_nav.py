@@ -190,11 +190,24 @@ def test_gnss_never_fixing_is_a_warned_degraded_mode():
     assert res.outages and res.outages[0]["reason"] == "no usable GNSS fix"
 
 
-def test_imu_gap_is_an_error():
+def test_imu_gaps_up_to_3_s_are_bridged_longer_ones_are_an_error():
+    """A recorder that dropped 2 s of IMU messages while the car accelerates: bridged by
+    interpolation with the covariance opened for it, and said (any gap over 0.5 s stopped
+    the fusion before; bridged without the opening, 34 of 60 fixes were refused and the
+    path ended 7.6 m off). A gap of 6 s would invent the motion in it: an error."""
     rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
     keep = np.ones(len(rec.imu), bool)
-    keep[2000:2200] = False  # 2 s without IMU
-    with pytest.raises(DataError, match="IMU gap of 2.0"):
+    keep[2000:2200] = False  # 2 s without IMU, 20 s in
+    res = fuse(replace(rec, imu=rec.imu.select(keep)))
+    assert any("IMU gap(s) over 0.5 s, at 20.0 s (2.01 s): bridged" in w for w in res.warnings)
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    err = np.hypot(*(sol.pos_n_m[:, :2] - ref).T)
+    assert err.max() < 2.0, err.max()  # measured 1.25 m (0.88 m without the gap)
+    assert res.counts["gnss"]["rejected"] <= 1, res.counts["gnss"]
+    keep[2000:2600] = False  # 6 s
+    with pytest.raises(DataError, match="IMU gap of 6.0"):
         fuse(replace(rec, imu=rec.imu.select(keep)))
 
 

@@ -339,6 +339,7 @@ class Ekf:
             flags,
             self.gm_tau,
             self.nx if full_cov else 9,
+            inp.q_gap if inp.q_gap is not None else np.zeros((len(inp.t_ep), 9)),
         )
 
 

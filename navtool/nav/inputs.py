@@ -49,6 +49,9 @@ class NavInputs:
     # (``gnss_error.measured_unknown_sigma``)
     gnss_cov_unknown: np.ndarray | None = None
     gnss_rtk: np.ndarray | None = None  # (M+1,) the fix is RTK/GBAS (NavSatStatus 2)
+    # (M+1, 9) process noise added to position, velocity, attitude per epoch (an IMU gap
+    # bridged by interpolation, ``gap_noise``); None: none
+    q_gap: np.ndarray | None = None
 
 
 def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -72,12 +75,12 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     t_imu = seconds(imu.t_ns, t0)
     dt = np.diff(t_imu)
     med = float(np.median(dt))
-    if np.any(dt > 0.5):
+    if np.any(dt > 3.0):  # (the fusion bridges shorter ones first: logcheck.bridge_imu_gaps)
         i = int(np.argmax(dt))
         raise DataError(
             f"{imu.topic or 'imu'}: IMU gap of {dt[i]:.2f} s at {t_imu[i]:.1f} s "
-            "from the start; the strapdown cannot bridge IMU gaps over 0.5 s: split "
-            "the log or cut it with a shorter time window"
+            "from the start; the strapdown cannot bridge IMU gaps over 3 s: split "
+            "the log there or cut it with a shorter time window"
         )
     accel = np.array(imu.accel_b_mps2)
     gyro = np.array(imu.gyro_b_rps)
@@ -241,3 +244,30 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         g_unknown,
         g_rtk,
     )
+
+
+GAP_ACCEL_MPS2 = 1.0  # what an interpolated IMU may miss of the acceleration in a gap
+GAP_RATE_RPS = 0.1  # … of the turn rate
+GAP_TILT_RATE_RPS = 0.02  # … of the roll and pitch rates
+
+
+def gap_noise(t_ep: np.ndarray, spans: list[tuple[float, float]]) -> np.ndarray | None:
+    """(M+1, 9) process noise for epochs inside IMU gaps bridged by interpolation
+    (``logcheck.bridge_imu_gaps``): over a gap of T s the interpolated samples may miss an
+    acceleration of ``GAP_ACCEL_MPS2``, a turn rate of ``GAP_RATE_RPS`` and a roll/pitch
+    rate of ``GAP_TILT_RATE_RPS``, so velocity opens by a·T, attitude by ω·T and position
+    by a·T²/2 over the gap, spread over its intervals in proportion to their length (a
+    random walk reaching that σ at the gap's end)."""
+    if not spans:
+        return None
+    q = np.zeros((len(t_ep), 9))
+    dt = np.r_[0.0, np.diff(t_ep)]  # epoch j closes the interval (t_{j-1}, t_j]
+    for a, b in spans:
+        T = max(b - a, 1e-3)
+        inside = (t_ep > a) & (t_ep - dt < b)
+        share = np.clip(np.minimum(t_ep, b) - np.maximum(t_ep - dt, a), 0.0, None)[inside] / T
+        q[inside, 0:3] += ((0.5 * GAP_ACCEL_MPS2 * T * T) ** 2 * share)[:, None]
+        q[inside, 3:6] += ((GAP_ACCEL_MPS2 * T) ** 2 * share)[:, None]
+        q[inside, 6:8] += ((GAP_TILT_RATE_RPS * T) ** 2 * share)[:, None]
+        q[inside, 8] += (GAP_RATE_RPS * T) ** 2 * share
+    return q

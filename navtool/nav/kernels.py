@@ -645,6 +645,7 @@ def forward(
     flags,
     gm_tau,
     keep_cov,
+    q_ext,
 ):
     """The forward pass. sig = (wheel σ, NHC σ, steering σ, yaw model σ, mag heading σ² ,
         ZUPT σ, orientation σ², Huber distances of the 1-, 2- and 3-D updates (wheel speed,
@@ -652,7 +653,9 @@ def forward(
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
         refused fixes); gm_tau: correlation time of the GNSS error states, s (0: none);
         keep_cov: the leading block of P⁺ stored per epoch (all of it for the smoother; 9 —
-        position, velocity, attitude — for a causal pass, 30× less memory)."""
+        position, velocity, attitude — for a causal pass, 30× less memory); q_ext (M+1, 9):
+        process noise added to position, velocity and attitude at each epoch (an IMU gap
+        bridged by interpolation: ``Ekf.run``), zeros otherwise."""
     m = len(T)
     nx, ns = P0.shape[0], x0.shape[0]
     x_post = np.zeros((m + 1, ns))
@@ -664,7 +667,7 @@ def forward(
     # the prediction covariance is not stored (it is 8 bytes × 26² per epoch): the smoother
     # recomputes it from P⁺, F - I and Q; only the diagonal re-opening below is kept (it
     # touches position, velocity and attitude: 9 columns)
-    Qadd = np.zeros((m + 1, 9))
+    Qadd = q_ext.copy()
     omega = np.zeros((m + 1, 3))
     nis = np.full((m + 1, NK, 2), np.nan)
     counts = np.zeros((NK, 3), np.int64)  # used, rejected, disturbed
@@ -728,6 +731,9 @@ def forward(
             decay(P, phi)
             x[40:43] *= phi
         add_q(P, q1, q2, q3, Tj)
+        if q_ext[j, 0] > 0.0 or q_ext[j, 3] > 0.0 or q_ext[j, 8] > 0.0:
+            for i in range(9):
+                P[i, i] += q_ext[j, i]
         # in a GNSS gap the IMU's lever arm of a car with wheel speed is held (a consider
         # state): without fixes it and the heading form a nearly unobservable pair in turns,
         # and the wheel and no-sideslip updates walked it 0.4 m sideways while the heading
@@ -747,11 +753,12 @@ def forward(
             # (as process noise of this interval, so the smoother stays consistent) and the
             # fix re-anchors them instead of being forced on an overconfident state.
             for i in range(3):
-                Qadd[j, i] = gcov[j, i, i] + 25.0
-                Qadd[j, 3 + i] = 4.0
-            Qadd[j, 8] = math.radians(30.0) ** 2
-            for i in range(9):
-                P[i, i] += Qadd[j, i]
+                Qadd[j, i] += gcov[j, i, i] + 25.0
+                Qadd[j, 3 + i] += 4.0
+                P[i, i] += gcov[j, i, i] + 25.0
+                P[3 + i, 3 + i] += 4.0
+            Qadd[j, 8] += math.radians(30.0) ** 2
+            P[8, 8] += math.radians(30.0) ** 2
         b = bounds[j]
         _mat3_to(x, 6, R)
         b1 = max(b - 1, 0)

@@ -265,3 +265,71 @@ def declination(cfg: FuseConfig, inp, warnings: list[str]) -> FuseConfig:
         return cfg.with_filter(magnetic_declination_deg=float(d))
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'magnetic_declination_deg = {d!r}: use "auto" or degrees') from exc
+
+
+IMU_GAP_S = 0.5  # an IMU gap the preintegration takes as one long interval, s
+MAX_IMU_BRIDGE_S = 3.0  # an IMU gap bridged by interpolation at most, s
+
+
+def bridge_imu_gaps(rec: Recording, warnings: list[str]) -> tuple[Recording, list]:
+    """``rec`` with IMU dropouts of 0.5-3 s (a recorder that lost messages) filled with
+    samples at the IMU's rate, interpolated linearly between the samples on either side,
+    and the spans filled ((start, end) s from the first sample). Before, any gap over 0.5 s
+    stopped the fusion (exit 2: "split the log"): an hour's drive lost to one hiccup. The
+    filter there coasts on the interpolated motion with the other sensors' help, its
+    covariance opened for what interpolation can miss (``inputs.gap_noise``: without it a
+    2 s gap while accelerating, interpolated to 0.2 m/s², made the smoother refuse 34 of 60
+    fixes, 7.6 m off; with it 1.3 m). Longer gaps still stop it: interpolated over seconds,
+    a turn or a stop is invented (a 4.5 s gap: 12 m)."""
+    imu = rec.imu
+    if imu is None or len(imu) < 3:
+        return rec, []
+    t = np.asarray(imu.t_ns, np.int64)
+    dt = np.diff(t) * 1e-9
+    gaps = np.nonzero(dt > IMU_GAP_S)[0]
+    if not len(gaps):
+        return rec, []
+    name = imu.topic or "imu"
+    t0 = int(t[0])
+    big = gaps[dt[gaps] > MAX_IMU_BRIDGE_S]
+    if len(big):
+        i = int(big[np.argmax(dt[big])])
+        raise DataError(
+            f"{name}: IMU gap of {dt[i]:.2f} s at {(t[i] - t0) * 1e-9:.1f} s from the start; "
+            f"gaps up to {MAX_IMU_BRIDGE_S:g} s are bridged, a longer one would invent the "
+            "motion in it: split the log there (or cut it with a shorter time window)"
+        )
+    step = int(round(float(np.median(dt)) * 1e9))
+    new_t = [t]
+    for i in gaps:
+        k = int((t[i + 1] - t[i]) // step)
+        new_t.append(t[i] + step * np.arange(1, k))
+    tt = np.unique(np.concatenate(new_t))
+    x = tt.astype(float)
+    xp = t.astype(float)
+
+    def interp(a: np.ndarray) -> np.ndarray:
+        a = np.asarray(a, float)
+        return np.stack([np.interp(x, xp, a[:, c]) for c in range(a.shape[1])], axis=1)
+
+    q = None
+    if imu.quat_nb_xyzw is not None:
+        q = interp(imu.quat_nb_xyzw)
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+    filled = replace(
+        imu,
+        t_ns=tt,
+        accel_b_mps2=interp(imu.accel_b_mps2),
+        gyro_b_rps=interp(imu.gyro_b_rps),
+        quat_nb_xyzw=q,
+    )
+    spans = [((t[i] - t0) * 1e-9, (t[i + 1] - t0) * 1e-9) for i in gaps]
+    where = ", ".join(f"{a:.1f} s ({b - a:.2f} s)" for a, b in spans[:5])
+    more = f" and {len(spans) - 5} more" if len(spans) > 5 else ""
+    warnings.append(
+        f"{name}: {len(spans)} IMU gap(s) over {IMU_GAP_S:g} s, at {where}{more}: bridged "
+        "with samples interpolated between their ends and the covariance opened for what "
+        "they miss; the solution there rests on the other sensors (metres off in a turn "
+        "or a stop without them; check the recorder: dropped messages)"
+    )
+    return replace(rec, imu=filled), spans

@@ -43,8 +43,9 @@ from navtool.nav.gnss_error import (
     with_slow_error,
 )
 from navtool.nav.init import initialize
-from navtool.nav.inputs import prepare
+from navtool.nav.inputs import gap_noise, prepare
 from navtool.nav.logcheck import (
+    bridge_imu_gaps,
     check_units,
     declination,
     frozen_fixes,
@@ -279,6 +280,7 @@ def _fuse(
 ) -> FuseResult:
     """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
+    rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)
     rec, offset = gnss_clock(rec, cfg, warnings)
@@ -293,6 +295,7 @@ def _fuse(
         cfg = screen_mounting(rec, cfg, calib, warnings)
     rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
+    inp.q_gap = gap_noise(inp.t_ep, imu_gaps)
     inp.gnss_masked, inp.gnss_nofix = n_masked, inp.gnss_nofix - n_masked
     cfg = vehicle_kind(inp, cfg, warnings)
     screen_magnetometer(inp, calib, warnings)
@@ -324,6 +327,8 @@ def _fuse(
     zero = np.zeros(3)
     pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
     static = static_intervals(inp, pre, cfg)
+    for a, b in imu_gaps:  # interpolated samples are smooth: no evidence of rest
+        static[(inp.t_ep[1:] > a) & (inp.t_ep[:-1] < b)] = False
     still = still_log(inp, pre, cfg)
     if still is not None:
         warnings.append(still)
