@@ -55,13 +55,24 @@ def test_canedge_drive_fuses_and_bridges_the_masked_windows():
     median drift 0.44 % (max 1.23 %) against the hidden fixes, RMS 1.29 m at the unmasked
     fixes; a GTSAM factor graph has 0.47 % (1.02 %). The OBD speed reads 0.6 % high, the
     fixes lag the IMU by 0.21–0.26 s (the data's README) and the OBD speed leads it by
-    ~0.09 s (the scoring protocol): navtool finds 1.006, 0.264 s and 0.10 s."""
+    ~0.09 s (the scoring protocol): navtool finds 1.006, 0.264 s and 0.10 s.
+    Fused with two CAN glitches in the speed inside the first window (0 and 70 m/s for one
+    sample each): they were taken for speeds, the mounting screen (forward acceleration from
+    the speed's change) and the GNSS clock lost their answer and the drift was 23 %; left
+    out as samples that leave both their neighbours, the figures are the clean drive's."""
     rec = read_recording(MF4, Mapping.load("canedge"))
     assert len(rec.imu) == 286219 and rec.gnss.has_fix.sum() == 2671 and len(rec.wheel) == 5699
     assert np.median(rec.wheel.speed_mps[rec.wheel.speed_mps > 0]) > 5  # km/h → m/s
     proto = json.loads((CANEDGE / "scoring_windows.json").read_text())
     wins = [(w["start_s"], w["duration_s"]) for w in proto["windows"]]
-    res = fuse(rec, replace(FuseConfig(), outages_s=tuple(wins)))
+    tw = (rec.wheel.t_ns - rec.imu.t_ns[0]) * 1e-9
+    sp = np.array(rec.wheel.speed_mps, float)
+    glitch = np.searchsorted(tw, [wins[0][0] + 5.0, wins[0][0] + 30.0])
+    sp[glitch] = (0.0, 70.0)
+    bad = replace(rec, wheel=replace(rec.wheel, speed_mps=sp))
+    res = fuse(bad, replace(FuseConfig(), outages_s=tuple(wins)))
+    assert any("2 wheel-speed sample(s) far from their neighbours left out" in w
+               for w in res.warnings), res.warnings  # fmt: skip
     sol = res.solutions["fused"]
     ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
     span = (proto["estimator_start_s"] + 10, proto["t_end_s"] - 1)

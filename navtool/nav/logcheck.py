@@ -333,3 +333,33 @@ def bridge_imu_gaps(rec: Recording, warnings: list[str]) -> tuple[Recording, lis
         "or a stop without them; check the recorder: dropped messages)"
     )
     return replace(rec, imu=filled), spans
+
+
+def wheel_spikes(rec: Recording, warnings: list[str]) -> Recording:
+    """``rec`` without wheel-speed samples that leave both their neighbours: beyond
+    max(1.5 m/s, 25 %) from the median of the five about them, which a speed through any
+    acceleration passes (monotone over five samples: the median is the middle one). A CAN
+    glitch (one sample at 0 or 70 m/s at speed) is not a speed: two of them in a 47 min
+    drive's first outage took its median drift 0.44 → 23 % (the odometry σ measured from the
+    innovations went 10× up and the wheel clock was lost)."""
+    w = rec.wheel
+    if w is None or len(w) < 5:
+        return rec
+    v = np.asarray(w.speed_mps, float)
+    n = len(v)
+    pad = np.concatenate([v[:1], v[:1], v, v[-1:], v[-1:]])
+    med = np.median(np.stack([pad[k : k + n] for k in range(5)], axis=1), axis=1)
+    spike = np.abs(v - med) > np.maximum(1.5, 0.25 * np.abs(med))
+    if not spike.any():
+        return rec
+    t0 = int(rec.imu.t_ns[0]) if rec.imu is not None else int(w.t_ns[0])
+    at = ", ".join(
+        f"{v[i]:.1f} m/s at {(w.t_ns[i] - t0) * 1e-9:.1f} s (neighbours {med[i]:.1f})"
+        for i in np.nonzero(spike)[0][:3]
+    )
+    more = f" and {int(spike.sum()) - 3} more" if spike.sum() > 3 else ""
+    warnings.append(
+        f"{w.topic or 'wheel'}: {int(spike.sum())} wheel-speed sample(s) far from their "
+        f"neighbours left out ({at}{more}): glitches on the bus, not speeds"
+    )
+    return replace(rec, wheel=w.select(~spike))

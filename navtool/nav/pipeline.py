@@ -54,6 +54,7 @@ from navtool.nav.logcheck import (
     quantization,
     start_at_first_fix,
     wheel_clock,
+    wheel_spikes,
 )
 from navtool.nav.noise_adapt import (
     BIAS_WANDER_T_S,
@@ -283,6 +284,7 @@ def _fuse(
     rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)
+    rec = wheel_spikes(rec, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
