@@ -524,3 +524,41 @@ def test_one_outlier_fix_does_not_split_a_standstill():
     assert static["good"].all() and static["outlier"].all()
     res = fuse(bad)
     assert res.counts["gnss"]["rejected"] <= 1, res.counts["gnss"]
+
+
+def test_one_sample_imu_glitches_are_not_motion():
+    """A saturated or corrupted IMU sample (+30 rad/s on z for 10 ms: 17° of heading never
+    turned; +150 m/s² on x) inside a GNSS outage of the RTK car: the smoothed path went 29 m
+    off and the causal one 140 m; the accelerometer's made the smoother refuse 30 fixes.
+    Replaced by its neighbours' mean, and said. Vibration at the Nyquist rate (±30 m/s²
+    alternating every sample) is no glitch."""
+    from dataclasses import replace
+
+    from navtool.geodesy import geodetic_to_enu
+    from navtool.nav import FuseConfig, fuse
+    from navtool.nav.logcheck import _one_sample_spikes
+    from navtool.report.masked import antenna_track
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    imu, g = rec.imu, rec.gnss
+    ti = (imu.t_ns - imu.t_ns[0]) * 1e-9
+    gyro, acc = np.array(imu.gyro_b_rps), np.array(imu.accel_b_mps2)
+    gyro[np.searchsorted(ti, 95.0), 2] += 30.0
+    acc[np.searchsorted(ti, 60.0), 0] += 150.0
+    bad = replace(rec, imu=replace(imu, gyro_b_rps=gyro, accel_b_mps2=acc))
+    cfg = FuseConfig()
+    cfg = replace(cfg, outages_s=((80.0, 30.0),), filter=replace(cfg.filter, time_base="gnss"))
+    res = fuse(bad, cfg)
+    assert any("one-sample glitches replaced" in w and "1 accel" in w and "1 gyro" in w
+               for w in res.warnings), res.warnings  # fmt: skip
+    assert res.counts["gnss"]["rejected"] == 0, res.counts["gnss"]
+    sol = res.solutions["fused"]
+    ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
+    tg = (g.t_ns - imu.t_ns[0]) * 1e-9
+    enu = np.asarray(geodetic_to_enu(g.lat_deg, g.lon_deg, g.alt_m, rec.origin))
+    inside = (tg > 80.0) & (tg < 110.0)
+    ts = (sol.t_ns - imu.t_ns[0]) * 1e-9
+    at = np.stack([np.interp(tg[inside], ts, ant[:, i]) for i in range(2)], axis=1)
+    assert np.hypot(*(at - enu[inside, :2]).T).max() < 1.0  # measured 0.49 m (clean: 0.49)
+    buzz = 9.8 + 30.0 * (-1.0) ** np.arange(4000)
+    assert not _one_sample_spikes(buzz, 50.0, 100).any()

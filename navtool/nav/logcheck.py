@@ -363,3 +363,71 @@ def wheel_spikes(rec: Recording, warnings: list[str]) -> Recording:
         f"neighbours left out ({at}{more}): glitches on the bus, not speeds"
     )
     return replace(rec, wheel=w.select(~spike))
+
+
+IMU_SPIKE_FLOOR = (50.0, 5.0)  # m/s², rad/s: a one-sample jump a glitch is at least
+IMU_SPIKE_TIMES = 20.0  # … and this many times the second's typical sample-to-sample step
+
+
+def _one_sample_spikes(x: np.ndarray, floor: float, block: int) -> np.ndarray:
+    """(N,) bool: samples that jump away from both neighbours and back (the neighbours agree)
+    by more than ``floor`` and ``IMU_SPIKE_TIMES`` × the median |step| of their block of
+    ``block`` samples (vibration at the Nyquist rate alternates ±A every sample: no spike)."""
+    n = len(x)
+    out = np.zeros(n, bool)
+    if n < 3:
+        return out
+    d1 = x[1:-1] - x[:-2]
+    d2 = x[1:-1] - x[2:]
+    big = np.minimum(np.abs(d1), np.abs(d2))
+    cand = (big > floor) & (np.sign(d1) == np.sign(d2))
+    if not cand.any():  # the usual log: nothing near the floor, no block statistics needed
+        return out
+    cand &= np.abs(x[2:] - x[:-2]) < 0.25 * big
+    step = np.abs(np.diff(x))
+    nb = -(-len(step) // block)
+    padded = np.empty(nb * block)
+    padded[: len(step)] = step
+    padded[len(step) :] = step[-1]
+    typ = np.repeat(np.median(padded.reshape(nb, block), axis=1), block)[1 : n - 1]
+    out[1:-1] = cand & (big > IMU_SPIKE_TIMES * typ)
+    return out
+
+
+def imu_spikes(rec: Recording, warnings: list[str]) -> Recording:
+    """``rec`` with one-sample IMU glitches (a saturated or bit-flipped sample: +30 rad/s for
+    10 ms is 17° of heading the vehicle never turned) replaced by the mean of their
+    neighbours. One such gyro sample in a GNSS outage of the RTK car put the smoothed path
+    29 m off and the causal 140 m; an accelerometer one made the smoother refuse 30 fixes.
+    A shock (a pothole) lasts several samples and rings: not taken for one."""
+    imu = rec.imu
+    if imu is None or len(imu) < 10:
+        return rec
+    rate = (len(imu) - 1) / max(imu.duration_s, 1e-9)
+    block = max(int(round(rate)), 10)
+    fixed = {}
+    counts = []
+    for key, floor, unit in (
+        ("accel_b_mps2", IMU_SPIKE_FLOOR[0], "m/s²"),
+        ("gyro_b_rps", IMU_SPIKE_FLOOR[1], "rad/s"),
+    ):
+        a = np.array(getattr(imu, key), float)
+        hit = np.zeros(len(a), bool)
+        for c in range(3):
+            s = _one_sample_spikes(a[:, c], floor, block)
+            if s.any():
+                i = np.nonzero(s)[0]
+                a[i, c] = 0.5 * (a[i - 1, c] + a[i + 1, c])
+                hit |= s
+        if hit.any():
+            fixed[key] = a
+            t = (imu.t_ns[np.nonzero(hit)[0][0]] - imu.t_ns[0]) * 1e-9
+            counts.append(f"{int(hit.sum())} {key.split('_')[0]} (first at {t:.1f} s, {unit})")
+    if not fixed:
+        return rec
+    warnings.append(
+        f"{imu.topic or 'imu'}: one-sample glitches replaced by their neighbours' mean: "
+        f"{', '.join(counts)}: a saturated or corrupted sample, not motion (check the "
+        "sensor's range and the recorder)"
+    )
+    return replace(rec, imu=replace(imu, **fixed))

@@ -51,6 +51,7 @@ from navtool.nav.logcheck import (
     frozen_fixes,
     gnss_clock,
     hide_masked,
+    imu_spikes,
     quantization,
     start_at_first_fix,
     wheel_clock,
@@ -281,6 +282,7 @@ def _fuse(
 ) -> FuseResult:
     """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
+    rec = imu_spikes(rec, warnings)
     rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)
