@@ -562,3 +562,20 @@ def test_one_sample_imu_glitches_are_not_motion():
     assert np.hypot(*(at - enu[inside, :2]).T).max() < 1.0  # measured 0.49 m (clean: 0.49)
     buzz = 9.8 + 30.0 * (-1.0) ** np.arange(4000)
     assert not _one_sample_spikes(buzz, 50.0, 100).any()
+
+
+def test_the_fix_held_back_after_an_outage_is_not_counted_as_refused():
+    """The first fix after an outage that the gate refuses waits for the next to agree with
+    it before the re-anchoring (an outlier is not forced in). When the next agrees it was no
+    outlier: not counted as refused, and the outage not reported as "rejected fixes" (the
+    log cut 135 s in, moving, outages 10 s after the cut and 40 s apart, as the held-out
+    half's: every outage had been followed by one "rejected" fix)."""
+    from score_rtk import cut
+
+    from navtool.nav import FuseConfig, fuse
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    rec = cut(rec, 135.0)
+    res = fuse(rec, FuseConfig(outages_s=((10.0, 30.0), (50.0, 30.0), (90.0, 30.0))))
+    assert res.counts["gnss"]["rejected"] == 0, res.nis["gnss"][res.nis["gnss"][:, 2] == 0]
+    assert [o["reason"] for o in res.outages] == ["masked (--gnss-outage)"] * 3, res.outages

@@ -875,6 +875,14 @@ def forward(
                 )
                 if not agree:
                     reacq = run_ = False
+                elif reacq and rej_gnss[j_pend]:
+                    # the fix held back agreed with this one: not an outlier, only unused (not
+                    # counted as refused: after every outage a "rejected" first fix, and the
+                    # gap reported as rejections)
+                    counts[kid[GNSS], 1] -= 1
+                    rej_gnss[j_pend] = False
+                    nis[j_pend, kid[GNSS], 0] = np.nan
+                    nis[j_pend, kid[GNSS], 1] = np.nan
             if not ok and (reacq or run_):
                 # refused against a covariance the outage left too small. A causal pass
                 # (re-anchoring) opens it by the innovation itself, as process noise of this
