@@ -579,3 +579,22 @@ def test_the_fix_held_back_after_an_outage_is_not_counted_as_refused():
     res = fuse(rec, FuseConfig(outages_s=((10.0, 30.0), (50.0, 30.0), (90.0, 30.0))))
     assert res.counts["gnss"]["rejected"] == 0, res.nis["gnss"][res.nis["gnss"][:, 2] == 0]
     assert [o["reason"] for o in res.outages] == ["masked (--gnss-outage)"] * 3, res.outages
+
+
+@pytest.mark.parametrize("shift_s", [18.0, -18.0])
+def test_gnss_stamps_a_leap_second_count_off_are_found(shift_s):
+    """A driver stamping GPS time into a UTC log (or the reverse) puts the fixes 18 s off
+    the IMU, beyond the ±10 s the clock correlation searches: the RTK car so shifted had
+    275-404 of 1080 fixes refused and failed its self-checks, no offset found. Tried at
+    ±(GPS − UTC) where nothing was found nearer: shifted, said, nothing refused."""
+    from dataclasses import replace
+
+    from navtool.nav import fuse
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    g = rec.gnss
+    res = fuse(replace(rec, gnss=replace(g, t_ns=g.t_ns + int(shift_s * 1e9))))
+    assert any("leap seconds: one of the two is GPS time" in w for w in res.warnings)
+    # the unshifted log's 0.14 s latency on top (to the smoother's start dependence, 0.08 s)
+    assert res.init["gnss_time_offset_s"] == pytest.approx(-shift_s + 0.14, abs=0.15)
+    assert res.counts["gnss"]["rejected"] == 0, res.counts["gnss"]

@@ -200,7 +200,19 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     if rec.gnss is None or rec.imu is None:
         return rec, 0.0
     if want == "auto":
-        est = estimate_gnss_offset(rec, antenna_ahead_m=float(cfg.vehicle.gnss_lever_m[0]))
+        ahead = float(cfg.vehicle.gnss_lever_m[0])
+        est = estimate_gnss_offset(rec, antenna_ahead_m=ahead)
+        if est is None:
+            leap = _leap_second_offset(rec, ahead)
+            if leap is not None:
+                off, r = leap
+                warnings.append(
+                    f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {off:+.2f} s off the IMU "
+                    f"clock — the GPS − UTC leap seconds: one of the two is GPS time, the "
+                    f"other UTC (correlation {r:.3f} there, none within ±10 s): shifted; fix "
+                    "the recorder's time scale, or set --gnss-time-offset to override"
+                )
+                return apply_offset(rec, off), off
         # below 0.25 s the estimate is within what an antenna lever not configured exactly
         # shifts it by: not applied
         if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.25:
@@ -216,6 +228,28 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
     return (apply_offset(rec, off), off) if off else (rec, 0.0)
+
+
+def _leap_second_offset(rec: Recording, ahead: float) -> tuple[float, float] | None:
+    """(offset s, correlation) when the GNSS stamps sit the GPS − UTC leap seconds (18 s
+    since 2017) off the IMU's, give or take a receiver's latency: the classic of a driver
+    stamping GPS time into a UTC log (or the reverse), beyond the ±10 s the correlation
+    searches (the RTK car shifted by 18 s: 275 of 1080 fixes refused, no offset found).
+    Tried only where the first search found nothing; a clear peak within 2 s of ±leap."""
+    from navtool.io.gpstime import leap_s
+    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
+
+    g = rec.gnss
+    if g is None or not len(g) or rec.imu is None or rec.imu.duration_s < 90.0:
+        return None
+    leap = float(leap_s(float(g.t_ns[0]) * 1e-9 + 18.0))
+    best = None
+    for sign in (1.0, -1.0):
+        est = estimate_gnss_offset(apply_offset(rec, sign * leap), 2.0, ahead)
+        if est is not None and est.correlation >= 0.9:
+            if best is None or est.correlation > best[1]:
+                best = (sign * leap + est.offset_s, est.correlation)
+    return best
 
 
 def wheel_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):

@@ -750,11 +750,16 @@ def _refined_clock_warning(warnings: list[str], coarse: float, total: float, sd:
     for i, w in enumerate(warnings):
         if "the GNSS stamps are" in w and "shifted;" in w:
             topic = w.split(": the GNSS stamps are")[0]
+            why = (
+                " — the GPS − UTC leap seconds: one of the two is GPS time, the other UTC"
+                if "leap seconds" in w
+                else ""
+            )
             warnings[i] = (
-                f"{topic}: the GNSS stamps are {total:+.2f} ± {sd:.2f} s off the IMU clock "
-                f"(the filter's time-offset state, from a first estimate of {coarse:+.2f} s by "
-                "correlation); set [filter] gnss_time_offset (or --gnss-time-offset 0) to "
-                "override"
+                f"{topic}: the GNSS stamps are {total:+.2f} ± {sd:.2f} s off the IMU clock"
+                f"{why} (the filter's time-offset state, from a first estimate of "
+                f"{coarse:+.2f} s by correlation); set [filter] gnss_time_offset (or "
+                "--gnss-time-offset 0) to override"
             )
 
 
