@@ -12,6 +12,7 @@ from navtool.errors import DataError, TopicError
 from navtool.geodesy import geodetic_to_enu
 from navtool.model import DEFAULT_GNSS_SIGMA_M, Origin, Recording, seconds
 from navtool.nav.config import FuseConfig
+from navtool.nav.logcheck import MAX_IMU_BRIDGE_S
 
 
 @dataclass
@@ -75,12 +76,12 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     t_imu = seconds(imu.t_ns, t0)
     dt = np.diff(t_imu)
     med = float(np.median(dt))
-    if np.any(dt > 3.0):  # (the fusion bridges shorter ones first: logcheck.bridge_imu_gaps)
+    if np.any(dt > MAX_IMU_BRIDGE_S):  # (the fusion bridges shorter ones first)
         i = int(np.argmax(dt))
         raise DataError(
             f"{imu.topic or 'imu'}: IMU gap of {dt[i]:.2f} s at {t_imu[i]:.1f} s "
-            "from the start; the strapdown cannot bridge IMU gaps over 3 s: split "
-            "the log there or cut it with a shorter time window"
+            f"from the start; the strapdown cannot bridge IMU gaps over "
+            f"{MAX_IMU_BRIDGE_S:g} s: split the log there or cut it with a shorter time window"
         )
     accel = np.array(imu.accel_b_mps2)
     gyro = np.array(imu.gyro_b_rps)

@@ -379,10 +379,10 @@ def wheel_spikes(rec: Recording, warnings: list[str]) -> Recording:
     w = rec.wheel
     if w is None or len(w) < 5:
         return rec
+    from navtool.nav.standstill import neighbour_median
+
     v = np.asarray(w.speed_mps, float)
-    n = len(v)
-    pad = np.concatenate([v[:1], v[:1], v, v[-1:], v[-1:]])
-    med = np.median(np.stack([pad[k : k + n] for k in range(5)], axis=1), axis=1)
+    med = neighbour_median(v)
     spike = np.abs(v - med) > np.maximum(1.5, 0.25 * np.abs(med))
     if not spike.any():
         return rec

@@ -39,7 +39,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.model import Trajectory, seconds
 from navtool.nav.gnss_error import MAD
-from navtool.nav.standstill import true_runs
+from navtool.nav.standstill import neighbour_median, true_runs
 
 __all__ = ["Evidence", "check_solution", "check_all", "evidence"]
 
@@ -167,9 +167,7 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         # Five fixes: on a monotonic stretch the median is the middle fix itself; at a tight
         # turn's extremum it is off by the curvature over ±2 fixes (5 m at 1 Hz and 4 m/s²),
         # within 5 σ + 1 m
-        from scipy.ndimage import median_filter
-
-        med = median_filter(inp.gnss_z[j, :2], size=(5, 1), mode="nearest")
+        med = neighbour_median(inp.gnss_z[j, :2])
         j = j[np.hypot(*(inp.gnss_z[j, :2] - med).T) <= 5.0 * _sigma_h(inp, j) + 1.0]
     if len(j) >= 3:
         # chords of ≥ 1 s and long against the fixes' noise (3√2 σ, else ≥ 10 s): a slow robot's

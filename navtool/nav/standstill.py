@@ -225,21 +225,26 @@ def _force_steady(
     return out
 
 
+def neighbour_median(x: np.ndarray) -> np.ndarray:
+    """The median of the five samples about each of ``x`` ((N,) or (N, k), per column; the
+    ends held): a track or a speed through any steady change passes through it (monotone over
+    five samples, the median is the middle one), an outlier does not."""
+    from scipy.ndimage import median_filter
+
+    x = np.asarray(x, float)
+    return median_filter(x, size=(5,) + (1,) * (x.ndim - 1), mode="nearest")
+
+
 def _spikes(z: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """(N,) bool: fixes away from both their neighbours — beyond 5 σ_h and 3 m from the
-    median of the five fixes about them (ENU ``z``, m), which a track, straight or turning,
-    passes through. A single outlier in a standstill (RTK car: 25 m for one fix) read as
-    1 s of motion split the stop, and its noise measured from what was left misled the
-    whole fusion (three good fixes refused 20 s later)."""
-    n = len(z)
-    if n < 5:
-        return np.zeros(n, bool)
-    pad = np.concatenate([z[:1], z[:1], z, z[-1:], z[-1:]])
-    win = np.stack([pad[k : k + n] for k in range(5)], axis=1)  # (N, 5, 2)
-    med = np.median(win, axis=1)
+    median of the five fixes about them (ENU ``z``, m). A single outlier in a standstill
+    (RTK car: 25 m for one fix) read as 1 s of motion split the stop, and its noise measured
+    from what was left misled the whole fusion (three good fixes refused 20 s later)."""
+    if len(z) < 5:
+        return np.zeros(len(z), bool)
     sig_h = np.sqrt(np.maximum(0.5 * (cov[:, 0, 0] + cov[:, 1, 1]), 0.0))
     lim = np.maximum(5.0 * np.nan_to_num(sig_h, nan=1.0), 3.0)
-    return np.hypot(*(z - med).T) > lim
+    return np.hypot(*(z - neighbour_median(z)).T) > lim
 
 
 def _baseline_speed(inp: NavInputs, j: np.ndarray, seg: np.ndarray, sig_h: np.ndarray):
