@@ -157,12 +157,36 @@ def test_static_xsens_is_a_level_standstill(tmp_path):
     level = np.degrees([np.arctan2(f[1], f[2]), np.arctan2(-f[0], np.hypot(f[1], f[2]))])
     sol = res.solutions["fused"]
     rp = Rotation.from_quat(sol.quat_nb_xyzw).as_euler("xyz", degrees=True)[:, :2]
-    assert np.max(np.hypot(*(rp - level).T)) < 2.0
-    assert np.ptp(np.asarray(sol.pos_n_m)[:, :2], axis=0).max() < 1.0
+    assert np.max(np.hypot(*(rp - level).T)) < 0.5  # measured 0.1° (was 0.4° before the
+    assert np.ptp(np.asarray(sol.pos_n_m)[:, :2], axis=0).max() < 1.0  # fixes' median)
     assert not any("starts moving" in w for w in res.warnings)
     assert any("receiver wander" in w for w in res.warnings)
     assert res.checks["fused"]["verdict"] == "pass"
     assert not res.init["moving_start"]
+
+
+def test_static_xsens_without_magnetometer_holds_level_and_heading():
+    """The same bag as a new user fuses it (no mapping but the wheels left out): the fixes'
+    wander pulled what nothing at rest observes — the filter's heading turned 11° in 18 s
+    (self-check failed), the smoothed one sat 115° from the device's orientation, roll 2.1°
+    off gravity's level (the accelerometer bias took 0.36 m/s²). Now the fixes' median is
+    the position, the device's yaw holds the heading (the GNSS has none to give at rest):
+    0.1° off level, heading steady to 1.4° (the filter settling on the device's yaw)."""
+    from navtool.io.mapping import Mapping as M
+
+    rec = read_recording(XSENS, M.load(None).with_topics(["wheel=none"]))
+    res = fuse(rec)
+    f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
+    level = np.degrees([np.arctan2(f[1], f[2]), np.arctan2(-f[0], np.hypot(f[1], f[2]))])
+    dev_yaw = Rotation.from_quat(np.asarray(rec.imu.quat_nb_xyzw)[0]).as_euler("xyz")[2]
+    for k in ("filter", "fused"):
+        e = Rotation.from_quat(res.solutions[k].quat_nb_xyzw).as_euler("xyz", degrees=True)
+        assert np.max(np.hypot(*(e[:, :2] - level).T)) < 0.5, k
+        yaw = np.unwrap(np.radians(e[:, 2]))
+        assert np.degrees(np.ptp(yaw)) < 2.0, k  # the gyro says it never turned (was 11°)
+        assert abs(np.degrees(np.angle(np.exp(1j * (yaw[0] - dev_yaw))))) < 2.0, k
+        assert res.checks[k]["verdict"] == "pass", k
+    assert not any("pessimistic" in w and w.startswith("gnss") for w in res.warnings)
 
 
 @pytest.mark.parametrize("seconds", [40, 120])

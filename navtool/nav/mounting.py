@@ -129,9 +129,9 @@ def mounting(rec: Recording) -> dict:
     # mounting yaw wrong (a log with silent 30 s outages: its backward IMU taken as forward)
     valid = np.ones(len(t), bool)
     if near is not None:
-        from scipy.ndimage import minimum_filter1d
-
-        valid = minimum_filter1d(near.astype(np.uint8), size=4 * k + 1).astype(bool)
+        # every sample within 2k of it near a fix (a minimum filter, without scipy.ndimage)
+        far = np.convolve((~np.asarray(near, bool)).astype(float), np.ones(4 * k + 1), "same")
+        valid = far < 0.5
     level = still
     if still.sum() < 100:
         # a log that never stops (the second half of a drive, cut while moving): gravity

@@ -90,7 +90,7 @@ from navtool.nav.solutions import (
     vehicle_trajectory,
     wheel_at_epochs,
 )
-from navtool.nav.standstill import measured_noise, static_intervals, still_log
+from navtool.nav.standstill import measured_noise, static_intervals, still_fixes, still_log
 
 __all__ = ["FuseResult", "fuse"]
 
@@ -345,6 +345,14 @@ def _fuse(
                 cfg.noise, mounting_sigma_rad=1e-6, imu_lever_sigma_m=1e-6, gnss_lever_sigma_m=1e-6
             ),
         )
+        # the fixes' wander is the receiver's, not motion: their median is the position
+        # (followed fix by fix it turned the heading and tilted the level, ``still_fixes``)
+        inp = still_fixes(inp)
+        # … and the lever arms at zero: at rest the antenna's offset turns with the heading,
+        # which nothing observes, so the fixes pulled the heading round; the position is
+        # then the antenna's
+        if any(cfg.vehicle.gnss_lever_m) or any(cfg.vehicle.imu_lever_m):
+            cfg = cfg.with_vehicle(imu_lever_m=(0.0, 0.0, 0.0), gnss_lever_m=(0.0, 0.0, 0.0))
     w_vert = vertical_rate(inp, pre, static)
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
     screen_steering(inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()))
@@ -357,6 +365,7 @@ def _fuse(
         None if quat is None else np.asarray(quat),
         warnings,
         rec.imu.topic or "imu",
+        still=still is not None,
     )
     meas = measured_noise(inp, static)
     has_noise_cal = calib is not None and "noise" in calib.sections
@@ -380,6 +389,14 @@ def _fuse(
     cfg = quantization(rec, cfg, warnings)
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
+    if still is not None and cfg.filter.imu_orientation == "off" and not (
+        inp.has_mag and not inp.has_gnss
+    ):
+        # nothing at rest observes the heading: held where it starts (a σ of 30° from the
+        # device's yaw walked 11° in 18 s on the static Xsens bag, an EKF's spurious
+        # information along the tilt/accelerometer-bias direction it cannot separate)
+        P0[TH.stop - 1, :] = P0[:, TH.stop - 1] = 0.0
+        P0[TH.stop - 1, TH.stop - 1] = np.radians(0.01) ** 2
     # relinearize only for large biases: the first-order bias correction is exact to ~1e-6
     if np.linalg.norm(x0.bg) > 0.05 or np.linalg.norm(x0.ba) > 0.5:
         pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, x0.ba, x0.bg)
@@ -651,6 +668,8 @@ def _fuse(
     counts["gnss"]["masked"] = inp.gnss_masked
     counts["gnss"]["no_fix"] = inp.gnss_nofix
     nis = {k: np.asarray(v, float).reshape(-1, 3) for k, v in run.nis.items()}
+    if still is not None:  # the fixes were replaced by their median (``still_fixes``)
+        nis.pop("gnss", None)
     cons = nis_consistency(nis)
     warnings += consistency_warnings(cons)
     # the offset is one constant: smoothed, every epoch has it; a causal filter knows it best

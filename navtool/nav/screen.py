@@ -239,15 +239,18 @@ def screen_orientation(
     warnings: list[str],
     topic: str,
     max_drift_dps: float = 0.2,
+    still: bool = False,
 ) -> FuseConfig:
     """Resolve ``imu_orientation = "auto"``: the device's yaw is used only when there is
-    neither magnetometer nor GNSS, and only if it holds still at standstill. An AHRS without
-    magnetometer that integrates the raw gyro turns at the gyro's bias (degrees per second on
-    cheap devices) while the vehicle stands: that is no absolute heading."""
+    neither magnetometer nor GNSS (in a ``still`` log the GNSS has no heading to give), and
+    only if it holds still at standstill. An AHRS without magnetometer that integrates the
+    raw gyro turns at the gyro's bias (degrees per second on cheap devices) while the vehicle
+    stands: that is no absolute heading."""
     mode = cfg.filter.imu_orientation
     if mode != "auto":
         return cfg
-    if inp.has_mag or inp.has_gnss or not np.isfinite(inp.imu_yaw).any() or quat is None:
+    gnss_heading = inp.has_gnss and not still
+    if inp.has_mag or gnss_heading or not np.isfinite(inp.imu_yaw).any() or quat is None:
         return cfg.with_filter(imu_orientation="off")
     b = inp.bounds
     js = np.nonzero(static)[0]

@@ -229,10 +229,13 @@ def neighbour_median(x: np.ndarray) -> np.ndarray:
     """The median of the five samples about each of ``x`` ((N,) or (N, k), per column; the
     ends held): a track or a speed through any steady change passes through it (monotone over
     five samples, the median is the middle one), an outlier does not."""
-    from scipy.ndimage import median_filter
-
+    # numpy, not scipy.ndimage's median_filter: its import is 0.06–0.3 s of every fuse
     x = np.asarray(x, float)
-    return median_filter(x, size=(5,) + (1,) * (x.ndim - 1), mode="nearest")
+    if len(x) == 0:
+        return x.copy()
+    pad = np.concatenate([x[:1], x[:1], x, x[-1:], x[-1:]])
+    win = np.lib.stride_tricks.sliding_window_view(pad, 5, axis=0)  # (N, [k,] 5)
+    return np.partition(win, 2, axis=-1)[..., 2]
 
 
 def _spikes(z: np.ndarray, cov: np.ndarray) -> np.ndarray:
@@ -308,6 +311,38 @@ def imu_still(inp: NavInputs) -> bool:
     return bool(quiet.mean() >= 0.99)
 
 
+def still_fixes(inp: NavInputs) -> NavInputs:
+    """``inp`` of a still log (``still_log``) with every fix replaced by the fixes' median
+    and a covariance that makes all of them together worth their scatter (each n × the
+    scatter's, n fixes), their Doppler velocities left out: the sensor did not move, so the
+    fixes' wander is the receiver's error, not a track to follow. Followed fix by fix, the
+    wander (the static Xsens bag: 18.7 m at 1.7 m/s in 18 s) pulled the unobservable states
+    at rest: the heading turned 20° while the gyro said nothing, the level went 2.1° off
+    gravity's as the accelerometer bias took the pull."""
+    from dataclasses import replace
+
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) < 3:
+        return inp
+    z = inp.gnss_z[j]
+    med = np.median(z, axis=0)
+    spread = 1.4826 * np.median(np.abs(z - med), axis=0)  # robust σ per axis
+    reported = np.sqrt(np.median(np.diagonal(inp.gnss_cov[j], axis1=1, axis2=2), axis=0))
+    sd = np.maximum(spread, np.nan_to_num(reported, nan=0.0))
+    sd = np.maximum(sd, 0.01)
+    gz, gc = inp.gnss_z.copy(), inp.gnss_cov.copy()
+    gz[j] = med
+    gc[j] = np.diag(len(j) * sd**2)
+    unk = None if inp.gnss_cov_unknown is None else np.zeros_like(inp.gnss_cov_unknown)
+    return replace(
+        inp,
+        gnss_z=gz,
+        gnss_cov=gc,
+        gnss_v=np.full_like(inp.gnss_v, np.nan),
+        gnss_cov_unknown=unk,
+    )
+
+
 def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None:
     """Why the whole log is a standstill, or None. Without wheels the standstill test asks
     the GNSS whether the vehicle moves (a smooth cruise is as quiet as rest to an IMU); but a
@@ -340,7 +375,7 @@ def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None
         f"the IMU is at rest for the whole log ({span:.0f} s: no acceleration, no rotation "
         f"beyond its noise) while the GNSS fixes move {moved:.1f} m "
         f"at {np.linalg.norm(v):.2f} m/s, {slope:.0f}° off level: receiver wander, not motion; "
-        "fused as a standstill (level from gravity, position from the mean of the fixes)"
+        "fused as a standstill (level from gravity, position from the median of the fixes)"
     )
 
 
