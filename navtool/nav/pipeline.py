@@ -389,8 +389,10 @@ def _fuse(
     cfg = quantization(rec, cfg, warnings)
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
-    if still is not None and cfg.filter.imu_orientation == "off" and not (
-        inp.has_mag and not inp.has_gnss
+    if (
+        still is not None
+        and cfg.filter.imu_orientation == "off"
+        and not (inp.has_mag and not inp.has_gnss)
     ):
         # nothing at rest observes the heading: held where it starts (a σ of 30° from the
         # device's yaw walked 11° in 18 s on the static Xsens bag, an EKF's spurious
