@@ -163,6 +163,8 @@ def test_static_xsens_is_a_level_standstill(tmp_path):
     assert any("receiver wander" in w for w in res.warnings)
     assert res.checks["fused"]["verdict"] == "pass"
     assert not res.init["moving_start"]
+    # its magnetometer and its own orientation disagree on the heading by 79°: said
+    assert any("orientation puts the start's heading -79°" in w for w in res.warnings)
 
 
 def test_static_xsens_without_magnetometer_holds_level_and_heading():
@@ -187,6 +189,7 @@ def test_static_xsens_without_magnetometer_holds_level_and_heading():
         assert abs(np.degrees(np.angle(np.exp(1j * (yaw[0] - dev_yaw))))) < 2.0, k
         assert res.checks[k]["verdict"] == "pass", k
     assert not any("pessimistic" in w and w.startswith("gnss") for w in res.warnings)
+    assert not any("orientation puts" in w for w in res.warnings)  # no magnetometer
 
 
 @pytest.mark.parametrize("seconds", [40, 120])

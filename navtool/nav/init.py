@@ -39,6 +39,10 @@ class InitInfo:
     pitch_deg: float
     yaw_deg: float
     moving_start: bool
+    # the start's heading (ENU, rad) by the magnetometer and by the device's own orientation,
+    # where each exists: two references that disagree by tens of degrees are worth a word
+    mag_yaw: float | None = None
+    device_yaw: float | None = None
 
 
 def _rz(yaw: float) -> np.ndarray:
@@ -81,19 +85,22 @@ def initialize(
     source = "none (map frame = start frame)"
     yaw, yaw_sig = 0.0, np.radians(0.01)  # the map frame is defined by the start
     mag_ok = np.isfinite(inp.mag[:, 0])
+    mag_yaw = dev_yaw = None
     if inp.has_mag and mag_ok.any():
         j = np.nonzero(mag_ok)[0][:5]
         mb = np.nanmedian(inp.mag[j], axis=0)
         mn = R0 @ mb
         alpha0 = np.arctan2(mn[0], mn[1])
-        yaw = float(wrap(alpha0 - np.radians(cfg.filter.magnetic_declination_deg)))
+        yaw = mag_yaw = float(wrap(alpha0 - np.radians(cfg.filter.magnetic_declination_deg)))
         yaw_sig, source = np.radians(MAG_HEADING_SIGMA_DEG), "magnetometer"
     iy = np.isfinite(inp.imu_yaw)
-    if source == "none (map frame = start frame)" and iy.any():
+    if iy.any():
         j = int(np.nonzero(iy)[0][0])
         # the device's yaw at its first reading, carried back to the start by the gyro
         dyaw = float(np.sum((pre.gyro_mean[:j] @ R0.T)[:, 2] * pre.T[:j]))
-        yaw = float(wrap(inp.imu_yaw[j] - dyaw))
+        dev_yaw = float(wrap(inp.imu_yaw[j] - dyaw))
+    if source == "none (map frame = start frame)" and dev_yaw is not None:
+        yaw = dev_yaw
         sig_deg = 30.0 if inp.has_gnss else cfg.filter.imu_orientation_sigma_deg
         yaw_sig, source = np.radians(sig_deg), "IMU orientation"
     bg_vert = None
@@ -228,6 +235,8 @@ def initialize(
         np.degrees(rp[1]),
         np.degrees(rp[2]),
         moving_start,
+        mag_yaw,
+        dev_yaw,
     )
     return x, P, info
 

@@ -69,6 +69,7 @@ from navtool.nav.noise_adapt import (
 from navtool.nav.preint import preintegrate
 from navtool.nav.screen import (
     check_wheel_speed_scale,
+    heading_references,
     kind_from_log,
     screen_magnetometer,
     screen_mounting,
@@ -389,6 +390,7 @@ def _fuse(
     cfg = quantization(rec, cfg, warnings)
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
+    heading_references(info, rec.imu.topic or "imu", warnings)
     if (
         still is not None
         and cfg.filter.imu_orientation == "off"

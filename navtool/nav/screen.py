@@ -458,3 +458,27 @@ def sign_wheel_speed(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> Re
         "gear if the log has one"
     )
     return replace(rec, wheel=replace(w, speed_mps=signed))
+
+
+HEADING_DISAGREE_DEG = 30.0  # a magnetometer's heading indoors or near iron: ~10–20° off
+
+
+def heading_references(info, topic: str, warnings: list[str]) -> None:
+    """Say when the magnetometer's heading and the device's own orientation (an AHRS's
+    quaternion) disagree at the start by more than ``HEADING_DISAGREE_DEG``: one of them is
+    disturbed or in another convention (a NED yaw, clockwise from north, read as ENU; the
+    magnetometer's axes not the IMU's). The static Xsens MTi-G bag: 79° apart; fused with the
+    magnetometer and nothing said, the device's yaw silently dropped."""
+    if info.mag_yaw is None or info.device_yaw is None:
+        return
+    d = float(np.degrees(wrap(info.device_yaw - info.mag_yaw)))
+    if abs(d) <= HEADING_DISAGREE_DEG:
+        return
+    used = "the magnetometer's" if info.heading_source == "magnetometer" else info.heading_source
+    warnings.append(
+        f"{topic}: the IMU's own orientation puts the start's heading {d:+.0f}° from the "
+        f"magnetometer's ({np.degrees(info.device_yaw):.0f}° vs "
+        f"{np.degrees(info.mag_yaw):.0f}°, ENU: counter-clockwise from east): one is disturbed "
+        "or in another convention (a NED yaw read as ENU, the magnetometer's axes not the "
+        f"IMU's, a declination missing); {used} is used: check both frames"
+    )
