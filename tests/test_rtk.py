@@ -598,3 +598,31 @@ def test_gnss_stamps_a_leap_second_count_off_are_found(shift_s):
     # the unshifted log's 0.14 s latency on top (to the smoother's start dependence, 0.08 s)
     assert res.init["gnss_time_offset_s"] == pytest.approx(-shift_s + 0.14, abs=0.15)
     assert res.counts["gnss"]["rejected"] == 0, res.counts["gnss"]
+
+
+def test_a_start_in_a_sharp_turn_levels_and_heads_the_filter_right():
+    """The log cut 48–52 s in, in a 26 °/s turn at 5 m/s without wheels: the first second's
+    specific force holds 2.3 m/s² of centripetal acceleration, which the level took for 11° of
+    roll (now the receiver's course rate × speed is taken out: within 0.5°); the chords'
+    courses carried back by the gyro trailed the vehicle's heading by the turn × the fixes'
+    0.14 s latency (a rate term fitted beside the heading: at 50 s 4.9° → 1.0° off, its σ
+    1.2° had claimed better). Against the whole log's smoothed attitude at the cut."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+    from score_rtk import cut
+
+    from navtool.nav import FuseConfig, fuse
+
+    rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))
+    cfg = FuseConfig()
+    cfg = replace(cfg, filter=replace(cfg.filter, time_base="gnss"))
+    ref = fuse(rec, cfg).solutions["fused"]
+    for start in (48.0, 50.0, 52.0):
+        f = fuse(cut(rec, start), cfg, smooth=False).solutions["filter"]
+        k = np.searchsorted(ref.t_ns, f.t_ns[0])
+        e = Rotation.from_quat(f.quat_nb_xyzw[0]).as_euler("xyz", degrees=True)
+        er = Rotation.from_quat(ref.quat_nb_xyzw[k]).as_euler("xyz", degrees=True)
+        roll, yaw = e[0] - er[0], (e[2] - er[2] + 180.0) % 360.0 - 180.0
+        assert abs(roll) < 1.5, (start, roll)  # measured 0.2, 0.0, 0.4 (was −7.6, −11, −11)
+        assert abs(yaw) < 2.5, (start, yaw)  # measured 0.9, −1.0, 2.1 (was −1.9, −4.9, 0.4)

@@ -38,13 +38,17 @@ def gnss_velocity_at_start(inp: NavInputs, within_s: float = 2.0) -> np.ndarray 
     return out
 
 
-def vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.ndarray:
+def vehicle_accel(
+    inp: NavInputs, cfg: FuseConfig, last: int, k0: float, yaw_rate_rps: float = 0.0
+) -> np.ndarray:
     """The vehicle's mean acceleration over the first ``last`` IMU samples, vehicle frame
     (m/s²): along track from the wheel speed's change (without wheels: the receiver's
-    velocity, when it has one), across from speed² × curvature of the
-    bicycle model when there is steering (zero without wheels). At a moving start this is what
-    the accelerometer sees besides gravity: a car pulling away at 1.3 m/s² reads as 8° of pitch.
-    """
+    velocity, when it has one); across, the centripetal speed × turn rate — the turn from the
+    bicycle model when there is steering, else from the receiver's course (its velocity's
+    direction, free of the gyro's bias), else ``yaw_rate_rps`` (the gyro about the vehicle's
+    vertical). At a moving start this is what the accelerometer sees besides gravity: a car
+    pulling away at 1.3 m/s² reads as 8° of pitch, one starting in a 26 °/s turn at 5 m/s
+    (the RTK car cut at 50 s) as 13° of roll."""
     t_end = inp.t_imu[min(last, len(inp.t_imu) - 1)]
     m = (inp.t_ep <= t_end) & np.isfinite(inp.speed)
     v = inp.speed / k0
@@ -55,11 +59,19 @@ def vehicle_accel(inp: NavInputs, cfg: FuseConfig, last: int, k0: float) -> np.n
         return np.zeros(3)
     t, v = inp.t_ep[m], v[m]
     along = float(np.polyfit(t, v, 1)[0])
-    across = 0.0
     st = inp.steer[m]
     if inp.has_steering and np.isfinite(st).all():
         across = float(np.mean(v**2 * np.tan(st) / cfg.vehicle.wheelbase_m))
-    return np.array([along, across, 0.0])
+        return np.array([along, across, 0.0])
+    turn = yaw_rate_rps
+    g = (inp.t_ep <= t_end) & np.isfinite(inp.gnss_v[:, 0])
+    if g.sum() >= 3:
+        gv = inp.gnss_v[g]
+        sp = np.hypot(gv[:, 0], gv[:, 1])
+        if (sp > 1.0).all() and np.ptp(inp.t_ep[g]) >= 0.3:  # a course to speak of
+            course = np.unwrap(np.arctan2(gv[:, 1], gv[:, 0]))
+            turn = float(np.polyfit(inp.t_ep[g], course, 1)[0])
+    return np.array([along, float(np.mean(v)) * turn, 0.0])
 
 
 def gnss_course(
@@ -117,40 +129,60 @@ def gnss_course(
         psi0 = psi0 + np.pi * ((c[b[ok] + 1] - c[a[ok]]) < 0)
     w = dist[ok] ** 2
     tc = 0.5 * (inp.t_ep[a[ok]] + inp.t_ep[b[ok]])
+    # the gyro's turn rate over each chord: a chord's course trails (or leads) the vehicle's
+    # heading by rate × (the fixes' latency on the IMU clock + the antenna's distance ahead
+    # of the rear axle / speed) — both unknown at the start, neither a heading. Fitted as a
+    # term of its own where the chords turn: the RTK car cut in a 26 °/s turn (its fixes
+    # 0.14 s late, found by the filter only later) started 4.9° off with σ 1.2°, and its
+    # causal filter drifted 17 % in the first outage
+    om = ((dyaw[b] - dyaw[a]) / np.maximum(dt, 1e-9))[ok]
     mean = np.angle(np.sum(w * np.exp(1j * psi0)))
     for _ in range(2):  # multipath jumps make wild chords: drop them against the median spread
         resid = np.angle(np.exp(1j * (psi0 - mean)))
-        if fit_bias and len(tc) >= 3:  # about the line (below), not a constant
-            resid = _line(tc, resid, w)[1]
+        if len(tc) >= 4:  # about the fit (below), not a constant
+            resid = _fit(tc, om, resid, w, fit_bias)[1]
         mad = 1.4826 * np.median(np.abs(resid))
         keep = np.abs(resid) <= max(3.0 * mad, np.radians(5.0))
-        psi0, w, tc = psi0[keep], w[keep], tc[keep]
+        psi0, w, tc, om = psi0[keep], w[keep], tc[keep], om[keep]
         mean = np.angle(np.sum(w * np.exp(1j * psi0)))
     n_eff = w.sum() ** 2 / np.sum(w**2)
     if n_eff < 3:
         return None
     r = np.angle(np.exp(1j * (psi0 - mean)))
+    turning = _turning(om, w)
+    if turning:  # the heading where the rate term vanishes (the intercept of the fit)
+        (c0, *_), resid = _fit(tc, om, r, w, False)
+        mean, r = float(wrap(mean + c0)), resid
     if fit_bias and n_eff >= 8 and np.ptp(tc) >= 2.0:
         # carried back by a gyro with an unknown bias b, each chord's start heading is
         # ψ0 − b·t: a line through them gives both (the bias about the vertical is what
         # turns a car's heading; it is seen within seconds of driving)
-        (c0, c1), resid = _line(tc, r, w)
+        (c0, c1, *_), resid = _fit(tc, om, r, w, True)
         spread = np.sqrt(np.sum(w * resid**2) / w.sum())
         s_slope = spread / np.sqrt(np.sum(w * (tc - np.average(tc, weights=w)) ** 2) / w.mean())
         if abs(c1) > 3.0 * s_slope:
-            sigma = spread / np.sqrt(n_eff - 2) + np.radians(1.0)
+            sigma = spread / np.sqrt(n_eff - 2 - turning) + np.radians(1.0)
             if sigma <= np.radians(10.0):
                 return float(wrap(mean + c0)), float(sigma), -c1
     spread = np.sqrt(np.sum(w * r**2) / w.sum())
-    sigma = spread / np.sqrt(n_eff - 1) + np.radians(1.0)
+    sigma = spread / np.sqrt(max(n_eff - 1 - turning, 1.0)) + np.radians(1.0)
     if sigma > np.radians(10.0):
         return None
     carry = bias_sigma * float(np.median(tc))
     return float(wrap(mean)), float(np.hypot(sigma, carry)), None
 
 
-def _line(t: np.ndarray, y: np.ndarray, w: np.ndarray):
-    """Weighted least-squares line y ≈ c0 + c1·t: ((c0, c1), residuals)."""
-    A = np.c_[np.ones_like(t), t] * np.sqrt(w)[:, None]
-    c, *_ = np.linalg.lstsq(A, y * np.sqrt(w), rcond=None)
-    return (float(c[0]), float(c[1])), y - (c[0] + c[1] * t)
+def _turning(om: np.ndarray, w: np.ndarray) -> bool:
+    """The chords turn enough (weighted spread of their rate ≥ 3 °/s) for a rate term."""
+    mu = np.average(om, weights=w)
+    return len(om) >= 6 and float(np.sqrt(np.average((om - mu) ** 2, weights=w))) >= 0.05
+
+
+def _fit(t: np.ndarray, om: np.ndarray, y: np.ndarray, w: np.ndarray, slope: bool):
+    """Weighted least squares y ≈ c0 [+ c1·t] [+ c2·ω] (the rate term where the chords turn,
+    ``_turning``): (coefficients, residuals)."""
+    cols = [np.ones_like(t)] + ([t] if slope else []) + ([om] if _turning(om, w) else [])
+    X = np.stack(cols, axis=1)
+    sw = np.sqrt(w)[:, None]
+    c, *_ = np.linalg.lstsq(X * sw, y * sw[:, 0], rcond=None)
+    return tuple(float(x) for x in c), y - X @ c

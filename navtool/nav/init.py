@@ -80,7 +80,8 @@ def initialize(
     f = inp.accel[:last].mean(axis=0)
     w = inp.gyro[:last].mean(axis=0)
     if moving_start:
-        f = f - Rvb.T @ vehicle_accel(inp, cfg, last, k0)
+        # (the gyro's turn rate about the vehicle's vertical, bias and all: the fallback)
+        f = f - Rvb.T @ vehicle_accel(inp, cfg, last, k0, float((Rvb @ w)[2]))
     R0 = level_rotation(f).as_matrix()  # yaw 0
     source = "none (map frame = start frame)"
     yaw, yaw_sig = 0.0, np.radians(0.01)  # the map frame is defined by the start
