@@ -190,6 +190,9 @@ def test_static_xsens_without_magnetometer_holds_level_and_heading():
         assert res.checks[k]["verdict"] == "pass", k
     assert not any("pessimistic" in w and w.startswith("gnss") for w in res.warnings)
     assert not any("orientation puts" in w for w in res.warnings)  # no magnetometer
+    # the position's σ is the fixes' scatter (4.8 m), not their scatter over √n nor √n times
+    sd = np.sqrt(np.asarray(res.solutions["fused"].pos_cov_m2)[:, 0, 0])
+    assert 2.0 < np.median(sd) < 10.0, np.median(sd)
 
 
 @pytest.mark.parametrize("seconds", [40, 120])

@@ -312,10 +312,12 @@ def imu_still(inp: NavInputs) -> bool:
 
 
 def still_fixes(inp: NavInputs) -> NavInputs:
-    """``inp`` of a still log (``still_log``) with every fix replaced by the fixes' median
-    and a covariance that makes all of them together worth their scatter (each n × the
-    scatter's, n fixes), their Doppler velocities left out: the sensor did not move, so the
-    fixes' wander is the receiver's error, not a track to follow. Followed fix by fix, the
+    """``inp`` of a still log (``still_log``) with every fix replaced by the fixes' median,
+    each with the scatter's covariance, their Doppler velocities left out: the sensor did not
+    move, so the fixes' wander is the receiver's error, not a track to follow. (Identical
+    fixes show no white scatter: ``unmodelled_gnss_error`` puts their whole σ back into the
+    solution's covariance as the receiver's slow error, so the position's σ is the scatter —
+    the static Xsens bag: 4.8 m — not the scatter over √n.) Followed fix by fix, the
     wander (the static Xsens bag: 18.7 m at 1.7 m/s in 18 s) pulled the unobservable states
     at rest: the heading turned 20° while the gyro said nothing, the level went 2.1° off
     gravity's as the accelerometer bias took the pull."""
@@ -332,7 +334,7 @@ def still_fixes(inp: NavInputs) -> NavInputs:
     sd = np.maximum(sd, 0.01)
     gz, gc = inp.gnss_z.copy(), inp.gnss_cov.copy()
     gz[j] = med
-    gc[j] = np.diag(len(j) * sd**2)
+    gc[j] = np.diag(sd**2)
     unk = None if inp.gnss_cov_unknown is None else np.zeros_like(inp.gnss_cov_unknown)
     return replace(
         inp,
