@@ -280,7 +280,11 @@ def test_real_husky_mounting_from_turns_and_a_continuous_path():
     m = mounting(rec)
     assert abs(abs(m["rpy_deg"][2]) - 90) < 12 or abs(abs(m["rpy_deg"][2]) - 90) > 168
     wheels = float(np.sum(np.abs(rec.wheel.speed_mps[1:]) * np.diff(rec.wheel.t_ns) * 1e-9))
-    for r in (fuse(rec), fuse(read_recording(HUSKY, Mapping().with_topics(["gnss=none"])))):
+    with_gnss = fuse(rec)
+    # the smoother's mounting comes out 9.8° about the forward axis from the one gravity at
+    # rest measured (absorbing the receiver's bad heights?): said
+    assert any("mounting came out roll +" in w for w in with_gnss.warnings)
+    for r in (with_gnss, fuse(read_recording(HUSKY, Mapping().with_topics(["gnss=none"])))):
         sol = r.solutions["fused"]
         p, v = np.asarray(sol.pos_n_m), np.asarray(sol.vel_n_mps)
         dt = np.diff(sol.t_ns) * 1e-9

@@ -164,6 +164,7 @@ def test_rtk_car_masked_windows_on_the_gnss_clock():
     assert res.init["time_base"].startswith("gnss")
     assert res.counts["nhc"]["used"] > 1000
     assert _backward(res.warnings)
+    assert not any("mounting came out" in w for w in res.warnings)  # within its prior
 
 
 def test_rtk_car_causal_filter_converges_with_its_mounting_and_clock():

@@ -109,6 +109,30 @@ def lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list
             )
 
 
+def mounting_warnings(Rvb0: np.ndarray, x_end, sd0: float, warnings: list[str]) -> None:
+    """Say when the mounting estimate moved beyond 3× its prior σ from where it started (the
+    screen's measurement from gravity at rest and the forward acceleration, a calibration's
+    or the configured one): either the IMU sits so (then configure it) or the estimate has
+    absorbed another error — bad GNSS heights pulling the no-sideslip constraint's vertical,
+    a lever arm, a time offset — and the vehicle's attitude moved with it. The Husky: 9.8°
+    about its forward axis from its mounting measured by gravity at rest, said nowhere."""
+    from scipy.spatial.transform import Rotation
+
+    Rvb = np.asarray(x_end[23:32], float).reshape(3, 3)
+    d = np.degrees((Rotation.from_matrix(Rvb) * Rotation.from_matrix(Rvb0).inv()).as_rotvec())
+    lim = 3.0 * np.degrees(sd0)
+    far = [f"{a} {x:+.1f}°" for a, x in zip(("roll", "pitch", "yaw"), d) if abs(x) > lim]
+    if far and sd0 > 1e-4:
+        warnings.append(
+            f"the IMU mounting came out {', '.join(far)} (vehicle axes) from its starting "
+            f"value, beyond 3× its prior σ {np.degrees(sd0):.1f}°: if the IMU sits so, set "
+            "[vehicle] imu_mounting_rpy_deg or run 'navtool calibrate mounting' (a drive with a "
+            "stop and a straight acceleration) and fuse with --calib; if not, the estimate "
+            "absorbs another error (GNSS heights, a lever arm, a time offset) and the vehicle's "
+            "attitude moved with it"
+        )
+
+
 def odometer_warnings(cfg: FuseConfig, x_end, has_gnss: bool, warnings: list[str]):
     """An odometer scale far off 1 (beyond 3× its prior σ) found without GNSS: then only the
     accelerometer (speed changes, the centripetal acceleration in turns against the gyro)

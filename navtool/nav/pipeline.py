@@ -30,6 +30,7 @@ from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
     lever_warnings,
+    mounting_warnings,
     nis_consistency,
     odometer_warnings,
     scale_warnings,
@@ -619,6 +620,7 @@ def _fuse(
 
     if still is None:  # a standstill held them at their priors: nothing to say
         lever_warnings(cfg, xs[-1], P_end, inp.has_gnss, warnings)
+        mounting_warnings(x0.Rvb, xs[-1], cfg.noise.mounting_sigma_rad, warnings)
     scale_warnings(cfg, xs[-1], warnings, bool(cstate and cstate.get("gyro_scaled")))
     if inp.has_wheel and not (calib is not None and "odometer" in calib.sections):
         odometer_warnings(cfg, xs[-1], inp.has_gnss, warnings)
