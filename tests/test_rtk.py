@@ -627,3 +627,22 @@ def test_a_start_in_a_sharp_turn_levels_and_heads_the_filter_right():
         roll, yaw = e[0] - er[0], (e[2] - er[2] + 180.0) % 360.0 - 180.0
         assert abs(roll) < 1.5, (start, roll)  # measured 0.2, 0.0, 0.4 (was −7.6, −11, −11)
         assert abs(yaw) < 2.5, (start, yaw)  # measured 0.9, −1.0, 2.1 (was −1.9, −4.9, 0.4)
+
+
+def test_a_causal_filter_optimistic_through_an_outage_says_so(monkeypatch):
+    """Cut 50 s in (a moving start in a sharp turn), outages 10 s and 50 s later: the causal
+    filter drifts 15.6 % and 4.9 % and comes out of them with corrections of 10 m where its σ
+    said 1.5 m: without a smoother nothing said so. The whole log's causal run (its σ
+    covering its drift) says nothing."""
+    import score_rtk
+    from score_rtk import score
+
+    def said(res):
+        return [w for w in res.warnings if "came out of" in w and "GNSS outage" in w]
+
+    monkeypatch.setattr(score_rtk, "WINDOWS", ((60.0, 30.0), (100.0, 30.0)))
+    _, res, _ = score(RTK, smooth=False, start_s=50.0)
+    assert said(res) and "came out of 2 of 2" in said(res)[0]
+    monkeypatch.undo()
+    _, res, _ = score(RTK, smooth=False)
+    assert not said(res)

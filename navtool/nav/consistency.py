@@ -161,3 +161,48 @@ def scale_warnings(cfg: FuseConfig, x_end, warnings: list[str], scaled: bool = F
             "uncalibrated; on a skid-steer or slipping vehicle the turn models are wrong and "
             "the heading between fixes is less certain than its σ"
         )
+
+
+EXIT_SPAN_S = 3.0  # the re-acquisition's corrections after an outage's end, s
+EXIT_SIGMAS = 4.0  # a correction beyond this many of the filter's own σ: optimistic
+
+
+def outage_exits(sol, outages: list[dict], t0_ns: int) -> list[tuple[float, float, float, float]]:
+    """(start s, end s, correction m, σ m) of the GNSS outages a causal solution came out of
+    with a correction beyond ``EXIT_SIGMAS`` × (and 1 m over) its own horizontal σ at the
+    outage's end: its position steps by more than its velocity explains within
+    ``EXIT_SPAN_S`` of the end (the first fixes re-anchoring it), summed as a vector. A
+    consistent filter's σ covers what it drifted; the RTK car started in a turn came out of
+    its first outage 51 m off with σ 6.9 m (7.4σ) and nothing said so without a smoother."""
+    from navtool.model import seconds
+
+    if sol.pos_cov_m2 is None or len(sol.t_ns) < 3:
+        return []
+    t = seconds(sol.t_ns, t0_ns)
+    p = np.asarray(sol.pos_n_m, float)[:, :2]
+    v = np.asarray(sol.vel_n_mps, float)[:, :2]
+    c = np.asarray(sol.pos_cov_m2, float)
+    excess = np.diff(p, axis=0) - 0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None]
+    out = []
+    for w in outages:
+        a, b = np.searchsorted(t, [w["end_s"], w["end_s"] + EXIT_SPAN_S])
+        if a < 1 or b <= a:
+            continue
+        jump = float(np.linalg.norm(excess[a - 1 : b - 1].sum(axis=0)))
+        sig = float(np.sqrt(max(c[a - 1, 0, 0] + c[a - 1, 1, 1], 0.0)))
+        if jump > max(1.0 + sig, EXIT_SIGMAS * sig):
+            out.append((float(w["start_s"]), float(w["end_s"]), jump, sig))
+    return out
+
+
+def outage_exit_warning(bad: list[tuple], n_outages: int) -> str:
+    """The one line for ``outage_exits``' findings."""
+    a, b, jump, sig = max(bad, key=lambda x: x[2] / max(x[3], 1e-3))
+    return (
+        f"the causal filter came out of {len(bad)} of {n_outages} GNSS outage(s) with a "
+        f"correction beyond {EXIT_SIGMAS:g}× its own σ (worst: {a:.0f}–{b:.0f} s, {jump:.1f} m "
+        f"where its σ said {sig:.1f} m): its covariance through an outage is optimistic there "
+        "(early in a log: the gyro bias, mounting and GNSS latency not yet converged after a "
+        "moving start; later: more drift than the noise model allows, or a lever arm or "
+        "mounting off); for bridging outages use the smoothed solution"
+    )

@@ -33,6 +33,8 @@ from navtool.nav.consistency import (
     mounting_warnings,
     nis_consistency,
     odometer_warnings,
+    outage_exit_warning,
+    outage_exits,
     scale_warnings,
 )
 from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, SG, TAU, TH, Ekf, State, rts_smooth
@@ -660,6 +662,9 @@ def _fuse(
     if xs.shape[1] > kernels.NS0:  # the GNSS error states were modelled
         states["gnss_error_m"] = xs[:, 40:43]
         states["sigma_gnss_error_m"] = sd[:, GM]
+    bad = outage_exits(sols["filter"], outages, inp.t0_ns)
+    if bad:
+        warnings.append(outage_exit_warning(bad, len(outages)))
     ev = ev_job.result() if ev_job is not None else evidence(inp, static, rec.wheel)
     checks, check_warns = check_all(ev, sols, inp.t0_ns, mount[-1])
     warnings += check_warns
