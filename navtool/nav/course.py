@@ -98,7 +98,9 @@ def gnss_course(
     enters the σ. Returned when the σ is below 10° (or the carry-back alone exceeds it).
     With ``fit_bias`` (a moving start: the bias is unknown) a line through the chords' start
     headings over time gives the vertical gyro bias too (the third item, None when the
-    chords do not show one beyond three times its σ)."""
+    chords do not show one beyond three times its σ). Where the chords turn, a term in their
+    turn rate is fitted beside (``_fit``): a course lags the heading by rate × (latency +
+    antenna lead / speed)."""
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < 4:
         return None
