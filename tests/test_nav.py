@@ -412,6 +412,10 @@ def test_gnss_clock_offset_found_on_real_data_and_not_invented():
     assert res.init["gnss_time_offset_prefilter_s"] == pytest.approx(est.offset_s)
     assert res.init["gnss_time_offset_s"] == pytest.approx(est.offset_s, abs=0.15)
     assert res.counts["gnss"]["rejected"] <= 2
+    # the causal filter's body axes at its first standstill are its own mounting's (then
+    # its prior), not the smoother's final one: "6.2° tilted at rest" was the difference
+    rest = [c for c in res.checks["filter"]["checks"] if c["check"] == "tilt_at_rest_vs_gravity"]
+    assert rest and rest[0]["passed"] and rest[0]["value"] < 1.0, rest
     # a simulated drive has none: nothing is shifted
     sim = simulate("drive", seed=2, duration_s=300, n_outages=0)
     r_sim = fuse(sim)

@@ -573,9 +573,9 @@ def _fuse(
     if smooth:
         # the causal filter of the final model, from the causal initial state
         if causal is not None and causal[0] is ekf:
-            filt = causal[1].result()
+            filt, filt_mount = causal[1].result()
         else:
-            filt = _causal(ekf, x0, P0c, static)
+            filt, filt_mount = _causal(ekf, x0, P0c, static)
         pool.shutdown(wait=True)
     l_imu = ekf.l_imu
     sols: dict[str, Trajectory] = {"filter": filt}
@@ -637,7 +637,7 @@ def _fuse(
         outages = outage_windows(
             inp, np.asarray(g.t_ns), g.has_fix, run.rejected_gnss_t, cfg.outages_s
         )
-    mount = Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
+    mount = _mounting_rpy(xs)
     levers = {"imu_lever_m": xs[:, 32:35], "gnss_lever_m": xs[:, 35:38]}
     states = {
         "t_ns": to_ns(inp, inp.t_ep),
@@ -666,7 +666,9 @@ def _fuse(
     if bad:
         warnings.append(outage_exit_warning(bad, len(outages)))
     ev = ev_job.result() if ev_job is not None else evidence(inp, static, rec.wheel)
-    checks, check_warns = check_all(ev, sols, inp.t0_ns, mount[-1])
+    # each solution's own mounting (a causal filter's converges from its prior)
+    mounts = {"smoothed": mount, "fused": mount, "filter": filt_mount if smooth else mount}
+    checks, check_warns = check_all(ev, sols, inp.t0_ns, mounts)
     warnings += check_warns
     counts = dict(run.counts)
     g_used, g_rej = counts["gnss"]["used"], counts["gnss"]["rejected"]
@@ -739,14 +741,21 @@ def _fuse(
     )
 
 
-def _causal(ekf: Ekf, x0: State, P0, static) -> Trajectory:
-    """The causal filter's trajectory (with re-anchoring, robust updates), storing only the
+def _causal(ekf: Ekf, x0: State, P0, static) -> tuple[Trajectory, np.ndarray]:
+    """The causal filter's trajectory (with re-anchoring, robust updates) and its mounting
+    per epoch (``_mounting_rpy``: the self-checks' body axes), storing only the
     position/velocity/attitude block of P⁺. Its GNSS time offset is a free state from the
     coarse estimate (its prior σ), as a real-time filter would run it: held at a coarse
     estimate 0.17 s off (the RTK car: 0.35 s where the data say 0.18), centimetre fixes
     pulled the biases and the mounting instead (median outage drift 13.9 % → 10.7 %)."""
     run = ekf.run(x0, P0, static, reanchor=True, robust=True, full_cov=False)
-    return vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
+    traj = vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
+    return traj, _mounting_rpy(run.x_post)
+
+
+def _mounting_rpy(xs: np.ndarray) -> np.ndarray:
+    """(N, 3) xyz Euler angles of the IMU→vehicle rotation per epoch of packed states."""
+    return Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
 
 
 def _pass(

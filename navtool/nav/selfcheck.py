@@ -296,7 +296,10 @@ def check_solution(
     reference: Trajectory | None = None,
 ) -> dict:
     """The checks of one solution: {"verdict", "checks": [...]}. ``mounting_rpy``: the
-    IMU→vehicle rotation (xyz Euler, rad) to compare the body with the accelerometer;
+    IMU→vehicle rotation (xyz Euler, rad; (3,) or per epoch of ``sol``, (N, 3): the
+    solution's own — a causal filter's moves from its prior as it converges, and the
+    smoother's final one made the NEU car's filter look 6° tilted at its first standstill)
+    to compare the body with the accelerometer;
     ``reference``: the smoothed solution, for the causal filter."""
     name = sol.name
     t = seconds(sol.t_ns, t0_ns)
@@ -307,7 +310,10 @@ def check_solution(
     p = np.asarray(sol.pos_n_m, float)
     v = np.asarray(sol.vel_n_mps, float)
     planar = name == "dead_reckoning"
-    Rvb = Rotation.from_euler("xyz", mounting_rpy if mounting_rpy is not None else np.zeros(3))
+    mr = np.zeros(3) if mounting_rpy is None else np.asarray(mounting_rpy, float)
+    if mr.ndim == 2 and len(mr) != len(sol.t_ns):
+        mr = mr[-1]  # not this solution's epochs: its final value
+    Rvb = Rotation.from_euler("xyz", mr)
     # heading
     if ev.up_steady or planar:
         yaw_s = _yaw(q)
@@ -498,11 +504,19 @@ def check_solution(
     return {"verdict": verdict, "checks": out}
 
 
+def _mount(m, name: str):
+    """The mounting for solution ``name``: from a {solution: rpy} dict (else "smoothed"'s,
+    else any), or the one given for all."""
+    if not isinstance(m, dict):
+        return m
+    return m.get(name, m.get("smoothed", next(iter(m.values()), None)))
+
+
 def check_all(
     ev: Evidence,
     sols: dict[str, Trajectory],
     t0_ns: int,
-    mounting_rpy: np.ndarray | None = None,
+    mounting_rpy: np.ndarray | dict | None = None,
 ) -> tuple[dict, list[str]]:
     """Every solution's checks, and one warning per failed solution (not for ``ins``, whose
     drift is expected) plus the evidence's own notes."""
@@ -511,11 +525,13 @@ def check_all(
     for k, s in sols.items():
         if k == "fused" and ref is not None:
             continue  # the same as smoothed
-        res[k] = check_solution(ev, s, t0_ns, mounting_rpy, ref if k == "filter" else None)
+        res[k] = check_solution(
+            ev, s, t0_ns, _mount(mounting_rpy, k), ref if k == "filter" else None
+        )
     if "fused" in sols:
         res["fused"] = res.get("smoothed") or res.get("fused")
         if res["fused"] is None:
-            res["fused"] = check_solution(ev, sols["fused"], t0_ns, mounting_rpy)
+            res["fused"] = check_solution(ev, sols["fused"], t0_ns, _mount(mounting_rpy, "fused"))
     warns = list(ev.notes)
     for k, r in res.items():
         if k in ("ins", "fused") or r["verdict"] != "fail":
