@@ -417,7 +417,12 @@ def _fuse(
         warnings.append(
             "the log starts moving: roll/pitch from the first second of "
             "accelerometer data"
-            + (" (less the acceleration the wheel speed shows)" if inp.has_wheel else "")
+            + (
+                " (less the vehicle's own acceleration: the speed's change and the turn's "
+                "centripetal part)"
+                if inp.has_wheel or inp.has_gnss
+                else ""
+            )
             + " and gyro bias unknown at first (converges later)"
         )
 
