@@ -1311,3 +1311,14 @@ def test_vehicle_covariances_carry_the_mounting_and_the_lever_arm():
     np.testing.assert_allclose(packed.block(out[None], slice(0, 3))[0], C_p[0], atol=1e-12)
     np.testing.assert_allclose(packed.block(out[None], slice(6, 9))[0], C_a[0], atol=1e-12)
     np.testing.assert_allclose(packed.block(out[None], slice(3, 6))[0], P[3:6, 3:6], atol=1e-15)
+
+
+def test_an_imu_with_a_magnetometer_alone_is_said_to_be_inspection_only():
+    """x-io's sensor data (IMU + magnetometer, no GNSS, no wheels): said to drift, and not
+    said to be "aided by GNSS" (it was, beside the IMU-only line)."""
+    from conftest import XIO
+
+    res = fuse(read_recording(XIO))
+    text = " ".join(res.warnings)
+    assert "neither GNSS nor wheel speed" in text and "magnetometer holds its heading" in text
+    assert "aided by GNSS" not in text
