@@ -316,22 +316,23 @@ def _fuse(
             "< 4 satellites): dead-reckoning only; position is relative to the start"
         )
     aids = " and the magnetometer" if inp.has_mag else ""
+    if not inp.has_wheel and cfg.vehicle.ground:
+        warnings.append(
+            "no wheel odometry: "
+            + ("between fixes " if inp.has_gnss else "")
+            + "the INS is held by the no-sideslip constraint of a ground vehicle ([vehicle] "
+            f"kind = {cfg.vehicle.kind}){aids}; the speed along track drifts"
+        )
+    elif not inp.has_wheel and inp.has_gnss:
+        warnings.append(
+            f"no wheel odometry: the INS is aided by GNSS{aids} only, so GNSS outages are "
+            "bridged by the IMU alone (drift grows fast)"
+        )
     if not inp.has_gnss and not inp.has_wheel:
         warnings.append(
             "neither GNSS nor wheel speed: an IMU-only solution"
             + (" (the magnetometer holds its heading)" if inp.has_mag else "")
             + " drifts within seconds; the result is for inspection only"
-        )
-    elif not inp.has_wheel and not cfg.vehicle.ground:
-        warnings.append(
-            f"no wheel odometry: the INS is aided by GNSS{aids} only, so GNSS outages are "
-            "bridged by the IMU alone (drift grows fast)"
-        )
-    elif not inp.has_wheel:
-        warnings.append(
-            "no wheel odometry: between fixes the INS is held by the no-sideslip constraint "
-            f"of a ground vehicle ([vehicle] kind = {cfg.vehicle.kind}){aids}; the speed "
-            "along track drifts"
         )
     zero = np.zeros(3)
     pre = preintegrate(inp.t_imu, inp.accel, inp.gyro, inp.bounds, zero, zero)
