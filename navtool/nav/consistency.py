@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from navtool.model import seconds
 from navtool.nav.chi2 import band_test
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import LA, LI
@@ -174,8 +175,6 @@ def outage_exits(sol, outages: list[dict], t0_ns: int) -> list[tuple[float, floa
     ``EXIT_SPAN_S`` of the end (the first fixes re-anchoring it), summed as a vector. A
     consistent filter's σ covers what it drifted; the RTK car started in a turn came out of
     its first outage 51 m off with σ 6.9 m (7.4σ) and nothing said so without a smoother."""
-    from navtool.model import seconds
-
     if sol.pos_cov_m2 is None or len(sol.t_ns) < 3:
         return []
     t = seconds(sol.t_ns, t0_ns)

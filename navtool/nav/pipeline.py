@@ -94,7 +94,7 @@ from navtool.nav.solutions import (
     vehicle_trajectory,
     wheel_at_epochs,
 )
-from navtool.nav.standstill import measured_noise, static_intervals, still_fixes, still_log
+from navtool.nav.standstill import hold_still, measured_noise, static_intervals, still_log
 
 __all__ = ["FuseResult", "fuse"]
 
@@ -343,22 +343,7 @@ def _fuse(
     if still is not None:
         warnings.append(still)
         static = np.ones_like(static)
-        # nothing moves: the mounting and the lever arms are unobservable, and free they
-        # would take up the fixes' wander (a lever arm of 3.7 m, a mounting roll of 17°)
-        cfg = replace(
-            cfg,
-            noise=replace(
-                cfg.noise, mounting_sigma_rad=1e-6, imu_lever_sigma_m=1e-6, gnss_lever_sigma_m=1e-6
-            ),
-        )
-        # the fixes' wander is the receiver's, not motion: their median is the position
-        # (followed fix by fix it turned the heading and tilted the level, ``still_fixes``)
-        inp = still_fixes(inp)
-        # … and the lever arms at zero: at rest the antenna's offset turns with the heading,
-        # which nothing observes, so the fixes pulled the heading round; the position is
-        # then the antenna's
-        if any(cfg.vehicle.gnss_lever_m) or any(cfg.vehicle.imu_lever_m):
-            cfg = cfg.with_vehicle(imu_lever_m=(0.0, 0.0, 0.0), gnss_lever_m=(0.0, 0.0, 0.0))
+        inp, cfg = hold_still(inp, cfg)
     w_vert = vertical_rate(inp, pre, static)
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
     screen_steering(inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()))
@@ -674,7 +659,7 @@ def _fuse(
         warnings.append(outage_exit_warning(bad, len(outages)))
     ev = ev_job.result() if ev_job is not None else evidence(inp, static, rec.wheel)
     # each solution's own mounting (a causal filter's converges from its prior)
-    mounts = {"smoothed": mount, "fused": mount, "filter": filt_mount if smooth else mount}
+    mounts = {"smoothed": mount, "filter": filt_mount if smooth else mount}
     checks, check_warns = check_all(ev, sols, inp.t0_ns, mounts)
     warnings += check_warns
     counts = dict(run.counts)

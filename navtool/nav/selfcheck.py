@@ -505,11 +505,9 @@ def check_solution(
 
 
 def _mount(m, name: str):
-    """The mounting for solution ``name``: from a {solution: rpy} dict (else "smoothed"'s,
-    else any), or the one given for all."""
-    if not isinstance(m, dict):
-        return m
-    return m.get(name, m.get("smoothed", next(iter(m.values()), None)))
+    """The mounting for solution ``name``: from a {solution: rpy} dict (else "smoothed"'s),
+    or the one given for all."""
+    return m.get(name, m.get("smoothed")) if isinstance(m, dict) else m
 
 
 def check_all(

@@ -345,6 +345,23 @@ def still_fixes(inp: NavInputs) -> NavInputs:
     )
 
 
+def hold_still(inp: NavInputs, cfg: FuseConfig) -> tuple[NavInputs, FuseConfig]:
+    """A still log's inputs and model: the fixes replaced by their median (``still_fixes``);
+    the mounting and the lever arms held (free, they took up the fixes' wander: a lever arm
+    of 3.7 m, a mounting roll of 17°), the lever arms at 0 — at rest the antenna's offset
+    turns with the heading, which nothing observes, so the fixes pulled the heading round;
+    the position is then the antenna's."""
+    from dataclasses import replace
+
+    noise = replace(
+        cfg.noise, mounting_sigma_rad=1e-6, imu_lever_sigma_m=1e-6, gnss_lever_sigma_m=1e-6
+    )
+    cfg = replace(cfg, noise=noise).with_vehicle(
+        imu_lever_m=(0.0, 0.0, 0.0), gnss_lever_m=(0.0, 0.0, 0.0)
+    )
+    return still_fixes(inp), cfg
+
+
 def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None:
     """Why the whole log is a standstill, or None. Without wheels the standstill test asks
     the GNSS whether the vehicle moves (a smooth cruise is as quiet as rest to an IMU); but a
