@@ -64,11 +64,19 @@ def rot_enu_ecef(lat_deg: float, lon_deg: float) -> np.ndarray:
 
 
 def geodetic_to_enu(lat_deg, lon_deg, alt_m, origin: Origin) -> np.ndarray:
-    """Geodetic → (…, 3) ENU metres in the tangent plane at ``origin``."""
-    d = geodetic_to_ecef(lat_deg, lon_deg, alt_m) - geodetic_to_ecef(
+    """Geodetic → (…, 3) ENU metres in the tangent plane at ``origin``. A point without a
+    height (NaN: a 2-D fix) is placed at the origin's height with its up component NaN."""
+    alt = np.asarray(alt_m, float)
+    flat = ~np.isfinite(alt)
+    if flat.any():
+        alt = np.where(flat, origin.alt_m, alt)
+    d = geodetic_to_ecef(lat_deg, lon_deg, alt) - geodetic_to_ecef(
         origin.lat_deg, origin.lon_deg, origin.alt_m
     )
-    return d @ rot_enu_ecef(origin.lat_deg, origin.lon_deg).T
+    enu = d @ rot_enu_ecef(origin.lat_deg, origin.lon_deg).T
+    if flat.any():
+        enu[..., 2] = np.where(flat, np.nan, enu[..., 2])
+    return enu
 
 
 def enu_to_geodetic(pos_n_m: np.ndarray, origin: Origin):

@@ -258,7 +258,8 @@ class GnssFixes(_Stream):
         fix = st >= 0
         for name in ("lat_deg", "lon_deg", "alt_m"):
             a = _ro(getattr(self, name), name, (), n, finite=False, owner=o)
-            if not np.all(np.isfinite(a[fix])):
+            # a 2-D fix has no height (NaN alt_m: NMEA RMC alone)
+            if name != "alt_m" and not np.all(np.isfinite(a[fix])):
                 raise DataError(f"{o}.{name}: NaN in rows whose status says there is a fix")
             object.__setattr__(self, name, a)
         cov = _ro(self.pos_cov_m2, "pos_cov_m2", (3, 3), n, finite=False, owner=o)

@@ -592,3 +592,117 @@ def test_ublox_ubx_nav_pvt_and_esf_read_back(tmp_path):
         [[0.09, 0.01, 0], [0.01, 0.04, 0], [0, 0, 0.25]],
         atol=1e-6,
     )
+
+
+MIXED_UBX = DATA / "pyubx2_ublox_m8_mixed" / "pygpsdata-MIXED.log"
+
+
+def test_real_ublox_log_opening_with_nmea_is_read_as_ubx(cli, tmp_path):
+    """A u-blox receiver's default output: NMEA text first ($GNTXT banner), UBX frames after.
+    Read as UBX (it was taken for NMEA and refused: 'no GGA sentence'), its NAV-PVT fixes as
+    pyubx2 itself parses them."""
+    pyubx2 = pytest.importorskip("pyubx2")
+    from navtool.io.sniff import sniff
+
+    assert MIXED_UBX.read_bytes().startswith(b"$GNTXT")
+    assert sniff(MIXED_UBX) == "ubx"
+    pvt = []
+    with open(MIXED_UBX, "rb") as f:
+        for _, m in pyubx2.UBXReader(f, protfilter=pyubx2.UBX_PROTOCOL, quitonerror=0):
+            if m is not None and m.identity == "NAV-PVT":
+                pvt.append(m)
+    rec = read_recording(MIXED_UBX)
+    g = rec.gnss
+    assert len(pvt) == 39 and len(g) == 39
+    ok = np.array([m.fixType >= 3 and m.gnssFixOk for m in pvt])
+    np.testing.assert_allclose(np.asarray(g.lat_deg)[ok], [m.lat for m in np.array(pvt)[ok]])
+    np.testing.assert_allclose(np.asarray(g.alt_m)[ok], [m.height / 1e3 for m in np.array(pvt)[ok]])
+    dt_s = np.diff(np.asarray(g.t_ns)) * 1e-9
+    np.testing.assert_allclose(dt_s, 1.0, atol=1e-3)  # UTC from NAV-PVT's date and time
+    r = cli("fuse", MIXED_UBX, "-o", tmp_path / "x.mcap")
+    assert r.code == 2 and "no imu stream" in r.err and "Traceback" not in r.err
+
+
+def test_ubx_with_esf_but_no_fix_time_says_so(tmp_path, cli):
+    """ESF sensor frames without a NAV-PVT to put their time tags on: one line saying so (it
+    said 'no IMU … topic of a type navtool knows (topics: none)')."""
+    pyubx2 = pytest.importorskip("pyubx2")
+    path = tmp_path / "esf_only.ubx"
+    frames = []
+    for k in range(20):
+        m = pyubx2.UBXMessage(
+            "ESF", "ESF-MEAS", pyubx2.SET, timeTag=1000 + 10 * k, numMeas=1,
+            dataType_01=14, dataField_01=100,
+        )  # fmt: skip
+        frames.append(m.serialize())
+    path.write_bytes(b"".join(frames))
+    r = cli("info", path)
+    assert r.code == 2 and "no NAV-PVT with a valid date and time" in r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
+def test_nmea_rmc_only_log_fuses_as_2d_fixes(tmp_path, cli):
+    """A log of RMC alone (no GGA: a dashcam's, a simple tracker's): 2-D fixes, no height (it
+    was refused: 'no GGA sentence'), σ measured from their scatter; fused next to the IMU log,
+    the horizontal track as good as from GGA and the height finite (the IMU's)."""
+    from navtool.io import write_recording
+    from navtool.model import replace
+    from navtool.nav import fuse
+
+    rec, g = _sim_fixes()
+    text = b"".join(ln + b"\r\n" for ln in _nmea_text(g).splitlines() if b"RMC," in ln)
+    assert text and b"GGA" not in text
+    path = tmp_path / "dashcam.nmea"
+    path.write_bytes(text)
+    imu_only = tmp_path / "imu.mcap"
+    write_recording(replace(rec, gnss=None), imu_only)
+    both = read_recording([imu_only, path])
+    n = both.gnss
+    assert len(n) == len(g) and np.isnan(np.asarray(n.alt_m)).all()
+    np.testing.assert_allclose(n.lat_deg, g.lat_deg, atol=2e-7)
+    res = fuse(both)
+    sol = res.solutions["fused"]
+    p = np.asarray(sol.pos_n_m)
+    assert np.isfinite(p).all()
+    gt = rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(3)], 1)
+    # the two ENU frames' origins differ in height only (the first fix; 0 m without one)
+    e = p[:, :2] - ref[:, :2]
+    e -= np.median(e, axis=0)
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.0  # m; the simulated fixes' σ is 2 m
+    # the height from the IMU and the no-sideslip constraint alone: 0.9 m of the road's 15 m
+    assert np.ptp(ref[:, 2]) > 10.0 and np.ptp(p[:, 2] - ref[:, 2]) < 3.0
+    r = cli("info", path)
+    assert r.code == 0 and "2-D fixes" in r.err
+
+
+@pytest.mark.parametrize(
+    "text, says",
+    [
+        # proprietary and other talkers' sentences only (Trimble, Septentrio, an AIS/bridge
+        # log): NMEA, not "a CAN log needs a signal mapping"
+        (b"$PTNL,AVR,212405.20,+52.1531,Yaw,-0.0806,Tilt,,,12.575,3,1.4,16*39\r\n", "PTNL"),
+        (b"$IIALF,1,1,0,124304.50,A,W,A,,192,1,1,0,LOST TARGET*14\r\n", "IIALF"),
+        # a receiver before its first fix: GGA/RMC without time or position
+        (b"$GNRMC,,V,,,,,,,,,,N,V*37\r\n$GNGGA,,,,,,0,00,99.99,,,,,,*56\r\n", "no fix yet"),
+    ],
+)
+def test_nmea_without_positions_says_what_it_has(tmp_path, cli, text, says):
+    pytest.importorskip("pynmeagps")
+    path = tmp_path / "receiver.log"
+    path.write_bytes(text * 3)
+    r = cli("info", path)
+    assert r.code == 2 and says in r.err and "CAN" not in r.err, r.err
+    assert len(r.err.strip().splitlines()) == 1
+
+
+def test_unicore_high_precision_sentences_are_read(tmp_path):
+    """Unicore receivers' GGAH/RMCH (pynmeagps parses them with GGA's/RMC's fields)."""
+    pytest.importorskip("pynmeagps")
+    p = tmp_path / "um982.nmea"
+    p.write_bytes(
+        b"$GNGGAH,073346.00,4004.73874301,N,11614.19077585,E,1,28,0.6,64.2831,M,8.4925,M,,*35\r\n"
+    )
+    g = read_recording(p).gnss
+    assert len(g) == 1 and abs(g.lat_deg[0] - 40.0789790502) < 1e-9
+    assert abs(g.alt_m[0] - (64.2831 + 8.4925)) < 1e-6

@@ -453,7 +453,8 @@ def read_recording(
         ok = np.nonzero(g.has_fix)[0]
         if len(ok):
             i = ok[0]
-            origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
+            alt = float(g.alt_m[i]) if np.isfinite(g.alt_m[i]) else 0.0  # a 2-D fix: 0 m
+            origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), alt)
             origin_source = "first GNSS fix"  # an Odometry reference's own origin is unknown
 
     references = {}

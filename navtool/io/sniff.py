@@ -20,6 +20,9 @@ SUPPORTED = (
     "(directory)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
+# any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
+# its checksum
+_NMEA_ANY = re.compile(rb"[$!][A-Z][A-Z0-9]{2,9},[^\r\n]*\*[0-9A-Fa-f]{2}")
 _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 
 
@@ -59,14 +62,16 @@ def sniff(path: Path) -> str:
         return "dataflash"
     if head.startswith((b"MDF     ", b"UnFinMF", b"LOGG")):
         return "can"
+    from navtool.io.readers.ubx_read import looks_like_ubx
+
+    # before NMEA: a u-blox receiver's default output is NMEA text with the UBX frames
+    # between the sentences (a log opening with $GNTXT lines and carrying NAV-PVT)
+    if looks_like_ubx(head):
+        return "ubx"
     if _NMEA.search(head) and head.lstrip()[:1] in (b"$", b"!") or _nmea_lines(head):
         return "nmea"
     if _CANDUMP.search(head) or head.startswith((b"date ", b";$FILEVERSION", b"base hex")):
         return "can"
-    from navtool.io.readers.ubx_read import looks_like_ubx
-
-    if looks_like_ubx(head):
-        return "ubx"
     if head.startswith(b"%"):
         from navtool.io.readers.rtklib_pos import looks_like_pos
 
@@ -88,7 +93,7 @@ def sniff(path: Path) -> str:
 def _nmea_lines(head: bytes) -> bool:
     """Text whose lines are mostly NMEA sentences (perhaps after a timestamp column)."""
     lines = [ln for ln in head.splitlines()[:20] if ln.strip()]
-    return bool(lines) and sum(bool(_NMEA.search(ln)) for ln in lines) >= 0.6 * len(lines)
+    return bool(lines) and sum(bool(_NMEA_ANY.search(ln)) for ln in lines) >= 0.6 * len(lines)
 
 
 def _is_text(head: bytes) -> bool:

@@ -24,7 +24,7 @@ import numpy as np
 from navtool.model import DEFAULT_GNSS_SIGMA_M, Trajectory
 from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import GM
-from navtool.nav.inputs import RTK_SIGMA_FLOOR_M, RTK_UNKNOWN_SIGMA_M, NavInputs
+from navtool.nav.inputs import FLAT_SIGMA_V_M, RTK_SIGMA_FLOOR_M, RTK_UNKNOWN_SIGMA_M, NavInputs
 
 MAD = 1.4826  # MAD → σ of a normal distribution
 UNKNOWN_MIN_M = 0.05  # the least σ measured for fixes that came without one, m
@@ -129,6 +129,10 @@ def measured_unknown_sigma(
         found.append((int(keep.sum()), sh, sv, stand_in))
     if not found:
         return None
+    # a 2-D fix (no height) keeps its 1 km vertical σ
+    flat = inp.gnss_cov[:, 2, 2] >= (0.99 * FLAT_SIGMA_V_M) ** 2
+    gc[flat, 2, :] = inp.gnss_cov[flat, 2, :]
+    gc[flat, :, 2] = inp.gnss_cov[flat, :, 2]
     _, sh, sv, stand_in = max(found)  # the larger group's, for the warning
     return replace(inp, gnss_cov=gc), sh, sv, stand_in
 

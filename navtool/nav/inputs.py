@@ -63,6 +63,12 @@ def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 RTK_SIGMA_FLOOR_M = 0.02
 RTK_UNKNOWN_SIGMA_M = 0.05  # stand-in σ of an RTK fix without a covariance, until measured
+FLAT_SIGMA_V_M = 1e3  # vertical σ of a fix without a height (as gnss_vertical_sigma_m = 1e3)
+
+
+def _height(alt_m: float) -> float:
+    """A fix's height for the origin: 0 m when it has none (a 2-D fix)."""
+    return float(alt_m) if np.isfinite(alt_m) else 0.0
 
 
 def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
@@ -117,7 +123,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         cand.append(tg[gmask])
         if origin is None and gmask.any():
             i = np.nonzero(gmask)[0][0]
-            origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), float(g.alt_m[i]))
+            origin = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), _height(g.alt_m[i]))
     if origin is None:
         origin = Origin(0.0, 0.0, 0.0)
     tc = np.concatenate(cand + [[0.0, t_imu[-1]]])
@@ -157,7 +163,10 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     if gmask.any():
         idx = np.nonzero(gmask)[0]
         tg = seconds(g.t_ns[idx], t0)
+        # a 2-D fix (no height: NMEA RMC alone) at the origin's height, its vertical σ 1 km
         enu = geodetic_to_enu(g.lat_deg[idx], g.lon_deg[idx], g.alt_m[idx], origin)
+        flat = ~np.isfinite(enu[:, 2])
+        enu[flat, 2] = 0.0
         j = _nearest(t_ep, tg)
         gz[j] = enu
         # the floor is meant for metre-level receivers whose σ is optimistic; an RTK/GBAS fix
@@ -178,6 +187,8 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         sv = cfg.noise.gnss_vertical_sigma_m
         if sv > 0:
             gc[j, 2, 2] = np.maximum(gc[j, 2, 2], sv**2)
+        gc[j[flat], 2, 2] = FLAT_SIGMA_V_M**2
+        gc[j[flat], 2, :2] = gc[j[flat], :2, 2] = 0.0
         gdt[j] = tg - t_ep[j]
         gt[j] = g.t_ns[idx]
     gv = np.full((n, 3), np.nan)

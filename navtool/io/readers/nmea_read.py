@@ -9,7 +9,10 @@ altitude errors when the receiver sends it, else HDOP × a range error by fix qu
 metres; a note says so); fix quality 0 = none → no fix, 2 DGPS/SBAS, 4/5 RTK fixed/float,
 6–8 (dead reckoning, manual, simulator) no GNSS fix; horizontal velocity from RMC
 (knots, true course) or VTG (km/h), vertical unknown (large σ). The date comes from RMC; a
-log without any RMC has no date, and the fixes are stamped on 1970-01-01 with a note.
+log without any RMC has no date, and the fixes are stamped on 1970-01-01 with a note. A log
+of RMC without GGA (a dashcam's, a simple tracker's) gives 2-D fixes: no height (NaN), σ
+measured from their scatter by the fusion, the quality from RMC's mode indicator. Unicore's
+high-precision GGAH/RMCH/GSTH/VTGH are read as GGA/RMC/GST/VTG.
 """
 
 from __future__ import annotations
@@ -55,37 +58,61 @@ def read_nmea(path: Path) -> RawLog:
     day: dt.date | None = None
     bad = 0
     refused: list = []  # lines the reader refused (a checksum that does not match, ...)
+    seen_ids: set[str] = set()
+    untimed = 0  # GGA/RMC without a time: a receiver before its first fix
     with open(path, "rb") as f:
         for _raw, m in _reader(f, refused):
             if m is None or not hasattr(m, "msgID"):
                 bad += 1
                 continue
+            seen_ids.add(str(getattr(m, "talker", "")) + str(m.msgID))
             t = getattr(m, "time", None)
             if not isinstance(t, dt.time):
+                untimed += m.msgID[:3] in ("GGA", "RMC")
                 continue
             e = epochs.get(t)
             if e is None:
                 e = epochs[t] = {}
                 order.append(t)
-            if m.msgID == "GGA":
+            mid = m.msgID
+            if mid in ("GGAH", "RMCH", "GSTH", "VTGH"):  # Unicore's high-precision variants
+                mid = mid[:3]
+            if mid == "GGA":
                 e["gga"] = m
-            elif m.msgID == "RMC":
+            elif mid == "RMC":
                 e["rmc"] = m
                 if isinstance(getattr(m, "date", None), dt.date):
                     day = day or m.date
                     e["date"] = m.date
-            elif m.msgID == "GST":
+            elif mid == "GST":
                 e["gst"] = m
-            elif m.msgID == "VTG":
+            elif mid == "VTG":
                 e["vtg"] = m
     bad += len(refused)
     fixes = [t for t in order if "gga" in epochs[t]]
-    if not fixes:
-        raise InputError(
-            f"{path}: no NMEA GGA sentence (position) found ({bad} unreadable lines); "
-            "navtool needs GGA, optionally with RMC/GST/VTG"
-        )
     notes = []
+    if not fixes:
+        # RMC alone (a dashcam's or a simple tracker's log): positions without a height,
+        # fused as 2-D fixes
+        fixes = [t for t in order if "rmc" in epochs[t]]
+        if fixes:
+            notes.append(
+                f"{path.name}: no GGA sentence: positions from RMC, which has no height "
+                "(2-D fixes: the height is left to the IMU) and no accuracy (σ measured "
+                "from the fixes' scatter)"
+            )
+    if not fixes and untimed:
+        raise InputError(
+            f"{path}: {untimed} GGA/RMC sentences, none with a time or a position (the "
+            "receiver had no fix yet): nothing to fuse; log after the receiver has a fix"
+        )
+    if not fixes:
+        seen = sorted(seen_ids)
+        raise InputError(
+            f"{path}: no NMEA GGA or RMC sentence (position) found ({bad} unreadable lines; "
+            f"sentences seen: {', '.join(seen[:12]) or 'none'}); navtool needs GGA "
+            "(optionally with RMC/GST/VTG) or RMC"
+        )
     if bad:
         notes.append(
             f"{path.name}: {bad} unreadable lines (garbled, or their checksum does not "
@@ -153,6 +180,8 @@ def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov, quality) 
     1 when its σ came from HDOP and the fix quality (no GST), else 0. A garbled sentence (a
     field missing or not a number) raises AttributeError / ValueError."""
     from_hdop = 0
+    if "gga" not in e:
+        return _rmc_fix(e["rmc"], i, lat, lon, alt, cov, status, vel, vcov, quality)
     g = e["gga"]
     q = int(g.quality or 0) if str(g.quality).strip() != "" else 0
     quality[i] = q
@@ -182,3 +211,31 @@ def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov, quality) 
         vel[i] = [spd * np.sin(c), spd * np.cos(c), 0.0] if crs != "" or spd < 0.1 else np.nan
         vcov[i] = np.diag([SPEED_SIGMA_MPS**2, SPEED_SIGMA_MPS**2, 100.0])
     return from_hdop
+
+
+# RMC's mode indicator (NMEA 0183 v2.3+): A autonomous, D differential, F RTK float, R RTK
+# fixed, P precise; E (estimated, dead reckoning), M (manual), S (simulator), N: no fix. As
+# a GGA quality
+RMC_MODE_QUALITY = {"A": 1, "D": 2, "P": 3, "R": 4, "F": 5}
+
+
+def _rmc_fix(r, i: int, lat, lon, alt, cov, status, vel, vcov, quality) -> int:
+    """Row ``i`` from an RMC sentence alone: latitude/longitude, no height (NaN: a 2-D fix),
+    no σ (NaN: measured later), velocity from speed and course. 0 (σ not from HDOP)."""
+    mode = str(getattr(r, "posMode", "") or "A").strip() or "A"
+    if r.status != "A" or r.lat == "" or r.lon == "" or mode not in RMC_MODE_QUALITY:
+        return 0
+    q = RMC_MODE_QUALITY[mode]
+    quality[i] = q
+    status[i] = status_from_gga_quality(q)
+    lat[i], lon[i] = float(r.lat), float(r.lon)
+    alt[i] = np.nan
+    if r.spd != "":
+        spd = float(r.spd) * KNOT_MPS
+        if r.cog != "":
+            c = np.radians(float(r.cog))
+            vel[i] = [spd * np.sin(c), spd * np.cos(c), 0.0]
+        elif spd < 0.1:
+            vel[i] = 0.0
+        vcov[i] = np.diag([SPEED_SIGMA_MPS**2, SPEED_SIGMA_MPS**2, 100.0])
+    return 0

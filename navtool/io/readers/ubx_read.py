@@ -236,6 +236,13 @@ def _tag_clock(esf, t_pvt: np.ndarray):
 
 def _esf_streams(log: RawLog, esf, t_pvt, source: str, notes: list, name: str) -> None:
     clock = _tag_clock(esf, t_pvt)
+    if clock is None and not (t_pvt > 0).any():
+        # nothing else in the log to fuse: say why rather than "no IMU topic"
+        raise InputError(
+            f"{source}: ESF sensor data ({len(esf)} messages) but no NAV-PVT with a valid "
+            "date and time to put their time tags on: log UBX-NAV-PVT with them (u-center: "
+            "enable NAV-PVT output) or export the IMU to CSV"
+        )
     if clock is None:
         notes.append(f"{name}: ESF sensor data without valid NAV-PVT times: left out")
         return
