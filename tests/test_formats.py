@@ -706,3 +706,16 @@ def test_unicore_high_precision_sentences_are_read(tmp_path):
     g = read_recording(p).gnss
     assert len(g) == 1 and abs(g.lat_deg[0] - 40.0789790502) < 1e-9
     assert abs(g.alt_m[0] - (64.2831 + 8.4925)) < 1e-6
+
+
+def test_ubx_with_only_the_receivers_fused_solution_says_so(tmp_path, cli):
+    """A u-blox F9R/M8U log of NAV-PVAT / HNR-PVT only (the receiver's own fusion output, as
+    pyubx2's SF-calibration sample): what it has and what to log instead, one line."""
+    pyubx2 = pytest.importorskip("pyubx2")
+    path = tmp_path / "f9r.ubx"
+    path.write_bytes(
+        b"".join(pyubx2.UBXMessage("HNR", "HNR-PVT", pyubx2.GET).serialize() for _ in range(3))
+    )
+    r = cli("info", path)
+    assert r.code == 2 and "HNR-PVT ×3" in r.err and "fused solution" in r.err
+    assert len(r.err.strip().splitlines()) == 1

@@ -67,6 +67,7 @@ def read_ubx(path: Path) -> RawLog:
     cov: dict[int, object] = {}
     esf: list[tuple[int, str, int, list[tuple[int, int]]]] = []  # (n_pvt before, kind, tag, data)
     bad = 0
+    seen: dict[str, int] = {}
     with open(path, "rb") as f:
         rd = UBXReader(f, protfilter=UBX_PROTOCOL, quitonerror=0)
         while True:
@@ -81,6 +82,7 @@ def read_ubx(path: Path) -> RawLog:
                 bad += 1
                 continue
             ident = getattr(m, "identity", "")
+            seen[ident] = seen.get(ident, 0) + 1
             if ident == "NAV-PVT":
                 pvt.append(m)
             elif ident == "NAV-COV":
@@ -108,8 +110,18 @@ def read_ubx(path: Path) -> RawLog:
                 ]
                 esf.append((len(pvt), "meas", int(m.timeTag), data))
     if not pvt and not esf:
+        top = sorted(seen, key=seen.get, reverse=True)[:8]
+        fused = [k for k in ("NAV-PVAT", "HNR-PVT", "NAV-ATT") if k in seen]
         raise InputError(
-            f"{path}: a UBX log without NAV-PVT or ESF messages: nothing navtool fuses"
+            f"{path}: a UBX log without NAV-PVT or ESF sensor data (ESF-RAW/MEAS; it has "
+            f"{', '.join(f'{k} ×{seen[k]}' for k in top) or 'no readable frames'}): nothing "
+            "navtool fuses"
+            + (
+                f" ({', '.join(fused)}: the receiver's own fused solution, not its "
+                "measurements); log UBX-NAV-PVT and ESF-RAW/ESF-MEAS"
+                if fused
+                else "; log UBX-NAV-PVT (and ESF-RAW/ESF-MEAS for its IMU)"
+            )
         )
     log = RawLog(sources=[str(path)])
     notes = []
