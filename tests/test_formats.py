@@ -48,6 +48,20 @@ def test_px4_ulog_info_and_ingest(cli, tmp_path):
     assert 1.0 < np.median(sig) < 5.0  # eph, m
 
 
+def test_px4_ulog_stamped_on_utc_already(cli, tmp_path):
+    """A simulator's ULog whose uORB stamps are UTC already (timestamp = time_utc_usec): not
+    "no GNSS UTC time: stamps are relative to the autopilot's boot" (an offset of 0 was taken
+    for none); stamps on 2024-03-18, and it fuses."""
+    path = DATA / "px4_ulog_sitl_utc" / "sample_px4_events.ulg"
+    r = cli("info", path)
+    assert r.code == 0 and "no GNSS UTC time" not in r.err
+    rec = read_recording(path)
+    t0 = dt.datetime.fromtimestamp(int(rec.imu.t_ns[0]) // 10**9, dt.timezone.utc)
+    assert t0.date() == dt.date(2024, 3, 18)
+    assert np.abs(rec.gnss.t_ns[0] - rec.imu.t_ns[0]) < 2e9  # one clock: within the log's 1 s
+    assert cli("fuse", path, "-o", tmp_path / "f.mcap").code == 0
+
+
 def _sim_fixes():
     rec = simulate("drive", seed=4, duration_s=120, n_outages=0, gnss_vel_sigma_mps=0.1)
     return rec, rec.gnss

@@ -109,13 +109,15 @@ def read_ulog(path: Path, topics: dict | None = None) -> RawLog:
         log.topics_seen[f"{d.name}.{d.multi_id}" if d.multi_id else d.name] = "px4/" + d.name
     gps = _first(u, "vehicle_gps_position", "sensor_gps")
     boot_ns = 0
+    have_utc = False
     if gps is not None and "time_utc_usec" in gps.data:
         utc = np.asarray(gps.data["time_utc_usec"], np.int64)
         ok = utc > 1_000_000_000_000_000  # after 2001: a real UTC time
         if ok.any():
             ts = np.asarray(gps.data["timestamp"], np.int64)
             boot_ns = int(np.median(utc[ok] - ts[ok])) * 1000
-    if boot_ns == 0:
+            have_utc = True  # (an offset of 0: a simulator's log stamped on UTC already)
+    if not have_utc:
         log.metadata["navtool.notes"] = {
             "ulog": f"{path.name}: no GNSS UTC time: stamps are relative to the autopilot's boot"
         }
