@@ -86,6 +86,11 @@ def sanity_warnings(rec: Recording) -> list[str]:
                 f"{topic}: magnetic field magnitude {n:.2f}: data look like gauss; map the "
                 "unit as 'gauss'"
             )
+        elif n == 0.0:
+            w.append(
+                f"{topic}: the magnetometer reads 0 in every sample: no compass connected, or "
+                "disabled; the fusion leaves it out"
+            )
         elif not 1e-5 < n < 1.2e-4:
             w.append(
                 f"{topic}: magnetic field magnitude {n:.3g} T is far from the Earth's "

@@ -211,6 +211,41 @@ def test_imu_gaps_up_to_3_s_are_bridged_longer_ones_are_an_error():
         fuse(replace(rec, imu=rec.imu.select(keep)))
 
 
+def test_frozen_imu_and_magnetometer_samples():
+    """A driver re-sending its last IMU message for 1.5 s while the car drives: the repeats
+    left out and bridged as a gap, said (they were taken as a car going straight at constant
+    speed); frozen for 5 s, or through the log: an error naming the topic. A magnetometer
+    frozen for 10 s: its repeats left out; reading 0 in every sample (an ArduPilot log
+    without a compass): left out, not a heading (atan2(0, 0) = 0 was one)."""
+    rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
+    imu = rec.imu
+
+    def frozen(a: int, b: int):
+        acc, gyr = np.array(imu.accel_b_mps2), np.array(imu.gyro_b_rps)
+        acc[a:b], gyr[a:b] = acc[a - 1], gyr[a - 1]
+        return replace(imu, accel_b_mps2=acc, gyro_b_rps=gyr)
+
+    res = fuse(replace(rec, imu=frozen(2000, 2150)))  # 1.5 s at 100 Hz, 20 s in
+    assert any("repeats one sample for 1.5 s" in w and "bridged" in w for w in res.warnings)
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.hypot(*(sol.pos_n_m[:, :2] - ref).T).max() < 2.0
+    with pytest.raises(DataError, match="repeats one sample for 5.0 s at 20.0 s"):
+        fuse(replace(rec, imu=frozen(2000, 2501)))
+    with pytest.raises(DataError, match="repeats one sample through the log"):
+        fuse(replace(rec, imu=frozen(1, len(imu))))
+    # the magnetometer
+    f = np.array(rec.mag.field_b_T)
+    f[1000:1500] = f[999]  # 10 s at 50 Hz
+    res = fuse(replace(rec, mag=replace(rec.mag, field_b_T=f)))
+    assert any("magnetometer repeats one sample for 10.0 s" in w for w in res.warnings)
+    assert fuse(replace(rec, gnss=None)).counts["mag"]["used"] > 0  # without GNSS: a heading
+    res = fuse(replace(rec, gnss=None, mag=replace(rec.mag, field_b_T=np.zeros_like(f))))
+    assert any("magnetometer reads 0 in every sample" in w for w in res.warnings)
+    assert res.counts["mag"]["used"] == 0 and res.init["heading_source"] != "magnetometer"
+
+
 def test_config_errors(tmp_path):
     from navtool.errors import ConfigError
 

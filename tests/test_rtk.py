@@ -537,7 +537,7 @@ def test_one_sample_imu_glitches_are_not_motion():
 
     from navtool.geodesy import geodetic_to_enu
     from navtool.nav import FuseConfig, fuse
-    from navtool.nav.logcheck import _one_sample_spikes
+    from navtool.nav.samplecheck import _one_sample_spikes
     from navtool.report.masked import antenna_track
 
     rec = read_recording([RTK / "imu_gpst.csv", RTK / "gnss_rtk.pos"], Mapping.load("rtklib_car"))

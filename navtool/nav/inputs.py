@@ -12,7 +12,7 @@ from navtool.errors import DataError, TopicError
 from navtool.geodesy import geodetic_to_enu
 from navtool.model import DEFAULT_GNSS_SIGMA_M, Origin, Recording, seconds
 from navtool.nav.config import FuseConfig
-from navtool.nav.logcheck import MAX_IMU_BRIDGE_S
+from navtool.nav.samplecheck import MAX_IMU_BRIDGE_S
 
 
 @dataclass
@@ -265,7 +265,7 @@ GAP_TILT_RATE_RPS = 0.02  # … of the roll and pitch rates
 
 def gap_noise(t_ep: np.ndarray, spans: list[tuple[float, float]]) -> np.ndarray | None:
     """(M+1, 9) process noise for epochs inside IMU gaps bridged by interpolation
-    (``logcheck.bridge_imu_gaps``): over a gap of T s the interpolated samples may miss an
+    (``samplecheck.bridge_imu_gaps``): over a gap of T s the interpolated samples may miss an
     acceleration of ``GAP_ACCEL_MPS2``, a turn rate of ``GAP_RATE_RPS`` and a roll/pitch
     rate of ``GAP_TILT_RATE_RPS``, so velocity opens by a·T, attitude by ω·T and position
     by a·T²/2 over the gap, spread over its intervals in proportion to their length (a

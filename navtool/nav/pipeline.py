@@ -48,17 +48,14 @@ from navtool.nav.gnss_error import (
 from navtool.nav.init import initialize
 from navtool.nav.inputs import gap_noise, prepare
 from navtool.nav.logcheck import (
-    bridge_imu_gaps,
     check_units,
     declination,
     frozen_fixes,
     gnss_clock,
     hide_masked,
-    imu_spikes,
     quantization,
     start_at_first_fix,
     wheel_clock,
-    wheel_spikes,
 )
 from navtool.nav.noise_adapt import (
     BIAS_WANDER_T_S,
@@ -70,6 +67,7 @@ from navtool.nav.noise_adapt import (
     with_odometry_sigma,
 )
 from navtool.nav.preint import preintegrate
+from navtool.nav.samplecheck import bridge_imu_gaps, frozen_sensors, imu_spikes, wheel_spikes
 from navtool.nav.screen import (
     check_wheel_speed_scale,
     heading_references,
@@ -287,6 +285,7 @@ def _fuse(
     """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
     rec = imu_spikes(rec, warnings)
+    rec = frozen_sensors(rec, warnings)
     rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)

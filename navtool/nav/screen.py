@@ -90,6 +90,19 @@ def screen_magnetometer(
         return
     m = inp.mag[np.isfinite(inp.mag[:, 0])]
     n = np.linalg.norm(m, axis=1)
+    if not len(m) or np.ptp(m, axis=0).max() == 0.0:
+        # one value through the whole log (0: no compass connected, or disabled: an
+        # ArduPilot log's MAG message of zeros) has no heading in it; atan2(0, 0) = 0 was
+        # taken for one
+        inp.mag = np.full_like(inp.mag, np.nan)
+        inp.has_mag = False
+        what = (
+            "0 in every sample (no compass connected, or disabled)"
+            if not n.any()
+            else ("the same value in every sample (a frozen sensor or driver)")
+        )
+        warnings.append(f"the magnetometer reads {what}: left out")
+        return
     spread = float(np.std(n) / np.mean(n) * 100)
     if spread > max_spread_pct and (calib is None or "mag" not in calib.sections):
         inp.mag = np.full_like(inp.mag, np.nan)

@@ -1,0 +1,249 @@
+"""Sample-level faults of the sensor streams, repaired or refused before the filter runs:
+samples a frozen sensor or driver repeats, IMU dropouts (bridged up to 3 s), one-sample
+glitches of the IMU and the wheel speed. Each returns the corrected recording and appends
+its warning."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from navtool.errors import DataError
+from navtool.model import Recording
+
+IMU_GAP_S = 0.5  # an IMU gap the preintegration takes as one long interval, s
+MAX_IMU_BRIDGE_S = 3.0  # an IMU gap bridged by interpolation at most, s
+FROZEN_IMU_S = 0.5  # the same IMU sample repeated this long: a frozen sensor or driver, s
+FROZEN_MAG_S = 2.0  # … a magnetometer (held between 10 Hz updates is normal), s
+
+
+def _repeat_runs(t_ns: np.ndarray, x: np.ndarray, min_s: float) -> list[tuple[int, int]]:
+    """(first, last) sample indices of runs where every channel repeats the previous sample
+    exactly for longer than ``min_s``."""
+    same = np.all(x[1:] == x[:-1], axis=1)
+    d = np.diff(np.r_[0, same.astype(np.int8), 0])
+    starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]  # same[a:b] → samples a..b
+    dur = (t_ns[ends] - t_ns[starts]) * 1e-9
+    return [(int(a), int(b)) for a, b, s in zip(starts, ends, dur) if s > min_s]
+
+
+def frozen_sensors(rec: Recording, warnings: list[str]) -> Recording:
+    """Samples that repeat the previous one exactly, every channel, for longer than a real
+    sensor's noise allows (a driver re-sending its last message, a sensor that stopped): the
+    IMU's over 0.5 s, the magnetometer's over 2 s. Measured: no IMU of the real logs in
+    ``tests/data`` repeats a sample beyond 0.04 s (the CANedge's, quantized in 0.125 m/s² and
+    0.25 °/s steps, included); a magnetometer held between 10 Hz updates 0.1 s. The repeated
+    IMU samples are left out, so the gap bridge (≤ 3 s) or its error (longer) takes over; an
+    IMU frozen through the log stops the fusion. (A magnetometer constant through the log is
+    the magnetometer screen's.)"""
+    imu = rec.imu
+    if imu is not None and len(imu) > 10:
+        t = np.asarray(imu.t_ns, np.int64)
+        x = np.c_[np.asarray(imu.accel_b_mps2), np.asarray(imu.gyro_b_rps)]
+        name = imu.topic or "imu"
+        runs = _repeat_runs(t, x, FROZEN_IMU_S)
+        frozen = sum(b - a for a, b in runs)
+        if frozen >= 0.9 * (len(t) - 1):
+            raise DataError(
+                f"{name}: the IMU repeats one sample through the log (a frozen sensor or "
+                "driver): nothing to fuse; check the IMU driver or the mapped topic"
+            )
+        if runs:
+            long = [(a, b) for a, b in runs if (t[b] - t[a]) * 1e-9 > MAX_IMU_BRIDGE_S]
+            if long:
+                a, b = max(long, key=lambda r: t[r[1]] - t[r[0]])
+                raise DataError(
+                    f"{name}: the IMU repeats one sample for {(t[b] - t[a]) * 1e-9:.1f} s at "
+                    f"{(t[a] - t[0]) * 1e-9:.1f} s from the start (a frozen sensor or driver); "
+                    f"up to {MAX_IMU_BRIDGE_S:g} s are bridged: split the log there"
+                )
+            keep = np.ones(len(t), bool)
+            for a, b in runs:
+                keep[a + 1 : b + 1] = False
+            total = sum((t[b] - t[a]) * 1e-9 for a, b in runs)
+            warnings.append(
+                f"{name}: the IMU repeats one sample for {total:.1f} s "
+                f"in {len(runs)} run(s) (first at {(t[runs[0][0]] - t[0]) * 1e-9:.1f} s; a frozen "
+                "sensor or driver): the repeats left out, bridged as IMU gaps"
+            )
+            rec = replace(rec, imu=imu.select(keep))
+    mag = rec.mag
+    if mag is not None and len(mag) > 10:
+        t = np.asarray(mag.t_ns, np.int64)
+        f = np.asarray(mag.field_b_T)
+        runs = _repeat_runs(t, f, FROZEN_MAG_S)
+        frozen = sum(b - a for a, b in runs)
+        if runs and frozen < 0.9 * (len(t) - 1):
+            keep = np.ones(len(t), bool)
+            for a, b in runs:
+                keep[a + 1 : b + 1] = False
+            warnings.append(
+                f"{mag.topic or 'mag'}: the magnetometer repeats one sample for "
+                f"{sum((t[b] - t[a]) * 1e-9 for a, b in runs):.1f} s in {len(runs)} run(s) (a "
+                "frozen sensor or driver): the repeats left out"
+            )
+            rec = replace(rec, mag=mag.select(keep))
+    return rec
+
+
+def bridge_imu_gaps(rec: Recording, warnings: list[str]) -> tuple[Recording, list]:
+    """``rec`` with IMU dropouts of 0.5-3 s (a recorder that lost messages) filled with
+    samples at the IMU's rate, interpolated linearly between the samples on either side,
+    and the spans filled ((start, end) s from the first sample). Before, any gap over 0.5 s
+    stopped the fusion (exit 2: "split the log"): an hour's drive lost to one hiccup. The
+    filter there coasts on the interpolated motion with the other sensors' help, its
+    covariance opened for what interpolation can miss (``inputs.gap_noise``: without it a
+    2 s gap while accelerating, interpolated to 0.2 m/s², made the smoother refuse 34 of 60
+    fixes, 7.6 m off; with it 1.3 m). Longer gaps still stop it: interpolated over seconds,
+    a turn or a stop is invented (a 4.5 s gap: 12 m)."""
+    imu = rec.imu
+    if imu is None or len(imu) < 3:
+        return rec, []
+    t = np.asarray(imu.t_ns, np.int64)
+    dt = np.diff(t) * 1e-9
+    gaps = np.nonzero(dt > IMU_GAP_S)[0]
+    if not len(gaps):
+        return rec, []
+    name = imu.topic or "imu"
+    t0 = int(t[0])
+    big = gaps[dt[gaps] > MAX_IMU_BRIDGE_S]
+    if len(big):
+        i = int(big[np.argmax(dt[big])])
+        raise DataError(
+            f"{name}: IMU gap of {dt[i]:.2f} s at {(t[i] - t0) * 1e-9:.1f} s from the start; "
+            f"gaps up to {MAX_IMU_BRIDGE_S:g} s are bridged, a longer one would invent the "
+            "motion in it: split the log there (or cut it with a shorter time window)"
+        )
+    step = int(round(float(np.median(dt)) * 1e9))
+    new_t = [t]
+    for i in gaps:
+        k = int((t[i + 1] - t[i]) // step)
+        new_t.append(t[i] + step * np.arange(1, k))
+    tt = np.unique(np.concatenate(new_t))
+    x = tt.astype(float)
+    xp = t.astype(float)
+
+    def interp(a: np.ndarray) -> np.ndarray:
+        a = np.asarray(a, float)
+        return np.stack([np.interp(x, xp, a[:, c]) for c in range(a.shape[1])], axis=1)
+
+    q = None
+    if imu.quat_nb_xyzw is not None:
+        q = interp(imu.quat_nb_xyzw)
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+    filled = replace(
+        imu,
+        t_ns=tt,
+        accel_b_mps2=interp(imu.accel_b_mps2),
+        gyro_b_rps=interp(imu.gyro_b_rps),
+        quat_nb_xyzw=q,
+    )
+    spans = [((t[i] - t0) * 1e-9, (t[i + 1] - t0) * 1e-9) for i in gaps]
+    where = ", ".join(f"{a:.1f} s ({b - a:.2f} s)" for a, b in spans[:5])
+    more = f" and {len(spans) - 5} more" if len(spans) > 5 else ""
+    warnings.append(
+        f"{name}: {len(spans)} IMU gap(s) over {IMU_GAP_S:g} s, at {where}{more}: bridged "
+        "with samples interpolated between their ends and the covariance opened for what "
+        "they miss; the solution there rests on the other sensors (metres off in a turn "
+        "or a stop without them; check the recorder: dropped messages)"
+    )
+    return replace(rec, imu=filled), spans
+
+
+def wheel_spikes(rec: Recording, warnings: list[str]) -> Recording:
+    """``rec`` without wheel-speed samples that leave both their neighbours: beyond
+    max(1.5 m/s, 25 %) from the median of the five about them, which a speed through any
+    acceleration passes (monotone over five samples: the median is the middle one). A CAN
+    glitch (one sample at 0 or 70 m/s at speed) is not a speed: two of them in a 47 min
+    drive's first outage took its median drift 0.44 → 23 % (the odometry σ measured from the
+    innovations went 10× up and the wheel clock was lost)."""
+    w = rec.wheel
+    if w is None or len(w) < 5:
+        return rec
+    from navtool.nav.standstill import neighbour_median
+
+    v = np.asarray(w.speed_mps, float)
+    med = neighbour_median(v)
+    spike = np.abs(v - med) > np.maximum(1.5, 0.25 * np.abs(med))
+    if not spike.any():
+        return rec
+    t0 = int(rec.imu.t_ns[0]) if rec.imu is not None else int(w.t_ns[0])
+    at = ", ".join(
+        f"{v[i]:.1f} m/s at {(w.t_ns[i] - t0) * 1e-9:.1f} s (neighbours {med[i]:.1f})"
+        for i in np.nonzero(spike)[0][:3]
+    )
+    more = f" and {int(spike.sum()) - 3} more" if spike.sum() > 3 else ""
+    warnings.append(
+        f"{w.topic or 'wheel'}: {int(spike.sum())} wheel-speed sample(s) far from their "
+        f"neighbours left out ({at}{more}): glitches on the bus, not speeds"
+    )
+    return replace(rec, wheel=w.select(~spike))
+
+
+IMU_SPIKE_FLOOR = (50.0, 5.0)  # m/s², rad/s: a one-sample jump a glitch is at least
+IMU_SPIKE_TIMES = 20.0  # … and this many times the second's typical sample-to-sample step
+
+
+def _one_sample_spikes(x: np.ndarray, floor: float, block: int) -> np.ndarray:
+    """(N,) bool: samples that jump away from both neighbours and back (the neighbours agree)
+    by more than ``floor`` and ``IMU_SPIKE_TIMES`` × the median |step| of their block of
+    ``block`` samples (vibration at the Nyquist rate alternates ±A every sample: no spike)."""
+    n = len(x)
+    out = np.zeros(n, bool)
+    if n < 3:
+        return out
+    d1 = x[1:-1] - x[:-2]
+    d2 = x[1:-1] - x[2:]
+    big = np.minimum(np.abs(d1), np.abs(d2))
+    cand = (big > floor) & (np.sign(d1) == np.sign(d2))
+    if not cand.any():  # the usual log: nothing near the floor, no block statistics needed
+        return out
+    cand &= np.abs(x[2:] - x[:-2]) < 0.25 * big
+    step = np.abs(np.diff(x))
+    nb = -(-len(step) // block)
+    padded = np.empty(nb * block)
+    padded[: len(step)] = step
+    padded[len(step) :] = step[-1]
+    typ = np.repeat(np.median(padded.reshape(nb, block), axis=1), block)[1 : n - 1]
+    out[1:-1] = cand & (big > IMU_SPIKE_TIMES * typ)
+    return out
+
+
+def imu_spikes(rec: Recording, warnings: list[str]) -> Recording:
+    """``rec`` with one-sample IMU glitches (a saturated or bit-flipped sample: +30 rad/s for
+    10 ms is 17° of heading the vehicle never turned) replaced by the mean of their
+    neighbours. One such gyro sample in a GNSS outage of the RTK car put the smoothed path
+    29 m off and the causal 140 m; an accelerometer one made the smoother refuse 30 fixes.
+    A shock (a pothole) lasts several samples and rings: not taken for one."""
+    imu = rec.imu
+    if imu is None or len(imu) < 10:
+        return rec
+    rate = (len(imu) - 1) / max(imu.duration_s, 1e-9)
+    block = max(int(round(rate)), 10)
+    fixed = {}
+    counts = []
+    for key, floor, unit in (
+        ("accel_b_mps2", IMU_SPIKE_FLOOR[0], "m/s²"),
+        ("gyro_b_rps", IMU_SPIKE_FLOOR[1], "rad/s"),
+    ):
+        a = np.array(getattr(imu, key), float)
+        hit = np.zeros(len(a), bool)
+        for c in range(3):
+            s = _one_sample_spikes(a[:, c], floor, block)
+            if s.any():
+                i = np.nonzero(s)[0]
+                a[i, c] = 0.5 * (a[i - 1, c] + a[i + 1, c])
+                hit |= s
+        if hit.any():
+            fixed[key] = a
+            t = (imu.t_ns[np.nonzero(hit)[0][0]] - imu.t_ns[0]) * 1e-9
+            counts.append(f"{int(hit.sum())} {key.split('_')[0]} (first at {t:.1f} s, {unit})")
+    if not fixed:
+        return rec
+    warnings.append(
+        f"{imu.topic or 'imu'}: one-sample glitches replaced by their neighbours' mean: "
+        f"{', '.join(counts)}: a saturated or corrupted sample, not motion (check the "
+        "sensor's range and the recorder)"
+    )
+    return replace(rec, imu=replace(imu, **fixed))
