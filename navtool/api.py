@@ -62,9 +62,12 @@ def read_inputs(
     skip: tuple[str, ...] = (),
     dbc: Sequence[str | Path] | None = None,
     on_warning=None,
+    window: tuple[float, float] | None = None,
 ):
     """The recording of a command's inputs (a ``.dbc`` among them is the CAN database, not
-    a log); the readers' notes go to ``on_warning`` (default: ``NavtoolWarning``)."""
+    a log); the readers' notes go to ``on_warning`` (default: ``NavtoolWarning``).
+    ``window``: (start, end) s from the first IMU sample (or of the log's own clock, UNIX or
+    GPS s, when start > 1e8): only the samples in it."""
     from navtool.io import Mapping, read_recording
 
     paths = [Path(p) for p in inputs]
@@ -78,10 +81,44 @@ def read_inputs(
         m.time = time
         m._check()
     rec = read_recording(paths, m, tuple(msg_dirs or ()), drop_invalid, require, dbcs)
+    if window is not None:
+        rec = time_window(rec, window)
     say = on_warning or (lambda w: _warn([w]))
     for note in rec.provenance.get("notes", []):
         say(note)
     return rec
+
+
+def time_window(rec, window: tuple[float, float]):
+    """``rec`` cut to ``window`` (see ``read_inputs``); a DataError when nothing is in it."""
+    from navtool.errors import DataError
+    from navtool.model import replace
+    from navtool.nav.pipeline import ABSOLUTE_OUTAGE_S
+
+    a, b = (float(x) for x in window)
+    t0 = int(rec.imu.t_ns[0]) if rec.imu is not None and len(rec.imu) else rec.t0_ns
+    span = (rec.t1_ns - t0) * 1e-9
+    absolute = a > ABSOLUTE_OUTAGE_S
+    lo = int(a * 1e9) if absolute else t0 + int(a * 1e9)
+    hi = int(b * 1e9) if absolute else t0 + int(b * 1e9)
+    out = rec.window(lo, hi)
+    if b <= a or not any(len(v) for v in out.streams().values()):
+        raise DataError(
+            f"--time-window {a:g}:{b:g}: no samples in it (START:END in s from the first IMU "
+            f"sample, END > START; the log spans 0–{span:.1f} s)"
+        )
+    # the clean-up report's gaps (s from the recording's first sample) on the window's clock
+    old0, new0 = rec.t0_ns, out.t0_ns
+    cleanup = []
+    for c in rec.provenance.get("cleanup", []):
+        gaps = [
+            [round((old0 - new0) * 1e-9 + g, 3), d]
+            for g, d in c.get("gaps", [])
+            if lo <= old0 + g * 1e9 < hi
+        ]
+        cleanup.append({**c, "gaps": gaps})
+    prov = {**rec.provenance, "cleanup": cleanup, "time_window_s": [a, b]}
+    return replace(out, provenance=prov)
 
 
 def load(
@@ -284,6 +321,7 @@ def fuse_files(
     drop_invalid: bool = False,
     dbc: Sequence[str | Path] = (),
     warn=None,
+    window: tuple[float, float] | None = None,
 ):
     """``navtool fuse``: read the logs, fuse, write the fused MCAP; (result, recording).
     The work of a whole file at speed: a single MCAP/rosbag2/db3/ROS 1 input is copied topic
@@ -308,14 +346,15 @@ def fuse_files(
     cal = Calibration.load(calib) if isinstance(calib, (str, Path)) else calib
     inputs = [Path(p) for p in inputs]
     output = Path(output)
-    raw_copy = len(inputs) == 1 and copies_whole(inputs[0])
+    # (a time window: the recording's windowed streams are copied, not the whole input)
+    raw_copy = len(inputs) == 1 and window is None and copies_whole(inputs[0])
     if raw_copy and copy_inputs:
         keep_for_copy(inputs[0])  # a db3 bag read once, for the fusion and the copy
     # references are only copied into the output, never fused: not decoded when the copy is raw
     skip = ("reference",) if raw_copy or not copy_inputs else ()
     threading.Thread(target=warm_up, name="numba-warm-up", daemon=True).start()
     rec = read_inputs(
-        inputs, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), skip, dbc, say
+        inputs, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), skip, dbc, say, window
     )
     cfg = _with_calib(cfg, cal, rec, say)
     # the output opened first: the input is copied into it while the log is fused

@@ -31,6 +31,11 @@ DropOpt = typer.Option(
 DbcOpt = typer.Option(
     None, "--dbc", help="DBC file(s) decoding raw CAN inputs (or list the .dbc as an input)"
 )
+WindowOpt = typer.Option(
+    None,
+    "--time-window",
+    help="only START:END s from the first IMU sample (or of the log's clock, > 1e8 s)",
+)
 
 
 def echo(msg: str = "") -> None:
@@ -49,6 +54,7 @@ INPUT_OPTIONS = (
     ("time", str, TimeOpt),
     ("drop_invalid", bool, DropOpt),
     ("dbc", list[Path], DbcOpt),
+    ("time_window", str, WindowOpt),
 )
 
 
@@ -130,7 +136,23 @@ def _read_call(p: dict) -> dict:
         "time": p["time"],
         "drop_invalid": p["drop_invalid"],
         "dbc": list(p["dbc"] or ()),
+        "window": time_window_spec(p.get("time_window")),
     }
+
+
+def time_window_spec(spec: str | None) -> tuple[float, float] | None:
+    """``--time-window START:END`` → (start, end) s, or None when not given."""
+    from navtool.errors import ConfigError
+
+    if not spec:
+        return None
+    try:
+        a, b = (float(x) for x in spec.split(":"))
+    except ValueError as exc:
+        raise ConfigError(
+            f"--time-window {spec}: expected START:END in seconds, e.g. 0:74.5"
+        ) from exc
+    return a, b
 
 
 def report_call(p: dict) -> dict:

@@ -392,6 +392,12 @@ class Recording:
         cols["stamp_ns"] = np.asarray(s.t_ns, np.int64)
         return pd.DataFrame(cols)
 
+    def window(self, start_ns: int, stop_ns: int) -> Recording:
+        """Every stream and reference cut to ``[start_ns, stop_ns)`` (the origin kept)."""
+        kw = {k: v.window(start_ns, stop_ns) for k, v in self.streams().items()}
+        refs = {k: v.window(start_ns, stop_ns) for k, v in self.references.items()}
+        return replace(self, references=refs, **kw)
+
     @property
     def t0_ns(self) -> int:
         s = self.streams()

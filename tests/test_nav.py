@@ -207,8 +207,38 @@ def test_imu_gaps_up_to_3_s_are_bridged_longer_ones_are_an_error():
     assert err.max() < 2.0, err.max()  # measured 1.25 m (0.88 m without the gap)
     assert res.counts["gnss"]["rejected"] <= 1, res.counts["gnss"]
     keep[2000:2600] = False  # 6 s
-    with pytest.raises(DataError, match="IMU gap of 6.0"):
+    with pytest.raises(DataError, match="IMU gap of 6.0") as e:
         fuse(replace(rec, imu=rec.imu.select(keep)))
+    # … naming the pieces to fuse apart
+    assert "--time-window 0:20, --time-window 26:60" in str(e.value)
+
+
+def test_time_window_cuts_the_log(cli, tmp_path):
+    """``--time-window START:END`` (s from the first IMU sample, as --gnss-outage): what a
+    log with a long IMU gap needs (the error names the windows); the fused path spans the
+    window only, and bad or empty windows are one line, exit 2."""
+    rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
+    keep = np.ones(len(rec.imu), bool)
+    keep[2000:2600] = False  # 6 s without IMU, 20 s in
+    src = write_recording(replace(rec, imu=rec.imu.select(keep)), tmp_path / "gap.mcap")
+    r = cli("fuse", src, "-o", tmp_path / "x.mcap")
+    assert r.code == 2 and "--time-window 26:60" in r.err
+    out = tmp_path / "w.mcap"
+    r = cli("fuse", src, "-o", out, "--time-window", "26:60")
+    assert r.code == 0, r.err
+    from navtool.io import read_recording
+    from navtool.io.readers.results import read_fused
+
+    sol = read_fused(out).solutions["fused"]
+    t = (sol.t_ns - rec.imu.t_ns[0]) * 1e-9
+    assert 25.9 < t[0] < 26.2 and 59.0 < t[-1] < 60.01
+    f = read_recording(out)
+    assert f.imu.t_ns[0] >= rec.imu.t_ns[0] + 26e9  # the input's streams copied windowed
+    r = cli("info", src, "--time-window", "26:60")
+    assert r.code == 0 and "6.00+" not in r.out  # the gap is outside the window
+    for bad, says in (("26", "expected START:END"), ("100:200", "no samples in it")):
+        r = cli("info", src, "--time-window", bad)
+        assert r.code == 2 and says in r.err and len(r.err.strip().splitlines()) == 1
 
 
 def test_frozen_imu_and_magnetometer_samples():

@@ -18,6 +18,21 @@ FROZEN_IMU_S = 0.5  # the same IMU sample repeated this long: a frozen sensor or
 FROZEN_MAG_S = 2.0  # … a magnetometer (held between 10 Hz updates is normal), s
 
 
+def _parts(t_ns: np.ndarray, gap_before, gap_after=None) -> str:
+    """The ``--time-window`` options of the pieces of a log cut at its long gaps: a gap
+    from sample ``gap_before[k]`` to ``gap_after[k]`` (default: the next sample)."""
+    ends = list(gap_before)
+    starts = [i + 1 for i in ends] if gap_after is None else list(gap_after)
+    t0 = int(t_ns[0])
+    s = lambda i: (t_ns[i] - t0) * 1e-9  # noqa: E731
+    edges = [0, *starts]
+    stops = [*ends, len(t_ns) - 1]
+    return ", ".join(
+        f"--time-window {np.floor(s(a) * 10) / 10:g}:{np.ceil(s(b) * 10) / 10:g}"
+        for a, b in zip(edges, stops)
+    )
+
+
 def _repeat_runs(t_ns: np.ndarray, x: np.ndarray, min_s: float) -> list[tuple[int, int]]:
     """(first, last) sample indices of runs where every channel repeats the previous sample
     exactly for longer than ``min_s``."""
@@ -56,7 +71,8 @@ def frozen_sensors(rec: Recording, warnings: list[str]) -> Recording:
                 raise DataError(
                     f"{name}: the IMU repeats one sample for {(t[b] - t[a]) * 1e-9:.1f} s at "
                     f"{(t[a] - t[0]) * 1e-9:.1f} s from the start (a frozen sensor or driver); "
-                    f"up to {MAX_IMU_BRIDGE_S:g} s are bridged: split the log there"
+                    f"up to {MAX_IMU_BRIDGE_S:g} s are bridged: fuse the parts apart "
+                    f"({_parts(t, [a], [b])})"
                 )
             keep = np.ones(len(t), bool)
             for a, b in runs:
@@ -110,10 +126,11 @@ def bridge_imu_gaps(rec: Recording, warnings: list[str]) -> tuple[Recording, lis
     big = gaps[dt[gaps] > MAX_IMU_BRIDGE_S]
     if len(big):
         i = int(big[np.argmax(dt[big])])
+        a = (t[i] - t0) * 1e-9
         raise DataError(
-            f"{name}: IMU gap of {dt[i]:.2f} s at {(t[i] - t0) * 1e-9:.1f} s from the start; "
-            f"gaps up to {MAX_IMU_BRIDGE_S:g} s are bridged, a longer one would invent the "
-            "motion in it: split the log there (or cut it with a shorter time window)"
+            f"{name}: IMU gap of {dt[i]:.2f} s at {a:.1f} s from the start; gaps up to "
+            f"{MAX_IMU_BRIDGE_S:g} s are bridged, a longer one would invent the motion in it: "
+            f"fuse the parts apart ({_parts(t, big)})"
         )
     step = int(round(float(np.median(dt)) * 1e9))
     new_t = [t]

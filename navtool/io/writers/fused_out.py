@@ -66,7 +66,7 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     bag's topics converted to CDR (``containers.copy_ros1``); anything else (CSV, CAN, ...)
     is written on the canonical topics."""
     srcs = [Path(s) for s in rec.provenance.get("sources", [])]
-    if len(srcs) != 1:
+    if len(srcs) != 1 or rec.provenance.get("time_window_s"):  # (a window: its streams)
         write_streams(out, rec)
         return
     try:
