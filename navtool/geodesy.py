@@ -154,6 +154,21 @@ def magnetic_declination_deg(
     """Declination (deg, east positive) from the World Magnetic Model for the date of
     ``t_ns`` (epoch ns; relative stamps use the newest model's epoch). None when the model
     cannot be evaluated. WMM via pygeomag (NOAA NCEI coefficient files shipped with it)."""
+    r = _wmm(lat_deg, lon_deg, alt_m, t_ns)
+    return None if r is None else float(r.d)
+
+
+def magnetic_inclination_deg(
+    lat_deg: float, lon_deg: float, alt_m: float, t_ns: int
+) -> float | None:
+    """Inclination (dip, deg, positive when the field points below the horizon: the northern
+    hemisphere) from the World Magnetic Model, as ``magnetic_declination_deg``."""
+    r = _wmm(lat_deg, lon_deg, alt_m, t_ns)
+    return None if r is None else float(r.i)
+
+
+def _wmm(lat_deg: float, lon_deg: float, alt_m: float, t_ns: int):
+    """pygeomag's WMM result at the place and date, or None."""
     try:
         from pygeomag import GeoMag
     except ImportError:  # pragma: no cover
@@ -181,6 +196,6 @@ def magnetic_declination_deg(
             time=year,
             allow_date_outside_lifespan=True,
         )
-        return float(r.d)
+        return r
     except Exception:  # an unusual date or coefficient file: the caller keeps its default
         return None

@@ -133,6 +133,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         from navtool.io.readers.comma_read import read_comma
 
         return read_comma(path)
+    if kind == "sensorlogger":
+        from navtool.io.readers.sensorlogger_read import read_sensorlogger
+
+        with task(f"reading {path.name}"):
+            return read_sensorlogger(path)
     if kind == "dataflash":
         from navtool.io.readers.dataflash_read import read_dataflash
 

@@ -17,7 +17,7 @@ SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
-    "(directory)"
+    "(directory), Sensor Logger phone exports (directory or .zip)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 # any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
@@ -36,24 +36,31 @@ def log_files(path: Path) -> list[Path] | None:
     a rosbag2 bag (its ``metadata.yaml``) nor a comma2k19 segment or route. None for a file or
     such a directory."""
     from navtool.io.readers.comma_read import route_segments, segment_dir
+    from navtool.io.readers.sensorlogger_read import is_export
 
     if not path.is_dir() or (path / "metadata.yaml").exists():
         return None
-    if segment_dir(path) is not None or route_segments(path):
+    if segment_dir(path) is not None or route_segments(path) or is_export(path):
         return None
     return sorted(f for f in path.iterdir() if f.is_file() and f.suffix.lower() in LOG_SUFFIXES)
 
 
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
-    comma2k19 (a segment directory), or
+    comma2k19 (a segment directory), sensorlogger (a phone app's export directory or zip), or
     ``unknown: <what it looks like>``."""
+    from navtool.io.readers.sensorlogger_read import is_export
+
     if path.is_dir():
         from navtool.io.readers.comma_read import segment_dir
 
-        return "comma2k19" if segment_dir(path) is not None else "bag"
+        if segment_dir(path) is not None:
+            return "comma2k19"
+        return "sensorlogger" if is_export(path) else "bag"
     with open(path, "rb") as f:
         head = f.read(4096)
+    if head.startswith(b"PK\x03\x04") and is_export(path):
+        return "sensorlogger"
     if head.startswith((b"#ROSBAG", b"\x89MCAP", b"SQLite format 3")):
         return "bag"
     if head.startswith(b"ULog"):
