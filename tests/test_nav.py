@@ -758,6 +758,63 @@ def test_imu_mounted_upside_down_or_on_its_side(rpy):
     assert np.max(e) < 2.0 * np.max(e0) + 0.5
 
 
+@pytest.mark.parametrize("yaw", [90.0, 180.0, -135.0])
+def test_imu_facing_sideways_or_backwards_without_wheels(yaw):
+    """No wheel speed, fixes without receiver velocity: the mounting screen cannot see the
+    forward acceleration and assumes the IMU's x. The no-sideslip constraint holds either way,
+    so an IMU facing backwards fused with its heading 180° off (0.7 m RMS: silently); turned
+    90°, also 180° off. The turns' centripetal acceleration says where the vehicle's left is:
+    the forward axis corrected, said, the heading right."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.sim.profiles import Vehicle
+
+    rec = simulate(
+        "drive",
+        seed=3,
+        duration_s=300,
+        n_outages=0,
+        vehicle=Vehicle(imu_mounting_rpy_deg=(0, 0, yaw)),
+    )
+    res = fuse(replace(rec, wheel=None))
+    assert any("forward axis is" in w for w in res.warnings), res.warnings
+    est = Rotation.from_euler("xyz", res.states["mounting_rpy_rad"][-1])
+    true = Rotation.from_euler("xyz", (0, 0, yaw), degrees=True)
+    assert np.degrees((est * true.inv()).magnitude()) < 3.0
+    sol = res.solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    yaw_t = np.unwrap(Rotation.from_quat(gt.quat_nb_xyzw).as_euler("xyz")[:, 2])
+    d = Rotation.from_quat(sol.quat_nb_xyzw).as_euler("xyz")[:, 2] - np.interp(
+        sol.t_ns, gt.t_ns, yaw_t
+    )
+    assert np.degrees(np.median(np.abs(np.angle(np.exp(1j * d))))) < 2.0
+    assert np.hypot(*_truth_err(rec, sol)[:, :2].T).max() < 2.0
+
+
+@pytest.mark.parametrize(
+    "accel, gyro, says",
+    [
+        ((-1, -1, -1), (1, 1, 1), "gyro turns against the GNSS course"),  # an iPhone export
+        ((1, 1, 1), (1, 1, -1), "gyro turns against the GNSS course"),
+        ((1, 1, -1), (1, 1, 1), "gyro turns against the GNSS course"),
+        ((-1, 1, 1), (1, 1, 1), "sideways reading points out of the turn"),
+    ],
+)
+def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
+    """A mapping that negates an axis makes the IMU frame left-handed: no mounting absorbs
+    it, and fused it came out 16-330 m off with a dozen warnings not naming the cause. One
+    line, exit 2 (``axes_check``); the unmirrored log passes (``test_imu_mounted_upside_down
+    …`` and the whole suite)."""
+    rec = simulate("drive", seed=3, duration_s=300, n_outages=0)
+    imu = replace(
+        rec.imu,
+        accel_b_mps2=np.asarray(rec.imu.accel_b_mps2) * accel,
+        gyro_b_rps=np.asarray(rec.imu.gyro_b_rps) * gyro,
+    )
+    with pytest.raises(DataError, match=says):
+        fuse(replace(rec, imu=imu))
+
+
 @pytest.mark.parametrize(
     "what, match",
     [

@@ -26,6 +26,7 @@ from navtool._memory import trim
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav import kernels, packed
+from navtool.nav.axes_check import check_axes
 from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
@@ -298,8 +299,9 @@ def _fuse(
     # an autopilot's IMU stream is in its airframe's body axes (PX4 and ArduPilot rotate the
     # board into them): nothing to screen
     autopilot = "navtool.vehicle" in (rec.metadata or {})
+    forward_known = True  # the mounting's forward axis measured or given, not assumed
     if rec.imu is not None and len(rec.imu) >= 100 and not autopilot:
-        cfg = screen_mounting(rec, cfg, calib, warnings)
+        cfg, forward_known = screen_mounting(rec, cfg, calib, warnings)
     rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
     inp.q_gap = gap_noise(inp.t_ep, imu_gaps)
@@ -344,6 +346,21 @@ def _fuse(
         static = np.ones_like(static)
         inp, cfg = hold_still(inp, cfg)
     w_vert = vertical_rate(inp, pre, static)
+    if cfg.vehicle.ground and still is None:
+        r_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
+        topic = rec.imu.topic or "imu"
+        yaw = check_axes(inp, w_vert, r_vb.apply(pre.accel_mean), topic, forward_known)
+        if yaw is not None:
+            rpy = (Rotation.from_euler("z", -yaw) * r_vb).as_euler("xyz", True)
+            warnings.append(
+                f"{topic}: the IMU's forward axis is {abs(np.degrees(yaw)):.0f}° from the one "
+                "assumed (the turns' centripetal acceleration, with nothing else in the log "
+                "to say which way is forward): using roll/pitch/yaw "
+                f"({rpy[0]:.1f}, {rpy[1]:.1f}, {rpy[2]:.1f})°; set [vehicle] "
+                "imu_mounting_rpy_deg (if the IMU does face forward, an axis is mirrored: "
+                "check the mapping)"
+            )
+            cfg = cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy))
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
     screen_steering(inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()))
     screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)

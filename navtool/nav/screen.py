@@ -286,20 +286,22 @@ def screen_orientation(
     return cfg.with_filter(imu_orientation="yaw")
 
 
-def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseConfig:
+def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> tuple[FuseConfig, bool]:
     """The filter refines the IMU→vehicle rotation from its prior by a few degrees; it cannot
     turn an IMU mounted upside down (FRD/NED drivers), on its side or facing backwards. The
     mounting is measured from the log itself (gravity at standstill, the direction of the
     forward acceleration while driving straight: ``navtool.nav.mounting``); when it
-    is more than 10° from the prior, it replaces the prior, with a warning."""
+    is more than 10° from the prior, it replaces the prior, with a warning. Also whether the
+    forward axis is known (calibrated, or measured), not assumed."""
     from scipy.spatial.transform import Rotation
 
     from navtool.errors import NavtoolError
     from navtool.nav.mounting import mounting
 
     if calib is not None and "mounting" in getattr(calib, "sections", {}):
-        return cfg
+        return cfg, True
     prior = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
+    known = True
     try:
         m = mounting(rec)
         est = Rotation.from_quat(m["rotation_xyzw"])
@@ -310,15 +312,16 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
         )
     except (NavtoolError, ValueError, IndexError):
         # no standstill or no straight acceleration: at least put the vertical right
+        known = False
         f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
         up_prior = prior.inv().apply([0.0, 0.0, 1.0])
         if np.degrees(np.arccos(np.clip(f @ up_prior / np.linalg.norm(f), -1, 1))) < 30:
-            return cfg
+            return cfg, known
         est = level_rotation(f)
         what = "the mean specific force (forward axis assumed the IMU's x)"
     off = float(np.degrees((est * prior.inv()).magnitude()))
     if off <= 10.0:
-        return cfg
+        return cfg, known
     rpy = np.degrees(est.as_euler("xyz"))
     warnings.append(
         f"{rec.imu.topic or 'imu'}: the IMU is mounted {off:.0f}° from the configured "
@@ -326,7 +329,7 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> FuseCon
         f"{rpy[2]:.1f})°; set [vehicle] imu_mounting_rpy_deg or run 'navtool calibrate "
         "mounting'"
     )
-    return cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy))
+    return cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy)), known
 
 
 def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:

@@ -1,0 +1,175 @@
+"""Mirrored IMU axes: an accelerometer or gyro axis whose sign the mapping (or the driver)
+got wrong makes the IMU frame left-handed: no mounting rotation absorbs it, and fused as it
+comes the solution is off by tens to hundreds of metres with a dozen warnings that do not
+name the cause (measured on a simulated 2-minute drive: 16-330 m RMS for a negated gyro z, a
+negated accelerometer, one negated accelerometer axis). Two physical signs tell:
+
+- the gyro's rate about the accelerometer's up turns with the GNSS course (a left turn is a
+  positive yaw rate in ENU / FLU axes): against it, the gyro or the accelerometer's up axis is
+  mirrored;
+- in a turn the specific force across the vehicle is the centripetal acceleration, speed ×
+  yaw rate (Groves 2013, §5.3 / the no-sideslip kinematics): against it, a horizontal
+  accelerometer axis is mirrored (the mounting screen then took the vehicle's forward axis
+  backwards).
+
+Either, clearly (the regression slope below −0.5 where +1 is expected, and 3 standard errors
+from 0), stops the fusion with the topic and what to check."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from navtool.errors import DataError
+from navtool.nav.inputs import NavInputs
+
+MIN_SPEED_MPS = 3.0
+MIN_INTERVALS = 10
+SLOPE = -0.5
+SLOPE_CENTRIPETAL = -0.2
+MIN_YAW_FIX_RAD = np.radians(20.0)
+SIGNIFICANT = 3.0  # the slope's distance from 0 in its standard errors, to be believed
+CHORD_MAX_S = 10.0  # course changes over at most this, s
+
+
+def _course_changes(inp: NavInputs, min_speed: float = MIN_SPEED_MPS):
+    """(epoch index a, epoch index b, course change rad, speeds at a and b m/s) between consecutive
+    GNSS epochs at speed: the receiver's velocity where it has one, else the fixes' chords
+    (those long against the fixes' σ: a metre receiver's 1 s chords at 3 m/s are noise)."""
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) < MIN_INTERVALS + 2:
+        return None
+    t = inp.t_ep[j]
+    v = inp.gnss_v[j, :2]
+    if np.isfinite(v[:, 0]).mean() >= 0.5:
+        good = np.ones(len(j), bool)
+    else:
+        # chords chained end to end, each ≥ 20 σ of the fixes long (1 s chords of a 2 m
+        # receiver at 20 m/s scatter 8° in course: more than a car turns in a second)
+        p = inp.gnss_z[j, :2]
+        sig = np.sqrt(np.nan_to_num(inp.gnss_cov[j, 0, 0], nan=4.0))
+        ends, q = [0], 0
+        for r in range(1, len(j)):
+            if t[r] - t[q] > CHORD_MAX_S:
+                ends.append(-1)  # a break: the next chord starts anew
+                q = r
+                ends.append(q)
+            elif np.hypot(*(p[r] - p[q])) >= max(20.0 * sig[q], 10.0):
+                ends.append(r)
+                q = r
+        e = np.array(ends)
+        pairs = [(a, b) for a, b in zip(e[:-1], e[1:]) if a >= 0 and b >= 0]
+        if len(pairs) < MIN_INTERVALS + 1:
+            return None
+        a_, b_ = np.array(pairs).T
+        d = p[b_] - p[a_]
+        v = d / np.maximum(t[b_] - t[a_], 1e-3)[:, None]
+        good = np.r_[a_[1:] == b_[:-1], False]  # chord k and k+1 share an end
+        j = (j[a_] + j[b_]) // 2  # a chord's course is its middle's
+        t = inp.t_ep[j]
+    spd = np.hypot(v[:, 0], v[:, 1])
+    psi = np.arctan2(v[:, 1], v[:, 0])
+    ok = good & np.isfinite(spd) & (spd >= min_speed)
+    k = np.nonzero(ok[:-1] & ok[1:] & good[:-1] & (np.diff(t) <= CHORD_MAX_S))[0]
+    if len(k) < MIN_INTERVALS:
+        return None
+    dpsi = np.angle(np.exp(1j * (psi[k + 1] - psi[k])))
+    return j[k], j[k + 1], dpsi, spd[k], spd[k + 1]
+
+
+def check_axes(
+    inp: NavInputs,
+    w_vert: np.ndarray,
+    accel_v: np.ndarray | None,
+    topic: str,
+    forward_known: bool = True,
+) -> float | None:
+    """Raise a DataError when the IMU's axes are mirrored (see the module doc). When the
+    mounting's forward axis was only assumed (no wheel speed, fixes too coarse for the
+    forward acceleration: the mounting screen took the IMU's x), the yaw (rad) that turns
+    the vehicle frame so the turns' centripetal acceleration points to its left, when it is
+    over 20°, else None: an IMU facing backwards or sideways is a rotation about the
+    vertical the no-sideslip constraint cannot tell (it holds either way: measured, a
+    backward IMU fused without wheels came out 0.7 m RMS with its heading 180° off, one
+    turned 90° with its heading 180° off).
+    ``w_vert``: (M+1,) gyro rate about the accelerometer's vertical per epoch
+    (``screen.vertical_rate``); ``accel_v``: (M, 3) mean specific force per epoch interval in
+    the vehicle frame (the screened mounting applied), or None."""
+    ch = _course_changes(inp)
+    if ch is None:
+        return None
+    a, b, dpsi, spd_a, spd_b = ch
+    dt = np.r_[0.0, np.diff(inp.t_ep)]
+    cum = np.cumsum(np.nan_to_num(w_vert) * dt)
+    dgyro = cum[b] - cum[a]
+    dur = np.maximum(inp.t_ep[b] - inp.t_ep[a], 1e-3)
+    # the course change's regression on the gyro's, +1 when they agree (the course's noise is
+    # independent of the gyro's: unbiased), with the interval's length for a gyro bias not
+    # yet removed (a moving start)
+    c = _slope(dpsi, dgyro, dur)
+    if c is not None and c < SLOPE:
+        raise DataError(
+            f"{topic}: the gyro turns against the GNSS course about the accelerometer's up "
+            f"(the course turns {c:+.2f}× the gyro over {len(a)} intervals): the IMU's axes are "
+            "mirrored — a gyro axis, or the accelerometer's vertical, with the wrong sign "
+            "(or all three accelerometer axes negated, as an iPhone app's export): check the "
+            "mapping's axes"
+        )
+    if accel_v is None:
+        return None
+
+    # sideways: the centripetal acceleration, speed × yaw rate (the gyro's, now that it
+    # agrees with the course: the course's noise would attenuate the slope), with a constant
+    # for the accelerometer's bias and the road's camber; its slope comes out below 1 (0.4 on
+    # a simulated drive: the intervals' mean speed and rate are not the mean of their
+    # product) but its sign is what tells
+    def mean(axis: int) -> np.ndarray:
+        cf = np.cumsum(np.nan_to_num(np.r_[np.nan, accel_v[:, axis]]) * dt)
+        return (cf[b] - cf[a]) / dur
+
+    expect = 0.5 * (spd_a + spd_b) * dgyro / dur
+    one = np.ones(len(a))
+    if not forward_known:
+        # the centripetal acceleration's direction in the horizontal plane is the vehicle's
+        # left: the yaw that puts it on +y
+        ax, ay = _fit(mean(0), expect, one), _fit(mean(1), expect, one)
+        if ax is None or ay is None:
+            return None
+        (sx, ex), (sy, ey) = ax, ay
+        if np.hypot(sx, sy) < SIGNIFICANT * np.hypot(ex, ey):
+            return None
+        d = float(np.arctan2(sy, sx) - np.pi / 2)
+        d = float(np.angle(np.exp(1j * d)))
+        return d if abs(d) > MIN_YAW_FIX_RAD else None
+    c_lat = _slope(mean(1), expect, one)
+    if c_lat is None or c_lat >= SLOPE_CENTRIPETAL:
+        return None
+    raise DataError(
+        f"{topic}: in turns the accelerometer's sideways reading points out of the turn "
+        f"({c_lat:+.2f}× speed × yaw rate over {len(a)} intervals) while its forward axis is "
+        "known (the forward acceleration): a horizontal accelerometer axis is mirrored: "
+        "check the mapping's axes"
+    )
+
+
+def _slope(y: np.ndarray, x: np.ndarray, z: np.ndarray) -> float | None:
+    """The least-squares coefficient of ``x`` in y ≈ s·x + c·z, or None when it is not
+    significant (within SIGNIFICANT standard errors of 0, or too few intervals)."""
+    f = _fit(y, x, z)
+    if f is None:
+        return None
+    s, se = f
+    return s if abs(s) > SIGNIFICANT * se else None
+
+
+def _fit(y: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float] | None:
+    """(coefficient of ``x``, its standard error) in y ≈ s·x + c·z, or None."""
+    if len(y) < MIN_INTERVALS:
+        return None
+    X = np.c_[x, z]
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    r = y - X @ coef
+    try:
+        cov = np.linalg.inv(X.T @ X) * float(r @ r) / max(len(y) - 2, 1)
+    except np.linalg.LinAlgError:
+        return None
+    return float(coef[0]), float(np.sqrt(max(cov[0, 0], 0.0)))
