@@ -733,3 +733,63 @@ def test_ubx_with_only_the_receivers_fused_solution_says_so(tmp_path, cli):
     r = cli("info", path)
     assert r.code == 2 and "HNR-PVT ×3" in r.err and "fused solution" in r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+def _gpx(g, ele=True, times=True, hdop=True) -> bytes:
+    """A GPX 1.1 track of fixes ``g`` written with ElementTree (as a phone app writes one:
+    MSL ``ele``, ISO times, HDOP)."""
+    from xml.etree import ElementTree as ET
+
+    ns = "http://www.topografix.com/GPX/1/1"
+    root = ET.Element("gpx", {"version": "1.1", "creator": "test", "xmlns": ns})
+    seg = ET.SubElement(ET.SubElement(root, "trk"), "trkseg")
+    for i in range(len(g)):
+        p = ET.SubElement(
+            seg, "trkpt", {"lat": f"{g.lat_deg[i]:.9f}", "lon": f"{g.lon_deg[i]:.9f}"}
+        )
+        if ele:
+            ET.SubElement(p, "ele").text = f"{g.alt_m[i]:.3f}"
+        if times:
+            t = dt.datetime.fromtimestamp(int(g.t_ns[i]) * 1e-9, dt.timezone.utc)
+            ET.SubElement(p, "time").text = t.isoformat(timespec="milliseconds").replace(
+                "+00:00", "Z"
+            )
+        if hdop:
+            ET.SubElement(p, "hdop").text = "1.0"
+    return ET.tostring(root, xml_declaration=True, encoding="utf-8")
+
+
+def test_gpx_track_reads_and_fuses(tmp_path, cli):
+    """A GPX track (a phone app's, a tracker's) next to an IMU log: the fixes as written
+    (times to the ms, σ from HDOP), fused as the GNSS of the pair; a track without times
+    (a drawn path) and a file of waypoints only are one line, exit 2."""
+    from navtool.io import write_recording
+    from navtool.model import replace
+    from navtool.nav import fuse
+
+    rec, g = _sim_fixes()
+    path = tmp_path / "phone.gpx"
+    path.write_bytes(_gpx(g))
+    r = read_recording(path)
+    assert len(r.gnss) == len(g)
+    np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=1e-9)
+    np.testing.assert_allclose(r.gnss.alt_m, g.alt_m, atol=1e-3)
+    assert np.abs(r.gnss.t_ns - g.t_ns).max() < 1e6  # ms
+    np.testing.assert_allclose(np.sqrt(np.asarray(r.gnss.pos_cov_m2)[:, 0, 0]), 2.0)
+    imu_only = tmp_path / "imu.mcap"
+    write_recording(replace(rec, gnss=None), imu_only)
+    res = fuse(read_recording([imu_only, path]))
+    sol = res.solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    e = sol.pos_n_m[:, :2] - ref
+    e -= np.median(e, axis=0)  # the ENU origins: the first fix vs the simulator's
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.0
+    (tmp_path / "drawn.gpx").write_bytes(_gpx(g, times=False))
+    r = cli("info", tmp_path / "drawn.gpx")
+    assert r.code == 2 and "no <time>" in r.err and len(r.err.strip().splitlines()) == 1
+    (tmp_path / "wpt.gpx").write_bytes(
+        b'<?xml version="1.0"?><gpx version="1.1"><wpt lat="45" lon="7"/></gpx>'
+    )
+    r = cli("info", tmp_path / "wpt.gpx")
+    assert r.code == 2 and "without track points" in r.err

@@ -133,6 +133,10 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
         from navtool.io.readers.comma_read import read_comma
 
         return read_comma(path)
+    if kind == "gpx":
+        from navtool.io.readers.gpx_read import read_gpx
+
+        return read_gpx(path)
     if kind == "sensorlogger":
         from navtool.io.readers.sensorlogger_read import read_sensorlogger
 

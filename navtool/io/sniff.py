@@ -17,7 +17,7 @@ SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
-    "(directory), Sensor Logger phone exports (directory or .zip)"
+    "(directory), Sensor Logger phone exports (directory or .zip), GPX tracks (.gpx)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 # any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
@@ -28,7 +28,9 @@ _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 
 # what a log file is named (a directory of them, as a folder of CSV exports or a logger's split
 # files, reads as one log; ``navtool batch`` takes each as a log of its own)
-LOG_SUFFIXES = (".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".pos")
+LOG_SUFFIXES = (
+    ".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".pos", ".gpx",
+)  # fmt: skip
 
 
 def log_files(path: Path) -> list[Path] | None:
@@ -47,7 +49,8 @@ def log_files(path: Path) -> list[Path] | None:
 
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
-    comma2k19 (a segment directory), sensorlogger (a phone app's export directory or zip), or
+    comma2k19 (a segment directory), sensorlogger (a phone app's export directory or zip),
+    gpx, or
     ``unknown: <what it looks like>``."""
     from navtool.io.readers.sensorlogger_read import is_export
 
@@ -79,6 +82,10 @@ def sniff(path: Path) -> str:
         return "nmea"
     if _CANDUMP.search(head) or head.startswith((b"date ", b";$FILEVERSION", b"base hex")):
         return "can"
+    from navtool.io.readers.gpx_read import looks_like_gpx
+
+    if looks_like_gpx(head):
+        return "gpx"
     if head.startswith(b"%"):
         from navtool.io.readers.rtklib_pos import looks_like_pos
 
