@@ -48,6 +48,10 @@ RTK = DATA / "rtklib_car_rtk_half1"
         ("AccX (m/s^2)", ("accel", "x", "m/s^2")),  # axis run into the name
         ("GyroZ (deg/sec)", ("gyro", "z", "deg/s")),
         ("MagY (μT)", ("mag", "y", "uT")),  # Greek mu as well as the micro sign
+        # the ASL dataset format (EuRoC MAV, TUM-VI, Kalibr)
+        ("#timestamp [ns]", ("time", "", "ns")),
+        ("w_RS_S_x [rad s^-1]", ("gyro", "x", "rad/s")),
+        ("a_RS_S_z [m s^-2]", ("accel", "z", "m/s^2")),
         ("tx_s", None),  # not a time "t" along x
         ("max", None),
         ("acc_x", ("accel", "x", None)),  # no unit: never guessed
@@ -202,3 +206,27 @@ def test_ros_topics_written_by_rostopic_read_as_the_bag(tmp_path):
     np.testing.assert_allclose(
         b.solutions["fused"].pos_n_m, a.solutions["fused"].pos_n_m, atol=1e-6
     )
+
+
+def test_asl_dataset_imu_csv_reads_without_a_mapping(tmp_path):
+    """The ASL format's imu0/data.csv (EuRoC MAV, TUM-VI, Kalibr): '#timestamp [ns]',
+    'w_RS_S_x [rad s^-1]', 'a_RS_S_x [m s^-2]'; it was 'its columns do not say what they
+    are'."""
+    from navtool.io import read_recording
+    from navtool.sim import simulate
+
+    imu = simulate("drive", seed=3, duration_s=20, n_outages=0).imu
+    p = tmp_path / "data.csv"
+    rows = ["#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+            "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"]  # fmt: skip
+    rows += [
+        ",".join([str(int(t))] + [f"{v:.12g}" for v in (*w, *a)])
+        for t, w, a in zip(imu.t_ns, imu.gyro_b_rps, imu.accel_b_mps2)
+    ]
+    p.write_text("\n".join(rows) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = read_recording(p)
+    np.testing.assert_array_equal(r.imu.t_ns, imu.t_ns)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(r.imu.accel_b_mps2, imu.accel_b_mps2, rtol=1e-10, atol=1e-12)

@@ -26,14 +26,43 @@ from typing import Any
 _UNITS: dict[str, dict[str, str]] = {
     "accel": {
         **dict.fromkeys(
-            ("mps2", "m/s^2", "m/s2", "ms2", "m_s2", "m/s²", "mpss", "m/s/s", "m/sec^2", "m/sec2"),
+            (
+                "mps2",
+                "m/s^2",
+                "m/s2",
+                "ms2",
+                "m_s2",
+                "m/s²",
+                "mpss",
+                "m/s/s",
+                "m/sec^2",
+                "m/sec2",
+                "ms^-2",
+                "m*s^-2",
+                "m.s^-2",
+                "ms⁻²",
+            ),  # (the ASL/EuRoC "[m s^-2]")
             "m/s^2",
         ),
         "g": "g",
         "mg": "mg",
     },
     "gyro": {
-        **dict.fromkeys(("rps", "rad/s", "rad_s", "radps", "rads", "rad/sec"), "rad/s"),
+        **dict.fromkeys(
+            (
+                "rps",
+                "rad/s",
+                "rad_s",
+                "radps",
+                "rads",
+                "rad/sec",
+                "rads^-1",
+                "rad*s^-1",
+                "rad.s^-1",
+                "rads⁻¹",
+            ),
+            "rad/s",
+        ),
         **dict.fromkeys(
             ("dps", "deg/s", "deg_s", "degps", "°/s", "deg/sec", "degrees/s", "°/sec"), "deg/s"
         ),
@@ -67,6 +96,10 @@ _QUANTITY = {
         "accel",
     ),
     **dict.fromkeys(("gyro", "gyr", "gyroscope", "angular_velocity", "ang_vel"), "gyro"),
+    # the ASL dataset format (EuRoC MAV, TUM-VI, Kalibr's CSVs): w_RS_S / a_RS_S, the rate
+    # and specific force of the sensor frame S relative to R, in S
+    "w_rs_s": "gyro",
+    "a_rs_s": "accel",
     **dict.fromkeys(("mag", "magn", "magnetometer", "magnetic_field", "field"), "mag"),
     **dict.fromkeys(("vel", "velocity"), "vel"),
     **dict.fromkeys(("sigma", "std"), "sigma"),
@@ -123,7 +156,7 @@ _STREAM_WORDS = {
 
 def _parse(name: str) -> tuple[str, str, str | None] | None:
     """(quantity, axis, unit) of a column name, or None."""
-    s = name.strip().lower()
+    s = name.strip().lower().lstrip("#").strip()  # (the ASL format's "#timestamp [ns]")
     unit = None
     m = re.match(r"^(.*?)\s*[\(\[]([^\)\]]+)[\)\]]\s*$", s)
     if m:
