@@ -230,3 +230,36 @@ def test_asl_dataset_imu_csv_reads_without_a_mapping(tmp_path):
     np.testing.assert_array_equal(r.imu.t_ns, imu.t_ns)
     np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(r.imu.accel_b_mps2, imu.accel_b_mps2, rtol=1e-10, atol=1e-12)
+
+
+def test_headerless_csv_by_column_number_and_a_gpst_clock(tmp_path, cli):
+    """A raw logger's CSV without a header row (rtklibexplorer's imu_*_sf.csv: GPST seconds,
+    accel g, gyro rad/s): its first row was taken for a header; now columns by number from
+    1, the GPS time scale turned into UTC (18 s behind since 2017). Without a mapping: one
+    line saying to name the columns by number."""
+    from navtool.io import read_recording
+    from navtool.io.mapping import Mapping
+    from navtool.sim import simulate
+
+    imu = simulate("drive", seed=3, duration_s=10, n_outages=0).imu
+    p = tmp_path / "imu_sf.csv"
+    rows = [
+        ",".join([f"{t * 1e-9 + 18:.7f}"] + [f"{v:.9f}" for v in (*(a / 9.80665), *w)] + ["0"])
+        for t, a, w in zip(imu.t_ns, imu.accel_b_mps2, imu.gyro_b_rps)
+    ]
+    p.write_text("\n".join(rows) + "\n")
+    m = tmp_path / "m.toml"
+    m.write_text(
+        '[csv]\ntime = { column = 1, unit = "s", clock = "gpst" }\n[csv.imu]\n'
+        'accel = { columns = [2, 3, 4], unit = "g" }\n'
+        'gyro = { columns = [5, 6, 7], unit = "rad/s" }\n'
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = read_recording(p, Mapping.load(m))
+    assert len(r.imu) == len(imu)  # the first row is a sample, not a header
+    assert np.abs(r.imu.t_ns - imu.t_ns).max() < 1000  # ns: 18 s of GPS − UTC taken off
+    np.testing.assert_allclose(r.imu.accel_b_mps2, imu.accel_b_mps2, atol=1e-7)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, atol=1e-8)
+    res = cli("info", p)
+    assert res.code == 2 and "without a header row" in res.err and "by number" in res.err

@@ -5,6 +5,8 @@ Mapping keys (TOML)::
     [csv]
     delimiter = ","                                      # optional
     time = { column = "Time (s)", unit = "s" }           # s | ms | us | ns, relative or epoch
+    # (clock = "gpst": seconds since 1970 on the GPS scale, as RTKLIB's tools write: → UTC)
+    # a CSV without a header row: columns by their number from 1 (columns = [2, 3, 4])
     # or: time = { sec = "stamp_sec", nanosec = "stamp_nanosec" }
     # or: time = { column = "sample", rate_hz = 204.8 }  (a sample counter at a known rate)
     # or: time = { index = true, rate_hz = 100 }         (the row number: no time column)
@@ -90,6 +92,12 @@ class _Table:
         self.path = path
         self.header = [h.strip() for h in rows[0]]
         body = [r for r in rows[1:] if r]
+        # no header row (a raw logger's, an Arduino's: the first row is numbers): the columns
+        # are named by their number from 1, as a mapping gives them (columns = [2, 3, 4])
+        self.headerless = bool(self.header) and all(_number(h) for h in self.header)
+        if self.headerless:
+            body = [r for r in rows if r]
+            self.header = [str(i + 1) for i in range(len(rows[0]))]
         if not body:
             raise InputError(f"{path}: a header and no rows of data (truncated or empty export?)")
         width = len(self.header)
@@ -98,8 +106,10 @@ class _Table:
             r = r[:width]
             self.cells[i, : len(r)] = [c.strip() for c in r]
 
-    def col(self, name: str, what: str) -> tuple[np.ndarray, np.ndarray]:
-        """(float values, empty mask) of a column; a missing column is a clear error."""
+    def col(self, name: str | int, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """(float values, empty mask) of a column (a name, or its number from 1 in a CSV
+        without a header); a missing column is a clear error."""
+        name = str(name)
         if name not in self.header:
             raise DataError(
                 f"{self.path}: column '{name}' ({what}) not found; columns are: "
@@ -163,17 +173,37 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
         )
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
+    clock = spec.get("clock", "utc")
+    if clock not in ("utc", "gpst"):
+        raise ConfigError(f'{tab.path}: [csv] time clock = {clock!r}: "utc" (default) or "gpst"')
+    t = None
     if f == 1.0:  # integer nanoseconds since 1970 are beyond a double's 2^53: read them exact
-        raw = tab.cells[:, tab.header.index(spec["column"])]
+        raw = tab.cells[:, tab.header.index(str(spec["column"]))]
         try:
-            return np.where(empty, 0, np.array(np.where(empty, "0", raw), dtype=np.int64)), empty
+            t = np.where(empty, 0, np.array(np.where(empty, "0", raw), dtype=np.int64))
         except ValueError:  # not integers (1.5e18): as floats
             pass
-    return np.where(empty, 0, np.round(np.nan_to_num(v) * f).astype(np.int64)), empty
+    if t is None:
+        t = np.where(empty, 0, np.round(np.nan_to_num(v) * f).astype(np.int64))
+    if clock == "gpst":
+        # seconds since 1970 on the GPS time scale (RTKLIB's gtime_t, its tools' CSVs): UTC is
+        # the leap seconds behind
+        from navtool.io.gpstime import gpst_to_utc_ns
+
+        t = np.where(empty, 0, gpst_to_utc_ns(t))
+    return t, empty
+
+
+def _number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _vec(tab: _Table, spec: Any, kind: str, what: str) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(spec, str):
+    if isinstance(spec, (str, int)):
         spec = {"column": spec}
     cols = spec.get("columns") or [spec["column"]]
     f = factor(kind, spec.get("unit")) if kind else 1.0
@@ -224,6 +254,13 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
         from navtool.io.readers.csv_infer import infer_csv_map
 
         tab = _Table(path, _delimiter(path))
+        if tab.headerless:
+            raise ConfigError(
+                f"{path}: a CSV without a header row ({len(tab.header)} columns of numbers): "
+                "nothing says what its columns are; give --mapping FILE.toml with a [csv] "
+                'table naming them by number (time = { column = 1, unit = "s" }, accel = '
+                '{ columns = [2, 3, 4], unit = "g" }: see the README)'
+            )
         csv_map, said = infer_csv_map(tab.header, list(tab.cells[0]))
         if csv_map is None:
             from navtool.io.mapping import builtin_names
