@@ -263,3 +263,71 @@ def test_headerless_csv_by_column_number_and_a_gpst_clock(tmp_path, cli):
     np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, atol=1e-8)
     res = cli("info", p)
     assert res.code == 2 and "without a header row" in res.err and "by number" in res.err
+
+
+def test_kf_gins_text_files_with_imu_increments(tmp_path):
+    """KF-GINS' dataset format (i2Nav-WHU, a navigation-grade IMU's output): whitespace-
+    separated text without a header, GPS seconds of week, the IMU as increments per sample
+    (Δθ rad, Δv m/s, forward-right-down), the GNSS as time, lat, lon, h, σ N/E/D. Read with a
+    mapping (increment = true, columns by number, delimiter found) and fused: as the
+    simulated log it was written from."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.io import read_recording
+    from navtool.io.mapping import Mapping
+    from navtool.nav import fuse
+    from navtool.sim import simulate
+
+    rec = simulate("drive", seed=4, duration_s=120, n_outages=0)
+    imu, g = rec.imu, rec.gnss
+    t0 = int(imu.t_ns[0])
+    tow = lambda t: 456300.0 + (np.asarray(t, np.int64) - t0) * 1e-9  # noqa: E731
+    ti = tow(imu.t_ns)
+    dt = np.diff(ti, prepend=ti[0] - (ti[1] - ti[0]))
+    frd = np.array([1.0, -1.0, -1.0])
+    dth = np.asarray(imu.gyro_b_rps) * frd * dt[:, None]
+    dv = np.asarray(imu.accel_b_mps2) * frd * dt[:, None]
+    (tmp_path / "imu.txt").write_text(
+        "\n".join(
+            f"{a:.6f}   " + "  ".join(f"{x:.12e}" for x in (*b, *c)) for a, b, c in zip(ti, dth, dv)
+        )
+        + "\n"
+    )
+    s = np.sqrt(np.asarray(g.pos_cov_m2)[:, 0, 0])
+    (tmp_path / "gnss.txt").write_text(
+        "\n".join(
+            f"{a:.3f} {la:.10f} {lo:.10f} {h:.4f} {x:.4f} {x:.4f} {2 * x:.4f}"
+            for a, la, lo, h, x in zip(tow(g.t_ns), g.lat_deg, g.lon_deg, g.alt_m, s)
+        )
+        + "\n"
+    )
+    m = tmp_path / "kfgins.toml"
+    m.write_text(
+        """[csv]
+time = { column = 1, unit = "s" }
+[csv.files."imu.txt".imu]
+gyro = { columns = [2, 3, 4], unit = "rad", increment = true }
+accel = { columns = [5, 6, 7], unit = "m/s", increment = true }
+axes = "frd"
+[csv.files."gnss.txt".gnss]
+lat = 2
+lon = 3
+alt = 4
+sigma_h = { column = 5, unit = "m" }
+sigma_up = { column = 7, unit = "m" }
+"""
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = read_recording([tmp_path / "imu.txt", tmp_path / "gnss.txt"], Mapping.load(m))
+    assert len(r.imu) == len(imu) and len(r.gnss) == len(g)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, atol=1e-9)
+    np.testing.assert_allclose(r.imu.accel_b_mps2, imu.accel_b_mps2, atol=1e-7)
+    res = fuse(r)
+    sol = res.solutions["fused"]
+    pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, r.origin), rec.origin)
+    gt = rec.references["/ground_truth/odom"]
+    # the stamps: GPS seconds of week from the log's start, the truth's on the simulator's clock
+    t_sol = (sol.t_ns - sol.t_ns[0]) + int(round((tow(imu.t_ns[0]) - 456300.0) * 1e9)) + t0
+    ref = np.stack([np.interp(t_sol, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    e = np.hypot(*(pos[:, :2] - ref).T)
+    assert np.median(e) < 1.5, np.median(e)

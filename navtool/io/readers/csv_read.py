@@ -3,7 +3,7 @@
 Mapping keys (TOML)::
 
     [csv]
-    delimiter = ","                                      # optional
+    delimiter = ","                                      # optional; "whitespace": runs of spaces
     time = { column = "Time (s)", unit = "s" }           # s | ms | us | ns, relative or epoch
     # (clock = "gpst": seconds since 1970 on the GPS scale, as RTKLIB's tools write: → UTC)
     # a CSV without a header row: columns by their number from 1 (columns = [2, 3, 4])
@@ -16,6 +16,9 @@ Mapping keys (TOML)::
     time = { sec = "...", nanosec = "..." }              # a sensor may have its own time columns
     accel = { columns = ["ax", "ay", "az"], unit = "g" }         # m/s^2 | g | mg | counts:LSB/g
     gyro = { columns = ["gx", "gy", "gz"], unit = "deg/s" }      # rad/s | deg/s | counts:LSB/dps
+    # increments per sample (Δθ, Δv: KF-GINS, navigation-grade IMUs): increment = true with
+    # the integral's unit, gyro = { columns = [...], unit = "rad", increment = true } and
+    # accel = { columns = [...], unit = "m/s", increment = true }
     orientation = { columns = ["qx", "qy", "qz", "qw"] }         # optional
     axes = "flu"                                         # flu (ROS) | frd (NED-style devices)
 
@@ -80,7 +83,10 @@ class _Table:
     def __init__(self, path: Path, delimiter: str):
         try:
             with open(path, newline="", encoding="utf-8-sig") as f:
-                rows = list(csv.reader(f, delimiter=delimiter))
+                if delimiter in (" ", "whitespace"):  # columns aligned by runs of spaces/tabs
+                    rows = [ln.split() for ln in f]
+                else:
+                    rows = list(csv.reader(f, delimiter=delimiter))
         except OSError as exc:
             raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
         except UnicodeDecodeError as exc:
@@ -194,6 +200,16 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
     return t, empty
 
 
+def _intervals(t_ns: np.ndarray) -> np.ndarray:
+    """Each sample's interval from the previous one, s (the first: its next's)."""
+    d = np.diff(np.asarray(t_ns, np.int64)) * 1e-9
+    if not len(d):
+        return np.ones(len(t_ns))
+    d = np.r_[d[0], d]
+    med = float(np.median(d[d > 0])) if (d > 0).any() else 1.0
+    return np.where(d > 0, d, med)
+
+
 def _number(text: str) -> bool:
     try:
         float(text)
@@ -243,7 +259,10 @@ def _delimiter(path: Path) -> str:
             first = f.readline()
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
-    return max((",", ";", "\t"), key=first.count)
+    best = max((",", ";", "\t"), key=first.count)
+    if not first.count(best) and len(first.split()) > 1:
+        return "whitespace"  # (KF-GINS, RTKLIB-style text: columns separated by spaces)
+    return best
 
 
 def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
@@ -281,7 +300,7 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
                 inferred += "; the magnetometer holds its readings between updates: copies dropped"
     else:
         csv_map = _for_file(path, csv_map)
-        tab = _Table(path, csv_map.get("delimiter", ","))
+        tab = _Table(path, csv_map.get("delimiter") or _delimiter(path))
     ts = csv_map.get("time")
     if isinstance(ts, dict) and "rate_hz" in ts and "column" in ts and not ts.get("index"):
         # rows keyed by a sample counter may come grouped (a labelled calibration session
@@ -334,7 +353,14 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
         for key, kind in kinds.items():
             if key not in spec:
                 continue
+            inc = isinstance(spec[key], dict) and bool(spec[key].get("increment"))
+            if inc and key in ("accel", "gyro"):
+                # increments over the sample interval (Δv m/s, Δθ rad: KF-GINS' and many
+                # navigation-grade IMUs' output), as rates: the integral's unit, over dt
+                kind = "speed" if key == "accel" else "angle"
             v, e = _vec(tab, spec[key], kind, f"{stream}.{key}")
+            if inc and key in ("accel", "gyro"):
+                v = v / _intervals(t)[:, None]
             e2 = e.reshape(len(t), -1)
             cols[key] = v
             if key in needed:
