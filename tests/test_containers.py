@@ -928,3 +928,78 @@ def test_mcap_topic_of_several_channels_reads_every_message(logs, indexed, tmp_p
     np.testing.assert_array_equal(
         read_recording(out).imu.accel_b_mps2, read_recording(logs["navtool"]).imu.accel_b_mps2
     )
+
+
+def _json_mcap(path, rec, imu_schema: str = "acme.ImuSample"):
+    """An MCAP as a non-ROS logger writes one (profile "", JSON messages with jsonschema
+    schemas, written with the mcap library's own writer): the GNSS as Foxglove's
+    LocationFix, the IMU in a custom schema with ROS-like fields and a Foxglove timestamp."""
+    import json
+
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        s_imu = w.register_schema(name=imu_schema, encoding="jsonschema", data=b"{}")
+        s_fix = w.register_schema(name="foxglove.LocationFix", encoding="jsonschema", data=b"{}")
+        c_imu = w.register_channel(topic="/imu", message_encoding="json", schema_id=s_imu)
+        c_fix = w.register_channel(topic="/gps", message_encoding="json", schema_id=s_fix)
+        for t, a, g in zip(rec.imu.t_ns, rec.imu.accel_b_mps2, rec.imu.gyro_b_rps):
+            m = {
+                "timestamp": {"sec": int(t) // 10**9, "nsec": int(t) % 10**9},
+                "linear_acceleration": dict(zip("xyz", map(float, a))),
+                "angular_velocity": dict(zip("xyz", map(float, g))),
+            }
+            w.add_message(c_imu, log_time=int(t), publish_time=int(t), data=json.dumps(m).encode())
+        g = rec.gnss
+        for i in range(len(g)):
+            t = int(g.t_ns[i]) + 50_000_000  # logged 50 ms after the fix: the stamp counts
+            c = np.asarray(g.pos_cov_m2[i]).ravel().tolist()
+            m = {
+                "timestamp": {"sec": int(g.t_ns[i]) // 10**9, "nsec": int(g.t_ns[i]) % 10**9},
+                "latitude": float(g.lat_deg[i]), "longitude": float(g.lon_deg[i]),
+                "altitude": float(g.alt_m[i]), "position_covariance": c,
+                "position_covariance_type": 3,
+            }  # fmt: skip
+            w.add_message(c_fix, log_time=t, publish_time=t, data=json.dumps(m).encode())
+        w.finish()
+
+
+def test_json_mcap_of_a_non_ros_logger(tmp_path, cli):
+    """JSON channels of an MCAP written by other tools (Foxglove's schemas, a custom one):
+    'topics: none' before. Foxglove's LocationFix reads as GNSS by its schema name, on its own
+    timestamp (not the log time); a custom IMU schema with a [fields.imu] mapping; fused as
+    the simulated log; the output copies the JSON channels as they are."""
+    from navtool.io.readers.results import read_fused
+
+    rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
+    src = tmp_path / "logger.mcap"
+    _json_mcap(src, rec)
+    r = read_recording(src)
+    assert r.imu is None and len(r.gnss) == len(rec.gnss)
+    np.testing.assert_array_equal(r.gnss.t_ns, rec.gnss.t_ns)
+    np.testing.assert_allclose(r.gnss.pos_cov_m2, rec.gnss.pos_cov_m2)
+    m = tmp_path / "m.toml"
+    m.write_text(
+        '[topics]\nimu = "/imu"\n[fields.imu]\naccel = "linear_acceleration"\n'
+        'gyro = "angular_velocity"\nstamp = "timestamp"\n'
+    )
+    out = tmp_path / "f.mcap"
+    res = cli("fuse", src, "-m", m, "-o", out)
+    assert res.code == 0, res.err
+    sol = read_fused(out).solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    e = sol.pos_n_m[:, :2] - ref
+    e -= np.median(e, axis=0)  # (the ENU origins: the first fix vs the simulator's)
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.5
+    from mcap.reader import make_reader
+
+    with open(out, "rb") as f:
+        enc = {c.topic: c.message_encoding for c in make_reader(f).get_summary().channels.values()}
+    assert enc["/imu"] == "json" and enc["/gps"] == "json"
+    # a field path the JSON messages do not have: named, with the fields they do have
+    m.write_text('[topics]\nimu = "/imu"\n[fields.imu]\naccel = "acc"\ngyro = "angular_velocity"\n')
+    res = cli("info", src, "-m", m)
+    assert res.code == 2 and "'acc' not found" in res.err and "linear_acceleration" in res.err

@@ -25,6 +25,7 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
         rm.GPSFIX: rm.read_gpsfix,
         rm.GPSFIX_ROS1: rm.read_gpsfix,
         rm.NAVSATFIX: rm.read_navsatfix,
+        "foxglove.LocationFix": lambda m: read_locationfix(m),
     },
     "wheel": {
         rm.ACKERMANN: rm.read_ackermann,
@@ -47,6 +48,27 @@ CANONICAL = {
 _NOT_SENSORS = ("/navtool/", "/ground_truth/", "/raw/")
 
 
+# the stamp of a type without a ROS header (Foxglove's schemas: a "timestamp")
+_STAMP = {"foxglove.LocationFix": "timestamp"}
+
+
+def read_locationfix(m) -> dict:
+    """foxglove.LocationFix (a JSON or protobuf MCAP channel): NavSatFix's fields (ENU
+    covariance m², row-major; type 0 unknown) without a status: a fix."""
+    cov = np.asarray(getattr(m, "position_covariance", None) or [np.nan] * 9, float)
+    cov = cov.reshape(3, 3)
+    if int(getattr(m, "position_covariance_type", 0) or 0) == 0:
+        cov = np.full((3, 3), np.nan)
+    return {
+        "lat": float(m.latitude),
+        "lon": float(m.longitude),
+        "alt": float(getattr(m, "altitude", np.nan)),
+        "cov": cov,
+        "status": 0,
+        "sats": -1,
+    }
+
+
 def _norm_type(t: str) -> str:
     """ROS 1 names (sensor_msgs/Imu) → ROS 2 (sensor_msgs/msg/Imu)."""
     p = t.split("/")
@@ -66,6 +88,8 @@ def _resolve(msg: Any, path: str) -> Any:
         v = getattr(v, part)
     if hasattr(v, "sec") and hasattr(v, "nanosec"):
         return rm.stamp_ns(v)
+    if hasattr(v, "sec") and hasattr(v, "nsec"):  # (Foxglove's and ROS 1's JSON time)
+        return int(v.sec) * 1_000_000_000 + int(v.nsec)
     if hasattr(v, "w") and hasattr(v, "x"):
         return (v.x, v.y, v.z, v.w)
     if hasattr(v, "x") and hasattr(v, "z"):
@@ -135,7 +159,11 @@ def read_bag(
     ts = typestore(msg_dirs)
     log = RawLog(sources=[str(path)])
     try:
-        reader = _LazyReader.open_or_none(path, ts)
+        # an MCAP of another profile than ROS's (Foxglove's, a custom logger's): its own
+        # schemas (ROS 2 CDR, JSON)
+        reader = _PlainMcap.open_or_none(path, ts, foreign_only=True)
+        if reader is None:
+            reader = _LazyReader.open_or_none(path, ts)
         if reader is None:
             from rosbags.highlevel import AnyReader
 
@@ -174,7 +202,7 @@ def read_bag(
             for s, _ in lst
         }
         stamp_path = {
-            (t, s): (_spec(mapping, s, t) or {}).get("stamp", "header.stamp")
+            (t, s): (_spec(mapping, s, t) or {}).get("stamp", _STAMP.get(conns[t], "header.stamp"))
             for t, lst in plan.items()
             for s, _ in lst
         }
@@ -303,8 +331,18 @@ class _PlainMcap:
         self.path, self.ts, self._summary = path, ts, summary
         self.connections = []
         self._by_id = {}
+        self._json: set[str] = set()
         for cid, ch in summary.channels.items():
             sch = summary.schemas.get(ch.schema_id)
+            if ch.message_encoding == "json":
+                # JSON messages: read as objects of their fields (a field mapping, or a type
+                # navtool knows by its schema's name: foxglove.LocationFix, sensor_msgs/msg/Imu)
+                name = _norm_type(sch.name) if sch is not None and sch.name else f"json:{ch.topic}"
+                self._json.add(name)
+                conn = SimpleNamespace(id=cid, topic=ch.topic, msgtype=name)
+                self.connections.append(conn)
+                self._by_id[cid] = conn
+                continue
             if ch.message_encoding != "cdr" or sch is None or sch.encoding != "ros2msg":
                 continue
             name = _norm_type(sch.name)
@@ -318,14 +356,19 @@ class _PlainMcap:
             self._by_id[cid] = conn
 
     @classmethod
-    def open_or_none(cls, path: Path, ts):
+    def open_or_none(cls, path: Path, ts, foreign_only: bool = False):
+        """The reader, or None (not an MCAP file, no summary; ``foreign_only``: also for a
+        ROS profile, which rosbags reads)."""
         from mcap.reader import make_reader
 
         if not (str(path).endswith(".mcap") and Path(path).is_file()):
             return None
         try:
             with open(path, "rb") as f:
-                summary = make_reader(f).get_summary()
+                r = make_reader(f)
+                if foreign_only and r.get_header().profile in ("ros1", "ros2"):
+                    return None
+                summary = r.get_summary()
         except Exception:
             return None
         return cls(path, ts, summary) if summary is not None else None
@@ -340,10 +383,24 @@ class _PlainMcap:
                     yield self._by_id[ch.id], msg.log_time, msg.data
 
     def deserialize(self, data, msgtype):
+        if msgtype in self._json:
+            import json
+
+            return json.loads(data, object_hook=lambda d: _Fields(**d))
         return self.ts.deserialize_cdr(data, msgtype)
 
     def close(self):
         pass
+
+
+class _Fields:
+    """A JSON object's fields as attributes (the field paths of a mapping address them as a
+    ROS message's); its keys listed as a dataclass's would be, for the errors that name them."""
+
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+        self.__dataclass_fields__ = dict.fromkeys(kw)
+        self.__msgtype__ = "JSON object"
 
 
 def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deserialize) -> set[str]:
