@@ -1003,3 +1003,88 @@ def test_json_mcap_of_a_non_ros_logger(tmp_path, cli):
     m.write_text('[topics]\nimu = "/imu"\n[fields.imu]\naccel = "acc"\ngyro = "angular_velocity"\n')
     res = cli("info", src, "-m", m)
     assert res.code == 2 and "'acc' not found" in res.err and "linear_acceleration" in res.err
+
+
+def _imu_proto_class():
+    """A custom protobuf IMU message (acme.Imu: a Timestamp and two foxglove.Vector3), built
+    from a descriptor as a team's .proto would compile to."""
+    from foxglove_schemas_protobuf import Vector3_pb2  # noqa: F401 - registers foxglove.Vector3
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory, timestamp_pb2
+
+    fdp = descriptor_pb2.FileDescriptorProto(
+        name="acme/Imu.proto", package="acme",
+        dependency=["google/protobuf/timestamp.proto", "foxglove/Vector3.proto"],
+    )  # fmt: skip
+    m = fdp.message_type.add(name="Imu")
+    for i, (fname, tname) in enumerate(
+        [
+            ("timestamp", ".google.protobuf.Timestamp"),
+            ("linear_acceleration", ".foxglove.Vector3"),
+            ("angular_velocity", ".foxglove.Vector3"),
+        ],
+        start=1,
+    ):
+        m.field.add(name=fname, number=i, type=11, label=1, type_name=tname)
+    pool = descriptor_pool.Default()
+    assert timestamp_pb2 is not None
+    try:
+        fd = pool.Add(fdp)
+    except TypeError:  # already added by an earlier test run in this process
+        fd = pool.FindFileByName("acme/Imu.proto")
+    if not hasattr(fd, "message_types_by_name"):
+        fd = pool.FindFileByName("acme/Imu.proto")
+    return message_factory.GetMessageClass(fd.message_types_by_name["Imu"])
+
+
+def test_protobuf_mcap_of_a_foxglove_sdk_logger(tmp_path, cli):
+    """Protobuf channels (Foxglove's SDK: foxglove.LocationFix, a team's own IMU message),
+    decoded from the file's descriptors (mcap-protobuf-support, navtool[protobuf]), written
+    with the mcap library's protobuf writer: GNSS by the schema's name, the IMU through a
+    field mapping, fused as the simulated log."""
+    pytest.importorskip("mcap_protobuf")
+    pytest.importorskip("foxglove_schemas_protobuf")
+    from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+    from mcap_protobuf.writer import Writer
+
+    from navtool.io.readers.results import read_fused
+
+    Imu = _imu_proto_class()
+    rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
+    src = tmp_path / "sdk.mcap"
+    with open(src, "wb") as f, Writer(f) as w:
+        for t, a, g in zip(rec.imu.t_ns, rec.imu.accel_b_mps2, rec.imu.gyro_b_rps):
+            m = Imu()
+            m.timestamp.FromNanoseconds(int(t))
+            m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = map(
+                float, a
+            )
+            m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = map(float, g)
+            w.write_message("/imu", m, log_time=int(t), publish_time=int(t))
+        fx = rec.gnss
+        for i in range(len(fx)):
+            m = LocationFix(
+                latitude=float(fx.lat_deg[i]), longitude=float(fx.lon_deg[i]),
+                altitude=float(fx.alt_m[i]),
+                position_covariance=np.asarray(fx.pos_cov_m2[i]).ravel().tolist(),
+                position_covariance_type=3,
+            )  # fmt: skip
+            m.timestamp.FromNanoseconds(int(fx.t_ns[i]))
+            t = int(fx.t_ns[i]) + 30_000_000
+            w.write_message("/gps", m, log_time=t, publish_time=t)
+    r = read_recording(src)
+    np.testing.assert_array_equal(r.gnss.t_ns, rec.gnss.t_ns)  # its own timestamp
+    np.testing.assert_allclose(r.gnss.lat_deg, rec.gnss.lat_deg)
+    mp = tmp_path / "m.toml"
+    mp.write_text(
+        '[topics]\nimu = "/imu"\n[fields.imu]\naccel = "linear_acceleration"\n'
+        'gyro = "angular_velocity"\nstamp = "timestamp"\n'
+    )
+    out = tmp_path / "f.mcap"
+    res = cli("fuse", src, "-m", mp, "-o", out)
+    assert res.code == 0, res.err
+    sol = read_fused(out).solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    e = sol.pos_n_m[:, :2] - ref
+    e -= np.median(e, axis=0)
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.5

@@ -90,6 +90,8 @@ def _resolve(msg: Any, path: str) -> Any:
         return rm.stamp_ns(v)
     if hasattr(v, "sec") and hasattr(v, "nsec"):  # (Foxglove's and ROS 1's JSON time)
         return int(v.sec) * 1_000_000_000 + int(v.nsec)
+    if hasattr(v, "seconds") and hasattr(v, "nanos"):  # google.protobuf.Timestamp
+        return int(v.seconds) * 1_000_000_000 + int(v.nanos)
     if hasattr(v, "w") and hasattr(v, "x"):
         return (v.x, v.y, v.z, v.w)
     if hasattr(v, "x") and hasattr(v, "z"):
@@ -332,8 +334,19 @@ class _PlainMcap:
         self.connections = []
         self._by_id = {}
         self._json: set[str] = set()
+        self._proto: dict[str, Any] = {}  # type → decoder (mcap-protobuf-support)
         for cid, ch in summary.channels.items():
             sch = summary.schemas.get(ch.schema_id)
+            if ch.message_encoding == "protobuf" and sch is not None and sch.name:
+                # protobuf messages (Foxglove's SDK and schemas): decoded from the file's own
+                # descriptors by mcap-protobuf-support; fields by name, as JSON's
+                name = sch.name
+                if name not in self._proto:
+                    self._proto[name] = _protobuf_decoder(path, sch)
+                conn = SimpleNamespace(id=cid, topic=ch.topic, msgtype=name)
+                self.connections.append(conn)
+                self._by_id[cid] = conn
+                continue
             if ch.message_encoding == "json":
                 # JSON messages: read as objects of their fields (a field mapping, or a type
                 # navtool knows by its schema's name: foxglove.LocationFix, sensor_msgs/msg/Imu)
@@ -383,6 +396,8 @@ class _PlainMcap:
                     yield self._by_id[ch.id], msg.log_time, msg.data
 
     def deserialize(self, data, msgtype):
+        if msgtype in self._proto:
+            return self._proto[msgtype](data)
         if msgtype in self._json:
             import json
 
@@ -391,6 +406,21 @@ class _PlainMcap:
 
     def close(self):
         pass
+
+
+def _protobuf_decoder(path: Path, schema):
+    """A decoding function for one protobuf schema of an MCAP file (its FileDescriptorSet)."""
+    try:
+        from mcap_protobuf.decoder import DecoderFactory
+    except ImportError as exc:
+        raise InputError(
+            f"{path}: protobuf channels ({schema.name}); reading them needs "
+            "mcap-protobuf-support: pip install 'navtool[protobuf]'"
+        ) from exc
+    dec = DecoderFactory().decoder_for("protobuf", schema)
+    if dec is None:
+        raise InputError(f"{path}: schema {schema.name}: not a protobuf FileDescriptorSet")
+    return dec
 
 
 class _Fields:
