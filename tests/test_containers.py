@@ -966,12 +966,32 @@ def _json_mcap(path, rec, imu_schema: str = "acme.ImuSample"):
         w.finish()
 
 
+def _fuse_with_imu_fields(cli, rec, src, mapping, out):
+    """Fuse ``src`` with the IMU topic /imu mapped by field paths (ROS-like names and a
+    Foxglove timestamp); the fused path against the simulator's truth (< 1.5 m RMS, the ENU
+    origins' offset — the first fix vs the simulator's — removed). Returns the output."""
+    from navtool.io.readers.results import read_fused
+
+    mapping.write_text(
+        '[topics]\nimu = "/imu"\n[fields.imu]\naccel = "linear_acceleration"\n'
+        'gyro = "angular_velocity"\nstamp = "timestamp"\n'
+    )
+    res = cli("fuse", src, "-m", mapping, "-o", out)
+    assert res.code == 0, res.err
+    sol = read_fused(out).solutions["fused"]
+    gt = rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    e = sol.pos_n_m[:, :2] - ref
+    e -= np.median(e, axis=0)
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.5
+    return out
+
+
 def test_json_mcap_of_a_non_ros_logger(tmp_path, cli):
     """JSON channels of an MCAP written by other tools (Foxglove's schemas, a custom one):
     'topics: none' before. Foxglove's LocationFix reads as GNSS by its schema name, on its own
     timestamp (not the log time); a custom IMU schema with a [fields.imu] mapping; fused as
     the simulated log; the output copies the JSON channels as they are."""
-    from navtool.io.readers.results import read_fused
 
     rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
     src = tmp_path / "logger.mcap"
@@ -981,19 +1001,7 @@ def test_json_mcap_of_a_non_ros_logger(tmp_path, cli):
     np.testing.assert_array_equal(r.gnss.t_ns, rec.gnss.t_ns)
     np.testing.assert_allclose(r.gnss.pos_cov_m2, rec.gnss.pos_cov_m2)
     m = tmp_path / "m.toml"
-    m.write_text(
-        '[topics]\nimu = "/imu"\n[fields.imu]\naccel = "linear_acceleration"\n'
-        'gyro = "angular_velocity"\nstamp = "timestamp"\n'
-    )
-    out = tmp_path / "f.mcap"
-    res = cli("fuse", src, "-m", m, "-o", out)
-    assert res.code == 0, res.err
-    sol = read_fused(out).solutions["fused"]
-    gt = rec.references["/ground_truth/odom"]
-    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
-    e = sol.pos_n_m[:, :2] - ref
-    e -= np.median(e, axis=0)  # (the ENU origins: the first fix vs the simulator's)
-    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.5
+    out = _fuse_with_imu_fields(cli, rec, src, m, tmp_path / "f.mcap")
     from mcap.reader import make_reader
 
     with open(out, "rb") as f:
@@ -1046,8 +1054,6 @@ def test_protobuf_mcap_of_a_foxglove_sdk_logger(tmp_path, cli):
     from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
     from mcap_protobuf.writer import Writer
 
-    from navtool.io.readers.results import read_fused
-
     Imu = _imu_proto_class()
     rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
     src = tmp_path / "sdk.mcap"
@@ -1074,17 +1080,4 @@ def test_protobuf_mcap_of_a_foxglove_sdk_logger(tmp_path, cli):
     r = read_recording(src)
     np.testing.assert_array_equal(r.gnss.t_ns, rec.gnss.t_ns)  # its own timestamp
     np.testing.assert_allclose(r.gnss.lat_deg, rec.gnss.lat_deg)
-    mp = tmp_path / "m.toml"
-    mp.write_text(
-        '[topics]\nimu = "/imu"\n[fields.imu]\naccel = "linear_acceleration"\n'
-        'gyro = "angular_velocity"\nstamp = "timestamp"\n'
-    )
-    out = tmp_path / "f.mcap"
-    res = cli("fuse", src, "-m", mp, "-o", out)
-    assert res.code == 0, res.err
-    sol = read_fused(out).solutions["fused"]
-    gt = rec.references["/ground_truth/odom"]
-    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
-    e = sol.pos_n_m[:, :2] - ref
-    e -= np.median(e, axis=0)
-    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) < 1.5
+    _fuse_with_imu_fields(cli, rec, src, tmp_path / "m.toml", tmp_path / "f.mcap")
