@@ -990,15 +990,20 @@ def _fuse_with_imu_fields(cli, rec, src, mapping, out):
 def test_json_mcap_of_a_non_ros_logger(tmp_path, cli):
     """JSON channels of an MCAP written by other tools (Foxglove's schemas, a custom one):
     'topics: none' before. Foxglove's LocationFix reads as GNSS by its schema name, on its own
-    timestamp (not the log time); a custom IMU schema with a [fields.imu] mapping; fused as
-    the simulated log; the output copies the JSON channels as they are."""
+    timestamp (not the log time); a custom IMU schema by its sensor_msgs/Imu field names, or
+    with a [fields.imu] mapping; fused as the simulated log; the output copies the JSON
+    channels as they are."""
 
     rec = simulate("drive", seed=2, duration_s=60, n_outages=0)
     src = tmp_path / "logger.mcap"
     _json_mcap(src, rec)
     r = read_recording(src)
-    assert r.imu is None and len(r.gnss) == len(rec.gnss)
+    assert len(r.gnss) == len(rec.gnss)
     np.testing.assert_array_equal(r.gnss.t_ns, rec.gnss.t_ns)
+    # the custom IMU schema has sensor_msgs/Imu's field names: taken by them, said
+    np.testing.assert_allclose(r.imu.accel_b_mps2, rec.imu.accel_b_mps2)
+    np.testing.assert_array_equal(r.imu.t_ns, rec.imu.t_ns)
+    assert any("read as IMU by its fields' names" in n for n in r.provenance.get("notes", []))
     np.testing.assert_allclose(r.gnss.pos_cov_m2, rec.gnss.pos_cov_m2)
     m = tmp_path / "m.toml"
     out = _fuse_with_imu_fields(cli, rec, src, m, tmp_path / "f.mcap")
@@ -1080,4 +1085,5 @@ def test_protobuf_mcap_of_a_foxglove_sdk_logger(tmp_path, cli):
     r = read_recording(src)
     np.testing.assert_array_equal(r.gnss.t_ns, rec.gnss.t_ns)  # its own timestamp
     np.testing.assert_allclose(r.gnss.lat_deg, rec.gnss.lat_deg)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, rec.imu.gyro_b_rps)  # by its field names
     _fuse_with_imu_fields(cli, rec, src, tmp_path / "m.toml", tmp_path / "f.mcap")

@@ -52,6 +52,12 @@ _NOT_SENSORS = ("/navtool/", "/ground_truth/", "/raw/")
 _STAMP = {"foxglove.LocationFix": "timestamp"}
 
 
+def read_imu_fields(m) -> dict:
+    """An IMU message of a non-ROS schema with sensor_msgs/Imu's vector fields."""
+    a, w = m.linear_acceleration, m.angular_velocity
+    return {"accel": (a.x, a.y, a.z), "gyro": (w.x, w.y, w.z), "quat": (np.nan,) * 4}
+
+
 def read_locationfix(m) -> dict:
     """foxglove.LocationFix (a JSON or protobuf MCAP channel): NavSatFix's fields (ENU
     covariance m², row-major; type 0 unknown) without a status: a fix."""
@@ -108,7 +114,9 @@ def _spec(mapping: Mapping, stream: str, topic: str) -> dict | None:
     return spec or None
 
 
-def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) -> list[str]:
+def _choose(
+    stream: str, conns: dict[str, str], mapping: Mapping, path: Path, readers=READERS
+) -> list[str]:
     """Topics of ``stream`` in one input (topic → type dict of that input)."""
     if stream in mapping.topics:
         want = mapping.topics[stream]
@@ -120,7 +128,7 @@ def _choose(stream: str, conns: dict[str, str], mapping: Mapping, path: Path) ->
             for w in wants
             if w in conns or topic_key(w) in named
         ]
-    types = READERS[stream]
+    types = readers[stream]
     if stream == "reference":
         cands = [t for t, ty in conns.items() if ty in types and t.startswith("/ground_truth/")]
         return cands[:1]
@@ -181,17 +189,33 @@ def read_bag(
     try:
         conns = {c.topic: _norm_type(c.msgtype) for c in reader.connections}
         log.topics_seen.update(conns)
+        # a non-ROS MCAP's IMU messages known by their fields' names (``_PlainMcap.by_fields``)
+        extra = getattr(reader, "by_fields", {})
+        readers = {
+            st: {**r, **{ty: fn for ty, (s2, fn, _) in extra.items() if s2 == st}}
+            for st, r in READERS.items()
+        }
+        stamps = {**_STAMP, **{ty: stamp for ty, (_, _, stamp) in extra.items()}}
+        if extra:
+            log.metadata["navtool.notes"] = {
+                "fields": "; ".join(
+                    f"{path.name}: {ty} read as IMU by its fields' names (linear_acceleration, "
+                    "angular_velocity: m/s², rad/s, as sensor_msgs/Imu); give [fields.imu] to "
+                    "read it otherwise"
+                    for ty in extra
+                )
+            }
         # topic → [(stream, reader)]: one vendor message can feed several streams
         plan: dict[str, list[tuple[str, Callable]]] = {}
         for stream in READERS:
             if stream in mapping.skip:
                 continue
-            for topic in _choose(stream, conns, mapping, path):
+            for topic in _choose(stream, conns, mapping, path, readers):
                 custom = _spec(mapping, stream, topic)
                 if custom:
                     fn = custom_reader(stream, custom, _resolve)
-                elif conns[topic] in READERS[stream]:
-                    fn = READERS[stream][conns[topic]]
+                elif conns[topic] in readers[stream]:
+                    fn = readers[stream][conns[topic]]
                 else:
                     raise ConfigError(
                         f"{path}: topic {topic} has type {conns[topic]}, which navtool does not "
@@ -204,7 +228,7 @@ def read_bag(
             for s, _ in lst
         }
         stamp_path = {
-            (t, s): (_spec(mapping, s, t) or {}).get("stamp", _STAMP.get(conns[t], "header.stamp"))
+            (t, s): (_spec(mapping, s, t) or {}).get("stamp", stamps.get(conns[t], "header.stamp"))
             for t, lst in plan.items()
             for s, _ in lst
         }
@@ -367,6 +391,42 @@ class _PlainMcap:
             conn = SimpleNamespace(id=cid, topic=ch.topic, msgtype=name)
             self.connections.append(conn)
             self._by_id[cid] = conn
+        self.by_fields = self._imu_by_fields()
+
+    def _imu_by_fields(self) -> dict[str, tuple[str, Callable, str]]:
+        """JSON/protobuf types whose first message has sensor_msgs/Imu's vector fields
+        (linear_acceleration, angular_velocity with x, y, z): type → ("imu", reader, stamp
+        path). A Foxglove-SDK logger's own IMU schema usually mirrors the ROS message."""
+        from mcap.reader import make_reader
+
+        cand = {
+            c.msgtype: c
+            for c in self.connections
+            if c.msgtype in self._json or c.msgtype in self._proto
+        }
+        if not cand:
+            return {}
+        out = {}
+        topics = [c.topic for c in cand.values()]
+        seen: set[str] = set()
+        with open(self.path, "rb") as f:
+            for _, ch, msg in make_reader(f).iter_messages(topics=topics):
+                ty = self._by_id[ch.id].msgtype if ch.id in self._by_id else None
+                if ty is None or ty in seen:
+                    continue
+                seen.add(ty)
+                try:
+                    m = self.deserialize(msg.data, ty)
+                except Exception:  # noqa: BLE001 - not decodable: not an input
+                    continue
+                vec = lambda v: all(hasattr(v, a) for a in "xyz")  # noqa: E731
+                a, w = getattr(m, "linear_acceleration", None), getattr(m, "angular_velocity", None)
+                if a is not None and w is not None and vec(a) and vec(w):
+                    stamp = "timestamp" if hasattr(m, "timestamp") else "header.stamp"
+                    out[ty] = ("imu", read_imu_fields, stamp)
+                if len(seen) == len(cand):
+                    break
+        return out
 
     @classmethod
     def open_or_none(cls, path: Path, ts, foreign_only: bool = False):
