@@ -798,6 +798,8 @@ def test_imu_facing_sideways_or_backwards_without_wheels(yaw):
         ((1, 1, 1), (1, 1, -1), "gyro turns against the GNSS course"),
         ((1, 1, -1), (1, 1, 1), "gyro turns against the GNSS course"),
         ((-1, 1, 1), (1, 1, 1), "sideways reading points out of the turn"),
+        # without wheels the forward axis is assumed: the speed's change tells
+        ((-1, 1, 1), (1, 1, 1), "forward reading is reversed"),
     ],
 )
 def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
@@ -811,8 +813,9 @@ def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
         accel_b_mps2=np.asarray(rec.imu.accel_b_mps2) * accel,
         gyro_b_rps=np.asarray(rec.imu.gyro_b_rps) * gyro,
     )
+    wheels = None if "forward reading" in says else rec.wheel
     with pytest.raises(DataError, match=says):
-        fuse(replace(rec, imu=imu))
+        fuse(replace(rec, imu=imu, wheel=wheels))
 
 
 @pytest.mark.parametrize(

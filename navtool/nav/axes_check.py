@@ -27,6 +27,7 @@ MIN_INTERVALS = 10
 SLOPE = -0.5
 SLOPE_CENTRIPETAL = -0.2
 MIN_YAW_FIX_RAD = np.radians(20.0)
+FORWARD_CHORD_S = 5.0
 SIGNIFICANT = 3.0  # the slope's distance from 0 in its standard errors, to be believed
 CHORD_MAX_S = 10.0  # course changes over at most this, s
 
@@ -139,6 +140,15 @@ def check_axes(
             return None
         d = float(np.arctan2(sy, sx) - np.pi / 2)
         d = float(np.angle(np.exp(1j * d)))
+        # forward, with that yaw: the speed's change against the forward specific force; a
+        # rotation turns both, so forward reversed where sideways is not is a mirrored axis
+        c_lon = _forward_slope(inp, dt, accel_v, d)
+        if c_lon is not None and c_lon < SLOPE_CENTRIPETAL:
+            raise DataError(
+                f"{topic}: the accelerometer's forward reading is reversed against the GNSS "
+                f"speed's change ({c_lon:+.2f}×) while its sideways one is not: a horizontal "
+                "accelerometer axis is mirrored: check the mapping's axes"
+            )
         return d if abs(d) > MIN_YAW_FIX_RAD else None
     c_lat = _slope(mean(1), expect, one)
     if c_lat is None or c_lat >= SLOPE_CENTRIPETAL:
@@ -173,3 +183,37 @@ def _fit(y: np.ndarray, x: np.ndarray, z: np.ndarray) -> tuple[float, float] | N
     except np.linalg.LinAlgError:
         return None
     return float(coef[0]), float(np.sqrt(max(cov[0, 0], 0.0)))
+
+
+def _forward_slope(inp: NavInputs, dt: np.ndarray, accel_v: np.ndarray, yaw: float):
+    """The significant slope of the mean forward specific force (the vehicle frame turned by
+    ``yaw``) on the GNSS speed's change between consecutive chords of ≥ 5 s (at a 2 m
+    receiver's noise a 5 s chord's speed is good to 0.6 m/s; a car speeds up and brakes by
+    metres per second over such spans), with a constant for the bias and the grade; None
+    without enough of them."""
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) < MIN_INTERVALS + 2:
+        return None
+    t = inp.t_ep[j]
+    ends, q = [0], 0
+    for r in range(1, len(j)):
+        if t[r] - t[q] >= FORWARD_CHORD_S:
+            ends.append(r)
+            q = r
+    e = np.array(ends)
+    if len(e) < MIN_INTERVALS + 2:
+        return None
+    p = inp.gnss_z[j[e], :2]
+    dur = np.diff(t[e])
+    spd = np.hypot(*np.diff(p, axis=0).T) / dur
+    mid = (j[e[:-1]] + j[e[1:]]) // 2  # epoch of each chord's middle
+    ok = dur <= 2 * FORWARD_CHORD_S  # chords across a gap in the fixes are not a speed
+    k = np.nonzero(ok[:-1] & ok[1:])[0]
+    if len(k) < MIN_INTERVALS:
+        return None
+    a, b = mid[k], mid[k + 1]
+    span = np.maximum(inp.t_ep[b] - inp.t_ep[a], 1e-3)
+    f = np.cos(yaw) * accel_v[:, 0] + np.sin(yaw) * accel_v[:, 1]
+    cf = np.cumsum(np.nan_to_num(np.r_[np.nan, f]) * dt)
+    lon = (cf[b] - cf[a]) / span
+    return _slope(lon, (spd[k + 1] - spd[k]) / span, np.ones(len(k)))
