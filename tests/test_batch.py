@@ -221,3 +221,32 @@ def test_batch_skips_an_unplaceable_automatic_reference_and_keeps_fuse_figures(c
     assert row["status"] == "error" and "--reference-origin" in row["error"]
     assert "report failed (the fusion ran)" in row["error"]
     assert row["distance_km"] > 0.1 and row["duration_s"] > 50
+
+
+def test_batch_finds_every_kind_of_log_in_a_folder(tmp_path):
+    """A fleet folder as teams fill it: a zipped phone export (Sensor Logger), a comma2k19
+    segment directory, a GPX track and an RTKLIB .pos among the logs — each one log (the
+    zips were skipped, a segment's arrays or an export's CSVs would have been logs each)."""
+    import shutil
+    import zipfile
+
+    from conftest import DATA
+
+    from navtool.batch.spec import _expand
+
+    root = tmp_path / "fleet"
+    root.mkdir()
+    shutil.copytree(DATA / "comma2k19_car_minute", root / "segment")
+    export = tmp_path / "export"
+    export.mkdir()
+    (export / "Gyroscope.csv").write_text("time,seconds_elapsed,z,y,x\n1,0,0,0,0\n")
+    (export / "Accelerometer.csv").write_text("time,seconds_elapsed,z,y,x\n1,0,0,0,0\n")
+    with zipfile.ZipFile(root / "phone.zip", "w") as z:
+        for p in export.iterdir():
+            z.write(p, p.name)
+    with zipfile.ZipFile(root / "photos.zip", "w") as z:  # not a log
+        z.writestr("a.txt", "x")
+    (root / "track.gpx").write_text("<gpx></gpx>")
+    (root / "rover.POS").write_text("% x\n")
+    names = sorted(p.name for p in _expand(str(root)))
+    assert names == ["phone.zip", "rover.POS", "segment", "track.gpx"], names

@@ -35,9 +35,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from navtool.errors import ConfigError
+from navtool.io.sniff import LOG_SUFFIXES
 
-# containers a directory may hold one log of (a rosbag2 directory is one log)
-LOG_SUFFIXES = (".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".MF4", ".nmea", ".ubx")
+# the log files a directory may hold: the readers' own list (``LOG_SUFFIXES``); a rosbag2
+# directory, a comma2k19 segment, a phone app's export directory or zip is one log
+
 _KEYS = {"path", "id", "config", "calib", "calibrate", "mapping", "reference", "outages"}
 _KEYS |= {"args", "report_args", "labels", "fail_if"}
 
@@ -75,7 +77,26 @@ def _abs(p, base: Path) -> str:
 
 
 def _is_rosbag2_dir(p: Path) -> bool:
-    return p.is_dir() and (p / "metadata.yaml").exists()
+    """A directory that is one log: a rosbag2 bag (its metadata.yaml), a comma2k19 segment,
+    a Sensor Logger export."""
+    if not p.is_dir():
+        return False
+    if (p / "metadata.yaml").exists():
+        return True
+    from navtool.io.readers.comma_read import segment_dir
+    from navtool.io.readers.sensorlogger_read import is_export
+
+    return segment_dir(p) is not None or is_export(p)
+
+
+def _is_log_file(q: Path) -> bool:
+    if q.suffix.lower() in LOG_SUFFIXES:
+        return True
+    if q.suffix.lower() == ".zip":  # a phone app's zipped export
+        from navtool.io.readers.sensorlogger_read import is_export
+
+        return is_export(q)
+    return False
 
 
 def _expand(item: str) -> list[Path]:
@@ -92,13 +113,11 @@ def _expand(item: str) -> list[Path]:
         return [p]
     found: list[Path] = []
     for q in sorted(p.rglob("*")):
-        if _is_rosbag2_dir(q):
-            found.append(q)
-        elif (
-            q.is_file()
-            and q.suffix in LOG_SUFFIXES
-            and not any(_is_rosbag2_dir(a) for a in q.parents)
-        ):
+        # in a log directory (a segment's processed_log/, a bag's files): part of that log
+        inside = any(_is_rosbag2_dir(p / a) for a in q.relative_to(p).parents if a.parts)
+        if inside:
+            continue
+        if _is_rosbag2_dir(q) or (q.is_file() and _is_log_file(q)):
             found.append(q)
     if not found:
         raise ConfigError(f"batch: {item}: the directory holds no log ({', '.join(LOG_SUFFIXES)})")
