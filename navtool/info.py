@@ -54,6 +54,14 @@ def sanity_warnings(rec: Recording) -> list[str]:
                 f"{topic}: accelerometer magnitude at rest is {norm:.0f} ≈ 1000: data look "
                 "like mg; map the unit as 'mg'"
             )
+        elif norm < 0.3 and float(np.percentile(np.linalg.norm(a, axis=1), 99)) < 8.0:
+            # (a g-unit accelerometer's rest would read ≈ 1: that is the case above)
+            w.append(
+                f"{topic}: accelerometer magnitude at rest is {norm:.2f} m/s², no gravity in "
+                "it: a linear acceleration with gravity removed (phone apps' 'Linear "
+                "Acceleration', 'Acceleration without g', Android's TYPE_LINEAR_ACCELERATION); "
+                "log or map the raw accelerometer (with gravity)"
+            )
         elif not 8.0 < norm < 11.5:
             w.append(
                 f"{topic}: accelerometer magnitude at rest is {norm:.2f} m/s², not ≈ 9.81: "

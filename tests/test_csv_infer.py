@@ -331,3 +331,30 @@ sigma_up = { column = 7, unit = "m" }
     ref = np.stack([np.interp(t_sol, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
     e = np.hypot(*(pos[:, :2] - ref).T)
     assert np.median(e) < 1.5, np.median(e)
+
+
+def test_linear_acceleration_without_gravity_is_named(tmp_path, cli):
+    """A phone app's 'Linear Acceleration' (gravity removed; Phyphox's header style) taken
+    as the accelerometer: fused it would be an IMU in free fall. One line naming it, exit 2
+    ('check the unit and scale' before)."""
+    from navtool.sim import simulate
+
+    imu = simulate("drive", seed=3, duration_s=60, n_outages=0).imu
+    k = 50  # gravity as the app removes it: the low-passed specific force
+    f = np.asarray(imu.accel_b_mps2)
+    c = np.cumsum(np.vstack([np.zeros((1, 3)), f]), axis=0)
+    g = np.vstack([np.repeat(((c[k:] - c[:-k]) / k)[:1], k, 0), (c[k:] - c[:-k]) / k])[: len(f)]
+    lin = f - g
+    p = tmp_path / "Raw Data.csv"
+    rows = ['"Time (s)","Linear Acceleration x (m/s^2)","Linear Acceleration y (m/s^2)",'
+            '"Linear Acceleration z (m/s^2)","Gyroscope x (rad/s)","Gyroscope y (rad/s)",'
+            '"Gyroscope z (rad/s)"']  # fmt: skip
+    t = (np.asarray(imu.t_ns) - imu.t_ns[0]) * 1e-9
+    rows += [
+        ",".join(f"{v:.9g}" for v in (ti, *a, *w))
+        for ti, a, w in zip(t, lin, np.asarray(imu.gyro_b_rps))
+    ]
+    p.write_text("\n".join(rows) + "\n")
+    r = cli("fuse", p, "-o", tmp_path / "f.mcap")
+    assert r.code == 2 and "gravity removed" in r.err, r.err
+    assert len(r.err.strip().splitlines()) <= 2  # (the column note, then the error)
