@@ -358,3 +358,39 @@ def test_linear_acceleration_without_gravity_is_named(tmp_path, cli):
     r = cli("fuse", p, "-o", tmp_path / "f.mcap")
     assert r.code == 2 and "gravity removed" in r.err, r.err
     assert len(r.err.strip().splitlines()) <= 2  # (the column note, then the error)
+
+
+def test_xsens_mt_manager_export_reads_without_a_mapping(tmp_path):
+    """An Xsens MT Manager CSV export: '//' notes before the header, PacketCounter and
+    SampleTimeFine (10 kHz ticks), Acc_* m/s², Gyr_* rad/s, FreeAcc_* (gravity removed: left
+    out), Mag_* in arbitrary units. It was 'its columns do not say what they are' (Acc_X has
+    no unit in its name: MT Manager's documentation gives them)."""
+    from navtool.io import read_recording
+    from navtool.sim import simulate
+
+    rec = simulate("drive", seed=3, duration_s=20, n_outages=0)
+    imu, mag = rec.imu, rec.mag
+    f = np.asarray(imu.accel_b_mps2)
+    fm = np.stack(
+        [np.interp(imu.t_ns, mag.t_ns, np.asarray(mag.field_b_T)[:, i]) for i in range(3)], 1
+    )
+    tick = (np.asarray(imu.t_ns) - imu.t_ns[0]) // 100_000 + 123456  # 10 kHz, its own start
+    rows = [
+        "// Start Time: Unknown",
+        "// Update Rate: 100.0Hz",
+        "// Filter Profile: general",
+        "PacketCounter,SampleTimeFine,Acc_X,Acc_Y,Acc_Z,FreeAcc_X,FreeAcc_Y,FreeAcc_Z,"
+        "Gyr_X,Gyr_Y,Gyr_Z,Mag_X,Mag_Y,Mag_Z,Roll,Pitch,Yaw",
+    ]
+    for k, (tk, a, w, b) in enumerate(zip(tick, f, np.asarray(imu.gyro_b_rps), fm / 5e-5)):
+        free = a - [0, 0, 9.81]
+        rows.append(",".join(str(x) for x in (k, tk, *a, *free, *w, *b, 0, 0, 0)))
+    p = tmp_path / "MT_01234567_000.csv"
+    p.write_text("\n".join(rows) + "\n")
+    r = read_recording(p)
+    assert any("Xsens MT Manager export" in n for n in r.provenance.get("notes", []))
+    np.testing.assert_allclose(r.imu.accel_b_mps2, f, atol=1e-9)  # Acc_*, not FreeAcc_*
+    np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, atol=1e-12)
+    dt = np.diff(r.imu.t_ns) * 1e-9
+    np.testing.assert_allclose(dt, 0.01, atol=1e-4)  # 10 kHz ticks
+    np.testing.assert_allclose(r.mag.field_b_T, fm, rtol=1e-9)  # a.u. × 50 µT

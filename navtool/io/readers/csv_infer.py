@@ -232,6 +232,9 @@ def infer_csv_map(
     lower = {h.strip().lower(): h for h in header}
     m: dict[str, Any] = {}
     said: list[str] = []
+    xs = _xsens(lower)
+    if xs is not None:
+        return xs
 
     def vec(q: str, axes: str = "xyz") -> dict | None:
         got = [cols.get((q, a)) for a in axes]
@@ -366,3 +369,27 @@ def infer_csv_map(
     if unitless:  # a speed column without its unit beside an IMU: left out, and said
         said.append(f"left out for want of a unit: {', '.join(unitless[:6])}")
     return m, "; ".join(said)
+
+
+def _xsens(lower: dict[str, str]) -> tuple[dict[str, Any], str] | None:
+    """An Xsens MT Manager export (``PacketCounter, SampleTimeFine, Acc_X …, Gyr_X …,
+    Mag_X …``; MT Manager's documented export units: m/s², rad/s, the magnetic field in
+    arbitrary units normalized to the field at calibration, SampleTimeFine in 10 kHz ticks),
+    or None. Its ``FreeAcc_*`` (gravity removed) and orientation columns are left out; the
+    field's arbitrary units are taken as ≈ 50 µT each (only its direction is used)."""
+    if "sampletimefine" not in lower or not all(
+        f"{q}_{a}" in lower for q in ("acc", "gyr") for a in "xyz"
+    ):
+        return None
+    m: dict[str, Any] = {
+        "time": {"column": lower["sampletimefine"], "rate_hz": 10000.0},
+        "imu": {
+            "accel": {"columns": [lower[f"acc_{a}"] for a in "xyz"], "unit": "m/s^2"},
+            "gyro": {"columns": [lower[f"gyr_{a}"] for a in "xyz"], "unit": "rad/s"},
+        },
+    }
+    said = "an Xsens MT Manager export (SampleTimeFine 10 kHz ticks; Acc_* m/s², Gyr_* rad/s"
+    if all(f"mag_{a}" in lower for a in "xyz"):
+        m["mag"] = {"field": {"columns": [lower[f"mag_{a}"] for a in "xyz"], "unit": "counts:0.02"}}
+        said += "; Mag_* in arbitrary units, taken as ≈ 50 µT each"
+    return m, said + ")"

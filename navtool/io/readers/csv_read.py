@@ -83,10 +83,11 @@ class _Table:
     def __init__(self, path: Path, delimiter: str):
         try:
             with open(path, newline="", encoding="utf-8-sig") as f:
+                lines = [ln for ln in f if not ln.lstrip().startswith("//")]  # (Xsens notes)
                 if delimiter in (" ", "whitespace"):  # columns aligned by runs of spaces/tabs
-                    rows = [ln.split() for ln in f]
+                    rows = [ln.split() for ln in lines]
                 else:
-                    rows = list(csv.reader(f, delimiter=delimiter))
+                    rows = list(csv.reader(lines, delimiter=delimiter))
         except OSError as exc:
             raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
         except UnicodeDecodeError as exc:
@@ -257,6 +258,8 @@ def _delimiter(path: Path) -> str:
     try:
         with open(path, encoding="utf-8-sig", errors="replace") as f:
             first = f.readline()
+            while first.lstrip().startswith("//"):  # an export's notes before its header
+                first = f.readline()
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
     best = max((",", ";", "\t"), key=first.count)
