@@ -394,3 +394,27 @@ def test_xsens_mt_manager_export_reads_without_a_mapping(tmp_path):
     dt = np.diff(r.imu.t_ns) * 1e-9
     np.testing.assert_allclose(dt, 0.01, atol=1e-4)  # 10 kHz ticks
     np.testing.assert_allclose(r.mag.field_b_T, fm, rtol=1e-9)  # a.u. × 50 µT
+
+
+def test_semicolon_csv_with_decimal_commas(tmp_path):
+    """A European spreadsheet's or Phyphox's export: ';' between columns, ',' as the decimal
+    mark ('0,0123'); it was 'holds non-numeric text'."""
+    from navtool.io import read_recording
+    from navtool.sim import simulate
+
+    imu = simulate("drive", seed=3, duration_s=10, n_outages=0).imu
+    t = (np.asarray(imu.t_ns) - imu.t_ns[0]) * 1e-9
+    rows = ['"Time (s)";"Acceleration x (m/s^2)";"Acceleration y (m/s^2)";'
+            '"Acceleration z (m/s^2)";"Gyroscope x (rad/s)";"Gyroscope y (rad/s)";'
+            '"Gyroscope z (rad/s)"']  # fmt: skip
+    rows += [
+        ";".join(f"{v:.9f}".replace(".", ",") for v in (ti, *a, *w))
+        for ti, a, w in zip(t, np.asarray(imu.accel_b_mps2), np.asarray(imu.gyro_b_rps))
+    ]
+    p = tmp_path / "Raw Data.csv"
+    p.write_text("\n".join(rows) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = read_recording(p)
+    np.testing.assert_allclose(r.imu.accel_b_mps2, imu.accel_b_mps2, atol=1e-8)
+    np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, atol=1e-8)

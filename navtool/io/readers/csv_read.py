@@ -63,6 +63,7 @@ invalid: an error, or dropped and counted with ``--drop-invalid``.
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 from typing import Any
 
@@ -108,10 +109,15 @@ class _Table:
         if not body:
             raise InputError(f"{path}: a header and no rows of data (truncated or empty export?)")
         width = len(self.header)
+        # a decimal comma (a European spreadsheet's or Phyphox's export, ';'-separated):
+        # "0,0123" is 0.0123 when no cell of the first rows has a decimal point
+        comma = delimiter == ";" and _decimal_comma(body[:50])
         self.cells = np.full((len(body), width), "", dtype=object)
         for i, r in enumerate(body):
             r = r[:width]
-            self.cells[i, : len(r)] = [c.strip() for c in r]
+            self.cells[i, : len(r)] = [
+                c.strip().replace(",", ".") if comma else c.strip() for c in r
+            ]
 
     def col(self, name: str | int, what: str) -> tuple[np.ndarray, np.ndarray]:
         """(float values, empty mask) of a column (a name, or its number from 1 in a CSV
@@ -209,6 +215,14 @@ def _intervals(t_ns: np.ndarray) -> np.ndarray:
     d = np.r_[d[0], d]
     med = float(np.median(d[d > 0])) if (d > 0).any() else 1.0
     return np.where(d > 0, d, med)
+
+
+def _decimal_comma(rows: list[list[str]]) -> bool:
+    """Cells like "12,5" and none like "12.5": numbers written with a decimal comma."""
+    cells = [c.strip() for r in rows for c in r]
+    with_comma = sum(bool(re.fullmatch(r"[-+]?\d+,\d+([eE][-+]?\d+)?", c)) for c in cells)
+    with_point = sum(bool(re.fullmatch(r"[-+]?\d*\.\d+([eE][-+]?\d+)?", c)) for c in cells)
+    return with_comma > 0 and with_point == 0
 
 
 def _number(text: str) -> bool:
