@@ -687,7 +687,7 @@ def test_nmea_rmc_only_log_fuses_as_2d_fixes(tmp_path, cli):
     # the height from the IMU and the no-sideslip constraint alone: 0.9 m of the road's 15 m
     assert np.ptp(ref[:, 2]) > 10.0 and np.ptp(p[:, 2] - ref[:, 2]) < 3.0
     r = cli("info", path)
-    assert r.code == 0 and "2-D fixes" in r.err
+    assert r.code == 0 and "2-D fixes" in r.err and "nmea/RMC" in r.out
 
 
 @pytest.mark.parametrize(

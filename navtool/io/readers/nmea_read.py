@@ -168,8 +168,9 @@ def read_nmea(path: Path) -> RawLog:
         lat, lon, alt, cov, status, sats, vel if has_vel else None, vcov if has_vel else None
     )
     log = RawLog(sources=[str(path)])
-    log.topics_seen["nmea"] = "nmea/GGA"
-    log.streams.append(RawStream("gnss", "nmea", "nmea/GGA", str(path), "gps", t_ns, cols))
+    kind = "nmea/GGA" if any("gga" in epochs[t] for t in fixes) else "nmea/RMC"
+    log.topics_seen["nmea"] = kind
+    log.streams.append(RawStream("gnss", "nmea", kind, str(path), "gps", t_ns, cols))
     if notes:
         log.metadata["navtool.notes"] = {"nmea": "; ".join(notes)}
     return log
