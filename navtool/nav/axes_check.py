@@ -2,7 +2,7 @@
 got wrong makes the IMU frame left-handed: no mounting rotation absorbs it, and fused as it
 comes the solution is off by tens to hundreds of metres with a dozen warnings that do not
 name the cause (measured on a simulated 2-minute drive: 16-330 m RMS for a negated gyro z, a
-negated accelerometer, one negated accelerometer axis). Two physical signs tell:
+negated accelerometer, one negated accelerometer axis). Physical signs tell:
 
 - the gyro's rate about the accelerometer's up turns with the GNSS course (a left turn is a
   positive yaw rate in ENU / FLU axes): against it, the gyro or the accelerometer's up axis is
@@ -10,9 +10,12 @@ negated accelerometer, one negated accelerometer axis). Two physical signs tell:
 - in a turn the specific force across the vehicle is the centripetal acceleration, speed ×
   yaw rate (Groves 2013, §5.3 / the no-sideslip kinematics): against it, a horizontal
   accelerometer axis is mirrored (the mounting screen then took the vehicle's forward axis
-  backwards).
+  backwards);
+- where the forward axis was only assumed (no wheels, no receiver velocity), the forward
+  specific force against the GNSS speed's change: reversed where the sideways one is not, a
+  mirrored axis (a rotation turns both).
 
-Either, clearly (the regression slope below −0.5 where +1 is expected, and 3 standard errors
+Any, clearly (the regression slope below −0.5 where +1 is expected, and 3 standard errors
 from 0), stops the fusion with the topic and what to check."""
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ SIGNIFICANT = 3.0  # the slope's distance from 0 in its standard errors, to be b
 CHORD_MAX_S = 10.0  # course changes over at most this, s
 
 
-def _course_changes(inp: NavInputs, min_speed: float = MIN_SPEED_MPS):
+def _course_changes(inp: NavInputs):
     """(epoch index a, epoch index b, course change rad, speeds at a and b m/s) between consecutive
     GNSS epochs at speed: the receiver's velocity where it has one, else the fixes' chords
     (those long against the fixes' σ: a metre receiver's 1 s chords at 3 m/s are noise)."""
@@ -69,8 +72,8 @@ def _course_changes(inp: NavInputs, min_speed: float = MIN_SPEED_MPS):
         t = inp.t_ep[j]
     spd = np.hypot(v[:, 0], v[:, 1])
     psi = np.arctan2(v[:, 1], v[:, 0])
-    ok = good & np.isfinite(spd) & (spd >= min_speed)
-    k = np.nonzero(ok[:-1] & ok[1:] & good[:-1] & (np.diff(t) <= CHORD_MAX_S))[0]
+    ok = good & np.isfinite(spd) & (spd >= MIN_SPEED_MPS)
+    k = np.nonzero(ok[:-1] & ok[1:] & (np.diff(t) <= CHORD_MAX_S))[0]
     if len(k) < MIN_INTERVALS:
         return None
     dpsi = np.angle(np.exp(1j * (psi[k + 1] - psi[k])))

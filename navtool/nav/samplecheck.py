@@ -43,6 +43,14 @@ def _repeat_runs(t_ns: np.ndarray, x: np.ndarray, min_s: float) -> list[tuple[in
     return [(int(a), int(b)) for a, b, s in zip(starts, ends, dur) if s > min_s]
 
 
+def _without_repeats(n: int, runs: list[tuple[int, int]]) -> np.ndarray:
+    """(n,) mask keeping each run's first sample and dropping its repeats."""
+    keep = np.ones(n, bool)
+    for a, b in runs:
+        keep[a + 1 : b + 1] = False
+    return keep
+
+
 def frozen_sensors(rec: Recording, warnings: list[str]) -> Recording:
     """Samples that repeat the previous one exactly, every channel, for longer than a real
     sensor's noise allows (a driver re-sending its last message, a sensor that stopped): the
@@ -74,9 +82,7 @@ def frozen_sensors(rec: Recording, warnings: list[str]) -> Recording:
                     f"up to {MAX_IMU_BRIDGE_S:g} s are bridged: fuse the parts apart "
                     f"({_parts(t, [a], [b])})"
                 )
-            keep = np.ones(len(t), bool)
-            for a, b in runs:
-                keep[a + 1 : b + 1] = False
+            keep = _without_repeats(len(t), runs)
             total = sum((t[b] - t[a]) * 1e-9 for a, b in runs)
             warnings.append(
                 f"{name}: the IMU repeats one sample for {total:.1f} s "
@@ -91,9 +97,7 @@ def frozen_sensors(rec: Recording, warnings: list[str]) -> Recording:
         runs = _repeat_runs(t, f, FROZEN_MAG_S)
         frozen = sum(b - a for a, b in runs)
         if runs and frozen < 0.9 * (len(t) - 1):
-            keep = np.ones(len(t), bool)
-            for a, b in runs:
-                keep[a + 1 : b + 1] = False
+            keep = _without_repeats(len(t), runs)
             warnings.append(
                 f"{mag.topic or 'mag'}: the magnetometer repeats one sample for "
                 f"{sum((t[b] - t[a]) * 1e-9 for a, b in runs):.1f} s in {len(runs)} run(s) (a "
