@@ -101,7 +101,7 @@ def _gnss_velocity(t: np.ndarray, fix_cols: dict, vel_stream):
     return vel, vcov
 
 
-def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
+def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> RawLog:
     if not path.exists():
         raise InputError(f"{path}: no such file or directory")
     if path.is_file() and path.stat().st_size == 0:
@@ -150,7 +150,7 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...]) -> RawLog:
     if kind.startswith("unknown"):
         raise InputError(f"{path}: not a log navtool reads ({kind[9:]}); supported: {SUPPORTED}")
     with task(f"reading {path.name}") as update:
-        return read_bag(path, mapping, msg_dirs, progress=update)
+        return read_bag(path, mapping, msg_dirs, progress=update, dbc=dbc)
 
 
 def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
@@ -327,7 +327,7 @@ def read_recording(
     can_paths = [
         p for p in paths if p.suffix.lower() in CAN_SUFFIXES and p.is_file() and sniff(p) == "can"
     ]
-    logs = [_open(p, mapping, msg_dirs) for p in paths if p not in can_paths]
+    logs = [_open(p, mapping, msg_dirs, dbc) for p in paths if p not in can_paths]
     if can_paths:  # a logger's split files are one log: decoded together
         src = Path(mapping.source).parent if mapping.source != "default" else None
         with task(f"decoding CAN {can_paths[0].name}"):

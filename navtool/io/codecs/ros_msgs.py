@@ -51,6 +51,8 @@ ACKERMANN = "ackermann_msgs/msg/AckermannDriveStamped"
 JOINTSTATE = "sensor_msgs/msg/JointState"
 TFMSG = "tf2_msgs/msg/TFMessage"
 PATH = "nav_msgs/msg/Path"
+NMEA_SENTENCE = "nmea_msgs/msg/Sentence"  # raw NMEA, one sentence a message (nmea_navsat_driver)
+CAN_FRAME = "can_msgs/msg/Frame"  # raw CAN frames (socketcan_bridge, ros2_socketcan)
 
 # the columns of /navtool/states (std_msgs/Float64MultiArray, 1 Hz): the filter's sensor
 # states, written by fuse, read by report (here, so reading them loads no writer)
@@ -550,6 +552,12 @@ def read_gnss_vel(m) -> dict:
         if np.all(np.isfinite(c)) and np.all(np.diag(c) > 0):
             cov = c
     return {"vel": (tw.linear.x, tw.linear.y, tw.linear.z), "vcov": cov}
+
+
+def read_sentence(m) -> dict:
+    """The text of an nmea_msgs/Sentence; parsed into fixes per topic
+    (``navtool.io.readers.nmea_read.sentence_stream``)."""
+    return {"sentence": str(m.sentence)}
 
 
 def read_ackermann(m) -> dict:

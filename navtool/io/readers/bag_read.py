@@ -27,6 +27,7 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
         rm.GPSFIX_ROS1: rm.read_gpsfix,
         rm.NAVSATFIX: rm.read_navsatfix,
         "foxglove.LocationFix": read_locationfix,
+        rm.NMEA_SENTENCE: rm.read_sentence,  # only without a fix topic (ranked last)
     },
     "wheel": {
         rm.ACKERMANN: rm.read_ackermann,
@@ -132,8 +133,10 @@ def read_bag(
     mapping: Mapping,
     msg_dirs: tuple[str, ...] = (),
     progress: Callable[[int], None] | None = None,
+    dbc: tuple[str, ...] = (),
 ) -> RawLog:
-    """Read one ROS 1 bag, ROS 2 bag (dir, .db3, .mcap) or plain MCAP file into raw columns."""
+    """Read one ROS 1 bag, ROS 2 bag (dir, .db3, .mcap) or plain MCAP file into raw columns;
+    its CAN frame topics through the ``[can]`` mapping with the DBCs (``bag_can``)."""
     ts = typestore(msg_dirs)
     log = RawLog(sources=[str(path)])
     try:
@@ -228,7 +231,8 @@ def read_bag(
             n += 1
             if progress and n % 5000 == 0:
                 progress(n)
-        log.streams = list(raws.values())
+        log.streams = [_parsed(r, log) for r in raws.values()]
+        _add_can(log, path, reader, conns, mapping, ts, dbc)
     except (ConfigError, TopicError, InputError):
         raise
     except Exception as exc:
@@ -246,6 +250,40 @@ def read_bag(
                 for k, v in read_mcap_metadata(f).items():
                     log.metadata.setdefault(k, v)
     return log
+
+
+def _add_can(log: RawLog, path: Path, reader, conns, mapping: Mapping, ts, dbc) -> None:
+    """The streams of the bag's CAN frame topics (a ``[can]`` mapping), or a note that they
+    are there to be decoded when the bag has no wheel topic."""
+    from navtool.io.readers.bag_can import read_bag_can
+
+    got = read_bag_can(path, reader, conns, mapping, ts, dbc)
+    if got is not None:
+        have = {s.stream for s in log.streams}
+        log.streams += [s for s in got.streams if s.stream not in have]
+        log.metadata.update(got.metadata)
+        return
+    frames = [t for t, ty in conns.items() if ty == rm.CAN_FRAME]
+    if frames and not any(s.stream == "wheel" for s in log.streams):
+        log.metadata.setdefault("navtool.notes", {})["can"] = (
+            f"{path.name}: {', '.join(frames)} hold raw CAN frames: give a [can] mapping with "
+            "a DBC (--mapping FILE.toml, --dbc FILE) to read the wheel speed and steering from "
+            "them"
+        )
+
+
+def _parsed(raw: RawStream, log: RawLog) -> RawStream:
+    """A topic of raw NMEA sentences as the fixes they hold (other streams as they are)."""
+    if raw.msgtype != rm.NMEA_SENTENCE:
+        return raw
+    from navtool.io.readers.nmea_read import sentence_stream
+
+    t = np.asarray(raw.t_ns, np.int64)
+    out, notes = sentence_stream(raw.cols.get("sentence", []), t, raw.topic, raw.source)
+    out.frame_id = raw.frame_id or out.frame_id
+    if notes:
+        log.metadata.setdefault("navtool.notes", {})[raw.topic] = "; ".join(notes)
+    return out
 
 
 class _LazyReader:

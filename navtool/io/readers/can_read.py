@@ -13,6 +13,7 @@ Mapping keys (TOML)::
     dbc = ["canmod-gps.dbc"]     # files; relative paths: next to the mapping, the log, or
                                  # navtool's bundled DBCs. --dbc FILE adds one.
     bus = 2                      # optional: only frames of this bus channel (all by default)
+    topic = "/can0/rx"           # a ROS bag's can_msgs/Frame topics (all by default; bag_can)
 
     [can.imu]
     accel = ["gnss_imu.AccelerationX", "gnss_imu.AccelerationY", "gnss_imu.AccelerationZ"]
@@ -353,31 +354,59 @@ def read_can(
     """Decode the CAN logs ``paths`` (one recording, e.g. a logger's split files) with the
     ``[can]`` mapping into raw streams."""
     names = ", ".join(p.name for p in paths)
+    check_can_map(can_map, names)
+    bases = ([mapping_dir] if mapping_dir else []) + sorted({p.parent for p in paths})
+    dbcs = dbc_paths(can_map, bases, extra_dbc)
+    label = paths[0].stem if len(paths) == 1 else f"{paths[0].stem}+{len(paths) - 1}"
+    return decode_frames(read_frames(paths), can_map, units, dbcs, label, names)
+
+
+def check_can_map(can_map: dict[str, Any] | None, names: str) -> None:
+    """Refuse a missing or misspelt ``[can]`` table, naming the keys known."""
     if not can_map:
         raise ConfigError(
             f"{names}: a CAN log needs a signal mapping: --mapping FILE.toml with a [can] "
             "table (see the README; built-in: 'canedge')"
         )
-    bad = set(can_map) - {"dbc", "bus", "imu", "gnss", "wheel"}
+    bad = set(can_map) - {"dbc", "bus", "imu", "gnss", "wheel", "topic"}
     if bad:
-        raise ConfigError(f"[can]: unknown keys {sorted(bad)}; known: bus, dbc, gnss, imu, wheel")
+        raise ConfigError(
+            f"[can]: unknown keys {sorted(bad)}; known: bus, dbc, gnss, imu, topic, wheel"
+        )
     for s in ("imu", "gnss", "wheel"):
         bad = set(can_map.get(s, {})) - _KEYS[s]
         if bad:
             raise ConfigError(
                 f"[can.{s}]: unknown keys {sorted(bad)}; known: {', '.join(sorted(_KEYS[s]))}"
             )
+
+
+def dbc_paths(
+    can_map: dict[str, Any], bases: list[Path], extra_dbc: tuple[str, ...] = ()
+) -> list[Path]:
+    """The DBC files of ``[can] dbc`` (relative: next to the mapping, the log, or bundled) and
+    ``--dbc``."""
     dbc_names = can_map.get("dbc", [])
     dbc_names = [dbc_names] if isinstance(dbc_names, str) else list(dbc_names)
-    bases = ([mapping_dir] if mapping_dir else []) + sorted({p.parent for p in paths})
     dbcs = _resolve_dbc(dbc_names, bases) + [Path(d) for d in extra_dbc]
     for d in dbcs:
         if not d.exists():
             raise ConfigError(f"--dbc {d}: no such file")
-    frames = read_frames(paths)
+    return dbcs
+
+
+def decode_frames(
+    frames: Frames,
+    can_map: dict[str, Any],
+    units: dict[str, str],
+    dbcs: list[Path],
+    label: str,
+    names: str,
+) -> RawLog:
+    """The IMU, GNSS and wheel streams the ``[can]`` mapping names, decoded from ``frames``
+    (a CAN log's, or a ROS bag's can_msgs/Frame topics)."""
     dec = _Decoder(frames, dbcs, can_map.get("bus"), "[can]")
-    log = RawLog(sources=[str(p) for p in paths])
-    label = paths[0].stem if len(paths) == 1 else f"{paths[0].stem}+{len(paths) - 1}"
+    log = RawLog(sources=list(frames.sources))
     if "imu" in can_map:
         log.streams.append(_imu(dec, can_map["imu"], units, label))
     if "gnss" in can_map:

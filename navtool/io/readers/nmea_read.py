@@ -53,41 +53,86 @@ def _reader(f, errors: list | None = None):
 
 def read_nmea(path: Path) -> RawLog:
     """Fixes of one NMEA log as a raw GNSS stream (epoch ns, ENU velocity, SI)."""
+    refused: list = []  # lines the reader refused (a checksum that does not match, ...)
+    with open(path, "rb") as f:
+        items = ((None, m) for _raw, m in _reader(f, refused))
+        stream, notes = _stream(items, refused, str(path), path.name, str(path), "nmea")
+    log = RawLog(sources=[str(path)])
+    log.topics_seen["nmea"] = stream.msgtype
+    log.streams.append(stream)
+    if notes:
+        log.metadata["navtool.notes"] = {"nmea": "; ".join(notes)}
+    return log
+
+
+def sentence_stream(
+    sentences: list[str], stamps_ns: np.ndarray, topic: str, source: str
+) -> tuple[RawStream, list[str]]:
+    """Fixes from NMEA sentences recorded one per message (a ROS bag's nmea_msgs/Sentence
+    topic, as nmea_navsat_driver and most receiver drivers publish them), each epoch stamped
+    with the recorder's stamp of its first sentence (the same clock as the log's other
+    topics; the sentences' UTC time only groups them). Returns the stream and its notes."""
+    try:
+        from pynmeagps import VALCKSUM, NMEAReader
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise InputError("reading NMEA needs pynmeagps: pip install 'navtool[nmea]'") from exc
+
+    refused: list = []
+
+    def items():
+        for t, text in zip(stamps_ns.tolist(), sentences):
+            for line in str(text).splitlines():
+                line = line.strip()
+                if not line:
+                    continue
+                try:
+                    yield int(t), NMEAReader.parse(line, validate=VALCKSUM)
+                except Exception as exc:  # noqa: BLE001 - pynmeagps raises several kinds
+                    refused.append(exc)
+
+    return _stream(items(), refused, f"{source}: topic {topic}", topic, source, topic)
+
+
+def _stream(items, refused: list, where: str, name: str, source: str, topic: str):
+    """The GNSS stream of NMEA messages ``items`` ((recorder stamp ns or None, message));
+    stamped on the recorder's clock when it gives one, else on the sentences' UTC. ``where``
+    starts the errors, ``name`` the notes."""
     epochs: dict[dt.time, dict] = {}
     order: list[dt.time] = []
     day: dt.date | None = None
     bad = 0
-    refused: list = []  # lines the reader refused (a checksum that does not match, ...)
     seen_ids: set[str] = set()
     untimed = 0  # GGA/RMC without a time: a receiver before its first fix
-    with open(path, "rb") as f:
-        for _raw, m in _reader(f, refused):
-            if m is None or not hasattr(m, "msgID"):
-                bad += 1
-                continue
-            seen_ids.add(str(getattr(m, "talker", "")) + str(m.msgID))
-            t = getattr(m, "time", None)
-            if not isinstance(t, dt.time):
-                untimed += m.msgID[:3] in ("GGA", "RMC")
-                continue
-            e = epochs.get(t)
-            if e is None:
-                e = epochs[t] = {}
-                order.append(t)
-            mid = m.msgID
-            if mid in ("GGAH", "RMCH", "GSTH", "VTGH"):  # Unicore's high-precision variants
-                mid = mid[:3]
-            if mid == "GGA":
-                e["gga"] = m
-            elif mid == "RMC":
-                e["rmc"] = m
-                if isinstance(getattr(m, "date", None), dt.date):
-                    day = day or m.date
-                    e["date"] = m.date
-            elif mid == "GST":
-                e["gst"] = m
-            elif mid == "VTG":
-                e["vtg"] = m
+    stamped = False
+    for stamp, m in items:
+        if m is None or not hasattr(m, "msgID"):
+            bad += 1
+            continue
+        seen_ids.add(str(getattr(m, "talker", "")) + str(m.msgID))
+        t = getattr(m, "time", None)
+        if not isinstance(t, dt.time):
+            untimed += m.msgID[:3] in ("GGA", "RMC")
+            continue
+        e = epochs.get(t)
+        if e is None:
+            e = epochs[t] = {}
+            order.append(t)
+            if stamp is not None:
+                e["stamp"], stamped = stamp, True
+        mid = m.msgID
+        if mid in ("GGAH", "RMCH", "GSTH", "VTGH"):  # Unicore's high-precision variants
+            mid = mid[:3]
+        if mid == "GGA":
+            e["gga"] = m
+        elif mid == "RMC":
+            e["rmc"] = m
+            if isinstance(getattr(m, "date", None), dt.date):
+                day = day or m.date
+                e["date"] = m.date
+        elif mid == "GST":
+            e["gst"] = m
+        elif mid == "VTG":
+            e["vtg"] = m
     bad += len(refused)
     fixes = [t for t in order if "gga" in epochs[t]]
     notes = []
@@ -97,29 +142,29 @@ def read_nmea(path: Path) -> RawLog:
         fixes = [t for t in order if "rmc" in epochs[t]]
         if fixes:
             notes.append(
-                f"{path.name}: no GGA sentence: positions from RMC, which has no height "
+                f"{name}: no GGA sentence: positions from RMC, which has no height "
                 "(2-D fixes: the height is left to the IMU) and no accuracy (σ measured "
                 "from the fixes' scatter)"
             )
     if not fixes and untimed:
         raise InputError(
-            f"{path}: {untimed} GGA/RMC sentences, none with a time or a position (the "
+            f"{where}: {untimed} GGA/RMC sentences, none with a time or a position (the "
             "receiver had no fix yet): nothing to fuse; log after the receiver has a fix"
         )
     if not fixes:
         seen = sorted(seen_ids)
         raise InputError(
-            f"{path}: no NMEA GGA or RMC sentence (position) found ({bad} unreadable lines; "
+            f"{where}: no NMEA GGA or RMC sentence (position) found ({bad} unreadable lines; "
             f"sentences seen: {', '.join(seen[:12]) or 'none'}); navtool needs GGA "
             "(optionally with RMC/GST/VTG) or RMC"
         )
     if bad:
         notes.append(
-            f"{path.name}: {bad} unreadable lines (garbled, or their checksum does not "
-            "match): left out"
+            f"{name}: {bad} unreadable lines (garbled, or their checksum does not match): left out"
         )
     if day is None:
-        notes.append(f"{path.name}: no RMC sentence, so no date: fixes stamped on 1970-01-01")
+        if not stamped:
+            notes.append(f"{name}: no RMC sentence, so no date: fixes stamped on 1970-01-01")
         day = dt.date(1970, 1, 1)
     n = len(fixes)
     t_ns = np.zeros(n, np.int64)
@@ -141,6 +186,8 @@ def read_nmea(path: Path) -> RawLog:
         last = t
         stamp = dt.datetime.combine(cur, t, tzinfo=dt.timezone.utc)
         t_ns[i] = int(stamp.timestamp()) * 1_000_000_000 + t.microsecond * 1000
+        if stamped:
+            t_ns[i] = e.get("stamp", t_ns[i])
         try:
             from_hdop[i] = _fix(e, i, lat, lon, alt, cov, status, sats, vel, vcov, quality)
         except (AttributeError, TypeError, ValueError):  # a sentence garbled on the line
@@ -148,18 +195,18 @@ def read_nmea(path: Path) -> RawLog:
             lat[i] = lon[i] = alt[i] = np.nan
             cov[i], vel[i], vcov[i], status[i], sats[i] = np.nan, np.nan, np.nan, -1.0, -1.0
     if damaged:
-        notes.append(f"{path.name}: {damaged} fixes with garbled sentences: left out")
+        notes.append(f"{name}: {damaged} fixes with garbled sentences: left out")
     no_gst = int(from_hdop.sum())
     if no_gst:
         used = sorted({int(q) for q in quality[from_hdop]})
         uere = ", ".join(
             f"{QUALITY_NAME.get(q, q)} {UERE_BY_QUALITY_M.get(q, 2.0):g} m" for q in used
         )
-        notes.append(f"{path.name}: {no_gst} fixes without GST: σ = HDOP × ({uere}) per axis")
+        notes.append(f"{name}: {no_gst} fixes without GST: σ = HDOP × ({uere}) per axis")
     dr = int(np.isin(quality, (6, 7, 8)).sum())
     if dr:
         notes.append(
-            f"{path.name}: {dr} fixes of GGA quality 6–8 (the receiver's dead reckoning, "
+            f"{name}: {dr} fixes of GGA quality 6–8 (the receiver's dead reckoning, "
             "manual or simulated): no GNSS measurement, left out"
         )
     has_vel = np.isfinite(vel).any()
@@ -167,13 +214,8 @@ def read_nmea(path: Path) -> RawLog:
     cols = gnss_columns(
         lat, lon, alt, cov, status, sats, vel if has_vel else None, vcov if has_vel else None
     )
-    log = RawLog(sources=[str(path)])
     kind = "nmea/GGA" if any("gga" in epochs[t] for t in fixes) else "nmea/RMC"
-    log.topics_seen["nmea"] = kind
-    log.streams.append(RawStream("gnss", "nmea", kind, str(path), "gps", t_ns, cols))
-    if notes:
-        log.metadata["navtool.notes"] = {"nmea": "; ".join(notes)}
-    return log
+    return RawStream("gnss", topic, kind, source, "gps", t_ns, cols), notes
 
 
 def _fix(e: dict, i: int, lat, lon, alt, cov, status, sats, vel, vcov, quality) -> int:
