@@ -142,6 +142,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
 
         with task(f"reading {path.name}"):
             return read_sensorlogger(path)
+    if kind == "gnsslogger":
+        from navtool.io.readers.gnsslogger_read import read_gnsslogger
+
+        with task(f"reading {path.name}"):
+            return read_gnsslogger(path)
     if kind == "dataflash":
         from navtool.io.readers.dataflash_read import read_dataflash
 

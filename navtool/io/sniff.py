@@ -17,7 +17,8 @@ SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
-    "(directory), Sensor Logger phone exports (directory or .zip), GPX tracks (.gpx)"
+    "(directory), Sensor Logger phone exports (directory or .zip), GPX tracks (.gpx), "
+    "GnssLogger phone logs (gnss_log_*.txt)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 # any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
@@ -50,7 +51,7 @@ def log_files(path: Path) -> list[Path] | None:
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
     comma2k19 (a segment directory), sensorlogger (a phone app's export directory or zip),
-    gpx, or
+    gpx, gnsslogger (Google's GnssLogger app's text log), or
     ``unknown: <what it looks like>``."""
     from navtool.io.readers.sensorlogger_read import is_export
 
@@ -72,6 +73,10 @@ def sniff(path: Path) -> str:
         return "dataflash"
     if head.startswith((b"MDF     ", b"UnFinMF", b"LOGG")):
         return "can"
+    from navtool.io.readers.gnsslogger_read import looks_like_gnsslogger
+
+    if looks_like_gnsslogger(head):  # before NMEA: its NMEA rows are records of its own
+        return "gnsslogger"
     from navtool.io.readers.ubx_read import looks_like_ubx
 
     # before NMEA: a u-blox receiver's default output is NMEA text with the UBX frames

@@ -139,7 +139,10 @@ def check_axes(
         if ax is None or ay is None:
             return None
         (sx, ex), (sy, ey) = ax, ay
-        if np.hypot(sx, sy) < SIGNIFICANT * np.hypot(ex, ey):
+        # significant in either axis by its own error: the axis that is in fact forward
+        # carries the speed changes, whose scatter is no evidence against the other's slope
+        # (a phone upright in a cradle, its x right: slopes −1.08 ± 0.01 and −0.18 ± 0.40)
+        if np.hypot(sx / max(ex, 1e-12), sy / max(ey, 1e-12)) < SIGNIFICANT:
             return None
         d = float(np.arctan2(sy, sx) - np.pi / 2)
         d = float(np.angle(np.exp(1j * d)))

@@ -101,6 +101,7 @@ def mounting(rec: Recording) -> dict:
     t = seconds(imu.t_ns, imu.t_ns[0])
     a = np.array(imu.accel_b_mps2)
     near = None
+    win_s = 0.5  # the smoothing of both accelerations: the wheel speed's derivative is noisy
     if rec.wheel is not None and len(rec.wheel) > 1:
         tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
         v = np.interp(t, tw, rec.wheel.speed_mps)
@@ -116,9 +117,14 @@ def mounting(rec: Recording) -> dict:
             )
         still = near & (v < 0.1)
         v = np.where(near, v, 0.0)
-    # both accelerations smoothed over 0.5 s: the wheel speed's derivative is noisy
+        # a receiver's speed is a sample a fix: its derivative is constant between fixes and
+        # its noise (a phone's 0.2–0.5 m/s at 1 Hz: 0.3–0.7 m/s²) passes for acceleration
+        # unless smoothed over a few fixes (a 1 Hz phone log: correlation 0.53, gain 0.33,
+        # refused, over 0.5 s; 2 s of smoothing per fix interval takes it)
+        tg = seconds(rec.gnss.t_ns, imu.t_ns[0])[np.asarray(rec.gnss.has_fix)]
+        win_s = max(win_s, 2.0 * float(np.median(np.diff(tg))))
     dt = float(np.median(np.diff(t)))
-    k = max(int(round(0.5 / dt)), 1)
+    k = max(int(round(win_s / dt)), 1)
 
     def smooth(x):
         return np.convolve(x, np.ones(k) / k, mode="same")
@@ -166,6 +172,12 @@ def mounting(rec: Recording) -> dict:
         yaw = float(np.arctan2(uc @ hy, uc @ hx))
         along = hx * np.cos(yaw) + hy * np.sin(yaw)
         gain = float(uc @ along / (uc @ u))
+        if near is not None:
+            # a receiver's speed change is as noisy as the IMU's (more): the regression on it
+            # is attenuated by its noise (errors in variables: 0.61 for a true 1 on a phone's
+            # 1 Hz fixes), the reverse one by the IMU's (1.18): their geometric mean
+            ac = along - along.mean()
+            gain = float(np.sqrt(max(gain, 0.0) * max(ac @ ac / (uc @ along), 0.0)))
         corr = float(np.corrcoef(u, along)[0, 1])
         used = int(straight.sum())
         yaw_sd = _jackknife_yaw_deg(hx + 1j * hy, u.astype(complex), np.nonzero(straight)[0], dt)
