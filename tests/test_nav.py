@@ -760,11 +760,13 @@ def test_imu_mounted_upside_down_or_on_its_side(rpy):
 
 @pytest.mark.parametrize("yaw", [90.0, 180.0, -135.0])
 def test_imu_facing_sideways_or_backwards_without_wheels(yaw):
-    """No wheel speed, fixes without receiver velocity: the mounting screen cannot see the
-    forward acceleration and assumes the IMU's x. The no-sideslip constraint holds either way,
-    so an IMU facing backwards fused with its heading 180° off (0.7 m RMS: silently); turned
-    90°, also 180° off. The turns' centripetal acceleration says where the vehicle's left is:
-    the forward axis corrected, said, the heading right."""
+    """No wheel speed, fixes without receiver velocity: the mounting screen could not see the
+    forward acceleration in the fixes' 0.2 s chords and assumed the IMU's x. The no-sideslip
+    constraint holds either way, so an IMU facing backwards fused with its heading 180° off
+    (0.7 m RMS: silently); turned 90°, also 180° off. Now the fixes' chords over the span
+    their scatter needs give the forward acceleration (where they cannot, the turns'
+    centripetal acceleration says where the vehicle's left is): the forward axis corrected,
+    said, the heading right."""
     from scipy.spatial.transform import Rotation
 
     from navtool.sim.profiles import Vehicle
@@ -777,7 +779,8 @@ def test_imu_facing_sideways_or_backwards_without_wheels(yaw):
         vehicle=Vehicle(imu_mounting_rpy_deg=(0, 0, yaw)),
     )
     res = fuse(replace(rec, wheel=None))
-    assert any("forward axis is" in w for w in res.warnings), res.warnings
+    # the mounting from the fixes' ±chords' speed, or the turns' centripetal direction
+    assert any("forward axis is" in w or "the IMU is mounted" in w for w in res.warnings)
     est = Rotation.from_euler("xyz", res.states["mounting_rpy_rad"][-1])
     true = Rotation.from_euler("xyz", (0, 0, yaw), degrees=True)
     assert np.degrees((est * true.inv()).magnitude()) < 3.0
@@ -798,8 +801,9 @@ def test_imu_facing_sideways_or_backwards_without_wheels(yaw):
         ((1, 1, 1), (1, 1, -1), "gyro turns against the GNSS course"),
         ((1, 1, -1), (1, 1, 1), "gyro turns against the GNSS course"),
         ((-1, 1, 1), (1, 1, 1), "sideways reading points out of the turn"),
-        # without wheels the forward axis is assumed: the speed's change tells
-        ((-1, 1, 1), (1, 1, 1), "forward reading is reversed"),
+        # without wheels: the forward axis from the fixes' speed (or, where they cannot
+        # tell, the speed's change against the assumed one)
+        ((-1, 1, 1), (1, 1, 1), "horizontal accelerometer axis is mirrored"),
     ],
 )
 def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
@@ -813,7 +817,7 @@ def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
         accel_b_mps2=np.asarray(rec.imu.accel_b_mps2) * accel,
         gyro_b_rps=np.asarray(rec.imu.gyro_b_rps) * gyro,
     )
-    wheels = None if "forward reading" in says else rec.wheel
+    wheels = None if "horizontal accelerometer" in says else rec.wheel
     with pytest.raises(DataError, match=says):
         fuse(replace(rec, imu=imu, wheel=wheels))
 

@@ -139,13 +139,22 @@ def check_axes(
         if ax is None or ay is None:
             return None
         (sx, ex), (sy, ey) = ax, ay
-        # significant in either axis by its own error: the axis that is in fact forward
-        # carries the speed changes, whose scatter is no evidence against the other's slope
-        # (a phone upright in a cradle, its x right: slopes −1.08 ± 0.01 and −0.18 ± 0.40)
-        if np.hypot(sx / max(ex, 1e-12), sy / max(ey, 1e-12)) < SIGNIFICANT:
+        # the direction's own standard error (first order: ∂atan2 = (sx·dsy − sy·dsx)/r²):
+        # the axis that is in fact forward carries the speed changes, whose scatter widens
+        # its slope's error, not the other's (a phone upright in a cradle, its x right:
+        # −1.08 ± 0.01 and −0.18 ± 0.40: 100° ± 21°; a flat IMU on 5 Hz fixes without
+        # velocity: 0.60 ± 1.7 and 1.04 ± 0.08, −30° ± 70°, no evidence to turn it)
+        r2 = sx * sx + sy * sy
+        if r2 <= 0:
             return None
+        sd = float(np.sqrt((sy * ex) ** 2 + (sx * ey) ** 2) / r2)
         d = float(np.arctan2(sy, sx) - np.pi / 2)
         d = float(np.angle(np.exp(1j * d)))
+        seen = np.hypot(sx, sy) >= SIGNIFICANT * np.hypot(ex, ey)  # a centripetal slope
+        if abs(d) < SIGNIFICANT * sd:
+            if not seen:
+                return None
+            d = 0.0  # seen, and no evidence of a turn from the axes assumed
         # forward, with that yaw: the speed's change against the forward specific force; a
         # rotation turns both, so forward reversed where sideways is not is a mirrored axis
         c_lon = _forward_slope(inp, dt, accel_v, d)

@@ -13,6 +13,8 @@ from navtool.errors import CalibrationError
 from navtool.model import Recording, seconds
 from navtool.nav.so3 import level_rotation
 
+CHORD_HALF_S = 1.5  # a speed from positions alone: central chords over at most ± this, s
+
 
 def _yaw_from_turns(lev, acc, v, yaw_rate, smooth, valid):
     """The mounting yaw of a vehicle that never accelerates hard in a straight line (a slow
@@ -56,16 +58,31 @@ def _jackknife_yaw_deg(h: np.ndarray, g: np.ndarray, idx: np.ndarray, dt: float)
     return float(np.degrees(np.sqrt((n - 1) / n * np.sum((ys - ys.mean()) ** 2))))
 
 
+def chord_half_span(p: np.ndarray, dt_fix: float) -> float:
+    """Half the span (s) of the central chords that give a speed good to ~0.2 m/s from
+    positions ``p`` (N, 2) m at ``dt_fix`` s apart: the fixes' white scatter σ from their
+    second differences (6σ² for white noise; a car's acceleration adds a·dt², centimetres
+    at 5 Hz), robustly (MAD), √2·σ / (2·T) ≤ 0.2 m/s; between one fix interval and
+    ``CHORD_HALF_S``."""
+    if len(p) < 5:
+        return dt_fix
+    d2 = np.hypot(*(p[2:] - 2 * p[1:-1] + p[:-2]).T)
+    sig = float(np.median(d2)) / 1.1774 / np.sqrt(6.0)  # Rayleigh median → per-axis σ
+    return float(np.clip(np.sqrt(2.0) * sig / 0.4, dt_fix, CHORD_HALF_S))
+
+
 def _gnss_speed(rec: Recording, t: np.ndarray):
-    """(horizontal speed m/s at the IMU samples, where a fix is within 1 s), from the
-    receiver's velocity or, without it, the chords between fixes; (None, None) without."""
+    """(horizontal speed m/s at the IMU samples, where a fix is within 1 s, the chords'
+    half span s: 0 for the receiver's velocity), from the receiver's velocity or, without
+    it, the central chords of the fixes; (None, None, 0) without."""
     g = rec.gnss
     if g is None or len(g) < 10:
-        return None, None
+        return None, None, 0.0
     ok = np.asarray(g.has_fix)
     tg = seconds(g.t_ns, rec.imu.t_ns[0])[ok]
     if len(tg) < 10:
-        return None, None
+        return None, None, 0.0
+    half = 0.0
     if g.vel_n_mps is not None and np.isfinite(np.asarray(g.vel_n_mps)[ok, :2]).all():
         sp = np.hypot(*np.asarray(g.vel_n_mps)[ok, :2].T)
     else:
@@ -74,24 +91,30 @@ def _gnss_speed(rec: Recording, t: np.ndarray):
 
         lat, lon, alt = g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok]
         p = geodetic_to_enu(lat, lon, alt, Origin(float(lat[0]), float(lon[0]), float(alt[0])))
-        dtg = np.diff(tg)
-        d = np.hypot(*np.diff(p[:, :2], axis=0).T) / np.maximum(dtg, 1e-3)
+        # central chords over ± the span that makes them speeds good to ~0.2 m/s at the
+        # fixes' own scatter (at least the neighbouring fixes): a 5 Hz phone-grade
+        # receiver's consecutive fixes scatter by half a metre, so 0.2 s chords are speeds
+        # good to 4 m/s (measured on the simulated consumer drive), ±1 s chords to 0.6 m/s;
+        # an RTK receiver's centimetres allow the neighbours
+        dt_fix = float(np.median(np.diff(tg)))
+        k = max(1, int(round(chord_half_span(p[:, :2], dt_fix) / max(dt_fix, 1e-3))))
+        half = k * dt_fix
+        i = np.arange(len(tg))
+        a, b = np.clip(i - k, 0, len(tg) - 1), np.clip(i + k, 0, len(tg) - 1)
+        span = tg[b] - tg[a]
         # a chord across a gap in the fixes (an outage) is the mean speed of the whole gap:
         # averaged into the fixes at its ends it made a step of metres per second there, an
         # "acceleration" of g/2 that outweighed a parking lot's real ones (the mounting
-        # yaw's gain 0.5, refused). The fix at a gap's edge takes its other chord only.
-        d[dtg > max(2.5 * float(np.median(dtg)), 0.5)] = np.nan
-        pair = np.stack([np.r_[np.nan, d], np.r_[d, np.nan]])
-        n_ok = np.isfinite(pair).sum(axis=0)
-        good = n_ok > 0
-        sp = np.where(good, np.nansum(pair, axis=0) / np.maximum(n_ok, 1), np.nan)
+        # yaw's gain 0.5, refused): such chords are left out
+        good = (b > a) & (span <= 1.5 * (b - a) * dt_fix + 1e-6)
+        sp = np.hypot(*(p[b] - p[a])[:, :2].T) / np.maximum(span, 1e-3)
         tg, sp = tg[good], sp[good]
         if len(tg) < 10:
-            return None, None
+            return None, None, 0.0
     v = np.interp(t, tg, sp)
     j = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1)
     near = np.minimum(np.abs(tg[j] - t), np.abs(tg[j - 1] - t)) <= 1.0
-    return v, near
+    return v, near, half
 
 
 def mounting(rec: Recording) -> dict:
@@ -109,7 +132,7 @@ def mounting(rec: Recording) -> dict:
     else:
         # no wheels: the receiver's speed over ground (a car drives forward; its Doppler
         # speed at a standstill is a few cm/s), where fixes are close enough to say it
-        v, near = _gnss_speed(rec, t)
+        v, near, half = _gnss_speed(rec, t)
         if v is None:
             raise CalibrationError(
                 "mounting calibration needs wheel speed or GNSS velocity to tell standstill "
@@ -123,6 +146,7 @@ def mounting(rec: Recording) -> dict:
         # refused, over 0.5 s; 2 s of smoothing per fix interval takes it)
         tg = seconds(rec.gnss.t_ns, imu.t_ns[0])[np.asarray(rec.gnss.has_fix)]
         win_s = max(win_s, 2.0 * float(np.median(np.diff(tg))))
+        win_s = max(win_s, 2.0 * half)  # the chords' own span
     dt = float(np.median(np.diff(t)))
     k = max(int(round(win_s / dt)), 1)
 

@@ -581,10 +581,25 @@ def _fuse(
     if smooth:
         # the causal filter of the final model, from the causal initial state
         if causal is not None and causal[0] is ekf:
-            filt, filt_mount = causal[1].result()
+            filt, filt_mount, cc = causal[1].result()
         else:
-            filt, filt_mount = _causal(ekf, x0, P0c, static)
+            filt, filt_mount, cc = _causal(ekf, x0, P0c, static)
         pool.shutdown(wait=True)
+        bad, n_c = cc["rejected"] + cc.get("downweighted", 0), cc["used"] + cc["rejected"]
+        if bad > 0.2 * n_c and bad > 10:
+            # the causal filter, from its wide start, refuses the fixes the smoother took
+            # (an uncalibrated gyro's bias it has not found yet: a consumer drive's causal
+            # path 730 m RMS, half its fixes refused): the looser model its own no-smooth
+            # run would fall back to
+            f2, m2, c2 = _causal(make(replace(cfg, noise=loosened(cfg.noise))), x0, P0c, static)
+            bad2 = c2["rejected"] + c2.get("downweighted", 0)
+            if bad2 < 0.5 * bad:
+                warnings.append(
+                    f"the causal filter refused or down-weighted {bad} of {n_c} GNSS fixes "
+                    "with the smoother's noise model (from its uncertain start): its "
+                    f"solution is from a 5–20× looser IMU model ({bad2})"
+                )
+                filt, filt_mount = f2, m2
     l_imu = ekf.l_imu
     sols: dict[str, Trajectory] = {"filter": filt}
     if smooth:
@@ -749,16 +764,16 @@ def _fuse(
     )
 
 
-def _causal(ekf: Ekf, x0: State, P0, static) -> tuple[Trajectory, np.ndarray]:
-    """The causal filter's trajectory (with re-anchoring, robust updates) and its mounting
-    per epoch (``_mounting_rpy``: the self-checks' body axes), storing only the
+def _causal(ekf: Ekf, x0: State, P0, static) -> tuple[Trajectory, np.ndarray, dict]:
+    """The causal filter's trajectory (with re-anchoring, robust updates), its mounting
+    per epoch (``_mounting_rpy``: the self-checks' body axes) and GNSS counts, storing only the
     position/velocity/attitude block of P⁺. Its GNSS time offset is a free state from the
     coarse estimate (its prior σ), as a real-time filter would run it: held at a coarse
     estimate 0.17 s off (the RTK car: 0.35 s where the data say 0.18), centimetre fixes
     pulled the biases and the mounting instead (median outage drift 13.9 % → 10.7 %)."""
     run = ekf.run(x0, P0, static, reanchor=True, robust=True, full_cov=False)
     traj = vehicle_trajectory(ekf.inp, run.x_post, run.P_post, run.omega_b, ekf.l_imu, "filter")
-    return traj, _mounting_rpy(run.x_post)
+    return traj, _mounting_rpy(run.x_post), run.counts["gnss"]
 
 
 def _mounting_rpy(xs: np.ndarray) -> np.ndarray:

@@ -1,0 +1,78 @@
+"""An IMU in any orientation (a phone on the dashboard, in a cradle, landscape; a module on
+its side or upside down) on a car without wheel speed and with positions only (GPX, GGA
+without RMC, a .pos without velocity): the mounting is measured from the log and the drive
+fused to the fixes' level, its heading the vehicle's; the causal filter too."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from navtool.model import replace
+from navtool.nav import fuse
+from navtool.sim import simulate
+from navtool.sim.profiles import CONSUMER
+
+
+def _drive(seed: int):
+    rec = simulate("drive", seed=seed, duration_s=120, n_outages=0, profile=CONSUMER)
+    return replace(rec, wheel=None, gnss=replace(rec.gnss, vel_n_mps=None, vel_cov_m2ps2=None))
+
+
+def _mounted(rec, rpy_deg):
+    """``rec`` with its IMU and magnetometer turned so that the IMU→vehicle rotation is
+    ``rpy_deg`` (xyz Euler)."""
+    r_bi = Rotation.from_euler("xyz", rpy_deg, degrees=True).as_matrix().T  # vehicle → IMU
+    imu = replace(
+        rec.imu,
+        accel_b_mps2=np.asarray(rec.imu.accel_b_mps2) @ r_bi.T,
+        gyro_b_rps=np.asarray(rec.imu.gyro_b_rps) @ r_bi.T,
+    )
+    mag = replace(rec.mag, field_b_T=np.asarray(rec.mag.field_b_T) @ r_bi.T)
+    return replace(rec, imu=imu, mag=mag)
+
+
+def _errors(rec, sol):
+    gt = rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    rms = float(np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))))
+    yaw_t = np.unwrap(Rotation.from_quat(gt.quat_nb_xyzw).as_euler("xyz")[:, 2])
+    fwd = Rotation.from_quat(sol.quat_nb_xyzw).apply([1.0, 0.0, 0.0])
+    d = np.arctan2(fwd[:, 1], fwd[:, 0]) - np.interp(sol.t_ns, gt.t_ns, yaw_t)
+    return rms, float(np.percentile(np.abs(np.degrees(np.angle(np.exp(1j * d)))), 90))
+
+
+@pytest.mark.parametrize(
+    "rpy",
+    [
+        (0, 0, 135),  # a module turned on the tunnel
+        (0, -90, 90),  # a phone in landscape, screen backwards
+        (45, 20, 70),  # anyhow
+        (180, 0, 90),  # upside down, sideways
+    ],
+)
+def test_any_mounting_positions_only(rpy):
+    """Before: the forward axis was assumed the IMU's x (0.2 s chords of 2 m fixes gave the
+    speed to 4 m/s, too noisy to find it) and the turns' centripetal direction, fitted on an
+    axis carrying the speed changes, was believed at −30° ± 70°: 40–135 m RMS, heading
+    15–180° off. Now ±1 s chords find the mounting: 1.2–1.6 m (fixes: 2.1 m)."""
+    rec = _mounted(_drive(3), rpy)
+    res = fuse(rec)
+    rms, head = _errors(rec, res.solutions["fused"])
+    assert rms < 2.0 and head < 1.0, (rms, head)
+    rms_f, head_f = _errors(rec, res.solutions["filter"])
+    assert rms_f < 4.0 and head_f < 3.0, (rms_f, head_f)
+
+
+def test_causal_filter_of_a_smoothed_run_falls_back_to_a_loose_model():
+    """The causal filter of a smoothed run starts wide (4 °/s gyro bias) and, with the
+    smoother's model, refused 389 of 600 fixes: 730 m RMS, 2.5 km at its worst. Like a
+    --no-smooth run it now takes the looser IMU model, said."""
+    rec = _drive(4)
+    res = fuse(rec)
+    rms, _ = _errors(rec, res.solutions["filter"])
+    assert rms < 8.0, rms
+    assert any("causal filter refused or down-weighted" in w for w in res.warnings)
+    rms_s, _ = _errors(rec, res.solutions["fused"])
+    assert rms_s < 2.0, rms_s
