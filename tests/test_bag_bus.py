@@ -241,3 +241,23 @@ def test_can_frame_topic_mapping_mistakes_are_one_line(tmp_path, cli):
     r = cli("info", path, "--mapping", tmp_path / "b.toml")
     assert r.code == 2 and "WHEEL_SPD_RL" in r.err, r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+def test_a_topic_without_header_stamps_is_on_the_record_time(tmp_path, cli):
+    """An IMU driver that never stamps its messages (header stamp 0): its 6001 samples were
+    'duplicates' of one instant, one sample left, and the fusion said it needs an IMU. Now on
+    the bag's record time, said."""
+    from navtool.io.codecs.typestore import typestore
+
+    rec = simulate("drive", seed=3, duration_s=60, n_outages=0)
+    f = rm.MsgFactory(typestore())
+    msgs = list(rm.imu_msgs(f, rec.imu))
+    for _, m in msgs:
+        m.header.stamp.sec, m.header.stamp.nanosec = 0, 0
+    for suffix in (".bag", ".mcap"):
+        path = tmp_path / f"unstamped{suffix}"
+        _write_bag(path, replace(rec, imu=None), [("/imu/data", rm.IMU, msgs)])
+        r = read_recording(path)
+        np.testing.assert_array_equal(r.imu.t_ns, rec.imu.t_ns)  # the record time
+        assert any("every header stamp is 0.000000000 s" in n for n in r.provenance["notes"])
+    assert cli("fuse", path, "-o", tmp_path / "f.mcap").code == 0

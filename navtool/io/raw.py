@@ -19,6 +19,8 @@ class RawStream:
     frame_id: str = ""
     t_ns: list[int] | np.ndarray = field(default_factory=list)
     cols: dict[str, Any] = field(default_factory=dict)
+    # a bag's record (log) time of each message, beside the header stamps in ``t_ns``
+    log_t_ns: list[int] | np.ndarray = field(default_factory=list)
 
     def append(self, t: int, values: dict[str, Any]) -> None:
         self.t_ns.append(t)

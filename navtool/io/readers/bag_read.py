@@ -228,6 +228,7 @@ def read_bag(
                 if not raw.frame_id and hasattr(msg, "header"):
                     raw.frame_id = msg.header.frame_id
                 raw.append(int(t), fn(msg))
+                raw.log_t_ns.append(int(log_t))
             n += 1
             if progress and n % 5000 == 0:
                 progress(n)
@@ -272,8 +273,27 @@ def _add_can(log: RawLog, path: Path, reader, conns, mapping: Mapping, ts, dbc) 
         )
 
 
+def _unstamped(raw: RawStream, log: RawLog) -> None:
+    """A topic whose header stamps are all one value (a driver that never fills them in: 0)
+    is put on the bag's record time, with a note: its samples were all "duplicates" of one
+    instant, and the stream was left with one sample."""
+    t = np.asarray(raw.t_ns, np.int64)
+    lt = np.asarray(raw.log_t_ns, np.int64)
+    if len(t) < 2 or len(lt) != len(t) or np.ptp(t) != 0 or np.ptp(lt) == 0:
+        return
+    raw.t_ns = lt
+    log.metadata.setdefault("navtool.notes", {})[f"stamps {raw.topic}"] = (
+        f"{raw.topic}: every header stamp is {int(t[0]) * 1e-9:.9f} s (the driver does not "
+        "stamp its messages): on the bag's record time instead, which includes the "
+        'recorder\'s delay; set the driver to stamp them (or time = "log" in a --mapping '
+        "file to say so)"
+    )
+
+
 def _parsed(raw: RawStream, log: RawLog) -> RawStream:
-    """A topic of raw NMEA sentences as the fixes they hold (other streams as they are)."""
+    """A topic of raw NMEA sentences as the fixes they hold (other streams as they are);
+    a topic without header stamps on the record time (``_unstamped``)."""
+    _unstamped(raw, log)
     if raw.msgtype != rm.NMEA_SENTENCE:
         return raw
     from navtool.io.readers.nmea_read import sentence_stream
@@ -421,6 +441,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
         for stream, fn in plan[topic]:
             raw = raws[(topic, stream)]
             raw.t_ns = got[topic][0] if mapping.time == "log" else d["t_ns"]
+            raw.log_t_ns = got[topic][0]
             raw.frame_id = raw.frame_id or d["frame"]
             raw.cols = dict(cols[fn])
         return True
@@ -433,6 +454,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
             stamp, frame, v = dec
             raw = raws[(topic, plan[topic][0][0])]
             raw.t_ns = log_t if mapping.time == "log" else stamp
+            raw.log_t_ns = log_t
             raw.frame_id = frame
             if ty == rm.IMU:
                 q = v["quat"]
@@ -467,6 +489,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 if not raw.frame_id and hasattr(m, "header"):
                     raw.frame_id = m.header.frame_id
                 raw.append(int(t), fn(m))
+                raw.log_t_ns.append(int(lt))
         done.add(topic)
     return done
 
