@@ -261,3 +261,47 @@ def test_a_topic_without_header_stamps_is_on_the_record_time(tmp_path, cli):
         np.testing.assert_array_equal(r.imu.t_ns, rec.imu.t_ns)  # the record time
         assert any("every header stamp is 0.000000000 s" in n for n in r.provenance["notes"])
     assert cli("fuse", path, "-o", tmp_path / "f.mcap").code == 0
+
+
+def test_topics_on_other_clocks(tmp_path, cli):
+    """An IMU driver stamping with the time since boot beside UTC topics (the bag: put on its
+    record time, said), zero stamps before a driver had a clock (left out, said), and two
+    recordings on other clocks given together (one line, exit 2: was a traceback after
+    trying to allocate 132 GiB)."""
+    from navtool.errors import DataError
+    from navtool.io.codecs.typestore import typestore
+    from navtool.nav import fuse
+
+    rec = simulate("drive", seed=3, duration_s=60, n_outages=0)
+    f = rm.MsgFactory(typestore())
+    t0 = int(rec.imu.t_ns[0])
+    boot, early = list(rm.imu_msgs(f, rec.imu)), list(rm.imu_msgs(f, rec.imu))
+    for t, m in boot:
+        tt = t - t0 + 1234 * 10**9  # seconds since boot
+        m.header.stamp.sec, m.header.stamp.nanosec = tt // 10**9, tt % 10**9
+    for _, m in early[:150]:
+        m.header.stamp.sec, m.header.stamp.nanosec = 0, 0
+    for name, msgs, says in (
+        ("boot", boot, "header stamps are 1767224366 s from the other topics'"),
+        ("early", early, "150 messages stamped an hour or more from the others"),
+    ):
+        path = tmp_path / f"{name}.mcap"
+        _write_bag(path, replace(rec, imu=None), [("/imu/data", rm.IMU, msgs)])
+        r = read_recording(path)
+        assert any(says in n for n in r.provenance["notes"]), r.provenance["notes"]
+        k = 150 if name == "early" else 0
+        np.testing.assert_array_equal(r.imu.t_ns, rec.imu.t_ns[k:])
+    res = cli("fuse", path, "-o", tmp_path / "f.mcap")
+    assert res.code == 0, res.err
+    shifted = replace(rec, imu=replace(rec.imu, t_ns=rec.imu.t_ns - t0 + 1234 * 10**9))
+    with pytest.raises(DataError, match="apart, on different clocks"):
+        fuse(shifted)
+    imu_only = tmp_path / "imu.mcap"
+    from navtool.io import write_recording
+
+    write_recording(replace(shifted, gnss=None, wheel=None, mag=None, references={}), imu_only)
+    gnss_only = tmp_path / "gnss.mcap"
+    write_recording(replace(rec, imu=None, wheel=None, mag=None, references={}), gnss_only)
+    res = cli("fuse", imu_only, gnss_only, "-o", tmp_path / "g.mcap")
+    assert res.code == 2 and "on different clocks" in res.err, res.err
+    assert len(res.err.strip().splitlines()) == 1

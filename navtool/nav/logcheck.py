@@ -193,6 +193,37 @@ def check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> 
         warnings.append(w)
 
 
+def check_clocks(rec: Recording) -> None:
+    """Every stream's span meets the IMU's (within a minute): one that does not is on
+    another clock (a device's time since boot beside UTC, GPS time beside a 1970 epoch),
+    and fused as stamped the log spans years (a grid of 132 GiB). One line, exit 2, with
+    the spans and how to shift a stream."""
+    from navtool.errors import DataError
+
+    if rec.imu is None or len(rec.imu) < 2:
+        return
+    a, b = int(rec.imu.t_ns[0]), int(rec.imu.t_ns[-1])
+    for name, s, key in (("GNSS", rec.gnss, "gnss_time_offset"), ("wheel", rec.wheel,
+                         "wheel_time_offset"), ("magnetometer", rec.mag, None)):  # fmt: skip
+        if s is None or len(s) == 0:
+            continue
+        c, d = int(s.t_ns[0]), int(s.t_ns[-1])
+        gap = max(c - b, a - d)
+        if gap <= 60_000_000_000:
+            continue
+        how = (
+            f"[filter] {key} = {(a - c) * 1e-9:.3f} (seconds added to its stamps)"
+            if key
+            else "its stamps shifted"
+        )
+        raise DataError(
+            f"{s.topic or name}: stamped {c * 1e-9:.3f}–{d * 1e-9:.3f} s, the IMU "
+            f"({rec.imu.topic or 'imu'}) {a * 1e-9:.3f}–{b * 1e-9:.3f} s: {gap * 1e-9:.0f} s "
+            f"apart, on different clocks (a device's time since boot beside UTC?): put them "
+            f'on one (a bag\'s record time: time = "log" in a --mapping file; or {how})'
+        )
+
+
 def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``)."""
     from navtool.errors import ConfigError

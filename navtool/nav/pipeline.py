@@ -49,6 +49,7 @@ from navtool.nav.gnss_error import (
 from navtool.nav.init import initialize
 from navtool.nav.inputs import gap_noise, prepare
 from navtool.nav.logcheck import (
+    check_clocks,
     check_units,
     declination,
     frozen_fixes,
@@ -289,6 +290,7 @@ def _fuse(
     rec = frozen_sensors(rec, warnings)
     rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
+    check_clocks(rec)
     rec, n_masked = hide_masked(rec, cfg)
     rec = wheel_spikes(rec, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)

@@ -233,6 +233,7 @@ def read_bag(
             if progress and n % 5000 == 0:
                 progress(n)
         log.streams = [_parsed(r, log) for r in raws.values()]
+        _one_clock(log)
         _add_can(log, path, reader, conns, mapping, ts, dbc)
     except (ConfigError, TopicError, InputError):
         raise
@@ -288,6 +289,56 @@ def _unstamped(raw: RawStream, log: RawLog) -> None:
         'recorder\'s delay; set the driver to stamp them (or time = "log" in a --mapping '
         "file to say so)"
     )
+
+
+FAR_NS = 3_600_000_000_000  # stamps an hour or more off the bag's record time: another clock
+
+
+def _one_clock(log: RawLog) -> None:
+    """Header stamps on another clock than the rest of the bag: messages of a topic stamped
+    far from its others (zeros before the driver had a clock) are left out; a topic whose
+    stamps sit hours from the others' against the record time (a driver stamping with the
+    time since boot beside UTC ones) is put on the record time plus the others' offset —
+    with notes. Both made one recording span years: an "IMU gap of 1.8e9 s", or a fusion
+    grid of 132 GiB."""
+    notes: dict[str, str] = {}
+    st = [r for r in log.streams if len(r.t_ns) > 1 and len(r.log_t_ns) == len(r.t_ns)]
+    off = {}
+    for r in st:
+        t, lt = np.asarray(r.t_ns, np.int64), np.asarray(r.log_t_ns, np.int64)
+        d = t - lt
+        med = int(np.median(d))
+        far = np.abs(d - med) > FAR_NS
+        if far.any() and far.sum() < len(t):
+            keep = ~far
+            r.t_ns, r.log_t_ns = t[keep], lt[keep]
+            r.cols = {k: _take(v, keep) for k, v in r.cols.items()}
+            notes[f"far stamps {r.topic}"] = (
+                f"{r.topic}: {int(far.sum())} messages stamped an hour or more from the "
+                f"others (zero stamps before the driver had a clock?): left out"
+            )
+        off[id(r)] = med
+    vals = list(off.values())
+    best = max(vals, key=lambda v: sum(abs(w - v) < FAR_NS for w in vals)) if vals else 0
+    for r in st:
+        if len(vals) > 1 and abs(off[id(r)] - best) > FAR_NS:
+            r.t_ns = np.asarray(r.log_t_ns, np.int64) + best
+            notes[f"clock {r.topic}"] = (
+                f"{r.topic}: its header stamps are {abs(off[id(r)] - best) * 1e-9:.0f} s from "
+                "the other topics' against the record time (a driver stamping on another "
+                "clock, e.g. the time since boot): on the record time instead, as the others "
+                "are; fix the driver's stamps for its own timing"
+            )
+    if notes:
+        log.metadata.setdefault("navtool.notes", {}).update(notes)
+
+
+def _take(v, keep: np.ndarray):
+    if isinstance(v, np.ndarray) and len(v) == len(keep):
+        return v[keep]
+    if isinstance(v, list) and len(v) == len(keep):
+        return [x for x, k in zip(v, keep.tolist()) if k]
+    return v
 
 
 def _parsed(raw: RawStream, log: RawLog) -> RawStream:
