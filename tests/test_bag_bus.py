@@ -305,3 +305,46 @@ def test_topics_on_other_clocks(tmp_path, cli):
     res = cli("fuse", imu_only, gnss_only, "-o", tmp_path / "g.mcap")
     assert res.code == 2 and "on different clocks" in res.err, res.err
     assert len(res.err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("pkg", ["autoware_vehicle_msgs", "autoware_auto_vehicle_msgs"])
+def test_autoware_vehicle_status_is_the_wheel_stream(tmp_path, pkg):
+    """An Autoware bag: the vehicle interface's VelocityReport (speed, heading rate) and
+    SteeringReport (the road wheels' angle, its own stamps without a header) are the wheel
+    stream, joined; the localization's /localization/kinematic_state (Odometry) is not taken
+    for the wheels."""
+    from navtool.io.codecs.typestore import typestore
+    from navtool.nav import fuse
+
+    rec = simulate("drive", seed=4, duration_s=60, n_outages=0)
+    f = rm.MsgFactory(typestore())
+    V, S = f.T[f"{pkg}/msg/VelocityReport"], f.T[f"{pkg}/msg/SteeringReport"]
+    w = rec.wheel
+    yaw_rate = np.interp(w.t_ns, rec.imu.t_ns, rec.imu.gyro_b_rps[:, 2])  # the ECU's yaw rate
+    vel = [
+        (t, V(header=f.header(t, "base_link"), longitudinal_velocity=float(w.speed_mps[i]),
+              lateral_velocity=0.0, heading_rate=float(yaw_rate[i])))
+        for i, t in enumerate(w.t_ns.tolist())
+    ]  # fmt: skip
+    ts = w.t_ns[:-1] + 13_000_000  # the steering ECU's own clock phase
+    st = np.interp(ts, w.t_ns, w.steering_rad)
+    steer = [(int(t), S(stamp=f.stamp(int(t)), steering_tire_angle=float(a)))
+             for t, a in zip(ts, st)]  # fmt: skip
+    gt = rec.references["/ground_truth/odom"]
+    loc = [(t, m) for _, ty, t, m in rm.trajectory_msgs(f, gt, "/x", None) if ty == rm.ODOM]
+    path = tmp_path / "autoware.mcap"
+    extra = [
+        ("/vehicle/status/velocity_status", f"{pkg}/msg/VelocityReport", vel),
+        ("/vehicle/status/steering_status", f"{pkg}/msg/SteeringReport", steer),
+        ("/localization/kinematic_state", rm.ODOM, loc),
+    ]
+    _write_bag(path, replace(rec, wheel=None, references={}), extra)
+    r = read_recording(path)
+    assert r.wheel.topic == "/vehicle/status/velocity_status"
+    np.testing.assert_allclose(r.wheel.speed_mps, w.speed_mps, atol=1e-6)  # float32
+    np.testing.assert_allclose(r.wheel.yaw_rate_rps, yaw_rate, atol=1e-6)
+    inner = slice(2, -2)
+    assert np.abs(r.wheel.steering_rad[inner] - w.steering_rad[inner]).max() < 2e-3
+    res, own = fuse(r), fuse(rec)  # (the drive with its own wheel topic)
+    assert res.counts["wheel"]["used"] >= 0.95 * own.counts["wheel"]["used"]
+    assert res.counts["yaw_rate"]["used"] > 0 and res.counts["wheel"]["rejected"] <= 2

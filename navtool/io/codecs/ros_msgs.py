@@ -51,6 +51,12 @@ ACKERMANN = "ackermann_msgs/msg/AckermannDriveStamped"
 JOINTSTATE = "sensor_msgs/msg/JointState"
 TFMSG = "tf2_msgs/msg/TFMessage"
 PATH = "nav_msgs/msg/Path"
+# Autoware's vehicle interface (autoware_auto_vehicle_msgs up to 2023, then
+# autoware_vehicle_msgs): the vehicle's own speed / yaw rate and road-wheel angle
+VELOCITY_REPORTS = ("autoware_vehicle_msgs/msg/VelocityReport",
+                    "autoware_auto_vehicle_msgs/msg/VelocityReport")  # fmt: skip
+STEERING_REPORTS = ("autoware_vehicle_msgs/msg/SteeringReport",
+                    "autoware_auto_vehicle_msgs/msg/SteeringReport")  # fmt: skip
 NMEA_SENTENCE = "nmea_msgs/msg/Sentence"  # raw NMEA, one sentence a message (nmea_navsat_driver)
 CAN_FRAME = "can_msgs/msg/Frame"  # raw CAN frames (socketcan_bridge, ros2_socketcan)
 
@@ -552,6 +558,16 @@ def read_gnss_vel(m) -> dict:
         if np.all(np.isfinite(c)) and np.all(np.diag(c) > 0):
             cov = c
     return {"vel": (tw.linear.x, tw.linear.y, tw.linear.z), "vcov": cov}
+
+
+def read_velocity_report(m) -> dict:
+    """Autoware VelocityReport: longitudinal velocity m/s, heading rate rad/s (vehicle frame)."""
+    return {"speed": float(m.longitudinal_velocity), "yaw_rate": float(m.heading_rate)}
+
+
+def read_steering_report(m) -> dict:
+    """Autoware SteeringReport: the road wheels' (tire) angle, rad, positive left."""
+    return {"steering": float(m.steering_tire_angle)}
 
 
 def read_sentence(m) -> dict:

@@ -31,6 +31,10 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
     },
     "wheel": {
         rm.ACKERMANN: rm.read_ackermann,
+        # the vehicle interface's own speed before any twist or odometry (an Autoware bag's
+        # /localization/kinematic_state is its localization's output, not the wheels)
+        **{t: rm.read_velocity_report for t in rm.VELOCITY_REPORTS},
+        **{t: rm.read_steering_report for t in rm.STEERING_REPORTS},
         rm.TWIST: rm.read_twist,
         rm.TWISTCOV: rm.read_twistcov,
         rm.ODOM: rm.read_odom_as_wheel,
@@ -112,6 +116,13 @@ def _choose(
         cands = [t for t in cands if not rm.is_gnss_velocity_topic(t)]
     if stream == "wheel" and rm.TOPIC_ACKERMANN in cands and rm.TOPIC_TWIST in cands:
         return [rm.TOPIC_ACKERMANN, rm.TOPIC_TWIST]  # canonical: steering + yaw rate
+    steer = [t for t in cands if conns[t] in rm.STEERING_REPORTS]
+    if stream == "wheel" and steer:
+        # a steering-only topic joins the speed topic (Autoware's SteeringReport beside its
+        # VelocityReport); alone it is no wheel odometry
+        speed = _choose(stream, {t: conns[t] for t in cands if t not in steer}, mapping, path,
+                        readers)  # fmt: skip
+        return speed + steer[:1] if speed else []
     if len(cands) <= 1:
         return cands
     if CANONICAL[stream] in cands:
@@ -532,11 +543,14 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
         for stream, fn in plan[topic]:
             raw = raws[(topic, stream)]
             for lt, m in zip(log_t.tolist(), msgs):
-                t = (
-                    lt
-                    if mapping.time == "log" or not hasattr(m, "header")
-                    else (rm.stamp_ns(m.header.stamp))
-                )
+                if mapping.time == "log":
+                    t = lt
+                elif hasattr(m, "header"):
+                    t = rm.stamp_ns(m.header.stamp)
+                elif hasattr(getattr(m, "stamp", None), "nanosec"):  # a stamp, no header
+                    t = rm.stamp_ns(m.stamp)
+                else:
+                    t = lt
                 if not raw.frame_id and hasattr(m, "header"):
                     raw.frame_id = m.header.frame_id
                 raw.append(int(t), fn(m))

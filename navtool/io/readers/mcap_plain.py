@@ -24,7 +24,12 @@ def norm_type(t: str) -> str:
 
 
 # the stamp of a type without a ROS header (Foxglove's schemas: a "timestamp")
-STAMPS = {"foxglove.LocationFix": "timestamp"}
+STAMPS = {
+    "foxglove.LocationFix": "timestamp",
+    # Autoware's SteeringReport carries a stamp without a header
+    "autoware_vehicle_msgs/msg/SteeringReport": "stamp",
+    "autoware_auto_vehicle_msgs/msg/SteeringReport": "stamp",
+}
 
 
 def read_imu_fields(m) -> dict:
