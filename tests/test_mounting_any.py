@@ -29,6 +29,8 @@ def _mounted(rec, rpy_deg):
         accel_b_mps2=np.asarray(rec.imu.accel_b_mps2) @ r_bi.T,
         gyro_b_rps=np.asarray(rec.imu.gyro_b_rps) @ r_bi.T,
     )
+    if rec.mag is None:
+        return replace(rec, imu=imu)
     mag = replace(rec.mag, field_b_T=np.asarray(rec.mag.field_b_T) @ r_bi.T)
     return replace(rec, imu=imu, mag=mag)
 
@@ -76,3 +78,21 @@ def test_causal_filter_of_a_smoothed_run_falls_back_to_a_loose_model():
     assert any("causal filter refused or down-weighted" in w for w in res.warnings)
     rms_s, _ = _errors(rec, res.solutions["fused"])
     assert rms_s < 2.0, rms_s
+
+
+@pytest.mark.parametrize("rpy", [(30, 0, 0), (0, -45, 0), (170, 10, 0)])
+def test_a_still_sensor_reports_its_own_tilt(rpy):
+    """A sensor at rest throughout, tilted (a tilt table, a bench): below 30° its tilt was the
+    attitude and the self-check called it diverged ('ground vehicle tilt'); beyond, the
+    mounting screen took it for a mounting and reported level. At rest no vehicle's level is
+    observable: the attitude is the IMU's own, consistently, said; no check fails."""
+    rec0 = simulate("static", seed=2, duration_s=120, profile=CONSUMER)
+    rec = _mounted(replace(rec0, mag=None), rpy)
+    res = fuse(rec)
+    sol = res.solutions["fused"]
+    r_true = Rotation.from_euler("xyz", rpy, degrees=True).inv()  # the IMU's attitude (level)
+    tilt = lambda r: np.degrees(np.arccos(np.clip(r.apply([0, 0, 1.0])[..., 2], -1, 1)))  # noqa: E731
+    got = tilt(Rotation.from_quat(sol.quat_nb_xyzw))
+    assert np.abs(got - tilt(r_true)).max() < 1.5, (got.max(), tilt(r_true))
+    assert any("the attitude is the IMU's own" in w for w in res.warnings)
+    assert not any("the IMU is mounted" in w or "self-check" in w for w in res.warnings)

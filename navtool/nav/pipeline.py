@@ -302,8 +302,11 @@ def _fuse(
     # board into them): nothing to screen
     autopilot = "navtool.vehicle" in (rec.metadata or {})
     forward_known = True  # the mounting's forward axis measured or given, not assumed
+    configured_mount = cfg.vehicle.imu_mounting_rpy_deg
+    n_warn = len(warnings)
     if rec.imu is not None and len(rec.imu) >= 100 and not autopilot:
         cfg, forward_known = screen_mounting(rec, cfg, calib, warnings)
+    screen_said = warnings[n_warn:]
     rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
     inp.q_gap = gap_noise(inp.t_ep, imu_gaps)
@@ -344,6 +347,18 @@ def _fuse(
         static[(inp.t_ep[1:] > a) & (inp.t_ep[:-1] < b)] = False
     still = still_log(inp, pre, cfg)
     if still is not None:
+        if cfg.vehicle.imu_mounting_rpy_deg != configured_mount:
+            # at rest throughout there is no vehicle to level: its tilt against the IMU's is
+            # unobservable (the mounting screen took a tilted sensor's own 30° for a mounting
+            # beyond 30° and kept it as the attitude below): the attitude is the IMU's own
+            cfg = cfg.with_vehicle(imu_mounting_rpy_deg=configured_mount)
+            for w in screen_said:
+                if w in warnings:
+                    warnings.remove(w)
+        still += (
+            "; the attitude is the IMU's own through the configured mounting (at rest a "
+            "vehicle's level is not observable: set [vehicle] imu_mounting_rpy_deg for it)"
+        )
         warnings.append(still)
         static = np.ones_like(static)
         inp, cfg = hold_still(inp, cfg)
@@ -691,6 +706,8 @@ def _fuse(
     if bad:
         warnings.append(outage_exit_warning(bad, len(outages)))
     ev = ev_job.result() if ev_job is not None else evidence(inp, static, rec.wheel)
+    if still is not None:  # a sensor at rest may sit at any tilt: no vehicle's level to keep
+        ev = replace(ev, ground=False)
     # each solution's own mounting (a causal filter's converges from its prior)
     mounts = {"smoothed": mount, "filter": filt_mount if smooth else mount}
     checks, check_warns = check_all(ev, sols, inp.t0_ns, mounts)
