@@ -96,3 +96,27 @@ def test_a_still_sensor_reports_its_own_tilt(rpy):
     assert np.abs(got - tilt(r_true)).max() < 1.5, (got.max(), tilt(r_true))
     assert any("the attitude is the IMU's own" in w for w in res.warnings)
     assert not any("the IMU is mounted" in w or "self-check" in w for w in res.warnings)
+
+
+@pytest.mark.parametrize("vel", [None, 0.3])
+@pytest.mark.parametrize("mistake", ["swapped", "west"])
+def test_a_mirrored_gnss_track_is_named(mistake, vel):
+    """Latitude and longitude swapped in a mapping, or west longitudes without their minus:
+    the track is a mirror image. Fused as it came: 90 of 120 fixes refused, lever arms 5 m
+    and the mounting 12° off, a dozen warnings none naming it. With the receiver's velocity
+    the track turns against it (named as the track's mirror image); without, against the
+    gyro (named, the track given as the other possibility). One line, exit 2."""
+    from navtool.errors import DataError
+    from navtool.model import Origin
+
+    rec = simulate("drive", seed=3, duration_s=300, n_outages=0, gnss_vel_sigma_mps=vel)
+    g = rec.gnss
+    if mistake == "swapped":
+        g = replace(g, lat_deg=np.asarray(g.lon_deg).copy(), lon_deg=np.asarray(g.lat_deg).copy())
+    else:
+        g = replace(g, lon_deg=-np.asarray(g.lon_deg))
+    origin = Origin(float(g.lat_deg[0]), float(g.lon_deg[0]), float(g.alt_m[0]))
+    bad = replace(rec, gnss=g, origin=origin, references={})
+    says = "turns against the receiver's own velocity" if vel else "GNSS track is a mirror"
+    with pytest.raises(DataError, match=says):
+        fuse(bad)

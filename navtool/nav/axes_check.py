@@ -35,16 +35,17 @@ SIGNIFICANT = 3.0  # the slope's distance from 0 in its standard errors, to be b
 CHORD_MAX_S = 10.0  # course changes over at most this, s
 
 
-def _course_changes(inp: NavInputs):
+def _course_changes(inp: NavInputs, positions: bool = False):
     """(epoch index a, epoch index b, course change rad, speeds at a and b m/s) between consecutive
-    GNSS epochs at speed: the receiver's velocity where it has one, else the fixes' chords
-    (those long against the fixes' σ: a metre receiver's 1 s chords at 3 m/s are noise)."""
+    GNSS epochs at speed: the receiver's velocity where it has one (unless ``positions``),
+    else the fixes' chords (those long against the fixes' σ: a metre receiver's 1 s chords at
+    3 m/s are noise)."""
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < MIN_INTERVALS + 2:
         return None
     t = inp.t_ep[j]
     v = inp.gnss_v[j, :2]
-    if np.isfinite(v[:, 0]).mean() >= 0.5:
+    if not positions and np.isfinite(v[:, 0]).mean() >= 0.5:
         good = np.ones(len(j), bool)
     else:
         # chords chained end to end, each ≥ 20 σ of the fixes long (1 s chords of a 2 m
@@ -78,6 +79,41 @@ def _course_changes(inp: NavInputs):
         return None
     dpsi = np.angle(np.exp(1j * (psi[k + 1] - psi[k])))
     return j[k], j[k + 1], dpsi, spd[k], spd[k + 1]
+
+
+def check_track(inp: NavInputs, topic: str) -> None:
+    """The fixes' track against the receiver's own velocity: the course of their positions
+    turning against the course of their velocity is a mirror image of the track — latitude
+    and longitude swapped in a mapping, or a hemisphere's sign lost (west longitudes or south
+    latitudes written without their minus, the E/W column dropped). Fused as they came (a
+    simulated drive with lat/lon swapped): 90 of 120 fixes refused, the lever arms 5 m and
+    the mounting 12° off, a dozen warnings none naming the cause. One line, exit 2."""
+    fixes = np.isfinite(inp.gnss_z[:, 0])
+    if not fixes.any() or np.isfinite(inp.gnss_v[fixes, 0]).mean() < 0.5:
+        return
+    ch = _course_changes(inp, positions=True)
+    if ch is None:
+        return
+    a, b, dpsi, _, _ = ch
+    # the receiver's course at the same epochs (its velocity at the nearest fix)
+    j = np.nonzero(np.isfinite(inp.gnss_v[:, 0]))[0]
+    k = np.clip(np.searchsorted(j, np.r_[a, b]), 0, len(j) - 1)
+    v = inp.gnss_v[j[k], :2]
+    if np.any(np.hypot(v[:, 0], v[:, 1]) < 0.5):
+        keep = np.hypot(v[:, 0], v[:, 1]) >= 0.5
+        keep = keep[: len(a)] & keep[len(a) :]
+    else:
+        keep = np.ones(len(a), bool)
+    psi = np.arctan2(v[:, 1], v[:, 0])
+    dv = np.angle(np.exp(1j * (psi[len(a) :] - psi[: len(a)])))[keep]
+    c = _slope(dpsi[keep], dv, np.ones(int(keep.sum())))
+    if c is not None and c < SLOPE:
+        raise DataError(
+            f"{topic}: the fixes' track turns against the receiver's own velocity (its "
+            f"course changes {c:+.2f}× the velocity's over {int(keep.sum())} intervals): a "
+            "mirror image — latitude and longitude swapped, or a hemisphere's sign lost (west "
+            "longitudes / south latitudes without their minus): check the mapping's columns"
+        )
 
 
 def check_axes(
@@ -117,6 +153,12 @@ def check_axes(
             "mirrored — a gyro axis, or the accelerometer's vertical, with the wrong sign "
             "(or all three accelerometer axes negated, as an iPhone app's export): check the "
             "mapping's axes"
+            + (
+                "; or, if they are right, the GNSS track is a mirror image (latitude and "
+                "longitude swapped, a west/south sign lost)"
+                if not np.isfinite(inp.gnss_v[:, 0]).any()  # (with velocity: check_track)
+                else ""
+            )
         )
     if accel_v is None:
         return None
