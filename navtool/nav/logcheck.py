@@ -202,6 +202,21 @@ def check_clocks(rec: Recording) -> None:
 
     if rec.imu is None or len(rec.imu) < 2:
         return
+    for name, s, lo, hi in (("IMU", rec.imu, 2e-5, 1.0), ("GNSS", rec.gnss, 1e-3, 300.0),
+                            ("wheel", rec.wheel, 5e-5, 60.0), ("magnetometer", rec.mag, 5e-5,
+                            60.0)):  # fmt: skip
+        if s is None or len(s) < 3:
+            continue
+        dt = float(np.median(np.diff(np.asarray(s.t_ns, np.int64)))) * 1e-9
+        if lo <= dt <= hi or dt <= 0:
+            continue
+        # an IMU every 10 s, or at 100 kHz: a time column in ms read as s (or µs as ms)
+        guess = "ms or µs read as s?" if dt > hi else "s read as ms or µs?"
+        raise DataError(
+            f"{s.topic or name}: its samples are {dt:.3g} s apart ({1.0 / dt:.3g} Hz), a rate "
+            f"no {name} has: the time column's unit is wrong ({guess}): give its unit in the "
+            'mapping (time = { column = ..., unit = "ms" })'
+        )
     a, b = int(rec.imu.t_ns[0]), int(rec.imu.t_ns[-1])
     for name, s, key in (("GNSS", rec.gnss, "gnss_time_offset"), ("wheel", rec.wheel,
                          "wheel_time_offset"), ("magnetometer", rec.mag, None)):  # fmt: skip

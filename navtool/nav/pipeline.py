@@ -286,11 +286,11 @@ def _fuse(
 ) -> FuseResult:
     """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
+    check_clocks(rec)  # (a wrong time unit or clock first: every later step depends on it)
     rec = imu_spikes(rec, warnings)
     rec = frozen_sensors(rec, warnings)
     rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
-    check_clocks(rec)
     rec, n_masked = hide_masked(rec, cfg)
     rec = wheel_spikes(rec, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)

@@ -1,0 +1,44 @@
+"""A time column in the wrong unit (ms read as s, s as µs): the rate no sensor has is named
+with the fix, one line, exit 2 (was an 'IMU gap of 10 s' listing a thousand windows, or a
+numpy error)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from navtool.errors import DataError
+from navtool.model import replace
+from navtool.nav import fuse
+from navtool.sim import simulate
+
+
+@pytest.mark.parametrize("k, says", [(1000.0, "ms or µs read as s"), (1e-3, "s read as ms")])
+def test_imu_time_unit_mistake(k, says):
+    rec = simulate("drive", seed=3, duration_s=60, n_outages=0)
+    t0 = int(rec.imu.t_ns[0])
+    imu = replace(rec.imu, t_ns=(t0 + (rec.imu.t_ns - t0) * k).astype(np.int64))
+    with pytest.raises(DataError, match=f"a rate no IMU has.*{says}"):
+        fuse(replace(rec, imu=imu))
+
+
+def test_csv_in_ms_declared_s_is_one_line(tmp_path, cli):
+    rec = simulate("drive", seed=3, duration_s=30, n_outages=0)
+    t = (rec.imu.t_ns - rec.imu.t_ns[0]) * 1e-6  # ms
+    a, w = np.asarray(rec.imu.accel_b_mps2), np.asarray(rec.imu.gyro_b_rps)
+    rows = ["t,ax,ay,az,gx,gy,gz"] + [
+        f"{t[i]:.3f},{a[i, 0]:.6f},{a[i, 1]:.6f},{a[i, 2]:.6f},{w[i, 0]:.7f},{w[i, 1]:.7f},"
+        f"{w[i, 2]:.7f}"
+        for i in range(len(t))
+    ]
+    (tmp_path / "imu.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "m.toml").write_text(
+        '[csv]\ntime = { column = "t", unit = "s" }\n[csv.imu]\n'
+        'accel = { columns = ["ax", "ay", "az"], unit = "m/s^2" }\n'
+        'gyro = { columns = ["gx", "gy", "gz"], unit = "rad/s" }\n'
+    )
+    r = cli(
+        "fuse", tmp_path / "imu.csv", "--mapping", tmp_path / "m.toml", "-o", tmp_path / "f.mcap"
+    )
+    assert r.code == 2 and "a rate no IMU has" in r.err, r.err
+    assert len(r.err.strip().splitlines()) == 1
