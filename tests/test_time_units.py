@@ -42,3 +42,23 @@ def test_csv_in_ms_declared_s_is_one_line(tmp_path, cli):
     )
     assert r.code == 2 and "a rate no IMU has" in r.err, r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("wheels", [True, False])
+def test_gnss_in_radians_read_as_degrees(wheels):
+    """Latitude/longitude in radians taken for degrees: the track shrinks 57.3×, a car's turns
+    at walking pace. With wheels: the wheel speed 60× the track, now with the radians named
+    (it said 'check the unit, wheel radius or encoder scale'); without: the IMU's turns
+    (lateral acceleration over yaw rate) against the fixes' speed (it fused, refusing 101 of
+    120 fixes as an IMU worse than it says)."""
+    from navtool.model import Origin
+
+    rec = simulate("drive", seed=3, duration_s=120, n_outages=0)
+    g = rec.gnss
+    g = replace(g, lat_deg=np.radians(g.lat_deg), lon_deg=np.radians(g.lon_deg))
+    bad = replace(rec, gnss=g, references={}, origin=Origin(float(g.lat_deg[0]),
+                  float(g.lon_deg[0]), 240.0))  # fmt: skip
+    if not wheels:
+        bad = replace(bad, wheel=None)
+    with pytest.raises(DataError, match="radians read as degrees"):
+        fuse(bad)

@@ -116,6 +116,70 @@ def check_track(inp: NavInputs, topic: str) -> None:
         )
 
 
+def check_track_scale(inp: NavInputs, w_vert: np.ndarray, accel_v: np.ndarray, topic: str):
+    """The fixes' speed against the speed the IMU's turns show: in a turn the lateral specific
+    force is speed × yaw rate (Groves 2013, §5.3), so lateral acceleration over the yaw rate
+    is the speed, whatever the GNSS says. A track scaled 1/57.3 (latitude/longitude in
+    radians read as degrees) gave a car's turns at walking pace: 101 of 120 fixes refused,
+    "the IMU is worse than it says". One line, exit 2, when the two differ 5× or more.
+    ``w_vert`` (M+1,) rad/s, ``accel_v`` (M, 3) m/s² per epoch interval (levelled)."""
+    fix = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(fix) < MIN_INTERVALS:
+        return
+    t_f = inp.t_ep[fix]
+    v = inp.gnss_v[fix, :2]
+    if np.isfinite(v[:, 0]).mean() >= 0.5:
+        ok = np.isfinite(v[:, 0])
+        t_s, spd = t_f[ok], np.hypot(v[ok, 0], v[ok, 1])
+    else:  # central chords over ±1.5 s
+        p = inp.gnss_z[fix, :2]
+        a = np.searchsorted(t_f, t_f - 1.5)
+        b = np.clip(np.searchsorted(t_f, t_f + 1.5, side="right") - 1, 0, len(t_f) - 1)
+        span = t_f[b] - t_f[a]
+        good = span > 1.0
+        t_s = t_f[good]
+        spd = np.hypot(*(p[b] - p[a])[good].T) / span[good]
+    if len(t_s) < MIN_INTERVALS:
+        return
+    # per epoch interval: mid time, yaw rate, lateral specific force
+    tm = 0.5 * (inp.t_ep[1:] + inp.t_ep[:-1])
+    w = 0.5 * (np.nan_to_num(w_vert[1:]) + np.nan_to_num(w_vert[:-1]))
+    # the horizontal specific force's size: the forward axis need not be known (a steady
+    # turn's is nearly all centripetal; braking in it only raises the IMU's speed a little)
+    lat = np.hypot(accel_v[:, 0], accel_v[:, 1])
+    j = np.clip(np.searchsorted(t_s, tm), 1, len(t_s) - 1)
+    near = np.minimum(np.abs(t_s[j] - tm), np.abs(t_s[j - 1] - tm)) <= 1.0
+    g = np.interp(tm, t_s, spd)
+    # (a highway curve: 0.03 rad/s at 20 m/s is 0.6 m/s²)
+    turn = near & (np.abs(w) > 0.03) & (lat > 0.5) & np.isfinite(lat)
+    v_all = np.abs(lat / np.where(turn, w, 1.0))
+    turn &= (v_all > 3.0) & (v_all < 80.0)  # a vehicle's speed, by the IMU
+    if turn.sum() < 20:
+        return
+    v_turn, g_t = v_all[turn], g[turn]
+    # one ratio throughout (a scale), not the fixes standing still: a frozen receiver, or a
+    # robot skidding round on the spot, its vibration passing for centripetal force (the
+    # Husky: "28 m/s"), give ratios of 0 or all over the place: no verdict
+    if np.mean(g_t > 0.02) < 0.9:
+        return
+    lr = np.log(np.maximum(g_t, 1e-6) / v_turn)
+    if np.median(np.abs(lr - np.median(lr))) > 0.4:
+        return
+    r = float(np.exp(np.median(lr)))
+    if 0.2 < r < 5.0:  # (an uncalibrated gyro's bias in the rate: a factor 2 at worst)
+        return
+    hint = (
+        " (1/57.3: latitude/longitude in radians read as degrees? map them in degrees)"
+        if 1 / 100 < r < 1 / 35
+        else " (the position columns' unit or scale?)"
+    )
+    raise DataError(
+        f"{topic}: the fixes' track moves at {r:.3g}× the speed the IMU's turns show (lateral "
+        f"acceleration over yaw rate, {int(turn.sum())} turning epochs: median "
+        f"{np.median(v_turn):.1f} m/s against the fixes' {np.median(g_t):.2f} m/s){hint}"
+    )
+
+
 def check_axes(
     inp: NavInputs,
     w_vert: np.ndarray,

@@ -26,7 +26,7 @@ from navtool._memory import trim
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav import kernels, packed
-from navtool.nav.axes_check import check_axes, check_track
+from navtool.nav.axes_check import check_axes, check_track, check_track_scale
 from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
@@ -366,7 +366,9 @@ def _fuse(
     if cfg.vehicle.ground and still is None:
         r_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
         topic = rec.imu.topic or "imu"
-        check_track(inp, (rec.gnss.topic if rec.gnss is not None else "") or "gnss")
+        g_topic = (rec.gnss.topic if rec.gnss is not None else "") or "gnss"
+        check_track(inp, g_topic)
+        check_track_scale(inp, w_vert, r_vb.apply(pre.accel_mean), g_topic)
         yaw = check_axes(inp, w_vert, r_vb.apply(pre.accel_mean), topic, forward_known)
         if yaw is not None:
             rpy = (Rotation.from_euler("z", -yaw) * r_vb).as_euler("xyz", True)

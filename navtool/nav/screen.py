@@ -387,7 +387,10 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
             "speed (a filter's velocity?); leave it out with --topic wheel=none"
         )
     hint = (
-        " (km/h? map the unit as 'km/h')"
+        " (57.3 = 180/π: the GNSS latitude/longitude in radians read as degrees? map them "
+        "in degrees)"
+        if 45 < ratio < 75
+        else " (km/h? map the unit as 'km/h')"
         if 2.7 < ratio < 4.5  # 3.6; GNSS noise lengthens short chords, turns shorten them
         else " (mph? map the unit as 'mph')"
         if 1.8 < ratio <= 2.7  # 2.24
