@@ -62,3 +62,27 @@ def test_gnss_in_radians_read_as_degrees(wheels):
         bad = replace(bad, wheel=None)
     with pytest.raises(DataError, match="radians read as degrees"):
         fuse(bad)
+
+
+@pytest.mark.parametrize("scale, says", [(0.0, "zero covariance"), (1e4, "unit mistake")])
+def test_gnss_covariance_zero_or_in_the_wrong_unit(scale, says):
+    """A driver's zero covariance called known (102 of 120 fixes refused, blamed on the IMU)
+    and one in cm² read as m² (σ 200 m for 2 m fixes: 10.6 m RMS): taken as unknown and
+    measured from the fixes' scatter, said."""
+    from navtool.io import read_recording, write_recording
+
+    rec = simulate("drive", seed=3, duration_s=120, n_outages=0)
+    g = rec.gnss
+    bad = replace(rec, gnss=replace(g, pos_cov_m2=np.asarray(g.pos_cov_m2) * scale))
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        r = read_recording(write_recording(bad, Path(d) / "c.mcap"))
+    res = fuse(r)
+    said = " ".join(res.warnings + r.provenance.get("notes", []))
+    assert says in said, said
+    assert res.counts["gnss"]["rejected"] <= 3
+    sol, gt = res.solutions["fused"], rec.references["/ground_truth/odom"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))) < 1.5

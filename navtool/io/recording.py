@@ -446,6 +446,17 @@ def read_recording(
         t, c, raws = cleaned["gnss"]
         cov = c["cov"].reshape(-1, 3, 3).copy()
         unknown = ~np.all(np.isfinite(cov.reshape(len(t), 9)), axis=1)
+        # a horizontal variance of zero (or below a millimetre's) is no receiver's: a driver
+        # that fills the covariance with zeros but calls it known (102 of 120 fixes refused
+        # and blamed on the IMU); unknown, like no covariance
+        with np.errstate(invalid="ignore"):
+            zero = ~unknown & ((cov[:, 0, 0] < 1e-6) | (cov[:, 1, 1] < 1e-6))
+        if zero.any():
+            unknown |= zero
+            notes.append(
+                f"{raws[0].topic}: {int(zero.sum())} fixes with a zero covariance (a driver "
+                "that does not fill it in): taken as unknown"
+            )
         if unknown.any():  # kept unknown (NaN): the fusion measures it from their scatter
             cov[unknown] = np.nan
             notes.append(

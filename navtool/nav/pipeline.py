@@ -176,6 +176,7 @@ def fuse(
     (said in a warning, with the key that sets it)."""
     cfg = outages_on_imu_clock(rec, cfg or FuseConfig())
     res = _fuse(rec, cfg, calib, method, smooth)
+    res = _oversized_gnss_covariance(rec, cfg, calib, method, smooth, res)
     if cfg.noise.gnss_vertical_sigma_m > 0 or rec.gnss is None:
         return res
     v = vertical_disagreement(res, rec.gnss)
@@ -205,6 +206,36 @@ def fuse(
         "fixes refused or down-weighted): kept as reported"
     )
     return res
+
+
+# the fixes' median NIS/3 below this: their σ is ≥ 20× what they scatter about the solution
+# (χ²₃'s median 0.79 / 400), no receiver's pessimism — a unit mistake (cm² or mm² read as m²)
+OVERSIZED_NIS = 0.79 / 400
+
+
+def _oversized_gnss_covariance(rec, cfg, calib, method, smooth, res):
+    """Fixes whose covariance is 20× or more their scatter about the solution (σ 200 m said
+    for 2 m fixes: 10.6 m RMS, 'the filter is pessimistic' the only word): fused again with
+    their covariance taken as unknown — measured from their scatter — and said."""
+    n = res.nis.get("gnss") if isinstance(res.nis, dict) else None
+    g = rec.gnss
+    if n is None or len(n) < 20 or g is None or g.pos_cov_m2 is None:
+        return res
+    med = float(np.median(np.asarray(n)[:, 1]))
+    if med >= OVERSIZED_NIS:
+        return res
+    cov = np.asarray(g.pos_cov_m2)
+    said = float(np.sqrt(np.nanmedian(cov[:, 0, 0])))
+    rec2 = replace(rec, gnss=replace(g, pos_cov_m2=np.full_like(cov, np.nan)))
+    res2 = _fuse(rec2, cfg, calib, method, smooth)
+    res2.warnings.insert(
+        0,
+        f"{g.topic or 'gnss'}: the fixes' covariance says σ {said:.3g} m, "
+        f"{np.sqrt(0.79 / med):.0f}× what they scatter about the solution (median NIS "
+        f"{med:.2g} where χ² expects 0.79): a unit mistake (cm² or mm² read as m²?): their σ "
+        "measured from their scatter instead; fix the covariance's unit",
+    )
+    return res2
 
 
 ABSOLUTE_OUTAGE_S = 1e8  # a START beyond this (3 years) is a stamp, not seconds into the log
