@@ -11,7 +11,8 @@ import pytest
 from conftest import DATA
 
 from navtool.io import Mapping
-from navtool.io.readers.can_read import Frames, _Decoder, _signal_bits
+from navtool.io.readers.can_files import Frames
+from navtool.io.readers.can_read import _Decoder, _signal_bits
 from navtool.io.recording import read_recording
 from navtool.nav import FuseConfig, fuse
 from navtool.report.masked import antenna_track, score_masked
@@ -147,7 +148,7 @@ def test_damaged_mdf4_frames_are_an_error_not_a_crash(tmp_path):
 
     import asammdf.blocks.mdf_v4 as m4
 
-    from navtool.io.readers.can_read import _guard_vlsd_extract
+    from navtool.io.readers.can_files import _guard_vlsd_extract
 
     _guard_vlsd_extract()
     with pytest.raises(ValueError, match="outside the signal data"):
@@ -170,3 +171,59 @@ def test_damaged_mdf4_frames_are_an_error_not_a_crash(tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, (r.returncode, r.stderr[-500:])
     assert "damaged.MF4" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+# a J1939 DBC as the standard's DBC files write CCVS1 (PGN 0xFEF1, the wheel-based speed,
+# SPN 84): its ID fixes priority 3 and source address 0xFE
+_J1939_DBC = """VERSION ""
+BS_:
+BU_:
+BO_ 2365518334 CCVS1: 8 Vector__XXX
+ SG_ WheelBasedVehicleSpeed : 8|16@1+ (0.00390625,0) [0|250.996] "km/h" Vector__XXX
+BA_DEF_ BO_ "VFrameFormat" ENUM "StandardCAN","ExtendedCAN","reserved","J1939PG";
+BA_ "VFrameFormat" BO_ 2365518334 3;
+"""
+
+
+@pytest.mark.parametrize("protocol_said", [True, False])
+def test_j1939_wheel_speed_by_parameter_group(tmp_path, protocol_said):
+    """A truck's or tractor's CCVS1 is sent as 0x18FEF100 (priority 6, the engine ECU's
+    address 0x00), not the DBC's 0x0CFEF1FE: matched by parameter group (the DBC's J1939
+    frame format, or an extended ID none of whose frames match exactly), from the most
+    frequent sender (a second one, 0xEE at a tenth of the rate, left out, said). It was
+    'none of the mapped CAN signals occurs in the log'."""
+    import can
+
+    rec_v = np.abs(np.sin(np.linspace(0, 3, 500))) * 20.0  # m/s
+    t0 = 1_767_225_600.0
+    log = tmp_path / "truck.log"
+    with can.Logger(str(log)) as w:
+        for i, v in enumerate(rec_v):
+            raw = int(round(v * 3.6 / 0.00390625))
+            data = bytes([0xFF, raw & 0xFF, raw >> 8, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF])
+            w.on_message_received(
+                can.Message(
+                    timestamp=t0 + 0.1 * i,
+                    arbitration_id=0x18FEF100,
+                    is_extended_id=True,
+                    data=data,
+                    channel="can0",
+                )
+            )
+            if i % 10 == 0:  # a tachograph's own CCVS1, another speed
+                w.on_message_received(can.Message(
+                    timestamp=t0 + 0.1 * i + 0.01, arbitration_id=0x18FEF1EE,
+                    is_extended_id=True, data=bytes([0xFF, 0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]),
+                    channel="can0"))  # fmt: skip
+    dbc = _J1939_DBC if protocol_said else _J1939_DBC.split("BA_DEF_")[0]
+    (tmp_path / "j1939.dbc").write_text(dbc)
+    m = tmp_path / "m.toml"
+    m.write_text(
+        '[can]\ndbc = ["j1939.dbc"]\n[can.wheel]\nspeed = "CCVS1.WheelBasedVehicleSpeed"\n'
+    )
+    r = read_recording(log, Mapping.load(m))
+    assert len(r.wheel) == len(rec_v)
+    np.testing.assert_allclose(r.wheel.speed_mps, rec_v, atol=0.00390625 / 3.6)
+    notes = " ".join(r.provenance["notes"])
+    assert "J1939 parameter group 0xFEF1 from source address 0x00" in notes
+    assert "also sent by 0xEE" in notes

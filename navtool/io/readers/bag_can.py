@@ -96,7 +96,8 @@ def read_bag_can(
 ) -> RawLog | None:
     """The streams the ``[can]`` mapping names, from the bag's can_msgs/Frame topics; None
     when the mapping has no ``[can]`` table or the bag no such topic."""
-    from navtool.io.readers.can_read import Frames, check_can_map, dbc_paths, decode_frames
+    from navtool.io.readers.can_files import Frames
+    from navtool.io.readers.can_read import check_can_map, dbc_paths, decode_frames
 
     if not mapping.can:
         return None

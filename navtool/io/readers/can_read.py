@@ -43,7 +43,6 @@ DBC scale) is recorded in the provenance (``quantization``), so noise can be jud
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +50,7 @@ import numpy as np
 
 from navtool.errors import ConfigError, InputError
 from navtool.io.raw import RawLog, RawStream
+from navtool.io.readers.can_files import Frames, extra_needed, read_frames
 from navtool.io.units import factor
 
 CAN_SUFFIXES = (".mf4", ".mdf", ".log", ".asc", ".blf", ".trc")
@@ -61,136 +61,6 @@ _KEYS = {
     "gnss": {"lat", "lon", "alt", "sigma_m", "sigma_up_m", "valid", "fix_type", "sats"},
     "wheel": {"speed", "steering", "valid", "scale"},
 }
-
-
-@dataclass
-class Frames:
-    """All data frames of one or more CAN logs, sorted by time."""
-
-    t_ns: np.ndarray  # int64, absolute (epoch) where the container says so
-    bus: np.ndarray  # int64 channel (1-based as loggers number them; 0 unknown)
-    can_id: np.ndarray  # int64 arbitration id
-    data: np.ndarray  # (N, 8) uint8, zero padded (CAN FD frames are cut to 8 bytes)
-    sources: list[str]
-
-
-def _extra(name: str):
-    raise ConfigError(f"reading {name} needs an extra: pip install 'navtool[can]'")
-
-
-def _collect_quietly(exc: BaseException) -> None:
-    """asammdf's half-built reader of a truncated file fails again in its ``__del__``; collect
-    it now with the unraisable-exception hook muted, so the user sees one line, not that."""
-    import gc
-    import sys
-
-    hook = sys.unraisablehook
-    sys.unraisablehook = lambda _u: None
-    try:
-        exc.__traceback__ = None
-        del exc
-        gc.collect()
-    finally:
-        sys.unraisablehook = hook
-
-
-def _guard_vlsd_extract() -> None:
-    """asammdf's C ``extract`` reads the variable-length samples (the CAN frames' DataBytes) at
-    the offsets stored in the file without checking them: a damaged file crashes the
-    interpreter (a segmentation fault, found by fuzzing a CANedge log). Its caller in
-    ``mdf_v4`` gets a version that checks every offset and length against the signal data
-    first and raises ValueError instead (numpy, ~10 ms per 300 000 frames)."""
-    import asammdf.blocks.mdf_v4 as m4
-
-    if getattr(m4.extract, "navtool_checked", False):
-        return
-    unchecked = m4.extract
-
-    def extract(signal_data, is_byte_array, offsets):
-        buf = np.frombuffer(signal_data, np.uint8)
-        off = np.asarray(offsets).astype(np.int64)
-        if len(off):
-            if off.min() < 0 or off.max() + 4 > len(buf):
-                raise ValueError("variable-length sample offsets outside the signal data")
-            ln = buf[off[:, None] + np.arange(4)].copy().view("<u4")[:, 0].astype(np.int64)
-            if (off + 4 + ln).max() > len(buf):
-                raise ValueError("a variable-length sample runs past the signal data")
-        return unchecked(signal_data, is_byte_array, offsets)
-
-    extract.navtool_checked = True
-    m4.extract = extract
-
-
-def _read_mdf(path: Path) -> tuple[np.ndarray, ...]:
-    try:
-        from asammdf import MDF
-    except ImportError:  # pragma: no cover - the extra is installed in the tests
-        _extra(path.name)
-    _guard_vlsd_extract()
-    try:
-        mdf = MDF(str(path))
-    except Exception as exc:  # asammdf raises many kinds
-        err = InputError(f"{path}: cannot open as MDF4 ({exc}); is it truncated?")
-        _collect_quietly(exc)
-        raise err from None
-    try:
-        start = mdf.header.start_time.timestamp()
-        for gi, g in enumerate(mdf.groups):
-            names = {c.name for c in g.channels}
-            if "CAN_DataFrame.ID" not in names:
-                continue
-            ids = mdf.get("CAN_DataFrame.ID", group=gi)
-            t = np.asarray(ids.timestamps, float)
-            bus = np.asarray(mdf.get("CAN_DataFrame.BusChannel", group=gi).samples, np.int64)
-            raw = np.asarray(mdf.get("CAN_DataFrame.DataBytes", group=gi).samples)
-            data = np.zeros((len(t), 8), np.uint8)
-            w = min(8, raw.shape[1]) if raw.ndim == 2 else 0
-            if w:
-                data[:, :w] = raw[:, :w]
-            t_ns = np.round((start + t) * 1e9).astype(np.int64)
-            return t_ns, bus, np.asarray(ids.samples, np.int64) & 0x1FFFFFFF, data
-    except Exception as exc:
-        raise InputError(f"{path}: MDF4 without readable CAN frames ({exc})") from exc
-    finally:
-        mdf.close()
-    raise InputError(f"{path}: MDF4 file holds no CAN_DataFrame channel group (bus logging)")
-
-
-def _read_python_can(path: Path) -> tuple[np.ndarray, ...]:
-    try:
-        import can
-    except ImportError:  # pragma: no cover
-        _extra(path.name)
-    t, bus, ids, rows = [], [], [], []
-    try:
-        for msg in can.LogReader(str(path)):
-            if msg.is_error_frame or msg.is_remote_frame:
-                continue
-            t.append(msg.timestamp)
-            ch = msg.channel
-            bus.append(int(ch) if isinstance(ch, int) or str(ch).isdigit() else 0)
-            ids.append(msg.arbitration_id)
-            rows.append(bytes(msg.data[:8]).ljust(8, b"\0"))
-    except Exception as exc:
-        raise InputError(f"{path}: cannot read as a CAN log ({exc}); is it truncated?") from exc
-    if not t:
-        raise InputError(f"{path}: no CAN data frames")
-    data = np.frombuffer(b"".join(rows), np.uint8).reshape(-1, 8)
-    t_ns = np.round(np.asarray(t) * 1e9).astype(np.int64)
-    return t_ns, np.asarray(bus, np.int64), np.asarray(ids, np.int64), data
-
-
-def read_frames(paths: list[Path]) -> Frames:
-    """Data frames of every file (a logger's split files are one log), sorted by time."""
-    parts = []
-    for p in paths:
-        if p.suffix.lower() in (".mf4", ".mdf"):
-            parts.append(_read_mdf(p))
-        else:
-            parts.append(_read_python_can(p))
-    t, bus, ids, data = (np.concatenate([q[i] for q in parts]) for i in range(4))
-    o = np.argsort(t, kind="stable")
-    return Frames(t[o], bus[o], ids[o], data[o], [str(p) for p in paths])
 
 
 def _signal_bits(data: np.ndarray, sig) -> np.ndarray:
@@ -224,7 +94,7 @@ class _Decoder:
             try:
                 import cantools
             except ImportError:  # pragma: no cover
-                _extra("a DBC")
+                extra_needed("a DBC")
             self.db = cantools.database.Database()
             for d in dbcs:
                 try:
@@ -233,11 +103,33 @@ class _Decoder:
                     raise InputError(f"{d}: not a readable DBC file ({exc})") from exc
         self.quantization: dict[str, float] = {}
         self.units: dict[str, str] = {}
+        self.notes: dict[str, str] = {}
 
-    def _rows(self, can_id: int) -> np.ndarray:
+    def _rows(self, can_id: int, name: str = "", j1939: bool = False) -> np.ndarray:
+        """The frames of ``can_id``; for a J1939 message (the DBC says so, or an extended ID
+        none of whose frames carry it exactly) those of its parameter group from the most
+        frequent source address: a J1939 ID holds the priority and the sender's address,
+        which the DBC's ID fixes to one ECU (CCVS1 0x0CFEF1FE) while the vehicle's ECU sends
+        0x18FEF100."""
         m = self.f.can_id == can_id
         if self.bus is not None:
             m &= self.f.bus == self.bus
+        if (j1939 or (can_id > 0x7FF and not m.any())) and can_id > 0x7FF:
+            ext = self.f.can_id > 0x7FF
+            mm = ext & (_pgn(self.f.can_id) == _pgn(np.int64(can_id)))
+            if self.bus is not None:
+                mm &= self.f.bus == self.bus
+            if mm.any():
+                sa = self.f.can_id[mm] & 0xFF
+                vals, counts = np.unique(sa, return_counts=True)
+                top = int(vals[np.argmax(counts)])
+                m = mm & ((self.f.can_id & 0xFF) == top)
+                also = ", ".join(f"0x{int(v):02X}" for v in vals if v != top)
+                self.notes[name] = (
+                    f"{name}: J1939 parameter group 0x{int(_pgn(np.int64(can_id))):04X} from "
+                    f"source address 0x{top:02X}"
+                    + (f" (also sent by {also}: left out)" if also else "")  # fmt: skip
+                )
         return np.nonzero(m)[0]
 
     def signal(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -266,7 +158,8 @@ class _Decoder:
             )
         if sig.is_float:
             raise ConfigError(f"{self.where}: {name} is an IEEE float signal (not supported)")
-        rows = self._rows(msg.frame_id)
+        j1939 = str(getattr(msg, "protocol", "") or "").lower() == "j1939"
+        rows = self._rows(msg.frame_id, mname, j1939)
         data = self.f.data[rows]
         keep = np.ones(len(rows), bool)
         if sig.multiplexer_ids:
@@ -287,6 +180,15 @@ class _Decoder:
         self.quantization["obd.speed"] = 1.0
         self.units["obd.speed"] = "km/h"
         return self.f.t_ns[m], self.f.data[m, 3].astype(float)
+
+
+def _pgn(can_id):
+    """J1939 parameter group number of 29-bit IDs (SAE J1939-21): data page and PDU format;
+    the PDU-specific byte too when it is a group extension (PDU2, PF ≥ 240), not a
+    destination address (PDU1)."""
+    i = np.asarray(can_id, np.int64)
+    dp, pf, ps = (i >> 24) & 0x3, (i >> 16) & 0xFF, (i >> 8) & 0xFF
+    return (dp << 16) | (pf << 8) | np.where(pf >= 240, ps, 0)
 
 
 def _si(dec: _Decoder, name: str, kind: str, units: dict[str, str], key: str):
@@ -420,6 +322,8 @@ def decode_frames(
         )
     for s in log.streams:
         log.topics_seen[s.topic] = s.msgtype
+    if dec.notes:
+        log.metadata["navtool.notes"] = {f"can {k}": v for k, v in dec.notes.items()}
     log.metadata["navtool.can"] = {
         "quantization": repr(dec.quantization),
         "units": repr(dec.units),
