@@ -86,3 +86,38 @@ def test_gnss_covariance_zero_or_in_the_wrong_unit(scale, says):
     sol, gt = res.solutions["fused"], rec.references["/ground_truth/odom"]
     ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
     assert np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))) < 1.5
+
+
+@pytest.mark.parametrize("unit", ["ddmm", "1e-7deg", "rad"])
+def test_csv_latlon_units(tmp_path, unit):
+    """Latitude/longitude columns as NMEA ddmm.mmmm, u-blox/PX4 integer 1e-7 degrees or
+    radians: without the unit the first two are beyond ±90°/±180°, said with the unit to
+    map (it was 'a damaged file, or a unit wrong by orders of magnitude'); with it, read."""
+    from navtool.io import read_recording
+    from navtool.io.mapping import Mapping
+
+    rec = simulate("drive", seed=3, duration_s=30, n_outages=0)
+    g = rec.gnss
+
+    def enc(x):
+        if unit == "ddmm":
+            d = np.floor(x)
+            return d * 100 + (x - d) * 60
+        return np.round(x * 1e7) if unit == "1e-7deg" else np.radians(x)
+
+    lat, lon = enc(np.asarray(g.lat_deg)), enc(np.asarray(g.lon_deg))
+    t = (g.t_ns - g.t_ns[0]) * 1e-9
+    rows = ["t,lat,lon,alt"] + [f"{a:.3f},{b:.10f},{c:.10f},240" for a, b, c in zip(t, lat, lon)]
+    (tmp_path / "g.csv").write_text("\n".join(rows) + "\n")
+    base = '[csv]\ntime = { column = "t", unit = "s" }\n[csv.gnss]\nalt = "alt"\n'
+    (tmp_path / "bare.toml").write_text(base + 'lat = "lat"\nlon = "lon"\n')
+    (tmp_path / "unit.toml").write_text(
+        base + f'lat = {{ column = "lat", unit = "{unit}" }}\n'
+        f'lon = {{ column = "lon", unit = "{unit}" }}\n'
+    )
+    if unit != "rad":  # (radians are within range: the track's scale tells, test above)
+        with pytest.raises(DataError, match=f'unit = "{unit}"'):
+            read_recording(tmp_path / "g.csv", Mapping.load(tmp_path / "bare.toml"))
+    r = read_recording(tmp_path / "g.csv", Mapping.load(tmp_path / "unit.toml"))
+    np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=2e-7)
+    np.testing.assert_allclose(r.gnss.lon_deg, g.lon_deg, atol=2e-7)

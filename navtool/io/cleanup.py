@@ -117,9 +117,12 @@ def clean(
         i = int(np.argmax(over))
         raise DataError(
             f"{topic}: {int(over.sum())} of {len(t)} samples have values beyond any physical "
-            f"range ({worst}; first at sample {i}): a damaged file, or a unit wrong by orders "
-            "of magnitude; fix the source (or map the field's unit) or pass --drop-invalid "
-            "to drop them"
+            f"range ({worst}; first at sample {i}): "
+            + (
+                _latlon_hint(vals)
+                or "a damaged file, or a unit wrong by orders of magnitude; fix the source (or "
+                "map the field's unit) or pass --drop-invalid to drop them"
+            )
         )
     if bad.any():
         if not drop_invalid:
@@ -210,3 +213,26 @@ def isolated_spikes(x: np.ndarray, thr: float) -> np.ndarray:
         med = np.median(a[lo[:, None] + np.arange(5)], axis=1)
         out[idx] = (np.abs(a[idx] - med) > thr).any(axis=1)
     return out
+
+
+def _latlon_hint(vals: dict) -> str:
+    """What latitudes/longitudes beyond ±90/±180 are, when all of them look alike: NMEA's
+    ddmm.mmmm (4504.2 for 45°04.2'), or the integer 1e-7 degrees of u-blox and PX4."""
+    if "lat" not in vals or "lon" not in vals:
+        return ""
+    lat, lon = (np.abs(np.asarray(vals[k], float)) for k in ("lat", "lon"))
+    ok = np.isfinite(lat) & np.isfinite(lon)
+    lat, lon = lat[ok], lon[ok]
+    if not len(lat):
+        return ""
+    if lat.max() < 9000 and lon.max() < 18000 and (lat % 100).max() < 60 and (lon % 100).max() < 60:
+        return (
+            "latitude/longitude look like NMEA's ddmm.mmmm (degrees × 100 + minutes): map "
+            'them with unit = "ddmm" (a CSV column: lat = { column = ..., unit = "ddmm" })'
+        )
+    if 9e4 < lat.max() <= 9e8 and lon.max() <= 1.8e9:
+        return (
+            "latitude/longitude look like integer 1e-7 degrees (u-blox, PX4): map them with "
+            'unit = "1e-7deg" (a CSV column: lat = { column = ..., unit = "1e-7deg" })'
+        )
+    return ""

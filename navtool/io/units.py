@@ -35,7 +35,22 @@ _FACTORS: dict[str, dict[str, float]] = {
     "time": {"s": 1e9, "ms": 1e6, "us": 1e3, "µs": 1e3, "ns": 1.0},
     "length": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "ft": 0.3048},
     "deg": {"deg": 1.0},
+    # latitude/longitude columns: degrees, radians, the integer 1e-7 degrees of u-blox/PX4;
+    # NMEA's ddmm.mmmm is not a factor ("ddmm": ``latlon_degrees``)
+    "latlon": {"deg": 1.0, "rad": 180 / math.pi, "1e-7deg": 1e-7, "ddmm": 1.0},
 }
+
+
+def latlon_degrees(v, unit: str | None):
+    """Latitude/longitude values in ``unit`` (see ``_FACTORS["latlon"]``) as degrees; NMEA's
+    ddmm.mmmm (degrees × 100 + minutes, sign kept) as dd + mm/60."""
+    import numpy as np
+
+    v = np.asarray(v, float)
+    if unit == "ddmm":
+        a = np.abs(v)
+        return np.sign(v) * (np.floor(a / 100.0) + (a % 100.0) / 60.0)
+    return v * factor("latlon", unit)
 
 
 # what a sensor's nominal sensitivity is given per (datasheets: LSB/g, LSB/(°/s), LSB/µT,

@@ -112,7 +112,8 @@ def check_track(inp: NavInputs, topic: str) -> None:
             f"{topic}: the fixes' track turns against the receiver's own velocity (its "
             f"course changes {c:+.2f}× the velocity's over {int(keep.sum())} intervals): a "
             "mirror image — latitude and longitude swapped, or a hemisphere's sign lost (west "
-            "longitudes / south latitudes without their minus): check the mapping's columns"
+            "longitudes / south latitudes without their minus), or the velocity's columns in "
+            "another order or frame (NED for ENU): check the mapping's columns"
         )
 
 

@@ -27,7 +27,8 @@ Mapping keys (TOML)::
     held = true       # device updates slower than the rows: keep rows where the value changes
 
     [csv.gnss]
-    lat = "latitude"                                     # degrees
+    lat = "latitude"                                     # degrees; or { column = ...,
+                                                         # unit = "rad" | "1e-7deg" | "ddmm" }
     lon = "longitude"
     alt = "altitude"                                     # m, optional
     sats = "num_sats"                                    # optional satellites used
@@ -72,7 +73,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.errors import ConfigError, DataError, InputError
 from navtool.io.raw import RawLog, RawStream
-from navtool.io.units import factor
+from navtool.io.units import factor, latlon_degrees
 
 _FRD_TO_FLU = np.diag([1.0, -1.0, -1.0])
 # body FLU→FRD is a rotation of π about x; world ENU→NED swaps x/y and flips z
@@ -237,9 +238,11 @@ def _vec(tab: _Table, spec: Any, kind: str, what: str) -> tuple[np.ndarray, np.n
     if isinstance(spec, (str, int)):
         spec = {"column": spec}
     cols = spec.get("columns") or [spec["column"]]
-    f = factor(kind, spec.get("unit")) if kind else 1.0
+    f = factor(kind, spec.get("unit")) if kind and kind != "latlon" else 1.0
     vals, empt = zip(*(tab.col(c, what) for c in cols))
     v = np.stack(vals, axis=1) * f
+    if kind == "latlon":
+        v = latlon_degrees(v, spec.get("unit"))
     e = np.stack(empt, axis=1)
     return (v[:, 0], e[:, 0]) if len(cols) == 1 else (v, e)
 
@@ -353,9 +356,9 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
             "speed": "speed",
             "steering": "angle",
             "orientation": "",
-            "lat": "",
-            "lon": "",
-            "alt": "",
+            "lat": "latlon",
+            "lon": "latlon",
+            "alt": "length",
             "sats": "",
             # GNSS accuracy and velocity per row (receivers' exports: hAcc/vAcc, NED speed)
             "sigma_h": "length",
