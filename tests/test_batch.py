@@ -225,8 +225,9 @@ def test_batch_skips_an_unplaceable_automatic_reference_and_keeps_fuse_figures(c
 
 def test_batch_finds_every_kind_of_log_in_a_folder(tmp_path):
     """A fleet folder as teams fill it: a zipped phone export (Sensor Logger), a comma2k19
-    segment directory, a GPX track and an RTKLIB .pos among the logs — each one log (the
-    zips were skipped, a segment's arrays or an export's CSVs would have been logs each)."""
+    segment directory, a GPX track, an RTKLIB .pos, a GnssLogger .txt and a candump .log
+    among the logs — each one log (the zips were skipped, a segment's arrays or an export's
+    CSVs would have been logs each; .txt/.log files were never taken); a README is none."""
     import shutil
     import zipfile
 
@@ -248,5 +249,11 @@ def test_batch_finds_every_kind_of_log_in_a_folder(tmp_path):
         z.writestr("a.txt", "x")
     (root / "track.gpx").write_text("<gpx></gpx>")
     (root / "rover.POS").write_text("% x\n")
+    # text logs known by their content (a GnssLogger log, a candump CAN log), not a README
+    (root / "gnss_log_2026_01_01.txt").write_text("# Fix,Provider,LatitudeDegrees\n")
+    (root / "can0.log").write_text("(1767225600.000000) can0 123#0011223344556677\n")
+    (root / "README.txt").write_text("the test drives of week 52\n")
     names = sorted(p.name for p in _expand(str(root)))
-    assert names == ["phone.zip", "rover.POS", "segment", "track.gpx"], names
+    want = ["can0.log", "gnss_log_2026_01_01.txt", "phone.zip", "rover.POS", "segment",
+            "track.gpx"]  # fmt: skip
+    assert names == want, names

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from navtool.errors import ConfigError
-from navtool.io.sniff import LOG_SUFFIXES
+from navtool.io.sniff import LOG_SUFFIXES, is_log_file
 
 # the log files a directory may hold: the readers' own list (``LOG_SUFFIXES``); a rosbag2
 # directory, a comma2k19 segment, a phone app's export directory or zip is one log
@@ -90,7 +90,7 @@ def _is_rosbag2_dir(p: Path) -> bool:
 
 
 def _is_log_file(q: Path) -> bool:
-    if q.suffix.lower() in LOG_SUFFIXES:
+    if is_log_file(q):
         return True
     if q.suffix.lower() == ".zip":  # a phone app's zipped export
         from navtool.io.readers.sensorlogger_read import is_export

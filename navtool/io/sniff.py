@@ -45,7 +45,26 @@ def log_files(path: Path) -> list[Path] | None:
         return None
     if segment_dir(path) is not None or route_segments(path) or is_export(path):
         return None
-    return sorted(f for f in path.iterdir() if f.is_file() and f.suffix.lower() in LOG_SUFFIXES)
+    return sorted(f for f in path.iterdir() if f.is_file() and is_log_file(f))
+
+
+# names many other files share: a log only when its content says so (a GnssLogger or NMEA
+# text log, a candump/Vector/PEAK CAN log; not a README.txt)
+_MAYBE_LOG = (".txt", ".log", ".asc", ".blf", ".trc")
+
+
+def is_log_file(f: Path) -> bool:
+    """A file a directory of logs holds as a log: by its suffix, or for ``_MAYBE_LOG``
+    names by its content."""
+    suf = f.suffix.lower()
+    if suf in LOG_SUFFIXES:
+        return True
+    if suf not in _MAYBE_LOG:
+        return False
+    try:
+        return sniff(f) in ("gnsslogger", "nmea", "can", "ubx")
+    except OSError:
+        return False
 
 
 def sniff(path: Path) -> str:
