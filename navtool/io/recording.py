@@ -142,6 +142,10 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
 
         with task(f"reading {path.name}"):
             return read_sensorlogger(path)
+    if kind == "novatel":
+        from navtool.io.readers.novatel_read import read_novatel
+
+        return read_novatel(path)
     if kind == "gnsslogger":
         from navtool.io.readers.gnsslogger_read import read_gnsslogger
 

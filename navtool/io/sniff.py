@@ -18,7 +18,7 @@ SUPPORTED = (
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
     "(directory), Sensor Logger phone exports (directory or .zip), GPX tracks (.gpx), "
-    "GnssLogger phone logs (gnss_log_*.txt)"
+    "GnssLogger phone logs (gnss_log_*.txt), NovAtel ASCII logs (#BESTPOSA)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 # any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
@@ -50,7 +50,7 @@ def log_files(path: Path) -> list[Path] | None:
 
 # names many other files share: a log only when its content says so (a GnssLogger or NMEA
 # text log, a candump/Vector/PEAK CAN log; not a README.txt)
-_MAYBE_LOG = (".txt", ".log", ".asc", ".blf", ".trc")
+_MAYBE_LOG = (".txt", ".log", ".asc", ".blf", ".trc", ".gps")
 
 
 def is_log_file(f: Path) -> bool:
@@ -62,7 +62,7 @@ def is_log_file(f: Path) -> bool:
     if suf not in _MAYBE_LOG:
         return False
     try:
-        return sniff(f) in ("gnsslogger", "nmea", "can", "ubx")
+        return sniff(f) in ("gnsslogger", "nmea", "can", "ubx", "novatel")
     except OSError:
         return False
 
@@ -70,7 +70,7 @@ def is_log_file(f: Path) -> bool:
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
     comma2k19 (a segment directory), sensorlogger (a phone app's export directory or zip),
-    gpx, gnsslogger (Google's GnssLogger app's text log), or
+    gpx, gnsslogger (Google's GnssLogger app's text log), novatel (NovAtel ASCII logs), or
     ``unknown: <what it looks like>``."""
     from navtool.io.readers.sensorlogger_read import is_export
 
@@ -96,6 +96,10 @@ def sniff(path: Path) -> str:
 
     if looks_like_gnsslogger(head):  # before NMEA: its NMEA rows are records of its own
         return "gnsslogger"
+    from navtool.io.readers.novatel_read import looks_like_novatel
+
+    if looks_like_novatel(head):
+        return "novatel"
     from navtool.io.readers.ubx_read import looks_like_ubx
 
     # before NMEA: a u-blox receiver's default output is NMEA text with the UBX frames
