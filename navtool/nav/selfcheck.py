@@ -472,9 +472,12 @@ def check_solution(
                     round(float(MAX_GRADE), 3),
                     "grade",
                     g <= MAX_GRADE,
-                    "the vertical velocity is steeper than any road for a ground vehicle: the "
-                    "height follows noisy GNSS heights (set [noise] vertical σ or --gnss-2d) "
-                    "or the vertical channel diverged",
+                    _CAUSE.get(
+                        name,
+                        "the vertical velocity is steeper than any road for a ground vehicle: "
+                        "the height follows noisy GNSS heights (set [noise] vertical σ or "
+                        "--gnss-2d) or the vertical channel diverged",
+                    ),
                 )
             )
     if reference is not None and reference is not sol:
