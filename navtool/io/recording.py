@@ -204,25 +204,17 @@ def _merge(stream: str, raws: list[RawStream]) -> tuple[np.ndarray, dict[str, np
         for t1, c1 in arrs[1:]:
             o = np.argsort(t1, kind="stable")
             t1 = t1[o]
-            idx = np.searchsorted(t1, t0)
-            idx = np.clip(idx, 0, len(t1) - 1)
-            hit = t1[idx] == t0
-            # another topic's own stamps (Autoware's SteeringReport beside its VelocityReport):
-            # interpolated, never across more than two of its periods
-            per = float(np.median(np.diff(t1))) if len(t1) > 1 else 0.0
+            # on the same stamps (Ackermann + twist as navtool writes them) or on its own
+            # (Autoware's SteeringReport beside its VelocityReport): interpolated, never
+            # across more than two of its periods
             j = np.clip(np.searchsorted(t1, t0), 1, max(len(t1) - 1, 1))
-            near = (
-                np.minimum(np.abs(t1[j] - t0), np.abs(t1[j - 1] - t0)) <= 2 * per
-                if len(t1) > 1
-                else np.zeros(len(t0), bool)
-            )
+            gap = np.minimum(np.abs(t1[j] - t0), np.abs(t1[j - 1] - t0))
+            near = gap <= 2 * float(np.median(np.diff(t1))) if len(t1) > 1 else gap == 0
             for k, v in c1.items():
                 if k not in out:
                     v = np.asarray(v, float)[o]
                     col = np.full(len(t0), np.nan)
-                    if len(t1) > 1 and v.ndim == 1:
-                        col[near] = np.interp(t0[near], t1, v)
-                    col[hit] = v[idx[hit]]
+                    col[near] = np.interp(t0[near], t1, v) if len(t1) > 1 else v[0]
                     out[k] = col
         return t0, out
     if stream == "imu":  # accelerometer and gyro on separate topics: joined on the first's stamps

@@ -99,11 +99,8 @@ def check_track(inp: NavInputs, topic: str) -> None:
     j = np.nonzero(np.isfinite(inp.gnss_v[:, 0]))[0]
     k = np.clip(np.searchsorted(j, np.r_[a, b]), 0, len(j) - 1)
     v = inp.gnss_v[j[k], :2]
-    if np.any(np.hypot(v[:, 0], v[:, 1]) < 0.5):
-        keep = np.hypot(v[:, 0], v[:, 1]) >= 0.5
-        keep = keep[: len(a)] & keep[len(a) :]
-    else:
-        keep = np.ones(len(a), bool)
+    moving = np.hypot(v[:, 0], v[:, 1]) >= 0.5  # (a course at rest is noise)
+    keep = moving[: len(a)] & moving[len(a) :]
     psi = np.arctan2(v[:, 1], v[:, 0])
     dv = np.angle(np.exp(1j * (psi[len(a) :] - psi[: len(a)])))[keep]
     c = _slope(dpsi[keep], dv, np.ones(int(keep.sum())))

@@ -72,9 +72,13 @@ def chord_half_span(p: np.ndarray, dt_fix: float) -> float:
 
 
 def _gnss_speed(rec: Recording, t: np.ndarray):
-    """(horizontal speed m/s at the IMU samples, where a fix is within 1 s, the chords'
-    half span s: 0 for the receiver's velocity), from the receiver's velocity or, without
-    it, the central chords of the fixes; (None, None, 0) without."""
+    """(horizontal speed m/s at the IMU samples, where a fix is within 1 s, the smoothing
+    window s that speed's derivative needs), from the receiver's velocity or, without it,
+    the central chords of the fixes; (None, None, 0) without. A receiver's speed is a
+    sample a fix: its derivative is constant between fixes and its noise (a phone's
+    0.2–0.5 m/s at 1 Hz: 0.3–0.7 m/s²) passes for acceleration unless smoothed over two
+    fix intervals (a 1 Hz phone log: correlation 0.53, gain 0.33, refused, over 0.5 s), and
+    over a chord's whole span."""
     g = rec.gnss
     if g is None or len(g) < 10:
         return None, None, 0.0
@@ -82,7 +86,8 @@ def _gnss_speed(rec: Recording, t: np.ndarray):
     tg = seconds(g.t_ns, rec.imu.t_ns[0])[ok]
     if len(tg) < 10:
         return None, None, 0.0
-    half = 0.0
+    dt_fix = float(np.median(np.diff(tg)))
+    win = 2.0 * dt_fix
     if g.vel_n_mps is not None and np.isfinite(np.asarray(g.vel_n_mps)[ok, :2]).all():
         sp = np.hypot(*np.asarray(g.vel_n_mps)[ok, :2].T)
     else:
@@ -96,9 +101,8 @@ def _gnss_speed(rec: Recording, t: np.ndarray):
         # receiver's consecutive fixes scatter by half a metre, so 0.2 s chords are speeds
         # good to 4 m/s (measured on the simulated consumer drive), ±1 s chords to 0.6 m/s;
         # an RTK receiver's centimetres allow the neighbours
-        dt_fix = float(np.median(np.diff(tg)))
         k = max(1, int(round(chord_half_span(p[:, :2], dt_fix) / max(dt_fix, 1e-3))))
-        half = k * dt_fix
+        win = max(win, 2.0 * k * dt_fix)
         i = np.arange(len(tg))
         a, b = np.clip(i - k, 0, len(tg) - 1), np.clip(i + k, 0, len(tg) - 1)
         span = tg[b] - tg[a]
@@ -114,7 +118,7 @@ def _gnss_speed(rec: Recording, t: np.ndarray):
     v = np.interp(t, tg, sp)
     j = np.clip(np.searchsorted(tg, t), 1, len(tg) - 1)
     near = np.minimum(np.abs(tg[j] - t), np.abs(tg[j - 1] - t)) <= 1.0
-    return v, near, half
+    return v, near, win
 
 
 def mounting(rec: Recording) -> dict:
@@ -132,7 +136,7 @@ def mounting(rec: Recording) -> dict:
     else:
         # no wheels: the receiver's speed over ground (a car drives forward; its Doppler
         # speed at a standstill is a few cm/s), where fixes are close enough to say it
-        v, near, half = _gnss_speed(rec, t)
+        v, near, win = _gnss_speed(rec, t)
         if v is None:
             raise CalibrationError(
                 "mounting calibration needs wheel speed or GNSS velocity to tell standstill "
@@ -140,13 +144,7 @@ def mounting(rec: Recording) -> dict:
             )
         still = near & (v < 0.1)
         v = np.where(near, v, 0.0)
-        # a receiver's speed is a sample a fix: its derivative is constant between fixes and
-        # its noise (a phone's 0.2–0.5 m/s at 1 Hz: 0.3–0.7 m/s²) passes for acceleration
-        # unless smoothed over a few fixes (a 1 Hz phone log: correlation 0.53, gain 0.33,
-        # refused, over 0.5 s; 2 s of smoothing per fix interval takes it)
-        tg = seconds(rec.gnss.t_ns, imu.t_ns[0])[np.asarray(rec.gnss.has_fix)]
-        win_s = max(win_s, 2.0 * float(np.median(np.diff(tg))))
-        win_s = max(win_s, 2.0 * half)  # the chords' own span
+        win_s = max(win_s, win)
     dt = float(np.median(np.diff(t)))
     k = max(int(round(win_s / dt)), 1)
 

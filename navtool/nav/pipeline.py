@@ -217,7 +217,7 @@ def _oversized_gnss_covariance(rec, cfg, calib, method, smooth, res):
     """Fixes whose covariance is 20× or more their scatter about the solution (σ 200 m said
     for 2 m fixes: 10.6 m RMS, 'the filter is pessimistic' the only word): fused again with
     their covariance taken as unknown — measured from their scatter — and said."""
-    n = res.nis.get("gnss") if isinstance(res.nis, dict) else None
+    n = res.nis.get("gnss")
     g = rec.gnss
     if n is None or len(n) < 20 or g is None or g.pos_cov_m2 is None:
         return res
@@ -398,9 +398,10 @@ def _fuse(
         r_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
         topic = rec.imu.topic or "imu"
         g_topic = (rec.gnss.topic if rec.gnss is not None else "") or "gnss"
+        accel_v = r_vb.apply(pre.accel_mean)
         check_track(inp, g_topic)
-        check_track_scale(inp, w_vert, r_vb.apply(pre.accel_mean), g_topic)
-        yaw = check_axes(inp, w_vert, r_vb.apply(pre.accel_mean), topic, forward_known)
+        check_track_scale(inp, w_vert, accel_v, g_topic)
+        yaw = check_axes(inp, w_vert, accel_v, topic, forward_known)
         if yaw is not None:
             rpy = (Rotation.from_euler("z", -yaw) * r_vb).as_euler("xyz", True)
             warnings.append(

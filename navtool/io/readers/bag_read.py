@@ -243,6 +243,8 @@ def read_bag(
             n += 1
             if progress and n % 5000 == 0:
                 progress(n)
+        for r in raws.values():
+            _unstamped(r, log)
         log.streams = [_parsed(r, log) for r in raws.values()]
         _one_clock(log)
         _add_can(log, path, reader, conns, mapping, ts, dbc)
@@ -353,9 +355,7 @@ def _take(v, keep: np.ndarray):
 
 
 def _parsed(raw: RawStream, log: RawLog) -> RawStream:
-    """A topic of raw NMEA sentences as the fixes they hold (other streams as they are);
-    a topic without header stamps on the record time (``_unstamped``)."""
-    _unstamped(raw, log)
+    """A topic of raw NMEA sentences as the fixes they hold (other streams as they are)."""
     if raw.msgtype != rm.NMEA_SENTENCE:
         return raw
     from navtool.io.readers.nmea_read import sentence_stream
