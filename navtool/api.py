@@ -205,7 +205,13 @@ def _calibration(
                 f"stretches disagree by ±{sd:.1f}° (jackknife over them); calibrate on a log "
                 "with more straight speeding up and braking on level roads, or measure it"
             )
-        if sec["static_samples"] < 100:
+        if not sec["yaw_observed"]:
+            warns.append(
+                "mounting: the log never moves: roll/pitch from gravity; the yaw "
+                f"({sec['rpy_deg'][2]:.1f}°: the IMU's x taken as forward) is not observed — "
+                "calibrate on a drive with straight speeding up and braking, or measure it"
+            )
+        elif sec["static_samples"] < 100:
             warns.append(
                 "mounting: no standstill in the log: roll/pitch from gravity while driving "
                 "steadily straight (they carry the roads' mean grade and camber); for the "

@@ -412,3 +412,12 @@ def test_implausible_matrices_are_refused():
         check_matrix("accel", np.diag([1.0, 1.0, 1 / 2048]), "declare the counts")
     with pytest.raises(CalibrationError, match="cross-axis"):
         check_matrix("gyro", [[1, 0.3, 0], [0, 1, 0], [0, 0, 1]], "")
+
+
+def test_sample_counter_column_is_named_with_the_rate_to_give(cli, tmp_path):
+    """imucal's example session as a new user gives it (columns n_samples, gyr_x, …, no
+    time): the refusal names the counter and the mapping key that makes it a time."""
+    csv = FERRARIS / "example_ferraris_session.csv"
+    r = cli("calibrate", "accel", csv, "-o", tmp_path / "x.json")
+    assert r.code == 2 and "Traceback" not in r.err
+    assert "'n_samples' looks like a sample counter" in r.err and "rate_hz" in r.err

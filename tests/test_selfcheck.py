@@ -296,6 +296,29 @@ def test_static_xsens_velocity_twist_is_no_wheel_speed(cli, tmp_path):
     assert cli("fuse", XSENS, "--topic", "wheel=none", "-o", tmp_path / "y.mcap").code == 0
 
 
+def test_static_xsens_calibrations_name_the_velocity_and_level_the_sensor(cli, tmp_path):
+    """The same bag through the calibrations: with its /velocity read as wheel speed, every
+    rest was a cruise ("no static segment", "record the vehicle parked with the engine
+    running" on a log at rest from start to end); each now names the topic as in the fusion.
+    Without it the mounting is the level (gravity's direction, roll/pitch within 0.5° of the
+    mean specific force's) with the yaw said to be unobserved (it was "no acceleration or
+    turning ... to observe the yaw": nothing)."""
+    for kind in ("gyro", "noise", "mounting"):
+        r = cli("calibrate", kind, XSENS, "-o", tmp_path / f"{kind}.json")
+        assert r.code == 2 and "Traceback" not in r.err, (kind, r.err)
+        assert "/velocity" in r.err and "--topic wheel=none" in r.err, (kind, r.err)
+    out = tmp_path / "m.json"
+    r = cli("calibrate", "mounting", XSENS, "--topic", "wheel=none", "-o", out)
+    assert r.code == 0, r.err
+    assert "yaw" in r.err and "not observed" in r.err
+    m = json.loads(out.read_text())["mounting"]
+    assert m["yaw_observed"] is False and m["static_samples"] > 300
+    rec = read_recording(XSENS, Mapping.load(None).with_topics(["wheel=none"]))
+    f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
+    up = Rotation.from_quat(m["rotation_xyzw"]).apply(f / np.linalg.norm(f))
+    assert np.degrees(np.arccos(up[2])) < 0.5  # the IMU's mean specific force maps to +z
+
+
 def test_gnss_track_length_is_not_lengthened_by_the_fixes_noise():
     """A 1 Hz receiver with white 2 m noise (the simulated calibrated car, no wheels): chords
     chosen on the fixes themselves kept the ones their noise lengthened, and each chord's noise

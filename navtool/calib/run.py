@@ -13,6 +13,7 @@ from navtool.calib.plausible import check_matrix
 from navtool.calib.static import find_static, require_static, saturated_mask
 from navtool.errors import CalibrationError, TopicError
 from navtool.model import Recording, seconds
+from navtool.nav.standstill import not_a_wheel_speed, samples_still
 
 
 def _imu(rec: Recording):
@@ -31,6 +32,9 @@ def _wheels_still(rec: Recording, t: np.ndarray, segments, min_len_s: float):
     tw = (rec.wheel.t_ns - rec.imu.t_ns[0]) * 1e-9
     j = np.clip(np.searchsorted(tw, t), 0, len(tw) - 1)
     still = np.abs(np.asarray(rec.wheel.speed_mps))[j] < 0.01
+    if still.mean() < 0.2 and samples_still(t, rec.imu.accel_b_mps2, rec.imu.gyro_b_rps):
+        # every rest would be refused as a cruise
+        raise not_a_wheel_speed(rec.wheel.topic, rec.wheel.speed_mps)
     min_len = int(min_len_s * (len(t) - 1) / max(t[-1] - t[0], 1e-9))
     out = []
     for s0, e0 in segments:

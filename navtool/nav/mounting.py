@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from navtool.errors import CalibrationError
 from navtool.model import Recording, seconds
 from navtool.nav.so3 import level_rotation
+from navtool.nav.standstill import not_a_wheel_speed, samples_still
 
 CHORD_HALF_S = 1.5  # a speed from positions alone: central chords over at most ± this, s
 
@@ -133,6 +134,14 @@ def mounting(rec: Recording) -> dict:
         tw = seconds(rec.wheel.t_ns, imu.t_ns[0])
         v = np.interp(t, tw, rec.wheel.speed_mps)
         still = np.abs(v) < 0.02  # wheel odometry noise at standstill is a few mm/s
+        if still.mean() < 0.2 and samples_still(t, a, imu.gyro_b_rps):
+            raise not_a_wheel_speed(rec.wheel.topic, rec.wheel.speed_mps)
+    elif samples_still(t, a, imu.gyro_b_rps):
+        # no wheels and an IMU that never moves (a bench or a parked car): all of it is a
+        # standstill, whatever the receiver's wander says (a static Xsens bag's fixes: 2.5 m
+        # of scatter, chord "speeds" of metres per second)
+        v = np.zeros(len(t))
+        still = np.ones(len(t), bool)
     else:
         # no wheels: the receiver's speed over ground (a car drives forward; its Doppler
         # speed at a standstill is a few cm/s), where fixes are close enough to say it
@@ -179,6 +188,16 @@ def mounting(rec: Recording) -> dict:
     lev = r_tilt.apply(a)
     yaw_rate = r_tilt.apply(np.array(imu.gyro_b_rps))[:, 2]  # about the vertical, any mounting
     yaw_rate -= yaw_rate[level].mean()  # an uncalibrated gyro's bias
+    if still.mean() > 0.95:
+        # a log that never moves (a parked car, a bench): the level is measured, the yaw
+        # is not — nothing at rest tells the forward axis; it stays the IMU's x, said
+        return {
+            "rotation_xyzw": r_tilt.as_quat().tolist(),
+            "rpy_deg": np.degrees(r_tilt.as_euler("xyz")).tolist(),
+            "static_samples": int(still.sum()),
+            "straight_samples": 0,
+            "yaw_observed": False,
+        }
     straight = (np.abs(acc) > 0.5) & (np.abs(smooth(yaw_rate)) < 0.02) & (v > 1) & valid
     if straight.sum() >= 100:
         hx, hy = smooth(lev[:, 0])[straight], smooth(lev[:, 1])[straight]
@@ -227,4 +246,5 @@ def mounting(rec: Recording) -> dict:
         "accel_gain": gain,
         # how far the straight stretches disagree on the yaw (jackknife; NaN: < 3 of them)
         "yaw_sigma_deg": yaw_sd,
+        "yaw_observed": True,
     }

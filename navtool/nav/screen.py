@@ -18,7 +18,7 @@ from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
-from navtool.nav.standstill import imu_still, true_runs
+from navtool.nav.standstill import imu_still, not_a_wheel_speed, true_runs
 
 MIN_TURN_RPS = 0.05  # epochs turning faster than this carry the yaw-rate comparisons
 MIN_EPOCHS = 20
@@ -299,11 +299,13 @@ def screen_mounting(rec, cfg: FuseConfig, calib, warnings: list[str]) -> tuple[F
     from navtool.nav.mounting import mounting
 
     if calib is not None and "mounting" in getattr(calib, "sections", {}):
-        return cfg, True
+        return cfg, bool(calib.sections["mounting"].get("yaw_observed", True))
     prior = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
     known = True
     try:
         m = mounting(rec)
+        if not m["yaw_observed"]:
+            raise NavtoolError("the log never moves: no forward axis")
         est = Rotation.from_quat(m["rotation_xyzw"])
         what = (
             "gravity at standstill and the forward acceleration"
@@ -380,12 +382,7 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
         # the IMU never moved: the GNSS chords are the receiver's wander, and a "wheel
         # speed" that is not zero is no wheel speed (a static Xsens MTi-G's filter velocity,
         # TwistStamped /velocity: 0.6 m/s)
-        moving = np.abs(inp.speed[np.isfinite(inp.speed)])
-        raise DataError(
-            f"{topic}: read as wheel speed, it says {float(np.median(moving)):.2f} m/s "
-            "(median) while the IMU shows no motion over the whole log: it is not a wheel "
-            "speed (a filter's velocity?); leave it out with --topic wheel=none"
-        )
+        raise not_a_wheel_speed(topic, inp.speed[np.isfinite(inp.speed)])
     hint = (
         " (57.3 = 180/π: the GNSS latitude/longitude in radians read as degrees? map them "
         "in degrees)"

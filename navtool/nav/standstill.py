@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from navtool.errors import DataError
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
@@ -293,22 +294,39 @@ def _drop_short_runs(mask: np.ndarray, t_ep: np.ndarray, min_s: float) -> np.nda
 
 
 def imu_still(inp: NavInputs) -> bool:
-    """The IMU never moves over the whole log: one-second windows of the raw samples (an
-    epoch may hold a single sample) within absolute bounds, 99 % of them: a bench-still MEMS
-    part stays within a few mg and 1 °/s of its mean, while a moving ground vehicle's
-    vibration alone is ~0.1 m/s² and a turn moves the mean rate."""
-    rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+    """The IMU never moves over the whole log (``samples_still`` of the raw samples: an epoch
+    may hold a single sample)."""
+    return samples_still(inp.t_imu, inp.accel, inp.gyro)
+
+
+def samples_still(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> bool:
+    """The IMU never moves over the whole log (t s, accel m/s², gyro rad/s: raw samples):
+    one-second windows within absolute bounds, 99 % of them: a bench-still MEMS part stays
+    within a few mg and 1 °/s of its mean, while a moving ground vehicle's vibration alone is
+    ~0.1 m/s² and a turn moves the mean rate."""
+    rate = 1.0 / max(float(np.median(np.diff(t_s))), 1e-4)
     w = max(int(round(rate)), 1)
-    n = len(inp.t_imu) // w
+    n = len(t_s) // w
     if n < 5:
         return False
-    acc = inp.accel[: n * w].reshape(n, w, 3)
-    gyr = inp.gyro[: n * w].reshape(n, w, 3)
+    acc = np.asarray(accel)[: n * w].reshape(n, w, 3)
+    gyr = np.asarray(gyro)[: n * w].reshape(n, w, 3)
     fm, gm = acc.mean(axis=1), gyr.mean(axis=1)
     quiet = (acc.std(axis=1).max(axis=1) < 0.08) & (gyr.std(axis=1).max(axis=1) < 0.02)
     quiet &= np.linalg.norm(gm - np.median(gm, axis=0), axis=1) < 0.01
     quiet &= np.linalg.norm(fm - np.median(fm, axis=0), axis=1) < 0.1
     return bool(quiet.mean() >= 0.99)
+
+
+def not_a_wheel_speed(topic: str, speed_mps: np.ndarray) -> DataError:
+    """The error for a "wheel speed" that moves while the IMU never does (a static Xsens
+    MTi-G's own filter velocity, TwistStamped /velocity: 0.4 m/s): no wheel speed."""
+    v = np.abs(np.asarray(speed_mps, float))
+    return DataError(
+        f"{topic}: read as wheel speed, it says {float(np.nanmedian(v)):.2f} m/s (median) "
+        "while the IMU shows no motion over the whole log: it is not a wheel speed (a "
+        "filter's velocity?); leave it out with --topic wheel=none"
+    )
 
 
 def still_fixes(inp: NavInputs) -> NavInputs:

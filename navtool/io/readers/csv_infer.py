@@ -201,6 +201,13 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
     return q, axis, unit
 
 
+# a sample counter's name (imucal's n_samples, a logger's "sample", "index", "seq"): a time
+# only with the sensor's rate, which nothing in the file says
+_COUNTER = re.compile(
+    r"(n_?)?(samples?|sample_?(no|nr|num|index|count)|index|idx|seq|counter|count)"
+)
+
+
 def _epoch_unit(value: str) -> str | None:
     """The unit of a Unix timestamp by its size alone (years 2001–2286 in s, ms, µs or ns:
     ranges that do not overlap), else None (a time from the log's start is never guessed)."""
@@ -286,9 +293,16 @@ def infer_csv_map(
         m["time"] = {"column": c[0], "unit": u}
         said.append(f"time '{c[0]}' in {u} (its values are Unix time)")
     else:
+        counter = next((h for h in header if _COUNTER.fullmatch(h.strip().lower())), None)
+        hint = (
+            f"; '{counter}' looks like a sample counter: give its rate (time = {{ column = "
+            f'"{counter}", rate_hz = … }})'
+            if counter
+            else ""
+        )
         return None, (
             "no time column with its unit (t_s, time_ns, 'Time (s)', gps_week + gps_tow_s) "
-            "or of Unix time"
+            "or of Unix time" + hint
         )
     unitless = [
         c
