@@ -188,7 +188,18 @@ def _calibration(
             g = float(normal_gravity(latitude_deg, altitude_m))
         name, sec, warns = cr.calibrate_accel(rec, g or G0_STANDARD)
     elif kind == "gyro":
-        name, sec, warns = cr.calibrate_gyro(rec, turn_angle_deg, accel)
+        try:
+            name, sec, warns = cr.calibrate_gyro(rec, turn_angle_deg, accel)
+        except cr.NoRest:
+            if turn_angle_deg:
+                raise
+            # a log that never stops (a drive cut while moving): the bias from the fusion
+            cfg = config if isinstance(config, FuseConfig) else FuseConfig.load(config)
+            name, sec = "gyro", vehicle.gyro_bias_from_drive(rec, cfg)
+            warns.append(
+                "gyro: the log never stands still: the bias is the fusion's estimate over the "
+                "drive (σ in the JSON); a few seconds at rest measure it directly"
+            )
     elif kind == "mag":
         name, sec, warns = cr.calibrate_mag(rec)
     elif kind == "noise":

@@ -189,6 +189,11 @@ def test_odometer_and_mounting_from_a_drive(cli, tmp_path):
     p = write_recording(rec, tmp_path / "d.mcap")
     r = cli("calibrate", "odometer", p, "-o", tmp_path / "c.json")
     assert r.code == 0 and "scale" in json.loads((tmp_path / "c.json").read_text())["odometer"]
+    # without a steering angle (a robot's or a car's speed alone) the offset would be its
+    # prior, 0 ± 1°: not reported as calibrated
+    o2 = odometer(replace(rec, wheel=replace(rec.wheel, steering_rad=None)), FuseConfig())
+    assert abs(o2["scale"] / tr["odo_scale"] - 1) < 0.003
+    assert "steering_offset_rad" not in o2 and "no steering angle" in o2["note"]
 
 
 def test_noise_on_a_drive_uses_the_wheels_standstill():
@@ -421,3 +426,23 @@ def test_sample_counter_column_is_named_with_the_rate_to_give(cli, tmp_path):
     r = cli("calibrate", "accel", csv, "-o", tmp_path / "x.json")
     assert r.code == 2 and "Traceback" not in r.err
     assert "'n_samples' looks like a sample counter" in r.err and "rate_hz" in r.err
+
+
+def test_gyro_bias_of_a_drive_that_never_stops():
+    """A phone-grade car minute cut while moving (no standstill: "found 0 static segments",
+    nothing calibrated): the bias is the fusion's smoothed state over the drive, said so.
+    Measured against the simulator's 4 °/s-class bias: within 0.01 °/s on each axis."""
+    from navtool import api
+    from navtool.nav import FuseConfig
+    from navtool.sim.profiles import CONSUMER
+
+    prof = replace(CONSUMER, gyro_bias_rps=np.radians(4.0))
+    rec = simulate("drive", seed=3, duration_s=120.0, profile=prof)
+    t0 = int(rec.imu.t_ns[0])
+    rec = rec.window(t0 + 5_000_000_000, t0 + 100_000_000_000)  # moving all along
+    with pytest.warns(Warning, match="never stands still"):
+        cal = api.calibrate("gyro", rec, config=FuseConfig().with_vehicle(steering_ratio=15.0))
+    g = cal.sections["gyro"]
+    err = np.degrees(np.asarray(g["bias_rps"]) - sim_truth(rec)["gyro_bias_rps"])
+    assert np.all(np.abs(err) < 0.01), err
+    assert "over the drive" in g["method"]

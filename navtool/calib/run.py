@@ -16,6 +16,10 @@ from navtool.model import Recording, seconds
 from navtool.nav.standstill import not_a_wheel_speed, samples_still
 
 
+class NoRest(CalibrationError):
+    """No static stretch in the log (a gyro's bias is then the fusion's, from a drive)."""
+
+
 def _imu(rec: Recording):
     if rec.imu is None:
         raise TopicError("no IMU stream in the log; name it with --topic imu=TOPIC")
@@ -94,7 +98,10 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
     t, a, g = _imu(rec)
     st = find_static(t, a, g)
     st.segments = _wheels_still(rec, t, st.segments, 1.0)
-    require_static(st, "gyro calibration", 1)
+    try:
+        require_static(st, "gyro calibration", 1)
+    except CalibrationError as exc:
+        raise NoRest(str(exc)) from None
     bias, sd = gyro_fit.bias_from_static(g, st.segments)
     # a tumble needs poses that turn gravity through large angles about different axes; the
     # standstills of a drive all see gravity the same way and would fit noise
