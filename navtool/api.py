@@ -165,6 +165,31 @@ def calibrate(
     return cal
 
 
+# the unit mistakes that make a calibration's numbers meaningless (a tumble's gyro in deg/s
+# fitted an identity matrix with a bias of 23 "rad/s"; a magnetometer in µT had its sphere
+# refused as "too little coverage"): refused with the mapping fix, as the fusion does. Only
+# the sure ones: a field far from the Earth's (a car's hard iron) is what a fit removes
+_CALIBRATION_UNITS = {
+    "accel": ("accelerometer",),
+    "gyro": ("gyro",),
+    "noise": ("accelerometer", "gyro"),
+    "mag": ("magnetic field", "the magnetometer"),
+    "mounting": ("accelerometer",),
+}
+_SURE = ("data look like", "no gravity in it", "reads 0 in every sample")
+
+
+def _check_calibration_units(kind: str, rec) -> None:
+    from navtool.errors import DataError
+    from navtool.info import sanity_warnings
+
+    subjects = _CALIBRATION_UNITS.get(kind, ())
+    for w in sanity_warnings(rec) if subjects else ():
+        body = w.split(": ", 1)[-1]
+        if body.startswith(subjects) and any(m in body for m in _SURE):
+            raise DataError(f"{w}; calibration stopped")
+
+
 def _calibration(
     kind,
     rec,
@@ -182,6 +207,7 @@ def _calibration(
     from navtool.nav import FuseConfig
 
     warns: list[str] = []
+    _check_calibration_units(kind, rec)
     if kind == "accel":
         g = gravity_mps2
         if g is None and latitude_deg is not None:

@@ -65,7 +65,8 @@ def sanity_warnings(rec: Recording) -> list[str]:
         elif not 8.0 < norm < 11.5:
             w.append(
                 f"{topic}: accelerometer magnitude at rest is {norm:.2f} m/s², not ≈ 9.81: "
-                "check the unit and scale"
+                "check the unit and scale (raw counts? declare them: [units] accel = "
+                '"counts:LSB_PER_G", e.g. counts:2048)'
             )
         else:
             mz = float(np.median(a_rest[:, 2]))

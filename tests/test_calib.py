@@ -446,3 +446,29 @@ def test_gyro_bias_of_a_drive_that_never_stops():
     err = np.degrees(np.asarray(g["bias_rps"]) - sim_truth(rec)["gyro_bias_rps"])
     assert np.all(np.abs(err) < 0.01), err
     assert "over the drive" in g["method"]
+
+
+@pytest.mark.parametrize(
+    ("kind", "sim", "stream", "field", "factor", "says"),
+    [
+        ("accel", "tumble", "imu", "accel_b_mps2", 1 / 9.80665, "data look like g"),
+        ("gyro", "tumble", "imu", "gyro_b_rps", np.degrees(1.0), "data look like deg/s"),
+        ("mag", "mag-sphere", "mag", "field_b_T", 1e6, "data look like µT"),
+        ("mag", "mag-sphere", "mag", "field_b_T", 1e4, "data look like gauss"),
+    ],
+)
+def test_calibration_of_a_stream_in_the_wrong_unit_is_refused(
+    kind, sim, stream, field, factor, says
+):
+    """The fusion stops on these units; the calibrations did not: a tumble's gyro in deg/s
+    fitted a matrix of ≈ 1 with a bias of 0.41 "rad/s" (23 °/s) and wrote it; a
+    magnetometer sphere in µT was "too little coverage" (0.91). Now the unit's fix, exit 2."""
+    from navtool import api
+    from navtool.errors import DataError
+
+    rec = simulate(sim, seed=2)
+    s = getattr(rec, stream)
+    rec = replace(rec, **{stream: replace(s, **{field: np.asarray(getattr(s, field)) * factor})})
+    with pytest.raises(DataError, match=says):
+        api.calibrate(kind, rec)
+    api.calibrate(kind, simulate(sim, seed=2))  # the same session in SI units calibrates

@@ -154,6 +154,15 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
         )
         sec.update(tum)
         sec["method"] = "bias from static; full matrix from the tumble's pose rotations"
+        if tum["residual_rms_deg"] > 3.0:
+            # a tumble's poses agree with the integrated turns to a few tenths of a degree
+            # (the simulated one: 0.3°): degrees more is a fit of something else
+            warns.append(
+                f"gyro tumble: the fitted matrix leaves {tum['residual_rms_deg']:.1f}° RMS "
+                "between the integrated rotations and the poses' gravity (a good tumble: "
+                "< 1°): moves missing from the log, too fast for its rate, or motion during "
+                "the holds; the matrix is uncertain — check sigma_matrix, or use --turn-angle"
+            )
     else:
         sec["method"] = "bias only (no turns or tumble poses in the log)"
         warns.append(
