@@ -37,3 +37,24 @@ def cli(capsys, monkeypatch):
         return CliResult(code, cap.out, cap.err)
 
     return run
+
+
+# the wheel-speed and steering messages of a Toyota's chassis bus as opendbc describes them
+# (toyota_nodsu_pt_generated.dbc: big-endian, km/h with an offset, the steering wheel's angle)
+TOYOTA_DBC = """VERSION ""
+
+BS_:
+
+BU_: XXX
+
+BO_ 170 WHEEL_SPEEDS: 8 XXX
+ SG_ WHEEL_SPEED_FR : 7|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
+ SG_ WHEEL_SPEED_FL : 23|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
+ SG_ WHEEL_SPEED_RR : 39|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
+ SG_ WHEEL_SPEED_RL : 55|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
+
+BO_ 37 STEER_ANGLE_SENSOR: 8 XXX
+ SG_ STEER_ANGLE : 3|12@0- (1.5,0) [-500|500] "deg" XXX
+ SG_ STEER_FRACTION : 39|4@0- (0.1,0) [-0.7|0.7] "deg" XXX
+ SG_ STEER_RATE : 35|12@0- (1,0) [-2000|2000] "deg/s" XXX
+"""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import TOYOTA_DBC
 from test_formats import _nmea_text
 
 from navtool.io import read_recording
@@ -120,26 +121,6 @@ def test_nmea_sentence_topic_with_garbled_and_foreign_sentences(tmp_path):
         read_recording(p2)
 
 
-# the wheel-speed and steering messages of a Toyota's chassis bus as opendbc describes them
-# (toyota_nodsu_pt_generated.dbc: big-endian, km/h with an offset, the steering wheel's angle)
-TOYOTA_DBC = """VERSION ""
-
-BS_:
-
-BU_: XXX
-
-BO_ 170 WHEEL_SPEEDS: 8 XXX
- SG_ WHEEL_SPEED_FR : 7|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
- SG_ WHEEL_SPEED_FL : 23|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
- SG_ WHEEL_SPEED_RR : 39|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
- SG_ WHEEL_SPEED_RL : 55|16@0+ (0.01,-67.67) [0|250] "km/h" XXX
-
-BO_ 37 STEER_ANGLE_SENSOR: 8 XXX
- SG_ STEER_ANGLE : 3|12@0- (1.5,0) [-500|500] "deg" XXX
- SG_ STEER_FRACTION : 39|4@0- (0.1,0) [-0.7|0.7] "deg" XXX
- SG_ STEER_RATE : 35|12@0- (1,0) [-2000|2000] "deg/s" XXX
-"""
-
 TOYOTA_MAP = """
 [can]
 dbc = ["toyota.dbc"]
@@ -224,6 +205,11 @@ def test_can_frame_topic_decoded_with_a_dbc(tmp_path, suffix):
     assert r2.wheel is None
     notes = " ".join(r2.provenance["notes"])
     assert "/can0/received_messages hold raw CAN frames" in notes and "[can]" in notes
+    # its DBC alone (--dbc, no mapping): the rear wheels and the steering by their names
+    r3 = read_recording(path, dbc=(str(tmp_path / "toyota.dbc"),))
+    np.testing.assert_array_equal(r3.wheel.speed_mps, w.speed_mps)
+    np.testing.assert_array_equal(r3.wheel.steering_rad, w.steering_rad)
+    assert "no [can] mapping: signals taken from toyota.dbc" in " ".join(r3.provenance["notes"])
 
 
 def test_can_frame_topic_mapping_mistakes_are_one_line(tmp_path, cli):

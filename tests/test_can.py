@@ -8,8 +8,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import DATA
+from conftest import DATA, TOYOTA_DBC
 
+from navtool.errors import ConfigError
 from navtool.io import Mapping
 from navtool.io.readers.can_files import Frames
 from navtool.io.readers.can_read import _Decoder, _signal_bits
@@ -107,8 +108,10 @@ def test_canedge_drive_fuses_and_bridges_the_masked_windows():
 
 
 def test_can_input_errors(cli, tmp_path):
-    r = cli("info", MF4[0])
-    assert r.code == 2 and "[can]" in r.err and "Traceback" not in r.err
+    alone = tmp_path / "alone.MF4"  # without a mapping and without its DBC beside it
+    alone.write_bytes(MF4[0].read_bytes())
+    r = cli("info", alone)
+    assert r.code == 2 and "[can]" in r.err and "--dbc" in r.err and "Traceback" not in r.err
     bad = tmp_path / "cut.MF4"
     bad.write_bytes(MF4[-1].read_bytes()[:5000])
     r = cli("fuse", bad, "--mapping", "canedge", "-o", tmp_path / "o.mcap")
@@ -227,3 +230,96 @@ def test_j1939_wheel_speed_by_parameter_group(tmp_path, protocol_said):
     notes = " ".join(r.provenance["notes"])
     assert "J1939 parameter group 0xFEF1 from source address 0x00" in notes
     assert "also sent by 0xEE" in notes
+
+
+def test_canedge_without_a_mapping_reads_as_its_builtin_one():
+    """A CANedge file given as a new user would, without --mapping (its DBC beside it): the
+    signals the DBC's names and units say (three-axis accel/gyro, latitude/longitude with
+    their accuracy, validity, fix type, satellites and altitude; the OBD speed PID on the
+    bus) — the same streams as the built-in 'canedge' mapping, sample for sample, said. It
+    was 'a CAN log needs a signal mapping'."""
+    a = read_recording(MF4[0], Mapping.load(None))
+    b = read_recording(MF4[0], Mapping.load("canedge"))
+    for s in ("imu", "gnss", "wheel"):
+        sa, sb = getattr(a, s), getattr(b, s)
+        assert len(sa) == len(sb) > 100, s
+        np.testing.assert_array_equal(sa.t_ns, sb.t_ns)
+    np.testing.assert_array_equal(a.imu.gyro_b_rps, b.imu.gyro_b_rps)
+    np.testing.assert_array_equal(a.gnss.lat_deg, b.gnss.lat_deg)
+    np.testing.assert_array_equal(a.gnss.pos_cov_m2, b.gnss.pos_cov_m2)
+    np.testing.assert_array_equal(a.gnss.status, b.gnss.status)
+    np.testing.assert_array_equal(a.wheel.speed_mps, b.wheel.speed_mps)
+    notes = " ".join(a.provenance["notes"])
+    assert "no [can] mapping: signals taken from canmod-gps.dbc" in notes
+    assert "gnss_imu.AccelerationX" in notes and "obd.speed" in notes
+
+
+# a car's chassis bus: the wheels (opendbc's Toyota), its ESC cluster (a yaw rate and
+# accelerations named LAT/LONG — no latitude, no three-axis IMU) and an engine message
+_CAR_DBC = (
+    TOYOTA_DBC
+    + """
+BO_ 548 ESC: 8 XXX
+ SG_ LAT_ACCEL : 7|16@0- (0.001,0) [-20|20] "m/s^2" XXX
+ SG_ LONG_ACCEL : 23|16@0- (0.001,0) [-20|20] "m/s^2" XXX
+ SG_ YAW_RATE : 39|16@0- (0.01,0) [-100|100] "deg/s" XXX
+BO_ 452 ENGINE: 8 XXX
+ SG_ RPM : 7|16@0+ (0.25,0) [0|16000] "rpm" XXX
+"""
+)
+
+
+def _car_log(path, db, n=200):
+    import can
+
+    t0 = 1_767_225_600.0
+    v = np.linspace(0.0, 25.0, n)  # m/s
+    with can.Logger(str(path)) as w:
+        for i in range(n):
+            frames = (
+                (
+                    "WHEEL_SPEEDS",
+                    {
+                        f"WHEEL_SPEED_{k}": v[i] * 3.6 * (1.02 if k[0] == "F" else 1)
+                        for k in ("FR", "FL", "RR", "RL")
+                    },
+                ),  # fmt: skip
+                ("STEER_ANGLE_SENSOR", {"STEER_ANGLE": 30.0, "STEER_FRACTION": 0, "STEER_RATE": 0}),
+                ("ESC", {"LAT_ACCEL": 1.0, "LONG_ACCEL": 0.5, "YAW_RATE": 2.0}),
+                ("ENGINE", {"RPM": 2000}),
+            )
+            for k, (name, sig) in enumerate(frames):
+                m = db.get_message_by_name(name)
+                w.on_message_received(can.Message(
+                    timestamp=t0 + 0.02 * i + 1e-4 * k, arbitration_id=m.frame_id,
+                    is_extended_id=False, data=m.encode(sig), channel="can0"))  # fmt: skip
+    return v
+
+
+def test_car_bus_without_a_mapping_takes_the_rear_wheels_and_steering(tmp_path):
+    """A candump log of a car's chassis bus with its DBC (--dbc), no mapping: the rear
+    wheels' mean speed (the front ones, 2 % faster here as in a turn, left out) and the
+    steering-wheel angle, said; the ESC's LAT_ACCEL / YAW_RATE are taken for neither a
+    latitude nor an IMU. A DBC naming nothing navtool uses is one line naming its messages."""
+    import cantools
+
+    (tmp_path / "car.dbc").write_text(_CAR_DBC)
+    db = cantools.database.load_file(str(tmp_path / "car.dbc"))
+    log = tmp_path / "car.log"
+    v = _car_log(log, db)
+    rec = read_recording(log, Mapping.load(None), dbc=(str(tmp_path / "car.dbc"),))
+    assert rec.imu is None and rec.gnss is None
+    np.testing.assert_allclose(rec.wheel.speed_mps, v, atol=0.01 / 3.6)
+    np.testing.assert_allclose(rec.wheel.steering_rad, np.radians(30.0))
+    notes = " ".join(rec.provenance["notes"])
+    assert "WHEEL_SPEEDS.WHEEL_SPEED_RR, WHEEL_SPEEDS.WHEEL_SPEED_RL (mean)" in notes
+    assert "steering STEER_ANGLE_SENSOR.STEER_ANGLE" in notes and "LAT_ACCEL" not in notes
+    (tmp_path / "engine.dbc").write_text('VERSION ""\nBS_:\nBU_: XXX\nBO_ 452' +
+                                          _CAR_DBC.split("BO_ 452")[1])  # fmt: skip
+    with pytest.raises(ConfigError, match="messages in the log: ENGINE"):
+        read_recording(log, Mapping.load(None), dbc=(str(tmp_path / "engine.dbc"),))
+    # without any DBC (none given, none beside the log): what to give
+    (tmp_path / "alone").mkdir()
+    log.rename(tmp_path / "alone" / "car.log")
+    with pytest.raises(ConfigError, match="needs its DBC"):
+        read_recording(tmp_path / "alone" / "car.log", Mapping.load(None))

@@ -97,22 +97,39 @@ def read_bag_can(
     """The streams the ``[can]`` mapping names, from the bag's can_msgs/Frame topics; None
     when the mapping has no ``[can]`` table or the bag no such topic."""
     from navtool.io.readers.can_files import Frames
-    from navtool.io.readers.can_read import check_can_map, dbc_paths, decode_frames
+    from navtool.io.readers.can_read import (
+        check_can_map,
+        dbc_paths,
+        decode_frames,
+        inferred_map,
+    )
 
-    if not mapping.can:
+    if not mapping.can and not dbc:  # (with --dbc alone: the DBC's names say the signals)
         return None
     topics = can_topics(conns, mapping, path)
     if not topics:
         return None
     names = f"{path.name} ({', '.join(topics)})"
-    check_can_map(mapping.can, names)
-    src = Path(mapping.source).parent if mapping.source != "default" else None
-    dbcs = dbc_paths(mapping.can, ([src] if src else []) + [Path(path).parent], dbc)
+    if mapping.can:
+        check_can_map(mapping.can, names)
+        src = Path(mapping.source).parent if mapping.source != "default" else None
+        dbcs = dbc_paths(mapping.can, ([src] if src else []) + [Path(path).parent], dbc)
+    else:
+        dbcs = [Path(d) for d in dbc]
     cols = _columns(path, topics, reader, ts, mapping.time == "log")
     if cols is None or not cols[3].any():
         raise InputError(f"{names}: no CAN data frames")
     t, ids, data, keep = (c[cols[3]] for c in cols)
     o = np.argsort(t, kind="stable")
     frames = Frames(t[o], np.zeros(len(t), np.int64), ids[o], data[o], [str(path)])
+    if not mapping.can:
+        can_map, said = inferred_map(frames, dbcs, names)
+        log = decode_frames(frames, can_map, mapping.units, dbcs, Path(path).stem, names)
+        log.metadata.setdefault("navtool.notes", {})["can_signals"] = (
+            f"{names}: no [can] mapping: signals taken from {', '.join(d.name for d in dbcs)} "
+            f"by their names and units ({said}); give --mapping FILE.toml with a [can] table "
+            "to choose others"
+        )
+        return log
     can_map = {k: v for k, v in mapping.can.items() if k != "bus"}  # a topic is one bus
     return decode_frames(frames, can_map, mapping.units, dbcs, Path(path).stem, names)

@@ -23,6 +23,15 @@ class Frames:
     sources: list[str]
 
 
+def pgn(can_id):
+    """J1939 parameter group number of 29-bit IDs (SAE J1939-21): data page and PDU format;
+    the PDU-specific byte too when it is a group extension (PDU2, PF ≥ 240), not a
+    destination address (PDU1)."""
+    i = np.asarray(can_id, np.int64)
+    dp, pf, ps = (i >> 24) & 0x3, (i >> 16) & 0xFF, (i >> 8) & 0xFF
+    return (dp << 16) | (pf << 8) | np.where(pf >= 240, ps, 0)
+
+
 def extra_needed(name: str):
     raise ConfigError(f"reading {name} needs an extra: pip install 'navtool[can]'")
 

@@ -50,7 +50,7 @@ import numpy as np
 
 from navtool.errors import ConfigError, InputError
 from navtool.io.raw import RawLog, RawStream
-from navtool.io.readers.can_files import Frames, extra_needed, read_frames
+from navtool.io.readers.can_files import Frames, extra_needed, pgn, read_frames
 from navtool.io.units import factor
 
 CAN_SUFFIXES = (".mf4", ".mdf", ".log", ".asc", ".blf", ".trc")
@@ -116,7 +116,7 @@ class _Decoder:
             m &= self.f.bus == self.bus
         if (j1939 or (can_id > 0x7FF and not m.any())) and can_id > 0x7FF:
             ext = self.f.can_id > 0x7FF
-            mm = ext & (_pgn(self.f.can_id) == _pgn(np.int64(can_id)))
+            mm = ext & (pgn(self.f.can_id) == pgn(np.int64(can_id)))
             if self.bus is not None:
                 mm &= self.f.bus == self.bus
             if mm.any():
@@ -126,7 +126,7 @@ class _Decoder:
                 m = mm & ((self.f.can_id & 0xFF) == top)
                 also = ", ".join(f"0x{int(v):02X}" for v in vals if v != top)
                 self.notes[name] = (
-                    f"{name}: J1939 parameter group 0x{int(_pgn(np.int64(can_id))):04X} from "
+                    f"{name}: J1939 parameter group 0x{int(pgn(np.int64(can_id))):04X} from "
                     f"source address 0x{top:02X}"
                     + (f" (also sent by {also}: left out)" if also else "")  # fmt: skip
                 )
@@ -180,15 +180,6 @@ class _Decoder:
         self.quantization["obd.speed"] = 1.0
         self.units["obd.speed"] = "km/h"
         return self.f.t_ns[m], self.f.data[m, 3].astype(float)
-
-
-def _pgn(can_id):
-    """J1939 parameter group number of 29-bit IDs (SAE J1939-21): data page and PDU format;
-    the PDU-specific byte too when it is a group extension (PDU2, PF ≥ 240), not a
-    destination address (PDU1)."""
-    i = np.asarray(can_id, np.int64)
-    dp, pf, ps = (i >> 24) & 0x3, (i >> 16) & 0xFF, (i >> 8) & 0xFF
-    return (dp << 16) | (pf << 8) | np.where(pf >= 240, ps, 0)
 
 
 def _si(dec: _Decoder, name: str, kind: str, units: dict[str, str], key: str):
@@ -256,19 +247,51 @@ def read_can(
     """Decode the CAN logs ``paths`` (one recording, e.g. a logger's split files) with the
     ``[can]`` mapping into raw streams."""
     names = ", ".join(p.name for p in paths)
+    label = paths[0].stem if len(paths) == 1 else f"{paths[0].stem}+{len(paths) - 1}"
+    if not can_map:
+        # no mapping: the DBC's own names and units (the one given, else those beside the log)
+        dbcs = [Path(d) for d in extra_dbc] or sorted(
+            {q for p in paths for q in p.parent.glob("*") if q.suffix.lower() == ".dbc"}
+        )
+        if not dbcs:
+            check_can_map(can_map, names)  # (refuses, saying what to give)
+        frames = read_frames(paths)
+        can_map, said = inferred_map(frames, dbcs, names)
+        log = decode_frames(frames, can_map, units, dbcs, label, names)
+        log.metadata.setdefault("navtool.notes", {})["can_signals"] = (
+            f"{names}: no [can] mapping: signals taken from {', '.join(d.name for d in dbcs)} "
+            f"by their names and units ({said}); give --mapping FILE.toml with a [can] table "
+            "to choose others"
+        )
+        return log
     check_can_map(can_map, names)
     bases = ([mapping_dir] if mapping_dir else []) + sorted({p.parent for p in paths})
     dbcs = dbc_paths(can_map, bases, extra_dbc)
-    label = paths[0].stem if len(paths) == 1 else f"{paths[0].stem}+{len(paths) - 1}"
     return decode_frames(read_frames(paths), can_map, units, dbcs, label, names)
+
+
+def inferred_map(frames: Frames, dbcs: list[Path], names: str) -> tuple[dict[str, Any], str]:
+    """The ``[can]`` mapping the DBCs' names and units give for ``frames`` (``can_infer``)."""
+    from navtool.io.readers.can_infer import infer_can_map
+
+    db = _Decoder(frames, dbcs, None, "[can]").db
+    can_map, said = infer_can_map(db, frames)
+    if can_map is None:
+        raise ConfigError(
+            f"{names}: no [can] mapping, and the DBC's names do not say which signals are "
+            f"the sensors ({said}): give --mapping FILE.toml with a [can] table (see the "
+            "README; built-in: 'canedge')"
+        )
+    return can_map, said
 
 
 def check_can_map(can_map: dict[str, Any] | None, names: str) -> None:
     """Refuse a missing or misspelt ``[can]`` table, naming the keys known."""
     if not can_map:
         raise ConfigError(
-            f"{names}: a CAN log needs a signal mapping: --mapping FILE.toml with a [can] "
-            "table (see the README; built-in: 'canedge')"
+            f"{names}: a CAN log needs its DBC (--dbc FILE: signals are then taken by their "
+            "names and units) or a signal mapping: --mapping FILE.toml with a [can] table "
+            "(see the README; built-in: 'canedge')"
         )
     bad = set(can_map) - {"dbc", "bus", "imu", "gnss", "wheel", "topic"}
     if bad:
