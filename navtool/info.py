@@ -105,6 +105,22 @@ def sanity_warnings(rec: Recording) -> list[str]:
                 f"{topic}: magnetic field magnitude {n:.3g} T is far from the Earth's "
                 "25–65 µT: check the unit"
             )
+    if rec.gnss is not None and len(rec.gnss):
+        ok = np.isfinite(rec.gnss.lat_deg) & np.isfinite(rec.gnss.lon_deg)
+        lat, lon = np.asarray(rec.gnss.lat_deg)[ok], np.asarray(rec.gnss.lon_deg)[ok]
+        real = np.abs(lat) + np.abs(lon) > 1e-6  # ("null island": a receiver's no-fix 0, 0)
+        lat, lon = lat[real], lon[real]
+        if len(lat) and np.all(np.abs(lat) < np.pi / 2) and np.all(np.abs(lon) < np.pi):
+            # within ±1.57° / ±3.14° of 0°N 0°E is the open sea of the Gulf of Guinea: no
+            # road, no field, no lab — but every place on Earth in radians is there
+            la, lo = float(np.median(lat)), float(np.median(lon))
+            w.append(
+                f"{rec.gnss.topic or 'gnss'}: latitude/longitude in radians read as degrees? "
+                f"the fixes lie at {la:.4f}°, {lo:.4f}°, in the open sea south of Ghana; in "
+                f"radians they are {np.degrees(la):.4f}°, {np.degrees(lo):.4f}°: map the unit "
+                "as 'rad' (a CSV "
+                'column: lat = { column = ..., unit = "rad" }; a bag: [units] latlon = "rad")'
+            )
     if rec.wheel is not None and len(rec.wheel):
         st = rec.wheel.steering_rad
         if st is not None and len(st) and float(np.max(np.abs(st))) > 1.6:

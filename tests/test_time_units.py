@@ -121,3 +121,28 @@ def test_csv_latlon_units(tmp_path, unit):
     r = read_recording(tmp_path / "g.csv", Mapping.load(tmp_path / "unit.toml"))
     np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=2e-7)
     np.testing.assert_allclose(r.gnss.lon_deg, g.lon_deg, atol=2e-7)
+
+
+def test_gnss_in_radians_on_a_straight_drive_is_named_by_where_it_lies(tmp_path):
+    """Radians read as degrees put every place on Earth within 1.6°/3.1° of 0°N 0°E, the open
+    sea of the Gulf of Guinea: named there, before any fusion (a drive without turns or
+    wheels gave the other checks nothing to go on). A bag's NavSatFix in radians reads with
+    [units] latlon = "rad"."""
+    from navtool.io import Mapping, read_recording, write_recording
+
+    rec = simulate("drive", seed=3, duration_s=60, n_outages=0)
+    g = rec.gnss
+    bad = replace(
+        rec, gnss=replace(g, lat_deg=np.radians(g.lat_deg), lon_deg=np.radians(g.lon_deg))
+    )
+    p = write_recording(bad, tmp_path / "rad.mcap")
+    r = read_recording(p)
+    with pytest.raises(DataError, match="open sea") as e:
+        fuse(r)
+    assert f"in radians they are {np.median(g.lat_deg):.2f}" in str(e.value)
+    m = tmp_path / "m.toml"
+    m.write_text('[units]\nlatlon = "rad"\n')
+    r2 = read_recording(p, Mapping.load(m))
+    r0 = read_recording(write_recording(rec, tmp_path / "d.mcap"))
+    np.testing.assert_allclose(r2.gnss.lat_deg, r0.gnss.lat_deg, atol=1e-9)
+    np.testing.assert_allclose(r2.gnss.lon_deg, r0.gnss.lon_deg, atol=1e-9)

@@ -53,6 +53,7 @@ UNIT_KEYS = {
     "speed": "speed",
     "steering": "angle",
     "angle": "angle",
+    "latlon": "latlon",  # a GNSS message's latitude/longitude (deg; rad, 1e-7deg, ddmm)
 }
 
 

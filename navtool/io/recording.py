@@ -21,7 +21,7 @@ from navtool.io.readers.bag_read import read_bag
 from navtool.io.readers.can_read import CAN_SUFFIXES, read_can
 from navtool.io.readers.csv_read import read_csv
 from navtool.io.sniff import LOG_SUFFIXES, SUPPORTED, foreign, log_files, sniff
-from navtool.io.units import factor
+from navtool.io.units import factor, latlon_degrees
 from navtool.model import (
     DEFAULT_GNSS_SIGMA_M,
     GnssFixes,
@@ -177,6 +177,10 @@ def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
         unit = units.get(col) or units.get(kind)
         if unit and col in raw.cols:
             raw.cols[col] = np.asarray(raw.cols[col], float) * factor(kind, unit)
+    if raw.stream == "gnss" and units.get("latlon"):
+        for col in ("lat", "lon"):
+            if col in raw.cols:
+                raw.cols[col] = latlon_degrees(raw.cols[col], units["latlon"])
 
 
 def _axes(raw: RawStream, axes: dict[str, str]) -> None:
