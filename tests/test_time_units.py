@@ -64,11 +64,15 @@ def test_gnss_in_radians_read_as_degrees(wheels):
         fuse(bad)
 
 
-@pytest.mark.parametrize("scale, says", [(0.0, "zero covariance"), (1e4, "unit mistake")])
+@pytest.mark.parametrize(
+    "scale, says",
+    [(0.0, "zero covariance"), (1e4, "unit mistake"), (1e-4, "less than they scatter")],
+)
 def test_gnss_covariance_zero_or_in_the_wrong_unit(scale, says):
-    """A driver's zero covariance called known (102 of 120 fixes refused, blamed on the IMU)
-    and one in cm² read as m² (σ 200 m for 2 m fixes: 10.6 m RMS): taken as unknown and
-    measured from the fixes' scatter, said."""
+    """A driver's zero covariance called known (102 of 120 fixes refused, blamed on the IMU),
+    one in cm² read as m² (σ 200 m for 2 m fixes: 10.6 m RMS) and one 100× too small (σ 2 cm
+    for 2 m fixes: 102 of 120 refused, "the IMU is probably uncalibrated"): taken as unknown
+    and measured from the fixes' scatter, said."""
     from navtool.io import read_recording, write_recording
 
     rec = simulate("drive", seed=3, duration_s=120, n_outages=0)

@@ -176,7 +176,7 @@ def fuse(
     (said in a warning, with the key that sets it)."""
     cfg = outages_on_imu_clock(rec, cfg or FuseConfig())
     res = _fuse(rec, cfg, calib, method, smooth)
-    res = _oversized_gnss_covariance(rec, cfg, calib, method, smooth, res)
+    res = _gnss_covariance_unit(rec, cfg, calib, method, smooth, res)
     if cfg.noise.gnss_vertical_sigma_m > 0 or rec.gnss is None:
         return res
     v = vertical_disagreement(res, rec.gnss)
@@ -213,17 +213,53 @@ def fuse(
 OVERSIZED_NIS = 0.79 / 400
 
 
-def _oversized_gnss_covariance(rec, cfg, calib, method, smooth, res):
-    """Fixes whose covariance is 20× or more their scatter about the solution (σ 200 m said
-    for 2 m fixes: 10.6 m RMS, 'the filter is pessimistic' the only word): fused again with
-    their covariance taken as unknown — measured from their scatter — and said."""
+# ... above this, with most fixes refused: their σ is ≥ 3× smaller than their error (σ 2.5 m
+# said as 2.5 cm: 99 of 120 fixes refused, "the IMU is probably uncalibrated"); an IMU worse
+# than its profile does not do it (its noise is measured from the innovations: a profile
+# 30× optimistic kept the median at 0.94)
+UNDERSIZED_NIS = 0.79 * 9
+
+
+def _gnss_covariance_unit(rec, cfg, calib, method, smooth, res):
+    """Fixes whose covariance is far from their scatter about the solution, either way: 20×
+    or more above it (``OVERSIZED_NIS``: a unit mistake) or 3× or more below it with most
+    fixes refused (``UNDERSIZED_NIS``): fused again with the covariance taken as unknown —
+    measured from the fixes' scatter — and said (an undersized one only when that run
+    refuses fewer than half as many fixes)."""
     n = res.nis.get("gnss")
     g = rec.gnss
     if n is None or len(n) < 20 or g is None or g.pos_cov_m2 is None:
         return res
     med = float(np.median(np.asarray(n)[:, 1]))
-    if med >= OVERSIZED_NIS:
+    c = res.counts["gnss"]
+    refused = c["rejected"] > 0.5 * max(c["used"] + c["rejected"], 1)
+    if med < OVERSIZED_NIS:
+        return _oversized_gnss_covariance(rec, cfg, calib, method, smooth, med)
+    if not (med > UNDERSIZED_NIS and refused):
         return res
+    cov = np.asarray(g.pos_cov_m2)
+    said = float(np.sqrt(np.nanmedian(cov[:, 0, 0])))
+    rec2 = replace(rec, gnss=replace(g, pos_cov_m2=np.full_like(cov, np.nan)))
+    res2 = _fuse(rec2, cfg, calib, method, smooth)
+    if res2.counts["gnss"]["rejected"] >= 0.5 * c["rejected"]:
+        return res
+    res2.warnings.insert(
+        0,
+        f"{g.topic or 'gnss'}: the fixes' covariance says σ {said:.3g} m, "
+        f"≳ {np.sqrt(med / 0.79):.0f}× less than they scatter about the solution "
+        f"({c['rejected']} of {c['used'] + c['rejected']} fixes refused with it, "
+        f"{res2.counts['gnss']['rejected']} without): an optimistic receiver or a unit "
+        "mistake (m read as cm?): their σ measured from their scatter instead; fix the "
+        "covariance, or set [noise] gnss_sigma_floor_m",
+    )
+    return res2
+
+
+def _oversized_gnss_covariance(rec, cfg, calib, method, smooth, med):
+    """Fixes whose covariance is 20× or more their scatter about the solution (σ 200 m said
+    for 2 m fixes: 10.6 m RMS, 'the filter is pessimistic' the only word): fused again with
+    their covariance taken as unknown — measured from their scatter — and said."""
+    g = rec.gnss
     cov = np.asarray(g.pos_cov_m2)
     said = float(np.sqrt(np.nanmedian(cov[:, 0, 0])))
     rec2 = replace(rec, gnss=replace(g, pos_cov_m2=np.full_like(cov, np.nan)))
