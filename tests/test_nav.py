@@ -591,7 +591,11 @@ def test_steering_sign_and_wheelbase_checked_against_the_gyro():
     wrong = FuseConfig().with_vehicle(wheelbase_m=3.5)  # the simulated car has 2.7 m
     res = fuse(rec, wrong)
     msg = [w for w in res.warnings if "wheelbase" in w]
-    assert msg and "effective wheelbase of 2.7" in msg[0]
+    import re
+
+    assert msg and "effective wheelbase of" in msg[0]
+    L = float(re.search(r"effective wheelbase of ([\d.]+) m", msg[0]).group(1))
+    assert L == pytest.approx(2.7, rel=0.02)  # the simulated car's
     e2 = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
     assert np.sqrt(np.mean(e2**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05
 
@@ -1018,14 +1022,17 @@ def test_startup_robustness_heading_and_gyro_bias(bias_dps, heading_off_deg):
 
 
 def test_overconfident_gnss_covariance_is_warned_with_the_fix():
-    # fixes whose covariance says 0.2 m while they scatter by 2 m: NIS far above its band
+    # fixes whose covariance says 0.7 m while they scatter by 2 m: NIS far above its band,
+    # said with the key; at 0.2 m most fixes are refused: their σ is measured instead, said
     rec = simulate("drive", seed=3, duration_s=240, n_outages=0)
     g = rec.gnss
-    rec = replace(rec, gnss=replace(g, pos_cov_m2=np.asarray(g.pos_cov_m2) * 0.01))
-    res = fuse(rec)
+    res = fuse(replace(rec, gnss=replace(g, pos_cov_m2=np.asarray(g.pos_cov_m2) / 9)))
     assert res.consistency["gnss"]["verdict"] == "overconfident"
     w = [x for x in res.warnings if x.startswith("gnss: the filter is overconfident")]
     assert len(w) == 1 and "gnss_sigma_floor_m" in w[0]
+    res = fuse(replace(rec, gnss=replace(g, pos_cov_m2=np.asarray(g.pos_cov_m2) * 0.01)))
+    assert "less than they scatter about the solution" in res.warnings[0]
+    assert res.counts["gnss"]["rejected"] < 0.05 * len(g)
 
 
 def test_fused_odometry_carries_the_turn_rate_and_dead_reckoning_without_steering(tmp_path):

@@ -164,21 +164,36 @@ def screen_steering(
     moving = np.isfinite(u) & np.isfinite(w_vert) & (np.abs(inp.speed) > 0.5)
     if moving.sum() < MIN_EPOCHS:
         return
+    # The steering sensor's zero sits a fraction of a degree off the road wheels' straight
+    # ahead (the filter estimates that offset δ0): at highway speed 0.3° is 2.5 °/s of "turn"
+    # on a straight road (a simulated drive: correlation 0.35, the model refused). Fitted
+    # beside the slope, ω = (u − v·δ0)/L', and taken out of u.
+    # Without a standstill that took the gyro's bias out of its vertical rate (a log that
+    # starts moving: 3.9 °/s on a phone) a constant too, fitted and removed, so that a
+    # straight road does not pass for a steady turn (a real highway minute: "1055 turning
+    # epochs", correlation 0.78, the model refused). Not after a standstill: there the
+    # intercept is the model's own mismatch (1 °/s on a simulated car, whose wheelbase it
+    # would have put at 2.65 m for 2.70)
+    n = int(moving.sum())
+    A = np.c_[u[moving], inp.speed[moving], *([np.ones(n)] if not bias_removed else [])]
+    coef = np.linalg.lstsq(A, w_vert[moving], rcond=None)[0]
+    d0 = -float(coef[1] / coef[0]) if abs(coef[0]) > 1e-3 else 0.0
+    if abs(d0) < 0.05:  # (beyond 3° no offset: the fit is of something else)
+        u = inp.speed * np.tan(inp.steer - d0)
     if not bias_removed:
-        # no standstill took the gyro's bias out of its vertical rate (a log that starts
-        # moving: 3.9 °/s on a phone): a constant beside the bicycle model's v·tan(δ)/L,
-        # fitted and removed, so that a straight road does not pass for a steady turn (a real
-        # highway minute: "1055 turning epochs", correlation 0.78, the model refused). Not
-        # after a standstill: there the intercept is the model's own mismatch (1 °/s on a
-        # simulated car, whose wheelbase it would have put at 2.65 m for 2.70)
-        A = np.c_[u[moving], np.ones(int(moving.sum()))]
-        w_vert = w_vert - float(np.linalg.lstsq(A, w_vert[moving], rcond=None)[0][1])
+        w_vert = w_vert - float(coef[2])
     sel = moving & (np.abs(w_vert) > MIN_TURN_RPS)
     if sel.sum() < MIN_EPOCHS:
         _few_turns(inp, u[moving], w_vert[moving], cfg, warnings, topic)
         return
     a, b = u[sel], w_vert[sel]
     corr = float(np.corrcoef(a, b)[0, 1])
+    # a drive whose turns are steady ones just above the threshold leaves a band too narrow
+    # for a correlation (0.35 within a held 3.7 °/s turn of a simulated car): the relation
+    # over the whole moving drive, straights included, when it is the clearer one
+    whole = float(np.corrcoef(u[moving], w_vert[moving])[0, 1])
+    if abs(whole) > abs(corr):
+        corr = whole
     L = cfg.vehicle.wheelbase_m
     if abs(corr) < 0.8:
         inp.has_steering = False
