@@ -175,7 +175,8 @@ def screen_steering(
     # intercept is the model's own mismatch (1 °/s on a simulated car, whose wheelbase it
     # would have put at 2.65 m for 2.70)
     n = int(moving.sum())
-    A = np.c_[u[moving], inp.speed[moving], *([np.ones(n)] if not bias_removed else [])]
+    cols = [u[moving], inp.speed[moving]] + ([np.ones(n)] if not bias_removed else [])
+    A = np.column_stack(cols)
     coef = np.linalg.lstsq(A, w_vert[moving], rcond=None)[0]
     d0 = -float(coef[1] / coef[0]) if abs(coef[0]) > 1e-3 else 0.0
     if abs(d0) < 0.05:  # (beyond 3° no offset: the fit is of something else)
