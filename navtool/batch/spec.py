@@ -78,15 +78,16 @@ def _abs(p, base: Path) -> str:
 
 def _is_rosbag2_dir(p: Path) -> bool:
     """A directory that is one log: a rosbag2 bag (its metadata.yaml), a comma2k19 segment,
-    a Sensor Logger export."""
+    a Sensor Logger export, a KITTI drive (its oxts/)."""
     if not p.is_dir():
         return False
     if (p / "metadata.yaml").exists():
         return True
     from navtool.io.readers.comma_read import segment_dir
+    from navtool.io.readers.kitti_read import oxts_dir
     from navtool.io.readers.sensorlogger_read import is_export
 
-    return segment_dir(p) is not None or is_export(p)
+    return segment_dir(p) is not None or is_export(p) or oxts_dir(p) is not None
 
 
 def _is_log_file(q: Path) -> bool:

@@ -129,6 +129,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
         from navtool.io.readers.rtklib_pos import read_pos
 
         return read_pos(path)
+    if kind == "kitti":
+        from navtool.io.readers.kitti_read import read_kitti_oxts
+
+        with task(f"reading {path.name}"):
+            return read_kitti_oxts(path)
     if kind == "comma2k19":
         from navtool.io.readers.comma_read import read_comma
 

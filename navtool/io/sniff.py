@@ -17,8 +17,9 @@ SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
-    "(directory), Sensor Logger phone exports (directory or .zip), GPX tracks (.gpx), "
-    "GnssLogger phone logs (gnss_log_*.txt), NovAtel ASCII logs (#BESTPOSA)"
+    "(directory), KITTI raw drives (oxts/ directory), Sensor Logger phone exports (directory "
+    "or .zip), GPX tracks (.gpx), GnssLogger phone logs (gnss_log_*.txt), NovAtel ASCII logs "
+    "(#BESTPOSA)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 # any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
@@ -39,11 +40,14 @@ def log_files(path: Path) -> list[Path] | None:
     a rosbag2 bag (its ``metadata.yaml``) nor a comma2k19 segment or route. None for a file or
     such a directory."""
     from navtool.io.readers.comma_read import route_segments, segment_dir
+    from navtool.io.readers.kitti_read import oxts_dir
     from navtool.io.readers.sensorlogger_read import is_export
 
     if not path.is_dir() or (path / "metadata.yaml").exists():
         return None
     if segment_dir(path) is not None or route_segments(path) or is_export(path):
+        return None
+    if oxts_dir(path) is not None:  # a KITTI drive (its oxts/): one log
         return None
     return sorted(f for f in path.iterdir() if f.is_file() and is_log_file(f))
 
@@ -69,9 +73,9 @@ def is_log_file(f: Path) -> bool:
 
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
-    comma2k19 (a segment directory), sensorlogger (a phone app's export directory or zip),
-    gpx, gnsslogger (Google's GnssLogger app's text log), novatel (NovAtel ASCII logs), or
-    ``unknown: <what it looks like>``."""
+    comma2k19 (a segment directory), kitti (a KITTI raw drive's oxts/), sensorlogger (a
+    phone app's export directory or zip), gpx, gnsslogger (Google's GnssLogger app's text
+    log), novatel (NovAtel ASCII logs), or ``unknown: <what it looks like>``."""
     from navtool.io.readers.sensorlogger_read import is_export
 
     if path.is_dir():
@@ -79,6 +83,10 @@ def sniff(path: Path) -> str:
 
         if segment_dir(path) is not None:
             return "comma2k19"
+        from navtool.io.readers.kitti_read import oxts_dir
+
+        if oxts_dir(path) is not None:
+            return "kitti"
         return "sensorlogger" if is_export(path) else "bag"
     with open(path, "rb") as f:
         head = f.read(4096)

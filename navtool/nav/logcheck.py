@@ -62,6 +62,29 @@ def quantization(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> FuseCo
     return replace(cfg, noise=replace(n, **new))
 
 
+def thin_fast_fixes(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> Recording:
+    """Positions faster than the filter's epochs (a GPS/INS unit's 100 Hz output given as
+    fixes: KITTI's extract drives, an MTi-G's /position) one per epoch: each epoch of a fix
+    is an epoch of every update, and at 100 Hz the no-sideslip and wheel updates taken as
+    white went 10× overconfident while the fixes' errors, correlated over such spans, pulled
+    the lever arms 30 m off (a simulated drive: 44 m RMS; at 10 Hz 0.95 m). Said."""
+    g = rec.gnss
+    if g is None or len(g) < 10:
+        return rec
+    t = np.asarray(g.t_ns, np.int64)
+    step = int(round(1e9 / cfg.filter.epoch_hz))
+    if float(np.median(np.diff(t))) >= 0.5 * step:
+        return rec
+    b = (t - t[0]) // step
+    keep = np.r_[True, b[1:] != b[:-1]]
+    warnings.append(
+        f"{g.topic or 'gnss'}: fixes at {1e9 / float(np.median(np.diff(t))):.0f} Hz, faster "
+        f"than the filter's {cfg.filter.epoch_hz:g} Hz epochs (a GPS/INS unit's output?): "
+        f"one per epoch used ({int(keep.sum())} of {len(t)}); [filter] epoch_hz sets the rate"
+    )
+    return replace(rec, gnss=g.select(keep))
+
+
 def frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
     """Fixes that repeat the previous position exactly while the vehicle moves (wheel speed
     > 0.5 m/s, or without wheels the IMU turning or shaken) are a stale receiver

@@ -57,6 +57,7 @@ from navtool.nav.logcheck import (
     hide_masked,
     quantization,
     start_at_first_fix,
+    thin_fast_fixes,
     wheel_clock,
 )
 from navtool.nav.noise_adapt import (
@@ -363,6 +364,7 @@ def _fuse(
     rec, offset = gnss_clock(rec, cfg, warnings)
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
+    rec = thin_fast_fixes(rec, cfg, warnings)
     rec, cfg = start_at_first_fix(rec, cfg, warnings)
     cfg = kind_from_log(rec, cfg, warnings)
     # an autopilot's IMU stream is in its airframe's body axes (PX4 and ArduPilot rotate the
