@@ -73,7 +73,7 @@ def thin_fast_fixes(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> Rec
         return rec
     t = np.asarray(g.t_ns, np.int64)
     step = int(round(1e9 / cfg.filter.epoch_hz))
-    if float(np.median(np.diff(t))) >= 0.5 * step:
+    if float(np.median(np.diff(t))) >= 0.45 * step:  # (a 20 Hz receiver is fused as it is)
         return rec
     b = (t - t[0]) // step
     keep = np.r_[True, b[1:] != b[:-1]]
