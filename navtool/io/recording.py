@@ -129,6 +129,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
         from navtool.io.readers.rtklib_pos import read_pos
 
         return read_pos(path)
+    if kind == "sbf":
+        from navtool.io.readers.sbf_read import read_sbf
+
+        with task(f"reading {path.name}"):
+            return read_sbf(path)
     if kind == "kitti":
         from navtool.io.readers.kitti_read import read_kitti_oxts
 

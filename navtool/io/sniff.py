@@ -16,7 +16,8 @@ from pathlib import Path
 SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
-    "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), comma2k19 segments "
+    "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), Septentrio SBF (.sbf), "
+    "comma2k19 segments "
     "(directory), KITTI raw drives (oxts/ directory), Sensor Logger phone exports (directory "
     "or .zip), GPX tracks (.gpx), GnssLogger phone logs (gnss_log_*.txt), NovAtel ASCII logs "
     "(#BESTPOSA)"
@@ -31,7 +32,8 @@ _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 # what a log file is named (a directory of them, as a folder of CSV exports or a logger's split
 # files, reads as one log; ``navtool batch`` takes each as a log of its own)
 LOG_SUFFIXES = (
-    ".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".pos", ".gpx",
+    ".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".sbf", ".pos",
+    ".gpx",
 )  # fmt: skip
 
 
@@ -66,16 +68,17 @@ def is_log_file(f: Path) -> bool:
     if suf not in _MAYBE_LOG:
         return False
     try:
-        return sniff(f) in ("gnsslogger", "nmea", "can", "ubx", "novatel")
+        return sniff(f) in ("gnsslogger", "nmea", "can", "ubx", "sbf", "novatel")
     except OSError:
         return False
 
 
 def sniff(path: Path) -> str:
-    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx,
-    comma2k19 (a segment directory), kitti (a KITTI raw drive's oxts/), sensorlogger (a
-    phone app's export directory or zip), gpx, gnsslogger (Google's GnssLogger app's text
-    log), novatel (NovAtel ASCII logs), or ``unknown: <what it looks like>``."""
+    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx, sbf
+    (Septentrio), comma2k19 (a segment directory), kitti (a KITTI raw drive's oxts/),
+    sensorlogger (a phone app's export directory or zip), gpx, gnsslogger (Google's
+    GnssLogger app's text log), novatel (NovAtel ASCII logs), or ``unknown: <what it looks
+    like>``."""
     from navtool.io.readers.sensorlogger_read import is_export
 
     if path.is_dir():
@@ -108,10 +111,14 @@ def sniff(path: Path) -> str:
 
     if looks_like_novatel(head):
         return "novatel"
+    from navtool.io.readers.sbf_read import looks_like_sbf
     from navtool.io.readers.ubx_read import looks_like_ubx
 
     # before NMEA: a u-blox receiver's default output is NMEA text with the UBX frames
-    # between the sentences (a log opening with $GNTXT lines and carrying NAV-PVT)
+    # between the sentences (a log opening with $GNTXT lines and carrying NAV-PVT); a
+    # Septentrio's SBF blocks may come with NMEA beside them too
+    if looks_like_sbf(head):
+        return "sbf"
     if looks_like_ubx(head):
         return "ubx"
     if _NMEA.search(head) and head.lstrip()[:1] in (b"$", b"!") or _nmea_lines(head):
