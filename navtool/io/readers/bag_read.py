@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from navtool.errors import ConfigError, InputError, TopicError
+from navtool.io.codecs import px4_msgs as px4
 from navtool.io.codecs import ros_msgs as rm
 from navtool.io.codecs.typestore import typestore
 from navtool.io.fields import custom_reader, is_per_topic, topic_key
@@ -20,13 +21,14 @@ from navtool.io.readers.mcap_plain import STAMPS, PlainMcap, norm_type, read_loc
 
 # stream → {msgtype: extractor}, in order of preference when several topics qualify
 READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
-    "imu": {rm.IMU: rm.read_imu},
-    "mag": {rm.MAG: rm.read_mag},
+    "imu": {rm.IMU: rm.read_imu, px4.SENSOR_COMBINED: px4.read_sensor_combined},
+    "mag": {rm.MAG: rm.read_mag, px4.MAGNETOMETER: px4.read_magnetometer},
     "gnss": {
         rm.GPSFIX: rm.read_gpsfix,
         rm.GPSFIX_ROS1: rm.read_gpsfix,
         rm.NAVSATFIX: rm.read_navsatfix,
         "foxglove.LocationFix": read_locationfix,
+        **{t: px4.read_gps for t in px4.SENSOR_GPS},
         rm.NMEA_SENTENCE: rm.read_sentence,  # only without a fix topic (ranked last)
     },
     "wheel": {
