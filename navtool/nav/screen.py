@@ -244,6 +244,25 @@ def _few_turns(inp: NavInputs, u, w, cfg: FuseConfig, warnings: list[str], topic
         return
     L, L_reg = cfg.vehicle.wheelbase_m, 1.0 / k
     if 0.5 * L_reg * r * r <= L <= 2.0 * L_reg:
+        # a clear relation (r ≥ 0.7) whose slope is the steering's gain: the slope is
+        # attenuated only by the steering's own noise, measured from consecutive epochs
+        # (a smooth signal's differences are its noise): var(u) / (var(u) − σ_u²). A real
+        # highway minute's steering said 1.8× the gyro's yaw rate (ratio 15: understeer at
+        # 20 m/s; the effective wheelbase 4.7 m), and the bicycle model's updates pulled the
+        # causal filter's heading 2° in an outage's first seconds
+        su2 = 0.5 * float(np.var(np.diff(u)))
+        vu = float(np.var(u))
+        if r >= 0.7 and vu > 4.0 * su2:
+            L_eff = L_reg * (vu - su2) / vu
+            if abs(L_eff / L - 1.0) > 0.1:
+                inp.steer = np.arctan(np.tan(inp.steer) * L / L_eff)
+                warnings.append(
+                    f"{topic}: steering and gyro imply an effective wheelbase of {L_eff:.2f} "
+                    f"m (gentle turns only, correlation {r:.2f}; with steering_ratio "
+                    f"{cfg.vehicle.steering_ratio:g}), not the configured {L:.2f} m: steering "
+                    "rescaled to match; check [vehicle] wheelbase_m and steering_ratio (at "
+                    "speed a car's understeer lengthens it)"
+                )
         return
     inp.has_steering = False
     warnings.append(
