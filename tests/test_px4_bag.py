@@ -81,6 +81,13 @@ float32 heading
 bool vel_ned_valid
 uint8 satellites_used
 """,
+    # (a few of its fields: the bag's own schema says which it has)
+    "px4_msgs/msg/VehicleStatus": """uint64 timestamp
+uint8 arming_state
+uint8 nav_state
+uint8 system_type
+uint8 system_id
+""",
     "px4_msgs/msg/VehicleMagnetometer": """uint64 timestamp
 uint64 timestamp_sample
 uint32 device_id
@@ -102,7 +109,11 @@ def _write(path, rec, gps_type):
         cg = w.add_connection("/fmu/out/vehicle_gps_position", gps_type, typestore=ts)
         cm = w.add_connection("/fmu/out/vehicle_magnetometer", "px4_msgs/msg/VehicleMagnetometer",
                               typestore=ts)  # fmt: skip
-        msgs = []
+        cs = w.add_connection("/fmu/out/vehicle_status", "px4_msgs/msg/VehicleStatus",
+                              typestore=ts)  # fmt: skip
+        st = T["VehicleStatus"](timestamp=1, arming_state=2, nav_state=0, system_type=10,
+                                system_id=1)  # fmt: skip
+        msgs = [(int(rec.imu.t_ns[0]), cs, "px4_msgs/msg/VehicleStatus", st)]
         imu = rec.imu
         for i, t in enumerate(imu.t_ns.tolist()):
             m = T["SensorCombined"](
@@ -168,6 +179,9 @@ def test_px4_ros2_bag_reads_and_fuses(tmp_path, gps_type):
     np.testing.assert_allclose(r.gnss.alt_m, rec.gnss.alt_m, atol=1e-3)
     np.testing.assert_allclose(r.gnss.pos_cov_m2[:, 0, 0], rec.gnss.pos_cov_m2[:, 0, 0], rtol=1e-5)
     assert (r.gnss.num_sats == 11).all()
+    # its VehicleStatus says a ground rover (MAV_TYPE 10): fused as one, the IMU in its
+    # airframe's axes
+    assert r.metadata["navtool.vehicle"]["kind"] == "robot"
     gt = rec.references["/ground_truth/odom"]
 
     def rms(res):
@@ -178,4 +192,6 @@ def test_px4_ros2_bag_reads_and_fuses(tmp_path, gps_type):
 
     from navtool.model import replace
 
-    assert rms(fuse(r)) < 1.2 * rms(fuse(replace(rec, wheel=None))) + 0.1
+    res = fuse(r)
+    assert any('kind = "robot"' in x for x in res.warnings)
+    assert rms(res) < 1.2 * rms(fuse(replace(rec, wheel=None))) + 0.1

@@ -9,6 +9,9 @@ its ``/fmu/out/...`` topics), read by their fields as PX4's ``msg/*.msg`` define
   ``satellites_used`` and the NED velocity when ``vel_ned_valid``;
 - ``VehicleMagnetometer``: ``magnetometer_ga`` (gauss, FRD).
 
+``VehicleStatus``'s ``system_type`` (a MAVLink MAV_TYPE) says the vehicle's kind; the IMU is
+in the airframe's axes (no mounting screen), as in PX4's own ULog.
+
 The messages have no ``std_msgs/Header``: their ``timestamp`` is µs since the autopilot's
 boot, so the bag's record time stamps them (``bag_read``).
 """
@@ -21,6 +24,7 @@ FRD = np.array([1.0, -1.0, -1.0])
 SENSOR_COMBINED = "px4_msgs/msg/SensorCombined"
 SENSOR_GPS = ("px4_msgs/msg/SensorGps", "px4_msgs/msg/VehicleGpsPosition")
 MAGNETOMETER = "px4_msgs/msg/VehicleMagnetometer"
+VEHICLE_STATUS = "px4_msgs/msg/VehicleStatus"  # its system_type (MAV_TYPE): what flies
 
 
 def read_sensor_combined(m) -> dict:

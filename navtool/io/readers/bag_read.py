@@ -250,6 +250,8 @@ def read_bag(
         log.streams = [_parsed(r, log) for r in raws.values()]
         _one_clock(log)
         _add_can(log, path, reader, conns, mapping, ts, dbc)
+        if any(conns.get(t) == px4.SENSOR_COMBINED for t in plan):
+            _px4_vehicle(log, path, reader, conns)
     except (ConfigError, TopicError, InputError):
         raise
     except Exception as exc:
@@ -267,6 +269,27 @@ def read_bag(
                 for k, v in read_mcap_metadata(f).items():
                     log.metadata.setdefault(k, v)
     return log
+
+
+def _px4_vehicle(log: RawLog, path: Path, reader, conns) -> None:
+    """A PX4 bag's IMU is in its airframe's body axes (no mounting to screen), and its
+    VehicleStatus says what the airframe is (``system_type``, a MAVLink MAV_TYPE): the
+    ``navtool.vehicle`` metadata the autopilot logs carry (``kind`` only when said)."""
+    from navtool.io.raw import MAV_TYPE_NAMES, kind_from_mav_type
+
+    meta = {"source": f"{path.name} (PX4, px4_msgs)"}
+    st = [c for c in reader.connections if conns.get(c.topic) == px4.VEHICLE_STATUS]
+    for conn, _, data in reader.messages(connections=st) if st else ():
+        try:
+            t = int(reader.deserialize(data, conn.msgtype).system_type)
+        except Exception:  # noqa: BLE001 - another version's layout: the kind stays unsaid
+            break
+        kind = kind_from_mav_type(t)
+        if kind:
+            meta["kind"] = kind
+            meta["source"] += f", a {MAV_TYPE_NAMES.get(t, t)}"
+        break
+    log.metadata["navtool.vehicle"] = meta
 
 
 def _add_can(log: RawLog, path: Path, reader, conns, mapping: Mapping, ts, dbc) -> None:
