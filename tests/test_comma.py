@@ -123,12 +123,7 @@ def test_real_car_minute_outage_smoothed_and_causal(start_s):
     assert 0.05 < -res.init["gnss_time_offset_s"] < 0.3
     # a straight highway with a biased gyro is no evidence against the steering (it was
     # refused as "does not follow the gyro's yaw rate": the bias made every epoch a turn)
-    assert not any("does not follow" in x or "not used" in x for x in res.warnings if
-                   "steering" in x), res.warnings  # fmt: skip
-    # its steering says 1.8× the gyro's yaw rate with the ratio 15 (understeer at 20 m/s):
-    # an effective wheelbase of ~4.7 m, used and said (the odometer calibration's 4.60 m)
-    w = [x for x in res.warnings if "effective wheelbase of" in x]
-    assert len(w) == 1 and 4.3 < float(w[0].split("wheelbase of ")[1].split(" m")[0]) < 5.2
+    assert not any("steering" in x for x in res.warnings), res.warnings
     w = [x for x in res.warnings if "the fixes carry no covariance" in x]
     assert len(w) == 1, res.warnings
     sigma_h = float(w[0].split("covariance: σ ")[1].split(" m")[0])

@@ -174,15 +174,18 @@ def screen_steering(
     # epochs", correlation 0.78, the model refused). Not after a standstill: there the
     # intercept is the model's own mismatch (1 °/s on a simulated car, whose wheelbase it
     # would have put at 2.65 m for 2.70)
+    # (the offset only where a standstill took the bias out: beside an unknown bias the
+    # offset's v·δ0 and a constant are one regressor at a steady speed — a simulated phone
+    # minute's fit put its wheelbase at 4.6 m for 2.7)
     n = int(moving.sum())
-    cols = [u[moving], inp.speed[moving]] + ([np.ones(n)] if not bias_removed else [])
-    A = np.column_stack(cols)
-    coef = np.linalg.lstsq(A, w_vert[moving], rcond=None)[0]
-    d0 = -float(coef[1] / coef[0]) if abs(coef[0]) > 1e-3 else 0.0
-    if abs(d0) < 0.05:  # (beyond 3° no offset: the fit is of something else)
-        u = inp.speed * np.tan(inp.steer - d0)
-    if not bias_removed:
-        w_vert = w_vert - float(coef[2])
+    cols = [u[moving], inp.speed[moving] if bias_removed else np.ones(n)]
+    coef = np.linalg.lstsq(np.column_stack(cols), w_vert[moving], rcond=None)[0]
+    if bias_removed:
+        d0 = -float(coef[1] / coef[0]) if abs(coef[0]) > 1e-3 else 0.0
+        if abs(d0) < 0.05:  # (beyond 3° no offset: the fit is of something else)
+            u = inp.speed * np.tan(inp.steer - d0)
+    else:
+        w_vert = w_vert - float(coef[1])
     sel = moving & (np.abs(w_vert) > MIN_TURN_RPS)
     if sel.sum() < MIN_EPOCHS:
         _few_turns(inp, u[moving], w_vert[moving], cfg, warnings, topic)
@@ -244,25 +247,6 @@ def _few_turns(inp: NavInputs, u, w, cfg: FuseConfig, warnings: list[str], topic
         return
     L, L_reg = cfg.vehicle.wheelbase_m, 1.0 / k
     if 0.5 * L_reg * r * r <= L <= 2.0 * L_reg:
-        # a clear relation (r ≥ 0.7) whose slope is the steering's gain: the slope is
-        # attenuated only by the steering's own noise, measured from consecutive epochs
-        # (a smooth signal's differences are its noise): var(u) / (var(u) − σ_u²). A real
-        # highway minute's steering said 1.8× the gyro's yaw rate (ratio 15: understeer at
-        # 20 m/s; the effective wheelbase 4.7 m), and the bicycle model's updates pulled the
-        # causal filter's heading 2° in an outage's first seconds
-        su2 = 0.5 * float(np.var(np.diff(u)))
-        vu = float(np.var(u))
-        if r >= 0.7 and vu > 4.0 * su2:
-            L_eff = L_reg * (vu - su2) / vu
-            if abs(L_eff / L - 1.0) > 0.1:
-                inp.steer = np.arctan(np.tan(inp.steer) * L / L_eff)
-                warnings.append(
-                    f"{topic}: steering and gyro imply an effective wheelbase of {L_eff:.2f} "
-                    f"m (gentle turns only, correlation {r:.2f}; with steering_ratio "
-                    f"{cfg.vehicle.steering_ratio:g}), not the configured {L:.2f} m: steering "
-                    "rescaled to match; check [vehicle] wheelbase_m and steering_ratio (at "
-                    "speed a car's understeer lengthens it)"
-                )
         return
     inp.has_steering = False
     warnings.append(
