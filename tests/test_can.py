@@ -323,3 +323,43 @@ def test_car_bus_without_a_mapping_takes_the_rear_wheels_and_steering(tmp_path):
     log.rename(tmp_path / "alone" / "car.log")
     with pytest.raises(ConfigError, match="needs its DBC"):
         read_recording(tmp_path / "alone" / "car.log", Mapping.load(None))
+
+
+_VW_DBC = """VERSION ""
+BS_:
+BU_: XXX
+BO_ 178 ESP_19: 8 XXX
+ SG_ ESP_HL_Radgeschw_02 : 0|16@1+ (0.0075,0) [0|491.5125] "Unit_KiloMeterPerHour" XXX
+ SG_ ESP_HR_Radgeschw_02 : 16|16@1+ (0.0075,0) [0|491.5125] "Unit_KiloMeterPerHour" XXX
+ SG_ ESP_VL_Radgeschw_02 : 32|16@1+ (0.0075,0) [0|491.5125] "Unit_KiloMeterPerHour" XXX
+ SG_ ESP_VR_Radgeschw_02 : 48|16@1+ (0.0075,0) [0|491.5125] "Unit_KiloMeterPerHour" XXX
+"""
+
+
+def test_vw_bus_without_a_mapping_takes_the_rear_wheels(tmp_path):
+    """A VW MQB chassis bus as opendbc's DBC describes it: German signal names (Radgeschw,
+    HL/HR = hinten links/rechts) and Vector's spelled-out units ("Unit_KiloMeterPerHour"):
+    the rear wheels' mean speed, in m/s (it was "no signal's name and unit say ...")."""
+    import can
+    import cantools
+
+    (tmp_path / "vw.dbc").write_text(_VW_DBC)
+    db = cantools.database.load_file(str(tmp_path / "vw.dbc"))
+    m = db.get_message_by_name("ESP_19")
+    v = np.linspace(0.0, 30.0, 100)
+    with can.Logger(str(tmp_path / "vw.log")) as w:
+        for i, vi in enumerate(v):
+            kmh = {
+                "ESP_HL_Radgeschw_02": vi * 3.6,
+                "ESP_HR_Radgeschw_02": vi * 3.6,
+                "ESP_VL_Radgeschw_02": vi * 3.6 * 1.03,
+                "ESP_VR_Radgeschw_02": vi * 3.6 * 1.03,
+            }
+            w.on_message_received(can.Message(timestamp=1_767_225_600.0 + 0.02 * i,
+                                              arbitration_id=m.frame_id, is_extended_id=False,
+                                              data=m.encode(kmh), channel="can0"))  # fmt: skip
+    rec = read_recording(tmp_path / "vw.log", Mapping.load(None))
+    np.testing.assert_allclose(rec.wheel.speed_mps, v, atol=0.0075 / 3.6)
+    assert "ESP_19.ESP_HL_Radgeschw_02, ESP_19.ESP_HR_Radgeschw_02 (mean)" in " ".join(
+        rec.provenance["notes"]
+    )

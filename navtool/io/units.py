@@ -83,3 +83,24 @@ def factor(kind: str, unit: str | None) -> float:
         extra = f", counts:SCALE (counts per {_COUNTS_PER[kind]})" if kind in _COUNTS_PER else ""
         raise ConfigError(f"unknown {kind} unit '{unit}'; use one of {', '.join(table)}{extra}")
     return table[unit]
+
+
+def dbc_unit(unit: str | None) -> str | None:
+    """A DBC's unit as ``navtool.io.units`` names it: the symbols ("m/s²", "°/s", "kph") and
+    the spelled-out names of Vector-style DBCs (VW's "Unit_KiloMeterPerHour",
+    "Unit_DegreOfArcPerSecon": truncated at 24 characters)."""
+    if not unit:
+        return None
+    u = unit.strip()
+    k = u.lower().replace(" ", "")
+    if k.startswith("unit_"):
+        if "kilometerperhour" in k:
+            return "km/h"
+        if "meterpersecon" in k:
+            return "m/s^2" if "squar" in k else "m/s"
+        if "degreofarc" in k:
+            return "deg/s" if "persecon" in k else "deg"
+        if "radian" in k:
+            return "rad/s" if "persecon" in k else "rad"
+    return {"m/s²": "m/s^2", "m/s2": "m/s^2", "°/s": "deg/s", "°": "deg", "kph": "km/h",
+            "kmh": "km/h", "km/hr": "km/h"}.get(k, u)  # fmt: skip

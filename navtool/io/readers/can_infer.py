@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from navtool.io.readers.can_files import Frames, pgn
+from navtool.io.units import dbc_unit
 
 _ACC_UNITS = {"m/s^2", "m/s²", "m/s2", "g", "mg"}
 _RATE_UNITS = {"deg/s", "°/s", "rad/s", "dps"}
@@ -34,7 +35,7 @@ def _words(name: str) -> list[str]:
 
 
 def _unit(sig) -> str:
-    return str(sig.unit or "").strip().lower().replace(" ", "")
+    return (dbc_unit(str(sig.unit or "")) or "").lower()
 
 
 def _present(msg, frames: Frames) -> bool:
@@ -91,9 +92,17 @@ def infer_can_map(db, frames: Frames) -> tuple[dict[str, Any] | None, str]:
                 lat = (msg, full)
             elif u in _ANGLE_UNITS | {""} and ws & {"lon", "lng", "longitude"} and lon is None:
                 lon = (msg, full)
-            elif u in _SPEED_UNITS and not gnss_msg and ws & {"speed", "spd", "velocity"}:
-                if ws & {"wheel", "whl", "wheels"} | mw & {"wheel", "wheels"}:
-                    rear = ws & {"rl", "rr"} or (ws & {"rear"} and ws & {"left", "right"})
+            elif (
+                u in _SPEED_UNITS
+                and not gnss_msg
+                and (ws & {"speed", "spd", "velocity"} or any("geschw" in x for x in w))
+            ):
+                # (German names too: VW's ESP_HL_Radgeschw_02, hinten links = rear left)
+                wheelish = any(x.startswith("rad") and "geschw" in x for x in w)
+                if wheelish or ws & {"wheel", "whl", "wheels"} | mw & {"wheel", "wheels"}:
+                    rear = ws & {"rl", "rr", "hl", "hr"} or (
+                        ws & {"rear"} and ws & {"left", "right"}
+                    )
                     speeds["rear" if rear else "wheel"].append(full)
                 elif not ws & {"set", "target", "limit", "cruise", "engine"}:
                     speeds["vehicle"].append(full)

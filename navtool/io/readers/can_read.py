@@ -51,7 +51,7 @@ import numpy as np
 from navtool.errors import ConfigError, InputError
 from navtool.io.raw import RawLog, RawStream
 from navtool.io.readers.can_files import Frames, extra_needed, pgn, read_frames
-from navtool.io.units import factor
+from navtool.io.units import dbc_unit, factor
 
 CAN_SUFFIXES = (".mf4", ".mdf", ".log", ".asc", ".blf", ".trc")
 _BUNDLED = Path(__file__).parent.parent / "mappings"
@@ -184,8 +184,7 @@ class _Decoder:
 
 def _si(dec: _Decoder, name: str, kind: str, units: dict[str, str], key: str):
     t, v = dec.signal(name)
-    unit = units.get(key) or dec.units.get(name) or None
-    unit = {"m/s²": "m/s^2", "°/s": "deg/s", "°": "deg", "kph": "km/h"}.get(unit, unit)
+    unit = dbc_unit(units.get(key) or dec.units.get(name) or None)
     if kind and unit:
         v = v * factor(kind, unit)
     return t, v
