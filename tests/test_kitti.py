@@ -70,7 +70,7 @@ def test_kitti_drive_reads_and_fuses_against_the_truth(tmp_path, gravity):
     notes = " ".join(r.provenance["notes"])
     assert "KITTI OXTS" in notes and "blended GPS/INS" in notes
     assert ("without gravity" in notes) == (not gravity)
-    ref = r.references["/oxts/pose"]
+    ref = r.references["/ground_truth/odom"]
     gt = rec.references["/ground_truth/odom"]
     np.testing.assert_allclose(
         ref.pos_n_m[::10], gt.pos_n_m[: len(ref.pos_n_m[::10])] - gt.pos_n_m[0], atol=0.01

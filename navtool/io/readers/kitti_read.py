@@ -12,7 +12,7 @@ What is read, as the development kit defines it:
 - GNSS: ``lat, lon`` (deg), ``alt`` (m) with ``pos_accuracy`` (m, north/east) as σ and
   ``numsats``; velocity ``ve, vn, vu`` (ENU m/s) with ``vel_accuracy``. These are the RT3003's
   blended GPS/INS output (its RTK-aided solution), not raw receiver fixes: said;
-- reference ``/oxts/pose``: the same packets' position and ``roll, pitch, yaw`` (rad; yaw 0
+- reference ``/ground_truth/odom``: the same packets' position and ``roll, pitch, yaw`` (rad; yaw 0
   = east, counter-clockwise: ENU), the dataset's usual ground truth.
 
 Stamps: the timestamps as UTC (the development kit gives no zone).
@@ -123,10 +123,10 @@ def read_kitti_oxts(path: Path) -> RawLog:
     R_en = np.stack([rot_enu_ecef(a, b).T for a, b in zip(c["lat"][ok], c["lon"][ok])])
     v_e = np.einsum("nij,nj->ni", R_en, np.c_[c["ve"], c["vn"], c["vu"]][ok])
     q_eb = (Rotation.from_matrix(R_en) * r_nb).as_quat()
-    log.streams.append(RawStream("reference", "/oxts/pose", "kitti/oxts", src, "imu_link", t[ok],
+    log.streams.append(RawStream("reference", "/ground_truth/odom", "kitti/oxts", src, "imu_link", t[ok],
                                  {"ecef": ecef, "vel_ecef": v_e, "quat_eb": q_eb}))  # fmt: skip
     notes.append("its positions are the unit's blended GPS/INS solution (fused as fixes; "
-                 "the same packets are the reference /oxts/pose)")  # fmt: skip
+                 "the same packets are the reference /ground_truth/odom)")  # fmt: skip
     if n < len(t):
         notes.append(f"{len(t) - n} packets without a full record left out")
     log.topics_seen.update({s.topic: s.msgtype for s in log.streams})
