@@ -123,8 +123,10 @@ def read_kitti_oxts(path: Path) -> RawLog:
     R_en = np.stack([rot_enu_ecef(a, b).T for a, b in zip(c["lat"][ok], c["lon"][ok])])
     v_e = np.einsum("nij,nj->ni", R_en, np.c_[c["ve"], c["vn"], c["vu"]][ok])
     q_eb = (Rotation.from_matrix(R_en) * r_nb).as_quat()
-    log.streams.append(RawStream("reference", "/ground_truth/odom", "kitti/oxts", src, "imu_link", t[ok],
-                                 {"ecef": ecef, "vel_ecef": v_e, "quat_eb": q_eb}))  # fmt: skip
+    ref = {"ecef": ecef, "vel_ecef": v_e, "quat_eb": q_eb}
+    log.streams.append(
+        RawStream("reference", "/ground_truth/odom", "kitti/oxts", src, "imu_link", t[ok], ref)
+    )
     notes.append("its positions are the unit's blended GPS/INS solution (fused as fixes; "
                  "the same packets are the reference /ground_truth/odom)")  # fmt: skip
     if n < len(t):
