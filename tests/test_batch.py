@@ -257,3 +257,28 @@ def test_batch_finds_every_kind_of_log_in_a_folder(tmp_path):
     want = ["can0.log", "gnss_log_2026_01_01.txt", "phone.zip", "rover.POS", "segment",
             "track.gpx"]  # fmt: skip
     assert names == want, names
+
+
+def test_batch_takes_a_folder_of_an_imu_log_and_its_receivers_as_one_drive(tmp_path, cli):
+    """A fleet folder with one sub-folder per drive, each an IMU CSV and its receiver's
+    RTKLIB .pos (the shared RTK car's two files): one log per drive, fused as `navtool fuse
+    DIR` reads it — each file had been a log of its own ("no imu stream" for the .pos, the
+    CSV fused without GNSS). Two bags beside one .pos stay logs each."""
+    import shutil
+
+    from conftest import DATA
+
+    from navtool.batch.spec import _expand
+
+    root = tmp_path / "fleet"
+    shutil.copytree(DATA / "rtklib_car_rtk_half1", root / "drive_0708")
+    (root / "robots").mkdir()
+    for n in ("a.bag", "b.bag"):
+        shutil.copy(DATA / "rl_jackal_test2" / "test2.bag", root / "robots" / n)
+    shutil.copy(DATA / "rtklib_car_rtk_half1" / "gnss_rtk.pos", root / "robots" / "base.pos")
+    names = sorted(str(p.relative_to(root)) for p in _expand(str(root)))
+    assert names == ["drive_0708", "robots/a.bag", "robots/b.bag", "robots/base.pos"], names
+    assert [p.name for p in _expand(str(root / "drive_0708"))] == ["drive_0708"]
+    r = cli("batch", root / "drive_0708", "-o", tmp_path / "out", "-j", "1")
+    assert r.code == 0, r.err + r.out
+    assert "1/1 logs processed" in r.out + r.err

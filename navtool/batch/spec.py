@@ -32,13 +32,15 @@ import glob
 import re
 import shlex
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 from navtool.errors import ConfigError
-from navtool.io.sniff import LOG_SUFFIXES, is_log_file
+from navtool.io.sniff import LOG_SUFFIXES, is_log_file, sniff
 
 # the log files a directory may hold: the readers' own list (``LOG_SUFFIXES``); a rosbag2
-# directory, a comma2k19 segment, a phone app's export directory or zip is one log
+# directory, a comma2k19 segment, a KITTI drive, a phone app's export directory or zip, a
+# folder of one IMU log with its receiver's logs is one log
 
 _KEYS = {"path", "id", "config", "calib", "calibrate", "mapping", "reference", "outages"}
 _KEYS |= {"args", "report_args", "labels", "fail_if"}
@@ -100,6 +102,28 @@ def _is_log_file(q: Path) -> bool:
     return False
 
 
+# receivers' logs that carry no IMU: beside one IMU log in a folder they are that drive's GNSS
+_GNSS_ONLY = ("rtklib", "nmea", "gpx", "sbf", "novatel", "ubx")
+
+
+@lru_cache(maxsize=4096)
+def _one_drive(d: Path) -> bool:
+    """A plain folder whose logs are one drive: a single IMU log (a CSV, a bag …) and the
+    receiver's own logs beside it (an RTKLIB .pos, NMEA, UBX, SBF, GPX) — as ``navtool fuse
+    DIR`` reads it; each file alone is half a log (the GNSS without an IMU: "no imu stream")."""
+    if not d.is_dir() or _is_rosbag2_dir(d):
+        return False
+    files = [f for f in sorted(d.iterdir()) if f.is_file() and _is_log_file(f)]
+    if len(files) < 2:
+        return False
+    try:
+        kinds = [sniff(f) for f in files]
+    except OSError:
+        return False
+    gnss = sum(k in _GNSS_ONLY for k in kinds)
+    return gnss >= 1 and len(files) - gnss == 1
+
+
 def _expand(item: str) -> list[Path]:
     """A path, glob or directory → the logs it names."""
     p = Path(item).expanduser()
@@ -110,15 +134,16 @@ def _expand(item: str) -> list[Path]:
         return [h for h in hits if h.is_file() or _is_rosbag2_dir(h)]
     if not p.exists():
         raise ConfigError(f"batch: {item}: no such file or directory")
-    if p.is_file() or _is_rosbag2_dir(p):
+    if p.is_file() or _is_rosbag2_dir(p) or _one_drive(p):
         return [p]
     found: list[Path] = []
     for q in sorted(p.rglob("*")):
-        # in a log directory (a segment's processed_log/, a bag's files): part of that log
-        inside = any(_is_rosbag2_dir(p / a) for a in q.relative_to(p).parents if a.parts)
-        if inside:
+        # in a log directory (a segment's processed_log/, a bag's files, one drive's IMU and
+        # receiver logs): part of that log
+        parents = [p / a for a in q.relative_to(p).parents if a.parts]
+        if any(_is_rosbag2_dir(a) or _one_drive(a) for a in parents):
             continue
-        if _is_rosbag2_dir(q) or (q.is_file() and _is_log_file(q)):
+        if _is_rosbag2_dir(q) or _one_drive(q) or (q.is_file() and _is_log_file(q)):
             found.append(q)
     if not found:
         raise ConfigError(f"batch: {item}: the directory holds no log ({', '.join(LOG_SUFFIXES)})")
