@@ -147,3 +147,27 @@ def vehicle_metadata(kind: str, source: str) -> dict[str, dict[str, str]]:
     """The Recording metadata entry that carries a log's own statement of its vehicle kind
     (``navtool.vehicle``: kind, and where it was read)."""
     return {"navtool.vehicle": {"kind": kind, "source": source}}
+
+
+DAMAGED = "(damaged)"  # the ``seen`` count of frames a receiver-log reader could not parse
+
+
+def parsed_frames(reader, seen: dict[str, int]):
+    """(identity, message) of a pyubx2 / pysbf2 reader (their common ``read()`` API: ``(raw,
+    parsed)``, ``(None, None)`` at the end), each identity counted in ``seen``, a damaged
+    frame (an exception, or raw bytes that do not parse) as ``seen[DAMAGED]``: the reading
+    goes on."""
+    while True:
+        try:
+            raw, m = reader.read()
+        except Exception:  # noqa: BLE001 - a damaged frame: counted, the reading goes on
+            seen[DAMAGED] = seen.get(DAMAGED, 0) + 1
+            continue
+        if raw is None:
+            return
+        if m is None:
+            seen[DAMAGED] = seen.get(DAMAGED, 0) + 1
+            continue
+        ident = getattr(m, "identity", "")
+        seen[ident] = seen.get(ident, 0) + 1
+        yield ident, m

@@ -20,8 +20,16 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
+from navtool.geodesy import ecef_to_geodetic, rot_enu_ecef
 from navtool.io.gpstime import gps_week_tow_to_utc_ns
-from navtool.io.raw import RawLog, RawStream, floor_float_fixes, gnss_columns
+from navtool.io.raw import (
+    DAMAGED,
+    RawLog,
+    RawStream,
+    floor_float_fixes,
+    gnss_columns,
+    parsed_frames,
+)
 
 DNU = -2e10  # a float field's "do not use" value
 # SBF PVT mode → sensor_msgs/NavSatStatus (−1 none, 0 fix, 1 SBAS/DGNSS, 2 GBAS/RTK) and the
@@ -49,32 +57,17 @@ def read_sbf(path: Path) -> RawLog:
         raise InputError(
             f"{path}: a Septentrio SBF log; reading it needs pysbf2: pip install 'navtool[sbf]'"
         ) from exc
-    from navtool.geodesy import ecef_to_geodetic, rot_enu_ecef
-
     pvt: dict[tuple[int, int], dict] = {}
     pcov: dict[tuple[int, int], np.ndarray] = {}
     vcov: dict[tuple[int, int], np.ndarray] = {}
     seen: dict[str, int] = {}
-    bad = 0
     damaged: list[Exception] = []  # blocks whose CRC or layout fails (pysbf2 reports them)
     with open(path, "rb") as f:
         rd = SBFReader(f, protfilter=SBF_PROTOCOL, quitonerror=1, errorhandler=damaged.append)
-        while True:
-            try:
-                raw, m = rd.read()
-            except Exception:  # noqa: BLE001 - a damaged block: counted, the reading goes on
-                bad += 1
-                continue
-            if raw is None:
-                break
-            if m is None:
-                bad += 1
-                continue
-            ident = getattr(m, "identity", "")
-            seen[ident] = seen.get(ident, 0) + 1
+        for ident, m in parsed_frames(rd, seen):
             key = (int(m.WNc), int(m.TOW)) if hasattr(m, "TOW") else None
             if ident in ("PVTGeodetic", "PVTCartesian") and key not in pvt:
-                pvt[key] = _pvt(m, ident, ecef_to_geodetic, rot_enu_ecef)
+                pvt[key] = _pvt(m, ident)
             elif ident == "PosCovGeodetic":
                 pcov[key] = _cov(m, "lon", "lat", "hgt")  # east, north, up
             elif ident == "PosCovCartesian":
@@ -83,7 +76,7 @@ def read_sbf(path: Path) -> RawLog:
                 vcov[key] = _cov(m, "Ve", "Vn", "Vu")
             elif ident == "VelCovCartesian":
                 vcov[key] = _cov(m, "Vx", "Vy", "Vz", ecef=True)
-    bad += len(damaged)
+    bad = seen.pop(DAMAGED, 0) + len(damaged)
     if not pvt:
         top = sorted(seen, key=seen.get, reverse=True)[:8]
         raise InputError(
@@ -136,7 +129,7 @@ def read_sbf(path: Path) -> RawLog:
     return log
 
 
-def _pvt(m, ident: str, ecef_to_geodetic, rot_enu_ecef) -> dict:
+def _pvt(m, ident: str) -> dict:
     """One PVT block as lat/lon (deg), height (m), ENU velocity, mode, accuracies."""
     mode = int(getattr(m, "Type", 0))
     ok = int(getattr(m, "Error", 0)) == 0 and mode != 0

@@ -26,7 +26,15 @@ from pathlib import Path
 import numpy as np
 
 from navtool.errors import InputError
-from navtool.io.raw import FRD_TO_FLU, RawLog, RawStream, floor_float_fixes, gnss_columns
+from navtool.io.raw import (
+    DAMAGED,
+    FRD_TO_FLU,
+    RawLog,
+    RawStream,
+    floor_float_fixes,
+    gnss_columns,
+    parsed_frames,
+)
 
 GYRO_LSB_DPS = 2.0**-12
 ACCEL_LSB_MPS2 = 2.0**-10
@@ -66,23 +74,9 @@ def read_ubx(path: Path) -> RawLog:
     pvt: list = []
     cov: dict[int, object] = {}
     esf: list[tuple[int, str, int, list[tuple[int, int]]]] = []  # (n_pvt before, kind, tag, data)
-    bad = 0
     seen: dict[str, int] = {}
     with open(path, "rb") as f:
-        rd = UBXReader(f, protfilter=UBX_PROTOCOL, quitonerror=0)
-        while True:
-            try:
-                raw, m = rd.read()
-            except Exception:  # noqa: BLE001 - a damaged frame: counted, the reading goes on
-                bad += 1
-                continue
-            if raw is None:
-                break
-            if m is None:
-                bad += 1
-                continue
-            ident = getattr(m, "identity", "")
-            seen[ident] = seen.get(ident, 0) + 1
+        for ident, m in parsed_frames(UBXReader(f, protfilter=UBX_PROTOCOL, quitonerror=0), seen):
             if ident == "NAV-PVT":
                 pvt.append(m)
             elif ident == "NAV-COV":
@@ -109,6 +103,7 @@ def read_ubx(path: Path) -> RawLog:
                     if hasattr(m, f"dataType_{k:02d}")
                 ]
                 esf.append((len(pvt), "meas", int(m.timeTag), data))
+    bad = seen.pop(DAMAGED, 0)
     if not pvt and not esf:
         top = sorted(seen, key=seen.get, reverse=True)[:8]
         fused = [k for k in ("NAV-PVAT", "HNR-PVT", "NAV-ATT") if k in seen]
