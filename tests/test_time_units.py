@@ -150,3 +150,23 @@ def test_gnss_in_radians_on_a_straight_drive_is_named_by_where_it_lies(tmp_path)
     r0 = read_recording(write_recording(rec, tmp_path / "d.mcap"))
     np.testing.assert_allclose(r2.gnss.lat_deg, r0.gnss.lat_deg, atol=1e-9)
     np.testing.assert_allclose(r2.gnss.lon_deg, r0.gnss.lon_deg, atol=1e-9)
+
+
+def test_fixes_all_flagged_no_fix_while_they_travel_say_how_to_use_them(tmp_path):
+    """A driver that never sets NavSatStatus (every fix −1) on a drive: "dead-reckoning only"
+    was all it said; now the fixes' travel is named with the mapping that takes them, and
+    that mapping fuses them."""
+    from navtool.io import Mapping, read_recording, write_recording
+
+    rec = simulate("drive", seed=5, duration_s=120, n_outages=0)
+    g = rec.gnss
+    bad = replace(rec, gnss=replace(g, status=np.full(len(g), -1, np.int8)))
+    p = write_recording(bad, tmp_path / "nofix.mcap")
+    res = fuse(read_recording(p))
+    w = [x for x in res.warnings if "never has a usable fix" in x]
+    assert len(w) == 1 and "status NO_FIX while their positions travel" in w[0]
+    m = tmp_path / "m.toml"
+    m.write_text("[fields.gnss]\n" + w[0].split("[fields.gnss] ")[1].split(" in a mapping")[0]
+                 .replace(", ", "\n") + "\n")  # fmt: skip
+    res2 = fuse(read_recording(p, Mapping.load(m)))
+    assert res2.counts["gnss"]["used"] > 0.9 * len(g)

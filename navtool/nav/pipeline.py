@@ -345,6 +345,32 @@ def vertical_disagreement(res: FuseResult, gnss) -> tuple[float, float, float] |
     return None
 
 
+def _no_usable_fix(g) -> str:
+    """Why no fix is usable, and when every one says "no fix" while its positions travel (a
+    driver that never sets NavSatStatus: a car's 120 s drive read as dead reckoning only)
+    how to take them anyway."""
+    what = f"{g.topic or 'gnss'}: GNSS never has a usable fix (no fix, or < 4 satellites): "
+    what += "dead-reckoning only; position is relative to the start"
+    ok = np.isfinite(g.lat_deg) & np.isfinite(g.lon_deg)
+    if ok.sum() < 10 or not np.all(np.asarray(g.status)[ok] < 0):
+        return what
+    from navtool.geodesy import geodetic_to_enu
+    from navtool.model import Origin
+
+    i = int(np.nonzero(ok)[0][0])
+    o = Origin(float(g.lat_deg[i]), float(g.lon_deg[i]), 0.0)
+    enu = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], np.zeros(int(ok.sum())), o)
+    extent = float(np.ptp(enu[:, 0]) + np.ptp(enu[:, 1]))
+    if extent < 20.0:
+        return what
+    return (
+        f"{what}. Yet all {int(ok.sum())} fixes say status NO_FIX while their positions "
+        f"travel {extent:.0f} m: a driver that never sets the status? To use them: "
+        '[fields.gnss] lat = "latitude", lon = "longitude", alt = "altitude", cov = '
+        '"position_covariance", status = 0 in a mapping file'
+    )
+
+
 def _fuse(
     rec: Recording,
     cfg: FuseConfig,
@@ -386,10 +412,7 @@ def _fuse(
         check_wheel_speed_scale(inp, (rec.wheel.topic if rec.wheel is not None else "") or "wheel")
     cfg = declination(cfg, inp, warnings)
     if rec.gnss is not None and not inp.has_gnss:
-        warnings.append(
-            f"{rec.gnss.topic or 'gnss'}: GNSS never has a usable fix (no fix, or "
-            "< 4 satellites): dead-reckoning only; position is relative to the start"
-        )
+        warnings.append(_no_usable_fix(rec.gnss))
     aids = " and the magnetometer" if inp.has_mag else ""
     if not inp.has_wheel and cfg.vehicle.ground:
         warnings.append(
