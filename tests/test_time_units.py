@@ -170,3 +170,17 @@ def test_fixes_all_flagged_no_fix_while_they_travel_say_how_to_use_them(tmp_path
                  .replace(", ", "\n") + "\n")  # fmt: skip
     res2 = fuse(read_recording(p, Mapping.load(m)))
     assert res2.counts["gnss"]["used"] > 0.9 * len(g)
+
+
+def test_fixes_all_from_zero_satellites_are_a_count_not_filled_in(tmp_path):
+    """gps_msgs/GPSFix with satellites_used left at 0 on every fix: all 121 of a drive's
+    fixes were dropped as "< 4 satellites" (dead reckoning only); the count is unknown."""
+    from navtool.io import read_recording, write_recording
+
+    rec = simulate("drive", seed=5, duration_s=120, n_outages=0)
+    g = rec.gnss
+    bad = replace(rec, gnss=replace(g, num_sats=np.zeros(len(g), np.int16)))
+    r = read_recording(write_recording(bad, tmp_path / "s.mcap"))
+    assert r.gnss.has_fix.all() and r.gnss.num_sats is None
+    assert any("0 satellites used" in n for n in r.provenance["notes"])
+    assert fuse(r).counts["gnss"]["used"] > 0.9 * len(g)

@@ -477,6 +477,16 @@ def read_recording(
         status = c["status"].astype(int)
         status[~np.isfinite(c["lat"]) | ~np.isfinite(c["lon"])] = -1
         sats = c["sats"].astype(int)
+        fixed = status >= 0
+        if fixed.sum() >= 10 and np.all(sats[fixed] == 0):
+            # every fix "from 0 satellites": a count the driver never fills in (gps_msgs'
+            # satellites_used left at its default), not a receiver without satellites — all
+            # of a drive's fixes were dropped as "< 4 satellites"
+            sats = np.full(len(sats), -1)
+            notes.append(
+                f"{raws[0].topic}: every fix says 0 satellites used (a driver that does not "
+                "fill the count in): the count taken as unknown"
+            )
         vel, vcov = _gnss_velocity(t, c, cleaned.get("gnss_vel"))
         streams["gnss"] = GnssFixes(
             t,
