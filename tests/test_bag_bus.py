@@ -334,3 +334,30 @@ def test_autoware_vehicle_status_is_the_wheel_stream(tmp_path, pkg):
     res, own = fuse(r), fuse(rec)  # (the drive with its own wheel topic)
     assert res.counts["wheel"]["used"] >= 0.95 * own.counts["wheel"]["used"]
     assert res.counts["yaw_rate"]["used"] > 0 and res.counts["wheel"]["rejected"] <= 2
+
+
+@pytest.mark.parametrize("world", [False, True])
+def test_odometry_twist_in_the_world_frame_is_taken_by_its_magnitude(tmp_path, world):
+    """An Odometry whose twist is the ENU velocity (a publisher that ignores REP-105's
+    child_frame_id): its x is v·cos(heading), negative half the time on a loop — the speed
+    went through zero and backwards. Now its magnitude, said; a body twist is as it was."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.codecs.typestore import typestore
+
+    rec = simulate("drive", seed=6, duration_s=60, n_outages=0)
+    gt = rec.references["/ground_truth/odom"]
+    f = rm.MsgFactory(typestore())
+    r_bn = Rotation.from_quat(gt.quat_nb_xyzw).inv().as_matrix()
+    msgs = []
+    for i in range(len(gt)):
+        v = gt.vel_n_mps[i] if world else r_bn[i] @ gt.vel_n_mps[i]
+        msgs.append((int(gt.t_ns[i]), rm.odometry_msg(f, gt, i, v, r_bn[i], "base_link",
+                                                      "odom")))  # fmt: skip
+    path = tmp_path / "odom.mcap"
+    _write_bag(path, replace(rec, wheel=None, references={}), [("/odom", rm.ODOM, msgs)])
+    r = read_recording(path)
+    speed = np.linalg.norm(gt.vel_n_mps, axis=1)
+    np.testing.assert_allclose(r.wheel.speed_mps, speed, atol=0.05)
+    said = any("world frame" in n for n in r.provenance["notes"])
+    assert said == world

@@ -318,6 +318,32 @@ def _ecef_reference(c: dict, origin: Origin) -> dict:
     }
 
 
+def _body_speed(c: dict, topic: str, notes: list[str]) -> np.ndarray:
+    """The wheel stream's forward speed, m/s. A twist's sideways velocity as large as its
+    forward one while moving is a velocity in the odometry's world frame (REP-105 puts the
+    twist in ``child_frame_id``; some publishers do not): its x alone is v·cos(heading),
+    turning negative as the vehicle turns round. Then its magnitude, forward, said."""
+    vx = np.asarray(c["speed"], float)
+    vy = c.get("speed_y")
+    if vy is None:
+        return vx
+    vy = np.asarray(vy, float)
+    sp = np.hypot(vx, vy)
+    moving = np.isfinite(sp) & (sp > 0.5)
+    if moving.sum() < 20:
+        return vx
+    ratio = float(np.median(np.abs(vy[moving]) / sp[moving]))
+    if ratio < 0.3:  # (a skid-steer robot's sideslip: a few %)
+        return vx
+    notes.append(
+        f"{topic}: its twist moves sideways as much as forward (median |y|/|v| {ratio:.2f}): "
+        "a velocity in the odometry's world frame, not the vehicle's (REP-105: the twist is "
+        "in child_frame_id); its magnitude taken as the forward speed — publish the body "
+        "twist, or map the speed with [fields.wheel]"
+    )
+    return np.where(np.isfinite(sp), sp, vx)
+
+
 def read_recording(
     inputs: list[str | Path] | str | Path,
     mapping: Mapping | None = None,
@@ -442,9 +468,10 @@ def read_recording(
             yr = None
             notes.append(f"{raws[0].topic}: yaw rate is exactly 0 in every message: ignored")
         ws, names = _wheel_speeds(by_stream.get("wheel_speeds", []), t)
+        speed = _body_speed(c, raws[0].topic, notes)
         streams["wheel"] = WheelOdometry(
             t,
-            c["speed"],
+            speed,
             steering_rad=c.get("steering"),
             yaw_rate_rps=yr,
             wheel_speeds_mps=ws,

@@ -521,11 +521,12 @@ def gpsfix_columns(c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def read_odom_as_wheel(m) -> dict:
-    return {"speed": m.twist.twist.linear.x, "yaw_rate": m.twist.twist.angular.z}
+    t = m.twist.twist
+    return {"speed": t.linear.x, "yaw_rate": t.angular.z, "speed_y": t.linear.y}
 
 
 def read_twist(m) -> dict:
-    return {"speed": m.twist.linear.x, "yaw_rate": m.twist.angular.z}
+    return {"speed": m.twist.linear.x, "yaw_rate": m.twist.angular.z, "speed_y": m.twist.linear.y}
 
 
 def _twist_cov(g, i: int) -> np.ndarray:
@@ -536,7 +537,8 @@ def _twist_cov(g, i: int) -> np.ndarray:
 
 
 def read_twistcov(m) -> dict:
-    return {"speed": m.twist.twist.linear.x, "yaw_rate": m.twist.twist.angular.z}
+    t = m.twist.twist
+    return {"speed": t.linear.x, "yaw_rate": t.angular.z, "speed_y": t.linear.y}
 
 
 def is_gnss_velocity_topic(topic: str) -> bool:

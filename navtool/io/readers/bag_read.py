@@ -500,7 +500,9 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 rm.read_odom_as_traj: {
                     "pos": d["pos"], "quat": d["quat"], "vel_b": d["lin"], "cov": pc,
                 },
-                rm.read_odom_as_wheel: {"speed": d["lin"][:, 0], "yaw_rate": d["ang"][:, 2]},
+                rm.read_odom_as_wheel: {
+                    "speed": d["lin"][:, 0], "yaw_rate": d["ang"][:, 2], "speed_y": d["lin"][:, 1],
+                },
             }  # fmt: skip
         elif ty == rm.NAVSATFIX and fns == {rm.read_navsatfix}:
             d = _ros1_navsatfix(rows, ts) if ros1 else cdr_fast.decode_navsatfix(rows)
