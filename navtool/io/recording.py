@@ -147,6 +147,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
         from navtool.io.readers.gpx_read import read_gpx
 
         return read_gpx(path)
+    if kind == "sensorlog":
+        from navtool.io.readers.sensorlog_read import read_sensorlog
+
+        with task(f"reading {path.name}"):
+            return read_sensorlog(path)
     if kind == "sensorlogger":
         from navtool.io.readers.sensorlogger_read import read_sensorlogger
 

@@ -17,10 +17,9 @@ SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), Septentrio SBF (.sbf), "
-    "comma2k19 segments "
-    "(directory), KITTI raw drives (oxts/ directory), Sensor Logger phone exports (directory "
-    "or .zip), GPX tracks (.gpx), GnssLogger phone logs (gnss_log_*.txt), NovAtel ASCII logs "
-    "(#BESTPOSA)"
+    "comma2k19 segments (directory), KITTI raw drives (oxts/ directory), Sensor Logger phone "
+    "exports (directory or .zip), SensorLog iOS CSVs, GPX tracks (.gpx), GnssLogger phone logs "
+    "(gnss_log_*.txt), NovAtel ASCII logs (#BESTPOSA)"
 )
 _NMEA = re.compile(rb"\$(GP|GN|GL|GA|GB|BD|GQ)[A-Z]{3},")
 # any NMEA 0183 sentence: a talker's ($IIALF, $AIVDM) or proprietary ($PTNL, $PSSN), with
@@ -76,7 +75,8 @@ def is_log_file(f: Path) -> bool:
 def sniff(path: Path) -> str:
     """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx, sbf
     (Septentrio), comma2k19 (a segment directory), kitti (a KITTI raw drive's oxts/),
-    sensorlogger (a phone app's export directory or zip), gpx, gnsslogger (Google's
+    sensorlogger (a phone app's export directory or zip), sensorlog (the iOS app SensorLog's
+    CSV), gpx, gnsslogger (Google's
     GnssLogger app's text log), novatel (NovAtel ASCII logs), or ``unknown: <what it looks
     like>``."""
     from navtool.io.readers.sensorlogger_read import is_export
@@ -103,6 +103,10 @@ def sniff(path: Path) -> str:
         return "dataflash"
     if head.startswith((b"MDF     ", b"UnFinMF", b"LOGG")):
         return "can"
+    from navtool.io.readers.sensorlog_read import looks_like_sensorlog
+
+    if looks_like_sensorlog(head.lstrip(b"\xef\xbb\xbf")):  # (a CSV of its own layout)
+        return "sensorlog"
     from navtool.io.readers.gnsslogger_read import looks_like_gnsslogger
 
     if looks_like_gnsslogger(head):  # before NMEA: its NMEA rows are records of its own
