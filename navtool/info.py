@@ -110,7 +110,10 @@ def sanity_warnings(rec: Recording) -> list[str]:
         lat, lon = np.asarray(rec.gnss.lat_deg)[ok], np.asarray(rec.gnss.lon_deg)[ok]
         real = np.abs(lat) + np.abs(lon) > 1e-6  # ("null island": a receiver's no-fix 0, 0)
         lat, lon = lat[real], lon[real]
-        if len(lat) and np.all(np.abs(lat) < np.pi / 2) and np.all(np.abs(lon) < np.pi):
+        # (not a simulator's world about 0°N 0°E — Gazebo's default spherical coordinates:
+        # fixes within a few km of it; in radians every place within 2.9° of it is sea)
+        sim = len(lat) and np.median(np.abs(lat)) < 0.05 and np.median(np.abs(lon)) < 0.05
+        if len(lat) and not sim and np.all(np.abs(lat) < np.pi / 2) and np.all(np.abs(lon) < np.pi):
             # within ±1.57° / ±3.14° of 0°N 0°E is the open sea of the Gulf of Guinea: no
             # road, no field, no lab — but every place on Earth in radians is there
             la, lo = float(np.median(lat)), float(np.median(lon))

@@ -184,3 +184,22 @@ def test_fixes_all_from_zero_satellites_are_a_count_not_filled_in(tmp_path):
     assert r.gnss.has_fix.all() and r.gnss.num_sats is None
     assert any("0 satellites used" in n for n in r.provenance["notes"])
     assert fuse(r).counts["gnss"]["used"] > 0.9 * len(g)
+
+
+def test_a_simulator_world_about_null_island_is_not_taken_for_radians():
+    """Gazebo's default spherical coordinates put a simulated robot's fixes within metres of
+    0°N 0°E: real degrees there, fused (the radians check names only places that radians
+    put in the open sea beyond a few km of it)."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.model import Origin
+
+    rec = simulate("drive", seed=5, duration_s=60, n_outages=0)
+    g = rec.gnss
+    lat, lon, alt = enu_to_geodetic(
+        geodetic_to_enu(g.lat_deg, g.lon_deg, g.alt_m, rec.origin), Origin(0.0, 0.0, 0.0)
+    )
+    r = replace(rec, gnss=replace(g, lat_deg=lat, lon_deg=lon, alt_m=alt), references={},
+                origin=None)  # fmt: skip
+    res = fuse(r)
+    assert res.counts["gnss"]["used"] > 0.9 * len(g)
+    assert not any("radians" in w for w in res.warnings)
