@@ -361,3 +361,28 @@ def test_odometry_twist_in_the_world_frame_is_taken_by_its_magnitude(tmp_path, w
     np.testing.assert_allclose(r.wheel.speed_mps, speed, atol=0.05)
     said = any("world frame" in n for n in r.provenance["notes"])
     assert said == world
+
+
+def test_imu_and_its_filters_republish_take_the_raw_one(tmp_path):
+    """/imu/data_raw and /imu/data (imu_filter_madgwick's output: the same samples with an
+    orientation): the raw one, said — it was "several imu topics; choose one"."""
+    from navtool.io.codecs.typestore import typestore
+
+    rec = simulate("drive", seed=6, duration_s=20, n_outages=0)
+    f = rm.MsgFactory(typestore())
+    imu = rec.imu
+    msgs = []
+    for i, t in enumerate(imu.t_ns.tolist()):
+        m = f.T[rm.IMU](header=f.header(t, "imu_link"), orientation=f.quat((0, 0, 0, 1)),
+                        orientation_covariance=np.zeros(9),
+                        angular_velocity=f.vec3(imu.gyro_b_rps[i]),
+                        angular_velocity_covariance=np.zeros(9),
+                        linear_acceleration=f.vec3(imu.accel_b_mps2[i]),
+                        linear_acceleration_covariance=np.zeros(9))  # fmt: skip
+        msgs.append((t, m))
+    path = tmp_path / "two_imus.mcap"
+    _write_bag(path, replace(rec, imu=None, references={}),
+               [("/imu/data_raw", rm.IMU, msgs), ("/imu/data", rm.IMU, msgs)])  # fmt: skip
+    r = read_recording(path)
+    assert r.imu.topic == "/imu/data_raw" and len(r.imu) == len(imu)
+    assert any("not /imu/data" in n for n in r.provenance["notes"])

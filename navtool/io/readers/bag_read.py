@@ -135,10 +135,23 @@ def _choose(
     best = [t for t in ranked if conns[t] == conns[ranked[0]]]
     if len(best) == 1:
         return best
+    raw = _raw_of_filtered(best)
+    if raw is not None:
+        return [raw]
     raise TopicError(
         f"{path}: several {stream} topics ({', '.join(best)}); "
         f"choose one with --topic {stream}=TOPIC"
     )
+
+
+def _raw_of_filtered(topics: list[str]) -> str | None:
+    """Of two topics one sensor's raw data and a filter's republish of it (imu_filter_madgwick
+    and the complementary filter read ``/imu/data_raw`` and publish ``/imu/data``: the same
+    rates and accelerations with an orientation added), the raw one; else None."""
+    if len(topics) != 2:
+        return None
+    a, b = sorted(topics, key=len)
+    return b if b in (a + "_raw", a.rsplit("/", 1)[0] + "/data_raw") else None
 
 
 def read_bag(
@@ -206,6 +219,15 @@ def read_bag(
                         f"read as {stream}; give [fields.{stream}] in a mapping file"
                     )
                 plan.setdefault(topic, []).append((stream, fn))
+        for st in ("imu", "mag"):
+            same = [t for t, ty in conns.items() if ty in READERS[st]]
+            chosen = [t for t, lst in plan.items() if any(s2 == st for s2, _ in lst)]
+            if len(same) == 2 and chosen and _raw_of_filtered(same) == chosen[0]:
+                other = next(t for t in same if t != chosen[0])
+                log.metadata.setdefault("navtool.notes", {})[f"raw_{st}"] = (
+                    f"{path.name}: {st} from {chosen[0]}, not {other} (a filter's republish "
+                    f"of it); --topic {st}={other} to choose that"
+                )
         raws = {
             (t, s): RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
             for t, lst in plan.items()
