@@ -317,6 +317,15 @@ def test_static_xsens_calibrations_name_the_velocity_and_level_the_sensor(cli, t
     f = np.asarray(rec.imu.accel_b_mps2).mean(axis=0)
     up = Rotation.from_quat(m["rotation_xyzw"]).apply(f / np.linalg.norm(f))
     assert np.degrees(np.arccos(up[2])) < 0.5  # the IMU's mean specific force maps to +z
+    # its magnetometer is a Vector3Stamped (gauss): named with the mapping that reads it
+    r = cli("calibrate", "mag", XSENS, "--topic", "wheel=none", "-o", tmp_path / "g.json")
+    assert r.code == 2 and "/magnetic_vector" in r.err and 'field = "vector"' in r.err
+    mp = tmp_path / "mag.toml"
+    mp.write_text('[topics]\nmag = "/magnetic_vector"\n[fields.mag]\nfield = "vector"\n'
+                  '[units]\nmag = "gauss"\n')  # fmt: skip
+    rm = read_recording(XSENS, Mapping.load(mp))
+    assert len(rm.mag) > 300
+    assert 20e-6 < np.median(np.linalg.norm(rm.mag.field_b_T, axis=1)) < 100e-6  # tesla, not gauss
 
 
 def test_gnss_track_length_is_not_lengthened_by_the_fixes_noise():

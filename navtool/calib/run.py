@@ -175,9 +175,20 @@ def calibrate_gyro(rec: Recording, turn_angle_deg: float | None, accel_section: 
 
 def calibrate_mag(rec: Recording):
     if rec.mag is None:
+        # a driver's field as a plain vector (an Xsens MTi-G's /magnetic_vector,
+        # geometry_msgs/Vector3Stamped in gauss): named, with the mapping that reads it
+        seen = rec.provenance.get("seen", {})
+        vec = [t for t, ty in seen.items() if "mag" in t.lower() and ty.endswith("Vector3Stamped")]
+        hint = (
+            f"; {vec[0]} ({seen[vec[0]]}) may be it: a mapping with [topics] mag = "
+            f'"{vec[0]}", [fields.mag] field = "vector" and [units] mag = its unit '
+            '("gauss", "uT")'
+            if vec
+            else ""
+        )
         raise TopicError(
             "no magnetometer stream in the log (sensor_msgs/MagneticField); name "
-            "it with --topic mag=TOPIC"
+            f"it with --topic mag=TOPIC{hint}"
         )
     raw = np.array(rec.mag.field_b_T)
     sat = saturated_mask(raw)

@@ -579,6 +579,7 @@ def read_recording(
         "sources": [str(p) for p in paths],
         "topics": {s: [r.topic for r in rs] for s, rs in by_stream.items()},
         "types": {s: [r.msgtype for r in rs] for s, rs in by_stream.items()},
+        "seen": dict(sorted(topics_seen.items())),  # every topic of the inputs, with its type
         "frames": {s: rs[0].frame_id for s, rs in by_stream.items()},
         "mapping": mapping.source,
         "time": mapping.time,
