@@ -29,7 +29,10 @@ DropOpt = typer.Option(
     False, "--drop-invalid", help="drop NaN and out-of-range samples instead of failing"
 )
 DbcOpt = typer.Option(
-    None, "--dbc", help="DBC file(s) decoding raw CAN inputs (or list the .dbc as an input)"
+    None,
+    "--dbc",
+    help="DBC file(s) decoding raw CAN inputs (or list the .dbc as an input); without a CAN "
+    "signal mapping the signals are taken by their names and units",
 )
 WindowOpt = typer.Option(
     None,
