@@ -58,3 +58,15 @@ BO_ 37 STEER_ANGLE_SENSOR: 8 XXX
  SG_ STEER_FRACTION : 39|4@0- (0.1,0) [-0.7|0.7] "deg" XXX
  SG_ STEER_RATE : 35|12@0- (1,0) [-2000|2000] "deg/s" XXX
 """
+
+
+def truth_rms(res, rec) -> float:
+    """Horizontal RMS (m) of a fused solution against a simulated drive's truth, the
+    constant ENU offset between them taken out (runs about different first fixes)."""
+    import numpy as np
+
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, k]) for k in range(2)], 1)
+    e = sol.pos_n_m[:, :2] - ref
+    return float(np.sqrt(np.mean(np.sum((e - np.median(e, axis=0)) ** 2, axis=1))))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import truth_rms
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -182,16 +183,8 @@ def test_px4_ros2_bag_reads_and_fuses(tmp_path, gps_type):
     # its VehicleStatus says a ground rover (MAV_TYPE 10): fused as one, the IMU in its
     # airframe's axes
     assert r.metadata["navtool.vehicle"]["kind"] == "robot"
-    gt = rec.references["/ground_truth/odom"]
-
-    def rms(res):
-        sol = res.solutions["fused"]
-        ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, k]) for k in range(2)], 1)
-        e = sol.pos_n_m[:, :2] - ref
-        return float(np.sqrt(np.mean(np.sum((e - np.median(e, axis=0)) ** 2, axis=1))))
-
     from navtool.model import replace
 
     res = fuse(r)
     assert any('kind = "robot"' in x for x in res.warnings)
-    assert rms(res) < 1.2 * rms(fuse(replace(rec, wheel=None))) + 0.1
+    assert truth_rms(res, rec) < 1.2 * truth_rms(fuse(replace(rec, wheel=None)), rec) + 0.1

@@ -9,7 +9,7 @@ import datetime as dt
 
 import numpy as np
 import pytest
-from conftest import DATA
+from conftest import DATA, truth_rms
 
 from navtool.errors import InputError
 from navtool.io import read_recording, write_recording
@@ -101,16 +101,7 @@ def test_simulated_drive_written_as_sbf_fuses_as_its_own_fixes(tmp_path):
     np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=1e-9)
     np.testing.assert_array_equal(r.gnss.t_ns, g.t_ns)
     np.testing.assert_allclose(r.gnss.pos_cov_m2[:, 0, 0], g.pos_cov_m2[:, 0, 0], rtol=1e-5)
-    gt = rec.references["/ground_truth/odom"]
-
-    def rms(res):
-        sol = res.solutions["fused"]
-        ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, k]) for k in range(2)], 1)
-        e = sol.pos_n_m[:, :2] - ref
-        e -= np.median(e, axis=0)  # (the two runs' ENU origins are the same first fix)
-        return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
-
-    assert rms(fuse(r)) < 1.1 * rms(fuse(rec)) + 0.05
+    assert truth_rms(fuse(r), rec) < 1.1 * truth_rms(fuse(rec), rec) + 0.05
 
 
 def test_sbf_without_pvt_and_damaged_blocks(tmp_path, cli):

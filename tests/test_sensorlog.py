@@ -8,6 +8,7 @@ from __future__ import annotations
 from datetime import datetime, timedelta, timezone
 
 import numpy as np
+from conftest import truth_rms
 
 from navtool.io import read_recording
 from navtool.nav import fuse
@@ -68,14 +69,6 @@ def test_sensorlog_csv_reads_and_fuses(tmp_path):
     assert len(r.mag) == len(rec.mag)
     notes = " ".join(r.provenance["notes"])
     assert "SensorLog export" in notes and "sign reversed" in notes
-    gt = rec.references["/ground_truth/odom"]
-
-    def rms(res):
-        sol = res.solutions["fused"]
-        ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, k]) for k in range(2)], 1)
-        e = sol.pos_n_m[:, :2] - ref
-        return float(np.sqrt(np.mean(np.sum((e - np.median(e, axis=0)) ** 2, axis=1))))
-
     from navtool.model import replace
 
-    assert rms(fuse(r)) < 1.2 * rms(fuse(replace(rec, wheel=None))) + 0.1
+    assert truth_rms(fuse(r), rec) < 1.2 * truth_rms(fuse(replace(rec, wheel=None)), rec) + 0.1

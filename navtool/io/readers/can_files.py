@@ -32,6 +32,15 @@ def pgn(can_id):
     return (dp << 16) | (pf << 8) | np.where(pf >= 240, ps, 0)
 
 
+def obd_speed_frames(f: Frames) -> np.ndarray:
+    """(N,) bool: OBD-II mode 01 responses of PID 0x0D, the vehicle speed (ISO 15765-4
+    single frame [len, 0x41, PID, A, …]: A km/h) on the ECU response IDs 0x7E8–0x7EF or the
+    29-bit 0x18DAF1xx."""
+    m = (f.can_id >= 0x7E8) & (f.can_id <= 0x7EF)
+    m |= (f.can_id & 0x1FFF00FF) == 0x18DAF100
+    return m & (f.data[:, 1] == 0x41) & (f.data[:, 2] == 0x0D)
+
+
 def extra_needed(name: str):
     raise ConfigError(f"reading {name} needs an extra: pip install 'navtool[can]'")
 

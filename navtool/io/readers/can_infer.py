@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from navtool.io.readers.can_files import Frames, pgn
+from navtool.io.readers.can_files import Frames, obd_speed_frames, pgn
 from navtool.io.units import dbc_unit
 
 _ACC_UNITS = {"m/s^2", "m/s²", "m/s2", "g", "mg"}
@@ -45,13 +45,6 @@ def _present(msg, frames: Frames) -> bool:
     if msg.frame_id > 0x7FF:  # J1939: the parameter group from any sender (can_read._rows)
         return bool(np.isin(pgn(np.int64(msg.frame_id)), pgn(ids[ids > 0x7FF])))
     return False
-
-
-def _obd_speed_present(frames: Frames) -> bool:
-    m = ((frames.can_id >= 0x7E8) & (frames.can_id <= 0x7EF)) | (
-        (frames.can_id & 0x1FFF00FF) == 0x18DAF100
-    )
-    return bool(np.any(m & (frames.data[:, 1] == 0x41) & (frames.data[:, 2] == 0x0D)))
 
 
 def _axis_triple(cands: list[tuple[str, str, int]]) -> list[str] | None:
@@ -118,7 +111,7 @@ def infer_can_map(db, frames: Frames) -> tuple[dict[str, Any] | None, str]:
     a3, g3 = _axis_triple(acc), _axis_triple(gyr)
     if a3 and g3:
         out["imu"] = {"accel": a3, "gyro": g3}
-        valid = _flag(db, a3[0], {"valid"})
+        valid = _valid_flag(db.get_message_by_name(a3[0].split(".", 1)[0]))
         if valid:
             out["imu"]["valid"] = valid
         said.append(f"IMU accel {', '.join(a3)}, gyro {', '.join(g3)}")
@@ -128,7 +121,7 @@ def infer_can_map(db, frames: Frames) -> tuple[dict[str, Any] | None, str]:
         extra = _gnss_extras(db, msgs, gm, out["gnss"])
         said.append(f"GNSS {lat[1]}, {lon[1]}" + (f" ({extra})" if extra else ""))
     speed = speeds["rear"] or speeds["wheel"] or speeds["vehicle"][:1]
-    if not speed and _obd_speed_present(frames):
+    if not speed and obd_speed_frames(frames).any():
         speed = ["obd.speed"]
     if speed:
         out["wheel"] = {"speed": speed if len(speed) > 1 else speed[0]}
@@ -147,11 +140,10 @@ def infer_can_map(db, frames: Frames) -> tuple[dict[str, Any] | None, str]:
     return out, "; ".join(said)
 
 
-def _flag(db, full: str, words: set[str]) -> str | None:
-    """A one-bit-ish signal of ``full``'s message whose name says ``words`` (…Valid)."""
-    msg = db.get_message_by_name(full.split(".", 1)[0])
+def _valid_flag(msg) -> str | None:
+    """A message's validity signal (one or two bits named …Valid), as Message.Signal."""
     for s in msg.signals:
-        if set(_words(s.name)) & words and s.length <= 2:
+        if "valid" in _words(s.name) and s.length <= 2:
             return f"{msg.name}.{s.name}"
     return None
 
@@ -177,7 +169,7 @@ def _gnss_extras(db, msgs, gm, spec: dict) -> str:
             elif w & {"satellites", "sats", "sv", "numsv", "nsat"}:
                 spec.setdefault("sats", full)
     used = dict.fromkeys(spec[k].split(".", 1)[0] for k in ("lat", "alt") if k in spec)
-    valid = [f for f in (_flag(db, f"{m}.", {"valid"}) for m in used) if f]
+    valid = [f for f in (_valid_flag(db.get_message_by_name(m)) for m in used) if f]
     if valid:
         spec["valid"] = valid
     return ", ".join(

@@ -50,7 +50,13 @@ import numpy as np
 
 from navtool.errors import ConfigError, InputError
 from navtool.io.raw import RawLog, RawStream
-from navtool.io.readers.can_files import Frames, extra_needed, pgn, read_frames
+from navtool.io.readers.can_files import (
+    Frames,
+    extra_needed,
+    obd_speed_frames,
+    pgn,
+    read_frames,
+)
 from navtool.io.units import dbc_unit, factor
 
 CAN_SUFFIXES = (".mf4", ".mdf", ".log", ".asc", ".blf", ".trc")
@@ -171,10 +177,7 @@ class _Decoder:
         return self.f.t_ns[rows][keep], raw * float(sig.scale) + float(sig.offset)
 
     def _obd_speed(self) -> tuple[np.ndarray, np.ndarray]:
-        # ISO 15765-4 single frame: [len, 0x41, PID, A, ...]; PID 0x0D speed = A km/h
-        m = (self.f.can_id >= 0x7E8) & (self.f.can_id <= 0x7EF)
-        m |= (self.f.can_id & 0x1FFF00FF) == 0x18DAF100  # 29-bit responses 0x18DAF1xx
-        m &= (self.f.data[:, 1] == 0x41) & (self.f.data[:, 2] == 0x0D)
+        m = obd_speed_frames(self.f)
         if self.bus is not None:
             m &= self.f.bus == self.bus
         self.quantization["obd.speed"] = 1.0
