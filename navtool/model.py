@@ -190,7 +190,10 @@ class MagSamples(_Stream):
 class WheelOdometry(_Stream):
     """Vehicle odometry: forward speed of the rear axle centre (m/s), and optionally the
     front-wheel steering angle (rad, positive left), per-wheel linear speeds (N, k) m/s with
-    ``wheel_names``, and a yaw rate (rad/s, about body z) reported by the source."""
+    ``wheel_names``, a yaw rate (rad/s, about body z) reported by the source, and the
+    velocity's other components in the source's own frame when it moves so (m/s: left,
+    ``vel_left_mps``, and up, ``vel_up_mps``; an omnidirectional base, a drone's or visual
+    odometry — None for a wheeled vehicle's, which reports none)."""
 
     t_ns: np.ndarray
     speed_mps: np.ndarray
@@ -200,6 +203,8 @@ class WheelOdometry(_Stream):
     yaw_rate_rps: np.ndarray | None = None
     frame_id: str = ""
     topic: str = ""
+    vel_left_mps: np.ndarray | None = None
+    vel_up_mps: np.ndarray | None = None
 
     def __post_init__(self):
         t = _times(self.t_ns, "WheelOdometry")
@@ -211,10 +216,9 @@ class WheelOdometry(_Stream):
             object.__setattr__(
                 self, "steering_rad", _ro(self.steering_rad, "steering_rad", (), n, owner=o)
             )
-        if self.yaw_rate_rps is not None:
-            object.__setattr__(
-                self, "yaw_rate_rps", _ro(self.yaw_rate_rps, "yaw_rate_rps", (), n, owner=o)
-            )
+        for name in ("yaw_rate_rps", "vel_left_mps", "vel_up_mps"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _ro(getattr(self, name), name, (), n, owner=o))
         if self.wheel_speeds_mps is not None:
             w = np.asarray(self.wheel_speeds_mps, dtype=float)
             k = w.shape[1] if w.ndim == 2 else 0

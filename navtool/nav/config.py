@@ -93,7 +93,7 @@ class VehicleConfig:
     # what carries the IMU: "car" or "robot" (a ground vehicle: no sideslip, so the
     # lateral/vertical velocity constraint aids it even without wheel speed), "drone" or
     # "handheld" (none); "auto": a ground vehicle unless the IMU turns about its horizontal
-    # axes like a hand or an aircraft (``navtool.nav.screen.vehicle_kind``)
+    # axes like a hand or an aircraft (``navtool.nav.kind``)
     kind: str = "auto"
 
     @property

@@ -268,8 +268,12 @@ class Ekf:
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
         nhc_always = self.cfg.vehicle.ground and not inp.has_wheel
         flags = np.array(
-            [inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor, nhc_always], np.int64
-        )
+            [
+                inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor, nhc_always,
+                self.cfg.vehicle.ground,
+            ],
+            np.int64,
+        )  # fmt: skip
         blown = NavtoolError(
             "filter: its state became non-finite (an input sample far off: check the "
             "log with 'navtool info', fuse with --drop-invalid, or raise the [noise] "
@@ -317,6 +321,7 @@ class Ekf:
             inp.speed,
             inp.steer,
             inp.yaw_rate,
+            inp.body_v if inp.body_v is not None else np.full((len(inp.t_ep), 2), np.nan),
             inp.gnss_z,
             inp.gnss_cov,
             inp.gnss_dt,

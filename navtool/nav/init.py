@@ -169,7 +169,8 @@ def initialize(
     vel = np.zeros(3)
     jw = np.nonzero(np.isfinite(inp.speed) & (inp.t_ep <= 1.0))[0]
     if moving_start and len(jw):  # the first wheel speed (its first sample may be late)
-        vel = R @ (Rvb.T @ np.array([inp.speed[jw[0]] / k0, 0, 0]))
+        side = np.zeros(2) if inp.body_v is None else np.nan_to_num(inp.body_v[jw[0]])
+        vel = R @ (Rvb.T @ np.array([inp.speed[jw[0]] / k0, side[0], side[1]]))
     elif moving_start:  # no wheel speed at the start: the receiver's velocity (a car at
         # 10 m/s started at rest with σ 1 m/s refused its RTK fixes for seconds)
         v_g = gnss_velocity_at_start(inp)

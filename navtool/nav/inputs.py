@@ -53,6 +53,20 @@ class NavInputs:
     # (M+1, 9) process noise added to position, velocity, attitude per epoch (an IMU gap
     # bridged by interpolation, ``gap_noise``); None: none
     q_gap: np.ndarray | None = None
+    # (M+1, 2) the odometry's measured left and up velocity in its (the vehicle's) frame,
+    # m/s (an omnidirectional base, a drone's or visual odometry; NaN: none measured — the
+    # no-sideslip constraint's zero for a ground vehicle); None: no such odometry
+    body_v: np.ndarray | None = None
+
+
+def odometry_speed(inp: NavInputs, horizontal: bool = False) -> np.ndarray:
+    """(M+1,) the odometry's speed magnitude, m/s (NaN: no sample): the forward speed and,
+    where measured, the sideways (and unless ``horizontal`` the vertical) velocity (an
+    omnidirectional base or a drone moving sideways is not at rest at forward speed 0)."""
+    if inp.body_v is None:
+        return np.abs(inp.speed)
+    side = np.nan_to_num(inp.body_v[:, :1] if horizontal else inp.body_v)
+    return np.sqrt(inp.speed**2 + np.sum(side**2, axis=1))
 
 
 def _nearest(t_grid: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -144,6 +158,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     speed = np.full(n, np.nan)
     steer = np.full(n, np.nan)
     yaw_rate = np.full(n, np.nan)
+    body_v = None
     if w is not None and len(w) > 1:
         tw = seconds(w.t_ns, t0)
         j = _nearest(tw, t_ep)
@@ -153,6 +168,11 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
             steer[close] = w.steering_rad[j[close]] / cfg.vehicle.steering_ratio
         if w.yaw_rate_rps is not None:
             yaw_rate[close] = w.yaw_rate_rps[j[close]]
+        if w.vel_left_mps is not None or w.vel_up_mps is not None:
+            body_v = np.full((n, 2), np.nan)
+            for k, col in enumerate((w.vel_left_mps, w.vel_up_mps)):
+                if col is not None:
+                    body_v[close, k] = col[j[close]]
 
     gz = np.full((n, 3), np.nan)
     gc = np.full((n, 3, 3), np.nan)
@@ -255,6 +275,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         nofix,
         g_unknown,
         g_rtk,
+        body_v=body_v,
     )
 
 

@@ -623,6 +623,7 @@ def forward(
     speed,
     steer,
     yaw_rate,
+    body_v,
     gz,
     gcov,
     gdt,
@@ -651,7 +652,9 @@ def forward(
         ZUPT σ, orientation σ², Huber distances of the 1-, 2- and 3-D updates (wheel speed,
     no-sideslip, GNSS; 0: hard gate)); flags = (has_steering,
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
-        refused fixes); gm_tau: correlation time of the GNSS error states, s (0: none);
+        refused fixes, the no-sideslip constraint at every epoch (no wheel speed), a ground
+        vehicle); body_v (M+1, 2): the odometry's measured left/up velocity (NaN: none);
+        gm_tau: correlation time of the GNSS error states, s (0: none);
         keep_cov: the leading block of P⁺ stored per epoch (all of it for the smoother; 9 —
         position, velocity, attitude — for a causal pass, 30× less memory); q_ext (M+1, 9):
         process noise added to position, velocity and attitude at each epoch (an IMU gap
@@ -701,6 +704,9 @@ def forward(
     # (lateral and vertical velocity ~0 in the vehicle frame: the main aid of a car between
     # fixes; Dissanayake et al., IEEE T-RA 17(5), 2001)
     nhc_always = flags[4] != 0
+    # a ground vehicle: its odometry's sideways and vertical velocity are zero where not
+    # measured (the constraint); an aircraft's or a hand's are unknown
+    ground = flags[5] != 0
     huber = sig[9]  # 3-D (GNSS); sig[7], sig[8]: 1-D and 2-D (wheel speed, no-sideslip)
     # scratch, allocated once (numba allocates every temporary array on the heap: ~30 ns
     # each, and an epoch written with numpy expressions makes a few hundred)
@@ -987,12 +993,35 @@ def forward(
                         ws,
                     )  # fmt: skip
                 else:
+                    # sideways and vertical: the odometry's measured velocity where it has
+                    # one (an omnidirectional base, a drone: ``body_v``), else zero for a
+                    # ground vehicle (the constraint), else nothing (a drone's forward-only
+                    # odometry: it flies sideways and climbs)
+                    ml, mu = body_v[j, 0], body_v[j, 1]
+                    use_l = ground or not math.isnan(ml)
+                    use_u = ground or not math.isnan(mu)
+                    if not (use_l or use_u):
+                        continue
+                    if not (use_l and use_u):  # one row: a 1-D update
+                        row = 1 if use_l else 2
+                        meas = ml if use_l else mu
+                        for c in range(nx):
+                            H1[0, c] = H3[row, c]
+                        r1[0] = (0.0 if math.isnan(meas) else meas) - vv[row]
+                        R1[0, 0] = (sig[1] if math.isnan(meas) else sig[0]) ** 2
+                        P, _ = update(
+                            x, P, r1, H1, R1, gate, streak, kid[NHC], nis, j, counts, False,
+                            sig[7], ws,
+                        )  # fmt: skip
+                        continue
                     for i in range(2):
                         for c in range(nx):
                             H2[i, c] = H3[1 + i, c]
-                    r2[0], r2[1] = -vv[1], -vv[2]
+                    r2[0] = (0.0 if math.isnan(ml) else ml) - vv[1]
+                    r2[1] = (0.0 if math.isnan(mu) else mu) - vv[2]
                     R2[0, 1] = R2[1, 0] = 0.0
-                    R2[0, 0] = R2[1, 1] = sig[1] ** 2
+                    R2[0, 0] = (sig[1] if math.isnan(ml) else sig[0]) ** 2
+                    R2[1, 1] = (sig[1] if math.isnan(mu) else sig[0]) ** 2
                     # a pitching body moves the rear axle's point of it up or down: the
                     # suspension, a driveway's lip (a car rolling off a kerb pivots about its
                     # front axle: at 0.17 rad/s, 0.5 m/s vertically at the rear); taken as
@@ -1008,7 +1037,7 @@ def forward(
                     # after its pitch rate is gone (the RTK car, 27 s into an outage: 0.39
                     # rad/s for 0.1 s, then 0.23 m/s vertically at 0.05 m/s of σ moved the
                     # causal position 6.6 m back along the track in one epoch)
-                    if nhc_always:
+                    if nhc_always and math.isnan(mu):
                         wy = Rvb[1, 0] * om_b[0] + Rvb[1, 1] * om_b[1] + Rvb[1, 2] * om_b[2]
                         pitch_v = max(abs(wy) * wheelbase, pitch_v * math.exp(-Tj / PITCH_HOLD_S))
                         R2[1, 1] += pitch_v * pitch_v

@@ -332,6 +332,12 @@ def wheel_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     if rec.wheel is None or rec.imu is None:
         return rec, 0.0
     if want == "auto":
+        if not cfg.vehicle.ground:
+            # (the estimate matches the accelerometer's forward specific force with the
+            # speed's change: a ground vehicle's; a multirotor's thrust stays along its
+            # body z whatever it accelerates, and the match found 0.8 s in a simulated
+            # flight without any offset)
+            return rec, 0.0
         est = estimate_wheel_offset(rec)
         # the estimate scatters up to 0.05 s on simulated drives without any offset (road
         # grade, short logs); below 0.075 s a shift is not worth its risk

@@ -48,6 +48,7 @@ from navtool.nav.gnss_error import (
 )
 from navtool.nav.init import initialize
 from navtool.nav.inputs import gap_noise, prepare
+from navtool.nav.kind import kind_from_log, vehicle_kind
 from navtool.nav.logcheck import (
     check_clocks,
     check_units,
@@ -74,14 +75,12 @@ from navtool.nav.samplecheck import bridge_imu_gaps, frozen_sensors, imu_spikes,
 from navtool.nav.screen import (
     check_wheel_speed_scale,
     heading_references,
-    kind_from_log,
     screen_magnetometer,
     screen_mounting,
     screen_orientation,
     screen_steering,
     screen_wheel_yaw_rate,
     sign_wheel_speed,
-    vehicle_kind,
     vertical_rate,
 )
 from navtool.nav.selfcheck import check_all, evidence
@@ -388,14 +387,18 @@ def _fuse(
     rec, n_masked = hide_masked(rec, cfg)
     rec = wheel_spikes(rec, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)
+    auto_kind = cfg.vehicle.kind == "auto"
+    cfg = kind_from_log(rec, cfg, warnings)
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
     rec = thin_fast_fixes(rec, cfg, warnings)
     rec, cfg = start_at_first_fix(rec, cfg, warnings)
-    cfg = kind_from_log(rec, cfg, warnings)
     # an autopilot's IMU stream is in its airframe's body axes (PX4 and ArduPilot rotate the
-    # board into them): nothing to screen
-    autopilot = "navtool.vehicle" in (rec.metadata or {})
+    # board into them), as an aircraft's driver's (said by kind_from_log): nothing to screen
+    # (the screen's forward axis is a ground vehicle's acceleration)
+    autopilot = "navtool.vehicle" in (rec.metadata or {}) or (
+        auto_kind and cfg.vehicle.kind == "drone"
+    )
     forward_known = True  # the mounting's forward axis measured or given, not assumed
     configured_mount = cfg.vehicle.imu_mounting_rpy_deg
     n_warn = len(warnings)
@@ -425,6 +428,20 @@ def _fuse(
         warnings.append(
             f"no wheel odometry: the INS is aided by GNSS{aids} only, so GNSS outages are "
             "bridged by the IMU alone (drift grows fast)"
+        )
+    if (
+        not cfg.vehicle.ground
+        and inp.has_wheel
+        and not inp.has_gnss
+        and (inp.body_v is None or not np.isfinite(inp.body_v[:, 1]).any())
+    ):
+        # an aircraft's odometry without a vertical velocity and no fixes: nothing holds
+        # the height (a simulated flight's landing 4.2 m below its take-off after 100 s)
+        warnings.append(
+            f"{rec.wheel.topic or 'the odometry'}: no vertical velocity and no GNSS: the "
+            f"height of the {cfg.vehicle.kind} is the IMU's alone and drifts (metres within "
+            "a minute); its horizontal path is the odometry's — give the odometry's vertical "
+            "velocity (its twist's z) or fixes for a height"
         )
     if not inp.has_gnss and not inp.has_wheel:
         warnings.append(
@@ -603,7 +620,11 @@ def _fuse(
     # the final one
     pool = ThreadPoolExecutor(max_workers=1) if smooth else None
     # the self-checks' evidence needs the inputs alone (final from here on): beside the passes
-    ev_job = pool.submit(evidence, inp, static, rec.wheel) if pool is not None else None
+    ev_job = (
+        pool.submit(evidence, inp, static, rec.wheel, cfg.vehicle.ground)
+        if pool is not None
+        else None
+    )
     causal: tuple | None = None
     ins_job: tuple | None = None  # the INS-only solution from a pass's start, alike
     # the gyro bias may wander beyond its random walk (a consumer gyro warming up): raised
@@ -801,7 +822,11 @@ def _fuse(
     bad = outage_exits(sols["filter"], outages, inp.t0_ns)
     if bad:
         warnings.append(outage_exit_warning(bad, len(outages)))
-    ev = ev_job.result() if ev_job is not None else evidence(inp, static, rec.wheel)
+    ev = (
+        ev_job.result()
+        if ev_job is not None
+        else evidence(inp, static, rec.wheel, cfg.vehicle.ground)
+    )
     if still is not None:  # a sensor at rest may sit at any tilt: no vehicle's level to keep
         ev = replace(ev, ground=False)
     # each solution's own mounting (a causal filter's converges from its prior)

@@ -15,7 +15,7 @@ import numpy as np
 from navtool.errors import DataError
 from navtool.model import Recording, seconds
 from navtool.nav.config import FuseConfig
-from navtool.nav.inputs import NavInputs
+from navtool.nav.inputs import NavInputs, odometry_speed
 from navtool.nav.preint import Preintegrated
 from navtool.nav.so3 import level_rotation, wrap
 from navtool.nav.standstill import imu_still, not_a_wheel_speed, true_runs
@@ -34,50 +34,6 @@ def vertical_rate(inp: NavInputs, pre: Preintegrated, static: np.ndarray) -> np.
     if static.any():
         w = w - float(np.mean(w[static]))
     return np.r_[np.nan, w]
-
-
-def kind_from_log(rec, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
-    """``[vehicle] kind = "auto"`` and the log says what it is (an autopilot log's MAV_TYPE,
-    an ArduPilot firmware: ``navtool.vehicle`` metadata): that kind, said so. A multirotor
-    or a plane flying smoothly turns no faster about its horizontal axes than a car, and the
-    no-sideslip constraint would hold its sideways and vertical velocity at zero through a
-    GNSS outage."""
-    from dataclasses import replace
-
-    said = (rec.metadata or {}).get("navtool.vehicle") or {}
-    kind = said.get("kind")
-    if cfg.vehicle.kind != "auto" or kind not in ("car", "robot", "drone", "handheld"):
-        return cfg
-    what = {
-        "drone": ": no no-sideslip constraint",
-        "robot": ": a ground vehicle, held by the no-sideslip constraint",
-    }.get(kind, "")
-    what += "; the autopilot's body axes are the vehicle's (no mounting screen)"
-    warnings.append(
-        f'{said.get("source", "the log")}: fused as [vehicle] kind = "{kind}"{what}; '
-        "set [vehicle] kind to say otherwise"
-    )
-    return replace(cfg, vehicle=replace(cfg.vehicle, kind=kind))
-
-
-def vehicle_kind(inp: NavInputs, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
-    """Resolve ``[vehicle] kind = "auto"``: a ground vehicle (the no-sideslip constraint
-    applies) unless the IMU turns about its horizontal axes like a hand or an aircraft."""
-    from dataclasses import replace
-
-    from navtool.nav.selfcheck import TUMBLING_RPS, tilt_rate_rps
-
-    if cfg.vehicle.kind != "auto":
-        return cfg
-    r = tilt_rate_rps(inp.t_imu, inp.accel, inp.gyro)
-    kind = "car" if r <= TUMBLING_RPS else "handheld"
-    if kind == "handheld" and not inp.has_wheel:
-        warnings.append(
-            f"the IMU turns about its horizontal axes ({r:.2f} rad/s RMS, a ground vehicle's "
-            "stays under 0.1): fused as a handheld/aerial device, without the no-sideslip "
-            'constraint; set [vehicle] kind = "car" (or "robot", "drone") to say what it is'
-        )
-    return replace(cfg, vehicle=replace(cfg.vehicle, kind=kind))
 
 
 def screen_magnetometer(
@@ -358,10 +314,19 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
     (outside 0.7–1.4: km/h is 3.6, mph 2.24, a wheel radius or encoder count off) stops the
     fusion with the fix, instead of every wheel update being refused.
 
-    Distance, not speed: over chords between fixes ≥ 5 s apart and ≥ 4 σ long (so a slow
-    robot's metre-level fix noise does not pass for motion), the wheel distance over the GNSS
-    chord; a chord is shorter than a curved path, so turns push the ratio up a little."""
-    if not (inp.has_wheel and inp.has_gnss):
+    Distance, not speed: over chords between fixes ≥ 5 s apart along which the wheels went
+    ≥ 4 σ (so a slow robot's metre-level fix noise does not pass for motion), the wheel
+    distance over the GNSS chord; a chord is shorter than a curved path, so turns push the
+    ratio up a little."""
+    if not inp.has_wheel:
+        return
+    sp = odometry_speed(inp, horizontal=True)
+    sp = sp[np.isfinite(sp)]
+    if len(sp) >= 10 and float(np.median(sp)) > 0.2 and imu_still(inp):
+        # the IMU never moved: a "wheel speed" that is not zero is no wheel speed (a static
+        # Xsens MTi-G's filter velocity, TwistStamped /velocity: 0.4 m/s)
+        raise not_a_wheel_speed(topic, sp)
+    if not inp.has_gnss:
         return
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < 10:
@@ -373,7 +338,7 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
     if have.sum() < 2:
         return
     tw = inp.t_ep[have]
-    spd = np.interp(inp.t_ep, tw, np.abs(inp.speed[have]))
+    spd = np.interp(inp.t_ep, tw, odometry_speed(inp, horizontal=True)[have])
     k = np.clip(np.searchsorted(tw, inp.t_ep), 1, len(tw) - 1)
     spd[(tw[k] - tw[k - 1] > 2.0) | (inp.t_ep < tw[0]) | (inp.t_ep > tw[-1])] = 0.0
     dt = np.r_[0.0, np.diff(inp.t_ep)]
@@ -388,7 +353,10 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
         d_g = np.hypot(*(inp.gnss_z[b] - inp.gnss_z[a])[:, :2].T)
         sig = np.sqrt(0.5 * (inp.gnss_cov[a, 0, 0] + inp.gnss_cov[a, 1, 1]))
         d_w = c[b] - c[a]
-        good = (d_g > np.maximum(4 * sig, 2.0)) & (inp.t_ep[b] - inp.t_ep[a] <= 2 * lag)
+        # chords chosen by their odometry distance: chosen by the GNSS one, those the fixes'
+        # noise lengthened pass first (a drone's 0.5–3 m/s legs with 2 m fixes: 0.47× for a
+        # right odometry)
+        good = (d_w > np.maximum(4 * sig, 2.0)) & (inp.t_ep[b] - inp.t_ep[a] <= 2 * lag)
         good &= (n[b + 1] - n[a]) > 0
         if good.sum() >= need:
             break
@@ -399,9 +367,8 @@ def check_wheel_speed_scale(inp: NavInputs, topic: str) -> None:
         return
     if imu_still(inp):
         # the IMU never moved: the GNSS chords are the receiver's wander, and a "wheel
-        # speed" that is not zero is no wheel speed (a static Xsens MTi-G's filter velocity,
-        # TwistStamped /velocity: 0.6 m/s)
-        raise not_a_wheel_speed(topic, inp.speed[np.isfinite(inp.speed)])
+        # speed" that is not zero is no wheel speed
+        raise not_a_wheel_speed(topic, sp)
     hint = (
         " (57.3 = 180/π: the GNSS latitude/longitude in radians read as degrees? map them "
         "in degrees)"

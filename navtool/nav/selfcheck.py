@@ -158,7 +158,9 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
     )
     if wheel is not None and len(wheel) > 1:
         ev.wheel_t = seconds(wheel.t_ns, inp.t0_ns)
-        ev.wheel_speed = np.abs(np.asarray(wheel.speed_mps, float))
+        # (horizontal: with an omnidirectional base's or a drone's sideways velocity)
+        left = 0.0 if wheel.vel_left_mps is None else np.asarray(wheel.vel_left_mps, float)
+        ev.wheel_speed = np.hypot(np.asarray(wheel.speed_mps, float), left)
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) >= 5:
         # fixes far off their neighbours' running median are outliers, not track (a degraded

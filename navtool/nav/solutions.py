@@ -175,8 +175,10 @@ def dead_reckoning(
     R_nv0 = x0.R @ x0.Rvb.T
     yaw0 = np.arctan2(R_nv0[1, 0], R_nv0[0, 0])
     yaw = yaw0 + np.r_[0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)]
-    vx = v * np.cos(yaw)
-    vy = v * np.sin(yaw)
+    # an omnidirectional base's or a drone's sideways velocity, where its odometry has one
+    side = 0.0 if inp.body_v is None else _held(inp.body_v[:, 0])
+    vx = v * np.cos(yaw) - side * np.sin(yaw)
+    vy = v * np.sin(yaw) + side * np.cos(yaw)
     p0 = x0.p + x0.R @ (x0.Rvb.T @ (-x0.l_imu))
     e = p0[0] + np.r_[0, np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)]
     n = p0[1] + np.r_[0, np.cumsum(0.5 * (vy[1:] + vy[:-1]) * dt)]

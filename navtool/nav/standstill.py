@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.errors import DataError
 from navtool.nav.config import FuseConfig
-from navtool.nav.inputs import NavInputs
+from navtool.nav.inputs import NavInputs, odometry_speed
 from navtool.nav.preint import Preintegrated
 
 
@@ -31,7 +31,7 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     fg = max(float(np.percentile(pre.gyro_std, 10)), sg)
     quiet = (pre.accel_std < 3 * fa + 0.02) & (pre.gyro_std < 3 * fg + 0.002)
     if inp.has_wheel:
-        sp = np.abs(np.nan_to_num(inp.speed, nan=1.0))
+        sp = np.nan_to_num(odometry_speed(inp), nan=1.0)
         return (sp[:-1] < 0.02) & (sp[1:] < 0.02) & quiet
     # without wheels a smooth cruise or a steady turn is "quiet" too: also ask for the rate to
     # sit at its rest value — a bias, so within 0.1 rad/s of zero (a car circling for most of

@@ -25,6 +25,7 @@ from navtool.sim import motion as mo
 from navtool.sim.profiles import PROFILES, SensorProfile, Vehicle, draw_params
 from navtool.sim.sensors import (
     EarthField,
+    body_odometry_samples,
     gnss_samples,
     imu_samples,
     mag_samples,
@@ -32,7 +33,7 @@ from navtool.sim.sensors import (
     wheel_samples,
 )
 
-KINDS = ("drive", "lot", "tumble", "gyro-turns", "mag-sphere", "circles", "static")
+KINDS = ("drive", "lot", "tumble", "gyro-turns", "mag-sphere", "circles", "static", "flight")
 TURIN = Origin(45.07, 7.68, 240.0)
 T0_NS = 1_767_225_600 * 1_000_000_000  # 2026-01-01T00:00:00Z
 
@@ -42,7 +43,12 @@ def _outage_windows(rng, m: mo.Motion, n: int, dur: tuple[float, float]):
     if n <= 0:
         return []
     total = m.t_s[-1]
-    moving = m.speed_mps > 3.0
+    moving = (
+        m.speed_mps > 3.0
+        if m.speed_mps is not None
+        else np.linalg.norm(np.gradient(m.pos_n_m, axis=0), axis=1) * (1 / (m.t_s[1] - m.t_s[0]))
+        > 0.4
+    )
     wins = []
     slots = np.linspace(60, total - dur[1] - 30, n + 1)
     for k in range(n):
@@ -103,6 +109,20 @@ def simulate(
         )
         extra["outages_s"] = wins
         extra["distance_m"] = float(np.sum(np.linalg.norm(np.diff(m.pos_n_m, axis=0), axis=1)))
+    elif kind == "flight":
+        # a multirotor: the IMU in the airframe's axes (as an autopilot's), at its centre
+        par.mounting_xyzw = np.array([0.0, 0, 0, 1])
+        veh = Vehicle(
+            imu_lever_m=(0, 0, 0), gnss_lever_m=(0, 0, 0.1), imu_mounting_rpy_deg=(0, 0, 0)
+        )
+        m = mo.flight(rng, duration_s, rate)
+        wins = outages if outages is not None else _outage_windows(rng, m, n_outages, outage_s)
+        streams["wheel"] = body_odometry_samples(rng, m, prof, T0_NS)
+        streams["gnss"], extra["gnss"] = gnss_samples(
+            rng, m, origin, veh, prof, wins, T0_NS, gnss_vel_sigma_mps
+        )
+        extra["outages_s"] = wins
+        extra["distance_m"] = float(np.sum(np.linalg.norm(np.diff(m.pos_n_m, axis=0), axis=1)))
     else:
         # calibration sessions: the IMU frame is the moving frame (no vehicle, no mounting)
         par.mounting_xyzw = np.array([0.0, 0, 0, 1])
@@ -139,7 +159,7 @@ def simulate(
         }
     )
     refs = {}
-    if kind in ("drive", "lot", "circles"):
+    if kind in ("drive", "lot", "circles", "flight"):
         refs["/ground_truth/odom"] = truth_trajectory(m, origin, T0_NS)
     prov = {
         "sources": [f"navtool simulate {kind} --seed {seed}"],

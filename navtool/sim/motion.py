@@ -320,3 +320,49 @@ def turntable_rotations(angle_deg: float = 90.0) -> tuple[Rotation, list[str]]:
             seq.append(Rotation.from_euler("z", ang, degrees=True) * b)
             labels.append(ax)
     return Rotation.concatenate(seq), labels
+
+
+def flight(
+    rng: np.random.Generator, duration_s: float, rate_hz: float = 100.0, rest_s: float = 10.0
+) -> Motion:
+    """A multirotor's flight: at rest on the ground, a climb to 3–8 m, legs in any direction
+    of the body (forward, sideways, diagonally) at 0.5–3 m/s with hovers between them and
+    turns of the heading independent of the track, height changes, a descent and a rest.
+    The attitude is the thrust's: body z along the specific force's direction (a + g up,
+    the rotors' thrust with no aerodynamic drag), the heading as scripted."""
+    dt = 1.0 / rate_hz
+    t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
+    land = duration_s - rest_s - 6.0
+    climb = rng.uniform(3.0, 8.0)
+    vel = {k: [] for k in "enu"}
+    vel["u"] += [(rest_s, 2.0, climb / 4.0), (rest_s + 4.0, 2.0, -climb / 4.0)]
+    yaw_steps = []
+    ts = rest_s + 7.0
+    h = climb
+    while ts + 12.0 < land:
+        leg = rng.uniform(4.0, 9.0)
+        ang = rng.uniform(-np.pi, np.pi)
+        sp = rng.uniform(0.5, 3.0)
+        for k, c in (("e", np.cos(ang)), ("n", np.sin(ang))):
+            vel[k] += [(ts, 2.0, sp * c), (ts + leg, 2.0, -sp * c)]
+        dz = float(np.clip(rng.uniform(-2.0, 2.0), 2.0 - h, 10.0 - h))
+        vel["u"] += [(ts, 2.0, dz / leg), (ts + leg, 2.0, -dz / leg)]
+        h += dz
+        yaw_steps.append((ts + rng.uniform(0.0, leg), rng.uniform(2.0, 4.0),
+                          rng.choice([-1.0, 1.0]) * rng.uniform(0.5, 2.0)))  # fmt: skip
+        ts += leg + 2.0 + rng.uniform(2.0, 4.0)
+    vel["u"] += [(land, 2.0, -h / 5.0), (land + 5.0, 2.0, h / 5.0)]
+    v = np.c_[[_profile(t, vel[k]) for k in "enu"]].T
+    pos = np.c_[[_trapz(v[:, i], dt) for i in range(3)]].T
+    pos[:, 2] = np.maximum(pos[:, 2], 0.0)  # (the ground: the integral's rounding below it)
+    yaw = rng.uniform(-np.pi, np.pi) + _profile(t, yaw_steps)
+    acc = np.gradient(v, dt, axis=0)
+    z_b = acc + np.array([0.0, 0.0, 9.81])
+    z_b /= np.linalg.norm(z_b, axis=1, keepdims=True)
+    x_c = np.c_[np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)]
+    y_b = np.cross(z_b, x_c)
+    y_b /= np.linalg.norm(y_b, axis=1, keepdims=True)
+    x_b = np.cross(y_b, z_b)
+    rot = Rotation.from_matrix(np.stack([x_b, y_b, z_b], axis=2))
+    still = (np.linalg.norm(v, axis=1) < 1e-6) & (np.abs(np.gradient(yaw, dt)) < 1e-6)
+    return Motion(t, pos, rot, static=still)

@@ -140,6 +140,25 @@ def wheel_samples(
     return WheelOdometry(t_ns, v, steering_rad=d, frame_id="base_link", topic="/wheel")
 
 
+def body_odometry_samples(rng, m: Motion, prof: SensorProfile, t0_ns: int) -> WheelOdometry:
+    """A drone's (or visual) odometry: the velocity in the vehicle's own frame, all three
+    components, and its yaw rate, at ``wheel_rate_hz`` with ``wheel_noise_mps`` white
+    noise per axis (zero at rest)."""
+    dt = float(m.t_s[1] - m.t_s[0])
+    step = max(int(round((1 / dt) / prof.wheel_rate_hz)), 1)
+    idx = np.arange(0, len(m.t_s), step)
+    v_b = m.rot_nv[idx].inv().apply(_diff(m.pos_n_m, dt)[idx])
+    v_b += rng.normal(0, prof.wheel_noise_mps, v_b.shape)
+    v_b[m.static[idx]] = 0.0  # landed: a flow sensor or VIO on the ground reads zero
+    rel = m.rot_nv[np.maximum(idx - 1, 0)].inv() * m.rot_nv[np.minimum(idx + 1, len(m.t_s) - 1)]
+    w_z = rel.as_rotvec()[:, 2] / (2 * dt)
+    t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
+    return WheelOdometry(
+        t_ns, v_b[:, 0], yaw_rate_rps=w_z, frame_id="base_link", topic="/odom",
+        vel_left_mps=v_b[:, 1], vel_up_mps=v_b[:, 2],
+    )  # fmt: skip
+
+
 def gnss_samples(
     rng,
     m: Motion,

@@ -327,7 +327,9 @@ def wheel_msgs(
     """The wheel odometry as messages; ``ackermann=False``: all but the Ackermann ones
     (``ackermann_rows``)."""
     frame = w.frame_id or "base_link"
-    twist_needed = w.yaw_rate_rps is not None or w.steering_rad is None
+    twist_needed = (
+        w.yaw_rate_rps is not None or w.steering_rad is None or w.vel_left_mps is not None
+    )
     for i in range(len(w)):
         t = int(w.t_ns[i])
         if w.steering_rad is not None and ackermann:
@@ -341,8 +343,10 @@ def wheel_msgs(
             yield TOPIC_ACKERMANN, ACKERMANN, t, f.T[ACKERMANN](header=f.header(t, frame), drive=d)
         if twist_needed:
             yr = float(w.yaw_rate_rps[i]) if w.yaw_rate_rps is not None else float("nan")
+            left = 0.0 if w.vel_left_mps is None else float(w.vel_left_mps[i])
+            up = 0.0 if w.vel_up_mps is None else float(w.vel_up_mps[i])
             tw = f.T["geometry_msgs/msg/Twist"](
-                linear=f.vec3((w.speed_mps[i], 0, 0)), angular=f.vec3((0, 0, yr))
+                linear=f.vec3((w.speed_mps[i], left, up)), angular=f.vec3((0, 0, yr))
             )
             yield TOPIC_TWIST, TWIST, t, f.T[TWIST](header=f.header(t, frame), twist=tw)
         if w.wheel_speeds_mps is not None:
@@ -520,13 +524,27 @@ def gpsfix_columns(c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     }
 
 
+def _twist_cols(t) -> dict:
+    return {
+        "speed": t.linear.x, "yaw_rate": t.angular.z, "speed_y": t.linear.y,
+        "speed_z": t.linear.z,
+    }  # fmt: skip
+
+
+def quat_yaw(q) -> np.ndarray:
+    """Yaw (rad, about z) of (N, 4) x, y, z, w quaternions (an odometry's pose)."""
+    q = np.asarray(q, float).reshape(-1, 4)
+    x, y, z, w = q.T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
 def read_odom_as_wheel(m) -> dict:
-    t = m.twist.twist
-    return {"speed": t.linear.x, "yaw_rate": t.angular.z, "speed_y": t.linear.y}
+    o = m.pose.pose.orientation
+    return {**_twist_cols(m.twist.twist), "pose_yaw": float(quat_yaw((o.x, o.y, o.z, o.w))[0])}
 
 
 def read_twist(m) -> dict:
-    return {"speed": m.twist.linear.x, "yaw_rate": m.twist.angular.z, "speed_y": m.twist.linear.y}
+    return _twist_cols(m.twist)
 
 
 def _twist_cov(g, i: int) -> np.ndarray:
@@ -537,8 +555,7 @@ def _twist_cov(g, i: int) -> np.ndarray:
 
 
 def read_twistcov(m) -> dict:
-    t = m.twist.twist
-    return {"speed": t.linear.x, "yaw_rate": t.angular.z, "speed_y": t.linear.y}
+    return _twist_cols(m.twist.twist)
 
 
 def is_gnss_velocity_topic(topic: str) -> bool:

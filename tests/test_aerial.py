@@ -1,0 +1,148 @@
+"""Aircraft and omnidirectional odometry: a multirotor's bag (an IMU and its odometry's
+body-frame twist, as ardrone_autonomy, a VIO or an optical-flow driver publish it) was read
+as a car's — its forward speed alone, held by the no-sideslip constraint, so every sideways
+leg and every climb was refused or flown forward. Now the twist's sideways and vertical
+parts are measured velocities, the log says it is an aircraft's (its topics, its odometry's
+climb, a specific force that turns with the IMU) and no ground vehicle's constraint or
+check applies; the real ground logs stay ground vehicles."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import DATA, HUSKY, JACKAL, NEU, XIO
+
+from navtool.io import read_recording
+from navtool.nav import fuse
+from navtool.nav.config import FuseConfig
+from navtool.sim import simulate
+
+
+def _rms3(res, rec, align: bool = False):
+    """Horizontal RMS and the largest height error (m) against the simulator's truth, the
+    start's offset taken out (a run without fixes starts from its own origin); ``align``:
+    the path turned about the vertical onto the truth first (Umeyama 1991 without scale, as
+    evo's APE aligns: without fixes or a magnetometer nothing says where north is)."""
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, k]) for k in range(3)], 1)
+    p = sol.pos_n_m - sol.pos_n_m[0]
+    ref = ref - ref[0]
+    if align:
+        u, _, vt = np.linalg.svd(ref[:, :2].T @ p[:, :2])
+        p = np.c_[p[:, :2] @ (u @ vt).T, p[:, 2]]
+    e = p - ref
+    return float(np.sqrt(np.mean(np.sum(e[:, :2] ** 2, axis=1)))), float(np.abs(e[:, 2]).max())
+
+
+def _write_flight_bag(path, rec, imu_topic: str, odom_topic: str, with_z: bool = True):
+    """A ROS 1 bag as an aircraft's driver writes it: sensor_msgs/Imu and nav_msgs/Odometry
+    (the pose's orientation, the twist in the body frame ``base_link``)."""
+    from rosbags.rosbag1 import Writer
+
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.typestore import typestore
+    from navtool.io.writers.bag1 import _Bag1Out
+
+    f = rm.MsgFactory(typestore())
+    gt, w = rec.references["/ground_truth/odom"], rec.wheel
+    q = np.stack([np.interp(w.t_ns, gt.t_ns, gt.quat_nb_xyzw[:, k]) for k in range(4)], 1)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    with Writer(path) as bag:
+        out = _Bag1Out(bag, typestore())
+        out.write_many(imu_topic, rm.IMU, rm.imu_msgs(f, rec.imu))
+        for i, t in enumerate(w.t_ns.tolist()):
+            pose = f.T["geometry_msgs/msg/Pose"](
+                position=f.point((0, 0, 0)), orientation=f.quat(q[i])
+            )
+            v = (w.speed_mps[i], w.vel_left_mps[i], w.vel_up_mps[i] if with_z else 0.0)
+            tw = f.T["geometry_msgs/msg/Twist"](
+                linear=f.vec3(v), angular=f.vec3((0, 0, w.yaw_rate_rps[i]))
+            )
+            cov = np.zeros(36)
+            m = f.T[rm.ODOM](
+                header=f.header(t, "odom"),
+                child_frame_id="base_link",
+                pose=f.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=cov),
+                twist=f.T["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=cov),
+            )
+            out.write(odom_topic, rm.ODOM, t, m)
+
+
+@pytest.fixture(scope="module")
+def flight():
+    return simulate("flight", seed=1, duration_s=120, n_outages=0)
+
+
+def test_drone_odometry_bag_reads_its_sideways_and_vertical_velocity(tmp_path, flight):
+    """The bag's twist moves sideways in the body frame (its direction is not the pose's
+    heading: not a world-frame twist), read as measured; the log is an aircraft's by its
+    odometry's climb; fused without GNSS the path follows the truth within decimetres. It
+    was fused as a car: forward speed and the constraint, 1.5 m RMS and warnings of refused
+    updates and overconfident constraints."""
+    path = tmp_path / "flight.bag"
+    _write_flight_bag(path, flight, "/imu", "/odom")
+    r = read_recording(path)
+    w = flight.wheel
+    np.testing.assert_allclose(r.wheel.vel_left_mps, w.vel_left_mps, atol=1e-6)
+    np.testing.assert_allclose(r.wheel.vel_up_mps, w.vel_up_mps, atol=1e-6)
+    assert any("vehicle's own frame" in n for n in r.provenance["notes"])
+    res = fuse(replace(r, references=flight.references))
+    assert any('kind = "drone"' in x and "moves vertically" in x for x in res.warnings)
+    rms, dz = _rms3(res, flight, align=True)
+    assert rms < 0.5 and dz < 0.5  # (measured 0.21 m, 0.10 m; path ~90 m, climbs to 7.8 m)
+    assert res.counts["wheel"]["rejected"] == 0 and res.counts["nhc"]["rejected"] == 0
+    # no ground vehicle's checks (the climb "steeper than any road", the tilt)
+    assert not any("any road" in x or "ground_vehicle_tilt" in x for x in res.warnings)
+    # the car it was fused as: the constraint fights every sideways leg and climb
+    cfg = FuseConfig()
+    cfg = replace(cfg, vehicle=replace(cfg.vehicle, kind="car"))
+    fwd = replace(flight, gnss=None, wheel=replace(w, vel_left_mps=None, vel_up_mps=None))
+    assert _rms3(fuse(fwd, cfg), flight, align=True)[0] > 3 * rms
+
+
+def test_aircraft_from_its_driver_topic_or_its_imu_and_the_height_said(tmp_path, flight):
+    """Without a vertical velocity the odometry says nothing of the height: the kind from the
+    driver's topic (ardrone_autonomy's), else from the IMU alone (the specific force turns
+    with the body: thrust), and the unaided height said — it drifts metres in a minute."""
+    for imu_topic, odom_topic, why in (
+        ("/ardrone/imu", "/ardrone/odometry", "aircraft driver's ('ardrone')"),
+        ("/imu", "/odom", "specific force turns with the IMU"),
+    ):
+        path = tmp_path / f"{odom_topic.strip('/').replace('/', '_')}.bag"
+        _write_flight_bag(path, flight, imu_topic, odom_topic, with_z=False)
+        r = read_recording(path)
+        assert r.wheel.vel_up_mps is None and r.wheel.vel_left_mps is not None
+        res = fuse(r)
+        assert any(why in x and 'kind = "drone"' in x for x in res.warnings), why
+        assert any("height of the drone is the IMU's alone" in x for x in res.warnings)
+
+
+def test_slow_drone_with_fixes_is_not_refused_for_its_odometry_scale(flight):
+    """The wheel-scale check took chords the fixes' noise had lengthened: a drone's 0.5–3 m/s
+    legs under 2 m fixes read 0.47× the GNSS (exit 2 on a right odometry). Chosen by the
+    odometry's distance: fused, within the fixes' accuracy."""
+    rec = simulate("flight", seed=2, duration_s=120, n_outages=0)
+    res = fuse(rec)
+    rms, _ = _rms3(res, rec)
+    assert rms < 0.5  # (measured 0.09 m)
+
+
+def _kind_of(rec):
+    from navtool.nav.kind import aerial_evidence
+
+    return aerial_evidence(rec)
+
+
+@pytest.mark.parametrize("path", [HUSKY, JACKAL, NEU, XIO, DATA / "css_canedge_car_mf4"])
+def test_real_ground_and_hand_logs_are_not_aircraft(path):
+    """The specific force of a ground vehicle or a hand turns against the body (ratio 1.7–16
+    on these logs, 0.02 on the simulated flights): none is taken for an aircraft."""
+    assert _kind_of(read_recording(path)) is None
+
+
+@pytest.mark.parametrize("kind", ["drive", "lot"])
+def test_simulated_ground_vehicles_are_not_aircraft(kind):
+    assert _kind_of(simulate(kind, seed=1, duration_s=200, profile="consumer")) is None
