@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import DATA, HUSKY, JACKAL, NEU, XIO
+from conftest import DATA, HUSKY, JACKAL, NEU, XIO, truth_rms
 
 from navtool.io import read_recording
 from navtool.nav import fuse
@@ -80,7 +80,7 @@ def test_drone_odometry_bag_reads_its_sideways_and_vertical_velocity(tmp_path, f
     """The bag's twist moves sideways in the body frame (its direction is not the pose's
     heading: not a world-frame twist), read as measured; the log is an aircraft's by its
     odometry's climb; fused without GNSS the path follows the truth within decimetres. It
-    was fused as a car: forward speed and the constraint, 1.5 m RMS and warnings of refused
+    was fused as a car: forward speed and the constraint, 9.3 m RMS and warnings of refused
     updates and overconfident constraints."""
     path = tmp_path / "flight.bag"
     _write_flight_bag(path, flight, "/imu", "/odom")
@@ -92,7 +92,7 @@ def test_drone_odometry_bag_reads_its_sideways_and_vertical_velocity(tmp_path, f
     res = fuse(replace(r, references=flight.references))
     assert any('kind = "drone"' in x and "moves vertically" in x for x in res.warnings)
     rms, dz = _rms3(res, flight, align=True)
-    assert rms < 0.5 and dz < 0.5  # (measured 0.21 m, 0.10 m; path ~90 m, climbs to 7.8 m)
+    assert rms < 0.5 and dz < 0.5  # (measured 0.09 m, 0.15 m; path ~90 m, climbs to 7.8 m)
     assert res.counts["wheel"]["rejected"] == 0 and res.counts["nhc"]["rejected"] == 0
     # no ground vehicle's checks (the climb "steeper than any road", the tilt)
     assert not any("any road" in x or "ground_vehicle_tilt" in x for x in res.warnings)
@@ -127,7 +127,7 @@ def test_slow_drone_with_fixes_is_not_refused_for_its_odometry_scale(flight):
     rec = simulate("flight", seed=2, duration_s=120, n_outages=0)
     res = fuse(rec)
     rms, _ = _rms3(res, rec)
-    assert rms < 0.5  # (measured 0.09 m)
+    assert rms < 0.5  # (measured 0.22 m)
 
 
 def _kind_of(rec):
@@ -146,3 +146,66 @@ def test_real_ground_and_hand_logs_are_not_aircraft(path):
 @pytest.mark.parametrize("kind", ["drive", "lot"])
 def test_simulated_ground_vehicles_are_not_aircraft(kind):
     assert _kind_of(simulate(kind, seed=1, duration_s=200, profile="consumer")) is None
+
+
+def test_mavros_bag_takes_the_sensors_not_the_autopilots_estimates(tmp_path):
+    """A drone recorded through MAVROS: the IMU on /mavros/imu/data_raw beside the FCU's
+    /mavros/imu/data, the receiver's fixes on /mavros/global_position/raw/fix beside the
+    FCU's fused /mavros/global_position/global, the FCU's /mavros/local_position/odom. It
+    was "several gnss topics; choose one"; and chosen, the FCU's odometry would have been
+    the wheels (the solution following the autopilot's). Now the sensors, each choice said;
+    the kind from MAVROS."""
+    from rosbags.rosbag1 import Writer
+    from scipy.spatial.transform import Rotation
+
+    from navtool.io.codecs import ros_msgs as rm
+    from navtool.io.codecs.typestore import typestore
+    from navtool.io.writers.bag1 import _Bag1Out
+
+    rec = simulate("flight", seed=3, duration_s=120, n_outages=0)
+    gt, g = rec.references["/ground_truth/odom"], rec.gnss
+    f = rm.MsgFactory(typestore())
+    path = tmp_path / "mavros.bag"
+    with Writer(path) as bag:
+        out = _Bag1Out(bag, typestore())
+        out.write_many("/mavros/imu/data_raw", rm.IMU, rm.imu_msgs(f, rec.imu))
+        fcu = replace(rec.imu, quat_nb_xyzw=np.tile([0.0, 0, 0, 1], (len(rec.imu), 1)))
+        out.write_many("/mavros/imu/data", rm.IMU, rm.imu_msgs(f, fcu))
+        out.write_many("/mavros/imu/mag", rm.MAG, rm.mag_msgs(f, rec.mag))
+        for topic, off in (("/mavros/global_position/raw/fix", 0.0),
+                           ("/mavros/global_position/global", 30.0)):  # fmt: skip
+            items = [(t, m) for tp, ty, t, m in rm.gnss_msgs(f, g) if ty == rm.NAVSATFIX]
+            lat = g.lat_deg + off / 111e3  # (the FCU's: another place, to tell them apart)
+            for i, (t, _) in enumerate(items):
+                m = rm.navsatfix(f, t, "gps", lat[i], g.lon_deg[i], g.alt_m[i],
+                                 g.pos_cov_m2[i], 0)  # fmt: skip
+                out.write(topic, rm.NAVSATFIX, t, m)
+        r_bn = Rotation.from_quat(gt.quat_nb_xyzw).inv().as_matrix()
+        for i in range(len(gt)):
+            m = rm.odometry_msg(f, gt, i, r_bn[i] @ gt.vel_n_mps[i], r_bn[i], "base_link", "map")
+            out.write("/mavros/local_position/odom", rm.ODOM, int(gt.t_ns[i]), m)
+    r = read_recording(path)
+    assert r.imu.topic == "/mavros/imu/data_raw" and r.gnss.topic.endswith("raw/fix")
+    assert r.wheel is None
+    notes = " ".join(r.provenance["notes"])
+    assert "/mavros/global_position/global" in notes and "local_position/odom" in notes
+    np.testing.assert_allclose(r.gnss.lat_deg, g.lat_deg, atol=1e-9)
+    res = fuse(r)
+    assert any("aircraft driver's ('mavros')" in x for x in res.warnings)
+    # as good as its own streams fused without the odometry (the bag has none)
+    own = fuse(replace(rec, wheel=None))
+    assert truth_rms(res, rec) < 1.2 * truth_rms(own, rec) + 0.1
+
+
+def test_drone_fixes_and_imu_with_its_rotor_vibration_measured():
+    """A multirotor's IMU shakes in flight (0.8 m/s², 0.03 rad/s RMS in the simulator, none
+    on the ground): with the profile's noise its fixes were refused as "the IMU is worse than
+    it says" and the path 1.5–4.6 m off its 2 m fixes; the vibration is measured from the
+    samples' first differences while moving, said, and the path is within the fixes'
+    accuracy."""
+    rec = simulate("flight", seed=2, duration_s=120, n_outages=0)
+    res = fuse(replace(rec, wheel=None))
+    said = [x for x in res.warnings if "shakes in flight" in x]
+    assert said and "accel 0.79 m/s²" in said[0]
+    assert truth_rms(res, rec) < 1.6  # (measured 1.13 m; 4.55 m with the profile's noise)
+    assert res.counts["gnss"]["rejected"] <= 5

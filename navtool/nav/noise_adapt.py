@@ -121,3 +121,30 @@ def loosened(n):
         accel_nd_mps2_rthz=max(n.accel_nd_mps2_rthz * 5, 0.02),
         accel_bias_rw_mps2_rts=max(n.accel_bias_rw_mps2_rts * 10, 1e-3),
     )
+
+
+def vibration_noise(inp, static: np.ndarray) -> tuple[float, float] | None:
+    """White-noise densities (accel m/s²/√Hz, gyro rad/s/√Hz) of the IMU while it moves, or
+    None with under 10 s of motion: first differences over one-second windows (σ_white =
+    std(diff)/√2: a multirotor's motion is smooth at the sampling rate, its rotors' vibration
+    is not), the median over the windows and axes. An aircraft's IMU shakes in flight (a
+    simulated multirotor's 0.8 m/s² RMS against the profile's 4 mg: with the profile's noise
+    its fixes were refused as "the IMU is worse than it says" and the path 1.5–4.6 m off
+    its 2 m fixes; with the measured one 1.1–1.4 m)."""
+    t = inp.t_imu
+    if len(t) < 200:
+        return None
+    rate = 1.0 / max(float(np.median(np.diff(t))), 1e-4)
+    moving = np.zeros(len(t), bool)
+    for j in np.nonzero(~np.asarray(static, bool))[0]:
+        moving[inp.bounds[j] : inp.bounds[j + 1]] = True
+    w = max(int(round(rate)), 4)
+    idx = np.nonzero(moving)[0]
+    n = len(idx) // w
+    if n < 10:
+        return None
+    da = np.diff(inp.accel[idx[: n * w]].reshape(n, w, 3), axis=1)
+    dg = np.diff(inp.gyro[idx[: n * w]].reshape(n, w, 3), axis=1)
+    sa = float(np.median(np.std(da, axis=1))) / np.sqrt(2.0)
+    sg = float(np.median(np.std(dg, axis=1))) / np.sqrt(2.0)
+    return sa / np.sqrt(rate), sg / np.sqrt(rate)

@@ -68,6 +68,7 @@ from navtool.nav.noise_adapt import (
     loosened,
     odometry_sigmas,
     odometry_warnings,
+    vibration_noise,
     with_odometry_sigma,
 )
 from navtool.nav.preint import preintegrate
@@ -521,6 +522,27 @@ def _fuse(
                     n0,
                     accel_nd_mps2_rthz=max(na, n0.accel_nd_mps2_rthz),
                     gyro_nd_rps_rthz=max(ng, n0.gyro_nd_rps_rthz),
+                ),
+            )
+    if cfg.vehicle.kind == "drone" and not has_noise_cal:
+        vib = vibration_noise(inp, static)
+        n0 = cfg.noise
+        if vib is not None and (
+            vib[0] > 2 * n0.accel_nd_mps2_rthz or vib[1] > 2 * n0.gyro_nd_rps_rthz
+        ):
+            rate = 1.0 / max(float(np.median(np.diff(inp.t_imu))), 1e-4)
+            warnings.append(
+                f"the IMU shakes in flight (rotor vibration: accel {vib[0] * np.sqrt(rate):.2f} "
+                f"m/s², gyro {vib[1] * np.sqrt(rate):.3f} rad/s RMS per sample beyond the "
+                "motion): the noise model raised to it; damp the IMU's mount, or set [noise] "
+                "accel_nd_mps2_rthz / gyro_nd_rps_rthz"
+            )
+            cfg = replace(
+                cfg,
+                noise=replace(
+                    n0,
+                    accel_nd_mps2_rthz=max(vib[0], n0.accel_nd_mps2_rthz),
+                    gyro_nd_rps_rthz=max(vib[1], n0.gyro_nd_rps_rthz),
                 ),
             )
     cfg = quantization(rec, cfg, warnings)

@@ -143,6 +143,8 @@ def simulate(
             m = mo.pose_sequence(Rotation.identity(1), np.array([duration_s]), np.zeros(1), rate)
         extra["static_windows"] = _static_windows(m)
     streams["imu"], extra["imu"] = imu_samples(rng, m, origin, veh, prof, par, T0_NS)
+    if kind == "flight":
+        streams["imu"] = _rotor_vibration(rng, streams["imu"], m)
     if kind != "static":
         streams["mag"] = mag_samples(rng, m, veh, prof, par, T0_NS, field)
     truth = par.to_json()
@@ -172,6 +174,26 @@ def simulate(
         provenance=prov,
         metadata={"navtool.sim_truth": truth},
         **streams,
+    )
+
+
+ROTOR_VIBRATION = (0.8, 0.03)  # m/s², rad/s RMS per axis while the rotors turn
+
+
+def _rotor_vibration(rng, imu, m: mo.Motion):
+    """A multirotor's IMU shakes while its rotors turn (an autopilot's log: ~1 m/s² and a few
+    0.01 rad/s RMS at the rotor's frequency, aliased; none landed with the motors off): white
+    at the sampling rate, off the ground only."""
+    from dataclasses import replace
+
+    fly = m.pos_n_m[:, 2] > 0.01
+    fly |= ~m.static
+    a, g = ROTOR_VIBRATION
+    n = (len(imu), 3)
+    return replace(
+        imu,
+        accel_b_mps2=imu.accel_b_mps2 + rng.normal(0, a, n) * fly[:, None],
+        gyro_b_rps=imu.gyro_b_rps + rng.normal(0, g, n) * fly[:, None],
     )
 
 

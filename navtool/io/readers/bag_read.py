@@ -115,7 +115,7 @@ def _choose(
         cands = [t for t in cands if rm.is_gnss_velocity_topic(t)]
         return [rm.TOPIC_GNSS_VEL] if rm.TOPIC_GNSS_VEL in cands else cands[:1]
     if stream == "wheel":
-        cands = [t for t in cands if not rm.is_gnss_velocity_topic(t)]
+        cands = [t for t in cands if not rm.is_gnss_velocity_topic(t) and not _is_estimate(t)]
     if stream == "wheel" and rm.TOPIC_ACKERMANN in cands and rm.TOPIC_TWIST in cands:
         return [rm.TOPIC_ACKERMANN, rm.TOPIC_TWIST]  # canonical: steering + yaw rate
     steer = [t for t in cands if conns[t] in rm.STEERING_REPORTS]
@@ -144,14 +144,39 @@ def _choose(
     )
 
 
+def _is_raw(topic: str) -> bool:
+    return topic.endswith("_raw") or "/raw/" in topic + "/"
+
+
 def _raw_of_filtered(topics: list[str]) -> str | None:
-    """Of two topics one sensor's raw data and a filter's republish of it (imu_filter_madgwick
-    and the complementary filter read ``/imu/data_raw`` and publish ``/imu/data``: the same
-    rates and accelerations with an orientation added), the raw one; else None."""
-    if len(topics) != 2:
+    """Of topics of one sensor's data, the raw one when exactly one is and the others are a
+    filter's output from it, else None: imu_filter_madgwick and the complementary filter
+    read ``/imu/data_raw`` and publish ``/imu/data`` (the same rates and accelerations with
+    an orientation added); MAVROS publishes the receiver's fixes on
+    ``/mavros/global_position/raw/fix`` and the autopilot's fused position on
+    ``/mavros/global_position/global`` (fusing that is fusing the autopilot's own
+    estimate, which already holds the IMU)."""
+    if len(topics) < 2:
         return None
-    a, b = sorted(topics, key=len)
-    return b if b in (a + "_raw", a.rsplit("/", 1)[0] + "/data_raw") else None
+    raw = [t for t in topics if _is_raw(t)]
+    if len(raw) != 1:
+        return None
+    # (the others in its namespace: a second device's IMU beside them is another sensor)
+    ns = raw[0].strip("/").split("/")[0]
+    same = all(t.strip("/").split("/")[0] == ns for t in topics)
+    return raw[0] if same else None
+
+
+# an estimator's output, not a sensor: the autopilot's (MAVROS local_position/*,
+# global_position/local, odometry/out) or robot_localization's (odometry/filtered, the
+# fixes it turned into odometry: odometry/gps) — fused, the solution follows that
+# estimate, which already holds the IMU and the fixes
+_ESTIMATE_WORDS = ("/local_position/", "/global_position/local", "/odometry/out",
+                   "/odometry/filtered", "/odometry/gps")  # fmt: skip
+
+
+def _is_estimate(topic: str) -> bool:
+    return any(w in topic + "/" for w in _ESTIMATE_WORDS)
 
 
 def read_bag(
@@ -219,15 +244,26 @@ def read_bag(
                         f"read as {stream}; give [fields.{stream}] in a mapping file"
                     )
                 plan.setdefault(topic, []).append((stream, fn))
-        for st in ("imu", "mag"):
+        notes = log.metadata.setdefault("navtool.notes", {})
+        for st in ("imu", "mag", "gnss"):
             same = [t for t, ty in conns.items() if ty in READERS[st]]
             chosen = [t for t, lst in plan.items() if any(s2 == st for s2, _ in lst)]
-            if len(same) == 2 and chosen and _raw_of_filtered(same) == chosen[0]:
-                other = next(t for t in same if t != chosen[0])
-                log.metadata.setdefault("navtool.notes", {})[f"raw_{st}"] = (
-                    f"{path.name}: {st} from {chosen[0]}, not {other} (a filter's republish "
-                    f"of it); --topic {st}={other} to choose that"
+            if st not in mapping.topics and chosen and _raw_of_filtered(same) == chosen[0]:
+                other = ", ".join(t for t in same if t != chosen[0])
+                notes[f"raw_{st}"] = (
+                    f"{path.name}: {st} from {chosen[0]}, not {other} (a filter's output from "
+                    f"it); --topic {st}=TOPIC to choose another"
                 )
+        if "wheel" not in mapping.topics and "wheel" not in mapping.skip:
+            est = [t for t, ty in conns.items() if ty in READERS["wheel"] and _is_estimate(t)]
+            if est:
+                notes["estimates"] = (
+                    f"{path.name}: {', '.join(est)} left out: an estimator's output (the "
+                    "autopilot's or robot_localization's), not a sensor — fused, the solution "
+                    "would follow it; --topic wheel=TOPIC to fuse it as odometry"
+                )
+        if not notes:
+            del log.metadata["navtool.notes"]
         raws = {
             (t, s): RawStream(stream=s, topic=t, msgtype=conns[t], source=str(path))
             for t, lst in plan.items()
