@@ -193,7 +193,9 @@ class WheelOdometry(_Stream):
     ``wheel_names``, a yaw rate (rad/s, about body z) reported by the source, and the
     velocity's other components in the source's own frame when it moves so (m/s: left,
     ``vel_left_mps``, and up, ``vel_up_mps``; an omnidirectional base, a drone's or visual
-    odometry — None for a wheeled vehicle's, which reports none)."""
+    odometry — None for a wheeled vehicle's, which reports none), and the height of its
+    pose (m, up, from the odometry's own origin: an aircraft's altimeter — sonar, barometer —
+    or visual odometry; None when it reports none)."""
 
     t_ns: np.ndarray
     speed_mps: np.ndarray
@@ -205,6 +207,7 @@ class WheelOdometry(_Stream):
     topic: str = ""
     vel_left_mps: np.ndarray | None = None
     vel_up_mps: np.ndarray | None = None
+    height_m: np.ndarray | None = None
 
     def __post_init__(self):
         t = _times(self.t_ns, "WheelOdometry")
@@ -216,7 +219,7 @@ class WheelOdometry(_Stream):
             object.__setattr__(
                 self, "steering_rad", _ro(self.steering_rad, "steering_rad", (), n, owner=o)
             )
-        for name in ("yaw_rate_rps", "vel_left_mps", "vel_up_mps"):
+        for name in ("yaw_rate_rps", "vel_left_mps", "vel_up_mps", "height_m"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, _ro(getattr(self, name), name, (), n, owner=o))
         if self.wheel_speeds_mps is not None:

@@ -37,9 +37,12 @@ def _rms3(res, rec, align: bool = False):
     return float(np.sqrt(np.mean(np.sum(e[:, :2] ** 2, axis=1)))), float(np.abs(e[:, 2]).max())
 
 
-def _write_flight_bag(path, rec, imu_topic: str, odom_topic: str, with_z: bool = True):
+def _write_flight_bag(
+    path, rec, imu_topic: str, odom_topic: str, with_z: bool = True, height: bool = True
+):
     """A ROS 1 bag as an aircraft's driver writes it: sensor_msgs/Imu and nav_msgs/Odometry
-    (the pose's orientation, the twist in the body frame ``base_link``)."""
+    (the pose's orientation and, with ``height``, its altimeter's height; the twist in the
+    body frame ``base_link``, its z with ``with_z``)."""
     from rosbags.rosbag1 import Writer
 
     from navtool.io.codecs import ros_msgs as rm
@@ -54,8 +57,9 @@ def _write_flight_bag(path, rec, imu_topic: str, odom_topic: str, with_z: bool =
         out = _Bag1Out(bag, typestore())
         out.write_many(imu_topic, rm.IMU, rm.imu_msgs(f, rec.imu))
         for i, t in enumerate(w.t_ns.tolist()):
+            z = w.height_m[i] if height else 0.0
             pose = f.T["geometry_msgs/msg/Pose"](
-                position=f.point((0, 0, 0)), orientation=f.quat(q[i])
+                position=f.point((0, 0, z)), orientation=f.quat(q[i])
             )
             v = (w.speed_mps[i], w.vel_left_mps[i], w.vel_up_mps[i] if with_z else 0.0)
             tw = f.T["geometry_msgs/msg/Twist"](
@@ -112,12 +116,29 @@ def test_aircraft_from_its_driver_topic_or_its_imu_and_the_height_said(tmp_path,
         ("/imu", "/odom", "specific force turns with the IMU"),
     ):
         path = tmp_path / f"{odom_topic.strip('/').replace('/', '_')}.bag"
-        _write_flight_bag(path, flight, imu_topic, odom_topic, with_z=False)
+        _write_flight_bag(path, flight, imu_topic, odom_topic, with_z=False, height=False)
         r = read_recording(path)
         assert r.wheel.vel_up_mps is None and r.wheel.vel_left_mps is not None
         res = fuse(r)
         assert any(why in x and 'kind = "drone"' in x for x in res.warnings), why
         assert any("height of the drone is the IMU's alone" in x for x in res.warnings)
+
+
+def test_drone_height_from_its_odometry_altimeter(tmp_path, flight):
+    """ardrone_autonomy's odometry: the body's vx, vy, no vz, and the sonar's altitude as
+    its pose's z. The height follows the altimeter (its own origin tied to the state's at
+    the first sample), said nothing of as unaided; it was the IMU's alone, 4.2 m below the
+    take-off after a 2 min flight."""
+    path = tmp_path / "ardrone.bag"
+    _write_flight_bag(path, flight, "/ardrone/imu", "/ardrone/odometry", with_z=False)
+    r = read_recording(path)
+    assert r.wheel.vel_up_mps is None
+    np.testing.assert_allclose(r.wheel.height_m, flight.wheel.height_m, atol=1e-9)
+    res = fuse(replace(r, references=flight.references))
+    assert not any("IMU's alone" in x for x in res.warnings)
+    assert res.counts["height"]["used"] > 0.9 * len(flight.wheel) / 2  # (its 10 Hz epochs)
+    rms, dz = _rms3(res, flight, align=True)
+    assert dz < 0.5 and rms < 0.5  # (the altimeter's σ 5 cm; unaided: 4.2 m)
 
 
 def test_slow_drone_with_fixes_is_not_refused_for_its_odometry_scale(flight):

@@ -413,6 +413,16 @@ def _body_velocity(
     return np.where(np.isfinite(sp), np.hypot(vx, vy), vx), None, None
 
 
+def _pose_height(c: dict) -> np.ndarray | None:
+    """The odometry pose's height (m), or None when it has none that varies by more than
+    5 cm (a ground robot's 2-D odometry keeps 0)."""
+    z = c.get("pose_z")
+    if z is None:
+        return None
+    z = np.asarray(z, float)
+    return z if np.isfinite(z).all() and np.ptp(z) > 0.05 else None
+
+
 def read_recording(
     inputs: list[str | Path] | str | Path,
     mapping: Mapping | None = None,
@@ -543,6 +553,7 @@ def read_recording(
             speed,
             vel_left_mps=left,
             vel_up_mps=up,
+            height_m=_pose_height(c),
             steering_rad=c.get("steering"),
             yaw_rate_rps=yr,
             wheel_speeds_mps=ws,

@@ -21,7 +21,10 @@ from navtool.nav.config import FuseConfig
 from navtool.nav.ekf import LA, LI
 
 MIN_SAMPLES = 30
-DOF = {"gnss": 3, "wheel": 1, "nhc": 2, "yaw_rate": 1, "mag": 1, "zupt": 6, "gnss_vel": 3}
+DOF = {
+    "gnss": 3, "wheel": 1, "nhc": 2, "yaw_rate": 1, "mag": 1, "zupt": 6, "gnss_vel": 3,
+    "height": 1,
+}  # fmt: skip
 # what to change when a measurement's NIS is out of its band (the [noise] key that sets its σ)
 FIX = {
     "gnss": (
@@ -47,6 +50,10 @@ FIX = {
     "gnss_vel": (
         "raise [noise] gnss_vel_sigma_floor_mps",
         "lower [noise] gnss_vel_sigma_floor_mps",
+    ),
+    "height": (
+        "raise [noise] odometry_height_sigma_m (an altimeter's noise, a sonar over rough ground)",
+        "lower [noise] odometry_height_sigma_m",
     ),
 }
 

@@ -59,7 +59,7 @@ P_, V_, TH, BA, BG, K_, S_, M_ = (
 # GNSS): χ²'s 99 % points; measurements further off are down-weighted instead of refused
 # (refused only beyond 5× the gate's distance)
 HUBER_K = tuple(float(np.sqrt(chi2.ppf(0.99, m))) for m in (1, 2, 3))
-KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt", "nhc", "gnss_vel")
+KINDS = ("gnss", "wheel", "yaw_rate", "mag", "orientation", "zupt", "nhc", "gnss_vel", "height")
 
 
 @dataclass
@@ -263,6 +263,7 @@ class Ekf:
                 n.zupt_sigma_mps,
                 np.radians(f.imu_orientation_sigma_deg) ** 2,
                 *(HUBER_K if robust else (0.0, 0.0, 0.0)),
+                n.odometry_height_sigma_m,
             ]
         )
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
@@ -322,6 +323,11 @@ class Ekf:
             inp.steer,
             inp.yaw_rate,
             inp.body_v if inp.body_v is not None else np.full((len(inp.t_ep), 2), np.nan),
+            # an aircraft's altimeter; a ground vehicle's height is the road's (its
+            # odometry's drifts: a VIO's)
+            inp.odo_h
+            if inp.odo_h is not None and not self.cfg.vehicle.ground
+            else np.full(len(inp.t_ep), np.nan),
             inp.gnss_z,
             inp.gnss_cov,
             inp.gnss_dt,

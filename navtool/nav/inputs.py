@@ -57,6 +57,9 @@ class NavInputs:
     # m/s (an omnidirectional base, a drone's or visual odometry; NaN: none measured — the
     # no-sideslip constraint's zero for a ground vehicle); None: no such odometry
     body_v: np.ndarray | None = None
+    # (M+1,) the odometry pose's height, m, from its own origin (an aircraft's altimeter;
+    # NaN: none); None: no such odometry
+    odo_h: np.ndarray | None = None
 
 
 def odometry_speed(inp: NavInputs, horizontal: bool = False) -> np.ndarray:
@@ -158,7 +161,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     speed = np.full(n, np.nan)
     steer = np.full(n, np.nan)
     yaw_rate = np.full(n, np.nan)
-    body_v = None
+    body_v = odo_h = None
     if w is not None and len(w) > 1:
         tw = seconds(w.t_ns, t0)
         j = _nearest(tw, t_ep)
@@ -168,6 +171,9 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
             steer[close] = w.steering_rad[j[close]] / cfg.vehicle.steering_ratio
         if w.yaw_rate_rps is not None:
             yaw_rate[close] = w.yaw_rate_rps[j[close]]
+        if w.height_m is not None:
+            odo_h = np.full(n, np.nan)
+            odo_h[close] = w.height_m[j[close]]
         if w.vel_left_mps is not None or w.vel_up_mps is not None:
             body_v = np.full((n, 2), np.nan)
             for k, col in enumerate((w.vel_left_mps, w.vel_up_mps)):
@@ -276,6 +282,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         g_unknown,
         g_rtk,
         body_v=body_v,
+        odo_h=odo_h,
     )
 
 

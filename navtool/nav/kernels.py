@@ -34,10 +34,11 @@ GM = 28  # error-state index of the GNSS receiver's correlated position error (p
 # the kernels take their sizes from the arrays they are given: a filter without the GNSS error
 # states runs on 27 × 27 covariances (20 % less work than carrying three idle states)
 # measurement kinds, in FilterRun order
-# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel
-GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL = 0, 1, 2, 3, 4, 5, 6, 7
+# KINDS in navtool.nav.ekf: gnss, wheel, yaw_rate, mag, orientation, zupt, nhc, gnss_vel,
+# height
+GNSS, WHEEL, YAW, MAG, ORIENT, ZUPT, NHC, GVEL, HGT = 0, 1, 2, 3, 4, 5, 6, 7, 8
 PITCH_HOLD_S = 0.25  # s: a suspension settles after a bump in about this
-NK = 8
+NK = 9
 # with GNSS fixes in the last minute the heading is observable from the track, and a
 # magnetometer's error is a bias of degrees (the car's own iron, local disturbances) that its
 # 1 Hz updates, treated as white, would average into the heading: it aids only beyond that
@@ -624,6 +625,7 @@ def forward(
     steer,
     yaw_rate,
     body_v,
+    odo_h,
     gz,
     gcov,
     gdt,
@@ -654,6 +656,7 @@ def forward(
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
         refused fixes, the no-sideslip constraint at every epoch (no wheel speed), a ground
         vehicle); body_v (M+1, 2): the odometry's measured left/up velocity (NaN: none);
+        odo_h (M+1,): its pose's height from its own origin (NaN: none; sig[10] its σ);
         gm_tau: correlation time of the GNSS error states, s (0: none);
         keep_cov: the leading block of P⁺ stored per epoch (all of it for the smoother; 9 —
         position, velocity, attitude — for a causal pass, 30× less memory); q_ext (M+1, 9):
@@ -723,6 +726,7 @@ def forward(
     cons = ws[7]
     gap_s, seen_fix = 0.0, False  # time since the last GNSS fix; one seen
     pitch_v = 0.0  # m/s: the rear axle's vertical speed of a pitching body, held (NHC)
+    h_off = np.nan  # the odometry height's origin in the state's height (its first sample)
     for j in range(1, m + 1):
         propagate(
             x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om,
@@ -937,6 +941,26 @@ def forward(
             P, _ = update(
                 x, P, r, H, gvc[j].copy(), gate, streak, kid[GVEL], nis, j, counts, False, 0.0, ws
             )
+        if not math.isnan(odo_h[j]):
+            # the odometry pose's height (an aircraft's sonar or barometer): relative to its
+            # own origin, which its first sample ties to the state's height then
+            _mat3_to(x, 6, R)
+            _mat3_to(x, 23, Rvb)
+            hz = x[2]
+            for i in range(3):
+                acc = 0.0
+                for q in range(3):
+                    acc += Rvb[q, i] * -x[32 + q]
+                hz += R[2, i] * acc  # IMU → vehicle origin, up
+            if math.isnan(h_off):
+                h_off = odo_h[j] - hz
+            else:
+                H1[:, :] = 0.0
+                H1[0, 2] = 1.0
+                r1[0] = odo_h[j] - h_off - hz
+                R1[0, 0] = sig[10] ** 2
+                P, _ = update(x, P, r1, H1, R1, gate, streak, kid[HGT], nis, j, counts, False,
+                              0.0, ws)  # fmt: skip
         has_speed = not math.isnan(speed[j])
         if (has_speed or nhc_always) and not static[j - 1]:
             # wheel speed (forward) and the non-holonomic constraint (no lateral/vertical

@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from navtool.model import Recording, seconds
-from navtool.nav.config import FuseConfig
+from navtool.nav.config import FuseConfig, VehicleConfig
 from navtool.nav.inputs import NavInputs
 
 # words in a topic that only an aircraft's driver publishes under (ardrone_autonomy,
@@ -100,6 +100,23 @@ def aerial_evidence(rec: Recording) -> str | None:
                 "turns as far the other way)"
             )
     return None
+
+
+def aircraft_levers(cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
+    """A drone's lever arms at 0 when they are a car's defaults (IMU 1.2 m ahead of and
+    0.5 m above a rear axle): an aircraft's IMU sits at its centre, the frame its pose is
+    given for (an autopilot's, an aircraft driver's odometry), and the antenna's offset,
+    unknown, is estimated from 0. With the car's, the output point sat 0.5 m below the IMU
+    and the lever state's convergence moved a simulated flight's height 0.45 m off its
+    altimeter's."""
+    v, d = cfg.vehicle, VehicleConfig()
+    if v.kind != "drone" or (v.imu_lever_m, v.gnss_lever_m) != (d.imu_lever_m, d.gnss_lever_m):
+        return cfg
+    warnings.append(
+        "the drone's IMU taken at its centre and the antenna's offset from it as unknown "
+        "(lever arms 0 for the car's defaults); set [vehicle] imu_lever_m / gnss_lever_m"
+    )
+    return cfg.with_vehicle(imu_lever_m=(0.0, 0.0, 0.0), gnss_lever_m=(0.0, 0.0, 0.0))
 
 
 def kind_from_log(rec, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:

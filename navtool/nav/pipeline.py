@@ -48,7 +48,7 @@ from navtool.nav.gnss_error import (
 )
 from navtool.nav.init import initialize
 from navtool.nav.inputs import gap_noise, prepare
-from navtool.nav.kind import kind_from_log, vehicle_kind
+from navtool.nav.kind import aircraft_levers, kind_from_log, vehicle_kind
 from navtool.nav.logcheck import (
     check_clocks,
     check_units,
@@ -389,7 +389,7 @@ def _fuse(
     rec = wheel_spikes(rec, warnings)
     rec, offset = gnss_clock(rec, cfg, warnings)
     auto_kind = cfg.vehicle.kind == "auto"
-    cfg = kind_from_log(rec, cfg, warnings)
+    cfg = aircraft_levers(kind_from_log(rec, cfg, warnings), warnings)
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
     rec = frozen_fixes(rec, warnings)
     rec = thin_fast_fixes(rec, cfg, warnings)
@@ -435,6 +435,7 @@ def _fuse(
         and inp.has_wheel
         and not inp.has_gnss
         and (inp.body_v is None or not np.isfinite(inp.body_v[:, 1]).any())
+        and inp.odo_h is None
     ):
         # an aircraft's odometry without a vertical velocity and no fixes: nothing holds
         # the height (a simulated flight's landing 4.2 m below its take-off after 100 s)
@@ -442,7 +443,7 @@ def _fuse(
             f"{rec.wheel.topic or 'the odometry'}: no vertical velocity and no GNSS: the "
             f"height of the {cfg.vehicle.kind} is the IMU's alone and drifts (metres within "
             "a minute); its horizontal path is the odometry's — give the odometry's vertical "
-            "velocity (its twist's z) or fixes for a height"
+            "velocity (its twist's z), its pose's height (an altimeter's) or fixes"
         )
     if not inp.has_gnss and not inp.has_wheel:
         warnings.append(

@@ -140,10 +140,14 @@ def wheel_samples(
     return WheelOdometry(t_ns, v, steering_rad=d, frame_id="base_link", topic="/wheel")
 
 
+ALTIMETER_SIGMA_M = 0.05  # a drone's sonar altimeter (the AR.Drone's ultrasound)
+
+
 def body_odometry_samples(rng, m: Motion, prof: SensorProfile, t0_ns: int) -> WheelOdometry:
     """A drone's (or visual) odometry: the velocity in the vehicle's own frame, all three
     components, and its yaw rate, at ``wheel_rate_hz`` with ``wheel_noise_mps`` white
-    noise per axis (zero at rest)."""
+    noise per axis (zero at rest), and its pose's height from the take-off (an altimeter:
+    ``ALTIMETER_SIGMA_M`` white)."""
     dt = float(m.t_s[1] - m.t_s[0])
     step = max(int(round((1 / dt) / prof.wheel_rate_hz)), 1)
     idx = np.arange(0, len(m.t_s), step)
@@ -153,9 +157,10 @@ def body_odometry_samples(rng, m: Motion, prof: SensorProfile, t0_ns: int) -> Wh
     rel = m.rot_nv[np.maximum(idx - 1, 0)].inv() * m.rot_nv[np.minimum(idx + 1, len(m.t_s) - 1)]
     w_z = rel.as_rotvec()[:, 2] / (2 * dt)
     t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
+    h = m.pos_n_m[idx, 2] + rng.normal(0, ALTIMETER_SIGMA_M, len(idx))
     return WheelOdometry(
         t_ns, v_b[:, 0], yaw_rate_rps=w_z, frame_id="base_link", topic="/odom",
-        vel_left_mps=v_b[:, 1], vel_up_mps=v_b[:, 2],
+        vel_left_mps=v_b[:, 1], vel_up_mps=v_b[:, 2], height_m=h - h[0],
     )  # fmt: skip
 
 

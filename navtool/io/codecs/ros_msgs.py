@@ -540,7 +540,11 @@ def quat_yaw(q) -> np.ndarray:
 
 def read_odom_as_wheel(m) -> dict:
     o = m.pose.pose.orientation
-    return {**_twist_cols(m.twist.twist), "pose_yaw": float(quat_yaw((o.x, o.y, o.z, o.w))[0])}
+    return {
+        **_twist_cols(m.twist.twist),
+        "pose_yaw": float(quat_yaw((o.x, o.y, o.z, o.w))[0]),
+        "pose_z": m.pose.pose.position.z,
+    }
 
 
 def read_twist(m) -> dict:

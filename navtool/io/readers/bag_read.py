@@ -561,6 +561,7 @@ def _fast_streams(path: Path, plan, conns, mapping: Mapping, raws, ts, deseriali
                 rm.read_odom_as_wheel: {
                     "speed": d["lin"][:, 0], "yaw_rate": d["ang"][:, 2], "speed_y": d["lin"][:, 1],
                     "speed_z": d["lin"][:, 2], "pose_yaw": rm.quat_yaw(d["quat"]),
+                    "pose_z": d["pos"][:, 2],
                 },
             }  # fmt: skip
         elif ty == rm.NAVSATFIX and fns == {rm.read_navsatfix}:
