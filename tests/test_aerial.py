@@ -228,5 +228,16 @@ def test_drone_fixes_and_imu_with_its_rotor_vibration_measured():
     res = fuse(replace(rec, wheel=None))
     said = [x for x in res.warnings if "shakes in flight" in x]
     assert said and "accel 0.79 m/s²" in said[0]
-    assert truth_rms(res, rec) < 1.6  # (measured 1.13 m; 4.55 m with the profile's noise)
+    assert truth_rms(res, rec) < 1.6  # (measured 0.91 m; 4.55 m with the profile's noise)
     assert res.counts["gnss"]["rejected"] <= 5
+
+
+def test_drone_without_magnetometer_opens_its_unknown_heading():
+    """Fixes, an IMU, no magnetometer: an aircraft's track is not its heading, so nothing
+    says it at the start. It was held at the start's guess with σ 0.01° (2.3–3.3 m RMS on
+    2 m fixes); now opened (σ 30°) for the accelerations against the fixes to correct, and
+    said."""
+    rec = simulate("flight", seed=2, duration_s=120, n_outages=0)
+    res = fuse(replace(rec, wheel=None, mag=None))
+    assert any("heading at the start is unknown" in x for x in res.warnings)
+    assert truth_rms(res, rec) < 1.5  # (measured 0.92 m; 3.26 m held)

@@ -50,6 +50,9 @@ def _rz(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
+UNKNOWN_AIRCRAFT_HEADING_SIGMA_DEG = 30.0
+
+
 def initialize(
     inp: NavInputs,
     pre: Preintegrated,
@@ -106,7 +109,8 @@ def initialize(
         yaw_sig, source = np.radians(sig_deg), "IMU orientation"
     bg_vert = None
     bias_known = bool(calib_state and calib_state.get("gyro_bias") is not None)
-    if inp.has_gnss:
+    # (the course is a ground vehicle's heading: an aircraft or a hand moves any way it faces)
+    if inp.has_gnss and cfg.vehicle.ground:
         c = gnss_course(
             inp,
             pre,
@@ -126,6 +130,10 @@ def initialize(
             yaw_sig, source = c[1], "GNSS course"
             if c[2] is not None:  # the vertical gyro bias the course's drift shows
                 bg_vert = c[2]
+    if source.startswith("none") and inp.has_gnss and not cfg.vehicle.ground:
+        # an aircraft's heading with fixes and nothing to say it: open, for its accelerations
+        # against the fixes to correct (held at the start's 0.01°, a guess was kept)
+        yaw_sig = np.radians(UNKNOWN_AIRCRAFT_HEADING_SIGMA_DEG)
     fc = cfg.filter
     if fc.initial_heading_deg != "auto":  # the user knows it (a vehicle parked facing north)
         M = R0 @ Rvb.T

@@ -550,6 +550,16 @@ def _fuse(
     cstate = calib.filter_prior() if calib is not None else None
     x0, P0, info = initialize(inp, pre, static, cfg, cstate)
     heading_references(info, rec.imu.topic or "imu", warnings)
+    if not cfg.vehicle.ground and inp.has_gnss and info.heading_source.startswith("none"):
+        # (a ground vehicle's heading is its track's; an aircraft's is not, and nothing
+        # else in the log says it: the start's yaw is a guess the fixes correct only as the
+        # vehicle accelerates)
+        warnings.append(
+            f"the {cfg.vehicle.kind}'s heading at the start is unknown (no magnetometer or "
+            "device orientation, and an aircraft's or a hand's track is not its heading): "
+            "taken as 0 (east) until its accelerations against the fixes correct it — check "
+            "the heading, or give a magnetometer or [filter] initial_heading_deg"
+        )
     if (
         still is not None
         and cfg.filter.imu_orientation == "off"
