@@ -425,7 +425,9 @@ def fuse_summary(res, rec, smooth: bool) -> list[str]:
         f"{res.init['heading_source']}"
     ]
     out += [
-        f"  {k:<9} " + ", ".join(f"{a} {b}" for a, b in c.items()) for k, c in res.counts.items()
+        f"  {k:<9} " + ", ".join(f"{a} {b}" for a, b in c.items())
+        for k, c in res.counts.items()
+        if k != "height" or any(c.values())  # (an aircraft's altimeter: said when it has one)
     ]
     out += [
         f"  GNSS outage {w['start_s']:.1f}–{w['end_s']:.1f} s ({w['reason']})" for w in res.outages
