@@ -159,8 +159,9 @@ def _kind_of(rec):
 
 @pytest.mark.parametrize("path", [HUSKY, JACKAL, NEU, XIO, DATA / "css_canedge_car_mf4"])
 def test_real_ground_and_hand_logs_are_not_aircraft(path):
-    """The specific force of a ground vehicle or a hand turns against the body (ratio 1.7–16
-    on these logs, 0.02 on the simulated flights): none is taken for an aircraft."""
+    """The specific force of a ground vehicle or a hand turns against the body (ratio 0.9–16
+    on these logs, 0.2–0.3 on the simulated flights with rotor vibration): none is taken for
+    an aircraft."""
     assert _kind_of(read_recording(path)) is None
 
 

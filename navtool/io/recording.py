@@ -166,6 +166,11 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
 
         with task(f"reading {path.name}"):
             return read_gnsslogger(path)
+    if kind == "tlog":
+        from navtool.io.readers.tlog_read import read_tlog
+
+        with task(f"reading {path.name}"):
+            return read_tlog(path)
     if kind == "dataflash":
         from navtool.io.readers.dataflash_read import read_dataflash
 
@@ -179,7 +184,9 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
 
 def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
     """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
-    if raw.msgtype in ("csv", "can") or raw.msgtype.startswith(("px4/", "nmea", "ardupilot/")):
+    if raw.msgtype in ("csv", "can") or raw.msgtype.startswith(
+        ("px4/", "nmea", "ardupilot/", "mavlink/")
+    ):
         return  # converted on reading (or SI by the format's definition)
     if not units:
         return
@@ -203,7 +210,7 @@ def _axes(raw: RawStream, axes: dict[str, str]) -> None:
     (CSV and CAN have their own ``axes`` key; ULog/DataFlash are converted on reading)."""
     if str(axes.get(raw.stream, "flu")).lower() != "frd" or raw.msgtype in ("csv", "can"):
         return
-    if raw.msgtype.startswith(("px4/", "ardupilot/")):
+    if raw.msgtype.startswith(("px4/", "ardupilot/", "mavlink/")):
         return
     for col in ("accel", "gyro", "field"):
         if col in raw.cols:

@@ -3,7 +3,8 @@ reader takes, a one-line description for the error.
 
 Signatures: ROS 1 ``#ROSBAG V2.0``; MCAP ``\\x89MCAP0\\r\\n``; SQLite (rosbag2 db3)
 ``SQLite format 3``; PX4 ULog ``ULog\\x01\\x12\\x35``; ArduPilot DataFlash: records start
-``\\xa3\\x95`` and the first is a FMT (0x80); ASAM MDF ``MDF     ``; Vector BLF ``LOGG``;
+``\\xa3\\x95`` and the first is a FMT (0x80); a MAVLink tlog: an 8-byte UNIX µs time before
+each packet's 0xFE/0xFD; ASAM MDF ``MDF     ``; Vector BLF ``LOGG``;
 NMEA 0183 sentences ``$GPGGA,…``; candump ``(1627…) can0 123#…``; Vector ASC ``date …`` /
 ``base hex``; PEAK TRC ``;$FILEVERSION``.
 """
@@ -16,6 +17,7 @@ from pathlib import Path
 SUPPORTED = (
     "ROS 1 bag, ROS 2 bag (directory, .db3, .mcap), MCAP, CSV, raw CAN with a DBC (MDF4, "
     "candump .log, Vector .asc/.blf, PEAK .trc), PX4 ULog (.ulg), ArduPilot DataFlash (.bin), "
+    "MAVLink telemetry logs (.tlog), "
     "NMEA 0183 (.nmea), RTKLIB solutions (.pos), u-blox UBX (.ubx), Septentrio SBF (.sbf), "
     "comma2k19 segments (directory), KITTI raw drives (oxts/ directory), Sensor Logger phone "
     "exports (directory or .zip), SensorLog iOS CSVs, GPX tracks (.gpx), GnssLogger phone logs "
@@ -32,7 +34,7 @@ _CANDUMP = re.compile(rb"^\(\d+\.\d+\)\s+\w+\s+[0-9A-Fa-f]+#", re.M)
 # files, reads as one log; ``navtool batch`` takes each as a log of its own)
 LOG_SUFFIXES = (
     ".mcap", ".bag", ".db3", ".csv", ".ulg", ".bin", ".mf4", ".nmea", ".ubx", ".sbf", ".pos",
-    ".gpx",
+    ".gpx", ".tlog",
 )  # fmt: skip
 
 
@@ -73,7 +75,7 @@ def is_log_file(f: Path) -> bool:
 
 
 def sniff(path: Path) -> str:
-    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, nmea, rtklib, ubx, sbf
+    """One of: bag (rosbags handles it), csv, can, ulog, dataflash, tlog, nmea, rtklib, ubx, sbf
     (Septentrio), comma2k19 (a segment directory), kitti (a KITTI raw drive's oxts/),
     sensorlogger (a phone app's export directory or zip), sensorlog (the iOS app SensorLog's
     CSV), gpx, gnsslogger (Google's
@@ -103,6 +105,10 @@ def sniff(path: Path) -> str:
         return "dataflash"
     if head.startswith((b"MDF     ", b"UnFinMF", b"LOGG")):
         return "can"
+    from navtool.io.readers.tlog_read import looks_like_tlog
+
+    if looks_like_tlog(head):
+        return "tlog"
     from navtool.io.readers.sensorlog_read import looks_like_sensorlog
 
     if looks_like_sensorlog(head.lstrip(b"\xef\xbb\xbf")):  # (a CSV of its own layout)

@@ -46,7 +46,8 @@ def thrust_aligned(
     a ratio near or above 1. A multirotor's thrust and a plane's lift act along the body's z
     axis whatever it does: it tilts to accelerate, and the specific force stays with it —
     a ratio near 0 (drag adds a little). A car hardly tilts: the gyro's share stays under
-    ``THRUST_TILT_MIN_RAD`` and nothing is concluded."""
+    ``THRUST_TILT_MIN_RAD`` and nothing is concluded. Measured: simulated flights with rotor
+    vibration 0.2–0.3, the real ground logs in ``tests/data`` 1.4–16, a hand-moved IMU 0.9."""
     t = np.asarray(t_s, float)
     if len(t) < 100 or t[-1] - t[0] < 30.0:
         return None
@@ -59,10 +60,15 @@ def thrust_aligned(
     E = np.c_[e1, np.cross(up, e1)]  # (3, 2) the horizontal axes
     dt = np.r_[0.0, np.diff(t)]
     tilt = np.cumsum((gyr @ E) * dt[:, None], axis=0)
-    f = _moving_average(acc, 0.25 * rate)  # (the vibration out)
-    ang = (f @ E) / np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-9)
-    n = int(10.0 * rate)
-    keep = slice(n // 2, len(t) - n // 2)
+    ang = (acc @ E) / max(float(np.linalg.norm(np.median(acc, axis=0))), 1e-9)
+    # both through the same 1 s average (a rotor's vibration out of the specific force: a
+    # multirotor's 0.8 m/s² at 50 Hz through a quarter second left a ratio of 0.52 for its
+    # tilt's 3° RMS, through a second 0.3) and the same 10 s high-pass (a noise correction
+    # from the first differences took a rough-riding Husky's 1.7 to 0: its bumps are no
+    # white noise)
+    m, n = int(rate), int(10.0 * rate)
+    keep = slice(n // 2 + m, len(t) - n // 2 - m)
+    tilt, ang = _moving_average(tilt, m), _moving_average(ang, m)
     tilt = (tilt - _moving_average(tilt, n))[keep]
     ang = (ang - _moving_average(ang, n))[keep]
     g = float(np.sqrt(np.mean(np.sum(tilt**2, axis=1))))
