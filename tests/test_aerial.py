@@ -242,3 +242,16 @@ def test_drone_without_magnetometer_opens_its_unknown_heading():
     res = fuse(replace(rec, wheel=None, mag=None))
     assert any("heading at the start is unknown" in x for x in res.warnings)
     assert truth_rms(res, rec) < 1.5  # (measured 0.92 m; 3.26 m held)
+
+
+def test_simulated_flight_mcap_keeps_the_altimeter(tmp_path, cli):
+    """``navtool simulate flight`` writes the odometry as nav_msgs/Odometry on /wheel/odom
+    (the twist's three components, the altimeter as the pose's z): read back whole, fused
+    with the height update."""
+    out = tmp_path / "fl.mcap"
+    assert cli("simulate", "flight", "-o", out, "--seed", "3", "--duration", "60").code == 0
+    r = read_recording(out)
+    assert r.wheel.topic == "/wheel/odom" and r.wheel.height_m is not None
+    assert r.wheel.vel_left_mps is not None and r.wheel.vel_up_mps is not None
+    res = fuse(r)
+    assert res.counts["height"]["used"] > 500

@@ -13,6 +13,7 @@ topic                  type                                        content
 ``/wheel/ackermann``   ackermann_msgs/msg/AckermannDriveStamped    speed m/s + steering rad
 ``/wheel/twist``       geometry_msgs/msg/TwistStamped              linear.x speed, angular.z yaw
 ``/wheel/speeds``      sensor_msgs/msg/JointState                  per-wheel linear speed m/s
+``/wheel/odom``        nav_msgs/msg/Odometry                       body twist + altimeter height
 ``/ground_truth/odom`` nav_msgs/msg/Odometry                       simulator truth, frame map
 ``/ground_truth/fix``  sensor_msgs/msg/NavSatFix                   simulator truth, geodetic
 =====================  ==========================================  ==============================
@@ -36,6 +37,7 @@ TOPIC_GNSS_VEL = "/gnss/vel"
 TOPIC_ACKERMANN = "/wheel/ackermann"
 TOPIC_TWIST = "/wheel/twist"
 TOPIC_WHEELS = "/wheel/speeds"
+TOPIC_ODOM = "/wheel/odom"  # an aircraft's odometry with its altimeter's height
 TOPIC_GT_ODOM = "/ground_truth/odom"
 TOPIC_GT_FIX = "/ground_truth/fix"
 
@@ -348,7 +350,20 @@ def wheel_msgs(
             tw = f.T["geometry_msgs/msg/Twist"](
                 linear=f.vec3((w.speed_mps[i], left, up)), angular=f.vec3((0, 0, yr))
             )
-            yield TOPIC_TWIST, TWIST, t, f.T[TWIST](header=f.header(t, frame), twist=tw)
+            if w.height_m is None:
+                yield TOPIC_TWIST, TWIST, t, f.T[TWIST](header=f.header(t, frame), twist=tw)
+            else:  # an aircraft's odometry with its altimeter: the pose carries the height
+                pose = f.T["geometry_msgs/msg/Pose"](
+                    position=f.point((0.0, 0.0, float(w.height_m[i]))),
+                    orientation=f.quat((0.0, 0.0, 0.0, 1.0)),
+                )
+                z36 = np.zeros(36)
+                yield TOPIC_ODOM, ODOM, t, f.T[ODOM](
+                    header=f.header(t, "odom"),
+                    child_frame_id=frame,
+                    pose=f.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=z36),
+                    twist=f.T["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=z36),
+                )
         if w.wheel_speeds_mps is not None:
             yield (
                 TOPIC_WHEELS,
