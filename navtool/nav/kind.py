@@ -97,7 +97,10 @@ def aerial_evidence(rec: Recording) -> str | None:
             rms = float(np.sqrt(np.mean(up[m] ** 2)))
             return f"{w.topic or 'its odometry'} moves vertically ({rms:.2f} m/s RMS while moving)"
     imu = rec.imu
-    if imu is not None and len(imu) >= 100:
+    # (not beside a wheel speed: a leaning motorcycle's specific force stays in its plane of
+    # symmetry as an aircraft's in its turns, and its wheels say what it is)
+    wheeled = w is not None and w.vel_left_mps is None and w.vel_up_mps is None
+    if imu is not None and len(imu) >= 100 and not wheeled:
         th = thrust_aligned(seconds(imu.t_ns, int(imu.t_ns[0])), imu.accel_b_mps2, imu.gyro_b_rps)
         if th is not None and th[1] > THRUST_TILT_MIN_RAD and th[0] < THRUST_RATIO_MAX:
             return (
