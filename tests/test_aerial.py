@@ -255,3 +255,20 @@ def test_simulated_flight_mcap_keeps_the_altimeter(tmp_path, cli):
     assert r.wheel.vel_left_mps is not None and r.wheel.vel_up_mps is not None
     res = fuse(r)
     assert res.counts["height"]["used"] > 500
+
+
+def test_omnidirectional_base_fuses_its_sideways_velocity():
+    """A mecanum-wheeled base (``navtool simulate omni``): legs in any direction of the body
+    on flat ground, its odometry's twist with the sideways velocity. A ground vehicle still
+    (no aircraft evidence: its body stays level), the measured sideways velocity takes the
+    place of the constraint's zero: without GNSS 0.19 m RMS over its 2 min; as a car's
+    forward speed with the constraint 1.45 m."""
+    from navtool.nav.kind import aerial_evidence
+
+    rec = simulate("omni", seed=1, duration_s=120, n_outages=0)
+    assert aerial_evidence(rec) is None and rec.wheel.vel_up_mps is None
+    res = fuse(replace(rec, gnss=None))
+    rms, dz = _rms3(res, rec)
+    assert rms < 0.5 and dz < 0.3
+    fwd = replace(rec, gnss=None, wheel=replace(rec.wheel, vel_left_mps=None))
+    assert _rms3(fuse(fwd), rec)[0] > 3 * rms

@@ -13,6 +13,7 @@ Kinds: ``drive`` (car, GNSS with outages and outliers, wheel speed and steering,
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -33,7 +34,10 @@ from navtool.sim.sensors import (
     wheel_samples,
 )
 
-KINDS = ("drive", "lot", "tumble", "gyro-turns", "mag-sphere", "circles", "static", "flight")
+KINDS = (
+    "drive", "lot", "tumble", "gyro-turns", "mag-sphere", "circles", "static", "flight",
+    "omni",
+)  # fmt: skip
 TURIN = Origin(45.07, 7.68, 240.0)
 T0_NS = 1_767_225_600 * 1_000_000_000  # 2026-01-01T00:00:00Z
 
@@ -109,13 +113,14 @@ def simulate(
         )
         extra["outages_s"] = wins
         extra["distance_m"] = float(np.sum(np.linalg.norm(np.diff(m.pos_n_m, axis=0), axis=1)))
-    elif kind == "flight":
-        # a multirotor: the IMU in the airframe's axes (as an autopilot's), at its centre
+    elif kind in ("flight", "omni"):
+        # a multirotor (the IMU in the airframe's axes, as an autopilot's, at its centre) or
+        # an omnidirectional base with the IMU at its centre
         par.mounting_xyzw = np.array([0.0, 0, 0, 1])
         veh = Vehicle(
             imu_lever_m=(0, 0, 0), gnss_lever_m=(0, 0, 0.1), imu_mounting_rpy_deg=(0, 0, 0)
         )
-        m = mo.flight(rng, duration_s, rate)
+        m = mo.flight(rng, duration_s, rate, ground=kind == "omni")
         wins = outages if outages is not None else _outage_windows(rng, m, n_outages, outage_s)
         streams["wheel"] = body_odometry_samples(rng, m, prof, T0_NS)
         streams["gnss"], extra["gnss"] = gnss_samples(
@@ -145,6 +150,9 @@ def simulate(
     streams["imu"], extra["imu"] = imu_samples(rng, m, origin, veh, prof, par, T0_NS)
     if kind == "flight":
         streams["imu"] = _rotor_vibration(rng, streams["imu"], m)
+    if kind == "omni":  # (a ground base's odometry has no vertical velocity or height)
+        w = streams["wheel"]
+        streams["wheel"] = replace(w, vel_up_mps=None, height_m=None)
     if kind != "static":
         streams["mag"] = mag_samples(rng, m, veh, prof, par, T0_NS, field)
     truth = par.to_json()
@@ -161,7 +169,7 @@ def simulate(
         }
     )
     refs = {}
-    if kind in ("drive", "lot", "circles", "flight"):
+    if kind in ("drive", "lot", "circles", "flight", "omni"):
         refs["/ground_truth/odom"] = truth_trajectory(m, origin, T0_NS)
     prov = {
         "sources": [f"navtool simulate {kind} --seed {seed}"],
@@ -184,8 +192,6 @@ def _rotor_vibration(rng, imu, m: mo.Motion):
     """A multirotor's IMU shakes while its rotors turn (an autopilot's log: ~1 m/s² and a few
     0.01 rad/s RMS at the rotor's frequency, aliased; none landed with the motors off): white
     at the sampling rate, off the ground only."""
-    from dataclasses import replace
-
     fly = m.pos_n_m[:, 2] > 0.01
     fly |= ~m.static
     a, g = ROTOR_VIBRATION

@@ -323,13 +323,18 @@ def turntable_rotations(angle_deg: float = 90.0) -> tuple[Rotation, list[str]]:
 
 
 def flight(
-    rng: np.random.Generator, duration_s: float, rate_hz: float = 100.0, rest_s: float = 10.0
+    rng: np.random.Generator,
+    duration_s: float,
+    rate_hz: float = 100.0,
+    rest_s: float = 10.0,
+    ground: bool = False,
 ) -> Motion:
     """A multirotor's flight: at rest on the ground, a climb to 3–8 m, legs in any direction
     of the body (forward, sideways, diagonally) at 0.5–3 m/s with hovers between them and
     turns of the heading independent of the track, height changes, a descent and a rest.
     The attitude is the thrust's: body z along the specific force's direction (a + g up,
-    the rotors' thrust with no aerodynamic drag), the heading as scripted."""
+    the rotors' thrust with no aerodynamic drag), the heading as scripted. ``ground``: the
+    same legs on flat ground, the body level (an omnidirectional, mecanum-wheeled base)."""
     dt = 1.0 / rate_hz
     t = np.arange(int(round(duration_s * rate_hz)) + 1) * dt
     land = duration_s - rest_s - 6.0
@@ -353,11 +358,13 @@ def flight(
         ts += leg + 2.0 + rng.uniform(2.0, 4.0)
     vel["u"] += [(land, 2.0, -h / 5.0), (land + 5.0, 2.0, h / 5.0)]
     v = np.c_[[_profile(t, vel[k]) for k in "enu"]].T
+    if ground:
+        v[:, 2] = 0.0
     pos = np.c_[[_trapz(v[:, i], dt) for i in range(3)]].T
     pos[:, 2] = np.maximum(pos[:, 2], 0.0)  # (the ground: the integral's rounding below it)
     yaw = rng.uniform(-np.pi, np.pi) + _profile(t, yaw_steps)
     acc = np.gradient(v, dt, axis=0)
-    z_b = acc + np.array([0.0, 0.0, 9.81])
+    z_b = (0.0 * acc if ground else acc) + np.array([0.0, 0.0, 9.81])
     z_b /= np.linalg.norm(z_b, axis=1, keepdims=True)
     x_c = np.c_[np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)]
     y_b = np.cross(z_b, x_c)
