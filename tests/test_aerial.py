@@ -272,3 +272,16 @@ def test_omnidirectional_base_fuses_its_sideways_velocity():
     assert rms < 0.5 and dz < 0.3
     fwd = replace(rec, gnss=None, wheel=replace(rec.wheel, vel_left_mps=None))
     assert _rms3(fuse(fwd), rec)[0] > 3 * rms
+
+
+def test_altimeter_reset_is_re_tied_not_forced(flight):
+    """An odometry whose height resets mid-flight (a VIO re-initialised: −5 m from 60 s on)
+    is tied to the state's height again after ten refused samples, not forced onto it: the
+    height stays within decimetres of the truth."""
+    w = flight.wheel
+    t = (w.t_ns - w.t_ns[0]) * 1e-9
+    h = np.where(t > 60.0, w.height_m - 5.0, w.height_m)
+    rec = replace(flight, gnss=None, wheel=replace(w, height_m=h))
+    res = fuse(rec)
+    _, dz = _rms3(res, flight)
+    assert dz < 0.5  # (forced after ten refusals, the reset would pull it 5 m)

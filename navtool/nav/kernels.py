@@ -952,8 +952,11 @@ def forward(
                 for q in range(3):
                     acc += Rvb[q, i] * -x[32 + q]
                 hz += R[2, i] * acc  # IMU → vehicle origin, up
-            if math.isnan(h_off):
+            if math.isnan(h_off) or streak[HGT] >= 9:
+                # its first sample, or ten refused in a row: the altimeter's origin moved (a
+                # VIO's reset, a sonar over a table), re-tied rather than forced
                 h_off = odo_h[j] - hz
+                streak[HGT] = 0
             else:
                 H1[:, :] = 0.0
                 H1[0, 2] = 1.0
