@@ -59,7 +59,12 @@ def test_px4_ulog_stamped_on_utc_already(cli, tmp_path):
     t0 = dt.datetime.fromtimestamp(int(rec.imu.t_ns[0]) // 10**9, dt.timezone.utc)
     assert t0.date() == dt.date(2024, 3, 18)
     assert np.abs(rec.gnss.t_ns[0] - rec.imu.t_ns[0]) < 2e9  # one clock: within the log's 1 s
-    assert cli("fuse", path, "-o", tmp_path / "f.mcap").code == 0
+    r = cli("fuse", path, "-o", tmp_path / "f.mcap")
+    assert r.code == 0
+    # a quadrotor (MAV_TYPE 2): its IMU at its centre, held there — not "the IMU lever arm is
+    # not observable" with a car's 1.2 m prior
+    assert 'kind = "drone"' in r.err and "IMU taken at its centre" in r.err
+    assert "IMU lever arm" not in r.err
 
 
 def _sim_fixes():

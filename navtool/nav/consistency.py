@@ -98,6 +98,8 @@ def lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list
             ("GNSS antenna", "gnss_lever_m", v.gnss_lever_m, n.gnss_lever_sigma_m, x_end[35:38], LA)
         )
     for what, key, prior, sd0, est, sl in items:
+        if sd0 < 1e-3:  # held (a drone's IMU at its centre): nothing to observe
+            continue
         d = np.asarray(est, float) - np.asarray(prior, float)
         sd = np.sqrt(np.diag(P_end[sl, sl]))
         far = np.abs(d) > 3.0 * sd0

@@ -125,6 +125,8 @@ def aircraft_levers(cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
         "the drone's IMU taken at its centre and the antenna's offset from it as unknown "
         "(lever arms 0 for the car's defaults); set [vehicle] imu_lever_m / gnss_lever_m"
     )
+    # (the IMU's held there: the airframe's frame is the IMU's, no lever to estimate)
+    cfg = replace(cfg, noise=replace(cfg.noise, imu_lever_sigma_m=1e-6))
     return cfg.with_vehicle(imu_lever_m=(0.0, 0.0, 0.0), gnss_lever_m=(0.0, 0.0, 0.0))
 
 

@@ -408,6 +408,12 @@ def still_log(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> str | None
     if v_h > 0.5 and slope < 15.0 and scatter < 3 * sig:
         return None  # a straight, steady cruise the whole log: the fixes' word
     moved = float(np.ptp(inp.gnss_z[j, :2], axis=0).max())
+    if moved < 1.0:  # (a receiver that holds still: nothing to call wander)
+        return (
+            f"the IMU is at rest for the whole log ({span:.0f} s: no acceleration, no "
+            f"rotation beyond its noise) and the GNSS fixes agree (within {moved:.1f} m): "
+            "fused as a standstill (level from gravity, position from the median of the fixes)"
+        )
     return (
         f"the IMU is at rest for the whole log ({span:.0f} s: no acceleration, no rotation "
         f"beyond its noise) while the GNSS fixes move {moved:.1f} m "
