@@ -358,11 +358,18 @@ def wheel_msgs(
                     orientation=f.quat((0.0, 0.0, 0.0, 1.0)),
                 )
                 z36 = np.zeros(36)
-                yield TOPIC_ODOM, ODOM, t, f.T[ODOM](
-                    header=f.header(t, "odom"),
-                    child_frame_id=frame,
-                    pose=f.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=z36),
-                    twist=f.T["geometry_msgs/msg/TwistWithCovariance"](twist=tw, covariance=z36),
+                yield (
+                    TOPIC_ODOM,
+                    ODOM,
+                    t,
+                    f.T[ODOM](
+                        header=f.header(t, "odom"),
+                        child_frame_id=frame,
+                        pose=f.T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=z36),
+                        twist=f.T["geometry_msgs/msg/TwistWithCovariance"](
+                            twist=tw, covariance=z36
+                        ),
+                    ),
                 )
         if w.wheel_speeds_mps is not None:
             yield (
