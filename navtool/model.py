@@ -233,6 +233,25 @@ class WheelOdometry(_Stream):
 
 
 @dataclass(frozen=True)
+class BaroSamples(_Stream):
+    """Barometer: static pressure, Pa (an aircraft's altimeter: its height from the pressure's
+    change, ``navtool.nav.inputs.pressure_height_m``)."""
+
+    t_ns: np.ndarray
+    pressure_pa: np.ndarray
+    frame_id: str = ""
+    topic: str = ""
+
+    def __post_init__(self):
+        t = _times(self.t_ns, "BaroSamples")
+        object.__setattr__(self, "t_ns", t)
+        o = self.topic or "baro"
+        object.__setattr__(
+            self, "pressure_pa", _ro(self.pressure_pa, "pressure_pa", (), len(t), owner=o)
+        )
+
+
+@dataclass(frozen=True)
 class GnssFixes(_Stream):
     """GNSS fixes on WGS-84.
 
@@ -344,6 +363,7 @@ class Recording:
     wheel: WheelOdometry | None = None
     gnss: GnssFixes | None = None
     origin: Origin | None = None
+    baro: BaroSamples | None = None
     references: dict[str, Trajectory] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
@@ -351,7 +371,7 @@ class Recording:
     def streams(self) -> dict[str, _Stream]:
         return {
             k: getattr(self, k)
-            for k in ("imu", "mag", "wheel", "gnss")
+            for k in ("imu", "mag", "wheel", "gnss", "baro")
             if getattr(self, k) is not None
         }
 
@@ -384,6 +404,8 @@ class Recording:
                 cols["steering_rad"] = np.asarray(s.steering_rad, float)
             if s.yaw_rate_rps is not None:
                 cols["yaw_rate_rps"] = np.asarray(s.yaw_rate_rps, float)
+        elif stream == "baro":
+            cols["pressure_pa"] = np.asarray(s.pressure_pa, float)
         else:  # gnss
             cols |= {"lat_deg": s.lat_deg, "lon_deg": s.lon_deg, "alt_m": s.alt_m}
             c = np.asarray(s.pos_cov_m2, float)

@@ -244,6 +244,29 @@ def test_drone_without_magnetometer_opens_its_unknown_heading():
     assert truth_rms(res, rec) < 1.5  # (measured 0.92 m; 3.26 m held)
 
 
+def test_drone_barometer_holds_its_height(tmp_path, cli):
+    """A drone's barometer (sensor_msgs/FluidPressure on /baro in navtool's MCAP, as
+    MAVROS' static_pressure) is its altimeter when its odometry has none: the height from
+    the pressure's change (U.S. Standard Atmosphere) within decimetres of the truth; from
+    the fixes' heights alone 0.4–0.8 m RMS."""
+    out = tmp_path / "fl.mcap"
+    assert cli("simulate", "flight", "-o", out, "--seed", "3", "--duration", "120").code == 0
+    r = read_recording(out)
+    assert r.baro is not None and r.baro.topic == "/baro"
+    rec = replace(r, wheel=None)
+    res = fuse(rec)
+    assert res.counts["height"]["used"] > 1000
+    gt = r.references["/ground_truth/odom"]
+
+    def z_rms(res):
+        sol = res.solutions["fused"]
+        ez = sol.pos_n_m[:, 2] - np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, 2])
+        return float(np.sqrt(np.mean((ez - np.median(ez)) ** 2)))
+
+    assert z_rms(res) < 0.3  # (measured 0.05 m)
+    assert z_rms(fuse(replace(rec, baro=None))) > 2 * z_rms(res)
+
+
 def test_simulated_flight_mcap_keeps_the_altimeter(tmp_path, cli):
     """``navtool simulate flight`` writes the odometry as nav_msgs/Odometry on /wheel/odom
     (the twist's three components, the altimeter as the pose's z): read back whole, fused

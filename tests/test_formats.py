@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import datetime as dt
 import struct
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from navtool.io import read_recording
+from navtool.nav import fuse
 from navtool.sim import simulate
 
 DATA = Path(__file__).parent / "data"
@@ -65,6 +67,10 @@ def test_px4_ulog_stamped_on_utc_already(cli, tmp_path):
     # not observable" with a car's 1.2 m prior
     assert 'kind = "drone"' in r.err and "IMU taken at its centre" in r.err
     assert "IMU lever arm" not in r.err
+    # its barometer (vehicle_air_data.baro_pressure_pa, 20 Hz) holds the drone's height
+    assert rec.baro is not None and len(rec.baro) == 623
+    assert 90_000 < float(np.median(rec.baro.pressure_pa)) < 100_000  # (Zurich, 488 m)
+    assert "height    used" in r.out
 
 
 def _sim_fixes():
@@ -213,6 +219,8 @@ def _dataflash(
             ),
             "GPA": (132, "QBCCCC", "TimeUS,I,VDop,HAcc,VAcc,SAcc"),
         }
+        if getattr(rec, "baro", None) is not None:  # (AP_Baro's record, its first fields)
+            fmts["BARO"] = (135, "QBffc", "TimeUS,I,Alt,Press,Temp")
     if firmware is not None:
         fmts["MSG"] = (133, "Z", "Message") if layout == "TimeMS" else (133, "QZ", "TimeUS,Message")
     if build is not None:
@@ -261,6 +269,8 @@ def _dataflash(
     events = [(int(t), "IMU", i) for i, t in enumerate(rec.imu.t_ns)]
     events += [(int(t), "MAG", i) for i, t in enumerate(rec.mag.t_ns)]
     events += [(int(t), "GPS", i) for i, t in enumerate(g.t_ns)]
+    if "BARO" in fmts:
+        events += [(int(t), "BARO", i) for i, t in enumerate(rec.baro.t_ns)]
     old = layout == "TimeMS"
     if firmware is not None:
         rec_("MSG", *(() if old else (0,)), firmware.encode())
@@ -274,6 +284,8 @@ def _dataflash(
             rec_("IMU", *((us // 1000,) if old else (us, 0)), *w[i], *a[i])
         elif kind == "MAG":
             rec_("MAG", *((us // 1000,) if old else (us, 0)), *np.round(mg[i]).astype(int))
+        elif kind == "BARO":
+            rec_("BARO", us, 0, 0.0, float(rec.baro.pressure_pa[i]), 2000)
         elif old:
             v = np.asarray(g.vel_n_mps[i])
             rec_(
@@ -332,6 +344,24 @@ def test_ardupilot_dataflash_read_back(tmp_path):
         np.sqrt(np.asarray(r.gnss.pos_cov_m2)[:, 0, 0]), 2.83 / np.sqrt(2), atol=1e-3
     )
     np.testing.assert_allclose(r.gnss.vel_n_mps, g.vel_n_mps, atol=1e-4)
+
+
+def test_ardupilot_dataflash_barometer_holds_a_drones_height(tmp_path):
+    """A copter's DataFlash log with its BARO records (Press, Pa): read as the barometer and
+    fused as the drone's altimeter — the height within decimetres of the truth, where the
+    fixes' heights alone leave it metres off."""
+    pytest.importorskip("pymavlink")
+    rec = simulate("flight", seed=2, duration_s=120, n_outages=0, gnss_vel_sigma_mps=0.1)
+    path = tmp_path / "00000007.BIN"
+    _dataflash(path, replace(rec, wheel=None), build=2)  # (VER BU 2: Copter)
+    r = read_recording(path)
+    np.testing.assert_allclose(r.baro.pressure_pa, rec.baro.pressure_pa, rtol=1e-6)
+    res = fuse(r)
+    assert res.counts["height"]["used"] > 1000
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ez = sol.pos_n_m[:, 2] - np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, 2])
+    assert np.sqrt(np.mean((ez - np.median(ez)) ** 2)) < 0.4  # (measured 0.14 m; fixes: 0.84)
 
 
 def test_ardupilot_dataflash_old_timems_layout(tmp_path):

@@ -26,8 +26,9 @@ LINK_LATENCY_US = 35_000
 
 
 def _write_tlog(path, rec, imu_kind: str = "HIGHRES_IMU", system_time: bool = True):
-    """The station's view: the vehicle (system 1) sends its IMU, GPS_RAW_INT, HEARTBEAT
-    (MAV_TYPE_QUADROTOR) and SYSTEM_TIME; the station (255) its own HEARTBEAT."""
+    """The station's view: the vehicle (system 1) sends its IMU, GPS_RAW_INT,
+    SCALED_PRESSURE, HEARTBEAT (MAV_TYPE_QUADROTOR) and SYSTEM_TIME; the station (255) its
+    own HEARTBEAT."""
     veh = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
     boot = int(rec.imu.t_ns[0]) - BOOT_BEFORE_NS
@@ -57,6 +58,10 @@ def _write_tlog(path, rec, imu_kind: str = "HIGHRES_IMU", system_time: bool = Tr
             h_acc=int(round(sig * np.sqrt(2) * 1000)), v_acc=int(round(2 * sig * 1000)),
         )  # fmt: skip
         add(t, veh, msg)
+    if rec.baro is not None:  # SCALED_PRESSURE: hPa
+        for i, t in enumerate(rec.baro.t_ns.tolist()):
+            hpa = float(rec.baro.pressure_pa[i]) / 100.0
+            add(t, veh, veh.scaled_pressure_encode((t - boot) // 1_000_000, hpa, 0.0, 2000))
     for t in range(int(imu.t_ns[0]), int(imu.t_ns[-1]), 1_000_000_000):
         add(t, veh, veh.heartbeat_encode(2, 12, 0, 0, 4))
         add(t, gcs, gcs.heartbeat_encode(6, 8, 0, 0, 0))
@@ -93,7 +98,9 @@ def test_tlog_reads_its_vehicle_and_fuses(tmp_path, flight, imu_kind):
         r.gnss.pos_cov_m2[:, 0, 0], flight.gnss.pos_cov_m2[:, 0, 0], rtol=1e-3
     )
     assert r.metadata["navtool.vehicle"]["kind"] == "drone"
+    np.testing.assert_allclose(r.baro.pressure_pa, flight.baro.pressure_pa, rtol=1e-6)
     res = fuse(r)
+    assert res.counts["height"]["used"] > 1000  # (its barometer: the drone's altimeter)
     assert any('kind = "drone"' in x for x in res.warnings)
     own = fuse(replace(flight, wheel=None))
     assert truth_rms(res, flight) < 1.2 * truth_rms(own, flight) + 0.2

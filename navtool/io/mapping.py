@@ -42,7 +42,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-STREAMS = ("imu", "mag", "gnss", "gnss_vel", "wheel", "wheel_speeds", "reference")
+STREAMS = ("imu", "mag", "gnss", "gnss_vel", "wheel", "wheel_speeds", "baro", "reference")
 _BUILTIN = Path(__file__).with_name("mappings")
 # [units] key → kind of quantity (navtool.io.units): what a bag stream's column is scaled by
 UNIT_KEYS = {

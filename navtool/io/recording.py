@@ -24,6 +24,7 @@ from navtool.io.sniff import LOG_SUFFIXES, SUPPORTED, foreign, log_files, sniff
 from navtool.io.units import factor, latlon_degrees
 from navtool.model import (
     DEFAULT_GNSS_SIGMA_M,
+    BaroSamples,
     GnssFixes,
     ImuSamples,
     MagSamples,
@@ -40,6 +41,7 @@ _REQUIRED = {
     "gnss": [],
     "gnss_vel": ["vel"],
     "wheel": ["speed"],
+    "baro": ["pressure"],
     "reference": ["pos", "quat"],
 }
 # |value| no sensor reaches, in SI (m/s², rad/s, T, m/s): only a damaged file or a unit off by
@@ -48,6 +50,7 @@ _REQUIRED = {
 _LIMITS = {
     "imu": {"accel": (1e6, "m/s²"), "gyro": (1e6, "rad/s")},
     "mag": {"field": (1e6, "T")},
+    "baro": {"pressure": (1e6, "Pa")},
     "gnss_vel": {"vel": (1e5, "m/s")},
     "wheel": {"speed": (1e5, "m/s"), "steering": (1e3, "rad"), "yaw_rate": (1e6, "rad/s")},
     "gnss": {"lat": (90.0, "deg"), "lon": (180.0, "deg"), "alt": (1e7, "m"), "cov": (1e14, "m²")},
@@ -568,6 +571,11 @@ def read_recording(
             frame_id=raws[0].frame_id,
             topic=raws[0].topic,
         )
+    if "baro" in cleaned:
+        t, c, raws = cleaned["baro"]
+        streams["baro"] = BaroSamples(
+            t, c["pressure"], frame_id=raws[0].frame_id, topic=raws[0].topic
+        )
     if "gnss" in cleaned:
         t, c, raws = cleaned["gnss"]
         cov = c["cov"].reshape(-1, 3, 3).copy()
@@ -713,6 +721,8 @@ def write_streams(out, rec: Recording) -> None:
             out.write_rows(rm.TOPIC_ACKERMANN, rm.ACKERMANN, rec.wheel.t_ns, rows)
         for topic, ty, t, m in rm.wheel_msgs(f, rec.wheel, ackermann=rows is None):
             out.write(topic, ty, t, m)
+    if rec.baro is not None:
+        out.write_many(rm.TOPIC_BARO, rm.FLUID_PRESSURE, rm.baro_msgs(f, rec.baro))
     if rec.gnss is not None:
         if bulk:
             out.write_rows(rm.TOPIC_FIX, rm.NAVSATFIX, rec.gnss.t_ns, rm.navsat_rows(rec.gnss))

@@ -33,7 +33,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gnss_vertical_sigma_m = 0     # fixes' vertical σ at least this (1000: ignore GNSS height)
     gnss_vel_sigma_floor_mps = 0.05  # added to the receiver velocity's σ
     zupt_sigma_mps = 0.01         # zero-velocity σ at a standstill
-    odometry_height_sigma_m = 0.1 # an aircraft's odometry height (sonar/barometer) σ
+    odometry_height_sigma_m = 0.1 # an aircraft's odometry height (sonar, VIO) σ
+    baro_sigma_m = 0.5            # an aircraft's barometric height σ (without such height)
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
     gnss_lever_sigma_m = 0.5      # prior σ of the antenna lever arm (estimated)
     gnss_time_offset_sigma_s = 0.3 # residual GNSS latency, estimated as a state
@@ -155,6 +156,9 @@ class NoiseConfig:
     zupt_sigma_mps: float = 0.01
     # an aircraft's odometry pose height (its sonar or barometer, from its own origin), m
     odometry_height_sigma_m: float = 0.1
+    # an aircraft's barometric height (its height from the pressure's change), m; used
+    # without an odometry height
+    baro_sigma_m: float = 0.5
 
     def gyro_scale_prior(self, calibrated: bool) -> float:
         """σ of the gyro's yaw-rate scale error at the start: ``gyro_scale_sigma``, at most

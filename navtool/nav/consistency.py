@@ -52,8 +52,10 @@ FIX = {
         "lower [noise] gnss_vel_sigma_floor_mps",
     ),
     "height": (
-        "raise [noise] odometry_height_sigma_m (an altimeter's noise, a sonar over rough ground)",
-        "lower [noise] odometry_height_sigma_m",
+        "raise [noise] odometry_height_sigma_m (or baro_sigma_m: an altimeter's noise, a "
+        "sonar over rough ground, a barometer in the rotors' wash)",
+        # (loose on purpose: a barometer's slow drift is no white noise, its σ covers it)
+        None,
     ),
 }
 

@@ -263,7 +263,7 @@ class Ekf:
                 n.zupt_sigma_mps,
                 np.radians(f.imu_orientation_sigma_deg) ** 2,
                 *(HUBER_K if robust else (0.0, 0.0, 0.0)),
-                n.odometry_height_sigma_m,
+                n.baro_sigma_m if inp.alt_baro else n.odometry_height_sigma_m,
             ]
         )
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
@@ -325,8 +325,8 @@ class Ekf:
             inp.body_v if inp.body_v is not None else np.full((len(inp.t_ep), 2), np.nan),
             # an aircraft's altimeter; a ground vehicle's height is the road's (its
             # odometry's drifts: a VIO's)
-            inp.odo_h
-            if inp.odo_h is not None and not self.cfg.vehicle.ground
+            inp.alt_h
+            if inp.alt_h is not None and not self.cfg.vehicle.ground
             else np.full(len(inp.t_ep), np.nan),
             inp.gnss_z,
             inp.gnss_cov,

@@ -57,9 +57,20 @@ class NavInputs:
     # m/s (an omnidirectional base, a drone's or visual odometry; NaN: none measured — the
     # no-sideslip constraint's zero for a ground vehicle); None: no such odometry
     body_v: np.ndarray | None = None
-    # (M+1,) the odometry pose's height, m, from its own origin (an aircraft's altimeter;
-    # NaN: none); None: no such odometry
-    odo_h: np.ndarray | None = None
+    # (M+1,) an aircraft's altimeter, m, from its own origin: its odometry pose's height, else
+    # its barometer's (``alt_baro``); NaN: no sample; None: neither
+    alt_h: np.ndarray | None = None
+    alt_baro: bool = False
+
+
+def pressure_height_m(pressure_pa: np.ndarray) -> np.ndarray:
+    """Height (m) from static pressure (Pa) relative to the first second's (its median): the
+    troposphere of the U.S. Standard Atmosphere 1976, h = T₀/L (1 − (p/p₀)^(R L / g M)) with
+    T₀/L = 44 330.8 m and exponent 0.190263 (NOAA/NASA/USAF, 1976, eq. 33a); a 1 hPa change
+    near sea level is ~8.4 m."""
+    p = np.asarray(pressure_pa, float)
+    p0 = float(np.median(p[: max(min(len(p), 20), 1)]))
+    return 44330.8 * (1.0 - (p / p0) ** 0.190263)
 
 
 def odometry_speed(inp: NavInputs, horizontal: bool = False) -> np.ndarray:
@@ -161,7 +172,7 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
     speed = np.full(n, np.nan)
     steer = np.full(n, np.nan)
     yaw_rate = np.full(n, np.nan)
-    body_v = odo_h = None
+    body_v = alt_h = None
     if w is not None and len(w) > 1:
         tw = seconds(w.t_ns, t0)
         j = _nearest(tw, t_ep)
@@ -172,13 +183,22 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         if w.yaw_rate_rps is not None:
             yaw_rate[close] = w.yaw_rate_rps[j[close]]
         if w.height_m is not None:
-            odo_h = np.full(n, np.nan)
-            odo_h[close] = w.height_m[j[close]]
+            alt_h = np.full(n, np.nan)
+            alt_h[close] = w.height_m[j[close]]
         if w.vel_left_mps is not None or w.vel_up_mps is not None:
             body_v = np.full((n, 2), np.nan)
             for k, col in enumerate((w.vel_left_mps, w.vel_up_mps)):
                 if col is not None:
                     body_v[close, k] = col[j[close]]
+
+    baro_h = None
+    if rec.baro is not None and len(rec.baro) >= 10:
+        tb = seconds(rec.baro.t_ns, t0)
+        hb = pressure_height_m(np.asarray(rec.baro.pressure_pa, float))
+        jb = _nearest(tb, t_ep)
+        near = np.abs(tb[jb] - t_ep) <= max(0.5 * float(np.median(np.diff(tb))), 0.05)
+        baro_h = np.full(n, np.nan)
+        baro_h[near] = hb[jb[near]]
 
     gz = np.full((n, 3), np.nan)
     gc = np.full((n, 3, 3), np.nan)
@@ -282,7 +302,8 @@ def prepare(rec: Recording, cfg: FuseConfig, calib=None) -> NavInputs:
         g_unknown,
         g_rtk,
         body_v=body_v,
-        odo_h=odo_h,
+        alt_h=alt_h if alt_h is not None else baro_h,
+        alt_baro=alt_h is None and baro_h is not None,
     )
 
 

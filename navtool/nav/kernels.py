@@ -625,7 +625,7 @@ def forward(
     steer,
     yaw_rate,
     body_v,
-    odo_h,
+    alt_h,
     gz,
     gcov,
     gdt,
@@ -656,7 +656,8 @@ def forward(
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
         refused fixes, the no-sideslip constraint at every epoch (no wheel speed), a ground
         vehicle); body_v (M+1, 2): the odometry's measured left/up velocity (NaN: none);
-        odo_h (M+1,): its pose's height from its own origin (NaN: none; sig[10] its σ);
+        alt_h (M+1,): an aircraft's altimeter from its own origin (its odometry's or its
+        barometer's height; NaN: none; sig[10] its σ);
         gm_tau: correlation time of the GNSS error states, s (0: none);
         keep_cov: the leading block of P⁺ stored per epoch (all of it for the smoother; 9 —
         position, velocity, attitude — for a causal pass, 30× less memory); q_ext (M+1, 9):
@@ -941,9 +942,9 @@ def forward(
             P, _ = update(
                 x, P, r, H, gvc[j].copy(), gate, streak, kid[GVEL], nis, j, counts, False, 0.0, ws
             )
-        if not math.isnan(odo_h[j]):
-            # the odometry pose's height (an aircraft's sonar or barometer): relative to its
-            # own origin, which its first sample ties to the state's height then
+        if not math.isnan(alt_h[j]):
+            # an aircraft's altimeter (its odometry's sonar or VIO height, its barometer's):
+            # relative to its own origin, which its first sample ties to the state's height
             _mat3_to(x, 6, R)
             _mat3_to(x, 23, Rvb)
             hz = x[2]
@@ -955,12 +956,12 @@ def forward(
             if math.isnan(h_off) or streak[HGT] >= 9:
                 # its first sample, or ten refused in a row: the altimeter's origin moved (a
                 # VIO's reset, a sonar over a table), re-tied rather than forced
-                h_off = odo_h[j] - hz
+                h_off = alt_h[j] - hz
                 streak[HGT] = 0
             else:
                 H1[:, :] = 0.0
                 H1[0, 2] = 1.0
-                r1[0] = odo_h[j] - h_off - hz
+                r1[0] = alt_h[j] - h_off - hz
                 R1[0, 0] = sig[10] ** 2
                 P, _ = update(x, P, r1, H1, R1, gate, streak, kid[HGT], nis, j, counts, False,
                               0.0, ws)  # fmt: skip

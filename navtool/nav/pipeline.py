@@ -435,7 +435,7 @@ def _fuse(
         and inp.has_wheel
         and not inp.has_gnss
         and (inp.body_v is None or not np.isfinite(inp.body_v[:, 1]).any())
-        and inp.odo_h is None
+        and inp.alt_h is None
     ):
         # an aircraft's odometry without a vertical velocity and no fixes: nothing holds
         # the height (a simulated flight's landing 4.2 m below its take-off after 100 s)

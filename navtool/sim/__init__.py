@@ -26,6 +26,7 @@ from navtool.sim import motion as mo
 from navtool.sim.profiles import PROFILES, SensorProfile, Vehicle, draw_params
 from navtool.sim.sensors import (
     EarthField,
+    baro_samples,
     body_odometry_samples,
     gnss_samples,
     imu_samples,
@@ -123,6 +124,8 @@ def simulate(
         m = mo.flight(rng, duration_s, rate, ground=kind == "omni")
         wins = outages if outages is not None else _outage_windows(rng, m, n_outages, outage_s)
         streams["wheel"] = body_odometry_samples(rng, m, prof, T0_NS)
+        if kind == "flight":
+            streams["baro"] = baro_samples(rng, m, origin, T0_NS)
         streams["gnss"], extra["gnss"] = gnss_samples(
             rng, m, origin, veh, prof, wins, T0_NS, gnss_vel_sigma_mps
         )

@@ -14,7 +14,15 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from navtool.geodesy import GravityField, earth_rate_n, enu_to_geodetic
-from navtool.model import GnssFixes, ImuSamples, MagSamples, Origin, Trajectory, WheelOdometry
+from navtool.model import (
+    BaroSamples,
+    GnssFixes,
+    ImuSamples,
+    MagSamples,
+    Origin,
+    Trajectory,
+    WheelOdometry,
+)
 from navtool.sim.motion import Motion
 from navtool.sim.profiles import SensorProfile, TrueParams, Vehicle
 
@@ -162,6 +170,25 @@ def body_odometry_samples(rng, m: Motion, prof: SensorProfile, t0_ns: int) -> Wh
         t_ns, v_b[:, 0], yaw_rate_rps=w_z, frame_id="base_link", topic="/odom",
         vel_left_mps=v_b[:, 1], vel_up_mps=v_b[:, 2], height_m=h - h[0],
     )  # fmt: skip
+
+
+BARO_SIGMA_M = 0.15  # a MEMS barometer's white noise, as height (MS5611 at 50 Hz: ~0.1 m)
+BARO_DRIFT_M_RTS = 0.02  # … and its slow drift (weather, temperature), m/√s
+SEA_LEVEL_PA = 101325.0
+
+
+def baro_samples(rng, m: Motion, origin: Origin, t0_ns: int, rate_hz: float = 20.0):
+    """A barometer's static pressure (Pa) at the vehicle's height above the origin's: the
+    U.S. Standard Atmosphere's troposphere, its height noise ``BARO_SIGMA_M`` white and a
+    random walk of ``BARO_DRIFT_M_RTS``."""
+    dt = float(m.t_s[1] - m.t_s[0])
+    step = max(int(round((1 / dt) / rate_hz)), 1)
+    idx = np.arange(0, len(m.t_s), step)
+    drift = np.cumsum(rng.normal(0, BARO_DRIFT_M_RTS * np.sqrt(step * dt), len(idx)))
+    h = origin.alt_m + m.pos_n_m[idx, 2] + drift + rng.normal(0, BARO_SIGMA_M, len(idx))
+    p = SEA_LEVEL_PA * (1.0 - h / 44330.8) ** (1.0 / 0.190263)
+    t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
+    return BaroSamples(t_ns, p, frame_id="baro", topic="/baro")
 
 
 def gnss_samples(

@@ -14,6 +14,7 @@ topic                  type                                        content
 ``/wheel/twist``       geometry_msgs/msg/TwistStamped              linear.x speed, angular.z yaw
 ``/wheel/speeds``      sensor_msgs/msg/JointState                  per-wheel linear speed m/s
 ``/wheel/odom``        nav_msgs/msg/Odometry                       body twist + altimeter height
+``/baro``              sensor_msgs/msg/FluidPressure               static pressure Pa
 ``/ground_truth/odom`` nav_msgs/msg/Odometry                       simulator truth, frame map
 ``/ground_truth/fix``  sensor_msgs/msg/NavSatFix                   simulator truth, geodetic
 =====================  ==========================================  ==============================
@@ -38,11 +39,13 @@ TOPIC_ACKERMANN = "/wheel/ackermann"
 TOPIC_TWIST = "/wheel/twist"
 TOPIC_WHEELS = "/wheel/speeds"
 TOPIC_ODOM = "/wheel/odom"  # an aircraft's odometry with its altimeter's height
+TOPIC_BARO = "/baro"
 TOPIC_GT_ODOM = "/ground_truth/odom"
 TOPIC_GT_FIX = "/ground_truth/fix"
 
 IMU = "sensor_msgs/msg/Imu"
 MAG = "sensor_msgs/msg/MagneticField"
+FLUID_PRESSURE = "sensor_msgs/msg/FluidPressure"
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
 GPSFIX = "gps_msgs/msg/GPSFix"
 GPSFIX_ROS1 = "gps_common/msg/GPSFix"  # ROS 1's gps_common: the same fields
@@ -196,6 +199,22 @@ def mag_msgs(f: MsgFactory, mag: MagSamples) -> Iterator[tuple[int, Any]]:
                 magnetic_field_covariance=_ZERO9,
             ),
         )
+
+
+def baro_msgs(f: MsgFactory, baro) -> Iterator[tuple[int, Any]]:
+    frame = baro.frame_id or "baro"
+    for i in range(len(baro)):
+        t = int(baro.t_ns[i])
+        yield (
+            t,
+            f.T[FLUID_PRESSURE](
+                header=f.header(t, frame), fluid_pressure=float(baro.pressure_pa[i]), variance=0.0
+            ),
+        )
+
+
+def read_fluid_pressure(m) -> dict:
+    return {"pressure": float(m.fluid_pressure)}
 
 
 def navsatfix(f: MsgFactory, t: int, frame: str, lat, lon, alt, cov, status: int):

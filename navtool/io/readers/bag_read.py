@@ -44,12 +44,14 @@ READERS: dict[str, dict[str, Callable[[Any], dict]]] = {
     "gnss_vel": {rm.TWISTCOV: rm.read_gnss_vel, rm.TWIST: rm.read_gnss_vel},
     "reference": {rm.ODOM: rm.read_odom_as_traj},
     "wheel_speeds": {rm.JOINTSTATE: rm.read_jointstate},
+    "baro": {rm.FLUID_PRESSURE: rm.read_fluid_pressure},
 }
 CANONICAL = {
     "imu": rm.TOPIC_IMU,
     "mag": rm.TOPIC_MAG,
     "gnss": rm.TOPIC_GPSFIX,
     "wheel": rm.TOPIC_ACKERMANN,
+    "baro": rm.TOPIC_BARO,
     "reference": rm.TOPIC_GT_ODOM,
 }
 # topics that auto-detection never takes as sensor input: our own outputs, truth, raw copies
@@ -111,6 +113,8 @@ def _choose(
         return [rm.TOPIC_WHEELS] if conns.get(rm.TOPIC_WHEELS) == rm.JOINTSTATE else []
     cands = [t for t, ty in conns.items() if ty in types and not t.startswith(_NOT_SENSORS)]
     # a receiver's velocity twist is ENU, not a vehicle's body twist: never wheel odometry
+    if stream == "baro":  # (not an airspeed sensor's differential pressure: MAVROS')
+        cands = [t for t in cands if "diff" not in t]
     if stream == "gnss_vel":
         cands = [t for t in cands if rm.is_gnss_velocity_topic(t)]
         return [rm.TOPIC_GNSS_VEL] if rm.TOPIC_GNSS_VEL in cands else cands[:1]

@@ -7,8 +7,8 @@ and ``Week`` (its boot time from ``T``, else from the records around it).
 Messages (https://ardupilot.org/copter/docs/logmessages.html): ``IMU`` (TimeUS, I, GyrX–Z
 rad/s, AccX–Z m/s²), ``MAG`` (TimeUS, I, MagX–Z milligauss), ``GPS`` (TimeUS, I, Status
 0–6, GMS ms of GPS week, GWk, NSats, HDop, Lat/Lng deg, Alt m MSL, Spd m/s, GCrs deg, VZ m/s
-down), ``GPA`` (HAcc, VAcc, SAcc m, m/s). Only instance 0 of each sensor is read (the
-primary; ``I`` absent in old logs).
+down), ``GPA`` (HAcc, VAcc, SAcc m, m/s), ``BARO`` (Press Pa). Only instance 0 of each
+sensor is read (the primary; ``I`` absent in old logs).
 
 Conversions at this edge: ArduPilot's body frame is FRD and its navigation frame NED →
 FLU / ENU (REP-103); milligauss → tesla (1e-7); GPS week + ms → UTC (GPS epoch
@@ -59,7 +59,7 @@ def _open(path: Path):
 
 def read_dataflash(path: Path) -> RawLog:
     r = _open(path)
-    rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": []}
+    rows: dict[str, list] = {"IMU": [], "MAG": [], "GPS": [], "GPA": [], "BARO": []}
     last_us = None  # the boot clock of the latest record that has one (old layouts)
     about: list[dict] = []  # MSG / VER records: the firmware says what vehicle it flies
     try:
@@ -192,6 +192,13 @@ def _streams(path: Path, rows: dict[str, list]) -> RawLog:
         )
     if gps:
         log.streams.append(_gnss(gps, rows["GPA"], boot_ns, str(path)))
+    baro = [d for d in rows["BARO"] if d.get("Press") is not None]
+    if baro:
+        t = boot_ns + np.array([d["TimeUS"] for d in baro], np.int64) * 1000
+        p = np.array([d["Press"] for d in baro], float)
+        log.streams.append(
+            RawStream("baro", "BARO", "ardupilot/BARO", str(path), "baro", t, {"pressure": p})
+        )
     return log
 
 

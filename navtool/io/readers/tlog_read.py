@@ -13,6 +13,7 @@ the IMU and GPS messages; the station's own HEARTBEATs say ``MAV_AUTOPILOT_INVAL
   GPS_FIX_TYPE, ``lat``/``lon`` 1e-7°, ``alt`` mm above MSL, ``eph`` HDOP × 100,
   ``vel`` cm/s, ``cog`` c°, ``satellites_visible``; MAVLink 2's ``h_acc``/``v_acc`` mm as σ
   when set, else HDOP × the fix type's range error);
+- the barometer: ``SCALED_PRESSURE`` (``press_abs`` hPa, ``time_boot_ms``);
 - ``HEARTBEAT``'s ``type`` (MAV_TYPE) as the vehicle kind; ``SYSTEM_TIME``
   (``time_unix_usec`` beside ``time_boot_ms``) puts the boot clock on UTC — without it (no
   GPS time yet) the station's arrival times do, the link's latency in them (said).
@@ -47,7 +48,7 @@ from navtool.io.raw import (
 G0 = 9.80665
 GAUSS_T = 1e-4
 IMUS = ("HIGHRES_IMU", "SCALED_IMU", "RAW_IMU")
-TYPES = [*IMUS, "GPS_RAW_INT", "HEARTBEAT", "SYSTEM_TIME"]
+TYPES = [*IMUS, "GPS_RAW_INT", "HEARTBEAT", "SYSTEM_TIME", "SCALED_PRESSURE"]
 MAV_AUTOPILOT_INVALID = 8  # a ground station's own HEARTBEAT
 SLOW_IMU_HZ = 50.0  # below it the strapdown misses the motion between samples
 UNIX_US = 1e15  # a time_usec beyond it is UNIX time (2001 on), not the boot clock
@@ -123,6 +124,13 @@ def read_tlog(path: Path) -> RawLog:
         g = _gnss(rows["GPS_RAW_INT"], boot_ns, str(path))
         if g is not None:
             log.streams.append(g)
+    sp = [d for d in rows["SCALED_PRESSURE"] if float(d.get("press_abs", 0.0)) > 0.0]
+    if sp:  # the barometer: hPa, on the boot clock in ms
+        t = boot_ns + np.array([int(d["time_boot_ms"]) * 1_000_000 for d in sp], np.int64)
+        p = np.array([d["press_abs"] for d in sp], float) * 100.0
+        o = np.argsort(t, kind="stable")
+        log.streams.append(RawStream("baro", "SCALED_PRESSURE", "mavlink/SCALED_PRESSURE",
+                                     str(path), "baro", t[o], {"pressure": p[o]}))  # fmt: skip
     beats = [d for d in rows["HEARTBEAT"] if d.get("autopilot") != MAV_AUTOPILOT_INVALID]
     if beats:
         t = Counter(int(d["type"]) for d in beats).most_common(1)[0][0]

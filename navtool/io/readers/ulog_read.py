@@ -9,7 +9,8 @@ dt); magnetometer from ``vehicle_magnetometer`` (``magnetometer_ga``, gauss) els
 mapping's ``[topics] mag`` names one of them; GNSS from ``vehicle_gps_position`` or ``sensor_gps``
 (``lat``/``lon`` 1e-7 deg and ``alt`` mm in older logs, ``latitude_deg``/``longitude_deg``/
 ``altitude_msl_m`` in newer ones; ``eph``/``epv`` m as σ; ``fix_type`` 3 = 3-D fix, 4 DGPS,
-5/6 RTK; NED velocity with ``s_variance_m_s``).
+5/6 RTK; NED velocity with ``s_variance_m_s``); the barometer from ``vehicle_air_data``
+(``baro_pressure_pa``).
 
 Conversions at this edge: PX4's body frame is FRD and its navigation frame NED; navtool's
 are FLU and ENU (REP-103): body vectors (x, −y, −z), NED velocity → ENU (e, n, −d); gauss →
@@ -172,6 +173,14 @@ def read_ulog(path: Path, topics: dict | None = None) -> RawLog:
                     },
                 )
             )
+    air = _first(u, "vehicle_air_data")
+    if air is not None and "baro_pressure_pa" in air.data:
+        d = air.data
+        t = d.get("timestamp_sample", d["timestamp"])
+        log.streams.append(
+            RawStream("baro", "vehicle_air_data", "px4/vehicle_air_data", str(path), "baro",
+                      stamp(t), {"pressure": np.asarray(d["baro_pressure_pa"], float)})
+        )  # fmt: skip
     want = (topics or {}).get("mag")
     want = want.split(".")[0].lstrip("/") if isinstance(want, str) else None
     f, t, name = None, None, None
