@@ -179,6 +179,29 @@ _CALIBRATION_UNITS = {
 _SURE = ("data look like", "no gravity in it", "reads 0 in every sample")
 
 
+def _not_an_aircraft(rec) -> None:
+    """A vehicle mounting is a ground vehicle's (gravity at rest, the forward acceleration
+    along the speed): an aircraft's IMU is in its airframe's axes and its specific force
+    follows its thrust, not its speed (a simulated flight was "does not follow the wheel
+    speed's … slip or a noisy wheel speed")."""
+    from navtool.errors import DataError
+    from navtool.nav.kind import aerial_evidence
+
+    said = (rec.metadata or {}).get("navtool.vehicle") or {}
+    why = (
+        f"{said.get('source', 'the log')} says it is a {said['kind']}"
+        if said.get("kind") == "drone"
+        else aerial_evidence(rec)
+    )
+    if why:
+        raise DataError(
+            f"mounting: the log is an aircraft's ({why}): its IMU is in the airframe's axes and "
+            "its specific force follows its thrust, not its speed — there is no vehicle "
+            "mounting to calibrate; set [vehicle] imu_mounting_rpy_deg only if the IMU sits "
+            'rotated in the airframe (or, for a ground vehicle, [vehicle] kind = "car")'
+        )
+
+
 def _check_calibration_units(kind: str, rec) -> None:
     from navtool.errors import DataError
     from navtool.info import sanity_warnings
@@ -234,6 +257,9 @@ def _calibration(
         cfg = config if isinstance(config, FuseConfig) else FuseConfig.load(config)
         name, sec = "odometer", vehicle.odometer(rec, cfg)
     elif kind == "mounting":
+        cfg = config if isinstance(config, FuseConfig) else FuseConfig.load(config)
+        if cfg.vehicle.kind == "auto":  # (a configured kind is the user's word)
+            _not_an_aircraft(rec)
         name, sec = "mounting", vehicle.mounting(rec)
         sd = sec.get("yaw_sigma_deg", float("nan"))
         if sd > MOUNTING_YAW_SIGMA_WARN_DEG:  # (NaN, too few stretches to tell: no claim)

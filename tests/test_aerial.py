@@ -308,3 +308,15 @@ def test_altimeter_reset_is_re_tied_not_forced(flight):
     res = fuse(rec)
     _, dz = _rms3(res, flight)
     assert dz < 0.5  # (forced after ten refusals, the reset would pull it 5 m)
+
+
+def test_calibrate_mounting_of_an_aircraft_says_there_is_none(tmp_path, cli):
+    """A ground vehicle's mounting (gravity at rest, the forward acceleration along the
+    speed) asked of a drone's log was "the IMU's acceleration does not follow the wheel
+    speed's … slip or a noisy wheel speed": now the log is named an aircraft's, exit 2."""
+    out = tmp_path / "fl.mcap"
+    assert cli("simulate", "flight", "-o", out, "--seed", "2", "--duration", "60").code == 0
+    r = cli("calibrate", "mounting", out, "-o", tmp_path / "m.json")
+    assert r.code == 2 and "Traceback" not in r.err
+    assert "aircraft's" in r.err and "no vehicle mounting to calibrate" in r.err
+    assert not (tmp_path / "m.json").exists()
