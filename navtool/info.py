@@ -202,6 +202,15 @@ def report_lines(rec) -> list[str]:
     if g is not None and g.vel_n_mps is not None:
         n_v = int(np.all(np.isfinite(g.vel_n_mps), axis=1).sum())
         out.append(f"gnss velocity (receiver, ENU): on {n_v} of {len(g)} fixes")
+    said = (rec.metadata or {}).get("navtool.vehicle") or {}
+    if said.get("kind"):
+        out.append(f"vehicle: {said['kind']} ({said.get('source', 'the log')})")
+    else:
+        from navtool.nav.kind import aerial_evidence
+
+        why = aerial_evidence(rec)
+        if why:  # (what fuse will take it for with [vehicle] kind = "auto")
+            out.append(f"vehicle: drone ({why})")
     for c in rec.provenance.get("cleanup", []):
         keys = ("out_of_order", "duplicates_exact", "duplicate_stamps", "dropped_invalid")
         if any(c[k] for k in keys):

@@ -99,6 +99,16 @@ def _skew_to(v, s):
 
 
 @njit(cache=True)
+def _imu_to_origin_to(x, Rvb, o):
+    """o ← R_vbᵀ (−l_imu): the IMU → vehicle-origin (rear axle) lever in the body frame."""
+    for i in range(3):
+        acc = 0.0
+        for q in range(3):
+            acc += Rvb[q, i] * -x[32 + q]
+        o[i] = acc
+
+
+@njit(cache=True)
 def _cross_to(a, b, o):
     """o = a × b (the same operations as ``cross``)."""
     o[0] = a[1] * b[2] - a[2] * b[1]
@@ -947,12 +957,8 @@ def forward(
             # relative to its own origin, which its first sample ties to the state's height
             _mat3_to(x, 6, R)
             _mat3_to(x, 23, Rvb)
-            hz = x[2]
-            for i in range(3):
-                acc = 0.0
-                for q in range(3):
-                    acc += Rvb[q, i] * -x[32 + q]
-                hz += R[2, i] * acc  # IMU → vehicle origin, up
+            _imu_to_origin_to(x, Rvb, lb)
+            hz = x[2] + R[2, 0] * lb[0] + R[2, 1] * lb[1] + R[2, 2] * lb[2]
             if math.isnan(h_off) or streak[HGT] >= 9:
                 # its first sample, or ten refused in a row: the altimeter's origin moved (a
                 # VIO's reset, a sonar over a table), re-tied rather than forced
@@ -978,11 +984,7 @@ def forward(
                 _mat3_to(x, 6, R)
                 _mat3_to(x, 23, Rvb)
                 k = x[21]
-                for i in range(3):
-                    acc = 0.0
-                    for q in range(3):
-                        acc += Rvb[q, i] * -x[32 + q]
-                    lb[i] = acc  # IMU → rear axle, body frame
+                _imu_to_origin_to(x, Rvb, lb)  # IMU → rear axle, body frame
                 _cross_to(om_b, lb, t3)
                 _mv_to(R, t3, u3)
                 for i in range(3):

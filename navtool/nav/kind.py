@@ -14,6 +14,7 @@ import numpy as np
 from navtool.model import Recording, seconds
 from navtool.nav.config import FuseConfig, VehicleConfig
 from navtool.nav.inputs import NavInputs
+from navtool.nav.standstill import samples_still
 
 # words in a topic that only an aircraft's driver publishes under (ardrone_autonomy,
 # bebop_autonomy, tello_driver, dji_sdk, crazyflie_ros, MAVROS — mostly multirotors, though
@@ -89,14 +90,19 @@ def aerial_evidence(rec: Recording) -> str | None:
         if word:
             return f"its topic {x.topic} is an aircraft driver's ('{word}')"
     w = rec.wheel
-    if w is not None and w.vel_up_mps is not None:
+    imu = rec.imu
+    # (an IMU that never moves makes an odometry's "velocity" no motion: a static Xsens
+    # MTi-G's own filter velocity, 0.4 m/s of noise, "moved vertically")
+    moves = imu is None or not samples_still(
+        seconds(imu.t_ns, int(imu.t_ns[0])), imu.accel_b_mps2, imu.gyro_b_rps
+    )
+    if w is not None and w.vel_up_mps is not None and moves:
         up = np.asarray(w.vel_up_mps, float)
         sp = np.sqrt(np.asarray(w.speed_mps, float) ** 2 + up**2)
         m = np.isfinite(up) & (sp > 0.3)
         if m.sum() >= 20 and float(np.sqrt(np.mean(up[m] ** 2))) > CLIMB_MPS:
             rms = float(np.sqrt(np.mean(up[m] ** 2)))
             return f"{w.topic or 'its odometry'} moves vertically ({rms:.2f} m/s RMS while moving)"
-    imu = rec.imu
     # (not beside a wheel speed: a leaning motorcycle's specific force stays in its plane of
     # symmetry as an aircraft's in its turns, and its wheels say what it is)
     wheeled = w is not None and w.vel_left_mps is None and w.vel_up_mps is None
