@@ -278,6 +278,12 @@ def test_simulated_flight_mcap_keeps_the_altimeter(tmp_path, cli):
     assert r.wheel.vel_left_mps is not None and r.wheel.vel_up_mps is not None
     res = fuse(r)
     assert res.counts["height"]["used"] > 500
+    # the altimeter's origin set on the fixes' vertical (their median difference), not tied
+    # to the start's one fix: its absolute height (tied there: 1.5 m RMS)
+    gt = r.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    ez = sol.pos_n_m[:, 2] - np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, 2])
+    assert np.sqrt(np.mean(ez**2)) < 0.5  # (measured 0.05 m)
 
 
 def test_omnidirectional_base_fuses_its_sideways_velocity():

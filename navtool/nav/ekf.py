@@ -268,10 +268,11 @@ class Ekf:
         )
         mode = {"off": 0, "yaw": 1, "full": 2}[self.orientation_mode]
         nhc_always = self.cfg.vehicle.ground and not inp.has_wheel
+        self._alt = altimeter_on_fixes(inp) if not self.cfg.vehicle.ground else None
         flags = np.array(
             [
                 inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor, nhc_always,
-                self.cfg.vehicle.ground,
+                self.cfg.vehicle.ground, self._alt is not None,
             ],
             np.int64,
         )  # fmt: skip
@@ -325,7 +326,9 @@ class Ekf:
             inp.body_v if inp.body_v is not None else np.full((len(inp.t_ep), 2), np.nan),
             # an aircraft's altimeter; a ground vehicle's height is the road's (its
             # odometry's drifts: a VIO's)
-            inp.alt_h
+            self._alt
+            if self._alt is not None
+            else inp.alt_h
             if inp.alt_h is not None and not self.cfg.vehicle.ground
             else np.full(len(inp.t_ep), np.nan),
             inp.gnss_z,
@@ -352,6 +355,20 @@ class Ekf:
             self.nx if full_cov else 9,
             inp.q_gap if inp.q_gap is not None else np.zeros((len(inp.t_ep), 9)),
         )
+
+
+def altimeter_on_fixes(inp) -> np.ndarray | None:
+    """An altimeter's heights on the fixes' vertical (ENU up, m), or None without 20 epochs
+    of both: its own origin is unknown, and tied at its first sample to the start's height
+    (itself one fix's, metres off vertically) it held the whole flight there — a simulated
+    flight 1.5 m RMS in height with an altimeter of 5 cm. The median over the fixes of the
+    difference sets it (σ_v/√n: 0.4 m from 120 fixes of 4 m)."""
+    if inp.alt_h is None or not inp.has_gnss:
+        return None
+    both = np.isfinite(inp.alt_h) & np.isfinite(inp.gnss_z[:, 2])
+    if both.sum() < 20:
+        return None
+    return inp.alt_h + float(np.median(inp.gnss_z[both, 2] - inp.alt_h[both]))
 
 
 def rts_smooth(run: FilterRun, with_cov: bool = True) -> tuple[np.ndarray, np.ndarray | None]:

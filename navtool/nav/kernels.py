@@ -665,7 +665,8 @@ def forward(
     no-sideslip, GNSS; 0: hard gate)); flags = (has_steering,
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
         refused fixes, the no-sideslip constraint at every epoch (no wheel speed), a ground
-        vehicle); body_v (M+1, 2): the odometry's measured left/up velocity (NaN: none);
+        vehicle, alt_h on the fixes' vertical); body_v (M+1, 2): the odometry's measured
+        left/up velocity (NaN: none);
         alt_h (M+1,): an aircraft's altimeter from its own origin (its odometry's or its
         barometer's height; NaN: none; sig[10] its σ);
         gm_tau: correlation time of the GNSS error states, s (0: none);
@@ -737,7 +738,9 @@ def forward(
     cons = ws[7]
     gap_s, seen_fix = 0.0, False  # time since the last GNSS fix; one seen
     pitch_v = 0.0  # m/s: the rear axle's vertical speed of a pitching body, held (NHC)
-    h_off = np.nan  # the odometry height's origin in the state's height (its first sample)
+    # the altimeter's origin in the state's height: 0 when alt_h is already on the fixes'
+    # vertical (flags[6]), else its first sample's tie
+    h_off = 0.0 if flags[6] != 0 else np.nan
     for j in range(1, m + 1):
         propagate(
             x, j - 1, T, dR0, dv0, dp0, JR, Jva, Jvg, Jpa, Jpg, gyro_mean, lin_a, lin_g, gp, Om,
