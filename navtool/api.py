@@ -63,9 +63,11 @@ def read_inputs(
     dbc: Sequence[str | Path] | None = None,
     on_warning=None,
     window: tuple[float, float] | None = None,
+    rate_hz: float | None = None,
 ):
     """The recording of a command's inputs (a ``.dbc`` among them is the CAN database, not
     a log); the readers' notes go to ``on_warning`` (default: ``NavtoolWarning``).
+    ``rate_hz``: the rate of a CSV without a time column (a sample counter, or none).
     ``window``: (start, end) s from the first IMU sample (or of the log's own clock, UNIX or
     GPS s, when start > 1e8): only the samples in it."""
     from navtool.io import Mapping, read_recording
@@ -77,6 +79,12 @@ def read_inputs(
     paths = [p for p in paths if p.suffix.lower() != ".dbc"]
     m = Mapping.load(mapping).with_topics(list(topics) if topics else None)
     m.skip = tuple(dict.fromkeys(m.skip + tuple(skip)))
+    if rate_hz is not None:
+        if not rate_hz > 0:
+            from navtool.errors import ConfigError
+
+            raise ConfigError(f"--rate-hz {rate_hz}: a rate in Hz above 0")
+        m.rate_hz = float(rate_hz)
     if time:
         m.time = time
         m._check()
@@ -391,6 +399,7 @@ def fuse_files(
     dbc: Sequence[str | Path] = (),
     warn=None,
     window: tuple[float, float] | None = None,
+    rate_hz: float | None = None,
 ):
     """``navtool fuse``: read the logs, fuse, write the fused MCAP; (result, recording).
     The work of a whole file at speed: a single MCAP/rosbag2/db3/ROS 1 input is copied topic
@@ -423,8 +432,9 @@ def fuse_files(
     skip = ("reference",) if raw_copy or not copy_inputs else ()
     threading.Thread(target=warm_up, name="numba-warm-up", daemon=True).start()
     rec = read_inputs(
-        inputs, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), skip, dbc, say, window
-    )
+        inputs, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), skip, dbc, say, window,
+        rate_hz,
+    )  # fmt: skip
     cfg = _with_calib(cfg, cal, rec, say)
     # the output opened first: the input is copied into it while the log is fused
     with FusedOutput(output, rec, copy_inputs) as out:

@@ -49,6 +49,13 @@ def warn(msg: str) -> None:
     typer.echo(f"warning: {msg}", err=True)
 
 
+RateOpt = typer.Option(
+    None,
+    "--rate-hz",
+    help="the rows' rate of a CSV without a time column (a sample counter, or none)",
+)
+
+
 # the options of every command that reads logs: (parameter, type, typer option)
 INPUT_OPTIONS = (
     ("mapping", str, MappingOpt),
@@ -58,6 +65,7 @@ INPUT_OPTIONS = (
     ("drop_invalid", bool, DropOpt),
     ("dbc", list[Path], DbcOpt),
     ("time_window", str, WindowOpt),
+    ("rate_hz", float, RateOpt),
 )
 
 
@@ -140,6 +148,7 @@ def _read_call(p: dict) -> dict:
         "drop_invalid": p["drop_invalid"],
         "dbc": list(p["dbc"] or ()),
         "window": time_window_spec(p.get("time_window")),
+        "rate_hz": p.get("rate_hz"),
     }
 
 

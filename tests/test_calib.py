@@ -425,7 +425,31 @@ def test_sample_counter_column_is_named_with_the_rate_to_give(cli, tmp_path):
     csv = FERRARIS / "example_ferraris_session.csv"
     r = cli("calibrate", "accel", csv, "-o", tmp_path / "x.json")
     assert r.code == 2 and "Traceback" not in r.err
-    assert "'n_samples' looks like a sample counter" in r.err and "rate_hz" in r.err
+    assert "'n_samples' looks like a sample counter" in r.err and "--rate-hz" in r.err
+
+
+def test_rate_hz_makes_a_sample_counter_or_the_row_number_a_time(tmp_path):
+    """``--rate-hz`` (``read_inputs(rate_hz=…)``): a CSV whose rows carry a sample counter,
+    or no time at all, read at that rate — its columns' own units (here in their names)."""
+    from navtool.api import read_inputs
+    from navtool.errors import ConfigError
+
+    rows = [[k, 0.01 * k, 0.0, 9.81, 0.1, 0.0, 0.0] for k in range(300)]
+    names = ["acc_x_mps2", "acc_y_mps2", "acc_z_mps2", "gyr_x_rps", "gyr_y_rps", "gyr_z_rps"]
+    for head in (["n_samples", *names], None):
+        path = tmp_path / ("counter.csv" if head else "rows.csv")
+        with open(path, "w") as f:
+            f.write(",".join(head or names) + "\n")
+            for r in rows:
+                f.write(",".join(map(str, r if head else r[1:])) + "\n")
+        with pytest.raises(ConfigError, match="--rate-hz"):
+            read_inputs([path])
+        rec = read_inputs([path], rate_hz=204.8)
+        dt = np.diff(rec.imu.t_ns) * 1e-9
+        np.testing.assert_allclose(dt, 1 / 204.8, atol=2e-9)
+        np.testing.assert_allclose(rec.imu.accel_b_mps2[:, 2], 9.81)
+        with pytest.raises(ConfigError, match="--rate-hz"):
+            read_inputs([path], rate_hz=0.0)
 
 
 def test_gyro_bias_of_a_drive_that_never_stops():

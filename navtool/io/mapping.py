@@ -73,6 +73,8 @@ class Mapping:
     can: dict[str, Any] | None = None  # raw CAN logs: see navtool.io.readers.can_read
     source: str = "default"
     skip: tuple[str, ...] = ()  # streams not to read at all (e.g. a reference fuse ignores)
+    # --rate-hz: the rate of a CSV whose rows carry no time (a sample counter, or none)
+    rate_hz: float | None = None
 
     @classmethod
     def load(cls, spec: str | Path | None) -> Mapping:

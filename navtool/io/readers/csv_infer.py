@@ -222,12 +222,13 @@ def _epoch_unit(value: str) -> str | None:
 
 
 def infer_csv_map(
-    header: list[str], first_row: list[str] | None = None
+    header: list[str], first_row: list[str] | None = None, rate_hz: float | None = None
 ) -> tuple[dict[str, Any] | None, str]:
     """The ``[csv]`` mapping a header describes, and what was taken (or, with None, what is
     missing) in words. ``first_row``: the first data row (one cell per header column), for a
     time column without a unit whose values are plainly Unix time (``timestamp`` = 1.7e12:
-    milliseconds)."""
+    milliseconds). ``rate_hz`` (``--rate-hz``): the rows' rate when no column is a time —
+    a sample counter's (imucal's ``n_samples``), else the row number's."""
     cols: dict[tuple[str, str], tuple[str, str | None]] = {}
     times: list[tuple[str, str | None]] = []
     for h in header:
@@ -292,13 +293,21 @@ def infer_csv_map(
     ):
         m["time"] = {"column": c[0], "unit": u}
         said.append(f"time '{c[0]}' in {u} (its values are Unix time)")
+    elif rate_hz:
+        counter = next((h for h in header if _COUNTER.fullmatch(h.strip().lower())), None)
+        if counter:
+            m["time"] = {"column": counter, "rate_hz": float(rate_hz)}
+            said.append(f"time: the sample counter '{counter}' at {rate_hz:g} Hz (--rate-hz)")
+        else:
+            m["time"] = {"index": True, "rate_hz": float(rate_hz)}
+            said.append(f"time: the row number at {rate_hz:g} Hz (--rate-hz)")
     else:
         counter = next((h for h in header if _COUNTER.fullmatch(h.strip().lower())), None)
         hint = (
-            f"; '{counter}' looks like a sample counter: give its rate (time = {{ column = "
-            f'"{counter}", rate_hz = … }})'
+            f"; '{counter}' looks like a sample counter: give its rate with --rate-hz HZ (or "
+            f'time = {{ column = "{counter}", rate_hz = … }} in a mapping)'
             if counter
-            else ""
+            else "; rows at a known rate: --rate-hz HZ"
         )
         return None, (
             "no time column with its unit (t_s, time_ns, 'Time (s)', gps_week + gps_tow_s) "

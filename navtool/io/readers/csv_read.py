@@ -285,8 +285,9 @@ def _delimiter(path: Path) -> str:
     return best
 
 
-def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
-    """Read one CSV file with the ``[csv]`` mapping table into raw streams."""
+def read_csv(path: Path, csv_map: dict[str, Any] | None, rate_hz: float | None = None) -> RawLog:
+    """Read one CSV file with the ``[csv]`` mapping table into raw streams; ``rate_hz``
+    (``--rate-hz``): the rows' rate when they carry no time (a sample counter, or none)."""
     inferred = None
     if not csv_map:
         # no mapping: the header's own names, when they say quantity, axis and unit
@@ -300,7 +301,7 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None) -> RawLog:
                 'table naming them by number (time = { column = 1, unit = "s" }, accel = '
                 '{ columns = [2, 3, 4], unit = "g" }: see the README)'
             )
-        csv_map, said = infer_csv_map(tab.header, list(tab.cells[0]))
+        csv_map, said = infer_csv_map(tab.header, list(tab.cells[0]), rate_hz)
         if csv_map is None:
             from navtool.io.mapping import builtin_names
 
