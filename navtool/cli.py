@@ -67,7 +67,8 @@ def simulate(
     kind: str = typer.Argument(
         "drive",
         help="drive | lot (parking lot: tight turns, flat) | tumble | gyro-turns | mag-sphere | "
-        "circles | static",
+        "circles | static | flight (a multirotor: body-frame odometry, barometer) | omni (a "
+        "mecanum-wheeled base)",
     ),
     output: Path = typer.Option(..., "-o", "--output", help="MCAP (or .bag) to write"),
     seed: int = typer.Option(0, help="random seed (deterministic output)"),
