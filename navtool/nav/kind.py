@@ -139,10 +139,11 @@ def aircraft_levers(cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
 def kind_from_log(rec, cfg: FuseConfig, warnings: list[str]) -> FuseConfig:
     """``[vehicle] kind = "auto"`` and the log says what it is (an autopilot log's MAV_TYPE,
     an ArduPilot firmware: ``navtool.vehicle`` metadata; an aircraft's topics, odometry or
-    specific force: ``aerial_evidence``): that kind, said so. A multirotor or a plane flying smoothly
-    turns no faster about its horizontal axes than a car, and the no-sideslip constraint
-    would hold its sideways and vertical velocity at zero through a GNSS outage (its
-    odometry's too: a drone's forward speed with the constraint flew it only forward)."""
+    specific force: ``aerial_evidence``): that kind, said so. A multirotor or a plane
+    flying smoothly turns no faster about its horizontal axes than a car, and the
+    no-sideslip constraint would hold its sideways and vertical velocity at zero through a
+    GNSS outage (its odometry's too: a drone's forward speed with the constraint flew it
+    only forward)."""
     if cfg.vehicle.kind != "auto":
         return cfg
     said = (rec.metadata or {}).get("navtool.vehicle") or {}
