@@ -88,6 +88,25 @@ def enu_to_geodetic(pos_n_m: np.ndarray, origin: Origin):
     return ecef_to_geodetic(xyz)
 
 
+# U.S. Standard Atmosphere 1976, troposphere (NOAA/NASA/USAF, 1976, eq. 33a): h = T₀/L
+# (1 − (p/p₀)^(R L / g M)), T₀/L = 44 330.8 m, R L / (g M) = 0.190263
+ISA_T0_OVER_L_M = 44330.8
+ISA_EXPONENT = 0.190263
+SEA_LEVEL_PA = 101325.0
+
+
+def pressure_altitude_m(pressure_pa, p0_pa: float = SEA_LEVEL_PA) -> np.ndarray:
+    """Height (m) above where the static pressure is ``p0_pa`` (Pa), standard atmosphere; a
+    1 hPa change near sea level is ~8.4 m."""
+    return ISA_T0_OVER_L_M * (1.0 - (np.asarray(pressure_pa, float) / p0_pa) ** ISA_EXPONENT)
+
+
+def altitude_pressure_pa(height_m, p0_pa: float = SEA_LEVEL_PA) -> np.ndarray:
+    """Static pressure (Pa) at ``height_m`` above where it is ``p0_pa``: the inverse."""
+    h = np.asarray(height_m, float)
+    return p0_pa * (1.0 - h / ISA_T0_OVER_L_M) ** (1.0 / ISA_EXPONENT)
+
+
 def normal_gravity(lat_deg, alt_m) -> np.ndarray:
     """Magnitude of WGS-84 normal gravity (Somigliana + height correction), m/s²."""
     s2 = np.sin(np.radians(lat_deg)) ** 2

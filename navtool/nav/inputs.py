@@ -65,12 +65,11 @@ class NavInputs:
 
 def pressure_height_m(pressure_pa: np.ndarray) -> np.ndarray:
     """Height (m) from static pressure (Pa) relative to the first second's (its median): the
-    troposphere of the U.S. Standard Atmosphere 1976, h = T₀/L (1 − (p/p₀)^(R L / g M)) with
-    T₀/L = 44 330.8 m and exponent 0.190263 (NOAA/NASA/USAF, 1976, eq. 33a); a 1 hPa change
-    near sea level is ~8.4 m."""
+    standard atmosphere (``navtool.geodesy.pressure_altitude_m``)."""
+    from navtool.geodesy import pressure_altitude_m
+
     p = np.asarray(pressure_pa, float)
-    p0 = float(np.median(p[: max(min(len(p), 20), 1)]))
-    return 44330.8 * (1.0 - (p / p0) ** 0.190263)
+    return pressure_altitude_m(p, float(np.median(p[: max(min(len(p), 20), 1)])))
 
 
 def odometry_speed(inp: NavInputs, horizontal: bool = False) -> np.ndarray:

@@ -14,6 +14,7 @@ import numpy as np
 from navtool.model import Recording, seconds
 from navtool.nav.config import FuseConfig, VehicleConfig
 from navtool.nav.inputs import NavInputs
+from navtool.nav.selfcheck import _moving_average
 from navtool.nav.standstill import samples_still
 
 # words in a topic that only an aircraft's driver publishes under (ardrone_autonomy,
@@ -26,14 +27,6 @@ CLIMB_MPS = 0.3  # an odometry's vertical velocity (RMS while moving) no ground 
 
 THRUST_TILT_MIN_RAD = np.radians(1.5)  # the body's tilt changes (RMS) that say anything
 THRUST_RATIO_MAX = 0.5  # the specific force's share of them: an aircraft's below this
-
-
-def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
-    n = max(int(n), 1)
-    c = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
-    i = np.arange(len(x))
-    lo, hi = np.clip(i - n // 2, 0, len(x)), np.clip(i + n // 2 + 1, 0, len(x))
-    return (c[hi] - c[lo]) / (hi - lo)[:, None]
 
 
 def thrust_aligned(

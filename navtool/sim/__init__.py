@@ -48,12 +48,11 @@ def _outage_windows(rng, m: mo.Motion, n: int, dur: tuple[float, float]):
     if n <= 0:
         return []
     total = m.t_s[-1]
-    moving = (
-        m.speed_mps > 3.0
-        if m.speed_mps is not None
-        else np.linalg.norm(np.gradient(m.pos_n_m, axis=0), axis=1) * (1 / (m.t_s[1] - m.t_s[0]))
-        > 0.4
-    )
+    if m.speed_mps is not None:
+        moving = m.speed_mps > 3.0
+    else:  # (a flight: its speed from the track)
+        v = np.gradient(m.pos_n_m, m.t_s, axis=0)
+        moving = np.linalg.norm(v, axis=1) > 0.4
     wins = []
     slots = np.linspace(60, total - dur[1] - 30, n + 1)
     for k in range(n):

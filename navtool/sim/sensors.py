@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from navtool.geodesy import GravityField, earth_rate_n, enu_to_geodetic
+from navtool.geodesy import GravityField, altitude_pressure_pa, earth_rate_n, enu_to_geodetic
 from navtool.model import (
     BaroSamples,
     GnssFixes,
@@ -174,7 +174,6 @@ def body_odometry_samples(rng, m: Motion, prof: SensorProfile, t0_ns: int) -> Wh
 
 BARO_SIGMA_M = 0.15  # a MEMS barometer's white noise, as height (MS5611 at 50 Hz: ~0.1 m)
 BARO_DRIFT_M_RTS = 0.02  # … and its slow drift (weather, temperature), m/√s
-SEA_LEVEL_PA = 101325.0
 
 
 def baro_samples(rng, m: Motion, origin: Origin, t0_ns: int, rate_hz: float = 20.0):
@@ -186,7 +185,7 @@ def baro_samples(rng, m: Motion, origin: Origin, t0_ns: int, rate_hz: float = 20
     idx = np.arange(0, len(m.t_s), step)
     drift = np.cumsum(rng.normal(0, BARO_DRIFT_M_RTS * np.sqrt(step * dt), len(idx)))
     h = origin.alt_m + m.pos_n_m[idx, 2] + drift + rng.normal(0, BARO_SIGMA_M, len(idx))
-    p = SEA_LEVEL_PA * (1.0 - h / 44330.8) ** (1.0 / 0.190263)
+    p = altitude_pressure_pa(h)
     t_ns = t0_ns + np.round(m.t_s[idx] * 1e9).astype(np.int64)
     return BaroSamples(t_ns, p, frame_id="baro", topic="/baro")
 
