@@ -64,10 +64,13 @@ def read_inputs(
     on_warning=None,
     window: tuple[float, float] | None = None,
     rate_hz: float | None = None,
+    units: dict[str, str] | None = None,
 ):
     """The recording of a command's inputs (a ``.dbc`` among them is the CAN database, not
     a log); the readers' notes go to ``on_warning`` (default: ``NavtoolWarning``).
     ``rate_hz``: the rate of a CSV without a time column (a sample counter, or none).
+    ``units`` (``--unit``): ``[units]`` entries over the mapping's (accel = "counts:2048"):
+    the unit of the streams, and of CSV columns, whose own data do not say.
     ``window``: (start, end) s from the first IMU sample (or of the log's own clock, UNIX or
     GPS s, when start > 1e8): only the samples in it."""
     from navtool.io import Mapping, read_recording
@@ -85,8 +88,11 @@ def read_inputs(
 
             raise ConfigError(f"--rate-hz {rate_hz}: a rate in Hz above 0")
         m.rate_hz = float(rate_hz)
+    if units:
+        m.units = {**m.units, **units}
     if time:
         m.time = time
+    if time or units:
         m._check()
     rec = read_recording(paths, m, tuple(msg_dirs or ()), drop_invalid, require, dbcs)
     if window is not None:
@@ -400,6 +406,7 @@ def fuse_files(
     warn=None,
     window: tuple[float, float] | None = None,
     rate_hz: float | None = None,
+    units: dict[str, str] | None = None,
 ):
     """``navtool fuse``: read the logs, fuse, write the fused MCAP; (result, recording).
     The work of a whole file at speed: a single MCAP/rosbag2/db3/ROS 1 input is copied topic
@@ -433,7 +440,7 @@ def fuse_files(
     threading.Thread(target=warm_up, name="numba-warm-up", daemon=True).start()
     rec = read_inputs(
         inputs, mapping, topics, msg_dirs, time, drop_invalid, ("imu",), skip, dbc, say, window,
-        rate_hz,
+        rate_hz, units,
     )  # fmt: skip
     cfg = _with_calib(cfg, cal, rec, say)
     # the output opened first: the input is copied into it while the log is fused

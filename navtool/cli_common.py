@@ -56,6 +56,14 @@ RateOpt = typer.Option(
 )
 
 
+UnitOpt = typer.Option(
+    None,
+    "--unit",
+    help="KIND=UNIT: the unit of a log's accel, gyro, mag, speed or steering where it does not "
+    "say (unnamed CSV columns; a [units] entry), e.g. accel=counts:2048, gyro=deg/s",
+)
+
+
 # the options of every command that reads logs: (parameter, type, typer option)
 INPUT_OPTIONS = (
     ("mapping", str, MappingOpt),
@@ -66,6 +74,7 @@ INPUT_OPTIONS = (
     ("dbc", list[Path], DbcOpt),
     ("time_window", str, WindowOpt),
     ("rate_hz", float, RateOpt),
+    ("unit", list[str], UnitOpt),
 )
 
 
@@ -149,7 +158,34 @@ def _read_call(p: dict) -> dict:
         "dbc": list(p["dbc"] or ()),
         "window": time_window_spec(p.get("time_window")),
         "rate_hz": p.get("rate_hz"),
+        "units": unit_spec(p.get("unit")),
     }
+
+
+def unit_spec(specs: list[str] | None) -> dict[str, str]:
+    """``--unit KIND=UNIT`` (repeated) → ``{kind: unit}`` (checked with the mapping's
+    ``[units]``: an unknown kind or unit names the valid ones)."""
+    from navtool.errors import ConfigError
+
+    out = {}
+    for spec in specs or ():
+        kind, sep, unit = str(spec).partition("=")
+        if not sep or not kind.strip() or not unit.strip():
+            raise ConfigError(f"--unit {spec}: expected KIND=UNIT, e.g. accel=g or gyro=deg/s")
+        kind, unit = kind.strip(), unit.strip()
+        from navtool.io.mapping import UNIT_KEYS
+        from navtool.io.units import factor
+
+        if kind not in UNIT_KEYS:
+            raise ConfigError(
+                f"--unit {spec}: unknown kind {kind!r}; valid: {', '.join(UNIT_KEYS)}"
+            )
+        try:
+            factor(UNIT_KEYS[kind], unit)
+        except ConfigError as exc:
+            raise ConfigError(f"--unit {spec}: {exc}") from exc
+        out[kind] = unit
+    return out
 
 
 def time_window_spec(spec: str | None) -> tuple[float, float] | None:

@@ -381,6 +381,65 @@ def test_ferraris_session_in_counts_matches_imucal(tmp_path):
         calibrate_gyro(rec, None, acc)
 
 
+def test_ferraris_session_without_a_mapping_units_from_the_command_line(tmp_path):
+    """The same session as a new user runs it, without a mapping: refused naming the unit
+    the data say (|acc| ≈ 2048: counts:2048) and the gyro's to take from its datasheet; with
+    --rate-hz and --unit it reads sample for sample as the mapped file (so calibrates the
+    same)."""
+    from navtool.api import read_inputs
+
+    path = FERRARIS / "annotated_session.csv"
+    with pytest.raises(ConfigError, match=r"--unit: accel=counts:2048: .*median is 20\d\d, gyro="):
+        read_inputs([path], rate_hz=204.8)
+    with pytest.raises(ConfigError, match=r"carry no unit: gyr_x, gyr_y, gyr_z; .* gyro=UNIT"):
+        read_inputs([path], rate_hz=204.8, units={"accel": "counts:2048"})
+    rec = read_inputs([path], rate_hz=204.8, units={"accel": "counts:2048", "gyro": "counts:16.4"})
+    (tmp_path / "m.toml").write_text(FERRARIS_COUNTS)
+    ref = read_recording(path, Mapping.load(tmp_path / "m.toml"))
+    np.testing.assert_array_equal(rec.imu.t_ns, ref.imu.t_ns)
+    np.testing.assert_allclose(rec.imu.accel_b_mps2, ref.imu.accel_b_mps2, rtol=1e-12)
+    np.testing.assert_allclose(rec.imu.gyro_b_rps, ref.imu.gyro_b_rps, rtol=1e-12)
+    assert abs(np.median(np.linalg.norm(rec.imu.accel_b_mps2, axis=1)) - 9.81) < 0.15
+
+
+def test_unit_option_checked_and_filling_a_mapped_column_without_unit(tmp_path):
+    """--unit names a kind and a unit navtool knows (else one line with the valid ones); a
+    [csv] column the mapping gives no unit takes it (an accel read in g, not as m/s²), one
+    with its own unit keeps that; a single-letter print (ax … gz) is an IMU."""
+    from navtool.api import read_inputs
+    from navtool.cli_common import unit_spec
+
+    with pytest.raises(ConfigError, match="unknown kind 'acel'; valid: accel, gyro"):
+        unit_spec(["acel=g"])
+    with pytest.raises(ConfigError, match="--unit accel=furlong: unknown accel unit"):
+        unit_spec(["accel=furlong"])
+    with pytest.raises(ConfigError, match="expected KIND=UNIT"):
+        unit_spec(["g"])
+    assert unit_spec(["accel=g", "gyro=deg/s"]) == {"accel": "g", "gyro": "deg/s"}
+    rng = np.random.default_rng(3)
+    n = 400
+    t = np.arange(n) / 100.0
+    acc_g = np.c_[rng.normal(0, 0.01, (n, 2)), 1 + rng.normal(0, 0.01, n)]
+    gyr_dps = rng.normal(0, 0.5, (n, 3))
+    rows = np.c_[t, acc_g, gyr_dps]
+    f = tmp_path / "print.csv"
+    np.savetxt(f, rows, delimiter=",", header="t_s,ax,ay,az,gx,gy,gz", comments="")
+    with pytest.raises(ConfigError, match=r"accel=g: their magnitude's median is 1\.0"):
+        read_inputs([f])
+    rec = read_inputs([f], units={"accel": "g", "gyro": "deg/s"})
+    np.testing.assert_allclose(rec.imu.accel_b_mps2, acc_g * 9.80665, rtol=1e-9)
+    np.testing.assert_allclose(rec.imu.gyro_b_rps, np.radians(gyr_dps), rtol=1e-9)
+    mp = tmp_path / "m.toml"
+    mp.write_text(
+        '[csv]\ntime = { column = "t_s", unit = "s" }\n[csv.imu]\n'
+        'accel = { columns = ["ax", "ay", "az"] }\n'
+        'gyro = { columns = ["gx", "gy", "gz"], unit = "deg/s" }\n'
+    )
+    rec = read_inputs([f], mapping=mp, units={"accel": "g", "gyro": "rad/s"})
+    np.testing.assert_allclose(rec.imu.accel_b_mps2, acc_g * 9.80665, rtol=1e-9)
+    np.testing.assert_allclose(rec.imu.gyro_b_rps, np.radians(gyr_dps), rtol=1e-9)
+
+
 def test_ferraris_unlabelled_recording_main_result_is_the_best_fit(tmp_path):
     """The unlabelled recording (9 holds, SI after the nominal scale): the main matrix was a
     norm fit with offsets of −58…−139 m/s² (condition 1e10) while the six-face sub-field was

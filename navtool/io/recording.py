@@ -114,7 +114,7 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
     if kind.startswith("unknown") and foreign(path) is not None:
         raise InputError(f"{path}: not a log navtool reads ({kind[9:]}); supported: {SUPPORTED}")
     if kind == "csv" or (kind.startswith("unknown") and mapping.csv is not None):
-        return read_csv(path, mapping.csv, mapping.rate_hz)
+        return read_csv(path, mapping.csv, mapping.rate_hz, mapping.units)
     if kind == "ulog":
         from navtool.io.readers.ulog_read import read_ulog
 

@@ -20,7 +20,10 @@ mounting from the log itself.
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 # unit spellings in column names (lower case, spaces removed) → the unit names of ``io.units``
 _UNITS: dict[str, dict[str, str]] = {
@@ -145,6 +148,8 @@ _WEEK = ("gps_week", "week", "gpsweek")
 _STATUS = ("status", "fix_status")  # sensor_msgs/NavSatStatus (navtool's own frames)
 _SATS = ("num_sats", "sats", "satellites", "num_satellites", "numsv", "nsat")
 _VECTORS = ("accel", "gyro", "mag")
+# a sketch's or a microcontroller's print: ax ay az, gx gy gz (or wx …), mx my mz
+_LETTER = {"a": "accel", "g": "gyro", "w": "gyro", "m": "mag"}
 # words naming a sensor's own stamp columns
 _STREAM_WORDS = {
     "imu": {"imu"},
@@ -178,6 +183,8 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
         axis, parts = parts[-1], parts[:-1]
     elif parts[-1][-1:] in ("x", "y", "z") and _QUANTITY.get(parts[-1][:-1]) in _VECTORS:
         axis, parts = parts[-1][-1], [*parts[:-1], parts[-1][:-1]]  # "AccX (g)", "gyroZ"
+    elif len(parts) == 1 and len(base) == 2 and base[0] in _LETTER and base[1] in "xyz":
+        return _LETTER[base[0]], base[1], unit and _UNITS[_LETTER[base[0]]].get(unit)
     q = _QUANTITY.get("_".join(parts))
     if q is None and path:  # the topic's name before the field: the longest known suffix
         for i in range(1, len(parts)):
@@ -222,17 +229,27 @@ def _epoch_unit(value: str) -> str | None:
 
 
 def infer_csv_map(
-    header: list[str], first_row: list[str] | None = None, rate_hz: float | None = None
+    header: list[str],
+    first_row: list[str] | None = None,
+    rate_hz: float | None = None,
+    units: dict[str, str] | None = None,
+    values: Callable[[str], np.ndarray] | None = None,
 ) -> tuple[dict[str, Any] | None, str]:
     """The ``[csv]`` mapping a header describes, and what was taken (or, with None, what is
     missing) in words. ``first_row``: the first data row (one cell per header column), for a
     time column without a unit whose values are plainly Unix time (``timestamp`` = 1.7e12:
     milliseconds). ``rate_hz`` (``--rate-hz``): the rows' rate when no column is a time —
-    a sample counter's (imucal's ``n_samples``), else the row number's."""
+    a sample counter's (imucal's ``n_samples``), else the row number's. ``units`` (``--unit``,
+    a mapping's ``[units]``): the unit of the columns whose names carry none, per quantity
+    (accel, gyro, mag, speed, steering). ``values``: a column's numbers, for the unit the
+    data suggest when none is given (an accelerometer's magnitude at rest)."""
     cols: dict[tuple[str, str], tuple[str, str | None]] = {}
     times: list[tuple[str, str | None]] = []
+    given = _given_units(units or {})
     for h in header:
         p = _parse(h)
+        if p is not None and p[2] is None and given.get(p[0]):
+            p = (p[0], p[1], given[p[0]])
         if p is not None and (p[0], p[1]) not in cols:
             cols[(p[0], p[1])] = (h, p[2])
         if p is not None and p[0] == "time" and p[2]:
@@ -387,11 +404,77 @@ def infer_csv_map(
     if not any(k in m for k in ("imu", "mag", "gnss", "wheel")):
         why = "no sensor columns with their units (accel_x_mps2 / acc_x_g, gyro_x_dps, ...)"
         if unitless:
-            why += f"; these carry no unit: {', '.join(unitless[:6])}"
+            why += f"; these carry no unit: {', '.join(unitless[:6])}" + _unit_hint(
+                cols, unitless, values
+            )
         return None, why
     if unitless:  # a speed column without its unit beside an IMU: left out, and said
-        said.append(f"left out for want of a unit: {', '.join(unitless[:6])}")
+        said.append(
+            f"left out for want of a unit: {', '.join(unitless[:6])}"
+            + _unit_hint(cols, unitless, values)
+        )
+    if given:
+        said.append("units of unnamed columns from --unit / [units]")
     return m, "; ".join(said)
+
+
+def _given_units(units: dict[str, str]) -> dict[str, str]:
+    """``--unit`` / ``[units]`` keys → the quantities of ``_parse`` they give a unit to."""
+    out = {}
+    for q, keys in (("accel", ("accel",)), ("gyro", ("gyro",)), ("mag", ("mag", "field")),
+                    ("speed", ("speed",)), ("odom_vel", ("speed",)),
+                    ("steering", ("steering", "angle"))):  # fmt: skip
+        u = next((units[k] for k in keys if units.get(k)), None)
+        if u:
+            out[q] = str(u)
+    return out
+
+
+# nominal accelerometer sensitivities in counts per g: the powers of two of every MEMS
+# part's ranges (MPU-6050 16384 at ±2 g … BMI088 1365 at ±24 g are near none: said as read)
+_COUNTS_PER_G = tuple(2**k for k in range(8, 16))
+
+
+def _unit_hint(cols: dict, unitless: list[str], values) -> str:
+    """What to give for the unitless columns: ``--unit`` per quantity, the accelerometer's
+    unit read off its median magnitude (1 g at rest or in a drive: 9.81 → m/s², 1 → g,
+    1000 → mg, 2048 → counts:2048); a gyro's or magnetometer's unit the numbers do not say."""
+    qs = {q for (q, _), (c, _u) in cols.items() if c in unitless}
+    tips = []
+    if "accel" in qs:
+        tip = "accel=UNIT (m/s^2, g, mg or counts:N per g)"
+        got = [cols.get(("accel", a)) for a in "xyz"]
+        if values is not None and all(got):
+            try:
+                a = np.stack([values(c) for c, _ in got], axis=1)
+                n = np.linalg.norm(a[np.isfinite(a).all(axis=1)], axis=1)
+                med = float(np.median(n)) if len(n) else float("nan")
+            except (ValueError, KeyError):
+                med = float("nan")
+            guess = _accel_unit(med)
+            if guess:
+                tip = f"accel={guess}: their magnitude's median is {med:.4g}"
+        tips.append(tip)
+    if "gyro" in qs:
+        tips.append("gyro=UNIT from its datasheet (rad/s, deg/s or counts:N per °/s)")
+    if "mag" in qs:
+        tips.append("mag=UNIT (T, uT, gauss or counts:N per µT)")
+    if qs & {"speed", "odom_vel"}:
+        tips.append("speed=UNIT (m/s, km/h, mph)")
+    if "steering" in qs:
+        tips.append("steering=UNIT (rad, deg)")
+    return f"; give their units with --unit: {', '.join(tips)}" if tips else ""
+
+
+def _accel_unit(norm: float) -> str | None:
+    """The unit an accelerometer's median magnitude says (gravity, within 8 %), or None."""
+    if not np.isfinite(norm) or norm <= 0:
+        return None
+    for unit, g in (("m/s^2", 9.80665), ("g", 1.0), ("mg", 1000.0)):
+        if abs(norm / g - 1.0) < 0.08:
+            return unit
+    best = min(_COUNTS_PER_G, key=lambda c: abs(np.log(norm / c)))
+    return f"counts:{best}" if abs(norm / best - 1.0) < 0.08 else None
 
 
 def _xsens(lower: dict[str, str]) -> tuple[dict[str, Any], str] | None:

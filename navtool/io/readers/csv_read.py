@@ -234,11 +234,28 @@ def _number(text: str) -> bool:
     return True
 
 
-def _vec(tab: _Table, spec: Any, kind: str, what: str) -> tuple[np.ndarray, np.ndarray]:
+# a [csv] key read as its own kind → the [units] keys that give its unit (a Δv increment's
+# or a GNSS velocity's column never takes the accelerometer's or the wheel's)
+_UNIT_KEYS = {
+    ("accel", "accel"): ("accel",),
+    ("gyro", "gyro"): ("gyro",),
+    ("field", "mag"): ("mag", "field"),
+    ("speed", "speed"): ("speed",),
+    ("steering", "angle"): ("steering", "angle"),
+}
+
+
+def _vec(
+    tab: _Table, spec: Any, kind: str, what: str, units: dict[str, str] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(spec, (str, int)):
         spec = {"column": spec}
     cols = spec.get("columns") or [spec["column"]]
-    f = factor(kind, spec.get("unit")) if kind and kind != "latlon" else 1.0
+    unit = spec.get("unit")
+    keys = _UNIT_KEYS.get((what.split(".")[-1], kind), ())
+    if unit is None and units:  # none in the [csv] table: [units]' (--unit), else SI
+        unit = next((units[k] for k in keys if units.get(k)), None)
+    f = factor(kind, unit) if kind and kind != "latlon" else 1.0
     vals, empt = zip(*(tab.col(c, what) for c in cols))
     v = np.stack(vals, axis=1) * f
     if kind == "latlon":
@@ -285,9 +302,17 @@ def _delimiter(path: Path) -> str:
     return best
 
 
-def read_csv(path: Path, csv_map: dict[str, Any] | None, rate_hz: float | None = None) -> RawLog:
+def read_csv(
+    path: Path,
+    csv_map: dict[str, Any] | None,
+    rate_hz: float | None = None,
+    units: dict[str, str] | None = None,
+) -> RawLog:
     """Read one CSV file with the ``[csv]`` mapping table into raw streams; ``rate_hz``
-    (``--rate-hz``): the rows' rate when they carry no time (a sample counter, or none)."""
+    (``--rate-hz``): the rows' rate when they carry no time (a sample counter, or none);
+    ``units`` (``--unit``, the mapping's ``[units]``): the unit, per quantity, of the columns
+    neither their name nor the ``[csv]`` table gives one."""
+    units = units or {}
     inferred = None
     if not csv_map:
         # no mapping: the header's own names, when they say quantity, axis and unit
@@ -301,13 +326,17 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None, rate_hz: float | None =
                 'table naming them by number (time = { column = 1, unit = "s" }, accel = '
                 '{ columns = [2, 3, 4], unit = "g" }: see the README)'
             )
-        csv_map, said = infer_csv_map(tab.header, list(tab.cells[0]), rate_hz)
+        csv_map, said = infer_csv_map(
+            tab.header, list(tab.cells[0]), rate_hz, units, lambda c: tab.col(c, c)[0]
+        )
         if csv_map is None:
             from navtool.io.mapping import builtin_names
 
             raise ConfigError(
-                f"{path}: its columns do not say what they are ({said}): give --mapping "
-                f"FILE.toml with a [csv] table (see the README; built-ins: {builtin_names()})"
+                f"{path}: its columns do not say what they are ({said}): give "
+                + ("them, or " if "--unit:" in said else "")
+                + f"--mapping FILE.toml with a [csv] table (see the README; built-ins: "
+                f"{builtin_names()})"
             )
         inferred = said
         if "mag" in csv_map:
@@ -379,7 +408,7 @@ def read_csv(path: Path, csv_map: dict[str, Any] | None, rate_hz: float | None =
                 # increments over the sample interval (Δv m/s, Δθ rad: KF-GINS' and many
                 # navigation-grade IMUs' output), as rates: the integral's unit, over dt
                 kind = "speed" if key == "accel" else "angle"
-            v, e = _vec(tab, spec[key], kind, f"{stream}.{key}")
+            v, e = _vec(tab, spec[key], kind, f"{stream}.{key}", units)
             if inc and key in ("accel", "gyro"):
                 v = v / _intervals(t)[:, None]
             e2 = e.reshape(len(t), -1)
