@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool import __version__
 from navtool._memory import trim
-from navtool.errors import DataError, InputError, TopicError
+from navtool.errors import ConfigError, DataError, InputError, TopicError
 from navtool.io.cleanup import CleanupReport, clean
 from navtool.io.codecs import ros_msgs as rm
 from navtool.io.mapping import Mapping
@@ -360,6 +360,7 @@ def read_recording(
     paths = [s for p in paths for s in (route_segments(p) or [p])]  # a comma2k19 route
     # a plain directory: its log files, one log (a folder of CSV exports, a logger's splits)
     expanded: list[Path] = []
+    in_dir: set[Path] = set()
     for p in paths:
         files = log_files(p)
         if files == []:
@@ -368,11 +369,33 @@ def read_recording(
                 "metadata.yaml; give the log files themselves"
             )
         expanded += files or [p]
+        in_dir.update(files or ())
     paths = expanded
     can_paths = [
         p for p in paths if p.suffix.lower() in CAN_SUFFIXES and p.is_file() and sniff(p) == "can"
     ]
-    logs = [_open(p, mapping, msg_dirs, dbc) for p in paths if p not in can_paths]
+    logs, passed = [], []
+    for p in paths:
+        if p in can_paths:
+            continue
+        try:
+            logs.append(_open(p, mapping, msg_dirs, dbc))
+        except ConfigError as exc:
+            # a folder of one CSV per sensor (a phone app's export) holds others too (light,
+            # proximity): left out, said, when the folder's other files are a log
+            why = str(exc)
+            if p not in in_dir or mapping.csv is not None or sniff(p) != "csv":
+                raise
+            if "no sensor columns" not in why or "carry no unit" in why:
+                raise
+            passed.append((p, exc))
+    if passed and not logs and not can_paths:
+        raise passed[0][1]
+    if passed:
+        logs[0].metadata.setdefault("navtool.notes", {})["csv_passed"] = (
+            f"{passed[0][0].parent}: left out, no sensor columns navtool reads: "
+            + ", ".join(p.name for p, _ in passed)
+        )
     if can_paths:  # a logger's split files are one log: decoded together
         src = Path(mapping.source).parent if mapping.source != "default" else None
         with task(f"decoding CAN {can_paths[0].name}"):
@@ -424,6 +447,13 @@ def read_recording(
             continue
         t, cols = _merge(stream, raws)
         name = "+".join(r.topic for r in raws)
+        lacking = [k for k in _REQUIRED[stream] if k not in cols]
+        if lacking:  # one sensor's file of a pair (an Accelerometer.csv without its gyro's)
+            raise TopicError(
+                f"{name}: the {stream} stream has no {' or '.join(lacking)} (it has "
+                f"{', '.join(sorted(cols)) or 'nothing'}); give the file or topic that carries "
+                "it too (a folder of per-sensor files is read as one log)"
+            )
         t, cols, rep = clean(
             name, t, cols, _REQUIRED[stream], drop_invalid, t0, _LIMITS.get(stream)
         )

@@ -90,7 +90,7 @@ _UNITS: dict[str, dict[str, str]] = {
         **dict.fromkeys(("ns", "nsec"), "ns"),
     },
     "length": {"m": "m", "mm": "mm", "cm": "cm"},
-    "deg": {"deg": "deg"},
+    "deg": {**dict.fromkeys(("deg", "°", "degrees"), "deg")},  # (phyphox's "Latitude (°)")
 }
 # quantity names (the column name without its axis and unit) → what they are
 _QUANTITY = {
@@ -117,6 +117,16 @@ _QUANTITY = {
     **dict.fromkeys(("header_stamp",), "time"),
     **dict.fromkeys(("steering", "steering_angle", "steer"), "steering"),
 }
+# a receiver's accuracy columns (phyphox's and Android's Location: "Horizontal Accuracy (m)",
+# u-blox's hAcc/vAcc): the horizontal one as σ east/north, the vertical one as σ up
+_ACCURACY = {
+    **dict.fromkeys(("horizontal_accuracy", "hacc", "h_acc", "accuracy", "hor_acc"), "e"),
+    **dict.fromkeys(("vertical_accuracy", "vacc", "v_acc", "vert_acc"), "u"),
+}
+# a phone's location accuracy (Android's Location.getAccuracy, iOS' horizontalAccuracy) is
+# the radius of 68 % probability: σ per axis = radius / 1.515 (a circular normal's 68 %
+# radius is 1.515 σ); a receiver's hAcc is taken as its σ
+_RADIUS68 = ("horizontal_accuracy", "accuracy")
 _KIND = {
     "accel": "accel",
     "gyro": "gyro",
@@ -159,6 +169,12 @@ _STREAM_WORDS = {
 }
 
 
+def _parse_base(name: str) -> str:
+    """A column's name without its unit, lower case, words joined by ``_``."""
+    s = re.sub(r"\s*[\(\[][^\)\]]+[\)\]]\s*$", "", name.strip().lower())
+    return re.sub(r"[\s\-./]+", "_", s).strip("_")
+
+
 def _parse(name: str) -> tuple[str, str, str | None] | None:
     """(quantity, axis, unit) of a column name, or None."""
     s = name.strip().lower().lstrip("#").strip()  # (the ASL format's "#timestamp [ns]")
@@ -185,6 +201,9 @@ def _parse(name: str) -> tuple[str, str, str | None] | None:
         axis, parts = parts[-1][-1], [*parts[:-1], parts[-1][:-1]]  # "AccX (g)", "gyroZ"
     elif len(parts) == 1 and len(base) == 2 and base[0] in _LETTER and base[1] in "xyz":
         return _LETTER[base[0]], base[1], unit and _UNITS[_LETTER[base[0]]].get(unit)
+    if "_".join(parts) in _ACCURACY and not axis:  # a receiver's accuracy: a σ, m
+        unit = _UNITS["length"].get(unit) if unit is not None else None
+        return "sigma", _ACCURACY["_".join(parts)], unit
     q = _QUANTITY.get("_".join(parts))
     if q is None and path:  # the topic's name before the field: the longest known suffix
         for i in range(1, len(parts)):
@@ -336,6 +355,16 @@ def infer_csv_map(
         if u is None and q not in ("lat", "lon", "alt", "time", "tow")
     ]
     acc, gyr = vec("accel"), vec("gyro")
+    if (acc is None) != (gyr is None) and not any(
+        (q, a) in cols and cols[(q, a)][1] is None for q in ("accel", "gyro") for a in "xyz"
+    ):
+        # one sensor per file (phyphox's Accelerometer.csv and Gyroscope.csv, a logger's
+        # per-sensor exports): this file's part of the IMU, joined with the other's on reading
+        part = {"accel": acc} if acc else {"gyro": gyr}
+        m["imu"] = {**part, "part": True}
+        q, v = next(iter(part.items()))
+        said.append(f"{'accelerometer' if q == 'accel' else 'gyro'} {v['columns'][0]}… in "
+                    f"{v['unit']}, the IMU's other half from another file")  # fmt: skip
     if acc and gyr:
         m["imu"] = {"accel": acc, "gyro": gyr}
         # an AHRS's orientation as ROS writes it (sensor_msgs/Imu: ENU, REP-103), not a
@@ -364,6 +393,9 @@ def infer_csv_map(
         sh = cols.get(("sigma", "e")) or cols.get(("sigma", "n"))
         if sh and sh[1]:
             g["sigma_h"] = {"column": sh[0], "unit": sh[1]}
+            if _parse_base(sh[0]) in _RADIUS68:
+                g["sigma_h"]["scale"] = 1 / 1.515
+                said.append(f"'{sh[0]}' a 68 % radius: σ per axis = it / 1.515")
         su = cols.get(("sigma", "u"))
         if su and su[1]:
             g["sigma_up"] = {"column": su[0], "unit": su[1]}

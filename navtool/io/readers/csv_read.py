@@ -35,6 +35,7 @@ Mapping keys (TOML)::
     sigma_m = 2.5                                        # 1-σ horizontal when no covariance
                                                          # (default: by fix_quality, else 2.5)
     sigma_h = { column = "hacc", unit = "mm" }           # per row: horizontal σ per axis
+                                                     # (scale = 0.66: a phone's 68 % radius)
     sigma_up = { column = "vacc", unit = "mm" }          # per row: vertical σ
     var_h = "cov0"; var_up = "cov8"                      # or variances, m² (NavSatFix)
     fix_quality = "quality"                              # NMEA 0/1/2/4/5 (0: no fix)
@@ -256,6 +257,7 @@ def _vec(
     if unit is None and units:  # none in the [csv] table: [units]' (--unit), else SI
         unit = next((units[k] for k in keys if units.get(k)), None)
     f = factor(kind, unit) if kind and kind != "latlon" else 1.0
+    f *= float(spec.get("scale", 1.0))  # (a 68 % radius as a σ per axis: 1 / 1.515)
     vals, empt = zip(*(tab.col(c, what) for c in cols))
     v = np.stack(vals, axis=1) * f
     if kind == "latlon":
@@ -417,7 +419,7 @@ def read_csv(
                 present |= ~e2.all(axis=1)
                 partial |= e2.any(axis=1) & ~e2.all(axis=1)
         missing = [k for k in needed if k not in cols]
-        if stream == "imu" and "files" in csv_map and len(missing) == 1:
+        if stream == "imu" and ("files" in csv_map or spec.get("part")) and len(missing) == 1:
             # accelerometer and gyroscope in two files: this one has one of them, the other
             # file the other; joined on the faster one's stamps (as two bag topics)
             needed = tuple(k for k in needed if k in cols)
