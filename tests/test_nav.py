@@ -911,6 +911,30 @@ def test_gnss_course_follows_the_direction_of_travel():
     assert abs(np.angle(np.exp(1j * (back - fwd - np.pi)))) < 1e-9
 
 
+def test_course_of_a_straight_drive_past_an_outlying_fix():
+    """A straight 90 s drive without a magnetometer (seed 4: one fix ~50 m out at 52 s):
+    the two long chords into and out of it, weighted by their length², made the course's
+    chords scatter by 63° — no heading, the car started facing east with σ 0.01°, 138° off,
+    and was fused 560 m RMS off its track. Those chords are left out: the course within 2°,
+    the fused path within 1 m."""
+    from scipy.spatial.transform import Rotation
+
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.model import replace as rreplace
+
+    rec = simulate("drive", seed=4, duration_s=90, n_outages=0)
+    res = fuse(rreplace(rec, mag=None))
+    assert res.init["heading_source"] == "GNSS course"
+    gt = rec.references["/ground_truth/odom"]
+    yaw_true = np.degrees(Rotation.from_quat(gt.quat_nb_xyzw[0]).as_euler("ZYX")[0])
+    assert abs((res.init["yaw_deg"] - yaw_true + 180) % 360 - 180) < 2.0
+    sol = res.solutions["fused"]
+    pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, rec.origin), rec.origin)
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.sqrt(np.mean(np.sum((pos[:, :2] - ref) ** 2, axis=1))) < 1.0
+    assert not any("heading at the start is unknown" in w for w in res.warnings)
+
+
 def _consumer(seed: int, duration_s: float, n_outages: int):
     return simulate(
         "drive",

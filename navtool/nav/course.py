@@ -119,6 +119,7 @@ def gnss_course(
         & (dt <= 5.0)
         & (np.abs(dyaw[b] - dyaw[a]) <= np.radians(45))
         & (st[b] == st[a])
+        & ~_jumps(dist, dt)
     )
     if ok.sum() < 3:
         return None
@@ -172,6 +173,21 @@ def gnss_course(
         return None
     carry = bias_sigma * float(np.median(tc))
     return float(wrap(mean)), float(np.hypot(sigma, carry)), None
+
+
+def _jumps(dist: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """Chords into or out of an outlying fix: far longer (> 1.5× + 3 m) than the median of
+    their nine neighbours' speed says (a jump of a few fixes is within them). Weighted by
+    length² (a long chord's direction is the better known), the three 40–53 m chords about
+    one outlier outweighed forty 10 m ones and turned a straight drive's course into a 63°
+    spread: no heading at all."""
+    n, h = len(dist), 4
+    if n < 2 * h + 1:
+        return np.zeros(n, bool)
+    v = dist / np.maximum(dt, 1e-9)
+    pad = np.r_[np.full(h, v[0]), v, np.full(h, v[-1])]
+    med = np.median(np.lib.stride_tricks.sliding_window_view(pad, 2 * h + 1), axis=1)
+    return dist > 1.5 * med * dt + 3.0
 
 
 def _turning(om: np.ndarray, w: np.ndarray) -> bool:

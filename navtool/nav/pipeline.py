@@ -560,6 +560,16 @@ def _fuse(
             "taken as 0 (east) until its accelerations against the fixes correct it — check "
             "the heading, or give a magnetometer or [filter] initial_heading_deg"
         )
+    elif inp.has_gnss and info.heading_source.startswith("none") and not static.all():
+        # a ground vehicle whose track gave no course (its chords scatter beyond 10°: fixes
+        # too noisy for its speed) starts facing east, sure of it: 138° off on a simulated
+        # straight drive before outlying fixes were kept out of the course, 560 m RMS
+        warnings.append(
+            "the heading at the start is unknown (no magnetometer or device orientation, and "
+            "the GNSS track's chords scatter too much to give the course): taken as 0 (east) "
+            "— if the path comes out turned or refusing fixes, give a magnetometer or "
+            "[filter] initial_heading_deg"
+        )
     if (
         still is not None
         and cfg.filter.imu_orientation == "off"

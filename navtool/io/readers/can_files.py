@@ -114,7 +114,8 @@ def _read_mdf(path: Path) -> tuple[np.ndarray, ...]:
             w = min(8, raw.shape[1]) if raw.ndim == 2 else 0
             if w:
                 data[:, :w] = raw[:, :w]
-            t_ns = np.round((start + t) * 1e9).astype(np.int64)
+            # (the start in ns first: an epoch in float seconds keeps only ~0.1 µs)
+            t_ns = round(start * 1e9) + np.round(t * 1e9).astype(np.int64)
             return t_ns, bus, np.asarray(ids.samples, np.int64) & 0x1FFFFFFF, data
     except Exception as exc:
         raise InputError(f"{path}: MDF4 without readable CAN frames ({exc})") from exc

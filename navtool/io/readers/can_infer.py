@@ -61,11 +61,19 @@ def _axis_triple(cands: list[tuple[str, str, int]]) -> list[str] | None:
 def infer_can_map(db, frames: Frames) -> tuple[dict[str, Any] | None, str]:
     """The ``[can]`` mapping (without ``dbc``) the DBC ``db`` (cantools) names for the
     messages in ``frames``, and what was taken in words (or, with None, what is missing)."""
+    msgs = [m for m in db.messages if _present(m, frames)]
+    return infer_from_messages(msgs, bool(obd_speed_frames(frames).any()))
+
+
+def infer_from_messages(msgs: list, obd: bool = False) -> tuple[dict[str, Any] | None, str]:
+    """``infer_can_map`` over messages as given (a DBC's in the log, or a decoded MDF's
+    channel groups: objects with ``name`` and ``signals`` of ``name``, ``unit``, ``length``);
+    ``obd``: the OBD-II speed PID is on the bus."""
     acc, gyr = [], []
     lat = lon = None
     speeds: dict[str, list[str]] = {"rear": [], "wheel": [], "vehicle": []}
     steer = None
-    msgs = [m for m in db.messages if _present(m, frames)]
+    by_name = {m.name: m for m in msgs}
     for msg in msgs:
         mw = set(_words(msg.name))
         gnss_msg = bool(mw & {"gnss", "gps", "nav", "pos", "position", "fix"})
@@ -111,17 +119,17 @@ def infer_can_map(db, frames: Frames) -> tuple[dict[str, Any] | None, str]:
     a3, g3 = _axis_triple(acc), _axis_triple(gyr)
     if a3 and g3:
         out["imu"] = {"accel": a3, "gyro": g3}
-        valid = _valid_flag(db.get_message_by_name(a3[0].split(".", 1)[0]))
+        valid = _valid_flag(by_name[a3[0].split(".", 1)[0]])
         if valid:
             out["imu"]["valid"] = valid
         said.append(f"IMU accel {', '.join(a3)}, gyro {', '.join(g3)}")
     if lat and lon:
         gm = lat[0]
         out["gnss"] = {"lat": lat[1], "lon": lon[1]}
-        extra = _gnss_extras(db, msgs, gm, out["gnss"])
+        extra = _gnss_extras(by_name, msgs, gm, out["gnss"])
         said.append(f"GNSS {lat[1]}, {lon[1]}" + (f" ({extra})" if extra else ""))
     speed = speeds["rear"] or speeds["wheel"] or speeds["vehicle"][:1]
-    if not speed and obd_speed_frames(frames).any():
+    if not speed and obd:
         speed = ["obd.speed"]
     if speed:
         out["wheel"] = {"speed": speed if len(speed) > 1 else speed[0]}
@@ -148,7 +156,7 @@ def _valid_flag(msg) -> str | None:
     return None
 
 
-def _gnss_extras(db, msgs, gm, spec: dict) -> str:
+def _gnss_extras(by_name: dict, msgs, gm, spec: dict) -> str:
     """Altitude, accuracies, fix type and satellites of the receiver's messages (those whose
     names share the position message's first word: gnss_pos, gnss_altitude, gnss_status),
     and the validity flag of each message used."""
@@ -169,7 +177,7 @@ def _gnss_extras(db, msgs, gm, spec: dict) -> str:
             elif w & {"satellites", "sats", "sv", "numsv", "nsat"}:
                 spec.setdefault("sats", full)
     used = dict.fromkeys(spec[k].split(".", 1)[0] for k in ("lat", "alt") if k in spec)
-    valid = [f for f in (_valid_flag(db.get_message_by_name(m)) for m in used) if f]
+    valid = [f for f in (_valid_flag(by_name[m]) for m in used) if f]
     if valid:
         spec["valid"] = valid
     return ", ".join(

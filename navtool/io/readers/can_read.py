@@ -36,6 +36,9 @@ Mapping keys (TOML)::
     speed = "obd.speed"          # or a DBC signal; a list of signals is averaged (4 wheels)
     steering = "SAS.Angle"       # optional; steering-wheel angle needs [vehicle] steering_ratio
 
+A decoded MDF (channels, not frames: ``mdf_signals``) is read with the same table, its
+channels as ``Message.Signal``, without a DBC.
+
 Units come from the DBC (``m/s^2``, ``deg/s``, ``km/h``, ``deg``, …) and are converted to SI;
 ``[units]`` in the mapping overrides them. The quantization step of each decoded signal (the
 DBC scale) is recorded in the provenance (``quantization``), so noise can be judged.
@@ -250,6 +253,17 @@ def read_can(
     ``[can]`` mapping into raw streams."""
     names = ", ".join(p.name for p in paths)
     label = paths[0].stem if len(paths) == 1 else f"{paths[0].stem}+{len(paths) - 1}"
+    from navtool.io.readers.mdf_signals import is_decoded
+
+    decoded = [is_decoded(p) for p in paths]
+    if any(decoded):
+        if not all(decoded):
+            dec = ", ".join(p.name for p, d in zip(paths, decoded) if d)
+            raise InputError(
+                f"{names}: decoded MDF channels ({dec}) beside raw CAN logs: give one kind at "
+                "a time"
+            )
+        return _read_decoded(paths, can_map, units, label, names)
     if not can_map:
         # no mapping: the DBC's own names and units (the one given, else those beside the log)
         dbcs = [Path(d) for d in extra_dbc] or sorted(
@@ -270,6 +284,42 @@ def read_can(
     bases = ([mapping_dir] if mapping_dir else []) + sorted({p.parent for p in paths})
     dbcs = dbc_paths(can_map, bases, extra_dbc)
     return decode_frames(read_frames(paths), can_map, units, dbcs, label, names)
+
+
+def _read_decoded(
+    paths: list[Path], can_map: dict[str, Any] | None, units: dict[str, str], label: str,
+    names: str,
+) -> RawLog:  # fmt: skip
+    """A decoded MDF's channels as the ``[can]`` mapping's signals (``mdf_signals``); without
+    a mapping, taken by their names and units."""
+    from navtool.io.readers.mdf_signals import SignalDecoder, catalog
+
+    cat = catalog(paths)
+    said = ""
+    if not can_map:
+        from navtool.io.readers.can_infer import infer_from_messages
+
+        can_map, said = infer_from_messages(cat.messages())
+        if can_map is None:
+            listed = ", ".join(sorted(cat.where)[:15]) + (" …" if len(cat.where) > 15 else "")
+            raise ConfigError(
+                f"{names}: an MDF of decoded channels whose names and units do not say which "
+                f"are the sensors ({said.split('; messages')[0]}; channels: {listed}): give "
+                "--mapping FILE.toml with a [can] table naming them as Message.Signal"
+            )
+    else:
+        check_can_map(can_map, names)
+    dec = SignalDecoder(cat)
+    try:
+        log = _decode(dec, can_map, units, label, names, [str(p) for p in paths], [])
+    finally:
+        dec.close()
+    if said:
+        log.metadata.setdefault("navtool.notes", {})["can_signals"] = (
+            f"{names}: decoded MDF channels without a [can] mapping, taken by their names and "
+            f"units ({said}); give --mapping FILE.toml with a [can] table to choose others"
+        )
+    return log
 
 
 def inferred_map(frames: Frames, dbcs: list[Path], names: str) -> tuple[dict[str, Any], str]:
@@ -333,7 +383,13 @@ def decode_frames(
     """The IMU, GNSS and wheel streams the ``[can]`` mapping names, decoded from ``frames``
     (a CAN log's, or a ROS bag's can_msgs/Frame topics)."""
     dec = _Decoder(frames, dbcs, can_map.get("bus"), "[can]")
-    log = RawLog(sources=list(frames.sources))
+    return _decode(dec, can_map, units, label, names, list(frames.sources), dbcs)
+
+
+def _decode(dec, can_map, units, label, names, sources, dbcs) -> RawLog:
+    """The streams of ``can_map`` from a decoder's signals (frames with a DBC, or a decoded
+    MDF's channels)."""
+    log = RawLog(sources=sources)
     if "imu" in can_map:
         log.streams.append(_imu(dec, can_map["imu"], units, label))
     if "gnss" in can_map:
