@@ -57,6 +57,14 @@ RTK = DATA / "rtklib_car_rtk_half1"
         ("acc_x", ("accel", "x", None)),  # no unit: never guessed
         ("acc_x_furlongs", None),
         ("temperature_c", None),
+        # a microcontroller's print, phyphox's export
+        ("ax", ("accel", "x", None)),
+        ("gz", ("gyro", "z", None)),
+        ("mx", ("mag", "x", None)),
+        ("Latitude (°)", ("lat", "", "deg")),
+        ("Horizontal Accuracy (m)", ("sigma", "e", "m")),
+        ("Vertical Accuracy (m)", ("sigma", "u", "m")),
+        ("datetime", ("time", "", None)),
     ],
 )
 def test_column_names(name, want):
@@ -418,3 +426,29 @@ def test_semicolon_csv_with_decimal_commas(tmp_path):
         r = read_recording(p)
     np.testing.assert_allclose(r.imu.accel_b_mps2, imu.accel_b_mps2, atol=1e-8)
     np.testing.assert_allclose(r.imu.gyro_b_rps, imu.gyro_b_rps, atol=1e-8)
+
+
+def test_iso_8601_time_columns(tmp_path, cli):
+    """A time written as ISO 8601 date-times (pandas' ``to_csv`` of a DatetimeIndex, many
+    loggers): read to the microsecond, UTC where no offset is written, an offset honoured
+    (was "no time column with its unit"); a cell that is not one names the column."""
+    from navtool.io import read_recording
+
+    t0 = np.datetime64("2024-05-01T12:00:00", "ns").astype(np.int64)
+    hdr = "timestamp,accel_x_mps2,accel_y_mps2,accel_z_mps2,gyro_x_rps,gyro_y_rps,gyro_z_rps\n"
+    row = ",0.01,0.02,9.81,0.001,0.0,0.002\n"
+    for stamp in (
+        lambda s: f"2024-05-01 12:00:{s:06.3f}",
+        lambda s: f"2024-05-01T12:00:{s:06.3f}Z",
+        lambda s: f"2024-05-01T14:00:{s:06.3f}+02:00",
+        lambda s: f"2024-05-01T07:00:{s:06.3f}-05:00",
+    ):
+        f = tmp_path / "imu.csv"
+        f.write_text(hdr + "".join(stamp(i * 0.01) + row for i in range(500)))
+        r = read_recording(f)
+        np.testing.assert_array_equal(r.imu.t_ns, t0 + np.arange(500) * 10_000_000)
+    assert "ISO 8601" in " ".join(r.provenance["notes"])
+    f.write_text(hdr + "2024-05-01 12:00:00.000" + row + "yesterday" + row)
+    res = cli("info", str(f))
+    assert res.code == 2 and "imu.csv" in res.err and "timestamp" in res.err
+    assert len(res.err.strip().splitlines()) == 1

@@ -106,7 +106,7 @@ _QUANTITY = {
     **dict.fromkeys(("mag", "magn", "magnetometer", "magnetic_field", "field"), "mag"),
     **dict.fromkeys(("vel", "velocity"), "vel"),
     **dict.fromkeys(("sigma", "std"), "sigma"),
-    **dict.fromkeys(("t", "time", "timestamp", "stamp"), "time"),
+    **dict.fromkeys(("t", "time", "timestamp", "stamp", "datetime", "date_time"), "time"),
     **dict.fromkeys(("gps_tow", "tow", "time_of_week"), "tow"),
     **dict.fromkeys(("lat", "latitude"), "lat"),
     **dict.fromkeys(("lon", "lng", "longitude"), "lon"),
@@ -234,9 +234,15 @@ _COUNTER = re.compile(
 )
 
 
+_ISO = re.compile(r"\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?\s*(Z|[+-]\d{2}(:?\d{2})?)?")
+
+
 def _epoch_unit(value: str) -> str | None:
     """The unit of a Unix timestamp by its size alone (years 2001–2286 in s, ms, µs or ns:
-    ranges that do not overlap), else None (a time from the log's start is never guessed)."""
+    ranges that do not overlap), "iso" for an ISO 8601 date-time (``2024-05-01 12:00:00.125``,
+    ``…T…Z``, ``…+02:00``), else None (a time from the log's start is never guessed)."""
+    if _ISO.fullmatch(str(value).strip()):
+        return "iso"
     try:
         v = float(value)
     except ValueError:
@@ -328,7 +334,11 @@ def infer_csv_map(
         and (u := _epoch_unit(first_row[header.index(c[0])]))
     ):
         m["time"] = {"column": c[0], "unit": u}
-        said.append(f"time '{c[0]}' in {u} (its values are Unix time)")
+        said.append(
+            f"time '{c[0]}' as ISO 8601 date-times (UTC where they write no offset)"
+            if u == "iso"
+            else f"time '{c[0]}' in {u} (its values are Unix time)"
+        )
     elif rate_hz:
         counter = next((h for h in header if _COUNTER.fullmatch(h.strip().lower())), None)
         if counter:

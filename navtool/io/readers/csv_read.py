@@ -5,6 +5,7 @@ Mapping keys (TOML)::
     [csv]
     delimiter = ","                                      # optional; "whitespace": runs of spaces
     time = { column = "Time (s)", unit = "s" }           # s | ms | us | ns, relative or epoch
+# (unit = "iso": ISO 8601 date-times, 2024-05-01 12:00:00.125 — UTC unless they say Z/±hh:mm)
     # (clock = "gpst": seconds since 1970 on the GPS scale, as RTKLIB's tools write: → UTC)
     # a CSV without a header row: columns by their number from 1 (columns = [2, 3, 4])
     # or: time = { sec = "stamp_sec", nanosec = "stamp_nanosec" }
@@ -186,6 +187,9 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
             f"{tab.path}: [csv] time needs column (+ unit), sec (+ nanosec), column + rate_hz "
             "(a sample counter), index = true + rate_hz, or gps_week + gps_tow"
         )
+    if spec.get("unit") == "iso":  # ISO 8601 date-times (pandas' to_csv, many loggers)
+        raw = tab.cells[:, tab.header.index(str(spec["column"]))]
+        return iso_times_ns(raw, f"{tab.path}: {what} time column {spec['column']!r}")
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
     clock = spec.get("clock", "utc")
@@ -207,6 +211,32 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
 
         t = np.where(empty, 0, gpst_to_utc_ns(t))
     return t, empty
+
+
+def iso_times_ns(raw: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """ISO 8601 date-time cells → (int64 ns since 1970 UTC, empty mask). An offset (``Z``,
+    ``+02:00``) is honoured; a time without one is taken as UTC (said by the caller)."""
+    from datetime import datetime, timezone
+
+    cells = np.char.strip(np.asarray(raw, dtype=str))
+    empty = cells == ""
+    zoned = np.char.endswith(cells, "Z") | (np.char.rfind(cells, "+") > 10)
+    zoned |= np.char.rfind(cells, "-") > 10
+    t = np.zeros(len(cells), np.int64)
+    plain = ~empty & ~zoned
+    try:
+        if plain.any():
+            t[plain] = np.array(np.char.replace(cells[plain], " ", "T"), "datetime64[ns]").astype(
+                np.int64
+            )
+        for i in np.nonzero(~empty & zoned)[0]:
+            d = datetime.fromisoformat(str(cells[i]).replace("Z", "+00:00"))
+            if d.tzinfo is None:
+                d = d.replace(tzinfo=timezone.utc)
+            t[i] = round(d.timestamp() * 1e6) * 1000
+    except ValueError as exc:
+        raise ConfigError(f"{where}: not ISO 8601 date-times ({exc})") from None
+    return np.where(empty, 0, t), empty
 
 
 def _intervals(t_ns: np.ndarray) -> np.ndarray:
