@@ -242,9 +242,12 @@ def _calibration(
     from navtool.errors import ConfigError
     from navtool.geodesy import G0_STANDARD, normal_gravity
     from navtool.nav import FuseConfig
+    from navtool.nav.standstill import without_false_wheels
 
     warns: list[str] = []
     _check_calibration_units(kind, rec)
+    said: list[str] = []  # (each calibration returns its own warnings)
+    rec = without_false_wheels(rec, said)
     if kind == "accel":
         g = gravity_mps2
         if g is None and latitude_deg is not None:
@@ -296,6 +299,7 @@ def _calibration(
             )
     else:
         raise ConfigError(f"calibration '{kind}': use one of {', '.join(CALIBRATIONS)}")
+    warns = said + list(warns)
     source = {
         "inputs": [str(s) for s in rec.provenance.get("sources", [])],
         f"{name}_topics": rec.provenance.get("topics", {}),

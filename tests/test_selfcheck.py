@@ -288,25 +288,35 @@ def test_real_neu_car_without_its_gnss_keeps_the_gyros_heading():
 def test_static_xsens_velocity_twist_is_no_wheel_speed(cli, tmp_path):
     """The same bag with navtool's automatic mapping: its /velocity TwistStamped (the MTi-G
     filter's velocity, 0.4 m/s on a sensor at rest) reads as wheel speed; against the
-    receiver's wander it was "0.22x the speed along the GNSS track (check the unit)". The IMU
-    never moves: the message says what the topic is not, and how to leave it out."""
+    receiver's wander it was "0.22x the speed along the GNSS track (check the unit)", then a
+    refusal naming it. The IMU never moves: it is left out, said, and the log fused as the
+    still log it is (as with --topic wheel=none); chosen as the wheels by the user, refused."""
+    from navtool.io.readers.results import read_fused
+
     r = cli("fuse", XSENS, "-o", tmp_path / "x.mcap")
+    assert r.code == 0 and "/velocity" in r.err and "no motion" in r.err and "left out" in r.err
+    assert cli("fuse", XSENS, "--topic", "wheel=none", "-o", tmp_path / "y.mcap").code == 0
+    fa, fb = (read_fused(tmp_path / f).solutions["fused"] for f in ("x.mcap", "y.mcap"))
+    np.testing.assert_allclose(fa.pos_n_m, fb.pos_n_m, atol=1e-6)
+    assert np.ptp(fa.pos_n_m[:, :2], axis=0).max() < 1.0  # m: a still sensor stays put
+    r = cli("fuse", XSENS, "--topic", "wheel=/velocity", "-o", tmp_path / "z.mcap")
     assert r.code == 2 and "Traceback" not in r.err
     assert "/velocity" in r.err and "no motion" in r.err and "--topic wheel=none" in r.err
-    assert cli("fuse", XSENS, "--topic", "wheel=none", "-o", tmp_path / "y.mcap").code == 0
 
 
 def test_static_xsens_calibrations_name_the_velocity_and_level_the_sensor(cli, tmp_path):
     """The same bag through the calibrations: with its /velocity read as wheel speed, every
     rest was a cruise ("no static segment", "record the vehicle parked with the engine
-    running" on a log at rest from start to end); each now names the topic as in the fusion.
-    Without it the mounting is the level (gravity's direction, roll/pitch within 0.5° of the
-    mean specific force's) with the yaw said to be unobserved (it was "no acceleration or
-    turning ... to observe the yaw": nothing)."""
+    running" on a log at rest from start to end); each now leaves it out as the fusion does,
+    said (chosen by the user, refused naming it). The mounting is then the level (gravity's
+    direction, roll/pitch within 0.5° of the mean specific force's) with the yaw said to be
+    unobserved (it was "no acceleration or turning ... to observe the yaw": nothing)."""
     for kind in ("gyro", "noise", "mounting"):
         r = cli("calibrate", kind, XSENS, "-o", tmp_path / f"{kind}.json")
-        assert r.code == 2 and "Traceback" not in r.err, (kind, r.err)
-        assert "/velocity" in r.err and "--topic wheel=none" in r.err, (kind, r.err)
+        assert r.code == 0 and "Traceback" not in r.err, (kind, r.err)
+        assert "/velocity" in r.err and "left out" in r.err, (kind, r.err)
+        r = cli("calibrate", kind, XSENS, "-t", "wheel=/velocity", "-o", tmp_path / "x.json")
+        assert r.code == 2 and "--topic wheel=none" in r.err, (kind, r.err)
     out = tmp_path / "m.json"
     r = cli("calibrate", "mounting", XSENS, "--topic", "wheel=none", "-o", out)
     assert r.code == 0, r.err

@@ -605,6 +605,8 @@ def read_recording(
         "seen": dict(sorted(topics_seen.items())),  # every topic of the inputs, with its type
         "frames": {s: rs[0].frame_id for s, rs in by_stream.items()},
         "mapping": mapping.source,
+        # the streams whose topics the user chose (--topic, a mapping's [topics])
+        "mapped_topics": {k: v for k, v in mapping.topics.items() if v},
         "time": mapping.time,
         "origin_source": origin_source,
         "references_placed": placed,

@@ -95,7 +95,13 @@ from navtool.nav.solutions import (
     vehicle_trajectory,
     wheel_at_epochs,
 )
-from navtool.nav.standstill import hold_still, measured_noise, static_intervals, still_log
+from navtool.nav.standstill import (
+    hold_still,
+    measured_noise,
+    static_intervals,
+    still_log,
+    without_false_wheels,
+)
 
 __all__ = ["FuseResult", "fuse"]
 
@@ -406,6 +412,7 @@ def _fuse(
     if rec.imu is not None and len(rec.imu) >= 100 and not autopilot:
         cfg, forward_known = screen_mounting(rec, cfg, calib, warnings)
     screen_said = warnings[n_warn:]
+    rec = without_false_wheels(rec, warnings)
     rec = sign_wheel_speed(rec, cfg, warnings)
     inp = prepare(rec, cfg, calib)
     inp.q_gap = gap_noise(inp.t_ep, imu_gaps)

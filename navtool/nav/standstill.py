@@ -318,6 +318,36 @@ def samples_still(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> bool:
     return bool(quiet.mean() >= 0.99)
 
 
+def without_false_wheels(rec, warnings: list[str]):
+    """``rec`` without a "wheel speed" that moves (median above 0.2 m/s) while the IMU never
+    does (``samples_still``): a filter's velocity (a static Xsens MTi-G's TwistStamped
+    /velocity, 0.4 m/s), not odometry — left out and said, so the log is fused as the still
+    log it is. Chosen by the user (``--topic wheel=…``, a mapping's ``[topics]``): refused,
+    naming it (``not_a_wheel_speed``)."""
+    from dataclasses import replace
+
+    w, imu = rec.wheel, rec.imu
+    if w is None or imu is None or len(w) < 10 or len(imu) < 100:
+        return rec
+    v = np.abs(np.asarray(w.speed_mps, float))
+    if w.vel_left_mps is not None:  # (a sideways or vertical part: the speed's magnitude)
+        v = np.hypot(v, np.nan_to_num(np.asarray(w.vel_left_mps, float)))
+    if not np.isfinite(v).any() or float(np.nanmedian(v)) <= 0.2:
+        return rec
+    t = (np.asarray(imu.t_ns, np.int64) - int(imu.t_ns[0])) * 1e-9
+    if not samples_still(t, imu.accel_b_mps2, imu.gyro_b_rps):
+        return rec
+    if "wheel" in rec.provenance.get("mapped_topics", {}):
+        raise not_a_wheel_speed(w.topic, v)
+    warnings.append(
+        f"{w.topic or 'wheel'}: read as wheel speed, it says {float(np.nanmedian(v)):.2f} m/s "
+        "(median) while the IMU shows no motion over the whole log: not a wheel speed (a "
+        "filter's velocity?): left out; name the wheels with --topic wheel=TOPIC if they "
+        "are elsewhere"
+    )
+    return replace(rec, wheel=None)
+
+
 def not_a_wheel_speed(topic: str, speed_mps: np.ndarray) -> DataError:
     """The error for a "wheel speed" that moves while the IMU never does (a static Xsens
     MTi-G's own filter velocity, TwistStamped /velocity: 0.4 m/s): no wheel speed."""
