@@ -935,6 +935,30 @@ def test_course_of_a_straight_drive_past_an_outlying_fix():
     assert not any("heading at the start is unknown" in w for w in res.warnings)
 
 
+@pytest.mark.parametrize("seed", [1, 2])
+def test_straight_drives_without_wheels(seed):
+    """Simulated 2 min drives with GNSS and a 45–50 s outage, no wheel speed, each found
+    wrong: seed 1 drives straight, and its "centripetal" slopes (37.9 ± 80, −1.0 ± 2.2 from
+    0.003 m/s² of turning) read as a forward axis 92° off — the IMU turned, 96 m RMS; seed
+    2's steady 8.6 m/s cruise late in the outage is as quiet to the IMU as a stop, and the
+    no-motion update, forced after ten refusals, stood the car still for 5 s (116 m RMS:
+    the smoother bent the drive to it). Now a direction within its slope's noise turns
+    nothing, and a rest the IMU alone found is never forced on a filter that refuses it."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.model import replace as rreplace
+
+    rec = simulate("drive", seed=seed, duration_s=120, n_outages=1)
+    res = fuse(rreplace(rec, wheel=None))
+    assert not any("forward axis is" in w for w in res.warnings)
+    gt = rec.references["/ground_truth/odom"]
+    for name, tol in (("fused", 1.5), ("filter", 8.0)):
+        sol = res.solutions[name]
+        pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, rec.origin), rec.origin)
+        ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+        rms = float(np.sqrt(np.mean(np.sum((pos[:, :2] - ref) ** 2, axis=1))))
+        assert rms < tol, (name, rms)
+
+
 def _consumer(seed: int, duration_s: float, n_outages: int):
     return simulate(
         "drive",

@@ -251,13 +251,17 @@ def check_axes(
         r2 = sx * sx + sy * sy
         if r2 <= 0:
             return None
+        # the slope's magnitude and its standard error (first order, as the direction's): a
+        # direction read off a slope within its noise is noise — a straight drive's 0.003
+        # m/s² of "centripetal" acceleration gave 37.9 ± 80 and −1.0 ± 2.2, a direction of
+        # −92° ± 5° by the first-order error, and turned a forward IMU 92°: 96 m RMS
+        se_r = float(np.sqrt((sx * ex) ** 2 + (sy * ey) ** 2) / np.sqrt(r2))
+        if np.sqrt(r2) < SIGNIFICANT * se_r:
+            return None
         sd = float(np.sqrt((sy * ex) ** 2 + (sx * ey) ** 2) / r2)
         d = float(np.arctan2(sy, sx) - np.pi / 2)
         d = float(np.angle(np.exp(1j * d)))
-        seen = np.hypot(sx, sy) >= SIGNIFICANT * np.hypot(ex, ey)  # a centripetal slope
         if abs(d) < SIGNIFICANT * sd:
-            if not seen:
-                return None
             d = 0.0  # seen, and no evidence of a turn from the axes assumed
         # forward, with that yaw: the speed's change against the forward specific force; a
         # rotation turns both, so forward reversed where sideways is not is a mirrored axis

@@ -272,7 +272,7 @@ class Ekf:
         flags = np.array(
             [
                 inp.has_steering, f.use_wheel_yaw_rate, mode, reanchor, nhc_always,
-                self.cfg.vehicle.ground, self._alt is not None,
+                self.cfg.vehicle.ground, self._alt is not None, inp.has_wheel,
             ],
             np.int64,
         )  # fmt: skip

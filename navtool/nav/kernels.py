@@ -665,8 +665,8 @@ def forward(
     no-sideslip, GNSS; 0: hard gate)); flags = (has_steering,
         use_wheel_yaw_rate, orientation mode: 0 off, 1 yaw, 2 full attitude, re-anchor after ten
         refused fixes, the no-sideslip constraint at every epoch (no wheel speed), a ground
-        vehicle, alt_h on the fixes' vertical); body_v (M+1, 2): the odometry's measured
-        left/up velocity (NaN: none);
+        vehicle, alt_h on the fixes' vertical, wheel odometry in the log); body_v (M+1, 2):
+        the odometry's measured left/up velocity (NaN: none);
         alt_h (M+1,): an aircraft's altimeter from its own origin (its odometry's or its
         barometer's height; NaN: none; sig[10] its σ);
         gm_tau: correlation time of the GNSS error states, s (0: none);
@@ -722,6 +722,8 @@ def forward(
     # a ground vehicle: its odometry's sideways and vertical velocity are zero where not
     # measured (the constraint); an aircraft's or a hand's are unknown
     ground = flags[5] != 0
+    # the standstills are the IMU's alone (no wheel odometry to read zero): flags[7]
+    rest_from_imu = flags.shape[0] > 7 and flags[7] == 0
     huber = sig[9]  # 3-D (GNSS); sig[7], sig[8]: 1-D and 2-D (wheel speed, no-sideslip)
     # scratch, allocated once (numba allocates every temporary array on the heap: ~30 ns
     # each, and an epoch written with numpy expressions makes a few hundred)
@@ -811,6 +813,16 @@ def forward(
             for i in range(3):
                 Rm[i, i] = sig[5] ** 2
                 Rm[3 + i, 3 + i] = sg * sg
+            if rest_from_imu and streak[kid[ZUPT]] > 9:
+                # a rest found by the IMU alone (no wheels) refused for a speed the filter is
+                # sure of (beyond 2 m/s and 3 σ) is a smooth cruise, not a stop: not forced
+                # after ten refusals (forced, a 5 s cruise at 8.6 m/s in an outage, taken for a
+                # stop, stood the car still while it drove 45 m, and the smoother bent the
+                # whole drive to it: 116 m). A stop the filter's drift keeps refusing is still
+                # forced (the RTK car's, in its masked windows)
+                vn2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5]
+                if vn2 > 4.0 and vn2 > 9.0 * (P[3, 3] + P[4, 4] + P[5, 5]):
+                    streak[kid[ZUPT]] = 9
             P, _ = update(x, P, r, H, Rm, gate, streak, kid[ZUPT], nis, j, counts, False, 0.0, ws)
         if not math.isnan(gz[j, 0]):
             R = x[6:15].reshape(3, 3).copy()
