@@ -935,6 +935,28 @@ def test_course_of_a_straight_drive_past_an_outlying_fix():
     assert not any("heading at the start is unknown" in w for w in res.warnings)
 
 
+@pytest.mark.parametrize("kind, source", [("lot", "GNSS course"), ("omni", "GNSS fit")])
+def test_start_heading_without_magnetometer_from_noisy_or_sideways_tracks(kind, source):
+    """Seed 2 of a parking lot (3–5 m/s, 2 m fixes at 1 Hz: each chord 15° off) and of a
+    mecanum base (short legs sideways, turns on the spot), no magnetometer: no course, and
+    each started facing east, sure of it — 162° and 166° off, 142 m and 44 m RMS, said only
+    as a failed self-check. Now the lot's course comes from chords several fixes long, and a
+    heading nothing gives is searched from eight starts against the fixes (said)."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.model import replace as rreplace
+
+    rec = simulate(kind, seed=2, duration_s=120, n_outages=1)
+    res = fuse(rreplace(rec, mag=None))
+    assert res.init["heading_source"].startswith(source)
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, rec.origin), rec.origin)
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.sqrt(np.mean(np.sum((pos[:, :2] - ref) ** 2, axis=1))) < 1.0
+    said = [w for w in res.warnings if "heading at the start" in w]
+    assert bool(said) == (kind == "omni") and all("eight starts" in w for w in said)
+
+
 @pytest.mark.parametrize("seed", [1, 2])
 def test_straight_drives_without_wheels(seed):
     """Simulated 2 min drives with GNSS and a 45–50 s outage, no wheel speed, each found

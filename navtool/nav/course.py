@@ -83,6 +83,7 @@ def gnss_course(
     bias_sigma: float = 0.0,
     horizon_s: float = 60.0,
     fit_bias: bool = False,
+    lags: tuple[int, ...] = (1, 2, 3, 5),
 ) -> tuple[float, float, float | None] | None:
     """Heading at the start and its σ (rad) from the GNSS track, carried back by the gyro's
     yaw increments (offline: the whole log is known).
@@ -100,23 +101,37 @@ def gnss_course(
     headings over time gives the vertical gyro bias too (the third item, None when the
     chords do not show one beyond three times its σ). Where the chords turn, a term in their
     turn rate is fitted beside (``_fit``): a course lags the heading by rate × (latency +
-    antenna lead / speed)."""
+    antenna lead / speed).
+
+    Slow motion with metre-level fixes (a parking lot at 3 m/s, 2 m fixes at 1 Hz: each
+    chord 15° off, no course; the car started 160° off, 140 m RMS) takes chords between
+    fixes 2, 3 or 5 apart (``lags``), the first lag that gives one (their overlap counted:
+    σ × √lag)."""
+    for lag in lags:
+        c = _course(inp, pre, R0, static, bias, bias_sigma, horizon_s, fit_bias, lag)
+        if c is not None:
+            return c
+    return None
+
+
+def _course(inp, pre, R0, static, bias, bias_sigma, horizon_s, fit_bias, lag):
+    """``gnss_course`` from the chords between fixes ``lag`` apart."""
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
-    if len(j) < 4:
+    if len(j) < 3 + lag:
         return None
     # yaw increments about the vertical, the standstill gyro bias removed (a consumer gyro's
     # 0.3°/s would turn the carried-back heading by 10° in half a minute)
     dyaw = np.r_[0.0, np.cumsum(((pre.gyro_mean - bias) @ R0.T)[:, 2] * pre.T)]
     # intervals at standstill up to each epoch: a chord spanning one is skipped
     st = np.r_[0, np.cumsum(static.astype(int))]
-    a, b = j[:-1], j[1:]
+    a, b = j[:-lag], j[lag:]
     dt = inp.t_ep[b] - inp.t_ep[a]
     d = inp.gnss_z[b] - inp.gnss_z[a]
     dist = np.hypot(d[:, 0], d[:, 1])
     ok = (
         (dist >= 0.5)
         & (dist / np.maximum(dt, 1e-9) >= 0.5)
-        & (dt <= 5.0)
+        & (dt <= 5.0 * lag)
         & (np.abs(dyaw[b] - dyaw[a]) <= np.radians(45))
         & (st[b] == st[a])
         & ~_jumps(dist, dt)
@@ -127,7 +142,15 @@ def gnss_course(
     first = inp.t_ep[a[ok]]
     ok &= inp.t_ep[a] <= max(first[0] + horizon_s, first[min(4, len(first) - 1)])
     psi0 = np.arctan2(d[ok, 1], d[ok, 0]) - 0.5 * (dyaw[a[ok]] + dyaw[b[ok]])
-    if inp.has_wheel:  # a car backing out of a parking space moves against its heading
+    side = inp.body_v[:, 0] if inp.body_v is not None else None
+    if inp.has_wheel and side is not None and np.isfinite(side).any():
+        # an odometry that measures its sideways velocity (a mecanum base, a drone's or a
+        # visual odometry): the track runs at its velocity's angle to the heading (an omni
+        # base driving sideways took that for its heading without a magnetometer: 44 m)
+        c = np.r_[0.0, np.cumsum(np.nan_to_num(inp.speed))]
+        cl = np.r_[0.0, np.cumsum(np.nan_to_num(side))]
+        psi0 = psi0 - np.arctan2(cl[b[ok] + 1] - cl[a[ok]], c[b[ok] + 1] - c[a[ok]])
+    elif inp.has_wheel:  # a car backing out of a parking space moves against its heading
         c = np.r_[0.0, np.cumsum(np.nan_to_num(inp.speed))]
         psi0 = psi0 + np.pi * ((c[b[ok] + 1] - c[a[ok]]) < 0)
     w = dist[ok] ** 2
@@ -148,7 +171,8 @@ def gnss_course(
         keep = np.abs(resid) <= max(3.0 * mad, np.radians(5.0))
         psi0, w, tc, om = psi0[keep], w[keep], tc[keep], om[keep]
         mean = np.angle(np.sum(w * np.exp(1j * psi0)))
-    n_eff = w.sum() ** 2 / np.sum(w**2)
+    # (chords ``lag`` fixes long overlap: 1 in ``lag`` of them is independent)
+    n_eff = w.sum() ** 2 / np.sum(w**2) / lag
     if n_eff < 3:
         return None
     r = np.angle(np.exp(1j * (psi0 - mean)))

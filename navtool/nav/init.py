@@ -120,6 +120,10 @@ def initialize(
             n.gyro_bias_sigma_rps if moving_start else 2e-4,
             MOVING_COURSE_S if moving_start else COURSE_S,
             fit_bias=moving_start and not bias_known,
+            # (the longer chords of a slow, noisy track only where nothing else gives a
+            # heading: beside a magnetometer's, a lot's curved 2-fix chords turned its causal
+            # filter's outage drift 3.3 → 5.7 %)
+            lags=(1, 2, 3, 5) if source.startswith("none") else (1,),
         )
         # the magnetometer's heading is good to ~10° (local disturbance, residual iron); a
         # GNSS track known to better than that wins (the whole log is known: offline)

@@ -567,16 +567,20 @@ def _fuse(
             "taken as 0 (east) until its accelerations against the fixes correct it — check "
             "the heading, or give a magnetometer or [filter] initial_heading_deg"
         )
-    elif inp.has_gnss and info.heading_source.startswith("none") and not static.all():
+    search_heading = (
+        cfg.vehicle.ground
+        and inp.has_gnss
+        and info.heading_source.startswith("none")
+        and not static.all()
+        and still is None
+    )
+    if search_heading:
         # a ground vehicle whose track gave no course (its chords scatter beyond 10°: fixes
-        # too noisy for its speed) starts facing east, sure of it: 138° off on a simulated
-        # straight drive before outlying fixes were kept out of the course, 560 m RMS
-        warnings.append(
-            "the heading at the start is unknown (no magnetometer or device orientation, and "
-            "the GNSS track's chords scatter too much to give the course): taken as 0 (east) "
-            "— if the path comes out turned or refusing fixes, give a magnetometer or "
-            "[filter] initial_heading_deg"
-        )
+        # too noisy for its speed, a robot turning on the spot between short legs) started
+        # facing east, sure of it (an omni base 166° off, 44 m RMS): the heading is searched
+        # below, from eight starts, and left open (σ 30°) for the fixes to refine
+        P0[TH.stop - 1, :] = P0[:, TH.stop - 1] = 0.0
+        P0[TH.stop - 1, TH.stop - 1] = np.radians(HEADING_SEARCH_SIGMA_DEG) ** 2
     if (
         still is not None
         and cfg.filter.imu_orientation == "off"
@@ -637,6 +641,8 @@ def _fuse(
         max(base.noise.nhc_sigma_mps, COLD_ODO_SIGMA),
     )
     ekf = make(cfg)
+    if search_heading:
+        x0, info = _searched_heading(ekf, x0, P0_held, static, info, warnings)
     # (when smoothing this pass is never the last: its smoothed covariance is not needed)
     run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth, with_cov=False)
     unk = measured_unknown_sigma(
@@ -969,6 +975,48 @@ def _causal(ekf: Ekf, x0: State, P0, static) -> tuple[Trajectory, np.ndarray, di
 def _mounting_rpy(xs: np.ndarray) -> np.ndarray:
     """(N, 3) xyz Euler angles of the IMU→vehicle rotation per epoch of packed states."""
     return Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
+
+
+HEADING_SEARCH_SIGMA_DEG = 30.0  # the σ each start of the search is given: half its spacing
+
+
+def _searched_heading(ekf: Ekf, x0: State, P0, static, info, warnings: list[str]):
+    """The start heading of a ground vehicle nothing else gave it (no magnetometer or device
+    orientation, no course from its track): eight causal passes from headings 45° apart,
+    each open by ``HEADING_SEARCH_SIGMA_DEG``, and the one whose fixes fit best — the
+    smallest median normalized innovation over every fix, refused ones included (a start
+    far off refuses them) — is kept. A multiple-hypothesis start, as a filter bank's
+    (Magill, IEEE T-AC 10(4), 1965), run offline one hypothesis at a time. Said."""
+    from dataclasses import replace as dreplace
+
+    from navtool.nav.init import _rz
+
+    scores = []
+    for k in range(8):
+        Rz = _rz(k * np.pi / 4)
+        s = x0.copy()
+        s.R, s.v = Rz @ x0.R, Rz @ x0.v
+        g = ekf.run(s, P0, static, reanchor=True, robust=True).nis["gnss"]
+        scores.append(float(np.median(g[:, 1])) if len(g) else np.inf)
+    k = int(np.argmin(scores))
+    Rz = _rz(k * np.pi / 4)
+    best = x0.copy()
+    best.R, best.v = Rz @ x0.R, Rz @ x0.v
+    yaw = float(np.degrees(np.arctan2(best.R[1, 0], best.R[0, 0])))
+    second = sorted(scores)[1]
+    warnings.append(
+        "the heading at the start is unknown to the log (no magnetometer or device "
+        "orientation, and the GNSS track's chords scatter too much to give the course): "
+        f"searched from eight starts against the fixes, {yaw:.0f}° (ENU) fits best (median "
+        f"NIS {scores[k]:.2g}, the next {second:.2g})"
+        + (
+            " — barely better than another: check the path, or give a magnetometer or "
+            "[filter] initial_heading_deg"
+            if second < 2.0 * scores[k]
+            else ""
+        )
+    )
+    return best, dreplace(info, heading_source="GNSS fit (searched)", yaw_deg=yaw)
 
 
 def _pass(
