@@ -367,3 +367,19 @@ def test_gnss_track_length_is_not_lengthened_by_the_fixes_noise():
     res = fuse(replace(rec, wheel=None))
     (c,) = [c for c in res.checks["fused"]["checks"] if c["check"] == "path_vs_gnss_track"]
     assert c["value"] == pytest.approx(1.0, abs=0.02)  # was 0.928
+
+
+def test_gnss_track_check_is_as_wide_as_the_tracks_own_noise():
+    """A slow simulated flight (2 min, 1.7 m fixes): its eleven moving chords of 2–13 m are
+    known to ±12 % only, and its right smoothed path (0.40 m RMS) read 0.88 of the GNSS
+    track: "failed". The ±10 % is widened to 3 σ of the track's own noise there; a long
+    drive keeps ±10 %."""
+    from navtool.sim import simulate
+
+    res = fuse(simulate("flight", seed=2, duration_s=120, n_outages=0))
+    c = {x["check"]: x for x in res.checks["fused"]["checks"]}["path_vs_gnss_track"]
+    assert c["passed"] and c["limit"][1] > 1.2, c
+    assert res.checks["fused"]["verdict"] == "pass"
+    car = fuse(simulate("drive", seed=20, duration_s=600, n_outages=0))
+    c = {x["check"]: x for x in car.checks["fused"]["checks"]}["path_vs_gnss_track"]
+    assert c["limit"] == [0.9, 1.1] and c["passed"], c

@@ -279,10 +279,11 @@ def _lag_s(t: np.ndarray, p: np.ndarray, tr: np.ndarray, pr: np.ndarray) -> floa
     return float(shifts[k]) if rms[k] < 0.8 * rms[len(shifts) // 2] else None
 
 
-def _ratio(check: str, r: float, cause: str) -> dict:
-    """A ratio check: passed within ``SPEED_RATIO``."""
-    ok = SPEED_RATIO[0] <= r <= SPEED_RATIO[1]
-    return _result(check, r, list(SPEED_RATIO), "ratio", ok, cause)
+def _ratio(check: str, r: float, cause: str, bounds: tuple[float, float] = SPEED_RATIO) -> dict:
+    """A ratio check: passed within ``bounds`` (``SPEED_RATIO`` unless the reference's own
+    noise is wider)."""
+    ok = bounds[0] <= r <= bounds[1]
+    return _result(check, r, [round(b, 3) for b in bounds], "ratio", ok, cause)
 
 
 def _yaw(q: np.ndarray) -> np.ndarray:
@@ -442,11 +443,18 @@ def check_solution(
             if gl > 20.0:
                 sl = _chord_len(ps, mc)
                 cause = _CAUSE.get(name, "speed scale (wheel units?) or a diverged solution")
+                # the track's own uncertainty: each chord's ends' noise along it (a slow
+                # drone's eleven 2–13 m chords between 1.7 m fixes: ±12 % — its right path
+                # read 0.88 of them and "failed"); the ±10 % widened to 3 σ of it
+                sg = ev.gnss_sig_h[inside]
+                sd = float(np.sqrt(np.sum((sg[1:] ** 2 + sg[:-1] ** 2)[mc])))
+                tol = max(SPEED_RATIO[1] - 1.0, 3.0 * sd / gl)
                 out.append(
                     _ratio(
                         "path_vs_gnss_track",
                         sl / gl,
                         f"path {sl:.0f} m where the GNSS track is {gl:.0f} m: {cause}",
+                        (1.0 - tol, 1.0 + tol),
                     )
                 )
             if name not in ("dead_reckoning",) and np.isfinite(ev.gnss_sig_v):
