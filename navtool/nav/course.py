@@ -228,3 +228,49 @@ def _fit(t: np.ndarray, om: np.ndarray, y: np.ndarray, w: np.ndarray, slope: boo
     sw = np.sqrt(w)[:, None]
     c, *_ = np.linalg.lstsq(X * sw, y * sw[:, 0], rcond=None)
     return tuple(float(x) for x in c), y - X @ c
+
+
+def rz(yaw: float) -> np.ndarray:
+    """The rotation about the navigation frame's up by ``yaw`` (rad)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+HEADING_SEARCH_SIGMA_DEG = 30.0  # the σ each start of the search is given: half its spacing
+
+
+def searched_heading(ekf, x0, P0, static, info, warnings: list[str]):
+    """The start heading of a ground vehicle nothing else gave it (no magnetometer or device
+    orientation, no course from its track): eight causal passes from headings 45° apart,
+    each open by ``HEADING_SEARCH_SIGMA_DEG``, and the one whose fixes fit best — the
+    smallest median normalized innovation over every fix, refused ones included (a start
+    far off refuses them) — is kept. A multiple-hypothesis start, as a filter bank's
+    (Magill, IEEE T-AC 10(4), 1965), run offline one hypothesis at a time. Said."""
+    from dataclasses import replace as dreplace
+
+    scores = []
+    for k in range(8):
+        Rz = rz(k * np.pi / 4)
+        s = x0.copy()
+        s.R, s.v = Rz @ x0.R, Rz @ x0.v
+        g = ekf.run(s, P0, static, reanchor=True, robust=True).nis["gnss"]
+        scores.append(float(np.median(g[:, 1])) if len(g) else np.inf)
+    k = int(np.argmin(scores))
+    Rz = rz(k * np.pi / 4)
+    best = x0.copy()
+    best.R, best.v = Rz @ x0.R, Rz @ x0.v
+    yaw = float(np.degrees(np.arctan2(best.R[1, 0], best.R[0, 0])))
+    second = sorted(scores)[1]
+    warnings.append(
+        "the heading at the start is unknown to the log (no magnetometer or device "
+        "orientation, and the GNSS track's chords scatter too much to give the course): "
+        f"searched from eight starts against the fixes, {yaw:.0f}° (ENU) fits best (median "
+        f"NIS {scores[k]:.2g}, the next {second:.2g})"
+        + (
+            " — barely better than another: check the path, or give a magnetometer or "
+            "[filter] initial_heading_deg"
+            if second < 2.0 * scores[k]
+            else ""
+        )
+    )
+    return best, dreplace(info, heading_source="GNSS fit (searched)", yaw_deg=yaw)

@@ -23,6 +23,7 @@ from navtool.nav.course import (
     gnss_velocity_at_start,
     vehicle_accel,
 )
+from navtool.nav.course import rz as _rz
 from navtool.nav.ekf import BA, BG, GM, K_, LA, LI, M_, NX, P_, S_, TAU, TH, V_, State, gm_sigmas
 from navtool.nav.inputs import NavInputs
 from navtool.nav.preint import Preintegrated
@@ -43,11 +44,6 @@ class InitInfo:
     # where each exists: two references that disagree by tens of degrees are worth a word
     mag_yaw: float | None = None
     device_yaw: float | None = None
-
-
-def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
 UNKNOWN_AIRCRAFT_HEADING_SIGMA_DEG = 30.0

@@ -38,6 +38,7 @@ from navtool.nav.consistency import (
     outage_exits,
     scale_warnings,
 )
+from navtool.nav.course import HEADING_SEARCH_SIGMA_DEG, searched_heading
 from navtool.nav.ekf import BA, BG, GM, LA, LI, NX, SG, TAU, TH, Ekf, State, rts_smooth
 from navtool.nav.gnss_error import (
     gm_keys,
@@ -642,7 +643,7 @@ def _fuse(
     )
     ekf = make(cfg)
     if search_heading:
-        x0, info = _searched_heading(ekf, x0, P0_held, static, info, warnings)
+        x0, info = searched_heading(ekf, x0, P0_held, static, info, warnings)
     # (when smoothing this pass is never the last: its smoothed covariance is not needed)
     run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth, with_cov=False)
     unk = measured_unknown_sigma(
@@ -975,48 +976,6 @@ def _causal(ekf: Ekf, x0: State, P0, static) -> tuple[Trajectory, np.ndarray, di
 def _mounting_rpy(xs: np.ndarray) -> np.ndarray:
     """(N, 3) xyz Euler angles of the IMU→vehicle rotation per epoch of packed states."""
     return Rotation.from_matrix(xs[:, 23:32].reshape(-1, 3, 3)).as_euler("xyz")
-
-
-HEADING_SEARCH_SIGMA_DEG = 30.0  # the σ each start of the search is given: half its spacing
-
-
-def _searched_heading(ekf: Ekf, x0: State, P0, static, info, warnings: list[str]):
-    """The start heading of a ground vehicle nothing else gave it (no magnetometer or device
-    orientation, no course from its track): eight causal passes from headings 45° apart,
-    each open by ``HEADING_SEARCH_SIGMA_DEG``, and the one whose fixes fit best — the
-    smallest median normalized innovation over every fix, refused ones included (a start
-    far off refuses them) — is kept. A multiple-hypothesis start, as a filter bank's
-    (Magill, IEEE T-AC 10(4), 1965), run offline one hypothesis at a time. Said."""
-    from dataclasses import replace as dreplace
-
-    from navtool.nav.init import _rz
-
-    scores = []
-    for k in range(8):
-        Rz = _rz(k * np.pi / 4)
-        s = x0.copy()
-        s.R, s.v = Rz @ x0.R, Rz @ x0.v
-        g = ekf.run(s, P0, static, reanchor=True, robust=True).nis["gnss"]
-        scores.append(float(np.median(g[:, 1])) if len(g) else np.inf)
-    k = int(np.argmin(scores))
-    Rz = _rz(k * np.pi / 4)
-    best = x0.copy()
-    best.R, best.v = Rz @ x0.R, Rz @ x0.v
-    yaw = float(np.degrees(np.arctan2(best.R[1, 0], best.R[0, 0])))
-    second = sorted(scores)[1]
-    warnings.append(
-        "the heading at the start is unknown to the log (no magnetometer or device "
-        "orientation, and the GNSS track's chords scatter too much to give the course): "
-        f"searched from eight starts against the fixes, {yaw:.0f}° (ENU) fits best (median "
-        f"NIS {scores[k]:.2g}, the next {second:.2g})"
-        + (
-            " — barely better than another: check the path, or give a magnetometer or "
-            "[filter] initial_heading_deg"
-            if second < 2.0 * scores[k]
-            else ""
-        )
-    )
-    return best, dreplace(info, heading_source="GNSS fit (searched)", yaw_deg=yaw)
 
 
 def _pass(
