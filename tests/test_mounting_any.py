@@ -120,3 +120,29 @@ def test_a_mirrored_gnss_track_is_named(mistake, vel):
     says = "turns against the receiver's own velocity" if vel else "GNSS track is a mirror"
     with pytest.raises(DataError, match=says):
         fuse(bad)
+
+
+@pytest.mark.parametrize("yaw", [90.0, -45.0])
+def test_turned_imu_on_a_straight_drive_with_coarse_fixes(yaw):
+    """A straight simulated 2 min drive (seed 1), no wheels, 1 Hz 2 m fixes without
+    velocity, the IMU turned about the vertical: the fixes' speed change correlates only
+    0.48 with the IMU's forward force (their noise), while its straight stretches agree on the
+    yaw to 0.6°; refused at a correlation of 0.7, the turn went unseen (the axes check has no
+    turns to tell it by) and the drive was fused 51 m off. Now the stretches' agreement is
+    the evidence: the yaw within 1°, the drive within 1.5 m."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.nav.mounting import mounting
+    from navtool.sim.profiles import Vehicle
+
+    rec = simulate("drive", seed=1, duration_s=120, n_outages=1,
+                   vehicle=Vehicle(imu_mounting_rpy_deg=(0.0, 0.0, yaw)))  # fmt: skip
+    rec = replace(rec, wheel=None)
+    m = mounting(rec)
+    assert abs((m["rpy_deg"][2] - yaw + 180) % 360 - 180) < 1.0
+    assert m["accel_correlation"] < 0.7 and m["yaw_sigma_deg"] < 5.0
+    res = fuse(rec)
+    gt = rec.references["/ground_truth/odom"]
+    sol = res.solutions["fused"]
+    pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, rec.origin), rec.origin)
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.sqrt(np.mean(np.sum((pos[:, :2] - ref) ** 2, axis=1))) < 1.5

@@ -229,6 +229,12 @@ def mounting(rec: Recording) -> dict:
     # a weaker correlation still fixes the direction (the Husky: 0.44 over 4705, yaw 95.7°
     # against the 90° its URDF says)
     min_corr = 0.7 if straight.sum() >= 100 or used < 1000 else 0.3
+    if straight.sum() >= 100 and used >= 1000 and np.isfinite(yaw_sd) and yaw_sd <= 5.0:
+        # a receiver's speed change from 1 Hz fixes without velocity is noisy beside the
+        # IMU's (correlation 0.48 on a simulated drive) while the straight stretches agree
+        # on the yaw to 0.6° (jackknife): refused at 0.7, its IMU turned 90° went unseen
+        # and the drive was fused 51 m off; the stretches' agreement is the evidence
+        min_corr = 0.3
     if corr < min_corr or not 0.7 < gain < 1.4:
         raise CalibrationError(
             f"mounting: the IMU's acceleration does not follow the wheel speed's (correlation "
