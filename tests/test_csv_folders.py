@@ -97,3 +97,24 @@ def test_one_half_of_the_imu_or_a_file_without_sensors_refused(tmp_path, drive):
         (d / f).unlink()
     with pytest.raises(ConfigError, match="Light.csv"):
         read_recording(d)  # nothing else in the folder: the file's own refusal
+
+
+def test_phyphox_meta_time_puts_the_export_on_utc(tmp_path, drive):
+    """phyphox's meta/time.csv gives each START's system time: the export's stamps (from the
+    experiment's start) go onto UTC, a pause's later START shifting what follows it."""
+    d = _export(tmp_path / "e", drive)
+    rel = read_recording(d)
+    (d / "meta").mkdir()
+    t_start = 1_735_000_000.25  # Unix s
+    (d / "meta" / "time.csv").write_text(
+        '"event","experiment time","system time","system time text"\n'
+        f'"START",0.000000000E0,{t_start:.3f},"2024-12-24 00:26:40.250 UTC+00:00"\n'
+        f'"PAUSE",4.000000000E1,{t_start + 40:.3f},"…"\n'
+        f'"START",4.000000000E1,{t_start + 70:.3f},"…"\n'
+    )
+    r = read_recording(d)
+    t0 = round(t_start * 1e9)
+    rel_t = np.asarray(rel.imu.t_ns)
+    want = rel_t + t0 + np.where(rel_t >= 40_000_000_000, 30_000_000_000, 0)
+    np.testing.assert_array_equal(np.asarray(r.imu.t_ns), want)
+    assert "meta/time.csv" in " ".join(r.provenance["notes"])

@@ -186,6 +186,29 @@ def _open(path: Path, mapping: Mapping, msg_dirs: tuple[str, ...], dbc=()) -> Ra
         return read_bag(path, mapping, msg_dirs, progress=update, dbc=dbc)
 
 
+def _on_folder_clocks(logs: list[RawLog], in_dir: set[Path], mapping: Mapping) -> None:
+    """The CSVs of a phyphox export folder (its ``meta/time.csv``) put on UTC, said."""
+    from navtool.io.readers.csv_read import folder_clock, on_folder_clock
+
+    if mapping.csv is not None:
+        return
+    clocks: dict[Path, list | None] = {}
+    for lg in logs:
+        src = [Path(s) for s in lg.sources]
+        if len(src) != 1 or src[0] not in in_dir or src[0].suffix.lower() != ".csv":
+            continue
+        d = src[0].parent
+        if d not in clocks:
+            clocks[d] = folder_clock(d)
+        if clocks[d] is None:
+            continue
+        for r in lg.streams:
+            on_folder_clock(r, clocks[d])
+        lg.metadata.setdefault("navtool.notes", {})[f"folder_clock:{d}"] = (
+            f"{d}: the stamps put on UTC by meta/time.csv (phyphox: each START's system time)"
+        )
+
+
 def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
     """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
     if raw.msgtype in ("csv", "can") or raw.msgtype.startswith(
@@ -391,6 +414,7 @@ def read_recording(
             passed.append((p, exc))
     if passed and not logs and not can_paths:
         raise passed[0][1]
+    _on_folder_clocks(logs, in_dir, mapping)
     if passed:
         logs[0].metadata.setdefault("navtool.notes", {})["csv_passed"] = (
             f"{passed[0][0].parent}: left out, no sensor columns navtool reads: "

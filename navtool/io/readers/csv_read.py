@@ -239,6 +239,39 @@ def iso_times_ns(raw: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
     return np.where(empty, 0, t), empty
 
 
+def folder_clock(folder: Path) -> list[tuple[float, int]] | None:
+    """A phyphox export's clock (``meta/time.csv``: each START's experiment time, s, and
+    system time, Unix s): [(experiment time s, Unix ns at it)], or None. Its CSVs' ``Time
+    (s)`` runs from the experiment's start and over its pauses; each START puts what follows
+    on UTC."""
+    f = folder / "meta" / "time.csv"
+    if not f.is_file():
+        return None
+    try:
+        rows = list(csv.reader(f.read_text(encoding="utf-8-sig").splitlines()))
+        head = [h.strip().lower() for h in rows[0]]
+        ie, ix, isys = head.index("event"), head.index("experiment time"), head.index("system time")
+        out = [
+            (float(r[ix]), round(float(r[isys]) * 1e9))
+            for r in rows[1:]
+            if len(r) > max(ie, ix, isys) and r[ie].strip().upper() == "START"
+        ]
+    except (ValueError, IndexError, OSError):
+        return None
+    return sorted(out) or None
+
+
+def on_folder_clock(raw: RawStream, clock: list[tuple[float, int]]) -> None:
+    """``raw``'s stamps (ns from the experiment's start) moved onto UTC by ``clock``
+    (``folder_clock``), in place."""
+    t = np.asarray(raw.t_ns, np.int64)
+    out = t.copy()
+    for exp_s, sys_ns in clock:  # each START's offset from its experiment time on
+        m = t >= round(exp_s * 1e9) - 1
+        out[m] = t[m] + (sys_ns - round(exp_s * 1e9))
+    raw.t_ns = out
+
+
 def _intervals(t_ns: np.ndarray) -> np.ndarray:
     """Each sample's interval from the previous one, s (the first: its next's)."""
     d = np.diff(np.asarray(t_ns, np.int64)) * 1e-9
