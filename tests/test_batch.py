@@ -35,7 +35,8 @@ def fleet(tmp_path_factory):
         "[vehicle]\nwheelbase_m = 3.6\nimu_lever_m = [1.8, 0, 0.8]\ngnss_lever_m = [2.0, 0, 2.4]\n"
     )
     write_ros1_bag(simulate("drive", seed=1, duration_s=90, n_outages=1), logs / "a1.bag")
-    (logs / "cut.mcap").write_bytes((logs / "a.mcap").read_bytes()[:200_000])
+    # cut before its first chunk ends: nothing to recover
+    (logs / "cut.mcap").write_bytes((logs / "a.mcap").read_bytes()[:2_000])
     kmh = simulate("drive", seed=4, duration_s=90, n_outages=0)
     kmh = replace(kmh, wheel=replace(kmh.wheel, speed_mps=kmh.wheel.speed_mps * 3.6))
     write_recording(kmh, logs / "kmh.mcap")

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import JACKAL
 
 from navtool.io import read_recording, write_recording
 from navtool.io.writers.bag1 import write_ros1_bag
@@ -219,34 +220,87 @@ def test_ingest_to_a_ros1_bag_reads_back_with_rosbags(logs, cli, tmp_path):
         assert [bytes(b) for b in pl.items()] == [m[1] for m in msgs], topic
 
 
-@pytest.mark.parametrize("cut", ["half", "unindexed"])
-def test_truncated_ros1_bag_is_one_clear_line(logs, cli, tmp_path, cut):
+@pytest.mark.parametrize("cut", ["half", "unindexed", "active"])
+def test_ros1_bag_not_closed_is_read_from_its_chunks(logs, cli, tmp_path, cut):
     """A ROS 1 bag cut in the middle of a chunk, or one whose index was never written (a
-    recorder that was killed: index_pos 0): exit 2 naming the file, no traceback."""
-    data = bytearray(logs["ros1"].read_bytes())
+    recorder that was killed: index_pos 0, left as ``.bag.active``): its intact chunks read
+    (the messages a prefix of the closed bag's, to the ns and bit), said in one line, the
+    output's copy of the input from them too; the input untouched."""
+    from rosbags.highlevel import AnyReader
+
+    closed = _as_recorded(logs["ros1"], tmp_path / "recorded.bag")
+    data = bytearray(closed.read_bytes())
     if cut == "half":
         data = data[: len(data) // 2]
     else:
         at = data.index(b"index_pos=", 13) + len(b"index_pos=")
         data[at : at + 8] = bytes(8)
-    bad = tmp_path / "cut.bag"
+    bad = tmp_path / ("cut.bag.active" if cut == "active" else "cut.bag")
     bad.write_bytes(bytes(data))
+    before = hashlib.sha256(bad.read_bytes()).hexdigest()
+    r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
+    assert r.code == 0, r.err
+    assert f"{bad.name}: a ROS 1 bag without its index" in r.err
+    assert ("cut off, dropped" in r.err) == (cut == "half")
+    assert hashlib.sha256(bad.read_bytes()).hexdigest() == before
+    full = read_recording(closed)
+    got = read_recording(bad)
+    n, m = len(got.imu.t_ns), len(got.gnss.t_ns)
+    if cut == "half":
+        assert 0.3 < n / len(full.imu.t_ns) < 0.7 and 0.3 < m / len(full.gnss.t_ns) < 0.7
+    else:
+        assert n == len(full.imu.t_ns) and m == len(full.gnss.t_ns)
+    assert got.provenance["sources"] == [str(bad)]
+    np.testing.assert_array_equal(got.imu.t_ns, full.imu.t_ns[:n])
+    np.testing.assert_array_equal(got.imu.accel_b_mps2, full.imu.accel_b_mps2[:n])
+    np.testing.assert_array_equal(got.gnss.lat_deg, full.gnss.lat_deg[:m])
+    k = len(got.wheel.t_ns)
+    np.testing.assert_array_equal(got.wheel.speed_mps, full.wheel.speed_mps[:k])
+    with AnyReader([tmp_path / "f.mcap"]) as reader:  # the input's topics copied from it
+        topics = {c.topic for c in reader.connections}
+        imu = [c for c in reader.connections if c.topic == "/imu"]
+        n_imu = sum(1 for _ in reader.messages(imu))
+    assert "/imu" in topics and "/navtool/fused/odom" in topics and n_imu == n
+
+
+def _as_recorded(src: Path, out: Path) -> Path:
+    """``src``'s messages in time order, as ``rosbag record`` writes them (navtool's writer
+    puts each topic's together): a cut file then holds every topic up to the cut."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Writer
+
+    with AnyReader([src]) as reader, Writer(out) as w:
+        conns = {
+            c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
+            for c in reader.connections
+        }
+        msgs = sorted(((t, c.id, bytes(d)) for c, t, d in reader.messages()), key=lambda m: m[0])
+        for t, cid, d in msgs:
+            w.write(conns[cid], t, d)
+    return out
+
+
+def test_ros1_bag_cut_in_its_first_chunk_is_one_clear_line(logs, cli, tmp_path):
+    """Nothing intact to read (cut inside the first chunk): exit 2 naming the file."""
+    bad = tmp_path / "cut.bag"
+    bad.write_bytes(logs["ros1"].read_bytes()[:3000])
     r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
     assert r.code == 2, r.err
     assert "cut.bag" in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1
     assert not (tmp_path / "f.mcap").exists()
 
 
 @pytest.mark.parametrize("conn", [0, 1])
 @pytest.mark.parametrize("cmd", ["ingest", "fuse"])
-def test_damaged_ros1_connection_record_is_one_clear_line(cmd, conn, cli, tmp_path):
+def test_damaged_ros1_index_is_read_from_the_chunks(cmd, conn, cli, tmp_path):
     """A connection record in a bag's index whose message-definition field claims more bytes
-    than its header holds (Jackal: 0 the IMU's, 1 the odometry's): exit 2 naming the file —
-    not a reader that loses the topic's type and goes on without the wheel odometry, nor a
-    traceback from closing a reader that never opened."""
+    than its header holds (Jackal: 0 the IMU's, 1 the odometry's): the chunks' own connection
+    records hold the types, so every message is read from them, said — not a reader that
+    loses the topic's type and goes on without the wheel odometry, nor a traceback."""
     import struct
 
-    data = bytearray((Path(__file__).parent / "data/rl_jackal_test2/test2.bag").read_bytes())
+    data = bytearray(JACKAL.read_bytes())
     hits, i = [], data.find(b"message_definition=")
     while i >= 0:
         hits.append(i)
@@ -256,10 +310,11 @@ def test_damaged_ros1_connection_record_is_one_clear_line(cmd, conn, cli, tmp_pa
     bad = tmp_path / "damaged.bag"
     bad.write_bytes(bytes(data))
     r = cli(cmd, bad, "-o", tmp_path / "out.mcap")
-    assert r.code == 2, r.err
-    assert "damaged.bag" in r.err and "damaged" in r.err.split("damaged.bag", 1)[1]
-    assert "Traceback" not in r.err and len(r.err.strip().splitlines()) == 1
-    assert not (tmp_path / "out.mcap").exists()
+    assert r.code == 0, r.err
+    assert "damaged.bag: a ROS 1 bag without its index" in r.err and "Traceback" not in r.err
+    got, ref = read_recording(bad), read_recording(JACKAL)
+    np.testing.assert_array_equal(got.imu.t_ns, ref.imu.t_ns)
+    np.testing.assert_array_equal(got.wheel.speed_mps, ref.wheel.speed_mps)
 
 
 def test_damaged_record_of_a_copied_ros1_topic_is_one_clear_line(cli, tmp_path):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import JACKAL, NEU, XIO
+from conftest import HUSKY, JACKAL, NEU, XIO
 
 from navtool.errors import DataError, TopicError
 from navtool.io import Mapping, read_recording, write_recording
@@ -132,13 +132,62 @@ def test_missing_file(cli, tmp_path):
 
 
 def test_truncated_mcap(cli, tmp_path):
-    rec = simulate("static", seed=1, duration_s=20)
-    full = write_recording(rec, tmp_path / "full.mcap").read_bytes()
+    """An MCAP file cut off (a recorder killed before its summary and footer): the records
+    before the cut read, said in one line; cut before its first message, one clear line,
+    exit 2."""
+    rec = simulate("static", seed=1, duration_s=120)  # (several chunks: one is cut)
+    full_path = write_recording(rec, tmp_path / "full.mcap")
+    full = full_path.read_bytes()
     bad = tmp_path / "trunc.mcap"
     bad.write_bytes(full[: len(full) // 2])
     r = cli("info", bad)
+    assert r.code == 0, r.err
+    assert "trunc.mcap: an MCAP file without its index" in r.err
+    got, ref = read_recording([bad]), read_recording([full_path])
+    n = len(got.imu.t_ns)
+    assert 0 < n < len(ref.imu.t_ns)
+    np.testing.assert_array_equal(got.imu.t_ns, ref.imu.t_ns[:n])
+    np.testing.assert_array_equal(got.imu.gyro_b_rps, ref.imu.gyro_b_rps[:n])
+    bad.write_bytes(full[:300])
+    r = cli("info", bad)
     assert r.code == 2 and "trunc.mcap" in r.err and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+def test_real_bag_cut_off(cli, tmp_path):
+    """The real Husky bag (rosbag record, chunks interleaved in time) cut at 83 %, as a
+    recorder killed by a flat battery leaves it: fused from its first 331 s, the cut said.
+    Its skid-steer turns' vibration reads as 8 m/s of "centripetal" speed against the 0.9 m/s
+    its fixes and wheels agree on: that alone is not a fault of the fixes (it was: exit 2)."""
+    data = HUSKY.read_bytes()
+    bad = tmp_path / "husky.bag"
+    bad.write_bytes(data[: len(data) * 83 // 100])
+    r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
+    assert r.code == 0, r.err
+    assert "husky.bag: a ROS 1 bag without its index" in r.err
+    assert "over 331.0 s; the last chunk, cut off, dropped" in r.err
+    rec = read_recording([bad])
+    assert (rec.imu.t_ns[-1] - rec.imu.t_ns[0]) * 1e-9 == pytest.approx(331.0, abs=0.1)
+    assert len(rec.imu.t_ns) == 9935 and len(rec.gnss.t_ns) == 828
+
+
+@pytest.mark.parametrize("path", [XIO, NEU])
+@pytest.mark.parametrize("frac", [37, 83])
+def test_real_csv_cut_off(cli, tmp_path, path, frac):
+    """A real CSV cut in the middle of a line (a logger killed): its last row, incomplete or
+    cut inside a number ("…e-0" of "…e-05", a trailing delimiter), is left out and said; the
+    rows before it read as in the whole file (it was: exit 2, "NaN values, fix the source")."""
+    data = path.read_bytes()
+    bad = tmp_path / path.name
+    bad.write_bytes(data[: len(data) * frac // 100])
+    r = cli("info", bad)
+    assert r.code == 0, r.err
+    assert f"{path.name}: its last row is cut off" in r.err
+    got, ref = read_recording([bad]), read_recording([path])
+    n = len(got.imu.t_ns)
+    assert abs(n / len(ref.imu.t_ns) - frac / 100) < 0.05
+    np.testing.assert_array_equal(got.imu.t_ns, ref.imu.t_ns[:n])
+    np.testing.assert_array_equal(got.imu.gyro_b_rps, ref.imu.gyro_b_rps[:n])
 
 
 def test_bag_without_imu(cli, tmp_path):

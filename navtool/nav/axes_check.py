@@ -166,6 +166,14 @@ def check_track_scale(inp: NavInputs, w_vert: np.ndarray, accel_v: np.ndarray, t
     r = float(np.exp(np.median(lr)))
     if 0.2 < r < 5.0:  # (an uncalibrated gyro's bias in the rate: a factor 2 at worst)
         return
+    if inp.has_wheel:
+        # the wheels agree with the fixes: two sensors against the IMU's "turn speed", which
+        # is then not centripetal force (a skid-steer robot's vibration: the Husky's first
+        # 330 s read 8 m/s against its 0.9 m/s fixes and wheels, steadily enough to pass)
+        ws = np.abs(0.5 * (inp.speed[1:] + inp.speed[:-1]))[turn]
+        ok = np.isfinite(ws) & (ws > 0.05)
+        if ok.sum() >= 20 and 0.5 < float(np.median(g_t[ok] / ws[ok])) < 2.0:
+            return
     hint = (
         " (1/57.3: latitude/longitude in radians read as degrees? map them in degrees)"
         if 1 / 100 < r < 1 / 35

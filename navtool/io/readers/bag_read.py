@@ -183,6 +183,22 @@ def _is_estimate(topic: str) -> bool:
     return any(w in topic + "/" for w in _ESTIMATE_WORDS)
 
 
+def _read_recovered(path: Path, mapping: Mapping, msg_dirs, progress, dbc) -> RawLog | None:
+    """A ROS 1 bag or MCAP file its recorder never closed, read from a closed temporary copy
+    of its intact records (``recover``), said; None when there is nothing to recover."""
+    from navtool.io.readers.recover import recovered_copy
+
+    got = recovered_copy(path)  # (kept until the process ends: the output copies from it)
+    if got is None:
+        return None
+    log = read_bag(got.path, mapping, msg_dirs, progress, dbc)
+    log.sources = [str(path)]
+    for s in log.streams:
+        s.source = str(path)
+    log.metadata.setdefault("navtool.notes", {})["recovered"] = got.note(path)
+    return log
+
+
 def read_bag(
     path: Path,
     mapping: Mapping,
@@ -208,6 +224,9 @@ def read_bag(
     except Exception as exc:  # rosbags raises many reader-specific errors
         reader = PlainMcap.open_or_none(path, ts)  # an MCAP not written by ROS (profile "")
         if reader is None:
+            log = _read_recovered(path, mapping, msg_dirs, progress, dbc)
+            if log is not None:
+                return log
             raise InputError(
                 f"{path}: cannot open as a ROS bag or MCAP file ({exc}); "
                 "is it truncated or of another format?"

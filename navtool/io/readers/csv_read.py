@@ -88,14 +88,17 @@ class _Table:
         try:
             with open(path, newline="", encoding="utf-8-sig") as f:
                 lines = [ln for ln in f if not ln.lstrip().startswith("//")]  # (Xsens notes)
-                if delimiter in (" ", "whitespace"):  # columns aligned by runs of spaces/tabs
-                    rows = [ln.split() for ln in lines]
-                else:
-                    rows = list(csv.reader(lines, delimiter=delimiter))
         except OSError as exc:
             raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
         except UnicodeDecodeError as exc:
             raise InputError(f"{path}: not a text CSV file") from exc
+        # a file cut off in the middle of its last line (a logger killed, a copy interrupted)
+        cut = bool(lines) and not lines[-1].endswith(("\n", "\r"))
+        try:
+            if delimiter in (" ", "whitespace"):  # columns aligned by runs of spaces/tabs
+                rows = [ln.split() for ln in lines]
+            else:
+                rows = list(csv.reader(lines, delimiter=delimiter))
         except csv.Error as exc:  # a damaged file: a quote left open, a line of 128 kB ...
             raise InputError(f"{path}: not a readable CSV file ({exc}); damaged?") from exc
         if not rows:
@@ -109,9 +112,20 @@ class _Table:
         if self.headerless:
             body = [r for r in rows if r]
             self.header = [str(i + 1) for i in range(len(rows[0]))]
+        width = len(self.header)
+        self.note = ""
+        if cut and len(body) > 1 and _cut_row(body, width):
+            # its last row's missing cells would be NaN ("fix the source") or, cut inside a
+            # number, a wrong value ("2.549e-0" of 2.549e-05): the row is left out, said
+            n = len(body[-1])
+            body = body[:-1]
+            self.note = (
+                f"{path.name}: its last row is cut off (no line end"
+                + (f", {n} of {width} cells" if n < width else "")
+                + "): left out; the rows before it are read"
+            )
         if not body:
             raise InputError(f"{path}: a header and no rows of data (truncated or empty export?)")
-        width = len(self.header)
         # a decimal comma (a European spreadsheet's or Phyphox's export, ';'-separated):
         # "0,0123" is 0.0123 when no cell of the first rows has a decimal point
         comma = delimiter == ";" and _decimal_comma(body[:50])
@@ -282,6 +296,17 @@ def _intervals(t_ns: np.ndarray) -> np.ndarray:
     return np.where(d > 0, d, med)
 
 
+def _cut_row(body: list[list[str]], width: int) -> bool:
+    """The last row of a file without a final line end is cut: fewer cells than the header,
+    its last cell empty, or shorter than that column's shortest in the rows before it (a
+    logger's fixed format; a complete row merely missing its line end is kept)."""
+    last = body[-1]
+    if len(last) < width or not last[-1].strip():
+        return True
+    before = [len(r[width - 1].strip()) for r in body[-51:-1] if len(r) >= width]
+    return bool(before) and len(last[width - 1].strip()) < min(before)
+
+
 def _decimal_comma(rows: list[list[str]]) -> bool:
     """Cells like "12,5" and none like "12.5": numbers written with a decimal comma."""
     cells = [c.strip() for r in rows for c in r]
@@ -430,6 +455,8 @@ def read_csv(
                 "axes as given, FLU); give --mapping FILE.toml to read them otherwise"
             )
         }
+    if tab.note:
+        log.metadata.setdefault("navtool.notes", {})[f"csv_cut:{path.name}"] = tab.note
     sensors = {
         "imu": ("accel", "gyro"),
         "mag": ("field",),

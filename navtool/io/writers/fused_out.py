@@ -69,13 +69,16 @@ def copy_input(out: McapOut, rec: Recording) -> None:
     if len(srcs) != 1 or rec.provenance.get("time_window_s"):  # (a window: its streams)
         write_streams(out, rec)
         return
+    from navtool.io.readers.recover import copy_of
+
+    src = copy_of(srcs[0])  # a recording its recorder did not close: the intact part read
     try:
         # one MCAP file, rosbag2 directory (MCAP or db3 storage) or db3 file: its messages
         # copied as they are, not decoded and serialized again
-        if containers.copy_raw(srcs[0], out):
+        if containers.copy_raw(src, out):
             return
         # a ROS 1 bag: every topic converted to CDR, as rosbags-convert does
-        if containers.copy_ros1(srcs[0], out):
+        if containers.copy_ros1(src, out):
             return
     except NavtoolError:
         raise

@@ -1,0 +1,258 @@
+"""Recordings their recorder never closed (killed, out of disk, power cut): read what is intact.
+
+A ROS 1 bag is written as chunks, and its index (connections, chunk infos) only when the
+recording is closed; ``rosbag record`` leaves a ``.bag.active`` file with ``index_pos = 0``
+when it is killed, and a file cut short loses the index and the last chunk. An MCAP file
+written by ``ros2 bag record`` or a Foxglove/custom logger ends with its summary and footer,
+which a cut-off file lacks. Both formats are self-describing before the index: a ROS 1
+bag's chunks carry their connection records (ROS wiki, "Bags/Format/2.0": op 7 inside the
+chunk before the first message of each connection), an MCAP's stream its Schema and Channel
+records before their Messages (MCAP specification, "Records"). ``rosbag reindex`` and
+``mcap recover`` rebuild such files in place; here the intact records are copied into a
+temporary closed file with the formats' own writers (rosbags' ``rosbag1.Writer``, mcap's
+``Writer``) and read from there, so the input is never modified.
+"""
+
+from __future__ import annotations
+
+import atexit
+import mmap
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+@dataclass(frozen=True)
+class Recovered:
+    """A closed copy of a recording that was not: ``path`` (in its own temporary directory,
+    removed by ``cleanup``), what was kept (messages, topics, span in s) and what was lost."""
+
+    path: Path
+    messages: int
+    topics: int
+    span_s: float
+    lost: str  # "" when the cut fell between records
+
+    def note(self, original: Path) -> str:
+        ros1 = self.path.suffix == ".bag"
+        fmt = "a ROS 1 bag" if ros1 else "an MCAP file"
+        tail = f"; {self.lost}" if self.lost else ""
+        fix = "rosbag reindex" if ros1 else "mcap recover"
+        return (
+            f"{original.name}: {fmt} without its index (not closed by its recorder, cut "
+            f"off, or the index damaged): read from its intact records, {self.messages} "
+            f"messages on {self.topics} topics over {self.span_s:.1f} s{tail}; the file is "
+            f"not changed ('{fix}' repairs it in place)"
+        )
+
+    def cleanup(self) -> None:
+        shutil.rmtree(self.path.parent, ignore_errors=True)
+
+
+# the copies made in this process, by the original's path, size and time: the output's copy
+# of the input (``fused_out.copy_input``) reads the same one; the oldest removed beyond KEEP
+# (a batch of cut-off logs), the rest at exit
+_MADE: dict[tuple, Recovered] = {}
+KEEP = 4
+
+
+def copy_of(path: Path) -> Path:
+    """The closed copy this process made of ``path`` (a file, or the one MCAP file of a
+    rosbag2 directory), or ``path`` itself."""
+    for key, got in _MADE.items():
+        if key[0] == str(Path(path).resolve()) or Path(key[0]).parent == Path(path).resolve():
+            return got.path
+    return Path(path)
+
+
+def recovered_copy(path: Path) -> Recovered | None:
+    """A closed temporary copy of the ROS 1 bag or MCAP file ``path`` from its intact records,
+    or None: not such a file, or nothing to recover (no message before the damage). Made once
+    per file and process; removed at exit."""
+    path = Path(path)
+    if path.is_dir():  # a rosbag2 directory of one MCAP file (its metadata.yaml or not)
+        from navtool.io.readers.containers import files
+
+        fs = files(path)
+        if len(fs) != 1 or fs[0].suffix != ".mcap":
+            return None
+        path = fs[0]
+    if not path.is_file():
+        return None
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key in _MADE:
+        return _MADE[key]
+    got = _recover(path)
+    if got is not None:
+        _MADE[key] = got
+        while len(_MADE) > KEEP:
+            _MADE.pop(next(iter(_MADE))).cleanup()
+    return got
+
+
+@atexit.register
+def _cleanup() -> None:
+    while _MADE:
+        _MADE.popitem()[1].cleanup()
+
+
+def _recover(path: Path) -> Recovered | None:
+    with open(path, "rb") as f:
+        head = f.read(16)
+    name = path.name.removesuffix(".active")
+    try:
+        if head.startswith(ROS1_MAGIC):
+            out = _tmp(name if name.endswith(".bag") else name + ".bag")
+            return _guard(out, _ros1(path, out))
+        if head.startswith(MCAP_MAGIC):
+            out = _tmp(name if name.endswith(".mcap") else name + ".mcap")
+            return _guard(out, _mcap(path, out))
+    except Exception:  # noqa: BLE001 - recovery is a second chance: the caller's error stands
+        return None
+    return None
+
+
+def _tmp(name: str) -> Path:
+    return Path(tempfile.mkdtemp(prefix="navtool-recovered-")) / name
+
+
+def _guard(out: Path, got: Recovered | None) -> Recovered | None:
+    if got is None:
+        shutil.rmtree(out.parent, ignore_errors=True)
+    return got
+
+
+def _ros1(path: Path, out: Path) -> Recovered | None:
+    """The chunks of a ROS 1 bag up to the first one that is cut or damaged, rewritten."""
+    from rosbags.rosbag1 import Writer
+
+    from navtool.io.readers.bag1_fast import _U32, _decompress, fields
+    from navtool.io.readers.bag1_scan import _scan
+
+    with open(path, "rb") as fh:
+        data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+    writer = Writer(out)
+    writer.open()
+    conns: dict[int, object] = {}  # the bag's connection id → the writer's connection
+    known: dict[tuple, object] = {}
+    n, topics, t_lo, t_hi, lost = 0, set(), None, None, ""
+    try:
+        i, size = len(ROS1_MAGIC), len(data)
+        while i + 8 <= size:
+            (hl,) = _U32.unpack_from(data, i)
+            if i + 8 + hl > size:
+                lost = "the last record, cut off, dropped"
+                break
+            f = fields(bytes(data[i + 4 : i + 4 + hl]))
+            (dl,) = _U32.unpack_from(data, i + 4 + hl)
+            d0 = i + 8 + hl
+            if d0 + dl > size:
+                lost = "the last chunk, cut off, dropped"
+                break
+            i = d0 + dl
+            if f.get("op", b"\0")[:1] != b"\x05":
+                continue  # the bag header, index data, a partial index: not needed
+            try:
+                buf = np.frombuffer(
+                    _decompress(f.get("compression", b"none").decode(), data[d0 : d0 + dl]),
+                    np.uint8,
+                )
+                conn, t, off, ln, crec = _scan(buf)
+            except Exception:  # noqa: BLE001 - a damaged chunk: what came before it stands
+                lost = "a damaged chunk and what follows it dropped"
+                break
+            for h0, hl2 in crec.tolist():
+                cf = fields(bytes(buf[h0 : h0 + hl2]))
+                (cl,) = _U32.unpack_from(buf, h0 + hl2)
+                ch = fields(bytes(buf[h0 + hl2 + 4 : h0 + hl2 + 4 + cl]))
+                cid = _U32.unpack(cf["conn"])[0]
+                key = tuple(
+                    ch.get(k, b"").decode(errors="replace")
+                    for k in ("type", "md5sum", "message_definition", "callerid", "latching")
+                )
+                topic = cf.get("topic", b"").decode(errors="replace")
+                if (topic, *key) not in known:
+                    ty, md5, msgdef, caller, latch = key
+                    known[(topic, *key)] = writer.add_connection(
+                        topic,
+                        _ros2_name(ty),
+                        msgdef=msgdef,
+                        md5sum=md5,
+                        callerid=caller or None,
+                        latching=int(latch) if latch.isdigit() else None,
+                    )
+                conns[cid] = known[(topic, *key)]
+            for c, tt, o, ln1 in zip(conn.tolist(), t.tolist(), off.tolist(), ln.tolist()):
+                wc = conns.get(c)
+                if wc is None:
+                    continue  # a message before its connection record: cannot be typed
+                writer.write(wc, tt, bytes(buf[o : o + ln1]))
+                n += 1
+                topics.add(wc.topic)
+                t_lo = tt if t_lo is None else min(t_lo, tt)
+                t_hi = tt if t_hi is None else max(t_hi, tt)
+    finally:
+        writer.close()
+        data.close()
+    if not n:
+        return None
+    return Recovered(out, n, len(topics), (t_hi - t_lo) * 1e-9, lost)
+
+
+def _ros2_name(msgtype: str) -> str:
+    pkg, _, name = msgtype.partition("/")
+    return msgtype if "/msg/" in msgtype or not name else f"{pkg}/msg/{name}"
+
+
+def _mcap(path: Path, out: Path) -> Recovered | None:
+    """An MCAP stream's schemas, channels, messages and metadata up to where it breaks off."""
+    from mcap.records import Channel, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import Writer
+
+    n, topics, t_lo, t_hi, lost = 0, set(), None, None, ""
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    names: dict[int, str] = {}
+    with open(path, "rb") as src, open(out, "wb") as dst:
+        writer = None
+        try:
+            for r in StreamReader(src, skip_magic=False).records:
+                if isinstance(r, Header):
+                    writer = Writer(dst)
+                    writer.start(profile=r.profile, library=r.library)
+                elif writer is None:
+                    return None
+                elif isinstance(r, Schema):
+                    schemas[r.id] = writer.register_schema(r.name, r.encoding, r.data)
+                elif isinstance(r, Channel):
+                    sid = schemas.get(r.schema_id, 0)
+                    channels[r.id] = writer.register_channel(
+                        r.topic, r.message_encoding, sid, dict(r.metadata)
+                    )
+                    names[r.id] = r.topic
+                elif isinstance(r, Message) and r.channel_id in channels:
+                    writer.add_message(
+                        channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
+                    )
+                    n += 1
+                    topics.add(names[r.channel_id])
+                    t_lo = r.log_time if t_lo is None else min(t_lo, r.log_time)
+                    t_hi = r.log_time if t_hi is None else max(t_hi, r.log_time)
+                elif isinstance(r, Metadata):
+                    writer.add_metadata(r.name, dict(r.metadata))
+        except Exception:  # noqa: BLE001 - the stream breaks off here: what came before stands
+            lost = "the records after the cut (the last chunk's) dropped"
+        finally:
+            if writer is not None:
+                writer.finish()
+    if not n:
+        return None
+    return Recovered(out, n, len(topics), (t_hi - t_lo) * 1e-9, lost)
