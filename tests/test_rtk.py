@@ -208,6 +208,22 @@ def test_rtk_car_causal_filter_from_a_moving_start():
     assert any("the gyro bias wanders more than" in w for w in res.warnings)
 
 
+@pytest.mark.parametrize(("start", "end", "bar"), [(130.0, None, 4.0), (100.0, 195.0, 7.0)])
+def test_causal_filter_holds_the_correlations_latency(start, end, bar):
+    """Cut 130 s / 100 s in (moving, into a 30 °/s turn at 4 m/s 7 s later): the causal
+    filter's own time-offset state locked at 0.07-0.09 s (σ 3 ms) where the whole log says
+    0.144 s, and the 145 s window drifted 10.0 % / 8.5 %. It now holds the correlation's
+    latency (the accelerometer against the RTK track's speed change: 0.15-0.16 s): 2.6 % /
+    6.4 %, its output stamped by it (within 0.05 s of the whole log's)."""
+    from score_rtk import score
+
+    sc, res, _ = score(RTK, smooth=False, start_s=start, end_s=end)
+    assert [w["start_s"] for w in sc["windows"]][:1] == [145.0]
+    assert sc["windows"][0]["drift_pct"] < bar, sc["windows"]
+    tau = res.states["gnss_time_offset_s"]
+    assert np.ptp(tau) < 0.01 and abs(tau[-1] - 0.144) < 0.03
+
+
 def test_causal_filter_refuses_no_run_of_fixes_after_close_outages():
     """Cut 90 s in (moving), 30 s windows every 40 s: the causal filter left each outage with
     velocity and attitude errors its covariance did not hold, and refused the RTK fixes after

@@ -57,6 +57,8 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     imu_orientation_sigma_deg = 2.0  # σ of the device's own orientation when fused
     smooth = true                 # RTS smoother (false: the causal filter only, --no-smooth)
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
+                                  # (the causal filter holds the correlation's estimate where
+                                  # it is good to hundredths: wheel speed, an RTK track)
     wheel_time_offset = "auto"    # s added to wheel-speed stamps; "auto": from the data
     initial_heading_deg = "auto"  # vehicle heading at the start, ENU yaw deg (0 east, 90 north)
     initial_heading_sigma_deg = 10.0  # its σ

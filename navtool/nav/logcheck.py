@@ -262,14 +262,34 @@ def check_clocks(rec: Recording) -> None:
         )
 
 
+CLOCK_FINE_CORRELATION = 0.95  # the least correlation a latency is held from
+CLOCK_FINE_CHORD_S = 0.5  # … and the accelerometer's match only on chords this short (RTK)
+
+
+def _fine(est) -> bool:
+    """A correlation's latency good to a few hundredths of a second: the wheel speed against
+    the fixes' speed, or the accelerometer against an RTK track's speed change (0.5 s chords).
+    On metre-level fixes (2 s chords) the accelerometer's was 0.10-0.14 s off the simulated
+    consumer minutes' 0.15 s latency, the gyro's course-rate match 0.56 s; the wheels' 0-0.12."""
+    if est.correlation < CLOCK_FINE_CORRELATION:
+        return False
+    if est.signal.startswith("wheel speed"):
+        return True
+    return est.signal.startswith("accelerometer") and 0.0 < est.chord_s <= CLOCK_FINE_CHORD_S
+
+
 def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
-    """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``)."""
+    """Put the GNSS stamps on the IMU clock (``filter.gnss_time_offset``): (recording, offset
+    applied s, latency left after it where a correlation measured it well (``_fine``) — s; 0
+    when the shift was that estimate; None otherwise, or an offset given). The latency left
+    is held by the causal filter (``pipeline``): its own time-offset state, free from a moving
+    start, locks wrongly."""
     from navtool.errors import ConfigError
     from navtool.nav.timesync import apply_offset, estimate_gnss_offset
 
     want = cfg.filter.gnss_time_offset
     if rec.gnss is None or rec.imu is None:
-        return rec, 0.0
+        return rec, 0.0, None
     if want == "auto":
         ahead = float(cfg.vehicle.gnss_lever_m[0])
         est = estimate_gnss_offset(rec, antenna_ahead_m=ahead)
@@ -283,22 +303,24 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
                     f"other UTC (correlation {r:.3f} there, none within ±10 s): shifted; fix "
                     "the recorder's time scale, or set --gnss-time-offset to override"
                 )
-                return apply_offset(rec, off), off
+                return apply_offset(rec, off), off, None
+        if est is None or est.correlation < 0.8:
+            return rec, 0.0, None
         # below 0.25 s the estimate is within what an antenna lever not configured exactly
-        # shifts it by: not applied
-        if est is None or est.correlation < 0.8 or abs(est.offset_s) < 0.25:
-            return rec, 0.0
+        # shifts it by: not applied to the stamps
+        if abs(est.offset_s) < 0.25:
+            return rec, 0.0, (est.offset_s if _fine(est) else None)
         warnings.append(
             f"{rec.gnss.topic or 'gnss'}: the GNSS stamps are {est.offset_s:+.2f} s off the IMU "
             f"clock ({est.signal}, correlation {est.correlation:.3f} over {est.samples} fixes): "
             "shifted; set [filter] gnss_time_offset (or --gnss-time-offset 0) to override"
         )
-        return apply_offset(rec, est.offset_s), est.offset_s
+        return apply_offset(rec, est.offset_s), est.offset_s, (0.0 if _fine(est) else None)
     try:
         off = float(want)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
-    return (apply_offset(rec, off), off) if off else (rec, 0.0)
+    return ((apply_offset(rec, off), off) if off else (rec, 0.0)) + (None,)
 
 
 def _leap_second_offset(rec: Recording, ahead: float) -> tuple[float, float] | None:

@@ -394,7 +394,7 @@ def _fuse(
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)
     rec = wheel_spikes(rec, warnings)
-    rec, offset = gnss_clock(rec, cfg, warnings)
+    rec, offset, clock_fine = gnss_clock(rec, cfg, warnings)
     auto_kind = cfg.vehicle.kind == "auto"
     cfg = aircraft_levers(kind_from_log(rec, cfg, warnings), warnings)
     rec, wheel_offset = wheel_clock(rec, cfg, warnings)
@@ -644,6 +644,16 @@ def _fuse(
     ekf = make(cfg)
     if search_heading:
         x0, info = searched_heading(ekf, x0, P0_held, static, info, warnings)
+    # the causal filter's GNSS latency: the correlation's (the accelerometer against the
+    # fixes' speed change), held. Its own time-offset state, free from a moving start, locked
+    # at 0.07–0.09 s (σ 3 ms) where the RTK car's whole log says 0.144 s (the correlation on
+    # those cuts: 0.13–0.18 s): moving-start cuts' mean drift 3.1 → 2.4 %, max 10 → 6.4 %
+    x0c = x0
+    if clock_fine is not None and inp.has_gnss:
+        x0c = x0.copy()
+        x0c.tau = float(clock_fine)
+        P0c[TAU, :] = P0c[:, TAU] = 0.0
+        P0c[TAU, TAU] = CAUSAL_CLOCK_HELD_S**2
     # (when smoothing this pass is never the last: its smoothed covariance is not needed)
     run, filt, xs, Ps = _pass(ekf, x0, P0_held, static, True, True, smooth, with_cov=False)
     unk = measured_unknown_sigma(
@@ -717,21 +727,21 @@ def _fuse(
         start = nxt
         if smooth:
             if causal is None or causal[0] is not ekf:
-                causal = (ekf, pool.submit(_causal, ekf, x0, P0c, static))
+                causal = (ekf, pool.submit(_causal, ekf, x0c, P0c, static))
             ins_job = (ekf, start, pool.submit(ins_only, ekf, start))
             # the last pass's covariances are not needed any more: freed before the next
             # pass allocates its own (peak memory: one set, ~150 MB per hour of log)
             run = xs = Ps = None
             run, _, xs, Ps = _pass(ekf, start, P0, static, False, True, True)
         else:
-            run, filt, xs, Ps = _pass(ekf, x0, P0c, static, True, True, False)
+            run, filt, xs, Ps = _pass(ekf, x0c, P0c, static, True, True, False)
         iterations += 1
     if not smooth and adapt_q:  # the last causal pass's own wander: one more if it asks
         q_new = bias_rw_step(cfg, inp, xs, q_steps, False)
         if q_new is not None:
             cfg = replace(cfg, noise=replace(cfg.noise, gyro_bias_rw_rps_rts=q_new))
             ekf = make(cfg)
-            run, filt, xs, Ps = _pass(ekf, x0, P0c, static, True, True, False)
+            run, filt, xs, Ps = _pass(ekf, x0c, P0c, static, True, True, False)
     if q_steps:
         seen = ", ".join(f"{r:.1f}" for r, _ in q_steps)
         warnings.append(
@@ -754,7 +764,9 @@ def _fuse(
         # not model). Rerun with a loose model and keep it if the fixes are then consistent.
         loose = replace(cfg, noise=loosened(cfg.noise))
         ekf2 = make(loose)
-        out2 = _pass(ekf2, start, P0 if smooth else P0c, static, not smooth, True, smooth)
+        out2 = _pass(
+            ekf2, start if smooth else x0c, P0 if smooth else P0c, static, not smooth, True, smooth
+        )
         run2 = out2[0]
         c2 = run2.counts["gnss"]
         r2, dw2, med2 = c2["rejected"], c2.get("downweighted", 0), gnss_nis_median(run2)
@@ -774,7 +786,7 @@ def _fuse(
         if causal is not None and causal[0] is ekf:
             filt, filt_mount, cc = causal[1].result()
         else:
-            filt, filt_mount, cc = _causal(ekf, x0, P0c, static)
+            filt, filt_mount, cc = _causal(ekf, x0c, P0c, static)
         pool.shutdown(wait=True)
         bad, n_c = cc["rejected"] + cc.get("downweighted", 0), cc["used"] + cc["rejected"]
         if bad > 0.2 * n_c and bad > 10:
@@ -782,7 +794,8 @@ def _fuse(
             # (an uncalibrated gyro's bias it has not found yet: a consumer drive's causal
             # path 730 m RMS, half its fixes refused): the looser model its own no-smooth
             # run would fall back to
-            f2, m2, c2 = _causal(make(replace(cfg, noise=loosened(cfg.noise))), x0, P0c, static)
+            loose_c = make(replace(cfg, noise=loosened(cfg.noise)))
+            f2, m2, c2 = _causal(loose_c, x0c, P0c, static)
             bad2 = c2["rejected"] + c2.get("downweighted", 0)
             if bad2 < 0.5 * bad:
                 warnings.append(
@@ -1073,3 +1086,4 @@ def _converged(a: State, b: State, P0: np.ndarray) -> bool:
 
 COLD_ODO_SIGMA = 0.5  # m/s, the first pass's wheel speed and no-sideslip σ
 CAUSAL_GYRO_BIAS_SIGMA_RPS = np.radians(4.0)  # the causal filter's prior after a moving start
+CAUSAL_CLOCK_HELD_S = 0.001  # σ of the correlation's GNSS latency the causal filter holds

@@ -25,7 +25,7 @@ strong peak is trusted.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -40,6 +40,7 @@ class Offset:
     correlation: float
     samples: int
     signal: str
+    chord_s: float = 0.0  # the fixes' speed from chords this long (``_chord_s``; 0: n/a)
 
 
 def _smooth(t: np.ndarray, x: np.ndarray, win_s: float) -> np.ndarray:
@@ -152,7 +153,7 @@ def estimate_gnss_offset(
         # -0.27 s); the speeds themselves tell (the CANedge car: -0.29 and -0.12 s)
         return wsp
     if acc is not None:
-        return acc
+        return replace(acc, chord_s=step)
     if wsp is not None:
         return wsp
     tm, sp, cr = tr["tm"], tr["sp"], tr["cr"]
