@@ -728,3 +728,15 @@ def test_damaged_fused_file_is_one_clear_line(cli, fused, tmp_path):
     assert r.code == 2, r.err
     assert "damaged.mcap" in r.err and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+def test_a_fused_mcap_cut_short_is_said_to_be(cli, fused, tmp_path):
+    """A fused MCAP copied or downloaded only in part (its metadata, written last, lost):
+    one line saying the file is cut off, exit 2 — not "is this the output of navtool fuse?"."""
+    data = fused[2].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 7 // 10])
+    r = cli("report", cut, "-o", tmp_path / "rep")
+    assert r.code == 2, r.err
+    assert "cut.mcap: the file is cut off (no MCAP footer" in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) == 1
