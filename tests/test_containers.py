@@ -220,13 +220,15 @@ def test_ingest_to_a_ros1_bag_reads_back_with_rosbags(logs, cli, tmp_path):
         assert [bytes(b) for b in pl.items()] == [m[1] for m in msgs], topic
 
 
-@pytest.mark.parametrize("cut", ["half", "unindexed", "active"])
+@pytest.mark.parametrize("cut", ["half", "unindexed", "active", "open chunk"])
 def test_ros1_bag_not_closed_is_read_from_its_chunks(logs, cli, tmp_path, cut):
     """A ROS 1 bag cut in the middle of a chunk, or one whose index was never written (a
     recorder that was killed: index_pos 0, left as ``.bag.active``): its intact chunks read
     (the messages a prefix of the closed bag's, to the ns and bit), said in one line, the
     output's copy of the input from them too; the input untouched."""
     from rosbags.highlevel import AnyReader
+
+    from navtool.io.readers import bag1_fast
 
     closed = _as_recorded(logs["ros1"], tmp_path / "recorded.bag")
     data = bytearray(closed.read_bytes())
@@ -235,13 +237,22 @@ def test_ros1_bag_not_closed_is_read_from_its_chunks(logs, cli, tmp_path, cut):
     else:
         at = data.index(b"index_pos=", 13) + len(b"index_pos=")
         data[at : at + 8] = bytes(8)
-    bad = tmp_path / ("cut.bag.active" if cut == "active" else "cut.bag")
+    if cut == "open chunk":
+        # as a killed ``rosbag record`` leaves its last chunk: the records written straight
+        # after a chunk header whose length is still 0, and nothing after them
+        last = [(h, d0, dl) for h, d0, dl in bag1_fast._records(bytes(data), 13)]
+        last = [r for r in last if bag1_fast.fields(r[0]).get("op") == b"\x05"][-1]
+        _, d0, dl = last
+        data[d0 - 4 : d0] = bytes(4)
+        data = data[: d0 + dl]
+    bad = tmp_path / ("cut.bag.active" if cut in ("active", "open chunk") else "cut.bag")
     bad.write_bytes(bytes(data))
     before = hashlib.sha256(bad.read_bytes()).hexdigest()
     r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
     assert r.code == 0, r.err
     assert f"{bad.name}: a ROS 1 bag without its index" in r.err
     assert ("cut off, dropped" in r.err) == (cut == "half")
+    assert "Traceback" not in r.err
     assert hashlib.sha256(bad.read_bytes()).hexdigest() == before
     full = read_recording(closed)
     got = read_recording(bad)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import atexit
 import mmap
 import shutil
+import struct
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -129,8 +130,50 @@ def _guard(out: Path, got: Recovered | None) -> Recovered | None:
     return got
 
 
+class _Bag1Copy:
+    """The messages of a ROS 1 bag rewritten as they are read: connections by their records'
+    (topic, type, md5sum, definition, caller, latching), each added once."""
+
+    def __init__(self, writer):
+        self.writer = writer
+        self.conns: dict[int, object] = {}  # the bag's connection id → the writer's
+        self.known: dict[tuple, object] = {}
+        self.n, self.topics, self.t_lo, self.t_hi = 0, set(), None, None
+
+    def connection(self, header: dict[str, bytes], data: bytes) -> None:
+        from navtool.io.readers.bag1_fast import _U32, fields
+
+        ch = fields(data)
+        key = (header.get("topic", b""),) + tuple(
+            ch.get(k, b"") for k in ("type", "md5sum", "message_definition", "callerid", "latching")
+        )
+        if key not in self.known:
+            topic, ty, md5, msgdef, caller, latch = (v.decode(errors="replace") for v in key)
+            self.known[key] = self.writer.add_connection(
+                topic,
+                _ros2_name(ty),
+                msgdef=msgdef,
+                md5sum=md5,
+                callerid=caller or None,
+                latching=int(latch) if latch.isdigit() else None,
+            )
+        self.conns[_U32.unpack(header["conn"])[0]] = self.known[key]
+
+    def message(self, conn: int, t_ns: int, payload: bytes) -> None:
+        wc = self.conns.get(conn)
+        if wc is None:
+            return  # a message before its connection record: cannot be typed
+        self.writer.write(wc, t_ns, payload)
+        self.n += 1
+        self.topics.add(wc.topic)
+        self.t_lo = t_ns if self.t_lo is None else min(self.t_lo, t_ns)
+        self.t_hi = t_ns if self.t_hi is None else max(self.t_hi, t_ns)
+
+
 def _ros1(path: Path, out: Path) -> Recovered | None:
-    """The chunks of a ROS 1 bag up to the first one that is cut or damaged, rewritten."""
+    """The chunks of a ROS 1 bag up to the first one that is cut or damaged, rewritten; and
+    the records after a chunk left open (``rosbag record`` killed writes an uncompressed
+    chunk's records straight to the file and its length only when it closes it: 0)."""
     from rosbags.rosbag1 import Writer
 
     from navtool.io.readers.bag1_fast import _U32, _decompress, fields
@@ -140,9 +183,8 @@ def _ros1(path: Path, out: Path) -> Recovered | None:
         data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     writer = Writer(out)
     writer.open()
-    conns: dict[int, object] = {}  # the bag's connection id → the writer's connection
-    known: dict[tuple, object] = {}
-    n, topics, t_lo, t_hi, lost = 0, set(), None, None, ""
+    bag = _Bag1Copy(writer)
+    lost = ""
     try:
         i, size = len(ROS1_MAGIC), len(data)
         while i + 8 <= size:
@@ -157,8 +199,16 @@ def _ros1(path: Path, out: Path) -> Recovered | None:
                 lost = "the last chunk, cut off, dropped"
                 break
             i = d0 + dl
-            if f.get("op", b"\0")[:1] != b"\x05":
-                continue  # the bag header, index data, a partial index: not needed
+            op = f.get("op", b"\0")[:1]
+            if op == b"\x07" and len(f.get("conn", b"")) == 4:  # outside a chunk
+                bag.connection(f, bytes(data[d0 : d0 + dl]))
+                continue
+            if op == b"\x02" and len(f.get("conn", b"")) == 4 and len(f.get("time", b"")) == 8:
+                sec, nsec = struct.unpack("<II", f["time"])
+                bag.message(_U32.unpack(f["conn"])[0], sec * 10**9 + nsec, data[d0 : d0 + dl])
+                continue
+            if op != b"\x05":
+                continue  # the bag header, index data: not needed
             try:
                 buf = np.frombuffer(
                     _decompress(f.get("compression", b"none").decode(), data[d0 : d0 + dl]),
@@ -169,41 +219,17 @@ def _ros1(path: Path, out: Path) -> Recovered | None:
                 lost = "a damaged chunk and what follows it dropped"
                 break
             for h0, hl2 in crec.tolist():
-                cf = fields(bytes(buf[h0 : h0 + hl2]))
                 (cl,) = _U32.unpack_from(buf, h0 + hl2)
-                ch = fields(bytes(buf[h0 + hl2 + 4 : h0 + hl2 + 4 + cl]))
-                cid = _U32.unpack(cf["conn"])[0]
-                key = tuple(
-                    ch.get(k, b"").decode(errors="replace")
-                    for k in ("type", "md5sum", "message_definition", "callerid", "latching")
-                )
-                topic = cf.get("topic", b"").decode(errors="replace")
-                if (topic, *key) not in known:
-                    ty, md5, msgdef, caller, latch = key
-                    known[(topic, *key)] = writer.add_connection(
-                        topic,
-                        _ros2_name(ty),
-                        msgdef=msgdef,
-                        md5sum=md5,
-                        callerid=caller or None,
-                        latching=int(latch) if latch.isdigit() else None,
-                    )
-                conns[cid] = known[(topic, *key)]
+                d = bytes(buf[h0 + hl2 + 4 : h0 + hl2 + 4 + cl])
+                bag.connection(fields(bytes(buf[h0 : h0 + hl2])), d)
             for c, tt, o, ln1 in zip(conn.tolist(), t.tolist(), off.tolist(), ln.tolist()):
-                wc = conns.get(c)
-                if wc is None:
-                    continue  # a message before its connection record: cannot be typed
-                writer.write(wc, tt, bytes(buf[o : o + ln1]))
-                n += 1
-                topics.add(wc.topic)
-                t_lo = tt if t_lo is None else min(t_lo, tt)
-                t_hi = tt if t_hi is None else max(t_hi, tt)
+                bag.message(c, tt, bytes(buf[o : o + ln1]))
     finally:
         writer.close()
         data.close()
-    if not n:
+    if not bag.n:
         return None
-    return Recovered(out, n, len(topics), (t_hi - t_lo) * 1e-9, lost)
+    return Recovered(out, bag.n, len(bag.topics), (bag.t_hi - bag.t_lo) * 1e-9, lost)
 
 
 def _ros2_name(msgtype: str) -> str:
