@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from navtool.errors import ConfigError, InputError, TopicError
+from navtool.errors import ConfigError, InputError, NavtoolError, TopicError
 from navtool.io.codecs import px4_msgs as px4
 from navtool.io.codecs import ros_msgs as rm
 from navtool.io.codecs.typestore import typestore
@@ -191,7 +191,10 @@ def _read_recovered(path: Path, mapping: Mapping, msg_dirs, progress, dbc) -> Ra
     got = recovered_copy(path)  # (kept until the process ends: the output copies from it)
     if got is None:
         return None
-    log = read_bag(got.path, mapping, msg_dirs, progress, dbc)
+    try:
+        log = read_bag(got.path, mapping, msg_dirs, progress, dbc)
+    except NavtoolError as exc:  # named by the input, not by its temporary copy
+        raise type(exc)(str(exc).replace(str(got.path), str(path))) from exc
     log.sources = [str(path)]
     for s in log.streams:
         s.source = str(path)

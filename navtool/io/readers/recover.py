@@ -108,23 +108,19 @@ def _recover(path: Path) -> Recovered | None:
     with open(path, "rb") as f:
         head = f.read(16)
     name = path.name.removesuffix(".active")
-    try:
-        if head.startswith(ROS1_MAGIC):
-            out = _tmp(name if name.endswith(".bag") else name + ".bag")
-            return _guard(out, _ros1(path, out))
-        if head.startswith(MCAP_MAGIC):
-            out = _tmp(name if name.endswith(".mcap") else name + ".mcap")
-            return _guard(out, _mcap(path, out))
-    except Exception:  # noqa: BLE001 - recovery is a second chance: the caller's error stands
+    if head.startswith(ROS1_MAGIC):
+        how, suffix = _ros1, ".bag"
+    elif head.startswith(MCAP_MAGIC):
+        how, suffix = _mcap, ".mcap"
+    else:
         return None
-    return None
-
-
-def _tmp(name: str) -> Path:
-    return Path(tempfile.mkdtemp(prefix="navtool-recovered-")) / name
-
-
-def _guard(out: Path, got: Recovered | None) -> Recovered | None:
+    out = Path(tempfile.mkdtemp(prefix="navtool-recovered-")) / (
+        name if name.endswith(suffix) else name + suffix
+    )
+    try:
+        got = how(path, out)
+    except Exception:  # noqa: BLE001 - recovery is a second chance: the caller's error stands
+        got = None
     if got is None:
         shutil.rmtree(out.parent, ignore_errors=True)
     return got
@@ -148,6 +144,8 @@ class _Bag1Copy:
             ch.get(k, b"") for k in ("type", "md5sum", "message_definition", "callerid", "latching")
         )
         if key not in self.known:
+            if not (key[0] and key[1] and key[2] and len(header.get("conn", b"")) == 4):
+                return  # a damaged record (the index's): the chunks' own copy types it
             topic, ty, md5, msgdef, caller, latch = (v.decode(errors="replace") for v in key)
             self.known[key] = self.writer.add_connection(
                 topic,
