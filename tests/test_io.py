@@ -190,6 +190,33 @@ def test_real_csv_cut_off(cli, tmp_path, path, frac):
     np.testing.assert_array_equal(got.imu.gyro_b_rps, ref.imu.gyro_b_rps[:n])
 
 
+@pytest.mark.parametrize("name", ["husky.bag", "drive.mcap"])
+def test_damaged_chunk_is_read_around(cli, tmp_path, name):
+    """200 bytes scrambled in the middle of the real Husky bag (an lz4 chunk) or the sample
+    MCAP (a zstd chunk whose CRC then fails), as a bad disk or copy leaves them: the damaged
+    chunk is skipped, said, every other sample read as in the whole file; the gap it leaves
+    in the IMU is one clear line naming the windows to fuse apart (was: exit 2, "may be
+    truncated or corrupt", nothing read)."""
+    src = HUSKY if name.endswith(".bag") else Path(__file__).parent.parent / "sample_logs" / name
+    data = bytearray(src.read_bytes())
+    mid = len(data) // 2
+    data[mid : mid + 200] = bytes(b ^ 0x5A for b in data[mid : mid + 200])
+    bad = tmp_path / name
+    bad.write_bytes(bytes(data))
+    r = cli("info", bad)
+    assert r.code == 0, r.err
+    assert f"{name}: " in r.err and "with 1 damaged chunk(s)" in r.err
+    got, ref = read_recording([bad]), read_recording([src])
+    t, t_ref = got.imu.t_ns, ref.imu.t_ns
+    assert 0.8 * len(t_ref) < len(t) < len(t_ref)
+    keep = np.isin(t_ref, t)
+    assert keep.sum() == len(t)  # a subset: every sample read is the whole file's, unchanged
+    np.testing.assert_array_equal(got.imu.accel_b_mps2, ref.imu.accel_b_mps2[keep])
+    r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
+    assert r.code == 2 and "IMU gap of" in r.err and "--time-window" in r.err, r.err
+    assert "Traceback" not in r.err
+
+
 def test_bag_without_imu(cli, tmp_path):
     t = np.arange(10, dtype=np.int64) * 100_000_000
     bag = write_ros1_bag(Recording(wheel=WheelOdometry(t, np.ones(10))), tmp_path / "odom.bag")

@@ -183,14 +183,17 @@ def _is_estimate(topic: str) -> bool:
     return any(w in topic + "/" for w in _ESTIMATE_WORDS)
 
 
-def _read_recovered(path: Path, mapping: Mapping, msg_dirs, progress, dbc) -> RawLog | None:
-    """A ROS 1 bag or MCAP file its recorder never closed, read from a closed temporary copy
-    of its intact records (``recover``), said; None when there is nothing to recover."""
+def _read_recovered(
+    path: Path, mapping: Mapping, msg_dirs, progress, dbc, skip_damaged: bool = False
+) -> RawLog | None:
+    """A ROS 1 bag or MCAP file its recorder never closed (or, ``skip_damaged``, with damaged
+    chunks), read from a closed temporary copy of its intact records (``recover``), said;
+    None when there is nothing to recover."""
     from navtool.io.readers.recover import recovered_copy
 
-    got = recovered_copy(path)  # (kept until the process ends: the output copies from it)
-    if got is None:
-        return None
+    got = recovered_copy(path, skip_damaged)  # (kept to the process's end: the output's copy)
+    if got is None or (skip_damaged and not got.damaged):
+        return None  # (nothing skipped: the error was not a damaged chunk's)
     try:
         log = read_bag(got.path, mapping, msg_dirs, progress, dbc)
     except NavtoolError as exc:  # named by the input, not by its temporary copy
@@ -339,6 +342,10 @@ def read_bag(
     except (ConfigError, TopicError, InputError):
         raise
     except Exception as exc:
+        # a damaged chunk (a bad disk or copy): read around it when the format allows
+        log = _read_recovered(path, mapping, msg_dirs, progress, dbc, skip_damaged=True)
+        if log is not None:
+            return log
         raise InputError(
             f"{path}: error while reading messages ({type(exc).__name__}: {exc}); "
             "the file may be truncated or corrupt"

@@ -39,17 +39,27 @@ class Recovered:
     topics: int
     span_s: float
     lost: str  # "" when the cut fell between records
+    damaged: int = 0  # chunks skipped for a failed checksum or decompression
 
     def note(self, original: Path) -> str:
         ros1 = self.path.suffix == ".bag"
         fmt = "a ROS 1 bag" if ros1 else "an MCAP file"
         tail = f"; {self.lost}" if self.lost else ""
+        kept = (
+            f"{self.messages} messages on {self.topics} topics over {self.span_s:.1f} s{tail}; "
+            "the file is not changed"
+        )
+        if self.damaged:
+            return (
+                f"{original.name}: {fmt} with {self.damaged} damaged chunk(s) (a failed "
+                f"checksum or decompression: a bad disk or copy): skipped, their messages "
+                f"lost (gaps in the log); read from the rest, {kept}"
+            )
         fix = "rosbag reindex" if ros1 else "mcap recover"
         return (
             f"{original.name}: {fmt} without its index (not closed by its recorder, cut "
-            f"off, or the index damaged): read from its intact records, {self.messages} "
-            f"messages on {self.topics} topics over {self.span_s:.1f} s{tail}; the file is "
-            f"not changed ('{fix}' repairs it in place)"
+            f"off, or the index damaged): read from its intact records, {kept} ('{fix}' "
+            "repairs it in place)"
         )
 
     def cleanup(self) -> None:
@@ -72,10 +82,11 @@ def copy_of(path: Path) -> Path:
     return Path(path)
 
 
-def recovered_copy(path: Path) -> Recovered | None:
+def recovered_copy(path: Path, skip_damaged: bool = False) -> Recovered | None:
     """A closed temporary copy of the ROS 1 bag or MCAP file ``path`` from its intact records,
-    or None: not such a file, or nothing to recover (no message before the damage). Made once
-    per file and process; removed at exit."""
+    or None: not such a file, or nothing to recover (no message before the damage). Up to the
+    first damaged chunk, or (``skip_damaged``) around every one. Made once per file, mode and
+    process; removed at exit."""
     path = Path(path)
     if path.is_dir():  # a rosbag2 directory of one MCAP file (its metadata.yaml or not)
         from navtool.io.readers.containers import files
@@ -87,10 +98,10 @@ def recovered_copy(path: Path) -> Recovered | None:
     if not path.is_file():
         return None
     st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, skip_damaged)
     if key in _MADE:
         return _MADE[key]
-    got = _recover(path)
+    got = _recover(path, skip_damaged)
     if got is not None:
         _MADE[key] = got
         while len(_MADE) > KEEP:
@@ -104,7 +115,7 @@ def _cleanup() -> None:
         _MADE.popitem()[1].cleanup()
 
 
-def _recover(path: Path) -> Recovered | None:
+def _recover(path: Path, skip: bool) -> Recovered | None:
     with open(path, "rb") as f:
         head = f.read(16)
     name = path.name.removesuffix(".active")
@@ -118,7 +129,7 @@ def _recover(path: Path) -> Recovered | None:
         name if name.endswith(suffix) else name + suffix
     )
     try:
-        got = how(path, out)
+        got = how(path, out, skip)
     except Exception:  # noqa: BLE001 - recovery is a second chance: the caller's error stands
         got = None
     if got is None:
@@ -168,7 +179,7 @@ class _Bag1Copy:
         self.t_hi = t_ns if self.t_hi is None else max(self.t_hi, t_ns)
 
 
-def _ros1(path: Path, out: Path) -> Recovered | None:
+def _ros1(path: Path, out: Path, skip: bool = False) -> Recovered | None:
     """The chunks of a ROS 1 bag up to the first one that is cut or damaged, rewritten; and
     the records after a chunk left open (``rosbag record`` killed writes an uncompressed
     chunk's records straight to the file and its length only when it closes it: 0)."""
@@ -182,7 +193,7 @@ def _ros1(path: Path, out: Path) -> Recovered | None:
     writer = Writer(out)
     writer.open()
     bag = _Bag1Copy(writer)
-    lost = ""
+    lost, damaged = "", 0
     try:
         i, size = len(ROS1_MAGIC), len(data)
         while i + 8 <= size:
@@ -214,6 +225,9 @@ def _ros1(path: Path, out: Path) -> Recovered | None:
                 )
                 conn, t, off, ln, crec = _scan(buf)
             except Exception:  # noqa: BLE001 - a damaged chunk: what came before it stands
+                if skip:
+                    damaged += 1
+                    continue
                 lost = "a damaged chunk and what follows it dropped"
                 break
             for h0, hl2 in crec.tolist():
@@ -227,7 +241,7 @@ def _ros1(path: Path, out: Path) -> Recovered | None:
         data.close()
     if not bag.n:
         return None
-    return Recovered(out, bag.n, len(bag.topics), (bag.t_hi - bag.t_lo) * 1e-9, lost)
+    return Recovered(out, bag.n, len(bag.topics), (bag.t_hi - bag.t_lo) * 1e-9, lost, damaged)
 
 
 def _ros2_name(msgtype: str) -> str:
@@ -235,43 +249,60 @@ def _ros2_name(msgtype: str) -> str:
     return msgtype if "/msg/" in msgtype or not name else f"{pkg}/msg/{name}"
 
 
-def _mcap(path: Path, out: Path) -> Recovered | None:
-    """An MCAP stream's schemas, channels, messages and metadata up to where it breaks off."""
-    from mcap.records import Channel, Header, Message, Metadata, Schema
-    from mcap.stream_reader import StreamReader
+def _mcap(path: Path, out: Path, skip: bool = False) -> Recovered | None:
+    """An MCAP stream's schemas, channels, messages and metadata up to where it breaks off
+    (and, ``skip``, around chunks whose checksum or decompression fails)."""
+    from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
     from mcap.writer import Writer
 
-    n, topics, t_lo, t_hi, lost = 0, set(), None, None, ""
+    n, topics, t_lo, t_hi, lost, damaged = 0, set(), None, None, "", 0
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     names: dict[int, str] = {}
     with open(path, "rb") as src, open(out, "wb") as dst:
         writer = None
+
+        def take(r) -> None:
+            nonlocal n, t_lo, t_hi
+            if isinstance(r, Schema):
+                schemas[r.id] = writer.register_schema(r.name, r.encoding, r.data)
+            elif isinstance(r, Channel):
+                sid = schemas.get(r.schema_id, 0)
+                channels[r.id] = writer.register_channel(
+                    r.topic, r.message_encoding, sid, dict(r.metadata)
+                )
+                names[r.id] = r.topic
+            elif isinstance(r, Message) and r.channel_id in channels:
+                writer.add_message(
+                    channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
+                )
+                n += 1
+                topics.add(names[r.channel_id])
+                t_lo = r.log_time if t_lo is None else min(t_lo, r.log_time)
+                t_hi = r.log_time if t_hi is None else max(t_hi, r.log_time)
+            elif isinstance(r, Metadata):
+                writer.add_metadata(r.name, dict(r.metadata))
+
         try:
-            for r in StreamReader(src, skip_magic=False).records:
+            for r in StreamReader(src, skip_magic=False, emit_chunks=True).records:
                 if isinstance(r, Header):
                     writer = Writer(dst)
                     writer.start(profile=r.profile, library=r.library)
                 elif writer is None:
                     return None
-                elif isinstance(r, Schema):
-                    schemas[r.id] = writer.register_schema(r.name, r.encoding, r.data)
-                elif isinstance(r, Channel):
-                    sid = schemas.get(r.schema_id, 0)
-                    channels[r.id] = writer.register_channel(
-                        r.topic, r.message_encoding, sid, dict(r.metadata)
-                    )
-                    names[r.id] = r.topic
-                elif isinstance(r, Message) and r.channel_id in channels:
-                    writer.add_message(
-                        channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
-                    )
-                    n += 1
-                    topics.add(names[r.channel_id])
-                    t_lo = r.log_time if t_lo is None else min(t_lo, r.log_time)
-                    t_hi = r.log_time if t_hi is None else max(t_hi, r.log_time)
-                elif isinstance(r, Metadata):
-                    writer.add_metadata(r.name, dict(r.metadata))
+                elif isinstance(r, Chunk):
+                    try:
+                        inner = breakup_chunk(r, validate_crc=True)
+                    except Exception:  # noqa: BLE001 - a damaged chunk (checksum, compression)
+                        if not skip:
+                            raise
+                        damaged += 1
+                        continue
+                    for q in inner:
+                        take(q)
+                else:
+                    take(r)
         except Exception:  # noqa: BLE001 - the stream breaks off here: what came before stands
             lost = "the records after the cut (the last chunk's) dropped"
         finally:
@@ -279,4 +310,4 @@ def _mcap(path: Path, out: Path) -> Recovered | None:
                 writer.finish()
     if not n:
         return None
-    return Recovered(out, n, len(topics), (t_hi - t_lo) * 1e-9, lost)
+    return Recovered(out, n, len(topics), (t_hi - t_lo) * 1e-9, lost, damaged)
