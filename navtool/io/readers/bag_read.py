@@ -191,7 +191,8 @@ def _read_recovered(
     None when there is nothing to recover."""
     from navtool.io.readers.recover import recovered_copy
 
-    got = recovered_copy(path, skip_damaged)  # (kept to the process's end: the output's copy)
+    # (kept to the process's end: the output's copy of the input reads it too)
+    got = recovered_copy(path, skip_damaged, progress)
     if got is None or (skip_damaged and not got.damaged):
         return None  # (nothing skipped: the error was not a damaged chunk's)
     try:

@@ -20,6 +20,7 @@ import mmap
 import shutil
 import struct
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,11 +83,13 @@ def copy_of(path: Path) -> Path:
     return Path(path)
 
 
-def recovered_copy(path: Path, skip_damaged: bool = False) -> Recovered | None:
+def recovered_copy(
+    path: Path, skip_damaged: bool = False, progress: Callable[[int], None] | None = None
+) -> Recovered | None:
     """A closed temporary copy of the ROS 1 bag or MCAP file ``path`` from its intact records,
     or None: not such a file, or nothing to recover (no message before the damage). Up to the
     first damaged chunk, or (``skip_damaged``) around every one. Made once per file, mode and
-    process; removed at exit."""
+    process; removed at exit. ``progress(messages copied)``: the reading's bar."""
     path = Path(path)
     if path.is_dir():  # a rosbag2 directory of one MCAP file (its metadata.yaml or not)
         from navtool.io.readers.containers import files
@@ -101,7 +104,7 @@ def recovered_copy(path: Path, skip_damaged: bool = False) -> Recovered | None:
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns, skip_damaged)
     if key in _MADE:
         return _MADE[key]
-    got = _recover(path, skip_damaged)
+    got = _recover(path, skip_damaged, progress)
     if got is not None:
         _MADE[key] = got
         while len(_MADE) > KEEP:
@@ -115,7 +118,7 @@ def _cleanup() -> None:
         _MADE.popitem()[1].cleanup()
 
 
-def _recover(path: Path, skip: bool) -> Recovered | None:
+def _recover(path: Path, skip: bool, progress) -> Recovered | None:
     with open(path, "rb") as f:
         head = f.read(16)
     name = path.name.removesuffix(".active")
@@ -129,7 +132,7 @@ def _recover(path: Path, skip: bool) -> Recovered | None:
         name if name.endswith(suffix) else name + suffix
     )
     try:
-        got = how(path, out, skip)
+        got = how(path, out, skip, progress)
     except Exception:  # noqa: BLE001 - recovery is a second chance: the caller's error stands
         got = None
     if got is None:
@@ -141,8 +144,9 @@ class _Bag1Copy:
     """The messages of a ROS 1 bag rewritten as they are read: connections by their records'
     (topic, type, md5sum, definition, caller, latching), each added once."""
 
-    def __init__(self, writer):
+    def __init__(self, writer, progress=None):
         self.writer = writer
+        self.progress = progress
         self.conns: dict[int, object] = {}  # the bag's connection id → the writer's
         self.known: dict[tuple, object] = {}
         self.n, self.topics, self.t_lo, self.t_hi = 0, set(), None, None
@@ -174,12 +178,14 @@ class _Bag1Copy:
             return  # a message before its connection record: cannot be typed
         self.writer.write(wc, t_ns, payload)
         self.n += 1
+        if self.progress is not None and self.n % 20000 == 0:
+            self.progress(self.n)
         self.topics.add(wc.topic)
         self.t_lo = t_ns if self.t_lo is None else min(self.t_lo, t_ns)
         self.t_hi = t_ns if self.t_hi is None else max(self.t_hi, t_ns)
 
 
-def _ros1(path: Path, out: Path, skip: bool = False) -> Recovered | None:
+def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered | None:
     """The chunks of a ROS 1 bag up to the first one that is cut or damaged, rewritten; and
     the records after a chunk left open (``rosbag record`` killed writes an uncompressed
     chunk's records straight to the file and its length only when it closes it: 0)."""
@@ -192,7 +198,7 @@ def _ros1(path: Path, out: Path, skip: bool = False) -> Recovered | None:
         data = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
     writer = Writer(out)
     writer.open()
-    bag = _Bag1Copy(writer)
+    bag = _Bag1Copy(writer, progress)
     lost, damaged = "", 0
     try:
         i, size = len(ROS1_MAGIC), len(data)
@@ -249,7 +255,7 @@ def _ros2_name(msgtype: str) -> str:
     return msgtype if "/msg/" in msgtype or not name else f"{pkg}/msg/{name}"
 
 
-def _mcap(path: Path, out: Path, skip: bool = False) -> Recovered | None:
+def _mcap(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered | None:
     """An MCAP stream's schemas, channels, messages and metadata up to where it breaks off
     (and, ``skip``, around chunks whose checksum or decompression fails)."""
     from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
@@ -278,6 +284,8 @@ def _mcap(path: Path, out: Path, skip: bool = False) -> Recovered | None:
                     channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
                 )
                 n += 1
+                if progress is not None and n % 20000 == 0:
+                    progress(n)
                 topics.add(names[r.channel_id])
                 t_lo = r.log_time if t_lo is None else min(t_lo, r.log_time)
                 t_hi = r.log_time if t_hi is None else max(t_hi, r.log_time)
