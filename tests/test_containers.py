@@ -291,6 +291,60 @@ def _as_recorded(src: Path, out: Path) -> Path:
     return out
 
 
+def test_split_rosbag2_with_its_last_file_cut(logs, cli, tmp_path):
+    """A rosbag2 bag recorded in two files (``--max-bag-duration``), the recorder killed in
+    the second: its metadata.yaml from the last split, the second MCAP file without summary.
+    Both read as one, the cut said; every IMU sample up to the cut as in the whole bag."""
+    import re
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    src = logs["rosbag2-mcap"]
+    (one,) = sorted(src.glob("*.mcap"))
+    with open(one, "rb") as fh:
+        r = make_reader(fh)
+        summ = r.get_summary()
+        msgs = [(ch.id, m) for _, ch, m in r.iter_messages(log_time_order=True)]
+    d = tmp_path / "split"
+    d.mkdir()
+    t_mid = msgs[len(msgs) // 2][1].log_time
+    outs = []
+    for k in range(2):
+        fh = open(d / f"split_{k}.mcap", "wb")  # noqa: SIM115 - closed below
+        w = Writer(fh)
+        w.start(profile="ros2", library="test")
+        sid = {i: w.register_schema(x.name, x.encoding, x.data) for i, x in summ.schemas.items()}
+        cid = {
+            i: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id], c.metadata)
+            for i, c in summ.channels.items()
+        }
+        outs.append((fh, w, cid))
+    for ch, m in msgs:
+        fh, w, cid = outs[int(m.log_time >= t_mid)]
+        w.add_message(cid[ch], m.log_time, m.data, m.publish_time)
+    for fh, w, _ in outs:
+        w.finish()
+        fh.close()
+    last = d / "split_1.mcap"
+    last.write_bytes(last.read_bytes()[: last.stat().st_size // 2])
+    meta = (src / "metadata.yaml").read_text()
+    meta = re.sub(
+        r"relative_file_paths:\n(\s+- .*\n)+",
+        "relative_file_paths:\n    - split_0.mcap\n    - split_1.mcap\n",
+        meta,
+    )
+    (d / "metadata.yaml").write_text(meta)
+    r = cli("info", d)
+    assert r.code == 0, r.err
+    assert "split: a rosbag2 bag (its MCAP files as one) without its index" in r.err
+    got, ref = read_recording(d), read_recording(src)
+    n = len(got.imu.t_ns)
+    assert 0.6 * len(ref.imu.t_ns) < n < 0.9 * len(ref.imu.t_ns)
+    np.testing.assert_array_equal(got.imu.t_ns, ref.imu.t_ns[:n])
+    np.testing.assert_array_equal(got.imu.gyro_b_rps, ref.imu.gyro_b_rps[:n])
+
+
 def test_ros1_bag_cut_in_its_first_chunk_is_one_clear_line(logs, cli, tmp_path):
     """Nothing intact to read (cut inside the first chunk): exit 2 naming the file."""
     bad = tmp_path / "cut.bag"

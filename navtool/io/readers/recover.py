@@ -45,6 +45,8 @@ class Recovered:
     def note(self, original: Path) -> str:
         ros1 = self.path.suffix == ".bag"
         fmt = "a ROS 1 bag" if ros1 else "an MCAP file"
+        if original.is_dir():
+            fmt = "a rosbag2 bag (its MCAP files as one)"
         tail = f"; {self.lost}" if self.lost else ""
         kept = (
             f"{self.messages} messages on {self.topics} topics over {self.span_s:.1f} s{tail}; "
@@ -91,20 +93,27 @@ def recovered_copy(
     first damaged chunk, or (``skip_damaged``) around every one. Made once per file, mode and
     process; removed at exit. ``progress(messages copied)``: the reading's bar."""
     path = Path(path)
-    if path.is_dir():  # a rosbag2 directory of one MCAP file (its metadata.yaml or not)
+    if path.is_dir():  # a rosbag2 directory's MCAP files (its metadata.yaml or not), as one
         from navtool.io.readers.containers import files
 
-        fs = files(path)
-        if len(fs) != 1 or fs[0].suffix != ".mcap":
+        sources = files(path)
+        if not sources or any(f.suffix != ".mcap" or not f.is_file() for f in sources):
             return None
-        path = fs[0]
-    if not path.is_file():
+        name = path.name + ".mcap"
+    elif path.is_file():
+        sources, name = [path], path.name
+    else:
         return None
-    st = path.stat()
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, skip_damaged)
+    st = [f.stat() for f in sources]
+    key = (
+        str(path.resolve()),
+        sum(x.st_size for x in st),
+        max(x.st_mtime_ns for x in st),
+        skip_damaged,
+    )
     if key in _MADE:
         return _MADE[key]
-    got = _recover(path, skip_damaged, progress)
+    got = _recover(sources, name, skip_damaged, progress)
     if got is not None:
         _MADE[key] = got
         while len(_MADE) > KEEP:
@@ -118,21 +127,21 @@ def _cleanup() -> None:
         _MADE.popitem()[1].cleanup()
 
 
-def _recover(path: Path, skip: bool, progress) -> Recovered | None:
-    with open(path, "rb") as f:
+def _recover(sources: list[Path], name: str, skip: bool, progress) -> Recovered | None:
+    with open(sources[0], "rb") as f:
         head = f.read(16)
-    name = path.name.removesuffix(".active")
-    if head.startswith(ROS1_MAGIC):
-        how, suffix = _ros1, ".bag"
+    name = name.removesuffix(".active")
+    if head.startswith(ROS1_MAGIC) and len(sources) == 1:
+        how, suffix, src = _ros1, ".bag", sources[0]
     elif head.startswith(MCAP_MAGIC):
-        how, suffix = _mcap, ".mcap"
+        how, suffix, src = _mcap, ".mcap", sources
     else:
         return None
     out = Path(tempfile.mkdtemp(prefix="navtool-recovered-")) / (
         name if name.endswith(suffix) else name + suffix
     )
     try:
-        got = how(path, out, skip, progress)
+        got = how(src, out, skip, progress)
     except Exception:  # noqa: BLE001 - recovery is a second chance: the caller's error stands
         got = None
     if got is None:
@@ -255,67 +264,91 @@ def _ros2_name(msgtype: str) -> str:
     return msgtype if "/msg/" in msgtype or not name else f"{pkg}/msg/{name}"
 
 
-def _mcap(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered | None:
-    """An MCAP stream's schemas, channels, messages and metadata up to where it breaks off
-    (and, ``skip``, around chunks whose checksum or decompression fails)."""
-    from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+class _McapCopy:
+    """MCAP records rewritten as they are read, from one or more files into one: schemas and
+    channels added once (by their content), each file's ids mapped to the writer's."""
+
+    def __init__(self, writer, progress=None):
+        self.writer, self.progress = writer, progress
+        self.known_s: dict[tuple, int] = {}
+        self.known_c: dict[tuple, int] = {}
+        self.n, self.topics, self.t_lo, self.t_hi = 0, set(), None, None
+        self.next_file()
+
+    def next_file(self) -> None:
+        self.schemas: dict[int, int] = {}
+        self.channels: dict[int, tuple[int, str]] = {}
+
+    def take(self, r) -> None:
+        from mcap.records import Channel, Message, Metadata, Schema
+
+        w = self.writer
+        if isinstance(r, Schema):
+            k = (r.name, r.encoding, bytes(r.data))
+            if k not in self.known_s:
+                self.known_s[k] = w.register_schema(r.name, r.encoding, r.data)
+            self.schemas[r.id] = self.known_s[k]
+        elif isinstance(r, Channel):
+            sid = self.schemas.get(r.schema_id, 0)
+            k = (r.topic, r.message_encoding, sid, tuple(sorted(r.metadata.items())))
+            if k not in self.known_c:
+                self.known_c[k] = w.register_channel(
+                    r.topic, r.message_encoding, sid, dict(r.metadata)
+                )
+            self.channels[r.id] = (self.known_c[k], r.topic)
+        elif isinstance(r, Message) and r.channel_id in self.channels:
+            cid, topic = self.channels[r.channel_id]
+            w.add_message(cid, r.log_time, r.data, r.publish_time, r.sequence)
+            self.n += 1
+            if self.progress is not None and self.n % 20000 == 0:
+                self.progress(self.n)
+            self.topics.add(topic)
+            self.t_lo = r.log_time if self.t_lo is None else min(self.t_lo, r.log_time)
+            self.t_hi = r.log_time if self.t_hi is None else max(self.t_hi, r.log_time)
+        elif isinstance(r, Metadata):
+            w.add_metadata(r.name, dict(r.metadata))
+
+
+def _mcap(sources: list[Path], out: Path, skip: bool = False, progress=None) -> Recovered | None:
+    """MCAP streams' schemas, channels, messages and metadata, each up to where it breaks off
+    (and, ``skip``, around chunks whose checksum or decompression fails), into one file: a
+    rosbag2 directory's split files in their order, its last one cut."""
+    from mcap.records import Chunk, Header
     from mcap.stream_reader import StreamReader, breakup_chunk
     from mcap.writer import Writer
 
-    n, topics, t_lo, t_hi, lost, damaged = 0, set(), None, None, "", 0
-    schemas: dict[int, int] = {}
-    channels: dict[int, int] = {}
-    names: dict[int, str] = {}
-    with open(path, "rb") as src, open(out, "wb") as dst:
-        writer = None
-
-        def take(r) -> None:
-            nonlocal n, t_lo, t_hi
-            if isinstance(r, Schema):
-                schemas[r.id] = writer.register_schema(r.name, r.encoding, r.data)
-            elif isinstance(r, Channel):
-                sid = schemas.get(r.schema_id, 0)
-                channels[r.id] = writer.register_channel(
-                    r.topic, r.message_encoding, sid, dict(r.metadata)
-                )
-                names[r.id] = r.topic
-            elif isinstance(r, Message) and r.channel_id in channels:
-                writer.add_message(
-                    channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence
-                )
-                n += 1
-                if progress is not None and n % 20000 == 0:
-                    progress(n)
-                topics.add(names[r.channel_id])
-                t_lo = r.log_time if t_lo is None else min(t_lo, r.log_time)
-                t_hi = r.log_time if t_hi is None else max(t_hi, r.log_time)
-            elif isinstance(r, Metadata):
-                writer.add_metadata(r.name, dict(r.metadata))
-
-        try:
-            for r in StreamReader(src, skip_magic=False, emit_chunks=True).records:
-                if isinstance(r, Header):
-                    writer = Writer(dst)
-                    writer.start(profile=r.profile, library=r.library)
-                elif writer is None:
-                    return None
-                elif isinstance(r, Chunk):
-                    try:
-                        inner = breakup_chunk(r, validate_crc=True)
-                    except Exception:  # noqa: BLE001 - a damaged chunk (checksum, compression)
-                        if not skip:
-                            raise
-                        damaged += 1
-                        continue
-                    for q in inner:
-                        take(q)
-                else:
-                    take(r)
-        except Exception:  # noqa: BLE001 - the stream breaks off here: what came before stands
-            lost = "the records after the cut (the last chunk's) dropped"
-        finally:
-            if writer is not None:
-                writer.finish()
-    if not n:
+    lost, damaged, copy = "", 0, None
+    with open(out, "wb") as dst:
+        for source in sources:
+            if copy is not None:
+                copy.next_file()
+            with open(source, "rb") as src:
+                try:
+                    for r in StreamReader(src, skip_magic=False, emit_chunks=True).records:
+                        if isinstance(r, Header):
+                            if copy is None:
+                                writer = Writer(dst)
+                                writer.start(profile=r.profile, library=r.library)
+                                copy = _McapCopy(writer, progress)
+                        elif copy is None:
+                            break
+                        elif isinstance(r, Chunk):
+                            try:
+                                inner = breakup_chunk(r, validate_crc=True)
+                            except Exception:  # noqa: BLE001 - damaged (checksum, compression)
+                                if not skip:
+                                    raise
+                                damaged += 1
+                                continue
+                            for q in inner:
+                                copy.take(q)
+                        else:
+                            copy.take(r)
+                except Exception:  # noqa: BLE001 - this stream breaks off: what came before stands
+                    lost = "the records after the cut (the last chunk's) dropped"
+        if copy is not None:
+            copy.writer.finish()
+    if copy is None or not copy.n:
         return None
-    return Recovered(out, n, len(topics), (t_hi - t_lo) * 1e-9, lost, damaged)
+    span = (copy.t_hi - copy.t_lo) * 1e-9
+    return Recovered(out, copy.n, len(copy.topics), span, lost, damaged)
