@@ -216,9 +216,18 @@ def report(
 from navtool import cli_batch, cli_calibrate  # noqa: E402,F401  (registers `calibrate`, `batch`)
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A library's warning as the CLI's own: one "warning:" line, no source line."""
+    typer.echo(f"warning: {message}", err=True)
+
+
 def main() -> None:
+    import warnings
+
     try:
-        app()
+        with warnings.catch_warnings():  # (restored after: a caller's own handler stands)
+            warnings.showwarning = _one_line_warning
+            app()
     except NavtoolError as exc:
         typer.echo(f"navtool: error: {exc}", err=True)
         sys.exit(2)

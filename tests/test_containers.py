@@ -337,7 +337,7 @@ def test_split_rosbag2_with_its_last_file_cut(logs, cli, tmp_path):
     (d / "metadata.yaml").write_text(meta)
     r = cli("info", d)
     assert r.code == 0, r.err
-    assert "split: a rosbag2 bag (its MCAP files as one) without its index" in r.err
+    assert "split: a rosbag2 bag (its files read as one) without its index" in r.err
     got, ref = read_recording(d), read_recording(src)
     n = len(got.imu.t_ns)
     assert 0.6 * len(ref.imu.t_ns) < n < 0.9 * len(ref.imu.t_ns)
@@ -786,9 +786,10 @@ def test_compressed_rosbag2_reads_and_copies_like_the_plain_one(
 
 
 def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path):
-    """A file-compressed bag cut short or with bytes changed inside its zstd frame, and a
+    """A file-compressed bag with bytes changed inside its zstd frame, and a
     message-compressed one with a broken frame: exit 2 with one line naming the bag, no
-    traceback, nothing left in the temp dir."""
+    traceback, nothing left in the temp dir. One cut short: what its frame holds is read
+    (its sqlite file cut short: the intact pages), said."""
     import shutil
     import sqlite3
     import tempfile
@@ -810,7 +811,12 @@ def test_damaged_compressed_bags_fail_in_one_line(compressed_bags, cli, tmp_path
     con.commit()
     con.close()
     before = set(Path(tempfile.gettempdir()).glob("navtool-bag-*"))
-    for bag in (cut, flipped, broken):
+    r = cli("fuse", cut, "-o", tmp_path / "out.mcap")
+    assert r.code == 0, r.err
+    assert "cut: a rosbag2 bag (its files read as one) cut short or damaged" in r.err
+    assert "Traceback" not in r.err and "tf, parent" not in r.err
+    (tmp_path / "out.mcap").unlink()
+    for bag in (flipped, broken):
         r = cli("fuse", bag, "-o", tmp_path / "out.mcap")
         assert r.code == 2, (bag, r.err)
         lines = [ln for ln in r.err.strip().splitlines() if ln.startswith("navtool: error")]

@@ -161,3 +161,35 @@ def test_a_real_robot_bag_as_db3_reads_as_its_ros1_original(tmp_path):
         for f in ("t_ns", "accel_b_mps2", "gyro_b_rps", "speed_mps", "lat_deg", "pos_cov_m2"):
             if hasattr(sa, f) and getattr(sa, f) is not None:
                 np.testing.assert_array_equal(getattr(sa, f), getattr(sb, f), err_msg=f)
+
+
+def test_a_db3_cut_short_is_read_from_its_intact_pages(tmp_path, cli):
+    """The Husky's real bag as rosbag2 sqlite3, its .db3 cut at 60 % (an interrupted copy):
+    sqlite refuses the whole file ("malformed"); its intact leaf pages are read, said, every
+    IMU sample they hold as in the whole bag (was: exit 2, nothing read)."""
+    from rosbags.convert import convert
+    from rosbags.typesys import Stores, get_typestore
+
+    from navtool.io import read_recording
+
+    src = Path(__file__).parent / "data" / "rl_husky_test1" / "test1.bag"
+    full = tmp_path / "husky"
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    convert([src], full, "sqlite3", 8, None, "file", ts, None, [], [], [], [])
+    cut = tmp_path / "cut"
+    shutil.copytree(full, cut)
+    db3 = next(cut.glob("*.db3"))
+    db3.write_bytes(db3.read_bytes()[: db3.stat().st_size * 6 // 10])
+    with pytest.raises(sqlite3.DatabaseError):
+        con = sqlite3.connect(f"file:{db3}?mode=ro", uri=True)
+        con.execute("SELECT count(*) FROM messages").fetchall()
+    r = cli("info", cut)
+    assert r.code == 0, r.err
+    assert "cut short or damaged (sqlite refuses it): its intact pages read" in r.err
+    got, ref = read_recording(cut), read_recording(full)
+    t, t_ref = got.imu.t_ns, ref.imu.t_ns
+    assert 0.4 * len(t_ref) < len(t) < 0.7 * len(t_ref)
+    keep = np.isin(t_ref, t)
+    assert keep.sum() == len(t)
+    np.testing.assert_array_equal(got.imu.gyro_b_rps, ref.imu.gyro_b_rps[keep])
+    assert len(got.gnss.t_ns) > 0.4 * len(ref.gnss.t_ns)

@@ -10,7 +10,10 @@ chunk before the first message of each connection), an MCAP's stream its Schema 
 records before their Messages (MCAP specification, "Records"). ``rosbag reindex`` and
 ``mcap recover`` rebuild such files in place; here the intact records are copied into a
 temporary closed file with the formats' own writers (rosbags' ``rosbag1.Writer``, mcap's
-``Writer``) and read from there, so the input is never modified.
+``Writer``) and read from there, so the input is never modified. A rosbag2 sqlite3 file
+(``.db3``) cut short (an interrupted copy) is one sqlite refuses whole ("malformed"): its
+intact table leaf pages are read by the page reader of ``db3_scan`` (SQLite file format,
+sections 1.6 and 2.1), its topics table by sqlite from a copy padded to its declared size.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
 
 
 @dataclass(frozen=True)
@@ -43,10 +47,11 @@ class Recovered:
     damaged: int = 0  # chunks skipped for a failed checksum or decompression
 
     def note(self, original: Path) -> str:
-        ros1 = self.path.suffix == ".bag"
-        fmt = "a ROS 1 bag" if ros1 else "an MCAP file"
+        fmt = {".bag": "a ROS 1 bag", ".db3": "a rosbag2 sqlite3 file"}.get(
+            self.path.suffix, "an MCAP file"
+        )
         if original.is_dir():
-            fmt = "a rosbag2 bag (its MCAP files as one)"
+            fmt = "a rosbag2 bag (its files read as one)"
         tail = f"; {self.lost}" if self.lost else ""
         kept = (
             f"{self.messages} messages on {self.topics} topics over {self.span_s:.1f} s{tail}; "
@@ -58,7 +63,12 @@ class Recovered:
                 f"checksum or decompression: a bad disk or copy): skipped, their messages "
                 f"lost (gaps in the log); read from the rest, {kept}"
             )
-        fix = "rosbag reindex" if ros1 else "mcap recover"
+        fix = {".bag": "rosbag reindex", ".mcap": "mcap recover"}.get(self.path.suffix)
+        if fix is None:  # (sqlite: a copy cut short; nothing repairs it in place)
+            return (
+                f"{original.name}: {fmt} cut short or damaged (sqlite refuses it): its "
+                f"intact pages read, {kept}; copy it again if you can"
+            )
         return (
             f"{original.name}: {fmt} without its index (not closed by its recorder, cut "
             f"off, or the index damaged): read from its intact records, {kept} ('{fix}' "
@@ -97,9 +107,12 @@ def recovered_copy(
         from navtool.io.readers.containers import files
 
         sources = files(path)
-        if not sources or any(f.suffix != ".mcap" or not f.is_file() for f in sources):
+        kinds = {f.suffix for f in sources}
+        if not sources or len(kinds) != 1 or not kinds <= {".mcap", ".db3"}:
             return None
-        name = path.name + ".mcap"
+        if not all(f.is_file() for f in sources):
+            return None
+        name = path.name + kinds.pop()
     elif path.is_file():
         sources, name = [path], path.name
     else:
@@ -135,6 +148,8 @@ def _recover(sources: list[Path], name: str, skip: bool, progress) -> Recovered 
         how, suffix, src = _ros1, ".bag", sources[0]
     elif head.startswith(MCAP_MAGIC):
         how, suffix, src = _mcap, ".mcap", sources
+    elif head.startswith(SQLITE_MAGIC):
+        how, suffix, src = _db3, ".db3", sources
     else:
         return None
     out = Path(tempfile.mkdtemp(prefix="navtool-recovered-")) / (
@@ -352,3 +367,126 @@ def _mcap(sources: list[Path], out: Path, skip: bool = False, progress=None) -> 
         return None
     span = (copy.t_hi - copy.t_lo) * 1e-9
     return Recovered(out, copy.n, len(copy.topics), span, lost, damaged)
+
+
+# rosbag2's tables (every distro has these two; newer ones add schema and definitions)
+_DB3_TABLES = (
+    "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
+    "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL)",
+    "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
+    "timestamp INTEGER NOT NULL, data BLOB NOT NULL)",
+)
+
+
+def _db3(sources: list[Path], out: Path, skip: bool = False, progress=None) -> Recovered | None:
+    """The rows of rosbag2 sqlite3 files that sqlite refuses (cut short, a damaged page):
+    topics from each file's copy padded to its declared page count, messages from every
+    table leaf page that parses as a messages row page (``db3_scan._cells``), blobs spilled
+    onto overflow pages kept where those pages are intact; into one new file."""
+    import sqlite3
+
+    dst = sqlite3.connect(out)
+    try:
+        for q in _DB3_TABLES:
+            dst.execute(q)
+        ids: dict[tuple[str, str], int] = {}  # (name, type) → the new file's topic id
+        n, t_lo, t_hi, lost, names = 0, None, None, 0, set()
+        for source in sources:
+            got = _db3_rows(source, out.parent / "padded.db3")
+            if got is None:
+                continue
+            topics, rows, dropped = got
+            lost += dropped
+            remap = {}
+            for tid, name, ty, fmt, qos in topics:
+                k = (name, ty)
+                if k not in ids:
+                    ids[k] = len(ids) + 1
+                    dst.execute(
+                        "INSERT INTO topics VALUES (?, ?, ?, ?, ?)", (ids[k], name, ty, fmt, qos)
+                    )
+                remap[tid] = ids[k]
+            for tid, stamp, blob in rows:
+                if tid not in remap:
+                    continue
+                dst.execute(
+                    "INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)",
+                    (remap[tid], stamp, blob),
+                )
+                n += 1
+                if progress is not None and n % 20000 == 0:
+                    progress(n)
+                names.add(remap[tid])
+                t_lo = stamp if t_lo is None else min(t_lo, stamp)
+                t_hi = stamp if t_hi is None else max(t_hi, stamp)
+        dst.commit()
+    finally:
+        dst.close()
+    (out.parent / "padded.db3").unlink(missing_ok=True)
+    if not n:
+        return None
+    note = f"{lost} rows on missing overflow pages dropped" if lost else ""
+    return Recovered(out, n, len(names), (t_hi - t_lo) * 1e-9, note)
+
+
+def _db3_rows(source: Path, padded: Path):
+    """(topics rows, [(topic id, timestamp, data)], rows dropped) of one sqlite3 file, or None
+    (not a rosbag2 file, its topics table unreadable, the page reader not compiled)."""
+    import sqlite3
+
+    from navtool import jit
+    from navtool.io.readers import db3_scan
+
+    if jit.numba is None:
+        return None
+    raw = source.read_bytes()
+    page = int.from_bytes(raw[16:18], "big")
+    page = 65536 if page == 1 else page
+    if page < 512 or page & (page - 1):
+        return None
+    usable = page - raw[20]
+    whole = len(raw) // page * page
+    declared = int.from_bytes(raw[28:32], "big") * page
+    with open(padded, "wb") as f:  # sqlite refuses a file shorter than its header says
+        f.write(raw[:whole])
+        if declared > whole:
+            f.write(bytes(declared - whole))
+    try:
+        con = sqlite3.connect(f"file:{padded}?mode=ro", uri=True)
+        try:
+            topics = con.execute(
+                "SELECT id, name, type, serialization_format, offered_qos_profiles FROM topics"
+            ).fetchall()
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return None
+    if not topics:
+        return None
+    buf = np.frombuffer(raw[:whole], np.uint8)
+    want = np.zeros(max(t[0] for t in topics) + 1, np.bool_)
+    want[[t[0] for t in topics]] = True
+    leaves = [
+        p
+        for p in range(2, whole // page + 1)
+        if buf[(p - 1) * page] == 0x0D  # a table leaf page (page 1 is sqlite's schema)
+    ]
+    rows, dropped = [], 0
+    for p in leaves:
+        try:
+            tid, ts, off, ln, spill = db3_scan._cells(buf, page, usable, np.array([p]), want)
+        except ValueError:  # another table's page (topics, schema), or a damaged one
+            continue
+        for k in range(len(tid)):
+            if spill[k]:
+                extra = np.empty(int(ln[k]), np.uint8)
+                try:
+                    db3_scan._spilled(buf, page, usable, off, ln, np.array([k]), extra)
+                except (ValueError, IndexError):
+                    dropped += 1
+                    continue
+                blob = extra.tobytes()
+            else:
+                blob = buf[off[k] : off[k] + ln[k]].tobytes()
+            rows.append((int(tid[k]), int(ts[k]), blob))
+    return topics, rows, dropped

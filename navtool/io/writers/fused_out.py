@@ -297,10 +297,11 @@ def _tf_rows(rec: Recording, tr: Trajectory, tf: np.ndarray, copied: bool):
 
     from navtool.io.codecs import cdr_fast
     from navtool.io.readers import tf_tree
+    from navtool.io.readers.recover import copy_of
 
     srcs = rec.provenance.get("sources", [])
     try:
-        chain = tf_tree.chain_to(srcs[0]) if copied and len(srcs) == 1 else None
+        chain = tf_tree.chain_to(copy_of(srcs[0])) if copied and len(srcs) == 1 else None
     except Exception as exc:  # noqa: BLE001 - a /tf navtool cannot read: said, not fatal
         import warnings
 
