@@ -3,6 +3,7 @@ library's own reader and with rosbags; and the bad inputs a user meets."""
 
 from __future__ import annotations
 
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -215,6 +216,26 @@ def test_damaged_chunk_is_read_around(cli, tmp_path, name):
     r = cli("fuse", bad, "-o", tmp_path / "f.mcap")
     assert r.code == 2 and "IMU gap of" in r.err and "--time-window" in r.err, r.err
     assert "Traceback" not in r.err
+
+
+def test_recovery_copies_are_removed_when_the_process_ends(tmp_path):
+    """The temporary closed copy of a cut-off bag lives as long as the process that read it
+    (the output copies the input from it), and no longer: a whole ``navtool`` run leaves
+    no navtool-recovered-* directory behind."""
+    import subprocess
+    import tempfile
+
+    data = JACKAL.read_bytes()
+    bad = tmp_path / "cut.bag"
+    bad.write_bytes(data[: len(data) * 2 // 3])
+    tmp = Path(tempfile.gettempdir())
+    before = set(tmp.glob("navtool-recovered-*"))
+    r = subprocess.run(
+        [sys.executable, "-m", "navtool", "info", str(bad)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    assert "cut.bag: a ROS 1 bag without its index" in r.stderr
+    assert set(tmp.glob("navtool-recovered-*")) <= before
 
 
 def test_bag_without_imu(cli, tmp_path):
