@@ -345,6 +345,27 @@ def test_split_rosbag2_with_its_last_file_cut(logs, cli, tmp_path):
     np.testing.assert_array_equal(got.imu.gyro_b_rps, ref.imu.gyro_b_rps[:n])
 
 
+def test_ros1_bag_whose_first_chunk_is_damaged_keeps_its_later_chunks(logs, tmp_path):
+    """navtool's bag puts each topic's messages together, its connection record in the
+    topic's first chunk only; that chunk scrambled, the index's copy of the record types the
+    chunks after it (without it, the IMU was lost whole: "no accel or gyro")."""
+    from navtool.io.readers import bag1_fast
+
+    data = bytearray(logs["ros1"].read_bytes())
+    recs = bag1_fast._records(bytes(data), 13)
+    chunks = [(d0, dl) for h, d0, dl in recs if bag1_fast.fields(h).get("op") == b"\x05"]
+    d0, dl = chunks[0]
+    mid = d0 + dl // 2
+    data[mid : mid + 64] = bytes(b ^ 0x5A for b in data[mid : mid + 64])
+    bad = tmp_path / "first.bag"
+    bad.write_bytes(bytes(data))
+    got, ref = read_recording(bad), read_recording(logs["ros1"])
+    n = len(got.imu.t_ns)
+    assert 0.3 * len(ref.imu.t_ns) < n < len(ref.imu.t_ns)
+    np.testing.assert_array_equal(got.imu.t_ns, ref.imu.t_ns[-n:])  # the chunks after it
+    assert len(got.gnss.t_ns) == len(ref.gnss.t_ns)
+
+
 def test_ros1_bag_cut_in_its_first_chunk_is_one_clear_line(logs, cli, tmp_path):
     """Nothing intact to read (cut inside the first chunk): exit 2 naming the file."""
     bad = tmp_path / "cut.bag"

@@ -149,7 +149,9 @@ def _recover(sources: list[Path], name: str, skip: bool, progress) -> Recovered 
     elif head.startswith(MCAP_MAGIC):
         how, suffix, src = _mcap, ".mcap", sources
     elif head.startswith(SQLITE_MAGIC):
-        how, suffix, src = _db3, ".db3", sources
+        from navtool.io.readers.recover_db3 import db3_copy as how
+
+        suffix, src = ".db3", sources
     else:
         return None
     out = Path(tempfile.mkdtemp(prefix="navtool-recovered-")) / (
@@ -225,6 +227,7 @@ def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered
     bag = _Bag1Copy(writer, progress)
     lost, damaged = "", 0
     try:
+        _index_connections(data, bag)  # (a damaged chunk may have held a first record)
         i, size = len(ROS1_MAGIC), len(data)
         while i + 8 <= size:
             (hl,) = _U32.unpack_from(data, i)
@@ -272,6 +275,33 @@ def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered
     if not bag.n:
         return None
     return Recovered(out, bag.n, len(bag.topics), (bag.t_hi - bag.t_lo) * 1e-9, lost, damaged)
+
+
+def _index_connections(data, bag: _Bag1Copy) -> None:
+    """The connection records of the bag's index, when it has one within the file: known
+    before the chunks, so that a connection whose first chunk is the damaged one still types
+    its messages in the chunks after it."""
+    from navtool.io.readers.bag1_fast import _U32, fields
+
+    try:
+        (hl,) = _U32.unpack_from(data, len(ROS1_MAGIC))
+        f = fields(bytes(data[len(ROS1_MAGIC) + 4 : len(ROS1_MAGIC) + 4 + hl]))
+        (pos,) = struct.unpack("<Q", f["index_pos"])
+    except (KeyError, struct.error):
+        return
+    size = len(data)
+    while 0 < pos and pos + 8 <= size:
+        (hl,) = _U32.unpack_from(data, pos)
+        if pos + 8 + hl > size:
+            return
+        f = fields(bytes(data[pos + 4 : pos + 4 + hl]))
+        (dl,) = _U32.unpack_from(data, pos + 4 + hl)
+        d0 = pos + 8 + hl
+        if d0 + dl > size:
+            return
+        if f.get("op", b"\0")[:1] == b"\x07" and len(f.get("conn", b"")) == 4:
+            bag.connection(f, bytes(data[d0 : d0 + dl]))
+        pos = d0 + dl
 
 
 def _ros2_name(msgtype: str) -> str:
@@ -367,126 +397,3 @@ def _mcap(sources: list[Path], out: Path, skip: bool = False, progress=None) -> 
         return None
     span = (copy.t_hi - copy.t_lo) * 1e-9
     return Recovered(out, copy.n, len(copy.topics), span, lost, damaged)
-
-
-# rosbag2's tables (every distro has these two; newer ones add schema and definitions)
-_DB3_TABLES = (
-    "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, "
-    "serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL)",
-    "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
-    "timestamp INTEGER NOT NULL, data BLOB NOT NULL)",
-)
-
-
-def _db3(sources: list[Path], out: Path, skip: bool = False, progress=None) -> Recovered | None:
-    """The rows of rosbag2 sqlite3 files that sqlite refuses (cut short, a damaged page):
-    topics from each file's copy padded to its declared page count, messages from every
-    table leaf page that parses as a messages row page (``db3_scan._cells``), blobs spilled
-    onto overflow pages kept where those pages are intact; into one new file."""
-    import sqlite3
-
-    dst = sqlite3.connect(out)
-    try:
-        for q in _DB3_TABLES:
-            dst.execute(q)
-        ids: dict[tuple[str, str], int] = {}  # (name, type) → the new file's topic id
-        n, t_lo, t_hi, lost, names = 0, None, None, 0, set()
-        for source in sources:
-            got = _db3_rows(source, out.parent / "padded.db3")
-            if got is None:
-                continue
-            topics, rows, dropped = got
-            lost += dropped
-            remap = {}
-            for tid, name, ty, fmt, qos in topics:
-                k = (name, ty)
-                if k not in ids:
-                    ids[k] = len(ids) + 1
-                    dst.execute(
-                        "INSERT INTO topics VALUES (?, ?, ?, ?, ?)", (ids[k], name, ty, fmt, qos)
-                    )
-                remap[tid] = ids[k]
-            for tid, stamp, blob in rows:
-                if tid not in remap:
-                    continue
-                dst.execute(
-                    "INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)",
-                    (remap[tid], stamp, blob),
-                )
-                n += 1
-                if progress is not None and n % 20000 == 0:
-                    progress(n)
-                names.add(remap[tid])
-                t_lo = stamp if t_lo is None else min(t_lo, stamp)
-                t_hi = stamp if t_hi is None else max(t_hi, stamp)
-        dst.commit()
-    finally:
-        dst.close()
-    (out.parent / "padded.db3").unlink(missing_ok=True)
-    if not n:
-        return None
-    note = f"{lost} rows on missing overflow pages dropped" if lost else ""
-    return Recovered(out, n, len(names), (t_hi - t_lo) * 1e-9, note)
-
-
-def _db3_rows(source: Path, padded: Path):
-    """(topics rows, [(topic id, timestamp, data)], rows dropped) of one sqlite3 file, or None
-    (not a rosbag2 file, its topics table unreadable, the page reader not compiled)."""
-    import sqlite3
-
-    from navtool import jit
-    from navtool.io.readers import db3_scan
-
-    if jit.numba is None:
-        return None
-    raw = source.read_bytes()
-    page = int.from_bytes(raw[16:18], "big")
-    page = 65536 if page == 1 else page
-    if page < 512 or page & (page - 1):
-        return None
-    usable = page - raw[20]
-    whole = len(raw) // page * page
-    declared = int.from_bytes(raw[28:32], "big") * page
-    with open(padded, "wb") as f:  # sqlite refuses a file shorter than its header says
-        f.write(raw[:whole])
-        if declared > whole:
-            f.write(bytes(declared - whole))
-    try:
-        con = sqlite3.connect(f"file:{padded}?mode=ro", uri=True)
-        try:
-            topics = con.execute(
-                "SELECT id, name, type, serialization_format, offered_qos_profiles FROM topics"
-            ).fetchall()
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return None
-    if not topics:
-        return None
-    buf = np.frombuffer(raw[:whole], np.uint8)
-    want = np.zeros(max(t[0] for t in topics) + 1, np.bool_)
-    want[[t[0] for t in topics]] = True
-    leaves = [
-        p
-        for p in range(2, whole // page + 1)
-        if buf[(p - 1) * page] == 0x0D  # a table leaf page (page 1 is sqlite's schema)
-    ]
-    rows, dropped = [], 0
-    for p in leaves:
-        try:
-            tid, ts, off, ln, spill = db3_scan._cells(buf, page, usable, np.array([p]), want)
-        except ValueError:  # another table's page (topics, schema), or a damaged one
-            continue
-        for k in range(len(tid)):
-            if spill[k]:
-                extra = np.empty(int(ln[k]), np.uint8)
-                try:
-                    db3_scan._spilled(buf, page, usable, off, ln, np.array([k]), extra)
-                except (ValueError, IndexError):
-                    dropped += 1
-                    continue
-                blob = extra.tobytes()
-            else:
-                blob = buf[off[k] : off[k] + ln[k]].tobytes()
-            rows.append((int(tid[k]), int(ts[k]), blob))
-    return topics, rows, dropped
