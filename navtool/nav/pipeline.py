@@ -644,8 +644,9 @@ def _fuse(
     ekf = make(cfg)
     if search_heading:
         x0, info = searched_heading(ekf, x0, P0_held, static, info, warnings)
-    # the causal filter's GNSS latency: the correlation's (the accelerometer against the
-    # fixes' speed change), held. Its own time-offset state, free from a moving start, locked
+    # the causal filter's GNSS latency: the correlation's where it is good to hundredths (the
+    # wheel speed or an RTK track's speed change against the accelerometer: ``gnss_clock``),
+    # held. Its own time-offset state, free from a moving start, locked
     # at 0.07–0.09 s (σ 3 ms) where the RTK car's whole log says 0.144 s (the correlation on
     # those cuts: 0.13–0.18 s): moving-start cuts' mean drift 3.1 → 2.4 %, max 10 → 6.4 %
     x0c = x0
