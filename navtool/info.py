@@ -155,7 +155,7 @@ def stream_infos(rec: Recording) -> list[StreamInfo]:
             StreamInfo(
                 name,
                 s.topic,
-                "+".join(types.get(name, [])),
+                "+".join(dict.fromkeys(types.get(name, []))),  # (split files: one type)
                 len(s),
                 s.rate_hz,
                 float(s.t_ns[0] - t0) * 1e-9,
