@@ -831,6 +831,8 @@ def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
     [
         ("accel_g", "look like g"),
         ("gyro_deg", "deg/s"),
+        ("gyro_deg_no_wheels", "57.3× it: the unit is deg/s"),
+        ("gyro_rad_read_as_deg", "1/57.3 of it: the unit is rad/s"),
         ("speed_mph", "mph"),
         ("speed_kmh", "km/h"),
         ("steer_deg", "look like degrees"),
@@ -844,9 +846,13 @@ def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
     rec = simulate("drive", seed=3, duration_s=200, n_outages=0)
     if what == "accel_g":
         rec = replace(rec, imu=replace(rec.imu, accel_b_mps2=rec.imu.accel_b_mps2 / 9.80665))
-    elif what == "gyro_deg":
+    elif what.startswith("gyro_deg"):
         rec = replace(rec, imu=replace(rec.imu, gyro_b_rps=np.degrees(rec.imu.gyro_b_rps)))
         assert np.percentile(np.abs(rec.imu.gyro_b_rps), 99) < 10.0  # the plain check misses it
+        if what.endswith("no_wheels"):  # nor is there a steering angle to compare (the gyro
+            rec = replace(rec, wheel=None)  # against the GNSS course: ``check_gyro_scale``)
+    elif what == "gyro_rad_read_as_deg":  # declared deg/s, converted: 1/57.3 of the rate
+        rec = replace(rec, imu=replace(rec.imu, gyro_b_rps=np.radians(rec.imu.gyro_b_rps)))
     elif what == "steer_deg":
         steer = np.degrees(rec.wheel.steering_rad)
         rec = replace(rec, wheel=replace(rec.wheel, steering_rad=steer))

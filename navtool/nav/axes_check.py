@@ -114,6 +114,37 @@ def check_track(inp: NavInputs, topic: str) -> None:
         )
 
 
+def check_gyro_scale(inp: NavInputs, w_vert: np.ndarray, topic: str) -> None:
+    """The gyro's turn against the GNSS course change over the same intervals (turns of 20°
+    or more: a chord's course on a straight road scatters by degrees): a ground vehicle's
+    heading follows its course, so the two agree within tens of percent whatever the gyro's
+    bias. A gyro in deg/s read as rad/s turns 57.3× the course; in rad/s declared deg/s,
+    1/57.3 (fused, its self-check failed without naming the cause). One line, exit 2.
+    ``w_vert`` (M+1,) rad/s about the vertical, per epoch (the interval ending there)."""
+    ch = _course_changes(inp)
+    if ch is None:
+        return
+    a, b, dpsi, _, _ = ch
+    w = np.nan_to_num(w_vert)
+    turn = np.cumsum(w * np.r_[0.0, np.diff(inp.t_ep)])
+    big = np.abs(dpsi) >= MIN_YAW_FIX_RAD
+    if big.sum() < 2 or np.abs(dpsi[big]).sum() < np.radians(60.0):
+        return
+    g, d = turn[b][big] - turn[a][big], dpsi[big]
+    r = float(abs(np.sum(g * d) / np.sum(d * d)))  # the slope through the origin
+    for lo, hi, said, unit in (
+        (25.0, 130.0, "57.3×", "deg/s"),
+        (1 / 130, 1 / 25, "1/57.3 of", "rad/s"),
+    ):
+        if lo < r < hi:
+            raise DataError(
+                f"{topic}: the gyro turns {r:.3g}× the GNSS course over {int(big.sum())} "
+                f"turns ({said} it: the unit is {unit}, read as the other); map the gyro's "
+                f'unit as \'{unit}\' ([units] gyro = "{unit}", or unit = "{unit}" in its '
+                "[csv] / [fields] entry)"
+            )
+
+
 def check_track_scale(inp: NavInputs, w_vert: np.ndarray, accel_v: np.ndarray, topic: str):
     """The fixes' speed against the speed the IMU's turns show: in a turn the lateral specific
     force is speed × yaw rate (Groves 2013, §5.3), so lateral acceleration over the yaw rate

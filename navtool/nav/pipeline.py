@@ -26,7 +26,7 @@ from navtool._memory import trim
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav import kernels, packed
-from navtool.nav.axes_check import check_axes, check_track, check_track_scale
+from navtool.nav.axes_check import check_axes, check_gyro_scale, check_track, check_track_scale
 from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
@@ -482,6 +482,11 @@ def _fuse(
         static = np.ones_like(static)
         inp, cfg = hold_still(inp, cfg)
     w_vert = vertical_rate(inp, pre, static)
+    from_imu = auto_kind and "navtool.vehicle" not in (rec.metadata or {})
+    if still is None and (cfg.vehicle.ground or from_imu):
+        # (before the kind is trusted: a gyro in deg/s spins the attitude, and the kind
+        # detector took its "turning specific force" for a drone's thrust)
+        check_gyro_scale(inp, w_vert, rec.imu.topic or "imu")
     if cfg.vehicle.ground and still is None:
         r_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
         topic = rec.imu.topic or "imu"
