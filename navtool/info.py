@@ -54,6 +54,16 @@ def sanity_warnings(rec: Recording) -> list[str]:
                 f"{topic}: accelerometer magnitude at rest is {norm:.0f} ≈ 1000: data look "
                 "like mg; map the unit as 'mg'"
             )
+        elif (
+            norm < 0.3
+            and 8.0 < float(np.median(np.linalg.norm(g[rest] if rest.any() else g, axis=1))) < 11.5
+        ):
+            # the gyro reads gravity at rest: the two sensors' columns or topics swapped
+            w.append(
+                f"{topic}: accelerometer magnitude at rest is {norm:.2f} m/s² while the gyro "
+                "reads ≈ 9.8 there: the accelerometer and gyro are swapped (columns, fields or "
+                "topics): map accel and gyro the other way round"
+            )
         elif norm < 0.3 and float(np.percentile(np.linalg.norm(a, axis=1), 99)) < 8.0:
             # (a g-unit accelerometer's rest would read ≈ 1: that is the case above)
             w.append(

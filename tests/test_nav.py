@@ -833,6 +833,7 @@ def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
         ("gyro_deg", "deg/s"),
         ("gyro_deg_no_wheels", "57.3× it: the unit is deg/s"),
         ("gyro_rad_read_as_deg", "1/57.3 of it: the unit is rad/s"),
+        ("imu_swapped", "the accelerometer and gyro are swapped"),
         ("speed_mph", "mph"),
         ("speed_kmh", "km/h"),
         ("steer_deg", "look like degrees"),
@@ -851,6 +852,11 @@ def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
         assert np.percentile(np.abs(rec.imu.gyro_b_rps), 99) < 10.0  # the plain check misses it
         if what.endswith("no_wheels"):  # nor is there a steering angle to compare (the gyro
             rec = replace(rec, wheel=None)  # against the GNSS course: ``check_gyro_scale``)
+    elif what == "imu_swapped":  # (was: "a linear acceleration with gravity removed")
+        imu = rec.imu
+        rec = replace(
+            rec, imu=replace(imu, accel_b_mps2=imu.gyro_b_rps, gyro_b_rps=imu.accel_b_mps2)
+        )
     elif what == "gyro_rad_read_as_deg":  # declared deg/s, converted: 1/57.3 of the rate
         rec = replace(rec, imu=replace(rec.imu, gyro_b_rps=np.radians(rec.imu.gyro_b_rps)))
     elif what == "steer_deg":
