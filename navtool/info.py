@@ -134,6 +134,18 @@ def sanity_warnings(rec: Recording) -> list[str]:
                 "as 'rad' (a CSV "
                 'column: lat = { column = ..., unit = "rad" }; a bag: [units] latlon = "rad")'
             )
+        h = np.asarray(rec.gnss.alt_m, float)
+        h = h[np.isfinite(h)]
+        if len(h) and float(np.median(np.abs(h))) > 50_000.0:
+            # nothing that records a drive or a flight is 50 km up: u-blox's hMSL/height
+            # (mm) or a CSV's cm read as metres (fused, the heights were refused as "worse
+            # than the receiver says" and the output's height followed them)
+            hm = float(np.median(h))
+            w.append(
+                f"{rec.gnss.topic or 'gnss'}: GNSS heights of {hm:.0f} m (median) — "
+                f"{hm / 1000:.1f} m in mm, {hm / 100:.1f} m in cm: the altitude's unit is not "
+                'metres: map it (a CSV column: alt = { column = ..., unit = "mm" })'
+            )
     if rec.wheel is not None and len(rec.wheel):
         st = rec.wheel.steering_rad
         if st is not None and len(st) and float(np.max(np.abs(st))) > 1.6:

@@ -834,6 +834,7 @@ def test_mirrored_imu_axes_are_an_error(accel, gyro, says):
         ("gyro_deg_no_wheels", "57.3× it: the unit is deg/s"),
         ("gyro_rad_read_as_deg", "1/57.3 of it: the unit is rad/s"),
         ("imu_swapped", "the accelerometer and gyro are swapped"),
+        ("alt_mm", "the altitude's unit is not metres"),
         ("speed_mph", "mph"),
         ("speed_kmh", "km/h"),
         ("steer_deg", "look like degrees"),
@@ -852,6 +853,8 @@ def test_wrong_units_stop_the_fusion_with_the_fix(what, match, cli, tmp_path):
         assert np.percentile(np.abs(rec.imu.gyro_b_rps), 99) < 10.0  # the plain check misses it
         if what.endswith("no_wheels"):  # nor is there a steering angle to compare (the gyro
             rec = replace(rec, wheel=None)  # against the GNSS course: ``check_gyro_scale``)
+    elif what == "alt_mm":  # (was: fused, its heights refused as "worse than it says")
+        rec = replace(rec, gnss=replace(rec.gnss, alt_m=rec.gnss.alt_m * 1000.0))
     elif what == "imu_swapped":  # (was: "a linear acceleration with gravity removed")
         imu = rec.imu
         rec = replace(

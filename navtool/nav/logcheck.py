@@ -200,7 +200,8 @@ def check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> 
     its direction is used; FRD axes: the mounting is measured) are warnings."""
     from navtool.info import sanity_warnings
 
-    fatal = ("accelerometer magnitude", "gyro values", "speed reaches", "latitude/longitude in")
+    fatal = ("accelerometer magnitude", "gyro values", "speed reaches", "latitude/longitude in",
+             "GNSS heights of")  # fmt: skip
     ratio = cfg.vehicle.steering_ratio != 1.0  # a steering-wheel angle, as configured
     if not ratio:  # a road-wheel angle can never pass π/2
         fatal += ("steering angle values",)
