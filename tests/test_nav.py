@@ -1543,3 +1543,21 @@ def test_an_imu_with_a_magnetometer_alone_is_said_to_be_inspection_only():
     text = " ".join(res.warnings)
     assert "neither GNSS nor wheel speed" in text and "magnetometer holds its heading" in text
     assert "aided by GNSS" not in text
+
+
+def test_a_negated_wheel_speed_is_flipped_and_said():
+    """A wheel speed whose sign the mapping lost (negative all drive long while the fixes
+    move at its size): flipped, said, every wheel speed used — not the steering's sign
+    flipped instead and 1423 of 1659 wheel speeds refused."""
+    rec = simulate("drive", seed=3, duration_s=200, n_outages=1)
+    gt = rec.references["/ground_truth/odom"]
+    bad = replace(rec, wheel=replace(rec.wheel, speed_mps=-rec.wheel.speed_mps))
+    res = fuse(bad)
+    assert any("the wheel speed is negative on 100 %" in w for w in res.warnings)
+    assert not any("steering angle turns the vehicle the wrong way" in w for w in res.warnings)
+    c = res.counts["wheel"]
+    assert c["rejected"] == 0 and c["used"] > 1500
+    sol = res.solutions["fused"]
+    ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
+    assert np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))) < 1.0
+    assert res.checks["filter"]["verdict"] == "pass"

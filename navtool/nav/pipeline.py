@@ -81,6 +81,7 @@ from navtool.nav.screen import (
     screen_mounting,
     screen_orientation,
     screen_steering,
+    screen_wheel_sign,
     screen_wheel_yaw_rate,
     sign_wheel_speed,
     vertical_rate,
@@ -507,6 +508,7 @@ def _fuse(
             )
             cfg = cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy))
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
+    screen_wheel_sign(inp, cfg, warnings, wheel_topic)
     screen_steering(inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()))
     screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)
     quat = rec.imu.quat_nb_xyzw

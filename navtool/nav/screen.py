@@ -100,6 +100,42 @@ def screen_wheel_yaw_rate(
     )
 
 
+def screen_wheel_sign(inp: NavInputs, cfg: FuseConfig, warnings: list[str], topic: str) -> None:
+    """A wheel speed negative through nearly all of the drive while the fixes move at its
+    size: the signal's sign, not a vehicle reversing at speed for minutes (fused as it came,
+    the bicycle model's yaw rate turned the wrong way — "the steering's sign" was flipped
+    instead — and 1423 of 1659 wheel speeds were refused). Flipped to REP-103's positive
+    forward, said. Only for a ground vehicle with fixes: 90 % of the epochs where the fixes
+    move faster than 2 m/s, and the two speeds within 30 % of each other."""
+    if not inp.has_wheel or not inp.has_gnss or not cfg.vehicle.ground:
+        return
+    j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if len(j) < 20:
+        return
+    t = inp.t_ep[j]
+    a = np.searchsorted(t, t - 1.0)
+    b = np.clip(np.searchsorted(t, t + 1.0, side="right") - 1, 0, len(t) - 1)
+    span = t[b] - t[a]
+    ok = span > 0.5
+    g = np.full(len(j), np.nan)
+    g[ok] = np.hypot(*(inp.gnss_z[j[b], :2] - inp.gnss_z[j[a], :2])[ok].T) / span[ok]
+    w = inp.speed[j]
+    sel = np.isfinite(g) & np.isfinite(w) & (g > 2.0) & (np.abs(w) > 0.5)
+    if sel.sum() < 20:
+        return
+    neg = float(np.mean(w[sel] < 0.0))
+    ratio = float(np.median(np.abs(w[sel]) / g[sel]))
+    if neg < 0.9 or not 0.7 < ratio < 1.3:
+        return
+    inp.speed = -inp.speed
+    warnings.append(
+        f"{topic}: the wheel speed is negative on {100 * neg:.0f} % of the drive where the "
+        f"fixes move (up to {float(np.nanmax(np.abs(w))):.1f} m/s): a sign, not minutes of "
+        "reversing: flipped to REP-103's positive forward; give the mapping a scale of -1 to "
+        "silence this"
+    )
+
+
 def screen_steering(
     inp: NavInputs,
     cfg: FuseConfig,
