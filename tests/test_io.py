@@ -222,20 +222,23 @@ def test_recovery_copies_are_removed_when_the_process_ends(tmp_path):
     """The temporary closed copy of a cut-off bag lives as long as the process that read it
     (the output copies the input from it), and no longer: a whole ``navtool`` run leaves
     no navtool-recovered-* directory behind."""
+    import os
     import subprocess
-    import tempfile
 
     data = JACKAL.read_bytes()
     bad = tmp_path / "cut.bag"
     bad.write_bytes(data[: len(data) * 2 // 3])
-    tmp = Path(tempfile.gettempdir())
-    before = set(tmp.glob("navtool-recovered-*"))
+    tmp = tmp_path / "tmp"  # the run's own temporary directory: nothing else writes there
+    tmp.mkdir()
     r = subprocess.run(
-        [sys.executable, "-m", "navtool", "info", str(bad)], capture_output=True, text=True
+        [sys.executable, "-m", "navtool", "info", str(bad)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "TMPDIR": str(tmp)},
     )
     assert r.returncode == 0, r.stderr
     assert "cut.bag: a ROS 1 bag without its index" in r.stderr
-    assert set(tmp.glob("navtool-recovered-*")) <= before
+    assert not list(tmp.glob("navtool-recovered-*"))
 
 
 def test_bag_without_imu(cli, tmp_path):
