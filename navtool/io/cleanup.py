@@ -57,6 +57,27 @@ class CleanupReport:
             parts.append(f"{len(self.gaps)} gaps (longest {max(g[1] for g in self.gaps):.2f} s)")
         return f"{self.topic}: " + ", ".join(parts)
 
+    def order_note(self) -> str:
+        """What the clean-up did to the stream's order, for every command to say (silent
+        outside ``ingest``, a CSV with every tenth stamp repeated lost 10 % of its IMU
+        samples without a word); "" when nothing."""
+        parts = []
+        if self.out_of_order:
+            parts.append(f"{self.out_of_order} out of time order, sorted")
+        if self.duplicates_exact:
+            parts.append(f"{self.duplicates_exact} exact copies dropped")
+        if self.duplicate_stamps:
+            parts.append(
+                f"{self.duplicate_stamps} repeating another's stamp with other values, dropped"
+            )
+        if not parts:
+            return ""
+        return (
+            f"{self.topic}: of {self.count_in} samples {'; '.join(parts)}: the recorder's "
+            "stamps (a logger writing twice, a clock stepping back, a coarse time column) — "
+            "check them"
+        )
+
     def as_dict(self) -> dict:
         return {
             k: getattr(self, k)

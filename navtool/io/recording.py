@@ -58,24 +58,6 @@ _LIMITS = {
 }
 
 
-def _order_note(rep: CleanupReport) -> str:
-    """What the clean-up did to a stream's order, said (it was silent outside ``ingest``: a
-    CSV with every tenth stamp repeated lost 10 % of its IMU samples without a word)."""
-    parts = []
-    if rep.out_of_order:
-        parts.append(f"{rep.out_of_order} out of time order, sorted")
-    if rep.duplicates_exact:
-        parts.append(f"{rep.duplicates_exact} exact copies dropped")
-    if rep.duplicate_stamps:
-        parts.append(f"{rep.duplicate_stamps} repeating another's stamp with other values, dropped")
-    if not parts:
-        return ""
-    return (
-        f"{rep.topic}: of {rep.count_in} samples {'; '.join(parts)}: the recorder's stamps "
-        "(a logger writing twice, a clock stepping back, a coarse time column) — check them"
-    )
-
-
 def _drop_spikes(topic: str, t: np.ndarray, c: dict, notes: list[str]):
     """The IMU without its isolated glitches (``cleanup.isolated_spikes``), said in a note."""
     from navtool.io.cleanup import SPIKE_ACCEL_MPS2, SPIKE_GYRO_RPS, isolated_spikes
@@ -506,7 +488,7 @@ def read_recording(
     streams: dict[str, Any] = {}
     # the readers' own notes (NMEA without RMC, a ULog on its boot clock, damaged records)
     notes: list[str] = [v for v in metadata.get("navtool.notes", {}).values() if v]
-    notes += [n for n in map(_order_note, reports) if n]
+    notes += [n for n in (r.order_note() for r in reports) if n]
     if "imu" in cleaned:
         t, c, raws = cleaned["imu"]
         t, c = _drop_spikes(raws[0].topic, t, c, notes)

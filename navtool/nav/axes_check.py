@@ -81,6 +81,19 @@ def _course_changes(inp: NavInputs, positions: bool = False):
     return j[k], j[k + 1], dpsi, spd[k], spd[k + 1]
 
 
+def chord_speeds(inp: NavInputs, fix: np.ndarray, half_s: float, min_span_s: float) -> np.ndarray:
+    """The fixes' horizontal speed (m/s) at the epochs ``fix`` over central chords of
+    ±``half_s``; NaN where the fixes within reach span ``min_span_s`` or less."""
+    t, p = inp.t_ep[fix], inp.gnss_z[fix, :2]
+    a = np.searchsorted(t, t - half_s)
+    b = np.clip(np.searchsorted(t, t + half_s, side="right") - 1, 0, len(t) - 1)
+    span = t[b] - t[a]
+    out = np.full(len(fix), np.nan)
+    ok = span > min_span_s
+    out[ok] = np.hypot(*(p[b] - p[a])[ok].T) / span[ok]
+    return out
+
+
 def check_track(inp: NavInputs, topic: str) -> None:
     """The fixes' track against the receiver's own velocity: the course of their positions
     turning against the course of their velocity is a mirror image of the track — latitude
@@ -161,13 +174,9 @@ def check_track_scale(inp: NavInputs, w_vert: np.ndarray, accel_v: np.ndarray, t
         ok = np.isfinite(v[:, 0])
         t_s, spd = t_f[ok], np.hypot(v[ok, 0], v[ok, 1])
     else:  # central chords over ±1.5 s
-        p = inp.gnss_z[fix, :2]
-        a = np.searchsorted(t_f, t_f - 1.5)
-        b = np.clip(np.searchsorted(t_f, t_f + 1.5, side="right") - 1, 0, len(t_f) - 1)
-        span = t_f[b] - t_f[a]
-        good = span > 1.0
-        t_s = t_f[good]
-        spd = np.hypot(*(p[b] - p[a])[good].T) / span[good]
+        spd = chord_speeds(inp, fix, 1.5, 1.0)
+        good = np.isfinite(spd)
+        t_s, spd = t_f[good], spd[good]
     if len(t_s) < MIN_INTERVALS:
         return
     # per epoch interval: mid time, yaw rate, lateral specific force

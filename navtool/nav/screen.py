@@ -14,6 +14,7 @@ import numpy as np
 
 from navtool.errors import DataError
 from navtool.model import Recording, seconds
+from navtool.nav.axes_check import chord_speeds
 from navtool.nav.config import FuseConfig
 from navtool.nav.inputs import NavInputs, odometry_speed
 from navtool.nav.preint import Preintegrated
@@ -112,13 +113,7 @@ def screen_wheel_sign(inp: NavInputs, cfg: FuseConfig, warnings: list[str], topi
     j = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
     if len(j) < 20:
         return
-    t = inp.t_ep[j]
-    a = np.searchsorted(t, t - 1.0)
-    b = np.clip(np.searchsorted(t, t + 1.0, side="right") - 1, 0, len(t) - 1)
-    span = t[b] - t[a]
-    ok = span > 0.5
-    g = np.full(len(j), np.nan)
-    g[ok] = np.hypot(*(inp.gnss_z[j[b], :2] - inp.gnss_z[j[a], :2])[ok].T) / span[ok]
+    g = chord_speeds(inp, j, 1.0, 0.5)
     w = inp.speed[j]
     sel = np.isfinite(g) & np.isfinite(w) & (g > 2.0) & (np.abs(w) > 0.5)
     if sel.sum() < 20:

@@ -87,10 +87,10 @@ KEEP = 4
 
 
 def copy_of(path: Path) -> Path:
-    """The closed copy this process made of ``path`` (a file, or the one MCAP file of a
-    rosbag2 directory), or ``path`` itself."""
+    """The closed copy this process made of ``path`` (a file, or a rosbag2 directory's
+    files as one), or ``path`` itself."""
     for key, got in _MADE.items():
-        if key[0] == str(Path(path).resolve()) or Path(key[0]).parent == Path(path).resolve():
+        if key[0] == str(Path(path).resolve()):
             return got.path
     return Path(path)
 
@@ -166,16 +166,38 @@ def _recover(sources: list[Path], name: str, skip: bool, progress) -> Recovered 
     return got
 
 
-class _Bag1Copy:
+class _Tally:
+    """The messages a copy has taken: how many, on which topics, over what span; the
+    reading's progress bar told every 20 000."""
+
+    def __init__(self, progress=None):
+        self.progress = progress
+        self.n, self.topics, self.t_lo, self.t_hi = 0, set(), None, None
+
+    def count(self, topic, t_ns: int) -> None:
+        self.n += 1
+        if self.progress is not None and self.n % 20000 == 0:
+            self.progress(self.n)
+        self.topics.add(topic)
+        self.t_lo = t_ns if self.t_lo is None else min(self.t_lo, t_ns)
+        self.t_hi = t_ns if self.t_hi is None else max(self.t_hi, t_ns)
+
+    def recovered(self, out: Path, lost: str, damaged: int = 0) -> Recovered | None:
+        if not self.n:
+            return None
+        span = (self.t_hi - self.t_lo) * 1e-9
+        return Recovered(out, self.n, len(self.topics), span, lost, damaged)
+
+
+class _Bag1Copy(_Tally):
     """The messages of a ROS 1 bag rewritten as they are read: connections by their records'
     (topic, type, md5sum, definition, caller, latching), each added once."""
 
     def __init__(self, writer, progress=None):
+        super().__init__(progress)
         self.writer = writer
-        self.progress = progress
         self.conns: dict[int, object] = {}  # the bag's connection id → the writer's
         self.known: dict[tuple, object] = {}
-        self.n, self.topics, self.t_lo, self.t_hi = 0, set(), None, None
 
     def connection(self, header: dict[str, bytes], data: bytes) -> None:
         from navtool.io.readers.bag1_fast import _U32, fields
@@ -203,12 +225,7 @@ class _Bag1Copy:
         if wc is None:
             return  # a message before its connection record: cannot be typed
         self.writer.write(wc, t_ns, payload)
-        self.n += 1
-        if self.progress is not None and self.n % 20000 == 0:
-            self.progress(self.n)
-        self.topics.add(wc.topic)
-        self.t_lo = t_ns if self.t_lo is None else min(self.t_lo, t_ns)
-        self.t_hi = t_ns if self.t_hi is None else max(self.t_hi, t_ns)
+        self.count(wc.topic, t_ns)
 
 
 def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered | None:
@@ -217,7 +234,7 @@ def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered
     chunk's records straight to the file and its length only when it closes it: 0)."""
     from rosbags.rosbag1 import Writer
 
-    from navtool.io.readers.bag1_fast import _U32, _decompress, fields
+    from navtool.io.readers.bag1_fast import _U32, _decompress, _records, fields
     from navtool.io.readers.bag1_scan import _scan
 
     with open(path, "rb") as fh:
@@ -228,19 +245,16 @@ def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered
     lost, damaged = "", 0
     try:
         _index_connections(data, bag)  # (a damaged chunk may have held a first record)
-        i, size = len(ROS1_MAGIC), len(data)
-        while i + 8 <= size:
-            (hl,) = _U32.unpack_from(data, i)
-            if i + 8 + hl > size:
-                lost = "the last record, cut off, dropped"
+        records = _records(data, len(ROS1_MAGIC))
+        while True:
+            try:
+                h, d0, dl = next(records)
+            except StopIteration:
                 break
-            f = fields(bytes(data[i + 4 : i + 4 + hl]))
-            (dl,) = _U32.unpack_from(data, i + 4 + hl)
-            d0 = i + 8 + hl
-            if d0 + dl > size:
+            except ValueError:  # a record running past the end of the file
                 lost = "the last chunk, cut off, dropped"
                 break
-            i = d0 + dl
+            f = fields(bytes(h))
             op = f.get("op", b"\0")[:1]
             if op == b"\x07" and len(f.get("conn", b"")) == 4:  # outside a chunk
                 bag.connection(f, bytes(data[d0 : d0 + dl]))
@@ -272,36 +286,29 @@ def _ros1(path: Path, out: Path, skip: bool = False, progress=None) -> Recovered
     finally:
         writer.close()
         data.close()
-    if not bag.n:
-        return None
-    return Recovered(out, bag.n, len(bag.topics), (bag.t_hi - bag.t_lo) * 1e-9, lost, damaged)
+    return bag.recovered(out, lost, damaged)
 
 
 def _index_connections(data, bag: _Bag1Copy) -> None:
     """The connection records of the bag's index, when it has one within the file: known
     before the chunks, so that a connection whose first chunk is the damaged one still types
     its messages in the chunks after it."""
-    from navtool.io.readers.bag1_fast import _U32, fields
+    from navtool.io.readers.bag1_fast import _records, fields
 
     try:
-        (hl,) = _U32.unpack_from(data, len(ROS1_MAGIC))
-        f = fields(bytes(data[len(ROS1_MAGIC) + 4 : len(ROS1_MAGIC) + 4 + hl]))
-        (pos,) = struct.unpack("<Q", f["index_pos"])
-    except (KeyError, struct.error):
+        h, _, _ = next(_records(data, len(ROS1_MAGIC)))
+        (pos,) = struct.unpack("<Q", fields(bytes(h))["index_pos"])
+    except (StopIteration, ValueError, KeyError, struct.error):
         return
-    size = len(data)
-    while 0 < pos and pos + 8 <= size:
-        (hl,) = _U32.unpack_from(data, pos)
-        if pos + 8 + hl > size:
-            return
-        f = fields(bytes(data[pos + 4 : pos + 4 + hl]))
-        (dl,) = _U32.unpack_from(data, pos + 4 + hl)
-        d0 = pos + 8 + hl
-        if d0 + dl > size:
-            return
-        if f.get("op", b"\0")[:1] == b"\x07" and len(f.get("conn", b"")) == 4:
-            bag.connection(f, bytes(data[d0 : d0 + dl]))
-        pos = d0 + dl
+    if not 0 < pos < len(data):
+        return
+    try:
+        for h, d0, dl in _records(data, pos):
+            f = fields(bytes(h))
+            if f.get("op", b"\0")[:1] == b"\x07" and len(f.get("conn", b"")) == 4:
+                bag.connection(f, bytes(data[d0 : d0 + dl]))
+    except ValueError:  # the index cut short: its records before the cut
+        return
 
 
 def _ros2_name(msgtype: str) -> str:
@@ -309,15 +316,15 @@ def _ros2_name(msgtype: str) -> str:
     return msgtype if "/msg/" in msgtype or not name else f"{pkg}/msg/{name}"
 
 
-class _McapCopy:
+class _McapCopy(_Tally):
     """MCAP records rewritten as they are read, from one or more files into one: schemas and
     channels added once (by their content), each file's ids mapped to the writer's."""
 
     def __init__(self, writer, progress=None):
-        self.writer, self.progress = writer, progress
+        super().__init__(progress)
+        self.writer = writer
         self.known_s: dict[tuple, int] = {}
         self.known_c: dict[tuple, int] = {}
-        self.n, self.topics, self.t_lo, self.t_hi = 0, set(), None, None
         self.next_file()
 
     def next_file(self) -> None:
@@ -344,12 +351,7 @@ class _McapCopy:
         elif isinstance(r, Message) and r.channel_id in self.channels:
             cid, topic = self.channels[r.channel_id]
             w.add_message(cid, r.log_time, r.data, r.publish_time, r.sequence)
-            self.n += 1
-            if self.progress is not None and self.n % 20000 == 0:
-                self.progress(self.n)
-            self.topics.add(topic)
-            self.t_lo = r.log_time if self.t_lo is None else min(self.t_lo, r.log_time)
-            self.t_hi = r.log_time if self.t_hi is None else max(self.t_hi, r.log_time)
+            self.count(topic, r.log_time)
         elif isinstance(r, Metadata):
             w.add_metadata(r.name, dict(r.metadata))
 
@@ -393,7 +395,4 @@ def _mcap(sources: list[Path], out: Path, skip: bool = False, progress=None) -> 
                     lost = "the records after the cut (the last chunk's) dropped"
         if copy is not None:
             copy.writer.finish()
-    if copy is None or not copy.n:
-        return None
-    span = (copy.t_hi - copy.t_lo) * 1e-9
-    return Recovered(out, copy.n, len(copy.topics), span, lost, damaged)
+    return None if copy is None else copy.recovered(out, lost, damaged)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from navtool.io.readers.recover import Recovered
+from navtool.io.readers.recover import Recovered, _Tally
 
 # rosbag2's tables (every distro has these two; newer ones add schema and definitions)
 _DB3_TABLES = (
@@ -34,7 +34,7 @@ def db3_copy(sources: list[Path], out: Path, skip: bool = False, progress=None) 
         for q in _DB3_TABLES:
             dst.execute(q)
         ids: dict[tuple[str, str], int] = {}  # (name, type) → the new file's topic id
-        n, t_lo, t_hi, lost, names = 0, None, None, 0, set()
+        tally, lost = _Tally(progress), 0
         for source in sources:
             got = _db3_rows(source, out.parent / "padded.db3")
             if got is None:
@@ -57,20 +57,12 @@ def db3_copy(sources: list[Path], out: Path, skip: bool = False, progress=None) 
                     "INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)",
                     (remap[tid], stamp, blob),
                 )
-                n += 1
-                if progress is not None and n % 20000 == 0:
-                    progress(n)
-                names.add(remap[tid])
-                t_lo = stamp if t_lo is None else min(t_lo, stamp)
-                t_hi = stamp if t_hi is None else max(t_hi, stamp)
+                tally.count(remap[tid], stamp)
         dst.commit()
     finally:
         dst.close()
     (out.parent / "padded.db3").unlink(missing_ok=True)
-    if not n:
-        return None
-    note = f"{lost} rows on missing overflow pages dropped" if lost else ""
-    return Recovered(out, n, len(names), (t_hi - t_lo) * 1e-9, note)
+    return tally.recovered(out, f"{lost} rows on missing overflow pages dropped" if lost else "")
 
 
 def _db3_rows(source: Path, padded: Path):

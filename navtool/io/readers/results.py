@@ -106,13 +106,16 @@ def read_fused(
         raise InputError(f"{path}: {what}, not a fused MCAP (the output of navtool fuse)")
     meta = read_mcap_metadata(path)
     if "navtool.fuse" not in meta:
+        from navtool.io.readers.recover import MCAP_MAGIC
+
+        size = path.stat().st_size
         with open(path, "rb") as f:
-            f.seek(max(path.stat().st_size - 8, 0))
-            closed = f.read(8) == b"\x89MCAP0\r\n"
+            f.seek(max(size - len(MCAP_MAGIC), 0))
+            closed = f.read() == MCAP_MAGIC  # (an MCAP file ends with its magic, as it starts)
         if not closed:  # navtool writes its metadata last (and atomically): a copy cut short
             raise InputError(
-                f"{path}: the file is cut off (no MCAP footer, {path.stat().st_size} bytes): "
-                "an interrupted copy or download of a fused MCAP; copy it again, or fuse again"
+                f"{path}: the file is cut off (no MCAP footer, {size} bytes): an interrupted "
+                "copy or download of a fused MCAP; copy it again, or fuse again"
             )
         raise InputError(f"{path}: no navtool.fuse metadata: is this the output of navtool fuse?")
     fm = meta["navtool.fuse"]
