@@ -146,3 +146,62 @@ def test_turned_imu_on_a_straight_drive_with_coarse_fixes(yaw):
     pos = geodetic_to_enu(*enu_to_geodetic(sol.pos_n_m, rec.origin), rec.origin)
     ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
     assert np.sqrt(np.mean(np.sum((pos[:, :2] - ref) ** 2, axis=1))) < 1.5
+
+
+@pytest.mark.parametrize(
+    "k, says",
+    [(3.6, r"3\.[5-7]\d× the fixes' own speed: km/h read as m/s"),
+     (1.944, r"1\.9\d× the fixes' own speed: knots read as m/s"),
+     (-1.0, "points against the fixes' track")],
+)  # fmt: skip
+def test_a_gnss_velocity_in_the_wrong_unit_or_sign_is_named(k, says):
+    """The receiver's velocity in km/h or knots (NMEA's RMC speed) read as m/s, or with its
+    sign lost: fused as it came (km/h: 93 of 130 fixes refused, 260 m off, every self-check
+    failed naming wheels and IMU). Against the fixes' own track: one line, exit 2; the
+    right velocity fuses."""
+    from navtool.errors import DataError
+
+    rec = simulate("drive", seed=2, duration_s=180, n_outages=0, gnss_vel_sigma_mps=0.1)
+    g = rec.gnss
+    assert g.vel_n_mps is not None
+    fuse(rec)  # the right velocity: no error
+    with pytest.raises(DataError, match=says):
+        fuse(replace(rec, gnss=replace(g, vel_n_mps=np.asarray(g.vel_n_mps) * k)))
+
+
+def test_gnss_velocity_switched_off_drops_a_fix_rows_own(tmp_path, cli):
+    """``--topic gnss_vel=none`` (the error's advice) leaves out a velocity carried in the
+    fixes' own rows (a CSV's vel columns), not only a separate velocity topic."""
+    rec = simulate("drive", seed=2, duration_s=120, n_outages=0, gnss_vel_sigma_mps=0.1)
+    g = rec.gnss
+    bad = replace(rec, gnss=replace(g, vel_n_mps=np.asarray(g.vel_n_mps) * 3.6))
+    bad.frame("gnss").to_csv(tmp_path / "gps.csv", index=False)
+    bad.frame("imu").to_csv(tmp_path / "imu.csv", index=False)
+    files = (tmp_path / "imu.csv", tmp_path / "gps.csv")
+    r = cli("fuse", *files, "-o", tmp_path / "a.mcap")
+    assert r.code == 2 and "km/h read as m/s" in r.err, r.err
+    r = cli("fuse", *files, "--topic", "gnss_vel=none", "-o", tmp_path / "b.mcap")
+    assert r.code == 0, r.err
+
+
+@pytest.mark.parametrize(
+    "accel, gyro", [((1, 1, 1), (1, 1, -1)), ((1, -1, -1), (1, 1, 1))], ids=["gyro-z", "accel-frd"]
+)
+def test_a_mirrored_gyro_is_not_taken_for_a_steering_sign(accel, gyro):
+    """Steering and gyro turning opposite ways: the steering's sign was flipped whatever
+    the cause. With the gyro's z negated, or the accelerometer FRD beside a FLU gyro (seed
+    2: its turns inside GNSS outages, where the course check sees none), that fused 407-451
+    m off, every check failed, the steering blamed. The turns' centripetal force sides with
+    the steering: the gyro named, one line, exit 2; a steering really mirrored is still
+    flipped (``test_nav``), and the IMU all FRD fuses."""
+    from navtool.errors import DataError
+
+    rec = simulate("drive", seed=2, duration_s=180.0)
+    i = rec.imu
+    bad = replace(rec, imu=replace(i, accel_b_mps2=np.asarray(i.accel_b_mps2) * accel,
+                                   gyro_b_rps=np.asarray(i.gyro_b_rps) * gyro))  # fmt: skip
+    with pytest.raises(DataError, match="the gyro turns against both the steering and the"):
+        fuse(bad)
+    frd = replace(rec, imu=replace(i, accel_b_mps2=np.asarray(i.accel_b_mps2) * (1, -1, -1),
+                                   gyro_b_rps=np.asarray(i.gyro_b_rps) * (1, -1, -1)))  # fmt: skip
+    assert fuse(frd).checks["fused"]["verdict"] == "pass"

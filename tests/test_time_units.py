@@ -203,3 +203,36 @@ def test_a_simulator_world_about_null_island_is_not_taken_for_radians():
     res = fuse(r)
     assert res.counts["gnss"]["used"] > 0.9 * len(g)
     assert not any("radians" in w for w in res.warnings)
+
+
+def test_stamps_past_2038_are_one_line(tmp_path, cli):
+    """An epoch added to stamps that already were epoch times (an EuRoC-style CSV in ns):
+    past 2038 no ROS message carries them — one line naming the file (was a traceback from
+    the MCAP writer's int32 seconds after the whole fuse)."""
+    rec = simulate("drive", seed=3, duration_s=10, n_outages=0)
+    t = rec.imu.t_ns + 1403636579758555392
+    a, w = np.asarray(rec.imu.accel_b_mps2), np.asarray(rec.imu.gyro_b_rps)
+    rows = ["#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+            "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]"] + [
+        f"{t[i]},{w[i, 0]:.7f},{w[i, 1]:.7f},{w[i, 2]:.7f},{a[i, 0]:.6f},{a[i, 1]:.6f},"
+        f"{a[i, 2]:.6f}"
+        for i in range(len(t))
+    ]  # fmt: skip
+    (tmp_path / "data.csv").write_text("\n".join(rows) + "\n")
+    r = cli("fuse", tmp_path / "data.csv", "-o", tmp_path / "f.mcap")
+    assert r.code == 2 and "past 2038" in r.err and "data.csv" in r.err, r.err
+    assert not (tmp_path / "f.mcap").exists()
+
+
+def test_gnss_stamps_a_leap_second_count_off_by_the_wheels():
+    """A simulated 3 min drive whose fixes are stamped 18 s late (GPS time into a UTC log):
+    its speed changes fit every lag within ±2 s of the leap about alike, so the latency
+    search found no peak and it fused 99.5 m off, failing without a word on the clock. The
+    wheel speed against the fixes' speed, standstills included, scores 0.83 at −18 s and
+    ≤ 0.3 at 0 and +18 s: shifted, said, as good as the unshifted log."""
+    rec = simulate("drive", seed=2, duration_s=180.0)
+    g = rec.gnss
+    res = fuse(replace(rec, gnss=replace(g, t_ns=g.t_ns + 18_000_000_000)))
+    assert any("leap seconds: one of the two is GPS time" in w for w in res.warnings)
+    assert res.init["gnss_time_offset_s"] == pytest.approx(-18.0, abs=0.1)
+    assert res.checks["fused"]["verdict"] == "pass"

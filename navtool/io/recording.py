@@ -209,6 +209,22 @@ def _on_folder_clocks(logs: list[RawLog], in_dir: set[Path], mapping: Mapping) -
         )
 
 
+# ROS time's seconds are an int32 (builtin_interfaces/Time, ROS 1's time): stamps past
+# 2038-01-19 cannot be written to a bag or MCAP, and no recorder made them — a time unit or
+# offset mistake (µs read as ns ×1000, an epoch added twice)
+_LAST_STAMP_NS = (2**31 - 1) * 1_000_000_000
+
+
+def _check_epoch(raw: RawStream) -> None:
+    if len(raw.t_ns) and int(np.max(raw.t_ns)) > _LAST_STAMP_NS:
+        when = np.datetime64(int(np.max(raw.t_ns)) // 1_000_000_000, "s")
+        raise DataError(
+            f"{raw.source}: {raw.topic}: stamps reach {when} UTC, past 2038-01-19, the last "
+            "time ROS messages carry: a time unit or offset mistake; give the time column's "
+            "unit (and whether it is relative) in a --mapping file"
+        )
+
+
 def _unit_scale(raw: RawStream, units: dict[str, str]) -> None:
     """Apply the mapping's [units] to a bag stream (CSV columns are converted on reading)."""
     if raw.msgtype in ("csv", "can") or raw.msgtype.startswith(
@@ -460,6 +476,9 @@ def read_recording(
             "--topic STREAM=TOPIC, and for vendor types map their fields ([fields.STREAM] in "
             "a --mapping file, definitions with --msg-dir)"
         )
+    for rs in by_stream.values():
+        for r in rs:
+            _check_epoch(r)
     t0 = min(int(np.min(r.t_ns)) for rs in by_stream.values() for r in rs if len(r.t_ns))
     del logs
     trim()  # the readers' buffers are freed: give the heap back (navtool._memory)
@@ -568,6 +587,8 @@ def read_recording(
                 "fill the count in): the count taken as unknown"
             )
         vel, vcov = _gnss_velocity(t, c, cleaned.get("gnss_vel"))
+        if "gnss_vel" in mapping.skip:  # switched off: the fix messages' own velocity too
+            vel = vcov = None
         streams["gnss"] = GnssFixes(
             t,
             c["lat"],

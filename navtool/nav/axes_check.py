@@ -127,6 +127,64 @@ def check_track(inp: NavInputs, topic: str) -> None:
         )
 
 
+# a velocity's unit mistakes by the ratio they leave against the fixes' own speed
+_VEL_UNITS = ((3.6, "km/h read as m/s"), (1 / 3.6, "m/s declared km/h"),
+              (1.944, "knots read as m/s"), (0.514, "m/s declared knots"),
+              (100.0, "cm/s read as m/s"), (1000.0, "mm/s read as m/s"))  # fmt: skip
+
+
+def check_gnss_velocity(inp: NavInputs, topic: str) -> None:
+    """The receiver's velocity against the fixes' own track where the vehicle moves ≥ 2 m/s:
+    the chords' velocity (central, ±2 s) regressed on the receiver's, k = Σ v·c / Σ v·v
+    (the chords' noise averages out; fixes jumping off the fit left out once). A velocity
+    3.6× the track (k ≈ 0.28: km/h read as m/s), 1.94× (knots, as NMEA's RMC/VTG give a
+    speed), or pointing against it (k ≈ −1: its sign lost) was fused and failed every
+    self-check without naming the cause (a simulated drive with its velocity in km/h: 93 of
+    130 fixes refused, 260 m off). One line, exit 2."""
+    has_v = np.isfinite(inp.gnss_v[:, 0]) & np.isfinite(inp.gnss_z[:, 0])
+    fix = np.nonzero(np.isfinite(inp.gnss_z[:, 0]))[0]
+    if has_v.sum() < 20 or len(fix) < 20:
+        return
+    t, p = inp.t_ep[fix], inp.gnss_z[fix, :2]
+    a = np.searchsorted(t, t - 2.0)
+    b = np.clip(np.searchsorted(t, t + 2.0, side="right") - 1, 0, len(t) - 1)
+    span = t[b] - t[a]
+    c = (p[b] - p[a]) / np.maximum(span, 1e-3)[:, None]
+    v = inp.gnss_v[fix, :2]
+    ok = has_v[fix] & (span > 1.5) & (span < 6.0) & (np.hypot(*c.T) >= 2.0)
+    if ok.sum() < 20:
+        return
+    c, v = c[ok], v[ok]
+    keep = np.ones(len(c), bool)
+    for _ in range(2):
+        k = float(np.sum(v[keep] * c[keep]) / max(float(np.sum(v[keep] ** 2)), 1e-9))
+        res = np.hypot(*(c - k * v).T)
+        keep = res <= 3.0 * 1.4826 * float(np.median(res)) + 1e-6
+    n = int(keep.sum())
+    se = float(
+        np.sqrt(np.sum(res[keep] ** 2) / max(2 * n - 1, 1) / max(np.sum(v[keep] ** 2), 1e-9))
+    )
+    # the fit must explain the chords (a scale or a sign): a mirror image (one axis
+    # negated, lat/lon swapped) is no scale — ``check_track`` names it
+    fit = 1.0 - float(np.sum(res[keep] ** 2) / max(float(np.sum(c[keep] ** 2)), 1e-9))
+    if n < 20 or abs(k) < 5.0 * se or fit < 0.8:
+        return
+    if k < 0:
+        why = "points against the fixes' track (its sign lost, or its frame's axes negated)"
+    elif abs(np.log(k)) > np.log(1.33) and se < 0.1 * k:
+        r = 1.0 / k
+        unit = min(_VEL_UNITS, key=lambda u: abs(np.log(r / u[0])))
+        named = f": {unit[1]}?" if abs(np.log(r / unit[0])) < 0.1 else ""
+        why = f"is {r:.2f}× the fixes' own speed{named}"
+    else:
+        return
+    raise DataError(
+        f"{topic}: the receiver's velocity {why} (over {n} fixes moving ≥ 2 m/s): check its "
+        "unit and frame (a CSV's vel unit / vel_frame), or fuse without it: --topic "
+        "gnss_vel=none"
+    )
+
+
 def check_gyro_scale(inp: NavInputs, w_vert: np.ndarray, topic: str) -> None:
     """The gyro's turn against the GNSS course change over the same intervals (turns of 20°
     or more: a chord's course on a straight road scatters by degrees): a ground vehicle's

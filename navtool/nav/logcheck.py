@@ -294,7 +294,7 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     if want == "auto":
         ahead = float(cfg.vehicle.gnss_lever_m[0])
         est = estimate_gnss_offset(rec, antenna_ahead_m=ahead)
-        if est is None:
+        if est is None or est.correlation < 0.8:
             leap = _leap_second_offset(rec, ahead)
             if leap is not None:
                 off, r = leap
@@ -329,21 +329,33 @@ def _leap_second_offset(rec: Recording, ahead: float) -> tuple[float, float] | N
     since 2017) off the IMU's, give or take a receiver's latency: the classic of a driver
     stamping GPS time into a UTC log (or the reverse), beyond the ±10 s the correlation
     searches (the RTK car shifted by 18 s: 275 of 1080 fixes refused, no offset found).
-    Tried only where the first search found nothing; a clear peak within 2 s of ±leap."""
+    Tried only where the first search found nothing good. The fixes' motion is scored
+    within 2 s of 0 and of ±leap (``timesync.lag_scores``: the wheel speed, standstills
+    included, else the accelerometer); a leap that matches clearly (≥ 0.8, and 0.2 above
+    both others) is taken, refined by the latency search about it where that finds a peak
+    (simulated 3 min drives 18 s off: 0.82–0.95 at the leap, ≤ 0.29 elsewhere — a peak
+    in ±2 s of it alone was too flat to tell on them)."""
     from navtool.io.gpstime import leap_s
-    from navtool.nav.timesync import apply_offset, estimate_gnss_offset
+    from navtool.nav.timesync import apply_offset, estimate_gnss_offset, lag_scores
 
     g = rec.gnss
     if g is None or not len(g) or rec.imu is None or rec.imu.duration_s < 90.0:
         return None
     leap = float(leap_s(float(g.t_ns[0]) * 1e-9 + 18.0))
-    best = None
-    for sign in (1.0, -1.0):
-        est = estimate_gnss_offset(apply_offset(rec, sign * leap), 2.0, ahead)
-        if est is not None and est.correlation >= 0.9:
-            if best is None or est.correlation > best[1]:
-                best = (sign * leap + est.offset_s, est.correlation)
-    return best
+    lags = np.arange(-leap - 2.0, leap + 2.0 + 1e-9, 0.25)
+    got = lag_scores(rec, lags)
+    if got is None:
+        return None
+    sc = got[0]
+    near = {c: float(np.max(sc[np.abs(lags - c) <= 2.0])) for c in (0.0, leap, -leap)}
+    best = max(near, key=near.get)
+    margin = near[best] - max(v for c, v in near.items() if c != best)
+    if best == 0.0 or near[best] < 0.8 or margin < 0.2:
+        return None
+    est = estimate_gnss_offset(apply_offset(rec, best), 2.0, ahead)
+    if est is not None and est.correlation >= 0.9:
+        return best + est.offset_s, est.correlation
+    return best, near[best]
 
 
 def wheel_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):

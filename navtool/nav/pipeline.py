@@ -26,7 +26,13 @@ from navtool._memory import trim
 from navtool.errors import DataError
 from navtool.model import Origin, Recording, Trajectory
 from navtool.nav import kernels, packed
-from navtool.nav.axes_check import check_axes, check_gyro_scale, check_track, check_track_scale
+from navtool.nav.axes_check import (
+    check_axes,
+    check_gnss_velocity,
+    check_gyro_scale,
+    check_track,
+    check_track_scale,
+)
 from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
@@ -488,12 +494,15 @@ def _fuse(
         # (before the kind is trusted: a gyro in deg/s spins the attitude, and the kind
         # detector took its "turning specific force" for a drone's thrust)
         check_gyro_scale(inp, w_vert, rec.imu.topic or "imu")
+    g_topic = (rec.gnss.topic if rec.gnss is not None else "") or "gnss"
+    if still is None and not cfg.vehicle.ground:
+        check_gnss_velocity(inp, g_topic)
     if cfg.vehicle.ground and still is None:
         r_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
         topic = rec.imu.topic or "imu"
-        g_topic = (rec.gnss.topic if rec.gnss is not None else "") or "gnss"
         accel_v = r_vb.apply(pre.accel_mean)
         check_track(inp, g_topic)
+        check_gnss_velocity(inp, g_topic)  # (after the mirror: a mirrored track is no scale)
         check_track_scale(inp, w_vert, accel_v, g_topic)
         yaw = check_axes(inp, w_vert, accel_v, topic, forward_known)
         if yaw is not None:
@@ -509,7 +518,14 @@ def _fuse(
             cfg = cfg.with_vehicle(imu_mounting_rpy_deg=tuple(float(x) for x in rpy))
     wheel_topic = (rec.wheel.topic if rec.wheel is not None else "") or "wheel"
     screen_wheel_sign(inp, cfg, warnings, wheel_topic)
-    screen_steering(inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()))
+    accel_left = None
+    if cfg.vehicle.ground and still is None:
+        r_vb = Rotation.from_euler("xyz", cfg.vehicle.imu_mounting_rpy_deg, degrees=True)
+        accel_left = r_vb.apply(pre.accel_mean)[:, 1]
+    screen_steering(
+        inp, cfg, w_vert, warnings, wheel_topic, bias_removed=bool(static.any()),
+        accel_left=accel_left, imu_topic=rec.imu.topic or "imu",
+    )  # fmt: skip
     screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)
     quat = rec.imu.quat_nb_xyzw
     cfg = screen_orientation(
@@ -918,6 +934,12 @@ def _fuse(
             f"{g_rej} of {g_used + g_rej} GNSS fixes were rejected by the innovation gate: the "
             "IMU is probably uncalibrated or noisier than its profile (run 'navtool calibrate' "
             "and fuse with --calib), or the GNSS is far worse than its covariance says"
+            + (
+                "; or the fixes are stamped on another clock than the IMU (GPS time against "
+                "UTC: 18 s since 2017) — try --gnss-time-offset"
+                if offset == 0.0
+                else ""
+            )
         )
     counts["gnss"]["masked"] = inp.gnss_masked
     counts["gnss"]["no_fix"] = inp.gnss_nofix

@@ -138,13 +138,17 @@ def screen_steering(
     warnings: list[str],
     topic: str,
     bias_removed: bool = True,
+    accel_left: np.ndarray | None = None,
+    imu_topic: str = "imu",
 ) -> None:
     """The bicycle model's yaw rate v/L·tan(δ) against the gyro: the least-squares effective
     wheelbase L' = Σ(u²)/Σ(u·ω), u = v·tan(δ). A sign flip (steering positive to the right,
     not REP-103's left) is corrected; L' more than 10 % off the configured wheelbase ×
     steering ratio replaces it (a steering-wheel angle given as road-wheel angle shows as
     L' ≈ ratio × L); no clear relation turns the model off. Each with a warning.
-    ``bias_removed``: ``w_vert`` is free of the gyro's bias (a standstill measured it)."""
+    ``bias_removed``: ``w_vert`` is free of the gyro's bias (a standstill measured it).
+    ``accel_left`` (M,) m/s²: the specific force to the vehicle's left per epoch interval,
+    the judge where steering and gyro turn opposite ways (``_mirrored_gyro``)."""
     if not inp.has_steering:
         return
     u = inp.speed * np.tan(inp.steer)
@@ -195,6 +199,7 @@ def screen_steering(
         )
         return
     if corr < 0:
+        _mirrored_gyro(inp, u, w_vert, accel_left, sel, imu_topic)
         inp.steer = -inp.steer
         a = -a
         warnings.append(
@@ -215,6 +220,32 @@ def screen_steering(
             f"steering_ratio {cfg.vehicle.steering_ratio:g}), not the configured {L:.2f} m: "
             "steering rescaled to match; check [vehicle] wheelbase_m and steering_ratio (a "
             "steering-wheel angle needs the ratio, ~15 on cars)"
+        )
+
+
+def _mirrored_gyro(inp: NavInputs, u, w_vert, accel_left, sel, topic: str) -> None:
+    """Steering and gyro turning opposite ways: the steering's sign is the usual mistake,
+    but a gyro whose vertical axis is mirrored (its sign lost, or accelerometer and gyro in
+    different conventions, FRD against FLU) looks the same — and flipping the steering then
+    fused 451 m off with every check failed (a simulated drive, its turns in GNSS outages
+    where the course could not tell). The turns' centripetal force, speed × yaw rate to the
+    left (Groves 2013, §5.3), judges: with the steering and against the gyro, the gyro is
+    the wrong one. One line, exit 2."""
+    if accel_left is None:
+        return
+    a = np.r_[np.nan, np.asarray(accel_left, float)]  # epoch k: the interval ending there
+    k = sel & np.isfinite(a)
+    if k.sum() < MIN_EPOCHS:
+        return
+    by_gyro = float(np.corrcoef(a[k], inp.speed[k] * w_vert[k])[0, 1])
+    by_steer = float(np.corrcoef(a[k], inp.speed[k] * u[k])[0, 1])
+    if by_gyro < -0.5 and by_steer > 0.5:
+        raise DataError(
+            f"{topic}: the gyro turns against both the steering and the turns' centripetal "
+            f"acceleration (correlations {by_gyro:+.2f} with the gyro, {by_steer:+.2f} with "
+            "the steering): the gyro's vertical axis is mirrored — its sign lost, or the gyro "
+            "and accelerometer in different axis conventions (FRD / FLU); map both in one "
+            "convention (a [fields] / [csv] scale of -1 on the wrong axes)"
         )
 
 

@@ -115,29 +115,20 @@ def estimate_gnss_offset(
     fallback only. Its track is not the car's heading: it points atan(l·ω/v) further into
     every turn, so its course rate leads the yaw rate (by 0.19 s for 1 m on our simulated
     drives, which a correlation would take for a clock offset)."""
-    g, imu = rec.gnss, rec.imu
-    if g is None or imu is None or len(imu) < 100:
+    imu = rec.imu
+    got = _gnss_track(rec)
+    if got is None:
         return None
-    ok = g.has_fix
-    if ok.sum() < 15:
-        return None
+    tr, step = got
     t0 = int(imu.t_ns[0])
-    tg = seconds(g.t_ns[ok], t0)
-    o = rec.origin or Origin(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
-    p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], o)
-    step = _chord_s(g.pos_cov_m2[ok])
-    # the grade term where the heights are good enough: its noise, g·√2·σ_v / (step · 5 m/s),
-    # under 0.1 m/s² (σ_v ≲ 2 cm at 1 s; unknown σ: none)
-    cz = np.asarray(g.pos_cov_m2)[ok, 2, 2]
-    sv = float(np.sqrt(np.median(cz[np.isfinite(cz)]))) if np.isfinite(cz).any() else np.inf
-    tr, step = _track(tg, p, step, grade=bool(G0 * np.sqrt(2) * sv / (5.0 * step) < 0.1))
     moving = tr["moving"]
     if moving.sum() < 15:
         return None
     # a lag beyond a tenth of the time in motion is one a few speed changes fit by chance (a
     # minute that moves for 25 s: -8.2 s, and the fusion diverged); receivers' latencies are
     # under a second, a clock set apart by seconds shows in a log of some minutes
-    t_moving = float(moving.sum()) * float(np.median(np.diff(tg)))  # (phases stacked)
+    dt_fix = float(np.median(np.diff(rec.gnss.t_ns[rec.gnss.has_fix]))) * 1e-9
+    t_moving = float(moving.sum()) * dt_fix  # (phases stacked)
     search_s = float(np.clip(t_moving / 10.0, 1.0, max_lag_s))
     ti = seconds(imu.t_ns, t0)
     acc = _accel_offset(
@@ -173,6 +164,61 @@ def estimate_gnss_offset(
     if np.isnan(lag):
         return None
     return Offset(lag, r, int(moving.sum()), "gyro yaw rate ~ course rate")
+
+
+def _gnss_track(rec: Recording):
+    """(``_track`` of the fixes on the IMU's time axis, its chord s), or None without an IMU
+    of 100 samples and 15 fixes."""
+    g, imu = rec.gnss, rec.imu
+    if g is None or imu is None or len(imu) < 100:
+        return None
+    ok = g.has_fix
+    if ok.sum() < 15:
+        return None
+    tg = seconds(g.t_ns[ok], int(imu.t_ns[0]))
+    o = rec.origin or Origin(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
+    p = geodetic_to_enu(g.lat_deg[ok], g.lon_deg[ok], g.alt_m[ok], o)
+    step = _chord_s(g.pos_cov_m2[ok])
+    # the grade term where the heights are good enough: its noise, g·√2·σ_v / (step · 5 m/s),
+    # under 0.1 m/s² (σ_v ≲ 2 cm at 1 s; unknown σ: none)
+    cz = np.asarray(g.pos_cov_m2)[ok, 2, 2]
+    sv = float(np.sqrt(np.median(cz[np.isfinite(cz)]))) if np.isfinite(cz).any() else np.inf
+    return _track(tg, p, step, grade=bool(G0 * np.sqrt(2) * sv / (5.0 * step) < 0.1))
+
+
+def lag_scores(rec: Recording, lags: np.ndarray) -> tuple[np.ndarray, str] | None:
+    """How well the fixes' motion matches the vehicle's own at each of ``lags`` (s added to
+    the GNSS stamps): the wheel speed against the fixes' speed over every chord, standstills
+    included (a start or stop pins a clock seconds off), else the accelerometer against the
+    speed's change (``_accel_fit``). (correlations, signal) or None where neither tells.
+    For offsets of seconds (``logcheck``'s leap-second check), not latencies."""
+    got = _gnss_track(rec)
+    if got is None:
+        return None
+    tr, step = got
+    t0 = int(rec.imu.t_ns[0])
+    w = rec.wheel
+    if w is not None and len(w) >= 60:
+        tw = seconds(w.t_ns, t0)
+        v = np.asarray(w.speed_mps, float)
+        good = np.isfinite(v)
+        if good.sum() >= 60 and np.all(np.diff(tw) > 0):
+            vs = _smooth(tw[good], np.abs(v[good]), step)
+            tm, sp = tr["tm"], tr["sp"]
+            if len(tm) >= 30 and np.std(sp) >= 0.5:
+                r = np.full(len(lags), -1.0)
+                for i, lag in enumerate(lags):
+                    x = np.interp(tm + lag, tw[good], vs, left=np.nan, right=np.nan)
+                    k = np.isfinite(x)
+                    if k.sum() >= 30 and np.std(x[k]) > 0:
+                        r[i] = np.corrcoef(x[k], sp[k])[0, 1]
+                return r, "wheel speed ~ GNSS speed"
+    ti = seconds(rec.imu.t_ns, t0)
+    imu = rec.imu
+    fit = _accel_fit(tr, ti, np.asarray(imu.accel_b_mps2), step, np.asarray(imu.gyro_b_rps))
+    if fit is None:
+        return None
+    return fit(np.asarray(lags, float)), "accelerometer ~ GNSS speed change"
 
 
 def _chord_s(cov: np.ndarray) -> float:
@@ -260,6 +306,18 @@ def _accel_offset(
     """Lag of a speed signal's rate of change (``tr``: times ``tm``, acceleration ``acc``,
     usable samples ``inner``) behind the accelerometer's horizontal specific force, or None
     when the log has too little speed change to tell."""
+    fit = _accel_fit(tr, ti, accel, step_s, gyro)
+    if fit is None:
+        return None
+    lag, r = _peak(fit, max_lag_s, 0.01, MIN_R, search_s)
+    if np.isnan(lag):
+        return None
+    return Offset(lag, r, int(tr["inner"].sum()), f"accelerometer ~ {what} speed change")
+
+
+def _accel_fit(tr, ti, accel, step_s, gyro=None):
+    """``_accel_offset``'s score: lags (s) → the correlation of the fit at each; None when
+    the log has too little speed change to tell."""
     inner = tr["inner"]
     if inner.sum() < 60:
         return None
@@ -318,10 +376,7 @@ def _accel_offset(
             r[i] = np.sqrt(max(0.0, 1.0 - np.var(yc - xc @ w) / np.var(yc)))
         return r
 
-    lag, r = _peak(fit, max_lag_s, 0.01, MIN_R, search_s)
-    if np.isnan(lag):
-        return None
-    return Offset(lag, r, int(inner.sum()), f"accelerometer ~ {what} speed change")
+    return fit
 
 
 def _grid_fit(tq, y, t0: float, h: np.ndarray, lags: np.ndarray) -> np.ndarray:
