@@ -205,3 +205,21 @@ def test_a_mirrored_gyro_is_not_taken_for_a_steering_sign(accel, gyro):
     frd = replace(rec, imu=replace(i, accel_b_mps2=np.asarray(i.accel_b_mps2) * (1, -1, -1),
                                    gyro_b_rps=np.asarray(i.gyro_b_rps) * (1, -1, -1)))  # fmt: skip
     assert fuse(frd).checks["fused"]["verdict"] == "pass"
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_a_steering_in_radians_declared_degrees_is_named(seed):
+    """A steering angle in rad declared deg (its values 1/57.3): the gyro turns ~57× what the
+    steering says, which was taken for a gyro in deg/s ('map the gyro as deg/s', the right
+    gyro). The centripetal force agrees with the gyro (slope 1.05-1.07): the steering
+    named; a gyro really in deg/s is still named as such."""
+    from navtool.errors import DataError
+
+    rec = simulate("drive", seed=seed, duration_s=180.0)
+    w, i = rec.wheel, rec.imu
+    bad = replace(rec, wheel=replace(w, steering_rad=np.asarray(w.steering_rad) / 57.2958))
+    with pytest.raises(DataError, match="the steering angle is in radians read as degrees"):
+        fuse(bad)
+    bad = replace(rec, imu=replace(i, gyro_b_rps=np.asarray(i.gyro_b_rps) * 57.2958))
+    with pytest.raises(DataError, match="angular velocity looks like deg/s"):
+        fuse(bad)

@@ -236,3 +236,43 @@ def test_gnss_stamps_a_leap_second_count_off_by_the_wheels():
     assert any("leap seconds: one of the two is GPS time" in w for w in res.warnings)
     assert res.init["gnss_time_offset_s"] == pytest.approx(-18.0, abs=0.1)
     assert res.checks["fused"]["verdict"] == "pass"
+
+
+@pytest.mark.parametrize("jitter_ns", [0, 1000])
+def test_imu_stamped_in_batches_is_restamped(tmp_path, cli, jitter_ns):
+    """A driver stamping each USB read of 4 samples on its arrival (one stamp for four, or
+    four microseconds apart): the repeats were dropped as duplicate stamps (9000 of 12001
+    samples lost, said as 'check them'), the microsecond steps an error ('1e+06 Hz, the time
+    column's unit is wrong'). Re-stamped evenly 10 ms apart, said; every sample kept, and
+    the fusion as good as from the true stamps (within 0.3 m RMS of it)."""
+    from navtool.io import Mapping, read_recording
+
+    rec = simulate("drive", seed=2, duration_s=120.0)
+    i = rec.imu
+    t = (i.t_ns // 40_000_000) * 40_000_000 + (np.arange(len(i.t_ns)) % 4) * jitter_ns
+    df = rec.frame("imu").drop(columns=["t_s", "stamp_ns"])
+    df.insert(0, "time_ns", t)
+    df.to_csv(tmp_path / "imu.csv", index=False)
+    got = read_recording([tmp_path / "imu.csv"], Mapping())
+    assert len(got.imu) == len(i)
+    steps = np.diff(got.imu.t_ns[:-1])
+    assert np.all(steps == 10_000_000), np.unique(steps)
+    rec.frame("gnss").to_csv(tmp_path / "gps.csv", index=False)
+    rec.frame("wheel").to_csv(tmp_path / "wheel.csv", index=False)
+    r = cli("fuse", tmp_path / "imu.csv", tmp_path / "gps.csv", tmp_path / "wheel.csv",
+            "-o", tmp_path / "f.mcap")  # fmt: skip
+    assert r.code == 0, r.err
+    assert "stamped in batches of 4 every 40 ms" in r.err
+    assert "starts moving" not in r.err
+
+
+@pytest.mark.parametrize("shift_ms", [-30, 30])
+def test_an_imu_starting_apart_from_the_wheels_starts_at_rest(shift_ms):
+    """The IMU's first sample 30 ms before (or after) the first wheel speed: the epochs
+    without a wheel sample counted as moving, and a drive starting at rest was fused as a
+    moving start — no level from the standstill, no heading, 0.35 → 1.67 m RMS."""
+    rec = simulate("drive", seed=2, duration_s=120.0)
+    rec = replace(rec, mag=None)
+    res = fuse(replace(rec, imu=replace(rec.imu, t_ns=rec.imu.t_ns + shift_ms * 1_000_000)))
+    assert not any("starts moving" in w for w in res.warnings), res.warnings
+    assert res.checks["fused"]["verdict"] == "pass"

@@ -9,8 +9,12 @@ What happens to a stream's samples before they become a model container:
 2. Clock jumps backwards by more than ``max(1 s, 10 periods)``: an error (the log mixes
    clocks or was concatenated; use ``--time log`` or split the log). Smaller reorderings
    (late messages) are sorted and counted as ``out_of_order``.
-3. Exact duplicates (same stamp, same values) are removed; same stamp with different values
-   keeps the first and counts ``duplicate_stamps``.
+3. A sensor stamped in batches (``batches``: a driver stamping each USB/serial read of k
+   samples on its arrival, or a time column coarser than the rate — groups of k samples on
+   one stamp, or microseconds apart, every period P) is re-stamped evenly, P/k apart, the
+   last of each batch at its stamp; said. Otherwise exact duplicates (same stamp, same
+   values) are removed; same stamp with different values keeps the first and counts
+   ``duplicate_stamps``.
 4. Gaps longer than 3× the median period are listed (they are not errors: outages are real).
 
 ``isolated_spikes`` finds an IMU's glitches (``read_recording`` drops them, with a note): one
@@ -36,6 +40,7 @@ class CleanupReport:
     duplicates_exact: int = 0
     duplicate_stamps: int = 0
     dropped_invalid: int = 0
+    batched: tuple[int, float] | None = None  # (k samples a stamp, period s) re-stamped
     gaps: list[tuple[float, float]] = field(default_factory=list)  # (start s from t0, length s)
 
     @property
@@ -45,6 +50,7 @@ class CleanupReport:
             or self.duplicates_exact
             or self.duplicate_stamps
             or self.dropped_invalid
+            or self.batched
         )
 
     def summary(self) -> str:
@@ -61,7 +67,15 @@ class CleanupReport:
         """What the clean-up did to the stream's order, for every command to say (silent
         outside ``ingest``, a CSV with every tenth stamp repeated lost 10 % of its IMU
         samples without a word); "" when nothing."""
-        parts = []
+        parts, batch = [], ""
+        if self.batched:
+            k, per = self.batched
+            batch = (
+                f"{self.topic}: its {self.count_in} samples come stamped in batches of {k} "
+                f"every {per * 1e3:.3g} ms (a driver stamping each read on arrival, or a "
+                f"coarse time column): re-stamped {per / k * 1e3:.3g} ms apart, the last of "
+                "each batch at its stamp"
+            )
         if self.out_of_order:
             parts.append(f"{self.out_of_order} out of time order, sorted")
         if self.duplicates_exact:
@@ -71,9 +85,11 @@ class CleanupReport:
                 f"{self.duplicate_stamps} repeating another's stamp with other values, dropped"
             )
         if not parts:
-            return ""
+            return batch
         return (
-            f"{self.topic}: of {self.count_in} samples {'; '.join(parts)}: the recorder's "
+            (batch + "; ")
+            * bool(batch)
+            + f"{self.topic}: of {self.count_in} samples {'; '.join(parts)}: the recorder's "
             "stamps (a logger writing twice, a clock stepping back, a coarse time column) — "
             "check them"
         )
@@ -101,9 +117,11 @@ def clean(
     drop_invalid: bool = False,
     t0_ns: int | None = None,
     limits: dict[str, tuple[float, str]] | None = None,
+    batches: bool = False,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], CleanupReport]:
     """Clean one stream; returns (t_ns, values, report). ``values`` arrays have N rows (SI
-    units); ``limits``: {field: (largest plausible |value|, unit)}."""
+    units); ``limits``: {field: (largest plausible |value|, unit)}; ``batches``: look for
+    batched stamps (a regularly sampled sensor: the IMU)."""
     t = np.asarray(t_ns, dtype=np.int64)
     rep = CleanupReport(topic=topic, count_in=len(t))
     vals = {k: np.asarray(v) for k, v in values.items()}
@@ -177,6 +195,10 @@ def clean(
         t = t[order]
         vals = {k: v[order] for k, v in vals.items()}
 
+    if batches and len(t) > 100:
+        got = _restamp_batches(t)
+        if got is not None:
+            t, rep.batched = got
     same = np.r_[False, np.diff(t) == 0]
     if same.any():
         idx = np.nonzero(same)[0]
@@ -203,6 +225,36 @@ def clean(
             rep.gaps.append((float(t[i] - ref) * 1e-9, float(d[i]) * 1e-9))
     rep.count_out = len(t)
     return t, vals, rep
+
+
+def _restamp_batches(t: np.ndarray) -> tuple[np.ndarray, tuple[int, float]] | None:
+    """Sorted stamps (int64 ns) that come in batches — runs of k stamps within a tenth of
+    the batch period of each other, the runs a regular period P apart (≥ 80 % of them k
+    long and P ± 20 %) — re-stamped P/k apart, each batch's last sample at its first stamp
+    (stamped on arrival: its samples were taken before). (stamps, (k, P s)), or None for a
+    stream that is not batched."""
+    d = np.diff(t).astype(float)
+    scale = float(np.percentile(d, 95))
+    if scale <= 0:
+        return None
+    tiny = d < 0.1 * scale
+    if tiny.mean() < 0.3:  # most steps are real ones: a sampled stream, not batches
+        return None
+    starts = np.r_[0, np.nonzero(~tiny)[0] + 1]
+    sizes = np.diff(np.r_[starts, len(t)])
+    vals, counts = np.unique(sizes[:-1], return_counts=True)
+    k = int(vals[np.argmax(counts)])
+    gp = np.diff(t[starts]).astype(float)
+    period = float(np.median(gp))
+    if k < 2 or np.mean(sizes[:-1] == k) < 0.8 or np.mean(np.abs(gp / period - 1) < 0.2) < 0.8:
+        return None
+    step = period / k
+    g = np.repeat(np.arange(len(starts)), sizes)  # each sample's batch
+    j = np.arange(len(t)) - starts[g]  # its place in the batch
+    out = t[starts][g] - np.round((sizes[g] - 1 - j) * step).astype(np.int64)
+    if np.any(np.diff(out) <= 0):  # batches overlapping once spread (irregular): leave them
+        return None
+    return out, (k, period * 1e-9)
 
 
 # IMU glitch thresholds: a sample this far off the median of the 5 around it (10 ms at 100 Hz)

@@ -498,8 +498,9 @@ def read_recording(
                 "it too (a folder of per-sensor files is read as one log)"
             )
         t, cols, rep = clean(
-            name, t, cols, _REQUIRED[stream], drop_invalid, t0, _LIMITS.get(stream)
-        )
+            name, t, cols, _REQUIRED[stream], drop_invalid, t0, _LIMITS.get(stream),
+            batches=stream == "imu",
+        )  # fmt: skip
         reports.append(rep)
         if len(t):
             cleaned[stream] = (t, cols, raws)

@@ -209,6 +209,7 @@ def screen_steering(
         )
     L_eff = float(a @ a / (a @ b))
     if 45.0 < L / L_eff < 70.0:
+        _steering_in_radians(inp, w_vert, accel_left, sel, topic, L / L_eff)
         raise DataError(
             f"{topic}: the gyro turns {L / L_eff:.0f}× faster than the steering says: the IMU's "
             "angular velocity looks like deg/s; map the unit as 'deg/s'"
@@ -246,6 +247,30 @@ def _mirrored_gyro(inp: NavInputs, u, w_vert, accel_left, sel, topic: str) -> No
             "the steering): the gyro's vertical axis is mirrored — its sign lost, or the gyro "
             "and accelerometer in different axis conventions (FRD / FLU); map both in one "
             "convention (a [fields] / [csv] scale of -1 on the wrong axes)"
+        )
+
+
+def _steering_in_radians(inp: NavInputs, w_vert, accel_left, sel, topic: str, k: float):
+    """The gyro turning ~57× what the steering says is a gyro in deg/s read as rad/s — or a
+    steering angle in rad declared deg (its values divided by 57.3: a simulated drive was
+    told to map the gyro as deg/s). The turns' centripetal force judges: speed × the gyro's
+    yaw rate within a factor 2 of it (Groves 2013, §5.3), the gyro is right and the
+    steering is the one scaled. One line, exit 2."""
+    if accel_left is None:
+        return
+    a = np.r_[np.nan, np.asarray(accel_left, float)]
+    m = sel & np.isfinite(a)
+    if m.sum() < MIN_EPOCHS:
+        return
+    x = inp.speed[m] * w_vert[m]
+    X = np.column_stack([x, np.ones(len(x))])  # (a constant: camber, the accelerometer's bias)
+    slope = float(np.linalg.lstsq(X, a[m], rcond=None)[0][0])
+    if 0.5 < slope < 2.0:
+        raise DataError(
+            f"{topic}: the gyro turns {k:.0f}× faster than the steering says, but the turns' "
+            f"centripetal acceleration agrees with the gyro (speed × yaw rate, slope "
+            f"{slope:.2f}): the steering angle is in radians read as degrees; map its unit as "
+            "'rad'"
         )
 
 

@@ -31,7 +31,19 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     fg = max(float(np.percentile(pre.gyro_std, 10)), sg)
     quiet = (pre.accel_std < 3 * fa + 0.02) & (pre.gyro_std < 3 * fg + 0.002)
     if inp.has_wheel:
-        sp = np.nan_to_num(odometry_speed(inp), nan=1.0)
+        sp = odometry_speed(inp)
+        # the streams do not start (or end) together: epochs before the first wheel sample
+        # (an IMU 30 ms ahead of it) take it when it comes within a second — with "no
+        # sample" counted as moving, a drive starting at rest read as a moving start, lost
+        # its level and heading (0.35 → 1.67 m on a simulated drive)
+        fin = np.nonzero(np.isfinite(sp))[0]
+        if len(fin):
+            a, b = fin[0], fin[-1]
+            if inp.t_ep[a] - inp.t_ep[0] <= 1.0:
+                sp[:a] = sp[a]
+            if inp.t_ep[-1] - inp.t_ep[b] <= 1.0:
+                sp[b + 1 :] = sp[b]
+        sp = np.nan_to_num(sp, nan=1.0)
         return (sp[:-1] < 0.02) & (sp[1:] < 0.02) & quiet
     # without wheels a smooth cruise or a steady turn is "quiet" too: also ask for the rate to
     # sit at its rest value — a bias, so within 0.1 rad/s of zero (a car circling for most of
