@@ -46,7 +46,10 @@ def main() -> int:
     sol = res.solutions["fused"]
     ant = antenna_track(sol, res.states["t_ns"], res.states["gnss_lever_m"])
     span = (proto["estimator_start_s"] + 10, proto["t_end_s"] - 1)
-    sc = score_masked(sol, ant, rec.gnss, wins, res.t0_ns, proto["gnss_shift_s"], span)
+    # (the protocol's clock: the log's first IMU sample — not the fusion's start, which a
+    # start at the first fix moves 33 s on)
+    t0_log = int(rec.imu.t_ns[0])
+    sc = score_masked(sol, ant, rec.gnss, wins, t0_log, proto["gnss_shift_s"], span)
     print_score(sc, res, f"read {t_read:.1f} s fuse {t_fuse:.1f} s")
     return 0
 

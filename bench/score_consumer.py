@@ -51,7 +51,7 @@ def main() -> None:
         m = (gt.t_ns >= a_ns) & (gt.t_ns < b_ns)
         return float(np.sum(np.linalg.norm(np.diff(gt.pos_n_m[m][:, :2], axis=0), axis=1)))
 
-    t0 = res.t0_ns
+    t0 = int(rec.imu.t_ns[0])  # the outages' clock (the fusion may start later)
     for name in [n for n in ("smoothed", "filter") if n in res.solutions]:
         sol = res.solutions[name]
         h = np.hypot(*err(sol)[:, :2].T)

@@ -38,7 +38,7 @@ def score(seed: int, gm: bool = True) -> dict[str, float]:
             warnings.simplefilter("ignore")
             res = fuse(rec, cfg, smooth=smooth)
         sol = res.solutions["fused"]
-        t = (sol.t_ns - res.t0_ns) * 1e-9
+        t = (sol.t_ns - rec.imu.t_ns[0]) * 1e-9
         m = (t >= 20.0) & (t < 40.0)
         ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
         ev = (sol.pos_n_m[:, :2] - ref)[m]

@@ -53,9 +53,11 @@ def test_vectorized_decoding_matches_cantools(tmp_path):
 
 
 def test_canedge_drive_fuses_and_bridges_the_masked_windows():
-    """The real 47 min car drive, default settings. Measured (this suite's figures):
-    median drift 0.44 % (max 1.23 %) against the hidden fixes, RMS 1.29 m at the unmasked
-    fixes; a GTSAM factor graph has 0.47 % (1.02 %). The OBD speed reads 0.6 % high, the
+    """The real 47 min car drive, default settings. Measured (this suite's figures, on the
+    protocol's clock — the log's first IMU sample; ``bench/score_canedge.py`` scored them
+    33 s late, on the fusion's start, until session 34: "0.44 %"): median drift 0.48 % (max
+    1.07 %) against the hidden fixes, RMS 1.30 m at the unmasked fixes; a GTSAM factor graph
+    has 0.47 % (1.02 %). The OBD speed reads 0.6 % high, the
     fixes lag the IMU by 0.21–0.26 s (the data's README) and the OBD speed leads it by
     ~0.09 s (the scoring protocol): navtool finds 1.006, 0.264 s and 0.10 s.
     Fused with two CAN glitches in the speed inside the first window (0 and 70 m/s for one

@@ -276,3 +276,17 @@ def test_an_imu_starting_apart_from_the_wheels_starts_at_rest(shift_ms):
     res = fuse(replace(rec, imu=replace(rec.imu, t_ns=rec.imu.t_ns + shift_ms * 1_000_000)))
     assert not any("starts moving" in w for w in res.warnings), res.warnings
     assert res.checks["fused"]["verdict"] == "pass"
+
+
+def test_fixes_stamped_apart_from_the_wheels_keep_the_standstills():
+    """Fixes stamped 0-50 ms off the wheel samples (a receiver's serial latency): an epoch
+    at a fix's stamp had no wheel sample within 7.5 ms and counted as moving, so every fix
+    broke a standstill and the drive, starting at rest, was fused as a moving start. The
+    neighbours' wheel speed bridges it: the start at rest, ZUPTs through the stops."""
+    rec = simulate("drive", seed=2, duration_s=180.0)
+    g = rec.gnss
+    jit = np.random.default_rng(0).uniform(0, 50e6, len(g)).astype(np.int64)
+    res = fuse(replace(rec, gnss=replace(g, t_ns=g.t_ns + jit)))
+    assert not any("starts moving" in w for w in res.warnings), res.warnings
+    ref = fuse(rec)
+    assert res.counts["zupt"]["used"] >= 0.9 * ref.counts["zupt"]["used"]

@@ -17,6 +17,32 @@ from navtool.nav.inputs import NavInputs, odometry_speed
 from navtool.nav.preint import Preintegrated
 
 
+def _bridged_speed(
+    t_ep: np.ndarray, sp: np.ndarray, reach_s: float = 1.0, ends_only: bool = False
+) -> np.ndarray:
+    """(M+1,) the odometry's speed at every epoch for the rest test: where an epoch has no
+    wheel sample of its own (an epoch at a fix's stamp, 40 ms from the nearest wheel one;
+    the IMU starting 30 ms before the wheels), the larger of its neighbours' within
+    ``reach_s`` (one side at the log's ends); 1 m/s (moving) beyond. With "no sample"
+    counted as moving, every fix broke a standstill, and a drive starting at rest read as a
+    moving start, losing its level and heading (simulated: 0.35 → 1.67 m; fixes jittered
+    by 0-50 ms). ``ends_only``: bridged before the first and after the last sample only."""
+    sp = np.abs(np.asarray(sp, float))
+    fin = np.nonzero(np.isfinite(sp))[0]
+    if not len(fin):
+        return np.ones(len(sp))
+    k = np.searchsorted(fin, np.arange(len(sp)))  # the next finite epoch's place
+    nxt, prv = fin[np.minimum(k, len(fin) - 1)], fin[np.maximum(k - 1, 0)]
+    big = np.inf
+    after = np.where((nxt >= np.arange(len(sp))) & (t_ep[nxt] - t_ep <= reach_s), sp[nxt], big)
+    before = np.where((prv <= np.arange(len(sp))) & (t_ep - t_ep[prv] <= reach_s), sp[prv], big)
+    lead, trail = np.arange(len(sp)) < fin[0], np.arange(len(sp)) > fin[-1]
+    inner = np.full(len(sp), big) if ends_only else np.maximum(after, before)
+    both = np.where(lead, after, np.where(trail, before, inner))
+    out = np.where(np.isfinite(sp), sp, both)
+    return np.where(np.isfinite(out), out, 1.0)
+
+
 def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.ndarray:
     """(M,) bool: the vehicle is at rest during the interval.
 
@@ -31,19 +57,16 @@ def static_intervals(inp: NavInputs, pre: Preintegrated, cfg: FuseConfig) -> np.
     fg = max(float(np.percentile(pre.gyro_std, 10)), sg)
     quiet = (pre.accel_std < 3 * fa + 0.02) & (pre.gyro_std < 3 * fg + 0.002)
     if inp.has_wheel:
-        sp = odometry_speed(inp)
-        # the streams do not start (or end) together: epochs before the first wheel sample
-        # (an IMU 30 ms ahead of it) take it when it comes within a second — with "no
-        # sample" counted as moving, a drive starting at rest read as a moving start, lost
-        # its level and heading (0.35 → 1.67 m on a simulated drive)
-        fin = np.nonzero(np.isfinite(sp))[0]
-        if len(fin):
-            a, b = fin[0], fin[-1]
-            if inp.t_ep[a] - inp.t_ep[0] <= 1.0:
-                sp[:a] = sp[a]
-            if inp.t_ep[-1] - inp.t_ep[b] <= 1.0:
-                sp[b + 1 :] = sp[b]
-        sp = np.nan_to_num(sp, nan=1.0)
+        raw = odometry_speed(inp)
+        fin = np.nonzero(np.isfinite(raw))[0]
+        slow = len(fin) > 2 and float(np.median(np.diff(inp.t_ep[fin]))) > 1.5 * float(
+            np.median(np.diff(inp.t_ep))
+        )
+        # a wheel speed slower than the epochs (the CANedge car's 2 Hz OBD speed) is bridged
+        # only before its first / after its last sample: its stops bridged in between gave
+        # ZUPTs through them, measured worse (its masked windows' median drift 0.48 → 0.54-
+        # 0.57 %, with the stops trimmed by the speed's period or not)
+        sp = _bridged_speed(inp.t_ep, raw, ends_only=slow)
         return (sp[:-1] < 0.02) & (sp[1:] < 0.02) & quiet
     # without wheels a smooth cruise or a steady turn is "quiet" too: also ask for the rate to
     # sit at its rest value — a bias, so within 0.1 rad/s of zero (a car circling for most of
