@@ -277,7 +277,7 @@ def _calibration(
         cfg = config if isinstance(config, FuseConfig) else FuseConfig.load(config)
         if cfg.vehicle.kind == "auto":  # (a configured kind is the user's word)
             _not_an_aircraft(rec)
-        name, sec = "mounting", vehicle.mounting(rec)
+        name, sec = "mounting", vehicle.mounting_from_drive(rec, cfg)
         sd = sec.get("yaw_sigma_deg", float("nan"))
         if sd > MOUNTING_YAW_SIGMA_WARN_DEG:  # (NaN, too few stretches to tell: no claim)
             warns.append(

@@ -555,3 +555,25 @@ def test_calibration_of_a_stream_in_the_wrong_unit_is_refused(
     with pytest.raises(DataError, match=says):
         api.calibrate(kind, rec)
     api.calibrate(kind, simulate(sim, seed=2))  # the same session in SI units calibrates
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_mounting_pitch_and_yaw_from_the_fused_drive(cli, tmp_path, seed):
+    """Simulated drives that stop on 1-2 % grades: gravity at the stops put the mounting's
+    pitch there (seed 3: -0.05°, seed 4: +0.29° for the true -1.0°). The fusion started from
+    it pins pitch and yaw along the whole drive (the no-climb / no-sideslip constraints with
+    GNSS): within 0.2° and 0.15°; the roll stays gravity's (nothing while driving tells it
+    from the road's camber), said."""
+    from scipy.spatial.transform import Rotation
+
+    rec = simulate("drive", seed=seed, duration_s=300)
+    true = Rotation.from_quat(sim_truth(rec)["mounting_xyzw"]).as_euler("xyz", degrees=True)
+    p = write_recording(rec, tmp_path / "d.mcap")
+    r = cli("calibrate", "mounting", p, "-o", tmp_path / "m.json")
+    assert r.code == 0, r.err
+    m = json.loads((tmp_path / "m.json").read_text())["mounting"]
+    assert abs(m["rpy_gravity_accel_deg"][1] - true[1]) > 0.6  # the grade at the stops
+    assert m["rpy_deg"][1] == pytest.approx(true[1], abs=0.2)
+    assert m["rpy_deg"][2] == pytest.approx(true[2], abs=0.15)
+    assert m["rpy_deg"][0] == m["rpy_gravity_accel_deg"][0]
+    assert "pitch and yaw: the fusion" in m["pitch_yaw_from"] and "camber" in m["roll_from"]
