@@ -452,3 +452,50 @@ def test_iso_8601_time_columns(tmp_path, cli):
     res = cli("info", str(f))
     assert res.code == 2 and "imu.csv" in res.err and "timestamp" in res.err
     assert len(res.err.strip().splitlines()) == 1
+
+
+def _imu_rows(n=3000):
+    from navtool.sim import simulate
+
+    rec = simulate("drive", seed=2, duration_s=30.0)
+    t = (rec.imu.t_ns - rec.imu.t_ns[0])[:n] * 1e-9
+    return t, np.asarray(rec.imu.accel_b_mps2)[:n], np.asarray(rec.imu.gyro_b_rps)[:n]
+
+
+def test_a_preamble_and_a_row_of_units_are_read(tmp_path):
+    """An export's notes before its header ('# Device: …' lines) and a row of units under
+    it ('s, g, deg/s': LabVIEW's, a data logger's): both were 'its columns do not say what
+    they are'. The notes are left out, the units read into the names (converted: g, deg/s);
+    a mapping naming the bare columns still finds them; EuRoC's '#timestamp [ns]' header
+    stays a header."""
+    t, a, w = _imu_rows()
+    G = 9.80665
+    lines = ["# Device: ACME IMU-9000", "# Firmware 1.2, build 7", "time,ax,ay,az,gx,gy,gz",
+             "s,g,g,g,deg/s,deg/s,deg/s"] + [
+        f"{t[i]:.3f},{a[i, 0] / G:.6f},{a[i, 1] / G:.6f},{a[i, 2] / G:.6f},"
+        f"{np.degrees(w[i, 0]):.5f},{np.degrees(w[i, 1]):.5f},{np.degrees(w[i, 2]):.5f}"
+        for i in range(len(t))
+    ]  # fmt: skip
+    p = tmp_path / "imu.csv"
+    p.write_text("\n".join(lines) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = navtool.load([p])
+    assert len(rec.imu) == len(t)
+    np.testing.assert_allclose(rec.imu.accel_b_mps2, a, atol=1e-5)
+    np.testing.assert_allclose(rec.imu.gyro_b_rps, w, atol=1e-6)
+    m = tmp_path / "m.toml"
+    m.write_text('[csv]\ntime = { column = "time", unit = "s" }\n[csv.imu]\n'
+                 'accel = { columns = ["ax", "ay", "az"], unit = "g" }\n'
+                 'gyro = { columns = ["gx", "gy", "gz"], unit = "deg/s" }\n')  # fmt: skip
+    rec = navtool.load([p], mapping=str(m))
+    np.testing.assert_allclose(rec.imu.gyro_b_rps, w, atol=1e-6)
+    e = tmp_path / "data.csv"  # EuRoC: its header is a '#' line
+    e.write_text("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
+                 "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n" + "".join(
+                     f"{int(t[i] * 1e9) + 1403636579758555392},{w[i, 0]},{w[i, 1]},{w[i, 2]},"
+                     f"{a[i, 0]},{a[i, 1]},{a[i, 2]}\n" for i in range(len(t))))  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rec = navtool.load([e])
+    np.testing.assert_allclose(rec.imu.accel_b_mps2, a, atol=1e-9)

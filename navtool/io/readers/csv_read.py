@@ -104,6 +104,7 @@ class _Table:
         if not rows:
             raise InputError(f"{path}: empty CSV file")
         self.path = path
+        rows = _header_first(rows)
         self.header = [h.strip() for h in rows[0]]
         body = [r for r in rows[1:] if r]
         # no header row (a raw logger's, an Arduino's: the first row is numbers): the columns
@@ -136,16 +137,24 @@ class _Table:
                 c.strip().replace(",", ".") if comma else c.strip() for c in r
             ]
 
-    def col(self, name: str | int, what: str) -> tuple[np.ndarray, np.ndarray]:
-        """(float values, empty mask) of a column (a name, or its number from 1 in a CSV
-        without a header); a missing column is a clear error."""
+    def index(self, name: str | int, what: str) -> int:
+        """A column's place: by its name (with or without the ``[unit]`` a row of units gave
+        it), or its number from 1 in a CSV without a header; a missing one is a clear
+        error."""
         name = str(name)
-        if name not in self.header:
-            raise DataError(
-                f"{self.path}: column '{name}' ({what}) not found; columns are: "
-                + ", ".join(self.header[:30])
-            )
-        raw = self.cells[:, self.header.index(name)]
+        if name in self.header:
+            return self.header.index(name)
+        bare = [h.split(" [", 1)[0] for h in self.header]
+        if name in bare:
+            return bare.index(name)
+        raise DataError(
+            f"{self.path}: column '{name}' ({what}) not found; columns are: "
+            + ", ".join(self.header[:30])
+        )
+
+    def col(self, name: str | int, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """(float values, empty mask) of a column (``index``)."""
+        raw = self.cells[:, self.index(name, what)]
         empty = raw == ""
         vals = np.full(len(raw), np.nan)
         try:
@@ -202,7 +211,7 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
             "(a sample counter), index = true + rate_hz, or gps_week + gps_tow"
         )
     if spec.get("unit") == "iso":  # ISO 8601 date-times (pandas' to_csv, many loggers)
-        raw = tab.cells[:, tab.header.index(str(spec["column"]))]
+        raw = tab.cells[:, tab.index(spec["column"], f"{what} time")]
         return iso_times_ns(raw, f"{tab.path}: {what} time column {spec['column']!r}")
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
@@ -211,7 +220,7 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
         raise ConfigError(f'{tab.path}: [csv] time clock = {clock!r}: "utc" (default) or "gpst"')
     t = None
     if f == 1.0:  # integer nanoseconds since 1970 are beyond a double's 2^53: read them exact
-        raw = tab.cells[:, tab.header.index(str(spec["column"]))]
+        raw = tab.cells[:, tab.index(spec["column"], f"{what} time")]
         try:
             t = np.where(empty, 0, np.array(np.where(empty, "0", raw), dtype=np.int64))
         except ValueError:  # not integers (1.5e18): as floats
@@ -296,6 +305,46 @@ def _intervals(t_ns: np.ndarray) -> np.ndarray:
     return np.where(d > 0, d, med)
 
 
+_UNIT_CELL = re.compile(r"[\[(]?[A-Za-zµ°%/^*·.\-\s²³0-9]{1,16}[\])]?")
+
+
+def _data_row(r: list[str]) -> bool:
+    cells = [c for c in r if c.strip()]
+    return len(cells) >= 2 and all(_number(c) for c in cells)
+
+
+def _header_first(rows: list[list[str]]) -> list[list[str]]:
+    """Rows starting at the header: an export's preamble before it (``# Device: …`` lines,
+    ``Sample rate,100``: rows of another width) left out, and a row of units between the
+    header and the data (``s, m/s^2, rad/s``) put into the header's names as ``name [unit]``,
+    the form the names are read in. A header right above the data, as most files have, is
+    left alone."""
+    k = next((i for i, r in enumerate(rows[:200]) if _data_row(r)), None)
+    if k is None or k <= 1:
+        return rows
+    above = [i for i in range(k) if any(c.strip() for c in rows[i])]
+    if not above:
+        return rows
+    h, units = above[-1], None
+    width = len(rows[h])
+    if len(above) >= 2:
+        u, h2 = rows[above[-1]], rows[above[-2]]
+        if len(h2) == len(u) and all(not c.strip() or _UNIT_CELL.fullmatch(c.strip()) for c in u):
+            if any(c.strip() and not _number(c) for c in u) and not _data_row(u):
+                h, units = above[-2], u
+                width = len(h2)
+    pre = [i for i in above if i < h]
+    if any(len(rows[i]) == width and not rows[i][0].lstrip().startswith(("#", "%")) for i in pre):
+        return rows  # rows of the header's width before it: not a preamble, left alone
+    header = [c.strip() for c in rows[h]]
+    if units is not None:
+        header = [
+            f"{n} [{c.strip().strip('[]()')}]" if c.strip() and "[" not in n else n
+            for n, c in zip(header, units)
+        ]
+    return [header] + rows[k:]
+
+
 def _cut_row(body: list[list[str]], width: int) -> bool:
     """The last row of a file without a final line end is cut: fewer cells than the header,
     its last cell empty, or shorter than that column's shortest in the rows before it (a
@@ -378,11 +427,16 @@ def _for_file(path: Path, csv_map: dict[str, Any]) -> dict[str, Any]:
 
 
 def _delimiter(path: Path) -> str:
-    """The delimiter of a CSV without a mapping: the first line's most frequent of , ; tab."""
+    """The delimiter of a CSV without a mapping: the first line's most frequent of , ; tab
+    (past an export's notes: ``//`` lines, and ``#`` / ``%`` ones without any of them)."""
     try:
         with open(path, encoding="utf-8-sig", errors="replace") as f:
             first = f.readline()
-            while first.lstrip().startswith("//"):  # an export's notes before its header
+            for _ in range(200):
+                s = first.lstrip()
+                note = s.startswith(("#", "%")) and not any(d in s for d in ",;\t")
+                if not (s.startswith("//") or note) or not first:
+                    break
                 first = f.readline()
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
