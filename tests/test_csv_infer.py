@@ -499,3 +499,38 @@ def test_a_preamble_and_a_row_of_units_are_read(tmp_path):
         warnings.simplefilter("ignore")
         rec = navtool.load([e])
     np.testing.assert_allclose(rec.imu.accel_b_mps2, a, atol=1e-9)
+
+
+def test_times_of_day_a_date_column_and_utf16_are_read(tmp_path):
+    """A logger's clock as times of day ('14:02:11.250'), alone or beside a 'date' column,
+    and a CSV saved as UTF-16 (Excel's "Unicode text"): 'its columns do not say what they
+    are' / 'binary data of an unknown format'. Read: from midnight, as date-times, as
+    text; a log past midnight goes on into the next day."""
+    import datetime as dt
+
+    t, a, w = _imu_rows(1000)
+    t0 = dt.datetime(2024, 5, 3, 23, 59, 55)  # across midnight
+    tod = [(t0 + dt.timedelta(seconds=float(s))).strftime("%H:%M:%S.%f")[:-3] for s in t]
+    body = [f"{a[i, 0]},{a[i, 1]},{a[i, 2]},{w[i, 0]},{w[i, 1]},{w[i, 2]}" for i in range(len(t))]
+    head = "accel_x_mps2,accel_y_mps2,accel_z_mps2,gyro_x_rps,gyro_y_rps,gyro_z_rps"
+    (tmp_path / "tod.csv").write_text(
+        f"time,{head}\n" + "".join(f"{c},{b}\n" for c, b in zip(tod, body))
+    )
+    days = [(t0 + dt.timedelta(seconds=float(s))).strftime("%Y-%m-%d") for s in t]
+    (tmp_path / "dt.csv").write_text(
+        f"date,time,{head}\n" + "".join(f"{d},{c},{b}\n" for d, c, b in zip(days, tod, body))
+    )
+    (tmp_path / "u16.csv").write_text(
+        f"t_s,{head}\n" + "".join(f"{s:.3f},{b}\n" for s, b in zip(t, body)), encoding="utf-16"
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r1 = navtool.load([tmp_path / "tod.csv"])
+        r2 = navtool.load([tmp_path / "dt.csv"])
+        r3 = navtool.load([tmp_path / "u16.csv"])
+    for r in (r1, r2, r3):
+        assert len(r.imu) == len(t)
+        np.testing.assert_allclose((r.imu.t_ns - r.imu.t_ns[0]) * 1e-9, t - t[0], atol=1e-6)
+        np.testing.assert_allclose(r.imu.accel_b_mps2, a, atol=1e-9)
+    assert r1.imu.t_ns[0] == (23 * 3600 + 59 * 60 + 55) * 1_000_000_000
+    assert r2.imu.t_ns[0] == int(np.datetime64("2024-05-03T23:59:55", "ns").astype(np.int64))

@@ -148,7 +148,7 @@ def sniff(path: Path) -> str:
     foreign = _foreign(head)
     if foreign is not None:  # whatever its name says (a PNG renamed .bag)
         return "unknown: " + foreign
-    if suffix in (".csv", ".tsv", ".txt") and _is_text(head):
+    if suffix in (".csv", ".tsv", ".txt") and (_is_text(head) or _utf16_text(head)):
         return "csv"
     if suffix in (".mf4", ".mdf", ".asc", ".blf", ".trc", ".log"):
         return "can"  # the CAN reader names what is wrong with it
@@ -161,6 +161,22 @@ def _nmea_lines(head: bytes) -> bool:
     """Text whose lines are mostly NMEA sentences (perhaps after a timestamp column)."""
     lines = [ln for ln in head.splitlines()[:20] if ln.strip()]
     return bool(lines) and sum(bool(_NMEA_ANY.search(ln)) for ln in lines) >= 0.6 * len(lines)
+
+
+def _utf16_text(head: bytes) -> bool:
+    """UTF-16 text with its byte-order mark (Excel's "Unicode text", Windows loggers)."""
+    if not head.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return False
+    text = head[: len(head) // 2 * 2].decode("utf-16", "replace")
+    return sum(c.isprintable() or c in "\r\n\t" for c in text) >= 0.95 * len(text)
+
+
+def text_encoding(path: Path) -> str:
+    """The encoding to read a text log in: UTF-16 by its byte-order mark, else UTF-8 (a
+    UTF-8 byte-order mark skipped)."""
+    with open(path, "rb") as f:
+        bom = f.read(2)
+    return "utf-16" if bom in (b"\xff\xfe", b"\xfe\xff") else "utf-8-sig"
 
 
 def _is_text(head: bytes) -> bool:

@@ -237,12 +237,18 @@ _COUNTER = re.compile(
 _ISO = re.compile(r"\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?\s*(Z|[+-]\d{2}(:?\d{2})?)?")
 
 
+_TOD = re.compile(r"\d{1,2}:\d{2}:\d{2}(\.\d+)?")
+_DATE = re.compile(r"\d{4}-\d{2}-\d{2}")
+
+
 def _epoch_unit(value: str) -> str | None:
     """The unit of a Unix timestamp by its size alone (years 2001–2286 in s, ms, µs or ns:
     ranges that do not overlap), "iso" for an ISO 8601 date-time (``2024-05-01 12:00:00.125``,
     ``…T…Z``, ``…+02:00``), else None (a time from the log's start is never guessed)."""
     if _ISO.fullmatch(str(value).strip()):
         return "iso"
+    if _TOD.fullmatch(str(value).strip()):
+        return "tod"
     try:
         v = float(value)
     except ValueError:
@@ -334,11 +340,22 @@ def infer_csv_map(
         and (u := _epoch_unit(first_row[header.index(c[0])]))
     ):
         m["time"] = {"column": c[0], "unit": u}
-        said.append(
-            f"time '{c[0]}' as ISO 8601 date-times (UTC where they write no offset)"
-            if u == "iso"
-            else f"time '{c[0]}' in {u} (its values are Unix time)"
-        )
+        day = next(
+            (h for h in header if h.strip().lower() == "date"
+             and _DATE.fullmatch(str(first_row[header.index(h)]).strip())),
+            None,
+        )  # fmt: skip
+        if u == "tod" and day:  # a date column beside it: date-times
+            m["time"] = {"column": c[0], "unit": "iso", "date": day}
+            said.append(f"time '{day}' + '{c[0]}' as date-times (UTC)")
+        elif u == "tod":
+            said.append(f"time '{c[0]}' as times of day (no date: from midnight)")
+        else:
+            said.append(
+                f"time '{c[0]}' as ISO 8601 date-times (UTC where they write no offset)"
+                if u == "iso"
+                else f"time '{c[0]}' in {u} (its values are Unix time)"
+            )
     elif rate_hz:
         counter = next((h for h in header if _COUNTER.fullmatch(h.strip().lower())), None)
         if counter:

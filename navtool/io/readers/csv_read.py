@@ -5,7 +5,9 @@ Mapping keys (TOML)::
     [csv]
     delimiter = ","                                      # optional; "whitespace": runs of spaces
     time = { column = "Time (s)", unit = "s" }           # s | ms | us | ns, relative or epoch
-# (unit = "iso": ISO 8601 date-times, 2024-05-01 12:00:00.125 — UTC unless they say Z/±hh:mm)
+# (unit = "iso": ISO 8601 date-times, 2024-05-01 12:00:00.125 — UTC unless they say Z/±hh:mm;
+    #  with date = "Date": a date column beside a time-of-day one;
+    #  unit = "tod": a time of day, 14:02:11.250, without a date — seconds from midnight)
     # (clock = "gpst": seconds since 1970 on the GPS scale, as RTKLIB's tools write: → UTC)
     # a CSV without a header row: columns by their number from 1 (columns = [2, 3, 4])
     # or: time = { sec = "stamp_sec", nanosec = "stamp_nanosec" }
@@ -75,6 +77,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool.errors import ConfigError, DataError, InputError
 from navtool.io.raw import RawLog, RawStream
+from navtool.io.sniff import text_encoding
 from navtool.io.units import factor, latlon_degrees
 
 _FRD_TO_FLU = np.diag([1.0, -1.0, -1.0])
@@ -86,7 +89,7 @@ _Q_ENU_NED = Rotation.from_matrix(np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
 class _Table:
     def __init__(self, path: Path, delimiter: str):
         try:
-            with open(path, newline="", encoding="utf-8-sig") as f:
+            with open(path, newline="", encoding=text_encoding(path)) as f:
                 lines = [ln for ln in f if not ln.lstrip().startswith("//")]  # (Xsens notes)
         except OSError as exc:
             raise InputError(f"{path}: cannot read ({exc.strerror})") from exc
@@ -212,7 +215,13 @@ def _time(tab: _Table, spec: dict | None, what: str) -> tuple[np.ndarray, np.nda
         )
     if spec.get("unit") == "iso":  # ISO 8601 date-times (pandas' to_csv, many loggers)
         raw = tab.cells[:, tab.index(spec["column"], f"{what} time")]
+        if spec.get("date"):  # a date column beside a time-of-day one (a logger's pair)
+            day = tab.cells[:, tab.index(spec["date"], f"{what} date")]
+            raw = np.char.add(np.char.add(np.asarray(day, str), "T"), np.asarray(raw, str))
         return iso_times_ns(raw, f"{tab.path}: {what} time column {spec['column']!r}")
+    if spec.get("unit") == "tod":  # a time of day without a date (a logger's clock)
+        raw = tab.cells[:, tab.index(spec["column"], f"{what} time")]
+        return time_of_day_ns(raw, f"{tab.path}: {what} time column {spec['column']!r}")
     v, empty = tab.col(spec["column"], f"{what} time")
     f = factor("time", spec.get("unit", "s"))
     clock = spec.get("clock", "utc")
@@ -259,6 +268,24 @@ def iso_times_ns(raw: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
             t[i] = round(d.timestamp() * 1e6) * 1000
     except ValueError as exc:
         raise ConfigError(f"{where}: not ISO 8601 date-times ({exc})") from None
+    return np.where(empty, 0, t), empty
+
+
+def time_of_day_ns(raw: np.ndarray, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Time-of-day cells (``HH:MM:SS[.fff]``) → (int64 ns from midnight, empty mask); a log
+    running past midnight goes on into the next day (a step back of over 12 h)."""
+    cells = np.char.strip(np.asarray(raw, dtype=str))
+    empty = cells == ""
+    t = np.zeros(len(cells), np.int64)
+    try:
+        for i in np.nonzero(~empty)[0]:
+            h, m, sec = str(cells[i]).split(":")
+            t[i] = (int(h) * 3600 + int(m) * 60) * 1_000_000_000 + round(float(sec) * 1e9)
+    except ValueError:
+        raise ConfigError(f"{where}: not times of day HH:MM:SS ({cells[i]!r})") from None
+    full = np.nonzero(~empty)[0]
+    back = np.diff(t[full]) < -43_200 * 1_000_000_000
+    t[full] += np.r_[0, np.cumsum(back)] * 86_400 * 1_000_000_000
     return np.where(empty, 0, t), empty
 
 
@@ -430,7 +457,7 @@ def _delimiter(path: Path) -> str:
     """The delimiter of a CSV without a mapping: the first line's most frequent of , ; tab
     (past an export's notes: ``//`` lines, and ``#`` / ``%`` ones without any of them)."""
     try:
-        with open(path, encoding="utf-8-sig", errors="replace") as f:
+        with open(path, encoding=text_encoding(path), errors="replace") as f:
             first = f.readline()
             for _ in range(200):
                 s = first.lstrip()
