@@ -740,3 +740,25 @@ def test_a_fused_mcap_cut_short_is_said_to_be(cli, fused, tmp_path):
     assert r.code == 2, r.err
     assert "cut.mcap: the file is cut off (no MCAP footer" in r.err and "Traceback" not in r.err
     assert len(r.err.strip().splitlines()) == 1
+
+
+def test_the_report_carries_what_the_fusion_said(cli, tmp_path):
+    """An IMU-only log (no GNSS, no wheels): its report showed an empty metric table and
+    every self-check passing, nothing else — the fusion's "an IMU-only solution drifts
+    within seconds; the result is for inspection only" was on the fuse's stderr alone. The
+    report (Markdown, HTML, JSON) now says there is no reference and lists the fusion's
+    warnings."""
+    from navtool.model import replace
+
+    rec = simulate("drive", seed=2, duration_s=60.0)
+    p = write_recording(replace(rec, gnss=None, wheel=None, mag=None, references={}),
+                        tmp_path / "imu.mcap")  # fmt: skip
+    assert cli("fuse", p, "-o", tmp_path / "f.mcap").code == 0
+    r = cli("report", tmp_path / "f.mcap", "-o", tmp_path / "r")
+    assert r.code == 0, r.err
+    md = (tmp_path / "r" / "summary.md").read_text()
+    assert "no reference" in md and "| metric |" not in md
+    assert "The fusion's warnings" in md and "for inspection only" in md
+    assert "for inspection only" in (tmp_path / "r" / "report.html").read_text()
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert any("for inspection only" in w for w in m["fusion_warnings"])

@@ -448,6 +448,13 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
     except ValueError:
         init = {}
     m["time_base"] = init.get("time_base", "imu")
+    # what the fusion said about this log (an IMU-only solution "for inspection only", a
+    # time offset found, fixes refused): a report read in CI without the fuse's stderr
+    # showed every self-check passing and nothing else
+    try:
+        m["fusion_warnings"] = json.loads(log.meta.get("navtool.fuse", {}).get("warnings", "[]"))
+    except ValueError:
+        m["fusion_warnings"] = []
     if ref is None:
         m["note"] = "no reference (no ground truth, no GNSS): only sensor figures"
         return m

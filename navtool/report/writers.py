@@ -115,11 +115,14 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
         f"Time base: {metrics.get('time_base', 'imu')} (the clock the solutions are stamped on)",
         "",
     ]
+    if metrics.get("note"):
+        out += [f"Note: {metrics['note']}", ""]
     rows = table(metrics)
-    out.append("| " + " | ".join(rows[0]) + " |")
-    out.append("|" + "---|" * len(rows[0]))
-    out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
-    out.append("")
+    if len(rows) > 1:  # (no reference: no metric to show)
+        out.append("| " + " | ".join(rows[0]) + " |")
+        out.append("|" + "---|" * len(rows[0]))
+        out += ["| " + " | ".join(r) + " |" for r in rows[1:]]
+        out.append("")
     if metrics.get("outages"):
         out.append(
             f"GNSS outages: {len(metrics['outages'])} (reference lines: u-blox 2 % with "
@@ -134,6 +137,9 @@ def markdown(metrics: dict, checks: list[Check]) -> str:
         out += ["| solution | verdict | detail |", "|---|---|---|"]
         mark = {"pass": "✅ pass", "fail": "❌ fail", "n/a": "n/a"}
         out += [f"| {n} | {mark.get(v, v)} | {d} |" for n, v, d in sc]
+    said = metrics.get("fusion_warnings") or []
+    if said:
+        out += ["", f"The fusion's warnings ({len(said)}):", ""] + [f"- {w}" for w in said]
     if checks:
         out += ["", "| threshold | value | result |", "|---|---|---|"]
         out += [
@@ -223,6 +229,8 @@ def html_report(metrics: dict, checks: list[Check], plots: dict[str, Path]) -> s
         for o in metrics.get("outages", [])
     )
     outages += outage_table(metrics)
+    note = f"<p>Note: {html.escape(metrics['note'])}</p>" if metrics.get("note") else ""
+    said = "".join(f"<li>{html.escape(w)}</li>" for w in metrics.get("fusion_warnings") or [])
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>navtool report</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:auto}}table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}.fail{{color:#b00}}.ok{{color:#070}}
@@ -231,10 +239,11 @@ img{{max-width:100%}}.wide{{overflow-x:auto}}</style></head><body><h1>navtool re
 ({html.escape(str(metrics.get("fused_by", "")))}); alignment:
 {html.escape(str(metrics.get("alignment", "none")))}</p>
 <p>Reference: <b>{html.escape(str(metrics.get("reference")))}</b></p>
-<p>Time base: {html.escape(str(metrics.get("time_base", "imu")))}</p>{t}
+<p>Time base: {html.escape(str(metrics.get("time_base", "imu")))}</p>{note}{t}
 <h2>Self-checks against the inputs</h2>{sc or "<p>none recorded</p>"}
 <h2>Consistency (χ² tests)</h2><ul>{cons or "<li>no covariance to test</li>"}</ul>
 <h2>GNSS outages</h2><ul>{outages or "<li>none</li>"}</ul>
+<h2>The fusion's warnings</h2><ul>{said or "<li>none</li>"}</ul>
 <h2>Thresholds</h2><ul>{ch or "<li>none given</li>"}</ul>{imgs}
 <p><small>metrics_version {metrics.get("metrics_version")}</small></p></body></html>"""
 
