@@ -202,8 +202,10 @@ def test_a_mirrored_gyro_is_not_taken_for_a_steering_sign(accel, gyro):
                                    gyro_b_rps=np.asarray(i.gyro_b_rps) * gyro))  # fmt: skip
     with pytest.raises(DataError, match="the gyro turns against both the steering and the"):
         fuse(bad)
-    frd = replace(rec, imu=replace(i, accel_b_mps2=np.asarray(i.accel_b_mps2) * (1, -1, -1),
-                                   gyro_b_rps=np.asarray(i.gyro_b_rps) * (1, -1, -1)))  # fmt: skip
+    f = (1, -1, -1)  # a device all FRD: accelerometer, gyro and magnetometer
+    frd = replace(rec, imu=replace(i, accel_b_mps2=np.asarray(i.accel_b_mps2) * f,
+                                   gyro_b_rps=np.asarray(i.gyro_b_rps) * f),
+                  mag=replace(rec.mag, field_b_T=np.asarray(rec.mag.field_b_T) * f))  # fmt: skip
     assert fuse(frd).checks["fused"]["verdict"] == "pass"
 
 
@@ -223,3 +225,19 @@ def test_a_steering_in_radians_declared_degrees_is_named(seed):
     bad = replace(rec, imu=replace(i, gyro_b_rps=np.asarray(i.gyro_b_rps) * 57.2958))
     with pytest.raises(DataError, match="angular velocity looks like deg/s"):
         fuse(bad)
+
+
+@pytest.mark.parametrize("swap", ["frd", "xy"])
+def test_a_mirrored_magnetometer_is_named(swap):
+    """A magnetometer whose axes are mirrored against the IMU's (FRD beside a FLU IMU, or x
+    and y swapped): without GNSS its heading steered the drive 1051-1263 m off, the fused
+    verdict passing. Its heading turns against the gyro (slope -0.93 / -0.95): one line,
+    exit 2; the right magnetometer fuses (2.1 m)."""
+    from navtool.errors import DataError
+
+    rec = replace(simulate("drive", seed=2, duration_s=180.0), gnss=None)
+    f = np.asarray(rec.mag.field_b_T)
+    bad = f * (1, -1, -1) if swap == "frd" else f[:, [1, 0, 2]]
+    with pytest.raises(DataError, match="magnetometer's heading turns against the gyro"):
+        fuse(replace(rec, mag=replace(rec.mag, field_b_T=bad)))
+    assert fuse(rec).checks["fused"]["verdict"] == "pass"

@@ -185,6 +185,49 @@ def check_gnss_velocity(inp: NavInputs, topic: str) -> None:
     )
 
 
+def check_mag_sense(inp: NavInputs, w_vert: np.ndarray, topic: str) -> None:
+    """The magnetometer's heading against the gyro's turn: as the vehicle turns by Δψ about
+    the vertical, the Earth's field turns by −Δψ in the body (hard and soft iron bend that,
+    never reverse it while the Earth's field dominates; where a hard iron dominates the
+    angle barely winds and nothing is said). A magnetometer whose axes are mirrored against
+    the IMU's — FRD beside a FLU IMU, x and y swapped, one axis's sign lost — turns the other
+    way: fused without GNSS it steered a simulated drive 1263 m off with the fused verdict
+    passing. Intervals of ~5 s with a turn ≥ 10°, ≥ 90° of turning in all; the slope below
+    −0.5: one line, exit 2. ``w_vert`` (M+1,) rad/s about the accelerometer's up."""
+    if not inp.has_mag:
+        return
+    j = np.nonzero(np.isfinite(inp.mag[:, 0]))[0]
+    if len(j) < 20:
+        return
+    up = inp.accel.mean(axis=0)
+    up = up / max(float(np.linalg.norm(up)), 1e-9)
+    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    m = inp.mag[j]
+    h = m - (m @ up)[:, None] * up  # the field's horizontal part, body axes
+    phi = np.unwrap(np.arctan2(h @ e2, h @ e1))
+    cum = np.cumsum(np.nan_to_num(w_vert) * np.r_[0.0, np.diff(inp.t_ep)])
+    step = max(1, int(round(5.0 / max(float(np.median(np.diff(inp.t_ep[j]))), 1e-3))))
+    if len(j) <= step:
+        return
+    dg = cum[j[step:]] - cum[j[:-step]]
+    dm = -(phi[step:] - phi[:-step])
+    big = np.abs(dg) >= np.radians(10.0)
+    if big.sum() < 5 or np.abs(dg[big]).sum() < np.radians(90.0):
+        return
+    slope = float(np.sum(dm[big] * dg[big]) / np.sum(dg[big] ** 2))
+    if slope < SLOPE:
+        raise DataError(
+            f"{topic}: the magnetometer's heading turns against the gyro ({slope:+.2f}× its "
+            f"turn over {int(big.sum())} intervals): its axes are not the IMU's (FRD beside a "
+            "FLU IMU, x and y swapped, an axis's sign lost) — or, if the magnetometer is "
+            "right, the gyro's vertical axis is mirrored; map its axes "
+            '([axes] mag = "frd", or a [fields] / [csv] scale of -1 on the wrong axis), or '
+            "fuse without it (--topic mag=none)"
+        )
+
+
 def check_gyro_scale(inp: NavInputs, w_vert: np.ndarray, topic: str) -> None:
     """The gyro's turn against the GNSS course change over the same intervals (turns of 20°
     or more: a chord's course on a straight road scatters by degrees): a ground vehicle's

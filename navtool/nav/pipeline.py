@@ -30,6 +30,7 @@ from navtool.nav.axes_check import (
     check_axes,
     check_gnss_velocity,
     check_gyro_scale,
+    check_mag_sense,
     check_track,
     check_track_scale,
 )
@@ -527,6 +528,10 @@ def _fuse(
         accel_left=accel_left, imu_topic=rec.imu.topic or "imu",
     )  # fmt: skip
     screen_wheel_yaw_rate(inp, cfg, w_vert, warnings, wheel_topic)
+    if still is None and cfg.vehicle.ground and rec.mag is not None:
+        # (after the gyro's own checks against the GNSS course and the steering: a mirrored
+        # gyro they can tell is named as such)
+        check_mag_sense(inp, w_vert, rec.mag.topic or "mag")
     quat = rec.imu.quat_nb_xyzw
     cfg = screen_orientation(
         inp,
