@@ -290,3 +290,13 @@ def test_fixes_stamped_apart_from_the_wheels_keep_the_standstills():
     assert not any("starts moving" in w for w in res.warnings), res.warnings
     ref = fuse(rec)
     assert res.counts["zupt"]["used"] >= 0.9 * ref.counts["zupt"]["used"]
+
+
+def test_a_recording_built_with_batched_stamps_is_named():
+    """A Recording built by hand (the API) from a driver's batched stamps, four samples a
+    microsecond apart every 40 ms: 'the time column's unit is wrong (1e+06 Hz)'. Named as
+    batches, with the fix (files read by navtool.load are re-stamped)."""
+    rec = simulate("drive", seed=2, duration_s=30.0)
+    t = (rec.imu.t_ns // 40_000_000) * 40_000_000 + (np.arange(len(rec.imu)) % 4) * 1000
+    with pytest.raises(DataError, match="stamped in batches of 4 every 40 ms"):
+        fuse(replace(rec, imu=replace(rec.imu, t_ns=t)))

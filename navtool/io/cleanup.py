@@ -196,7 +196,7 @@ def clean(
         vals = {k: v[order] for k, v in vals.items()}
 
     if batches and len(t) > 100:
-        got = _restamp_batches(t)
+        got = restamp_batches(t)
         if got is not None:
             t, rep.batched = got
     same = np.r_[False, np.diff(t) == 0]
@@ -227,7 +227,7 @@ def clean(
     return t, vals, rep
 
 
-def _restamp_batches(t: np.ndarray) -> tuple[np.ndarray, tuple[int, float]] | None:
+def restamp_batches(t: np.ndarray) -> tuple[np.ndarray, tuple[int, float]] | None:
     """Sorted stamps (int64 ns) that come in batches — runs of k stamps within a tenth of
     the batch period of each other, the runs a regular period P apart (≥ 80 % of them k
     long and P ± 20 %) — re-stamped P/k apart, each batch's last sample at its first stamp

@@ -234,6 +234,18 @@ def check_clocks(rec: Recording) -> None:
         dt = float(np.median(np.diff(np.asarray(s.t_ns, np.int64)))) * 1e-9
         if lo <= dt <= hi or dt <= 0:
             continue
+        if dt < lo and name == "IMU":
+            from navtool.io.cleanup import restamp_batches
+
+            got = restamp_batches(np.asarray(s.t_ns, np.int64))
+            if got is not None:  # (a Recording built by hand: files are re-stamped on reading)
+                k, per = got[1]
+                raise DataError(
+                    f"{s.topic or name}: its samples come stamped in batches of {k} every "
+                    f"{per * 1e3:.3g} ms (a driver stamping each read on arrival): spread them "
+                    f"{per / k * 1e3:.3g} ms apart, or read the file with navtool.load, which "
+                    "does"
+                )
         # an IMU every 10 s, or at 100 kHz: a time column in ms read as s (or µs as ms)
         guess = "ms or µs read as s?" if dt > hi else "s read as ms or µs?"
         raise DataError(
