@@ -24,6 +24,7 @@ import numpy as np
 
 from navtool.errors import DataError
 from navtool.nav.inputs import NavInputs
+from navtool.nav.so3 import horizontal_axes
 
 MIN_SPEED_MPS = 3.0
 MIN_INTERVALS = 10
@@ -201,9 +202,7 @@ def check_mag_sense(inp: NavInputs, w_vert: np.ndarray, topic: str) -> None:
         return
     up = inp.accel.mean(axis=0)
     up = up / max(float(np.linalg.norm(up)), 1e-9)
-    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
+    e1, e2 = horizontal_axes(up)
     m = inp.mag[j]
     h = m - (m @ up)[:, None] * up  # the field's horizontal part, body axes
     phi = np.unwrap(np.arctan2(h @ e2, h @ e1))

@@ -15,6 +15,7 @@ from navtool.model import Recording, seconds
 from navtool.nav.config import FuseConfig, VehicleConfig
 from navtool.nav.inputs import NavInputs
 from navtool.nav.selfcheck import _moving_average
+from navtool.nav.so3 import horizontal_axes
 from navtool.nav.standstill import samples_still
 
 # words in a topic that only an aircraft's driver publishes under (ardrone_autonomy,
@@ -49,9 +50,7 @@ def thrust_aligned(
     acc, gyr = np.asarray(accel, float), np.asarray(gyro, float)
     up = np.median(acc, axis=0)
     up /= max(float(np.linalg.norm(up)), 1e-9)
-    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    E = np.c_[e1, np.cross(up, e1)]  # (3, 2) the horizontal axes
+    E = np.c_[horizontal_axes(up)]  # (3, 2) the horizontal axes
     dt = np.r_[0.0, np.diff(t)]
     tilt = np.cumsum((gyr @ E) * dt[:, None], axis=0)
     ang = (acc @ E) / max(float(np.linalg.norm(np.median(acc, axis=0))), 1e-9)

@@ -9,6 +9,14 @@ from scipy.spatial.transform import Rotation
 from navtool.nav.kernels import exp3 as _exp3_kernel
 
 
+def horizontal_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit axes (e1, e2) perpendicular to the unit vector ``up`` and to each other,
+    right-handed about it (e1 × e2 = up): a horizontal plane's axes in a sensor's frame."""
+    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 = e1 / np.linalg.norm(e1)
+    return e1, np.cross(up, e1)
+
+
 def level_rotation(f: np.ndarray) -> Rotation:
     """The roll-then-pitch rotation that takes body axes to a level frame (yaw 0), from the
     mean specific force ``f`` at rest (m/s², body frame): gravity compensation, thesis §10.1."""

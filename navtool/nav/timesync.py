@@ -32,6 +32,7 @@ import numpy as np
 from navtool.geodesy import G0_STANDARD as G0
 from navtool.geodesy import geodetic_to_enu
 from navtool.model import Origin, Recording, seconds
+from navtool.nav.so3 import horizontal_axes
 
 
 @dataclass
@@ -326,9 +327,7 @@ def _accel_fit(tr, ti, accel, step_s, gyro=None):
         return None
     up = np.median(accel, axis=0)
     up = up / np.linalg.norm(up)
-    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
+    e1, e2 = horizontal_axes(up)
     # the centred difference of fix-to-fix speeds averages the acceleration over about two
     # steps: the IMU side is smoothed alike (a symmetric window moves no peak)
     win = 2.0 * step_s
