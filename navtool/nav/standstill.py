@@ -31,13 +31,14 @@ def _bridged_speed(
     fin = np.nonzero(np.isfinite(sp))[0]
     if not len(fin):
         return np.ones(len(sp))
-    k = np.searchsorted(fin, np.arange(len(sp)))  # the next finite epoch's place
+    i = np.arange(len(sp))
+    k = np.searchsorted(fin, i)  # the next finite epoch's place
     nxt, prv = fin[np.minimum(k, len(fin) - 1)], fin[np.maximum(k - 1, 0)]
-    big = np.inf
-    after = np.where((nxt >= np.arange(len(sp))) & (t_ep[nxt] - t_ep <= reach_s), sp[nxt], big)
-    before = np.where((prv <= np.arange(len(sp))) & (t_ep - t_ep[prv] <= reach_s), sp[prv], big)
-    lead, trail = np.arange(len(sp)) < fin[0], np.arange(len(sp)) > fin[-1]
-    inner = np.full(len(sp), big) if ends_only else np.maximum(after, before)
+    # (before the first sample only ``after`` is used, past the last only ``before``)
+    after = np.where(t_ep[nxt] - t_ep <= reach_s, sp[nxt], np.inf)
+    before = np.where(t_ep - t_ep[prv] <= reach_s, sp[prv], np.inf)
+    lead, trail = i < fin[0], i > fin[-1]
+    inner = np.full(len(sp), np.inf) if ends_only else np.maximum(after, before)
     both = np.where(lead, after, np.where(trail, before, inner))
     out = np.where(np.isfinite(sp), sp, both)
     return np.where(np.isfinite(out), out, 1.0)
