@@ -588,6 +588,11 @@ def test_steering_sign_and_wheelbase_checked_against_the_gyro():
     assert any("sign flipped" in w for w in res.warnings)
     e1 = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
     assert np.sqrt(np.mean(e1**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05
+    # the dead reckoning (resampling the wheel stream itself) with the screen's corrections:
+    # it had kept the flipped sign / the configured wheelbase, 1.3–3.6 km off, failing
+    d0 = np.hypot(*_truth_err(rec, base.solutions["dead_reckoning"])[:, :2].T).max()
+    d1 = np.hypot(*_truth_err(rec, res.solutions["dead_reckoning"])[:, :2].T).max()
+    assert d1 < 1.1 * d0 + 1.0 and res.checks["dead_reckoning"]["verdict"] == "pass"
     wrong = FuseConfig().with_vehicle(wheelbase_m=3.5)  # the simulated car has 2.7 m
     res = fuse(rec, wrong)
     msg = [w for w in res.warnings if "wheelbase" in w]
@@ -598,6 +603,8 @@ def test_steering_sign_and_wheelbase_checked_against_the_gyro():
     assert L == pytest.approx(2.7, rel=0.02)  # the simulated car's
     e2 = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
     assert np.sqrt(np.mean(e2**2)) < 1.2 * np.sqrt(np.mean(e0**2)) + 0.05
+    d2 = np.hypot(*_truth_err(rec, res.solutions["dead_reckoning"])[:, :2].T).max()
+    assert d2 < 1.5 * d0 + 5.0 and res.checks["dead_reckoning"]["verdict"] == "pass"
 
 
 def test_device_orientation_fused_when_asked_and_screened_when_it_drifts():
@@ -1561,3 +1568,9 @@ def test_a_negated_wheel_speed_is_flipped_and_said():
     ref = np.stack([np.interp(sol.t_ns, gt.t_ns, gt.pos_n_m[:, i]) for i in range(2)], 1)
     assert np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))) < 1.0
     assert res.checks["filter"]["verdict"] == "pass"
+    # the dead reckoning, which resamples the wheel stream itself, drives forward too (it
+    # drove the flipped speed backwards, thousands of metres off, its check failing)
+    e_dr = np.hypot(*_truth_err(rec, res.solutions["dead_reckoning"])[:, :2].T)
+    e_dr0 = np.hypot(*_truth_err(rec, fuse(rec).solutions["dead_reckoning"])[:, :2].T)
+    assert e_dr.max() < 1.1 * e_dr0.max() + 1.0
+    assert res.checks["dead_reckoning"]["verdict"] == "pass"

@@ -105,19 +105,27 @@ def lever_warnings(cfg: FuseConfig, x_end, P_end, has_gnss: bool, warnings: list
         d = np.asarray(est, float) - np.asarray(prior, float)
         sd = np.sqrt(np.diag(P_end[sl, sl]))
         far = np.abs(d) > 3.0 * sd0
+        blind = [a for a, ok in zip("xyz", (sd > 0.8 * sd0) & ~far) if ok]
+        unseen = (
+            f"not observable in this log along {', '.join(blind)} (σ stays "
+            f"{max(sd[i] for i in range(3) if 'xyz'[i] in blind):.2f} m of its {sd0:g} m "
+            "prior): the configured value is used there"
+            if blind
+            else ""
+        )
         if far.any():
+            # (the axes it could not see said too: a truck's antenna 1.3 m higher than the
+            # configured one is 1.3 m of height in the output, its x moving told nothing)
             warnings.append(
                 f"the {what} lever arm moved ({', '.join(f'{x:+.2f}' for x in d)}) m from the "
                 f"configured one, beyond 3× its prior σ {sd0:g} m: it absorbs another error "
-                f"(time offset, mounting, GNSS error); measure it and set [vehicle] {key}"
+                f"(time offset, mounting, GNSS error)"
+                + (f"; it is {unseen}" if blind else "")
+                + f"; measure it and set [vehicle] {key}"
             )
-            continue
-        blind = [a for a, ok in zip("xyz", sd > 0.8 * sd0) if ok]
-        if blind:
+        elif blind:
             warnings.append(
-                f"the {what} lever arm is not observable in this log along {', '.join(blind)} "
-                f"(σ stays {max(sd):.2f} m of its {sd0:g} m prior): the configured value is used "
-                f"there; measure it ([vehicle] {key}) if it matters"
+                f"the {what} lever arm is {unseen}; measure it ([vehicle] {key}) if it matters"
             )
 
 

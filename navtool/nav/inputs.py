@@ -61,6 +61,12 @@ class NavInputs:
     # its barometer's (``alt_baro``); NaN: no sample; None: neither
     alt_h: np.ndarray | None = None
     alt_baro: bool = False
+    # what the screens found of the wheel stream (``screen``): its speed's sign (-1: lost),
+    # the steering's sign and the factor on tan(steering) that the gyro's turns ask for; the
+    # dead reckoning, which resamples the stream itself, applies them too
+    speed_sign: float = 1.0
+    steer_sign: float = 1.0
+    steer_tan_gain: float = 1.0
 
 
 def pressure_height_m(pressure_pa: np.ndarray) -> np.ndarray:

@@ -114,7 +114,14 @@ def screen_wheel_sign(inp: NavInputs, cfg: FuseConfig, warnings: list[str], topi
     if len(j) < 20:
         return
     g = chord_speeds(inp, j, 1.0, 0.5)
-    w = inp.speed[j]
+    # the wheel speed at the fixes: from its own epochs (a fix is an epoch of its own, a
+    # wheel sample rarely on it), interpolated across a gap of at most 0.5 s
+    k = np.nonzero(np.isfinite(inp.speed))[0]
+    if len(k) < 2:
+        return
+    w = np.interp(inp.t_ep[j], inp.t_ep[k], inp.speed[k])
+    i = np.clip(np.searchsorted(inp.t_ep[k], inp.t_ep[j]), 1, len(k) - 1)
+    w[inp.t_ep[k[i]] - inp.t_ep[k[i - 1]] > 0.5] = np.nan
     sel = np.isfinite(g) & np.isfinite(w) & (g > 2.0) & (np.abs(w) > 0.5)
     if sel.sum() < 20:
         return
@@ -123,6 +130,7 @@ def screen_wheel_sign(inp: NavInputs, cfg: FuseConfig, warnings: list[str], topi
     if neg < 0.9 or not 0.7 < ratio < 1.3:
         return
     inp.speed = -inp.speed
+    inp.speed_sign = -inp.speed_sign
     warnings.append(
         f"{topic}: the wheel speed is negative on {100 * neg:.0f} % of the drive where the "
         f"fixes move (up to {float(np.nanmax(np.abs(w))):.1f} m/s): a sign, not minutes of "
@@ -201,6 +209,7 @@ def screen_steering(
     if corr < 0:
         _mirrored_gyro(inp, u, w_vert, accel_left, sel, imu_topic)
         inp.steer = -inp.steer
+        inp.steer_sign = -inp.steer_sign
         a = -a
         warnings.append(
             f"{topic}: the steering angle turns the vehicle the wrong way (positive = right; "
@@ -216,6 +225,7 @@ def screen_steering(
         )
     if abs(L_eff / L - 1.0) > 0.1:
         inp.steer = np.arctan(np.tan(inp.steer) * L / L_eff)  # keeps tan(δ)/L consistent
+        inp.steer_tan_gain *= L / L_eff
         warnings.append(
             f"{topic}: steering and gyro imply an effective wheelbase of {L_eff:.2f} m (with "
             f"steering_ratio {cfg.vehicle.steering_ratio:g}), not the configured {L:.2f} m: "

@@ -134,10 +134,12 @@ def wheel_at_epochs(inp: NavInputs, wheel, steering_ratio: float = 1.0, max_gap_
         out[gap] = np.nan
         return out
 
-    speed = interp(wheel.speed_mps)
+    # with what the screens found of the stream (a lost sign, a rescaled steering)
+    speed = interp(wheel.speed_mps) * inp.speed_sign
     steer = None
     if wheel.steering_rad is not None:
-        steer = interp(wheel.steering_rad) / steering_ratio
+        steer = inp.steer_sign * interp(wheel.steering_rad) / steering_ratio
+        steer = np.arctan(np.tan(steer) * inp.steer_tan_gain)
     return speed, steer
 
 
