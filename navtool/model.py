@@ -24,6 +24,7 @@ __all__ = [
     "Trajectory",
     "Recording",
     "seconds",
+    "null_island",
     "replace",
 ]
 
@@ -34,6 +35,16 @@ FIX_SBAS = 1
 FIX_GBAS = 2
 # σ assumed for a fix that gives no covariance (NavSatFix COVARIANCE_TYPE_UNKNOWN, NaN), m
 DEFAULT_GNSS_SIGMA_M = 2.5
+
+
+def null_island(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
+    """(N,) bool: a position at 0° N 0° E to a centimetre — a receiver's or driver's zeros
+    before its first fix (GGA's empty fields parsed as 0, a message filled with its
+    defaults), not a place anyone drives: taken as no fix. Fused as one, the ENU frame about
+    the first of them put the drive 5000 km away and the filter's state overflowed."""
+    lat, lon = np.asarray(lat_deg, float), np.asarray(lon_deg, float)
+    with np.errstate(invalid="ignore"):
+        return (np.abs(lat) < 1e-7) & (np.abs(lon) < 1e-7)
 
 
 def seconds(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:

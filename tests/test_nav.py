@@ -1574,3 +1574,80 @@ def test_a_negated_wheel_speed_is_flipped_and_said():
     e_dr0 = np.hypot(*_truth_err(rec, fuse(rec).solutions["dead_reckoning"])[:, :2].T)
     assert e_dr.max() < 1.1 * e_dr0.max() + 1.0
     assert res.checks["dead_reckoning"]["verdict"] == "pass"
+
+
+def test_a_receivers_zeros_before_its_first_fix_are_no_fix(tmp_path):
+    """Fixes at 0° N 0° E with a fix status (a driver's zeros before the receiver's first
+    fix): the ENU frame about them put the drive 5000 km away ("its state became
+    non-finite"; with the origin elsewhere: "the gyro's unit is rad/s, read as the other").
+    No fix, said, read from a ROS 1 bag and given through the API alike; one in mid-drive
+    too."""
+    from navtool.geodesy import enu_to_geodetic, geodetic_to_enu
+    from navtool.io.writers.bag1 import write_ros1_bag
+
+    rec = simulate("drive", seed=2, duration_s=150, n_outages=0)
+    g = rec.gnss
+    lat, lon, alt = g.lat_deg.copy(), g.lon_deg.copy(), g.alt_m.copy()
+    lat[:20] = lon[:20] = alt[:20] = 0.0
+    lat[100] = lon[100] = 0.0
+    bad = replace(rec, gnss=replace(g, lat_deg=lat, lon_deg=lon, alt_m=alt))
+    back = read_recording(write_ros1_bag(bad, tmp_path / "zeros.bag"))
+    assert any("21 fixes at 0° N 0° E" in n for n in back.provenance["notes"])
+    assert int((~back.gnss.has_fix).sum()) == 21
+    assert abs(back.origin.lat_deg - rec.origin.lat_deg) < 0.01  # the first real fix's
+    gt = rec.references["/ground_truth/odom"]
+    for r in (back, replace(bad, origin=None)):
+        res = fuse(r)
+        if r is not back:
+            assert any("21 fixes at 0° N 0° E" in w for w in res.warnings)
+        sol = res.solutions["fused"]
+        # the truth about the solution's own origin
+        la, lo, h = enu_to_geodetic(gt.pos_n_m, rec.origin)
+        ref = geodetic_to_enu(la, lo, h, res.origin)
+        ref = np.stack([np.interp(sol.t_ns, gt.t_ns, ref[:, i]) for i in range(2)], 1)
+        assert np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))) < 1.5
+
+
+def _skewed(rec, ppm):
+    """``rec`` with its IMU, wheel and magnetometer stamped by a clock ``ppm`` fast (a
+    logger's crystal) while the fixes keep the true time."""
+    t0 = int(rec.imu.t_ns[0])
+
+    def skew(s):
+        t = np.asarray(s.t_ns, np.int64)
+        return replace(s, t_ns=(t0 + np.round((t - t0) * (1 + ppm * 1e-6))).astype(np.int64))
+
+    return replace(rec, imu=skew(rec.imu), wheel=skew(rec.wheel), mag=skew(rec.mag))
+
+
+def test_a_gnss_clock_at_another_rate_is_found_and_restamped():
+    """A logger clock 1000 ppm fast against the fixes' GPS time (0.6 s over 10 min): the
+    fusion took the mean offset, 1.65 m RMS with every check passing and nothing said. The
+    rate is found (a pass whose time offset may walk, regressed on time), the fixes are
+    re-stamped and the log fused again, said; `--time-base gnss` then stamps the path on
+    the fixes' clock with the rate too. Without the skew nothing is said."""
+    rec = simulate("drive", seed=4, duration_s=600, n_outages=1)
+    gt = rec.references["/ground_truth/odom"]
+    t0 = int(rec.imu.t_ns[0])
+    assert not any("GNSS clock runs" in w for w in fuse(rec).warnings)
+    bad = _skewed(rec, 1000.0)
+
+    def rms(res, clock_ppm):
+        sol = res.solutions["fused"]
+        t_ref = t0 + (gt.t_ns - t0) * (1 + clock_ppm * 1e-6)  # the truth on that clock
+        ref = np.stack([np.interp(sol.t_ns, t_ref, gt.pos_n_m[:, i]) for i in range(2)], 1)
+        return float(np.sqrt(np.mean(np.sum((sol.pos_n_m[:, :2] - ref) ** 2, axis=1))))
+
+    cfg = FuseConfig()
+    off = fuse(bad, replace(cfg, filter=replace(cfg.filter, gnss_clock_ppm=0)))
+    res = fuse(bad)
+    said = [w for w in res.warnings if "GNSS clock runs" in w]
+    assert said
+    import re
+
+    ppm = float(re.search(r"runs ([+-][\d.]+) ppm", said[0]).group(1))
+    assert 750 < ppm < 1150
+    assert rms(res, 1000.0) < 0.6 and rms(res, 1000.0) < 0.4 * rms(off, 1000.0)
+    on_gnss = fuse(bad, replace(cfg, filter=replace(cfg.filter, time_base="gnss")))
+    assert "ppm" in on_gnss.init["time_base"]
+    assert rms(on_gnss, 0.0) < 0.6  # the path on the fixes' (true) clock

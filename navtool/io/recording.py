@@ -33,6 +33,7 @@ from navtool.model import (
     Recording,
     Trajectory,
     WheelOdometry,
+    null_island,
 )
 from navtool.progress import task
 
@@ -576,6 +577,13 @@ def read_recording(
             )
         status = c["status"].astype(int)
         status[~np.isfinite(c["lat"]) | ~np.isfinite(c["lon"])] = -1
+        zeros = (status >= 0) & null_island(c["lat"], c["lon"])
+        if zeros.any():
+            status[zeros] = -1
+            notes.append(
+                f"{raws[0].topic}: {int(zeros.sum())} fixes at 0° N 0° E (a receiver's zeros "
+                "before its first fix): taken as no fix"
+            )
         sats = c["sats"].astype(int)
         fixed = status >= 0
         if fixed.sum() >= 10 and np.all(sats[fixed] == 0):

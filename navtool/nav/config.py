@@ -38,6 +38,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     imu_lever_sigma_m = 0.5       # the lever arms are estimated from this prior
     gnss_lever_sigma_m = 0.5      # prior σ of the antenna lever arm (estimated)
     gnss_time_offset_sigma_s = 0.3 # residual GNSS latency, estimated as a state
+    gnss_time_offset_rw_s_rts = 1e-5  # its random walk, s/√s (a latency is constant)
     gnss_error_sigma_h_m = 0      # receiver's correlated error (Gauss–Markov states, m): "auto"
     gnss_error_sigma_v_m = 0      # splits the reported σ by the fixes' measured scatter; 0: off
     gnss_error_tau_s = 60.0       # correlation time of that error, s
@@ -59,6 +60,9 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
                                   # (the causal filter holds the correlation's estimate where
                                   # it is good to hundredths: wheel speed, an RTK track)
+    gnss_clock_ppm = "auto"       # the GNSS clock's rate against the IMU's (a logger clock not
+                                  # on GPS time): GNSS stamps re-stamped; "auto": estimated
+                                  # where the fixes fall behind along track over ≥ 5 min; 0: off
     wheel_time_offset = "auto"    # s added to wheel-speed stamps; "auto": from the data
     initial_heading_deg = "auto"  # vehicle heading at the start, ENU yaw deg (0 east, 90 north)
     initial_heading_sigma_deg = 10.0  # its σ
@@ -138,6 +142,10 @@ class NoiseConfig:
     # residual GNSS time offset after the clock estimate (a receiver's latency of 0.05–0.3 s),
     # estimated as a state
     gnss_time_offset_sigma_s: float = 0.3
+    # the time offset state's random walk, s/√s: a receiver's latency is constant. A clock
+    # drifting against the IMU's is re-stamped instead (``filter.gnss_clock_ppm``); its
+    # estimate is a pass with 3 ms/√s (``pipeline``)
+    gnss_time_offset_rw_s_rts: float = 1e-5
     # the receiver's time-correlated position error (first-order Gauss–Markov states, ENU):
     # σ horizontal / vertical and correlation time. "auto": the fixes' white scatter is
     # measured after a first pass and the rest of their reported σ goes to the states
@@ -186,6 +194,11 @@ class FilterConfig:
     # GNSS-to-IMU clock offset, s added to the GNSS stamps: "auto" estimates it (applied
     # only on a clear correlation peak, see nav/timesync.py), a number sets it
     gnss_time_offset: str | float = "auto"
+    # the GNSS clock's rate against the IMU's, ppm (parts per million: a logger's clock not
+    # disciplined to GPS time, 0.3 s over 20 min at 250 ppm): the GNSS stamps are re-stamped
+    # by it, t + ppm·1e-6·(t − the IMU's first stamp). "auto": estimated where the fixes'
+    # along-track residuals grow with time (``pipeline``, needs ≥ 5 min), 0: none
+    gnss_clock_ppm: str | float = "auto"
     # wheel-speed-to-IMU clock offset, s added to the wheel stamps (CAN speed is often late or
     # filtered): "auto" estimates it from the accelerometer, a number sets it
     wheel_time_offset: str | float = "auto"
@@ -257,7 +270,8 @@ class FuseConfig:
                 raise ConfigError(f'--config {p}: [noise] {key} = {val!r}: use "auto" or m ≥ 0')
         parse_output_point(kw["vehicle"].output_point_m, f"--config {p}: [vehicle] output_point_m")
         fc = kw["filter"]
-        for key in ("initial_heading_deg", "gnss_time_offset", "wheel_time_offset"):
+        keys = ("initial_heading_deg", "gnss_time_offset", "wheel_time_offset", "gnss_clock_ppm")
+        for key in keys:
             val = getattr(fc, key)
             if val != "auto" and not isinstance(val, (int, float)):
                 raise ConfigError(f'--config {p}: [filter] {key} = {val!r}: use "auto" or a number')

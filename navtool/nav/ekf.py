@@ -174,6 +174,7 @@ class Ekf:
         self.q_g = n.gyro_nd_rps_rthz**2
         self.q_ba = n.accel_bias_rw_mps2_rts**2
         self.q_bg = n.gyro_bias_rw_rps_rts**2
+        self.q_tau = n.gnss_time_offset_rw_s_rts**2
         v = cfg.vehicle
         self.l_imu = np.asarray(v.imu_lever_m, float)
         self.L_ant = np.asarray(v.gnss_lever_m, float) - self.l_imu  # IMU→antenna, vehicle
@@ -217,7 +218,7 @@ class Ekf:
         d[K_] = d[S_] = (1e-5) ** 2  # scale and offsets drift very slowly (tyre wear, load)
         d[M_] = (1e-5) ** 2
         d[LI] = d[LA] = (1e-5) ** 2
-        d[TAU] = (1e-5) ** 2  # a receiver's latency is constant; a clock may drift slowly
+        d[TAU] = self.q_tau  # a receiver's latency is constant (a drifting clock: re-stamped)
         d[SG] = (1e-5) ** 2  # a scale factor drifts with temperature, slowly
         if self.gm_tau > 0:  # first-order Gauss–Markov: q = 2σ²/τ keeps the variance at σ²
             d[GM] = 2.0 * self.gm_sigma**2 / self.gm_tau

@@ -11,7 +11,7 @@ import numpy as np
 
 from navtool.errors import DataError
 from navtool.geodesy import geodetic_to_enu
-from navtool.model import Origin, Recording
+from navtool.model import Origin, Recording, null_island
 from navtool.nav.config import FuseConfig
 
 
@@ -83,6 +83,27 @@ def thin_fast_fixes(rec: Recording, cfg: FuseConfig, warnings: list[str]) -> Rec
         f"one per epoch used ({int(keep.sum())} of {len(t)}); [filter] epoch_hz sets the rate"
     )
     return replace(rec, gnss=g.select(keep))
+
+
+def null_island_fixes(rec: Recording, warnings: list[str]) -> Recording:
+    """Fixes at 0° N 0° E (``model.null_island``) in a recording built through the API (a
+    file's are no fix already, said by the reader): no fix, said; an origin there goes."""
+    g = rec.gnss
+    if g is None or not len(g):
+        return rec
+    zeros = (np.asarray(g.status) >= 0) & null_island(g.lat_deg, g.lon_deg)
+    o = rec.origin
+    if not zeros.any() and not (o is not None and null_island(o.lat_deg, o.lon_deg)):
+        return rec
+    status = np.where(zeros, -1, np.asarray(g.status)).astype(np.int8)
+    if zeros.any():
+        warnings.append(
+            f"{g.topic or 'gnss'}: {int(zeros.sum())} fixes at 0° N 0° E (a receiver's zeros "
+            "before its first fix): taken as no fix"
+        )
+    if o is not None and null_island(o.lat_deg, o.lon_deg):
+        o = None  # (the first real fix's, as a file without an origin gets)
+    return replace(rec, gnss=replace(g, status=status), origin=o)
 
 
 def frozen_fixes(rec: Recording, warnings: list[str]) -> Recording:
@@ -303,6 +324,7 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     want = cfg.filter.gnss_time_offset
     if rec.gnss is None or rec.imu is None:
         return rec, 0.0, None
+    rec = gnss_rate(rec, cfg)
     if want == "auto":
         ahead = float(cfg.vehicle.gnss_lever_m[0])
         est = estimate_gnss_offset(rec, antenna_ahead_m=ahead)
@@ -334,6 +356,26 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
     except (TypeError, ValueError) as exc:
         raise ConfigError(f'gnss_time_offset = {want!r}: use "auto" or seconds') from exc
     return ((apply_offset(rec, off), off) if off else (rec, 0.0)) + (None,)
+
+
+def clock_ppm(cfg: FuseConfig) -> float:
+    """The GNSS clock's rate against the IMU's that ``gnss_rate`` applies, ppm (0: none)."""
+    ppm = cfg.filter.gnss_clock_ppm
+    return float(ppm) if isinstance(ppm, (int, float)) else 0.0
+
+
+def gnss_rate(rec: Recording, cfg: FuseConfig) -> Recording:
+    """The GNSS stamps re-stamped onto the IMU clock's rate (``filter.gnss_clock_ppm``): a fix
+    stamped t is at t + ppm·1e-6·(t − t0) on the IMU's clock, t0 its first sample — what a
+    logger clock not disciplined to GPS time does against fixes stamped in GPS time (or the
+    reverse). The constant offset is left to ``gnss_clock``."""
+    ppm = clock_ppm(cfg)
+    if not ppm or rec.gnss is None or rec.imu is None:
+        return rec
+    t0 = int(rec.imu.t_ns[0])
+    t = np.asarray(rec.gnss.t_ns, np.int64)
+    t = t + np.round((t - t0).astype(float) * ppm * 1e-6).astype(np.int64)
+    return replace(rec, gnss=replace(rec.gnss, t_ns=t))
 
 
 def _leap_second_offset(rec: Recording, ahead: float) -> tuple[float, float] | None:

@@ -34,6 +34,7 @@ from navtool.nav.axes_check import (
     check_track,
     check_track_scale,
 )
+from navtool.nav.clockrate import clock_rate
 from navtool.nav.config import FuseConfig, NoiseConfig
 from navtool.nav.consistency import (
     consistency_warnings,
@@ -60,10 +61,12 @@ from navtool.nav.kind import aircraft_levers, kind_from_log, vehicle_kind
 from navtool.nav.logcheck import (
     check_clocks,
     check_units,
+    clock_ppm,
     declination,
     frozen_fixes,
     gnss_clock,
     hide_masked,
+    null_island_fixes,
     quantization,
     start_at_first_fix,
     thin_fast_fixes,
@@ -193,6 +196,7 @@ def fuse(
     cfg = outages_on_imu_clock(rec, cfg or FuseConfig())
     res = _fuse(rec, cfg, calib, method, smooth)
     res = _gnss_covariance_unit(rec, cfg, calib, method, smooth, res)
+    res = clock_rate(rec, cfg, res, lambda c: _fuse(rec, c, calib, method, smooth))
     if cfg.noise.gnss_vertical_sigma_m > 0 or rec.gnss is None:
         return res
     v = vertical_disagreement(res, rec.gnss)
@@ -304,13 +308,19 @@ def outages_on_imu_clock(rec: Recording, cfg: FuseConfig) -> FuseConfig:
     return replace(cfg, outages_s=wins)
 
 
-def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool):
+def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool, rate=(0.0, 0)):
     """IMU stamps → the receiver's clock. Smoothed: by the one offset every epoch has. A causal
     filter: each epoch by its own estimate at that time (what a real-time filter would stamp;
     by its last one the RTK car's path cut to a moving start sat 0.7 m from its fixes, the
-    clock still converging: 0 → 0.10 s), kept increasing."""
+    clock still converging: 0 → 0.10 s), kept increasing. ``rate``: (ppm, t0 ns) of a GNSS
+    clock re-stamped for its rate (``logcheck.gnss_rate``), in ``tau_s`` already."""
+    ppm, t0 = rate
     if smooth:
-        return lambda t: np.asarray(t) - off_ns
+        return lambda t: (
+            np.asarray(t)
+            - off_ns
+            - np.round((np.asarray(t) - t0).astype(float) * ppm * 1e-6).astype(np.int64)
+        )
     ts = np.asarray(t_state_ns).astype(float)
     tau = np.asarray(tau_s, float)
 
@@ -396,12 +406,14 @@ def _fuse(
     """One fusion with ``cfg`` as it is (``fuse`` may run it twice)."""
     warnings: list[str] = []
     check_clocks(rec)  # (a wrong time unit or clock first: every later step depends on it)
+    rec = null_island_fixes(rec, warnings)
     rec = imu_spikes(rec, warnings)
     rec = frozen_sensors(rec, warnings)
     rec, imu_gaps = bridge_imu_gaps(rec, warnings)
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)
     rec = wheel_spikes(rec, warnings)
+    t_rate0 = int(rec.imu.t_ns[0]) if rec.imu is not None else 0  # (``gnss_rate``'s t0)
     rec, offset, clock_fine = gnss_clock(rec, cfg, warnings)
     auto_kind = cfg.vehicle.kind == "auto"
     cfg = aircraft_levers(kind_from_log(rec, cfg, warnings), warnings)
@@ -984,12 +996,18 @@ def _fuse(
         # the receiver's clock: IMU stamp − offset (the offset is what was added to the GNSS
         # stamps to put them on the IMU clock)
         off_ns = int(round(init["gnss_time_offset_s"] * 1e9))
-        shift = _clock_shift(states["t_ns"], offset + xs[:, 38], off_ns, smooth)
+        ppm = clock_ppm(cfg)
+        drift = ppm * 1e-6 * (inp.t_ep + (inp.t0_ns - t_rate0) * 1e-9)
+        shift = _clock_shift(
+            states["t_ns"], offset + xs[:, 38] + drift, off_ns, smooth, (ppm, t_rate0)
+        )
         sols = {k: replace(v, t_ns=shift(v.t_ns)) for k, v in sols.items()}
         states = {**states, "t_ns": shift(states["t_ns"])}
         t0_out = inp.t0_ns - off_ns
-        init["time_base"] = f"gnss (IMU stamps {-init['gnss_time_offset_s']:+.3f} s)" + (
-            "" if smooth else ", each epoch by the filter's estimate at the time"
+        init["time_base"] = (
+            f"gnss (IMU stamps {-init['gnss_time_offset_s']:+.3f} s"
+            + (f", {-ppm:+.0f} ppm from the first)" if ppm else ")")
+            + ("" if smooth else ", each epoch by the filter's estimate at the time")
         )
     elif cfg.filter.time_base == "gnss":
         warnings.append("--time-base gnss: the log has no usable GNSS: stamped on the IMU clock")
