@@ -184,10 +184,12 @@ def test_report_scores_the_segment_against_the_datasets_reference(tmp_path):
     m = navtool.report(out).metrics
     assert m["reference"].startswith("/ground_truth/odom (put in navtool's ENU frame")
     f = m["fused"]
-    # the camera is not the solution's point: a constant ~0.8 m stays in these (measured:
-    # RMS 0.84 m, outage drift 0.31 %; with that offset fitted and removed 0.07 %)
-    assert f["horizontal"]["rms_m"] < 1.2
-    assert f["outage"]["drift_pct"]["median"] < 0.5
+    # the dataset's poses are the phone's, which holds the IMU: compared at the IMU (the
+    # filter's lever estimate), not at the rear axle the solutions carry, where a constant
+    # ~0.8 m stayed in them (RMS 0.84 m, outage drift 0.31 %; now 0.43 m, 0.15 %)
+    assert m["reference_point"]["source"].startswith("the IMU")
+    assert f["horizontal"]["rms_m"] < 0.6
+    assert f["outage"]["drift_pct"]["median"] < 0.25
 
 
 def test_gyro_on_its_own_stamps_is_interpolated_to_the_accelerometers(tmp_path):

@@ -46,8 +46,16 @@ def _course_changes(inp: NavInputs, positions: bool = False):
         return None
     t = inp.t_ep[j]
     v = inp.gnss_v[j, :2]
+    min_speed = np.full(len(j), MIN_SPEED_MPS)
     if not positions and np.isfinite(v[:, 0]).mean() >= 0.5:
         good = np.ones(len(j), bool)
+        # a velocity of centimetres per second (an RTK receiver's) has its course to a few
+        # degrees at a walking pace: down to 10 σ of it, at least 0.5 m/s (a walk's turns,
+        # 1 m/s with RTK, gave no course change at 3 m/s, and a gyro in the wrong unit went
+        # on to be called a track in radians)
+        sv = np.sqrt(0.5 * (inp.gnss_vcov[j, 0, 0] + inp.gnss_vcov[j, 1, 1]))
+        slow = np.clip(10.0 * np.nan_to_num(sv, nan=np.inf), 0.5, MIN_SPEED_MPS)
+        min_speed = np.where(np.isfinite(sv), slow, MIN_SPEED_MPS)
     else:
         # chords chained end to end, each ≥ 20 σ of the fixes long (1 s chords of a 2 m
         # receiver at 20 m/s scatter 8° in course: more than a car turns in a second)
@@ -72,9 +80,10 @@ def _course_changes(inp: NavInputs, positions: bool = False):
         good = np.r_[a_[1:] == b_[:-1], False]  # chord k and k+1 share an end
         j = (j[a_] + j[b_]) // 2  # a chord's course is its middle's
         t = inp.t_ep[j]
+        min_speed = np.full(len(j), MIN_SPEED_MPS)
     spd = np.hypot(v[:, 0], v[:, 1])
     psi = np.arctan2(v[:, 1], v[:, 0])
-    ok = good & np.isfinite(spd) & (spd >= MIN_SPEED_MPS)
+    ok = good & np.isfinite(spd) & (spd >= min_speed)
     k = np.nonzero(ok[:-1] & ok[1:] & (np.diff(t) <= CHORD_MAX_S))[0]
     if len(k) < MIN_INTERVALS:
         return None

@@ -381,18 +381,19 @@ def _ref_rotation(ref: Trajectory, t_ns: np.ndarray, cache: dict | None = None) 
     return r
 
 
-def _antenna_lever(log) -> tuple[np.ndarray, np.ndarray | None, str] | None:
-    """The GNSS antenna in the vehicle frame (m), its 1σ and where it comes from: the
-    filter's final estimate from ``/navtool/states``, else the configured one."""
+def _antenna_lever(log, which: str = "gnss") -> tuple[np.ndarray, np.ndarray | None, str] | None:
+    """The GNSS antenna (``which`` "gnss") or the IMU ("imu") in the vehicle frame (m), its
+    1σ and where it comes from: the filter's final estimate from ``/navtool/states``, else
+    the configured one."""
     from navtool.io.codecs.ros_msgs import STATE_LABELS
 
     st = log.states
     if st and len(st.get("values", [])):
-        i = STATE_LABELS.index("gnss_lever_x_m")
+        i = STATE_LABELS.index(f"{which}_lever_x_m")
         v = np.asarray(st["values"])[-1]
         if len(v) >= i + 3:
             sig = None
-            j = STATE_LABELS.index("sigma_gnss_lever_x_m")
+            j = STATE_LABELS.index(f"sigma_{which}_lever_x_m")
             if len(v) >= j + 3:
                 sig = v[j : j + 3].astype(float)
             return v[i : i + 3].astype(float), sig, "the filter's estimate"
@@ -400,9 +401,23 @@ def _antenna_lever(log) -> tuple[np.ndarray, np.ndarray | None, str] | None:
 
     try:
         cfg = json.loads(log.meta["navtool.fuse"].get("config", "{}"))
-        return np.asarray(cfg["vehicle"]["gnss_lever_m"], float), None, "configured"
+        return np.asarray(cfg["vehicle"][f"{which}_lever_m"], float), None, "configured"
     except (KeyError, TypeError, ValueError):
         return None
+
+
+def _reference_at_imu(log) -> bool:
+    """The reference is in the IMU's own frame (the input's frame ids: a reader's ground
+    truth of the device that holds the IMU, comma2k19's phone, KITTI's OXTS unit), so it
+    measures the IMU's point, not the rear axle's."""
+    import json
+
+    try:
+        frames = json.loads(log.meta["navtool.fuse"].get("frames", "{}"))
+    except (KeyError, TypeError, ValueError):
+        return False
+    ref, imu = frames.get("reference"), frames.get("imu")
+    return bool(ref) and ref == imu and log.reference_name.startswith("/ground_truth")
 
 
 def _output_point(log) -> np.ndarray:
@@ -482,6 +497,18 @@ def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
             f"; solutions moved to the GNSS antenna at ({fmt(lever)}){sig_txt} m, vehicle "
             f"frame, {src} (give --reference-point to use a measured one; not the thesis "
             "method, which passes the GPS position through)"
+        )
+    elif _reference_at_imu(log) and (imu := _antenna_lever(log, "imu")) is not None:
+        lever, sig, src = imu
+        l_ant = lever - here
+        m["reference_point"] = {
+            "point_m": lever.tolist(),
+            "sigma_m": None if sig is None else sig.tolist(),
+            "source": f"the IMU (the reference's frame is the IMU's), {src}",
+        }
+        m["reference"] += (
+            f"; solutions moved to the IMU at ({fmt(lever)}) m, vehicle frame, {src}: the "
+            "reference is in the IMU's frame (give --reference-point to use another point)"
         )
     else:
         m["reference_point"] = {"point_m": here.tolist(), "source": "the solutions' own point"}

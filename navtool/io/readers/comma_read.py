@@ -166,7 +166,9 @@ def read_comma(path: Path) -> RawLog:
 
 def _reference(seg: Path) -> RawStream | None:
     """The dataset's camera poses as a reference trajectory, in ECEF (``ecef``, ``vel_ecef``
-    and ``quat_eb``: body FLU → ECEF); the recording puts them in its ENU frame."""
+    and ``quat_eb``: body FLU → ECEF); the recording puts them in its ENU frame. Its frame
+    is the IMU's ("imu"): the device frame of the phone that holds both the camera and the
+    IMU (comma2k19's README), so the report compares it at the IMU."""
     gp = seg / "global_pose"
     if not (gp / "frame_positions").exists():
         return None
@@ -182,7 +184,7 @@ def _reference(seg: Path) -> RawStream | None:
     quat = Rotation.from_matrix(R_ec * FRD_FLU[None, None, :]).as_quat()
     ts = np.round(np.asarray(t, float) * 1e9).astype(np.int64)
     return RawStream(
-        "reference", "/ground_truth/odom", "comma2k19/global_pose", str(seg), "camera", ts,
+        "reference", "/ground_truth/odom", "comma2k19/global_pose", str(seg), "imu", ts,
         {"ecef": np.asarray(pos, float), "vel_ecef": np.asarray(vel, float), "quat_eb": quat},
     )  # fmt: skip
 

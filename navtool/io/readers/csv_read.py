@@ -473,6 +473,49 @@ def _delimiter(path: Path) -> str:
     return best
 
 
+# a sensor's keys given in [csv] itself (a first mapping's usual slip): the table they belong to
+_SENSOR_KEYS = {
+    **dict.fromkeys(("accel", "gyro", "orientation", "axes"), "imu"),
+    **dict.fromkeys(("field", "held"), "mag"),
+    **dict.fromkeys(
+        (
+            "lat",
+            "lon",
+            "alt",
+            "sats",
+            "sigma_m",
+            "sigma_h",
+            "sigma_up",
+            "var_h",
+            "var_up",
+            "fix_quality",
+            "vel",
+            "vel_frame",
+            "vel_sigma",
+        ),
+        "gnss",
+    ),  # fmt: skip
+    **dict.fromkeys(("speed", "steering"), "wheel"),
+}
+_CSV_KEYS = ("delimiter", "time", "imu", "mag", "gnss", "wheel", "files")
+
+
+def _check_keys(path: Path, csv_map: dict[str, Any]) -> None:
+    """The ``[csv]`` table's own keys: a sensor's key there (``accel = …`` under ``[csv]``
+    rather than ``[csv.imu]``) read as nothing at all ("the mapping selects no samples")."""
+    for k in csv_map:
+        if k in _SENSOR_KEYS:
+            raise ConfigError(
+                f"{path}: [csv] {k}: a key of the {_SENSOR_KEYS[k]} table — put it under "
+                f"[csv.{_SENSOR_KEYS[k]}] ({k} = … there; time and delimiter stay in [csv])"
+            )
+        if k not in _CSV_KEYS:
+            raise ConfigError(
+                f"{path}: [csv] {k}: unknown key; [csv] takes {', '.join(_CSV_KEYS)} (the "
+                "sensors' keys go in [csv.imu], [csv.mag], [csv.gnss], [csv.wheel])"
+            )
+
+
 def read_csv(
     path: Path,
     csv_map: dict[str, Any] | None,
@@ -521,6 +564,7 @@ def read_csv(
                 inferred += "; the magnetometer holds its readings between updates: copies dropped"
     else:
         csv_map = _for_file(path, csv_map)
+        _check_keys(path, csv_map)
         tab = _Table(path, csv_map.get("delimiter") or _delimiter(path))
     ts = csv_map.get("time")
     if isinstance(ts, dict) and "rate_hz" in ts and "column" in ts and not ts.get("index"):

@@ -380,6 +380,8 @@ def _write_results(
         "references_placed": json.dumps(list(rec.provenance.get("references_placed", []))),
         # the input's topics per stream: where the report finds the GNSS fixes of a copied log
         "topics": json.dumps(rec.provenance.get("topics", {})),
+        # the input's frame per stream: a reference in the IMU's frame measures the IMU
+        "frames": json.dumps(rec.provenance.get("frames", {})),
     }
     md.update(
         {k: (v if isinstance(v, str) else json.dumps(v, default=str)) for k, v in meta.items()}
