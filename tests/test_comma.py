@@ -190,6 +190,19 @@ def test_report_scores_the_segment_against_the_datasets_reference(tmp_path):
     assert m["reference_point"]["source"].startswith("the IMU")
     assert f["horizontal"]["rms_m"] < 0.6
     assert f["outage"]["drift_pct"]["median"] < 0.25
+    # the report's error topics (and figures) are of the same point as its metrics: they
+    # were the rear axle's against the reference at the IMU
+    from rosbags.highlevel import AnyReader
+
+    from navtool.report.run import report_files
+
+    rep = tmp_path / "rep.mcap"
+    report_files(out, tmp_path / "rep", write_mcap=rep)
+    with AnyReader([rep]) as ar:
+        c = [c for c in ar.connections if c.topic == "/navtool/error/fused"]
+        e = np.array([[v.vector.x, v.vector.y] for v in (ar.deserialize(r, x.msgtype)
+                      for x, _, r in ar.messages(c))])  # fmt: skip
+    assert np.sqrt(np.mean(np.sum(e**2, axis=1))) == pytest.approx(f["horizontal"]["rms_m"], 0.05)
 
 
 def test_gyro_on_its_own_stamps_is_interpolated_to_the_accelerometers(tmp_path):

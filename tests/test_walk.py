@@ -72,3 +72,24 @@ def test_a_sensor_key_under_csv_itself_is_named(tmp_path):
     m.write_text('[csv]\ntime = { column = 1, unit = "s" }\nrate = 100\n')
     with pytest.raises(ConfigError, match=r"\[csv\] rate: unknown key"):
         navtool.load(FILES[:1], mapping=str(m))
+
+
+def test_a_headerless_csv_whose_first_row_is_cut_reads_its_columns(tmp_path):
+    """Upstream's raw IMU file (imu_1730.csv) starts inside a line: 6 cells, then rows of 7
+    (a logger opened mid-record). Its first row set the columns: "column '7' not found;
+    columns are: 1 … 6". Now that row is left out, said, and column 7 (the ticks) reads."""
+    rows = (D / "imu_1730_sf.csv").read_text().splitlines()[:200]
+    cells = [r.split(",")[:7] for r in rows]
+    text = ",".join(cells[0][1:]) + "\n" + "\n".join(",".join(c) for c in cells[1:]) + "\n"
+    f = tmp_path / "raw.csv"
+    f.write_text(text)
+    m = tmp_path / "m.toml"
+    m.write_text(
+        '[csv]\ntime = { column = 1, unit = "s" }\n[csv.imu]\n'
+        'accel = { columns = [2, 3, 4], unit = "g" }\ngyro = { columns = [5, 6, 7], '
+        'unit = "rad/s" }\n'
+    )
+    with pytest.warns(navtool.NavtoolWarning, match="its first row has 6 cells"):
+        rec = navtool.load([f], mapping=str(m))
+    assert len(rec.imu) == 199
+    np.testing.assert_allclose(rec.imu.gyro_b_rps[0], [float(x) for x in cells[1][4:7]])

@@ -439,6 +439,22 @@ def _at_antenna(sol: Trajectory, l_ant: np.ndarray) -> Trajectory:
     return replace(sol, pos_n_m=p)
 
 
+def at_reference_point(log, metrics: dict):
+    """``log`` with its solutions moved to the point the reference measures, as
+    ``all_metrics`` compared them (its ``reference_point``): the error figures then show the
+    errors the metrics are of (they showed the rear axle's against fixes at the antenna)."""
+    from dataclasses import replace
+
+    rp = metrics.get("reference_point")
+    if not rp or log.reference is None:
+        return log
+    lever = np.asarray(rp["point_m"], float) - _output_point(log)
+    if not np.any(lever):
+        return log
+    sols = {k: v if k == "thesis" else _at_antenna(v, lever) for k, v in log.solutions.items()}
+    return replace(log, solutions=sols)
+
+
 def all_metrics(log, alignment: str = "none", reference_point=None) -> dict:
     """Every solution's metrics against ``log.reference``. The reference measures one point
     of the vehicle: ``reference_point`` (vehicle frame FLU, m) when given; else the GNSS

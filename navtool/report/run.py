@@ -29,12 +29,14 @@ class Report:
     def figures(self, out_dir: str | Path) -> dict[str, Path]:
         """The report's figures (trajectory map, errors, states, innovations …) as PNGs in
         ``out_dir``: {name: path}."""
+        from navtool.report.metrics import at_reference_point
         from navtool.report.plots import early_plots, figure_painters, report_plots
 
         out_dir = Path(out_dir)
         with figure_painters() as painters:
             early_plots(self._log, out_dir, painters)
-            self._plots = report_plots(self._log, self.metrics, out_dir, painters)
+            log = at_reference_point(self._log, self.metrics)
+            self._plots = report_plots(log, self.metrics, out_dir, painters)
         return dict(self._plots)
 
     def write(self, out_dir: str | Path) -> list[Path]:
@@ -108,6 +110,7 @@ def report_files(
     from navtool.errors import ConfigError
     from navtool.io.readers.results import read_fused
     from navtool.report import writers
+    from navtool.report.metrics import at_reference_point
     from navtool.report.plots import early_plots, figure_painters, report_plots
     from navtool.report.thresholds import baseline_checks, evaluate, parse
 
@@ -130,7 +133,8 @@ def report_files(
         early_plots(log, out_dir, painters)  # drawn while the metrics are computed
         m = _metrics(log, fused, alignment, select.get("reference_point"))
         checks = evaluate(fail_if, m) + baseline_checks(m, baseline, max_regression)
-        plots = report_plots(log, m, out_dir, painters)
+        at = at_reference_point(log, m)  # (the errors the metrics are of)
+        plots = report_plots(at, m, out_dir, painters)
     md = writers.markdown(m, checks)
     written = [
         writers.atomic_write(paths.get("json", out_dir / "metrics.json"), writers.metrics_json(m)),
@@ -144,7 +148,7 @@ def report_files(
     if write_mcap:
         from navtool.io.writers.report_out import write_report_mcap
 
-        write_report_mcap(fused, write_mcap, log, m, plots, h)
+        write_report_mcap(fused, write_mcap, at, m, plots, h)
     return {"metrics": m, "checks": checks, "markdown": md, "written": written}
 
 

@@ -113,17 +113,26 @@ class _Table:
         # no header row (a raw logger's, an Arduino's: the first row is numbers): the columns
         # are named by their number from 1, as a mapping gives them (columns = [2, 3, 4])
         self.headerless = bool(self.header) and all(_number(h) for h in self.header)
+        self.note = ""
         if self.headerless:
             body = [r for r in rows if r]
-            self.header = [str(i + 1) for i in range(len(rows[0]))]
+            # a logger started inside a line (a serial port opened mid-record) leaves a first
+            # row short of the rest: it would set the columns (7 read as 6), so it goes, said
+            nxt = [len(r) for r in body[1:21]]
+            if len(nxt) >= 5 and len(body[0]) < min(nxt) and len(set(nxt)) == 1:
+                self.note = (
+                    f"{path.name}: its first row has {len(body[0])} cells where the rows "
+                    f"after it have {nxt[0]} (a logger started inside a line): left out"
+                )
+                body = body[1:]
+            self.header = [str(i + 1) for i in range(len(body[0]))]
         width = len(self.header)
-        self.note = ""
         if cut and len(body) > 1 and _cut_row(body, width):
             # its last row's missing cells would be NaN ("fix the source") or, cut inside a
             # number, a wrong value ("2.549e-0" of 2.549e-05): the row is left out, said
             n = len(body[-1])
             body = body[:-1]
-            self.note = (
+            self.note = (self.note + "; " if self.note else "") + (
                 f"{path.name}: its last row is cut off (no line end"
                 + (f", {n} of {width} cells" if n < width else "")
                 + "): left out; the rows before it are read"
