@@ -1651,3 +1651,38 @@ def test_a_gnss_clock_at_another_rate_is_found_and_restamped():
     on_gnss = fuse(bad, replace(cfg, filter=replace(cfg.filter, time_base="gnss")))
     assert "ppm" in on_gnss.init["time_base"]
     assert rms(on_gnss, 0.0) < 0.6  # the path on the fixes' (true) clock
+
+
+def test_a_wheel_speed_dropout_to_zero_at_speed_is_left_out():
+    """Five seconds of 0 m/s at 19 m/s (a CAN timeout filled with zeros): the IMU is quiet at
+    a steady cruise, so they were a standstill — zero-velocity updates through them, 665 m
+    RMS. Entered and left by steps no vehicle makes: left out, said; as without them."""
+    rec = simulate("drive", seed=5, duration_s=300, n_outages=1, outage_s=(40, 40))
+    w = rec.wheel
+    t = (w.t_ns - w.t_ns[0]) * 1e-9
+    sp = w.speed_mps.copy()
+    gap = (t >= 150) & (t < 155)
+    assert sp[gap].min() > 15.0
+    sp[gap] = 0.0
+    res = fuse(replace(rec, wheel=replace(w, speed_mps=sp)))
+    said = [x for x in res.warnings if "steps no vehicle makes" in x]
+    assert said and f"{int(gap.sum())} wheel-speed samples in 1 run" in said[0]
+    e = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e**2)) < 1.0 and res.checks["fused"]["verdict"] == "pass"
+
+
+def test_a_stale_wheel_speed_while_the_fixes_slow_down_is_left_out():
+    """A wheel speed frozen at 8.08 m/s for 20 s (a gateway re-sending its last frame) while
+    the car brakes to rest: named from the fixes' speed, left out; a cruise's repeated
+    speed (the CANedge drive's integer km/h) is not, as the fixes agree with it."""
+    rec = simulate("drive", seed=5, duration_s=300, n_outages=1, outage_s=(40, 40))
+    w = rec.wheel
+    t = (w.t_ns - w.t_ns[0]) * 1e-9
+    sp = w.speed_mps.copy()
+    stale = (t >= 200) & (t < 220)
+    sp[stale] = sp[np.argmax(stale)]
+    assert w.speed_mps[stale].min() < 0.5  # the car stopped meanwhile
+    res = fuse(replace(rec, wheel=replace(w, speed_mps=sp)))
+    assert any("repeats 8.08 m/s exactly for 19.9 s" in x for x in res.warnings)
+    e = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e**2)) < 1.0

@@ -37,6 +37,7 @@ BLOCK_S = 60.0  # the residuals are correlated over seconds (the receiver's slow
 TREND_SIGMAS = 3.0
 RATE_SIGMAS = 5.0
 MIN_CHANGE_S = 0.05  # the offset's change over the log worth re-stamping for
+MAX_PPM = 5000.0  # a ceramic resonator's 0.5 %: beyond it the "rate" is something else
 ROUNDS = 2
 RW_S_RTS = 6e-3  # the search pass's random walk on the time offset, s/√s
 
@@ -103,6 +104,21 @@ def rate_from_states(res) -> tuple[float, float, float] | None:
     return k, sk, k * float(t[-1])
 
 
+def _fits_better(a, b) -> bool:
+    """The fixes fit ``b`` better than ``a``: fewer refused or down-weighted, and a smaller
+    median normalized innovation."""
+
+    def bad(r):
+        c = r.counts.get("gnss", {})
+        return c.get("rejected", 0) + c.get("downweighted", 0)
+
+    def nis(r):
+        n = r.nis.get("gnss")
+        return float(np.median(np.asarray(n)[:, 1])) if n is not None and len(n) else np.inf
+
+    return bad(b) <= bad(a) and nis(b) < nis(a)
+
+
 def clock_rate(rec: Recording, cfg, res, run):
     """``res`` or, where the GNSS clock runs at another rate (module doc), the log fused
     again with the fixes re-stamped, and said. ``run(cfg)`` fuses ``rec`` with a config."""
@@ -128,10 +144,11 @@ def clock_rate(rec: Recording, cfg, res, run):
         k, sk, d = est
         if abs(k) <= RATE_SIGMAS * sk or abs(d) < MIN_CHANGE_S:
             break
+        if abs(ppm + k * 1e6) > MAX_PPM:
+            break  # no clock runs so fast: the pass followed something else (a broken fusion)
         nxt = run(replace(cfg, filter=replace(f, gnss_clock_ppm=round(ppm + k * 1e6, 1))))
-        c1, c2 = out.counts["gnss"], nxt.counts["gnss"]
-        if c2["rejected"] > c1["rejected"] + 0.05 * c1["used"] + 2:
-            break  # the re-stamped fixes fit worse: not a clock
+        if not _fits_better(out, nxt):
+            break  # the re-stamped fixes do not fit better: not a clock
         ppm, change, out = round(ppm + k * 1e6, 1), change + d, nxt
     if out is res:
         return res

@@ -83,7 +83,14 @@ from navtool.nav.noise_adapt import (
     with_odometry_sigma,
 )
 from navtool.nav.preint import preintegrate
-from navtool.nav.samplecheck import bridge_imu_gaps, frozen_sensors, imu_spikes, wheel_spikes
+from navtool.nav.samplecheck import (
+    bridge_imu_gaps,
+    frozen_sensors,
+    frozen_wheel,
+    imu_spikes,
+    wheel_dropouts,
+    wheel_spikes,
+)
 from navtool.nav.screen import (
     check_wheel_speed_scale,
     heading_references,
@@ -413,6 +420,8 @@ def _fuse(
     check_units(rec, cfg, calib, warnings)
     rec, n_masked = hide_masked(rec, cfg)
     rec = wheel_spikes(rec, warnings)
+    rec = wheel_dropouts(rec, warnings)
+    rec = frozen_wheel(rec, warnings)
     t_rate0 = int(rec.imu.t_ns[0]) if rec.imu is not None else 0  # (``gnss_rate``'s t0)
     rec, offset, clock_fine = gnss_clock(rec, cfg, warnings)
     auto_kind = cfg.vehicle.kind == "auto"

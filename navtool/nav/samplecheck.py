@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 
 from navtool.errors import DataError
-from navtool.model import Recording
+from navtool.model import Recording, seconds
 
 IMU_GAP_S = 0.5  # an IMU gap the preintegration takes as one long interval, s
 MAX_IMU_BRIDGE_S = 3.0  # an IMU gap bridged by interpolation at most, s
@@ -200,6 +200,119 @@ def wheel_spikes(rec: Recording, warnings: list[str]) -> Recording:
         f"neighbours left out ({at}{more}): glitches on the bus, not speeds"
     )
     return replace(rec, wheel=w.select(~spike))
+
+
+DROPOUT_ACCEL_MPS2 = 15.0  # a step in wheel speed faster than any braking or acceleration
+DROPOUT_STEP_MPS = 3.0  # … and at least this large
+DROPOUT_MAX_S = 30.0  # a run longer than this between such steps is left to the other checks
+
+
+def wheel_dropouts(rec: Recording, warnings: list[str]) -> Recording:
+    """``rec`` without runs of wheel-speed samples entered and left by steps no vehicle makes
+    (≥ 3 m/s at ≥ 15 m/s², 1.5 g, each way, the speed coming back to where it left within
+    what ≤ 3 m/s² could change it): a CAN timeout filled with zeros, a signal's "invalid"
+    value, a gateway repeating a stale frame. Fused, five seconds of 0 m/s at 19 m/s were a
+    standstill (the IMU is quiet at a steady cruise): zero-velocity updates through them,
+    665 m RMS on a simulated drive. Left out (the wheel speed is missing there), said."""
+    w = rec.wheel
+    if w is None or len(w) < 5:
+        return rec
+    v = np.asarray(w.speed_mps, float)
+    t = seconds(w.t_ns, int(w.t_ns[0]))
+    dv, dt = np.diff(v), np.maximum(np.diff(t), 1e-6)
+    jumps = np.nonzero((np.abs(dv) > DROPOUT_STEP_MPS) & (np.abs(dv) > DROPOUT_ACCEL_MPS2 * dt))[0]
+    drop = np.zeros(len(v), bool)
+    runs = []
+    i = 0
+    while i < len(jumps):
+        a = jumps[i]  # the run starts at sample a + 1
+        back = None
+        for k in range(i + 1, len(jumps)):
+            j = jumps[k]
+            span = t[j + 1] - t[a]
+            if span > DROPOUT_MAX_S:
+                break
+            tol = max(DROPOUT_STEP_MPS, 0.3 * abs(v[a])) + 3.0 * span
+            if np.sign(dv[j]) == -np.sign(dv[a]) and abs(v[j + 1] - v[a]) <= tol:
+                back = k
+                break
+        if back is None:
+            i += 1
+            continue
+        j = jumps[back]
+        drop[a + 1 : j + 1] = True
+        runs.append((t[a + 1], t[j + 1] - t[a + 1], v[a], v[a + 1]))
+        i = back + 1
+    if not runs:
+        return rec
+    t0 = seconds(w.t_ns[:1], int(rec.imu.t_ns[0]))[0] if rec.imu is not None else 0.0
+    at = ", ".join(
+        f"{t0 + s:.1f} s for {d:.1f} s ({x:.1f} → {y:.1f} m/s)" for s, d, x, y in runs[:3]
+    )
+    more = f" and {len(runs) - 3} more" if len(runs) > 3 else ""
+    warnings.append(
+        f"{w.topic or 'wheel'}: {int(drop.sum())} wheel-speed samples in {len(runs)} run(s) "
+        f"entered and left by steps no vehicle makes (at {at}{more}): a dropout on the bus "
+        "(zeros, an invalid value, a stale frame), not speeds: left out"
+    )
+    return replace(rec, wheel=w.select(~drop))
+
+
+FROZEN_WHEEL_S = 2.0  # a wheel speed repeated exactly this long is looked at, s
+
+
+def frozen_wheel(rec: Recording, warnings: list[str]) -> Recording:
+    """Runs of one wheel speed repeated exactly for over 2 s while the fixes move at another
+    (their speed over the run ≥ 1.5 m/s and 20 % from it at most of them): a gateway or
+    driver re-sending its last frame after the sensor stopped. A cruise holds a speed too,
+    or a robot's commanded twist, so only the fixes judge. Fused, 20 s of a stale 8.7 m/s
+    through a stop pulled the mounting 12° and the wheel clock 0.2 s and put the fusion
+    1.3 m off (0.55 m without). Left out, said."""
+    w, g = rec.wheel, rec.gnss
+    if w is None or g is None or len(w) < 20 or g.has_fix.sum() < 10:
+        return rec
+    from navtool.geodesy import geodetic_to_enu
+    from navtool.model import Origin
+
+    v = np.asarray(w.speed_mps, float)
+    runs = [(a, b) for a, b in _repeat_runs(w.t_ns, v[:, None], FROZEN_WHEEL_S) if v[a] != 0]
+    if not runs:
+        return rec
+    ok = g.has_fix
+    tg = np.asarray(g.t_ns, np.int64)[ok]
+    lat, lon = np.asarray(g.lat_deg)[ok], np.asarray(g.lon_deg)[ok]
+    p = geodetic_to_enu(lat, lon, np.zeros(len(lat)), Origin(float(lat[0]), float(lon[0]), 0))
+    drop = np.zeros(len(v), bool)
+    bad = []
+    for a, b in runs:
+        k = np.nonzero((tg >= w.t_ns[a]) & (tg <= w.t_ns[b]))[0]
+        if len(k) < 3:
+            continue
+        # the fixes' speed over chords of 5 s (or the run) across it: a metre receiver's 1 s
+        # chords scatter by metres per second
+        span_s = min(5.0, (tg[k[-1]] - tg[k[0]]) * 1e-9)
+        step = max(1, int(round(span_s * 1e9 / max(float(np.median(np.diff(tg[k]))), 1.0))))
+        i, j = k[:-step], k[step:]
+        if not len(i):
+            continue
+        sp = np.hypot(*(p[j, :2] - p[i, :2]).T) / ((tg[j] - tg[i]) * 1e-9)
+        off = np.abs(sp - abs(v[a])) > np.maximum(1.5, 0.2 * abs(v[a]))
+        if off.mean() > 0.6:
+            drop[a + 1 : b + 1] = True
+            bad.append((a, b, float(np.median(sp))))
+    if not bad:
+        return rec
+    t0 = int(rec.imu.t_ns[0]) if rec.imu is not None else int(w.t_ns[0])
+    a, b, sp = bad[0]
+    warnings.append(
+        f"{w.topic or 'wheel'}: the wheel speed repeats {v[a]:.2f} m/s exactly for "
+        f"{(w.t_ns[b] - w.t_ns[a]) * 1e-9:.1f} s from {(w.t_ns[a] - t0) * 1e-9:.1f} s while the "
+        f"fixes move at {sp:.1f} m/s"
+        + (f" ({len(bad)} such runs)" if len(bad) > 1 else "")
+        + ": a stale frame re-sent (a gateway or driver after the sensor stopped), not a "
+        "speed: left out"
+    )
+    return replace(rec, wheel=w.select(~drop))
 
 
 IMU_SPIKE_FLOOR = (50.0, 5.0)  # m/s², rad/s: a one-sample jump a glitch is at least
