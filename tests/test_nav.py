@@ -1686,3 +1686,21 @@ def test_a_stale_wheel_speed_while_the_fixes_slow_down_is_left_out():
     assert any("repeats 8.08 m/s exactly for 19.9 s" in x for x in res.warnings)
     e = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
     assert np.sqrt(np.mean(e**2)) < 1.0
+
+
+def test_a_wheel_speed_lost_for_good_is_left_out_and_not_taken_for_a_unit():
+    """The wheel signal drops to 0 at 100 s and stays (the sensor lost, a default decoded)
+    while the car drives on: 404 m RMS, "the wheel distance disagrees with the GNSS track
+    ×0.39: wrong units". The zeros go (no way back from such a step), the wheel-distance
+    check takes only chords the stream covers, the dead reckoning ends with it."""
+    rec = simulate("drive", seed=5, duration_s=300, n_outages=1, outage_s=(40, 40))
+    w = rec.wheel
+    t = (w.t_ns - w.t_ns[0]) * 1e-9
+    sp = np.where(t >= 100.0, 0.0, w.speed_mps)
+    res = fuse(replace(rec, wheel=replace(w, speed_mps=sp)))
+    assert any("steps no vehicle makes" in x for x in res.warnings)
+    assert not any("wrong wheel speed units" in x for x in res.warnings)
+    e = np.hypot(*_truth_err(rec, res.solutions["fused"])[:, :2].T)
+    assert np.sqrt(np.mean(e**2)) < 1.0
+    dr = res.solutions["dead_reckoning"]
+    assert (dr.t_ns[-1] - w.t_ns[0]) * 1e-9 < 102.5  # (its speed bridged ≤ 2 s)

@@ -237,6 +237,20 @@ def wheel_dropouts(rec: Recording, warnings: list[str]) -> Recording:
                 back = k
                 break
         if back is None:
+            # no way back: a signal that dropped to zero and stayed (the sensor lost, a
+            # default decoded), or came alive at speed after zeros — those zeros, to where
+            # they end; a real stop is never entered or left by such a step
+            z = np.abs(v) < 0.05
+            lo = hi = None
+            if dv[a] < 0 and z[a + 1]:
+                lo = a + 1
+                hi = lo + int(np.argmin(z[lo:])) if not z[lo:].all() else len(v)
+            elif dv[a] > 0 and z[a]:
+                hi = a + 1
+                lo = hi - (int(np.argmin(z[:hi][::-1])) if not z[:hi].all() else hi)
+            if lo is not None and hi - lo >= 2:
+                drop[lo:hi] = True
+                runs.append((t[lo], t[hi - 1] - t[lo], v[lo - 1] if lo else 0.0, 0.0))
             i += 1
             continue
         j = jumps[back]
@@ -252,7 +266,7 @@ def wheel_dropouts(rec: Recording, warnings: list[str]) -> Recording:
     more = f" and {len(runs) - 3} more" if len(runs) > 3 else ""
     warnings.append(
         f"{w.topic or 'wheel'}: {int(drop.sum())} wheel-speed samples in {len(runs)} run(s) "
-        f"entered and left by steps no vehicle makes (at {at}{more}): a dropout on the bus "
+        f"entered or left by steps no vehicle makes (at {at}{more}): a dropout on the bus "
         "(zeros, an invalid value, a stale frame), not speeds: left out"
     )
     return replace(rec, wheel=w.select(~drop))

@@ -201,8 +201,11 @@ def evidence(inp, static: np.ndarray, wheel=None, ground: bool = True) -> Eviden
         ek = np.searchsorted(inp.t_ep, ev.gnss_t)
         ev.moving_chord = (s_ep[ek[1:]] == s_ep[ek[:-1]]) & (np.diff(ev.gnss_t) <= 15.0)
         if ev.wheel_t is not None:
-            g = _chord_len(ev.gnss_p, ev.moving_chord, ev.gnss_sig_h)
-            wd = _wheel_chords(ev, ev.gnss_t)[ev.moving_chord].sum()
+            # only chords the wheel stream covers: past its end or across a gap of it (a
+            # signal lost for the last 200 s) its distance is nothing, not a scale
+            mc = ev.moving_chord & _wheel_covered(ev, ev.gnss_t)
+            g = _chord_len(ev.gnss_p, mc, ev.gnss_sig_h)
+            wd = _wheel_chords(ev, ev.gnss_t)[mc].sum()
             if g > 20.0 and wd > 0 and not (0.8 <= wd / g <= 1.25):
                 ev.wheel_ok = False
                 ev.notes.append(
@@ -247,6 +250,18 @@ def white_sigma_m(t: np.ndarray, p: np.ndarray) -> float | None:
     if len(r) < 20:
         return None
     return float(MAD * np.median(np.abs(r - np.median(r, axis=0))) / np.sqrt(0.514))
+
+
+def _wheel_covered(ev: Evidence, tk: np.ndarray, max_gap_s: float = 2.0) -> np.ndarray:
+    """(len(tk) − 1,) bool: the wheel stream has samples through the chord between
+    consecutive times ``tk`` (inside its span, no gap of it over ``max_gap_s``)."""
+    tw = ev.wheel_t
+    inside = (tk[:-1] >= tw[0]) & (tk[1:] <= tw[-1])
+    gaps = np.nonzero(np.diff(tw) > max_gap_s)[0]
+    ok = inside.copy()
+    for i in gaps:  # a chord overlapping the gap (tw[i], tw[i+1])
+        ok &= ~((tk[:-1] < tw[i + 1]) & (tk[1:] > tw[i]))
+    return ok
 
 
 def _wheel_chords(ev: Evidence, tk: np.ndarray) -> np.ndarray:

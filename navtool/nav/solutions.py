@@ -162,7 +162,14 @@ def dead_reckoning(
     if not inp.has_wheel:
         return None
     t = inp.t_ep
-    speed = _held(inp.speed if speed is None else speed)
+    raw = inp.speed if speed is None else speed
+    # the path ends with the wheel stream (a signal lost for good: held at its last speed,
+    # it drove on for minutes)
+    fin = np.nonzero(np.isfinite(raw))[0]
+    if len(fin) < 2:
+        return None
+    n_end = int(fin[-1]) + 1
+    speed = _held(raw)
     v = speed / x0.k
     if inp.has_steering:
         st = _held(inp.steer if steer is None else steer)
@@ -186,9 +193,11 @@ def dead_reckoning(
     n = p0[1] + np.r_[0, np.cumsum(0.5 * (vy[1:] + vy[:-1]) * dt)]
     pos = np.c_[e, n, np.full_like(e, p0[2])]
     q = Rotation.from_euler("z", yaw[:, None]).as_quat()
+    k = slice(0, n_end)
     return Trajectory(
-        to_ns(inp, t), pos, np.c_[vx, vy, np.zeros_like(vx)], q, inp.origin, name="dead_reckoning"
-    )
+        to_ns(inp, t)[k], pos[k], np.c_[vx, vy, np.zeros_like(vx)][k], q[k], inp.origin,
+        name="dead_reckoning",
+    )  # fmt: skip
 
 
 def _held(x: np.ndarray) -> np.ndarray:
