@@ -35,6 +35,16 @@ def _static_mask(gyro: np.ndarray, accel: np.ndarray, win: int = 50) -> np.ndarr
     return np.r_[m, np.zeros(len(n) - len(m), bool)]
 
 
+def _dead_axes(x: np.ndarray) -> list[str]:
+    """The axes of a 3-axis sensor that read exactly 0 in every sample while another varies."""
+    x = np.asarray(x, float)
+    if len(x) < 100:
+        return []
+    zero = np.all(x == 0.0, axis=0)
+    varies = np.ptp(x, axis=0) > 0
+    return [a for a, z in zip("xyz", zero) if z] if zero.any() and varies.any() else []
+
+
 def sanity_warnings(rec: Recording) -> list[str]:
     """Heuristics that catch the common unit and axis mistakes of a mapping."""
     w: list[str] = []
@@ -44,7 +54,23 @@ def sanity_warnings(rec: Recording) -> list[str]:
         a_rest = a[rest] if rest.any() else a
         norm = float(np.median(np.linalg.norm(a_rest, axis=1)))
         topic = rec.imu.topic or "imu"
-        if 0.7 < norm < 1.3:
+        dead_a, dead_g = _dead_axes(a), _dead_axes(g)
+        for what, dead in (("accelerometer", dead_a), ("gyro", dead_g)):
+            if dead:
+                w.append(
+                    f"{topic}: {what} axis {', '.join(dead)} reads exactly 0 in every sample "
+                    "while the others vary: a dead axis, or a field the driver or the mapping "
+                    "does not fill (map the right column/field); "
+                    + (
+                        "the motion along it is missing from the solution"
+                        if what == "accelerometer"
+                        else "the rotation about it is missing from the attitude (a "
+                        "simulator's planar robot may report it so)"
+                    )
+                )
+        if dead_a and not 8.0 < norm < 11.5:
+            pass  # (gravity is on the dead axis: said above, not as a unit)
+        elif 0.7 < norm < 1.3:
             w.append(
                 f"{topic}: accelerometer magnitude at rest is {norm:.3f} m/s² ≈ 1: data look "
                 "like g; map the unit as 'g' (or [units] accel = \"g\")"

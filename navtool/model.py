@@ -38,13 +38,17 @@ DEFAULT_GNSS_SIGMA_M = 2.5
 
 
 def null_island(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
-    """(N,) bool: a position at 0° N 0° E to a centimetre — a receiver's or driver's zeros
-    before its first fix (GGA's empty fields parsed as 0, a message filled with its
-    defaults), not a place anyone drives: taken as no fix. Fused as one, the ENU frame about
-    the first of them put the drive 5000 km away and the filter's state overflowed."""
+    """(N,) bool: positions at 0° N 0° E to a centimetre among fixes elsewhere (beyond 1 km
+    of it) — a receiver's or driver's zeros before its first fix (GGA's empty fields parsed
+    as 0, a message filled with its defaults): taken as no fix. Fused as one, the ENU frame
+    about the first of them put the drive 5000 km away and the filter's state overflowed.
+    A simulator's world about 0° N 0° E (Gazebo's default spherical coordinates) keeps its
+    fixes: none of them is elsewhere."""
     lat, lon = np.asarray(lat_deg, float), np.asarray(lon_deg, float)
     with np.errstate(invalid="ignore"):
-        return (np.abs(lat) < 1e-7) & (np.abs(lon) < 1e-7)
+        zero = (np.abs(lat) < 1e-7) & (np.abs(lon) < 1e-7)
+        away = (np.abs(lat) + np.abs(lon)) > 0.01
+    return zero & bool(away.any())
 
 
 def seconds(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:

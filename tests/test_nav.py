@@ -1704,3 +1704,30 @@ def test_a_wheel_speed_lost_for_good_is_left_out_and_not_taken_for_a_unit():
     assert np.sqrt(np.mean(e**2)) < 1.0
     dr = res.solutions["dead_reckoning"]
     assert (dr.t_ns[-1] - w.t_ns[0]) * 1e-9 < 102.5  # (its speed bridged ≤ 2 s)
+
+
+def test_a_dead_imu_axis_is_named():
+    """An accelerometer axis reading exactly 0 throughout (a dead axis, a field the mapping
+    does not fill) was "a linear acceleration with gravity removed" (z) or fused 118 m off
+    (x); a dead gyro axis fused 38 m off (z) or 2.7 m (x) with nothing said of it."""
+    rec = simulate("drive", seed=5, duration_s=120, n_outages=0)
+    a = np.asarray(rec.imu.accel_b_mps2).copy()
+    a[:, 2] = 0.0
+    with pytest.raises(DataError, match="accelerometer axis z reads exactly 0 in every sample"):
+        fuse(replace(rec, imu=replace(rec.imu, accel_b_mps2=a)))
+    g = np.asarray(rec.imu.gyro_b_rps).copy()
+    g[:, 0] = 0.0
+    res = fuse(replace(rec, imu=replace(rec.imu, gyro_b_rps=g)))
+    assert any("gyro axis x reads exactly 0 in every sample" in w for w in res.warnings)
+
+
+def test_zeros_at_null_island_only_among_fixes_elsewhere():
+    """0° N 0° E is a receiver's zeros among fixes elsewhere, not in a simulator's world
+    about it (Gazebo's default spherical coordinates: fixes within metres of 0, 0)."""
+    from navtool.model import null_island
+
+    lat = np.array([0.0, 0.0, 45.07, 45.0701])
+    lon = np.array([0.0, 0.0, 7.68, 7.6801])
+    assert null_island(lat, lon).tolist() == [True, True, False, False]
+    world = np.array([0.0, 1e-6, 2e-6, 5e-5])  # a robot driving off from the spawn point
+    assert not null_island(world, world).any()

@@ -93,3 +93,12 @@ def test_a_headerless_csv_whose_first_row_is_cut_reads_its_columns(tmp_path):
         rec = navtool.load([f], mapping=str(m))
     assert len(rec.imu) == 199
     np.testing.assert_allclose(rec.imu.gyro_b_rps[0], [float(x) for x in cells[1][4:7]])
+
+
+def test_mounting_asked_of_a_carried_device_names_the_gnss_speed():
+    """`calibrate mounting` on the walk (no wheels): refused, naming the GNSS speed and a
+    carried device — it blamed "slip or a noisy wheel speed" of a log without wheels."""
+    from navtool.errors import CalibrationError
+
+    with pytest.raises(CalibrationError, match="GNSS speed's .*carried, handheld"):
+        navtool.calibrate("mounting", _load("gnss_imu_sf"))

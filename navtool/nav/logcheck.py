@@ -93,7 +93,8 @@ def null_island_fixes(rec: Recording, warnings: list[str]) -> Recording:
         return rec
     zeros = (np.asarray(g.status) >= 0) & null_island(g.lat_deg, g.lon_deg)
     o = rec.origin
-    if not zeros.any() and not (o is not None and null_island(o.lat_deg, o.lon_deg)):
+    o_zero = o is not None and zeros.any() and abs(o.lat_deg) + abs(o.lon_deg) < 1e-7
+    if not zeros.any():
         return rec
     status = np.where(zeros, -1, np.asarray(g.status)).astype(np.int8)
     if zeros.any():
@@ -101,7 +102,7 @@ def null_island_fixes(rec: Recording, warnings: list[str]) -> Recording:
             f"{g.topic or 'gnss'}: {int(zeros.sum())} fixes at 0° N 0° E (a receiver's zeros "
             "before its first fix): taken as no fix"
         )
-    if o is not None and null_island(o.lat_deg, o.lon_deg):
+    if o_zero:
         o = None  # (the first real fix's, as a file without an origin gets)
     return replace(rec, gnss=replace(g, status=status), origin=o)
 
@@ -229,6 +230,9 @@ def check_units(rec: Recording, cfg: FuseConfig, calib, warnings: list[str]) -> 
     has_acal = calib is not None and "accel" in calib.sections
     for w in sanity_warnings(rec):
         body = w.split(": ", 1)[-1]
+        if body.startswith("accelerometer axis") and "exactly 0" in body:
+            # (its gravity or its motion is missing: no strapdown solution without it)
+            raise DataError(f"{w}; fusion stopped")
         if body.startswith(fatal) and not (has_acal and "accelerometer" in w):
             raise DataError(f"{w}; fusion stopped")
         if "gravity reads on -z" in w or (ratio and body.startswith("steering angle values")):

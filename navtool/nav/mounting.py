@@ -236,10 +236,17 @@ def mounting(rec: Recording) -> dict:
         # and the drive was fused 51 m off; the stretches' agreement is the evidence
         min_corr = 0.3
     if corr < min_corr or not 0.7 < gain < 1.4:
+        src = "wheel speed's" if near is None else "GNSS speed's"
+        why = (
+            "slip or a noisy wheel speed"
+            if near is None
+            else "a device not fixed to a vehicle (carried, handheld), or fixes too coarse "
+            "for the speed's change"
+        )
         raise CalibrationError(
-            f"mounting: the IMU's acceleration does not follow the wheel speed's (correlation "
-            f"{corr:.2f}, gain {gain:.2f} over {used} samples): slip "
-            "or a noisy wheel speed; the yaw is not observable from this log"
+            f"mounting: the IMU's acceleration does not follow the {src} (correlation "
+            f"{corr:.2f}, gain {gain:.2f} over {used} samples): {why}; the yaw is not "
+            "observable from this log"
         )
     # IMU→vehicle: undo the tilt, then the yaw
     r_vb = Rotation.from_euler("z", -yaw) * r_tilt
