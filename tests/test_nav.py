@@ -1653,6 +1653,22 @@ def test_a_gnss_clock_at_another_rate_is_found_and_restamped():
     assert rms(on_gnss, 0.0) < 0.6  # the path on the fixes' (true) clock
 
 
+def test_the_causal_clock_shift_keeps_the_rate_where_it_falls_back_to_one_offset():
+    """A causal path stamped on the receiver's clock epoch by epoch falls back to the one
+    offset where its estimate runs faster than time: that offset had left the clock's rate
+    out (a 15 min drive 1000 ppm fast: 7.3 m RMS on the fixes' clock, 0.85 m now)."""
+    from navtool.nav.pipeline import _clock_shift
+
+    t0 = 1_700_000_000_000_000_000
+    t = t0 + np.arange(0, 600_000_000_000, 100_000_000, dtype=np.int64)
+    ppm = 1000.0
+    tau = ppm * 1e-6 * (t - t0) * 1e-9 + 0.1
+    tau[3000:] += 0.5  # the estimate jumps: the shifted stamps would go back
+    shift = _clock_shift(t, tau, 100_000_000, smooth=False, rate=(ppm, t0))
+    want = t - 100_000_000 - np.round((t - t0) * ppm * 1e-6).astype(np.int64)
+    np.testing.assert_array_equal(shift(t), want)
+
+
 def test_a_wheel_speed_dropout_to_zero_at_speed_is_left_out():
     """Five seconds of 0 m/s at 19 m/s (a CAN timeout filled with zeros): the IMU is quiet at
     a steady cruise, so they were a standstill — zero-velocity updates through them, 665 m

@@ -322,12 +322,13 @@ def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool, rate=
     clock still converging: 0 → 0.10 s), kept increasing. ``rate``: (ppm, t0 ns) of a GNSS
     clock re-stamped for its rate (``logcheck.gnss_rate``), in ``tau_s`` already."""
     ppm, t0 = rate
+
+    def constant(t):  # the one offset (and the clock's rate, re-stamped for)
+        t = np.asarray(t)
+        return t - off_ns - np.round((t - t0).astype(float) * ppm * 1e-6).astype(np.int64)
+
     if smooth:
-        return lambda t: (
-            np.asarray(t)
-            - off_ns
-            - np.round((np.asarray(t) - t0).astype(float) * ppm * 1e-6).astype(np.int64)
-        )
+        return constant
     ts = np.asarray(t_state_ns).astype(float)
     tau = np.asarray(tau_s, float)
 
@@ -336,7 +337,7 @@ def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool, rate=
         d = np.round(np.interp(t.astype(float), ts, tau) * 1e9).astype(np.int64)
         out = t - d
         if len(out) > 1 and np.any(np.diff(out) <= 0):  # the estimate ran faster than time
-            return t - off_ns
+            return constant(t)
         return out
 
     return shift
