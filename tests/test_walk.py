@@ -102,3 +102,11 @@ def test_mounting_asked_of_a_carried_device_names_the_gnss_speed():
 
     with pytest.raises(CalibrationError, match="GNSS speed's .*carried, handheld"):
         navtool.calibrate("mounting", _load("gnss_imu_sf"))
+
+
+def test_without_a_mapping_the_layout_is_named(cli, tmp_path):
+    """The converted file has no header: without -m it is refused, one line, naming the
+    built-in mapping of its layout."""
+    r = cli("fuse", *FILES, "-o", tmp_path / "o.mcap")
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1
+    assert "a CSV without a header row" in r.err and "-m gnss_imu_sf" in r.err

@@ -525,6 +525,19 @@ def _check_keys(path: Path, csv_map: dict[str, Any]) -> None:
             )
 
 
+def _known_shape(tab: _Table) -> str:
+    """A hint naming the built-in mapping of a headerless layout navtool knows: rtklibexplorer/
+    GNSS_IMU's converted IMU files (11 columns: epoch seconds, then 3 + 3 values, then 4
+    unused zeros)."""
+    try:
+        c = np.array(tab.cells[: min(len(tab.cells), 50)], dtype=float)
+    except ValueError:
+        return ""
+    if c.shape[1] == 11 and np.all((c[:, 0] > 1e9) & (c[:, 0] < 3e9)) and not c[:, 7:].any():
+        return " — its layout is rtklibexplorer/GNSS_IMU's converted IMU file: -m gnss_imu_sf"
+    return ""
+
+
 def read_csv(
     path: Path,
     csv_map: dict[str, Any] | None,
@@ -547,7 +560,7 @@ def read_csv(
                 f"{path}: a CSV without a header row ({len(tab.header)} columns of numbers): "
                 "nothing says what its columns are; give --mapping FILE.toml with a [csv] "
                 'table naming them by number (time = { column = 1, unit = "s" }, accel = '
-                '{ columns = [2, 3, 4], unit = "g" }: see the README)'
+                '{ columns = [2, 3, 4], unit = "g" }: see the README)' + _known_shape(tab)
             )
         csv_map, said = infer_csv_map(
             tab.header, list(tab.cells[0]), rate_hz, units, lambda c: tab.col(c, c)[0]
