@@ -1629,7 +1629,7 @@ def test_a_gnss_clock_at_another_rate_is_found_and_restamped():
     rec = simulate("drive", seed=4, duration_s=600, n_outages=1)
     gt = rec.references["/ground_truth/odom"]
     t0 = int(rec.imu.t_ns[0])
-    assert not any("GNSS clock runs" in w for w in fuse(rec).warnings)
+    assert not any("clock runs" in w for w in fuse(rec).warnings)
     bad = _skewed(rec, 1000.0)
 
     def rms(res, clock_ppm):
@@ -1641,7 +1641,7 @@ def test_a_gnss_clock_at_another_rate_is_found_and_restamped():
     cfg = FuseConfig()
     off = fuse(bad, replace(cfg, filter=replace(cfg.filter, gnss_clock_ppm=0)))
     res = fuse(bad)
-    said = [w for w in res.warnings if "GNSS clock runs" in w]
+    said = [w for w in res.warnings if "the IMU's clock runs" in w]
     assert said
     import re
 

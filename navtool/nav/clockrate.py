@@ -1,4 +1,5 @@
-"""A GNSS clock running at another rate than the IMU's, found from the fusion and re-stamped.
+"""An IMU clock running at another rate than the fixes', found from the fusion; the fixes
+re-stamped onto it.
 
 A logger whose clock is not disciplined to GPS time (a microcontroller's crystal or ceramic
 resonator, a host clock without NTP) stamps the IMU and the wheels on its own time while the
@@ -120,8 +121,9 @@ def _fits_better(a, b) -> bool:
 
 
 def clock_rate(rec: Recording, cfg, res, run):
-    """``res`` or, where the GNSS clock runs at another rate (module doc), the log fused
-    again with the fixes re-stamped, and said. ``run(cfg)`` fuses ``rec`` with a config."""
+    """``res`` or, where the IMU's clock runs at another rate than the fixes' (module doc),
+    the log fused again with the fixes re-stamped, and said. ``run(cfg)`` fuses ``rec`` with
+    a config."""
     f = cfg.filter
     if f.gnss_clock_ppm != "auto" or rec.gnss is None or rec.imu is None:
         return res
@@ -155,9 +157,9 @@ def clock_rate(rec: Recording, cfg, res, run):
     topic = rec.gnss.topic or "gnss"
     out.warnings.insert(
         0,
-        f"{topic}: the GNSS clock runs {ppm:+.0f} ppm against the IMU's (the fixes' time "
-        f"offset moves {change:+.2f} s over the log: a logger clock not disciplined to GPS "
-        f"time, or fixes stamped on another clock): re-stamped by it; set [filter] "
+        f"{topic}: the IMU's clock runs {ppm:+.0f} ppm against the fixes' (their time offset "
+        f"moves {change:+.2f} s over the log: a logger clock not disciplined to GPS time, or "
+        f"fixes stamped on another clock): the fixes re-stamped onto the IMU's; set [filter] "
         f"gnss_clock_ppm = {ppm:g} to fix it (0: leave the stamps)",
     )
     return out

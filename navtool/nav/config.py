@@ -60,7 +60,7 @@ A ``vehicle.toml`` (all keys optional; defaults in brackets)::
     gnss_time_offset = "auto"     # s added to GNSS stamps; "auto" estimates it from the data
                                   # (the causal filter holds the correlation's estimate where
                                   # it is good to hundredths: wheel speed, an RTK track)
-    gnss_clock_ppm = "auto"       # the GNSS clock's rate against the IMU's (a logger clock not
+    gnss_clock_ppm = "auto"       # the IMU clock's rate against the fixes' (a logger clock not
                                   # on GPS time): GNSS stamps re-stamped; "auto": estimated
                                   # where the fixes fall behind along track over ≥ 5 min; 0: off
     wheel_time_offset = "auto"    # s added to wheel-speed stamps; "auto": from the data
@@ -194,10 +194,11 @@ class FilterConfig:
     # GNSS-to-IMU clock offset, s added to the GNSS stamps: "auto" estimates it (applied
     # only on a clear correlation peak, see nav/timesync.py), a number sets it
     gnss_time_offset: str | float = "auto"
-    # the GNSS clock's rate against the IMU's, ppm (parts per million: a logger's clock not
-    # disciplined to GPS time, 0.3 s over 20 min at 250 ppm): the GNSS stamps are re-stamped
-    # by it, t + ppm·1e-6·(t − the IMU's first stamp). "auto": estimated where the fixes'
-    # along-track residuals grow with time (``pipeline``, needs ≥ 5 min), 0: none
+    # the IMU clock's rate against the fixes', ppm (parts per million, positive: the IMU's runs
+    # fast; a logger's clock not disciplined to GPS time, 0.3 s over 20 min at 250 ppm): the
+    # GNSS stamps are re-stamped onto it, t + ppm·1e-6·(t − the IMU's first stamp). "auto":
+    # estimated where the fixes' along-track residuals grow with time (``nav.clockrate``,
+    # needs ≥ 5 min), 0: none
     gnss_clock_ppm: str | float = "auto"
     # wheel-speed-to-IMU clock offset, s added to the wheel stamps (CAN speed is often late or
     # filtered): "auto" estimates it from the accelerometer, a number sets it

@@ -363,7 +363,8 @@ def gnss_clock(rec: Recording, cfg: FuseConfig, warnings: list[str]):
 
 
 def clock_ppm(cfg: FuseConfig) -> float:
-    """The GNSS clock's rate against the IMU's that ``gnss_rate`` applies, ppm (0: none)."""
+    """The IMU clock's rate against the fixes' that ``gnss_rate`` applies, ppm (positive:
+    the IMU's runs fast; 0: none)."""
     ppm = cfg.filter.gnss_clock_ppm
     return float(ppm) if isinstance(ppm, (int, float)) else 0.0
 
