@@ -1747,3 +1747,22 @@ def test_zeros_at_null_island_only_among_fixes_elsewhere():
     assert null_island(lat, lon).tolist() == [True, True, False, False]
     world = np.array([0.0, 1e-6, 2e-6, 5e-5])  # a robot driving off from the spawn point
     assert not null_island(world, world).any()
+
+
+def test_the_report_puts_the_fixes_on_the_imu_clock_with_the_rate(tmp_path):
+    """A drive whose IMU clock runs 1000 ppm fast, fused (re-stamped) and reported against its
+    own fixes: the report shifted them by the one offset only, 5.5 m RMS for the 3.2 m the
+    same drive reports without the skew; with the rate 3.2 m."""
+    import navtool
+
+    rec = replace(simulate("drive", seed=4, duration_s=600, n_outages=1), references={})
+    base = tmp_path / "base.mcap"
+    navtool.fuse(rec).write(base)
+    skew = tmp_path / "skew.mcap"
+    res = navtool.fuse(_skewed(rec, 1000.0))
+    assert res.init["gnss_clock_ppm"] > 700
+    res.write(skew)
+    m0, m1 = navtool.report(base).metrics, navtool.report(skew).metrics
+    assert "ppm" in m1["reference"]
+    r0, r1 = m0["fused"]["horizontal"]["rms_m"], m1["fused"]["horizontal"]["rms_m"]
+    assert r1 < 1.1 * r0

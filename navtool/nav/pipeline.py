@@ -984,6 +984,10 @@ def _fuse(
     init = {
         "gnss_time_offset_s": tau,
         "gnss_time_offset_prefilter_s": offset,
+        # the fixes re-stamped for a clock rate first (``logcheck.gnss_rate``): t + ppm·1e-6·
+        # (t − t0), then the offset — a report puts its GNSS reference on the IMU clock so
+        "gnss_clock_ppm": clock_ppm(cfg),
+        "gnss_clock_t0_ns": t_rate0,
         "wheel_time_offset_s": wheel_offset,
         "sigma_gnss_time_offset_s": s_tau,
         "iterations": iterations,

@@ -241,11 +241,16 @@ def read_fused(
         init = _json(fm, "init", {})
         on_gnss = str(init.get("time_base", "imu")).startswith("gnss")
         off = 0.0 if on_gnss else float(init.get("gnss_time_offset_s", 0.0) or 0.0)
+        rate = (0.0, 0) if on_gnss else (
+            float(init.get("gnss_clock_ppm", 0.0) or 0.0), int(init.get("gnss_clock_t0_ns", 0))
+        )  # fmt: skip
         ref, ref_name = _reference(
-            msgs[fix_topic], NAVSATFIX, origin, fix_topic, int(round(off * 1e9))
+            msgs[fix_topic], NAVSATFIX, origin, fix_topic, int(round(off * 1e9)), rate
         )
-        if off:
-            ref_name += f"; stamps shifted by {off:+.2f} s onto the IMU clock"
+        if off or rate[0]:
+            ref_name += f"; stamps shifted by {off:+.2f} s onto the IMU clock" + (
+                f" after its rate, {rate[0]:+.0f} ppm" if rate[0] else ""
+            )
         elif on_gnss:
             ref_name += "; solutions on the receiver's clock (--time-base gnss)"
         # the fallback reference is the fixes *outside* the outages (inside, a receiver's
@@ -340,7 +345,7 @@ def _stamp(item) -> int:
     return int(t)
 
 
-def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0):
+def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0, rate=(0.0, 0)):
     """A GNSS reference from NavSatFix columns (``cdr_fast.decode_navsatfix``'s, plus
     ``log_t``): the valid fixes in log-time order, one per stamp (a stamp of zero: the log
     time), ENU about ``origin``."""
@@ -352,7 +357,10 @@ def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0):
     if len(ok) < 2:
         raise TopicError(f"reference {name}: fewer than 2 valid fixes")
     stamp = np.asarray(d["t_ns"], np.int64)[ok]
-    t = np.where(stamp != 0, stamp, np.asarray(d["log_t"], np.int64)[ok]) + offset_ns
+    t = np.where(stamp != 0, stamp, np.asarray(d["log_t"], np.int64)[ok])
+    if rate[0]:  # (a clock re-stamped for its rate: ``nav.logcheck.gnss_rate``)
+        t = t + np.round((t - rate[1]).astype(float) * rate[0] * 1e-6).astype(np.int64)
+    t = t + offset_ns
     t, first = np.unique(t, return_index=True)
     ok = ok[first]
     p = geodetic_to_enu(lat[ok], lon[ok], alt[ok], origin)
@@ -363,7 +371,7 @@ def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0):
     ), f"{name} (GNSS fixes: reference has antenna lever-arm and receiver noise)"
 
 
-def _reference(ms, ty, origin, name, offset_ns: int = 0):
+def _reference(ms, ty, origin, name, offset_ns: int = 0, rate=(0.0, 0)):
     if ty.endswith("Odometry"):
         return _odom_to_traj(ms, origin, name), name
     if not isinstance(ms, dict):  # (log time, NavSatFix) pairs: as columns
@@ -376,4 +384,4 @@ def _reference(ms, ty, origin, name, offset_ns: int = 0):
             "status": np.array([m.status.status for _, m in ms]).reshape(-1, 1),
             "cov": np.array([np.asarray(m.position_covariance) for _, m in ms]).reshape(-1, 9),
         }
-    return _fix_columns(ms, origin, name, offset_ns)
+    return _fix_columns(ms, origin, name, offset_ns, rate)
