@@ -24,6 +24,7 @@ __all__ = [
     "Trajectory",
     "Recording",
     "seconds",
+    "clock_rate_ns",
     "null_island",
     "replace",
 ]
@@ -49,6 +50,13 @@ def null_island(lat_deg: np.ndarray, lon_deg: np.ndarray) -> np.ndarray:
         zero = (np.abs(lat) < 1e-7) & (np.abs(lon) < 1e-7)
         away = (np.abs(lat) + np.abs(lon)) > 0.01
     return zero & bool(away.any())
+
+
+def clock_rate_ns(t_ns: np.ndarray, ppm: float, t0_ns: int) -> np.ndarray:
+    """(N,) int64 ns a clock ``ppm`` parts per million fast has gained on ``t_ns`` since
+    ``t0_ns``: the re-stamp of fixes onto such an IMU clock (``nav.logcheck.gnss_rate``)."""
+    t = np.asarray(t_ns, np.int64)
+    return np.round((t - np.int64(t0_ns)).astype(float) * ppm * 1e-6).astype(np.int64)
 
 
 def seconds(t_ns: np.ndarray, t0_ns: int) -> np.ndarray:

@@ -11,7 +11,7 @@ import numpy as np
 
 from navtool.errors import DataError
 from navtool.geodesy import geodetic_to_enu
-from navtool.model import Origin, Recording, null_island
+from navtool.model import Origin, Recording, clock_rate_ns, null_island
 from navtool.nav.config import FuseConfig
 
 
@@ -92,18 +92,16 @@ def null_island_fixes(rec: Recording, warnings: list[str]) -> Recording:
     if g is None or not len(g):
         return rec
     zeros = (np.asarray(g.status) >= 0) & null_island(g.lat_deg, g.lon_deg)
-    o = rec.origin
-    o_zero = o is not None and zeros.any() and abs(o.lat_deg) + abs(o.lon_deg) < 1e-7
     if not zeros.any():
         return rec
-    status = np.where(zeros, -1, np.asarray(g.status)).astype(np.int8)
-    if zeros.any():
-        warnings.append(
-            f"{g.topic or 'gnss'}: {int(zeros.sum())} fixes at 0° N 0° E (a receiver's zeros "
-            "before its first fix): taken as no fix"
-        )
-    if o_zero:
+    warnings.append(
+        f"{g.topic or 'gnss'}: {int(zeros.sum())} fixes at 0° N 0° E (a receiver's zeros "
+        "before its first fix): taken as no fix"
+    )
+    o = rec.origin
+    if o is not None and abs(o.lat_deg) + abs(o.lon_deg) < 1e-7:
         o = None  # (the first real fix's, as a file without an origin gets)
+    status = np.where(zeros, -1, np.asarray(g.status)).astype(np.int8)
     return replace(rec, gnss=replace(g, status=status), origin=o)
 
 
@@ -379,7 +377,7 @@ def gnss_rate(rec: Recording, cfg: FuseConfig) -> Recording:
         return rec
     t0 = int(rec.imu.t_ns[0])
     t = np.asarray(rec.gnss.t_ns, np.int64)
-    t = t + np.round((t - t0).astype(float) * ppm * 1e-6).astype(np.int64)
+    t = t + clock_rate_ns(t, ppm, t0)
     return replace(rec, gnss=replace(rec.gnss, t_ns=t))
 
 

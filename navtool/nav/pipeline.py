@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from navtool._memory import trim
 from navtool.errors import DataError
-from navtool.model import Origin, Recording, Trajectory
+from navtool.model import Origin, Recording, Trajectory, clock_rate_ns
 from navtool.nav import kernels, packed
 from navtool.nav.axes_check import (
     check_axes,
@@ -325,7 +325,7 @@ def _clock_shift(t_state_ns, tau_s: np.ndarray, off_ns: int, smooth: bool, rate=
 
     def constant(t):  # the one offset (and the clock's rate, re-stamped for)
         t = np.asarray(t)
-        return t - off_ns - np.round((t - t0).astype(float) * ppm * 1e-6).astype(np.int64)
+        return t - off_ns - clock_rate_ns(t, ppm, t0)
 
     if smooth:
         return constant

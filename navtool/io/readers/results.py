@@ -13,7 +13,7 @@ from navtool.errors import InputError, NavtoolError, TopicError
 from navtool.io.codecs.ros_msgs import NAVSATFIX, ODOM
 from navtool.io.codecs.typestore import typestore
 from navtool.io.readers.bag_read import read_mcap_metadata
-from navtool.model import Origin, Trajectory
+from navtool.model import Origin, Trajectory, clock_rate_ns
 
 SOLUTION_TOPICS = {
     "fused": "/navtool/fused/odom",
@@ -359,7 +359,7 @@ def _fix_columns(d: dict, origin, name: str, offset_ns: int = 0, rate=(0.0, 0)):
     stamp = np.asarray(d["t_ns"], np.int64)[ok]
     t = np.where(stamp != 0, stamp, np.asarray(d["log_t"], np.int64)[ok])
     if rate[0]:  # (a clock re-stamped for its rate: ``nav.logcheck.gnss_rate``)
-        t = t + np.round((t - rate[1]).astype(float) * rate[0] * 1e-6).astype(np.int64)
+        t = t + clock_rate_ns(t, rate[0], rate[1])
     t = t + offset_ns
     t, first = np.unique(t, return_index=True)
     ok = ok[first]
